@@ -1,0 +1,14 @@
+# Velocity-loop plant output at the servo rate (velocity_loop_plant).
+std_msgs/Header header
+uint64 tick                 # servo tick counter of the plant
+float64 az_deg              # encoder (quantized, with encoder noise)
+float64 el_deg
+float64 az_rate_deg_s       # tachometer-like rate at the encoder
+float64 el_rate_deg_s
+float64 beam_az_deg         # true RF beam direction (encoder + structural beam deformation)
+float64 beam_el_deg
+bool braking                # velocity command timed out: drives brake to zero rate
+bool az_rate_limited        # drive limiters active during the last tick (Fig. 3.7)
+bool el_rate_limited
+bool az_accel_limited
+bool el_accel_limited

@@ -1,0 +1,10 @@
+# Position-loop state, published by position_controller every servo tick.
+std_msgs/Header header
+string controller_type      # pi (later: lqg, hinf, pid)
+string mode                 # TRACK, HOLD (no command stream), NO_ENCODER, STOW
+ServoAxis az
+ServoAxis el
+string[] gain_names         # active gains, e.g. kp, ki, kaw, cpp_ko, cpp_kv, cpp_beta
+float64[] gain_values
+uint64 ticks
+uint64 dropped_messages     # invalid inputs dropped since start

@@ -1,0 +1,10 @@
+# Wind (Ch. 5): steady and gust parts at the plant inputs, from wind_disturbance.
+std_msgs/Header header
+float64 mean_speed_m_s
+float64 direction_deg
+int8 gust_model             # 1 dish force, 2 drive torque, 3 velocity input (Ch. 5.2)
+float64 az_torque_nm        # model 2 (and steady torque)
+float64 el_torque_nm
+float64 az_velocity_deg_s   # model 3
+float64 el_velocity_deg_s
+float64 dish_force_n        # model 1
