@@ -1,0 +1,45 @@
+# 34-m DSN antenna (Gawronski, Ch. 2, Table 2.1; limits Ch. 11.1.1; CPP eq 11.7; anti-windup eq 11.8)
+# Usage: ros2 run antenna_pointing <node> --ros-args --params-file params/dsn34m.yaml
+/velocity_loop_plant:
+  ros__parameters:
+    model: dsn34m
+    servo_rate_hz: 50.0          # dt = 0.02 s
+    internal_rate_hz: 1000.0
+    rate_limit_deg_s: 0.8
+    accel_limit_deg_s2: 0.4
+    limits_enabled: true
+    encoder_resolution_deg: 0.0
+    encoder_noise_deg: 0.0
+    command_timeout_s: 0.2
+    initial_az_deg: 0.0
+    initial_el_deg: 45.0
+
+/position_controller:
+  ros__parameters:
+    controller_type: pi
+    servo_rate_hz: 50.0
+    kp: 0.6                      # Fig. 7.7 low-gain PI (kp = 1.6 makes the 34-m antenna vibrate)
+    ki: 0.06                     # below the critical 0.25 kp^2 = 0.09 (eq 7.10)
+    kaw: 2.0                     # Fig. 11.12
+    feedforward: true            # Ch. 7.5
+    antiwindup: true
+    cpp: true                    # Ch. 11.1.1
+    cpp_ko: 0.88
+    cpp_kv: 5.0
+    cpp_beta: 20.0
+    cpp_accel_fraction: 0.9
+    rate_limit_deg_s: 0.8
+    accel_limit_deg_s2: 0.4
+    ki_guard: true
+    command_timeout_s: 0.5
+    encoder_timeout_s: 0.1
+
+/trajectory_predict:
+  ros__parameters:
+    publish_rate_hz: 50.0
+    profile: sine                # a moving target
+    az_deg: 0.0
+    el_deg: 45.0
+    sine_az_amplitude_deg: 2.0
+    sine_el_amplitude_deg: 1.0
+    sine_period_s: 120.0

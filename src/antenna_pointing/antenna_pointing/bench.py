@@ -1,0 +1,302 @@
+"""`make bench`: real-time loop latency, jitter, missed ticks, memory; batch speed.
+
+For each servo rate (default 50 Hz and 200 Hz):
+  * floor: a bare two-process rclpy echo (ping EncoderState -> pong VelocityCommand), the same
+    two hops and message types as the loop, measured in the same run;
+  * loop: velocity_loop_plant + position_controller + trajectory_predict as separate processes in
+    real time; latency = encoder published -> its velocity command received by the plant (measured
+    in the plant), tick jitter, missed ticks (encoder samples not answered before the next tick),
+    CPU and peak memory (VmHWM) per node.
+Then the batch speed of the 34-m two-axis loop (plant at 1 kHz internal rate + PI controller, the
+objects the nodes step) in simulated seconds per wall second, on one core.
+
+Results: printed, and written to artifacts/bench.json and artifacts/bench.md (copy into
+BENCHMARKS.md with the machine description).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+NODES = ('velocity_loop_plant', 'position_controller', 'trajectory_predict')
+
+
+def _percentiles(xs):
+    xs = sorted(xs)
+    if not xs:
+        return {}
+    pick = lambda q: xs[min(len(xs) - 1, int(q * (len(xs) - 1) + 0.5))]  # noqa: E731
+    return {'p50_ms': 1e3 * pick(0.5), 'p99_ms': 1e3 * pick(0.99), 'max_ms': 1e3 * xs[-1],
+            'n': len(xs)}
+
+
+# -- echo floor ----------------------------------------------------------------------------
+def echo_server() -> int:
+    import rclpy
+    from antenna_interfaces.msg import EncoderState, VelocityCommand
+    rclpy.init()
+    node = rclpy.create_node('bench_echo_server')
+    pub = node.create_publisher(VelocityCommand, 'bench_pong', 10)
+
+    def cb(m):
+        out = VelocityCommand()
+        out.header.stamp = node.get_clock().now().to_msg()
+        out.encoder_stamp = m.header.stamp
+        pub.publish(out)
+    node.create_subscription(EncoderState, 'bench_ping', cb, 10)
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    rclpy.try_shutdown()
+    return 0
+
+
+def echo_client(rate_hz: float, duration_s: float) -> int:
+    import rclpy
+    from antenna_interfaces.msg import EncoderState, VelocityCommand
+    rclpy.init()
+    node = rclpy.create_node('bench_echo_client')
+    pub = node.create_publisher(EncoderState, 'bench_ping', 10)
+    lat, jitter = [], []
+    state = {'last': None, 'sent': 0, 'answered': set(), 'started': None}
+
+    def on_pong(m):
+        now = node.get_clock().now().nanoseconds
+        sent = m.encoder_stamp.sec * 10**9 + m.encoder_stamp.nanosec
+        lat.append((now - sent) * 1e-9)
+        state['answered'].add(sent)
+
+    node.create_subscription(VelocityCommand, 'bench_pong', on_pong, 10)
+    sent_stamps = []
+
+    def tick():
+        now = node.get_clock().now()
+        if state['last'] is not None:
+            jitter.append(abs((now.nanoseconds - state['last']) * 1e-9 - 1.0 / rate_hz))
+        state['last'] = now.nanoseconds
+        m = EncoderState()
+        m.header.stamp = now.to_msg()
+        pub.publish(m)
+        sent_stamps.append(now.nanoseconds)
+    # wait for the server
+    t0 = time.monotonic()
+    while pub.get_subscription_count() == 0 and time.monotonic() - t0 < 20:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    time.sleep(0.5)
+    node.create_timer(1.0 / rate_hz, tick)
+    end = time.monotonic() + duration_s
+    while time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.01)
+    t_end = time.monotonic() + 0.5
+    while time.monotonic() < t_end:
+        rclpy.spin_once(node, timeout_sec=0.01)
+    missed = sum(1 for s in sent_stamps[:-1] if s not in state['answered'])
+    print(json.dumps({'latency': _percentiles(lat), 'jitter': _percentiles(jitter),
+                      'sent': len(sent_stamps), 'missed': missed}))
+    rclpy.try_shutdown()
+    return 0
+
+
+def run_echo(rate_hz: float, duration_s: float, env) -> dict:
+    srv = subprocess.Popen([sys.executable, '-m', 'antenna_pointing.bench', '_echo_server'],
+                           env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        out = subprocess.run([sys.executable, '-m', 'antenna_pointing.bench', '_echo_client',
+                              str(rate_hz), str(duration_s)], env=env, capture_output=True,
+                             text=True, timeout=duration_s + 60)
+    finally:
+        srv.send_signal(signal.SIGINT)
+        try:
+            srv.wait(10)
+        except subprocess.TimeoutExpired:
+            srv.kill()
+    line = [ln for ln in out.stdout.splitlines() if ln.startswith('{')]
+    if not line:
+        raise RuntimeError(f'echo client failed: {out.stderr[-2000:]}')
+    return json.loads(line[-1])
+
+
+# -- real-time loop ------------------------------------------------------------------------
+def _proc_stats(pid: int) -> dict:
+    st = {}
+    try:
+        for ln in Path(f'/proc/{pid}/status').read_text().splitlines():
+            if ln.startswith(('VmHWM', 'VmRSS')):
+                k, v = ln.split(':')
+                st[k] = int(v.split()[0]) / 1024.0      # MB
+        fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+        ticks = os.sysconf('SC_CLK_TCK')
+        st['cpu_s'] = (int(fields[11]) + int(fields[12])) / ticks
+    except (OSError, IndexError, ValueError):
+        pass
+    return st
+
+
+def run_loop(rate_hz: float, duration_s: float, env, log_dir: Path) -> dict:
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from antenna_interfaces.msg import ServoState
+    rate = f'{rate_hz:.1f}'
+    args = {
+        'velocity_loop_plant': ['-p', f'servo_rate_hz:={rate}', '-p', 'model:=dsn34m'],
+        'position_controller': ['-p', f'servo_rate_hz:={rate}'],
+        'trajectory_predict': ['-p', f'publish_rate_hz:={rate}', '-p', 'profile:=sine',
+                               '-p', 'sine_az_amplitude_deg:=2.0', '-p', 'sine_period_s:=120.0'],
+    }
+    procs = {}
+    for n in NODES:
+        log = open(log_dir / f'bench_{n}_{int(rate_hz)}.log', 'wb')
+        procs[n] = subprocess.Popen([sys.executable, '-m', f'antenna_pointing.nodes.{n}',
+                                     '--ros-args'] + args[n], env=env, stdout=log,
+                                    stderr=subprocess.STDOUT)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node('bench_monitor', context=ctx)
+    diag, modes = {}, []
+    node.create_subscription(DiagnosticArray, '/diagnostics', lambda a: diag.update(
+        {s.name: {kv.key: kv.value for kv in s.values} for s in a.status}), 50)
+    node.create_subscription(ServoState, '/servo_state', lambda m: modes.append(m.mode), 100)
+    from rclpy.executors import SingleThreadedExecutor
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    stop = threading.Event()
+    th = threading.Thread(target=lambda: [ex.spin_once(timeout_sec=0.05)
+                                          for _ in iter(lambda: stop.is_set(), True)],
+                          daemon=True)
+    th.start()
+    t0 = time.monotonic()
+    while not (modes and modes[-1] == 'TRACK') and time.monotonic() - t0 < 60:
+        time.sleep(0.1)
+    # baseline after start-up: the run's own counters are differenced against it
+    time.sleep(2.0)
+    base = dict(diag.get('velocity_loop_plant', {}))
+    cpu0 = {n: _proc_stats(p.pid).get('cpu_s', 0.0) for n, p in procs.items()}
+    time.sleep(duration_s)
+    time.sleep(1.2)   # one more diagnostics period
+    plant = dict(diag.get('velocity_loop_plant', {}))
+    stats = {n: _proc_stats(p.pid) for n, p in procs.items()}
+    for n in procs:
+        stats[n]['cpu_pct'] = 100.0 * (stats[n].get('cpu_s', 0.0) - cpu0[n]) / (duration_s + 1.2)
+    for p in procs.values():
+        p.send_signal(signal.SIGINT)
+    codes = {}
+    for n, p in procs.items():
+        try:
+            codes[n] = p.wait(10)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            codes[n] = p.wait(5)
+    stop.set()
+    th.join(2)
+    ex.shutdown()
+    node.destroy_node()
+    rclpy.try_shutdown(context=ctx)
+    f = lambda d, k: float(d.get(k, 'nan'))  # noqa: E731
+    return {
+        'rate_hz': rate_hz, 'duration_s': duration_s,
+        'latency': {'p50_ms': f(plant, 'latency_p50_ms'), 'p99_ms': f(plant, 'latency_p99_ms'),
+                    'max_ms': f(plant, 'latency_max_ms')},
+        'tick_jitter': {'p50_ms': f(plant, 'tick_jitter_p50_ms'),
+                        'p99_ms': f(plant, 'tick_jitter_p99_ms'),
+                        'max_ms': f(plant, 'tick_jitter_max_ms')},
+        'missed_ticks': int(plant.get('missed_ticks', -1)) - int(base.get('missed_ticks', 0)),
+        'ticks': int(plant.get('ticks', 0)) - int(base.get('ticks', 0)),
+        'nodes': stats, 'exit_codes': codes,
+    }
+
+
+# -- batch ---------------------------------------------------------------------------------
+def batch_speed(sim_s: float = 120.0) -> dict:
+    from antenna_pointing.core.controller import PositionController
+    from antenna_pointing.core.plant import PlantConfig, VelocityLoopPlant
+    from antenna_pointing.core.trajectory import Sine
+    dt = 0.02
+    plant = VelocityLoopPlant(PlantConfig(model='dsn34m', internal_rate_hz=1000.0))
+    ctl = PositionController(dt, kp=0.6, ki=0.06, feedforward=True, cpp=True)
+    traj = Sine(az_amplitude_deg=2.0, el_amplitude_deg=1.0, period_s=120.0)
+    s = plant.step(0.0, 0.0, dt)
+    n = int(sim_s / dt)
+    t_wall = time.perf_counter()
+    for k in range(n):
+        c = traj.sample(k * dt)
+        u_az, u_el, _ = ctl.step_sample(c, s.az_deg, s.el_deg)
+        s = plant.step(u_az, u_el, dt)
+    wall = time.perf_counter() - t_wall
+    return {'simulated_s': sim_s, 'wall_s': wall, 'x_real_time': sim_s / wall,
+            'internal_rate_hz': 1000.0}
+
+
+def markdown(res: dict) -> str:
+    lines = [f'Machine: {res["machine"]}', '',
+             '| servo rate | echo floor p50 / p99 / max (ms) | loop latency p50 / p99 / max (ms) '
+             '| p99 / floor p99 | tick jitter p99 (ms) | missed ticks | peak memory MB '
+             '(plant / controller / trajectory) | CPU % (plant / controller / trajectory) |',
+             '|---|---|---|---|---|---|---|---|']
+    for r in res['runs']:
+        fl, lp = r['floor']['latency'], r['loop']['latency']
+        mem = ' / '.join(f'{r["loop"]["nodes"][n].get("VmHWM", float("nan")):.0f}' for n in NODES)
+        cpu = ' / '.join(f'{r["loop"]["nodes"][n].get("cpu_pct", float("nan")):.1f}' for n in NODES)
+        lines.append(
+            f'| {r["rate_hz"]:g} Hz | {fl["p50_ms"]:.3f} / {fl["p99_ms"]:.3f} / {fl["max_ms"]:.3f} '
+            f'| {lp["p50_ms"]:.3f} / {lp["p99_ms"]:.3f} / {lp["max_ms"]:.3f} '
+            f'| {lp["p99_ms"] / fl["p99_ms"]:.2f} | {r["loop"]["tick_jitter"]["p99_ms"]:.3f} '
+            f'| {r["loop"]["missed_ticks"]} of {r["loop"]["ticks"]} | {mem} | {cpu} |')
+    b = res['batch']
+    lines += ['', f'Batch 34-m two-axis loop (1 kHz internal rate, PI + FF + CPP): '
+              f'{b["x_real_time"]:.0f}x real time ({b["simulated_s"]:g} s simulated in '
+              f'{b["wall_s"]:.2f} s wall, one process).']
+    return '\n'.join(lines) + '\n'
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv and argv[0] == '_echo_server':
+        return echo_server()
+    if argv and argv[0] == '_echo_client':
+        return echo_client(float(argv[1]), float(argv[2]))
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--rates', default='50,200', help='servo rates, Hz (comma separated)')
+    ap.add_argument('--duration', type=float, default=60.0, help='loop run per rate, s')
+    ap.add_argument('--echo-duration', type=float, default=30.0, help='echo floor per rate, s')
+    ap.add_argument('--out', type=Path, default=Path('artifacts'))
+    args = ap.parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    env = dict(os.environ)
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    machine = (f'{platform.node() or "host"}: {platform.processor() or platform.machine()}, '
+               f'{os.cpu_count()} cores, Python {platform.python_version()}, {platform.system()} '
+               f'{platform.release()}')
+    try:
+        cpu = [ln.split(':', 1)[1].strip() for ln in Path('/proc/cpuinfo').read_text().splitlines()
+               if ln.startswith('model name')][0]
+        machine = f'{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, ' \
+                  f'Linux {platform.release()}'
+    except (OSError, IndexError):
+        pass
+    res = {'machine': machine, 'runs': []}
+    for rate in [float(r) for r in args.rates.split(',')]:
+        print(f'[bench] echo floor at {rate:g} Hz for {args.echo_duration:g} s ...', flush=True)
+        floor = run_echo(rate, args.echo_duration, env)
+        print(f'[bench] loop at {rate:g} Hz for {args.duration:g} s ...', flush=True)
+        loop = run_loop(rate, args.duration, env, args.out)
+        res['runs'].append({'rate_hz': rate, 'floor': floor, 'loop': loop})
+    print('[bench] batch speed ...', flush=True)
+    res['batch'] = batch_speed()
+    md = markdown(res)
+    (args.out / 'bench.json').write_text(json.dumps(res, indent=1))
+    (args.out / 'bench.md').write_text(md)
+    print(md)
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,555 @@
+"""Position-loop controllers: PI + feedforward, command preprocessor, anti-windup, limiters.
+
+References (W. Gawronski, *Modeling and Control of Antennas and Telescopes*, 2008):
+
+* Fig. 3.7  -- the antenna control system: controller output ``uo`` passes a rate limiter and
+  an acceleration limiter before it reaches the velocity loop as ``u``.
+* eq 7.1    -- PI position controller ``K = kp + ki/s`` around the velocity loop ``G ~ 1/s``.
+* eq 7.10   -- critical integral gain ``kic = 0.25 kp**2`` (non-oscillatory closed loop, eq 7.9).
+* Ch. 7.5   -- feedforward: the command derivative is forwarded to the velocity-loop input
+  (Fig. 7.8).
+* eq 11.1-11.7 -- command preprocessor (CPP, Fig. 11.1-11.2) with the error-dependent gain
+  ``k_i = ko + kv exp(-beta |e|)``; book values ``ko = 0.88, kv = 5, beta = 20``, acceleration
+  limit 90 % of the drive limit (Fig. 11.5), rate limit equal to the drive limit, ``dt = 0.02 s``.
+* eq 11.8 / Fig. 11.11 -- "classical" anti-windup: ``(uo - u)`` is fed back to the integrator
+  through ``Gaw = kaw/s`` (book value ``kaw = 2``, Fig. 11.12).
+
+Everything here is discrete time with an explicit ``dt_s`` and uses plain Python floats in
+``step()`` (it runs every servo tick in a ROS node and in batch loops).
+
+Limits: ``rate_limit_deg_s`` / ``accel_limit_deg_s2`` must be > 0; ``math.inf`` is accepted
+and means "no limit" (useful for linear analysis).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, asdict
+from typing import Any
+
+__all__ = [
+    "RateAccelLimiter",
+    "CommandPreprocessor",
+    "PIAxisController",
+    "PositionController",
+    "AxisServoState",
+    "DEFAULT_DT_S",
+]
+
+#: Servo sampling period used in the book (Ch. 11.1.1).
+DEFAULT_DT_S = 0.02
+
+
+# --------------------------------------------------------------------------------------------
+# validation helpers
+# --------------------------------------------------------------------------------------------
+
+def _is_real(x: Any) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def _check_gain(name: str, x: Any) -> str | None:
+    """Finite, non-negative real number."""
+    if not _is_real(x):
+        return f"{name} must be a real number (got {x!r})"
+    if math.isnan(x) or math.isinf(x):
+        return f"{name} must be finite (got {x!r})"
+    if x < 0:
+        return f"{name} must be >= 0 (got {x!r})"
+    return None
+
+
+def _check_limit(name: str, x: Any) -> str | None:
+    """Strictly positive real number; math.inf allowed (= no limit), NaN rejected."""
+    if not _is_real(x):
+        return f"{name} must be a real number (got {x!r})"
+    if math.isnan(x):
+        return f"{name} must not be NaN"
+    if x <= 0:
+        return f"{name} must be > 0 (got {x!r}); use math.inf for no limit"
+    return None
+
+
+def _check_bool(name: str, x: Any) -> str | None:
+    if not isinstance(x, bool):
+        return f"{name} must be a bool (got {x!r})"
+    return None
+
+
+def _check_dt(dt_s: Any) -> float:
+    if not _is_real(dt_s) or not math.isfinite(dt_s) or dt_s <= 0:
+        raise ValueError(f"dt_s must be a finite number > 0 (got {dt_s!r})")
+    return float(dt_s)
+
+
+def _clamp(x: float, lo: float, hi: float) -> float:
+    return lo if x < lo else (hi if x > hi else x)
+
+
+# --------------------------------------------------------------------------------------------
+# Fig. 3.7 limiters
+# --------------------------------------------------------------------------------------------
+
+class RateAccelLimiter:
+    """Rate limiter followed by an acceleration limiter (Fig. 3.7), one call per tick.
+
+    ``u = accel_limit(rate_limit(uo))``: the rate limiter clamps ``|uo|`` to
+    ``rate_limit_deg_s``; the acceleration limiter then clamps the change of the output
+    relative to the previous output to ``accel_limit_deg_s2 * dt_s``.  Because the previous
+    output is already within the rate limit, the result is within both limits.
+    """
+
+    PARAMS = ("rate_limit_deg_s", "accel_limit_deg_s2")
+
+    def __init__(self, rate_limit_deg_s: float = 0.8, accel_limit_deg_s2: float = 0.4,
+                 dt_s: float = DEFAULT_DT_S):
+        self.dt_s = _check_dt(dt_s)
+        reason = self.validate({"rate_limit_deg_s": rate_limit_deg_s,
+                                "accel_limit_deg_s2": accel_limit_deg_s2})
+        if reason:
+            raise ValueError(reason)
+        self.rate_limit_deg_s = float(rate_limit_deg_s)
+        self.accel_limit_deg_s2 = float(accel_limit_deg_s2)
+        self._dv_max = self.accel_limit_deg_s2 * self.dt_s
+        self.u_deg_s = 0.0  # previous (limited) output
+
+    def validate(self, changes: dict) -> str | None:
+        """Return None if ``changes`` are acceptable, else a reason string."""
+        for k, v in changes.items():
+            if k not in self.PARAMS:
+                return f"unknown parameter {k!r} for RateAccelLimiter (valid: {', '.join(self.PARAMS)})"
+            reason = _check_limit(k, v)
+            if reason:
+                return reason
+        return None
+
+    def set_params(self, **changes) -> None:
+        """Apply new limits; the output state is kept (no jump, bounded by the accel limit)."""
+        reason = self.validate(changes)
+        if reason:
+            raise ValueError(reason)
+        for k, v in changes.items():
+            setattr(self, k, float(v))
+        self._dv_max = self.accel_limit_deg_s2 * self.dt_s
+
+    def reset(self, u_deg_s: float = 0.0) -> None:
+        """Set the previous output (e.g. 0 at rest)."""
+        self.u_deg_s = float(u_deg_s)
+
+    def step(self, uo_deg_s: float) -> tuple[float, bool, bool]:
+        """Limit one sample. Returns ``(u_deg_s, rate_limited, accel_limited)``."""
+        vmax = self.rate_limit_deg_s
+        v = uo_deg_s
+        rate_limited = False
+        if v > vmax:
+            v, rate_limited = vmax, True
+        elif v < -vmax:
+            v, rate_limited = -vmax, True
+        prev = self.u_deg_s
+        dv = v - prev
+        accel_limited = False
+        if dv > self._dv_max:
+            v, accel_limited = prev + self._dv_max, True
+        elif dv < -self._dv_max:
+            v, accel_limited = prev - self._dv_max, True
+        self.u_deg_s = v
+        return v, rate_limited, accel_limited
+
+
+# --------------------------------------------------------------------------------------------
+# Ch. 11.1.1 command preprocessor
+# --------------------------------------------------------------------------------------------
+
+class CommandPreprocessor:
+    """Command preprocessor (CPP), eq 11.1-11.7, Fig. 11.2.
+
+    Per tick ``i`` (``dt = dt_s``)::
+
+        v_i  = (r_i - r_{i-1}) / dt                      (11.2)
+        k_i  = ko + kv * exp(-beta * |e_{i-1}|)          (11.7)
+        u_i  = k_i * e_{i-1} + v_i                       (11.4)
+        u_i  <- acceleration limit  |u_i - u_{i-1}| <= a_max * dt
+        u_i  <- velocity limit      |u_i| <= v_max
+        rp_i = rp_{i-1} + dt * u_i                       (11.1)
+        e_i  = r_i - rp_i                                (11.3)
+
+    In the linear regime this gives the error dynamics ``e_i = (1 - dt k_i) e_{i-1}``
+    (eq 11.6).  The gain uses the previous error ``e_{i-1}`` (the only causal choice,
+    consistent with eq 11.4/11.5).  Book defaults: ``ko = 0.88``, ``kv = 5``, ``beta = 20``,
+    ``a_max = 0.9 * 0.4 deg/s^2``, ``v_max = 0.8 deg/s`` (Ch. 11.1.1, Fig. 11.5).
+    """
+
+    PARAMS = ("ko", "kv", "beta", "rate_limit_deg_s", "accel_limit_deg_s2")
+
+    def __init__(self, dt_s: float = DEFAULT_DT_S, ko: float = 0.88, kv: float = 5.0,
+                 beta: float = 20.0, rate_limit_deg_s: float = 0.8,
+                 accel_limit_deg_s2: float = 0.4 * 0.9):
+        self.dt_s = _check_dt(dt_s)
+        init = dict(ko=ko, kv=kv, beta=beta, rate_limit_deg_s=rate_limit_deg_s,
+                    accel_limit_deg_s2=accel_limit_deg_s2)
+        self.ko = self.kv = self.beta = 0.0
+        self.rate_limit_deg_s = self.accel_limit_deg_s2 = math.inf
+        reason = self.validate(init)
+        if reason:
+            raise ValueError(reason)
+        for k, v in init.items():
+            setattr(self, k, float(v))
+        self.reset(0.0)
+
+    # -- parameters ---------------------------------------------------------------------
+    def params(self) -> dict:
+        return {k: getattr(self, k) for k in self.PARAMS}
+
+    def validate(self, changes: dict) -> str | None:
+        """Return None if ``changes`` are acceptable, else a reason string."""
+        for k, v in changes.items():
+            if k not in self.PARAMS:
+                return (f"unknown parameter {k!r} for CommandPreprocessor "
+                        f"(valid: {', '.join(self.PARAMS)})")
+            reason = _check_limit(k, v) if k.endswith(("_deg_s", "_deg_s2")) else _check_gain(k, v)
+            if reason:
+                return reason
+        merged = self.params()
+        merged.update(changes)
+        kmax = merged["ko"] + merged["kv"]
+        if kmax <= 0:
+            return "ko + kv must be > 0 (the CPP error would never decay, eq 11.6)"
+        if self.dt_s * kmax >= 2.0:
+            return (f"dt*(ko + kv) must be < 2 for a stable CPP (eq 11.6, |1 - dt k| < 1); "
+                    f"got {self.dt_s * kmax:.4g}")
+        return None
+
+    def set_params(self, **changes) -> None:
+        """Apply new CPP parameters; the CPP state (rp, u, e) is kept, so rp does not jump."""
+        reason = self.validate(changes)
+        if reason:
+            raise ValueError(reason)
+        for k, v in changes.items():
+            setattr(self, k, float(v))
+
+    # -- state --------------------------------------------------------------------------
+    def reset(self, r0_deg: float, rp0_deg: float | None = None, rate0_deg_s: float = 0.0) -> None:
+        """Initialise at command ``r0_deg``.
+
+        ``rp0_deg`` (default ``r0_deg``) is the initial preprocessed command (so an initial
+        CPP error ``r0 - rp0`` can be imposed) and ``rate0_deg_s`` the initial integrator
+        input ``u`` (use the current command rate to switch the CPP on while tracking).
+        """
+        self.r_prev_deg = float(r0_deg)
+        self.rp_deg = float(r0_deg if rp0_deg is None else rp0_deg)
+        v = float(rate0_deg_s)
+        self.u_deg_s = _clamp(v, -self.rate_limit_deg_s, self.rate_limit_deg_s)
+        self.e_deg = self.r_prev_deg - self.rp_deg
+        self.gain = self.ko + self.kv * math.exp(-self.beta * abs(self.e_deg))
+
+    def step(self, r_deg: float) -> tuple[float, float, bool, float]:
+        """One CPP tick. Returns ``(rp_deg, rp_rate_deg_s, limited, gain)``."""
+        dt = self.dt_s
+        e_prev = self.e_deg
+        v = (r_deg - self.r_prev_deg) / dt                                   # eq 11.2
+        k = self.ko + self.kv * math.exp(-self.beta * abs(e_prev))           # eq 11.7
+        u = k * e_prev + v                                                   # eq 11.4
+        limited = False
+        du_max = self.accel_limit_deg_s2 * dt
+        u_prev = self.u_deg_s
+        if u - u_prev > du_max:                                              # accel limit
+            u, limited = u_prev + du_max, True
+        elif u - u_prev < -du_max:
+            u, limited = u_prev - du_max, True
+        vmax = self.rate_limit_deg_s
+        if u > vmax:                                                         # velocity limit
+            u, limited = vmax, True
+        elif u < -vmax:
+            u, limited = -vmax, True
+        rp = self.rp_deg + dt * u                                            # eq 11.1
+        self.rp_deg = rp
+        self.u_deg_s = u
+        self.r_prev_deg = r_deg
+        self.e_deg = r_deg - rp                                              # eq 11.3
+        self.gain = k
+        return rp, u, limited, k
+
+
+# --------------------------------------------------------------------------------------------
+# PI (+FF, +CPP, +anti-windup) single axis
+# --------------------------------------------------------------------------------------------
+
+@dataclass(slots=True)
+class AxisServoState:
+    """Per-tick servo telemetry of one axis.
+
+    ``servo_error_mdeg`` is the PI error ``(preprocessed_command - encoder)`` in mdeg
+    (equal to ``command - encoder`` when the CPP is off or in its linear regime).
+    ``integral`` is the PI integrator state ``ei`` (deg*s, Fig. 7.1b) after this tick's update.
+    """
+    command_deg: float
+    preprocessed_command_deg: float
+    encoder_deg: float
+    servo_error_mdeg: float
+    integral: float
+    velocity_command_deg_s: float
+    velocity_command_unlimited_deg_s: float
+    rate_limited: bool
+    accel_limited: bool
+    cpp_limited: bool
+    cpp_gain: float
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+class PIAxisController:
+    """Discrete PI position controller with feedforward, CPP, anti-windup and limiters.
+
+    Per tick (``dt = dt_s``; Fig. 3.7, Fig. 7.1b, Fig. 7.8, Fig. 11.1, Fig. 11.11)::
+
+        rp, rp_rate = CPP(r)            if cpp else  (r, r_rate)      eq 11.1-11.7
+        e  = rp - y
+        uo = kp*e + ki*ei + (rp_rate if feedforward else 0)          eq 7.1, Ch. 7.5
+        u  = accel_limit(rate_limit(uo))                              Fig. 3.7
+        ei += dt*(e - kaw*(uo - u))     if antiwindup else  dt*e      eq 11.8, Fig. 11.11
+
+    The feedforward rate is the command derivative: the CPP output rate when the CPP is on,
+    otherwise the command rate ``r_rate`` supplied by the trajectory.
+
+    Parameters (all runtime-changeable through :meth:`set_params`, checked by
+    :meth:`validate`): ``kp``, ``ki``, ``kaw``, ``feedforward``, ``antiwindup``, ``cpp``,
+    ``cpp_ko``, ``cpp_kv``, ``cpp_beta``, ``cpp_accel_fraction`` (CPP acceleration limit =
+    fraction * ``accel_limit_deg_s2``; CPP rate limit = ``rate_limit_deg_s``),
+    ``rate_limit_deg_s``, ``accel_limit_deg_s2``, ``ki_guard`` (reject ``ki > 0.25 kp**2``,
+    eq 7.10).  ``dt_s`` is fixed at construction.
+
+    Default gains ``kp = 0.6`` (the low-gain 34-m PI of Fig. 7.7) and ``ki = 0.06``
+    (below the critical ``0.25*0.6**2 = 0.09``, eq 7.10).
+    """
+
+    PARAMS = ("kp", "ki", "kaw", "feedforward", "antiwindup", "cpp", "cpp_ko", "cpp_kv",
+              "cpp_beta", "cpp_accel_fraction", "rate_limit_deg_s", "accel_limit_deg_s2",
+              "ki_guard")
+    _BOOLS = ("feedforward", "antiwindup", "cpp", "ki_guard")
+    _GAINS = ("kp", "ki", "kaw", "cpp_ko", "cpp_kv", "cpp_beta")
+    _LIMITS = ("rate_limit_deg_s", "accel_limit_deg_s2")
+
+    def __init__(self, dt_s: float = DEFAULT_DT_S, kp: float = 0.6, ki: float = 0.06,
+                 kaw: float = 2.0, feedforward: bool = False, antiwindup: bool = True,
+                 cpp: bool = False, cpp_ko: float = 0.88, cpp_kv: float = 5.0,
+                 cpp_beta: float = 20.0, cpp_accel_fraction: float = 0.9,
+                 rate_limit_deg_s: float = 0.8, accel_limit_deg_s2: float = 0.4,
+                 ki_guard: bool = True, y0_deg: float = 0.0):
+        self.dt_s = _check_dt(dt_s)
+        init = dict(kp=kp, ki=ki, kaw=kaw, feedforward=feedforward, antiwindup=antiwindup,
+                    cpp=cpp, cpp_ko=cpp_ko, cpp_kv=cpp_kv, cpp_beta=cpp_beta,
+                    cpp_accel_fraction=cpp_accel_fraction, rate_limit_deg_s=rate_limit_deg_s,
+                    accel_limit_deg_s2=accel_limit_deg_s2, ki_guard=ki_guard)
+        reason = self._validate_full(init)
+        if reason:
+            raise ValueError(reason)
+        for k, v in init.items():
+            setattr(self, k, v if k in self._BOOLS else float(v))
+        self.limiter = RateAccelLimiter(self.rate_limit_deg_s, self.accel_limit_deg_s2, self.dt_s)
+        self.preprocessor = CommandPreprocessor(self.dt_s, **self._cpp_kwargs(self.params()))
+        self.reset(y0_deg)
+
+    # -- parameters ---------------------------------------------------------------------
+    def params(self) -> dict:
+        """Current parameter values (a copy)."""
+        return {k: getattr(self, k) for k in self.PARAMS}
+
+    @staticmethod
+    def _cpp_kwargs(p: dict) -> dict:
+        return dict(ko=p["cpp_ko"], kv=p["cpp_kv"], beta=p["cpp_beta"],
+                    rate_limit_deg_s=p["rate_limit_deg_s"],
+                    accel_limit_deg_s2=p["accel_limit_deg_s2"] * p["cpp_accel_fraction"])
+
+    def _validate_full(self, p: dict) -> str | None:
+        for k, v in p.items():
+            if k in self._BOOLS:
+                reason = _check_bool(k, v)
+            elif k in self._GAINS:
+                reason = _check_gain(k, v)
+            elif k in self._LIMITS:
+                reason = _check_limit(k, v)
+            elif k == "cpp_accel_fraction":
+                if not _is_real(v) or not math.isfinite(v) or not 0.0 < v <= 1.0:
+                    reason = f"cpp_accel_fraction must be in (0, 1] (got {v!r})"
+                else:
+                    reason = None
+            else:
+                reason = f"unknown parameter {k!r} (valid: {', '.join(self.PARAMS)})"
+            if reason:
+                return reason
+        if p["ki_guard"] and p["ki"] > 0.25 * p["kp"] ** 2:
+            return (f"ki = {p['ki']:.6g} exceeds the critical integral gain 0.25*kp^2 = "
+                    f"{0.25 * p['kp'] ** 2:.6g} (eq 7.10); lower ki, raise kp or set ki_guard=False")
+        kmax = p["cpp_ko"] + p["cpp_kv"]
+        if kmax <= 0:
+            return "cpp_ko + cpp_kv must be > 0 (the CPP error would never decay, eq 11.6)"
+        if self.dt_s * kmax >= 2.0:
+            return (f"dt*(cpp_ko + cpp_kv) must be < 2 for a stable CPP (eq 11.6); "
+                    f"got {self.dt_s * kmax:.4g}")
+        return None
+
+    def validate(self, changes: dict) -> str | None:
+        """Return None if ``changes`` (merged with the current values) are valid, else why not."""
+        for k in changes:
+            if k not in self.PARAMS:
+                return f"unknown parameter {k!r} (valid: {', '.join(self.PARAMS)})"
+        merged = self.params()
+        merged.update(changes)
+        return self._validate_full(merged)
+
+    def _uo_at_last_inputs(self) -> float:
+        """Unlimited output the controller would produce now for the last (r, r_rate, y)."""
+        if self.cpp:
+            ref, ref_rate = self.preprocessor.rp_deg, self.preprocessor.u_deg_s
+        else:
+            ref, ref_rate = self._last_r, self._last_r_rate
+        uo = self.kp * (ref - self._last_y) + self.ki * self.ei
+        if self.feedforward:
+            uo += ref_rate
+        return uo
+
+    def set_params(self, **changes) -> None:
+        """Apply parameter changes bumplessly; raise ValueError (state untouched) if invalid.
+
+        Bumpless transfer: when the CPP is switched on it is initialised at the current raw
+        command and command rate (zero CPP error, so the reference does not move); then, if
+        ``kp``, ``ki``, ``feedforward`` or ``cpp`` changed and the new ``ki > 0``, the
+        integrator state ``ei`` is re-solved so that the unlimited output ``uo`` for the last
+        inputs is unchanged.  Limit changes keep the limiter state (the output can move at
+        most ``accel_limit*dt`` per tick).  With ``ki = 0`` there is no integrator to absorb
+        a gain change; the output limiter then bounds the transient.
+        """
+        reason = self.validate(changes)
+        if reason:
+            raise ValueError(reason)
+        changes = {k: (v if k in self._BOOLS else float(v)) for k, v in changes.items()}
+        uo_before = self._uo_at_last_inputs()
+        cpp_was_on = self.cpp
+        for k, v in changes.items():
+            setattr(self, k, v)
+        p = self.params()
+        self.limiter.set_params(rate_limit_deg_s=p["rate_limit_deg_s"],
+                                accel_limit_deg_s2=p["accel_limit_deg_s2"])
+        self.preprocessor.set_params(**self._cpp_kwargs(p))
+        if self.cpp and not cpp_was_on:
+            self.preprocessor.reset(self._last_r, rate0_deg_s=self._last_r_rate)
+        if any(k in changes for k in ("kp", "ki", "feedforward", "cpp")) and self.ki > 0:
+            uo_after = self._uo_at_last_inputs()
+            self.ei += (uo_before - uo_after) / self.ki
+
+    # -- state --------------------------------------------------------------------------
+    def reset(self, y_deg: float, r_deg: float | None = None) -> None:
+        """Hold at encoder position ``y_deg``: command = ``y_deg`` (unless ``r_deg`` given),
+        integral zero, limiter output zero, CPP at the command with zero error."""
+        y = float(y_deg)
+        r = y if r_deg is None else float(r_deg)
+        self.ei = 0.0
+        self.limiter.reset(0.0)
+        self.preprocessor.reset(r)
+        self._last_r = r
+        self._last_r_rate = 0.0
+        self._last_y = y
+        self._last_uo = 0.0
+        self._last_u = 0.0
+
+    @property
+    def held_command_deg(self) -> float:
+        """The last raw command (after :meth:`reset` the held encoder position)."""
+        return self._last_r
+
+    @property
+    def last_output_deg_s(self) -> float:
+        return self._last_u
+
+    def step(self, r_deg: float, r_rate_deg_s: float, y_deg: float) -> tuple[float, AxisServoState]:
+        """One servo tick: command ``r_deg`` (rate ``r_rate_deg_s``), encoder ``y_deg``.
+
+        Returns ``(u_deg_s, state)``; ``u_deg_s`` is the limited velocity command.
+        To hold position, pass ``r_deg = held encoder position`` and ``r_rate_deg_s = 0``.
+        """
+        if self.cpp:
+            ref, ref_rate, cpp_limited, gain = self.preprocessor.step(r_deg)
+        else:
+            ref, ref_rate, cpp_limited, gain = r_deg, r_rate_deg_s, False, 0.0
+        e = ref - y_deg
+        uo = self.kp * e + self.ki * self.ei
+        if self.feedforward:
+            uo += ref_rate
+        u, rate_lim, acc_lim = self.limiter.step(uo)
+        if self.antiwindup:
+            self.ei += self.dt_s * (e - self.kaw * (uo - u))          # eq 11.8, Fig. 11.11
+        else:
+            self.ei += self.dt_s * e
+        self._last_r = r_deg
+        self._last_r_rate = r_rate_deg_s
+        self._last_y = y_deg
+        self._last_uo = uo
+        self._last_u = u
+        return u, AxisServoState(r_deg, ref, y_deg, 1000.0 * e, self.ei, u, uo,
+                                 rate_lim, acc_lim, cpp_limited, gain)
+
+
+# --------------------------------------------------------------------------------------------
+# two axes
+# --------------------------------------------------------------------------------------------
+
+AXES = ("az", "el")
+
+
+class PositionController:
+    """Two independent SISO PI axis controllers (az, el), Ch. 1.2.
+
+    ``common`` keyword arguments go to both axes; ``az`` / ``el`` dicts override per axis.
+    """
+
+    def __init__(self, dt_s: float = DEFAULT_DT_S, az: dict | None = None,
+                 el: dict | None = None, az0_deg: float = 0.0, el0_deg: float = 45.0,
+                 **common):
+        self.dt_s = _check_dt(dt_s)
+        self.az = PIAxisController(self.dt_s, y0_deg=az0_deg, **{**common, **(az or {})})
+        self.el = PIAxisController(self.dt_s, y0_deg=el0_deg, **{**common, **(el or {})})
+
+    def _axes(self, axis: str | None) -> tuple[PIAxisController, ...]:
+        if axis is None:
+            return (self.az, self.el)
+        if axis not in AXES:
+            raise ValueError(f"axis must be 'az', 'el' or None (got {axis!r})")
+        return (getattr(self, axis),)
+
+    def validate(self, changes: dict, axis: str | None = None) -> str | None:
+        if axis is not None and axis not in AXES:
+            return f"axis must be 'az', 'el' or None (got {axis!r})"
+        for name, ctl in zip(AXES, (self.az, self.el)):
+            if axis in (None, name):
+                reason = ctl.validate(changes)
+                if reason:
+                    return f"{name}: {reason}"
+        return None
+
+    def set_params(self, axis: str | None = None, **changes) -> None:
+        """Apply ``changes`` to one axis (``'az'``/``'el'``) or both (None), bumplessly.
+        Validated for all target axes first; raises ValueError without changing anything."""
+        reason = self.validate(changes, axis)
+        if reason:
+            raise ValueError(reason)
+        for ctl in self._axes(axis):
+            ctl.set_params(**changes)
+
+    def reset(self, az_deg: float, el_deg: float) -> None:
+        """Hold both axes at the given encoder positions."""
+        self.az.reset(az_deg)
+        self.el.reset(el_deg)
+
+    def step(self, az_cmd_deg: float, el_cmd_deg: float, az_rate_cmd_deg_s: float,
+             el_rate_cmd_deg_s: float, az_enc_deg: float, el_enc_deg: float
+             ) -> tuple[float, float, tuple[AxisServoState, AxisServoState]]:
+        """One tick for both axes. Returns ``(u_az_deg_s, u_el_deg_s, (state_az, state_el))``."""
+        u_az, s_az = self.az.step(az_cmd_deg, az_rate_cmd_deg_s, az_enc_deg)
+        u_el, s_el = self.el.step(el_cmd_deg, el_rate_cmd_deg_s, el_enc_deg)
+        return u_az, u_el, (s_az, s_el)
+
+    def step_sample(self, sample, az_enc_deg: float, el_enc_deg: float):
+        """Like :meth:`step` with a ``TrajectorySample`` (core.trajectory) as the command."""
+        return self.step(sample.az_deg, sample.el_deg, sample.az_rate_deg_s,
+                         sample.el_rate_deg_s, az_enc_deg, el_enc_deg)

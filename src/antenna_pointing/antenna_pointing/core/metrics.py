@@ -1,0 +1,269 @@
+"""Performance criteria of the closed-loop antenna, Ch. 6.1 (Fig. 6.1-6.3).
+
+* settling time of a small step: the time after which the encoder stays within +-3 % of
+  the step (Fig. 6.1, 5.1 s for a 0.02 deg step);
+* overshoot of a small step in percent, of a large step in degrees (Fig. 6.1);
+* steady-state (mean) servo error in velocity offsets (Fig. 6.2);
+* bandwidth: frequency where the closed-loop magnitude drops 3 dB (to 70.7 %) below its
+  low-frequency level (Fig. 6.3, 0.37 Hz);
+* rms / peak of servo errors.
+
+Also closed-loop builders of the PI (+feedforward) controller around a velocity-loop plant:
+eq 7.12-7.14 (continuous) and its discrete-time analogue that matches
+:class:`antenna_pointing.core.controller.PIAxisController` tick for tick, so bandwidths can
+be computed analytically (Fig. 7.11, with and without feedforward).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import control
+import numpy as np
+from scipy.optimize import brentq
+
+__all__ = [
+    "settling_time_s",
+    "overshoot_pct",
+    "overshoot_abs",
+    "ramp_steady_state_error",
+    "rms",
+    "peak",
+    "bandwidth_hz",
+    "pi_closed_loop",
+    "pi_closed_loop_continuous",
+    "DB3",
+]
+
+#: The "3 dB" drop: 20*log10(sqrt(2)) = 3.0103 dB, i.e. to 70.7 % (Ch. 6.1).
+DB3 = 20.0 * math.log10(math.sqrt(2.0))
+
+
+def _arrays(*xs):
+    out = [np.asarray(x, dtype=float).ravel() for x in xs]
+    n = len(out[0])
+    if n == 0:
+        raise ValueError("empty signal")
+    if any(len(a) != n for a in out):
+        raise ValueError("signals must have equal length")
+    return out
+
+
+def _amplitude(y: np.ndarray, target: float, initial: float | None) -> tuple[float, float]:
+    y0 = float(y[0]) if initial is None else float(initial)
+    amp = float(target) - y0
+    if amp == 0.0:
+        raise ValueError("step amplitude (target - initial) is zero")
+    return y0, amp
+
+
+def settling_time_s(t: Sequence[float], y: Sequence[float], target: float, band: float = 0.03,
+                    initial: float | None = None, t0: float | None = None) -> float:
+    """Settling time (Ch. 6.1, Fig. 6.1): time after which ``y`` stays within
+    ``+-band*|target - initial|`` of ``target``.
+
+    ``initial`` is the pre-step value (default ``y[0]``), ``t0`` the step time (default
+    ``t[0]``); the result is measured from ``t0``.  The exit from the band is linearly
+    interpolated between samples.  Returns 0 if ``y`` never leaves the band and ``math.inf``
+    if the last sample is still outside it.
+    """
+    t, y = _arrays(t, y)
+    _, amp = _amplitude(y, target, initial)
+    t0 = float(t[0]) if t0 is None else float(t0)
+    tol = band * abs(amp)
+    dev = np.abs(y - target)
+    outside = np.flatnonzero(dev > tol)
+    if outside.size == 0:
+        return max(0.0, float(t[0]) - t0)
+    k = int(outside[-1])
+    if k == len(y) - 1:
+        return math.inf
+    d0, d1 = dev[k], dev[k + 1]
+    frac = (d0 - tol) / (d0 - d1) if d0 != d1 else 1.0
+    return float(t[k] + frac * (t[k + 1] - t[k]) - t0)
+
+
+def overshoot_abs(y: Sequence[float], target: float, initial: float | None = None) -> float:
+    """Overshoot of a (large) step in the units of ``y`` (deg), Ch. 6.1; >= 0."""
+    (y,) = _arrays(y)
+    _, amp = _amplitude(y, target, initial)
+    if amp > 0:
+        return max(0.0, float(np.max(y)) - target)
+    return max(0.0, target - float(np.min(y)))
+
+
+def overshoot_pct(y: Sequence[float], target: float, initial: float | None = None) -> float:
+    """Overshoot of a small step in percent of the step (Ch. 6.1, Fig. 6.1); >= 0."""
+    (y,) = _arrays(y)
+    _, amp = _amplitude(y, target, initial)
+    return 100.0 * overshoot_abs(y, target, initial) / abs(amp)
+
+
+def ramp_steady_state_error(t: Sequence[float], command: Sequence[float], y: Sequence[float],
+                            t_from_s: float | None = None, tail_fraction: float = 0.25) -> float:
+    """Steady-state (mean) servo error ``command - y`` in a velocity offset (Fig. 6.2).
+
+    Averaged over ``t >= t_from_s`` or, by default, over the last ``tail_fraction`` of the
+    record.  Units of the inputs (deg).
+    """
+    t, r, y = _arrays(t, command, y)
+    if t_from_s is None:
+        if not 0.0 < tail_fraction <= 1.0:
+            raise ValueError(f"tail_fraction must be in (0, 1] (got {tail_fraction})")
+        t_from_s = t[-1] - tail_fraction * (t[-1] - t[0])
+    mask = t >= t_from_s
+    if not mask.any():
+        raise ValueError(f"no samples at t >= {t_from_s}")
+    return float(np.mean(r[mask] - y[mask]))
+
+
+def rms(x: Sequence[float], remove_mean: bool = False) -> float:
+    """Root mean square (optionally of the zero-mean part, i.e. the standard deviation)."""
+    (x,) = _arrays(x)
+    if remove_mean:
+        x = x - x.mean()
+    return float(np.sqrt(np.mean(x * x)))
+
+
+def peak(x: Sequence[float]) -> float:
+    """Maximum absolute value."""
+    (x,) = _arrays(x)
+    return float(np.max(np.abs(x)))
+
+
+# --------------------------------------------------------------------------------------------
+# frequency domain
+# --------------------------------------------------------------------------------------------
+
+def _siso(sys) -> control.LTI:
+    if isinstance(sys, control.TransferFunction) or isinstance(sys, control.StateSpace):
+        if sys.ninputs != 1 or sys.noutputs != 1:
+            raise ValueError("bandwidth_hz needs a SISO system")
+        return sys
+    raise TypeError(f"expected a python-control TransferFunction or StateSpace (got {type(sys)})")
+
+
+def _magnitude(sys, f_hz: np.ndarray) -> np.ndarray:
+    w = 2.0 * np.pi * np.asarray(f_hz, dtype=float)
+    if sys.isdtime(strict=True):
+        x = np.exp(1j * w * sys.dt)
+    else:
+        x = 1j * w
+    return np.abs(np.asarray(sys(x, squeeze=True), dtype=complex)).reshape(-1)
+
+
+def bandwidth_hz(sys, f_min_hz: float = 1e-4, f_max_hz: float | None = None,
+                 n_points: int = 4000, drop_db: float = DB3) -> float:
+    """Closed-loop bandwidth (Ch. 6.1, Fig. 6.3) of a SISO python-control system.
+
+    The reference level is ``|T|`` at ``f_min_hz`` (the low-frequency, "zero dB" level);
+    the bandwidth is the first frequency, scanning upward from ``f_min_hz``, at which
+    ``|T|`` falls below ``reference - drop_db`` (default 3.01 dB = 70.7 %).  Resonance
+    peaks before the roll-off therefore do not matter, and later resonances that climb back
+    above the level are ignored.  The crossing is refined with ``brentq``.
+
+    Works for continuous and discrete systems (discrete: up to the Nyquist frequency).
+    Returns ``math.inf`` if ``|T|`` never drops below the level up to ``f_max_hz``
+    (default 1 kHz continuous, Nyquist discrete).
+    """
+    sys = _siso(sys)
+    if sys.isdtime(strict=True):
+        nyq = 0.5 / sys.dt
+        f_max_hz = nyq if f_max_hz is None else min(f_max_hz, nyq)
+    elif f_max_hz is None:
+        f_max_hz = 1e3
+    if not 0 < f_min_hz < f_max_hz:
+        raise ValueError(f"need 0 < f_min_hz < f_max_hz (got {f_min_hz}, {f_max_hz})")
+    f = np.logspace(math.log10(f_min_hz), math.log10(f_max_hz), int(n_points))
+    mag = _magnitude(sys, f)
+    ref = mag[0]
+    if not np.isfinite(ref) or ref <= 0:
+        raise ValueError(f"low-frequency magnitude {ref!r} at {f_min_hz} Hz is not usable")
+    level = ref * 10.0 ** (-drop_db / 20.0)
+    below = np.flatnonzero(mag < level)
+    if below.size == 0:
+        return math.inf
+    k = int(below[0])
+    if k == 0:  # pragma: no cover - ref is mag[0] so this cannot happen
+        return float(f[0])
+
+    def g(logf: float) -> float:
+        return float(_magnitude(sys, np.array([10.0 ** logf]))[0]) - level
+
+    lo, hi = math.log10(f[k - 1]), math.log10(f[k])
+    return float(10.0 ** brentq(g, lo, hi, xtol=1e-12))
+
+
+# --------------------------------------------------------------------------------------------
+# closed loops of the PI (+FF) controller
+# --------------------------------------------------------------------------------------------
+
+def _as_ss(plant) -> control.StateSpace:
+    ss = control.ss(plant)
+    if ss.ninputs != 1 or ss.noutputs != 1:
+        raise ValueError("plant must be SISO (velocity command -> encoder position)")
+    if np.any(np.asarray(ss.D) != 0):
+        raise ValueError("plant must be strictly proper (D = 0), as the velocity-loop models are")
+    return ss
+
+
+def pi_closed_loop_continuous(plant, kp: float, ki: float) -> control.StateSpace:
+    """Continuous closed loop of eq 7.12-7.14 (PI controller, Fig. 7.1), input r, output y.
+
+    ``x_cl = [ei; x]``, ``A_cl = [[0, -C], [B ki, A - B kp C]]``, ``B_cl = [1; B kp]``,
+    ``C_cl = [0, C]``.  For ``plant = 1/s`` this is eq 7.4.
+    """
+    p = _as_ss(plant)
+    if p.isdtime(strict=True):
+        raise ValueError("plant must be continuous; use pi_closed_loop for discrete time")
+    A, B, C = np.asarray(p.A), np.asarray(p.B), np.asarray(p.C)
+    Acl = np.block([[np.zeros((1, 1)), -C], [B * ki, A - kp * B @ C]])
+    Bcl = np.vstack([np.ones((1, 1)), B * kp])
+    Ccl = np.hstack([np.zeros((1, 1)), C])
+    return control.ss(Acl, Bcl, Ccl, np.zeros((1, 1)))
+
+
+def pi_closed_loop(plant, kp: float, ki: float, dt_s: float | None = None,
+                   feedforward: bool = False) -> control.StateSpace:
+    """Discrete closed loop (command r -> encoder y) of the PI (+FF) controller, the
+    discrete-time analogue of eq 7.12-7.14 with the feedforward of Fig. 7.8.
+
+    Matches :meth:`PIAxisController.step` with limits and CPP off: at tick k,
+    ``e = r - C x``, ``u = kp e + ki ei + ff (r_k - r_{k-1})/dt``, ``ei += dt e``,
+    ``x+ = A x + B u`` (plant held over the tick, ZOH).  The feedforward uses the backward
+    difference of the command, which is what the CPP delivers in its linear regime
+    (eq 11.2, 11.5); a trajectory-supplied analytic rate differs by O(dt).
+
+    ``plant``: python-control LTI velocity-loop model (input rate command, output position).
+    A continuous plant is discretised with ZOH at ``dt_s`` (``control.sample_system``); a
+    discrete plant must have ``dt == dt_s`` if ``dt_s`` is given.
+    State ordering: ``[ei, x, r_prev (only with feedforward)]``.
+    """
+    p = _as_ss(plant)
+    if p.isdtime(strict=True):
+        if dt_s is not None and not math.isclose(p.dt, dt_s, rel_tol=1e-9):
+            raise ValueError(f"plant dt = {p.dt} differs from dt_s = {dt_s}")
+        dt = float(p.dt)
+    else:
+        if dt_s is None:
+            raise ValueError("dt_s is required for a continuous plant")
+        dt = float(dt_s)
+        p = control.sample_system(p, dt, method="zoh")
+    A, B, C = np.asarray(p.A), np.asarray(p.B), np.asarray(p.C)
+    n = A.shape[0]
+    f = 1.0 if feedforward else 0.0
+    rows = [
+        [np.ones((1, 1)), -dt * C],
+        [ki * B, A - kp * B @ C],
+    ]
+    Bcl = [np.array([[dt]]), B * (kp + f / dt)]
+    if feedforward:
+        rows[0].append(np.zeros((1, 1)))
+        rows[1].append(-B / dt)
+        rows.append([np.zeros((1, 1)), np.zeros((1, n)), np.zeros((1, 1))])
+        Bcl.append(np.ones((1, 1)))
+    Acl = np.block(rows)
+    Bcl = np.vstack(Bcl)
+    Ccl = np.hstack([np.zeros((1, 1)), C] + ([np.zeros((1, 1))] if feedforward else []))
+    return control.ss(Acl, Bcl, Ccl, np.zeros((1, 1)), dt)

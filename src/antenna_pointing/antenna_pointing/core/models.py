@@ -1,0 +1,458 @@
+"""Continuous and discrete velocity-loop models of the antenna (book Ch. 2, Ch. 3.2.4).
+
+Two models are provided:
+
+* :func:`rigid_velocity_loop` -- the rigid antenna of eq 2.1-2.3 / Fig. 2.1.
+* :func:`dsn34m_velocity_loop` -- the analytical velocity loop of the NASA DSN 34-m antenna
+  (Fig. 2.9): the drive of Fig. 2.8 with the Table 2.1 parameters driving a modal structural
+  model (eq 2.14-2.32) with the rigid-body mode and the flexible modes of Fig. 2.3
+  (2.10, 2.88, 2.99 and 3.87 Hz).
+
+Both return continuous :class:`control.StateSpace` objects with
+
+* inputs  ``u = [rate_cmd_deg_s, drive_torque_disturbance_nm, velocity_input_disturbance_deg_s]``
+* outputs ``y = [encoder_deg, encoder_rate_deg_s, beam_deg]``
+
+(the rigid model returns only the velocity command input and the ``[position, rate]`` outputs
+unless ``with_disturbances=True``).  :func:`discretize` and :func:`modal_discrete_blocks` give the
+discrete-time forms of eq 2.34-2.40.
+
+Interpretation of Fig. 2.8 (the printed diagram is garbled; this is the cascade we implement)
+------------------------------------------------------------------------------------------------
+All drive quantities are per motor; the ``n_drives`` identical drives of an axis (two motors
+per axis with a torque-share circuit, Ch. 11.3.2) move together and are lumped into one
+(their torques add at the axis)::
+
+    u_cmd [deg/s] --(pi/180)--> k1*k5/(1+tau1 s) --> v1   (command amplifier, 10 V per deg/s)
+    e_r = v1 - kt*w_m                                      (tachometer on the motor shaft)
+    v2  = kr (1+tau2 s) / (s (1+tau3 s)) * e_r             (rate-loop PI + lag)
+    e_i = v2 - kc*i_o                                      (current sensor kc)
+    v_o = kf*ki (1+tau4 s) / (s (1+tau5 s)) * e_i          (current-loop PI + lead, power amp kf)
+    i_o = (v_o - kb*w_m) / (Ra + La s)                     (armature, eq 2.43, back emf kb)
+    Jm dw_m/dt = km*i_o - T/N                              (motor + brake inertia, eq 2.44-2.45)
+    T   = kg (theta_m/N - theta_p)                         (gearbox/shaft spring, eq 2.46-2.47)
+    theta_p = Np * theta_drive                             (pinion angle; Np pinion/bull-gear ratio)
+    T_axis  = n_drives * Np * T + T_disturbance            (torque about the axis at the pinions)
+
+The structure (eq 2.14-2.32) is driven by ``T_axis`` and returns the drive-point (pinion) axis
+angle ``theta_drive``, the encoder angle and the RF-beam angle.  The pinion velocity is fed
+back to the drive through the gearbox spring, as described for Fig. 2.9.
+
+Drive values (Table 2.1) and the assumptions needed to close the diagram
+-------------------------------------------------------------------------
+``k1=716.2 V s/rad``, ``k5=ks=0.8`` (the table lists ``ks``; Fig. 2.8 shows ``k1 k5``; we take
+``k5 = ks``), so the command amplifier gives 10 V per deg/s; ``kt=0.0384 V s/rad``, hence the
+overall motor-to-axis ratio is ``N_total = k1*k5/kt = 14920.8`` -- this agrees with the friction
+test of Ch. 11 where a motor torque of 61 corresponds to an axis torque of 9.1e5 (ratio 14918).
+With the gearbox ratio ``N=354`` the pinion/bull-gear ratio is ``Np = N_total/N = 42.15``.
+``kr=80``, ``tau1=0.00637 s``, ``tau2=0.094 s``, ``tau3=0.002 s``, ``kc=0.1266 V/A``, ``kf=54``,
+``tau4=0.00484 s``, ``tau5=0.0021 s``, ``Ra=0.456 Ohm``, ``La=0.011 H``, ``km=1.787 Nm/A``,
+``kb=1.79 V s/rad``, ``Jm=0.14 N m s^2``, ``kg=1.7e6 Nm/rad``.
+Not given by the book and chosen here:
+
+* ``ki = 75 1/s`` (the current-loop integral gain is missing from Table 2.1): current-loop
+  crossover 40 Hz, phase margin 32 deg.
+* ``n_drives = 2`` per axis (Ch. 11.3.2: "the drive consists of two motors").
+* ``tau6 = 0.7304 s`` of Table 2.1 cannot be placed in the garbled diagram and is not used.
+* no gearbox damping (``cg = 0``); all damping of the drive mode comes from the loops.
+
+Structure values (the book gives frequencies only)
+--------------------------------------------------
+Each flexible mode is given by its frequency, damping, modal inertia ``m`` and its modal
+displacements at the drive (pinion), encoder and RF-beam "locations" (eq 2.21-2.22), so
+``b = phi_drive/m`` and ``c = phi_encoder`` (eq 2.20).  Chosen values (see
+:data:`EL_STRUCTURE`, :data:`AZ_STRUCTURE`):
+
+* axis inertias ``J_el = 1.5e7 kg m^2`` and ``J_az(45 deg) = 2.5e7 kg m^2`` (a 34-m dish with a few
+  hundred tonnes rotating at ~7-8 m radius of gyration); the reflected motor inertia
+  ``n_drives*Jm*N_total^2 = 6.2e7 kg m^2`` is of the same order, as usual for such drives.
+  With these inertias the drive (gearbox) mode lies at ~2.3-2.5 Hz, close to the structural
+  fundamental frequency, as Ch. 2.5.1 states for the nominal gearbox stiffness.
+* modal damping 2 % (first mode) and 1.5 % (others), typical of large steel antennas (the book
+  gives no values).
+* the first mode (2.10 Hz) is a dish-rocking mode: large at the encoder/beam, small at the
+  pinion (``phi_drive = 0.2``, ``phi_encoder = 1``, ``phi_beam = 1.5``, ``m = 9.6e6`` EL,
+  ``1.6e7`` AZ).  The encoder is therefore non-collocated with the drive, which is what makes
+  this mode limit the proportional gain of the position loop (Ch. 7.4.2).
+* modes 2-4 are drive-region modes (``phi_drive = 1``) with small encoder participation
+  (``|phi_encoder| = 0.3``) and modal inertias 8-10 times the axis inertia.
+
+Resulting properties (checked in ``test/test_models.py``; numbers for the default models)
+-----------------------------------------------------------------------------------------
+Velocity-loop rate transfer function (command -> encoder rate, Fig. 2.10 / Fig. 7.2 shape: the
+position transfer function is an integrator up to ~1 Hz): 1.0 at DC, 1.22 (EL) / 1.35 (AZ) at
+1 Hz; -3 dB bandwidth 1.8 Hz (EL) / 2.8 Hz (AZ, the resonance keeps the magnitude up); largest
+resonance 12.6 at 2.44 Hz (EL) / 11.6 at 2.30 Hz (AZ), further resonances at 2.9-3.9 Hz,
+roll-off above 4 Hz (|H(10 Hz)| < 0.1).
+Position loop with a discrete P controller ``u = kp (r - y)`` at 50 Hz (ZOH, Fig. 7.7):
+
+* ``kp = 0.6``: 20-mdeg step settles to +-3 % in 5.98 s (EL) / 5.92 s (AZ), overshoot 0.03 % /
+  0.02 % (book: 6 s, no overshoot); max closed-loop |z| = 0.9944.
+* critical gain (max |z| = 1) 1.32 (EL) / 1.31 (AZ): gain margin of ``kp = 0.6`` is 2.2 (6.8 dB).
+* ``kp = 1.6``: unstable, |z| = 1.0026 (EL) / 1.0027 (AZ) at 2.40 / 2.25 Hz, i.e. vibrations
+  growing with a 7.6 / 7.4 s time constant (book: "undying vibrations").  Without the flexible
+  modes the same drive tolerates kp = 3.7 (EL) / 2.5 (AZ): the structure is what limits the gain
+  (Ch. 7.4.2).
+
+The book's Fig. 7.7 is reproduced within its stated numbers; the compromise is that the rate
+transfer function rises to 1.2-1.35 (not exactly 1) at 1 Hz because of the rate-loop phase
+margin implied by Table 2.1 (``kr``, ``tau2``), and that the rate response to a velocity-command
+*step* rings (lightly damped 2-3 Hz modes) -- in operation the acceleration limiter smooths it.
+Over elevation the azimuth critical gain ranges from 1.54 (el = 0) to 1.15 (el = 90).
+
+Elevation dependence of the azimuth model (Ch. 3.2.4, Fig. 3.10a): the azimuth inertia
+``J_az(el) = 2.2e7 + 0.6e7 sin^2(el)`` (the dish's axial inertia exceeds its transverse one), the
+first-mode frequency scales as ``sqrt(J_az(45)/J_az(el))`` and its damping decreases with
+elevation, ``zeta_1(el) = 0.02 (1.25 - 0.5 sin^2(el))``.  The elevation model does not depend on
+elevation (Fig. 3.9).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields, replace
+import math
+
+import numpy as np
+import control as ct
+
+__all__ = [
+    "DriveParams",
+    "FlexMode",
+    "AxisStructure",
+    "EL_STRUCTURE",
+    "AZ_STRUCTURE",
+    "DSN34M_DRIVE",
+    "rigid_velocity_loop",
+    "modal_block",
+    "rigid_body_block",
+    "modal_structure",
+    "az_structure_at_elevation",
+    "dsn34m_velocity_loop",
+    "velocity_loop_from",
+    "discretize",
+    "modal_discrete_blocks",
+    "INPUTS",
+    "OUTPUTS",
+]
+
+DEG = math.pi / 180.0  # rad per deg
+INPUTS = ("rate_cmd_deg_s", "drive_torque_disturbance_nm", "velocity_input_disturbance_deg_s")
+OUTPUTS = ("encoder_deg", "encoder_rate_deg_s", "beam_deg")
+
+
+# --------------------------------------------------------------------------------------------
+# Rigid antenna (eq 2.1-2.3)
+# --------------------------------------------------------------------------------------------
+def rigid_velocity_loop(inertia: float = 1.0, ko: float = 20.0,
+                        with_disturbances: bool = False) -> ct.StateSpace:
+    """Velocity loop of a rigid antenna, Fig. 2.1, eq 2.1-2.3.
+
+    ``J dphi_dot/dt = tau`` (eq 2.1) with the proportional velocity controller
+    ``tau = ko (u - phi_dot)`` gives ``phi_dot/u = 1/(1 + T s)``, ``T = J/ko`` (eq 2.3), and the
+    position is the integral of the rate.  States ``[phi_deg, phi_dot_deg_s]``.
+
+    Parameters
+    ----------
+    inertia : J [N m s^2/rad], > 0.
+    ko : velocity-loop gain [N m s/rad], > 0 (bandwidth ``ko/J`` rad/s).
+    with_disturbances : if True return the 3-input/3-output form used by the plant,
+        inputs :data:`INPUTS` (torque disturbance in N m about the axis) and outputs
+        :data:`OUTPUTS` (beam = encoder for a rigid antenna).
+
+    Returns
+    -------
+    control.StateSpace, inputs ``[rate_cmd_deg_s]``, outputs ``[position_deg, rate_deg_s]``
+    (or the 3x3 form).
+    """
+    if not (inertia > 0 and ko > 0 and math.isfinite(inertia) and math.isfinite(ko)):
+        raise ValueError(f"inertia and ko must be finite and > 0 (got {inertia}, {ko})")
+    a = ko / inertia  # 1/T
+    A = np.array([[0.0, 1.0], [0.0, -a]])
+    if not with_disturbances:
+        B = np.array([[0.0], [a]])
+        C = np.eye(2)
+        return ct.ss(A, B, C, np.zeros((2, 1)), inputs=["rate_cmd_deg_s"],
+                     outputs=["position_deg", "rate_deg_s"], name="rigid")
+    B = np.array([[0.0, 0.0, 0.0], [a, 1.0 / (inertia * DEG), a]])
+    C = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 0.0]])
+    return ct.ss(A, B, C, np.zeros((3, 3)), inputs=list(INPUTS), outputs=list(OUTPUTS),
+                 name="rigid")
+
+
+# --------------------------------------------------------------------------------------------
+# Modal structural model (eq 2.14-2.32)
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class FlexMode:
+    """One flexible mode (eq 2.20-2.22).
+
+    ``freq_hz``: natural frequency; ``zeta``: modal damping; ``modal_inertia``: modal mass
+    ``m_mi`` [kg m^2] for the given mode-shape scaling; ``phi_drive``, ``phi_encoder``,
+    ``phi_beam``: modal (rotational) displacements at the pinion, encoder and RF beam.
+    """
+
+    freq_hz: float
+    zeta: float
+    modal_inertia: float
+    phi_drive: float
+    phi_encoder: float
+    phi_beam: float
+
+
+@dataclass(frozen=True)
+class AxisStructure:
+    """Rigid-body inertia about the axis [kg m^2] and the flexible modes of one axis."""
+
+    inertia: float
+    modes: tuple[FlexMode, ...] = field(default_factory=tuple)
+
+
+#: Elevation axis structure (values chosen, see module docstring; frequencies from Fig. 2.3).
+EL_STRUCTURE = AxisStructure(
+    inertia=1.5e7,
+    modes=(
+        FlexMode(2.10, 0.020, 9.6e6, 0.2, 1.0, 1.5),
+        FlexMode(2.88, 0.015, 1.2e8, 1.0, 0.3, 0.5),
+        FlexMode(2.99, 0.015, 1.5e8, 1.0, -0.3, 0.4),
+        FlexMode(3.87, 0.015, 1.5e8, 1.0, 0.3, 0.3),
+    ),
+)
+
+#: Azimuth axis structure at 45 deg elevation (the "mean model" of Ch. 3.2.4).
+AZ_STRUCTURE = AxisStructure(
+    inertia=2.5e7,
+    modes=(
+        FlexMode(2.10, 0.020, 1.6e7, 0.2, 1.0, 1.5),
+        FlexMode(2.88, 0.015, 2.0e8, 1.0, 0.3, 0.5),
+        FlexMode(2.99, 0.015, 2.5e8, 1.0, -0.3, 0.4),
+        FlexMode(3.87, 0.015, 2.5e8, 1.0, 0.3, 0.3),
+    ),
+)
+
+_AZ_J_FIXED = 2.2e7  # alidade + transverse dish inertia about the AZ axis at el = 0
+_AZ_J_EL = 0.6e7     # increase at el = 90 (axial minus transverse dish inertia)
+
+
+def az_structure_at_elevation(elevation_deg: float,
+                              base: AxisStructure = AZ_STRUCTURE) -> AxisStructure:
+    """Azimuth structure as a function of elevation (Ch. 3.2.4, Fig. 3.10a).
+
+    Inertia ``J(el) = 2.2e7 + 0.6e7 sin^2(el)`` scaled so that ``J(45) = base.inertia``; the first
+    mode frequency scales with ``sqrt(J(45)/J(el))``, its modal inertia with ``J(el)/J(45)`` and its
+    damping decreases with elevation, ``zeta(el) = zeta(45) (1.25 - 0.5 sin^2 el)``.  At 45 deg the
+    base structure is returned unchanged.
+    """
+    s2 = math.sin(math.radians(elevation_deg)) ** 2
+    ratio = (_AZ_J_FIXED + _AZ_J_EL * s2) / (_AZ_J_FIXED + 0.5 * _AZ_J_EL)  # J(el)/J(45)
+    modes = list(base.modes)
+    if modes:
+        m1 = modes[0]
+        modes[0] = replace(m1, freq_hz=m1.freq_hz / math.sqrt(ratio),
+                           modal_inertia=m1.modal_inertia * ratio,
+                           zeta=m1.zeta * (1.25 - 0.5 * s2))
+    return AxisStructure(inertia=base.inertia * ratio, modes=tuple(modes))
+
+
+def modal_block(omega: float, zeta: float, b: float, cq: float, cv: float):
+    """2x2 modal block of eq 2.25: ``x = [omega q, q_dot]`` (eq 2.27).
+
+    ``A = [[0, w], [-w, -2 zeta w]]``, ``B = [0, b]^T``, ``C = [cq/w, cv]``.
+    Returns ``(A, B, C)`` as numpy arrays (B is 2x1, C is 1x2).
+    """
+    A = np.array([[0.0, omega], [-omega, -2.0 * zeta * omega]])
+    B = np.array([[0.0], [b]])
+    C = np.array([[cq / omega, cv]])
+    return A, B, C
+
+
+def rigid_body_block(b: float, cq: float, cv: float):
+    """Rigid-body modal block of eq 2.32: ``A=[[0,1],[0,0]]``, ``B=[0,b]^T``, ``C=[cq, cv]``."""
+    return (np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[0.0], [b]]),
+            np.array([[cq, cv]]))
+
+
+def modal_structure(structure: AxisStructure) -> ct.StateSpace:
+    """Block-diagonal modal state-space model of one axis (eq 2.23-2.28, 2.32).
+
+    Input: torque about the axis at the pinions ``T_ax`` [N m].  Outputs (rad, rad/s):
+    ``th_drive, w_drive`` (pinion location), ``th_enc, w_enc`` (encoder), ``th_beam``.
+    """
+    blocks = [rigid_body_block(1.0 / structure.inertia, 1.0, 0.0)]
+    phis = [(1.0, 1.0, 1.0)]
+    for m in structure.modes:
+        w = 2.0 * math.pi * m.freq_hz
+        blocks.append(modal_block(w, m.zeta, m.phi_drive / m.modal_inertia, 1.0, 0.0))
+        phis.append((m.phi_drive, m.phi_encoder, m.phi_beam))
+    n = 2 * len(blocks)
+    A = np.zeros((n, n))
+    B = np.zeros((n, 1))
+    C = np.zeros((5, n))
+    for i, ((Ai, Bi, Ci), (pd, pe, pb)) in enumerate(zip(blocks, phis)):
+        k = 2 * i
+        A[k:k + 2, k:k + 2] = Ai
+        B[k:k + 2] = Bi
+        cq = Ci[0, 0]  # 1 for the rigid mode, 1/omega for a flexible one (eq 2.25)
+        C[0, k], C[1, k + 1] = pd * cq, pd       # drive-point angle, rate
+        C[2, k], C[3, k + 1] = pe * cq, pe       # encoder angle, rate
+        C[4, k] = pb * cq                        # beam angle
+    return ct.ss(A, B, C, np.zeros((5, 1)), inputs=["T_ax"],
+                 outputs=["th_drive", "w_drive", "th_enc", "w_enc", "th_beam"],
+                 name="structure")
+
+
+# --------------------------------------------------------------------------------------------
+# Drive model (Fig. 2.8, Table 2.1) and the 34-m velocity loop (Fig. 2.9)
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class DriveParams:
+    """Drive parameters of Fig. 2.8 / Table 2.1 (per motor); see the module docstring."""
+
+    k1: float = 716.2      # V s/rad, command amplifier
+    k5: float = 0.8        # -, taken equal to ks of Table 2.1
+    km: float = 1.787      # N m/A, torque constant
+    kb: float = 1.79       # V s/rad, back emf
+    kt: float = 0.0384     # V s/rad, tachometer
+    kr: float = 80.0       # V/s/V, rate-loop gain
+    kc: float = 0.1266     # V/A, current sensor
+    kf: float = 54.0       # -, power amplifier
+    ki: float = 75.0       # 1/s, current-loop integral gain (NOT in Table 2.1; chosen)
+    kg: float = 1.7e6      # N m/rad, gearbox + shaft stiffness
+    cg: float = 0.0        # N m s/rad, gearbox damping (not in the book; 0)
+    Jm: float = 0.14       # N m s^2, motor + brake inertia
+    Ra: float = 0.456      # Ohm
+    La: float = 0.011      # H
+    N: float = 354.0       # gearbox ratio
+    tau1: float = 0.00637  # s
+    tau2: float = 0.094    # s
+    tau3: float = 0.002    # s
+    tau4: float = 0.00484  # s
+    tau5: float = 0.0021   # s
+    n_drives: int = 2      # motors per axis (Ch. 11.3.2)
+
+    @property
+    def n_total(self) -> float:
+        """Motor-to-axis speed ratio ``k1 k5 / kt`` (motor rad/s per axis rad/s)."""
+        return self.k1 * self.k5 / self.kt
+
+    @property
+    def n_pinion(self) -> float:
+        """Pinion-to-bull-gear ratio ``N_total / N``."""
+        return self.n_total / self.N
+
+
+DSN34M_DRIVE = DriveParams()
+
+_DRIVE_FIELDS = {f.name for f in fields(DriveParams)}
+
+
+def _siso(sys, inp: str, out: str, name: str) -> ct.StateSpace:
+    s = ct.ss(sys)
+    return ct.ss(s.A, s.B, s.C, s.D, inputs=[inp], outputs=[out], name=name)
+
+
+def _gain(mat, inputs, outputs, name) -> ct.StateSpace:
+    return ct.ss(np.zeros((0, 0)), np.zeros((0, len(inputs))), np.zeros((len(outputs), 0)),
+                 np.atleast_2d(np.asarray(mat, dtype=float)), inputs=list(inputs),
+                 outputs=list(outputs), name=name)
+
+
+def velocity_loop_from(drive: DriveParams, structure: AxisStructure) -> ct.StateSpace:
+    """Interconnect the drive of Fig. 2.8 with a modal structure (Fig. 2.9).
+
+    Returns the continuous 3x3 model with inputs :data:`INPUTS` and outputs :data:`OUTPUTS`.
+    """
+    d = drive
+    s = ct.tf("s")
+    np_, N = d.n_pinion, d.N
+    blocks = [
+        _gain([[DEG, DEG]], ["rate_cmd_deg_s", "velocity_input_disturbance_deg_s"], ["u_rad"],
+              "cmd"),
+        _siso(d.k1 * d.k5 / (1 + d.tau1 * s), "u_rad", "v1", "amp"),
+        ct.summing_junction(inputs=["v1", "-vt"], output="er", name="sum_rate"),
+        _gain([[d.kt]], ["wm"], ["vt"], "tach"),
+        _siso(d.kr * (1 + d.tau2 * s) / (s * (1 + d.tau3 * s)), "er", "v2", "rate_ctrl"),
+        ct.summing_junction(inputs=["v2", "-vc"], output="ei", name="sum_cur"),
+        _gain([[d.kc]], ["io"], ["vc"], "cur_sensor"),
+        _siso(d.kf * d.ki * (1 + d.tau4 * s) / (s * (1 + d.tau5 * s)), "ei", "vo", "cur_ctrl"),
+        ct.summing_junction(inputs=["vo", "-vb"], output="va", name="sum_arm"),
+        _gain([[d.kb]], ["wm"], ["vb"], "back_emf"),
+        _siso(1 / (d.La * s + d.Ra), "va", "io", "armature"),
+        ct.ss([[0.0, 1.0], [0.0, 0.0]], [[0.0, 0.0], [d.km / d.Jm, -1.0 / (N * d.Jm)]],
+              np.eye(2), np.zeros((2, 2)), inputs=["io", "Tg"], outputs=["thm", "wm"],
+              name="motor"),
+        _gain([[d.kg / N, d.cg / N, -d.kg * np_, -d.cg * np_]],
+              ["thm", "wm", "th_drive", "w_drive"], ["Tg"], "gearbox"),
+        _gain([[d.n_drives * np_, 1.0]], ["Tg", "drive_torque_disturbance_nm"], ["T_ax"],
+              "torque_sum"),
+        modal_structure(structure),
+        _gain(np.eye(3) / DEG, ["th_enc", "w_enc", "th_beam"], list(OUTPUTS), "to_deg"),
+    ]
+    return ct.interconnect(blocks, inputs=list(INPUTS), outputs=list(OUTPUTS),
+                           name="dsn34m")
+
+
+def dsn34m_velocity_loop(axis: str, elevation_deg: float = 45.0, **overrides) -> ct.StateSpace:
+    """Continuous velocity-loop model of the DSN 34-m antenna (Fig. 2.8-2.10, Ch. 3.2.4).
+
+    Parameters
+    ----------
+    axis : ``'az'`` or ``'el'``.
+    elevation_deg : antenna elevation; only the azimuth model depends on it (Ch. 3.2.4).
+    **overrides : any :class:`DriveParams` field (e.g. ``kg=1.7e7``, ``Jm=1.4``), or
+        ``structure=AxisStructure(...)`` to replace the structural model (for AZ it is still
+        made elevation dependent unless ``elevation_dependent=False``), ``inertia=...`` to
+        override only the rigid inertia, ``modes=(FlexMode, ...)`` to override only the modes.
+
+    Returns
+    -------
+    control.StateSpace with inputs :data:`INPUTS` and outputs :data:`OUTPUTS` (deg, deg/s, N m).
+    """
+    axis = axis.lower()
+    if axis not in ("az", "el"):
+        raise ValueError(f"axis must be 'az' or 'el' (got {axis!r})")
+    overrides = dict(overrides)
+    structure = overrides.pop("structure", EL_STRUCTURE if axis == "el" else AZ_STRUCTURE)
+    elev_dep = bool(overrides.pop("elevation_dependent", True))
+    if "inertia" in overrides:
+        structure = replace(structure, inertia=float(overrides.pop("inertia")))
+    if "modes" in overrides:
+        structure = replace(structure, modes=tuple(overrides.pop("modes")))
+    unknown = set(overrides) - _DRIVE_FIELDS
+    if unknown:
+        raise ValueError(f"unknown dsn34m override(s): {sorted(unknown)}")
+    drive = replace(DSN34M_DRIVE, **overrides)
+    if axis == "az" and elev_dep:
+        structure = az_structure_at_elevation(elevation_deg, structure)
+    return velocity_loop_from(drive, structure)
+
+
+# --------------------------------------------------------------------------------------------
+# Discrete time (eq 2.34-2.40)
+# --------------------------------------------------------------------------------------------
+def discretize(sys: ct.StateSpace, dt_s: float) -> ct.StateSpace:
+    """Zero-order-hold discretization, eq 2.34-2.35 (``A_d = e^{A dt}``, ``B_d = int e^{A t} B``)."""
+    if not (dt_s > 0 and math.isfinite(dt_s)):
+        raise ValueError(f"dt_s must be > 0 (got {dt_s})")
+    return ct.sample_system(sys, dt_s, method="zoh")
+
+
+def modal_discrete_blocks(omega: float, zeta: float, dt_s: float, book_signs: bool = False):
+    """Discrete modal block of eq 2.37 and the input transformation ``S_i`` of eq 2.39.
+
+    Returns ``(A_dmi, S_i)`` so that ``B_dmi = S_i B_mi`` (eq 2.39).  Valid for small damping and
+    ``omega dt < pi`` (eq 2.41).  Eq 2.37 as printed (``[[c, -s], [s, c]]``) belongs to the modal
+    coordinates with the sign of the first state flipped with respect to eq 2.25/2.27; by default
+    the blocks are returned in the eq 2.25 coordinates ``x = [omega q, q_dot]`` (i.e. transformed by
+    ``T = diag(-1, 1)``) so that they can be used with :func:`modal_block` directly; with
+    ``book_signs=True`` they are returned exactly as printed.
+    """
+    wt = omega * dt_s
+    r = math.exp(-zeta * omega * dt_s)
+    c, s = math.cos(wt), math.sin(wt)
+    Ad = r * np.array([[c, -s], [s, c]])
+    S = np.array([[s, -1.0 + c], [1.0 - c, s]]) / omega
+    if not book_signs:
+        T = np.diag([-1.0, 1.0])
+        Ad = T @ Ad @ T
+        S = T @ S @ T
+    return Ad, S

@@ -1,0 +1,392 @@
+"""Stepped two-axis antenna plant: velocity loops + drive limiters + encoders (Fig. 3.7).
+
+:class:`VelocityLoopPlant` simulates the azimuth and elevation velocity loops (book Ch. 2,
+:mod:`antenna_pointing.core.models`) at an internal rate (default 1 kHz).  The commanded rate
+passes the drive rate and acceleration limiters of Fig. 3.7 at the internal rate, the encoder
+reading is quantized and corrupted by Gaussian noise, and the true RF-beam angle (encoder plus
+structural deformation) is reported as well.
+
+Speed: the continuous models are discretized once (zero-order hold, eq 2.34).  A call to
+:meth:`VelocityLoopPlant.step` holds the commands over ``n`` internal steps; the piecewise
+linear limited command (a ramp at the acceleration limit followed by a constant) is propagated
+in closed form with cached multi-step matrices ``A^m``, ``sum A^k B`` and
+``sum A^(m-1-k) B k`` -- so a servo tick costs a few small matrix-vector products per axis
+independently of the internal rate, while being exactly equal to stepping the internal-rate
+discrete model sample by sample.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, asdict, fields, replace
+import math
+
+import numpy as np
+from scipy.linalg import null_space
+import control as ct
+
+from . import models
+
+__all__ = ["PlantConfig", "PlantSample", "VelocityLoopPlant"]
+
+_MODELS = ("dsn34m", "rigid")
+_AZ_ELEVATION_BIN_DEG = 5.0  # AZ model re-discretized per 5 deg of elevation (Ch. 3.2.4)
+
+
+@dataclass
+class PlantConfig:
+    """Plant configuration.
+
+    model: ``'dsn34m'`` (34-m antenna, Fig. 2.8-2.9) or ``'rigid'`` (eq 2.3 with ``rigid_inertia``
+    J [N m s^2/rad] and ``rigid_ko`` [N m s/rad]).  Limits (Fig. 3.7, 34-m values 0.8 deg/s and
+    0.4 deg/s^2) act on the commanded rate at ``internal_rate_hz``.  ``encoder_resolution_deg``: encoder
+    quantization step (0 = none); ``encoder_noise_deg``: 1-sigma Gaussian noise; ``seed``: noise
+    generator seed.  ``az_elevation_dependent``: use the elevation-dependent azimuth model of
+    Ch. 3.2.4 (otherwise the 45-deg "mean model").
+    """
+
+    model: str = "dsn34m"
+    internal_rate_hz: float = 1000.0
+    rate_limit_deg_s: float = 0.8
+    accel_limit_deg_s2: float = 0.4
+    encoder_resolution_deg: float = 0.0
+    encoder_noise_deg: float = 0.0
+    seed: int = 0
+    rigid_inertia: float = 1.0
+    rigid_ko: float = 20.0
+    limits_enabled: bool = True
+    az_elevation_dependent: bool = False
+
+
+@dataclass(frozen=True)
+class PlantSample:
+    """Plant outputs at the end of a :meth:`VelocityLoopPlant.step` call."""
+
+    t_s: float
+    az_deg: float
+    el_deg: float
+    az_rate_deg_s: float
+    el_rate_deg_s: float
+    beam_az_deg: float
+    beam_el_deg: float
+    az_rate_limited: bool
+    el_rate_limited: bool
+    az_accel_limited: bool
+    el_accel_limited: bool
+
+
+_CONFIG_FIELDS = {f.name for f in fields(PlantConfig)}
+_DIST_KEYS = ("az_torque_nm", "el_torque_nm", "az_velocity_deg_s", "el_velocity_deg_s")
+
+
+def validate_config(cfg: PlantConfig) -> str | None:
+    """Return None if ``cfg`` is valid, else a human-readable reason."""
+    if cfg.model not in _MODELS:
+        return f"model must be one of {_MODELS} (got {cfg.model!r})"
+    for name in ("internal_rate_hz", "rate_limit_deg_s", "accel_limit_deg_s2",
+                 "encoder_resolution_deg", "encoder_noise_deg", "rigid_inertia", "rigid_ko"):
+        v = getattr(cfg, name)
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            return f"{name} must be a number (got {v!r})"
+        if not math.isfinite(v):
+            return f"{name} must be finite (got {v})"
+    for name in ("internal_rate_hz", "rate_limit_deg_s", "accel_limit_deg_s2", "rigid_inertia",
+                 "rigid_ko"):
+        if getattr(cfg, name) <= 0:
+            return f"{name} must be > 0 (got {getattr(cfg, name)})"
+    for name in ("encoder_resolution_deg", "encoder_noise_deg"):
+        if getattr(cfg, name) < 0:
+            return f"{name} must be >= 0 (got {getattr(cfg, name)})"
+    if cfg.internal_rate_hz > 1e5:
+        return f"internal_rate_hz must be <= 1e5 (got {cfg.internal_rate_hz})"
+    if isinstance(cfg.seed, bool) or not isinstance(cfg.seed, (int, np.integer)) or cfg.seed < 0:
+        return f"seed must be a non-negative integer (got {cfg.seed!r})"
+    for name in ("limits_enabled", "az_elevation_dependent"):
+        if not isinstance(getattr(cfg, name), (bool, np.bool_)):
+            return f"{name} must be a bool (got {getattr(cfg, name)!r})"
+    return None
+
+
+class _DiscreteAxis:
+    """One axis: ZOH model at the internal step with cached multi-step propagators."""
+
+    def __init__(self, sys_c: ct.StateSpace, dt_s: float):
+        self.sys_c = sys_c
+        sd = models.discretize(sys_c, dt_s)
+        self.A = np.asarray(sd.A)
+        self.B = np.asarray(sd.B)
+        self.C = np.asarray(sd.C)
+        self.D = np.asarray(sd.D)
+        self.n = self.A.shape[0]
+        # cache[m] = (A^m, Gamma_m = sum_{j<m} A^(m-1-j) B, Lambda_m = sum_{j<m} A^(m-1-j) B[:,0] j)
+        self._cache = {0: (np.eye(self.n), np.zeros_like(self.B), np.zeros(self.n))}
+        # rest direction: A_c v = 0 with encoder(v) = 1 (rigid-body mode, eq 2.30-2.32)
+        ns = null_space(np.asarray(sys_c.A))
+        if ns.shape[1] != 1:
+            raise ValueError("velocity-loop model must have exactly one rigid-body mode")
+        v = ns[:, 0]
+        self.rest_dir = v / (np.asarray(sys_c.C)[0] @ v)
+
+    def propagators(self, m: int):
+        c = self._cache.get(m)
+        if c is None:
+            k = max(j for j in self._cache if j < m)
+            Ak, Gk, Lk = self._cache[k]
+            A, B0 = self.A, self.B
+            for j in range(k, m):  # extend one internal step at a time
+                Lk = A @ Lk + B0[:, 0] * j
+                Gk = A @ Gk + B0
+                Ak = A @ Ak
+                self._cache[j + 1] = (Ak, Gk, Lk)
+            c = self._cache[m]
+        return c
+
+
+class VelocityLoopPlant:
+    """Two independent axes (AZ, EL) of the antenna velocity loop with limiters and encoders.
+
+    See the spec (``PlantConfig``, ``PlantSample``).  Inputs to :meth:`step` are the velocity
+    commands from the position controller (deg/s); the plant applies the rate limit and then
+    the acceleration limit of Fig. 3.7 at the internal rate.
+    """
+
+    def __init__(self, config: PlantConfig | None = None, az_deg: float = 0.0,
+                 el_deg: float = 45.0):
+        config = PlantConfig() if config is None else replace(config)
+        reason = validate_config(config)
+        if reason is not None:
+            raise ValueError(reason)
+        self._cfg = config
+        self._rng = np.random.default_rng(config.seed)
+        self._az_cache: dict = {}
+        self._build()
+        self.reset(az_deg, el_deg)
+
+    # ------------------------------------------------------------------ configuration
+    @property
+    def config(self) -> PlantConfig:
+        """A copy of the current configuration."""
+        return replace(self._cfg)
+
+    @property
+    def dt_s(self) -> float:
+        """Internal step [s]."""
+        return 1.0 / self._cfg.internal_rate_hz
+
+    @property
+    def t_s(self) -> float:
+        """Plant time [s] (0 at :meth:`reset`)."""
+        return self._t0 + self._k * self.dt_s
+
+    def validate(self, changes: dict) -> str | None:
+        """Return None if ``changes`` (PlantConfig field -> value) are acceptable, else a reason."""
+        unknown = set(changes) - _CONFIG_FIELDS
+        if unknown:
+            return f"unknown plant parameter(s): {sorted(unknown)}"
+        try:
+            cfg = replace(self._cfg, **changes)
+        except TypeError as exc:  # pragma: no cover - defensive
+            return str(exc)
+        return validate_config(cfg)
+
+    def set_params(self, **changes) -> None:
+        """Apply parameter changes at runtime (raises ValueError and keeps the old config if invalid).
+
+        Limits, encoder and noise parameters take effect at the next step without disturbing
+        the state.  Changing ``internal_rate_hz`` re-discretizes and keeps the (continuous)
+        state; changing the model or the rigid parameters rebuilds the model and puts the
+        antenna at rest at its current encoder position.  Changing ``seed`` re-seeds the noise.
+        """
+        reason = self.validate(changes)
+        if reason is not None:
+            raise ValueError(reason)
+        old = self._cfg
+        new = replace(old, **changes)
+        structural = (new.model != old.model or new.rigid_inertia != old.rigid_inertia
+                      or new.rigid_ko != old.rigid_ko)
+        rebuild = structural or new.internal_rate_hz != old.internal_rate_hz \
+            or new.az_elevation_dependent != old.az_elevation_dependent
+        if rebuild:
+            pos = (float(self._true_out(0)[0]), float(self._true_out(1)[0]))
+            t_s, saved = self.t_s, (self._axes, self._az_cache)
+            self._cfg = new
+            self._az_cache = {}
+            try:
+                self._build(pos[1])
+            except Exception:
+                self._cfg = old
+                self._axes, self._az_cache = saved
+                raise
+            self._t0, self._k = t_s, 0
+            if structural:  # new state vector: at rest at the current encoder positions
+                self._x = [self._axes[i].rest_dir * pos[i] for i in range(2)]
+                self._u = [0.0, 0.0]
+        self._cfg = new
+        if new.seed != old.seed:
+            self._rng = np.random.default_rng(new.seed)
+
+    # ------------------------------------------------------------------ model construction
+    def _continuous(self, axis: str, el_deg: float = 45.0) -> ct.StateSpace:
+        c = self._cfg
+        if c.model == "rigid":
+            return models.rigid_velocity_loop(c.rigid_inertia, c.rigid_ko, with_disturbances=True)
+        return models.dsn34m_velocity_loop(axis, el_deg)
+
+    def _az_axis_for(self, el_deg: float) -> _DiscreteAxis:
+        if self._cfg.model == "rigid" or not self._cfg.az_elevation_dependent:
+            key = None
+        else:
+            key = round(float(np.clip(el_deg, -90.0, 180.0)) / _AZ_ELEVATION_BIN_DEG)
+        ax = self._az_cache.get(key)
+        if ax is None:
+            el = 45.0 if key is None else key * _AZ_ELEVATION_BIN_DEG
+            ax = _DiscreteAxis(self._continuous("az", el), self.dt_s)
+            self._az_cache[key] = ax
+        return ax
+
+    def _build(self, el_now: float = 45.0) -> None:
+        el_axis = _DiscreteAxis(self._continuous("el"), self.dt_s)
+        self._axes = [self._az_axis_for(el_now), el_axis]
+
+    def axis_models(self, el_deg: float | None = None) -> dict[str, ct.StateSpace]:
+        """Continuous velocity-loop models ``{'az': ss, 'el': ss}`` (inputs/outputs as in
+        :mod:`models`) for the current configuration, e.g. for bandwidth analysis."""
+        if el_deg is None:
+            el_deg = self._true_out(1)[0] if self._cfg.az_elevation_dependent else 45.0
+        return {"az": self._continuous("az", el_deg), "el": self._continuous("el")}
+
+    # ------------------------------------------------------------------ state
+    def reset(self, az_deg: float = 0.0, el_deg: float = 45.0) -> None:
+        """Put both axes at rest at the given encoder positions (time restarts at 0)."""
+        for v in (az_deg, el_deg):
+            if not math.isfinite(v):
+                raise ValueError(f"reset position must be finite (got {v})")
+        self._t0, self._k = 0.0, 0
+        self._axes[0] = self._az_axis_for(el_deg)
+        self._x = [self._axes[0].rest_dir * float(az_deg), self._axes[1].rest_dir * float(el_deg)]
+        self._u = [0.0, 0.0]  # applied (limited) rate commands, deg/s
+
+    def _true_out(self, i: int) -> np.ndarray:
+        ax = self._axes[i]
+        return ax.C @ self._x[i]
+
+    def applied_rate_cmd_deg_s(self) -> tuple[float, float]:
+        """Limited velocity commands currently applied to the AZ and EL velocity loops."""
+        return self._u[0], self._u[1]
+
+    def state(self) -> dict:
+        """Copy of the internal state (for debugging / tests)."""
+        return {"t_s": self.t_s, "x_az": self._x[0].copy(), "x_el": self._x[1].copy(),
+                "u_az": self._u[0], "u_el": self._u[1]}
+
+    # ------------------------------------------------------------------ stepping
+    def _steps(self, duration_s: float) -> int:
+        if not (duration_s >= 0 and math.isfinite(duration_s)):
+            raise ValueError(f"duration_s must be finite and >= 0 (got {duration_s})")
+        n_f = duration_s * self._cfg.internal_rate_hz
+        n = int(round(n_f))
+        if abs(n_f - n) > 1e-6 * max(1.0, n_f):
+            raise ValueError(f"duration_s={duration_s} is not a multiple of the internal step "
+                             f"{self.dt_s}")
+        return n
+
+    def _advance_axis(self, i: int, cmd: float, n: int, torque: float, vdist: float):
+        """Advance axis i by n internal steps; returns (rate_limited, accel_limited).
+
+        ``rate_limited``: the held command exceeded the rate limit.  ``accel_limited``: the
+        acceleration limiter had not reached the rate-limited command by the end of the step
+        (a command increment of at most ``accel_limit * duration_s`` per step is not flagged).
+
+        Limiter of Fig. 3.7 at the internal rate: ``target = clip(cmd, +-rate_limit)``, then
+        ``u_j = u_(j-1) + clip(target - u_(j-1), +-accel_limit*dt)``.  The resulting sequence is a
+        ramp of ``m`` full increments followed by the constant target, propagated in closed form.
+        """
+        cfg = self._cfg
+        ax = self._axes[i]
+        u_prev = self._u[i]
+        rate_lim = accel_lim = False
+        target = cmd
+        m = 0
+        if cfg.limits_enabled:
+            rl = cfg.rate_limit_deg_s
+            target = min(max(cmd, -rl), rl)
+            rate_lim = target != cmd
+            inc = cfg.accel_limit_deg_s2 * self.dt_s
+            d = abs(target - u_prev)
+            if d > inc * (1.0 + 1e-9):
+                m = max(1, math.ceil(d / inc - 1e-9) - 1)  # full increments before the target
+                # flagged when the limiter still holds the command back at the end of the step
+                accel_lim = m >= n
+        x = self._x[i]
+        if m == 0:
+            An, Gn, _ = ax.propagators(n)
+            x = An @ x + Gn @ np.array([target, torque, vdist])
+            u_end = target
+        else:
+            delta = math.copysign(cfg.accel_limit_deg_s2 * self.dt_s, target - u_prev)
+            mr = min(m, n)
+            Am, Gm, Lm = ax.propagators(mr)
+            # ramp inputs u_j = u_prev + (j+1) delta applied at internal steps j = 0..mr-1
+            x = Am @ x + Gm @ np.array([u_prev + delta, torque, vdist]) + Lm * delta
+            if mr < n:
+                Ar, Gr, _ = ax.propagators(n - mr)
+                x = Ar @ x + Gr @ np.array([target, torque, vdist])
+                u_end = target
+            else:
+                u_end = u_prev + mr * delta
+        self._x[i] = x
+        self._u[i] = u_end
+        return rate_lim, accel_lim
+
+    def step(self, az_rate_cmd_deg_s: float, el_rate_cmd_deg_s: float, duration_s: float,
+             brake: bool = False, disturbance: dict | None = None) -> PlantSample:
+        """Advance by ``duration_s`` (a multiple of the internal step) holding the commands.
+
+        ``brake=True`` forces the commanded rate to 0 (decelerating through the acceleration
+        limiter when limits are enabled).  ``disturbance``: optional dict with keys
+        ``az_torque_nm``, ``el_torque_nm`` (torque about the axis at the pinions, N m) and
+        ``az_velocity_deg_s``, ``el_velocity_deg_s`` (added to the limited velocity command),
+        held constant over the step.
+        """
+        n = self._steps(duration_s)
+        cmds = [float(az_rate_cmd_deg_s), float(el_rate_cmd_deg_s)]
+        if not all(math.isfinite(c) for c in cmds):
+            raise ValueError(f"rate commands must be finite (got {cmds})")
+        if brake:
+            cmds = [0.0, 0.0]
+        tq = [0.0, 0.0]
+        vd = [0.0, 0.0]
+        if disturbance:
+            bad = set(disturbance) - set(_DIST_KEYS)
+            if bad:
+                raise ValueError(f"unknown disturbance key(s) {sorted(bad)}; use {_DIST_KEYS}")
+            tq = [float(disturbance.get("az_torque_nm", 0.0)),
+                  float(disturbance.get("el_torque_nm", 0.0))]
+            vd = [float(disturbance.get("az_velocity_deg_s", 0.0)),
+                  float(disturbance.get("el_velocity_deg_s", 0.0))]
+        if self._cfg.az_elevation_dependent and self._cfg.model != "rigid":
+            self._axes[0] = self._az_axis_for(self._true_out(1)[0])
+        flags = [(False, False), (False, False)]
+        if n > 0:
+            flags = [self._advance_axis(i, cmds[i], n, tq[i], vd[i]) for i in range(2)]
+            self._k += n
+        y = [self._true_out(0), self._true_out(1)]
+        enc = [self._encoder(y[0][0]), self._encoder(y[1][0])]
+        return PlantSample(
+            t_s=self.t_s, az_deg=enc[0], el_deg=enc[1],
+            az_rate_deg_s=float(y[0][1]), el_rate_deg_s=float(y[1][1]),
+            beam_az_deg=float(y[0][2]), beam_el_deg=float(y[1][2]),
+            az_rate_limited=flags[0][0], el_rate_limited=flags[1][0],
+            az_accel_limited=flags[0][1], el_accel_limited=flags[1][1])
+
+    def _encoder(self, angle_deg: float) -> float:
+        c = self._cfg
+        a = float(angle_deg)
+        if c.encoder_noise_deg > 0:
+            a += c.encoder_noise_deg * self._rng.standard_normal()
+        if c.encoder_resolution_deg > 0:
+            a = c.encoder_resolution_deg * round(a / c.encoder_resolution_deg)
+        return a
+
+    def as_dict(self) -> dict:
+        """Current configuration as a plain dict (e.g. for ROS parameters)."""
+        return asdict(self._cfg)

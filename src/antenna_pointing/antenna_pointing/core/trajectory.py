@@ -1,0 +1,355 @@
+"""Command trajectories (position commands with analytic rates and accelerations).
+
+Every profile has ``sample(t_s) -> TrajectorySample``.  Profiles used in the book:
+
+* step commands for settling time / overshoot (Ch. 6.1, Fig. 6.1; small 0.01-0.02 deg,
+  large 10 deg, Ch. 11.1.1),
+* constant-rate (ramp) commands for the steady-state error in velocity offsets (Fig. 6.2),
+* sine commands for tracking,
+* target acquisition and tracking (Fig. 11.7: antenna at 10 deg, target at 24 deg moving
+  slowly),
+* predicts tables (time-tagged az/el pointing predicts), interpolated with a cubic spline.
+
+Step commands report zero rate (the ideal derivative is an impulse); the command
+preprocessor (eq 11.2) computes its own finite-difference rate.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+from dataclasses import dataclass, asdict
+from typing import Iterable, Sequence
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+__all__ = [
+    "TrajectorySample",
+    "Profile",
+    "Fixed",
+    "Step",
+    "Ramp",
+    "Sine",
+    "AcquireAndTrack",
+    "PredictsTable",
+    "make_profile",
+    "PROFILE_NAMES",
+]
+
+#: Accepted ranges of predicts (deg).  Elevation slightly below the horizon / beyond zenith.
+AZ_RANGE_DEG = (-360.0, 360.0)
+EL_RANGE_DEG = (-5.0, 95.0)
+
+
+@dataclass(slots=True)
+class TrajectorySample:
+    """A command sample. ``out_of_coverage`` is True when a table was clamped at its ends."""
+    az_deg: float
+    el_deg: float
+    az_rate_deg_s: float = 0.0
+    el_rate_deg_s: float = 0.0
+    az_accel_deg_s2: float = 0.0
+    el_accel_deg_s2: float = 0.0
+    out_of_coverage: bool = False
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def _num(name: str, x, positive: bool = False) -> float:
+    if isinstance(x, bool) or not isinstance(x, (int, float, np.floating, np.integer)):
+        raise ValueError(f"{name} must be a real number (got {x!r})")
+    x = float(x)
+    if not math.isfinite(x):
+        raise ValueError(f"{name} must be finite (got {x!r})")
+    if positive and x <= 0:
+        raise ValueError(f"{name} must be > 0 (got {x!r})")
+    return x
+
+
+def _is_float(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+class Profile:
+    """Base class: ``sample(t_s)`` returns a :class:`TrajectorySample`."""
+
+    name = "profile"
+
+    def sample(self, t_s: float) -> TrajectorySample:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def __call__(self, t_s: float) -> TrajectorySample:
+        return self.sample(t_s)
+
+
+class Fixed(Profile):
+    """Constant command (hold a position)."""
+
+    name = "fixed"
+
+    def __init__(self, az_deg: float = 0.0, el_deg: float = 45.0):
+        self.az_deg = _num("az_deg", az_deg)
+        self.el_deg = _num("el_deg", el_deg)
+
+    def sample(self, t_s: float) -> TrajectorySample:
+        return TrajectorySample(self.az_deg, self.el_deg)
+
+
+class Step(Profile):
+    """Step of ``az_amplitude_deg`` / ``el_amplitude_deg`` at ``t0_s`` from the base position
+    (Fig. 6.1: settling time and overshoot of a small step; Fig. 11.6: 10 deg large step)."""
+
+    name = "step"
+
+    def __init__(self, t0_s: float = 0.0, az_amplitude_deg: float = 0.0,
+                 el_amplitude_deg: float = 0.0, az_base_deg: float = 0.0,
+                 el_base_deg: float = 45.0):
+        self.t0_s = _num("t0_s", t0_s)
+        self.az_amplitude_deg = _num("az_amplitude_deg", az_amplitude_deg)
+        self.el_amplitude_deg = _num("el_amplitude_deg", el_amplitude_deg)
+        self.az_base_deg = _num("az_base_deg", az_base_deg)
+        self.el_base_deg = _num("el_base_deg", el_base_deg)
+
+    def sample(self, t_s: float) -> TrajectorySample:
+        if t_s >= self.t0_s:
+            return TrajectorySample(self.az_base_deg + self.az_amplitude_deg,
+                                    self.el_base_deg + self.el_amplitude_deg)
+        return TrajectorySample(self.az_base_deg, self.el_base_deg)
+
+
+class Ramp(Profile):
+    """Constant-rate command starting at ``t0_s`` from the base position (Fig. 6.2)."""
+
+    name = "ramp"
+
+    def __init__(self, az_rate_deg_s: float = 0.0, el_rate_deg_s: float = 0.0,
+                 t0_s: float = 0.0, az_base_deg: float = 0.0, el_base_deg: float = 45.0):
+        self.az_rate_deg_s = _num("az_rate_deg_s", az_rate_deg_s)
+        self.el_rate_deg_s = _num("el_rate_deg_s", el_rate_deg_s)
+        self.t0_s = _num("t0_s", t0_s)
+        self.az_base_deg = _num("az_base_deg", az_base_deg)
+        self.el_base_deg = _num("el_base_deg", el_base_deg)
+
+    def sample(self, t_s: float) -> TrajectorySample:
+        if t_s < self.t0_s:
+            return TrajectorySample(self.az_base_deg, self.el_base_deg)
+        dt = t_s - self.t0_s
+        return TrajectorySample(self.az_base_deg + self.az_rate_deg_s * dt,
+                                self.el_base_deg + self.el_rate_deg_s * dt,
+                                self.az_rate_deg_s, self.el_rate_deg_s)
+
+
+class Sine(Profile):
+    """``base + amplitude*sin(2*pi*(t - t0)/period)`` on each axis, analytic derivatives."""
+
+    name = "sine"
+
+    def __init__(self, az_amplitude_deg: float = 0.0, el_amplitude_deg: float = 0.0,
+                 period_s: float = 60.0, az_base_deg: float = 0.0, el_base_deg: float = 45.0,
+                 t0_s: float = 0.0):
+        self.az_amplitude_deg = _num("az_amplitude_deg", az_amplitude_deg)
+        self.el_amplitude_deg = _num("el_amplitude_deg", el_amplitude_deg)
+        self.period_s = _num("period_s", period_s, positive=True)
+        self.az_base_deg = _num("az_base_deg", az_base_deg)
+        self.el_base_deg = _num("el_base_deg", el_base_deg)
+        self.t0_s = _num("t0_s", t0_s)
+        self._w = 2.0 * math.pi / self.period_s
+
+    def sample(self, t_s: float) -> TrajectorySample:
+        w = self._w
+        ph = w * (t_s - self.t0_s)
+        s, c = math.sin(ph), math.cos(ph)
+        aa, ae = self.az_amplitude_deg, self.el_amplitude_deg
+        return TrajectorySample(self.az_base_deg + aa * s, self.el_base_deg + ae * s,
+                                aa * w * c, ae * w * c, -aa * w * w * s, -ae * w * w * s)
+
+
+class AcquireAndTrack(Profile):
+    """Target acquisition and tracking, Fig. 11.7.
+
+    Before ``t0_s`` the command holds the antenna's initial position (book: az 10 deg);
+    at ``t0_s`` it jumps to the target (book: 24 deg), which then moves slowly at a
+    constant rate (default 0.005 deg/s, i.e. < 1 deg over the 160 s of Fig. 11.7).
+    The jump is meant to be shaped by the command preprocessor (Ch. 11.1.1).
+    """
+
+    name = "acquire_track"
+
+    def __init__(self, az_start_deg: float = 10.0, az_target_deg: float = 24.0,
+                 az_target_rate_deg_s: float = 0.005, el_start_deg: float = 45.0,
+                 el_target_deg: float = 45.0, el_target_rate_deg_s: float = 0.0,
+                 t0_s: float = 0.0):
+        self.az_start_deg = _num("az_start_deg", az_start_deg)
+        self.az_target_deg = _num("az_target_deg", az_target_deg)
+        self.az_target_rate_deg_s = _num("az_target_rate_deg_s", az_target_rate_deg_s)
+        self.el_start_deg = _num("el_start_deg", el_start_deg)
+        self.el_target_deg = _num("el_target_deg", el_target_deg)
+        self.el_target_rate_deg_s = _num("el_target_rate_deg_s", el_target_rate_deg_s)
+        self.t0_s = _num("t0_s", t0_s)
+
+    def sample(self, t_s: float) -> TrajectorySample:
+        if t_s < self.t0_s:
+            return TrajectorySample(self.az_start_deg, self.el_start_deg)
+        dt = t_s - self.t0_s
+        return TrajectorySample(self.az_target_deg + self.az_target_rate_deg_s * dt,
+                                self.el_target_deg + self.el_target_rate_deg_s * dt,
+                                self.az_target_rate_deg_s, self.el_target_rate_deg_s)
+
+
+class PredictsTable(Profile):
+    """Time-tagged az/el predicts interpolated with a cubic spline (scipy ``CubicSpline``).
+
+    Rates and accelerations are the analytic first and second derivatives of the spline.
+    Outside ``[t_start_s, t_end_s]`` the command is clamped to the end point with zero
+    rate/acceleration and ``out_of_coverage = True``.
+
+    Use :meth:`from_csv` for files with columns ``time_s, az_deg, el_deg`` (optional header
+    line, blank lines and ``#`` comments ignored).
+    """
+
+    name = "predicts"
+    MIN_ROWS = 4
+
+    def __init__(self, time_s: Sequence[float], az_deg: Sequence[float],
+                 el_deg: Sequence[float], source: str = "<arrays>",
+                 az_range_deg: tuple[float, float] = AZ_RANGE_DEG,
+                 el_range_deg: tuple[float, float] = EL_RANGE_DEG):
+        t = np.asarray(time_s, dtype=float)
+        az = np.asarray(az_deg, dtype=float)
+        el = np.asarray(el_deg, dtype=float)
+        if not (t.ndim == az.ndim == el.ndim == 1) or not (len(t) == len(az) == len(el)):
+            raise ValueError(f"{source}: time_s, az_deg, el_deg must be 1-D and of equal length")
+        if len(t) < self.MIN_ROWS:
+            raise ValueError(f"{source}: need at least {self.MIN_ROWS} rows for a cubic spline "
+                             f"(got {len(t)})")
+        for name, arr in (("time_s", t), ("az_deg", az), ("el_deg", el)):
+            bad = np.flatnonzero(~np.isfinite(arr))
+            if bad.size:
+                raise ValueError(f"{source}: {name} is not finite (NaN/inf) at row {bad[0] + 1}")
+        d = np.diff(t)
+        bad = np.flatnonzero(d <= 0)
+        if bad.size:
+            i = bad[0]
+            raise ValueError(f"{source}: time_s must be strictly increasing; row {i + 2} "
+                             f"(t = {t[i + 1]!r}) follows row {i + 1} (t = {t[i]!r})")
+        for name, arr, (lo, hi) in (("az_deg", az, az_range_deg), ("el_deg", el, el_range_deg)):
+            bad = np.flatnonzero((arr < lo) | (arr > hi))
+            if bad.size:
+                raise ValueError(f"{source}: {name} = {arr[bad[0]]!r} at row {bad[0] + 1} is "
+                                 f"outside [{lo}, {hi}] deg")
+        self.source = source
+        self.time_s, self.az_deg, self.el_deg = t, az, el
+        self.t_start_s = float(t[0])
+        self.t_end_s = float(t[-1])
+        self._spline = CubicSpline(t, np.column_stack([az, el]), axis=0)
+        self._d1 = self._spline.derivative(1)
+        self._d2 = self._spline.derivative(2)
+        self._first = TrajectorySample(float(az[0]), float(el[0]), out_of_coverage=True)
+        self._last = TrajectorySample(float(az[-1]), float(el[-1]), out_of_coverage=True)
+
+    # -- construction from a file ---------------------------------------------------------
+    @classmethod
+    def from_csv(cls, path: str | os.PathLike, **kwargs) -> "PredictsTable":
+        """Read a CSV predicts file (columns ``time_s, az_deg, el_deg``)."""
+        path = os.fspath(path)
+        try:
+            with open(path, newline="") as f:
+                lines = f.read().splitlines()
+        except OSError as exc:
+            raise ValueError(f"cannot read predicts file {path!r}: {exc}") from exc
+        t, az, el = cls.parse_rows(lines, source=path)
+        return cls(t, az, el, source=path, **kwargs)
+
+    @staticmethod
+    def parse_rows(lines: Iterable[str], source: str = "<text>"
+                   ) -> tuple[list[float], list[float], list[float]]:
+        """Parse CSV lines into ``(time_s, az_deg, el_deg)`` lists; ValueError on bad rows."""
+        t: list[float] = []
+        az: list[float] = []
+        el: list[float] = []
+        seen_data = False
+        header_ok = ("time_s", "az_deg", "el_deg")
+        for lineno, row in enumerate(csv.reader(lines), start=1):
+            fields = [c.strip() for c in row]
+            if not fields or all(c == "" for c in fields) or fields[0].startswith("#"):
+                continue
+            if len(fields) != 3:
+                raise ValueError(f"{source}:{lineno}: expected 3 columns (time_s, az_deg, el_deg), "
+                                 f"got {len(fields)}: {','.join(fields)!r}")
+            try:
+                vals = [float(c) for c in fields]
+            except ValueError:
+                if not seen_data and all(not _is_float(c) for c in fields):
+                    # optional header, only as the first non-comment line
+                    if tuple(c.lower() for c in fields) != header_ok:
+                        raise ValueError(f"{source}:{lineno}: header must be "
+                                         f"'time_s,az_deg,el_deg' (got {','.join(fields)!r})") from None
+                    seen_data = True
+                    continue
+                raise ValueError(f"{source}:{lineno}: malformed row (non-numeric value; "
+                                 f"expected time_s, az_deg, el_deg): {','.join(fields)!r}") from None
+            seen_data = True
+            t.append(vals[0])
+            az.append(vals[1])
+            el.append(vals[2])
+        return t, az, el
+
+    # -- sampling -------------------------------------------------------------------------
+    def covers(self, t_s: float) -> bool:
+        return self.t_start_s <= t_s <= self.t_end_s
+
+    def sample(self, t_s: float) -> TrajectorySample:
+        if t_s < self.t_start_s:
+            s = self._first
+        elif t_s > self.t_end_s:
+            s = self._last
+        else:
+            p = self._spline(t_s)
+            v = self._d1(t_s)
+            a = self._d2(t_s)
+            return TrajectorySample(float(p[0]), float(p[1]), float(v[0]), float(v[1]),
+                                    float(a[0]), float(a[1]))
+        return TrajectorySample(s.az_deg, s.el_deg, out_of_coverage=True)
+
+
+_PROFILES: dict[str, type] = {
+    "fixed": Fixed,
+    "step": Step,
+    "ramp": Ramp,
+    "sine": Sine,
+    "acquire_track": AcquireAndTrack,
+    "predicts": PredictsTable,
+}
+
+#: Names accepted by :func:`make_profile`.
+PROFILE_NAMES = tuple(_PROFILES)
+
+
+def make_profile(name: str, **params) -> Profile:
+    """Build a profile by name: ``'fixed'``, ``'step'``, ``'ramp'``, ``'sine'``,
+    ``'acquire_track'`` or ``'predicts'``.
+
+    ``params`` are the constructor keywords of the class; for ``'predicts'`` pass
+    ``path=...`` (CSV file) or ``time_s=..., az_deg=..., el_deg=...`` arrays.
+    Raises ValueError for unknown names, unknown parameters or invalid values.
+    """
+    key = str(name).strip().lower()
+    if key not in _PROFILES:
+        raise ValueError(f"unknown profile {name!r} (valid: {', '.join(PROFILE_NAMES)})")
+    cls = _PROFILES[key]
+    try:
+        if key == "predicts" and "path" in params:
+            path = params.pop("path")
+            return PredictsTable.from_csv(path, **params)
+        if key == "predicts" and not {"time_s", "az_deg", "el_deg"} <= params.keys():
+            raise ValueError("profile 'predicts' needs path=... or time_s/az_deg/el_deg arrays")
+        return cls(**params)
+    except TypeError as exc:
+        raise ValueError(f"bad parameters for profile {key!r}: {exc}") from exc

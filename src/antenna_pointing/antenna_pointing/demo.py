@@ -1,0 +1,218 @@
+"""`make demo`: the pointing loop as separate ROS 2 processes on the 34-m antenna.
+
+Starts velocity_loop_plant, position_controller and trajectory_predict (each its own process, with
+params/dsn34m.yaml), watches /servo_state and /encoder through ROS like `ros2 topic echo`, prints a
+live status line, and after --duration seconds (or Ctrl-C) prints a summary (rms and peak servo
+error per axis, achieved loop rate, messages dropped), writes a PNG of command, position and servo
+error, and stops every process cleanly.
+
+Run it through scripts/isolated (the Makefile does) so DDS stays on this machine.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+NODES = ('velocity_loop_plant', 'position_controller', 'trajectory_predict')
+
+
+def default_params_file() -> Path | None:
+    here = Path(__file__).resolve()
+    for cand in (Path.cwd() / 'params' / 'dsn34m.yaml',
+                 here.parents[2] / 'params' / 'dsn34m.yaml'):
+        if cand.exists():
+            return cand
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        cand = Path(get_package_share_directory('antenna_pointing')) / 'params' / 'dsn34m.yaml'
+        return cand if cand.exists() else None
+    except Exception:
+        return None
+
+
+def start_nodes(params_file: Path | None, log_dir: Path, extra: dict[str, list[str]]):
+    env = dict(os.environ)
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    env['PYTHONUNBUFFERED'] = '1'
+    procs = {}
+    for node in NODES:
+        cmd = [sys.executable, '-m', f'antenna_pointing.nodes.{node}', '--ros-args']
+        if params_file:
+            cmd += ['--params-file', str(params_file)]
+        cmd += extra.get(node, [])
+        log = open(log_dir / f'{node}.log', 'wb')
+        # own process group: Ctrl-C reaches the demo, which then stops the nodes in order
+        procs[node] = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT,
+                                       start_new_session=True)
+    return procs
+
+
+def stop_nodes(procs) -> dict[str, int]:
+    codes = {}
+    for node in reversed(NODES):
+        p = procs[node]
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+    for node in reversed(NODES):
+        p = procs[node]
+        try:
+            codes[node] = p.wait(10)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            codes[node] = p.wait(5)
+    return codes
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--duration', type=float, default=60.0, help='seconds to run (default 60)')
+    ap.add_argument('--params-file', type=Path, default=None)
+    ap.add_argument('--out', type=Path, default=Path('artifacts'), help='plot and logs folder')
+    ap.add_argument('--quiet', action='store_true', help='no live status line')
+    args = ap.parse_args(argv)
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from antenna_interfaces.msg import ServoState
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    params_file = args.params_file or default_params_file()
+    args.out.mkdir(parents=True, exist_ok=True)
+    log_dir = args.out / 'logs'
+    log_dir.mkdir(exist_ok=True)
+    print(f'antenna_pointing demo: 34-m antenna, {", ".join(NODES)} as separate processes '
+          f'(ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")}, '
+          f'discovery {os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")}); '
+          f'params {params_file}')
+
+    rclpy.init()
+    node = rclpy.create_node('antenna_demo_monitor')
+    rows = []          # (t, cmd_az, enc_az, err_az, cmd_el, enc_el, err_el, mode)
+    diag = {}
+    lock = threading.Lock()
+
+    def on_state(m: ServoState):
+        with lock:
+            rows.append((time.monotonic(), m.az.command_deg, m.az.encoder_deg,
+                         m.az.servo_error_mdeg, m.el.command_deg, m.el.encoder_deg,
+                         m.el.servo_error_mdeg, m.mode, m.dropped_messages))
+
+    def on_diag(a: DiagnosticArray):
+        for st in a.status:
+            diag[st.name] = {kv.key: kv.value for kv in st.values}
+
+    node.create_subscription(ServoState, '/servo_state', on_state, 100)
+    node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 50)
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    spin = threading.Thread(target=lambda: _spin(ex), daemon=True)
+    spin.start()
+
+    procs = start_nodes(params_file, log_dir, {})
+    t_start = time.monotonic()
+    t_track = None
+    interrupted = False
+    try:
+        while time.monotonic() - t_start < args.duration + 30.0:
+            time.sleep(0.5)
+            dead = [n for n, p in procs.items() if p.poll() is not None]
+            if dead:
+                print(f'\nnode(s) exited early: {dead}; see {log_dir}')
+                break
+            with lock:
+                last = rows[-1] if rows else None
+            if last is not None and t_track is None and last[7] == 'TRACK':
+                t_track = time.monotonic()
+            if t_track is not None and time.monotonic() - t_track >= args.duration:
+                break
+            if last is not None and not args.quiet:
+                t = last[0] - (t_track or last[0])
+                sys.stdout.write(
+                    f'\r t={t:6.1f}s {last[7]:5s} | AZ cmd {last[1]:9.4f} enc {last[2]:9.4f} '
+                    f'err {last[3]:8.3f} mdeg | EL cmd {last[4]:8.4f} enc {last[5]:8.4f} '
+                    f'err {last[6]:8.3f} mdeg ')
+                sys.stdout.flush()
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        codes = stop_nodes(procs)
+        ex.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    print()
+    with lock:
+        data = [r for r in rows if t_track is not None and r[0] >= t_track]
+    ok = summarize(data, diag, codes, args.out, interrupted)
+    return 0 if ok else 1
+
+
+def _spin(ex):
+    try:
+        ex.spin()
+    except Exception:
+        pass
+
+
+def summarize(data, diag, codes, out: Path, interrupted: bool) -> bool:
+    if len(data) < 2:
+        print('no servo data received: the loop did not run (see artifacts/logs)')
+        print('exit codes:', codes)
+        return False
+    t0 = data[0][0]
+    t = [r[0] - t0 for r in data]
+    span = t[-1] - t[0]
+    rate = (len(data) - 1) / span if span > 0 else float('nan')
+
+    def stats(col):
+        xs = [r[col] for r in data]
+        return math.sqrt(sum(x * x for x in xs) / len(xs)), max(abs(x) for x in xs)
+    rms_az, pk_az = stats(3)
+    rms_el, pk_el = stats(6)
+    dropped = data[-1][8]
+    plant_dropped = diag.get('velocity_loop_plant', {}).get('dropped_total', '0')
+    lat = diag.get('velocity_loop_plant', {})
+    print(f'summary ({span:.1f} s{" , interrupted" if interrupted else ""}):')
+    print(f'  servo error AZ: rms {rms_az:.4f} mdeg, peak {pk_az:.4f} mdeg')
+    print(f'  servo error EL: rms {rms_el:.4f} mdeg, peak {pk_el:.4f} mdeg')
+    print(f'  loop rate achieved: {rate:.2f} Hz ({len(data)} servo ticks)')
+    if 'latency_p50_ms' in lat:
+        print(f'  loop latency encoder->plant: p50 {lat["latency_p50_ms"]} ms, '
+              f'p99 {lat["latency_p99_ms"]} ms, max {lat["latency_max_ms"]} ms')
+    print(f'  messages dropped: controller {dropped}, plant {plant_dropped}')
+    print(f'  node exit codes: {codes}')
+    png = out / 'demo.png'
+    try:
+        import matplotlib
+        matplotlib.use('Agg')
+        import matplotlib.pyplot as plt
+        fig, ax = plt.subplots(3, 2, figsize=(12, 8), sharex=True)
+        for j, (name, c0) in enumerate((('AZ', 1), ('EL', 4))):
+            ax[0, j].plot(t, [r[c0] for r in data], label='command')
+            ax[0, j].plot(t, [r[c0 + 1] for r in data], '--', label='encoder')
+            ax[0, j].set_ylabel(f'{name} position, deg')
+            ax[0, j].legend()
+            ax[1, j].plot(t, [(r[c0] - r[c0 + 1]) * 1000 for r in data])
+            ax[1, j].set_ylabel(f'{name} command - encoder, mdeg')
+            ax[2, j].plot(t, [r[c0 + 2] for r in data])
+            ax[2, j].set_ylabel(f'{name} servo error, mdeg')
+            ax[2, j].set_xlabel('time, s')
+            for a in ax[:, j]:
+                a.grid(True, alpha=0.3)
+        fig.suptitle('antenna_pointing demo: 34-m antenna, PI + feedforward + CPP')
+        fig.tight_layout()
+        fig.savefig(png, dpi=90)
+        print(f'  plot: {png}')
+    except Exception as exc:  # plotting is a convenience, never a failure of the loop
+        print(f'  (no plot: {exc})')
+    return all(c == 0 for c in codes.values())
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,269 @@
+"""Shared plumbing of the thin rclpy adapters: parameters with descriptors, input checks, diagnostics.
+
+Style after ros2/demos `demo_nodes_py`: every parameter is declared with a descriptor (range and
+description); an on-set callback validates a change (type, range, NaN, and the core object's own
+`validate`) and either rejects it with a reason, leaving the old value, or queues it; the node
+applies queued changes at its next tick, so a change never lands in the middle of a control step.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Iterable
+
+import rclpy
+import rclpy.executors
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One ROS parameter: default (its type is the parameter's type), description and range."""
+
+    name: str
+    default: Any
+    description: str
+    min: float | None = None
+    max: float | None = None
+    choices: tuple = ()
+    read_only: bool = False
+
+    def descriptor(self) -> ParameterDescriptor:
+        d = ParameterDescriptor(name=self.name, description=self.description,
+                                read_only=self.read_only)
+        constraints = []
+        if isinstance(self.default, bool):
+            pass
+        elif isinstance(self.default, int) and (self.min is not None or self.max is not None):
+            d.integer_range = [IntegerRange(
+                from_value=int(self.min if self.min is not None else -2**62),
+                to_value=int(self.max if self.max is not None else 2**62), step=0)]
+        elif isinstance(self.default, float) and (self.min is not None or self.max is not None):
+            d.floating_point_range = [FloatingPointRange(
+                from_value=float(self.min if self.min is not None else -1e300),
+                to_value=float(self.max if self.max is not None else 1e300), step=0.0)]
+        if self.choices:
+            constraints.append('one of: ' + ', '.join(str(c) for c in self.choices))
+        if isinstance(self.default, float):
+            constraints.append('finite')
+        d.additional_constraints = '; '.join(constraints)
+        return d
+
+
+def check_value(spec: ParamSpec, value: Any) -> str | None:
+    """Reason why `value` is not acceptable for `spec`, or None.
+
+    rclpy enforces the declared type and the descriptor ranges too; this repeats them so that the
+    reason is ours and so that NaN (which no range comparison rejects) is refused.
+    """
+    if isinstance(spec.default, bool):
+        if not isinstance(value, bool):
+            return f'{spec.name} must be a bool (got {value!r})'
+        return None
+    if isinstance(spec.default, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return f'{spec.name} must be a number (got {value!r})'
+        if not math.isfinite(value):
+            return f'{spec.name} must be finite (got {value!r})'
+    if isinstance(spec.default, int) and not isinstance(spec.default, bool):
+        if isinstance(value, bool) or not isinstance(value, int):
+            return f'{spec.name} must be an integer (got {value!r})'
+    if isinstance(spec.default, str) and not isinstance(value, str):
+        return f'{spec.name} must be a string (got {value!r})'
+    if spec.min is not None and value < spec.min:
+        return f'{spec.name} must be >= {spec.min} (got {value})'
+    if spec.max is not None and value > spec.max:
+        return f'{spec.name} must be <= {spec.max} (got {value})'
+    if spec.choices and value not in spec.choices:
+        return f'{spec.name} must be one of {list(spec.choices)} (got {value!r})'
+    return None
+
+
+class StartupError(RuntimeError):
+    """A parameter file or override that the node cannot start with (reported, exit code 2)."""
+
+
+class ParameterBridge:
+    """Declares `specs` on `node`, validates changes, and queues accepted ones for the next tick.
+
+    `validator(candidate: dict, changes: dict) -> str | None` is the core object's check of the
+    full candidate parameter set (e.g. ki above the critical 0.25 kp**2 of eq 7.10).
+    """
+
+    def __init__(self, node: Node, specs: Iterable[ParamSpec],
+                 validator: Callable[[dict, dict], str | None] | None = None):
+        self._node = node
+        self.specs = {s.name: s for s in specs}
+        self._validator = validator
+        self._lock = threading.Lock()
+        self._pending: dict[str, Any] = {}
+        self.rejected = 0
+        self.values: dict[str, Any] = {}
+        for spec in self.specs.values():
+            try:
+                p = node.declare_parameter(spec.name, spec.default, spec.descriptor())
+            except Exception as exc:  # wrong type or out of range in a params file / override
+                raise StartupError(f'parameter {spec.name}: {exc}') from exc
+            value = p.value
+            if isinstance(spec.default, float) and isinstance(value, int):
+                value = float(value)
+            reason = check_value(spec, value)
+            if reason:
+                raise StartupError(f'parameter {reason}')
+            self.values[spec.name] = value
+        if validator is not None:
+            reason = validator(dict(self.values), dict(self.values))
+            if reason:
+                raise StartupError(f'parameters rejected: {reason}')
+        node.add_on_set_parameters_callback(self._on_set)
+
+    def _on_set(self, params: list[Parameter]) -> SetParametersResult:
+        changes: dict[str, Any] = {}
+        for p in params:
+            spec = self.specs.get(p.name)
+            if spec is None:
+                continue  # e.g. use_sim_time: not ours
+            value = p.value
+            if isinstance(spec.default, float) and isinstance(value, int) and not isinstance(value, bool):
+                value = float(value)
+            reason = check_value(spec, value)
+            if reason:
+                return self._reject(reason)
+            changes[p.name] = value
+        if not changes:
+            return SetParametersResult(successful=True)
+        with self._lock:
+            candidate = dict(self.values)
+            candidate.update(self._pending)
+            candidate.update(changes)
+        if self._validator is not None:
+            reason = self._validator(candidate, changes)
+            if reason:
+                return self._reject(reason)
+        with self._lock:
+            self._pending.update(changes)
+            self.values.update(changes)
+        return SetParametersResult(successful=True)
+
+    def _reject(self, reason: str) -> SetParametersResult:
+        self.rejected += 1
+        self._node.get_logger().warning(f'parameter change rejected: {reason}')
+        return SetParametersResult(successful=False, reason=reason)
+
+    def take_pending(self) -> dict[str, Any]:
+        """Accepted changes since the last call (applied by the node at its tick)."""
+        with self._lock:
+            pending, self._pending = self._pending, {}
+        return pending
+
+
+def all_finite(*values: float) -> bool:
+    return all(math.isfinite(v) for v in values)
+
+
+class InputGuard:
+    """Counts and reports dropped input messages; warns at most once per `throttle_s` per topic."""
+
+    def __init__(self, node: Node, throttle_s: float = 2.0):
+        self._node = node
+        self._throttle_s = throttle_s
+        self.dropped: dict[str, int] = {}
+        self._last_warn: dict[str, float] = {}
+
+    def drop(self, topic: str, reason: str) -> None:
+        self.dropped[topic] = self.dropped.get(topic, 0) + 1
+        now = time.monotonic()
+        if now - self._last_warn.get(topic, -1e9) >= self._throttle_s:
+            self._last_warn[topic] = now
+            self._node.get_logger().warning(
+                f'dropped message on {topic}: {reason} ({self.dropped[topic]} dropped so far)')
+
+    @property
+    def total(self) -> int:
+        return sum(self.dropped.values())
+
+
+@dataclass
+class DiagnosticState:
+    level: int = DiagnosticStatus.OK
+    message: str = 'OK'
+    values: dict = field(default_factory=dict)
+
+
+def publish_diagnostics(node: Node, publisher, name: str, state: DiagnosticState,
+                        guard: InputGuard | None, params: ParameterBridge | None) -> None:
+    """One DiagnosticStatus `name` with the node's state, dropped-input and rejected-param counts."""
+    st = DiagnosticStatus(level=state.level, name=name, message=state.message,
+                          hardware_id='antenna')
+    kv = [KeyValue(key=k, value=str(v)) for k, v in state.values.items()]
+    if guard is not None:
+        kv.append(KeyValue(key='dropped_total', value=str(guard.total)))
+        for topic, n in sorted(guard.dropped.items()):
+            kv.append(KeyValue(key=f'dropped{topic}', value=str(n)))
+    if params is not None:
+        kv.append(KeyValue(key='rejected_parameters', value=str(params.rejected)))
+    st.values = kv
+    arr = DiagnosticArray(status=[st])
+    arr.header.stamp = node.get_clock().now().to_msg()
+    publisher.publish(arr)
+
+
+class LatencyStats:
+    """Loop-latency samples (s) in a bounded window; summary in ms for /diagnostics and benchmarks."""
+
+    def __init__(self, window: int = 20_000):
+        self._samples: list[float] = []
+        self._window = window
+        self.count = 0
+
+    def add(self, latency_s: float) -> None:
+        self.count += 1
+        self._samples.append(latency_s)
+        if len(self._samples) > self._window:
+            del self._samples[: len(self._samples) - self._window]
+
+    def summary(self) -> dict:
+        if not self._samples:
+            return {'latency_samples': 0}
+        xs = sorted(self._samples)
+        pick = lambda q: xs[min(len(xs) - 1, int(q * (len(xs) - 1) + 0.5))]  # noqa: E731
+        return {'latency_samples': self.count,
+                'latency_p50_ms': f'{1e3 * pick(0.50):.3f}',
+                'latency_p99_ms': f'{1e3 * pick(0.99):.3f}',
+                'latency_max_ms': f'{1e3 * xs[-1]:.3f}'}
+
+
+def stamp_to_s(stamp) -> float:
+    return stamp.sec + 1e-9 * stamp.nanosec
+
+
+def run_node(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
+    """Spin a node until SIGINT/SIGTERM; a bad parameter file ends it with a clear message, code 2."""
+    args = sys.argv if args is None else args
+    try:
+        rclpy.init(args=args)
+    except Exception as exc:  # e.g. a malformed --params-file: rcl cannot parse it
+        print(f'error: cannot start: {exc}', file=sys.stderr)
+        return 2
+    node = None
+    try:
+        node = node_factory()
+        rclpy.spin(node)
+    except StartupError as exc:
+        print(f'error: cannot start: {exc}', file=sys.stderr)
+        return 2
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.try_shutdown()
+    return 0

@@ -1,0 +1,262 @@
+"""position_controller: the antenna position loop (Fig. 3.7) as a ROS 2 node.
+
+Thin adapter over `core.controller.PositionController`: PI (eq 7.1) with feedforward (Ch. 7.5),
+command preprocessor (eq 11.1-11.7), anti-windup (eq 11.8) and the rate/acceleration limiters of
+Fig. 3.7. The encoder is the servo clock: each /encoder sample is answered at once with one
+/velocity_command (the command is brought to the encoder's time with its rate). A watchdog timer
+covers the missing-input cases:
+
+* no /pointing_command for `command_timeout_s`: HOLD at the encoder position of that moment;
+* no /encoder for `encoder_timeout_s`: command zero rate and report ERROR; when the encoder comes
+  back the controller re-initializes from it (bumpless).
+
+Gains and switches are ROS parameters (`ros2 param set /position_controller kp 0.8`): validated in
+the on-set callback (negative, NaN, ki above 0.25 kp^2 of eq 7.10 with `ki_guard`), applied at the
+next tick bumplessly (the integrator absorbs the change).
+
+Topics
+  sub /pointing_command  antenna_interfaces/PointingCommand  deg, deg/s
+  sub /encoder           antenna_interfaces/EncoderState     deg
+  pub /velocity_command  antenna_interfaces/VelocityCommand  deg/s, one per encoder sample
+  pub /servo_state       antenna_interfaces/ServoState       per encoder sample
+  pub /diagnostics       diagnostic_msgs/DiagnosticArray     1 Hz
+"""
+from __future__ import annotations
+
+from antenna_interfaces.msg import (EncoderState, PointingCommand, ServoAxis, ServoState,
+                                    VelocityCommand)
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from antenna_pointing.core.controller import PositionController
+from antenna_pointing.nodes.common import (DiagnosticState, InputGuard, ParameterBridge,
+                                           ParamSpec, StartupError, all_finite,
+                                           publish_diagnostics, run_node, stamp_to_s)
+
+NODE_NAME = 'position_controller'
+
+CONTROLLER_PARAMS = [
+    ParamSpec('kp', 0.6, 'Proportional gain kp of the PI controller (eq 7.1), 1/s.',
+              min=0.0, max=100.0),
+    ParamSpec('ki', 0.06, 'Integral gain ki of the PI controller (eq 7.1), 1/s^2; '
+              'with ki_guard it must not exceed the critical 0.25 kp^2 (eq 7.10).',
+              min=0.0, max=1000.0),
+    ParamSpec('kaw', 2.0, 'Anti-windup gain kaw, G_aw = kaw/s (eq 11.8).', min=0.0, max=1000.0),
+    ParamSpec('feedforward', True, 'Add the command rate to the velocity command (Ch. 7.5).'),
+    ParamSpec('antiwindup', True, 'Anti-windup feedback of uo - u into the integral (Fig. 11.11).'),
+    ParamSpec('cpp', True, 'Command preprocessor in front of the controller (Fig. 11.1).'),
+    ParamSpec('cpp_ko', 0.88, 'CPP constant gain ko of ki = ko + kv exp(-beta|e|) (eq 11.7).',
+              min=0.0, max=100.0),
+    ParamSpec('cpp_kv', 5.0, 'CPP variable gain kv (eq 11.7).', min=0.0, max=100.0),
+    ParamSpec('cpp_beta', 20.0, 'CPP error exponential beta, 1/deg (eq 11.7).',
+              min=0.0, max=10000.0),
+    ParamSpec('cpp_accel_fraction', 0.9, 'CPP acceleration limit as a fraction of '
+              'accel_limit_deg_s2 (book: 90%).', min=0.01, max=1.0),
+    ParamSpec('rate_limit_deg_s', 0.8, 'Velocity-command rate limit (Fig. 3.7), deg/s.',
+              min=0.0, max=20.0),
+    ParamSpec('accel_limit_deg_s2', 0.4, 'Velocity-command acceleration limit (Fig. 3.7), '
+              'deg/s^2.', min=0.0, max=50.0),
+    ParamSpec('ki_guard', True, 'Reject ki above the critical integral gain 0.25 kp^2 (eq 7.10).'),
+]
+NODE_PARAMS = [
+    ParamSpec('controller_type', 'pi', 'Position controller: pi (PI + feedforward, Ch. 7).',
+              choices=('pi',)),
+    ParamSpec('servo_rate_hz', 50.0, 'Servo rate of the controller (dt = 1/servo_rate_hz); '
+              'must match the plant encoder rate.', min=1.0, max=1000.0, read_only=True),
+    ParamSpec('command_timeout_s', 0.5, 'Hold position when no pointing command arrived for '
+              'this long.', min=0.01, max=60.0),
+    ParamSpec('encoder_timeout_s', 0.1, 'Command zero rate and report ERROR when no encoder '
+              'sample arrived for this long.', min=0.005, max=10.0),
+    ParamSpec('az_min_deg', -270.0, 'Azimuth soft limit (cable wrap), deg.', min=-720.0, max=720.0),
+    ParamSpec('az_max_deg', 270.0, 'Azimuth soft limit (cable wrap), deg.', min=-720.0, max=720.0),
+    ParamSpec('el_min_deg', 0.0, 'Elevation soft limit, deg.', min=-90.0, max=180.0),
+    ParamSpec('el_max_deg', 90.0, 'Elevation soft limit, deg.', min=-90.0, max=180.0),
+]
+CONTROLLER_KEYS = tuple(s.name for s in CONTROLLER_PARAMS)
+GAIN_NAMES = ('kp', 'ki', 'kaw', 'cpp_ko', 'cpp_kv', 'cpp_beta', 'rate_limit_deg_s',
+              'accel_limit_deg_s2')
+#: Commands beyond these are garbage, not targets: dropped and counted (deg).
+SANE_AZ_DEG = 720.0
+SANE_EL_DEG = (-90.0, 180.0)
+
+
+class PositionControllerNode(Node):
+
+    def __init__(self):
+        super().__init__(NODE_NAME)
+        self.params = ParameterBridge(self, CONTROLLER_PARAMS + NODE_PARAMS, self._validate)
+        v = self.params.values
+        self.dt_s = 1.0 / v['servo_rate_hz']
+        try:
+            self.ctl = PositionController(self.dt_s, **{k: v[k] for k in CONTROLLER_KEYS})
+        except ValueError as exc:
+            raise StartupError(str(exc)) from exc
+        self.guard = InputGuard(self)
+        self.cmd: PointingCommand | None = None
+        self.cmd_rx_s: float | None = None
+        self.enc_rx_s: float | None = None
+        self.initialized = False     # controller state taken from the encoder
+        self.mode = 'HOLD'
+        self.hold_az = self.hold_el = 0.0
+        self.ticks = 0
+        self.encoder_losses = 0
+        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                         history=HistoryPolicy.KEEP_LAST)
+        self.pub_cmd = self.create_publisher(VelocityCommand, 'velocity_command', qos)
+        self.pub_state = self.create_publisher(ServoState, 'servo_state', 10)
+        self.pub_diag = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        self.create_subscription(PointingCommand, 'pointing_command', self._on_command, qos)
+        self.create_subscription(EncoderState, 'encoder', self._on_encoder, qos)
+        self.create_timer(self.dt_s, self._watchdog)
+        self.create_timer(1.0, self._diagnostics)
+        self.get_logger().info(f'PI position loop at {v["servo_rate_hz"]:g} Hz: '
+                               + ', '.join(f'{k}={v[k]}' for k in CONTROLLER_KEYS))
+
+    # -- parameters -------------------------------------------------------------------------
+    def _validate(self, candidate: dict, changes: dict) -> str | None:
+        if candidate['az_min_deg'] >= candidate['az_max_deg']:
+            return 'az_min_deg must be below az_max_deg'
+        if candidate['el_min_deg'] >= candidate['el_max_deg']:
+            return 'el_min_deg must be below el_max_deg'
+        ctl_changes = {k: candidate[k] for k in CONTROLLER_KEYS if k in changes}
+        if not ctl_changes or not hasattr(self, 'ctl'):
+            return None  # at start-up the controller constructor validates the full set
+        return self.ctl.validate(ctl_changes)
+
+    def _apply_params(self) -> None:
+        changes = self.params.take_pending()
+        ctl_changes = {k: v for k, v in changes.items() if k in CONTROLLER_KEYS}
+        if ctl_changes:
+            self.ctl.set_params(**ctl_changes)
+            self.get_logger().info(f'applied {ctl_changes}')
+
+    # -- inputs -----------------------------------------------------------------------------
+    def _on_command(self, msg: PointingCommand) -> None:
+        vals = (msg.az_deg, msg.el_deg, msg.az_rate_deg_s, msg.el_rate_deg_s)
+        if not all_finite(*vals):
+            self.guard.drop('/pointing_command', 'non-finite value')
+            return
+        if abs(msg.az_deg) > SANE_AZ_DEG or not SANE_EL_DEG[0] <= msg.el_deg <= SANE_EL_DEG[1]:
+            self.guard.drop('/pointing_command', f'position out of range '
+                            f'(az {msg.az_deg:g}, el {msg.el_deg:g} deg)')
+            return
+        if max(abs(msg.az_rate_deg_s), abs(msg.el_rate_deg_s)) > 100.0:
+            self.guard.drop('/pointing_command', 'rate beyond 100 deg/s')
+            return
+        self.cmd = msg
+        self.cmd_rx_s = self._now_s()
+
+    def _on_encoder(self, msg: EncoderState) -> None:
+        if not all_finite(msg.az_deg, msg.el_deg):
+            self.guard.drop('/encoder', 'non-finite position')
+            return
+        if abs(msg.az_deg) > SANE_AZ_DEG or not SANE_EL_DEG[0] <= msg.el_deg <= SANE_EL_DEG[1]:
+            self.guard.drop('/encoder', 'position out of range')
+            return
+        now_s = self._now_s()
+        self.enc_rx_s = now_s
+        self._apply_params()
+        v = self.params.values
+        if not self.initialized:
+            self.ctl.reset(msg.az_deg, msg.el_deg)
+            self.hold_az, self.hold_el = msg.az_deg, msg.el_deg
+            self.initialized = True
+            self.get_logger().info(f'initialized at encoder az {msg.az_deg:.4f}, '
+                                   f'el {msg.el_deg:.4f} deg')
+        fresh = self.cmd is not None and now_s - self.cmd_rx_s <= v['command_timeout_s']
+        if fresh:
+            if self.mode != 'TRACK':
+                self.get_logger().info('pointing commands received: tracking')
+            self.mode = 'TRACK'
+            # bring the command to the encoder's time with its rate
+            lead = max(0.0, min(stamp_to_s(msg.header.stamp) - stamp_to_s(self.cmd.header.stamp),
+                                v['command_timeout_s']))
+            r_az = self.cmd.az_deg + self.cmd.az_rate_deg_s * lead
+            r_el = self.cmd.el_deg + self.cmd.el_rate_deg_s * lead
+            v_az, v_el = self.cmd.az_rate_deg_s, self.cmd.el_rate_deg_s
+        else:
+            if self.mode == 'TRACK':
+                self.get_logger().warning(
+                    f'no pointing command for more than {v["command_timeout_s"]:g} s: holding')
+                self.hold_az, self.hold_el = msg.az_deg, msg.el_deg
+            self.mode = 'HOLD'
+            r_az, r_el, v_az, v_el = self.hold_az, self.hold_el, 0.0, 0.0
+        # soft limits: never command past them
+        r_az_c = min(max(r_az, v['az_min_deg']), v['az_max_deg'])
+        r_el_c = min(max(r_el, v['el_min_deg']), v['el_max_deg'])
+        if r_az_c != r_az:
+            v_az = 0.0
+        if r_el_c != r_el:
+            v_el = 0.0
+        u_az, u_el, (s_az, s_el) = self.ctl.step(r_az_c, r_el_c, v_az, v_el,
+                                                 msg.az_deg, msg.el_deg)
+        out = VelocityCommand()
+        out.header.stamp = self.get_clock().now().to_msg()
+        out.encoder_stamp = msg.header.stamp
+        out.az_rate_deg_s, out.el_rate_deg_s = u_az, u_el
+        self.pub_cmd.publish(out)
+        self.ticks += 1
+        self._publish_state(out.header.stamp, (s_az, s_el))
+
+    def _publish_state(self, stamp, states) -> None:
+        st = ServoState()
+        st.header.stamp = stamp
+        st.controller_type = self.params.values['controller_type']
+        st.mode = self.mode
+        for field_, s in zip(('az', 'el'), states):
+            a = ServoAxis()
+            a.command_deg = s.command_deg
+            a.preprocessed_command_deg = s.preprocessed_command_deg
+            a.encoder_deg = s.encoder_deg
+            a.servo_error_mdeg = 1000.0 * (s.command_deg - s.encoder_deg)   # e = r - y, Ch. 6.1
+            a.integral_deg_times_s = s.integral
+            a.velocity_command_deg_s = s.velocity_command_deg_s
+            a.velocity_command_unlimited_deg_s = s.velocity_command_unlimited_deg_s
+            a.rate_limited, a.accel_limited = s.rate_limited, s.accel_limited
+            a.cpp_limited, a.cpp_gain = s.cpp_limited, s.cpp_gain
+            setattr(st, field_, a)
+        p = self.ctl.az.params()
+        st.gain_names = list(GAIN_NAMES)
+        st.gain_values = [float(p[k]) for k in GAIN_NAMES]
+        st.ticks = self.ticks
+        st.dropped_messages = self.guard.total
+        self.pub_state.publish(st)
+
+    # -- watchdog ---------------------------------------------------------------------------
+    def _watchdog(self) -> None:
+        if self.enc_rx_s is None:
+            return
+        timeout = self.params.values['encoder_timeout_s']
+        if self._now_s() - self.enc_rx_s > timeout:
+            if self.mode != 'NO_ENCODER':
+                self.encoder_losses += 1
+                self.get_logger().error(f'no encoder sample for more than {timeout:g} s: '
+                                        'commanding zero rate')
+            self.mode = 'NO_ENCODER'
+            self.initialized = False      # re-initialize from the encoder when it returns
+            out = VelocityCommand()
+            out.header.stamp = self.get_clock().now().to_msg()
+            self.pub_cmd.publish(out)
+
+    def _diagnostics(self) -> None:
+        level = {'TRACK': DiagnosticStatus.OK, 'HOLD': DiagnosticStatus.WARN,
+                 'NO_ENCODER': DiagnosticStatus.ERROR}.get(self.mode, DiagnosticStatus.OK)
+        msg = {'TRACK': 'tracking', 'HOLD': 'holding position: no pointing command',
+               'NO_ENCODER': 'no encoder: commanding zero rate'}.get(self.mode, self.mode)
+        st = DiagnosticState(level, msg, {'mode': self.mode, 'ticks': self.ticks,
+                                          'encoder_losses': self.encoder_losses,
+                                          'controller_type':
+                                              self.params.values['controller_type']})
+        publish_diagnostics(self, self.pub_diag, NODE_NAME, st, self.guard, self.params)
+
+    def _now_s(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+
+def main(args=None) -> int:
+    return run_node(PositionControllerNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,177 @@
+"""Start antenna_pointing nodes as separate processes and talk to them through ROS only.
+
+What a user does with `ros2 run`, `ros2 topic echo` and `ros2 param set`, done from a test: node
+processes are started with `python -m antenna_pointing.nodes.<node> --ros-args ...`; the test's own
+rclpy node subscribes to topics and calls the nodes' parameter services
+(`/<node>/set_parameters`, rcl_interfaces/srv/SetParameters, the service `ros2 param set` calls).
+
+Every process runs with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a ROS_DOMAIN_ID of its own
+test (the whole run is inside a private network namespace when root: see scripts/isolated).
+"""
+from __future__ import annotations
+
+import itertools
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import rclpy
+from rcl_interfaces.msg import Parameter as ParameterMsg
+from rcl_interfaces.srv import GetParameters, SetParameters
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+_COUNTER = itertools.count()
+_BASE = os.getpid() % 50
+
+
+def next_domain_id() -> int:
+    """A ROS_DOMAIN_ID in 101..200, a different one for each loop of this test run."""
+    return 101 + (_BASE + next(_COUNTER)) % 100
+
+
+@dataclass
+class Received:
+    msgs: list = field(default_factory=list)
+    times: list = field(default_factory=list)
+    lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def last(self):
+        with self.lock:
+            return self.msgs[-1] if self.msgs else None
+
+    def since(self, t0: float) -> list:
+        with self.lock:
+            return [m for m, t in zip(self.msgs, self.times) if t >= t0]
+
+    def __len__(self):
+        return len(self.msgs)
+
+
+class RosLoop:
+    """A test's ROS domain: node processes plus a probe node spinning in a thread."""
+
+    def __init__(self, log_dir: Path, domain_id: int | None = None):
+        self.domain_id = next_domain_id() if domain_id is None else domain_id
+        self.log_dir = Path(log_dir)
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        self.env = dict(os.environ)
+        self.env['ROS_DOMAIN_ID'] = str(self.domain_id)
+        self.env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+        self.env['PYTHONUNBUFFERED'] = '1'
+        self.procs: dict[str, subprocess.Popen] = {}
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx, domain_id=self.domain_id)
+        self.node = rclpy.create_node(f'test_probe_{os.getpid()}', context=self.ctx)
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+        self._spin = threading.Thread(target=self._spin_forever, daemon=True)
+        self._spin.start()
+
+    def _spin_forever(self):
+        try:
+            while self.ctx.ok():
+                self.executor.spin_once(timeout_sec=0.05)
+        except Exception:  # context shut down under us
+            pass
+
+    # -- processes --------------------------------------------------------------------------
+    def start(self, node: str, params: dict[str, Any] | None = None,
+              params_file: str | None = None, extra_args: list[str] | None = None
+              ) -> subprocess.Popen:
+        cmd = [sys.executable, '-m', f'antenna_pointing.nodes.{node}', '--ros-args']
+        if params_file:
+            cmd += ['--params-file', str(params_file)]
+        for k, v in (params or {}).items():
+            if isinstance(v, bool):
+                v = 'true' if v else 'false'
+            cmd += ['-p', f'{k}:={v}']
+        cmd += extra_args or []
+        log = open(self.log_dir / f'{node}.log', 'ab')
+        proc = subprocess.Popen(cmd, env=self.env, stdout=log, stderr=subprocess.STDOUT)
+        self.procs[node] = proc
+        return proc
+
+    def stop(self, node: str, timeout: float = 10.0) -> int | None:
+        proc = self.procs.pop(node, None)
+        if proc is None:
+            return None
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait(5)
+        return proc.returncode
+
+    def log(self, node: str) -> str:
+        p = self.log_dir / f'{node}.log'
+        return p.read_text(errors='replace') if p.exists() else ''
+
+    def close(self) -> dict[str, int | None]:
+        codes = {name: self.stop(name) for name in list(self.procs)}
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.ctx)
+        return codes
+
+    # -- topics -----------------------------------------------------------------------------
+    def subscribe(self, msg_type, topic: str, reliable: bool = True) -> Received:
+        rec = Received()
+
+        def cb(msg):
+            with rec.lock:
+                rec.msgs.append(msg)
+                rec.times.append(time.monotonic())
+        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE if reliable
+                         else ReliabilityPolicy.BEST_EFFORT)
+        self.node.create_subscription(msg_type, topic, cb, qos)
+        return rec
+
+    def publisher(self, msg_type, topic: str):
+        return self.node.create_publisher(msg_type, topic, 10)
+
+    # -- parameters, the way `ros2 param set` does it ---------------------------------------
+    def set_params(self, node: str, values: dict[str, Any], timeout: float = 10.0):
+        client = self.node.create_client(SetParameters, f'/{node}/set_parameters')
+        try:
+            if not client.wait_for_service(timeout_sec=timeout):
+                raise TimeoutError(f'/{node}/set_parameters not available')
+            req = SetParameters.Request()
+            req.parameters = [Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
+            fut = client.call_async(req)
+            if not wait_until(fut.done, timeout):
+                raise TimeoutError(f'/{node}/set_parameters did not answer')
+            return fut.result().results
+        finally:
+            self.node.destroy_client(client)
+
+    def get_params(self, node: str, names: list[str], timeout: float = 10.0) -> dict[str, Any]:
+        client = self.node.create_client(GetParameters, f'/{node}/get_parameters')
+        try:
+            if not client.wait_for_service(timeout_sec=timeout):
+                raise TimeoutError(f'/{node}/get_parameters not available')
+            fut = client.call_async(GetParameters.Request(names=names))
+            if not wait_until(fut.done, timeout):
+                raise TimeoutError(f'/{node}/get_parameters did not answer')
+            return {n: Parameter.from_parameter_msg(ParameterMsg(name=n, value=v)).value
+                    for n, v in zip(names, fut.result().values)}
+        finally:
+            self.node.destroy_client(client)
+
+
+def wait_until(predicate: Callable[[], bool], timeout: float, period: float = 0.02) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(period)
+    return bool(predicate())

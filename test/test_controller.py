@@ -1,0 +1,284 @@
+"""Tests of core/controller.py (PI eq 7.1/7.4, CPP eq 11.1-11.7, anti-windup eq 11.8, Fig. 3.7)."""
+
+import math
+
+import control
+import numpy as np
+import pytest
+
+from antenna_pointing.core.controller import (
+    AxisServoState, CommandPreprocessor, PIAxisController, PositionController, RateAccelLimiter)
+from antenna_pointing.core.metrics import pi_closed_loop
+
+INF = math.inf
+
+
+def simulate_integrator(ctl, r_of_k, n, y0=0.0, rate_of_k=None, dt=None):
+    """Rigid antenna: velocity loop = pure integrator (eq 7.1), y[k+1] = y[k] + dt u[k]."""
+    dt = ctl.dt_s if dt is None else dt
+    y = y0
+    ys, us, uos, states = [], [], [], []
+    for k in range(n):
+        ys.append(y)
+        r = r_of_k(k)
+        rr = 0.0 if rate_of_k is None else rate_of_k(k)
+        u, s = ctl.step(r, rr, y)
+        us.append(u)
+        uos.append(s.velocity_command_unlimited_deg_s)
+        states.append(s)
+        y += dt * u
+    return np.array(ys), np.array(us), np.array(uos), states
+
+
+# ------------------------------------------------------------------ limiter (Fig. 3.7)
+
+def test_limiter_rate_and_accel():
+    lim = RateAccelLimiter(0.8, 0.4, 0.02)
+    u, rl, al = lim.step(5.0)
+    assert u == pytest.approx(0.008) and al and rl
+    outs = [lim.step(5.0)[0] for _ in range(200)]
+    assert max(outs) == pytest.approx(0.8)
+    assert np.all(np.abs(np.diff([0.008] + outs)) <= 0.4 * 0.02 + 1e-12)
+    u, rl, al = lim.step(0.8)
+    assert (u, rl, al) == (pytest.approx(0.8), False, False)
+    u, rl, al = lim.step(-5.0)   # reversal: decelerate at the accel limit
+    assert u == pytest.approx(0.8 - 0.008) and rl and al
+
+
+def test_limiter_inf_means_no_limit_and_validation():
+    lim = RateAccelLimiter(INF, INF, 0.02)
+    assert lim.step(123.0) == (123.0, False, False)
+    assert lim.validate({"rate_limit_deg_s": 0.0}) is not None
+    assert lim.validate({"accel_limit_deg_s2": float("nan")}) is not None
+    assert lim.validate({"foo": 1.0}) is not None
+    with pytest.raises(ValueError):
+        lim.set_params(rate_limit_deg_s=-1.0)
+    assert lim.rate_limit_deg_s == INF
+
+
+# ------------------------------------------------------------------ PI (eq 7.1, 7.4)
+
+@pytest.mark.parametrize("kp,ki", [(1.0, 0.2), (0.6, 0.06), (2.0, 1.0)])
+def test_pi_integrator_matches_eq_7_4(kp, ki):
+    dt = 1e-3
+    ctl = PIAxisController(dt, kp=kp, ki=ki, rate_limit_deg_s=INF, accel_limit_deg_s2=INF)
+    n = int(15.0 / dt)
+    ys, *_ = simulate_integrator(ctl, lambda k: 1.0, n)
+    t = np.arange(n) * dt
+    _, y_ref = control.step_response(control.tf([kp, ki], [1.0, kp, ki]), T=t)
+    assert np.max(np.abs(ys - y_ref)) < 3 * kp * dt   # O(dt) discretisation difference
+
+
+def test_pi_matches_discrete_closed_loop_helper_with_and_without_ff():
+    dt, kp, ki = 0.02, 1.0, 0.2
+    plant = control.tf([1.0], [1.0, 0.0])
+    t = np.arange(500) * dt
+    r = 0.01 * np.sin(2 * np.pi * 0.3 * t) + 0.002 * t
+    for ff in (False, True):
+        ctl = PIAxisController(dt, kp=kp, ki=ki, feedforward=ff, cpp=True,
+                               rate_limit_deg_s=INF, accel_limit_deg_s2=INF, cpp_kv=0.0)
+        ys, *_ = simulate_integrator(ctl, lambda k: r[k], len(t))
+        resp = control.forced_response(pi_closed_loop(plant, kp, ki, dt, feedforward=ff), T=t, U=r)
+        # with CPP on (linear regime, zero initial error) rp == r, FF rate = backward difference
+        assert np.max(np.abs(ys - resp.outputs)) < 1e-10
+
+
+def test_feedforward_removes_ramp_lag_transient():
+    dt = 0.02
+    errs = {}
+    for ff in (False, True):
+        ctl = PIAxisController(dt, kp=1.0, ki=0.2, feedforward=ff)
+        ys, *_ = simulate_integrator(ctl, lambda k: 0.01 * k * dt, 1000,
+                                     rate_of_k=lambda k: 0.01)
+        r = 0.01 * np.arange(1000) * dt
+        errs[ff] = np.max(np.abs(r - ys)[10:])
+    assert errs[True] < 0.1 * errs[False]
+
+
+# ------------------------------------------------------------------ CPP (eq 11.1-11.7)
+
+def test_cpp_linear_error_dynamics_eq_11_6():
+    cpp = CommandPreprocessor(0.02)
+    cpp.reset(0.001, rp0_deg=0.0)          # initial CPP error 1 mdeg, constant command
+    e_prev = 0.001
+    for _ in range(100):
+        rp, rate, limited, k = cpp.step(0.001)
+        assert not limited
+        assert k == pytest.approx(0.88 + 5.0 * math.exp(-20.0 * abs(e_prev)))   # eq 11.7
+        e = 0.001 - rp
+        assert e == pytest.approx((1.0 - 0.02 * k) * e_prev, abs=1e-15)         # eq 11.6
+        assert 0 <= e <= e_prev                                                 # no overshoot
+        e_prev = e
+
+
+def test_cpp_tracks_exactly_with_zero_initial_error_eq_11_5():
+    cpp = CommandPreprocessor(0.02)
+    cpp.reset(0.0)
+    for i in range(1, 300):
+        r = 0.01 * (1.0 - math.cos(0.5 * 0.02 * i))   # within the CPP limits
+        rp, *_ = cpp.step(r)
+        assert rp == pytest.approx(r, abs=1e-14)
+
+
+def test_cpp_large_step_book_values():
+    dt = 0.02
+    cpp = CommandPreprocessor(dt)               # ko=0.88, kv=5, beta=20, 0.8 deg/s, 0.36 deg/s^2
+    cpp.reset(0.0)
+    out = np.array([cpp.step(10.0)[:2] for _ in range(int(40 / dt))])
+    rp, rate = out[:, 0], out[:, 1]
+    assert rp.max() <= 10.0 + 1e-9                       # no overshoot (Fig. 11.5)
+    assert rate.max() == pytest.approx(0.8)              # reaches the velocity limit
+    acc = np.diff(np.concatenate([[0.0], rate])) / dt
+    assert np.max(np.abs(acc)) <= 0.9 * 0.4 + 1e-9       # 90 % of the drive accel limit
+    assert abs(rp[-1] - 10.0) < 1e-9
+
+
+def test_cpp_validation():
+    cpp = CommandPreprocessor(0.02)
+    assert cpp.validate({"ko": -1.0}) is not None
+    assert cpp.validate({"kv": float("inf")}) is not None
+    assert cpp.validate({"ko": 60.0, "kv": 50.0}) is not None   # dt*k >= 2 unstable
+    assert cpp.validate({"beta": 40.0}) is None
+
+
+# ------------------------------------------------------------------ anti-windup (eq 11.8)
+
+def test_antiwindup_reduces_overshoot_10deg():
+    res = {}
+    for aw in (False, True):
+        ctl = PIAxisController(0.02, kp=1.0, ki=0.2, kaw=2.0, antiwindup=aw)
+        ys, us, uos, states = simulate_integrator(ctl, lambda k: 10.0, int(120 / 0.02))
+        res[aw] = (ys.max() - 10.0, ys[-1])
+        assert np.max(np.abs(us)) <= 0.8 + 1e-12
+        assert np.max(np.abs(np.diff(us))) <= 0.4 * 0.02 + 1e-12
+        assert any(s.rate_limited for s in states) and any(s.accel_limited for s in states)
+    assert res[False][0] > 1.0          # wind-up: large overshoot (Fig. 11.12, dashed)
+    assert res[True][0] < 0.01          # anti-windup: minimal overshoot (Fig. 11.12, solid)
+    assert abs(res[True][1] - 10.0) < 1e-3
+
+
+# ------------------------------------------------------------------ parameters / bumpless
+
+def _run_and_change(changes, pre=None, n_before=150, n_after=5, r=0.5, rate=0.0, **kw):
+    kw.setdefault("rate_limit_deg_s", INF)
+    kw.setdefault("accel_limit_deg_s2", INF)
+    ctl = PIAxisController(0.02, **kw)
+    y = 0.0
+    uos = []
+    for k in range(n_before + n_after):
+        if k == n_before:
+            ctl.set_params(**changes)
+        rk = r + rate * k * 0.02
+        u, s = ctl.step(rk, rate, y)
+        uos.append(s.velocity_command_unlimited_deg_s)
+        y += 0.02 * u
+    d = np.abs(np.diff(uos))
+    return d[n_before - 1], d[n_before - 5:n_before - 1].max(), ctl
+
+
+@pytest.mark.parametrize("changes", [
+    {"kp": 2.0}, {"ki": 0.02}, {"kp": 0.8, "ki": 0.1}, {"feedforward": True},
+    {"cpp": True}, {"antiwindup": False}, {"kaw": 5.0}])
+def test_set_params_bumpless(changes):
+    jump, natural, _ = _run_and_change(changes, kp=1.0, ki=0.2, rate=0.05)
+    naive = abs(changes.get("kp", 1.0) - 1.0) * 0.05 + 0.05
+    assert jump <= 3 * natural + 1e-9
+    assert jump < 0.2 * naive
+
+
+def test_cpp_switch_on_bumpless_with_limits():
+    jump, natural, ctl = _run_and_change({"cpp": True}, kp=1.0, ki=0.2, rate=0.05,
+                                         rate_limit_deg_s=0.8, accel_limit_deg_s2=0.4)
+    assert jump <= 3 * natural + 1e-9
+    assert ctl.preprocessor.e_deg == pytest.approx(0.0, abs=1e-9)
+
+
+def test_cpp_switch_off_bumpless():
+    # during a 5 deg step the CPP error is large; switching the CPP off makes the reference
+    # jump from rp to r, which the integrator re-solve must absorb (no jump in uo)
+    ctl = PIAxisController(0.02, kp=1.0, ki=0.2, cpp=True)
+    y, uos = 0.0, []
+    for k in range(300):
+        if k == 200:
+            naive = ctl.kp * (5.0 - ctl.preprocessor.rp_deg)
+            ctl.set_params(cpp=False)
+        u, s = ctl.step(5.0, 0.0, y)
+        uos.append(s.velocity_command_unlimited_deg_s)
+        y += 0.02 * u
+    assert naive > 1.0
+    jump = abs(uos[200] - uos[199])
+    assert jump < 0.02 < 0.02 * naive
+
+
+def test_rejections_keep_old_values():
+    ctl = PIAxisController(0.02, kp=1.0, ki=0.2)
+    before = ctl.params()
+    for bad in ({"kp": -1.0}, {"ki": float("nan")}, {"kaw": float("inf")}, {"ki": 0.3},
+                {"kp": 0.5}, {"feedforward": 1}, {"rate_limit_deg_s": 0.0},
+                {"cpp_accel_fraction": 1.5}, {"nope": 1.0}, {"kp": 2.0, "ki": -0.1}):
+        reason = ctl.validate(bad)
+        assert isinstance(reason, str) and reason
+        with pytest.raises(ValueError):
+            ctl.set_params(**bad)
+        assert ctl.params() == before
+    assert "0.25" in ctl.validate({"ki": 0.3}) and "7.10" in ctl.validate({"ki": 0.3})
+    assert "kp" in ctl.validate({"kp": -1.0})
+    ctl.set_params(ki_guard=False, ki=0.3)           # guard off -> accepted
+    assert ctl.ki == 0.3
+
+
+def test_runtime_limit_change_propagates_to_cpp():
+    ctl = PIAxisController(0.02, cpp=True)
+    ctl.set_params(rate_limit_deg_s=0.5, accel_limit_deg_s2=0.2, cpp_accel_fraction=0.8)
+    assert ctl.preprocessor.rate_limit_deg_s == 0.5
+    assert ctl.preprocessor.accel_limit_deg_s2 == pytest.approx(0.16)
+    assert ctl.limiter.accel_limit_deg_s2 == 0.2
+
+
+def test_reset_and_hold():
+    ctl = PIAxisController(0.02, kp=1.0, ki=0.2, cpp=True)
+    ys, *_ = simulate_integrator(ctl, lambda k: 1.0, 100)
+    ctl.reset(0.37)
+    assert ctl.ei == 0.0 and ctl.held_command_deg == 0.37
+    u, s = ctl.step(ctl.held_command_deg, 0.0, 0.37)
+    assert u == 0.0 and s.servo_error_mdeg == 0.0 and s.preprocessed_command_deg == 0.37
+    assert isinstance(s, AxisServoState) and s.encoder_deg == 0.37
+
+
+def test_state_fields():
+    ctl = PIAxisController(0.02, kp=1.0, ki=0.2, cpp=True)
+    u, s = ctl.step(0.01, 0.0, 0.0)
+    d = s.as_dict()
+    for f in ("command_deg", "preprocessed_command_deg", "encoder_deg", "servo_error_mdeg",
+              "integral", "velocity_command_deg_s", "velocity_command_unlimited_deg_s",
+              "rate_limited", "accel_limited", "cpp_limited", "cpp_gain"):
+        assert f in d
+    assert s.command_deg == 0.01 and s.velocity_command_deg_s == u
+    assert s.cpp_gain == pytest.approx(5.88)
+
+
+def test_position_controller_two_axes():
+    pc = PositionController(0.02, az={"kp": 1.0, "ki": 0.2}, el={"kp": 0.6, "ki": 0.06},
+                            az0_deg=10.0, el0_deg=45.0)
+    u_az, u_el, (s_az, s_el) = pc.step(10.01, 45.0, 0.0, 0.0, 10.0, 45.0)
+    assert u_az > 0 and u_el == 0.0 and s_az.command_deg == 10.01
+    assert pc.validate({"kp": -1}, axis="el").startswith("el:")
+    with pytest.raises(ValueError):
+        pc.set_params(ki=0.2)        # el would violate eq 7.10 -> nothing changed
+    assert pc.az.ki == 0.2 and pc.el.ki == 0.06
+    pc.set_params(axis="az", kp=1.2)
+    assert pc.az.kp == 1.2 and pc.el.kp == 0.6
+    pc.reset(11.0, 40.0)
+    assert pc.az.held_command_deg == 11.0 and pc.el.held_command_deg == 40.0
+
+
+def test_step_speed():
+    import time
+    ctl = PIAxisController(0.02, cpp=True, feedforward=True)
+    t0 = time.perf_counter()
+    y = 0.0
+    for k in range(20000):
+        u, _ = ctl.step(1.0, 0.0, y)
+        y += 0.02 * u
+    per_tick = (time.perf_counter() - t0) / 20000
+    assert per_tick < 50e-6

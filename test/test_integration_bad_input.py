@@ -1,0 +1,112 @@
+"""Bad input through ROS: dropped, counted on /diagnostics, never a crash; bad params files refused."""
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+import time
+
+import pytest
+from antenna_interfaces.msg import EncoderState, PointingCommand, ServoState, VelocityCommand
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+
+from ros_harness import wait_until
+
+pytestmark = pytest.mark.integration
+
+BAD_VALUES = [math.nan, math.inf, -math.inf, 1e9]
+
+
+def diag_value(diags, node, key):
+    for arr in reversed(diags.msgs):
+        for st in arr.status:
+            if st.name == node:
+                for kv in st.values:
+                    if kv.key == key:
+                        return kv.value
+    return None
+
+
+def test_plant_drops_bad_velocity_commands(ros_loop):
+    diags = ros_loop.subscribe(DiagnosticArray, '/diagnostics')
+    enc = ros_loop.subscribe(EncoderState, '/encoder')
+    ros_loop.start('velocity_loop_plant', {'model': 'dsn34m'})
+    assert wait_until(lambda: len(enc) > 5, 20.0), ros_loop.log('velocity_loop_plant')
+    pub = ros_loop.publisher(VelocityCommand, '/velocity_command')
+    assert wait_until(lambda: pub.get_subscription_count() > 0, 10.0)
+    for v in BAD_VALUES:
+        pub.publish(VelocityCommand(az_rate_deg_s=v, el_rate_deg_s=0.0))
+        pub.publish(VelocityCommand(az_rate_deg_s=0.0, el_rate_deg_s=v))
+        time.sleep(0.05)
+    assert wait_until(
+        lambda: diag_value(diags, 'velocity_loop_plant', 'dropped_total') == str(2 * len(BAD_VALUES)),
+        5.0), [diag_value(diags, 'velocity_loop_plant', 'dropped_total')]
+    m = enc.last()
+    assert math.isfinite(m.az_deg) and math.isfinite(m.el_deg)
+    assert abs(m.az_rate_deg_s) <= 0.8 + 1e-9 and abs(m.el_rate_deg_s) <= 0.8 + 1e-9
+    assert ros_loop.procs['velocity_loop_plant'].poll() is None, 'plant must survive bad input'
+
+
+def test_controller_drops_bad_commands_and_encoder(ros_loop):
+    diags = ros_loop.subscribe(DiagnosticArray, '/diagnostics')
+    servo = ros_loop.subscribe(ServoState, '/servo_state')
+    cmds = ros_loop.subscribe(VelocityCommand, '/velocity_command')
+    ros_loop.start('position_controller', {})
+    pub_cmd = ros_loop.publisher(PointingCommand, '/pointing_command')
+    pub_enc = ros_loop.publisher(EncoderState, '/encoder')
+    assert wait_until(lambda: pub_enc.get_subscription_count() > 0
+                      and pub_cmd.get_subscription_count() > 0, 20.0)
+    # the test plays the plant: good encoder samples at ~50 Hz
+    for _ in range(20):
+        pub_enc.publish(EncoderState(az_deg=1.0, el_deg=45.0))
+        time.sleep(0.02)
+    bad = 0
+    for v in BAD_VALUES:
+        pub_cmd.publish(PointingCommand(az_deg=v, el_deg=45.0))
+        pub_cmd.publish(PointingCommand(az_deg=1.0, el_deg=45.0, az_rate_deg_s=v))
+        pub_enc.publish(EncoderState(az_deg=v, el_deg=45.0))
+        bad += 3
+        time.sleep(0.02)
+    pub_cmd.publish(PointingCommand(az_deg=1.0, el_deg=-120.0))   # below any horizon
+    bad += 1
+    for _ in range(50):
+        pub_enc.publish(EncoderState(az_deg=1.0, el_deg=45.0))
+        time.sleep(0.02)
+    assert wait_until(lambda: diag_value(diags, 'position_controller', 'dropped_total')
+                      == str(bad), 5.0), diag_value(diags, 'position_controller', 'dropped_total')
+    assert servo.last().dropped_messages == bad
+    assert all(math.isfinite(c.az_rate_deg_s) and abs(c.az_rate_deg_s) <= 0.8 for c in cmds.msgs)
+    assert servo.last().mode == 'HOLD'      # no valid command ever arrived
+    assert ros_loop.procs['position_controller'].poll() is None
+
+
+def test_encoder_loss_commands_zero_and_reports_error(ros_loop):
+    diags = ros_loop.subscribe(DiagnosticArray, '/diagnostics')
+    cmds = ros_loop.subscribe(VelocityCommand, '/velocity_command')
+    ros_loop.start('position_controller', {'encoder_timeout_s': 0.05})
+    pub_enc = ros_loop.publisher(EncoderState, '/encoder')
+    assert wait_until(lambda: pub_enc.get_subscription_count() > 0, 20.0)
+    for _ in range(25):
+        pub_enc.publish(EncoderState(az_deg=1.0, el_deg=45.0))
+        time.sleep(0.02)
+    time.sleep(0.5)
+    assert cmds.last().az_rate_deg_s == 0.0 and cmds.last().el_rate_deg_s == 0.0
+    assert wait_until(lambda: any(st.name == 'position_controller'
+                                  and st.level == DiagnosticStatus.ERROR
+                                  for st in diags.last().status) if diags.last() else False, 3.0)
+
+
+@pytest.mark.parametrize('content, expect', [
+    ('/position_controller:\n  ros__parameters:\n    kp: [1, 2\n', 'cannot start'),
+    ('/position_controller:\n  ros__parameters:\n    kp: -1.0\n', 'kp'),
+    ('/position_controller:\n  ros__parameters:\n    kp: "fast"\n', 'kp'),
+    ('/position_controller:\n  ros__parameters:\n    kp: 0.6\n    ki: 0.5\n', '7.10'),
+])
+def test_malformed_params_file_clear_error(tmp_path, ros_loop, content, expect):
+    f = tmp_path / 'bad.yaml'
+    f.write_text(content)
+    proc = subprocess.run([sys.executable, '-m', 'antenna_pointing.nodes.position_controller',
+                           '--ros-args', '--params-file', str(f)], env=ros_loop.env,
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert 'error: cannot start' in proc.stderr and expect in proc.stderr, proc.stderr

@@ -1,0 +1,159 @@
+"""The three foundation nodes as separate processes, checked through ROS only.
+
+velocity_loop_plant + position_controller + trajectory_predict in one ROS domain; the test sees
+them as `ros2 topic echo` and `ros2 param set` would.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import pytest
+from antenna_interfaces.msg import EncoderState, ServoState
+
+from ros_harness import wait_until
+
+pytestmark = pytest.mark.integration
+
+PLANT = {'model': 'dsn34m'}
+# P-only controller, no feedforward, no CPP: the velocity-offset error is v/kp (eq 7.6-7.7).
+P_ONLY = {'kp': 0.5, 'ki': 0.0, 'feedforward': False, 'cpp': False}
+
+
+def start_loop(loop, plant=None, controller=None, trajectory=None):
+    loop.start('velocity_loop_plant', {**PLANT, **(plant or {})})
+    loop.start('position_controller', controller or {})
+    loop.start('trajectory_predict', trajectory or {'profile': 'fixed', 'az_deg': 0.0,
+                                                    'el_deg': 45.0})
+
+
+def wait_tracking(loop, servo, timeout=30.0):
+    ok = wait_until(lambda: servo.last() is not None and servo.last().mode == 'TRACK', timeout)
+    assert ok, ('loop did not start tracking:\n' + loop.log('position_controller')[-2000:]
+                + loop.log('velocity_loop_plant')[-2000:])
+
+
+def mean_error(msgs, axis='az'):
+    xs = [getattr(m, axis).servo_error_mdeg for m in msgs]
+    return sum(xs) / len(xs)
+
+
+def test_loop_tracks_ramp(ros_loop):
+    """PI + feedforward follows a 0.02 deg/s azimuth ramp; the encoder moves at the ramp rate."""
+    servo = ros_loop.subscribe(ServoState, '/servo_state')
+    enc = ros_loop.subscribe(EncoderState, '/encoder')
+    start_loop(ros_loop, controller={'kp': 0.6, 'ki': 0.06, 'feedforward': True, 'cpp': True},
+               trajectory={'profile': 'ramp', 'ramp_az_rate_deg_s': 0.02,
+                           'ramp_el_rate_deg_s': -0.01})
+    wait_tracking(ros_loop, servo)
+    time.sleep(6.0)            # transient of acquiring the moving ramp
+    t0 = time.monotonic()
+    time.sleep(4.0)
+    window = servo.since(t0)
+    encs = enc.since(t0)
+    assert len(window) > 150, 'expected ~50 Hz servo state'
+    rate_az = (encs[-1].az_deg - encs[0].az_deg) / ((encs[-1].tick - encs[0].tick) / 50.0)
+    rate_el = (encs[-1].el_deg - encs[0].el_deg) / ((encs[-1].tick - encs[0].tick) / 50.0)
+    assert rate_az == pytest.approx(0.02, rel=0.05)
+    assert rate_el == pytest.approx(-0.01, rel=0.05)
+    # with feedforward and integral action the ramp is followed within a few mdeg
+    assert max(abs(m.az.servo_error_mdeg) for m in window) < 3.0
+    assert max(abs(m.el.servo_error_mdeg) for m in window) < 3.0
+
+
+def test_runtime_kp_change_changes_response(ros_loop):
+    """A P loop lags a ramp by v/kp; `ros2 param set kp` halves the lag at runtime."""
+    servo = ros_loop.subscribe(ServoState, '/servo_state')
+    start_loop(ros_loop, controller=dict(P_ONLY, kp=0.3),
+               trajectory={'profile': 'ramp', 'ramp_az_rate_deg_s': 0.02,
+                           'ramp_el_rate_deg_s': 0.0})
+    wait_tracking(ros_loop, servo)
+    time.sleep(15.0)           # 1/kp = 3.3 s time constant: settle to the steady lag
+    t0 = time.monotonic()
+    time.sleep(2.0)
+    lag_before = mean_error(servo.since(t0))
+    assert lag_before == pytest.approx(1000 * 0.02 / 0.3, rel=0.1)
+    res = ros_loop.set_params('position_controller', {'kp': 0.6})
+    assert res[0].successful, res[0].reason
+    time.sleep(10.0)
+    t1 = time.monotonic()
+    time.sleep(2.0)
+    after = servo.since(t1)
+    assert mean_error(after) == pytest.approx(1000 * 0.02 / 0.6, rel=0.1)
+    kp_index = list(after[-1].gain_names).index('kp')
+    assert after[-1].gain_values[kp_index] == pytest.approx(0.6)
+
+
+def test_rejected_parameters_keep_old_value_and_loop_runs(ros_loop):
+    servo = ros_loop.subscribe(ServoState, '/servo_state')
+    start_loop(ros_loop, controller={'kp': 0.6, 'ki': 0.06})
+    wait_tracking(ros_loop, servo)
+    # ki above the critical integral gain 0.25 kp^2 = 0.09 (eq 7.10)
+    res = ros_loop.set_params('position_controller', {'ki': 0.2})
+    assert not res[0].successful
+    assert 'critical' in res[0].reason and '7.10' in res[0].reason
+    res = ros_loop.set_params('position_controller', {'kp': -1.0})
+    assert not res[0].successful and res[0].reason
+    res = ros_loop.set_params('position_controller', {'kp': math.nan})
+    assert not res[0].successful and 'kp' in res[0].reason
+    res = ros_loop.set_params('velocity_loop_plant', {'rate_limit_deg_s': -0.5})
+    assert not res[0].successful and res[0].reason
+    assert ros_loop.get_params('position_controller', ['kp', 'ki']) == {'kp': 0.6, 'ki': 0.06}
+    n = len(servo)
+    time.sleep(1.0)
+    assert len(servo) - n > 30, 'the loop must keep running after rejected changes'
+    assert servo.last().mode == 'TRACK'
+
+
+def test_stopping_trajectory_holds_position(ros_loop):
+    servo = ros_loop.subscribe(ServoState, '/servo_state')
+    enc = ros_loop.subscribe(EncoderState, '/encoder')
+    # P + feedforward: the hold transient decays with 1/kp = 1.7 s (no slow integral mode)
+    start_loop(ros_loop, controller={'kp': 0.6, 'ki': 0.0, 'feedforward': True},
+               trajectory={'profile': 'ramp', 'ramp_az_rate_deg_s': 0.05})
+    wait_tracking(ros_loop, servo)
+    time.sleep(3.0)
+    assert ros_loop.stop('trajectory_predict') == 0
+    assert wait_until(lambda: servo.last().mode == 'HOLD', 5.0)
+    held_cmd = servo.last().az.command_deg
+    time.sleep(8.0)            # come to rest at the held position
+    t0 = time.monotonic()
+    time.sleep(3.0)
+    held = enc.since(t0)
+    span = max(m.az_deg for m in held) - min(m.az_deg for m in held)
+    assert span < 0.001, f'antenna must hold (moved {span * 1000:.3f} mdeg)'
+    assert abs(held[-1].az_deg - held_cmd) < 0.001
+    assert all(m.mode == 'HOLD' and m.az.command_deg == held_cmd for m in servo.since(t0))
+
+
+def test_stopping_controller_brakes_plant(ros_loop):
+    servo = ros_loop.subscribe(ServoState, '/servo_state')
+    enc = ros_loop.subscribe(EncoderState, '/encoder')
+    start_loop(ros_loop, plant={'command_timeout_s': 0.2},
+               controller={'kp': 0.6, 'ki': 0.06, 'feedforward': True},
+               trajectory={'profile': 'ramp', 'ramp_az_rate_deg_s': 0.1})
+    wait_tracking(ros_loop, servo)
+    time.sleep(3.0)
+    t_move = time.monotonic()
+    time.sleep(1.0)
+    w = enc.since(t_move)
+    assert not any(m.braking for m in w)
+    moving_rate = (w[-1].az_deg - w[0].az_deg) / ((w[-1].tick - w[0].tick) / 50.0)
+    assert moving_rate == pytest.approx(0.1, rel=0.1)
+    t_stop = time.monotonic()
+    assert ros_loop.stop('position_controller') == 0
+    assert wait_until(lambda: enc.last().braking, 2.0), 'plant must brake'
+    brake_msgs = [m for m in enc.since(t_stop) if m.braking]
+    first = brake_msgs[0]
+    after_stop = enc.since(t_stop)
+    # the brake engages within the timeout (+ one tick and the process exit time)
+    assert after_stop.index(first) <= (0.2 + 0.5) * 50
+    # the commanded rate ramps to zero at the 0.4 deg/s^2 limit (0.25 s); the lightly damped
+    # 2-3 Hz structural modes ring on for a few seconds about the rest position
+    time.sleep(2.0)
+    t1 = time.monotonic()
+    time.sleep(1.0)
+    w = enc.since(t1)
+    mean_rate = (w[-1].az_deg - w[0].az_deg) / ((w[-1].tick - w[0].tick) / 50.0)
+    assert abs(mean_rate) < 0.002, f'plant must come to rest (mean rate {mean_rate} deg/s)'
+    assert all(m.braking for m in w)

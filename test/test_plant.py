@@ -1,0 +1,288 @@
+"""Tests of core/plant.py: VelocityLoopPlant (limiters of Fig. 3.7, encoder, brake, params)."""
+
+import math
+import time
+import warnings
+
+import numpy as np
+import pytest
+import control as ct
+
+from antenna_pointing.core import models as M
+from antenna_pointing.core.plant import PlantConfig, PlantSample, VelocityLoopPlant
+
+warnings.filterwarnings("ignore", category=FutureWarning)
+
+TICK = 0.02
+
+
+def run(plant, az_cmd, el_cmd, seconds, **kw):
+    out = []
+    for _ in range(int(round(seconds / TICK))):
+        out.append(plant.step(az_cmd, el_cmd, TICK, **kw))
+    return out
+
+
+def test_at_rest_after_reset():
+    p = VelocityLoopPlant(PlantConfig(), az_deg=123.0, el_deg=33.0)
+    s = run(p, 0.0, 0.0, 2.0)[-1]
+    assert isinstance(s, PlantSample)
+    assert s.t_s == pytest.approx(2.0)
+    assert s.az_deg == pytest.approx(123.0, abs=1e-9)
+    assert s.el_deg == pytest.approx(33.0, abs=1e-9)
+    assert s.beam_el_deg == pytest.approx(33.0, abs=1e-9)
+    assert abs(s.az_rate_deg_s) < 1e-9 and abs(s.el_rate_deg_s) < 1e-9
+    p.reset(1.0, 2.0)
+    s = p.step(0.0, 0.0, TICK)
+    assert (s.az_deg, s.el_deg) == pytest.approx((1.0, 2.0), abs=1e-9)
+    assert s.t_s == pytest.approx(TICK)
+
+
+def naive_axis(plant, i, cmds_per_tick, n_per_tick, rl, al, torque=0.0):
+    """Reference: step the internal discrete model sample by sample with the Fig. 3.7 limiter."""
+    ax = plant._axes[i]
+    x = plant._x[i].copy()
+    u = 0.0
+    dt = plant.dt_s
+    ys = []
+    for c in cmds_per_tick:
+        tgt = min(max(c, -rl), rl)
+        for _ in range(n_per_tick):
+            u += min(max(tgt - u, -al * dt), al * dt)
+            x = ax.A @ x + ax.B @ np.array([u, torque, 0.0])
+        ys.append((ax.C @ x)[0])
+    return np.array(ys), u
+
+
+@pytest.mark.parametrize("model", ["dsn34m", "rigid"])
+def test_closed_form_multistep_equals_sample_by_sample(model):
+    p = VelocityLoopPlant(PlantConfig(model=model), 0.0, 40.0)
+    rng = np.random.default_rng(3)
+    cmds = np.concatenate([rng.uniform(-1.5, 1.5, 40), np.full(40, 0.3), np.zeros(40)])
+    ref, u_ref = naive_axis(p, 1, cmds, 20, 0.8, 0.4, torque=500.0)
+    got = [p.step(0.0, c, TICK, disturbance={"el_torque_nm": 500.0}).el_deg for c in cmds]
+    np.testing.assert_allclose(got, ref, atol=1e-9)
+    assert p.applied_rate_cmd_deg_s()[1] == pytest.approx(u_ref, abs=1e-12)
+
+
+def test_rate_and_accel_limits_respected():
+    p = VelocityLoopPlant(PlantConfig(), 0.0, 45.0)
+    dt = p.dt_s
+    u_prev = 0.0
+    flags = []
+    for k in range(6000):  # 6 s at the internal rate
+        s = p.step(5.0, -5.0, dt)
+        u_az, u_el = p.applied_rate_cmd_deg_s()
+        assert abs(u_az) <= 0.8 + 1e-12 and abs(u_el) <= 0.8 + 1e-12
+        assert abs(u_az - u_prev) <= 0.4 * dt * (1 + 1e-9)
+        u_prev = u_az
+        flags.append((s.az_rate_limited, s.az_accel_limited))
+    assert all(f[0] for f in flags)
+    assert flags[10][1] and not flags[-1][1]  # accelerating at first, at the rate limit later
+    assert u_prev == pytest.approx(0.8)
+    s = run(p, 5.0, -5.0, 10.0)[-1]
+    assert s.az_rate_deg_s == pytest.approx(0.8, abs=1e-3)
+    assert s.el_rate_deg_s == pytest.approx(-0.8, abs=1e-3)
+
+
+def test_accel_limit_timing_at_servo_rate():
+    p = VelocityLoopPlant(PlantConfig(), 0.0, 45.0)
+    samples = run(p, 0.8, 0.0, 3.0)
+    # 0.8 deg/s at 0.4 deg/s^2 takes 2 s: accel-limited during the first 2 s only
+    lim = [s.az_accel_limited for s in samples]
+    assert all(lim[:99]) and not any(lim[101:])
+    assert not any(s.az_rate_limited for s in samples)
+    # a command increment within accel_limit*tick is not flagged
+    p2 = VelocityLoopPlant(PlantConfig(), 0.0, 45.0)
+    assert not p2.step(0.4 * TICK, 0.0, TICK).az_accel_limited
+
+
+def test_limits_disabled():
+    p = VelocityLoopPlant(PlantConfig(limits_enabled=False), 0.0, 45.0)
+    samples = run(p, 5.0, 0.0, 20.0)
+    assert max(s.az_rate_deg_s for s in samples) > 5.0  # the step excites the resonances
+    s = samples[-1]
+    assert s.az_rate_deg_s == pytest.approx(5.0, rel=1e-2)
+    assert not s.az_rate_limited and not s.az_accel_limited
+
+
+def test_brake_decelerates_and_stops():
+    p = VelocityLoopPlant(PlantConfig(), 0.0, 45.0)
+    run(p, 0.8, 0.8, 5.0)
+    samples = run(p, 0.8, 0.8, 6.0, brake=True)
+    # decelerating through the accel limiter: ~2 s from 0.8 deg/s
+    assert samples[25].az_rate_deg_s > 0.1
+    assert p.applied_rate_cmd_deg_s() == (0.0, 0.0)
+    last = samples[-1]
+    # only the lightly damped structural ringing remains (a few mdeg/s)
+    assert abs(last.az_rate_deg_s) < 0.01 and abs(last.el_rate_deg_s) < 0.01
+    assert abs(samples[-1].az_deg - samples[-50].az_deg) < 1e-3
+    # distance covered while braking ~ v^2/(2a) = 0.8 deg
+    assert samples[-1].az_deg - samples[0].az_deg == pytest.approx(0.8, abs=0.05)
+
+
+def test_encoder_quantization():
+    q = 0.001
+    p = VelocityLoopPlant(PlantConfig(encoder_resolution_deg=q), 0.0, 45.0)
+    for s in run(p, 0.0123, 0.0071, 3.0):
+        for v in (s.az_deg, s.el_deg):
+            assert abs(v / q - round(v / q)) < 1e-6
+    assert s.beam_az_deg != pytest.approx(s.az_deg, abs=1e-12)  # beam is not quantized
+
+
+def test_noise_deterministic_with_seed():
+    cfg = PlantConfig(encoder_noise_deg=1e-3, seed=42)
+    a = [s.az_deg for s in run(VelocityLoopPlant(cfg), 0.0, 0.0, 4.0)]
+    b = [s.az_deg for s in run(VelocityLoopPlant(cfg), 0.0, 0.0, 4.0)]
+    c = [s.az_deg for s in run(VelocityLoopPlant(PlantConfig(encoder_noise_deg=1e-3, seed=7)),
+                               0.0, 0.0, 4.0)]
+    assert a == b
+    assert a != c
+    assert np.std(a) == pytest.approx(1e-3, rel=0.2)
+
+
+@pytest.mark.parametrize("changes", [
+    {"rate_limit_deg_s": -1.0},
+    {"accel_limit_deg_s2": float("nan")},
+    {"internal_rate_hz": 0.0},
+    {"encoder_noise_deg": -1e-3},
+    {"encoder_resolution_deg": float("inf")},
+    {"model": "70m"},
+    {"rigid_ko": 0.0},
+    {"seed": -1},
+    {"limits_enabled": "yes"},
+    {"no_such_param": 1},
+])
+def test_rejected_params_keep_old_values(changes):
+    p = VelocityLoopPlant(PlantConfig(), 0.0, 45.0)
+    run(p, 0.3, 0.2, 1.0)
+    before_cfg, before_state = p.config, p.state()
+    reason = p.validate(changes)
+    assert isinstance(reason, str) and reason
+    with pytest.raises(ValueError):
+        p.set_params(**changes)
+    assert p.config == before_cfg
+    np.testing.assert_array_equal(p.state()["x_az"], before_state["x_az"])
+    with pytest.raises(ValueError):
+        VelocityLoopPlant(PlantConfig(**{k: v for k, v in changes.items()
+                                         if k != "no_such_param"} or {"model": "bad"}))
+
+
+def test_set_params_runtime_is_bumpless():
+    p = VelocityLoopPlant(PlantConfig(), 0.0, 45.0)
+    run(p, 0.5, 0.5, 3.0)
+    s0 = p.step(0.5, 0.5, TICK)
+    assert p.validate({"rate_limit_deg_s": 0.3}) is None
+    p.set_params(rate_limit_deg_s=0.3, accel_limit_deg_s2=0.2)
+    s1 = p.step(0.5, 0.5, TICK)
+    assert abs(s1.az_deg - s0.az_deg) < 0.02  # no jump, only motion over one tick
+    assert s1.az_rate_limited
+    # internal-rate change keeps the continuous state
+    pos = p.step(0.3, 0.3, TICK).az_deg
+    p.set_params(internal_rate_hz=500.0)
+    assert p.dt_s == pytest.approx(0.002)
+    s2 = p.step(0.3, 0.3, TICK)
+    assert abs(s2.az_deg - pos) < 0.6 * TICK
+    assert s2.t_s == pytest.approx(s1.t_s + 2 * TICK)
+    # model change: at rest at the current encoder position
+    p.set_params(model="rigid")
+    s3 = p.step(0.0, 0.0, TICK)
+    assert s3.az_deg == pytest.approx(s2.az_deg, abs=1e-3)
+
+
+def test_duration_must_be_multiple_of_internal_step():
+    p = VelocityLoopPlant(PlantConfig())
+    with pytest.raises(ValueError):
+        p.step(0.0, 0.0, 0.0205)
+    with pytest.raises(ValueError):
+        p.step(float("nan"), 0.0, TICK)
+    with pytest.raises(ValueError):
+        p.step(0.0, 0.0, TICK, disturbance={"wind": 1.0})
+
+
+def test_rigid_model_matches_eq_2_3():
+    J, ko = 1.0, 20.0
+    p = VelocityLoopPlant(PlantConfig(model="rigid", rigid_inertia=J, rigid_ko=ko,
+                                      limits_enabled=False), 0.0, 0.0)
+    T = J / ko
+    for k in range(1, 51):
+        s = p.step(0.5, 0.0, 0.001)
+        t = k * 0.001
+        assert s.az_rate_deg_s == pytest.approx(0.5 * (1 - math.exp(-t / T)), abs=1e-9)
+
+
+def test_disturbances():
+    # the velocity-input disturbance enters after the limiters (compare with limits off)
+    p = VelocityLoopPlant(PlantConfig(limits_enabled=False), 0.0, 45.0)
+    q = VelocityLoopPlant(PlantConfig(limits_enabled=False), 0.0, 45.0)
+    for _ in range(100):
+        a = p.step(0.0, 0.0, TICK, disturbance={"el_velocity_deg_s": 0.01})
+        b = q.step(0.0, 0.01, TICK)
+    assert a.el_deg == pytest.approx(b.el_deg, abs=1e-12)  # velocity-input disturbance
+    r = VelocityLoopPlant(PlantConfig(), 0.0, 45.0)
+    samples = run(r, 0.0, 0.0, 20.0, disturbance={"az_torque_nm": 1e5})
+    s = samples[-1]
+    assert abs(s.az_deg) > 1e-4 and s.el_deg == pytest.approx(45.0, abs=1e-9)
+    # the rate PI (type 1 on the rate) rejects a constant torque: the antenna stops again
+    assert abs(s.az_rate_deg_s) < 1e-5
+    assert abs(s.az_deg - samples[-50].az_deg) < 1e-5
+
+
+def test_axis_models_and_elevation_dependent_az():
+    p = VelocityLoopPlant(PlantConfig(az_elevation_dependent=True), 0.0, 10.0)
+    m = p.axis_models()
+    assert set(m) == {"az", "el"}
+    assert isinstance(m["az"], ct.StateSpace) and m["az"].ninputs == 3
+    np.testing.assert_allclose(m["az"].A, M.dsn34m_velocity_loop("az", 10.0).A)
+    p2 = VelocityLoopPlant(PlantConfig(), 0.0, 10.0)
+    np.testing.assert_allclose(p2.axis_models()["az"].A, M.dsn34m_velocity_loop("az", 45.0).A)
+    # moving in elevation switches the AZ model; motion stays continuous
+    s = run(p, 0.1, 0.8, 40.0)[-1]
+    assert s.el_deg > 35.0 and math.isfinite(s.az_deg)
+    assert len(p._az_cache) > 3
+
+
+def p_loop_through_plant(axis, kp, seconds, step_deg=0.020):
+    """Discrete P controller at 50 Hz around the 1-kHz plant, no limits (Fig. 7.7)."""
+    p = VelocityLoopPlant(PlantConfig(limits_enabled=False), 0.0, 0.0)
+    i = 0 if axis == "az" else 1
+    y = 0.0
+    ys = []
+    for _ in range(int(round(seconds / TICK))):
+        u = kp * (step_deg - y)
+        s = p.step(u, 0.0, TICK) if i == 0 else p.step(0.0, u, TICK)
+        y = s.az_deg if i == 0 else s.el_deg
+        ys.append(y)
+    return np.array(ys)
+
+
+@pytest.mark.parametrize("axis", ["az", "el"])
+def test_fig_7_7_through_plant(axis):
+    y = p_loop_through_plant(axis, 0.6, 12.0)
+    t = TICK * np.arange(1, len(y) + 1)
+    out = np.nonzero(np.abs(y - 0.020) > 0.03 * 0.020)[0]
+    ts = t[out[-1] + 1]
+    assert 4.2 <= ts <= 7.8
+    assert y.max() < 0.020 * 1.01
+    # the 1-kHz plant sampled at 50 Hz equals the ZOH model used in the analysis
+    G = M.dsn34m_velocity_loop(axis)
+    cl = ct.feedback(0.6 * M.discretize(G[0, 0], TICK), 1)
+    ref = 0.020 * np.squeeze(ct.step_response(cl, np.arange(0, 12.0 + TICK / 2, TICK)).outputs)
+    np.testing.assert_allclose(y, ref[1:], atol=1e-8)
+    # kp = 1.6: undying (growing) vibrations
+    y16 = p_loop_through_plant(axis, 1.6, 60.0)
+    e = y16 - 0.020
+    early, late = np.ptp(e[500:1000]), np.ptp(e[2500:3000])
+    assert late >= early > 1e-6
+
+
+def test_speed_report(capsys):
+    """Not a timed assertion: prints the real-time factor of two 34-m axes at 1 kHz."""
+    p = VelocityLoopPlant(PlantConfig(), 0.0, 45.0)
+    n = 2000
+    t0 = time.perf_counter()
+    for k in range(n):
+        p.step(0.5 * math.sin(0.01 * k), 0.3 * math.cos(0.013 * k), TICK)
+    el = time.perf_counter() - t0
+    with capsys.disabled():
+        print(f"\n[plant speed] {el / n * 1e6:.1f} us per 20-ms tick, {n * TICK / el:.0f}x real time")

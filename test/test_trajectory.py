@@ -1,0 +1,129 @@
+"""Tests of core/trajectory.py (profiles, predicts table, factory)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from antenna_pointing.core.trajectory import (
+    PROFILE_NAMES, AcquireAndTrack, Fixed, PredictsTable, Ramp, Sine, Step, TrajectorySample,
+    make_profile)
+
+
+def test_fixed_and_step():
+    s = Fixed(12.0, 34.0).sample(5.0)
+    assert (s.az_deg, s.el_deg, s.az_rate_deg_s, s.el_accel_deg_s2) == (12.0, 34.0, 0.0, 0.0)
+    st = Step(t0_s=1.0, az_amplitude_deg=0.02, el_amplitude_deg=-0.01, az_base_deg=5.0,
+              el_base_deg=40.0)
+    assert st.sample(0.99).az_deg == 5.0 and st.sample(0.99).el_deg == 40.0
+    assert st.sample(1.0).az_deg == pytest.approx(5.02)
+    assert st.sample(2.0).el_deg == pytest.approx(39.99)
+
+
+def test_ramp():
+    r = Ramp(az_rate_deg_s=0.1, el_rate_deg_s=-0.05, t0_s=2.0, az_base_deg=1.0, el_base_deg=30.0)
+    assert r.sample(1.0).az_deg == 1.0 and r.sample(1.0).az_rate_deg_s == 0.0
+    s = r.sample(12.0)
+    assert s.az_deg == pytest.approx(2.0) and s.el_deg == pytest.approx(29.5)
+    assert s.az_rate_deg_s == 0.1 and s.el_rate_deg_s == -0.05
+
+
+def test_sine_derivatives_analytic():
+    p = Sine(az_amplitude_deg=2.0, el_amplitude_deg=1.0, period_s=20.0, el_base_deg=45.0)
+    h = 1e-5
+    for t in (0.3, 4.0, 13.7):
+        s, sp, sm = p.sample(t), p.sample(t + h), p.sample(t - h)
+        assert s.az_rate_deg_s == pytest.approx((sp.az_deg - sm.az_deg) / (2 * h), rel=1e-6)
+        assert s.el_accel_deg_s2 == pytest.approx(
+            (sp.el_rate_deg_s - sm.el_rate_deg_s) / (2 * h), rel=1e-5)
+    with pytest.raises(ValueError):
+        Sine(period_s=0.0)
+
+
+def test_acquire_and_track_fig_11_7():
+    p = AcquireAndTrack(t0_s=1.0)
+    assert p.sample(0.0).az_deg == 10.0
+    s = p.sample(1.0)
+    assert s.az_deg == 24.0 and 0 < s.az_rate_deg_s < 0.05
+    assert p.sample(161.0).az_deg == pytest.approx(24.0 + 160 * s.az_rate_deg_s)
+
+
+def _write(tmp_path, text, name="p.csv"):
+    f = tmp_path / name
+    f.write_text(text)
+    return f
+
+
+def test_predicts_spline_rates_accels(tmp_path):
+    t = np.arange(0.0, 101.0, 5.0)
+    az = 100.0 + 0.01 * t ** 2 / 10
+    el = 30.0 + 0.2 * t
+    text = "time_s,az_deg,el_deg\n# comment\n\n" + "\n".join(
+        f"{a},{b},{c}" for a, b, c in zip(t, az, el))
+    p = PredictsTable.from_csv(_write(tmp_path, text))
+    s = p.sample(42.5)
+    assert s.az_deg == pytest.approx(100.0 + 0.001 * 42.5 ** 2, abs=1e-9)   # exact for quadratics
+    assert s.az_rate_deg_s == pytest.approx(0.002 * 42.5, abs=1e-9)
+    assert s.az_accel_deg_s2 == pytest.approx(0.002, abs=1e-9)
+    assert s.el_rate_deg_s == pytest.approx(0.2, abs=1e-9) and not s.out_of_coverage
+    lo, hi = p.sample(-1.0), p.sample(1e4)
+    assert lo.out_of_coverage and hi.out_of_coverage
+    assert lo.az_deg == pytest.approx(az[0]) and hi.el_deg == pytest.approx(el[-1])
+    assert hi.az_rate_deg_s == 0.0
+    assert p.t_start_s == 0.0 and p.t_end_s == 100.0 and p.covers(50.0)
+
+
+def test_predicts_without_header(tmp_path):
+    p = PredictsTable.from_csv(_write(tmp_path, "0,1,10\n1,2,11\n2,3,12\n3,4,13\n"))
+    assert p.sample(1.5).az_deg == pytest.approx(2.5)
+
+
+@pytest.mark.parametrize("text,match", [
+    ("0,1,10\n1,2\n2,3,12\n3,4,13\n", "expected 3 columns"),
+    ("0,1,10\n1,x,11\n2,3,12\n3,4,13\n", "malformed row"),
+    ("0,1,10\n2,2,11\n1,3,12\n3,4,13\n", "strictly increasing"),
+    ("0,1,10\n1,1,10\n1,3,12\n3,4,13\n", "strictly increasing"),
+    ("0,1,10\n1,nan,11\n2,3,12\n3,4,13\n", "not finite"),
+    ("0,1,10\n1,2,96\n2,3,12\n3,4,13\n", "el_deg .* outside"),
+    ("0,1,10\n1,2,-6\n2,3,12\n3,4,13\n", "el_deg .* outside"),
+    ("0,1,10\n1,400,11\n2,3,12\n3,4,13\n", "az_deg .* outside"),
+    ("0,1,10\n1,2,11\n2,3,12\n", "at least 4 rows"),
+    ("time,az,el\n0,1,10\n1,2,11\n2,3,12\n3,4,13\n", "header"),
+    ("", "at least 4 rows"),
+])
+def test_predicts_errors(tmp_path, text, match):
+    with pytest.raises(ValueError, match=match):
+        PredictsTable.from_csv(_write(tmp_path, text))
+
+
+def test_predicts_error_names_line(tmp_path):
+    with pytest.raises(ValueError, match=r"p\.csv:3"):
+        PredictsTable.from_csv(_write(tmp_path, "time_s,az_deg,el_deg\n0,1,10\n1,2\n"))
+
+
+def test_predicts_missing_file(tmp_path):
+    with pytest.raises(ValueError, match="cannot read"):
+        PredictsTable.from_csv(tmp_path / "nope.csv")
+
+
+def test_make_profile(tmp_path):
+    assert set(PROFILE_NAMES) == {"fixed", "step", "ramp", "sine", "acquire_track", "predicts"}
+    assert isinstance(make_profile("fixed", az_deg=1.0), Fixed)
+    assert make_profile("step", az_amplitude_deg=0.02).sample(0.0).az_deg == pytest.approx(0.02)
+    assert isinstance(make_profile("ramp", az_rate_deg_s=0.1), Ramp)
+    assert isinstance(make_profile("sine", period_s=10.0), Sine)
+    assert isinstance(make_profile("acquire_track"), AcquireAndTrack)
+    f = _write(tmp_path, "0,1,10\n1,2,11\n2,3,12\n3,4,13\n")
+    p = make_profile("predicts", path=str(f))
+    assert isinstance(p, PredictsTable)
+    assert isinstance(p.sample(0.5), TrajectorySample)
+    p2 = make_profile("predicts", time_s=[0, 1, 2, 3], az_deg=[1, 2, 3, 4], el_deg=[10] * 4)
+    assert p2.sample(1.0).az_deg == pytest.approx(2.0)
+    with pytest.raises(ValueError, match="unknown profile"):
+        make_profile("zigzag")
+    with pytest.raises(ValueError, match="bad parameters"):
+        make_profile("step", amplitude=1.0)
+    with pytest.raises(ValueError):
+        make_profile("predicts")
+    with pytest.raises(ValueError):
+        make_profile("ramp", az_rate_deg_s=float("nan"))
