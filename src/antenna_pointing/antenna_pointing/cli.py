@@ -45,7 +45,7 @@ def _plot(result: dict, path: str) -> None:
 
 
 def cmd_scenario(args) -> int:
-    from antenna_pointing.core import scenarios
+    from antenna_pointing.core import scenario_index as scenarios
     if args.action == 'list':
         for name in scenarios.list_scenarios():
             print(f'{name:32s} {scenarios.SCENARIOS[name].description}')

@@ -37,12 +37,13 @@ def default_params_file() -> Path | None:
         return None
 
 
-def start_nodes(params_file: Path | None, log_dir: Path, extra: dict[str, list[str]]):
+def start_nodes(params_file: Path | None, log_dir: Path, extra: dict[str, list[str]],
+                nodes=NODES, procs=None):
     env = dict(os.environ)
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     env['PYTHONUNBUFFERED'] = '1'
-    procs = {}
-    for node in NODES:
+    procs = {} if procs is None else procs
+    for node in nodes:
         cmd = [sys.executable, '-m', f'antenna_pointing.nodes.{node}', '--ros-args']
         if params_file:
             cmd += ['--params-file', str(params_file)]
@@ -102,7 +103,8 @@ def main(argv=None) -> int:
         with lock:
             rows.append((time.monotonic(), m.az.command_deg, m.az.encoder_deg,
                          m.az.servo_error_mdeg, m.el.command_deg, m.el.encoder_deg,
-                         m.el.servo_error_mdeg, m.mode, m.dropped_messages))
+                         m.el.servo_error_mdeg, m.mode, m.dropped_messages,
+                         m.az.velocity_command_deg_s, m.el.velocity_command_deg_s))
 
     def on_diag(a: DiagnosticArray):
         for st in a.status:
@@ -115,8 +117,13 @@ def main(argv=None) -> int:
     spin = threading.Thread(target=lambda: _spin(ex), daemon=True)
     spin.start()
 
-    procs = start_nodes(params_file, log_dir, {})
+    # the loop first (plant and controller holding), then the trajectory: its profile time
+    # starts when the loop can follow it
+    procs = start_nodes(params_file, log_dir, {}, nodes=NODES[:2])
     t_start = time.monotonic()
+    while not rows and time.monotonic() - t_start < 30.0:
+        time.sleep(0.1)
+    start_nodes(params_file, log_dir, {}, nodes=NODES[2:], procs=procs)
     t_track = None
     interrupted = False
     try:
@@ -170,17 +177,22 @@ def summarize(data, diag, codes, out: Path, interrupted: bool) -> bool:
     span = t[-1] - t[0]
     rate = (len(data) - 1) / span if span > 0 else float('nan')
 
-    def stats(col):
-        xs = [r[col] for r in data]
+    def stats(col, t_from=0.0):
+        xs = [r[col] for r, tr in zip(data, t) if tr >= t_from] or [float('nan')]
         return math.sqrt(sum(x * x for x in xs) / len(xs)), max(abs(x) for x in xs)
     rms_az, pk_az = stats(3)
     rms_el, pk_el = stats(6)
+    settle = min(10.0, 0.5 * span)
+    trms_az, tpk_az = stats(3, settle)
+    trms_el, tpk_el = stats(6, settle)
     dropped = data[-1][8]
     plant_dropped = diag.get('velocity_loop_plant', {}).get('dropped_total', '0')
     lat = diag.get('velocity_loop_plant', {})
     print(f'summary ({span:.1f} s{" , interrupted" if interrupted else ""}):')
     print(f'  servo error AZ: rms {rms_az:.4f} mdeg, peak {pk_az:.4f} mdeg')
     print(f'  servo error EL: rms {rms_el:.4f} mdeg, peak {pk_el:.4f} mdeg')
+    print(f'  after acquisition (t >= {settle:.0f} s): AZ rms {trms_az:.4f} / peak '
+          f'{tpk_az:.4f} mdeg, EL rms {trms_el:.4f} / peak {tpk_el:.4f} mdeg')
     print(f'  loop rate achieved: {rate:.2f} Hz ({len(data)} servo ticks)')
     if 'latency_p50_ms' in lat:
         print(f'  loop latency encoder->plant: p50 {lat["latency_p50_ms"]} ms, '
@@ -198,8 +210,8 @@ def summarize(data, diag, codes, out: Path, interrupted: bool) -> bool:
             ax[0, j].plot(t, [r[c0 + 1] for r in data], '--', label='encoder')
             ax[0, j].set_ylabel(f'{name} position, deg')
             ax[0, j].legend()
-            ax[1, j].plot(t, [(r[c0] - r[c0 + 1]) * 1000 for r in data])
-            ax[1, j].set_ylabel(f'{name} command - encoder, mdeg')
+            ax[1, j].plot(t, [r[9 + j] for r in data])
+            ax[1, j].set_ylabel(f'{name} velocity command, deg/s')
             ax[2, j].plot(t, [r[c0 + 2] for r in data])
             ax[2, j].set_ylabel(f'{name} servo error, mdeg')
             ax[2, j].set_xlabel('time, s')

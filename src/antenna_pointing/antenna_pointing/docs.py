@@ -1,0 +1,96 @@
+"""The README's parameter tables (from the nodes' own declarations) and scenario results.
+
+    python -m antenna_pointing.docs              # print the parameter tables
+    python -m antenna_pointing.docs --readme     # rewrite README.md's generated sections
+                                                 # (parameters; scenarios: runs them all)
+
+test/test_docs.py checks that README.md lists every declared parameter.
+"""
+from __future__ import annotations
+
+import importlib
+
+NODE_MODULES = {
+    'velocity_loop_plant': ('antenna_pointing.nodes.velocity_loop_plant', ('PARAMS',)),
+    'position_controller': ('antenna_pointing.nodes.position_controller',
+                            ('CONTROLLER_PARAMS', 'NODE_PARAMS')),
+    'trajectory_predict': ('antenna_pointing.nodes.trajectory_predict', ('PARAMS',)),
+    'wind_disturbance': ('antenna_pointing.nodes.wind_disturbance', ('PARAMS',)),
+}
+
+
+def node_params(node: str):
+    mod_name, attrs = NODE_MODULES[node]
+    try:
+        mod = importlib.import_module(mod_name)
+    except ModuleNotFoundError:
+        return None
+    specs = []
+    for a in attrs:
+        specs += list(getattr(mod, a))
+    return specs
+
+
+def _range(s) -> str:
+    if s.choices:
+        return ' / '.join(str(c) for c in s.choices)
+    if s.min is None and s.max is None:
+        return ''
+    return f'[{s.min:g}, {s.max:g}]'
+
+
+def table(node: str) -> str:
+    specs = node_params(node)
+    if specs is None:
+        return ''
+    lines = [f'#### `{node}`', '', '| parameter | default | range | description |',
+             '|---|---|---|---|']
+    for s in specs:
+        default = str(s.default).lower() if isinstance(s.default, bool) else repr(s.default) \
+            if isinstance(s.default, str) else f'{s.default:g}'
+        ro = ' (read-only: set at start)' if s.read_only else ''
+        lines.append(f'| `{s.name}` | {default} | {_range(s)} | {s.description}{ro} |')
+    return '\n'.join(lines) + '\n'
+
+
+def scenario_table() -> str:
+    import json
+    from antenna_pointing.cli import _jsonable
+    from antenna_pointing.core.scenario_index import SCENARIOS
+    lines = ['| scenario | metric | this suite | book |', '|---|---|---|---|']
+    for name, sc in SCENARIOS.items():
+        r = sc.run()
+        m, b = _jsonable(r['metrics']), _jsonable(r['book'])
+        first = True
+        for k, v in m.items():
+            if k not in b:
+                continue
+            fmt = lambda x: (f'{x:.4g}' if isinstance(x, float) else json.dumps(x))  # noqa: E731
+            lines.append(f'| {name if first else ""} | `{k}` | {fmt(v)} | {fmt(b[k])} |')
+            first = False
+    return '\n'.join(lines) + '\n'
+
+
+def _replace(text: str, tag: str, body: str) -> str:
+    begin, end = f'<!-- {tag}:begin -->', f'<!-- {tag}:end -->'
+    i, j = text.index(begin) + len(begin), text.index(end)
+    return text[:i] + '\n' + body + text[j:]
+
+
+def main(argv=None) -> int:
+    import sys
+    from pathlib import Path
+    argv = sys.argv[1:] if argv is None else argv
+    tables = '\n'.join(t for t in (table(n) for n in NODE_MODULES) if t)
+    if '--readme' not in argv:
+        print(tables)
+        return 0
+    readme = Path('README.md')
+    text = _replace(readme.read_text(), 'params', tables)
+    text = _replace(text, 'scenarios', scenario_table())
+    readme.write_text(text)
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
