@@ -133,7 +133,7 @@ def test_stopping_controller_brakes_plant(ros_loop):
                controller={'kp': 0.6, 'ki': 0.06, 'feedforward': True},
                trajectory={'profile': 'ramp', 'ramp_az_rate_deg_s': 0.1})
     wait_tracking(ros_loop, servo)
-    time.sleep(3.0)
+    time.sleep(8.0)            # acquired the ramp (it started before the loop tracked)
     t_move = time.monotonic()
     time.sleep(1.0)
     w = enc.since(t_move)

@@ -245,25 +245,40 @@ def stamp_to_s(stamp) -> float:
 
 
 def run_node(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
-    """Spin a node until SIGINT/SIGTERM; a bad parameter file ends it with a clear message, code 2."""
+    """Spin a node until SIGINT/SIGTERM; a bad parameter file ends it with a clear message, code 2.
+
+    rclpy's own signal handler shuts the context down from inside the signal, which can land in
+    the middle of a message take; here the signal only sets a flag, the executor finishes its
+    current callback, and the node is destroyed and the context shut down in order.
+    """
+    import signal
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
     args = sys.argv if args is None else args
     try:
-        rclpy.init(args=args)
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as exc:  # e.g. a malformed --params-file: rcl cannot parse it
         print(f'error: cannot start: {exc}', file=sys.stderr)
         return 2
+    stop = threading.Event()
+
+    def on_signal(signum, frame):
+        stop.set()
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
     node = None
+    executor = SingleThreadedExecutor()
     try:
         node = node_factory()
-        rclpy.spin(node)
+        executor.add_node(node)
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
     except StartupError as exc:
         print(f'error: cannot start: {exc}', file=sys.stderr)
         return 2
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
     finally:
+        executor.shutdown()
         if node is not None:
             node.destroy_node()
-        if rclpy.ok():
-            rclpy.try_shutdown()
+        rclpy.try_shutdown()
     return 0

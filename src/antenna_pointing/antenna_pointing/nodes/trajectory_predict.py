@@ -114,6 +114,9 @@ class TrajectoryPredictNode(Node):
         if not any(k in PROFILE_KEYS for k in changes):
             return None
         try:
+            if changes.get('predicts_file'):
+                # a new file is checked at once, whichever profile is active
+                make_profile('predicts', path=changes['predicts_file'])
             self._candidate_profile = build_profile(candidate)
         except (ValueError, OSError) as exc:
             self.last_error = str(exc)
