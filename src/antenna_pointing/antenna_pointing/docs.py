@@ -1,8 +1,9 @@
 """The README's parameter tables (from the nodes' own declarations) and scenario results.
 
     python -m antenna_pointing.docs              # print the parameter tables
-    python -m antenna_pointing.docs --readme     # rewrite README.md's generated sections
-                                                 # (parameters; scenarios: runs them all)
+    python -m antenna_pointing.docs --readme     # rewrite README.md's parameter tables
+    python -m antenna_pointing.docs --readme --scenarios   # ... and the scenario results
+                                                           # (runs every scenario)
 
 test/test_docs.py checks that README.md lists every declared parameter.
 """
@@ -87,7 +88,8 @@ def main(argv=None) -> int:
         return 0
     readme = Path('README.md')
     text = _replace(readme.read_text(), 'params', tables)
-    text = _replace(text, 'scenarios', scenario_table())
+    if '--scenarios' in argv:
+        text = _replace(text, 'scenarios', scenario_table())
     readme.write_text(text)
     return 0
 

@@ -24,12 +24,13 @@ Topics
 from __future__ import annotations
 
 from antenna_interfaces.msg import (EncoderState, PointingCommand, ServoAxis, ServoState,
-                                    VelocityCommand)
+                                    VelocityCommand, WindDisturbance)
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from antenna_pointing.core.controller import PositionController
+from antenna_pointing.core.stow import STOW, StowParams, WindStow
 from antenna_pointing.nodes.common import (DiagnosticState, InputGuard, ParameterBridge,
                                            ParamSpec, StartupError, all_finite,
                                            publish_diagnostics, run_node, stamp_to_s)
@@ -73,6 +74,21 @@ NODE_PARAMS = [
     ParamSpec('el_min_deg', 0.0, 'Elevation soft limit, deg.', min=-90.0, max=180.0),
     ParamSpec('el_max_deg', 90.0, 'Elevation soft limit, deg.', min=-90.0, max=180.0),
 ]
+STOW_PARAMS = [
+    ParamSpec('stow_enabled', True, 'Wind stow: drive to the stow position above '
+              'stow_wind_speed_m_s and refuse to track until released.'),
+    ParamSpec('stow_wind_speed_m_s', 20.0, 'Mean wind speed that engages the stow (20 m/s = '
+              '72 km/h, the 34-m operating limit).', min=0.0, max=100.0),
+    ParamSpec('stow_release_wind_speed_m_s', 15.0, 'The wind must stay below this speed '
+              '(lower than the stow speed) ...', min=0.0, max=100.0),
+    ParamSpec('stow_release_hold_s', 600.0, '... for this long before tracking is allowed '
+              'again.', min=0.0, max=86400.0),
+    ParamSpec('stow_el_deg', 90.0, 'Stow elevation (zenith); azimuth stays where it was.',
+              min=-90.0, max=180.0),
+]
+STOW_KEYS = {'stow_enabled': 'enabled', 'stow_wind_speed_m_s': 'stow_speed_m_s',
+             'stow_release_wind_speed_m_s': 'release_speed_m_s',
+             'stow_release_hold_s': 'release_hold_s'}
 CONTROLLER_KEYS = tuple(s.name for s in CONTROLLER_PARAMS)
 GAIN_NAMES = ('kp', 'ki', 'kaw', 'cpp_ko', 'cpp_kv', 'cpp_beta', 'rate_limit_deg_s',
               'accel_limit_deg_s2')
@@ -85,13 +101,17 @@ class PositionControllerNode(Node):
 
     def __init__(self):
         super().__init__(NODE_NAME)
-        self.params = ParameterBridge(self, CONTROLLER_PARAMS + NODE_PARAMS, self._validate)
+        self.params = ParameterBridge(self, CONTROLLER_PARAMS + NODE_PARAMS + STOW_PARAMS,
+                                      self._validate)
         v = self.params.values
         self.dt_s = 1.0 / v['servo_rate_hz']
         try:
             self.ctl = PositionController(self.dt_s, **{k: v[k] for k in CONTROLLER_KEYS})
+            self.stow = WindStow(StowParams(**{STOW_KEYS[k]: v[k] for k in STOW_KEYS}))
         except ValueError as exc:
             raise StartupError(str(exc)) from exc
+        self.wind_speed_m_s: float | None = None
+        self.stow_az = 0.0
         self.guard = InputGuard(self)
         self.cmd: PointingCommand | None = None
         self.cmd_rx_s: float | None = None
@@ -108,6 +128,7 @@ class PositionControllerNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
         self.create_subscription(PointingCommand, 'pointing_command', self._on_command, qos)
         self.create_subscription(EncoderState, 'encoder', self._on_encoder, qos)
+        self.create_subscription(WindDisturbance, 'wind_disturbance', self._on_wind, 10)
         self.create_timer(self.dt_s, self._watchdog)
         self.create_timer(1.0, self._diagnostics)
         self.get_logger().info(f'PI position loop at {v["servo_rate_hz"]:g} Hz: '
@@ -119,10 +140,15 @@ class PositionControllerNode(Node):
             return 'az_min_deg must be below az_max_deg'
         if candidate['el_min_deg'] >= candidate['el_max_deg']:
             return 'el_min_deg must be below el_max_deg'
+        if not hasattr(self, 'ctl'):
+            return None  # at start-up the constructors validate the full set
+        stow_changes = {STOW_KEYS[k]: candidate[k] for k in STOW_KEYS if k in changes}
+        if stow_changes:
+            reason = self.stow.validate(stow_changes)
+            if reason:
+                return reason
         ctl_changes = {k: candidate[k] for k in CONTROLLER_KEYS if k in changes}
-        if not ctl_changes or not hasattr(self, 'ctl'):
-            return None  # at start-up the controller constructor validates the full set
-        return self.ctl.validate(ctl_changes)
+        return self.ctl.validate(ctl_changes) if ctl_changes else None
 
     def _apply_params(self) -> None:
         changes = self.params.take_pending()
@@ -130,6 +156,9 @@ class PositionControllerNode(Node):
         if ctl_changes:
             self.ctl.set_params(**ctl_changes)
             self.get_logger().info(f'applied {ctl_changes}')
+        stow_changes = {STOW_KEYS[k]: v for k, v in changes.items() if k in STOW_KEYS}
+        if stow_changes:
+            self.stow.set_params(**stow_changes)
 
     # -- inputs -----------------------------------------------------------------------------
     def _on_command(self, msg: PointingCommand) -> None:
@@ -146,6 +175,12 @@ class PositionControllerNode(Node):
             return
         self.cmd = msg
         self.cmd_rx_s = self._now_s()
+
+    def _on_wind(self, msg: WindDisturbance) -> None:
+        if not all_finite(msg.mean_speed_m_s) or not 0.0 <= msg.mean_speed_m_s < 200.0:
+            self.guard.drop('/wind_disturbance', f'mean speed {msg.mean_speed_m_s!r} m/s')
+            return
+        self.wind_speed_m_s = msg.mean_speed_m_s
 
     def _on_encoder(self, msg: EncoderState) -> None:
         if not all_finite(msg.az_deg, msg.el_deg):
@@ -165,7 +200,21 @@ class PositionControllerNode(Node):
             self.get_logger().info(f'initialized at encoder az {msg.az_deg:.4f}, '
                                    f'el {msg.el_deg:.4f} deg')
         fresh = self.cmd is not None and now_s - self.cmd_rx_s <= v['command_timeout_s']
-        if fresh:
+        was_stowed = self.stow.state == STOW
+        if self.wind_speed_m_s is not None:
+            self.stow.update(now_s, self.wind_speed_m_s)
+        if self.stow.state == STOW:
+            if not was_stowed:
+                self.stow_az = msg.az_deg
+                self.get_logger().warning(f'WIND STOW: {self.stow.reason}')
+            self.mode = 'STOW'
+            r_az, r_el, v_az, v_el = self.stow_az, v['stow_el_deg'], 0.0, 0.0
+        elif was_stowed:
+            self.get_logger().info(f'wind stow released: {self.stow.reason}')
+            self.mode = 'HOLD'
+            self.hold_az, self.hold_el = msg.az_deg, msg.el_deg
+            r_az, r_el, v_az, v_el = self.hold_az, self.hold_el, 0.0, 0.0
+        elif fresh:
             if self.mode != 'TRACK':
                 self.get_logger().info('pointing commands received: tracking')
             self.mode = 'TRACK'
@@ -241,13 +290,19 @@ class PositionControllerNode(Node):
 
     def _diagnostics(self) -> None:
         level = {'TRACK': DiagnosticStatus.OK, 'HOLD': DiagnosticStatus.WARN,
+                 'STOW': DiagnosticStatus.WARN,
                  'NO_ENCODER': DiagnosticStatus.ERROR}.get(self.mode, DiagnosticStatus.OK)
         msg = {'TRACK': 'tracking', 'HOLD': 'holding position: no pointing command',
+               'STOW': f'wind stow: {self.stow.reason}',
                'NO_ENCODER': 'no encoder: commanding zero rate'}.get(self.mode, self.mode)
         st = DiagnosticState(level, msg, {'mode': self.mode, 'ticks': self.ticks,
                                           'encoder_losses': self.encoder_losses,
                                           'controller_type':
-                                              self.params.values['controller_type']})
+                                              self.params.values['controller_type'],
+                                          'stow_state': self.stow.state,
+                                          'stow_reason': self.stow.reason,
+                                          'stow_engagements': self.stow.engagements,
+                                          'wind_speed_m_s': self.wind_speed_m_s})
         publish_diagnostics(self, self.pub_diag, NODE_NAME, st, self.guard, self.params)
 
     def _now_s(self) -> float:

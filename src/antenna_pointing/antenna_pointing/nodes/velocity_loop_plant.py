@@ -7,6 +7,8 @@ brake to zero rate (through the acceleration limiter) and the node says so on /d
 
 Topics
   sub /velocity_command   antenna_interfaces/VelocityCommand  deg/s
+  sub /wind_disturbance   antenna_interfaces/WindDisturbance  drive torque N m (wind models 2 and
+                          steady), velocity-loop input deg/s (model 3); zero when stale
   pub /encoder            antenna_interfaces/EncoderState     deg, deg/s, servo rate
   pub /joint_states       sensor_msgs/JointState              rad, rad/s (REP 103), servo rate
   pub /diagnostics        diagnostic_msgs/DiagnosticArray     1 Hz
@@ -15,7 +17,7 @@ from __future__ import annotations
 
 import math
 
-from antenna_interfaces.msg import EncoderState, VelocityCommand
+from antenna_interfaces.msg import EncoderState, VelocityCommand, WindDisturbance
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy
@@ -57,7 +59,12 @@ PARAMS = [
               read_only=True),
     ParamSpec('command_timeout_s', 0.2, 'Brake when no velocity command arrived for this long.',
               min=0.01, max=60.0),
+    ParamSpec('wind_timeout_s', 1.0, 'Wind disturbance older than this is dropped (zero wind).',
+              min=0.01, max=60.0),
 ]
+#: Disturbances beyond these are garbage: dropped (N m, deg/s).
+MAX_WIND_TORQUE_NM = 1e8
+MAX_WIND_VELOCITY_DEG_S = 10.0
 PLANT_KEYS = ('model', 'rate_limit_deg_s', 'accel_limit_deg_s2', 'limits_enabled',
               'encoder_resolution_deg', 'encoder_noise_deg', 'seed', 'rigid_inertia', 'rigid_ko')
 
@@ -98,6 +105,9 @@ class VelocityLoopPlantNode(Node):
         self.pub_js = self.create_publisher(JointState, 'joint_states', 10)
         self.pub_diag = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
         self.create_subscription(VelocityCommand, 'velocity_command', self._on_command, qos)
+        self.create_subscription(WindDisturbance, 'wind_disturbance', self._on_wind, qos)
+        self.wind: dict | None = None
+        self.wind_rx_s = -1e18
         self.timer = self.create_timer(self.dt_s, self._tick)
         self.create_timer(1.0, self._diagnostics)
         self.get_logger().info(
@@ -138,6 +148,21 @@ class VelocityLoopPlantNode(Node):
             if enc_ns == self.last_enc_stamp_ns:
                 self.answered = True
 
+    def _on_wind(self, msg: WindDisturbance) -> None:
+        torques = (msg.az_torque_nm, msg.el_torque_nm)
+        vels = (msg.az_velocity_deg_s, msg.el_velocity_deg_s)
+        if not all_finite(*torques, *vels):
+            self.guard.drop('/wind_disturbance', 'non-finite value')
+            return
+        if max(map(abs, torques)) > MAX_WIND_TORQUE_NM or \
+                max(map(abs, vels)) > MAX_WIND_VELOCITY_DEG_S:
+            self.guard.drop('/wind_disturbance', 'disturbance out of range')
+            return
+        self.wind = {'az_torque_nm': msg.az_torque_nm, 'el_torque_nm': msg.el_torque_nm,
+                     'az_velocity_deg_s': msg.az_velocity_deg_s,
+                     'el_velocity_deg_s': msg.el_velocity_deg_s}
+        self.wind_rx_s = self.get_clock().now().nanoseconds * 1e-9
+
     # -- servo tick -------------------------------------------------------------------------
     def _tick(self) -> None:
         self._apply_params()
@@ -157,7 +182,10 @@ class VelocityLoopPlantNode(Node):
             if not self.answered and not stale:
                 self.missed_ticks += 1
         self.last_tick_ns = now.nanoseconds
-        s = self.plant.step(self.cmd_az, self.cmd_el, self.dt_s, brake=self.braking)
+        wind = self.wind if now_s - self.wind_rx_s <= self.params.values['wind_timeout_s'] \
+            else None
+        s = self.plant.step(self.cmd_az, self.cmd_el, self.dt_s, brake=self.braking,
+                            disturbance=wind)
         self.tick += 1
         msg = EncoderState()
         msg.header.stamp = now.to_msg()

@@ -1,0 +1,92 @@
+"""Wind stow: a hysteresis state machine on the mean wind speed (ROS-free).
+
+Above ``stow_speed_m_s`` the antenna goes to its stow position and refuses to track; it is
+released only after the mean wind has stayed below ``release_speed_m_s`` (lower than the stow
+speed) for ``release_hold_s`` seconds. The book gives no stow speeds; the defaults follow the
+DSN 34-m antennas' operating envelope (full operation in winds up to 72 km/h = 20 m/s), with
+release at 15 m/s (54 km/h) held for 10 minutes: documented choices, all parameters.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+NORMAL = 'NORMAL'
+STOW = 'STOW'
+
+
+@dataclass
+class StowParams:
+    enabled: bool = True
+    stow_speed_m_s: float = 20.0
+    release_speed_m_s: float = 15.0
+    release_hold_s: float = 600.0
+
+
+def validate_stow(p: dict) -> str | None:
+    for k in ('stow_speed_m_s', 'release_speed_m_s', 'release_hold_s'):
+        v = p[k]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+            return f'{k} must be a finite number >= 0 (got {v!r})'
+    if p['release_speed_m_s'] >= p['stow_speed_m_s']:
+        return (f'release_speed_m_s ({p["release_speed_m_s"]:g}) must be below stow_speed_m_s '
+                f'({p["stow_speed_m_s"]:g}) for hysteresis')
+    return None
+
+
+class WindStow:
+    """``update(t_s, mean_speed_m_s) -> state``; ``state`` is NORMAL or STOW, ``reason`` says why."""
+
+    def __init__(self, params: StowParams | None = None):
+        self.params = params or StowParams()
+        reason = validate_stow(vars(self.params))
+        if reason:
+            raise ValueError(reason)
+        self.state = NORMAL
+        self.reason = 'wind below the stow speed'
+        self._calm_since: float | None = None
+        self.engagements = 0
+
+    def validate(self, changes: dict) -> str | None:
+        merged = {**vars(self.params), **changes}
+        unknown = set(changes) - set(vars(self.params))
+        if unknown:
+            return f'unknown stow parameters {sorted(unknown)}'
+        return validate_stow(merged)
+
+    def set_params(self, **changes) -> None:
+        reason = self.validate(changes)
+        if reason:
+            raise ValueError(reason)
+        for k, v in changes.items():
+            setattr(self.params, k, v)
+
+    def update(self, t_s: float, mean_speed_m_s: float) -> str:
+        p = self.params
+        if not p.enabled:
+            if self.state == STOW:
+                self.state, self.reason = NORMAL, 'wind stow disabled'
+            return self.state
+        if self.state == NORMAL:
+            if mean_speed_m_s > p.stow_speed_m_s:
+                self.state = STOW
+                self.engagements += 1
+                self._calm_since = None
+                self.reason = (f'wind {mean_speed_m_s:.1f} m/s above the stow speed '
+                               f'{p.stow_speed_m_s:g} m/s')
+            return self.state
+        # STOW: release after the wind stayed below the release speed for the hold time
+        if mean_speed_m_s < p.release_speed_m_s:
+            if self._calm_since is None:
+                self._calm_since = t_s
+            if t_s - self._calm_since >= p.release_hold_s:
+                self.state = NORMAL
+                self.reason = (f'wind below {p.release_speed_m_s:g} m/s for '
+                               f'{p.release_hold_s:g} s: released')
+                return self.state
+            self.reason = (f'stowed: wind {mean_speed_m_s:.1f} m/s below release speed for '
+                           f'{t_s - self._calm_since:.0f} of {p.release_hold_s:g} s')
+        else:
+            self._calm_since = None
+            self.reason = f'stowed: wind {mean_speed_m_s:.1f} m/s'
+        return self.state

@@ -1,0 +1,204 @@
+"""wind_disturbance: steady wind torques and wind gusts (Ch. 5) at the plant inputs, as a ROS 2 node.
+
+Thin adapter over `core.wind`: a timer at `output_rate_hz` (default 50 Hz) publishes
+
+* the steady wind torques about AZ and EL (eq 5.1-5.10, Table 5.1; `SteadyWind`) for the yaw angle
+  `direction_deg - antenna azimuth` and the antenna elevation taken from /encoder (AZ 0 / EL 45
+  until the first encoder message), if `steady_enabled`;
+* the gusts of `gust_model` (Fig. 5.8; `GustGenerator`), if `gusts_enabled`:
+  model 2: axis torques `az_torque_nm`, `el_torque_nm` (added to the steady torques);
+  model 3: velocities at the velocity-loop input `az_velocity_deg_s`, `el_velocity_deg_s`
+  (eq 5.39-5.40, drive gain `drive_gain_nms_deg`);
+  model 1: the dish force `dish_force_n` (eq 5.26-5.27, book force scaling) AND its rigid-body
+  equivalent axis torques added to `az_torque_nm`, `el_torque_nm`
+  (`core.wind.model1_equivalent_disturbance`), so a plant that only adds torques and velocities
+  sees all three models.
+
+A plant consuming the message adds `az_torque_nm`/`el_torque_nm` to its torque inputs and
+`az_velocity_deg_s`/`el_velocity_deg_s` to its velocity inputs (`VelocityLoopPlant.step(...,
+disturbance=...)` keys of the same names).
+
+Wind speed: `mean_speed_m_s` is the canonical parameter.  `mean_speed_kmh` is a convenience: -1
+(default) means unused; setting it to a value >= 0 (at start-up or at runtime, alone or together
+with `mean_speed_m_s`) sets `mean_speed_m_s = mean_speed_kmh / 3.6` -- **km/h wins** when both
+are given.  After `mean_speed_m_s` is set alone, a used `mean_speed_kmh` is re-synced to it.
+
+Topics
+  sub /encoder            antenna_interfaces/EncoderState     az_deg, el_deg (non-finite dropped)
+  pub /wind_disturbance   antenna_interfaces/WindDisturbance  output rate
+  pub /diagnostics        diagnostic_msgs/DiagnosticArray     1 Hz
+"""
+from __future__ import annotations
+
+import math
+
+from antenna_interfaces.msg import EncoderState, WindDisturbance
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from antenna_pointing.core import wind
+from antenna_pointing.nodes.common import (DiagnosticState, InputGuard, ParameterBridge,
+                                           ParamSpec, StartupError, all_finite,
+                                           publish_diagnostics, run_node)
+
+NODE_NAME = 'wind_disturbance'
+
+PARAMS = [
+    ParamSpec('mean_speed_m_s', wind.kmh_to_m_s(32.0), 'Mean wind speed v_m (m/s), canonical '
+              '(Table 5.2: 32 km/h = 8.89 m/s).', min=0.0, max=100.0),
+    ParamSpec('mean_speed_kmh', -1.0, 'Convenience: mean wind speed in km/h; -1 = unused. When set '
+              '(>= 0) it sets mean_speed_m_s = value/3.6 (km/h wins if both are set).',
+              min=-1.0, max=360.0),
+    ParamSpec('direction_deg', 0.0, 'Wind direction (deg, same frame as azimuth); yaw angle = '
+              'direction - azimuth (Ch. 5.1.3).', min=-360.0, max=360.0),
+    ParamSpec('terrain_z_m', 20.0, 'Height of the dish centre above ground z (eq 5.15), m; > '
+              'terrain_z0_m.', min=0.01, max=1000.0),
+    ParamSpec('terrain_z0_m', 0.15, 'Terrain roughness height z0 (eq 5.15), m (Goldstone 0.1-0.3).',
+              min=1e-4, max=100.0),
+    ParamSpec('gust_model', 2, 'Gust model (Fig. 5.8): 1 force on the dish, 2 torque at the drives, '
+              '3 velocity at the velocity-loop input.', min=1, max=3, choices=(1, 2, 3)),
+    ParamSpec('steady_enabled', True, 'Publish the steady (mean) wind torques (Ch. 5.1).'),
+    ParamSpec('gusts_enabled', True, 'Publish the wind gusts (Ch. 5.2).'),
+    ParamSpec('seed', 0, 'Seed of the gust white noise (a change restarts the noise stream).',
+              min=0, max=2**31 - 1),
+    ParamSpec('drive_gain_nms_deg', wind.KD_34M, 'Model 3: drive gain kd of filter F (eq 5.39-5.40), '
+              'N m s/deg (34-m: 1.1e8).', min=1.0, max=1e12),
+    ParamSpec('output_rate_hz', 50.0, 'Publication rate; the Davenport filter is discretized for '
+              'it (eq 5.17 at 50 Hz).', min=1.0, max=1000.0, read_only=True),
+]
+
+_GUST_KEYS = {'mean_speed_m_s': 'mean_speed_m_s', 'terrain_z_m': 'z_m', 'terrain_z0_m': 'z0_m',
+              'gust_model': 'model', 'seed': 'seed', 'drive_gain_nms_deg': 'kd_nms_deg',
+              'direction_deg': 'direction_deg'}
+
+
+def _effective_speed(values: dict, changes: dict) -> float:
+    """mean_speed_m_s after `changes`, with the km/h convenience (km/h wins)."""
+    kmh = changes.get('mean_speed_kmh')
+    if kmh is not None and kmh >= 0:
+        return wind.kmh_to_m_s(kmh)
+    return values['mean_speed_m_s']
+
+
+def gust_kwargs(values: dict) -> dict:
+    return {core: values[ros] for ros, core in _GUST_KEYS.items()}
+
+
+class WindDisturbanceNode(Node):
+
+    def __init__(self):
+        super().__init__(NODE_NAME)
+        self.params = ParameterBridge(self, PARAMS, self._validate)
+        v = self.params.values
+        if v['mean_speed_kmh'] >= 0:       # km/h given at start-up: it wins
+            v['mean_speed_m_s'] = wind.kmh_to_m_s(v['mean_speed_kmh'])
+            self.set_parameters([Parameter('mean_speed_m_s', value=v['mean_speed_m_s'])])
+            self.params.take_pending()
+        self.dt_s = 1.0 / v['output_rate_hz']
+        try:
+            self.steady = wind.SteadyWind(v['direction_deg'], v['mean_speed_m_s'])
+            self.gusts = wind.GustGenerator(dt_s=self.dt_s, **gust_kwargs(v))
+        except ValueError as exc:
+            raise StartupError(str(exc)) from exc
+        self.guard = InputGuard(self)
+        self.az_deg, self.el_deg = 0.0, 45.0
+        self.encoder_seen = False
+        self.published = 0
+        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                         history=HistoryPolicy.KEEP_LAST)
+        self.pub = self.create_publisher(WindDisturbance, 'wind_disturbance', qos)
+        self.pub_diag = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        self.create_subscription(EncoderState, 'encoder', self._on_encoder, qos)
+        self.create_timer(self.dt_s, self._tick)
+        self.create_timer(1.0, self._diagnostics)
+        self.get_logger().info(
+            f'wind {v["mean_speed_m_s"]:.3g} m/s from {v["direction_deg"]:g} deg, gust model '
+            f'{v["gust_model"]}, {v["output_rate_hz"]:g} Hz')
+
+    # -- parameters -------------------------------------------------------------------------
+    def _validate(self, candidate: dict, changes: dict) -> str | None:
+        kmh = candidate['mean_speed_kmh']
+        if -1.0 < kmh < 0.0:
+            return f'mean_speed_kmh must be -1 (unused) or >= 0 (got {kmh})'
+        cand = dict(candidate)
+        cand['mean_speed_m_s'] = _effective_speed(candidate, changes)
+        if not hasattr(self, 'gusts'):
+            # start-up: check the whole set with a throw-away core object
+            try:
+                wind.GustGenerator(dt_s=1.0 / cand['output_rate_hz'], **gust_kwargs(cand))
+            except ValueError as exc:
+                return str(exc)
+            return None
+        return (self.gusts.validate(gust_kwargs(cand))
+                or self.steady.validate({'direction_deg': cand['direction_deg'],
+                                         'mean_speed_m_s': cand['mean_speed_m_s']}))
+
+    def _apply_params(self) -> None:
+        changes = self.params.take_pending()
+        if not changes:
+            return
+        v = self.params.values
+        speed = _effective_speed(v, changes)
+        kmh_used = 'mean_speed_kmh' in changes and changes['mean_speed_kmh'] >= 0
+        v['mean_speed_m_s'] = speed
+        self.gusts.set_params(**gust_kwargs(v))
+        self.steady.set_params(direction_deg=v['direction_deg'], mean_speed_m_s=speed)
+        # keep the two speed parameters consistent (outside the on-set callback)
+        if kmh_used:
+            self.set_parameters([Parameter('mean_speed_m_s', value=speed)])
+        elif 'mean_speed_m_s' in changes and v['mean_speed_kmh'] >= 0:
+            kmh = wind.m_s_to_kmh(speed)
+            if abs(kmh - v['mean_speed_kmh']) > 1e-9 * max(1.0, kmh):
+                self.set_parameters([Parameter('mean_speed_kmh', value=kmh)])
+        self.get_logger().info(f'applied {changes}')
+
+    # -- inputs -----------------------------------------------------------------------------
+    def _on_encoder(self, msg: EncoderState) -> None:
+        if not all_finite(msg.az_deg, msg.el_deg):
+            self.guard.drop('/encoder', 'non-finite az/el')
+            return
+        self.az_deg, self.el_deg = msg.az_deg, msg.el_deg
+        self.encoder_seen = True
+
+    # -- output -----------------------------------------------------------------------------
+    def _tick(self) -> None:
+        self._apply_params()
+        v = self.params.values
+        msg = WindDisturbance()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.frame_id = 'antenna'
+        msg.mean_speed_m_s = float(v['mean_speed_m_s'])
+        msg.direction_deg = float(v['direction_deg'])
+        msg.gust_model = int(v['gust_model'])
+        taz = tel = 0.0
+        if v['steady_enabled']:
+            taz, tel = self.steady.torques(self.az_deg, self.el_deg)
+        g = self.gusts.step(self.az_deg)            # the noise stream runs even when disabled
+        if v['gusts_enabled']:
+            taz += g['az_torque_nm']
+            tel += g['el_torque_nm']
+            msg.az_velocity_deg_s = float(g['az_velocity_deg_s'])
+            msg.el_velocity_deg_s = float(g['el_velocity_deg_s'])
+            msg.dish_force_n = float(g['dish_force_n'])
+        msg.az_torque_nm, msg.el_torque_nm = float(taz), float(tel)
+        self.pub.publish(msg)
+        self.published += 1
+
+    def _diagnostics(self) -> None:
+        v = self.params.values
+        st = DiagnosticState(DiagnosticStatus.OK if self.encoder_seen else DiagnosticStatus.WARN,
+                             'publishing' if self.encoder_seen else
+                             'publishing; no /encoder yet (yaw from AZ 0, EL 45)',
+                             {'published': self.published, 'mean_speed_m_s': v['mean_speed_m_s'],
+                              'gust_model': v['gust_model'], 'alpha': f'{self.gusts.alpha:.4f}'})
+        publish_diagnostics(self, self.pub_diag, NODE_NAME, st, self.guard, self.params)
+
+
+def main(args=None) -> int:
+    return run_node(WindDisturbanceNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
