@@ -17,14 +17,21 @@ next tick bumplessly (the integrator absorbs the change).
 Topics
   sub /pointing_command  antenna_interfaces/PointingCommand  deg, deg/s
   sub /encoder           antenna_interfaces/EncoderState     deg
+  sub /pointing_correction antenna_interfaces/PointingCorrection  mdeg, added to the command:
+                         the latest correction of each source (rf_sensor scan offsets and RF
+                         beam loop, tlc_lookup), az += az + xel/cos(el), el += el; a source
+                         silent for correction_timeout_s is dropped
+  sub /wind_disturbance  antenna_interfaces/WindDisturbance  mean wind speed for the wind stow
   pub /velocity_command  antenna_interfaces/VelocityCommand  deg/s, one per encoder sample
   pub /servo_state       antenna_interfaces/ServoState       per encoder sample
   pub /diagnostics       diagnostic_msgs/DiagnosticArray     1 Hz
 """
 from __future__ import annotations
 
-from antenna_interfaces.msg import (EncoderState, PointingCommand, ServoAxis, ServoState,
-                                    VelocityCommand, WindDisturbance)
+import math
+
+from antenna_interfaces.msg import (EncoderState, PointingCommand, PointingCorrection, ServoAxis,
+                                    ServoState, VelocityCommand, WindDisturbance)
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -69,6 +76,10 @@ NODE_PARAMS = [
               'this long.', min=0.01, max=60.0),
     ParamSpec('encoder_timeout_s', 0.1, 'Command zero rate and report ERROR when no encoder '
               'sample arrived for this long.', min=0.005, max=10.0),
+    ParamSpec('correction_timeout_s', 2.0, 'A /pointing_correction source silent for this '
+              'long no longer corrects the command.', min=0.01, max=3600.0),
+    ParamSpec('max_correction_mdeg', 500.0, 'Corrections beyond this magnitude are dropped '
+              'as bad input.', min=0.0, max=100000.0),
     ParamSpec('az_min_deg', -270.0, 'Azimuth soft limit (cable wrap), deg.', min=-720.0, max=720.0),
     ParamSpec('az_max_deg', 270.0, 'Azimuth soft limit (cable wrap), deg.', min=-720.0, max=720.0),
     ParamSpec('el_min_deg', 0.0, 'Elevation soft limit, deg.', min=-90.0, max=180.0),
@@ -111,6 +122,7 @@ class PositionControllerNode(Node):
         except ValueError as exc:
             raise StartupError(str(exc)) from exc
         self.wind_speed_m_s: float | None = None
+        self.corrections: dict[str, tuple[float, float, float, float]] = {}  # src -> az, el, xel, t
         self.stow_az = 0.0
         self.guard = InputGuard(self)
         self.cmd: PointingCommand | None = None
@@ -129,6 +141,8 @@ class PositionControllerNode(Node):
         self.create_subscription(PointingCommand, 'pointing_command', self._on_command, qos)
         self.create_subscription(EncoderState, 'encoder', self._on_encoder, qos)
         self.create_subscription(WindDisturbance, 'wind_disturbance', self._on_wind, 10)
+        self.create_subscription(PointingCorrection, 'pointing_correction', self._on_correction,
+                                 qos)
         self.create_timer(self.dt_s, self._watchdog)
         self.create_timer(1.0, self._diagnostics)
         self.get_logger().info(f'PI position loop at {v["servo_rate_hz"]:g} Hz: '
@@ -182,6 +196,29 @@ class PositionControllerNode(Node):
             return
         self.wind_speed_m_s = msg.mean_speed_m_s
 
+    def _on_correction(self, msg: PointingCorrection) -> None:
+        vals = (msg.az_offset_mdeg, msg.el_offset_mdeg, msg.xel_offset_mdeg)
+        if not all_finite(*vals):
+            self.guard.drop('/pointing_correction', 'non-finite offset')
+            return
+        if max(map(abs, vals)) > self.params.values['max_correction_mdeg']:
+            self.guard.drop('/pointing_correction', 'offset beyond max_correction_mdeg')
+            return
+        self.corrections[msg.source or 'unnamed'] = (*vals, self._now_s())
+
+    def correction_deg(self, now_s: float, el_deg: float) -> tuple[float, float]:
+        """Sum of the live corrections (az, el) in deg; xel becomes az through 1/cos(el)."""
+        timeout = self.params.values['correction_timeout_s']
+        d_az = d_el = 0.0
+        cos_el = max(math.cos(math.radians(el_deg)), 0.05)   # no blow-up near the zenith
+        for src, (az, el, xel, t) in list(self.corrections.items()):
+            if now_s - t > timeout:
+                del self.corrections[src]
+                continue
+            d_az += 1e-3 * (az + xel / cos_el)
+            d_el += 1e-3 * el
+        return d_az, d_el
+
     def _on_encoder(self, msg: EncoderState) -> None:
         if not all_finite(msg.az_deg, msg.el_deg):
             self.guard.drop('/encoder', 'non-finite position')
@@ -223,6 +260,9 @@ class PositionControllerNode(Node):
                                 v['command_timeout_s']))
             r_az = self.cmd.az_deg + self.cmd.az_rate_deg_s * lead
             r_el = self.cmd.el_deg + self.cmd.el_rate_deg_s * lead
+            c_az, c_el = self.correction_deg(now_s, r_el)
+            r_az += c_az
+            r_el += c_el
             v_az, v_el = self.cmd.az_rate_deg_s, self.cmd.el_rate_deg_s
         else:
             if self.mode == 'TRACK':
