@@ -18,7 +18,8 @@ ROS_WHEELS := "ros-jazzy-rclpy[fastrtps]" ros-jazzy-common-interfaces \
 	ros-jazzy-rosidl-core-generators ros-jazzy-python-cmake-module catkin_pkg \
 	ros-jazzy-ament-cmake-ros ros-jazzy-ament-cmake-gtest ros-jazzy-ament-cmake-gmock \
 	ros-jazzy-ament-cmake-pytest
-PY_DEPS := numpy scipy control slycot matplotlib pyyaml pytest scikit-build-core empy lark
+PY_DEPS := numpy scipy control slycot matplotlib pyyaml pytest scikit-build-core empy lark \
+	sgp4 pyerfa mcap hypothesis
 
 SOURCES := $(shell find src antenna_interfaces -type f -not -path '*/__pycache__/*' 2>/dev/null) pyproject.toml
 
@@ -26,7 +27,7 @@ SOURCES := $(shell find src antenna_interfaces -type f -not -path '*/__pycache__
 
 all: install
 
-$(VENV)/.deps-stamp:
+$(VENV)/.deps-stamp: Makefile
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PIP) install -q --upgrade pip
 	$(PIP) install -q $(ROS_WHEELS) $(PY_DEPS)
