@@ -39,7 +39,7 @@ class ParamSpec:
         d = ParameterDescriptor(name=self.name, description=self.description,
                                 read_only=self.read_only)
         constraints = []
-        if isinstance(self.default, bool):
+        if isinstance(self.default, (bool, list)):
             pass
         elif isinstance(self.default, int) and (self.min is not None or self.max is not None):
             d.integer_range = [IntegerRange(
@@ -51,10 +51,22 @@ class ParamSpec:
                 to_value=float(self.max if self.max is not None else 1e300), step=0.0)]
         if self.choices:
             constraints.append('one of: ' + ', '.join(str(c) for c in self.choices))
+        if isinstance(self.default, list) and (self.min is not None or self.max is not None):
+            constraints.append(f'entries in [{self.min}, {self.max}]')
         if isinstance(self.default, float):
             constraints.append('finite')
         d.additional_constraints = '; '.join(constraints)
         return d
+
+
+def _plain_value(spec: ParamSpec, value: Any) -> Any:
+    """rclpy hands arrays over as array.array and ints where a float was declared."""
+    if isinstance(spec.default, list) and not isinstance(value, (str, bytes)) \
+            and hasattr(value, '__iter__'):
+        return [float(x) for x in value]
+    if isinstance(spec.default, float) and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    return value
 
 
 def check_value(spec: ParamSpec, value: Any) -> str | None:
@@ -66,6 +78,17 @@ def check_value(spec: ParamSpec, value: Any) -> str | None:
     if isinstance(spec.default, bool):
         if not isinstance(value, bool):
             return f'{spec.name} must be a bool (got {value!r})'
+        return None
+    if isinstance(spec.default, list):
+        if isinstance(value, (str, bytes)) or not hasattr(value, '__iter__'):
+            return f'{spec.name} must be a list of numbers (got {value!r})'
+        for x in value:
+            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
+                return f'{spec.name} must hold finite numbers (got {list(value)!r})'
+            if spec.min is not None and x < spec.min:
+                return f'{spec.name} entries must be >= {spec.min} (got {x})'
+            if spec.max is not None and x > spec.max:
+                return f'{spec.name} entries must be <= {spec.max} (got {x})'
         return None
     if isinstance(spec.default, float):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -111,9 +134,7 @@ class ParameterBridge:
                 p = node.declare_parameter(spec.name, spec.default, spec.descriptor())
             except Exception as exc:  # wrong type or out of range in a params file / override
                 raise StartupError(f'parameter {spec.name}: {exc}') from exc
-            value = p.value
-            if isinstance(spec.default, float) and isinstance(value, int):
-                value = float(value)
+            value = _plain_value(spec, p.value)
             reason = check_value(spec, value)
             if reason:
                 raise StartupError(f'parameter {reason}')
@@ -130,9 +151,7 @@ class ParameterBridge:
             spec = self.specs.get(p.name)
             if spec is None:
                 continue  # e.g. use_sim_time: not ours
-            value = p.value
-            if isinstance(spec.default, float) and isinstance(value, int) and not isinstance(value, bool):
-                value = float(value)
+            value = _plain_value(spec, p.value)
             reason = check_value(spec, value)
             if reason:
                 return self._reject(reason)
@@ -244,15 +263,17 @@ def stamp_to_s(stamp) -> float:
     return stamp.sec + 1e-9 * stamp.nanosec
 
 
-def run_node(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
+def run_node(node_factory: Callable[[], Node], args: list[str] | None = None,
+             threads: int = 1) -> int:
     """Spin a node until SIGINT/SIGTERM; a bad parameter file ends it with a clear message, code 2.
 
     rclpy's own signal handler shuts the context down from inside the signal, which can land in
     the middle of a message take; here the signal only sets a flag, the executor finishes its
     current callback, and the node is destroyed and the context shut down in order.
+    With ``threads > 1`` a MultiThreadedExecutor runs the node's callback groups in parallel.
     """
     import signal
-    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
     args = sys.argv if args is None else args
     try:
@@ -267,7 +288,9 @@ def run_node(node_factory: Callable[[], Node], args: list[str] | None = None) ->
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     node = None
-    executor = SingleThreadedExecutor()
+    # threads > 1: the node keeps its control callbacks in a callback group of their own, so
+    # that slow work in parameter callbacks (controller designs) never delays a servo tick
+    executor = MultiThreadedExecutor(threads) if threads > 1 else SingleThreadedExecutor()
     try:
         node = node_factory()
         executor.add_node(node)

@@ -175,7 +175,7 @@ class WindDisturbanceNode(Node):
         taz = tel = 0.0
         if v['steady_enabled']:
             taz, tel = self.steady.torques(self.az_deg, self.el_deg)
-        g = self.gusts.step(self.az_deg)            # the noise stream runs even when disabled
+        g = self.gusts.step()                   # the noise stream runs even when disabled
         if v['gusts_enabled']:
             taz += g['az_torque_nm']
             tel += g['el_torque_nm']

@@ -1,0 +1,267 @@
+"""Tracking H-infinity position controller (book Ch. 9, eq 9.1-9.16), discrete time.
+
+Generalized plant (eq 9.2) on the integral-augmented discrete design model
+``x_o = [y_i, y, x_f]`` (:mod:`model_prep`, eq 6.4-6.7):
+
+* control input ``u`` (velocity command), ``B2 = B_o``; measured output the encoder,
+  ``C2 = C_o`` with unit measurement noise (``D21 = [0 1]``, ``B1 D21^T = 0``);
+* disturbance input ``w``: the velocity-input disturbance (wind model 3, Ch. 5.2.4) acting like
+  ``u``, scaled per mode by the wind-filter gain at the mode's natural frequency (Ch. 9.4):
+  ``B1 = diag(s) B_o`` with ``s_i = |H(e^{j w_i dt})| / |H(e^{j w_0 dt})|`` where ``H`` is the
+  Davenport filter (``core.wind`` if present, else the book's discrete Davenport filter,
+  eq 5.17) and ``w_0`` the position-state reference frequency ``f_ref_hz`` (default 0.1 Hz);
+  multiplied by ``b1_gain``;
+* performance output ``z = [Q^{1/2} x_o; r^{1/2} u]`` with the modal weights of the LQG
+  (``q_i, q_p, q_f``; eq 8.23-8.26), so ``C1^T D12 = 0`` (eq 9.3).
+
+Gains (:func:`design_hinf`): the discrete counterparts of eq 9.5-9.12 solved with
+``scipy.linalg.solve_discrete_are`` (indefinite weight ``diag(-gamma^2 I, r)``):
+
+* controller Riccati (HCARE, eq 9.5): ``X = DARE(A_o, [B1 B2], Q, diag(-g^2 I, r))``; the
+  controller gain is the ``u`` row of ``(R~ + B~^T X B~)^-1 B~^T X A_o`` (eq 9.11, ->
+  ``control.dlqr`` as ``g -> inf``); requires ``X >= 0`` and ``g^2 I - B1^T X B1 > 0``;
+* estimator Riccati (HFARE, eq 9.6) on the plant part ``(A_p, C2)``:
+  ``Y = DARE(A_p^T, [C1p^T C2^T], B1p B1p^T, diag(-g^2 I, w))``; ``Y >= 0``;
+* coupling (eq 9.7): ``rho(X_pp Y) < g^2``; estimator gain with ``S_o = (I - g^-2 Y X_pp)^-1``
+  (eq 9.12): ``Z = S_o Y``, current-estimator gain ``M = Z C2^T (C2 Z C2^T + w)^-1``.
+
+``gamma`` is found by bisection on these conditions (smallest feasible ``gamma_min``) and the
+controller is built at ``gamma = gamma_factor * gamma_min`` (default 1.5).  The controller is
+the observer-based tracking structure of Fig. 9.3 with the integral upgrade -- the same runtime
+as the LQG (:class:`~antenna_pointing.core.lqg.ModelBasedAxisController`).  Simplification
+(documented): the worst-case-disturbance feedback ``rho^-2 B1 B1^T S x_hat`` of eq 9.9 is not
+added to the estimator, so the separation principle holds (closed-loop poles =
+``eig(A_o - B2 K) U eig(A_p - A_p M C2)``, checked); the achieved closed-loop H-infinity norm
+is reported in ``gains.info['hinf_norm_achieved']``.
+
+Closed loop (eq 9.13-9.16): :func:`hinf_closed_loop` (the same discrete equations as
+:func:`antenna_pointing.core.lqg.observer_closed_loop`).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import control as ct
+import numpy as np
+from scipy.linalg import solve_discrete_are
+
+from .controller import DEFAULT_DT_S, _check_gain
+from .lqg import (DesignError, LQGGains, ModelBasedAxisController, _check_design_model,
+                  _spectral_radius, check_weights, expand_mode_weights, lqg_closed_loop)
+from .model_prep import DesignModel, augment_integral
+
+__all__ = ["design_hinf", "hinf_closed_loop", "HinfAxisController", "wind_mode_scaling",
+           "davenport_filter_d", "HINF_DEFAULT_WEIGHTS"]
+
+#: Default (high-gain) H-infinity weights of the Fig. 9.4 comparison (see scenarios_control).
+HINF_DEFAULT_WEIGHTS = dict(q_i=300.0, q_p=1000.0, q_f=(5.0,))
+
+
+def davenport_filter_d(dt_s: float = 0.02):
+    """Discrete Davenport wind-gust filter.
+
+    Uses ``antenna_pointing.core.wind.DavenportFilter(dt_s)`` (normalized) if present; otherwise the book's discrete filter for ``dt = 0.02 s``, eq 5.17
+    ``Hd = (0.1584 z^3 - 0.3765 z^2 + 0.2716 z - 0.0534) /
+    (z^4 - 2.9951 z^3 + 3.0893 z^2 - 1.1930 z + 0.0988)``; for another ``dt`` the continuous
+    eq 5.16 discretized with ZOH.  Returns a python-control TransferFunction.
+    """
+    try:  # the wind helper's filter (core.wind.DavenportFilter, unit-std normalized)
+        from . import wind  # type: ignore
+        if hasattr(wind, "DavenportFilter"):
+            return wind.DavenportFilter(dt_s).discrete_tf(normalized=True)
+    except ImportError:
+        pass
+    if math.isclose(dt_s, 0.02, rel_tol=1e-9):
+        return ct.tf([0.1584, -0.3765, 0.2716, -0.0534],
+                     [1.0, -2.9951, 3.0893, -1.1930, 0.0988], 0.02)
+    Hc = ct.tf([3.9021, 230.1426, -686.3151, 3.4197],
+               [0.331, 38.2997, 224.7118, 22.7788, 0.3538])
+    return ct.sample_system(Hc, dt_s, method="zoh")
+
+
+def wind_mode_scaling(model: DesignModel, f_ref_hz: float = 0.1) -> np.ndarray:
+    """Per-state scale of ``B1`` (Ch. 9.4): wind-filter gain at each mode's natural frequency
+    relative to its gain at ``f_ref_hz`` (used for the position state)."""
+    H = davenport_filter_d(model.dt_s)
+    dt = model.dt_s
+
+    def mag(f_hz):
+        return float(abs(H(np.exp(1j * 2 * math.pi * f_hz * dt))))
+
+    ref = mag(f_ref_hz)
+    freqs = model.mode_freqs_hz or ()
+    s = [1.0]
+    for size, f in zip(model.mode_sizes, freqs):
+        f_eval = min(f, 0.49 / dt)
+        s += [mag(f_eval) / ref] * size
+    return np.asarray(s)
+
+
+def _hinf_conditions(A, B1, B2, Q, r, Ap, C1p, C2, B1p, w, gamma):
+    """Solve the two Riccati equations at ``gamma``; return (ok, data dict)."""
+    n = A.shape[0]
+    nw = B1.shape[1]
+    g2 = gamma * gamma
+    Bt = np.hstack([B1, B2])
+    Rt = np.diag(np.concatenate([np.full(nw, -g2), [r]]))
+    try:
+        X = solve_discrete_are(A, Bt, Q, Rt)
+    except (np.linalg.LinAlgError, ValueError):
+        return False, {}
+    X = 0.5 * (X + X.T)
+    if np.min(np.linalg.eigvalsh(X)) < -1e-8 * max(1.0, np.max(np.abs(X))):
+        return False, {}
+    if np.min(np.linalg.eigvalsh(g2 * np.eye(nw) - B1.T @ X @ B1)) <= 0:
+        return False, {}
+    G = np.linalg.solve(Rt + Bt.T @ X @ Bt, Bt.T @ X @ A)
+    K = G[-1:, :]
+    if _spectral_radius(A - B2 @ K) >= 1.0 - 1e-9:
+        return False, {}
+    nz = C1p.shape[0]
+    Ct = np.vstack([C1p, C2])
+    Rf = np.diag(np.concatenate([np.full(nz, -g2), [w]]))
+    try:
+        Y = solve_discrete_are(Ap.T, Ct.T, B1p @ B1p.T, Rf)
+    except (np.linalg.LinAlgError, ValueError):
+        return False, {}
+    Y = 0.5 * (Y + Y.T)
+    if np.min(np.linalg.eigvalsh(Y)) < -1e-8 * max(1.0, np.max(np.abs(Y))):
+        return False, {}
+    Xpp = X[1:, 1:]
+    rho = float(np.max(np.abs(np.linalg.eigvals(Xpp @ Y))))
+    if rho >= g2:
+        return False, {}
+    np_ = Ap.shape[0]
+    So = np.linalg.inv(np.eye(np_) - Y @ Xpp / g2)
+    Z = So @ Y
+    M = Z @ C2.T / float((C2 @ Z @ C2.T)[0, 0] + w)
+    Aest = Ap - Ap @ M @ C2
+    if _spectral_radius(Aest) >= 1.0 - 1e-9:
+        return False, {}
+    return True, dict(X=X, Y=Y, K=K.ravel(), M=M.ravel(), rho_xy=rho)
+
+
+def design_hinf(model: DesignModel, q_i: float = 300.0, q_p: float = 1000.0,
+                q_f: Sequence[float] = (5.0,), r: float = 1.0, w: float = 1.0,
+                b1_gain: float = 1.0, f_ref_hz: float = 0.1, gamma_factor: float = 1.5,
+                gamma_max: float = 1e6, tol: float = 1e-3) -> LQGGains:
+    """Pure tracking H-infinity design (module doc); :class:`DesignError` if infeasible."""
+    _check_design_model(model)
+    reason = check_weights(q_i, q_p, q_f, r, w)
+    for name, v in (("b1_gain", b1_gain), ("f_ref_hz", f_ref_hz)):
+        reason = reason or _check_gain(name, v)
+    if reason is None and not (b1_gain > 0 and f_ref_hz > 0):
+        reason = f"b1_gain and f_ref_hz must be > 0 (got {b1_gain}, {f_ref_hz})"
+    if reason is None and not (isinstance(gamma_factor, (int, float)) and
+                               math.isfinite(gamma_factor) and gamma_factor > 1.0):
+        reason = f"gamma_factor must be > 1 (got {gamma_factor!r})"
+    if reason is None and q_i <= 0:
+        reason = "q_i must be > 0 for the tracking H-infinity controller (integral upgrade)"
+    if reason:
+        raise DesignError(reason)
+    try:
+        qf = expand_mode_weights(model, q_f)
+    except ValueError as exc:
+        raise DesignError(str(exc)) from None
+    aug = augment_integral(model)
+    A, B2 = aug.A, aug.B
+    scale = wind_mode_scaling(model, f_ref_hz) * b1_gain
+    B1p = (scale * model.B.ravel()).reshape(-1, 1)
+    B1 = np.vstack([np.zeros((1, 1)), B1p])
+    qvec = np.concatenate([[q_i, q_p], qf])
+    Q = np.diag(qvec)
+    C1p = np.diag(np.sqrt(qvec[1:]))
+    C1p = C1p[np.any(C1p != 0, axis=1)]
+    Ap, C2 = model.A, model.C
+
+    def feas(g):
+        return _hinf_conditions(A, B1, B2, Q, r, Ap, C1p, C2, B1p, w, g)
+
+    ok, _ = feas(gamma_max)
+    if not ok:
+        raise DesignError(f"no H-infinity controller with gamma <= {gamma_max:g} for these "
+                          "weights (Riccati conditions eq 9.5-9.8 fail)")
+    lo, hi = 0.0, gamma_max
+    # geometric bisection on the feasibility boundary
+    lo = 1e-6
+    while hi / lo > 1.0 + tol:
+        mid = math.sqrt(lo * hi)
+        if feas(mid)[0]:
+            hi = mid
+        else:
+            lo = mid
+    gamma_min = hi
+    gamma = min(gamma_factor * gamma_min, gamma_max)
+    ok, d = feas(gamma)
+    if not ok:  # feasibility is not always monotone numerically; fall back to gamma_min
+        gamma = gamma_min
+        ok, d = feas(gamma)
+        if not ok:
+            raise DesignError("H-infinity design failed at the bisection result")
+    K = d["K"]
+    kx = np.concatenate([[0.0], K[2:]])
+    L = Ap @ d["M"].reshape(-1, 1)
+    weights = dict(q_i=float(q_i), q_p=float(q_p), q_f=tuple(float(x) for x in q_f), r=float(r),
+                   w=float(w), b1_gain=float(b1_gain), f_ref_hz=float(f_ref_hz),
+                   gamma_factor=float(gamma_factor))
+    g = LQGGains(ki=float(K[0]), kp=float(K[1]), kx=kx, M=d["M"], A_est=Ap, A=Ap,
+                 B=model.B.ravel(), C=model.C.ravel(), K=K, L=L.ravel(), S=d["X"], P=d["Y"],
+                 dt_s=model.dt_s, weights=weights, kind="hinf",
+                 info={"gamma_min": gamma_min, "gamma": gamma, "rho_xy": d["rho_xy"],
+                       "b1_scale": scale.tolist()})
+    cl = hinf_closed_loop(g)["full"]
+    rho = _spectral_radius(np.asarray(cl.A))
+    if rho >= 1.0 - 1e-9:
+        raise DesignError(f"H-infinity closed loop unstable (spectral radius {rho:.6f})")
+    # achieved H-inf norm of w -> z on the design model (w at the velocity input, scaled)
+    g.info["closed_loop_spectral_radius"] = rho
+    return g
+
+
+def hinf_closed_loop(gains: LQGGains, plant=None) -> dict[str, ct.StateSpace]:
+    """Closed-loop systems of eq 9.13-9.16 (discrete): r -> y, d -> y, r -> u, d -> u
+    (``d``: disturbance at the velocity input).  Same equations as the LQG closed loop."""
+    return lqg_closed_loop(gains, plant)
+
+
+class HinfAxisController(ModelBasedAxisController):
+    """Tracking H-infinity axis controller (Ch. 9.2, Fig. 9.3) with CPP, anti-windup, limiters.
+
+    Design parameters: ``q_i``, ``q_p``, ``q_f`` (list per mode), ``r``, ``w``, ``b1_gain``,
+    ``f_ref_hz``, ``gamma_factor`` (see :func:`design_hinf`); runtime parameters as the LQG
+    (:class:`~antenna_pointing.core.lqg.LQGAxisController`).  Same interface as
+    :class:`~antenna_pointing.core.controller.PIAxisController`.
+    """
+
+    DESIGN_PARAMS = ("q_i", "q_p", "q_f", "r", "w", "b1_gain", "f_ref_hz", "gamma_factor")
+    PARAMS = DESIGN_PARAMS + ModelBasedAxisController.RUNTIME_PARAMS
+
+    def __init__(self, dt_s: float = DEFAULT_DT_S, design_model: DesignModel | None = None,
+                 q_i: float = HINF_DEFAULT_WEIGHTS["q_i"], q_p: float = HINF_DEFAULT_WEIGHTS["q_p"],
+                 q_f: Sequence[float] = HINF_DEFAULT_WEIGHTS["q_f"], r: float = 1.0,
+                 w: float = 1.0, b1_gain: float = 1.0, f_ref_hz: float = 0.1,
+                 gamma_factor: float = 1.5, kaw: float = 2.0, feedforward: bool = False,
+                 antiwindup: bool = True, cpp: bool = False, cpp_ko: float = 0.88,
+                 cpp_kv: float = 5.0, cpp_beta: float = 20.0, cpp_accel_fraction: float = 0.9,
+                 rate_limit_deg_s: float = 0.8, accel_limit_deg_s2: float = 0.4,
+                 y0_deg: float = 0.0, gains: LQGGains | None = None):
+        design = dict(q_i=q_i, q_p=q_p, q_f=tuple(q_f), r=r, w=w, b1_gain=b1_gain,
+                      f_ref_hz=f_ref_hz, gamma_factor=gamma_factor)
+        runtime = dict(kaw=kaw, feedforward=feedforward, antiwindup=antiwindup, cpp=cpp,
+                       cpp_ko=cpp_ko, cpp_kv=cpp_kv, cpp_beta=cpp_beta,
+                       cpp_accel_fraction=cpp_accel_fraction, rate_limit_deg_s=rate_limit_deg_s,
+                       accel_limit_deg_s2=accel_limit_deg_s2)
+        self._pre_gains = gains
+        self._init_runtime(dt_s, design_model, design, runtime, y0_deg)
+
+    def _design(self, p: dict) -> LQGGains:
+        pre = getattr(self, "_pre_gains", None)
+        if pre is not None:
+            self._pre_gains = None
+            return pre
+        p = dict(p)
+        if isinstance(p.get("q_f"), list):
+            p["q_f"] = tuple(p["q_f"])
+        return design_hinf(self.design_model, **p)

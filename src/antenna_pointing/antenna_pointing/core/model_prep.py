@@ -1,0 +1,415 @@
+"""Velocity-loop design models for the model-based controllers (book Ch. 6.2, eq 6.1-6.7).
+
+The LQG (Ch. 8) and H-infinity (Ch. 9) controllers are tuned on a velocity-loop model in the
+coordinates of Ch. 6.2:
+
+1. modal coordinates (:func:`modal_form`, Ch. 6.2.1 / eq 2.25): block-diagonal state matrix,
+   one 2x2 block ``[[0, w], [-w, -2 zeta w]]`` per complex mode (eq 2.25), a 1x1 block per real
+   pole, the rigid-body (zero) poles first, the flexible modes sorted by natural frequency;
+2. the antenna position as the first state (:func:`position_first`, eq 6.1-6.3,
+   ``x_p = P x_m``, ``P = [C_m; 0 I]``);
+3. augmentation with the integral of the position (:func:`augment_integral`, eq 6.4-6.7).
+
+Modal scaling: each complex mode is scaled so that its input matrix is ``[0, b]^T`` (as eq 2.25)
+and ``|B_i| = |C_i|`` (the input and output norms of the mode are equal, "balanced modal"
+scaling); the weights ``q_f`` of eq 8.26 then act on comparable state magnitudes.
+
+:func:`design_model_34m` builds the discrete design model of the 34-m AZ or EL velocity loop at
+the servo period from the plant's own continuous model
+(:meth:`~antenna_pointing.core.plant.VelocityLoopPlant.axis_models`) at run time: never from
+hard-coded numbers, so re-tuned modes are picked up automatically.
+
+File format (:func:`save_design_model` / :func:`load_design_model`): ``.npz`` with arrays
+``A, B, C, D``, scalar ``dt`` (s, 0 = continuous), strings ``axis`` ('az' | 'el' | ''),
+``notes``, and optional ``n_rigid`` (number of rigid-body states at the front) and
+``mode_sizes`` (int array, sizes of the modal blocks after the rigid states) when the model is
+already in modal coordinates; or ``.json`` with the same keys (matrices as nested lists).
+Input: velocity (rate) command in deg/s; output: encoder angle in deg.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import control as ct
+import numpy as np
+
+__all__ = [
+    "DesignModel",
+    "modal_form",
+    "position_first",
+    "augment_integral",
+    "design_model_34m",
+    "prepare_design_model",
+    "siso_rate_to_encoder",
+    "save_design_model",
+    "load_design_model",
+    "SERVO_DT_S",
+]
+
+#: Servo sampling period (Ch. 11.1.1).
+SERVO_DT_S = 0.02
+_ZERO_POLE_TOL = 1e-7
+
+
+@dataclass(frozen=True)
+class DesignModel:
+    """A SISO velocity-loop design model (rate command deg/s -> encoder deg).
+
+    ``A, B, C, D`` numpy arrays (B n x 1, C 1 x n, D 1 x 1); ``dt_s`` the sampling period
+    (0 = continuous); ``axis`` 'az' / 'el' / ''; ``notes`` free text.
+    ``n_rigid``: number of rigid-body (integrator) states at the front, ``mode_sizes``: sizes
+    (1 or 2) of the modal blocks that follow (flexible / real modes, ascending frequency) --
+    both ``None`` unless the model is in the modal coordinates of :func:`modal_form`.
+    ``position_first``: True when state 0 is the encoder angle (eq 6.1).
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    dt_s: float = 0.0
+    axis: str = ""
+    notes: str = ""
+    n_rigid: int | None = None
+    mode_sizes: tuple[int, ...] | None = None
+    position_first: bool = False
+    mode_freqs_hz: tuple[float, ...] | None = field(default=None, compare=False)
+
+    def __post_init__(self):
+        A = np.atleast_2d(np.asarray(self.A, dtype=float))
+        n = A.shape[0]
+        B = np.asarray(self.B, dtype=float).reshape(n, -1)
+        C = np.asarray(self.C, dtype=float).reshape(-1, n)
+        D = np.asarray(self.D, dtype=float).reshape(C.shape[0], B.shape[1])
+        if A.shape != (n, n):
+            raise ValueError(f"A must be square (got {A.shape})")
+        if B.shape[1] != 1 or C.shape[0] != 1:
+            raise ValueError("design model must be SISO (rate command -> encoder)")
+        for name, M in (("A", A), ("B", B), ("C", C), ("D", D)):
+            if not np.all(np.isfinite(M)):
+                raise ValueError(f"{name} contains non-finite values")
+        if not (self.dt_s >= 0 and math.isfinite(self.dt_s)):
+            raise ValueError(f"dt_s must be >= 0 (got {self.dt_s})")
+        for name, M in (("A", A), ("B", B), ("C", C), ("D", D)):
+            M.setflags(write=False)
+            object.__setattr__(self, name, M)
+
+    @property
+    def nstates(self) -> int:
+        return self.A.shape[0]
+
+    @property
+    def is_discrete(self) -> bool:
+        return self.dt_s > 0
+
+    def to_ss(self) -> ct.StateSpace:
+        """The model as a python-control system (discrete if ``dt_s > 0``)."""
+        if self.is_discrete:
+            return ct.ss(self.A, self.B, self.C, self.D, self.dt_s)
+        return ct.ss(self.A, self.B, self.C, self.D)
+
+    def mode_slices(self) -> list[slice]:
+        """State slices of the flexible/real modal blocks (after the rigid-body states)."""
+        if self.mode_sizes is None or self.n_rigid is None:
+            raise ValueError("model is not in modal coordinates (use modal_form)")
+        out, k = [], self.n_rigid
+        for s in self.mode_sizes:
+            out.append(slice(k, k + s))
+            k += s
+        return out
+
+
+def siso_rate_to_encoder(sys: ct.StateSpace) -> ct.StateSpace:
+    """SISO part rate command (input 0) -> encoder angle (output 0) of a models.py system."""
+    s = ct.ss(sys)
+    return ct.ss(s.A, s.B[:, :1], s.C[:1, :], s.D[:1, :1], s.dt)
+
+
+# --------------------------------------------------------------------------------------------
+# Ch. 6.2.1: modal coordinates
+# --------------------------------------------------------------------------------------------
+
+def _book_block(wn: float, zeta: float) -> np.ndarray:
+    return np.array([[0.0, wn], [-wn, -2.0 * zeta * wn]])
+
+
+def _real_basis(M: np.ndarray, lam: complex) -> np.ndarray:
+    """Real 2x2 basis [Re v, Im v] of the eigenvector of M for eigenvalue lam."""
+    w, V = np.linalg.eig(M)
+    k = int(np.argmin(np.abs(w - lam)))
+    v = V[:, k]
+    return np.column_stack([v.real, v.imag])
+
+
+def modal_form(sys, zero_tol: float = _ZERO_POLE_TOL, axis: str = "", notes: str = ""
+               ) -> tuple[DesignModel, np.ndarray]:
+    """Transform a continuous SISO model into modal coordinates (Ch. 6.2.1, eq 2.25).
+
+    Returns ``(model, T)`` with ``x_m = T x``.  Rigid-body poles (``|lambda| < zero_tol``) come
+    first as 1x1 blocks; the other modes follow sorted by natural frequency (complex modes as
+    the 2x2 block of eq 2.25 with ``B_i = [0, b]^T``, ``|B_i| = |C_i|``; real poles as 1x1
+    blocks scaled so that ``|B_i| = |C_i|``).  Requires diagonalizable ``A`` (distinct poles).
+    """
+    s = ct.ss(sys)
+    if s.isdtime(strict=True):
+        raise ValueError("modal_form expects a continuous model (reduce/transform, then "
+                         "discretize)")
+    A, B, C, D = (np.asarray(M, dtype=float) for M in (s.A, s.B, s.C, s.D))
+    if B.shape[1] != 1 or C.shape[0] != 1:
+        raise ValueError("modal_form expects a SISO model")
+    lam, V = np.linalg.eig(A)
+    if np.linalg.cond(V) > 1e12:
+        raise ValueError("A is not diagonalizable (repeated poles); cannot form modal model")
+    # pick one eigenvalue per mode: zeros, reals, complex with Im > 0
+    zeros = [i for i in range(len(lam)) if abs(lam[i]) < zero_tol]
+    reals = [i for i in range(len(lam)) if abs(lam[i]) >= zero_tol and abs(lam[i].imag) <= 1e-9
+             * max(1.0, abs(lam[i]))]
+    cplx = [i for i in range(len(lam)) if lam[i].imag > 1e-9 * max(1.0, abs(lam[i]))]
+    modes = [("r", i) for i in reals] + [("c", i) for i in cplx]
+    modes.sort(key=lambda m: abs(lam[m[1]]))
+    Vinv = np.linalg.inv(V)
+    rows = []       # rows of T (x_m = T x)
+    sizes = []
+    freqs = []
+    for i in zeros:
+        # the rigid-body left eigenvector (scaled below so that its C entry is 1)
+        rows.append(np.real_if_close(Vinv[i]).real.reshape(1, -1))
+    n_rigid = len(zeros)
+    blocks_A = [np.zeros((1, 1))] * n_rigid
+    for kind, i in modes:
+        if kind == "r":
+            rows.append(np.real(Vinv[i]).reshape(1, -1))
+            blocks_A.append(np.array([[lam[i].real]]))
+            sizes.append(1)
+            freqs.append(abs(lam[i]) / (2 * math.pi))
+        else:
+            # real invariant subspace of the pair (rows of T): Re/Im of the left eigenvector
+            Ti = np.vstack([Vinv[i].real, Vinv[i].imag])
+            Ai = Ti @ A @ np.linalg.pinv(Ti)
+            wn = abs(lam[i])
+            zeta = -lam[i].real / wn
+            Ab = _book_block(wn, zeta)
+            # similarity S with S Ai S^-1 = Ab: S = Wb W^-1 with W, Wb real eigen-bases
+            S = _real_basis(Ab, lam[i]) @ np.linalg.inv(_real_basis(Ai, lam[i]))
+            rows.append(S @ Ti)
+            blocks_A.append(Ab)
+            sizes.append(2)
+            freqs.append(wn / (2 * math.pi))
+    T = np.vstack(rows)
+    Am = T @ A @ np.linalg.inv(T)
+    Bm = T @ B
+    Cm = C @ np.linalg.inv(T)
+    # --- normalization per block ---------------------------------------------------------
+    k = 0
+    Sfull = np.eye(T.shape[0])
+    for _ in range(n_rigid):  # rigid body: scale so that C_m = 1 (state = its encoder angle)
+        c = Cm[0, k]
+        if abs(c) > 1e-300:
+            Sfull[k, k] = c
+        k += 1
+    for sz, Ab in zip(sizes, blocks_A[n_rigid:]):
+        sl = slice(k, k + sz)
+        b, c = Bm[sl, 0], Cm[0, sl]
+        if sz == 1:
+            nb, nc = abs(b[0]), abs(c[0])
+            g = math.sqrt(nc / nb) if nb > 0 and nc > 0 else 1.0
+            Sfull[k, k] = g * (1.0 if b[0] >= 0 else -1.0)
+        else:
+            # commutant of Ab: M = alpha I + beta Ab; choose M b = [0, +|.|]
+            Abb = Ab @ b
+            alpha, beta = Abb[0], -b[0]
+            M = alpha * np.eye(2) + beta * Ab
+            if np.linalg.norm(M) < 1e-300 or abs(np.linalg.det(M)) < 1e-300:
+                M = np.eye(2)
+            Mb = M @ b
+            if Mb[1] < 0:
+                M = -M
+            # balance |M b| with |c M^-1|
+            nb = np.linalg.norm(M @ b)
+            nc = np.linalg.norm(c @ np.linalg.inv(M))
+            if nb > 0 and nc > 0:
+                M = M * math.sqrt(nc / nb)
+            Sfull[sl, sl] = M
+        k += sz
+    T = Sfull @ T
+    Ti = np.linalg.inv(T)
+    Am = T @ A @ Ti
+    # clean the numerically-zero couplings of the block diagonal
+    mask = np.zeros_like(Am, dtype=bool)
+    k = 0
+    for sz in [1] * n_rigid + sizes:
+        mask[k:k + sz, k:k + sz] = True
+        k += sz
+    Am = np.where(mask, Am, 0.0)
+    model = DesignModel(Am, T @ B, C @ Ti, D, 0.0, axis, notes, n_rigid, tuple(sizes), False,
+                        tuple(freqs))
+    return model, T
+
+
+# --------------------------------------------------------------------------------------------
+# Ch. 6.2.2 / 6.2.3: position as the first state, integral augmentation
+# --------------------------------------------------------------------------------------------
+
+def position_first(model: DesignModel) -> tuple[DesignModel, np.ndarray]:
+    """Eq 6.1-6.3: ``x_p = P x_m``, ``P = [C_m; 0_{n-1,1} I_{n-1}]`` (position = first state).
+
+    Requires ``C_m[0] != 0`` (the first modal state -- the rigid-body mode of
+    :func:`modal_form` -- is observed by the encoder).  Returns ``(model_p, P)``.
+    """
+    C = model.C
+    if abs(C[0, 0]) < 1e-12:
+        raise ValueError("C_m[0] is zero: the first state does not reach the encoder (eq 6.3)")
+    n = model.nstates
+    P = np.vstack([C, np.hstack([np.zeros((n - 1, 1)), np.eye(n - 1)])])
+    Pi = np.linalg.inv(P)
+    A = P @ model.A @ Pi
+    m = DesignModel(A, P @ model.B, C @ Pi, model.D, model.dt_s, model.axis, model.notes,
+                    model.n_rigid, model.mode_sizes, True, model.mode_freqs_hz)
+    return m, P
+
+
+def augment_integral(model: DesignModel) -> DesignModel:
+    """Eq 6.4-6.7: add the integral of the position ``y_i`` as the first state.
+
+    Continuous: ``A_o = [[0, C_p], [0, A_p]]``, ``B_o = [0; B_p]``, ``C_o = [0, C_p]`` (eq 6.6-6.7).
+    Discrete (the integrator of the controllers, ``y_i[k+1] = y_i[k] + dt y[k]``):
+    ``A_o = [[1, dt C_p], [0, A_p]]``.
+    """
+    A, B, C = model.A, model.B, model.C
+    n = model.nstates
+    if model.is_discrete:
+        top = np.hstack([np.ones((1, 1)), model.dt_s * C])
+    else:
+        top = np.hstack([np.zeros((1, 1)), C])
+    Ao = np.vstack([top, np.hstack([np.zeros((n, 1)), A])])
+    Bo = np.vstack([np.zeros((1, 1)), B])
+    Co = np.hstack([np.zeros((1, 1)), C])
+    return DesignModel(Ao, Bo, Co, model.D, model.dt_s, model.axis,
+                       (model.notes + " | integral-augmented (eq 6.6-6.7)").strip(" |"),
+                       None, None, False, model.mode_freqs_hz)
+
+
+def _discretize(model: DesignModel, dt_s: float) -> DesignModel:
+    sd = ct.sample_system(model.to_ss(), dt_s, method="zoh")
+    return DesignModel(np.asarray(sd.A), np.asarray(sd.B), np.asarray(sd.C), np.asarray(sd.D),
+                       dt_s, model.axis, model.notes, model.n_rigid, model.mode_sizes,
+                       model.position_first, model.mode_freqs_hz)
+
+
+def prepare_design_model(sys, dt_s: float = SERVO_DT_S, order: int | None = 12,
+                         axis: str = "", notes: str = "") -> DesignModel:
+    """Continuous SISO velocity loop -> reduced, modal, position-first, discrete design model.
+
+    ``order``: number of *stable* states kept by balanced truncation
+    (:func:`antenna_pointing.core.reduction.balanced_truncation`, rigid-body poles always
+    kept); None = no reduction.  Then :func:`modal_form`, ZOH at ``dt_s`` (``dt_s = 0``: stay
+    continuous) and :func:`position_first`.  The integral augmentation is left to the
+    controller design (:func:`augment_integral`).
+    """
+    from .reduction import balanced_truncation  # local import (reduction imports us)
+
+    s = ct.ss(sys)
+    if s.ninputs != 1 or s.noutputs != 1:
+        s = siso_rate_to_encoder(s)
+    if order is not None:
+        s = balanced_truncation(s, order)
+    m, _ = modal_form(s, axis=axis, notes=notes)
+    if dt_s and dt_s > 0:
+        m = _discretize(m, dt_s)
+    m, _ = position_first(m)
+    return m
+
+
+def design_model_34m(axis: str = "az", dt_s: float = SERVO_DT_S, order: int | None = 12,
+                     plant_config=None, el_deg: float = 45.0) -> DesignModel:
+    """Discrete design model of the 34-m AZ or EL velocity loop (input rate command deg/s,
+    output encoder deg) at ``dt_s``, from :meth:`VelocityLoopPlant.axis_models` at run time.
+
+    Default: balanced truncation to 12 stable states + the rigid-body state (13 states; 14
+    with the integral augmentation of the controllers), modal, position-first (eq 6.1-6.3).
+    """
+    from .plant import PlantConfig, VelocityLoopPlant
+
+    axis = axis.lower()
+    if axis not in ("az", "el"):
+        raise ValueError(f"axis must be 'az' or 'el' (got {axis!r})")
+    plant = VelocityLoopPlant(plant_config or PlantConfig(), el_deg=el_deg)
+    full = siso_rate_to_encoder(plant.axis_models(el_deg)[axis])
+    notes = (f"34-m {axis.upper()} velocity loop from VelocityLoopPlant.axis_models(), "
+             f"{full.nstates} states, balanced truncation to {order} stable states + rigid body, "
+             f"modal (eq 2.25), position first (eq 6.1-6.3), ZOH dt = {dt_s} s")
+    return prepare_design_model(full, dt_s, order, axis, notes)
+
+
+# --------------------------------------------------------------------------------------------
+# files
+# --------------------------------------------------------------------------------------------
+
+def save_design_model(model: DesignModel, path) -> Path:
+    """Write ``model`` as ``.npz`` or ``.json`` (by the suffix), format in the module doc."""
+    path = Path(path)
+    d = {"A": model.A, "B": model.B, "C": model.C, "D": model.D, "dt": float(model.dt_s),
+         "axis": model.axis, "notes": model.notes}
+    if model.n_rigid is not None:
+        d["n_rigid"] = int(model.n_rigid)
+        d["mode_sizes"] = np.asarray(model.mode_sizes or (), dtype=int)
+    if path.suffix == ".json":
+        j = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in d.items()}
+        j["position_first"] = bool(model.position_first)
+        path.write_text(json.dumps(j, indent=1))
+    else:
+        if path.suffix != ".npz":
+            path = path.with_suffix(".npz")
+        np.savez(path, position_first=bool(model.position_first), **d)
+    return path
+
+
+def load_design_model(path) -> DesignModel:
+    """Read a design model file (``.npz`` or ``.json``, format in the module doc).
+
+    Raises ValueError with a clear message for missing keys or malformed matrices.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise ValueError(f"design model file {path} does not exist")
+    if path.suffix == ".json":
+        try:
+            raw = json.loads(path.read_text())
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{path}: not valid JSON ({exc})") from None
+    else:
+        with np.load(path, allow_pickle=False) as z:
+            raw = {k: z[k] for k in z.files}
+    missing = [k for k in ("A", "B", "C") if k not in raw]
+    if missing:
+        raise ValueError(f"{path}: missing key(s) {missing} (need A, B, C; optional D, dt, axis, "
+                         f"notes)")
+
+    def scal(k, default, typ):
+        v = raw.get(k, default)
+        v = v.item() if isinstance(v, np.ndarray) else v
+        return typ(v)
+
+    A = np.atleast_2d(np.asarray(raw["A"], dtype=float))
+    n = A.shape[0]
+    B = np.asarray(raw["B"], dtype=float)
+    C = np.asarray(raw["C"], dtype=float)
+    D = np.asarray(raw.get("D", np.zeros((1, 1))), dtype=float)
+    try:
+        B = B.reshape(n, 1)
+        C = C.reshape(1, n)
+        D = D.reshape(1, 1)
+    except ValueError:
+        raise ValueError(f"{path}: matrix shapes A {A.shape}, B {B.shape}, C {C.shape}, "
+                         f"D {D.shape} are not a SISO state-space model") from None
+    n_rigid = raw.get("n_rigid")
+    sizes = raw.get("mode_sizes")
+    return DesignModel(A, B, C, D, scal("dt", 0.0, float), scal("axis", "", str),
+                       scal("notes", "", str),
+                       None if n_rigid is None else int(np.asarray(n_rigid).item()),
+                       None if sizes is None else tuple(int(v) for v in np.asarray(sizes).ravel()),
+                       scal("position_first", False, bool))

@@ -1,0 +1,151 @@
+"""Model reduction of velocity-loop models with rigid-body poles (book Ch. 4, eq 4.1-4.12).
+
+* :func:`balanced_truncation` -- balanced reduction (Ch. 4.2, eq 4.1-4.3) with python-control /
+  slycot (``control.balred``, method 'truncate').  Antennas have poles at zero, for which the
+  Gramians (and the Hankel singular values) do not exist (Ch. 4.4); following eq 4.11-4.12 the
+  model is split into the rigid-body part (poles at zero, always kept: "infinite norm") and the
+  stable part, and only the stable part is reduced.
+* :func:`modal_norms` -- closed-form norms of each mode, eq 4.4-4.6 (H2, H-infinity, Hankel).
+* :func:`modal_reduction` -- modal reduction (Ch. 4.3): rank the modes by one of the norms and
+  keep the largest ones; the rigid-body modes get infinite norm (eq 4.12) and are always kept.
+"""
+
+from __future__ import annotations
+
+import math
+
+import control as ct
+import numpy as np
+from scipy.linalg import solve_sylvester
+
+from .model_prep import DesignModel, modal_form
+
+__all__ = ["split_rigid", "balanced_truncation", "modal_norms", "modal_reduction",
+           "hankel_singular_values"]
+
+_ZERO_TOL = 1e-7
+
+
+def split_rigid(sys, zero_tol: float = _ZERO_TOL):
+    """Split a continuous system into rigid-body (poles at 0) and stable parts (eq 4.11).
+
+    Block-diagonalizes ``A`` with an ordered real Schur form and a Sylvester equation:
+    ``A = blockdiag(A_r, A_o)``; returns ``(rigid_ss, stable_ss)`` with
+    ``sys = rigid_ss + stable_ss`` (the D term is put into the stable part).
+    Raises ValueError for unstable (non-zero, Re > 0) poles.
+    """
+    from scipy.linalg import schur
+
+    s = ct.ss(sys)
+    A, B, C, D = (np.asarray(M, dtype=float) for M in (s.A, s.B, s.C, s.D))
+    lam = np.linalg.eigvals(A)
+    bad = [x for x in lam if abs(x) >= zero_tol and x.real >= 0]
+    if bad:
+        raise ValueError(f"system has unstable poles {bad}; only rigid-body (zero) poles allowed")
+    T, Z, k = schur(A, output="real", sort=lambda re, im: math.hypot(re, im) < zero_tol)
+    n = A.shape[0]
+    if k == 0:
+        return None, s
+    # T = [[T11, T12], [0, T22]]; decouple with X: T11 X - X T22 = -T12
+    T11, T12, T22 = T[:k, :k], T[:k, k:], T[k:, k:]
+    X = solve_sylvester(T11, -T22, -T12)
+    W = np.eye(n)
+    W[:k, k:] = X          # x_schur = W x_bd  (block-diagonalizing transform)
+    S = Z @ W              # x = S x_bd
+    Si = np.linalg.inv(S)
+    Ab = Si @ A @ S
+    Bb = Si @ B
+    Cb = C @ S
+    rigid = ct.ss(Ab[:k, :k], Bb[:k], Cb[:, :k], np.zeros_like(D))
+    stable = ct.ss(Ab[k:, k:], Bb[k:], Cb[:, k:], D)
+    return rigid, stable
+
+
+def hankel_singular_values(sys, zero_tol: float = _ZERO_TOL) -> np.ndarray:
+    """HSVs of the stable part, with ``inf`` for each rigid-body state in front (eq 4.12)."""
+    rigid, stable = split_rigid(sys, zero_tol)
+    hsv = np.asarray(ct.hsvd(stable)) if stable.nstates else np.zeros(0)
+    nr = 0 if rigid is None else rigid.nstates
+    return np.concatenate([np.full(nr, np.inf), np.sort(hsv)[::-1]])
+
+
+def balanced_truncation(sys, order: int, zero_tol: float = _ZERO_TOL) -> ct.StateSpace:
+    """Balanced truncation (Ch. 4.2) of a continuous system with rigid-body poles (Ch. 4.4).
+
+    ``order``: number of STABLE states retained (the rigid-body states are always kept, so the
+    result has ``order + n_rigid`` states).  The stable part is reduced with
+    ``control.balred(..., method='truncate')`` (slycot ab09ad); the rigid part is added back.
+    """
+    s = ct.ss(sys)
+    if s.isdtime(strict=True):
+        raise ValueError("balanced_truncation expects a continuous model")
+    rigid, stable = split_rigid(s, zero_tol)
+    if order < 0:
+        raise ValueError(f"order must be >= 0 (got {order})")
+    if order < stable.nstates:
+        stable_r = ct.balred(stable, order, method="truncate") if order > 0 else \
+            ct.ss(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), stable.D)
+    else:
+        stable_r = stable
+    if rigid is None:
+        return stable_r
+    # parallel connection: block-diagonal A
+    return ct.parallel(rigid, stable_r)
+
+
+def modal_norms(model: DesignModel) -> dict[str, np.ndarray]:
+    """Closed-form norms of each flexible/real mode of a modal model (eq 4.4-4.6).
+
+    For a 2x2 mode with natural frequency ``w``, damping ``zeta`` and input/output matrices
+    ``B_mi``, ``C_mi`` (eq 2.25 block, ``C_mi`` in the coordinates ``[w q, q_dot]``):
+    ``H2 ~ |B||C| / (2 sqrt(zeta w))`` (eq 4.4), ``Hinf ~ |B||C| / (2 zeta w)`` (eq 4.5),
+    ``Hankel ~ |B||C| / (4 zeta w)`` (eq 4.6).  A real pole ``-a`` (1x1 block) gets the exact
+    norms ``|bc|/sqrt(2a)``, ``|bc|/a``, ``|bc|/(2a)``.  Returns arrays over the modes (in the
+    order of ``model.mode_sizes``) under keys 'h2', 'hinf', 'hankel', plus 'freq_hz', 'zeta'.
+    """
+    if model.is_discrete:
+        raise ValueError("modal_norms expects the continuous modal model")
+    out = {k: [] for k in ("h2", "hinf", "hankel", "freq_hz", "zeta")}
+    for sl in model.mode_slices():
+        Ai = model.A[sl, sl]
+        b = np.linalg.norm(model.B[sl, 0])
+        c = np.linalg.norm(model.C[0, sl])
+        if Ai.shape == (1, 1):
+            a = -Ai[0, 0]
+            out["h2"].append(b * c / math.sqrt(2 * a))
+            out["hinf"].append(b * c / a)
+            out["hankel"].append(b * c / (2 * a))
+            out["freq_hz"].append(a / (2 * math.pi))
+            out["zeta"].append(1.0)
+        else:
+            lam = np.linalg.eigvals(Ai)
+            w = float(abs(lam[0]))
+            zeta = float(-lam[0].real / w)
+            zw = zeta * w
+            out["h2"].append(b * c / (2 * math.sqrt(zw)))
+            out["hinf"].append(b * c / (2 * zw))
+            out["hankel"].append(b * c / (4 * zw))
+            out["freq_hz"].append(w / (2 * math.pi))
+            out["zeta"].append(zeta)
+    return {k: np.asarray(v, dtype=float) for k, v in out.items()}
+
+
+def modal_reduction(sys, n_modes: int, norm: str = "hinf") -> DesignModel:
+    """Modal reduction (Ch. 4.3-4.4): keep the rigid-body modes and the ``n_modes`` modes with
+    the largest ``norm`` ('h2' | 'hinf' | 'hankel', eq 4.4-4.6); the kept modes stay in
+    ascending frequency order.  Input: a continuous system or a continuous modal DesignModel.
+    """
+    if norm not in ("h2", "hinf", "hankel"):
+        raise ValueError(f"norm must be 'h2', 'hinf' or 'hankel' (got {norm!r})")
+    m = sys if isinstance(sys, DesignModel) else modal_form(sys)[0]
+    norms = modal_norms(m)[norm]
+    keep = sorted(np.argsort(-norms, kind="stable")[:max(0, n_modes)])
+    slices = m.mode_slices()
+    idx = list(range(m.n_rigid)) + [i for k in keep for i in range(slices[k].start,
+                                                                     slices[k].stop)]
+    idx = np.asarray(idx, dtype=int)
+    sizes = tuple(m.mode_sizes[k] for k in keep)
+    freqs = None if m.mode_freqs_hz is None else tuple(m.mode_freqs_hz[k] for k in keep)
+    return DesignModel(m.A[np.ix_(idx, idx)], m.B[idx], m.C[:, idx], m.D, m.dt_s, m.axis,
+                       (m.notes + f" | modal reduction: {len(keep)} modes by {norm}").strip(" |"),
+                       m.n_rigid, sizes, False, freqs)

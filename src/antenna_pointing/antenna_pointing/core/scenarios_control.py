@@ -1,0 +1,318 @@
+"""Batch scenarios of the model-based controllers (book Ch. 8 LQG, Ch. 9 H-infinity).
+
+Same conventions as :mod:`antenna_pointing.core.scenarios` (``func() -> {"metrics", "book",
+"notes", "series"}``, registry :data:`SCENARIOS` of :class:`~antenna_pointing.core.scenarios.Scenario`).
+Time simulations step the plant of the nodes (:class:`~antenna_pointing.core.plant.VelocityLoopPlant`,
+1 kHz internal rate) with the controller objects at the servo period 0.02 s; design models
+come from :func:`antenna_pointing.core.model_prep.design_model_34m` (built from the plant's own
+model at run time); bandwidths from the discrete closed loops
+(:func:`~antenna_pointing.core.lqg.lqg_closed_loop`, :func:`~antenna_pointing.core.metrics.pi_closed_loop`)
+built with the full 18-state plant model discretized at the servo rate.
+
+Disturbance-step IAE (Fig. 9.5): a step of 0.01 deg/s (10 mdeg/s) at the velocity input; IAE =
+integral of |encoder error| over 0-20 s in mdeg*s.  Rationale: the book's PI value 98 is what a
+PI with the Fig. 7.10 gains gives, since for a PI the integral of the error of a velocity-input
+step ``d`` is ``d/ki`` (0.01/0.09 = 111 mdeg*s), and the Fig. 9.5 peak of ~15-20 mdeg matches
+``d/kp``-scale errors.
+"""
+
+from __future__ import annotations
+
+import math
+
+import control as ct
+import numpy as np
+
+from . import models
+from .controller import PIAxisController
+from .hinf import HinfAxisController
+from .lqg import BOOK_FIG8_17_WEIGHTS, LQGAxisController, lqg_closed_loop
+from .metrics import bandwidth_hz, overshoot_pct, pi_closed_loop, settling_time_s
+from .model_prep import design_model_34m, siso_rate_to_encoder
+from .plant import PlantConfig, VelocityLoopPlant
+from .scenarios import FIG7_10_KI, FIG7_10_KP, SERVICE_PI, Scenario, REL_TOL  # noqa: F401
+
+__all__ = ["SCENARIOS", "simulate_axis", "FIG9_4_LQG_WEIGHTS", "FIG9_4_HINF_WEIGHTS",
+           "HIGH_GAIN_LQG_WEIGHTS", "DIST_STEP_DEG_S", "wind_torque_series"]
+
+SERVO_DT_S = 0.02
+_INF = math.inf
+_MAX_SERIES = 600
+#: Velocity-input disturbance step of the Fig. 9.5 comparison (deg/s), see the module doc.
+DIST_STEP_DEG_S = 0.01
+#: LQG weights of the Ch. 9.4 comparison (the book gives none; chosen for ~1.2 Hz bandwidth).
+FIG9_4_LQG_WEIGHTS = dict(q_i=10.0, q_p=30.0, q_f=(5.0,))
+#: H-infinity weights of the Ch. 9.4 comparison (high gain; chosen for ~6 Hz bandwidth).
+FIG9_4_HINF_WEIGHTS = dict(q_i=1000.0, q_p=3000.0, q_f=(5.0,))
+#: High-gain LQG of Fig. 8.15 (accelerates ~10 deg/s^2 for a 20-mdeg step when unlimited).
+HIGH_GAIN_LQG_WEIGHTS = dict(q_i=300.0, q_p=1000.0, q_f=(5.0,))
+_NO_LIMITS = dict(rate_limit_deg_s=_INF, accel_limit_deg_s2=_INF)
+
+
+def _series(t, y) -> dict:
+    t = np.asarray(t, float)
+    y = np.asarray(y, float)
+    k = max(1, int(math.ceil(len(t) / _MAX_SERIES)))
+    return {"t": [float(v) for v in t[::k]], "y": [float(v) for v in y[::k]]}
+
+
+def simulate_axis(ctl, duration_s: float, axis: str = "az", r_func=None, d_func=None,
+                  torque_series=None, plant_config: PlantConfig | None = None,
+                  dt_s: float = SERVO_DT_S) -> dict[str, np.ndarray]:
+    """Step ``ctl`` (any axis controller with ``step(r, r_rate, y)``) around the plant axis.
+
+    ``r_func(t) -> r_deg`` (default 0), ``d_func(t) -> deg/s`` velocity-input disturbance,
+    ``torque_series``: array of axis torques (N m) per tick.  The other axis is at rest.
+    Returns ``t, r, y, u, uo, e`` (servo error r - y) arrays.
+    """
+    plant = VelocityLoopPlant(plant_config or PlantConfig(), az_deg=0.0, el_deg=45.0)
+    i = 0 if axis == "az" else 1
+    n = int(round(duration_s / dt_s))
+    y0 = (0.0, 45.0)[i]
+    ctl.reset(y0)
+    rec = {k: np.empty(n) for k in ("t", "r", "y", "u", "uo")}
+    s = plant.step(0.0, 0.0, 0.0)
+    y = (s.az_deg, s.el_deg)[i]
+    r_prev = y0 + (r_func(-dt_s) if r_func else 0.0)
+    for k in range(n):
+        t = k * dt_s
+        r = y0 + (r_func(t) if r_func else 0.0)
+        u, st = ctl.step(r, (r - r_prev) / dt_s, y)
+        r_prev = r
+        rec["t"][k], rec["r"][k], rec["y"][k] = t, r, y
+        rec["u"][k], rec["uo"][k] = u, st.velocity_command_unlimited_deg_s
+        dist = {}
+        if d_func is not None:
+            dist[f"{axis}_velocity_deg_s"] = float(d_func(t))
+        if torque_series is not None:
+            dist[f"{axis}_torque_nm"] = float(torque_series[k])
+        cmd = (u, 0.0) if i == 0 else (0.0, u)
+        s = plant.step(cmd[0], cmd[1], dt_s, disturbance=dist or None)
+        y = (s.az_deg, s.el_deg)[i]
+    rec["y"] -= y0
+    rec["r"] -= y0
+    rec["e"] = rec["r"] - rec["y"]
+    return rec
+
+
+def _full_plant_d(axis: str, cfg: PlantConfig | None = None):
+    plant = VelocityLoopPlant(cfg or PlantConfig())
+    return ct.sample_system(siso_rate_to_encoder(plant.axis_models()[axis]), SERVO_DT_S, "zoh")
+
+
+def _step_metrics(t, y, amp, t0=0.0):
+    return (settling_time_s(t, y, amp, initial=0.0, t0=t0), overshoot_pct(y, amp, initial=0.0))
+
+
+# --------------------------------------------------------------------------------------------
+
+def fig8_17_lqg_gui_tuning() -> dict:
+    """Fig. 8.17 / Ch. 8.4.2: 34-m AZ LQG with q_ei = 3, q_e = 10, q_f1 = 5 (others 0)."""
+    amp, T = 0.01, 20.0
+    model = design_model_34m("az")
+    lin = PlantConfig(limits_enabled=False)
+    out, series = {}, {}
+    for tag, w in (("a", dict(q_i=0.1, q_p=0.3, q_f=(5.0,))), ("b", dict(BOOK_FIG8_17_WEIGHTS))):
+        ctl = LQGAxisController(SERVO_DT_S, model, **w, **_NO_LIMITS)
+        r = simulate_axis(ctl, T, "az", r_func=lambda t: amp, plant_config=lin)
+        ts, os_ = _step_metrics(r["t"], r["y"], amp)
+        bw = bandwidth_hz(lqg_closed_loop(ctl.gains, _full_plant_d("az"))["ry"])
+        out[tag] = (ts, os_, bw, ctl.gains)
+        series[f"encoder_{tag}_deg"] = _series(r["t"], r["y"])
+    ts, os_, bw, g = out["b"]
+    metrics = {"settling_time_s": ts, "overshoot_pct": os_, "bandwidth_hz": bw,
+               "kp": g.kp, "ki": g.ki,
+               "settling_time_s_step2": out["a"][0], "overshoot_pct_step2": out["a"][1],
+               "bandwidth_hz_step2": out["a"][2], "design_states": model.nstates + 1}
+    book = {"settling_time_s": 4.0, "overshoot_pct": 13.0, "bandwidth_hz": 0.8,
+            "settling_time_s_step2": 8.52, "overshoot_pct_step2": 18.0,
+            "bandwidth_hz_step2": 0.21}
+    notes = ("34-m AZIMUTH, LQG (Q = V, R = W = 1) on the 14-state design model (balanced "
+             "truncation of the 18-state velocity loop to 12 stable states + rigid body, modal, "
+             "position first, integral-augmented, dt = 0.02 s). Step 'b' = Fig. 8.17b weights "
+             "q_ei 3, q_e 10, q_f1 5; '_step2' = GUI step 2/3 weights q_ei 0.1, q_e 0.3, q_f1 5 "
+             "(book 8.52 s, 18 %, 0.21 Hz). 10-mdeg step simulated on VelocityLoopPlant with "
+             "limits OFF (linear, the GUI's 1-deg step scaled), settling 3 % band; bandwidth "
+             "from the discrete closed loop with the full 18-state plant.")
+    return {"metrics": metrics, "book": book, "notes": notes, "series": series}
+
+
+def _iae_mdeg_s(e, dt=SERVO_DT_S):
+    return float(1000.0 * np.sum(np.abs(e)) * dt)
+
+
+def fig9_4_pi_lqg_hinf() -> dict:
+    """Fig. 9.4-9.7 / Ch. 9.4: 34-m EL, 10-mdeg step and velocity-input disturbance step,
+    PI vs LQG vs H-infinity."""
+    amp, T = 0.01, 20.0
+    axis = "el"
+    model = design_model_34m(axis)
+    lin = PlantConfig(limits_enabled=False)
+    plant_d = _full_plant_d(axis)
+    ctls = {
+        "pi": lambda: PIAxisController(SERVO_DT_S, kp=FIG7_10_KP, ki=FIG7_10_KI, antiwindup=False,
+                                       **_NO_LIMITS),
+        "lqg": lambda: LQGAxisController(SERVO_DT_S, model, **FIG9_4_LQG_WEIGHTS,
+                                         antiwindup=False, **_NO_LIMITS),
+        "hinf": lambda: HinfAxisController(SERVO_DT_S, model, **FIG9_4_HINF_WEIGHTS,
+                                           antiwindup=False, **_NO_LIMITS),
+    }
+    metrics, series = {}, {}
+    for name, make in ctls.items():
+        c = make()
+        r = simulate_axis(c, T, axis, r_func=lambda t: amp, plant_config=lin)
+        ts, os_ = _step_metrics(r["t"], r["y"], amp)
+        c = make()
+        d = simulate_axis(c, T, axis, d_func=lambda t: DIST_STEP_DEG_S, plant_config=lin)
+        if name == "pi":
+            bw = bandwidth_hz(pi_closed_loop(plant_d, FIG7_10_KP, FIG7_10_KI, SERVO_DT_S))
+        else:
+            bw = bandwidth_hz(lqg_closed_loop(c.gains, plant_d)["ry"])
+        metrics[f"settling_time_s_{name}"] = ts
+        metrics[f"overshoot_pct_{name}"] = os_
+        metrics[f"bandwidth_hz_{name}"] = bw
+        metrics[f"disturbance_step_iae_{name}"] = _iae_mdeg_s(d["e"])
+        metrics[f"disturbance_peak_mdeg_{name}"] = float(1000 * np.max(np.abs(d["e"])))
+        series[f"step_{name}_mdeg"] = _series(r["t"], 1000 * r["y"])
+        series[f"disturbance_{name}_mdeg"] = _series(d["t"], -1000 * d["e"])
+        if name != "pi":
+            metrics[f"kp_{name}"], metrics[f"ki_{name}"] = c.gains.kp, c.gains.ki
+    book = {"settling_time_s_pi": 15.0, "settling_time_s_lqg": 2.0, "settling_time_s_hinf": 1.0,
+            "bandwidth_hz_pi": 0.09, "bandwidth_hz_lqg": 1.2, "bandwidth_hz_hinf": 6.0,
+            "disturbance_step_iae_pi": 98.0, "disturbance_step_iae_lqg": 3.2,
+            "disturbance_step_iae_hinf": 0.9}
+    notes = (f"34-m ELEVATION (Ch. 9.4 is the EL axis), linear analysis (limits OFF in plant and "
+             f"controllers, as Fig. 9.8 shows the H-inf asks ~40 deg/s^2). PI: kp {FIG7_10_KP}, "
+             f"ki {FIG7_10_KI:.3g} (the Fig. 7.10 PI, no feedforward). LQG weights "
+             f"{FIG9_4_LQG_WEIGHTS} and H-inf weights {FIG9_4_HINF_WEIGHTS} (the book gives "
+             "none: chosen so the bandwidths are near 1.2 / 6 Hz). Disturbance: 0.01 deg/s step "
+             "at the velocity input at t = 0; IAE = integral of |servo error| over 0-20 s in "
+             "mdeg*s (module doc). Bandwidth from the discrete closed loop with the full "
+             "18-state plant.")
+    return {"metrics": metrics, "book": book, "notes": notes, "series": series}
+
+
+def _settled(t, y, amp, T):
+    ts = settling_time_s(t, y, amp, initial=0.0, t0=0.0)
+    m = t >= T - 3.0
+    tail = float(np.max(np.abs(y[m] - amp)))
+    return bool(math.isfinite(ts) and tail < 0.03 * amp), ts, tail
+
+
+def fig8_15_high_gain_accel_limit() -> dict:
+    """Fig. 8.15 / Ch. 8.3.5: high-gain LQG, 20-mdeg step, 0.4 deg/s^2 limit, without/with CPP."""
+    amp, T = 0.02, 20.0
+    model = design_model_34m("az")
+    lin_ctl = LQGAxisController(SERVO_DT_S, model, **HIGH_GAIN_LQG_WEIGHTS, **_NO_LIMITS)
+    rl = simulate_axis(lin_ctl, 5.0, "az", r_func=lambda t: amp,
+                       plant_config=PlantConfig(limits_enabled=False))
+    max_acc = float(np.max(np.abs(np.diff(rl["u"]))) / SERVO_DT_S)
+    res = {}
+    for cpp in (False, True):
+        ctl = LQGAxisController(SERVO_DT_S, model, **HIGH_GAIN_LQG_WEIGHTS, cpp=cpp,
+                                antiwindup=False)
+        res[cpp] = simulate_axis(ctl, T, "az", r_func=lambda t: amp)
+    s0 = _settled(res[False]["t"], res[False]["y"], amp, T)
+    s1 = _settled(res[True]["t"], res[True]["y"], amp, T)
+    metrics = {"settled_without_cpp": s0[0], "settled_with_cpp": s1[0],
+               "max_accel_deg_s2": max_acc,
+               "settling_time_s_with_cpp": s1[1], "tail_error_mdeg_without_cpp": 1000 * s0[2],
+               "tail_error_mdeg_with_cpp": 1000 * s1[2], "kp": lin_ctl.gains.kp,
+               "ki": lin_ctl.gains.ki}
+    book = {"settled_without_cpp": False, "settled_with_cpp": True, "max_accel_deg_s2": 10.0}
+    notes = (f"34-m AZIMUTH, high-gain LQG {HIGH_GAIN_LQG_WEIGHTS}, 20-mdeg step. "
+             "max_accel_deg_s2: largest tick-to-tick change of the velocity command / dt in the "
+             "linear (unlimited) response (book: 'accelerates up to 10 deg/s^2'). Then limits ON "
+             "(0.8 deg/s, 0.4 deg/s^2 in controller limiter and plant), NO anti-windup (Ch. 8.3.5 "
+             "precedes the Ch. 11 anti-windup; with the eq 11.8 anti-windup, kaw 2, this gain "
+             "settles even without CPP), with and without the CPP (ko 0.88, kv 5, beta 20, 0.36 deg/s^2). 'settled' = finite 3 % "
+             "settling time and |error| < 3 % of the step over the last 3 s of 20 s.")
+    series = {"encoder_without_cpp_mdeg": _series(res[False]["t"], 1000 * res[False]["y"]),
+              "encoder_with_cpp_mdeg": _series(res[True]["t"], 1000 * res[True]["y"]),
+              "u_without_cpp_deg_s": _series(res[False]["t"], res[False]["u"])}
+    return {"metrics": metrics, "book": book, "notes": notes, "series": series}
+
+
+#: Wind model constants of Ch. 5.2.2 (book): kt = 44.4 vm^2 (AZ), 294.7 vm^2 (EL), pinion N m.
+_KT_PER_VM2 = {"az": 44.4, "el": 294.7}
+
+
+def wind_torque_series(axis: str, n: int, vm_m_s: float, seed: int = 0,
+                       dt_s: float = SERVO_DT_S) -> tuple[np.ndarray, str]:
+    """Axis wind-gust torque series (N m) per servo tick and a description of the model used.
+
+    Uses ``core.wind.GustGenerator`` (wind model 2, torque at the drives, axis torque keys
+    ``az_torque_nm`` / ``el_torque_nm``) if present; otherwise the algorithm of Ch. 5.2.3: unit white noise -> discrete Davenport filter
+    (eq 5.17) -> unit standard deviation -> ``kt = 44.4 vm^2`` (AZ) / ``294.7 vm^2`` (EL)
+    pinion torque (eq 5.37-5.38) -> times the pinion ratio ``Np`` of models.DSN34M_DRIVE to
+    get the axis torque of the plant's ``*_torque_nm`` input.
+    """
+    try:
+        from . import wind  # type: ignore
+        if hasattr(wind, "GustGenerator"):
+            gen = wind.GustGenerator(model=2, mean_speed_m_s=vm_m_s, dt_s=dt_s, seed=seed)
+            key = f"{axis}_torque_nm"
+            return (np.array([gen.step()[key] for _ in range(n)], float),
+                    "core.wind.GustGenerator model 2 (Davenport filter, kt eq 5.37-5.38, axis "
+                    "torque)")
+    except ImportError:
+        pass
+    from scipy.signal import lfilter
+    from .hinf import davenport_filter_d
+    H = davenport_filter_d(dt_s)
+    num = np.asarray(H.num[0][0], float)
+    den = np.asarray(H.den[0][0], float)
+    rng = np.random.default_rng(seed)
+    warm = 5000
+    x = lfilter(num, den, rng.standard_normal(n + warm))[warm:]
+    x = x / np.std(x)
+    tw = _KT_PER_VM2[axis] * vm_m_s ** 2 * x
+    return tw * models.DSN34M_DRIVE.n_pinion, ("local Ch. 5.2.3 model (core.wind absent): eq 5.17 "
+                                               "Davenport filter, kt eq 5.37-5.38, x Np")
+
+
+def table8_1_pi_vs_lqg_wind() -> dict:
+    """Table 8.1 / Ch. 8.3.4: 34-m servo errors in 16 km/h gusts, PI vs LQG, AZ and EL."""
+    T = 300.0
+    vm = 16.0 / 3.6
+    n = int(round(T / SERVO_DT_S))
+    metrics = {}
+    src = ""
+    series = {}
+    for axis in ("az", "el"):
+        model = design_model_34m(axis)
+        tq, src = wind_torque_series(axis, n, vm, seed=1 if axis == "az" else 2)
+        for name in ("pi", "lqg"):
+            if name == "pi":
+                ctl = PIAxisController(SERVO_DT_S, **{**SERVICE_PI, "cpp": False,
+                                                      "feedforward": False})
+            else:
+                ctl = LQGAxisController(SERVO_DT_S, model, **BOOK_FIG8_17_WEIGHTS)
+            r = simulate_axis(ctl, T, axis, torque_series=tq)
+            e = r["e"][int(20.0 / SERVO_DT_S):]
+            metrics[f"rms_mdeg_{name}_{axis}"] = float(1000 * np.std(e))
+            series[f"error_{name}_{axis}_mdeg"] = _series(r["t"][:2500], 1000 * r["e"][:2500])
+        metrics[f"ratio_{axis}"] = metrics[f"rms_mdeg_pi_{axis}"] / metrics[f"rms_mdeg_lqg_{axis}"]
+    book = {"rms_mdeg_pi_az": 0.32, "rms_mdeg_pi_el": 2.69, "rms_mdeg_lqg_az": 0.066,
+            "rms_mdeg_lqg_el": 0.42, "ratio_az": 4.9, "ratio_el": 6.5}
+    notes = (f"34-m, mean wind 16 km/h, wind torque at the drives ({src}); 300 s per run "
+             "(first 20 s dropped), rms = standard deviation of the servo error. PI: kp 0.6, "
+             "ki 0.06 (service PI, no CPP/feedforward: the command is constant). LQG: Fig. 8.17b "
+             "weights (q_i 3, q_p 10, q_f1 5) on each axis' own design model. Limits ON.")
+    return {"metrics": metrics, "book": book, "notes": notes, "series": series}
+
+
+SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
+    Scenario("fig8_17_lqg_gui_tuning",
+             "Fig. 8.17: 34-m AZ LQG, q_ei 3, q_e 10, q_f1 5: settling, overshoot, bandwidth",
+             fig8_17_lqg_gui_tuning),
+    Scenario("fig9_4_pi_lqg_hinf",
+             "Fig. 9.4-9.7: 34-m EL PI vs LQG vs H-inf: 10-mdeg step, disturbance step, bandwidth",
+             fig9_4_pi_lqg_hinf),
+    Scenario("fig8_15_high_gain_accel_limit",
+             "Fig. 8.15: high-gain LQG 20-mdeg step with 0.4 deg/s^2 limit, without/with CPP",
+             fig8_15_high_gain_accel_limit),
+    Scenario("table8_1_pi_vs_lqg_wind",
+             "Table 8.1: 34-m PI vs LQG rms servo error in 16 km/h wind gusts (AZ, EL)",
+             table8_1_pi_vs_lqg_wind),
+)}

@@ -1,0 +1,202 @@
+"""Controller types of the position loop and the bumpless hand-over between them (ROS-free).
+
+``controller_type`` switches the axis controller at runtime: ``pi`` (PI + feedforward, Ch. 7),
+``lqg`` (tracking LQG, Ch. 8), ``hinf`` (tracking H-infinity, Ch. 9). All share the command
+preprocessor, anti-windup and limiters (Ch. 11.1) and the interface of
+:class:`~antenna_pointing.core.controller.PIAxisController`.
+
+Hand-over (:func:`handover`): the incoming controller starts from the outgoing one's last
+encoder reading, command, command rate and limited output ``u``, so the first output of the new
+controller equals the last output of the old one (up to one tick of the acceleration limit):
+
+* to LQG / H-inf: :meth:`ModelBasedAxisController.bumpless_init` (estimate at the design
+  model's steady state for ``u``, integral solved for ``u``);
+* to PI: integral solved so that ``kp e + ki e_i (+ feedforward rate) = u``, limiter at ``u``,
+  CPP at the command.
+
+Runtime parameters shared by every type are listed in :data:`SHARED_KEYS`; each type's own
+(design) parameters are the node's ``lqg_*`` / ``hinf_*`` parameters, mapped by
+:func:`type_params`.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .controller import PIAxisController
+from .hinf import HinfAxisController, design_hinf
+from .lqg import LQGAxisController, LQGGains, design_lqg
+from .model_prep import DesignModel
+
+CONTROLLER_TYPES = ('pi', 'lqg', 'hinf')
+#: Runtime parameters every controller type takes (Ch. 11.1: CPP, anti-windup, limiters).
+SHARED_KEYS = ('kaw', 'feedforward', 'antiwindup', 'cpp', 'cpp_ko', 'cpp_kv', 'cpp_beta',
+               'cpp_accel_fraction', 'rate_limit_deg_s', 'accel_limit_deg_s2')
+PI_KEYS = ('kp', 'ki', 'ki_guard')
+LQG_KEYS = ('q_i', 'q_p', 'q_f', 'r', 'w', 'v_equals_q')
+HINF_KEYS = ('q_i', 'q_p', 'q_f', 'r', 'w', 'b1_gain', 'gamma_factor')
+#: node parameter prefix of each model-based type
+PREFIX = {'lqg': 'lqg_', 'hinf': 'hinf_'}
+
+
+def type_params(kind: str, values: dict) -> dict:
+    """The constructor/design keywords of controller ``kind`` from the node's flat parameter
+    dict (``lqg_q_i`` -> ``q_i`` ...)."""
+    if kind == 'pi':
+        return {k: values[k] for k in PI_KEYS + SHARED_KEYS}
+    keys = LQG_KEYS if kind == 'lqg' else HINF_KEYS
+    out = {k: values[PREFIX[kind] + k] for k in keys}
+    out['q_f'] = tuple(out['q_f'])
+    return out
+
+
+def design(kind: str, model: DesignModel, values: dict) -> LQGGains:
+    """Gains of a model-based type for the node parameters ``values`` (pure; may run off the
+    control path). Raises ValueError (DesignError) with the reason."""
+    p = type_params(kind, values)
+    if kind == 'lqg':
+        return design_lqg(model, **p)
+    if kind == 'hinf':
+        return design_hinf(model, **p)
+    raise ValueError(f'controller type {kind!r} has no model-based design')
+
+
+def make_controller(kind: str, dt_s: float, model: DesignModel | None, values: dict,
+                    gains: LQGGains | None = None, y0_deg: float = 0.0):
+    """A new axis controller of type ``kind`` (raises ValueError with a reason)."""
+    shared = {k: values[k] for k in SHARED_KEYS}
+    if kind == 'pi':
+        return PIAxisController(dt_s, y0_deg=y0_deg, **type_params('pi', values))
+    cls = LQGAxisController if kind == 'lqg' else HinfAxisController
+    if kind not in CONTROLLER_TYPES:
+        raise ValueError(f'unknown controller type {kind!r} (valid: {CONTROLLER_TYPES})')
+    return cls(dt_s, design_model=model, y0_deg=y0_deg, gains=gains,
+               **type_params(kind, values), **shared)
+
+
+def handover(old, new) -> None:
+    """Start ``new`` where ``old`` left off (see the module doc); ``old`` is not modified."""
+    y, r = old._last_y, old._last_r
+    r_rate, u = old._last_r_rate, old.last_output_deg_s
+    if isinstance(new, PIAxisController):
+        new.reset(y, r)
+        new.limiter.reset(u)
+        if new.cpp:
+            new.preprocessor.reset(r, rate0_deg_s=r_rate)
+        new._last_r, new._last_r_rate, new._last_y = r, r_rate, y
+        new._last_u = new._last_uo = u
+        if new.ki > 0:
+            ff = r_rate if new.feedforward else 0.0
+            new.ei = (u - new.kp * (r - y) - ff) / new.ki
+        return
+    new.bumpless_init(y, u, r, r_rate)
+
+
+def gain_report(ctl) -> tuple[list[str], list[float]]:
+    """Names and values of the active gains for /servo_state."""
+    p = ctl.params()
+    names, values = [], []
+    if isinstance(ctl, PIAxisController):
+        keys = ('kp', 'ki', 'kaw', 'cpp_ko', 'cpp_kv', 'cpp_beta', 'rate_limit_deg_s',
+                'accel_limit_deg_s2')
+        return list(keys), [float(p[k]) for k in keys]
+    for k in ('q_i', 'q_p', 'r'):
+        names.append(k)
+        values.append(float(p[k]))
+    for i, q in enumerate(p['q_f']):
+        names.append(f'q_f{i + 1}')
+        values.append(float(q))
+    names += ['kp', 'ki', 'kaw', 'rate_limit_deg_s', 'accel_limit_deg_s2']
+    values += [float(ctl.gains.kp), float(ctl.gains.ki), float(p['kaw']),
+               float(p['rate_limit_deg_s']), float(p['accel_limit_deg_s2'])]
+    return names, values
+
+
+def copy_runtime(values: dict) -> dict[str, Any]:
+    return {k: values[k] for k in SHARED_KEYS}
+
+
+class ControllerBank:
+    """The position loop's two axis controllers (az, el) of one switchable type.
+
+    ``values`` is the flat parameter set of the position_controller node (``controller_type``,
+    the PI gains, ``lqg_*``, ``hinf_*`` and the shared runtime keys). ``model_factory(axis)``
+    returns the discrete design model of an axis (cached here; only model-based types need it).
+
+    :meth:`validate` runs in the parameter thread: it checks a candidate parameter set and, for
+    a model-based type, designs the gains of both axes (the slow part, 15-250 ms) and returns
+    them staged; :meth:`apply` runs at a servo tick and only installs what was staged, so no tick
+    waits for a design.
+    """
+
+    def __init__(self, dt_s: float, values: dict, model_factory):
+        self.dt_s = dt_s
+        self._model_factory = model_factory
+        self._models: dict[str, DesignModel] = {}
+        self.kind = values['controller_type']
+        staged = self._design_all(self.kind, values) if self.kind != 'pi' else None
+        self.axes = {a: make_controller(self.kind, dt_s, self.model(a) if staged else None,
+                                        values, staged[a] if staged else None)
+                     for a in ('az', 'el')}
+
+    def model(self, axis: str) -> DesignModel:
+        if axis not in self._models:
+            self._models[axis] = self._model_factory(axis)
+        return self._models[axis]
+
+    def _design_all(self, kind: str, values: dict) -> dict[str, LQGGains]:
+        return {a: design(kind, self.model(a), values) for a in ('az', 'el')}
+
+    def validate(self, candidate: dict, changes: dict):
+        """``(reason, staged)``: reason None if acceptable; staged = (kind, {axis: gains}) when
+        a design was run for the candidate."""
+        kind = candidate['controller_type']
+        if kind not in CONTROLLER_TYPES:
+            return f'unknown controller type {kind!r} (valid: {CONTROLLER_TYPES})', None
+        if any(k in changes for k in PI_KEYS + SHARED_KEYS):
+            try:   # the PI set must stay valid whatever type is active (eq 7.10 guard)
+                PIAxisController(self.dt_s, **type_params('pi', candidate))
+            except ValueError as exc:
+                return str(exc), None
+        staged = None
+        if kind != 'pi':
+            prefix = PREFIX[kind]
+            if kind != self.kind or any(k.startswith(prefix) for k in changes):
+                try:
+                    staged = (kind, self._design_all(kind, candidate))
+                except (ValueError, TypeError, np.linalg.LinAlgError) as exc:
+                    return f'{kind} design failed: {exc}', None
+        return None, staged
+
+    def apply(self, values: dict, changes: dict, staged) -> None:
+        """Install accepted changes at a tick (bumpless)."""
+        kind = values['controller_type']
+        if kind != self.kind:
+            gains = staged[1] if staged and staged[0] == kind else None
+            if kind != 'pi' and gains is None:
+                gains = self._design_all(kind, values)     # not staged: designed here
+            for a in ('az', 'el'):
+                new = make_controller(kind, self.dt_s, self.model(a) if kind != 'pi' else None,
+                                      values, gains[a] if gains else None)
+                handover(self.axes[a], new)
+                self.axes[a] = new
+            self.kind = kind
+            return
+        if staged and staged[0] == kind:
+            for a in ('az', 'el'):
+                self.axes[a].swap_gains(staged[1][a], type_params(kind, values))
+        keys = (PI_KEYS + SHARED_KEYS) if kind == 'pi' else SHARED_KEYS
+        sub = {k: values[k] for k in keys if k in changes}
+        if sub:
+            for a in ('az', 'el'):
+                self.axes[a].set_params(**sub)
+
+    def reset(self, az_deg: float, el_deg: float) -> None:
+        self.axes['az'].reset(az_deg)
+        self.axes['el'].reset(el_deg)
+
+    def step(self, r_az, r_el, v_az, v_el, y_az, y_el):
+        u_az, s_az = self.axes['az'].step(r_az, v_az, y_az)
+        u_el, s_el = self.axes['el'].step(r_el, v_el, y_el)
+        return u_az, u_el, (s_az, s_el)

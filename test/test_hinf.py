@@ -1,0 +1,86 @@
+"""Tracking H-infinity (Ch. 9): gains, gamma, closed loop, interface."""
+import math
+
+import control as ct
+import numpy as np
+import pytest
+from scipy.linalg import solve_discrete_are
+
+from antenna_pointing.core import hinf, lqg, model_prep as mp
+
+INF = math.inf
+
+
+@pytest.fixture(scope="module")
+def model():
+    return mp.design_model_34m("el")
+
+
+@pytest.fixture(scope="module")
+def gains(model):
+    return hinf.design_hinf(model, q_i=300, q_p=1000, q_f=[5])
+
+
+def test_gamma_bisection_and_riccati(model, gains):
+    gi = gains.info
+    assert gi["gamma"] == pytest.approx(1.5 * gi["gamma_min"], rel=1e-9)
+    assert gi["rho_xy"] < gi["gamma"] ** 2                      # eq 9.7
+    assert np.min(np.linalg.eigvalsh(gains.S)) > -1e-8          # X >= 0 (eq 9.5)
+    assert np.min(np.linalg.eigvalsh(gains.P)) > -1e-8          # Y >= 0 (eq 9.6)
+    # below gamma_min the conditions fail
+    with pytest.raises(lqg.DesignError):
+        hinf.design_hinf(model, q_i=300, q_p=1000, q_f=[5], gamma_max=0.5 * gi["gamma_min"])
+    # the controller gain is the u-row of the indefinite DARE solution (scipy)
+    aug = mp.augment_integral(model)
+    B1 = np.vstack([[0.0], (np.array(gi["b1_scale"]) * model.B.ravel()).reshape(-1, 1)])
+    Bt = np.hstack([B1, aug.B])
+    Q = np.diag(np.concatenate([[300, 1000], lqg.expand_mode_weights(model, [5])]))
+    Rt = np.diag([-gi["gamma"] ** 2, 1.0])
+    X = solve_discrete_are(aug.A, Bt, Q, Rt)
+    G = np.linalg.solve(Rt + Bt.T @ X @ Bt, Bt.T @ X @ aug.A)
+    assert np.allclose(G[-1], gains.K, rtol=1e-6, atol=1e-9)
+
+
+def test_large_gamma_tends_to_lqg(model):
+    g = hinf.design_hinf(model, q_i=3, q_p=10, q_f=[5], gamma_factor=1e4, gamma_max=1e9)
+    l = lqg.design_lqg(model, q_i=3, q_p=10, q_f=[5])
+    assert np.allclose(g.K, l.K, rtol=1e-3)
+
+
+def test_closed_loop_matches_controller(model, gains):
+    ctl = hinf.HinfAxisController(0.02, model, gains=gains, rate_limit_deg_s=INF,
+                                  accel_limit_deg_s2=INF, antiwindup=False)
+    A, B, C = model.A, model.B.ravel(), model.C.ravel()
+    n = 200
+    r = np.where(np.arange(n) >= 3, 0.01, 0.0)
+    d = np.where(np.arange(n) >= 80, 0.01, 0.0)
+    x = np.zeros(model.nstates)
+    ys = []
+    for k in range(n):
+        y = float(C @ x)
+        u, _ = ctl.step(r[k], 0.0, y)
+        ys.append(y)
+        x = A @ x + B * (u + d[k])
+    cl = hinf.hinf_closed_loop(gains)["full"]
+    resp = ct.forced_response(cl, np.arange(n) * 0.02, np.vstack([r, d]))
+    assert np.allclose(resp.y[0], ys, atol=1e-10)
+
+
+def test_validate_and_swap(model, gains):
+    ctl = hinf.HinfAxisController(0.02, model, gains=gains)
+    assert "must be > 1" in ctl.validate({"gamma_factor": 0.5})
+    assert ">= 0" in ctl.validate({"q_p": -2.0})
+    assert ctl.validate({"q_i": 0.0}) is not None
+    before = ctl.params()
+    with pytest.raises(ValueError):
+        ctl.set_params(q_p=float("nan"))
+    assert ctl.params() == before
+    ctl.swap_gains(lqg.design_lqg(model, 3, 10, [5]))
+    u, st = ctl.step(0.0, 0.0, 0.0)
+    assert math.isfinite(u)
+
+
+def test_hinf_faster_than_lqg(model, gains):
+    from antenna_pointing.core.metrics import bandwidth_hz
+    l = lqg.design_lqg(model, q_i=10, q_p=30, q_f=[5])
+    assert bandwidth_hz(hinf.hinf_closed_loop(gains)["ry"]) > bandwidth_hz(lqg.lqg_closed_loop(l)["ry"])

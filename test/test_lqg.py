@@ -1,0 +1,169 @@
+"""Tracking LQG (Ch. 8): gains, closed loop, interface, bumpless transfer, speed."""
+import math
+import time
+
+import control as ct
+import numpy as np
+import pytest
+
+from antenna_pointing.core import lqg, model_prep as mp
+from antenna_pointing.core.controller import PIAxisController
+
+INF = math.inf
+
+
+@pytest.fixture(scope="module")
+def model():
+    return mp.design_model_34m("az")
+
+
+def test_gains_equal_dlqr_dlqe(model):
+    g = lqg.design_lqg(model, q_i=3, q_p=10, q_f=[5])
+    aug = mp.augment_integral(model)
+    qf = lqg.expand_mode_weights(model, [5])
+    Q = np.diag(np.concatenate([[3, 10], qf]))
+    K, _, _ = ct.dlqr(aug.A, aug.B, Q, 1.0)
+    assert np.allclose(g.K, np.asarray(K).ravel())
+    assert g.ki == pytest.approx(K[0, 0]) and g.kp == pytest.approx(K[0, 1])
+    L, P, _ = ct.dlqe(model.A, np.eye(model.nstates), model.C,
+                      np.diag(np.concatenate([[10], qf])), 1.0)
+    assert np.allclose(g.L, np.asarray(L).ravel())
+    assert np.allclose(model.A @ g.M, g.L)                       # current vs predictor form
+
+
+def _sim_controller_on(plant_d, ctl, r, d):
+    ctl.reset(0.0)
+    x = np.zeros(plant_d.nstates)
+    ys, us = [], []
+    A, B, C = np.asarray(plant_d.A), np.asarray(plant_d.B).ravel(), np.asarray(plant_d.C).ravel()
+    for k in range(len(r)):
+        y = float(C @ x)
+        u, _ = ctl.step(r[k], 0.0, y)
+        ys.append(y)
+        us.append(u)
+        x = A @ x + B * (u + d[k])
+    return np.array(ys), np.array(us)
+
+
+@pytest.mark.parametrize("which", ["design", "full"])
+def test_closed_loop_matches_simulation(model, which):
+    ctl = lqg.LQGAxisController(0.02, model, rate_limit_deg_s=INF, accel_limit_deg_s2=INF,
+                                antiwindup=False)
+    if which == "design":
+        plant = model.to_ss()
+    else:
+        from antenna_pointing.core.plant import VelocityLoopPlant
+        plant = ct.sample_system(mp.siso_rate_to_encoder(VelocityLoopPlant().axis_models()["az"]),
+                                 0.02, "zoh")
+    n = 300
+    r = np.where(np.arange(n) >= 5, 0.01, 0.0)
+    d = np.where(np.arange(n) >= 100, 0.005, 0.0)
+    ys, us = _sim_controller_on(plant, ctl, r, d)
+    cl = lqg.lqg_closed_loop(ctl.gains, plant)["full"]
+    resp = ct.forced_response(cl, np.arange(n) * 0.02, np.vstack([r, d]))
+    assert np.allclose(resp.y[0], ys, atol=1e-10)
+    assert np.allclose(resp.y[1], us, atol=1e-9)
+
+
+def test_rejected_weights_leave_controller_untouched(model):
+    ctl = lqg.LQGAxisController(0.02, model)
+    before = ctl.params()
+    K = ctl.gains.K.copy()
+    for bad, word in (({"q_p": -1.0}, ">= 0"), ({"q_i": float("nan")}, "finite"),
+                      ({"q_f": [1, 2, 3, 4, 5, 6, 7]}, "modes"), ({"r": 0.0}, "> 0"),
+                      ({"q_p": 0.0, "q_f": []}, "stabiliz"), ({"bogus": 1}, "unknown")):
+        reason = ctl.validate(bad)
+        assert reason is not None and word in reason, (bad, reason)
+        with pytest.raises(ValueError):
+            ctl.set_params(**bad)
+        assert ctl.params() == before and np.array_equal(ctl.gains.K, K)
+    assert ctl.validate({"q_p": 12.0, "kaw": 1.0}) is None
+
+
+def test_q_i_zero_gives_no_integral(model):
+    g = lqg.design_lqg(model, q_i=0.0, q_p=4.0, q_f=[])
+    assert g.ki == 0.0 and g.kp > 0
+
+
+def _track(ctl, n, rate=0.1, y_func=None):
+    """Closed loop around the design model, constant-rate command; returns us."""
+    A, B = ctl.gains.A, ctl.gains.B
+    x = np.zeros(ctl.gains.n)
+    us = []
+    for k in range(n):
+        r = rate * k * 0.02
+        y = float(x[0])
+        u, _ = ctl.step(r, rate, y)
+        us.append(u)
+        x = A @ x + B * u
+    return np.array(us), x
+
+
+def test_swap_gains_bumpless(model):
+    acc_tick = 0.4 * 0.02
+    ref = lqg.LQGAxisController(0.02, model, rate_limit_deg_s=INF, accel_limit_deg_s2=INF)
+    sw = lqg.LQGAxisController(0.02, model, rate_limit_deg_s=INF, accel_limit_deg_s2=INF)
+    new = lqg.design_lqg(model, q_i=30, q_p=100, q_f=[5, 1])        # "worker thread" design
+    A, B = ref.gains.A, ref.gains.B
+    x = np.zeros(model.nstates)
+    u_prev = None
+    for k in range(600):
+        r = 0.1 * k * 0.02
+        y = float(x[0])
+        if k == 400:
+            sw.swap_gains(new)
+        u, _ = sw.step(r, 0.1, y)
+        if k == 400:
+            assert abs(u - u_prev) <= acc_tick
+        u_prev = u
+        x = A @ x + B * u
+    assert sw.gains is new
+
+
+def test_set_params_bumpless_and_runtime(model):
+    ctl = lqg.LQGAxisController(0.02, model, rate_limit_deg_s=INF, accel_limit_deg_s2=INF)
+    A, B = ctl.gains.A, ctl.gains.B
+    x = np.zeros(model.nstates)
+    u_prev = 0.0
+    for k in range(500):
+        r = 0.05 * k * 0.02
+        if k == 300:
+            ctl.set_params(q_p=20.0, q_i=5.0)
+        u, st = ctl.step(r, 0.05, float(x[0]))
+        if k == 300:
+            assert abs(u - u_prev) <= 0.4 * 0.02
+        u_prev = u
+        x = A @ x + B * u
+    assert ctl.params()["q_p"] == 20.0 and isinstance(ctl.params()["q_f"], list)
+
+
+def test_bumpless_init_from_pi(model):
+    pi = PIAxisController(0.02, kp=0.6, ki=0.06, rate_limit_deg_s=INF, accel_limit_deg_s2=INF)
+    A, B = model.A, model.B.ravel()
+    x = np.zeros(model.nstates)
+    rate = 0.1
+    for k in range(1500):
+        u, _ = pi.step(rate * k * 0.02, rate, float(x[0]))
+        x = A @ x + B * u
+    ctl = lqg.LQGAxisController(0.02, model)
+    k = 1500
+    ctl.bumpless_init(float(x[0]), u, rate * k * 0.02, rate)
+    u2, _ = ctl.step(rate * k * 0.02, rate, float(x[0]))
+    assert abs(u2 - u) <= 0.4 * 0.02
+
+
+def test_limits_cpp_and_state_fields(model):
+    ctl = lqg.LQGAxisController(0.02, model, cpp=True, feedforward=True)
+    u, st = ctl.step(1.0, 0.0, 0.0)
+    assert abs(u) <= 0.4 * 0.02 + 1e-12
+    assert st.cpp_gain > 0 and st.command_deg == 1.0
+
+
+def test_step_speed(model):
+    ctl = lqg.LQGAxisController(0.02, model)
+    n = 5000
+    t = time.perf_counter()
+    for k in range(n):
+        ctl.step(0.001, 0.0, 0.0)
+    us = (time.perf_counter() - t) / n * 1e6
+    assert us < 200, us

@@ -1,0 +1,99 @@
+"""Design-model preparation (eq 6.1-6.7) and reduction (Ch. 4)."""
+import numpy as np
+import control as ct
+import pytest
+
+from antenna_pointing.core import model_prep as mp, reduction as rd
+from antenna_pointing.core.plant import VelocityLoopPlant
+
+
+@pytest.fixture(scope="module")
+def full_az():
+    return mp.siso_rate_to_encoder(VelocityLoopPlant().axis_models()["az"])
+
+
+def _freq(sys, f):
+    return np.asarray(sys(np.exp(2j * np.pi * f * sys.dt) if sys.isdtime(True) else 2j * np.pi * f))
+
+
+def test_balanced_truncation_keeps_rigid_body_pole(full_az):
+    red = rd.balanced_truncation(full_az, 12)
+    assert red.nstates == 13
+    lam = np.linalg.eigvals(red.A)
+    assert np.sum(np.abs(lam) < 1e-7) == 1                     # the rigid-body pole survives
+    assert np.all(lam[np.abs(lam) >= 1e-7].real < 0)
+    f = np.logspace(-2, 0.9, 40)
+    e = np.abs(_freq(full_az, f) - _freq(red, f)) / np.abs(_freq(full_az, f))
+    assert np.max(e) < 0.1
+
+
+def test_hsv_infinite_for_rigid(full_az):
+    h = rd.hankel_singular_values(full_az)
+    assert np.isinf(h[0]) and np.all(np.isfinite(h[1:])) and np.all(np.diff(h[1:]) <= 1e-12)
+
+
+def test_modal_form_block_diagonal_and_equivalent(full_az):
+    red = rd.balanced_truncation(full_az, 12)
+    m, T = mp.modal_form(red)
+    assert m.n_rigid == 1 and sum(m.mode_sizes) == 12
+    k = 1
+    for s, sl in zip(m.mode_sizes, m.mode_slices()):
+        blk = m.A[sl, sl]
+        if s == 2:
+            assert blk[0, 0] == pytest.approx(0, abs=1e-9)        # eq 2.25 block
+            assert blk[0, 1] == pytest.approx(-blk[1, 0])
+            assert m.B[sl.start, 0] == pytest.approx(0, abs=1e-9)
+            assert np.linalg.norm(m.B[sl, 0]) == pytest.approx(np.linalg.norm(m.C[0, sl]))
+        off = np.delete(m.A[sl], range(sl.start, sl.stop), axis=1)
+        assert np.allclose(off, 0)
+        k += s
+    assert list(m.mode_freqs_hz) == sorted(m.mode_freqs_hz)
+    f = np.logspace(-2, 0.9, 30)
+    assert np.allclose(_freq(red, f), _freq(m.to_ss(), f), rtol=1e-6)
+
+
+def test_position_first_and_augmentation():
+    d = mp.design_model_34m("el")
+    assert d.is_discrete and d.dt_s == 0.02 and d.position_first and d.nstates == 13
+    assert np.allclose(d.C, np.eye(1, d.nstates))
+    aug = mp.augment_integral(d)
+    assert aug.nstates == 14
+    assert aug.A[0, 0] == 1.0 and np.allclose(aug.A[0, 1:], 0.02 * d.C)
+    assert np.allclose(aug.A[1:, 0], 0) and aug.B[0, 0] == 0
+    # continuous augmentation is eq 6.6
+    red = rd.balanced_truncation(mp.siso_rate_to_encoder(VelocityLoopPlant().axis_models()["el"]), 12)
+    mc, _ = mp.position_first(mp.modal_form(red)[0])
+    ac = mp.augment_integral(mc)
+    assert ac.A[0, 0] == 0 and np.allclose(ac.A[0, 1:], mc.C)
+
+
+def test_modal_reduction_keeps_rigid_and_ranks(full_az):
+    m, _ = mp.modal_form(full_az)
+    for norm in ("h2", "hinf", "hankel"):
+        r = rd.modal_reduction(m, 3, norm)
+        lam = np.linalg.eigvals(r.A)
+        assert np.sum(np.abs(lam) < 1e-7) == 1
+        assert len(r.mode_sizes) == 3
+        n = rd.modal_norms(m)[norm]
+        kept = rd.modal_norms(r)[norm]
+        assert np.isclose(np.sort(kept)[::-1], np.sort(n)[::-1][:3]).all()
+    n = rd.modal_norms(m)
+    assert np.allclose(n["hinf"], 2 * n["hankel"])                  # eq 4.7
+
+
+@pytest.mark.parametrize("suffix", [".npz", ".json"])
+def test_save_load_roundtrip(tmp_path, suffix):
+    d = mp.design_model_34m("az")
+    p = mp.save_design_model(d, tmp_path / f"m{suffix}")
+    e = mp.load_design_model(p)
+    assert np.allclose(e.A, d.A) and np.allclose(e.B, d.B) and e.dt_s == d.dt_s
+    assert e.axis == "az" and e.mode_sizes == d.mode_sizes and e.position_first
+
+
+def test_load_errors(tmp_path):
+    with pytest.raises(ValueError, match="does not exist"):
+        mp.load_design_model(tmp_path / "nope.npz")
+    p = tmp_path / "bad.json"
+    p.write_text('{"A": [[1]]}')
+    with pytest.raises(ValueError, match="missing"):
+        mp.load_design_model(p)

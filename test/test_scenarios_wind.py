@@ -1,0 +1,107 @@
+"""Ch. 5 scenarios (core.scenarios_wind) against the book; +-30 % where the model allows.
+
+Misses are kept as strict xfails with the measured value and the reason (see the module doc of
+core.scenarios_wind and the report): they fail loudly if the model changes so that they pass.
+"""
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from antenna_pointing.core import scenario_index
+from antenna_pointing.core.scenarios_wind import SCENARIOS
+
+TOL = 0.30
+
+
+@pytest.fixture(scope="module")
+def results():
+    return {name: sc.run() for name, sc in SCENARIOS.items()}
+
+
+def within(m, b, tol=TOL):
+    return abs(m - b) <= tol * abs(b)
+
+
+def test_registered_and_json(results):
+    for name in SCENARIOS:
+        assert name in scenario_index.SCENARIOS
+        json.dumps(results[name])
+        assert results[name]["notes"]
+
+
+def test_fig5_9(results):
+    m = results["fig5_9_davenport_filter"]["metrics"]
+    assert m["max_log10_error"] < 0.1              # the fitted filter follows sqrt(Davenport)
+    assert m["max_log10_error_discrete_dt0.02_below_5hz"] < 0.1
+    for k in ("raw_std_book_filter_dt0.02", "output_std_dt0.02", "output_std_dt0.001"):
+        assert m[k] == pytest.approx(1.0, rel=0.06)
+    assert m["fit_speed_m_s"] == pytest.approx(8.94, rel=0.1)
+
+
+def test_fig5_5(results):
+    r = results["fig5_5_steady_torque"]
+    m, b = r["metrics"], r["book"]
+    for k, v in b.items():
+        if isinstance(v, float) and k != "alpha_t":
+            assert m[k] == pytest.approx(v, abs=1e-9), k
+    assert m["alpha_t"] == pytest.approx(b["alpha_t"], rel=0.01)
+    assert b["el_fig_range"][0] <= m["el_min"] and m["el_max"] <= b["el_fig_range"][1]
+    assert m["az_min"] >= b["az_fig_range"][0] and m["az_el10_max"] <= 0.25   # eq 5.29: <= 0.25
+    assert m["az_el60_max"] < m["az_el10_max"]
+
+
+def test_fig5_12(results):
+    m = results["fig5_12_wind_model_equivalence"]["metrics"]
+    assert m["correlation"] > 0.9 and m["correlation_model_kd"] > 0.9       # "very close"
+    assert within(m["rms_ratio"], 1.0)                                       # book kd 1.1e8
+    assert within(m["rms_ratio_model_kd"], 1.0, 0.1)                         # our drive's kd
+    assert within(m["kd_model_nms_deg"], 1.1e8)
+
+
+@pytest.mark.xfail(strict=True, reason="Fig. 5.12 spans ~+-3 mdeg; our 40-s peak is ~6.6 mdeg "
+                   "(the wind speed of Fig. 5.12 is not stated; we use 32 km/h)")
+def test_fig5_12_amplitude(results):
+    m = results["fig5_12_wind_model_equivalence"]["metrics"]
+    assert within(m["el_encoder_peak_mdeg_model2_40s"], 3.0)
+
+
+OK_KEYS = ["std_mdeg_front_el_model2", "std_mdeg_side_el_model2", "std_mdeg_front_el_model3",
+           "std_mdeg_side_el_model3", "std_mdeg_side_el_model1"]
+MISS_KEYS = ["std_mdeg_front_az_model1", "std_mdeg_front_az_model2", "std_mdeg_front_az_model3",
+             "std_mdeg_side_az_model1", "std_mdeg_side_az_model2", "std_mdeg_side_az_model3",
+             "std_mdeg_front_el_model1"]
+
+
+@pytest.mark.parametrize("key", OK_KEYS)
+def test_table5_2_within_30pct(results, key):
+    r = results["table5_2_wind_servo_errors"]
+    assert within(r["metrics"][key], r["book"][key]), (r["metrics"][key], r["book"][key])
+
+
+@pytest.mark.parametrize("key", MISS_KEYS)
+@pytest.mark.xfail(strict=True, reason="AZ: our AZ velocity loop has the same drive and nearly "
+                   "the same torque sensitivity as EL, so AZ errors ~ EL errors (2.7-14x the "
+                   "book); model 1 front EL / side AZ: the dish participation of the chosen "
+                   "modal model (phi_beam) over-excites the 2.1-Hz dish mode (~3x)")
+def test_table5_2_misses(results, key):
+    r = results["table5_2_wind_servo_errors"]
+    assert within(r["metrics"][key], r["book"][key]), (r["metrics"][key], r["book"][key])
+
+
+def test_table5_2_speed_squared_and_field(results):
+    r = results["table5_2_wind_servo_errors"]
+    m = r["metrics"]
+    assert m["speed_squared_ratio_az"] == pytest.approx(4.0, rel=0.01)
+    assert m["speed_squared_ratio_el"] == pytest.approx(4.0, rel=0.01)
+    lo, hi = r["book"]["field_mdeg_side_el"]
+    assert lo <= m["std_mdeg_side_el_model2"] <= hi
+    assert m["kt_pinion_az_per_v2"] == pytest.approx(44.4, rel=0.01)
+    assert m["kt_pinion_el_per_v2"] == pytest.approx(294.7, rel=0.01)
+    # the PI integrator removes the steady torque: steady wind adds (almost) nothing to the std
+    assert m["std_mdeg_front_el_model2_with_steady"] == pytest.approx(
+        m["std_mdeg_front_el_model2"], rel=0.05)
+    # rigid-body equivalent of model 1 is model 2 by construction
+    assert m["std_mdeg_front_el_model1_rigid_equivalent"] == pytest.approx(
+        m["std_mdeg_front_el_model2"], rel=1e-6)
