@@ -113,6 +113,45 @@ def gain_report(ctl) -> tuple[list[str], list[float]]:
     return names, values
 
 
+_WORKER_MODELS: dict = {}
+
+
+def worker_init(nice: int = 10) -> None:
+    """Initializer of a design worker process: lower priority than the servo processes, core
+    modules imported up front."""
+    import os
+    try:
+        os.nice(nice)
+    except OSError:
+        pass
+    from . import hinf, lqg, model_prep  # noqa: F401
+
+
+def warm_up(model_source: tuple, dt_s: float) -> bool:
+    """Build the worker's design models ahead of the first design request."""
+    design_in_worker('lqg', None, model_source, dt_s, models_only=True)
+    return True
+
+
+def design_in_worker(kind: str, values: dict | None, model_source: tuple, dt_s: float,
+                     models_only: bool = False):
+    """Top-level (picklable) design job for a worker process: builds (and caches, per worker)
+    the design models of ``model_source`` -- ``('dsn34m',)`` or ``('file', path_az, path_el)``
+    -- and returns ``(models, gains)`` for both axes."""
+    from .model_prep import design_model_34m, load_design_model
+    key = (model_source, dt_s)
+    if key not in _WORKER_MODELS:
+        if model_source[0] == 'file':
+            _WORKER_MODELS[key] = {'az': load_design_model(model_source[1]),
+                                   'el': load_design_model(model_source[2])}
+        else:
+            _WORKER_MODELS[key] = {a: design_model_34m(a, dt_s) for a in ('az', 'el')}
+    models = _WORKER_MODELS[key]
+    if models_only:
+        return models, {}
+    return models, {a: design(kind, models[a], values) for a in ('az', 'el')}
+
+
 def copy_runtime(values: dict) -> dict[str, Any]:
     return {k: values[k] for k in SHARED_KEYS}
 
@@ -130,12 +169,14 @@ class ControllerBank:
     waits for a design.
     """
 
-    def __init__(self, dt_s: float, values: dict, model_factory):
+    def __init__(self, dt_s: float, values: dict, model_factory, designer=None):
         self.dt_s = dt_s
         self._model_factory = model_factory
+        self._designer = designer
         self._models: dict[str, DesignModel] = {}
         self.kind = values['controller_type']
-        staged = self._design_all(self.kind, values) if self.kind != 'pi' else None
+        staged = ({a: design(self.kind, self.model(a), values) for a in ('az', 'el')}
+                  if self.kind != 'pi' else None)
         self.axes = {a: make_controller(self.kind, dt_s, self.model(a) if staged else None,
                                         values, staged[a] if staged else None)
                      for a in ('az', 'el')}
@@ -146,7 +187,14 @@ class ControllerBank:
         return self._models[axis]
 
     def _design_all(self, kind: str, values: dict) -> dict[str, LQGGains]:
-        return {a: design(kind, self.model(a), values) for a in ('az', 'el')}
+        """Gains of both axes; through ``designer(kind, values) -> (models, gains)`` when one
+        was given (e.g. a worker process, so that no design holds this process's GIL)."""
+        if self._designer is None:
+            return {a: design(kind, self.model(a), values) for a in ('az', 'el')}
+        models, gains = self._designer(kind, values)
+        for a in ('az', 'el'):
+            self._models.setdefault(a, models[a])
+        return gains
 
     def validate(self, candidate: dict, changes: dict):
         """``(reason, staged)``: reason None if acceptable; staged = (kind, {axis: gains}) when
@@ -195,6 +243,19 @@ class ControllerBank:
     def reset(self, az_deg: float, el_deg: float) -> None:
         self.axes['az'].reset(az_deg)
         self.axes['el'].reset(el_deg)
+
+    def resume(self, az_deg: float, el_deg: float) -> None:
+        """Continue after an encoder outage during which zero rate was commanded: the output
+        limiter restarts from that zero, a model-based estimate restarts at rest at the
+        encoder; the integrators and the command preprocessor keep their state (bumpless)."""
+        for a, y in (('az', az_deg), ('el', el_deg)):
+            c = self.axes[a]
+            c.limiter.reset(0.0)
+            c._last_u = c._last_uo = 0.0
+            c._last_y = y
+            if hasattr(c, 'x_hat'):
+                c.x_hat = np.zeros_like(c.x_hat)
+                c.x_hat[0] = y
 
     def step(self, r_az, r_el, v_az, v_el, y_az, y_el):
         u_az, s_az = self.axes['az'].step(r_az, v_az, y_az)

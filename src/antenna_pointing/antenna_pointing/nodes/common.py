@@ -263,17 +263,18 @@ def stamp_to_s(stamp) -> float:
     return stamp.sec + 1e-9 * stamp.nanosec
 
 
-def run_node(node_factory: Callable[[], Node], args: list[str] | None = None,
-             threads: int = 1) -> int:
+def run_node(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
     """Spin a node until SIGINT/SIGTERM; a bad parameter file ends it with a clear message, code 2.
 
     rclpy's own signal handler shuts the context down from inside the signal, which can land in
     the middle of a message take; here the signal only sets a flag, the executor finishes its
     current callback, and the node is destroyed and the context shut down in order.
-    With ``threads > 1`` a MultiThreadedExecutor runs the node's callback groups in parallel.
+    A node with a ``servo_node`` attribute has its servo entities there: that node is spun in
+    the main thread, the node itself (parameters) by a second single-threaded executor in a
+    background thread, so a slow parameter callback never delays a servo callback.
     """
     import signal
-    from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
+    from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
     args = sys.argv if args is None else args
     try:
@@ -288,18 +289,34 @@ def run_node(node_factory: Callable[[], Node], args: list[str] | None = None,
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     node = None
-    # threads > 1: the node keeps its control callbacks in a callback group of their own, so
-    # that slow work in parameter callbacks (controller designs) never delays a servo tick
-    executor = MultiThreadedExecutor(threads) if threads > 1 else SingleThreadedExecutor()
+    executor = SingleThreadedExecutor()
+    side_executor = None
+    side_thread = None
     try:
         node = node_factory()
-        executor.add_node(node)
+        servo = getattr(node, 'servo_node', None)
+        if servo is not None:
+            executor.add_node(servo)
+            side_executor = SingleThreadedExecutor()
+            side_executor.add_node(node)
+
+            def spin_side():
+                while not stop.is_set() and rclpy.ok():
+                    side_executor.spin_once(timeout_sec=0.1)
+            side_thread = threading.Thread(target=spin_side, daemon=True)
+            side_thread.start()
+        else:
+            executor.add_node(node)
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
     except StartupError as exc:
         print(f'error: cannot start: {exc}', file=sys.stderr)
         return 2
     finally:
+        stop.set()
+        if side_thread is not None:
+            side_thread.join(2.0)
+            side_executor.shutdown()
         executor.shutdown()
         if node is not None:
             node.destroy_node()

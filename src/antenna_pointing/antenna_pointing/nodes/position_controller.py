@@ -36,7 +36,11 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from antenna_pointing.core.controller import PositionController
+from antenna_pointing.core.hinf import HINF_DEFAULT_WEIGHTS
+from antenna_pointing.core.model_prep import design_model_34m, load_design_model
+from antenna_pointing.core.switching import (CONTROLLER_TYPES, ControllerBank,
+                                             design_in_worker, gain_report, warm_up,
+                                             worker_init)
 from antenna_pointing.core.stow import STOW, StowParams, WindStow
 from antenna_pointing.nodes.common import (DiagnosticState, InputGuard, ParameterBridge,
                                            ParamSpec, StartupError, all_finite,
@@ -68,8 +72,16 @@ CONTROLLER_PARAMS = [
     ParamSpec('ki_guard', True, 'Reject ki above the critical integral gain 0.25 kp^2 (eq 7.10).'),
 ]
 NODE_PARAMS = [
-    ParamSpec('controller_type', 'pi', 'Position controller: pi (PI + feedforward, Ch. 7).',
-              choices=('pi',)),
+    ParamSpec('controller_type', 'pi', 'Position controller: pi (PI + feedforward, Ch. 7), '
+              'lqg (tracking LQG, Ch. 8), hinf (tracking H-infinity, Ch. 9); switched at '
+              'runtime bumplessly.', choices=CONTROLLER_TYPES),
+    ParamSpec('design_model', 'dsn34m', 'Design model of lqg/hinf: dsn34m (the 34-m velocity '
+              'loop of Ch. 2, reduced to 13 states, Ch. 4) or file (design_model_file_az/_el, '
+              'e.g. from identification).', choices=('dsn34m', 'file'), read_only=True),
+    ParamSpec('design_model_file_az', '', 'Design model file (.npz/.json) of the azimuth axis.',
+              read_only=True),
+    ParamSpec('design_model_file_el', '', 'Design model file (.npz/.json) of the elevation axis.',
+              read_only=True),
     ParamSpec('servo_rate_hz', 50.0, 'Servo rate of the controller (dt = 1/servo_rate_hz); '
               'must match the plant encoder rate.', min=1.0, max=1000.0, read_only=True),
     ParamSpec('command_timeout_s', 0.5, 'Hold position when no pointing command arrived for '
@@ -84,6 +96,29 @@ NODE_PARAMS = [
     ParamSpec('az_max_deg', 270.0, 'Azimuth soft limit (cable wrap), deg.', min=-720.0, max=720.0),
     ParamSpec('el_min_deg', 0.0, 'Elevation soft limit, deg.', min=-90.0, max=180.0),
     ParamSpec('el_max_deg', 90.0, 'Elevation soft limit, deg.', min=-90.0, max=180.0),
+]
+MODEL_BASED_PARAMS = [
+    ParamSpec('lqg_q_i', 3.0, 'LQG weight of the integral of the servo error (eq 8.23-8.26; '
+              'Fig. 8.17: 3).', min=0.0, max=1e9),
+    ParamSpec('lqg_q_p', 10.0, 'LQG weight of the servo error / position (Fig. 8.17: 10).',
+              min=0.0, max=1e9),
+    ParamSpec('lqg_q_f', [5.0], 'LQG weights of the flexible modes, lowest frequency first '
+              '(Fig. 8.17: q_f1 = 5, others 0).', min=0.0, max=1e9),
+    ParamSpec('lqg_r', 1.0, 'LQG control weight R.', min=1e-9, max=1e9),
+    ParamSpec('lqg_w', 1.0, 'LQG measurement-noise covariance W.', min=1e-12, max=1e9),
+    ParamSpec('lqg_v_equals_q', True, 'Estimator process noise V = Q (Ch. 8.4.1).'),
+    ParamSpec('hinf_q_i', float(HINF_DEFAULT_WEIGHTS['q_i']), 'H-inf weight of the integral of '
+              'the servo error (Ch. 9.4).', min=0.0, max=1e9),
+    ParamSpec('hinf_q_p', float(HINF_DEFAULT_WEIGHTS['q_p']), 'H-inf weight of the servo error.',
+              min=0.0, max=1e9),
+    ParamSpec('hinf_q_f', [float(x) for x in HINF_DEFAULT_WEIGHTS['q_f']], 'H-inf weights of the '
+              'flexible modes.', min=0.0, max=1e9),
+    ParamSpec('hinf_r', 1.0, 'H-inf control weight.', min=1e-9, max=1e9),
+    ParamSpec('hinf_w', 1.0, 'H-inf measurement-noise weight.', min=1e-12, max=1e9),
+    ParamSpec('hinf_b1_gain', 1.0, 'Scale of the disturbance input B1 (wind filter at the '
+              'natural frequencies, Ch. 9.4).', min=0.0, max=1e9),
+    ParamSpec('hinf_gamma_factor', 1.5, 'gamma = factor x the smallest achievable gamma '
+              '(bisection, eq 9.5-9.12).', min=1.0001, max=1e6),
 ]
 STOW_PARAMS = [
     ParamSpec('stow_enabled', True, 'Wind stow: drive to the stow position above '
@@ -100,9 +135,8 @@ STOW_PARAMS = [
 STOW_KEYS = {'stow_enabled': 'enabled', 'stow_wind_speed_m_s': 'stow_speed_m_s',
              'stow_release_wind_speed_m_s': 'release_speed_m_s',
              'stow_release_hold_s': 'release_hold_s'}
-CONTROLLER_KEYS = tuple(s.name for s in CONTROLLER_PARAMS)
-GAIN_NAMES = ('kp', 'ki', 'kaw', 'cpp_ko', 'cpp_kv', 'cpp_beta', 'rate_limit_deg_s',
-              'accel_limit_deg_s2')
+CONTROL_KEYS = tuple(s.name for s in CONTROLLER_PARAMS + MODEL_BASED_PARAMS) + \
+    ('controller_type',)
 #: Commands beyond these are garbage, not targets: dropped and counted (deg).
 SANE_AZ_DEG = 720.0
 SANE_EL_DEG = (-90.0, 180.0)
@@ -112,14 +146,16 @@ class PositionControllerNode(Node):
 
     def __init__(self):
         super().__init__(NODE_NAME)
-        self.params = ParameterBridge(self, CONTROLLER_PARAMS + NODE_PARAMS + STOW_PARAMS,
-                                      self._validate)
+        self._staged = None              # gains designed in the parameter thread
+        self.params = ParameterBridge(
+            self, CONTROLLER_PARAMS + NODE_PARAMS + MODEL_BASED_PARAMS + STOW_PARAMS,
+            self._validate)
         v = self.params.values
         self.dt_s = 1.0 / v['servo_rate_hz']
         try:
-            self.ctl = PositionController(self.dt_s, **{k: v[k] for k in CONTROLLER_KEYS})
+            self.bank = ControllerBank(self.dt_s, v, self._design_model, self._designer)
             self.stow = WindStow(StowParams(**{STOW_KEYS[k]: v[k] for k in STOW_KEYS}))
-        except ValueError as exc:
+        except (ValueError, OSError) as exc:
             raise StartupError(str(exc)) from exc
         self.wind_speed_m_s: float | None = None
         self.corrections: dict[str, tuple[float, float, float, float]] = {}  # src -> az, el, xel, t
@@ -129,24 +165,78 @@ class PositionControllerNode(Node):
         self.cmd_rx_s: float | None = None
         self.enc_rx_s: float | None = None
         self.initialized = False     # controller state taken from the encoder
+        self.encoder_lost = False    # zero rate commanded while the encoder was missing
         self.mode = 'HOLD'
         self.hold_az = self.hold_el = 0.0
         self.ticks = 0
         self.encoder_losses = 0
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                          history=HistoryPolicy.KEEP_LAST)
-        self.pub_cmd = self.create_publisher(VelocityCommand, 'velocity_command', qos)
-        self.pub_state = self.create_publisher(ServoState, 'servo_state', 10)
-        self.pub_diag = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
-        self.create_subscription(PointingCommand, 'pointing_command', self._on_command, qos)
-        self.create_subscription(EncoderState, 'encoder', self._on_encoder, qos)
-        self.create_subscription(WindDisturbance, 'wind_disturbance', self._on_wind, 10)
-        self.create_subscription(PointingCorrection, 'pointing_correction', self._on_correction,
-                                 qos)
-        self.create_timer(self.dt_s, self._watchdog)
-        self.create_timer(1.0, self._diagnostics)
-        self.get_logger().info(f'PI position loop at {v["servo_rate_hz"]:g} Hz: '
-                               + ', '.join(f'{k}={v[k]}' for k in CONTROLLER_KEYS))
+        # The servo entities live on a companion node spun by its own executor thread
+        # (run_node): this node keeps the parameters, whose on-set callback may wait for an
+        # LQG/H-inf design (15-500 ms, in a worker process) without delaying a servo tick.
+        # The companion is a hidden node (leading underscore) with the same topics.
+        self.servo_node = Node('_' + NODE_NAME + '_servo')
+        sn = self.servo_node
+        self.pub_cmd = sn.create_publisher(VelocityCommand, 'velocity_command', qos)
+        self.pub_state = sn.create_publisher(ServoState, 'servo_state', 10)
+        self.pub_diag = sn.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        sn.create_subscription(PointingCommand, 'pointing_command', self._on_command, qos)
+        sn.create_subscription(EncoderState, 'encoder', self._on_encoder, qos)
+        sn.create_subscription(WindDisturbance, 'wind_disturbance', self._on_wind, 10)
+        sn.create_subscription(PointingCorrection, 'pointing_correction', self._on_correction,
+                               qos)
+        sn.create_timer(self.dt_s, self._watchdog)
+        sn.create_timer(1.0, self._diagnostics)
+        self._design_pool()
+        names, values = gain_report(self.bank.axes['az'])
+        self.get_logger().info(f'{self.bank.kind} position loop at {v["servo_rate_hz"]:g} Hz: '
+                               + ', '.join(f'{n}={x:g}' for n, x in zip(names, values)))
+
+    def _designer(self, kind: str, values: dict):
+        """LQG/H-inf designs run in a worker process: a Python thread would hold this
+        process's GIL and delay the servo callbacks for the 15-500 ms of a design."""
+        plain = {k: (list(x) if isinstance(x, (list, tuple)) else x) for k, x in values.items()}
+        return self._design_pool().submit(design_in_worker, kind, plain, self._model_source(),
+                                          self.dt_s).result()
+
+    def _model_source(self) -> tuple:
+        v = self.params.values
+        return (('file', v['design_model_file_az'], v['design_model_file_el'])
+                if v['design_model'] == 'file' else ('dsn34m',))
+
+    def _design_pool(self):
+        """One low-priority worker process, started (and its design models built) when the
+        node starts, so that neither its start nor a design competes with a servo tick."""
+        import concurrent.futures
+        import multiprocessing
+        if getattr(self, '_pool', None) is None:
+            self._pool = concurrent.futures.ProcessPoolExecutor(
+                max_workers=1, mp_context=multiprocessing.get_context('spawn'),
+                initializer=worker_init)
+            self._pool.submit(warm_up, self._model_source(), self.dt_s)
+        return self._pool
+
+    def destroy_node(self):
+        pool = getattr(self, '_pool', None)
+        if pool is not None:
+            pool.shutdown(wait=False, cancel_futures=True)
+        if getattr(self, 'servo_node', None) is not None:
+            self.servo_node.destroy_node()
+        return super().destroy_node()
+
+    def _design_model(self, axis: str):
+        """Design model of an axis for lqg/hinf (built on first use, then cached)."""
+        v = self.params.values
+        if v['design_model'] == 'file':
+            path = v[f'design_model_file_{axis}']
+            if not path:
+                raise ValueError(f'design_model is file but design_model_file_{axis} is empty')
+            model = load_design_model(path)
+            if abs(model.dt_s - self.dt_s) > 1e-9:
+                raise ValueError(f'{path}: model dt {model.dt_s} s != servo dt {self.dt_s} s')
+            return model
+        return design_model_34m(axis, self.dt_s)
 
     # -- parameters -------------------------------------------------------------------------
     def _validate(self, candidate: dict, changes: dict) -> str | None:
@@ -154,22 +244,32 @@ class PositionControllerNode(Node):
             return 'az_min_deg must be below az_max_deg'
         if candidate['el_min_deg'] >= candidate['el_max_deg']:
             return 'el_min_deg must be below el_max_deg'
-        if not hasattr(self, 'ctl'):
+        if not hasattr(self, 'bank'):
             return None  # at start-up the constructors validate the full set
         stow_changes = {STOW_KEYS[k]: candidate[k] for k in STOW_KEYS if k in changes}
         if stow_changes:
             reason = self.stow.validate(stow_changes)
             if reason:
                 return reason
-        ctl_changes = {k: candidate[k] for k in CONTROLLER_KEYS if k in changes}
-        return self.ctl.validate(ctl_changes) if ctl_changes else None
+        if not any(k in CONTROL_KEYS for k in changes):
+            return None
+        # runs in the parameter service's thread: designs here, never in a servo tick
+        reason, staged = self.bank.validate(candidate, changes)
+        if reason is None and staged is not None:
+            self._staged = staged
+        return reason
 
     def _apply_params(self) -> None:
         changes = self.params.take_pending()
-        ctl_changes = {k: v for k, v in changes.items() if k in CONTROLLER_KEYS}
-        if ctl_changes:
-            self.ctl.set_params(**ctl_changes)
-            self.get_logger().info(f'applied {ctl_changes}')
+        if any(k in CONTROL_KEYS for k in changes):
+            staged, self._staged = self._staged, None
+            kind_before = self.bank.kind
+            self.bank.apply(self.params.values, changes, staged)
+            if self.bank.kind != kind_before:
+                self.get_logger().info(f'controller {kind_before} -> {self.bank.kind} '
+                                       '(bumpless hand-over)')
+            self.get_logger().info('applied ' + ', '.join(
+                f'{k}={v}' for k, v in changes.items() if k in CONTROL_KEYS))
         stow_changes = {STOW_KEYS[k]: v for k, v in changes.items() if k in STOW_KEYS}
         if stow_changes:
             self.stow.set_params(**stow_changes)
@@ -230,8 +330,13 @@ class PositionControllerNode(Node):
         self.enc_rx_s = now_s
         self._apply_params()
         v = self.params.values
+        if self.encoder_lost:
+            self.encoder_lost = False
+            self.bank.resume(msg.az_deg, msg.el_deg)
+            self.get_logger().info(f'encoder back at az {msg.az_deg:.4f}, el {msg.el_deg:.4f} '
+                                   'deg: resuming from zero rate')
         if not self.initialized:
-            self.ctl.reset(msg.az_deg, msg.el_deg)
+            self.bank.reset(msg.az_deg, msg.el_deg)
             self.hold_az, self.hold_el = msg.az_deg, msg.el_deg
             self.initialized = True
             self.get_logger().info(f'initialized at encoder az {msg.az_deg:.4f}, '
@@ -265,9 +370,10 @@ class PositionControllerNode(Node):
             r_el += c_el
             v_az, v_el = self.cmd.az_rate_deg_s, self.cmd.el_rate_deg_s
         else:
-            if self.mode == 'TRACK':
-                self.get_logger().warning(
-                    f'no pointing command for more than {v["command_timeout_s"]:g} s: holding')
+            if self.mode in ('TRACK', 'NO_ENCODER'):
+                if self.mode == 'TRACK':
+                    self.get_logger().warning(f'no pointing command for more than '
+                                              f'{v["command_timeout_s"]:g} s: holding')
                 self.hold_az, self.hold_el = msg.az_deg, msg.el_deg
             self.mode = 'HOLD'
             r_az, r_el, v_az, v_el = self.hold_az, self.hold_el, 0.0, 0.0
@@ -278,8 +384,8 @@ class PositionControllerNode(Node):
             v_az = 0.0
         if r_el_c != r_el:
             v_el = 0.0
-        u_az, u_el, (s_az, s_el) = self.ctl.step(r_az_c, r_el_c, v_az, v_el,
-                                                 msg.az_deg, msg.el_deg)
+        u_az, u_el, (s_az, s_el) = self.bank.step(r_az_c, r_el_c, v_az, v_el,
+                                                  msg.az_deg, msg.el_deg)
         out = VelocityCommand()
         out.header.stamp = self.get_clock().now().to_msg()
         out.encoder_stamp = msg.header.stamp
@@ -291,7 +397,7 @@ class PositionControllerNode(Node):
     def _publish_state(self, stamp, states) -> None:
         st = ServoState()
         st.header.stamp = stamp
-        st.controller_type = self.params.values['controller_type']
+        st.controller_type = self.bank.kind
         st.mode = self.mode
         for field_, s in zip(('az', 'el'), states):
             a = ServoAxis()
@@ -305,9 +411,7 @@ class PositionControllerNode(Node):
             a.rate_limited, a.accel_limited = s.rate_limited, s.accel_limited
             a.cpp_limited, a.cpp_gain = s.cpp_limited, s.cpp_gain
             setattr(st, field_, a)
-        p = self.ctl.az.params()
-        st.gain_names = list(GAIN_NAMES)
-        st.gain_values = [float(p[k]) for k in GAIN_NAMES]
+        st.gain_names, st.gain_values = gain_report(self.bank.axes['az'])
         st.ticks = self.ticks
         st.dropped_messages = self.guard.total
         self.pub_state.publish(st)
@@ -323,7 +427,7 @@ class PositionControllerNode(Node):
                 self.get_logger().error(f'no encoder sample for more than {timeout:g} s: '
                                         'commanding zero rate')
             self.mode = 'NO_ENCODER'
-            self.initialized = False      # re-initialize from the encoder when it returns
+            self.encoder_lost = True      # resume bumplessly from the encoder when it returns
             out = VelocityCommand()
             out.header.stamp = self.get_clock().now().to_msg()
             self.pub_cmd.publish(out)
@@ -337,8 +441,7 @@ class PositionControllerNode(Node):
                'NO_ENCODER': 'no encoder: commanding zero rate'}.get(self.mode, self.mode)
         st = DiagnosticState(level, msg, {'mode': self.mode, 'ticks': self.ticks,
                                           'encoder_losses': self.encoder_losses,
-                                          'controller_type':
-                                              self.params.values['controller_type'],
+                                          'controller_type': self.bank.kind,
                                           'stow_state': self.stow.state,
                                           'stow_reason': self.stow.reason,
                                           'stow_engagements': self.stow.engagements,

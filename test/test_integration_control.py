@@ -1,0 +1,57 @@
+"""controller_type switched at runtime through ROS parameters while tracking (Ch. 8-9)."""
+from __future__ import annotations
+
+import time
+
+import pytest
+from antenna_interfaces.msg import ServoState, VelocityCommand
+
+from ros_harness import wait_until
+
+pytestmark = pytest.mark.integration
+
+ACCEL_LIMIT = 0.4
+DT = 0.02
+
+
+def test_switch_pi_lqg_hinf_while_tracking(ros_loop):
+    servo = ros_loop.subscribe(ServoState, '/servo_state')
+    cmds = ros_loop.subscribe(VelocityCommand, '/velocity_command')
+    ros_loop.start('velocity_loop_plant', {'model': 'dsn34m'})
+    ros_loop.start('position_controller', {'kp': 0.6, 'ki': 0.06, 'feedforward': True,
+                                           'cpp': True})
+    ros_loop.start('trajectory_predict', {'profile': 'ramp', 'ramp_az_rate_deg_s': 0.02,
+                                          'ramp_el_rate_deg_s': 0.01})
+    assert wait_until(lambda: servo.last() is not None and servo.last().mode == 'TRACK', 30.0), \
+        ros_loop.log('position_controller')
+    time.sleep(6.0)
+    t_switch = time.monotonic()
+    for kind in ('lqg', 'hinf', 'pi', 'lqg'):
+        res = ros_loop.set_params('position_controller', {'controller_type': kind})
+        assert res[0].successful, res[0].reason
+        assert wait_until(lambda: servo.last().controller_type == kind, 5.0), kind
+        time.sleep(3.0)
+        window = [m for m in servo.msgs[-50:]]
+        assert all(m.mode == 'TRACK' for m in window)
+        # keeps tracking the ramp within a few mdeg under every controller
+        assert max(abs(m.az.servo_error_mdeg) for m in window) < 5.0, kind
+        assert max(abs(m.el.servo_error_mdeg) for m in window) < 5.0, kind
+        names = list(servo.last().gain_names)
+        assert ('q_i' in names) if kind != 'pi' else ('kp' in names and 'q_i' not in names)
+    # no jump in the velocity command above one tick's acceleration limit across the switches
+    after = [c for c, t in zip(cmds.msgs, cmds.times) if t >= t_switch]
+    jumps = [abs(b.az_rate_deg_s - a.az_rate_deg_s) for a, b in zip(after, after[1:])]
+    jumps += [abs(b.el_rate_deg_s - a.el_rate_deg_s) for a, b in zip(after, after[1:])]
+    assert max(jumps) <= ACCEL_LIMIT * DT + 1e-9
+    # weights retuned at runtime (design off the control path), invalid weights refused
+    res = ros_loop.set_params('position_controller', {'lqg_q_p': 20.0})
+    assert res[0].successful, res[0].reason
+    res = ros_loop.set_params('position_controller', {'lqg_q_p': -1.0})
+    assert not res[0].successful and 'lqg_q_p' in res[0].reason
+    res = ros_loop.set_params('position_controller', {'lqg_q_f': [float('nan')]})
+    assert not res[0].successful
+    n = len(servo)
+    time.sleep(1.0)
+    assert len(servo) - n > 30 and servo.last().controller_type == 'lqg'
+    q_p = list(servo.last().gain_values)[list(servo.last().gain_names).index('q_p')]
+    assert q_p == pytest.approx(20.0)
