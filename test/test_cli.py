@@ -7,7 +7,8 @@ from pathlib import Path
 
 import pytest
 
-SCRIPTS = ('antenna-pointing', 'velocity_loop_plant', 'position_controller', 'trajectory_predict')
+SCRIPTS = ('antenna-pointing', 'velocity_loop_plant', 'position_controller', 'trajectory_predict',
+           'wind_disturbance', 'rf_sensor')
 
 
 @pytest.mark.parametrize('name', SCRIPTS)

@@ -1,6 +1,7 @@
 """trajectory_predict through ROS: profiles switched by parameters, predicts files loaded/refused."""
 from __future__ import annotations
 
+import math
 import time
 
 import pytest
@@ -42,3 +43,74 @@ def test_predicts_file_loaded_and_bad_file_refused(ros_loop, tmp_path):
     fut = client.call_async(LoadFile.Request(path=str(tmp_path / 'missing.csv')))
     assert wait_until(fut.done, 10.0)
     assert not fut.result().success and 'missing.csv' in fut.result().message
+
+
+def _ra_near_meridian_deg(lon_deg: float, hours_east: float = -1.5) -> float:
+    """RA of a source `hours_east` hours from the meridian of the site now (for a visible
+    target in a test that runs at any time of day)."""
+    import datetime as dt
+
+    import erfa
+    now = dt.datetime.now(dt.timezone.utc).replace(tzinfo=None)
+    jd = 2440587.5 + (now - dt.datetime(1970, 1, 1)).total_seconds() / 86400.0
+    gmst = erfa.gmst06(jd, 0.0, jd, 0.0)
+    import math
+    return (math.degrees(gmst) + lon_deg + 15.0 * hours_east) % 360.0
+
+
+def test_operating_modes_and_real_targets(ros_loop):
+    from antenna_interfaces.srv import SetMode
+    cmds = ros_loop.subscribe(PointingCommand, '/pointing_command')
+    ros_loop.start('velocity_loop_plant', {'model': 'dsn34m', 'initial_az_deg': 10.0,
+                                           'initial_el_deg': 40.0})
+    ros_loop.start('position_controller', {})
+    ra = _ra_near_meridian_deg(-116.8895)
+    ros_loop.start('trajectory_predict', {'profile': 'fixed', 'az_deg': 10.0, 'el_deg': 40.0,
+                                          'ra_deg': ra, 'dec_deg': 20.0,
+                                          'target_name': 'test source'})
+    assert wait_until(lambda: cmds.last() is not None and cmds.last().on_target, 30.0), \
+        ros_loop.log('trajectory_predict')
+    client = ros_loop.node.create_client(SetMode, '/trajectory_predict/set_mode')
+    assert client.wait_for_service(timeout_sec=10.0)
+
+    def call(**kw):
+        fut = client.call_async(SetMode.Request(**kw))
+        assert wait_until(fut.done, 30.0)
+        return fut.result()
+
+    # a celestial source near the meridian: tracked at about the sidereal rate
+    r = call(mode='TRACK', target='celestial')
+    assert r.accepted, r.reason
+    assert wait_until(lambda: cmds.last().source == 'celestial', 5.0)
+    m = cmds.last()
+    assert m.mode == 'TRACK' and m.target == 'test source'
+    assert 6.0 < m.el_deg < 90.0 and -270.0 <= m.az_deg <= 270.0
+    rate = math.hypot(m.az_rate_deg_s * math.cos(math.radians(m.el_deg)), m.el_rate_deg_s)
+    assert rate == pytest.approx(360.0 / 86164.1 * math.cos(math.radians(20.0)), rel=0.05)
+    assert not m.on_target and m.time_to_target_s > 0.0     # still slewing there
+    # never above the horizon from 35 deg N: refused with the reason, the target stays
+    res = ros_loop.set_params('trajectory_predict', {'dec_deg': -80.0})
+    assert not res[0].successful and 'elevation' in res[0].reason, res[0].reason
+    time.sleep(0.3)
+    assert cmds.last().source == 'celestial' and cmds.last().el_deg > 6.0
+    # TRACK of a satellite without a valid TLE: refused with the reason, the target stays
+    r = call(mode='TRACK', target='tle')
+    assert not r.accepted and 'TLE' in r.reason.upper(), r.reason
+    time.sleep(0.3)
+    assert cmds.last().source == 'celestial'
+    # SLEW below the elevation limit refused; a valid SLEW and STOW accepted, STOP holds
+    r = call(mode='SLEW', az_deg=30.0, el_deg=2.0)
+    assert not r.accepted and 'elevation' in r.reason
+    r = call(mode='SLEW', az_deg=15.0, el_deg=42.0)
+    assert r.accepted, r.reason
+    assert wait_until(lambda: cmds.last().mode == 'SLEW', 5.0)
+    assert (cmds.last().az_deg, cmds.last().el_deg) == pytest.approx((15.0, 42.0))
+    assert wait_until(lambda: cmds.last().on_target, 40.0), 'slew must reach the target'
+    r = call(mode='STOW')
+    assert r.accepted and wait_until(lambda: cmds.last().mode == 'STOW', 5.0)
+    assert cmds.last().el_deg == pytest.approx(90.0)
+    r = call(mode='STOP')
+    assert r.accepted and wait_until(lambda: cmds.last().mode == 'STOP', 5.0)
+    assert cmds.last().az_rate_deg_s == 0.0 and cmds.last().el_rate_deg_s == 0.0
+    r = call(mode='DANCE')
+    assert not r.accepted and 'unknown mode' in r.reason

@@ -29,6 +29,8 @@ setup(
             'velocity_loop_plant = antenna_pointing.nodes.velocity_loop_plant:main',
             'position_controller = antenna_pointing.nodes.position_controller:main',
             'trajectory_predict = antenna_pointing.nodes.trajectory_predict:main',
+            'wind_disturbance = antenna_pointing.nodes.wind_disturbance:main',
+            'rf_sensor = antenna_pointing.nodes.rf_sensor:main',
             'antenna-pointing = antenna_pointing.cli:main',
         ],
     },

@@ -17,6 +17,8 @@ NODE_MODULES = {
                             ('CONTROLLER_PARAMS', 'NODE_PARAMS')),
     'trajectory_predict': ('antenna_pointing.nodes.trajectory_predict', ('PARAMS',)),
     'wind_disturbance': ('antenna_pointing.nodes.wind_disturbance', ('PARAMS',)),
+    'rf_sensor': ('antenna_pointing.nodes.rf_sensor', ('PARAMS',)),
+    'tlc_lookup': ('antenna_pointing.nodes.tlc_lookup', ('PARAMS',)),
 }
 
 

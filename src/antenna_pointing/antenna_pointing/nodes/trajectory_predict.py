@@ -1,36 +1,61 @@
 """trajectory_predict: the commanded az/el trajectory as a ROS 2 node.
 
-Thin adapter over `core.trajectory`: a timer at the servo rate samples the active profile and
-publishes position, rate and acceleration (the rates feed the controller's feedforward, Ch. 7.5).
-Profiles: fixed, step, ramp, sine, acquire_track (Fig. 11.7), predicts (CSV: time_s, az_deg,
-el_deg, cubic-spline interpolated). Changing `profile` or any of its parameters at runtime builds
-the new profile (a bad predicts file is refused with its reason; the old profile stays) and restarts
-profile time at zero.
+Thin adapter over `core.trajectory` (test profiles), `core.targets` (real targets) and
+`core.wrap` (cable wrap, elevation limits, zenith keyhole). A timer at the servo rate samples the
+active source and publishes position, rate and acceleration (computed from the source, for the
+controller's feedforward, Ch. 7.5), the operating mode and target, and the feedback: on-target flag
+(great-circle distance command - encoder below `on_target_threshold_mdeg`), time to target (rest-to-
+rest slew estimate with the drive limits) and, for a keyhole-planned pass, the unavoidable error.
+
+Sources (`profile`): built-in test profiles fixed, step, ramp, sine, acquire_track (Fig. 11.7),
+predicts (CSV time_s, az_deg, el_deg); real targets tle (Earth satellite, sgp4), celestial (RA/Dec
+J2000, pyerfa atco13 with refraction), dsn_predicts (DSN-style file: time, az, el [, rates]).
+A real target is planned at acquisition over `track_window_s`: cable-wrap branch chosen so the pass
+never runs into a limit, refused (with the reason; the previous target stays) when it is outside
+the elevation limits for the whole window, keyhole-planned within the drive limits when
+`keyhole_planning` is on.
+
+Operating modes (service ~/set_mode, antenna_interfaces/SetMode): STOP (hold the current encoder
+position), SLEW (to az_deg/el_deg, within the limits), TRACK (the configured `profile`; `target`
+may name the profile), STOW (stow position). The mode shows in every /pointing_command.
 
 Topics
+  sub /encoder           antenna_interfaces/EncoderState     for on-target / time to target / STOP
   pub /pointing_command  antenna_interfaces/PointingCommand  deg, deg/s, deg/s^2, servo rate
   pub /diagnostics       diagnostic_msgs/DiagnosticArray     1 Hz
 Services
-  ~/load_predicts        antenna_interfaces/LoadFile   load a predicts CSV and switch to it
+  ~/load_predicts        antenna_interfaces/LoadFile   load a predicts CSV and track it
+  ~/set_mode             antenna_interfaces/SetMode    STOP / SLEW / TRACK / STOW
 """
 from __future__ import annotations
 
-from antenna_interfaces.msg import PointingCommand
-from antenna_interfaces.srv import LoadFile
+import datetime as dt
+import math
+import threading
+
+from antenna_interfaces.msg import EncoderState, PointingCommand
+from antenna_interfaces.srv import LoadFile, SetMode
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from antenna_pointing.core.targets import Site, make_source
 from antenna_pointing.core.trajectory import PROFILE_NAMES, make_profile
-from antenna_pointing.nodes.common import (DiagnosticState, ParameterBridge, ParamSpec,
-                                           StartupError, publish_diagnostics, run_node)
+from antenna_pointing.core.wrap import (TrackLimits, TrackRefused, choose_wrap, great_circle_deg,
+                                        plan_track, slew_time_s)
+from antenna_pointing.nodes.common import (DiagnosticState, InputGuard, ParameterBridge,
+                                           ParamSpec, StartupError, all_finite,
+                                           publish_diagnostics, run_node)
 
 NODE_NAME = 'trajectory_predict'
+TARGET_TYPES = ('tle', 'celestial', 'dsn_predicts')
+PROFILES = tuple(PROFILE_NAMES) + TARGET_TYPES
+MODES = ('STOP', 'SLEW', 'TRACK', 'STOW')
 
 PARAMS = [
-    ParamSpec('profile', 'fixed', 'Command source: ' + ', '.join(PROFILE_NAMES) + '.',
-              choices=tuple(PROFILE_NAMES)),
+    ParamSpec('profile', 'fixed', 'Command source: test profiles ' + ', '.join(PROFILE_NAMES)
+              + '; real targets ' + ', '.join(TARGET_TYPES) + '.', choices=PROFILES),
     ParamSpec('publish_rate_hz', 50.0, 'Command publication rate (servo rate).',
               min=1.0, max=1000.0, read_only=True),
     ParamSpec('az_deg', 0.0, 'fixed: azimuth; step/ramp/sine: base azimuth (deg).',
@@ -52,75 +77,187 @@ PARAMS = [
               '(Fig. 11.7: 24).', min=-360.0, max=360.0),
     ParamSpec('acquire_target_rate_deg_s', 0.005, 'acquire_track: target azimuth rate.',
               min=-20.0, max=20.0),
-    ParamSpec('predicts_file', '', 'predicts: CSV file with columns time_s, az_deg, el_deg '
-              '(time relative to the profile start).'),
+    ParamSpec('predicts_file', '', 'predicts / dsn_predicts: the file (predicts: CSV time_s, '
+              'az_deg, el_deg relative to the start; dsn_predicts: time (UTC or s), az, el '
+              '[, rates]).'),
+    ParamSpec('tle_line1', '', 'tle: line 1 of the two-line element set.'),
+    ParamSpec('tle_line2', '', 'tle: line 2 of the two-line element set.'),
+    ParamSpec('target_name', '', 'Name shown in /pointing_command.target.'),
+    ParamSpec('ra_deg', 187.70593, 'celestial: right ascension J2000 (deg; default Virgo A).',
+              min=0.0, max=360.0),
+    ParamSpec('dec_deg', 12.39112, 'celestial: declination J2000 (deg).', min=-90.0, max=90.0),
+    ParamSpec('pm_ra_cosdec_mas_yr', 0.0, 'celestial: proper motion in RA*cos(dec), mas/yr.',
+              min=-1e6, max=1e6),
+    ParamSpec('pm_dec_mas_yr', 0.0, 'celestial: proper motion in dec, mas/yr.',
+              min=-1e6, max=1e6),
+    ParamSpec('site_lat_deg', 35.4259, 'Site geodetic latitude (deg; default DSS-14 Goldstone).',
+              min=-90.0, max=90.0),
+    ParamSpec('site_lon_deg', -116.8895, 'Site longitude, east positive (deg).',
+              min=-180.0, max=360.0),
+    ParamSpec('site_height_m', 1002.0, 'Site height above the WGS84 ellipsoid (m).',
+              min=-500.0, max=10000.0),
+    ParamSpec('pressure_hpa', -1.0, 'Air pressure for refraction (hPa; negative = standard '
+              'atmosphere at the site height).', min=-1.0, max=1200.0),
+    ParamSpec('temperature_c', 15.0, 'Air temperature for refraction (C).', min=-80.0, max=60.0),
+    ParamSpec('relative_humidity', 0.5, 'Relative humidity 0..1 for refraction.',
+              min=0.0, max=1.0),
+    ParamSpec('wavelength_um', 35700.0, 'Observing wavelength (um; > 100 = radio; 8.4 GHz X band '
+              '= 35700).', min=0.1, max=1e9),
+    ParamSpec('dut1_s', 0.0, 'UT1 - UTC (s).', min=-1.0, max=1.0),
+    ParamSpec('az_wrap_min_deg', -270.0, 'Cable wrap: lowest azimuth (deg).',
+              min=-720.0, max=720.0),
+    ParamSpec('az_wrap_max_deg', 270.0, 'Cable wrap: highest azimuth (deg).',
+              min=-720.0, max=720.0),
+    ParamSpec('el_min_deg', 6.0, 'Lowest elevation a track or slew may command (deg).',
+              min=-5.0, max=95.0),
+    ParamSpec('el_max_deg', 90.0, 'Highest elevation (deg).', min=-5.0, max=95.0),
+    ParamSpec('rate_limit_deg_s', 0.8, 'Drive rate limit used for planning (34-m: 0.8).',
+              min=1e-6, max=20.0),
+    ParamSpec('accel_limit_deg_s2', 0.4, 'Drive acceleration limit used for planning (0.4).',
+              min=1e-6, max=50.0),
+    ParamSpec('keyhole_planning', True, 'Plan high passes within the drive limits (zenith '
+              'keyhole) instead of commanding the raw target.'),
+    ParamSpec('track_window_s', 3600.0, 'Real targets: planning window from acquisition (s).',
+              min=10.0, max=86400.0),
+    ParamSpec('on_target_threshold_mdeg', 2.0, 'On-target when the command - encoder distance '
+              'is below this (mdeg).', min=0.0, max=1e6),
+    ParamSpec('stow_az_deg', 0.0, 'Stow azimuth (deg).', min=-360.0, max=360.0),
+    ParamSpec('stow_el_deg', 90.0, 'Stow elevation (deg, zenith).', min=-5.0, max=95.0),
 ]
-PROFILE_KEYS = tuple(s.name for s in PARAMS if s.name not in ('publish_rate_hz',))
+PROFILE_KEYS = tuple(s.name for s in PARAMS if s.name not in (
+    'publish_rate_hz', 'on_target_threshold_mdeg', 'stow_az_deg', 'stow_el_deg', 'target_name'))
 
 
-def build_profile(v: dict):
-    """The core profile for the parameter set `v` (raises ValueError with a reason)."""
+def limits_from(v: dict) -> TrackLimits:
+    return TrackLimits(az_min_deg=v['az_wrap_min_deg'], az_max_deg=v['az_wrap_max_deg'],
+                       el_min_deg=v['el_min_deg'], el_max_deg=v['el_max_deg'],
+                       az_rate_limit_deg_s=v['rate_limit_deg_s'],
+                       el_rate_limit_deg_s=v['rate_limit_deg_s'],
+                       az_accel_limit_deg_s2=v['accel_limit_deg_s2'],
+                       el_accel_limit_deg_s2=v['accel_limit_deg_s2'])
+
+
+class Active:
+    """What the node publishes: a profile, its mode, target name and the time it started."""
+
+    def __init__(self, profile, mode: str, source: str, target: str, t0_ns: int,
+                 unavoidable_error_mdeg: float = 0.0):
+        self.profile, self.mode, self.source, self.target = profile, mode, source, target
+        self.t0_ns = t0_ns
+        self.unavoidable_error_mdeg = unavoidable_error_mdeg
+
+
+def build_profile(v: dict, epoch: dt.datetime, current_az_deg: float | None):
+    """(profile, unavoidable error mdeg) for the parameter set `v` (ValueError with a reason).
+
+    Test profiles start at profile time 0; a real target is planned over the window from `epoch`
+    with the cable wrap chosen from `current_az_deg`."""
     name = v['profile']
     base = dict(az_base_deg=v['az_deg'], el_base_deg=v['el_deg'])
     if name == 'fixed':
-        return make_profile('fixed', az_deg=v['az_deg'], el_deg=v['el_deg'])
+        return make_profile('fixed', az_deg=v['az_deg'], el_deg=v['el_deg']), 0.0
     if name == 'step':
         return make_profile('step', t0_s=v['step_time_s'], az_amplitude_deg=v['step_az_deg'],
-                            el_amplitude_deg=v['step_el_deg'], **base)
+                            el_amplitude_deg=v['step_el_deg'], **base), 0.0
     if name == 'ramp':
         return make_profile('ramp', az_rate_deg_s=v['ramp_az_rate_deg_s'],
-                            el_rate_deg_s=v['ramp_el_rate_deg_s'], **base)
+                            el_rate_deg_s=v['ramp_el_rate_deg_s'], **base), 0.0
     if name == 'sine':
         return make_profile('sine', az_amplitude_deg=v['sine_az_amplitude_deg'],
                             el_amplitude_deg=v['sine_el_amplitude_deg'],
-                            period_s=v['sine_period_s'], **base)
+                            period_s=v['sine_period_s'], **base), 0.0
     if name == 'acquire_track':
         return make_profile('acquire_track', az_start_deg=v['acquire_start_az_deg'],
                             az_target_deg=v['acquire_target_az_deg'],
                             az_target_rate_deg_s=v['acquire_target_rate_deg_s'],
-                            el_start_deg=v['el_deg'], el_target_deg=v['el_deg'])
+                            el_start_deg=v['el_deg'], el_target_deg=v['el_deg']), 0.0
     if name == 'predicts':
         if not v['predicts_file']:
             raise ValueError('profile predicts needs predicts_file')
-        return make_profile('predicts', path=v['predicts_file'])
-    raise ValueError(f'unknown profile {name!r}')
+        return make_profile('predicts', path=v['predicts_file']), 0.0
+    site = Site.from_params(v['site_lat_deg'], v['site_lon_deg'], v['site_height_m'],
+                            v['pressure_hpa'], temperature_c=v['temperature_c'],
+                            relative_humidity=v['relative_humidity'],
+                            wavelength_um=v['wavelength_um'], dut1_s=v['dut1_s'])
+    if name == 'tle':
+        src = make_source('tle', site, epoch, tle_line1=v['tle_line1'], tle_line2=v['tle_line2'])
+    elif name == 'celestial':
+        src = make_source('celestial', site, epoch, ra_deg=v['ra_deg'], dec_deg=v['dec_deg'],
+                          pm_ra_cosdec_mas_yr=v['pm_ra_cosdec_mas_yr'],
+                          pm_dec_mas_yr=v['pm_dec_mas_yr'])
+    elif name == 'dsn_predicts':
+        if not v['predicts_file']:
+            raise ValueError('profile dsn_predicts needs predicts_file')
+        src = make_source('predicts', site, epoch, predicts_file=v['predicts_file'])
+    else:
+        raise ValueError(f'unknown profile {name!r}')
+    plan = plan_track(src, 0.0, v['track_window_s'], limits_from(v),
+                      current_az_deg=current_az_deg, keyhole=v['keyhole_planning'])
+    return plan.profile, plan.max_error_mdeg if plan.keyhole else 0.0
 
 
 class TrajectoryPredictNode(Node):
 
     def __init__(self):
         super().__init__(NODE_NAME)
-        self._candidate_profile = None
+        self._lock = threading.Lock()
+        self._candidate = None
+        self.enc_az = self.enc_el = None
         self.params = ParameterBridge(self, PARAMS, self._validate)
         v = self.params.values
+        self.dt_s = 1.0 / v['publish_rate_hz']
         try:
-            self.profile = build_profile(v)
+            limits_from(v)
+            profile, err = build_profile(v, self._utc_now(), None)
         except ValueError as exc:
             raise StartupError(str(exc)) from exc
-        self.dt_s = 1.0 / v['publish_rate_hz']
-        self.t0_ns = self.get_clock().now().nanoseconds
+        self.active = Active(profile, self._mode_of(v['profile']), v['profile'],
+                             v['target_name'], self.get_clock().now().nanoseconds, err)
         self.published = 0
         self.last_error = ''
+        self.guard = InputGuard(self)
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                          history=HistoryPolicy.KEEP_LAST)
-        self.pub = self.create_publisher(PointingCommand, 'pointing_command', qos)
-        self.pub_diag = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        # publisher and timer on a companion node of their own executor thread (run_node): a
+        # track plan in a parameter or service callback never delays a command
+        self.servo_node = Node('_' + NODE_NAME + '_publisher')
+        self.pub = self.servo_node.create_publisher(PointingCommand, 'pointing_command', qos)
+        self.pub_diag = self.servo_node.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        self.servo_node.create_subscription(EncoderState, 'encoder', self._on_encoder, qos)
+        self.servo_node.create_timer(self.dt_s, self._tick)
+        self.servo_node.create_timer(1.0, self._diagnostics)
         self.create_service(LoadFile, '~/load_predicts', self._on_load_predicts)
-        self.create_timer(self.dt_s, self._tick)
-        self.create_timer(1.0, self._diagnostics)
+        self.create_service(SetMode, '~/set_mode', self._on_set_mode)
         self.get_logger().info(f'profile {v["profile"]} at {v["publish_rate_hz"]:g} Hz')
 
+    @staticmethod
+    def _mode_of(profile: str) -> str:
+        return 'TRACK' if profile in TARGET_TYPES or profile in ('predicts', 'fixed') else 'TEST'
+
+    def _utc_now(self) -> dt.datetime:
+        ns = self.get_clock().now().nanoseconds
+        return dt.datetime(1970, 1, 1) + dt.timedelta(microseconds=ns / 1000.0)
+
+    # -- parameters -------------------------------------------------------------------------
     def _validate(self, candidate: dict, changes: dict) -> str | None:
         if not any(k in PROFILE_KEYS for k in changes):
             return None
         try:
-            if changes.get('predicts_file'):
+            limits_from(candidate)
+            if changes.get('predicts_file') and candidate['profile'] != 'dsn_predicts':
                 # a new file is checked at once, whichever profile is active
                 make_profile('predicts', path=changes['predicts_file'])
-            self._candidate_profile = build_profile(candidate)
+            profile, err = build_profile(candidate, self._utc_now(), self.enc_az)
         except (ValueError, OSError) as exc:
             self.last_error = str(exc)
             return str(exc)
+        # a source parameter changes what is commanded only while that source is commanded
+        # (TRACK/TEST); in STOP/SLEW/STOW it is checked and kept for the next TRACK
+        if 'profile' in changes or self.active.mode in ('TRACK', 'TEST'):
+            with self._lock:
+                self._candidate = Active(profile, self._mode_of(candidate['profile']),
+                                         candidate['profile'], candidate['target_name'],
+                                         self.get_clock().now().nanoseconds, err)
         return None
 
     def _on_load_predicts(self, request, response):
@@ -132,31 +269,99 @@ class TrajectoryPredictNode(Node):
             r.reason for r in result if not r.successful)
         return response
 
+    def _on_set_mode(self, request, response):
+        mode = request.mode.strip().upper()
+        v = self.params.values
+        now_ns = self.get_clock().now().nanoseconds
+        response.accepted, response.reason = True, ''
+        try:
+            limits = limits_from(v)
+            if mode == 'STOP':
+                if self.enc_az is None:
+                    raise ValueError('STOP needs the encoder position (no /encoder yet)')
+                new = Active(make_profile('fixed', az_deg=self.enc_az, el_deg=self.enc_el),
+                             'STOP', 'fixed', 'stop', now_ns)
+            elif mode in ('SLEW', 'STOW'):
+                az, el = ((request.az_deg, request.el_deg) if mode == 'SLEW'
+                          else (v['stow_az_deg'], v['stow_el_deg']))
+                if not all_finite(az, el):
+                    raise ValueError(f'{mode}: az/el must be finite (got {az}, {el})')
+                if not limits.el_min_deg <= el <= limits.el_max_deg and mode == 'SLEW':
+                    raise ValueError(f'SLEW: elevation {el:g} deg outside the limits '
+                                     f'[{limits.el_min_deg:g}, {limits.el_max_deg:g}]')
+                w = choose_wrap([az % 360.0], limits, self.enc_az)
+                new = Active(make_profile('fixed', az_deg=(az % 360.0) + w.offset_deg,
+                                          el_deg=el),
+                             mode, 'fixed', request.target or mode.lower(), now_ns)
+            elif mode == 'TRACK':
+                target = request.target or v['profile']
+                if target not in PROFILES:
+                    raise ValueError(f'TRACK: unknown target type {target!r} '
+                                     f'(valid: {", ".join(PROFILES)})')
+                # through the parameter: validated, planned from now, and the parameter set
+                # stays the truth of what is tracked
+                result = self.set_parameters([Parameter('profile', value=target)])[0]
+                if not result.successful:
+                    raise ValueError(result.reason)
+                self.get_logger().info(f'mode TRACK: {target}')
+                return response
+            else:
+                raise ValueError(f'unknown mode {request.mode!r} (valid: {", ".join(MODES)})')
+        except (ValueError, OSError) as exc:       # TrackRefused is a ValueError
+            response.accepted, response.reason = False, str(exc)
+            self.last_error = str(exc)
+            self.get_logger().warning(f'set_mode {mode} refused: {exc}')
+            return response
+        with self._lock:
+            self._candidate = new
+        self.get_logger().info(f'mode {new.mode}: {new.source} {new.target}'.rstrip())
+        return response
+
+    # -- servo-rate output ------------------------------------------------------------------
+    def _on_encoder(self, msg: EncoderState) -> None:
+        if not all_finite(msg.az_deg, msg.el_deg):
+            self.guard.drop('/encoder', 'non-finite position')
+            return
+        self.enc_az, self.enc_el = msg.az_deg, msg.el_deg
+
     def _tick(self) -> None:
-        if self.params.take_pending() and self._candidate_profile is not None:
-            self.profile = self._candidate_profile
-            self._candidate_profile = None
-            self.t0_ns = self.get_clock().now().nanoseconds
-            self.get_logger().info(f'profile {self.params.values["profile"]} (re)started')
+        self.params.take_pending()
+        with self._lock:
+            if self._candidate is not None:
+                self.active, self._candidate = self._candidate, None
+                self.get_logger().info(f'{self.active.mode} {self.active.source} (re)started')
+        a = self.active
         now = self.get_clock().now()
-        t_s = (now.nanoseconds - self.t0_ns) * 1e-9
-        s = self.profile.sample(t_s)
+        s = a.profile.sample((now.nanoseconds - a.t0_ns) * 1e-9)
         msg = PointingCommand()
         msg.header.stamp = now.to_msg()
         msg.header.frame_id = 'antenna'
-        msg.mode = 'TRACK'
-        msg.source = self.params.values['profile']
+        msg.mode, msg.source, msg.target = a.mode, a.source, a.target
         msg.az_deg, msg.el_deg = s.az_deg, s.el_deg
         msg.az_rate_deg_s, msg.el_rate_deg_s = s.az_rate_deg_s, s.el_rate_deg_s
         msg.az_accel_deg_s2, msg.el_accel_deg_s2 = s.az_accel_deg_s2, s.el_accel_deg_s2
         msg.in_coverage = not s.out_of_coverage
+        msg.unavoidable_error_mdeg = a.unavoidable_error_mdeg
+        if self.enc_az is not None:
+            err_mdeg = 1000.0 * float(great_circle_deg(s.az_deg, s.el_deg, self.enc_az,
+                                                       self.enc_el))
+            msg.on_target = err_mdeg < self.params.values['on_target_threshold_mdeg']
+            msg.time_to_target_s = 0.0 if msg.on_target else slew_time_s(
+                self.enc_az, self.enc_el, s.az_deg, s.el_deg, limits_from(self.params.values))
         self.pub.publish(msg)
         self.published += 1
 
     def _diagnostics(self) -> None:
-        st = DiagnosticState(DiagnosticStatus.OK, f'publishing {self.params.values["profile"]}',
-                             {'published': self.published, 'last_error': self.last_error})
-        publish_diagnostics(self, self.pub_diag, NODE_NAME, st, None, self.params)
+        a = self.active
+        st = DiagnosticState(DiagnosticStatus.OK, f'{a.mode} {a.source} {a.target}'.rstrip(),
+                             {'published': self.published, 'mode': a.mode,
+                              'last_error': self.last_error,
+                              'unavoidable_error_mdeg': f'{a.unavoidable_error_mdeg:.1f}'})
+        publish_diagnostics(self, self.pub_diag, NODE_NAME, st, self.guard, self.params)
+
+    def destroy_node(self):
+        self.servo_node.destroy_node()
+        return super().destroy_node()
 
 
 def main(args=None) -> int:

@@ -1,0 +1,682 @@
+"""RF beam sensing and control (book Ch. 12): received power, scans, monopulse, RF controller.
+
+ROS-free core of the ``rf_sensor`` node and of :mod:`core.scenarios_rf`.  Angles are in mdeg
+(the book's unit for beam errors), times in s.  Coordinates are the elevation / cross-elevation
+frame of Fig. 12.13, centred on the antenna command (``xel = daz cos(el)``).  Errors are
+``target - antenna`` (eq 12.14).
+
+Contents
+--------
+* :func:`beam_power` -- Gaussian carrier power, eq 12.18, ``p = p0 exp(-mu eps^2/h^2)``,
+  ``mu = 4 ln 2``, half-power beamwidth ``h`` (17 mdeg, Ka band).
+* :class:`RfReceiver` -- eq 12.18 plus the disturbances of Ch. 12.3.5: receiver (power) noise
+  from the SNR, harmonic power variation (spacecraft spin), random antenna-position noise.
+* :class:`ScanPattern` -- conscan (eq 12.11), Lissajous (eq 12.29), rosette (eq 12.36).
+* :class:`ScanEstimator` -- least-squares target estimate (eq 12.22-12.28, 12.34-12.35,
+  12.38-12.39) at the end of each scan period, or every ``update_s`` over the last full period
+  (sliding window, Ch. 12.3.2, Fig. 12.18).
+* :class:`MonopulseDetector` -- the linear monopulse sensor (Ch. 12.2.1-12.2.4) and the nonlinear
+  pointing-error detector of Fig. 12.9b (sum/difference patterns with finite null depth,
+  calibration phase error, BVR noises, receiver demodulation noise), with a 0.1-s delay.
+* :class:`RfBeamController` -- the RF controller ``F(s) = k/s`` (eq 12.8; k = 0.75 over the PI
+  position loop, 1.0 over the LQG, Ch. 12.1) producing EL/XEL command corrections.  The
+  conversion XEL -> AZ by ``1/cos(el)`` (Fig. 12.9a) is done by the position controller.
+* :func:`monopulse_loop_parameters` -- eq 12.9 (``omega_o = sqrt(k/T)``,
+  ``zeta = 1/(2 sqrt(kT))``) from the closed-loop poles of eq 12.2-12.3.
+
+Estimators
+----------
+``estimator='log'`` (default) is the book's least-squares estimate applied to the exponential form
+of the power, eq 12.31 (``p = pm exp(2 mu a.s / h^2)``): with ``y = ln p + mu |a|^2/h^2`` the model
+``y = ln p0 - mu |s|^2/h^2 + (2 mu/h^2) a.s`` is *linear* in ``[1, a]``, so without noise the
+estimate is exact for any offset inside the beam.  ``estimator='linear'`` is eq 12.22-12.28
+verbatim: ``dp = p - mean(p)`` regressed on ``g k_i`` with ``g = 2 p0 mu r/h^2`` (eq 12.23); it
+has the small bias of the first-order expansion eq 12.19.  For noise, both behave the same (the
+log estimator weights ``dp/p ~ dp/pm``).
+
+The regressor is the scan pattern (``a_i`` of eq 12.11 etc.) unless the caller passes the
+*measured* antenna offsets (encoder minus command) with each sample: then the position loop's
+lag and attenuation of the scan motion and any moving correction inside the window do not bias
+the estimate, and the estimate is the target's offset from the commanded trajectory.
+
+Every class: ``validate(changes) -> str | None`` and ``set_params(**changes)`` (invalid values
+never change state).  Randomness only through ``numpy.random.default_rng(seed)``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from typing import Any
+
+import numpy as np
+import control as ct
+
+__all__ = [
+    "MU",
+    "KA_BEAMWIDTH_MDEG",
+    "beam_power",
+    "RfReceiver",
+    "ScanPattern",
+    "ScanEstimator",
+    "MonopulseDetector",
+    "RfBeamController",
+    "monopulse_loop_parameters",
+    "SCAN_KINDS",
+    "BOOK_SCANS",
+    "book_scan",
+]
+
+#: mu = 4 ln 2 of eq 12.18.
+MU = 4.0 * math.log(2.0)
+#: Ka-band half-power beamwidth (Ch. 12.3.1), mdeg.
+KA_BEAMWIDTH_MDEG = 17.0
+SCAN_KINDS = ("conscan", "lissajous", "rosette")
+#: Book scan parameters: conscan r = 1.55 (Ch. 12.3.1), Lissajous n = 3, m = 4, r = 1.55
+#: (Fig. 12.20), rosette n = 1, m = 3, r = 1.10 (Fig. 12.23); period 60 s, 50-Hz sampling.
+BOOK_SCANS = {
+    "conscan": dict(kind="conscan", radius_mdeg=1.55, period_s=60.0, n=1, m=1),
+    "lissajous": dict(kind="lissajous", radius_mdeg=1.55, period_s=60.0, n=3, m=4),
+    "rosette": dict(kind="rosette", radius_mdeg=1.10, period_s=60.0, n=1, m=3),
+}
+
+
+# --------------------------------------------------------------------------------------------
+# validation helpers
+# --------------------------------------------------------------------------------------------
+def _real(x: Any) -> bool:
+    return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, bool)
+
+
+def _finite(name: str, x: Any) -> str | None:
+    if not _real(x):
+        return f"{name} must be a real number (got {x!r})"
+    if not math.isfinite(x):
+        return f"{name} must be finite (got {x!r})"
+    return None
+
+
+def _positive(name: str, x: Any) -> str | None:
+    r = _finite(name, x)
+    if r:
+        return r
+    return None if x > 0 else f"{name} must be > 0 (got {x!r})"
+
+
+def _nonneg(name: str, x: Any) -> str | None:
+    r = _finite(name, x)
+    if r:
+        return r
+    return None if x >= 0 else f"{name} must be >= 0 (got {x!r})"
+
+
+def _snr(name: str, x: Any) -> str | None:
+    """SNR in dB: a real number, +inf allowed (no noise), NaN rejected."""
+    if not _real(x):
+        return f"{name} must be a real number in dB (got {x!r})"
+    if math.isnan(x) or x == -math.inf:
+        return f"{name} must be a number of dB or +inf (got {x!r})"
+    return None
+
+
+def _bool(name: str, x: Any) -> str | None:
+    return None if isinstance(x, (bool, np.bool_)) else f"{name} must be a bool (got {x!r})"
+
+
+def _posint(name: str, x: Any) -> str | None:
+    if isinstance(x, bool) or not isinstance(x, (int, np.integer)) or x < 1:
+        return f"{name} must be a positive integer (got {x!r})"
+    return None
+
+
+def _seed(x: Any) -> str | None:
+    if isinstance(x, bool) or not isinstance(x, (int, np.integer)) or x < 0:
+        return f"seed must be a non-negative integer (got {x!r})"
+    return None
+
+
+class _Params:
+    """Small base: ``params()``, ``validate()``, ``set_params()`` over a ``_p`` dict."""
+
+    PARAMS: tuple[str, ...] = ()
+
+    def _check(self, p: dict) -> str | None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def params(self) -> dict:
+        return dict(self._p)
+
+    def validate(self, changes: dict) -> str | None:
+        """None if ``changes`` merged with the current values are acceptable, else the reason."""
+        for k in changes:
+            if k not in self.PARAMS:
+                return (f"unknown parameter {k!r} for {type(self).__name__} "
+                        f"(valid: {', '.join(self.PARAMS)})")
+        return self._check({**self._p, **changes})
+
+    def set_params(self, **changes) -> None:
+        """Apply ``changes`` (ValueError and no change if invalid)."""
+        r = self.validate(changes)
+        if r:
+            raise ValueError(r)
+        old = dict(self._p)
+        self._p.update(changes)
+        self._applied(old, changes)
+
+    def _applied(self, old: dict, changes: dict) -> None:
+        pass
+
+    def __getattr__(self, name):
+        p = self.__dict__.get("_p")
+        if p is not None and name in p:
+            return p[name]
+        raise AttributeError(name)
+
+
+# --------------------------------------------------------------------------------------------
+# received power, eq 12.18
+# --------------------------------------------------------------------------------------------
+def beam_power(el_error_mdeg, xel_error_mdeg, p0: float = 1.0,
+               beamwidth_mdeg: float = KA_BEAMWIDTH_MDEG):
+    """Noise-free carrier power of eq 12.18, ``p0 exp(-mu (e_el^2 + e_xel^2)/h^2)``.
+
+    Works on scalars and numpy arrays.  At ``eps = h/2`` the power is ``p0/2`` (half-power beamwidth).
+    """
+    e2 = np.square(el_error_mdeg) + np.square(xel_error_mdeg)
+    out = p0 * np.exp(-MU * e2 / beamwidth_mdeg ** 2)
+    return float(out) if np.ndim(out) == 0 else out
+
+
+class RfReceiver(_Params):
+    """Received carrier power with the disturbances of Ch. 12.3.5.
+
+    ``p_i = p0 (1 + spin_amplitude sin(2 pi spin_frequency_hz t)) exp(-mu eps_i^2/h^2) + v_i``
+    (eq 12.18) where ``eps_i`` is the error between the target and the *disturbed* antenna
+    position (random position noise ``position_noise_el_mdeg``/``_xel_mdeg``, 1 sigma per sample,
+    the "1-mdeg noise" of Tables 12.3-12.4) and ``v_i`` white receiver noise of standard
+    deviation ``p0 10^(-snr_db/20)`` (``snr_db = 20`` is the "10 % of peak power" of Table 12.5;
+    ``snr_db = inf``: no noise).  The spin term is the "harmonic power variation" (Fig. 12.25).
+    """
+
+    PARAMS = ("beamwidth_mdeg", "p0", "snr_db", "spin_amplitude", "spin_frequency_hz",
+              "position_noise_el_mdeg", "position_noise_xel_mdeg", "seed")
+
+    def __init__(self, beamwidth_mdeg: float = KA_BEAMWIDTH_MDEG, p0: float = 1.0,
+                 snr_db: float = math.inf, spin_amplitude: float = 0.0,
+                 spin_frequency_hz: float = 0.0, position_noise_el_mdeg: float = 0.0,
+                 position_noise_xel_mdeg: float = 0.0, seed: int = 0):
+        p = dict(beamwidth_mdeg=beamwidth_mdeg, p0=p0, snr_db=snr_db,
+                 spin_amplitude=spin_amplitude, spin_frequency_hz=spin_frequency_hz,
+                 position_noise_el_mdeg=position_noise_el_mdeg,
+                 position_noise_xel_mdeg=position_noise_xel_mdeg, seed=seed)
+        r = self._check(p)
+        if r:
+            raise ValueError(r)
+        self._p = p
+        self._rng = np.random.default_rng(seed)
+
+    def _check(self, p: dict) -> str | None:
+        r = (_positive("beamwidth_mdeg", p["beamwidth_mdeg"]) or _positive("p0", p["p0"])
+             or _snr("snr_db", p["snr_db"]) or _nonneg("spin_amplitude", p["spin_amplitude"])
+             or _nonneg("spin_frequency_hz", p["spin_frequency_hz"])
+             or _nonneg("position_noise_el_mdeg", p["position_noise_el_mdeg"])
+             or _nonneg("position_noise_xel_mdeg", p["position_noise_xel_mdeg"])
+             or _seed(p["seed"]))
+        if r:
+            return r
+        if p["spin_amplitude"] >= 1.0:
+            return f"spin_amplitude must be < 1 (fraction of p0; got {p['spin_amplitude']})"
+        return None
+
+    def _applied(self, old: dict, changes: dict) -> None:
+        if "seed" in changes:
+            self._rng = np.random.default_rng(self._p["seed"])
+
+    @property
+    def noise_std(self) -> float:
+        """Receiver power-noise standard deviation ``p0 10^(-snr/20)``."""
+        s = self._p["snr_db"]
+        return 0.0 if s == math.inf else self._p["p0"] * 10.0 ** (-s / 20.0)
+
+    def power(self, el_error_mdeg, xel_error_mdeg, t_s=0.0):
+        """Received power for error(s) ``target - antenna`` (scalars or arrays of samples)."""
+        p = self._p
+        el = np.asarray(el_error_mdeg, dtype=float)
+        xel = np.asarray(xel_error_mdeg, dtype=float)
+        shape = np.broadcast(el, xel, np.asarray(t_s, dtype=float)).shape
+        if p["position_noise_el_mdeg"] > 0:
+            el = el - p["position_noise_el_mdeg"] * self._rng.standard_normal(shape)
+        if p["position_noise_xel_mdeg"] > 0:
+            xel = xel - p["position_noise_xel_mdeg"] * self._rng.standard_normal(shape)
+        p0 = p["p0"]
+        if p["spin_amplitude"] > 0:
+            p0 = p0 * (1.0 + p["spin_amplitude"]
+                       * np.sin(2 * math.pi * p["spin_frequency_hz"] * np.asarray(t_s, float)))
+        out = beam_power(el, xel, p0, p["beamwidth_mdeg"]) * np.ones(shape)
+        sd = self.noise_std
+        if sd > 0:
+            out = out + sd * self._rng.standard_normal(shape)
+        return float(out) if out.ndim == 0 else out
+
+
+# --------------------------------------------------------------------------------------------
+# scan patterns, eq 12.11, 12.29, 12.36
+# --------------------------------------------------------------------------------------------
+class ScanPattern(_Params):
+    """Scan offset added to the antenna command, ``a(t) = r k(t)``.
+
+    * ``conscan``: ``k = [cos wt, sin wt]`` (eq 12.11, 12.24),
+    * ``lissajous``: ``k = [sin n wt, sin m wt]`` (eq 12.29, 12.35),
+    * ``rosette``: ``k = [cos n wt + cos m wt, sin n wt - sin m wt]`` (eq 12.36, 12.39),
+
+    ``w = 2 pi/period_s``.  Offsets in mdeg, ``[el, xel]``.  Changing a parameter takes effect at
+    the next sample (the caller restarts the estimator window).
+    """
+
+    PARAMS = ("kind", "radius_mdeg", "period_s", "n", "m")
+
+    def __init__(self, kind: str = "conscan", radius_mdeg: float = 1.55, period_s: float = 60.0,
+                 n: int | None = None, m: int | None = None):
+        book = BOOK_SCANS.get(kind, BOOK_SCANS["conscan"])
+        p = dict(kind=kind, radius_mdeg=radius_mdeg, period_s=period_s,
+                 n=book["n"] if n is None else n, m=book["m"] if m is None else m)
+        r = self._check(p)
+        if r:
+            raise ValueError(r)
+        self._p = p
+
+    def _check(self, p: dict) -> str | None:
+        if p["kind"] not in SCAN_KINDS:
+            return f"kind must be one of {SCAN_KINDS} (got {p['kind']!r})"
+        r = (_positive("radius_mdeg", p["radius_mdeg"]) or _positive("period_s", p["period_s"])
+             or _posint("n", p["n"]) or _posint("m", p["m"]))
+        if r:
+            return r
+        if p["kind"] != "conscan" and p["n"] == p["m"]:
+            return (f"{p['kind']} needs n != m (got n = m = {p['n']}): the EL and XEL "
+                    "regressors would be dependent (eq 12.35/12.39)")
+        return None
+
+    @property
+    def omega(self) -> float:
+        return 2.0 * math.pi / self._p["period_s"]
+
+    def basis(self, t_s):
+        """Regressor ``k(t)`` without ``g`` (eq 12.24, 12.35, 12.39): arrays ``(k_el, k_xel)``."""
+        w = self.omega
+        t = np.asarray(t_s, dtype=float)
+        kind, n, m = self._p["kind"], self._p["n"], self._p["m"]
+        if kind == "conscan":
+            return np.cos(w * t), np.sin(w * t)
+        if kind == "lissajous":
+            return np.sin(n * w * t), np.sin(m * w * t)
+        return np.cos(n * w * t) + np.cos(m * w * t), np.sin(n * w * t) - np.sin(m * w * t)
+
+    def offset(self, t_s):
+        """Scan offset ``(el_mdeg, xel_mdeg)`` at ``t_s`` (scalars or arrays)."""
+        ke, kx = self.basis(t_s)
+        r = self._p["radius_mdeg"]
+        if np.ndim(ke) == 0:
+            return float(r * ke), float(r * kx)
+        return r * ke, r * kx
+
+    def mean_power_loss(self, beamwidth_mdeg: float = KA_BEAMWIDTH_MDEG, t=None) -> float:
+        """Mean relative power loss over a period for an on-target antenna (eq 12.21, 12.33)."""
+        if t is None:
+            t = np.arange(0, self._p["period_s"], self._p["period_s"] / 3000.0)
+        ae, ax = self.offset(t)
+        return float(1.0 - np.mean(beam_power(ae, ax, 1.0, beamwidth_mdeg)))
+
+
+def book_scan(kind: str, **overrides) -> ScanPattern:
+    """The book's scan of ``kind`` (:data:`BOOK_SCANS`) with optional overrides."""
+    return ScanPattern(**{**BOOK_SCANS[kind], **overrides})
+
+
+# --------------------------------------------------------------------------------------------
+# least-squares scan estimator, eq 12.22-12.28
+# --------------------------------------------------------------------------------------------
+class ScanEstimator(_Params):
+    """Target-offset estimate from the received power during a scan.
+
+    ``push(t_s, power, a_el=None, a_xel=None)`` adds one sample (50 Hz in the book); it returns the
+    new estimate ``(s_el_mdeg, s_xel_mdeg)`` when one is made, else None:
+
+    * regular scan (``sliding=False``): at the end of each full period, from that period's
+      samples (eq 12.28);
+    * sliding window (``sliding=True``, Ch. 12.3.2): the first estimate after one full period,
+      then every ``update_s`` over the last full period (Fig. 12.18b).
+
+    ``a_el, a_xel``: measured antenna offsets from the scan centre (optional; default the pattern
+    offset ``r k(t)``).  ``estimator``: ``'log'`` (exact for the Gaussian beam, eq 12.31) or
+    ``'linear'`` (eq 12.22-12.28 verbatim, ``g`` of eq 12.23 with ``p0``).  ``dt_s``: sampling
+    period, fixed.  Parameter changes clear the window (a new scan starts).
+    """
+
+    PARAMS = ("beamwidth_mdeg", "p0", "sliding", "update_s", "estimator", "power_floor")
+
+    def __init__(self, pattern: ScanPattern, dt_s: float = 0.02,
+                 beamwidth_mdeg: float = KA_BEAMWIDTH_MDEG, p0: float = 1.0,
+                 sliding: bool = False, update_s: float = 5.0, estimator: str = "log",
+                 power_floor: float = 1e-6):
+        if _positive("dt_s", dt_s):
+            raise ValueError(_positive("dt_s", dt_s))
+        self.dt_s = float(dt_s)
+        self.pattern = pattern
+        p = dict(beamwidth_mdeg=beamwidth_mdeg, p0=p0, sliding=sliding, update_s=update_s,
+                 estimator=estimator, power_floor=power_floor)
+        r = self._check(p)
+        if r:
+            raise ValueError(r)
+        self._p = p
+        self.estimates = 0
+        self.last_estimate: tuple[float, float] | None = None
+        self.reset()
+
+    def _check(self, p: dict, pattern: ScanPattern | None = None) -> str | None:
+        pattern = pattern or self.pattern
+        r = (_positive("beamwidth_mdeg", p["beamwidth_mdeg"]) or _positive("p0", p["p0"])
+             or _bool("sliding", p["sliding"]) or _positive("update_s", p["update_s"])
+             or _positive("power_floor", p["power_floor"]))
+        if r:
+            return r
+        if p["estimator"] not in ("log", "linear"):
+            return f"estimator must be 'log' or 'linear' (got {p['estimator']!r})"
+        return self.check_pattern(pattern.params(), p)
+
+    def check_pattern(self, pat: dict, p: dict | None = None) -> str | None:
+        """Reason why scan pattern parameters ``pat`` cannot be used with this estimator."""
+        p = p or self._p
+        h = p["beamwidth_mdeg"]
+        if pat["radius_mdeg"] >= h:
+            return (f"scan radius {pat['radius_mdeg']:g} mdeg must be below the beamwidth "
+                    f"{h:g} mdeg (the scan would leave the beam)")
+        n = pat["period_s"] / self.dt_s
+        if n < 8 * max(pat["n"], pat["m"]):
+            return (f"scan period {pat['period_s']:g} s is too short for dt = {self.dt_s:g} s "
+                    f"(need at least {8 * max(pat['n'], pat['m'])} samples per period)")
+        if p["sliding"] and p["update_s"] > pat["period_s"]:
+            return (f"update_s = {p['update_s']:g} s must not exceed the scan period "
+                    f"{pat['period_s']:g} s (sliding window, Ch. 12.3.2)")
+        return None
+
+    def _applied(self, old: dict, changes: dict) -> None:
+        self.reset()
+
+    def set_pattern(self, **changes) -> None:
+        """Change the scan pattern (validated against the beamwidth; restarts the window)."""
+        r = self.pattern.validate(changes) or self.check_pattern({**self.pattern.params(),
+                                                                   **changes})
+        if r:
+            raise ValueError(r)
+        self.pattern.set_params(**changes)
+        self.reset()
+
+    @property
+    def samples_per_period(self) -> int:
+        return max(1, int(round(self.pattern.period_s / self.dt_s)))
+
+    def reset(self) -> None:
+        """Start a new scan window (keeps the estimate count)."""
+        n = self.samples_per_period
+        self._buf = deque(maxlen=n)
+        self._since = 0
+        self._first_done = False
+
+    def push(self, t_s: float, power: float, a_el: float | None = None,
+             a_xel: float | None = None):
+        if a_el is None or a_xel is None:
+            a_el, a_xel = self.pattern.offset(t_s)
+        self._buf.append((float(t_s), float(power), float(a_el), float(a_xel)))
+        self._since += 1
+        n = self.samples_per_period
+        if len(self._buf) < n:
+            return None
+        if self._p["sliding"] and self._first_done:
+            step = max(1, int(round(self._p["update_s"] / self.dt_s)))
+        else:
+            step = n
+        if self._since < step:
+            return None
+        self._since = 0
+        self._first_done = True
+        arr = np.asarray(self._buf)
+        est = self.estimate(arr[:, 1], arr[:, 2], arr[:, 3])
+        self.estimates += 1
+        self.last_estimate = est
+        return est
+
+    def estimate(self, power, a_el, a_xel) -> tuple[float, float]:
+        """Least-squares estimate (eq 12.28) from one window of samples."""
+        p = self._p
+        h2 = p["beamwidth_mdeg"] ** 2
+        power = np.asarray(power, float)
+        a_el = np.asarray(a_el, float)
+        a_xel = np.asarray(a_xel, float)
+        if p["estimator"] == "log":
+            y = np.log(np.maximum(power, p["power_floor"])) + MU * (a_el ** 2 + a_xel ** 2) / h2
+            K = np.column_stack([np.ones_like(y), 2 * MU / h2 * a_el, 2 * MU / h2 * a_xel])
+            sol = np.linalg.lstsq(K, y, rcond=None)[0]
+            return float(sol[1]), float(sol[2])
+        # eq 12.22-12.28: dp = p - pm regressed on g k_i = (2 p0 mu / h^2) a_i
+        dp = power - power.mean()
+        K = 2 * p["p0"] * MU / h2 * np.column_stack([a_el - a_el.mean(), a_xel - a_xel.mean()])
+        sol = np.linalg.lstsq(K, dp, rcond=None)[0]
+        return float(sol[0]), float(sol[1])
+
+
+# --------------------------------------------------------------------------------------------
+# monopulse, Ch. 12.2
+# --------------------------------------------------------------------------------------------
+class MonopulseDetector(_Params):
+    """Monopulse pointing-error detector with a measurement delay (Ch. 12.2, Fig. 12.9).
+
+    ``step(el_error_mdeg, xel_error_mdeg) -> (el_meas, xel_meas, power)`` once per sample
+    ``dt_s``; the measurement is delayed by ``delay_s`` (0.1 s, Ch. 12.2.5; rounded to samples).
+
+    * ``detector='linear'``: ``e_meas = e + eta``, ``eta`` white, ``noise_mdeg`` 1 sigma per axis
+      (the 1-mdeg "monopulse receiver noise" of Ch. 12.2.4).
+    * ``detector='nonlinear'`` (Fig. 12.9b): ``(el, xel) -> (theta, phi)``; sum pattern
+      ``g = exp(-mu theta^2/(2 h^2))`` (voltage of eq 12.18); difference pattern of two squinted
+      Gaussian beams ``h = g tanh(kappa theta) e^{j phi} + 10^(-null_depth_db/20)`` (the finite
+      null depth modelled "by adding a coherent signal to the difference pattern"),
+      ``kappa = 1/slope_range_mdeg``; BVR: ratio ``h/g`` plus complex noise of standard deviation
+      ``1/sqrt(2 SNR g^2)`` per component (``SNR = 10^(snr_db/10) T_update``: ``snr_db`` is the
+      carrier-to-noise density Pc/N0 in dB-Hz, the ``pc_n0`` block of Fig. 12.9a, and
+      ``T_update = dt_s``), rotated by the calibration phase error ``calib_phase_deg`` plus the
+      demodulation noise ``eta_phi`` (``demod_noise_deg`` 1 sigma); output
+      ``(el, xel) = (Re, Im)(ratio)/kappa`` (the detector slope calibrated at boresight) plus the
+      BVR noises ``eta_el, eta_xel`` (``noise_mdeg``).  The detector saturates at
+      ``slope_range_mdeg`` and couples EL and XEL through ``calib_phase_deg``.
+
+    ``power``: the sum-channel power ``g^2`` (eq 12.18 with ``p0 = 1``), undelayed.
+    """
+
+    PARAMS = ("detector", "noise_mdeg", "delay_s", "beamwidth_mdeg", "snr_db", "null_depth_db",
+              "calib_phase_deg", "demod_noise_deg", "slope_range_mdeg", "seed")
+
+    def __init__(self, dt_s: float = 0.02, detector: str = "linear", noise_mdeg: float = 1.0,
+                 delay_s: float = 0.1, beamwidth_mdeg: float = KA_BEAMWIDTH_MDEG,
+                 snr_db: float = 40.0, null_depth_db: float = 30.0, calib_phase_deg: float = 0.0,
+                 demod_noise_deg: float = 0.0, slope_range_mdeg: float | None = None,
+                 seed: int = 0):
+        if _positive("dt_s", dt_s):
+            raise ValueError(_positive("dt_s", dt_s))
+        self.dt_s = float(dt_s)
+        if slope_range_mdeg is None:
+            slope_range_mdeg = 2.0 * beamwidth_mdeg / MU   # squint h/4: kappa = mu/(2h)
+        p = dict(detector=detector, noise_mdeg=noise_mdeg, delay_s=delay_s,
+                 beamwidth_mdeg=beamwidth_mdeg, snr_db=snr_db, null_depth_db=null_depth_db,
+                 calib_phase_deg=calib_phase_deg, demod_noise_deg=demod_noise_deg,
+                 slope_range_mdeg=slope_range_mdeg, seed=seed)
+        r = self._check(p)
+        if r:
+            raise ValueError(r)
+        self._p = p
+        self._rng = np.random.default_rng(seed)
+        self.reset()
+
+    def _check(self, p: dict) -> str | None:
+        if p["detector"] not in ("linear", "nonlinear"):
+            return f"detector must be 'linear' or 'nonlinear' (got {p['detector']!r})"
+        r = (_nonneg("noise_mdeg", p["noise_mdeg"]) or _nonneg("delay_s", p["delay_s"])
+             or _positive("beamwidth_mdeg", p["beamwidth_mdeg"]) or _snr("snr_db", p["snr_db"])
+             or _snr("null_depth_db", p["null_depth_db"])
+             or _finite("calib_phase_deg", p["calib_phase_deg"])
+             or _nonneg("demod_noise_deg", p["demod_noise_deg"])
+             or _positive("slope_range_mdeg", p["slope_range_mdeg"]) or _seed(p["seed"]))
+        if r:
+            return r
+        if p["delay_s"] > 10.0:
+            return f"delay_s must be <= 10 s (got {p['delay_s']})"
+        if abs(p["calib_phase_deg"]) >= 90.0:
+            return (f"|calib_phase_deg| must be < 90 (got {p['calib_phase_deg']}): the loop "
+                    "would push the antenna away from the target")
+        return None
+
+    def _applied(self, old: dict, changes: dict) -> None:
+        if "seed" in changes:
+            self._rng = np.random.default_rng(self._p["seed"])
+        if "delay_s" in changes:
+            self.reset(keep=True)
+
+    @property
+    def delay_samples(self) -> int:
+        return int(round(self._p["delay_s"] / self.dt_s))
+
+    def reset(self, keep: bool = False) -> None:
+        """Clear the delay line (``keep``: refill it with the latest measurement)."""
+        last = self._line[-1] if keep and getattr(self, "_line", None) else (0.0, 0.0)
+        d = self.delay_samples
+        self._line = deque([last] * d, maxlen=d + 1)
+
+    def measure(self, el_error_mdeg: float, xel_error_mdeg: float) -> tuple[float, float]:
+        """Undelayed detector output for a true error ``target - beam`` (mdeg)."""
+        p = self._p
+        rng = self._rng
+        if p["detector"] == "linear":
+            sd = p["noise_mdeg"]
+            if sd > 0:
+                return (el_error_mdeg + sd * rng.standard_normal(),
+                        xel_error_mdeg + sd * rng.standard_normal())
+            return el_error_mdeg, xel_error_mdeg
+        h = p["beamwidth_mdeg"]
+        kappa = 1.0 / p["slope_range_mdeg"]
+        theta = math.hypot(el_error_mdeg, xel_error_mdeg)
+        phi = math.atan2(xel_error_mdeg, el_error_mdeg)
+        g = math.exp(-MU * theta ** 2 / (2.0 * h * h))
+        leak = 0.0 if p["null_depth_db"] == math.inf else 10.0 ** (-p["null_depth_db"] / 20.0)
+        diff = g * math.tanh(kappa * theta) * complex(math.cos(phi), math.sin(phi)) + leak
+        ratio = diff / g
+        if p["snr_db"] != math.inf:
+            snr = 10.0 ** (p["snr_db"] / 10.0) * self.dt_s * g * g
+            sd = 1.0 / math.sqrt(2.0 * max(snr, 1e-12))
+            ratio += complex(sd * rng.standard_normal(), sd * rng.standard_normal())
+        dphi = math.radians(p["calib_phase_deg"])
+        if p["demod_noise_deg"] > 0:
+            dphi += math.radians(p["demod_noise_deg"]) * rng.standard_normal()
+        ratio *= complex(math.cos(dphi), math.sin(dphi))
+        el, xel = ratio.real / kappa, ratio.imag / kappa
+        sd = p["noise_mdeg"]
+        if sd > 0:
+            el += sd * rng.standard_normal()
+            xel += sd * rng.standard_normal()
+        return el, xel
+
+    def step(self, el_error_mdeg: float, xel_error_mdeg: float) -> tuple[float, float, float]:
+        m = self.measure(el_error_mdeg, xel_error_mdeg)
+        self._line.append(m)
+        el, xel = self._line.popleft() if len(self._line) > self.delay_samples else m
+        return el, xel, beam_power(el_error_mdeg, xel_error_mdeg, 1.0, self._p["beamwidth_mdeg"])
+
+
+# --------------------------------------------------------------------------------------------
+# RF controller, Ch. 12.1
+# --------------------------------------------------------------------------------------------
+class RfBeamController(_Params):
+    """The RF beam controller ``F(s) = k/s`` (eq 12.8) on the EL and XEL beam errors.
+
+    Monopulse (continuous measurement): ``c += k dt e`` per sample (forward-Euler integrator at
+    ``dt_s``).  Scans (one estimate per update): :meth:`update_scan` ``c += scan_gain (s_hat - c)``
+    -- the discrete integrator of the estimated error ``e = s_hat - c`` (``scan_gain = 1``: apply
+    the whole estimated error at once).  ``c`` (mdeg, ``[el, xel]``) is the accumulated command
+    correction, clamped to ``+-max_correction_mdeg`` (anti-windup).  ``enabled=False`` freezes it.
+    Book gains: ``k = 0.75`` over the PI position loop, ``k = 1.0`` over the LQG (Ch. 12.1).
+    Parameter changes are bumpless (the integrator state is kept).
+    """
+
+    PARAMS = ("k", "scan_gain", "max_correction_mdeg", "enabled")
+
+    def __init__(self, dt_s: float = 0.02, k: float = 0.75, scan_gain: float = 1.0,
+                 max_correction_mdeg: float = 100.0, enabled: bool = True):
+        if _positive("dt_s", dt_s):
+            raise ValueError(_positive("dt_s", dt_s))
+        self.dt_s = float(dt_s)
+        p = dict(k=k, scan_gain=scan_gain, max_correction_mdeg=max_correction_mdeg,
+                 enabled=enabled)
+        r = self._check(p)
+        if r:
+            raise ValueError(r)
+        self._p = p
+        self.reset()
+
+    def _check(self, p: dict) -> str | None:
+        r = (_nonneg("k", p["k"]) or _nonneg("scan_gain", p["scan_gain"])
+             or _positive("max_correction_mdeg", p["max_correction_mdeg"])
+             or _bool("enabled", p["enabled"]))
+        if r:
+            return r
+        if p["k"] * self.dt_s >= 1.0:
+            return f"k*dt must be < 1 (got k = {p['k']} at dt = {self.dt_s})"
+        if p["scan_gain"] > 1.5:
+            return f"scan_gain must be <= 1.5 (got {p['scan_gain']}; > 2 is unstable)"
+        return None
+
+    def reset(self, el_mdeg: float = 0.0, xel_mdeg: float = 0.0) -> None:
+        self.el_mdeg, self.xel_mdeg = float(el_mdeg), float(xel_mdeg)
+
+    def _clamp(self) -> None:
+        c = self._p["max_correction_mdeg"]
+        self.el_mdeg = min(max(self.el_mdeg, -c), c)
+        self.xel_mdeg = min(max(self.xel_mdeg, -c), c)
+
+    def step(self, el_error_mdeg: float, xel_error_mdeg: float) -> tuple[float, float]:
+        """Monopulse integrator step; returns the correction ``(el, xel)`` mdeg."""
+        if self._p["enabled"]:
+            kd = self._p["k"] * self.dt_s
+            self.el_mdeg += kd * el_error_mdeg
+            self.xel_mdeg += kd * xel_error_mdeg
+            self._clamp()
+        return self.el_mdeg, self.xel_mdeg
+
+    def update_scan(self, s_el_mdeg: float, s_xel_mdeg: float) -> tuple[float, float]:
+        """Scan update with the estimated target offset ``s_hat`` (same frame as ``c``)."""
+        if self._p["enabled"]:
+            g = self._p["scan_gain"]
+            self.el_mdeg += g * (s_el_mdeg - self.el_mdeg)
+            self.xel_mdeg += g * (s_xel_mdeg - self.xel_mdeg)
+            self._clamp()
+        return self.el_mdeg, self.xel_mdeg
+
+
+def monopulse_loop_parameters(k: float, T_s: float) -> dict:
+    """Closed-loop parameters of eq 12.9 from the poles of ``H = GF/(1 + GF)`` (eq 12.2),
+    ``G = 1/(1 + T s)`` (eq 12.1), ``F = k/s`` (eq 12.8).
+
+    Returns ``omega0_rad_s``, ``f0_hz = omega0/(2 pi)``, ``zeta`` (python-control ``damp``) and
+    the closed forms ``omega0_formula = sqrt(k/T)``, ``zeta_formula = 1/(2 sqrt(kT))``.
+    """
+    if _positive("k", k) or _positive("T_s", T_s):
+        raise ValueError(_positive("k", k) or _positive("T_s", T_s))
+    G = ct.tf([1.0], [T_s, 1.0])
+    F = ct.tf([k], [1.0, 0.0])
+    H = ct.feedback(G * F, 1)
+    wn, z, _ = ct.damp(H, doprint=False)
+    i = int(np.argmin(wn))
+    # overdamped: two real poles; the second-order "omega_o" is the geometric mean
+    w0 = float(math.sqrt(np.prod(np.abs(ct.poles(H)))))
+    zeta = float(-np.sum(np.real(ct.poles(H))) / (2 * w0))
+    return {"omega0_rad_s": w0, "f0_hz": w0 / (2 * math.pi), "zeta": zeta,
+            "omega0_formula": math.sqrt(k / T_s), "zeta_formula": 1 / (2 * math.sqrt(k * T_s)),
+            "poles": [complex(p) for p in ct.poles(H)], "slowest_pole_wn": float(wn[i]),
+            "slowest_pole_zeta": float(z[i])}

@@ -1,0 +1,871 @@
+"""Pointing targets: Earth satellites (TLE/SGP4), celestial sources (ICRS, ERFA), fixed az/el and
+DSN-style predicts files, all with the :class:`~antenna_pointing.core.trajectory.Profile`
+interface (``sample(t_s) -> TrajectorySample`` with az/el, rates and accelerations).
+
+The book (Gawronski) is about the servo, not about targets; this module provides what an antenna
+engineer expects in front of the servo: a command computed from the source model at the servo rate,
+with the rate and acceleration of the command (feedforward, Ch. 7.5; CPP limits, Ch. 11.1) taken
+from the source itself, never from differencing noisy samples.
+
+Time
+    Every source has an *epoch* (UTC) given at construction as a ``datetime`` (naive = UTC), an
+    ISO-8601 / DSN day-of-year string (``2024-03-20T04:00:00Z``, ``2024-080T04:00:00.000``), a
+    Julian date (float) or a two-part JD ``(jd1, jd2)``.  ``sample(t_s)`` takes seconds after the
+    epoch; the UTC two-part JD of ``t_s`` is ``(jd1, jd2 + t_s/86400)`` (ERFA's quasi-JD UTC
+    convention; a leap second inside a track is not modelled).  UT1 = UTC + ``Site.dut1_s``.
+
+Azimuth convention: degrees from North through East, in ``[0, 360)`` as produced by the sources;
+the cable-wrap branch (e.g. -270..+270) is chosen by :mod:`antenna_pointing.core.wrap` at
+acquisition, which wraps a source into a Profile on that branch (the raw sources are not meant to
+be commanded directly: their azimuth jumps by 360 deg when crossing North).
+
+Sources
+    :class:`TleSource`
+        ``sgp4.api.Satrec.twoline2rv`` (WGS-72 constants, as SGP4 requires), after our own format
+        and checksum check.  ``Satrec.sgp4(jd, fr)`` gives position r and velocity v in TEME
+        (km, km/s).  TEME -> ITRS exactly as in Vallado et al. 2006 (AIAA 2006-6753, "Revisiting
+        Spacetrack Report #3", Appendix C; the convention of SGP4 itself)::
+
+            r_PEF = R3(GMST82(UT1)) r_TEME                 erfa.gmst82, erfa.rz
+            v_PEF = R3(GMST82(UT1)) v_TEME - w_E x r_PEF   w_E = 7.292115146706979e-5 rad/s
+            r_ITRS = W r_PEF,  v_ITRS = W v_PEF           W = erfa.pom00(xp, yp, 0)
+
+        Site position ``erfa.gd2gc(WGS84, lon, lat, h)``; topocentric vector rho = r_ITRS - r_site
+        rotated into local East-North-Up with the geodetic latitude/longitude.  az = atan2(E, N),
+        el = atan2(U, hypot(E, N)).  Rates are ANALYTIC from rho_dot = v_ITRS (the site is fixed
+        in ITRS); accelerations are central differences (h = 0.25 s) of these analytic rates,
+        i.e. of the exact SGP4 model, never of sampled commands.  Optional refraction
+        (``refraction=True``): the A tan z + B tan^3 z model with ``erfa.refco`` constants and the
+        formula of ERFA's ``eraAtioq`` (which ``erfa.atco13`` uses); its rate by the chain rule.
+    :class:`CelestialSource`
+        RA/Dec (ICRS, J2000.0 catalogue epoch), optional proper motion (mu_alpha* = mu_alpha cos
+        dec, mu_delta in mas/yr, as in Hipparcos/Gaia), parallax, radial velocity ->
+        ``erfa.atco13`` observed az/zenith distance with the site's UT1-UTC, polar motion,
+        pressure, temperature, humidity and wavelength (refraction; radio if > 100 um).  Rates
+        and accelerations: 5-point central differences of exact ``atco13`` positions at
+        h = 1 s (truncation ~ h^4 f^(5), negligible for sidereal motion).  ``atco13`` costs ~70 us;
+        one sample (5 evaluations) ~0.4 ms, fine at 50 Hz.  For batch runs use :func:`tabulate`.
+    :class:`FixedSource`
+        constant az/el (zero rate).
+    :class:`PredictsSource`
+        DSN-style predicts file: ``time, az_deg, el_deg [, az_rate_deg_s, el_rate_deg_s]``; time as
+        ISO-8601/DOY UTC or seconds after the epoch; comma or whitespace separated, ``#`` comments,
+        optional header line.  Azimuth is unwrapped (359 -> 1 deg), interpolated with
+        ``scipy.interpolate.CubicHermiteSpline`` when rates are given, else ``CubicSpline``;
+        rates/accels are the spline's analytic derivatives.  Refused with a reason: malformed
+        rows, non-increasing times, out-of-range values, fewer than 4 rows, and GAPS (a time step
+        larger than ``max_gap_s``, default 2.5 x the median step).  :meth:`PredictsSource.check_coverage`
+        tells whether a requested window is covered.
+
+    The built-in test profiles (step, ramp, sine, acquire_track, fixed) stay in
+    :mod:`antenna_pointing.core.trajectory`; :func:`make_source` builds any of them by name.
+
+Bad input raises ``ValueError`` with a human reason (bad TLE checksum/format, coordinates out of
+range, site out of range, gappy predicts); the node keeps its last valid target.
+
+Design note for ``trajectory_predict`` (the lead wires the node)
+----------------------------------------------------------------
+Parameters (suggested): ``source_type`` (fixed | tle | celestial | predicts | step | ramp | sine |
+acquire_track), ``tle_line1``, ``tle_line2``, ``ra_deg``, ``dec_deg``, ``pm_ra_cosdec_mas_yr``,
+``pm_dec_mas_yr``, ``predicts_file``, ``site_lat_deg``, ``site_lon_deg``, ``site_height_m``,
+``pressure_hpa`` (negative = standard atmosphere for the height), ``temperature_c``,
+``relative_humidity``, ``wavelength_um``, ``dut1_s``, ``az_wrap_min_deg`` (-270),
+``az_wrap_max_deg`` (+270), ``el_min_deg``, ``el_max_deg``, ``on_target_threshold_mdeg``,
+``stow_az_deg``, ``stow_el_deg``, ``keyhole_planning`` (bool).
+
+1. Build the site with :meth:`Site.from_params` and the source with :func:`make_source`
+   (``epoch`` = the node clock's UTC at the request); on ValueError refuse, keep the old target.
+2. On TRACK: ``plan = wrap.plan_track(source, 0, window_s, limits, current_az_deg=encoder_az)``;
+   a :class:`wrap.TrackRefused` carries the reason (below the el limit for the whole window,
+   no wrap branch fits, stale TLE).  Publish ``plan.profile.sample(t)`` at the servo rate with
+   ``mode='TRACK'`` and ``source=<source.name>``; ``plan.max_error_mdeg`` is the unavoidable
+   keyhole pointing error to report.
+3. SLEW az/el: ``FixedSource`` after checking el limits and choosing the az branch with
+   :func:`wrap.choose_wrap` (``mode='SLEW'``); STOW: fixed stow position (``mode='STOW'``);
+   STOP: hold the current encoder position (``mode='STOP'``).
+4. Feedback: on-target = great-circle servo error (:func:`wrap.great_circle_deg`) below the
+   threshold; time to target: :func:`wrap.slew_time_s` from the current position and the drive
+   limits.
+"""
+
+from __future__ import annotations
+
+import csv
+import datetime as _dt
+import math
+import os
+import re
+from dataclasses import dataclass, fields
+from typing import Iterable
+
+import erfa
+import numpy as np
+from scipy.interpolate import CubicHermiteSpline, CubicSpline
+from sgp4.api import Satrec, SGP4_ERRORS
+
+from .trajectory import PROFILE_NAMES as TEST_PROFILE_NAMES
+from .trajectory import Profile, TrajectorySample, make_profile
+
+__all__ = [
+    "Site", "AzElState", "SkySource", "TleSource", "CelestialSource", "FixedSource",
+    "PredictsSource", "SampledSource", "tabulate", "make_source", "SOURCE_TYPES", "epoch_to_jd",
+    "parse_time_utc", "format_tle", "check_tle", "tle_checksum", "refract_el_rad",
+    "EARTH_ROTATION_RAD_S", "DSS14",
+]
+
+#: Earth rotation rate used with GMST82 for TEME -> PEF (Vallado 2006).
+EARTH_ROTATION_RAD_S = 7.292115146706979e-5
+_D2R = math.pi / 180.0
+_R2D = 180.0 / math.pi
+_MAS2RAD = _D2R / 3.6e6
+_ARCSEC2RAD = _D2R / 3600.0
+_DAY_S = 86400.0
+
+
+def _real(name: str, x, lo: float | None = None, hi: float | None = None) -> float:
+    if isinstance(x, bool) or not isinstance(x, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} must be a real number (got {x!r})")
+    x = float(x)
+    if not math.isfinite(x):
+        raise ValueError(f"{name} must be finite (got {x!r})")
+    if lo is not None and x < lo or hi is not None and x > hi:
+        raise ValueError(f"{name} must be in [{lo}, {hi}] (got {x!r})")
+    return x
+
+
+# ------------------------------------------------------------------------------------------
+# time
+# ------------------------------------------------------------------------------------------
+
+_DOY_RE = re.compile(r"^(\d{4})-(\d{3})T(\d{2}):(\d{2}):(\d{2}(?:\.\d*)?)Z?$")
+_ISO_RE = re.compile(r"^(\d{4})-(\d{2})-(\d{2})[T ](\d{2}):(\d{2}):(\d{2}(?:\.\d*)?)(Z|[+-]00:?00)?$")
+
+
+def parse_time_utc(text: str) -> tuple[float, float]:
+    """UTC two-part JD of an ISO-8601 (``2024-03-20T04:00:00.5Z``) or DSN day-of-year
+    (``2024-080T04:00:00.500``) time string (``erfa.dtf2d``, leap-second aware)."""
+    s = str(text).strip()
+    m = _DOY_RE.match(s)
+    if m:
+        y, doy = int(m.group(1)), int(m.group(2))
+        ndays = 366 if (y % 4 == 0 and (y % 100 != 0 or y % 400 == 0)) else 365
+        if not 1 <= doy <= ndays:
+            raise ValueError(f"day of year {doy} out of range in time {s!r}")
+        d = _dt.date(y, 1, 1) + _dt.timedelta(days=doy - 1)
+        mo, da = d.month, d.day
+        hh, mi, sec = int(m.group(3)), int(m.group(4)), float(m.group(5))
+    else:
+        m = _ISO_RE.match(s)
+        if not m:
+            raise ValueError(f"unrecognised UTC time {s!r} (expected YYYY-MM-DDTHH:MM:SS[.s][Z] "
+                             "or YYYY-DDDTHH:MM:SS[.s])")
+        y, mo, da = int(m.group(1)), int(m.group(2)), int(m.group(3))
+        hh, mi, sec = int(m.group(4)), int(m.group(5)), float(m.group(6))
+    try:
+        d1, d2 = erfa.dtf2d("UTC", y, mo, da, hh, mi, sec)
+    except (erfa.ErfaError, ValueError) as exc:
+        raise ValueError(f"invalid UTC time {s!r}: {exc}") from None
+    return float(d1), float(d2)
+
+
+def epoch_to_jd(epoch) -> tuple[float, float]:
+    """UTC two-part Julian date of ``epoch`` (datetime, ISO/DOY string, JD float or (jd1, jd2))."""
+    if isinstance(epoch, _dt.datetime):
+        if epoch.tzinfo is not None:
+            epoch = epoch.astimezone(_dt.timezone.utc).replace(tzinfo=None)
+        sec = epoch.second + epoch.microsecond * 1e-6
+        d1, d2 = erfa.dtf2d("UTC", epoch.year, epoch.month, epoch.day, epoch.hour,
+                            epoch.minute, sec)
+        return float(d1), float(d2)
+    if isinstance(epoch, str):
+        return parse_time_utc(epoch)
+    if isinstance(epoch, (tuple, list)) and len(epoch) == 2:
+        j1 = _real("epoch jd1", epoch[0])
+        j2 = _real("epoch jd2", epoch[1])
+        jd = j1 + j2
+    else:
+        j1 = _real("epoch (Julian date)", epoch)
+        j2 = 0.0
+        jd = j1
+    if not 2_400_000.5 <= jd <= 2_600_000.5:
+        raise ValueError(f"epoch Julian date {jd!r} is outside 1858..2406")
+    return j1, j2
+
+
+# ------------------------------------------------------------------------------------------
+# site
+# ------------------------------------------------------------------------------------------
+
+@dataclass
+class Site:
+    """Observing site (geodetic WGS84) and the atmosphere/Earth-orientation parameters.
+
+    ``pressure_hpa = None`` (or < 0 via :meth:`from_params`): standard atmosphere for the
+    height, ``1013.25 exp(-h / (29.3 * 288.15))`` hPa (the approximation of the ERFA
+    ``eraAtco13`` documentation).  ``pressure_hpa = 0`` switches refraction off.
+    ``wavelength_um``: observing wavelength (> 100 um = radio formula of ``eraRefco``; default
+    35 700 um, X band 8.4 GHz).  ``dut1_s`` = UT1 - UTC (|.| <= 0.9 s), polar motion
+    ``xp_arcsec``, ``yp_arcsec``.
+    """
+
+    lat_deg: float
+    lon_deg: float
+    height_m: float = 0.0
+    pressure_hpa: float | None = None
+    temperature_c: float = 10.0
+    relative_humidity: float = 0.5
+    wavelength_um: float = 35700.0
+    dut1_s: float = 0.0
+    xp_arcsec: float = 0.0
+    yp_arcsec: float = 0.0
+    name: str = "site"
+
+    _RANGES = {"lat_deg": (-90.0, 90.0), "lon_deg": (-180.0, 360.0), "height_m": (-500.0, 9000.0),
+               "temperature_c": (-80.0, 60.0), "relative_humidity": (0.0, 1.0),
+               "wavelength_um": (0.2, 1e9), "dut1_s": (-0.9, 0.9), "xp_arcsec": (-1.0, 1.0),
+               "yp_arcsec": (-1.0, 1.0)}
+
+    def __post_init__(self):
+        reason = self._check(self._values())
+        if reason:
+            raise ValueError(reason)
+        for k in self._RANGES:
+            setattr(self, k, float(getattr(self, k)))
+        if self.pressure_hpa is not None:
+            self.pressure_hpa = float(self.pressure_hpa)
+        self._cache()
+
+    def _values(self) -> dict:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    @classmethod
+    def _check(cls, v: dict) -> str | None:
+        for k, (lo, hi) in cls._RANGES.items():
+            try:
+                _real(f"site {k}", v[k], lo, hi)
+            except ValueError as exc:
+                return str(exc)
+        p = v["pressure_hpa"]
+        if p is not None:
+            try:
+                _real("site pressure_hpa", p, 0.0, 1200.0)
+            except ValueError as exc:
+                return str(exc)
+        return None
+
+    def validate(self, changes: dict) -> str | None:
+        unknown = set(changes) - {f.name for f in fields(self)}
+        if unknown:
+            return f"unknown site parameter(s): {', '.join(sorted(unknown))}"
+        return self._check({**self._values(), **changes})
+
+    def set_params(self, **changes) -> None:
+        reason = self.validate(changes)
+        if reason:
+            raise ValueError(reason)
+        for k, v in changes.items():
+            setattr(self, k, v)
+        self.__post_init__()
+
+    @classmethod
+    def from_params(cls, lat_deg, lon_deg, height_m=0.0, pressure_hpa=-1.0, **kw) -> "Site":
+        """Like the constructor, but ``pressure_hpa < 0`` means standard atmosphere (ROS params
+        cannot be None)."""
+        p = None if (isinstance(pressure_hpa, (int, float)) and pressure_hpa < 0) else pressure_hpa
+        return cls(lat_deg, lon_deg, height_m, p, **kw)
+
+    def _cache(self) -> None:
+        self.lat_rad = self.lat_deg * _D2R
+        self.lon_rad = self.lon_deg * _D2R
+        self.itrs_m = np.asarray(erfa.gd2gc(1, self.lon_rad, self.lat_rad, self.height_m))
+        sl, cl = math.sin(self.lon_rad), math.cos(self.lon_rad)
+        sp, cp = math.sin(self.lat_rad), math.cos(self.lat_rad)
+        #: rows = East, North, Up unit vectors in ITRS
+        self.enu = np.array([[-sl, cl, 0.0], [-sp * cl, -sp * sl, cp], [cp * cl, cp * sl, sp]])
+        self.pom = np.asarray(erfa.pom00(self.xp_arcsec * _ARCSEC2RAD,
+                                         self.yp_arcsec * _ARCSEC2RAD, 0.0))
+        refa, refb = erfa.refco(self.effective_pressure_hpa, self.temperature_c,
+                                self.relative_humidity, self.wavelength_um)
+        self.refa, self.refb = float(refa), float(refb)
+
+    @property
+    def effective_pressure_hpa(self) -> float:
+        if self.pressure_hpa is None:
+            return 1013.25 * math.exp(-self.height_m / (29.3 * 288.15))
+        return self.pressure_hpa
+
+
+#: NASA DSN Goldstone DSS-14 (approximate geodetic coordinates).
+DSS14 = dict(lat_deg=35.4259, lon_deg=-116.8895, height_m=1002.0, name="DSS-14")
+
+
+def refract_el_rad(el_rad, refa: float, refb: float):
+    """Observed elevation from geometric elevation, A tan z + B tan^3 z model with the
+    precautions and Newton-Raphson correction of ERFA ``eraAtioq`` (CELMIN 1e-6, SELMIN 0.05)."""
+    el = np.asarray(el_rad, dtype=float)
+    r = np.maximum(np.cos(el), 1e-6)
+    z = np.maximum(np.sin(el), 0.05)
+    tz = r / z
+    w = refb * tz * tz
+    dl = (refa + w) * tz / (1.0 + (refa + 3.0 * w) / (z * z))
+    cosd = 1.0 - dl * dl / 2.0
+    f = cosd - dl * z / r
+    zz = cosd * np.sin(el) + dl * np.cos(el)
+    return np.arctan2(zz, f * np.cos(el))
+
+
+# ------------------------------------------------------------------------------------------
+# sources
+# ------------------------------------------------------------------------------------------
+
+@dataclass
+class AzElState:
+    """Vectorized source evaluation: az in [0, 360) deg, el deg, rates deg/s, accels deg/s^2."""
+    t_s: np.ndarray
+    az_deg: np.ndarray
+    el_deg: np.ndarray
+    az_rate_deg_s: np.ndarray
+    el_rate_deg_s: np.ndarray
+    az_accel_deg_s2: np.ndarray
+    el_accel_deg_s2: np.ndarray
+
+    def sample(self, i: int) -> TrajectorySample:
+        return TrajectorySample(float(self.az_deg[i]), float(self.el_deg[i]),
+                                float(self.az_rate_deg_s[i]), float(self.el_rate_deg_s[i]),
+                                float(self.az_accel_deg_s2[i]), float(self.el_accel_deg_s2[i]))
+
+
+def _wrap_diff_deg(d):
+    return (np.asarray(d) + 180.0) % 360.0 - 180.0
+
+
+class SkySource(Profile):
+    """Base class of the az/el sources: ``evaluate(t_array) -> AzElState`` (exact, vectorized),
+    ``sample(t_s) -> TrajectorySample`` (az in [0, 360)).  Subclasses implement
+    ``_azel_rad(t_s_array) -> (az_rad, el_rad)``; rates/accels default to 5-point central
+    differences of those exact positions at ``_H_S``."""
+
+    name = "sky"
+    _H_S = 1.0
+
+    def __init__(self, epoch, site: Site | None):
+        self.epoch_jd = epoch_to_jd(epoch)
+        self.site = site
+
+    def jd(self, t_s) -> tuple[float, np.ndarray]:
+        """UTC two-part JD of ``t_s`` (seconds after the epoch)."""
+        return self.epoch_jd[0], self.epoch_jd[1] + np.asarray(t_s, dtype=float) / _DAY_S
+
+    def _azel_rad(self, t_s: np.ndarray):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def evaluate(self, t_s) -> AzElState:
+        t = np.atleast_1d(np.asarray(t_s, dtype=float))
+        h = self._H_S
+        offs = np.array([-2.0, -1.0, 0.0, 1.0, 2.0]) * h
+        az, el = self._azel_rad((t[:, None] + offs[None, :]).ravel())
+        az = np.degrees(az).reshape(-1, 5)
+        el = np.degrees(el).reshape(-1, 5)
+        az_c = az[:, 2] % 360.0
+        daz = _wrap_diff_deg(az - az[:, 2:3])  # continuous around the centre sample
+        c1 = np.array([1.0, -8.0, 0.0, 8.0, -1.0]) / (12.0 * h)
+        c2 = np.array([-1.0, 16.0, -30.0, 16.0, -1.0]) / (12.0 * h * h)
+        return AzElState(t, az_c, el[:, 2], daz @ c1, el @ c1, daz @ c2, el @ c2)
+
+    def sample(self, t_s: float) -> TrajectorySample:
+        return self.evaluate([t_s]).sample(0)
+
+    def position(self, t_s) -> tuple[np.ndarray, np.ndarray]:
+        """Exact az [0, 360), el (deg) only (cheaper than :meth:`evaluate`)."""
+        az, el = self._azel_rad(np.atleast_1d(np.asarray(t_s, dtype=float)))
+        return np.degrees(az) % 360.0, np.degrees(el)
+
+    def check_window(self, t0_s: float, t1_s: float) -> str | None:
+        """Source-specific refusal reason for the window (None = ok)."""
+        return None
+
+
+# --- TLE -----------------------------------------------------------------------------------
+
+def tle_checksum(line: str) -> int:
+    """TLE checksum: sum of the digits plus 1 per minus sign of columns 1-68, modulo 10."""
+    s = 0
+    for ch in line[:68]:
+        if ch.isdigit():
+            s += int(ch)
+        elif ch == "-":
+            s += 1
+    return s % 10
+
+
+def _tle_exp(x: float) -> str:
+    """TLE 'assumed decimal point' exponent field, e.g. 0.00012345 -> ' 12345-3'."""
+    if x == 0.0:
+        return " 00000-0"
+    e = int(math.floor(math.log10(abs(x)))) + 1
+    m = int(round(abs(x) / 10.0 ** e * 1e5))
+    if m >= 100000:
+        m //= 10
+        e += 1
+    sign = "-" if x < 0 else " "
+    return f"{sign}{m:05d}{'-' if e < 0 else '+'}{abs(e):d}"
+
+
+def format_tle(satnum: int, epoch, inclination_deg: float, raan_deg: float,
+               eccentricity: float, argp_deg: float, mean_anomaly_deg: float,
+               mean_motion_rev_day: float, bstar: float = 0.0, ndot: float = 0.0,
+               intl_desig: str = "00001A", elset: int = 999, revnum: int = 1
+               ) -> tuple[str, str]:
+    """Two TLE lines (with checksums) from mean elements at ``epoch`` (UTC)."""
+    j1, j2 = epoch_to_jd(epoch)
+    y, mo, d, fd = erfa.jd2cal(j1, j2)
+    doy = (_dt.date(int(y), int(mo), int(d)) - _dt.date(int(y), 1, 1)).days + 1 + float(fd)
+    nd = f"{abs(ndot):.8f}"[1:]
+    l1 = (f"1 {satnum:05d}U {intl_desig:<8s} {int(y) % 100:02d}{doy:012.8f} "
+          f"{'-' if ndot < 0 else ' '}{nd}  00000-0 {_tle_exp(bstar)} 0 {elset:4d}")
+    ecc = f"{eccentricity:.7f}"[2:]
+    l2 = (f"2 {satnum:05d} {inclination_deg:8.4f} {raan_deg % 360.0:8.4f} {ecc} "
+          f"{argp_deg % 360.0:8.4f} {mean_anomaly_deg % 360.0:8.4f} {mean_motion_rev_day:11.8f}"
+          f"{revnum % 100000:5d}")
+    return l1 + str(tle_checksum(l1)), l2 + str(tle_checksum(l2))
+
+
+def check_tle(line1: str, line2: str) -> str | None:
+    """Reason why the two TLE lines are malformed, or None (format, checksum, satnum, ranges)."""
+    for i, line in ((1, line1), (2, line2)):
+        if not isinstance(line, str):
+            return f"TLE line {i} must be a string (got {type(line).__name__})"
+    l1, l2 = line1.rstrip(), line2.rstrip()
+    for i, line in ((1, l1), (2, l2)):
+        if len(line) != 69:
+            return f"TLE line {i} must have 69 characters (got {len(line)})"
+        if line[0] != str(i) or line[1] != " ":
+            return f"TLE line {i} must start with '{i} ' (got {line[:2]!r})"
+        if not line[68].isdigit():
+            return f"TLE line {i} checksum column 69 is not a digit ({line[68]!r})"
+        cs = tle_checksum(line)
+        if cs != int(line[68]):
+            return f"TLE line {i} checksum mismatch (column 69 = {line[68]}, computed {cs})"
+    if l1[2:7] != l2[2:7]:
+        return f"TLE satellite numbers differ between lines ({l1[2:7]!r} vs {l2[2:7]!r})"
+    try:
+        inc = float(l2[8:16])
+        ecc = float("0." + l2[26:33].strip())
+        n = float(l2[52:63])
+        float(l1[18:32])
+    except ValueError:
+        return "TLE has a non-numeric orbital element field"
+    if not 0.0 <= inc <= 180.0:
+        return f"TLE inclination {inc} deg outside [0, 180]"
+    if not 0.0 <= ecc < 1.0:
+        return f"TLE eccentricity {ecc} outside [0, 1)"
+    if not 0.0 < n < 20.0:
+        return f"TLE mean motion {n} rev/day outside (0, 20)"
+    return None
+
+
+class TleSource(SkySource):
+    """Earth satellite from a TLE (SGP4), see the module docstring for the exact transforms.
+
+    ``epoch`` defaults to the TLE epoch.  ``max_tle_age_days``: :meth:`check_window` refuses a
+    window farther than this from the TLE epoch (SGP4 accuracy degrades by ~1-3 km/day for LEO).
+    """
+
+    name = "tle"
+    _H_ACC_S = 0.25
+
+    def __init__(self, line1: str, line2: str, site: Site, epoch=None, refraction: bool = True,
+                 max_tle_age_days: float = 14.0, name: str | None = None):
+        reason = check_tle(line1, line2)
+        if reason:
+            raise ValueError(reason)
+        if not isinstance(site, Site):
+            raise ValueError("TleSource needs a Site")
+        try:
+            sat = Satrec.twoline2rv(line1.rstrip(), line2.rstrip())
+        except Exception as exc:  # sgp4 raises ValueError on bad fields
+            raise ValueError(f"sgp4 cannot parse the TLE: {exc}") from None
+        if sat.error:
+            raise ValueError(f"sgp4 rejects the TLE: {SGP4_ERRORS.get(sat.error, sat.error)}")
+        self.sat = sat
+        self.line1, self.line2 = line1.rstrip(), line2.rstrip()
+        self.tle_epoch_jd = (float(sat.jdsatepoch), float(sat.jdsatepochF))
+        super().__init__(self.tle_epoch_jd if epoch is None else epoch, site)
+        e, _, _ = sat.sgp4(*self.tle_epoch_jd)
+        if e:
+            raise ValueError(f"sgp4 cannot propagate the TLE at its epoch: "
+                             f"{SGP4_ERRORS.get(e, e)}")
+        self.refraction = bool(refraction)
+        self.max_tle_age_days = _real("max_tle_age_days", max_tle_age_days, 0.0)
+        if name:
+            self.name = name
+
+    def tle_age_days(self, t_s: float) -> float:
+        j1, j2 = self.jd(t_s)
+        return float((j1 - self.tle_epoch_jd[0]) + (j2 - self.tle_epoch_jd[1]))
+
+    def check_window(self, t0_s: float, t1_s: float) -> str | None:
+        for t in (t0_s, t1_s):
+            age = self.tle_age_days(t)
+            if abs(age) > self.max_tle_age_days:
+                return (f"TLE is {age:+.1f} days from its epoch at t = {t:g} s (max "
+                        f"{self.max_tle_age_days:g} days); get a fresh TLE")
+        return None
+
+    def topocentric(self, t_s):
+        """(rho_enu_km, rhodot_enu_km_s) arrays (n, 3) in the site's East-North-Up frame."""
+        t = np.atleast_1d(np.asarray(t_s, dtype=float))
+        j1, j2 = self.jd(t)
+        jd = np.full_like(t, j1)
+        e, r, v = self.sat.sgp4_array(jd, j2)
+        bad = np.flatnonzero(e)
+        if bad.size:
+            raise ValueError(f"sgp4 propagation failed at t = {t[bad[0]]:g} s: "
+                             f"{SGP4_ERRORS.get(int(e[bad[0]]), e[bad[0]])}")
+        site = self.site
+        # UT1 for GMST82: split so that the large part stays exact
+        gst = erfa.gmst82(jd, j2 + site.dut1_s / _DAY_S)
+        c, s = np.cos(gst), np.sin(gst)
+        # R3(gst): x' = c x + s y, y' = -s x + c y
+        rp = np.column_stack([c * r[:, 0] + s * r[:, 1], -s * r[:, 0] + c * r[:, 1], r[:, 2]])
+        vp = np.column_stack([c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1], v[:, 2]])
+        w = EARTH_ROTATION_RAD_S
+        vp[:, 0] += w * rp[:, 1]   # - w x r = (w y, -w x, 0)
+        vp[:, 1] -= w * rp[:, 0]
+        ri = rp @ site.pom.T
+        vi = vp @ site.pom.T
+        rho = ri - site.itrs_m[None, :] / 1000.0
+        return rho @ site.enu.T, vi @ site.enu.T
+
+    def _angles(self, t):
+        rho, rd = self.topocentric(t)
+        e, n, u = rho[:, 0], rho[:, 1], rho[:, 2]
+        ed, nd, ud = rd[:, 0], rd[:, 1], rd[:, 2]
+        h2 = e * e + n * n
+        h = np.sqrt(h2)
+        az = np.arctan2(e, n)
+        el = np.arctan2(u, h)
+        az_dot = (n * ed - e * nd) / h2
+        el_dot = (ud * h2 - u * (e * ed + n * nd)) / ((h2 + u * u) * h)
+        if self.refraction and self.site.refa != 0.0:
+            d = 1e-6
+            f0 = refract_el_rad(el, self.site.refa, self.site.refb)
+            df = (refract_el_rad(el + d, self.site.refa, self.site.refb)
+                  - refract_el_rad(el - d, self.site.refa, self.site.refb)) / (2 * d)
+            el, el_dot = f0, el_dot * df
+        return az, el, az_dot, el_dot
+
+    def _azel_rad(self, t):
+        az, el, _, _ = self._angles(t)
+        return az, el
+
+    def evaluate(self, t_s) -> AzElState:
+        t = np.atleast_1d(np.asarray(t_s, dtype=float))
+        h = self._H_ACC_S
+        az, el, azd, eld = self._angles(np.concatenate([t, t - h, t + h]))
+        n = len(t)
+        az_acc = (azd[2 * n:] - azd[n:2 * n]) / (2 * h)
+        el_acc = (eld[2 * n:] - eld[n:2 * n]) / (2 * h)
+        return AzElState(t, np.degrees(az[:n]) % 360.0, np.degrees(el[:n]), np.degrees(azd[:n]),
+                         np.degrees(eld[:n]), np.degrees(az_acc), np.degrees(el_acc))
+
+
+# --- celestial -----------------------------------------------------------------------------
+
+class CelestialSource(SkySource):
+    """ICRS (J2000) radio/optical source via ``erfa.atco13`` (observed az/el with refraction).
+
+    ``pm_ra_cosdec_mas_yr`` = mu_alpha* (includes cos dec), ``pm_dec_mas_yr``,
+    ``parallax_mas``, ``radial_velocity_km_s``: optional catalogue data (epoch J2000.0).
+    """
+
+    name = "celestial"
+    _H_S = 1.0
+
+    def __init__(self, ra_deg: float, dec_deg: float, site: Site, epoch,
+                 pm_ra_cosdec_mas_yr: float = 0.0, pm_dec_mas_yr: float = 0.0,
+                 parallax_mas: float = 0.0, radial_velocity_km_s: float = 0.0,
+                 name: str | None = None):
+        self.ra_deg = _real("ra_deg", ra_deg, 0.0, 360.0)
+        self.dec_deg = _real("dec_deg", dec_deg, -90.0, 90.0)
+        self.pm_ra_cosdec_mas_yr = _real("pm_ra_cosdec_mas_yr", pm_ra_cosdec_mas_yr, -1e5, 1e5)
+        self.pm_dec_mas_yr = _real("pm_dec_mas_yr", pm_dec_mas_yr, -1e5, 1e5)
+        self.parallax_mas = _real("parallax_mas", parallax_mas, 0.0, 1000.0)
+        self.radial_velocity_km_s = _real("radial_velocity_km_s", radial_velocity_km_s,
+                                          -1e4, 1e4)
+        if abs(self.dec_deg) == 90.0 and self.pm_ra_cosdec_mas_yr != 0.0:
+            raise ValueError("proper motion in RA is undefined at the celestial pole")
+        if not isinstance(site, Site):
+            raise ValueError("CelestialSource needs a Site")
+        super().__init__(epoch, site)
+        if name:
+            self.name = name
+        cd = math.cos(self.dec_deg * _D2R)
+        self._pr = (self.pm_ra_cosdec_mas_yr * _MAS2RAD / cd) if cd > 0 else 0.0
+        self._pd = self.pm_dec_mas_yr * _MAS2RAD
+
+    def _azel_rad(self, t):
+        s = self.site
+        j1, j2 = self.jd(t)
+        aob, zob, *_ = erfa.atco13(
+            self.ra_deg * _D2R, self.dec_deg * _D2R, self._pr, self._pd,
+            self.parallax_mas * 1e-3, self.radial_velocity_km_s, j1, j2, s.dut1_s, s.lon_rad,
+            s.lat_rad, s.height_m, s.xp_arcsec * _ARCSEC2RAD, s.yp_arcsec * _ARCSEC2RAD,
+            s.effective_pressure_hpa, s.temperature_c, s.relative_humidity, s.wavelength_um)
+        return np.asarray(aob), math.pi / 2 - np.asarray(zob)
+
+
+# --- fixed ---------------------------------------------------------------------------------
+
+class FixedSource(SkySource):
+    """Fixed az/el direction (zero rate): a test tower, stow, a slew target."""
+
+    name = "fixed"
+
+    def __init__(self, az_deg: float, el_deg: float, epoch=2451545.0, site: Site | None = None):
+        self.az_deg = _real("az_deg", az_deg, -360.0, 360.0) % 360.0
+        self.el_deg = _real("el_deg", el_deg, -90.0, 90.0)
+        super().__init__(epoch, site)
+
+    def _azel_rad(self, t):
+        t = np.asarray(t, dtype=float)
+        return np.full_like(t, self.az_deg * _D2R), np.full_like(t, self.el_deg * _D2R)
+
+    def evaluate(self, t_s) -> AzElState:
+        t = np.atleast_1d(np.asarray(t_s, dtype=float))
+        z = np.zeros_like(t)
+        return AzElState(t, z + self.az_deg, z + self.el_deg, z, z.copy(), z.copy(), z.copy())
+
+
+# --- sampled (predicts file, tabulated) ------------------------------------------------------
+
+class SampledSource(SkySource):
+    """Time-tagged az/el (optionally rates) interpolated by a C1 Hermite (rates given) or C2
+    cubic spline (scipy); analytic derivatives.  Outside the span: clamped, zero rate,
+    ``out_of_coverage=True``."""
+
+    name = "sampled"
+    MIN_ROWS = 4
+
+    def __init__(self, t_s, az_deg, el_deg, az_rate_deg_s=None, el_rate_deg_s=None,
+                 epoch=2451545.0, site: Site | None = None, max_gap_s: float | None = None,
+                 source: str = "<arrays>"):
+        t = np.asarray(t_s, dtype=float)
+        az = np.asarray(az_deg, dtype=float)
+        el = np.asarray(el_deg, dtype=float)
+        cols = [("time", t), ("az_deg", az), ("el_deg", el)]
+        rates = az_rate_deg_s is not None or el_rate_deg_s is not None
+        if rates:
+            if az_rate_deg_s is None or el_rate_deg_s is None:
+                raise ValueError(f"{source}: give both az and el rates or neither")
+            azr = np.asarray(az_rate_deg_s, dtype=float)
+            elr = np.asarray(el_rate_deg_s, dtype=float)
+            cols += [("az_rate_deg_s", azr), ("el_rate_deg_s", elr)]
+        if any(c.ndim != 1 or len(c) != len(t) for _, c in cols):
+            raise ValueError(f"{source}: columns must be 1-D and of equal length")
+        if len(t) < self.MIN_ROWS:
+            raise ValueError(f"{source}: need at least {self.MIN_ROWS} rows (got {len(t)})")
+        for nm, c in cols:
+            bad = np.flatnonzero(~np.isfinite(c))
+            if bad.size:
+                raise ValueError(f"{source}: {nm} is not finite at row {bad[0] + 1}")
+        d = np.diff(t)
+        bad = np.flatnonzero(d <= 0)
+        if bad.size:
+            i = bad[0]
+            raise ValueError(f"{source}: times must be strictly increasing (row {i + 2}, "
+                             f"t = {t[i + 1]:.3f} s, follows t = {t[i]:.3f} s)")
+        if max_gap_s is None:
+            max_gap_s = 2.5 * float(np.median(d))
+        max_gap_s = _real("max_gap_s", max_gap_s, 0.0)
+        bad = np.flatnonzero(d > max_gap_s * (1 + 1e-9))
+        if bad.size:
+            i = bad[0]
+            raise ValueError(f"{source}: gap of {d[i]:.3f} s between rows {i + 1} and {i + 2} "
+                             f"(t = {t[i]:.3f} .. {t[i + 1]:.3f} s) exceeds max_gap_s = "
+                             f"{max_gap_s:.3f} s")
+        for nm, c, lo, hi in (("az_deg", az, -360.0, 720.0), ("el_deg", el, -90.0, 90.0)):
+            bad = np.flatnonzero((c < lo) | (c > hi))
+            if bad.size:
+                raise ValueError(f"{source}: {nm} = {c[bad[0]]!r} at row {bad[0] + 1} is outside "
+                                 f"[{lo}, {hi}]")
+        if rates:
+            for nm, c in cols[3:]:
+                bad = np.flatnonzero(np.abs(c) > 50.0)
+                if bad.size:
+                    raise ValueError(f"{source}: {nm} = {c[bad[0]]!r} at row {bad[0] + 1} "
+                                     "exceeds 50 deg/s")
+        super().__init__(epoch, site)
+        self.source = source
+        self.max_gap_s = max_gap_s
+        self.t_start_s, self.t_end_s = float(t[0]), float(t[-1])
+        azu = np.unwrap(az, period=360.0)
+        if rates:
+            self._sp = CubicHermiteSpline(t, np.column_stack([azu, el]),
+                                          np.column_stack([azr, elr]), axis=0)
+        else:
+            self._sp = CubicSpline(t, np.column_stack([azu, el]), axis=0)
+        self._d1 = self._sp.derivative(1)
+        self._d2 = self._sp.derivative(2)
+        self.has_rates = rates
+
+    def covers(self, t_s: float) -> bool:
+        return self.t_start_s <= t_s <= self.t_end_s
+
+    def check_coverage(self, t0_s: float, t1_s: float) -> str | None:
+        """None if ``[t0_s, t1_s]`` is inside the table's span, else the reason."""
+        if t0_s < self.t_start_s or t1_s > self.t_end_s:
+            return (f"{self.source}: window {t0_s:.1f}..{t1_s:.1f} s not covered by the predicts "
+                    f"({self.t_start_s:.1f}..{self.t_end_s:.1f} s after the epoch)")
+        return None
+
+    check_window = check_coverage
+
+    def _azel_rad(self, t):
+        t = np.clip(np.asarray(t, dtype=float), self.t_start_s, self.t_end_s)
+        p = self._sp(t)
+        return p[..., 0] * _D2R, p[..., 1] * _D2R
+
+    def evaluate(self, t_s) -> AzElState:
+        t = np.atleast_1d(np.asarray(t_s, dtype=float))
+        tc = np.clip(t, self.t_start_s, self.t_end_s)
+        inside = (t >= self.t_start_s) & (t <= self.t_end_s)
+        p, v, a = self._sp(tc), self._d1(tc) * inside[:, None], self._d2(tc) * inside[:, None]
+        return AzElState(t, p[:, 0] % 360.0, p[:, 1], v[:, 0], v[:, 1], a[:, 0], a[:, 1])
+
+    def sample(self, t_s: float) -> TrajectorySample:
+        s = self.evaluate([t_s]).sample(0)
+        s.out_of_coverage = not self.covers(t_s)
+        return s
+
+
+class PredictsSource(SampledSource):
+    """DSN-style predicts file (see the module docstring for the format)."""
+
+    name = "predicts"
+
+    @classmethod
+    def from_file(cls, path, epoch=None, site: Site | None = None,
+                  max_gap_s: float | None = None) -> "PredictsSource":
+        path = os.fspath(path)
+        try:
+            with open(path, newline="") as f:
+                lines = f.read().splitlines()
+        except OSError as exc:
+            raise ValueError(f"cannot read predicts file {path!r}: {exc}") from None
+        return cls.from_lines(lines, epoch=epoch, site=site, max_gap_s=max_gap_s, source=path)
+
+    @classmethod
+    def from_lines(cls, lines: Iterable[str], epoch=None, site: Site | None = None,
+                   max_gap_s: float | None = None, source: str = "<text>") -> "PredictsSource":
+        rows: list[list[str]] = []
+        linenos: list[int] = []
+        ncols = None
+        for lineno, raw in enumerate(lines, start=1):
+            s = raw.strip()
+            if not s or s.startswith("#"):
+                continue
+            fields_ = [c.strip() for c in (next(csv.reader([s])) if "," in s else s.split())]
+            if not rows and not _is_number(fields_[1] if len(fields_) > 1 else ""):
+                continue  # header line (e.g. "time, az_deg, el_deg")
+            if len(fields_) not in (3, 5):
+                raise ValueError(f"{source}:{lineno}: expected 3 or 5 columns (time, az_deg, "
+                                 f"el_deg[, az_rate_deg_s, el_rate_deg_s]), got {len(fields_)}")
+            if ncols is None:
+                ncols = len(fields_)
+            elif len(fields_) != ncols:
+                raise ValueError(f"{source}:{lineno}: {len(fields_)} columns, earlier rows "
+                                 f"have {ncols}")
+            rows.append(fields_)
+            linenos.append(lineno)
+        if not rows:
+            raise ValueError(f"{source}: no data rows")
+        absolute = not _is_number(rows[0][0])
+        t: list[float] = []
+        vals: list[list[float]] = []
+        jd0 = None
+        for f_, ln in zip(rows, linenos):
+            try:
+                if absolute:
+                    j1, j2 = parse_time_utc(f_[0])
+                    if jd0 is None:
+                        jd0 = epoch_to_jd(epoch) if epoch is not None else (j1, j2)
+                    t.append(((j1 - jd0[0]) + (j2 - jd0[1])) * _DAY_S)
+                else:
+                    t.append(float(f_[0]))
+                vals.append([float(c) for c in f_[1:]])
+            except ValueError as exc:
+                raise ValueError(f"{source}:{ln}: malformed row {','.join(f_)!r}: {exc}") from None
+        v = np.array(vals)
+        if epoch is None:
+            epoch = jd0 if jd0 is not None else 2451545.0
+        rates = (v[:, 2], v[:, 3]) if v.shape[1] == 4 else (None, None)
+        return cls(np.round(np.array(t), 6), v[:, 0], v[:, 1], *rates, epoch=epoch, site=site,
+                   max_gap_s=max_gap_s, source=source)
+
+
+def _is_number(s: str) -> bool:
+    try:
+        float(s)
+    except ValueError:
+        return False
+    return True
+
+
+def tabulate(source: SkySource, t0_s: float, t1_s: float, step_s: float = 10.0
+             ) -> SampledSource:
+    """Exact source positions AND rates on a grid -> Hermite spline (fast batch evaluation).
+
+    Interpolation error ~ step^4 |f''''|/384: for a sidereal source at 10 s steps far below
+    1 udeg (checked in the tests against the exact source)."""
+    n = max(4, int(math.ceil((t1_s - t0_s) / step_s)) + 1)
+    t = np.linspace(t0_s, t1_s, n)
+    st = source.evaluate(t)
+    out = SampledSource(t, np.unwrap(st.az_deg, period=360.0), st.el_deg, st.az_rate_deg_s,
+                        st.el_rate_deg_s, epoch=source.epoch_jd, site=source.site,
+                        max_gap_s=step_s * 1.01, source=f"tabulated {source.name}")
+    out.name = source.name
+    return out
+
+
+# ------------------------------------------------------------------------------------------
+# factory
+# ------------------------------------------------------------------------------------------
+
+SOURCE_TYPES = ("tle", "celestial", "fixed", "predicts") + tuple(
+    p for p in TEST_PROFILE_NAMES if p not in ("fixed", "predicts"))
+
+
+def make_source(source_type: str, site: Site | None = None, epoch=None, **params):
+    """Build a source (or a built-in test profile) by name; ValueError with a reason.
+
+    ``tle``: ``tle_line1``, ``tle_line2`` (+ ``refraction``); ``celestial``: ``ra_deg``,
+    ``dec_deg`` (+ proper motion etc.); ``fixed``: ``az_deg``, ``el_deg``; ``predicts``:
+    ``predicts_file`` (+ ``max_gap_s``); other names go to :func:`trajectory.make_profile`.
+    """
+    key = str(source_type).strip().lower()
+    try:
+        if key == "tle":
+            if site is None:
+                raise ValueError("source tle needs a site")
+            l1, l2 = params.pop("tle_line1", ""), params.pop("tle_line2", "")
+            return TleSource(l1, l2, site, epoch=epoch, **params)
+        if key == "celestial":
+            if site is None or epoch is None:
+                raise ValueError("source celestial needs a site and an epoch")
+            return CelestialSource(params.pop("ra_deg"), params.pop("dec_deg"), site, epoch,
+                                   **params)
+        if key == "fixed":
+            return FixedSource(params.pop("az_deg", 0.0), params.pop("el_deg", 45.0),
+                               **({"epoch": epoch} if epoch is not None else {}), site=site,
+                               **params)
+        if key == "predicts":
+            path = params.pop("predicts_file", params.pop("path", ""))
+            if not path:
+                raise ValueError("source predicts needs predicts_file")
+            return PredictsSource.from_file(path, epoch=epoch, site=site, **params)
+        if key in TEST_PROFILE_NAMES:
+            return make_profile(key, **params)
+    except (TypeError, KeyError) as exc:
+        raise ValueError(f"bad parameters for source {key!r}: {exc}") from None
+    raise ValueError(f"unknown source_type {source_type!r} (valid: {', '.join(SOURCE_TYPES)})")

@@ -1,0 +1,469 @@
+"""Geometry and drive limits of a track: azimuth cable wrap, elevation limits, zenith keyhole.
+
+The drive limits are those of the book's 34-m antenna (rate 0.8 deg/s, acceleration 0.4 deg/s^2,
+Fig. 3.7 / Ch. 11.1); they act on the velocity command in the plant, so a command that exceeds
+them makes the servo saturate (windup, Ch. 11.1.2) and lose the target.  This module turns a
+source (:mod:`antenna_pointing.core.targets`) and a requested window into a command Profile that
+respects all limits:
+
+1. **Visibility** (:func:`visible_intervals`): samples with ``el_min_deg <= el <= el_max_deg``;
+   a target outside the limits for the WHOLE window is refused (:class:`TrackRefused` with the
+   reason and the maximum elevation reached).  The first visible interval is tracked; before it
+   the command holds the acquisition (rise) point, after it the set point (pre-positioning).
+2. **Cable wrap** (:func:`choose_wrap`): the source azimuth (0..360) is unwrapped continuously over
+   the visible interval and shifted by the multiple of 360 deg for which the WHOLE pass lies inside
+   ``[az_min_deg + margin, az_max_deg - margin]`` (e.g. -270..+270).  Among several valid branches
+   the one closest to the current antenna azimuth (shortest slew to acquisition) wins, ties by the
+   larger limit margin.  No branch -> refused (azimuth span too large for the wrap).
+3. **Zenith keyhole** (:func:`plan_axis`): if the target needs more than ``plan_margin`` times the
+   rate or acceleration limit of an axis (high passes: ``az_rate ~ w / cos(el)``), that axis is
+   re-planned as the trajectory within the limits that minimizes the maximum pointing error, by
+   linear programming (``scipy.optimize.linprog``, HiGHS) on a grid of step ``dt_s`` with
+   piecewise-constant acceleration (exact double integrator)::
+
+       x[k+1] = x[k] + h v[k] + h^2/2 a[k],  v[k+1] = v[k] + h a[k]
+       |v| <= plan_margin*rate_limit, |a| <= plan_margin*accel_limit, x inside the wrap / el limits
+       stage 1: minimize s   s.t.  w[k] |x[k] - r[k]| <= s      (w = cos(el) for az, 1 for el)
+       stage 2: s <= s*(1 + 1e-6) + 1e-9, minimize sum w[k] |x[k] - r[k]|
+
+   ``w[k] |x - r|`` is the small-angle cross-elevation (az) or elevation pointing error; the true
+   great-circle error (``erfa.seps``) between target and plan is reported as ``max_error_mdeg``
+   and ``rms_error_mdeg`` (the unavoidable error of the keyhole).  The LP window is the interval
+   where the limits are exceeded, padded by ``keyhole_pad_s`` (and clipped to the pass); interior
+   window ends match the target's position and rate, so the plan joins the exact source smoothly.
+   The axes are planned separately (elevation is usually within its limits and tracked exactly);
+   a joint az/el plan (raising el towards the zenith during the az swing) could reduce the error
+   further and is not done.
+
+:func:`plan_track` does all of this and returns a :class:`TrackPlan` whose ``profile`` is the
+command Profile (``sample(t_s)``, exact source outside the keyhole, planned piecewise-quadratic
+trajectory with its own rate/acceleration inside).
+
+Node use (trajectory_predict, see :mod:`antenna_pointing.core.targets` for the parameters):
+``plan_track(source, 0, window_s, TrackLimits(...), current_az_deg=encoder_az)`` on TRACK;
+``TrackRefused`` -> ``SetMode`` response ``accepted=False, reason=str(exc)``, old target kept;
+``slew_time_s`` gives the "time to target" feedback, :func:`great_circle_deg` the on-target test.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+
+import erfa
+import numpy as np
+from scipy import sparse
+from scipy.optimize import linprog
+
+from .trajectory import Profile, TrajectorySample
+
+__all__ = ["TrackLimits", "TrackRefused", "WrapChoice", "AxisPlan", "TrackPlan", "PlannedTrack",
+           "unwrap_az_deg", "choose_wrap", "visible_intervals", "plan_axis", "plan_track",
+           "great_circle_deg", "slew_time_s", "wrap_violations"]
+
+_D2R = math.pi / 180.0
+
+
+class TrackRefused(ValueError):
+    """A track request that cannot be honoured; ``str(exc)`` is the reason."""
+
+
+@dataclass
+class TrackLimits:
+    """Wrap range, elevation limits and drive limits (34-m values, Fig. 3.7)."""
+
+    az_min_deg: float = -270.0
+    az_max_deg: float = 270.0
+    el_min_deg: float = 6.0
+    el_max_deg: float = 90.0
+    az_rate_limit_deg_s: float = 0.8
+    el_rate_limit_deg_s: float = 0.8
+    az_accel_limit_deg_s2: float = 0.4
+    el_accel_limit_deg_s2: float = 0.4
+    plan_margin: float = 0.9
+    wrap_margin_deg: float = 0.0
+
+    def __post_init__(self):
+        reason = self._check(self._values())
+        if reason:
+            raise ValueError(reason)
+
+    def _values(self) -> dict:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    @staticmethod
+    def _check(v: dict) -> str | None:
+        for k, x in v.items():
+            if isinstance(x, bool) or not isinstance(x, (int, float, np.integer, np.floating)) \
+                    or not math.isfinite(x):
+                return f"{k} must be a finite number (got {x!r})"
+        if not v["az_min_deg"] < v["az_max_deg"]:
+            return f"az_min_deg must be < az_max_deg (got {v['az_min_deg']}, {v['az_max_deg']})"
+        if v["az_max_deg"] - v["az_min_deg"] > 720.0:
+            return "cable wrap range must not exceed 720 deg"
+        if not -5.0 <= v["el_min_deg"] < v["el_max_deg"] <= 95.0:
+            return (f"need -5 <= el_min_deg < el_max_deg <= 95 (got {v['el_min_deg']}, "
+                    f"{v['el_max_deg']})")
+        for k in ("az_rate_limit_deg_s", "el_rate_limit_deg_s", "az_accel_limit_deg_s2",
+                  "el_accel_limit_deg_s2"):
+            if v[k] <= 0:
+                return f"{k} must be > 0 (got {v[k]})"
+        if not 0.1 <= v["plan_margin"] <= 1.0:
+            return f"plan_margin must be in [0.1, 1] (got {v['plan_margin']})"
+        if not 0.0 <= v["wrap_margin_deg"] < 0.5 * (v["az_max_deg"] - v["az_min_deg"]):
+            return f"wrap_margin_deg must be >= 0 and < half the wrap range"
+        return None
+
+    def validate(self, changes: dict) -> str | None:
+        unknown = set(changes) - set(self._values())
+        if unknown:
+            return f"unknown limit(s): {', '.join(sorted(unknown))}"
+        return self._check({**self._values(), **changes})
+
+    def set_params(self, **changes) -> None:
+        reason = self.validate(changes)
+        if reason:
+            raise ValueError(reason)
+        for k, v in changes.items():
+            setattr(self, k, float(v))
+
+
+def great_circle_deg(az1_deg, el1_deg, az2_deg, el2_deg):
+    """Angle between two az/el directions (deg), ``erfa.seps``."""
+    return np.degrees(erfa.seps(np.asarray(az1_deg) * _D2R, np.asarray(el1_deg) * _D2R,
+                                np.asarray(az2_deg) * _D2R, np.asarray(el2_deg) * _D2R))
+
+
+def unwrap_az_deg(az_deg) -> np.ndarray:
+    """Continuous azimuth (no 360-deg jumps), starting on the branch of the first sample."""
+    return np.unwrap(np.asarray(az_deg, dtype=float), period=360.0)
+
+
+@dataclass
+class WrapChoice:
+    offset_deg: float          # added to the continuous source azimuth
+    az_start_deg: float
+    az_end_deg: float
+    az_lo_deg: float           # extremes of the pass on the chosen branch
+    az_hi_deg: float
+    margin_deg: float          # smallest distance to a wrap limit
+    n_candidates: int
+
+
+def choose_wrap(az_unwrapped_deg, limits: TrackLimits, current_az_deg: float | None = None
+                ) -> WrapChoice:
+    """Choose the 360-deg branch keeping the whole pass inside the wrap (see module doc)."""
+    az = np.asarray(az_unwrapped_deg, dtype=float)
+    lo, hi = float(np.min(az)), float(np.max(az))
+    m = limits.wrap_margin_deg
+    wlo, whi = limits.az_min_deg + m, limits.az_max_deg - m
+    cands = []
+    for k in range(-3, 4):
+        off = 360.0 * k
+        if lo + off >= wlo - 1e-9 and hi + off <= whi + 1e-9:
+            margin = min(lo + off - limits.az_min_deg, limits.az_max_deg - (hi + off))
+            slew = abs(az[0] + off - current_az_deg) if current_az_deg is not None else 0.0
+            cands.append((slew, -margin, off, margin))
+    if not cands:
+        raise TrackRefused(f"azimuth span {hi - lo:.1f} deg of the track does not fit the cable "
+                           f"wrap [{limits.az_min_deg:g}, {limits.az_max_deg:g}] deg "
+                           f"(margin {m:g} deg)")
+    cands.sort()
+    _, _, off, margin = cands[0]
+    return WrapChoice(off, float(az[0] + off), float(az[-1] + off), lo + off, hi + off,
+                      float(margin), len(cands))
+
+
+def wrap_violations(az_deg, limits: TrackLimits) -> int:
+    """Number of samples outside the cable-wrap range."""
+    az = np.asarray(az_deg, dtype=float)
+    return int(np.count_nonzero((az < limits.az_min_deg) | (az > limits.az_max_deg)))
+
+
+def visible_intervals(t_s, el_deg, el_min_deg: float, el_max_deg: float = 90.0
+                      ) -> list[tuple[int, int]]:
+    """Index ranges ``[i0, i1]`` (inclusive) of consecutive samples inside the el limits."""
+    ok = (np.asarray(el_deg) >= el_min_deg) & (np.asarray(el_deg) <= el_max_deg)
+    out, i, n = [], 0, len(ok)
+    while i < n:
+        if ok[i]:
+            j = i
+            while j + 1 < n and ok[j + 1]:
+                j += 1
+            out.append((i, j))
+            i = j + 1
+        else:
+            i += 1
+    return out
+
+
+def slew_time_s(az_from_deg: float, el_from_deg: float, az_to_deg: float, el_to_deg: float,
+                limits: TrackLimits) -> float:
+    """Time of a rest-to-rest time-optimal slew (trapezoidal rate profile per axis; the slower
+    axis counts)."""
+    def axis(d, v, a):
+        d = abs(d)
+        return d / v + v / a if d >= v * v / a else 2.0 * math.sqrt(d / a)
+    return max(axis(az_to_deg - az_from_deg, limits.az_rate_limit_deg_s,
+                    limits.az_accel_limit_deg_s2),
+               axis(el_to_deg - el_from_deg, limits.el_rate_limit_deg_s,
+                    limits.el_accel_limit_deg_s2))
+
+
+# ------------------------------------------------------------------------------------------
+# keyhole planning
+# ------------------------------------------------------------------------------------------
+
+@dataclass
+class AxisPlan:
+    """Piecewise-constant-acceleration trajectory on ``t0_s + k*h`` (nodes x, v; a per step)."""
+    t0_s: float
+    h_s: float
+    x: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    max_weighted_error_deg: float
+
+    @property
+    def t_end_s(self) -> float:
+        return self.t0_s + self.h_s * (len(self.x) - 1)
+
+    def at(self, t_s: float) -> tuple[float, float, float]:
+        k = int(math.floor((t_s - self.t0_s) / self.h_s))
+        k = min(max(k, 0), len(self.a) - 1)
+        tau = t_s - (self.t0_s + k * self.h_s)
+        a = self.a[k]
+        return (float(self.x[k] + self.v[k] * tau + 0.5 * a * tau * tau),
+                float(self.v[k] + a * tau), float(a))
+
+    def at_array(self, t_s) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        t = np.asarray(t_s, dtype=float)
+        k = np.clip(np.floor((t - self.t0_s) / self.h_s).astype(int), 0, len(self.a) - 1)
+        tau = t - (self.t0_s + k * self.h_s)
+        a = self.a[k]
+        return self.x[k] + self.v[k] * tau + 0.5 * a * tau * tau, self.v[k] + a * tau, a
+
+
+def plan_axis(t0_s: float, h_s: float, r, r_rate0: float, weight, rate_limit: float,
+              accel_limit: float, x_min: float, x_max: float, end_state=None) -> AxisPlan:
+    """Minimax-error trajectory within rate/accel/position limits (two-stage LP, module doc).
+
+    ``r``: target on the grid; the plan starts at ``r[0]`` with rate ``clip(r_rate0)``;
+    ``end_state = (x, v)`` fixes the last node (None = free).  Raises TrackRefused if infeasible.
+    """
+    r = np.asarray(r, dtype=float)
+    w = np.maximum(np.asarray(weight, dtype=float), 1e-6)
+    n = len(r)
+    if n < 3:
+        raise ValueError("plan_axis needs at least 3 grid points")
+    h = float(h_s)
+    nx, nv, na = n, n, n - 1
+    ix, iv, ia, i_s = 0, n, 2 * n, 3 * n - 1
+    nvar = 3 * n           # x, v, a, s
+    # equalities: dynamics (2(n-1) rows) + initial (2) + optional end (2)
+    k = np.arange(n - 1)
+    rows = np.concatenate([k, k, k, k, (n - 1) + k, (n - 1) + k, (n - 1) + k])
+    cols = np.concatenate([ix + k + 1, ix + k, iv + k, ia + k, iv + k + 1, iv + k, ia + k])
+    vals = np.concatenate([np.ones(n - 1), -np.ones(n - 1), -h * np.ones(n - 1),
+                           -0.5 * h * h * np.ones(n - 1), np.ones(n - 1), -np.ones(n - 1),
+                           -h * np.ones(n - 1)])
+    m0 = 2 * (n - 1)
+    rows = np.concatenate([rows, [m0, m0 + 1]])
+    cols = np.concatenate([cols, [ix, iv]])
+    vals = np.concatenate([vals, [1.0, 1.0]])
+    beq = [np.zeros(2 * (n - 1)), [r[0], float(np.clip(r_rate0, -rate_limit, rate_limit))]]
+    neq = m0 + 2
+    if end_state is not None:
+        rows = np.concatenate([rows, [neq, neq + 1]])
+        cols = np.concatenate([cols, [ix + n - 1, iv + n - 1]])
+        vals = np.concatenate([vals, [1.0, 1.0]])
+        beq.append([end_state[0], float(np.clip(end_state[1], -rate_limit, rate_limit))])
+        neq += 2
+    beq = np.concatenate(beq)
+    bounds = ([(x_min, x_max)] * nx + [(-rate_limit, rate_limit)] * nv
+              + [(-accel_limit, accel_limit)] * na)
+
+    def solve(c, A_eq, b_eq, A_ub, b_ub, bnds):
+        res = linprog(c, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=b_eq, bounds=bnds, method="highs")
+        if res.status != 0:
+            raise TrackRefused(f"keyhole planning failed: {res.message}")
+        return res.x
+
+    # stage 1: variables [x, v, a, s]
+    A_eq1 = sparse.csr_matrix((vals, (rows, cols)), shape=(neq, nvar))
+    kk = np.arange(n)
+    A_ub1 = sparse.csr_matrix((np.concatenate([w, -np.ones(n), -w, -np.ones(n)]),
+                               (np.concatenate([kk, kk, n + kk, n + kk]),
+                                np.concatenate([ix + kk, np.full(n, i_s), ix + kk,
+                                                np.full(n, i_s)]))), shape=(2 * n, nvar))
+    b_ub1 = np.concatenate([w * r, -w * r])
+    c1 = np.zeros(nvar)
+    c1[i_s] = 1.0
+    z = solve(c1, A_eq1, beq, A_ub1, b_ub1, bounds + [(0.0, None)])
+    s_opt = float(z[i_s])
+    # stage 2: variables [x, v, a, s, d]; d >= |x - r|, s <= s_opt(1+1e-6)+1e-9
+    nvar2 = nvar + n
+    id_ = nvar
+    A_eq2 = sparse.hstack([A_eq1, sparse.csr_matrix((neq, n))]).tocsr()
+    A_ub2 = sparse.vstack([
+        sparse.hstack([A_ub1, sparse.csr_matrix((2 * n, n))]),
+        sparse.csr_matrix((np.concatenate([np.ones(n), -np.ones(n), -np.ones(n), -np.ones(n)]),
+                           (np.concatenate([kk, kk, n + kk, n + kk]),
+                            np.concatenate([ix + kk, id_ + kk, ix + kk, id_ + kk]))),
+                          shape=(2 * n, nvar2))]).tocsr()
+    b_ub2 = np.concatenate([b_ub1, r, -r])
+    c2 = np.zeros(nvar2)
+    c2[id_:] = w * h
+    z = solve(c2, A_eq2, beq, A_ub2, b_ub2,
+              bounds + [(0.0, s_opt * (1 + 1e-6) + 1e-9)] + [(0.0, None)] * n)
+    x, v, a = z[ix:ix + n], z[iv:iv + n], z[ia:ia + n - 1]
+    # the LP solution is feasible to ~1e-9; clip tiny excursions so the limits hold exactly
+    return AxisPlan(float(t0_s), h, x, np.clip(v, -rate_limit, rate_limit),
+                    np.clip(a, -accel_limit, accel_limit), s_opt)
+
+
+# ------------------------------------------------------------------------------------------
+# the track
+# ------------------------------------------------------------------------------------------
+
+class PlannedTrack(Profile):
+    """Command Profile of a :class:`TrackPlan`: the source on the chosen wrap branch, the
+    keyhole plan where planned, holding the rise/set point outside the visible interval
+    (``out_of_coverage = True`` there)."""
+
+    name = "track"
+
+    def __init__(self, source, t_grid, az_ref_deg, t_aos_s: float, t_los_s: float,
+                 az_plan: AxisPlan | None = None, el_plan: AxisPlan | None = None):
+        self.source = source
+        self.name = getattr(source, "name", "track")
+        self._t = np.asarray(t_grid, dtype=float)
+        self._az_ref = np.asarray(az_ref_deg, dtype=float)
+        self.t_aos_s, self.t_los_s = float(t_aos_s), float(t_los_s)
+        self.az_plan, self.el_plan = az_plan, el_plan
+        self._aos = self._inside(self.t_aos_s)
+        self._los = self._inside(self.t_los_s)
+
+    def _inside(self, t: float) -> TrajectorySample:
+        s = self.source.sample(t)
+        ref = float(np.interp(t, self._t, self._az_ref))
+        s.az_deg += 360.0 * round((ref - s.az_deg) / 360.0)
+        for plan, ax in ((self.az_plan, "az"), (self.el_plan, "el")):
+            if plan is not None and plan.t0_s <= t <= plan.t_end_s:
+                x, v, a = plan.at(t)
+                setattr(s, f"{ax}_deg", x)
+                setattr(s, f"{ax}_rate_deg_s", v)
+                setattr(s, f"{ax}_accel_deg_s2", a)
+        return s
+
+    def sample(self, t_s: float) -> TrajectorySample:
+        if t_s < self.t_aos_s:
+            return TrajectorySample(self._aos.az_deg, self._aos.el_deg, out_of_coverage=True)
+        if t_s > self.t_los_s:
+            return TrajectorySample(self._los.az_deg, self._los.el_deg, out_of_coverage=True)
+        return self._inside(t_s)
+
+    def target_sample(self, t_s: float) -> TrajectorySample:
+        """The exact source on the chosen branch (no keyhole plan), for error evaluation."""
+        s = self.source.sample(t_s)
+        ref = float(np.interp(t_s, self._t, self._az_ref))
+        s.az_deg += 360.0 * round((ref - s.az_deg) / 360.0)
+        return s
+
+
+@dataclass
+class TrackPlan:
+    profile: PlannedTrack
+    wrap: WrapChoice
+    t_aos_s: float
+    t_los_s: float
+    max_el_deg: float
+    keyhole: bool                       # an axis was re-planned
+    planned_axes: tuple[str, ...]
+    required_max_rate_deg_s: dict       # target's peak |rate| per axis over the pass
+    required_max_accel_deg_s2: dict
+    max_error_mdeg: float               # great-circle plan vs target (unavoidable), max
+    rms_error_mdeg: float
+    notes: str = ""
+    t_grid_s: np.ndarray = field(default=None, repr=False)
+
+
+def plan_track(source, t0_s: float, t1_s: float, limits: TrackLimits | None = None,
+               current_az_deg: float | None = None, dt_s: float | None = None,
+               keyhole: bool = True, keyhole_pad_s: float = 300.0) -> TrackPlan:
+    """Plan the track of ``source`` over ``[t0_s, t1_s]`` (see the module doc); raises
+    :class:`TrackRefused` (a ValueError) with the reason."""
+    limits = limits or TrackLimits()
+    if not (math.isfinite(t0_s) and math.isfinite(t1_s) and t1_s > t0_s):
+        raise TrackRefused(f"track window must have t1 > t0 (got {t0_s}, {t1_s})")
+    check = getattr(source, "check_window", None)
+    reason = check(t0_s, t1_s) if check else None
+    if reason:
+        raise TrackRefused(reason)
+    if dt_s is None:
+        dt_s = max(0.5, (t1_s - t0_s) / 4000.0)
+    n = int(math.floor((t1_s - t0_s) / dt_s + 1e-9)) + 1
+    t = t0_s + dt_s * np.arange(n)
+    try:
+        st = source.evaluate(t)
+    except ValueError as exc:
+        raise TrackRefused(str(exc)) from None
+    el = st.el_deg
+    iv = visible_intervals(t, el, limits.el_min_deg, limits.el_max_deg)
+    if not iv:
+        i = int(np.argmax(el))
+        where = "below" if el[i] < limits.el_min_deg else "outside"
+        raise TrackRefused(f"target {where} the elevation limits [{limits.el_min_deg:g}, "
+                           f"{limits.el_max_deg:g}] deg for the whole window {t0_s:g}..{t1_s:g} s "
+                           f"(max el {el[i]:.2f} deg at t = {t[i]:g} s)")
+    i0, i1 = iv[0]
+    if i1 - i0 < 2:
+        raise TrackRefused(f"target inside the elevation limits for only {t[i1] - t[i0]:g} s")
+    sl = slice(i0, i1 + 1)
+    tv = t[sl]
+    azu = unwrap_az_deg(st.az_deg[sl])
+    wrap = choose_wrap(azu, limits, current_az_deg)
+    az_ref = azu + wrap.offset_deg
+    req_rate = {"az": float(np.max(np.abs(st.az_rate_deg_s[sl]))),
+                "el": float(np.max(np.abs(st.el_rate_deg_s[sl])))}
+    req_acc = {"az": float(np.max(np.abs(st.az_accel_deg_s2[sl]))),
+               "el": float(np.max(np.abs(st.el_accel_deg_s2[sl])))}
+    plans: dict[str, AxisPlan | None] = {"az": None, "el": None}
+    notes = []
+    pm = limits.plan_margin
+    if keyhole:
+        for ax in ("az", "el"):
+            vmax = pm * getattr(limits, f"{ax}_rate_limit_deg_s")
+            amax = pm * getattr(limits, f"{ax}_accel_limit_deg_s2")
+            rate = getattr(st, f"{ax}_rate_deg_s")[sl]
+            acc = getattr(st, f"{ax}_accel_deg_s2")[sl]
+            bad = np.flatnonzero((np.abs(rate) > vmax) | (np.abs(acc) > amax))
+            if not bad.size:
+                continue
+            j0 = max(0, bad[0] - int(round(keyhole_pad_s / dt_s)))
+            j1 = min(len(tv) - 1, bad[-1] + int(round(keyhole_pad_s / dt_s)))
+            r = (az_ref if ax == "az" else el[sl])[j0:j1 + 1]
+            wgt = np.cos(el[sl][j0:j1 + 1] * _D2R) if ax == "az" else np.ones(j1 - j0 + 1)
+            lo, hi = ((limits.az_min_deg, limits.az_max_deg) if ax == "az"
+                      else (limits.el_min_deg, limits.el_max_deg))
+            end = (r[-1], rate[j1]) if j1 < len(tv) - 1 else None
+            plans[ax] = plan_axis(tv[j0], dt_s, r, rate[j0], wgt, vmax, amax, lo, hi, end)
+            notes.append(f"{ax} re-planned over {tv[j0]:g}..{tv[j1]:g} s (target needs "
+                         f"{req_rate[ax]:.3f} deg/s, {req_acc[ax]:.3f} deg/s^2; plan within "
+                         f"{vmax:.3f} deg/s, {amax:.3f} deg/s^2)")
+    prof = PlannedTrack(source, tv, az_ref, tv[0], tv[-1], plans["az"], plans["el"])
+    # unavoidable pointing error: plan vs exact target on the grid
+    az_c, el_c = az_ref.copy(), el[sl].copy()
+    if plans["az"] is not None:
+        p = plans["az"]
+        m = (tv >= p.t0_s) & (tv <= p.t_end_s)
+        az_c[m] = p.at_array(tv[m])[0]
+    if plans["el"] is not None:
+        p = plans["el"]
+        m = (tv >= p.t0_s) & (tv <= p.t_end_s)
+        el_c[m] = p.at_array(tv[m])[0]
+    err = 1000.0 * great_circle_deg(az_c, el_c, az_ref, el[sl])
+    return TrackPlan(prof, wrap, float(tv[0]), float(tv[-1]), float(np.max(el[sl])),
+                     any(p is not None for p in plans.values()),
+                     tuple(a for a, p in plans.items() if p is not None), req_rate, req_acc,
+                     float(np.max(err)), float(np.sqrt(np.mean(err ** 2))), "; ".join(notes), t)

@@ -1,0 +1,320 @@
+"""rf_sensor: simulated RF beam sensor and RF beam controller (book Ch. 12) as a ROS 2 node.
+
+Thin adapter over `core.rf`. Each /encoder sample (the servo clock) it
+
+1. forms the TRUE target: the latest /pointing_command (brought to the encoder time with its
+   rate) plus a configurable offset in EL/XEL -- constant (`target_offset_*_mdeg`), slow drift
+   (`target_drift_*_mdeg_s`) and a step (`target_step_*_mdeg` at `target_step_time_s` after the
+   first encoder sample);
+2. computes the true beam error `target - beam` (EncoderState.beam_az_deg/beam_el_deg is the true
+   RF beam) in EL/XEL (xel = daz cos(el)) and the received power (eq 12.18, `core.rf.RfReceiver`:
+   beamwidth, `snr_db`);
+3. runs the selected `mode`:
+   * `monopulse`: `core.rf.MonopulseDetector` (linear or nonlinear Fig. 12.9b, 0.1-s delay) and the
+     RF integrator k/s (eq 12.8, `rf_gain`, book 0.75 over PI) each sample;
+   * `conscan`, `sliding`, `lissajous`, `rosette`: the scan offset (eq 12.11/12.29/12.36) is added
+     to the correction; `core.rf.ScanEstimator` estimates the target offset from the power at the
+     end of each scan period (`sliding`: every `sliding_update_s` over the last period,
+     Ch. 12.3.2) using the measured antenna offsets (encoder - command), and the RF controller
+     applies `scan_gain` of the estimated error (`c += g (s_hat - c)`);
+   * `off`: no sensing; the accumulated correction is held (frozen).
+4. publishes /rf_beam_error (measured error, power) and /pointing_correction (source
+   'rf_sensor': EL = scan_el + c_el, XEL = scan_xel + c_xel; AZ = 0 -- the position controller
+   turns XEL into AZ by 1/cos(el)). With `closed_loop` false the correction is the scan only.
+
+Mode and parameter changes are validated (e.g. scan radius >= beamwidth, non-positive period, NaN
+are rejected with a reason) and applied at the next encoder sample; the accumulated correction is
+kept (bumpless); a scan change restarts the scan window.
+
+Topics
+  sub /encoder             antenna_interfaces/EncoderState        deg (beam_* = true RF beam)
+  sub /pointing_command    antenna_interfaces/PointingCommand     deg, deg/s
+  pub /rf_beam_error       antenna_interfaces/RfBeamError         mdeg, normalized power
+  pub /pointing_correction antenna_interfaces/PointingCorrection  mdeg (source rf_sensor)
+  pub /diagnostics         diagnostic_msgs/DiagnosticArray        1 Hz
+"""
+from __future__ import annotations
+
+import math
+
+from antenna_interfaces.msg import EncoderState, PointingCommand, PointingCorrection, RfBeamError
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from antenna_pointing.core import rf
+from antenna_pointing.nodes.common import (DiagnosticState, InputGuard, ParameterBridge,
+                                           ParamSpec, StartupError, all_finite,
+                                           publish_diagnostics, run_node, stamp_to_s)
+
+NODE_NAME = 'rf_sensor'
+MODES = ('off', 'monopulse', 'conscan', 'sliding', 'lissajous', 'rosette')
+SCAN_OF_MODE = {'conscan': 'conscan', 'sliding': 'conscan', 'lissajous': 'lissajous',
+                'rosette': 'rosette'}
+
+PARAMS = [
+    ParamSpec('mode', 'off', 'RF sensing: ' + ', '.join(MODES) + ' (Ch. 12).', choices=MODES),
+    ParamSpec('closed_loop', True, 'Close the RF loop: add the accumulated RF correction.'),
+    ParamSpec('servo_rate_hz', 50.0, 'Encoder rate (sample period of the sensor).', min=1.0,
+              max=1000.0, read_only=True),
+    ParamSpec('target_offset_el_mdeg', 0.0, 'True target minus command, EL (mdeg).',
+              min=-100.0, max=100.0),
+    ParamSpec('target_offset_xel_mdeg', 0.0, 'True target minus command, XEL (mdeg).',
+              min=-100.0, max=100.0),
+    ParamSpec('target_drift_el_mdeg_s', 0.0, 'Target drift rate, EL (mdeg/s).', min=-10.0,
+              max=10.0),
+    ParamSpec('target_drift_xel_mdeg_s', 0.0, 'Target drift rate, XEL (mdeg/s).', min=-10.0,
+              max=10.0),
+    ParamSpec('target_step_time_s', 1e9, 'Time of the target step after the first encoder '
+              'sample (s).', min=0.0, max=1e9),
+    ParamSpec('target_step_el_mdeg', 0.0, 'Target step, EL (mdeg).', min=-100.0, max=100.0),
+    ParamSpec('target_step_xel_mdeg', 0.0, 'Target step, XEL (mdeg).', min=-100.0, max=100.0),
+    ParamSpec('beamwidth_mdeg', 17.0, 'Half-power beamwidth h (eq 12.18; Ka band 17).',
+              min=0.1, max=10000.0),
+    ParamSpec('snr_db', 200.0, 'Carrier power SNR: power noise = p0 10^(-snr/20) (scans).',
+              min=-20.0, max=300.0),
+    ParamSpec('rf_gain', 0.75, 'Monopulse RF controller gain k of k/s (eq 12.8; 0.75 over PI, '
+              '1.0 over LQG), 1/s.', min=0.0, max=40.0),
+    ParamSpec('scan_gain', 1.0, 'Fraction of the estimated scan error applied per estimate.',
+              min=0.0, max=1.5),
+    ParamSpec('max_correction_mdeg', 100.0, 'Clamp of the accumulated correction (mdeg).',
+              min=0.001, max=1000.0),
+    ParamSpec('conscan_radius_mdeg', 1.55, 'Conscan (and sliding) radius (Ch. 12.3.1).',
+              min=0.0, max=1000.0),
+    ParamSpec('lissajous_radius_mdeg', 1.55, 'Lissajous radius (Fig. 12.20).', min=0.0,
+              max=1000.0),
+    ParamSpec('rosette_radius_mdeg', 1.10, 'Rosette radius (Fig. 12.23).', min=0.0, max=1000.0),
+    ParamSpec('scan_period_s', 60.0, 'Scan period T (Ch. 12.3.1: 60 s).', min=-1e6, max=1e6),
+    ParamSpec('sliding_update_s', 5.0, 'Sliding-window update interval dT (Ch. 12.3.2).',
+              min=0.0, max=1e6),
+    ParamSpec('lissajous_n', 3, 'Lissajous EL harmonic n (eq 12.29).', min=1, max=50),
+    ParamSpec('lissajous_m', 4, 'Lissajous XEL harmonic m (eq 12.29).', min=1, max=50),
+    ParamSpec('rosette_n', 1, 'Rosette harmonic n (eq 12.36).', min=1, max=50),
+    ParamSpec('rosette_m', 3, 'Rosette harmonic m (eq 12.36).', min=1, max=50),
+    ParamSpec('estimator', 'log', 'Scan least squares: log (exact, eq 12.31) or linear '
+              '(eq 12.22-12.28).', choices=('log', 'linear')),
+    ParamSpec('monopulse_detector', 'linear', 'Monopulse detector: linear or nonlinear '
+              '(Fig. 12.9b).', choices=('linear', 'nonlinear')),
+    ParamSpec('monopulse_noise_mdeg', 0.0, 'Monopulse receiver (BVR) noise, 1 sigma (mdeg).',
+              min=0.0, max=100.0),
+    ParamSpec('monopulse_delay_s', 0.1, 'Monopulse measurement delay (Ch. 12.2.5).', min=0.0,
+              max=10.0),
+    ParamSpec('monopulse_snr_db_hz', 200.0, 'Nonlinear detector: Pc/N0 (dB-Hz).', min=-20.0,
+              max=300.0),
+    ParamSpec('null_depth_db', 30.0, 'Nonlinear detector: null depth (dB).', min=0.0,
+              max=300.0),
+    ParamSpec('calib_phase_deg', 0.0, 'Nonlinear detector: calibration phase error (deg).',
+              min=-89.0, max=89.0),
+    ParamSpec('seed', 0, 'Random seed of the noises.', min=0, max=2**31 - 1),
+]
+SCAN_KEYS = ('conscan_radius_mdeg', 'lissajous_radius_mdeg', 'rosette_radius_mdeg',
+             'scan_period_s', 'sliding_update_s', 'lissajous_n', 'lissajous_m', 'rosette_n',
+             'rosette_m', 'estimator', 'beamwidth_mdeg', 'mode')
+MONO_KEYS = ('monopulse_detector', 'monopulse_noise_mdeg', 'monopulse_delay_s',
+             'monopulse_snr_db_hz', 'null_depth_db', 'calib_phase_deg', 'beamwidth_mdeg', 'seed')
+
+
+def scan_pattern_kwargs(v: dict) -> dict:
+    """ScanPattern kwargs for the scan mode of parameter set `v` (conscan for non-scan modes)."""
+    kind = SCAN_OF_MODE.get(v['mode'], 'conscan')
+    n, m = {'conscan': (1, 1), 'lissajous': (v['lissajous_n'], v['lissajous_m']),
+            'rosette': (v['rosette_n'], v['rosette_m'])}[kind]
+    return dict(kind=kind, radius_mdeg=v[f'{kind}_radius_mdeg'], period_s=v['scan_period_s'],
+                n=n, m=m)
+
+
+def build_scan(v: dict, dt_s: float) -> rf.ScanEstimator:
+    """Scan estimator for the parameters `v` (ValueError with the reason if invalid)."""
+    pattern = rf.ScanPattern(**scan_pattern_kwargs(v))
+    return rf.ScanEstimator(pattern, dt_s, beamwidth_mdeg=v['beamwidth_mdeg'],
+                            sliding=v['mode'] == 'sliding', update_s=v['sliding_update_s'],
+                            estimator=v['estimator'])
+
+
+def build_monopulse(v: dict, dt_s: float) -> rf.MonopulseDetector:
+    return rf.MonopulseDetector(dt_s, detector=v['monopulse_detector'],
+                                noise_mdeg=v['monopulse_noise_mdeg'],
+                                delay_s=v['monopulse_delay_s'], beamwidth_mdeg=v['beamwidth_mdeg'],
+                                snr_db=v['monopulse_snr_db_hz'], null_depth_db=v['null_depth_db'],
+                                calib_phase_deg=v['calib_phase_deg'], seed=v['seed'] + 1)
+
+
+def validate_all(v: dict, dt_s: float) -> str | None:
+    """Reason why the parameter set `v` cannot run, else None (uses the core validators)."""
+    try:
+        # every scan's parameters are checked, so a later mode switch cannot fail
+        for mode in ('conscan', 'sliding', 'lissajous', 'rosette'):
+            build_scan({**v, 'mode': mode}, dt_s)
+        build_monopulse(v, dt_s)
+        rf.RfReceiver(beamwidth_mdeg=v['beamwidth_mdeg'], snr_db=v['snr_db'], seed=v['seed'])
+        rf.RfBeamController(dt_s, k=v['rf_gain'], scan_gain=v['scan_gain'],
+                            max_correction_mdeg=v['max_correction_mdeg'],
+                            enabled=v['closed_loop'])
+    except ValueError as exc:
+        return str(exc)
+    return None
+
+
+class RfSensorNode(Node):
+
+    def __init__(self):
+        super().__init__(NODE_NAME)
+        self.dt_s = None
+        self.params = ParameterBridge(self, PARAMS, self._validate)
+        v = self.params.values
+        self.dt_s = 1.0 / v['servo_rate_hz']
+        reason = validate_all(v, self.dt_s)
+        if reason:
+            raise StartupError(reason)
+        self.receiver = rf.RfReceiver(beamwidth_mdeg=v['beamwidth_mdeg'], snr_db=v['snr_db'],
+                                      seed=v['seed'])
+        self.rfc = rf.RfBeamController(self.dt_s, k=v['rf_gain'], scan_gain=v['scan_gain'],
+                                       max_correction_mdeg=v['max_correction_mdeg'],
+                                       enabled=v['closed_loop'])
+        self.scan = build_scan(v, self.dt_s)
+        self.mono = build_monopulse(v, self.dt_s)
+        self.guard = InputGuard(self)
+        self.cmd = None
+        self.tick0 = None
+        self.scan_t0 = 0.0
+        self.samples = 0
+        self.estimates = 0
+        self.last_meas = (0.0, 0.0)
+        self.valid = False
+        self.last_true_error = (0.0, 0.0)
+        self.last_power = 0.0
+        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                         history=HistoryPolicy.KEEP_LAST)
+        self.pub_err = self.create_publisher(RfBeamError, 'rf_beam_error', qos)
+        self.pub_corr = self.create_publisher(PointingCorrection, 'pointing_correction', qos)
+        self.pub_diag = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        self.create_subscription(PointingCommand, 'pointing_command', self._on_command, qos)
+        self.create_subscription(EncoderState, 'encoder', self._on_encoder, qos)
+        self.create_timer(1.0, self._diagnostics)
+        self.get_logger().info(f'rf_sensor: mode {v["mode"]}, closed_loop {v["closed_loop"]}')
+
+    # -- parameters -------------------------------------------------------------------------
+    def _validate(self, candidate: dict, changes: dict) -> str | None:
+        if self.dt_s is None:
+            return None     # start-up: checked in __init__ with the servo rate
+        return validate_all(candidate, self.dt_s)
+
+    def _apply_params(self, t_s: float) -> None:
+        changes = self.params.take_pending()
+        if not changes:
+            return
+        v = self.params.values
+        self.receiver.set_params(beamwidth_mdeg=v['beamwidth_mdeg'], snr_db=v['snr_db'],
+                                 seed=v['seed'])
+        self.rfc.set_params(k=v['rf_gain'], scan_gain=v['scan_gain'],
+                            max_correction_mdeg=v['max_correction_mdeg'],
+                            enabled=v['closed_loop'])
+        if any(k in SCAN_KEYS for k in changes):
+            self.scan = build_scan(v, self.dt_s)
+            self.scan_t0 = t_s          # a new scan starts at its origin
+            self.valid = False
+        if any(k in MONO_KEYS for k in changes) or changes.get('mode') == 'monopulse':
+            self.mono = build_monopulse(v, self.dt_s)
+        self.get_logger().info(f'applied {changes}')
+
+    # -- inputs -----------------------------------------------------------------------------
+    def _on_command(self, msg: PointingCommand) -> None:
+        if not all_finite(msg.az_deg, msg.el_deg, msg.az_rate_deg_s, msg.el_rate_deg_s):
+            self.guard.drop('/pointing_command', 'non-finite value')
+            return
+        if abs(msg.az_deg) > 720.0 or not -90.0 <= msg.el_deg <= 180.0:
+            self.guard.drop('/pointing_command', 'position out of range')
+            return
+        self.cmd = msg
+
+    def _on_encoder(self, msg: EncoderState) -> None:
+        vals = (msg.az_deg, msg.el_deg, msg.beam_az_deg, msg.beam_el_deg)
+        if not all_finite(*vals):
+            self.guard.drop('/encoder', 'non-finite position')
+            return
+        if abs(msg.az_deg) > 720.0 or not -90.0 <= msg.el_deg <= 180.0:
+            self.guard.drop('/encoder', 'position out of range')
+            return
+        if self.cmd is None:
+            return
+        if self.tick0 is None:
+            self.tick0 = msg.tick
+        t_s = (msg.tick - self.tick0) * self.dt_s
+        self._apply_params(t_s)
+        v = self.params.values
+        cmd = self.cmd
+        lead = max(0.0, min(stamp_to_s(msg.header.stamp) - stamp_to_s(cmd.header.stamp), 0.5))
+        c_az = cmd.az_deg + cmd.az_rate_deg_s * lead
+        c_el = cmd.el_deg + cmd.el_rate_deg_s * lead
+        cos_el = max(math.cos(math.radians(c_el)), 0.05)
+        # true target (EL, XEL offsets from the command, mdeg)
+        off_el = v['target_offset_el_mdeg'] + v['target_drift_el_mdeg_s'] * t_s
+        off_xel = v['target_offset_xel_mdeg'] + v['target_drift_xel_mdeg_s'] * t_s
+        if t_s >= v['target_step_time_s']:
+            off_el += v['target_step_el_mdeg']
+            off_xel += v['target_step_xel_mdeg']
+        # true beam and encoder offsets from the command (mdeg)
+        beam_el = 1e3 * (msg.beam_el_deg - c_el)
+        beam_xel = 1e3 * (msg.beam_az_deg - c_az) * cos_el
+        e_el, e_xel = off_el - beam_el, off_xel - beam_xel          # target - beam (eq 12.14)
+        self.last_true_error = (e_el, e_xel)
+        mode = v['mode']
+        scan_el = scan_xel = 0.0
+        if mode == 'monopulse':
+            m_el, m_xel, power = self.mono.step(e_el, e_xel)
+            self.rfc.step(m_el, m_xel)
+            self.last_meas, self.valid = (m_el, m_xel), True
+        elif mode in SCAN_OF_MODE:
+            power = self.receiver.power(e_el, e_xel, t_s)
+            ts = t_s - self.scan_t0
+            a_el = 1e3 * (msg.el_deg - c_el)
+            a_xel = 1e3 * (msg.az_deg - c_az) * cos_el
+            est = self.scan.push(ts, power, a_el, a_xel)
+            if est is not None:
+                self.estimates += 1
+                self.last_meas = (est[0] - self.rfc.el_mdeg, est[1] - self.rfc.xel_mdeg)
+                self.valid = True
+                self.rfc.update_scan(*est)
+            scan_el, scan_xel = self.scan.pattern.offset(ts + self.dt_s)  # next tick's offset
+        else:
+            power = self.receiver.power(e_el, e_xel, t_s)
+            self.valid = False
+        self.last_power = float(power)
+        self.samples += 1
+        out = RfBeamError()
+        out.header.stamp = msg.header.stamp
+        out.method = mode
+        out.el_error_mdeg, out.xel_error_mdeg = self.last_meas
+        out.received_power = float(power)
+        out.valid = self.valid
+        self.pub_err.publish(out)
+        corr = PointingCorrection()
+        corr.header.stamp = msg.header.stamp
+        corr.source = NODE_NAME
+        c_el = self.rfc.el_mdeg if v['closed_loop'] else 0.0
+        c_xel = self.rfc.xel_mdeg if v['closed_loop'] else 0.0
+        corr.az_offset_mdeg = 0.0
+        corr.el_offset_mdeg = scan_el + c_el
+        corr.xel_offset_mdeg = scan_xel + c_xel
+        self.pub_corr.publish(corr)
+
+    def _diagnostics(self) -> None:
+        v = self.params.values
+        level = DiagnosticStatus.OK if self.cmd is not None else DiagnosticStatus.WARN
+        msg = f'mode {v["mode"]}' if self.cmd is not None else 'waiting for /pointing_command'
+        st = DiagnosticState(level, msg, {
+            'mode': v['mode'], 'closed_loop': v['closed_loop'], 'samples': self.samples,
+            'estimates': self.estimates, 'correction_el_mdeg': f'{self.rfc.el_mdeg:.4f}',
+            'correction_xel_mdeg': f'{self.rfc.xel_mdeg:.4f}',
+            'true_error_el_mdeg': f'{self.last_true_error[0]:.4f}',
+            'true_error_xel_mdeg': f'{self.last_true_error[1]:.4f}',
+            'received_power': f'{self.last_power:.5f}'})
+        publish_diagnostics(self, self.pub_diag, NODE_NAME, st, self.guard, self.params)
+
+
+def main(args=None) -> int:
+    return run_node(RfSensorNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

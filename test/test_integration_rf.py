@@ -1,0 +1,108 @@
+"""rf_sensor in the loop: plant + position controller + trajectory + rf_sensor as processes.
+
+The TRUE pointing error (target - RF beam) is computed here from /encoder (beam_az_deg,
+beam_el_deg) and /pointing_command plus the known target offset, independently of the node.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import pytest
+from antenna_interfaces.msg import EncoderState, PointingCommand, RfBeamError
+
+from ros_harness import wait_until
+
+pytestmark = pytest.mark.integration
+
+OFF_EL, OFF_XEL = 4.0, -3.0        # mdeg, target minus command
+RADIUS = 1.55
+PERIOD = 10.0                      # shorter than the book's 60 s for test speed
+EL0 = 45.0
+
+
+def true_errors(enc_msgs, cmd):
+    """(t, e_el, e_xel) in mdeg for each encoder sample, fixed command `cmd`."""
+    cos_el = math.cos(math.radians(cmd.el_deg))
+    out = []
+    for m in enc_msgs:
+        e_el = OFF_EL - 1e3 * (m.beam_el_deg - cmd.el_deg)
+        e_xel = OFF_XEL - 1e3 * (m.beam_az_deg - cmd.az_deg) * cos_el
+        out.append((m.tick / 50.0, e_el, e_xel))
+    return out
+
+
+def window_stats(errs, period_s=None):
+    """(|mean error| over the window, peak |error|); `period_s`: only the last full period."""
+    if period_s is not None:
+        errs = errs[-int(round(period_s * 50)):]
+    n = len(errs)
+    mean_el = sum(e[1] for e in errs) / n
+    mean_xel = sum(e[2] for e in errs) / n
+    peak = max(math.hypot(e[1], e[2]) for e in errs)
+    return math.hypot(mean_el, mean_xel), peak
+
+
+def test_rf_closed_loop_conscan_monopulse_and_bad_params(ros_loop):
+    enc = ros_loop.subscribe(EncoderState, '/encoder')
+    cmds = ros_loop.subscribe(PointingCommand, '/pointing_command')
+    rfe = ros_loop.subscribe(RfBeamError, '/rf_beam_error')
+    ros_loop.start('velocity_loop_plant', {'model': 'dsn34m'})
+    ros_loop.start('position_controller', {'kp': 0.6, 'ki': 0.06})
+    ros_loop.start('trajectory_predict', {'profile': 'fixed', 'az_deg': 0.0, 'el_deg': EL0})
+    ros_loop.start('rf_sensor', {'mode': 'conscan', 'closed_loop': True,
+                                 'scan_period_s': PERIOD, 'conscan_radius_mdeg': RADIUS,
+                                 'target_offset_el_mdeg': OFF_EL,
+                                 'target_offset_xel_mdeg': OFF_XEL})
+    assert wait_until(lambda: len(rfe) > 10 and cmds.last() is not None, 30.0), (
+        'rf_sensor not running:\n' + ros_loop.log('rf_sensor')[-3000:])
+    cmd = cmds.last()
+    t_start = time.monotonic()
+    time.sleep(1.0)
+    first = true_errors(enc.since(t_start), cmd)
+    assert math.hypot(first[0][1], first[0][2]) > 4.0        # initially 5 mdeg off target
+    # conscan: estimates at the end of each 10-s circle; let ~3.5 circles pass
+    time.sleep(3.0 * PERIOD)
+    t0 = time.monotonic()
+    time.sleep(PERIOD + 1.0)
+    centre, peak = window_stats(true_errors(enc.since(t0), cmd), PERIOD)
+    assert centre < 0.2 * RADIUS, f'scan centre error {centre:.3f} mdeg'
+    # the beam circles the target at the (position-loop attenuated) scan radius
+    assert peak < 1.3 * RADIUS, f'peak true error {peak:.3f} mdeg'
+    assert any(m.valid and m.method == 'conscan' for m in rfe.since(t0))
+
+    # switch to monopulse at runtime: the scan stops, the loop stays on target
+    res = ros_loop.set_params('rf_sensor', {'mode': 'monopulse', 'rf_gain': 0.75})
+    assert all(r.successful for r in res), [r.reason for r in res]
+    time.sleep(8.0)
+    t1 = time.monotonic()
+    time.sleep(3.0)
+    centre, peak = window_stats(true_errors(enc.since(t1), cmd))
+    assert peak < 0.3, f'monopulse: true error {peak:.3f} mdeg'
+    assert all(m.method == 'monopulse' for m in rfe.since(t1))
+
+    # and to the sliding-window conscan: bounded all the way (the scan restarts)
+    res = ros_loop.set_params('rf_sensor', {'mode': 'sliding', 'sliding_update_s': 2.0})
+    assert all(r.successful for r in res), [r.reason for r in res]
+    t2 = time.monotonic()
+    time.sleep(PERIOD + 4.0)
+    centre, peak = window_stats(true_errors(enc.since(t2), cmd))
+    centre, _ = window_stats(true_errors(enc.since(t2), cmd), PERIOD)
+    assert peak < 1.5 * RADIUS and centre < 0.3 * RADIUS, (centre, peak)
+
+    # bad parameters are rejected with reasons; the node keeps running
+    bad = [({'conscan_radius_mdeg': 20.0}, 'beamwidth'),
+           ({'scan_period_s': -5.0}, 'period'),
+           ({'rf_gain': math.nan}, 'rf_gain'),
+           ({'mode': 'bogus'}, 'mode'),
+           ({'lissajous_n': 2, 'lissajous_m': 2}, 'n != m')]
+    for change, word in bad:
+        res = ros_loop.set_params('rf_sensor', change)
+        assert not all(r.successful for r in res), change
+        reason = ' '.join(r.reason for r in res if not r.successful)
+        assert word in reason, (change, reason)
+    got = ros_loop.get_params('rf_sensor', ['conscan_radius_mdeg', 'scan_period_s', 'mode'])
+    assert got == {'conscan_radius_mdeg': RADIUS, 'scan_period_s': PERIOD, 'mode': 'sliding'}
+    n = len(rfe)
+    time.sleep(1.0)
+    assert len(rfe) - n > 30

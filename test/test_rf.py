@@ -1,0 +1,171 @@
+"""core.rf: beam power, scans and their estimators, monopulse, RF controller (Ch. 12)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from antenna_pointing.core import rf
+
+DT = 0.02
+
+
+def test_beam_power_half_power_at_half_beamwidth():
+    assert rf.beam_power(0.0, 0.0) == 1.0
+    assert rf.beam_power(8.5, 0.0) == pytest.approx(0.5)          # eq 12.18, h = 17
+    assert rf.beam_power(3.0, 4.0, p0=2.0) == pytest.approx(2 * math.exp(-rf.MU * 25 / 289))
+
+
+@pytest.mark.parametrize("kind", rf.SCAN_KINDS)
+@pytest.mark.parametrize("sliding", [False, True])
+def test_noise_free_scan_recovers_offset_exactly(kind, sliding):
+    pat = rf.book_scan(kind)
+    est = rf.ScanEstimator(pat, DT, sliding=sliding and kind == "conscan", update_s=5.0)
+    s = (0.9, -0.6)
+    got = []
+    for i in range(int(75 / DT)):
+        t = i * DT
+        ae, ax = pat.offset(t)
+        r = est.push(t, rf.beam_power(s[0] - ae, s[1] - ax))
+        if r is not None:
+            got.append(r)
+    assert got
+    for r in got:
+        assert r == pytest.approx(s, abs=1e-9)
+
+
+@pytest.mark.parametrize("kind", rf.SCAN_KINDS)
+def test_exact_for_larger_offsets_and_measured_regressor(kind):
+    pat = rf.book_scan(kind)
+    est = rf.ScanEstimator(pat, DT)
+    t = np.arange(est.samples_per_period) * DT
+    ae, ax = pat.offset(t)
+    ae, ax = 0.8 * ae + 0.3, 0.8 * ax - 0.2      # antenna lags/attenuates the scan, offset centre
+    s = (4.0, 3.0)
+    assert est.estimate(rf.beam_power(s[0] - ae, s[1] - ax), ae, ax) == pytest.approx(s, abs=1e-9)
+
+
+def test_linear_estimator_has_first_order_bias_only():
+    pat = rf.book_scan("conscan")
+    est = rf.ScanEstimator(pat, DT, estimator="linear")
+    t = np.arange(3000) * DT
+    ae, ax = pat.offset(t)
+    s = (0.2, 0.1)
+    e = est.estimate(rf.beam_power(s[0] - ae, s[1] - ax), ae, ax)
+    assert e == pytest.approx(s, rel=0.05)
+
+
+def test_conscan_power_follows_eq_12_20():
+    r, h, T = 1.55, 17.0, 60.0
+    pat = rf.ScanPattern("conscan", r, T)
+    t = np.arange(3000) * DT
+    ae, ax = pat.offset(t)
+    se, sx = 0.3, -0.2
+    p = rf.beam_power(se - ae, sx - ax)
+    w = 2 * math.pi / T
+    pm = 1 - rf.MU / h ** 2 * (r ** 2 + se ** 2 + sx ** 2)                       # eq 12.21
+    p_1220 = pm + 2 * rf.MU * r / h ** 2 * (se * np.cos(w * t) + sx * np.sin(w * t))
+    assert np.max(np.abs(p - p_1220)) < 1e-3      # first-order expansion, eq 12.19 (2nd-order rest)
+    dp = p - p.mean()                              # eq 12.22: the variation is the sinusoid
+    assert np.max(np.abs(dp - (p_1220 - p_1220.mean()))) < 0.02 * np.ptp(dp)
+    # and the variation is a sinusoid of amplitude g |s| (eq 12.22-12.23)
+    g = 2 * rf.MU * r / h ** 2
+    assert (p.max() - p.min()) / 2 == pytest.approx(pm * g * math.hypot(se, sx), rel=0.01)
+    on_target = rf.beam_power(-ae, -ax)
+    assert np.ptp(on_target) < 1e-12              # constant power when on target (Fig. 12.17a)
+
+
+def test_sliding_window_updates_every_dT_after_first_period():
+    pat = rf.ScanPattern("conscan", 1.55, 60.0)
+    est = rf.ScanEstimator(pat, DT, sliding=True, update_s=5.0)
+    times = [i * DT for i in range(int(90 / DT)) if est.push(i * DT, 1.0) is not None]
+    assert times[0] == pytest.approx(60 - DT)
+    assert np.diff(times) == pytest.approx(5.0)
+
+
+def test_monopulse_loop_poles_match_eq_12_9():
+    for k, T, w0, f0, z in ((0.75, 1.592, 0.69, 0.11, 0.46), (1.0, 0.159, 2.51, 0.40, 1.25)):
+        p = rf.monopulse_loop_parameters(k, T)
+        assert p["omega0_rad_s"] == pytest.approx(math.sqrt(k / T), rel=1e-9)
+        assert p["zeta"] == pytest.approx(1 / (2 * math.sqrt(k * T)), rel=1e-9)
+        assert p["omega0_rad_s"] == pytest.approx(w0, rel=0.01)
+        assert p["f0_hz"] == pytest.approx(f0, rel=0.03)
+        assert p["zeta"] == pytest.approx(z, rel=0.01)
+
+
+def test_monopulse_delay_and_linear_detector():
+    det = rf.MonopulseDetector(DT, noise_mdeg=0.0, delay_s=0.1)
+    outs = [det.step(1.0 * i, -1.0 * i)[:2] for i in range(10)]
+    assert outs[5] == pytest.approx((0.0, 0.0))
+    assert outs[6] == pytest.approx((1.0, -1.0))
+
+
+def test_nonlinear_detector_small_error_linear_and_saturates():
+    det = rf.MonopulseDetector(DT, detector="nonlinear", snr_db=math.inf, null_depth_db=math.inf,
+                               noise_mdeg=0.0, delay_s=0.0)
+    el, xel = det.measure(0.2, -0.1)
+    assert (el, xel) == pytest.approx((0.2, -0.1), rel=1e-3)
+    big, _ = det.measure(40.0, 0.0)
+    assert big < det.slope_range_mdeg            # saturates (Fig. 12.10)
+    det.set_params(calib_phase_deg=30.0)         # calibration phase error rotates the error
+    el, xel = det.measure(1.0, 0.0)
+    assert (el, xel) == pytest.approx((math.cos(math.pi / 6), math.sin(math.pi / 6)), rel=5e-3)
+    det.set_params(null_depth_db=30.0)           # coherent leakage: bias at boresight
+    assert det.measure(0.0, 0.0)[0] == pytest.approx(
+        10 ** (-1.5) * det.slope_range_mdeg * math.cos(math.pi / 6))
+
+
+def test_rf_controller_integrates_and_is_bumpless():
+    c = rf.RfBeamController(DT, k=0.75)
+    for _ in range(50):
+        c.step(1.0, -2.0)
+    assert (c.el_mdeg, c.xel_mdeg) == pytest.approx((0.75, -1.5))
+    c.set_params(k=1.0)
+    assert (c.el_mdeg, c.xel_mdeg) == pytest.approx((0.75, -1.5))
+    c.update_scan(2.0, 0.0)
+    assert (c.el_mdeg, c.xel_mdeg) == pytest.approx((2.0, 0.0))
+    c.set_params(enabled=False)
+    c.step(5.0, 5.0)
+    assert c.el_mdeg == pytest.approx(2.0)
+
+
+def test_receiver_noise_from_snr_and_seeded():
+    a = rf.RfReceiver(snr_db=20.0, seed=3)
+    b = rf.RfReceiver(snr_db=20.0, seed=3)
+    pa = a.power(np.zeros(20000), np.zeros(20000))
+    assert np.std(pa) == pytest.approx(0.1, rel=0.03)
+    assert np.array_equal(pa, b.power(np.zeros(20000), np.zeros(20000)))
+    spin = rf.RfReceiver(spin_amplitude=0.1, spin_frequency_hz=0.5)
+    assert spin.power(0.0, 0.0, 0.5) == pytest.approx(1.1)
+
+
+@pytest.mark.parametrize("obj, change, word", [
+    (lambda: rf.ScanEstimator(rf.book_scan("conscan")), {"beamwidth_mdeg": 1.0}, "beamwidth"),
+    (lambda: rf.ScanPattern(), {"period_s": -60.0}, "period_s"),
+    (lambda: rf.ScanPattern(), {"radius_mdeg": math.nan}, "radius_mdeg"),
+    (lambda: rf.ScanPattern("lissajous"), {"n": 4}, "n != m"),
+    (lambda: rf.RfReceiver(), {"snr_db": math.nan}, "snr_db"),
+    (lambda: rf.RfReceiver(), {"bogus": 1}, "unknown"),
+    (lambda: rf.MonopulseDetector(), {"delay_s": -0.1}, "delay_s"),
+    (lambda: rf.MonopulseDetector(), {"calib_phase_deg": 95.0}, "calib_phase_deg"),
+    (lambda: rf.RfBeamController(), {"k": math.nan}, "k"),
+    (lambda: rf.RfBeamController(), {"k": -1.0}, "k"),
+])
+def test_validate_rejects_with_reason_and_keeps_state(obj, change, word):
+    o = obj()
+    before = o.params()
+    reason = o.validate(change)
+    assert reason and word in reason
+    with pytest.raises(ValueError):
+        o.set_params(**change)
+    assert o.params() == before
+
+
+def test_scan_radius_must_be_below_beamwidth():
+    est = rf.ScanEstimator(rf.book_scan("conscan"))
+    with pytest.raises(ValueError, match="beamwidth"):
+        est.set_pattern(radius_mdeg=17.0)
+    assert est.pattern.radius_mdeg == 1.55
+    with pytest.raises(ValueError, match="beamwidth"):
+        rf.ScanEstimator(rf.ScanPattern("conscan", 20.0))

@@ -1,0 +1,93 @@
+"""Ch. 12 scenarios against the book (+-30 % where the model allows; misses asserted as such)."""
+from __future__ import annotations
+
+import pytest
+
+from antenna_pointing.core import scenarios_rf as S
+from antenna_pointing.core.scenario_index import SCENARIOS as ALL
+
+TOL = 0.30
+
+
+@pytest.fixture(scope="module")
+def results():
+    return {}
+
+
+def run(results, name):
+    if name not in results:
+        results[name] = S.SCENARIOS[name].run()
+    return results[name]
+
+
+def close(r, key, tol=TOL):
+    m, b = r["metrics"][key], r["book"][key]
+    assert m == pytest.approx(b, rel=tol), f"{key}: {m:.4g} vs book {b}"
+
+
+def test_registered_in_index():
+    for name in S.SCENARIOS:
+        assert name in ALL
+
+
+def test_table12_1(results):
+    r = run(results, "table12_1_monopulse_loop")
+    for k in ("omega0_rad_s", "f0_hz", "zeta"):
+        for c in ("pi", "lqg"):
+            close(r, f"{k}_{c}")
+            close(r, f"{k}_{c}_bookT", 0.01)
+
+
+def test_table12_2(results):
+    r = run(results, "table12_2_monopulse_critical_gain")
+    close(r, "critical_gain_pi_az")
+    close(r, "critical_gain_lqg_az")
+    close(r, "critical_gain_lqg_el")
+    # known miss: the suite's EL PI loop equals its AZ loop (book EL 16.7)
+    assert r["metrics"]["critical_gain_pi_el"] < 0.5 * r["book"]["critical_gain_pi_el"]
+    for k, v in r["metrics"].items():
+        assert v > 4 * (0.75 if "_pi_" in k else 1.0), "nominal gain must be well below critical"
+
+
+def test_fig12_8(results):
+    r = run(results, "fig12_8_monopulse_errors")
+    close(r, "total_rms_mdeg_pi_nominal")
+    m = r["metrics"]
+    # known miss: LQG total (book < 0.2) is dominated by wind-excited 2-4 Hz structural modes of
+    # the plant model; below 1 Hz the LQG loop does beat the PI loop
+    assert m["total_rms_mdeg_lqg_nominal"] > 0.2
+    assert m["total_rms_mdeg_lqg_nominal_below_1hz"] < 0.7 * m["total_rms_mdeg_pi_nominal_below_1hz"]
+
+
+def test_fig12_11(results):
+    r = run(results, "fig12_11_monopulse_acquisition")
+    m = r["metrics"]
+    assert m["circling_radius_mdeg_snr12"] > 2 * m["circling_radius_mdeg_snr40"]
+    close(r, "mean_beam_el_mdeg_snr40")
+    close(r, "mean_beam_xel_mdeg_snr40")
+    # detector noise alone at 40 dB-Hz matches the book's 0.5 mdeg; 12 dB-Hz gives ~3 (book 5)
+    assert m["circling_radius_mdeg_snr40_detector_only"] == pytest.approx(0.5, rel=TOL)
+    assert 2.0 < m["circling_radius_mdeg_snr12"] < 5.0 * (1 + TOL)
+
+
+def test_tables12_3_4(results):
+    r = run(results, "table12_3_4_scan_position_noise")
+    misses = []
+    for k in r["book"]:
+        m, b = r["metrics"][k], r["book"][k]
+        if abs(m / b - 1) > TOL:
+            misses.append((k, m, b))
+    assert not misses, misses
+
+
+def test_table12_5(results):
+    r = run(results, "table12_5_scan_power_noise")
+    for k in r["book"]:
+        close(r, k)
+
+
+def test_fig12_19(results):
+    r = run(results, "fig12_19_sliding_window")
+    close(r, "time_to_target_s_conscan", 0.05)
+    close(r, "time_to_target_s_sliding", 0.05)
+    close(r, "final_estimate_el_mdeg_conscan", 0.01)

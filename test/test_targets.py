@@ -1,0 +1,325 @@
+"""Targets (core.targets) against the libraries' own results: sgp4 + site transform, erfa.atco13."""
+import math
+import warnings
+
+import erfa
+import numpy as np
+import pytest
+from sgp4.api import Satrec
+
+from antenna_pointing.core.targets import (DSS14, CelestialSource, FixedSource, PredictsSource,
+                                           SampledSource, Site, TleSource, check_tle,
+                                           epoch_to_jd, format_tle, make_source,
+                                           parse_time_utc, refract_el_rad, tabulate)
+from antenna_pointing.core.scenarios_targets import LEO_EPOCH, LEO_TLE
+
+warnings.filterwarnings("ignore", category=erfa.ErfaWarning)
+
+MDEG = 1e-3
+
+
+@pytest.fixture(scope="module")
+def site():
+    return Site(**DSS14)
+
+
+@pytest.fixture(scope="module")
+def tle(site):
+    return TleSource(*LEO_TLE, site, epoch=LEO_EPOCH, refraction=False)
+
+
+def _reference_azel(line1, line2, site, jd1, jd2):
+    """Independent route: sgp4 TEME -> R3(GMST82) (erfa.rz) -> polar motion (erfa.pom00) ->
+    topocentric -> meridian frame (erfa.rz(lon)) -> hour angle/dec -> erfa.hd2ae(phi)."""
+    sat = Satrec.twoline2rv(line1, line2)
+    e, r, _ = sat.sgp4(jd1, jd2)
+    assert e == 0
+    gst = erfa.gmst82(jd1, jd2 + site.dut1_s / 86400.0)
+    r_pef = erfa.rxp(erfa.rz(gst, erfa.ir()), np.array(r))
+    r_itrs = erfa.rxp(erfa.pom00(site.xp_arcsec * math.pi / 648000,
+                                 site.yp_arcsec * math.pi / 648000, 0.0), r_pef)
+    xyz = np.asarray(erfa.gd2gc(1, math.radians(site.lon_deg), math.radians(site.lat_deg),
+                                site.height_m)) / 1000.0
+    rho = erfa.rxp(erfa.rz(math.radians(site.lon_deg), erfa.ir()), r_itrs - xyz)
+    ha = -math.atan2(rho[1], rho[0])
+    dec = math.atan2(rho[2], math.hypot(rho[0], rho[1]))
+    az, el = erfa.hd2ae(ha, dec, math.radians(site.lat_deg))
+    return math.degrees(az) % 360.0, math.degrees(el)
+
+
+@pytest.mark.parametrize("t_s", [540.0, 800.0, 905.0, 921.3, 940.0, 1100.0, 1290.0, 3000.0])
+def test_tle_azel_equals_sgp4_plus_site_transform(tle, site, t_s):
+    s = tle.sample(t_s)
+    j1, j2 = tle.jd(t_s)
+    az, el = _reference_azel(*LEO_TLE, site, j1, float(j2))
+    d_az = (s.az_deg - az + 180.0) % 360.0 - 180.0
+    assert abs(d_az) * math.cos(math.radians(el)) < MDEG
+    assert abs(s.el_deg - el) < MDEG
+
+
+def test_tle_with_polar_motion_and_dut1():
+    site = Site(**{**DSS14, "dut1_s": 0.3, "xp_arcsec": 0.2, "yp_arcsec": 0.35})
+    src = TleSource(*LEO_TLE, site, epoch=LEO_EPOCH, refraction=False)
+    for t in (700.0, 1000.0):
+        j1, j2 = src.jd(t)
+        az, el = _reference_azel(*LEO_TLE, site, j1, float(j2))
+        s = src.sample(t)
+        assert abs(((s.az_deg - az + 180) % 360 - 180) * math.cos(math.radians(el))) < MDEG
+        assert abs(s.el_deg - el) < MDEG
+
+
+def _fd(f, t, h):
+    return (f(t + h) - f(t - h)) / (2 * h)
+
+
+def test_tle_rates_and_accels_equal_finite_differences(tle):
+    t = np.arange(560.0, 1280.0, 3.7)
+    st = tle.evaluate(t)
+    h = 0.01
+    azp = lambda x: np.unwrap(np.degrees(tle._azel_rad(x)[0]), period=360)  # noqa: E731
+    elp = lambda x: np.degrees(tle._azel_rad(x)[1])  # noqa: E731
+    a2 = np.unwrap(np.stack([azp(t - h), azp(t + h)]), axis=0, period=360)
+    az_fd = (a2[1] - a2[0]) / (2 * h)
+    el_fd = _fd(elp, t, h)
+    scale_az = np.max(np.abs(st.az_rate_deg_s))
+    assert np.max(np.abs(st.az_rate_deg_s - az_fd)) < 1e-5 * scale_az + 1e-7
+    assert np.max(np.abs(st.el_rate_deg_s - el_fd)) < 1e-6
+    # accelerations: finite differences of the exact positions (second difference)
+    hh = 0.05
+    a_el = (elp(t + hh) - 2 * elp(t) + elp(t - hh)) / hh ** 2
+    assert np.max(np.abs(st.el_accel_deg_s2 - a_el)) < 1e-4
+    a3 = np.unwrap(np.stack([azp(t - hh), azp(t), azp(t + hh)]), axis=0, period=360)
+    a_az = (a3[2] - 2 * a3[1] + a3[0]) / hh ** 2
+    assert np.max(np.abs(st.az_accel_deg_s2 - a_az)) < 2e-3 * np.max(np.abs(a_az)) + 1e-5
+
+
+def test_tle_refraction_matches_erfa(site):
+    """Our refraction (eraAtioq formula) equals the observed-minus-geometric el of atco13."""
+    el_geo_list, el_obs_list = [], []
+    for dec in np.linspace(-40, 80, 25):
+        kw = dict(pr=0, pd=0, px=0, rv=0)
+        args = (math.radians(100.0), math.radians(dec), 0, 0, 0, 0, 2460389.5, 0.2, 0.0,
+                site.lon_rad, site.lat_rad, site.height_m, 0, 0)
+        _, z0, *_ = erfa.atco13(*args, 0.0, 10.0, 0.5, 35700.0)
+        _, z1, *_ = erfa.atco13(*args, site.effective_pressure_hpa, 10.0, 0.5, 35700.0)
+        el_geo_list.append(math.pi / 2 - z0)
+        el_obs_list.append(math.pi / 2 - z1)
+    el_geo, el_obs = np.array(el_geo_list), np.array(el_obs_list)
+    m = el_geo > math.radians(3)
+    ours = refract_el_rad(el_geo[m], site.refa, site.refb)
+    assert np.max(np.abs(np.degrees(ours - el_obs[m]))) < MDEG
+    src = TleSource(*LEO_TLE, site, epoch=LEO_EPOCH, refraction=True)
+    geo = TleSource(*LEO_TLE, site, epoch=LEO_EPOCH, refraction=False)
+    s, g = src.sample(700.0), geo.sample(700.0)
+    assert 0.005 < s.el_deg - g.el_deg < 0.2
+    assert abs(s.az_deg - g.az_deg) < 1e-9
+
+
+def test_celestial_equals_atco13(site):
+    src = CelestialSource(187.70593, 12.39112, site, "2024-03-20T06:00:00Z",
+                          pm_ra_cosdec_mas_yr=50.0, pm_dec_mas_yr=-30.0, parallax_mas=10.0,
+                          radial_velocity_km_s=20.0)
+    for t in (0.0, 1234.5, 7200.0):
+        j1, j2 = epoch_to_jd("2024-03-20T06:00:00Z")
+        aob, zob, *_ = erfa.atco13(
+            math.radians(187.70593), math.radians(12.39112),
+            50.0 / math.cos(math.radians(12.39112)) * math.pi / 648e6, -30.0 * math.pi / 648e6,
+            0.010, 20.0, j1, j2 + t / 86400, 0.0, site.lon_rad, site.lat_rad, site.height_m,
+            0.0, 0.0, site.effective_pressure_hpa, 10.0, 0.5, 35700.0)
+        s = src.sample(t)
+        el = 90 - math.degrees(zob)
+        assert abs(((s.az_deg - math.degrees(aob) + 180) % 360 - 180)
+                   * math.cos(math.radians(el))) < MDEG
+        assert abs(s.el_deg - el) < MDEG
+
+
+def test_celestial_rates_equal_finite_differences_and_tabulation(site):
+    src = CelestialSource(83.63308, 22.01450, site, "2024-03-20T00:00:00Z")
+    t = np.linspace(0.0, 20000.0, 11)
+    st = src.evaluate(t)
+    h = 0.5
+    a1, e1 = src.position(t + h)
+    a0, e0 = src.position(t - h)
+    az_fd = ((a1 - a0 + 180) % 360 - 180) / (2 * h)
+    assert np.max(np.abs(st.az_rate_deg_s - az_fd)) < 1e-7
+    assert np.max(np.abs(st.el_rate_deg_s - (e1 - e0) / (2 * h))) < 1e-7
+    hh = 20.0
+    ap, ep = src.position(t + hh)
+    am, em = src.position(t - hh)
+    a_el = (ep - 2 * st.el_deg + em) / hh ** 2
+    assert np.max(np.abs(st.el_accel_deg_s2 - a_el)) < 1e-8
+    tab = tabulate(src, 0.0, 3600.0, 10.0)
+    tc = np.linspace(3.3, 3590.0, 37)
+    ex, ta = src.evaluate(tc), tab.evaluate(tc)
+    assert np.max(np.abs((ex.az_deg - ta.az_deg + 180) % 360 - 180)) < 1e-6
+    assert np.max(np.abs(ex.el_deg - ta.el_deg)) < 1e-6
+    assert np.max(np.abs(ex.az_rate_deg_s - ta.az_rate_deg_s)) < 1e-7
+
+
+# ---------------------------------------------------------------------------- bad input
+
+def _corrupt(line, col, ch):
+    return line[:col] + ch + line[col + 1:]
+
+
+@pytest.mark.parametrize("l1,l2,reason", [
+    (_corrupt(LEO_TLE[0], 68, "0"), LEO_TLE[1], "checksum"),
+    (LEO_TLE[0], _corrupt(LEO_TLE[1], 20, "9"), "checksum"),
+    (LEO_TLE[0][:60], LEO_TLE[1], "69 characters"),
+    (LEO_TLE[1], LEO_TLE[0], "must start with"),
+    ("", "", "69 characters"),
+    (LEO_TLE[0], format_tle(12345, LEO_EPOCH, 98.7, 10, 0.001, 0, 0, 14.1)[1], "numbers differ"),
+    (LEO_TLE[0], "2 99001  98.7400 237.9689 0012000  90.0000   0.0000 14.125000xx    1" + "0",
+     "checksum"),
+])
+def test_bad_tle_refused_with_reason(site, l1, l2, reason):
+    with pytest.raises(ValueError, match=reason):
+        TleSource(l1, l2, site)
+
+
+def test_tle_nonnumeric_field_with_valid_checksum(site):
+    l2 = LEO_TLE[1][:52] + "14.12x00000    1"
+    from antenna_pointing.core.targets import tle_checksum
+    l2 = l2[:68] + str(tle_checksum(l2))
+    assert "non-numeric" in check_tle(LEO_TLE[0], l2)
+
+
+def test_format_tle_roundtrip():
+    l1, l2 = format_tle(42, "2024-03-20T12:00:00Z", 51.6, 123.4567, 0.0012345, 45.0, 300.0,
+                        15.5, bstar=-2.5e-5)
+    assert check_tle(l1, l2) is None
+    sat = Satrec.twoline2rv(l1, l2)
+    assert sat.satnum == 42
+    assert math.isclose(math.degrees(sat.inclo), 51.6, abs_tol=1e-9)
+    assert math.isclose(math.degrees(sat.nodeo), 123.4567, abs_tol=1e-9)
+    assert math.isclose(sat.ecco, 0.0012345, abs_tol=1e-12)
+    assert math.isclose(sat.bstar, -2.5e-5, rel_tol=1e-4)
+    assert math.isclose(sat.jdsatepoch + sat.jdsatepochF,
+                        sum(epoch_to_jd("2024-03-20T12:00:00Z")), abs_tol=1e-8)
+
+
+@pytest.mark.parametrize("kw,reason", [
+    (dict(ra_deg=400.0, dec_deg=10.0), "ra_deg"),
+    (dict(ra_deg=10.0, dec_deg=-91.0), "dec_deg"),
+    (dict(ra_deg=float("nan"), dec_deg=10.0), "finite"),
+    (dict(ra_deg="12h", dec_deg=10.0), "real number"),
+    (dict(ra_deg=10.0, dec_deg=90.0, pm_ra_cosdec_mas_yr=5.0), "pole"),
+])
+def test_bad_coordinates_refused(site, kw, reason):
+    with pytest.raises(ValueError, match=reason):
+        CelestialSource(site=site, epoch="2024-03-20T00:00:00Z", **kw)
+
+
+@pytest.mark.parametrize("kw,reason", [
+    (dict(lat_deg=91.0, lon_deg=0.0), "lat_deg"),
+    (dict(lat_deg=0.0, lon_deg=400.0), "lon_deg"),
+    (dict(lat_deg=0.0, lon_deg=0.0, height_m=20000.0), "height_m"),
+    (dict(lat_deg=0.0, lon_deg=0.0, relative_humidity=2.0), "relative_humidity"),
+    (dict(lat_deg=0.0, lon_deg=0.0, pressure_hpa=-5.0), "pressure_hpa"),
+    (dict(lat_deg=0.0, lon_deg=0.0, dut1_s=1.5), "dut1_s"),
+])
+def test_bad_site_refused(kw, reason):
+    with pytest.raises(ValueError, match=reason):
+        Site(**kw)
+
+
+def test_site_validate_keeps_state():
+    s = Site(**DSS14)
+    assert "lat_deg" in s.validate({"lat_deg": 100.0})
+    assert s.validate({"bogus": 1}).startswith("unknown")
+    with pytest.raises(ValueError):
+        s.set_params(lat_deg=100.0)
+    assert s.lat_deg == DSS14["lat_deg"]
+    s.set_params(temperature_c=25.0)
+    assert s.temperature_c == 25.0
+    assert Site.from_params(35.0, -116.0, 1000.0, -1.0).pressure_hpa is None
+
+
+def test_time_parsing():
+    assert epoch_to_jd("2024-080T00:00:00") == parse_time_utc("2024-03-20T00:00:00Z")
+    with pytest.raises(ValueError, match="day of year"):
+        parse_time_utc("2023-366T00:00:00")
+    with pytest.raises(ValueError, match="unrecognised"):
+        parse_time_utc("yesterday")
+
+
+# ---------------------------------------------------------------------------- predicts
+
+def _write(tmp_path, text, name="p.txt"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def test_predicts_doy_times_with_rates(tmp_path, site):
+    src = TleSource(*LEO_TLE, site, epoch=LEO_EPOCH)
+    t = np.arange(600.0, 1200.0, 10.0)
+    st = src.evaluate(t)
+    lines = ["# DSN-style predicts", "time, az_deg, el_deg, az_rate_deg_s, el_rate_deg_s"]
+    for k, tk in enumerate(t):
+        sec = tk % 60
+        mi = int(tk // 60)
+        lines.append(f"2024-080T00:{mi:02d}:{sec:06.3f}, {st.az_deg[k]:.9f}, {st.el_deg[k]:.9f}, "
+                     f"{st.az_rate_deg_s[k]:.9f}, {st.el_rate_deg_s[k]:.9f}")
+    p = _write(tmp_path, "\n".join(lines))
+    pr = PredictsSource.from_file(p, epoch=LEO_EPOCH)
+    assert pr.has_rates and pr.t_start_s == pytest.approx(600.0)
+    tc = np.array([605.0, 700.3, 800.0, 1100.7])   # away from the keyhole
+    ex, ip = src.evaluate(tc), pr.evaluate(tc)
+    assert np.max(np.abs((ex.az_deg - ip.az_deg + 180) % 360 - 180)) < 2e-3
+    assert np.max(np.abs(ex.el_deg - ip.el_deg)) < 1e-3
+    assert pr.check_coverage(600.0, 1190.0) is None
+    assert "not covered" in pr.check_coverage(500.0, 1000.0)
+    assert pr.sample(2000.0).out_of_coverage and pr.sample(2000.0).az_rate_deg_s == 0.0
+
+
+def test_predicts_relative_times_whitespace_and_az_unwrap(tmp_path):
+    rows = [f"{t:.1f} {(350 + 2 * t) % 360:.6f} {30 + 0.1 * t:.6f}" for t in range(0, 20)]
+    pr = PredictsSource.from_file(_write(tmp_path, "\n".join(rows)))
+    assert not pr.has_rates
+    s = pr.sample(5.5)  # crossed North between t = 5 and 6
+    assert s.az_rate_deg_s == pytest.approx(2.0, abs=1e-6)
+    assert s.az_deg == pytest.approx(1.0, abs=1e-6)
+
+
+@pytest.mark.parametrize("text,reason", [
+    ("0 10 20\n60 11 21\n120 12 22\n400 13 23\n460 14 24\n", "gap"),
+    ("0 10 20\n60 11 21\n60 12 22\n120 13 23\n180 14 24\n", "strictly increasing"),
+    ("0 10 20\n60 11 21\n120 12 x\n180 13 23\n", "malformed"),
+    ("0 10 20\n60 11 21 5\n", "3 or 5 columns"),
+    ("0 10 20\n60 11 21\n", "at least 4"),
+    ("0 10 20\n60 11 21\n120 12 95\n180 13 23\n", "el_deg"),
+    ("# nothing\n", "no data rows"),
+])
+def test_bad_predicts_refused(tmp_path, text, reason):
+    with pytest.raises(ValueError, match=reason):
+        PredictsSource.from_file(_write(tmp_path, text))
+
+
+def test_predicts_gap_threshold_parameter(tmp_path):
+    text = "0 10 20\n60 11 21\n120 12 22\n400 13 23\n460 14 24\n"
+    pr = PredictsSource.from_file(_write(tmp_path, text), max_gap_s=300.0)
+    assert pr.t_end_s == 460.0
+    with pytest.raises(ValueError, match="cannot read"):
+        PredictsSource.from_file(tmp_path / "missing.txt")
+
+
+def test_make_source_and_fixed(site):
+    f = make_source("fixed", az_deg=-90.0, el_deg=30.0)
+    s = f.sample(3.0)
+    assert (s.az_deg, s.el_deg, s.az_rate_deg_s) == (270.0, 30.0, 0.0)
+    assert isinstance(make_source("tle", site=site, tle_line1=LEO_TLE[0], tle_line2=LEO_TLE[1]),
+                      TleSource)
+    assert make_source("sine", az_amplitude_deg=1.0).sample(0.0).az_rate_deg_s > 0
+    with pytest.raises(ValueError, match="unknown source_type"):
+        make_source("planet")
+    with pytest.raises(ValueError, match="needs a site"):
+        make_source("tle", tle_line1=LEO_TLE[0], tle_line2=LEO_TLE[1])
+    with pytest.raises(ValueError, match="el_deg"):
+        FixedSource(0.0, 100.0)
+    assert isinstance(tabulate(f, 0, 100, 10), SampledSource)
+
+
+def test_stale_tle_window_refused(tle):
+    assert tle.check_window(0.0, 3600.0) is None
+    assert "days from its epoch" in tle.check_window(0.0, 30 * 86400.0)

@@ -1,0 +1,154 @@
+"""Cable wrap, elevation limits and zenith keyhole planning (core.wrap)."""
+import math
+import warnings
+
+import erfa
+import numpy as np
+import pytest
+
+from antenna_pointing.core.scenarios_targets import LEO_EPOCH, LEO_TLE, WRAP_TLE
+from antenna_pointing.core.targets import (DSS14, CelestialSource, FixedSource, Site,
+                                           TleSource)
+from antenna_pointing.core.wrap import (TrackLimits, TrackRefused, choose_wrap,
+                                        great_circle_deg, plan_axis, plan_track, slew_time_s,
+                                        unwrap_az_deg, visible_intervals, wrap_violations)
+
+warnings.filterwarnings("ignore", category=erfa.ErfaWarning)
+
+
+@pytest.fixture(scope="module")
+def site():
+    return Site(**DSS14)
+
+
+@pytest.fixture(scope="module")
+def leo_plan(site):
+    src = TleSource(*LEO_TLE, site, epoch=LEO_EPOCH)
+    return src, plan_track(src, 0.0, 1800.0, TrackLimits(), current_az_deg=0.0)
+
+
+def test_choose_wrap_pass_crossing_north():
+    az = unwrap_az_deg([318.0, 340.0, 359.0, 10.0, 60.0, 113.0])
+    lim = TrackLimits()
+    w = choose_wrap(az, lim, current_az_deg=250.0)
+    assert w.offset_deg == -360.0 and w.az_start_deg == pytest.approx(-42.0)
+    # two valid branches: the one nearest the antenna wins
+    w2 = choose_wrap(unwrap_az_deg([100.0, 120.0]), lim, current_az_deg=-200.0)
+    assert w2.offset_deg == -360.0 and w2.n_candidates == 2
+    w3 = choose_wrap(unwrap_az_deg([100.0, 120.0]), lim, current_az_deg=90.0)
+    assert w3.offset_deg == 0.0
+    with pytest.raises(TrackRefused, match="does not fit the cable wrap"):
+        choose_wrap(np.linspace(0.0, 600.0, 50), lim)
+
+
+@pytest.mark.parametrize("tle", [LEO_TLE, WRAP_TLE])
+@pytest.mark.parametrize("current_az", [-260.0, 0.0, 265.0])
+def test_wrap_never_violated_over_a_day_of_passes(site, tle, current_az):
+    src = TleSource(*tle, site, epoch=LEO_EPOCH)
+    lim = TrackLimits()
+    t = np.arange(0.0, 86400.0, 20.0)
+    _, el = src.position(t)
+    passes = visible_intervals(t, el, lim.el_min_deg)
+    assert len(passes) >= 3
+    for i0, i1 in passes:
+        if t[i1] - t[i0] < 60:
+            continue
+        plan = plan_track(src, t[i0] - 100.0, t[i1] + 100.0, lim, current_az_deg=current_az)
+        ts = np.arange(plan.t_aos_s - 50.0, plan.t_los_s + 50.0, 1.0)
+        az = np.array([plan.profile.sample(x).az_deg for x in ts])
+        assert wrap_violations(az, lim) == 0
+        assert np.max(np.abs(np.diff(az))) < 10.0   # continuous: no 360-deg jump
+
+
+def test_below_horizon_for_whole_window_refused(site):
+    src = TleSource(*LEO_TLE, site, epoch=LEO_EPOCH)
+    with pytest.raises(TrackRefused, match="below the elevation limits.*max el"):
+        plan_track(src, 2000.0, 5000.0, TrackLimits())
+    south = CelestialSource(10.0, -80.0, site, "2024-03-20T00:00:00Z")   # never rises at 35 N
+    with pytest.raises(TrackRefused, match="elevation limits"):
+        plan_track(south, 0.0, 3600.0, TrackLimits())
+    with pytest.raises(TrackRefused, match="elevation"):
+        plan_track(FixedSource(10.0, 3.0), 0.0, 100.0, TrackLimits())
+    with pytest.raises(TrackRefused, match="days from its epoch"):
+        plan_track(src, 40 * 86400.0, 40 * 86400.0 + 600, TrackLimits())
+
+
+def test_keyhole_plan_within_limits(leo_plan):
+    src, plan = leo_plan
+    lim = TrackLimits()
+    assert plan.keyhole and plan.planned_axes == ("az",)
+    assert plan.required_max_rate_deg_s["az"] > 5.0      # the raw target is not trackable
+    dt = 0.02
+    t = np.arange(plan.t_aos_s, plan.t_los_s, dt)
+    cmd = np.array([[s.az_deg, s.el_deg, s.az_rate_deg_s, s.el_rate_deg_s, s.az_accel_deg_s2,
+                     s.el_accel_deg_s2] for s in map(plan.profile.sample, t)])
+    vmax = lim.plan_margin * lim.az_rate_limit_deg_s
+    amax = lim.plan_margin * lim.az_accel_limit_deg_s2
+    assert np.max(np.abs(cmd[:, 2:4])) <= vmax + 1e-9
+    assert np.max(np.abs(cmd[:, 4:6])) <= amax + 1e-9
+    # the published rates are the derivative of the published positions (no differencing needed)
+    fd = np.diff(cmd[:, 0]) / dt
+    mid = 0.5 * (cmd[1:, 2] + cmd[:-1, 2])
+    assert np.max(np.abs(fd - mid)) < 1e-6
+    assert np.max(np.abs(np.diff(cmd[:, 2]) / dt)) <= amax + 1e-6
+    # reported unavoidable error equals the great-circle error of the plan vs the target
+    tgt = np.array([[s.az_deg, s.el_deg] for s in map(plan.profile.target_sample, t[::50])])
+    err = 1000 * great_circle_deg(cmd[::50, 0], cmd[::50, 1], tgt[:, 0], tgt[:, 1])
+    assert np.max(err) == pytest.approx(plan.max_error_mdeg, rel=0.02)
+    assert 0 < plan.rms_error_mdeg < plan.max_error_mdeg
+
+
+def test_keyhole_plan_beats_rate_limited_following(leo_plan):
+    """The LP plan's max error is below that of simply rate/accel-limiting the target."""
+    from antenna_pointing.core.controller import RateAccelLimiter
+    src, plan = leo_plan
+    lim = TrackLimits()
+    dt = 0.1
+    t = np.arange(plan.t_aos_s, plan.t_los_s, dt)
+    tgt = np.array([[s.az_deg, s.el_deg] for s in map(plan.profile.target_sample, t)])
+    lm = RateAccelLimiter(0.72, 0.36, dt)
+    x = tgt[0, 0]
+    follow = []
+    for az in tgt[:, 0]:
+        u, _, _ = lm.step(1.0 * (az - x))      # P-follow with limits
+        x += u * dt
+        follow.append(x)
+    err_follow = 1000 * great_circle_deg(np.array(follow), tgt[:, 1], tgt[:, 0], tgt[:, 1])
+    assert plan.max_error_mdeg < 0.9 * np.max(err_follow)
+
+
+def test_no_keyhole_when_within_limits(site):
+    src = CelestialSource(187.70593, 12.39112, site, "2024-03-20T06:00:00Z")
+    plan = plan_track(src, 0.0, 1800.0, TrackLimits(), current_az_deg=180.0)
+    assert not plan.keyhole and plan.max_error_mdeg < 1e-6
+    s, e = plan.profile.sample(900.0), src.sample(900.0)
+    assert abs(s.az_deg - e.az_deg) < 1e-9 and s.el_deg == e.el_deg
+
+
+def test_plan_axis_exact_when_feasible_and_rate_limited_when_not():
+    h = 0.5
+    t = np.arange(0, 200, h)
+    r = 10 + 0.3 * t
+    p = plan_axis(0.0, h, r, 0.3, np.ones_like(t), 0.72, 0.36, -270, 270)
+    assert p.max_weighted_error_deg < 1e-6
+    r2 = np.where(t < 50, 0.0, 20.0)          # a jump: the plan moves early and late
+    p2 = plan_axis(0.0, h, r2, 0.0, np.ones_like(t), 0.72, 0.36, -270, 270)
+    assert np.max(np.abs(p2.v)) <= 0.72 + 1e-12 and np.max(np.abs(p2.a)) <= 0.36 + 1e-12
+    assert 9.0 < p2.max_weighted_error_deg < 10.0   # half the jump, minus the early start
+    p3 = plan_axis(0.0, h, r2, 0.0, np.ones_like(t), 0.72, 0.36, -270, 5.0)
+    assert np.max(p3.x) <= 5.0 + 1e-9
+
+
+def test_limits_validate_and_slew_time():
+    lim = TrackLimits()
+    assert "az_min_deg" in lim.validate({"az_min_deg": 300.0})
+    assert "plan_margin" in lim.validate({"plan_margin": 2.0})
+    assert lim.validate({"nope": 1}).startswith("unknown")
+    with pytest.raises(ValueError):
+        lim.set_params(el_min_deg=95.0)
+    assert lim.el_min_deg == 6.0
+    with pytest.raises(ValueError):
+        TrackLimits(az_rate_limit_deg_s=0.0)
+    assert slew_time_s(0, 45, 10, 45, lim) == pytest.approx(10 / 0.8 + 0.8 / 0.4)
+    assert slew_time_s(0, 45, 0.4, 45, lim) == pytest.approx(2 * math.sqrt(0.4 / 0.4))
+    assert great_circle_deg(10.0, 90.0, 200.0, 90.0) == pytest.approx(0.0, abs=1e-9)
