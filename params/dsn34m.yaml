@@ -43,3 +43,24 @@
     sine_az_amplitude_deg: 2.0
     sine_el_amplitude_deg: 1.0
     sine_period_s: 120.0
+
+/wind_disturbance:
+  ros__parameters:
+    mean_speed_kmh: 16.0         # the Table 8.1 wind (Madrid field test, 15-16 km/h)
+    direction_deg: 0.0
+    gust_model: 2                # torque at the drives (Ch. 5.2.2)
+    steady_enabled: true
+    gusts_enabled: true
+    seed: 1
+    output_rate_hz: 50.0
+
+/rf_sensor:
+  ros__parameters:
+    mode: conscan                # Ch. 12.3: conical scan closing the RF beam loop
+    closed_loop: true
+    conscan_radius_mdeg: 1.55
+    scan_period_s: 20.0          # book 60 s; shorter so the one-minute demo sees three circles
+    target_offset_el_mdeg: 2.0   # the true target is off the predicts by this (to be found)
+    target_offset_xel_mdeg: -1.5
+    beamwidth_mdeg: 17.0
+    snr_db: 40.0

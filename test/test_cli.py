@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 SCRIPTS = ('antenna-pointing', 'velocity_loop_plant', 'position_controller', 'trajectory_predict',
-           'wind_disturbance', 'rf_sensor')
+           'wind_disturbance', 'rf_sensor', 'tlc_lookup')
 
 
 @pytest.mark.parametrize('name', SCRIPTS)

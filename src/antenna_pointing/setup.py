@@ -31,6 +31,7 @@ setup(
             'trajectory_predict = antenna_pointing.nodes.trajectory_predict:main',
             'wind_disturbance = antenna_pointing.nodes.wind_disturbance:main',
             'rf_sensor = antenna_pointing.nodes.rf_sensor:main',
+            'tlc_lookup = antenna_pointing.nodes.tlc_lookup:main',
             'antenna-pointing = antenna_pointing.cli:main',
         ],
     },

@@ -2,6 +2,8 @@
 
     antenna-pointing scenario list
     antenna-pointing scenario run NAME [--json] [--plot FILE]
+    antenna-pointing tlc build RECORDING [-o TABLE]      (Ch. 13)
+    antenna-pointing tune lqg [--axis az|el] ...          (Ch. 8.4.3)
 
 Scenarios step the same core objects as the ROS nodes (plant, controller, trajectory),
 deterministically and faster than real time. `--json` prints one JSON object
@@ -76,8 +78,25 @@ def cmd_scenario(args) -> int:
     return 0
 
 
+TOOLS = {
+    'tlc': ('antenna_pointing.tlc_cli', 'track-level compensation table: tlc build RECORDING'),
+    'tune': ('antenna_pointing.tune_cli', 'LQG fine tuning (Ch. 8.4.3): tune lqg'),
+}
+
+
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog='antenna-pointing', description=__doc__.splitlines()[0])
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv and argv[0] in TOOLS:
+        import importlib
+        try:
+            tool = importlib.import_module(TOOLS[argv[0]][0])
+        except ModuleNotFoundError:
+            print(f'error: {argv[0]} is not available in this installation', file=sys.stderr)
+            return 2
+        return tool.main(argv[1:])
+    ap = argparse.ArgumentParser(prog='antenna-pointing', description=__doc__.splitlines()[0],
+                                 epilog='tools: ' + '; '.join(f'{k}: {v[1]}'
+                                                              for k, v in TOOLS.items()))
     sub = ap.add_subparsers(dest='command', required=True)
     sc = sub.add_parser('scenario', help='batch scenarios of the book figures')
     sc.add_argument('action', choices=('list', 'run'))

@@ -20,7 +20,8 @@ import threading
 import time
 from pathlib import Path
 
-NODES = ('velocity_loop_plant', 'position_controller', 'trajectory_predict')
+NODES = ('velocity_loop_plant', 'position_controller', 'wind_disturbance', 'rf_sensor',
+         'trajectory_predict')
 
 
 def default_params_file() -> Path | None:
@@ -81,7 +82,7 @@ def main(argv=None) -> int:
 
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
-    from antenna_interfaces.msg import ServoState
+    from antenna_interfaces.msg import EncoderState, PointingCommand, RfBeamError, ServoState
     from diagnostic_msgs.msg import DiagnosticArray
 
     params_file = args.params_file or default_params_file()
@@ -110,6 +111,31 @@ def main(argv=None) -> int:
         for st in a.status:
             diag[st.name] = {kv.key: kv.value for kv in st.values}
 
+    offsets = rf_offsets(params_file)
+    beam_rows = []     # (t, true EL error, true XEL error) in mdeg: target - RF beam
+    rf_rows = []       # (t, measured EL, XEL) in mdeg
+    last_cmd = {}
+
+    def on_cmd(m: PointingCommand):
+        last_cmd['az'], last_cmd['el'] = m.az_deg, m.el_deg
+
+    def on_enc(m: EncoderState):
+        if 'az' not in last_cmd:
+            return
+        el_err = 1000.0 * (last_cmd['el'] - m.beam_el_deg) + offsets[0]
+        xel_err = (1000.0 * (last_cmd['az'] - m.beam_az_deg) * math.cos(math.radians(m.el_deg))
+                   + offsets[1])
+        with lock:
+            beam_rows.append((time.monotonic(), el_err, xel_err))
+
+    def on_rf(m: RfBeamError):
+        if m.valid:
+            with lock:
+                rf_rows.append((time.monotonic(), m.el_error_mdeg, m.xel_error_mdeg))
+
+    node.create_subscription(PointingCommand, '/pointing_command', on_cmd, 100)
+    node.create_subscription(EncoderState, '/encoder', on_enc, 100)
+    node.create_subscription(RfBeamError, '/rf_beam_error', on_rf, 100)
     node.create_subscription(ServoState, '/servo_state', on_state, 100)
     node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 50)
     ex = SingleThreadedExecutor()
@@ -119,11 +145,11 @@ def main(argv=None) -> int:
 
     # the loop first (plant and controller holding), then the trajectory: its profile time
     # starts when the loop can follow it
-    procs = start_nodes(params_file, log_dir, {}, nodes=NODES[:2])
+    procs = start_nodes(params_file, log_dir, {}, nodes=NODES[:-1])
     t_start = time.monotonic()
     while not rows and time.monotonic() - t_start < 30.0:
         time.sleep(0.1)
-    start_nodes(params_file, log_dir, {}, nodes=NODES[2:], procs=procs)
+    start_nodes(params_file, log_dir, {}, nodes=NODES[-1:], procs=procs)
     t_track = None
     interrupted = False
     try:
@@ -156,8 +182,46 @@ def main(argv=None) -> int:
     print()
     with lock:
         data = [r for r in rows if t_track is not None and r[0] >= t_track]
+    with lock:
+        beams = [r for r in beam_rows if t_track is not None and r[0] >= t_track]
+        rfs = list(rf_rows)
     ok = summarize(data, diag, codes, args.out, interrupted)
+    summarize_beam(beams, rfs, offsets, diag)
     return 0 if ok else 1
+
+
+def rf_offsets(params_file) -> tuple[float, float]:
+    """The true-target offset (EL, XEL mdeg) the rf_sensor is configured with."""
+    try:
+        import yaml
+        p = yaml.safe_load(open(params_file))['/rf_sensor']['ros__parameters']
+        return float(p.get('target_offset_el_mdeg', 0.0)), float(p.get('target_offset_xel_mdeg',
+                                                                        0.0))
+    except Exception:
+        return 0.0, 0.0
+
+
+def summarize_beam(beams, rfs, offsets, diag) -> None:
+    """RF beam pointing: the true error (target - beam) early and late, and the RF estimates."""
+    wind = diag.get('wind_disturbance', {})
+    if beams:
+        t0, t1 = beams[0][0], beams[-1][0]
+        def rms(rows):
+            if not rows:
+                return float('nan'), float('nan')
+            return tuple(math.sqrt(sum(r[i] ** 2 for r in rows) / len(rows)) for i in (1, 2))
+        first = rms([r for r in beams if r[0] < t0 + 10.0])
+        tail = [r for r in beams if r[0] > t1 - 20.0]
+        centre = (sum(r[1] for r in tail) / len(tail), sum(r[2] for r in tail) / len(tail))
+        print(f'  RF beam pointing error, true target - beam (target offset EL {offsets[0]:g}, '
+              f'XEL {offsets[1]:g} mdeg): first 10 s rms EL {first[0]:.3f} / XEL '
+              f'{first[1]:.3f} mdeg; scan centre over the last 20 s EL {centre[0]:.3f} / XEL '
+              f'{centre[1]:.3f} mdeg (the beam circles it at the scan radius)')
+    print(f'  rf_sensor estimates: {len(rfs)}'
+          + (f', last EL {rfs[-1][1]:.3f} / XEL {rfs[-1][2]:.3f} mdeg' if rfs else ''))
+    if wind:
+        print('  wind: ' + ', '.join(f'{k} {v}' for k, v in wind.items()
+                                     if k in ('mean_speed_m_s', 'gust_model', 'direction_deg')))
 
 
 def _spin(ex):

@@ -12,7 +12,8 @@ from __future__ import annotations
 import importlib
 
 NODE_MODULES = {
-    'velocity_loop_plant': ('antenna_pointing.nodes.velocity_loop_plant', ('PARAMS',)),
+    'velocity_loop_plant': ('antenna_pointing.nodes.velocity_loop_plant',
+                            ('PARAMS', 'TRACK_PARAMS')),
     'position_controller': ('antenna_pointing.nodes.position_controller',
                             ('CONTROLLER_PARAMS', 'NODE_PARAMS')),
     'trajectory_predict': ('antenna_pointing.nodes.trajectory_predict', ('PARAMS',)),
@@ -30,7 +31,7 @@ def node_params(node: str):
         return None
     specs = []
     for a in attrs:
-        specs += list(getattr(mod, a))
+        specs += list(getattr(mod, a, ()))
     return specs
 
 

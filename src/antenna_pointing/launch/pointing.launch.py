@@ -1,4 +1,4 @@
-"""Start the pointing loop the demo starts: plant, position controller, trajectory.
+"""Start the pointing loop the demo starts: plant, position controller, wind, RF sensor, trajectory.
 
     ros2 launch antenna_pointing pointing.launch.py [params_file:=/path/to/dsn34m.yaml]
 
@@ -12,7 +12,8 @@ from launch.actions import DeclareLaunchArgument
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-NODES = ('velocity_loop_plant', 'position_controller', 'trajectory_predict')
+NODES = ('velocity_loop_plant', 'position_controller', 'wind_disturbance', 'rf_sensor',
+         'trajectory_predict')
 
 
 def generate_launch_description():

@@ -32,19 +32,21 @@ Alidade geometry (documented model, not given by the book in this detail)
       sideways at the inclinometers 3 and 4, a distance ``L`` apart.
 
     ``y_gain`` (default :data:`Y_STRUCTURAL_GAIN`) is the amplification of the elevation-axis
-    tilt at the top of the alidade (the elevation bearings sit high on the towers); with the
-    rigid-frame value 1 the generated tables are ~2x smaller in Y than Fig. 13.8 (Y ~ +-10 mdeg
-    for a 1.2-mm track) -- the value is a calibration to Fig. 13.8, see :data:`Y_STRUCTURAL_GAIN`.
+    tilt at the top of the alidade over the roll of the lower frames (the elevation bearings sit
+    high on the towers, which bend sideways).  With the rigid value 1 a rigid 4-wheel alidade on
+    a 90-deg-symmetric layout gives X and Y of the same size (~7 mdeg p-p for a 1.2-mm track),
+    while Fig. 13.8 shows X "comparatively small" (~+-5 mdeg) and Y ~ +-10 mdeg: the default 3
+    is a calibration to Fig. 13.8, not a book value.
 
 Inclinometers (Fig. 13.2, Fig. 13.3: "x-tilt" = rotation about the inclinometer y-axis)
     All four are aligned with the alidade axes, so the azimuth-axis tilt appears in every one
     as ``a cos(e + phi)`` in x and ``a sin(e + phi)`` in y (eq 13.1).  1 and 2: at the top by the
-    elevation bearings (``alpha_1x = Y + s``, ``alpha_2x = Y - s`` with a local side-bending
-    ``s`` that cancels in the average of eq 13.11; ``alpha_2y = X``, ``alpha_1y = X + s``);
-    3 and 4: at height ``H`` on the front and rear frames (``alpha_3x = r_F * y_gain +
-    c``, ``alpha_4x = r_R * y_gain + c``... more precisely chosen so that eq 13.14 returns
-    ``Z`` exactly: ``alpha_3x - alpha_4x = (L/H) Z``), ``alpha_3y = alpha_4y = X``.  Each
-    channel gets white Gaussian noise of ``noise_mdeg`` (1 sigma).
+    elevation bearings, ``alpha_1x = Y + s``, ``alpha_2x = Y - s`` (a local side bending ``s``
+    that cancels in the average of eq 13.11), ``alpha_2y = X`` (eq 13.10), ``alpha_1y = X + s``;
+    3 and 4: low on the front and rear frames, ``alpha_3x = r_F``, ``alpha_4x = r_R`` (so the
+    2.5-mm shim under a front wheel gives exactly 14.8 mdeg at inclinometer 3, and eq 13.14
+    returns Z), ``alpha_3y = alpha_4y = X``.  Each channel gets white Gaussian noise of
+    ``inclinometer_noise_mdeg`` (1 sigma; the book's raw data are "extremely noisy", Fig. 13.5).
 
 Pointing effect on the true RF beam (Ch. 13.5)
     ``dEL = X`` (eq 13.16) and ``dXEL = Z cos(EL) - Y sin(EL)`` (eq 13.17).  The Z part is an
@@ -73,7 +75,7 @@ __all__ = [
     "SHIM_MM", "SHIM_TILT_MDEG", "K_MDEG_PER_MM", "H_M", "L_M", "H_OVER_L",
     "WHEEL_ANGLES_DEG", "Y_STRUCTURAL_GAIN", "PROFILE_STEP_DEG",
     "TrackProfile", "AxisTilt", "TrackConfig", "TrackModel", "validate_track_config",
-    "pointing_error_mdeg", "beam_offsets_deg",
+    "pointing_error_mdeg", "beam_offsets_deg", "PeriodicInterp",
 ]
 
 #: Shim experiment (Ch. 13.2): a 2.5-mm shim under a wheel gave 14.8 mdeg x-tilt (inclinometer 3).
@@ -86,19 +88,41 @@ L_M = 12.396
 H_OVER_L = H_M / L_M
 #: Wheel trucks (front-right, rear-right, rear-left, front-left) re the azimuth angle (deg).
 WHEEL_ANGLES_DEG = (45.0, 135.0, 225.0, 315.0)
+_WHEEL_ANGLES = np.asarray(WHEEL_ANGLES_DEG)
 #: Amplification of the elevation-axis tilt at the top of the alidade (calibrated so that
 #: generated tables have Y of the size of Fig. 13.8, ~ +-10 mdeg for a 1.2-mm p-p track).
-Y_STRUCTURAL_GAIN = 2.0
+Y_STRUCTURAL_GAIN = 3.0
 #: Local side bending of inclinometers 1/2 as a fraction of the frame differential roll.
 _SIDE_BENDING = 0.2
 #: Resolution of generated profiles (deg of track angle).
 PROFILE_STEP_DEG = 0.05
-_WHEEL_FOOTPRINT_DEG = 0.25      # Gaussian smoothing (1 sigma) of a generated profile
+_WHEEL_FOOTPRINT_DEG = 0.5       # Gaussian smoothing (1 sigma) of a generated profile (wheel/bogie)
+_GAP_WIDTH_DEG = 1.0             # 1-sigma width of a joint dip as the bogie passes it
 _MAX_PROFILE_GAP_DEG = 10.0
 
 
 def _wrap360(az_deg):
     return np.mod(np.asarray(az_deg, dtype=float), 360.0)
+
+
+class PeriodicInterp:
+    """Linear interpolation of a 360-deg periodic table, continuous across the 360/0 seam.
+
+    Equivalent to ``np.interp(x, xp, fp, period=360)`` but the wrap-around point is appended
+    once (that call sorts the table at every evaluation, too slow at the servo rate).
+    ``xp`` strictly increasing within ``[0, 360)``.
+    """
+
+    def __init__(self, xp, *fps):
+        xp = np.asarray(xp, dtype=float)
+        self._x0 = float(xp[0])
+        self._xp = np.append(xp, xp[0] + 360.0)
+        self._fps = [np.append(np.asarray(f, dtype=float), f[0]) for f in fps]
+
+    def __call__(self, x):
+        a = self._x0 + np.mod(np.asarray(x, dtype=float) - self._x0, 360.0)
+        out = [np.interp(a, self._xp, f) for f in self._fps]
+        return out[0] if len(out) == 1 else tuple(out)
 
 
 # --------------------------------------------------------------------------------------------
@@ -122,6 +146,7 @@ class TrackProfile:
         self.az_deg = az
         self.height_mm = h
         self.source = source
+        self._interp = PeriodicInterp(az, h)
 
     @classmethod
     def generate(cls, seed: int = 0, pp_mm: float = 1.2, n_segments: int = 16,
@@ -130,9 +155,9 @@ class TrackProfile:
         """A seeded random track: segments with gaps and random unevenness, ``pp_mm`` p-p.
 
         Each of ``n_segments`` equal segments gets a random offset, slope and a smooth random
-        bump (two half-sine harmonics over the segment); each joint a gap dip (Gaussian, 0.4 deg
+        bump (two half-sine harmonics over the segment); each joint a gap dip (Gaussian, 1 deg
         wide) of up to ``gap_depth_fraction`` of the unevenness.  The sum is smoothed over the
-        wheel footprint (Gaussian, 0.25 deg), the mean and the once-per-revolution (planar)
+        wheel/bogie footprint (Gaussian, 0.5 deg), the mean and the once-per-revolution (planar)
         component are removed (that part is the azimuth-axis tilt, Ch. 13.3) and the result is
         scaled to ``pp_mm`` peak-to-peak (Fig. 13.4: 1.2 mm).
         """
@@ -160,7 +185,7 @@ class TrackProfile:
         depth = gap_depth_fraction * scale0 * rng.uniform(0.3, 1.0, n_segments)
         for j in range(n_segments):
             d = (az - j * seg_len + 180.0) % 360.0 - 180.0
-            h -= depth[j] * np.exp(-0.5 * (d / 0.4) ** 2)
+            h -= depth[j] * np.exp(-0.5 * (d / _GAP_WIDTH_DEG) ** 2)
         h = gaussian_filter1d(h, _WHEEL_FOOTPRINT_DEG / (360.0 / n), mode="wrap")
         h = _remove_planar(h)
         pp = np.ptp(h)
@@ -187,7 +212,7 @@ class TrackProfile:
 
     def height(self, theta_deg) -> np.ndarray:
         """Track height [mm] at track angle(s) ``theta_deg`` (periodic linear interpolation)."""
-        return np.interp(_wrap360(theta_deg), self.az_deg, self.height_mm, period=360.0)
+        return self._interp(theta_deg)
 
     @property
     def pp_mm(self) -> float:
@@ -284,7 +309,7 @@ class TrackConfig:
     axis_tilt_mdeg: float = 4.2
     axis_tilt_phase_deg: float = 274.5
     track_file: str = ""
-    inclinometer_noise_mdeg: float = 2.0
+    inclinometer_noise_mdeg: float = 4.0
     noise_seed: int = 0
     y_gain: float = Y_STRUCTURAL_GAIN
     axis_tilt_in_beam: bool = False
@@ -373,8 +398,8 @@ class TrackModel:
     # -- geometry ------------------------------------------------------------------------
     def _frames(self, az_deg):
         az = np.asarray(az_deg, dtype=float)
-        h = [self.profile.height(az + b) for b in WHEEL_ANGLES_DEG]   # FR, RR, RL, FL
-        h_fr, h_rr, h_rl, h_fl = h
+        h = self.profile.height(az[..., None] + _WHEEL_ANGLES)           # (..., 4)
+        h_fr, h_rr, h_rl, h_fl = (h[..., i] for i in range(4))
         k = K_MDEG_PER_MM
         r_f = k * (h_fl - h_fr)           # roll of the front frame (about y)
         r_r = k * (h_rl - h_rr)           # roll of the rear frame
@@ -403,10 +428,7 @@ class TrackModel:
         x, y, z = self.rotations(az)
         s = _SIDE_BENDING * (r_f - r_r)              # local side bending, cancels in eq 13.11
         tx, ty = self.tilt.harmonics(az)
-        mean_roll = y                                 # lower frames roll about the mean ...
-        a3 = mean_roll + 0.5 * z / H_OVER_L           # ... differentially by (L/H) Z (eq 13.14)
-        a4 = mean_roll - 0.5 * z / H_OVER_L
-        xs = np.stack([y + s, y - s, a3, a4], axis=-1) + tx[..., None]
+        xs = np.stack([y + s, y - s, r_f, r_r], axis=-1) + tx[..., None]
         ys = np.stack([x + s, x, x, x], axis=-1) + ty[..., None]
         sd = self._cfg.inclinometer_noise_mdeg
         if noise and sd > 0:
@@ -444,6 +466,28 @@ class TrackModel:
         return replace(sample, az_deg=sample.az_deg + off["encoder_az"],
                        beam_az_deg=sample.beam_az_deg + off["beam_az"],
                        beam_el_deg=sample.beam_el_deg + off["beam_el"])
+
+    def simulate_slew(self, rate_deg_s: float = 0.05, sample_rate_hz: float = 1.0,
+                      az0_deg: float = 0.0, span_deg: float = 360.0,
+                      noise: bool = True) -> dict:
+        """Inclinometer record of a constant-rate azimuth slew (Ch. 13.2: 0.05 deg/s).
+
+        Kinematic: the azimuth servo holds the *encoder* on the ramp ``e = az0 + rate t`` (the
+        slew is slow; servo errors at 0.05 deg/s are far below the inclinometer noise), and
+        since the encoder reads the drive azimuth plus the twist Z (Fig. 13.11) the wheels are
+        at track angle ``e - Z``.  Returns arrays ``t_s``, ``az_deg`` (encoder), ``x_mdeg``,
+        ``y_mdeg`` (``(n, 4)``) -- the recording format of :mod:`antenna_pointing.core.tlc`.
+        """
+        if not (rate_deg_s != 0 and math.isfinite(rate_deg_s)):
+            raise ValueError(f"rate_deg_s must be finite and non-zero (got {rate_deg_s})")
+        if not (sample_rate_hz > 0 and math.isfinite(sample_rate_hz)):
+            raise ValueError(f"sample_rate_hz must be > 0 (got {sample_rate_hz})")
+        n = int(math.floor(abs(span_deg / rate_deg_s) * sample_rate_hz)) + 1
+        t = np.arange(n) / sample_rate_hz
+        e = az0_deg + rate_deg_s * t
+        _, _, z = self.rotations(e)
+        x, y = self.inclinometers(e - 1e-3 * z, noise=noise)
+        return {"t_s": t, "az_deg": e, "x_mdeg": x, "y_mdeg": y}
 
     def as_dict(self) -> dict:
         return asdict(self._cfg)

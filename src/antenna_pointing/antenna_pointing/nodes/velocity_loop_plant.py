@@ -10,6 +10,15 @@ Topics
   sub /wind_disturbance   antenna_interfaces/WindDisturbance  drive torque N m (wind models 2 and
                           steady), velocity-loop input deg/s (model 3); zero when stale
   pub /encoder            antenna_interfaces/EncoderState     deg, deg/s, servo rate
+  pub /inclinometers      antenna_interfaces/Inclinometers    mdeg, inclinometer_rate_hz (only
+                          with track_enabled)
+
+Azimuth track (Ch. 13, `core.track.TrackModel`; parameters track_*, axis_tilt_*,
+inclinometer_*): with track_enabled the uneven azimuth track tilts the alidade by X, Y, Z(az):
+the azimuth encoder reads +Z (the twist is above the encoder, so the az servo removes it,
+Fig. 13.11), the true RF beam (beam_az_deg/beam_el_deg) gets +Z in az, +X in el and -Y sin(EL)
+in cross-elevation (eq 13.16-13.17); the four alidade inclinometers (Fig. 13.2, with the
+azimuth-axis tilt and noise) are published on /inclinometers. Default off: unchanged behaviour.
   pub /joint_states       sensor_msgs/JointState              rad, rad/s (REP 103), servo rate
   pub /diagnostics        diagnostic_msgs/DiagnosticArray     1 Hz
 """
@@ -17,13 +26,14 @@ from __future__ import annotations
 
 import math
 
-from antenna_interfaces.msg import EncoderState, VelocityCommand, WindDisturbance
+from antenna_interfaces.msg import EncoderState, Inclinometers, VelocityCommand, WindDisturbance
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy
 from sensor_msgs.msg import JointState
 
 from antenna_pointing.core.plant import PlantConfig, VelocityLoopPlant
+from antenna_pointing.core.track import TrackConfig, TrackModel
 from antenna_pointing.nodes.common import (DiagnosticState, InputGuard, LatencyStats,
                                            ParameterBridge,
                                            ParamSpec, StartupError, all_finite,
@@ -62,6 +72,35 @@ PARAMS = [
     ParamSpec('wind_timeout_s', 1.0, 'Wind disturbance older than this is dropped (zero wind).',
               min=0.01, max=60.0),
 ]
+TRACK_PARAMS = [
+    ParamSpec('track_enabled', False, 'Azimuth track unevenness (Ch. 13): alidade rotations '
+              'X, Y, Z(az) enter the azimuth encoder (Z) and the true beam (X, -Y sin EL, Z); '
+              'inclinometers published on /inclinometers.'),
+    ParamSpec('track_seed', 0, 'Seed of the generated track profile (and of the inclinometer '
+              'noise).', min=0, max=2**31 - 1),
+    ParamSpec('track_unevenness_pp_mm', 1.2, 'Peak-to-peak unevenness of the generated track '
+              '(Fig. 13.4: 1.2 mm); tilt scaling 14.8 mdeg per 2.5 mm (shim, Ch. 13.2).',
+              min=0.0, max=50.0),
+    ParamSpec('axis_tilt_mdeg', 4.2, 'Azimuth-axis tilt amplitude a (Ch. 13.3: 4.2 mdeg); seen '
+              'by the inclinometers (eq 13.1).', min=0.0, max=1000.0),
+    ParamSpec('axis_tilt_phase_deg', 274.5, 'Azimuth-axis tilt phase phi (Ch. 13.3: 274.5 deg).',
+              min=-360.0, max=720.0),
+    ParamSpec('track_file', '', 'Track profile CSV (az_deg,height_mm); empty = generated from '
+              'track_seed and track_unevenness_pp_mm. A bad file is refused with its reason.'),
+    ParamSpec('inclinometer_noise_mdeg', 4.0, 'Inclinometer noise, 1 sigma per channel '
+              '(Fig. 13.5: "extremely noisy").', min=0.0, max=1000.0),
+    ParamSpec('inclinometer_rate_hz', 10.0, 'Inclinometer publication rate.', min=0.1,
+              max=1000.0),
+]
+TRACK_KEYS = {'track_seed': 'track_seed', 'track_unevenness_pp_mm': 'track_unevenness_pp_mm',
+              'axis_tilt_mdeg': 'axis_tilt_mdeg', 'axis_tilt_phase_deg': 'axis_tilt_phase_deg',
+              'track_file': 'track_file', 'inclinometer_noise_mdeg': 'inclinometer_noise_mdeg'}
+
+
+def track_config(values: dict) -> TrackConfig:
+    """Core track configuration from the node parameters (noise seed = track_seed)."""
+    return TrackConfig(noise_seed=values['track_seed'],
+                       **{TRACK_KEYS[k]: values[k] for k in TRACK_KEYS})
 #: Disturbances beyond these are garbage: dropped (N m, deg/s).
 MAX_WIND_TORQUE_NM = 1e8
 MAX_WIND_VELOCITY_DEG_S = 10.0
@@ -78,13 +117,17 @@ class VelocityLoopPlantNode(Node):
 
     def __init__(self):
         super().__init__(NODE_NAME)
-        self.params = ParameterBridge(self, PARAMS, self._validate)
+        self.params = ParameterBridge(self, PARAMS + TRACK_PARAMS, self._validate)
         v = self.params.values
         try:
             self.plant = VelocityLoopPlant(plant_config(v), az_deg=v['initial_az_deg'],
                                            el_deg=v['initial_el_deg'])
+            self.track = TrackModel(track_config(v))
         except ValueError as exc:
             raise StartupError(str(exc)) from exc
+        self.track_enabled = v['track_enabled']
+        self.last_sample = None
+        self.incl_timer = None
         self.dt_s = 1.0 / v['servo_rate_hz']
         self.guard = InputGuard(self)
         self.cmd_az = 0.0
@@ -104,11 +147,13 @@ class VelocityLoopPlantNode(Node):
         self.pub_enc = self.create_publisher(EncoderState, 'encoder', qos)
         self.pub_js = self.create_publisher(JointState, 'joint_states', 10)
         self.pub_diag = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        self.pub_incl = self.create_publisher(Inclinometers, 'inclinometers', 10)
         self.create_subscription(VelocityCommand, 'velocity_command', self._on_command, qos)
         self.create_subscription(WindDisturbance, 'wind_disturbance', self._on_wind, qos)
         self.wind: dict | None = None
         self.wind_rx_s = -1e18
         self.timer = self.create_timer(self.dt_s, self._tick)
+        self._start_inclinometer_timer(v['inclinometer_rate_hz'])
         self.create_timer(1.0, self._diagnostics)
         self.get_logger().info(
             f'{v["model"]} plant at {v["servo_rate_hz"]:g} Hz servo / '
@@ -116,9 +161,18 @@ class VelocityLoopPlantNode(Node):
 
     # -- parameters -------------------------------------------------------------------------
     def _validate(self, candidate: dict, changes: dict) -> str | None:
+        if not hasattr(self, 'plant'):
+            return None  # at start-up the constructors validate the whole config
+        track_changes = {TRACK_KEYS[k]: candidate[k] for k in TRACK_KEYS if k in changes}
+        if 'track_seed' in changes:
+            track_changes['noise_seed'] = candidate['track_seed']
+        if track_changes:
+            reason = self.track.validate(track_changes)
+            if reason:
+                return reason
         plant_changes = {k: candidate[k] for k in PLANT_KEYS if k in changes}
-        if not plant_changes or not hasattr(self, 'plant'):
-            return None  # at start-up the plant constructor validates the whole config
+        if not plant_changes:
+            return None
         return self.plant.validate(plant_changes)
 
     def _apply_params(self) -> None:
@@ -127,6 +181,39 @@ class VelocityLoopPlantNode(Node):
         if plant_changes:
             self.plant.set_params(**plant_changes)
             self.get_logger().info(f'applied {plant_changes}')
+        track_changes = {TRACK_KEYS[k]: v for k, v in changes.items() if k in TRACK_KEYS}
+        if 'track_seed' in changes:
+            track_changes['noise_seed'] = changes['track_seed']
+        if track_changes:
+            try:
+                self.track.set_params(**track_changes)
+                self.get_logger().info(f'track: applied {track_changes}')
+            except ValueError as exc:   # e.g. the track file changed since it was validated
+                self.get_logger().error(f'track change refused: {exc}')
+        if 'track_enabled' in changes:
+            self.track_enabled = changes['track_enabled']
+            self.get_logger().info(f'track {"enabled" if self.track_enabled else "disabled"}')
+        if 'inclinometer_rate_hz' in changes:
+            self._start_inclinometer_timer(changes['inclinometer_rate_hz'])
+
+    def _start_inclinometer_timer(self, rate_hz: float) -> None:
+        if self.incl_timer is not None:
+            self.destroy_timer(self.incl_timer)
+        self.incl_timer = self.create_timer(1.0 / rate_hz, self._publish_inclinometers)
+
+    def _publish_inclinometers(self) -> None:
+        """Four two-axis inclinometers at the alidade (Fig. 13.2) at the plant's azimuth."""
+        if not self.track_enabled or self.last_sample is None:
+            return
+        x, y = self.track.inclinometers(self.last_sample.az_deg)
+        msg = Inclinometers()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.frame_id = 'alidade'
+        msg.az_deg = self.last_sample.az_deg + 1e-3 * float(self.track.rotations(
+            self.last_sample.az_deg)[2])          # the azimuth encoder (sees Z)
+        msg.x_mdeg = [float(v) for v in x]
+        msg.y_mdeg = [float(v) for v in y]
+        self.pub_incl.publish(msg)
 
     # -- inputs -----------------------------------------------------------------------------
     def _on_command(self, msg: VelocityCommand) -> None:
@@ -186,6 +273,9 @@ class VelocityLoopPlantNode(Node):
             else None
         s = self.plant.step(self.cmd_az, self.cmd_el, self.dt_s, brake=self.braking,
                             disturbance=wind)
+        self.last_sample = s
+        if self.track_enabled:
+            s = self.track.apply_to_sample(s)
         self.tick += 1
         msg = EncoderState()
         msg.header.stamp = now.to_msg()
@@ -213,7 +303,8 @@ class VelocityLoopPlantNode(Node):
         else:
             st = DiagnosticState(DiagnosticStatus.OK, 'tracking velocity commands')
         st.values = {'braking': self.braking, 'brake_events': self.brake_events,
-                     'ticks': self.tick, 'model': self.params.values['model']}
+                     'ticks': self.tick, 'model': self.params.values['model'],
+                     'track_enabled': self.track_enabled}
         st.values.update(self.latency.summary())
         st.values.update({k.replace('latency', 'tick_jitter'): v
                           for k, v in self.jitter.summary().items()})

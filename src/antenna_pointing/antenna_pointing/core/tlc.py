@@ -1,0 +1,393 @@
+"""Track-level compensation (TLC) look-up table: creation and runtime compensation (Ch. 13).
+
+Table creation (:func:`build_table`, :func:`build_table_from_recording`) from the inclinometer
+record of a constant-rate azimuth slew (0.05 deg/s, Ch. 13.2):
+
+1. the samples are put on a uniform periodic azimuth grid (one revolution; the recorded azimuth
+   is the encoder, ``e(i)`` of eq 13.1) and smoothed with a zero-phase Butterworth low-pass
+   (``scipy.signal.filtfilt``, Fig. 13.5) applied to the periodically extended data, so there is
+   neither filter delay nor an edge transient at 0/360 deg;
+2. the azimuth-axis tilt is estimated by least squares from inclinometer 1 (eq 13.1-13.9:
+   ``P A = alpha_1`` with ``P = [[c, -s], [s, c]]``, ``A = (P^T P)^-1 P^T alpha_1``,
+   ``a = sqrt(ac^2 + as^2)``, ``phi = atan2(as, ac)``) and its harmonics ``a cos(e + phi)``,
+   ``a sin(e + phi)`` are removed from the x and y tilts of every inclinometer (Fig. 13.6);
+3. the alidade rotations ``X = alpha_2y`` (eq 13.10), ``Y = (alpha_1x + alpha_2x)/2``
+   (eq 13.11), ``Z = (H/L)(alpha_3x - alpha_4x)`` (eq 13.14, H = 9.292 m, L = 12.396 m).
+
+Recording format (what the ``tlc_lookup`` node records, :func:`write_recording`)
+    CSV, '#' comment lines allowed, header
+    ``t_s,az_deg,x1_mdeg,x2_mdeg,x3_mdeg,x4_mdeg,y1_mdeg,y2_mdeg,y3_mdeg,y4_mdeg``: one row per
+    antenna_interfaces/Inclinometers message (``t_s`` header stamp, ``az_deg`` the azimuth
+    encoder, ``x_mdeg[4]``, ``y_mdeg[4]`` the x and y tilts of inclinometers 1-4).  Or ``.npz``
+    with arrays ``az_deg`` (n,), ``x_mdeg`` (n, 4), ``y_mdeg`` (n, 4) and optionally ``t_s``.
+    The azimuth must be monotonic (one slew direction) and span at least
+    ``360 - MAX_RECORDING_GAP_DEG`` deg.
+
+Table file format (:meth:`TlcTable.to_file`, :meth:`TlcTable.from_file`)
+    CSV, '#' comment lines (provenance, tilt estimate), header ``az_deg,x_mdeg,y_mdeg,z_mdeg``
+    (Fig. 13.8), azimuth strictly increasing within 0..360 deg with no gap (including the
+    wrap-around 360 -> 0) larger than :data:`MAX_TABLE_GAP_DEG`; if both 0 and 360 are given
+    their rows must agree.  Malformed tables raise ValueError with the reason.
+
+Runtime compensation (:meth:`TlcTable.pointing_error_mdeg`, :meth:`TlcTable.correction_mdeg`)
+    predicted beam error ``dEL = X`` (eq 13.16), ``dXEL = -Y sin(EL)`` (eq 13.18: the Z part of
+    eq 13.17 is removed by the azimuth servo, Fig. 13.11), interpolated periodically (linear,
+    ``np.interp(period=360)``) so that the seam 360/0 is continuous.  The *correction* added to
+    the command is its negative: ``el_offset = -X``, ``xel_offset = +Y sin(EL)``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.signal import butter, filtfilt
+
+from .track import H_OVER_L, PeriodicInterp, _check_coverage, _read_csv
+
+__all__ = [
+    "TlcTable", "TiltEstimate", "TableBuild", "estimate_axis_tilt", "remove_axis_tilt",
+    "smooth_periodic", "build_table", "build_table_from_recording", "read_recording",
+    "write_recording", "RECORDING_COLUMNS", "TABLE_COLUMNS", "MAX_TABLE_GAP_DEG",
+    "MAX_RECORDING_GAP_DEG", "DEFAULT_CUTOFF_CYCLES_PER_DEG",
+]
+
+TABLE_COLUMNS = ("az_deg", "x_mdeg", "y_mdeg", "z_mdeg")
+RECORDING_COLUMNS = ("t_s", "az_deg") + tuple(f"x{i}_mdeg" for i in range(1, 5)) \
+    + tuple(f"y{i}_mdeg" for i in range(1, 5))
+#: Largest azimuth spacing allowed in a table (deg), including the wrap-around gap.
+MAX_TABLE_GAP_DEG = 10.0
+#: A recording must span at least 360 deg minus this (deg).
+MAX_RECORDING_GAP_DEG = 2.0
+#: Table values beyond this are not alidade rotations (mdeg).
+MAX_TABLE_VALUE_MDEG = 1000.0
+#: Zero-phase smoothing cut-off (cycles per deg of azimuth): passes features of ~2 deg and
+#: longer (track segment shapes, gaps smoothed by the wheels), removes the inclinometer noise.
+DEFAULT_CUTOFF_CYCLES_PER_DEG = 0.5
+_GRID_STEP_DEG = 0.05
+_SEAM_TOL_MDEG = 0.01
+
+
+# --------------------------------------------------------------------------------------------
+# table
+# --------------------------------------------------------------------------------------------
+
+@dataclass
+class TlcTable:
+    """TLC look-up table: alidade rotations X, Y, Z [mdeg] vs azimuth [deg] (Fig. 13.8)."""
+
+    az_deg: np.ndarray
+    x_mdeg: np.ndarray
+    y_mdeg: np.ndarray
+    z_mdeg: np.ndarray
+    comments: list = field(default_factory=list)
+    source: str = ""
+
+    def __post_init__(self):
+        self.az_deg = np.asarray(self.az_deg, dtype=float).ravel()
+        self.x_mdeg = np.asarray(self.x_mdeg, dtype=float).ravel()
+        self.y_mdeg = np.asarray(self.y_mdeg, dtype=float).ravel()
+        self.z_mdeg = np.asarray(self.z_mdeg, dtype=float).ravel()
+        reason = _check_table(self.az_deg, self.x_mdeg, self.y_mdeg, self.z_mdeg)
+        if reason:
+            raise ValueError(f"TLC table{(' ' + self.source) if self.source else ''}: {reason}")
+        if self.az_deg[-1] == 360.0 and self.az_deg[0] == 0.0:   # seam row duplicates 0
+            for name in ("az_deg", "x_mdeg", "y_mdeg", "z_mdeg"):
+                setattr(self, name, getattr(self, name)[:-1])
+        elif self.az_deg[-1] == 360.0:                            # 360 is azimuth 0
+            order = np.roll(np.arange(len(self.az_deg)), 1)
+            for name in ("az_deg", "x_mdeg", "y_mdeg", "z_mdeg"):
+                setattr(self, name, getattr(self, name)[order])
+            self.az_deg[0] = 0.0
+        self._interp = PeriodicInterp(self.az_deg, self.x_mdeg, self.y_mdeg, self.z_mdeg)
+
+    # -- files ---------------------------------------------------------------------------
+    @classmethod
+    def from_file(cls, path: str) -> "TlcTable":
+        """Read a table CSV (format in the module docstring); ValueError with the reason."""
+        if not path:
+            raise ValueError("no TLC table file given")
+        rows = _read_csv(path, TABLE_COLUMNS)
+        comments = []
+        try:
+            with open(path) as f:
+                comments = [ln[1:].strip() for ln in f if ln.lstrip().startswith("#")]
+        except OSError:  # pragma: no cover - read just succeeded
+            pass
+        try:
+            tab = cls(rows["az_deg"], rows["x_mdeg"], rows["y_mdeg"], rows["z_mdeg"],
+                      comments=comments)
+        except ValueError as exc:
+            raise ValueError(f"{path}: {exc}") from None
+        tab.source = os.path.basename(path)
+        return tab
+
+    def to_file(self, path: str) -> None:
+        """Write the table CSV (header comment lines, then ``az_deg,x_mdeg,y_mdeg,z_mdeg``)."""
+        with open(path, "w", newline="") as f:
+            f.write("# TLC look-up table (Gawronski Ch. 13.4, Fig. 13.8): alidade rotations vs "
+                    "azimuth\n")
+            f.write("# X = alpha2y (eq 13.10), Y = (alpha1x + alpha2x)/2 (eq 13.11), "
+                    "Z = (H/L)(alpha3x - alpha4x) (eq 13.14); mdeg\n")
+            f.write("# pointing error dEL = X (eq 13.16), dXEL = -Y sin(EL) (eq 13.18)\n")
+            for c in self.comments:
+                f.write(f"# {c}\n")
+            f.write(",".join(TABLE_COLUMNS) + "\n")
+            for row in zip(self.az_deg, self.x_mdeg, self.y_mdeg, self.z_mdeg):
+                f.write(f"{row[0]:.6f},{row[1]:.6f},{row[2]:.6f},{row[3]:.6f}\n")
+
+    # -- lookup --------------------------------------------------------------------------
+    def rotations(self, az_deg):
+        """Interpolated ``(X, Y, Z)`` [mdeg] at azimuth(s) (periodic: continuous across 360/0)."""
+        return self._interp(az_deg)
+
+    def pointing_error_mdeg(self, az_deg, el_deg):
+        """Predicted beam error ``(dEL, dXEL)`` [mdeg]: X (eq 13.16), -Y sin(EL) (eq 13.18)."""
+        x, y, _ = self.rotations(az_deg)
+        return x, -y * np.sin(np.radians(np.asarray(el_deg, dtype=float)))
+
+    def correction_mdeg(self, az_deg, el_deg):
+        """Command correction ``(el_offset, xel_offset)`` [mdeg] that cancels the predicted
+        error: ``(-X, +Y sin EL)`` (added to the command by the position controller)."""
+        d_el, d_xel = self.pointing_error_mdeg(az_deg, el_deg)
+        return -d_el, -d_xel
+
+
+def _check_table(az, x, y, z) -> str | None:
+    n = len(az)
+    if not (len(x) == len(y) == len(z) == n):
+        return "columns differ in length"
+    if n < 4:
+        return f"needs at least 4 rows (got {n})"
+    for name, v in (("az_deg", az), ("x_mdeg", x), ("y_mdeg", y), ("z_mdeg", z)):
+        bad = ~np.isfinite(v)
+        if np.any(bad):
+            return f"{name} is NaN or infinite in data row {int(np.argmax(bad)) + 1}"
+    reason = _check_coverage(az, MAX_TABLE_GAP_DEG)
+    if reason:
+        return reason
+    for name, v in (("x_mdeg", x), ("y_mdeg", y), ("z_mdeg", z)):
+        if np.max(np.abs(v)) > MAX_TABLE_VALUE_MDEG:
+            return (f"{name} reaches {np.max(np.abs(v)):g} mdeg: beyond "
+                    f"{MAX_TABLE_VALUE_MDEG:g} mdeg, not a track table")
+    if az[0] == 0.0 and az[-1] == 360.0:
+        for name, v in (("x_mdeg", x), ("y_mdeg", y), ("z_mdeg", z)):
+            if abs(v[0] - v[-1]) > _SEAM_TOL_MDEG:
+                return (f"rows at az 0 and 360 deg disagree in {name} "
+                        f"({v[0]:g} vs {v[-1]:g} mdeg)")
+    return None
+
+
+# --------------------------------------------------------------------------------------------
+# axis tilt (Ch. 13.3)
+# --------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class TiltEstimate:
+    """Azimuth-axis tilt ``a`` [mdeg], ``phi`` [deg in 0..360) (eq 13.9) and ``(ac, as)``."""
+
+    amplitude_mdeg: float
+    phase_deg: float
+    ac_mdeg: float
+    as_mdeg: float
+
+
+def estimate_axis_tilt(az_deg, alpha_x_mdeg, alpha_y_mdeg) -> TiltEstimate:
+    """Least-squares azimuth-axis tilt from one inclinometer's x and y tilts (eq 13.1-13.9).
+
+    ``alpha_x(i) = ac c_i - as s_i``, ``alpha_y(i) = ac s_i + as c_i`` (eq 13.2 with
+    ``c_i = cos e(i)``, ``s_i = sin e(i)``), i.e. ``P A = alpha`` (eq 13.6) with ``P`` of eq 13.4;
+    ``A = (P^T P)^-1 P^T alpha`` (eq 13.7, solved with ``numpy.linalg.lstsq``);
+    ``a = sqrt(ac^2 + as^2)``, ``phi = atan2(as, ac)`` (eq 13.9).
+    """
+    e = np.radians(np.asarray(az_deg, dtype=float).ravel())
+    ax = np.asarray(alpha_x_mdeg, dtype=float).ravel()
+    ay = np.asarray(alpha_y_mdeg, dtype=float).ravel()
+    if not (len(e) == len(ax) == len(ay)) or len(e) < 2:
+        raise ValueError("tilt estimate needs equally long az, x and y samples (>= 2)")
+    c, s = np.cos(e), np.sin(e)
+    P = np.block([[c[:, None], -s[:, None]], [s[:, None], c[:, None]]])
+    alpha = np.concatenate([ax, ay])
+    (ac, as_), *_ = np.linalg.lstsq(P, alpha, rcond=None)
+    return TiltEstimate(float(math.hypot(ac, as_)), float(math.degrees(math.atan2(as_, ac)) % 360.0),
+                        float(ac), float(as_))
+
+
+def remove_axis_tilt(az_deg, x_mdeg, y_mdeg, tilt: TiltEstimate):
+    """Subtract ``a cos(e + phi)`` from x tilts and ``a sin(e + phi)`` from y tilts (Fig. 13.6);
+    ``x_mdeg``, ``y_mdeg`` shaped ``(n,)`` or ``(n, k)``."""
+    arg = np.radians(np.asarray(az_deg, dtype=float)) + math.radians(tilt.phase_deg)
+    hx = tilt.amplitude_mdeg * np.cos(arg)
+    hy = tilt.amplitude_mdeg * np.sin(arg)
+    x = np.asarray(x_mdeg, dtype=float)
+    y = np.asarray(y_mdeg, dtype=float)
+    if x.ndim == 2:
+        hx, hy = hx[:, None], hy[:, None]
+    return x - hx, y - hy
+
+
+# --------------------------------------------------------------------------------------------
+# smoothing and table creation
+# --------------------------------------------------------------------------------------------
+
+def smooth_periodic(values, step_deg: float, cutoff_cycles_per_deg: float, order: int = 2):
+    """Zero-phase Butterworth low-pass (``scipy.signal.filtfilt``) of periodic data on a uniform
+    azimuth grid (Fig. 13.5); ``values`` shaped ``(n,)`` or ``(n, k)`` over one revolution.
+
+    The data are extended periodically (three revolutions) so the filter has no edge transient
+    at 0/360 deg; ``cutoff_cycles_per_deg <= 0`` returns the data unfiltered.
+    """
+    v = np.asarray(values, dtype=float)
+    if cutoff_cycles_per_deg <= 0:
+        return v.copy()
+    nyq = 0.5 / step_deg
+    wn = cutoff_cycles_per_deg / nyq
+    if not 0 < wn < 1:
+        raise ValueError(f"cut-off {cutoff_cycles_per_deg} cycles/deg must be below the grid "
+                         f"Nyquist {nyq:g} cycles/deg")
+    b, a = butter(order, wn)
+    n = v.shape[0]
+    ext = np.concatenate([v, v, v], axis=0)
+    return filtfilt(b, a, ext, axis=0)[n:2 * n]
+
+
+@dataclass
+class TableBuild:
+    """Result of :func:`build_table`: the table, the tilt estimate and the processed data."""
+
+    table: TlcTable
+    tilt: TiltEstimate
+    grid_az_deg: np.ndarray
+    x_smoothed_mdeg: np.ndarray      # (m, 4) smoothed, tilt included
+    y_smoothed_mdeg: np.ndarray
+    x_detilted_mdeg: np.ndarray      # (m, 4) after tilt removal
+    y_detilted_mdeg: np.ndarray
+
+
+def _check_recording(az, x, y) -> str | None:
+    if az.ndim != 1 or x.shape != (len(az), 4) or y.shape != (len(az), 4):
+        return (f"recording must have az_deg (n,) and x_mdeg, y_mdeg (n, 4) "
+                f"(got {az.shape}, {x.shape}, {y.shape})")
+    if len(az) < 100:
+        return f"recording too short: {len(az)} samples (need >= 100 over 360 deg)"
+    for name, v in (("az_deg", az), ("x_mdeg", x), ("y_mdeg", y)):
+        if not np.all(np.isfinite(v)):
+            return f"recording {name} contains NaN or infinite values"
+    d = np.diff(az)
+    if not (np.all(d > 0) or np.all(d < 0)):
+        return "recording azimuth must be strictly monotonic (one constant-rate slew)"
+    span = abs(az[-1] - az[0])
+    if span < 360.0 - MAX_RECORDING_GAP_DEG:
+        return (f"recording spans {span:.3g} deg of azimuth; a table needs a full revolution "
+                f"(>= {360.0 - MAX_RECORDING_GAP_DEG:g} deg)")
+    return None
+
+
+def _to_grid(wrapped_az, x, y, step_deg: float):
+    """Samples -> uniform periodic grid: bin means (all samples count, so oversampling lowers
+    the noise instead of aliasing it), empty bins filled by periodic linear interpolation."""
+    m = int(round(360.0 / step_deg))
+    grid = np.arange(m) * (360.0 / m)
+    idx = np.rint(wrapped_az / (360.0 / m)).astype(int) % m
+    counts = np.bincount(idx, minlength=m)
+    full = counts > 0
+    out = []
+    for v in (x, y):
+        g = np.empty((m, v.shape[1]))
+        for k in range(v.shape[1]):
+            mean = np.bincount(idx, weights=v[:, k], minlength=m)[full] / counts[full]
+            g[:, k] = np.interp(grid, grid[full], mean, period=360.0)
+        out.append(g)
+    return grid, out[0], out[1]
+
+
+def build_table(az_deg, x_mdeg, y_mdeg, cutoff_cycles_per_deg: float = DEFAULT_CUTOFF_CYCLES_PER_DEG,
+                table_step_deg: float = 0.25, filter_order: int = 2,
+                source: str = "") -> TableBuild:
+    """TLC table from a constant-rate slew record (module docstring, steps 1-3).
+
+    ``az_deg`` (n,) azimuth encoder, ``x_mdeg``, ``y_mdeg`` (n, 4) inclinometer tilts.  Only the
+    first revolution of the record is used.  ValueError with the reason for a bad record.
+    """
+    az = np.asarray(az_deg, dtype=float).ravel()
+    x = np.asarray(x_mdeg, dtype=float)
+    y = np.asarray(y_mdeg, dtype=float)
+    reason = _check_recording(az, x, y)
+    if reason:
+        raise ValueError(reason)
+    if not (0 < table_step_deg <= MAX_TABLE_GAP_DEG):
+        raise ValueError(f"table_step_deg must be in (0, {MAX_TABLE_GAP_DEG:g}] "
+                         f"(got {table_step_deg})")
+    # one revolution, ascending in azimuth
+    if az[-1] < az[0]:
+        az, x, y = az[::-1], x[::-1], y[::-1]
+    keep = az < az[0] + 360.0
+    az, x, y = az[keep], x[keep], y[keep]
+    grid, gx, gy = _to_grid(np.mod(az, 360.0), x, y, _GRID_STEP_DEG)
+    sx = smooth_periodic(gx, _GRID_STEP_DEG, cutoff_cycles_per_deg, filter_order)
+    sy = smooth_periodic(gy, _GRID_STEP_DEG, cutoff_cycles_per_deg, filter_order)
+    tilt = estimate_axis_tilt(grid, sx[:, 0], sy[:, 0])
+    dx, dy = remove_axis_tilt(grid, sx, sy, tilt)
+    X = dy[:, 1]                                   # eq 13.10
+    Y = 0.5 * (dx[:, 0] + dx[:, 1])                # eq 13.11
+    Z = H_OVER_L * (dx[:, 2] - dx[:, 3])           # eq 13.14
+    taz = np.arange(0.0, 360.0, table_step_deg)
+    tab = TlcTable(taz, *(np.interp(taz, grid, v, period=360.0) for v in (X, Y, Z)),
+                   comments=[f"built from {source or 'slew record'}: {len(az)} samples, "
+                             f"zero-phase Butterworth order {filter_order}, cut-off "
+                             f"{cutoff_cycles_per_deg:g} cycles/deg (filtfilt)",
+                             f"azimuth axis tilt removed (eq 13.9): a = "
+                             f"{tilt.amplitude_mdeg:.4f} mdeg, phi = {tilt.phase_deg:.3f} deg"],
+                   source=source)
+    return TableBuild(tab, tilt, grid, sx, sy, dx, dy)
+
+
+# --------------------------------------------------------------------------------------------
+# recordings
+# --------------------------------------------------------------------------------------------
+
+def write_recording(path: str, rec: dict) -> None:
+    """Write a slew record (``t_s``, ``az_deg``, ``x_mdeg``, ``y_mdeg`` (n, 4)) as CSV or .npz."""
+    az = np.asarray(rec["az_deg"], dtype=float)
+    t = np.asarray(rec.get("t_s", np.arange(len(az))), dtype=float)
+    x = np.asarray(rec["x_mdeg"], dtype=float)
+    y = np.asarray(rec["y_mdeg"], dtype=float)
+    if str(path).endswith(".npz"):
+        np.savez(path, t_s=t, az_deg=az, x_mdeg=x, y_mdeg=y)
+        return
+    data = np.column_stack([t, az, x, y])
+    with open(path, "w", newline="") as f:
+        f.write("# inclinometer slew recording (Gawronski Ch. 13.2): one row per "
+                "antenna_interfaces/Inclinometers message; tilts in mdeg\n")
+        f.write(",".join(RECORDING_COLUMNS) + "\n")
+        np.savetxt(f, data, delimiter=",", fmt="%.6f")
+
+
+def read_recording(path: str) -> dict:
+    """Read a recording (CSV or .npz, format in the module docstring); ValueError if bad."""
+    if str(path).endswith(".npz"):
+        try:
+            with np.load(path) as d:
+                missing = [k for k in ("az_deg", "x_mdeg", "y_mdeg") if k not in d]
+                if missing:
+                    raise ValueError(f"{path}: missing array(s) {missing}")
+                rec = {k: np.asarray(d[k], dtype=float) for k in d.files}
+        except (OSError, EOFError) as exc:
+            raise ValueError(f"cannot read {path}: {exc}") from None
+        return rec
+    rows = _read_csv(path, RECORDING_COLUMNS)
+    return {"t_s": rows["t_s"], "az_deg": rows["az_deg"],
+            "x_mdeg": np.column_stack([rows[f"x{i}_mdeg"] for i in range(1, 5)]),
+            "y_mdeg": np.column_stack([rows[f"y{i}_mdeg"] for i in range(1, 5)])}
+
+
+def build_table_from_recording(path: str, **kwargs) -> TlcTable:
+    """``tlc build RECORDING``: read a recording and build its TLC table (:func:`build_table`)."""
+    rec = read_recording(path)
+    try:
+        return build_table(rec["az_deg"], rec["x_mdeg"], rec["y_mdeg"],
+                           source=os.path.basename(str(path)), **kwargs).table
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from None

@@ -1,0 +1,74 @@
+"""`antenna-pointing tlc ...`: track-level compensation tools (Ch. 13).
+
+    tlc build RECORDING [-o TABLE] [--cutoff CYCLES_PER_DEG] [--step DEG]
+        Build a TLC table from an inclinometer slew recording and write it (default:
+        RECORDING without extension + '.tlc.csv'). Prints the estimated azimuth-axis tilt.
+    tlc simulate-slew OUT [--seed N] [--noise MDEG] [--rate-hz HZ]
+        Write a simulated 0.05 deg/s slew recording of the model track (core.track).
+
+Recording format (core.tlc): CSV with '#' comment lines and the header
+t_s,az_deg,x1_mdeg,x2_mdeg,x3_mdeg,x4_mdeg,y1_mdeg,y2_mdeg,y3_mdeg,y4_mdeg -- one row per
+antenna_interfaces/Inclinometers message, as the tlc_lookup node records it (parameter
+record_file) -- or .npz with arrays az_deg (n,), x_mdeg (n, 4), y_mdeg (n, 4) [, t_s].
+Table format: CSV az_deg,x_mdeg,y_mdeg,z_mdeg (mdeg, az 0..360) with '#' header comments.
+
+`main(argv)` returns the exit code: 0 ok, 2 bad input (reason on stderr). The lead hooks it into
+cli.py as the `tlc` subcommand (`return tlc_cli.main(argv_after_tlc)`).
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+from antenna_pointing.core import tlc as _tlc
+from antenna_pointing.core.track import TrackConfig, TrackModel
+
+
+def build_parser(ap: argparse.ArgumentParser | None = None) -> argparse.ArgumentParser:
+    ap = ap or argparse.ArgumentParser(prog='antenna-pointing tlc',
+                                       description='Track-level compensation tables (Ch. 13).')
+    sub = ap.add_subparsers(dest='tlc_command', required=True)
+    b = sub.add_parser('build', help='build a TLC table from an inclinometer slew recording')
+    b.add_argument('recording', help='CSV or .npz recording (format: see module doc)')
+    b.add_argument('-o', '--output', help='table file (default RECORDING.tlc.csv)')
+    b.add_argument('--cutoff', type=float, default=_tlc.DEFAULT_CUTOFF_CYCLES_PER_DEG,
+                   help='zero-phase smoothing cut-off, cycles per deg (default %(default)s)')
+    b.add_argument('--step', type=float, default=0.25, help='table azimuth step, deg')
+    s = sub.add_parser('simulate-slew', help='write a simulated slew recording')
+    s.add_argument('output', help='CSV or .npz file')
+    s.add_argument('--seed', type=int, default=0)
+    s.add_argument('--noise', type=float, default=4.0, help='inclinometer noise, mdeg 1 sigma')
+    s.add_argument('--rate-hz', type=float, default=10.0, help='inclinometer sample rate')
+    return ap
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        if args.tlc_command == 'build':
+            rec = _tlc.read_recording(args.recording)
+            built = _tlc.build_table(rec['az_deg'], rec['x_mdeg'], rec['y_mdeg'],
+                                     cutoff_cycles_per_deg=args.cutoff,
+                                     table_step_deg=args.step,
+                                     source=os.path.basename(args.recording))
+            out = args.output or os.path.splitext(args.recording)[0] + '.tlc.csv'
+            built.table.to_file(out)
+            print(f'wrote {out}: {len(built.table.az_deg)} rows; azimuth axis tilt '
+                  f'a = {built.tilt.amplitude_mdeg:.3f} mdeg, phi = {built.tilt.phase_deg:.2f} deg')
+            return 0
+        if args.tlc_command == 'simulate-slew':
+            model = TrackModel(TrackConfig(track_seed=args.seed, inclinometer_noise_mdeg=args.noise,
+                                           noise_seed=args.seed))
+            rec = model.simulate_slew(sample_rate_hz=args.rate_hz)
+            _tlc.write_recording(args.output, rec)
+            print(f'wrote {args.output}: {len(rec["az_deg"])} samples')
+            return 0
+    except (ValueError, OSError) as exc:
+        print(f'error: {exc}', file=sys.stderr)
+        return 2
+    return 2  # pragma: no cover
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,56 @@
+"""Ch. 13 scenarios against the book (+-30 %, core.scenarios.REL_TOL); misses are documented."""
+import json
+
+import pytest
+
+from antenna_pointing.core.scenarios import REL_TOL
+from antenna_pointing.core.scenarios_tlc import SCENARIOS
+
+
+@pytest.fixture(scope='module')
+def tilt():
+    return SCENARIOS['sec13_3_axis_tilt'].run()
+
+
+@pytest.fixture(scope='module')
+def table():
+    return SCENARIOS['table13_1_tlc_on_off'].run()
+
+
+def test_registered_in_scenario_index():
+    from antenna_pointing.core.scenario_index import SCENARIOS as ALL
+    assert 'sec13_3_axis_tilt' in ALL and 'table13_1_tlc_on_off' in ALL
+
+
+def test_axis_tilt_recovered(tilt):
+    m = tilt['metrics']
+    assert abs(m['tilt_amplitude_mdeg'] - 4.2) < 0.2
+    assert abs(m['tilt_phase_error_deg']) < 3.0
+    assert m['track_pp_mm'] == pytest.approx(1.2)
+    assert m['shim_x_tilt_inclinometer3_mdeg'] == pytest.approx(14.8)
+    json.dumps(tilt)
+
+
+@pytest.mark.parametrize('key', ['pp_mdeg_el_off', 'pp_mdeg_xel_off', 'pp_mdeg_el_on',
+                                 'reduction_el', 'reduction_xel'])
+def test_table13_1_within_tolerance(table, key):
+    m, b = table['metrics'], table['book']
+    assert m[key] == pytest.approx(b[key], rel=REL_TOL), (key, m[key], b[key])
+
+
+def test_table13_1_xel_on_documented_miss(table):
+    """Book 2.2 mdeg XEL with the table on includes the RF measurement noise (0.72 mdeg std,
+    Ch. 13.6) that the simulation does not have: ours is lower (~1.5 mdeg, -34 %), a miss on
+    the good side; it must not be worse than the book."""
+    m = table['metrics']
+    assert m['pp_mdeg_xel_on'] < table['book']['pp_mdeg_xel_on'] * (1 + REL_TOL)
+    assert m['pp_mdeg_xel_on'] < m['pp_mdeg_xel_off'] / 5
+
+
+def test_z_is_removed_by_the_servo(table):
+    """Fig. 13.11: Z is seen by the encoder and removed by the az servo, so the XEL error
+    without table is the -Y sin(EL) prediction, not Z cos(EL) - Y sin(EL)."""
+    m = table['metrics']
+    assert m['pp_mdeg_xel_z_part_removed_by_servo'] > 1.0
+    assert m['pp_mdeg_xel_off'] == pytest.approx(m['pp_mdeg_xel_predicted'], rel=0.1)
+    assert m['pp_mdeg_el_off'] == pytest.approx(m['pp_mdeg_el_predicted'], rel=0.1)

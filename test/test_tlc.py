@@ -1,0 +1,168 @@
+"""core.tlc: axis-tilt estimate, table creation, file format, periodic lookup (Ch. 13)."""
+import math
+
+import numpy as np
+import pytest
+
+from antenna_pointing.core.tlc import (TlcTable, build_table, build_table_from_recording,
+                                       estimate_axis_tilt, read_recording, write_recording)
+from antenna_pointing.core.track import TrackConfig, TrackModel
+from antenna_pointing import tlc_cli
+
+
+def test_tilt_estimate_exact_on_noise_free_data():
+    """eq 13.1-13.9: a pure tilt harmonic is recovered exactly (any sampling)."""
+    e = np.sort(np.random.default_rng(0).uniform(0, 360, 500))
+    a, phi = 4.2, 274.5
+    ax = a * np.cos(np.radians(e + phi))
+    ay = a * np.sin(np.radians(e + phi))
+    t = estimate_axis_tilt(e, ax, ay)
+    assert t.amplitude_mdeg == pytest.approx(a, abs=1e-12)
+    assert t.phase_deg == pytest.approx(phi, abs=1e-9)
+
+
+def test_tilt_estimate_exact_with_noise_free_track():
+    """Noise-free slew over the model track: the track has no once-per-rev part, so the tilt
+    comes out exactly (up to the grid discretisation) and the table equals the rotations."""
+    m = TrackModel(TrackConfig(track_seed=1, inclinometer_noise_mdeg=0.0))
+    rec = m.simulate_slew(sample_rate_hz=1.0, noise=False)
+    b = build_table(rec['az_deg'], rec['x_mdeg'], rec['y_mdeg'], cutoff_cycles_per_deg=0.0)
+    assert b.tilt.amplitude_mdeg == pytest.approx(4.2, abs=1e-3)
+    assert b.tilt.phase_deg == pytest.approx(274.5, abs=0.02)
+    az = np.arange(0, 360, 0.25)
+    for got, want in zip(b.table.rotations(az), m.rotations(az)):
+        assert np.max(np.abs(got - want)) < 0.05
+
+
+def test_noisy_slew_table_accuracy():
+    m = TrackModel(TrackConfig(track_seed=3, inclinometer_noise_mdeg=4.0, noise_seed=9))
+    rec = m.simulate_slew(sample_rate_hz=10.0, az0_deg=37.0)
+    b = build_table(rec['az_deg'], rec['x_mdeg'], rec['y_mdeg'])
+    assert abs(b.tilt.amplitude_mdeg - 4.2) < 0.2
+    assert abs((b.tilt.phase_deg - 274.5 + 180) % 360 - 180) < 3.0
+    az = np.arange(0, 360, 0.25)
+    X, Y, _ = m.rotations(az)
+    tX, tY, _ = b.table.rotations(az)
+    assert np.std(tX - X) < 0.3 and np.std(tY - Y) < 0.3
+
+
+def test_table_round_trip(tmp_path):
+    m = TrackModel(TrackConfig(track_seed=2, inclinometer_noise_mdeg=1.0))
+    rec = m.simulate_slew(sample_rate_hz=2.0)
+    tab = build_table(rec['az_deg'], rec['x_mdeg'], rec['y_mdeg']).table
+    f = tmp_path / 't.csv'
+    tab.to_file(str(f))
+    assert f.read_text().startswith('#')
+    back = TlcTable.from_file(str(f))
+    az = np.linspace(-720, 720, 3001)
+    for a, b in zip(tab.rotations(az), back.rotations(az)):
+        assert np.max(np.abs(a - b)) < 1e-5
+    assert any('tilt' in c for c in back.comments)
+
+
+def _ramp_table(first=0.0, last=355.0, step=5.0, x=None):
+    az = np.arange(first, last + 1e-9, step)
+    xs = az.copy() if x is None else x(az)
+    return TlcTable(az, xs, 2 * xs, 0 * az)
+
+
+def test_interpolation_across_the_seam():
+    """X = az on 0..355 deg: between 355 and 360 (= 0) it falls linearly from 355 to 0."""
+    tab = _ramp_table()
+    X, Y, _ = tab.rotations(np.array([355.0, 357.5, 359.0, 360.0, -2.5, 722.5, 2.5]))
+    assert X == pytest.approx([355.0, 177.5, 71.0, 0.0, 177.5, 2.5, 2.5])
+    assert Y[1] == pytest.approx(355.0)
+    # a table given from 5 to 360 deg: the 360 row is azimuth 0
+    t2 = _ramp_table(5.0, 360.0)
+    assert t2.rotations(0.0)[0] == pytest.approx(360.0)
+    assert t2.rotations(2.5)[0] == pytest.approx(182.5)
+    # both 0 and 360 given (agreeing): same lookup as without the 360 row
+    t3 = _ramp_table(0.0, 360.0, x=lambda a: np.cos(np.radians(a)))
+    assert t3.rotations(359.0)[0] == pytest.approx(
+        np.cos(np.radians(355.0)) + 0.8 * (1 - np.cos(np.radians(355.0))))
+
+
+def test_pointing_error_and_correction_signs():
+    az = np.arange(0.0, 360.0, 5.0)
+    tab = TlcTable(az, 0 * az + 2.0, 0 * az + 3.0, 0 * az + 7.0)
+    d_el, d_xel = tab.pointing_error_mdeg(10.0, 30.0)
+    assert d_el == pytest.approx(2.0)                                # eq 13.16
+    assert d_xel == pytest.approx(-3.0 * 0.5)                        # eq 13.18 (no Z)
+    c_el, c_xel = tab.correction_mdeg(10.0, 30.0)
+    assert (c_el, c_xel) == pytest.approx((-2.0, 1.5))
+
+
+def _csv(rows, header='az_deg,x_mdeg,y_mdeg,z_mdeg'):
+    return header + '\n' + ''.join(r + '\n' for r in rows)
+
+
+_GOOD = [f'{a},0,0,0' for a in range(0, 360, 5)]
+
+
+@pytest.mark.parametrize('text, match', [
+    ('az_deg,x_mdeg,y_mdeg\n0,0,0\n', 'columns'),
+    (_csv(_GOOD[:10] + ['50,nan,0,0'] + _GOOD[11:]), 'NaN'),
+    (_csv(_GOOD[:40]), 'cover'),
+    (_csv(_GOOD[:10] + ['40,0,0,0'] + _GOOD[11:]), 'increasing'),
+    (_csv(['-5,0,0,0'] + _GOOD), '0..360'),
+    (_csv(_GOOD[:10] + ['50,x,0,0'] + _GOOD[11:]), 'not a number'),
+    (_csv(_GOOD[:10] + ['50,0,0'] + _GOOD[11:]), 'fields'),
+    (_csv(['0,1,0,0'] + _GOOD[1:] + ['360,2,0,0']), 'disagree'),
+    (_csv(_GOOD[:10] + ['50,5000,0,0'] + _GOOD[11:]), 'not a track table'),
+    ('', 'empty'),
+])
+def test_malformed_tables_are_refused(tmp_path, text, match):
+    f = tmp_path / 'bad.csv'
+    f.write_text(text)
+    with pytest.raises(ValueError, match=match):
+        TlcTable.from_file(str(f))
+
+
+def test_missing_table_file():
+    with pytest.raises(ValueError, match='cannot read'):
+        TlcTable.from_file('/nonexistent/table.csv')
+
+
+@pytest.mark.parametrize('ext', ['csv', 'npz'])
+def test_recording_round_trip_and_build(tmp_path, ext):
+    m = TrackModel(TrackConfig(track_seed=0, inclinometer_noise_mdeg=1.0))
+    rec = m.simulate_slew(sample_rate_hz=1.0)
+    f = tmp_path / f'rec.{ext}'
+    write_recording(str(f), rec)
+    back = read_recording(str(f))
+    assert np.allclose(back['x_mdeg'], rec['x_mdeg'], atol=1e-5)
+    tab = build_table_from_recording(str(f))
+    assert len(tab.az_deg) == 1440
+
+
+def test_bad_recordings_are_refused(tmp_path):
+    m = TrackModel(TrackConfig(inclinometer_noise_mdeg=0.0))
+    rec = m.simulate_slew(sample_rate_hz=1.0, span_deg=180.0)
+    with pytest.raises(ValueError, match='full revolution'):
+        build_table(rec['az_deg'], rec['x_mdeg'], rec['y_mdeg'])
+    rec = m.simulate_slew(sample_rate_hz=1.0)
+    rec['x_mdeg'][5, 1] = np.nan
+    with pytest.raises(ValueError, match='NaN'):
+        build_table(rec['az_deg'], rec['x_mdeg'], rec['y_mdeg'])
+
+
+def test_descending_slew_gives_same_table():
+    m = TrackModel(TrackConfig(track_seed=0, inclinometer_noise_mdeg=0.0))
+    up = m.simulate_slew(sample_rate_hz=1.0, noise=False)
+    dn = m.simulate_slew(rate_deg_s=-0.05, sample_rate_hz=1.0, az0_deg=360.0, noise=False)
+    a = build_table(up['az_deg'], up['x_mdeg'], up['y_mdeg']).table
+    b = build_table(dn['az_deg'], dn['x_mdeg'], dn['y_mdeg']).table
+    assert np.max(np.abs(a.y_mdeg - b.y_mdeg)) < 0.05
+
+
+def test_cli_build(tmp_path, capsys):
+    rec = tmp_path / 'slew.csv'
+    assert tlc_cli.main(['simulate-slew', str(rec), '--rate-hz', '1']) == 0
+    assert tlc_cli.main(['build', str(rec)]) == 0
+    out = capsys.readouterr().out
+    assert 'a = ' in out and (tmp_path / 'slew.tlc.csv').exists()
+    TlcTable.from_file(str(tmp_path / 'slew.tlc.csv'))
+    bad = tmp_path / 'bad.csv'
+    bad.write_text('a,b\n1,2\n')
+    assert tlc_cli.main(['build', str(bad)]) == 2
+    assert 'columns' in capsys.readouterr().err

@@ -1,0 +1,117 @@
+"""core.track: track profile, alidade rotations, inclinometers, beam/encoder effects (Ch. 13)."""
+import math
+
+import numpy as np
+import pytest
+
+from antenna_pointing.core.plant import PlantSample
+from antenna_pointing.core.track import (H_OVER_L, K_MDEG_PER_MM, TrackConfig, TrackModel,
+                                         TrackProfile, pointing_error_mdeg)
+
+
+def test_generated_profile_is_seeded_scaled_and_has_no_planar_part():
+    a = TrackProfile.generate(seed=5, pp_mm=1.2)
+    b = TrackProfile.generate(seed=5, pp_mm=1.2)
+    c = TrackProfile.generate(seed=6, pp_mm=1.2)
+    assert np.array_equal(a.height_mm, b.height_mm)
+    assert not np.allclose(a.height_mm, c.height_mm)
+    assert a.pp_mm == pytest.approx(1.2)
+    spec = np.fft.rfft(a.height_mm)
+    assert abs(spec[0]) < 1e-9 and abs(spec[1]) < 1e-9     # mean and once-per-rev removed
+
+
+def test_profile_file_round_trip_and_errors(tmp_path):
+    p = TrackProfile.generate(seed=1)
+    f = tmp_path / 'track.csv'
+    p.to_file(str(f))
+    q = TrackProfile.from_file(str(f))
+    th = np.linspace(-30, 400, 777)
+    assert np.allclose(p.height(th), q.height(th), atol=1e-8)
+    bad = tmp_path / 'bad.csv'
+    bad.write_text('az_deg,height_mm\n0,0\n10,0.1\n20,nan\n30,0\n')
+    with pytest.raises(ValueError, match='NaN'):
+        TrackProfile.from_file(str(bad))
+    bad.write_text('az,h\n0,0\n')
+    with pytest.raises(ValueError, match='columns'):
+        TrackProfile.from_file(str(bad))
+    bad.write_text('az_deg,height_mm\n0,0\n5,0\n10,0\n200,0\n')
+    with pytest.raises(ValueError, match='cover'):
+        TrackProfile.from_file(str(bad))
+
+
+def test_shim_scaling_under_a_wheel():
+    """Ch. 13.2: a 2.5-mm shim under a wheel gives 14.8 mdeg x-tilt at inclinometer 3."""
+    az = np.arange(0, 360, 0.05)
+    h = np.where(np.abs(((az - 315.0) + 180) % 360 - 180) < 1.0, 2.5, 0.0)
+    m = TrackModel(TrackConfig(axis_tilt_mdeg=0.0), profile=TrackProfile(az, h))
+    x, _ = m.inclinometers(0.0, noise=False)
+    assert x[2] == pytest.approx(14.8)
+    assert K_MDEG_PER_MM == pytest.approx(5.92)
+
+
+def test_inclinometer_equations_return_rotations():
+    """eq 13.10, 13.11, 13.14 applied to noise-free, tilt-free inclinometers give X, Y, Z."""
+    m = TrackModel(TrackConfig(axis_tilt_mdeg=0.0, track_seed=2))
+    az = np.linspace(0, 360, 1001)
+    x, y = m.inclinometers(az, noise=False)
+    X, Y, Z = m.rotations(az)
+    assert np.allclose(y[:, 1], X)
+    assert np.allclose(0.5 * (x[:, 0] + x[:, 1]), Y)
+    assert np.allclose(H_OVER_L * (x[:, 2] - x[:, 3]), Z)
+    assert H_OVER_L == pytest.approx(0.75, abs=0.005)      # eq 13.15
+
+
+def test_axis_tilt_harmonics_and_noise_are_seeded():
+    m = TrackModel(TrackConfig(track_unevenness_pp_mm=0.0, axis_tilt_mdeg=4.2,
+                               axis_tilt_phase_deg=274.5, inclinometer_noise_mdeg=0.0))
+    x, y = m.inclinometers(np.array([0.0, 90.0]), noise=False)
+    assert x[0, 0] == pytest.approx(4.2 * math.cos(math.radians(274.5)))
+    assert y[1, 3] == pytest.approx(4.2 * math.sin(math.radians(364.5)))
+    n1 = TrackModel(TrackConfig(noise_seed=3)).inclinometers(10.0)
+    n2 = TrackModel(TrackConfig(noise_seed=3)).inclinometers(10.0)
+    assert np.array_equal(n1[0], n2[0])
+
+
+def test_beam_effect_eq13_16_17_and_sample_application():
+    m = TrackModel(TrackConfig(track_seed=4))
+    az, el = 123.4, 50.0
+    X, Y, Z = m.rotations(az)
+    e = m.beam_effect_mdeg(az, el)
+    assert e['el'] == pytest.approx(X)
+    assert e['xel_total'] == pytest.approx(Z * math.cos(math.radians(el))
+                                           - Y * math.sin(math.radians(el)))
+    s = PlantSample(0.0, az, el, 0.0, 0.0, az, el, False, False, False, False)
+    t = m.apply_to_sample(s)
+    assert t.az_deg - az == pytest.approx(1e-3 * Z)               # encoder sees Z
+    assert t.el_deg == el                                          # elevation encoder unaffected
+    d_el, d_xel = pointing_error_mdeg(t.beam_az_deg, t.beam_el_deg, az, el)
+    assert d_el == pytest.approx(X, abs=1e-9)
+    assert d_xel == pytest.approx(e['xel_total'], abs=1e-6)
+    # after the servo has put the encoder on the command, only -Y sin(EL) remains (eq 13.18)
+    s2 = PlantSample(0.0, az - 1e-3 * Z, el, 0.0, 0.0, az - 1e-3 * Z, el, False, False, False,
+                     False)
+    t2 = m.apply_to_sample(s2)
+    assert t2.az_deg == pytest.approx(az, abs=1e-6)
+    _, d_xel2 = pointing_error_mdeg(t2.beam_az_deg, t2.beam_el_deg, az, el)
+    assert d_xel2 == pytest.approx(-Y * math.sin(math.radians(el)), abs=0.01)
+
+
+def test_validate_and_set_params():
+    m = TrackModel()
+    assert m.validate({'track_unevenness_pp_mm': -1.0})
+    assert m.validate({'inclinometer_noise_mdeg': math.nan})
+    assert m.validate({'track_file': '/nonexistent/track.csv'})
+    assert 'unknown' in m.validate({'bogus': 1})
+    before = m.rotations(100.0)
+    with pytest.raises(ValueError):
+        m.set_params(track_seed=-1)
+    assert m.rotations(100.0) == before
+    m.set_params(track_unevenness_pp_mm=2.4)
+    assert m.profile.pp_mm == pytest.approx(2.4)
+
+
+def test_simulated_slew_record_shape():
+    m = TrackModel(TrackConfig(inclinometer_noise_mdeg=0.0))
+    rec = m.simulate_slew(rate_deg_s=0.05, sample_rate_hz=1.0)
+    assert rec['x_mdeg'].shape == (7201, 4)
+    assert rec['az_deg'][-1] == pytest.approx(360.0)
