@@ -19,7 +19,7 @@ ROS_WHEELS := "ros-jazzy-rclpy[fastrtps]" ros-jazzy-common-interfaces \
 	ros-jazzy-ament-cmake-ros ros-jazzy-ament-cmake-gtest ros-jazzy-ament-cmake-gmock \
 	ros-jazzy-ament-cmake-pytest
 PY_DEPS := numpy scipy control slycot matplotlib pyyaml pytest scikit-build-core empy lark \
-	sgp4 pyerfa mcap hypothesis
+	sgp4 pyerfa mcap hypothesis pytest-xdist
 
 SOURCES := $(shell find src antenna_interfaces -type f -not -path '*/__pycache__/*' 2>/dev/null) pyproject.toml
 
@@ -46,8 +46,11 @@ install: $(VENV)/.install-stamp
 demo: install
 	$(ISOLATED) $(PY) -m antenna_pointing.demo --duration $(DURATION) $(DEMO_ARGS)
 
+# Core, scenario and CLI tests on both cores; then the integration tests (node processes talking
+# over DDS, timing-sensitive) one at a time.
 test: install
-	$(ISOLATED) $(PY) -m pytest -q $(PYTEST_ARGS)
+	$(ISOLATED) $(PY) -m pytest -q -m "not integration" -n 2 $(PYTEST_ARGS)
+	$(ISOLATED) $(PY) -m pytest -q -m integration $(PYTEST_ARGS)
 
 bench: install
 	$(ISOLATED) $(PY) -m antenna_pointing.bench $(BENCH_ARGS)

@@ -27,6 +27,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/WindDisturbance.msg"
   "msg/RfBeamError.msg"
   "msg/Inclinometers.msg"
+  "msg/DriveState.msg"
   "srv/LoadFile.srv"
   "srv/SetMode.srv"
   DEPENDENCIES std_msgs builtin_interfaces

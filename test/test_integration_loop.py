@@ -62,26 +62,26 @@ def test_loop_tracks_ramp(ros_loop):
 
 
 def test_runtime_kp_change_changes_response(ros_loop):
-    """A P loop lags a ramp by v/kp; `ros2 param set kp` halves the lag at runtime."""
+    """A P loop lags a ramp by v/kp; `ros2 param set kp` (0.4 -> 0.8) halves the lag."""
     servo = ros_loop.subscribe(ServoState, '/servo_state')
-    start_loop(ros_loop, controller=dict(P_ONLY, kp=0.3),
+    start_loop(ros_loop, controller=dict(P_ONLY, kp=0.4),
                trajectory={'profile': 'ramp', 'ramp_az_rate_deg_s': 0.02,
                            'ramp_el_rate_deg_s': 0.0})
     wait_tracking(ros_loop, servo)
-    time.sleep(15.0)           # 1/kp = 3.3 s time constant: settle to the steady lag
+    time.sleep(11.0)           # 1/kp = 2.5 s time constant: settle to the steady lag
     t0 = time.monotonic()
     time.sleep(2.0)
     lag_before = mean_error(servo.since(t0))
-    assert lag_before == pytest.approx(1000 * 0.02 / 0.3, rel=0.1)
-    res = ros_loop.set_params('position_controller', {'kp': 0.6})
+    assert lag_before == pytest.approx(1000 * 0.02 / 0.4, rel=0.1)
+    res = ros_loop.set_params('position_controller', {'kp': 0.8})
     assert res[0].successful, res[0].reason
-    time.sleep(10.0)
+    time.sleep(6.0)
     t1 = time.monotonic()
     time.sleep(2.0)
     after = servo.since(t1)
-    assert mean_error(after) == pytest.approx(1000 * 0.02 / 0.6, rel=0.1)
+    assert mean_error(after) == pytest.approx(1000 * 0.02 / 0.8, rel=0.1)
     kp_index = list(after[-1].gain_names).index('kp')
-    assert after[-1].gain_values[kp_index] == pytest.approx(0.6)
+    assert after[-1].gain_values[kp_index] == pytest.approx(0.8)
 
 
 def test_rejected_parameters_keep_old_value_and_loop_runs(ros_loop):

@@ -61,8 +61,8 @@ def test_rf_closed_loop_conscan_monopulse_and_bad_params(ros_loop):
     time.sleep(1.0)
     first = true_errors(enc.since(t_start), cmd)
     assert math.hypot(first[0][1], first[0][2]) > 4.0        # initially 5 mdeg off target
-    # conscan: estimates at the end of each 10-s circle; let ~3.5 circles pass
-    time.sleep(3.0 * PERIOD)
+    # conscan: estimates at the end of each 10-s circle; two circles to converge
+    time.sleep(2.0 * PERIOD)
     t0 = time.monotonic()
     time.sleep(PERIOD + 1.0)
     centre, peak = window_stats(true_errors(enc.since(t0), cmd), PERIOD)
@@ -74,7 +74,7 @@ def test_rf_closed_loop_conscan_monopulse_and_bad_params(ros_loop):
     # switch to monopulse at runtime: the scan stops, the loop stays on target
     res = ros_loop.set_params('rf_sensor', {'mode': 'monopulse', 'rf_gain': 0.75})
     assert all(r.successful for r in res), [r.reason for r in res]
-    time.sleep(8.0)
+    time.sleep(5.0)
     t1 = time.monotonic()
     time.sleep(3.0)
     centre, peak = window_stats(true_errors(enc.since(t1), cmd))

@@ -235,6 +235,44 @@ def batch_speed(sim_s: float = 120.0) -> dict:
             'internal_rate_hz': 1000.0}
 
 
+def controller_costs(n_ticks: int = 20000) -> dict:
+    """Per-tick cost (us, p50/p99) of the PI, LQG (14 states) and H-inf axis controllers, and the
+    time to recompute gains after a weight change (Ch. 8-9)."""
+    import numpy as np
+    from antenna_pointing.core.controller import PIAxisController
+    from antenna_pointing.core.hinf import HinfAxisController, design_hinf
+    from antenna_pointing.core.lqg import LQGAxisController, design_lqg
+    from antenna_pointing.core.model_prep import design_model_34m
+    t = time.perf_counter()
+    model = design_model_34m('az', 0.02)
+    model_s = time.perf_counter() - t
+    ctls = {'pi': PIAxisController(0.02, kp=0.6, ki=0.06, feedforward=True, cpp=True),
+            'lqg': LQGAxisController(0.02, model, feedforward=True, cpp=True),
+            'hinf': HinfAxisController(0.02, model, feedforward=True, cpp=True)}
+    out = {'design_model_build_ms': 1e3 * model_s,
+           'lqg_states': int(model.A.shape[0]) + 1}
+    for name, c in ctls.items():
+        dts = np.empty(n_ticks)
+        y = 0.0
+        for k in range(n_ticks):
+            r = 0.01 * k * 0.02
+            t0 = time.perf_counter()
+            u, _ = c.step(r, 0.01, y)
+            dts[k] = time.perf_counter() - t0
+            y += u * 0.02
+        out[f'{name}_tick_us_p50'] = float(1e6 * np.percentile(dts, 50))
+        out[f'{name}_tick_us_p99'] = float(1e6 * np.percentile(dts, 99))
+    for name, fn, kw in (('lqg', design_lqg, dict(q_i=3.0, q_p=20.0, q_f=(5.0,))),
+                         ('hinf', design_hinf, dict(q_i=300.0, q_p=1000.0, q_f=(5.0,)))):
+        reps = []
+        for _ in range(5):
+            t0 = time.perf_counter()
+            fn(model, **kw)
+            reps.append(time.perf_counter() - t0)
+        out[f'{name}_recompute_ms_median'] = 1e3 * sorted(reps)[len(reps) // 2]
+    return out
+
+
 def markdown(res: dict) -> str:
     lines = [f'Machine: {res["machine"]}', '',
              '| servo rate | echo floor p50 / p99 / max (ms) | loop latency p50 / p99 / max (ms) '
@@ -254,6 +292,15 @@ def markdown(res: dict) -> str:
     lines += ['', f'Batch 34-m two-axis loop (1 kHz internal rate, PI + FF + CPP): '
               f'{b["x_real_time"]:.0f}x real time ({b["simulated_s"]:g} s simulated in '
               f'{b["wall_s"]:.2f} s wall, one process).']
+    c = res.get('controllers')
+    if c:
+        lines += ['', f'Controller tick cost (one axis, us p50 / p99): PI {c["pi_tick_us_p50"]:.1f} / '
+                  f'{c["pi_tick_us_p99"]:.1f}, LQG ({c["lqg_states"]} states) '
+                  f'{c["lqg_tick_us_p50"]:.1f} / {c["lqg_tick_us_p99"]:.1f}, H-inf '
+                  f'{c["hinf_tick_us_p50"]:.1f} / {c["hinf_tick_us_p99"]:.1f}. Gain recompute '
+                  f'after a weight change: LQG {c["lqg_recompute_ms_median"]:.1f} ms, H-inf '
+                  f'{c["hinf_recompute_ms_median"]:.1f} ms (in the design worker process); '
+                  f'design model build {c["design_model_build_ms"]:.0f} ms.']
     return '\n'.join(lines) + '\n'
 
 
@@ -291,6 +338,8 @@ def main(argv=None) -> int:
         res['runs'].append({'rate_hz': rate, 'floor': floor, 'loop': loop})
     print('[bench] batch speed ...', flush=True)
     res['batch'] = batch_speed()
+    print('[bench] controller tick cost and gain recompute ...', flush=True)
+    res['controllers'] = controller_costs()
     md = markdown(res)
     (args.out / 'bench.json').write_text(json.dumps(res, indent=1))
     (args.out / 'bench.md').write_text(md)

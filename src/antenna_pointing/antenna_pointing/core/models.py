@@ -133,6 +133,17 @@ __all__ = [
     "modal_discrete_blocks",
     "INPUTS",
     "OUTPUTS",
+    "DRIVE_INPUTS",
+    "rigid_torque_plant",
+    "drive_without_velocity_loop",
+    "dsn34m_no_velocity_loop",
+    "LMTDriveParams",
+    "LMT_EL_STRUCTURE",
+    "LMT_AZ_STRUCTURE",
+    "LMT_DRIVE",
+    "LMT_VELOCITY_PI",
+    "lmt50m_open_loop",
+    "lmt50m_velocity_loop",
 ]
 
 DEG = math.pi / 180.0  # rad per deg
@@ -456,3 +467,229 @@ def modal_discrete_blocks(omega: float, zeta: float, dt_s: float, book_signs: bo
         Ad = T @ Ad @ T
         S = T @ S @ T
     return Ad, S
+
+
+# --------------------------------------------------------------------------------------------
+# Single-loop control (Ch. 10): drives WITHOUT the velocity (tachometer) feedback
+# --------------------------------------------------------------------------------------------
+#: Input of the models without a velocity loop: the drive (torque) command.  It replaces the
+#: velocity command channel (input 0 of :data:`INPUTS`), so the plant keeps its 3x3 form.
+DRIVE_INPUTS = ("drive_cmd", "drive_torque_disturbance_nm", "velocity_input_disturbance_deg_s")
+
+
+def rigid_torque_plant(inertia: float = 1.0, drive_gain: float = 1.0,
+                       with_disturbances: bool = False) -> ct.StateSpace:
+    """Rigid antenna without velocity feedback, Fig. 10.1b, eq 10.5: ``phi/tau = 1/(J s^2)``.
+
+    The drive command ``u`` is the torque in the book's units, so that
+    ``J phi_ddot = drive_gain * u`` with ``phi`` in deg (``drive_gain = 1``: Fig. 10.1b, where the
+    position controller output is the torque).  The torque disturbance (N m about the axis)
+    enters as in :func:`rigid_velocity_loop` (``1/(J DEG)`` deg/s^2 per N m); the third input
+    (``velocity_input_disturbance_deg_s``) is added to the drive command, like the velocity
+    disturbance of the velocity-loop models.  States ``[phi_deg, phi_dot_deg_s]``.
+
+    Returns the SISO ``[drive_cmd] -> [position_deg, rate_deg_s]`` model, or with
+    ``with_disturbances=True`` the 3x3 form (inputs :data:`DRIVE_INPUTS`, outputs
+    :data:`OUTPUTS`).
+    """
+    if not (inertia > 0 and drive_gain > 0 and math.isfinite(inertia)
+            and math.isfinite(drive_gain)):
+        raise ValueError(f"inertia and drive_gain must be finite and > 0 (got {inertia}, "
+                         f"{drive_gain})")
+    A = np.array([[0.0, 1.0], [0.0, 0.0]])
+    g = drive_gain / inertia
+    if not with_disturbances:
+        return ct.ss(A, np.array([[0.0], [g]]), np.eye(2), np.zeros((2, 1)),
+                     inputs=["drive_cmd"], outputs=["position_deg", "rate_deg_s"],
+                     name="rigid_no_velocity_loop")
+    B = np.array([[0.0, 0.0, 0.0], [g, 1.0 / (inertia * DEG), g]])
+    C = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 0.0]])
+    return ct.ss(A, B, C, np.zeros((3, 3)), inputs=list(DRIVE_INPUTS), outputs=list(OUTPUTS),
+                 name="rigid_no_velocity_loop")
+
+
+def drive_without_velocity_loop(drive: DriveParams, structure: AxisStructure,
+                                normalize: bool = True) -> ct.StateSpace:
+    """The 34-m drive of Fig. 2.8 with the velocity feedback removed (Fig. 10.6).
+
+    As in Ch. 10.2, the tachometer feedback is broken (``ktach = 0``) and the rate-loop
+    amplifier (``kr (1 + tau2 s)/(s (1 + tau3 s))``, "Amplifier 1" of Fig. 10.5) is replaced by
+    a gain; the current loop, motor, gearbox and structure are those of
+    :func:`velocity_loop_from`.  The book sets that gain "such that the open loop gain ... is
+    equal to 1"; here (``normalize=True``) it is chosen so that at low frequency the encoder
+    responds to the drive command ``u`` as ``1/s^2`` (``u`` = 1 gives 1 deg/s^2 of the rigid
+    body: the :func:`rigid_torque_plant` form with ``J = 1``), which makes position gains
+    comparable between the rigid and 34-m models.  Inputs :data:`DRIVE_INPUTS`, outputs
+    :data:`OUTPUTS`.
+    """
+    d = drive
+    s = ct.tf("s")
+    np_, N = d.n_pinion, d.N
+
+    def build(gain: float) -> ct.StateSpace:
+        blocks = [
+            _gain([[gain, gain]], ["drive_cmd", "velocity_input_disturbance_deg_s"], ["v2"],
+                  "amp_gain"),
+            ct.summing_junction(inputs=["v2", "-vc"], output="ei", name="sum_cur"),
+            _gain([[d.kc]], ["io"], ["vc"], "cur_sensor"),
+            _siso(d.kf * d.ki * (1 + d.tau4 * s) / (s * (1 + d.tau5 * s)), "ei", "vo",
+                  "cur_ctrl"),
+            ct.summing_junction(inputs=["vo", "-vb"], output="va", name="sum_arm"),
+            _gain([[d.kb]], ["wm"], ["vb"], "back_emf"),
+            _siso(1 / (d.La * s + d.Ra), "va", "io", "armature"),
+            ct.ss([[0.0, 1.0], [0.0, 0.0]], [[0.0, 0.0], [d.km / d.Jm, -1.0 / (N * d.Jm)]],
+                  np.eye(2), np.zeros((2, 2)), inputs=["io", "Tg"], outputs=["thm", "wm"],
+                  name="motor"),
+            _gain([[d.kg / N, d.cg / N, -d.kg * np_, -d.cg * np_]],
+                  ["thm", "wm", "th_drive", "w_drive"], ["Tg"], "gearbox"),
+            _gain([[d.n_drives * np_, 1.0]], ["Tg", "drive_torque_disturbance_nm"], ["T_ax"],
+                  "torque_sum"),
+            modal_structure(structure),
+            _gain(np.eye(3) / DEG, ["th_enc", "w_enc", "th_beam"], list(OUTPUTS), "to_deg"),
+        ]
+        return ct.interconnect(blocks, inputs=list(DRIVE_INPUTS), outputs=list(OUTPUTS),
+                               name="dsn34m_no_velocity_loop")
+
+    sys = build(1.0)
+    if not normalize:
+        return sys
+    w = 1e-3  # rad/s, far below the drive/structure dynamics: encoder/u = g/s^2 there
+    g = abs(complex(sys(1j * w)[0, 0])) * w * w
+    return build(1.0 / g)
+
+
+def dsn34m_no_velocity_loop(axis: str, elevation_deg: float = 45.0, **overrides
+                            ) -> ct.StateSpace:
+    """34-m antenna without velocity feedback (Ch. 10.2, Fig. 10.6); arguments as
+    :func:`dsn34m_velocity_loop`.  Inputs :data:`DRIVE_INPUTS` (drive command normalized to
+    ``1/s^2`` at low frequency, see :func:`drive_without_velocity_loop`), outputs :data:`OUTPUTS`.
+    """
+    axis = axis.lower()
+    if axis not in ("az", "el"):
+        raise ValueError(f"axis must be 'az' or 'el' (got {axis!r})")
+    overrides = dict(overrides)
+    structure = overrides.pop("structure", EL_STRUCTURE if axis == "el" else AZ_STRUCTURE)
+    elev_dep = bool(overrides.pop("elevation_dependent", True))
+    if "inertia" in overrides:
+        structure = replace(structure, inertia=float(overrides.pop("inertia")))
+    if "modes" in overrides:
+        structure = replace(structure, modes=tuple(overrides.pop("modes")))
+    unknown = set(overrides) - _DRIVE_FIELDS
+    if unknown:
+        raise ValueError(f"unknown dsn34m override(s): {sorted(unknown)}")
+    drive = replace(DSN34M_DRIVE, **overrides)
+    if axis == "az" and elev_dep:
+        structure = az_structure_at_elevation(elevation_deg, structure)
+    return drive_without_velocity_loop(drive, structure)
+
+
+# --------------------------------------------------------------------------------------------
+# LMT-like 50-m telescope (Ch. 8.5.2-8.5.6)
+# --------------------------------------------------------------------------------------------
+# The book gives for the Large Millimeter Telescope only: fundamental frequency 1.7 Hz, a
+# digital velocity loop at 1 ms with PI gains 300/300 (AZ) and 300/400 (EL) giving a 1.0 Hz
+# velocity-loop bandwidth, and an open-loop drive (velocity feedback removed) "scaled to obtain
+# maximal velocity of 1 deg/s for 10 V command" (Ch. 8.5.5).  Everything else is chosen here:
+#
+# * voltage-driven drive lumped at the axis: drive (motor + gear) inertia ``Jd`` reflected to
+#   the axis, back-emf damping ``b`` (``Jd dw_d/dt = kv V - b w_d - Tg``) and the gear/shaft
+#   spring ``Tg = kg (th_d - th_pinion)``; ``kv = 0.1 deg/s per V * b`` so that 10 V gives
+#   1 deg/s at steady state; ``b = (Js + Jd)/tau_m`` with the mechanical time constant
+#   ``tau_m = 4 s`` chosen so that the book's PI 300/300 closes the velocity loop at ~1.0 Hz;
+#   ``kg`` puts the locked-structure drive mode at 6 Hz (a stiff drive, LMT "sturdy");
+# * structure: axis inertias of a 50-m dish (the 34-m values scaled by (50/34)^5 ~ 7): EL
+#   1.0e8, AZ 1.6e8 kg m^2, drive inertia half of that; modes: a dish-rocking fundamental
+#   (1.7 Hz EL -- the book's value -- and 1.9 Hz AZ), non-collocated (phi_drive 0.2, encoder 1,
+#   beam 1.5), plus two drive-region modes (2.6/2.9 Hz and 3.4/3.8 Hz); damping 2 % / 1.5 %;
+# * the velocity loop measures the drive (tachometer) velocity; the encoder is on the axis.
+@dataclass(frozen=True)
+class LMTDriveParams:
+    """Lumped voltage-driven drive of the LMT-like telescope (values chosen, see above)."""
+
+    drive_inertia: float          # Jd, kg m^2 (reflected to the axis)
+    tau_m_s: float = 4.0          # mechanical time constant (Js + Jd)/b
+    drive_mode_hz: float = 6.0    # locked-structure drive mode sqrt(kg (1/Jd + 1/Js))
+    deg_s_per_volt: float = 0.1   # steady-state velocity per volt (10 V -> 1 deg/s)
+
+
+LMT_EL_STRUCTURE = AxisStructure(
+    inertia=1.0e8,
+    modes=(FlexMode(1.7, 0.020, 0.6e8, 0.2, 1.0, 1.5),
+           FlexMode(2.6, 0.015, 4.0e8, 1.0, 0.3, 0.5),
+           FlexMode(3.4, 0.015, 5.0e8, 1.0, -0.3, 0.4)))
+LMT_AZ_STRUCTURE = AxisStructure(
+    inertia=1.6e8,
+    modes=(FlexMode(1.9, 0.020, 1.0e8, 0.2, 1.0, 1.5),
+           FlexMode(2.9, 0.015, 6.4e8, 1.0, 0.3, 0.5),
+           FlexMode(3.8, 0.015, 8.0e8, 1.0, -0.3, 0.4)))
+LMT_DRIVE = {"el": LMTDriveParams(drive_inertia=0.5e8), "az": LMTDriveParams(drive_inertia=0.8e8)}
+#: Book velocity-loop PI gains (kp, ki), Ch. 8.5.3.
+LMT_VELOCITY_PI = {"az": (300.0, 300.0), "el": (300.0, 400.0)}
+#: Outputs of the LMT open loop (the tachometer rate is what the velocity loop measures).
+LMT_OPEN_OUTPUTS = ("encoder_deg", "encoder_rate_deg_s", "beam_deg", "tach_rate_deg_s")
+LMT_OPEN_INPUTS = ("drive_voltage_v", "drive_torque_disturbance_nm")
+
+
+def lmt50m_open_loop(axis: str) -> ct.StateSpace:
+    """Open-loop LMT-like axis (velocity feedback removed, Ch. 8.5.5): inputs
+    :data:`LMT_OPEN_INPUTS` (drive voltage V, axis torque disturbance N m), outputs
+    :data:`LMT_OPEN_OUTPUTS` (deg, deg/s).  See the comment block above for the chosen values."""
+    axis = axis.lower()
+    if axis not in ("az", "el"):
+        raise ValueError(f"axis must be 'az' or 'el' (got {axis!r})")
+    st = LMT_EL_STRUCTURE if axis == "el" else LMT_AZ_STRUCTURE
+    d = LMT_DRIVE[axis]
+    Js, Jd = st.inertia, d.drive_inertia
+    b = (Js + Jd) / d.tau_m_s
+    kv = d.deg_s_per_volt * DEG * b
+    kg = (2 * math.pi * d.drive_mode_hz) ** 2 / (1 / Jd + 1 / Js)
+    drv = ct.ss([[0.0, 1.0], [0.0, -b / Jd]], [[0.0, 0.0], [kv / Jd, -1.0 / Jd]], np.eye(2),
+                np.zeros((2, 2)), inputs=["drive_voltage_v", "Tg"], outputs=["thd", "wd"],
+                name="drive")
+    blocks = [
+        drv,
+        _gain([[kg, -kg]], ["thd", "th_drive"], ["Tg"], "gear"),
+        _gain([[1.0, 1.0]], ["Tg", "drive_torque_disturbance_nm"], ["T_ax"], "torque_sum"),
+        modal_structure(st),
+        _gain(np.eye(4) / DEG, ["th_enc", "w_enc", "th_beam", "wd"], list(LMT_OPEN_OUTPUTS),
+              "to_deg"),
+    ]
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")   # structure.w_drive is not used
+        return ct.interconnect(blocks, inputs=list(LMT_OPEN_INPUTS),
+                               outputs=list(LMT_OPEN_OUTPUTS), name=f"lmt50m_open_{axis}")
+
+
+def lmt50m_velocity_loop(axis: str, kp: float | None = None, ki: float | None = None
+                         ) -> ct.StateSpace:
+    """LMT-like velocity loop closed by the PI of Ch. 8.5.3 (the "P" velocity loop), continuous.
+
+    ``V = kp (u - w_tach) + ki int(u - w_tach)`` (book gains :data:`LMT_VELOCITY_PI`).  The book's
+    loop is digital at 1 ms; at that rate the continuous PI is indistinguishable below 50 Hz
+    (the exact 1-ms loop is :func:`antenna_pointing.core.lmt.p_velocity_loop_d`).  Returns the
+    3x3 plant form: inputs :data:`INPUTS`, outputs :data:`OUTPUTS`.
+    """
+    axis = axis.lower()
+    kp0, ki0 = LMT_VELOCITY_PI.get(axis, (None, None))
+    kp = kp0 if kp is None else kp
+    ki = ki0 if ki is None else ki
+    if kp is None or ki is None:
+        raise ValueError(f"axis must be 'az' or 'el' (got {axis!r})")
+    return _close_lmt_pi(lmt50m_open_loop(axis), float(kp), float(ki), axis)
+
+
+def _close_lmt_pi(G: ct.StateSpace, kp: float, ki: float, axis: str) -> ct.StateSpace:
+    """Continuous PI velocity loop around the open loop ``G`` (3x3 plant form)."""
+    Gs = ct.ss(G)
+    A, B, C = np.asarray(Gs.A), np.asarray(Gs.B), np.asarray(Gs.C)
+    n = A.shape[0]
+    bv, bt = B[:, :1], B[:, 1:2]
+    ct_ = C[3:4, :]
+    # states [x, z], z_dot = u + vd - tach ; V = kp (u + vd - tach) + ki z
+    Acl = np.block([[A - kp * bv @ ct_, ki * bv], [-ct_, np.zeros((1, 1))]])
+    Bu = np.vstack([kp * bv, np.ones((1, 1))])
+    Bcl = np.hstack([Bu, np.vstack([bt, np.zeros((1, 1))]), Bu])
+    Ccl = np.hstack([C[:3, :], np.zeros((3, 1))])
+    return ct.ss(Acl, Bcl, Ccl, np.zeros((3, 3)), inputs=list(INPUTS), outputs=list(OUTPUTS),
+                 name=f"lmt50m_{axis}")

@@ -13,6 +13,14 @@ in closed form with cached multi-step matrices ``A^m``, ``sum A^k B`` and
 ``sum A^(m-1-k) B k`` -- so a servo tick costs a few small matrix-vector products per axis
 independently of the internal rate, while being exactly equal to stepping the internal-rate
 discrete model sample by sample.
+
+Nonlinear drive (Ch. 11.2-11.3): with friction (eq 11.9-11.14), backlash (eq 11.21), a two-motor
+torque bias (Fig. 11.20) or the plant-side velocity dither (eq 11.15) enabled, the axes in
+``PlantConfig.drive_axes`` are simulated instead by :class:`core.drive.NonlinearAxis` (the
+Fig. 2.8 drive with its two motors kept separate, the structure, and the nonlinear torques
+computed at each internal step), sample by sample; switching either way at runtime starts the
+other simulation in steady motion at the current position and rate.  Per-motor currents and
+torques: :meth:`VelocityLoopPlant.drive_state`.
 """
 
 from __future__ import annotations
@@ -25,10 +33,11 @@ from scipy.linalg import null_space
 import control as ct
 
 from . import models
+from . import drive as _drive
 
 __all__ = ["PlantConfig", "PlantSample", "VelocityLoopPlant"]
 
-_MODELS = ("dsn34m", "rigid")
+_MODELS = ("dsn34m", "rigid", "lmt50m")
 _AZ_ELEVATION_BIN_DEG = 5.0  # AZ model re-discretized per 5 deg of elevation (Ch. 3.2.4)
 
 
@@ -40,7 +49,13 @@ class PlantConfig:
     J [N m s^2/rad] and ``rigid_ko`` [N m s/rad]).  Limits (Fig. 3.7, 34-m values 0.8 deg/s and
     0.4 deg/s^2) act on the commanded rate at ``internal_rate_hz``.  ``encoder_resolution_deg``: encoder
     quantization step (0 = none); ``encoder_noise_deg``: 1-sigma Gaussian noise; ``seed``: noise
-    generator seed.  ``az_elevation_dependent``: use the elevation-dependent azimuth model of
+    generator seed.  ``velocity_loop=False`` (Ch. 10, single-loop control): the drive's
+    tachometer feedback is removed and the step input is the drive (torque) command instead of
+    the velocity command (``rigid``: ``J s^2`` plant, eq 10.5, :func:`models.rigid_torque_plant`;
+    ``dsn34m``: Fig. 10.6, :func:`models.dsn34m_no_velocity_loop`); the Fig. 3.7 limiters then
+    act on that command (use ``limits_enabled=False`` for the book's linear analysis).
+    ``model='lmt50m'``: the LMT-like 50-m telescope with its PI velocity loop (Ch. 8.5.3,
+    :func:`models.lmt50m_velocity_loop`).  ``az_elevation_dependent``: use the elevation-dependent azimuth model of
     Ch. 3.2.4 (otherwise the 45-deg "mean model").
     """
 
@@ -54,7 +69,26 @@ class PlantConfig:
     rigid_inertia: float = 1.0
     rigid_ko: float = 20.0
     limits_enabled: bool = True
+    velocity_loop: bool = True
     az_elevation_dependent: bool = False
+    # Nonlinear drive effects (Ch. 11.2-11.3, core.drive.DriveEffects): when any is enabled the
+    # axes in drive_axes ('az', 'el', 'both') run the sample-by-sample two-motor simulation
+    # (core.drive.NonlinearAxis, dsn34m velocity loop only); otherwise the exact linear path.
+    drive_axes: str = "az"
+    friction_enabled: bool = False
+    friction_mu: float = 0.0015
+    friction_radius_m: float = 9.0
+    friction_normal_force_n: float = 3.95e6
+    friction_alpha: float = 1.25
+    friction_velocity_threshold_deg_s: float = 0.00067
+    backlash_enabled: bool = False
+    backlash_gap_deg: float = 0.003
+    torque_bias_pct: float = 0.0
+    torque_bias_fade_pct: float = 50.0
+    max_motor_torque_nm: float = _drive.DEFAULT_MAX_MOTOR_TORQUE_NM
+    dither_enabled: bool = False
+    dither_amplitude_deg_s: float = 0.18
+    dither_frequency_hz: float = 30.0
 
 
 @dataclass(frozen=True)
@@ -100,9 +134,39 @@ def validate_config(cfg: PlantConfig) -> str | None:
         return f"internal_rate_hz must be <= 1e5 (got {cfg.internal_rate_hz})"
     if isinstance(cfg.seed, bool) or not isinstance(cfg.seed, (int, np.integer)) or cfg.seed < 0:
         return f"seed must be a non-negative integer (got {cfg.seed!r})"
-    for name in ("limits_enabled", "az_elevation_dependent"):
+    if not cfg.velocity_loop and cfg.model == "lmt50m":
+        return "velocity_loop=False is available for the 'rigid' and 'dsn34m' models only"
+    for name in ("limits_enabled", "az_elevation_dependent", "velocity_loop"):
         if not isinstance(getattr(cfg, name), (bool, np.bool_)):
             return f"{name} must be a bool (got {getattr(cfg, name)!r})"
+    return _validate_drive(cfg)
+
+
+_DRIVE_AXES = {"az": (0,), "el": (1,), "both": (0, 1)}
+
+
+def drive_effects(cfg: PlantConfig) -> _drive.DriveEffects:
+    """The nonlinear drive parameters of ``cfg`` (Ch. 11.2-11.3, :class:`drive.DriveEffects`)."""
+    return _drive.DriveEffects(**{k: getattr(cfg, k) for k in _drive.EFFECT_FIELDS})
+
+
+def nonlinear_axes(cfg: PlantConfig) -> tuple[int, ...]:
+    """Indices (0 = az, 1 = el) of the axes simulated by the nonlinear drive model."""
+    return _DRIVE_AXES.get(cfg.drive_axes, ()) if drive_effects(cfg).active else ()
+
+
+def _validate_drive(cfg: PlantConfig) -> str | None:
+    """Checks of the nonlinear drive parameters (Ch. 11.2-11.3)."""
+    if cfg.drive_axes not in _DRIVE_AXES:
+        return f"drive_axes must be one of {sorted(_DRIVE_AXES)} (got {cfg.drive_axes!r})"
+    eff = drive_effects(cfg)
+    reason = _drive.validate_effects(eff, cfg.internal_rate_hz)
+    if reason:
+        return reason
+    if eff.active and (cfg.model != "dsn34m" or not getattr(cfg, "velocity_loop", True)):
+        return ("friction, backlash, torque bias and dither need the two-motor drive of the "
+                f"'dsn34m' velocity loop (got model {cfg.model!r}"
+                f"{'' if getattr(cfg, 'velocity_loop', True) else ', velocity_loop=False'})")
     return None
 
 
@@ -158,6 +222,7 @@ class VelocityLoopPlant:
         self._cfg = config
         self._rng = np.random.default_rng(config.seed)
         self._az_cache: dict = {}
+        self._nl: list = [None, None]   # core.drive.NonlinearAxis per axis, or None (linear)
         self._build()
         self.reset(az_deg, el_deg)
 
@@ -201,8 +266,9 @@ class VelocityLoopPlant:
             raise ValueError(reason)
         old = self._cfg
         new = replace(old, **changes)
+        snap = [tuple(float(v) for v in self._true_out(i)[:2]) for i in range(2)]
         structural = (new.model != old.model or new.rigid_inertia != old.rigid_inertia
-                      or new.rigid_ko != old.rigid_ko)
+                      or new.rigid_ko != old.rigid_ko or new.velocity_loop != old.velocity_loop)
         rebuild = structural or new.internal_rate_hz != old.internal_rate_hz \
             or new.az_elevation_dependent != old.az_elevation_dependent
         if rebuild:
@@ -221,18 +287,67 @@ class VelocityLoopPlant:
                 self._x = [self._axes[i].rest_dir * pos[i] for i in range(2)]
                 self._u = [0.0, 0.0]
         self._cfg = new
+        self._sync_drive(old, snap, structural)
         if new.seed != old.seed:
             self._rng = np.random.default_rng(new.seed)
+
+    # ------------------------------------------------------------------ nonlinear drive (Ch. 11)
+    def _make_nonlinear(self, i: int, el_deg: float) -> "_drive.NonlinearAxis":
+        if i == 0:
+            st = models.AZ_STRUCTURE
+            if self._cfg.az_elevation_dependent:
+                st = models.az_structure_at_elevation(el_deg)
+        else:
+            st = models.EL_STRUCTURE
+        sys_c = _drive.two_motor_axis_model(models.DSN34M_DRIVE, st)
+        return _drive.NonlinearAxis(sys_c, self.dt_s, drive_effects(self._cfg))
+
+    def _sync_drive(self, old: PlantConfig, snap, structural: bool) -> None:
+        """After a parameter change: move axes between the linear and the nonlinear simulation
+        (in steady motion at their current position and rate, so without a jump), update the
+        effects of the nonlinear ones and re-discretize them if the internal rate changed."""
+        new = self._cfg
+        want = nonlinear_axes(new)
+        el_now = snap[1][0]
+        for i in range(2):
+            nl = self._nl[i]
+            pos, rate = snap[i]
+            if i in want:
+                if nl is None or structural:
+                    nl = self._make_nonlinear(i, el_now)
+                    nl.reset(pos, 0.0 if structural else rate, self.t_s)
+                    self._nl[i] = nl
+                else:
+                    if new.internal_rate_hz != old.internal_rate_hz:
+                        nl.set_dt(self.dt_s)
+                    nl.set_effects(drive_effects(new))
+            elif nl is not None:
+                ax = self._axes[i]
+                self._x[i] = _drive.steady_motion_state(ax.sys_c, ax.rest_dir, 0, pos, rate)
+                self._nl[i] = None
+
+    def drive_state(self) -> dict:
+        """Nonlinear drive state per axis (``{'az': dict | None, 'el': dict | None}``): per-motor
+        currents [A] and torques [N m], gearbox torques, friction torque and regime, backlash
+        (:meth:`core.drive.NonlinearAxis.drive_state`); None for an axis on the linear path."""
+        return {name: (nl.drive_state() if nl is not None else None)
+                for name, nl in zip(("az", "el"), self._nl)}
 
     # ------------------------------------------------------------------ model construction
     def _continuous(self, axis: str, el_deg: float = 45.0) -> ct.StateSpace:
         c = self._cfg
+        if c.model == "lmt50m":
+            return models.lmt50m_velocity_loop(axis)
+        if not c.velocity_loop:  # Ch. 10: input 0 is the drive (torque) command
+            if c.model == "rigid":
+                return models.rigid_torque_plant(c.rigid_inertia, with_disturbances=True)
+            return models.dsn34m_no_velocity_loop(axis, el_deg)
         if c.model == "rigid":
             return models.rigid_velocity_loop(c.rigid_inertia, c.rigid_ko, with_disturbances=True)
         return models.dsn34m_velocity_loop(axis, el_deg)
 
     def _az_axis_for(self, el_deg: float) -> _DiscreteAxis:
-        if self._cfg.model == "rigid" or not self._cfg.az_elevation_dependent:
+        if self._cfg.model in ("rigid", "lmt50m") or not self._cfg.az_elevation_dependent:
             key = None
         else:
             key = round(float(np.clip(el_deg, -90.0, 180.0)) / _AZ_ELEVATION_BIN_DEG)
@@ -264,8 +379,14 @@ class VelocityLoopPlant:
         self._axes[0] = self._az_axis_for(el_deg)
         self._x = [self._axes[0].rest_dir * float(az_deg), self._axes[1].rest_dir * float(el_deg)]
         self._u = [0.0, 0.0]  # applied (limited) rate commands, deg/s
+        self._nl = [None, None]
+        for i in nonlinear_axes(self._cfg):
+            self._nl[i] = self._make_nonlinear(i, float(el_deg))
+            self._nl[i].reset((az_deg, el_deg)[i], 0.0, 0.0)
 
     def _true_out(self, i: int) -> np.ndarray:
+        if self._nl[i] is not None:
+            return self._nl[i].outputs()
         ax = self._axes[i]
         return ax.C @ self._x[i]
 
@@ -275,7 +396,9 @@ class VelocityLoopPlant:
 
     def state(self) -> dict:
         """Copy of the internal state (for debugging / tests)."""
-        return {"t_s": self.t_s, "x_az": self._x[0].copy(), "x_el": self._x[1].copy(),
+        xs = [self._nl[i].x.copy() if self._nl[i] is not None else self._x[i].copy()
+              for i in range(2)]
+        return {"t_s": self.t_s, "x_az": xs[0], "x_el": xs[1],
                 "u_az": self._u[0], "u_el": self._u[1]}
 
     # ------------------------------------------------------------------ stepping
@@ -316,6 +439,17 @@ class VelocityLoopPlant:
                 m = max(1, math.ceil(d / inc - 1e-9) - 1)  # full increments before the target
                 # flagged when the limiter still holds the command back at the end of the step
                 accel_lim = m >= n
+        nl = self._nl[i]
+        if nl is not None:  # nonlinear drive (Ch. 11.2-11.3): sample by sample
+            u_seq = np.full(n, float(target))
+            if m > 0:
+                delta = math.copysign(cfg.accel_limit_deg_s2 * self.dt_s, target - u_prev)
+                mr = min(m, n)
+                u_seq[:mr] = u_prev + delta * np.arange(1, mr + 1)
+            nl.t_s = self.t_s
+            nl.run(u_seq, torque, vdist)
+            self._u[i] = float(u_seq[-1]) if n > 0 else u_prev
+            return rate_lim, accel_lim
         x = self._x[i]
         if m == 0:
             An, Gn, _ = ax.propagators(n)

@@ -11,7 +11,7 @@ import importlib
 from .scenarios import Scenario
 
 MODULES = ('scenarios', 'scenarios_control', 'scenarios_wind', 'scenarios_rf', 'scenarios_tlc',
-           'scenarios_drive', 'scenarios_targets', 'scenarios_ident')
+           'scenarios_drive', 'scenarios_targets', 'scenarios_ident', 'scenarios_control2')
 
 
 def _collect() -> dict[str, Scenario]:

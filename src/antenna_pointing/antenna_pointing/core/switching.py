@@ -1,7 +1,9 @@
 """Controller types of the position loop and the bumpless hand-over between them (ROS-free).
 
 ``controller_type`` switches the axis controller at runtime: ``pi`` (PI + feedforward, Ch. 7),
-``lqg`` (tracking LQG, Ch. 8), ``hinf`` (tracking H-infinity, Ch. 9). All share the command
+``lqg`` (tracking LQG, Ch. 8), ``hinf`` (tracking H-infinity, Ch. 9), ``pid`` (PID with a
+filtered derivative, eq 10.2, Ch. 8.5.5 / Ch. 10; node parameters ``pid_kp``, ``pid_ki``,
+``pid_kd``, ``pid_tau_s`` [, ``pid_d_on_measurement``], see :data:`core.pid.NODE_PARAMS`). All share the command
 preprocessor, anti-windup and limiters (Ch. 11.1) and the interface of
 :class:`~antenna_pointing.core.controller.PIAxisController`.
 
@@ -12,7 +14,9 @@ controller equals the last output of the old one (up to one tick of the accelera
 * to LQG / H-inf: :meth:`ModelBasedAxisController.bumpless_init` (estimate at the design
   model's steady state for ``u``, integral solved for ``u``);
 * to PI: integral solved so that ``kp e + ki e_i (+ feedforward rate) = u``, limiter at ``u``,
-  CPP at the command.
+  CPP at the command;
+* to PID: the same, with the derivative filter at rest
+  (:meth:`~antenna_pointing.core.pid.PIDAxisController.handover_from`).
 
 Runtime parameters shared by every type are listed in :data:`SHARED_KEYS`; each type's own
 (design) parameters are the node's ``lqg_*`` / ``hinf_*`` parameters, mapped by
@@ -28,16 +32,19 @@ from .controller import PIAxisController
 from .hinf import HinfAxisController, design_hinf
 from .lqg import LQGAxisController, LQGGains, design_lqg
 from .model_prep import DesignModel
+from .pid import PIDAxisController, PID_KEYS
 
-CONTROLLER_TYPES = ('pi', 'lqg', 'hinf')
+CONTROLLER_TYPES = ('pi', 'lqg', 'hinf', 'pid')
+#: defaults of optional pid_* node parameters (used when the node does not declare them)
+_PID_OPTIONAL = {'tau_s': 0.01, 'd_on_measurement': False}
 #: Runtime parameters every controller type takes (Ch. 11.1: CPP, anti-windup, limiters).
 SHARED_KEYS = ('kaw', 'feedforward', 'antiwindup', 'cpp', 'cpp_ko', 'cpp_kv', 'cpp_beta',
                'cpp_accel_fraction', 'rate_limit_deg_s', 'accel_limit_deg_s2')
 PI_KEYS = ('kp', 'ki', 'ki_guard')
 LQG_KEYS = ('q_i', 'q_p', 'q_f', 'r', 'w', 'v_equals_q')
 HINF_KEYS = ('q_i', 'q_p', 'q_f', 'r', 'w', 'b1_gain', 'gamma_factor')
-#: node parameter prefix of each model-based type
-PREFIX = {'lqg': 'lqg_', 'hinf': 'hinf_'}
+#: node parameter prefix of each model-based type (and of the PID)
+PREFIX = {'lqg': 'lqg_', 'hinf': 'hinf_', 'pid': 'pid_'}
 
 
 def type_params(kind: str, values: dict) -> dict:
@@ -45,6 +52,11 @@ def type_params(kind: str, values: dict) -> dict:
     dict (``lqg_q_i`` -> ``q_i`` ...)."""
     if kind == 'pi':
         return {k: values[k] for k in PI_KEYS + SHARED_KEYS}
+    if kind == 'pid':
+        out = {k: (values['pid_' + k] if k not in _PID_OPTIONAL
+                   else values.get('pid_' + k, _PID_OPTIONAL[k])) for k in PID_KEYS}
+        out.update({k: values[k] for k in SHARED_KEYS})
+        return out
     keys = LQG_KEYS if kind == 'lqg' else HINF_KEYS
     out = {k: values[PREFIX[kind] + k] for k in keys}
     out['q_f'] = tuple(out['q_f'])
@@ -68,6 +80,8 @@ def make_controller(kind: str, dt_s: float, model: DesignModel | None, values: d
     shared = {k: values[k] for k in SHARED_KEYS}
     if kind == 'pi':
         return PIAxisController(dt_s, y0_deg=y0_deg, **type_params('pi', values))
+    if kind == 'pid':
+        return PIDAxisController(dt_s, y0_deg=y0_deg, **type_params('pid', values))
     cls = LQGAxisController if kind == 'lqg' else HinfAxisController
     if kind not in CONTROLLER_TYPES:
         raise ValueError(f'unknown controller type {kind!r} (valid: {CONTROLLER_TYPES})')
@@ -79,6 +93,9 @@ def handover(old, new) -> None:
     """Start ``new`` where ``old`` left off (see the module doc); ``old`` is not modified."""
     y, r = old._last_y, old._last_r
     r_rate, u = old._last_r_rate, old.last_output_deg_s
+    if isinstance(new, PIDAxisController):
+        new.handover_from(y, r, r_rate, u)
+        return
     if isinstance(new, PIAxisController):
         new.reset(y, r)
         new.limiter.reset(u)
@@ -97,6 +114,10 @@ def gain_report(ctl) -> tuple[list[str], list[float]]:
     """Names and values of the active gains for /servo_state."""
     p = ctl.params()
     names, values = [], []
+    if isinstance(ctl, PIDAxisController):
+        keys = ('kp', 'ki', 'kd', 'tau_s', 'kaw', 'cpp_ko', 'cpp_kv', 'cpp_beta',
+                'rate_limit_deg_s', 'accel_limit_deg_s2')
+        return list(keys), [float(p[k]) for k in keys]
     if isinstance(ctl, PIAxisController):
         keys = ('kp', 'ki', 'kaw', 'cpp_ko', 'cpp_kv', 'cpp_beta', 'rate_limit_deg_s',
                 'accel_limit_deg_s2')
@@ -176,7 +197,7 @@ class ControllerBank:
         self._models: dict[str, DesignModel] = {}
         self.kind = values['controller_type']
         staged = ({a: design(self.kind, self.model(a), values) for a in ('az', 'el')}
-                  if self.kind != 'pi' else None)
+                  if self.kind not in ('pi', 'pid') else None)
         self.axes = {a: make_controller(self.kind, dt_s, self.model(a) if staged else None,
                                         values, staged[a] if staged else None)
                      for a in ('az', 'el')}
@@ -207,8 +228,14 @@ class ControllerBank:
                 PIAxisController(self.dt_s, **type_params('pi', candidate))
             except ValueError as exc:
                 return str(exc), None
+        if kind == 'pid' and (kind != self.kind or any(k.startswith('pid_') for k in changes)
+                              or any(k in changes for k in SHARED_KEYS)):
+            try:
+                PIDAxisController(self.dt_s, **type_params('pid', candidate))
+            except (ValueError, KeyError) as exc:
+                return str(exc), None
         staged = None
-        if kind != 'pi':
+        if kind not in ('pi', 'pid'):
             prefix = PREFIX[kind]
             if kind != self.kind or any(k.startswith(prefix) for k in changes):
                 try:
@@ -222,10 +249,11 @@ class ControllerBank:
         kind = values['controller_type']
         if kind != self.kind:
             gains = staged[1] if staged and staged[0] == kind else None
-            if kind != 'pi' and gains is None:
+            model_based = kind not in ('pi', 'pid')
+            if model_based and gains is None:
                 gains = self._design_all(kind, values)     # not staged: designed here
             for a in ('az', 'el'):
-                new = make_controller(kind, self.dt_s, self.model(a) if kind != 'pi' else None,
+                new = make_controller(kind, self.dt_s, self.model(a) if model_based else None,
                                       values, gains[a] if gains else None)
                 handover(self.axes[a], new)
                 self.axes[a] = new
@@ -234,6 +262,14 @@ class ControllerBank:
         if staged and staged[0] == kind:
             for a in ('az', 'el'):
                 self.axes[a].swap_gains(staged[1][a], type_params(kind, values))
+        if kind == 'pid':
+            tp = type_params('pid', values)
+            sub = {k: tp[k] for k in PID_KEYS if 'pid_' + k in changes}
+            sub.update({k: values[k] for k in SHARED_KEYS if k in changes})
+            if sub:
+                for a in ('az', 'el'):
+                    self.axes[a].set_params(**sub)
+            return
         keys = (PI_KEYS + SHARED_KEYS) if kind == 'pi' else SHARED_KEYS
         sub = {k: values[k] for k in keys if k in changes}
         if sub:

@@ -38,6 +38,8 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from antenna_pointing.core.hinf import HINF_DEFAULT_WEIGHTS
 from antenna_pointing.core.model_prep import design_model_34m, load_design_model
+from antenna_pointing.core.drive import Dither
+from antenna_pointing.core.pid import NODE_PARAMS as PID_NODE_PARAMS
 from antenna_pointing.core.switching import (CONTROLLER_TYPES, ControllerBank,
                                              design_in_worker, gain_report, warm_up,
                                              worker_init)
@@ -73,8 +75,9 @@ CONTROLLER_PARAMS = [
 ]
 NODE_PARAMS = [
     ParamSpec('controller_type', 'pi', 'Position controller: pi (PI + feedforward, Ch. 7), '
-              'lqg (tracking LQG, Ch. 8), hinf (tracking H-infinity, Ch. 9); switched at '
-              'runtime bumplessly.', choices=CONTROLLER_TYPES),
+              'lqg (tracking LQG, Ch. 8), hinf (tracking H-infinity, Ch. 9), pid (single-loop '
+              'PID, Ch. 10; with the plant velocity_loop false); switched at runtime '
+              'bumplessly.', choices=CONTROLLER_TYPES),
     ParamSpec('design_model', 'dsn34m', 'Design model of lqg/hinf: dsn34m (the 34-m velocity '
               'loop of Ch. 2, reduced to 13 states, Ch. 4) or file (design_model_file_az/_el, '
               'e.g. from identification).', choices=('dsn34m', 'file'), read_only=True),
@@ -120,6 +123,19 @@ MODEL_BASED_PARAMS = [
     ParamSpec('hinf_gamma_factor', 1.5, 'gamma = factor x the smallest achievable gamma '
               '(bisection, eq 9.5-9.12).', min=1.0001, max=1e6),
 ]
+MODEL_BASED_PARAMS += [ParamSpec(n, d, desc + '.', min=lo, max=hi)
+                       for n, d, desc, lo, hi in PID_NODE_PARAMS]
+DITHER_PARAMS = [
+    ParamSpec('dither_enabled', False, 'Velocity dither added to the velocity command against '
+              'dry friction at low rates (eq 11.15, Ch. 11.2.2).'),
+    ParamSpec('dither_amplitude_deg_s', 0.18, 'Dither amplitude d_o, deg/s (Green Bank: 0.18).',
+              min=0.0, max=10.0),
+    ParamSpec('dither_frequency_hz', 10.0, 'Dither frequency, Hz; below half the servo rate '
+              '(the Green Bank 30 Hz needs a faster servo, or the plant-side dither).',
+              min=0.01, max=500.0),
+]
+DITHER_KEYS = {'dither_enabled': 'enabled', 'dither_amplitude_deg_s': 'amplitude_deg_s',
+               'dither_frequency_hz': 'frequency_hz'}
 STOW_PARAMS = [
     ParamSpec('stow_enabled', True, 'Wind stow: drive to the stow position above '
               'stow_wind_speed_m_s and refuse to track until released.'),
@@ -148,13 +164,16 @@ class PositionControllerNode(Node):
         super().__init__(NODE_NAME)
         self._staged = None              # gains designed in the parameter thread
         self.params = ParameterBridge(
-            self, CONTROLLER_PARAMS + NODE_PARAMS + MODEL_BASED_PARAMS + STOW_PARAMS,
+            self, CONTROLLER_PARAMS + NODE_PARAMS + MODEL_BASED_PARAMS + DITHER_PARAMS
+            + STOW_PARAMS,
             self._validate)
         v = self.params.values
         self.dt_s = 1.0 / v['servo_rate_hz']
         try:
             self.bank = ControllerBank(self.dt_s, v, self._design_model, self._designer)
             self.stow = WindStow(StowParams(**{STOW_KEYS[k]: v[k] for k in STOW_KEYS}))
+            self.dither = Dither(sample_rate_hz=v['servo_rate_hz'],
+                                 **{DITHER_KEYS[k]: v[k] for k in DITHER_KEYS})
         except (ValueError, OSError) as exc:
             raise StartupError(str(exc)) from exc
         self.wind_speed_m_s: float | None = None
@@ -251,6 +270,11 @@ class PositionControllerNode(Node):
             reason = self.stow.validate(stow_changes)
             if reason:
                 return reason
+        dither_changes = {DITHER_KEYS[k]: candidate[k] for k in DITHER_KEYS if k in changes}
+        if dither_changes:
+            reason = self.dither.validate(dither_changes)
+            if reason:
+                return reason
         if not any(k in CONTROL_KEYS for k in changes):
             return None
         # runs in the parameter service's thread: designs here, never in a servo tick
@@ -273,6 +297,9 @@ class PositionControllerNode(Node):
         stow_changes = {STOW_KEYS[k]: v for k, v in changes.items() if k in STOW_KEYS}
         if stow_changes:
             self.stow.set_params(**stow_changes)
+        dither_changes = {DITHER_KEYS[k]: v for k, v in changes.items() if k in DITHER_KEYS}
+        if dither_changes:
+            self.dither.set_params(**dither_changes)
 
     # -- inputs -----------------------------------------------------------------------------
     def _on_command(self, msg: PointingCommand) -> None:
@@ -389,6 +416,8 @@ class PositionControllerNode(Node):
         out = VelocityCommand()
         out.header.stamp = self.get_clock().now().to_msg()
         out.encoder_stamp = msg.header.stamp
+        if self.mode == 'TRACK':
+            u_az += self.dither.step(now_s)      # eq 11.15 (zero when disabled)
         out.az_rate_deg_s, out.el_rate_deg_s = u_az, u_el
         self.pub_cmd.publish(out)
         self.ticks += 1

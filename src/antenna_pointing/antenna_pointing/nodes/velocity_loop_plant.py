@@ -19,6 +19,13 @@ the azimuth encoder reads +Z (the twist is above the encoder, so the az servo re
 Fig. 13.11), the true RF beam (beam_az_deg/beam_el_deg) gets +Z in az, +X in el and -Y sin(EL)
 in cross-elevation (eq 13.16-13.17); the four alidade inclinometers (Fig. 13.2, with the
 azimuth-axis tilt and noise) are published on /inclinometers. Default off: unchanged behaviour.
+  pub /drive_state        antenna_interfaces/DriveState       per-motor currents/torques, gear
+                          torques, friction (only while an axis runs the nonlinear drive)
+
+Nonlinear drive (Ch. 11.2-11.3, `core.drive`; parameters drive_axes, friction_*, backlash_*,
+torque_bias_*, max_motor_torque_nm, dither_*): dry friction (eq 11.9-11.14), backlash (eq 11.21),
+two-motor torque bias (Fig. 11.20) and a plant-side velocity dither (eq 11.15), all runtime-
+tunable and validated by the core (e.g. a negative gap or alpha < 1 is refused with the reason).
   pub /joint_states       sensor_msgs/JointState              rad, rad/s (REP 103), servo rate
   pub /diagnostics        diagnostic_msgs/DiagnosticArray     1 Hz
 """
@@ -27,11 +34,16 @@ from __future__ import annotations
 import math
 
 from antenna_interfaces.msg import EncoderState, Inclinometers, VelocityCommand, WindDisturbance
+try:  # added with the Ch. 11 drive model; absent until antenna_interfaces is rebuilt
+    from antenna_interfaces.msg import DriveState
+except ImportError:  # pragma: no cover
+    DriveState = None
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy
 from sensor_msgs.msg import JointState
 
+from antenna_pointing.core.drive import DEFAULT_MAX_MOTOR_TORQUE_NM
 from antenna_pointing.core.plant import PlantConfig, VelocityLoopPlant
 from antenna_pointing.core.track import TrackConfig, TrackModel
 from antenna_pointing.nodes.common import (DiagnosticState, InputGuard, LatencyStats,
@@ -44,9 +56,12 @@ NODE_NAME = 'velocity_loop_plant'
 MAX_ACCEPTED_RATE_DEG_S = 100.0
 
 PARAMS = [
-    ParamSpec('model', 'dsn34m', 'Velocity-loop model: dsn34m (34-m antenna, Ch. 2.2-2.4) or '
-              'rigid (eq 2.1-2.3). A change re-initializes the plant at rest at its position.',
-              choices=('dsn34m', 'rigid')),
+    ParamSpec('model', 'dsn34m', 'Velocity-loop model: dsn34m (34-m antenna, Ch. 2.2-2.4), '
+              'rigid (eq 2.1-2.3) or lmt50m (LMT-like 50-m telescope, Ch. 8.5). A change '
+              're-initializes the plant at rest at its position.',
+              choices=('dsn34m', 'rigid', 'lmt50m')),
+    ParamSpec('velocity_loop', True, 'Drive tachometer (rate) feedback on; false = single-loop '
+              'control (Ch. 10): the position controller commands the drive directly.'),
     ParamSpec('servo_rate_hz', 50.0, 'Encoder publication rate (servo rate, dt = 0.02 s at 50 Hz).',
               min=1.0, max=1000.0, read_only=True),
     ParamSpec('internal_rate_hz', 1000.0, 'Integration rate of the velocity-loop model.',
@@ -104,8 +119,40 @@ def track_config(values: dict) -> TrackConfig:
 #: Disturbances beyond these are garbage: dropped (N m, deg/s).
 MAX_WIND_TORQUE_NM = 1e8
 MAX_WIND_VELOCITY_DEG_S = 10.0
-PLANT_KEYS = ('model', 'rate_limit_deg_s', 'accel_limit_deg_s2', 'limits_enabled',
-              'encoder_resolution_deg', 'encoder_noise_deg', 'seed', 'rigid_inertia', 'rigid_ko')
+DRIVE_PARAMS = [
+    ParamSpec('drive_axes', 'az', 'Axes simulated by the nonlinear two-motor drive (Ch. 11.2-11.3, '
+              'core.drive) when friction, backlash, torque bias or dither is enabled.',
+              choices=('az', 'el', 'both')),
+    ParamSpec('friction_enabled', False, 'Dry friction at the drive point (eq 11.9-11.14).'),
+    ParamSpec('friction_mu', 0.0015, 'Friction coefficient mu of Tc = mu r F (eq 11.10; hard '
+              'steel 0.0012-0.002).', min=0.0, max=1.0),
+    ParamSpec('friction_radius_m', 9.0, 'Lever arm r of the friction forces about the axis, m '
+              '(eq 11.10).', min=0.0, max=1000.0),
+    ParamSpec('friction_normal_force_n', 3.95e6, 'Normal force F, N (eq 11.10); default gives '
+              'Tc = 5.33e4 N m, the 34-m +-1 A per motor of Fig. 11.22.', min=0.0, max=1e10),
+    ParamSpec('friction_alpha', 1.25, 'Stiction/Coulomb ratio, Ts = alpha Tc (eq 11.11; book '
+              '1.2-1.3); must be >= 1 (a smaller value is refused with the reason).'),
+    ParamSpec('friction_velocity_threshold_deg_s', 0.00067, 'Velocity threshold v_t of eq 11.9 '
+              '(book: 0.67 mdeg/s).', min=1e-9, max=1.0),
+    ParamSpec('backlash_enabled', False, 'Backlash dead zone at each gearbox (eq 11.21).'),
+    ParamSpec('backlash_gap_deg', 0.003, 'Backlash gap b at the gearbox output, deg (eq 11.21); '
+              'must be >= 0 (a negative gap is refused with the reason).'),
+    ParamSpec('torque_bias_pct', 0.0, 'Counter-torque of the two motors, % of the maximum motor '
+              'torque (Fig. 11.20; Ch. 11.3.2 test: 15).', min=0.0, max=99.0),
+    ParamSpec('torque_bias_fade_pct', 50.0, 'Axis load (% of max) at which the bias has faded '
+              'out (Fig. 11.20).', min=0.1, max=100.0),
+    ParamSpec('max_motor_torque_nm', DEFAULT_MAX_MOTOR_TORQUE_NM, 'Maximum motor torque, N m '
+              '(normalizes the bias profile).', min=1e-6, max=1e6),
+    ParamSpec('dither_enabled', False, 'Plant-side velocity dither at the internal rate, added to '
+              'the drives\' velocity input (eq 11.15, Ch. 11.2.3).'),
+    ParamSpec('dither_amplitude_deg_s', 0.18, 'Dither amplitude d_o (book: 0.18 deg/s).',
+              min=0.0, max=10.0),
+    ParamSpec('dither_frequency_hz', 30.0, 'Dither frequency 1/t_o (book: 30 Hz; below half the '
+              'internal rate).', min=0.01, max=10000.0),
+]
+DRIVE_KEYS = tuple(p.name for p in DRIVE_PARAMS)
+PLANT_KEYS = ('model', 'velocity_loop', 'rate_limit_deg_s', 'accel_limit_deg_s2', 'limits_enabled',
+              'encoder_resolution_deg', 'encoder_noise_deg', 'seed', 'rigid_inertia', 'rigid_ko') + DRIVE_KEYS
 
 
 def plant_config(values: dict) -> PlantConfig:
@@ -117,7 +164,8 @@ class VelocityLoopPlantNode(Node):
 
     def __init__(self):
         super().__init__(NODE_NAME)
-        self.params = ParameterBridge(self, PARAMS + TRACK_PARAMS, self._validate)
+        self.params = ParameterBridge(self, PARAMS + TRACK_PARAMS + DRIVE_PARAMS,
+                                      self._validate)
         v = self.params.values
         try:
             self.plant = VelocityLoopPlant(plant_config(v), az_deg=v['initial_az_deg'],
@@ -148,6 +196,8 @@ class VelocityLoopPlantNode(Node):
         self.pub_js = self.create_publisher(JointState, 'joint_states', 10)
         self.pub_diag = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
         self.pub_incl = self.create_publisher(Inclinometers, 'inclinometers', 10)
+        self.pub_drive = (self.create_publisher(DriveState, 'drive_state', 10)
+                          if DriveState is not None else None)
         self.create_subscription(VelocityCommand, 'velocity_command', self._on_command, qos)
         self.create_subscription(WindDisturbance, 'wind_disturbance', self._on_wind, qos)
         self.wind: dict | None = None
@@ -288,6 +338,7 @@ class VelocityLoopPlantNode(Node):
         msg.az_rate_limited, msg.el_rate_limited = s.az_rate_limited, s.el_rate_limited
         msg.az_accel_limited, msg.el_accel_limited = s.az_accel_limited, s.el_accel_limited
         self.pub_enc.publish(msg)
+        self._publish_drive_state(msg.header)
         self.last_enc_stamp_ns = now.nanoseconds
         self.answered = False
         js = JointState()
@@ -296,6 +347,28 @@ class VelocityLoopPlantNode(Node):
         js.position = [math.radians(s.az_deg), math.radians(s.el_deg)]
         js.velocity = [math.radians(s.az_rate_deg_s), math.radians(s.el_rate_deg_s)]
         self.pub_js.publish(js)
+
+    def _publish_drive_state(self, header) -> None:
+        """Per-motor currents/torques of the nonlinear drive axes (Ch. 11.3) on /drive_state."""
+        if self.pub_drive is None:
+            return
+        ds = self.plant.drive_state()
+        if ds['az'] is None and ds['el'] is None:
+            return
+        m = DriveState()
+        m.header = header
+        for ax in ('az', 'el'):
+            d = ds[ax]
+            setattr(m, f'{ax}_active', d is not None)
+            if d is None:
+                continue
+            setattr(m, f'{ax}_motor_current_a', [float(v) for v in d['motor_current_a']])
+            setattr(m, f'{ax}_motor_torque_nm', [float(v) for v in d['motor_torque_nm']])
+            setattr(m, f'{ax}_gear_torque_nm', [float(v) for v in d['gear_torque_nm']])
+            setattr(m, f'{ax}_in_gap', [bool(v) for v in d['in_gap']])
+            setattr(m, f'{ax}_friction_torque_nm', float(d['friction_torque_nm']))
+            setattr(m, f'{ax}_friction_regime', d['friction_regime'])
+        self.pub_drive.publish(m)
 
     def _diagnostics(self) -> None:
         if self.braking:

@@ -1,0 +1,233 @@
+"""PID position controller (book eq 10.2, Ch. 10.1, Table 10.1; Ch. 8.5.5 LP system).
+
+``K(s) = kp + ki/s + kd s/(tau s + 1)`` -- the PID of eq 10.2 with the derivative filtered by a
+first-order lag of time constant ``tau_s`` (``tau_s = 0``: pure backward difference).  With the
+velocity loop the output is the velocity command (Fig. 10.1a); without it (single-loop control,
+Fig. 10.1b, ``PlantConfig(velocity_loop=False)``) the output drives the torque command directly
+-- the PI alone cannot stabilize the ``J s^2`` plant (eq 10.6, Routh-Hurwitz), the derivative
+term does (eq 10.7, stable for ``kd > 0``).
+
+Per tick (``dt = dt_s``; the same command preprocessor, limiters and anti-windup as
+:class:`~antenna_pointing.core.controller.PIAxisController`)::
+
+    rp, rp_rate = CPP(r)            if cpp else  (r, r_rate)          eq 11.1-11.7
+    e   = rp - y
+    x   = -y if d_on_measurement else e                                derivative input
+    d_f = (tau d_f + (x - x_prev)) / (tau + dt)                        filtered dx/dt
+    uo  = kp e + ki ei + kd d_f  (+ rp_rate if feedforward)            eq 10.2, Ch. 7.5
+    u   = accel_limit(rate_limit(uo))                                  Fig. 3.7
+    ei += dt (e - kaw (uo - u))     if antiwindup else  dt e           eq 11.8
+
+(backward-Euler discretization of ``kd s/(tau s + 1)``).  ``d_on_measurement=True`` puts the
+derivative on the encoder only (``-kd s y``, no derivative kick on command steps): the closed loop
+is then ``(kp s + ki)/(J s^3 + kd s^2 + kp s + ki)`` instead of eq 10.7.  This is what makes the
+book's Fig. 10.2a / 10.3a results (3.5 s settling and 0.6 Hz bandwidth for BOTH rigid loops)
+consistent with the Table 10.1 gains: with the derivative on the error, the ``kd s^2`` zero of
+eq 10.7 gives the loop without velocity feedback a 21 Hz bandwidth and a 0.02 s settling time.  :meth:`PIDAxisController.set_params`
+is bumpless: the filtered derivative ``d_f`` is stored without ``kd``, and after a gain change
+the integral is re-solved so that the unlimited output for the last inputs is unchanged.
+
+Gains of Table 10.1 (rigid antenna, ``J = 1``): :data:`TABLE_10_1`.  ROS parameter names of the
+position controller node for this type: :data:`NODE_PARAMS` (``pid_kp``, ``pid_ki``, ``pid_kd``,
+``pid_tau_s``).
+"""
+
+from __future__ import annotations
+
+from .controller import AxisServoState, DEFAULT_DT_S, PIAxisController, _check_gain
+
+__all__ = ["PIDAxisController", "TABLE_10_1", "NODE_PARAMS", "PID_KEYS", "LP_PID"]
+
+#: Table 10.1: controller gains of the rigid antenna (J = 1 N m s^2/rad).
+TABLE_10_1 = {
+    "with_velocity_loop": dict(ko=10.0, kd=0.0, kp=2.2, ki=1.4),
+    "without_velocity_loop": dict(ko=0.0, kd=130.0, kp=300.0, ki=240.0),
+}
+#: PID of the LP configuration of the LMT (Ch. 8.5.5): kp 10, ki 6, kd 5.
+LP_PID = dict(kp=10.0, ki=6.0, kd=5.0)
+#: Constructor keys of the PID proper (the shared CPP / limiter / anti-windup keys come on top).
+PID_KEYS = ("kp", "ki", "kd", "tau_s", "d_on_measurement")
+
+#: Node parameters (name, default, description, min, max) of the ``pid`` controller type.
+NODE_PARAMS = (
+    ("pid_kp", 2.2, "PID proportional gain (eq 10.2; Table 10.1 with velocity loop: 2.2)",
+     0.0, 1.0e4),
+    ("pid_ki", 1.4, "PID integral gain, 1/s (eq 10.2; Table 10.1: 1.4)", 0.0, 1.0e4),
+    ("pid_kd", 0.0, "PID derivative gain, s (eq 10.2; Table 10.1: 0 with, 130 without the "
+     "velocity loop)", 0.0, 1.0e4),
+    ("pid_tau_s", 0.01, "time constant of the derivative filter kd s/(tau s + 1), s "
+     "(0 = plain backward difference)", 0.0, 10.0),
+    ("pid_d_on_measurement", False, "derivative on the encoder only (no derivative kick); "
+     "the Fig. 10.2 results need it", None, None),
+)
+
+
+class PIDAxisController(PIAxisController):
+    """Discrete PID position controller with feedforward, CPP, anti-windup and limiters.
+
+    Same interface as :class:`~antenna_pointing.core.controller.PIAxisController`
+    (``step(r_deg, r_rate_deg_s, y_deg) -> (u, AxisServoState)``, ``reset``, ``validate``,
+    bumpless ``set_params``, ``params``); see the module doc for the control law.  Parameters:
+    ``kp``, ``ki``, ``kd`` (>= 0), ``tau_s`` (derivative filter, >= 0), ``d_on_measurement``
+    (bool) and the shared ``kaw``,
+    ``feedforward``, ``antiwindup``, ``cpp``, ``cpp_ko``, ``cpp_kv``, ``cpp_beta``,
+    ``cpp_accel_fraction``, ``rate_limit_deg_s``, ``accel_limit_deg_s2``.  There is no
+    ``ki_guard``: eq 7.10 is a property of the PI around an integrator, not of the PID (the
+    Table 10.1 gains violate it and are stable).
+
+    Defaults: the Table 10.1 gains with the velocity loop (kp 2.2, ki 1.4, kd 0), ``tau_s`` 0.01.
+    """
+
+    PARAMS = ("kp", "ki", "kd", "tau_s", "d_on_measurement", "kaw", "feedforward", "antiwindup", "cpp", "cpp_ko",
+              "cpp_kv", "cpp_beta", "cpp_accel_fraction", "rate_limit_deg_s",
+              "accel_limit_deg_s2")
+    _BOOLS = ("feedforward", "antiwindup", "cpp", "ki_guard", "d_on_measurement")
+    _GAINS = ("kp", "ki", "kd", "tau_s", "kaw", "cpp_ko", "cpp_kv", "cpp_beta")
+
+    def __init__(self, dt_s: float = DEFAULT_DT_S, kp: float = 2.2, ki: float = 1.4,
+                 kd: float = 0.0, tau_s: float = 0.01, d_on_measurement: bool = False,
+                 kaw: float = 2.0,
+                 feedforward: bool = False, antiwindup: bool = True, cpp: bool = False,
+                 cpp_ko: float = 0.88, cpp_kv: float = 5.0, cpp_beta: float = 20.0,
+                 cpp_accel_fraction: float = 0.9, rate_limit_deg_s: float = 0.8,
+                 accel_limit_deg_s2: float = 0.4, y0_deg: float = 0.0):
+        # the PI constructor validates through our _validate_full and sets every PARAMS key
+        self.kd, self.tau_s, self.d_on_measurement = 0.0, 0.0, False
+        self._pid_init = dict(kd=kd, tau_s=tau_s, d_on_measurement=d_on_measurement)
+        super().__init__(dt_s, kp=kp, ki=ki, kaw=kaw, feedforward=feedforward,
+                         antiwindup=antiwindup, cpp=cpp, cpp_ko=cpp_ko, cpp_kv=cpp_kv,
+                         cpp_beta=cpp_beta, cpp_accel_fraction=cpp_accel_fraction,
+                         rate_limit_deg_s=rate_limit_deg_s,
+                         accel_limit_deg_s2=accel_limit_deg_s2, ki_guard=False, y0_deg=y0_deg)
+        reason = self._validate_full(self.params() | self._pid_init)
+        if reason:
+            raise ValueError(reason)
+        self.kd, self.tau_s = float(kd), float(tau_s)
+        self.d_on_measurement = d_on_measurement
+        self._x_prev = self._dsignal(self._last_r, self._last_y)
+        del self._pid_init
+
+    # -- parameters ---------------------------------------------------------------------
+    def params(self) -> dict:
+        return {k: getattr(self, k) for k in self.PARAMS}
+
+    def _validate_full(self, p: dict) -> str | None:
+        p = dict(p)
+        p.setdefault("ki_guard", False)
+        p.setdefault("kd", getattr(self, "kd", 0.0))
+        p.setdefault("tau_s", getattr(self, "tau_s", 0.0))
+        p.setdefault("d_on_measurement", getattr(self, "d_on_measurement", False))
+        for k in ("kd", "tau_s"):
+            reason = _check_gain(k, p[k])
+            if reason:
+                return reason
+        if not isinstance(p["d_on_measurement"], bool):
+            return f"d_on_measurement must be a bool (got {p['d_on_measurement']!r})"
+        if p["ki_guard"] is not False:
+            return "ki_guard is not a PID parameter (eq 7.10 applies to the PI only)"
+        base = {k: v for k, v in p.items() if k not in ("kd", "tau_s", "d_on_measurement")}
+        reason = super()._validate_full(base)
+        if reason:
+            return reason
+        return None
+
+    def validate(self, changes: dict) -> str | None:
+        """None if ``changes`` (merged with the current values) are valid, else the reason."""
+        for k in changes:
+            if k not in self.PARAMS:
+                return f"unknown parameter {k!r} (valid: {', '.join(self.PARAMS)})"
+        merged = self.params()
+        merged.update(changes)
+        return self._validate_full(merged)
+
+    def _uo_at_last_inputs(self) -> float:
+        if self.cpp:
+            ref, ref_rate = self.preprocessor.rp_deg, self.preprocessor.u_deg_s
+        else:
+            ref, ref_rate = self._last_r, self._last_r_rate
+        uo = self.kp * (ref - self._last_y) + self.ki * self.ei + self.kd * self.d_f
+        if self.feedforward:
+            uo += ref_rate
+        return uo
+
+    def set_params(self, **changes) -> None:
+        """Apply changes bumplessly (ValueError, state untouched, if invalid).
+
+        If ``kp``, ``ki``, ``kd``, ``feedforward`` or ``cpp`` changed and the new ``ki > 0``,
+        the integral is re-solved so that the unlimited output for the last inputs is
+        unchanged; ``tau_s`` changes keep the filtered derivative (no jump).  With ``ki = 0``
+        the output limiter bounds the transient (as the PI).
+        """
+        reason = self.validate(changes)
+        if reason:
+            raise ValueError(reason)
+        changes = {k: (v if k in self._BOOLS else float(v)) for k, v in changes.items()}
+        uo_before = self._uo_at_last_inputs()
+        cpp_was_on = self.cpp
+        for k, v in changes.items():
+            setattr(self, k, v)
+        p = self.params()
+        self.limiter.set_params(rate_limit_deg_s=p["rate_limit_deg_s"],
+                                accel_limit_deg_s2=p["accel_limit_deg_s2"])
+        self.preprocessor.set_params(**self._cpp_kwargs(p))
+        if self.cpp and not cpp_was_on:
+            self.preprocessor.reset(self._last_r, rate0_deg_s=self._last_r_rate)
+        if "d_on_measurement" in changes:   # restart the difference from the new signal
+            ref = self.preprocessor.rp_deg if self.cpp else self._last_r
+            self._x_prev = self._dsignal(ref, self._last_y)
+        if any(k in changes for k in ("kp", "ki", "kd", "feedforward", "cpp",
+                                      "d_on_measurement")) and self.ki > 0:
+            self.ei += (uo_before - self._uo_at_last_inputs()) / self.ki
+
+    # -- state --------------------------------------------------------------------------
+    def reset(self, y_deg: float, r_deg: float | None = None) -> None:
+        """Hold at ``y_deg`` (as the PI); the derivative filter starts at rest with the
+        error of the held command."""
+        super().reset(y_deg, r_deg)
+        self.d_f = 0.0
+        self._x_prev = self._dsignal(self._last_r, self._last_y)
+
+    def _dsignal(self, ref: float, y: float) -> float:
+        """Input of the derivative term: the error, or ``-y`` (``d_on_measurement``)."""
+        return -y if getattr(self, "d_on_measurement", False) else ref - y
+
+    def handover_from(self, y_deg: float, r_deg: float, r_rate_deg_s: float,
+                      u_deg_s: float) -> None:
+        """Take over mid-track with output ``u_deg_s`` (see :func:`core.switching.handover`)."""
+        self.reset(y_deg, r_deg)
+        self.limiter.reset(u_deg_s)
+        if self.cpp:
+            self.preprocessor.reset(r_deg, rate0_deg_s=r_rate_deg_s)
+        self._last_r, self._last_r_rate, self._last_y = r_deg, r_rate_deg_s, y_deg
+        self._last_u = self._last_uo = u_deg_s
+        self._x_prev = self._dsignal(r_deg, y_deg)
+        if self.ki > 0:
+            ff = r_rate_deg_s if self.feedforward else 0.0
+            self.ei = (u_deg_s - self.kp * (r_deg - y_deg) - ff) / self.ki
+
+    def step(self, r_deg: float, r_rate_deg_s: float, y_deg: float
+             ) -> tuple[float, AxisServoState]:
+        """One servo tick (module doc). Returns ``(u, AxisServoState)``; ``u`` is the limited
+        output (velocity command with the velocity loop, drive command without it)."""
+        if self.cpp:
+            ref, ref_rate, cpp_limited, gain = self.preprocessor.step(r_deg)
+        else:
+            ref, ref_rate, cpp_limited, gain = r_deg, r_rate_deg_s, False, 0.0
+        e = ref - y_deg
+        dt = self.dt_s
+        x = -y_deg if self.d_on_measurement else e
+        self.d_f = (self.tau_s * self.d_f + (x - self._x_prev)) / (self.tau_s + dt)
+        self._x_prev = x
+        uo = self.kp * e + self.ki * self.ei + self.kd * self.d_f
+        if self.feedforward:
+            uo += ref_rate
+        u, rate_lim, acc_lim = self.limiter.step(uo)
+        if self.antiwindup:
+            self.ei += dt * (e - self.kaw * (uo - u))                  # eq 11.8
+        else:
+            self.ei += dt * e
+        self._last_r, self._last_r_rate, self._last_y = r_deg, r_rate_deg_s, y_deg
+        self._last_uo, self._last_u = uo, u
+        return u, AxisServoState(r_deg, ref, y_deg, 1000.0 * e, self.ei, u, uo, rate_lim,
+                                 acc_lim, cpp_limited, gain)
+

@@ -1,0 +1,230 @@
+"""Batch scenarios of Ch. 11.2-11.3: dry friction with dither, backlash with the torque bias.
+
+Both step the SAME core objects as the ROS nodes: the plant
+:class:`~antenna_pointing.core.plant.VelocityLoopPlant` whose azimuth axis runs the nonlinear
+two-motor drive simulation of :mod:`antenna_pointing.core.drive` (friction eq 11.9-11.14,
+backlash eq 11.21, torque bias Fig. 11.20, dither eq 11.15) and, for the closed loop, the
+:class:`~antenna_pointing.core.controller.PositionController` at the 50-Hz servo rate.
+
+* ``fig11_17_dither``: Green-Bank-like low-rate azimuth tracking (0.0003 deg/s) with friction,
+  without and with dither (Fig. 11.15 / 11.17).
+* ``fig11_24_torque_bias``: open-loop square-wave velocity input (period 6.3 s, amplitude
+  0.013 deg/s) with friction and backlash, torque bias 0 % and 15 % (Fig. 11.22-11.25).
+
+Returns ``{"metrics", "book", "notes", "series"}`` (see :mod:`core.scenarios`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .controller import PositionController
+from .plant import PlantConfig, VelocityLoopPlant
+from .scenarios import SERVICE_PI, SERVO_DT_S, Scenario, _series
+
+__all__ = ["SCENARIOS", "GBT_LIKE", "track_low_rate", "square_wave_test"]
+
+#: "GBT-like" plant of fig11_17 (see its notes): the 34-m model with the friction raised.
+GBT_LIKE = dict(friction_enabled=True, friction_mu=0.0015, friction_radius_m=9.0,
+                friction_normal_force_n=2.52e7, friction_alpha=1.25,
+                friction_velocity_threshold_deg_s=0.00067)
+#: Dither of fig11_17: the book's amplitude; frequency scaled with the model dynamics (notes).
+DITHER_AMPLITUDE_DEG_S = 0.18
+DITHER_FREQUENCY_HZ = 10.0
+BOOK_DITHER_FREQUENCY_HZ = 30.0
+TRACK_RATE_DEG_S = 0.0003
+TRACK_DURATION_S = 40.0
+TRACK_SKIP_S = 20.0          # acquisition transient excluded from the peak error
+
+SQUARE_PERIOD_S = 6.3
+SQUARE_AMPLITUDE_DEG_S = 0.013
+SQUARE_CYCLES = 4
+SQUARE_DT_S = 0.002          # sampling of the open-loop test (the plant integrates at 1 kHz)
+SQUARE_SETTLE_S = 1.0
+
+
+def track_low_rate(plant_overrides: dict, duration_s: float = TRACK_DURATION_S,
+                   rate_deg_s: float = TRACK_RATE_DEG_S) -> dict[str, np.ndarray]:
+    """Closed-loop azimuth ramp at ``rate_deg_s`` (PI as in service, SERVICE_PI), 50 Hz servo.
+
+    Returns arrays ``t``, ``servo_error_mdeg`` (command - encoder) and ``pointing_error_mdeg``
+    (command - true RF beam, the book's pointing error, Ch. 11.2) at each tick.
+    """
+    plant = VelocityLoopPlant(PlantConfig(**plant_overrides), az_deg=0.0, el_deg=45.0)
+    ctl = PositionController(SERVO_DT_S, az0_deg=0.0, el0_deg=45.0, **SERVICE_PI)
+    n = int(round(duration_s / SERVO_DT_S))
+    t = np.arange(1, n + 1) * SERVO_DT_S
+    e_srv, e_pnt = np.empty(n), np.empty(n)
+    s = plant.step(0.0, 0.0, 0.0)
+    for k in range(n):
+        tk = k * SERVO_DT_S
+        u_az, u_el, _ = ctl.step(rate_deg_s * tk, 45.0, rate_deg_s, 0.0, s.az_deg, s.el_deg)
+        s = plant.step(u_az, u_el, SERVO_DT_S)
+        cmd = rate_deg_s * t[k]
+        e_srv[k] = 1e3 * (cmd - s.az_deg)
+        e_pnt[k] = 1e3 * (cmd - s.beam_az_deg)
+    return {"t": t, "servo_error_mdeg": e_srv, "pointing_error_mdeg": e_pnt}
+
+
+def _peak(r: dict, key: str = "pointing_error_mdeg") -> float:
+    m = r["t"] >= TRACK_SKIP_S
+    return float(np.max(np.abs(r[key][m])))
+
+
+def fig11_17_dither() -> dict:
+    """Fig. 11.15 / 11.17: low-rate tracking with dry friction, without and with dither."""
+    base = dict(GBT_LIKE)
+    r0 = track_low_rate(base)
+    r1 = track_low_rate(dict(base, dither_enabled=True,
+                             dither_amplitude_deg_s=DITHER_AMPLITUDE_DEG_S,
+                             dither_frequency_hz=DITHER_FREQUENCY_HZ))
+    r30 = track_low_rate(dict(base, dither_enabled=True,
+                              dither_amplitude_deg_s=DITHER_AMPLITUDE_DEG_S,
+                              dither_frequency_hz=BOOK_DITHER_FREQUENCY_HZ))
+    rf = track_low_rate(dict(base, friction_enabled=False))
+    p0, p1, p30 = _peak(r0), _peak(r1), _peak(r30)
+    cfg = PlantConfig(**base)
+    from .plant import drive_effects
+    eff = drive_effects(cfg)
+    metrics = {
+        "peak_error_mdeg_without_dither": p0,
+        "peak_error_mdeg_with_dither": p1,
+        "reduction": p0 / p1,
+        "peak_to_peak_error_mdeg_without_dither": float(np.ptp(
+            r0["pointing_error_mdeg"][r0["t"] >= TRACK_SKIP_S])),
+        "peak_servo_error_mdeg_without_dither": _peak(r0, "servo_error_mdeg"),
+        "peak_servo_error_mdeg_with_dither": _peak(r1, "servo_error_mdeg"),
+        "peak_error_mdeg_with_30hz_dither": p30,
+        "peak_error_mdeg_without_friction": _peak(rf),
+        "coulomb_torque_nm": eff.coulomb_torque_nm,
+        "stiction_torque_nm": eff.stiction_torque_nm,
+        "dither_amplitude_deg_s": DITHER_AMPLITUDE_DEG_S,
+        "dither_frequency_hz": DITHER_FREQUENCY_HZ,
+        "track_rate_deg_s": TRACK_RATE_DEG_S,
+    }
+    book = {"peak_error_mdeg_without_dither": 1.4, "peak_error_mdeg_with_dither": 0.08,
+            "reduction": 18.0}
+    notes = (
+        "GBT-like plant = the 34-m AZIMUTH model (45 deg elevation, Fig. 2.8-2.9 drive with its "
+        "two motors kept separate, core.drive) with ONE documented change: the dry friction at "
+        "the drive point raised to Tc = mu r F = 0.0015 * 9 m * 2.52e7 N = 3.4e5 N m (Ts = 1.25 "
+        "Tc, threshold 0.67 mdeg/s on the drive-point velocity, eq 11.9-11.14), chosen so that "
+        "the no-dither pointing error matches the book's 1.4 mdeg (calibration, not a "
+        "prediction). The book's GBT friction (< 5600 N m) is not used as such: the GBT is far "
+        "softer and heavier than the 34-m model, and in this model the stick-slip error scales "
+        "as friction / drive-structure stiffness (~4e-6 mdeg per N m), so 5600 N m would give "
+        "~0.03 mdeg. Closed loop: PI as in service (kp 0.6, ki 0.06, feedforward, CPP) tracking "
+        "an azimuth ramp of 0.0003 deg/s for 40 s; peak = max |command - true RF beam| after "
+        "20 s (the book's pointing error). Dither eq 11.15 added to the velocity input of the "
+        "drives at the 1-kHz internal rate (plant-side dither): the book's amplitude 0.18 deg/s "
+        "at 10 Hz instead of 30 Hz -- the book picks 30 Hz as 3x the top of the GBT dynamics "
+        "(10 Hz); the top of this model's dynamics is ~4 Hz (last mode 3.87 Hz), and at 30 Hz "
+        "its drive passes 8x less torque to the wheel (1.1e5 vs 8.9e5 N m per deg/s at 10 Hz) "
+        "than needed to break the calibrated stiction, so the 30-Hz, 0.18-deg/s dither does "
+        "not help here (peak_error_mdeg_with_30hz_dither; a sweep needed ~2 deg/s at 30 Hz for "
+        "a ~7-fold reduction). The result is sensitive to the amplitude (at 10 Hz: 0.3 deg/s "
+        "gave 0.25 mdeg, 0.5 deg/s 0.18 mdeg), as the book's tuning by simulation implies.")
+    series = {"pointing_error_no_dither_mdeg": _series(r0["t"], r0["pointing_error_mdeg"]),
+              "pointing_error_dither_mdeg": _series(r1["t"], r1["pointing_error_mdeg"])}
+    return {"metrics": metrics, "book": book, "notes": notes, "series": series}
+
+
+def square_wave_test(bias_pct: float, backlash: bool = True, friction: bool = True,
+                     cycles: int = SQUARE_CYCLES, **overrides) -> dict[str, np.ndarray]:
+    """Open-loop velocity-loop test of Ch. 11.3.2: square-wave rate command (period 6.3 s,
+    amplitude 0.013 deg/s) to the azimuth velocity loop with friction and backlash.
+
+    Returns arrays ``t``, ``encoder_deg``, ``rate_deg_s``, ``current_a`` (n x 2),
+    ``torque_nm`` (n x 2), ``both_in_gap`` (bool) sampled every :data:`SQUARE_DT_S`.
+    """
+    cfg = PlantConfig(friction_enabled=friction, backlash_enabled=backlash,
+                      torque_bias_pct=float(bias_pct), **overrides)
+    plant = VelocityLoopPlant(cfg, az_deg=0.0, el_deg=45.0)
+    dt = SQUARE_DT_S
+    plant.step(0.0, 0.0, SQUARE_SETTLE_S)      # bias settles (motors wind up against each other)
+    n = int(round(cycles * SQUARE_PERIOD_S / dt))
+    out = {"t": np.arange(n) * dt, "encoder_deg": np.empty(n), "rate_deg_s": np.empty(n),
+           "current_a": np.empty((n, 2)), "torque_nm": np.empty((n, 2)),
+           "both_in_gap": np.empty(n, dtype=bool)}
+    for k in range(n):
+        t = k * dt
+        u = SQUARE_AMPLITUDE_DEG_S if (t % SQUARE_PERIOD_S) < 0.5 * SQUARE_PERIOD_S \
+            else -SQUARE_AMPLITUDE_DEG_S
+        s = plant.step(u, 0.0, dt)
+        ds = plant.drive_state()["az"]
+        out["encoder_deg"][k] = s.az_deg
+        out["rate_deg_s"][k] = s.az_rate_deg_s
+        out["current_a"][k] = ds["motor_current_a"]
+        out["torque_nm"][k] = ds["motor_torque_nm"]
+        out["both_in_gap"][k] = ds["in_gap"][0] and ds["in_gap"][1]
+    return out
+
+
+def roughness(encoder_deg: np.ndarray, dt_s: float = SQUARE_DT_S) -> float:
+    """Encoder roughness: rms of the encoder's second difference / dt^2 [deg/s^2]."""
+    return float(np.sqrt(np.mean((np.diff(encoder_deg, 2) / dt_s ** 2) ** 2)))
+
+
+def fig11_24_torque_bias() -> dict:
+    """Fig. 11.22-11.25: square-wave velocity test with backlash, torque bias 0 % and 15 %."""
+    res = {b: square_wave_test(b) for b in (0.0, 15.0)}
+    ref = square_wave_test(0.0, backlash=False)        # same test without backlash
+    metrics = {}
+    for b, tag in ((0.0, "0pct"), (15.0, "15pct")):
+        r = res[b]
+        metrics[f"fraction_time_both_motors_in_gap_{tag}"] = float(np.mean(r["both_in_gap"]))
+        metrics[f"encoder_roughness_{tag}"] = roughness(r["encoder_deg"])
+        metrics[f"backlash_roughness_{tag}"] = roughness(r["encoder_deg"] - ref["encoder_deg"])
+        metrics[f"mean_motor_current_a_{tag}"] = [float(v) for v in r["current_a"].mean(axis=0)]
+        # constant-velocity current: median |mean current| in the second half of each half period
+        half = SQUARE_PERIOD_S / 2
+        m = (r["t"] % half) > 0.5 * half
+        metrics[f"steady_current_a_{tag}"] = float(np.median(np.abs(r["current_a"][m].mean(
+            axis=1))))
+    metrics["encoder_roughness_no_backlash"] = roughness(ref["encoder_deg"])
+    metrics["bias_opposite_mean_torques_15pct"] = bool(
+        metrics["mean_motor_current_a_15pct"][0] > 0 > metrics["mean_motor_current_a_15pct"][1])
+    # "less chaotic with the bias": the backlash-induced roughness halved (see the notes)
+    metrics["smoother_with_bias"] = bool(
+        metrics["backlash_roughness_15pct"] < 0.5 * metrics["backlash_roughness_0pct"])
+    book = {"steady_current_a_0pct": 1.0, "bias_opposite_mean_torques_15pct": True,
+            "smoother_with_bias": True}
+    notes = (
+        "34-m AZIMUTH velocity loop (45 deg elevation), open loop: square-wave rate command "
+        "(period 6.3 s, amplitude 0.013 deg/s, 4 periods, through the drive limiters), friction "
+        "Tc = 5.33e4 N m at the drive point (the book's +-1 A per motor at constant velocity, "
+        "Fig. 11.22: 2 motors * 1.787 N m/A * 14920), backlash gap 0.003 deg at each gearbox "
+        "output (not given in the book; 2 k b = 178 N m < the 15 % bias, 479 N m at the gearbox "
+        "output, as eq 11.21 requires), torque bias 0 % and 15 % of the maximum motor torque "
+        "(9.02 N m = the book's 308/61 A), faded out at 50 % load (Fig. 11.20). Sampled at "
+        "500 Hz. encoder_roughness = rms of the encoder's second difference / dt^2; "
+        "backlash_roughness = the same of the encoder minus the no-backlash run. Reproduced: "
+        "the constant-velocity current ~1 A, both motors in the gap a much smaller fraction "
+        "of the time with the bias, and the mean motor torques non-zero and opposite with the "
+        "bias (Fig. 11.24). NOT reproduced: the smooth-vs-chaotic encoder (smoother_with_bias = "
+        "backlash_roughness halved by the bias). The raw encoder_roughness is only ~4 % lower "
+        "with the bias, and the backlash-induced part is HIGHER. In this model the "
+        "encoder motion is dominated by the lightly damped 2-3 Hz structural ringing excited "
+        "by the square-wave edges (the same in all runs; roughness without backlash is as "
+        "large), and the edge loads (acceleration currents ~7.7 A, 1.5x the maximum motor "
+        "torque) fade the bias out, so each motor still crosses its gap at each reversal -- "
+        "never both at once with the bias (fraction 0), but one after the other, so the "
+        "backlash-induced roughness is larger with the bias (two impacts instead of one). The gear impacts do not reach the encoder through the "
+        "structure's inertia strongly enough to make the motion chaotic.")
+    series = {}
+    for b, tag in ((0.0, "0pct"), (15.0, "15pct")):
+        r = res[b]
+        series[f"encoder_{tag}_deg"] = _series(r["t"], r["encoder_deg"])
+        series[f"motor1_current_{tag}_a"] = _series(r["t"], r["current_a"][:, 0])
+        series[f"motor2_current_{tag}_a"] = _series(r["t"], r["current_a"][:, 1])
+    return {"metrics": metrics, "book": book, "notes": notes, "series": series}
+
+
+SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
+    Scenario("fig11_17_dither",
+             "Fig. 11.15/11.17: GBT-like 0.0003 deg/s azimuth tracking with dry friction, "
+             "without and with dither", fig11_17_dither),
+    Scenario("fig11_24_torque_bias",
+             "Fig. 11.22-11.25: 34-m square-wave velocity test with backlash, torque bias 0 % "
+             "and 15 %", fig11_24_torque_bias),
+)}

@@ -1,0 +1,175 @@
+"""Nonlinear drive effects (core.drive, Ch. 11.2-11.3) and their plant integration."""
+from __future__ import annotations
+
+import math
+
+import control as ct
+import numpy as np
+import pytest
+
+from antenna_pointing.core import drive, models
+from antenna_pointing.core.plant import PlantConfig, VelocityLoopPlant
+
+TC, TS, VT = 100.0, 125.0, 0.00067
+
+
+# ---------------------------------------------------------------- friction eq 11.9-11.14
+def test_coulomb_and_stiction_torques():
+    assert drive.coulomb_torque_nm(0.0015, 9.0, 3.95e6) == pytest.approx(53325.0)   # eq 11.10
+    assert drive.stiction_torque_nm(100.0, 1.25) == pytest.approx(125.0)            # eq 11.11
+
+
+def test_friction_moving_regime_is_coulomb_against_velocity():
+    assert drive.friction_torque_nm(2 * VT, 1e6, TC, TS, VT) == -TC
+    assert drive.friction_torque_nm(-2 * VT, -1e6, TC, TS, VT) == TC
+
+
+def test_friction_stuck_below_stiction_cancels_applied_torque():
+    assert drive.friction_torque_nm(0.0, 80.0, TC, TS, VT) == -80.0
+    assert drive.friction_torque_nm(0.0, -80.0, TC, TS, VT) == 80.0
+
+
+def test_friction_breakaway_is_limited_to_stiction():
+    assert drive.friction_torque_nm(0.0, 300.0, TC, TS, VT) == -TS
+    assert drive.friction_torque_nm(0.0, -300.0, TC, TS, VT) == TS
+
+
+def test_friction_threshold_band_uses_the_stuck_law():
+    # |v| <= v_t (even nonzero): opposes the applied torque, not the velocity
+    assert drive.friction_torque_nm(0.5 * VT, -80.0, TC, TS, VT) == 80.0
+    assert drive.friction_torque_nm(VT, 80.0, TC, TS, VT) == -80.0
+    assert drive.friction_torque_nm(1.01 * VT, -80.0, TC, TS, VT) == -TC
+
+
+def test_stuck_torque_eq_11_14_stops_the_wheel_in_the_discrete_model():
+    ax = drive.NonlinearAxis(drive.two_motor_axis_model(), 1e-3)
+    ax.reset(0.0, 0.001)                            # moving at 1 mdeg/s
+    uo = np.array([0.001, 0, 0, 0, 0, 0])
+    v_free = ax.c_w @ (ax.A @ ax.x + ax.B_other @ uo)
+    T = drive.stuck_torque_nm(v_free, ax.c_bf)
+    x1 = ax.A @ ax.x + ax.B_other @ uo + ax.b_fric * T
+    assert abs(ax.c_w @ x1) < 1e-12 * abs(v_free)
+
+
+def test_stuck_axis_stays_at_rest_below_stiction_and_breaks_away_above():
+    cfg = PlantConfig(friction_enabled=True)             # Tc = 5.33e4 N m
+    p = VelocityLoopPlant(cfg)
+    tc = 53325.0
+    s = p.step(0.0, 0.0, 0.5, disturbance={"az_torque_nm": 0.9 * tc})
+    assert abs(s.az_deg) < 1e-9 and p.drive_state()["az"]["friction_regime"] == "stuck"
+    s = p.step(0.0, 0.0, 0.5, disturbance={"az_torque_nm": 2.0 * tc})
+    assert s.az_deg > 1e-6
+
+
+# ---------------------------------------------------------------- backlash eq 11.21
+def test_backlash_zero_inside_gap_linear_outside():
+    b, k = 1.0, 20.0                                          # Fig. 11.19
+    d = np.linspace(-1.0, 1.0, 11)
+    assert np.all(drive.backlash_torque_nm(d, b, k) == 0.0)
+    assert drive.backlash_torque_nm(5.0, b, k) == pytest.approx(80.0)
+    assert drive.backlash_torque_nm(-5.0, b, k) == pytest.approx(-80.0)
+    assert drive.backlash_torque_nm(10.0, b, k) == pytest.approx(180.0)   # Fig. 11.19 ends
+
+
+# ---------------------------------------------------------------- torque bias Fig. 11.20
+@pytest.mark.parametrize("bias", [0.1, 0.2, 0.3])
+def test_torque_bias_profile_fig_11_20(bias):
+    a = np.linspace(-1, 1, 201)
+    m1, m2 = drive.torque_bias_profile(a, bias, 0.5)
+    assert drive.torque_bias_profile(0.0, bias, 0.5) == pytest.approx((bias, -bias))
+    np.testing.assert_allclose(m1 + m2, 2 * a)                      # shares the load
+    assert np.all(m1 >= m2)                                          # drive 1 upper line
+    assert np.all(np.diff(m1) >= 0) and np.all(np.diff(m2) >= 0)     # monotone in the load
+    hi = np.abs(a) >= 0.5
+    np.testing.assert_allclose(m1[hi], m2[hi])                       # faded out at high load
+    np.testing.assert_allclose(m1[[0, -1]], [-1, 1])
+
+
+# ---------------------------------------------------------------- dither eq 11.15
+def test_dither_step_and_validation():
+    d = drive.Dither(0.18, 30.0, enabled=True)
+    assert d.step(1.0 / 120.0) == pytest.approx(0.18)
+    d.set_params(enabled=False)
+    assert d.step(1.0 / 120.0) == 0.0
+    assert "amplitude" in drive.Dither().validate({"amplitude_deg_s": -1.0})
+    assert "frequency" in drive.Dither().validate({"frequency_hz": 0.0})
+    assert "Nyquist" in drive.Dither(frequency_hz=10.0, sample_rate_hz=50.0).validate(
+        {"frequency_hz": 30.0})
+    with pytest.raises(ValueError):
+        drive.Dither(frequency_hz=float("nan"))
+
+
+# ---------------------------------------------------------------- model and plant
+def test_two_motor_model_equals_linear_model_without_effects():
+    w = 2 * np.pi * np.logspace(-2, 1.5, 25)
+    for axis, st in (("az", models.AZ_STRUCTURE), ("el", models.EL_STRUCTURE)):
+        h2 = ct.frequency_response(drive.two_motor_axis_model(structure=st)[9, 0], w)
+        h1 = ct.frequency_response(models.dsn34m_velocity_loop(axis)[0, 0], w)
+        np.testing.assert_allclose(h2.complex.ravel(), h1.complex.ravel(), rtol=1e-8)
+
+
+def test_nonlinear_path_without_active_effect_matches_linear_path():
+    # dither enabled with zero amplitude: the nonlinear path runs, but is linear
+    lin = VelocityLoopPlant(PlantConfig())
+    nl = VelocityLoopPlant(PlantConfig(dither_enabled=True, dither_amplitude_deg_s=0.0))
+    assert nl.drive_state()["az"] is not None and lin.drive_state()["az"] is None
+    for k in range(100):
+        u = 0.1 * math.sin(0.3 * k)
+        a, b = lin.step(u, 0.0, 0.02), nl.step(u, 0.0, 0.02)
+        assert b.az_deg == pytest.approx(a.az_deg, abs=1e-9)
+        assert b.beam_az_deg == pytest.approx(a.beam_az_deg, abs=1e-9)
+
+
+def test_drive_state_per_motor_currents_and_bias():
+    p = VelocityLoopPlant(PlantConfig(torque_bias_pct=15.0, backlash_enabled=True))
+    p.step(0.0, 0.0, 2.0)
+    ds = p.drive_state()["az"]
+    i1, i2 = ds["motor_current_a"]
+    i_bias = 0.15 * drive.DEFAULT_MAX_MOTOR_TORQUE_NM / models.DSN34M_DRIVE.km
+    assert i1 == pytest.approx(i_bias, rel=0.05) and i2 == pytest.approx(-i_bias, rel=0.05)
+    assert ds["motor_torque_nm"][0] == pytest.approx(models.DSN34M_DRIVE.km * i1)
+    assert ds["in_gap"] == (False, False)     # the counter-torque keeps both gears engaged
+
+
+def test_runtime_switch_is_bumpless_at_constant_rate():
+    p = VelocityLoopPlant(PlantConfig())
+    for _ in range(500):
+        s = p.step(0.05, 0.0, 0.02)
+    p.set_params(dither_enabled=True, dither_amplitude_deg_s=0.0)
+    s1 = p.step(0.05, 0.0, 0.02)
+    assert s1.az_rate_deg_s == pytest.approx(s.az_rate_deg_s, abs=5e-4)
+    assert s1.az_deg - s.az_deg == pytest.approx(0.05 * 0.02, rel=0.02)
+    p.set_params(dither_enabled=False)
+    s2 = p.step(0.05, 0.0, 0.02)
+    assert s2.az_deg - s1.az_deg == pytest.approx(0.05 * 0.02, rel=0.02)
+
+
+@pytest.mark.parametrize("changes, word", [
+    ({"backlash_gap_deg": -0.001}, "backlash_gap_deg"),
+    ({"friction_alpha": 0.9}, "friction_alpha"),
+    ({"friction_mu": -0.1}, "friction_mu"),
+    ({"friction_velocity_threshold_deg_s": 0.0}, "threshold"),
+    ({"torque_bias_pct": 60.0}, "torque_bias"),
+    ({"torque_bias_pct": -1.0}, "torque_bias_pct"),
+    ({"drive_axes": "x"}, "drive_axes"),
+    ({"dither_frequency_hz": 600.0}, "dither_frequency_hz"),
+    ({"friction_enabled": True, "model": "rigid"}, "dsn34m"),
+])
+def test_validation_rejects_with_reasons(changes, word):
+    p = VelocityLoopPlant(PlantConfig())
+    reason = p.validate(changes)
+    assert reason and word in reason
+    with pytest.raises(ValueError, match=word):
+        p.set_params(**changes)
+    assert p.config == PlantConfig()
+
+
+def test_nonlinear_step_speed():
+    import time
+    p = VelocityLoopPlant(PlantConfig(friction_enabled=True, backlash_enabled=True,
+                                      torque_bias_pct=15.0))
+    t0 = time.perf_counter()
+    for _ in range(500):
+        p.step(0.01, 0.0, 0.02)
+    per_s = (time.perf_counter() - t0) / 10.0
+    assert per_s < 0.2           # >= 5x real time even on a slow machine (typically ~30x+)

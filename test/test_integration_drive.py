@@ -1,0 +1,89 @@
+"""Nonlinear drive (Ch. 11.2-11.3) through ROS: plant-side dither at runtime lowers the low-rate
+tracking error caused by dry friction; the nonlinear plant parameters are runtime-tunable and
+validated; per-motor currents on /drive_state.
+
+The dither here is the plant-side one (velocity_loop_plant `dither_*`, injected at the 1-kHz
+internal rate ahead of the friction, Ch. 11.2.3); the position_controller dither is wired by
+the lead (core.drive.Dither) and tested there.
+"""
+from __future__ import annotations
+
+import time
+
+import pytest
+from antenna_interfaces.msg import DriveState, ServoState
+
+from antenna_pointing.core.scenarios_drive import (DITHER_AMPLITUDE_DEG_S, DITHER_FREQUENCY_HZ,
+                                                   GBT_LIKE, TRACK_RATE_DEG_S)
+from ros_harness import wait_until
+
+pytestmark = pytest.mark.integration
+
+PLANT = {'model': 'dsn34m', **GBT_LIKE, 'dither_enabled': False,
+         'dither_amplitude_deg_s': DITHER_AMPLITUDE_DEG_S,
+         'dither_frequency_hz': DITHER_FREQUENCY_HZ}
+CONTROLLER = {'kp': 0.6, 'ki': 0.06, 'feedforward': True, 'cpp': True}
+
+
+def peak_error(msgs):
+    return max(abs(m.az.servo_error_mdeg) for m in msgs)
+
+
+def test_dither_at_runtime_lowers_low_rate_tracking_error(ros_loop):
+    servo = ros_loop.subscribe(ServoState, '/servo_state')
+    drive = ros_loop.subscribe(DriveState, '/drive_state')
+    ros_loop.start('velocity_loop_plant', PLANT)
+    ros_loop.start('position_controller', CONTROLLER)
+    ros_loop.start('trajectory_predict', {'profile': 'ramp',
+                                          'ramp_az_rate_deg_s': TRACK_RATE_DEG_S,
+                                          'ramp_el_rate_deg_s': 0.0})
+    assert wait_until(lambda: servo.last() is not None and servo.last().mode == 'TRACK', 30.0), \
+        ros_loop.log('position_controller')[-2000:] + ros_loop.log('velocity_loop_plant')[-2000:]
+    time.sleep(10.0)                                   # acquisition transient
+    t0 = time.monotonic()
+    time.sleep(7.0)
+    without = peak_error(servo.since(t0))
+    d = drive.last()
+    assert d is not None and d.az_active and not d.el_active
+    assert d.az_friction_regime in ('moving', 'stuck', 'breakaway')
+    r = ros_loop.set_params('velocity_loop_plant', {'dither_enabled': True})
+    assert r[0].successful, r[0].reason
+    # enabling the dither releases the torque wound up against stiction: a transient of a few
+    # mdeg that the slow PI integral (ki 0.06) removes in ~25 s (batch: same behaviour)
+    time.sleep(25.0)
+    t1 = time.monotonic()
+    time.sleep(7.0)
+    with_dither = peak_error(servo.since(t1))
+    # batch: dither on from the start 1.3 -> 0.06 mdeg; switched on at runtime ~1.5 -> 0.3
+    assert without > 0.5, f'friction should cause stick-slip error (got {without:.3f} mdeg)'
+    assert with_dither < 0.5 * without, (without, with_dither)
+
+
+def test_nonlinear_parameters_runtime_tunable_and_validated(ros_loop):
+    drive = ros_loop.subscribe(DriveState, '/drive_state')
+    ros_loop.start('velocity_loop_plant', {'model': 'dsn34m'})
+    ros_loop.start('position_controller', CONTROLLER)
+    ros_loop.start('trajectory_predict', {'profile': 'fixed', 'az_deg': 0.0, 'el_deg': 45.0})
+    time.sleep(2.0)
+    assert drive.last() is None                       # linear path: nothing on /drive_state
+    r = ros_loop.set_params('velocity_loop_plant', {'backlash_gap_deg': -0.001})
+    assert not r[0].successful and 'backlash_gap_deg' in r[0].reason
+    assert 'negative' in r[0].reason
+    r = ros_loop.set_params('velocity_loop_plant', {'friction_alpha': 0.9})
+    assert not r[0].successful and 'friction_alpha' in r[0].reason and '11.11' in r[0].reason
+    r = ros_loop.set_params('velocity_loop_plant', {'torque_bias_pct': 60.0})
+    assert not r[0].successful and 'torque_bias' in r[0].reason
+    r = ros_loop.set_params('velocity_loop_plant', {'backlash_enabled': True,
+                                                    'torque_bias_pct': 15.0,
+                                                    'friction_enabled': True,
+                                                    'friction_alpha': 1.3,
+                                                    'backlash_gap_deg': 0.004})
+    assert all(x.successful for x in r), [x.reason for x in r]
+    assert wait_until(lambda: drive.last() is not None, 5.0), \
+        ros_loop.log('velocity_loop_plant')[-2000:]
+    time.sleep(2.0)
+    d = drive.last()
+    assert d.az_active
+    assert d.az_motor_current_a[0] > 0.3 > -0.3 > d.az_motor_current_a[1]   # counter-torque
+    got = ros_loop.get_params('velocity_loop_plant', ['backlash_gap_deg', 'friction_alpha'])
+    assert got == {'backlash_gap_deg': 0.004, 'friction_alpha': 1.3}

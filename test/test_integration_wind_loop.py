@@ -1,0 +1,73 @@
+"""wind_disturbance drives the plant through ROS; the position controller stows in high wind."""
+from __future__ import annotations
+
+import math
+import time
+
+import pytest
+from antenna_interfaces.msg import ServoState
+from diagnostic_msgs.msg import DiagnosticArray
+
+from ros_harness import wait_until
+
+pytestmark = pytest.mark.integration
+
+
+def rms(xs):
+    return math.sqrt(sum(x * x for x in xs) / len(xs))
+
+
+def test_servo_error_grows_with_wind_speed(ros_loop):
+    servo = ros_loop.subscribe(ServoState, '/servo_state')
+    ros_loop.start('velocity_loop_plant', {'model': 'dsn34m'})
+    ros_loop.start('position_controller', {'kp': 0.6, 'ki': 0.06})
+    ros_loop.start('trajectory_predict', {'profile': 'fixed', 'az_deg': 0.0, 'el_deg': 45.0})
+    ros_loop.start('wind_disturbance', {'mean_speed_kmh': 16.0, 'gust_model': 2,
+                                        'steady_enabled': False, 'seed': 3})
+    assert wait_until(lambda: servo.last() is not None and servo.last().mode == 'TRACK', 60.0)
+    time.sleep(3.0)
+    t0 = time.monotonic()
+    time.sleep(8.0)
+    slow = servo.since(t0)
+    res = ros_loop.set_params('wind_disturbance', {'mean_speed_kmh': 32.0})
+    assert res[0].successful, res[0].reason
+    time.sleep(3.0)
+    t1 = time.monotonic()
+    time.sleep(8.0)
+    fast = servo.since(t1)
+    e_slow = rms([m.el.servo_error_mdeg for m in slow])
+    e_fast = rms([m.el.servo_error_mdeg for m in fast])
+    assert e_slow > 0.01, 'the wind must move the antenna'
+    # servo error ~ v^2 (Ch. 5.2): twice the speed, about four times the error (random series)
+    assert 2.0 < e_fast / e_slow < 8.0, (e_slow, e_fast)
+
+
+def test_wind_stow_engages_and_releases_with_hysteresis(ros_loop):
+    servo = ros_loop.subscribe(ServoState, '/servo_state')
+    diags = ros_loop.subscribe(DiagnosticArray, '/diagnostics')
+    ros_loop.start('velocity_loop_plant', {'model': 'dsn34m'})
+    ros_loop.start('position_controller', {'stow_wind_speed_m_s': 10.0,
+                                           'stow_release_wind_speed_m_s': 7.0,
+                                           'stow_release_hold_s': 3.0, 'stow_el_deg': 50.0})
+    ros_loop.start('trajectory_predict', {'profile': 'fixed', 'az_deg': 0.0, 'el_deg': 45.0})
+    ros_loop.start('wind_disturbance', {'mean_speed_m_s': 5.0, 'gusts_enabled': False,
+                                        'steady_enabled': False})
+    assert wait_until(lambda: servo.last() is not None and servo.last().mode == 'TRACK', 60.0)
+    assert ros_loop.set_params('wind_disturbance', {'mean_speed_m_s': 12.0})[0].successful
+    assert wait_until(lambda: servo.last().mode == 'STOW', 5.0), 'stow must engage above 10 m/s'
+    assert servo.last().el.command_deg == pytest.approx(50.0)
+    assert wait_until(lambda: abs(servo.last().el.encoder_deg - 50.0) < 0.01, 40.0)
+    # between the thresholds: stays stowed
+    assert ros_loop.set_params('wind_disturbance', {'mean_speed_m_s': 8.5})[0].successful
+    time.sleep(4.0)
+    assert servo.last().mode == 'STOW'
+    # below the release speed for the hold time: tracking again
+    assert ros_loop.set_params('wind_disturbance', {'mean_speed_m_s': 5.0})[0].successful
+    t_calm = time.monotonic()
+    assert wait_until(lambda: servo.last().mode == 'TRACK', 10.0)
+    assert time.monotonic() - t_calm >= 2.5, 'released before the hold time'
+    assert wait_until(lambda: abs(servo.last().el.encoder_deg - 45.0) < 0.01, 40.0)
+    stow_diag = [kv.value for a in diags.msgs for st in a.status
+                 if st.name == 'position_controller' for kv in st.values
+                 if kv.key == 'stow_engagements']
+    assert stow_diag and stow_diag[-1] == '1'

@@ -1,0 +1,163 @@
+"""Tests of core/pid.py (PID, eq 10.2, Table 10.1), the single-loop plant (Ch. 10) and 'pid' in
+core/switching.py."""
+import math
+import warnings
+
+import control as ct
+import numpy as np
+import pytest
+
+from antenna_pointing.core import lmt, models, switching
+from antenna_pointing.core.pid import NODE_PARAMS, TABLE_10_1, PIDAxisController
+from antenna_pointing.core.plant import PlantConfig, VelocityLoopPlant
+from antenna_pointing.core.scenarios_control import simulate_axis
+
+warnings.filterwarnings("ignore")
+INF = math.inf
+DT = 0.001
+
+
+def _pid(**kw):
+    base = dict(antiwindup=False, rate_limit_deg_s=INF, accel_limit_deg_s2=INF, tau_s=0.0)
+    return PIDAxisController(DT, **{**base, **kw})
+
+
+@pytest.mark.parametrize("d_on_measurement", [False, True])
+def test_pid_closed_loop_rigid_without_velocity_loop_matches_eq_10_7(d_on_measurement):
+    g = TABLE_10_1["without_velocity_loop"]
+    cfg = PlantConfig(model="rigid", rigid_inertia=1.0, limits_enabled=False,
+                      velocity_loop=False)
+    r = simulate_axis(_pid(kp=g["kp"], ki=g["ki"], kd=g["kd"], d_on_measurement=d_on_measurement),
+                      4.0, "el", r_func=lambda t: 1.0, plant_config=cfg, dt_s=DT)
+    s = ct.tf("s")
+    num = (g["kp"] * s + g["ki"]) if d_on_measurement else (g["kd"] * s ** 2 + g["kp"] * s + g["ki"])
+    T = num / (s ** 3 + g["kd"] * s ** 2 + g["kp"] * s + g["ki"])     # eq 10.7
+    y = ct.forced_response(T, r["t"], np.ones_like(r["t"])).y[0]
+    # discrete 1 kHz controller vs the continuous eq 10.7: after the first 20 ms (the derivative
+    # kick of a raw step is one tick long in discrete time) they agree to < 1 % of the step
+    m = r["t"] >= 0.02
+    assert np.max(np.abs(r["y"][m] - y[m])) < 0.03
+    assert abs(r["y"][-1] - 1.0) < 0.03          # 3 % band at 4 s (settling 3.5 s, Fig. 10.2a)
+    # exact: the discrete closed loop (ZOH J s^2 plant + the PID's linear form) tick for tick
+    pd = ct.sample_system(models.rigid_torque_plant(1.0)[0, 0], DT, "zoh")
+    k = lmt.controller_ss(_pid(kp=g["kp"], ki=g["ki"], kd=g["kd"],
+                               d_on_measurement=d_on_measurement))
+    k = ct.ss(k.A, k.B, k.C, k.D, DT, inputs=["r", "y"], outputs=["u"], name="k")
+    pd = ct.ss(pd.A, pd.B, pd.C, pd.D, DT, inputs=["u"], outputs=["y"], name="p")
+    cl = ct.interconnect([k, pd], connections=[["p.u", "k.u"], ["k.y", "p.y"]],
+                         inplist=["k.r"], outlist=["p.y"])
+    yd = ct.forced_response(cl, r["t"], np.ones_like(r["t"])).y[0]
+    assert np.max(np.abs(r["y"] - yd)) < 1e-6
+
+
+def test_pid_closed_loop_rigid_with_velocity_loop_matches_eq_10_3():
+    g = TABLE_10_1["with_velocity_loop"]
+    cfg = PlantConfig(model="rigid", rigid_inertia=1.0, rigid_ko=g["ko"], limits_enabled=False)
+    r = simulate_axis(_pid(kp=g["kp"], ki=g["ki"], kd=0.0), 8.0, "el", r_func=lambda t: 1.0,
+                      plant_config=cfg, dt_s=DT)
+    s = ct.tf("s")
+    T = g["ko"] * (g["kp"] * s + g["ki"]) / (s ** 3 + g["ko"] * s ** 2 + g["ko"] * g["kp"] * s
+                                             + g["ko"] * g["ki"])
+    y = ct.forced_response(T, r["t"], np.ones_like(r["t"])).y[0]
+    assert np.max(np.abs(r["y"] - y)) < 0.01
+
+
+def test_pi_alone_cannot_stabilize_js2():
+    """eq 10.6: J s^3 + kp s + ki is unstable for any positive kp, ki."""
+    A = np.asarray(models.rigid_torque_plant(1.0).A)
+    assert np.allclose(A, [[0, 1], [0, 0]])
+    s = ct.tf("s")
+    T = (300 * s + 240) / (s ** 3 + 300 * s + 240)
+    assert max(np.real(T.poles())) > 0
+
+
+def test_rigid_torque_plant_and_34m_without_velocity_loop():
+    p = VelocityLoopPlant(PlantConfig(model="rigid", velocity_loop=False, limits_enabled=False))
+    for _ in range(50):
+        s = p.step(0.0, 2.0, 0.02)            # drive command 2 -> 2 deg/s^2 (J = 1)
+    assert s.el_deg - 45.0 == pytest.approx(0.5 * 2.0 * 1.0 ** 2, rel=1e-6)
+    sys = models.dsn34m_no_velocity_loop("el")
+    w = 1e-2
+    assert abs(sys(1j * w)[0, 0]) * w * w == pytest.approx(1.0, rel=1e-3)   # normalized 1/s^2
+    q = VelocityLoopPlant(PlantConfig(velocity_loop=False, limits_enabled=False))
+    q.step(0.0, 0.0, 0.02)
+    with pytest.raises(ValueError):
+        VelocityLoopPlant(PlantConfig(model="lmt50m", velocity_loop=False))
+    assert VelocityLoopPlant().validate({"velocity_loop": 1}) is not None
+
+
+def test_bumpless_set_params():
+    c = PIDAxisController(DT, kp=10.0, ki=6.0, kd=5.0, tau_s=0.05, feedforward=True)
+    c.reset(0.0)
+    y = 0.0
+    for k in range(300):
+        u, _ = c.step(0.01 * min(1.0, k / 100), 0.0, y)
+        y += 0.5 * (0.01 * min(1.0, k / 100) - y) * DT * 10
+    before = c._uo_at_last_inputs()
+    for change in (dict(kp=20.0), dict(kd=1.0), dict(ki=3.0), dict(d_on_measurement=True),
+                   dict(tau_s=0.2)):
+        c.set_params(**change)
+        assert c._uo_at_last_inputs() == pytest.approx(before, abs=1e-9), change
+    u_next, _ = c.step(c._last_r, 0.0, c._last_y)
+    assert abs(u_next - c._last_uo) < 1e-6 or abs(u_next - before) < 0.05
+
+
+@pytest.mark.parametrize("bad", [dict(kp=-1.0), dict(kd=float("nan")), dict(tau_s=-0.1),
+                                 dict(ki=float("inf")), dict(kd="5"), dict(d_on_measurement=1),
+                                 dict(ki_guard=True), dict(nope=1.0), dict(cpp_kv=5000.0)])
+def test_rejected_gains(bad):
+    c = PIDAxisController(DT, kp=1.0, ki=0.5, kd=0.1)
+    before = c.params()
+    assert c.validate(bad) is not None
+    with pytest.raises(ValueError):
+        c.set_params(**bad)
+    assert c.params() == before
+    if not ({"nope", "ki_guard"} & set(bad)):   # unknown keywords: TypeError at construction
+        with pytest.raises(ValueError):
+            PIDAxisController(DT, **{**dict(kp=1.0), **bad})
+
+
+def test_linear_model_matches_object():
+    c = PIDAxisController(DT, kp=10.0, ki=6.0, kd=5.0, tau_s=0.2, feedforward=True,
+                          antiwindup=False, rate_limit_deg_s=INF, accel_limit_deg_s2=INF)
+    k = lmt.controller_ss(c)
+    rng = np.random.default_rng(0)
+    r, y = rng.standard_normal(200), rng.standard_normal(200)
+    c.reset(0.0)
+    u_obj = []
+    rp = 0.0
+    for rk, yk in zip(r, y):
+        u_obj.append(c.step(rk, (rk - rp) / DT, yk)[0])
+        rp = rk
+    u_lin = ct.forced_response(k, np.arange(200) * DT, np.vstack([r, y])).y[0]
+    assert np.allclose(u_obj, u_lin, atol=1e-9 * max(1, np.max(np.abs(u_obj))))
+
+
+def test_switching_pid_type_and_node_params():
+    names = [p[0] for p in NODE_PARAMS]
+    assert names[:4] == ["pid_kp", "pid_ki", "pid_kd", "pid_tau_s"]
+    assert all(len(p) == 5 for p in NODE_PARAMS)
+    assert "pid" in switching.CONTROLLER_TYPES
+    values = dict(controller_type="pi", kp=0.6, ki=0.06, ki_guard=True, kaw=2.0, feedforward=True,
+                  antiwindup=True, cpp=False, cpp_ko=0.88, cpp_kv=5.0, cpp_beta=20.0,
+                  cpp_accel_fraction=0.9, rate_limit_deg_s=0.8, accel_limit_deg_s2=0.4,
+                  pid_kp=1.0, pid_ki=0.2, pid_kd=0.1, pid_tau_s=0.05)
+    bank = switching.ControllerBank(0.02, values, model_factory=None)
+    y = 0.0
+    for _ in range(50):
+        u_az, u_el, _ = bank.step(0.01, 45.0, 0.0, 0.0, y, 45.0)
+        y += u_az * 0.02
+    new = dict(values, controller_type="pid")
+    reason, staged = bank.validate(new, {"controller_type": "pid"})
+    assert reason is None
+    u_last = bank.axes["az"].last_output_deg_s
+    bank.apply(new, {"controller_type": "pid"}, staged)
+    assert isinstance(bank.axes["az"], PIDAxisController)
+    u_first, _, _ = bank.step(0.01, 45.0, 0.0, 0.0, y, 45.0)
+    assert abs(u_first - u_last) <= 0.4 * 0.02 + 1e-9
+    names, vals = switching.gain_report(bank.axes["az"])
+    assert "kd" in names and vals[names.index("kd")] == pytest.approx(0.1)
+    bank.apply(dict(new, pid_kd=0.3), {"pid_kd": 0.3}, None)
+    assert bank.axes["el"].kd == pytest.approx(0.3)
+    bad = dict(new, pid_kd=-1.0)
+    assert bank.validate(bad, {"pid_kd": -1.0})[0] is not None
