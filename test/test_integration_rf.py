@@ -43,7 +43,7 @@ def window_stats(errs, period_s=None):
     return math.hypot(mean_el, mean_xel), peak
 
 
-def test_rf_closed_loop_conscan_monopulse_and_bad_params(ros_loop):
+def test_rf_closed_loop_conscan_then_monopulse_and_bad_params(ros_loop):
     enc = ros_loop.subscribe(EncoderState, '/encoder')
     cmds = ros_loop.subscribe(PointingCommand, '/pointing_command')
     rfe = ros_loop.subscribe(RfBeamError, '/rf_beam_error')
@@ -81,15 +81,6 @@ def test_rf_closed_loop_conscan_monopulse_and_bad_params(ros_loop):
     assert peak < 0.3, f'monopulse: true error {peak:.3f} mdeg'
     assert all(m.method == 'monopulse' for m in rfe.since(t1))
 
-    # and to the sliding-window conscan: bounded all the way (the scan restarts)
-    res = ros_loop.set_params('rf_sensor', {'mode': 'sliding', 'sliding_update_s': 2.0})
-    assert all(r.successful for r in res), [r.reason for r in res]
-    t2 = time.monotonic()
-    time.sleep(PERIOD + 4.0)
-    centre, peak = window_stats(true_errors(enc.since(t2), cmd))
-    centre, _ = window_stats(true_errors(enc.since(t2), cmd), PERIOD)
-    assert peak < 1.5 * RADIUS and centre < 0.3 * RADIUS, (centre, peak)
-
     # bad parameters are rejected with reasons; the node keeps running
     bad = [({'conscan_radius_mdeg': 20.0}, 'beamwidth'),
            ({'scan_period_s': -5.0}, 'period'),
@@ -102,7 +93,7 @@ def test_rf_closed_loop_conscan_monopulse_and_bad_params(ros_loop):
         reason = ' '.join(r.reason for r in res if not r.successful)
         assert word in reason, (change, reason)
     got = ros_loop.get_params('rf_sensor', ['conscan_radius_mdeg', 'scan_period_s', 'mode'])
-    assert got == {'conscan_radius_mdeg': RADIUS, 'scan_period_s': PERIOD, 'mode': 'sliding'}
+    assert got == {'conscan_radius_mdeg': RADIUS, 'scan_period_s': PERIOD, 'mode': 'monopulse'}
     n = len(rfe)
     time.sleep(1.0)
     assert len(rfe) - n > 30

@@ -4,6 +4,8 @@
     antenna-pointing scenario run NAME [--json] [--plot FILE]
     antenna-pointing tlc build RECORDING [-o TABLE]      (Ch. 13)
     antenna-pointing tune lqg [--axis az|el] ...          (Ch. 8.4.3)
+    antenna-pointing identify RECORDING [--out MODEL.npz]  (Ch. 3)
+    antenna-pointing record FILE.mcap / report FILE.mcap
 
 Scenarios step the same core objects as the ROS nodes (plant, controller, trajectory),
 deterministically and faster than real time. `--json` prints one JSON object
@@ -78,9 +80,16 @@ def cmd_scenario(args) -> int:
     return 0
 
 
+#: subcommand -> (module with main(argv), argv prefix, help)
 TOOLS = {
-    'tlc': ('antenna_pointing.tlc_cli', 'track-level compensation table: tlc build RECORDING'),
-    'tune': ('antenna_pointing.tune_cli', 'LQG fine tuning (Ch. 8.4.3): tune lqg'),
+    'tlc': ('antenna_pointing.tlc_cli', [], 'track-level compensation table: tlc build RECORDING'),
+    'tune': ('antenna_pointing.tune_cli', [], 'LQG fine tuning (Ch. 8.4.3): tune lqg'),
+    'identify': ('antenna_pointing.ident_cli', ['identify'],
+                 'system identification (Ch. 3): identify RECORDING [--out MODEL.npz]'),
+    'ident': ('antenna_pointing.ident_cli', [], 'ident simulate-test OUT.npz (a white-noise test '
+              'on the simulated antenna)'),
+    'record': ('antenna_pointing.record', [], 'record FILE.mcap: the loop topics to MCAP'),
+    'report': ('antenna_pointing.report', [], 'report FILE.mcap: book-style figures'),
 }
 
 
@@ -93,9 +102,9 @@ def main(argv=None) -> int:
         except ModuleNotFoundError:
             print(f'error: {argv[0]} is not available in this installation', file=sys.stderr)
             return 2
-        return tool.main(argv[1:])
+        return tool.main(TOOLS[argv[0]][1] + argv[1:])
     ap = argparse.ArgumentParser(prog='antenna-pointing', description=__doc__.splitlines()[0],
-                                 epilog='tools: ' + '; '.join(f'{k}: {v[1]}'
+                                 epilog='tools: ' + '; '.join(f'{k}: {v[2]}'
                                                               for k, v in TOOLS.items()))
     sub = ap.add_subparsers(dest='command', required=True)
     sc = sub.add_parser('scenario', help='batch scenarios of the book figures')

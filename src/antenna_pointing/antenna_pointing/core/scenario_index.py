@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import importlib
 
-from .scenarios import Scenario
+from .scenarios import Scenario, run_in
 
 MODULES = ('scenarios', 'scenarios_control', 'scenarios_wind', 'scenarios_rf', 'scenarios_tlc',
            'scenarios_drive', 'scenarios_targets', 'scenarios_ident', 'scenarios_control2')
@@ -39,8 +39,4 @@ def list_scenarios() -> list[str]:
 
 def run_scenario(name: str) -> dict:
     """Run the scenario ``name``; KeyError (listing the valid names) if unknown."""
-    try:
-        sc = SCENARIOS[name]
-    except (KeyError, TypeError):
-        raise KeyError(f"unknown scenario {name!r} (valid: {', '.join(SCENARIOS)})") from None
-    return sc.run()
+    return run_in(SCENARIOS, name)

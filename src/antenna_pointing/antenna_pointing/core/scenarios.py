@@ -542,10 +542,15 @@ def list_scenarios() -> list[str]:
     return list(SCENARIOS)
 
 
-def run_scenario(name: str) -> dict:
-    """Run the scenario ``name``; KeyError (listing the valid names) if unknown."""
+def run_in(registry: dict[str, Scenario], name: str) -> dict:
+    """Run scenario ``name`` of ``registry``; KeyError (listing the valid names) if unknown."""
     try:
-        sc = SCENARIOS[name]
+        sc = registry[name]
     except (KeyError, TypeError):
-        raise KeyError(f"unknown scenario {name!r} (valid: {', '.join(SCENARIOS)})") from None
+        raise KeyError(f"unknown scenario {name!r} (valid: {', '.join(registry)})") from None
     return sc.run()
+
+
+def run_scenario(name: str) -> dict:
+    """Run the scenario ``name`` of this module; KeyError if unknown."""
+    return run_in(SCENARIOS, name)

@@ -1,0 +1,687 @@
+"""Velocity-loop models from white-noise tests and system identification (book Ch. 3).
+
+Pipeline (all ROS-free, deterministic):
+
+1. **White-noise test** (Ch. 3.1, Fig. 3.1-3.3) -- :func:`white_noise_test` runs the core
+   :class:`~antenna_pointing.core.plant.VelocityLoopPlant` at the test sampling rate (default
+   30 Hz, eq 3.6-3.12: ``fs > 2 f_b``, the 34-m velocity-loop bandwidth is below 10 Hz):
+
+   * open loop (Fig. 3.2, ``u = u_o``): Gaussian white noise of std ``amplitude_deg_s`` plus a
+     constant velocity offset (default 1 % of the rate limit, the book's 0.14 V offset of
+     Fig. 3.1 -- it keeps the antenna moving in one direction through the test) at the
+     velocity input;
+   * closed loop (Fig. 3.3, ``u = u_o + u_f``): the position loop is closed by the PI
+     :class:`~antenna_pointing.core.controller.PositionController` (tracking a ramp at the
+     offset rate), the noise ``u_o`` is added to the controller output and the total signal
+     ``u`` is recorded.
+
+   Optional wind gusts (:class:`~antenna_pointing.core.wind.GustGenerator`, model 2, drive
+   torque).  The plant's Fig. 3.7 rate/acceleration limiters are disabled by default (the
+   white noise at 30 Hz would drive the 0.4 deg/s^2 acceleration limiter and make the test
+   nonlinear); pass ``plant_config`` to change that.  The result is a :class:`Recording`
+   (``t, u, y, rate_hz, config``; ``.npz`` or CSV files).
+
+2. **Spectral estimate** (Ch. 3.1.4, eq 3.1-3.5) -- :func:`spectral_estimate` with
+   ``scipy.signal.csd / welch / coherence`` (Welch averaging of Hann-windowed segments with
+   50 % overlap instead of the book's 10 disjoint segments).  The encoder angle contains the
+   rigid-body integrator and the offset ramp, so the estimate is made on the *velocity*
+   ``v[k] = (y[k+1] - y[k]) fs`` (forward difference of the encoder); the position FRF is then
+   exactly ``G_pos = G_v dt / (z - 1)``, ``z = exp(j w dt)``.  ``G = P_uv / P_u`` (eq 3.4, the
+   H1 estimate); the coherence is the magnitude-squared coherence
+   ``|P_uv|^2 / (P_u P_v)`` of Bendat & Piersol (the book's reference [1]; eq 3.5 as printed
+   lost the square/modulus), invariant to the LTI difference filter.
+
+3. **State-space identification** (Ch. 3.2.2, eq 3.13, order ~40) -- the book uses SOCIT /
+   ``n4sid``; no maintained Python package for it is available here, so
+   :func:`identify_state_space` implements OKID + ERA (Juang 1994, the book's ref [3] -- the
+   algorithm of SOCIT) over numpy/scipy.linalg:
+
+   * OKID: observer Markov parameters by least squares on ``[u, v]`` histories, recovered
+     system Markov parameters (impulse response) of the *velocity-output* system (stable:
+     the rigid-body integrator is removed by the difference); alternatively
+     ``markov='fft'``: the inverse FFT of the estimated velocity FRF;
+   * ERA: SVD of the Hankel matrix of the Markov parameters, realization of order ``order``;
+   * modes with no continuous-time equivalent (negative real ``z``) and unstable spurious
+     modes are removed (documented in the result);
+   * the integrator is put back exactly: ``y[k+1] = y[k] + dt v[k]``, giving the discrete
+     position model with one pole at ``z = 1`` (rigid body), converted to continuous time
+     with the matrix logarithm of the ZOH relation (``scipy.linalg.logm``).
+
+4. **Reduction** (Ch. 4.4) -- :func:`~antenna_pointing.core.reduction.balanced_truncation`
+   to ``<= reduce`` states, rigid-body mode kept; then
+   :func:`~antenna_pointing.core.model_prep.prepare_design_model` (modal, ZOH at the servo
+   period 0.02 s, position first) and :func:`~antenna_pointing.core.model_prep.save_design_model`:
+   the file loads into ``position_controller`` (``design_model:=file``) and
+   :class:`~antenna_pointing.core.lqg.LQGAxisController`.
+
+5. Checks -- :func:`fundamental_frequency_check` (eq 3.14, ``f = 20 d^-0.7``),
+   :func:`identify_az_at_elevations` (Ch. 3.2.4, Fig. 3.10).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import control as ct
+import numpy as np
+import scipy.linalg as sla
+import scipy.signal as sps
+
+from .controller import PositionController
+from .model_prep import (SERVO_DT_S, DesignModel, prepare_design_model, save_design_model,
+                         siso_rate_to_encoder)
+from .plant import PlantConfig, VelocityLoopPlant
+from .reduction import balanced_truncation
+from .wind import GustGenerator, kmh_to_m_s
+
+__all__ = [
+    "Recording", "validate_recording", "white_noise_test", "SpectralEstimate",
+    "spectral_estimate", "okid_markov", "fft_markov", "era", "IdentifiedModel",
+    "identify_state_space", "reduce_identified", "identify", "IdentResult",
+    "fundamental_frequency_check", "fundamental_frequency_hz", "flexible_modes",
+    "identify_az_at_elevations", "discrete_frf", "true_axis_model",
+    "MIN_RATE_HZ", "MIN_SAMPLES",
+]
+
+#: Lowest accepted test sampling rate: ``fs > 2 f_b`` with the 34-m velocity-loop bandwidth
+#: below 10 Hz (eq 3.12).
+MIN_RATE_HZ = 20.0
+#: Shortest accepted recording (samples): 8 segments of 256 samples for eq 3.1-3.3.
+MIN_SAMPLES = 2048
+_AXES = ("az", "el")
+
+
+# --------------------------------------------------------------------------------------------
+# recordings
+# --------------------------------------------------------------------------------------------
+@dataclass
+class Recording:
+    """A white-noise test record (Ch. 3.1.3): time ``t`` [s], velocity input ``u`` [deg/s]
+    (the total signal after the summing junction, Fig. 3.2-3.3), encoder ``y`` [deg],
+    sampling rate ``rate_hz`` and a ``config`` dict describing the test.
+
+    Files: ``.npz`` (arrays ``t, u, y``, scalar ``rate_hz``, JSON string ``config``) or
+    ``.csv``: comment lines ``# rate_hz=<float>`` and ``# config=<json>``, then a header
+    ``t_s,u_deg_s,y_deg`` and one row per sample.
+    """
+
+    t: np.ndarray
+    u: np.ndarray
+    y: np.ndarray
+    rate_hz: float
+    config: dict = field(default_factory=dict)
+
+    def save(self, path) -> Path:
+        path = Path(path)
+        if path.suffix == ".csv":
+            with path.open("w", newline="") as fh:
+                fh.write(f"# rate_hz={float(self.rate_hz)!r}\n")
+                fh.write(f"# config={json.dumps(self.config)}\n")
+                w = csv.writer(fh)
+                w.writerow(["t_s", "u_deg_s", "y_deg"])
+                for row in zip(self.t, self.u, self.y):
+                    w.writerow([repr(float(v)) for v in row])
+            return path
+        if path.suffix != ".npz":
+            path = path.with_suffix(".npz")
+        np.savez(path, t=np.asarray(self.t, float), u=np.asarray(self.u, float),
+                 y=np.asarray(self.y, float), rate_hz=float(self.rate_hz),
+                 config=json.dumps(self.config))
+        return path
+
+    @classmethod
+    def load(cls, path) -> "Recording":
+        """Read a ``.npz`` or ``.csv`` recording; ValueError with the reason if malformed."""
+        path = Path(path)
+        if not path.exists():
+            raise ValueError(f"recording {path} does not exist")
+        if path.suffix == ".csv":
+            rate, cfg, rows, header = None, {}, [], None
+            with path.open() as fh:
+                for line in fh:
+                    s = line.strip()
+                    if not s:
+                        continue
+                    if s.startswith("#"):
+                        key, _, val = s[1:].strip().partition("=")
+                        if key.strip() == "rate_hz":
+                            rate = float(val)
+                        elif key.strip() == "config":
+                            cfg = json.loads(val)
+                        continue
+                    if header is None:
+                        header = [h.strip() for h in s.split(",")]
+                        continue
+                    rows.append([float(v) for v in s.split(",")])
+            if header is None:
+                raise ValueError(f"{path}: no header line (need t_s,u_deg_s,y_deg)")
+            missing = [c for c in ("t_s", "u_deg_s", "y_deg") if c not in header]
+            if missing:
+                raise ValueError(f"{path}: missing channel(s) {missing} (columns {header})")
+            arr = np.asarray(rows, float).reshape(-1, len(header))
+            col = {h: arr[:, i] for i, h in enumerate(header)}
+            t, u, y = col["t_s"], col["u_deg_s"], col["y_deg"]
+            if rate is None:
+                if len(t) < 2:
+                    raise ValueError(f"{path}: no '# rate_hz=' line and too few samples")
+                rate = 1.0 / float(np.median(np.diff(t)))
+            return cls(t, u, y, float(rate), cfg)
+        with np.load(path, allow_pickle=False) as z:
+            missing = [k for k in ("t", "u", "y", "rate_hz") if k not in z.files]
+            if missing:
+                raise ValueError(f"{path}: missing channel(s) {missing} (have {z.files})")
+            cfg = json.loads(str(z["config"])) if "config" in z.files else {}
+            return cls(z["t"].astype(float), z["u"].astype(float), z["y"].astype(float),
+                       float(z["rate_hz"]), cfg)
+
+
+def validate_recording(rec: Recording, min_samples: int = MIN_SAMPLES,
+                       min_rate_hz: float = MIN_RATE_HZ) -> str | None:
+    """None if ``rec`` is usable for eq 3.1-3.5 and eq 3.13, else the reason.
+
+    Checks: channels present and 1-D of equal length, finite values, at least ``min_samples``
+    samples, ``rate_hz >= min_rate_hz`` (eq 3.12) and time stamps spaced by ``1/rate_hz``
+    (within 1 %), an input that actually varies.
+    """
+    for name in ("t", "u", "y"):
+        v = getattr(rec, name, None)
+        if v is None:
+            return f"recording has no '{name}' channel"
+    t, u, y = (np.asarray(v, float) for v in (rec.t, rec.u, rec.y))
+    if t.ndim != 1 or u.ndim != 1 or y.ndim != 1:
+        return "channels t, u, y must be 1-D arrays"
+    if not (len(t) == len(u) == len(y)):
+        return f"channel lengths differ (t {len(t)}, u {len(u)}, y {len(y)})"
+    if len(t) < min_samples:
+        return (f"recording too short: {len(t)} samples, need >= {min_samples} "
+                f"(eq 3.1-3.3 average over segments)")
+    for name, v in (("t", t), ("u", u), ("y", y)):
+        if not np.all(np.isfinite(v)):
+            return f"channel '{name}' contains non-finite values"
+    rate = rec.rate_hz
+    if not (isinstance(rate, (int, float, np.floating)) and math.isfinite(rate) and rate > 0):
+        return f"rate_hz must be a positive number (got {rate!r})"
+    if rate < min_rate_hz:
+        return (f"sampling rate {rate} Hz too low: need >= {min_rate_hz} Hz (fs > 2 f_b, "
+                f"eq 3.12)")
+    dt = np.diff(t)
+    if np.any(np.abs(dt * rate - 1.0) > 0.01):
+        return (f"time stamps are not spaced by 1/rate_hz = {1.0 / rate:.6g} s (median spacing "
+                f"{float(np.median(dt)):.6g} s): wrong rate or dropped samples")
+    if float(np.std(u)) <= 0.0:
+        return "input channel 'u' is constant (no excitation)"
+    return None
+
+
+def _check(rec: Recording) -> None:
+    r = validate_recording(rec)
+    if r is not None:
+        raise ValueError(f"bad recording: {r}")
+
+
+# --------------------------------------------------------------------------------------------
+# white-noise test (Ch. 3.1)
+# --------------------------------------------------------------------------------------------
+def white_noise_test(axis: str = "el", duration_s: float = 600.0, rate_hz: float = 30.0,
+                     amplitude_deg_s: float = 0.01, offset_deg_s: float | None = None,
+                     closed_loop: bool = False, wind_kmh: float = 0.0, wind_seed: int = 1,
+                     seed: int = 0, plant_config: PlantConfig | None = None,
+                     el_deg: float = 45.0, az_deg: float = 0.0,
+                     pi_gains: dict | None = None) -> Recording:
+    """Simulate the white-noise test of Ch. 3.1 on ``axis`` ('az' | 'el'); returns a Recording.
+
+    ``offset_deg_s`` default: 1 % of the plant's rate limit (0.008 deg/s for the 34-m).
+    ``closed_loop``: Fig. 3.3 with the PI ``PositionController`` (``pi_gains``, default
+    ``kp=0.6, ki=0.06``, no limits) at the test rate; otherwise Fig. 3.2.
+    ``wind_kmh``: mean speed of the model-2 wind gusts (0 = none).  The plant runs at an
+    internal rate that is an integer multiple of ``rate_hz`` (>= 1 kHz).  The other axis is
+    at rest.
+    """
+    if axis not in _AXES:
+        raise ValueError(f"axis must be 'az' or 'el' (got {axis!r})")
+    if not (rate_hz >= MIN_RATE_HZ and math.isfinite(rate_hz)):
+        raise ValueError(f"rate_hz must be >= {MIN_RATE_HZ} (eq 3.12, got {rate_hz})")
+    if not (duration_s > 0 and math.isfinite(duration_s)):
+        raise ValueError(f"duration_s must be > 0 (got {duration_s})")
+    if not (amplitude_deg_s > 0 and math.isfinite(amplitude_deg_s)):
+        raise ValueError(f"amplitude_deg_s must be > 0 (got {amplitude_deg_s})")
+    if wind_kmh < 0:
+        raise ValueError(f"wind_kmh must be >= 0 (got {wind_kmh})")
+    base = plant_config if plant_config is not None else PlantConfig(limits_enabled=False)
+    k_int = int(math.ceil(1000.0 / rate_hz))
+    cfg = replace(base, internal_rate_hz=k_int * rate_hz)
+    if offset_deg_s is None:
+        offset_deg_s = 0.01 * cfg.rate_limit_deg_s
+    dt = 1.0 / rate_hz
+    n = int(round(duration_s * rate_hz))
+    plant = VelocityLoopPlant(cfg, az_deg=az_deg, el_deg=el_deg)
+    i = _AXES.index(axis)
+    rng = np.random.default_rng(seed)
+    noise = amplitude_deg_s * rng.standard_normal(n)
+    gust = GustGenerator(model=2, mean_speed_m_s=kmh_to_m_s(wind_kmh), dt_s=dt,
+                         seed=wind_seed) if wind_kmh > 0 else None
+    ctl = None
+    if closed_loop:
+        g = dict(kp=0.6, ki=0.06, feedforward=False, antiwindup=False, cpp=False,
+                 rate_limit_deg_s=math.inf, accel_limit_deg_s2=math.inf)
+        g.update(pi_gains or {})
+        ctl = PositionController(dt, az=g, el=g, az0_deg=az_deg, el0_deg=el_deg)
+    y0 = (az_deg, el_deg)[i]
+    t = np.arange(n) * dt
+    u = np.empty(n)
+    y = np.empty(n)
+    s = plant.step(0.0, 0.0, 0.0)
+    for k in range(n):
+        enc = (s.az_deg, s.el_deg)
+        y[k] = enc[i]
+        if ctl is None:
+            uk = offset_deg_s + noise[k]                      # Fig. 3.2: u = u_o
+        else:
+            r = [az_deg, el_deg]
+            rr = [0.0, 0.0]
+            r[i] = y0 + offset_deg_s * t[k]                   # slow ramp at the offset rate
+            rr[i] = offset_deg_s
+            u_az, u_el, _ = ctl.step(r[0], r[1], rr[0], rr[1], enc[0], enc[1])
+            uk = (u_az, u_el)[i] + noise[k]                   # Fig. 3.3: u = u_o + u_f
+        u[k] = uk
+        cmd = [0.0, 0.0]
+        cmd[i] = uk
+        dist = GustGenerator.plant_disturbance(gust.step()) if gust is not None else None
+        s = plant.step(cmd[0], cmd[1], dt, disturbance=dist)
+    config = dict(axis=axis, duration_s=float(duration_s), rate_hz=float(rate_hz),
+                  amplitude_deg_s=float(amplitude_deg_s), offset_deg_s=float(offset_deg_s),
+                  closed_loop=bool(closed_loop), wind_kmh=float(wind_kmh),
+                  wind_seed=int(wind_seed), seed=int(seed), el_deg=float(el_deg),
+                  az_deg=float(az_deg), plant_model=cfg.model,
+                  az_elevation_dependent=bool(cfg.az_elevation_dependent),
+                  limits_enabled=bool(cfg.limits_enabled))
+    return Recording(t, u, y, float(rate_hz), config)
+
+
+# --------------------------------------------------------------------------------------------
+# spectral estimates (eq 3.1-3.5)
+# --------------------------------------------------------------------------------------------
+@dataclass
+class SpectralEstimate:
+    """FRF estimates on ``f_hz``: ``G_velocity`` (rate command -> encoder rate, eq 3.4),
+    ``G_position`` (-> encoder angle, ``G_v dt/(z-1)``), ``coherence`` (eq 3.5, magnitude
+    squared), and the segment length ``nperseg``."""
+
+    f_hz: np.ndarray
+    G_velocity: np.ndarray
+    G_position: np.ndarray
+    coherence: np.ndarray
+    nperseg: int
+    rate_hz: float
+
+    def band(self, f_lo: float = 0.06, f_hi: float = 6.0, min_coherence: float = 0.8
+             ) -> np.ndarray:
+        """Mask of the lines in ``[f_lo, f_hi]`` with coherence above ``min_coherence``."""
+        return (self.f_hz >= f_lo) & (self.f_hz <= f_hi) & (self.coherence > min_coherence)
+
+
+def _velocity(rec: Recording) -> tuple[np.ndarray, np.ndarray]:
+    """``(u[k], v[k] = (y[k+1]-y[k]) fs)``, k = 0..N-2 (forward difference of the encoder)."""
+    y = np.asarray(rec.y, float)
+    return np.asarray(rec.u, float)[:-1], np.diff(y) * rec.rate_hz
+
+
+def spectral_estimate(rec: Recording, nperseg: int | None = None) -> SpectralEstimate:
+    """Eq 3.1-3.5 with ``scipy.signal.csd / welch / coherence`` on the velocity (module doc).
+
+    ``nperseg`` default: the largest power of two <= N/8 (Welch, Hann, 50 % overlap, mean
+    removed per segment -- the velocity offset of the test).
+    """
+    _check(rec)
+    u, v = _velocity(rec)
+    fs = rec.rate_hz
+    if nperseg is None:
+        nperseg = 2 ** int(math.floor(math.log2(len(u) / 8)))
+    nperseg = int(min(nperseg, len(u)))
+    kw = dict(fs=fs, nperseg=nperseg, window="hann", detrend="constant")
+    f, Puv = sps.csd(u, v, **kw)
+    _, Pu = sps.welch(u, **kw)
+    _, coh = sps.coherence(u, v, **kw)
+    Gv = Puv / Pu
+    z = np.exp(1j * 2 * np.pi * f / fs)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        Gp = Gv * (1.0 / fs) / (z - 1.0)
+    return SpectralEstimate(f, Gv, Gp, coh, nperseg, fs)
+
+
+# --------------------------------------------------------------------------------------------
+# Markov parameters (OKID / FFT) and ERA (eq 3.13)
+# --------------------------------------------------------------------------------------------
+def okid_markov(u, v, n_markov: int, p: int = 60) -> np.ndarray:
+    """System Markov parameters ``h[0..n_markov-1]`` (``h[0] = D``) of the SISO system u -> v
+    by OKID (Juang 1994, Ch. 6): least-squares observer Markov parameters of order ``p``
+    (``v[k] = D u[k] + sum_i a_i u[k-i] + b_i v[k-i]``), then the recursion
+    ``h_k = a_k + b_k D + sum_{i<k} b_i h_{k-i}`` (``h_k = sum_i b_i h_{k-i}`` for k > p).
+    Means are removed first (the test's velocity offset)."""
+    u = np.asarray(u, float) - np.mean(u)
+    v = np.asarray(v, float) - np.mean(v)
+    N = len(u)
+    if N <= 4 * p + 1:
+        raise ValueError(f"too few samples ({N}) for OKID with p = {p}")
+    cols = [u[p:]]
+    for i in range(1, p + 1):
+        cols.append(u[p - i:N - i])
+        cols.append(v[p - i:N - i])
+    Phi = np.column_stack(cols)
+    theta, *_ = np.linalg.lstsq(Phi, v[p:], rcond=None)
+    D = theta[0]
+    a = np.concatenate([[0.0], theta[1::2]])
+    b = np.concatenate([[0.0], theta[2::2]])
+    h = np.zeros(n_markov)
+    h[0] = D
+    for k in range(1, n_markov):
+        acc = (a[k] + b[k] * D) if k <= p else 0.0
+        for j in range(1, min(k, p + 1)):
+            acc += b[j] * h[k - j]
+        h[k] = acc
+    return h
+
+
+def fft_markov(est: SpectralEstimate, n_markov: int) -> np.ndarray:
+    """Markov parameters of u -> v from the inverse FFT of the estimated velocity FRF (the
+    one-sided ``G_velocity`` of :func:`spectral_estimate`, circular, ``n_markov <= nperseg``).
+
+    The Welch (Hann-window) smoothing of the FRF leaves spurious lightly damped modes in a
+    high-order ERA realization of these parameters; the balanced truncation of
+    :func:`reduce_identified` removes them (OKID, the default, does not need that)."""
+    g = np.fft.irfft(est.G_velocity, n=est.nperseg)
+    return g[:n_markov]
+
+
+def era(h: np.ndarray, order: int, dt_s: float, rows: int | None = None
+        ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Eigensystem Realization Algorithm (Juang 1994, Ch. 5) of SISO Markov parameters ``h``
+    (``h[0] = D``): ``H0 = [h_{1+i+j}]``, ``H1 = [h_{2+i+j}]`` (``rows x rows``), ``H0 = U S V^T``,
+    ``A = S^-1/2 U^T H1 V S^-1/2``, ``B = S^1/2 V^T[:, 0]``, ``C = U[0] S^1/2``, ``D = h[0]``.
+    Returns ``(A, B, C, D, singular_values)``."""
+    h = np.asarray(h, float)
+    if rows is None:
+        rows = (len(h) - 2) // 2
+    if len(h) < 2 * rows + 2:
+        raise ValueError(f"ERA needs {2 * rows + 2} Markov parameters (got {len(h)})")
+    if order > rows:
+        raise ValueError(f"order {order} exceeds the Hankel size {rows}")
+    idx = np.arange(rows)[:, None] + np.arange(rows)[None, :]
+    H0 = h[1 + idx]
+    H1 = h[2 + idx]
+    U, s, Vt = np.linalg.svd(H0)
+    Un, sn, Vn = U[:, :order], s[:order], Vt[:order].T
+    si = 1.0 / np.sqrt(sn)
+    A = (si[:, None] * (Un.T @ H1 @ Vn)) * si[None, :]
+    B = (np.sqrt(sn)[:, None] * Vn.T[:, :1])
+    C = Un[:1, :] * np.sqrt(sn)[None, :]
+    D = np.array([[h[0]]])
+    return A, B, C, D, s
+
+
+def _clean_modes(A, B, C, z_min: float = 1e-4, r_max: float = 0.99999):
+    """Real block-modal realization of the modes of ``(A, B, C)`` that have a continuous-time
+    equivalent: ``|z| < r_max`` (stable), ``|z| > z_min`` and not on the negative real axis.
+    Returns ``(A, B, C, n_removed)``."""
+    lam, V = np.linalg.eig(A)
+    Vi = np.linalg.inv(V)
+    b = Vi @ B[:, 0]
+    c = C[0] @ V
+    blocks, bs, cs, removed = [], [], [], 0
+    used = np.zeros(len(lam), bool)
+    for k, z in enumerate(lam):
+        if used[k]:
+            continue
+        used[k] = True
+        is_real = abs(z.imag) <= 1e-10 * max(1.0, abs(z))
+        if not is_real:
+            # its conjugate partner
+            j = int(np.argmin(np.abs(lam - np.conj(z)) + used * 1e9))
+            used[j] = True
+            if z.imag < 0:
+                z, kk = np.conj(z), j
+            else:
+                kk = k
+        ok = z_min < abs(z) < r_max and not (is_real and z.real < 0)
+        if not ok:
+            removed += 1 if is_real else 2
+            continue
+        if is_real:
+            blocks.append(np.array([[z.real]]))
+            bs.append([b[k].real])
+            cs.append([c[k].real])
+        else:
+            lr, li = z.real, z.imag
+            blocks.append(np.array([[lr, -li], [li, lr]]))
+            bs.append([b[kk].real, b[kk].imag])
+            cs.append([2 * c[kk].real, -2 * c[kk].imag])
+    Ar = sla.block_diag(*blocks) if blocks else np.zeros((0, 0))
+    Br = np.concatenate(bs).reshape(-1, 1) if bs else np.zeros((0, 1))
+    Cr = np.concatenate(cs).reshape(1, -1) if cs else np.zeros((1, 0))
+    return Ar, Br, Cr, removed
+
+
+def _d2c(A, B, dt_s):
+    """Continuous ``(Ac, Bc)`` whose ZOH discretization is ``(A, B)``: ``logm`` of
+    ``[[A, B], [0, I]]`` divided by ``dt`` (exact inverse of eq 2.34)."""
+    n, m = B.shape
+    M = np.block([[A, B], [np.zeros((m, n)), np.eye(m)]])
+    L = sla.logm(M)
+    L = np.real_if_close(L, tol=1e6)
+    L = np.real(L) / dt_s
+    return L[:n, :n], L[:n, n:]
+
+
+@dataclass
+class IdentifiedModel:
+    """Result of :func:`identify_state_space`: the discrete velocity system ``velocity_d``
+    (u -> v, after mode cleaning), the discrete position system ``position_d`` (rigid-body pole
+    at z = 1), its continuous equivalent ``position_c``, the Hankel singular values and the
+    number of removed modes."""
+
+    velocity_d: ct.StateSpace
+    position_d: ct.StateSpace
+    position_c: ct.StateSpace
+    hankel_sv: np.ndarray
+    n_removed: int
+    markov: np.ndarray
+    method: str
+
+
+def identify_state_space(rec: Recording, order: int = 40, markov: str = "okid",
+                         p: int | None = None, n_markov: int | None = None) -> IdentifiedModel:
+    """Eq 3.13 of order ``order`` from a recording (OKID/FFT Markov parameters + ERA, module
+    doc); the rigid-body integrator is handled by identifying the velocity output and
+    integrating exactly."""
+    _check(rec)
+    if not (isinstance(order, (int, np.integer)) and 1 <= order <= 200):
+        raise ValueError(f"order must be an integer in 1..200 (got {order!r})")
+    dt = 1.0 / rec.rate_hz
+    u, v = _velocity(rec)
+    rows = max(2 * order, 100)
+    n_markov = n_markov or 2 * rows + 2
+    if markov == "okid":
+        p = p or max(order + 20, 60)
+        h = okid_markov(u, v, n_markov, p)
+    elif markov == "fft":
+        est = spectral_estimate(rec)
+        n_markov = min(n_markov, est.nperseg)
+        rows = min(rows, (n_markov - 2) // 2)
+        h = fft_markov(est, n_markov)
+    else:
+        raise ValueError(f"markov must be 'okid' or 'fft' (got {markov!r})")
+    A, B, C, D, sv = era(h, order, dt, rows)
+    A, B, C, removed = _clean_modes(A, B, C)
+    n = A.shape[0]
+    vel = ct.ss(A, B, C, D, dt)
+    # position: y[k+1] = y[k] + dt v[k] = y[k] + dt (C x + D u)
+    Ap = np.block([[np.ones((1, 1)), dt * C], [np.zeros((n, 1)), A]])
+    Bp = np.vstack([dt * D, B])
+    Cp = np.hstack([np.ones((1, 1)), np.zeros((1, n))])
+    pos_d = ct.ss(Ap, Bp, Cp, np.zeros((1, 1)), dt)
+    Ac, Bc = _d2c(Ap, Bp, dt)
+    pos_c = ct.ss(Ac, Bc, Cp, np.zeros((1, 1)))
+    return IdentifiedModel(vel, pos_d, pos_c, sv, removed, h, markov)
+
+
+def reduce_identified(model: IdentifiedModel | ct.StateSpace, reduce: int = 14
+                      ) -> ct.StateSpace:
+    """Balanced truncation (Ch. 4.4) of the continuous identified position model to
+    ``reduce`` states in total (the rigid-body state + ``reduce - 1`` stable states)."""
+    sys = model.position_c if isinstance(model, IdentifiedModel) else model
+    if not (isinstance(reduce, (int, np.integer)) and reduce >= 2):
+        raise ValueError(f"reduce must be an integer >= 2 (got {reduce!r})")
+    return balanced_truncation(sys, int(reduce) - 1, zero_tol=1e-6)
+
+
+# --------------------------------------------------------------------------------------------
+# comparison helpers
+# --------------------------------------------------------------------------------------------
+def discrete_frf(sys: ct.StateSpace, f_hz, dt_s: float | None = None) -> np.ndarray:
+    """Frequency response of ``sys`` at ``f_hz`` (continuous systems are ZOH-discretized at
+    ``dt_s`` first, so that they compare with the sampled-data estimate)."""
+    s = ct.ss(sys)
+    if not s.isdtime(strict=True):
+        if dt_s is None:
+            return np.squeeze(s(1j * 2 * np.pi * np.asarray(f_hz)))
+        s = ct.sample_system(s, dt_s, method="zoh")
+    z = np.exp(1j * 2 * np.pi * np.asarray(f_hz) * s.dt)
+    A, B, C, D = (np.asarray(M) for M in (s.A, s.B, s.C, s.D))
+    n = A.shape[0]
+    out = np.empty(len(z), complex)
+    for k, zk in enumerate(z):
+        try:
+            out[k] = (C @ np.linalg.solve(zk * np.eye(n) - A, B))[0, 0] + D[0, 0]
+        except np.linalg.LinAlgError:   # a pole on the unit circle (z = 1 at f = 0)
+            out[k] = complex(np.inf)
+    return out
+
+
+def true_axis_model(axis: str = "el", el_deg: float = 45.0,
+                    plant_config: PlantConfig | None = None) -> ct.StateSpace:
+    """The plant's own continuous SISO model (rate command -> encoder) for comparison."""
+    cfg = plant_config or PlantConfig(limits_enabled=False)
+    p = VelocityLoopPlant(cfg, el_deg=el_deg)
+    return siso_rate_to_encoder(p.axis_models(el_deg)[axis])
+
+
+def flexible_modes(sys, max_zeta: float = 0.2) -> list[tuple[float, float]]:
+    """``(freq_hz, zeta)`` of the lightly damped complex poles (``zeta < max_zeta``) of a
+    continuous system, ascending frequency."""
+    lam = np.linalg.eigvals(np.asarray(ct.ss(sys).A))
+    out = []
+    for x in lam:
+        if x.imag > 0:
+            wn = abs(x)
+            z = -x.real / wn
+            if z < max_zeta:
+                out.append((wn / (2 * math.pi), z))
+    return sorted(out)
+
+
+def fundamental_frequency_hz(sys, max_zeta: float = 0.2) -> float:
+    """Lowest lightly damped natural frequency (the fundamental frequency, Ch. 3.2.5)."""
+    m = flexible_modes(sys, max_zeta)
+    if not m:
+        raise ValueError("no lightly damped mode found")
+    return m[0][0]
+
+
+def fundamental_frequency_check(freq_hz: float, diameter_m: float = 34.0) -> dict:
+    """Eq 3.14: the average fundamental frequency ``f = 20 d^-0.7`` [Hz] of antennas of
+    diameter ``d`` [m]; ``stiffer_than_average`` if the antenna's is higher."""
+    if not (diameter_m > 0):
+        raise ValueError(f"diameter_m must be > 0 (got {diameter_m})")
+    f_avg = 20.0 * diameter_m ** -0.7
+    return {"diameter_m": float(diameter_m), "fundamental_hz": float(freq_hz),
+            "eq3_14_hz": float(f_avg), "ratio": float(freq_hz / f_avg),
+            "stiffer_than_average": bool(freq_hz > f_avg)}
+
+
+# --------------------------------------------------------------------------------------------
+# one-call pipeline
+# --------------------------------------------------------------------------------------------
+@dataclass
+class IdentResult:
+    """All products of :func:`identify` for one recording."""
+
+    estimate: SpectralEstimate
+    identified: IdentifiedModel
+    reduced: ct.StateSpace
+    design_model: DesignModel
+    metrics: dict
+
+
+def _db_err(G_model, G_ref, mask) -> float:
+    if not np.any(mask):
+        return math.nan
+    return float(np.max(np.abs(20 * np.log10(np.abs(G_model[mask]) / np.abs(G_ref[mask])))))
+
+
+def identify(rec: Recording, order: int = 40, reduce: int = 14, markov: str = "okid",
+             dt_s: float = SERVO_DT_S, axis: str | None = None, out_path=None,
+             diameter_m: float = 34.0, band_hz=(0.06, 6.0), min_coherence: float = 0.8
+             ) -> IdentResult:
+    """Recording -> spectral estimate, order-``order`` model, ``reduce``-state model, design
+    model (discrete at ``dt_s``, modal, position first; saved to ``out_path`` if given).
+
+    ``metrics``: ``tf_error_db_max`` (reduced model vs data over ``band_hz`` where the
+    coherence exceeds ``min_coherence``, Fig. 3.8), ``tf_error_db_max_full`` (the order-
+    ``order`` model), ``coherence_mean`` (over ``band_hz``), ``fundamental_hz`` and the
+    eq 3.14 check, ``n_states`` of the models.
+    """
+    _check(rec)
+    axis = axis or rec.config.get("axis", "")
+    est = spectral_estimate(rec)
+    ident = identify_state_space(rec, order=order, markov=markov)
+    red = reduce_identified(ident, reduce)
+    notes = (f"identified from a {len(rec.t)}-sample white-noise test at {rec.rate_hz} Hz "
+             f"(OKID/ERA order {order}, {markov}), balanced truncation to {red.nstates} "
+             f"states (Ch. 3.2, 4.4); test config {json.dumps(rec.config)}")
+    dm = prepare_design_model(red, dt_s=dt_s, order=None, axis=axis, notes=notes)
+    dt_rec = 1.0 / rec.rate_hz
+    band = (est.f_hz >= band_hz[0]) & (est.f_hz <= band_hz[1])
+    mask = band & (est.coherence > min_coherence)
+    G_red = discrete_frf(red, est.f_hz, dt_rec)
+    G_full = discrete_frf(ident.position_d, est.f_hz)
+    f0 = fundamental_frequency_hz(red)
+    metrics = {
+        "tf_error_db_max": _db_err(G_red, est.G_position, mask),
+        "tf_error_db_max_full": _db_err(G_full, est.G_position, mask),
+        "coherence_mean": float(np.mean(est.coherence[band])),
+        "coherent_fraction": float(np.mean(est.coherence[band] > min_coherence)),
+        "n_states_identified": int(ident.position_d.nstates),
+        "n_states_reduced": int(red.nstates),
+        "n_modes_removed": int(ident.n_removed),
+        "fundamental_hz": f0,
+        "eq3_14": fundamental_frequency_check(f0, diameter_m),
+    }
+    if out_path is not None:
+        metrics["design_model_path"] = str(save_design_model(dm, out_path))
+    return IdentResult(est, ident, red, dm, metrics)
+
+
+def identify_az_at_elevations(elevations_deg, duration_s: float = 300.0, order: int = 40,
+                              reduce: int = 14, **test_kwargs) -> list[dict]:
+    """Ch. 3.2.4 / Fig. 3.10: identify the AZ velocity loop at each elevation (plant with the
+    elevation-dependent AZ model).  Returns per elevation ``el_deg``, ``flexible_modes``
+    (identified, ``(f_hz, zeta)``), ``true_modes``, ``fundamental_hz``, ``metrics`` and the
+    ``result`` (:class:`IdentResult`)."""
+    cfg = test_kwargs.pop("plant_config", None) or PlantConfig(limits_enabled=False)
+    cfg = replace(cfg, az_elevation_dependent=True)
+    out = []
+    for el in elevations_deg:
+        rec = white_noise_test("az", duration_s, el_deg=float(el), plant_config=cfg,
+                               **test_kwargs)
+        res = identify(rec, order=order, reduce=reduce, axis="az")
+        true = true_axis_model("az", float(el), cfg)
+        out.append({"el_deg": float(el), "flexible_modes": flexible_modes(res.reduced),
+                    "true_modes": flexible_modes(true),
+                    "fundamental_hz": res.metrics["fundamental_hz"],
+                    "true_fundamental_hz": fundamental_frequency_hz(true),
+                    "metrics": res.metrics, "result": res})
+    return out

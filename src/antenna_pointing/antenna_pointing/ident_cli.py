@@ -1,0 +1,164 @@
+"""`antenna-pointing ident ...`: velocity-loop identification from white-noise tests (Ch. 3).
+
+    identify RECORDING [--out MODEL.npz] [--order 40] [--reduce 14] [--plots DIR]
+             [--markov okid|fft] [--diameter 34]
+    simulate-test OUT.npz|OUT.csv [--axis el] [--wind-kmh 12] [--duration 600]
+             [--rate 30] [--amplitude 0.01] [--closed-loop] [--el 45] [--seed 0]
+
+``identify`` runs :func:`antenna_pointing.core.ident.identify` (spectral estimate eq 3.1-3.5,
+OKID/ERA eq 3.13, balanced truncation Ch. 4.4), prints progress and metrics, writes the design
+model (load with ``position_controller design_model:=file design_model_file_el:=MODEL.npz``)
+and, with ``--plots``, PNGs: ``fig3_4_frf.png`` (magnitude/phase of the velocity loop from the
+data), ``fig3_5_coherence.png``, ``fig3_8_identified.png`` (identified model vs data and, for
+simulated recordings, the plant's analytic model).  ``simulate-test`` produces a recording
+with the core plant (no ROS).
+
+`main(argv)` returns the exit code: 0 ok, 2 bad input (reason on stderr).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+
+def build_parser(ap: argparse.ArgumentParser | None = None) -> argparse.ArgumentParser:
+    ap = ap or argparse.ArgumentParser(prog="antenna-pointing ident",
+                                       description="White-noise test identification (Ch. 3).")
+    sub = ap.add_subparsers(dest="ident_command", required=True)
+    p = sub.add_parser("identify", help="identify a velocity-loop model from a recording")
+    p.add_argument("recording", help="recording .npz or .csv (core.ident.Recording)")
+    p.add_argument("--out", default=None, help="design model file (.npz/.json)")
+    p.add_argument("--order", type=int, default=40, help="identified order (eq 3.13)")
+    p.add_argument("--reduce", type=int, default=14, help="states after reduction (Ch. 4.4)")
+    p.add_argument("--plots", default=None, help="directory for PNG plots")
+    p.add_argument("--markov", choices=("okid", "fft"), default="okid")
+    p.add_argument("--diameter", type=float, default=34.0, help="antenna diameter m (eq 3.14)")
+    s = sub.add_parser("simulate-test", help="simulate a white-noise test (no ROS)")
+    s.add_argument("out", help="output recording (.npz or .csv)")
+    s.add_argument("--axis", choices=("az", "el"), default="el")
+    s.add_argument("--wind-kmh", type=float, default=12.0)
+    s.add_argument("--duration", type=float, default=600.0, help="test length s")
+    s.add_argument("--rate", type=float, default=30.0, help="sampling rate Hz")
+    s.add_argument("--amplitude", type=float, default=0.01, help="noise std deg/s")
+    s.add_argument("--closed-loop", action="store_true", help="Fig. 3.3 configuration")
+    s.add_argument("--el", type=float, default=45.0, help="elevation deg")
+    s.add_argument("--seed", type=int, default=0)
+    return ap
+
+
+def _plots(res, rec, outdir: Path) -> list[Path]:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from antenna_pointing.core import ident
+
+    outdir.mkdir(parents=True, exist_ok=True)
+    est = res.estimate
+    f = est.f_hz[1:]
+    dt = 1.0 / rec.rate_hz
+    zf = (np.exp(2j * np.pi * f * dt) - 1.0) / dt       # position -> velocity (forward diff.)
+    paths = []
+    fig, ax = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    ax[0].loglog(f, np.abs(est.G_velocity[1:]))
+    ax[0].set_ylabel("magnitude")
+    ax[1].semilogx(f, np.degrees(np.unwrap(np.angle(est.G_velocity[1:]))))
+    ax[1].set_ylabel("phase, deg")
+    ax[1].set_xlabel("frequency, Hz")
+    ax[0].set_title("Fig. 3.4: velocity-loop transfer function from the test data")
+    for a in ax:
+        a.grid(True, which="both", alpha=0.3)
+    paths.append(outdir / "fig3_4_frf.png")
+    fig.savefig(paths[-1], dpi=100)
+    plt.close(fig)
+    fig, a = plt.subplots(figsize=(7, 3.5))
+    a.semilogx(f, est.coherence[1:])
+    a.set_ylim(0, 1.05)
+    a.set_xlabel("frequency, Hz")
+    a.set_ylabel("coherence")
+    a.set_title("Fig. 3.5: coherence (eq 3.5)")
+    a.grid(True, which="both", alpha=0.3)
+    paths.append(outdir / "fig3_5_coherence.png")
+    fig.savefig(paths[-1], dpi=100)
+    plt.close(fig)
+    fig, a = plt.subplots(figsize=(7, 4))
+    a.loglog(f, np.abs(est.G_velocity[1:]), "--", label="from data")
+    a.loglog(f, np.abs(ident.discrete_frf(res.reduced, f, dt) * zf),
+             label=f"identified, {res.reduced.nstates} states")
+    cfg = rec.config
+    if cfg.get("plant_model") == "dsn34m" and cfg.get("axis") in ("az", "el"):
+        from antenna_pointing.core.plant import PlantConfig
+        pc = PlantConfig(limits_enabled=False,
+                         az_elevation_dependent=bool(cfg.get("az_elevation_dependent", False)))
+        true = ident.true_axis_model(cfg["axis"], float(cfg.get("el_deg", 45.0)), pc)
+        a.loglog(f, np.abs(ident.discrete_frf(true, f, dt) * zf), ":", label="analytic (plant)")
+    a.set_xlabel("frequency, Hz")
+    a.set_ylabel("magnitude")
+    a.set_title("Fig. 3.8: identified model vs test data")
+    a.legend()
+    a.grid(True, which="both", alpha=0.3)
+    paths.append(outdir / "fig3_8_identified.png")
+    fig.savefig(paths[-1], dpi=100)
+    plt.close(fig)
+    return paths
+
+
+def _identify(a) -> int:
+    from antenna_pointing.core import ident
+    print(f"loading {a.recording}")
+    rec = ident.Recording.load(a.recording)
+    reason = ident.validate_recording(rec)
+    if reason:
+        raise ValueError(f"bad recording: {reason}")
+    print(f"  {len(rec.t)} samples at {rec.rate_hz} Hz ({len(rec.t) / rec.rate_hz:.0f} s), "
+          f"config {rec.config}")
+    print(f"identifying: spectral estimate, OKID/ERA order {a.order}, reduction to {a.reduce}")
+    res = ident.identify(rec, order=a.order, reduce=a.reduce, markov=a.markov,
+                         out_path=a.out, diameter_m=a.diameter)
+    m = res.metrics
+    print(f"  coherence mean 0.06-6 Hz: {m['coherence_mean']:.3f}")
+    print(f"  max |identified - data| where coherence > 0.8: {m['tf_error_db_max']:.2f} dB")
+    print(f"  states: identified {m['n_states_identified']}, reduced {m['n_states_reduced']}, "
+          f"design model {res.design_model.nstates} (dt {res.design_model.dt_s} s)")
+    modes = ", ".join(f"{fz:.3f} Hz/{z:.3f}" for fz, z in ident.flexible_modes(res.reduced))
+    print(f"  flexible modes (freq/zeta): {modes}")
+    e = m["eq3_14"]
+    print(f"  fundamental {e['fundamental_hz']:.3f} Hz vs eq 3.14 {e['eq3_14_hz']:.3f} Hz for "
+          f"{e['diameter_m']:.0f} m: {'stiffer' if e['stiffer_than_average'] else 'softer'} "
+          "than average")
+    if a.out:
+        print(f"wrote design model {m['design_model_path']}")
+    if a.plots:
+        for p in _plots(res, rec, Path(a.plots)):
+            print(f"wrote {p}")
+    return 0
+
+
+def _simulate(a) -> int:
+    from antenna_pointing.core import ident
+    print(f"simulating {a.duration:.0f} s {'closed' if a.closed_loop else 'open'}-loop "
+          f"white-noise test of {a.axis.upper()} at {a.rate} Hz, wind {a.wind_kmh} km/h")
+    rec = ident.white_noise_test(a.axis, a.duration, a.rate, a.amplitude,
+                                 closed_loop=a.closed_loop, wind_kmh=a.wind_kmh, seed=a.seed,
+                                 el_deg=a.el)
+    print(f"wrote {rec.save(a.out)} ({len(rec.t)} samples)")
+    return 0
+
+
+def main(argv=None) -> int:
+    ap = build_parser()
+    try:
+        a = ap.parse_args(argv)
+    except SystemExit as exc:
+        return int(exc.code or 0)
+    try:
+        return _identify(a) if a.ident_command == "identify" else _simulate(a)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

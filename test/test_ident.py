@@ -1,0 +1,147 @@
+"""Tests of core.ident (Ch. 3: white-noise test, eq 3.1-3.5, eq 3.13, eq 3.14) and ident_cli."""
+import math
+
+import numpy as np
+import pytest
+
+from antenna_pointing.core import ident
+from antenna_pointing.core.lqg import LQGAxisController
+from antenna_pointing.core.model_prep import load_design_model
+
+
+@pytest.fixture(scope="module")
+def clean_rec():
+    return ident.white_noise_test("el", 300.0, seed=0)
+
+
+@pytest.fixture(scope="module")
+def windy_rec():
+    return ident.white_noise_test("el", 300.0, wind_kmh=40.0, seed=0, wind_seed=1)
+
+
+def test_noise_free_identification_recovers_true_poles(clean_rec):
+    res = ident.identify(clean_rec, order=40, reduce=14)
+    true = ident.flexible_modes(ident.true_axis_model("el"))
+    idm = ident.flexible_modes(res.reduced)
+    assert len(true) == 5
+    for ft, zt in true:
+        fi, zi = min(idm, key=lambda m: abs(m[0] - ft))
+        assert abs(fi - ft) / ft < 0.02
+    assert res.reduced.nstates <= 14
+    # order 40 + the integrator, minus modes without a continuous equivalent
+    assert 30 <= res.metrics["n_states_identified"] <= 41
+    # the rigid-body pole is kept
+    lam = np.linalg.eigvals(np.asarray(res.reduced.A))
+    assert np.sum(np.abs(lam) < 1e-6) == 1
+
+
+def test_coherence_near_one_clean_lower_with_wind(clean_rec, windy_rec):
+    c0 = ident.spectral_estimate(clean_rec)
+    c1 = ident.spectral_estimate(windy_rec)
+    band = (c0.f_hz >= 0.06) & (c0.f_hz <= 6.0)
+    assert np.mean(c0.coherence[band]) > 0.97
+    assert np.mean(c1.coherence[band]) < np.mean(c0.coherence[band]) - 0.02
+    # the position FRF at low frequency ~ integrator 1/(j w)
+    k = np.argmin(abs(c0.f_hz - 0.1))
+    assert abs(abs(c0.G_position[k]) * 2 * math.pi * c0.f_hz[k] - 1.0) < 0.05
+
+
+def test_fft_markov_path(clean_rec):
+    # the order-40 FFT model carries spurious (window-smoothing) modes; the reduced one not
+    im = ident.identify_state_space(clean_rec, order=40, markov="fft")
+    red = ident.reduce_identified(im, 14)
+    true = ident.flexible_modes(ident.true_axis_model("el"))
+    idm = ident.flexible_modes(red)
+    assert len(idm) == len(true)
+    for (fi, _), (ft, _) in zip(idm, true):
+        assert abs(fi - ft) / ft < 0.02
+
+
+def test_closed_loop_test_runs_and_identifies():
+    rec = ident.white_noise_test("el", 200.0, closed_loop=True, seed=2)
+    res = ident.identify(rec)
+    assert abs(res.metrics["fundamental_hz"] - 1.9453) / 1.9453 < 0.02
+
+
+def test_bad_recordings_refused(tmp_path, clean_rec):
+    r = clean_rec
+    short = ident.Recording(r.t[:500], r.u[:500], r.y[:500], r.rate_hz, {})
+    with pytest.raises(ValueError, match="too short"):
+        ident.identify(short)
+    wrong = ident.Recording(r.t, r.u, r.y, 50.0, {})
+    with pytest.raises(ValueError, match="not spaced"):
+        ident.spectral_estimate(wrong)
+    slow = ident.Recording(r.t * 3, r.u, r.y, 10.0, {})
+    assert "too low" in ident.validate_recording(slow)
+    bad = tmp_path / "bad.npz"
+    np.savez(bad, t=r.t, y=r.y, rate_hz=30.0)
+    with pytest.raises(ValueError, match="missing channel"):
+        ident.Recording.load(bad)
+    csvp = tmp_path / "bad.csv"
+    csvp.write_text("# rate_hz=30\nt_s,y_deg\n0,1\n")
+    with pytest.raises(ValueError, match="missing channel"):
+        ident.Recording.load(csvp)
+    with pytest.raises(ValueError, match="mismatch|differ"):
+        ident.identify(ident.Recording(r.t, r.u[:-1], r.y, 30.0, {}))
+
+
+def test_recording_round_trip(tmp_path, clean_rec):
+    for name in ("r.npz", "r.csv"):
+        p = clean_rec.save(tmp_path / name)
+        back = ident.Recording.load(p)
+        assert back.rate_hz == clean_rec.rate_hz
+        assert back.config == clean_rec.config
+        np.testing.assert_allclose(back.u, clean_rec.u)
+        np.testing.assert_allclose(back.y, clean_rec.y)
+
+
+def test_design_model_file_loads_into_lqg(tmp_path, clean_rec):
+    res = ident.identify(clean_rec, out_path=tmp_path / "m.npz", axis="el")
+    m = load_design_model(tmp_path / "m.npz")
+    assert m.dt_s == pytest.approx(0.02) and m.position_first and m.n_rigid == 1
+    assert m.nstates <= 14
+    np.testing.assert_allclose(m.A, res.design_model.A)
+    ctl = LQGAxisController(0.02, m)
+    ctl.reset(45.0)
+    u, _ = ctl.step(45.01, 0.0, 45.0)
+    assert math.isfinite(u) and u > 0
+
+
+def test_fundamental_frequency_check():
+    c = ident.fundamental_frequency_check(1.945, 34.0)
+    assert c["eq3_14_hz"] == pytest.approx(20 * 34 ** -0.7)
+    assert c["stiffer_than_average"]
+    assert not ident.fundamental_frequency_check(1.0, 34.0)["stiffer_than_average"]
+    with pytest.raises(ValueError):
+        ident.fundamental_frequency_check(1.0, 0.0)
+
+
+def test_az_at_elevations_follow_plant():
+    out = ident.identify_az_at_elevations([10.0, 90.0], duration_s=200.0)
+    f = [o["fundamental_hz"] for o in out]
+    for o in out:
+        assert abs(o["fundamental_hz"] - o["true_fundamental_hz"]) / o["true_fundamental_hz"] < 0.02
+    assert f[0] > f[1]          # first AZ mode frequency falls with elevation (Ch. 3.2.4)
+
+
+def test_white_noise_test_validation():
+    with pytest.raises(ValueError, match="axis"):
+        ident.white_noise_test("x", 10)
+    with pytest.raises(ValueError, match="rate_hz"):
+        ident.white_noise_test("el", 10, rate_hz=5)
+
+
+def test_cli_simulate_and_identify(tmp_path, capsys):
+    from antenna_pointing import ident_cli
+    rec = tmp_path / "rec.npz"
+    assert ident_cli.main(["simulate-test", str(rec), "--duration", "120", "--wind-kmh", "12"]) == 0
+    out = tmp_path / "m.npz"
+    assert ident_cli.main(["identify", str(rec), "--out", str(out), "--plots",
+                           str(tmp_path / "p")]) == 0
+    assert out.exists()
+    for n in ("fig3_4_frf.png", "fig3_5_coherence.png", "fig3_8_identified.png"):
+        assert (tmp_path / "p" / n).stat().st_size > 1000
+    bad = tmp_path / "bad.csv"
+    bad.write_text("# rate_hz=30\nt_s,u_deg_s,y_deg\n0,0,0\n")
+    assert ident_cli.main(["identify", str(bad)]) == 2
+    assert "too short" in capsys.readouterr().err
