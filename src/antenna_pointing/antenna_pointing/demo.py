@@ -4,7 +4,8 @@ Starts velocity_loop_plant, position_controller and trajectory_predict (each its
 params/dsn34m.yaml), watches /servo_state and /encoder through ROS like `ros2 topic echo`, prints a
 live status line, and after --duration seconds (or Ctrl-C) prints a summary (rms and peak servo
 error per axis, achieved loop rate, messages dropped), writes a PNG of command, position and servo
-error, and stops every process cleanly.
+error, records the loop topics to artifacts/demo.mcap (ROS 2 MCAP, `antenna-pointing report` /
+Foxglove / ros2 bag; --no-record to skip) and stops every process cleanly.
 
 Run it through scripts/isolated (the Makefile does) so DDS stays on this machine.
 """
@@ -78,6 +79,8 @@ def main(argv=None) -> int:
     ap.add_argument('--params-file', type=Path, default=None)
     ap.add_argument('--out', type=Path, default=Path('artifacts'), help='plot and logs folder')
     ap.add_argument('--quiet', action='store_true', help='no live status line')
+    ap.add_argument('--no-record', action='store_true',
+                    help='do not record the loop topics to OUT/demo.mcap')
     args = ap.parse_args(argv)
 
     import rclpy
@@ -138,6 +141,13 @@ def main(argv=None) -> int:
     node.create_subscription(RfBeamError, '/rf_beam_error', on_rf, 100)
     node.create_subscription(ServoState, '/servo_state', on_state, 100)
     node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 50)
+    recorder = None
+    if not args.no_record:
+        from antenna_pointing.record import Recorder
+        try:
+            recorder = Recorder(node, args.out / 'demo.mcap')
+        except Exception as exc:   # recording is a convenience, never a failure of the loop
+            print(f'(not recording: {exc})')
     ex = SingleThreadedExecutor()
     ex.add_node(node)
     spin = threading.Thread(target=lambda: _spin(ex), daemon=True)
@@ -176,6 +186,7 @@ def main(argv=None) -> int:
         interrupted = True
     finally:
         codes = stop_nodes(procs)
+        rec_counts = recorder.close() if recorder is not None else None
         ex.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
@@ -187,6 +198,9 @@ def main(argv=None) -> int:
         rfs = list(rf_rows)
     ok = summarize(data, diag, codes, args.out, interrupted)
     summarize_beam(beams, rfs, offsets, diag)
+    if recorder is not None:
+        print(f'  recording: {recorder.path} ({sum(rec_counts.values())} messages; '
+              f'antenna-pointing report {recorder.path})')
     return 0 if ok else 1
 
 

@@ -1,0 +1,286 @@
+"""Faults through ROS: a node killed and restarted, a parameter-request storm, fuzzed bad input.
+
+(a) position_controller is SIGKILLed while tracking a ramp: the plant brakes (no velocity commands,
+    README "Safety"); the restarted controller initializes from the current encoder and its
+    velocity commands ramp up through the acceleration limiter (Fig. 3.7): |du| <= 0.4 * 0.02
+    between consecutive commands, starting from rest.
+(b) 100 parameter-set requests per second for 3 s (valid kp within eq 7.10 alternating with
+    invalid ones) leave the loop undisturbed: no missed plant ticks beyond a couple, servo error
+    bounded, every invalid request rejected, every valid one accepted.
+(c) hypothesis-generated NaN / inf / huge / negative values on the loop's input topics: no node
+    crashes, the drive rates stay within 0.8 deg/s, the drops are counted on /diagnostics.
+"""
+from __future__ import annotations
+
+import math
+import re
+import time
+
+import pytest
+from antenna_interfaces.msg import (EncoderState, PointingCommand, PointingCorrection,
+                                    ServoState, VelocityCommand, WindDisturbance)
+from diagnostic_msgs.msg import DiagnosticArray
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from ros_harness import RosLoop, wait_until
+
+pytestmark = pytest.mark.integration
+
+DT_S = 0.02                 # servo period at 50 Hz
+ACCEL_LIMIT = 0.4           # deg/s^2, controller velocity-command acceleration limit (Fig. 3.7)
+RATE_LIMIT = 0.8            # deg/s, drive rate limit (34-m)
+RAMP = {'profile': 'ramp', 'ramp_az_rate_deg_s': 0.02, 'ramp_el_rate_deg_s': -0.01}
+CONTROLLER = {'kp': 0.6, 'ki': 0.06}
+
+
+def diag_value(diags, node, key, default=None):
+    for arr in reversed(diags.msgs):
+        for s in arr.status:
+            if s.name == node:
+                for kv in s.values:
+                    if kv.key == key:
+                        return kv.value
+    return default
+
+
+def start_loop(loop, trajectory):
+    loop.start('velocity_loop_plant', {'model': 'dsn34m'})
+    loop.start('position_controller', CONTROLLER)
+    loop.start('trajectory_predict', trajectory)
+
+
+def wait_tracking(loop, servo, timeout=30.0):
+    assert wait_until(lambda: servo.last() is not None and servo.last().mode == 'TRACK',
+                      timeout), loop.log('position_controller')[-2000:]
+
+
+# -- (a) kill and restart ---------------------------------------------------------------------
+def test_controller_sigkill_restart_resumes_smoothly(ros_loop):
+    servo = ros_loop.subscribe(ServoState, '/servo_state')
+    enc = ros_loop.subscribe(EncoderState, '/encoder')
+    cmds = ros_loop.subscribe(VelocityCommand, '/velocity_command')
+    start_loop(ros_loop, RAMP)
+    wait_tracking(ros_loop, servo)
+    assert wait_until(lambda: enc.last() is not None and abs(enc.last().az_rate_deg_s) > 0.01,
+                      8.0), \
+        'the antenna should be moving on the ramp'
+    proc = ros_loop.procs.pop('position_controller')
+    proc.kill()                                  # SIGKILL: no clean shutdown, no last command
+    proc.wait(5)
+    t_kill = time.monotonic()
+    # no velocity commands: the plant brakes (command_timeout_s 0.2 s, through the accel limiter)
+    assert wait_until(lambda: any(m.braking for m in enc.since(t_kill)), 3.0)
+    time.sleep(1.0)
+    braked = enc.since(t_kill)
+    assert all(abs(m.az_rate_deg_s) <= RATE_LIMIT and abs(m.el_rate_deg_s) <= RATE_LIMIT
+               for m in braked)
+    t_restart = time.monotonic()
+    ros_loop.start('position_controller', CONTROLLER)
+    assert wait_until(lambda: any(m.mode == 'TRACK' for m in servo.since(t_restart)), 30.0), \
+        ros_loop.log('position_controller')[-2000:]
+    time.sleep(2.5)
+    states = servo.since(t_restart)
+    cmd_msgs = cmds.since(t_restart)
+    assert len(states) > 100 and len(cmd_msgs) > 100, (len(states), len(cmd_msgs))
+    tol = ACCEL_LIMIT * DT_S + 1e-9
+    # DDS discovery of the new process takes a few ticks: the first samples we see carry the
+    # controller's tick counter; from rest, |u| can have grown by at most one accel step a tick
+    first = states[0]
+    for ax in ('az', 'el'):
+        u0 = getattr(first, ax).velocity_command_deg_s
+        assert abs(u0) <= first.ticks * tol, (ax, first.ticks, u0)
+        seq = [(m.ticks, getattr(m, ax).velocity_command_deg_s) for m in states]
+        for (k0, a), (k1, b) in zip(seq, seq[1:]):
+            assert abs(b - a) <= (k1 - k0) * tol, (ax, k0, k1, a, b)
+        u = [getattr(m, f'{ax}_rate_deg_s') for m in cmd_msgs]
+        jumps = [abs(b - a) for a, b in zip(u, u[1:])]
+        assert max(jumps) <= tol, (ax, max(jumps))
+    # initialized from the encoder of that moment: the position it logs is a plant sample
+    line = [ln for ln in ros_loop.log('position_controller').splitlines()
+            if 'initialized at encoder' in ln][-1]
+    az0, el0 = (float(x) for x in re.findall(r'(?:az|el) (-?[0-9.]+)', line)[:2])
+    assert any(abs(m.az_deg - az0) <= 6e-5 and abs(m.el_deg - el0) <= 6e-5
+               for m in enc.since(t_restart)), (line, enc.since(t_restart)[0])
+    # and the loop resumes tracking: the servo error shrinks as the ramp is re-acquired
+    assert all(m.mode == 'TRACK' for m in states[-50:])
+    first_track = next(m for m in states if m.mode == 'TRACK')
+    assert abs(states[-1].az.servo_error_mdeg) < abs(first_track.az.servo_error_mdeg), \
+        (first_track.az.servo_error_mdeg, states[-1].az.servo_error_mdeg)
+    assert ros_loop.procs['velocity_loop_plant'].poll() is None
+    assert ros_loop.procs['trajectory_predict'].poll() is None
+
+
+# -- (b) parameter storm ----------------------------------------------------------------------
+def test_parameter_storm_does_not_disturb_loop(ros_loop):
+    servo = ros_loop.subscribe(ServoState, '/servo_state')
+    diags = ros_loop.subscribe(DiagnosticArray, '/diagnostics')
+    # the fixed profile at the start position: the servo error is then the loop's own noise,
+    # so a disturbance by the storm would show
+    start_loop(ros_loop, {'profile': 'fixed', 'az_deg': 0.0, 'el_deg': 45.0})
+    wait_tracking(ros_loop, servo)
+    def missed_after(t):
+        """missed_ticks of the first plant diagnostics published after monotonic time t."""
+        assert wait_until(lambda: any(any(x.name == 'velocity_loop_plant' for x in a.status)
+                                      for a in diags.since(t)), 3.0)
+        return int(diag_value(diags, 'velocity_loop_plant', 'missed_ticks'))
+    # a quiet window first: on a loaded machine the plant misses a tick now and then anyway
+    missed_q0 = missed_after(time.monotonic())
+    time.sleep(3.0)
+    missed0 = missed_after(time.monotonic())
+    quiet = missed0 - missed_q0
+    # valid: kp in {0.5, 0.7} with ki 0.06 <= 0.25 kp^2 (eq 7.10); invalid: every 4th request
+    invalid = [{'kp': -1.0}, {'kp': math.nan}, {'ki': 0.5}, {'kp': 1e6}]
+    # ros_harness.set_params makes a client per call (~40 ms of discovery each, like
+    # `ros2 param set`); a storm of 100 requests/s needs one persistent client, pipelined
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+    client = ros_loop.node.create_client(SetParameters, '/position_controller/set_parameters')
+    assert client.wait_for_service(timeout_sec=10.0)
+    sent = []                                   # (valid?, request, future)
+    t0 = time.monotonic()
+    i = 0
+    while time.monotonic() - t0 < 3.0:
+        if i % 4 == 3:
+            req, valid = invalid[(i // 4) % len(invalid)], False
+        else:
+            req, valid = {'kp': 0.5 if i % 2 else 0.7}, True
+        r = SetParameters.Request(parameters=[Parameter(k, value=v).to_parameter_msg()
+                                              for k, v in req.items()])
+        sent.append((valid, req, client.call_async(r)))
+        i += 1
+        time.sleep(max(0.0, t0 + i * 0.01 - time.monotonic()))   # 100 requests per second
+    t_end = time.monotonic()
+    rate = i / (t_end - t0)
+    assert rate >= 90.0, f'only {rate:.0f} requests/s sent'
+    assert wait_until(lambda: all(f.done() for _, _, f in sent), 10.0), \
+        sum(not f.done() for _, _, f in sent)
+    ros_loop.node.destroy_client(client)
+    ok_results = [(q, f.result().results[0]) for v, q, f in sent if v]
+    bad_results = [(q, f.result().results[0]) for v, q, f in sent if not v]
+    assert all(r.successful for _, r in ok_results), [r.reason for _, r in ok_results
+                                                        if not r.successful][:3]
+    assert bad_results and not any(r.successful for _, r in bad_results), \
+        [q for q, r in bad_results if r.successful]
+    assert all(r.reason for _, r in bad_results)
+    window = servo.since(t0)
+    assert len(window) >= 0.9 * 50 * (t_end - t0), len(window)
+    assert all(m.mode == 'TRACK' for m in window)
+    assert max(max(abs(m.az.servo_error_mdeg), abs(m.el.servo_error_mdeg))
+               for m in window) < 1.0
+    missed1 = missed_after(time.monotonic())
+    assert missed1 - missed0 <= quiet + 2, {'quiet 3 s': quiet, 'storm 3 s': missed1 - missed0}
+    # the on-set callback counts what it rejects (eq 7.10); out-of-range values are refused by
+    # the parameter descriptors before it, in rclpy, and are not in this counter
+    assert int(diag_value(diags, 'position_controller', 'rejected_parameters', '0')) \
+        >= sum(1 for q, _ in bad_results if 'ki' in q)
+    kp = ros_loop.get_params('position_controller', ['kp'])['kp']
+    assert kp in (0.5, 0.7)
+
+
+# -- (c) fuzzed bad input ---------------------------------------------------------------------
+NONFINITE = st.sampled_from([math.nan, math.inf, -math.inf])
+HUGE = st.floats(min_value=1e9, max_value=1e300) | st.floats(min_value=-1e300, max_value=-1e9)
+BAD = NONFINITE | HUGE
+NEGATIVE = st.floats(min_value=-1e6, max_value=-1e-3)
+
+#: topic -> (message type, good base fields, [(field, strategy of values the nodes must drop)])
+FUZZ = {
+    '/pointing_command': (PointingCommand, {'az_deg': 0.0, 'el_deg': 45.0, 'mode': 'TRACK'},
+                          [('az_deg', BAD), ('el_deg', BAD | st.floats(-1e6, -90.001)),
+                           ('az_rate_deg_s', BAD), ('el_rate_deg_s', BAD)]),
+    '/encoder': (EncoderState, {'az_deg': 0.0, 'el_deg': 45.0},
+                 [('az_deg', BAD), ('el_deg', BAD | st.floats(-1e6, -90.001))]),
+    '/velocity_command': (VelocityCommand, {}, [('az_rate_deg_s', BAD),
+                                                ('el_rate_deg_s', BAD)]),
+    '/pointing_correction': (PointingCorrection, {'source': 'fuzz'},
+                             [('az_offset_mdeg', BAD), ('el_offset_mdeg', BAD),
+                              ('xel_offset_mdeg', BAD)]),
+    '/wind_disturbance': (WindDisturbance, {'mean_speed_m_s': 0.0},
+                          [('mean_speed_m_s', BAD | NEGATIVE), ('az_torque_nm', BAD),
+                           ('el_velocity_deg_s', BAD)]),
+}
+DROP_NODES = ('velocity_loop_plant', 'position_controller')
+
+
+@st.composite
+def bad_message(draw):
+    topic = draw(st.sampled_from(sorted(FUZZ)))
+    cls, base, fields = FUZZ[topic]
+    field, values = draw(st.sampled_from(fields))
+    return topic, field, draw(values)
+
+
+@pytest.fixture(scope='module')
+def fuzz_loop(tmp_path_factory):
+    """One loop (plant, controller, trajectory holding the start position) for all examples."""
+    loop = RosLoop(tmp_path_factory.mktemp('fuzz') / 'logs')
+    try:
+        servo = loop.subscribe(ServoState, '/servo_state')
+        enc = loop.subscribe(EncoderState, '/encoder')
+        diags = loop.subscribe(DiagnosticArray, '/diagnostics')
+        pubs = {t: loop.publisher(cls, t) for t, (cls, _, _) in FUZZ.items()}
+        start_loop(loop, {'profile': 'fixed', 'az_deg': 0.0, 'el_deg': 45.0})
+        wait_tracking(loop, servo)
+        assert wait_until(lambda: all(p.get_subscription_count() > 0 for p in pubs.values()),
+                          10.0), {t: p.get_subscription_count() for t, p in pubs.items()}
+        assert wait_until(lambda: all(diag_value(diags, n, 'dropped_total') is not None
+                                      for n in DROP_NODES), 5.0)
+        state = {'loop': loop, 'servo': servo, 'enc': enc, 'diags': diags, 'pubs': pubs,
+                 'sent': {t: 0 for t in FUZZ}, 't0': time.monotonic(),
+                 'dropped0': {n: int(diag_value(diags, n, 'dropped_total')) for n in DROP_NODES},
+                 'topic0': {(n, t): int(diag_value(diags, n, f'dropped{t}', '0'))
+                            for n in DROP_NODES for t in FUZZ}}
+        yield state
+    finally:
+        loop.close()
+
+
+def plant_encoders(enc, t0):
+    """The plant's encoder samples (not the test's own fuzzed ones, marked frame_id 'fuzz')."""
+    return [m for m in enc.since(t0) if m.header.frame_id != 'fuzz']
+
+
+@settings(max_examples=30, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(case=bad_message())
+def test_fuzzed_bad_input_never_crashes(fuzz_loop, case):
+    topic, field, value = case
+    cls, base, _ = FUZZ[topic]
+    msg = cls(**base)
+    setattr(msg, field, value)
+    if topic == '/encoder':
+        msg.header.frame_id = 'fuzz'
+    fuzz_loop['pubs'][topic].publish(msg)
+    fuzz_loop['sent'][topic] += 1
+    time.sleep(0.03)
+    loop = fuzz_loop['loop']
+    for name, proc in loop.procs.items():
+        assert proc.poll() is None, f'{name} died on {topic}.{field} = {value!r}:\n' \
+                                    + loop.log(name)[-2000:]
+    m = plant_encoders(fuzz_loop['enc'], time.monotonic() - 0.1)[-1]
+    assert math.isfinite(m.az_deg) and math.isfinite(m.el_deg)
+    assert abs(m.az_rate_deg_s) <= RATE_LIMIT + 1e-9 and abs(m.el_rate_deg_s) <= RATE_LIMIT + 1e-9
+
+
+def test_fuzzed_bad_input_counted_on_diagnostics(fuzz_loop):
+    """After the examples: every bad message was dropped and counted, the loop still runs."""
+    sent = fuzz_loop['sent']
+    n = sum(sent.values())
+    assert n >= 20, sent            # the fuzz test above ran first (same module)
+    diags = fuzz_loop['diags']
+
+    def dropped():
+        return sum(int(diag_value(diags, nd, 'dropped_total', '0')) - fuzz_loop['dropped0'][nd]
+                   for nd in DROP_NODES)
+    assert wait_until(lambda: dropped() >= n, 3.0), (dropped(), sent)
+    for topic, k in sent.items():
+        if k:
+            grew = sum(int(diag_value(diags, nd, f'dropped{topic}', '0'))
+                       - fuzz_loop['topic0'][(nd, topic)] for nd in DROP_NODES)
+            assert grew >= k, (topic, grew, k)
+    encs = plant_encoders(fuzz_loop['enc'], fuzz_loop['t0'])
+    assert encs and all(abs(m.az_rate_deg_s) <= RATE_LIMIT + 1e-9
+                        and abs(m.el_rate_deg_s) <= RATE_LIMIT + 1e-9 for m in encs)
+    assert fuzz_loop['servo'].last().mode == 'TRACK'
+    assert all(p.poll() is None for p in fuzz_loop['loop'].procs.values())

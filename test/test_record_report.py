@@ -1,0 +1,126 @@
+"""Record the running loop to MCAP (`antenna-pointing record`, a separate process) and report on it.
+
+plant + controller + trajectory (ramp) as separate processes; `python -m antenna_pointing.record`
+records ~5 s like `ros2 bag record -s mcap` would; the file is checked with mcap's own reader
+(ROS 2 profile, ros2msg schemas with nested definitions, cdr channels, ~50 Hz loop topics) and
+`report` turns it into figures and a summary.
+"""
+from __future__ import annotations
+
+import re
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from antenna_interfaces.msg import ServoState
+
+from ros_harness import wait_until
+
+pytestmark = pytest.mark.integration
+
+RAMP = {'profile': 'ramp', 'ramp_az_rate_deg_s': 0.02, 'ramp_el_rate_deg_s': -0.01}
+
+
+@pytest.fixture
+def recording(ros_loop, tmp_path):
+    servo = ros_loop.subscribe(ServoState, '/servo_state')
+    ros_loop.start('velocity_loop_plant', {'model': 'dsn34m'})
+    ros_loop.start('position_controller', {'kp': 0.6, 'ki': 0.06})
+    ros_loop.start('trajectory_predict', RAMP)
+    assert wait_until(lambda: servo.last() is not None and servo.last().mode == 'TRACK', 30.0), \
+        ros_loop.log('position_controller')[-2000:]
+    path = tmp_path / 'loop.mcap'
+    proc = subprocess.run([sys.executable, '-m', 'antenna_pointing.record', str(path),
+                           '--duration', '5'], env=ros_loop.env, capture_output=True,
+                          text=True, timeout=60)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert path.is_file() and 'wrote' in proc.stdout, proc.stdout
+    return path
+
+
+def test_recording_is_standard_ros2_mcap_and_reports(recording, tmp_path):
+    from mcap.reader import make_reader
+    with open(recording, 'rb') as f:
+        reader = make_reader(f)
+        header = reader.get_header()
+        summary = reader.get_summary()
+    assert header.profile == 'ros2'
+    channels = {c.topic: c for c in summary.channels.values()}
+    for topic in ('/pointing_command', '/encoder', '/velocity_command', '/servo_state',
+                  '/diagnostics', '/joint_states'):
+        assert topic in channels, sorted(channels)
+    schemas = summary.schemas
+    for c in channels.values():
+        assert c.message_encoding == 'cdr'
+        s = schemas[c.schema_id]
+        assert s.encoding == 'ros2msg' and re.fullmatch(r'\w+/msg/\w+', s.name), s
+    servo_schema = schemas[channels['/servo_state'].schema_id]
+    assert servo_schema.name == 'antenna_interfaces/msg/ServoState'
+    text = servo_schema.data.decode()
+    assert 'MSG: antenna_interfaces/msg/ServoAxis' in text and 'MSG: std_msgs/msg/Header' in text
+    assert 'float64 servo_error_mdeg' in text
+    counts = {channels_by_id.topic: n for channels_by_id, n in
+              ((summary.channels[cid], n) for cid, n in summary.statistics.channel_message_counts
+               .items())}
+    # ~5 s at the 50 Hz servo rate (Python start-up eats a little of the window)
+    for topic in ('/encoder', '/servo_state', '/velocity_command', '/joint_states'):
+        assert 180 <= counts[topic] <= 280, counts
+    # trajectory_predict's own 50 Hz timer: it slips on a loaded machine
+    assert 100 <= counts['/pointing_command'] <= 280, counts
+    assert counts['/diagnostics'] >= 5, counts
+
+    # every message decodes with the schema's type
+    from rclpy.serialization import deserialize_message
+    from antenna_pointing.record import message_class
+    with open(recording, 'rb') as f:
+        n = 0
+        for schema, channel, message in make_reader(f).iter_messages(topics=['/servo_state']):
+            m = deserialize_message(message.data, message_class(schema.name))
+            assert m.mode == 'TRACK'
+            n += 1
+    assert n == counts['/servo_state']
+
+    out = tmp_path / 'report'
+    proc = subprocess.run([sys.executable, '-m', 'antenna_pointing.report', str(recording),
+                           '--out', str(out)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    for png in ('servo_error.png', 'error_scatter.png', 'error_spectrum.png', 'limiters.png'):
+        assert (out / png).stat().st_size > 5000, png
+    summary_txt = (out / 'summary.txt').read_text()
+    assert summary_txt == proc.stdout.split('wrote: ')[0]
+    rms = {ax: float(v) for ax, v in
+           re.findall(r'servo error (AZ|EL): rms ([0-9.]+) mdeg', summary_txt)}
+    assert set(rms) == {'AZ', 'EL'}
+    assert all(0.0 <= v < 5.0 for v in rms.values()), rms      # the ramp is tracked
+    assert re.search(r'/servo_state\s+\d+', summary_txt)
+
+
+def test_record_stops_cleanly_on_sigint(ros_loop, tmp_path):
+    """Ctrl-C ends the recorder with exit 0 and a complete (readable) file."""
+    from mcap.reader import make_reader
+    path = tmp_path / 'sigint.mcap'
+    proc = subprocess.Popen([sys.executable, '-m', 'antenna_pointing.record', str(path),
+                             '--topics', '/encoder', '/diagnostics'], env=ros_loop.env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert wait_until(path.exists, 20.0)
+        time.sleep(0.5)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, out + err
+    with open(path, 'rb') as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None
+    assert sorted(c.topic for c in summary.channels.values()) == ['/diagnostics', '/encoder']
+
+
+def test_record_unknown_topic_is_refused(ros_loop, tmp_path):
+    proc = subprocess.run([sys.executable, '-m', 'antenna_pointing.record',
+                           str(tmp_path / 'x.mcap'), '--topics', '/nonsense'], env=ros_loop.env,
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and 'unknown topic' in proc.stderr, proc.stderr
