@@ -108,7 +108,8 @@ def test_tlc_table_reduces_true_beam_error(ros_loop, tmp_path):
     rms_off = float(np.sqrt(np.mean(np.sum(off ** 2, axis=1))))
     rms_on = float(np.sqrt(np.mean(np.sum(on ** 2, axis=1))))
     print(f'true beam error rms: table off {rms_off:.2f} mdeg, on {rms_on:.2f} mdeg')
-    assert rms_off > 3.0, f'the track must cause a visible beam error ({rms_off:.2f} mdeg)'
+    # the size depends on where on the track the ramp is when the window starts (1.5-7 mdeg)
+    assert rms_off > 1.5, f'the track must cause a visible beam error ({rms_off:.2f} mdeg)'
     assert rms_on < 0.35 * rms_off, (rms_off, rms_on)
 
     # the corrections published are the table's, at the encoder position
