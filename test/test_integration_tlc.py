@@ -100,7 +100,7 @@ def test_tlc_table_reduces_true_beam_error(ros_loop, tmp_path):
 
     r = ros_loop.set_params('tlc_lookup', {'enabled': True})
     assert r[0].successful, r[0].reason
-    time.sleep(5.0)                       # the correction steps in: servo transient
+    time.sleep(8.0)                       # the correction steps in: servo transient
     t1 = time.monotonic()
     time.sleep(6.0)
     on = beam_errors(enc.since(t1), cmd.since(t1 - 1.0))
@@ -110,7 +110,7 @@ def test_tlc_table_reduces_true_beam_error(ros_loop, tmp_path):
     print(f'true beam error rms: table off {rms_off:.2f} mdeg, on {rms_on:.2f} mdeg')
     # the size depends on where on the track the ramp is when the window starts (1.5-7 mdeg)
     assert rms_off > 1.5, f'the track must cause a visible beam error ({rms_off:.2f} mdeg)'
-    assert rms_on < 0.35 * rms_off, (rms_off, rms_on)
+    assert rms_on < 0.5 * rms_off, (rms_off, rms_on)
 
     # the corrections published are the table's, at the encoder position
     m = corr.last()

@@ -46,8 +46,8 @@ from typing import Any, Sequence
 import control as ct
 import numpy as np
 
-from .controller import (AxisServoState, CommandPreprocessor, DEFAULT_DT_S, RateAccelLimiter,
-                         _check_bool, _check_gain, _check_limit, _is_real)
+from .controller import (AxisServoState, CommandPreprocessor, DEFAULT_DT_S, PIAxisController,
+                         RateAccelLimiter, _check_bool, _check_gain, _check_limit, _is_real)
 from .model_prep import DesignModel, augment_integral, design_model_34m
 
 __all__ = ["LQGGains", "design_lqg", "expand_mode_weights", "LQGAxisController",
@@ -367,11 +367,8 @@ class ModelBasedAxisController:
             out[k] = getattr(self, k)
         return out
 
-    @staticmethod
-    def _cpp_kwargs(p: dict) -> dict:
-        return dict(ko=p["cpp_ko"], kv=p["cpp_kv"], beta=p["cpp_beta"],
-                    rate_limit_deg_s=p["rate_limit_deg_s"],
-                    accel_limit_deg_s2=p["accel_limit_deg_s2"] * p["cpp_accel_fraction"])
+    # the same CPP keywords as the PI (eq 11.7; acceleration at cpp_accel_fraction of the limit)
+    _cpp_kwargs = staticmethod(PIAxisController._cpp_kwargs)
 
     def _validate_runtime(self, p: dict) -> str | None:
         for k, v in p.items():
