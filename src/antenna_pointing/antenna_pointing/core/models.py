@@ -402,22 +402,10 @@ def velocity_loop_from(drive: DriveParams, structure: AxisStructure) -> ct.State
                            name="dsn34m")
 
 
-def dsn34m_velocity_loop(axis: str, elevation_deg: float = 45.0, **overrides) -> ct.StateSpace:
-    """Continuous velocity-loop model of the DSN 34-m antenna (Fig. 2.8-2.10, Ch. 3.2.4).
-
-    Parameters
-    ----------
-    axis : ``'az'`` or ``'el'``.
-    elevation_deg : antenna elevation; only the azimuth model depends on it (Ch. 3.2.4).
-    **overrides : any :class:`DriveParams` field (e.g. ``kg=1.7e7``, ``Jm=1.4``), or
-        ``structure=AxisStructure(...)`` to replace the structural model (for AZ it is still
-        made elevation dependent unless ``elevation_dependent=False``), ``inertia=...`` to
-        override only the rigid inertia, ``modes=(FlexMode, ...)`` to override only the modes.
-
-    Returns
-    -------
-    control.StateSpace with inputs :data:`INPUTS` and outputs :data:`OUTPUTS` (deg, deg/s, N m).
-    """
+def _dsn34m_parts(axis: str, elevation_deg: float, overrides: dict
+                  ) -> tuple[DriveParams, AxisStructure]:
+    """Drive and structure of the 34-m axis with the keyword overrides of
+    :func:`dsn34m_velocity_loop` applied (ValueError for an unknown axis or override)."""
     axis = axis.lower()
     if axis not in ("az", "el"):
         raise ValueError(f"axis must be 'az' or 'el' (got {axis!r})")
@@ -434,7 +422,26 @@ def dsn34m_velocity_loop(axis: str, elevation_deg: float = 45.0, **overrides) ->
     drive = replace(DSN34M_DRIVE, **overrides)
     if axis == "az" and elev_dep:
         structure = az_structure_at_elevation(elevation_deg, structure)
-    return velocity_loop_from(drive, structure)
+    return drive, structure
+
+
+def dsn34m_velocity_loop(axis: str, elevation_deg: float = 45.0, **overrides) -> ct.StateSpace:
+    """Continuous velocity-loop model of the DSN 34-m antenna (Fig. 2.8-2.10, Ch. 3.2.4).
+
+    Parameters
+    ----------
+    axis : ``'az'`` or ``'el'``.
+    elevation_deg : antenna elevation; only the azimuth model depends on it (Ch. 3.2.4).
+    **overrides : any :class:`DriveParams` field (e.g. ``kg=1.7e7``, ``Jm=1.4``), or
+        ``structure=AxisStructure(...)`` to replace the structural model (for AZ it is still
+        made elevation dependent unless ``elevation_dependent=False``), ``inertia=...`` to
+        override only the rigid inertia, ``modes=(FlexMode, ...)`` to override only the modes.
+
+    Returns
+    -------
+    control.StateSpace with inputs :data:`INPUTS` and outputs :data:`OUTPUTS` (deg, deg/s, N m).
+    """
+    return velocity_loop_from(*_dsn34m_parts(axis, elevation_deg, overrides))
 
 
 # --------------------------------------------------------------------------------------------
@@ -564,23 +571,7 @@ def dsn34m_no_velocity_loop(axis: str, elevation_deg: float = 45.0, **overrides
     :func:`dsn34m_velocity_loop`.  Inputs :data:`DRIVE_INPUTS` (drive command normalized to
     ``1/s^2`` at low frequency, see :func:`drive_without_velocity_loop`), outputs :data:`OUTPUTS`.
     """
-    axis = axis.lower()
-    if axis not in ("az", "el"):
-        raise ValueError(f"axis must be 'az' or 'el' (got {axis!r})")
-    overrides = dict(overrides)
-    structure = overrides.pop("structure", EL_STRUCTURE if axis == "el" else AZ_STRUCTURE)
-    elev_dep = bool(overrides.pop("elevation_dependent", True))
-    if "inertia" in overrides:
-        structure = replace(structure, inertia=float(overrides.pop("inertia")))
-    if "modes" in overrides:
-        structure = replace(structure, modes=tuple(overrides.pop("modes")))
-    unknown = set(overrides) - _DRIVE_FIELDS
-    if unknown:
-        raise ValueError(f"unknown dsn34m override(s): {sorted(unknown)}")
-    drive = replace(DSN34M_DRIVE, **overrides)
-    if axis == "az" and elev_dep:
-        structure = az_structure_at_elevation(elevation_deg, structure)
-    return drive_without_velocity_loop(drive, structure)
+    return drive_without_velocity_loop(*_dsn34m_parts(axis, elevation_deg, overrides))
 
 
 # --------------------------------------------------------------------------------------------

@@ -131,15 +131,6 @@ class PIDAxisController(PIAxisController):
             return reason
         return None
 
-    def validate(self, changes: dict) -> str | None:
-        """None if ``changes`` (merged with the current values) are valid, else the reason."""
-        for k in changes:
-            if k not in self.PARAMS:
-                return f"unknown parameter {k!r} (valid: {', '.join(self.PARAMS)})"
-        merged = self.params()
-        merged.update(changes)
-        return self._validate_full(merged)
-
     def _uo_at_last_inputs(self) -> float:
         if self.cpp:
             ref, ref_rate = self.preprocessor.rp_deg, self.preprocessor.u_deg_s
