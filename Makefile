@@ -44,7 +44,7 @@ $(VENV)/.install-stamp: $(VENV)/.deps-stamp $(SOURCES)
 install: $(VENV)/.install-stamp
 
 demo: install
-	$(ISOLATED) $(PY) -m antenna_pointing.demo --duration $(DURATION) $(DEMO_ARGS)
+	$(ISOLATED) $(PY) -m antenna_pointing.demo --duration $(DURATION) $(if $(filter 1 true yes,$(LOCKSTEP)),--lockstep) $(DEMO_ARGS)
 
 # Core, scenario and CLI tests on both cores; then the integration tests (node processes talking
 # over DDS, timing-sensitive) one at a time.

@@ -32,7 +32,7 @@
     accel_limit_deg_s2: 0.4
     ki_guard: true
     command_timeout_s: 0.5
-    encoder_timeout_s: 0.1
+    encoder_timeout_s: 0.03       # 1.5 servo periods: zero rate and ERROR within 2 ticks
 
 /trajectory_predict:
   ros__parameters:

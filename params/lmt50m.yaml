@@ -38,7 +38,7 @@
     pid_kd: 5.0
     pid_tau_s: 0.2               # derivative filter (chosen, core.lmt.LP_TAU_S)
     command_timeout_s: 0.5
-    encoder_timeout_s: 0.1
+    encoder_timeout_s: 0.03
 
 /trajectory_predict:
   ros__parameters:

@@ -124,14 +124,15 @@ class RosLoop:
         return codes
 
     # -- topics -----------------------------------------------------------------------------
-    def subscribe(self, msg_type, topic: str, reliable: bool = True) -> Received:
+    def subscribe(self, msg_type, topic: str, reliable: bool = True,
+                  depth: int = 100) -> Received:
         rec = Received()
 
         def cb(msg):
             with rec.lock:
                 rec.msgs.append(msg)
                 rec.times.append(time.monotonic())
-        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE if reliable
+        qos = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE if reliable
                          else ReliabilityPolicy.BEST_EFFORT)
         self.node.create_subscription(msg_type, topic, cb, qos)
         return rec

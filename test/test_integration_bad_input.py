@@ -81,19 +81,40 @@ def test_controller_drops_bad_commands_and_encoder(ros_loop):
 
 
 def test_encoder_loss_commands_zero_and_reports_error(ros_loop):
+    """Default encoder_timeout_s: zero rate and ERROR within 2 servo ticks (40 ms at 50 Hz) of
+    the last sample, measured by the controller; seen here within 2 ticks plus delivery."""
     diags = ros_loop.subscribe(DiagnosticArray, '/diagnostics')
     cmds = ros_loop.subscribe(VelocityCommand, '/velocity_command')
-    ros_loop.start('position_controller', {'encoder_timeout_s': 0.05})
+    ros_loop.start('position_controller')
     pub_enc = ros_loop.publisher(EncoderState, '/encoder')
     assert wait_until(lambda: pub_enc.get_subscription_count() > 0, 20.0)
     for _ in range(25):
         pub_enc.publish(EncoderState(az_deg=1.0, el_deg=45.0))
+        t_last = time.monotonic()
         time.sleep(0.02)
     time.sleep(0.5)
     assert cmds.last().az_rate_deg_s == 0.0 and cmds.last().el_rate_deg_s == 0.0
-    assert wait_until(lambda: any(st.name == 'position_controller'
-                                  and st.level == DiagnosticStatus.ERROR
-                                  for st in diags.last().status) if diags.last() else False, 3.0)
+    # the first zero-rate command of the watchdog (no encoder_stamp) after the last sample
+    with cmds.lock:
+        t_zero = next(t for m, t in zip(cmds.msgs, cmds.times)
+                      if t > t_last and m.encoder_stamp.sec == 0 and m.encoder_stamp.nanosec == 0)
+    assert t_zero - t_last < 0.040 + 0.060, t_zero - t_last    # 2 ticks + delivery allowance
+
+    def error_status():
+        for arr in list(diags.msgs):
+            for st in arr.status:
+                if st.name == 'position_controller' and st.level == DiagnosticStatus.ERROR:
+                    return st
+        return None
+    assert wait_until(lambda: error_status() is not None, 3.0)
+    st = error_status()
+    kv = {k.key: k.value for k in st.values}
+    assert float(kv['encoder_loss_detected_after_ms']) <= 40.0, kv   # within 2 ticks
+    with diags.lock:
+        t_err = next(t for a, t in zip(diags.msgs, diags.times) if a is not None and any(
+            s.name == 'position_controller' and s.level == DiagnosticStatus.ERROR
+            for s in a.status))
+    assert t_err - t_last < 0.040 + 0.060, t_err - t_last      # at once, not at the 1 Hz report
 
 
 @pytest.mark.parametrize('content, expect', [

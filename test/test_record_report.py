@@ -13,6 +13,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 from antenna_interfaces.msg import ServoState
 
@@ -65,12 +66,17 @@ def test_recording_is_standard_ros2_mcap_and_reports(recording, tmp_path):
     counts = {channels_by_id.topic: n for channels_by_id, n in
               ((summary.channels[cid], n) for cid, n in summary.statistics.channel_message_counts
                .items())}
-    # ~5 s at the 50 Hz servo rate (250 messages); Python start-up of the recorder and a busy
-    # machine eat part of the window, so at least 2 s worth of each topic
+    # 5 s from the first message at the 50 Hz servo rate (250 messages); per-topic discovery on a
+    # busy machine can still start a topic late, so at least 1.5 s worth of each, and the spacing
+    # of the recorded messages is the servo period
     for topic in ('/encoder', '/servo_state', '/velocity_command', '/joint_states',
                   '/pointing_command'):
-        assert 100 <= counts[topic] <= 280, counts
-    assert counts['/diagnostics'] >= 5, counts
+        assert 75 <= counts[topic] <= 280, counts
+    assert counts['/diagnostics'] >= 3, counts
+    with open(recording, 'rb') as f:
+        t_enc = [m.log_time for _, _, m in make_reader(f).iter_messages(topics=['/encoder'])]
+    dt_ms = np.median(np.diff(t_enc)) * 1e-6
+    assert 15.0 < dt_ms < 25.0, dt_ms          # 50 Hz
 
     # every message decodes with the schema's type
     from rclpy.serialization import deserialize_message

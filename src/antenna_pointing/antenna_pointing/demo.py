@@ -7,6 +7,13 @@ error per axis, achieved loop rate, messages dropped), writes a PNG of command, 
 error, records the loop topics to artifacts/demo.mcap (ROS 2 MCAP, `antenna-pointing report` /
 Foxglove / ros2 bag; --no-record to skip) and stops every process cleanly.
 
+The default loop has every capability that landed: the 34-m plant with its uneven azimuth track
+(Ch. 13) and the TLC table built for it (tlc_lookup), 16 km/h wind with gusts (Ch. 5), conscan
+closing the RF beam loop (Ch. 12) and a real target: the radio galaxy M82 (3C 231), circumpolar
+at Goldstone, tracked from where it is when the demo starts (the antenna starts on source).
+`--lockstep` (`make demo LOCKSTEP=1`) runs the same loop in lock-step sim time: the plant starts
+last, publishes /clock, and --duration counts sim seconds.
+
 Run it through scripts/isolated (the Makefile does) so DDS stays on this machine.
 """
 from __future__ import annotations
@@ -22,7 +29,58 @@ import time
 from pathlib import Path
 
 NODES = ('velocity_loop_plant', 'position_controller', 'wind_disturbance', 'rf_sensor',
-         'trajectory_predict')
+         'tlc_lookup', 'trajectory_predict')
+#: The demo's real target: M82 (3C 231), J2000, circumpolar at Goldstone (EL 15-56 deg).
+TARGET = {'name': 'M82', 'ra_deg': 148.96969, 'dec_deg': 69.67938}
+LOCKSTEP_EPOCH_S = 1767225600.0      # the plant's default lockstep_epoch_s
+
+
+def build_tlc_table(path: Path) -> str:
+    """The TLC table of the plant's track (its default track_seed), built as a station would:
+    from a simulated full-azimuth slew of the inclinometers (Ch. 13.4)."""
+    from antenna_pointing.core import tlc
+    from antenna_pointing.core.track import TrackModel
+    from antenna_pointing.nodes import velocity_loop_plant as vp
+    v = {sp.name: sp.default for sp in vp.PARAMS + vp.TRACK_PARAMS}
+    rec = TrackModel(vp.track_config(v)).simulate_slew()
+    built = tlc.build_table(rec['az_deg'], rec['x_mdeg'], rec['y_mdeg'], source='demo slew')
+    built.table.to_file(str(path))
+    return str(path)
+
+
+def target_start(epoch) -> tuple[float, float]:
+    """Where the target is at `epoch` (the wrap the trajectory node will choose)."""
+    from antenna_pointing.nodes import trajectory_predict as tp
+    v = {sp.name: sp.default for sp in tp.PARAMS}
+    v.update(profile='celestial', ra_deg=TARGET['ra_deg'], dec_deg=TARGET['dec_deg'])
+    profile, _ = tp.build_profile(v, epoch, None)
+    s = profile.sample(0.0)
+    return s.az_deg, s.el_deg
+
+
+def demo_overrides(out: Path, lockstep: bool) -> dict[str, list[str]]:
+    """Per-node `-p name:=value` arguments of the demo loop (on top of the params file)."""
+    import datetime as dt
+    epoch = (dt.datetime(1970, 1, 1) + dt.timedelta(seconds=LOCKSTEP_EPOCH_S) if lockstep
+             else dt.datetime.utcnow() + dt.timedelta(seconds=10.0))
+    az, el = target_start(epoch)
+    table = build_tlc_table(out / 'tlc_table.csv')
+    p = lambda **kw: [x for k, v in kw.items() for x in ('-p', f'{k}:={v}')]  # noqa: E731
+    extra = {
+        'velocity_loop_plant': p(track_enabled='true', initial_az_deg=f'{az:.6f}',
+                                 initial_el_deg=f'{el:.6f}'),
+        'tlc_lookup': p(table_file=table),
+        'trajectory_predict': p(profile='celestial', target_name=TARGET['name'],
+                                ra_deg=TARGET['ra_deg'], dec_deg=TARGET['dec_deg']),
+    }
+    if lockstep:
+        for node in NODES:
+            extra.setdefault(node, [])
+            extra[node] += p(lockstep='true')
+        extra['velocity_loop_plant'] += p(lockstep_wait_for='velocity_command,wind_disturbance')
+        extra['position_controller'] += p(
+            lockstep_wait_for='pointing_command,rf_sensor,tlc_lookup')
+    return extra
 
 
 def default_params_file() -> Path | None:
@@ -81,6 +139,9 @@ def main(argv=None) -> int:
     ap.add_argument('--quiet', action='store_true', help='no live status line')
     ap.add_argument('--no-record', action='store_true',
                     help='do not record the loop topics to OUT/demo.mcap')
+    ap.add_argument('--lockstep', action='store_true',
+                    help='lock-step sim time (deterministic, faster than real time); '
+                         '--duration in sim seconds')
     args = ap.parse_args(argv)
 
     import rclpy
@@ -103,9 +164,14 @@ def main(argv=None) -> int:
     diag = {}
     lock = threading.Lock()
 
+    def now_of(m) -> float:
+        if args.lockstep:       # sim time
+            return m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+        return time.monotonic()
+
     def on_state(m: ServoState):
         with lock:
-            rows.append((time.monotonic(), m.az.command_deg, m.az.encoder_deg,
+            rows.append((now_of(m), m.az.command_deg, m.az.encoder_deg,
                          m.az.servo_error_mdeg, m.el.command_deg, m.el.encoder_deg,
                          m.el.servo_error_mdeg, m.mode, m.dropped_messages,
                          m.az.velocity_command_deg_s, m.el.velocity_command_deg_s))
@@ -129,12 +195,12 @@ def main(argv=None) -> int:
         xel_err = (1000.0 * (last_cmd['az'] - m.beam_az_deg) * math.cos(math.radians(m.el_deg))
                    + offsets[1])
         with lock:
-            beam_rows.append((time.monotonic(), el_err, xel_err))
+            beam_rows.append((now_of(m), el_err, xel_err))
 
     def on_rf(m: RfBeamError):
         if m.valid:
             with lock:
-                rf_rows.append((time.monotonic(), m.el_error_mdeg, m.xel_error_mdeg))
+                rf_rows.append((now_of(m), m.el_error_mdeg, m.xel_error_mdeg))
 
     node.create_subscription(PointingCommand, '/pointing_command', on_cmd, 100)
     node.create_subscription(EncoderState, '/encoder', on_enc, 100)
@@ -153,17 +219,27 @@ def main(argv=None) -> int:
     spin = threading.Thread(target=lambda: _spin(ex), daemon=True)
     spin.start()
 
-    # the loop first (plant and controller holding), then the trajectory: its profile time
-    # starts when the loop can follow it
-    procs = start_nodes(params_file, log_dir, {}, nodes=NODES[:-1])
+    extra = demo_overrides(args.out, args.lockstep)
     t_start = time.monotonic()
-    while not rows and time.monotonic() - t_start < 30.0:
-        time.sleep(0.1)
-    start_nodes(params_file, log_dir, {}, nodes=NODES[-1:], procs=procs)
+    if args.lockstep:
+        # every node first, the plant (the clock) last: the sim starts when the loop is there
+        procs = start_nodes(params_file, log_dir, extra, nodes=NODES[1:])
+        while node.count_publishers('/servo_state') < 1 and time.monotonic() - t_start < 30.0:
+            time.sleep(0.1)
+        time.sleep(1.0)
+        start_nodes(params_file, log_dir, extra, nodes=NODES[:1], procs=procs)
+    else:
+        # the loop first (plant and controller holding), then the trajectory: its profile
+        # time starts when the loop can follow it
+        procs = start_nodes(params_file, log_dir, extra, nodes=NODES[:-1])
+        while not rows and time.monotonic() - t_start < 30.0:
+            time.sleep(0.1)
+        start_nodes(params_file, log_dir, extra, nodes=NODES[-1:], procs=procs)
     t_track = None
     interrupted = False
     try:
-        while time.monotonic() - t_start < args.duration + 30.0:
+        wall_limit = (args.duration + 30.0) if not args.lockstep else 30.0 + 10.0 * args.duration
+        while time.monotonic() - t_start < wall_limit:
             time.sleep(0.5)
             dead = [n for n, p in procs.items() if p.poll() is not None]
             if dead:
@@ -172,8 +248,9 @@ def main(argv=None) -> int:
             with lock:
                 last = rows[-1] if rows else None
             if last is not None and t_track is None and last[7] == 'TRACK':
-                t_track = time.monotonic()
-            if t_track is not None and time.monotonic() - t_track >= args.duration:
+                t_track = last[0] if args.lockstep else time.monotonic()
+            now = last[0] if (args.lockstep and last is not None) else time.monotonic()
+            if t_track is not None and now - t_track >= args.duration:
                 break
             if last is not None and not args.quiet:
                 t = last[0] - (t_track or last[0])
@@ -198,6 +275,10 @@ def main(argv=None) -> int:
         rfs = list(rf_rows)
     ok = summarize(data, diag, codes, args.out, interrupted)
     summarize_beam(beams, rfs, offsets, diag)
+    tlc = diag.get('tlc_lookup', {})
+    print(f'  target: {TARGET["name"]} (celestial J2000 RA {TARGET["ra_deg"]:g}, Dec '
+          f'{TARGET["dec_deg"]:g} deg, DSS-14 site); TLC table {tlc.get("table_file", "-")}: '
+          f'{tlc.get("published", 0)} corrections published')
     if recorder is not None:
         print(f'  recording: {recorder.path} ({sum(rec_counts.values())} messages; '
               f'antenna-pointing report {recorder.path})')
@@ -272,6 +353,10 @@ def summarize(data, diag, codes, out: Path, interrupted: bool) -> bool:
     print(f'  after acquisition (t >= {settle:.0f} s): AZ rms {trms_az:.4f} / peak '
           f'{tpk_az:.4f} mdeg, EL rms {trms_el:.4f} / peak {tpk_el:.4f} mdeg')
     print(f'  loop rate achieved: {rate:.2f} Hz ({len(data)} servo ticks)')
+    if 'sim_speed_x_real_time' in lat:
+        print(f'  lock-step: {lat["sim_speed_x_real_time"]} x real time, sim time '
+              f'{lat.get("sim_time_s")} s, tick round trip p50 '
+              f'{lat.get("tick_round_trip_p50_ms")} ms, re-sent ticks {lat.get("lockstep_resends")}')
     if 'latency_p50_ms' in lat:
         print(f'  loop latency encoder->plant: p50 {lat["latency_p50_ms"]} ms, '
               f'p99 {lat["latency_p99_ms"]} ms, max {lat["latency_max_ms"]} ms')

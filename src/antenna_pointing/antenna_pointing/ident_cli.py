@@ -1,6 +1,6 @@
 """`antenna-pointing ident ...`: velocity-loop identification from white-noise tests (Ch. 3).
 
-    identify RECORDING [--out MODEL.npz] [--order 40] [--reduce 14] [--plots DIR]
+    identify RECORDING.mcap|.npz|.csv [--axis el] [--out MODEL.npz] [--order 40] [--reduce 14] [--plots DIR]
              [--markov okid|fft] [--diameter 34]
     simulate-test OUT.npz|OUT.csv [--axis el] [--wind-kmh 12] [--duration 600]
              [--rate 30] [--amplitude 0.01] [--closed-loop] [--el 45] [--seed 0]
@@ -29,7 +29,10 @@ def build_parser(ap: argparse.ArgumentParser | None = None) -> argparse.Argument
                                        description="White-noise test identification (Ch. 3).")
     sub = ap.add_subparsers(dest="ident_command", required=True)
     p = sub.add_parser("identify", help="identify a velocity-loop model from a recording")
-    p.add_argument("recording", help="recording .npz or .csv (core.ident.Recording)")
+    p.add_argument("recording", help="recording .mcap (antenna-pointing record of a "
+                   "position_controller ident_mode test) or .npz/.csv (core.ident.Recording)")
+    p.add_argument("--axis", choices=("az", "el"), default=None,
+                   help=".mcap: the tested axis (default: the one with the larger input)")
     p.add_argument("--out", default=None, help="design model file (.npz/.json)")
     p.add_argument("--order", type=int, default=40, help="identified order (eq 3.13)")
     p.add_argument("--reduce", type=int, default=14, help="states after reduction (Ch. 4.4)")
@@ -105,10 +108,73 @@ def _plots(res, rec, outdir: Path) -> list[Path]:
     return paths
 
 
+def recording_from_mcap(path, axis: str | None = None):
+    """The white-noise test in a ROS 2 MCAP recording (``antenna-pointing record``) as a
+    :class:`~antenna_pointing.core.ident.Recording`.
+
+    Reads /servo_state (one message per servo tick: the velocity command sent, incl. the test
+    signal, and the encoder), keeps the ticks of mode ``IDENT`` (the test running), and takes
+    the axis with the larger input variance unless ``axis`` is given.  Sample time = servo tick
+    count times the servo period (the median stamp spacing); a gap in the tick count (dropped
+    messages) is refused with the reason, as is a recording without /servo_state or without a
+    test."""
+    from antenna_pointing.core import ident
+    from mcap.reader import make_reader
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"recording {path} does not exist")
+    from rclpy.serialization import deserialize_message
+    from antenna_pointing.record import message_class
+    ticks, stamps, u, y = [], [], {"az": [], "el": []}, {"az": [], "el": []}
+    seen_topics = set()
+    try:
+        with open(path, "rb") as f:
+            reader = make_reader(f)
+            seen_topics = {c.topic for c in reader.get_summary().channels.values()}
+            if "/servo_state" not in seen_topics:
+                raise ValueError(f"{path}: no /servo_state in the recording (topics "
+                                 f"{sorted(seen_topics)}); record it with antenna-pointing "
+                                 "record FILE.mcap")
+            for schema, _, message in reader.iter_messages(topics=["/servo_state"]):
+                m = deserialize_message(message.data, message_class(schema.name))
+                if m.mode != "IDENT":
+                    continue
+                ticks.append(m.ticks)
+                stamps.append(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec)
+                for ax in ("az", "el"):
+                    a = getattr(m, ax)
+                    u[ax].append(a.velocity_command_deg_s)
+                    y[ax].append(a.encoder_deg)
+    except ValueError:
+        raise
+    except Exception as exc:       # not an MCAP file, truncated, ...
+        raise ValueError(f"{path}: cannot read as MCAP: {exc}") from exc
+    if len(ticks) < 2:
+        raise ValueError(f"{path}: no white-noise test in the recording (no /servo_state in "
+                         "mode IDENT: set position_controller ident_mode while recording)")
+    ticks = np.asarray(ticks)
+    gaps = int(np.sum(np.diff(ticks) - 1))
+    if gaps or np.any(np.diff(ticks) < 1):
+        raise ValueError(f"{path}: {gaps} servo ticks missing from the test (dropped "
+                         "messages): the spectra need every sample")
+    dt = float(np.median(np.diff(stamps)))
+    dt = round(dt, 4) if dt > 0 else dt
+    if not dt > 0:
+        raise ValueError(f"{path}: time stamps do not advance")
+    if axis is None:
+        axis = max(("az", "el"), key=lambda ax: float(np.std(u[ax])))
+    t = (ticks - ticks[0]) * dt
+    cfg = {"source": str(path), "axis": axis, "servo_ticks": int(len(ticks))}
+    return ident.Recording(t, np.asarray(u[axis]), np.asarray(y[axis]), 1.0 / dt, cfg)
+
+
 def _identify(a) -> int:
     from antenna_pointing.core import ident
     print(f"loading {a.recording}")
-    rec = ident.Recording.load(a.recording)
+    if str(a.recording).endswith(".mcap"):
+        rec = recording_from_mcap(a.recording, a.axis)
+    else:
+        rec = ident.Recording.load(a.recording)
     reason = ident.validate_recording(rec)
     if reason:
         raise ValueError(f"bad recording: {reason}")

@@ -242,13 +242,17 @@ class Recorder:
         return dict(self.counts)
 
 
+DISCOVERY_GRACE_S = 10.0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='antenna-pointing record',
                                  description='record the pointing loop topics to MCAP (ROS 2 '
                                              'profile, readable by ros2 bag and Foxglove)')
     ap.add_argument('file', type=Path, help='output FILE.mcap')
     ap.add_argument('--duration', type=float, default=None,
-                    help='seconds to record (default: until Ctrl-C)')
+                    help='seconds to record, counted from the first message received '
+                         '(default: until Ctrl-C)')
     ap.add_argument('--topics', nargs='+', default=None, metavar='TOPIC',
                     help='topics to record (default: the loop topics); TOPIC:pkg/msg/Type '
                          'for a topic outside ' + ', '.join(KNOWN_TOPICS))
@@ -281,11 +285,19 @@ def main(argv=None) -> int:
     ex.add_node(node)
     print(f'recording {", ".join(topics)} to {args.file}'
           + (f' for {args.duration:g} s' if args.duration else ' (Ctrl-C to stop)'), flush=True)
+    # --duration counts from the first message, so that discovery (a second or two on a busy
+    # machine) does not eat the window; with nothing arriving it gives up DISCOVERY_GRACE_S later.
     t0 = time.monotonic()
+    t_first = None
     try:
         while not stop.is_set():
-            if args.duration is not None and time.monotonic() - t0 >= args.duration:
-                break
+            now = time.monotonic()
+            if t_first is None and rec.total:
+                t_first = now
+            if args.duration is not None:
+                start = t_first if t_first is not None else t0 + DISCOVERY_GRACE_S
+                if now - start >= args.duration:
+                    break
             ex.spin_once(timeout_sec=0.05)
     finally:
         counts = rec.close()

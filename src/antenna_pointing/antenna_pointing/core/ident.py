@@ -685,3 +685,131 @@ def identify_az_at_elevations(elevations_deg, duration_s: float = 300.0, order: 
                     "true_fundamental_hz": fundamental_frequency_hz(true),
                     "metrics": res.metrics, "result": res})
     return out
+
+
+# --------------------------------------------------------------------------------------------
+# the white-noise test in the running loop (position_controller ident_* parameters)
+# --------------------------------------------------------------------------------------------
+IDENT_MODES = ("off", "open_loop", "closed_loop")
+
+
+@dataclass
+class WhiteNoiseParams:
+    """Parameters of a white-noise test (Ch. 3.1.3) run by the position controller.
+
+    ``mode``: ``open_loop`` (Fig. 3.2: position loop of the tested axis open, the velocity
+    input is ``offset + noise``) or ``closed_loop`` (Fig. 3.3: the noise is added to the
+    controller output while the axis follows a slow ramp at the offset rate).  ``offset_deg_s``
+    keeps the drives away from zero speed (about 1 % of the maximum rate, Ch. 3.1.3);
+    ``rate_hz``: the noise is drawn at this rate and held in between (default 30 Hz);
+    ``el_deg``: the elevation of the test (the antenna is first brought there).
+    """
+
+    mode: str = "open_loop"
+    axis: str = "el"
+    amplitude_deg_s: float = 0.01
+    offset_deg_s: float = 0.008
+    rate_hz: float = 30.0
+    duration_s: float = 600.0
+    el_deg: float = 45.0
+    seed: int = 0
+    settle_mdeg: float = 1.0
+    settle_s: float = 2.0
+
+    def validate(self) -> str | None:
+        if self.mode not in IDENT_MODES[1:]:
+            return f"ident mode must be one of {IDENT_MODES[1:]} (got {self.mode!r})"
+        if self.axis not in _AXES:
+            return f"ident axis must be 'az' or 'el' (got {self.axis!r})"
+        for name in ("amplitude_deg_s", "rate_hz", "duration_s"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                return f"ident {name} must be > 0 (got {v})"
+        if not math.isfinite(self.offset_deg_s):
+            return f"ident offset_deg_s must be finite (got {self.offset_deg_s})"
+        if not 0.0 <= self.el_deg <= 90.0:
+            return f"ident el_deg must be in [0, 90] (got {self.el_deg})"
+        return None
+
+
+class WhiteNoiseTest:
+    """Sequencer of one white-noise test in the running position loop (pure, no ROS).
+
+    Phases: ``POSITIONING`` (both axes closed-loop to the start: azimuth where it was, the
+    elevation of the test; until within ``settle_mdeg`` for ``settle_s``), ``RUNNING`` (for
+    ``duration_s``), ``DONE`` (hold where the test ended; also when a soft limit is reached).
+    :meth:`reference` gives the position-loop reference of both axes, :meth:`excitation` the
+    signal added to the tested axis (open loop: it *is* the velocity input).
+    """
+
+    def __init__(self, params: WhiteNoiseParams, t_s: float, az_deg: float, el_deg: float):
+        reason = params.validate()
+        if reason:
+            raise ValueError(reason)
+        self.p = params
+        self.i = _AXES.index(params.axis)
+        self.phase = "POSITIONING"
+        self.reason = "positioning to the test elevation"
+        self.start = [az_deg, params.el_deg]
+        self.hold = list(self.start)
+        self.t_settled: float | None = None
+        self.t_run: float | None = None
+        self.y0 = 0.0
+        self._rng = np.random.default_rng(params.seed)
+        self._k = -1
+        self._noise = 0.0
+        self.samples = 0
+
+    def update(self, t_s: float, az_deg: float, el_deg: float,
+               limits: tuple[float, float, float, float] | None = None) -> str:
+        """Advance the phase at time ``t_s`` with the encoder; returns the phase."""
+        enc = (az_deg, el_deg)
+        if self.phase == "POSITIONING":
+            err = max(abs(enc[0] - self.start[0]), abs(enc[1] - self.start[1])) * 1e3
+            if err <= self.p.settle_mdeg:
+                self.t_settled = t_s if self.t_settled is None else self.t_settled
+                if t_s - self.t_settled >= self.p.settle_s:
+                    self.phase, self.t_run = "RUNNING", t_s
+                    self.y0 = enc[self.i]
+                    self.reason = f"running: {self.p.mode} {self.p.axis.upper()}"
+            else:
+                self.t_settled = None
+        elif self.phase == "RUNNING":
+            stop = None
+            if t_s - self.t_run >= self.p.duration_s:
+                stop = f"done after {self.p.duration_s:g} s"
+            elif limits is not None:
+                lo, hi = (limits[0], limits[1]) if self.i == 0 else (limits[2], limits[3])
+                if not lo < enc[self.i] < hi:
+                    stop = f"stopped at the {self.p.axis.upper()} soft limit"
+            if stop:
+                self.phase, self.reason = "DONE", stop
+                self.hold = [az_deg, el_deg]
+        return self.phase
+
+    def reference(self, t_s: float, az_deg: float, el_deg: float):
+        """(r_az, r_el, v_az, v_el) of the position loop in the current phase."""
+        r = list(self.start if self.phase == "POSITIONING" else self.hold)
+        v = [0.0, 0.0]
+        if self.phase == "RUNNING":
+            if self.p.mode == "closed_loop":      # Fig. 3.3: a slow ramp at the offset rate
+                r[self.i] = self.y0 + self.p.offset_deg_s * (t_s - self.t_run)
+                v[self.i] = self.p.offset_deg_s
+            else:                                 # open loop: the controller sees no error
+                r[self.i] = (az_deg, el_deg)[self.i]
+        return r[0], r[1], v[0], v[1]
+
+    def excitation(self, t_s: float) -> float:
+        """The tested axis' input in RUNNING: open loop ``offset + noise`` (the whole velocity
+        command), closed loop ``noise`` (added to the controller output); 0 otherwise.
+        The noise, N(0, amplitude^2), is drawn at ``rate_hz`` and held."""
+        if self.phase != "RUNNING":
+            return 0.0
+        k = int(math.floor((t_s - self.t_run) * self.p.rate_hz + 1e-9))
+        while self._k < k:
+            self._noise = self.p.amplitude_deg_s * float(self._rng.standard_normal())
+            self._k += 1
+        self.samples += 1
+        if self.p.mode == "open_loop":
+            return self.p.offset_deg_s + self._noise
+        return self._noise

@@ -263,6 +263,86 @@ def stamp_to_s(stamp) -> float:
     return stamp.sec + 1e-9 * stamp.nanosec
 
 
+def stamp_to_ns(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+# -- lock-step simulation ---------------------------------------------------------------------
+
+LOCKSTEP_PARAM = ParamSpec(
+    'lockstep', False, 'Lock-step simulation (read-only, set at start): the plant publishes '
+    '/clock and advances one servo tick only after the awaited answers to the current tick '
+    'arrived; every node uses sim time and works on each /encoder tick with the inputs stamped '
+    'for that tick, so the loop is deterministic and runs as fast as DDS allows.',
+    read_only=True)
+
+
+def lockstep_wait_param(default: str, vocabulary: str) -> ParamSpec:
+    return ParamSpec('lockstep_wait_for', default, 'Lock-step only (read-only): comma-separated '
+                     f'inputs this node waits for, stamped with the current tick ({vocabulary}; none: '
+                     'nothing).',
+                     read_only=True)
+
+
+def parse_wait_for(text: str, allowed: Iterable[str]) -> tuple[str, ...]:
+    """The streams of a `lockstep_wait_for` value ('none': nothing); an unknown name is a
+    StartupError."""
+    names = tuple(x.strip() for x in text.split(',') if x.strip() and x.strip() != 'none')
+    bad = [x for x in names if x not in tuple(allowed)]
+    if bad:
+        raise StartupError(f'lockstep_wait_for: unknown input(s) {bad} '
+                           f'(valid: {", ".join(allowed)})')
+    return names
+
+
+def use_sim_time(*nodes: Node) -> None:
+    """Switch nodes to the /clock time source (what `use_sim_time:=true` does)."""
+    for n in nodes:
+        n.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, True)])
+
+
+class LockstepGate:
+    """The work of one tick waits until every awaited input stream delivered that tick.
+
+    ``offer(t_ns, work)`` queues the work of the tick stamped ``t_ns`` (an /encoder sample);
+    ``arrived(stream, t_ns)`` records that ``stream`` delivered its message stamped ``t_ns``.
+    The work runs (once, in the callback that completes the set) as soon as every stream has
+    reached ``t_ns``; a tick already done (a re-sent sample) is ignored.  Pure Python, no ROS.
+    """
+
+    def __init__(self, streams: Iterable[str]):
+        self.latest_ns = {s: -1 for s in streams}
+        self.pending: tuple[int, Callable[[], None]] | None = None
+        self.done_ns = -1
+        self.ticks = 0
+
+    def offer(self, t_ns: int, work: Callable[[], None]) -> bool:
+        if t_ns <= self.done_ns:
+            return False
+        self.pending = (t_ns, work)
+        return self.poll()
+
+    def arrived(self, stream: str, t_ns: int) -> bool:
+        if stream in self.latest_ns and t_ns > self.latest_ns[stream]:
+            self.latest_ns[stream] = t_ns
+        return self.poll()
+
+    def waiting_for(self) -> list[str]:
+        if self.pending is None:
+            return []
+        return [s for s, t in self.latest_ns.items() if t < self.pending[0]]
+
+    def poll(self) -> bool:
+        if self.pending is None or self.waiting_for():
+            return False
+        t_ns, work = self.pending
+        self.pending = None
+        self.done_ns = t_ns
+        self.ticks += 1
+        work()
+        return True
+
+
 def run_node(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
     """Spin a node until SIGINT/SIGTERM; a bad parameter file ends it with a clear message, code 2.
 

@@ -24,7 +24,11 @@ Topics
   sub /wind_disturbance  antenna_interfaces/WindDisturbance  mean wind speed for the wind stow
   pub /velocity_command  antenna_interfaces/VelocityCommand  deg/s, one per encoder sample
   pub /servo_state       antenna_interfaces/ServoState       per encoder sample
-  pub /diagnostics       diagnostic_msgs/DiagnosticArray     1 Hz
+  pub /diagnostics       diagnostic_msgs/DiagnosticArray     1 Hz, and at once on encoder loss
+
+Lock-step (`lockstep:=true`): sim time; the answer to the /encoder sample of tick t waits until
+the inputs named in `lockstep_wait_for` (pointing_command, and correction sources such as
+rf_sensor, tlc_lookup) delivered their message stamped t; timeouts count in sim time.
 """
 from __future__ import annotations
 
@@ -43,10 +47,13 @@ from antenna_pointing.core.pid import NODE_PARAMS as PID_NODE_PARAMS
 from antenna_pointing.core.switching import (CONTROLLER_TYPES, ControllerBank,
                                              design_in_worker, gain_report, warm_up,
                                              worker_init)
+from antenna_pointing.core.ident import IDENT_MODES, WhiteNoiseParams, WhiteNoiseTest
 from antenna_pointing.core.stow import STOW, StowParams, WindStow
-from antenna_pointing.nodes.common import (DiagnosticState, InputGuard, ParameterBridge,
-                                           ParamSpec, StartupError, all_finite,
-                                           publish_diagnostics, run_node, stamp_to_s)
+from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, DiagnosticState, InputGuard,
+                                           LockstepGate, ParameterBridge, ParamSpec,
+                                           StartupError, all_finite, lockstep_wait_param,
+                                           parse_wait_for, publish_diagnostics, run_node,
+                                           stamp_to_ns, stamp_to_s, use_sim_time)
 
 NODE_NAME = 'position_controller'
 
@@ -73,7 +80,11 @@ CONTROLLER_PARAMS = [
               'deg/s^2.', min=0.0, max=50.0),
     ParamSpec('ki_guard', True, 'Reject ki above the critical integral gain 0.25 kp^2 (eq 7.10).'),
 ]
+LOCKSTEP_INPUTS = ('pointing_command', 'rf_sensor', 'tlc_lookup')
 NODE_PARAMS = [
+    LOCKSTEP_PARAM,
+    lockstep_wait_param('pointing_command', 'pointing_command; correction sources rf_sensor, '
+                        'tlc_lookup'),
     ParamSpec('controller_type', 'pi', 'Position controller: pi (PI + feedforward, Ch. 7), '
               'lqg (tracking LQG, Ch. 8), hinf (tracking H-infinity, Ch. 9), pid (single-loop '
               'PID, Ch. 10; with the plant velocity_loop false); switched at runtime '
@@ -89,8 +100,10 @@ NODE_PARAMS = [
               'must match the plant encoder rate.', min=1.0, max=1000.0, read_only=True),
     ParamSpec('command_timeout_s', 0.5, 'Hold position when no pointing command arrived for '
               'this long.', min=0.01, max=60.0),
-    ParamSpec('encoder_timeout_s', 0.1, 'Command zero rate and report ERROR when no encoder '
-              'sample arrived for this long.', min=0.005, max=10.0),
+    ParamSpec('encoder_timeout_s', 0.03, 'Command zero rate and report ERROR when no encoder '
+              'sample arrived for this long (checked every half servo period: default 1.5 '
+              'periods at 50 Hz, so the loss is acted on within 2 ticks).', min=0.005,
+              max=10.0),
     ParamSpec('correction_timeout_s', 2.0, 'A /pointing_correction source silent for this '
               'long no longer corrects the command.', min=0.01, max=3600.0),
     ParamSpec('max_correction_mdeg', 500.0, 'Corrections beyond this magnitude are dropped '
@@ -148,6 +161,34 @@ STOW_PARAMS = [
     ParamSpec('stow_el_deg', 90.0, 'Stow elevation (zenith); azimuth stays where it was.',
               min=-90.0, max=180.0),
 ]
+IDENT_PARAMS = [
+    ParamSpec('ident_mode', 'off', 'White-noise test (Ch. 3.1): open_loop (Fig. 3.2: the tested '
+              'axis gets offset + noise as its velocity command, position loop open) or '
+              'closed_loop (Fig. 3.3: noise added to the controller output, the axis follows a '
+              'ramp at the offset rate); the antenna is first brought to ident_el_deg. Setting '
+              'it (re)starts a test; off returns to the pointing commands. Record /servo_state '
+              'and identify: antenna-pointing identify FILE.mcap.', choices=IDENT_MODES),
+    ParamSpec('ident_axis', 'el', 'Axis under test.', choices=('az', 'el')),
+    ParamSpec('ident_amplitude_deg_s', 0.01, 'Noise standard deviation, deg/s; keep it inside '
+              'the acceleration limit (a clipped test is nonlinear: lower coherence).',
+              min=1e-6, max=0.5),
+    ParamSpec('ident_offset_deg_s', 0.008, 'Velocity offset, deg/s (about 1 % of the maximum '
+              'rate, Ch. 3.1.3).', min=-0.5, max=0.5),
+    ParamSpec('ident_rate_hz', 30.0, 'Rate at which the noise is drawn (held in between; book '
+              '30 Hz). The record is sampled at the servo rate (servo_rate_hz 30 for the '
+              'book\'s sampling).', min=1.0, max=1000.0),
+    ParamSpec('ident_duration_s', 600.0, 'Test length, s.', min=1.0, max=86400.0),
+    ParamSpec('ident_el_deg', 45.0, 'Elevation of the test, deg (Ch. 3.2.4: azimuth models at '
+              'several elevations).', min=0.0, max=90.0),
+    ParamSpec('ident_seed', 0, 'Seed of the test noise.', min=0, max=2**31 - 1),
+]
+IDENT_KEYS = {p.name: p.name[len('ident_'):] for p in IDENT_PARAMS}
+
+
+def ident_params(values: dict) -> WhiteNoiseParams:
+    return WhiteNoiseParams(**{IDENT_KEYS[k]: values[k] for k in IDENT_KEYS})
+
+
 STOW_KEYS = {'stow_enabled': 'enabled', 'stow_wind_speed_m_s': 'stow_speed_m_s',
              'stow_release_wind_speed_m_s': 'release_speed_m_s',
              'stow_release_hold_s': 'release_hold_s'}
@@ -165,7 +206,7 @@ class PositionControllerNode(Node):
         self._staged = None              # gains designed in the parameter thread
         self.params = ParameterBridge(
             self, CONTROLLER_PARAMS + NODE_PARAMS + MODEL_BASED_PARAMS + DITHER_PARAMS
-            + STOW_PARAMS,
+            + STOW_PARAMS + IDENT_PARAMS,
             self._validate)
         v = self.params.values
         self.dt_s = 1.0 / v['servo_rate_hz']
@@ -177,6 +218,8 @@ class PositionControllerNode(Node):
         except (ValueError, OSError) as exc:
             raise StartupError(str(exc)) from exc
         self.wind_speed_m_s: float | None = None
+        self.ident: WhiteNoiseTest | None = None
+        self._ident_restart = v['ident_mode'] != 'off'
         self.corrections: dict[str, tuple[float, float, float, float]] = {}  # src -> az, el, xel, t
         self.stow_az = 0.0
         self.guard = InputGuard(self)
@@ -189,6 +232,7 @@ class PositionControllerNode(Node):
         self.hold_az = self.hold_el = 0.0
         self.ticks = 0
         self.encoder_losses = 0
+        self.loss_detected_after_s = float('nan')   # last encoder sample -> zero rate + ERROR
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                          history=HistoryPolicy.KEEP_LAST)
         # The servo entities live on a companion node spun by its own executor thread
@@ -198,14 +242,22 @@ class PositionControllerNode(Node):
         self.servo_node = Node('_' + NODE_NAME + '_servo')
         sn = self.servo_node
         self.pub_cmd = sn.create_publisher(VelocityCommand, 'velocity_command', qos)
-        self.pub_state = sn.create_publisher(ServoState, 'servo_state', 10)
+        # deep history: a recorder falling behind (lock-step runs fast) still gets every tick
+        self.pub_state = sn.create_publisher(ServoState, 'servo_state',
+                                             QoSProfile(depth=200, reliability=ReliabilityPolicy
+                                                        .RELIABLE))
         self.pub_diag = sn.create_publisher(DiagnosticArray, 'diagnostics', 10)
         sn.create_subscription(PointingCommand, 'pointing_command', self._on_command, qos)
         sn.create_subscription(EncoderState, 'encoder', self._on_encoder, qos)
         sn.create_subscription(WindDisturbance, 'wind_disturbance', self._on_wind, 10)
         sn.create_subscription(PointingCorrection, 'pointing_correction', self._on_correction,
                                qos)
-        sn.create_timer(self.dt_s, self._watchdog)
+        self.lockstep = v['lockstep']
+        self.lock_now_s = 0.0
+        if self.lockstep:
+            self.gate = LockstepGate(parse_wait_for(v['lockstep_wait_for'], LOCKSTEP_INPUTS))
+            use_sim_time(self, sn)
+        sn.create_timer(0.5 * self.dt_s, self._watchdog)
         sn.create_timer(1.0, self._diagnostics)
         self._design_pool()
         names, values = gain_report(self.bank.axes['az'])
@@ -275,6 +327,10 @@ class PositionControllerNode(Node):
             reason = self.dither.validate(dither_changes)
             if reason:
                 return reason
+        if any(k in IDENT_KEYS for k in changes) and candidate['ident_mode'] != 'off':
+            reason = ident_params(candidate).validate()
+            if reason:
+                return reason
         if not any(k in CONTROL_KEYS for k in changes):
             return None
         # runs in the parameter service's thread: designs here, never in a servo tick
@@ -300,6 +356,8 @@ class PositionControllerNode(Node):
         dither_changes = {DITHER_KEYS[k]: v for k, v in changes.items() if k in DITHER_KEYS}
         if dither_changes:
             self.dither.set_params(**dither_changes)
+        if 'ident_mode' in changes:
+            self._ident_restart = True        # (re)start or end the test at this tick
 
     # -- inputs -----------------------------------------------------------------------------
     def _on_command(self, msg: PointingCommand) -> None:
@@ -315,7 +373,11 @@ class PositionControllerNode(Node):
             self.guard.drop('/pointing_command', 'rate beyond 100 deg/s')
             return
         self.cmd = msg
-        self.cmd_rx_s = self._now_s()
+        if self.lockstep:
+            self.cmd_rx_s = stamp_to_s(msg.header.stamp)
+            self.gate.arrived('pointing_command', stamp_to_ns(msg.header.stamp))
+        else:
+            self.cmd_rx_s = self._now_s()
 
     def _on_wind(self, msg: WindDisturbance) -> None:
         if not all_finite(msg.mean_speed_m_s) or not 0.0 <= msg.mean_speed_m_s < 200.0:
@@ -331,7 +393,11 @@ class PositionControllerNode(Node):
         if max(map(abs, vals)) > self.params.values['max_correction_mdeg']:
             self.guard.drop('/pointing_correction', 'offset beyond max_correction_mdeg')
             return
-        self.corrections[msg.source or 'unnamed'] = (*vals, self._now_s())
+        if self.lockstep:
+            self.corrections[msg.source or 'unnamed'] = (*vals, stamp_to_s(msg.header.stamp))
+            self.gate.arrived(msg.source, stamp_to_ns(msg.header.stamp))
+        else:
+            self.corrections[msg.source or 'unnamed'] = (*vals, self._now_s())
 
     def correction_deg(self, now_s: float, el_deg: float) -> tuple[float, float]:
         """Sum of the live corrections (az, el) in deg; xel becomes az through 1/cos(el)."""
@@ -353,6 +419,15 @@ class PositionControllerNode(Node):
         if abs(msg.az_deg) > SANE_AZ_DEG or not SANE_EL_DEG[0] <= msg.el_deg <= SANE_EL_DEG[1]:
             self.guard.drop('/encoder', 'position out of range')
             return
+        if self.lockstep:
+            self.gate.offer(stamp_to_ns(msg.header.stamp), lambda: self._servo_tick(msg))
+        else:
+            self._servo_tick(msg)
+
+    def _servo_tick(self, msg: EncoderState) -> None:
+        """Answer one encoder sample with one velocity command (and the servo state)."""
+        if self.lockstep:
+            self.lock_now_s = stamp_to_s(msg.header.stamp)
         now_s = self._now_s()
         self.enc_rx_s = now_s
         self._apply_params()
@@ -368,6 +443,19 @@ class PositionControllerNode(Node):
             self.initialized = True
             self.get_logger().info(f'initialized at encoder az {msg.az_deg:.4f}, '
                                    f'el {msg.el_deg:.4f} deg')
+        if self._ident_restart:
+            self._ident_restart = False
+            if v['ident_mode'] != 'off':
+                self.ident = WhiteNoiseTest(ident_params(v), now_s, msg.az_deg, msg.el_deg)
+                self.get_logger().warning(f'white-noise test {v["ident_mode"]} on '
+                                          f'{v["ident_axis"].upper()} at EL {v["ident_el_deg"]:g}'
+                                          ' deg: pointing commands ignored until ident_mode off')
+            elif self.ident is not None:
+                self.ident = None
+                self.bank.resume(msg.az_deg, msg.el_deg)
+                self.hold_az, self.hold_el = msg.az_deg, msg.el_deg
+                self.mode = 'HOLD'
+                self.get_logger().info('white-noise test off: back to the pointing commands')
         fresh = self.cmd is not None and now_s - self.cmd_rx_s <= v['command_timeout_s']
         was_stowed = self.stow.state == STOW
         if self.wind_speed_m_s is not None:
@@ -383,6 +471,17 @@ class PositionControllerNode(Node):
             self.mode = 'HOLD'
             self.hold_az, self.hold_el = msg.az_deg, msg.el_deg
             r_az, r_el, v_az, v_el = self.hold_az, self.hold_el, 0.0, 0.0
+        elif self.ident is not None:
+            phase_before = self.ident.phase
+            phase = self.ident.update(now_s, msg.az_deg, msg.el_deg,
+                                      (v['az_min_deg'], v['az_max_deg'], v['el_min_deg'],
+                                       v['el_max_deg']))
+            if phase != phase_before:
+                self.get_logger().info(f'white-noise test: {self.ident.reason}')
+                if phase == 'DONE':
+                    self.bank.resume(msg.az_deg, msg.el_deg)   # from the test's last input
+            self.mode = 'IDENT' if phase == 'RUNNING' else 'IDENT_' + phase
+            r_az, r_el, v_az, v_el = self.ident.reference(now_s, msg.az_deg, msg.el_deg)
         elif fresh:
             if self.mode != 'TRACK':
                 self.get_logger().info('pointing commands received: tracking')
@@ -414,28 +513,40 @@ class PositionControllerNode(Node):
         u_az, u_el, (s_az, s_el) = self.bank.step(r_az_c, r_el_c, v_az, v_el,
                                                   msg.az_deg, msg.el_deg)
         out = VelocityCommand()
-        out.header.stamp = self.get_clock().now().to_msg()
+        out.header.stamp = msg.header.stamp if self.lockstep else self.get_clock().now().to_msg()
         out.encoder_stamp = msg.header.stamp
         if self.mode == 'TRACK':
             u_az += self.dither.step(now_s)      # eq 11.15 (zero when disabled)
+        elif self.mode == 'IDENT':
+            du = self.ident.excitation(now_s)
+            lim = v['rate_limit_deg_s']
+            if self.ident.p.mode == 'open_loop':  # Fig. 3.2: the velocity input is the signal
+                u = du
+            else:                                 # Fig. 3.3: added to the controller output
+                u = (u_az, u_el)[self.ident.i] + du
+            u = min(max(u, -lim), lim)
+            if self.ident.i == 0:
+                u_az = u
+            else:
+                u_el = u
         out.az_rate_deg_s, out.el_rate_deg_s = u_az, u_el
         self.pub_cmd.publish(out)
         self.ticks += 1
-        self._publish_state(out.header.stamp, (s_az, s_el))
+        self._publish_state(out.header.stamp, (s_az, s_el), (u_az, u_el))
 
-    def _publish_state(self, stamp, states) -> None:
+    def _publish_state(self, stamp, states, commanded) -> None:
         st = ServoState()
         st.header.stamp = stamp
         st.controller_type = self.bank.kind
         st.mode = self.mode
-        for field_, s in zip(('az', 'el'), states):
+        for field_, s, u in zip(('az', 'el'), states, commanded):
             a = ServoAxis()
             a.command_deg = s.command_deg
             a.preprocessed_command_deg = s.preprocessed_command_deg
             a.encoder_deg = s.encoder_deg
             a.servo_error_mdeg = 1000.0 * (s.command_deg - s.encoder_deg)   # e = r - y, Ch. 6.1
             a.integral_deg_times_s = s.integral
-            a.velocity_command_deg_s = s.velocity_command_deg_s
+            a.velocity_command_deg_s = float(u)      # what was sent (incl. dither, test input)
             a.velocity_command_unlimited_deg_s = s.velocity_command_unlimited_deg_s
             a.rate_limited, a.accel_limited = s.rate_limited, s.accel_limited
             a.cpp_limited, a.cpp_gain = s.cpp_limited, s.cpp_gain
@@ -451,33 +562,51 @@ class PositionControllerNode(Node):
             return
         timeout = self.params.values['encoder_timeout_s']
         if self._now_s() - self.enc_rx_s > timeout:
-            if self.mode != 'NO_ENCODER':
-                self.encoder_losses += 1
-                self.get_logger().error(f'no encoder sample for more than {timeout:g} s: '
-                                        'commanding zero rate')
+            first = self.mode != 'NO_ENCODER'
             self.mode = 'NO_ENCODER'
             self.encoder_lost = True      # resume bumplessly from the encoder when it returns
             out = VelocityCommand()
             out.header.stamp = self.get_clock().now().to_msg()
             self.pub_cmd.publish(out)
+            if first:
+                self.encoder_losses += 1
+                self.loss_detected_after_s = self._now_s() - self.enc_rx_s
+                self.get_logger().error(f'no encoder sample for more than {timeout:g} s: '
+                                        'commanding zero rate')
+                self._diagnostics()       # the ERROR at once, not at the next 1 Hz report
 
     def _diagnostics(self) -> None:
         level = {'TRACK': DiagnosticStatus.OK, 'HOLD': DiagnosticStatus.WARN,
                  'STOW': DiagnosticStatus.WARN,
                  'NO_ENCODER': DiagnosticStatus.ERROR}.get(self.mode, DiagnosticStatus.OK)
+        if self.mode.startswith('IDENT'):
+            level = DiagnosticStatus.WARN
         msg = {'TRACK': 'tracking', 'HOLD': 'holding position: no pointing command',
                'STOW': f'wind stow: {self.stow.reason}',
                'NO_ENCODER': 'no encoder: commanding zero rate'}.get(self.mode, self.mode)
+        if self.ident is not None and self.mode.startswith('IDENT'):
+            msg = f'white-noise test: {self.ident.reason}'
+
         st = DiagnosticState(level, msg, {'mode': self.mode, 'ticks': self.ticks,
                                           'encoder_losses': self.encoder_losses,
+                                          'encoder_loss_detected_after_ms':
+                                              f'{1e3 * self.loss_detected_after_s:.1f}',
                                           'controller_type': self.bank.kind,
                                           'stow_state': self.stow.state,
                                           'stow_reason': self.stow.reason,
                                           'stow_engagements': self.stow.engagements,
                                           'wind_speed_m_s': self.wind_speed_m_s})
+        if self.ident is not None:
+            st.values.update({'ident_phase': self.ident.phase, 'ident_reason': self.ident.reason,
+                              'ident_samples': self.ident.samples})
+        if self.lockstep:
+            st.values['lockstep_waiting_for'] = ','.join(self.gate.waiting_for())
+            st.values['lockstep_ticks'] = self.gate.ticks
         publish_diagnostics(self, self.pub_diag, NODE_NAME, st, self.guard, self.params)
 
     def _now_s(self) -> float:
+        if self.lockstep:                 # the sim time of the tick being answered
+            return self.lock_now_s
         return self.get_clock().now().nanoseconds * 1e-9
 
 

@@ -43,7 +43,8 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from antenna_pointing.core import rf
-from antenna_pointing.nodes.common import (DiagnosticState, InputGuard, ParameterBridge,
+from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, LockstepGate, stamp_to_ns,
+                                           use_sim_time, DiagnosticState, InputGuard, ParameterBridge,
                                            ParamSpec, StartupError, all_finite,
                                            publish_diagnostics, run_node, stamp_to_s)
 
@@ -53,6 +54,7 @@ SCAN_OF_MODE = {'conscan': 'conscan', 'sliding': 'conscan', 'lissajous': 'lissaj
                 'rosette': 'rosette'}
 
 PARAMS = [
+    LOCKSTEP_PARAM,
     ParamSpec('mode', 'off', 'RF sensing: ' + ', '.join(MODES) + ' (Ch. 12).', choices=MODES),
     ParamSpec('closed_loop', True, 'Close the RF loop: add the accumulated RF correction.'),
     ParamSpec('servo_rate_hz', 50.0, 'Encoder rate (sample period of the sensor).', min=1.0,
@@ -190,6 +192,11 @@ class RfSensorNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
         self.create_subscription(PointingCommand, 'pointing_command', self._on_command, qos)
         self.create_subscription(EncoderState, 'encoder', self._on_encoder, qos)
+        self.lockstep = v['lockstep']
+        if self.lockstep:
+            # the encoder tick t is worked once the pointing command stamped t is in
+            use_sim_time(self)
+            self.gate = LockstepGate(('pointing_command',))
         self.create_timer(1.0, self._diagnostics)
         self.get_logger().info(f'rf_sensor: mode {v["mode"]}, closed_loop {v["closed_loop"]}')
 
@@ -226,6 +233,8 @@ class RfSensorNode(Node):
             self.guard.drop('/pointing_command', 'position out of range')
             return
         self.cmd = msg
+        if self.lockstep:
+            self.gate.arrived('pointing_command', stamp_to_ns(msg.header.stamp))
 
     def _on_encoder(self, msg: EncoderState) -> None:
         vals = (msg.az_deg, msg.el_deg, msg.beam_az_deg, msg.beam_el_deg)
@@ -235,6 +244,13 @@ class RfSensorNode(Node):
         if abs(msg.az_deg) > 720.0 or not -90.0 <= msg.el_deg <= 180.0:
             self.guard.drop('/encoder', 'position out of range')
             return
+        if self.lockstep:
+            self.gate.offer(stamp_to_ns(msg.header.stamp), lambda: self._work(msg))
+        else:
+            self._work(msg)
+
+    def _work(self, msg: EncoderState) -> None:
+        """One encoder tick: beam error, scan estimate, correction."""
         if self.cmd is None:
             return
         if self.tick0 is None:

@@ -45,7 +45,8 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from antenna_pointing.core.tlc import (RECORDING_COLUMNS, TlcTable, build_table,
                                        read_recording)
-from antenna_pointing.nodes.common import (DiagnosticState, InputGuard, ParameterBridge,
+from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, LockstepGate, stamp_to_ns,
+                                           use_sim_time, DiagnosticState, InputGuard, ParameterBridge,
                                            ParamSpec, StartupError, all_finite,
                                            publish_diagnostics, run_node, stamp_to_s)
 
@@ -53,6 +54,7 @@ NODE_NAME = 'tlc_lookup'
 SOURCE = 'tlc_lookup'
 
 PARAMS = [
+    LOCKSTEP_PARAM,
     ParamSpec('enabled', True, 'Apply the TLC table (Ch. 13): publish -X in elevation and '
               '+Y sin(EL) in cross-elevation; false publishes zero offsets.'),
     ParamSpec('table_file', '', 'TLC table CSV (az_deg,x_mdeg,y_mdeg,z_mdeg); setting it loads '
@@ -94,6 +96,10 @@ class TlcLookupNode(Node):
         self.pub = self.create_publisher(PointingCorrection, 'pointing_correction', qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
         self.create_subscription(EncoderState, 'encoder', self._on_encoder, qos)
+        self.lockstep = v['lockstep']
+        if self.lockstep:
+            use_sim_time(self)
+            self.gate = LockstepGate(())      # a re-sent tick is not answered twice
         self.create_subscription(Inclinometers, 'inclinometers', self._on_inclinometers, 50)
         self.create_service(LoadFile, '~/load_table', self._on_load_table)
         self.create_service(LoadFile, '~/build_table', self._on_build_table)
@@ -200,6 +206,12 @@ class TlcLookupNode(Node):
         if not all_finite(msg.az_deg, msg.el_deg):
             self.guard.drop('/encoder', 'non-finite position')
             return
+        if self.lockstep:
+            self.gate.offer(stamp_to_ns(msg.header.stamp), lambda: self._correct(msg))
+        else:
+            self._correct(msg)
+
+    def _correct(self, msg: EncoderState) -> None:
         self._apply_params()
         v = self.params.values
         out = PointingCorrection()

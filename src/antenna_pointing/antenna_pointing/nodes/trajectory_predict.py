@@ -44,9 +44,10 @@ from antenna_pointing.core.targets import Site, make_source
 from antenna_pointing.core.trajectory import PROFILE_NAMES, make_profile
 from antenna_pointing.core.wrap import (TrackLimits, TrackRefused, choose_wrap, great_circle_deg,
                                         plan_track, slew_time_s)
-from antenna_pointing.nodes.common import (DiagnosticState, InputGuard, ParameterBridge,
-                                           ParamSpec, StartupError, all_finite,
-                                           publish_diagnostics, run_node)
+from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, DiagnosticState, InputGuard,
+                                           LockstepGate, ParameterBridge, ParamSpec,
+                                           StartupError, all_finite, publish_diagnostics,
+                                           run_node, stamp_to_ns, use_sim_time)
 
 NODE_NAME = 'trajectory_predict'
 TARGET_TYPES = ('tle', 'celestial', 'dsn_predicts')
@@ -54,6 +55,7 @@ PROFILES = tuple(PROFILE_NAMES) + TARGET_TYPES
 MODES = ('STOP', 'SLEW', 'TRACK', 'STOW')
 
 PARAMS = [
+    LOCKSTEP_PARAM,
     ParamSpec('profile', 'fixed', 'Command source: test profiles ' + ', '.join(PROFILE_NAMES)
               + '; real targets ' + ', '.join(TARGET_TYPES) + '.', choices=PROFILES),
     ParamSpec('publish_rate_hz', 50.0, 'Command publication rate (servo rate).',
@@ -224,7 +226,17 @@ class TrajectoryPredictNode(Node):
         self.pub = self.servo_node.create_publisher(PointingCommand, 'pointing_command', qos)
         self.pub_diag = self.servo_node.create_publisher(DiagnosticArray, 'diagnostics', 10)
         self.servo_node.create_subscription(EncoderState, 'encoder', self._on_encoder, qos)
-        self.servo_node.create_timer(self.dt_s, self._tick)
+        self.lockstep = v['lockstep']
+        self.lock_now_ns = None
+        if self.lockstep:
+            # one command per /encoder tick, stamped with it; the profile (and a real target's
+            # plan) starts at the first tick's sim time
+            use_sim_time(self, self.servo_node)
+            self.gate = LockstepGate(())
+            self.active.t0_ns = None
+            self._candidate = None      # the start-up check's copy: its time is not sim time
+        else:
+            self.servo_node.create_timer(self.dt_s, self._tick)
         self.servo_node.create_timer(1.0, self._diagnostics)
         self.create_service(LoadFile, '~/load_predicts', self._on_load_predicts)
         self.create_service(SetMode, '~/set_mode', self._on_set_mode)
@@ -234,8 +246,16 @@ class TrajectoryPredictNode(Node):
     def _mode_of(profile: str) -> str:
         return 'TRACK' if profile in TARGET_TYPES or profile in ('predicts', 'fixed') else 'TEST'
 
+    def _now_ns(self) -> int:
+        """Node time; in lock-step the sim time of the last tick."""
+        if getattr(self, 'lock_now_ns', None) is not None:
+            return self.lock_now_ns
+        return self.get_clock().now().nanoseconds
+
     def _utc_now(self) -> dt.datetime:
         ns = self.get_clock().now().nanoseconds
+        if getattr(self, 'lock_now_ns', None) is not None:
+            ns = self.lock_now_ns
         return dt.datetime(1970, 1, 1) + dt.timedelta(microseconds=ns / 1000.0)
 
     # -- parameters -------------------------------------------------------------------------
@@ -257,7 +277,7 @@ class TrajectoryPredictNode(Node):
             with self._lock:
                 self._candidate = Active(profile, self._mode_of(candidate['profile']),
                                          candidate['profile'], candidate['target_name'],
-                                         self.get_clock().now().nanoseconds, err)
+                                         self._now_ns(), err)
         return None
 
     def _on_load_predicts(self, request, response):
@@ -272,7 +292,7 @@ class TrajectoryPredictNode(Node):
     def _on_set_mode(self, request, response):
         mode = request.mode.strip().upper()
         v = self.params.values
-        now_ns = self.get_clock().now().nanoseconds
+        now_ns = self._now_ns()
         response.accepted, response.reason = True, ''
         try:
             limits = limits_from(v)
@@ -323,18 +343,35 @@ class TrajectoryPredictNode(Node):
             self.guard.drop('/encoder', 'non-finite position')
             return
         self.enc_az, self.enc_el = msg.az_deg, msg.el_deg
+        if self.lockstep:
+            t_ns = stamp_to_ns(msg.header.stamp)
+            self.gate.offer(t_ns, lambda: self._tick(msg.header.stamp))
 
-    def _tick(self) -> None:
+    def _tick(self, stamp=None) -> None:
         self.params.take_pending()
         with self._lock:
             if self._candidate is not None:
                 self.active, self._candidate = self._candidate, None
                 self.get_logger().info(f'{self.active.mode} {self.active.source} (re)started')
         a = self.active
-        now = self.get_clock().now()
-        s = a.profile.sample((now.nanoseconds - a.t0_ns) * 1e-9)
+        if stamp is None:
+            now = self.get_clock().now()
+            now_ns, stamp = now.nanoseconds, now.to_msg()
+        else:                                   # lock-step: the encoder tick's sim time
+            now_ns = stamp_to_ns(stamp)
+            self.lock_now_ns = now_ns
+            if a.t0_ns is None:
+                a.t0_ns = now_ns
+                if self.params.values['profile'] in TARGET_TYPES:   # plan from the sim epoch
+                    try:
+                        a.profile, a.unavoidable_error_mdeg = build_profile(
+                            self.params.values, self._utc_now(), self.enc_az)
+                    except ValueError as exc:
+                        self.last_error = str(exc)
+                        self.get_logger().error(f'cannot plan at the sim epoch: {exc}')
+        s = a.profile.sample((now_ns - a.t0_ns) * 1e-9)
         msg = PointingCommand()
-        msg.header.stamp = now.to_msg()
+        msg.header.stamp = stamp
         msg.header.frame_id = 'antenna'
         msg.mode, msg.source, msg.target = a.mode, a.source, a.target
         msg.az_deg, msg.el_deg = s.az_deg, s.el_deg

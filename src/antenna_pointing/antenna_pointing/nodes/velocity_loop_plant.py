@@ -28,6 +28,15 @@ two-motor torque bias (Fig. 11.20) and a plant-side velocity dither (eq 11.15), 
 tunable and validated by the core (e.g. a negative gap or alpha < 1 is refused with the reason).
   pub /joint_states       sensor_msgs/JointState              rad, rad/s (REP 103), servo rate
   pub /diagnostics        diagnostic_msgs/DiagnosticArray     1 Hz
+  pub /clock              rosgraph_msgs/Clock                 lock-step only: the sim time
+
+Lock-step simulation (`lockstep:=true`, Issue "run like a station"): no servo timer; the plant
+publishes /clock and the encoder sample of tick k (stamped with the sim time t_k = epoch + k dt),
+then waits until the velocity command answering that sample (its encoder_stamp = t_k) and, when
+`lockstep_wait_for` names it, the wind disturbance stamped t_k have arrived, steps one servo
+period and publishes tick k+1. Nothing moves between ticks, so a missing controller freezes the
+simulation (the safe state); a stalled tick is re-sent every `lockstep_resend_s` of wall time for
+nodes that join late, and the nodes ignore a tick they have already done.
 """
 from __future__ import annotations
 
@@ -39,17 +48,21 @@ try:  # added with the Ch. 11 drive model; absent until antenna_interfaces is re
 except ImportError:  # pragma: no cover
     DriveState = None
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from builtin_interfaces.msg import Time as TimeMsg
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy
+from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
 from antenna_pointing.core.drive import DEFAULT_MAX_MOTOR_TORQUE_NM
 from antenna_pointing.core.plant import PlantConfig, VelocityLoopPlant
 from antenna_pointing.core.track import TrackConfig, TrackModel
-from antenna_pointing.nodes.common import (DiagnosticState, InputGuard, LatencyStats,
-                                           ParameterBridge,
-                                           ParamSpec, StartupError, all_finite,
-                                           publish_diagnostics, run_node, stamp_to_s)
+from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, DiagnosticState, InputGuard,
+                                           LatencyStats, ParameterBridge, ParamSpec,
+                                           StartupError, all_finite, lockstep_wait_param,
+                                           parse_wait_for, publish_diagnostics, run_node,
+                                           stamp_to_ns, stamp_to_s, use_sim_time)
 
 NODE_NAME = 'velocity_loop_plant'
 #: A velocity command beyond this magnitude is not a command but garbage: dropped (deg/s).
@@ -151,6 +164,17 @@ DRIVE_PARAMS = [
               'internal rate).', min=0.01, max=10000.0),
 ]
 DRIVE_KEYS = tuple(p.name for p in DRIVE_PARAMS)
+LOCKSTEP_INPUTS = ('velocity_command', 'wind_disturbance')
+LOCKSTEP_PARAMS = [
+    LOCKSTEP_PARAM,
+    lockstep_wait_param('velocity_command', 'velocity_command (always), wind_disturbance'),
+    ParamSpec('lockstep_epoch_s', 1767225600.0, 'Lock-step only (read-only): sim time of tick 0, '
+              'Unix seconds (default 2026-01-01T00:00:00Z, so real targets are reproducible).',
+              min=1.0, max=4.0e9, read_only=True),
+    ParamSpec('lockstep_resend_s', 0.5, 'Lock-step only: re-send the current tick after this '
+              'much wall time without an answer (for nodes that start late).', min=0.01,
+              max=60.0),
+]
 PLANT_KEYS = ('model', 'velocity_loop', 'rate_limit_deg_s', 'accel_limit_deg_s2', 'limits_enabled',
               'encoder_resolution_deg', 'encoder_noise_deg', 'seed', 'rigid_inertia', 'rigid_ko') + DRIVE_KEYS
 
@@ -164,8 +188,8 @@ class VelocityLoopPlantNode(Node):
 
     def __init__(self):
         super().__init__(NODE_NAME)
-        self.params = ParameterBridge(self, PARAMS + TRACK_PARAMS + DRIVE_PARAMS,
-                                      self._validate)
+        self.params = ParameterBridge(self, PARAMS + TRACK_PARAMS + DRIVE_PARAMS
+                                      + LOCKSTEP_PARAMS, self._validate)
         v = self.params.values
         try:
             self.plant = VelocityLoopPlant(plant_config(v), az_deg=v['initial_az_deg'],
@@ -202,12 +226,78 @@ class VelocityLoopPlantNode(Node):
         self.create_subscription(WindDisturbance, 'wind_disturbance', self._on_wind, qos)
         self.wind: dict | None = None
         self.wind_rx_s = -1e18
-        self.timer = self.create_timer(self.dt_s, self._tick)
+        self.lockstep = v['lockstep']
+        if self.lockstep:
+            self._start_lockstep(v)
+        else:
+            self.timer = self.create_timer(self.dt_s, self._tick)
         self._start_inclinometer_timer(v['inclinometer_rate_hz'])
         self.create_timer(1.0, self._diagnostics)
         self.get_logger().info(
             f'{v["model"]} plant at {v["servo_rate_hz"]:g} Hz servo / '
-            f'{v["internal_rate_hz"]:g} Hz internal rate; braked until commands arrive')
+            f'{v["internal_rate_hz"]:g} Hz internal rate; '
+            + (f'lock-step, awaiting {", ".join(self.wait_for)} each tick' if self.lockstep
+               else 'braked until commands arrive'))
+
+    # -- lock-step --------------------------------------------------------------------------
+    def _start_lockstep(self, v: dict) -> None:
+        self.wait_for = ('velocity_command',) + tuple(
+            x for x in parse_wait_for(v['lockstep_wait_for'], LOCKSTEP_INPUTS)
+            if x != 'velocity_command')
+        use_sim_time(self)
+        self.pub_clock = self.create_publisher(ClockMsg, '/clock', 10)
+        self.tick_ns = int(round(self.dt_s * 1e9))
+        self.sim_ns = int(round(v['lockstep_epoch_s'] * 1e9))
+        self.lock_wind_ns = -1
+        self.lock_sent_wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self.lock_sent_ns = 0
+        self.lock_resends = 0
+        self.lock_wall_t0 = None
+        self.lock_sim_t0_ns = self.sim_ns
+        # the sample of tick 0 (the antenna at rest at its initial position)
+        self._publish_tick(self.plant.step(0.0, 0.0, 0.0))
+        self.create_timer(0.05, self._lockstep_resend,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _publish_tick(self, sample, resend: bool = False) -> None:
+        stamp = TimeMsg(sec=self.sim_ns // 1_000_000_000, nanosec=self.sim_ns % 1_000_000_000)
+        self.pub_clock.publish(ClockMsg(clock=stamp))
+        self._publish_sample(sample, stamp, new_tick=not resend)
+        self.last_enc_stamp_ns = self.sim_ns
+        self.answered = False
+        self.lock_sent_ns = self.lock_sent_wall.now().nanoseconds
+
+    def _lockstep_resend(self) -> None:
+        now = self.lock_sent_wall.now().nanoseconds
+        if (now - self.lock_sent_ns) * 1e-9 < self.params.values['lockstep_resend_s']:
+            return
+        self.lock_resends += 1
+        answered = self.answered
+        self._publish_tick(self.last_sample_raw, resend=True)
+        self.answered = answered
+
+    def _lockstep_advance(self) -> None:
+        """Step one servo period once every awaited answer to the current tick is in."""
+        if not self.answered:
+            return
+        if 'wind_disturbance' in self.wait_for and self.lock_wind_ns < self.sim_ns:
+            return
+        if self.lock_wall_t0 is None:
+            self.lock_wall_t0 = self.lock_sent_wall.now().nanoseconds
+        self.latency.add((self.lock_sent_wall.now().nanoseconds - self.lock_sent_ns) * 1e-9)
+        self._apply_params()
+        self.braking = False
+        s = self.plant.step(self.cmd_az, self.cmd_el, self.dt_s, brake=False,
+                            disturbance=self.wind)
+        self.sim_ns += self.tick_ns
+        self._publish_tick(s)
+
+    def sim_speed(self) -> float:
+        """Sim seconds per wall second since the first lock-step tick."""
+        if self.lock_wall_t0 is None:
+            return 0.0
+        wall = (self.lock_sent_wall.now().nanoseconds - self.lock_wall_t0) * 1e-9
+        return (self.sim_ns - self.lock_sim_t0_ns) * 1e-9 / wall if wall > 0 else 0.0
 
     # -- parameters -------------------------------------------------------------------------
     def _validate(self, candidate: dict, changes: dict) -> str | None:
@@ -274,6 +364,12 @@ class VelocityLoopPlantNode(Node):
             self.guard.drop('/velocity_command',
                             f'rate beyond {MAX_ACCEPTED_RATE_DEG_S} deg/s')
             return
+        if self.lockstep:
+            if stamp_to_ns(msg.encoder_stamp) == self.last_enc_stamp_ns and not self.answered:
+                self.cmd_az, self.cmd_el = msg.az_rate_deg_s, msg.el_rate_deg_s
+                self.answered = True
+                self._lockstep_advance()
+            return
         self.cmd_az = msg.az_rate_deg_s
         self.cmd_el = msg.el_rate_deg_s
         self.last_cmd_time = self.get_clock().now().nanoseconds * 1e-9
@@ -299,6 +395,11 @@ class VelocityLoopPlantNode(Node):
                      'az_velocity_deg_s': msg.az_velocity_deg_s,
                      'el_velocity_deg_s': msg.el_velocity_deg_s}
         self.wind_rx_s = self.get_clock().now().nanoseconds * 1e-9
+        if self.lockstep:
+            t_ns = stamp_to_ns(msg.header.stamp)
+            if t_ns > self.lock_wind_ns:
+                self.lock_wind_ns = t_ns
+            self._lockstep_advance()
 
     # -- servo tick -------------------------------------------------------------------------
     def _tick(self) -> None:
@@ -323,12 +424,19 @@ class VelocityLoopPlantNode(Node):
             else None
         s = self.plant.step(self.cmd_az, self.cmd_el, self.dt_s, brake=self.braking,
                             disturbance=wind)
+        self._publish_sample(s, now.to_msg())
+        self.last_enc_stamp_ns = now.nanoseconds
+        self.answered = False
+
+    def _publish_sample(self, s, stamp, new_tick: bool = True) -> None:
+        """Encoder, drive state and joint states of one plant sample, stamped `stamp`."""
+        self.last_sample_raw = s
         self.last_sample = s
         if self.track_enabled:
             s = self.track.apply_to_sample(s)
-        self.tick += 1
+        self.tick += int(new_tick)
         msg = EncoderState()
-        msg.header.stamp = now.to_msg()
+        msg.header.stamp = stamp
         msg.header.frame_id = 'antenna'
         msg.tick = self.tick
         msg.az_deg, msg.el_deg = s.az_deg, s.el_deg
@@ -339,8 +447,6 @@ class VelocityLoopPlantNode(Node):
         msg.az_accel_limited, msg.el_accel_limited = s.az_accel_limited, s.el_accel_limited
         self.pub_enc.publish(msg)
         self._publish_drive_state(msg.header)
-        self.last_enc_stamp_ns = now.nanoseconds
-        self.answered = False
         js = JointState()
         js.header = msg.header
         js.name = ['azimuth', 'elevation']
@@ -371,6 +477,22 @@ class VelocityLoopPlantNode(Node):
         self.pub_drive.publish(m)
 
     def _diagnostics(self) -> None:
+        if self.lockstep:
+            waiting = [x for x in self.wait_for if (x == 'velocity_command' and not self.answered)
+                       or (x == 'wind_disturbance' and self.lock_wind_ns < self.sim_ns)]
+            st = DiagnosticState(DiagnosticStatus.OK, 'lock-step: ' + (
+                'waiting for ' + ', '.join(waiting) if waiting else 'stepping'))
+            st.values = {'lockstep': True, 'ticks': self.tick,
+                         'sim_time_s': f'{(self.sim_ns - self.lock_sim_t0_ns) * 1e-9:.3f}',
+                         'sim_speed_x_real_time': f'{self.sim_speed():.2f}',
+                         'lockstep_waiting_for': ','.join(waiting),
+                         'lockstep_resends': self.lock_resends,
+                         'model': self.params.values['model'],
+                         'track_enabled': self.track_enabled}
+            st.values.update({k.replace('latency', 'tick_round_trip'): v
+                              for k, v in self.latency.summary().items()})
+            publish_diagnostics(self, self.pub_diag, NODE_NAME, st, self.guard, self.params)
+            return
         if self.braking:
             st = DiagnosticState(DiagnosticStatus.WARN, 'braking: no velocity command')
         else:

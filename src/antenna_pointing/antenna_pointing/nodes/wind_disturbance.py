@@ -39,13 +39,16 @@ from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from antenna_pointing.core import wind
-from antenna_pointing.nodes.common import (DiagnosticState, InputGuard, ParameterBridge,
+from antenna_pointing.core.lockstep import wind_disturbance
+from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, LockstepGate, stamp_to_ns,
+                                           use_sim_time, DiagnosticState, InputGuard, ParameterBridge,
                                            ParamSpec, StartupError, all_finite,
                                            publish_diagnostics, run_node)
 
 NODE_NAME = 'wind_disturbance'
 
 PARAMS = [
+    LOCKSTEP_PARAM,
     ParamSpec('mean_speed_m_s', wind.kmh_to_m_s(32.0), 'Mean wind speed v_m (m/s), canonical '
               '(Table 5.2: 32 km/h = 8.89 m/s).', min=0.0, max=100.0),
     ParamSpec('mean_speed_kmh', -1.0, 'Convenience: mean wind speed in km/h; -1 = unused. When set '
@@ -111,7 +114,14 @@ class WindDisturbanceNode(Node):
         self.pub = self.create_publisher(WindDisturbance, 'wind_disturbance', qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
         self.create_subscription(EncoderState, 'encoder', self._on_encoder, qos)
-        self.create_timer(self.dt_s, self._tick)
+        self.lockstep = v['lockstep']
+        if self.lockstep:
+            # one gust step per /encoder tick, stamped with it (output_rate_hz = servo rate)
+            use_sim_time(self)
+            self.gate = LockstepGate(())
+            self.lock_last_ns = None
+        else:
+            self.create_timer(self.dt_s, self._tick)
         self.create_timer(1.0, self._diagnostics)
         self.get_logger().info(
             f'wind {v["mean_speed_m_s"]:.3g} m/s from {v["direction_deg"]:g} deg, gust model '
@@ -161,28 +171,36 @@ class WindDisturbanceNode(Node):
             return
         self.az_deg, self.el_deg = msg.az_deg, msg.el_deg
         self.encoder_seen = True
+        if self.lockstep:
+            t_ns = stamp_to_ns(msg.header.stamp)
+            self.gate.offer(t_ns, lambda: self._lockstep_tick(t_ns, msg.header.stamp))
+
+    def _lockstep_tick(self, t_ns: int, stamp) -> None:
+        if self.lock_last_ns is not None and \
+                abs((t_ns - self.lock_last_ns) * 1e-9 - self.dt_s) > 1e-6:
+            self.get_logger().warning(
+                f'lock-step: encoder period {(t_ns - self.lock_last_ns) * 1e-9:g} s differs '
+                f'from 1/output_rate_hz = {self.dt_s:g} s: the gust spectrum is off',
+                throttle_duration_sec=10.0)
+        self.lock_last_ns = t_ns
+        self._tick(stamp)
 
     # -- output -----------------------------------------------------------------------------
-    def _tick(self) -> None:
+    def _tick(self, stamp=None) -> None:
         self._apply_params()
         v = self.params.values
         msg = WindDisturbance()
-        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.stamp = self.get_clock().now().to_msg() if stamp is None else stamp
         msg.header.frame_id = 'antenna'
         msg.mean_speed_m_s = float(v['mean_speed_m_s'])
         msg.direction_deg = float(v['direction_deg'])
         msg.gust_model = int(v['gust_model'])
-        taz = tel = 0.0
-        if v['steady_enabled']:
-            taz, tel = self.steady.torques(self.az_deg, self.el_deg)
-        g = self.gusts.step()                   # the noise stream runs even when disabled
-        if v['gusts_enabled']:
-            taz += g['az_torque_nm']
-            tel += g['el_torque_nm']
-            msg.az_velocity_deg_s = float(g['az_velocity_deg_s'])
-            msg.el_velocity_deg_s = float(g['el_velocity_deg_s'])
-            msg.dish_force_n = float(g['dish_force_n'])
-        msg.az_torque_nm, msg.el_torque_nm = float(taz), float(tel)
+        w = wind_disturbance(self.steady, self.gusts, self.az_deg, self.el_deg,
+                             v['steady_enabled'], v['gusts_enabled'])
+        msg.az_velocity_deg_s, msg.el_velocity_deg_s = w['az_velocity_deg_s'], \
+            w['el_velocity_deg_s']
+        msg.dish_force_n = w['dish_force_n']
+        msg.az_torque_nm, msg.el_torque_nm = w['az_torque_nm'], w['el_torque_nm']
         self.pub.publish(msg)
         self.published += 1
 
