@@ -176,3 +176,26 @@ def wait_until(predicate: Callable[[], bool], timeout: float, period: float = 0.
             return True
         time.sleep(period)
     return bool(predicate())
+
+
+def sim_s(msg) -> float:
+    """A message's header stamp in seconds (in lock-step: sim time)."""
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+
+def stamped_between(rec: Received, t_from: float, t_to: float) -> list:
+    """Messages of `rec` stamped in [t_from, t_to) s (lock-step windows in sim time)."""
+    with rec.lock:
+        return [m for m in rec.msgs if t_from <= sim_s(m) < t_to]
+
+
+def start_lockstep_loop(loop: 'RosLoop', nodes: dict[str, dict], plant: dict,
+                        timeout: float = 30.0) -> None:
+    """Start `nodes` (name -> params) with lockstep:=true, then the plant (the clock) once the
+    probe hears the controller, so the test sees the loop from tick 0."""
+    for name, params in nodes.items():
+        loop.start(name, {'lockstep': True, **params})
+    if 'position_controller' in nodes:
+        assert wait_until(lambda: loop.node.count_publishers('/servo_state') >= 1, timeout)
+        time.sleep(0.5)
+    loop.start('velocity_loop_plant', {'lockstep': True, **plant})

@@ -15,7 +15,7 @@ from antenna_interfaces.msg import DriveState, ServoState
 
 from antenna_pointing.core.scenarios_drive import (DITHER_AMPLITUDE_DEG_S, DITHER_FREQUENCY_HZ,
                                                    GBT_LIKE, TRACK_RATE_DEG_S)
-from ros_harness import wait_until
+from ros_harness import sim_s, stamped_between, start_lockstep_loop, wait_until
 
 pytestmark = pytest.mark.integration
 
@@ -30,31 +30,26 @@ def peak_error(msgs):
 
 
 def test_dither_at_runtime_lowers_low_rate_tracking_error(ros_loop):
-    servo = ros_loop.subscribe(ServoState, '/servo_state')
+    """In lock-step (sim time: the same physics, faster than real time, deterministic)."""
+    servo = ros_loop.subscribe(ServoState, '/servo_state', depth=1000)
     drive = ros_loop.subscribe(DriveState, '/drive_state')
-    ros_loop.start('velocity_loop_plant', PLANT)
-    ros_loop.start('position_controller', CONTROLLER)
-    ros_loop.start('trajectory_predict', {'profile': 'ramp',
-                                          'ramp_az_rate_deg_s': TRACK_RATE_DEG_S,
-                                          'ramp_el_rate_deg_s': 0.0})
+    start_lockstep_loop(ros_loop, {
+        'position_controller': CONTROLLER,
+        'trajectory_predict': {'profile': 'ramp', 'ramp_az_rate_deg_s': TRACK_RATE_DEG_S,
+                               'ramp_el_rate_deg_s': 0.0}}, PLANT)
     assert wait_until(lambda: servo.last() is not None and servo.last().mode == 'TRACK', 30.0), \
         ros_loop.log('position_controller')[-2000:] + ros_loop.log('velocity_loop_plant')[-2000:]
-    time.sleep(10.0)                                   # acquisition transient
-    t0 = time.monotonic()
-    time.sleep(7.0)
-    without = peak_error(servo.since(t0))
+    t0 = sim_s(servo.last()) + 10.0                    # after the acquisition transient
+    assert wait_until(lambda: sim_s(servo.last()) >= t0 + 7.0, 60.0)
+    without = peak_error(stamped_between(servo, t0, t0 + 7.0))
     d = drive.last()
     assert d is not None and d.az_active and not d.el_active
     assert d.az_friction_regime in ('moving', 'stuck', 'breakaway')
     r = ros_loop.set_params('velocity_loop_plant', {'dither_enabled': True})
     assert r[0].successful, r[0].reason
-    # enabling the dither releases the torque wound up against stiction: a transient of a few
-    # mdeg that the slow PI integral (ki 0.06) removes in ~25 s (batch: same behaviour)
-    time.sleep(25.0)
-    t1 = time.monotonic()
-    time.sleep(7.0)
-    with_dither = peak_error(servo.since(t1))
-    # batch: dither on from the start 1.3 -> 0.06 mdeg; switched on at runtime ~1.5 -> 0.3
+    t1 = sim_s(servo.last()) + 25.0
+    assert wait_until(lambda: sim_s(servo.last()) >= t1 + 7.0, 120.0)
+    with_dither = peak_error(stamped_between(servo, t1, t1 + 7.0))
     assert without > 0.5, f'friction should cause stick-slip error (got {without:.3f} mdeg)'
     assert with_dither < 0.5 * without, (without, with_dither)
 

@@ -11,7 +11,7 @@ import time
 import pytest
 from antenna_interfaces.msg import EncoderState, PointingCommand, RfBeamError
 
-from ros_harness import wait_until
+from ros_harness import sim_s, stamped_between, start_lockstep_loop, wait_until
 
 pytestmark = pytest.mark.integration
 
@@ -44,44 +44,41 @@ def window_stats(errs, period_s=None):
 
 
 def test_rf_closed_loop_conscan_then_monopulse_and_bad_params(ros_loop):
-    enc = ros_loop.subscribe(EncoderState, '/encoder')
+    """In lock-step: the controller awaits the rf_sensor correction of each tick."""
+    enc = ros_loop.subscribe(EncoderState, '/encoder', depth=1000)
     cmds = ros_loop.subscribe(PointingCommand, '/pointing_command')
-    rfe = ros_loop.subscribe(RfBeamError, '/rf_beam_error')
-    ros_loop.start('velocity_loop_plant', {'model': 'dsn34m'})
-    ros_loop.start('position_controller', {'kp': 0.6, 'ki': 0.06})
-    ros_loop.start('trajectory_predict', {'profile': 'fixed', 'az_deg': 0.0, 'el_deg': EL0})
-    ros_loop.start('rf_sensor', {'mode': 'conscan', 'closed_loop': True,
-                                 'scan_period_s': PERIOD, 'conscan_radius_mdeg': RADIUS,
-                                 'target_offset_el_mdeg': OFF_EL,
-                                 'target_offset_xel_mdeg': OFF_XEL})
+    rfe = ros_loop.subscribe(RfBeamError, '/rf_beam_error', depth=1000)
+    start_lockstep_loop(ros_loop, {
+        'position_controller': {'kp': 0.6, 'ki': 0.06,
+                                'lockstep_wait_for': 'pointing_command,rf_sensor'},
+        'trajectory_predict': {'profile': 'fixed', 'az_deg': 0.0, 'el_deg': EL0},
+        'rf_sensor': {'mode': 'conscan', 'closed_loop': True, 'scan_period_s': PERIOD,
+                      'conscan_radius_mdeg': RADIUS, 'target_offset_el_mdeg': OFF_EL,
+                      'target_offset_xel_mdeg': OFF_XEL}}, {'model': 'dsn34m'})
     assert wait_until(lambda: len(rfe) > 10 and cmds.last() is not None, 30.0), (
         'rf_sensor not running:\n' + ros_loop.log('rf_sensor')[-3000:])
     cmd = cmds.last()
-    t_start = time.monotonic()
-    time.sleep(1.0)
-    first = true_errors(enc.since(t_start), cmd)
+    now = lambda: sim_s(enc.last())                     # noqa: E731  (sim time)
+    t_start = now()
+    first = true_errors(stamped_between(enc, t_start, t_start + 1.0), cmd)
     assert math.hypot(first[0][1], first[0][2]) > 4.0        # initially 5 mdeg off target
-    # conscan: estimates at the end of each 10-s circle; two circles to converge
-    time.sleep(2.0 * PERIOD)
-    t0 = time.monotonic()
-    time.sleep(PERIOD + 1.0)
-    centre, peak = window_stats(true_errors(enc.since(t0), cmd), PERIOD)
+    t0 = t_start + 2.0 * PERIOD + 1.0
+    assert wait_until(lambda: now() >= t0 + PERIOD + 1.0, 120.0)
+    centre, peak = window_stats(true_errors(stamped_between(enc, t0, t0 + PERIOD + 1.0), cmd),
+                                PERIOD)
     assert centre < 0.2 * RADIUS, f'scan centre error {centre:.3f} mdeg'
-    # the beam circles the target at the (position-loop attenuated) scan radius
     assert peak < 1.3 * RADIUS, f'peak true error {peak:.3f} mdeg'
-    assert any(m.valid and m.method == 'conscan' for m in rfe.since(t0))
+    assert any(m.valid and m.method == 'conscan'
+               for m in stamped_between(rfe, t0, t0 + PERIOD + 1.0))
 
-    # switch to monopulse at runtime: the scan stops, the loop stays on target
     res = ros_loop.set_params('rf_sensor', {'mode': 'monopulse', 'rf_gain': 0.75})
     assert all(r.successful for r in res), [r.reason for r in res]
-    time.sleep(5.0)
-    t1 = time.monotonic()
-    time.sleep(3.0)
-    centre, peak = window_stats(true_errors(enc.since(t1), cmd))
+    t1 = now() + 5.0
+    assert wait_until(lambda: now() >= t1 + 3.0, 60.0)
+    centre, peak = window_stats(true_errors(stamped_between(enc, t1, t1 + 3.0), cmd))
     assert peak < 0.3, f'monopulse: true error {peak:.3f} mdeg'
-    assert all(m.method == 'monopulse' for m in rfe.since(t1))
+    assert all(m.method == 'monopulse' for m in stamped_between(rfe, t1, t1 + 3.0))
 
-    # bad parameters are rejected with reasons; the node keeps running
     bad = [({'conscan_radius_mdeg': 20.0}, 'beamwidth'),
            ({'scan_period_s': -5.0}, 'period'),
            ({'rf_gain': math.nan}, 'rf_gain'),

@@ -8,7 +8,7 @@ import pytest
 from antenna_interfaces.msg import ServoState
 from diagnostic_msgs.msg import DiagnosticArray
 
-from ros_harness import wait_until
+from ros_harness import sim_s, stamped_between, start_lockstep_loop, wait_until
 
 pytestmark = pytest.mark.integration
 
@@ -18,27 +18,27 @@ def rms(xs):
 
 
 def test_servo_error_grows_with_wind_speed(ros_loop):
-    servo = ros_loop.subscribe(ServoState, '/servo_state')
-    ros_loop.start('velocity_loop_plant', {'model': 'dsn34m'})
-    ros_loop.start('position_controller', {'kp': 0.6, 'ki': 0.06})
-    ros_loop.start('trajectory_predict', {'profile': 'fixed', 'az_deg': 0.0, 'el_deg': 45.0})
-    ros_loop.start('wind_disturbance', {'mean_speed_kmh': 16.0, 'gust_model': 2,
-                                        'steady_enabled': False, 'seed': 3})
+    """In lock-step: the plant awaits the wind of each tick (sim time, deterministic)."""
+    servo = ros_loop.subscribe(ServoState, '/servo_state', depth=1000)
+    start_lockstep_loop(ros_loop, {
+        'position_controller': {'kp': 0.6, 'ki': 0.06},
+        'trajectory_predict': {'profile': 'fixed', 'az_deg': 0.0, 'el_deg': 45.0},
+        'wind_disturbance': {'mean_speed_kmh': 16.0, 'gust_model': 2, 'steady_enabled': False,
+                             'seed': 3}},
+        {'model': 'dsn34m', 'lockstep_wait_for': 'velocity_command,wind_disturbance'})
     assert wait_until(lambda: servo.last() is not None and servo.last().mode == 'TRACK', 60.0)
-    time.sleep(3.0)
-    t0 = time.monotonic()
-    time.sleep(8.0)
-    slow = servo.since(t0)
+    t0 = sim_s(servo.last()) + 3.0
+    assert wait_until(lambda: sim_s(servo.last()) >= t0 + 8.0, 60.0)
+    slow = stamped_between(servo, t0, t0 + 8.0)
     res = ros_loop.set_params('wind_disturbance', {'mean_speed_kmh': 32.0})
     assert res[0].successful, res[0].reason
-    time.sleep(3.0)
-    t1 = time.monotonic()
-    time.sleep(8.0)
-    fast = servo.since(t1)
+    t1 = sim_s(servo.last()) + 3.0
+    assert wait_until(lambda: sim_s(servo.last()) >= t1 + 8.0, 60.0)
+    fast = stamped_between(servo, t1, t1 + 8.0)
+    assert len(slow) > 350 and len(fast) > 350          # ~400 ticks each
     e_slow = rms([m.el.servo_error_mdeg for m in slow])
     e_fast = rms([m.el.servo_error_mdeg for m in fast])
     assert e_slow > 0.01, 'the wind must move the antenna'
-    # servo error ~ v^2 (Ch. 5.2): twice the speed, about four times the error (random series)
     assert 2.0 < e_fast / e_slow < 8.0, (e_slow, e_fast)
 
 
