@@ -23,7 +23,7 @@ PY_DEPS := numpy scipy control slycot matplotlib pyyaml pytest scikit-build-core
 
 SOURCES := $(shell find src antenna_interfaces -type f -not -path '*/__pycache__/*' 2>/dev/null) pyproject.toml
 
-.PHONY: all venv install demo test bench scenarios clean distclean
+.PHONY: all venv install demo test bench soak scenarios clean distclean
 
 all: install
 
@@ -54,6 +54,11 @@ test: install
 
 bench: install
 	$(ISOLATED) $(PY) -m antenna_pointing.bench $(BENCH_ARGS)
+
+# one-hour real-time run of the six-node loop: memory growth per node and missed ticks
+SOAK_S ?= 3600
+soak: install
+	$(ISOLATED) $(PY) -m antenna_pointing.bench --soak $(SOAK_S) $(BENCH_ARGS)
 
 scenarios: install
 	$(PY) -m antenna_pointing.cli scenario list

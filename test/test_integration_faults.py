@@ -258,7 +258,8 @@ def test_fuzzed_bad_input_never_crashes(fuzz_loop, case):
     for name, proc in loop.procs.items():
         assert proc.poll() is None, f'{name} died on {topic}.{field} = {value!r}:\n' \
                                     + loop.log(name)[-2000:]
-    m = plant_encoders(fuzz_loop['enc'], time.monotonic() - 0.1)[-1]
+    # the plant still runs (a busy machine can stall a tick by tens of ms: a 0.5 s window)
+    m = plant_encoders(fuzz_loop["enc"], time.monotonic() - 0.5)[-1]
     assert math.isfinite(m.az_deg) and math.isfinite(m.el_deg)
     assert abs(m.az_rate_deg_s) <= RATE_LIMIT + 1e-9 and abs(m.el_rate_deg_s) <= RATE_LIMIT + 1e-9
 

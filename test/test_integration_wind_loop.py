@@ -43,29 +43,33 @@ def test_servo_error_grows_with_wind_speed(ros_loop):
 
 
 def test_wind_stow_engages_and_releases_with_hysteresis(ros_loop):
-    servo = ros_loop.subscribe(ServoState, '/servo_state')
+    """In lock-step: the stow slews and the release hold time run in sim time."""
+    servo = ros_loop.subscribe(ServoState, '/servo_state', depth=1000)
     diags = ros_loop.subscribe(DiagnosticArray, '/diagnostics')
-    ros_loop.start('velocity_loop_plant', {'model': 'dsn34m'})
-    ros_loop.start('position_controller', {'stow_wind_speed_m_s': 10.0,
-                                           'stow_release_wind_speed_m_s': 7.0,
-                                           'stow_release_hold_s': 3.0, 'stow_el_deg': 50.0})
-    ros_loop.start('trajectory_predict', {'profile': 'fixed', 'az_deg': 0.0, 'el_deg': 45.0})
-    ros_loop.start('wind_disturbance', {'mean_speed_m_s': 5.0, 'gusts_enabled': False,
-                                        'steady_enabled': False})
+    start_lockstep_loop(ros_loop, {
+        'position_controller': {'stow_wind_speed_m_s': 10.0, 'stow_release_wind_speed_m_s': 7.0,
+                                'stow_release_hold_s': 3.0, 'stow_el_deg': 50.0},
+        'trajectory_predict': {'profile': 'fixed', 'az_deg': 0.0, 'el_deg': 45.0},
+        'wind_disturbance': {'mean_speed_m_s': 5.0, 'gusts_enabled': False,
+                             'steady_enabled': False}},
+        {'model': 'dsn34m', 'lockstep_wait_for': 'velocity_command,wind_disturbance'})
     assert wait_until(lambda: servo.last() is not None and servo.last().mode == 'TRACK', 60.0)
     assert ros_loop.set_params('wind_disturbance', {'mean_speed_m_s': 12.0})[0].successful
     assert wait_until(lambda: servo.last().mode == 'STOW', 5.0), 'stow must engage above 10 m/s'
     assert servo.last().el.command_deg == pytest.approx(50.0)
     assert wait_until(lambda: abs(servo.last().el.encoder_deg - 50.0) < 0.01, 40.0)
-    # between the thresholds: stays stowed
     assert ros_loop.set_params('wind_disturbance', {'mean_speed_m_s': 8.5})[0].successful
-    time.sleep(4.0)
-    assert servo.last().mode == 'STOW'
-    # below the release speed for the hold time: tracking again
+    t_hold = sim_s(servo.last())
+    assert wait_until(lambda: sim_s(servo.last()) >= t_hold + 4.0, 20.0)
+    assert all(m.mode == 'STOW' for m in stamped_between(servo, t_hold, t_hold + 4.0))
     assert ros_loop.set_params('wind_disturbance', {'mean_speed_m_s': 5.0})[0].successful
-    t_calm = time.monotonic()
+    t_calm = sim_s(servo.last())
     assert wait_until(lambda: servo.last().mode == 'TRACK', 10.0)
-    assert time.monotonic() - t_calm >= 2.5, 'released before the hold time'
+    t_release = next(sim_s(m) for m in stamped_between(servo, t_calm, 1e12)
+                     if m.mode == 'TRACK')
+    # t_calm is the probe's latest tick when the change was accepted: a few ticks either way
+    assert 2.8 <= t_release - t_calm <= 3.6, ('release after the 3-s hold time (sim time)',
+                                              t_release - t_calm)
     assert wait_until(lambda: abs(servo.last().el.encoder_deg - 45.0) < 0.01, 40.0)
     stow_diag = [kv.value for a in diags.msgs for st in a.status
                  if st.name == 'position_controller' for kv in st.values

@@ -1,14 +1,20 @@
 """`make bench`: real-time loop latency, jitter, missed ticks, memory; batch speed.
 
-For each servo rate (default 50 Hz and 200 Hz):
+For each servo rate (default 50, 100 and 200 Hz):
   * floor: a bare two-process rclpy echo (ping EncoderState -> pong VelocityCommand), the same
     two hops and message types as the loop, measured in the same run;
-  * loop: velocity_loop_plant + position_controller + trajectory_predict as separate processes in
-    real time; latency = encoder published -> its velocity command received by the plant (measured
-    in the plant), tick jitter, missed ticks (encoder samples not answered before the next tick),
-    CPU and peak memory (VmHWM) per node.
-Then the batch speed of the 34-m two-axis loop (plant at 1 kHz internal rate + PI controller, the
-objects the nodes step) in simulated seconds per wall second, on one core.
+  * loop: all six nodes (plant, controller, trajectory, wind, rf_sensor conscan, tlc_lookup) as
+    separate processes in real time (default 10 minutes per rate); latency = encoder published
+    -> its velocity command received by the plant (measured in the plant), tick jitter, missed
+    ticks (encoder samples not answered before the next tick), CPU and peak memory (VmHWM) per
+    node.
+Then the lock-step speed of the six-node loop (sim seconds per wall second), the batch speed of
+the 34-m two-axis loop (plant at 1 kHz internal rate + PI controller, the objects the nodes
+step) in simulated seconds per wall second on one core, and the controller tick costs.
+
+`--soak S` (`make soak`): one 50 Hz six-node real-time run of S seconds (default 3600) sampling
+every node's resident memory each minute: memory growth per node (last sample over the sample
+at 5 minutes; aim < 5 %) and missed ticks; artifacts/soak.json and soak.md.
 
 Results: printed, and written to artifacts/bench.json and artifacts/bench.md (copy into
 BENCHMARKS.md with the machine description).
@@ -26,7 +32,11 @@ import threading
 import time
 from pathlib import Path
 
-NODES = ('velocity_loop_plant', 'position_controller', 'trajectory_predict')
+NODES = ('velocity_loop_plant', 'position_controller', 'trajectory_predict', 'wind_disturbance',
+         'rf_sensor', 'tlc_lookup')
+SHORT = {'velocity_loop_plant': 'plant', 'position_controller': 'controller',
+         'trajectory_predict': 'trajectory', 'wind_disturbance': 'wind', 'rf_sensor': 'rf',
+         'tlc_lookup': 'tlc'}
 
 
 def _percentiles(xs):
@@ -141,23 +151,59 @@ def _proc_stats(pid: int) -> dict:
     return st
 
 
-def run_loop(rate_hz: float, duration_s: float, env, log_dir: Path) -> dict:
-    import rclpy
-    from diagnostic_msgs.msg import DiagnosticArray
-    from antenna_interfaces.msg import ServoState
+def node_args(rate_hz: float, lockstep: bool = False) -> dict[str, list[str]]:
+    """`--ros-args` of the six nodes at `rate_hz` (every node at the servo rate)."""
     rate = f'{rate_hz:.1f}'
+    p = lambda **kw: [x for k, v in kw.items() for x in ('-p', f'{k}:={v}')]  # noqa: E731
     args = {
-        'velocity_loop_plant': ['-p', f'servo_rate_hz:={rate}', '-p', 'model:=dsn34m'],
-        'position_controller': ['-p', f'servo_rate_hz:={rate}'],
-        'trajectory_predict': ['-p', f'publish_rate_hz:={rate}', '-p', 'profile:=sine',
-                               '-p', 'sine_az_amplitude_deg:=2.0', '-p', 'sine_period_s:=120.0'],
+        'velocity_loop_plant': p(servo_rate_hz=rate, model='dsn34m', track_enabled='true'),
+        'position_controller': p(servo_rate_hz=rate),
+        'trajectory_predict': p(publish_rate_hz=rate, profile='sine', sine_az_amplitude_deg=2.0,
+                                sine_period_s=120.0),
+        'wind_disturbance': p(output_rate_hz=rate, mean_speed_kmh=16.0),
+        'rf_sensor': p(servo_rate_hz=rate, mode='conscan', closed_loop='true',
+                       scan_period_s=20.0),
+        'tlc_lookup': [],
     }
+    if lockstep:
+        for n in args:
+            args[n] += p(lockstep='true')
+        args['velocity_loop_plant'] += p(lockstep_wait_for='velocity_command,wind_disturbance')
+        args['position_controller'] += p(lockstep_wait_for='pointing_command,rf_sensor,'
+                                                           'tlc_lookup')
+    return args
+
+
+def start_nodes(args, env, log_dir: Path, tag: str, order=NODES) -> dict:
     procs = {}
-    for n in NODES:
-        log = open(log_dir / f'bench_{n}_{int(rate_hz)}.log', 'wb')
+    for n in order:
+        log = open(log_dir / f'bench_{n}_{tag}.log', 'wb')
         procs[n] = subprocess.Popen([sys.executable, '-m', f'antenna_pointing.nodes.{n}',
                                      '--ros-args'] + args[n], env=env, stdout=log,
                                     stderr=subprocess.STDOUT)
+    return procs
+
+
+def stop_nodes(procs) -> dict:
+    for p in procs.values():
+        p.send_signal(signal.SIGINT)
+    codes = {}
+    for n, p in procs.items():
+        try:
+            codes[n] = p.wait(10)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            codes[n] = p.wait(5)
+    return codes
+
+
+def run_loop(rate_hz: float, duration_s: float, env, log_dir: Path,
+             samples: list | None = None) -> dict:
+    """The six-node loop in real time; `samples`: append (t, {node: VmRSS MB}) each minute."""
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from antenna_interfaces.msg import ServoState
+    procs = start_nodes(node_args(rate_hz), env, log_dir, f'{int(rate_hz)}')
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     node = rclpy.create_node('bench_monitor', context=ctx)
@@ -180,21 +226,19 @@ def run_loop(rate_hz: float, duration_s: float, env, log_dir: Path) -> dict:
     time.sleep(2.0)
     base = dict(diag.get('velocity_loop_plant', {}))
     cpu0 = {n: _proc_stats(p.pid).get('cpu_s', 0.0) for n, p in procs.items()}
-    time.sleep(duration_s)
+    t_run = time.monotonic()
+    while time.monotonic() - t_run < duration_s:
+        if samples is not None:
+            samples.append((time.monotonic() - t_run,
+                            {n: _proc_stats(p.pid).get('VmRSS', float('nan'))
+                             for n, p in procs.items()}))
+        time.sleep(min(60.0, max(0.0, duration_s - (time.monotonic() - t_run))))
     time.sleep(1.2)   # one more diagnostics period
     plant = dict(diag.get('velocity_loop_plant', {}))
     stats = {n: _proc_stats(p.pid) for n, p in procs.items()}
     for n in procs:
         stats[n]['cpu_pct'] = 100.0 * (stats[n].get('cpu_s', 0.0) - cpu0[n]) / (duration_s + 1.2)
-    for p in procs.values():
-        p.send_signal(signal.SIGINT)
-    codes = {}
-    for n, p in procs.items():
-        try:
-            codes[n] = p.wait(10)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            codes[n] = p.wait(5)
+    codes = stop_nodes(procs)
     stop.set()
     th.join(2)
     ex.shutdown()
@@ -212,6 +256,72 @@ def run_loop(rate_hz: float, duration_s: float, env, log_dir: Path) -> dict:
         'ticks': int(plant.get('ticks', 0)) - int(base.get('ticks', 0)),
         'nodes': stats, 'exit_codes': codes,
     }
+
+
+def run_lockstep(sim_s: float, env, log_dir: Path, rate_hz: float = 50.0) -> dict:
+    """The six-node loop in lock-step for `sim_s` sim seconds: sim s per wall s, round trip."""
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.executors import SingleThreadedExecutor
+    args = node_args(rate_hz, lockstep=True)
+    procs = start_nodes(args, env, log_dir, 'lockstep', order=NODES[1:])
+    time.sleep(8.0)                          # the nodes up before the clock starts
+    procs.update(start_nodes(args, env, log_dir, 'lockstep', order=NODES[:1]))
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node('bench_lockstep_monitor', context=ctx)
+    diag = {}
+    node.create_subscription(DiagnosticArray, '/diagnostics', lambda a: diag.update(
+        {s.name: {kv.key: kv.value for kv in s.values} for s in a.status}), 50)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 30.0 * sim_s:
+        ex.spin_once(timeout_sec=0.1)
+        d = diag.get('velocity_loop_plant', {})
+        if float(d.get('sim_time_s', 0.0)) >= sim_s:
+            break
+    d = dict(diag.get('velocity_loop_plant', {}))
+    codes = stop_nodes(procs)
+    ex.shutdown()
+    node.destroy_node()
+    rclpy.try_shutdown(context=ctx)
+    f = lambda k: float(d.get(k, 'nan'))  # noqa: E731
+    return {'rate_hz': rate_hz, 'sim_s': f('sim_time_s'),
+            'x_real_time': f('sim_speed_x_real_time'),
+            'round_trip_p50_ms': f('tick_round_trip_p50_ms'),
+            'round_trip_p99_ms': f('tick_round_trip_p99_ms'),
+            'resends': int(d.get('lockstep_resends', -1)), 'exit_codes': codes}
+
+
+def soak(duration_s: float, env, out: Path) -> dict:
+    samples: list = []
+    loop = run_loop(50.0, duration_s, env, out, samples=samples)
+    ref = next((m for t, m in samples if t >= 300.0), samples[0][1] if samples else {})
+    last = samples[-1][1] if samples else {}
+    growth = {n: 100.0 * (last[n] - ref[n]) / ref[n] for n in NODES
+              if n in last and n in ref and ref[n] > 0}
+    return {'duration_s': duration_s, 'loop': loop, 'rss_samples': samples,
+            'memory_growth_pct': growth}
+
+
+def soak_markdown(r: dict, machine: str) -> str:
+    lp = r['loop']
+    lines = [f'Machine: {machine}', '',
+             f'Soak ({r["duration_s"]:g} s, 50 Hz, six nodes, real time): missed ticks '
+             f'{lp["missed_ticks"]} of {lp["ticks"]}; loop latency p50 / p99 / max '
+             f'{lp["latency"]["p50_ms"]:.3f} / {lp["latency"]["p99_ms"]:.3f} / '
+             f'{lp["latency"]["max_ms"]:.3f} ms.', '',
+             '| node | RSS at 5 min (MB) | RSS at end (MB) | growth | peak (VmHWM, MB) | CPU % |',
+             '|---|---|---|---|---|---|']
+    ref = next((m for t, m in r['rss_samples'] if t >= 300.0), r['rss_samples'][0][1])
+    last = r['rss_samples'][-1][1]
+    for n in NODES:
+        st = lp['nodes'].get(n, {})
+        lines.append(f'| {n} | {ref.get(n, float("nan")):.1f} | {last.get(n, float("nan")):.1f} '
+                     f'| {r["memory_growth_pct"].get(n, float("nan")):+.2f} % '
+                     f'| {st.get("VmHWM", float("nan")):.0f} | {st.get("cpu_pct", float("nan")):.1f} |')
+    return '\n'.join(lines) + '\n'
 
 
 # -- batch ---------------------------------------------------------------------------------
@@ -277,7 +387,8 @@ def markdown(res: dict) -> str:
     lines = [f'Machine: {res["machine"]}', '',
              '| servo rate | echo floor p50 / p99 / max (ms) | loop latency p50 / p99 / max (ms) '
              '| p99 / floor p99 | tick jitter p99 (ms) | missed ticks | peak memory MB '
-             '(plant / controller / trajectory) | CPU % (plant / controller / trajectory) |',
+             f'({" / ".join(SHORT[n] for n in NODES)}) | CPU % '
+             f'({" / ".join(SHORT[n] for n in NODES)}) |',
              '|---|---|---|---|---|---|---|---|']
     for r in res['runs']:
         fl, lp = r['floor']['latency'], r['loop']['latency']
@@ -288,6 +399,12 @@ def markdown(res: dict) -> str:
             f'| {lp["p50_ms"]:.3f} / {lp["p99_ms"]:.3f} / {lp["max_ms"]:.3f} '
             f'| {lp["p99_ms"] / fl["p99_ms"]:.2f} | {r["loop"]["tick_jitter"]["p99_ms"]:.3f} '
             f'| {r["loop"]["missed_ticks"]} of {r["loop"]["ticks"]} | {mem} | {cpu} |')
+    ls = res.get('lockstep')
+    if ls:
+        lines += ['', f'Lock-step, six nodes at {ls["rate_hz"]:g} Hz: {ls["x_real_time"]:.2f}x real '
+                  f'time over {ls["sim_s"]:.0f} sim s; tick round trip p50 / p99 '
+                  f'{ls["round_trip_p50_ms"]:.2f} / {ls["round_trip_p99_ms"]:.2f} ms; re-sent '
+                  f'ticks {ls["resends"]}.']
     b = res['batch']
     lines += ['', f'Batch 34-m two-axis loop (1 kHz internal rate, PI + FF + CPP): '
               f'{b["x_real_time"]:.0f}x real time ({b["simulated_s"]:g} s simulated in '
@@ -311,8 +428,12 @@ def main(argv=None) -> int:
     if argv and argv[0] == '_echo_client':
         return echo_client(float(argv[1]), float(argv[2]))
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument('--rates', default='50,200', help='servo rates, Hz (comma separated)')
-    ap.add_argument('--duration', type=float, default=60.0, help='loop run per rate, s')
+    ap.add_argument('--rates', default='50,100,200', help='servo rates, Hz (comma separated)')
+    ap.add_argument('--duration', type=float, default=600.0, help='loop run per rate, s')
+    ap.add_argument('--lockstep-sim', type=float, default=60.0,
+                    help='sim seconds of the lock-step speed run (0: skip)')
+    ap.add_argument('--soak', type=float, default=None, metavar='S',
+                    help='only the soak: one 50 Hz run of S s with memory sampled each minute')
     ap.add_argument('--echo-duration', type=float, default=30.0, help='echo floor per rate, s')
     ap.add_argument('--out', type=Path, default=Path('artifacts'))
     args = ap.parse_args(argv)
@@ -329,6 +450,14 @@ def main(argv=None) -> int:
                   f'Linux {platform.release()}'
     except (OSError, IndexError):
         pass
+    if args.soak is not None:
+        print(f'[bench] soak: six nodes at 50 Hz for {args.soak:g} s ...', flush=True)
+        r = soak(args.soak, env, args.out)
+        (args.out / 'soak.json').write_text(json.dumps(r, indent=1))
+        md = soak_markdown(r, machine)
+        (args.out / 'soak.md').write_text(md)
+        print(md)
+        return 0
     res = {'machine': machine, 'runs': []}
     for rate in [float(r) for r in args.rates.split(',')]:
         print(f'[bench] echo floor at {rate:g} Hz for {args.echo_duration:g} s ...', flush=True)
@@ -336,6 +465,9 @@ def main(argv=None) -> int:
         print(f'[bench] loop at {rate:g} Hz for {args.duration:g} s ...', flush=True)
         loop = run_loop(rate, args.duration, env, args.out)
         res['runs'].append({'rate_hz': rate, 'floor': floor, 'loop': loop})
+    if args.lockstep_sim > 0:
+        print(f'[bench] lock-step speed, {args.lockstep_sim:g} sim s ...', flush=True)
+        res['lockstep'] = run_lockstep(args.lockstep_sim, env, args.out)
     print('[bench] batch speed ...', flush=True)
     res['batch'] = batch_speed()
     print('[bench] controller tick cost and gain recompute ...', flush=True)
