@@ -1,8 +1,13 @@
-"""Start the pointing loop the demo starts: plant, position controller, wind, RF sensor, trajectory.
+"""Start the pointing loop the demo starts: plant, controller, wind, RF sensor, TLC, trajectory.
 
     ros2 launch antenna_pointing pointing.launch.py [params_file:=/path/to/dsn34m.yaml]
+        [lockstep:=true] [tlc_table:=/path/to/table.csv]
 
 Each node is its own process. Defaults to the installed params/dsn34m.yaml (34-m antenna).
+`lockstep:=true` runs the loop in lock-step sim time (the plant publishes /clock and advances a
+tick once the controller, which awaits the trajectory, rf_sensor and tlc_lookup of that tick,
+and the wind node have answered; see README "Lock-step simulation"). `tlc_table` is a table
+built with `antenna-pointing tlc build` (empty: no correction).
 """
 import os
 
@@ -13,15 +18,32 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 NODES = ('velocity_loop_plant', 'position_controller', 'wind_disturbance', 'rf_sensor',
-         'trajectory_predict')
+         'tlc_lookup', 'trajectory_predict')
+#: What each node awaits per tick in lock-step (read-only parameters, unused otherwise).
+LOCKSTEP_WAIT_FOR = {'velocity_loop_plant': 'velocity_command,wind_disturbance',
+                     'position_controller': 'pointing_command,rf_sensor,tlc_lookup'}
 
 
 def generate_launch_description():
     default_params = os.path.join(get_package_share_directory('antenna_pointing'),
                                   'params', 'dsn34m.yaml')
     params_file = LaunchConfiguration('params_file')
+    lockstep = LaunchConfiguration('lockstep')
+
+    def overrides(name):
+        p = {'lockstep': lockstep}
+        if name in LOCKSTEP_WAIT_FOR:
+            p['lockstep_wait_for'] = LOCKSTEP_WAIT_FOR[name]
+        if name == 'tlc_lookup':
+            p['table_file'] = LaunchConfiguration('tlc_table')
+        return p
     return LaunchDescription(
         [DeclareLaunchArgument('params_file', default_value=default_params,
-                               description='ROS parameter file for all nodes')]
+                               description='ROS parameter file for all nodes'),
+         DeclareLaunchArgument('lockstep', default_value='false',
+                               description='lock-step sim time (deterministic, faster than '
+                                           'real time)'),
+         DeclareLaunchArgument('tlc_table', default_value='',
+                               description='TLC table CSV for tlc_lookup (empty: none)')]
         + [Node(package='antenna_pointing', executable=name, name=name, output='screen',
-                parameters=[params_file]) for name in NODES])
+                parameters=[params_file, overrides(name)]) for name in NODES])
