@@ -83,3 +83,33 @@ def test_white_noise_params_refused_with_reason():
     assert 'rate_hz' in WhiteNoiseParams(rate_hz=0.0).validate()
     with pytest.raises(ValueError, match='el_deg'):
         WhiteNoiseTest(WhiteNoiseParams(el_deg=95.0), 0.0, 0.0, 45.0)
+
+
+def test_reference_run_tracks_a_ramp_and_the_wind_helper():
+    """core.lockstep: the in-process loop of the lock-step nodes (ROS-free)."""
+    from antenna_pointing.core import wind as wind_core
+    from antenna_pointing.core.lockstep import reference_run, wind_disturbance
+    from antenna_pointing.core.model_prep import design_model_34m
+    from antenna_pointing.core.plant import PlantConfig, VelocityLoopPlant
+    from antenna_pointing.core.switching import ControllerBank
+    from antenna_pointing.core.trajectory import make_profile
+    from antenna_pointing.nodes import position_controller as pc
+    values = {s.name: s.default for s in pc.CONTROLLER_PARAMS + pc.NODE_PARAMS
+              + pc.MODEL_BASED_PARAMS}
+    bank = ControllerBank(0.02, values, lambda axis: design_model_34m(axis, 0.02))
+    plant = VelocityLoopPlant(PlantConfig(model='dsn34m'), az_deg=0.0, el_deg=45.0)
+    profile = make_profile('ramp', az_rate_deg_s=0.02, el_rate_deg_s=0.0, az_base_deg=0.0,
+                           el_base_deg=45.0)
+    rec = reference_run(1500, 0.02, plant, bank, profile)
+    assert rec['t_s'][-1] == pytest.approx(1499 * 0.02)
+    late = np.abs(rec['servo_error_az_mdeg'][-250:])
+    assert late.max() < 0.5                       # the ramp is tracked (feedforward + PI)
+    steady = wind_core.SteadyWind(0.0, 5.0)
+    gusts = wind_core.GustGenerator(dt_s=0.02, model=2, mean_speed_m_s=5.0, seed=1)
+    w_off = wind_disturbance(steady, gusts, 0.0, 45.0, steady_enabled=False,
+                             gusts_enabled=False)
+    assert w_off['az_torque_nm'] == 0.0 and w_off['el_torque_nm'] == 0.0
+    w_on = wind_disturbance(steady, gusts, 0.0, 45.0)
+    assert set(w_on) >= {'az_torque_nm', 'el_torque_nm', 'az_velocity_deg_s',
+                         'el_velocity_deg_s', 'dish_force_n'}
+    assert w_on['el_torque_nm'] != 0.0
