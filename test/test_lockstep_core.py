@@ -16,7 +16,10 @@ def test_gate_runs_the_tick_once_when_every_stream_is_in():
     assert not g.arrived('pointing_command', 100)
     assert g.waiting_for() == ['rf_sensor']
     assert g.arrived('rf_sensor', 100) and done == [100]
-    assert not g.offer(100, lambda: done.append('again'))     # a re-sent tick: ignored
+    assert not g.offer(100, lambda: done.append('again'))     # a re-sent tick: not worked again
+    assert not g.offer(100, lambda: done.append('again'), repeat=lambda: done.append('re-pub'))
+    assert done == [100, 're-pub']                              # ... its outputs re-published
+    done.remove('re-pub')
     g.arrived('pointing_command', 200)
     g.arrived('rf_sensor', 200)                                 # inputs first, then the tick
     assert g.offer(200, lambda: done.append(200)) and done == [100, 200]

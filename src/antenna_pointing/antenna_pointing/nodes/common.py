@@ -307,7 +307,8 @@ class LockstepGate:
     ``offer(t_ns, work)`` queues the work of the tick stamped ``t_ns`` (an /encoder sample);
     ``arrived(stream, t_ns)`` records that ``stream`` delivered its message stamped ``t_ns``.
     The work runs (once, in the callback that completes the set) as soon as every stream has
-    reached ``t_ns``; a tick already done (a re-sent sample) is ignored.  Pure Python, no ROS.
+    reached ``t_ns``; a tick already done (a re-sent sample) is not worked again, its outputs
+    are re-published (``repeat``).  Pure Python, no ROS.
     """
 
     def __init__(self, streams: Iterable[str]):
@@ -316,8 +317,13 @@ class LockstepGate:
         self.done_ns = -1
         self.ticks = 0
 
-    def offer(self, t_ns: int, work: Callable[[], None]) -> bool:
+    def offer(self, t_ns: int, work: Callable[[], None],
+              repeat: Callable[[], None] | None = None) -> bool:
+        """``repeat``: what to do for a re-sent tick already done (re-publish its outputs, so
+        a node that joined late and missed them still gets them)."""
         if t_ns <= self.done_ns:
+            if t_ns == self.done_ns and repeat is not None:
+                repeat()
             return False
         self.pending = (t_ns, work)
         return self.poll()

@@ -373,11 +373,9 @@ class PositionControllerNode(Node):
             self.guard.drop('/pointing_command', 'rate beyond 100 deg/s')
             return
         self.cmd = msg
+        self.cmd_rx_s = self._rx_s(msg)
         if self.lockstep:
-            self.cmd_rx_s = stamp_to_s(msg.header.stamp)
             self.gate.arrived('pointing_command', stamp_to_ns(msg.header.stamp))
-        else:
-            self.cmd_rx_s = self._now_s()
 
     def _on_wind(self, msg: WindDisturbance) -> None:
         if not all_finite(msg.mean_speed_m_s) or not 0.0 <= msg.mean_speed_m_s < 200.0:
@@ -393,11 +391,9 @@ class PositionControllerNode(Node):
         if max(map(abs, vals)) > self.params.values['max_correction_mdeg']:
             self.guard.drop('/pointing_correction', 'offset beyond max_correction_mdeg')
             return
+        self.corrections[msg.source or 'unnamed'] = (*vals, self._rx_s(msg))
         if self.lockstep:
-            self.corrections[msg.source or 'unnamed'] = (*vals, stamp_to_s(msg.header.stamp))
             self.gate.arrived(msg.source, stamp_to_ns(msg.header.stamp))
-        else:
-            self.corrections[msg.source or 'unnamed'] = (*vals, self._now_s())
 
     def correction_deg(self, now_s: float, el_deg: float) -> tuple[float, float]:
         """Sum of the live corrections (az, el) in deg; xel becomes az through 1/cos(el)."""
@@ -420,7 +416,8 @@ class PositionControllerNode(Node):
             self.guard.drop('/encoder', 'position out of range')
             return
         if self.lockstep:
-            self.gate.offer(stamp_to_ns(msg.header.stamp), lambda: self._servo_tick(msg))
+            self.gate.offer(stamp_to_ns(msg.header.stamp), lambda: self._servo_tick(msg),
+                            repeat=lambda: self.pub_cmd.publish(self.last_out))
         else:
             self._servo_tick(msg)
 
@@ -531,6 +528,7 @@ class PositionControllerNode(Node):
                 u_el = u
         out.az_rate_deg_s, out.el_rate_deg_s = u_az, u_el
         self.pub_cmd.publish(out)
+        self.last_out = out
         self.ticks += 1
         self._publish_state(out.header.stamp, (s_az, s_el), (u_az, u_el))
 
@@ -603,6 +601,10 @@ class PositionControllerNode(Node):
             st.values['lockstep_waiting_for'] = ','.join(self.gate.waiting_for())
             st.values['lockstep_ticks'] = self.gate.ticks
         publish_diagnostics(self, self.pub_diag, NODE_NAME, st, self.guard, self.params)
+
+    def _rx_s(self, msg) -> float:
+        """Receive time of an input: in lock-step the tick it is stamped for."""
+        return stamp_to_s(msg.header.stamp) if self.lockstep else self._now_s()
 
     def _now_s(self) -> float:
         if self.lockstep:                 # the sim time of the tick being answered

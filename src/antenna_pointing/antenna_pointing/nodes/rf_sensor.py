@@ -245,7 +245,8 @@ class RfSensorNode(Node):
             self.guard.drop('/encoder', 'position out of range')
             return
         if self.lockstep:
-            self.gate.offer(stamp_to_ns(msg.header.stamp), lambda: self._work(msg))
+            self.gate.offer(stamp_to_ns(msg.header.stamp), lambda: self._work(msg),
+                            repeat=self._republish)
         else:
             self._work(msg)
 
@@ -313,6 +314,12 @@ class RfSensorNode(Node):
         corr.el_offset_mdeg = scan_el + c_el
         corr.xel_offset_mdeg = scan_xel + c_xel
         self.pub_corr.publish(corr)
+        self.last_out = (out, corr)
+
+    def _republish(self) -> None:
+        if getattr(self, 'last_out', None) is not None:
+            for m, pub in zip(self.last_out, (self.pub_err, self.pub_corr)):
+                pub.publish(m)
 
     def _diagnostics(self) -> None:
         v = self.params.values

@@ -207,7 +207,8 @@ class TlcLookupNode(Node):
             self.guard.drop('/encoder', 'non-finite position')
             return
         if self.lockstep:
-            self.gate.offer(stamp_to_ns(msg.header.stamp), lambda: self._correct(msg))
+            self.gate.offer(stamp_to_ns(msg.header.stamp), lambda: self._correct(msg),
+                            repeat=lambda: self.pub.publish(self.last_msg))
         else:
             self._correct(msg)
 
@@ -222,6 +223,7 @@ class TlcLookupNode(Node):
             d_el, d_xel = self.table.correction_mdeg(msg.az_deg, msg.el_deg)
             out.el_offset_mdeg, out.xel_offset_mdeg = float(d_el), float(d_xel)
         self.pub.publish(out)
+        self.last_msg = out
         self.published += 1
 
     def _diagnostics(self) -> None:

@@ -253,10 +253,7 @@ class TrajectoryPredictNode(Node):
         return self.get_clock().now().nanoseconds
 
     def _utc_now(self) -> dt.datetime:
-        ns = self.get_clock().now().nanoseconds
-        if getattr(self, 'lock_now_ns', None) is not None:
-            ns = self.lock_now_ns
-        return dt.datetime(1970, 1, 1) + dt.timedelta(microseconds=ns / 1000.0)
+        return dt.datetime(1970, 1, 1) + dt.timedelta(microseconds=self._now_ns() / 1000.0)
 
     # -- parameters -------------------------------------------------------------------------
     def _validate(self, candidate: dict, changes: dict) -> str | None:
@@ -345,7 +342,8 @@ class TrajectoryPredictNode(Node):
         self.enc_az, self.enc_el = msg.az_deg, msg.el_deg
         if self.lockstep:
             t_ns = stamp_to_ns(msg.header.stamp)
-            self.gate.offer(t_ns, lambda: self._tick(msg.header.stamp))
+            self.gate.offer(t_ns, lambda: self._tick(msg.header.stamp),
+                            repeat=lambda: self.pub.publish(self.last_msg))
 
     def _tick(self, stamp=None) -> None:
         self.params.take_pending()
@@ -386,6 +384,7 @@ class TrajectoryPredictNode(Node):
             msg.time_to_target_s = 0.0 if msg.on_target else slew_time_s(
                 self.enc_az, self.enc_el, s.az_deg, s.el_deg, limits_from(self.params.values))
         self.pub.publish(msg)
+        self.last_msg = msg
         self.published += 1
 
     def _diagnostics(self) -> None:

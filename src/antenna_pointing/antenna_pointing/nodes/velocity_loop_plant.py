@@ -264,7 +264,8 @@ class VelocityLoopPlantNode(Node):
         self.pub_clock.publish(ClockMsg(clock=stamp))
         self._publish_sample(sample, stamp, new_tick=not resend)
         self.last_enc_stamp_ns = self.sim_ns
-        self.answered = False
+        if not resend:                  # a re-sent tick keeps the answers already in
+            self.answered = False
         self.lock_sent_ns = self.lock_sent_wall.now().nanoseconds
 
     def _lockstep_resend(self) -> None:
@@ -272,15 +273,16 @@ class VelocityLoopPlantNode(Node):
         if (now - self.lock_sent_ns) * 1e-9 < self.params.values['lockstep_resend_s']:
             return
         self.lock_resends += 1
-        answered = self.answered
-        self._publish_tick(self.last_sample_raw, resend=True)
-        self.answered = answered
+        self._publish_tick(self.last_sample, resend=True)
+
+    def _lockstep_waiting(self) -> list[str]:
+        """The awaited inputs whose answer to the current tick is not in yet."""
+        return [x for x in self.wait_for if (x == 'velocity_command' and not self.answered)
+                or (x == 'wind_disturbance' and self.lock_wind_ns < self.sim_ns)]
 
     def _lockstep_advance(self) -> None:
         """Step one servo period once every awaited answer to the current tick is in."""
-        if not self.answered:
-            return
-        if 'wind_disturbance' in self.wait_for and self.lock_wind_ns < self.sim_ns:
+        if self._lockstep_waiting():
             return
         if self.lock_wall_t0 is None:
             self.lock_wall_t0 = self.lock_sent_wall.now().nanoseconds
@@ -430,8 +432,7 @@ class VelocityLoopPlantNode(Node):
 
     def _publish_sample(self, s, stamp, new_tick: bool = True) -> None:
         """Encoder, drive state and joint states of one plant sample, stamped `stamp`."""
-        self.last_sample_raw = s
-        self.last_sample = s
+        self.last_sample = s             # before the track model: what a re-send publishes
         if self.track_enabled:
             s = self.track.apply_to_sample(s)
         self.tick += int(new_tick)
@@ -478,8 +479,7 @@ class VelocityLoopPlantNode(Node):
 
     def _diagnostics(self) -> None:
         if self.lockstep:
-            waiting = [x for x in self.wait_for if (x == 'velocity_command' and not self.answered)
-                       or (x == 'wind_disturbance' and self.lock_wind_ns < self.sim_ns)]
+            waiting = self._lockstep_waiting()
             st = DiagnosticState(DiagnosticStatus.OK, 'lock-step: ' + (
                 'waiting for ' + ', '.join(waiting) if waiting else 'stepping'))
             st.values = {'lockstep': True, 'ticks': self.tick,

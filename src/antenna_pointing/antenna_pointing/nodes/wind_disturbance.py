@@ -173,7 +173,8 @@ class WindDisturbanceNode(Node):
         self.encoder_seen = True
         if self.lockstep:
             t_ns = stamp_to_ns(msg.header.stamp)
-            self.gate.offer(t_ns, lambda: self._lockstep_tick(t_ns, msg.header.stamp))
+            self.gate.offer(t_ns, lambda: self._lockstep_tick(t_ns, msg.header.stamp),
+                            repeat=lambda: self.pub.publish(self.last_msg))
 
     def _lockstep_tick(self, t_ns: int, stamp) -> None:
         if self.lock_last_ns is not None and \
@@ -202,6 +203,7 @@ class WindDisturbanceNode(Node):
         msg.dish_force_n = w['dish_force_n']
         msg.az_torque_nm, msg.el_torque_nm = w['az_torque_nm'], w['el_torque_nm']
         self.pub.publish(msg)
+        self.last_msg = msg
         self.published += 1
 
     def _diagnostics(self) -> None:
