@@ -55,7 +55,8 @@ def test_rf_closed_loop_conscan_then_monopulse_and_bad_params(ros_loop):
         'rf_sensor': {'mode': 'conscan', 'closed_loop': True, 'scan_period_s': PERIOD,
                       'conscan_radius_mdeg': RADIUS, 'target_offset_el_mdeg': OFF_EL,
                       'target_offset_xel_mdeg': OFF_XEL}}, {'model': 'dsn34m'})
-    assert wait_until(lambda: len(rfe) > 10 and cmds.last() is not None, 30.0), (
+    assert wait_until(lambda: len(rfe) > 10 and cmds.last() is not None
+                      and enc.last() is not None, 30.0), (
         'rf_sensor not running:\n' + ros_loop.log('rf_sensor')[-3000:])
     cmd = cmds.last()
     now = lambda: sim_s(enc.last())                     # noqa: E731  (sim time)
