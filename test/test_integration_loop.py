@@ -157,3 +157,52 @@ def test_stopping_controller_brakes_plant(ros_loop):
     mean_rate = (w[-1].az_deg - w[0].az_deg) / ((w[-1].tick - w[0].tick) / 50.0)
     assert abs(mean_rate) < 0.002, f'plant must come to rest (mean rate {mean_rate} deg/s)'
     assert all(m.braking for m in w)
+
+
+def test_station_scheduling_and_statistics_reset(ros_loop):
+    """`realtime_priority` puts every thread of plant and controller under SCHED_FIFO (or, without
+    the privilege, says why not on /diagnostics), `nice` renices an auxiliary node, and the
+    plant's `~/reset_statistics` restarts its latency / missed-tick window."""
+    import os
+    from diagnostic_msgs.msg import DiagnosticArray
+    from std_srvs.srv import Trigger
+    from test_integration_faults import diag_value
+    servo = ros_loop.subscribe(ServoState, '/servo_state')
+    diags = ros_loop.subscribe(DiagnosticArray, '/diagnostics')
+    start_loop(ros_loop, plant={'realtime_priority': 10}, controller={'realtime_priority': 10},
+               trajectory={'profile': 'fixed', 'az_deg': 0.0, 'el_deg': 45.0, 'nice': 3})
+    wait_tracking(ros_loop, servo)
+    names = ('velocity_loop_plant', 'position_controller', 'trajectory_predict')
+    assert wait_until(lambda: all(diag_value(diags, n, 'scheduling') for n in names), 5.0)
+    sched = {n: diag_value(diags, n, 'scheduling') for n in names}
+    pids = {n: ros_loop.procs[n].pid for n in names}
+    for n in names[:2]:
+        tids = [int(t) for t in os.listdir(f'/proc/{pids[n]}/task')]
+        if sched[n].startswith('SCHED_FIFO 10'):
+            assert all(os.sched_getscheduler(t) & ~os.SCHED_RESET_ON_FORK == os.SCHED_FIFO
+                       for t in tids), n
+        else:                                  # no privilege here: reported, not applied
+            assert sched[n].startswith('normal (refused'), sched[n]
+            assert all(os.sched_getscheduler(t) == os.SCHED_OTHER for t in tids), n
+    assert sched['trajectory_predict'].startswith('nice 3'), sched['trajectory_predict']
+    tids = [int(t) for t in os.listdir(f'/proc/{pids["trajectory_predict"]}/task')]
+    assert all(os.getpriority(os.PRIO_PROCESS, t) == 3 for t in tids)
+    # statistics reset: the window restarts near zero ticks and keeps counting
+    time.sleep(1.5)
+    before = int(diag_value(diags, 'velocity_loop_plant', 'statistics_ticks'))
+    assert before >= 50
+    client = ros_loop.node.create_client(Trigger, '/velocity_loop_plant/reset_statistics')
+    assert client.wait_for_service(timeout_sec=10.0)
+    fut = client.call_async(Trigger.Request())
+    assert wait_until(fut.done, 10.0) and fut.result().success, fut.result()
+    t_reset = time.monotonic()
+    n0 = len(diags.msgs)
+
+    def fresh():
+        if len(diags.msgs) <= n0:
+            return None
+        return diag_value(diags, 'velocity_loop_plant', 'statistics_ticks')
+    assert wait_until(lambda: fresh() is not None and
+                      int(fresh()) < 50 * (time.monotonic() - t_reset) + 10, 3.0), fresh()
+    assert int(fresh()) < before
+    assert int(diag_value(diags, 'velocity_loop_plant', 'missed_ticks')) <= 1

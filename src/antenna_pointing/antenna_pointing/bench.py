@@ -151,7 +151,15 @@ def _proc_stats(pid: int) -> dict:
     return st
 
 
-def node_args(rate_hz: float, lockstep: bool = False) -> dict[str, list[str]]:
+#: `--scheduling station`: the servo pair (plant, controller) SCHED_FIFO, the auxiliary nodes
+#: niced, as a station computer would run them (README "Real time"); `normal`: all at nice 0.
+STATION_PRIORITY = 50
+AUX_NICE = 5
+SERVO_PAIR = ('velocity_loop_plant', 'position_controller')
+
+
+def node_args(rate_hz: float, lockstep: bool = False,
+              scheduling: str = 'station') -> dict[str, list[str]]:
     """`--ros-args` of the six nodes at `rate_hz` (every node at the servo rate)."""
     rate = f'{rate_hz:.1f}'
     p = lambda **kw: [x for k, v in kw.items() for x in ('-p', f'{k}:={v}')]  # noqa: E731
@@ -165,6 +173,10 @@ def node_args(rate_hz: float, lockstep: bool = False) -> dict[str, list[str]]:
                        scan_period_s=20.0),
         'tlc_lookup': [],
     }
+    if scheduling == 'station':
+        for n in args:
+            args[n] += p(realtime_priority=STATION_PRIORITY) if n in SERVO_PAIR \
+                else p(nice=AUX_NICE)
     if lockstep:
         for n in args:
             args[n] += p(lockstep='true')
@@ -198,12 +210,17 @@ def stop_nodes(procs) -> dict:
 
 
 def run_loop(rate_hz: float, duration_s: float, env, log_dir: Path,
-             samples: list | None = None) -> dict:
-    """The six-node loop in real time; `samples`: append (t, {node: VmRSS MB}) each minute."""
+             samples: list | None = None, scheduling: str = 'station') -> dict:
+    """The six-node loop in real time; `samples`: append (t, {node: VmRSS MB}) each minute.
+
+    The plant's statistics are reset (`~/reset_statistics`) once the loop tracks, so start-up
+    (imports, the controller's first design) is not in the figures."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
+    from std_srvs.srv import Trigger
     from antenna_interfaces.msg import ServoState
-    procs = start_nodes(node_args(rate_hz), env, log_dir, f'{int(rate_hz)}')
+    procs = start_nodes(node_args(rate_hz, scheduling=scheduling), env, log_dir,
+                        f'{int(rate_hz)}_{scheduling}')
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     node = rclpy.create_node('bench_monitor', context=ctx)
@@ -222,9 +239,16 @@ def run_loop(rate_hz: float, duration_s: float, env, log_dir: Path,
     t0 = time.monotonic()
     while not (modes and modes[-1] == 'TRACK') and time.monotonic() - t0 < 60:
         time.sleep(0.1)
-    # baseline after start-up: the run's own counters are differenced against it
     time.sleep(2.0)
-    base = dict(diag.get('velocity_loop_plant', {}))
+    reset = node.create_client(Trigger, '/velocity_loop_plant/reset_statistics')
+    if not reset.wait_for_service(timeout_sec=10.0):
+        raise RuntimeError('the plant offers no ~/reset_statistics')
+    fut = reset.call_async(Trigger.Request())
+    t_wait = time.monotonic()
+    while not fut.done() and time.monotonic() - t_wait < 10.0:
+        time.sleep(0.01)
+    if not (fut.done() and fut.result().success):
+        raise RuntimeError('statistics reset failed')
     cpu0 = {n: _proc_stats(p.pid).get('cpu_s', 0.0) for n, p in procs.items()}
     t_run = time.monotonic()
     while time.monotonic() - t_run < duration_s:
@@ -235,6 +259,7 @@ def run_loop(rate_hz: float, duration_s: float, env, log_dir: Path,
         time.sleep(min(60.0, max(0.0, duration_s - (time.monotonic() - t_run))))
     time.sleep(1.2)   # one more diagnostics period
     plant = dict(diag.get('velocity_loop_plant', {}))
+    sched = {n: diag.get(n, {}).get('scheduling', '?') for n in procs}
     stats = {n: _proc_stats(p.pid) for n, p in procs.items()}
     for n in procs:
         stats[n]['cpu_pct'] = 100.0 * (stats[n].get('cpu_s', 0.0) - cpu0[n]) / (duration_s + 1.2)
@@ -252,8 +277,9 @@ def run_loop(rate_hz: float, duration_s: float, env, log_dir: Path,
         'tick_jitter': {'p50_ms': f(plant, 'tick_jitter_p50_ms'),
                         'p99_ms': f(plant, 'tick_jitter_p99_ms'),
                         'max_ms': f(plant, 'tick_jitter_max_ms')},
-        'missed_ticks': int(plant.get('missed_ticks', -1)) - int(base.get('missed_ticks', 0)),
-        'ticks': int(plant.get('ticks', 0)) - int(base.get('ticks', 0)),
+        'missed_ticks': int(plant.get('missed_ticks', -1)),
+        'ticks': int(plant.get('statistics_ticks', 0)),
+        'scheduling': scheduling, 'node_scheduling': sched,
         'nodes': stats, 'exit_codes': codes,
     }
 
@@ -294,9 +320,9 @@ def run_lockstep(sim_s: float, env, log_dir: Path, rate_hz: float = 50.0) -> dic
             'resends': int(d.get('lockstep_resends', -1)), 'exit_codes': codes}
 
 
-def soak(duration_s: float, env, out: Path) -> dict:
+def soak(duration_s: float, env, out: Path, scheduling: str = 'station') -> dict:
     samples: list = []
-    loop = run_loop(50.0, duration_s, env, out, samples=samples)
+    loop = run_loop(50.0, duration_s, env, out, samples=samples, scheduling=scheduling)
     ref = next((m for t, m in samples if t >= 300.0), samples[0][1] if samples else {})
     last = samples[-1][1] if samples else {}
     growth = {n: 100.0 * (last[n] - ref[n]) / ref[n] for n in NODES
@@ -308,7 +334,8 @@ def soak(duration_s: float, env, out: Path) -> dict:
 def soak_markdown(r: dict, machine: str) -> str:
     lp = r['loop']
     lines = [f'Machine: {machine}', '',
-             f'Soak ({r["duration_s"]:g} s, 50 Hz, six nodes, real time): missed ticks '
+             f'Soak ({r["duration_s"]:g} s, 50 Hz, six nodes, real time, '
+             f'{lp.get("scheduling", "normal")} scheduling): missed ticks '
              f'{lp["missed_ticks"]} of {lp["ticks"]}; loop latency p50 / p99 / max '
              f'{lp["latency"]["p50_ms"]:.3f} / {lp["latency"]["p99_ms"]:.3f} / '
              f'{lp["latency"]["max_ms"]:.3f} ms.', '',
@@ -385,17 +412,18 @@ def controller_costs(n_ticks: int = 20000) -> dict:
 
 def markdown(res: dict) -> str:
     lines = [f'Machine: {res["machine"]}', '',
-             '| servo rate | echo floor p50 / p99 / max (ms) | loop latency p50 / p99 / max (ms) '
+             '| servo rate | scheduling | echo floor p50 / p99 / max (ms) | loop latency p50 / p99 / max (ms) '
              '| p99 / floor p99 | tick jitter p99 (ms) | missed ticks | peak memory MB '
              f'({" / ".join(SHORT[n] for n in NODES)}) | CPU % '
              f'({" / ".join(SHORT[n] for n in NODES)}) |',
-             '|---|---|---|---|---|---|---|---|']
+             '|---|---|---|---|---|---|---|---|---|']
     for r in res['runs']:
         fl, lp = r['floor']['latency'], r['loop']['latency']
         mem = ' / '.join(f'{r["loop"]["nodes"][n].get("VmHWM", float("nan")):.0f}' for n in NODES)
         cpu = ' / '.join(f'{r["loop"]["nodes"][n].get("cpu_pct", float("nan")):.1f}' for n in NODES)
         lines.append(
-            f'| {r["rate_hz"]:g} Hz | {fl["p50_ms"]:.3f} / {fl["p99_ms"]:.3f} / {fl["max_ms"]:.3f} '
+            f'| {r["rate_hz"]:g} Hz | {r["loop"].get("scheduling", "normal")} '
+            f'| {fl["p50_ms"]:.3f} / {fl["p99_ms"]:.3f} / {fl["max_ms"]:.3f} '
             f'| {lp["p50_ms"]:.3f} / {lp["p99_ms"]:.3f} / {lp["max_ms"]:.3f} '
             f'| {lp["p99_ms"] / fl["p99_ms"]:.2f} | {r["loop"]["tick_jitter"]["p99_ms"]:.3f} '
             f'| {r["loop"]["missed_ticks"]} of {r["loop"]["ticks"]} | {mem} | {cpu} |')
@@ -435,8 +463,15 @@ def main(argv=None) -> int:
     ap.add_argument('--soak', type=float, default=None, metavar='S',
                     help='only the soak: one 50 Hz run of S s with memory sampled each minute')
     ap.add_argument('--echo-duration', type=float, default=30.0, help='echo floor per rate, s')
+    ap.add_argument('--scheduling', default='station',
+                    help='comma-separated: station (plant and controller SCHED_FIFO '
+                         f'{STATION_PRIORITY}, the others nice {AUX_NICE}) and/or normal '
+                         '(all nice 0); each rate runs once per entry')
     ap.add_argument('--out', type=Path, default=Path('artifacts'))
     args = ap.parse_args(argv)
+    schedulings = [x.strip() for x in args.scheduling.split(',') if x.strip()]
+    if not schedulings or any(x not in ('station', 'normal') for x in schedulings):
+        ap.error(f'--scheduling: station and/or normal (got {args.scheduling!r})')
     args.out.mkdir(parents=True, exist_ok=True)
     env = dict(os.environ)
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -452,7 +487,7 @@ def main(argv=None) -> int:
         pass
     if args.soak is not None:
         print(f'[bench] soak: six nodes at 50 Hz for {args.soak:g} s ...', flush=True)
-        r = soak(args.soak, env, args.out)
+        r = soak(args.soak, env, args.out, scheduling=schedulings[0])
         (args.out / 'soak.json').write_text(json.dumps(r, indent=1))
         md = soak_markdown(r, machine)
         (args.out / 'soak.md').write_text(md)
@@ -462,9 +497,11 @@ def main(argv=None) -> int:
     for rate in [float(r) for r in args.rates.split(',')]:
         print(f'[bench] echo floor at {rate:g} Hz for {args.echo_duration:g} s ...', flush=True)
         floor = run_echo(rate, args.echo_duration, env)
-        print(f'[bench] loop at {rate:g} Hz for {args.duration:g} s ...', flush=True)
-        loop = run_loop(rate, args.duration, env, args.out)
-        res['runs'].append({'rate_hz': rate, 'floor': floor, 'loop': loop})
+        for sched in schedulings:
+            print(f'[bench] loop at {rate:g} Hz ({sched} scheduling) for {args.duration:g} s ...',
+                  flush=True)
+            loop = run_loop(rate, args.duration, env, args.out, scheduling=sched)
+            res['runs'].append({'rate_hz': rate, 'floor': floor, 'loop': loop})
     if args.lockstep_sim > 0:
         print(f'[bench] lock-step speed, {args.lockstep_sim:g} sim s ...', flush=True)
         res['lockstep'] = run_lockstep(args.lockstep_sim, env, args.out)

@@ -12,7 +12,9 @@ The default loop has every capability that landed: the 34-m plant with its uneve
 closing the RF beam loop (Ch. 12) and a real target: the radio galaxy M82 (3C 231), circumpolar
 at Goldstone, tracked from where it is when the demo starts (the antenna starts on source).
 `--lockstep` (`make demo LOCKSTEP=1`) runs the same loop in lock-step sim time: the plant starts
-last, publishes /clock, and --duration counts sim seconds.
+last, publishes /clock, and --duration counts sim seconds. In real time the servo pair (plant,
+controller) runs SCHED_FIFO and the other four nodes at nice 5, as on a station computer and as
+`make bench` measures (--normal-scheduling: all at nice 0).
 
 Run it through scripts/isolated (the Makefile does) so DDS stays on this machine.
 """
@@ -58,8 +60,12 @@ def target_start(epoch) -> tuple[float, float]:
     return s.az_deg, s.el_deg
 
 
-def demo_overrides(out: Path, lockstep: bool) -> dict[str, list[str]]:
-    """Per-node `-p name:=value` arguments of the demo loop (on top of the params file)."""
+def demo_overrides(out: Path, lockstep: bool, station_scheduling: bool = True
+                   ) -> dict[str, list[str]]:
+    """Per-node `-p name:=value` arguments of the demo loop (on top of the params file).
+
+    In real time the servo pair (plant, controller) runs SCHED_FIFO and the four other nodes at
+    nice 5, as `make bench` measures it (without the privilege: a warning, normal scheduling)."""
     import datetime as dt
     epoch = (dt.datetime(1970, 1, 1) + dt.timedelta(seconds=LOCKSTEP_EPOCH_S) if lockstep
              else dt.datetime.utcnow() + dt.timedelta(seconds=10.0))
@@ -73,6 +79,12 @@ def demo_overrides(out: Path, lockstep: bool) -> dict[str, list[str]]:
         'trajectory_predict': p(profile='celestial', target_name=TARGET['name'],
                                 ra_deg=TARGET['ra_deg'], dec_deg=TARGET['dec_deg']),
     }
+    if station_scheduling and not lockstep:
+        from antenna_pointing.bench import AUX_NICE, SERVO_PAIR, STATION_PRIORITY
+        for node in NODES:
+            extra.setdefault(node, [])
+            extra[node] += p(realtime_priority=STATION_PRIORITY) if node in SERVO_PAIR \
+                else p(nice=AUX_NICE)
     if lockstep:
         for node in NODES:
             extra.setdefault(node, [])
@@ -142,6 +154,9 @@ def main(argv=None) -> int:
     ap.add_argument('--lockstep', action='store_true',
                     help='lock-step sim time (deterministic, faster than real time); '
                          '--duration in sim seconds')
+    ap.add_argument('--normal-scheduling', action='store_true',
+                    help='all nodes at normal priority (default in real time: plant and '
+                         'controller SCHED_FIFO, the others nice 5)')
     args = ap.parse_args(argv)
 
     import rclpy
@@ -219,7 +234,7 @@ def main(argv=None) -> int:
     spin = threading.Thread(target=lambda: _spin(ex), daemon=True)
     spin.start()
 
-    extra = demo_overrides(args.out, args.lockstep)
+    extra = demo_overrides(args.out, args.lockstep, not args.normal_scheduling)
     t_start = time.monotonic()
     if args.lockstep:
         # every node first, the plant (the clock) last: the sim starts when the loop is there

@@ -13,13 +13,13 @@ import importlib
 
 NODE_MODULES = {
     'velocity_loop_plant': ('antenna_pointing.nodes.velocity_loop_plant',
-                            ('PARAMS', 'TRACK_PARAMS')),
+                            ('PARAMS', 'TRACK_PARAMS', 'SCHEDULING_PARAMS')),
     'position_controller': ('antenna_pointing.nodes.position_controller',
-                            ('CONTROLLER_PARAMS', 'NODE_PARAMS')),
-    'trajectory_predict': ('antenna_pointing.nodes.trajectory_predict', ('PARAMS',)),
-    'wind_disturbance': ('antenna_pointing.nodes.wind_disturbance', ('PARAMS',)),
-    'rf_sensor': ('antenna_pointing.nodes.rf_sensor', ('PARAMS',)),
-    'tlc_lookup': ('antenna_pointing.nodes.tlc_lookup', ('PARAMS',)),
+                            ('CONTROLLER_PARAMS', 'NODE_PARAMS', 'SCHEDULING_PARAMS')),
+    'trajectory_predict': ('antenna_pointing.nodes.trajectory_predict', ('PARAMS', 'SCHEDULING_PARAMS')),
+    'wind_disturbance': ('antenna_pointing.nodes.wind_disturbance', ('PARAMS', 'SCHEDULING_PARAMS')),
+    'rf_sensor': ('antenna_pointing.nodes.rf_sensor', ('PARAMS', 'SCHEDULING_PARAMS')),
+    'tlc_lookup': ('antenna_pointing.nodes.tlc_lookup', ('PARAMS', 'SCHEDULING_PARAMS')),
 }
 
 

@@ -2,12 +2,15 @@
 
     ros2 launch antenna_pointing pointing.launch.py [params_file:=/path/to/dsn34m.yaml]
         [lockstep:=true] [tlc_table:=/path/to/table.csv]
+        [realtime_priority:=50] [aux_nice:=5]
 
 Each node is its own process. Defaults to the installed params/dsn34m.yaml (34-m antenna).
 `lockstep:=true` runs the loop in lock-step sim time (the plant publishes /clock and advances a
 tick once the controller, which awaits the trajectory, rf_sensor and tlc_lookup of that tick,
 and the wind node have answered; see README "Lock-step simulation"). `tlc_table` is a table
-built with `antenna-pointing tlc build` (empty: no correction).
+built with `antenna-pointing tlc build` (empty: no correction). `realtime_priority` (SCHED_FIFO,
+needs CAP_SYS_NICE or an rtprio limit) is given to the servo pair, plant and controller, and
+`aux_nice` to the four other nodes, as `make bench` runs them (README "Real time").
 """
 import os
 
@@ -22,6 +25,7 @@ NODES = ('velocity_loop_plant', 'position_controller', 'wind_disturbance', 'rf_s
 #: What each node awaits per tick in lock-step (read-only parameters, unused otherwise).
 LOCKSTEP_WAIT_FOR = {'velocity_loop_plant': 'velocity_command,wind_disturbance',
                      'position_controller': 'pointing_command,rf_sensor,tlc_lookup'}
+SERVO_PAIR = ('velocity_loop_plant', 'position_controller')
 
 
 def generate_launch_description():
@@ -32,6 +36,10 @@ def generate_launch_description():
 
     def overrides(name):
         p = {'lockstep': lockstep}
+        if name in SERVO_PAIR:
+            p['realtime_priority'] = LaunchConfiguration('realtime_priority')
+        else:
+            p['nice'] = LaunchConfiguration('aux_nice')
         if name in LOCKSTEP_WAIT_FOR:
             p['lockstep_wait_for'] = LOCKSTEP_WAIT_FOR[name]
         if name == 'tlc_lookup':
@@ -44,6 +52,11 @@ def generate_launch_description():
                                description='lock-step sim time (deterministic, faster than '
                                            'real time)'),
          DeclareLaunchArgument('tlc_table', default_value='',
-                               description='TLC table CSV for tlc_lookup (empty: none)')]
+                               description='TLC table CSV for tlc_lookup (empty: none)'),
+         DeclareLaunchArgument('realtime_priority', default_value='0',
+                               description='SCHED_FIFO priority of plant and controller '
+                                           '(0: normal scheduling)'),
+         DeclareLaunchArgument('aux_nice', default_value='0',
+                               description='nice value of the four auxiliary nodes')]
         + [Node(package='antenna_pointing', executable=name, name=name, output='screen',
                 parameters=[params_file, overrides(name)]) for name in NODES])

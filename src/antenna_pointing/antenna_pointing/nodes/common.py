@@ -228,6 +228,10 @@ def publish_diagnostics(node: Node, publisher, name: str, state: DiagnosticState
             kv.append(KeyValue(key=f'dropped{topic}', value=str(n)))
     if params is not None:
         kv.append(KeyValue(key='rejected_parameters', value=str(params.rejected)))
+    sched = getattr(node, 'scheduling', None)
+    if sched is not None:
+        sched.refresh()
+        kv.append(KeyValue(key='scheduling', value=sched.status))
     st.values = kv
     arr = DiagnosticArray(status=[st])
     arr.header.stamp = node.get_clock().now().to_msg()
@@ -235,28 +239,46 @@ def publish_diagnostics(node: Node, publisher, name: str, state: DiagnosticState
 
 
 class LatencyStats:
-    """Loop-latency samples (s) in a bounded window; summary in ms for /diagnostics and benchmarks."""
+    """Loop-latency samples (s) since the start (or `reset`) in a 10-us histogram: adding is O(1)
+    and a summary (p50, p99 to 10 us, exact max) costs well under a millisecond, so the servo
+    thread that publishes /diagnostics is not held up by sorting a window of samples."""
 
-    def __init__(self, window: int = 20_000):
-        self._samples: list[float] = []
-        self._window = window
+    BIN_S = 1e-5
+    N_BINS = 50_000             # 0.5 s; slower samples count in the last bin (max stays exact)
+
+    def __init__(self):
+        import numpy as np
+        self._hist = np.zeros(self.N_BINS, dtype=np.int64)
         self.count = 0
+        self.max_s = 0.0
+
+    def reset(self) -> None:
+        self._hist[:] = 0
+        self.count = 0
+        self.max_s = 0.0
 
     def add(self, latency_s: float) -> None:
+        if not math.isfinite(latency_s):
+            return
         self.count += 1
-        self._samples.append(latency_s)
-        if len(self._samples) > self._window:
-            del self._samples[: len(self._samples) - self._window]
+        self.max_s = max(self.max_s, latency_s)
+        self._hist[min(self.N_BINS - 1, max(0, int(latency_s / self.BIN_S)))] += 1
+
+    def quantiles_s(self, *qs: float) -> list[float]:
+        """Upper edges of the bins holding the q-quantiles (never below the true quantiles)."""
+        import numpy as np
+        c = np.cumsum(self._hist)
+        return [min(self.max_s, (int(np.searchsorted(c, max(1, math.ceil(q * self.count))))
+                                 + 1) * self.BIN_S) for q in qs]
 
     def summary(self) -> dict:
-        if not self._samples:
+        if not self.count:
             return {'latency_samples': 0}
-        xs = sorted(self._samples)
-        pick = lambda q: xs[min(len(xs) - 1, int(q * (len(xs) - 1) + 0.5))]  # noqa: E731
+        p50, p99 = self.quantiles_s(0.50, 0.99)
         return {'latency_samples': self.count,
-                'latency_p50_ms': f'{1e3 * pick(0.50):.3f}',
-                'latency_p99_ms': f'{1e3 * pick(0.99):.3f}',
-                'latency_max_ms': f'{1e3 * xs[-1]:.3f}'}
+                'latency_p50_ms': f'{1e3 * p50:.3f}',
+                'latency_p99_ms': f'{1e3 * p99:.3f}',
+                'latency_max_ms': f'{1e3 * self.max_s:.3f}'}
 
 
 def stamp_to_s(stamp) -> float:
@@ -265,6 +287,77 @@ def stamp_to_s(stamp) -> float:
 
 def stamp_to_ns(stamp) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+# -- process scheduling -----------------------------------------------------------------------
+
+SCHEDULING_PARAMS = [
+    ParamSpec('realtime_priority', 0, 'SCHED_FIFO priority of every thread of the node (its DDS '
+              'threads too), for the servo processes of a station (plant, controller); 0 = '
+              'normal scheduling. Needs root, CAP_SYS_NICE or an rtprio limit; refused: a '
+              'warning, normal scheduling, diagnostics `scheduling`. Child processes (the '
+              'design worker) start with normal scheduling.', min=0, max=99, read_only=True),
+    ParamSpec('nice', 0, 'Nice value of every thread of the node under normal scheduling, e.g. '
+              '5 for the auxiliary nodes so that plant and controller get a core first '
+              '(negative values need privileges).', min=-20, max=19, read_only=True),
+]
+
+
+class ThreadScheduling:
+    """Applies `realtime_priority` / `nice` to every thread of this process.
+
+    Linux schedules threads, not processes, and the DDS middleware starts its own threads (some
+    after discovery): `refresh()` (called with each diagnostics publication) applies the policy
+    to threads that appeared since. SCHED_RESET_ON_FORK keeps child processes out of SCHED_FIFO.
+    """
+
+    def __init__(self, node: Node, values: dict):
+        self.priority = int(values.get('realtime_priority', 0))
+        self.nice = int(values.get('nice', 0))
+        self._logger = node.get_logger()
+        self._done: set[int] = set()
+        self.error: str | None = None
+        self.refresh()
+        if self.error:
+            self._logger.warning(f'scheduling not applied ({self.error}): normal scheduling')
+        elif self.priority or self.nice:
+            self._logger.info(f'scheduling: {self.status}')
+
+    @property
+    def status(self) -> str:
+        if self.error:
+            return f'normal (refused: {self.error})'
+        if self.priority:
+            return f'SCHED_FIFO {self.priority}, {len(self._done)} threads'
+        if self.nice:
+            return f'nice {self.nice}, {len(self._done)} threads'
+        return 'normal'
+
+    def refresh(self) -> None:
+        if self.error or not (self.priority or self.nice):
+            return
+        import os
+        try:
+            tids = [int(t) for t in os.listdir('/proc/self/task')]
+        except OSError as exc:
+            self.error = str(exc)
+            return
+        for tid in tids:
+            if tid in self._done:
+                continue
+            try:
+                if self.priority:
+                    os.sched_setscheduler(tid, os.SCHED_FIFO | os.SCHED_RESET_ON_FORK,
+                                          os.sched_param(self.priority))
+                else:
+                    os.setpriority(os.PRIO_PROCESS, tid, self.nice)
+            except ProcessLookupError:
+                continue                      # the thread ended meanwhile
+            except (OSError, AttributeError) as exc:
+                self.error = f'{type(exc).__name__}: {exc}'
+                return
+            self._done.add(tid)
+        self._done.intersection_update(tids)
 
 
 # -- lock-step simulation ---------------------------------------------------------------------

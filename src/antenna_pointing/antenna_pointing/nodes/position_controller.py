@@ -49,7 +49,7 @@ from antenna_pointing.core.switching import (CONTROLLER_TYPES, ControllerBank,
                                              worker_init)
 from antenna_pointing.core.ident import IDENT_MODES, WhiteNoiseParams, WhiteNoiseTest
 from antenna_pointing.core.stow import STOW, StowParams, WindStow
-from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, DiagnosticState, InputGuard,
+from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, ThreadScheduling, DiagnosticState, InputGuard,
                                            LockstepGate, ParameterBridge, ParamSpec,
                                            StartupError, all_finite, lockstep_wait_param,
                                            parse_wait_for, publish_diagnostics, run_node,
@@ -206,8 +206,9 @@ class PositionControllerNode(Node):
         self._staged = None              # gains designed in the parameter thread
         self.params = ParameterBridge(
             self, CONTROLLER_PARAMS + NODE_PARAMS + MODEL_BASED_PARAMS + DITHER_PARAMS
-            + STOW_PARAMS + IDENT_PARAMS,
+            + STOW_PARAMS + IDENT_PARAMS + SCHEDULING_PARAMS,
             self._validate)
+        self.scheduling = ThreadScheduling(self, self.params.values)
         v = self.params.values
         self.dt_s = 1.0 / v['servo_rate_hz']
         try:

@@ -43,7 +43,7 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from antenna_pointing.core import rf
-from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, LockstepGate, stamp_to_ns,
+from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, ThreadScheduling, LockstepGate, stamp_to_ns,
                                            use_sim_time, DiagnosticState, InputGuard, ParameterBridge,
                                            ParamSpec, StartupError, all_finite,
                                            publish_diagnostics, run_node, stamp_to_s)
@@ -162,7 +162,8 @@ class RfSensorNode(Node):
     def __init__(self):
         super().__init__(NODE_NAME)
         self.dt_s = None
-        self.params = ParameterBridge(self, PARAMS, self._validate)
+        self.params = ParameterBridge(self, PARAMS + SCHEDULING_PARAMS, self._validate)
+        self.scheduling = ThreadScheduling(self, self.params.values)
         v = self.params.values
         self.dt_s = 1.0 / v['servo_rate_hz']
         reason = validate_all(v, self.dt_s)

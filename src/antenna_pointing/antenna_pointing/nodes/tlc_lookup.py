@@ -45,7 +45,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from antenna_pointing.core.tlc import (RECORDING_COLUMNS, TlcTable, build_table,
                                        read_recording)
-from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, LockstepGate, stamp_to_ns,
+from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, ThreadScheduling, LockstepGate, stamp_to_ns,
                                            use_sim_time, DiagnosticState, InputGuard, ParameterBridge,
                                            ParamSpec, StartupError, all_finite,
                                            publish_diagnostics, run_node, stamp_to_s)
@@ -74,7 +74,8 @@ class TlcLookupNode(Node):
         self.table_path = ''
         self.last_error = ''
         self._candidate: TlcTable | None = None
-        self.params = ParameterBridge(self, PARAMS, self._validate)
+        self.params = ParameterBridge(self, PARAMS + SCHEDULING_PARAMS, self._validate)
+        self.scheduling = ThreadScheduling(self, self.params.values)
         v = self.params.values
         if v['table_file']:
             try:

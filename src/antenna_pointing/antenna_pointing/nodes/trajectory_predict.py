@@ -44,7 +44,7 @@ from antenna_pointing.core.targets import Site, make_source
 from antenna_pointing.core.trajectory import PROFILE_NAMES, make_profile
 from antenna_pointing.core.wrap import (TrackLimits, TrackRefused, choose_wrap, great_circle_deg,
                                         plan_track, slew_time_s)
-from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, DiagnosticState, InputGuard,
+from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, ThreadScheduling, DiagnosticState, InputGuard,
                                            LockstepGate, ParameterBridge, ParamSpec,
                                            StartupError, all_finite, publish_diagnostics,
                                            run_node, stamp_to_ns, use_sim_time)
@@ -205,7 +205,8 @@ class TrajectoryPredictNode(Node):
         self._lock = threading.Lock()
         self._candidate = None
         self.enc_az = self.enc_el = None
-        self.params = ParameterBridge(self, PARAMS, self._validate)
+        self.params = ParameterBridge(self, PARAMS + SCHEDULING_PARAMS, self._validate)
+        self.scheduling = ThreadScheduling(self, self.params.values)
         v = self.params.values
         self.dt_s = 1.0 / v['publish_rate_hz']
         try:

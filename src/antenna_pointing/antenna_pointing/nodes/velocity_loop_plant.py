@@ -54,11 +54,12 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
 
 from antenna_pointing.core.drive import DEFAULT_MAX_MOTOR_TORQUE_NM
 from antenna_pointing.core.plant import PlantConfig, VelocityLoopPlant
 from antenna_pointing.core.track import TrackConfig, TrackModel
-from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, DiagnosticState, InputGuard,
+from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, ThreadScheduling, DiagnosticState, InputGuard,
                                            LatencyStats, ParameterBridge, ParamSpec,
                                            StartupError, all_finite, lockstep_wait_param,
                                            parse_wait_for, publish_diagnostics, run_node,
@@ -189,7 +190,8 @@ class VelocityLoopPlantNode(Node):
     def __init__(self):
         super().__init__(NODE_NAME)
         self.params = ParameterBridge(self, PARAMS + TRACK_PARAMS + DRIVE_PARAMS
-                                      + LOCKSTEP_PARAMS, self._validate)
+                                      + LOCKSTEP_PARAMS + SCHEDULING_PARAMS, self._validate)
+        self.scheduling = ThreadScheduling(self, self.params.values)
         v = self.params.values
         try:
             self.plant = VelocityLoopPlant(plant_config(v), az_deg=v['initial_az_deg'],
@@ -233,6 +235,8 @@ class VelocityLoopPlantNode(Node):
             self.timer = self.create_timer(self.dt_s, self._tick)
         self._start_inclinometer_timer(v['inclinometer_rate_hz'])
         self.create_timer(1.0, self._diagnostics)
+        self.stats_tick0 = 0
+        self.create_service(Trigger, '~/reset_statistics', self._on_reset_statistics)
         self.get_logger().info(
             f'{v["model"]} plant at {v["servo_rate_hz"]:g} Hz servo / '
             f'{v["internal_rate_hz"]:g} Hz internal rate; '
@@ -356,6 +360,17 @@ class VelocityLoopPlantNode(Node):
         msg.x_mdeg = [float(v) for v in x]
         msg.y_mdeg = [float(v) for v in y]
         self.pub_incl.publish(msg)
+
+    def _on_reset_statistics(self, _req, resp):
+        """`~/reset_statistics` (std_srvs/Trigger): restart the latency, tick-jitter and
+        missed-tick statistics of /diagnostics, e.g. after start-up for a benchmark window."""
+        self.latency.reset()
+        self.jitter.reset()
+        self.missed_ticks = 0
+        self.stats_tick0 = self.tick
+        resp.success = True
+        resp.message = f'statistics reset at tick {self.tick}'
+        return resp
 
     # -- inputs -----------------------------------------------------------------------------
     def _on_command(self, msg: VelocityCommand) -> None:
@@ -504,6 +519,7 @@ class VelocityLoopPlantNode(Node):
         st.values.update({k.replace('latency', 'tick_jitter'): v
                           for k, v in self.jitter.summary().items()})
         st.values['missed_ticks'] = self.missed_ticks
+        st.values['statistics_ticks'] = self.tick - self.stats_tick0
         publish_diagnostics(self, self.pub_diag, NODE_NAME, st, self.guard, self.params)
 
 

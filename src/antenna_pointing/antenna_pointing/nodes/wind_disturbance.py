@@ -40,7 +40,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from antenna_pointing.core import wind
 from antenna_pointing.core.lockstep import wind_disturbance
-from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, LockstepGate, stamp_to_ns,
+from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, ThreadScheduling, LockstepGate, stamp_to_ns,
                                            use_sim_time, DiagnosticState, InputGuard, ParameterBridge,
                                            ParamSpec, StartupError, all_finite,
                                            publish_diagnostics, run_node)
@@ -93,7 +93,8 @@ class WindDisturbanceNode(Node):
 
     def __init__(self):
         super().__init__(NODE_NAME)
-        self.params = ParameterBridge(self, PARAMS, self._validate)
+        self.params = ParameterBridge(self, PARAMS + SCHEDULING_PARAMS, self._validate)
+        self.scheduling = ThreadScheduling(self, self.params.values)
         v = self.params.values
         if v['mean_speed_kmh'] >= 0:       # km/h given at start-up: it wins
             v['mean_speed_m_s'] = wind.kmh_to_m_s(v['mean_speed_kmh'])

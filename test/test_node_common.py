@@ -1,0 +1,95 @@
+"""Plumbing shared by the nodes that needs no ROS graph: latency statistics, thread scheduling."""
+from __future__ import annotations
+
+import os
+import random
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+from antenna_pointing.nodes.common import LatencyStats
+
+
+def test_latency_stats_quantiles_match_sorted_samples_to_one_bin():
+    rng = random.Random(1)
+    xs = [rng.expovariate(1 / 3e-3) for _ in range(30_000)] + [0.9]   # one beyond the range
+    st = LatencyStats()
+    for x in xs:
+        st.add(x)
+    st.add(float('nan'))                                                # ignored
+    xs.sort()
+    p50, p99 = st.quantiles_s(0.5, 0.99)
+    true50, true99 = xs[int(0.5 * len(xs)) - 1], xs[int(0.99 * len(xs)) - 1]
+    assert true50 <= p50 <= true50 + 2 * LatencyStats.BIN_S
+    assert true99 <= p99 <= true99 + 2 * LatencyStats.BIN_S
+    s = st.summary()
+    assert s['latency_samples'] == len(xs)
+    assert float(s['latency_max_ms']) == pytest.approx(900.0)          # exact, not binned
+    st.reset()
+    assert st.summary() == {'latency_samples': 0}
+    st.add(1e-3)
+    assert float(st.summary()['latency_p99_ms']) == pytest.approx(1.0)
+
+
+SCHED_PROBE = textwrap.dedent('''
+    import json, os, threading, time
+    from antenna_pointing.nodes.common import ThreadScheduling
+
+    class Log:
+        def warning(self, m): pass
+        def info(self, m): pass
+
+    class FakeNode:
+        def get_logger(self): return Log()
+
+    stop = threading.Event()
+    threading.Thread(target=stop.wait, daemon=True).start()      # a thread started before
+    s = ThreadScheduling(FakeNode(), {'realtime_priority': int(os.environ['PRIO']),
+                                      'nice': int(os.environ['NICE'])})
+    threading.Thread(target=stop.wait, daemon=True).start()      # ... and one after
+    s.refresh()                                                  # (the diagnostics tick)
+    tids = [int(t) for t in os.listdir('/proc/self/task')]
+    pid = os.fork()
+    if pid == 0:
+        os._exit(10 + os.sched_getscheduler(0))
+    child = os.waitpid(pid, 0)[1] >> 8
+    print(json.dumps({'status': s.status, 'n': len(tids), 'child_policy': child - 10,
+                      'policy': [os.sched_getscheduler(t) for t in tids],
+                      'nice': [os.getpriority(os.PRIO_PROCESS, t) for t in tids]}))
+    stop.set()
+''')
+
+
+def _probe(prio: int, nice: int) -> dict:
+    import json
+    env = dict(os.environ, PRIO=str(prio), NICE=str(nice))
+    out = subprocess.run([sys.executable, '-c', SCHED_PROBE], env=env, capture_output=True,
+                         text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def test_nice_applies_to_every_thread_including_later_ones():
+    r = _probe(0, 4)
+    assert r['n'] >= 3
+    assert r['status'] == f'nice 4, {r["n"]} threads'
+    assert r['nice'] == [4] * r['n']
+
+
+def test_realtime_priority_every_thread_fifo_children_normal_or_reported():
+    r = _probe(7, 0)
+    if r['status'].startswith('SCHED_FIFO'):
+        assert r['status'] == f'SCHED_FIFO 7, {r["n"]} threads'
+        assert all(p & ~os.SCHED_RESET_ON_FORK == os.SCHED_FIFO for p in r['policy'])
+        assert r['child_policy'] == os.SCHED_OTHER            # the design worker: normal
+    else:                                                      # no privilege: said, not applied
+        assert r['status'].startswith('normal (refused: PermissionError')
+        assert set(r['policy']) == {os.SCHED_OTHER}
+
+
+def test_default_scheduling_touches_nothing():
+    r = _probe(0, 0)
+    assert r['status'] == 'normal'
+    assert set(r['policy']) == {os.SCHED_OTHER}
