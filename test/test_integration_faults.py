@@ -7,8 +7,11 @@
 (b) 100 parameter-set requests per second for 3 s (valid kp within eq 7.10 alternating with
     invalid ones) leave the loop undisturbed: no missed plant ticks beyond a couple, servo error
     bounded, every invalid request rejected, every valid one accepted.
-(c) hypothesis-generated NaN / inf / huge / negative values on the loop's input topics: no node
-    crashes, the drive rates stay within 0.8 deg/s, the drops are counted on /diagnostics.
+(c) hypothesis-generated NaN / inf / huge / negative values on every topic the six nodes subscribe
+    to, and garbage service requests (modes, coordinates, paths: directories, /dev/zero,
+    binary and NaN files) and list parameters of any length: no node crashes, the drive rates
+    stay within 0.8 deg/s, every drop is counted by every node that subscribes to the topic and
+    every refused request by its node on /diagnostics.
 """
 from __future__ import annotations
 
@@ -17,8 +20,10 @@ import re
 import time
 
 import pytest
-from antenna_interfaces.msg import (EncoderState, PointingCommand, PointingCorrection,
-                                    ServoState, VelocityCommand, WindDisturbance)
+from antenna_interfaces.msg import (EncoderState, Inclinometers, PointingCommand,
+                                    PointingCorrection, ServoState, VelocityCommand,
+                                    WindDisturbance)
+from antenna_interfaces.srv import LoadFile, SetMode
 from diagnostic_msgs.msg import DiagnosticArray
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -183,54 +188,72 @@ NONFINITE = st.sampled_from([math.nan, math.inf, -math.inf])
 HUGE = st.floats(min_value=1e9, max_value=1e300) | st.floats(min_value=-1e300, max_value=-1e9)
 BAD = NONFINITE | HUGE
 NEGATIVE = st.floats(min_value=-1e6, max_value=-1e-3)
+BAD_EL = BAD | st.floats(-1e6, -90.001)
+CTRL, PLANT, TRAJ = 'position_controller', 'velocity_loop_plant', 'trajectory_predict'
+WIND, RF, TLC = 'wind_disturbance', 'rf_sensor', 'tlc_lookup'
+ENC_SUBS = (CTRL, TRAJ, WIND, RF, TLC)
 
-#: topic -> (message type, good base fields, [(field, strategy of values the nodes must drop)])
+#: topic -> (message type, good base fields, [(field, values the nodes must drop, the nodes
+#: that subscribe to the field and must each drop and count the message)]). Every topic a node
+#: subscribes to is here. The fixed-size arrays of /inclinometers cannot carry a wrong length
+#: (rosidl refuses it at the publisher); their entries are fuzzed, and wrong-length list
+#: parameters go through the parameter services below.
 FUZZ = {
     '/pointing_command': (PointingCommand, {'az_deg': 0.0, 'el_deg': 45.0, 'mode': 'TRACK'},
-                          [('az_deg', BAD), ('el_deg', BAD | st.floats(-1e6, -90.001)),
-                           ('az_rate_deg_s', BAD), ('el_rate_deg_s', BAD)]),
-    '/encoder': (EncoderState, {'az_deg': 0.0, 'el_deg': 45.0},
-                 [('az_deg', BAD), ('el_deg', BAD | st.floats(-1e6, -90.001))]),
-    '/velocity_command': (VelocityCommand, {}, [('az_rate_deg_s', BAD),
-                                                ('el_rate_deg_s', BAD)]),
+                          [('az_deg', BAD, (CTRL, RF)), ('el_deg', BAD_EL, (CTRL, RF)),
+                           ('az_rate_deg_s', BAD, (CTRL, RF)),
+                           ('el_rate_deg_s', BAD, (CTRL, RF))]),
+    '/encoder': (EncoderState, {'az_deg': 0.0, 'el_deg': 45.0, 'beam_az_deg': 0.0,
+                                'beam_el_deg': 45.0},
+                 [('az_deg', BAD, ENC_SUBS), ('el_deg', BAD_EL, ENC_SUBS),
+                  ('beam_el_deg', BAD_EL, (RF,))]),
+    '/velocity_command': (VelocityCommand, {}, [('az_rate_deg_s', BAD, (PLANT,)),
+                                                ('el_rate_deg_s', BAD, (PLANT,))]),
     '/pointing_correction': (PointingCorrection, {'source': 'fuzz'},
-                             [('az_offset_mdeg', BAD), ('el_offset_mdeg', BAD),
-                              ('xel_offset_mdeg', BAD)]),
+                             [('az_offset_mdeg', BAD, (CTRL,)), ('el_offset_mdeg', BAD, (CTRL,)),
+                              ('xel_offset_mdeg', BAD, (CTRL,))]),
     '/wind_disturbance': (WindDisturbance, {'mean_speed_m_s': 0.0},
-                          [('mean_speed_m_s', BAD | NEGATIVE), ('az_torque_nm', BAD),
-                           ('el_velocity_deg_s', BAD)]),
+                          [('mean_speed_m_s', BAD | NEGATIVE, (CTRL,)),
+                           ('az_torque_nm', BAD, (PLANT,)),
+                           ('el_velocity_deg_s', BAD, (PLANT,))]),
+    '/inclinometers': (Inclinometers, {'az_deg': 0.0},
+                       [('az_deg', BAD, (TLC,)), ('x_mdeg', BAD, (TLC,)),
+                        ('y_mdeg', BAD, (TLC,))]),
 }
-DROP_NODES = ('velocity_loop_plant', 'position_controller')
+ALL_NODES = (PLANT, CTRL, TRAJ, WIND, RF, TLC)
 
 
 @st.composite
 def bad_message(draw):
     topic = draw(st.sampled_from(sorted(FUZZ)))
     cls, base, fields = FUZZ[topic]
-    field, values = draw(st.sampled_from(fields))
+    field, values, _ = draw(st.sampled_from(fields))
     return topic, field, draw(values)
 
 
 @pytest.fixture(scope='module')
 def fuzz_loop(tmp_path_factory):
-    """One loop (plant, controller, trajectory holding the start position) for all examples."""
+    """One loop of all six nodes (trajectory holding the start position) for all examples."""
     loop = RosLoop(tmp_path_factory.mktemp('fuzz') / 'logs')
     try:
         servo = loop.subscribe(ServoState, '/servo_state')
         enc = loop.subscribe(EncoderState, '/encoder')
+        cmds = loop.subscribe(PointingCommand, '/pointing_command')
         diags = loop.subscribe(DiagnosticArray, '/diagnostics')
         pubs = {t: loop.publisher(cls, t) for t, (cls, _, _) in FUZZ.items()}
+        loop.start(WIND, {'mean_speed_kmh': 10.0})
+        loop.start(RF, {'mode': 'conscan'})
+        loop.start(TLC, {})
         start_loop(loop, {'profile': 'fixed', 'az_deg': 0.0, 'el_deg': 45.0})
         wait_tracking(loop, servo)
         assert wait_until(lambda: all(p.get_subscription_count() > 0 for p in pubs.values()),
                           10.0), {t: p.get_subscription_count() for t, p in pubs.items()}
         assert wait_until(lambda: all(diag_value(diags, n, 'dropped_total') is not None
-                                      for n in DROP_NODES), 5.0)
-        state = {'loop': loop, 'servo': servo, 'enc': enc, 'diags': diags, 'pubs': pubs,
-                 'sent': {t: 0 for t in FUZZ}, 't0': time.monotonic(),
-                 'dropped0': {n: int(diag_value(diags, n, 'dropped_total')) for n in DROP_NODES},
+                                      for n in ALL_NODES), 10.0)
+        state = {'loop': loop, 'servo': servo, 'enc': enc, 'cmds': cmds, 'diags': diags,
+                 'pubs': pubs, 'sent': {}, 't0': time.monotonic(), 'refused': {},
                  'topic0': {(n, t): int(diag_value(diags, n, f'dropped{t}', '0'))
-                            for n in DROP_NODES for t in FUZZ}}
+                            for n in ALL_NODES for t in FUZZ}}
         yield state
     finally:
         loop.close()
@@ -241,47 +264,153 @@ def plant_encoders(enc, t0):
     return [m for m in enc.since(t0) if m.header.frame_id != 'fuzz']
 
 
-@settings(max_examples=30, deadline=None, derandomize=True,
-          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
-@given(case=bad_message())
-def test_fuzzed_bad_input_never_crashes(fuzz_loop, case):
-    topic, field, value = case
-    cls, base, _ = FUZZ[topic]
-    msg = cls(**base)
-    setattr(msg, field, value)
-    if topic == '/encoder':
-        msg.header.frame_id = 'fuzz'
-    fuzz_loop['pubs'][topic].publish(msg)
-    fuzz_loop['sent'][topic] += 1
-    time.sleep(0.03)
+def assert_loop_alive(fuzz_loop, what):
     loop = fuzz_loop['loop']
     for name, proc in loop.procs.items():
-        assert proc.poll() is None, f'{name} died on {topic}.{field} = {value!r}:\n' \
-                                    + loop.log(name)[-2000:]
+        assert proc.poll() is None, f'{name} died on {what}:\n' + loop.log(name)[-2000:]
     # the plant still runs (a busy machine can stall a tick by tens of ms: a 0.5 s window)
     m = plant_encoders(fuzz_loop["enc"], time.monotonic() - 0.5)[-1]
     assert math.isfinite(m.az_deg) and math.isfinite(m.el_deg)
     assert abs(m.az_rate_deg_s) <= RATE_LIMIT + 1e-9 and abs(m.el_rate_deg_s) <= RATE_LIMIT + 1e-9
 
 
+@settings(max_examples=40, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(case=bad_message())
+def test_fuzzed_bad_input_never_crashes(fuzz_loop, case):
+    topic, field, value = case
+    cls, base, fields = FUZZ[topic]
+    msg = cls(**base)
+    if field in ('x_mdeg', 'y_mdeg'):
+        setattr(msg, field, [0.0, value, 0.0, 0.0])
+    else:
+        setattr(msg, field, value)
+    if topic == '/encoder':
+        msg.header.frame_id = 'fuzz'
+    fuzz_loop['pubs'][topic].publish(msg)
+    key = (topic, field)
+    fuzz_loop['sent'][key] = fuzz_loop['sent'].get(key, 0) + 1
+    time.sleep(0.03)
+    assert_loop_alive(fuzz_loop, f'{topic}.{field} = {value!r}')
+
+
 def test_fuzzed_bad_input_counted_on_diagnostics(fuzz_loop):
-    """After the examples: every bad message was dropped and counted, the loop still runs."""
+    """After the examples: every bad message was dropped and counted by every node that
+    subscribes to it; the loop still runs."""
     sent = fuzz_loop['sent']
-    n = sum(sent.values())
-    assert n >= 20, sent            # the fuzz test above ran first (same module)
+    assert sum(sent.values()) >= 30 and len({t for t, _ in sent}) == len(FUZZ), sent
+    expect: dict = {}
+    for (topic, field), k in sent.items():
+        for node in next(f[2] for f in FUZZ[topic][2] if f[0] == field):
+            expect[(node, topic)] = expect.get((node, topic), 0) + k
     diags = fuzz_loop['diags']
 
-    def dropped():
-        return sum(int(diag_value(diags, nd, 'dropped_total', '0')) - fuzz_loop['dropped0'][nd]
-                   for nd in DROP_NODES)
-    assert wait_until(lambda: dropped() >= n, 3.0), (dropped(), sent)
-    for topic, k in sent.items():
-        if k:
-            grew = sum(int(diag_value(diags, nd, f'dropped{topic}', '0'))
-                       - fuzz_loop['topic0'][(nd, topic)] for nd in DROP_NODES)
-            assert grew >= k, (topic, grew, k)
+    def grew(node, topic):
+        return int(diag_value(diags, node, f'dropped{topic}', '0')) \
+            - fuzz_loop['topic0'][(node, topic)]
+    assert wait_until(lambda: all(grew(n, t) >= k for (n, t), k in expect.items()), 3.0), \
+        {f'{n} {t}': (grew(n, t), k) for (n, t), k in expect.items() if grew(n, t) < k}
     encs = plant_encoders(fuzz_loop['enc'], fuzz_loop['t0'])
     assert encs and all(abs(m.az_rate_deg_s) <= RATE_LIMIT + 1e-9
                         and abs(m.el_rate_deg_s) <= RATE_LIMIT + 1e-9 for m in encs)
     assert fuzz_loop['servo'].last().mode == 'TRACK'
+    assert all(p.poll() is None for p in fuzz_loop['loop'].procs.values())
+
+
+# services and list parameters: garbage requests are refused with a reason and counted
+BAD_FILES = {
+    'empty.csv': b'', 'binary.csv': bytes(range(256)) * 4, 'nan.csv': b'az_deg,x_mdeg,y_mdeg,'
+    b'z_mdeg\nnan,nan,nan,nan\n', 'huge.csv': b'time_s,az_deg,el_deg\n0,1e300,1e300\n1,-1e300,'
+    b'1e300\n', 'text.csv': b'hello\nworld\n', 'bad.npz': b'PK\x03\x04garbage',
+}
+
+
+@pytest.fixture(scope='module')
+def bad_paths(tmp_path_factory):
+    d = tmp_path_factory.mktemp('bad_files')
+    paths = ['/', '/dev/zero', '/proc/self/mem', str(d / 'missing.csv'), str(d)]
+    for name, data in BAD_FILES.items():
+        (d / name).write_bytes(data)
+        paths.append(str(d / name))
+    return paths
+
+
+MODES = st.sampled_from(['SLEW', 'STOW', 'STOP', 'TRACK', 'slew', '', 'FLY', 'TRACK\x00'])
+COORD = BAD | NEGATIVE | st.floats(-1e3, 1e3)
+SERVICES = {'/trajectory_predict/set_mode': TRAJ, '/trajectory_predict/load_predicts': TRAJ,
+            '/tlc_lookup/load_table': TLC, '/tlc_lookup/build_table': TLC}
+
+
+@st.composite
+def bad_request(draw):
+    srv = draw(st.sampled_from(sorted(SERVICES) + ['param']))
+    if srv == '/trajectory_predict/set_mode':
+        return srv, SetMode.Request(mode=draw(MODES), az_deg=draw(COORD), el_deg=draw(COORD),
+                                    target=draw(st.sampled_from(['', 'tle', 'celestial', 'x'])))
+    if srv == 'param':             # list parameters of any length, with bad entries
+        name = draw(st.sampled_from(['lqg_q_f', 'hinf_q_f']))
+        value = draw(st.lists(BAD | NEGATIVE | st.floats(0.0, 10.0), min_size=0, max_size=40))
+        return srv, (name, value)
+    return srv, draw(st.sampled_from(range(len(BAD_FILES) + 5)) | st.text(max_size=40))
+
+
+@settings(max_examples=30, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(case=bad_request())
+def test_fuzzed_service_requests_refused_and_counted(fuzz_loop, bad_paths, case):
+    from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+    srv, req = case
+    loop = fuzz_loop['loop']
+    if srv == 'param':
+        name, value = req
+        client = loop.node.create_client(SetParameters, f'/{CTRL}/set_parameters')
+        pv = ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=value)
+        request = SetParameters.Request(parameters=[ParameterMsg(name=name, value=pv)])
+    else:
+        if srv != '/trajectory_predict/set_mode':
+            req = LoadFile.Request(path=bad_paths[req] if isinstance(req, int)
+                                   and req < len(bad_paths) else str(req))
+        client = loop.node.create_client(SetMode if srv.endswith('set_mode') else LoadFile, srv)
+        request = req
+    try:
+        assert client.wait_for_service(timeout_sec=10.0), srv
+        fut = client.call_async(request)
+        assert wait_until(fut.done, 30.0), (srv, request)
+        res = fut.result()
+    finally:
+        loop.node.destroy_client(client)
+    if srv == 'param':
+        r = res.results[0]
+        ok, reason = r.successful, r.reason
+        if any(not math.isfinite(x) or x < 0 for x in req[1]):
+            assert not ok, (req, reason)
+    elif srv.endswith('set_mode'):
+        ok, reason = res.accepted, res.reason
+        if req.mode.strip().upper() == 'SLEW' and (
+                not (math.isfinite(req.az_deg) and math.isfinite(req.el_deg))
+                or abs(req.az_deg) > 720.0 or not 6.0 <= req.el_deg <= 90.0):
+            assert not ok, (req, reason)
+        if req.mode.strip().upper() not in ('SLEW', 'STOW', 'STOP', 'TRACK'):
+            assert not ok, (req, reason)
+    else:
+        ok, reason = res.success, res.message
+        if req.path:                      # every bad file is refused ('' unloads the table)
+            assert not ok, (srv, req.path, reason)
+    if not ok:
+        assert reason, (srv, req)
+        if srv != 'param':
+            fuzz_loop['refused'][srv] = fuzz_loop['refused'].get(srv, 0) + 1
+    assert_loop_alive(fuzz_loop, f'{srv} {req!r}')
+    m = fuzz_loop['cmds'].last()
+    assert math.isfinite(m.az_deg) and 6.0 <= m.el_deg <= 90.0 and abs(m.az_deg) <= 720.0
+
+
+def test_fuzzed_service_refusals_counted_on_diagnostics(fuzz_loop):
+    refused = fuzz_loop['refused']
+    assert sum(refused.values()) >= 10 and len(refused) == len(SERVICES), refused
+    diags = fuzz_loop['diags']
+    assert wait_until(lambda: all(int(diag_value(diags, SERVICES[s], f'refused{s}', '0')) >= k
+                                  for s, k in refused.items()), 3.0), \
+        {s: (diag_value(diags, SERVICES[s], f'refused{s}'), k) for s, k in refused.items()}
     assert all(p.poll() is None for p in fuzz_loop['loop'].procs.values())

@@ -747,12 +747,9 @@ class PredictsSource(SampledSource):
     @classmethod
     def from_file(cls, path, epoch=None, site: Site | None = None,
                   max_gap_s: float | None = None) -> "PredictsSource":
+        from .files import read_text_lines
         path = os.fspath(path)
-        try:
-            with open(path, newline="") as f:
-                lines = f.read().splitlines()
-        except OSError as exc:
-            raise ValueError(f"cannot read predicts file {path!r}: {exc}") from None
+        lines = read_text_lines(path, "predicts file")
         return cls.from_lines(lines, epoch=epoch, site=site, max_gap_s=max_gap_s, source=path)
 
     @classmethod

@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import math
 import os
+import zipfile
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -368,13 +369,15 @@ def write_recording(path: str, rec: dict) -> None:
 def read_recording(path: str) -> dict:
     """Read a recording (CSV or .npz, format in the module docstring); ValueError if bad."""
     if str(path).endswith(".npz"):
+        from .files import check_input_file
+        check_input_file(path, "recording")
         try:
-            with np.load(path) as d:
+            with np.load(path, allow_pickle=False) as d:
                 missing = [k for k in ("az_deg", "x_mdeg", "y_mdeg") if k not in d]
                 if missing:
                     raise ValueError(f"{path}: missing array(s) {missing}")
                 rec = {k: np.asarray(d[k], dtype=float) for k in d.files}
-        except (OSError, EOFError) as exc:
+        except (OSError, EOFError, zipfile.BadZipFile) as exc:
             raise ValueError(f"cannot read {path}: {exc}") from None
         return rec
     rows = _read_csv(path, RECORDING_COLUMNS)

@@ -253,11 +253,9 @@ def _check_coverage(az: np.ndarray, max_gap_deg: float = _MAX_PROFILE_GAP_DEG) -
 
 def _read_csv(path: str, columns: tuple[str, ...]) -> dict[str, np.ndarray]:
     """Read a numeric CSV with exactly ``columns`` (any order); '#' lines are comments."""
-    try:
-        with open(path, newline="") as f:
-            lines = [ln for ln in f if ln.strip() and not ln.lstrip().startswith("#")]
-    except OSError as exc:
-        raise ValueError(f"cannot read {path}: {exc.strerror or exc}") from None
+    from .files import read_text_lines
+    lines = [ln for ln in read_text_lines(path, "CSV file")
+             if ln.strip() and not ln.lstrip().startswith("#")]
     if not lines:
         raise ValueError(f"{path}: empty file (expected header {','.join(columns)})")
     reader = csv.reader(lines)

@@ -258,12 +258,9 @@ class PredictsTable(Profile):
     @classmethod
     def from_csv(cls, path: str | os.PathLike, **kwargs) -> "PredictsTable":
         """Read a CSV predicts file (columns ``time_s, az_deg, el_deg``)."""
+        from .files import read_text_lines
         path = os.fspath(path)
-        try:
-            with open(path, newline="") as f:
-                lines = f.read().splitlines()
-        except OSError as exc:
-            raise ValueError(f"cannot read predicts file {path!r}: {exc}") from exc
+        lines = read_text_lines(path, "predicts file")
         t, az, el = cls.parse_rows(lines, source=path)
         return cls(t, az, el, source=path, **kwargs)
 

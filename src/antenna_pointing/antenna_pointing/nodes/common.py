@@ -163,7 +163,10 @@ class ParameterBridge:
             candidate.update(self._pending)
             candidate.update(changes)
         if self._validator is not None:
-            reason = self._validator(candidate, changes)
+            try:
+                reason = self._validator(candidate, changes)
+            except Exception as exc:  # noqa: BLE001 -- a bad value is refused, never a crash
+                reason = f'{", ".join(changes)}: {type(exc).__name__}: {exc}'
             if reason:
                 return self._reject(reason)
         with self._lock:
@@ -187,6 +190,20 @@ def all_finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
 
 
+#: An encoder or command position outside these is not a position but garbage: dropped (deg).
+SANE_AZ_DEG = 720.0
+SANE_EL_DEG = (-90.0, 180.0)
+
+
+def position_reject_reason(az_deg: float, el_deg: float) -> str | None:
+    """Why an (az, el) position on /encoder or /pointing_command is dropped, or None."""
+    if not all_finite(az_deg, el_deg):
+        return 'non-finite position'
+    if abs(az_deg) > SANE_AZ_DEG or not SANE_EL_DEG[0] <= el_deg <= SANE_EL_DEG[1]:
+        return f'position out of range (az {az_deg:g}, el {el_deg:g} deg)'
+    return None
+
+
 class InputGuard:
     """Counts and reports dropped input messages; warns at most once per `throttle_s` per topic."""
 
@@ -194,7 +211,12 @@ class InputGuard:
         self._node = node
         self._throttle_s = throttle_s
         self.dropped: dict[str, int] = {}
+        self.refused: dict[str, int] = {}       # service requests answered with a refusal
         self._last_warn: dict[str, float] = {}
+
+    def refuse(self, service: str, reason: str) -> None:
+        """Count a refused service request (the caller answers it with `reason`)."""
+        self.refused[service] = self.refused.get(service, 0) + 1
 
     def drop(self, topic: str, reason: str) -> None:
         self.dropped[topic] = self.dropped.get(topic, 0) + 1
@@ -226,6 +248,9 @@ def publish_diagnostics(node: Node, publisher, name: str, state: DiagnosticState
         kv.append(KeyValue(key='dropped_total', value=str(guard.total)))
         for topic, n in sorted(guard.dropped.items()):
             kv.append(KeyValue(key=f'dropped{topic}', value=str(n)))
+        kv.append(KeyValue(key='refused_requests_total', value=str(sum(guard.refused.values()))))
+        for srv, n in sorted(guard.refused.items()):
+            kv.append(KeyValue(key=f'refused{srv}', value=str(n)))
     if params is not None:
         kv.append(KeyValue(key='rejected_parameters', value=str(params.rejected)))
     sched = getattr(node, 'scheduling', None)

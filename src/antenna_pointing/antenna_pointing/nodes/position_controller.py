@@ -49,7 +49,7 @@ from antenna_pointing.core.switching import (CONTROLLER_TYPES, ControllerBank,
                                              worker_init)
 from antenna_pointing.core.ident import IDENT_MODES, WhiteNoiseParams, WhiteNoiseTest
 from antenna_pointing.core.stow import STOW, StowParams, WindStow
-from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, ThreadScheduling, DiagnosticState, InputGuard,
+from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, position_reject_reason, SCHEDULING_PARAMS, ThreadScheduling, DiagnosticState, InputGuard,
                                            LockstepGate, ParameterBridge, ParamSpec,
                                            StartupError, all_finite, lockstep_wait_param,
                                            parse_wait_for, publish_diagnostics, run_node,
@@ -195,8 +195,6 @@ STOW_KEYS = {'stow_enabled': 'enabled', 'stow_wind_speed_m_s': 'stow_speed_m_s',
 CONTROL_KEYS = tuple(s.name for s in CONTROLLER_PARAMS + MODEL_BASED_PARAMS) + \
     ('controller_type',)
 #: Commands beyond these are garbage, not targets: dropped and counted (deg).
-SANE_AZ_DEG = 720.0
-SANE_EL_DEG = (-90.0, 180.0)
 
 
 class PositionControllerNode(Node):
@@ -366,9 +364,9 @@ class PositionControllerNode(Node):
         if not all_finite(*vals):
             self.guard.drop('/pointing_command', 'non-finite value')
             return
-        if abs(msg.az_deg) > SANE_AZ_DEG or not SANE_EL_DEG[0] <= msg.el_deg <= SANE_EL_DEG[1]:
-            self.guard.drop('/pointing_command', f'position out of range '
-                            f'(az {msg.az_deg:g}, el {msg.el_deg:g} deg)')
+        reason = position_reject_reason(msg.az_deg, msg.el_deg)
+        if reason:
+            self.guard.drop('/pointing_command', reason)
             return
         if max(abs(msg.az_rate_deg_s), abs(msg.el_rate_deg_s)) > 100.0:
             self.guard.drop('/pointing_command', 'rate beyond 100 deg/s')
@@ -410,11 +408,9 @@ class PositionControllerNode(Node):
         return d_az, d_el
 
     def _on_encoder(self, msg: EncoderState) -> None:
-        if not all_finite(msg.az_deg, msg.el_deg):
-            self.guard.drop('/encoder', 'non-finite position')
-            return
-        if abs(msg.az_deg) > SANE_AZ_DEG or not SANE_EL_DEG[0] <= msg.el_deg <= SANE_EL_DEG[1]:
-            self.guard.drop('/encoder', 'position out of range')
+        reason = position_reject_reason(msg.az_deg, msg.el_deg)
+        if reason:
+            self.guard.drop('/encoder', reason)
             return
         if self.lockstep:
             self.gate.offer(stamp_to_ns(msg.header.stamp), lambda: self._servo_tick(msg),

@@ -43,7 +43,7 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from antenna_pointing.core import rf
-from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, ThreadScheduling, LockstepGate, stamp_to_ns,
+from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, position_reject_reason, SCHEDULING_PARAMS, ThreadScheduling, LockstepGate, stamp_to_ns,
                                            use_sim_time, DiagnosticState, InputGuard, ParameterBridge,
                                            ParamSpec, StartupError, all_finite,
                                            publish_diagnostics, run_node, stamp_to_s)
@@ -230,8 +230,12 @@ class RfSensorNode(Node):
         if not all_finite(msg.az_deg, msg.el_deg, msg.az_rate_deg_s, msg.el_rate_deg_s):
             self.guard.drop('/pointing_command', 'non-finite value')
             return
-        if abs(msg.az_deg) > 720.0 or not -90.0 <= msg.el_deg <= 180.0:
-            self.guard.drop('/pointing_command', 'position out of range')
+        reason = position_reject_reason(msg.az_deg, msg.el_deg)
+        if reason:
+            self.guard.drop('/pointing_command', reason)
+            return
+        if max(abs(msg.az_rate_deg_s), abs(msg.el_rate_deg_s)) > 100.0:
+            self.guard.drop('/pointing_command', 'rate beyond 100 deg/s')
             return
         self.cmd = msg
         if self.lockstep:
@@ -242,8 +246,10 @@ class RfSensorNode(Node):
         if not all_finite(*vals):
             self.guard.drop('/encoder', 'non-finite position')
             return
-        if abs(msg.az_deg) > 720.0 or not -90.0 <= msg.el_deg <= 180.0:
-            self.guard.drop('/encoder', 'position out of range')
+        reason = position_reject_reason(msg.az_deg, msg.el_deg) or \
+            position_reject_reason(msg.beam_az_deg, msg.beam_el_deg)
+        if reason:
+            self.guard.drop('/encoder', reason)
             return
         if self.lockstep:
             self.gate.offer(stamp_to_ns(msg.header.stamp), lambda: self._work(msg),

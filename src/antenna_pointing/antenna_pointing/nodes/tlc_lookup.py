@@ -45,12 +45,14 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from antenna_pointing.core.tlc import (RECORDING_COLUMNS, TlcTable, build_table,
                                        read_recording)
-from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, ThreadScheduling, LockstepGate, stamp_to_ns,
+from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SANE_AZ_DEG, position_reject_reason, SCHEDULING_PARAMS, ThreadScheduling, LockstepGate, stamp_to_ns,
                                            use_sim_time, DiagnosticState, InputGuard, ParameterBridge,
                                            ParamSpec, StartupError, all_finite,
                                            publish_diagnostics, run_node, stamp_to_s)
 
 NODE_NAME = 'tlc_lookup'
+#: An inclinometer tilt beyond this is a sensor fault, not a track (the 34-m: about 0.01 deg).
+MAX_TILT_MDEG = 10_000.0
 SOURCE = 'tlc_lookup'
 
 PARAMS = [
@@ -166,6 +168,10 @@ class TlcLookupNode(Node):
         if not all_finite(*vals):
             self.guard.drop('/inclinometers', 'non-finite value')
             return
+        if abs(msg.az_deg) > SANE_AZ_DEG or max(map(abs, vals[1:])) > MAX_TILT_MDEG:
+            self.guard.drop('/inclinometers', f'azimuth or tilt out of range (tilt beyond '
+                            f'{MAX_TILT_MDEG:g} mdeg)')
+            return
         if self.record is None:
             return
         t = stamp_to_s(msg.header.stamp)
@@ -182,6 +188,8 @@ class TlcLookupNode(Node):
 
     def _on_load_table(self, request, response):
         response.success, response.message = self._load(request.path)
+        if not response.success:
+            self.guard.refuse('/tlc_lookup/load_table', response.message)
         return response
 
     def _on_build_table(self, request, response):
@@ -192,11 +200,14 @@ class TlcLookupNode(Node):
                                 source=os.path.basename(path))
             out = os.path.splitext(path)[0] + '.tlc.csv'
             built.table.to_file(out)
-        except (ValueError, OSError) as exc:
+        except Exception as exc:    # noqa: BLE001 -- any bad file is refused, never a crash
             self.last_error = str(exc)
             response.success, response.message = False, f'cannot build table: {exc}'
+            self.guard.refuse('/tlc_lookup/build_table', response.message)
             return response
         ok, msg = self._load(out)
+        if not ok:
+            self.guard.refuse('/tlc_lookup/build_table', msg)
         response.success = ok
         response.message = (f'{msg}; axis tilt a = {built.tilt.amplitude_mdeg:.3f} mdeg, '
                             f'phi = {built.tilt.phase_deg:.2f} deg' if ok else msg)
@@ -204,8 +215,9 @@ class TlcLookupNode(Node):
 
     # -- servo rate -------------------------------------------------------------------------
     def _on_encoder(self, msg: EncoderState) -> None:
-        if not all_finite(msg.az_deg, msg.el_deg):
-            self.guard.drop('/encoder', 'non-finite position')
+        reason = position_reject_reason(msg.az_deg, msg.el_deg)
+        if reason:
+            self.guard.drop('/encoder', reason)
             return
         if self.lockstep:
             self.gate.offer(stamp_to_ns(msg.header.stamp), lambda: self._correct(msg),

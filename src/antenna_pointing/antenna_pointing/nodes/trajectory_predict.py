@@ -44,7 +44,7 @@ from antenna_pointing.core.targets import Site, make_source
 from antenna_pointing.core.trajectory import PROFILE_NAMES, make_profile
 from antenna_pointing.core.wrap import (TrackLimits, TrackRefused, choose_wrap, great_circle_deg,
                                         plan_track, slew_time_s)
-from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, ThreadScheduling, DiagnosticState, InputGuard,
+from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SANE_AZ_DEG, position_reject_reason, SCHEDULING_PARAMS, ThreadScheduling, DiagnosticState, InputGuard,
                                            LockstepGate, ParameterBridge, ParamSpec,
                                            StartupError, all_finite, publish_diagnostics,
                                            run_node, stamp_to_ns, use_sim_time)
@@ -285,6 +285,8 @@ class TrajectoryPredictNode(Node):
         response.success = ok
         response.message = ('loaded ' + request.path) if ok else next(
             r.reason for r in result if not r.successful)
+        if not ok:
+            self.guard.refuse('/trajectory_predict/load_predicts', response.message)
         return response
 
     def _on_set_mode(self, request, response):
@@ -304,6 +306,9 @@ class TrajectoryPredictNode(Node):
                           else (v['stow_az_deg'], v['stow_el_deg']))
                 if not all_finite(az, el):
                     raise ValueError(f'{mode}: az/el must be finite (got {az}, {el})')
+                if abs(az) > SANE_AZ_DEG:
+                    raise ValueError(f'{mode}: azimuth {az:g} deg is not a position '
+                                     f'(|az| <= {SANE_AZ_DEG:g})')
                 if not limits.el_min_deg <= el <= limits.el_max_deg and mode == 'SLEW':
                     raise ValueError(f'SLEW: elevation {el:g} deg outside the limits '
                                      f'[{limits.el_min_deg:g}, {limits.el_max_deg:g}]')
@@ -328,6 +333,7 @@ class TrajectoryPredictNode(Node):
         except (ValueError, OSError) as exc:       # TrackRefused is a ValueError
             response.accepted, response.reason = False, str(exc)
             self.last_error = str(exc)
+            self.guard.refuse('/trajectory_predict/set_mode', str(exc))
             self.get_logger().warning(f'set_mode {mode} refused: {exc}')
             return response
         with self._lock:
@@ -337,8 +343,9 @@ class TrajectoryPredictNode(Node):
 
     # -- servo-rate output ------------------------------------------------------------------
     def _on_encoder(self, msg: EncoderState) -> None:
-        if not all_finite(msg.az_deg, msg.el_deg):
-            self.guard.drop('/encoder', 'non-finite position')
+        reason = position_reject_reason(msg.az_deg, msg.el_deg)
+        if reason:
+            self.guard.drop('/encoder', reason)
             return
         self.enc_az, self.enc_el = msg.az_deg, msg.el_deg
         if self.lockstep:

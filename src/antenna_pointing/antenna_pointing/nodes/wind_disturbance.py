@@ -40,9 +40,9 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from antenna_pointing.core import wind
 from antenna_pointing.core.lockstep import wind_disturbance
-from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, ThreadScheduling, LockstepGate, stamp_to_ns,
+from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, position_reject_reason, SCHEDULING_PARAMS, ThreadScheduling, LockstepGate, stamp_to_ns,
                                            use_sim_time, DiagnosticState, InputGuard, ParameterBridge,
-                                           ParamSpec, StartupError, all_finite,
+                                           ParamSpec, StartupError,
                                            publish_diagnostics, run_node)
 
 NODE_NAME = 'wind_disturbance'
@@ -167,8 +167,9 @@ class WindDisturbanceNode(Node):
 
     # -- inputs -----------------------------------------------------------------------------
     def _on_encoder(self, msg: EncoderState) -> None:
-        if not all_finite(msg.az_deg, msg.el_deg):
-            self.guard.drop('/encoder', 'non-finite az/el')
+        reason = position_reject_reason(msg.az_deg, msg.el_deg)
+        if reason:
+            self.guard.drop('/encoder', reason)
             return
         self.az_deg, self.el_deg = msg.az_deg, msg.el_deg
         self.encoder_seen = True

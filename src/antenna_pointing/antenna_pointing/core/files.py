@@ -1,0 +1,40 @@
+"""Reading the operator's input files (predicts, TLC tables, recordings) without surprises.
+
+A path that is not a regular file (a directory, /dev/zero, a FIFO), a file beyond
+`MAX_INPUT_FILE_BYTES` or one that is not UTF-8 text is refused with a ValueError that says why,
+before anything is read: a service request with a bad path never hangs or exhausts a node.
+"""
+from __future__ import annotations
+
+import os
+
+#: Largest input file read (bytes); a 1-s predicts table for a day is about 3 MB.
+MAX_INPUT_FILE_BYTES = 256 * 1024 * 1024
+
+
+def check_input_file(path, what: str = 'file') -> str:
+    """`path` as a string if it names a readable regular file of sane size; else ValueError."""
+    path = os.fspath(path)
+    if not path:
+        raise ValueError(f'no {what} given')
+    if not os.path.isfile(path):
+        why = 'no such file' if not os.path.exists(path) else 'not a regular file'
+        raise ValueError(f'cannot read {what} {path!r}: {why}')
+    size = os.path.getsize(path)
+    if size > MAX_INPUT_FILE_BYTES:
+        raise ValueError(f'cannot read {what} {path!r}: {size} bytes, more than '
+                         f'{MAX_INPUT_FILE_BYTES}')
+    return path
+
+
+def read_text_lines(path, what: str = 'file') -> list[str]:
+    """The lines of a UTF-8 text file (newlines stripped); ValueError with the reason."""
+    path = check_input_file(path, what)
+    try:
+        with open(path, newline='', encoding='utf-8') as f:
+            return f.read().splitlines()
+    except OSError as exc:
+        raise ValueError(f'cannot read {what} {path!r}: {exc.strerror or exc}') from None
+    except UnicodeDecodeError as exc:
+        raise ValueError(f'cannot read {what} {path!r}: not UTF-8 text ({exc.reason} at byte '
+                         f'{exc.start})') from None
