@@ -289,7 +289,7 @@ def run_lockstep(sim_s: float, env, log_dir: Path, rate_hz: float = 50.0) -> dic
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.executors import SingleThreadedExecutor
-    args = node_args(rate_hz, lockstep=True)
+    args = node_args(rate_hz, lockstep=True, scheduling='normal')   # every node is in the chain
     procs = start_nodes(args, env, log_dir, 'lockstep', order=NODES[1:])
     time.sleep(8.0)                          # the nodes up before the clock starts
     procs.update(start_nodes(args, env, log_dir, 'lockstep', order=NODES[:1]))

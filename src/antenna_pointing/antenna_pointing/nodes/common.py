@@ -204,6 +204,19 @@ def position_reject_reason(az_deg: float, el_deg: float) -> str | None:
     return None
 
 
+#: A commanded rate beyond this is not a trajectory but garbage (deg/s).
+SANE_RATE_DEG_S = 100.0
+
+
+def command_reject_reason(msg) -> str | None:
+    """Why a /pointing_command message is dropped (non-finite, position or rate), or None."""
+    if not all_finite(msg.az_deg, msg.el_deg, msg.az_rate_deg_s, msg.el_rate_deg_s):
+        return 'non-finite value'
+    if max(abs(msg.az_rate_deg_s), abs(msg.el_rate_deg_s)) > SANE_RATE_DEG_S:
+        return f'rate beyond {SANE_RATE_DEG_S:g} deg/s'
+    return position_reject_reason(msg.az_deg, msg.el_deg)
+
+
 class InputGuard:
     """Counts and reports dropped input messages; warns at most once per `throttle_s` per topic."""
 
@@ -467,6 +480,17 @@ class LockstepGate:
         return True
 
 
+def freeze_startup_objects() -> None:
+    """Move everything made at start-up (modules, models, the node) out of the garbage
+    collector's reach (`gc.freeze`): a full collection then scans only the objects made since,
+    microseconds instead of the ~100 ms a full pass over a node's ~130 000 start-up objects
+    takes, which stalled the servo loop for five ticks a few times per 10 minutes (BENCHMARKS.md).
+    """
+    import gc
+    gc.collect()
+    gc.freeze()
+
+
 def run_node(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
     """Spin a node until SIGINT/SIGTERM; a bad parameter file ends it with a clear message, code 2.
 
@@ -511,6 +535,7 @@ def run_node(node_factory: Callable[[], Node], args: list[str] | None = None) ->
             side_thread.start()
         else:
             executor.add_node(node)
+        freeze_startup_objects()
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
     except StartupError as exc:

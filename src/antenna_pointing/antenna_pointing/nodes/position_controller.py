@@ -49,7 +49,7 @@ from antenna_pointing.core.switching import (CONTROLLER_TYPES, ControllerBank,
                                              worker_init)
 from antenna_pointing.core.ident import IDENT_MODES, WhiteNoiseParams, WhiteNoiseTest
 from antenna_pointing.core.stow import STOW, StowParams, WindStow
-from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, position_reject_reason, SCHEDULING_PARAMS, ThreadScheduling, DiagnosticState, InputGuard,
+from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, command_reject_reason, position_reject_reason, SCHEDULING_PARAMS, ThreadScheduling, DiagnosticState, InputGuard,
                                            LockstepGate, ParameterBridge, ParamSpec,
                                            StartupError, all_finite, lockstep_wait_param,
                                            parse_wait_for, publish_diagnostics, run_node,
@@ -360,16 +360,9 @@ class PositionControllerNode(Node):
 
     # -- inputs -----------------------------------------------------------------------------
     def _on_command(self, msg: PointingCommand) -> None:
-        vals = (msg.az_deg, msg.el_deg, msg.az_rate_deg_s, msg.el_rate_deg_s)
-        if not all_finite(*vals):
-            self.guard.drop('/pointing_command', 'non-finite value')
-            return
-        reason = position_reject_reason(msg.az_deg, msg.el_deg)
+        reason = command_reject_reason(msg)
         if reason:
             self.guard.drop('/pointing_command', reason)
-            return
-        if max(abs(msg.az_rate_deg_s), abs(msg.el_rate_deg_s)) > 100.0:
-            self.guard.drop('/pointing_command', 'rate beyond 100 deg/s')
             return
         self.cmd = msg
         self.cmd_rx_s = self._rx_s(msg)

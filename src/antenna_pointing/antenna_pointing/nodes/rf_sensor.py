@@ -43,7 +43,7 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from antenna_pointing.core import rf
-from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, position_reject_reason, SCHEDULING_PARAMS, ThreadScheduling, LockstepGate, stamp_to_ns,
+from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, command_reject_reason, position_reject_reason, SCHEDULING_PARAMS, ThreadScheduling, LockstepGate, stamp_to_ns,
                                            use_sim_time, DiagnosticState, InputGuard, ParameterBridge,
                                            ParamSpec, StartupError, all_finite,
                                            publish_diagnostics, run_node, stamp_to_s)
@@ -227,15 +227,9 @@ class RfSensorNode(Node):
 
     # -- inputs -----------------------------------------------------------------------------
     def _on_command(self, msg: PointingCommand) -> None:
-        if not all_finite(msg.az_deg, msg.el_deg, msg.az_rate_deg_s, msg.el_rate_deg_s):
-            self.guard.drop('/pointing_command', 'non-finite value')
-            return
-        reason = position_reject_reason(msg.az_deg, msg.el_deg)
+        reason = command_reject_reason(msg)
         if reason:
             self.guard.drop('/pointing_command', reason)
-            return
-        if max(abs(msg.az_rate_deg_s), abs(msg.el_rate_deg_s)) > 100.0:
-            self.guard.drop('/pointing_command', 'rate beyond 100 deg/s')
             return
         self.cmd = msg
         if self.lockstep:
