@@ -71,6 +71,15 @@ def test_controller_sigkill_restart_resumes_smoothly(ros_loop):
                       8.0), \
         'the antenna should be moving on the ramp'
     proc = ros_loop.procs.pop('position_controller')
+    import os
+    from pathlib import Path
+
+    def children(pid):
+        return [int(c) for t in Path(f'/proc/{pid}/task').iterdir()
+                for c in (t / 'children').read_text().split()]
+    # the design worker (started with the node) is up before the kill
+    assert wait_until(lambda: children(proc.pid), 10.0), 'no design worker process'
+    workers = children(proc.pid)
     proc.kill()                                  # SIGKILL: no clean shutdown, no last command
     proc.wait(5)
     t_kill = time.monotonic()
@@ -114,6 +123,12 @@ def test_controller_sigkill_restart_resumes_smoothly(ros_loop):
         (first_track.az.servo_error_mdeg, states[-1].az.servo_error_mdeg)
     assert ros_loop.procs['velocity_loop_plant'].poll() is None
     assert ros_loop.procs['trajectory_predict'].poll() is None
+    # the killed controller's design worker noticed and exited: no orphan left behind
+    assert wait_until(lambda: not any(os.path.exists(f'/proc/{w}') and
+                                      'Z' not in Path(f'/proc/{w}/stat').read_text().split()[2]
+                                      for w in workers), 5.0), \
+        {w: Path(f'/proc/{w}/stat').read_text()[:80] for w in workers
+         if os.path.exists(f'/proc/{w}')}
 
 
 # -- (b) parameter storm ----------------------------------------------------------------------

@@ -158,6 +158,18 @@ AUX_NICE = 5
 SERVO_PAIR = ('velocity_loop_plant', 'position_controller')
 
 
+def cpu_times() -> dict:
+    """Machine-wide CPU time (s) by kind from /proc/stat: busy, idle and steal (time the
+    hypervisor gave this VM's CPUs to someone else: a busy host, not this loop)."""
+    try:
+        f = [int(x) for x in Path('/proc/stat').read_text().splitlines()[0].split()[1:]]
+    except (OSError, ValueError, IndexError):
+        return {}
+    hz = os.sysconf('SC_CLK_TCK')
+    return {'busy_s': (f[0] + f[1] + f[2] + f[5] + f[6]) / hz, 'idle_s': (f[3] + f[4]) / hz,
+            'steal_s': (f[7] if len(f) > 7 else 0) / hz}
+
+
 def node_args(rate_hz: float, lockstep: bool = False,
               scheduling: str = 'station') -> dict[str, list[str]]:
     """`--ros-args` of the six nodes at `rate_hz` (every node at the servo rate)."""
@@ -250,6 +262,7 @@ def run_loop(rate_hz: float, duration_s: float, env, log_dir: Path,
     if not (fut.done() and fut.result().success):
         raise RuntimeError('statistics reset failed')
     cpu0 = {n: _proc_stats(p.pid).get('cpu_s', 0.0) for n, p in procs.items()}
+    machine0 = cpu_times()
     t_run = time.monotonic()
     while time.monotonic() - t_run < duration_s:
         if samples is not None:
@@ -259,6 +272,9 @@ def run_loop(rate_hz: float, duration_s: float, env, log_dir: Path,
         time.sleep(min(60.0, max(0.0, duration_s - (time.monotonic() - t_run))))
     time.sleep(1.2)   # one more diagnostics period
     plant = dict(diag.get('velocity_loop_plant', {}))
+    machine1 = cpu_times()
+    steal_pct = (100.0 * (machine1['steal_s'] - machine0['steal_s'])
+                 / ((duration_s + 1.2) * (os.cpu_count() or 1))) if machine0 else float('nan')
     sched = {n: diag.get(n, {}).get('scheduling', '?') for n in procs}
     stats = {n: _proc_stats(p.pid) for n, p in procs.items()}
     for n in procs:
@@ -279,7 +295,7 @@ def run_loop(rate_hz: float, duration_s: float, env, log_dir: Path,
                         'max_ms': f(plant, 'tick_jitter_max_ms')},
         'missed_ticks': int(plant.get('missed_ticks', -1)),
         'ticks': int(plant.get('statistics_ticks', 0)),
-        'scheduling': scheduling, 'node_scheduling': sched,
+        'scheduling': scheduling, 'node_scheduling': sched, 'steal_pct': steal_pct,
         'nodes': stats, 'exit_codes': codes,
     }
 
@@ -338,7 +354,8 @@ def soak_markdown(r: dict, machine: str) -> str:
              f'{lp.get("scheduling", "normal")} scheduling): missed ticks '
              f'{lp["missed_ticks"]} of {lp["ticks"]}; loop latency p50 / p99 / max '
              f'{lp["latency"]["p50_ms"]:.3f} / {lp["latency"]["p99_ms"]:.3f} / '
-             f'{lp["latency"]["max_ms"]:.3f} ms.', '',
+             f'{lp["latency"]["max_ms"]:.3f} ms; CPU steal {lp.get("steal_pct", float("nan")):.1f} %.',
+             '',
              '| node | RSS at 5 min (MB) | RSS at end (MB) | growth | peak (VmHWM, MB) | CPU % |',
              '|---|---|---|---|---|---|']
     ref = next((m for t, m in r['rss_samples'] if t >= 300.0), r['rss_samples'][0][1])
@@ -413,10 +430,10 @@ def controller_costs(n_ticks: int = 20000) -> dict:
 def markdown(res: dict) -> str:
     lines = [f'Machine: {res["machine"]}', '',
              '| servo rate | scheduling | echo floor p50 / p99 / max (ms) | loop latency p50 / p99 / max (ms) '
-             '| p99 / floor p99 | tick jitter p99 (ms) | missed ticks | peak memory MB '
+             '| p99 / floor p99 | tick jitter p99 (ms) | missed ticks | CPU steal | peak memory MB '
              f'({" / ".join(SHORT[n] for n in NODES)}) | CPU % '
              f'({" / ".join(SHORT[n] for n in NODES)}) |',
-             '|---|---|---|---|---|---|---|---|---|']
+             '|---|---|---|---|---|---|---|---|---|---|']
     for r in res['runs']:
         fl, lp = r['floor']['latency'], r['loop']['latency']
         mem = ' / '.join(f'{r["loop"]["nodes"][n].get("VmHWM", float("nan")):.0f}' for n in NODES)
@@ -426,7 +443,8 @@ def markdown(res: dict) -> str:
             f'| {fl["p50_ms"]:.3f} / {fl["p99_ms"]:.3f} / {fl["max_ms"]:.3f} '
             f'| {lp["p50_ms"]:.3f} / {lp["p99_ms"]:.3f} / {lp["max_ms"]:.3f} '
             f'| {lp["p99_ms"] / fl["p99_ms"]:.2f} | {r["loop"]["tick_jitter"]["p99_ms"]:.3f} '
-            f'| {r["loop"]["missed_ticks"]} of {r["loop"]["ticks"]} | {mem} | {cpu} |')
+            f'| {r["loop"]["missed_ticks"]} of {r["loop"]["ticks"]} '
+            f'| {r["loop"].get("steal_pct", float("nan")):.1f} % | {mem} | {cpu} |')
     ls = res.get('lockstep')
     if ls:
         lines += ['', f'Lock-step, six nodes at {ls["rate_hz"]:g} Hz: {ls["x_real_time"]:.2f}x real '

@@ -137,14 +137,26 @@ def gain_report(ctl) -> tuple[list[str], list[float]]:
 _WORKER_MODELS: dict = {}
 
 
-def worker_init(nice: int = 10) -> None:
+def worker_init(nice: int = 10, parent_pid: int | None = None) -> None:
     """Initializer of a design worker process: lower priority than the servo processes, core
-    modules imported up front."""
+    modules imported up front, and an exit of its own when the process that started it is gone
+    (a SIGKILLed controller must not leave an orphaned worker holding ~200 MB)."""
     import os
+    import threading
+    import time
     try:
         os.nice(nice)
     except OSError:
         pass
+    parent = os.getppid() if parent_pid is None else parent_pid   # the pid given is exact,
+    #                              even if the parent died while this process was starting up
+
+    def watch_parent():
+        while True:
+            time.sleep(0.5)
+            if os.getppid() != parent:
+                os._exit(0)
+    threading.Thread(target=watch_parent, name='parent-watch', daemon=True).start()
     from . import hinf, lqg, model_prep  # noqa: F401
 
 

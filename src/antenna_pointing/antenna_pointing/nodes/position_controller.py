@@ -33,6 +33,7 @@ rf_sensor, tlc_lookup) delivered their message stamped t; timeouts count in sim 
 from __future__ import annotations
 
 import math
+import os
 
 from antenna_interfaces.msg import (EncoderState, PointingCommand, PointingCorrection, ServoAxis,
                                     ServoState, VelocityCommand, WindDisturbance)
@@ -283,7 +284,7 @@ class PositionControllerNode(Node):
         if getattr(self, '_pool', None) is None:
             self._pool = concurrent.futures.ProcessPoolExecutor(
                 max_workers=1, mp_context=multiprocessing.get_context('spawn'),
-                initializer=worker_init)
+                initializer=worker_init, initargs=(10, os.getpid()))
             self._pool.submit(warm_up, self._model_source(), self.dt_s)
         return self._pool
 
