@@ -261,8 +261,13 @@ def fuzz_loop(tmp_path_factory):
         loop.start(TLC, {})
         start_loop(loop, {'profile': 'fixed', 'az_deg': 0.0, 'el_deg': 45.0})
         wait_tracking(loop, servo)
-        assert wait_until(lambda: all(p.get_subscription_count() > 0 for p in pubs.values()),
-                          10.0), {t: p.get_subscription_count() for t, p in pubs.items()}
+        # every subscriber of every topic matched (discovery is pair by pair): the nodes that
+        # must drop the topic's bad messages, plus this probe's own /encoder and command
+        want = {t: len({n for f in fields for n in f[2]}) + (t in ('/encoder', '/pointing_command'))
+                for t, (_, _, fields) in FUZZ.items()}
+        assert wait_until(lambda: all(pubs[t].get_subscription_count() >= k
+                                      for t, k in want.items()), 20.0), \
+            {t: (pubs[t].get_subscription_count(), k) for t, k in want.items()}
         assert wait_until(lambda: all(diag_value(diags, n, 'dropped_total') is not None
                                       for n in ALL_NODES), 10.0)
         state = {'loop': loop, 'servo': servo, 'enc': enc, 'cmds': cmds, 'diags': diags,
