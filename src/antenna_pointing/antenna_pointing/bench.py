@@ -158,16 +158,20 @@ AUX_NICE = 5
 SERVO_PAIR = ('velocity_loop_plant', 'position_controller')
 
 
+def station_overrides(nodes) -> dict[str, list[str]]:
+    """`-p` arguments of station scheduling for `nodes` (bench and demo)."""
+    return {n: ['-p', f'realtime_priority:={STATION_PRIORITY}'] if n in SERVO_PAIR
+            else ['-p', f'nice:={AUX_NICE}'] for n in nodes}
+
+
 def cpu_times() -> dict:
-    """Machine-wide CPU time (s) by kind from /proc/stat: busy, idle and steal (time the
-    hypervisor gave this VM's CPUs to someone else: a busy host, not this loop)."""
+    """Machine-wide CPU steal time (s) from /proc/stat: time the hypervisor gave this VM's CPUs
+    to someone else (a busy host, not this loop)."""
     try:
         f = [int(x) for x in Path('/proc/stat').read_text().splitlines()[0].split()[1:]]
     except (OSError, ValueError, IndexError):
         return {}
-    hz = os.sysconf('SC_CLK_TCK')
-    return {'busy_s': (f[0] + f[1] + f[2] + f[5] + f[6]) / hz, 'idle_s': (f[3] + f[4]) / hz,
-            'steal_s': (f[7] if len(f) > 7 else 0) / hz}
+    return {'steal_s': (f[7] if len(f) > 7 else 0) / os.sysconf('SC_CLK_TCK')}
 
 
 def node_args(rate_hz: float, lockstep: bool = False,
@@ -186,9 +190,8 @@ def node_args(rate_hz: float, lockstep: bool = False,
         'tlc_lookup': [],
     }
     if scheduling == 'station':
-        for n in args:
-            args[n] += p(realtime_priority=STATION_PRIORITY) if n in SERVO_PAIR \
-                else p(nice=AUX_NICE)
+        for n, extra in station_overrides(args).items():
+            args[n] += extra
     if lockstep:
         for n in args:
             args[n] += p(lockstep='true')

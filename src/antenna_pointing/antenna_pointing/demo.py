@@ -80,11 +80,9 @@ def demo_overrides(out: Path, lockstep: bool, station_scheduling: bool = True
                                 ra_deg=TARGET['ra_deg'], dec_deg=TARGET['dec_deg']),
     }
     if station_scheduling and not lockstep:
-        from antenna_pointing.bench import AUX_NICE, SERVO_PAIR, STATION_PRIORITY
-        for node in NODES:
-            extra.setdefault(node, [])
-            extra[node] += p(realtime_priority=STATION_PRIORITY) if node in SERVO_PAIR \
-                else p(nice=AUX_NICE)
+        from antenna_pointing.bench import station_overrides
+        for node, args in station_overrides(NODES).items():
+            extra[node] = extra.get(node, []) + args
     if lockstep:
         for node in NODES:
             extra.setdefault(node, [])

@@ -50,11 +50,12 @@ from antenna_pointing.core.switching import (CONTROLLER_TYPES, ControllerBank,
                                              worker_init)
 from antenna_pointing.core.ident import IDENT_MODES, WhiteNoiseParams, WhiteNoiseTest
 from antenna_pointing.core.stow import STOW, StowParams, WindStow
-from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, command_reject_reason, position_reject_reason, SCHEDULING_PARAMS, ThreadScheduling, DiagnosticState, InputGuard,
-                                           LockstepGate, ParameterBridge, ParamSpec,
-                                           StartupError, all_finite, lockstep_wait_param,
-                                           parse_wait_for, publish_diagnostics, run_node,
-                                           stamp_to_ns, stamp_to_s, use_sim_time)
+from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, all_finite,
+                                           command_reject_reason, DiagnosticState, InputGuard,
+                                           lockstep_wait_param, LockstepGate, ParameterBridge,
+                                           ParamSpec, parse_wait_for, position_reject_reason,
+                                           publish_diagnostics, run_node, stamp_to_ns, stamp_to_s,
+                                           StartupError, ThreadScheduling, use_sim_time)
 
 NODE_NAME = 'position_controller'
 
@@ -195,7 +196,6 @@ STOW_KEYS = {'stow_enabled': 'enabled', 'stow_wind_speed_m_s': 'stow_speed_m_s',
              'stow_release_hold_s': 'release_hold_s'}
 CONTROL_KEYS = tuple(s.name for s in CONTROLLER_PARAMS + MODEL_BASED_PARAMS) + \
     ('controller_type',)
-#: Commands beyond these are garbage, not targets: dropped and counted (deg).
 
 
 class PositionControllerNode(Node):

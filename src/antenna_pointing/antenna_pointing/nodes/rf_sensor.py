@@ -43,10 +43,12 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from antenna_pointing.core import rf
-from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, command_reject_reason, position_reject_reason, SCHEDULING_PARAMS, ThreadScheduling, LockstepGate, stamp_to_ns,
-                                           use_sim_time, DiagnosticState, InputGuard, ParameterBridge,
-                                           ParamSpec, StartupError, all_finite,
-                                           publish_diagnostics, run_node, stamp_to_s)
+from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS,
+                                           command_reject_reason, DiagnosticState, InputGuard,
+                                           LockstepGate, ParameterBridge, ParamSpec,
+                                           position_reject_reason, publish_diagnostics, run_node,
+                                           stamp_to_ns, stamp_to_s, StartupError, ThreadScheduling,
+                                           use_sim_time)
 
 NODE_NAME = 'rf_sensor'
 MODES = ('off', 'monopulse', 'conscan', 'sliding', 'lissajous', 'rosette')
@@ -236,10 +238,6 @@ class RfSensorNode(Node):
             self.gate.arrived('pointing_command', stamp_to_ns(msg.header.stamp))
 
     def _on_encoder(self, msg: EncoderState) -> None:
-        vals = (msg.az_deg, msg.el_deg, msg.beam_az_deg, msg.beam_el_deg)
-        if not all_finite(*vals):
-            self.guard.drop('/encoder', 'non-finite position')
-            return
         reason = position_reject_reason(msg.az_deg, msg.el_deg) or \
             position_reject_reason(msg.beam_az_deg, msg.beam_el_deg)
         if reason:

@@ -45,10 +45,11 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from antenna_pointing.core.tlc import (RECORDING_COLUMNS, TlcTable, build_table,
                                        read_recording)
-from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SANE_AZ_DEG, position_reject_reason, SCHEDULING_PARAMS, ThreadScheduling, LockstepGate, stamp_to_ns,
-                                           use_sim_time, DiagnosticState, InputGuard, ParameterBridge,
-                                           ParamSpec, StartupError, all_finite,
-                                           publish_diagnostics, run_node, stamp_to_s)
+from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SANE_AZ_DEG, SCHEDULING_PARAMS,
+                                           all_finite, DiagnosticState, InputGuard, LockstepGate,
+                                           ParameterBridge, ParamSpec, position_reject_reason,
+                                           publish_diagnostics, run_node, stamp_to_ns, stamp_to_s,
+                                           StartupError, ThreadScheduling, use_sim_time)
 
 NODE_NAME = 'tlc_lookup'
 #: An inclinometer tilt beyond this is a sensor fault, not a track (the 34-m: about 0.01 deg).

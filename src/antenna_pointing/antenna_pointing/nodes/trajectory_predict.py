@@ -44,10 +44,11 @@ from antenna_pointing.core.targets import Site, make_source
 from antenna_pointing.core.trajectory import PROFILE_NAMES, make_profile
 from antenna_pointing.core.wrap import (TrackLimits, TrackRefused, choose_wrap, great_circle_deg,
                                         plan_track, slew_time_s)
-from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SANE_AZ_DEG, position_reject_reason, SCHEDULING_PARAMS, ThreadScheduling, DiagnosticState, InputGuard,
-                                           LockstepGate, ParameterBridge, ParamSpec,
-                                           StartupError, all_finite, publish_diagnostics,
-                                           run_node, stamp_to_ns, use_sim_time)
+from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SANE_AZ_DEG, SCHEDULING_PARAMS,
+                                           all_finite, DiagnosticState, InputGuard, LockstepGate,
+                                           ParameterBridge, ParamSpec, position_reject_reason,
+                                           publish_diagnostics, run_node, stamp_to_ns,
+                                           StartupError, ThreadScheduling, use_sim_time)
 
 NODE_NAME = 'trajectory_predict'
 TARGET_TYPES = ('tle', 'celestial', 'dsn_predicts')

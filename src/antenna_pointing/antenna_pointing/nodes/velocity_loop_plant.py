@@ -59,11 +59,12 @@ from std_srvs.srv import Trigger
 from antenna_pointing.core.drive import DEFAULT_MAX_MOTOR_TORQUE_NM
 from antenna_pointing.core.plant import PlantConfig, VelocityLoopPlant
 from antenna_pointing.core.track import TrackConfig, TrackModel
-from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, ThreadScheduling, DiagnosticState, InputGuard,
-                                           LatencyStats, ParameterBridge, ParamSpec,
-                                           StartupError, all_finite, lockstep_wait_param,
+from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, all_finite,
+                                           DiagnosticState, InputGuard, LatencyStats,
+                                           lockstep_wait_param, ParameterBridge, ParamSpec,
                                            parse_wait_for, publish_diagnostics, run_node,
-                                           stamp_to_ns, stamp_to_s, use_sim_time)
+                                           stamp_to_ns, stamp_to_s, StartupError, ThreadScheduling,
+                                           use_sim_time)
 
 NODE_NAME = 'velocity_loop_plant'
 #: A velocity command beyond this magnitude is not a command but garbage: dropped (deg/s).

@@ -40,10 +40,11 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from antenna_pointing.core import wind
 from antenna_pointing.core.lockstep import wind_disturbance
-from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, position_reject_reason, SCHEDULING_PARAMS, ThreadScheduling, LockstepGate, stamp_to_ns,
-                                           use_sim_time, DiagnosticState, InputGuard, ParameterBridge,
-                                           ParamSpec, StartupError,
-                                           publish_diagnostics, run_node)
+from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, DiagnosticState,
+                                           InputGuard, LockstepGate, ParameterBridge, ParamSpec,
+                                           position_reject_reason, publish_diagnostics, run_node,
+                                           stamp_to_ns, StartupError, ThreadScheduling,
+                                           use_sim_time)
 
 NODE_NAME = 'wind_disturbance'
 
