@@ -521,6 +521,9 @@ def run_node(node_factory: Callable[[], Node], args: list[str] | None = None) ->
     side_executor = None
     side_thread = None
     try:
+        # before the node exists: the ~100 ms collection must not land between a subscribed
+        # node's ticks (it tripped the controller's 30 ms encoder watchdog after a restart)
+        freeze_startup_objects()
         node = node_factory()
         servo = getattr(node, 'servo_node', None)
         if servo is not None:
@@ -535,7 +538,6 @@ def run_node(node_factory: Callable[[], Node], args: list[str] | None = None) ->
             side_thread.start()
         else:
             executor.add_node(node)
-        freeze_startup_objects()
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
     except StartupError as exc:
