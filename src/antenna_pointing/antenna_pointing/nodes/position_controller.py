@@ -103,8 +103,9 @@ NODE_PARAMS = [
     ParamSpec('command_timeout_s', 0.5, 'Hold position when no pointing command arrived for '
               'this long.', min=0.01, max=60.0),
     ParamSpec('encoder_timeout_s', 0.03, 'Command zero rate and report ERROR when no encoder '
-              'sample arrived for this long (checked every half servo period: default 1.5 '
-              'periods at 50 Hz, so the loss is acted on within 2 ticks).', min=0.005,
+              'sample arrived for this long (checked every quarter servo period: default 1.5 '
+              'periods at 50 Hz, so the loss is acted on within 1.75 ticks, 2 with timer '
+              'jitter).', min=0.005,
               max=10.0),
     ParamSpec('correction_timeout_s', 2.0, 'A /pointing_correction source silent for this '
               'long no longer corrects the command.', min=0.01, max=3600.0),
@@ -257,7 +258,7 @@ class PositionControllerNode(Node):
         if self.lockstep:
             self.gate = LockstepGate(parse_wait_for(v['lockstep_wait_for'], LOCKSTEP_INPUTS))
             use_sim_time(self, sn)
-        sn.create_timer(0.5 * self.dt_s, self._watchdog)
+        sn.create_timer(0.25 * self.dt_s, self._watchdog)   # loss seen <= 1.75 ticks + jitter
         sn.create_timer(1.0, self._diagnostics)
         self._design_pool()
         names, values = gain_report(self.bank.axes['az'])
