@@ -1,6 +1,7 @@
 """Plumbing shared by the nodes that needs no ROS graph: latency statistics, thread scheduling."""
 from __future__ import annotations
 
+import json
 import os
 import random
 import subprocess
@@ -93,3 +94,59 @@ def test_default_scheduling_touches_nothing():
     r = _probe(0, 0)
     assert r['status'] == 'normal'
     assert set(r['policy']) == {os.SCHED_OTHER}
+
+
+TAKE_PROBE = textwrap.dedent('''
+    import json, time
+    import rclpy
+    from std_msgs.msg import Int32
+    from antenna_pointing.nodes.common import take_pending
+    rclpy.init()
+    node = rclpy.create_node('take_probe')
+    got = []
+    sub = node.create_subscription(Int32, 'take_probe', lambda m: got.append(m.data), 10)
+    pub = node.create_publisher(Int32, 'take_probe', 10)
+    t0 = time.monotonic()
+    while pub.get_subscription_count() == 0 and time.monotonic() - t0 < 10:
+        time.sleep(0.01)
+    for i in range(3):
+        pub.publish(Int32(data=i))
+    time.sleep(0.5)                                   # delivered, but no executor has run
+    n = take_pending(sub, lambda m: got.append(m.data))
+    again = take_pending(sub, lambda m: got.append(m.data))
+    print(json.dumps({'n': n, 'again': again, 'got': got}))
+    node.destroy_node()
+    rclpy.shutdown()
+''')
+
+
+def test_take_pending_runs_the_waiting_messages_in_order():
+    """What a late plant tick does before it steps (the executor would run the timer first)."""
+    out = subprocess.run([sys.executable, '-c', TAKE_PROBE], capture_output=True, text=True,
+                         timeout=60, env=dict(os.environ))
+    assert out.returncode == 0, out.stderr[-2000:]
+    r = json.loads(out.stdout.strip().splitlines()[-1])
+    assert r == {'n': 3, 'again': 0, 'got': [0, 1, 2]}
+
+
+def test_stall_summary_counts_misses_inside_machine_stalls(tmp_path):
+    from antenna_pointing.bench import missed_tick_times, stall_summary
+    log = tmp_path / 'plant.log'
+    log.write_text(
+        '[WARN] [1000.500000000] [velocity_loop_plant]: missed tick 7: no answer to the encoder '
+        'sample of 20.3 ms ago\n'
+        '[INFO] [1001.000000000] [velocity_loop_plant]: something else\n'
+        '[WARN] [1002.000000000] [velocity_loop_plant]: missed tick 9: no answer to the encoder '
+        'sample of 41.0 ms ago\n'
+        '[WARN] [999.000000000] [velocity_loop_plant]: missed tick 1: no answer to the encoder '
+        'sample of 20.0 ms ago\n')
+    misses = missed_tick_times(log, since_wall_s=1000.0)
+    assert misses == [(1000.5, 20.3), (1002.0, 41.0)]
+    probes = [{'cpu': 0, 'scheduling': 'SCHED_FIFO 99', 'max_late_ms': 30.0,
+               'stalls': [[1000.47, 0.03], [1500.0, 0.006]]},
+              {'cpu': 1, 'scheduling': 'SCHED_FIFO 99', 'max_late_ms': 4.0, 'stalls': []}]
+    s = stall_summary(probes, misses, period_s=0.02)
+    assert s['missed_logged'] == 2
+    assert s['missed_in_machine_stall'] == 1          # the first lies in cpu 0's 30-ms stall
+    assert [p['stalls_5ms'] for p in s['probes']] == [2, 0]
+    assert [p['stalls_period'] for p in s['probes']] == [1, 0]

@@ -135,6 +135,99 @@ def run_echo(rate_hz: float, duration_s: float, env) -> dict:
     return json.loads(line[-1])
 
 
+# -- machine probe -------------------------------------------------------------------------
+PROBE_PERIOD_S = 0.001
+PROBE_STALL_S = 0.005
+
+
+def machine_probe(cpu: int, duration_s: float) -> int:
+    """A cyclictest-like probe: one process pinned to `cpu` at SCHED_FIFO 99 (above every node)
+    sleeping PROBE_PERIOD_S; prints the wake-ups that came PROBE_STALL_S or more late as
+    [wall start s, gap s]. Nothing in this VM can hold a FIFO-99 task off its CPU for
+    milliseconds, so such a gap is the machine's (the hypervisor ran something else)."""
+    import gc
+    try:
+        os.sched_setaffinity(0, {cpu})
+    except OSError:
+        pass
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(99))
+        sched = 'SCHED_FIFO 99'
+    except OSError as e:
+        sched = f'normal ({e.strerror})'
+    gc.collect()
+    gc.freeze()
+    stalls = []
+    worst = 0.0
+    mono, wall, sleep = time.monotonic, time.time, time.sleep
+    last = mono()
+    end = last + duration_s
+    while last < end:
+        sleep(PROBE_PERIOD_S)
+        now = mono()
+        late = now - last - PROBE_PERIOD_S
+        if late > worst:
+            worst = late
+        if late >= PROBE_STALL_S and len(stalls) < 100000:
+            stalls.append([wall() - (now - last), now - last])
+        last = now
+    print(json.dumps({'cpu': cpu, 'scheduling': sched, 'max_late_ms': 1e3 * worst,
+                      'stalls': stalls}))
+    return 0
+
+
+def start_probes(duration_s: float, env) -> list:
+    cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity') else [0]
+    return [subprocess.Popen([sys.executable, '-m', 'antenna_pointing.bench', '_probe', str(c),
+                              str(duration_s)], env=env, stdout=subprocess.PIPE,
+                             stderr=subprocess.DEVNULL, text=True) for c in cpus]
+
+
+def collect_probes(procs) -> list[dict]:
+    out = []
+    for p in procs:
+        try:
+            text, _ = p.communicate(timeout=30)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            text, _ = p.communicate()
+        lines = [ln for ln in (text or '').splitlines() if ln.startswith('{')]
+        if lines:
+            out.append(json.loads(lines[-1]))
+    return out
+
+
+def missed_tick_times(log: Path, since_wall_s: float) -> list[tuple[float, float]]:
+    """(wall time s, answer awaited ms) of the plant's `missed tick` warnings after `since`."""
+    import re
+    pat = re.compile(r'\[(\d+\.\d+)\] \[velocity_loop_plant\]: missed tick \d+: no answer to '
+                     r'the encoder sample of ([\d.]+) ms ago')
+    out = []
+    try:
+        for m in pat.finditer(log.read_text(errors='replace')):
+            t = float(m.group(1))
+            if t >= since_wall_s:
+                out.append((t, float(m.group(2))))
+    except OSError:
+        pass
+    return out
+
+
+def stall_summary(probes: list[dict], misses: list[tuple[float, float]],
+                  period_s: float) -> dict:
+    """Machine stalls seen by the probes beside the plant's missed ticks: how many misses fall
+    in a stall of any CPU (the awaited sample's window overlaps a stall)."""
+    stalls = [(s0, s0 + g) for p in probes for s0, g in p['stalls']]
+    in_stall = sum(1 for t, waited_ms in misses
+                   if any(a < t and b > t - 1e-3 * waited_ms for a, b in stalls))
+    return {'probes': [{'cpu': p['cpu'], 'scheduling': p['scheduling'],
+                        'max_late_ms': p['max_late_ms'],
+                        'stalls_5ms': len(p['stalls']),
+                        'stalls_period': sum(1 for _, g in p['stalls'] if g >= period_s)}
+                       for p in probes],
+            'missed_logged': len(misses), 'missed_in_machine_stall': in_stall}
+
+
 # -- real-time loop ------------------------------------------------------------------------
 def _proc_stats(pid: int) -> dict:
     st = {}
@@ -234,8 +327,8 @@ def run_loop(rate_hz: float, duration_s: float, env, log_dir: Path,
     from diagnostic_msgs.msg import DiagnosticArray
     from std_srvs.srv import Trigger
     from antenna_interfaces.msg import ServoState
-    procs = start_nodes(node_args(rate_hz, scheduling=scheduling), env, log_dir,
-                        f'{int(rate_hz)}_{scheduling}')
+    tag = f'{int(rate_hz)}_{scheduling}'
+    procs = start_nodes(node_args(rate_hz, scheduling=scheduling), env, log_dir, tag)
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     node = rclpy.create_node('bench_monitor', context=ctx)
@@ -266,6 +359,8 @@ def run_loop(rate_hz: float, duration_s: float, env, log_dir: Path,
         raise RuntimeError('statistics reset failed')
     cpu0 = {n: _proc_stats(p.pid).get('cpu_s', 0.0) for n, p in procs.items()}
     machine0 = cpu_times()
+    wall_run = time.time()
+    probes = start_probes(duration_s + 1.2, env)
     t_run = time.monotonic()
     while time.monotonic() - t_run < duration_s:
         if samples is not None:
@@ -283,6 +378,9 @@ def run_loop(rate_hz: float, duration_s: float, env, log_dir: Path,
     for n in procs:
         stats[n]['cpu_pct'] = 100.0 * (stats[n].get('cpu_s', 0.0) - cpu0[n]) / (duration_s + 1.2)
     codes = stop_nodes(procs)
+    stalls = stall_summary(collect_probes(probes),
+                           missed_tick_times(log_dir / f'bench_velocity_loop_plant_{tag}.log',
+                                             wall_run), 1.0 / rate_hz)
     stop.set()
     th.join(2)
     ex.shutdown()
@@ -298,6 +396,8 @@ def run_loop(rate_hz: float, duration_s: float, env, log_dir: Path,
                         'max_ms': f(plant, 'tick_jitter_max_ms')},
         'missed_ticks': int(plant.get('missed_ticks', -1)),
         'ticks': int(plant.get('statistics_ticks', 0)),
+        'commands_taken_at_tick': int(plant.get('commands_taken_at_tick', -1)),
+        'machine_stalls': stalls,
         'scheduling': scheduling, 'node_scheduling': sched, 'steal_pct': steal_pct,
         'nodes': stats, 'exit_codes': codes,
     }
@@ -358,7 +458,7 @@ def soak_markdown(r: dict, machine: str) -> str:
              f'{lp["missed_ticks"]} of {lp["ticks"]}; loop latency p50 / p99 / max '
              f'{lp["latency"]["p50_ms"]:.3f} / {lp["latency"]["p99_ms"]:.3f} / '
              f'{lp["latency"]["max_ms"]:.3f} ms; CPU steal {lp.get("steal_pct", float("nan")):.1f} %.',
-             '',
+             '', stall_line(lp), '',
              '| node | RSS at 5 min (MB) | RSS at end (MB) | growth | peak (VmHWM, MB) | CPU % |',
              '|---|---|---|---|---|---|']
     ref = next((m for t, m in r['rss_samples'] if t >= 300.0), r['rss_samples'][0][1])
@@ -430,6 +530,21 @@ def controller_costs(n_ticks: int = 20000) -> dict:
     return out
 
 
+def stall_line(lp: dict) -> str:
+    """The machine probes of one run beside its missed ticks (markdown)."""
+    ms = lp.get('machine_stalls')
+    if not ms or not ms['probes']:
+        return f'{lp["rate_hz"]:g} Hz: no machine probe.'
+    per = lambda k: ' / '.join(f'{p[k]}' for p in ms['probes'])  # noqa: E731
+    worst = ' / '.join(f'{p["max_late_ms"]:.1f}' for p in ms['probes'])
+    return (f'{lp["rate_hz"]:g} Hz {lp.get("scheduling", "normal")}: machine probes '
+            f'({ms["probes"][0]["scheduling"]}, one per CPU, 1 ms sleeps): wake-ups >= 5 ms late '
+            f'{per("stalls_5ms")}, >= one servo period {per("stalls_period")}, worst '
+            f'{worst} ms; missed ticks inside a machine stall {ms["missed_in_machine_stall"]} of '
+            f'{ms["missed_logged"]} logged; commands taken by a late tick '
+            f'{lp.get("commands_taken_at_tick", -1)}.')
+
+
 def markdown(res: dict) -> str:
     lines = [f'Machine: {res["machine"]}', '',
              '| servo rate | scheduling | echo floor p50 / p99 / max (ms) | loop latency p50 / p99 / max (ms) '
@@ -448,6 +563,8 @@ def markdown(res: dict) -> str:
             f'| {lp["p99_ms"] / fl["p99_ms"]:.2f} | {r["loop"]["tick_jitter"]["p99_ms"]:.3f} '
             f'| {r["loop"]["missed_ticks"]} of {r["loop"]["ticks"]} '
             f'| {r["loop"].get("steal_pct", float("nan")):.1f} % | {mem} | {cpu} |')
+    for r in res['runs']:
+        lines += ['', stall_line(r['loop'])]
     ls = res.get('lockstep')
     if ls:
         lines += ['', f'Lock-step, six nodes at {ls["rate_hz"]:g} Hz: {ls["x_real_time"]:.2f}x real '
@@ -476,6 +593,8 @@ def main(argv=None) -> int:
         return echo_server()
     if argv and argv[0] == '_echo_client':
         return echo_client(float(argv[1]), float(argv[2]))
+    if argv and argv[0] == '_probe':
+        return machine_probe(int(argv[1]), float(argv[2]))
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--rates', default='50,100,200', help='servo rates, Hz (comma separated)')
     ap.add_argument('--duration', type=float, default=600.0, help='loop run per rate, s')

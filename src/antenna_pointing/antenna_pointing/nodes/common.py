@@ -319,6 +319,30 @@ class LatencyStats:
                 'latency_max_ms': f'{1e3 * self.max_s:.3f}'}
 
 
+def take_pending(subscription, callback: Callable[[Any], None], limit: int = 16) -> int:
+    """Run `callback` on the messages already waiting in `subscription`'s queue; their count.
+
+    rclpy's executor runs every ready timer of a node before its ready subscriptions
+    (`Executor._wait_for_ready_callbacks`), so a servo tick that wakes late (the process or the
+    machine stalled) would step with the previous command while the answer it waits for is
+    already in the queue. A tick takes them first, the way a drive samples its latest command.
+    This is what the executor's own take does (`handle.take_message`)."""
+    from rclpy.exceptions import InvalidHandle
+    n = 0
+    try:
+        with subscription.handle:
+            while n < limit:
+                taken = subscription.handle.take_message(subscription.msg_type,
+                                                         subscription.raw)
+                if taken is None:
+                    break
+                n += 1
+                callback(taken[0])
+    except InvalidHandle:          # destroyed at shutdown
+        pass
+    return n
+
+
 def stamp_to_s(stamp) -> float:
     return stamp.sec + 1e-9 * stamp.nanosec
 

@@ -63,8 +63,8 @@ from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, al
                                            DiagnosticState, InputGuard, LatencyStats,
                                            lockstep_wait_param, ParameterBridge, ParamSpec,
                                            parse_wait_for, publish_diagnostics, run_node,
-                                           stamp_to_ns, stamp_to_s, StartupError, ThreadScheduling,
-                                           use_sim_time)
+                                           stamp_to_ns, stamp_to_s, StartupError, take_pending,
+                                           ThreadScheduling, use_sim_time)
 
 NODE_NAME = 'velocity_loop_plant'
 #: A velocity command beyond this magnitude is not a command but garbage: dropped (deg/s).
@@ -217,6 +217,7 @@ class VelocityLoopPlantNode(Node):
         self.last_enc_stamp_ns = None
         self.answered = True                # the last encoder sample got its command
         self.missed_ticks = 0               # encoder samples not answered before the next tick
+        self.taken_at_tick = 0              # commands waiting when a late tick woke (take_pending)
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                          history=HistoryPolicy.KEEP_LAST)
         self.pub_enc = self.create_publisher(EncoderState, 'encoder', qos)
@@ -225,7 +226,8 @@ class VelocityLoopPlantNode(Node):
         self.pub_incl = self.create_publisher(Inclinometers, 'inclinometers', 10)
         self.pub_drive = (self.create_publisher(DriveState, 'drive_state', 10)
                           if DriveState is not None else None)
-        self.create_subscription(VelocityCommand, 'velocity_command', self._on_command, qos)
+        self.cmd_sub = self.create_subscription(VelocityCommand, 'velocity_command',
+                                                self._on_command, qos)
         self.create_subscription(WindDisturbance, 'wind_disturbance', self._on_wind, qos)
         self.wind: dict | None = None
         self.wind_rx_s = -1e18
@@ -368,6 +370,7 @@ class VelocityLoopPlantNode(Node):
         self.latency.reset()
         self.jitter.reset()
         self.missed_ticks = 0
+        self.taken_at_tick = 0
         self.stats_tick0 = self.tick
         resp.success = True
         resp.message = f'statistics reset at tick {self.tick}'
@@ -422,6 +425,8 @@ class VelocityLoopPlantNode(Node):
     # -- servo tick -------------------------------------------------------------------------
     def _tick(self) -> None:
         self._apply_params()
+        if not self.answered:
+            self.taken_at_tick += take_pending(self.cmd_sub, self._on_command)
         now = self.get_clock().now()
         now_s = now.nanoseconds * 1e-9
         timeout = self.params.values['command_timeout_s']
@@ -437,6 +442,9 @@ class VelocityLoopPlantNode(Node):
             self.jitter.add(abs((now.nanoseconds - self.last_tick_ns) * 1e-9 - self.dt_s))
             if not self.answered and not stale:
                 self.missed_ticks += 1
+                late_ms = (now.nanoseconds - self.last_enc_stamp_ns) * 1e-6
+                self.get_logger().warning(f'missed tick {self.tick}: no answer to the encoder '
+                                          f'sample of {late_ms:.1f} ms ago')
         self.last_tick_ns = now.nanoseconds
         wind = self.wind if now_s - self.wind_rx_s <= self.params.values['wind_timeout_s'] \
             else None
@@ -520,6 +528,7 @@ class VelocityLoopPlantNode(Node):
         st.values.update({k.replace('latency', 'tick_jitter'): v
                           for k, v in self.jitter.summary().items()})
         st.values['missed_ticks'] = self.missed_ticks
+        st.values['commands_taken_at_tick'] = self.taken_at_tick
         st.values['statistics_ticks'] = self.tick - self.stats_tick0
         publish_diagnostics(self, self.pub_diag, NODE_NAME, st, self.guard, self.params)
 
