@@ -117,6 +117,52 @@ def test_encoder_loss_commands_zero_and_reports_error(ros_loop):
     assert t_err - t_last < 0.040 + 0.060, t_err - t_last      # at once, not at the 1 Hz report
 
 
+def test_stalled_controller_is_no_encoder_loss(ros_loop):
+    """A controller that itself stalls (SIGSTOP for 80 ms while the encoder keeps coming) wakes
+    with its watchdog timer overdue and the samples waiting: it answers them and reports no
+    encoder loss and no zero-rate command (rclpy runs the overdue timer first; the watchdog
+    judges only a quarter period after waking). The test plays the encoder at 100 Hz so that
+    its own hiccups stay below the 30 ms timeout."""
+    import os
+    import signal
+    diags = ros_loop.subscribe(DiagnosticArray, '/diagnostics')
+    cmds = ros_loop.subscribe(VelocityCommand, '/velocity_command')
+    proc = ros_loop.start('position_controller')
+    pub_enc = ros_loop.publisher(EncoderState, '/encoder')
+    assert wait_until(lambda: pub_enc.get_subscription_count() > 0
+                      and ros_loop.node.count_publishers('/velocity_command') > 0, 20.0)
+    n, stop_at, cont_at = 300, 100, 108
+    sent = []
+    for k in range(n):
+        m = EncoderState(az_deg=1.0, el_deg=45.0, tick=k)
+        m.header.stamp = ros_loop.node.get_clock().now().to_msg()
+        sent.append((m.header.stamp.sec, m.header.stamp.nanosec))
+        pub_enc.publish(m)
+        if k == stop_at:
+            os.kill(proc.pid, signal.SIGSTOP)
+        if k == cont_at:
+            os.kill(proc.pid, signal.SIGCONT)
+        time.sleep(0.01)
+    t_end = time.monotonic()          # the encoder stops here: a real loss follows
+    time.sleep(1.5)
+    assert diag_value(diags, 'position_controller', 'watchdog_deferrals') not in (None, '0'), \
+        'the stall was not seen by the watchdog'
+    with diags.lock:
+        errors = [t for a, t in zip(diags.msgs, diags.times) if t < t_end and any(
+            s.name == 'position_controller' and s.level == DiagnosticStatus.ERROR
+            for s in a.status)]
+    with cmds.lock:
+        zero = [t for m, t in zip(cmds.msgs, cmds.times) if t < t_end
+                and m.encoder_stamp.sec == 0 and m.encoder_stamp.nanosec == 0]
+        answered = {(m.encoder_stamp.sec, m.encoder_stamp.nanosec) for m in cmds.msgs}
+    assert not errors, f'encoder loss reported {t_end - errors[0]:.3f} s before the stream ended'
+    assert not zero, f'{len(zero)} watchdog zero-rate commands while the encoder was coming'
+    # from k = 50 on (the first samples meet a controller still starting up), every one, the
+    # samples that waited out the stall too
+    unanswered = [k for k, st in enumerate(sent) if k >= 50 and st not in answered]
+    assert not unanswered, unanswered
+
+
 @pytest.mark.parametrize('content, expect', [
     ('/position_controller:\n  ros__parameters:\n    kp: [1, 2\n', 'cannot start'),
     ('/position_controller:\n  ros__parameters:\n    kp: -1.0\n', 'kp'),

@@ -150,3 +150,20 @@ def test_stall_summary_counts_misses_inside_machine_stalls(tmp_path):
     assert s['missed_in_machine_stall'] == 1          # the first lies in cpu 0's 30-ms stall
     assert [p['stalls_5ms'] for p in s['probes']] == [2, 0]
     assert [p['stalls_period'] for p in s['probes']] == [1, 0]
+
+
+def test_gc_pauses_counts_collections_and_the_longest_pause():
+    import gc
+    from antenna_pointing.nodes.common import GcPauses
+    p = GcPauses()
+    p.install()
+    try:
+        junk = [[] for _ in range(200_000)]         # something for a full pass to traverse
+        gc.collect()
+        del junk
+        s = p.summary()
+        assert int(s['gc_collections'].split('/')[2]) >= 1
+        assert float(s['gc_max_pause_ms']) > 0.0
+        assert int(s['gc_pauses_over_5ms']) >= 0
+    finally:
+        gc.callbacks.remove(p._callback)

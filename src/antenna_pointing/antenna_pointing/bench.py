@@ -216,16 +216,23 @@ def missed_tick_times(log: Path, since_wall_s: float) -> list[tuple[float, float
 def stall_summary(probes: list[dict], misses: list[tuple[float, float]],
                   period_s: float) -> dict:
     """Machine stalls seen by the probes beside the plant's missed ticks: how many misses fall
-    in a stall of any CPU (the awaited sample's window overlaps a stall)."""
+    in a stall of any CPU. A miss at tick time t awaited the sample of `waited` before; it is the
+    stall's when a stall overlaps [t - waited - period, t]: the awaited window itself, or the
+    tick before it, which a stall made late so that the on-grid tick followed it closely (the
+    `1.6 ms ago` misses)."""
     stalls = [(s0, s0 + g) for p in probes for s0, g in p['stalls']]
     in_stall = sum(1 for t, waited_ms in misses
-                   if any(a < t and b > t - 1e-3 * waited_ms for a, b in stalls))
+                   if any(a < t and b > t - 1e-3 * waited_ms - period_s for a, b in stalls))
     return {'probes': [{'cpu': p['cpu'], 'scheduling': p['scheduling'],
                         'max_late_ms': p['max_late_ms'],
                         'stalls_5ms': len(p['stalls']),
                         'stalls_period': sum(1 for _, g in p['stalls'] if g >= period_s)}
                        for p in probes],
-            'missed_logged': len(misses), 'missed_in_machine_stall': in_stall}
+            'missed_logged': len(misses), 'missed_in_machine_stall': in_stall,
+            'missed_ticks_wall_s': [[t, w] for t, w in misses],
+            'stalls_over_period_wall_s': sorted([[p['cpu'], s0, g] for p in probes
+                                                 for s0, g in p['stalls'] if g >= period_s],
+                                                key=lambda x: x[1])}
 
 
 # -- real-time loop ------------------------------------------------------------------------
@@ -374,6 +381,8 @@ def run_loop(rate_hz: float, duration_s: float, env, log_dir: Path,
     steal_pct = (100.0 * (machine1['steal_s'] - machine0['steal_s'])
                  / ((duration_s + 1.2) * (os.cpu_count() or 1))) if machine0 else float('nan')
     sched = {n: diag.get(n, {}).get('scheduling', '?') for n in procs}
+    gc_pauses = {n: {k: diag.get(n, {}).get(k, '?') for k in
+                     ('gc_collections', 'gc_max_pause_ms', 'gc_pauses_over_5ms')} for n in procs}
     stats = {n: _proc_stats(p.pid) for n, p in procs.items()}
     for n in procs:
         stats[n]['cpu_pct'] = 100.0 * (stats[n].get('cpu_s', 0.0) - cpu0[n]) / (duration_s + 1.2)
@@ -398,7 +407,8 @@ def run_loop(rate_hz: float, duration_s: float, env, log_dir: Path,
         'ticks': int(plant.get('statistics_ticks', 0)),
         'commands_taken_at_tick': int(plant.get('commands_taken_at_tick', -1)),
         'machine_stalls': stalls,
-        'scheduling': scheduling, 'node_scheduling': sched, 'steal_pct': steal_pct,
+        'scheduling': scheduling, 'node_scheduling': sched, 'gc_pauses': gc_pauses,
+        'steal_pct': steal_pct,
         'nodes': stats, 'exit_codes': codes,
     }
 
@@ -542,7 +552,16 @@ def stall_line(lp: dict) -> str:
             f'{per("stalls_5ms")}, >= one servo period {per("stalls_period")}, worst '
             f'{worst} ms; missed ticks inside a machine stall {ms["missed_in_machine_stall"]} of '
             f'{ms["missed_logged"]} logged; commands taken by a late tick '
-            f'{lp.get("commands_taken_at_tick", -1)}.')
+            f'{lp.get("commands_taken_at_tick", -1)}.' + gc_text(lp))
+
+
+def gc_text(lp: dict) -> str:
+    g = lp.get('gc_pauses')
+    if not g:
+        return ''
+    return (' Garbage collector (collections gen 0/1/2, longest pause ms, pauses > 5 ms): '
+            + '; '.join(f'{SHORT[n]} {v["gc_collections"]}, {v["gc_max_pause_ms"]}, '
+                        f'{v["gc_pauses_over_5ms"]}' for n, v in g.items()) + '.')
 
 
 def markdown(res: dict) -> str:

@@ -266,6 +266,8 @@ def publish_diagnostics(node: Node, publisher, name: str, state: DiagnosticState
             kv.append(KeyValue(key=f'refused{srv}', value=str(n)))
     if params is not None:
         kv.append(KeyValue(key='rejected_parameters', value=str(params.rejected)))
+    if GC_PAUSES._installed:
+        kv += [KeyValue(key=k, value=str(v)) for k, v in GC_PAUSES.summary().items()]
     sched = getattr(node, 'scheduling', None)
     if sched is not None:
         sched.refresh()
@@ -513,6 +515,46 @@ def freeze_startup_objects() -> None:
     import gc
     gc.collect()
     gc.freeze()
+    GC_PAUSES.install()
+
+
+class GcPauses:
+    """Pauses of Python's garbage collector in this process (`gc.callbacks`): collections per
+    generation, the longest pause and the number over 5 ms, for `/diagnostics`."""
+
+    SLOW_S = 0.005
+
+    def __init__(self):
+        self.collections = [0, 0, 0]
+        self.max_s = 0.0
+        self.slow = 0
+        self._t0 = 0.0
+        self._installed = False
+
+    def _callback(self, phase: str, info: dict) -> None:
+        if phase == 'start':
+            self._t0 = time.perf_counter()
+            return
+        dt = time.perf_counter() - self._t0
+        self.collections[min(int(info.get('generation', 0)), 2)] += 1
+        if dt > self.max_s:
+            self.max_s = dt
+        if dt > self.SLOW_S:
+            self.slow += 1
+
+    def install(self) -> None:
+        import gc
+        if not self._installed:
+            gc.callbacks.append(self._callback)
+            self._installed = True
+
+    def summary(self) -> dict:
+        return {'gc_collections': '/'.join(map(str, self.collections)),
+                'gc_max_pause_ms': f'{1e3 * self.max_s:.2f}', 'gc_pauses_over_5ms': self.slow}
+
+
+#: The process's collector pauses (installed by :func:`freeze_startup_objects`).
+GC_PAUSES = GcPauses()
 
 
 def run_node(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:

@@ -55,7 +55,8 @@ from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, al
                                            lockstep_wait_param, LockstepGate, ParameterBridge,
                                            ParamSpec, parse_wait_for, position_reject_reason,
                                            publish_diagnostics, run_node, stamp_to_ns, stamp_to_s,
-                                           StartupError, ThreadScheduling, use_sim_time)
+                                           StartupError, take_pending, ThreadScheduling,
+                                           use_sim_time)
 
 NODE_NAME = 'position_controller'
 
@@ -227,6 +228,10 @@ class PositionControllerNode(Node):
         self.cmd: PointingCommand | None = None
         self.cmd_rx_s: float | None = None
         self.enc_rx_s: float | None = None
+        self.watchdog_s: float | None = None   # when the encoder watchdog last ran
+        self.watchdog_defer_until_s = -1.0
+        self.watchdog_deferrals = 0
+        self.zero_sent_s = -1.0
         self.initialized = False     # controller state taken from the encoder
         self.encoder_lost = False    # zero rate commanded while the encoder was missing
         self.mode = 'HOLD'
@@ -249,7 +254,7 @@ class PositionControllerNode(Node):
                                                         .RELIABLE))
         self.pub_diag = sn.create_publisher(DiagnosticArray, 'diagnostics', 10)
         sn.create_subscription(PointingCommand, 'pointing_command', self._on_command, qos)
-        sn.create_subscription(EncoderState, 'encoder', self._on_encoder, qos)
+        self.enc_sub = sn.create_subscription(EncoderState, 'encoder', self._on_encoder, qos)
         sn.create_subscription(WindDisturbance, 'wind_disturbance', self._on_wind, 10)
         sn.create_subscription(PointingCorrection, 'pointing_correction', self._on_correction,
                                qos)
@@ -551,10 +556,28 @@ class PositionControllerNode(Node):
         if self.enc_rx_s is None:
             return
         timeout = self.params.values['encoder_timeout_s']
+        now_s = self._now_s()
+        asleep = (self.watchdog_s is not None and not self.lockstep
+                  and now_s - self.watchdog_s > 0.5 * self.dt_s)   # two watchdog periods
+        self.watchdog_s = now_s
+        if now_s - self.enc_rx_s > timeout and not self.lockstep:
+            # A watchdog that was itself asleep (the process or the machine stalled) cannot tell
+            # a lost encoder from samples not yet delivered: it judges a quarter period after
+            # waking. Samples already waiting are answered first: rclpy runs this timer before
+            # them (take_pending).
+            if asleep:
+                self.watchdog_defer_until_s = now_s + 0.25 * self.dt_s
+                self.watchdog_deferrals += 1
+            if now_s < self.watchdog_defer_until_s:
+                return
+            take_pending(self.enc_sub, self._on_encoder)
         if self._now_s() - self.enc_rx_s > timeout:
             first = self.mode != 'NO_ENCODER'
             self.mode = 'NO_ENCODER'
             self.encoder_lost = True      # resume bumplessly from the encoder when it returns
+            if not first and now_s - self.zero_sent_s < 0.9 * self.dt_s:
+                return                    # zero rate once per servo period, not per check
+            self.zero_sent_s = now_s
             out = VelocityCommand()
             out.header.stamp = self.get_clock().now().to_msg()
             self.pub_cmd.publish(out)
@@ -579,6 +602,7 @@ class PositionControllerNode(Node):
 
         st = DiagnosticState(level, msg, {'mode': self.mode, 'ticks': self.ticks,
                                           'encoder_losses': self.encoder_losses,
+                                          'watchdog_deferrals': self.watchdog_deferrals,
                                           'encoder_loss_detected_after_ms':
                                               f'{1e3 * self.loss_detected_after_s:.1f}',
                                           'controller_type': self.bank.kind,
