@@ -23,7 +23,7 @@ PY_DEPS := numpy scipy control slycot matplotlib pyyaml pytest scikit-build-core
 
 SOURCES := $(shell find src antenna_interfaces -type f -not -path '*/__pycache__/*' 2>/dev/null) pyproject.toml
 
-.PHONY: all venv install demo test bench soak scenarios clean distclean
+.PHONY: all venv install demo test bench soak probe scenarios clean distclean
 
 all: install
 
@@ -59,6 +59,11 @@ bench: install
 SOAK_S ?= 3600
 soak: install
 	$(ISOLATED) $(PY) -m antenna_pointing.bench --soak $(SOAK_S) $(BENCH_ARGS)
+
+# the machine's own stalls: SCHED_FIFO-99 probes on every CPU, no node running
+PROBE_S ?= 300
+probe: install
+	$(ISOLATED) $(PY) -m antenna_pointing.bench --probe $(PROBE_S) $(BENCH_ARGS)
 
 scenarios: install
 	$(PY) -m antenna_pointing.cli scenario list

@@ -167,3 +167,11 @@ def test_gc_pauses_counts_collections_and_the_longest_pause():
         assert int(s['gc_pauses_over_5ms']) >= 0
     finally:
         gc.callbacks.remove(p._callback)
+
+
+def test_probe_markdown_lists_the_long_gaps():
+    from antenna_pointing.bench import probe_markdown
+    md = probe_markdown([{'cpu': 0, 'scheduling': 'SCHED_FIFO 99', 'max_late_ms': 41.0,
+                          'stalls': [[100.0, 0.042], [200.0, 0.006]]}], 250.0, 'test VM')
+    row = [ln for ln in md.splitlines() if ln.startswith('| 0 |')][0]
+    assert row == '| 0 | SCHED_FIFO 99 | 2 | 1 | 41.0 | 100.00: 42.0 |'

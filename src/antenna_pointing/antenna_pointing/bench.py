@@ -16,6 +16,10 @@ step) in simulated seconds per wall second on one core, and the controller tick 
 every node's resident memory each minute: memory growth per node (last sample over the sample
 at 5 minutes; aim < 5 %) and missed ticks; artifacts/soak.json and soak.md.
 
+Each loop run has a machine probe beside it (:func:`machine_probe`: one SCHED_FIFO-99 process per
+CPU sleeping 1 ms) and reports which missed ticks fall inside a stall of the machine itself;
+`--probe S` (`make probe`) runs only the probes, no node.
+
 Results: printed, and written to artifacts/bench.json and artifacts/bench.md (copy into
 BENCHMARKS.md with the machine description).
 """
@@ -540,6 +544,20 @@ def controller_costs(n_ticks: int = 20000) -> dict:
     return out
 
 
+def probe_markdown(probes: list[dict], duration_s: float, machine: str) -> str:
+    """`--probe`: the machine's own stalls, no node running."""
+    lines = [f'Machine: {machine}', '',
+             f'Machine probes only ({duration_s:g} s, no node running, 1 ms sleeps):', '',
+             '| CPU | scheduling | wake-ups >= 5 ms late | gaps >= 20 ms | worst lateness (ms) '
+             '| gaps >= 10 ms (start, wall s: ms) |', '|---|---|---|---|---|---|']
+    for p in probes:
+        big = ', '.join(f'{s0:.2f}: {1e3 * g:.1f}' for s0, g in p['stalls'] if g >= 0.010)
+        lines.append(f'| {p["cpu"]} | {p["scheduling"]} | {len(p["stalls"])} '
+                     f'| {sum(1 for _, g in p["stalls"] if g >= 0.020)} '
+                     f'| {p["max_late_ms"]:.1f} | {big or "-"} |')
+    return '\n'.join(lines) + '\n'
+
+
 def stall_line(lp: dict) -> str:
     """The machine probes of one run beside its missed ticks (markdown)."""
     ms = lp.get('machine_stalls')
@@ -622,6 +640,9 @@ def main(argv=None) -> int:
     ap.add_argument('--soak', type=float, default=None, metavar='S',
                     help='only the soak: one 50 Hz run of S s with memory sampled each minute')
     ap.add_argument('--echo-duration', type=float, default=30.0, help='echo floor per rate, s')
+    ap.add_argument('--probe', type=float, default=None, metavar='S',
+                    help='only the machine probes, no node: S s of SCHED_FIFO-99 1-ms sleeps '
+                         'per CPU (the stalls of the machine itself); artifacts/probe.json')
     ap.add_argument('--scheduling', default='station',
                     help='comma-separated: station (plant and controller SCHED_FIFO '
                          f'{STATION_PRIORITY}, the others nice {AUX_NICE}) and/or normal '
@@ -644,6 +665,12 @@ def main(argv=None) -> int:
                   f'Linux {platform.release()}'
     except (OSError, IndexError):
         pass
+    if args.probe is not None:
+        print(f'[bench] machine probes only, {args.probe:g} s ...', flush=True)
+        probes = collect_probes(start_probes(args.probe, env))
+        (args.out / 'probe.json').write_text(json.dumps(probes, indent=1))
+        print(probe_markdown(probes, args.probe, machine))
+        return 0
     if args.soak is not None:
         print(f'[bench] soak: six nodes at 50 Hz for {args.soak:g} s ...', flush=True)
         r = soak(args.soak, env, args.out, scheduling=schedulings[0])
