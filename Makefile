@@ -50,7 +50,7 @@ demo: install
 # over DDS, timing-sensitive) one at a time.
 test: install
 	$(ISOLATED) $(PY) -m pytest -q -m "not integration" -n 2 $(PYTEST_ARGS)
-	$(ISOLATED) $(PY) -m pytest -q -m integration $(PYTEST_ARGS)
+	$(ISOLATED) $(PY) -m pytest -q -m integration --durations=8 $(PYTEST_ARGS)
 
 bench: install
 	$(ISOLATED) $(PY) -m antenna_pointing.bench $(BENCH_ARGS)
