@@ -35,6 +35,7 @@ pytestmark = pytest.mark.integration
 DT_S = 0.02                 # servo period at 50 Hz
 ACCEL_LIMIT = 0.4           # deg/s^2, controller velocity-command acceleration limit (Fig. 3.7)
 RATE_LIMIT = 0.8            # deg/s, drive rate limit (34-m)
+ENCODER_RATE_BOUND = 1.05 * RATE_LIMIT   # measured rate: the limit plus the structure's ringing
 RAMP = {'profile': 'ramp', 'ramp_az_rate_deg_s': 0.02, 'ramp_el_rate_deg_s': -0.01}
 CONTROLLER = {'kp': 0.6, 'ki': 0.06}
 
@@ -291,7 +292,11 @@ def assert_loop_alive(fuzz_loop, what):
     # the plant still runs (a busy machine can stall a tick by tens of ms: a 0.5 s window)
     m = plant_encoders(fuzz_loop["enc"], time.monotonic() - 0.5)[-1]
     assert math.isfinite(m.az_deg) and math.isfinite(m.el_deg)
-    assert abs(m.az_rate_deg_s) <= RATE_LIMIT + 1e-9 and abs(m.el_rate_deg_s) <= RATE_LIMIT + 1e-9
+    # the drives are limited to 0.8 deg/s; the encoder rate of the flexible structure rings a
+    # little above it at the end of an accelerating slew (0.4 deg/s^2 into 2-4 Hz modes:
+    # a / omega ~ 4 % of the limit; 1.6 % seen)
+    assert abs(m.az_rate_deg_s) <= ENCODER_RATE_BOUND and abs(m.el_rate_deg_s) <= \
+        ENCODER_RATE_BOUND, (m.az_rate_deg_s, m.el_rate_deg_s)
 
 
 @settings(max_examples=40, deadline=None, derandomize=True,
@@ -331,8 +336,8 @@ def test_fuzzed_bad_input_counted_on_diagnostics(fuzz_loop):
     assert wait_until(lambda: all(grew(n, t) >= k for (n, t), k in expect.items()), 3.0), \
         {f'{n} {t}': (grew(n, t), k) for (n, t), k in expect.items() if grew(n, t) < k}
     encs = plant_encoders(fuzz_loop['enc'], fuzz_loop['t0'])
-    assert encs and all(abs(m.az_rate_deg_s) <= RATE_LIMIT + 1e-9
-                        and abs(m.el_rate_deg_s) <= RATE_LIMIT + 1e-9 for m in encs)
+    assert encs and all(abs(m.az_rate_deg_s) <= ENCODER_RATE_BOUND
+                        and abs(m.el_rate_deg_s) <= ENCODER_RATE_BOUND for m in encs)
     assert fuzz_loop['servo'].last().mode == 'TRACK'
     assert all(p.poll() is None for p in fuzz_loop['loop'].procs.values())
 
@@ -407,11 +412,13 @@ def test_fuzzed_service_requests_refused_and_counted(fuzz_loop, bad_paths, case)
             assert not ok, (req, reason)
     elif srv.endswith('set_mode'):
         ok, reason = res.accepted, res.reason
-        if req.mode.strip().upper() == 'SLEW' and (
+        # a ROS string is a C string: the node receives the mode up to the first NUL
+        mode = req.mode.split('\x00')[0].strip().upper()
+        if mode == 'SLEW' and (
                 not (math.isfinite(req.az_deg) and math.isfinite(req.el_deg))
                 or abs(req.az_deg) > 720.0 or not 6.0 <= req.el_deg <= 90.0):
             assert not ok, (req, reason)
-        if req.mode.strip().upper() not in ('SLEW', 'STOW', 'STOP', 'TRACK'):
+        if mode not in ('SLEW', 'STOW', 'STOP', 'TRACK'):
             assert not ok, (req, reason)
     else:
         ok, reason = res.success, res.message
