@@ -35,7 +35,7 @@ pytestmark = pytest.mark.integration
 DT_S = 0.02                 # servo period at 50 Hz
 ACCEL_LIMIT = 0.4           # deg/s^2, controller velocity-command acceleration limit (Fig. 3.7)
 RATE_LIMIT = 0.8            # deg/s, drive rate limit (34-m)
-ENCODER_RATE_BOUND = 1.05 * RATE_LIMIT   # measured rate: the limit plus the structure's ringing
+ENCODER_RATE_BOUND = 1.08 * RATE_LIMIT   # measured rate: the limit plus the structure's ringing
 RAMP = {'profile': 'ramp', 'ramp_az_rate_deg_s': 0.02, 'ramp_el_rate_deg_s': -0.01}
 CONTROLLER = {'kp': 0.6, 'ki': 0.06}
 
@@ -292,9 +292,9 @@ def assert_loop_alive(fuzz_loop, what):
     # the plant still runs (a busy machine can stall a tick by tens of ms: a 0.5 s window)
     m = plant_encoders(fuzz_loop["enc"], time.monotonic() - 0.5)[-1]
     assert math.isfinite(m.az_deg) and math.isfinite(m.el_deg)
-    # the drives are limited to 0.8 deg/s; the encoder rate of the flexible structure rings a
-    # little above it at the end of an accelerating slew (0.4 deg/s^2 into 2-4 Hz modes:
-    # a / omega ~ 4 % of the limit; 1.6 % seen)
+    # the drives are limited to 0.8 deg/s; the encoder rate of the flexible structure rings
+    # above it at the end of an accelerating slew (0.4 deg/s^2 into the 2-4 Hz modes): a
+    # 5 deg/s command step through the limiters peaks at 0.840 deg/s (+5.0 %) in the batch plant
     assert abs(m.az_rate_deg_s) <= ENCODER_RATE_BOUND and abs(m.el_rate_deg_s) <= \
         ENCODER_RATE_BOUND, (m.az_rate_deg_s, m.el_rate_deg_s)
 

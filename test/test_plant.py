@@ -286,3 +286,14 @@ def test_speed_report(capsys):
     el = time.perf_counter() - t0
     with capsys.disabled():
         print(f"\n[plant speed] {el / n * 1e6:.1f} us per 20-ms tick, {n * TICK / el:.0f}x real time")
+
+
+def test_full_rate_step_encoder_rate_rings_at_most_5pct_over_the_limit():
+    """The rate limiter bounds the drives' command; the encoder rate of the flexible structure
+    overshoots it at the end of the accelerating slew (the bound the fuzz test uses, +8 %)."""
+    p = VelocityLoopPlant(PlantConfig(), az_deg=0.0, el_deg=45.0)
+    peak = 0.0
+    for _ in range(1500):
+        s = p.step(5.0, -5.0, 0.02)
+        peak = max(peak, abs(s.az_rate_deg_s), abs(s.el_rate_deg_s))
+    assert 0.8 < peak <= 0.8 * 1.051
