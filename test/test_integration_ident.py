@@ -35,8 +35,11 @@ def test_white_noise_test_recorded_and_identified(ros_loop, tmp_path):
                             '--topics', '/servo_state'], env=ros_loop.env,
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        # recorder and probe subscribed before the clock starts
+        # recorder and probe subscribed, and the controller's /servo_state writer discovered
+        # (the controller imports more than the recorder: seeing the recorder's reader does
+        # not mean the controller is up), before the clock starts
         assert wait_until(lambda: ros_loop.node.count_subscribers('/servo_state') >= 2, 30.0)
+        assert wait_until(lambda: ros_loop.node.count_publishers('/servo_state') >= 1, 30.0)
         time.sleep(1.0)
         # limiters off: the 0.4 deg/s^2 limit would clip the noise (nonlinear, lower coherence)
         ros_loop.start('velocity_loop_plant', {'lockstep': True, 'model': 'dsn34m',
@@ -53,7 +56,7 @@ def test_white_noise_test_recorded_and_identified(ros_loop, tmp_path):
         out, err = rec.communicate(timeout=30)
     assert rec.returncode == 0, out + err
     modes = [m.mode for m in servo.msgs]
-    assert 'IDENT_POSITIONING' in modes and 'IDENT' in modes
+    assert 'IDENT_POSITIONING' in modes and 'IDENT' in modes, (len(modes), modes[:3])
     # the test input: offset + noise on EL only, within the rate limit
     run = [m for m in servo.msgs if m.mode == 'IDENT']
     u_el = [m.el.velocity_command_deg_s for m in run]
