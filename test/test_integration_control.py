@@ -50,8 +50,15 @@ def test_switch_pi_lqg_hinf_while_tracking(ros_loop):
     assert not res[0].successful and 'lqg_q_p' in res[0].reason
     res = ros_loop.set_params('position_controller', {'lqg_q_f': [float('nan')]})
     assert not res[0].successful
+    # the estimator's velocity-input noise (wind rejection) at runtime; negative refused
+    res = ros_loop.set_params('position_controller', {'lqg_v_u': 1e6})
+    assert res[0].successful, res[0].reason
+    res = ros_loop.set_params('position_controller', {'lqg_v_u': -1.0})
+    assert not res[0].successful and 'lqg_v_u' in res[0].reason
     n = len(servo)
     time.sleep(1.0)
     assert len(servo) - n > 30 and servo.last().controller_type == 'lqg'
     q_p = list(servo.last().gain_values)[list(servo.last().gain_names).index('q_p')]
     assert q_p == pytest.approx(20.0)
+    v_u = list(servo.last().gain_values)[list(servo.last().gain_names).index('v_u')]
+    assert v_u == pytest.approx(1e6)

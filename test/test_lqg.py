@@ -31,6 +31,45 @@ def test_gains_equal_dlqr_dlqe(model):
     assert np.allclose(model.A @ g.M, g.L)                       # current vs predictor form
 
 
+def test_velocity_input_noise_v_u_equals_dlqe(model):
+    """v_u adds a white velocity-input disturbance to the process noise: V + v_u B B^T (eq 8.1),
+    the same estimator as python-control's dlqe with that covariance."""
+    g = lqg.design_lqg(model, q_i=3, q_p=10, q_f=[5], v_u=1e6)
+    qf = lqg.expand_mode_weights(model, [5])
+    B = model.B.reshape(-1, 1)
+    V = np.diag(np.concatenate([[10], qf])) + 1e6 * B @ B.T
+    L, P, _ = ct.dlqe(model.A, np.eye(model.nstates), model.C, (V + V.T) / 2, 1.0)
+    assert np.allclose(g.L, np.asarray(L).ravel(), rtol=1e-6, atol=1e-9)
+    assert np.allclose(model.A @ g.M, g.L, rtol=1e-6, atol=1e-9)
+    assert g.weights["v_u"] == 1e6
+    # the regulator does not depend on the estimator's noise model
+    assert np.allclose(g.K, lqg.design_lqg(model, q_i=3, q_p=10, q_f=[5]).K)
+    assert np.allclose(lqg.design_lqg(model, v_u=0.0).L, lqg.design_lqg(model).L)
+
+
+def test_v_u_changes_disturbance_rejection_not_tracking(model):
+    """Separation: the estimator's noise model leaves the command response (r -> y) of the
+    design loop unchanged and changes only the disturbance path (d -> y)."""
+    t = np.arange(400) * 0.02
+    g0, g1 = lqg.design_lqg(model), lqg.design_lqg(model, v_u=1e6)
+    ry0 = ct.step_response(lqg.lqg_closed_loop(g0)["ry"], t).y.ravel()
+    ry1 = ct.step_response(lqg.lqg_closed_loop(g1)["ry"], t).y.ravel()
+    assert np.allclose(ry0, ry1, atol=1e-9)
+    dy0 = ct.step_response(lqg.lqg_closed_loop(g0)["dy"], t).y.ravel()
+    dy1 = ct.step_response(lqg.lqg_closed_loop(g1)["dy"], t).y.ravel()
+    assert np.max(np.abs(dy0 - dy1)) > 1e-3 * np.max(np.abs(dy0))
+
+
+def test_v_u_rejected_with_reason(model):
+    ctl = lqg.LQGAxisController(0.02, model)
+    K = ctl.gains.K.copy()
+    for bad, word in ((-1.0, ">= 0"), (float("nan"), "finite"), (float("inf"), "finite")):
+        reason = ctl.validate({"v_u": bad})
+        assert reason is not None and word in reason, (bad, reason)
+        assert np.array_equal(ctl.gains.K, K) and ctl.params()["v_u"] == 0.0
+    assert ctl.validate({"v_u": 1e6}) is None
+
+
 def _sim_controller_on(plant_d, ctl, r, d):
     ctl.reset(0.0)
     x = np.zeros(plant_d.nstates)

@@ -1,6 +1,8 @@
 """Ch. 8/9 scenarios against the book (honest assertions; misses reported in the final report)."""
 import math
 
+import numpy as np
+
 import pytest
 
 from antenna_pointing.core.scenarios_control import SCENARIOS
@@ -86,9 +88,19 @@ def test_table8_1_orderings_az():
     assert m["rms_mdeg_lqg_el"] > m["rms_mdeg_lqg_az"]
 
 
+def test_table8_1_velocity_input_noise_lqg_beats_pi_both_axes():
+    """With v_u (the estimator follows the wind-excited modes) the LQG beats the PI on both
+    axes, by about 1.6-1.7x (book 4.9 / 6.5: still a miss, see the xfails)."""
+    m = run("table8_1_pi_vs_lqg_wind")["metrics"]
+    for axis in ("az", "el"):
+        assert m[f"rms_mdeg_lqg_vu_{axis}"] < m[f"rms_mdeg_lqg_{axis}"]
+        assert m[f"ratio_vu_{axis}"] > 1.5, (axis, m[f"ratio_vu_{axis}"])
+
+
 @pytest.mark.xfail(strict=True, reason="book miss (README, known misses): in EL the wind "
-                   "servo error is dominated by the lightly damped 2-4 Hz modes, which no "
-                   "50 Hz position loop removes, so LQG is not better than PI in EL")
+                   "servo error is dominated by the lightly damped 2-4 Hz modes; with V = Q "
+                   "(q_f = 0 above mode 1) the estimator does not follow them, so this LQG is "
+                   "not better than PI in EL (with v_u it is: 1.6x, test above)")
 def test_table8_1_orderings_el():
     m = run("table8_1_pi_vs_lqg_wind")["metrics"]
     assert m["rms_mdeg_lqg_el"] < m["rms_mdeg_pi_el"]
@@ -104,8 +116,33 @@ def test_table8_1_values(key):
 
 @pytest.mark.xfail(strict=True, reason="book miss (README, known misses): PI EL 0.32 vs 2.69 "
                    "mdeg (Table 8.1 field PI vs the v^2-consistent Table 5.2), LQG AZ 4x the "
-                   "book: the ratios 4.9 / 6.5 are not reproduced")
-@pytest.mark.parametrize("key", ["rms_mdeg_pi_el", "rms_mdeg_lqg_az", "ratio_az", "ratio_el"])
+                   "book (2.8x with v_u): the ratios 4.9 / 6.5 are not reproduced (1.1 / 0.83, "
+                   "with v_u 1.7 / 1.6)")
+@pytest.mark.parametrize("key", ["rms_mdeg_pi_el", "rms_mdeg_lqg_az", "ratio_az", "ratio_el",
+                                 "rms_mdeg_lqg_vu_az", "ratio_vu_az", "ratio_vu_el"])
 def test_table8_1_values_missing(key):
     r = run("table8_1_pi_vs_lqg_wind")
     close(r["metrics"], r["book"], key)
+
+
+def test_limits_of_performance_bound_matches_simulation_and_trades_effort():
+    """Ch. 8.3.5: the full-state bound's Lyapunov rms equals a simulation of the same loop, and
+    a smaller error costs more acceleration."""
+    from antenna_pointing.core.scenarios_control import wind_state_feedback_loop
+    r = wind_state_feedback_loop("az", 16.1 / 3.6, 1e-3)
+    Acl = r["A"] - r["Bu"] @ r["K"]
+    rng = np.random.default_rng(0)
+    x = np.zeros(len(Acl))
+    ys = np.empty(30000)
+    for k in range(len(ys)):
+        x = Acl @ x + r["Bw"][:, 0] * rng.standard_normal()
+        ys[k] = (r["C"] @ x)[0]
+    assert 1e3 * np.std(ys[5000:]) == pytest.approx(r["rms_mdeg"], rel=0.12)
+    m = run("sec8_3_5_limits_of_performance")["metrics"]
+    for axis in ("az", "el"):
+        rms = [m[f"rms_mdeg_{axis}_rho{rho:g}"] for rho in (1e-2, 1e-3, 1e-4)]
+        acc = [m[f"accel_rms_deg_s2_{axis}_rho{rho:g}"] for rho in (1e-2, 1e-3, 1e-4)]
+        assert rms[0] > rms[1] > rms[2] and acc[0] < acc[1] < acc[2]
+        # the book's LQG 0.066 mdeg AZ needs more than 0.02 deg/s^2 rms even with every state
+        if axis == "az":
+            assert rms[0] > 0.066

@@ -54,8 +54,10 @@ def test_fig12_8(results):
     close(r, "total_rms_mdeg_pi_nominal")
     m = r["metrics"]
     # known miss: LQG total (book < 0.2) is dominated by wind-excited 2-4 Hz structural modes of
-    # the plant model; below 1 Hz the LQG loop does beat the PI loop
+    # the plant model; below 1 Hz the LQG loop beats the PI loop by more, and in total (with the
+    # estimator's velocity-input noise v_u following those modes) by about 1.6x
     assert m["total_rms_mdeg_lqg_nominal"] > 0.2
+    assert m["total_rms_mdeg_lqg_nominal"] < 0.7 * m["total_rms_mdeg_pi_nominal"]
     assert m["total_rms_mdeg_lqg_nominal_below_1hz"] < 0.7 * m["total_rms_mdeg_pi_nominal_below_1hz"]
 
 

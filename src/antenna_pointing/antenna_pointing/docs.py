@@ -12,27 +12,23 @@ from __future__ import annotations
 import importlib
 
 NODE_MODULES = {
-    'velocity_loop_plant': ('antenna_pointing.nodes.velocity_loop_plant',
-                            ('PARAMS', 'TRACK_PARAMS', 'SCHEDULING_PARAMS')),
-    'position_controller': ('antenna_pointing.nodes.position_controller',
-                            ('CONTROLLER_PARAMS', 'NODE_PARAMS', 'SCHEDULING_PARAMS')),
-    'trajectory_predict': ('antenna_pointing.nodes.trajectory_predict', ('PARAMS', 'SCHEDULING_PARAMS')),
-    'wind_disturbance': ('antenna_pointing.nodes.wind_disturbance', ('PARAMS', 'SCHEDULING_PARAMS')),
-    'rf_sensor': ('antenna_pointing.nodes.rf_sensor', ('PARAMS', 'SCHEDULING_PARAMS')),
-    'tlc_lookup': ('antenna_pointing.nodes.tlc_lookup', ('PARAMS', 'SCHEDULING_PARAMS')),
+    'velocity_loop_plant': 'antenna_pointing.nodes.velocity_loop_plant',
+    'position_controller': 'antenna_pointing.nodes.position_controller',
+    'trajectory_predict': 'antenna_pointing.nodes.trajectory_predict',
+    'wind_disturbance': 'antenna_pointing.nodes.wind_disturbance',
+    'rf_sensor': 'antenna_pointing.nodes.rf_sensor',
+    'tlc_lookup': 'antenna_pointing.nodes.tlc_lookup',
 }
 
 
 def node_params(node: str):
-    mod_name, attrs = NODE_MODULES[node]
+    """Every parameter the node declares: its module's ``ALL_PARAMS`` (the list the node hands
+    to its ParameterBridge), or None without ROS."""
     try:
-        mod = importlib.import_module(mod_name)
+        mod = importlib.import_module(NODE_MODULES[node])
     except ModuleNotFoundError:
         return None
-    specs = []
-    for a in attrs:
-        specs += list(getattr(mod, a, ()))
-    return specs
+    return list(mod.ALL_PARAMS)
 
 
 def _range(s) -> str:
@@ -43,6 +39,16 @@ def _range(s) -> str:
     return f'[{s.min:g}, {s.max:g}]'
 
 
+def _fmt_default(v) -> str:
+    if isinstance(v, bool):
+        return str(v).lower()
+    if isinstance(v, str):
+        return repr(v)
+    if isinstance(v, (list, tuple)):
+        return '[' + ', '.join(_fmt_default(x) for x in v) + ']'
+    return f'{v:g}'
+
+
 def table(node: str) -> str:
     specs = node_params(node)
     if specs is None:
@@ -50,8 +56,7 @@ def table(node: str) -> str:
     lines = [f'#### `{node}`', '', '| parameter | default | range | description |',
              '|---|---|---|---|']
     for s in specs:
-        default = str(s.default).lower() if isinstance(s.default, bool) else repr(s.default) \
-            if isinstance(s.default, str) else f'{s.default:g}'
+        default = _fmt_default(s.default)
         ro = ' (read-only: set at start)' if s.read_only else ''
         lines.append(f'| `{s.name}` | {default} | {_range(s)} | {s.description}{ro} |')
     return '\n'.join(lines) + '\n'

@@ -14,6 +14,11 @@ Gains (:func:`design_lqg`, pure, may run in a worker thread):
   integral state is not estimated: the controller integrates the measured servo error,
   eq 8.12, 8.17), ``W = w`` (book: 1) and, with ``v_equals_q=True`` (Ch. 8.4.1, "Q = V"),
   ``V = diag(q_p, q_f...)`` -- the plant part of ``Q``; otherwise ``V = diag(v_p, v_f...)``.
+  ``v_u > 0`` adds a white disturbance at the velocity input to the process noise,
+  ``V + v_u B B^T`` (eq 8.1: ``v = B d``; the velocity-input disturbance of wind model 3,
+  eq 5.39-5.40): the estimator then follows the flexible modes a disturbance excites, which
+  ``V = Q`` with ``q_f = 0`` on a mode assumes never happens (passed to ``dlqe`` as
+  ``G = [I, B]``, ``QN = diag(V, v_u)``, scaled together with ``W``).
   python-control's ``dlqe`` is the predictor gain ``L = A P C^T (C P C^T + W)^-1``; the
   controller uses the current (filtered) estimate with ``M = P C^T (C P C^T + W)^-1`` (same
   Riccati solution ``P``, ``L = A M``).
@@ -138,17 +143,17 @@ class LQGGains:
         return self.A.shape[0]
 
 
-def _weights_from(q_i, q_p, q_f, r, w, v_equals_q, v_p, v_f) -> dict:
+def _weights_from(q_i, q_p, q_f, r, w, v_equals_q, v_p, v_f, v_u=0.0) -> dict:
     return dict(q_i=float(q_i), q_p=float(q_p), q_f=tuple(float(x) for x in q_f), r=float(r),
                 w=float(w), v_equals_q=bool(v_equals_q),
                 v_p=None if v_p is None else float(v_p),
-                v_f=None if v_f is None else tuple(float(x) for x in v_f))
+                v_f=None if v_f is None else tuple(float(x) for x in v_f), v_u=float(v_u))
 
 
-def check_weights(q_i, q_p, q_f, r=1.0, w=1.0, v_equals_q=True, v_p=None, v_f=None
-                  ) -> str | None:
+def check_weights(q_i, q_p, q_f, r=1.0, w=1.0, v_equals_q=True, v_p=None, v_f=None,
+                  v_u=0.0) -> str | None:
     """Scalar checks of the LQG weights (finite, >= 0; r, w > 0)."""
-    for name, v in (("q_i", q_i), ("q_p", q_p), ("r", r), ("w", w)):
+    for name, v in (("q_i", q_i), ("q_p", q_p), ("r", r), ("w", w), ("v_u", v_u)):
         reason = _check_gain(name, v)
         if reason:
             return reason
@@ -180,7 +185,7 @@ def check_weights(q_i, q_p, q_f, r=1.0, w=1.0, v_equals_q=True, v_p=None, v_f=No
 def design_lqg(model: DesignModel, q_i: float = 3.0, q_p: float = 10.0,
                q_f: Sequence[float] = (5.0,), r: float = 1.0, w: float = 1.0,
                v_equals_q: bool = True, v_p: float | None = None,
-               v_f: Sequence[float] | None = None) -> LQGGains:
+               v_f: Sequence[float] | None = None, v_u: float = 0.0) -> LQGGains:
     """Pure LQG design (no side effects; safe in a worker thread). See the module doc.
 
     Raises :class:`DesignError` (a ValueError) with the reason when the weights are invalid
@@ -188,7 +193,7 @@ def design_lqg(model: DesignModel, q_i: float = 3.0, q_p: float = 10.0,
     rigid-body mode of the estimator is then not stabilizable).
     """
     _check_design_model(model)
-    reason = check_weights(q_i, q_p, q_f, r, w, v_equals_q, v_p, v_f)
+    reason = check_weights(q_i, q_p, q_f, r, w, v_equals_q, v_p, v_f, v_u)
     if reason:
         raise DesignError(reason)
     try:
@@ -218,23 +223,31 @@ def design_lqg(model: DesignModel, q_i: float = 3.0, q_p: float = 10.0,
     if _spectral_radius(Acl) >= 1.0 - _STAB_MARGIN:
         raise DesignError("no stabilizing controller for these weights (closed-loop regulator "
                           f"spectral radius {_spectral_radius(Acl):.6f} >= 1)")
-    V = np.diag(np.concatenate([[q_p if v_equals_q else v_p], vf]))
-    Wn = np.array([[float(w)]])
+    # process noise: diag(V) on the states, v_u at the velocity input (G = [I, B]); QN and W
+    # scaled by one factor (same gains, better conditioned Riccati equation)
+    qn = np.concatenate([[q_p if v_equals_q else v_p], vf, [float(v_u)]])
+    scale = max(1.0, float(np.max(qn)), float(w))
+    G = np.hstack([np.eye(n), B.reshape(n, 1)])
     try:
-        L, P, _ = ct.dlqe(A, np.eye(n), C, V, Wn)
+        L, P, _ = ct.dlqe(A, G, C, np.diag(qn / scale), np.array([[float(w) / scale]]))
     except Exception as exc:
         raise DesignError(f"no stabilizing estimator for these weights (dlqe: {exc}); "
                           "the estimator needs a position weight > 0 (V = Q, Ch. 8.4.1)") from None
     L = np.asarray(L).reshape(n, 1)
-    P = np.asarray(P)
+    P = np.asarray(P) * scale
+    Wn = np.array([[float(w)]])
     M = P @ C.T / float((C @ P @ C.T + Wn)[0, 0])
+    if not (np.all(np.isfinite(K)) and np.all(np.isfinite(L)) and np.all(np.isfinite(M))):
+        raise DesignError("these weights give non-finite gains (ill-conditioned Riccati "
+                          "equation); bring the weights closer to each other")
     if _spectral_radius(A - L @ C) >= 1.0 - _STAB_MARGIN:
         raise DesignError("no stabilizing estimator for these weights (estimator spectral "
                           f"radius {_spectral_radius(A - L @ C):.6f} >= 1); raise q_p / v_p")
     kx = np.concatenate([[0.0], Kf])
     g = LQGGains(ki=ki, kp=kp, kx=kx, M=M.ravel(), A_est=A, A=A, B=B.ravel(), C=C.ravel(),
                  K=K, L=L.ravel(), S=S, P=P, dt_s=model.dt_s,
-                 weights=_weights_from(q_i, q_p, q_f, r, w, v_equals_q, v_p, v_f), kind="lqg",
+                 weights=_weights_from(q_i, q_p, q_f, r, w, v_equals_q, v_p, v_f, v_u),
+                 kind="lqg",
                  info={"regulator_spectral_radius": _spectral_radius(Acl),
                        "estimator_spectral_radius": _spectral_radius(A - L @ C)})
     Acl_full = np.asarray(observer_closed_loop(g, None).A)
@@ -590,7 +603,8 @@ class LQGAxisController(ModelBasedAxisController):
       ``q_f`` (list, one weight per flexible mode of the design model in ascending frequency,
       missing = 0), ``r`` (control weight), ``w`` (measurement-noise covariance),
       ``v_equals_q`` (Ch. 8.4.1 "Q = V"; else ``v_p``, ``v_f`` give the process-noise
-      covariance);
+      covariance), ``v_u`` (velocity-input disturbance added to the process noise,
+      ``V + v_u B B^T``, eq 8.1; 0 = the book's ``V = Q``);
     * runtime: ``kaw``, ``feedforward``, ``antiwindup``, ``cpp``, ``cpp_ko``, ``cpp_kv``,
       ``cpp_beta``, ``cpp_accel_fraction``, ``rate_limit_deg_s``, ``accel_limit_deg_s2`` (as in
       :class:`~antenna_pointing.core.controller.PIAxisController`).
@@ -600,20 +614,20 @@ class LQGAxisController(ModelBasedAxisController):
     Defaults: the Fig. 8.17b weights ``q_i = 3, q_p = 10, q_f = [5]``.
     """
 
-    DESIGN_PARAMS = ("q_i", "q_p", "q_f", "r", "w", "v_equals_q", "v_p", "v_f")
+    DESIGN_PARAMS = ("q_i", "q_p", "q_f", "r", "w", "v_equals_q", "v_p", "v_f", "v_u")
     PARAMS = DESIGN_PARAMS + ModelBasedAxisController.RUNTIME_PARAMS
 
     def __init__(self, dt_s: float = DEFAULT_DT_S, design_model: DesignModel | None = None,
                  q_i: float = 3.0, q_p: float = 10.0, q_f: Sequence[float] = (5.0,),
                  r: float = 1.0, w: float = 1.0, v_equals_q: bool = True,
                  v_p: float | None = None, v_f: Sequence[float] | None = None,
-                 kaw: float = 2.0, feedforward: bool = False, antiwindup: bool = True,
+                 v_u: float = 0.0, kaw: float = 2.0, feedforward: bool = False, antiwindup: bool = True,
                  cpp: bool = False, cpp_ko: float = 0.88, cpp_kv: float = 5.0,
                  cpp_beta: float = 20.0, cpp_accel_fraction: float = 0.9,
                  rate_limit_deg_s: float = 0.8, accel_limit_deg_s2: float = 0.4,
                  y0_deg: float = 0.0, gains: LQGGains | None = None):
         design = dict(q_i=q_i, q_p=q_p, q_f=tuple(q_f), r=r, w=w, v_equals_q=v_equals_q,
-                      v_p=v_p, v_f=None if v_f is None else tuple(v_f))
+                      v_p=v_p, v_f=None if v_f is None else tuple(v_f), v_u=v_u)
         runtime = dict(kaw=kaw, feedforward=feedforward, antiwindup=antiwindup, cpp=cpp,
                        cpp_ko=cpp_ko, cpp_kv=cpp_kv, cpp_beta=cpp_beta,
                        cpp_accel_fraction=cpp_accel_fraction, rate_limit_deg_s=rate_limit_deg_s,
@@ -628,7 +642,7 @@ class LQGAxisController(ModelBasedAxisController):
         if isinstance(p.get("v_f"), list):
             p["v_f"] = tuple(p["v_f"])
         return check_weights(p["q_i"], p["q_p"], p["q_f"], p["r"], p["w"], p["v_equals_q"],
-                             p["v_p"], p["v_f"])
+                             p["v_p"], p["v_f"], p.get("v_u", 0.0))
 
     def _design(self, p: dict) -> LQGGains:
         pre = getattr(self, "_pre_gains", None)

@@ -33,7 +33,8 @@ from .plant import PlantConfig, VelocityLoopPlant
 from .scenarios import FIG7_10_KI, FIG7_10_KP, SERVICE_PI, Scenario, REL_TOL  # noqa: F401
 
 __all__ = ["SCENARIOS", "simulate_axis", "FIG9_4_LQG_WEIGHTS", "FIG9_4_HINF_WEIGHTS",
-           "HIGH_GAIN_LQG_WEIGHTS", "DIST_STEP_DEG_S", "wind_torque_series"]
+           "HIGH_GAIN_LQG_WEIGHTS", "DIST_STEP_DEG_S", "wind_torque_series", "WIND_LQG_V_U",
+           "wind_state_feedback_loop", "LIMIT_RHOS"]
 
 SERVO_DT_S = 0.02
 _INF = math.inf
@@ -44,6 +45,9 @@ DIST_STEP_DEG_S = 0.01
 FIG9_4_LQG_WEIGHTS = dict(q_i=10.0, q_p=30.0, q_f=(5.0,))
 #: H-infinity weights of the Ch. 9.4 comparison (high gain; chosen for ~6 Hz bandwidth).
 FIG9_4_HINF_WEIGHTS = dict(q_i=1000.0, q_p=3000.0, q_f=(5.0,))
+#: Velocity-input process noise of the wind LQG (``v_u``, eq 8.1): where the wind error
+#: levels off (34-m AZ, 16 km/h: 0.277 mdeg at 0, 0.188 at 1e6, 0.179 at 1e7).
+WIND_LQG_V_U = 1e6
 #: High-gain LQG of Fig. 8.15 (accelerates ~10 deg/s^2 for a 20-mdeg step when unlimited).
 HIGH_GAIN_LQG_WEIGHTS = dict(q_i=300.0, q_p=1000.0, q_f=(5.0,))
 _NO_LIMITS = dict(rate_limit_deg_s=_INF, accel_limit_deg_s2=_INF)
@@ -282,24 +286,98 @@ def table8_1_pi_vs_lqg_wind() -> dict:
     for axis in ("az", "el"):
         model = design_model_34m(axis)
         tq, src = wind_torque_series(axis, n, vm, seed=1 if axis == "az" else 2)
-        for name in ("pi", "lqg"):
+        for name in ("pi", "lqg", "lqg_vu"):
             if name == "pi":
                 ctl = PIAxisController(SERVO_DT_S, **{**SERVICE_PI, "cpp": False,
                                                       "feedforward": False})
-            else:
+            elif name == "lqg":
                 ctl = LQGAxisController(SERVO_DT_S, model, **BOOK_FIG8_17_WEIGHTS)
+            else:
+                ctl = LQGAxisController(SERVO_DT_S, model, **BOOK_FIG8_17_WEIGHTS,
+                                        v_u=WIND_LQG_V_U)
             r = simulate_axis(ctl, T, axis, torque_series=tq)
             e = r["e"][int(20.0 / SERVO_DT_S):]
             metrics[f"rms_mdeg_{name}_{axis}"] = float(1000 * np.std(e))
             series[f"error_{name}_{axis}_mdeg"] = _series(r["t"][:2500], 1000 * r["e"][:2500])
         metrics[f"ratio_{axis}"] = metrics[f"rms_mdeg_pi_{axis}"] / metrics[f"rms_mdeg_lqg_{axis}"]
+        metrics[f"ratio_vu_{axis}"] = (metrics[f"rms_mdeg_pi_{axis}"]
+                                       / metrics[f"rms_mdeg_lqg_vu_{axis}"])
     book = {"rms_mdeg_pi_az": 0.32, "rms_mdeg_pi_el": 2.69, "rms_mdeg_lqg_az": 0.066,
-            "rms_mdeg_lqg_el": 0.42, "ratio_az": 4.9, "ratio_el": 6.5}
+            "rms_mdeg_lqg_el": 0.42, "ratio_az": 4.9, "ratio_el": 6.5,
+            "rms_mdeg_lqg_vu_az": 0.066, "rms_mdeg_lqg_vu_el": 0.42, "ratio_vu_az": 4.9,
+            "ratio_vu_el": 6.5}
     notes = (f"34-m, mean wind 16 km/h, wind torque at the drives ({src}); 300 s per run "
              "(first 20 s dropped), rms = standard deviation of the servo error. PI: kp 0.6, "
              "ki 0.06 (service PI, no CPP/feedforward: the command is constant). LQG: Fig. 8.17b "
-             "weights (q_i 3, q_p 10, q_f1 5) on each axis' own design model. Limits ON.")
+             "weights (q_i 3, q_p 10, q_f1 5) on each axis' own design model, estimator V = Q "
+             f"(Ch. 8.4.1); lqg_vu: the same weights and V + v_u B B^T, v_u = {WIND_LQG_V_U:g} "
+             "(a white disturbance at the velocity input, eq 8.1: the estimator follows the "
+             "wind-excited 2-4 Hz modes; step response and bandwidth are unchanged). The book's "
+             "DSS55 LQG weights are not given. Limits ON.")
     return {"metrics": metrics, "book": book, "notes": notes, "series": series}
+
+
+def wind_state_feedback_loop(axis: str, vm_m_s: float, rho: float,
+                             dt_s: float = SERVO_DT_S) -> dict:
+    """The best any controller can do in Davenport gusts (Ch. 8.3.5, "limits of performance").
+
+    Discrete state feedback ``u = -K X`` on every state ``X = [x_plant, x_wind]`` of the 34-m
+    velocity loop (:meth:`VelocityLoopPlant.axis_models`, 18 states, ZOH at ``dt_s``) and of the
+    unit-std Davenport filter (:class:`core.wind.DavenportFilter`) whose output, times the axis
+    gust torque gain ``2 k_T alpha v_m^2`` (eq 5.33), is the drive torque of wind model 2.
+    ``K`` minimizes ``E[y^2] + rho E[u^2]`` (``scipy.linalg.solve_discrete_are``; y in deg, u in
+    deg/s, rho in s^2): no causal controller, with any measurement (PI, LQG, H-inf on the
+    encoder), gets a smaller rms servo error with a smaller rms velocity command (the pair is on
+    the Pareto front of ``E[y^2]``, ``E[u^2]``).  Stationary covariances from the discrete Lyapunov
+    equation.  Returns the matrices (``A, Bu, Bw, C, K``: closed loop ``A - Bu K``, unit white
+    noise into ``Bw``) and ``rms_mdeg``, ``u_rms_deg_s``, ``accel_rms_deg_s2`` (of
+    ``(u_k - u_{k-1})/dt``; the drives' limit is 0.4 deg/s^2).
+    """
+    import scipy.linalg as sla
+    from .wind import DavenportFilter, axis_torque_gain
+    G = VelocityLoopPlant(PlantConfig()).axis_models()[axis]
+    G = ct.sample_system(ct.ss(G.A, G.B[:, :2], G.C[:1, :], np.zeros((1, 2))), dt_s, "zoh")
+    A, B, C = (np.asarray(m, float) for m in (G.A, G.B, G.C))
+    f = DavenportFilter(dt_s)
+    kt = axis_torque_gain(vm_m_s)
+    n, nf = A.shape[0], f.A.shape[0]
+    AA = np.block([[A, kt * B[:, 1:2] @ f.C[None, :]], [np.zeros((nf, n)), f.A]])
+    Bu = np.vstack([B[:, :1], np.zeros((nf, 1))])
+    Bw = np.vstack([kt * f.D * B[:, 1:2], f.B[:, None]])
+    CC = np.hstack([C, np.zeros((1, nf))])
+    R = np.array([[float(rho)]])
+    S = sla.solve_discrete_are(AA, Bu, CC.T @ CC, R)
+    K = np.linalg.solve(R + Bu.T @ S @ Bu, Bu.T @ S @ AA)
+    Acl = AA - Bu @ K
+    X = sla.solve_discrete_lyapunov(Acl, Bw @ Bw.T)
+    D = K @ (Acl - np.eye(len(Acl)))
+    accel_var = float((D @ X @ D.T + K @ Bw @ Bw.T @ K.T)[0, 0])
+    return {"A": AA, "Bu": Bu, "Bw": Bw, "C": CC, "K": K,
+            "rms_mdeg": 1e3 * math.sqrt(float((CC @ X @ CC.T)[0, 0])),
+            "u_rms_deg_s": math.sqrt(float((K @ X @ K.T)[0, 0])),
+            "accel_rms_deg_s2": math.sqrt(accel_var) / dt_s}
+
+
+#: Control weights of the limits-of-performance scenario (s^2).
+LIMIT_RHOS = (1e-2, 1e-3, 1e-4)
+
+
+def sec8_3_5_limits_of_performance() -> dict:
+    """Ch. 8.3.5: smallest wind servo error of the 34-m axes for an acceleration budget."""
+    vm = 16.1 / 3.6
+    metrics = {}
+    for axis in ("az", "el"):
+        for rho in LIMIT_RHOS:
+            r = wind_state_feedback_loop(axis, vm, rho)
+            metrics[f"rms_mdeg_{axis}_rho{rho:g}"] = r["rms_mdeg"]
+            metrics[f"accel_rms_deg_s2_{axis}_rho{rho:g}"] = r["accel_rms_deg_s2"]
+    notes = ("34-m, 16.1 km/h gusts (Table 8.1 wind, model 2 torque at the drives), full-state "
+             "feedback on the 18 plant states and the 4 Davenport-filter states minimizing "
+             "E[y^2] + rho E[u^2] (wind_state_feedback_loop): no position controller gets a "
+             "smaller rms servo error with a smaller rms velocity command. Book Table 8.1: PI "
+             "0.32 / 2.69, LQG 0.066 / 0.42 mdeg (AZ / EL); the drives' acceleration limit is "
+             "0.4 deg/s^2 (Ch. 8.3.5: a high-gain controller needs powerful drives).")
+    return {"metrics": metrics, "book": {}, "notes": notes, "series": {}}
 
 
 SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
@@ -312,6 +390,10 @@ SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
     Scenario("fig8_15_high_gain_accel_limit",
              "Fig. 8.15: high-gain LQG 20-mdeg step with 0.4 deg/s^2 limit, without/with CPP",
              fig8_15_high_gain_accel_limit),
+    Scenario("sec8_3_5_limits_of_performance",
+             "Ch. 8.3.5: best wind servo error of any controller (full-state feedback) per "
+             "acceleration budget, 34-m AZ and EL, 16 km/h",
+             sec8_3_5_limits_of_performance),
     Scenario("table8_1_pi_vs_lqg_wind",
              "Table 8.1: 34-m PI vs LQG rms servo error in 16 km/h wind gusts (AZ, EL)",
              table8_1_pi_vs_lqg_wind),

@@ -8,7 +8,8 @@ Position loops (the same core objects as the nodes):
 * PI: :class:`core.controller.PIAxisController` ``kp = 0.6, ki = 0.06`` (the 34-m PI, Ch. 7;
   no feedforward/CPP -- the command is constant apart from the RF corrections);
 * LQG: :class:`core.lqg.LQGAxisController` with the Fig. 8.17b weights (``q_i 3, q_p 10,
-  q_f1 5``) on each axis' own reduced design model (:func:`core.model_prep.design_model_34m`).
+  q_f1 5``) and the velocity-input process noise ``v_u = 1e6`` (:data:`LQG_WEIGHTS`) on each
+  axis' own reduced design model (:func:`core.model_prep.design_model_34m`).
   This is the suite's LQG, not the book's (identified-model) one.
 
 Closed-loop time simulations (:func:`simulate_rf_loop`) step
@@ -35,6 +36,7 @@ from .metrics import bandwidth_hz, pi_closed_loop
 from .model_prep import design_model_34m
 from .plant import PlantConfig, VelocityLoopPlant
 from .scenarios import Scenario
+from .scenarios_control import WIND_LQG_V_U
 
 __all__ = ["SCENARIOS", "SERVO_DT_S", "PI_GAINS", "RF_GAIN", "position_loop_beam_tf",
            "critical_rf_gain", "simulate_rf_loop", "lqg_gains", "WIND_25_KMH_M_S"]
@@ -49,6 +51,11 @@ WIND_25_KMH_M_S = 25.0 / 3.6
 _EL0 = 45.0
 _MAX_POINTS = 600
 _GAIN_CACHE: dict = {}
+#: The position-loop LQG of the RF scenarios: the Fig. 8.17b weights with the velocity-input
+#: process noise of the wind LQG (core.scenarios_control.WIND_LQG_V_U; eq 8.1), so that the
+#: estimator follows the wind-excited modes. Tracking (bandwidth, critical RF gains) is that of
+#: the Fig. 8.17b LQG: the estimator's noise model does not enter the command response.
+LQG_WEIGHTS = dict(BOOK_FIG8_17_WEIGHTS, v_u=WIND_LQG_V_U)
 
 
 def _series(t, y) -> dict:
@@ -59,10 +66,10 @@ def _series(t, y) -> dict:
 
 
 def lqg_gains(axis: str):
-    """LQG gains of the axis (Fig. 8.17b weights), designed once per process."""
+    """LQG gains of the axis (:data:`LQG_WEIGHTS`), designed once per process."""
     g = _GAIN_CACHE.get(axis)
     if g is None:
-        g = LQGAxisController(SERVO_DT_S, design_model_34m(axis), **BOOK_FIG8_17_WEIGHTS).gains
+        g = LQGAxisController(SERVO_DT_S, design_model_34m(axis), **LQG_WEIGHTS).gains
         _GAIN_CACHE[axis] = g
     return g
 

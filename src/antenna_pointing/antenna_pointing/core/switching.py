@@ -41,7 +41,7 @@ _PID_OPTIONAL = {'tau_s': 0.01, 'd_on_measurement': False}
 SHARED_KEYS = ('kaw', 'feedforward', 'antiwindup', 'cpp', 'cpp_ko', 'cpp_kv', 'cpp_beta',
                'cpp_accel_fraction', 'rate_limit_deg_s', 'accel_limit_deg_s2')
 PI_KEYS = ('kp', 'ki', 'ki_guard')
-LQG_KEYS = ('q_i', 'q_p', 'q_f', 'r', 'w', 'v_equals_q')
+LQG_KEYS = ('q_i', 'q_p', 'q_f', 'r', 'w', 'v_equals_q', 'v_u')
 HINF_KEYS = ('q_i', 'q_p', 'q_f', 'r', 'w', 'b1_gain', 'gamma_factor')
 #: node parameter prefix of each model-based type (and of the PID)
 PREFIX = {'lqg': 'lqg_', 'hinf': 'hinf_', 'pid': 'pid_'}
@@ -122,7 +122,7 @@ def gain_report(ctl) -> tuple[list[str], list[float]]:
         keys = ('kp', 'ki', 'kaw', 'cpp_ko', 'cpp_kv', 'cpp_beta', 'rate_limit_deg_s',
                 'accel_limit_deg_s2')
         return list(keys), [float(p[k]) for k in keys]
-    for k in ('q_i', 'q_p', 'r'):
+    for k in ('q_i', 'q_p', 'r') + (('v_u',) if 'v_u' in p else ()):
         names.append(k)
         values.append(float(p[k]))
     for i, q in enumerate(p['q_f']):

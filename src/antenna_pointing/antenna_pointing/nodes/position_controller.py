@@ -127,6 +127,9 @@ MODEL_BASED_PARAMS = [
     ParamSpec('lqg_r', 1.0, 'LQG control weight R.', min=1e-9, max=1e9),
     ParamSpec('lqg_w', 1.0, 'LQG measurement-noise covariance W.', min=1e-12, max=1e9),
     ParamSpec('lqg_v_equals_q', True, 'Estimator process noise V = Q (Ch. 8.4.1).'),
+    ParamSpec('lqg_v_u', 0.0, 'Estimator process noise of a white disturbance at the velocity '
+              'input, added as v_u B B^T (eq 8.1; wind model 3, eq 5.39): the estimator then '
+              'tracks the flexible modes wind excites. 0 = the book\'s V = Q.', min=0.0, max=1e12),
     ParamSpec('hinf_q_i', float(HINF_DEFAULT_WEIGHTS['q_i']), 'H-inf weight of the integral of '
               'the servo error (Ch. 9.4).', min=0.0, max=1e9),
     ParamSpec('hinf_q_p', float(HINF_DEFAULT_WEIGHTS['q_p']), 'H-inf weight of the servo error.',
@@ -200,15 +203,16 @@ CONTROL_KEYS = tuple(s.name for s in CONTROLLER_PARAMS + MODEL_BASED_PARAMS) + \
     ('controller_type',)
 
 
+#: every parameter the node declares (the README tables come from this list)
+ALL_PARAMS = (CONTROLLER_PARAMS + NODE_PARAMS + MODEL_BASED_PARAMS + DITHER_PARAMS + STOW_PARAMS
+              + IDENT_PARAMS + SCHEDULING_PARAMS)
+
 class PositionControllerNode(Node):
 
     def __init__(self):
         super().__init__(NODE_NAME)
         self._staged = None              # gains designed in the parameter thread
-        self.params = ParameterBridge(
-            self, CONTROLLER_PARAMS + NODE_PARAMS + MODEL_BASED_PARAMS + DITHER_PARAMS
-            + STOW_PARAMS + IDENT_PARAMS + SCHEDULING_PARAMS,
-            self._validate)
+        self.params = ParameterBridge(self, ALL_PARAMS, self._validate)
         self.scheduling = ThreadScheduling(self, self.params.values)
         v = self.params.values
         self.dt_s = 1.0 / v['servo_rate_hz']

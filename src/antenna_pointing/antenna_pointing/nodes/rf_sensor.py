@@ -159,12 +159,15 @@ def validate_all(v: dict, dt_s: float) -> str | None:
     return None
 
 
+#: every parameter the node declares (the README tables come from this list)
+ALL_PARAMS = PARAMS + SCHEDULING_PARAMS
+
 class RfSensorNode(Node):
 
     def __init__(self):
         super().__init__(NODE_NAME)
         self.dt_s = None
-        self.params = ParameterBridge(self, PARAMS + SCHEDULING_PARAMS, self._validate)
+        self.params = ParameterBridge(self, ALL_PARAMS, self._validate)
         self.scheduling = ThreadScheduling(self, self.params.values)
         v = self.params.values
         self.dt_s = 1.0 / v['servo_rate_hz']

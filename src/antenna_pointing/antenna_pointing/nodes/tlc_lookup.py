@@ -69,6 +69,9 @@ PARAMS = [
 ]
 
 
+#: every parameter the node declares (the README tables come from this list)
+ALL_PARAMS = PARAMS + SCHEDULING_PARAMS
+
 class TlcLookupNode(Node):
 
     def __init__(self):
@@ -77,7 +80,7 @@ class TlcLookupNode(Node):
         self.table_path = ''
         self.last_error = ''
         self._candidate: TlcTable | None = None
-        self.params = ParameterBridge(self, PARAMS + SCHEDULING_PARAMS, self._validate)
+        self.params = ParameterBridge(self, ALL_PARAMS, self._validate)
         self.scheduling = ThreadScheduling(self, self.params.values)
         v = self.params.values
         if v['table_file']:

@@ -140,6 +140,9 @@ def limits_from(v: dict) -> TrackLimits:
                        el_accel_limit_deg_s2=v['accel_limit_deg_s2'])
 
 
+#: every parameter the node declares (the README tables come from this list)
+ALL_PARAMS = PARAMS + SCHEDULING_PARAMS
+
 class Active:
     """What the node publishes: a profile, its mode, target name and the time it started."""
 
@@ -206,7 +209,7 @@ class TrajectoryPredictNode(Node):
         self._lock = threading.Lock()
         self._candidate = None
         self.enc_az = self.enc_el = None
-        self.params = ParameterBridge(self, PARAMS + SCHEDULING_PARAMS, self._validate)
+        self.params = ParameterBridge(self, ALL_PARAMS, self._validate)
         self.scheduling = ThreadScheduling(self, self.params.values)
         v = self.params.values
         self.dt_s = 1.0 / v['publish_rate_hz']

@@ -186,12 +186,14 @@ def plant_config(values: dict) -> PlantConfig:
                        **{k: values[k] for k in PLANT_KEYS})
 
 
+#: every parameter the node declares (the README tables come from this list)
+ALL_PARAMS = PARAMS + TRACK_PARAMS + DRIVE_PARAMS + LOCKSTEP_PARAMS + SCHEDULING_PARAMS
+
 class VelocityLoopPlantNode(Node):
 
     def __init__(self):
         super().__init__(NODE_NAME)
-        self.params = ParameterBridge(self, PARAMS + TRACK_PARAMS + DRIVE_PARAMS
-                                      + LOCKSTEP_PARAMS + SCHEDULING_PARAMS, self._validate)
+        self.params = ParameterBridge(self, ALL_PARAMS, self._validate)
         self.scheduling = ThreadScheduling(self, self.params.values)
         v = self.params.values
         try:

@@ -90,11 +90,14 @@ def gust_kwargs(values: dict) -> dict:
     return {core: values[ros] for ros, core in _GUST_KEYS.items()}
 
 
+#: every parameter the node declares (the README tables come from this list)
+ALL_PARAMS = PARAMS + SCHEDULING_PARAMS
+
 class WindDisturbanceNode(Node):
 
     def __init__(self):
         super().__init__(NODE_NAME)
-        self.params = ParameterBridge(self, PARAMS + SCHEDULING_PARAMS, self._validate)
+        self.params = ParameterBridge(self, ALL_PARAMS, self._validate)
         self.scheduling = ThreadScheduling(self, self.params.values)
         v = self.params.values
         if v['mean_speed_kmh'] >= 0:       # km/h given at start-up: it wins
