@@ -71,7 +71,8 @@ OK_KEYS = ["std_mdeg_front_el_model2", "std_mdeg_side_el_model2", "std_mdeg_fron
            "std_mdeg_side_el_model3", "std_mdeg_side_el_model1"]
 MISS_KEYS = ["std_mdeg_front_az_model1", "std_mdeg_front_az_model2", "std_mdeg_front_az_model3",
              "std_mdeg_side_az_model1", "std_mdeg_side_az_model2", "std_mdeg_side_az_model3",
-             "std_mdeg_front_el_model1"]
+             "std_mdeg_front_el_model1", "std_mdeg_front_az_model2_lqg",
+             "std_mdeg_front_el_model2_lqg"]
 
 
 @pytest.mark.parametrize("key", OK_KEYS)
@@ -84,7 +85,9 @@ def test_table5_2_within_30pct(results, key):
 @pytest.mark.xfail(strict=True, reason="AZ: our AZ velocity loop has the same drive and nearly "
                    "the same torque sensitivity as EL, so AZ errors ~ EL errors (2.7-14x the "
                    "book); model 1 front EL / side AZ: the dish participation of the chosen "
-                   "modal model (phi_beam) over-excites the 2.1-Hz dish mode (~3x)")
+                   "modal model (phi_beam) over-excites the 2.1-Hz dish mode (~3x); *_lqg: "
+                   "the suite's LQG is 2.8x the book's Table 8.1 LQG in AZ (AZ 0.77, EL 0.80 "
+                   "vs 0.32, 1.2)")
 def test_table5_2_misses(results, key):
     r = results["table5_2_wind_servo_errors"]
     assert within(r["metrics"][key], r["book"][key]), (r["metrics"][key], r["book"][key])
@@ -105,3 +108,11 @@ def test_table5_2_speed_squared_and_field(results):
     # rigid-body equivalent of model 1 is model 2 by construction
     assert m["std_mdeg_front_el_model1_rigid_equivalent"] == pytest.approx(
         m["std_mdeg_front_el_model2"], rel=1e-6)
+
+
+def test_table5_2_lqg_in_service_lowers_both_axes(results):
+    """The book's Table 5.2 simulations match its LQG (Table 8.1 x the v^2 law); the suite's LQG
+    (velocity-input process noise) lowers the model-2 error of both axes below the PI's."""
+    m = results["table5_2_wind_servo_errors"]["metrics"]
+    for axis in ("az", "el"):
+        assert m[f"std_mdeg_front_{axis}_model2_lqg"] < 0.75 * m[f"std_mdeg_front_{axis}_model2"]

@@ -198,19 +198,31 @@ def _fig5_12() -> dict:
 # --------------------------------------------------------------------------------------------
 def closed_loop_servo_errors(gen: wind.GustGenerator, duration_s: float = _SIM_S,
                              skip_s: float = _SKIP_S, steady: wind.SteadyWind | None = None,
-                             record: bool = False) -> dict:
-    """PI (kp 0.6, ki 0.06) around the 34-m plant holding AZ 0 / EL 45 in the wind of ``gen``.
+                             record: bool = False, axis_controllers=None) -> dict:
+    """PI (kp 0.6, ki 0.06) around the 34-m plant holding AZ 0 / EL 45 in the wind of ``gen``
+    (or the two axis controllers ``axis_controllers = (az, el)``, e.g. LQG).
 
     Returns ``{'az': std_mdeg, 'el': std_mdeg}`` of the servo error after ``skip_s`` (and the
     error series if ``record``).
     """
     plant = VelocityLoopPlant(PlantConfig(), az_deg=0.0, el_deg=_EL0)
     ctl = PositionController(SERVO_DT_S, az0_deg=0.0, el0_deg=_EL0, **PI_GAINS)
+    if axis_controllers is not None:
+        axis_controllers[0].reset(0.0)
+        axis_controllers[1].reset(_EL0)
+
+        def step(y_az, y_el):
+            u_az, s_az = axis_controllers[0].step(0.0, 0.0, y_az)
+            u_el, s_el = axis_controllers[1].step(_EL0, 0.0, y_el)
+            return u_az, u_el, (s_az, s_el)
+    else:
+        def step(y_az, y_el):
+            return ctl.step(0.0, _EL0, 0.0, 0.0, y_az, y_el)
     n = int(round(duration_s / SERVO_DT_S))
     e = np.empty((n, 2))
     s = plant.step(0.0, 0.0, 0.0)
     for k in range(n):
-        u_az, u_el, st = ctl.step(0.0, _EL0, 0.0, 0.0, s.az_deg, s.el_deg)
+        u_az, u_el, st = step(s.az_deg, s.el_deg)
         e[k] = st[0].servo_error_mdeg, st[1].servo_error_mdeg
         d = gen.plant_disturbance(gen.step())
         if steady is not None:
@@ -298,6 +310,20 @@ def _table5_2() -> dict:
     rs = closed_loop_servo_errors(wind.GustGenerator(model=2, **common),
                                   steady=wind.SteadyWind(0.0, GUST_SPEED_M_S))
     metrics["std_mdeg_front_el_model2_with_steady"] = rs["el"]
+    # the LQG (Fig. 8.17b weights, velocity-input process noise): Table 5.2's simulated values
+    # are the Table 8.1 LQG column scaled by the v^2 law (32 / 16.1 km/h)^2 = 3.95:
+    # AZ 0.066 -> 0.26, EL 0.42 -> 1.66 mdeg (Table 5.2: 0.30-0.44, 1.02-1.73), while the
+    # Table 8.1 PI column would give AZ 1.26, EL 10.6
+    from .lqg import BOOK_FIG8_17_WEIGHTS, LQGAxisController
+    from .model_prep import design_model_34m
+    from .scenarios_control import WIND_LQG_V_U
+    lqg = tuple(LQGAxisController(SERVO_DT_S, design_model_34m(a), **BOOK_FIG8_17_WEIGHTS,
+                                  v_u=WIND_LQG_V_U) for a in ("az", "el"))
+    rl = closed_loop_servo_errors(wind.GustGenerator(model=2, **common), axis_controllers=lqg)
+    metrics["std_mdeg_front_az_model2_lqg"] = rl["az"]
+    metrics["std_mdeg_front_el_model2_lqg"] = rl["el"]
+    book["std_mdeg_front_az_model2_lqg"] = _BOOK_5_2[("front", "az", 2)]
+    book["std_mdeg_front_el_model2_lqg"] = _BOOK_5_2[("front", "el", 2)]
     metrics["kt_pinion_az_per_v2"] = wind.pinion_torque_gain("az", 1.0)
     metrics["kt_pinion_el_per_v2"] = wind.pinion_torque_gain("el", 1.0)
     metrics["axis_torque_gain_per_v2"] = wind.axis_torque_gain(1.0)
@@ -312,7 +338,10 @@ def _table5_2() -> dict:
              "the dish moment scaled to the model-2 torque; *_model1_rigid_equivalent feeds the "
              "same moment to the plant's torque inputs. Our AZ loop has the same drive as EL "
              "(one drive design, two motors) so AZ errors come out ~EL errors, ~3.6x the book's "
-             "AZ values.")
+             "AZ values. The book's Table 5.2 simulations match its Table 8.1 LQG column by the "
+             "v^2 law (AZ 0.066 x 3.95 = 0.26, EL 0.42 x 3.95 = 1.66 mdeg), not its PI column "
+             "(1.26, 10.6): *_model2_lqg is the suite's LQG (Fig. 8.17b weights, v_u = 1e6) in "
+             "the same wind.")
     return {"metrics": metrics, "book": book, "notes": notes, "series": {}}
 
 
