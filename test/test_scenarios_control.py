@@ -60,15 +60,15 @@ def test_fig9_4_values_within_tolerance():
     r = run("fig9_4_pi_lqg_hinf")
     m, b = r["metrics"], r["book"]
     for k in ("settling_time_s_pi", "bandwidth_hz_lqg", "bandwidth_hz_hinf",
-              "disturbance_step_iae_pi"):
+              "disturbance_step_iae_pi", "settling_time_s_lqg", "settling_time_s_hinf",
+              "disturbance_step_iae_lqg", "disturbance_step_iae_hinf"):
         close(m, b, k)
 
 
-@pytest.mark.xfail(strict=True, reason="book miss (README, known misses): every loop rings "
-                   "15-20 % on the plant's 2-3 Hz modes, so settling and disturbance IAE stay "
-                   "above Fig. 9.4 (LQG +68 %, H-inf +65 % settling)")
-@pytest.mark.parametrize("key", ["settling_time_s_lqg", "settling_time_s_hinf", "bandwidth_hz_pi",
-                                 "disturbance_step_iae_lqg", "disturbance_step_iae_hinf"])
+@pytest.mark.xfail(strict=True, reason="book miss (README, known misses): the Fig. 7.10 PI "
+                   "loop's bandwidth is 0.12 Hz (book 0.09); the H-inf that meets Fig. 9.4's "
+                   "settling, bandwidth and IAE asks 65 deg/s^2 in the step (Fig. 9.8: 40)")
+@pytest.mark.parametrize("key", ["bandwidth_hz_pi", "max_accel_deg_s2_hinf"])
 def test_fig9_4_values_missing(key):
     r = run("fig9_4_pi_lqg_hinf")
     close(r["metrics"], r["book"], key)

@@ -41,10 +41,13 @@ _INF = math.inf
 _MAX_SERIES = 600
 #: Velocity-input disturbance step of the Fig. 9.5 comparison (deg/s), see the module doc.
 DIST_STEP_DEG_S = 0.01
-#: LQG weights of the Ch. 9.4 comparison (the book gives none; chosen for ~1.2 Hz bandwidth).
-FIG9_4_LQG_WEIGHTS = dict(q_i=10.0, q_p=30.0, q_f=(5.0,))
-#: H-infinity weights of the Ch. 9.4 comparison (high gain; chosen for ~6 Hz bandwidth).
-FIG9_4_HINF_WEIGHTS = dict(q_i=1000.0, q_p=3000.0, q_f=(5.0,))
+#: LQG weights of the Ch. 9.4 comparison (the book gives none): chosen by a grid search so
+#: that settling, bandwidth and disturbance IAE land near the book's 2 s, 1.2 Hz and 3.2
+#: (the earlier choice 10 / 30 / (5,) gave 3.4 s, 1.4 Hz, 4.5).
+FIG9_4_LQG_WEIGHTS = dict(q_i=100.0, q_p=10.0, q_f=(50.0, 100.0))
+#: H-infinity weights of the Ch. 9.4 comparison (high gain; the book gives none): chosen the
+#: same way for 1 s, 6 Hz and 0.9 (the earlier 1000 / 3000 / (5,) gave 1.6 s, 5.9 Hz, 1.9).
+FIG9_4_HINF_WEIGHTS = dict(q_i=1.0e5, q_p=3.0e4, q_f=(5.0,))
 #: Velocity-input process noise of the wind LQG (``v_u``, eq 8.1): where the wind error
 #: levels off (34-m AZ, 16 km/h: 0.277 mdeg at 0, 0.188 at 1e6, 0.179 at 1e7).
 WIND_LQG_V_U = 1e6
@@ -181,15 +184,19 @@ def fig9_4_pi_lqg_hinf() -> dict:
         series[f"disturbance_{name}_mdeg"] = _series(d["t"], -1000 * d["e"])
         if name != "pi":
             metrics[f"kp_{name}"], metrics[f"ki_{name}"] = c.gains.kp, c.gains.ki
+        metrics[f"max_rate_deg_s_{name}"] = float(np.max(np.abs(r["u"])))
+        metrics[f"max_accel_deg_s2_{name}"] = float(np.max(np.abs(np.diff(r["u"]))) / SERVO_DT_S)
     book = {"settling_time_s_pi": 15.0, "settling_time_s_lqg": 2.0, "settling_time_s_hinf": 1.0,
             "bandwidth_hz_pi": 0.09, "bandwidth_hz_lqg": 1.2, "bandwidth_hz_hinf": 6.0,
             "disturbance_step_iae_pi": 98.0, "disturbance_step_iae_lqg": 3.2,
-            "disturbance_step_iae_hinf": 0.9}
+            "disturbance_step_iae_hinf": 0.9, "max_accel_deg_s2_hinf": 40.0}
     notes = (f"34-m ELEVATION (Ch. 9.4 is the EL axis), linear analysis (limits OFF in plant and "
              f"controllers, as Fig. 9.8 shows the H-inf asks ~40 deg/s^2). PI: kp {FIG7_10_KP}, "
              f"ki {FIG7_10_KI:.3g} (the Fig. 7.10 PI, no feedforward). LQG weights "
              f"{FIG9_4_LQG_WEIGHTS} and H-inf weights {FIG9_4_HINF_WEIGHTS} (the book gives "
-             "none: chosen so the bandwidths are near 1.2 / 6 Hz). Disturbance: 0.01 deg/s step "
+             "none: chosen by a grid search for the book's settling, bandwidth and IAE). "
+             "max_accel: of the velocity command in the step (Fig. 9.8: 40 deg/s^2 for the "
+             "H-inf). Disturbance: 0.01 deg/s step "
              "at the velocity input at t = 0; IAE = integral of |servo error| over 0-20 s in "
              "mdeg*s (module doc). Bandwidth from the discrete closed loop with the full "
              "18-state plant.")
