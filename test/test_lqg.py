@@ -60,6 +60,17 @@ def test_v_u_changes_disturbance_rejection_not_tracking(model):
     assert np.max(np.abs(dy0 - dy1)) > 1e-3 * np.max(np.abs(dy0))
 
 
+def test_weights_over_many_decades_still_design(model):
+    """slycot's Riccati solver refuses q_p = 1e9 with q_i = 10 (eigenvalue
+    reordering); the design falls back to scipy's and returns its stabilizing gains."""
+    g = lqg.design_lqg(model, q_i=10.0, q_p=1e9, q_f=[1.0])
+    aug = mp.augment_integral(model)
+    K, _, E = ct.dlqr(aug.A, aug.B, np.diag(np.concatenate([[10.0, 1e9],
+                                                             lqg.expand_mode_weights(model, [1])])),
+                      1.0, method="scipy")
+    assert np.allclose(g.K, np.asarray(K).ravel()) and np.max(np.abs(E)) < 1.0
+
+
 def test_v_u_rejected_with_reason(model):
     ctl = lqg.LQGAxisController(0.02, model)
     K = ctl.gains.K.copy()

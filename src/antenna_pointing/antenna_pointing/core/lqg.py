@@ -98,6 +98,16 @@ def _check_design_model(model: DesignModel) -> None:
         raise ValueError("design model must have exactly one rigid-body state")
 
 
+def _riccati(fn, *args):
+    """``control.dlqr`` / ``control.dlqe`` with slycot, and with scipy's solver when slycot
+    refuses (its eigenvalue reordering fails for weights spread over many decades, e.g.
+    ``q_p = 1e9`` with ``q_i = 10``, where scipy still finds the stabilizing solution)."""
+    try:
+        return fn(*args)
+    except Exception:  # noqa: BLE001  (slycot raises various types)
+        return fn(*args, method="scipy")
+
+
 def _spectral_radius(M: np.ndarray) -> float:
     return float(np.max(np.abs(np.linalg.eigvals(M)))) if M.size else 0.0
 
@@ -208,13 +218,13 @@ def design_lqg(model: DesignModel, q_i: float = 3.0, q_p: float = 10.0,
         if q_i > 0:
             aug = augment_integral(model)
             Q = np.diag(np.concatenate([[q_i, q_p], qf]))
-            K, S, _ = ct.dlqr(aug.A, aug.B, Q, R)
+            K, S, _ = _riccati(ct.dlqr, aug.A, aug.B, Q, R)
             K = np.asarray(K).ravel()
             ki, kp, Kf = float(K[0]), float(K[1]), K[2:]
             Acl = aug.A - aug.B @ K.reshape(1, -1)
         else:
             Q = np.diag(np.concatenate([[q_p], qf]))
-            K, S, _ = ct.dlqr(A, B, Q, R)
+            K, S, _ = _riccati(ct.dlqr, A, B, Q, R)
             K = np.concatenate([[0.0], np.asarray(K).ravel()])
             ki, kp, Kf = 0.0, float(K[1]), K[2:]
             Acl = A - B @ K[1:].reshape(1, -1)
@@ -229,7 +239,8 @@ def design_lqg(model: DesignModel, q_i: float = 3.0, q_p: float = 10.0,
     scale = max(1.0, float(np.max(qn)), float(w))
     G = np.hstack([np.eye(n), B.reshape(n, 1)])
     try:
-        L, P, _ = ct.dlqe(A, G, C, np.diag(qn / scale), np.array([[float(w) / scale]]))
+        L, P, _ = _riccati(ct.dlqe, A, G, C, np.diag(qn / scale),
+                           np.array([[float(w) / scale]]))
     except Exception as exc:
         raise DesignError(f"no stabilizing estimator for these weights (dlqe: {exc}); "
                           "the estimator needs a position weight > 0 (V = Q, Ch. 8.4.1)") from None
