@@ -49,7 +49,7 @@ demo: install
 # Core, scenario and CLI tests on both cores; then the integration tests (node processes talking
 # over DDS, timing-sensitive) one at a time.
 test: install
-	$(ISOLATED) $(PY) -m pytest -q -m "not integration" -n 2 $(PYTEST_ARGS)
+	$(ISOLATED) $(PY) -m pytest -q -m "not integration" -n 2 --dist loadfile $(PYTEST_ARGS)
 	$(ISOLATED) $(PY) -m pytest -q -m integration --durations=8 $(PYTEST_ARGS)
 
 bench: install
