@@ -40,6 +40,8 @@ def build_parser(ap: argparse.ArgumentParser | None = None) -> argparse.Argument
     q.add_argument("--q-i", type=float, default=3.0, help="initial q_i (Fig. 8.17b: 3)")
     q.add_argument("--q-p", type=float, default=10.0, help="initial q_p (Fig. 8.17b: 10)")
     q.add_argument("--q-f", type=float, nargs="*", default=[5.0], help="initial q_f per mode")
+    q.add_argument("--v-u", type=float, default=0.0,
+                   help="estimator velocity-input noise v_u, held fixed (eq 8.1; 0 = V = Q)")
     return ap
 
 
@@ -84,6 +86,8 @@ def main(argv=None, out=None) -> int:
         iw = parse_weights(args.weight, tuning.TERMS)
         if args.maxiter < 1:
             raise ValueError(f"--maxiter must be >= 1 (got {args.maxiter})")
+        if not (args.v_u >= 0 and args.v_u < float("inf")):
+            raise ValueError(f"--v-u must be finite and >= 0 (got {args.v_u})")
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -97,7 +101,7 @@ def main(argv=None, out=None) -> int:
 
     try:
         res = tuning.fine_tune(model, q0, iw, cons or None, maxiter=args.maxiter,
-                               progress=progress)
+                               progress=progress, v_u=args.v_u)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -105,7 +109,7 @@ def main(argv=None, out=None) -> int:
     print(f"best after {res['evaluations']} evaluations: index {res['index']:.6g}, "
           f"q_i {w['q_i']:.6g}, q_p {w['q_p']:.6g}, q_f {list(w['q_f'])}", file=out)
     if args.out:
-        path = tuning.write_lqg_params_yaml(args.out, w)
+        path = tuning.write_lqg_params_yaml(args.out, w, v_u=args.v_u)
         print(f"wrote {path}", file=out)
     return 0
 

@@ -106,8 +106,10 @@ def index_8_27(terms: dict, weights: dict, constraints: dict | None = None) -> f
 def fine_tune(model: DesignModel, q0: dict, index_weights: dict,
               constraints: dict | None = None, plant=None, maxiter: int = 60,
               progress: Callable[[int, dict, float, dict], None] | None = None,
-              r: float = 1.0) -> dict:
+              r: float = 1.0, v_u: float = 0.0) -> dict:
     """Minimize eq 8.27 over the LQG weights starting from ``q0`` (``q_i``, ``q_p``, ``q_f``).
+
+    ``r`` and the estimator's velocity-input noise ``v_u`` (:func:`design_lqg`) are held fixed.
 
     ``progress(iteration, weights, index, terms)`` is called after every evaluation that
     improved the best index.  Returns ``{'weights', 'index', 'terms', 'evaluations'}``.
@@ -129,7 +131,7 @@ def fine_tune(model: DesignModel, q0: dict, index_weights: dict,
         count[0] += 1
         w = unpack(x)
         try:
-            g = design_lqg(model, **w, r=r)
+            g = design_lqg(model, **w, r=r, v_u=v_u)
             terms = performance_terms(g, plant)
         except (DesignError, ValueError, np.linalg.LinAlgError):
             return _BIG
@@ -146,23 +148,37 @@ def fine_tune(model: DesignModel, q0: dict, index_weights: dict,
             "evaluations": count[0]}
 
 
+def _yaml_double(x) -> str:
+    """A float as a YAML double with 6 significant digits that ROS reads as DOUBLE: always
+    with a '.' (``3`` would be an INTEGER, which a double parameter refuses; ``1e+06`` is not a
+    YAML 1.1 float), e.g. ``3.0``, ``12.3457``, ``1.0e+06``."""
+    t = f"{float(x):.6g}"
+    mant, _, exp = t.partition("e")
+    if "." not in mant:
+        mant += ".0"
+    return mant + ("e" + exp if exp else "")
+
+
 def write_lqg_params_yaml(path, weights: dict, r: float = 1.0, w: float = 1.0,
-                          axis: str | None = None, extra: dict | None = None) -> Path:
+                          axis: str | None = None, extra: dict | None = None,
+                          v_u: float = 0.0) -> Path:
     """Write a ROS params YAML for ``/position_controller`` (LQG).
 
     Keys (prefix ``lqg_``, per axis ``lqg_<axis>_...`` when ``axis`` is given):
     ``controller_type: lqg``, ``lqg_q_i`` (integral weight), ``lqg_q_p`` (position/servo-error
     weight), ``lqg_q_f`` (list, per flexible mode, ascending frequency), ``lqg_r`` (control
-    weight), ``lqg_w`` (measurement-noise covariance), ``lqg_v_equals_q: true`` (Ch. 8.4.1).
+    weight), ``lqg_w`` (measurement-noise covariance), ``lqg_v_equals_q: true`` (Ch. 8.4.1),
+    ``lqg_v_u`` (velocity-input process noise of the estimator, eq 8.1).
     """
     pre = "lqg_" if axis is None else f"lqg_{axis}_"
+    f = _yaml_double
     lines = ["# LQG weights from core.tuning.fine_tune (Gawronski Ch. 8.4.3, eq 8.27)",
              "/position_controller:", "  ros__parameters:", "    controller_type: lqg",
-             f"    {pre}q_i: {float(weights['q_i']):.6g}",
-             f"    {pre}q_p: {float(weights['q_p']):.6g}",
-             f"    {pre}q_f: [{', '.join(f'{float(q):.6g}' for q in weights.get('q_f', ()))}]",
-             f"    {pre}r: {float(r):.6g}", f"    {pre}w: {float(w):.6g}",
-             f"    {pre}v_equals_q: true"]
+             f"    {pre}q_i: {f(weights['q_i'])}",
+             f"    {pre}q_p: {f(weights['q_p'])}",
+             f"    {pre}q_f: [{', '.join(f(q) for q in weights.get('q_f', ()))}]",
+             f"    {pre}r: {f(r)}", f"    {pre}w: {f(w)}",
+             f"    {pre}v_equals_q: true", f"    {pre}v_u: {f(v_u)}"]
     for k, v in (extra or {}).items():
         lines.append(f"    {k}: {str(v).lower() if isinstance(v, bool) else v}")
     path = Path(path)
