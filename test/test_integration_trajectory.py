@@ -105,7 +105,9 @@ def test_operating_modes_and_real_targets(ros_loop):
     assert r.accepted, r.reason
     assert wait_until(lambda: cmds.last().mode == 'SLEW', 5.0)
     assert (cmds.last().az_deg, cmds.last().el_deg) == pytest.approx((15.0, 42.0))
-    assert wait_until(lambda: cmds.last().on_target, 40.0), 'slew must reach the target'
+    # ~12 s here; up to ~30 s when a stall of the machine hits the end of the slew (the PI's
+    # integral then removes a tens-of-mdeg offset slowly): the bound is not the behaviour tested
+    assert wait_until(lambda: cmds.last().on_target, 90.0), 'slew must reach the target'
     r = call(mode='STOW')
     assert r.accepted and wait_until(lambda: cmds.last().mode == 'STOW', 5.0)
     assert cmds.last().el_deg == pytest.approx(90.0)
