@@ -97,6 +97,17 @@ def test_table8_1_velocity_input_noise_lqg_beats_pi_both_axes():
         assert m[f"ratio_vu_{axis}"] > 1.5, (axis, m[f"ratio_vu_{axis}"])
 
 
+def test_table8_1_wind_tuned_lqg_beats_both_within_the_limits():
+    """The wind-tuned LQG (no V = Q, velocity-input process noise) beats the other two LQGs
+    on both axes (about 3x the PI) while the limiter stays (almost) idle."""
+    m = run("table8_1_pi_vs_lqg_wind")["metrics"]
+    for axis in ("az", "el"):
+        assert m[f"rms_mdeg_lqg_wind_{axis}"] < m[f"rms_mdeg_lqg_vu_{axis}"]
+        assert m[f"ratio_wind_{axis}"] > 2.4, (axis, m[f"ratio_wind_{axis}"])
+        assert m[f"limited_fraction_lqg_wind_{axis}"] < 0.05
+        assert m[f"limited_fraction_pi_{axis}"] == 0.0
+
+
 @pytest.mark.xfail(strict=True, reason="book miss (README, known misses): in EL the wind "
                    "servo error is dominated by the lightly damped 2-4 Hz modes; with V = Q "
                    "(q_f = 0 above mode 1) the estimator does not follow them, so this LQG is "
@@ -116,10 +127,11 @@ def test_table8_1_values(key):
 
 @pytest.mark.xfail(strict=True, reason="book miss (README, known misses): PI EL 0.32 vs 2.69 "
                    "mdeg (Table 8.1 field PI vs the v^2-consistent Table 5.2), LQG AZ 4x the "
-                   "book (2.8x with v_u): the ratios 4.9 / 6.5 are not reproduced (1.1 / 0.83, "
-                   "with v_u 1.7 / 1.6)")
+                   "book (2.8x with v_u, 1.5x wind-tuned): the ratios 4.9 / 6.5 are not "
+                   "reproduced (1.1 / 0.83; with v_u 1.7 / 1.6; wind-tuned 3.2 / 2.6)")
 @pytest.mark.parametrize("key", ["rms_mdeg_pi_el", "rms_mdeg_lqg_az", "ratio_az", "ratio_el",
-                                 "rms_mdeg_lqg_vu_az", "ratio_vu_az", "ratio_vu_el"])
+                                 "rms_mdeg_lqg_vu_az", "ratio_vu_az", "ratio_vu_el",
+                                 "rms_mdeg_lqg_wind_az", "ratio_wind_az", "ratio_wind_el"])
 def test_table8_1_values_missing(key):
     r = run("table8_1_pi_vs_lqg_wind")
     close(r["metrics"], r["book"], key)

@@ -34,7 +34,7 @@ from .scenarios import FIG7_10_KI, FIG7_10_KP, SERVICE_PI, Scenario, REL_TOL  # 
 
 __all__ = ["SCENARIOS", "simulate_axis", "FIG9_4_LQG_WEIGHTS", "FIG9_4_HINF_WEIGHTS",
            "HIGH_GAIN_LQG_WEIGHTS", "DIST_STEP_DEG_S", "wind_torque_series", "WIND_LQG_V_U",
-           "wind_state_feedback_loop", "LIMIT_RHOS"]
+           "wind_state_feedback_loop", "LIMIT_RHOS", "WIND_LQG_WEIGHTS"]
 
 SERVO_DT_S = 0.02
 _INF = math.inf
@@ -51,6 +51,12 @@ FIG9_4_HINF_WEIGHTS = dict(q_i=1.0e5, q_p=3.0e4, q_f=(5.0,))
 #: Velocity-input process noise of the wind LQG (``v_u``, eq 8.1): where the wind error
 #: levels off (34-m AZ, 16 km/h: 0.277 mdeg at 0, 0.188 at 1e6, 0.179 at 1e7).
 WIND_LQG_V_U = 1e6
+#: Wind-tuned LQG of Table 8.1 (the book's DSS55 weights are not given): no V = Q; the
+#: estimator's process noise is the velocity-input disturbance alone (v_u, eq 8.1, with a
+#: vanishing position term v_p), q_p the highest weight whose wind response stays inside the
+#: 0.4 deg/s^2 acceleration limit (q_p = 1e4 limit-cycles on it, Fig. 8.15).
+WIND_LQG_WEIGHTS = dict(q_i=10.0, q_p=1000.0, q_f=(), v_equals_q=False, v_p=1e-6,
+                        v_u=WIND_LQG_V_U)
 #: High-gain LQG of Fig. 8.15 (accelerates ~10 deg/s^2 for a 20-mdeg step when unlimited).
 HIGH_GAIN_LQG_WEIGHTS = dict(q_i=300.0, q_p=1000.0, q_f=(5.0,))
 _NO_LIMITS = dict(rate_limit_deg_s=_INF, accel_limit_deg_s2=_INF)
@@ -293,34 +299,46 @@ def table8_1_pi_vs_lqg_wind() -> dict:
     for axis in ("az", "el"):
         model = design_model_34m(axis)
         tq, src = wind_torque_series(axis, n, vm, seed=1 if axis == "az" else 2)
-        for name in ("pi", "lqg", "lqg_vu"):
+        for name in ("pi", "lqg", "lqg_vu", "lqg_wind"):
             if name == "pi":
                 ctl = PIAxisController(SERVO_DT_S, **{**SERVICE_PI, "cpp": False,
                                                       "feedforward": False})
             elif name == "lqg":
                 ctl = LQGAxisController(SERVO_DT_S, model, **BOOK_FIG8_17_WEIGHTS)
-            else:
+            elif name == "lqg_vu":
                 ctl = LQGAxisController(SERVO_DT_S, model, **BOOK_FIG8_17_WEIGHTS,
                                         v_u=WIND_LQG_V_U)
+            else:
+                ctl = LQGAxisController(SERVO_DT_S, model,
+                                        **{**WIND_LQG_WEIGHTS,
+                                           "v_f": (0.0,) * len(model.mode_sizes)})
             r = simulate_axis(ctl, T, axis, torque_series=tq)
-            e = r["e"][int(20.0 / SERVO_DT_S):]
+            k0 = int(20.0 / SERVO_DT_S)
+            e = r["e"][k0:]
             metrics[f"rms_mdeg_{name}_{axis}"] = float(1000 * np.std(e))
+            # fraction of ticks on which the rate/acceleration limiter changed the command
+            metrics[f"limited_fraction_{name}_{axis}"] = float(np.mean(
+                np.abs(r["u"][k0:] - r["uo"][k0:]) > 1e-9))
             series[f"error_{name}_{axis}_mdeg"] = _series(r["t"][:2500], 1000 * r["e"][:2500])
         metrics[f"ratio_{axis}"] = metrics[f"rms_mdeg_pi_{axis}"] / metrics[f"rms_mdeg_lqg_{axis}"]
         metrics[f"ratio_vu_{axis}"] = (metrics[f"rms_mdeg_pi_{axis}"]
                                        / metrics[f"rms_mdeg_lqg_vu_{axis}"])
+        metrics[f"ratio_wind_{axis}"] = (metrics[f"rms_mdeg_pi_{axis}"]
+                                         / metrics[f"rms_mdeg_lqg_wind_{axis}"])
     book = {"rms_mdeg_pi_az": 0.32, "rms_mdeg_pi_el": 2.69, "rms_mdeg_lqg_az": 0.066,
             "rms_mdeg_lqg_el": 0.42, "ratio_az": 4.9, "ratio_el": 6.5,
             "rms_mdeg_lqg_vu_az": 0.066, "rms_mdeg_lqg_vu_el": 0.42, "ratio_vu_az": 4.9,
-            "ratio_vu_el": 6.5}
+            "ratio_vu_el": 6.5, "rms_mdeg_lqg_wind_az": 0.066, "rms_mdeg_lqg_wind_el": 0.42,
+            "ratio_wind_az": 4.9, "ratio_wind_el": 6.5}
     notes = (f"34-m, mean wind 16 km/h, wind torque at the drives ({src}); 300 s per run "
              "(first 20 s dropped), rms = standard deviation of the servo error. PI: kp 0.6, "
              "ki 0.06 (service PI, no CPP/feedforward: the command is constant). LQG: Fig. 8.17b "
              "weights (q_i 3, q_p 10, q_f1 5) on each axis' own design model, estimator V = Q "
              f"(Ch. 8.4.1); lqg_vu: the same weights and V + v_u B B^T, v_u = {WIND_LQG_V_U:g} "
              "(a white disturbance at the velocity input, eq 8.1: the estimator follows the "
-             "wind-excited 2-4 Hz modes; step response and bandwidth are unchanged). The book's "
-             "DSS55 LQG weights are not given. Limits ON.")
+             "wind-excited 2-4 Hz modes; step response and bandwidth are unchanged); lqg_wind: "
+             f"tuned for wind, {WIND_LQG_WEIGHTS} (no V = Q; the highest q_p inside the "
+             "0.4 deg/s^2 limit). The book's DSS55 LQG weights are not given. Limits ON.")
     return {"metrics": metrics, "book": book, "notes": notes, "series": series}
 
 
