@@ -116,3 +116,12 @@ def test_table5_2_lqg_in_service_lowers_both_axes(results):
     m = results["table5_2_wind_servo_errors"]["metrics"]
     for axis in ("az", "el"):
         assert m[f"std_mdeg_front_{axis}_model2_lqg"] < 0.75 * m[f"std_mdeg_front_{axis}_model2"]
+
+
+def test_table5_2_wind_tuned_lqg_limit_cycles_in_strong_wind(results):
+    """Ch. 9.5: a high-gain controller that beats the PI in moderate wind (the Table 8.1
+    wind-tuned LQG, 3.2x at 16 km/h) reaches the acceleration limit in 32 km/h gusts and
+    limit-cycles: its error is far above the PI's."""
+    m = results["table5_2_wind_servo_errors"]["metrics"]
+    for axis in ("az", "el"):
+        assert m[f"std_mdeg_front_{axis}_model2_lqg_wind"] > 5 * m[f"std_mdeg_front_{axis}_model2"]

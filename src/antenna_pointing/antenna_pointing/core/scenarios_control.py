@@ -54,7 +54,8 @@ WIND_LQG_V_U = 1e6
 #: Wind-tuned LQG of Table 8.1 (the book's DSS55 weights are not given): no V = Q; the
 #: estimator's process noise is the velocity-input disturbance alone (v_u, eq 8.1, with a
 #: vanishing position term v_p), q_p the highest weight whose wind response stays inside the
-#: 0.4 deg/s^2 acceleration limit (q_p = 1e4 limit-cycles on it, Fig. 8.15).
+#: 0.4 deg/s^2 acceleration limit at 16 km/h (q_p = 1e4 limit-cycles on it, Fig. 8.15). In
+#: 32 km/h gusts this one limit-cycles too (scenario table5_2: ~20 mdeg; Ch. 9.5).
 WIND_LQG_WEIGHTS = dict(q_i=10.0, q_p=1000.0, q_f=(), v_equals_q=False, v_p=1e-6,
                         v_u=WIND_LQG_V_U)
 #: High-gain LQG of Fig. 8.15 (accelerates ~10 deg/s^2 for a 20-mdeg step when unlimited).

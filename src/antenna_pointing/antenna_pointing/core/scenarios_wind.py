@@ -322,6 +322,17 @@ def _table5_2() -> dict:
     rl = closed_loop_servo_errors(wind.GustGenerator(model=2, **common), axis_controllers=lqg)
     metrics["std_mdeg_front_az_model2_lqg"] = rl["az"]
     metrics["std_mdeg_front_el_model2_lqg"] = rl["el"]
+    # the wind-tuned LQG of Table 8.1 (16 km/h: 3.2x / 2.6x better than the PI) at 32 km/h:
+    # its reaction to the gusts reaches the 0.4 deg/s^2 limit and the loop limit-cycles
+    # (Ch. 9.5: in windy weather a high-gain controller exceeds the acceleration limits)
+    from .scenarios_control import WIND_LQG_WEIGHTS
+    ms = {a: design_model_34m(a) for a in ("az", "el")}
+    lw = tuple(LQGAxisController(SERVO_DT_S, ms[a], **{**WIND_LQG_WEIGHTS,
+                                                      "v_f": (0.0,) * len(ms[a].mode_sizes)})
+               for a in ("az", "el"))
+    rw = closed_loop_servo_errors(wind.GustGenerator(model=2, **common), axis_controllers=lw)
+    metrics["std_mdeg_front_az_model2_lqg_wind"] = rw["az"]
+    metrics["std_mdeg_front_el_model2_lqg_wind"] = rw["el"]
     book["std_mdeg_front_az_model2_lqg"] = _BOOK_5_2[("front", "az", 2)]
     book["std_mdeg_front_el_model2_lqg"] = _BOOK_5_2[("front", "el", 2)]
     metrics["kt_pinion_az_per_v2"] = wind.pinion_torque_gain("az", 1.0)
@@ -341,7 +352,8 @@ def _table5_2() -> dict:
              "AZ values. The book's Table 5.2 simulations match its Table 8.1 LQG column by the "
              "v^2 law (AZ 0.066 x 3.95 = 0.26, EL 0.42 x 3.95 = 1.66 mdeg), not its PI column "
              "(1.26, 10.6): *_model2_lqg is the suite's LQG (Fig. 8.17b weights, v_u = 1e6) in "
-             "the same wind.")
+             "the same wind; *_lqg_wind: the wind-tuned LQG of Table 8.1 (3.2x better than the PI "
+             "at 16 km/h) limit-cycles on the 0.4 deg/s^2 limit at 32 km/h (Ch. 9.5).")
     return {"metrics": metrics, "book": book, "notes": notes, "series": {}}
 
 
