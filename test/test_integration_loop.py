@@ -56,9 +56,14 @@ def test_loop_tracks_ramp(ros_loop):
     rate_el = (encs[-1].el_deg - encs[0].el_deg) / ((encs[-1].tick - encs[0].tick) / 50.0)
     assert rate_az == pytest.approx(0.02, rel=0.05)
     assert rate_el == pytest.approx(-0.01, rel=0.05)
-    # with feedforward and integral action the ramp is followed within a few mdeg
-    assert max(abs(m.az.servo_error_mdeg) for m in window) < 3.0
-    assert max(abs(m.el.servo_error_mdeg) for m in window) < 3.0
+    # with feedforward and integral action the ramp is followed within a few tenths of a mdeg
+    # (max 0.26-0.51 mdeg in five runs); a stall of the machine itself (this VM freezes its
+    # CPUs for 11-60 ms every 120 s, BENCHMARKS.md) once gave a 3.3-mdeg spike in the window,
+    # so the bound is on the 95th percentile, with the maximum only sanity-checked
+    for axis in ('az', 'el'):
+        err = sorted(abs(getattr(m, axis).servo_error_mdeg) for m in window)
+        assert err[int(0.95 * len(err))] < 1.0, (axis, err[-10:])
+        assert err[-1] < 10.0, (axis, err[-10:])
 
 
 def test_runtime_kp_change_changes_response(ros_loop):
