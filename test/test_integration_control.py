@@ -55,6 +55,12 @@ def test_switch_pi_lqg_hinf_while_tracking(ros_loop):
     assert res[0].successful, res[0].reason
     res = ros_loop.set_params('position_controller', {'lqg_v_u': -1.0})
     assert not res[0].successful and 'lqg_v_u' in res[0].reason
+    # V = Q off: the estimator's own process noise (the wind-tuned LQG of Table 8.1), and back
+    res = ros_loop.set_params('position_controller', {'lqg_v_equals_q': False, 'lqg_v_p': 1e-6,
+                                                      'lqg_v_f': [0.0]})
+    assert res[0].successful, res[0].reason
+    res = ros_loop.set_params('position_controller', {'lqg_v_equals_q': True})
+    assert res[0].successful, res[0].reason
     n = len(servo)
     time.sleep(1.0)
     assert len(servo) - n > 30 and servo.last().controller_type == 'lqg'

@@ -41,7 +41,7 @@ _PID_OPTIONAL = {'tau_s': 0.01, 'd_on_measurement': False}
 SHARED_KEYS = ('kaw', 'feedforward', 'antiwindup', 'cpp', 'cpp_ko', 'cpp_kv', 'cpp_beta',
                'cpp_accel_fraction', 'rate_limit_deg_s', 'accel_limit_deg_s2')
 PI_KEYS = ('kp', 'ki', 'ki_guard')
-LQG_KEYS = ('q_i', 'q_p', 'q_f', 'r', 'w', 'v_equals_q', 'v_u')
+LQG_KEYS = ('q_i', 'q_p', 'q_f', 'r', 'w', 'v_equals_q', 'v_p', 'v_f', 'v_u')
 HINF_KEYS = ('q_i', 'q_p', 'q_f', 'r', 'w', 'b1_gain', 'gamma_factor')
 #: node parameter prefix of each model-based type (and of the PID)
 PREFIX = {'lqg': 'lqg_', 'hinf': 'hinf_', 'pid': 'pid_'}
@@ -58,8 +58,10 @@ def type_params(kind: str, values: dict) -> dict:
         out.update({k: values[k] for k in SHARED_KEYS})
         return out
     keys = LQG_KEYS if kind == 'lqg' else HINF_KEYS
-    out = {k: values[PREFIX[kind] + k] for k in keys}
+    out = {k: values[PREFIX[kind] + k] for k in keys if PREFIX[kind] + k in values}
     out['q_f'] = tuple(out['q_f'])
+    if 'v_f' in out:
+        out['v_f'] = tuple(out['v_f'])
     return out
 
 

@@ -126,7 +126,12 @@ MODEL_BASED_PARAMS = [
               '(Fig. 8.17: q_f1 = 5, others 0).', min=0.0, max=1e9),
     ParamSpec('lqg_r', 1.0, 'LQG control weight R.', min=1e-9, max=1e9),
     ParamSpec('lqg_w', 1.0, 'LQG measurement-noise covariance W.', min=1e-12, max=1e9),
-    ParamSpec('lqg_v_equals_q', True, 'Estimator process noise V = Q (Ch. 8.4.1).'),
+    ParamSpec('lqg_v_equals_q', True, 'Estimator process noise V = Q (Ch. 8.4.1); false: '
+              'V = diag(lqg_v_p, lqg_v_f).'),
+    ParamSpec('lqg_v_p', 1.0, 'Estimator process noise of the position state when '
+              'lqg_v_equals_q is false.', min=0.0, max=1e12),
+    ParamSpec('lqg_v_f', [0.0], 'Estimator process noise per flexible mode, lowest frequency '
+              'first (missing = 0), when lqg_v_equals_q is false.', min=0.0, max=1e12),
     ParamSpec('lqg_v_u', 0.0, 'Estimator process noise of a white disturbance at the velocity '
               'input, added as v_u B B^T (eq 8.1; wind model 3, eq 5.39): the estimator then '
               'tracks the flexible modes wind excites. 0 = the book\'s V = Q.', min=0.0, max=1e12),
