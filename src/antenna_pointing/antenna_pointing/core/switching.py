@@ -58,7 +58,7 @@ def type_params(kind: str, values: dict) -> dict:
         out.update({k: values[k] for k in SHARED_KEYS})
         return out
     keys = LQG_KEYS if kind == 'lqg' else HINF_KEYS
-    out = {k: values[PREFIX[kind] + k] for k in keys if PREFIX[kind] + k in values}
+    out = {k: values[PREFIX[kind] + k] for k in keys}
     out['q_f'] = tuple(out['q_f'])
     if 'v_f' in out:
         out['v_f'] = tuple(out['v_f'])
