@@ -117,11 +117,14 @@ def test_controller_sigkill_restart_resumes_smoothly(ros_loop):
     az0, el0 = (float(x) for x in re.findall(r'(?:az|el) (-?[0-9.]+)', line)[:2])
     assert any(abs(m.az_deg - az0) <= 6e-5 and abs(m.el_deg - el0) <= 6e-5
                for m in enc.since(t_restart)), (line, enc.since(t_restart)[0])
-    # and the loop resumes tracking: the servo error shrinks as the ramp is re-acquired
+    # and the loop resumes tracking: the servo error shrinks as the ramp is re-acquired (first
+    # TRACK sample 48-176 mdeg, 2.5 s later -1.7 / -0.18 / -1.07 / 2.53 mdeg in four runs). When
+    # this subscription is discovered late (one CI run: first sample at controller tick 119,
+    # -0.43 mdeg, re-acquisition already done) the error must stay within those few mdeg
     assert all(m.mode == 'TRACK' for m in states[-50:])
     first_track = next(m for m in states if m.mode == 'TRACK')
-    assert abs(states[-1].az.servo_error_mdeg) < abs(first_track.az.servo_error_mdeg), \
-        (first_track.az.servo_error_mdeg, states[-1].az.servo_error_mdeg)
+    assert abs(states[-1].az.servo_error_mdeg) < max(abs(first_track.az.servo_error_mdeg), 3.0), \
+        (first_track.ticks, first_track.az.servo_error_mdeg, states[-1].az.servo_error_mdeg)
     assert ros_loop.procs['velocity_loop_plant'].poll() is None
     assert ros_loop.procs['trajectory_predict'].poll() is None
     # the killed controller's design worker noticed and exited: no orphan left behind
