@@ -34,7 +34,8 @@ from .scenarios import FIG7_10_KI, FIG7_10_KP, SERVICE_PI, Scenario, REL_TOL  # 
 
 __all__ = ["SCENARIOS", "simulate_axis", "FIG9_4_LQG_WEIGHTS", "FIG9_4_HINF_WEIGHTS",
            "HIGH_GAIN_LQG_WEIGHTS", "DIST_STEP_DEG_S", "wind_torque_series", "WIND_LQG_V_U",
-           "wind_state_feedback_loop", "LIMIT_RHOS", "WIND_LQG_WEIGHTS"]
+           "wind_state_feedback_loop", "LIMIT_RHOS", "WIND_LQG_WEIGHTS",
+           "wind_lqg_controller"]
 
 SERVO_DT_S = 0.02
 _INF = math.inf
@@ -58,6 +59,15 @@ WIND_LQG_V_U = 1e6
 #: 32 km/h gusts this one limit-cycles too (scenario table5_2: ~20 mdeg; Ch. 9.5).
 WIND_LQG_WEIGHTS = dict(q_i=10.0, q_p=1000.0, q_f=(), v_equals_q=False, v_p=1e-6,
                         v_u=WIND_LQG_V_U)
+
+
+def wind_lqg_controller(model) -> LQGAxisController:
+    """The wind-tuned LQG (:data:`WIND_LQG_WEIGHTS`) on ``model``: no process noise on the
+    flexible modes other than through v_u (``v_f`` all zero)."""
+    return LQGAxisController(SERVO_DT_S, model, **WIND_LQG_WEIGHTS,
+                             v_f=(0.0,) * len(model.mode_sizes))
+
+
 #: High-gain LQG of Fig. 8.15 (accelerates ~10 deg/s^2 for a 20-mdeg step when unlimited).
 HIGH_GAIN_LQG_WEIGHTS = dict(q_i=300.0, q_p=1000.0, q_f=(5.0,))
 _NO_LIMITS = dict(rate_limit_deg_s=_INF, accel_limit_deg_s2=_INF)
@@ -310,9 +320,7 @@ def table8_1_pi_vs_lqg_wind() -> dict:
                 ctl = LQGAxisController(SERVO_DT_S, model, **BOOK_FIG8_17_WEIGHTS,
                                         v_u=WIND_LQG_V_U)
             else:
-                ctl = LQGAxisController(SERVO_DT_S, model,
-                                        **{**WIND_LQG_WEIGHTS,
-                                           "v_f": (0.0,) * len(model.mode_sizes)})
+                ctl = wind_lqg_controller(model)
             r = simulate_axis(ctl, T, axis, torque_series=tq)
             k0 = int(20.0 / SERVO_DT_S)
             e = r["e"][k0:]

@@ -316,20 +316,17 @@ def _table5_2() -> dict:
     # Table 8.1 PI column would give AZ 1.26, EL 10.6
     from .lqg import BOOK_FIG8_17_WEIGHTS, LQGAxisController
     from .model_prep import design_model_34m
-    from .scenarios_control import WIND_LQG_V_U
-    lqg = tuple(LQGAxisController(SERVO_DT_S, design_model_34m(a), **BOOK_FIG8_17_WEIGHTS,
-                                  v_u=WIND_LQG_V_U) for a in ("az", "el"))
+    from .scenarios_control import WIND_LQG_V_U, wind_lqg_controller
+    ms = {a: design_model_34m(a) for a in ("az", "el")}
+    lqg = tuple(LQGAxisController(SERVO_DT_S, ms[a], **BOOK_FIG8_17_WEIGHTS, v_u=WIND_LQG_V_U)
+                for a in ("az", "el"))
     rl = closed_loop_servo_errors(wind.GustGenerator(model=2, **common), axis_controllers=lqg)
     metrics["std_mdeg_front_az_model2_lqg"] = rl["az"]
     metrics["std_mdeg_front_el_model2_lqg"] = rl["el"]
     # the wind-tuned LQG of Table 8.1 (16 km/h: 3.2x / 2.6x better than the PI) at 32 km/h:
     # its reaction to the gusts reaches the 0.4 deg/s^2 limit and the loop limit-cycles
     # (Ch. 9.5: in windy weather a high-gain controller exceeds the acceleration limits)
-    from .scenarios_control import WIND_LQG_WEIGHTS
-    ms = {a: design_model_34m(a) for a in ("az", "el")}
-    lw = tuple(LQGAxisController(SERVO_DT_S, ms[a], **{**WIND_LQG_WEIGHTS,
-                                                      "v_f": (0.0,) * len(ms[a].mode_sizes)})
-               for a in ("az", "el"))
+    lw = tuple(wind_lqg_controller(ms[a]) for a in ("az", "el"))
     rw = closed_loop_servo_errors(wind.GustGenerator(model=2, **common), axis_controllers=lw)
     metrics["std_mdeg_front_az_model2_lqg_wind"] = rw["az"]
     metrics["std_mdeg_front_el_model2_lqg_wind"] = rw["el"]
