@@ -61,6 +61,61 @@ def test_stuck_axis_stays_at_rest_below_stiction_and_breaks_away_above():
     assert s.az_deg > 1e-6
 
 
+# ---------------------------------------------------------------- friction on the motor shafts
+def test_motor_friction_stuck_motors_held_jointly_and_breakaway_limited():
+    """Fig. 11.21d: eq 11.14 solved jointly for the two coupled motor shafts."""
+    ax = drive.NonlinearAxis(drive.two_motor_axis_model(), 1e-3)
+    ax.reset(0.0, 0.0)
+    uo = np.array([0.01, 0, 0, 0, 0, 0])
+    w_free = ax.cwm_A @ ax.x + ax.cwm_B @ uo
+    T, regime = drive._motor_friction(np.zeros(2), w_free, ax.m_bf, 1e3, 1.25e3, 1e-3)
+    x1 = ax.A @ ax.x + ax.B_other @ uo + ax.b_fric_m @ T
+    assert regime == "stuck"
+    assert np.max(np.abs(ax.c_wm @ x1)) < 1e-9 * np.max(np.abs(w_free))     # both held
+    # a stiction below the needed torque: limited to Ts, regime breakaway
+    ts = 0.5 * float(np.max(np.abs(T)))
+    T2, regime2 = drive._motor_friction(np.zeros(2), w_free, ax.m_bf, 0.8 * ts, ts, 1e-3)
+    assert regime2 == "breakaway" and np.max(np.abs(T2)) == pytest.approx(ts)
+    # moving motors: Coulomb against their own rate
+    T3, regime3 = drive._motor_friction(np.array([1.0, -1.0]), w_free, ax.m_bf, 7.0, 9.0, 1e-3)
+    assert regime3 == "moving" and tuple(T3) == (-7.0, 7.0)
+
+
+def test_motor_friction_same_constant_velocity_current_as_drive_point_friction():
+    """Steady motion: each motor carries Tc / (2 N Np), the book's +-1 A of Fig. 11.22."""
+    cur = {}
+    for loc in ("drive_point", "motors"):
+        p = VelocityLoopPlant(PlantConfig(friction_enabled=True, friction_location=loc))
+        p.step(0.013, 0.0, 3.0)
+        io = [p.drive_state()["az"]["motor_current_a"]]
+        for _ in range(50):
+            p.step(0.013, 0.0, 0.02)
+            io.append(p.drive_state()["az"]["motor_current_a"])
+        cur[loc] = np.mean(io, axis=0)
+    np.testing.assert_allclose(cur["motors"], cur["drive_point"], rtol=0.05)
+    assert np.all(np.abs(cur["motors"] - 1.0) < 0.1)
+
+
+def test_motor_friction_holds_the_motors_below_stiction():
+    """Friction in the gearboxes holds the motors; the structure only deflects elastically
+    over the gearbox springs (it is not held at its drive point, unlike drive_point).  The
+    step load rings the structure, so the gear torque peaks near twice the load: 0.5 Tc
+    stays below the stiction Ts = 1.25 Tc."""
+    p = VelocityLoopPlant(PlantConfig(friction_enabled=True, friction_location="motors"))
+    tc = 53325.0
+    regimes, az = set(), []
+    for _ in range(150):
+        s = p.step(0.0, 0.0, 0.02, disturbance={"az_torque_nm": 0.5 * tc})
+        regimes.add(p.drive_state()["az"]["friction_regime"])
+        az.append(s.az_deg)
+    assert regimes == {"stuck"}
+    assert 1e-5 < np.max(np.abs(az)) < 1e-3              # elastic deflection only, < 1 mdeg
+    for _ in range(25):
+        p.step(0.0, 0.0, 0.02, disturbance={"az_torque_nm": 3.0 * tc})
+        regimes.add(p.drive_state()["az"]["friction_regime"])
+    assert regimes & {"breakaway", "moving"}
+
+
 # ---------------------------------------------------------------- backlash eq 11.21
 def test_backlash_zero_inside_gap_linear_outside():
     b, k = 1.0, 20.0                                          # Fig. 11.19
@@ -152,6 +207,7 @@ def test_runtime_switch_is_bumpless_at_constant_rate():
     ({"torque_bias_pct": 60.0}, "torque_bias"),
     ({"torque_bias_pct": -1.0}, "torque_bias_pct"),
     ({"drive_axes": "x"}, "drive_axes"),
+    ({"friction_location": "wheel"}, "friction_location"),
     ({"dither_frequency_hz": 600.0}, "dither_frequency_hz"),
     ({"friction_enabled": True, "model": "rigid"}, "dsn34m"),
 ])

@@ -68,9 +68,12 @@ def test_nonlinear_parameters_runtime_tunable_and_validated(ros_loop):
     assert not r[0].successful and 'friction_alpha' in r[0].reason and '11.11' in r[0].reason
     r = ros_loop.set_params('velocity_loop_plant', {'torque_bias_pct': 60.0})
     assert not r[0].successful and 'torque_bias' in r[0].reason
+    r = ros_loop.set_params('velocity_loop_plant', {'friction_location': 'wheel'})
+    assert not r[0].successful and 'friction_location' in r[0].reason
     r = ros_loop.set_params('velocity_loop_plant', {'backlash_enabled': True,
                                                     'torque_bias_pct': 15.0,
                                                     'friction_enabled': True,
+                                                    'friction_location': 'motors',
                                                     'friction_alpha': 1.3,
                                                     'backlash_gap_deg': 0.004})
     assert all(x.successful for x in r), [x.reason for x in r]
@@ -80,5 +83,7 @@ def test_nonlinear_parameters_runtime_tunable_and_validated(ros_loop):
     d = drive.last()
     assert d.az_active
     assert d.az_motor_current_a[0] > 0.3 > -0.3 > d.az_motor_current_a[1]   # counter-torque
-    got = ros_loop.get_params('velocity_loop_plant', ['backlash_gap_deg', 'friction_alpha'])
-    assert got == {'backlash_gap_deg': 0.004, 'friction_alpha': 1.3}
+    got = ros_loop.get_params('velocity_loop_plant', ['backlash_gap_deg', 'friction_alpha',
+                                                      'friction_location'])
+    assert got == {'backlash_gap_deg': 0.004, 'friction_alpha': 1.3,
+                   'friction_location': 'motors'}

@@ -44,12 +44,22 @@ def test_torque_bias_current_and_gap(bias):
         0.1 * m["fraction_time_both_motors_in_gap_0pct"]
 
 
+def test_torque_bias_lowers_encoder_roughness(bias):
+    """Measured (not the book's contrast, see the xfail below): with the friction in the
+    gearboxes (Fig. 11.21d) the bias lowers both the encoder roughness and its
+    backlash-induced part, and the gap at the axis is below the largest the bias can close."""
+    m = bias["metrics"]
+    assert m["encoder_roughness_15pct"] < m["encoder_roughness_0pct"]
+    assert m["backlash_roughness_15pct"] < m["backlash_roughness_0pct"]
+    assert m["largest_gap_closed_by_15pct_bias_deg"] > 0.003      # Ch. 11.3.1: bias > 2 k b
+    assert m["gap_at_axis_mdeg"] < 0.1
+
+
 @pytest.mark.xfail(strict=True, reason=(
-    "book miss (README, known misses): backlash-induced encoder roughness 0.017 deg/s^2 with "
-    "15 % bias vs 0.013 with 0 % (book: chaotic with zero bias, smooth with 15 %): the bias "
-    "keeps one motor engaged (both-in-gap time 0), but the square-wave edges load the motors "
-    "with ~7.7 A (1.5x max torque), fading the bias out, so each motor still crosses its gap "
-    "at each reversal, one after the other (two impacts instead of one); the encoder is "
-    "dominated by the 2-3 Hz structural ringing in all runs"))
+    "book miss (README, known misses): the 15 % bias lowers the backlash-induced encoder "
+    "roughness by ~6 % (0.030 -> 0.028 deg/s^2) and the encoder roughness by ~9 %, not the "
+    "book's chaotic-to-smooth contrast (criterion: halved): the gap seen at the axis is "
+    "0.07 mdeg (0.19 mdeg at most under the book's bias > 2 k b rule) while the square-wave "
+    "edges ring the 2-3 Hz structure by ~2 mdeg in every run"))
 def test_torque_bias_smooths_encoder(bias):
     assert bias["metrics"]["smoother_with_bias"] is True

@@ -251,6 +251,11 @@ class DriveEffects:
 
     friction_*: eq 11.9-11.14 (``Tc = mu r F`` about the axis, ``Ts = alpha Tc``, threshold on
     the drive-point velocity in deg/s, default 0.67 mdeg/s as in Ch. 11.2.1).
+    friction_location: :data:`FRICTION_LOCATIONS`: ``"drive_point"`` (one friction at the
+    wheels/pinions, Fig. 11.14, the Green Bank model) or ``"motors"`` (in each gearbox, on
+    the motor shaft, Fig. 11.21d, the 34-m backlash model): there ``Tc``, ``Ts`` and the
+    threshold are referred to each motor shaft, ``Tc/(2 N Np)``, ``v_t N Np``, so the axis sees
+    the same total friction in steady motion.
     backlash_gap_deg: ``b`` of eq 11.21 at the gearbox output (0 = no gap).
     torque_bias_pct: counter-torque, % of the maximum motor torque (Fig. 11.20);
     torque_bias_fade_pct: axis load (% of the max) at which the bias has faded out.
@@ -263,6 +268,7 @@ class DriveEffects:
     friction_normal_force_n: float = 3.95e6
     friction_alpha: float = 1.25
     friction_velocity_threshold_deg_s: float = 0.00067
+    friction_location: str = "drive_point"
     backlash_enabled: bool = False
     backlash_gap_deg: float = 0.003
     torque_bias_pct: float = 0.0
@@ -289,6 +295,8 @@ class DriveEffects:
 
 
 EFFECT_FIELDS = tuple(f.name for f in fields(DriveEffects))
+#: where the dry friction acts (:attr:`DriveEffects.friction_location`)
+FRICTION_LOCATIONS = ("drive_point", "motors")
 
 
 def validate_effects(e: DriveEffects, internal_rate_hz: float | None = None) -> str | None:
@@ -296,9 +304,12 @@ def validate_effects(e: DriveEffects, internal_rate_hz: float | None = None) -> 
     for name in ("friction_enabled", "backlash_enabled", "dither_enabled"):
         if not isinstance(getattr(e, name), (bool, np.bool_)):
             return f"{name} must be a bool (got {getattr(e, name)!r})"
+    if e.friction_location not in FRICTION_LOCATIONS:
+        return (f"friction_location must be one of {FRICTION_LOCATIONS} "
+                f"(got {e.friction_location!r})")
     for name in EFFECT_FIELDS:
         v = getattr(e, name)
-        if name.endswith("_enabled"):
+        if name.endswith("_enabled") or name == "friction_location":
             continue
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
             return f"{name} must be a finite number (got {v!r})"
@@ -339,7 +350,8 @@ def validate_effects(e: DriveEffects, internal_rate_hz: float | None = None) -> 
 # Linear part with two motors (Fig. 11.21)
 # --------------------------------------------------------------------------------------------
 #: inputs of :func:`two_motor_axis_model`
-TM_INPUTS = ("u_deg_s", "T_dist", "Tcorr1", "Tcorr2", "vbias1", "vbias2", "T_fric")
+TM_INPUTS = ("u_deg_s", "T_dist", "Tcorr1", "Tcorr2", "vbias1", "vbias2", "T_fric",
+             "T_fric_m1", "T_fric_m2")
 #: outputs of :func:`two_motor_axis_model`
 TM_OUTPUTS = ("thm1", "thm2", "th_drive", "w_drive", "v2", "io1", "io2", "wm1", "wm2",
               "encoder_deg", "encoder_rate_deg_s", "beam_deg")
@@ -361,7 +373,7 @@ def two_motor_axis_model(drive: models.DriveParams = models.DSN34M_DRIVE,
     """Continuous linear part of the two-motor axis (Fig. 11.21 with Fig. 2.8 drives).
 
     Inputs :data:`TM_INPUTS` (deg/s, N m at the axis, N m at gearbox outputs, V, N m at the
-    axis), outputs :data:`TM_OUTPUTS` (motor angles rad, pinion-point axis angle rad and rate
+    axis, N m at each motor shaft), outputs :data:`TM_OUTPUTS` (motor angles rad, pinion-point axis angle rad and rate
     rad/s, rate-loop output V, currents A, motor rates rad/s, encoder deg and deg/s, beam deg).
     Requires ``drive.n_drives == 2``.
     """
@@ -392,8 +404,9 @@ def two_motor_axis_model(drive: models.DriveParams = models.DSN34M_DRIVE,
             ct.summing_junction(inputs=["vo" + k, "-vb" + k], output="va" + k, name="sum_arm" + k),
             _gain([[d.kb]], ["wm" + k], ["vb" + k], "back_emf" + k),
             _siso(1 / (d.La * s + d.Ra), "va" + k, "io" + k, "armature" + k),
-            ct.ss([[0.0, 1.0], [0.0, 0.0]], [[0.0, 0.0], [d.km / d.Jm, -1.0 / (N * d.Jm)]],
-                  np.eye(2), np.zeros((2, 2)), inputs=["io" + k, "Tg" + k],
+            ct.ss([[0.0, 1.0], [0.0, 0.0]],
+                  [[0.0, 0.0, 0.0], [d.km / d.Jm, -1.0 / (N * d.Jm), 1.0 / d.Jm]],
+                  np.eye(2), np.zeros((2, 3)), inputs=["io" + k, "Tg" + k, "T_fric_m" + k],
                   outputs=["thm" + k, "wm" + k], name="motor" + k),
             _gain([[d.kg / N, d.cg / N, -d.kg * np_, -d.cg * np_, 1.0]],
                   ["thm" + k, "wm" + k, "th_drive", "w_drive", "Tcorr" + k], ["Tg" + k],
@@ -420,6 +433,48 @@ def steady_motion_state(sys_c: ct.StateSpace, rest_dir: np.ndarray, enc_index: i
     rhs = np.concatenate([(rest_dir - Bc[:, 0]) * rate_deg_s, [pos_deg]])
     x, *_ = np.linalg.lstsq(M, rhs, rcond=None)
     return x
+
+
+def _motor_friction(w, w_free, m_bf, tc, ts, vt):
+    """Dry friction on the two motor shafts (eq 11.9-11.14 applied per gearbox, Fig. 11.21d).
+
+    ``w``: motor rates now, ``w_free``: their next values without friction, ``m_bf``: next
+    rates per unit friction torque (2 x 2, the motors couple through the gearboxes).  A motor
+    above the threshold gets ``-Tc sign(w)``; the stuck ones get the torques that stop them at
+    the next sample (eq 11.14, solved jointly), each limited to the stiction ``Ts`` (a motor
+    at the limit breaks away and the other is re-solved).  Returns ``(torques, regime)``,
+    regime ``"breakaway"`` if one breaks away, else ``"stuck"`` if one is stuck, else
+    ``"moving"``.
+    """
+    T = np.zeros(2)
+    stuck = []
+    for k in (0, 1):
+        if w[k] > vt:
+            T[k] = -tc
+        elif w[k] < -vt:
+            T[k] = tc
+        else:
+            stuck.append(k)
+    if not stuck:
+        return T, "moving"
+    free = w_free + m_bf @ T
+    regime = "stuck"
+    if len(stuck) == 2:
+        Ts = np.linalg.solve(m_bf, -free)
+        over = np.abs(Ts) / ts
+        if over.max() <= 1.0:
+            return Ts, regime
+        c = int(np.argmax(over))              # the motor that breaks away ...
+        T[c] = ts if Ts[c] > 0 else -ts
+        free = free + m_bf[:, c] * T[c]
+        stuck = [1 - c]                       # ... and the other one re-solved
+        regime = "breakaway"
+    k = stuck[0]
+    Tk = -free[k] / m_bf[k, k]
+    if abs(Tk) > ts:
+        Tk, regime = (ts if Tk > 0 else -ts), "breakaway"
+    T[k] = Tk
+    return T, regime
 
 
 # --------------------------------------------------------------------------------------------
@@ -453,7 +508,8 @@ class NonlinearAxis:
         self.x = np.zeros(self.n)
         self.t_s = 0.0
         self.set_dt(dt_s)
-        self._last = dict(regime="off", friction_torque_nm=0.0, tcorr=(0.0, 0.0))
+        self._last = dict(regime="off", friction_torque_nm=0.0,
+                          motor_friction_torque_nm=(0.0, 0.0), tcorr=(0.0, 0.0))
 
     # -- configuration
     def set_dt(self, dt_s: float) -> None:
@@ -467,12 +523,18 @@ class NonlinearAxis:
             raise ValueError("two-motor model must be strictly proper")
         self.B_other = B[:, :6].copy()
         self.b_fric = B[:, 6].copy()
+        self.b_fric_m = B[:, 7:9].copy()            # friction torques on the motor shafts
         idx = [TM_OUTPUTS.index(k) for k in ("thm1", "thm2", "th_drive", "w_drive", "v2")]
         self.C_nl = self.C[idx].copy()
         self.c_w = self.C[TM_OUTPUTS.index("w_drive")].copy()
         self.c_bf = float(self.c_w @ self.b_fric)   # C_d B_df of eq 11.14 (rad/s per N m)
         self.cw_A = self.c_w @ self.A
         self.cw_B = self.c_w @ self.B_other
+        # motor-shaft friction (Fig. 11.21d): next motor rates per unit friction torques (2 x 2)
+        self.c_wm = self.C[[TM_OUTPUTS.index("wm1"), TM_OUTPUTS.index("wm2")]].copy()
+        self.m_bf = self.c_wm @ self.b_fric_m
+        self.cwm_A = self.c_wm @ self.A
+        self.cwm_B = self.c_wm @ self.B_other
 
     def set_effects(self, effects: DriveEffects) -> None:
         """Change the effect parameters (state kept: bumpless up to the physics)."""
@@ -506,10 +568,15 @@ class NonlinearAxis:
         beta = e.torque_bias_pct / 100.0
         afade = e.torque_bias_fade_pct / 100.0
         i_max = e.max_motor_torque_nm / d.km
-        fric = e.friction_enabled
+        fric_m = e.friction_enabled and e.friction_location == "motors"
+        fric = e.friction_enabled and not fric_m
         tc = e.coulomb_torque_nm
         ts = e.stiction_torque_nm
         vt = e.friction_velocity_threshold_deg_s * DEG
+        ratio = 2.0 * N * np_                    # axis torque per motor-shaft torque, both motors
+        tcm, tsm, vtm = tc / ratio, ts / ratio, vt * N * np_
+        Cwm, Mbf, cwmA, cwmB, bfm = self.c_wm, self.m_bf, self.cwm_A, self.cwm_B, self.b_fric_m
+        Tm = np.zeros(2)
         dith = e.dither_enabled and e.dither_amplitude_deg_s > 0
         w_d = 2.0 * math.pi * e.dither_frequency_hz
         a_d = e.dither_amplitude_deg_s
@@ -555,12 +622,18 @@ class NonlinearAxis:
                     else:
                         regime = "stuck"
                 x = A @ x + Bo @ uo + bf * T
+            elif fric_m:
+                Tm, regime = _motor_friction(Cwm @ x, cwmA @ x + cwmB @ uo, Mbf, tcm, tsm, vtm)
+                x = A @ x + Bo @ uo + bfm @ Tm
             else:
                 x = A @ x + Bo @ uo
             t += dt
         self.x = x
         self.t_s = t
-        self._last = dict(regime=regime if fric else "off", friction_torque_nm=float(T),
+        t_axis = float(T) if fric else (0.5 * ratio * float(Tm[0] + Tm[1]) if fric_m else 0.0)
+        self._last = dict(regime=regime if e.friction_enabled else "off",
+                          friction_torque_nm=t_axis,
+                          motor_friction_torque_nm=(float(Tm[0]), float(Tm[1])),
                           tcorr=(float(c1), float(c2)))
 
     # -- reporting
@@ -581,6 +654,7 @@ class NonlinearAxis:
             "gear_angle_rad": db,
             "in_gap": tuple(bool(gap > 0 and abs(b) <= gap) for b in db),
             "friction_torque_nm": self._last["friction_torque_nm"],
+            "motor_friction_torque_nm": self._last["motor_friction_torque_nm"],
             "friction_regime": self._last["regime"],
             "drive_rate_deg_s": float(y[3] / DEG),
         }

@@ -81,6 +81,7 @@ class PlantConfig:
     friction_normal_force_n: float = 3.95e6
     friction_alpha: float = 1.25
     friction_velocity_threshold_deg_s: float = 0.00067
+    friction_location: str = "drive_point"
     backlash_enabled: bool = False
     backlash_gap_deg: float = 0.003
     torque_bias_pct: float = 0.0

@@ -18,9 +18,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import models
 from .controller import PositionController
 from .plant import PlantConfig, VelocityLoopPlant
 from .scenarios import SERVICE_PI, SERVO_DT_S, Scenario, _series
+
+DEG = np.pi / 180.0
 
 __all__ = ["SCENARIOS", "GBT_LIKE", "track_low_rate", "square_wave_test"]
 
@@ -41,6 +44,8 @@ SQUARE_AMPLITUDE_DEG_S = 0.013
 SQUARE_CYCLES = 4
 SQUARE_DT_S = 0.002          # sampling of the open-loop test (the plant integrates at 1 kHz)
 SQUARE_SETTLE_S = 1.0
+#: friction in each gearbox on the motor shaft, as in the book's backlash model (Fig. 11.21d)
+SQUARE_FRICTION_LOCATION = "motors"
 
 
 def track_low_rate(plant_overrides: dict, duration_s: float = TRACK_DURATION_S,
@@ -137,6 +142,7 @@ def square_wave_test(bias_pct: float, backlash: bool = True, friction: bool = Tr
     Returns arrays ``t``, ``encoder_deg``, ``rate_deg_s``, ``current_a`` (n x 2),
     ``torque_nm`` (n x 2), ``both_in_gap`` (bool) sampled every :data:`SQUARE_DT_S`.
     """
+    overrides.setdefault("friction_location", SQUARE_FRICTION_LOCATION)
     cfg = PlantConfig(friction_enabled=friction, backlash_enabled=backlash,
                       torque_bias_pct=float(bias_pct), **overrides)
     plant = VelocityLoopPlant(cfg, az_deg=0.0, el_deg=45.0)
@@ -182,6 +188,13 @@ def fig11_24_torque_bias() -> dict:
         metrics[f"steady_current_a_{tag}"] = float(np.median(np.abs(r["current_a"][m].mean(
             axis=1))))
     metrics["encoder_roughness_no_backlash"] = roughness(ref["encoder_deg"])
+    # scale of what backlash can do: the gap seen at the axis, and the largest gap that the
+    # 15 % bias closes (bias torque > 2 k b, Ch. 11.3.1)
+    cfg = PlantConfig()
+    drv = models.DSN34M_DRIVE
+    metrics["gap_at_axis_mdeg"] = 1e3 * cfg.backlash_gap_deg / drv.n_pinion
+    metrics["largest_gap_closed_by_15pct_bias_deg"] = float(
+        0.15 * cfg.max_motor_torque_nm * drv.N / (2.0 * drv.kg) / DEG)
     metrics["bias_opposite_mean_torques_15pct"] = bool(
         metrics["mean_motor_current_a_15pct"][0] > 0 > metrics["mean_motor_current_a_15pct"][1])
     # "less chaotic with the bias": the backlash-induced roughness halved (see the notes)
@@ -191,26 +204,30 @@ def fig11_24_torque_bias() -> dict:
             "smoother_with_bias": True}
     notes = (
         "34-m AZIMUTH velocity loop (45 deg elevation), open loop: square-wave rate command "
-        "(period 6.3 s, amplitude 0.013 deg/s, 4 periods, through the drive limiters), friction "
-        "Tc = 5.33e4 N m at the drive point (the book's +-1 A per motor at constant velocity, "
-        "Fig. 11.22: 2 motors * 1.787 N m/A * 14920), backlash gap 0.003 deg at each gearbox "
-        "output (not given in the book; 2 k b = 178 N m < the 15 % bias, 479 N m at the gearbox "
-        "output, as eq 11.21 requires), torque bias 0 % and 15 % of the maximum motor torque "
-        "(9.02 N m = the book's 308/61 A), faded out at 50 % load (Fig. 11.20). Sampled at "
-        "500 Hz. encoder_roughness = rms of the encoder's second difference / dt^2; "
-        "backlash_roughness = the same of the encoder minus the no-backlash run. Reproduced: "
-        "the constant-velocity current ~1 A, both motors in the gap a much smaller fraction "
-        "of the time with the bias, and the mean motor torques non-zero and opposite with the "
-        "bias (Fig. 11.24). NOT reproduced: the smooth-vs-chaotic encoder (smoother_with_bias = "
-        "backlash_roughness halved by the bias). The raw encoder_roughness is only ~4 % lower "
-        "with the bias, and the backlash-induced part is HIGHER. In this model the "
-        "encoder motion is dominated by the lightly damped 2-3 Hz structural ringing excited "
-        "by the square-wave edges (the same in all runs; roughness without backlash is as "
-        "large), and the edge loads (acceleration currents ~7.7 A, 1.5x the maximum motor "
-        "torque) fade the bias out, so each motor still crosses its gap at each reversal -- "
-        "never both at once with the bias (fraction 0), but one after the other, so the "
-        "backlash-induced roughness is larger with the bias (two impacts instead of one). The gear impacts do not reach the encoder through the "
-        "structure's inertia strongly enough to make the motion chaotic.")
+        "(period 6.3 s, amplitude 0.013 deg/s, 4 periods, through the drive limiters). Dry "
+        "friction in each gearbox on the motor shaft, as in the book's model (Fig. 11.21d, "
+        "friction_location = motors): Tc = 5.33e4 N m about the axis, i.e. 1.787 N m per motor "
+        "shaft, the book's +-1 A per motor at constant velocity (Fig. 11.22). Backlash gap "
+        "0.003 deg at each gearbox output (not given in the book; 2 k b = 178 N m < the 15 % "
+        "bias, 479 N m at the gearbox output, as Ch. 11.3.1 requires), torque bias 0 % and 15 % "
+        "of the maximum motor torque (9.02 N m = the book's 308/61 A), faded out at 50 % load "
+        "(Fig. 11.20). Sampled at 500 Hz. encoder_roughness = rms of the encoder's second "
+        "difference / dt^2; backlash_roughness = the same of the encoder minus the "
+        "no-backlash run. Reproduced: the constant-velocity current ~1 A; both motors in the "
+        "gap 9 % of the time without bias and 0.3 % with it (friction at the motors leaves the "
+        "gears nearly unloaded in steady motion, so without bias they float in the gap); the "
+        "mean motor torques non-zero and opposite with the bias (Fig. 11.24); the encoder "
+        "rougher without the bias. NOT reproduced: the smooth-vs-chaotic contrast of Fig. "
+        "11.23/11.25 (smoother_with_bias = backlash_roughness halved): the bias lowers the "
+        "encoder roughness by only ~9 % and the backlash-induced part by ~6 %. The reason is "
+        "one of scale: the gap seen at the axis is 0.003 deg / 42 (pinion ratio) = 0.07 mdeg, "
+        "and the book's own rule (bias > 2 k b) bounds it for a 15 % bias to 0.008 deg at the "
+        "gearbox output, 0.19 mdeg at the axis, while the square-wave edges ring the lightly "
+        "damped 2-3 Hz structure by ~2 mdeg in every run (the roughness without backlash is "
+        "as large). With friction lumped at the drive point instead (friction_location = "
+        "drive_point) the gears carry the friction load in steady motion and stay engaged, "
+        "the both-in-gap time is 2 % without bias and the backlash roughness is HIGHER with "
+        "the bias.")
     series = {}
     for b, tag in ((0.0, "0pct"), (15.0, "15pct")):
         r = res[b]

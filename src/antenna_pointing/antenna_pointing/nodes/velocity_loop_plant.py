@@ -138,7 +138,12 @@ DRIVE_PARAMS = [
     ParamSpec('drive_axes', 'az', 'Axes simulated by the nonlinear two-motor drive (Ch. 11.2-11.3, '
               'core.drive) when friction, backlash, torque bias or dither is enabled.',
               choices=('az', 'el', 'both')),
-    ParamSpec('friction_enabled', False, 'Dry friction at the drive point (eq 11.9-11.14).'),
+    ParamSpec('friction_enabled', False, 'Dry friction (eq 11.9-11.14), where '
+              'friction_location says.'),
+    ParamSpec('friction_location', 'drive_point', 'Where the dry friction acts: drive_point (one '
+              'friction at the wheels/pinions, Fig. 11.14) or motors (in each gearbox on the '
+              'motor shaft, Fig. 11.21d; same total axis friction in steady motion).',
+              choices=('drive_point', 'motors')),
     ParamSpec('friction_mu', 0.0015, 'Friction coefficient mu of Tc = mu r F (eq 11.10; hard '
               'steel 0.0012-0.002).', min=0.0, max=1.0),
     ParamSpec('friction_radius_m', 9.0, 'Lever arm r of the friction forces about the axis, m '
