@@ -65,8 +65,19 @@ def test_fig9_4_values_within_tolerance():
         close(m, b, k)
 
 
+def test_fig9_4_book_pi_figures_are_inconsistent_under_eq_7_10():
+    """IAE >= d/ki and ki <= kp^2/4 (eq 7.10): a PI with the book's IAE 98 has a bandwidth of
+    at least 0.128 Hz, beyond the 30 % tolerance of the book's 0.09 Hz."""
+    m = run("fig9_4_pi_lqg_hinf")["metrics"]
+    assert m["pi_min_ki_for_book_iae"] == pytest.approx(10.0 / 98.0)
+    assert m["pi_min_bandwidth_hz_for_book_iae"] > 1.3 * 0.09
+    # that PI does give the book's IAE over the scenario's 20-s window
+    assert m["pi_disturbance_step_iae_at_min_bandwidth"] == pytest.approx(98.0, rel=0.05)
+
+
 @pytest.mark.xfail(strict=True, reason="book miss (README, known misses): the Fig. 7.10 PI "
-                   "loop's bandwidth is 0.12 Hz (book 0.09); the H-inf that meets Fig. 9.4's "
+                   "loop's bandwidth is 0.12 Hz (book 0.09; a PI with the book's IAE 98 has at "
+                   "least 0.128 Hz under eq 7.10); the H-inf that meets Fig. 9.4's "
                    "settling, bandwidth and IAE asks 65 deg/s^2 in the step (Fig. 9.8: 40)")
 @pytest.mark.parametrize("key", ["bandwidth_hz_pi", "max_accel_deg_s2_hinf"])
 def test_fig9_4_values_missing(key):

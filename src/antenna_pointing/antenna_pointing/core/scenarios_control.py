@@ -203,6 +203,17 @@ def fig9_4_pi_lqg_hinf() -> dict:
             metrics[f"kp_{name}"], metrics[f"ki_{name}"] = c.gains.kp, c.gains.ki
         metrics[f"max_rate_deg_s_{name}"] = float(np.max(np.abs(r["u"])))
         metrics[f"max_accel_deg_s2_{name}"] = float(np.max(np.abs(np.diff(r["u"]))) / SERVO_DT_S)
+    # Can any PI meet the book's PI IAE and bandwidth together?  At rest after the disturbance
+    # step the integrator cancels it, ki * integral(e) = d, so IAE >= d / ki: the book's 98 needs
+    # ki >= d/98, eq 7.10 then needs kp >= 2 sqrt(ki), and the bandwidth rises with kp.
+    ki_book = 1000.0 * DIST_STEP_DEG_S / 98.0
+    metrics["pi_min_ki_for_book_iae"] = ki_book
+    kp_book = 2.0 * math.sqrt(ki_book) * (1.0 + 1e-9)
+    metrics["pi_min_bandwidth_hz_for_book_iae"] = bandwidth_hz(pi_closed_loop(
+        plant_d, kp_book, ki_book, SERVO_DT_S))
+    c = PIAxisController(SERVO_DT_S, kp=kp_book, ki=ki_book, antiwindup=False, **_NO_LIMITS)
+    d = simulate_axis(c, T, axis, d_func=lambda t: DIST_STEP_DEG_S, plant_config=lin)
+    metrics["pi_disturbance_step_iae_at_min_bandwidth"] = _iae_mdeg_s(d["e"])   # 20-s window
     book = {"settling_time_s_pi": 15.0, "settling_time_s_lqg": 2.0, "settling_time_s_hinf": 1.0,
             "bandwidth_hz_pi": 0.09, "bandwidth_hz_lqg": 1.2, "bandwidth_hz_hinf": 6.0,
             "disturbance_step_iae_pi": 98.0, "disturbance_step_iae_lqg": 3.2,
@@ -216,7 +227,12 @@ def fig9_4_pi_lqg_hinf() -> dict:
              "H-inf). Disturbance: 0.01 deg/s step "
              "at the velocity input at t = 0; IAE = integral of |servo error| over 0-20 s in "
              "mdeg*s (module doc). Bandwidth from the discrete closed loop with the full "
-             "18-state plant.")
+             "18-state plant. The book's PI figures cannot all hold: IAE >= d/ki (the "
+             "integrator cancels the step, ki * integral(e) = d), so IAE 98 needs ki >= 0.102, "
+             "eq 7.10 (ki <= kp^2/4) then kp >= 0.64, and that loop's bandwidth is "
+             "pi_min_bandwidth_hz_for_book_iae = 0.128 Hz, not 0.09 (its IAE over the 20-s "
+             "window: pi_disturbance_step_iae_at_min_bandwidth ~ 99); the kp 0.6 PI here sits "
+             "between (0.12 Hz, IAE 109).")
     return {"metrics": metrics, "book": book, "notes": notes, "series": series}
 
 

@@ -118,7 +118,11 @@ class WindDisturbanceNode(Node):
                          history=HistoryPolicy.KEEP_LAST)
         self.pub = self.create_publisher(WindDisturbance, 'wind_disturbance', qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
-        self.create_subscription(EncoderState, 'encoder', self._on_encoder, qos)
+        # /encoder arrives at the servo rate and is only read for the yaw angle: a deeper queue,
+        # so a stalled executor (a busy machine) drops no sample unseen and unchecked
+        self.create_subscription(EncoderState, 'encoder', self._on_encoder,
+                                 QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE,
+                                            history=HistoryPolicy.KEEP_LAST))
         self.lockstep = v['lockstep']
         if self.lockstep:
             # one gust step per /encoder tick, stamped with it (output_rate_hz = servo rate)
