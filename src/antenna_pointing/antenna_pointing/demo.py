@@ -8,7 +8,9 @@ error, records the loop topics to artifacts/demo.mcap (ROS 2 MCAP, `antenna-poin
 Foxglove / ros2 bag; --no-record to skip) and stops every process cleanly.
 
 The default loop has every capability that landed: the 34-m plant with its uneven azimuth track
-(Ch. 13) and the TLC table built for it (tlc_lookup), 16 km/h wind with gusts (Ch. 5), conscan
+(Ch. 13) and the TLC table built for it (tlc_lookup), friction, backlash and a 15 % torque bias
+in both axes' two-motor drives (Ch. 11.2-11.3; --linear-drives to leave them out), 16 km/h wind
+with gusts (Ch. 5), conscan
 closing the RF beam loop (Ch. 12) and a real target: the radio galaxy M82 (3C 231), circumpolar
 at Goldstone, tracked from where it is when the demo starts (the antenna starts on source).
 `--lockstep` (`make demo LOCKSTEP=1`) runs the same loop in lock-step sim time: the plant starts
@@ -60,12 +62,21 @@ def target_start(epoch) -> tuple[float, float]:
     return s.az_deg, s.el_deg
 
 
-def demo_overrides(out: Path, lockstep: bool, station_scheduling: bool = True
-                   ) -> dict[str, list[str]]:
+#: The demo's drive nonlinearities (Ch. 11.2-11.3) on both axes: the 34-m friction of the
+#: square-wave test (+-1 A per motor, Fig. 11.22) in the gearboxes (Fig. 11.21d), backlash at each
+#: gearbox and the 15 % torque bias that keeps one motor engaged (Fig. 11.24).
+DRIVE_EFFECTS = {'drive_axes': 'both', 'friction_enabled': 'true',
+                 'friction_location': 'motors', 'backlash_enabled': 'true',
+                 'torque_bias_pct': 15.0}
+
+
+def demo_overrides(out: Path, lockstep: bool, station_scheduling: bool = True,
+                   drive_effects: bool = True) -> dict[str, list[str]]:
     """Per-node `-p name:=value` arguments of the demo loop (on top of the params file).
 
     In real time the servo pair (plant, controller) runs SCHED_FIFO and the four other nodes at
-    nice 5, as `make bench` measures it (without the privilege: a warning, normal scheduling)."""
+    nice 5, as `make bench` measures it (without the privilege: a warning, normal scheduling).
+    ``drive_effects``: the plant's friction, backlash and torque bias (:data:`DRIVE_EFFECTS`)."""
     import datetime as dt
     epoch = (dt.datetime(1970, 1, 1) + dt.timedelta(seconds=LOCKSTEP_EPOCH_S) if lockstep
              else dt.datetime.utcnow() + dt.timedelta(seconds=10.0))
@@ -74,7 +85,8 @@ def demo_overrides(out: Path, lockstep: bool, station_scheduling: bool = True
     p = lambda **kw: [x for k, v in kw.items() for x in ('-p', f'{k}:={v}')]  # noqa: E731
     extra = {
         'velocity_loop_plant': p(track_enabled='true', initial_az_deg=f'{az:.6f}',
-                                 initial_el_deg=f'{el:.6f}'),
+                                 initial_el_deg=f'{el:.6f}',
+                                 **(DRIVE_EFFECTS if drive_effects else {})),
         'tlc_lookup': p(table_file=table),
         'trajectory_predict': p(profile='celestial', target_name=TARGET['name'],
                                 ra_deg=TARGET['ra_deg'], dec_deg=TARGET['dec_deg']),
@@ -155,11 +167,14 @@ def main(argv=None) -> int:
     ap.add_argument('--normal-scheduling', action='store_true',
                     help='all nodes at normal priority (default in real time: plant and '
                          'controller SCHED_FIFO, the others nice 5)')
+    ap.add_argument('--linear-drives', action='store_true',
+                    help='no drive friction, backlash or torque bias (default: on, both axes)')
     args = ap.parse_args(argv)
 
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
-    from antenna_interfaces.msg import EncoderState, PointingCommand, RfBeamError, ServoState
+    from antenna_interfaces.msg import (DriveState, EncoderState, PointingCommand, RfBeamError,
+                                        ServoState)
     from diagnostic_msgs.msg import DiagnosticArray
 
     params_file = args.params_file or default_params_file()
@@ -220,6 +235,16 @@ def main(argv=None) -> int:
     node.create_subscription(RfBeamError, '/rf_beam_error', on_rf, 100)
     node.create_subscription(ServoState, '/servo_state', on_state, 100)
     node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 50)
+    drive_rows = []    # per axis: (motor currents, both gears in the gap, friction regime)
+
+    def on_drive(m: DriveState):
+        with lock:
+            drive_rows.append({ax: (tuple(getattr(m, f'{ax}_motor_current_a')),
+                                    all(getattr(m, f'{ax}_in_gap')),
+                                    getattr(m, f'{ax}_friction_regime'))
+                               for ax in ('az', 'el') if getattr(m, f'{ax}_active')})
+
+    node.create_subscription(DriveState, '/drive_state', on_drive, 100)
     recorder = None
     if not args.no_record:
         from antenna_pointing.record import Recorder
@@ -232,7 +257,8 @@ def main(argv=None) -> int:
     spin = threading.Thread(target=lambda: _spin(ex), daemon=True)
     spin.start()
 
-    extra = demo_overrides(args.out, args.lockstep, not args.normal_scheduling)
+    extra = demo_overrides(args.out, args.lockstep, not args.normal_scheduling,
+                           not args.linear_drives)
     t_start = time.monotonic()
     if args.lockstep:
         # every node first, the plant (the clock) last: the sim starts when the loop is there
@@ -288,6 +314,8 @@ def main(argv=None) -> int:
         rfs = list(rf_rows)
     ok = summarize(data, diag, codes, args.out, interrupted)
     summarize_beam(beams, rfs, offsets, diag)
+    with lock:
+        summarize_drives(list(drive_rows))
     tlc = diag.get('tlc_lookup', {})
     print(f'  target: {TARGET["name"]} (celestial J2000 RA {TARGET["ra_deg"]:g}, Dec '
           f'{TARGET["dec_deg"]:g} deg, DSS-14 site); TLC table {tlc.get("table_file", "-")}: '
@@ -330,6 +358,24 @@ def summarize_beam(beams, rfs, offsets, diag) -> None:
     if wind:
         print('  wind: ' + ', '.join(f'{k} {v}' for k, v in wind.items()
                                      if k in ('mean_speed_m_s', 'gust_model', 'direction_deg')))
+
+
+def summarize_drives(rows) -> None:
+    """The two-motor drives (/drive_state): mean motor currents (the torque bias shows as
+    opposite means), time with both gears in the backlash gap, time the friction held."""
+    for ax in ('az', 'el'):
+        xs = [r[ax] for r in rows if ax in r]
+        if not xs:
+            continue
+        n = len(xs)
+        i1 = sum(x[0][0] for x in xs) / n
+        i2 = sum(x[0][1] for x in xs) / n
+        gap = sum(x[1] for x in xs) / n
+        stuck = sum(x[2] == 'stuck' for x in xs) / n
+        print(f'  drives {ax.upper()}: mean motor currents {i1:+.2f} / {i2:+.2f} A, both gears '
+              f'in the gap {100 * gap:.1f} % of the time, friction stuck {100 * stuck:.1f} %')
+    if not rows:
+        print('  drives: linear (no /drive_state)')
 
 
 def _spin(ex):
