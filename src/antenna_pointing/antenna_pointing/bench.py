@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import platform
 import signal
@@ -582,6 +583,47 @@ def gc_text(lp: dict) -> str:
                         f'{v["gc_pauses_over_5ms"]}' for n, v in g.items()) + '.')
 
 
+#: Plant configurations of :func:`plant_costs`: linear; the azimuth two-motor drive with friction
+#: at the drive point, backlash and 15 % bias; both axes as in `make demo` (friction in the
+#: gearboxes, demo.DRIVE_EFFECTS).
+PLANT_CASES = {
+    'linear': {},
+    'az_drive_point': dict(friction_enabled=True, backlash_enabled=True, torque_bias_pct=15.0),
+    'both_motors_demo': dict(drive_axes='both', friction_enabled=True, friction_location='motors',
+                             backlash_enabled=True, torque_bias_pct=15.0),
+}
+
+
+def plant_costs(n_ticks: int = 3000, dt: float = 0.02) -> dict:
+    """Per-tick cost (us, p50/p99) of the 34-m plant at 1 kHz internal rate for
+    :data:`PLANT_CASES` (Ch. 11.2-11.3 drives on the sample-by-sample path)."""
+    import numpy as np
+    from antenna_pointing.core.plant import PlantConfig, VelocityLoopPlant
+    out = {'servo_dt_s': dt}
+    for name, kw in PLANT_CASES.items():
+        p = VelocityLoopPlant(PlantConfig(**kw))
+        for _ in range(50):
+            p.step(0.01, 0.005, dt)
+        dts = np.empty(n_ticks)
+        for k in range(n_ticks):
+            t0 = time.perf_counter()
+            p.step(0.01 * math.sin(0.01 * k), 0.005, dt)
+            dts[k] = time.perf_counter() - t0
+        out[f'{name}_tick_us_p50'] = float(1e6 * np.percentile(dts, 50))
+        out[f'{name}_tick_us_p99'] = float(1e6 * np.percentile(dts, 99))
+    return out
+
+
+def plant_line(c: dict) -> str:
+    return (f'Plant tick cost (34-m, two axes, 1 kHz internal rate, one {1e3 * c["servo_dt_s"]:g}-ms '
+            f'servo tick, us p50 / p99): linear {c["linear_tick_us_p50"]:.0f} / '
+            f'{c["linear_tick_us_p99"]:.0f}; azimuth two-motor drive with friction at the drive '
+            f'point, backlash and 15 % bias {c["az_drive_point_tick_us_p50"]:.0f} / '
+            f'{c["az_drive_point_tick_us_p99"]:.0f}; both axes with friction in the gearboxes '
+            f'(the `make demo` drives) {c["both_motors_demo_tick_us_p50"]:.0f} / '
+            f'{c["both_motors_demo_tick_us_p99"]:.0f}.')
+
+
 def markdown(res: dict) -> str:
     lines = [f'Machine: {res["machine"]}', '',
              '| servo rate | scheduling | echo floor p50 / p99 / max (ms) | loop latency p50 / p99 / max (ms) '
@@ -621,6 +663,8 @@ def markdown(res: dict) -> str:
                   f'after a weight change: LQG {c["lqg_recompute_ms_median"]:.1f} ms, H-inf '
                   f'{c["hinf_recompute_ms_median"]:.1f} ms (in the design worker process); '
                   f'design model build {c["design_model_build_ms"]:.0f} ms.']
+    if res.get('plant'):
+        lines += ['', plant_line(res['plant'])]
     return '\n'.join(lines) + '\n'
 
 
@@ -647,6 +691,8 @@ def main(argv=None) -> int:
                     help='comma-separated: station (plant and controller SCHED_FIFO '
                          f'{STATION_PRIORITY}, the others nice {AUX_NICE}) and/or normal '
                          '(all nice 0); each rate runs once per entry')
+    ap.add_argument('--plant-only', action='store_true',
+                    help='only the plant tick cost (in process, no node; a few seconds)')
     ap.add_argument('--out', type=Path, default=Path('artifacts'))
     args = ap.parse_args(argv)
     schedulings = [x.strip() for x in args.scheduling.split(',') if x.strip()]
@@ -665,6 +711,9 @@ def main(argv=None) -> int:
                   f'Linux {platform.release()}'
     except (OSError, IndexError):
         pass
+    if args.plant_only:
+        print(f'Machine: {machine}\n\n{plant_line(plant_costs())}')
+        return 0
     if args.probe is not None:
         print(f'[bench] machine probes only, {args.probe:g} s ...', flush=True)
         probes = collect_probes(start_probes(args.probe, env))
@@ -695,6 +744,8 @@ def main(argv=None) -> int:
     res['batch'] = batch_speed()
     print('[bench] controller tick cost and gain recompute ...', flush=True)
     res['controllers'] = controller_costs()
+    print('[bench] plant tick cost ...', flush=True)
+    res['plant'] = plant_costs()
     md = markdown(res)
     (args.out / 'bench.json').write_text(json.dumps(res, indent=1))
     (args.out / 'bench.md').write_text(md)

@@ -52,8 +52,16 @@ linear part at the internal step):
   ``T_stuck = -C_d (A_d x + B_dr r) / (C_d B_df)`` (``r`` = all other held inputs), the applied
   torque is ``T_d = -T_stuck`` and ``T = -min(|T_d|, Ts) sign(T_d)`` with ``Ts = alpha Tc``
   (eq 11.11).  Within the band and below stiction the wheel is thus held exactly at rest.
-  Simplification: the book's Fig. 11.21d places friction in each gearbox (motor torque and
-  motor speed); here it is lumped at the axis drive point, as in Fig. 11.14.
+  That is ``friction_location = "drive_point"`` (Fig. 11.14, the Green Bank wheels).  With
+  ``"motors"`` the friction sits in each gearbox on the motor shaft, as in the book's 34-m
+  backlash model (Fig. 11.21d: "depends on the motor torque and motor speed"): inputs
+  ``T_fric_m1, T_fric_m2``, the same law per motor with ``Tc/(2 N Np)``, ``Ts/(2 N Np)`` and the
+  threshold ``v_t N Np`` on the motor rate, and the stuck torques of eq 11.14 solved jointly
+  for the two motors (they couple through the gearboxes and the structure), a motor that needs
+  more than its stiction breaking away (:func:`_motor_friction`).  In steady motion the axis
+  sees the same friction either way; the difference is where it loads the drive: at the
+  motors, the gears carry almost no torque at constant velocity, so without a torque bias they
+  float in their backlash gaps.
 * dither, eq 11.15 (:class:`Dither`): ``d(t) = d_o sin(2 pi t / t_o)`` added to the
   velocity input of the drives at the internal rate (Ch. 11.2.3: "injected just ahead of the
   non-linearity ... the velocity command at the telescope azimuth drives").
