@@ -60,11 +60,24 @@ def test_fig5_12(results):
     assert within(m["kd_model_nms_deg"], 1.1e8)
 
 
-@pytest.mark.xfail(strict=True, reason="Fig. 5.12 spans ~+-3 mdeg; our 40-s peak is ~6.6 mdeg "
-                   "(the wind speed of Fig. 5.12 is not stated; we use 32 km/h)")
-def test_fig5_12_amplitude(results):
+def test_fig5_12_peak_spread_over_seeds(results):
+    """The book's 3-mdeg span is one draw; ours spread over 20 seeds and include it."""
     m = results["fig5_12_wind_model_equivalence"]["metrics"]
-    assert within(m["el_encoder_peak_mdeg_model2_40s"], 3.0)
+    assert m["el_encoder_peak_mdeg_model2_40s_min_20_seeds"] < 3.0 * 1.3
+    assert (m["el_encoder_peak_mdeg_model2_40s_min_20_seeds"]
+            <= m["el_encoder_peak_mdeg_model2_40s_median_20_seeds"]
+            <= m["el_encoder_peak_mdeg_model2_40s_max_20_seeds"])
+    assert m["el_encoder_peak_mdeg_model2_40s"] <= m["el_encoder_peak_mdeg_model2_40s_max_20_seeds"]
+
+
+@pytest.mark.xfail(strict=True, reason="Fig. 5.12 spans ~+-3 mdeg; our 40-s peak is 6.6 mdeg "
+                   "with the scenario's seed and 5.2 mdeg in the median of 20 seeds (range "
+                   "3.1-6.6; the wind speed of Fig. 5.12 is not stated; we use 32 km/h)")
+@pytest.mark.parametrize("key", ["el_encoder_peak_mdeg_model2_40s",
+                                 "el_encoder_peak_mdeg_model2_40s_median_20_seeds"])
+def test_fig5_12_amplitude(results, key):
+    m = results["fig5_12_wind_model_equivalence"]["metrics"]
+    assert within(m[key], 3.0)
 
 
 OK_KEYS = ["std_mdeg_front_el_model2", "std_mdeg_side_el_model2", "std_mdeg_front_el_model3",

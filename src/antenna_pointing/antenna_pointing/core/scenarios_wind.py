@@ -180,14 +180,27 @@ def _fig5_12() -> dict:
         "el_encoder_peak_mdeg_model2_40s": float(np.max(np.abs(y2[: int(40 / SERVO_DT_S)]
                                                                - y2[0]))),
     }
+    # the 40-s peak is one draw of a random process (so is the book's figure): its spread over
+    # 20 seeds, each 40 s from rest
+    n40 = int(40 / SERVO_DT_S)
+    peaks = np.array([np.max(np.abs(y - y[0])) for y in (
+        _open_loop_el(wind.GustGenerator(model=2, mean_speed_m_s=GUST_SPEED_M_S,
+                                         dt_s=SERVO_DT_S, seed=sd), n40) for sd in range(20))])
+    metrics["el_encoder_peak_mdeg_model2_40s_median_20_seeds"] = float(np.median(peaks))
+    metrics["el_encoder_peak_mdeg_model2_40s_min_20_seeds"] = float(np.min(peaks))
+    metrics["el_encoder_peak_mdeg_model2_40s_max_20_seeds"] = float(np.max(peaks))
     book = {"correlation": 1.0, "rms_ratio": 1.0, "correlation_model_kd": 1.0,
             "rms_ratio_model_kd": 1.0, "kd_model_nms_deg": wind.KD_34M,
-            "el_encoder_peak_mdeg_model2_40s": 3.0}
+            "el_encoder_peak_mdeg_model2_40s": 3.0,
+            "el_encoder_peak_mdeg_model2_40s_median_20_seeds": 3.0}
     notes = ("Open position loop (zero rate command), EL axis, 32 km/h, same white noise for both "
              "models. Model 3 with the book's kd = 1.1e8 N m s/deg is smaller than model 2 by "
              "kd_model/kd_book because our drive's velocity-to-axis-torque gain is 0.80e8 "
              "(Fig. 5.11 method); with kd taken from our drive model the two agree. "
-             "Book 'very close' -> 1.0; Fig. 5.12 spans about +-3 mdeg.")
+             "Book 'very close' -> 1.0; Fig. 5.12 spans about +-3 mdeg (its wind speed is not "
+             "stated; 32 km/h here). The 40-s peak is one draw: over seeds 0-19 it ranges "
+             "3.1-6.6 mdeg (median 5.2); the scenario's seed gives the largest, and the book's "
+             "3 mdeg sits at the low end of the spread.")
     series = {"el_encoder_model2_mdeg": _series(t[:2000], y2[:2000]),
               "el_encoder_model3_mdeg": _series(t[:2000], y3[:2000])}
     return {"metrics": metrics, "book": book, "notes": notes, "series": series}
