@@ -615,7 +615,8 @@ def plant_costs(n_ticks: int = 3000, dt: float = 0.02) -> dict:
 
 
 def plant_line(c: dict) -> str:
-    return (f'Plant tick cost (34-m, two axes, 1 kHz internal rate, one {1e3 * c["servo_dt_s"]:g}-ms '
+    ms = 1e3 * c['servo_dt_s']
+    return (f'Plant tick cost (34-m, two axes, 1 kHz internal rate, one {ms:g}-ms '
             f'servo tick, us p50 / p99): linear {c["linear_tick_us_p50"]:.0f} / '
             f'{c["linear_tick_us_p99"]:.0f}; azimuth two-motor drive with friction at the drive '
             f'point, backlash and 15 % bias {c["az_drive_point_tick_us_p50"]:.0f} / '

@@ -381,8 +381,9 @@ def two_motor_axis_model(drive: models.DriveParams = models.DSN34M_DRIVE,
     """Continuous linear part of the two-motor axis (Fig. 11.21 with Fig. 2.8 drives).
 
     Inputs :data:`TM_INPUTS` (deg/s, N m at the axis, N m at gearbox outputs, V, N m at the
-    axis, N m at each motor shaft), outputs :data:`TM_OUTPUTS` (motor angles rad, pinion-point axis angle rad and rate
-    rad/s, rate-loop output V, currents A, motor rates rad/s, encoder deg and deg/s, beam deg).
+    axis, N m at each motor shaft), outputs :data:`TM_OUTPUTS` (motor angles rad,
+    pinion-point axis angle rad and rate rad/s, rate-loop output V, currents A, motor rates
+    rad/s, encoder deg and deg/s, beam deg).
     Requires ``drive.n_drives == 2``.
     """
     d = drive
