@@ -117,7 +117,19 @@ class RosLoop:
         return p.read_text(errors='replace') if p.exists() else ''
 
     def close(self) -> dict[str, int | None]:
-        codes = {name: self.stop(name) for name in list(self.procs)}
+        """Stop every node: SIGINT to all at once, then wait (each exits on its own)."""
+        procs, self.procs = dict(self.procs), {}
+        for proc in procs.values():
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+        deadline = time.monotonic() + 10.0
+        for proc in procs.values():
+            try:
+                proc.wait(max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait(5)
+        codes = {name: proc.returncode for name, proc in procs.items()}
         self.executor.shutdown()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.ctx)
