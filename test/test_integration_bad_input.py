@@ -115,6 +115,14 @@ def test_encoder_loss_commands_zero_and_reports_error(ros_loop):
             s.name == 'position_controller' and s.level == DiagnosticStatus.ERROR
             for s in a.status))
     assert t_err - t_last < 0.040 + 0.060, t_err - t_last      # at once, not at the 1 Hz report
+    # the encoder comes back 0.5 mdeg away: the controller resumes and keeps holding where it
+    # held before the loss (no pointing command: HOLD at the first encoder sample, az 1.0)
+    servo = ros_loop.subscribe(ServoState, '/servo_state')
+    for _ in range(25):
+        pub_enc.publish(EncoderState(az_deg=1.0005, el_deg=45.0))
+        time.sleep(0.02)
+    assert wait_until(lambda: servo.last() is not None and servo.last().mode == 'HOLD', 3.0)
+    assert servo.last().az.command_deg == pytest.approx(1.0, abs=1e-9)
 
 
 def test_stalled_controller_is_no_encoder_loss(ros_loop):

@@ -8,7 +8,8 @@ covers the missing-input cases:
 
 * no /pointing_command for `command_timeout_s`: HOLD at the encoder position of that moment;
 * no /encoder for `encoder_timeout_s`: command zero rate and report ERROR; when the encoder comes
-  back the controller re-initializes from it (bumpless).
+  back the controller re-initializes from it (bumpless); a loss while holding keeps the held
+  position (the hold is not moved by a glitch of the encoder).
 
 Gains and switches are ROS parameters (`ros2 param set /position_controller kp 0.8`): validated in
 the on-set callback (negative, NaN, ki above 0.25 kp^2 of eq 7.10 with `ki_guard`), applied at the
@@ -243,6 +244,7 @@ class PositionControllerNode(Node):
         self.zero_sent_s = -1.0
         self.initialized = False     # controller state taken from the encoder
         self.encoder_lost = False    # zero rate commanded while the encoder was missing
+        self.mode_before_loss = None  # the mode an encoder loss interrupted
         self.mode = 'HOLD'
         self.hold_az = self.hold_el = 0.0
         self.ticks = 0
@@ -499,7 +501,10 @@ class PositionControllerNode(Node):
             r_el += c_el
             v_az, v_el = self.cmd.az_rate_deg_s, self.cmd.el_rate_deg_s
         else:
-            if self.mode in ('TRACK', 'NO_ENCODER'):
+            # hold where the encoder is when the commands stop (or stopped during an encoder
+            # loss); an encoder loss while already holding keeps the held position
+            if self.mode == 'TRACK' or (self.mode == 'NO_ENCODER'
+                                        and self.mode_before_loss != 'HOLD'):
                 if self.mode == 'TRACK':
                     self.get_logger().warning(f'no pointing command for more than '
                                               f'{v["command_timeout_s"]:g} s: holding')
@@ -582,6 +587,8 @@ class PositionControllerNode(Node):
             take_pending(self.enc_sub, self._on_encoder)
         if self._now_s() - self.enc_rx_s > timeout:
             first = self.mode != 'NO_ENCODER'
+            if first:
+                self.mode_before_loss = self.mode
             self.mode = 'NO_ENCODER'
             self.encoder_lost = True      # resume bumplessly from the encoder when it returns
             if not first and now_s - self.zero_sent_s < 0.9 * self.dt_s:
