@@ -235,14 +235,14 @@ def main(argv=None) -> int:
     node.create_subscription(RfBeamError, '/rf_beam_error', on_rf, 100)
     node.create_subscription(ServoState, '/servo_state', on_state, 100)
     node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 50)
-    drive_rows = []    # per axis: (motor currents, both gears in the gap, friction regime)
+    drive_rows = []    # (t, per axis: (motor currents, both gears in the gap, friction regime))
 
     def on_drive(m: DriveState):
         with lock:
-            drive_rows.append({ax: (tuple(getattr(m, f'{ax}_motor_current_a')),
-                                    all(getattr(m, f'{ax}_in_gap')),
-                                    getattr(m, f'{ax}_friction_regime'))
-                               for ax in ('az', 'el') if getattr(m, f'{ax}_active')})
+            drive_rows.append((now_of(m), {ax: (tuple(getattr(m, f'{ax}_motor_current_a')),
+                                                all(getattr(m, f'{ax}_in_gap')),
+                                                getattr(m, f'{ax}_friction_regime'))
+                                           for ax in ('az', 'el') if getattr(m, f'{ax}_active')}))
 
     node.create_subscription(DriveState, '/drive_state', on_drive, 100)
     recorder = None
@@ -315,7 +315,8 @@ def main(argv=None) -> int:
     ok = summarize(data, diag, codes, args.out, interrupted)
     summarize_beam(beams, rfs, offsets, diag)
     with lock:
-        summarize_drives(list(drive_rows))
+        drives = [r for t, r in drive_rows if t_track is not None and t >= t_track]
+    summarize_drives(drives, settle_s=min(10.0, 0.5 * args.duration))
     tlc = diag.get('tlc_lookup', {})
     print(f'  target: {TARGET["name"]} (celestial J2000 RA {TARGET["ra_deg"]:g}, Dec '
           f'{TARGET["dec_deg"]:g} deg, DSS-14 site); TLC table {tlc.get("table_file", "-")}: '
@@ -360,9 +361,12 @@ def summarize_beam(beams, rfs, offsets, diag) -> None:
                                      if k in ('mean_speed_m_s', 'gust_model', 'direction_deg')))
 
 
-def summarize_drives(rows) -> None:
-    """The two-motor drives (/drive_state): mean motor currents (the torque bias shows as
-    opposite means), time with both gears in the backlash gap, time the friction held."""
+def summarize_drives(rows, settle_s: float = 10.0, rate_hz: float = 50.0) -> None:
+    """The two-motor drives (/drive_state, one sample per servo tick from tracking on, the
+    first ``settle_s`` left out as in the servo summary: the bias winds the motors up against
+    each other at start): mean motor currents (the torque bias shows as two different means),
+    time with both gears in the backlash gap, time the friction held."""
+    rows = rows[int(settle_s * rate_hz):] or rows
     for ax in ('az', 'el'):
         xs = [r[ax] for r in rows if ax in r]
         if not xs:
@@ -372,8 +376,9 @@ def summarize_drives(rows) -> None:
         i2 = sum(x[0][1] for x in xs) / n
         gap = sum(x[1] for x in xs) / n
         stuck = sum(x[2] == 'stuck' for x in xs) / n
-        print(f'  drives {ax.upper()}: mean motor currents {i1:+.2f} / {i2:+.2f} A, both gears '
-              f'in the gap {100 * gap:.1f} % of the time, friction stuck {100 * stuck:.1f} %')
+        print(f'  drives {ax.upper()} (after acquisition): mean motor currents {i1:+.2f} / '
+              f'{i2:+.2f} A, both gears in the gap {100 * gap:.1f} % of the time, friction '
+              f'stuck {100 * stuck:.1f} %')
     if not rows:
         print('  drives: linear (no /drive_state)')
 
