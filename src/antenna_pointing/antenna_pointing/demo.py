@@ -314,9 +314,10 @@ def main(argv=None) -> int:
         rfs = list(rf_rows)
     ok = summarize(data, diag, codes, args.out, interrupted)
     summarize_beam(beams, rfs, offsets, diag)
+    settle_s = min(10.0, 0.5 * args.duration)      # as the servo summary's "after acquisition"
     with lock:
-        drives = [r for t, r in drive_rows if t_track is not None and t >= t_track]
-    summarize_drives(drives, settle_s=min(10.0, 0.5 * args.duration))
+        drives = [r for t, r in drive_rows if t_track is not None and t >= t_track + settle_s]
+    summarize_drives(drives)
     tlc = diag.get('tlc_lookup', {})
     print(f'  target: {TARGET["name"]} (celestial J2000 RA {TARGET["ra_deg"]:g}, Dec '
           f'{TARGET["dec_deg"]:g} deg, DSS-14 site); TLC table {tlc.get("table_file", "-")}: '
@@ -361,12 +362,10 @@ def summarize_beam(beams, rfs, offsets, diag) -> None:
                                      if k in ('mean_speed_m_s', 'gust_model', 'direction_deg')))
 
 
-def summarize_drives(rows, settle_s: float = 10.0, rate_hz: float = 50.0) -> None:
-    """The two-motor drives (/drive_state, one sample per servo tick from tracking on, the
-    first ``settle_s`` left out as in the servo summary: the bias winds the motors up against
-    each other at start): mean motor currents (the torque bias shows as two different means),
-    time with both gears in the backlash gap, time the friction held."""
-    rows = rows[int(settle_s * rate_hz):] or rows
+def summarize_drives(rows) -> None:
+    """The two-motor drives (/drive_state samples after acquisition: at start the bias winds the
+    motors up against each other): mean motor currents (the torque bias shows as two different
+    means), time with both gears in the backlash gap, time the friction held."""
     for ax in ('az', 'el'):
         xs = [r[ax] for r in rows if ax in r]
         if not xs:

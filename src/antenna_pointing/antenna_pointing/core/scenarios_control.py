@@ -208,7 +208,7 @@ def fig9_4_pi_lqg_hinf() -> dict:
     # ki >= d/98, eq 7.10 then needs kp >= 2 sqrt(ki), and the bandwidth rises with kp.
     ki_book = 1000.0 * DIST_STEP_DEG_S / 98.0
     metrics["pi_min_ki_for_book_iae"] = ki_book
-    kp_book = 2.0 * math.sqrt(ki_book) * (1.0 + 1e-9)
+    kp_book = 2.0 * math.sqrt(ki_book) * (1.0 + 1e-9)     # at the eq 7.10 limit, just inside
     metrics["pi_min_bandwidth_hz_for_book_iae"] = bandwidth_hz(pi_closed_loop(
         plant_d, kp_book, ki_book, SERVO_DT_S))
     c = PIAxisController(SERVO_DT_S, kp=kp_book, ki=ki_book, antiwindup=False, **_NO_LIMITS)
@@ -231,7 +231,7 @@ def fig9_4_pi_lqg_hinf() -> dict:
              "integrator cancels the step, ki * integral(e) = d), so IAE 98 needs ki >= 0.102, "
              "eq 7.10 (ki <= kp^2/4) then kp >= 0.64, and that loop's bandwidth is "
              "pi_min_bandwidth_hz_for_book_iae = 0.128 Hz, not 0.09 (its IAE over the 20-s "
-             "window: pi_disturbance_step_iae_at_min_bandwidth ~ 99); the kp 0.6 PI here sits "
+             "window: pi_disturbance_step_iae_at_min_bandwidth ~ 97); the kp 0.6 PI here sits "
              "between (0.12 Hz, IAE 109).")
     return {"metrics": metrics, "book": book, "notes": notes, "series": series}
 

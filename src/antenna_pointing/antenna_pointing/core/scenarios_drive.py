@@ -23,8 +23,6 @@ from .controller import PositionController
 from .plant import PlantConfig, VelocityLoopPlant
 from .scenarios import SERVICE_PI, SERVO_DT_S, Scenario, _series
 
-DEG = np.pi / 180.0
-
 __all__ = ["SCENARIOS", "GBT_LIKE", "track_low_rate", "square_wave_test"]
 
 #: "GBT-like" plant of fig11_17 (see its notes): the 34-m model with the friction raised.
@@ -194,7 +192,7 @@ def fig11_24_torque_bias() -> dict:
     drv = models.DSN34M_DRIVE
     metrics["gap_at_axis_mdeg"] = 1e3 * cfg.backlash_gap_deg / drv.n_pinion
     metrics["largest_gap_closed_by_15pct_bias_deg"] = float(
-        0.15 * cfg.max_motor_torque_nm * drv.N / (2.0 * drv.kg) / DEG)
+        0.15 * cfg.max_motor_torque_nm * drv.N / (2.0 * drv.kg) / models.DEG)
     metrics["bias_opposite_mean_torques_15pct"] = bool(
         metrics["mean_motor_current_a_15pct"][0] > 0 > metrics["mean_motor_current_a_15pct"][1])
     # "less chaotic with the bias": the backlash-induced roughness halved (see the notes)
