@@ -1,0 +1,34 @@
+"""`make demo` pieces that need no ROS: the node arguments and the drive summary."""
+from __future__ import annotations
+
+from antenna_pointing import demo
+
+
+def _args(extra, node):
+    a = extra[node]
+    return {a[i + 1].split(':=')[0]: a[i + 1].split(':=')[1] for i in range(0, len(a), 2)
+            if a[i] == '-p'}
+
+
+def test_demo_loop_has_the_drives_unless_linear(tmp_path):
+    on = _args(demo.demo_overrides(tmp_path, lockstep=True, drive_effects=True),
+               'velocity_loop_plant')
+    for k, v in demo.DRIVE_EFFECTS.items():
+        assert on[k] == str(v)
+    assert on['friction_location'] == 'motors' and on['drive_axes'] == 'both'
+    off = _args(demo.demo_overrides(tmp_path, lockstep=True, drive_effects=False),
+                'velocity_loop_plant')
+    assert not set(demo.DRIVE_EFFECTS) & set(off)
+    assert off['track_enabled'] == 'true'
+
+
+def test_drive_summary(capsys):
+    rows = [{'az': ((1.2, 0.2), False, 'moving'), 'el': ((1.0, 0.0), False, 'stuck')},
+            {'az': ((1.0, 0.4), True, 'stuck'), 'el': ((1.0, 0.2), False, 'stuck')}]
+    demo.summarize_drives(rows)
+    out = capsys.readouterr().out.splitlines()
+    assert out[0] == ('  drives AZ (after acquisition): mean motor currents +1.10 / +0.30 A, '
+                      'both gears in the gap 50.0 % of the time, friction stuck 50.0 %')
+    assert out[1].startswith('  drives EL') and 'stuck 100.0 %' in out[1]
+    demo.summarize_drives([])
+    assert 'linear' in capsys.readouterr().out
