@@ -13,9 +13,9 @@ def _args(extra, node):
 def test_demo_loop_has_the_drives_unless_linear(tmp_path):
     on = _args(demo.demo_overrides(tmp_path, lockstep=True, drive_effects=True),
                'velocity_loop_plant')
-    for k, v in demo.DRIVE_EFFECTS.items():
-        assert on[k] == str(v)
+    assert on['friction_enabled'] == on['backlash_enabled'] == 'true'       # ROS booleans
     assert on['friction_location'] == 'motors' and on['drive_axes'] == 'both'
+    assert float(on['torque_bias_pct']) == 15.0
     off = _args(demo.demo_overrides(tmp_path, lockstep=True, drive_effects=False),
                 'velocity_loop_plant')
     assert not set(demo.DRIVE_EFFECTS) & set(off)

@@ -37,6 +37,8 @@ import threading
 import time
 from pathlib import Path
 
+from antenna_pointing.demo import DRIVE_EFFECTS
+
 NODES = ('velocity_loop_plant', 'position_controller', 'trajectory_predict', 'wind_disturbance',
          'rf_sensor', 'tlc_lookup')
 SHORT = {'velocity_loop_plant': 'plant', 'position_controller': 'controller',
@@ -584,13 +586,12 @@ def gc_text(lp: dict) -> str:
 
 
 #: Plant configurations of :func:`plant_costs`: linear; the azimuth two-motor drive with friction
-#: at the drive point, backlash and 15 % bias; both axes as in `make demo` (friction in the
-#: gearboxes, demo.DRIVE_EFFECTS).
+#: at the drive point, backlash and 15 % bias; both axes as in `make demo` (demo.DRIVE_EFFECTS:
+#: friction in the gearboxes).
 PLANT_CASES = {
     'linear': {},
     'az_drive_point': dict(friction_enabled=True, backlash_enabled=True, torque_bias_pct=15.0),
-    'both_motors_demo': dict(drive_axes='both', friction_enabled=True, friction_location='motors',
-                             backlash_enabled=True, torque_bias_pct=15.0),
+    'both_motors_demo': dict(DRIVE_EFFECTS),
 }
 
 

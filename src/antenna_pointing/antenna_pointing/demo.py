@@ -65,9 +65,8 @@ def target_start(epoch) -> tuple[float, float]:
 #: The demo's drive nonlinearities (Ch. 11.2-11.3) on both axes: the 34-m friction of the
 #: square-wave test (+-1 A per motor, Fig. 11.22) in the gearboxes (Fig. 11.21d), backlash at each
 #: gearbox and the 15 % torque bias that keeps one motor engaged (Fig. 11.24).
-DRIVE_EFFECTS = {'drive_axes': 'both', 'friction_enabled': 'true',
-                 'friction_location': 'motors', 'backlash_enabled': 'true',
-                 'torque_bias_pct': 15.0}
+DRIVE_EFFECTS = {'drive_axes': 'both', 'friction_enabled': True, 'friction_location': 'motors',
+                 'backlash_enabled': True, 'torque_bias_pct': 15.0}
 
 
 def demo_overrides(out: Path, lockstep: bool, station_scheduling: bool = True,
@@ -82,7 +81,9 @@ def demo_overrides(out: Path, lockstep: bool, station_scheduling: bool = True,
              else dt.datetime.utcnow() + dt.timedelta(seconds=10.0))
     az, el = target_start(epoch)
     table = build_tlc_table(out / 'tlc_table.csv')
-    p = lambda **kw: [x for k, v in kw.items() for x in ('-p', f'{k}:={v}')]  # noqa: E731
+    def p(**kw):
+        return [x for k, v in kw.items()
+                for x in ('-p', f'{k}:={str(v).lower() if isinstance(v, bool) else v}')]
     extra = {
         'velocity_loop_plant': p(track_enabled='true', initial_az_deg=f'{az:.6f}',
                                  initial_el_deg=f'{el:.6f}',
