@@ -47,10 +47,11 @@ demo: install
 	$(ISOLATED) $(PY) -m antenna_pointing.demo --duration $(DURATION) $(if $(filter 1 true yes,$(LOCKSTEP)),--lockstep) $(DEMO_ARGS)
 
 # Core, scenario and CLI tests on both cores; then the integration tests (node processes talking
-# over DDS, timing-sensitive) one at a time.
+# over DDS) two at a time, each loop in a ROS domain of its own, the servo pair of a real-time
+# loop under SCHED_FIFO where permitted (test/ros_harness.py).
 test: install
 	$(ISOLATED) $(PY) -m pytest -q -m "not integration" -n 2 --dist loadfile $(PYTEST_ARGS)
-	$(ISOLATED) $(PY) -m pytest -q -m integration --durations=8 $(PYTEST_ARGS)
+	$(ISOLATED) $(PY) -m pytest -q -m integration -n 2 --dist loadgroup --durations=8 $(PYTEST_ARGS)
 
 bench: install
 	$(ISOLATED) $(PY) -m antenna_pointing.bench $(BENCH_ARGS)

@@ -28,13 +28,27 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
+from antenna_pointing.bench import SERVO_PAIR, STATION_PRIORITY
+
 _COUNTER = itertools.count()
 _BASE = os.getpid() % 50
+#: pytest-xdist worker index (gw0, gw1, ...): each worker draws its domains from its own range
+_WORKER = int(os.environ.get('PYTEST_XDIST_WORKER', 'gw0').lstrip('gw') or 0)
 
 
 def next_domain_id() -> int:
-    """A ROS_DOMAIN_ID in 101..200, a different one for each loop of this test run."""
-    return 101 + (_BASE + next(_COUNTER)) % 100
+    """A ROS_DOMAIN_ID for the next loop of this test run: 101..200 when tests run one at a
+    time; with xdist workers, worker k draws from its own 25 ids (101 + 25 k ...), so that two
+    loops running at once never share a domain."""
+    n = next(_COUNTER)
+    if 'PYTEST_XDIST_WORKER' not in os.environ:
+        return 101 + (_BASE + n) % 100
+    return 101 + 25 * (_WORKER % 4) + (_BASE + n) % 25
+
+
+#: the servo pair runs under station scheduling (bench, demo); ANTENNA_TEST_SCHEDULING=normal
+#: runs every node of the tests at normal priority
+TEST_SCHEDULING = os.environ.get('ANTENNA_TEST_SCHEDULING', 'station')
 
 
 @dataclass
@@ -70,6 +84,9 @@ class RosLoop:
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx, domain_id=self.domain_id)
         self.node = rclpy.create_node(f'test_probe_{os.getpid()}', context=self.ctx)
+        # the SingleThreadedExecutor (not the nodes' EventsExecutor): a test creates clients and
+        # subscriptions from its own thread while this one spins, and this executor rebuilds its
+        # wait set at every turn (with the EventsExecutor a parameter answer was once lost)
         self.executor = SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)
         self._spin = threading.Thread(target=self._spin_forever, daemon=True)
@@ -86,10 +103,18 @@ class RosLoop:
     def start(self, node: str, params: dict[str, Any] | None = None,
               params_file: str | None = None, extra_args: list[str] | None = None
               ) -> subprocess.Popen:
+        params = dict(params or {})
+        if (node in SERVO_PAIR and TEST_SCHEDULING == 'station' and not params.get('lockstep')
+                and 'realtime_priority' not in params and not params_file):
+            # as a station and `make demo` run them: the servo pair SCHED_FIFO, so that another
+            # test's node start-ups (imports, a few CPU-seconds each) do not stall this loop;
+            # where SCHED_FIFO is refused the node says so and runs normally. Lock-step loops
+            # run flat out and stay at normal priority (they would starve the rest).
+            params['realtime_priority'] = STATION_PRIORITY
         cmd = [sys.executable, '-m', f'antenna_pointing.nodes.{node}', '--ros-args']
         if params_file:
             cmd += ['--params-file', str(params_file)]
-        for k, v in (params or {}).items():
+        for k, v in params.items():
             if isinstance(v, bool):
                 v = 'true' if v else 'false'
             cmd += ['-p', f'{k}:={v}']

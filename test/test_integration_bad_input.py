@@ -128,8 +128,8 @@ def test_encoder_loss_commands_zero_and_reports_error(ros_loop):
 def test_stalled_controller_is_no_encoder_loss(ros_loop):
     """A controller that itself stalls (SIGSTOP for 80 ms while the encoder keeps coming) wakes
     with its watchdog timer overdue and the samples waiting: it answers them and reports no
-    encoder loss and no zero-rate command (rclpy runs the overdue timer first; the watchdog
-    judges only a quarter period after waking). The test plays the encoder at 100 Hz so that
+    encoder loss and no zero-rate command (where the executor runs the overdue timer first, the
+    watchdog judges only a quarter period after waking). The test plays the encoder at 100 Hz so that
     its own hiccups stay below the 30 ms timeout."""
     import os
     import signal
@@ -153,7 +153,10 @@ def test_stalled_controller_is_no_encoder_loss(ros_loop):
         time.sleep(0.01)
     t_end = time.monotonic()          # the encoder stops here: a real loss follows
     time.sleep(1.5)
-    assert diag_value(diags, 'position_controller', 'watchdog_deferrals') not in (None, '0'), \
+    # the watchdog woke late (the stall happened and was seen); whether it then had to defer
+    # depends on the executor's order (the SingleThreadedExecutor runs the overdue timer before
+    # the waiting samples, the EventsExecutor runs them in the order they came)
+    assert diag_value(diags, 'position_controller', 'watchdog_stalls') not in (None, '0'), \
         'the stall was not seen by the watchdog'
     with diags.lock:
         errors = [t for a, t in zip(diags.msgs, diags.times) if t < t_end and any(

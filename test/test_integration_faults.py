@@ -302,6 +302,7 @@ def assert_loop_alive(fuzz_loop, what):
         ENCODER_RATE_BOUND, (m.az_rate_deg_s, m.el_rate_deg_s)
 
 
+@pytest.mark.xdist_group('fuzz_loop')   # one worker keeps the shared loop
 @settings(max_examples=40, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(case=bad_message())
@@ -322,6 +323,7 @@ def test_fuzzed_bad_input_never_crashes(fuzz_loop, case):
     assert_loop_alive(fuzz_loop, f'{topic}.{field} = {value!r}')
 
 
+@pytest.mark.xdist_group('fuzz_loop')   # one worker keeps the shared loop
 def test_fuzzed_bad_input_counted_on_diagnostics(fuzz_loop):
     """After the examples: every bad message was dropped and counted by every node that
     subscribes to it; the loop still runs."""
@@ -382,6 +384,7 @@ def bad_request(draw):
     return srv, draw(st.sampled_from(range(len(BAD_FILES) + 5)) | st.text(max_size=40))
 
 
+@pytest.mark.xdist_group('fuzz_loop')   # one worker keeps the shared loop
 @settings(max_examples=30, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(case=bad_request())
@@ -436,6 +439,7 @@ def test_fuzzed_service_requests_refused_and_counted(fuzz_loop, bad_paths, case)
     assert math.isfinite(m.az_deg) and 6.0 <= m.el_deg <= 90.0 and abs(m.az_deg) <= 720.0
 
 
+@pytest.mark.xdist_group('fuzz_loop')   # one worker keeps the shared loop
 def test_fuzzed_service_refusals_counted_on_diagnostics(fuzz_loop):
     refused = fuzz_loop['refused']
     assert sum(refused.values()) >= 10 and len(refused) == len(SERVICES), refused

@@ -46,7 +46,15 @@ def test_loop_tracks_ramp(ros_loop):
                trajectory={'profile': 'ramp', 'ramp_az_rate_deg_s': 0.02,
                            'ramp_el_rate_deg_s': -0.01})
     wait_tracking(ros_loop, servo)
-    time.sleep(6.0)            # transient of acquiring the moving ramp
+
+    def acquired():
+        # the transient of acquiring the moving ramp: the ramp starts with the trajectory node,
+        # which is up 1-3 s before the controller (tens of mdeg to acquire); acquired when a
+        # whole second of samples is within 1.5 mdeg on both axes (~6 s after tracking begins)
+        last = servo.since(time.monotonic() - 1.0)
+        return len(last) > 40 and all(abs(m.az.servo_error_mdeg) < 1.5 and
+                                      abs(m.el.servo_error_mdeg) < 1.5 for m in last)
+    assert wait_until(acquired, 30.0), 'ramp not acquired in 30 s'
     t0 = time.monotonic()
     time.sleep(4.0)
     window = servo.since(t0)

@@ -60,9 +60,13 @@ def test_rf_closed_loop_conscan_then_monopulse_and_bad_params(ros_loop):
         'rf_sensor not running:\n' + ros_loop.log('rf_sensor')[-3000:])
     cmd = cmds.last()
     now = lambda: sim_s(enc.last())                     # noqa: E731  (sim time)
-    t_start = now()
+    # from the first sample on record (recorded since before the nodes started): lock-step runs
+    # faster than real time, so "now" may already be seconds into the scan
+    with enc.lock:
+        t_start = sim_s(enc.msgs[0])
     first = true_errors(stamped_between(enc, t_start, t_start + 1.0), cmd)
-    assert math.hypot(first[0][1], first[0][2]) > 4.0        # initially 5 mdeg off target
+    assert math.hypot(first[0][1], first[0][2]) > 4.0, (   # initially 5 mdeg off target
+        f'first sample at sim {t_start:.2f} s, already {first[0][1:]} mdeg off')
     t0 = t_start + 2.0 * PERIOD + 1.0
     assert wait_until(lambda: now() >= t0 + PERIOD + 1.0, 120.0)
     centre, peak = window_stats(true_errors(stamped_between(enc, t0, t0 + PERIOD + 1.0), cmd),

@@ -49,6 +49,8 @@ SCHED_PROBE = textwrap.dedent('''
     threading.Thread(target=stop.wait, daemon=True).start()      # a thread started before
     s = ThreadScheduling(FakeNode(), {'realtime_priority': int(os.environ['PRIO']),
                                       'nice': int(os.environ['NICE'])})
+    built = (os.sched_getscheduler(0), os.getpriority(os.PRIO_PROCESS, 0))   # node being built
+    s.apply()                                                    # run_node, once it is built
     threading.Thread(target=stop.wait, daemon=True).start()      # ... and one after
     s.refresh()                                                  # (the diagnostics tick)
     tids = [int(t) for t in os.listdir('/proc/self/task')]
@@ -57,6 +59,7 @@ SCHED_PROBE = textwrap.dedent('''
         os._exit(10 + os.sched_getscheduler(0))
     child = os.waitpid(pid, 0)[1] >> 8
     print(json.dumps({'status': s.status, 'n': len(tids), 'child_policy': child - 10,
+                      'while_built': built,
                       'policy': [os.sched_getscheduler(t) for t in tids],
                       'nice': [os.getpriority(os.PRIO_PROCESS, t) for t in tids]}))
     stop.set()
@@ -77,6 +80,7 @@ def test_nice_applies_to_every_thread_including_later_ones():
     assert r['n'] >= 3
     assert r['status'] == f'nice 4, {r["n"]} threads'
     assert r['nice'] == [4] * r['n']
+    assert r['while_built'][1] == 0              # applied once built (run_node), not before
 
 
 def test_realtime_priority_every_thread_fifo_children_normal_or_reported():
@@ -85,6 +89,7 @@ def test_realtime_priority_every_thread_fifo_children_normal_or_reported():
         assert r['status'] == f'SCHED_FIFO 7, {r["n"]} threads'
         assert all(p & ~os.SCHED_RESET_ON_FORK == os.SCHED_FIFO for p in r['policy'])
         assert r['child_policy'] == os.SCHED_OTHER            # the design worker: normal
+        assert r['while_built'][0] == os.SCHED_OTHER          # building the node: normal
     else:                                                      # no privilege: said, not applied
         assert r['status'].startswith('normal (refused: PermissionError')
         assert set(r['policy']) == {os.SCHED_OTHER}

@@ -55,6 +55,12 @@ def _percentiles(xs):
             'n': len(xs)}
 
 
+def make_executor(context=None):
+    """The nodes' executor (`nodes.common.make_executor`), imported only where ROS is used."""
+    from antenna_pointing.nodes.common import make_executor as _make
+    return _make(context)
+
+
 # -- echo floor ----------------------------------------------------------------------------
 def echo_server() -> int:
     import rclpy
@@ -69,8 +75,10 @@ def echo_server() -> int:
         out.encoder_stamp = m.header.stamp
         pub.publish(out)
     node.create_subscription(EncoderState, 'bench_ping', cb, 10)
+    ex = make_executor()             # the nodes' executor: the floor is theirs
+    ex.add_node(node)
     try:
-        rclpy.spin(node)
+        ex.spin()
     except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
         pass
     rclpy.try_shutdown()
@@ -93,6 +101,8 @@ def echo_client(rate_hz: float, duration_s: float) -> int:
         state['answered'].add(sent)
 
     node.create_subscription(VelocityCommand, 'bench_pong', on_pong, 10)
+    ex = make_executor()
+    ex.add_node(node)
     sent_stamps = []
 
     def tick():
@@ -107,15 +117,15 @@ def echo_client(rate_hz: float, duration_s: float) -> int:
     # wait for the server
     t0 = time.monotonic()
     while pub.get_subscription_count() == 0 and time.monotonic() - t0 < 20:
-        rclpy.spin_once(node, timeout_sec=0.05)
+        ex.spin_once(timeout_sec=0.05)
     time.sleep(0.5)
     node.create_timer(1.0 / rate_hz, tick)
     end = time.monotonic() + duration_s
     while time.monotonic() < end:
-        rclpy.spin_once(node, timeout_sec=0.01)
+        ex.spin_once(timeout_sec=0.01)
     t_end = time.monotonic() + 0.5
     while time.monotonic() < t_end:
-        rclpy.spin_once(node, timeout_sec=0.01)
+        ex.spin_once(timeout_sec=0.01)
     missed = sum(1 for s in sent_stamps[:-1] if s not in state['answered'])
     print(json.dumps({'latency': _percentiles(lat), 'jitter': _percentiles(jitter),
                       'sent': len(sent_stamps), 'missed': missed}))
@@ -350,8 +360,7 @@ def run_loop(rate_hz: float, duration_s: float, env, log_dir: Path,
     node.create_subscription(DiagnosticArray, '/diagnostics', lambda a: diag.update(
         {s.name: {kv.key: kv.value for kv in s.values} for s in a.status}), 50)
     node.create_subscription(ServoState, '/servo_state', lambda m: modes.append(m.mode), 100)
-    from rclpy.executors import SingleThreadedExecutor
-    ex = SingleThreadedExecutor(context=ctx)
+    ex = make_executor(context=ctx)
     ex.add_node(node)
     stop = threading.Event()
     th = threading.Thread(target=lambda: [ex.spin_once(timeout_sec=0.05)
@@ -424,7 +433,6 @@ def run_lockstep(sim_s: float, env, log_dir: Path, rate_hz: float = 50.0) -> dic
     """The six-node loop in lock-step for `sim_s` sim seconds: sim s per wall s, round trip."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
-    from rclpy.executors import SingleThreadedExecutor
     args = node_args(rate_hz, lockstep=True, scheduling='normal')   # every node is in the chain
     procs = start_nodes(args, env, log_dir, 'lockstep', order=NODES[1:])
     time.sleep(8.0)                          # the nodes up before the clock starts
@@ -435,7 +443,7 @@ def run_lockstep(sim_s: float, env, log_dir: Path, rate_hz: float = 50.0) -> dic
     diag = {}
     node.create_subscription(DiagnosticArray, '/diagnostics', lambda a: diag.update(
         {s.name: {kv.key: kv.value for kv in s.values} for s in a.status}), 50)
-    ex = SingleThreadedExecutor(context=ctx)
+    ex = make_executor(context=ctx)
     ex.add_node(node)
     t0 = time.monotonic()
     while time.monotonic() - t0 < 30.0 * sim_s:

@@ -173,7 +173,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
+    from antenna_pointing.nodes.common import make_executor
     from antenna_interfaces.msg import (DriveState, EncoderState, PointingCommand, RfBeamError,
                                         ServoState)
     from diagnostic_msgs.msg import DiagnosticArray
@@ -253,7 +253,7 @@ def main(argv=None) -> int:
             recorder = Recorder(node, args.out / 'demo.mcap')
         except Exception as exc:   # recording is a convenience, never a failure of the loop
             print(f'(not recording: {exc})')
-    ex = SingleThreadedExecutor()
+    ex = make_executor()
     ex.add_node(node)
     spin = threading.Thread(target=lambda: _spin(ex), daemon=True)
     spin.start()

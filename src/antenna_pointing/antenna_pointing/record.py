@@ -264,7 +264,7 @@ def main(argv=None) -> int:
         return 2
 
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
+    from antenna_pointing.nodes.common import make_executor
     from rclpy.signals import SignalHandlerOptions
 
     stop = threading.Event()
@@ -281,7 +281,7 @@ def main(argv=None) -> int:
         rclpy.try_shutdown()
         return 2
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    ex = SingleThreadedExecutor()
+    ex = make_executor()
     ex.add_node(node)
     print(f'recording {", ".join(topics)} to {args.file}'
           + (f' for {args.duration:g} s' if args.duration else ' (Ctrl-C to stop)'), flush=True)

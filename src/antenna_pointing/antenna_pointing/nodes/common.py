@@ -8,6 +8,7 @@ applies queued changes at its next tick, so a change never lands in the middle o
 from __future__ import annotations
 
 import math
+import os
 import sys
 import threading
 import time
@@ -324,10 +325,11 @@ class LatencyStats:
 def take_pending(subscription, callback: Callable[[Any], None], limit: int = 16) -> int:
     """Run `callback` on the messages already waiting in `subscription`'s queue; their count.
 
-    rclpy's executor runs every ready timer of a node before its ready subscriptions
-    (`Executor._wait_for_ready_callbacks`), so a servo tick that wakes late (the process or the
-    machine stalled) would step with the previous command while the answer it waits for is
-    already in the queue. A tick takes them first, the way a drive samples its latest command.
+    rclpy's SingleThreadedExecutor runs every ready timer of a node before its ready
+    subscriptions (`Executor._wait_for_ready_callbacks`), and the EventsExecutor runs events in
+    the order they came, an overdue timer's among them; either way a servo tick that wakes late
+    (the process or the machine stalled) could step with the previous command while the answer it
+    waits for is already in the queue. A tick takes them first, the way a drive samples its latest command.
     This is what the executor's own take does (`handle.take_message`)."""
     from rclpy.exceptions import InvalidHandle
     n = 0
@@ -373,6 +375,12 @@ class ThreadScheduling:
     Linux schedules threads, not processes, and the DDS middleware starts its own threads (some
     after discovery): `refresh()` (called with each diagnostics publication) applies the policy
     to threads that appeared since. SCHED_RESET_ON_FORK keeps child processes out of SCHED_FIFO.
+
+    The policy is applied by `apply()` once the node is built (`run_node` calls it before the
+    first spin; else the first `refresh()` does): building a node (models, discretization, a
+    design worker's start) is seconds of computation, which under SCHED_FIFO would keep every
+    other thread of equal or lower priority off that CPU meanwhile, another loop's servo threads
+    included.
     """
 
     def __init__(self, node: Node, values: dict):
@@ -381,6 +389,13 @@ class ThreadScheduling:
         self._logger = node.get_logger()
         self._done: set[int] = set()
         self.error: str | None = None
+        self.applied = False
+
+    def apply(self) -> None:
+        """Apply the policy to every thread now (once; later threads by `refresh()`)."""
+        if self.applied:
+            return
+        self.applied = True
         self.refresh()
         if self.error:
             self._logger.warning(f'scheduling not applied ({self.error}): normal scheduling')
@@ -398,6 +413,9 @@ class ThreadScheduling:
         return 'normal'
 
     def refresh(self) -> None:
+        if not self.applied:
+            self.apply()
+            return
         if self.error or not (self.priority or self.nice):
             return
         import os
@@ -557,18 +575,45 @@ class GcPauses:
 GC_PAUSES = GcPauses()
 
 
+#: Environment variable choosing the executor of every node and tool: ``events`` (default where
+#: this rclpy has it) or ``single``.
+EXECUTOR_ENV = 'ANTENNA_POINTING_EXECUTOR'
+
+
+def make_executor(context=None):
+    """The executor a node of this suite spins on: rclpy's EventsExecutor where this rclpy has
+    it (``rclpy.experimental``, Jazzy 7.1.4 and newer), else the SingleThreadedExecutor.
+
+    The events executor dispatches from C++: a 50 Hz node costs about a third of the CPU of the
+    SingleThreadedExecutor, which rebuilds its wait set in Python at every wake-up (measured:
+    plant 19 -> 7 %, controller 26 -> 9 %, trajectory 15 -> 5 % of a core; BENCHMARKS.md).
+    ``ANTENNA_POINTING_EXECUTOR=single`` selects the SingleThreadedExecutor."""
+    choice = os.environ.get(EXECUTOR_ENV, 'events').strip().lower()
+    if choice not in ('events', 'single'):
+        raise ValueError(f'{EXECUTOR_ENV}={choice!r}: use events or single')
+    if choice == 'events':
+        try:
+            from rclpy.experimental import EventsExecutor
+        except ImportError:       # an rclpy older than 7.1.4
+            pass
+        else:
+            return EventsExecutor(context=context)
+    from rclpy.executors import SingleThreadedExecutor
+    return SingleThreadedExecutor(context=context)
+
+
 def run_node(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
     """Spin a node until SIGINT/SIGTERM; a bad parameter file ends it with a clear message, code 2.
 
     rclpy's own signal handler shuts the context down from inside the signal, which can land in
     the middle of a message take; here the signal only sets a flag, the executor finishes its
     current callback, and the node is destroyed and the context shut down in order.
+    The executors are `make_executor()`'s (rclpy's EventsExecutor where it exists).
     A node with a ``servo_node`` attribute has its servo entities there: that node is spun in
     the main thread, the node itself (parameters) by a second single-threaded executor in a
     background thread, so a slow parameter callback never delays a servo callback.
     """
     import signal
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
     args = sys.argv if args is None else args
     try:
@@ -583,7 +628,12 @@ def run_node(node_factory: Callable[[], Node], args: list[str] | None = None) ->
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     node = None
-    executor = SingleThreadedExecutor()
+    try:
+        executor = make_executor()
+    except ValueError as exc:
+        print(f'error: cannot start: {exc}', file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
     side_executor = None
     side_thread = None
     try:
@@ -591,10 +641,13 @@ def run_node(node_factory: Callable[[], Node], args: list[str] | None = None) ->
         # node's ticks (it tripped the controller's 30 ms encoder watchdog after a restart)
         freeze_startup_objects()
         node = node_factory()
+        sched = getattr(node, 'scheduling', None)
+        if sched is not None:
+            sched.apply()        # built at normal priority: now the servo phase's policy
         servo = getattr(node, 'servo_node', None)
         if servo is not None:
             executor.add_node(servo)
-            side_executor = SingleThreadedExecutor()
+            side_executor = make_executor()
             side_executor.add_node(node)
 
             def spin_side():

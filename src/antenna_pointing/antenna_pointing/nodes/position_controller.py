@@ -241,6 +241,7 @@ class PositionControllerNode(Node):
         self.watchdog_s: float | None = None   # when the encoder watchdog last ran
         self.watchdog_defer_until_s = -1.0
         self.watchdog_deferrals = 0
+        self.watchdog_stalls = 0     # the watchdog woke more than two of its periods late
         self.zero_sent_s = -1.0
         self.initialized = False     # controller state taken from the encoder
         self.encoder_lost = False    # zero rate commanded while the encoder was missing
@@ -574,6 +575,7 @@ class PositionControllerNode(Node):
         asleep = (self.watchdog_s is not None and not self.lockstep
                   and now_s - self.watchdog_s > 0.5 * self.dt_s)   # two watchdog periods
         self.watchdog_s = now_s
+        self.watchdog_stalls += asleep
         if now_s - self.enc_rx_s > timeout and not self.lockstep:
             # A watchdog that was itself asleep (the process or the machine stalled) cannot tell
             # a lost encoder from samples not yet delivered: it judges a quarter period after
@@ -619,6 +621,7 @@ class PositionControllerNode(Node):
         st = DiagnosticState(level, msg, {'mode': self.mode, 'ticks': self.ticks,
                                           'encoder_losses': self.encoder_losses,
                                           'watchdog_deferrals': self.watchdog_deferrals,
+                                          'watchdog_stalls': self.watchdog_stalls,
                                           'encoder_loss_detected_after_ms':
                                               f'{1e3 * self.loss_detected_after_s:.1f}',
                                           'controller_type': self.bank.kind,
