@@ -75,11 +75,12 @@ def echo_server() -> int:
         out.encoder_stamp = m.header.stamp
         pub.publish(out)
     node.create_subscription(EncoderState, 'bench_ping', cb, 10)
+    from antenna_pointing.nodes.common import spin_until
     ex = make_executor()             # the nodes' executor: the floor is theirs
     ex.add_node(node)
     try:
-        ex.spin()
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        spin_until(ex)
+    except KeyboardInterrupt:
         pass
     rclpy.try_shutdown()
     return 0

@@ -384,10 +384,8 @@ def summarize_drives(rows) -> None:
 
 
 def _spin(ex):
-    try:
-        ex.spin()
-    except Exception:
-        pass
+    from antenna_pointing.nodes.common import spin_until
+    spin_until(ex)
 
 
 def summarize(data, diag, codes, out: Path, interrupted: bool) -> bool:

@@ -584,10 +584,13 @@ def make_executor(context=None):
     """The executor a node of this suite spins on: rclpy's EventsExecutor where this rclpy has
     it (``rclpy.experimental``, Jazzy 7.1.4 and newer), else the SingleThreadedExecutor.
 
-    The events executor dispatches from C++: a 50 Hz node costs about a third of the CPU of the
-    SingleThreadedExecutor, which rebuilds its wait set in Python at every wake-up (measured:
-    plant 19 -> 7 %, controller 26 -> 9 %, trajectory 15 -> 5 % of a core; BENCHMARKS.md).
-    ``ANTENNA_POINTING_EXECUTOR=single`` selects the SingleThreadedExecutor."""
+    The events executor dispatches from C++; the SingleThreadedExecutor rebuilds its wait set in
+    Python at every wake-up. `make bench`, six nodes at 50 Hz (BENCHMARKS.md): CPU of the six
+    nodes 57 -> 28 % of a core (controller 24.0 -> 9.6 %), loop latency p99 2.18 -> 1.41 ms,
+    lock-step 3.9x -> 7.5x real time; tick jitter p99 0.45 -> 1.6 ms (its timers are run from a
+    C++ timer thread through the event queue).
+    ``ANTENNA_POINTING_EXECUTOR=single`` selects the SingleThreadedExecutor. Spin it with
+    `spin_until` or `spin_once`, never `spin()` (see `spin_until`)."""
     choice = os.environ.get(EXECUTOR_ENV, 'events').strip().lower()
     if choice not in ('events', 'single'):
         raise ValueError(f'{EXECUTOR_ENV}={choice!r}: use events or single')
@@ -600,6 +603,20 @@ def make_executor(context=None):
             return EventsExecutor(context=context)
     from rclpy.executors import SingleThreadedExecutor
     return SingleThreadedExecutor(context=context)
+
+
+def spin_until(executor, stop: Callable[[], bool] = lambda: False, context=None) -> None:
+    """Spin `executor` in 0.1-s turns until `stop()` or its context is shut down.
+
+    Never `executor.spin()`: the EventsExecutor of rclpy 7.1.6 (the PyPI Jazzy wheel) busy-waits
+    in `spin()` (a whole core, measured) and does not return when the context shuts down;
+    `spin_once(timeout_sec)` waits properly."""
+    ctx = context if context is not None else rclpy.get_default_context()
+    try:
+        while not stop() and ctx.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except Exception:              # the context or executor shut down under us
+        pass
 
 
 def run_node(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
