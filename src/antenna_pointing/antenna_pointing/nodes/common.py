@@ -329,8 +329,8 @@ def take_pending(subscription, callback: Callable[[Any], None], limit: int = 16)
     subscriptions (`Executor._wait_for_ready_callbacks`), and the EventsExecutor runs events in
     the order they came, an overdue timer's among them; either way a servo tick that wakes late
     (the process or the machine stalled) could step with the previous command while the answer it
-    waits for is already in the queue. A tick takes them first, the way a drive samples its latest command.
-    This is what the executor's own take does (`handle.take_message`)."""
+    waits for is already in the queue. A tick takes them first, the way a drive samples its
+    latest command. This is what the executor's own take does (`handle.take_message`)."""
     from rclpy.exceptions import InvalidHandle
     n = 0
     try:
@@ -615,8 +615,9 @@ def spin_until(executor, stop: Callable[[], bool] = lambda: False, context=None)
     try:
         while not stop() and ctx.ok():
             executor.spin_once(timeout_sec=0.1)
-    except Exception:              # the context or executor shut down under us
-        pass
+    except Exception:
+        if ctx.ok() and not stop():
+            raise                  # a fault, not the context or executor shut down under us
 
 
 def run_node(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
@@ -627,7 +628,7 @@ def run_node(node_factory: Callable[[], Node], args: list[str] | None = None) ->
     current callback, and the node is destroyed and the context shut down in order.
     The executors are `make_executor()`'s (rclpy's EventsExecutor where it exists).
     A node with a ``servo_node`` attribute has its servo entities there: that node is spun in
-    the main thread, the node itself (parameters) by a second single-threaded executor in a
+    the main thread, the node itself (parameters) by a second executor in a
     background thread, so a slow parameter callback never delays a servo callback.
     """
     import signal
@@ -667,15 +668,12 @@ def run_node(node_factory: Callable[[], Node], args: list[str] | None = None) ->
             side_executor = make_executor()
             side_executor.add_node(node)
 
-            def spin_side():
-                while not stop.is_set() and rclpy.ok():
-                    side_executor.spin_once(timeout_sec=0.1)
-            side_thread = threading.Thread(target=spin_side, daemon=True)
+            side_thread = threading.Thread(target=spin_until, args=(side_executor, stop.is_set),
+                                           daemon=True)
             side_thread.start()
         else:
             executor.add_node(node)
-        while not stop.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
+        spin_until(executor, stop.is_set)
     except StartupError as exc:
         print(f'error: cannot start: {exc}', file=sys.stderr)
         return 2
