@@ -42,8 +42,11 @@ def test_dither_at_runtime_lowers_low_rate_tracking_error(ros_loop):
     t0 = sim_s(servo.last()) + 10.0                    # after the acquisition transient
     assert wait_until(lambda: sim_s(servo.last()) >= t0 + 7.0, 60.0)
     without = peak_error(stamped_between(servo, t0, t0 + 7.0))
+    # the plant (the clock) starts last, and lock-step runs ~7x real time: these 17 sim s can
+    # pass before this probe has discovered the plant's /drive_state (published every tick)
+    assert wait_until(lambda: drive.last() is not None, 10.0), 'no /drive_state'
     d = drive.last()
-    assert d is not None and d.az_active and not d.el_active
+    assert d.az_active and not d.el_active
     assert d.az_friction_regime in ('moving', 'stuck', 'breakaway')
     r = ros_loop.set_params('velocity_loop_plant', {'dither_enabled': True})
     assert r[0].successful, r[0].reason
