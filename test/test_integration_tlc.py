@@ -150,7 +150,10 @@ def test_plant_publishes_inclinometers_and_records(ros_loop, tmp_path):
     ros_loop.start('tlc_lookup', {'record_file': str(rec)})
     assert wait_until(lambda: len(incl) > 10 and len(enc) > 10, 20.0), \
         ros_loop.log('velocity_loop_plant')[-2000:]
-    time.sleep(2.0)
+
+    def lines():            # tlc_lookup starts (and discovers the plant) after this probe does
+        return rec.read_text().count('\n') if rec.exists() else 0
+    assert wait_until(lambda: lines() >= 15, 20.0), (lines(), ros_loop.log('tlc_lookup')[-2000:])
     r = ros_loop.set_params('tlc_lookup', {'record_file': ''})
     assert r[0].successful
     time.sleep(0.5)

@@ -151,7 +151,9 @@ class TlcLookupNode(Node):
     # -- recording --------------------------------------------------------------------------
     def _open_record(self, path: str) -> str | None:
         try:
-            self.record = open(path, 'w', newline='')
+            # line-buffered: each row is on disk as it comes (10 Hz), so a recording survives a
+            # crash of the node and can be watched while it grows
+            self.record = open(path, 'w', newline='', buffering=1)
         except OSError as exc:
             return f'cannot open record_file {path}: {exc.strerror or exc}'
         self.record.write('# inclinometer slew recording (Gawronski Ch. 13.2) by tlc_lookup: '
