@@ -61,6 +61,12 @@ def make_executor(context=None):
     return _make(context)
 
 
+def spin_until(executor, stop=lambda: False, context=None) -> None:
+    """`nodes.common.spin_until`, imported only where ROS is used."""
+    from antenna_pointing.nodes.common import spin_until as _spin
+    _spin(executor, stop, context)
+
+
 # -- echo floor ----------------------------------------------------------------------------
 def echo_server() -> int:
     import rclpy
@@ -75,7 +81,6 @@ def echo_server() -> int:
         out.encoder_stamp = m.header.stamp
         pub.publish(out)
     node.create_subscription(EncoderState, 'bench_ping', cb, 10)
-    from antenna_pointing.nodes.common import spin_until
     ex = make_executor()             # the nodes' executor: the floor is theirs
     ex.add_node(node)
     try:
@@ -364,9 +369,7 @@ def run_loop(rate_hz: float, duration_s: float, env, log_dir: Path,
     ex = make_executor(context=ctx)
     ex.add_node(node)
     stop = threading.Event()
-    th = threading.Thread(target=lambda: [ex.spin_once(timeout_sec=0.05)
-                                          for _ in iter(lambda: stop.is_set(), True)],
-                          daemon=True)
+    th = threading.Thread(target=spin_until, args=(ex, stop.is_set, ctx), daemon=True)
     th.start()
     t0 = time.monotonic()
     while not (modes and modes[-1] == 'TRACK') and time.monotonic() - t0 < 60:

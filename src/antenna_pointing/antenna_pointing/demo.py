@@ -173,7 +173,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     import rclpy
-    from antenna_pointing.nodes.common import make_executor
+    from antenna_pointing.nodes.common import make_executor, spin_until
     from antenna_interfaces.msg import (DriveState, EncoderState, PointingCommand, RfBeamError,
                                         ServoState)
     from diagnostic_msgs.msg import DiagnosticArray
@@ -255,7 +255,7 @@ def main(argv=None) -> int:
             print(f'(not recording: {exc})')
     ex = make_executor()
     ex.add_node(node)
-    spin = threading.Thread(target=lambda: _spin(ex), daemon=True)
+    spin = threading.Thread(target=spin_until, args=(ex,), daemon=True)
     spin.start()
 
     extra = demo_overrides(args.out, args.lockstep, not args.normal_scheduling,
@@ -381,11 +381,6 @@ def summarize_drives(rows) -> None:
               f'stuck {100 * stuck:.1f} %')
     if not rows:
         print('  drives: linear (no /drive_state)')
-
-
-def _spin(ex):
-    from antenna_pointing.nodes.common import spin_until
-    spin_until(ex)
 
 
 def summarize(data, diag, codes, out: Path, interrupted: bool) -> bool:
