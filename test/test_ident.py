@@ -145,3 +145,39 @@ def test_cli_simulate_and_identify(tmp_path, capsys):
     bad.write_text("# rate_hz=30\nt_s,u_deg_s,y_deg\n0,0,0\n")
     assert ident_cli.main(["identify", str(bad)]) == 2
     assert "too short" in capsys.readouterr().err
+
+
+class _NoRosNode:
+    """Stands in for an rclpy node: the Recorder only subscribes through it."""
+
+    def create_subscription(self, *args, **kwargs):
+        return None
+
+    def destroy_subscription(self, sub):
+        pass
+
+
+def _servo_mcap(path, ticks):
+    from antenna_interfaces.msg import ServoState
+    from antenna_pointing.record import Recorder
+    rec = Recorder(_NoRosNode(), path, ['/servo_state'])
+    for k in ticks:
+        m = ServoState()
+        m.mode, m.ticks = "IDENT", k
+        m.header.stamp.sec, m.header.stamp.nanosec = k // 50, (k % 50) * 20_000_000
+        m.el.velocity_command_deg_s = 0.01 * math.sin(k)
+        rec.write('/servo_state', m, t_ns=k * 20_000_000)
+    rec.close()
+    return path
+
+
+def test_mcap_with_dropped_ticks_is_refused_with_where(tmp_path):
+    from antenna_pointing.ident_cli import recording_from_mcap
+    ok = recording_from_mcap(_servo_mcap(tmp_path / "ok.mcap", range(1, 101)))
+    assert len(ok.t) == 100 and ok.rate_hz == pytest.approx(50.0)
+    ticks = [k for k in range(1, 101) if not (40 <= k < 47 or k == 80)]
+    with pytest.raises(ValueError, match=r"8 servo ticks missing .* 2 gap\(s\), the longest 7 "
+                                         r"ticks after tick 39"):
+        recording_from_mcap(_servo_mcap(tmp_path / "gaps.mcap", ticks))
+    with pytest.raises(ValueError, match="out of order or repeated"):
+        recording_from_mcap(_servo_mcap(tmp_path / "rep.mcap", [1, 2, 3, 3, 4]))

@@ -153,10 +153,16 @@ def recording_from_mcap(path, axis: str | None = None):
         raise ValueError(f"{path}: no white-noise test in the recording (no /servo_state in "
                          "mode IDENT: set position_controller ident_mode while recording)")
     ticks = np.asarray(ticks)
-    gaps = int(np.sum(np.diff(ticks) - 1))
-    if gaps or np.any(np.diff(ticks) < 1):
-        raise ValueError(f"{path}: {gaps} servo ticks missing from the test (dropped "
-                         "messages): the spectra need every sample")
+    steps = np.diff(ticks)
+    if np.any(steps < 1):
+        raise ValueError(f"{path}: servo ticks out of order or repeated in the test (two "
+                         "controllers on /servo_state?)")
+    gaps = int(np.sum(steps - 1))
+    if gaps:
+        k = int(np.argmax(steps))
+        raise ValueError(f"{path}: {gaps} servo ticks missing from the test (dropped messages: "
+                         f"{int(np.sum(steps > 1))} gap(s), the longest {int(steps[k]) - 1} "
+                         f"ticks after tick {int(ticks[k])}): the spectra need every sample")
     dt = float(np.median(np.diff(stamps)))
     dt = round(dt, 4) if dt > 0 else dt
     if not dt > 0:

@@ -176,7 +176,7 @@ class Recorder:
     works. close() writes the MCAP summary and returns the per-topic message counts.
     """
 
-    def __init__(self, node, path, topics=None, qos_depth: int = 200):
+    def __init__(self, node, path, topics=None, qos_depth: int = 1000):
         from mcap.writer import Writer
         from rclpy.qos import QoSProfile, ReliabilityPolicy
         if topics is None:

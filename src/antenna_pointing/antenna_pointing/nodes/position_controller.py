@@ -85,6 +85,10 @@ CONTROLLER_PARAMS = [
     ParamSpec('ki_guard', True, 'Reject ki above the critical integral gain 0.25 kp^2 (eq 7.10).'),
 ]
 LOCKSTEP_INPUTS = ('pointing_command', 'rf_sensor', 'tlc_lookup')
+# /servo_state writer history, in ticks: 20 s at 50 Hz, about 3 s of lock-step at its ~7x real
+# time. A reliable KEEP_LAST writer drops the oldest unacknowledged sample when it is full, so
+# this is how long a recorder may stall without losing a tick of a white-noise test (Ch. 3).
+SERVO_STATE_DEPTH = 1000
 NODE_PARAMS = [
     LOCKSTEP_PARAM,
     lockstep_wait_param('pointing_command', 'pointing_command; correction sources rf_sensor, '
@@ -260,10 +264,11 @@ class PositionControllerNode(Node):
         self.servo_node = Node('_' + NODE_NAME + '_servo')
         sn = self.servo_node
         self.pub_cmd = sn.create_publisher(VelocityCommand, 'velocity_command', qos)
-        # deep history: a recorder falling behind (lock-step runs fast) still gets every tick
+        # deep history (SERVO_STATE_DEPTH ticks): a recorder falling behind (lock-step runs at
+        # several times real time) still gets every tick of a white-noise test
         self.pub_state = sn.create_publisher(ServoState, 'servo_state',
-                                             QoSProfile(depth=200, reliability=ReliabilityPolicy
-                                                        .RELIABLE))
+                                             QoSProfile(depth=SERVO_STATE_DEPTH,
+                                                        reliability=ReliabilityPolicy.RELIABLE))
         self.pub_diag = sn.create_publisher(DiagnosticArray, 'diagnostics', 10)
         sn.create_subscription(PointingCommand, 'pointing_command', self._on_command, qos)
         self.enc_sub = sn.create_subscription(EncoderState, 'encoder', self._on_encoder, qos)
