@@ -66,9 +66,9 @@ def test_nonlinear_parameters_runtime_tunable_and_validated(ros_loop):
     assert drive.last() is None                       # linear path: nothing on /drive_state
     r = ros_loop.set_params('velocity_loop_plant', {'backlash_gap_deg': -0.001})
     assert not r[0].successful and 'backlash_gap_deg' in r[0].reason
-    assert 'negative' in r[0].reason
+    assert 'Min: 0.0' in r[0].reason                 # the descriptor's range (rclpy's reason)
     r = ros_loop.set_params('velocity_loop_plant', {'friction_alpha': 0.9})
-    assert not r[0].successful and 'friction_alpha' in r[0].reason and '11.11' in r[0].reason
+    assert not r[0].successful and 'friction_alpha' in r[0].reason and 'Min: 1.0' in r[0].reason
     r = ros_loop.set_params('velocity_loop_plant', {'torque_bias_pct': 60.0})
     assert not r[0].successful and 'torque_bias' in r[0].reason
     r = ros_loop.set_params('velocity_loop_plant', {'friction_location': 'wheel'})

@@ -35,6 +35,16 @@ def test_dither_lowers_the_error(dither):
     assert m["peak_error_mdeg_without_friction"] < 0.05 * m["peak_error_mdeg_without_dither"]
 
 
+def test_controller_dither_works_only_past_the_acceleration_limit(dither):
+    """position_controller's dither (servo rate, before the plant's limiter): with the limits
+    off it lowers the error as the plant-side dither does; the 34-m 0.4 deg/s^2 limit cuts a
+    10-Hz, 0.18-deg/s dither (11 deg/s^2) to a few mdeg/s, and the error grows instead."""
+    m = dither["metrics"]
+    assert m["peak_error_mdeg_with_controller_dither_limits_off"] < \
+        0.2 * m["peak_error_mdeg_without_dither_limits_off"]
+    assert m["peak_error_mdeg_with_controller_dither"] > m["peak_error_mdeg_without_dither"]
+
+
 def test_torque_bias_current_and_gap(bias):
     m, b = bias["metrics"], bias["book"]
     assert m["steady_current_a_0pct"] == pytest.approx(b["steady_current_a_0pct"], rel=REL)

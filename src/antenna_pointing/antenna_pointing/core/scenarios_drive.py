@@ -47,14 +47,21 @@ SQUARE_FRICTION_LOCATION = "motors"
 
 
 def track_low_rate(plant_overrides: dict, duration_s: float = TRACK_DURATION_S,
-                   rate_deg_s: float = TRACK_RATE_DEG_S) -> dict[str, np.ndarray]:
+                   rate_deg_s: float = TRACK_RATE_DEG_S,
+                   controller_dither: dict | None = None) -> dict[str, np.ndarray]:
     """Closed-loop azimuth ramp at ``rate_deg_s`` (PI as in service, SERVICE_PI), 50 Hz servo.
 
+    ``controller_dither``: kwargs of :class:`core.drive.Dither` for a dither added to the AZ
+    velocity command at the servo rate, as `position_controller` does (eq 11.15; it then passes
+    the plant's rate/acceleration limiter, unlike the plant-side dither).
     Returns arrays ``t``, ``servo_error_mdeg`` (command - encoder) and ``pointing_error_mdeg``
     (command - true RF beam, the book's pointing error, Ch. 11.2) at each tick.
     """
+    from .drive import Dither
     plant = VelocityLoopPlant(PlantConfig(**plant_overrides), az_deg=0.0, el_deg=45.0)
     ctl = PositionController(SERVO_DT_S, az0_deg=0.0, el0_deg=45.0, **SERVICE_PI)
+    dither = Dither(sample_rate_hz=1.0 / SERVO_DT_S, **controller_dither) \
+        if controller_dither else None
     n = int(round(duration_s / SERVO_DT_S))
     t = np.arange(1, n + 1) * SERVO_DT_S
     e_srv, e_pnt = np.empty(n), np.empty(n)
@@ -62,6 +69,8 @@ def track_low_rate(plant_overrides: dict, duration_s: float = TRACK_DURATION_S,
     for k in range(n):
         tk = k * SERVO_DT_S
         u_az, u_el, _ = ctl.step(rate_deg_s * tk, 45.0, rate_deg_s, 0.0, s.az_deg, s.el_deg)
+        if dither is not None:
+            u_az += dither.step(tk)
         s = plant.step(u_az, u_el, SERVO_DT_S)
         cmd = rate_deg_s * t[k]
         e_srv[k] = 1e3 * (cmd - s.az_deg)
@@ -85,6 +94,11 @@ def fig11_17_dither() -> dict:
                               dither_amplitude_deg_s=DITHER_AMPLITUDE_DEG_S,
                               dither_frequency_hz=BOOK_DITHER_FREQUENCY_HZ))
     rf = track_low_rate(dict(base, friction_enabled=False))
+    cd = dict(enabled=True, amplitude_deg_s=DITHER_AMPLITUDE_DEG_S,
+              frequency_hz=DITHER_FREQUENCY_HZ)
+    rc = track_low_rate(base, controller_dither=cd)
+    rc_free = track_low_rate(dict(base, limits_enabled=False), controller_dither=cd)
+    r0_free = track_low_rate(dict(base, limits_enabled=False))
     p0, p1, p30 = _peak(r0), _peak(r1), _peak(r30)
     cfg = PlantConfig(**base)
     from .plant import drive_effects
@@ -99,6 +113,9 @@ def fig11_17_dither() -> dict:
         "peak_servo_error_mdeg_with_dither": _peak(r1, "servo_error_mdeg"),
         "peak_error_mdeg_with_30hz_dither": p30,
         "peak_error_mdeg_without_friction": _peak(rf),
+        "peak_error_mdeg_with_controller_dither": _peak(rc),
+        "peak_error_mdeg_with_controller_dither_limits_off": _peak(rc_free),
+        "peak_error_mdeg_without_dither_limits_off": _peak(r0_free),
         "coulomb_torque_nm": eff.coulomb_torque_nm,
         "stiction_torque_nm": eff.stiction_torque_nm,
         "dither_amplitude_deg_s": DITHER_AMPLITUDE_DEG_S,
@@ -126,7 +143,11 @@ def fig11_17_dither() -> dict:
         "than needed to break the calibrated stiction, so the 30-Hz, 0.18-deg/s dither does "
         "not help here (peak_error_mdeg_with_30hz_dither; a sweep needed ~2 deg/s at 30 Hz for "
         "a ~7-fold reduction). The result is sensitive to the amplitude (at 10 Hz: 0.3 deg/s "
-        "gave 0.25 mdeg, 0.5 deg/s 0.18 mdeg), as the book's tuning by simulation implies.")
+        "gave 0.25 mdeg, 0.5 deg/s 0.18 mdeg), as the book's tuning by simulation implies. "
+        "*_controller_dither: the same dither added by position_controller at the 50-Hz servo "
+        "rate, before the plant's limiter: with the 0.4 deg/s^2 limit on it is cut down (a "
+        "10-Hz, 0.18-deg/s sine needs 11 deg/s^2) and the error grows; with the limits off "
+        "(*_limits_off) it works as the plant-side dither does.")
     series = {"pointing_error_no_dither_mdeg": _series(r0["t"], r0["pointing_error_mdeg"]),
               "pointing_error_dither_mdeg": _series(r1["t"], r1["pointing_error_mdeg"])}
     return {"metrics": metrics, "book": book, "notes": notes, "series": series}

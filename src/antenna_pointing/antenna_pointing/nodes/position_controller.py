@@ -156,8 +156,11 @@ MODEL_BASED_PARAMS = [
 MODEL_BASED_PARAMS += [ParamSpec(n, d, desc + '.', min=lo, max=hi)
                        for n, d, desc, lo, hi in PID_NODE_PARAMS]
 DITHER_PARAMS = [
-    ParamSpec('dither_enabled', False, 'Velocity dither added to the velocity command against '
-              'dry friction at low rates (eq 11.15, Ch. 11.2.2).'),
+    ParamSpec('dither_enabled', False, 'Velocity dither added to the AZ velocity command against '
+              'dry friction at low rates (eq 11.15, Ch. 11.2.2). It passes the plant\'s rate and '
+              'acceleration limiter: at the 34-m 0.4 deg/s^2 a 10-Hz, 0.18-deg/s dither is cut '
+              'down and does not help (scenario fig11_17_dither); use velocity_loop_plant '
+              'dither_enabled (after the limiter) or a higher accel_limit_deg_s2.'),
     ParamSpec('dither_amplitude_deg_s', 0.18, 'Dither amplitude d_o, deg/s (Green Bank: 0.18).',
               min=0.0, max=10.0),
     ParamSpec('dither_frequency_hz', 10.0, 'Dither frequency, Hz; below half the servo rate '

@@ -83,14 +83,16 @@ PARAMS = [
               min=0.0, max=1.5),
     ParamSpec('max_correction_mdeg', 100.0, 'Clamp of the accumulated correction (mdeg).',
               min=0.001, max=1000.0),
-    ParamSpec('conscan_radius_mdeg', 1.55, 'Conscan (and sliding) radius (Ch. 12.3.1).',
-              min=0.0, max=1000.0),
-    ParamSpec('lissajous_radius_mdeg', 1.55, 'Lissajous radius (Fig. 12.20).', min=0.0,
-              max=1000.0),
-    ParamSpec('rosette_radius_mdeg', 1.10, 'Rosette radius (Fig. 12.23).', min=0.0, max=1000.0),
-    ParamSpec('scan_period_s', 60.0, 'Scan period T (Ch. 12.3.1: 60 s).', min=-1e6, max=1e6),
-    ParamSpec('sliding_update_s', 5.0, 'Sliding-window update interval dT (Ch. 12.3.2).',
-              min=0.0, max=1e6),
+    ParamSpec('conscan_radius_mdeg', 1.55, 'Conscan (and sliding) radius (Ch. 12.3.1); must '
+              'be below beamwidth_mdeg.', min=0.01, max=1000.0),
+    ParamSpec('lissajous_radius_mdeg', 1.55, 'Lissajous radius (Fig. 12.20); must be below '
+              'beamwidth_mdeg.', min=0.01, max=1000.0),
+    ParamSpec('rosette_radius_mdeg', 1.10, 'Rosette radius (Fig. 12.23); must be below '
+              'beamwidth_mdeg.', min=0.01, max=1000.0),
+    ParamSpec('scan_period_s', 60.0, 'Scan period T of every scan type (Ch. 12.3.1: 60 s); at '
+              'least 8 max(n, m) servo samples.', min=0.1, max=3600.0),
+    ParamSpec('sliding_update_s', 5.0, 'Sliding-window update interval dT (Ch. 12.3.2); at '
+              'most scan_period_s.', min=0.02, max=3600.0),
     ParamSpec('lissajous_n', 3, 'Lissajous EL harmonic n (eq 12.29).', min=1, max=50),
     ParamSpec('lissajous_m', 4, 'Lissajous XEL harmonic m (eq 12.29).', min=1, max=50),
     ParamSpec('rosette_n', 1, 'Rosette harmonic n (eq 12.36).', min=1, max=50),

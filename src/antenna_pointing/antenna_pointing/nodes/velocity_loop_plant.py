@@ -151,12 +151,13 @@ DRIVE_PARAMS = [
     ParamSpec('friction_normal_force_n', 3.95e6, 'Normal force F, N (eq 11.10); default gives '
               'Tc = 5.33e4 N m, the 34-m +-1 A per motor of Fig. 11.22.', min=0.0, max=1e10),
     ParamSpec('friction_alpha', 1.25, 'Stiction/Coulomb ratio, Ts = alpha Tc (eq 11.11; book '
-              '1.2-1.3); must be >= 1 (a smaller value is refused with the reason).'),
+              '1.2-1.3); stiction below the Coulomb torque (alpha < 1) is refused.',
+              min=1.0, max=5.0),
     ParamSpec('friction_velocity_threshold_deg_s', 0.00067, 'Velocity threshold v_t of eq 11.9 '
               '(book: 0.67 mdeg/s).', min=1e-9, max=1.0),
     ParamSpec('backlash_enabled', False, 'Backlash dead zone at each gearbox (eq 11.21).'),
     ParamSpec('backlash_gap_deg', 0.003, 'Backlash gap b at the gearbox output, deg (eq 11.21); '
-              'must be >= 0 (a negative gap is refused with the reason).'),
+              'a negative gap is refused.', min=0.0, max=0.5),
     ParamSpec('torque_bias_pct', 0.0, 'Counter-torque of the two motors, % of the maximum motor '
               'torque (Fig. 11.20; Ch. 11.3.2 test: 15).', min=0.0, max=99.0),
     ParamSpec('torque_bias_fade_pct', 50.0, 'Axis load (% of max) at which the bias has faded '
