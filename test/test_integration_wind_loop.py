@@ -5,7 +5,7 @@ import math
 import time
 
 import pytest
-from antenna_interfaces.msg import ServoState
+from antenna_interfaces.msg import ServoState, WindDisturbance
 from diagnostic_msgs.msg import DiagnosticArray
 
 from ros_harness import sim_s, stamped_between, start_lockstep_loop, wait_until
@@ -40,6 +40,23 @@ def test_servo_error_grows_with_wind_speed(ros_loop):
     e_fast = rms([m.el.servo_error_mdeg for m in fast])
     assert e_slow > 0.01, 'the wind must move the antenna'
     assert 2.0 < e_fast / e_slow < 8.0, (e_slow, e_fast)
+    # gust model 1, front wind (direction 0, antenna AZ 0): the gust moment rocks the dish
+    # about EL and enters the plant's structure at the dish, which the lightly damped modes
+    # amplify (Table 5.2 scenario: EL 5.1 mdeg through the dish, 1.3 as a drive torque)
+    wind = ros_loop.subscribe(WindDisturbance, '/wind_disturbance', depth=1000)
+    res = ros_loop.set_params('wind_disturbance', {'gust_model': 1})
+    assert res[0].successful, res[0].reason
+    t2 = sim_s(servo.last()) + 3.0
+    assert wait_until(lambda: sim_s(servo.last()) >= t2 + 8.0, 60.0)
+    dish = stamped_between(servo, t2, t2 + 8.0)
+    e_dish = rms([m.el.servo_error_mdeg for m in dish])
+    assert e_dish > 1.5 * e_fast, (e_fast, e_dish)
+    w = [m for m in wind.msgs if m.gust_model == 1]
+    assert w and max(abs(m.el_dish_moment_nm) for m in w) > 0.0
+    peak = max(abs(m.el_dish_moment_nm) for m in w)
+    # yaw = direction - antenna AZ, the antenna within mdeg of AZ 0: sin^2(yaw) ~ 1e-10
+    assert all(abs(m.az_dish_moment_nm) < 1e-6 * peak and abs(m.el_torque_nm) < 1e-6 * peak
+               for m in w)
 
 
 def test_wind_stow_engages_and_releases_with_hysteresis(ros_loop):

@@ -38,7 +38,7 @@ def test_at_rest_after_reset():
     assert s.t_s == pytest.approx(TICK)
 
 
-def naive_axis(plant, i, cmds_per_tick, n_per_tick, rl, al, torque=0.0):
+def naive_axis(plant, i, cmds_per_tick, n_per_tick, rl, al, torque=0.0, dish=0.0):
     """Reference: step the internal discrete model sample by sample with the Fig. 3.7 limiter."""
     ax = plant._axes[i]
     x = plant._x[i].copy()
@@ -49,7 +49,7 @@ def naive_axis(plant, i, cmds_per_tick, n_per_tick, rl, al, torque=0.0):
         tgt = min(max(c, -rl), rl)
         for _ in range(n_per_tick):
             u += min(max(tgt - u, -al * dt), al * dt)
-            x = ax.A @ x + ax.B @ np.array([u, torque, 0.0])
+            x = ax.A @ x + ax.B @ np.array([u, torque, 0.0, dish])
         ys.append((ax.C @ x)[0])
     return np.array(ys), u
 
@@ -59,8 +59,9 @@ def test_closed_form_multistep_equals_sample_by_sample(model):
     p = VelocityLoopPlant(PlantConfig(model=model), 0.0, 40.0)
     rng = np.random.default_rng(3)
     cmds = np.concatenate([rng.uniform(-1.5, 1.5, 40), np.full(40, 0.3), np.zeros(40)])
-    ref, u_ref = naive_axis(p, 1, cmds, 20, 0.8, 0.4, torque=500.0)
-    got = [p.step(0.0, c, TICK, disturbance={"el_torque_nm": 500.0}).el_deg for c in cmds]
+    ref, u_ref = naive_axis(p, 1, cmds, 20, 0.8, 0.4, torque=500.0, dish=300.0)
+    got = [p.step(0.0, c, TICK, disturbance={"el_torque_nm": 500.0,
+                                             "el_dish_moment_nm": 300.0}).el_deg for c in cmds]
     np.testing.assert_allclose(got, ref, atol=1e-9)
     assert p.applied_rate_cmd_deg_s()[1] == pytest.approx(u_ref, abs=1e-12)
 
@@ -297,3 +298,35 @@ def test_full_rate_step_encoder_rate_rings_at_most_5pct_over_the_limit():
         s = p.step(5.0, -5.0, 0.02)
         peak = max(peak, abs(s.az_rate_deg_s), abs(s.el_rate_deg_s))
     assert 0.8 < peak <= 0.8 * 1.051
+
+
+@pytest.mark.parametrize("model", ["rigid", "lmt50m"])
+def test_dish_moment_is_an_axis_torque_without_dish_participation(model):
+    """Models without a dish input (rigid, LMT) take the gust-model-1 dish moment as a torque
+    about the axis (the rigid-body equivalent)."""
+    a = VelocityLoopPlant(PlantConfig(model=model), 0.0, 45.0)
+    b = VelocityLoopPlant(PlantConfig(model=model), 0.0, 45.0)
+    for k in range(100):
+        sa = a.step(0.01, 0.0, TICK, disturbance={"el_dish_moment_nm": 2e4 * math.sin(0.3 * k)})
+        sb = b.step(0.01, 0.0, TICK, disturbance={"el_torque_nm": 2e4 * math.sin(0.3 * k)})
+    assert sa.el_deg == sb.el_deg and sa.beam_el_deg == sb.beam_el_deg
+
+
+def test_dish_moment_enters_the_34m_structure_at_the_dish():
+    """34-m: the dish moment goes through the structure's input matrix at the dish
+    (core.wind.dish_force_velocity_loop): the flexible modes are excited with their
+    displacement at the dish, so a 2-Hz moment moves the RF beam more than the same axis
+    torque does, by the model's own frequency response."""
+    def run(key, f_hz, n=500):
+        p = VelocityLoopPlant(PlantConfig(), 0.0, 45.0)
+        beam = []
+        for k in range(n):
+            s = p.step(0.0, 0.0, TICK, disturbance={key: 1e5 * math.sin(2 * math.pi * f_hz
+                                                                          * k * TICK)})
+            beam.append(s.beam_el_deg - 45.0)
+        return np.std(beam[n // 2:])
+    from antenna_pointing.core import wind
+    assert run("el_dish_moment_nm", 2.0) > 2.0 * run("el_torque_nm", 2.0)
+    g = wind.dish_force_velocity_loop("el")(2j * math.pi * 2.0)
+    expected = 1e5 * abs(g[2, 3]) / math.sqrt(2.0)     # output 2 (RF beam): steady sine std
+    assert run("el_dish_moment_nm", 2.0, 3000) == pytest.approx(expected, rel=0.05)

@@ -138,3 +138,18 @@ def test_table5_2_wind_tuned_lqg_limit_cycles_in_strong_wind(results):
     m = results["table5_2_wind_servo_errors"]["metrics"]
     for axis in ("az", "el"):
         assert m[f"std_mdeg_front_{axis}_model2_lqg_wind"] > 5 * m[f"std_mdeg_front_{axis}_model2"]
+
+
+def test_model1_through_the_plant_equals_an_independent_dish_loop(results):
+    """Table 5.2 model 1 runs through VelocityLoopPlant's dish input (as velocity_loop_plant
+    gets it from wind_disturbance); a loop written apart (the 4-input model zoh-sampled at the
+    servo rate, scenarios_wind.model1_dish_servo_errors) gives the same errors."""
+    from antenna_pointing.core.scenarios_wind import YAW_DEG, model1_dish_servo_errors
+    m = results["table5_2_wind_servo_errors"]["metrics"]
+    for side in ("front", "side"):
+        ref = model1_dish_servo_errors(YAW_DEG[side])
+        for axis in ("az", "el"):
+            assert m[f"std_mdeg_{side}_{axis}_model1"] == pytest.approx(ref[axis], rel=0.01)
+    # front wind rocks the dish about EL, side wind about AZ: those axes see the dish modes
+    assert m["std_mdeg_front_el_model1"] > 2 * m["std_mdeg_front_el_model1_rigid_equivalent"]
+    assert m["std_mdeg_side_az_model1"] > 2 * m["std_mdeg_side_az_model1_rigid_equivalent"]

@@ -160,7 +160,9 @@ def test_same_seed_same_series_and_model_outputs():
     gen1 = wind.GustGenerator(model=1, seed=5)
     g1 = gen1.series(500)
     assert g1["dish_force_n"] == pytest.approx(wind.dish_force_gain(8.89, gen1.alpha) * g1["dv_el"])
-    assert g1["el_torque_nm"] == pytest.approx(t)            # rigid-body equivalent = model 2
+    # front wind (yaw 0): the EL moment rocks the dish; as a moment it equals the model-2 torque
+    assert g1["el_dish_moment_nm"] == pytest.approx(t)
+    assert np.all(g1["el_torque_nm"] == 0)
 
 
 def test_gust_std_matches_gain():
@@ -238,3 +240,22 @@ def test_model1_fractions():
     assert wind.model1_dish_fractions(90.0) == pytest.approx((1.0, 0.0))
     d = wind.model1_equivalent_disturbance(1.0)
     assert d["az_torque_nm"] == pytest.approx(wind.K_T_34M / wind.K_F_34M)
+
+
+def test_model1_moment_split_by_yaw_through_the_dish():
+    """Gust model 1 at the plant inputs (model1_plant_disturbance): front wind rocks the dish
+    about EL, side wind about AZ; the rest of each axis moment is an axis torque; the yaw angle
+    is the direction minus the antenna azimuth."""
+    m = wind.K_T_34M / wind.K_F_34M
+    front = wind.model1_plant_disturbance(1.0, 0.0)
+    assert front == pytest.approx({"az_torque_nm": m, "el_torque_nm": 0.0,
+                                   "az_dish_moment_nm": 0.0, "el_dish_moment_nm": m})
+    side = wind.model1_plant_disturbance(1.0, 90.0)
+    assert side == pytest.approx({"az_torque_nm": 0.0, "el_torque_nm": m,
+                                  "az_dish_moment_nm": m, "el_dish_moment_nm": 0.0}, abs=1e-6)
+    g1 = wind.GustGenerator(model=1, mean_speed_m_s=8.0, dt_s=0.02, seed=4, direction_deg=90.0)
+    g2 = wind.GustGenerator(model=1, mean_speed_m_s=8.0, dt_s=0.02, seed=4, direction_deg=0.0)
+    a, b = g1.step(antenna_az_deg=90.0), g2.step()       # the same yaw 0, the same gust
+    assert a == pytest.approx(b)
+    assert a["el_dish_moment_nm"] == pytest.approx(m * a["dish_force_n"])
+    assert set(wind.DISTURBANCE_KEYS) <= set(a)

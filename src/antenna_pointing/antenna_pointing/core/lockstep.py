@@ -21,6 +21,8 @@ from typing import Callable
 
 import numpy as np
 
+from .wind import DISTURBANCE_KEYS
+
 __all__ = ["wind_disturbance", "reference_run"]
 
 
@@ -29,18 +31,19 @@ def wind_disturbance(steady, gusts, az_deg: float, el_deg: float, steady_enabled
     """One tick of the wind node: steady torques at (az, el) (Ch. 5.2) plus one step of the
     gust generator (Ch. 5.3; the noise stream runs even when gusts are disabled).
 
-    Returns the plant's disturbance keys and ``dish_force_n``."""
+    Returns the plant's disturbance keys (model 1: the dish moments for the yaw angle of
+    ``az_deg``) and ``dish_force_n``."""
     taz = tel = 0.0
     if steady_enabled:
         taz, tel = steady.torques(az_deg, el_deg)
-    g = gusts.step()
-    out = {"az_velocity_deg_s": 0.0, "el_velocity_deg_s": 0.0, "dish_force_n": 0.0}
+    g = gusts.step(az_deg)
+    keys = ("az_velocity_deg_s", "el_velocity_deg_s", "az_dish_moment_nm", "el_dish_moment_nm",
+            "dish_force_n")
+    out = dict.fromkeys(keys, 0.0)
     if gusts_enabled:
         taz += g["az_torque_nm"]
         tel += g["el_torque_nm"]
-        out = {"az_velocity_deg_s": float(g["az_velocity_deg_s"]),
-               "el_velocity_deg_s": float(g["el_velocity_deg_s"]),
-               "dish_force_n": float(g["dish_force_n"])}
+        out = {k: float(g[k]) for k in keys}
     out["az_torque_nm"], out["el_torque_nm"] = float(taz), float(tel)
     return out
 
@@ -82,7 +85,6 @@ def reference_run(n_ticks: int, dt_s: float, plant, bank, profile,
         dist = None
         if wind is not None:
             w = wind(s.az_deg, s.el_deg)
-            dist = {key: w[key] for key in ("az_torque_nm", "el_torque_nm",
-                                            "az_velocity_deg_s", "el_velocity_deg_s")}
+            dist = {key: w[key] for key in DISTURBANCE_KEYS}
         s = plant.step(u_az, u_el, dt_s, brake=False, disturbance=dist)
     return rec

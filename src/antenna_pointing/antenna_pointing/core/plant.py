@@ -4,7 +4,10 @@
 :mod:`antenna_pointing.core.models`) at an internal rate (default 1 kHz).  The commanded rate
 passes the drive rate and acceleration limiters of Fig. 3.7 at the internal rate, the encoder
 reading is quantized and corrupted by Gaussian noise, and the true RF-beam angle (encoder plus
-structural deformation) is reported as well.
+structural deformation) is reported as well.  Disturbance inputs (Ch. 5.2): the wind torque about
+each axis (gust model 2 and the steady wind), a velocity at the velocity-loop input (model 3) and
+the wind moment on the dish (model 1), which enters the 34-m structure with the modal
+displacement at the dish (:func:`core.wind.dish_force_velocity_loop`).
 
 Speed: the continuous models are discretized once (zero-order hold, eq 2.34).  A call to
 :meth:`VelocityLoopPlant.step` holds the commands over ``n`` internal steps; the piecewise
@@ -110,7 +113,8 @@ class PlantSample:
 
 
 _CONFIG_FIELDS = {f.name for f in fields(PlantConfig)}
-_DIST_KEYS = ("az_torque_nm", "el_torque_nm", "az_velocity_deg_s", "el_velocity_deg_s")
+_DIST_KEYS = ("az_torque_nm", "el_torque_nm", "az_velocity_deg_s", "el_velocity_deg_s",
+              "az_dish_moment_nm", "el_dish_moment_nm")
 
 
 def validate_config(cfg: PlantConfig) -> str | None:
@@ -347,6 +351,23 @@ class VelocityLoopPlant:
             return models.rigid_velocity_loop(c.rigid_inertia, c.rigid_ko, with_disturbances=True)
         return models.dsn34m_velocity_loop(axis, el_deg)
 
+    def _with_dish_input(self, axis: str, el_deg: float = 45.0) -> ct.StateSpace:
+        """The axis model of :meth:`_continuous` with a fourth input, the wind moment on the
+        dish [N m] (gust model 1, Ch. 5.2.1, eq 5.18-5.27).
+
+        34-m with its velocity loop: :func:`core.wind.dish_force_velocity_loop`, the same loop
+        whose structure takes the moment with the modal displacement at the dish (the structure's
+        input matrix at the dish, not at the pinion). Other models (rigid, LMT, no velocity
+        loop) have no dish participation: the moment acts as a torque about the axis (the
+        rigid-body equivalent)."""
+        c = self._cfg
+        if c.model == "dsn34m" and c.velocity_loop:
+            from . import wind
+            return wind.dish_force_velocity_loop(axis, el_deg)
+        sys = self._continuous(axis, el_deg)
+        B, D = np.asarray(sys.B), np.asarray(sys.D)
+        return ct.ss(sys.A, np.hstack([B, B[:, 1:2]]), sys.C, np.hstack([D, D[:, 1:2]]))
+
     def _az_axis_for(self, el_deg: float) -> _DiscreteAxis:
         if self._cfg.model in ("rigid", "lmt50m") or not self._cfg.az_elevation_dependent:
             key = None
@@ -355,12 +376,12 @@ class VelocityLoopPlant:
         ax = self._az_cache.get(key)
         if ax is None:
             el = 45.0 if key is None else key * _AZ_ELEVATION_BIN_DEG
-            ax = _DiscreteAxis(self._continuous("az", el), self.dt_s)
+            ax = _DiscreteAxis(self._with_dish_input("az", el), self.dt_s)
             self._az_cache[key] = ax
         return ax
 
     def _build(self, el_now: float = 45.0) -> None:
-        el_axis = _DiscreteAxis(self._continuous("el"), self.dt_s)
+        el_axis = _DiscreteAxis(self._with_dish_input("el"), self.dt_s)
         self._axes = [self._az_axis_for(el_now), el_axis]
 
     def axis_models(self, el_deg: float | None = None) -> dict[str, ct.StateSpace]:
@@ -413,7 +434,8 @@ class VelocityLoopPlant:
                              f"{self.dt_s}")
         return n
 
-    def _advance_axis(self, i: int, cmd: float, n: int, torque: float, vdist: float):
+    def _advance_axis(self, i: int, cmd: float, n: int, torque: float, vdist: float,
+                      dish: float = 0.0):
         """Advance axis i by n internal steps; returns (rate_limited, accel_limited).
 
         ``rate_limited``: the held command exceeded the rate limit.  ``accel_limited``: the
@@ -448,23 +470,23 @@ class VelocityLoopPlant:
                 mr = min(m, n)
                 u_seq[:mr] = u_prev + delta * np.arange(1, mr + 1)
             nl.t_s = self.t_s
-            nl.run(u_seq, torque, vdist)
+            nl.run(u_seq, torque + dish, vdist)   # no dish input: the rigid-body equivalent
             self._u[i] = float(u_seq[-1]) if n > 0 else u_prev
             return rate_lim, accel_lim
         x = self._x[i]
         if m == 0:
             An, Gn, _ = ax.propagators(n)
-            x = An @ x + Gn @ np.array([target, torque, vdist])
+            x = An @ x + Gn @ np.array([target, torque, vdist, dish])
             u_end = target
         else:
             delta = math.copysign(cfg.accel_limit_deg_s2 * self.dt_s, target - u_prev)
             mr = min(m, n)
             Am, Gm, Lm = ax.propagators(mr)
             # ramp inputs u_j = u_prev + (j+1) delta applied at internal steps j = 0..mr-1
-            x = Am @ x + Gm @ np.array([u_prev + delta, torque, vdist]) + Lm * delta
+            x = Am @ x + Gm @ np.array([u_prev + delta, torque, vdist, dish]) + Lm * delta
             if mr < n:
                 Ar, Gr, _ = ax.propagators(n - mr)
-                x = Ar @ x + Gr @ np.array([target, torque, vdist])
+                x = Ar @ x + Gr @ np.array([target, torque, vdist, dish])
                 u_end = target
             else:
                 u_end = u_prev + mr * delta
@@ -479,8 +501,10 @@ class VelocityLoopPlant:
         ``brake=True`` forces the commanded rate to 0 (decelerating through the acceleration
         limiter when limits are enabled).  ``disturbance``: optional dict with keys
         ``az_torque_nm``, ``el_torque_nm`` (torque about the axis at the pinions, N m) and
-        ``az_velocity_deg_s``, ``el_velocity_deg_s`` (added to the limited velocity command),
-        held constant over the step.
+        ``az_velocity_deg_s``, ``el_velocity_deg_s`` (added to the limited velocity command) and
+        ``az_dish_moment_nm``, ``el_dish_moment_nm`` (gust model 1: the wind moment on the dish,
+        entering the structure with the modal displacement at the dish, see
+        :meth:`_with_dish_input`), held constant over the step.
         """
         n = self._steps(duration_s)
         cmds = [float(az_rate_cmd_deg_s), float(el_rate_cmd_deg_s)]
@@ -490,6 +514,7 @@ class VelocityLoopPlant:
             cmds = [0.0, 0.0]
         tq = [0.0, 0.0]
         vd = [0.0, 0.0]
+        dm = [0.0, 0.0]
         if disturbance:
             bad = set(disturbance) - set(_DIST_KEYS)
             if bad:
@@ -498,11 +523,13 @@ class VelocityLoopPlant:
                   float(disturbance.get("el_torque_nm", 0.0))]
             vd = [float(disturbance.get("az_velocity_deg_s", 0.0)),
                   float(disturbance.get("el_velocity_deg_s", 0.0))]
+            dm = [float(disturbance.get("az_dish_moment_nm", 0.0)),
+                  float(disturbance.get("el_dish_moment_nm", 0.0))]
         if self._cfg.az_elevation_dependent and self._cfg.model != "rigid":
             self._axes[0] = self._az_axis_for(self._true_out(1)[0])
         flags = [(False, False), (False, False)]
         if n > 0:
-            flags = [self._advance_axis(i, cmds[i], n, tq[i], vd[i]) for i in range(2)]
+            flags = [self._advance_axis(i, cmds[i], n, tq[i], vd[i], dm[i]) for i in range(2)]
             self._k += n
         y = [self._true_out(0), self._true_out(1)]
         enc = [self._encoder(y[0][0]), self._encoder(y[1][0])]

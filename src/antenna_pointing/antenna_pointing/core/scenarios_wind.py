@@ -237,7 +237,7 @@ def closed_loop_servo_errors(gen: wind.GustGenerator, duration_s: float = _SIM_S
     for k in range(n):
         u_az, u_el, st = step(s.az_deg, s.el_deg)
         e[k] = st[0].servo_error_mdeg, st[1].servo_error_mdeg
-        d = gen.plant_disturbance(gen.step())
+        d = gen.plant_disturbance(gen.step(s.az_deg))
         if steady is not None:
             taz, tel = steady.torques(s.az_deg, s.el_deg)
             d["az_torque_nm"] += taz
@@ -250,10 +250,28 @@ def closed_loop_servo_errors(gen: wind.GustGenerator, duration_s: float = _SIM_S
     return out
 
 
+class _RigidEquivalentModel1:
+    """Gust model 1 fed to the plant's torque inputs only (the rigid-body equivalent,
+    :func:`wind.model1_equivalent_disturbance`), for comparison with the dish path."""
+
+    def __init__(self, gen: wind.GustGenerator):
+        self.gen = gen
+
+    def step(self, antenna_az_deg: float = 0.0) -> dict:
+        g = self.gen.step(antenna_az_deg)
+        g.update(az_dish_moment_nm=0.0, el_dish_moment_nm=0.0,
+                 **wind.model1_equivalent_disturbance(g["dish_force_n"]))
+        return g
+
+    plant_disturbance = staticmethod(wind.GustGenerator.plant_disturbance)
+
+
 def model1_dish_servo_errors(yaw_deg: float, mean_speed_m_s: float = GUST_SPEED_M_S,
                              seed: int = _SEED, duration_s: float = _SIM_S,
                              skip_s: float = _SKIP_S) -> dict:
-    """Model 1 through the dish (:func:`wind.dish_force_velocity_loop`), PI closed loop.
+    """Model 1 through the dish (:func:`wind.dish_force_velocity_loop`), PI closed loop: an
+    implementation independent of the plant's, which the tests compare with the plant path
+    that the scenario (and the nodes) use.
 
     The loop is exact at the servo rate: the 4-input velocity loop is zoh-discretized at 0.02 s
     (the rate command and the gust are held over a tick, as in the plant); the PI controller is
@@ -265,7 +283,8 @@ def model1_dish_servo_errors(yaw_deg: float, mean_speed_m_s: float = GUST_SPEED_
     n = int(round(duration_s / SERVO_DT_S))
     moments = np.empty(n)
     for k in range(n):
-        moments[k] = gen.step()["el_torque_nm"]      # rigid-body equivalent moment
+        moments[k] = wind.model1_equivalent_disturbance(   # the moment about each axis
+            gen.step()["dish_force_n"])["el_torque_nm"]
     fr = dict(zip(("az", "el"), wind.model1_dish_fractions(yaw_deg)))
     out = {}
     for axis in ("az", "el"):
@@ -303,9 +322,13 @@ def _table5_2() -> dict:
     common = dict(mean_speed_m_s=GUST_SPEED_M_S, dt_s=SERVO_DT_S, seed=_SEED)
     res = {2: closed_loop_servo_errors(wind.GustGenerator(model=2, **common)),
            3: closed_loop_servo_errors(wind.GustGenerator(model=3, **common))}
-    res1_rigid = closed_loop_servo_errors(wind.GustGenerator(model=1, **common))
+    res1_rigid = closed_loop_servo_errors(_RigidEquivalentModel1(wind.GustGenerator(model=1,
+                                                                                     **common)))
     for side in ("front", "side"):
-        r1 = model1_dish_servo_errors(YAW_DEG[side])
+        # model 1 through the dish input of the plant, as velocity_loop_plant gets it from
+        # wind_disturbance (antenna at AZ 0: yaw = direction)
+        r1 = closed_loop_servo_errors(wind.GustGenerator(model=1, direction_deg=YAW_DEG[side],
+                                                         **common))
         for axis in ("az", "el"):
             for m, r in ((1, r1), (2, res[2]), (3, res[3])):
                 key = f"std_mdeg_{side}_{axis}_model{m}"
@@ -355,7 +378,8 @@ def _table5_2() -> dict:
              "side wind (eq 5.32), so they do not depend on the direction (the book's values "
              "barely do). Gust torque at the plant = axis torque 2 k_T alpha v^2 dv_o = 1864 v^2 "
              "dv_o for both axes (book pinion gains 44.4 v^2 AZ at Np 42, 294.7 v^2 EL). Model 1 "
-             "(std_mdeg_*_model1) goes through the dish (modal participation at the dish) with "
+             "(std_mdeg_*_model1) goes through the plant's dish input (modal participation at the "
+             "dish; the path velocity_loop_plant takes from wind_disturbance) with "
              "the dish moment scaled to the model-2 torque; *_model1_rigid_equivalent feeds the "
              "same moment to the plant's torque inputs. Our AZ loop has the same drive as EL "
              "(one drive design, two motors) so AZ errors come out ~EL errors, ~3.6x the book's "

@@ -45,7 +45,7 @@ velocity-input-to-axis-torque gain of our 34-m drive model, ``0.80e8`` (:func:`d
 
 Model 1 at the plant
 --------------------
-The plant has no dish-force input.  Two paths are provided:
+Two paths are provided; the plant and the nodes use the second:
 
 * :func:`model1_equivalent_disturbance` -- the *rigid-body equivalent*: the moment of the dish force
   about each axis, scaled so that it equals the model-2 axis torque of the same wind
@@ -58,8 +58,10 @@ The plant has no dish-force input.  Two paths are provided:
   dish* (``phi_beam`` of :class:`core.models.FlexMode`) instead of at the pinion.  A wind along the
   boresight (front / back) rocks the dish about the elevation axis, a side wind about the azimuth
   axis; :func:`model1_dish_fractions` splits the moment between the dish and the drive-like
-  channels by ``cos^2`` / ``sin^2`` of the yaw angle.  Used by the Table 5.2 scenario
-  (``core.scenarios_wind``) in a closed loop of its own (no limiter is reached by gusts).
+  channels by ``cos^2`` / ``sin^2`` of the yaw angle (:func:`model1_plant_disturbance`).
+  :class:`core.plant.VelocityLoopPlant` is built on this loop for the 34-m antenna and takes the
+  dish moment as ``{az,el}_dish_moment_nm``; :class:`GustGenerator` model 1 produces it, and
+  ``wind_disturbance`` publishes it.
 
 Everything is deterministic: the white noise comes from ``numpy.random.default_rng(seed)``.
 """
@@ -84,7 +86,8 @@ __all__ = [
     "fourier_coefficient", "az_torque_coefficient", "el_torque_coefficient",
     "steady_torques_nm", "SteadyWind", "davenport_filter_tf", "DavenportFilter",
     "axis_torque_gain", "pinion_torque_gain", "dish_force_gain", "drive_gain_from_model",
-    "model1_equivalent_disturbance", "model1_dish_fractions", "dish_force_velocity_loop",
+    "model1_equivalent_disturbance", "model1_plant_disturbance", "model1_dish_fractions",
+    "dish_force_velocity_loop",
     "GustGenerator", "DISTURBANCE_KEYS",
 ]
 
@@ -99,7 +102,8 @@ NP_EL = 2.0 * K_T_34M * 0.20 / 294.7   # 6.33: implied by eq 5.38 (see module do
 KD_34M = 1.1e8            # N m s/deg, drive gain of eq 5.39-5.40
 KMH_PER_M_S = 3.6
 
-DISTURBANCE_KEYS = ("az_torque_nm", "el_torque_nm", "az_velocity_deg_s", "el_velocity_deg_s")
+DISTURBANCE_KEYS = ("az_torque_nm", "el_torque_nm", "az_velocity_deg_s", "el_velocity_deg_s",
+                    "az_dish_moment_nm", "el_dish_moment_nm")
 
 #: Davenport filter, eq 5.16 (continuous, s in 1/s).
 DAVENPORT_NUM = (3.9021, 230.1426, -686.3151, 3.4197)
@@ -448,6 +452,20 @@ def model1_equivalent_disturbance(dish_force_n: float, mean_speed_m_s: float | N
     return {"az_torque_nm": m, "el_torque_nm": m}
 
 
+def model1_plant_disturbance(dish_force_n: float, yaw_deg: float, k_T: float = K_T_34M,
+                             k_F: float = K_F_34M) -> dict:
+    """Model-1 dish force -> the plant's inputs through the dish (Ch. 5.2.1, eq 5.18-5.27).
+
+    The moment ``M = (k_T/k_F) F_w`` about each axis (:func:`model1_equivalent_disturbance`) is
+    split by :func:`model1_dish_fractions`: the part that rocks the dish enters the structure at
+    the dish (``{az,el}_dish_moment_nm``, :meth:`VelocityLoopPlant.step`), the rest acts as a
+    torque about the axis (``{az,el}_torque_nm``)."""
+    m = dish_force_n * k_T / k_F
+    f_az, f_el = model1_dish_fractions(yaw_deg)
+    return {"az_torque_nm": (1.0 - f_az) * m, "el_torque_nm": (1.0 - f_el) * m,
+            "az_dish_moment_nm": f_az * m, "el_dish_moment_nm": f_el * m}
+
+
 def model1_dish_fractions(yaw_deg: float) -> tuple[float, float]:
     """Fraction of the dish moment that rocks the dish about (AZ, EL): ``(sin^2 yaw, cos^2 yaw)``.
 
@@ -541,7 +559,7 @@ class GustGenerator:
     k_T : quadratic-law torque coefficient (eq 5.32), default 4661 N s^2/m (34-m, ``c_t = 0.25``).
     k_F : quadratic-law force coefficient (eq 5.19), default 0.00223 (book's force scaling).
     kd_nms_deg : drive gain of filter F (eq 5.39-5.40), default 1.1e8.
-    direction_deg : wind direction (model 1: the yaw angle with ``az_deg`` decides the dish fractions,
+    direction_deg : wind direction (model 1: the yaw angle with the antenna azimuth decides the dish fractions,
         :func:`model1_dish_fractions`; not used by models 2 and 3, which use ``c_t = 0.25`` for any
         direction as the book does).
 
@@ -549,10 +567,10 @@ class GustGenerator:
     force on the dish (one stream) acting on both axes.  The filters start from a draw of their
     stationary distribution (no start-up transient).
 
-    ``step()`` returns ``{'az_torque_nm', 'el_torque_nm', 'az_velocity_deg_s', 'el_velocity_deg_s',
-    'dish_force_n', 'dv_az', 'dv_el'}``: the first four are the plant's disturbance inputs (model 1:
-    its rigid-body equivalent torques, :func:`model1_equivalent_disturbance`), ``dish_force_n`` the
-    model-1 force ``F_w`` (eq 5.26), ``dv_*`` the unit-std gust velocities.  Use
+    ``step(antenna_az_deg)`` returns the plant's disturbance inputs :data:`DISTURBANCE_KEYS`
+    (model 1: the dish moment split between the dish and the axis torque by the yaw angle
+    ``direction_deg - antenna_az_deg``, :func:`model1_plant_disturbance`), ``dish_force_n`` the
+    model-1 force ``F_w`` (eq 5.26) and ``dv_az``, ``dv_el`` the unit-std gust velocities.  Use
     :meth:`plant_disturbance` for only the plant keys.
     """
 
@@ -642,8 +660,9 @@ class GustGenerator:
         return dish_force_gain(self._p["mean_speed_m_s"], self.alpha, self._p["k_F"])
 
     # -- stepping -------------------------------------------------------------------------------
-    def step(self) -> dict:
-        """One sample of the gust disturbances (see the class docstring)."""
+    def step(self, antenna_az_deg: float = 0.0) -> dict:
+        """One sample of the gust disturbances (see the class docstring); ``antenna_az_deg``
+        sets the model-1 yaw angle ``direction_deg - antenna_az_deg``."""
         w = self._rng.standard_normal(2)
         dv = [self._filters[0].step(w[0]), self._filters[1].step(w[1])]
         m = self._p["model"]
@@ -661,8 +680,9 @@ class GustGenerator:
         else:
             f = self.dish_force_gain() * dv[1]                       # eq 5.26
             out["dish_force_n"] = f
-            eq = model1_equivalent_disturbance(f, k_T=self._p["k_T"], k_F=self._p["k_F"])
-            out.update(eq)
+            out.update(model1_plant_disturbance(
+                f, self._p["direction_deg"] - antenna_az_deg, k_T=self._p["k_T"],
+                k_F=self._p["k_F"]))
         self._dv_prev = dv
         return out
 

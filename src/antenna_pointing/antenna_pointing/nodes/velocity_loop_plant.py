@@ -8,7 +8,8 @@ brake to zero rate (through the acceleration limiter) and the node says so on /d
 Topics
   sub /velocity_command   antenna_interfaces/VelocityCommand  deg/s
   sub /wind_disturbance   antenna_interfaces/WindDisturbance  drive torque N m (wind models 2 and
-                          steady), velocity-loop input deg/s (model 3); zero when stale
+                          steady), velocity-loop input deg/s (model 3), dish moment N m
+                          (model 1, at the dish); zero when stale
   pub /encoder            antenna_interfaces/EncoderState     deg, deg/s, servo rate
   pub /inclinometers      antenna_interfaces/Inclinometers    mdeg, inclinometer_rate_hz (only
                           with track_enabled)
@@ -411,7 +412,8 @@ class VelocityLoopPlantNode(Node):
                 self.answered = True
 
     def _on_wind(self, msg: WindDisturbance) -> None:
-        torques = (msg.az_torque_nm, msg.el_torque_nm)
+        torques = (msg.az_torque_nm, msg.el_torque_nm, msg.az_dish_moment_nm,
+                   msg.el_dish_moment_nm)
         vels = (msg.az_velocity_deg_s, msg.el_velocity_deg_s)
         if not all_finite(*torques, *vels):
             self.guard.drop('/wind_disturbance', 'non-finite value')
@@ -422,7 +424,9 @@ class VelocityLoopPlantNode(Node):
             return
         self.wind = {'az_torque_nm': msg.az_torque_nm, 'el_torque_nm': msg.el_torque_nm,
                      'az_velocity_deg_s': msg.az_velocity_deg_s,
-                     'el_velocity_deg_s': msg.el_velocity_deg_s}
+                     'el_velocity_deg_s': msg.el_velocity_deg_s,
+                     'az_dish_moment_nm': msg.az_dish_moment_nm,
+                     'el_dish_moment_nm': msg.el_dish_moment_nm}
         self.wind_rx_s = self.get_clock().now().nanoseconds * 1e-9
         if self.lockstep:
             t_ns = stamp_to_ns(msg.header.stamp)

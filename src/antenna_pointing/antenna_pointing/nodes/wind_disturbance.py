@@ -9,14 +9,14 @@ Thin adapter over `core.wind`: a timer at `output_rate_hz` (default 50 Hz) publi
   model 2: axis torques `az_torque_nm`, `el_torque_nm` (added to the steady torques);
   model 3: velocities at the velocity-loop input `az_velocity_deg_s`, `el_velocity_deg_s`
   (eq 5.39-5.40, drive gain `drive_gain_nms_deg`);
-  model 1: the dish force `dish_force_n` (eq 5.26-5.27, book force scaling) AND its rigid-body
-  equivalent axis torques added to `az_torque_nm`, `el_torque_nm`
-  (`core.wind.model1_equivalent_disturbance`), so a plant that only adds torques and velocities
-  sees all three models.
+  model 1: the dish force `dish_force_n` (eq 5.26-5.27, book force scaling) and its moment
+  about each axis, split by the yaw angle (`core.wind.model1_plant_disturbance`): the part that
+  rocks the dish in `az_dish_moment_nm`, `el_dish_moment_nm` (front wind: EL, side wind: AZ),
+  the rest added to `az_torque_nm`, `el_torque_nm`.
 
-A plant consuming the message adds `az_torque_nm`/`el_torque_nm` to its torque inputs and
-`az_velocity_deg_s`/`el_velocity_deg_s` to its velocity inputs (`VelocityLoopPlant.step(...,
-disturbance=...)` keys of the same names).
+A plant consuming the message adds `az_torque_nm`/`el_torque_nm` to its torque inputs,
+`az_velocity_deg_s`/`el_velocity_deg_s` to its velocity inputs and the dish moments to the
+structure at the dish (`VelocityLoopPlant.step(..., disturbance=...)` keys of the same names).
 
 Wind speed: `mean_speed_m_s` is the canonical parameter.  `mean_speed_kmh` is a convenience: -1
 (default) means unused; setting it to a value >= 0 (at start-up or at runtime, alone or together
@@ -211,6 +211,8 @@ class WindDisturbanceNode(Node):
         msg.az_velocity_deg_s, msg.el_velocity_deg_s = w['az_velocity_deg_s'], \
             w['el_velocity_deg_s']
         msg.dish_force_n = w['dish_force_n']
+        msg.az_dish_moment_nm, msg.el_dish_moment_nm = w['az_dish_moment_nm'], \
+            w['el_dish_moment_nm']
         msg.az_torque_nm, msg.el_torque_nm = w['az_torque_nm'], w['el_torque_nm']
         self.pub.publish(msg)
         self.last_msg = msg
