@@ -99,3 +99,15 @@ def test_rf_closed_loop_conscan_then_monopulse_and_bad_params(ros_loop):
     n = len(rfe)
     time.sleep(1.0)
     assert len(rfe) - n > 30
+
+    # the receiver's disturbances (eq 12.18, Ch. 12.3.5) are runtime parameters too: mode off
+    # (no RF loop) shows the carrier power with a 50 % harmonic variation at 1 Hz
+    res = ros_loop.set_params('rf_sensor', {'mode': 'off', 'spin_amplitude': 0.5,
+                                            'spin_frequency_hz': 1.0})
+    assert all(r.successful for r in res), [r.reason for r in res]
+    t2 = now() + 0.5
+    assert wait_until(lambda: now() >= t2 + 4.0, 60.0)
+    off = [m for m in stamped_between(rfe, t2, t2 + 4.0) if m.method == 'off']
+    assert len(off) > 150 and not any(m.valid for m in off)
+    p = [m.received_power for m in off]
+    assert max(p) - min(p) > 0.6, (min(p), max(p))      # p0 (1 +- 0.5) exp(-mu eps^2/h^2)

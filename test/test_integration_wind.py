@@ -91,7 +91,7 @@ def test_bad_params_rejected_with_reason(ros_loop):
            ({'terrain_z0_m': 30.0}, 'z'),
            ({'gust_model': 4}, 'gust_model'),
            ({'mean_speed_kmh': -0.5}, 'mean_speed_kmh'),
-           ({'output_rate_hz': 10.0}, '')]
+           ({'output_rate_hz': 0.5}, 'output_rate_hz')]
     for values, word in bad:
         res = ros_loop.set_params(NODE, values)
         assert not res[0].successful, values
@@ -103,6 +103,13 @@ def test_bad_params_rejected_with_reason(ros_loop):
     n = len(wd)
     time.sleep(1.0)
     assert len(wd) - n > 30, 'must keep publishing after rejected changes'
+    # the output rate is a runtime parameter: 50 -> 20 Hz
+    res = ros_loop.set_params(NODE, {'output_rate_hz': 20.0})
+    assert res[0].successful, res[0].reason
+    time.sleep(0.5)
+    w = _window(wd, 2.0)
+    assert 30 <= len(w) <= 50, f'expected ~20 Hz, got {len(w)} in 2 s'
+    assert np.std([x.el_torque_nm for x in w]) > 0          # gusts still present
 
 
 def test_bad_startup_parameter_exits_with_reason(ros_loop):

@@ -111,13 +111,31 @@ PARAMS = [
               max=300.0),
     ParamSpec('calib_phase_deg', 0.0, 'Nonlinear detector: calibration phase error (deg).',
               min=-89.0, max=89.0),
+    ParamSpec('monopulse_demod_noise_deg', 0.0, 'Nonlinear detector: receiver demodulation '
+              'noise eta_phi, 1 sigma (deg; Fig. 12.9b).', min=0.0, max=90.0),
+    ParamSpec('spin_amplitude', 0.0, 'Scans: harmonic carrier power variation, fraction of p0 '
+              '(eq 12.18, Fig. 12.25; e.g. a spinning spacecraft).', min=0.0, max=0.99),
+    ParamSpec('spin_frequency_hz', 0.0, 'Scans: frequency of the power variation (Hz).',
+              min=0.0, max=25.0),
+    ParamSpec('position_noise_el_mdeg', 0.0, 'Scans: antenna position noise in EL seen by the '
+              'receiver, 1 sigma per sample (Tables 12.3-12.4: 1 mdeg).', min=0.0, max=100.0),
+    ParamSpec('position_noise_xel_mdeg', 0.0, 'Scans: antenna position noise in XEL, 1 sigma '
+              'per sample.', min=0.0, max=100.0),
     ParamSpec('seed', 0, 'Random seed of the noises.', min=0, max=2**31 - 1),
 ]
 SCAN_KEYS = ('conscan_radius_mdeg', 'lissajous_radius_mdeg', 'rosette_radius_mdeg',
              'scan_period_s', 'sliding_update_s', 'lissajous_n', 'lissajous_m', 'rosette_n',
              'rosette_m', 'estimator', 'beamwidth_mdeg', 'mode')
 MONO_KEYS = ('monopulse_detector', 'monopulse_noise_mdeg', 'monopulse_delay_s',
-             'monopulse_snr_db_hz', 'null_depth_db', 'calib_phase_deg', 'beamwidth_mdeg', 'seed')
+             'monopulse_snr_db_hz', 'null_depth_db', 'calib_phase_deg',
+             'monopulse_demod_noise_deg', 'beamwidth_mdeg', 'seed')
+RECEIVER_KEYS = ('beamwidth_mdeg', 'snr_db', 'spin_amplitude', 'spin_frequency_hz',
+                 'position_noise_el_mdeg', 'position_noise_xel_mdeg', 'seed')
+
+
+def receiver_kwargs(v: dict) -> dict:
+    """RfReceiver kwargs (eq 12.18 and the Ch. 12.3.5 disturbances) of parameter set `v`."""
+    return {k: v[k] for k in RECEIVER_KEYS}
 
 
 def scan_pattern_kwargs(v: dict) -> dict:
@@ -142,7 +160,8 @@ def build_monopulse(v: dict, dt_s: float) -> rf.MonopulseDetector:
                                 noise_mdeg=v['monopulse_noise_mdeg'],
                                 delay_s=v['monopulse_delay_s'], beamwidth_mdeg=v['beamwidth_mdeg'],
                                 snr_db=v['monopulse_snr_db_hz'], null_depth_db=v['null_depth_db'],
-                                calib_phase_deg=v['calib_phase_deg'], seed=v['seed'] + 1)
+                                calib_phase_deg=v['calib_phase_deg'],
+                                demod_noise_deg=v['monopulse_demod_noise_deg'], seed=v['seed'] + 1)
 
 
 def validate_all(v: dict, dt_s: float) -> str | None:
@@ -152,7 +171,7 @@ def validate_all(v: dict, dt_s: float) -> str | None:
         for mode in ('conscan', 'sliding', 'lissajous', 'rosette'):
             build_scan({**v, 'mode': mode}, dt_s)
         build_monopulse(v, dt_s)
-        rf.RfReceiver(beamwidth_mdeg=v['beamwidth_mdeg'], snr_db=v['snr_db'], seed=v['seed'])
+        rf.RfReceiver(**receiver_kwargs(v))
         rf.RfBeamController(dt_s, k=v['rf_gain'], scan_gain=v['scan_gain'],
                             max_correction_mdeg=v['max_correction_mdeg'],
                             enabled=v['closed_loop'])
@@ -176,8 +195,7 @@ class RfSensorNode(Node):
         reason = validate_all(v, self.dt_s)
         if reason:
             raise StartupError(reason)
-        self.receiver = rf.RfReceiver(beamwidth_mdeg=v['beamwidth_mdeg'], snr_db=v['snr_db'],
-                                      seed=v['seed'])
+        self.receiver = rf.RfReceiver(**receiver_kwargs(v))
         self.rfc = rf.RfBeamController(self.dt_s, k=v['rf_gain'], scan_gain=v['scan_gain'],
                                        max_correction_mdeg=v['max_correction_mdeg'],
                                        enabled=v['closed_loop'])
@@ -219,8 +237,7 @@ class RfSensorNode(Node):
         if not changes:
             return
         v = self.params.values
-        self.receiver.set_params(beamwidth_mdeg=v['beamwidth_mdeg'], snr_db=v['snr_db'],
-                                 seed=v['seed'])
+        self.receiver.set_params(**receiver_kwargs(v))
         self.rfc.set_params(k=v['rf_gain'], scan_gain=v['scan_gain'],
                             max_correction_mdeg=v['max_correction_mdeg'],
                             enabled=v['closed_loop'])

@@ -70,7 +70,9 @@ PARAMS = [
     ParamSpec('drive_gain_nms_deg', wind.KD_34M, 'Model 3: drive gain kd of filter F (eq 5.39-5.40), '
               'N m s/deg (34-m: 1.1e8).', min=1.0, max=1e12),
     ParamSpec('output_rate_hz', 50.0, 'Publication rate; the Davenport filter is discretized for '
-              'it (eq 5.17 at 50 Hz).', min=1.0, max=1000.0, read_only=True),
+              'it (eq 5.17 at 50 Hz), so a change rebuilds the gust filters and restarts their '
+              'noise stream. Lock-step: the output follows the servo ticks (a change is refused).',
+              min=1.0, max=1000.0),
 ]
 
 _GUST_KEYS = {'mean_speed_m_s': 'mean_speed_m_s', 'terrain_z_m': 'z_m', 'terrain_z0_m': 'z0_m',
@@ -129,8 +131,9 @@ class WindDisturbanceNode(Node):
             use_sim_time(self)
             self.gate = LockstepGate(())
             self.lock_last_ns = None
+            self.timer = None
         else:
-            self.create_timer(self.dt_s, self._tick)
+            self.timer = self.create_timer(self.dt_s, self._tick)
         self.create_timer(1.0, self._diagnostics)
         self.get_logger().info(
             f'wind {v["mean_speed_m_s"]:.3g} m/s from {v["direction_deg"]:g} deg, gust model '
@@ -143,6 +146,9 @@ class WindDisturbanceNode(Node):
             return f'mean_speed_kmh must be -1 (unused) or >= 0 (got {kmh})'
         cand = dict(candidate)
         cand['mean_speed_m_s'] = _effective_speed(candidate, changes)
+        if 'output_rate_hz' in changes and getattr(self, 'lockstep', False):
+            return ('output_rate_hz: in lock-step the wind follows the /encoder ticks (one gust '
+                    'step per servo tick); set the servo rate instead')
         if not hasattr(self, 'gusts'):
             # start-up: check the whole set with a throw-away core object
             try:
@@ -162,6 +168,12 @@ class WindDisturbanceNode(Node):
         speed = _effective_speed(v, changes)
         kmh_used = 'mean_speed_kmh' in changes and changes['mean_speed_kmh'] >= 0
         v['mean_speed_m_s'] = speed
+        if 'output_rate_hz' in changes and self.timer is not None:
+            # eq 5.17 is discretized for the sample period: new filters, a new timer
+            self.dt_s = 1.0 / v['output_rate_hz']
+            self.gusts = wind.GustGenerator(dt_s=self.dt_s, **gust_kwargs(v))
+            self.destroy_timer(self.timer)
+            self.timer = self.create_timer(self.dt_s, self._tick)
         self.gusts.set_params(**gust_kwargs(v))
         self.steady.set_params(direction_deg=v['direction_deg'], mean_speed_m_s=speed)
         # keep the two speed parameters consistent (outside the on-set callback)
