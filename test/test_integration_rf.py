@@ -100,6 +100,17 @@ def test_rf_closed_loop_conscan_then_monopulse_and_bad_params(ros_loop):
     time.sleep(1.0)
     assert len(rfe) - n > 30
 
+    # the other scans at runtime, one period each: each gives estimates by its own method
+    for mode in ('sliding', 'lissajous', 'rosette'):
+        res = ros_loop.set_params('rf_sensor', {'mode': mode})
+        assert all(r.successful for r in res), (mode, [r.reason for r in res])
+        t_m = now()
+        assert wait_until(lambda: now() >= t_m + PERIOD + 1.0, 60.0), mode
+        got = stamped_between(rfe, t_m, t_m + PERIOD + 1.0)
+        assert any(m.valid and m.method == mode for m in got), (mode, {m.method for m in got})
+        assert all(math.isfinite(m.el_error_mdeg) and math.isfinite(m.xel_error_mdeg)
+                   for m in got)
+
     # the receiver's disturbances (eq 12.18, Ch. 12.3.5) are runtime parameters too: mode off
     # (no RF loop) shows the carrier power with a 50 % harmonic variation at 1 Hz
     res = ros_loop.set_params('rf_sensor', {'mode': 'off', 'spin_amplitude': 0.5,

@@ -59,6 +59,14 @@ def test_fig12_8(results):
     assert m["total_rms_mdeg_lqg_nominal"] > 0.2
     assert m["total_rms_mdeg_lqg_nominal"] < 0.7 * m["total_rms_mdeg_pi_nominal"]
     assert m["total_rms_mdeg_lqg_nominal_below_1hz"] < 0.7 * m["total_rms_mdeg_pi_nominal_below_1hz"]
+    # the gain sweep of Fig. 12.8 (0.5, 1, 2, 4 x nominal): at 4x the 1-mdeg receiver noise
+    # passes a wider RF loop and the error grows, yet stays bounded (4x is below the critical
+    # gains of Table 12.2)
+    for kind in ("pi", "lqg"):
+        for axis in ("az", "el"):
+            x1, x4 = m[f"rms_mdeg_{kind}_{axis}_x1"], m[f"rms_mdeg_{kind}_{axis}_x4"]
+            assert x1 < x4 < 2.0 * x1, (kind, axis, x1, x4)
+            assert m[f"rms_mdeg_{kind}_{axis}_x0.5"] < 1.2 * x1, (kind, axis)
 
 
 def test_fig12_11(results):

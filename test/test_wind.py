@@ -177,6 +177,7 @@ def test_gust_generator_rejects_bad_params():
     g = wind.GustGenerator(model=2, mean_speed_m_s=8.0, seed=1)
     cases = [({"mean_speed_m_s": -1.0}, "mean_speed_m_s"), ({"mean_speed_m_s": math.nan}, "finite"),
              ({"z_m": 0.1}, "z0_m"), ({"z0_m": 25.0}, "z_m"), ({"z0_m": 0.0}, "z0_m"),
+             ({"z_m": 0.15}, "z0_m"), ({"z0_m": 20.0}, "z_m"),          # z = z0: log(z/z0) = 0
              ({"model": 4}, "model"), ({"model": 2.0}, "model"), ({"seed": -3}, "seed"),
              ({"kd_nms_deg": 0.0}, "kd"), ({"bogus": 1}, "unknown")]
     before = g.params()

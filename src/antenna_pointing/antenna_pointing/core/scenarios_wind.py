@@ -143,7 +143,10 @@ def _fig5_5() -> dict:
              "independently at those angles; the book's figures cannot be read numerically from "
              "the text). AZ coefficients interpolated linearly between EL = 10 and 60 deg, "
              "anti-symmetric in yaw. alpha_t = 1/(0.5 rho A D) = 0.502e-4 vs 0.506e-4 printed. "
-             "The AZ torque peak at 16.7 m/s is about the axis (Fig. 5.7 shows motor-side Nm).")
+             "The AZ torque peak at 16.7 m/s is about the axis (Fig. 5.7 shows motor-side Nm). "
+             "Not matched: the AZ coefficient at EL 10 deg peaks at az_el10_max = 0.18, above "
+             "the top of Fig. 5.5a's axis (0.15) by about 20 %, though inside the -0.05..0.25 "
+             "the text gives with eq 5.29; the series is Table 5.1's as printed.")
     series = {"az_el10": _series(yaw, c10), "az_el60": _series(yaw, c60),
               "el": _series(el, cel)}
     return {"metrics": metrics, "book": book, "notes": notes, "series": series}
