@@ -95,3 +95,47 @@ def test_feedforward_widens_bandwidth_fig_7_11():
     bw_ff = bandwidth_hz(pi_closed_loop(G, 0.6, 0.06, dt_s=0.02, feedforward=True))
     assert 0.05 < bw < 0.2
     assert bw_ff > 5 * bw
+
+
+def test_stability_margins_third_order_analytic():
+    """L(s) = 2/(s+1)^3: phase -180 deg at w = sqrt(3) where |L| = 2/8 (gain margin 4, 12 dB);
+    |L| = 1 at w = sqrt(2^(2/3) - 1), phase margin 180 - 3 atan(w) deg."""
+    from antenna_pointing.core.metrics import stability_margins
+    m = stability_margins(control.tf([2.0], [1.0, 3.0, 3.0, 1.0]))
+    assert m["gain_margin"] == pytest.approx(4.0, rel=1e-6)
+    assert m["gain_margin_db"] == pytest.approx(20 * math.log10(4.0), rel=1e-6)
+    assert m["phase_crossover_hz"] == pytest.approx(math.sqrt(3.0) / (2 * math.pi), rel=1e-6)
+    wc = math.sqrt(2 ** (2 / 3) - 1)
+    assert m["gain_crossover_hz"] == pytest.approx(wc / (2 * math.pi), rel=1e-6)
+    assert m["phase_margin_deg"] == pytest.approx(180 - 3 * math.degrees(math.atan(wc)),
+                                                  rel=1e-6)
+
+
+def test_pi_open_loop_margin_matches_closed_loop_stability():
+    """The gain margin of the discrete PI loop of a first-order-integrator plant equals the
+    factor on (kp, ki) that puts a closed-loop pole of pi_closed_loop on the unit circle."""
+    from antenna_pointing.core.metrics import pi_closed_loop, pi_open_loop, stability_margins
+    plant = control.tf([1.0], [0.5, 1.0, 0.0])          # velocity loop 1/(0.5 s + 1), then 1/s
+    gm = stability_margins(pi_open_loop(plant, 2.0, 0.5, 0.02))["gain_margin"]
+    rho = lambda a: max(abs(np.linalg.eigvals(np.asarray(           # noqa: E731
+        pi_closed_loop(plant, a * 2.0, a * 0.5, 0.02).A))))
+    assert rho(0.98 * gm) < 1.0 < rho(1.02 * gm)
+
+
+def test_transfer_peak_and_disturbance_step():
+    from antenna_pointing.core.metrics import disturbance_step, transfer_peak
+    z = 0.1                                              # 1/(s^2 + 2 z s + 1)
+    pk, f = transfer_peak(control.tf([1.0], [1.0, 2 * z, 1.0]))
+    assert pk == pytest.approx(1 / (2 * z * math.sqrt(1 - z * z)), rel=1e-3)
+    assert f == pytest.approx(math.sqrt(1 - 2 * z * z) / (2 * math.pi), rel=5e-3)
+    t = np.linspace(0.0, 20.0, 20001)
+    y = t * np.exp(-t)                                   # peak 1/e at t = 1
+    d = disturbance_step(t, y, band=0.03)
+    assert d["peak"] == pytest.approx(math.exp(-1), rel=1e-6)
+    assert d["peak_time_s"] == pytest.approx(1.0, abs=1e-3)
+    # t e^-t = 0.03/e after the peak: t_s ~ 6.0 (solved here by bisection)
+    from scipy.optimize import brentq
+    ts = brentq(lambda x: x * math.exp(-x) - 0.03 * math.exp(-1), 2.0, 20.0)
+    assert d["settling_time_s"] == pytest.approx(ts, abs=2e-3)
+    assert disturbance_step(t, np.zeros_like(t))["settling_time_s"] == 0.0
+    assert disturbance_step(t, np.ones_like(t))["settling_time_s"] == math.inf

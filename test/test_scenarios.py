@@ -115,6 +115,10 @@ def test_fig7_7_high_gain_unstable():
     assert (m["spectral_radius_kp1_6"] >= 1.0) is (not r["book"]["stable_kp1_6"])
     assert m["spectral_radius_kp0_6"] < 1.0
     assert 0.6 < m["critical_kp"] < 1.6
+    # margins (core.metrics.stability_margins) agree with the eigenvalues: the gain margin of
+    # the kp 0.6 loop is critical_kp / 0.6, the kp 1.6 loop has none (gain margin < 1)
+    assert m["gain_margin_kp0_6"] == pytest.approx(m["critical_kp"] / 0.6, rel=0.01)
+    assert m["gain_margin_kp1_6"] < 1.0 and m["phase_margin_deg_kp0_6"] > 45.0
 
 
 # --------------------------------------------------------------------------------------------

@@ -6,7 +6,11 @@
 * steady-state (mean) servo error in velocity offsets (Fig. 6.2);
 * bandwidth: frequency where the closed-loop magnitude drops 3 dB (to 70.7 %) below its
   low-frequency level (Fig. 6.3, 0.37 Hz);
-* rms / peak of servo errors.
+* rms / peak of servo errors;
+* disturbance-step peak and settling (:func:`disturbance_step`), the peak of a (disturbance)
+  transfer function (:func:`transfer_peak`);
+* gain and phase margins of a loop transfer function (:func:`stability_margins`, python-control's
+  ``stability_margins``), e.g. of the PI loop :func:`pi_open_loop`.
 
 Also closed-loop builders of the PI (+feedforward) controller around a velocity-loop plant:
 eq 7.12-7.14 (continuous) and its discrete-time analogue that matches
@@ -31,6 +35,10 @@ __all__ = [
     "rms",
     "peak",
     "bandwidth_hz",
+    "disturbance_step",
+    "transfer_peak",
+    "stability_margins",
+    "pi_open_loop",
     "pi_closed_loop",
     "pi_closed_loop_continuous",
     "DB3",
@@ -267,3 +275,69 @@ def pi_closed_loop(plant, kp: float, ki: float, dt_s: float | None = None,
     Bcl = np.vstack(Bcl)
     Ccl = np.hstack([np.zeros((1, 1)), C] + ([np.zeros((1, 1))] if feedforward else []))
     return control.ss(Acl, Bcl, Ccl, np.zeros((1, 1)), dt)
+
+
+def disturbance_step(t: Sequence[float], y: Sequence[float], band: float = 0.03,
+                     t0: float | None = None) -> dict:
+    """Response ``y`` (e.g. the servo error) to a disturbance step at ``t0`` (default ``t[0]``),
+    Ch. 6.1 / Fig. 9.5: ``peak`` (max |y|), ``peak_time_s`` (from ``t0``) and ``settling_time_s``:
+    the time after which |y| stays within ``band * peak`` of zero (``math.inf`` if the last
+    sample is outside; 0 for an identically zero response)."""
+    t, y = _arrays(t, y)
+    t0 = float(t[0]) if t0 is None else float(t0)
+    a = np.abs(y)
+    k = int(np.argmax(a))
+    pk = float(a[k])
+    if pk == 0.0:
+        return {"peak": 0.0, "peak_time_s": 0.0, "settling_time_s": 0.0}
+    outside = np.flatnonzero(a > band * pk)
+    j = int(outside[-1])
+    ts = math.inf if j == len(y) - 1 else float(t[j + 1]) - t0
+    return {"peak": pk, "peak_time_s": float(t[k]) - t0, "settling_time_s": ts}
+
+
+def transfer_peak(sys, f_min_hz: float = 1e-3, f_max_hz: float | None = None,
+                  n: int = 4000) -> tuple[float, float]:
+    """Peak magnitude of a SISO transfer function over ``[f_min_hz, f_max_hz]`` (log grid;
+    default top: 20 Hz, or Nyquist for a discrete system) and the frequency of the peak, Hz.
+    Used for the disturbance transfer function (wind torque -> servo error, Ch. 6.1)."""
+    g = _siso(sys)
+    if f_max_hz is None:
+        f_max_hz = 0.5 / g.dt if g.isdtime(strict=True) else 20.0
+    f = np.logspace(math.log10(f_min_hz), math.log10(f_max_hz), n)
+    mag = _magnitude(g, f)
+    k = int(np.argmax(mag))
+    return float(mag[k]), float(f[k])
+
+
+def stability_margins(loop) -> dict:
+    """Gain and phase margins of the loop transfer function ``loop`` (negative feedback,
+    continuous or discrete), by :func:`control.stability_margins`: ``gain_margin`` (factor; inf
+    when the phase never crosses -180 deg), ``gain_margin_db``, ``phase_margin_deg`` (inf when
+    |L| never crosses 1), ``phase_crossover_hz`` (where the gain margin is read) and
+    ``gain_crossover_hz``."""
+    import warnings
+    with warnings.catch_warnings():
+        # python-control says when it falls back from its polynomial method to the frequency
+        # response for accuracy (a high-order discrete loop): the result is the accurate one
+        warnings.filterwarnings("ignore", message="stability_margins: Falling back")
+        gm, pm, _, wpc, wgc, _ = control.stability_margins(_siso(loop))
+    gm, pm = float(gm), float(pm)
+    return {"gain_margin": gm,
+            "gain_margin_db": 20.0 * math.log10(gm) if 0 < gm < math.inf else
+            (math.inf if gm == math.inf else -math.inf),
+            "phase_margin_deg": pm,
+            "phase_crossover_hz": float(wpc) / (2 * math.pi),
+            "gain_crossover_hz": float(wgc) / (2 * math.pi)}
+
+
+def pi_open_loop(plant, kp: float, ki: float, dt_s: float) -> control.TransferFunction:
+    """Discrete loop transfer ``L(z) = (kp + ki dt/(z - 1)) G(z)`` of the PI controller of
+    :meth:`PIAxisController.step` (``u = kp e + ki ei``, ``ei += dt e``) around the plant ``G``
+    (rate command -> encoder, ZOH at ``dt_s``), for :func:`stability_margins`."""
+    p = _as_ss(plant)
+    if not p.isdtime(strict=True):
+        p = control.sample_system(p, dt_s, method="zoh")
+    z = control.tf([1.0, 0.0], [1.0], dt_s)
+    c = kp + ki * dt_s / (z - 1.0) if ki else control.tf([kp], [1.0], dt_s)
+    return control.minreal(c * control.ss2tf(p), verbose=False)

@@ -41,7 +41,8 @@ from typing import Callable
 import numpy as np
 
 from .controller import PositionController
-from .metrics import bandwidth_hz, overshoot_abs, overshoot_pct, pi_closed_loop, settling_time_s
+from .metrics import (bandwidth_hz, overshoot_abs, overshoot_pct, pi_closed_loop, pi_open_loop,
+                      settling_time_s, stability_margins)
 from .plant import PlantConfig, VelocityLoopPlant
 from .trajectory import Step
 
@@ -228,13 +229,22 @@ def fig7_7_pi_flexible() -> dict:
         "sim_error_peak_5_10s_kp1_6_mdeg": 1000.0 * early,
         "sim_error_peak_last_5s_kp1_6_mdeg": 1000.0 * late,
     }
+    # gain and phase margins of the discrete P loop (core.metrics, python-control)
+    for kp, tag in ((0.6, "kp0_6"), (1.6, "kp1_6")):
+        mg = stability_margins(pi_open_loop(model, kp, 0.0, SERVO_DT_S))
+        metrics[f"gain_margin_{tag}"] = mg["gain_margin"]
+        metrics[f"phase_margin_deg_{tag}"] = mg["phase_margin_deg"]
+        metrics[f"phase_crossover_hz_{tag}"] = mg["phase_crossover_hz"]
     book = {"settling_time_s_kp0_6": 6.0, "overshoot_pct_kp0_6": 0.0, "stable_kp1_6": False}
     notes = ("34-m AZIMUTH axis (45 deg elevation mean model), discrete P loop (PI with ki = 0) at "
              "dt = 0.02 s, 20-mdeg step. Limits OFF in controller and plant: the first tick asks "
              "for kp*0.02 = 0.012 deg/s, i.e. 0.6 deg/s^2 > 0.4 deg/s^2, so the acceleration limit "
              "would be hit for ~2 ticks; the book's figure is a linear analysis. Stability from the "
              "discrete closed-loop eigenvalues (spectral radius < 1) AND the simulated kp = 1.6 "
-             "oscillation decaying (last-5-s peak < half the 5-10 s peak).")
+             "oscillation decaying (last-5-s peak < half the 5-10 s peak). Gain and phase "
+             "margins of the loop kp G(z) (core.metrics.stability_margins): the gain margin at "
+             "kp 0.6 is critical_kp / 0.6; at kp 1.6 it is below 1 (unstable), the phase "
+             "crossover at the 2.2-Hz structural mode.")
     return {"metrics": metrics, "book": book, "notes": notes, "series": series}
 
 

@@ -27,7 +27,8 @@ from . import models
 from .controller import PIAxisController
 from .hinf import HinfAxisController
 from .lqg import BOOK_FIG8_17_WEIGHTS, LQGAxisController, lqg_closed_loop
-from .metrics import bandwidth_hz, overshoot_pct, pi_closed_loop, settling_time_s
+from .metrics import (bandwidth_hz, disturbance_step, overshoot_pct, pi_closed_loop,
+                      settling_time_s)
 from .model_prep import design_model_34m, siso_rate_to_encoder
 from .plant import PlantConfig, VelocityLoopPlant
 from .scenarios import FIG7_10_KI, FIG7_10_KP, SERVICE_PI, Scenario, REL_TOL  # noqa: F401
@@ -196,7 +197,9 @@ def fig9_4_pi_lqg_hinf() -> dict:
         metrics[f"overshoot_pct_{name}"] = os_
         metrics[f"bandwidth_hz_{name}"] = bw
         metrics[f"disturbance_step_iae_{name}"] = _iae_mdeg_s(d["e"])
-        metrics[f"disturbance_peak_mdeg_{name}"] = float(1000 * np.max(np.abs(d["e"])))
+        ds = disturbance_step(d["t"], d["e"])               # Ch. 6.1: peak and settling (3 %)
+        metrics[f"disturbance_peak_mdeg_{name}"] = 1000.0 * ds["peak"]
+        metrics[f"disturbance_settling_time_s_{name}"] = ds["settling_time_s"]
         series[f"step_{name}_mdeg"] = _series(r["t"], 1000 * r["y"])
         series[f"disturbance_{name}_mdeg"] = _series(d["t"], -1000 * d["e"])
         if name != "pi":
