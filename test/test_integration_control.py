@@ -43,6 +43,21 @@ def test_switch_pi_lqg_hinf_while_tracking(ros_loop):
     jumps = [abs(b.az_rate_deg_s - a.az_rate_deg_s) for a, b in zip(after, after[1:])]
     jumps += [abs(b.el_rate_deg_s - a.el_rate_deg_s) for a, b in zip(after, after[1:])]
     assert max(jumps) <= ACCEL_LIMIT * DT + 1e-9
+    # ... and the limiter did not hide a bump: at each handover (the first tick of the new
+    # type) the controllers' own, unlimited output moves less than one tick's acceleration
+    # limit, and the limiter does not act (a core run of the same switches: 0.0004 deg/s).
+    # Away from the handovers the real-time loop's timing jitter moves the high-gain H-inf
+    # output by more than that, so only the handover ticks are judged.
+    states = [m for m, t in zip(servo.msgs, servo.times) if t >= t_switch]
+    pairs = [(a, b) for a, b in zip(states, states[1:]) if b.ticks == a.ticks + 1]
+    switches = [(a, b) for a, b in pairs if a.controller_type != b.controller_type]
+    assert len(switches) >= 3, [(a.controller_type, b.controller_type) for a, b in switches]
+    for a, b in switches:
+        for ax in ('az', 'el'):
+            jump = abs(getattr(b, ax).velocity_command_unlimited_deg_s
+                       - getattr(a, ax).velocity_command_unlimited_deg_s)
+            assert jump <= ACCEL_LIMIT * DT, (a.controller_type, b.controller_type, ax, jump)
+            assert not (getattr(b, ax).accel_limited or getattr(b, ax).rate_limited)
     # weights retuned at runtime (design off the control path), invalid weights refused
     res = ros_loop.set_params('position_controller', {'lqg_q_p': 20.0})
     assert res[0].successful, res[0].reason
