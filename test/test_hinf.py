@@ -84,3 +84,29 @@ def test_hinf_faster_than_lqg(model, gains):
     from antenna_pointing.core.metrics import bandwidth_hz
     l = lqg.design_lqg(model, q_i=10, q_p=30, q_f=[5])
     assert bandwidth_hz(hinf.hinf_closed_loop(gains)["ry"]) > bandwidth_hz(lqg.lqg_closed_loop(l)["ry"])
+
+
+def test_gain_report_gives_both_axes_and_gamma():
+    """/servo_state's gains of a model-based type: AZ kp/ki, EL el_kp/el_ki and the H-inf
+    attenuation level gamma of each axis (core.switching.gain_report)."""
+    from antenna_pointing.core.switching import ControllerBank, gain_report
+    from antenna_pointing.nodes import position_controller as pc
+    values = {s.name: s.default for s in pc.CONTROLLER_PARAMS + pc.NODE_PARAMS
+              + pc.MODEL_BASED_PARAMS}
+    bank = ControllerBank(0.02, values, lambda axis: mp.design_model_34m(axis, 0.02))
+    new = dict(values, controller_type="hinf")
+    reason, staged = bank.validate(new, {"controller_type": "hinf"})
+    assert reason is None, reason
+    bank.apply(new, {"controller_type": "hinf"}, staged)
+    names, vals = gain_report(bank.axes["az"], bank.axes["el"])
+    got = dict(zip(names, vals))
+    az, el = bank.axes["az"].gains, bank.axes["el"].gains
+    assert got["kp"] == pytest.approx(az.kp) and got["el_kp"] == pytest.approx(el.kp)
+    assert got["ki"] == pytest.approx(az.ki) and got["el_ki"] == pytest.approx(el.ki)
+    assert got["gamma"] == pytest.approx(az.info["gamma"])
+    assert got["el_gamma"] == pytest.approx(el.info["gamma"])
+    assert got["gamma"] > az.info["gamma_min"]
+    # PI: the shared gains only
+    pi_bank = ControllerBank(0.02, values, lambda axis: None)       # default type: pi
+    names, _ = gain_report(pi_bank.axes["az"], pi_bank.axes["el"])
+    assert "kp" in names and "el_kp" not in names and "gamma" not in names

@@ -96,8 +96,12 @@ def _fig5_9() -> dict:
              "(the book's 8.94 m/s example speed, Ch. 5.2.1; the book does not say for which "
              "speed the filter was fitted). The book's eq 5.16 is already scaled so that its "
              "0.02-s zoh version has unit output std (raw std 1.007).")
+    # both filters plotted: the continuous eq 5.16 (the headline metric, as in Fig. 5.9) and
+    # the discrete eq 5.17 the suite steps
     series = {"sqrt_davenport": {"t": [float(x) for x in f], "y": [float(x) for x in dav]},
-              "filter_magnitude": {"t": [float(x) for x in f], "y": [float(x) for x in disc]}}
+              "filter_magnitude": {"t": [float(x) for x in f], "y": [float(x) for x in cont]},
+              "filter_magnitude_discrete_dt0.02": {"t": [float(x) for x in f],
+                                                   "y": [float(x) for x in disc]}}
     return {"metrics": metrics, "book": book, "notes": notes, "series": series}
 
 

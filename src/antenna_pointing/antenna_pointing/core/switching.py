@@ -112,8 +112,11 @@ def handover(old, new) -> None:
     new.bumpless_init(y, u, r, r_rate)
 
 
-def gain_report(ctl) -> tuple[list[str], list[float]]:
-    """Names and values of the active gains for /servo_state."""
+def gain_report(ctl, el_ctl=None) -> tuple[list[str], list[float]]:
+    """Names and values of the active gains for /servo_state: the weights and limits (the same
+    on both axes) and the designed gains of ``ctl`` (AZ); of a model-based type also the EL
+    axis' designed gains ``el_kp``, ``el_ki`` (``el_ctl``) and, for H-inf, ``gamma`` /
+    ``el_gamma`` (eq 9.9: the attenuation level the design reached)."""
     p = ctl.params()
     names, values = [], []
     if isinstance(ctl, PIDAxisController):
@@ -133,6 +136,14 @@ def gain_report(ctl) -> tuple[list[str], list[float]]:
     names += ['kp', 'ki', 'kaw', 'rate_limit_deg_s', 'accel_limit_deg_s2']
     values += [float(ctl.gains.kp), float(ctl.gains.ki), float(p['kaw']),
                float(p['rate_limit_deg_s']), float(p['accel_limit_deg_s2'])]
+    if el_ctl is not None and getattr(el_ctl, 'gains', None) is not None:
+        names += ['el_kp', 'el_ki']
+        values += [float(el_ctl.gains.kp), float(el_ctl.gains.ki)]
+    for prefix, c in (('', ctl), ('el_', el_ctl)):
+        info = getattr(getattr(c, 'gains', None), 'info', None) or {}
+        if 'gamma' in info:
+            names.append(prefix + 'gamma')
+            values.append(float(info['gamma']))
     return names, values
 
 

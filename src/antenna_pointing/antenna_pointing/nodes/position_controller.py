@@ -286,7 +286,7 @@ class PositionControllerNode(Node):
         sn.create_timer(0.25 * self.dt_s, self._watchdog)   # loss seen <= 1.75 ticks + jitter
         sn.create_timer(1.0, self._diagnostics)
         self._design_pool()
-        names, values = gain_report(self.bank.axes['az'])
+        names, values = gain_report(self.bank.axes['az'], self.bank.axes['el'])
         self.get_logger().info(f'{self.bank.kind} position loop at {v["servo_rate_hz"]:g} Hz: '
                                + ', '.join(f'{n}={x:g}' for n, x in zip(names, values)))
 
@@ -569,7 +569,7 @@ class PositionControllerNode(Node):
             a.rate_limited, a.accel_limited = s.rate_limited, s.accel_limited
             a.cpp_limited, a.cpp_gain = s.cpp_limited, s.cpp_gain
             setattr(st, field_, a)
-        st.gain_names, st.gain_values = gain_report(self.bank.axes['az'])
+        st.gain_names, st.gain_values = gain_report(self.bank.axes['az'], self.bank.axes['el'])
         st.ticks = self.ticks
         st.dropped_messages = self.guard.total
         self.pub_state.publish(st)
