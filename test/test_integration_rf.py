@@ -21,13 +21,13 @@ PERIOD = 10.0                      # shorter than the book's 60 s for test speed
 EL0 = 45.0
 
 
-def true_errors(enc_msgs, cmd):
+def true_errors(enc_msgs, cmd, off_el=OFF_EL, off_xel=OFF_XEL):
     """(t, e_el, e_xel) in mdeg for each encoder sample, fixed command `cmd`."""
     cos_el = math.cos(math.radians(cmd.el_deg))
     out = []
     for m in enc_msgs:
-        e_el = OFF_EL - 1e3 * (m.beam_el_deg - cmd.el_deg)
-        e_xel = OFF_XEL - 1e3 * (m.beam_az_deg - cmd.az_deg) * cos_el
+        e_el = off_el - 1e3 * (m.beam_el_deg - cmd.el_deg)
+        e_xel = off_xel - 1e3 * (m.beam_az_deg - cmd.az_deg) * cos_el
         out.append((m.tick / 50.0, e_el, e_xel))
     return out
 
@@ -83,6 +83,18 @@ def test_rf_closed_loop_conscan_then_monopulse_and_bad_params(ros_loop):
     centre, peak = window_stats(true_errors(stamped_between(enc, t1, t1 + 3.0), cmd))
     assert peak < 0.3, f'monopulse: true error {peak:.3f} mdeg'
     assert all(m.method == 'monopulse' for m in stamped_between(rfe, t1, t1 + 3.0))
+    # a target step at runtime (step time 0: at once), followed by the monopulse loop
+    STEP_EL = 2.0
+    res = ros_loop.set_params('rf_sensor', {'target_step_time_s': 0.0,
+                                            'target_step_el_mdeg': STEP_EL})
+    assert all(r.successful for r in res), [r.reason for r in res]
+    t_step = now()
+    assert wait_until(lambda: now() >= t_step + 11.0, 60.0)
+    early = true_errors(stamped_between(enc, t_step, t_step + 1.0), cmd, OFF_EL + STEP_EL)
+    assert max(abs(e[1]) for e in early) > 0.7 * STEP_EL, 'the step must be seen'
+    _, peak = window_stats(true_errors(stamped_between(enc, t_step + 8.0, t_step + 11.0), cmd,
+                                       OFF_EL + STEP_EL))
+    assert peak < 0.3, f'monopulse after the target step: true error {peak:.3f} mdeg'
 
     bad = [({'conscan_radius_mdeg': 20.0}, 'beamwidth'),
            ({'scan_period_s': -5.0}, 'period'),
