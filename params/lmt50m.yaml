@@ -18,9 +18,8 @@
 
 /position_controller:
   ros__parameters:
-    controller_type: pi          # lqg / hinf design on design_model: dsn34m is the 34-m model,
-                                 # so for the LMT give design_model: file with an LMT model
-                                 # (e.g. from antenna-pointing identify on a white-noise test)
+    controller_type: pi          # lqg / hinf design on design_model (below)
+    design_model: lmt50m         # the LMT velocity loop (not the 34-m default)
     servo_rate_hz: 1000.0
     kp: 3.0                      # Ch. 8.5.3
     ki: 1.0                      # Ch. 8.5.3 (below 0.25 kp^2 = 2.25, eq 7.10)

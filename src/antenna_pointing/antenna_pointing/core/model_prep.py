@@ -345,6 +345,21 @@ def design_model_34m(axis: str = "az", dt_s: float = SERVO_DT_S, order: int | No
     return prepare_design_model(full, dt_s, order, axis, notes)
 
 
+#: Built-in design models of the position controller (``design_model`` parameter): the
+#: velocity-loop model of the plant configuration of that name.
+BUILTIN_DESIGN_MODELS = ("dsn34m", "lmt50m", "rigid")
+
+
+def design_model_builtin(name: str, axis: str = "az", dt_s: float = SERVO_DT_S) -> DesignModel:
+    """Design model ``name`` (:data:`BUILTIN_DESIGN_MODELS`) of ``axis``: the velocity loop of
+    ``PlantConfig(model=name)`` (defaults), prepared as :func:`design_model_34m` does (the
+    34-m: 13 states; the LMT: its 11; the rigid antenna: 2)."""
+    if name not in BUILTIN_DESIGN_MODELS:
+        raise ValueError(f"design model must be one of {BUILTIN_DESIGN_MODELS} (got {name!r})")
+    from .plant import PlantConfig
+    return design_model_34m(axis, dt_s, plant_config=PlantConfig(model=name))
+
+
 # --------------------------------------------------------------------------------------------
 # files
 # --------------------------------------------------------------------------------------------

@@ -182,16 +182,18 @@ def warm_up(model_source: tuple, dt_s: float) -> bool:
 def design_in_worker(kind: str, values: dict | None, model_source: tuple, dt_s: float,
                      models_only: bool = False):
     """Top-level (picklable) design job for a worker process: builds (and caches, per worker)
-    the design models of ``model_source`` -- ``('dsn34m',)`` or ``('file', path_az, path_el)``
-    -- and returns ``(models, gains)`` for both axes."""
-    from .model_prep import design_model_34m, load_design_model
+    the design models of ``model_source`` -- ``(name,)`` of a built-in model (``dsn34m``,
+    ``lmt50m``, ``rigid``) or ``('file', path_az, path_el)`` -- and returns ``(models, gains)``
+    for both axes."""
+    from .model_prep import design_model_builtin, load_design_model
     key = (model_source, dt_s)
     if key not in _WORKER_MODELS:
         if model_source[0] == 'file':
             _WORKER_MODELS[key] = {'az': load_design_model(model_source[1]),
                                    'el': load_design_model(model_source[2])}
         else:
-            _WORKER_MODELS[key] = {a: design_model_34m(a, dt_s) for a in ('az', 'el')}
+            _WORKER_MODELS[key] = {a: design_model_builtin(model_source[0], a, dt_s)
+                                   for a in ('az', 'el')}
     models = _WORKER_MODELS[key]
     if models_only:
         return models, {}

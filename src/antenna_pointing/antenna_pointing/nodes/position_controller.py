@@ -43,7 +43,7 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from antenna_pointing.core.hinf import HINF_DEFAULT_WEIGHTS
-from antenna_pointing.core.model_prep import design_model_34m, load_design_model
+from antenna_pointing.core.model_prep import design_model_builtin, load_design_model
 from antenna_pointing.core.drive import Dither
 from antenna_pointing.core.pid import NODE_PARAMS as PID_NODE_PARAMS
 from antenna_pointing.core.switching import (CONTROLLER_TYPES, ControllerBank,
@@ -97,9 +97,11 @@ NODE_PARAMS = [
               'lqg (tracking LQG, Ch. 8), hinf (tracking H-infinity, Ch. 9), pid (single-loop '
               'PID, Ch. 10; with the plant velocity_loop false); switched at runtime '
               'bumplessly.', choices=CONTROLLER_TYPES),
-    ParamSpec('design_model', 'dsn34m', 'Design model of lqg/hinf: dsn34m (the 34-m velocity '
-              'loop of Ch. 2, reduced to 13 states, Ch. 4) or file (design_model_file_az/_el, '
-              'e.g. from identification).', choices=('dsn34m', 'file'), read_only=True),
+    ParamSpec('design_model', 'dsn34m', 'Design model of lqg/hinf, to match the plant: dsn34m '
+              '(the 34-m velocity loop of Ch. 2, reduced to 13 states, Ch. 4), lmt50m (the LMT '
+              'velocity loop, Ch. 8.5), rigid (the rigid antenna, Ch. 10), or file '
+              '(design_model_file_az/_el, e.g. from identification).',
+              choices=('dsn34m', 'lmt50m', 'rigid', 'file'), read_only=True),
     ParamSpec('design_model_file_az', '', 'Design model file (.npz/.json) of the azimuth axis.',
               read_only=True),
     ParamSpec('design_model_file_el', '', 'Design model file (.npz/.json) of the elevation axis.',
@@ -300,7 +302,7 @@ class PositionControllerNode(Node):
     def _model_source(self) -> tuple:
         v = self.params.values
         return (('file', v['design_model_file_az'], v['design_model_file_el'])
-                if v['design_model'] == 'file' else ('dsn34m',))
+                if v['design_model'] == 'file' else (v['design_model'],))
 
     def _design_pool(self):
         """One low-priority worker process, started (and its design models built) when the
@@ -333,7 +335,7 @@ class PositionControllerNode(Node):
             if abs(model.dt_s - self.dt_s) > 1e-9:
                 raise ValueError(f'{path}: model dt {model.dt_s} s != servo dt {self.dt_s} s')
             return model
-        return design_model_34m(axis, self.dt_s)
+        return design_model_builtin(v['design_model'], axis, self.dt_s)
 
     # -- parameters -------------------------------------------------------------------------
     def _validate(self, candidate: dict, changes: dict) -> str | None:
