@@ -39,9 +39,19 @@ def test_switch_pi_lqg_hinf_while_tracking(ros_loop):
         names = list(servo.last().gain_names)
         assert ('q_i' in names) if kind != 'pi' else ('kp' in names and 'q_i' not in names)
     # no jump in the velocity command above one tick's acceleration limit across the switches
+    # (between the answers to consecutive encoder samples: a message the probe missed under
+    # load would look like a jump over two ticks, and the encoder watchdog's zero-rate command
+    # after a machine stall -- encoder_stamp 0, a safety stop tested on its own in
+    # test_integration_bad_input -- is no switch; CI saw a 0.0198 deg/s step of that kind once)
     after = [c for c, t in zip(cmds.msgs, cmds.times) if t >= t_switch]
-    jumps = [abs(b.az_rate_deg_s - a.az_rate_deg_s) for a, b in zip(after, after[1:])]
-    jumps += [abs(b.el_rate_deg_s - a.el_rate_deg_s) for a, b in zip(after, after[1:])]
+
+    def enc_s(c):
+        return c.encoder_stamp.sec + 1e-9 * c.encoder_stamp.nanosec
+    steps = [(a, b) for a, b in zip(after, after[1:])
+             if abs(enc_s(b) - enc_s(a) - DT) < 0.25 * DT]
+    assert len(steps) > 400, (len(steps), len(after))
+    jumps = [abs(b.az_rate_deg_s - a.az_rate_deg_s) for a, b in steps]
+    jumps += [abs(b.el_rate_deg_s - a.el_rate_deg_s) for a, b in steps]
     assert max(jumps) <= ACCEL_LIMIT * DT + 1e-9
     # ... and the limiter did not hide a bump: at each handover (the first tick of the new
     # type) the controllers' own, unlimited output moves less than one tick's acceleration
