@@ -73,6 +73,20 @@ def test_nonlinear_parameters_runtime_tunable_and_validated(ros_loop):
     assert not r[0].successful and 'torque_bias' in r[0].reason
     r = ros_loop.set_params('velocity_loop_plant', {'friction_location': 'wheel'})
     assert not r[0].successful and 'friction_location' in r[0].reason
+    # the rest of the friction, bias and dither set: each bad value refused with its name
+    for node, change in (
+            ('velocity_loop_plant', {'friction_mu': -0.001}),
+            ('velocity_loop_plant', {'friction_velocity_threshold_deg_s': 0.0}),
+            ('velocity_loop_plant', {'friction_normal_force_n': float('nan')}),
+            ('velocity_loop_plant', {'torque_bias_fade_pct': -5.0}),
+            ('velocity_loop_plant', {'max_motor_torque_nm': 0.0}),
+            ('velocity_loop_plant', {'dither_amplitude_deg_s': -0.1}),
+            ('velocity_loop_plant', {'dither_frequency_hz': 900.0}),    # above the 500-Hz Nyquist
+            ('position_controller', {'dither_amplitude_deg_s': -0.1}),
+            ('position_controller', {'dither_frequency_hz': 30.0})):    # above the 25-Hz Nyquist
+        r = ros_loop.set_params(node, change)
+        (name, _), = change.items()
+        assert not r[0].successful and name in r[0].reason, (node, change, r[0].reason)
     r = ros_loop.set_params('velocity_loop_plant', {'backlash_enabled': True,
                                                     'torque_bias_pct': 15.0,
                                                     'friction_enabled': True,

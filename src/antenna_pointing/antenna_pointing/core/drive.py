@@ -221,16 +221,16 @@ class Dither:
         cur.update(changes)
         a, f, e = cur["amplitude_deg_s"], cur["frequency_hz"], cur["enabled"]
         if not isinstance(e, (bool, np.bool_)):
-            return f"enabled must be a bool (got {e!r})"
+            return f"dither_enabled must be a bool (got {e!r})"
         for name, v in (("amplitude_deg_s", a), ("frequency_hz", f)):
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                return f"dither {name} must be a finite number (got {v!r})"
+                return f"dither_{name} must be a finite number (got {v!r})"
         if a < 0:
-            return f"dither amplitude_deg_s must be >= 0 (got {a})"
+            return f"dither_amplitude_deg_s must be >= 0 (got {a})"
         if f <= 0:
-            return f"dither frequency_hz must be > 0 (got {f})"
+            return f"dither_frequency_hz must be > 0 (got {f})"
         if self.sample_rate_hz is not None and f >= 0.5 * self.sample_rate_hz:
-            return (f"dither frequency_hz must be below the Nyquist frequency "
+            return (f"dither_frequency_hz must be below the Nyquist frequency "
                     f"{0.5 * self.sample_rate_hz:g} Hz of its {self.sample_rate_hz:g}-Hz "
                     f"sample rate (got {f})")
         return None
