@@ -324,8 +324,7 @@ def stability_margins(loop) -> dict:
         gm, pm, _, wpc, wgc, _ = control.stability_margins(_siso(loop))
     gm, pm = float(gm), float(pm)
     return {"gain_margin": gm,
-            "gain_margin_db": 20.0 * math.log10(gm) if 0 < gm < math.inf else
-            (math.inf if gm == math.inf else -math.inf),
+            "gain_margin_db": 20.0 * math.log10(gm) if gm > 0 else -math.inf,
             "phase_margin_deg": pm,
             "phase_crossover_hz": float(wpc) / (2 * math.pi),
             "gain_crossover_hz": float(wgc) / (2 * math.pi)}

@@ -460,7 +460,7 @@ def model1_plant_disturbance(dish_force_n: float, yaw_deg: float, k_T: float = K
     split by :func:`model1_dish_fractions`: the part that rocks the dish enters the structure at
     the dish (``{az,el}_dish_moment_nm``, :meth:`VelocityLoopPlant.step`), the rest acts as a
     torque about the axis (``{az,el}_torque_nm``)."""
-    m = dish_force_n * k_T / k_F
+    m = model1_equivalent_disturbance(dish_force_n, k_T=k_T, k_F=k_F)["el_torque_nm"]
     f_az, f_el = model1_dish_fractions(yaw_deg)
     return {"az_torque_nm": (1.0 - f_az) * m, "el_torque_nm": (1.0 - f_el) * m,
             "az_dish_moment_nm": f_az * m, "el_dish_moment_nm": f_el * m}

@@ -174,7 +174,8 @@ class WindDisturbanceNode(Node):
             self.gusts = wind.GustGenerator(dt_s=self.dt_s, **gust_kwargs(v))
             self.destroy_timer(self.timer)
             self.timer = self.create_timer(self.dt_s, self._tick)
-        self.gusts.set_params(**gust_kwargs(v))
+        else:
+            self.gusts.set_params(**gust_kwargs(v))
         self.steady.set_params(direction_deg=v['direction_deg'], mean_speed_m_s=speed)
         # keep the two speed parameters consistent (outside the on-set callback)
         if kmh_used:
