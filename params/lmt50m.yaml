@@ -1,6 +1,8 @@
 # LMT-like 50-m telescope, PP configuration (Gawronski Ch. 8.5.3-8.5.4): PI velocity loop
 # 300/300 (AZ), 300/400 (EL) at 1 ms inside the plant model (core.models.lmt50m_velocity_loop);
 # position PI kp 3, ki 1 with feedforward; CPP kv 6, ko 0.6, beta 20; limits 1 deg/s, 0.5 deg/s^2.
+# PL: `ros2 param set /position_controller controller_type lqg`. LP and LL (the LQG velocity
+# loop in the plant): params/lmt50m_ll.yaml.
 # Usage: ros2 run antenna_pointing <node> --ros-args --params-file params/lmt50m.yaml
 /velocity_loop_plant:
   ros__parameters:
@@ -34,6 +36,9 @@
     rate_limit_deg_s: 1.0
     accel_limit_deg_s2: 0.5
     ki_guard: true
+    lqg_q_i: 200.0               # PL (controller_type: lqg), one set for both axes (chosen):
+    lqg_q_p: 200.0               #   12 m/s gust rms 0.16 AZ / 0.70 EL mdeg (book PL 0.15 / 0.74);
+    lqg_q_f: [1.0]               #   the scenario's per-axis q_i 10 leaves a slow ramp error
     pid_kp: 10.0                 # LP position PID, Ch. 8.5.5 (controller_type: pid)
     pid_ki: 6.0
     pid_kd: 5.0

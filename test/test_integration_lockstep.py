@@ -130,3 +130,61 @@ def test_lockstep_freezes_without_the_controller(ros_loop):
     stamps = {(m.header.stamp.sec, m.header.stamp.nanosec) for m in enc.msgs}
     assert len(stamps) == 1                                 # tick 0 re-sent, never advanced
     assert len({(m.az_deg, m.el_deg) for m in enc.msgs}) == 1
+
+
+LMT_LL_TICKS = 3000                  # 3 s of sim time at 1 kHz
+
+
+def test_lockstep_lmt_ll_from_its_params_file_equals_the_in_process_loop(tmp_path):
+    """The LMT LL system (Ch. 8.5.6) as a user runs it: plant, controller and trajectory from
+    params/lmt50m_ll.yaml (the LQG velocity loop in the plant, the LQG position loop on the
+    lmt50m_lqg design model, 1 kHz), in lock-step. The run equals the in-process loop of the
+    same core objects from the same file, and tracks the sine to within 0.05 mdeg after 2 s."""
+    import yaml
+    from pathlib import Path
+    from antenna_pointing.core.lockstep import reference_run
+    from antenna_pointing.core.model_prep import design_model_builtin
+    from antenna_pointing.core.plant import VelocityLoopPlant
+    from antenna_pointing.core.switching import ControllerBank
+    from antenna_pointing.nodes import position_controller as pc
+    from antenna_pointing.nodes import trajectory_predict as tp
+    from antenna_pointing.nodes import velocity_loop_plant as vp
+    path = Path(__file__).resolve().parents[1] / 'params' / 'lmt50m_ll.yaml'
+    doc = {k.strip('/'): v['ros__parameters'] for k, v in yaml.safe_load(path.read_text()).items()}
+    loop = RosLoop(tmp_path / 'lmt_ll')
+    try:
+        servo = loop.subscribe(ServoState, '/servo_state', depth=LMT_LL_TICKS + 500)
+        for node in ('position_controller', 'trajectory_predict'):
+            loop.start(node, {'lockstep': True}, params_file=str(path))
+        assert wait_until(lambda: loop.node.count_publishers('/servo_state') >= 1, 30.0)
+        time.sleep(0.5)
+        loop.start('velocity_loop_plant', {'lockstep': True}, params_file=str(path))
+        assert wait_until(lambda: len(servo) >= LMT_LL_TICKS, 120.0), (
+            len(servo), loop.log('velocity_loop_plant')[-2000:],
+            loop.log('position_controller')[-2000:])
+        got = loop.get_params('velocity_loop_plant', ['model', 'velocity_controller'])
+        assert got == {'model': 'lmt50m', 'velocity_controller': 'lqg'}
+    finally:
+        loop.close()
+    with servo.lock:
+        msgs = sorted(servo.msgs, key=lambda m: (m.header.stamp.sec, m.header.stamp.nanosec))
+    msgs = msgs[:LMT_LL_TICKS]
+    assert {m.controller_type for m in msgs} == {'lqg'}
+    err = np.array([(m.az.servo_error_mdeg, m.el.servo_error_mdeg) for m in msgs])
+
+    def values(mod, section):
+        return {s.name: s.default for s in mod.ALL_PARAMS} | doc[section]
+    pv, cv, tv = (values(vp, 'velocity_loop_plant'), values(pc, 'position_controller'),
+                  values(tp, 'trajectory_predict'))
+    dt = 1.0 / cv['servo_rate_hz']
+    plant = VelocityLoopPlant(vp.plant_config(pv), az_deg=pv['initial_az_deg'],
+                              el_deg=pv['initial_el_deg'])
+    bank = ControllerBank(dt, cv, lambda axis: design_model_builtin(cv['design_model'], axis,
+                                                                     dt))
+    profile, _ = tp.build_profile(tv, None, None)
+    ref = reference_run(LMT_LL_TICKS, dt, plant, bank, profile,
+                        (cv['az_min_deg'], cv['az_max_deg'], cv['el_min_deg'], cv['el_max_deg']))
+    err_ref = np.column_stack([ref['servo_error_az_mdeg'], ref['servo_error_el_mdeg']])
+    np.testing.assert_allclose(err, err_ref, rtol=0, atol=1e-9)
+    assert np.max(np.abs(err[:500])) > 1.0                  # the sine start: a real transient
+    assert np.max(np.abs(err[2000:])) < 0.05

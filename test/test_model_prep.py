@@ -99,11 +99,13 @@ def test_load_errors(tmp_path):
         mp.load_design_model(p)
 
 
-@pytest.mark.parametrize("name, states, dt", [("lmt50m", 11, 0.001), ("rigid", 2, 0.02)])
+@pytest.mark.parametrize("name, states, dt", [("lmt50m", 11, 0.001), ("lmt50m_lqg", 13, 0.001),
+                                              ("rigid", 2, 0.02)])
 def test_builtin_design_models_match_their_plant(name, states, dt):
-    """design_model lmt50m / rigid: the velocity loop of that plant, so an LQG designed on it
-    closes a stable loop around that plant's own full model (the 34-m design model would be
-    the wrong plant)."""
+    """design_model lmt50m / lmt50m_lqg / rigid: the velocity loop of that plant (lmt50m_lqg:
+    the LMT with velocity_controller lqg, Ch. 8.5.5), so an LQG designed on it closes a stable
+    loop around that plant's own full model (the 34-m design model would be the wrong
+    plant)."""
     import control as ct
     from antenna_pointing.core.lqg import design_lqg, lqg_closed_loop
     from antenna_pointing.core.model_prep import design_model_builtin, siso_rate_to_encoder
@@ -111,7 +113,8 @@ def test_builtin_design_models_match_their_plant(name, states, dt):
     m = design_model_builtin(name, "el", dt)
     assert m.A.shape == (states, states) and m.dt_s == dt
     g = design_lqg(m, q_i=3.0, q_p=10.0, q_f=(), r=1.0)
-    full = siso_rate_to_encoder(VelocityLoopPlant(PlantConfig(model=name)).axis_models()["el"])
+    full = siso_rate_to_encoder(VelocityLoopPlant(PlantConfig(**mp._BUILTIN_PLANTS[name]))
+                                .axis_models()["el"])
     cl = lqg_closed_loop(g, ct.sample_system(full, dt, method="zoh"))["ry"]
     assert max(abs(np.linalg.eigvals(np.asarray(cl.A)))) < 1.0
     assert abs(float(np.real(cl(1.0))) - 1.0) < 1e-6               # unit DC gain (integral)

@@ -330,3 +330,39 @@ def test_dish_moment_enters_the_34m_structure_at_the_dish():
     g = wind.dish_force_velocity_loop("el")(2j * math.pi * 2.0)
     expected = 1e5 * abs(g[2, 3]) / math.sqrt(2.0)     # output 2 (RF beam): steady sine std
     assert run("el_dish_moment_nm", 2.0, 3000) == pytest.approx(expected, rel=0.05)
+
+
+def test_lmt_lqg_velocity_loop_is_a_plant_parameter():
+    """velocity_controller 'lqg' (Ch. 8.5.5, the LP / LL systems) puts the LMT's LQG velocity
+    loop in the plant: its 1-s response to a rate step follows the book's 1-ms digital loop
+    (core.lmt.velocity_loop_d 'l') and is faster than the PI loop's; a change at runtime
+    rebuilds the plant at rest at its position; other models refuse it with the reason."""
+    import control as ct
+    from antenna_pointing.core import lmt
+    n, dt = 1000, 0.001
+    ref = ct.forced_response(lmt.velocity_loop_d("el", "l")[1, 0], np.arange(n) * dt,
+                             np.full(n, 0.01)).y[0]
+
+    def rates(cfg):
+        p = VelocityLoopPlant(cfg, 0.0, 45.0)
+        return np.array([p.step(0.0, 0.01, dt).el_rate_deg_s for _ in range(n)])
+    lqg = rates(PlantConfig(model="lmt50m", velocity_controller="lqg", limits_enabled=False))
+    pi = rates(PlantConfig(model="lmt50m", limits_enabled=False))
+    # a step() returns the state after the tick: sample k + 1 of the discrete response
+    err = np.max(np.abs(lqg[:-1] - ref[1:]))
+    assert err < 0.01 * 0.01, err
+    t90 = [float(np.argmax(r > 0.009)) for r in (lqg, pi)]
+    assert t90[0] < t90[1]
+    p = VelocityLoopPlant(PlantConfig(model="lmt50m"), 0.0, 45.0)
+    for _ in range(200):
+        s = p.step(0.0, 0.05, TICK)
+    p.set_params(velocity_controller="lqg")
+    s2 = p.step(0.0, 0.0, TICK)
+    assert abs(s2.el_deg - s.el_deg) < 1e-3 and p.config.velocity_controller == "lqg"
+    with pytest.raises(ValueError, match="velocity_controller"):
+        VelocityLoopPlant(PlantConfig(model="dsn34m", velocity_controller="lqg"))
+    with pytest.raises(ValueError, match="velocity_controller"):
+        p.set_params(model="dsn34m")                     # still lqg: refused, config kept
+    assert p.config.model == "lmt50m"
+    with pytest.raises(ValueError, match="velocity_controller must be one of"):
+        p.set_params(velocity_controller="pid")

@@ -68,6 +68,20 @@ def test_fig8_25_ll_value(fig825, axis):
     assert fig825["metrics"][key] == pytest.approx(fig825["book"][key], rel=REL_TOL)
 
 
+def test_fig8_25_limited_steps_settle(fig825):
+    """The 10-mdeg EL step through the controller objects with CPP and the 1 deg/s,
+    0.5 deg/s^2 limits settles (3 %) for every configuration, LL fastest and within 1 s (book,
+    Fig. 8.24: 0.5 s) -- without the LL CPP margin (core.lmt.CPP_LL) it would limit-cycle."""
+    m = fig825["metrics"]
+    t = {k: m[f"settling_time_s_{k}_el_limited"] for k in ("pp", "pl", "lp", "ll")}
+    assert all(0.0 < v < 5.0 for v in t.values()), t
+    assert t["ll"] < 1.0 and t["ll"] == min(t.values())
+    c = lmt.LMTConfiguration("ll", "el")
+    c.position_controller.set_params(cpp_accel_fraction=0.9)
+    y = c.simulate(10.0, r_func=lambda _t: 0.01)["y"]
+    assert np.max(np.abs(y[-2000:] - 0.01)) > 0.1 * 0.01       # still oscillating at 8-10 s
+
+
 def test_fig8_25_improvement_factors(fig825):
     m = fig825["metrics"]
     # book: PL improves PP by 2.3 (AZ) / 1.9 (EL); LP by 30 / 10
@@ -97,3 +111,67 @@ def test_lmt_object_simulation_matches_closed_loop():
     assert np.max(np.abs(sim["y"] - lin)) < 1e-9 + 1e-6 * np.max(np.abs(lin))
     step = lmt.LMTConfiguration("pp", "el").simulate(4.0, r_func=lambda t: 0.01)
     assert abs(step["y"][-1] - 0.01) < 0.0005          # settles with CPP + limits on
+
+
+def _node_values(node: str, overrides: dict) -> dict:
+    from importlib import import_module
+    mod = import_module(f"antenna_pointing.nodes.{node}")
+    return {s.name: s.default for s in mod.ALL_PARAMS} | overrides
+
+
+@pytest.mark.parametrize("params_file, kind", [("lmt50m_ll.yaml", "ll"),
+                                               ("lmt50m_ll.yaml", "lp"),
+                                               ("lmt50m.yaml", "pp"),
+                                               ("lmt50m.yaml", "pl")])
+def test_lmt_configuration_through_the_node_core_objects(params_file, kind):
+    """The LMT systems as the nodes run them (the params/ file's values over the descriptors'
+    defaults; VelocityLoopPlant with that velocity loop, ControllerBank with that design
+    model, stepped at 1 ms) follow the fig8_25 batch object of the same configuration: a
+    10-mdeg EL step with CPP and limits, and the rms error in the same 12 m/s gust torque.
+    The plant discretizes the continuous velocity loop (ZOH at 1 kHz); the batch uses the
+    book's 1-ms digital loop (the LQG by Tustin), hence the small tolerance."""
+    import yaml
+    from pathlib import Path
+    from antenna_pointing.core.model_prep import design_model_builtin
+    from antenna_pointing.core.plant import VelocityLoopPlant
+    from antenna_pointing.core.switching import ControllerBank
+    from antenna_pointing.nodes import velocity_loop_plant as vlp
+    doc = yaml.safe_load((Path(__file__).resolve().parents[1] / "params" / params_file)
+                         .read_text())
+    pv = _node_values("velocity_loop_plant", doc["/velocity_loop_plant"]["ros__parameters"])
+    cv = _node_values("position_controller", doc["/position_controller"]["ros__parameters"])
+    cv["controller_type"] = {"ll": "lqg", "lp": "pid", "pp": "pi", "pl": "lqg"}[kind]
+    assert pv["velocity_controller"] == {"l": "lqg", "p": "pi"}[kind[0]]
+    dt = 1.0 / cv["servo_rate_hz"]
+    assert dt == lmt.DT_S
+    weights = dict(q_i=cv["lqg_q_i"], q_p=cv["lqg_q_p"], q_f=tuple(cv["lqg_q_f"]))
+    batch = lmt.LMTConfiguration(kind, "el", position_weights=weights)
+    batch.position_controller.set_params(**{k: cv[k] for k in (
+        "cpp_ko", "cpp_kv", "cpp_beta", "cpp_accel_fraction")})
+    n = 3000
+    torque = batch.gust_torque(n, seed=5)
+
+    def node_run(r_el, tq):
+        plant = VelocityLoopPlant(vlp.plant_config(pv), 0.0, 45.0)
+        bank = ControllerBank(dt, cv, lambda axis: design_model_builtin(cv["design_model"],
+                                                                         axis, dt))
+        bank.reset(0.0, 45.0)
+        y = np.empty(n)
+        el = 45.0
+        for k in range(n):
+            y[k] = el - 45.0
+            _, u_el, _ = bank.step(0.0, 45.0 + r_el, 0.0, 0.0, 0.0, el)
+            s = plant.step(0.0, u_el, dt, disturbance={"el_torque_nm": tq[k]})
+            el = s.el_deg
+        return y
+
+    step_node = node_run(0.01, np.zeros(n))
+    step_batch = batch.simulate(n * dt, r_func=lambda t: 0.01)["y"]
+    assert np.max(np.abs(step_node - step_batch)) < 0.03 * 0.01
+    if kind == "ll":   # settled in 3 s (core.lmt.CPP_LL: no acceleration limit cycle)
+        assert np.max(np.abs(step_node[-2000:] - 0.01)) < 0.03 * 0.01
+    wind_node = node_run(0.0, torque)
+    wind_batch = batch.simulate(n * dt, torque=torque)["y"]
+    rms_node, rms_batch = (float(np.sqrt(np.mean(w[500:] ** 2))) for w in (wind_node,
+                                                                              wind_batch))
+    assert rms_node == pytest.approx(rms_batch, rel=0.03)

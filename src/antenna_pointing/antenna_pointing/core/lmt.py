@@ -16,7 +16,8 @@ LL    LQG + FF, CPP                                 LQG (as LP)
 ====  ============================================  ==============================
 
 (The LP position controller is a PID -- the PI "P" with a derivative, Ch. 8.5.5.  The book does
-not give the CPP of LL; the LP values are used.)
+not give the CPP of LL; the LP values are used with the CPP acceleration at half the limit,
+:data:`CPP_LL`.)
 
 Everything runs at the book's 1-ms sampling time (Ch. 8.5.3: "a discrete-time (digital) control
 system, with 0.001-s sampling time") -- the position loop too: the 20-40 Hz position-loop
@@ -68,9 +69,9 @@ from .pid import LP_PID, PIDAxisController
 from .wind import DavenportFilter, GustGenerator, gust_alpha
 
 __all__ = ["DT_S", "CONFIGURATIONS", "LMT_K_T", "VELOCITY_LQG_WEIGHTS", "POSITION_LQG_WEIGHTS",
-           "PP_PI", "CPP_PP", "CPP_LP", "RATE_LIMIT_DEG_S", "ACCEL_LIMIT_DEG_S2",
+           "PP_PI", "CPP_PP", "CPP_LP", "CPP_LL", "RATE_LIMIT_DEG_S", "ACCEL_LIMIT_DEG_S2",
            "p_velocity_loop_d", "design_velocity_lqg", "velocity_controller_d",
-           "velocity_loop_d", "design_model_for", "controller_ss", "LMTConfiguration",
+           "velocity_loop_d", "lqg_velocity_loop_c", "design_model_for", "controller_ss", "LMTConfiguration",
            "wind_torque_gain"]
 
 DT_S = 0.001
@@ -79,7 +80,12 @@ RATE_LIMIT_DEG_S = 1.0      # Ch. 8.5.3
 ACCEL_LIMIT_DEG_S2 = 0.5    # Ch. 8.5.3
 PP_PI = dict(kp=3.0, ki=1.0)
 CPP_PP = dict(cpp_kv=6.0, cpp_ko=0.6, cpp_beta=20.0)     # Ch. 8.5.4 (PP, PL)
-CPP_LP = dict(cpp_kv=6.0, cpp_ko=0.93, cpp_beta=30.0)    # Ch. 8.5.5 (LP, LL)
+CPP_LP = dict(cpp_kv=6.0, cpp_ko=0.93, cpp_beta=30.0)    # Ch. 8.5.5 (LP)
+#: LL (chosen; the book gives no LL CPP): the LP values with the CPP's acceleration at half the
+#: limit. The LL position loop (kp ~ 300 1/s) needs the margin: with the usual 0.9 a 10-mdeg
+#: step drives the acceleration limiter into a limit cycle that has not died out after 10 s;
+#: with 0.5 it settles in 0.67 s (a 1-mdeg step, linear: 0.55 s; book, Fig. 8.24: 0.5 s).
+CPP_LL = dict(CPP_LP, cpp_accel_fraction=0.5)
 #: LMT quadratic-law gust torque coefficient per axis, N s^2/m (chosen: PP matches the book).
 LMT_K_T = {"az": 1.926e3, "el": 5.333e3}
 #: Velocity-loop LQG weights (chosen): integral of the velocity error, antenna velocity,
@@ -229,20 +235,45 @@ def velocity_loop_d(axis: str, kind: str, lqg: VelocityLQG | None = None) -> ct.
     return _close_velocity(_open_d(axis), velocity_controller_d(axis, kind, lqg))
 
 
-def _velocity_loop_c(axis: str, kind: str, lqg: VelocityLQG | None = None) -> ct.StateSpace:
-    """Continuous counterpart (design models): rate command -> encoder."""
-    if kind == "p":
-        return siso_rate_to_encoder(models.lmt50m_velocity_loop(axis))
+def lqg_velocity_loop_c(axis: str, lqg: VelocityLQG | None = None) -> ct.StateSpace:
+    """The LQG ("L") velocity loop of the LP / LL systems (Ch. 8.5.5), continuous, in the plant
+    form of :func:`models.lmt50m_velocity_loop`: inputs :data:`models.INPUTS` (rate command
+    deg/s, axis torque disturbance N m, velocity-input disturbance deg/s, added to the rate
+    command as wind model 3 enters, eq 5.39), outputs :data:`models.OUTPUTS` (encoder deg,
+    encoder rate deg/s, beam deg).
+
+    The controller is :meth:`VelocityLQG.controller` (default weights
+    :data:`VELOCITY_LQG_WEIGHTS`); this is the model ``velocity_loop_plant`` runs with
+    ``model: lmt50m, velocity_controller: lqg`` (discretized at its internal rate, 1 kHz; the
+    1-ms Tustin loop of :func:`velocity_loop_d` differs from it by the discretization only).
+    """
+    axis = _axis(axis)
     lqg = lqg or design_velocity_lqg(axis, **VELOCITY_LQG_WEIGHTS[axis])
     G = ct.ss(models.lmt50m_open_loop(axis))
     p = ct.ss(G.A, G.B, G.C, G.D, inputs=list(models.LMT_OPEN_INPUTS),
               outputs=list(models.LMT_OPEN_OUTPUTS), name="plant")
     k = lqg.controller()
+    u_sum = ct.ss(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((1, 0)), [[1.0, 1.0]],
+                  inputs=["rate_cmd_deg_s", "velocity_input_disturbance_deg_s"], outputs=["u"],
+                  name="u_sum")
     conn = [["plant.drive_voltage_v", "vel_ctrl.V"], ["vel_ctrl.tach", "plant.tach_rate_deg_s"],
-            ["vel_ctrl.rate", "plant.encoder_rate_deg_s"]]
-    return ct.interconnect([p, k], connections=conn, inplist=["vel_ctrl.u"],
-                           inputs=["rate_cmd_deg_s"], outlist=["plant.encoder_deg"],
-                           outputs=["encoder_deg"])
+            ["vel_ctrl.rate", "plant.encoder_rate_deg_s"], ["vel_ctrl.u", "u_sum.u"]]
+    sys = ct.interconnect(
+        [p, k, u_sum], connections=conn,
+        inplist=["u_sum.rate_cmd_deg_s", "plant.drive_torque_disturbance_nm",
+                 "u_sum.velocity_input_disturbance_deg_s"],
+        inputs=list(models.INPUTS),
+        outlist=["plant.encoder_deg", "plant.encoder_rate_deg_s", "plant.beam_deg"],
+        outputs=list(models.OUTPUTS), name=f"lmt50m_lqg_velocity_loop_{axis}")
+    return ct.ss(sys.A, sys.B, sys.C, sys.D, inputs=list(models.INPUTS),
+                 outputs=list(models.OUTPUTS), name=f"lmt50m_lqg_velocity_loop_{axis}")
+
+
+def _velocity_loop_c(axis: str, kind: str, lqg: VelocityLQG | None = None) -> ct.StateSpace:
+    """Continuous counterpart (design models): rate command -> encoder."""
+    if kind == "p":
+        return siso_rate_to_encoder(models.lmt50m_velocity_loop(axis))
+    return siso_rate_to_encoder(lqg_velocity_loop_c(axis, lqg))
 
 
 def design_model_for(axis: str, kind: str, order: int | None = _DESIGN_ORDER) -> DesignModel:
@@ -359,7 +390,7 @@ class LMTConfiguration:
             self.design_model = self._design_model(vw)
             pw = position_weights or POSITION_LQG_WEIGHTS[(kind, self.axis)]
             self.position_controller = LQGAxisController(
-                DT_S, self.design_model, **pw, **(CPP_PP if kind == "pl" else CPP_LP),
+                DT_S, self.design_model, **pw, **(CPP_PP if kind == "pl" else CPP_LL),
                 **common)
         vl = self.velocity_loop
         self._A, self._B, self._C = (np.asarray(m) for m in (vl.A, vl.B, vl.C))

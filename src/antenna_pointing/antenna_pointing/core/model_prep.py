@@ -347,17 +347,22 @@ def design_model_34m(axis: str = "az", dt_s: float = SERVO_DT_S, order: int | No
 
 #: Built-in design models of the position controller (``design_model`` parameter): the
 #: velocity-loop model of the plant configuration of that name.
-BUILTIN_DESIGN_MODELS = ("dsn34m", "lmt50m", "rigid")
+BUILTIN_DESIGN_MODELS = ("dsn34m", "lmt50m", "lmt50m_lqg", "rigid")
+#: plant configuration (PlantConfig keywords) of each built-in design model
+_BUILTIN_PLANTS = {"dsn34m": dict(model="dsn34m"), "lmt50m": dict(model="lmt50m"),
+                   "lmt50m_lqg": dict(model="lmt50m", velocity_controller="lqg"),
+                   "rigid": dict(model="rigid")}
 
 
 def design_model_builtin(name: str, axis: str = "az", dt_s: float = SERVO_DT_S) -> DesignModel:
     """Design model ``name`` (:data:`BUILTIN_DESIGN_MODELS`) of ``axis``: the velocity loop of
-    ``PlantConfig(model=name)`` (defaults), prepared as :func:`design_model_34m` does (the
-    34-m: 13 states; the LMT: its 11; the rigid antenna: 2)."""
+    that plant configuration (``lmt50m_lqg``: the LMT with its LQG velocity loop, Ch. 8.5.5, the
+    LP / LL systems), prepared as :func:`design_model_34m` does (the 34-m: 13 states; the LMT:
+    its 11; the LMT LQG loop: 12; the rigid antenna: 2)."""
     if name not in BUILTIN_DESIGN_MODELS:
         raise ValueError(f"design model must be one of {BUILTIN_DESIGN_MODELS} (got {name!r})")
     from .plant import PlantConfig
-    return design_model_34m(axis, dt_s, plant_config=PlantConfig(model=name))
+    return design_model_34m(axis, dt_s, plant_config=PlantConfig(**_BUILTIN_PLANTS[name]))
 
 
 # --------------------------------------------------------------------------------------------

@@ -41,6 +41,7 @@ from . import drive as _drive
 __all__ = ["PlantConfig", "PlantSample", "VelocityLoopPlant"]
 
 _MODELS = ("dsn34m", "rigid", "lmt50m")
+_VELOCITY_CONTROLLERS = ("pi", "lqg")
 _AZ_ELEVATION_BIN_DEG = 5.0  # AZ model re-discretized per 5 deg of elevation (Ch. 3.2.4)
 
 
@@ -58,7 +59,9 @@ class PlantConfig:
     ``dsn34m``: Fig. 10.6, :func:`models.dsn34m_no_velocity_loop`); the Fig. 3.7 limiters then
     act on that command (use ``limits_enabled=False`` for the book's linear analysis).
     ``model='lmt50m'``: the LMT-like 50-m telescope with its PI velocity loop (Ch. 8.5.3,
-    :func:`models.lmt50m_velocity_loop`).  ``az_elevation_dependent``: use the elevation-dependent azimuth model of
+    :func:`models.lmt50m_velocity_loop`; the PP and PL systems of Fig. 8.21) or, with
+    ``velocity_controller='lqg'``, its LQG velocity loop (Ch. 8.5.5,
+    :func:`lmt.lqg_velocity_loop_c`; the LP and LL systems).  ``az_elevation_dependent``: use the elevation-dependent azimuth model of
     Ch. 3.2.4 (otherwise the 45-deg "mean model").
     """
 
@@ -73,6 +76,7 @@ class PlantConfig:
     rigid_ko: float = 20.0
     limits_enabled: bool = True
     velocity_loop: bool = True
+    velocity_controller: str = "pi"
     az_elevation_dependent: bool = False
     # Nonlinear drive effects (Ch. 11.2-11.3, core.drive.DriveEffects): when any is enabled the
     # axes in drive_axes ('az', 'el', 'both') run the sample-by-sample two-motor simulation
@@ -141,6 +145,13 @@ def validate_config(cfg: PlantConfig) -> str | None:
         return f"seed must be a non-negative integer (got {cfg.seed!r})"
     if not cfg.velocity_loop and cfg.model == "lmt50m":
         return "velocity_loop=False is available for the 'rigid' and 'dsn34m' models only"
+    if cfg.velocity_controller not in _VELOCITY_CONTROLLERS:
+        return (f"velocity_controller must be one of {_VELOCITY_CONTROLLERS} "
+                f"(got {cfg.velocity_controller!r})")
+    if cfg.velocity_controller == "lqg" and cfg.model != "lmt50m":
+        return ("velocity_controller 'lqg' is the LQG velocity loop of the 'lmt50m' model "
+                f"(Ch. 8.5.5); model {cfg.model!r} has its PI velocity loop only (set "
+                "velocity_controller to 'pi' first)")
     for name in ("limits_enabled", "az_elevation_dependent", "velocity_loop"):
         if not isinstance(getattr(cfg, name), (bool, np.bool_)):
             return f"{name} must be a bool (got {getattr(cfg, name)!r})"
@@ -273,7 +284,8 @@ class VelocityLoopPlant:
         new = replace(old, **changes)
         snap = [tuple(float(v) for v in self._true_out(i)[:2]) for i in range(2)]
         structural = (new.model != old.model or new.rigid_inertia != old.rigid_inertia
-                      or new.rigid_ko != old.rigid_ko or new.velocity_loop != old.velocity_loop)
+                      or new.rigid_ko != old.rigid_ko or new.velocity_loop != old.velocity_loop
+                      or new.velocity_controller != old.velocity_controller)
         rebuild = structural or new.internal_rate_hz != old.internal_rate_hz \
             or new.az_elevation_dependent != old.az_elevation_dependent
         if rebuild:
@@ -342,6 +354,9 @@ class VelocityLoopPlant:
     def _continuous(self, axis: str, el_deg: float = 45.0) -> ct.StateSpace:
         c = self._cfg
         if c.model == "lmt50m":
+            if c.velocity_controller == "lqg":
+                from .lmt import lqg_velocity_loop_c
+                return lqg_velocity_loop_c(axis)
             return models.lmt50m_velocity_loop(axis)
         if not c.velocity_loop:  # Ch. 10: input 0 is the drive (torque) command
             if c.model == "rigid":

@@ -127,6 +127,10 @@ def fig8_25_lmt_configurations() -> dict:
                 metrics[f"settling_time_s_{kind}_el"] = settling_time_s(t, y, 0.01, initial=0.0)
                 metrics[f"overshoot_pct_{kind}_el"] = overshoot_pct(y, 0.01, initial=0.0)
                 series[f"step_{kind}_el_mdeg"] = _series(t, 1000 * y)
+                # the same step as the controller object runs it, with CPP and limits
+                sim = c.simulate(10.0, r_func=lambda _t: 0.01)
+                metrics[f"settling_time_s_{kind}_el_limited"] = settling_time_s(
+                    sim["t"], sim["y"], 0.01, initial=0.0)
             if kind in ("pp", "ll"):   # a time series of the gusts for the plots
                 tq = c.gust_torque(n, vm, seed=1 if axis == "az" else 2)
                 yw = ct.forced_response(c.closed_loop()[0, 1], np.arange(n) * lmt.DT_S, tq).y[0]
@@ -152,7 +156,10 @@ def fig8_25_lmt_configurations() -> dict:
              "predictions with chosen LQG weights. Step responses (0.01 deg) and bandwidths: "
              "linear closed loop, EL axis, feedforward ON with the backward-difference rate of "
              "a RAW step (no CPP): the one-tick 10 deg/s feedforward pulse inflates the "
-             "overshoot -- indicative only, not compared with the book. Time "
+             "overshoot -- indicative only, not compared with the book. settling_time_s_*_el_limited: "
+             "the same 10-mdeg step stepped through the controller object with CPP, "
+             "anti-windup and the 1 deg/s, 0.5 deg/s^2 limits (10 s; LL with the CPP "
+             "acceleration at half the limit, core.lmt.CPP_LL). Time "
              "series: core.wind.GustGenerator model 2 (20 s, PP and LL).")
     return {"metrics": metrics, "book": book, "notes": notes, "series": series}
 

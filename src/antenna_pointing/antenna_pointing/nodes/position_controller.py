@@ -99,9 +99,10 @@ NODE_PARAMS = [
               'bumplessly.', choices=CONTROLLER_TYPES),
     ParamSpec('design_model', 'dsn34m', 'Design model of lqg/hinf, to match the plant: dsn34m '
               '(the 34-m velocity loop of Ch. 2, reduced to 13 states, Ch. 4), lmt50m (the LMT '
-              'velocity loop, Ch. 8.5), rigid (the rigid antenna, Ch. 10), or file '
+              'PI velocity loop, Ch. 8.5.3), lmt50m_lqg (the LMT LQG velocity loop, Ch. 8.5.5: '
+              'plant velocity_controller lqg), rigid (the rigid antenna, Ch. 10), or file '
               '(design_model_file_az/_el, e.g. from identification).',
-              choices=('dsn34m', 'lmt50m', 'rigid', 'file'), read_only=True),
+              choices=('dsn34m', 'lmt50m', 'lmt50m_lqg', 'rigid', 'file'), read_only=True),
     ParamSpec('design_model_file_az', '', 'Design model file (.npz/.json) of the azimuth axis.',
               read_only=True),
     ParamSpec('design_model_file_el', '', 'Design model file (.npz/.json) of the elevation axis.',

@@ -78,6 +78,12 @@ PARAMS = [
               choices=('dsn34m', 'rigid', 'lmt50m')),
     ParamSpec('velocity_loop', True, 'Drive tachometer (rate) feedback on; false = single-loop '
               'control (Ch. 10): the position controller commands the drive directly.'),
+    ParamSpec('velocity_controller', 'pi', 'Velocity-loop controller of the lmt50m model: pi '
+              '(PI 300/300 AZ, 300/400 EL at 1 ms, Ch. 8.5.3: the PP and PL systems of '
+              'Fig. 8.21) or lqg (the LQG velocity loop of Ch. 8.5.5: the LP and LL systems; '
+              'position_controller design_model lmt50m_lqg). Other models have their PI loop '
+              'only. A change re-initializes the plant at rest at its position.',
+              choices=('pi', 'lqg')),
     ParamSpec('servo_rate_hz', 50.0, 'Encoder publication rate (servo rate, dt = 0.02 s at 50 Hz).',
               min=1.0, max=1000.0, read_only=True),
     ParamSpec('internal_rate_hz', 1000.0, 'Integration rate of the velocity-loop model.',
@@ -184,7 +190,7 @@ LOCKSTEP_PARAMS = [
               'much wall time without an answer (for nodes that start late).', min=0.01,
               max=60.0),
 ]
-PLANT_KEYS = ('model', 'velocity_loop', 'rate_limit_deg_s', 'accel_limit_deg_s2', 'limits_enabled',
+PLANT_KEYS = ('model', 'velocity_loop', 'velocity_controller', 'rate_limit_deg_s', 'accel_limit_deg_s2', 'limits_enabled',
               'encoder_resolution_deg', 'encoder_noise_deg', 'seed', 'rigid_inertia', 'rigid_ko') + DRIVE_KEYS
 
 
