@@ -95,6 +95,23 @@ def test_rf_closed_loop_conscan_then_monopulse_and_bad_params(ros_loop):
     _, peak = window_stats(true_errors(stamped_between(enc, t_step + 8.0, t_step + 11.0), cmd,
                                        OFF_EL + STEP_EL))
     assert peak < 0.3, f'monopulse after the target step: true error {peak:.3f} mdeg'
+    # a slow target drift at runtime: the target moves on from where it is (no jump) and the
+    # monopulse loop follows it, lagging by about drift / rf_gain (type-1 RF loop, eq 12.8)
+    DRIFT = 0.1                                                     # mdeg/s, EL
+    res = ros_loop.set_params('rf_sensor', {'target_drift_el_mdeg_s': DRIFT})
+    assert all(r.successful for r in res), [r.reason for r in res]
+    t_d = now()
+    assert wait_until(lambda: now() >= t_d + 12.0, 60.0)
+    res = ros_loop.set_params('rf_sensor', {'target_drift_el_mdeg_s': 0.0})
+    assert all(r.successful for r in res), [r.reason for r in res]
+    drift_errs = [(t, e_el + DRIFT * max(t - t_d, 0.0), e_xel) for t, e_el, e_xel in
+                  true_errors(stamped_between(enc, t_d, t_d + 12.0), cmd, OFF_EL + STEP_EL)]
+    assert max(abs(e[1]) for e in drift_errs[:25]) < 0.3, 'no jump when the drift starts'
+    late = [e for e in drift_errs if e[0] >= t_d + 8.0]
+    assert all(abs(e[1]) < 2.0 * DRIFT / 0.75 + 0.1 and abs(e[2]) < 0.3 for e in late), (
+        'monopulse must follow the drift', max(abs(e[1]) for e in late))
+    beam = [1e3 * m.beam_el_deg for m in stamped_between(enc, t_d, t_d + 12.0)]
+    assert beam[-1] - beam[0] > 0.8 * DRIFT * 12.0, 'the beam follows the drifting target'
 
     bad = [({'conscan_radius_mdeg': 20.0}, 'beamwidth'),
            ({'scan_period_s': -5.0}, 'period'),

@@ -4,7 +4,8 @@ Thin adapter over `core.rf`. Each /encoder sample (the servo clock) it
 
 1. forms the TRUE target: the latest /pointing_command (brought to the encoder time with its
    rate) plus a configurable offset in EL/XEL -- constant (`target_offset_*_mdeg`), slow drift
-   (`target_drift_*_mdeg_s`) and a step (`target_step_*_mdeg` at `target_step_time_s` after the
+   (`target_drift_*_mdeg_s`, integrated tick by tick: a rate set at runtime moves the target on
+   from where it is, without a jump) and a step (`target_step_*_mdeg` at `target_step_time_s` after the
    first encoder sample);
 2. computes the true beam error `target - beam` (EncoderState.beam_az_deg/beam_el_deg is the true
    RF beam) in EL/XEL (xel = daz cos(el)) and the received power (eq 12.18, `core.rf.RfReceiver`:
@@ -65,10 +66,11 @@ PARAMS = [
               min=-100.0, max=100.0),
     ParamSpec('target_offset_xel_mdeg', 0.0, 'True target minus command, XEL (mdeg).',
               min=-100.0, max=100.0),
-    ParamSpec('target_drift_el_mdeg_s', 0.0, 'Target drift rate, EL (mdeg/s).', min=-10.0,
+    ParamSpec('target_drift_el_mdeg_s', 0.0, 'Target drift rate, EL (mdeg/s), integrated from '
+              'the tick it is set (a change moves the target on without a jump).', min=-10.0,
               max=10.0),
-    ParamSpec('target_drift_xel_mdeg_s', 0.0, 'Target drift rate, XEL (mdeg/s).', min=-10.0,
-              max=10.0),
+    ParamSpec('target_drift_xel_mdeg_s', 0.0, 'Target drift rate, XEL (mdeg/s), integrated '
+              'from the tick it is set.', min=-10.0, max=10.0),
     ParamSpec('target_step_time_s', 1e9, 'Time of the target step after the first encoder '
               'sample (s).', min=0.0, max=1e9),
     ParamSpec('target_step_el_mdeg', 0.0, 'Target step, EL (mdeg).', min=-100.0, max=100.0),
@@ -211,6 +213,7 @@ class RfSensorNode(Node):
         self.valid = False
         self.last_true_error = (0.0, 0.0)
         self.last_power = 0.0
+        self.drift_mdeg = [0.0, 0.0]    # accumulated target drift (EL, XEL)
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                          history=HistoryPolicy.KEEP_LAST)
         self.pub_err = self.create_publisher(RfBeamError, 'rf_beam_error', qos)
@@ -286,8 +289,10 @@ class RfSensorNode(Node):
         c_el = cmd.el_deg + cmd.el_rate_deg_s * lead
         cos_el = max(math.cos(math.radians(c_el)), 0.05)
         # true target (EL, XEL offsets from the command, mdeg)
-        off_el = v['target_offset_el_mdeg'] + v['target_drift_el_mdeg_s'] * t_s
-        off_xel = v['target_offset_xel_mdeg'] + v['target_drift_xel_mdeg_s'] * t_s
+        off_el = v['target_offset_el_mdeg'] + self.drift_mdeg[0]
+        off_xel = v['target_offset_xel_mdeg'] + self.drift_mdeg[1]
+        self.drift_mdeg[0] += v['target_drift_el_mdeg_s'] * self.dt_s
+        self.drift_mdeg[1] += v['target_drift_xel_mdeg_s'] * self.dt_s
         if t_s >= v['target_step_time_s']:
             off_el += v['target_step_el_mdeg']
             off_xel += v['target_step_xel_mdeg']
