@@ -110,3 +110,54 @@ def test_gain_report_gives_both_axes_and_gamma():
     pi_bank = ControllerBank(0.02, values, lambda axis: None)       # default type: pi
     names, _ = gain_report(pi_bank.axes["az"], pi_bank.axes["el"])
     assert "kp" in names and "el_kp" not in names and "gamma" not in names
+
+
+def test_worst_case_term_of_eq_9_9(model):
+    """The central controller's estimator carries the worst-case disturbance (eq 9.9,
+    ``rho^-2 B1 B1^T S x_hat``; discrete: the w rows of the saddle-point gain of the DARE):
+    its gains are those rows in the tracking form, it enters through B1, and the closed loop
+    of eq 9.13-9.16 (and lmt.controller_ss) matches the stepped controller with it. With a
+    large B1 (b1_gain 1000) it changes the response measurably; worst_case=False drops it."""
+    from antenna_pointing.core import lmt
+    g = hinf.design_hinf(model, b1_gain=1000.0)
+    g0 = hinf.design_hinf(model, b1_gain=1000.0, worst_case=False)
+    assert g.worst_case and not g0.worst_case and g0.weights["worst_case"] is False
+    aug = mp.augment_integral(model)
+    scale = np.array(g.info["b1_scale"])
+    B1p = (scale * model.B.ravel()).reshape(-1, 1)
+    Bt = np.hstack([np.vstack([[0.0], B1p]), aug.B])
+    Q = np.diag(np.concatenate([[hinf.HINF_DEFAULT_WEIGHTS["q_i"],
+                                 hinf.HINF_DEFAULT_WEIGHTS["q_p"]],
+                                lqg.expand_mode_weights(model, hinf.HINF_DEFAULT_WEIGHTS["q_f"])]))
+    Rt = np.diag([-g.info["gamma"] ** 2, 1.0])
+    X = solve_discrete_are(aug.A, Bt, Q, Rt)
+    G = np.linalg.solve(Rt + Bt.T @ X @ Bt, Bt.T @ X @ aug.A)
+    assert np.allclose([g.wi, g.wp], G[0, :2], rtol=1e-6, atol=1e-12)
+    assert np.allclose(g.wx[1:], G[0, 2:], rtol=1e-6, atol=1e-12) and g.wx[0] == 0.0
+    assert np.allclose(g.bw, B1p.ravel())
+    A, B, C = model.A, model.B.ravel(), model.C.ravel()
+    n = 300
+    r = np.where(np.arange(n) >= 3, 0.01, 0.0)
+    d = np.where(np.arange(n) >= 120, 0.01, 0.0)
+
+    def run(gains):
+        ctl = hinf.HinfAxisController(0.02, model, gains=gains, rate_limit_deg_s=INF,
+                                      accel_limit_deg_s2=INF, antiwindup=False)
+        x = np.zeros(model.nstates)
+        ys, us = [], []
+        for k in range(n):
+            y = float(C @ x)
+            u, _ = ctl.step(r[k], 0.0, y)
+            ys.append(y)
+            us.append(u)
+            x = A @ x + B * (u + d[k])
+        return np.array(ys), np.array(us), ctl
+    ys, us, ctl = run(g)
+    ys0, _, _ = run(g0)
+    t = np.arange(n) * 0.02
+    resp = ct.forced_response(hinf.hinf_closed_loop(g)["full"], t, np.vstack([r, d]))
+    assert np.allclose(resp.y[0], ys, atol=1e-10)
+    assert np.max(np.abs(ys - ys0)) > 1e-6                 # the term acts
+    k = lmt.controller_ss(ctl)                             # inputs [r, y] -> u (linear form)
+    uk = ct.forced_response(k, t, np.vstack([r, ys])).y[0]
+    assert np.allclose(uk, us, atol=1e-9)

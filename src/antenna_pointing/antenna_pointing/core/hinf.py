@@ -28,11 +28,15 @@ Gains (:func:`design_hinf`): the discrete counterparts of eq 9.5-9.12 solved wit
 ``gamma`` is found by bisection on these conditions (smallest feasible ``gamma_min``) and the
 controller is built at ``gamma = gamma_factor * gamma_min`` (default 1.5).  The controller is
 the observer-based tracking structure of Fig. 9.3 with the integral upgrade -- the same runtime
-as the LQG (:class:`~antenna_pointing.core.lqg.ModelBasedAxisController`).  Simplification
-(documented): the worst-case-disturbance feedback ``rho^-2 B1 B1^T S x_hat`` of eq 9.9 is not
-added to the estimator, so the separation principle holds (closed-loop poles =
-``eig(A_o - B2 K) U eig(A_p - A_p M C2)``, checked); the achieved closed-loop H-infinity norm
-is reported in ``gains.info['hinf_norm_achieved']``.
+as the LQG (:class:`~antenna_pointing.core.lqg.ModelBasedAxisController`) -- and, as the
+central controller of eq 9.9-9.10, the estimate of the worst-case disturbance
+``rho^-2 B1 B1^T S x_hat`` in the estimator: discrete, ``w* = -G_w x_o`` with ``G_w`` the
+``w`` rows of the saddle-point gain ``(R~ + B~^T X B~)^-1 B~^T X A_o``, in the tracking form of
+the control law ``w_hat = wi e_i + wp e - wx xc``, entering as ``x_hat+ = ... + B1p w_hat``
+(``LQGGains.bw, wi, wp, wx``). ``worst_case=False`` drops it (an observer of the plant alone;
+the separation principle then holds). At the default weights ``gamma`` is large (~50-260 on
+the 34-m), so the term is small: with ``b1_gain`` 1000 it moves a 10-mdeg step response by
+~0.01 mdeg and the disturbance peak of ``d -> y`` by 4 %.
 
 Closed loop (eq 9.13-9.16): :func:`hinf_closed_loop` (the same discrete equations as
 :func:`antenna_pointing.core.lqg.observer_closed_loop`).
@@ -140,13 +144,13 @@ def _hinf_conditions(A, B1, B2, Q, r, Ap, C1p, C2, B1p, w, gamma):
     Aest = Ap - Ap @ M @ C2
     if _spectral_radius(Aest) >= 1.0 - 1e-9:
         return False, {}
-    return True, dict(X=X, Y=Y, K=K.ravel(), M=M.ravel(), rho_xy=rho)
+    return True, dict(X=X, Y=Y, K=K.ravel(), M=M.ravel(), rho_xy=rho, Gw=G[:nw, :].ravel())
 
 
 def design_hinf(model: DesignModel, q_i: float = 300.0, q_p: float = 1000.0,
                 q_f: Sequence[float] = (5.0,), r: float = 1.0, w: float = 1.0,
                 b1_gain: float = 1.0, f_ref_hz: float = 0.1, gamma_factor: float = 1.5,
-                gamma_max: float = 1e6, tol: float = 1e-3) -> LQGGains:
+                gamma_max: float = 1e6, tol: float = 1e-3, worst_case: bool = True) -> LQGGains:
     """Pure tracking H-infinity design (module doc); :class:`DesignError` if infeasible."""
     _check_design_model(model)
     reason = check_weights(q_i, q_p, q_f, r, w)
@@ -157,6 +161,8 @@ def design_hinf(model: DesignModel, q_i: float = 300.0, q_p: float = 1000.0,
     if reason is None and not (isinstance(gamma_factor, (int, float)) and
                                math.isfinite(gamma_factor) and gamma_factor > 1.0):
         reason = f"gamma_factor must be > 1 (got {gamma_factor!r})"
+    if reason is None and not isinstance(worst_case, (bool, np.bool_)):
+        reason = f"worst_case must be a bool (got {worst_case!r})"
     if reason is None and q_i <= 0:
         reason = "q_i must be > 0 for the tracking H-infinity controller (integral upgrade)"
     if reason:
@@ -205,12 +211,17 @@ def design_hinf(model: DesignModel, q_i: float = 300.0, q_p: float = 1000.0,
     L = Ap @ d["M"].reshape(-1, 1)
     weights = dict(q_i=float(q_i), q_p=float(q_p), q_f=tuple(float(x) for x in q_f), r=float(r),
                    w=float(w), b1_gain=float(b1_gain), f_ref_hz=float(f_ref_hz),
-                   gamma_factor=float(gamma_factor))
+                   gamma_factor=float(gamma_factor), worst_case=bool(worst_case))
+    # eq 9.9: the worst-case disturbance w* = -G_w x_o of the discrete game (the w rows of the
+    # saddle-point gain), on the estimate in the tracking form of the control law
+    Gw = d["Gw"]
+    wc = dict(bw=B1p.ravel(), wi=float(Gw[0]), wp=float(Gw[1]),
+              wx=np.concatenate([[0.0], Gw[2:]])) if worst_case else {}
     g = LQGGains(ki=float(K[0]), kp=float(K[1]), kx=kx, M=d["M"], A_est=Ap, A=Ap,
                  B=model.B.ravel(), C=model.C.ravel(), K=K, L=L.ravel(), S=d["X"], P=d["Y"],
                  dt_s=model.dt_s, weights=weights, kind="hinf",
                  info={"gamma_min": gamma_min, "gamma": gamma, "rho_xy": d["rho_xy"],
-                       "b1_scale": scale.tolist()})
+                       "b1_scale": scale.tolist()}, **wc)
     cl = hinf_closed_loop(g)["full"]
     rho = _spectral_radius(np.asarray(cl.A))
     if rho >= 1.0 - 1e-9:
@@ -230,25 +241,27 @@ class HinfAxisController(ModelBasedAxisController):
     """Tracking H-infinity axis controller (Ch. 9.2, Fig. 9.3) with CPP, anti-windup, limiters.
 
     Design parameters: ``q_i``, ``q_p``, ``q_f`` (list per mode), ``r``, ``w``, ``b1_gain``,
-    ``f_ref_hz``, ``gamma_factor`` (see :func:`design_hinf`); runtime parameters as the LQG
+    ``f_ref_hz``, ``gamma_factor``, ``worst_case`` (see :func:`design_hinf`); runtime parameters as the LQG
     (:class:`~antenna_pointing.core.lqg.LQGAxisController`).  Same interface as
     :class:`~antenna_pointing.core.controller.PIAxisController`.
     """
 
-    DESIGN_PARAMS = ("q_i", "q_p", "q_f", "r", "w", "b1_gain", "f_ref_hz", "gamma_factor")
+    DESIGN_PARAMS = ("q_i", "q_p", "q_f", "r", "w", "b1_gain", "f_ref_hz", "gamma_factor",
+                     "worst_case")
     PARAMS = DESIGN_PARAMS + ModelBasedAxisController.RUNTIME_PARAMS
 
     def __init__(self, dt_s: float = DEFAULT_DT_S, design_model: DesignModel | None = None,
                  q_i: float = HINF_DEFAULT_WEIGHTS["q_i"], q_p: float = HINF_DEFAULT_WEIGHTS["q_p"],
                  q_f: Sequence[float] = HINF_DEFAULT_WEIGHTS["q_f"], r: float = 1.0,
                  w: float = 1.0, b1_gain: float = 1.0, f_ref_hz: float = 0.1,
-                 gamma_factor: float = 1.5, kaw: float = 2.0, feedforward: bool = False,
+                 gamma_factor: float = 1.5, worst_case: bool = True, kaw: float = 2.0,
+                 feedforward: bool = False,
                  antiwindup: bool = True, cpp: bool = False, cpp_ko: float = 0.88,
                  cpp_kv: float = 5.0, cpp_beta: float = 20.0, cpp_accel_fraction: float = 0.9,
                  rate_limit_deg_s: float = 0.8, accel_limit_deg_s2: float = 0.4,
                  y0_deg: float = 0.0, gains: LQGGains | None = None):
         design = dict(q_i=q_i, q_p=q_p, q_f=tuple(q_f), r=r, w=w, b1_gain=b1_gain,
-                      f_ref_hz=f_ref_hz, gamma_factor=gamma_factor)
+                      f_ref_hz=f_ref_hz, gamma_factor=gamma_factor, worst_case=worst_case)
         runtime = dict(kaw=kaw, feedforward=feedforward, antiwindup=antiwindup, cpp=cpp,
                        cpp_ko=cpp_ko, cpp_kv=cpp_kv, cpp_beta=cpp_beta,
                        cpp_accel_fraction=cpp_accel_fraction, rate_limit_deg_s=rate_limit_deg_s,

@@ -345,6 +345,13 @@ def controller_ss(ctl) -> ct.StateSpace:
     A[2:, 2:] += g.A_est @ IMC
     B[2:, :] = Bm @ Du
     B[2:, 1] += (g.A_est @ M)[:, 0]
+    if g.worst_case:   # H-inf eq 9.9: + bw w_hat, w_hat = wi ei + wp (r - y) - wx xc
+        bw = g.bw.reshape(n, 1)
+        wx = g.wx.reshape(1, n)
+        A[2:, :1] += bw * g.wi
+        A[2:, 2:] += -bw @ wx @ IMC
+        B[2:, 0] += bw[:, 0] * g.wp
+        B[2:, 1] += bw[:, 0] * (-g.wp - float((wx @ M)[0, 0]))
     return ct.ss(A, B, Cu, Du, dt)
 
 

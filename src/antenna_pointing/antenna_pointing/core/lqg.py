@@ -122,6 +122,10 @@ class LQGGains:
     model, ``K`` the full regulator gain ``[k_i, k_p, K_f]``, ``L`` the predictor gain
     (``control.dlqe``), ``S`` / ``P`` the controller / estimator Riccati solutions,
     ``weights`` the design inputs, ``kind`` 'lqg' | 'hinf', ``info`` extra design data.
+
+    ``bw, wi, wp, wx``: the estimate of the worst-case disturbance of the central H-infinity
+    controller (eq 9.9: ``rho^-2 B1 B1^T S x_hat``), ``w_hat = wi e_i + wp e - wx xc`` entering
+    the estimator through ``bw`` (``x_hat+ = A_est xc + B u + bw w_hat``); zero for the LQG.
     """
 
     ki: float
@@ -140,9 +144,19 @@ class LQGGains:
     weights: dict
     kind: str = "lqg"
     info: dict = field(default_factory=dict)
+    bw: np.ndarray | None = None
+    wi: float = 0.0
+    wp: float = 0.0
+    wx: np.ndarray | None = None
 
     def __post_init__(self):
-        for name in ("kx", "M", "A_est", "A", "B", "C", "K", "L", "S", "P"):
+        n = np.asarray(self.A).shape[0]
+        for name in ("bw", "wx"):
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, np.zeros(n))
+        object.__setattr__(self, "wi", float(self.wi))
+        object.__setattr__(self, "wp", float(self.wp))
+        for name in ("kx", "M", "A_est", "A", "B", "C", "K", "L", "S", "P", "bw", "wx"):
             a = np.array(getattr(self, name), dtype=float)
             a.setflags(write=False)
             object.__setattr__(self, name, a)
@@ -151,6 +165,11 @@ class LQGGains:
     @property
     def n(self) -> int:
         return self.A.shape[0]
+
+    @property
+    def worst_case(self) -> bool:
+        """True when the estimator carries the worst-case disturbance term (eq 9.9)."""
+        return bool(np.any(self.bw != 0.0))
 
 
 def _weights_from(q_i, q_p, q_f, r, w, v_equals_q, v_p, v_f, v_u=0.0) -> dict:
@@ -306,15 +325,22 @@ def observer_closed_loop(gains: LQGGains, plant=None, outputs: str = "yu") -> ct
     Ku_g = -gains.kp * Cg - kx @ M @ Cg
     Ku_h = -kx @ IMC
     Ku_r = np.array([[gains.kp]])
+    # worst-case disturbance estimate (H-inf, eq 9.9): w_hat = wi ei + wp (r - y) - wx xc
+    bw = gains.bw.reshape(n, 1)
+    wx = gains.wx.reshape(1, n)
+    Kw_e = np.array([[gains.wi]])
+    Kw_g = -gains.wp * Cg - wx @ M @ Cg
+    Kw_h = -wx @ IMC
     A = np.block([
         [np.ones((1, 1)), -dt * Cg, np.zeros((1, n))],
         [Bg @ Ku_e, Ag + Bg @ Ku_g, Bg @ Ku_h],
-        [B @ Ku_e, gains.A_est @ M @ Cg + B @ Ku_g, gains.A_est @ IMC + B @ Ku_h],
+        [B @ Ku_e + bw @ Kw_e, gains.A_est @ M @ Cg + B @ Ku_g + bw @ Kw_g,
+         gains.A_est @ IMC + B @ Ku_h + bw @ Kw_h],
     ])
     Bm = np.block([
         [np.array([[dt]]), np.zeros((1, 1))],
         [Bg @ Ku_r, Bg],
-        [B @ Ku_r, np.zeros((n, 1))],
+        [B @ Ku_r + bw * gains.wp, np.zeros((n, 1))],
     ])
     Cy = np.hstack([np.zeros((1, 1)), Cg, np.zeros((1, n))])
     Cu = np.hstack([Ku_e, Ku_g, Ku_h])
@@ -485,6 +511,8 @@ class ModelBasedAxisController:
         self._kx, self._M = np.array(g.kx), np.array(g.M)
         self._Aest, self._B = np.array(g.A_est), np.array(g.B)
         self._C0 = float(g.C[0])
+        self._worst = g.worst_case
+        self._bw, self._wi, self._wp, self._wx = np.array(g.bw), g.wi, g.wp, np.array(g.wx)
 
     def swap_gains(self, gains: LQGGains, design_params: dict | None = None) -> None:
         """Install gains computed off the control path (e.g. :func:`design_lqg` in a worker
@@ -594,11 +622,15 @@ class ModelBasedAxisController:
         if self.feedforward:
             uo += ref_rate
         u, rate_lim, acc_lim = self.limiter.step(uo)
+        if self._worst:   # H-inf central controller: worst-case disturbance estimate (eq 9.9)
+            w_hat = self._wi * self.ei + self._wp * e - float(self._wx @ xc)
         if self.antiwindup:
             self.ei += self.dt_s * (e - self.kaw * (uo - u))          # eq 11.8
         else:
             self.ei += self.dt_s * e
         self.x_hat = self._Aest @ xc + self._B * u                      # eq 8.13
+        if self._worst:
+            self.x_hat = self.x_hat + self._bw * w_hat
         self._last_r, self._last_r_rate, self._last_y = r_deg, r_rate_deg_s, y_deg
         self._last_uo, self._last_u = uo, u
         return u, AxisServoState(r_deg, ref, y_deg, 1000.0 * e, self.ei, u, uo, rate_lim,

@@ -42,7 +42,7 @@ SHARED_KEYS = ('kaw', 'feedforward', 'antiwindup', 'cpp', 'cpp_ko', 'cpp_kv', 'c
                'cpp_accel_fraction', 'rate_limit_deg_s', 'accel_limit_deg_s2')
 PI_KEYS = ('kp', 'ki', 'ki_guard')
 LQG_KEYS = ('q_i', 'q_p', 'q_f', 'r', 'w', 'v_equals_q', 'v_p', 'v_f', 'v_u')
-HINF_KEYS = ('q_i', 'q_p', 'q_f', 'r', 'w', 'b1_gain', 'gamma_factor')
+HINF_KEYS = ('q_i', 'q_p', 'q_f', 'r', 'w', 'b1_gain', 'gamma_factor', 'worst_case')
 #: node parameter prefix of each model-based type (and of the PID)
 PREFIX = {'lqg': 'lqg_', 'hinf': 'hinf_', 'pid': 'pid_'}
 

@@ -155,6 +155,9 @@ MODEL_BASED_PARAMS = [
               'natural frequencies, Ch. 9.4).', min=0.0, max=1e9),
     ParamSpec('hinf_gamma_factor', 1.5, 'gamma = factor x the smallest achievable gamma '
               '(bisection, eq 9.5-9.12).', min=1.0001, max=1e6),
+    ParamSpec('hinf_worst_case', True, 'The central H-inf estimator with the worst-case '
+              'disturbance term rho^-2 B1 B1^T S x_hat (eq 9.9, the book); false drops it '
+              '(an observer of the plant alone, separation principle).'),
 ]
 MODEL_BASED_PARAMS += [ParamSpec(n, d, desc + '.', min=lo, max=hi)
                        for n, d, desc, lo, hi in PID_NODE_PARAMS]
