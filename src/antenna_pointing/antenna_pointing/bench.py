@@ -10,7 +10,8 @@ For each servo rate (default 50, 100 and 200 Hz):
     node.
 Then the lock-step speed of the six-node loop (sim seconds per wall second), the batch speed of
 the 34-m two-axis loop (plant at 1 kHz internal rate + PI controller, the objects the nodes
-step) in simulated seconds per wall second on one core, and the controller tick costs.
+step) in simulated seconds per wall second on one core, the controller tick costs, and the gain
+recompute after a weight change through the parameter path (`--recompute-only`: that alone).
 
 `--soak S` (`make soak`): one 50 Hz six-node real-time run of S seconds (default 3600) sampling
 every node's resident memory each minute: memory growth per node (last sample over the sample
@@ -559,6 +560,125 @@ def controller_costs(n_ticks: int = 20000) -> dict:
     return out
 
 
+RECOMPUTE_STEPS = (('lqg', 'lqg_q_p', (20.0, 30.0)), ('hinf', 'hinf_q_p', (1000.0, 1100.0)))
+
+
+def recompute_client(reps: int) -> int:
+    """Subprocess mode `_recompute_client`: a weight change the way `ros2 param set` makes it.
+
+    Against a running position_controller (plant and trajectory beside it), for each
+    model-based type (switched to first): ``reps`` changes of its q_p, alternating between two
+    values; per change the time from the SetParameters request to its answer (the node
+    validates by designing, in its design worker, before it answers) and to the first
+    /servo_state whose reported gains carry the new value (applied at the next tick), and the
+    longest gap between /servo_state stamps around the change (the control path keeps
+    ticking while the worker designs). Prints JSON."""
+    import rclpy
+    from antenna_interfaces.msg import ServoState
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+    rclpy.init()
+    node = rclpy.create_node('bench_recompute_client')
+    seen = []                                     # (monotonic, stamp s, type, gains dict)
+
+    def on_state(m):
+        seen.append((time.monotonic(), m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec,
+                     m.controller_type, dict(zip(m.gain_names, m.gain_values))))
+    node.create_subscription(ServoState, '/servo_state', on_state, 100)
+    client = node.create_client(SetParameters, '/position_controller/set_parameters')
+    ex = make_executor()
+    ex.add_node(node)
+
+    def spin_until(pred, timeout):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.005)
+            if pred():
+                return True
+        return False
+
+    def set_param(name, value):
+        req = SetParameters.Request()
+        req.parameters = [Parameter(name, value=value).to_parameter_msg()]
+        t0 = time.monotonic()
+        fut = client.call_async(req)
+        if not spin_until(fut.done, 30.0):
+            raise TimeoutError(f'set {name}: no answer')
+        ok = all(r.successful for r in fut.result().results)
+        return t0, time.monotonic(), ok
+
+    out = {}
+    if not (spin_until(lambda: len(seen) > 50, 60.0) and client.wait_for_service(10.0)):
+        print(json.dumps({'error': 'position_controller not running'}))
+        return 1
+    for kind, name, values in RECOMPUTE_STEPS:
+        _, _, ok = set_param('controller_type', kind)
+        if not (ok and spin_until(lambda: seen[-1][2] == kind, 10.0)):
+            out[kind] = {'error': f'switch to {kind} refused or not applied'}
+            continue
+        spin_until(lambda: False, 1.0)
+        answer, applied, gap = [], [], []
+        for i in range(reps):
+            v = values[i % 2 == 0]
+            n0 = len(seen)
+            t0, t_ans, ok = set_param(name, v)
+            if not ok:
+                out[kind] = {'error': f'{name} = {v} refused'}
+                break
+            got = spin_until(lambda: any(abs(g.get('q_p', math.nan) - v) < 1e-9
+                                         for _, _, _, g in seen[n0:]), 10.0)
+            if not got:
+                out[kind] = {'error': f'{name} = {v} never reported'}
+                break
+            t_app = next(t for t, _, _, g in seen[n0:] if abs(g.get('q_p', math.nan) - v) < 1e-9)
+            spin_until(lambda: False, 0.3)
+            stamps = [st for t, st, _, _ in seen[n0 - 1:] if t <= t_app + 0.3]
+            answer.append(1e3 * (t_ans - t0))
+            applied.append(1e3 * (t_app - t0))
+            gap.append(1e3 * max(b - a for a, b in zip(stamps, stamps[1:])))
+        else:
+            out[kind] = {'answer_ms': _percentiles([x / 1e3 for x in answer]),
+                         'applied_ms': _percentiles([x / 1e3 for x in applied]),
+                         'max_tick_gap_ms': max(gap), 'reps': reps}
+    print(json.dumps(out))
+    rclpy.try_shutdown()
+    return 0
+
+
+def recompute_via_ros(env, log_dir: Path, reps: int = 20) -> dict:
+    """Plant, controller and trajectory at 50 Hz (normal scheduling) and
+    :func:`recompute_client` against them."""
+    args = node_args(50.0, scheduling='normal')
+    procs = start_nodes(args, env, log_dir, 'recompute', order=NODES[:3])
+    try:
+        r = subprocess.run([sys.executable, '-m', 'antenna_pointing.bench', '_recompute_client',
+                            str(reps)], env=env, capture_output=True, text=True, timeout=600)
+    finally:
+        codes = stop_nodes(procs)
+    try:
+        res = json.loads(r.stdout.strip().splitlines()[-1])
+    except (IndexError, ValueError):
+        res = {'error': f'client output: {r.stdout[-500:]} {r.stderr[-500:]}'}
+    res['exit_codes'] = codes
+    return res
+
+
+def recompute_line(r: dict) -> str:
+    parts = []
+    for kind, label in (('lqg', 'LQG'), ('hinf', 'H-inf')):
+        k = r.get(kind, {})
+        if 'answer_ms' not in k:
+            parts.append(f'{label}: {k.get("error", "not measured")}')
+            continue
+        parts.append(f'{label} answer {k["answer_ms"]["p50_ms"]:.1f} / {k["answer_ms"]["max_ms"]:.1f} '
+                     f'ms, in service {k["applied_ms"]["p50_ms"]:.1f} / {k["applied_ms"]["max_ms"]:.1f}'
+                     f' ms, longest /servo_state gap {k["max_tick_gap_ms"]:.1f} ms')
+    n = r.get('lqg', {}).get('reps', r.get('hinf', {}).get('reps', 0))
+    return ('Gain recompute through the parameter path (`ros2 param set` of q_p on a running '
+            f'position_controller at 50 Hz, {n} changes per type, p50 / max from the request): '
+            + '; '.join(parts) + '.')
+
+
 def probe_markdown(probes: list[dict], duration_s: float, machine: str) -> str:
     """`--probe`: the machine's own stalls, no node running."""
     lines = [f'Machine: {machine}', '',
@@ -675,8 +795,10 @@ def markdown(res: dict) -> str:
                   f'{c["lqg_tick_us_p50"]:.1f} / {c["lqg_tick_us_p99"]:.1f}, H-inf '
                   f'{c["hinf_tick_us_p50"]:.1f} / {c["hinf_tick_us_p99"]:.1f}. Gain recompute '
                   f'after a weight change: LQG {c["lqg_recompute_ms_median"]:.1f} ms, H-inf '
-                  f'{c["hinf_recompute_ms_median"]:.1f} ms (in the design worker process); '
-                  f'design model build {c["design_model_build_ms"]:.0f} ms.']
+                  f'{c["hinf_recompute_ms_median"]:.1f} ms (the design call alone, in '
+                  f'process); design model build {c["design_model_build_ms"]:.0f} ms.']
+    if res.get('recompute'):
+        lines += ['', recompute_line(res['recompute'])]
     if res.get('plant'):
         lines += ['', plant_line(res['plant'])]
     return '\n'.join(lines) + '\n'
@@ -690,6 +812,8 @@ def main(argv=None) -> int:
         return echo_client(float(argv[1]), float(argv[2]))
     if argv and argv[0] == '_probe':
         return machine_probe(int(argv[1]), float(argv[2]))
+    if argv and argv[0] == '_recompute_client':
+        return recompute_client(int(argv[1]))
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--rates', default='50,100,200', help='servo rates, Hz (comma separated)')
     ap.add_argument('--duration', type=float, default=600.0, help='loop run per rate, s')
@@ -705,6 +829,9 @@ def main(argv=None) -> int:
                     help='comma-separated: station (plant and controller SCHED_FIFO '
                          f'{STATION_PRIORITY}, the others nice {AUX_NICE}) and/or normal '
                          '(all nice 0); each rate runs once per entry')
+    ap.add_argument('--recompute-only', action='store_true',
+                    help='only the gain recompute through the parameter path (three nodes, '
+                         'about a minute)')
     ap.add_argument('--plant-only', action='store_true',
                     help='only the plant tick cost (in process, no node; a few seconds)')
     ap.add_argument('--out', type=Path, default=Path('artifacts'))
@@ -727,6 +854,9 @@ def main(argv=None) -> int:
         pass
     if args.plant_only:
         print(f'Machine: {machine}\n\n{plant_line(plant_costs())}')
+        return 0
+    if args.recompute_only:
+        print(f'Machine: {machine}\n\n{recompute_line(recompute_via_ros(env, args.out))}')
         return 0
     if args.probe is not None:
         print(f'[bench] machine probes only, {args.probe:g} s ...', flush=True)
@@ -758,6 +888,8 @@ def main(argv=None) -> int:
     res['batch'] = batch_speed()
     print('[bench] controller tick cost and gain recompute ...', flush=True)
     res['controllers'] = controller_costs()
+    print('[bench] gain recompute through the parameter path ...', flush=True)
+    res['recompute'] = recompute_via_ros(env, args.out)
     print('[bench] plant tick cost ...', flush=True)
     res['plant'] = plant_costs()
     md = markdown(res)
