@@ -229,3 +229,20 @@ def test_nonlinear_step_speed():
         p.step(0.01, 0.0, 0.02)
     per_s = (time.perf_counter() - t0) / 10.0
     assert per_s < 0.2           # >= 5x real time even on a slow machine (typically ~30x+)
+
+
+def test_backlash_bias_rule_of_ch_11_3_1():
+    """"The torque bias should be greater than 2kb" (Ch. 11.3.1), k the gearbox stiffness (the
+    spring whose dead zone is eq 11.21): 0.003 deg gives 2kb = 178 N m, 5.6 % of the maximum
+    motor torque at the gearbox output; 15 % meets it, 5 % does not."""
+    from antenna_pointing.core.models import DSN34M_DRIVE
+    rule = drive.backlash_bias_rule(0.003, 15.0, drive.DEFAULT_MAX_MOTOR_TORQUE_NM)
+    assert rule["stiffness_nm_rad"] == DSN34M_DRIVE.kg
+    assert rule["two_kb_nm"] == pytest.approx(178.0, abs=0.1)
+    assert rule["bias_torque_nm"] == pytest.approx(0.15 * 9.02 * 354, rel=1e-3)
+    assert rule["bias_needed_pct"] == pytest.approx(5.57, abs=0.01) and rule["bias_ok"]
+    assert not drive.backlash_bias_rule(0.003, 5.0, drive.DEFAULT_MAX_MOTOR_TORQUE_NM)["bias_ok"]
+    # the same k is the slope of the eq 11.21 dead zone outside the gap
+    b = np.radians(0.003)
+    t = drive.backlash_torque_nm(np.array([2 * b, 3 * b]), b, rule["stiffness_nm_rad"])
+    assert (t[1] - t[0]) / b == pytest.approx(rule["stiffness_nm_rad"])

@@ -105,6 +105,7 @@ __all__ = [
     "stuck_torque_nm",
     "backlash_torque_nm",
     "torque_bias_profile",
+    "backlash_bias_rule",
     "Dither",
     "DriveEffects",
     "validate_effects",
@@ -187,6 +188,25 @@ def torque_bias_profile(load, bias_fraction: float, fade_fraction: float = 0.5):
     if m1.ndim == 0:
         return float(m1), float(m2)
     return m1, m2
+
+
+def backlash_bias_rule(gap_deg: float, torque_bias_pct: float, max_motor_torque_nm: float,
+                       drive: models.DriveParams = models.DSN34M_DRIVE) -> dict:
+    """Ch. 11.3.1's sizing rule for the counter-torque: "if the stiffness of the gearbox is k and
+    the backlash gap is b, the torque bias should be greater than 2kb".
+
+    ``k`` is the drive's gearbox stiffness ``drive.kg`` (the spring of the linear drive, so the
+    dead zone of eq 11.21 is that spring with the gap cut out), ``b`` the gap at the gearbox
+    output in rad; the bias torque at the gearbox output is ``beta T_max N``. Returns
+    ``stiffness_nm_rad``, ``two_kb_nm``, ``bias_torque_nm`` and ``bias_needed_pct`` (the
+    smallest bias meeting the rule, % of the maximum motor torque), ``bias_ok``.
+    """
+    k = float(drive.kg)
+    two_kb = 2.0 * k * math.radians(gap_deg)
+    per_pct = max_motor_torque_nm * drive.N / 100.0
+    bias = torque_bias_pct * per_pct
+    return {"stiffness_nm_rad": k, "two_kb_nm": two_kb, "bias_torque_nm": bias,
+            "bias_needed_pct": two_kb / per_pct, "bias_ok": bool(bias > two_kb)}
 
 
 # --------------------------------------------------------------------------------------------

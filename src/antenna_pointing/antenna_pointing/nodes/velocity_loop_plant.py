@@ -57,8 +57,8 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from antenna_pointing.core.drive import DEFAULT_MAX_MOTOR_TORQUE_NM
-from antenna_pointing.core.plant import PlantConfig, VelocityLoopPlant
+from antenna_pointing.core.drive import DEFAULT_MAX_MOTOR_TORQUE_NM, backlash_bias_rule
+from antenna_pointing.core.plant import PlantConfig, VelocityLoopPlant, nonlinear_axes
 from antenna_pointing.core.track import TrackConfig, TrackModel
 from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, all_finite,
                                            DiagnosticState, InputGuard, LatencyStats,
@@ -533,6 +533,7 @@ class VelocityLoopPlantNode(Node):
                          'track_enabled': self.track_enabled}
             st.values.update({k.replace('latency', 'tick_round_trip'): v
                               for k, v in self.latency.summary().items()})
+            self._backlash_diagnostics(st)
             publish_diagnostics(self, self.pub_diag, NODE_NAME, st, self.guard, self.params)
             return
         if self.braking:
@@ -548,7 +549,27 @@ class VelocityLoopPlantNode(Node):
         st.values['missed_ticks'] = self.missed_ticks
         st.values['commands_taken_at_tick'] = self.taken_at_tick
         st.values['statistics_ticks'] = self.tick - self.stats_tick0
+        self._backlash_diagnostics(st)
         publish_diagnostics(self, self.pub_diag, NODE_NAME, st, self.guard, self.params)
+
+    def _backlash_diagnostics(self, st: DiagnosticState) -> None:
+        """With backlash on: Ch. 11.3.1's rule "the torque bias should be greater than 2kb"
+        (core.drive.backlash_bias_rule; k the gearbox stiffness) -- the values, and a WARN when
+        the bias is below it (the motors then float in their gaps at low load, Fig. 11.23)."""
+        v = self.params.values
+        if not (v['backlash_enabled'] and nonlinear_axes(self.plant.config)):
+            return
+        rule = backlash_bias_rule(v['backlash_gap_deg'], v['torque_bias_pct'],
+                                  v['max_motor_torque_nm'])
+        st.values.update({'backlash_stiffness_nm_rad': f"{rule['stiffness_nm_rad']:.4g}",
+                          'backlash_2kb_nm': f"{rule['two_kb_nm']:.1f}",
+                          'torque_bias_nm': f"{rule['bias_torque_nm']:.1f}",
+                          'torque_bias_needed_pct': f"{rule['bias_needed_pct']:.2f}"})
+        if not rule['bias_ok'] and st.level < DiagnosticStatus.WARN:
+            st.level = DiagnosticStatus.WARN
+            st.message += (f"; torque bias {v['torque_bias_pct']:g} % is below 2kb "
+                           f"({rule['bias_needed_pct']:.1f} %, Ch. 11.3.1): the gears can "
+                           "float in their backlash gaps")
 
 
 def main(args=None) -> int:
