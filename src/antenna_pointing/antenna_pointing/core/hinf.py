@@ -241,8 +241,8 @@ class HinfAxisController(ModelBasedAxisController):
     """Tracking H-infinity axis controller (Ch. 9.2, Fig. 9.3) with CPP, anti-windup, limiters.
 
     Design parameters: ``q_i``, ``q_p``, ``q_f`` (list per mode), ``r``, ``w``, ``b1_gain``,
-    ``f_ref_hz``, ``gamma_factor``, ``worst_case`` (see :func:`design_hinf`); runtime parameters as the LQG
-    (:class:`~antenna_pointing.core.lqg.LQGAxisController`).  Same interface as
+    ``f_ref_hz``, ``gamma_factor``, ``worst_case`` (see :func:`design_hinf`); runtime parameters
+    as the LQG (:class:`~antenna_pointing.core.lqg.LQGAxisController`).  Same interface as
     :class:`~antenna_pointing.core.controller.PIAxisController`.
     """
 

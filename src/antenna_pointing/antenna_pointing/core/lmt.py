@@ -71,8 +71,8 @@ from .wind import DavenportFilter, GustGenerator, gust_alpha
 __all__ = ["DT_S", "CONFIGURATIONS", "LMT_K_T", "VELOCITY_LQG_WEIGHTS", "POSITION_LQG_WEIGHTS",
            "PP_PI", "CPP_PP", "CPP_LP", "CPP_LL", "RATE_LIMIT_DEG_S", "ACCEL_LIMIT_DEG_S2",
            "p_velocity_loop_d", "design_velocity_lqg", "velocity_controller_d",
-           "velocity_loop_d", "lqg_velocity_loop_c", "design_model_for", "controller_ss", "LMTConfiguration",
-           "wind_torque_gain"]
+           "velocity_loop_d", "lqg_velocity_loop_c", "design_model_for", "controller_ss",
+           "LMTConfiguration", "wind_torque_gain"]
 
 DT_S = 0.001
 CONFIGURATIONS = ("pp", "pl", "lp", "ll")

@@ -358,7 +358,7 @@ def design_model_builtin(name: str, axis: str = "az", dt_s: float = SERVO_DT_S) 
     """Design model ``name`` (:data:`BUILTIN_DESIGN_MODELS`) of ``axis``: the velocity loop of
     that plant configuration (``lmt50m_lqg``: the LMT with its LQG velocity loop, Ch. 8.5.5, the
     LP / LL systems), prepared as :func:`design_model_34m` does (the 34-m: 13 states; the LMT:
-    its 11; the LMT LQG loop: 12; the rigid antenna: 2)."""
+    its 11; the LMT LQG loop: 13; the rigid antenna: 2)."""
     if name not in BUILTIN_DESIGN_MODELS:
         raise ValueError(f"design model must be one of {BUILTIN_DESIGN_MODELS} (got {name!r})")
     from .plant import PlantConfig

@@ -190,8 +190,8 @@ LOCKSTEP_PARAMS = [
               'much wall time without an answer (for nodes that start late).', min=0.01,
               max=60.0),
 ]
-PLANT_KEYS = ('model', 'velocity_loop', 'velocity_controller', 'rate_limit_deg_s', 'accel_limit_deg_s2', 'limits_enabled',
-              'encoder_resolution_deg', 'encoder_noise_deg', 'seed', 'rigid_inertia', 'rigid_ko') + DRIVE_KEYS
+PLANT_KEYS = ('model', 'velocity_loop', 'velocity_controller', 'rate_limit_deg_s',
+              'accel_limit_deg_s2', 'limits_enabled', 'encoder_resolution_deg', 'encoder_noise_deg', 'seed', 'rigid_inertia', 'rigid_ko') + DRIVE_KEYS
 
 
 def plant_config(values: dict) -> PlantConfig:
