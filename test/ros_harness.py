@@ -175,7 +175,9 @@ class RosLoop:
         return rec
 
     def publisher(self, msg_type, topic: str):
-        return self.node.create_publisher(msg_type, topic, 10)
+        # history 100: a reliable writer drops its oldest unacknowledged sample when full, and
+        # a test's bad input must reach a stalled (nice 5) node to be counted there
+        return self.node.create_publisher(msg_type, topic, 100)
 
     # -- parameters, the way `ros2 param set` does it ---------------------------------------
     def set_params(self, node: str, values: dict[str, Any], timeout: float = 10.0):

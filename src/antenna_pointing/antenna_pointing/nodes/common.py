@@ -22,6 +22,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 SetParametersResult)
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 
 @dataclass(frozen=True)
@@ -216,6 +217,19 @@ def command_reject_reason(msg) -> str | None:
     if max(abs(msg.az_rate_deg_s), abs(msg.el_rate_deg_s)) > SANE_RATE_DEG_S:
         return f'rate beyond {SANE_RATE_DEG_S:g} deg/s'
     return position_reject_reason(msg.az_deg, msg.el_deg)
+
+
+#: /encoder reader history of the auxiliary nodes (rf_sensor, tlc_lookup: nice 5 below the servo
+#: pair): a reliable KEEP_LAST reader drops its oldest sample when the history is full, so this
+#: is how long such a node may stall before it loses a sample -- and a bad one it must count on
+#: /diagnostics: 100 samples, 2 s at 50 Hz (1.2 s with a second writer at 33 Hz).
+AUX_ENCODER_DEPTH = 100
+
+
+def aux_encoder_qos() -> QoSProfile:
+    """Reliable KEEP_LAST :data:`AUX_ENCODER_DEPTH` (the auxiliary nodes' /encoder reader)."""
+    return QoSProfile(depth=AUX_ENCODER_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
+                      history=HistoryPolicy.KEEP_LAST)
 
 
 class InputGuard:

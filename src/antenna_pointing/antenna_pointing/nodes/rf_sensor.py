@@ -5,8 +5,8 @@ Thin adapter over `core.rf`. Each /encoder sample (the servo clock) it
 1. forms the TRUE target: the latest /pointing_command (brought to the encoder time with its
    rate) plus a configurable offset in EL/XEL -- constant (`target_offset_*_mdeg`), slow drift
    (`target_drift_*_mdeg_s`, integrated tick by tick: a rate set at runtime moves the target on
-   from where it is, without a jump) and a step (`target_step_*_mdeg` at `target_step_time_s` after the
-   first encoder sample);
+   from where it is, without a jump) and a step (`target_step_*_mdeg` at `target_step_time_s`
+   after the first encoder sample);
 2. computes the true beam error `target - beam` (EncoderState.beam_az_deg/beam_el_deg is the true
    RF beam) in EL/XEL (xel = daz cos(el)) and the received power (eq 12.18, `core.rf.RfReceiver`:
    beamwidth, `snr_db`);
@@ -44,7 +44,7 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from antenna_pointing.core import rf
-from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS,
+from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, aux_encoder_qos,
                                            command_reject_reason, DiagnosticState, InputGuard,
                                            LockstepGate, ParameterBridge, ParamSpec,
                                            position_reject_reason, publish_diagnostics, run_node,
@@ -220,7 +220,7 @@ class RfSensorNode(Node):
         self.pub_corr = self.create_publisher(PointingCorrection, 'pointing_correction', qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
         self.create_subscription(PointingCommand, 'pointing_command', self._on_command, qos)
-        self.create_subscription(EncoderState, 'encoder', self._on_encoder, qos)
+        self.create_subscription(EncoderState, 'encoder', self._on_encoder, aux_encoder_qos())
         self.lockstep = v['lockstep']
         if self.lockstep:
             # the encoder tick t is worked once the pointing command stamped t is in

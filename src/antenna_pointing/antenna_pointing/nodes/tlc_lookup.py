@@ -46,7 +46,8 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from antenna_pointing.core.tlc import (RECORDING_COLUMNS, TlcTable, build_table,
                                        read_recording)
 from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SANE_AZ_DEG, SCHEDULING_PARAMS,
-                                           all_finite, DiagnosticState, InputGuard, LockstepGate,
+                                           all_finite, aux_encoder_qos, DiagnosticState,
+                                           InputGuard, LockstepGate,
                                            ParameterBridge, ParamSpec, position_reject_reason,
                                            publish_diagnostics, run_node, stamp_to_ns, stamp_to_s,
                                            StartupError, ThreadScheduling, use_sim_time)
@@ -102,7 +103,7 @@ class TlcLookupNode(Node):
                          history=HistoryPolicy.KEEP_LAST)
         self.pub = self.create_publisher(PointingCorrection, 'pointing_correction', qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
-        self.create_subscription(EncoderState, 'encoder', self._on_encoder, qos)
+        self.create_subscription(EncoderState, 'encoder', self._on_encoder, aux_encoder_qos())
         self.lockstep = v['lockstep']
         if self.lockstep:
             use_sim_time(self)
