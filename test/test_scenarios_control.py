@@ -54,6 +54,11 @@ def test_fig9_4_orderings():
     assert m["bandwidth_hz_pi"] < m["bandwidth_hz_lqg"] < m["bandwidth_hz_hinf"]
     assert (m["disturbance_step_iae_pi"] > m["disturbance_step_iae_lqg"]
             > m["disturbance_step_iae_hinf"])
+    # Ch. 6.1 steady-state error in a 0.1 deg/s velocity offset: the slow PI integrator still
+    # lags by mdeg after 20 s; the model-based loops (integral upgrade) have caught up
+    assert m["velocity_offset_error_mdeg_pi"] > 1.0
+    assert abs(m["velocity_offset_error_mdeg_lqg"]) < 0.01
+    assert abs(m["velocity_offset_error_mdeg_hinf"]) < 0.01
 
 
 def test_fig9_4_values_within_tolerance():

@@ -28,7 +28,7 @@ from .controller import PIAxisController
 from .hinf import HinfAxisController
 from .lqg import BOOK_FIG8_17_WEIGHTS, LQGAxisController, lqg_closed_loop
 from .metrics import (bandwidth_hz, disturbance_step, overshoot_pct, pi_closed_loop,
-                      settling_time_s)
+                      ramp_steady_state_error, settling_time_s)
 from .model_prep import design_model_34m, siso_rate_to_encoder
 from .plant import PlantConfig, VelocityLoopPlant
 from .scenarios import FIG7_10_KI, FIG7_10_KP, SERVICE_PI, Scenario, REL_TOL  # noqa: F401
@@ -166,6 +166,10 @@ def _iae_mdeg_s(e, dt=SERVO_DT_S):
     return float(1000.0 * np.sum(np.abs(e)) * dt)
 
 
+#: Velocity offset of the steady-state-error criterion (Ch. 6.1, Fig. 6.2; Ch. 8.4.3: 0.1 deg/s).
+VELOCITY_OFFSET_DEG_S = 0.1
+
+
 def fig9_4_pi_lqg_hinf() -> dict:
     """Fig. 9.4-9.7 / Ch. 9.4: 34-m EL, 10-mdeg step and velocity-input disturbance step,
     PI vs LQG vs H-infinity."""
@@ -200,6 +204,12 @@ def fig9_4_pi_lqg_hinf() -> dict:
         ds = disturbance_step(d["t"], d["e"])               # Ch. 6.1: peak and settling (3 %)
         metrics[f"disturbance_peak_mdeg_{name}"] = 1000.0 * ds["peak"]
         metrics[f"disturbance_settling_time_s_{name}"] = ds["settling_time_s"]
+        # Ch. 6.1 / Fig. 6.2: steady-state error in a velocity offset (0.1 deg/s, as eq 8.27's
+        # e_r), the mean over the last 2 s of the 20-s record
+        v = simulate_axis(make(), T, axis, r_func=lambda t: VELOCITY_OFFSET_DEG_S * t,
+                          plant_config=lin)
+        metrics[f"velocity_offset_error_mdeg_{name}"] = 1000.0 * ramp_steady_state_error(
+            v["t"], v["r"], v["y"], t_from_s=T - 2.0)
         series[f"step_{name}_mdeg"] = _series(r["t"], 1000 * r["y"])
         series[f"disturbance_{name}_mdeg"] = _series(d["t"], -1000 * d["e"])
         if name != "pi":
@@ -235,7 +245,9 @@ def fig9_4_pi_lqg_hinf() -> dict:
              "eq 7.10 (ki <= kp^2/4) then kp >= 0.64, and that loop's bandwidth is "
              "pi_min_bandwidth_hz_for_book_iae = 0.128 Hz, not 0.09 (its IAE over the 20-s "
              "window: pi_disturbance_step_iae_at_min_bandwidth ~ 97); the kp 0.6 PI here sits "
-             "between (0.12 Hz, IAE 109).")
+             "between (0.12 Hz, IAE 109). velocity_offset_error_mdeg: the steady-state error "
+             "in a 0.1 deg/s velocity offset (Ch. 6.1, Fig. 6.2; ramp command from t = 0, no "
+             "feedforward, mean over 18-20 s; the book gives no value).")
     return {"metrics": metrics, "book": book, "notes": notes, "series": series}
 
 

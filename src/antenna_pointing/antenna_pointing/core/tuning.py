@@ -38,7 +38,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from .lqg import DesignError, design_lqg, lqg_closed_loop
-from .metrics import bandwidth_hz, overshoot_pct, settling_time_s
+from .metrics import bandwidth_hz, overshoot_pct, ramp_steady_state_error, settling_time_s
 from .model_prep import DesignModel
 
 __all__ = ["TERMS", "performance_terms", "index_8_27", "fine_tune", "write_lqg_params_yaml"]
@@ -72,7 +72,7 @@ def performance_terms(gains, plant=None, t_end_s: float = 20.0,
     except Exception:  # pragma: no cover
         e_w = math.inf
     return {
-        "e_r": 1000.0 * float(np.mean((ramp - yr)[-int(2.0 / dt):])),
+        "e_r": 1000.0 * ramp_steady_state_error(t, ramp, yr, t_from_s=t[-int(2.0 / dt)]),
         "e_dmax": float(np.max(np.abs(yd))),
         "e_w": e_w,
         "e_o": overshoot_pct(y, 1.0, initial=0.0),
