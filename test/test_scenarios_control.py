@@ -42,7 +42,8 @@ def test_fig8_17():
 
 
 @pytest.mark.xfail(strict=True, reason="book miss (README, known misses): overshoot 18.8 % vs "
-                   "13 %; the lightly damped first mode rings on the LQG step")
+                   "13 %; the design model's own closed loop overshoots as much (not a reduction "
+                   "or plant mismatch), and it is the rigid-body part: 17.5 % with q_f = 0")
 def test_fig8_17_overshoot():
     r = run("fig8_17_lqg_gui_tuning")
     close(r["metrics"], r["book"], "overshoot_pct")
