@@ -43,7 +43,9 @@ def test_fig8_17():
 
 @pytest.mark.xfail(strict=True, reason="book miss (README, known misses): overshoot 18.8 % vs "
                    "13 %; the design model's own closed loop overshoots as much (not a reduction "
-                   "or plant mismatch), and it is the rigid-body part: 17.5 % with q_f = 0")
+                   "or plant mismatch); the same weights on the rigid antenna give 10.3 %, so the "
+                   "34-m velocity loop's dynamics add the rest, which q_f1 (5 vs 0) moves by "
+                   "1.3 points only")
 def test_fig8_17_overshoot():
     r = run("fig8_17_lqg_gui_tuning")
     close(r["metrics"], r["book"], "overshoot_pct")
