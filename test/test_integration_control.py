@@ -93,3 +93,14 @@ def test_switch_pi_lqg_hinf_while_tracking(ros_loop):
     assert q_p == pytest.approx(20.0)
     v_u = list(servo.last().gain_values)[list(servo.last().gain_names).index('v_u')]
     assert v_u == pytest.approx(1e6)
+    # EL weights of its own at runtime (one request, as a params file sets them)
+    res = ros_loop.set_params('position_controller', {'lqg_el_separate': True,
+                                                      'lqg_el_q_p': 30.0})
+    assert all(r.successful for r in res), [r.reason for r in res]
+    def gains():
+        return dict(zip(servo.last().gain_names, servo.last().gain_values))
+    # (rclpy sets a request's parameters one by one: each is validated and applied in turn)
+    assert wait_until(lambda: gains().get('el_q_p') == pytest.approx(30.0), 5.0), gains()
+    g = gains()
+    assert g['el_q_p'] == pytest.approx(30.0) and g['q_p'] == pytest.approx(20.0)
+    assert g['el_kp'] != pytest.approx(g['kp'], rel=0.05)

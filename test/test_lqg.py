@@ -217,3 +217,42 @@ def test_step_speed(model):
         ctl.step(0.001, 0.0, 0.0)
     us = (time.perf_counter() - t) / n * 1e6
     assert us < 200, us
+
+
+def test_el_axis_weights_of_its_own():
+    """lqg_el_separate: the EL axis is designed with lqg_el_q_i / _q_p / _q_f, AZ with lqg_q_*;
+    /servo_state's gains then carry the EL weights too; a change of an EL weight at runtime
+    (validate in the parameter thread, apply at a tick) redesigns EL and leaves AZ's gains."""
+    from antenna_pointing.core.switching import ControllerBank, gain_report
+    from antenna_pointing.nodes import position_controller as pc
+    values = {s.name: s.default for s in pc.ALL_PARAMS}
+    values.update(controller_type="lqg", lqg_el_separate=True, lqg_el_q_i=1.0,
+                  lqg_el_q_p=30.0, lqg_el_q_f=[2.0])
+    models = {a: mp.design_model_34m(a, 0.02) for a in ("az", "el")}
+    bank = ControllerBank(0.02, values, lambda axis: models[axis])
+    az, el = bank.axes["az"].gains, bank.axes["el"].gains
+    ref_az = lqg.design_lqg(models["az"], q_i=3.0, q_p=10.0, q_f=(5.0,))
+    ref_el = lqg.design_lqg(models["el"], q_i=1.0, q_p=30.0, q_f=(2.0,))
+    assert np.allclose(az.K, ref_az.K) and np.allclose(el.K, ref_el.K)
+    names, vals = gain_report(bank.axes["az"], bank.axes["el"])
+    got = dict(zip(names, vals))
+    assert got["q_p"] == 10.0 and got["el_q_p"] == 30.0 and got["el_q_f1"] == 2.0
+    new = dict(values, lqg_el_q_p=50.0)
+    reason, staged = bank.validate(new, {"lqg_el_q_p": 50.0})
+    assert reason is None, reason
+    bank.apply(new, {"lqg_el_q_p": 50.0}, staged)
+    assert np.allclose(bank.axes["az"].gains.K, ref_az.K)
+    assert np.allclose(bank.axes["el"].gains.K,
+                       lqg.design_lqg(models["el"], q_i=1.0, q_p=50.0, q_f=(2.0,)).K)
+    assert bank.axes["el"].params()["q_p"] == 50.0
+    bad = dict(new, lqg_el_q_p=float("nan"))
+    reason, _ = bank.validate(bad, {"lqg_el_q_p": float("nan")})
+    assert reason and "q_p" in reason
+    # off: EL takes the AZ weights again, and the report has no el_q_*
+    same = dict(new, lqg_el_separate=False)
+    reason, staged = bank.validate(same, {"lqg_el_separate": False})
+    assert reason is None, reason
+    bank.apply(same, {"lqg_el_separate": False}, staged)
+    assert np.allclose(bank.axes["el"].gains.K,
+                       lqg.design_lqg(models["el"], q_i=3.0, q_p=10.0, q_f=(5.0,)).K)
+    assert "el_q_p" not in gain_report(bank.axes["az"], bank.axes["el"])[0]

@@ -47,9 +47,15 @@ HINF_KEYS = ('q_i', 'q_p', 'q_f', 'r', 'w', 'b1_gain', 'gamma_factor', 'worst_ca
 PREFIX = {'lqg': 'lqg_', 'hinf': 'hinf_', 'pid': 'pid_'}
 
 
-def type_params(kind: str, values: dict) -> dict:
+#: LQG weights the EL axis may have of its own (``lqg_el_separate``: ``lqg_el_q_i`` ...)
+EL_LQG_KEYS = ('q_i', 'q_p', 'q_f')
+
+
+def type_params(kind: str, values: dict, axis: str = 'az') -> dict:
     """The constructor/design keywords of controller ``kind`` from the node's flat parameter
-    dict (``lqg_q_i`` -> ``q_i`` ...)."""
+    dict (``lqg_q_i`` -> ``q_i`` ...). The EL axis of the LQG takes ``lqg_el_q_i``,
+    ``lqg_el_q_p``, ``lqg_el_q_f`` instead when ``lqg_el_separate`` is true (the axes have
+    their own inertias and modes; the book tunes each axis, e.g. Table 8.3's LMT)."""
     if kind == 'pi':
         return {k: values[k] for k in PI_KEYS + SHARED_KEYS}
     if kind == 'pid':
@@ -59,16 +65,18 @@ def type_params(kind: str, values: dict) -> dict:
         return out
     keys = LQG_KEYS if kind == 'lqg' else HINF_KEYS
     out = {k: values[PREFIX[kind] + k] for k in keys}
+    if kind == 'lqg' and axis == 'el' and values.get('lqg_el_separate', False):
+        out.update({k: values['lqg_el_' + k] for k in EL_LQG_KEYS})
     out['q_f'] = tuple(out['q_f'])
     if 'v_f' in out:
         out['v_f'] = tuple(out['v_f'])
     return out
 
 
-def design(kind: str, model: DesignModel, values: dict) -> LQGGains:
-    """Gains of a model-based type for the node parameters ``values`` (pure; may run off the
-    control path). Raises ValueError (DesignError) with the reason."""
-    p = type_params(kind, values)
+def design(kind: str, model: DesignModel, values: dict, axis: str = 'az') -> LQGGains:
+    """Gains of a model-based type for the node parameters ``values`` and ``axis`` (pure; may
+    run off the control path). Raises ValueError (DesignError) with the reason."""
+    p = type_params(kind, values, axis)
     if kind == 'lqg':
         return design_lqg(model, **p)
     if kind == 'hinf':
@@ -77,7 +85,7 @@ def design(kind: str, model: DesignModel, values: dict) -> LQGGains:
 
 
 def make_controller(kind: str, dt_s: float, model: DesignModel | None, values: dict,
-                    gains: LQGGains | None = None, y0_deg: float = 0.0):
+                    gains: LQGGains | None = None, y0_deg: float = 0.0, axis: str = 'az'):
     """A new axis controller of type ``kind`` (raises ValueError with a reason)."""
     shared = {k: values[k] for k in SHARED_KEYS}
     if kind == 'pi':
@@ -88,7 +96,7 @@ def make_controller(kind: str, dt_s: float, model: DesignModel | None, values: d
     if kind not in CONTROLLER_TYPES:
         raise ValueError(f'unknown controller type {kind!r} (valid: {CONTROLLER_TYPES})')
     return cls(dt_s, design_model=model, y0_deg=y0_deg, gains=gains,
-               **type_params(kind, values), **shared)
+               **type_params(kind, values, axis), **shared)
 
 
 def handover(old, new) -> None:
@@ -113,9 +121,10 @@ def handover(old, new) -> None:
 
 
 def gain_report(ctl, el_ctl=None) -> tuple[list[str], list[float]]:
-    """Names and values of the active gains for /servo_state: the weights and limits (the same
-    on both axes) and the designed gains of ``ctl`` (AZ); of a model-based type also the EL
-    axis' designed gains ``el_kp``, ``el_ki`` (``el_ctl``) and, for H-inf, ``gamma`` /
+    """Names and values of the active gains for /servo_state: the weights and limits and the
+    designed gains of ``ctl`` (AZ); of a model-based type also the EL axis' designed gains
+    ``el_kp``, ``el_ki`` (``el_ctl``), its weights ``el_q_i``, ``el_q_p``, ``el_q_f<i>`` when
+    they differ from the AZ ones (``lqg_el_separate``) and, for H-inf, ``gamma`` /
     ``el_gamma`` (eq 9.9: the attenuation level the design reached)."""
     p = ctl.params()
     names, values = [], []
@@ -133,6 +142,12 @@ def gain_report(ctl, el_ctl=None) -> tuple[list[str], list[float]]:
     for i, q in enumerate(p['q_f']):
         names.append(f'q_f{i + 1}')
         values.append(float(q))
+    if el_ctl is not None and hasattr(el_ctl, 'gains'):   # EL weights of its own (LQG)
+        pe = el_ctl.params()
+        if any(tuple(np.atleast_1d(pe[k])) != tuple(np.atleast_1d(p[k]))
+               for k in EL_LQG_KEYS):
+            names += ['el_q_i', 'el_q_p'] + [f'el_q_f{i + 1}' for i in range(len(pe['q_f']))]
+            values += [float(pe['q_i']), float(pe['q_p'])] + [float(q) for q in pe['q_f']]
     names += ['kp', 'ki', 'kaw', 'rate_limit_deg_s', 'accel_limit_deg_s2']
     values += [float(ctl.gains.kp), float(ctl.gains.ki), float(p['kaw']),
                float(p['rate_limit_deg_s']), float(p['accel_limit_deg_s2'])]
@@ -197,7 +212,7 @@ def design_in_worker(kind: str, values: dict | None, model_source: tuple, dt_s: 
     models = _WORKER_MODELS[key]
     if models_only:
         return models, {}
-    return models, {a: design(kind, models[a], values) for a in ('az', 'el')}
+    return models, {a: design(kind, models[a], values, a) for a in ('az', 'el')}
 
 
 def copy_runtime(values: dict) -> dict[str, Any]:
@@ -223,10 +238,10 @@ class ControllerBank:
         self._designer = designer
         self._models: dict[str, DesignModel] = {}
         self.kind = values['controller_type']
-        staged = ({a: design(self.kind, self.model(a), values) for a in ('az', 'el')}
+        staged = ({a: design(self.kind, self.model(a), values, a) for a in ('az', 'el')}
                   if self.kind not in ('pi', 'pid') else None)
         self.axes = {a: make_controller(self.kind, dt_s, self.model(a) if staged else None,
-                                        values, staged[a] if staged else None)
+                                        values, staged[a] if staged else None, axis=a)
                      for a in ('az', 'el')}
 
     def model(self, axis: str) -> DesignModel:
@@ -238,7 +253,7 @@ class ControllerBank:
         """Gains of both axes; through ``designer(kind, values) -> (models, gains)`` when one
         was given (e.g. a worker process, so that no design holds this process's GIL)."""
         if self._designer is None:
-            return {a: design(kind, self.model(a), values) for a in ('az', 'el')}
+            return {a: design(kind, self.model(a), values, a) for a in ('az', 'el')}
         models, gains = self._designer(kind, values)
         for a in ('az', 'el'):
             self._models.setdefault(a, models[a])
@@ -281,14 +296,14 @@ class ControllerBank:
                 gains = self._design_all(kind, values)     # not staged: designed here
             for a in ('az', 'el'):
                 new = make_controller(kind, self.dt_s, self.model(a) if model_based else None,
-                                      values, gains[a] if gains else None)
+                                      values, gains[a] if gains else None, axis=a)
                 handover(self.axes[a], new)
                 self.axes[a] = new
             self.kind = kind
             return
         if staged and staged[0] == kind:
             for a in ('az', 'el'):
-                self.axes[a].swap_gains(staged[1][a], type_params(kind, values))
+                self.axes[a].swap_gains(staged[1][a], type_params(kind, values, a))
         if kind == 'pid':
             tp = type_params('pid', values)
             sub = {k: tp[k] for k in PID_KEYS if 'pid_' + k in changes}

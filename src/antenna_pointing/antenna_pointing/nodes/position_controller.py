@@ -132,6 +132,15 @@ MODEL_BASED_PARAMS = [
               min=0.0, max=1e9),
     ParamSpec('lqg_q_f', [5.0], 'LQG weights of the flexible modes, lowest frequency first '
               '(Fig. 8.17: q_f1 = 5, others 0).', min=0.0, max=1e9),
+    ParamSpec('lqg_el_separate', False, 'Design the EL axis with its own weights lqg_el_q_i, '
+              'lqg_el_q_p, lqg_el_q_f (true) or with the lqg_q_* of AZ (false); the axes have '
+              'their own inertias and modes (the LMT of Table 8.3 is tuned per axis).'),
+    ParamSpec('lqg_el_q_i', 3.0, 'EL LQG weight of the integral of the servo error (with '
+              'lqg_el_separate).', min=0.0, max=1e9),
+    ParamSpec('lqg_el_q_p', 10.0, 'EL LQG weight of the servo error (with lqg_el_separate).',
+              min=0.0, max=1e9),
+    ParamSpec('lqg_el_q_f', [5.0], 'EL LQG weights of the flexible modes (with '
+              'lqg_el_separate).', min=0.0, max=1e9),
     ParamSpec('lqg_r', 1.0, 'LQG control weight R.', min=1e-9, max=1e9),
     ParamSpec('lqg_w', 1.0, 'LQG measurement-noise covariance W.', min=1e-12, max=1e9),
     ParamSpec('lqg_v_equals_q', True, 'Estimator process noise V = Q (Ch. 8.4.1); false: '
