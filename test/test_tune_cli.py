@@ -23,7 +23,9 @@ def test_tune_lqg_writes_yaml(tmp_path):
     doc = yaml.safe_load(out.read_text())
     p = doc["/position_controller"]["ros__parameters"]
     assert p["controller_type"] == "lqg"
-    assert p["lqg_q_i"] > 0 and p["lqg_q_p"] > 0 and len(p["lqg_q_f"]) == 1
+    # tuned on the EL model: the EL axis' own weights (lqg_el_separate), the AZ ones untouched
+    assert p["lqg_el_separate"] is True and "lqg_q_i" not in p
+    assert p["lqg_el_q_i"] > 0 and p["lqg_el_q_p"] > 0 and len(p["lqg_el_q_f"]) == 1
     assert p["lqg_v_u"] == pytest.approx(1e6)
 
 
@@ -45,7 +47,8 @@ LOAD_PROBE = textwrap.dedent('''
     node = rclpy.create_node('position_controller')
     bridge = ParameterBridge(node, ALL_PARAMS)
     print(json.dumps({k: bridge.values[k] for k in ('controller_type', 'lqg_q_i', 'lqg_q_p',
-                                                    'lqg_q_f', 'lqg_r', 'lqg_v_u')}))
+                                                    'lqg_q_f', 'lqg_r', 'lqg_v_u',
+                                                    'lqg_el_separate', 'lqg_el_q_p')}))
     node.destroy_node()
     rclpy.shutdown()
 ''')
@@ -65,4 +68,14 @@ def test_written_yaml_loads_into_position_controller(tmp_path):
     assert proc.returncode == 0, proc.stderr[-2000:]
     got = json.loads(proc.stdout.strip().splitlines()[-1])
     assert got == {"controller_type": "lqg", "lqg_q_i": 3.0, "lqg_q_p": 10.0,
-                   "lqg_q_f": [5.0, 1e-7], "lqg_r": 1.0, "lqg_v_u": 1e6}
+                   "lqg_q_f": [5.0, 1e-7], "lqg_r": 1.0, "lqg_v_u": 1e6,
+                   "lqg_el_separate": False, "lqg_el_q_p": 10.0}
+    # the EL axis' own weights load too
+    path = tuning.write_lqg_params_yaml(tmp_path / "lqg_el.yaml",
+                                        dict(q_i=1.0, q_p=30.0, q_f=(2.0,)), axis="el")
+    proc = subprocess.run([sys.executable, "-c", LOAD_PROBE, str(path)], capture_output=True,
+                          text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    got = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert got["lqg_el_separate"] is True and got["lqg_el_q_p"] == 30.0
+    assert got["lqg_q_p"] == 10.0                          # AZ: the node's default

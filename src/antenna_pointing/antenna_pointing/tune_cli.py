@@ -109,7 +109,7 @@ def main(argv=None, out=None) -> int:
     print(f"best after {res['evaluations']} evaluations: index {res['index']:.6g}, "
           f"q_i {w['q_i']:.6g}, q_p {w['q_p']:.6g}, q_f {list(w['q_f'])}", file=out)
     if args.out:
-        path = tuning.write_lqg_params_yaml(args.out, w, v_u=args.v_u)
+        path = tuning.write_lqg_params_yaml(args.out, w, v_u=args.v_u, axis=args.axis)
         print(f"wrote {path}", file=out)
     return 0
 

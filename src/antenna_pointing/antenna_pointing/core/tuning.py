@@ -164,21 +164,28 @@ def write_lqg_params_yaml(path, weights: dict, r: float = 1.0, w: float = 1.0,
                           v_u: float = 0.0) -> Path:
     """Write a ROS params YAML for ``/position_controller`` (LQG).
 
-    Keys (prefix ``lqg_``, per axis ``lqg_<axis>_...`` when ``axis`` is given):
-    ``controller_type: lqg``, ``lqg_q_i`` (integral weight), ``lqg_q_p`` (position/servo-error
-    weight), ``lqg_q_f`` (list, per flexible mode, ascending frequency), ``lqg_r`` (control
-    weight), ``lqg_w`` (measurement-noise covariance), ``lqg_v_equals_q: true`` (Ch. 8.4.1),
-    ``lqg_v_u`` (velocity-input process noise of the estimator, eq 8.1).
+    Keys: ``controller_type: lqg``, ``lqg_q_i`` (integral weight), ``lqg_q_p``
+    (position/servo-error weight), ``lqg_q_f`` (list, per flexible mode, ascending frequency),
+    ``lqg_r`` (control weight), ``lqg_w`` (measurement-noise covariance),
+    ``lqg_v_equals_q: true`` (Ch. 8.4.1), ``lqg_v_u`` (velocity-input process noise of the
+    estimator, eq 8.1). ``axis='el'``: the weights of the EL axis alone, ``lqg_el_q_i``,
+    ``lqg_el_q_p``, ``lqg_el_q_f`` with ``lqg_el_separate: true`` (r, w and the estimator
+    noise are shared by the axes); ``None`` or ``'az'``: the ``lqg_q_*`` (AZ, and EL too unless
+    it has its own).
     """
-    pre = "lqg_" if axis is None else f"lqg_{axis}_"
+    if axis not in (None, "az", "el"):
+        raise ValueError(f"axis must be None, 'az' or 'el' (got {axis!r})")
+    pre = "lqg_el_" if axis == "el" else "lqg_"
     f = _yaml_double
     lines = ["# LQG weights from core.tuning.fine_tune (Gawronski Ch. 8.4.3, eq 8.27)",
-             "/position_controller:", "  ros__parameters:", "    controller_type: lqg",
-             f"    {pre}q_i: {f(weights['q_i'])}",
-             f"    {pre}q_p: {f(weights['q_p'])}",
-             f"    {pre}q_f: [{', '.join(f(q) for q in weights.get('q_f', ()))}]",
-             f"    {pre}r: {f(r)}", f"    {pre}w: {f(w)}",
-             f"    {pre}v_equals_q: true", f"    {pre}v_u: {f(v_u)}"]
+             "/position_controller:", "  ros__parameters:", "    controller_type: lqg"]
+    if axis == "el":
+        lines.append("    lqg_el_separate: true")
+    lines += [f"    {pre}q_i: {f(weights['q_i'])}",
+              f"    {pre}q_p: {f(weights['q_p'])}",
+              f"    {pre}q_f: [{', '.join(f(q) for q in weights.get('q_f', ()))}]",
+              f"    lqg_r: {f(r)}", f"    lqg_w: {f(w)}",
+              "    lqg_v_equals_q: true", f"    lqg_v_u: {f(v_u)}"]
     for k, v in (extra or {}).items():
         lines.append(f"    {k}: {str(v).lower() if isinstance(v, bool) else v}")
     path = Path(path)
