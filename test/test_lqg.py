@@ -219,6 +219,23 @@ def test_step_speed(model):
     assert us < 200, us
 
 
+def test_hinf_el_axis_weights_of_its_own():
+    """hinf_el_separate: the H-inf EL axis is designed with hinf_el_q_*, AZ with hinf_q_*."""
+    from antenna_pointing.core import hinf
+    from antenna_pointing.core.switching import ControllerBank, gain_report
+    from antenna_pointing.nodes import position_controller as pc
+    values = {s.name: s.default for s in pc.ALL_PARAMS}
+    values.update(controller_type="hinf", hinf_el_separate=True, hinf_el_q_p=2000.0)
+    models = {a: mp.design_model_34m(a, 0.02) for a in ("az", "el")}
+    bank = ControllerBank(0.02, values, lambda axis: models[axis])
+    w = dict(hinf.HINF_DEFAULT_WEIGHTS)
+    assert np.allclose(bank.axes["az"].gains.K, hinf.design_hinf(models["az"], **w).K)
+    assert np.allclose(bank.axes["el"].gains.K,
+                       hinf.design_hinf(models["el"], **dict(w, q_p=2000.0)).K)
+    got = dict(zip(*gain_report(bank.axes["az"], bank.axes["el"])))
+    assert got["el_q_p"] == 2000.0 and got["q_p"] == w["q_p"]
+
+
 def test_el_axis_weights_of_its_own():
     """lqg_el_separate: the EL axis is designed with lqg_el_q_i / _q_p / _q_f, AZ with lqg_q_*;
     /servo_state's gains then carry the EL weights too; a change of an EL weight at runtime

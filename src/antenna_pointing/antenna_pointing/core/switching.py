@@ -47,7 +47,8 @@ HINF_KEYS = ('q_i', 'q_p', 'q_f', 'r', 'w', 'b1_gain', 'gamma_factor', 'worst_ca
 PREFIX = {'lqg': 'lqg_', 'hinf': 'hinf_', 'pid': 'pid_'}
 
 
-#: LQG weights the EL axis may have of its own (``lqg_el_separate``: ``lqg_el_q_i`` ...)
+#: Weights the EL axis of a model-based type may have of its own (``lqg_el_separate``:
+#: ``lqg_el_q_i`` ...; ``hinf_el_separate``: ``hinf_el_q_i`` ...)
 EL_LQG_KEYS = ('q_i', 'q_p', 'q_f')
 
 
@@ -55,7 +56,8 @@ def type_params(kind: str, values: dict, axis: str = 'az') -> dict:
     """The constructor/design keywords of controller ``kind`` from the node's flat parameter
     dict (``lqg_q_i`` -> ``q_i`` ...). The EL axis of the LQG takes ``lqg_el_q_i``,
     ``lqg_el_q_p``, ``lqg_el_q_f`` instead when ``lqg_el_separate`` is true (the axes have
-    their own inertias and modes; the book tunes each axis, e.g. Table 8.3's LMT)."""
+    their own inertias and modes; the book tunes each axis, e.g. Table 8.3's LMT); the H-inf
+    likewise with ``hinf_el_*``."""
     if kind == 'pi':
         return {k: values[k] for k in PI_KEYS + SHARED_KEYS}
     if kind == 'pid':
@@ -65,8 +67,9 @@ def type_params(kind: str, values: dict, axis: str = 'az') -> dict:
         return out
     keys = LQG_KEYS if kind == 'lqg' else HINF_KEYS
     out = {k: values[PREFIX[kind] + k] for k in keys}
-    if kind == 'lqg' and axis == 'el' and values.get('lqg_el_separate', False):
-        out.update({k: values['lqg_el_' + k] for k in EL_LQG_KEYS})
+    el = PREFIX[kind] + 'el_'
+    if axis == 'el' and values.get(el + 'separate', False):
+        out.update({k: values[el + k] for k in EL_LQG_KEYS})
     out['q_f'] = tuple(out['q_f'])
     if 'v_f' in out:
         out['v_f'] = tuple(out['v_f'])

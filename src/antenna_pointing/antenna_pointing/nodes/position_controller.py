@@ -158,6 +158,14 @@ MODEL_BASED_PARAMS = [
               min=0.0, max=1e9),
     ParamSpec('hinf_q_f', [float(x) for x in HINF_DEFAULT_WEIGHTS['q_f']], 'H-inf weights of the '
               'flexible modes.', min=0.0, max=1e9),
+    ParamSpec('hinf_el_separate', False, 'Design the EL axis with its own H-inf weights '
+              'hinf_el_q_i, hinf_el_q_p, hinf_el_q_f (true) or with the hinf_q_* of AZ (false).'),
+    ParamSpec('hinf_el_q_i', float(HINF_DEFAULT_WEIGHTS['q_i']), 'EL H-inf weight of the '
+              'integral of the servo error (with hinf_el_separate).', min=0.0, max=1e9),
+    ParamSpec('hinf_el_q_p', float(HINF_DEFAULT_WEIGHTS['q_p']), 'EL H-inf weight of the servo '
+              'error (with hinf_el_separate).', min=0.0, max=1e9),
+    ParamSpec('hinf_el_q_f', [float(x) for x in HINF_DEFAULT_WEIGHTS['q_f']], 'EL H-inf weights '
+              'of the flexible modes (with hinf_el_separate).', min=0.0, max=1e9),
     ParamSpec('hinf_r', 1.0, 'H-inf control weight.', min=1e-9, max=1e9),
     ParamSpec('hinf_w', 1.0, 'H-inf measurement-noise weight.', min=1e-12, max=1e9),
     ParamSpec('hinf_b1_gain', 1.0, 'Scale of the disturbance input B1 (wind filter at the '
