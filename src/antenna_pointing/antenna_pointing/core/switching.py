@@ -49,7 +49,7 @@ PREFIX = {'lqg': 'lqg_', 'hinf': 'hinf_', 'pid': 'pid_'}
 
 #: Weights the EL axis of a model-based type may have of its own (``lqg_el_separate``:
 #: ``lqg_el_q_i`` ...; ``hinf_el_separate``: ``hinf_el_q_i`` ...)
-EL_LQG_KEYS = ('q_i', 'q_p', 'q_f')
+EL_WEIGHT_KEYS = ('q_i', 'q_p', 'q_f')
 
 
 def type_params(kind: str, values: dict, axis: str = 'az') -> dict:
@@ -69,7 +69,7 @@ def type_params(kind: str, values: dict, axis: str = 'az') -> dict:
     out = {k: values[PREFIX[kind] + k] for k in keys}
     el = PREFIX[kind] + 'el_'
     if axis == 'el' and values.get(el + 'separate', False):
-        out.update({k: values[el + k] for k in EL_LQG_KEYS})
+        out.update({k: values[el + k] for k in EL_WEIGHT_KEYS})
     out['q_f'] = tuple(out['q_f'])
     if 'v_f' in out:
         out['v_f'] = tuple(out['v_f'])
@@ -127,8 +127,8 @@ def gain_report(ctl, el_ctl=None) -> tuple[list[str], list[float]]:
     """Names and values of the active gains for /servo_state: the weights and limits and the
     designed gains of ``ctl`` (AZ); of a model-based type also the EL axis' designed gains
     ``el_kp``, ``el_ki`` (``el_ctl``), its weights ``el_q_i``, ``el_q_p``, ``el_q_f<i>`` when
-    they differ from the AZ ones (``lqg_el_separate``) and, for H-inf, ``gamma`` /
-    ``el_gamma`` (eq 9.9: the attenuation level the design reached)."""
+    they differ from the AZ ones (``lqg_el_separate``, ``hinf_el_separate``) and, for H-inf,
+    ``gamma`` / ``el_gamma`` (eq 9.9: the attenuation level the design reached)."""
     p = ctl.params()
     names, values = [], []
     if isinstance(ctl, PIDAxisController):
@@ -145,10 +145,10 @@ def gain_report(ctl, el_ctl=None) -> tuple[list[str], list[float]]:
     for i, q in enumerate(p['q_f']):
         names.append(f'q_f{i + 1}')
         values.append(float(q))
-    if el_ctl is not None and hasattr(el_ctl, 'gains'):   # EL weights of its own (LQG)
+    if el_ctl is not None and hasattr(el_ctl, 'gains'):   # EL weights of its own
         pe = el_ctl.params()
         if any(tuple(np.atleast_1d(pe[k])) != tuple(np.atleast_1d(p[k]))
-               for k in EL_LQG_KEYS):
+               for k in EL_WEIGHT_KEYS):
             names += ['el_q_i', 'el_q_p'] + [f'el_q_f{i + 1}' for i in range(len(pe['q_f']))]
             values += [float(pe['q_i']), float(pe['q_p'])] + [float(q) for q in pe['q_f']]
     names += ['kp', 'ki', 'kaw', 'rate_limit_deg_s', 'accel_limit_deg_s2']
