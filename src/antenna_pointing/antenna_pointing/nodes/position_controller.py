@@ -43,6 +43,7 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from antenna_pointing.core.hinf import HINF_DEFAULT_WEIGHTS
+from antenna_pointing.core.lqg import BOOK_FIG8_17_WEIGHTS as LQG_W
 from antenna_pointing.core.model_prep import design_model_builtin, load_design_model
 from antenna_pointing.core.drive import Dither
 from antenna_pointing.core.pid import NODE_PARAMS as PID_NODE_PARAMS
@@ -126,20 +127,20 @@ NODE_PARAMS = [
     ParamSpec('el_max_deg', 90.0, 'Elevation soft limit, deg.', min=-90.0, max=180.0),
 ]
 MODEL_BASED_PARAMS = [
-    ParamSpec('lqg_q_i', 3.0, 'LQG weight of the integral of the servo error (eq 8.23-8.26; '
-              'Fig. 8.17: 3).', min=0.0, max=1e9),
-    ParamSpec('lqg_q_p', 10.0, 'LQG weight of the servo error / position (Fig. 8.17: 10).',
+    ParamSpec('lqg_q_i', LQG_W['q_i'], 'LQG weight of the integral of the servo error '
+              '(eq 8.23-8.26; Fig. 8.17: 3).', min=0.0, max=1e9),
+    ParamSpec('lqg_q_p', LQG_W['q_p'], 'LQG weight of the servo error / position (Fig. 8.17: 10).',
               min=0.0, max=1e9),
-    ParamSpec('lqg_q_f', [5.0], 'LQG weights of the flexible modes, lowest frequency first '
-              '(Fig. 8.17: q_f1 = 5, others 0).', min=0.0, max=1e9),
+    ParamSpec('lqg_q_f', list(LQG_W['q_f']), 'LQG weights of the flexible modes, lowest '
+              'frequency first (Fig. 8.17: q_f1 = 5, others 0).', min=0.0, max=1e9),
     ParamSpec('lqg_el_separate', False, 'Design the EL axis with its own weights lqg_el_q_i, '
               'lqg_el_q_p, lqg_el_q_f (true) or with the lqg_q_* of AZ (false); the axes have '
               'their own inertias and modes (the LMT of Table 8.3 is tuned per axis).'),
-    ParamSpec('lqg_el_q_i', 3.0, 'EL LQG weight of the integral of the servo error (with '
+    ParamSpec('lqg_el_q_i', LQG_W['q_i'], 'EL LQG weight of the integral of the servo error (with '
               'lqg_el_separate).', min=0.0, max=1e9),
-    ParamSpec('lqg_el_q_p', 10.0, 'EL LQG weight of the servo error (with lqg_el_separate).',
-              min=0.0, max=1e9),
-    ParamSpec('lqg_el_q_f', [5.0], 'EL LQG weights of the flexible modes (with '
+    ParamSpec('lqg_el_q_p', LQG_W['q_p'], 'EL LQG weight of the servo error (with '
+              'lqg_el_separate).', min=0.0, max=1e9),
+    ParamSpec('lqg_el_q_f', list(LQG_W['q_f']), 'EL LQG weights of the flexible modes (with '
               'lqg_el_separate).', min=0.0, max=1e9),
     ParamSpec('lqg_r', 1.0, 'LQG control weight R.', min=1e-9, max=1e9),
     ParamSpec('lqg_w', 1.0, 'LQG measurement-noise covariance W.', min=1e-12, max=1e9),
