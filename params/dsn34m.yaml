@@ -31,6 +31,10 @@
     rate_limit_deg_s: 0.8
     accel_limit_deg_s2: 0.4
     ki_guard: true
+    stability_guard: true        # refuse PI / PID gains that vibrate the 34-m (e.g. kp 1.6)
+    pid_kp: 0.6                  # controller_type pid: the PI's gains, no derivative. The
+    pid_ki: 0.06                 #   Table 10.1 PID (kp 2.2, rigid antenna) is above this
+    pid_kd: 0.0                  #   antenna's critical gain 1.31 and the guard refuses it
     command_timeout_s: 0.5
     encoder_timeout_s: 0.03       # 1.5 servo periods: zero rate and ERROR within 2 ticks
 

@@ -39,7 +39,9 @@
     lqg_q_i: 200.0               # PL (controller_type: lqg), one set for both axes (chosen):
     lqg_q_p: 200.0               #   12 m/s gust rms 0.16 AZ / 0.70 EL mdeg (book PL 0.15 / 0.74);
     lqg_q_f: [1.0]               #   the scenario's per-axis q_i 10 leaves a slow ramp error
-    pid_kp: 10.0                 # LP position PID, Ch. 8.5.5 (controller_type: pid)
+    pid_kp: 10.0                 # LP position PID, Ch. 8.5.5: for the LQG velocity loop of
+                                 #   lmt50m_ll.yaml; on this PI velocity loop it is unstable
+                                 #   and the stability guard refuses controller_type pid
     pid_ki: 6.0
     pid_kd: 5.0
     pid_tau_s: 0.2               # derivative filter (chosen, core.lmt.LP_TAU_S)

@@ -14,6 +14,7 @@
 /position_controller:
   ros__parameters:
     controller_type: pi
+    design_model: rigid          # the plant's model (the stability guard checks the gains on it)
     servo_rate_hz: 50.0
     kp: 2.0
     ki: 0.8

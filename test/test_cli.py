@@ -7,6 +7,8 @@ from pathlib import Path
 
 import pytest
 
+from cli_checks import one_line_error
+
 SCRIPTS = ('antenna-pointing', 'velocity_loop_plant', 'position_controller', 'trajectory_predict',
            'wind_disturbance', 'rf_sensor', 'tlc_lookup')
 
@@ -35,3 +37,102 @@ def test_unknown_scenario_is_a_clear_error():
     exe = str(Path(sys.executable).parent / 'antenna-pointing')
     out = subprocess.run([exe, 'scenario', 'run', 'nope'], capture_output=True, text=True)
     assert out.returncode == 2 and 'unknown scenario' in out.stderr
+
+
+# -- bad input: one-line errors, exit 2, output paths refused before the work -------------------
+
+
+
+def test_exc_reason_is_never_empty():
+    from antenna_pointing.cli import exc_reason
+    EndOfFile = type('EndOfFile', (Exception,), {})      # mcap's, with an empty message
+    assert 'end of file' in exc_reason(EndOfFile())
+    assert 'end of file' in exc_reason(EOFError('No data left in file'))
+    assert exc_reason(KeyError()) == 'KeyError'
+    assert exc_reason(ValueError('a\nb')) == 'a b'
+
+
+def _file(name, data=b''):
+    def make(d):
+        (d / name).write_bytes(data)
+        return d / name
+    return make
+
+
+def _somedir(d):
+    (d / 'SOMEDIR').mkdir()
+    return str(d / 'SOMEDIR') + '/'
+
+
+@pytest.mark.parametrize('make, reason', [
+    (_file('EMPTY.npz'), 'empty file'),
+    (lambda d: Path('/dev/null'), 'not a regular file'),
+    (_somedir, 'is a directory'),
+    (_file('x.json', b'{}'), 'unsupported format .json'),
+    (_file('empty.mcap'), 'empty file'),
+    (_file('bad.npz', b't,u,y\n'), 'not an .npz archive'),
+    (_file('junk.mcap', b'junk' * 20), 'invalid magic'),
+    (lambda d: d / 'missing.csv', 'no such file'),
+])
+def test_identify_bad_recording_is_aone_line_error(tmp_path, capsys, make, reason):
+    from antenna_pointing import cli
+    path = make(tmp_path)
+    assert cli.main(['identify', str(path)]) == 2
+    one_line_error(capsys, str(path), reason)
+
+
+def test_identify_refuses_bad_output_paths_before_loading(tmp_path, capsys, monkeypatch):
+    from antenna_pointing import cli, ident_cli
+
+    def no_load(*a, **k):
+        raise AssertionError('the recording was loaded before the output paths were checked')
+    monkeypatch.setattr(ident_cli, 'load_recording', no_load)
+    rec = tmp_path / 'rec.npz'
+    rec.write_bytes(b'x')
+    missing = tmp_path / 'nonexistent_dir'
+    for argv, words in ((['--out', str(missing / 'm.npz')], ('--out', 'does not exist')),
+                        (['--out', str(tmp_path)], ('--out', 'is a directory')),
+                        (['--plots', str(missing / 'p')], ('--plots', 'does not exist')),
+                        (['--plots', str(rec)], ('--plots', 'not a directory'))):
+        assert cli.main(['identify', str(rec), *argv]) == 2
+        one_line_error(capsys, *words)
+    assert not missing.exists()
+
+
+def test_scenario_plot_path_checked_before_running(tmp_path, capsys, monkeypatch):
+    from antenna_pointing import cli
+    from antenna_pointing.core import scenario_index
+
+    def no_run(name):
+        raise AssertionError('the scenario ran before --plot was checked')
+    monkeypatch.setattr(scenario_index, 'run_scenario', no_run)
+    for plot, words in ((tmp_path / 'nonexistent_dir' / 'x.png', ('--plot', 'does not exist')),
+                        (tmp_path, ('--plot', 'is a directory')),
+                        (tmp_path / 'x.xyz', ('--plot', 'unsupported image format .xyz'))):
+        assert cli.main(['scenario', 'run', 'fig7_7_pi_flexible', '--plot', str(plot)]) == 2
+        one_line_error(capsys, *words)
+
+
+@pytest.fixture(scope='module')
+def slew_recording(tmp_path_factory):
+    from antenna_pointing import tlc_cli
+    path = tmp_path_factory.mktemp('slew') / 'slew.csv'
+    assert tlc_cli.main(['simulate-slew', str(path), '--rate-hz', '1']) == 0
+    return path
+
+
+@pytest.mark.parametrize('cutoff', ['-1', '0', 'nan', 'inf'])
+def test_tlc_build_refuses_a_nonpositive_cutoff(slew_recording, tmp_path, capsys, cutoff):
+    from antenna_pointing import cli
+    out = tmp_path / 't.csv'
+    assert cli.main(['tlc', 'build', str(slew_recording), '--cutoff=' + cutoff,
+                     '-o', str(out)]) == 2
+    one_line_error(capsys, '--cutoff', '> 0')
+    assert not out.exists()
+
+
+def test_tlc_build_refuses_a_missing_output_folder(slew_recording, tmp_path, capsys):
+    from antenna_pointing import cli
+    out = tmp_path / 'nonexistent_dir' / 't.csv'
+    assert cli.main(['tlc', 'build', str(slew_recording), '-o', str(out)]) == 2
+    one_line_error(capsys, str(out), 'does not exist')

@@ -428,7 +428,9 @@ def test_fuzzed_service_requests_refused_and_counted(fuzz_loop, bad_paths, case)
             assert not ok, (req, reason)
     else:
         ok, reason = res.success, res.message
-        if req.path:                      # every bad file is refused ('' unloads the table)
+        # every bad file is refused, and tlc_lookup refuses '' too (nothing to load: its
+        # `enabled` parameter stops the table)
+        if req.path or srv.startswith('/tlc_lookup/'):
             assert not ok, (srv, req.path, reason)
     if not ok:
         assert reason, (srv, req)

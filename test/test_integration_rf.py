@@ -151,3 +151,122 @@ def test_rf_closed_loop_conscan_then_monopulse_and_bad_params(ros_loop):
     assert len(off) > 150 and not any(m.valid for m in off)
     p = [m.received_power for m in off]
     assert max(p) - min(p) > 0.6, (min(p), max(p))      # p0 (1 +- 0.5) exp(-mu eps^2/h^2)
+
+
+class IdealServo:
+    """The probe as trajectory + plant at 50 Hz (real time): /pointing_command fixed at
+    (0, EL0) while `commanding` is set, /encoder = that command plus the latest rf_sensor
+    correction (a perfect servo one tick late), so the scan moves the beam."""
+
+    def __init__(self, loop):
+        import threading
+        from antenna_interfaces.msg import PointingCorrection
+        self.loop = loop
+        self.corr = loop.subscribe(PointingCorrection, '/pointing_correction')
+        self.pub_enc = loop.publisher(EncoderState, '/encoder')
+        self.pub_cmd = loop.publisher(PointingCommand, '/pointing_command')
+        self.commanding = threading.Event()
+        self.commanding.set()
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self):
+        t0, k, dt = time.monotonic(), 0, 0.02
+        while not self.stop.is_set():
+            stamp = self.loop.node.get_clock().now().to_msg()
+            if self.commanding.is_set():
+                c = PointingCommand()
+                c.header.stamp = stamp
+                c.az_deg, c.el_deg, c.mode = 0.0, EL0, 'TRACK'
+                self.pub_cmd.publish(c)
+            m = self.corr.last()
+            el_off, xel_off = (m.el_offset_mdeg, m.xel_offset_mdeg) if m else (0.0, 0.0)
+            e = EncoderState()
+            e.header.stamp = stamp
+            e.tick = k
+            e.el_deg = e.beam_el_deg = EL0 + 1e-3 * el_off
+            e.az_deg = e.beam_az_deg = 1e-3 * xel_off / math.cos(math.radians(EL0))
+            self.pub_enc.publish(e)
+            k += 1
+            time.sleep(max(0.0, t0 + k * dt - time.monotonic()))
+
+    def close(self):
+        self.stop.set()
+        self.thread.join(2.0)
+
+
+def rf_status(diags):
+    for arr in reversed(diags.msgs):
+        for s in arr.status:
+            if s.name == 'rf_sensor':
+                return s
+    return None
+
+
+def status_value(st, key):
+    return next((kv.value for kv in st.values if kv.key == key), None) if st else None
+
+
+def test_rf_conscan_stale_commands_and_mode_constraints(ros_loop):
+    """Real time. (1) conscan starts with scan_period_s 2 < sliding_update_s 5 (a sliding-only
+    constraint) and accepts a period of 0.16 s; switching into sliding then is refused with the
+    reason. (2) When /pointing_command stops the sensor reports WARN 'stale' on /diagnostics,
+    makes no estimate and holds its correction without the scan offset; when the commands come
+    back it is OK again and the scan gives estimates again."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    diags = ros_loop.subscribe(DiagnosticArray, '/diagnostics', depth=1000)
+    rfe = ros_loop.subscribe(RfBeamError, '/rf_beam_error', depth=1000)
+    ros_loop.start('rf_sensor', {'mode': 'conscan', 'scan_period_s': 2.0, 'closed_loop': True,
+                                 'conscan_radius_mdeg': RADIUS, 'target_offset_el_mdeg': 3.0,
+                                 'command_timeout_s': 0.5})
+    servo = IdealServo(ros_loop)
+    try:
+        assert wait_until(lambda: any(m.valid for m in rfe.since(0.0)), 30.0), \
+            ros_loop.log('rf_sensor')[-3000:]
+        assert ros_loop.procs['rf_sensor'].poll() is None
+        assert wait_until(lambda: (st := rf_status(diags)) is not None
+                          and st.level == DiagnosticStatus.OK, 5.0), rf_status(diags)
+
+        # (1) a conscan period below sliding_update_s is fine; sliding is refused with it
+        for period in (0.16, 2.0):
+            r = ros_loop.set_params('rf_sensor', {'scan_period_s': period})
+            assert r[0].successful, r[0].reason
+            if period == 0.16:
+                r = ros_loop.set_params('rf_sensor', {'mode': 'sliding'})
+                assert not r[0].successful and 'update_s' in r[0].reason, r[0].reason
+                assert ros_loop.get_params('rf_sensor', ['mode'])['mode'] == 'conscan'
+        time.sleep(2.5)                          # a full 2-s scan with estimates again
+        t_ok = time.monotonic()
+        assert wait_until(lambda: any(m.valid for m in rfe.since(t_ok)), 5.0)
+
+        # (2) the commands stop
+        servo.commanding.clear()
+        t_stop = time.monotonic()
+        assert wait_until(lambda: (st := rf_status(diags)) is not None
+                          and st.level == DiagnosticStatus.WARN and 'stale' in st.message,
+                          4.0), rf_status(diags)
+        est0 = status_value(rf_status(diags), 'estimates')
+        t_w = time.monotonic()
+        time.sleep(2.5)                          # longer than a scan period
+        held = servo.corr.since(t_w)
+        assert len(held) > 50
+        assert len({(c.el_offset_mdeg, c.xel_offset_mdeg) for c in held}) == 1, \
+            'the correction is held, without the scan offset'
+        assert not any(m.valid for m in rfe.since(t_w))
+        st = rf_status(diags)
+        assert st.level == DiagnosticStatus.WARN and status_value(st, 'estimates') == est0
+        assert status_value(st, 'commands_stale') == 'True'
+        assert float(status_value(st, 'command_age_s')) > time.monotonic() - t_stop - 1.5
+
+        # the commands come back: OK again, a fresh scan gives estimates
+        servo.commanding.set()
+        t_back = time.monotonic()
+        assert wait_until(lambda: (st := rf_status(diags)) is not None
+                          and st.level == DiagnosticStatus.OK, 4.0), rf_status(diags)
+        assert wait_until(lambda: any(m.valid for m in rfe.since(t_back)), 6.0)
+        moving = servo.corr.since(t_back + 0.5)
+        assert len({round(c.el_offset_mdeg, 6) for c in moving}) > 10, 'the scan moves again'
+        assert ros_loop.procs['rf_sensor'].poll() is None
+    finally:
+        servo.close()

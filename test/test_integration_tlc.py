@@ -170,3 +170,139 @@ def test_plant_publishes_inclinometers_and_records(ros_loop, tmp_path):
     n = len(incl)
     time.sleep(1.0)
     assert len(incl) == n
+
+
+class EncoderFeed:
+    """The probe publishes /encoder at 50 Hz from a thread (no plant needed): a slow azimuth
+    ramp at EL0, so tlc_lookup answers every sample with a correction."""
+
+    def __init__(self, loop, az0=AZ0, rate_deg_s=1.0, hz=50.0):
+        import threading
+        self.pub = loop.publisher(EncoderState, '/encoder')
+        self.loop, self.az0, self.rate, self.dt = loop, az0, rate_deg_s, 1.0 / hz
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self):
+        t0 = time.monotonic()
+        k = 0
+        while not self.stop.is_set():
+            m = EncoderState()
+            m.header.stamp = self.loop.node.get_clock().now().to_msg()
+            m.tick = k
+            m.az_deg = m.beam_az_deg = (self.az0 + self.rate * k * self.dt) % 360.0
+            m.el_deg = m.beam_el_deg = EL0
+            self.pub.publish(m)
+            k += 1
+            time.sleep(max(0.0, t0 + k * self.dt - time.monotonic()))
+
+    def close(self):
+        self.stop.set()
+        self.thread.join(2.0)
+
+
+def max_gap_s(rec, t_from, t_to):
+    """Longest interval (s, receive time) between messages of `rec` within [t_from, t_to]."""
+    with rec.lock:
+        ts = [t for t in rec.times if t_from <= t <= t_to]
+    edges = [t_from] + ts + [t_to]
+    return max(b - a for a, b in zip(edges, edges[1:]))
+
+
+def diag_of(diags, key, node='tlc_lookup'):
+    for arr in reversed(diags.msgs):
+        for s in arr.status:
+            if s.name == node:
+                if key is None:
+                    return s
+                for kv in s.values:
+                    if kv.key == key:
+                        return kv.value
+    return None
+
+
+def test_large_build_keeps_corrections_flowing_and_bad_requests_refused(ros_loop, tmp_path):
+    """A 23-MB recording (~2 s of parsing) is built while /pointing_correction keeps coming at
+    the servo rate (no gap > 0.5 s; before the fix: one gap as long as the parse) and
+    /diagnostics goes on; the new table is swapped in whole. An empty ~/load_table path, a
+    table beyond the size limit, a record_file that is a directory or has no directory are
+    refused with the reason (counted), the loaded table and the old record_file stay."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from antenna_pointing.core.tlc import MAX_TABLE_FILE_BYTES, build_table, read_recording
+    az = np.arange(0.0, 360.0, 5.0)
+    small = tmp_path / 'small.tlc.csv'
+    TlcTable(az, 0 * az + 2.0, 0 * az + 3.0, 0 * az).to_file(str(small))
+    rec = TrackModel(track_config({**TRACK, 'track_file': ''})).simulate_slew(
+        sample_rate_hz=32.0)                                  # 230 000 rows
+    big = tmp_path / 'big_slew.csv'
+    write_recording(str(big), rec)
+    size_mb = big.stat().st_size / 1e6
+    assert size_mb > 20.0, size_mb
+    back = read_recording(str(big))                          # what the node reads
+    want = build_table(back['az_deg'], back['x_mdeg'], back['y_mdeg']).table
+
+    corr = ros_loop.subscribe(PointingCorrection, '/pointing_correction', depth=1000)
+    diags = ros_loop.subscribe(DiagnosticArray, '/diagnostics', depth=1000)
+    ros_loop.start('tlc_lookup', {'table_file': str(small)})
+    feed = EncoderFeed(ros_loop, rate_deg_s=0.0)
+    try:
+        assert wait_until(lambda: len(corr) > 50, 30.0), ros_loop.log('tlc_lookup')[-2000:]
+        assert corr.last().el_offset_mdeg == pytest.approx(-2.0)
+        time.sleep(1.0)
+
+        t0 = time.monotonic()
+        res = call(ros_loop, '/tlc_lookup/build_table', big, timeout=60.0)
+        t1 = time.monotonic()
+        assert res.success, res.message + ros_loop.log('tlc_lookup')[-2000:]
+        time.sleep(0.5)
+        gap = max_gap_s(corr, t0, t1 + 0.3)
+        print(f'build_table of a {size_mb:.1f}-MB recording: {t1 - t0:.2f} s, longest '
+              f'/pointing_correction gap {gap:.3f} s')
+        assert gap < 0.5, f'corrections stopped for {gap:.2f} s during the {t1 - t0:.2f}-s build'
+        assert max_gap_s(diags, t0, t1 + 0.3) < 2.5
+        # the built table is in use (swapped in at a tick: each message is one table's)
+        c_el, c_xel = (float(c) for c in want.correction_mdeg(AZ0, EL0))
+        built = corr.since(t1 + 0.3)
+        assert built and all(c.el_offset_mdeg == pytest.approx(c_el, abs=1e-3)
+                             and c.xel_offset_mdeg == pytest.approx(c_xel, abs=1e-3)
+                             for c in built), (c_el, c_xel, built[-1:])
+        during = corr.since(t0)
+        assert all(c.el_offset_mdeg == pytest.approx(-2.0)
+                   or c.el_offset_mdeg == pytest.approx(c_el, abs=1e-3) for c in during)
+        table_file = ros_loop.get_params('tlc_lookup', ['table_file'])['table_file']
+        assert table_file == str(tmp_path / 'big_slew.tlc.csv')
+
+        # an empty path is refused with the core's reason and counted; the table stays
+        before = corr.last()
+        res = call(ros_loop, '/tlc_lookup/load_table', '')
+        assert not res.success and 'no TLC table file given' in res.message, res.message
+        r = ros_loop.set_params('tlc_lookup', {'table_file': ''})
+        assert not r[0].successful and 'no TLC table file given' in r[0].reason
+        assert ros_loop.get_params('tlc_lookup', ['table_file'])['table_file'] == table_file
+        # a table beyond the size limit is refused before it is read
+        huge = tmp_path / 'huge.csv'
+        with open(huge, 'wb') as f:
+            f.write(b'az_deg,x_mdeg,y_mdeg,z_mdeg\n')
+            f.truncate(MAX_TABLE_FILE_BYTES + 1)
+        res = call(ros_loop, '/tlc_lookup/load_table', huge)
+        assert not res.success and 'limit' in res.message, res.message
+        t2 = time.monotonic()
+        time.sleep(0.5)
+        after = corr.since(t2)
+        assert len(after) > 10 and all(c.el_offset_mdeg == pytest.approx(c_el, abs=1e-3)
+                                       for c in after), (before, after[-1:])
+
+        # record_file: a directory, a missing directory: refused, the old value stays
+        for bad, word in ((str(tmp_path), 'directory'),
+                          (str(tmp_path / 'no_such_dir' / 'rec.csv'), 'does not exist')):
+            r = ros_loop.set_params('tlc_lookup', {'record_file': bad})
+            assert not r[0].successful and word in r[0].reason, (bad, r[0].reason)
+        assert ros_loop.get_params('tlc_lookup', ['record_file'])['record_file'] == ''
+        assert wait_until(lambda: diag_of(diags, 'refused/tlc_lookup/load_table') == '2', 3.0), \
+            diag_of(diags, 'refused/tlc_lookup/load_table')
+        st = diag_of(diags, None)
+        assert st.level == DiagnosticStatus.OK and diag_of(diags, 'recording') == 'False', st
+        assert ros_loop.procs['tlc_lookup'].poll() is None
+    finally:
+        feed.close()

@@ -17,9 +17,13 @@ import numpy as np
 import pytest
 from antenna_interfaces.msg import ServoState
 
+from cli_checks import one_line_error
+
 from ros_harness import wait_until
 
-pytestmark = pytest.mark.integration
+# the tests that start ROS processes are marked integration one by one; the bad-input tests at
+# the end run no ROS process (the record CLI refuses before rclpy.init)
+integration = pytest.mark.integration
 
 RAMP = {'profile': 'ramp', 'ramp_az_rate_deg_s': 0.02, 'ramp_el_rate_deg_s': -0.01}
 
@@ -42,6 +46,7 @@ def recording(ros_loop, tmp_path):
     return path
 
 
+@integration
 def test_recording_is_standard_ros2_mcap_and_reports(recording, tmp_path):
     from mcap.reader import make_reader
     with open(recording, 'rb') as f:
@@ -104,6 +109,7 @@ def test_recording_is_standard_ros2_mcap_and_reports(recording, tmp_path):
     assert re.search(r'/servo_state\s+\d+', summary_txt)
 
 
+@integration
 def test_record_stops_cleanly_on_sigint(ros_loop, tmp_path):
     """Ctrl-C ends the recorder with exit 0 and a complete (readable) file."""
     from mcap.reader import make_reader
@@ -126,8 +132,90 @@ def test_record_stops_cleanly_on_sigint(ros_loop, tmp_path):
     assert sorted(c.topic for c in summary.channels.values()) == ['/diagnostics', '/encoder']
 
 
+@integration
 def test_record_unknown_topic_is_refused(ros_loop, tmp_path):
     proc = subprocess.run([sys.executable, '-m', 'antenna_pointing.record',
                            str(tmp_path / 'x.mcap'), '--topics', '/nonsense'], env=ros_loop.env,
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and 'unknown topic' in proc.stderr, proc.stderr
+
+
+# -- bad input (no ROS process): one-line errors, exit 2 ----------------------------------------
+
+class _NoRosNode:
+    """Stands in for an rclpy node: the Recorder only subscribes through it."""
+
+    def create_subscription(self, *args, **kwargs):
+        return None
+
+    def destroy_subscription(self, sub):
+        pass
+
+
+
+
+@pytest.mark.parametrize('duration', ['nan', 'inf', '-1', '0'])
+def test_record_refuses_a_bad_duration(tmp_path, capsys, duration):
+    from antenna_pointing import record
+    path = tmp_path / 'x.mcap'
+    assert record.main([str(path), '--duration', duration]) == 2
+    one_line_error(capsys, '--duration', 'finite and > 0', 'Ctrl-C')
+    assert not path.exists()
+
+
+def test_record_refuses_a_missing_folder_and_never_creates_it(tmp_path, capsys):
+    from antenna_pointing import record
+    missing = tmp_path / 'nonexistent_dir'
+    assert record.main([str(missing / 'x.mcap'), '--duration', '1']) == 2
+    one_line_error(capsys, str(missing), 'does not exist')
+    assert record.main([str(tmp_path), '--duration', '1']) == 2
+    one_line_error(capsys, 'is a directory')
+    with pytest.raises(FileNotFoundError, match='does not exist'):
+        record.Recorder(_NoRosNode(), missing / 'x.mcap', ['/servo_state'])
+    assert not missing.exists()
+
+
+def _small_mcap(path):
+    from antenna_pointing.record import Recorder
+    rec = Recorder(_NoRosNode(), path, ['/servo_state'])
+    for k in range(1, 40):
+        m = ServoState()
+        m.mode, m.ticks = 'TRACK', k
+        m.az.servo_error_mdeg = 0.1 * k
+        rec.write('/servo_state', m, t_ns=k * 20_000_000)
+    rec.close()
+    return path
+
+
+def test_report_bad_recording_is_a_one_line_error_with_a_reason(tmp_path, capsys):
+    from antenna_pointing import report
+    (tmp_path / 'empty.mcap').write_bytes(b'')
+    (tmp_path / 'SOMEDIR').mkdir()
+    good = _small_mcap(tmp_path / 'good.mcap')
+    (tmp_path / 'trunc.mcap').write_bytes(good.read_bytes()[:200])
+    for name, why in (('empty.mcap', 'empty file'), ('SOMEDIR', 'is a directory'),
+                      ('missing.mcap', 'no such file')):
+        assert report.main([str(tmp_path / name)]) == 2
+        one_line_error(capsys, name, why)
+    assert report.main([str(tmp_path / 'trunc.mcap')]) == 2
+    line = one_line_error(capsys, 'trunc.mcap')
+    assert re.search(r"trunc\.mcap': \S", line), line      # a reason after the colon
+    assert not (tmp_path / 'trunc_report').exists()        # no folder left for a bad file
+
+
+def test_report_refuses_a_bad_out_folder_before_reading(tmp_path, capsys, monkeypatch):
+    from antenna_pointing import report
+    good = _small_mcap(tmp_path / 'good.mcap')
+
+    def no_read(path):
+        raise AssertionError('read the recording before --out was checked')
+    monkeypatch.setattr(report, 'read_recording', no_read)
+    missing = tmp_path / 'nonexistent_dir'
+    assert report.main([str(good), '--out', str(missing / 'r')]) == 2
+    one_line_error(capsys, '--out', 'does not exist')
+    assert not missing.exists()
+    assert report.main([str(good), '--out', str(good)]) == 2
+    one_line_error(capsys, '--out', 'not a directory')
+    monkeypatch.undo()
+    assert report.main([str(good), '--out', str(tmp_path / 'r')]) == 0
+    assert (tmp_path / 'r' / 'summary.txt').is_file()

@@ -169,3 +169,49 @@ def test_scan_radius_must_be_below_beamwidth():
     assert est.pattern.radius_mdeg == 1.55
     with pytest.raises(ValueError, match="beamwidth"):
         rf.ScanEstimator(rf.ScanPattern("conscan", 20.0))
+
+
+def _node_params(**over):
+    from antenna_pointing.nodes.rf_sensor import ALL_PARAMS
+    return {**{s.name: s.default for s in ALL_PARAMS}, **over}
+
+
+def test_node_checks_scan_constraints_of_the_mode_in_use_only():
+    """A sliding-window constraint (update_s <= period) does not block conscan; a switch into
+    sliding checks it then and is refused with the reason."""
+    from antenna_pointing.nodes.rf_sensor import validate_all
+    dt = 0.02
+    # conscan with a period below sliding_update_s (5 s): a valid conscan (start and change)
+    for period in (2.0, 0.16):
+        v = _node_params(mode='conscan', scan_period_s=period)
+        assert validate_all(v, dt) is None
+        assert validate_all(v, dt, {'scan_period_s': period}) is None
+    # ... and in the modes that use no scan at all
+    assert validate_all(_node_params(mode='monopulse', scan_period_s=0.16), dt,
+                        {'scan_period_s': 0.16}) is None
+    # switching into sliding with it: refused, with sliding's reason
+    r = validate_all(_node_params(mode='sliding', scan_period_s=2.0), dt, {'mode': 'sliding'})
+    assert r and 'mode sliding' in r and 'update_s' in r
+    # switching into lissajous (3, 4 harmonics: 32 samples) with 8 samples per period: refused
+    r = validate_all(_node_params(mode='lissajous', scan_period_s=0.16), dt, {'mode': 'lissajous'})
+    assert r and 'too short' in r
+    # a shared parameter is not refused for a scan not in use; switching to it then is
+    v = _node_params(mode='monopulse', beamwidth_mdeg=1.0)
+    assert validate_all(v, dt, {'beamwidth_mdeg': 1.0}) is None
+    r = validate_all({**v, 'mode': 'conscan'}, dt, {'mode': 'conscan'})
+    assert r and 'beamwidth' in r
+    # a parameter only one inactive scan uses is checked against that scan at once
+    r = validate_all(_node_params(mode='monopulse', lissajous_n=2, lissajous_m=2), dt,
+                     {'lissajous_n': 2, 'lissajous_m': 2})
+    assert r and 'n != m' in r
+    r = validate_all(_node_params(mode='conscan', sliding_update_s=10.0, scan_period_s=2.0), dt,
+                     {'sliding_update_s': 10.0})
+    assert r and 'update_s' in r
+    assert validate_all(_node_params(mode='conscan', sliding_update_s=1.0, scan_period_s=2.0),
+                        dt, {'sliding_update_s': 1.0}) is None
+
+
+def test_node_declares_command_timeout():
+    from antenna_pointing.nodes.rf_sensor import ALL_PARAMS
+    spec = {s.name: s for s in ALL_PARAMS}['command_timeout_s']
+    assert spec.default == 0.5 and spec.min > 0 and spec.description

@@ -166,3 +166,72 @@ def test_cli_build(tmp_path, capsys):
     bad.write_text('a,b\n1,2\n')
     assert tlc_cli.main(['build', str(bad)]) == 2
     assert 'columns' in capsys.readouterr().err
+
+
+def test_empty_table_path_is_refused():
+    with pytest.raises(ValueError, match='no TLC table file given'):
+        TlcTable.from_file('')
+    with pytest.raises(ValueError, match='no recording file given'):
+        read_recording('')
+
+
+def test_table_and_recording_size_limits(tmp_path, monkeypatch):
+    """Files beyond what a table / a recording needs are refused before they are read."""
+    from antenna_pointing.core import tlc
+    assert tlc.MAX_TABLE_FILE_BYTES <= 16 * 2**20 and tlc.MAX_RECORDING_FILE_BYTES <= 64 * 2**20
+    tab = tmp_path / 't.csv'
+    tab.write_text(_csv(_GOOD))
+    TlcTable.from_file(str(tab))
+    monkeypatch.setattr(tlc, 'MAX_TABLE_FILE_BYTES', tab.stat().st_size - 1)
+    with pytest.raises(ValueError, match='limit for a TLC table'):
+        TlcTable.from_file(str(tab))
+    rec = tmp_path / 'rec.npz'
+    m = TrackModel(TrackConfig(inclinometer_noise_mdeg=0.0))
+    write_recording(str(rec), m.simulate_slew(sample_rate_hz=1.0))
+    read_recording(str(rec))
+    monkeypatch.setattr(tlc, 'MAX_RECORDING_FILE_BYTES', 100)
+    for path in (rec, tab):
+        with pytest.raises(ValueError, match='limit for a recording'):
+            read_recording(str(path))
+
+
+def test_recording_writer_refuses_bad_paths_with_reason(tmp_path):
+    from antenna_pointing.core.tlc import RecordingWriter
+    for path, word in ((tmp_path, 'is a directory'), ('/dev/null', 'not a regular file'),
+                       (tmp_path / 'missing' / 'r.csv', 'does not exist'), ('', 'no recording')):
+        with pytest.raises(ValueError, match=word):
+            RecordingWriter(str(path))
+    assert not (tmp_path / 'missing').exists()
+
+
+def test_recording_writer_writes_the_recording_format(tmp_path):
+    from antenna_pointing.core.tlc import RecordingWriter
+    w = RecordingWriter(str(tmp_path / 'r.csv'))
+    for i in range(3):
+        assert w.write_row(0.1 * i, 10.0 + i, [1, 2, 3, 4], [5, 6, 7, 8])
+    w.close()
+    assert w.rows == 3 and not w.open and not w.error
+    back = read_recording(str(tmp_path / 'r.csv'))
+    assert back['az_deg'].tolist() == [10.0, 11.0, 12.0]
+    assert back['y_mdeg'][2].tolist() == [5.0, 6.0, 7.0, 8.0]
+
+
+def test_recording_writer_reports_a_later_write_failure(tmp_path):
+    """Disk full after the file was opened: the recording ends with the reason in `error`
+    (the node reports it as ERROR on /diagnostics), and later rows are not written."""
+    import errno
+    from antenna_pointing.core.tlc import RecordingWriter
+    w = RecordingWriter(str(tmp_path / 'r.csv'))
+    assert w.write_row(0.0, 1.0, [0] * 4, [0] * 4)
+
+    class Full:
+        def write(self, text):
+            raise OSError(errno.ENOSPC, 'No space left on device')
+
+        def close(self):
+            pass
+    w._f = Full()
+    assert not w.write_row(0.1, 1.1, [0] * 4, [0] * 4)
+    assert 'No space left on device' in w.error and 'after 1 rows' in w.error
+    assert not w.open and w.rows == 1
+    assert not w.write_row(0.2, 1.2, [0] * 4, [0] * 4)

@@ -79,3 +79,51 @@ def test_written_yaml_loads_into_position_controller(tmp_path):
     got = json.loads(proc.stdout.strip().splitlines()[-1])
     assert got["lqg_el_separate"] is True and got["lqg_el_q_p"] == 30.0
     assert got["lqg_q_p"] == 10.0                          # AZ: the node's default
+
+
+@pytest.mark.parametrize("argv", [["--q-i", "nan"], ["--q-p", "inf"], ["--q-i", "-1"],
+                                  ["--q-p", "-0.5"], ["--q-f", "1", "nan"], ["--q-f", "-1"],
+                                  ["--q-f", "inf"], ["--weight", "e_w=-1"],
+                                  ["--weight", "e_w=1e999"], ["--constrain", "t_s<=1e999"],
+                                  ["--constrain", "t_s<=1e"]])
+def test_bad_weights_are_refused_and_nothing_written(argv, tmp_path, capsys):
+    out = tmp_path / "w.yaml"
+    assert tune_cli.main(["lqg", "--maxiter", "1", "--out", str(out), *argv]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and len(err.strip().splitlines()) == 1, err
+    assert argv[0] in err and not out.exists()
+
+
+def test_q_f_longer_than_the_model_is_refused_with_the_mode_count(tmp_path, capsys):
+    from antenna_pointing.core.model_prep import design_model_34m
+    n = len(design_model_34m("az").mode_sizes)
+    out = tmp_path / "w.yaml"
+    argv = ["lqg", "--maxiter", "1", "--out", str(out), "--q-f", *["1"] * (n + 1)]
+    assert tune_cli.main(argv) == 2
+    err = capsys.readouterr().err
+    assert f"--q-f has {n + 1} entries" in err and f"has {n} flexible mode" in err, err
+    assert not out.exists()
+
+
+def test_out_path_checked_before_tuning(tmp_path, capsys, monkeypatch):
+    from antenna_pointing.core import tuning
+
+    def no_tune(*a, **k):
+        raise AssertionError("tuned before --out was checked")
+    monkeypatch.setattr(tuning, "fine_tune", no_tune)
+    for out, why in ((tmp_path / "nonexistent_dir" / "out.yaml", "does not exist"),
+                     (tmp_path, "is a directory")):
+        assert tune_cli.main(["lqg", "--maxiter", "1", "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert "--out" in err and why in err and "Traceback" not in err, err
+
+
+def test_no_stabilizing_design_writes_no_yaml(tmp_path, capsys, monkeypatch):
+    from antenna_pointing.core import tuning
+    monkeypatch.setattr(tuning, "fine_tune", lambda *a, **k: {
+        "weights": dict(q_i=3.0, q_p=10.0, q_f=(5.0,)), "index": float("inf"), "terms": {},
+        "evaluations": 1})
+    out = tmp_path / "w.yaml"
+    assert tune_cli.main(["lqg", "--maxiter", "1", "--out", str(out)], out=io.StringIO()) == 1
+    assert "no stabilizing LQG design" in capsys.readouterr().err
+    assert not out.exists()

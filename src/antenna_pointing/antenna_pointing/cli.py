@@ -16,7 +16,108 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
+
+
+# -- bad input: one-line reasons (the tools print `error: REASON` and exit 2) ------------------
+
+def exc_reason(exc: BaseException) -> str:
+    """A one-line reason for an exception raised while reading or writing a file: its message,
+    else (an empty message, e.g. mcap's EndOfFile) what its kind means."""
+    if isinstance(exc, OSError) and exc.strerror:
+        return exc.strerror
+    msg = ' '.join(str(exc).split())
+    if isinstance(exc, EOFError) or type(exc).__name__ in ('EndOfFile', 'EOFError'):
+        return 'unexpected end of file (empty or truncated)' + (f': {msg}' if msg else '')
+    return msg or type(exc).__name__
+
+
+def input_file_error(path) -> str | None:
+    """Why `path` cannot be read as an input file (None if it is a readable, non-empty regular
+    file)."""
+    p = os.fspath(path)
+    if not p:
+        return 'no file given'
+    if os.path.isdir(p):
+        return 'is a directory'
+    if not os.path.exists(p):
+        return 'no such file'
+    if not os.path.isfile(p):
+        return 'not a regular file'
+    if os.path.getsize(p) == 0:
+        return 'empty file (0 bytes)'
+    if not os.access(p, os.R_OK):
+        return 'permission denied'
+    return None
+
+
+def check_input_file(path, what: str = 'file') -> str:
+    """`path` as a string if it is a readable non-empty regular file, else ValueError
+    "cannot read {what} '{path}': {reason}" (the wording of core.files)."""
+    why = input_file_error(path)
+    if why:
+        raise ValueError(f'cannot read {what} {os.fspath(path)!r}: {why}')
+    return os.fspath(path)
+
+
+def _parent_error(p: str) -> str | None:
+    parent = os.path.dirname(os.path.abspath(p))
+    if not os.path.exists(parent):
+        return f'directory {os.path.dirname(p) or parent!r} does not exist'
+    if not os.path.isdir(parent):
+        return f'{os.path.dirname(p) or parent!r} is not a directory'
+    if not os.access(parent, os.W_OK | os.X_OK):
+        return f'directory {os.path.dirname(p) or parent!r} is not writable'
+    return None
+
+
+def check_output_file(path, what: str = 'output file') -> str:
+    """Refuse, before any work, an output file that cannot be written: a directory, a missing
+    or unwritable parent directory (never created).  ValueError
+    "cannot write {what} '{path}': {reason}"."""
+    p = os.fspath(path)
+    if not p:
+        raise ValueError(f'cannot write {what}: no file name given')
+    why = None
+    if os.path.isdir(p):
+        why = 'is a directory'
+    elif p.endswith(os.sep):
+        why = 'names a directory (ends with /), not a file'
+    else:
+        why = _parent_error(p)
+        if why is None and os.path.exists(p) and not os.access(p, os.W_OK):
+            why = 'not writable'
+    if why:
+        raise ValueError(f'cannot write {what} {p!r}: {why}')
+    return p
+
+
+def check_output_dir(path, what: str = 'output folder') -> str:
+    """Refuse, before any work, an output folder that is not a directory or cannot be created
+    (only the folder itself is created, not missing parents).  ValueError with the reason."""
+    p = os.fspath(path)
+    if not p:
+        raise ValueError(f'cannot write {what}: no folder name given')
+    why = None
+    if os.path.exists(p):
+        if not os.path.isdir(p):
+            why = 'exists and is not a directory'
+        elif not os.access(p, os.W_OK | os.X_OK):
+            why = 'directory is not writable'
+    else:
+        why = _parent_error(p.rstrip(os.sep) or p)
+    if why:
+        raise ValueError(f'cannot write {what} {p!r}: {why}')
+    return p
+
+
+def check_positive(name: str, value, allow_zero: bool = False) -> None:
+    """ValueError unless `value` is finite and > 0 (>= 0 with allow_zero)."""
+    ok = value is not None and math.isfinite(value) and (value >= 0 if allow_zero else value > 0)
+    if not ok:
+        raise ValueError(f'{name} must be finite and {">= 0" if allow_zero else "> 0"} '
+                         f'(got {value})')
 
 
 def _jsonable(x):
@@ -29,6 +130,21 @@ def _jsonable(x):
     if hasattr(x, 'item'):   # numpy scalar
         return _jsonable(x.item())
     return x
+
+
+def _check_plot_path(path: str) -> None:
+    """--plot: a writable file whose extension matplotlib can write (none = PNG)."""
+    check_output_file(path, '--plot')
+    ext = os.path.splitext(path)[1].lstrip('.').lower()
+    if not ext:                       # matplotlib writes PATH.png
+        check_output_file(path + '.png', '--plot')
+    else:
+        from matplotlib.backend_bases import FigureCanvasBase
+        types = FigureCanvasBase.get_supported_filetypes()
+        if ext not in types:
+            raise ValueError(f'cannot write --plot {path!r}: unsupported image format .{ext} '
+                             '(use one of '
+                             + ', '.join(f'.{t}' for t in sorted(types)) + ')')
 
 
 def _plot(result: dict, path: str) -> None:
@@ -58,6 +174,12 @@ def cmd_scenario(args) -> int:
         print('error: scenario run needs a NAME (see: antenna-pointing scenario list)',
               file=sys.stderr)
         return 2
+    if args.plot:
+        try:
+            _check_plot_path(args.plot)
+        except ValueError as exc:
+            print(f'error: {exc}', file=sys.stderr)
+            return 2
     try:
         result = scenarios.run_scenario(args.name)
     except KeyError:
@@ -65,7 +187,12 @@ def cmd_scenario(args) -> int:
               + ', '.join(scenarios.list_scenarios()), file=sys.stderr)
         return 2
     if args.plot:
-        _plot(result, args.plot)
+        try:
+            _plot(result, args.plot)
+        except (OSError, ValueError) as exc:     # e.g. the folder removed during the run
+            print(f'error: cannot write --plot {args.plot!r}: {exc_reason(exc)}',
+                  file=sys.stderr)
+            return 2
     out = {'scenario': result['scenario'], 'metrics': _jsonable(result['metrics']),
            'book': _jsonable(result['book'])}
     if args.json:

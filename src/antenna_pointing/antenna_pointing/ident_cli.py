@@ -13,7 +13,8 @@ data), ``fig3_5_coherence.png``, ``fig3_8_identified.png`` (identified model vs 
 simulated recordings, the plant's analytic model).  ``simulate-test`` produces a recording
 with the core plant (no ROS).
 
-`main(argv)` returns the exit code: 0 ok, 2 bad input (reason on stderr).
+`main(argv)` returns the exit code: 0 ok, 2 bad input (reason on stderr: an unreadable, empty
+or foreign recording, an output path whose folder does not exist -- checked before the work).
 """
 from __future__ import annotations
 
@@ -58,7 +59,7 @@ def _plots(res, rec, outdir: Path) -> list[Path]:
     import matplotlib.pyplot as plt
     from antenna_pointing.core import ident
 
-    outdir.mkdir(parents=True, exist_ok=True)
+    outdir.mkdir(exist_ok=True)          # the folder only: its parent was checked up front
     est = res.estimate
     f = est.f_hz[1:]
     dt = 1.0 / rec.rate_hz
@@ -120,9 +121,8 @@ def recording_from_mcap(path, axis: str | None = None):
     test."""
     from antenna_pointing.core import ident
     from mcap.reader import make_reader
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"recording {path} does not exist")
+    from antenna_pointing.cli import check_input_file, exc_reason
+    path = Path(check_input_file(path, "recording"))
     from rclpy.serialization import deserialize_message
     from antenna_pointing.record import message_class
     ticks, stamps, u, y = [], [], {"az": [], "el": []}, {"az": [], "el": []}
@@ -148,7 +148,7 @@ def recording_from_mcap(path, axis: str | None = None):
     except ValueError:
         raise
     except Exception as exc:       # not an MCAP file, truncated, ...
-        raise ValueError(f"{path}: cannot read as MCAP: {exc}") from exc
+        raise ValueError(f"{path}: cannot read as MCAP: {exc_reason(exc)}") from exc
     if len(ticks) < 2:
         raise ValueError(f"{path}: no white-noise test in the recording (no /servo_state in "
                          "mode IDENT: set position_controller ident_mode while recording)")
@@ -174,13 +174,61 @@ def recording_from_mcap(path, axis: str | None = None):
     return ident.Recording(t, np.asarray(u[axis]), np.asarray(y[axis]), 1.0 / dt, cfg)
 
 
-def _identify(a) -> int:
+RECORDING_SUFFIXES = (".mcap", ".npz", ".csv")
+
+
+def load_recording(path, axis: str | None = None):
+    """A recording by its suffix (.mcap, .npz, .csv) as a core.ident.Recording; ValueError
+    with the reason (not a regular file, empty, not the format its suffix says, ...)."""
+    import zipfile
+    from antenna_pointing.cli import check_input_file, exc_reason
     from antenna_pointing.core import ident
+    path = Path(check_input_file(path, "recording"))
+    suffix = path.suffix
+    if suffix not in RECORDING_SUFFIXES:
+        raise ValueError(f"cannot read recording {str(path)!r}: unsupported format "
+                         f"{suffix or '(no extension)'} (use {', '.join(RECORDING_SUFFIXES)})")
+    if suffix == ".mcap":
+        return recording_from_mcap(path, axis)
+    if suffix == ".npz" and not zipfile.is_zipfile(path):
+        raise ValueError(f"cannot read recording {str(path)!r}: not an .npz archive, or a "
+                         "truncated one (numpy savez: a zip of arrays t, u, y, rate_hz)")
+    try:
+        return ident.Recording.load(path)
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"cannot read recording {str(path)!r}: not UTF-8 text ({exc.reason} "
+                         f"at byte {exc.start})") from None
+    except ValueError as exc:
+        msg = exc_reason(exc)
+        raise ValueError(msg if str(path) in msg else
+                         f"cannot read recording {str(path)!r}: {msg}") from None
+    except (OSError, EOFError, KeyError, zipfile.BadZipFile) as exc:
+        raise ValueError(f"cannot read recording {str(path)!r}: {exc_reason(exc)}") from None
+
+
+def _design_model_path(out) -> Path:
+    """Where core.model_prep.save_design_model writes ``--out``: .npz/.json, else + .npz."""
+    p = Path(out)
+    return p if p.suffix in (".npz", ".json") else p.with_suffix(".npz")
+
+
+def _recording_path(out) -> Path:
+    """Where core.ident.Recording.save writes: .csv, .npz, else + .npz."""
+    p = Path(out)
+    return p if p.suffix in (".csv", ".npz") else p.with_suffix(".npz")
+
+
+def _identify(a) -> int:
+    from antenna_pointing.cli import check_output_dir, check_output_file
+    from antenna_pointing.core import ident
+    # output paths first: refused before the identification, not after it
+    if a.out:
+        check_output_file(a.out, "--out")
+        check_output_file(_design_model_path(a.out), "--out")
+    if a.plots:
+        check_output_dir(a.plots, "--plots")
     print(f"loading {a.recording}")
-    if str(a.recording).endswith(".mcap"):
-        rec = recording_from_mcap(a.recording, a.axis)
-    else:
-        rec = ident.Recording.load(a.recording)
+    rec = load_recording(a.recording, a.axis)
     reason = ident.validate_recording(rec)
     if reason:
         raise ValueError(f"bad recording: {reason}")
@@ -209,7 +257,10 @@ def _identify(a) -> int:
 
 
 def _simulate(a) -> int:
+    from antenna_pointing.cli import check_output_file
     from antenna_pointing.core import ident
+    check_output_file(a.out, "output")
+    check_output_file(_recording_path(a.out), "output")
     print(f"simulating {a.duration:.0f} s {'closed' if a.closed_loop else 'open'}-loop "
           f"white-noise test of {a.axis.upper()} at {a.rate} Hz, wind {a.wind_kmh} km/h")
     rec = ident.white_noise_test(a.axis, a.duration, a.rate, a.amplitude,
@@ -229,6 +280,11 @@ def main(argv=None) -> int:
         return _identify(a) if a.ident_command == "identify" else _simulate(a)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:          # e.g. the output folder removed or full during the run
+        from antenna_pointing.cli import exc_reason
+        where = f"{exc.filename!r}: " if exc.filename else ""
+        print(f"error: {where}{exc_reason(exc)}", file=sys.stderr)
         return 2
 
 

@@ -28,6 +28,7 @@ Python API (reused by demo.py on its monitor node):
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import re
 import signal
@@ -184,7 +185,8 @@ class Recorder:
         elif not isinstance(topics, dict):
             topics = parse_topics(list(topics))
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        if not self.path.parent.is_dir():      # never create directories (a typo, /x/...)
+            raise FileNotFoundError(f'directory {str(self.path.parent)!r} does not exist')
         self.topics = {t: normalize_type(ty) for t, ty in topics.items()}
         self.counts = {t: 0 for t in self.topics}
         self._node = node
@@ -251,13 +253,20 @@ def main(argv=None) -> int:
                                              'profile, readable by ros2 bag and Foxglove)')
     ap.add_argument('file', type=Path, help='output FILE.mcap')
     ap.add_argument('--duration', type=float, default=None,
-                    help='seconds to record, counted from the first message received '
-                         '(default: until Ctrl-C)')
+                    help='seconds to record (finite, > 0), counted from the first message '
+                         'received (default: until Ctrl-C)')
     ap.add_argument('--topics', nargs='+', default=None, metavar='TOPIC',
                     help='topics to record (default: the loop topics); TOPIC:pkg/msg/Type '
                          'for a topic outside ' + ', '.join(KNOWN_TOPICS))
     args = ap.parse_args(argv)
+    from antenna_pointing.cli import check_output_file, exc_reason
     try:
+        if args.duration is not None and not (math.isfinite(args.duration)
+                                              and args.duration > 0):
+            raise ValueError(f'--duration must be finite and > 0 seconds (got {args.duration:g});'
+                             ' omit it to record until Ctrl-C')
+        # before ROS starts; the parent folder must exist (it is not created)
+        check_output_file(args.file, 'recording')
         topics = parse_topics(args.topics)
     except ValueError as exc:
         print(f'error: {exc}', file=sys.stderr)
@@ -275,8 +284,9 @@ def main(argv=None) -> int:
     node = rclpy.create_node('antenna_pointing_recorder')
     try:
         rec = Recorder(node, args.file, topics)
-    except (FileNotFoundError, ValueError, OSError) as exc:
-        print(f'error: cannot record: {exc}', file=sys.stderr)
+    except (ValueError, OSError) as exc:
+        reason = exc_reason(exc) if isinstance(exc, OSError) and exc.strerror else exc
+        print(f'error: cannot record to {str(args.file)!r}: {reason}', file=sys.stderr)
         node.destroy_node()
         rclpy.try_shutdown()
         return 2
@@ -284,7 +294,8 @@ def main(argv=None) -> int:
     ex = make_executor()
     ex.add_node(node)
     print(f'recording {", ".join(topics)} to {args.file}'
-          + (f' for {args.duration:g} s' if args.duration else ' (Ctrl-C to stop)'), flush=True)
+          + (f' for {args.duration:g} s' if args.duration is not None else ' (Ctrl-C to stop)'),
+          flush=True)
     # --duration counts from the first message, so that discovery (a second or two on a busy
     # machine) does not eat the window; with nothing arriving it gives up DISCOVERY_GRACE_S later.
     t0 = time.monotonic()

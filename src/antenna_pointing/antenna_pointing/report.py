@@ -220,12 +220,18 @@ def _figures(rec: dict, s: dict, out: Path) -> list[Path]:
     return written
 
 
+def default_out(path, out=None) -> Path:
+    """The output folder: `out`, else `<stem>_report` next to the recording."""
+    path = Path(path)
+    return Path(out) if out else path.with_name(path.stem + '_report')
+
+
 def make_report(path, out=None) -> tuple[str, list[Path]]:
     """Read `path`, write the figures and summary.txt to `out`; returns (summary, files)."""
     path = Path(path)
-    out = Path(out) if out else path.with_name(path.stem + '_report')
-    out.mkdir(parents=True, exist_ok=True)
+    out = default_out(path, out)
     rec = read_recording(path)
+    out.mkdir(exist_ok=True)
     s = servo_series(rec)
     text = summary_text(path, rec, s)
     files = _figures(rec, s, out)
@@ -241,13 +247,26 @@ def main(argv=None) -> int:
     ap.add_argument('--out', type=Path, default=None,
                     help='output folder (default: <FILE stem>_report next to the file)')
     args = ap.parse_args(argv)
-    if not args.file.is_file():
-        print(f'error: no such file: {args.file}', file=sys.stderr)
+    from antenna_pointing.cli import check_input_file, check_output_dir, exc_reason
+    try:
+        check_input_file(args.file, 'recording')
+        # the folder itself is created, a missing parent is not (a typo must not make trees)
+        check_output_dir(default_out(args.file, args.out),
+                         '--out' if args.out else 'report folder')
+    except ValueError as exc:
+        print(f'error: {exc}', file=sys.stderr)
         return 2
     try:
         text, files = make_report(args.file, args.out)
     except Exception as exc:   # a truncated or foreign file: say so, no traceback
-        print(f'error: cannot read {args.file}: {exc}', file=sys.stderr)
+        written = getattr(exc, 'filename', None)
+        if isinstance(exc, OSError) and written and Path(written) != args.file:
+            # writing the figures (the folder removed meanwhile, disk full, ...)
+            print(f'error: cannot write the report to {written!r}: {exc_reason(exc)}',
+                  file=sys.stderr)
+        else:
+            print(f'error: cannot read recording {str(args.file)!r}: {exc_reason(exc)}',
+                  file=sys.stderr)
         return 2
     print(text, end='')
     print('wrote: ' + ', '.join(str(f) for f in files))

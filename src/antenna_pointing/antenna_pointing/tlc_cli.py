@@ -33,7 +33,8 @@ def build_parser(ap: argparse.ArgumentParser | None = None) -> argparse.Argument
     b.add_argument('recording', help='CSV or .npz recording (format: see module doc)')
     b.add_argument('-o', '--output', help='table file (default RECORDING.tlc.csv)')
     b.add_argument('--cutoff', type=float, default=_tlc.DEFAULT_CUTOFF_CYCLES_PER_DEG,
-                   help='zero-phase smoothing cut-off, cycles per deg (default %(default)s)')
+                   help='zero-phase smoothing cut-off, cycles per deg, > 0 and below the '
+                        'grid Nyquist (default %(default)s)')
     b.add_argument('--step', type=float, default=0.25, help='table azimuth step, deg')
     s = sub.add_parser('simulate-slew', help='write a simulated slew recording')
     s.add_argument('output', help='CSV or .npz file')
@@ -45,19 +46,26 @@ def build_parser(ap: argparse.ArgumentParser | None = None) -> argparse.Argument
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    from antenna_pointing.cli import check_output_file, check_positive
     try:
         if args.tlc_command == 'build':
+            # the table is always smoothed (Fig. 13.5): a cut-off <= 0 would silently turn the
+            # filter off while the table header still claimed a Butterworth cut-off
+            check_positive('--cutoff', args.cutoff)
+            check_positive('--step', args.step)
+            out = args.output or os.path.splitext(args.recording)[0] + '.tlc.csv'
+            check_output_file(out, '--output' if args.output else 'table')
             rec = _tlc.read_recording(args.recording)
             built = _tlc.build_table(rec['az_deg'], rec['x_mdeg'], rec['y_mdeg'],
                                      cutoff_cycles_per_deg=args.cutoff,
                                      table_step_deg=args.step,
                                      source=os.path.basename(args.recording))
-            out = args.output or os.path.splitext(args.recording)[0] + '.tlc.csv'
             built.table.to_file(out)
             print(f'wrote {out}: {len(built.table.az_deg)} rows; azimuth axis tilt '
                   f'a = {built.tilt.amplitude_mdeg:.3f} mdeg, phi = {built.tilt.phase_deg:.2f} deg')
             return 0
         if args.tlc_command == 'simulate-slew':
+            check_output_file(args.output, 'output')
             model = TrackModel(TrackConfig(track_seed=args.seed, inclinometer_noise_mdeg=args.noise,
                                            noise_seed=args.seed))
             rec = model.simulate_slew(sample_rate_hz=args.rate_hz)

@@ -11,12 +11,16 @@ improving evaluation, and writes the ROS parameters of ``/position_controller``
 e_r, e_dmax, e_w, e_o, t_s, f_o, m_h, m_dmax.  ``--constrain t_s<=5 --constrain f_o>=0.8``;
 ``--weight e_w=1 --weight t_s=0.5`` (default: e_w=1, t_s=1, e_o=0.05).
 
-`main(argv)` returns the exit code: 0 ok, 2 bad input (reason on stderr). The lead hooks it into
+Weights (--q-i, --q-p, --q-f, --v-u, --weight) must be finite and >= 0, --q-f at most one entry
+per flexible mode of the design model; --out is checked (folder exists, not a directory) before
+the tuning runs.  `main(argv)` returns the exit code: 0 ok, 2 bad input (reason on stderr), 1 no
+stabilizing design found (nothing written). The lead hooks it into
 cli.py as the `tune` subcommand (`return tune_cli.main(argv_after_tune)`).
 """
 from __future__ import annotations
 
 import argparse
+import math
 import re
 import sys
 
@@ -45,15 +49,40 @@ def build_parser(ap: argparse.ArgumentParser | None = None) -> argparse.Argument
     return ap
 
 
+def _number(text: str, where: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise ValueError(f"{where}: {text!r} is not a number") from None
+
+
+def check_lqg_weights(args, n_modes: int | None = None) -> None:
+    """The LQG weight options (--q-i, --q-p, --q-f, --v-u): finite and >= 0, and no more
+    --q-f entries than the design model has flexible modes (``n_modes``); ValueError."""
+    for opt, v in (("--q-i", args.q_i), ("--q-p", args.q_p), ("--v-u", args.v_u)):
+        if not (math.isfinite(v) and v >= 0):
+            raise ValueError(f"{opt} must be finite and >= 0 (got {v})")
+    for i, v in enumerate(args.q_f):
+        if not (math.isfinite(v) and v >= 0):
+            raise ValueError(f"--q-f must be finite and >= 0 (entry {i + 1} is {v})")
+    if n_modes is not None and len(args.q_f) > n_modes:
+        raise ValueError(f"--q-f has {len(args.q_f)} entries but the {args.axis.upper()} design "
+                         f"model has {n_modes} flexible mode(s): give at most {n_modes} "
+                         "(missing entries are 0)")
+
+
 def parse_constraints(items, terms) -> dict:
     out = {}
     for s in items:
         m = _CONSTRAINT.match(s)
         if not m:
             raise ValueError(f"bad constraint {s!r} (use TERM>=VALUE or TERM<=VALUE)")
-        name, op, val = m.group(1), m.group(2), float(m.group(3))
+        name, op = m.group(1), m.group(2)
         if name not in terms:
             raise ValueError(f"unknown term {name!r} in {s!r} (valid: {', '.join(terms)})")
+        val = _number(m.group(3), f"--constrain {s!r}")
+        if not math.isfinite(val):
+            raise ValueError(f"--constrain {s!r}: the value must be finite (got {val})")
         out[name] = (op, val)
     return out
 
@@ -68,7 +97,10 @@ def parse_weights(items, terms) -> dict:
             raise ValueError(f"bad weight {s!r} (use TERM=VALUE)")
         if m.group(1) not in terms:
             raise ValueError(f"unknown term {m.group(1)!r} (valid: {', '.join(terms)})")
-        out[m.group(1)] = float(m.group(2))
+        val = _number(m.group(2), f"--weight {s!r}")
+        if not (math.isfinite(val) and val >= 0):
+            raise ValueError(f"--weight {s!r}: the weight must be finite and >= 0 (got {val})")
+        out[m.group(1)] = val
     return out
 
 
@@ -79,6 +111,7 @@ def _fmt_terms(t: dict) -> str:
 def main(argv=None, out=None) -> int:
     out = out or sys.stdout
     args = build_parser().parse_args(argv)
+    from antenna_pointing.cli import check_output_file, exc_reason
     from antenna_pointing.core import tuning
     from antenna_pointing.core.model_prep import design_model_34m
     try:
@@ -86,12 +119,14 @@ def main(argv=None, out=None) -> int:
         iw = parse_weights(args.weight, tuning.TERMS)
         if args.maxiter < 1:
             raise ValueError(f"--maxiter must be >= 1 (got {args.maxiter})")
-        if not (args.v_u >= 0 and args.v_u < float("inf")):
-            raise ValueError(f"--v-u must be finite and >= 0 (got {args.v_u})")
+        check_lqg_weights(args)
+        if args.out:
+            check_output_file(args.out, "--out")       # before the tuning, not after
+        model = design_model_34m(args.axis)
+        check_lqg_weights(args, len(model.mode_sizes or ()))
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    model = design_model_34m(args.axis)
     q0 = dict(q_i=args.q_i, q_p=args.q_p, q_f=tuple(args.q_f))
 
     def progress(i, w, val, terms):
@@ -108,8 +143,17 @@ def main(argv=None, out=None) -> int:
     w = res["weights"]
     print(f"best after {res['evaluations']} evaluations: index {res['index']:.6g}, "
           f"q_i {w['q_i']:.6g}, q_p {w['q_p']:.6g}, q_f {list(w['q_f'])}", file=out)
+    if not math.isfinite(res["index"]):
+        print(f"error: no stabilizing LQG design in {res['evaluations']} evaluation(s) from "
+              "these initial weights" + (f"; {args.out} not written" if args.out else "")
+              + " (try other --q-i/--q-p/--q-f or a larger --maxiter)", file=sys.stderr)
+        return 1
     if args.out:
-        path = tuning.write_lqg_params_yaml(args.out, w, v_u=args.v_u, axis=args.axis)
+        try:
+            path = tuning.write_lqg_params_yaml(args.out, w, v_u=args.v_u, axis=args.axis)
+        except OSError as exc:
+            print(f"error: cannot write --out {args.out!r}: {exc_reason(exc)}", file=sys.stderr)
+            return 2
         print(f"wrote {path}", file=out)
     return 0
 

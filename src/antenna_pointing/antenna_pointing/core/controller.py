@@ -96,7 +96,20 @@ class RateAccelLimiter:
     ``u = accel_limit(rate_limit(uo))``: the rate limiter clamps ``|uo|`` to
     ``rate_limit_deg_s``; the acceleration limiter then clamps the change of the output
     relative to the previous output to ``accel_limit_deg_s2 * dt_s``.  Because the previous
-    output is already within the rate limit, the result is within both limits.
+    output is already within the rate limit, the result is within both limits (a cut of the
+    rate limit below the present rate is therefore reached at the acceleration limit, not in
+    one tick).
+
+    Soft-limit braking (:meth:`set_position_limits`, a safety addition; the book's Fig. 3.7 has
+    none): with the encoder ``y`` passed to :meth:`step` and position limits ``[lo, hi]``, the
+    rate toward a limit is further clamped to the largest ``v`` whose stopping distance
+    ``v t_r + v^2 / (2 a)`` fits in the distance ``d`` left to that limit,
+    ``v = -a t_r + sqrt((a t_r)^2 + 2 a d)``, with ``a = approach_fraction *
+    accel_limit_deg_s2`` and the reaction time ``t_r = reaction_s`` (a late answer, a stalled
+    controller or the velocity loop's lag keep the antenna moving for about that long), so that
+    the command decelerates the antenna to rest at the limit instead of letting the position
+    loop overshoot past it; at or beyond a limit only motion away from it is commanded.  Because the
+    clamp is part of the limiter, anti-windup (eq 11.8) sees it like any other limit.
     """
 
     PARAMS = ("rate_limit_deg_s", "accel_limit_deg_s2")
@@ -112,6 +125,11 @@ class RateAccelLimiter:
         self.accel_limit_deg_s2 = float(accel_limit_deg_s2)
         self._dv_max = self.accel_limit_deg_s2 * self.dt_s
         self.u_deg_s = 0.0  # previous (limited) output
+        self.pos_min_deg = -math.inf
+        self.pos_max_deg = math.inf
+        self.approach_fraction = 0.5
+        self.reaction_s = 0.1
+        self.position_limited = False   # the soft-limit envelope clamped the last output
 
     def validate(self, changes: dict) -> str | None:
         """Return None if ``changes`` are acceptable, else a reason string."""
@@ -136,15 +154,69 @@ class RateAccelLimiter:
         """Set the previous output (e.g. 0 at rest)."""
         self.u_deg_s = float(u_deg_s)
 
-    def step(self, uo_deg_s: float) -> tuple[float, bool, bool]:
-        """Limit one sample. Returns ``(u_deg_s, rate_limited, accel_limited)``."""
+    @staticmethod
+    def check_position_limits(lo: Any, hi: Any, approach_fraction: Any = 0.5,
+                              reaction_s: Any = 0.1) -> str | None:
+        """Reason why soft limits ``[lo, hi]`` / ``approach_fraction`` / ``reaction_s`` are
+        not acceptable."""
+        for name, x in (("pos_min_deg", lo), ("pos_max_deg", hi)):
+            if not _is_real(x) or math.isnan(x):
+                return f"{name} must be a real number (got {x!r}); +-math.inf for none"
+        if not lo < hi:
+            return f"pos_min_deg must be below pos_max_deg (got {lo!r}, {hi!r})"
+        if (not _is_real(approach_fraction) or not math.isfinite(approach_fraction)
+                or not 0.0 <= approach_fraction <= 1.0):
+            return f"approach_fraction must be in [0, 1] (got {approach_fraction!r}); 0: off"
+        if not _is_real(reaction_s) or not math.isfinite(reaction_s) or not 0 <= reaction_s <= 10:
+            return f"reaction_s must be in [0, 10] s (got {reaction_s!r})"
+        return None
+
+    def set_position_limits(self, lo: float = -math.inf, hi: float = math.inf,
+                            approach_fraction: float = 0.5, reaction_s: float = 0.1) -> None:
+        """Soft limits of the axis (deg), the share of the acceleration limit the braking
+        envelope uses (``0``: no braking envelope; ``+-inf``: no limit) and its reaction
+        time (s)."""
+        reason = self.check_position_limits(lo, hi, approach_fraction, reaction_s)
+        if reason:
+            raise ValueError(reason)
+        self.pos_min_deg, self.pos_max_deg = float(lo), float(hi)
+        self.approach_fraction = float(approach_fraction)
+        self.reaction_s = float(reaction_s)
+
+    def _envelope(self, d_deg: float) -> float:
+        """Largest rate toward a limit ``d_deg`` away that can still stop at it."""
+        if d_deg <= 0.0:
+            return 0.0
+        a = self.approach_fraction * self.accel_limit_deg_s2
+        if not math.isfinite(a):
+            return d_deg / self.reaction_s if self.reaction_s > 0 else math.inf
+        at = a * self.reaction_s
+        return math.sqrt(at * at + 2.0 * a * d_deg) - at
+
+    def step(self, uo_deg_s: float, y_deg: float | None = None) -> tuple[float, bool, bool]:
+        """Limit one sample; ``y_deg`` (the encoder) engages the soft-limit envelope.
+        Returns ``(u_deg_s, rate_limited, accel_limited)`` (``rate_limited`` also when the
+        envelope clamped; :attr:`position_limited` tells which)."""
         vmax = self.rate_limit_deg_s
+        vmin = -vmax
+        self.position_limited = False
+        if y_deg is not None and self.approach_fraction > 0.0:
+            if self.pos_max_deg < math.inf:
+                up = self._envelope(self.pos_max_deg - y_deg)
+                if up < vmax:
+                    vmax = up
+            if self.pos_min_deg > -math.inf:
+                down = -self._envelope(y_deg - self.pos_min_deg)
+                if down > vmin:
+                    vmin = down
         v = uo_deg_s
         rate_limited = False
         if v > vmax:
             v, rate_limited = vmax, True
-        elif v < -vmax:
-            v, rate_limited = -vmax, True
+            self.position_limited = vmax < self.rate_limit_deg_s
+        elif v < vmin:
+            v, rate_limited = vmin, True
+            self.position_limited = vmin > -self.rate_limit_deg_s
         prev = self.u_deg_s
         dv = v - prev
         accel_limited = False
@@ -476,7 +548,7 @@ class PIAxisController:
         uo = self.kp * e + self.ki * self.ei
         if self.feedforward:
             uo += ref_rate
-        u, rate_lim, acc_lim = self.limiter.step(uo)
+        u, rate_lim, acc_lim = self.limiter.step(uo, y_deg)
         if self.antiwindup:
             self.ei += self.dt_s * (e - self.kaw * (uo - u))          # eq 11.8, Fig. 11.11
         else:

@@ -621,7 +621,7 @@ class ModelBasedAxisController:
         uo = self._ki * self.ei + self._kp * e - float(self._kx @ xc)
         if self.feedforward:
             uo += ref_rate
-        u, rate_lim, acc_lim = self.limiter.step(uo)
+        u, rate_lim, acc_lim = self.limiter.step(uo, y_deg)
         if self._worst:   # H-inf central controller: worst-case disturbance estimate (eq 9.9)
             w_hat = self._wi * self.ei + self._wp * e - float(self._wx @ xc)
         if self.antiwindup:

@@ -212,7 +212,7 @@ class PIDAxisController(PIAxisController):
         uo = self.kp * e + self.ki * self.ei + self.kd * self.d_f
         if self.feedforward:
             uo += ref_rate
-        u, rate_lim, acc_lim = self.limiter.step(uo)
+        u, rate_lim, acc_lim = self.limiter.step(uo, y_deg)
         if self.antiwindup:
             self.ei += dt * (e - self.kaw * (uo - u))                  # eq 11.8
         else:

@@ -378,7 +378,12 @@ def table8_1_pi_vs_lqg_wind() -> dict:
              "(a white disturbance at the velocity input, eq 8.1: the estimator follows the "
              "wind-excited 2-4 Hz modes; step response and bandwidth are unchanged); lqg_wind: "
              f"tuned for wind, {WIND_LQG_WEIGHTS} (no V = Q; the highest q_p inside the "
-             "0.4 deg/s^2 limit). The book's DSS55 LQG weights are not given. Limits ON.")
+             "0.4 deg/s^2 limit). The book's DSS55 LQG weights are not given. Limits ON. "
+             "The book's values are FIELD MEASUREMENTS, not simulations: servo errors of the "
+             "34-m DSS55 antenna (Madrid) in 15-16 km/h wind, one run with the PI and one with "
+             "the LQG coefficients, scaled to 16 km/h by the v^2 law (Ch. 8.3.4, Fig. 8.14). "
+             "That antenna's EL error is 8.4x (PI) and 6.4x (LQG) its AZ error; the 34-m model "
+             "here has near-identical axes and the same axis gust torque on both (core.wind).")
     return {"metrics": metrics, "book": book, "notes": notes, "series": series}
 
 

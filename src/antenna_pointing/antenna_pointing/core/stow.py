@@ -61,11 +61,20 @@ class WindStow:
         for k, v in changes.items():
             setattr(self.params, k, v)
 
-    def update(self, t_s: float, mean_speed_m_s: float) -> str:
+    def update(self, t_s: float, mean_speed_m_s: float | None) -> str:
+        """One tick; ``mean_speed_m_s=None``: no fresh wind data (the anemometer's stream
+        stopped). Without data the state is kept: a stowed antenna is not released (the calm
+        period must be observed, so it restarts when data return) and a tracking one is not
+        stowed (the node reports the stale data instead)."""
         p = self.params
         if not p.enabled:
             if self.state == STOW:
                 self.state, self.reason = NORMAL, 'wind stow disabled'
+            return self.state
+        if mean_speed_m_s is None:
+            if self.state == STOW:
+                self._calm_since = None
+                self.reason = 'stowed: no fresh wind data, release waits for them'
             return self.state
         if self.state == NORMAL:
             if mean_speed_m_s > p.stow_speed_m_s:

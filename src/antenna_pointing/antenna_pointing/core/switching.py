@@ -76,6 +76,58 @@ def type_params(kind: str, values: dict, axis: str = 'az') -> dict:
     return out
 
 
+def loop_spectral_radius(model: DesignModel, kp: float, ki: float, kd: float = 0.0,
+                         tau_s: float = 0.0, dt_s: float | None = None) -> float:
+    """Largest closed-loop |z| of the PI / PID position loop around a discrete design model.
+
+    The loop is the one :class:`~antenna_pointing.core.controller.PIAxisController` and
+    :class:`~antenna_pointing.core.pid.PIDAxisController` run, without limits (the command
+    preprocessor and the feedforward act outside the loop and do not change its poles):
+    ``u_k = kp e_k + ki ei_k + kd d_k``, ``ei_{k+1} = ei_k + dt e_k``,
+    ``d_k = (tau d_{k-1} + e_k - e_{k-1}) / (tau + dt)`` (eq 10.2, backward Euler), with
+    ``e = -y = -C x`` and ``x_{k+1} = A x_k + B u_k``. Above 1 the loop is unstable (e.g.
+    kp 1.6 on the 34-m, Fig. 7.7: 1.0026).
+    """
+    A, B, C = model.A, model.B, model.C
+    if np.any(model.D):
+        raise ValueError('the design model has a direct feedthrough D; no PI/PID loop check')
+    dt = model.dt_s if dt_s is None else dt_s
+    if not dt > 0:
+        raise ValueError('the design model must be discrete (dt_s > 0)')
+    n = A.shape[0]
+    a, b = tau_s / (tau_s + dt), 1.0 / (tau_s + dt)
+    # state [x (n), ei, d_prev, e_prev]; d_k = a d_prev + b (e_k - e_prev), e_k = -C x
+    row_d = np.hstack([-b * C, [[0.0, a, -b]]])                    # d_k
+    row_u = np.hstack([-kp * C, [[ki, 0.0, 0.0]]]) + kd * row_d     # u_k
+    M = np.zeros((n + 3, n + 3))
+    M[:n, :n] = A
+    M[:n] += B @ row_u
+    M[n, :n] = -dt * C[0]
+    M[n, n] = 1.0
+    M[n + 1] = row_d[0]
+    M[n + 2, :n] = -C[0]
+    return float(np.max(np.abs(np.linalg.eigvals(M))))
+
+
+def loop_stability_reason(kind: str, model: DesignModel, values: dict, dt_s: float,
+                          axis: str) -> str | None:
+    """Why the ``pi`` / ``pid`` gains of ``values`` do not stabilize ``model`` (or None)."""
+    if kind == 'pi':
+        g = dict(kp=values['kp'], ki=values['ki'])
+        names = f"kp {values['kp']:g}, ki {values['ki']:g}"
+    else:
+        tp = type_params('pid', values)
+        g = dict(kp=tp['kp'], ki=tp['ki'], kd=tp['kd'], tau_s=tp['tau_s'])
+        names = (f"pid_kp {tp['kp']:g}, pid_ki {tp['ki']:g}, pid_kd {tp['kd']:g}, "
+                 f"pid_tau_s {tp['tau_s']:g}")
+    rho = loop_spectral_radius(model, dt_s=dt_s, **g)
+    if rho > 1.0 + 1e-9:
+        return (f'{names} do not stabilize the {axis.upper()} design model (closed-loop '
+                f'|z| {rho:.4f} > 1: growing vibrations, as kp 1.6 in Fig. 7.7); lower the '
+                'gains, or set stability_guard false to run them anyway')
+    return None
+
+
 def design(kind: str, model: DesignModel, values: dict, axis: str = 'az') -> LQGGains:
     """Gains of a model-based type for the node parameters ``values`` and ``axis`` (pure; may
     run off the control path). Raises ValueError (DesignError) with the reason."""
@@ -241,11 +293,41 @@ class ControllerBank:
         self._designer = designer
         self._models: dict[str, DesignModel] = {}
         self.kind = values['controller_type']
+        if self.kind in ('pi', 'pid'):
+            reason = self.stability_reason(self.kind, values)
+            if reason:
+                raise ValueError(reason)
         staged = ({a: design(self.kind, self.model(a), values, a) for a in ('az', 'el')}
                   if self.kind not in ('pi', 'pid') else None)
         self.axes = {a: make_controller(self.kind, dt_s, self.model(a) if staged else None,
                                         values, staged[a] if staged else None, axis=a)
                      for a in ('az', 'el')}
+        #: soft limits and braking share of each axis (:meth:`set_position_limits`)
+        self._pos_limits = {a: (-np.inf, np.inf, 0.0, 0.1) for a in ('az', 'el')}
+
+    def set_position_limits(self, axis: str, lo: float, hi: float,
+                            approach_fraction: float = 0.5, reaction_s: float = 0.1) -> None:
+        """Soft limits ``[lo, hi]`` (deg) of ``axis``: every controller type's limiter brakes
+        ahead of them (:meth:`RateAccelLimiter.set_position_limits`), also the controllers a
+        later type switch builds."""
+        self.axes[axis].limiter.set_position_limits(lo, hi, approach_fraction, reaction_s)
+        self._pos_limits[axis] = (float(lo), float(hi), float(approach_fraction),
+                                  float(reaction_s))
+
+    def stability_reason(self, kind: str, values: dict) -> str | None:
+        """:func:`loop_stability_reason` on both axes' design models, when the node's
+        ``stability_guard`` is on (absent: on) and a design model is at hand (a bank built
+        without a ``model_factory`` has none to check against)."""
+        if not values.get('stability_guard', True) or (
+                self._model_factory is None and not self._models):
+            return None
+        for a in ('az', 'el'):
+            model = self.model(a)
+            reason = (loop_stability_reason(kind, model, values, self.dt_s, a)
+                      if model is not None else None)
+            if reason:
+                return reason
+        return None
 
     def model(self, axis: str) -> DesignModel:
         if axis not in self._models:
@@ -279,6 +361,18 @@ class ControllerBank:
                 PIDAxisController(self.dt_s, **type_params('pid', candidate))
             except (ValueError, KeyError) as exc:
                 return str(exc), None
+        # the PI gains are checked whatever type is active (a later switch must find them
+        # sound), the PID ones when the PID is or becomes active
+        guard_on = candidate.get('stability_guard', True) and (
+            'stability_guard' in changes or kind != self.kind)
+        if any(k in changes for k in PI_KEYS) or (kind == 'pi' and guard_on):
+            reason = self.stability_reason('pi', candidate)
+            if reason:
+                return reason, None
+        if kind == 'pid' and (guard_on or any(k.startswith('pid_') for k in changes)):
+            reason = self.stability_reason('pid', candidate)
+            if reason:
+                return reason, None
         staged = None
         if kind not in ('pi', 'pid'):
             prefix = PREFIX[kind]
@@ -301,6 +395,7 @@ class ControllerBank:
                 new = make_controller(kind, self.dt_s, self.model(a) if model_based else None,
                                       values, gains[a] if gains else None, axis=a)
                 handover(self.axes[a], new)
+                new.limiter.set_position_limits(*self._pos_limits[a])
                 self.axes[a] = new
             self.kind = kind
             return

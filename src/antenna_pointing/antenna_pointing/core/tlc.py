@@ -21,13 +21,16 @@ Recording format (what the ``tlc_lookup`` node records, :func:`write_recording`)
     encoder, ``x_mdeg[4]``, ``y_mdeg[4]`` the x and y tilts of inclinometers 1-4).  Or ``.npz``
     with arrays ``az_deg`` (n,), ``x_mdeg`` (n, 4), ``y_mdeg`` (n, 4) and optionally ``t_s``.
     The azimuth must be monotonic (one slew direction) and span at least
-    ``360 - MAX_RECORDING_GAP_DEG`` deg.
+    ``360 - MAX_RECORDING_GAP_DEG`` deg.  At most :data:`MAX_RECORDING_FILE_BYTES` (32 MiB): the
+    book's 0.05 deg/s slew recorded at 10 Hz is 72 000 rows, about 8 MB.
+    :class:`RecordingWriter` writes it row by row (the node's ``record_file``).
 
 Table file format (:meth:`TlcTable.to_file`, :meth:`TlcTable.from_file`)
     CSV, '#' comment lines (provenance, tilt estimate), header ``az_deg,x_mdeg,y_mdeg,z_mdeg``
     (Fig. 13.8), azimuth strictly increasing within 0..360 deg with no gap (including the
     wrap-around 360 -> 0) larger than :data:`MAX_TABLE_GAP_DEG`; if both 0 and 360 are given
-    their rows must agree.  Malformed tables raise ValueError with the reason.
+    their rows must agree.  At most :data:`MAX_TABLE_FILE_BYTES` (8 MiB, ~180 000 rows: a
+    0.1-deg table is 3600 rows, 160 kB).  Malformed tables raise ValueError with the reason.
 
 Runtime compensation (:meth:`TlcTable.pointing_error_mdeg`, :meth:`TlcTable.correction_mdeg`)
     predicted beam error ``dEL = X`` (eq 13.16), ``dXEL = -Y sin(EL)`` (eq 13.18: the Z part of
@@ -52,7 +55,8 @@ __all__ = [
     "TlcTable", "TiltEstimate", "TableBuild", "estimate_axis_tilt", "remove_axis_tilt",
     "smooth_periodic", "build_table", "build_table_from_recording", "read_recording",
     "write_recording", "RECORDING_COLUMNS", "TABLE_COLUMNS", "MAX_TABLE_GAP_DEG",
-    "MAX_RECORDING_GAP_DEG", "DEFAULT_CUTOFF_CYCLES_PER_DEG",
+    "MAX_RECORDING_GAP_DEG", "DEFAULT_CUTOFF_CYCLES_PER_DEG", "MAX_TABLE_FILE_BYTES",
+    "MAX_RECORDING_FILE_BYTES", "RecordingWriter",
 ]
 
 TABLE_COLUMNS = ("az_deg", "x_mdeg", "y_mdeg", "z_mdeg")
@@ -69,6 +73,23 @@ MAX_TABLE_VALUE_MDEG = 1000.0
 DEFAULT_CUTOFF_CYCLES_PER_DEG = 0.5
 _GRID_STEP_DEG = 0.05
 _SEAM_TOL_MDEG = 0.01
+#: Largest TLC table file read (bytes): ~180 000 rows, 50 times a 0.1-deg table (3600 rows,
+#: 160 kB).  A bigger file is not a table; reading it would only take seconds and memory.
+MAX_TABLE_FILE_BYTES = 8 * 1024 * 1024
+#: Largest slew recording read (bytes): 4 times the book's 0.05 deg/s slew at 10 Hz (72 000
+#: rows, ~8 MB); parsed in about 2.5 s.
+MAX_RECORDING_FILE_BYTES = 32 * 1024 * 1024
+
+
+def _check_file_size(path, limit: int, what: str) -> str:
+    """`path` if it names a readable regular file of at most `limit` bytes; else ValueError."""
+    from .files import check_input_file
+    path = check_input_file(path, what)
+    size = os.path.getsize(path)
+    if size > limit:
+        raise ValueError(f"cannot read {what} {path!r}: {size} bytes, more than the limit "
+                         f"for a {what} ({limit / 2**20:g} MiB)")
+    return path
 
 
 # --------------------------------------------------------------------------------------------
@@ -110,6 +131,7 @@ class TlcTable:
         """Read a table CSV (format in the module docstring); ValueError with the reason."""
         if not path:
             raise ValueError("no TLC table file given")
+        _check_file_size(path, MAX_TABLE_FILE_BYTES, "TLC table")
         rows = _read_csv(path, TABLE_COLUMNS)
         comments = []
         try:
@@ -366,11 +388,77 @@ def write_recording(path: str, rec: dict) -> None:
         np.savetxt(f, data, delimiter=",", fmt="%.6f")
 
 
+class RecordingWriter:
+    """A slew recording written row by row as the inclinometer messages come (CSV format of
+    the module docstring; line-buffered, so each row is on disk as it comes and a recording
+    survives a crash of the writer).
+
+    ``RecordingWriter(path)`` refuses, with a ValueError that says why, a path that is a
+    directory or another non-regular file (a device, a FIFO), whose directory does not exist,
+    or that cannot be opened for writing (permissions, read-only file system): before anything
+    is recorded.  A write that fails later (disk full, I/O error) closes the file and leaves the
+    reason in :attr:`error` (the rows up to there stay on disk).
+    """
+
+    def __init__(self, path: str, comment: str = "inclinometer slew recording (Gawronski "
+                 "Ch. 13.2): one row per antenna_interfaces/Inclinometers message; mdeg"):
+        path = os.fspath(path)
+        if not path:
+            raise ValueError("no recording file given")
+        if os.path.isdir(path):
+            raise ValueError(f"record_file {path!r} is a directory")
+        if os.path.exists(path) and not os.path.isfile(path):
+            raise ValueError(f"record_file {path!r} is not a regular file")
+        parent = os.path.dirname(os.path.abspath(path))
+        if not os.path.isdir(parent):
+            raise ValueError(f"record_file {path!r}: directory {parent} does not exist")
+        try:
+            self._f = open(path, "w", newline="", buffering=1)
+        except OSError as exc:
+            raise ValueError(f"cannot open record_file {path!r}: {exc.strerror or exc}") \
+                from None
+        self.path = path
+        self.rows = 0
+        self.error = ""
+        self._write(f"# {comment}\n" + ",".join(RECORDING_COLUMNS) + "\n")
+
+    @property
+    def open(self) -> bool:
+        return self._f is not None
+
+    def _write(self, text: str) -> bool:
+        if self._f is None:
+            return False
+        try:
+            self._f.write(text)
+        except (OSError, ValueError) as exc:      # ValueError: the file was closed under us
+            self.error = (f"recording to {self.path} failed after {self.rows} rows: "
+                          f"{getattr(exc, 'strerror', None) or exc}")
+            self.close()
+            return False
+        return True
+
+    def write_row(self, t_s: float, az_deg: float, x_mdeg, y_mdeg) -> bool:
+        """Append one sample (t_s, az_deg, x1..x4, y1..y4); False if not written."""
+        ok = self._write(",".join(f"{v:.6f}" for v in (t_s, az_deg, *x_mdeg, *y_mdeg)) + "\n")
+        self.rows += ok
+        return ok
+
+    def close(self) -> None:
+        f, self._f = self._f, None
+        if f is not None:
+            try:
+                f.close()
+            except OSError as exc:
+                self.error = self.error or f"closing {self.path} failed: {exc.strerror or exc}"
+
+
 def read_recording(path: str) -> dict:
     """Read a recording (CSV or .npz, format in the module docstring); ValueError if bad."""
+    if not os.fspath(path):
+        raise ValueError("no recording file given")
+    _check_file_size(path, MAX_RECORDING_FILE_BYTES, "recording")
     if str(path).endswith(".npz"):
-        from .files import check_input_file
-        check_input_file(path, "recording")
         try:
             with np.load(path, allow_pickle=False) as d:
                 missing = [k for k in ("az_deg", "x_mdeg", "y_mdeg") if k not in d]

@@ -79,11 +79,17 @@ CONTROLLER_PARAMS = [
               min=0.0, max=10000.0),
     ParamSpec('cpp_accel_fraction', 0.9, 'CPP acceleration limit as a fraction of '
               'accel_limit_deg_s2 (book: 90%).', min=0.01, max=1.0),
-    ParamSpec('rate_limit_deg_s', 0.8, 'Velocity-command rate limit (Fig. 3.7), deg/s.',
-              min=0.0, max=20.0),
+    ParamSpec('rate_limit_deg_s', 0.8, 'Velocity-command rate limit (Fig. 3.7), deg/s; a cut '
+              'below the present rate is reached at the acceleration limit, not in one tick.',
+              min=1e-6, max=20.0),
     ParamSpec('accel_limit_deg_s2', 0.4, 'Velocity-command acceleration limit (Fig. 3.7), '
-              'deg/s^2.', min=0.0, max=50.0),
+              'deg/s^2.', min=1e-6, max=50.0),
     ParamSpec('ki_guard', True, 'Reject ki above the critical integral gain 0.25 kp^2 (eq 7.10).'),
+    ParamSpec('stability_guard', True, 'Reject PI (kp, ki) and PID (pid_*) gains under which '
+              'the position loop around the design model (design_model) is unstable (e.g. kp '
+              '1.6 on the 34-m, Fig. 7.7); false runs them anyway. The check is as good as the '
+              'design model: set it false for single-loop control (plant velocity_loop false), '
+              'which no built-in design model describes.'),
 ]
 LOCKSTEP_INPUTS = ('pointing_command', 'rf_sensor', 'tlc_lookup')
 # /servo_state writer history, in ticks: 20 s at 50 Hz, about 3 s of lock-step at its ~7x real
@@ -115,7 +121,8 @@ NODE_PARAMS = [
     ParamSpec('encoder_timeout_s', 0.03, 'Command zero rate and report ERROR when no encoder '
               'sample arrived for this long (checked every quarter servo period: default 1.5 '
               'periods at 50 Hz, so the loss is acted on within 1.75 ticks, 2 with timer '
-              'jitter).', min=0.005,
+              'jitter). Must be at least 1.25 servo periods: a shorter one sees every sample '
+              'late.', min=0.005,
               max=10.0),
     ParamSpec('correction_timeout_s', 2.0, 'A /pointing_correction source silent for this '
               'long no longer corrects the command.', min=0.01, max=3600.0),
@@ -125,6 +132,17 @@ NODE_PARAMS = [
     ParamSpec('az_max_deg', 270.0, 'Azimuth soft limit (cable wrap), deg.', min=-720.0, max=720.0),
     ParamSpec('el_min_deg', 0.0, 'Elevation soft limit, deg.', min=-90.0, max=180.0),
     ParamSpec('el_max_deg', 90.0, 'Elevation soft limit, deg.', min=-90.0, max=180.0),
+    ParamSpec('soft_limit_braking', 0.5, 'Brake ahead of the soft limits: the rate toward a '
+              'limit is held to what can stop in the distance d left, v t_r + v^2/(2 a) <= d, '
+              'a this fraction of accel_limit_deg_s2, so the antenna stops at the limit '
+              'instead of overshooting it (every controller type; 0 = off: only the command '
+              'is clamped).', min=0.0, max=1.0),
+    ParamSpec('soft_limit_reaction_s', 0.1, 'Reaction time t_r of the soft-limit braking: the '
+              'antenna may go on for this long after a command (a late answer, a stalled '
+              'controller, the velocity loop lag).', min=0.0, max=10.0),
+    ParamSpec('wind_timeout_s', 5.0, 'Wind data (/wind_disturbance) older than this are stale: '
+              'WARN on /diagnostics, and a wind stow is not released until fresh data have '
+              'stayed calm for stow_release_hold_s.', min=0.02, max=3600.0),
 ]
 MODEL_BASED_PARAMS = [
     ParamSpec('lqg_q_i', LQG_W['q_i'], 'LQG weight of the integral of the servo error '
@@ -238,6 +256,9 @@ STOW_KEYS = {'stow_enabled': 'enabled', 'stow_wind_speed_m_s': 'stow_speed_m_s',
              'stow_release_hold_s': 'release_hold_s'}
 CONTROL_KEYS = tuple(s.name for s in CONTROLLER_PARAMS + MODEL_BASED_PARAMS) + \
     ('controller_type',)
+#: parameters of the limiters' soft-limit braking (RateAccelLimiter.set_position_limits)
+SOFT_LIMIT_KEYS = ('az_min_deg', 'az_max_deg', 'el_min_deg', 'el_max_deg', 'soft_limit_braking',
+                   'soft_limit_reaction_s')
 
 
 #: every parameter the node declares (the README tables come from this list)
@@ -255,12 +276,15 @@ class PositionControllerNode(Node):
         self.dt_s = 1.0 / v['servo_rate_hz']
         try:
             self.bank = ControllerBank(self.dt_s, v, self._design_model, self._designer)
+            self._apply_soft_limits()
             self.stow = WindStow(StowParams(**{STOW_KEYS[k]: v[k] for k in STOW_KEYS}))
             self.dither = Dither(sample_rate_hz=v['servo_rate_hz'],
                                  **{DITHER_KEYS[k]: v[k] for k in DITHER_KEYS})
         except (ValueError, OSError) as exc:
             raise StartupError(str(exc)) from exc
         self.wind_speed_m_s: float | None = None
+        self.wind_rx_s: float | None = None
+        self.clamped_axes: tuple[str, ...] = ()   # axes whose command the soft limits clamp
         self.ident: WhiteNoiseTest | None = None
         self._ident_restart = v['ident_mode'] != 'off'
         self.corrections: dict[str, tuple[float, float, float, float]] = {}  # src -> az, el, xel, t
@@ -365,6 +389,14 @@ class PositionControllerNode(Node):
             return 'az_min_deg must be below az_max_deg'
         if candidate['el_min_deg'] >= candidate['el_max_deg']:
             return 'el_min_deg must be below el_max_deg'
+        period = 1.0 / candidate['servo_rate_hz']
+        if candidate['encoder_timeout_s'] < 1.25 * period:
+            return (f'encoder_timeout_s {candidate["encoder_timeout_s"]:g} s is shorter than '
+                    f'1.25 servo periods ({1.25 * period:g} s at {candidate["servo_rate_hz"]:g} '
+                    'Hz): every encoder sample would count as a loss')
+        if not candidate['el_min_deg'] <= candidate['stow_el_deg'] <= candidate['el_max_deg']:
+            return (f'stow_el_deg {candidate["stow_el_deg"]:g} must lie within the elevation '
+                    f'soft limits [{candidate["el_min_deg"]:g}, {candidate["el_max_deg"]:g}]')
         if not hasattr(self, 'bank'):
             return None  # at start-up the constructors validate the full set
         stow_changes = {STOW_KEYS[k]: candidate[k] for k in STOW_KEYS if k in changes}
@@ -389,6 +421,12 @@ class PositionControllerNode(Node):
             self._staged = staged
         return reason
 
+    def _apply_soft_limits(self) -> None:
+        v = self.params.values
+        for a in ('az', 'el'):
+            self.bank.set_position_limits(a, v[a + '_min_deg'], v[a + '_max_deg'],
+                                          v['soft_limit_braking'], v['soft_limit_reaction_s'])
+
     def _apply_params(self) -> None:
         changes = self.params.take_pending()
         if any(k in CONTROL_KEYS for k in changes):
@@ -408,6 +446,8 @@ class PositionControllerNode(Node):
             self.dither.set_params(**dither_changes)
         if 'ident_mode' in changes:
             self._ident_restart = True        # (re)start or end the test at this tick
+        if any(k in changes for k in SOFT_LIMIT_KEYS) or any(k in CONTROL_KEYS for k in changes):
+            self._apply_soft_limits()         # (a type switch builds new limiters too)
 
     # -- inputs -----------------------------------------------------------------------------
     def _on_command(self, msg: PointingCommand) -> None:
@@ -425,6 +465,7 @@ class PositionControllerNode(Node):
             self.guard.drop('/wind_disturbance', f'mean speed {msg.mean_speed_m_s!r} m/s')
             return
         self.wind_speed_m_s = msg.mean_speed_m_s
+        self.wind_rx_s = self._rx_s(msg)
 
     def _on_correction(self, msg: PointingCorrection) -> None:
         vals = (msg.az_offset_mdeg, msg.el_offset_mdeg, msg.xel_offset_mdeg)
@@ -497,7 +538,7 @@ class PositionControllerNode(Node):
         fresh = self.cmd is not None and now_s - self.cmd_rx_s <= v['command_timeout_s']
         was_stowed = self.stow.state == STOW
         if self.wind_speed_m_s is not None:
-            self.stow.update(now_s, self.wind_speed_m_s)
+            self.stow.update(now_s, None if self.wind_stale(now_s) else self.wind_speed_m_s)
         if self.stow.state == STOW:
             if not was_stowed:
                 self.stow_az = msg.az_deg
@@ -551,6 +592,8 @@ class PositionControllerNode(Node):
             v_az = 0.0
         if r_el_c != r_el:
             v_el = 0.0
+        self.clamped_axes = tuple(a for a, c, r in (('az', r_az_c, r_az), ('el', r_el_c, r_el))
+                                  if c != r)
         u_az, u_el, (s_az, s_el) = self.bank.step(r_az_c, r_el_c, v_az, v_el,
                                                   msg.az_deg, msg.el_deg)
         out = VelocityCommand()
@@ -650,6 +693,13 @@ class PositionControllerNode(Node):
         if self.ident is not None and self.mode.startswith('IDENT'):
             msg = f'white-noise test: {self.ident.reason}'
 
+        now_s = self._now_s()
+        if self.clamped_axes and self.mode != 'STOW':
+            level = max(level, DiagnosticStatus.WARN)
+            msg += '; command clamped at the soft limit (' + ', '.join(self.clamped_axes) + ')'
+        if self.wind_speed_m_s is not None and self.wind_stale(now_s):
+            level = max(level, DiagnosticStatus.WARN)
+            msg += f'; wind data stale ({now_s - self.wind_rx_s:.1f} s old)'
         st = DiagnosticState(level, msg, {'mode': self.mode, 'ticks': self.ticks,
                                           'encoder_losses': self.encoder_losses,
                                           'watchdog_deferrals': self.watchdog_deferrals,
@@ -660,7 +710,12 @@ class PositionControllerNode(Node):
                                           'stow_state': self.stow.state,
                                           'stow_reason': self.stow.reason,
                                           'stow_engagements': self.stow.engagements,
-                                          'wind_speed_m_s': self.wind_speed_m_s})
+                                          'wind_speed_m_s': self.wind_speed_m_s,
+                                          'wind_data_age_s': (
+                                              f'{now_s - self.wind_rx_s:.2f}'
+                                              if self.wind_rx_s is not None else 'none'),
+                                          'soft_limit_clamped': ','.join(self.clamped_axes)
+                                          or 'none'})
         if self.ident is not None:
             st.values.update({'ident_phase': self.ident.phase, 'ident_reason': self.ident.reason,
                               'ident_samples': self.ident.samples})
@@ -668,6 +723,10 @@ class PositionControllerNode(Node):
             st.values['lockstep_waiting_for'] = ','.join(self.gate.waiting_for())
             st.values['lockstep_ticks'] = self.gate.ticks
         publish_diagnostics(self, self.pub_diag, NODE_NAME, st, self.guard, self.params)
+
+    def wind_stale(self, now_s: float) -> bool:
+        return (self.wind_rx_s is not None
+                and now_s - self.wind_rx_s > self.params.values['wind_timeout_s'])
 
     def _rx_s(self, msg) -> float:
         """Receive time of an input: in lock-step the tick it is stamped for."""

@@ -25,7 +25,23 @@ Thin adapter over `core.rf`. Each /encoder sample (the servo clock) it
 
 Mode and parameter changes are validated (e.g. scan radius >= beamwidth, non-positive period, NaN
 are rejected with a reason) and applied at the next encoder sample; the accumulated correction is
-kept (bumpless); a scan change restarts the scan window.
+kept (bumpless); a change of the scan in use restarts its window. A combination is checked
+against the constraints of the mode in use only (a `scan_period_s` below `sliding_update_s` is
+fine in `conscan`): switching into a mode checks that mode's constraints and refuses the switch
+with the reason; a change of a parameter that only one other scan uses (its radius or
+harmonics, `sliding_update_s`) is checked against that scan too, so a bad value is refused at
+once rather than at the switch.
+
+Stale commands: when the latest /pointing_command is older than `command_timeout_s` (default
+0.5 s, the position controller's own timeout: from then on the controller holds the encoder
+position and ignores corrections) the sensor suspends sensing and /diagnostics is WARN
+('pointing commands stale'). Meanwhile no scan offset is added (the scan stops, as the antenna
+holds), no estimate is made and the RF integrator does not move (the true target, the command,
+is unknown: the power would be measured against a command that no longer applies and would wind
+the correction up); the accumulated correction is held and still published each tick (a
+lock-step controller awaits it), /rf_beam_error is `valid` false. When commands come back the
+scan (or monopulse delay line) restarts from its origin with a fresh window, so no estimate mixes
+samples from before and after the gap; the held correction continues bumplessly.
 
 Topics
   sub /encoder             antenna_interfaces/EncoderState        deg (beam_* = true RF beam)
@@ -92,9 +108,12 @@ PARAMS = [
     ParamSpec('rosette_radius_mdeg', 1.10, 'Rosette radius (Fig. 12.23); must be below '
               'beamwidth_mdeg.', min=0.01, max=1000.0),
     ParamSpec('scan_period_s', 60.0, 'Scan period T of every scan type (Ch. 12.3.1: 60 s); at '
-              'least 8 max(n, m) servo samples.', min=0.1, max=3600.0),
+              'least 8 max(n, m) servo samples of the scan in use (and at least '
+              'sliding_update_s in mode sliding); a switch to a scan it does not suit is '
+              'refused.', min=0.1, max=3600.0),
     ParamSpec('sliding_update_s', 5.0, 'Sliding-window update interval dT (Ch. 12.3.2); at '
-              'most scan_period_s.', min=0.02, max=3600.0),
+              'most scan_period_s, checked in mode sliding, when switching to it and when '
+              'this is changed (other modes do not use it).', min=0.02, max=3600.0),
     ParamSpec('lissajous_n', 3, 'Lissajous EL harmonic n (eq 12.29).', min=1, max=50),
     ParamSpec('lissajous_m', 4, 'Lissajous XEL harmonic m (eq 12.29).', min=1, max=50),
     ParamSpec('rosette_n', 1, 'Rosette harmonic n (eq 12.36).', min=1, max=50),
@@ -124,10 +143,11 @@ PARAMS = [
     ParamSpec('position_noise_xel_mdeg', 0.0, 'Scans: antenna position noise in XEL, 1 sigma '
               'per sample.', min=0.0, max=100.0),
     ParamSpec('seed', 0, 'Random seed of the noises.', min=0, max=2**31 - 1),
+    ParamSpec('command_timeout_s', 0.5, 'Pointing commands older than this are stale (the '
+              'position controller holds after its own command_timeout_s, 0.5 s): sensing is '
+              'suspended (no scan offset, no estimate, the correction held) and /diagnostics '
+              'is WARN until they come back; then the scan restarts.', min=0.02, max=60.0),
 ]
-SCAN_KEYS = ('conscan_radius_mdeg', 'lissajous_radius_mdeg', 'rosette_radius_mdeg',
-             'scan_period_s', 'sliding_update_s', 'lissajous_n', 'lissajous_m', 'rosette_n',
-             'rosette_m', 'estimator', 'beamwidth_mdeg', 'mode')
 MONO_KEYS = ('monopulse_detector', 'monopulse_noise_mdeg', 'monopulse_delay_s',
              'monopulse_snr_db_hz', 'null_depth_db', 'calib_phase_deg',
              'monopulse_demod_noise_deg', 'beamwidth_mdeg', 'seed')
@@ -166,12 +186,42 @@ def build_monopulse(v: dict, dt_s: float) -> rf.MonopulseDetector:
                                 demod_noise_deg=v['monopulse_demod_noise_deg'], seed=v['seed'] + 1)
 
 
-def validate_all(v: dict, dt_s: float) -> str | None:
-    """Reason why the parameter set `v` cannot run, else None (uses the core validators)."""
+#: parameters that only one scan mode uses (conscan_radius_mdeg: sliding too, whose
+#: constraints include conscan's); the shared ones are scan_period_s, beamwidth_mdeg, estimator
+OWN_SCAN_PARAMS = {'conscan_radius_mdeg': 'conscan', 'sliding_update_s': 'sliding',
+                   'lissajous_radius_mdeg': 'lissajous', 'lissajous_n': 'lissajous',
+                   'lissajous_m': 'lissajous', 'rosette_radius_mdeg': 'rosette',
+                   'rosette_n': 'rosette', 'rosette_m': 'rosette'}
+SHARED_SCAN_KEYS = ('scan_period_s', 'beamwidth_mdeg', 'estimator', 'mode')
+
+
+def scan_keys_of(mode: str) -> set:
+    """The parameters the scan estimator of `mode` is built from (empty: not a scan mode)."""
+    if mode not in SCAN_OF_MODE:
+        return set()
+    return set(SHARED_SCAN_KEYS) | {k for k, m in OWN_SCAN_PARAMS.items()
+                                    if m == mode or (m == 'conscan' and mode == 'sliding')}
+
+
+def validate_all(v: dict, dt_s: float, changes: dict | None = None) -> str | None:
+    """Reason why the parameter set `v` cannot run, else None (uses the core validators).
+
+    The scan constraints are those of the mode in use (`v['mode']`: a switch into a mode is
+    checked here with that mode's); a scan that is not in use is checked only when `changes`
+    touch a parameter it alone uses, so a shared parameter (scan_period_s, beamwidth_mdeg) is
+    never refused for a mode that is not running."""
+    mode = v['mode']
+    check = [mode] if mode in SCAN_OF_MODE else []
+    for k in changes or ():
+        owner = OWN_SCAN_PARAMS.get(k)
+        if owner is not None and owner not in check:
+            check.append(owner)
     try:
-        # every scan's parameters are checked, so a later mode switch cannot fail
-        for mode in ('conscan', 'sliding', 'lissajous', 'rosette'):
-            build_scan({**v, 'mode': mode}, dt_s)
+        for m in check:
+            try:
+                build_scan({**v, 'mode': m}, dt_s)
+            except ValueError as exc:
+                raise ValueError(f'mode {m}: {exc}') from None
         build_monopulse(v, dt_s)
         rf.RfReceiver(**receiver_kwargs(v))
         rf.RfBeamController(dt_s, k=v['rf_gain'], scan_gain=v['scan_gain'],
@@ -201,10 +251,13 @@ class RfSensorNode(Node):
         self.rfc = rf.RfBeamController(self.dt_s, k=v['rf_gain'], scan_gain=v['scan_gain'],
                                        max_correction_mdeg=v['max_correction_mdeg'],
                                        enabled=v['closed_loop'])
-        self.scan = build_scan(v, self.dt_s)
+        self.scan = build_scan(v, self.dt_s) if v['mode'] in SCAN_OF_MODE else None
         self.mono = build_monopulse(v, self.dt_s)
         self.guard = InputGuard(self)
         self.cmd = None
+        self.cmd_rx_s = 0.0             # receive time of self.cmd (lock-step: its stamp)
+        self.stale = False
+        self.stale_ticks = 0
         self.tick0 = None
         self.scan_t0 = 0.0
         self.samples = 0
@@ -233,7 +286,7 @@ class RfSensorNode(Node):
     def _validate(self, candidate: dict, changes: dict) -> str | None:
         if self.dt_s is None:
             return None     # start-up: checked in __init__ with the servo rate
-        return validate_all(candidate, self.dt_s)
+        return validate_all(candidate, self.dt_s, changes)
 
     def _apply_params(self, t_s: float) -> None:
         changes = self.params.take_pending()
@@ -244,10 +297,12 @@ class RfSensorNode(Node):
         self.rfc.set_params(k=v['rf_gain'], scan_gain=v['scan_gain'],
                             max_correction_mdeg=v['max_correction_mdeg'],
                             enabled=v['closed_loop'])
-        if any(k in SCAN_KEYS for k in changes):
+        if any(k in scan_keys_of(v['mode']) for k in changes):
             self.scan = build_scan(v, self.dt_s)
             self.scan_t0 = t_s          # a new scan starts at its origin
             self.valid = False
+        elif v['mode'] not in SCAN_OF_MODE:
+            self.scan = None
         if any(k in MONO_KEYS for k in changes) or changes.get('mode') == 'monopulse':
             self.mono = build_monopulse(v, self.dt_s)
         self.get_logger().info(f'applied {changes}')
@@ -259,8 +314,21 @@ class RfSensorNode(Node):
             self.guard.drop('/pointing_command', reason)
             return
         self.cmd = msg
+        self.cmd_rx_s = self._rx_s(msg)
         if self.lockstep:
             self.gate.arrived('pointing_command', stamp_to_ns(msg.header.stamp))
+
+    def _rx_s(self, msg) -> float:
+        """Receive time of an input (the position controller's rule): lock-step its stamp."""
+        return stamp_to_s(msg.header.stamp) if self.lockstep else \
+            self.get_clock().now().nanoseconds * 1e-9
+
+    def command_age_s(self, now_s: float | None = None) -> float | None:
+        if self.cmd is None:
+            return None
+        if now_s is None:
+            now_s = self.get_clock().now().nanoseconds * 1e-9
+        return max(0.0, now_s - self.cmd_rx_s)
 
     def _on_encoder(self, msg: EncoderState) -> None:
         reason = position_reject_reason(msg.az_deg, msg.el_deg) or \
@@ -284,6 +352,22 @@ class RfSensorNode(Node):
         self._apply_params(t_s)
         v = self.params.values
         cmd = self.cmd
+        stale = self.command_age_s(self._rx_s(msg)) > v['command_timeout_s']
+        if stale != self.stale:
+            self.stale = stale
+            if stale:
+                self.get_logger().warning(
+                    f'no /pointing_command for more than {v["command_timeout_s"]:g} s: '
+                    'sensing suspended, correction held')
+            else:
+                # a fresh window: no estimate mixes samples from before and after the gap
+                self.get_logger().info('pointing commands back: scan restarted')
+                self.scan_t0 = t_s
+                if self.scan is not None:
+                    self.scan.reset()
+                self.mono.reset()
+                self.valid = False
+        self.stale_ticks += stale
         lead = max(0.0, min(stamp_to_s(msg.header.stamp) - stamp_to_s(cmd.header.stamp), 0.5))
         c_az = cmd.az_deg + cmd.az_rate_deg_s * lead
         c_el = cmd.el_deg + cmd.el_rate_deg_s * lead
@@ -303,7 +387,10 @@ class RfSensorNode(Node):
         self.last_true_error = (e_el, e_xel)
         mode = v['mode']
         scan_el = scan_xel = 0.0
-        if mode == 'monopulse':
+        if stale:                       # sensing suspended (module docstring), c held
+            power = self.receiver.power(e_el, e_xel, t_s)
+            self.valid = False
+        elif mode == 'monopulse':
             m_el, m_xel, power = self.mono.step(e_el, e_xel)
             self.rfc.step(m_el, m_xel)
             self.last_meas, self.valid = (m_el, m_xel), True
@@ -349,10 +436,21 @@ class RfSensorNode(Node):
 
     def _diagnostics(self) -> None:
         v = self.params.values
-        level = DiagnosticStatus.OK if self.cmd is not None else DiagnosticStatus.WARN
-        msg = f'mode {v["mode"]}' if self.cmd is not None else 'waiting for /pointing_command'
+        age = self.command_age_s()
+        if self.cmd is None:
+            level, msg = DiagnosticStatus.WARN, 'waiting for /pointing_command'
+        elif self.stale or age > v['command_timeout_s']:
+            level = DiagnosticStatus.WARN
+            msg = (f'mode {v["mode"]}: pointing commands stale (none for {age:.1f} s > '
+                   f'command_timeout_s {v["command_timeout_s"]:g} s): sensing suspended, '
+                   'correction held')
+        else:
+            level, msg = DiagnosticStatus.OK, f'mode {v["mode"]}'
         st = DiagnosticState(level, msg, {
-            'mode': v['mode'], 'closed_loop': v['closed_loop'], 'samples': self.samples,
+            'mode': v['mode'], 'closed_loop': v['closed_loop'],
+            'command_age_s': '' if age is None else f'{age:.3f}',
+            'commands_stale': self.stale, 'stale_ticks': self.stale_ticks,
+            'samples': self.samples,
             'estimates': self.estimates, 'correction_el_mdeg': f'{self.rfc.el_mdeg:.4f}',
             'correction_xel_mdeg': f'{self.rfc.xel_mdeg:.4f}',
             'true_error_el_mdeg': f'{self.last_true_error[0]:.4f}',

@@ -15,6 +15,18 @@ correction at once instead of after its correction timeout).
 It can also record the inclinometers during a slew (parameter `record_file`: non-empty starts
 recording every /inclinometers message to that CSV, format of `core.tlc` -- t_s, az_deg,
 x1..x4_mdeg, y1..y4_mdeg; empty stops and closes the file) and build a table from a recording.
+A `record_file` that is a directory or another non-regular file, whose directory does not exist
+or that cannot be opened for writing is refused with the reason (the old value stays); a write
+that fails later (disk full) ends the recording and /diagnostics reports ERROR.
+
+Loading and building run off the servo thread: the node's servo entities (the /encoder
+subscription, /pointing_correction, /diagnostics) are on a second node spun by the main thread
+(`run_node`'s `servo_node`), the parameters and services on the node itself, spun by a thread of
+their own. A table (up to `core.tlc.MAX_TABLE_FILE_BYTES`, 8 MiB) or a recording (up to
+`MAX_RECORDING_FILE_BYTES`, 32 MiB: a 23-MB recording takes about 2 s) is parsed there while the
+corrections go on at the servo rate with the old table; the new table is swapped in whole at the
+next /encoder tick. The service answers when the table is accepted (or refused); /diagnostics
+shows `busy` meanwhile.
 
 Topics
   sub /encoder              antenna_interfaces/EncoderState        az/el (deg) at the servo rate
@@ -23,18 +35,21 @@ Topics
   pub /diagnostics          diagnostic_msgs/DiagnosticArray        1 Hz
 Services
   ~/load_table   antenna_interfaces/LoadFile  load a table CSV (az_deg,x_mdeg,y_mdeg,z_mdeg);
-                 a bad file is refused with the reason, the previous table stays
+                 a bad file or an empty path is refused with the reason (counted on
+                 /diagnostics, `refused/tlc_lookup/load_table`), the previous table stays. To
+                 stop applying the table set `enabled` false.
   ~/build_table  antenna_interfaces/LoadFile  path of a slew recording (CSV or .npz): builds the
                  table (zero-phase smoothing, axis-tilt removal, eq 13.1-13.15), writes it to
                  `<recording without extension>.tlc.csv` and loads it; the message gives the
                  table path and the estimated azimuth-axis tilt
 Parameters
-  enabled (bool), table_file (string; setting it loads the table, refused if bad),
+  enabled (bool), table_file (string; setting it loads the table, refused if bad or empty),
   record_file (string), max_el_deg (no correction above this elevation)
 """
 from __future__ import annotations
 
 import os
+import threading
 
 from antenna_interfaces.msg import EncoderState, Inclinometers, PointingCorrection
 from antenna_interfaces.srv import LoadFile
@@ -43,7 +58,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from antenna_pointing.core.tlc import (RECORDING_COLUMNS, TlcTable, build_table,
+from antenna_pointing.core.tlc import (RecordingWriter, TlcTable, build_table,
                                        read_recording)
 from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SANE_AZ_DEG, SCHEDULING_PARAMS,
                                            all_finite, aux_encoder_qos, DiagnosticState,
@@ -61,10 +76,15 @@ PARAMS = [
     LOCKSTEP_PARAM,
     ParamSpec('enabled', True, 'Apply the TLC table (Ch. 13): publish -X in elevation and '
               '+Y sin(EL) in cross-elevation; false publishes zero offsets.'),
-    ParamSpec('table_file', '', 'TLC table CSV (az_deg,x_mdeg,y_mdeg,z_mdeg); setting it loads '
-              'the table (a bad file is refused with its reason, the old table stays).'),
+    ParamSpec('table_file', '', 'TLC table CSV (az_deg,x_mdeg,y_mdeg,z_mdeg, at most 8 MiB); '
+              'setting it loads the table off the servo thread and swaps it in at the next tick '
+              '(a bad file or an empty path is refused with its reason, the old table stays; '
+              'enabled false stops applying it).'),
     ParamSpec('record_file', '', 'Record /inclinometers to this CSV while non-empty (t_s, az_deg, '
-              'x1..x4_mdeg, y1..y4_mdeg); set empty to stop and close it.'),
+              'x1..x4_mdeg, y1..y4_mdeg); set empty to stop and close it. A directory, a '
+              'non-regular file, a missing directory or a file that cannot be opened for '
+              'writing is refused with the reason; a later write failure is an ERROR on '
+              '/diagnostics.'),
     ParamSpec('max_el_deg', 89.0, 'No correction above this elevation (xel/cos(EL) grows '
               'without bound towards the zenith).', min=0.0, max=90.0),
 ]
@@ -77,10 +97,17 @@ class TlcLookupNode(Node):
 
     def __init__(self):
         super().__init__(NODE_NAME)
+        self._started = False
         self.table: TlcTable | None = None
         self.table_path = ''
         self.last_error = ''
-        self._candidate: TlcTable | None = None
+        self.busy = ''                   # what a service / parameter callback is loading
+        self._lock = threading.Lock()
+        self._candidates: dict[str, TlcTable] = {}     # accepted tables awaiting their tick
+        self._record_candidates: dict[str, RecordingWriter] = {}
+        self.record: RecordingWriter | None = None     # open while recording
+        self._last_record: RecordingWriter | None = None
+        self.record_error = ''
         self.params = ParameterBridge(self, ALL_PARAMS, self._validate)
         self.scheduling = ThreadScheduling(self, self.params.values)
         v = self.params.values
@@ -90,85 +117,112 @@ class TlcLookupNode(Node):
                 self.table_path = v['table_file']
             except ValueError as exc:
                 raise StartupError(str(exc)) from exc
-        self._candidate = None
-        self.record = None               # open file while recording
-        self.recorded = 0
         self.published = 0
         self.guard = InputGuard(self)
         if v['record_file']:
-            reason = self._open_record(v['record_file'])
-            if reason:
-                raise StartupError(reason)
+            try:
+                self.record = self._last_record = self._open_record(v['record_file'])
+            except ValueError as exc:
+                raise StartupError(str(exc)) from exc
+        # the servo entities on a node of their own, spun by run_node's main thread: a table
+        # being parsed in a service or parameter callback (this node, its own thread) does not
+        # hold up the corrections
+        self.servo_node = Node('_' + NODE_NAME + '_servo')
+        sn = self.servo_node
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                          history=HistoryPolicy.KEEP_LAST)
-        self.pub = self.create_publisher(PointingCorrection, 'pointing_correction', qos)
-        self.pub_diag = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
-        self.create_subscription(EncoderState, 'encoder', self._on_encoder, aux_encoder_qos())
+        self.pub = sn.create_publisher(PointingCorrection, 'pointing_correction', qos)
+        self.pub_diag = sn.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        sn.create_subscription(EncoderState, 'encoder', self._on_encoder, aux_encoder_qos())
         self.lockstep = v['lockstep']
         if self.lockstep:
-            use_sim_time(self)
+            use_sim_time(self, sn)
             self.gate = LockstepGate(())      # a re-sent tick is not answered twice
-        self.create_subscription(Inclinometers, 'inclinometers', self._on_inclinometers, 50)
+        sn.create_subscription(Inclinometers, 'inclinometers', self._on_inclinometers, 50)
         self.create_service(LoadFile, '~/load_table', self._on_load_table)
         self.create_service(LoadFile, '~/build_table', self._on_build_table)
-        self.create_timer(1.0, self._diagnostics)
+        sn.create_timer(1.0, self._diagnostics)
+        self._started = True
         self.get_logger().info(f'TLC lookup, table {self.table_path or "(none)"}, '
                                f'enabled={v["enabled"]}')
 
     # -- parameters -------------------------------------------------------------------------
     def _validate(self, candidate: dict, changes: dict) -> str | None:
-        if 'table_file' in changes and hasattr(self, 'pub'):
+        """On-set check (the parameter thread): a table is parsed and a record file opened
+        here, so that a bad one is refused with its reason; both are handed to the next tick."""
+        if not self._started:
+            return None               # start-up: checked in __init__
+        table = writer = None
+        if 'table_file' in changes:
             path = changes['table_file']
-            self._candidate = None
-            if path:
+            try:
+                if not path:
+                    raise ValueError('table_file: no TLC table file given (to stop applying '
+                                     'the table set enabled false)')
+                table = TlcTable.from_file(path)
+            except ValueError as exc:
+                self.last_error = str(exc)
+                return str(exc)
+        if 'record_file' in changes and changes['record_file']:
+            path = changes['record_file']
+            current = self.record
+            if current is not None and os.path.abspath(path) == os.path.abspath(current.path):
+                pass          # the file being recorded: closed and opened anew at the tick
+            else:
                 try:
-                    self._candidate = TlcTable.from_file(path)
+                    writer = self._open_record(path)
                 except ValueError as exc:
                     self.last_error = str(exc)
                     return str(exc)
-        if 'record_file' in changes and changes['record_file'] and hasattr(self, 'pub'):
-            d = os.path.dirname(os.path.abspath(changes['record_file']))
-            if not os.path.isdir(d) or not os.access(d, os.W_OK):
-                return f'record_file: directory {d} does not exist or is not writable'
+        # the last check passed: the bridge queues `changes` for the next tick
+        with self._lock:
+            if table is not None:     # supersedes one not yet swapped in
+                self._candidates = {changes['table_file']: table}
+            if 'record_file' in changes:
+                for w in self._record_candidates.values():    # superseded before its tick
+                    w.close()
+                self._record_candidates = {} if writer is None else {writer.path: writer}
         return None
 
     def _apply_params(self) -> None:
+        """At a tick (servo thread): swap in what the parameter thread accepted."""
         changes = self.params.take_pending()
-        if 'table_file' in changes:
-            self.table = self._candidate            # None when table_file set to ''
-            self._candidate = None
+        if not changes:
+            return
+        with self._lock:
+            table = self._candidates.pop(changes.get('table_file'), None)
+            writer = self._record_candidates.pop(changes.get('record_file'), None)
+        if 'table_file' in changes and table is not None:
+            self.table = table                 # one reference: the tick sees old or new
             self.table_path = changes['table_file']
-            self.get_logger().info(f'TLC table {self.table_path or "(none)"} loaded')
+            self.get_logger().info(f'TLC table {self.table_path} loaded')
         if 'record_file' in changes:
             self._close_record()
-            if changes['record_file']:
-                reason = self._open_record(changes['record_file'])
-                if reason:
-                    self.last_error = reason
-                    self.get_logger().error(reason)
+            self.record_error = ''
+            path = changes['record_file']
+            if writer is None and path:
+                try:                        # the same file again (or a candidate lost)
+                    writer = self._open_record(path)
+                except ValueError as exc:   # e.g. its directory went away meanwhile
+                    self.record_error = self.last_error = str(exc)
+                    self.get_logger().error(str(exc))
+            if writer is not None:
+                self.record = self._last_record = writer
+                self.get_logger().info(f'recording inclinometers to {writer.path}')
         if 'enabled' in changes:
             self.get_logger().info(f'TLC table {"enabled" if changes["enabled"] else "disabled"}')
 
     # -- recording --------------------------------------------------------------------------
-    def _open_record(self, path: str) -> str | None:
-        try:
-            # line-buffered: each row is on disk as it comes (10 Hz), so a recording survives a
-            # crash of the node and can be watched while it grows
-            self.record = open(path, 'w', newline='', buffering=1)
-        except OSError as exc:
-            return f'cannot open record_file {path}: {exc.strerror or exc}'
-        self.record.write('# inclinometer slew recording (Gawronski Ch. 13.2) by tlc_lookup: '
-                          'one row per antenna_interfaces/Inclinometers message; mdeg\n')
-        self.record.write(','.join(RECORDING_COLUMNS) + '\n')
-        self.recorded = 0
-        self.get_logger().info(f'recording inclinometers to {path}')
-        return None
+    def _open_record(self, path: str) -> RecordingWriter:
+        return RecordingWriter(path, 'inclinometer slew recording (Gawronski Ch. 13.2) by '
+                               'tlc_lookup: one row per antenna_interfaces/Inclinometers '
+                               'message; mdeg')
 
     def _close_record(self) -> None:
-        if self.record is not None:
-            self.record.close()
-            self.get_logger().info(f'recording closed: {self.recorded} samples')
-            self.record = None
+        rec, self.record = self.record, None
+        if rec is not None:
+            rec.close()
+            self.get_logger().info(f'recording closed: {rec.rows} samples')
 
     def _on_inclinometers(self, msg: Inclinometers) -> None:
         vals = (msg.az_deg, *msg.x_mdeg, *msg.y_mdeg)
@@ -179,40 +233,56 @@ class TlcLookupNode(Node):
             self.guard.drop('/inclinometers', f'azimuth or tilt out of range (tilt beyond '
                             f'{MAX_TILT_MDEG:g} mdeg)')
             return
-        if self.record is None:
+        rec = self.record
+        if rec is None:
             return
-        t = stamp_to_s(msg.header.stamp)
-        self.record.write(','.join(f'{v:.6f}' for v in (t, *vals)) + '\n')
-        self.recorded += 1
+        if not rec.write_row(stamp_to_s(msg.header.stamp), msg.az_deg, msg.x_mdeg, msg.y_mdeg):
+            self.record_error = self.last_error = rec.error
+            self.record = None
+            self.get_logger().error(rec.error)
 
-    # -- services ---------------------------------------------------------------------------
+    @property
+    def recorded(self) -> int:
+        """Rows of the current recording (of the last one once it is closed)."""
+        rec = self._last_record
+        return rec.rows if rec is not None else 0
+
+    # -- services (the parameter thread) ------------------------------------------------------
     def _load(self, path: str) -> tuple[bool, str]:
         result = self.set_parameters([Parameter('table_file', value=path)])[0]
         if result.successful:
-            self._apply_params()
-            return True, f'loaded TLC table {path}'
+            return True, f'loaded TLC table {path} (applied from the next tick)'
         return False, result.reason
 
     def _on_load_table(self, request, response):
-        response.success, response.message = self._load(request.path)
+        path = request.path
+        self.busy = f'loading {path}'
+        try:
+            response.success, response.message = self._load(path)
+        finally:
+            self.busy = ''
         if not response.success:
             self.guard.refuse('/tlc_lookup/load_table', response.message)
         return response
 
     def _on_build_table(self, request, response):
         path = request.path
+        self.busy = f'building a table from {path}'
         try:
-            rec = read_recording(path)
-            built = build_table(rec['az_deg'], rec['x_mdeg'], rec['y_mdeg'],
-                                source=os.path.basename(path))
-            out = os.path.splitext(path)[0] + '.tlc.csv'
-            built.table.to_file(out)
-        except Exception as exc:    # noqa: BLE001 -- any bad file is refused, never a crash
-            self.last_error = str(exc)
-            response.success, response.message = False, f'cannot build table: {exc}'
-            self.guard.refuse('/tlc_lookup/build_table', response.message)
-            return response
-        ok, msg = self._load(out)
+            try:
+                rec = read_recording(path)
+                built = build_table(rec['az_deg'], rec['x_mdeg'], rec['y_mdeg'],
+                                    source=os.path.basename(path))
+                out = os.path.splitext(path)[0] + '.tlc.csv'
+                built.table.to_file(out)
+            except Exception as exc:    # noqa: BLE001 -- any bad file is refused, never a crash
+                self.last_error = str(exc)
+                response.success, response.message = False, f'cannot build table: {exc}'
+                self.guard.refuse('/tlc_lookup/build_table', response.message)
+                return response
+            ok, msg = self._load(out)
+        finally:
+            self.busy = ''
         if not ok:
             self.guard.refuse('/tlc_lookup/build_table', msg)
         response.success = ok
@@ -220,7 +290,7 @@ class TlcLookupNode(Node):
                             f'phi = {built.tilt.phase_deg:.2f} deg' if ok else msg)
         return response
 
-    # -- servo rate -------------------------------------------------------------------------
+    # -- servo rate (the main thread) --------------------------------------------------------
     def _on_encoder(self, msg: EncoderState) -> None:
         reason = position_reject_reason(msg.az_deg, msg.el_deg)
         if reason:
@@ -235,12 +305,13 @@ class TlcLookupNode(Node):
     def _correct(self, msg: EncoderState) -> None:
         self._apply_params()
         v = self.params.values
+        table = self.table
         out = PointingCorrection()
         out.header.stamp = msg.header.stamp
         out.header.frame_id = 'antenna'
         out.source = SOURCE
-        if v['enabled'] and self.table is not None and msg.el_deg <= v['max_el_deg']:
-            d_el, d_xel = self.table.correction_mdeg(msg.az_deg, msg.el_deg)
+        if v['enabled'] and table is not None and msg.el_deg <= v['max_el_deg']:
+            d_el, d_xel = table.correction_mdeg(msg.az_deg, msg.el_deg)
             out.el_offset_mdeg, out.xel_offset_mdeg = float(d_el), float(d_xel)
         self.pub.publish(out)
         self.last_msg = out
@@ -248,19 +319,31 @@ class TlcLookupNode(Node):
 
     def _diagnostics(self) -> None:
         v = self.params.values
-        if self.table is None:
+        if self.record_error:
+            st = DiagnosticState(DiagnosticStatus.ERROR, self.record_error)
+        elif self.table is None:
             st = DiagnosticState(DiagnosticStatus.WARN, 'no TLC table loaded')
         elif not v['enabled']:
             st = DiagnosticState(DiagnosticStatus.OK, 'TLC table loaded, disabled')
         else:
             st = DiagnosticState(DiagnosticStatus.OK, 'TLC table applied')
+        busy = self.busy
+        if busy:
+            st.message += f'; {busy}'
         st.values = {'table_file': self.table_path, 'enabled': v['enabled'],
                      'published': self.published, 'recording': self.record is not None,
-                     'recorded': self.recorded, 'last_error': self.last_error}
+                     'record_file': self.record.path if self.record is not None else '',
+                     'recorded': self.recorded, 'busy': busy, 'last_error': self.last_error}
         publish_diagnostics(self, self.pub_diag, NODE_NAME, st, self.guard, self.params)
 
     def destroy_node(self):
         self._close_record()
+        with self._lock:
+            for w in self._record_candidates.values():
+                w.close()
+            self._record_candidates = {}
+        if getattr(self, 'servo_node', None) is not None:
+            self.servo_node.destroy_node()
         return super().destroy_node()
 
 

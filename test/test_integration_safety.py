@@ -1,0 +1,70 @@
+"""Safety limits through ROS: the antenna stops at the soft limits (not past them), a clamped
+command and stale wind data are reported on /diagnostics, unsafe values are refused."""
+from __future__ import annotations
+
+import time
+
+import pytest
+from antenna_interfaces.msg import EncoderState, WindDisturbance
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+
+from ros_harness import wait_until
+
+pytestmark = pytest.mark.integration
+
+
+def controller_status(diags):
+    for arr in reversed(diags.msgs):
+        for st in arr.status:
+            if st.name == 'position_controller':
+                return st
+    return None
+
+
+def test_soft_limits_stale_wind_and_refusals(ros_loop):
+    from antenna_interfaces.srv import SetMode
+    enc = ros_loop.subscribe(EncoderState, '/encoder')
+    diags = ros_loop.subscribe(DiagnosticArray, '/diagnostics')
+    ros_loop.start('velocity_loop_plant', {'model': 'dsn34m', 'initial_az_deg': 266.0,
+                                           'initial_el_deg': 86.0})
+    # the H-inf overshoots most (23 mdeg past the limits without the braking, test_safety_limits)
+    ros_loop.start('position_controller', {'controller_type': 'hinf', 'wind_timeout_s': 0.3})
+    ros_loop.start('trajectory_predict', {'profile': 'fixed', 'az_deg': 266.0, 'el_deg': 86.0})
+    assert wait_until(lambda: len(enc) > 50, 30.0), ros_loop.log('position_controller')
+    client = ros_loop.node.create_client(SetMode, '/trajectory_predict/set_mode')
+    assert client.wait_for_service(timeout_sec=10.0)
+    fut = client.call_async(SetMode.Request(mode='SLEW', az_deg=270.0, el_deg=90.0))
+    assert wait_until(fut.done, 10.0) and fut.result().accepted, fut.result()
+    t0 = time.monotonic()
+    assert wait_until(lambda: abs(enc.last().az_deg - 270.0) < 2e-4
+                      and abs(enc.last().el_deg - 90.0) < 2e-4, 40.0), enc.last()
+    time.sleep(3.0)
+    slew = enc.since(t0)
+    assert max(m.az_deg for m in slew) <= 270.0 + 1e-4, max(m.az_deg for m in slew)
+    assert max(m.el_deg for m in slew) <= 90.0 + 1e-4, max(m.el_deg for m in slew)
+    # a tighter AZ limit: the command is clamped, the antenna backs off to it, WARN says so
+    res = ros_loop.set_params('position_controller', {'az_max_deg': 269.8})
+    assert res[0].successful, res[0].reason
+    assert wait_until(lambda: abs(enc.last().az_deg - 269.8) < 2e-4, 20.0), enc.last()
+    assert wait_until(lambda: 'soft limit (az)' in controller_status(diags).message, 3.0), \
+        controller_status(diags)
+    st = controller_status(diags)
+    assert st.level == DiagnosticStatus.WARN
+    assert {kv.key: kv.value for kv in st.values}['soft_limit_clamped'] == 'az'
+    # stale wind data: WARN (and no stow release on them, core test_safety_limits)
+    pub = ros_loop.publisher(WindDisturbance, '/wind_disturbance')
+    for _ in range(20):
+        pub.publish(WindDisturbance(mean_speed_m_s=5.0, gust_model=2))
+        time.sleep(0.02)
+    assert wait_until(lambda: 'wind data stale' in controller_status(diags).message, 4.0), \
+        controller_status(diags)
+    # refused with the reason, the old value kept
+    for change, word in (({'encoder_timeout_s': 0.005}, '1.25 servo periods'),
+                         ({'stow_el_deg': 95.0}, 'soft limits'),
+                         ({'kp': 1.6}, 'do not stabilize'),
+                         ({'rate_limit_deg_s': 0.0}, '')):
+        res = ros_loop.set_params('position_controller', change)
+        assert not res[0].successful and word in res[0].reason, (change, res[0].reason)
+    kept = ros_loop.get_params('position_controller', ['encoder_timeout_s', 'stow_el_deg', 'kp'])
+    assert kept == {'encoder_timeout_s': 0.03, 'stow_el_deg': 90.0, 'kp': 0.6}
+    assert ros_loop.procs['position_controller'].poll() is None

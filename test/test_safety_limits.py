@@ -1,0 +1,200 @@
+"""Safety limits of the position loop (ROS-free): soft-limit braking in the limiter, the PI / PID
+stability guard on the design model, and the wind stow on stale wind data."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import yaml
+
+from antenna_pointing.core.controller import RateAccelLimiter
+from antenna_pointing.core.model_prep import design_model_builtin
+from antenna_pointing.core.plant import PlantConfig, VelocityLoopPlant
+from antenna_pointing.core.stow import NORMAL, STOW, StowParams, WindStow
+from antenna_pointing.core.switching import ControllerBank, loop_spectral_radius
+
+DT = 0.02
+
+
+def node_values(params_file: str = 'params/dsn34m.yaml') -> dict:
+    """The position_controller's parameter set: descriptors' defaults under a params file."""
+    from antenna_pointing.nodes import position_controller as pc
+    v = {sp.name: sp.default for sp in pc.ALL_PARAMS}
+    for node, d in yaml.safe_load(open(params_file)).items():
+        if 'position_controller' in node:
+            v.update(d['ros__parameters'])
+    return v
+
+
+# -- the limiter's braking envelope -------------------------------------------------------------
+def test_envelope_holds_the_rate_to_what_can_stop_at_the_limit():
+    lim = RateAccelLimiter(0.8, 0.4, DT)
+    lim.set_position_limits(-270.0, 270.0, 0.5)
+    lim.reset(0.0)
+    # far from the limits: the rate limit alone
+    u, rate_lim, _ = lim.step(5.0, 0.0)
+    assert u == pytest.approx(0.008) and not lim.position_limited
+    # 0.1 deg short of the upper limit: at most the v with v t_r + v^2 / (2 a) = 0.1 deg toward
+    # it (a = 0.5 * 0.4, t_r = 0.1 s: 0.181 deg/s)
+    v_max = math.sqrt(0.02 ** 2 + 2 * 0.2 * 0.1) - 0.02
+    assert v_max * 0.1 + v_max ** 2 / 0.4 == pytest.approx(0.1)
+    lim.reset(0.8)
+    u, rate_lim, acc_lim = lim.step(5.0, 269.9)
+    assert rate_lim and lim.position_limited
+    assert u == pytest.approx(0.8 - 0.4 * DT)                  # the cut at the accel limit
+    for _ in range(200):
+        u, *_ = lim.step(5.0, 269.9)
+    assert u == pytest.approx(v_max)
+    lim.set_position_limits(-270.0, 270.0, 0.5, reaction_s=0.0)   # no reaction time: sqrt(2ad)
+    assert lim.step(5.0, 269.9)[0] == pytest.approx(min(math.sqrt(2 * 0.2 * 0.1), v_max + 0.008))
+    # away from the limit: unrestricted; at or past it: nothing toward it
+    lim.reset(0.0)
+    assert lim.step(-5.0, 269.99)[0] == pytest.approx(-0.008)
+    lim.reset(0.0)
+    assert lim.step(5.0, 270.0)[0] == 0.0 and lim.position_limited
+    lim.reset(0.0)
+    assert lim.step(5.0, 270.5)[0] == 0.0
+    lim.reset(0.0)
+    assert lim.step(-5.0, -270.2)[0] == 0.0
+
+
+def test_envelope_off_without_limits_or_encoder_or_fraction():
+    for setup in (dict(), dict(lo=-1.0, hi=1.0, approach_fraction=0.0)):
+        lim = RateAccelLimiter(0.8, 0.4, DT)
+        if setup:
+            lim.set_position_limits(**setup)
+        lim.reset(0.8)
+        assert lim.step(5.0, 0.999)[0] == pytest.approx(0.8)
+    lim = RateAccelLimiter(0.8, 0.4, DT)
+    lim.set_position_limits(-1.0, 1.0)
+    lim.reset(0.8)
+    assert lim.step(5.0)[0] == pytest.approx(0.8)       # no encoder given: Fig. 3.7 only
+
+
+@pytest.mark.parametrize('lo, hi, frac, t_r', [
+    (1.0, 1.0, 0.5, 0.1), (math.nan, 1.0, 0.5, 0.1), (0.0, 1.0, 1.5, 0.1), (0.0, 1.0, -0.1, 0.1),
+    (0.0, 1.0, math.nan, 0.1), (0.0, 1.0, 0.5, -1.0), (0.0, 1.0, 0.5, math.inf)])
+def test_bad_position_limits_rejected(lo, hi, frac, t_r):
+    lim = RateAccelLimiter(0.8, 0.4, DT)
+    assert RateAccelLimiter.check_position_limits(lo, hi, frac, t_r)
+    with pytest.raises(ValueError):
+        lim.set_position_limits(lo, hi, frac, t_r)
+
+
+@pytest.mark.parametrize('kind', ['pi', 'lqg', 'hinf'])
+def test_slew_onto_the_soft_limits_stops_at_them(kind):
+    """The node's controllers (params/dsn34m.yaml) slewing the 34-m plant onto the cable-wrap
+    and zenith limits: without braking the position loop overshoots past them (PI 8 mdeg,
+    H-inf 23 mdeg); with it the encoder stays within 0.1 mdeg of them (PI 0.08 mdeg: the
+    flexible structure rings when the envelope stops the drive)."""
+    v = dict(node_values(), controller_type=kind)
+    past = {}
+    for frac in (0.0, 0.5):
+        bank = ControllerBank(DT, v, lambda a: design_model_builtin('dsn34m', a, DT))
+        plant = VelocityLoopPlant(PlantConfig(), az_deg=265.0, el_deg=85.0)
+        s = plant.step(0.0, 0.0, 0.0)
+        bank.reset(s.az_deg, s.el_deg)
+        bank.set_position_limits('az', -270.0, 270.0, frac)
+        bank.set_position_limits('el', 0.0, 90.0, frac)
+        top = np.array([-1e9, -1e9])
+        for _ in range(int(30.0 / DT)):
+            u_az, u_el, _ = bank.step(270.0, 90.0, 0.0, 0.0, s.az_deg, s.el_deg)
+            s = plant.step(u_az, u_el, DT)
+            top = np.maximum(top, (s.az_deg, s.el_deg))
+        past[frac] = 1e3 * (top - (270.0, 90.0))
+        assert abs(s.az_deg - 270.0) < 1e-3 and abs(s.el_deg - 90.0) < 1e-3   # arrived
+    assert past[0.0].max() > 5.0, past           # the overshoot the braking removes
+    assert past[0.5].max() < 0.1, past
+
+
+def test_type_switch_keeps_the_soft_limits():
+    v = node_values()
+    bank = ControllerBank(DT, v, lambda a: design_model_builtin('dsn34m', a, DT))
+    bank.set_position_limits('az', -10.0, 10.0, 0.5)
+    new = dict(v, controller_type='lqg')
+    reason, staged = bank.validate(new, {'controller_type': 'lqg'})
+    assert reason is None
+    bank.apply(new, {'controller_type': 'lqg'}, staged)
+    lim = bank.axes['az'].limiter
+    assert (lim.pos_min_deg, lim.pos_max_deg, lim.approach_fraction, lim.reaction_s) == \
+        (-10.0, 10.0, 0.5, 0.1)
+
+
+# -- stability guard ----------------------------------------------------------------------------
+def test_loop_radius_gives_the_critical_gain_of_fig_7_7():
+    """The PI loop around the 13-state design model: kp 0.6 stable, kp 1.6 unstable (Fig. 7.7),
+    the critical gain 1.31-1.32 as on the full plant (test_models: 1.31 / 1.32)."""
+    for axis in ('az', 'el'):
+        m = design_model_builtin('dsn34m', axis, DT)
+        assert loop_spectral_radius(m, 0.6, 0.06) < 1.0
+        assert loop_spectral_radius(m, 1.6, 0.0) > 1.002
+        assert loop_spectral_radius(m, 1.30, 0.0) <= 1.0 + 1e-9
+        assert loop_spectral_radius(m, 1.34, 0.0) > 1.0
+
+
+def test_loop_radius_equals_a_simulation_of_the_pid_loop():
+    """The closed-loop matrix is the loop PIDAxisController runs: an unlimited PID around the
+    design model decays / grows at the predicted rate."""
+    from antenna_pointing.core.pid import PIDAxisController
+    m = design_model_builtin('rigid', 'az', DT)
+    for kp, ki, kd, tau in ((2.2, 1.4, 0.3, 0.05), (40.0, 5.0, 0.0, 0.01)):
+        rho = loop_spectral_radius(m, kp, ki, kd, tau)
+        ctl = PIDAxisController(DT, kp=kp, ki=ki, kd=kd, tau_s=tau, rate_limit_deg_s=math.inf,
+                                accel_limit_deg_s2=math.inf)
+        x = np.zeros(m.A.shape[0])
+        x[0] = 1e-3
+        ys = []
+        for _ in range(3000):
+            y = float((m.C @ x)[0])
+            u, _ = ctl.step(0.0, 0.0, y)
+            x = m.A @ x + m.B[:, 0] * u
+            ys.append(abs(y))
+        rate = (max(ys[2500:]) / max(ys[2000:2500])) ** (1 / 500)
+        assert rate == pytest.approx(rho, abs=2e-3), (kp, rho, rate)
+
+
+def test_bank_refuses_unstable_pi_and_pid_gains_with_reason():
+    v = node_values()
+    bank = ControllerBank(DT, v, lambda a: design_model_builtin('dsn34m', a, DT))
+    reason, _ = bank.validate(dict(v, kp=1.6), {'kp': 1.6})
+    assert reason and 'do not stabilize' in reason and 'Fig. 7.7' in reason
+    # the Table 10.1 PID (rigid antenna) vibrates the flexible 34-m: the switch is refused
+    t10_1 = dict(v, controller_type='pid', pid_kp=2.2, pid_ki=1.4, pid_kd=0.0)
+    reason, _ = bank.validate(t10_1, {'controller_type': 'pid'})
+    assert reason and 'pid_kp 2.2' in reason
+    # ... unless the guard is off (e.g. to watch Fig. 7.7's vibrations)
+    off = dict(v, kp=1.6, stability_guard=False)
+    assert bank.validate(off, {'kp': 1.6, 'stability_guard': False})[0] is None
+    # a stable PID is taken
+    ok = dict(v, controller_type='pid', pid_kp=0.5, pid_ki=0.05)
+    assert bank.validate(ok, {'controller_type': 'pid', 'pid_kp': 0.5, 'pid_ki': 0.05})[0] is None
+    with pytest.raises(ValueError, match='do not stabilize'):
+        ControllerBank(DT, dict(v, kp=1.6), lambda a: design_model_builtin('dsn34m', a, DT))
+
+
+@pytest.mark.parametrize('params_file', ['params/dsn34m.yaml', 'params/lmt50m.yaml',
+                                         'params/lmt50m_ll.yaml', 'params/rigid.yaml'])
+def test_params_files_pass_the_stability_guard(params_file):
+    v = node_values(params_file)
+    dt = 1.0 / v['servo_rate_hz']
+    bank = ControllerBank(dt, v, lambda a: design_model_builtin(v['design_model'], a, dt))
+    assert bank.stability_reason('pi', v) is None
+    if params_file != 'params/lmt50m.yaml':     # its PID is the LP one, for lmt50m_ll.yaml
+        assert bank.stability_reason('pid', v) is None
+    else:
+        assert 'do not stabilize' in bank.stability_reason('pid', v)
+
+
+# -- wind stow with stale data ------------------------------------------------------------------
+def test_stow_is_not_released_on_stale_wind_data():
+    s = WindStow(StowParams(stow_speed_m_s=20.0, release_speed_m_s=15.0, release_hold_s=10.0))
+    assert s.update(0.0, 25.0) == STOW
+    s.update(1.0, 5.0)                  # calm from t = 1 s ...
+    for t in np.arange(2.0, 30.0, 1.0):
+        assert s.update(t, None) == STOW    # ... but then no data: not released
+    assert 'no fresh wind data' in s.reason
+    assert s.update(30.0, 5.0) == STOW      # the calm period starts again with fresh data
+    assert s.update(39.0, 5.0) == STOW
+    assert s.update(40.0, 5.0) == NORMAL
+    assert s.update(41.0, None) == NORMAL   # no data does not stow either
