@@ -24,7 +24,18 @@ def test_switch_pi_lqg_hinf_while_tracking(ros_loop):
                                           'ramp_el_rate_deg_s': 0.01})
     assert wait_until(lambda: servo.last() is not None and servo.last().mode == 'TRACK', 30.0), \
         ros_loop.log('position_controller')
-    time.sleep(6.0)
+
+    def acquired():
+        # switch while tracking, not while acquiring the ramp: the ramp starts with the
+        # trajectory node, seconds before the controller on a loaded machine, and an
+        # acquisition at the acceleration limit would make the first switch start from a
+        # limited output (a jump of one tick's limit in the unlimited outputs)
+        last = servo.since(time.monotonic() - 1.0)
+        return len(last) > 40 and all(
+            abs(m.az.servo_error_mdeg) < 1.5 and abs(m.el.servo_error_mdeg) < 1.5
+            and not (m.az.accel_limited or m.el.accel_limited) for m in last)
+    assert wait_until(acquired, 30.0), 'ramp not acquired in 30 s'
+    time.sleep(1.0)
     t_switch = time.monotonic()
     for kind in ('lqg', 'hinf', 'pi', 'lqg'):
         res = ros_loop.set_params('position_controller', {'controller_type': kind})

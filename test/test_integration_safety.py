@@ -25,20 +25,23 @@ def test_soft_limits_stale_wind_and_refusals(ros_loop):
     from antenna_interfaces.srv import SetMode
     enc = ros_loop.subscribe(EncoderState, '/encoder')
     diags = ros_loop.subscribe(DiagnosticArray, '/diagnostics')
-    ros_loop.start('velocity_loop_plant', {'model': 'dsn34m', 'initial_az_deg': 266.0,
-                                           'initial_el_deg': 86.0})
+    ros_loop.start('velocity_loop_plant', {'model': 'dsn34m', 'initial_az_deg': 268.5,
+                                           'initial_el_deg': 88.5})
     # the H-inf overshoots most (23 mdeg past the limits without the braking, test_safety_limits)
     ros_loop.start('position_controller', {'controller_type': 'hinf', 'wind_timeout_s': 0.3})
-    ros_loop.start('trajectory_predict', {'profile': 'fixed', 'az_deg': 266.0, 'el_deg': 86.0})
+    ros_loop.start('trajectory_predict', {'profile': 'fixed', 'az_deg': 268.5, 'el_deg': 88.5})
     assert wait_until(lambda: len(enc) > 50, 30.0), ros_loop.log('position_controller')
     client = ros_loop.node.create_client(SetMode, '/trajectory_predict/set_mode')
     assert client.wait_for_service(timeout_sec=10.0)
+    # sent soon after start-up: trajectory_predict may have no /encoder sample yet and takes
+    # the cable-wrap branch nearest its last command (270, not -90: a 1.5-deg slew, not 358)
     fut = client.call_async(SetMode.Request(mode='SLEW', az_deg=270.0, el_deg=90.0))
     assert wait_until(fut.done, 10.0) and fut.result().accepted, fut.result()
     t0 = time.monotonic()
     assert wait_until(lambda: abs(enc.last().az_deg - 270.0) < 2e-4
-                      and abs(enc.last().el_deg - 90.0) < 2e-4, 40.0), enc.last()
-    time.sleep(3.0)
+                      and abs(enc.last().el_deg - 90.0) < 2e-4, 40.0), \
+        (enc.last().az_deg, enc.last().el_deg, ros_loop.log('position_controller')[-1500:])
+    time.sleep(1.5)
     slew = enc.since(t0)
     assert max(m.az_deg for m in slew) <= 270.0 + 1e-4, max(m.az_deg for m in slew)
     assert max(m.el_deg for m in slew) <= 90.0 + 1e-4, max(m.el_deg for m in slew)

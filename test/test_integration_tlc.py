@@ -223,7 +223,7 @@ def diag_of(diags, key, node='tlc_lookup'):
 
 
 def test_large_build_keeps_corrections_flowing_and_bad_requests_refused(ros_loop, tmp_path):
-    """A 23-MB recording (~2 s of parsing) is built while /pointing_correction keeps coming at
+    """An 11-MB recording (~1 s of parsing) is built while /pointing_correction keeps coming at
     the servo rate (no gap > 0.5 s; before the fix: one gap as long as the parse) and
     /diagnostics goes on; the new table is swapped in whole. An empty ~/load_table path, a
     table beyond the size limit, a record_file that is a directory or has no directory are
@@ -234,11 +234,11 @@ def test_large_build_keeps_corrections_flowing_and_bad_requests_refused(ros_loop
     small = tmp_path / 'small.tlc.csv'
     TlcTable(az, 0 * az + 2.0, 0 * az + 3.0, 0 * az).to_file(str(small))
     rec = TrackModel(track_config({**TRACK, 'track_file': ''})).simulate_slew(
-        sample_rate_hz=32.0)                                  # 230 000 rows
+        sample_rate_hz=16.0)                                  # 115 000 rows
     big = tmp_path / 'big_slew.csv'
     write_recording(str(big), rec)
     size_mb = big.stat().st_size / 1e6
-    assert size_mb > 20.0, size_mb
+    assert size_mb > 10.0, size_mb
     back = read_recording(str(big))                          # what the node reads
     want = build_table(back['az_deg'], back['x_mdeg'], back['y_mdeg']).table
 

@@ -209,6 +209,7 @@ class TrajectoryPredictNode(Node):
         self._lock = threading.Lock()
         self._candidate = None
         self.enc_az = self.enc_el = None
+        self.last_msg = None             # the last /pointing_command published
         self.params = ParameterBridge(self, ALL_PARAMS, self._validate)
         self.scheduling = ThreadScheduling(self, self.params.values)
         v = self.params.values
@@ -316,7 +317,14 @@ class TrajectoryPredictNode(Node):
                 if not limits.el_min_deg <= el <= limits.el_max_deg and mode == 'SLEW':
                     raise ValueError(f'SLEW: elevation {el:g} deg outside the limits '
                                      f'[{limits.el_min_deg:g}, {limits.el_max_deg:g}]')
-                w = choose_wrap([az % 360.0], limits, self.enc_az)
+                # the branch nearest the antenna: its encoder, else the last command (the
+                # antenna follows it); never a guess (a 358-deg slew for a 2-deg one)
+                here = self.enc_az if self.enc_az is not None else (
+                    self.last_msg.az_deg if self.last_msg is not None else None)
+                if here is None:
+                    raise ValueError(f'{mode} needs the antenna azimuth to choose the cable-wrap '
+                                     'branch (no /encoder and no command yet)')
+                w = choose_wrap([az % 360.0], limits, here)
                 new = Active(make_profile('fixed', az_deg=(az % 360.0) + w.offset_deg,
                                           el_deg=el),
                              mode, 'fixed', request.target or mode.lower(), now_ns)
