@@ -129,13 +129,14 @@ def test_stalled_controller_is_no_encoder_loss(ros_loop):
     """A controller that itself stalls (SIGSTOP for 80 ms while the encoder keeps coming) wakes
     with its watchdog timer overdue and the samples waiting: it answers them and reports no
     encoder loss and no zero-rate command (where the executor runs the overdue timer first, the
-    watchdog judges only a quarter period after waking). The test plays the encoder at 100 Hz so that
-    its own hiccups stay below the 30 ms timeout."""
+    watchdog judges only a quarter period after waking). The test plays the encoder at 100 Hz with
+    a 60-ms encoder timeout, so that its own hiccups on a loaded machine (a 30-ms one once gave a
+    true loss report here) stay below it while the 80-ms stall is beyond it."""
     import os
     import signal
     diags = ros_loop.subscribe(DiagnosticArray, '/diagnostics')
     cmds = ros_loop.subscribe(VelocityCommand, '/velocity_command')
-    proc = ros_loop.start('position_controller')
+    proc = ros_loop.start('position_controller', {'encoder_timeout_s': 0.06})
     pub_enc = ros_loop.publisher(EncoderState, '/encoder')
     assert wait_until(lambda: pub_enc.get_subscription_count() > 0
                       and ros_loop.node.count_publishers('/velocity_command') > 0, 20.0)
