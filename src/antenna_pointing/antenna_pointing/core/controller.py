@@ -129,6 +129,7 @@ class RateAccelLimiter:
         self.pos_max_deg = math.inf
         self.approach_fraction = 0.5
         self.reaction_s = 0.1
+        self._pos_active = False        # finite limits and braking on (set_position_limits)
         self.position_limited = False   # the soft-limit envelope clamped the last output
 
     def validate(self, changes: dict) -> str | None:
@@ -182,6 +183,8 @@ class RateAccelLimiter:
         self.pos_min_deg, self.pos_max_deg = float(lo), float(hi)
         self.approach_fraction = float(approach_fraction)
         self.reaction_s = float(reaction_s)
+        self._pos_active = self.approach_fraction > 0.0 and (
+            math.isfinite(self.pos_min_deg) or math.isfinite(self.pos_max_deg))
 
     def _envelope(self, d_deg: float) -> float:
         """Largest rate toward a limit ``d_deg`` away that can still stop at it."""
@@ -200,7 +203,7 @@ class RateAccelLimiter:
         vmax = self.rate_limit_deg_s
         vmin = -vmax
         self.position_limited = False
-        if y_deg is not None and self.approach_fraction > 0.0:
+        if self._pos_active and y_deg is not None:
             if self.pos_max_deg < math.inf:
                 up = self._envelope(self.pos_max_deg - y_deg)
                 if up < vmax:
