@@ -109,6 +109,24 @@ def loop_spectral_radius(model: DesignModel, kp: float, ki: float, kd: float = 0
     return float(np.max(np.abs(np.linalg.eigvals(M))))
 
 
+_RADIUS_CACHE: dict[tuple, tuple] = {}
+
+
+def _cached_radius(model: DesignModel, dt_s: float, kp: float, ki: float, kd: float,
+                   tau_s: float) -> float:
+    """:func:`loop_spectral_radius`, remembered per model and gains (a parameter storm that
+    toggles between a few gain sets costs one eigenvalue problem per set; the models are
+    immutable, ``DesignModel`` freezes its matrices)."""
+    key = (id(model), dt_s, kp, ki, kd, tau_s)
+    hit = _RADIUS_CACHE.get(key)
+    if hit is None or hit[0] is not model:
+        if len(_RADIUS_CACHE) > 256:
+            _RADIUS_CACHE.clear()
+        hit = (model, loop_spectral_radius(model, kp, ki, kd, tau_s, dt_s))
+        _RADIUS_CACHE[key] = hit
+    return hit[1]
+
+
 def loop_stability_reason(kind: str, model: DesignModel, values: dict, dt_s: float,
                           axis: str) -> str | None:
     """Why the ``pi`` / ``pid`` gains of ``values`` do not stabilize ``model`` (or None)."""
@@ -120,7 +138,7 @@ def loop_stability_reason(kind: str, model: DesignModel, values: dict, dt_s: flo
         g = dict(kp=tp['kp'], ki=tp['ki'], kd=tp['kd'], tau_s=tp['tau_s'])
         names = (f"pid_kp {tp['kp']:g}, pid_ki {tp['ki']:g}, pid_kd {tp['kd']:g}, "
                  f"pid_tau_s {tp['tau_s']:g}")
-    rho = loop_spectral_radius(model, dt_s=dt_s, **g)
+    rho = _cached_radius(model, dt_s, g['kp'], g['ki'], g.get('kd', 0.0), g.get('tau_s', 0.0))
     if rho > 1.0 + 1e-9:
         return (f'{names} do not stabilize the {axis.upper()} design model (closed-loop '
                 f'|z| {rho:.4f} > 1: growing vibrations, as kp 1.6 in Fig. 7.7); lower the '
