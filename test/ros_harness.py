@@ -217,6 +217,17 @@ def wait_until(predicate: Callable[[], bool], timeout: float, period: float = 0.
     return bool(predicate())
 
 
+def node_status(diags: Received, node: str):
+    """The latest /diagnostics status of `node` among the received arrays (None if none)."""
+    with diags.lock:
+        arrays = list(diags.msgs)
+    for arr in reversed(arrays):
+        for st in arr.status:
+            if st.name == node:
+                return st
+    return None
+
+
 def sim_s(msg) -> float:
     """A message's header stamp in seconds (in lock-step: sim time)."""
     return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec

@@ -11,7 +11,7 @@ import time
 import pytest
 from antenna_interfaces.msg import EncoderState, PointingCommand, RfBeamError
 
-from ros_harness import sim_s, stamped_between, start_lockstep_loop, wait_until
+from ros_harness import node_status, sim_s, stamped_between, start_lockstep_loop, wait_until
 
 pytestmark = pytest.mark.integration
 
@@ -197,11 +197,7 @@ class IdealServo:
 
 
 def rf_status(diags):
-    for arr in reversed(diags.msgs):
-        for s in arr.status:
-            if s.name == 'rf_sensor':
-                return s
-    return None
+    return node_status(diags, 'rf_sensor')
 
 
 def status_value(st, key):

@@ -8,17 +8,13 @@ import pytest
 from antenna_interfaces.msg import EncoderState, WindDisturbance
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
-from ros_harness import wait_until
+from ros_harness import node_status, wait_until
 
 pytestmark = pytest.mark.integration
 
 
 def controller_status(diags):
-    for arr in reversed(diags.msgs):
-        for st in arr.status:
-            if st.name == 'position_controller':
-                return st
-    return None
+    return node_status(diags, 'position_controller')
 
 
 def test_soft_limits_stale_wind_and_refusals(ros_loop):

@@ -446,8 +446,8 @@ class PositionControllerNode(Node):
             self.dither.set_params(**dither_changes)
         if 'ident_mode' in changes:
             self._ident_restart = True        # (re)start or end the test at this tick
-        if any(k in changes for k in SOFT_LIMIT_KEYS) or any(k in CONTROL_KEYS for k in changes):
-            self._apply_soft_limits()         # (a type switch builds new limiters too)
+        if any(k in changes for k in SOFT_LIMIT_KEYS):
+            self._apply_soft_limits()         # (the bank gives a type switch's limiters them)
 
     # -- inputs -----------------------------------------------------------------------------
     def _on_command(self, msg: PointingCommand) -> None:
