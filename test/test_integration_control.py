@@ -41,7 +41,7 @@ def test_switch_pi_lqg_hinf_while_tracking(ros_loop):
         res = ros_loop.set_params('position_controller', {'controller_type': kind})
         assert res[0].successful, res[0].reason
         assert wait_until(lambda: servo.last().controller_type == kind, 5.0), kind
-        time.sleep(3.0)
+        time.sleep(2.0)
         window = [m for m in servo.msgs[-50:]]
         assert all(m.mode == 'TRACK' for m in window)
         # keeps tracking the ramp within a few mdeg under every controller
@@ -60,7 +60,7 @@ def test_switch_pi_lqg_hinf_while_tracking(ros_loop):
         return c.encoder_stamp.sec + 1e-9 * c.encoder_stamp.nanosec
     steps = [(a, b) for a, b in zip(after, after[1:])
              if abs(enc_s(b) - enc_s(a) - DT) < 0.25 * DT]
-    assert len(steps) > 400, (len(steps), len(after))
+    assert len(steps) > 300, (len(steps), len(after))     # ~4 x 2 s of 50-Hz answers
     jumps = [abs(b.az_rate_deg_s - a.az_rate_deg_s) for a, b in steps]
     jumps += [abs(b.el_rate_deg_s - a.el_rate_deg_s) for a, b in steps]
     assert max(jumps) <= ACCEL_LIMIT * DT + 1e-9

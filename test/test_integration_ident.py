@@ -20,7 +20,7 @@ from ros_harness import wait_until
 
 pytestmark = pytest.mark.integration
 
-TEST_S = 120.0         # 6000 samples at 50 Hz (the spectra need >= 2048)
+TEST_S = 90.0          # 4500 samples at 50 Hz: Welch segments of 512 as at 120 s (>= 2048 needed)
 
 
 def test_white_noise_test_recorded_and_identified(ros_loop, tmp_path):

@@ -65,9 +65,12 @@ def test_operating_modes_and_real_targets(ros_loop):
                                            'initial_el_deg': 40.0})
     ros_loop.start('position_controller', {})
     ra = _ra_near_meridian_deg(-116.8895)
+    # on-target at 10 mdeg (default 2): the end of the slew below is a mode change, not a
+    # settling test, and the PI's last mdeg take tens of seconds
     ros_loop.start('trajectory_predict', {'profile': 'fixed', 'az_deg': 10.0, 'el_deg': 40.0,
                                           'ra_deg': ra, 'dec_deg': 20.0,
-                                          'target_name': 'test source'})
+                                          'target_name': 'test source',
+                                          'on_target_threshold_mdeg': 10.0})
     assert wait_until(lambda: cmds.last() is not None and cmds.last().on_target, 30.0), \
         ros_loop.log('trajectory_predict')
     client = ros_loop.node.create_client(SetMode, '/trajectory_predict/set_mode')

@@ -80,8 +80,7 @@ def test_keyhole_plan_within_limits(leo_plan):
     assert plan.required_max_rate_deg_s["az"] > 5.0      # the raw target is not trackable
     dt = 0.02
     t = np.arange(plan.t_aos_s, plan.t_los_s, dt)
-    cmd = np.array([[s.az_deg, s.el_deg, s.az_rate_deg_s, s.el_rate_deg_s, s.az_accel_deg_s2,
-                     s.el_accel_deg_s2] for s in map(plan.profile.sample, t)])
+    cmd = plan.profile.sample_array(t)       # = sample() tick by tick (test below)
     vmax = lim.plan_margin * lim.az_rate_limit_deg_s
     amax = lim.plan_margin * lim.az_accel_limit_deg_s2
     assert np.max(np.abs(cmd[:, 2:4])) <= vmax + 1e-9
@@ -96,6 +95,24 @@ def test_keyhole_plan_within_limits(leo_plan):
     err = 1000 * great_circle_deg(cmd[::50, 0], cmd[::50, 1], tgt[:, 0], tgt[:, 1])
     assert np.max(err) == pytest.approx(plan.max_error_mdeg, rel=0.02)
     assert 0 < plan.rms_error_mdeg < plan.max_error_mdeg
+
+
+def test_sample_array_equals_sample_tick_by_tick(leo_plan):
+    """The batch scenarios sample a planned track in one call; trajectory_predict calls sample()
+    each tick: both give the same command, before AOS, in and out of the keyhole plan, after
+    LOS."""
+    _, plan = leo_plan
+    p = plan.profile
+    ap = p.az_plan
+    t = np.concatenate([np.arange(p.t_aos_s - 3.0, p.t_los_s + 3.0, 0.02 * 97),
+                        [p.t_aos_s, p.t_los_s, ap.t0_s, ap.t_end_s, ap.t0_s - 1e-3,
+                         ap.t_end_s + 1e-3]])
+    one = np.array([[s.az_deg, s.el_deg, s.az_rate_deg_s, s.el_rate_deg_s, s.az_accel_deg_s2,
+                     s.el_accel_deg_s2] for s in map(p.sample, t)])
+    many = p.sample_array(t)
+    assert np.any(t < p.t_aos_s) and np.any(t > p.t_los_s)
+    assert np.any((ap.t0_s <= t) & (t <= ap.t_end_s))
+    np.testing.assert_allclose(many, one, rtol=0, atol=1e-9)
 
 
 def test_keyhole_plan_beats_rate_limited_following(leo_plan):

@@ -65,7 +65,12 @@ def _site() -> Site:
 
 
 def _commands(profile, t) -> np.ndarray:
-    """Command samples (n, 6): az, el, az_rate, el_rate, az_acc, el_acc."""
+    """Command samples (n, 6): az, el, az_rate, el_rate, az_acc, el_acc.
+
+    A planned track is sampled in one vectorized call (``PlannedTrack.sample_array``, equal to
+    its per-tick ``sample``, which trajectory_predict calls); other profiles tick by tick."""
+    if hasattr(profile, "sample_array"):
+        return profile.sample_array(np.asarray(t, dtype=float))
     out = np.empty((len(t), 6))
     for k, tk in enumerate(t):
         s = profile.sample(float(tk))

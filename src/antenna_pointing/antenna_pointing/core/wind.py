@@ -586,6 +586,7 @@ class GustGenerator:
         if r:
             raise ValueError(r)
         self._p = {k: (int(v) if k in ("model", "seed") else float(v)) for k, v in p.items()}
+        self._gains = None        # (axis torque gain, dish force gain) of the current params
         self.dt_s = float(dt_s)
         self._filters = [DavenportFilter(dt_s), DavenportFilter(dt_s)]
         self._reseed(self._p["seed"])
@@ -637,6 +638,7 @@ class GustGenerator:
             raise ValueError(r)
         for k, v in changes.items():
             self._p[k] = int(v) if k in ("model", "seed") else float(v)
+        self._gains = None
         if "seed" in changes:
             self._rng = np.random.default_rng(self._p["seed"])
 
@@ -653,11 +655,19 @@ class GustGenerator:
         self._reseed(self._p["seed"])
 
     # -- gains ----------------------------------------------------------------------------------
+    def _gain_pair(self) -> tuple[float, float]:
+        # eq 5.25-5.26 / 5.33 depend on the parameters only: computed once per change
+        if self._gains is None:
+            a, v = self.alpha, self._p["mean_speed_m_s"]
+            self._gains = (axis_torque_gain(v, a, self._p["k_T"]),
+                           dish_force_gain(v, a, self._p["k_F"]))
+        return self._gains
+
     def axis_torque_gain(self) -> float:
-        return axis_torque_gain(self._p["mean_speed_m_s"], self.alpha, self._p["k_T"])
+        return self._gain_pair()[0]
 
     def dish_force_gain(self) -> float:
-        return dish_force_gain(self._p["mean_speed_m_s"], self.alpha, self._p["k_F"])
+        return self._gain_pair()[1]
 
     # -- stepping -------------------------------------------------------------------------------
     def step(self, antenna_az_deg: float = 0.0) -> dict:

@@ -363,6 +363,33 @@ class PlannedTrack(Profile):
             return TrajectorySample(self._los.az_deg, self._los.el_deg, out_of_coverage=True)
         return self._inside(t_s)
 
+    def sample_array(self, t_s) -> np.ndarray:
+        """:meth:`sample` at many times at once, as an (n, 6) array (az, el, az_rate, el_rate,
+        az_accel, el_accel): the same arithmetic in one vectorized source evaluation, for batch
+        runs over a whole pass (a test holds it equal to :meth:`sample`)."""
+        t = np.atleast_1d(np.asarray(t_s, dtype=float))
+        out = np.zeros((len(t), 6))
+        before, after = t < self.t_aos_s, t > self.t_los_s
+        out[before, 0], out[before, 1] = self._aos.az_deg, self._aos.el_deg
+        out[after, 0], out[after, 1] = self._los.az_deg, self._los.el_deg
+        inside = ~(before | after)
+        ti = t[inside]
+        if ti.size:
+            s = self.source.evaluate(ti)
+            ref = np.interp(ti, self._t, self._az_ref)
+            cols = [s.az_deg + 360.0 * np.round((ref - s.az_deg) / 360.0), s.el_deg,
+                    s.az_rate_deg_s, s.el_rate_deg_s, s.az_accel_deg_s2, s.el_accel_deg_s2]
+            for i, (plan, _) in enumerate(((self.az_plan, "az"), (self.el_plan, "el"))):
+                if plan is not None:
+                    m = (plan.t0_s <= ti) & (ti <= plan.t_end_s)
+                    if m.any():
+                        x, v, a = plan.at_array(ti[m])
+                        for j, val in zip((i, 2 + i, 4 + i), (x, v, a)):
+                            cols[j] = np.array(cols[j], dtype=float)
+                            cols[j][m] = val
+            out[inside] = np.column_stack(cols)
+        return out
+
     def target_sample(self, t_s: float) -> TrajectorySample:
         """The exact source on the chosen branch (no keyhole plan), for error evaluation."""
         s = self.source.sample(t_s)
