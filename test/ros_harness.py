@@ -89,12 +89,13 @@ class RosLoop:
         # wait set at every turn (with the EventsExecutor a parameter answer was once lost)
         self.executor = SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)
+        self._stop_spin = threading.Event()
         self._spin = threading.Thread(target=self._spin_forever, daemon=True)
         self._spin.start()
 
     def _spin_forever(self):
         try:
-            while self.ctx.ok():
+            while not self._stop_spin.is_set() and self.ctx.ok():
                 self.executor.spin_once(timeout_sec=0.05)
         except Exception:  # context shut down under us
             pass
@@ -155,6 +156,11 @@ class RosLoop:
                 proc.kill()
                 proc.wait(5)
         codes = {name: proc.returncode for name, proc in procs.items()}
+        # the spin thread ends its turn first: an executor shut down (and a context torn down)
+        # under a spin in progress ended standalone scripts with "terminate called without an
+        # active exception"
+        self._stop_spin.set()
+        self._spin.join(2.0)
         self.executor.shutdown()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.ctx)

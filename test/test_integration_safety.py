@@ -50,6 +50,32 @@ def test_soft_limits_stale_wind_and_refusals(ros_loop):
     st = controller_status(diags)
     assert st.level == DiagnosticStatus.WARN
     assert {kv.key: kv.value for kv in st.values}['soft_limit_clamped'] == 'az'
+    # the plant's final limit switch backs up a wrong soft limit: a switch at 269.9 and the
+    # controller's limit opened to 270.5 (the slew target 270 is past the switch): the plant
+    # brakes the antenna at the switch and says so; a command out of it drives it back out
+    res = ros_loop.set_params('velocity_loop_plant', {'az_final_limit_max_deg': 269.9})
+    assert res[0].successful, res[0].reason
+    res = ros_loop.set_params('velocity_loop_plant', {'az_final_limit_min_deg': 300.0})
+    assert not res[0].successful and 'must be below' in res[0].reason, res[0].reason
+    t_open = time.monotonic()
+    res = ros_loop.set_params('position_controller', {'az_max_deg': 270.5})
+    assert res[0].successful, res[0].reason
+    assert wait_until(lambda: enc.last().az_final_limit == 1, 10.0), enc.last()
+    plant_status = lambda: node_status(diags, 'velocity_loop_plant')   # noqa: E731
+    assert wait_until(lambda: plant_status() is not None
+                      and plant_status().level == DiagnosticStatus.ERROR
+                      and 'final limit switch (az+)' in plant_status().message, 3.0), \
+        plant_status()
+    time.sleep(1.0)
+    w = enc.since(t_open)
+    top = max(m.az_deg for m in w)
+    v = max(m.az_rate_deg_s for m in w)              # the rate it reached the switch with
+    # stopped within the braking distance at 0.4 deg/s^2 (+ one tick to see the switch)
+    assert 269.9 <= top < 269.9 + v * v / 0.8 + v * 0.02 + 2e-3, (top, v)
+    res = ros_loop.set_params('position_controller', {'az_max_deg': 269.8})
+    assert res[0].successful, res[0].reason
+    assert wait_until(lambda: enc.last().az_final_limit == 0
+                      and abs(enc.last().az_deg - 269.8) < 2e-3, 20.0), enc.last()
     # stale wind data: WARN (and no stow release on them, core test_safety_limits)
     pub = ros_loop.publisher(WindDisturbance, '/wind_disturbance')
     for _ in range(20):

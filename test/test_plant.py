@@ -56,7 +56,8 @@ def naive_axis(plant, i, cmds_per_tick, n_per_tick, rl, al, torque=0.0, dish=0.0
 
 @pytest.mark.parametrize("model", ["dsn34m", "rigid"])
 def test_closed_form_multistep_equals_sample_by_sample(model):
-    p = VelocityLoopPlant(PlantConfig(model=model), 0.0, 40.0)
+    # the torque drives the rigid axis thousands of degrees: no final limit switches here
+    p = VelocityLoopPlant(PlantConfig(model=model, final_limits_enabled=False), 0.0, 40.0)
     rng = np.random.default_rng(3)
     cmds = np.concatenate([rng.uniform(-1.5, 1.5, 40), np.full(40, 0.3), np.zeros(40)])
     ref, u_ref = naive_axis(p, 1, cmds, 20, 0.8, 0.4, torque=500.0, dish=300.0)

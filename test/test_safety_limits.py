@@ -121,6 +121,93 @@ def test_type_switch_keeps_the_soft_limits():
         (-10.0, 10.0, 0.5, 0.1)
 
 
+# -- the plant's final limit switches ------------------------------------------------------------
+def test_final_limit_switch_brakes_into_the_limit_and_lets_out():
+    """A full-rate command into the AZ upper switch (271 deg): the drive brakes at the
+    acceleration limit once the axis reaches it (0.8 deg/s -> 0.8 deg of stopping distance at
+    0.4 deg/s^2), a command out of it passes and clears the switch; EL the same at its lower
+    switch."""
+    plant = VelocityLoopPlant(PlantConfig(), az_deg=270.0, el_deg=0.0)
+    s = plant.step(0.0, 0.0, 0.0)
+    assert (s.az_final_limit, s.el_final_limit) == (0, 0)
+    top, bottom, tripped_at = -1e9, 1e9, None
+    for k in range(int(20.0 / DT)):
+        s = plant.step(0.8, -0.8, DT)
+        top, bottom = max(top, s.az_deg), min(bottom, s.el_deg)
+        if s.az_final_limit and tripped_at is None:
+            tripped_at = k
+    assert s.az_final_limit == 1 and s.el_final_limit == -1
+    assert 271.0 < top < 271.0 + 0.8 ** 2 / (2 * 0.4) + 0.05, top     # stopped by the brake
+    assert -1.0 - 0.8 ** 2 / (2 * 0.4) - 0.05 < bottom < -1.0, bottom
+    assert abs(s.az_rate_deg_s) < 1e-3 and plant.applied_rate_cmd_deg_s() == (0.0, 0.0)
+    # still commanded into it: nothing moves; out of it: the drive follows and the switch clears
+    for _ in range(int(5.0 / DT)):
+        s = plant.step(0.8, -0.8, DT)
+    assert s.az_deg <= top + 1e-3 and s.el_deg >= bottom - 1e-3
+    for _ in range(int(10.0 / DT)):
+        s = plant.step(-0.2, 0.2, DT)
+    assert s.az_final_limit == 0 and s.az_deg < 271.0
+    assert s.el_final_limit == 0 and s.el_deg > -1.0
+
+
+def test_final_limit_switch_stops_a_controller_with_wrong_soft_limits():
+    """The backup the switch is for: a position controller whose soft limits were set past the
+    cable wrap (az_max_deg 300) slews to 290; the plant stops the antenna within the braking
+    distance of its 271-deg switch (0.81 deg past it), and the next command inside the wrap
+    brings it back."""
+    v = dict(node_values(), controller_type='pi')
+    bank = ControllerBank(DT, v, lambda a: design_model_builtin('dsn34m', a, DT))
+    plant = VelocityLoopPlant(PlantConfig(), az_deg=265.0, el_deg=45.0)
+    s = plant.step(0.0, 0.0, 0.0)
+    bank.reset(s.az_deg, s.el_deg)
+    bank.set_position_limits('az', -300.0, 300.0, 0.5)
+    top = -1e9
+    for _ in range(int(40.0 / DT)):
+        bank.set_final_limits(s.az_final_limit, s.el_final_limit)   # as position_controller
+        u_az, u_el, _ = bank.step(290.0, 45.0, 0.0, 0.0, s.az_deg, s.el_deg)
+        s = plant.step(u_az, u_el, DT)
+        top = max(top, s.az_deg)
+    # the PI arrives at the full 0.8 deg/s: 0.8 deg to stop at 0.4 deg/s^2, detected within a tick
+    assert s.az_final_limit == 1 and 271.0 <= top < 271.0 + 0.8 ** 2 / 0.8 + 0.8 * DT + 0.01, top
+    # the controller commands nothing into the switch: a clamp its anti-windup sees
+    assert u_az == 0.0 and bank.axes['az'].limiter.position_limited
+    # back inside the wrap: the PI first unwinds the integral it built against the 19-deg error
+    # (at its anti-windup equilibrium; ~20 s), then settles (a fresh 6.8-deg slew: ~10 s)
+    for _ in range(int(80.0 / DT)):
+        bank.set_final_limits(s.az_final_limit, s.el_final_limit)
+        u_az, u_el, _ = bank.step(265.0, 45.0, 0.0, 0.0, s.az_deg, s.el_deg)
+        s = plant.step(u_az, u_el, DT)
+    assert s.az_final_limit == 0 and abs(s.az_deg - 265.0) < 2e-3, s.az_deg
+
+
+def test_limiter_blocked_by_a_final_limit_switch():
+    lim = RateAccelLimiter(0.8, 0.4, DT)
+    for side in (1, -1):
+        lim.blocked = side
+        lim.reset(0.0)
+        assert lim.step(5.0 * side)[0] == 0.0 and lim.position_limited     # into it: nothing
+        assert lim.step(-5.0 * side)[0] == pytest.approx(-0.008 * side)     # out of it: passes
+    lim.blocked = 0
+    lim.reset(0.0)
+    assert lim.step(5.0)[0] == pytest.approx(0.008) and not lim.position_limited
+
+
+def test_final_limits_off_and_bad_values_refused():
+    plant = VelocityLoopPlant(PlantConfig(final_limits_enabled=False), az_deg=270.9)
+    for _ in range(int(3.0 / DT)):
+        s = plant.step(0.5, 0.0, DT)
+    assert s.az_deg > 271.5 and s.az_final_limit == 0          # no switch: drives on
+    plant.set_params(final_limits_enabled=True)
+    assert plant.step(0.5, 0.0, DT).az_final_limit == 1
+    for bad, word in (({'az_final_limit_min_deg': 280.0}, 'must be below'),
+                      ({'el_final_limit_max_deg': math.nan}, 'finite'),
+                      ({'final_limits_enabled': 1}, 'bool')):
+        reason = plant.validate(bad)
+        assert reason and word in reason, (bad, reason)
+    with pytest.raises(ValueError, match='must be below'):
+        VelocityLoopPlant(PlantConfig(el_final_limit_min_deg=91.0))
+
+
 # -- stability guard ----------------------------------------------------------------------------
 def test_loop_radius_gives_the_critical_gain_of_fig_7_7():
     """The PI loop around the 13-state design model: kp 0.6 stable, kp 1.6 unstable (Fig. 7.7),

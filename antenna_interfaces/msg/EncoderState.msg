@@ -12,3 +12,5 @@ bool az_rate_limited        # drive limiters active during the last tick (Fig. 3
 bool el_rate_limited
 bool az_accel_limited
 bool el_accel_limited
+int8 az_final_limit         # at/past a final limit switch: +1 upper, -1 lower, 0 none (commands
+int8 el_final_limit         #   further into it are braked; commands out of it pass)

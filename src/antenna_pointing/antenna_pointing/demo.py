@@ -255,7 +255,8 @@ def main(argv=None) -> int:
             print(f'(not recording: {exc})')
     ex = make_executor()
     ex.add_node(node)
-    spin = threading.Thread(target=spin_until, args=(ex,), daemon=True)
+    spin_stop = threading.Event()
+    spin = threading.Thread(target=spin_until, args=(ex, spin_stop.is_set), daemon=True)
     spin.start()
 
     extra = demo_overrides(args.out, args.lockstep, not args.normal_scheduling,
@@ -304,6 +305,8 @@ def main(argv=None) -> int:
     finally:
         codes = stop_nodes(procs)
         rec_counts = recorder.close() if recorder is not None else None
+        spin_stop.set()                # the spin thread ends its turn before the executor goes
+        spin.join(2.0)
         ex.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()

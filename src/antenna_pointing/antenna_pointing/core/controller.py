@@ -131,6 +131,10 @@ class RateAccelLimiter:
         self.reaction_s = 0.1
         self._pos_active = False        # finite limits and braking on (set_position_limits)
         self.position_limited = False   # the soft-limit envelope clamped the last output
+        #: the drive's final limit switch in this direction (+1 upper, -1 lower, 0 none, from
+        #: the plant's encoder message): no rate into it, a clamp anti-windup sees like the
+        #: soft limits' (the integrators do not wind up while the plant brakes the axis)
+        self.blocked = 0
 
     def validate(self, changes: dict) -> str | None:
         """Return None if ``changes`` are acceptable, else a reason string."""
@@ -212,6 +216,10 @@ class RateAccelLimiter:
                 down = -self._envelope(y_deg - self.pos_min_deg)
                 if down > vmin:
                     vmin = down
+        if self.blocked > 0 and vmax > 0.0:
+            vmax = 0.0
+        elif self.blocked < 0 and vmin < 0.0:
+            vmin = 0.0
         v = uo_deg_s
         rate_limited = False
         if v > vmax:

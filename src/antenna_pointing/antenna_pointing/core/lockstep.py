@@ -74,6 +74,7 @@ def reference_run(n_ticks: int, dt_s: float, plant, bank, profile,
         r_el = min(max(c.el_deg, el_min), el_max)
         v_az = c.az_rate_deg_s if r_az == c.az_deg else 0.0
         v_el = c.el_rate_deg_s if r_el == c.el_deg else 0.0
+        bank.set_final_limits(s.az_final_limit, s.el_final_limit)     # as position_controller
         u_az, u_el, (sa, se) = bank.step(r_az, r_el, v_az, v_el, s.az_deg, s.el_deg)
         rec["t_s"][k] = k * dt_s
         rec["servo_error_az_mdeg"][k] = 1000.0 * (sa.command_deg - sa.encoder_deg)

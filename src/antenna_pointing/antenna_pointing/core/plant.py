@@ -97,6 +97,22 @@ class PlantConfig:
     dither_enabled: bool = False
     dither_amplitude_deg_s: float = 0.18
     dither_frequency_hz: float = 30.0
+    # Final limit switches (the drive's hardware limits, beyond the position controller's soft
+    # limits): with the axis at or past one, a command further into it is braked to zero rate
+    # (through the acceleration limiter) and only a command out of it passes (driving out of
+    # the limit); PlantSample.az_final_limit / el_final_limit say where. Defaults: 1 deg past
+    # the soft limits (AZ +-270, EL 0-90), more than the 0.8 deg a 0.8-deg/s slew needs to stop
+    # at 0.4 deg/s^2.  With velocity_loop=False the braked command is the drive's (zero torque).
+    final_limits_enabled: bool = True
+    az_final_limit_min_deg: float = -271.0
+    az_final_limit_max_deg: float = 271.0
+    el_final_limit_min_deg: float = -1.0
+    el_final_limit_max_deg: float = 91.0
+
+
+#: the final-limit fields of PlantConfig per axis (min, max)
+FINAL_LIMIT_FIELDS = (("az_final_limit_min_deg", "az_final_limit_max_deg"),
+                      ("el_final_limit_min_deg", "el_final_limit_max_deg"))
 
 
 @dataclass(frozen=True)
@@ -114,6 +130,9 @@ class PlantSample:
     el_rate_limited: bool
     az_accel_limited: bool
     el_accel_limited: bool
+    #: the axis is at or past a final limit switch: +1 the upper, -1 the lower, 0 none
+    az_final_limit: int = 0
+    el_final_limit: int = 0
 
 
 _CONFIG_FIELDS = {f.name for f in fields(PlantConfig)}
@@ -152,9 +171,17 @@ def validate_config(cfg: PlantConfig) -> str | None:
         return ("velocity_controller 'lqg' is the LQG velocity loop of the 'lmt50m' model "
                 f"(Ch. 8.5.5); model {cfg.model!r} has its PI velocity loop only (set "
                 "velocity_controller to 'pi' first)")
-    for name in ("limits_enabled", "az_elevation_dependent", "velocity_loop"):
+    for name in ("limits_enabled", "az_elevation_dependent", "velocity_loop",
+                 "final_limits_enabled"):
         if not isinstance(getattr(cfg, name), (bool, np.bool_)):
             return f"{name} must be a bool (got {getattr(cfg, name)!r})"
+    for lo_name, hi_name in FINAL_LIMIT_FIELDS:
+        lo, hi = getattr(cfg, lo_name), getattr(cfg, hi_name)
+        for name, v in ((lo_name, lo), (hi_name, hi)):
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                return f"{name} must be a finite number (got {v!r})"
+        if lo >= hi:
+            return f"{lo_name} ({lo:g}) must be below {hi_name} ({hi:g})"
     return _validate_drive(cfg)
 
 
@@ -527,6 +554,10 @@ class VelocityLoopPlant:
             raise ValueError(f"rate commands must be finite (got {cmds})")
         if brake:
             cmds = [0.0, 0.0]
+        for i in range(2):      # a final limit switch brakes a command further into it
+            side = self._final_limit(i)
+            if side * cmds[i] > 0.0:
+                cmds[i] = 0.0
         tq = [0.0, 0.0]
         vd = [0.0, 0.0]
         dm = [0.0, 0.0]
@@ -553,7 +584,22 @@ class VelocityLoopPlant:
             az_rate_deg_s=float(y[0][1]), el_rate_deg_s=float(y[1][1]),
             beam_az_deg=float(y[0][2]), beam_el_deg=float(y[1][2]),
             az_rate_limited=flags[0][0], el_rate_limited=flags[1][0],
-            az_accel_limited=flags[0][1], el_accel_limited=flags[1][1])
+            az_accel_limited=flags[0][1], el_accel_limited=flags[1][1],
+            az_final_limit=self._final_limit(0), el_final_limit=self._final_limit(1))
+
+    def _final_limit(self, i: int) -> int:
+        """+1 / -1 when axis ``i``'s true angle is at or past its upper / lower final limit
+        switch (PlantConfig final_limits_*), else 0."""
+        c = self._cfg
+        if not c.final_limits_enabled:
+            return 0
+        lo_name, hi_name = FINAL_LIMIT_FIELDS[i]
+        x = float(self._true_out(i)[0])
+        if x >= getattr(c, hi_name):
+            return 1
+        if x <= getattr(c, lo_name):
+            return -1
+        return 0
 
     def _encoder(self, angle_deg: float) -> float:
         c = self._cfg

@@ -93,7 +93,10 @@ def simulate_track_pass(track: TrackModel, table: TlcTable | None, profile=None,
     profile = profile or Fig13_12Track()
     ctl_kw = dict(SERVICE_PI) if controller is None else dict(controller)
     c0 = profile.sample(0.0)
-    plant = VelocityLoopPlant(plant_config or PlantConfig(), az_deg=c0.az_deg, el_deg=c0.el_deg)
+    # Fig. 13.12's track runs AZ 140 -> 280 deg, past the 271-deg final limit switch of the
+    # plant's default cable wrap (AZ +-270): the switches are off here (no wrap modelled)
+    plant = VelocityLoopPlant(plant_config or PlantConfig(final_limits_enabled=False),
+                              az_deg=c0.az_deg, el_deg=c0.el_deg)
     s = track.apply_to_sample(plant.step(0.0, 0.0, 0.0))
     ctl = PositionController(dt_s, az0_deg=s.az_deg, el0_deg=s.el_deg, **ctl_kw)
     n = int(round(profile.duration_s / dt_s))

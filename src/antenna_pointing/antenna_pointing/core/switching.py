@@ -451,6 +451,14 @@ class ControllerBank:
                 c.x_hat = np.zeros_like(c.x_hat)
                 c.x_hat[0] = y
 
+    def set_final_limits(self, az_side: int, el_side: int) -> None:
+        """The plant's final limit switch states from the encoder message (+1 upper, -1 lower,
+        0 none): the active controllers' limiters command nothing further into a switch, so
+        that anti-windup holds the integrators while the plant brakes the axis (set each tick;
+        a controller a type switch builds gets them at the next)."""
+        self.axes['az'].limiter.blocked = int(az_side)
+        self.axes['el'].limiter.blocked = int(el_side)
+
     def step(self, r_az, r_el, v_az, v_el, y_az, y_el):
         u_az, s_az = self.axes['az'].step(r_az, v_az, y_az)
         u_el, s_el = self.axes['el'].step(r_el, v_el, y_el)

@@ -594,6 +594,9 @@ class PositionControllerNode(Node):
             v_el = 0.0
         self.clamped_axes = tuple(a for a, c, r in (('az', r_az_c, r_az), ('el', r_el_c, r_el))
                                   if c != r)
+        # the plant's final limit switches: nothing commanded further into one (anti-windup)
+        self.bank.set_final_limits(getattr(msg, 'az_final_limit', 0),
+                                   getattr(msg, 'el_final_limit', 0))
         u_az, u_el, (s_az, s_el) = self.bank.step(r_az_c, r_el_c, v_az, v_el,
                                                   msg.az_deg, msg.el_deg)
         out = VelocityCommand()

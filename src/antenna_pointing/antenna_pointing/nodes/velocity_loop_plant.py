@@ -4,6 +4,10 @@ Thin adapter over `core.plant.VelocityLoopPlant`: a timer at the servo rate adva
 servo period (integrating at the internal rate, default 1 kHz) with the latest velocity command and
 publishes the encoder. If velocity commands stop for longer than `command_timeout_s`, the drives
 brake to zero rate (through the acceleration limiter) and the node says so on /diagnostics.
+Final limit switches (`final_limits_enabled`, `az_final_limit_*_deg`, `el_final_limit_*_deg`, 1 deg
+past the controller's soft limits by default): an axis at or past one is braked against commands
+further into it and driven out by commands out of it; /encoder `az_final_limit`/`el_final_limit`
+(+1 upper, -1 lower) and an ERROR on /diagnostics say so.
 
 Topics
   sub /velocity_command   antenna_interfaces/VelocityCommand  deg/s
@@ -93,6 +97,17 @@ PARAMS = [
     ParamSpec('accel_limit_deg_s2', 0.4, 'Drive acceleration limit (34-m: 0.4 deg/s^2).',
               min=1e-6, max=50.0),
     ParamSpec('limits_enabled', True, 'Apply the drive rate and acceleration limits (Fig. 3.7).'),
+    ParamSpec('final_limits_enabled', True, 'Final limit switches: with an axis at or past one, '
+              'a command further into it is braked to zero rate, a command out of it passes '
+              '(/encoder az_final_limit, el_final_limit; ERROR on /diagnostics).'),
+    ParamSpec('az_final_limit_min_deg', -271.0, 'Azimuth lower final limit switch, deg (1 deg '
+              'past the controller\'s -270 soft limit).', min=-720.0, max=720.0),
+    ParamSpec('az_final_limit_max_deg', 271.0, 'Azimuth upper final limit switch, deg.',
+              min=-720.0, max=720.0),
+    ParamSpec('el_final_limit_min_deg', -1.0, 'Elevation lower final limit switch, deg.',
+              min=-90.0, max=180.0),
+    ParamSpec('el_final_limit_max_deg', 91.0, 'Elevation upper final limit switch, deg.',
+              min=-90.0, max=180.0),
     ParamSpec('encoder_resolution_deg', 0.0, 'Encoder quantization step (0 = none).',
               min=0.0, max=1.0),
     ParamSpec('encoder_noise_deg', 0.0, 'Encoder noise, 1 sigma.', min=0.0, max=1.0),
@@ -192,7 +207,10 @@ LOCKSTEP_PARAMS = [
               max=60.0),
 ]
 PLANT_KEYS = ('model', 'velocity_loop', 'velocity_controller', 'rate_limit_deg_s',
-              'accel_limit_deg_s2', 'limits_enabled', 'encoder_resolution_deg', 'encoder_noise_deg', 'seed', 'rigid_inertia', 'rigid_ko') + DRIVE_KEYS
+              'accel_limit_deg_s2', 'limits_enabled', 'encoder_resolution_deg',
+              'encoder_noise_deg', 'seed', 'rigid_inertia', 'rigid_ko', 'final_limits_enabled',
+              'az_final_limit_min_deg', 'az_final_limit_max_deg', 'el_final_limit_min_deg',
+              'el_final_limit_max_deg') + DRIVE_KEYS
 
 
 def plant_config(values: dict) -> PlantConfig:
@@ -226,6 +244,8 @@ class VelocityLoopPlantNode(Node):
         self.last_cmd_time = None     # monotonic-ish node clock seconds of the last command
         self.braking = True           # no command yet: brakes on
         self.brake_events = 0
+        self.final_limits = (0, 0)          # (az, el) final limit switch states (+1 / -1 / 0)
+        self.final_limit_trips = 0
         self.tick = 0
         self.latency = LatencyStats()       # encoder published -> its velocity command here
         self.jitter = LatencyStats()        # |tick interval - dt|
@@ -489,6 +509,9 @@ class VelocityLoopPlantNode(Node):
         msg.braking = self.braking
         msg.az_rate_limited, msg.el_rate_limited = s.az_rate_limited, s.el_rate_limited
         msg.az_accel_limited, msg.el_accel_limited = s.az_accel_limited, s.el_accel_limited
+        msg.az_final_limit, msg.el_final_limit = s.az_final_limit, s.el_final_limit
+        if (s.az_final_limit, s.el_final_limit) != self.final_limits:
+            self._final_limit_changed(s)
         self.pub_enc.publish(msg)
         self._publish_drive_state(msg.header)
         js = JointState()
@@ -497,6 +520,22 @@ class VelocityLoopPlantNode(Node):
         js.position = [math.radians(s.az_deg), math.radians(s.el_deg)]
         js.velocity = [math.radians(s.az_rate_deg_s), math.radians(s.el_rate_deg_s)]
         self.pub_js.publish(js)
+
+    def _final_limit_changed(self, s) -> None:
+        new = (s.az_final_limit, s.el_final_limit)
+        for ax, old_side, side in zip(('az', 'el'), self.final_limits, new):
+            if side and side != old_side:
+                self.final_limit_trips += 1
+                self.get_logger().error(
+                    f'{ax} at its {"upper" if side > 0 else "lower"} final limit switch '
+                    f'({getattr(s, ax + "_deg"):.4f} deg): commands further into it braked')
+            elif old_side and not side:
+                self.get_logger().info(f'{ax} out of its final limit switch')
+        self.final_limits = new
+
+    def _final_limit_text(self) -> str:
+        return ', '.join(f'{ax}{"+" if side > 0 else "-"}'
+                         for ax, side in zip(('az', 'el'), self.final_limits) if side)
 
     def _publish_drive_state(self, header) -> None:
         """Per-motor currents/torques of the nonlinear drive axes (Ch. 11.3) on /drive_state."""
@@ -535,6 +574,7 @@ class VelocityLoopPlantNode(Node):
             st.values.update({k.replace('latency', 'tick_round_trip'): v
                               for k, v in self.latency.summary().items()})
             self._backlash_diagnostics(st)
+            self._final_limit_diagnostics(st)
             publish_diagnostics(self, self.pub_diag, NODE_NAME, st, self.guard, self.params)
             return
         if self.braking:
@@ -551,7 +591,18 @@ class VelocityLoopPlantNode(Node):
         st.values['commands_taken_at_tick'] = self.taken_at_tick
         st.values['statistics_ticks'] = self.tick - self.stats_tick0
         self._backlash_diagnostics(st)
+        self._final_limit_diagnostics(st)
         publish_diagnostics(self, self.pub_diag, NODE_NAME, st, self.guard, self.params)
+
+    def _final_limit_diagnostics(self, st: DiagnosticState) -> None:
+        """An axis in a final limit switch is an ERROR: the position controller's soft limits
+        should have stopped it (a wrong soft limit, a failed controller)."""
+        st.values['final_limit'] = self._final_limit_text() or 'none'
+        st.values['final_limit_trips'] = self.final_limit_trips
+        if any(self.final_limits):
+            st.level = DiagnosticStatus.ERROR
+            st.message = (f'final limit switch ({self._final_limit_text()}): commands further '
+                          'into it braked; ' + st.message)
 
     def _backlash_diagnostics(self, st: DiagnosticState) -> None:
         """With backlash on: Ch. 11.3.1's rule "the torque bias should be greater than 2kb"
