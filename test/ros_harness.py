@@ -112,6 +112,13 @@ class RosLoop:
             # where SCHED_FIFO is refused the node says so and runs normally. Lock-step loops
             # run flat out and stay at normal priority (they would starve the rest).
             params['realtime_priority'] = STATION_PRIORITY
+        if (node == 'position_controller' and not params_file
+                and 'design_worker_at_start' not in params
+                and params.get('controller_type', 'pi') in ('pi', 'pid')):
+            # a PI/PID loop starts its design worker at the first design (a test that switches
+            # to lqg/hinf at runtime and times it asks for the warm worker): the worker's start,
+            # ~3 CPU-seconds per controller, was a tenth of the integration suite's CPU
+            params['design_worker_at_start'] = False
         cmd = [sys.executable, '-m', f'antenna_pointing.nodes.{node}', '--ros-args']
         if params_file:
             cmd += ['--params-file', str(params_file)]

@@ -19,7 +19,7 @@ def test_switch_pi_lqg_hinf_while_tracking(ros_loop):
     cmds = ros_loop.subscribe(VelocityCommand, '/velocity_command')
     ros_loop.start('velocity_loop_plant', {'model': 'dsn34m'})
     ros_loop.start('position_controller', {'kp': 0.6, 'ki': 0.06, 'feedforward': True,
-                                           'cpp': True})
+                                           'cpp': True, 'design_worker_at_start': True})
     ros_loop.start('trajectory_predict', {'profile': 'ramp', 'ramp_az_rate_deg_s': 0.02,
                                           'ramp_el_rate_deg_s': 0.01})
     assert wait_until(lambda: servo.last() is not None and servo.last().mode == 'TRACK', 30.0), \

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from sgp4.api import Satrec
 
+from antenna_pointing.core.wrap import great_circle_deg
 from antenna_pointing.core.targets import (DSS14, CelestialSource, FixedSource, PredictsSource,
                                            SampledSource, Site, TleSource, check_tle,
                                            epoch_to_jd, format_tle, make_source,
@@ -131,6 +132,30 @@ def test_celestial_equals_atco13(site):
         assert abs(((s.az_deg - math.degrees(aob) + 180) % 360 - 180)
                    * math.cos(math.radians(el))) < MDEG
         assert abs(s.el_deg - el) < MDEG
+
+
+def test_celestial_split_astrometry_equals_atco13_over_an_hour(site):
+    """The per-2-s eraApco13 context (then aper13 / atciq / atioq per time) against
+    erfa.atco13 at every time of an hour's 0.5-s grid: within 2e-5 mdeg; a
+    sample and a batch evaluation give the same numbers."""
+    src = CelestialSource(187.70593, 12.39112, site, "2024-03-20T06:00:00Z",
+                          pm_ra_cosdec_mas_yr=50.0, pm_dec_mas_yr=-30.0, parallax_mas=10.0,
+                          radial_velocity_km_s=20.0)
+    t = np.arange(0.0, 3600.0, 0.5)
+    az, el = src.position(t)
+    j1, j2 = epoch_to_jd("2024-03-20T06:00:00Z")
+    aob, zob, *_ = erfa.atco13(
+        math.radians(187.70593), math.radians(12.39112),
+        50.0 / math.cos(math.radians(12.39112)) * math.pi / 648e6, -30.0 * math.pi / 648e6,
+        0.010, 20.0, j1, j2 + t / 86400, 0.0, site.lon_rad, site.lat_rad, site.height_m,
+        0.0, 0.0, site.effective_pressure_hpa, 10.0, 0.5, 35700.0)
+    err = 1000 * great_circle_deg(az, el, np.degrees(aob), 90 - np.degrees(zob))
+    assert np.max(err) < 2e-5, np.max(err)
+    for tk in (0.0, 9.99, 10.0, 1234.5):
+        one = src.sample(tk)
+        many = src.evaluate(np.array([tk - 7.0, tk, tk + 3.0])).sample(1)
+        assert (one.az_deg, one.el_deg) == (many.az_deg, many.el_deg)
+        assert one.az_rate_deg_s == pytest.approx(many.az_rate_deg_s, rel=1e-12)
 
 
 def test_celestial_rates_equal_finite_differences_and_tabulation(site):

@@ -42,9 +42,11 @@ Sources
         dec, mu_delta in mas/yr, as in Hipparcos/Gaia), parallax, radial velocity ->
         ``erfa.atco13`` observed az/zenith distance with the site's UT1-UTC, polar motion,
         pressure, temperature, humidity and wavelength (refraction; radio if > 100 um).  Rates
-        and accelerations: 5-point central differences of exact ``atco13`` positions at
-        h = 1 s (truncation ~ h^4 f^(5), negligible for sidereal motion).  ``atco13`` costs ~70 us;
-        one sample (5 evaluations) ~0.4 ms, fine at 50 Hz.  For batch runs use :func:`tabulate`.
+        and accelerations: 5-point central differences of these positions at h = 1 s
+        (truncation ~ h^4 f^(5), negligible for sidereal motion).  The positions are atco13's in
+        ERFA's split form (``apco13`` per 2 s, then ``aper13``/``atciq``/``atioq`` per time;
+        within 5e-6 mdeg of ``atco13``), so that a plan over an hour's window takes 0.2 s, not
+        2 s.  For batch runs use :func:`tabulate`.
     :class:`FixedSource`
         constant az/el (zero rate).
     :class:`PredictsSource`
@@ -359,11 +361,15 @@ class SkySource(Profile):
     def _azel_rad(self, t_s: np.ndarray):  # pragma: no cover - abstract
         raise NotImplementedError
 
+    def _stencil_azel_rad(self, t: np.ndarray, offs: np.ndarray):
+        """Positions at ``t[i] + offs[j]`` (raveled row by row) for the difference stencils."""
+        return self._azel_rad((t[:, None] + offs[None, :]).ravel())
+
     def evaluate(self, t_s) -> AzElState:
         t = np.atleast_1d(np.asarray(t_s, dtype=float))
         h = self._H_S
         offs = np.array([-2.0, -1.0, 0.0, 1.0, 2.0]) * h
-        az, el = self._azel_rad((t[:, None] + offs[None, :]).ravel())
+        az, el = self._stencil_azel_rad(t, offs)
         az = np.degrees(az).reshape(-1, 5)
         el = np.degrees(el).reshape(-1, 5)
         az_c = az[:, 2] % 360.0
@@ -604,15 +610,57 @@ class CelestialSource(SkySource):
         self._pr = (self.pm_ra_cosdec_mas_yr * _MAS2RAD / cd) if cd > 0 else 0.0
         self._pd = self.pm_dec_mas_yr * _MAS2RAD
 
-    def _azel_rad(self, t):
+    #: the star-independent astrometry is held over chunks of this many seconds (below)
+    ASTROM_CHUNK_S = 2.0
+
+    def _astrom(self, chunks: np.ndarray) -> dict:
+        """``erfa.apco13`` contexts at the starts of ``chunks`` (t = k ASTROM_CHUNK_S), computed
+        in one vectorized call for those not cached yet."""
+        if not hasattr(self, "_astrom_cache"):
+            self._astrom_cache = {}
+        cache = self._astrom_cache
+        new = [int(k) for k in chunks if int(k) not in cache]
+        if new:
+            s = self.site
+            j1, j2 = self.jd(np.asarray(new, dtype=float) * self.ASTROM_CHUNK_S)
+            ast, _eo = erfa.apco13(
+                j1, j2, s.dut1_s, s.lon_rad, s.lat_rad, s.height_m,
+                s.xp_arcsec * _ARCSEC2RAD, s.yp_arcsec * _ARCSEC2RAD, s.effective_pressure_hpa,
+                s.temperature_c, s.relative_humidity, s.wavelength_um)
+            if len(cache) + len(new) > 20000:
+                cache.clear()
+            cache.update(zip(new, np.atleast_1d(ast)))
+        return cache
+
+    def _stencil_azel_rad(self, t, offs):
+        # every point of a sample's stencil in the context of the sample's own chunk: the
+        # differences see no step between two chunks' contexts (1e-8 deg would be 3e-8 deg/s^2
+        # in the 1-s acceleration stencil)
+        anchor = np.repeat(np.floor(t / self.ASTROM_CHUNK_S), len(offs))
+        return self._azel_rad((t[:, None] + offs[None, :]).ravel(), anchor)
+
+    def _azel_rad(self, t, chunk=None):
+        """Observed az and el: ERFA's own split of ``eraAtco13`` -- ``eraApco13`` (precession-
+        nutation, aberration, refraction constants) once per ASTROM_CHUNK_S of time, anchored on
+        the epoch so that a sample and a batch evaluation give the same numbers (``chunk``: the
+        chunk of each time, default its own), then per time
+        ``eraAper13`` (the Earth rotation angle), ``eraAtciq`` and ``eraAtioq``.  Held over 2 s,
+        the context (its observer velocity, with the diurnal part) differs from atco13's by
+        at most 5e-6 mdeg (a test holds it to atco13), and the steps between chunks (2e-8 deg)
+        are far below any encoder; an hour's planning grid costs 0.2 s instead of 2 s."""
         s = self.site
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        chunk = np.asarray(np.floor(t / self.ASTROM_CHUNK_S) if chunk is None else chunk,
+                           dtype=np.int64)
+        uniq, inv = np.unique(chunk, return_inverse=True)
+        cache = self._astrom(uniq)
+        ast = np.array([cache[int(k)] for k in uniq])[inv]
         j1, j2 = self.jd(t)
-        aob, zob, *_ = erfa.atco13(
-            self.ra_deg * _D2R, self.dec_deg * _D2R, self._pr, self._pd,
-            self.parallax_mas * 1e-3, self.radial_velocity_km_s, j1, j2, s.dut1_s, s.lon_rad,
-            s.lat_rad, s.height_m, s.xp_arcsec * _ARCSEC2RAD, s.yp_arcsec * _ARCSEC2RAD,
-            s.effective_pressure_hpa, s.temperature_c, s.relative_humidity, s.wavelength_um)
-        return np.asarray(aob), math.pi / 2 - np.asarray(zob)
+        ast = erfa.aper13(j1, j2 + s.dut1_s / _DAY_S, ast)
+        ri, di = erfa.atciq(self.ra_deg * _D2R, self.dec_deg * _D2R, self._pr, self._pd,
+                            self.parallax_mas * 1e-3, self.radial_velocity_km_s, ast)
+        aob, zob, *_ = erfa.atioq(ri, di, ast)
+        return np.asarray(aob, dtype=float), math.pi / 2 - np.asarray(zob, dtype=float)
 
 
 # --- fixed ---------------------------------------------------------------------------------

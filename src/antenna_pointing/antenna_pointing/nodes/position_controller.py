@@ -85,6 +85,11 @@ CONTROLLER_PARAMS = [
     ParamSpec('accel_limit_deg_s2', 0.4, 'Velocity-command acceleration limit (Fig. 3.7), '
               'deg/s^2.', min=1e-6, max=50.0),
     ParamSpec('ki_guard', True, 'Reject ki above the critical integral gain 0.25 kp^2 (eq 7.10).'),
+    ParamSpec('design_worker_at_start', True, 'Start the LQG/H-inf design worker process (and '
+              'build its design models) at start-up, so that the first design after a switch '
+              'to lqg/hinf or a weight change waits for no process start (about 3 s of CPU and '
+              '100 MB); false: started at the first design (a PI/PID-only station).',
+              read_only=True),
     ParamSpec('stability_guard', True, 'Reject PI (kp, ki) and PID (pid_*) gains under which '
               'the position loop around the design model (design_model) is unstable (e.g. kp '
               '1.6 on the 34-m, Fig. 7.7); false runs them anyway. The check is as good as the '
@@ -333,7 +338,8 @@ class PositionControllerNode(Node):
             use_sim_time(self, sn)
         sn.create_timer(0.25 * self.dt_s, self._watchdog)   # loss seen <= 1.75 ticks + jitter
         sn.create_timer(1.0, self._diagnostics)
-        self._design_pool()
+        if v['design_worker_at_start']:
+            self._design_pool()
         names, values = gain_report(self.bank.axes['az'], self.bank.axes['el'])
         self.get_logger().info(f'{self.bank.kind} position loop at {v["servo_rate_hz"]:g} Hz: '
                                + ', '.join(f'{n}={x:g}' for n, x in zip(names, values)))
@@ -352,7 +358,8 @@ class PositionControllerNode(Node):
 
     def _design_pool(self):
         """One low-priority worker process, started (and its design models built) when the
-        node starts, so that neither its start nor a design competes with a servo tick."""
+        node starts (`design_worker_at_start`, else at the first design), so that neither its
+        start nor a design competes with a servo tick."""
         import concurrent.futures
         import multiprocessing
         if getattr(self, '_pool', None) is None:
