@@ -50,9 +50,9 @@ def diag_value(diags, node, key, default=None):
     return default
 
 
-def start_loop(loop, trajectory):
+def start_loop(loop, trajectory, controller=CONTROLLER):
     loop.start('velocity_loop_plant', {'model': 'dsn34m'})
-    loop.start('position_controller', CONTROLLER)
+    loop.start('position_controller', controller)
     loop.start('trajectory_predict', trajectory)
 
 
@@ -66,7 +66,8 @@ def test_controller_sigkill_restart_resumes_smoothly(ros_loop):
     servo = ros_loop.subscribe(ServoState, '/servo_state')
     enc = ros_loop.subscribe(EncoderState, '/encoder')
     cmds = ros_loop.subscribe(VelocityCommand, '/velocity_command')
-    start_loop(ros_loop, RAMP)
+    # with its design worker from the start (a station's default): it must die with the node
+    start_loop(ros_loop, RAMP, dict(CONTROLLER, design_worker_at_start=True))
     wait_tracking(ros_loop, servo)
     assert wait_until(lambda: enc.last() is not None and abs(enc.last().az_rate_deg_s) > 0.01,
                       8.0), \
