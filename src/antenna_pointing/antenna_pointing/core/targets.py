@@ -627,7 +627,7 @@ class CelestialSource(SkySource):
                 j1, j2, s.dut1_s, s.lon_rad, s.lat_rad, s.height_m,
                 s.xp_arcsec * _ARCSEC2RAD, s.yp_arcsec * _ARCSEC2RAD, s.effective_pressure_hpa,
                 s.temperature_c, s.relative_humidity, s.wavelength_um)
-            if len(cache) + len(new) > 20000:
+            if len(cache) + len(new) > 4096:      # ~2 MB: an hour's plan and its ticks
                 cache.clear()
             cache.update(zip(new, np.atleast_1d(ast)))
         return cache
