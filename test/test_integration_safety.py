@@ -66,6 +66,9 @@ def test_soft_limits_stale_wind_and_refusals(ros_loop):
                       and plant_status().level == DiagnosticStatus.ERROR
                       and 'final limit switch (az+)' in plant_status().message, 3.0), \
         plant_status()
+    assert wait_until(lambda: 'final limit switch (az+)' in controller_status(diags).message
+                      and controller_status(diags).level == DiagnosticStatus.ERROR, 3.0), \
+        controller_status(diags)
     time.sleep(1.0)
     w = enc.since(t_open)
     top = max(m.az_deg for m in w)

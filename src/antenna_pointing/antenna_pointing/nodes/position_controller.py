@@ -310,6 +310,7 @@ class PositionControllerNode(Node):
         self.hold_az = self.hold_el = 0.0
         self.ticks = 0
         self.encoder_losses = 0
+        self.final_limits = (0, 0)      # the plant's final limit switches, from /encoder
         self.loss_detected_after_s = float('nan')   # last encoder sample -> zero rate + ERROR
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                          history=HistoryPolicy.KEEP_LAST)
@@ -602,8 +603,8 @@ class PositionControllerNode(Node):
         self.clamped_axes = tuple(a for a, c, r in (('az', r_az_c, r_az), ('el', r_el_c, r_el))
                                   if c != r)
         # the plant's final limit switches: nothing commanded further into one (anti-windup)
-        self.bank.set_final_limits(getattr(msg, 'az_final_limit', 0),
-                                   getattr(msg, 'el_final_limit', 0))
+        self.final_limits = (getattr(msg, 'az_final_limit', 0), getattr(msg, 'el_final_limit', 0))
+        self.bank.set_final_limits(*self.final_limits)
         u_az, u_el, (s_az, s_el) = self.bank.step(r_az_c, r_el_c, v_az, v_el,
                                                   msg.az_deg, msg.el_deg)
         out = VelocityCommand()
@@ -707,6 +708,11 @@ class PositionControllerNode(Node):
         if self.clamped_axes and self.mode != 'STOW':
             level = max(level, DiagnosticStatus.WARN)
             msg += '; command clamped at the soft limit (' + ', '.join(self.clamped_axes) + ')'
+        final = ','.join(f'{a}{"+" if side > 0 else "-"}' for a, side in
+                         zip(('az', 'el'), self.final_limits) if side)
+        if final:
+            level = max(level, DiagnosticStatus.ERROR)
+            msg += f'; plant at its final limit switch ({final}): nothing commanded into it'
         if self.wind_speed_m_s is not None and self.wind_stale(now_s):
             level = max(level, DiagnosticStatus.WARN)
             msg += f'; wind data stale ({now_s - self.wind_rx_s:.1f} s old)'
@@ -725,7 +731,8 @@ class PositionControllerNode(Node):
                                               f'{now_s - self.wind_rx_s:.2f}'
                                               if self.wind_rx_s is not None else 'none'),
                                           'soft_limit_clamped': ','.join(self.clamped_axes)
-                                          or 'none'})
+                                          or 'none',
+                                          'plant_final_limit': final or 'none'})
         if self.ident is not None:
             st.values.update({'ident_phase': self.ident.phase, 'ident_reason': self.ident.reason,
                               'ident_samples': self.ident.samples})
