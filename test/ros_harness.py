@@ -207,6 +207,23 @@ class RosLoop:
         finally:
             self.node.destroy_client(client)
 
+    def set_params_atomically(self, node: str, values: dict[str, Any], timeout: float = 10.0):
+        """`~/set_parameters_atomically`: all values checked together, all or none applied."""
+        from rcl_interfaces.srv import SetParametersAtomically
+        client = self.node.create_client(SetParametersAtomically,
+                                         f'/{node}/set_parameters_atomically')
+        try:
+            if not client.wait_for_service(timeout_sec=timeout):
+                raise TimeoutError(f'/{node}/set_parameters_atomically not available')
+            req = SetParametersAtomically.Request()
+            req.parameters = [Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
+            fut = client.call_async(req)
+            if not wait_until(fut.done, timeout):
+                raise TimeoutError(f'/{node}/set_parameters_atomically did not answer')
+            return fut.result().result
+        finally:
+            self.node.destroy_client(client)
+
     def get_params(self, node: str, names: list[str], timeout: float = 10.0) -> dict[str, Any]:
         client = self.node.create_client(GetParameters, f'/{node}/get_parameters')
         try:

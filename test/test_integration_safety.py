@@ -73,12 +73,29 @@ def test_soft_limits_stale_wind_and_refusals(ros_loop):
     w = enc.since(t_open)
     top = max(m.az_deg for m in w)
     v = max(m.az_rate_deg_s for m in w)              # the rate it reached the switch with
-    # stopped within the braking distance at 0.4 deg/s^2 (+ one tick to see the switch)
-    assert 269.9 <= top < 269.9 + v * v / 0.8 + v * 0.02 + 2e-3, (top, v)
+    # stopped within the braking distance at 0.4 deg/s^2 (+ one tick to see the switch and the
+    # velocity loop's lag, 34-m: 4 mdeg at 0.8 deg/s)
+    assert 269.9 <= top < 269.9 + v * v / 0.8 + v * 0.03 + 2e-3, (top, v)
     res = ros_loop.set_params('position_controller', {'az_max_deg': 269.8})
     assert res[0].successful, res[0].reason
     assert wait_until(lambda: enc.last().az_final_limit == 0
                       and abs(enc.last().az_deg - 269.8) < 2e-3, 20.0), enc.last()
+    # a pair crossed in one request: the second value is checked against the first, which is
+    # accepted but not applied yet (it used to pass and then stop the plant at its next tick)
+    res = ros_loop.set_params('velocity_loop_plant', {'el_final_limit_min_deg': 50.0,
+                                                      'el_final_limit_max_deg': 40.0})
+    assert res[0].successful and not res[1].successful, [r.reason for r in res]
+    assert 'must be below' in res[1].reason, res[1].reason
+    # atomically: checked together, none applied
+    res = ros_loop.set_params_atomically('velocity_loop_plant', {'el_final_limit_min_deg': -1.0,
+                                                                 'el_final_limit_max_deg': -2.0})
+    assert not res.successful and 'must be below' in res.reason, res.reason
+    res = ros_loop.set_params_atomically('velocity_loop_plant', {'el_final_limit_min_deg': -1.0,
+                                                                 'el_final_limit_max_deg': 91.0})
+    assert res.successful, res.reason
+    n = len(enc)
+    time.sleep(0.5)
+    assert ros_loop.procs['velocity_loop_plant'].poll() is None and len(enc) - n > 10
     # stale wind data: WARN (and no stow release on them, core test_safety_limits)
     pub = ros_loop.publisher(WindDisturbance, '/wind_disturbance')
     for _ in range(20):

@@ -180,6 +180,36 @@ def test_final_limit_switch_stops_a_controller_with_wrong_soft_limits():
     assert s.az_final_limit == 0 and abs(s.az_deg - 265.0) < 2e-3, s.az_deg
 
 
+@pytest.mark.parametrize('model, stop_deg', [('rigid', 0.25), ('dsn34m', 2.64)])
+def test_single_loop_brake_stops_the_axis(model, stop_deg):
+    """Without the velocity loop (Ch. 10) a zero drive command is zero torque: the axis used to
+    coast on through a command timeout and through a final limit switch. The brake is a rate
+    feedback on the drive command (rigid tau 0.5 s, 34-m 5 s): from 0.5 deg/s the axis stops
+    (limiters off, as for the book's single-loop analysis)."""
+    cfg = PlantConfig(model=model, velocity_loop=False, limits_enabled=False)
+    plant = VelocityLoopPlant(cfg, az_deg=0.0, el_deg=45.0)
+    s = plant.step(0.0, 0.0, 0.0)
+    while s.az_rate_deg_s < 0.5:
+        s = plant.step(0.4, 0.0, DT)
+    x0 = s.az_deg
+    for _ in range(int(60.0 / DT)):
+        s = plant.step(0.0, 0.0, DT, brake=True)
+    assert abs(s.az_rate_deg_s) < 1e-3
+    assert s.az_deg - x0 == pytest.approx(stop_deg, abs=0.02)
+    # into the final limit switch at 0.5 deg/s, the drive commanded on: stopped past it by
+    # about the same distance, and held there
+    plant = VelocityLoopPlant(cfg, az_deg=270.0, el_deg=45.0)
+    s = plant.step(0.0, 0.0, 0.0)
+    while s.az_rate_deg_s < 0.5:
+        s = plant.step(0.4, 0.0, DT)
+    while not s.az_final_limit:                  # zero torque: coasting at 0.5 deg/s
+        s = plant.step(0.0, 0.0, DT)
+    for _ in range(int(60.0 / DT)):
+        s = plant.step(0.4, 0.0, DT)
+    assert s.az_final_limit == 1 and abs(s.az_rate_deg_s) < 1e-3
+    assert s.az_deg < 271.0 + stop_deg + 0.05, s.az_deg
+
+
 def test_limiter_blocked_by_a_final_limit_switch():
     lim = RateAccelLimiter(0.8, 0.4, DT)
     for side in (1, -1):

@@ -102,7 +102,8 @@ class PlantConfig:
     # (through the acceleration limiter) and only a command out of it passes (driving out of
     # the limit); PlantSample.az_final_limit / el_final_limit say where. Defaults: 1 deg past
     # the soft limits (AZ +-270, EL 0-90), more than the 0.8 deg a 0.8-deg/s slew needs to stop
-    # at 0.4 deg/s^2.  With velocity_loop=False the braked command is the drive's (zero torque).
+    # at 0.4 deg/s^2.  With velocity_loop=False (no zero-rate loop to brake with) the brake is
+    # a rate feedback on the drive command (VelocityLoopPlant._brake_command).
     final_limits_enabled: bool = True
     az_final_limit_min_deg: float = -271.0
     az_final_limit_max_deg: float = 271.0
@@ -540,7 +541,8 @@ class VelocityLoopPlant:
              brake: bool = False, disturbance: dict | None = None) -> PlantSample:
         """Advance by ``duration_s`` (a multiple of the internal step) holding the commands.
 
-        ``brake=True`` forces the commanded rate to 0 (decelerating through the acceleration
+        ``brake=True`` forces the commanded rate to 0 (single-loop control: the brake command of
+        :meth:`_brake_command`) (decelerating through the acceleration
         limiter when limits are enabled).  ``disturbance``: optional dict with keys
         ``az_torque_nm``, ``el_torque_nm`` (torque about the axis at the pinions, N m) and
         ``az_velocity_deg_s``, ``el_velocity_deg_s`` (added to the limited velocity command) and
@@ -552,12 +554,10 @@ class VelocityLoopPlant:
         cmds = [float(az_rate_cmd_deg_s), float(el_rate_cmd_deg_s)]
         if not all(math.isfinite(c) for c in cmds):
             raise ValueError(f"rate commands must be finite (got {cmds})")
-        if brake:
-            cmds = [0.0, 0.0]
         for i in range(2):      # a final limit switch brakes a command further into it
             side = self._final_limit(i)
-            if side * cmds[i] > 0.0:
-                cmds[i] = 0.0
+            if brake or side * cmds[i] > 0.0:
+                cmds[i] = self._brake_command(i)
         tq = [0.0, 0.0]
         vd = [0.0, 0.0]
         dm = [0.0, 0.0]
@@ -586,6 +586,26 @@ class VelocityLoopPlant:
             az_rate_limited=flags[0][0], el_rate_limited=flags[1][0],
             az_accel_limited=flags[0][1], el_accel_limited=flags[1][1],
             az_final_limit=self._final_limit(0), el_final_limit=self._final_limit(1))
+
+    #: single-loop brake: rate feedback with this time constant (s) per model, see
+    #: :meth:`_brake_command`; the 34-m's is the fastest that stays stable on its flexible
+    #: structure without the tachometer loop (1 s diverges)
+    SINGLE_LOOP_BRAKE_TAU_S = {"rigid": 0.5, "dsn34m": 5.0}
+
+    def _brake_command(self, i: int) -> float:
+        """The command that brakes axis ``i``: zero rate through the velocity loop; without it
+        (``velocity_loop=False``, Ch. 10) zero drive torque would let the axis coast, so the
+        drive's brake is a rate feedback ``u = -rate m / tau`` (``m``: the model's drive-command
+        scale, ``rigid_inertia`` for ``rigid``, 1 for the 34-m model normalized to 1/s^2;
+        ``tau`` = :attr:`SINGLE_LOOP_BRAKE_TAU_S`), held over the step like any command and
+        passed through the Fig. 3.7 limiters.  From 0.5 deg/s it stops the rigid axis in 0.25
+        deg and the 34-m in 2.6 deg (1.35 / 4.3 deg with the limiters acting on the drive
+        command): single-loop control needs final limit switches further out than 1 deg."""
+        c = self._cfg
+        if c.velocity_loop:
+            return 0.0
+        m = c.rigid_inertia if c.model == "rigid" else 1.0
+        return -float(self._true_out(i)[1]) * m / self.SINGLE_LOOP_BRAKE_TAU_S[c.model]
 
     def _final_limit(self, i: int) -> int:
         """+1 / -1 when axis ``i``'s true angle is at or past its upper / lower final limit

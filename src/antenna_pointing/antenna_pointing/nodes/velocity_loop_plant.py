@@ -355,17 +355,22 @@ class VelocityLoopPlantNode(Node):
             reason = self.track.validate(track_changes)
             if reason:
                 return reason
-        plant_changes = {k: candidate[k] for k in PLANT_KEYS if k in changes}
-        if not plant_changes:
+        if not any(k in PLANT_KEYS for k in changes):
             return None
-        return self.plant.validate(plant_changes)
+        # the whole candidate set, not only this request's keys: changes accepted earlier but
+        # not applied yet (at the next tick) take part in the cross-checks (a min and a max
+        # limit set in one request, or one after the other within a tick)
+        return self.plant.validate({k: candidate[k] for k in PLANT_KEYS})
 
     def _apply_params(self) -> None:
         changes = self.params.take_pending()
         plant_changes = {k: v for k, v in changes.items() if k in PLANT_KEYS}
         if plant_changes:
-            self.plant.set_params(**plant_changes)
-            self.get_logger().info(f'applied {plant_changes}')
+            try:
+                self.plant.set_params(**plant_changes)
+                self.get_logger().info(f'applied {plant_changes}')
+            except ValueError as exc:    # validated on the whole set; never crash a tick
+                self.get_logger().error(f'plant change {plant_changes} refused: {exc}')
         track_changes = {TRACK_KEYS[k]: v for k, v in changes.items() if k in TRACK_KEYS}
         if 'track_seed' in changes:
             track_changes['noise_seed'] = changes['track_seed']
@@ -530,7 +535,7 @@ class VelocityLoopPlantNode(Node):
                     f'{ax} at its {"upper" if side > 0 else "lower"} final limit switch '
                     f'({getattr(s, ax + "_deg"):.4f} deg): commands further into it braked')
             elif old_side and not side:
-                self.get_logger().info(f'{ax} out of its final limit switch')
+                self.get_logger().info(f'{ax} final limit switch clear')
         self.final_limits = new
 
     def _final_limit_text(self) -> str:
