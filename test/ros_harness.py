@@ -193,49 +193,41 @@ class RosLoop:
         return self.node.create_publisher(msg_type, topic, 100)
 
     # -- parameters, the way `ros2 param set` does it ---------------------------------------
-    def set_params(self, node: str, values: dict[str, Any], timeout: float = 10.0):
-        client = self.node.create_client(SetParameters, f'/{node}/set_parameters')
+    def _call(self, srv_type, name: str, request, timeout: float):
+        """Call the service `name` once and return its response (TimeoutError if it does not
+        come)."""
+        client = self.node.create_client(srv_type, name)
         try:
             if not client.wait_for_service(timeout_sec=timeout):
-                raise TimeoutError(f'/{node}/set_parameters not available')
-            req = SetParameters.Request()
-            req.parameters = [Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
-            fut = client.call_async(req)
+                raise TimeoutError(f'{name} not available')
+            fut = client.call_async(request)
             if not wait_until(fut.done, timeout):
-                raise TimeoutError(f'/{node}/set_parameters did not answer')
-            return fut.result().results
+                raise TimeoutError(f'{name} did not answer')
+            return fut.result()
         finally:
             self.node.destroy_client(client)
+
+    @staticmethod
+    def _param_msgs(values: dict[str, Any]) -> list:
+        return [Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
+
+    def set_params(self, node: str, values: dict[str, Any], timeout: float = 10.0):
+        """`~/set_parameters` (what `ros2 param set` calls): one result per value."""
+        req = SetParameters.Request(parameters=self._param_msgs(values))
+        return self._call(SetParameters, f'/{node}/set_parameters', req, timeout).results
 
     def set_params_atomically(self, node: str, values: dict[str, Any], timeout: float = 10.0):
         """`~/set_parameters_atomically`: all values checked together, all or none applied."""
         from rcl_interfaces.srv import SetParametersAtomically
-        client = self.node.create_client(SetParametersAtomically,
-                                         f'/{node}/set_parameters_atomically')
-        try:
-            if not client.wait_for_service(timeout_sec=timeout):
-                raise TimeoutError(f'/{node}/set_parameters_atomically not available')
-            req = SetParametersAtomically.Request()
-            req.parameters = [Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
-            fut = client.call_async(req)
-            if not wait_until(fut.done, timeout):
-                raise TimeoutError(f'/{node}/set_parameters_atomically did not answer')
-            return fut.result().result
-        finally:
-            self.node.destroy_client(client)
+        req = SetParametersAtomically.Request(parameters=self._param_msgs(values))
+        return self._call(SetParametersAtomically, f'/{node}/set_parameters_atomically', req,
+                          timeout).result
 
     def get_params(self, node: str, names: list[str], timeout: float = 10.0) -> dict[str, Any]:
-        client = self.node.create_client(GetParameters, f'/{node}/get_parameters')
-        try:
-            if not client.wait_for_service(timeout_sec=timeout):
-                raise TimeoutError(f'/{node}/get_parameters not available')
-            fut = client.call_async(GetParameters.Request(names=names))
-            if not wait_until(fut.done, timeout):
-                raise TimeoutError(f'/{node}/get_parameters did not answer')
-            return {n: Parameter.from_parameter_msg(ParameterMsg(name=n, value=v)).value
-                    for n, v in zip(names, fut.result().values)}
-        finally:
-            self.node.destroy_client(client)
+        res = self._call(GetParameters, f'/{node}/get_parameters',
+                         GetParameters.Request(names=names), timeout)
+        return {n: Parameter.from_parameter_msg(ParameterMsg(name=n, value=v)).value
+                for n, v in zip(names, res.values)}
 
 
 def wait_until(predicate: Callable[[], bool], timeout: float, period: float = 0.02) -> bool:
