@@ -169,15 +169,18 @@ def test_final_limit_switch_stops_a_controller_with_wrong_soft_limits():
         top = max(top, s.az_deg)
     # the PI arrives at the full 0.8 deg/s: 0.8 deg to stop at 0.4 deg/s^2, detected within a tick
     assert s.az_final_limit == 1 and 271.0 <= top < 271.0 + 0.8 ** 2 / 0.8 + 0.8 * DT + 0.01, top
-    # the controller commands nothing into the switch: a clamp its anti-windup sees
-    assert u_az == 0.0 and bank.axes['az'].limiter.position_limited
-    # back inside the wrap: the PI first unwinds the integral it built against the 19-deg error
-    # (at its anti-windup equilibrium; ~20 s), then settles (a fresh 6.8-deg slew: ~10 s)
-    for _ in range(int(80.0 / DT)):
+    # the controller commands nothing into the switch, does not integrate the 19-deg error the
+    # switch holds, and its CPP waits at the encoder
+    pi = bank.axes['az']
+    assert u_az == 0.0 and pi.limiter.position_limited
+    assert abs(pi.ei) < 0.1 and abs(pi.preprocessor.rp_deg - s.az_deg) < 0.02   # was -18 deg s
+    # back inside the wrap it settles as after a fresh 6.8-deg slew (0.44 mdeg at 30 s; before,
+    # integrator and CPP had first to unwind for ~20 s: 49 s to 2 mdeg)
+    for _ in range(int(30.0 / DT)):
         bank.set_final_limits(s.az_final_limit, s.el_final_limit)
         u_az, u_el, _ = bank.step(265.0, 45.0, 0.0, 0.0, s.az_deg, s.el_deg)
         s = plant.step(u_az, u_el, DT)
-    assert s.az_final_limit == 0 and abs(s.az_deg - 265.0) < 2e-3, s.az_deg
+    assert s.az_final_limit == 0 and abs(s.az_deg - 265.0) < 0.5e-3, s.az_deg
 
 
 @pytest.mark.parametrize('model, stop_deg', [('rigid', 0.25), ('dsn34m', 2.64)])

@@ -65,8 +65,15 @@ def test_below_horizon_for_whole_window_refused(site):
     with pytest.raises(TrackRefused, match="below the elevation limits.*max el"):
         plan_track(src, 2000.0, 5000.0, TrackLimits())
     south = CelestialSource(10.0, -80.0, site, "2024-03-20T00:00:00Z")   # never rises at 35 N
-    with pytest.raises(TrackRefused, match="elevation limits"):
+    with pytest.raises(TrackRefused, match=r"elevation limits.*never rises above -25\.4 deg"):
         plan_track(south, 0.0, 3600.0, TrackLimits())
+    # a source that rises later is not called "never"
+    later = CelestialSource(10.0, 20.0, site, "2024-03-20T00:00:00Z")
+    for t0 in np.arange(0.0, 86400.0, 7200.0):
+        try:
+            plan_track(later, t0, t0 + 3600.0, TrackLimits())
+        except TrackRefused as exc:
+            assert "never" not in str(exc)
     with pytest.raises(TrackRefused, match="elevation"):
         plan_track(FixedSource(10.0, 3.0), 0.0, 100.0, TrackLimits())
     with pytest.raises(TrackRefused, match="days from its epoch"):

@@ -560,7 +560,13 @@ class PIAxisController:
         if self.feedforward:
             uo += ref_rate
         u, rate_lim, acc_lim = self.limiter.step(uo, y_deg)
-        if self.antiwindup:
+        if self.limiter.blocked * e > 0.0:
+            # the plant's final limit switch holds the axis short of the command: no
+            # integration, and the CPP waits at the encoder instead of running on beyond the
+            # switch (it would have to run all the way back before the antenna could move)
+            if self.cpp:
+                self.preprocessor.reset(r_deg, y_deg, 0.0)
+        elif self.antiwindup:
             self.ei += self.dt_s * (e - self.kaw * (uo - u))          # eq 11.8, Fig. 11.11
         else:
             self.ei += self.dt_s * e

@@ -610,6 +610,12 @@ class CelestialSource(SkySource):
         self._pr = (self.pm_ra_cosdec_mas_yr * _MAS2RAD / cd) if cd > 0 else 0.0
         self._pd = self.pm_dec_mas_yr * _MAS2RAD
 
+    def culmination_el_deg(self) -> float:
+        """Geometric elevation at upper culmination, 90 - |latitude - dec| (deg): the highest
+        the source ever stands at this site (refraction adds at most ~0.5 deg near the
+        horizon)."""
+        return 90.0 - abs(math.degrees(self.site.lat_rad) - self.dec_deg)
+
     #: the star-independent astrometry is held over chunks of this many seconds (below)
     ASTROM_CHUNK_S = 2.0
 

@@ -440,9 +440,14 @@ def plan_track(source, t0_s: float, t1_s: float, limits: TrackLimits | None = No
     if not iv:
         i = int(np.argmax(el))
         where = "below" if el[i] < limits.el_min_deg else "outside"
+        culmination = getattr(source, "culmination_el_deg", None)
+        never = ""
+        if culmination is not None and culmination() < limits.el_min_deg:
+            never = (f"; it never rises above {culmination():.1f} deg at this site "
+                     f"(culmination 90 - |latitude - dec|)")
         raise TrackRefused(f"target {where} the elevation limits [{limits.el_min_deg:g}, "
                            f"{limits.el_max_deg:g}] deg for the whole window {t0_s:g}..{t1_s:g} s "
-                           f"(max el {el[i]:.2f} deg at t = {t[i]:g} s)")
+                           f"(max el {el[i]:.2f} deg at t = {t[i]:g} s){never}")
     i0, i1 = iv[0]
     if i1 - i0 < 2:
         raise TrackRefused(f"target inside the elevation limits for only {t[i1] - t[i0]:g} s")
