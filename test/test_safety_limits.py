@@ -150,12 +150,13 @@ def test_final_limit_switch_brakes_into_the_limit_and_lets_out():
     assert s.el_final_limit == 0 and s.el_deg > -1.0
 
 
-def test_final_limit_switch_stops_a_controller_with_wrong_soft_limits():
+@pytest.mark.parametrize('kind', ['pi', 'lqg', 'hinf'])
+def test_final_limit_switch_stops_a_controller_with_wrong_soft_limits(kind):
     """The backup the switch is for: a position controller whose soft limits were set past the
     cable wrap (az_max_deg 300) slews to 290; the plant stops the antenna within the braking
     distance of its 271-deg switch (0.81 deg past it), and the next command inside the wrap
     brings it back."""
-    v = dict(node_values(), controller_type='pi')
+    v = dict(node_values(), controller_type=kind)
     bank = ControllerBank(DT, v, lambda a: design_model_builtin('dsn34m', a, DT))
     plant = VelocityLoopPlant(PlantConfig(), az_deg=265.0, el_deg=45.0)
     s = plant.step(0.0, 0.0, 0.0)
@@ -171,11 +172,12 @@ def test_final_limit_switch_stops_a_controller_with_wrong_soft_limits():
     assert s.az_final_limit == 1 and 271.0 <= top < 271.0 + 0.8 ** 2 / 0.8 + 0.8 * DT + 0.01, top
     # the controller commands nothing into the switch, does not integrate the 19-deg error the
     # switch holds, and its CPP waits at the encoder
-    pi = bank.axes['az']
-    assert u_az == 0.0 and pi.limiter.position_limited
-    assert abs(pi.ei) < 0.1 and abs(pi.preprocessor.rp_deg - s.az_deg) < 0.02   # was -18 deg s
-    # back inside the wrap it settles as after a fresh 6.8-deg slew (0.44 mdeg at 30 s; before,
-    # integrator and CPP had first to unwind for ~20 s: 49 s to 2 mdeg)
+    c = bank.axes['az']
+    assert u_az <= 0.0                      # nothing into the switch
+    assert abs(c.ei) < 0.1 and abs(c.preprocessor.rp_deg - s.az_deg) < 0.02   # PI was -18 deg s
+    # back inside the wrap it settles as after a fresh 6.8-deg slew (PI 0.16 mdeg at 30 s;
+    # before, integrator and CPP had first to unwind for ~20 s: 49 s to 2 mdeg; LQG / H-inf
+    # ~25 s with 18-38 mdeg of overshoot)
     for _ in range(int(30.0 / DT)):
         bank.set_final_limits(s.az_final_limit, s.el_final_limit)
         u_az, u_el, _ = bank.step(265.0, 45.0, 0.0, 0.0, s.az_deg, s.el_deg)

@@ -624,7 +624,12 @@ class ModelBasedAxisController:
         u, rate_lim, acc_lim = self.limiter.step(uo, y_deg)
         if self._worst:   # H-inf central controller: worst-case disturbance estimate (eq 9.9)
             w_hat = self._wi * self.ei + self._wp * e - float(self._wx @ xc)
-        if self.antiwindup:
+        if self.limiter.blocked * e > 0.0:
+            # the plant's final limit switch holds the axis short of the command: no
+            # integration, and the CPP waits at the encoder (as PIAxisController)
+            if self.cpp:
+                self.preprocessor.reset(r_deg, y_deg, 0.0)
+        elif self.antiwindup:
             self.ei += self.dt_s * (e - self.kaw * (uo - u))          # eq 11.8
         else:
             self.ei += self.dt_s * e

@@ -213,7 +213,12 @@ class PIDAxisController(PIAxisController):
         if self.feedforward:
             uo += ref_rate
         u, rate_lim, acc_lim = self.limiter.step(uo, y_deg)
-        if self.antiwindup:
+        if self.limiter.blocked * e > 0.0:
+            # the plant's final limit switch holds the axis short of the command: no
+            # integration, and the CPP waits at the encoder (as PIAxisController)
+            if self.cpp:
+                self.preprocessor.reset(r_deg, y_deg, 0.0)
+        elif self.antiwindup:
             self.ei += dt * (e - self.kaw * (uo - u))                  # eq 11.8
         else:
             self.ei += dt * e
