@@ -81,7 +81,10 @@ PARAMS = [
               're-initializes the plant at rest at its position.',
               choices=('dsn34m', 'rigid', 'lmt50m')),
     ParamSpec('velocity_loop', True, 'Drive tachometer (rate) feedback on; false = single-loop '
-              'control (Ch. 10): the position controller commands the drive directly.'),
+              'control (Ch. 10): the position controller commands the drive directly, and the '
+              'brake (command timeout, final limit switch) is a rate feedback on the drive '
+              'command (rigid tau 0.5 s; 34-m 5 s: 2.6 deg to stop from 0.5 deg/s, so widen the '
+              'final limits).'),
     ParamSpec('velocity_controller', 'pi', 'Velocity-loop controller of the lmt50m model: pi '
               '(PI 300/300 AZ, 300/400 EL at 1 ms, Ch. 8.5.3: the PP and PL systems of '
               'Fig. 8.21) or lqg (the LQG velocity loop of Ch. 8.5.5: the LP and LL systems; '
