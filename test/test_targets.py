@@ -116,17 +116,27 @@ def test_tle_refraction_matches_erfa(site):
     assert abs(s.az_deg - g.az_deg) < 1e-9
 
 
-def test_celestial_equals_atco13(site):
+def _virgo_a(site):
+    """Virgo A with catalogue motion, and erfa.atco13's (az, zenith distance) of it at t_s."""
     src = CelestialSource(187.70593, 12.39112, site, "2024-03-20T06:00:00Z",
                           pm_ra_cosdec_mas_yr=50.0, pm_dec_mas_yr=-30.0, parallax_mas=10.0,
                           radial_velocity_km_s=20.0)
-    for t in (0.0, 1234.5, 7200.0):
+
+    def atco13(t_s):
         j1, j2 = epoch_to_jd("2024-03-20T06:00:00Z")
         aob, zob, *_ = erfa.atco13(
             math.radians(187.70593), math.radians(12.39112),
             50.0 / math.cos(math.radians(12.39112)) * math.pi / 648e6, -30.0 * math.pi / 648e6,
-            0.010, 20.0, j1, j2 + t / 86400, 0.0, site.lon_rad, site.lat_rad, site.height_m,
+            0.010, 20.0, j1, j2 + t_s / 86400, 0.0, site.lon_rad, site.lat_rad, site.height_m,
             0.0, 0.0, site.effective_pressure_hpa, 10.0, 0.5, 35700.0)
+        return aob, zob
+    return src, atco13
+
+
+def test_celestial_equals_atco13(site):
+    src, atco13 = _virgo_a(site)
+    for t in (0.0, 1234.5, 7200.0):
+        aob, zob = atco13(t)
         s = src.sample(t)
         el = 90 - math.degrees(zob)
         assert abs(((s.az_deg - math.degrees(aob) + 180) % 360 - 180)
@@ -138,17 +148,10 @@ def test_celestial_split_astrometry_equals_atco13_over_an_hour(site):
     """The per-2-s eraApco13 context (then aper13 / atciq / atioq per time) against
     erfa.atco13 at every time of an hour's 0.5-s grid: within 2e-5 mdeg; a
     sample and a batch evaluation give the same numbers."""
-    src = CelestialSource(187.70593, 12.39112, site, "2024-03-20T06:00:00Z",
-                          pm_ra_cosdec_mas_yr=50.0, pm_dec_mas_yr=-30.0, parallax_mas=10.0,
-                          radial_velocity_km_s=20.0)
+    src, atco13 = _virgo_a(site)
     t = np.arange(0.0, 3600.0, 0.5)
     az, el = src.position(t)
-    j1, j2 = epoch_to_jd("2024-03-20T06:00:00Z")
-    aob, zob, *_ = erfa.atco13(
-        math.radians(187.70593), math.radians(12.39112),
-        50.0 / math.cos(math.radians(12.39112)) * math.pi / 648e6, -30.0 * math.pi / 648e6,
-        0.010, 20.0, j1, j2 + t / 86400, 0.0, site.lon_rad, site.lat_rad, site.height_m,
-        0.0, 0.0, site.effective_pressure_hpa, 10.0, 0.5, 35700.0)
+    aob, zob = atco13(t)
     err = 1000 * great_circle_deg(az, el, np.degrees(aob), 90 - np.degrees(zob))
     assert np.max(err) < 2e-5, np.max(err)
     for tk in (0.0, 9.99, 10.0, 1234.5):
