@@ -239,6 +239,19 @@ class RateAccelLimiter:
         return v, rate_limited, accel_limited
 
 
+def held_at_final_limit(ctrl, e_deg: float, r_deg: float, y_deg: float) -> bool:
+    """True when the plant's final limit switch (``ctrl.limiter.blocked``) holds the axis short
+    of the command (servo error ``e_deg`` toward the switch): the axis controller then skips
+    its integration, and its CPP (if on) waits at the encoder instead of running on beyond the
+    switch, from where it would have to run all the way back before the antenna could move.
+    Every controller type (PI, PID, LQG, H-inf) calls it before integrating."""
+    if ctrl.limiter.blocked * e_deg <= 0.0:
+        return False
+    if ctrl.cpp:
+        ctrl.preprocessor.reset(r_deg, y_deg, 0.0)
+    return True
+
+
 # --------------------------------------------------------------------------------------------
 # Ch. 11.1.1 command preprocessor
 # --------------------------------------------------------------------------------------------
@@ -560,12 +573,8 @@ class PIAxisController:
         if self.feedforward:
             uo += ref_rate
         u, rate_lim, acc_lim = self.limiter.step(uo, y_deg)
-        if self.limiter.blocked * e > 0.0:
-            # the plant's final limit switch holds the axis short of the command: no
-            # integration, and the CPP waits at the encoder instead of running on beyond the
-            # switch (it would have to run all the way back before the antenna could move)
-            if self.cpp:
-                self.preprocessor.reset(r_deg, y_deg, 0.0)
+        if held_at_final_limit(self, e, r_deg, y_deg):
+            pass
         elif self.antiwindup:
             self.ei += self.dt_s * (e - self.kaw * (uo - u))          # eq 11.8, Fig. 11.11
         else:

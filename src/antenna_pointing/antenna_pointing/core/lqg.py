@@ -52,6 +52,7 @@ import control as ct
 import numpy as np
 
 from .controller import (AxisServoState, CommandPreprocessor, DEFAULT_DT_S, PIAxisController,
+                         held_at_final_limit,
                          RateAccelLimiter, _check_bool, _check_gain, _check_limit, _is_real)
 from .model_prep import DesignModel, augment_integral, design_model_34m
 
@@ -624,11 +625,8 @@ class ModelBasedAxisController:
         u, rate_lim, acc_lim = self.limiter.step(uo, y_deg)
         if self._worst:   # H-inf central controller: worst-case disturbance estimate (eq 9.9)
             w_hat = self._wi * self.ei + self._wp * e - float(self._wx @ xc)
-        if self.limiter.blocked * e > 0.0:
-            # the plant's final limit switch holds the axis short of the command: no
-            # integration, and the CPP waits at the encoder (as PIAxisController)
-            if self.cpp:
-                self.preprocessor.reset(r_deg, y_deg, 0.0)
+        if held_at_final_limit(self, e, r_deg, y_deg):
+            pass
         elif self.antiwindup:
             self.ei += self.dt_s * (e - self.kaw * (uo - u))          # eq 11.8
         else:

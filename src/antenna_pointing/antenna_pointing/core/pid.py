@@ -34,7 +34,8 @@ position controller node for this type: :data:`NODE_PARAMS` (``pid_kp``, ``pid_k
 
 from __future__ import annotations
 
-from .controller import AxisServoState, DEFAULT_DT_S, PIAxisController, _check_gain
+from .controller import (AxisServoState, DEFAULT_DT_S, PIAxisController, _check_gain,
+                         held_at_final_limit)
 
 __all__ = ["PIDAxisController", "TABLE_10_1", "NODE_PARAMS", "PID_KEYS", "LP_PID"]
 
@@ -213,11 +214,8 @@ class PIDAxisController(PIAxisController):
         if self.feedforward:
             uo += ref_rate
         u, rate_lim, acc_lim = self.limiter.step(uo, y_deg)
-        if self.limiter.blocked * e > 0.0:
-            # the plant's final limit switch holds the axis short of the command: no
-            # integration, and the CPP waits at the encoder (as PIAxisController)
-            if self.cpp:
-                self.preprocessor.reset(r_deg, y_deg, 0.0)
+        if held_at_final_limit(self, e, r_deg, y_deg):
+            pass
         elif self.antiwindup:
             self.ei += dt * (e - self.kaw * (uo - u))                  # eq 11.8
         else:

@@ -585,7 +585,8 @@ class VelocityLoopPlant:
             beam_az_deg=float(y[0][2]), beam_el_deg=float(y[1][2]),
             az_rate_limited=flags[0][0], el_rate_limited=flags[1][0],
             az_accel_limited=flags[0][1], el_accel_limited=flags[1][1],
-            az_final_limit=self._final_limit(0), el_final_limit=self._final_limit(1))
+            az_final_limit=self._final_limit(0, y[0][0]),
+            el_final_limit=self._final_limit(1, y[1][0]))
 
     #: single-loop brake: rate feedback with this time constant (s) per model, see
     #: :meth:`_brake_command`; the 34-m's is the fastest that stays stable on its flexible
@@ -607,14 +608,14 @@ class VelocityLoopPlant:
         m = c.rigid_inertia if c.model == "rigid" else 1.0
         return -float(self._true_out(i)[1]) * m / self.SINGLE_LOOP_BRAKE_TAU_S[c.model]
 
-    def _final_limit(self, i: int) -> int:
-        """+1 / -1 when axis ``i``'s true angle is at or past its upper / lower final limit
-        switch (PlantConfig final_limits_*), else 0."""
+    def _final_limit(self, i: int, angle_deg: float | None = None) -> int:
+        """+1 / -1 when axis ``i``'s true angle (``angle_deg``, default the current one) is at
+        or past its upper / lower final limit switch (PlantConfig final_limits_*), else 0."""
         c = self._cfg
         if not c.final_limits_enabled:
             return 0
         lo_name, hi_name = FINAL_LIMIT_FIELDS[i]
-        x = float(self._true_out(i)[0])
+        x = float(self._true_out(i)[0] if angle_deg is None else angle_deg)
         if x >= getattr(c, hi_name):
             return 1
         if x <= getattr(c, lo_name):
