@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 import time
 
+import numpy as np
 import pytest
 from antenna_interfaces.msg import EncoderState, ServoState
 
@@ -163,13 +164,16 @@ def test_stopping_controller_brakes_plant(ros_loop):
     # the brake engages within the timeout (+ one tick and the process exit time)
     assert after_stop.index(first) <= (0.2 + 0.5) * 50
     # the commanded rate ramps to zero at the 0.4 deg/s^2 limit (0.25 s); the lightly damped
-    # 2-3 Hz structural modes ring on for a few seconds about the rest position
-    time.sleep(2.0)
+    # 2-3 Hz structural modes ring on for a few seconds about the rest position, so the rest
+    # rate is the least-squares slope over 2 s (5 cycles), not an endpoint difference, which
+    # reads the ringing as motion
+    time.sleep(1.5)
     t1 = time.monotonic()
-    time.sleep(1.0)
+    time.sleep(2.0)
     w = enc.since(t1)
-    mean_rate = (w[-1].az_deg - w[0].az_deg) / ((w[-1].tick - w[0].tick) / 50.0)
-    assert abs(mean_rate) < 0.002, f'plant must come to rest (mean rate {mean_rate} deg/s)'
+    ticks = np.array([m.tick for m in w], float) / 50.0
+    mean_rate = np.polyfit(ticks - ticks[0], [m.az_deg for m in w], 1)[0]
+    assert abs(mean_rate) < 0.0005, f"plant must come to rest (mean rate {mean_rate} deg/s)"
     assert all(m.braking for m in w)
 
 
