@@ -1,6 +1,7 @@
 """ament_python setup for colcon users (`colcon build`, then `ros2 run antenna_pointing <node>`).
 
-python-control and slycot are not packaged for rosdep: `pip install control slycot` on the host.
+python-control, slycot, sgp4 (TLE targets), pyerfa (astrometry) and mcap (recordings) are not
+rosdep keys: `pip install "control>=0.10" slycot sgp4 pyerfa mcap` on the host.
 """
 from glob import glob
 

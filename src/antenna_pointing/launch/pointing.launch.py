@@ -19,6 +19,7 @@ from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+from launch_ros.parameter_descriptions import ParameterValue
 
 NODES = ('velocity_loop_plant', 'position_controller', 'wind_disturbance', 'rf_sensor',
          'tlc_lookup', 'trajectory_predict')
@@ -32,18 +33,22 @@ def generate_launch_description():
     default_params = os.path.join(get_package_share_directory('antenna_pointing'),
                                   'params', 'dsn34m.yaml')
     params_file = LaunchConfiguration('params_file')
-    lockstep = LaunchConfiguration('lockstep')
+
+    def arg(name, value_type):
+        # typed, not by YAML rules: by those a table file named '1' or 'on' would reach the
+        # node as an integer or a bool, and the node would refuse it
+        return ParameterValue(LaunchConfiguration(name), value_type=value_type)
 
     def overrides(name):
-        p = {'lockstep': lockstep}
+        p = {'lockstep': arg('lockstep', bool)}
         if name in SERVO_PAIR:
-            p['realtime_priority'] = LaunchConfiguration('realtime_priority')
+            p['realtime_priority'] = arg('realtime_priority', int)
         else:
-            p['nice'] = LaunchConfiguration('aux_nice')
+            p['nice'] = arg('aux_nice', int)
         if name in LOCKSTEP_WAIT_FOR:
             p['lockstep_wait_for'] = LOCKSTEP_WAIT_FOR[name]
         if name == 'tlc_lookup':
-            p['table_file'] = LaunchConfiguration('tlc_table')
+            p['table_file'] = arg('tlc_table', str)
         return p
     return LaunchDescription(
         [DeclareLaunchArgument('params_file', default_value=default_params,
