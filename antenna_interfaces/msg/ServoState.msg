@@ -1,6 +1,6 @@
 # Position-loop state, published by position_controller every servo tick.
 std_msgs/Header header
-string controller_type      # pi (later: lqg, hinf, pid)
+string controller_type      # pi, pid, lqg, hinf
 string mode                 # TRACK, HOLD (no command stream), NO_ENCODER, STOW
 ServoAxis az
 ServoAxis el

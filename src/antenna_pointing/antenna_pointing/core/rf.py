@@ -69,6 +69,9 @@ __all__ = [
 
 #: mu = 4 ln 2 of eq 12.18.
 MU = 4.0 * math.log(2.0)
+#: Sum-channel voltage below which a nonlinear monopulse detector has no signal at all
+#: (-120 dB; only reached first with an infinite null depth): MonopulseDetector out of lock.
+SUM_FLOOR = 1e-6
 #: Ka-band half-power beamwidth (Ch. 12.3.1), mdeg.
 KA_BEAMWIDTH_MDEG = 17.0
 SCAN_KINDS = ("conscan", "lissajous", "rosette")
@@ -490,6 +493,13 @@ class MonopulseDetector(_Params):
       ``slope_range_mdeg`` and couples EL and XEL through ``calib_phase_deg``.
 
     ``power``: the sum-channel power ``g^2`` (eq 12.18 with ``p0 = 1``), undelayed.
+
+    Out of lock (nonlinear detector): while the sum channel ``g`` is below the null leakage
+    ``10^(-null_depth_db/20)`` (and below :data:`SUM_FLOOR` with an infinite null depth) the
+    ratio ``h/g`` points along the leak, not at the target, and grows without bound as the beam
+    leaves the target (``g`` underflows to 0 at ~23 beamwidths): the measurement is NaN (no
+    measurement, delayed as any other), which :meth:`RfBeamController.step` does not integrate.
+    At the default 30 dB null this is ``theta > 1.58 beamwidth`` (27 mdeg at Ka band).
     """
 
     PARAMS = ("detector", "noise_mdeg", "delay_s", "beamwidth_mdeg", "snr_db", "null_depth_db",
@@ -566,6 +576,10 @@ class MonopulseDetector(_Params):
         phi = math.atan2(xel_error_mdeg, el_error_mdeg)
         g = math.exp(-MU * theta ** 2 / (2.0 * h * h))
         leak = 0.0 if p["null_depth_db"] == math.inf else 10.0 ** (-p["null_depth_db"] / 20.0)
+        if g < max(leak, SUM_FLOOR):
+            # out of lock: the sum channel is below the difference channel's null leakage (the
+            # ratio would be the leak's own direction, leak/g, not the target's) or gone
+            return math.nan, math.nan
         diff = g * math.tanh(kappa * theta) * complex(math.cos(phi), math.sin(phi)) + leak
         ratio = diff / g
         if p["snr_db"] != math.inf:
@@ -641,8 +655,9 @@ class RfBeamController(_Params):
         self.xel_mdeg = min(max(self.xel_mdeg, -c), c)
 
     def step(self, el_error_mdeg: float, xel_error_mdeg: float) -> tuple[float, float]:
-        """Monopulse integrator step; returns the correction ``(el, xel)`` mdeg."""
-        if self._p["enabled"]:
+        """Monopulse integrator step; returns the correction ``(el, xel)`` mdeg.  A non-finite
+        measurement (a detector out of lock) is not integrated: the correction holds."""
+        if self._p["enabled"] and math.isfinite(el_error_mdeg) and math.isfinite(xel_error_mdeg):
             kd = self._p["k"] * self.dt_s
             self.el_mdeg += kd * el_error_mdeg
             self.xel_mdeg += kd * xel_error_mdeg

@@ -311,6 +311,9 @@ class ControllerBank:
         self._designer = designer
         self._models: dict[str, DesignModel] = {}
         self.kind = values['controller_type']
+        # the PI set must be valid whatever type starts (eq 7.10 guard), as :meth:`validate`
+        # holds it at every change: a later switch to 'pi' installs it
+        PIAxisController(dt_s, **type_params('pi', values))
         if self.kind in ('pi', 'pid'):
             reason = self.stability_reason(self.kind, values)
             if reason:
@@ -368,7 +371,7 @@ class ControllerBank:
         kind = candidate['controller_type']
         if kind not in CONTROLLER_TYPES:
             return f'unknown controller type {kind!r} (valid: {CONTROLLER_TYPES})', None
-        if any(k in changes for k in PI_KEYS + SHARED_KEYS):
+        if any(k in changes for k in PI_KEYS + SHARED_KEYS) or (kind == 'pi' != self.kind):
             try:   # the PI set must stay valid whatever type is active (eq 7.10 guard)
                 PIAxisController(self.dt_s, **type_params('pi', candidate))
             except ValueError as exc:

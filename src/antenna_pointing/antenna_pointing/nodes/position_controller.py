@@ -132,7 +132,8 @@ NODE_PARAMS = [
     ParamSpec('correction_timeout_s', 2.0, 'A /pointing_correction source silent for this '
               'long no longer corrects the command.', min=0.01, max=3600.0),
     ParamSpec('max_correction_mdeg', 500.0, 'Corrections beyond this magnitude are dropped '
-              'as bad input.', min=0.0, max=100000.0),
+              'as bad input (per source; at most 8 live sources are summed, a 9th is dropped).',
+              min=0.0, max=100000.0),
     ParamSpec('az_min_deg', -270.0, 'Azimuth soft limit (cable wrap), deg.', min=-720.0, max=720.0),
     ParamSpec('az_max_deg', 270.0, 'Azimuth soft limit (cable wrap), deg.', min=-720.0, max=720.0),
     ParamSpec('el_min_deg', 0.0, 'Elevation soft limit, deg.', min=-90.0, max=180.0),
@@ -243,7 +244,8 @@ IDENT_PARAMS = [
               'rate, Ch. 3.1.3).', min=-0.5, max=0.5),
     ParamSpec('ident_rate_hz', 30.0, 'Rate at which the noise is drawn (held in between; book '
               '30 Hz). The record is sampled at the servo rate (servo_rate_hz 30 for the '
-              'book\'s sampling).', min=1.0, max=1000.0),
+              'book\'s sampling, on both nodes; the plant\'s internal_rate_hz then a multiple '
+              'of 30, e.g. 900).', min=1.0, max=1000.0),
     ParamSpec('ident_duration_s', 600.0, 'Test length, s.', min=1.0, max=86400.0),
     ParamSpec('ident_el_deg', 45.0, 'Elevation of the test, deg (Ch. 3.2.4: azimuth models at '
               'several elevations).', min=0.0, max=90.0),
@@ -269,6 +271,11 @@ SOFT_LIMIT_KEYS = ('az_min_deg', 'az_max_deg', 'el_min_deg', 'el_max_deg', 'soft
 #: every parameter the node declares (the README tables come from this list)
 ALL_PARAMS = (CONTROLLER_PARAMS + NODE_PARAMS + MODEL_BASED_PARAMS + DITHER_PARAMS + STOW_PARAMS
               + IDENT_PARAMS + SCHEDULING_PARAMS)
+
+#: Live /pointing_correction sources summed at most (rf_sensor, tlc_lookup, a pointing model,
+#: ...): each is bounded by max_correction_mdeg, and so is their number, hence their sum.
+MAX_CORRECTION_SOURCES = 8
+
 
 class PositionControllerNode(Node):
 
@@ -407,14 +414,14 @@ class PositionControllerNode(Node):
                     f'soft limits [{candidate["el_min_deg"]:g}, {candidate["el_max_deg"]:g}]')
         if not hasattr(self, 'bank'):
             return None  # at start-up the constructors validate the full set
-        stow_changes = {STOW_KEYS[k]: candidate[k] for k in STOW_KEYS if k in changes}
-        if stow_changes:
-            reason = self.stow.validate(stow_changes)
+        # the whole candidate set (with the changes accepted earlier and not yet applied), not
+        # the changes against the applied set: two requests between ticks must not cross
+        if any(k in changes for k in STOW_KEYS):
+            reason = self.stow.validate({STOW_KEYS[k]: candidate[k] for k in STOW_KEYS})
             if reason:
                 return reason
-        dither_changes = {DITHER_KEYS[k]: candidate[k] for k in DITHER_KEYS if k in changes}
-        if dither_changes:
-            reason = self.dither.validate(dither_changes)
+        if any(k in changes for k in DITHER_KEYS):
+            reason = self.dither.validate({DITHER_KEYS[k]: candidate[k] for k in DITHER_KEYS})
             if reason:
                 return reason
         if any(k in IDENT_KEYS for k in changes) and candidate['ident_mode'] != 'off':
@@ -483,7 +490,17 @@ class PositionControllerNode(Node):
         if max(map(abs, vals)) > self.params.values['max_correction_mdeg']:
             self.guard.drop('/pointing_correction', 'offset beyond max_correction_mdeg')
             return
-        self.corrections[msg.source or 'unnamed'] = (*vals, self._rx_s(msg))
+        src = msg.source or 'unnamed'
+        rx_s = self._rx_s(msg)
+        if src not in self.corrections and len(self.corrections) >= MAX_CORRECTION_SOURCES:
+            timeout = self.params.values['correction_timeout_s']
+            for old in [k for k, c in self.corrections.items() if rx_s - c[3] > timeout]:
+                del self.corrections[old]               # (pruned here too: also in HOLD)
+            if len(self.corrections) >= MAX_CORRECTION_SOURCES:
+                self.guard.drop('/pointing_correction',
+                                f'more than {MAX_CORRECTION_SOURCES} live correction sources')
+                return
+        self.corrections[src] = (*vals, rx_s)
         if self.lockstep:
             self.gate.arrived(msg.source, stamp_to_ns(msg.header.stamp))
 

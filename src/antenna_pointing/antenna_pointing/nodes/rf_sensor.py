@@ -32,6 +32,12 @@ with the reason; a change of a parameter that only one other scan uses (its radi
 harmonics, `sliding_update_s`) is checked against that scan too, so a bad value is refused at
 once rather than at the switch.
 
+Out of lock: the nonlinear monopulse detector (`monopulse_detector nonlinear`) has no
+measurement while the sum channel is below the difference channel's null leakage (beam more than
+~1.6 beamwidths off the target at the 30 dB null, as in a slew): the RF integrator holds,
+/rf_beam_error is `valid` false (with the last good measurement), /diagnostics is WARN and
+counts `out_of_lock_ticks`.
+
 Stale commands: when the latest /pointing_command is older than `command_timeout_s` (default
 0.5 s, the position controller's own timeout: from then on the controller holds the encoder
 position and ignores corrections) the sensor suspends sensing and /diagnostics is WARN
@@ -258,6 +264,7 @@ class RfSensorNode(Node):
         self.cmd_rx_s = 0.0             # receive time of self.cmd (lock-step: its stamp)
         self.stale = False
         self.stale_ticks = 0
+        self.out_of_lock_ticks = 0      # monopulse samples with the detector out of lock
         self.tick0 = None
         self.scan_t0 = 0.0
         self.samples = 0
@@ -392,8 +399,12 @@ class RfSensorNode(Node):
             self.valid = False
         elif mode == 'monopulse':
             m_el, m_xel, power = self.mono.step(e_el, e_xel)
-            self.rfc.step(m_el, m_xel)
-            self.last_meas, self.valid = (m_el, m_xel), True
+            self.rfc.step(m_el, m_xel)          # holds on a NaN (detector out of lock)
+            self.valid = math.isfinite(m_el) and math.isfinite(m_xel)
+            if self.valid:
+                self.last_meas = (m_el, m_xel)
+            else:
+                self.out_of_lock_ticks += 1
         elif mode in SCAN_OF_MODE:
             power = self.receiver.power(e_el, e_xel, t_s)
             ts = t_s - self.scan_t0
@@ -444,13 +455,17 @@ class RfSensorNode(Node):
             msg = (f'mode {v["mode"]}: pointing commands stale (none for {age:.1f} s > '
                    f'command_timeout_s {v["command_timeout_s"]:g} s): sensing suspended, '
                    'correction held')
+        elif v['mode'] == 'monopulse' and self.samples and not self.valid:
+            level = DiagnosticStatus.WARN
+            msg = ('mode monopulse: detector out of lock (sum channel below the null leakage: '
+                   'beam too far off the target), correction held')
         else:
             level, msg = DiagnosticStatus.OK, f'mode {v["mode"]}'
         st = DiagnosticState(level, msg, {
             'mode': v['mode'], 'closed_loop': v['closed_loop'],
             'command_age_s': '' if age is None else f'{age:.3f}',
             'commands_stale': self.stale, 'stale_ticks': self.stale_ticks,
-            'samples': self.samples,
+            'out_of_lock_ticks': self.out_of_lock_ticks, 'samples': self.samples,
             'estimates': self.estimates, 'correction_el_mdeg': f'{self.rfc.el_mdeg:.4f}',
             'correction_xel_mdeg': f'{self.rfc.xel_mdeg:.4f}',
             'true_error_el_mdeg': f'{self.last_true_error[0]:.4f}',

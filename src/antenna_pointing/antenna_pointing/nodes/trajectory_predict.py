@@ -284,12 +284,13 @@ class TrajectoryPredictNode(Node):
         return None
 
     def _on_load_predicts(self, request, response):
-        result = self.set_parameters([Parameter('predicts_file', value=request.path),
-                                      Parameter('profile', value='predicts')])
-        ok = all(r.successful for r in result)
+        # atomically: one by one, a refused file would leave `profile predicts` accepted with
+        # the file held before, and switch the antenna (out of STOW, say) to that older table
+        result = self.set_parameters_atomically([Parameter('predicts_file', value=request.path),
+                                                 Parameter('profile', value='predicts')])
+        ok = result.successful
         response.success = ok
-        response.message = ('loaded ' + request.path) if ok else next(
-            r.reason for r in result if not r.successful)
+        response.message = ('loaded ' + request.path) if ok else result.reason
         if not ok:
             self.guard.refuse('/trajectory_predict/load_predicts', response.message)
         return response
@@ -384,7 +385,7 @@ class TrajectoryPredictNode(Node):
                     try:
                         a.profile, a.unavoidable_error_mdeg = build_profile(
                             self.params.values, self._utc_now(), self.enc_az)
-                    except ValueError as exc:
+                    except (ValueError, OSError) as exc:      # (a TLE file gone since)
                         self.last_error = str(exc)
                         self.get_logger().error(f'cannot plan at the sim epoch: {exc}')
         s = a.profile.sample((now_ns - a.t0_ns) * 1e-9)

@@ -203,8 +203,9 @@ LOCKSTEP_PARAMS = [
     LOCKSTEP_PARAM,
     lockstep_wait_param('velocity_command', 'velocity_command (always), wind_disturbance'),
     ParamSpec('lockstep_epoch_s', 1767225600.0, 'Lock-step only (read-only): sim time of tick 0, '
-              'Unix seconds (default 2026-01-01T00:00:00Z, so real targets are reproducible).',
-              min=1.0, max=4.0e9, read_only=True),
+              'Unix seconds (default 2026-01-01T00:00:00Z, so real targets are reproducible); '
+              'at most 2.1e9 (2036-07-18): the seconds of a ROS time stamp are an int32.',
+              min=1.0, max=2.1e9, read_only=True),
     ParamSpec('lockstep_resend_s', 0.5, 'Lock-step only: re-send the current tick after this '
               'much wall time without an answer (for nodes that start late).', min=0.01,
               max=60.0),
@@ -242,6 +243,12 @@ class VelocityLoopPlantNode(Node):
         self.incl_timer = None
         self.dt_s = 1.0 / v['servo_rate_hz']
         self.guard = InputGuard(self)
+        steps = v['internal_rate_hz'] / v['servo_rate_hz']
+        if abs(steps - round(steps)) > 1e-9 * steps:
+            raise StartupError(
+                f'internal_rate_hz {v["internal_rate_hz"]:g} is not a whole multiple of '
+                f'servo_rate_hz {v["servo_rate_hz"]:g}: the plant integrates whole internal steps '
+                f'per servo tick (e.g. internal_rate_hz {math.ceil(steps) * v["servo_rate_hz"]:g})')
         self.cmd_az = 0.0
         self.cmd_el = 0.0
         self.last_cmd_time = None     # monotonic-ish node clock seconds of the last command
