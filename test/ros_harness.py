@@ -264,10 +264,27 @@ def stamped_between(rec: Received, t_from: float, t_to: float) -> list:
 def start_lockstep_loop(loop: 'RosLoop', nodes: dict[str, dict], plant: dict,
                         timeout: float = 30.0) -> None:
     """Start `nodes` (name -> params) with lockstep:=true, then the plant (the clock) once the
-    probe hears the controller, so the test sees the loop from tick 0."""
+    probe hears the controller. The plant holds tick 0 until it has matched every /encoder
+    subscription seen by then (`lockstep_start_subscribers`: the nodes' and the test's), so the
+    test sees the loop from tick 0 however slowly discovery goes."""
     for name, params in nodes.items():
         loop.start(name, {'lockstep': True, **params})
     if 'position_controller' in nodes:
         assert wait_until(lambda: loop.node.count_publishers('/servo_state') >= 1, timeout)
-        time.sleep(0.5)
-    loop.start('velocity_loop_plant', {'lockstep': True, **plant})
+    n_subs = stable_count(lambda: loop.node.count_subscribers('/encoder'), timeout)
+    loop.start('velocity_loop_plant', {'lockstep': True, 'lockstep_start_subscribers': n_subs,
+                                       **plant})
+
+
+def stable_count(count: Callable[[], int], timeout: float, hold_s: float = 0.5) -> int:
+    """`count()` once it has not changed for `hold_s` (discovery settled), or at `timeout`."""
+    t_end = time.monotonic() + timeout
+    last, since = count(), time.monotonic()
+    while time.monotonic() < t_end:
+        time.sleep(0.05)
+        n = count()
+        if n != last:
+            last, since = n, time.monotonic()
+        elif time.monotonic() - since >= hold_s:
+            break
+    return last

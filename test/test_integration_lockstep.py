@@ -132,6 +132,32 @@ def test_lockstep_freezes_without_the_controller(ros_loop):
     assert len({(m.az_deg, m.el_deg) for m in enc.msgs}) == 1
 
 
+def test_lockstep_tick_0_waits_for_the_encoder_readers(ros_loop):
+    """`lockstep_start_subscribers`: tick 0 is held until /encoder has that many matched
+    readers (a late reader of a faster-than-real-time run missed its first seconds: CI saw
+    a test's first sample 12 s of sim time in), then the run starts from tick 0."""
+    diags = ros_loop.subscribe(DiagnosticArray, '/diagnostics')
+    enc = ros_loop.subscribe(EncoderState, '/encoder')
+    ros_loop.start('velocity_loop_plant', {'lockstep': True, 'lockstep_start_subscribers': 2})
+
+    def waiting_for():
+        for arr in reversed(diags.msgs):
+            for st in arr.status:
+                if st.name == 'velocity_loop_plant':
+                    return {kv.key: kv.value for kv in st.values}.get('lockstep_waiting_for')
+        return None
+    assert wait_until(lambda: waiting_for() is not None, 30.0), \
+        ros_loop.log('velocity_loop_plant')
+    assert waiting_for() == 'encoder_subscribers (1/2)'
+    time.sleep(1.0)
+    assert len(enc) == 0                                    # one reader of two: no tick yet
+    late = ros_loop.subscribe(EncoderState, '/encoder')     # the second reader
+    assert wait_until(lambda: len(enc) >= 1 and len(late) >= 1, 10.0)
+    for reader in (enc, late):                              # both from tick 0 (the epoch)
+        st = reader.msgs[0].header.stamp
+        assert (st.sec, st.nanosec) == (1767225600, 0)
+
+
 LMT_LL_TICKS = 3000                  # 3 s of sim time at 1 kHz
 
 

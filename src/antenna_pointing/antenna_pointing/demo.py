@@ -268,6 +268,10 @@ def main(argv=None) -> int:
         while node.count_publishers('/servo_state') < 1 and time.monotonic() - t_start < 30.0:
             time.sleep(0.1)
         time.sleep(1.0)
+        # tick 0 waits until the plant has matched every /encoder reader seen by now (the
+        # nodes', the recorder's and this monitor's): the recording starts at tick 0
+        extra['velocity_loop_plant'] = extra.get('velocity_loop_plant', []) + [
+            '-p', f'lockstep_start_subscribers:={node.count_subscribers("/encoder")}']
         start_nodes(params_file, log_dir, extra, nodes=NODES[:1], procs=procs)
     else:
         # the loop first (plant and controller holding), then the trajectory: its profile

@@ -209,6 +209,11 @@ LOCKSTEP_PARAMS = [
     ParamSpec('lockstep_resend_s', 0.5, 'Lock-step only: re-send the current tick after this '
               'much wall time without an answer (for nodes that start late).', min=0.01,
               max=60.0),
+    ParamSpec('lockstep_start_subscribers', 0, 'Lock-step only (read-only): hold tick 0 until '
+              '/encoder has this many matched subscriptions (the nodes, a recorder, a test '
+              'probe), so every observer sees the run from tick 0; 0: start at once. make demo '
+              'LOCKSTEP=1 passes the /encoder subscriptions it sees before the plant starts.',
+              min=0, max=1000, read_only=True),
 ]
 PLANT_KEYS = ('model', 'velocity_loop', 'velocity_controller', 'rate_limit_deg_s',
               'accel_limit_deg_s2', 'limits_enabled', 'encoder_resolution_deg',
@@ -307,10 +312,17 @@ class VelocityLoopPlantNode(Node):
         self.lock_resends = 0
         self.lock_wall_t0 = None
         self.lock_sim_t0_ns = self.sim_ns
-        # the sample of tick 0 (the antenna at rest at its initial position)
-        self._publish_tick(self.plant.step(0.0, 0.0, 0.0))
+        self.lock_start_subscribers = v['lockstep_start_subscribers']
+        self.lock_started = False
+        if self.lock_start_subscribers == 0:
+            self._begin_lockstep()
         self.create_timer(0.05, self._lockstep_resend,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _begin_lockstep(self) -> None:
+        """Publish the sample of tick 0 (the antenna at rest at its initial position)."""
+        self.lock_started = True
+        self._publish_tick(self.plant.step(0.0, 0.0, 0.0))
 
     def _publish_tick(self, sample, resend: bool = False) -> None:
         stamp = TimeMsg(sec=self.sim_ns // 1_000_000_000, nanosec=self.sim_ns % 1_000_000_000)
@@ -322,6 +334,15 @@ class VelocityLoopPlantNode(Node):
         self.lock_sent_ns = self.lock_sent_wall.now().nanoseconds
 
     def _lockstep_resend(self) -> None:
+        if not self.lock_started:
+            if self.pub_enc.get_subscription_count() >= self.lock_start_subscribers:
+                self._begin_lockstep()
+            else:       # no /clock yet, so no sim-time diagnostics timer: report at 1 Hz here
+                now = self.lock_sent_wall.now().nanoseconds
+                if now - self.lock_sent_ns >= 1_000_000_000:
+                    self.lock_sent_ns = now
+                    self._diagnostics()
+            return
         now = self.lock_sent_wall.now().nanoseconds
         if (now - self.lock_sent_ns) * 1e-9 < self.params.values['lockstep_resend_s']:
             return
@@ -330,12 +351,15 @@ class VelocityLoopPlantNode(Node):
 
     def _lockstep_waiting(self) -> list[str]:
         """The awaited inputs whose answer to the current tick is not in yet."""
+        if not self.lock_started:
+            return [f'encoder_subscribers ({self.pub_enc.get_subscription_count()}/'
+                    f'{self.lock_start_subscribers})']
         return [x for x in self.wait_for if (x == 'velocity_command' and not self.answered)
                 or (x == 'wind_disturbance' and self.lock_wind_ns < self.sim_ns)]
 
     def _lockstep_advance(self) -> None:
         """Step one servo period once every awaited answer to the current tick is in."""
-        if self._lockstep_waiting():
+        if not self.lock_started or self._lockstep_waiting():
             return
         if self.lock_wall_t0 is None:
             self.lock_wall_t0 = self.lock_sent_wall.now().nanoseconds
