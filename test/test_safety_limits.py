@@ -42,7 +42,9 @@ def test_envelope_holds_the_rate_to_what_can_stop_at_the_limit():
     lim.reset(0.8)
     u, rate_lim, acc_lim = lim.step(5.0, 269.9)
     assert rate_lim and lim.position_limited
-    assert u == pytest.approx(0.8 - 0.4 * DT)                  # the cut at the accel limit
+    # the envelope wins over the acceleration limit (safety first: a ramp down at 0.4 deg/s^2
+    # from 0.8 would need 0.8 deg; the command steps down, the drives brake at their limit)
+    assert u == pytest.approx(v_max) and not acc_lim
     for _ in range(200):
         u, *_ = lim.step(5.0, 269.9)
     assert u == pytest.approx(v_max)

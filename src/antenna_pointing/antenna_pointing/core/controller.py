@@ -109,7 +109,10 @@ class RateAccelLimiter:
     controller or the velocity loop's lag keep the antenna moving for about that long), so that
     the command decelerates the antenna to rest at the limit instead of letting the position
     loop overshoot past it; at or beyond a limit only motion away from it is commanded.  Because the
-    clamp is part of the limiter, anti-windup (eq 11.8) sees it like any other limit.
+    clamp is part of the limiter, anti-windup (eq 11.8) sees it like any other limit.  The
+    envelope also bounds the output after the acceleration limiter (safety first): a rate that
+    can no longer stop in the distance left at the acceleration limit (that limit cut mid-slew,
+    a soft limit moved in front of the moving antenna) steps down to the envelope.
     """
 
     PARAMS = ("rate_limit_deg_s", "accel_limit_deg_s2")
@@ -200,26 +203,34 @@ class RateAccelLimiter:
         at = a * self.reaction_s
         return math.sqrt(at * at + 2.0 * a * d_deg) - at
 
+    def position_bounds(self, y_deg: float | None,
+                        switches: bool = True) -> tuple[float, float]:
+        """``(v_min, v_max)``: the rates the soft-limit envelope and (``switches``) a tripped
+        final limit switch allow at encoder ``y_deg`` (``(-inf, inf)`` without limits). Also
+        for what is added after the limiter (dither, the open-loop test signal)."""
+        pmax, pmin = math.inf, -math.inf
+        if self._pos_active and y_deg is not None:
+            if self.pos_max_deg < math.inf:
+                pmax = self._envelope(self.pos_max_deg - y_deg)
+            if self.pos_min_deg > -math.inf:
+                pmin = -self._envelope(y_deg - self.pos_min_deg)
+        if not switches:
+            return pmin, pmax
+        if self.blocked > 0:
+            pmax = min(pmax, 0.0)
+        elif self.blocked < 0:
+            pmin = max(pmin, 0.0)
+        return pmin, pmax
+
     def step(self, uo_deg_s: float, y_deg: float | None = None) -> tuple[float, bool, bool]:
         """Limit one sample; ``y_deg`` (the encoder) engages the soft-limit envelope.
         Returns ``(u_deg_s, rate_limited, accel_limited)`` (``rate_limited`` also when the
         envelope clamped; :attr:`position_limited` tells which)."""
-        vmax = self.rate_limit_deg_s
-        vmin = -vmax
         self.position_limited = False
-        if self._pos_active and y_deg is not None:
-            if self.pos_max_deg < math.inf:
-                up = self._envelope(self.pos_max_deg - y_deg)
-                if up < vmax:
-                    vmax = up
-            if self.pos_min_deg > -math.inf:
-                down = -self._envelope(y_deg - self.pos_min_deg)
-                if down > vmin:
-                    vmin = down
-        if self.blocked > 0 and vmax > 0.0:
-            vmax = 0.0
-        elif self.blocked < 0 and vmin < 0.0:
-            vmin = 0.0
+        pmin, pmax = self.position_bounds(y_deg)
+        emin, emax = self.position_bounds(y_deg, switches=False)    # the envelope alone
+        vmax = min(self.rate_limit_deg_s, pmax)
+        vmin = max(-self.rate_limit_deg_s, pmin)
         v = uo_deg_s
         rate_limited = False
         if v > vmax:
@@ -235,8 +246,31 @@ class RateAccelLimiter:
             v, accel_limited = prev + self._dv_max, True
         elif dv < -self._dv_max:
             v, accel_limited = prev - self._dv_max, True
+        # safety first: the soft-limit envelope also wins over the acceleration limit (an
+        # accel limit cut mid-slew, to 1e-6 deg/s^2 say, or a limit moved in front of a moving
+        # antenna must not carry it past the soft limit: the command steps down to what can
+        # still stop there and the drives brake at their own limit)
+        if v > emax:
+            v, rate_limited, accel_limited, self.position_limited = emax, True, False, True
+        elif v < emin:
+            v, rate_limited, accel_limited, self.position_limited = emin, True, False, True
         self.u_deg_s = v
         return v, rate_limited, accel_limited
+
+
+def antiwindup_reason(dt_s: float, kaw: float, ki: float, antiwindup: bool = True) -> str | None:
+    """Why the anti-windup loop of eq 11.8 is unstable, else None.
+
+    While the limiter holds ``u`` the integrator runs ``e_i+ = e_i + dt (e - kaw (uo - u))``
+    with ``uo = ki e_i + ...``: ``e_i+ = (1 - dt kaw ki) e_i + ...``, stable only for
+    ``dt kaw ki < 2`` (beyond, ``e_i`` alternates and grows to inf / NaN within seconds of a
+    saturated slew). ``ki``: the integral gain in use (the PI's, the PID's, or the LQG / H-inf
+    design's ``k_i``)."""
+    if antiwindup and dt_s * kaw * ki >= 2.0:
+        return (f"the anti-windup loop is unstable: dt*kaw*ki = {dt_s * kaw * ki:.4g} >= 2 "
+                f"(eq 11.8: kaw {kaw:g}, integral gain ki {ki:.4g}, dt {dt_s:g} s); lower kaw "
+                "(or the integral gain / weight)")
+    return None
 
 
 def held_at_final_limit(ctrl, e_deg: float, r_deg: float, y_deg: float) -> bool:
@@ -477,6 +511,9 @@ class PIAxisController:
         if p["ki_guard"] and p["ki"] > 0.25 * p["kp"] ** 2:
             return (f"ki = {p['ki']:.6g} exceeds the critical integral gain 0.25*kp^2 = "
                     f"{0.25 * p['kp'] ** 2:.6g} (eq 7.10); lower ki, raise kp or set ki_guard=False")
+        reason = antiwindup_reason(self.dt_s, p["kaw"], p["ki"], p["antiwindup"])
+        if reason:
+            return reason
         kmax = p["cpp_ko"] + p["cpp_kv"]
         if kmax <= 0:
             return "cpp_ko + cpp_kv must be > 0 (the CPP error would never decay, eq 11.6)"

@@ -478,7 +478,7 @@ class VelocityLoopPlant:
         return n
 
     def _advance_axis(self, i: int, cmd: float, n: int, torque: float, vdist: float,
-                      dish: float = 0.0):
+                      dish: float = 0.0, braking: bool = False):
         """Advance axis i by n internal steps; returns (rate_limited, accel_limited).
 
         ``rate_limited``: the held command exceeded the rate limit.  ``accel_limited``: the
@@ -495,11 +495,15 @@ class VelocityLoopPlant:
         rate_lim = accel_lim = False
         target = cmd
         m = 0
+        # a brake (command timeout, final limit switch) decelerates at least at the drives'
+        # rated MIN_BRAKE_DECEL_DEG_S2, whatever lower acceleration limit was set for motion
+        accel = (max(cfg.accel_limit_deg_s2, self.MIN_BRAKE_DECEL_DEG_S2) if braking
+                 else cfg.accel_limit_deg_s2)
         if cfg.limits_enabled:
             rl = cfg.rate_limit_deg_s
             target = min(max(cmd, -rl), rl)
             rate_lim = target != cmd
-            inc = cfg.accel_limit_deg_s2 * self.dt_s
+            inc = accel * self.dt_s
             d = abs(target - u_prev)
             if d > inc * (1.0 + 1e-9):
                 m = max(1, math.ceil(d / inc - 1e-9) - 1)  # full increments before the target
@@ -509,7 +513,7 @@ class VelocityLoopPlant:
         if nl is not None:  # nonlinear drive (Ch. 11.2-11.3): sample by sample
             u_seq = np.full(n, float(target))
             if m > 0:
-                delta = math.copysign(cfg.accel_limit_deg_s2 * self.dt_s, target - u_prev)
+                delta = math.copysign(accel * self.dt_s, target - u_prev)
                 mr = min(m, n)
                 u_seq[:mr] = u_prev + delta * np.arange(1, mr + 1)
             nl.t_s = self.t_s
@@ -522,7 +526,7 @@ class VelocityLoopPlant:
             x = An @ x + Gn @ np.array([target, torque, vdist, dish])
             u_end = target
         else:
-            delta = math.copysign(cfg.accel_limit_deg_s2 * self.dt_s, target - u_prev)
+            delta = math.copysign(accel * self.dt_s, target - u_prev)
             mr = min(m, n)
             Am, Gm, Lm = ax.propagators(mr)
             # ramp inputs u_j = u_prev + (j+1) delta applied at internal steps j = 0..mr-1
@@ -554,10 +558,12 @@ class VelocityLoopPlant:
         cmds = [float(az_rate_cmd_deg_s), float(el_rate_cmd_deg_s)]
         if not all(math.isfinite(c) for c in cmds):
             raise ValueError(f"rate commands must be finite (got {cmds})")
+        braking = [False, False]
         for i in range(2):      # a final limit switch brakes a command further into it
             side = self._final_limit(i)
             if brake or side * cmds[i] > 0.0:
                 cmds[i] = self._brake_command(i)
+                braking[i] = True
         tq = [0.0, 0.0]
         vd = [0.0, 0.0]
         dm = [0.0, 0.0]
@@ -575,7 +581,8 @@ class VelocityLoopPlant:
             self._axes[0] = self._az_axis_for(self._true_out(1)[0])
         flags = [(False, False), (False, False)]
         if n > 0:
-            flags = [self._advance_axis(i, cmds[i], n, tq[i], vd[i], dm[i]) for i in range(2)]
+            flags = [self._advance_axis(i, cmds[i], n, tq[i], vd[i], dm[i], braking[i])
+                     for i in range(2)]
             self._k += n
         y = [self._true_out(0), self._true_out(1)]
         enc = [self._encoder(y[0][0]), self._encoder(y[1][0])]
@@ -587,6 +594,11 @@ class VelocityLoopPlant:
             az_accel_limited=flags[0][1], el_accel_limited=flags[1][1],
             az_final_limit=self._final_limit(0, y[0][0]),
             el_final_limit=self._final_limit(1, y[1][0]))
+
+    #: the deceleration a brake reaches at least, deg/s^2 (the 34-m drives' rated 0.4): an
+    #: ``accel_limit_deg_s2`` set lower (it may go down to 1e-6) slows commanded motion, not
+    #: the stop at a final limit switch or after a command timeout
+    MIN_BRAKE_DECEL_DEG_S2 = 0.4
 
     #: single-loop brake: rate feedback with this time constant (s) per model, see
     #: :meth:`_brake_command`; the 34-m's is the fastest that stays stable on its flexible

@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from .controller import PIAxisController
+from .controller import PIAxisController, antiwindup_reason
 from .hinf import HinfAxisController, design_hinf
 from .lqg import LQGAxisController, LQGGains, design_lqg
 from .model_prep import DesignModel
@@ -292,6 +292,16 @@ def copy_runtime(values: dict) -> dict[str, Any]:
     return {k: values[k] for k in SHARED_KEYS}
 
 
+def _antiwindup_reason_of(kind: str, dt_s: float, values: dict, gains: dict) -> str | None:
+    """eq 11.8 stability (:func:`antiwindup_reason`) with the designed integral gains."""
+    for a in ('az', 'el'):
+        reason = antiwindup_reason(dt_s, values['kaw'], gains[a].ki, values['antiwindup'])
+        if reason:
+            return (f'{kind} design ({a.upper()}): {reason}; the design\'s k_i grows with '
+                    f'the integral weight q_i and falls with r')
+    return None
+
+
 class ControllerBank:
     """The position loop's two axis controllers (az, el) of one switchable type.
 
@@ -320,6 +330,10 @@ class ControllerBank:
                 raise ValueError(reason)
         staged = ({a: design(self.kind, self.model(a), values, a) for a in ('az', 'el')}
                   if self.kind not in ('pi', 'pid') else None)
+        if staged is not None:
+            reason = _antiwindup_reason_of(self.kind, dt_s, values, staged)
+            if reason:
+                raise ValueError(reason)
         self.axes = {a: make_controller(self.kind, dt_s, self.model(a) if staged else None,
                                         values, staged[a] if staged else None, axis=a)
                      for a in ('az', 'el')}
@@ -402,6 +416,11 @@ class ControllerBank:
                     staged = (kind, self._design_all(kind, candidate))
                 except (ValueError, TypeError, np.linalg.LinAlgError) as exc:
                     return f'{kind} design failed: {exc}', None
+            if staged is not None or any(k in changes for k in ('kaw', 'antiwindup')):
+                gains = staged[1] if staged else {a: self.axes[a].gains for a in ('az', 'el')}
+                reason = _antiwindup_reason_of(kind, self.dt_s, candidate, gains)
+                if reason:
+                    return reason, None
         return None, staged
 
     def apply(self, values: dict, changes: dict, staged) -> None:

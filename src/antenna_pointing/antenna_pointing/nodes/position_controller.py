@@ -68,7 +68,9 @@ CONTROLLER_PARAMS = [
     ParamSpec('ki', 0.06, 'Integral gain ki of the PI controller (eq 7.1), 1/s^2; '
               'with ki_guard it must not exceed the critical 0.25 kp^2 (eq 7.10).',
               min=0.0, max=1000.0),
-    ParamSpec('kaw', 2.0, 'Anti-windup gain kaw, G_aw = kaw/s (eq 11.8).', min=0.0, max=1000.0),
+    ParamSpec('kaw', 2.0, 'Anti-windup gain kaw, G_aw = kaw/s (eq 11.8); dt kaw ki must stay '
+              'below 2 with the integral gain in use (PI, PID or the LQG / H-inf design k_i), '
+              'else the saturated integrator diverges.', min=0.0, max=1000.0),
     ParamSpec('feedforward', True, 'Add the command rate to the velocity command (Ch. 7.5).'),
     ParamSpec('antiwindup', True, 'Anti-windup feedback of uo - u into the integral (Fig. 11.11).'),
     ParamSpec('cpp', True, 'Command preprocessor in front of the controller (Fig. 11.1).'),
@@ -208,7 +210,9 @@ DITHER_PARAMS = [
               'dry friction at low rates (eq 11.15, Ch. 11.2.2). It passes the plant\'s rate and '
               'acceleration limiter: at the 34-m 0.4 deg/s^2 a 10-Hz, 0.18-deg/s dither is cut '
               'down and does not help (scenario fig11_17_dither); use velocity_loop_plant '
-              'dither_enabled (after the limiter) or a higher accel_limit_deg_s2.'),
+              'dither_enabled (after the limiter) or a higher accel_limit_deg_s2. Near a soft '
+              'limit it fades, so that the command plus its amplitude stays inside the braking '
+              'envelope.'),
     ParamSpec('dither_amplitude_deg_s', 0.18, 'Dither amplitude d_o, deg/s (Green Bank: 0.18).',
               min=0.0, max=10.0),
     ParamSpec('dither_frequency_hz', 10.0, 'Dither frequency, Hz; below half the servo rate '
@@ -297,6 +301,8 @@ class PositionControllerNode(Node):
         self.wind_speed_m_s: float | None = None
         self.wind_rx_s: float | None = None
         self.clamped_axes: tuple[str, ...] = ()   # axes whose command the soft limits clamp
+        self.nonfinite_outputs = 0      # velocity commands replaced by zero (not finite)
+        self.nonfinite_at_s: float | None = None     # the last one (ERROR for 10 s)
         self.ident: WhiteNoiseTest | None = None
         self._ident_restart = v['ident_mode'] != 'off'
         self.corrections: dict[str, tuple[float, float, float, float]] = {}  # src -> az, el, xel, t
@@ -628,7 +634,17 @@ class PositionControllerNode(Node):
         out.header.stamp = msg.header.stamp if self.lockstep else self.get_clock().now().to_msg()
         out.encoder_stamp = msg.header.stamp
         if self.mode == 'TRACK':
-            u_az += self.dither.step(now_s)      # eq 11.15 (zero when disabled)
+            d = self.dither.step(now_s)           # eq 11.15 (zero when disabled)
+            if d:
+                # near a soft limit the dither fades so that u +- its amplitude stays inside
+                # the braking envelope (symmetric: a clipped dither would be rectified into a
+                # drift away from the limit)
+                lo, hi = self.bank.axes['az'].limiter.position_bounds(msg.az_deg)
+                room = min(hi - u_az, u_az - lo)
+                amp = self.dither.amplitude_deg_s
+                if room < amp:
+                    d *= max(room, 0.0) / amp
+            u_az += d
         elif self.mode == 'IDENT':
             du = self.ident.excitation(now_s)
             lim = v['rate_limit_deg_s']
@@ -641,11 +657,32 @@ class PositionControllerNode(Node):
                 u_az = u
             else:
                 u_el = u
+        u_az, u_el = self._guard_output(u_az, u_el, msg.az_deg, msg.el_deg)
         out.az_rate_deg_s, out.el_rate_deg_s = u_az, u_el
         self.pub_cmd.publish(out)
         self.last_out = out
         self.ticks += 1
         self._publish_state(out.header.stamp, (s_az, s_el), (u_az, u_el))
+
+    def _guard_output(self, u_az: float, u_el: float, y_az: float,
+                      y_el: float) -> tuple[float, float]:
+        """The last word on a velocity command: what is added after the limiter (dither, the
+        open-loop test signal) stays inside the soft-limit braking envelope and off a tripped
+        final limit switch, and a non-finite output (a controller that diverged) is never sent:
+        zero rate instead, the axis controllers restart at the encoder, ERROR on /diagnostics."""
+        out = []
+        for a, u, y in (('az', u_az, y_az), ('el', u_el, y_el)):
+            lo, hi = self.bank.axes[a].limiter.position_bounds(y)
+            out.append(min(max(u, lo), hi))
+        if not all(math.isfinite(u) for u in out):
+            self.nonfinite_outputs += 1
+            self.nonfinite_at_s = self._now_s()
+            self.get_logger().error(f'{self.bank.kind} controller output not finite ({out}): '
+                                    'zero rate, controllers restarted at the encoder')
+            for a, y in (('az', y_az), ('el', y_el)):
+                self.bank.axes[a].reset(y)
+            out = [0.0, 0.0]
+        return out[0], out[1]
 
     def _publish_state(self, stamp, states, commanded) -> None:
         st = ServoState()
@@ -733,6 +770,10 @@ class PositionControllerNode(Node):
         if self.wind_speed_m_s is not None and self.wind_stale(now_s):
             level = max(level, DiagnosticStatus.WARN)
             msg += f'; wind data stale ({now_s - self.wind_rx_s:.1f} s old)'
+        if self.nonfinite_at_s is not None and now_s - self.nonfinite_at_s < 10.0:
+            level = max(level, DiagnosticStatus.ERROR)
+            msg += (f'; {self.nonfinite_outputs} non-finite controller output(s) replaced by '
+                    'zero rate (controllers restarted; the last within 10 s)')
         st = DiagnosticState(level, msg, {'mode': self.mode, 'ticks': self.ticks,
                                           'encoder_losses': self.encoder_losses,
                                           'watchdog_deferrals': self.watchdog_deferrals,
@@ -749,7 +790,8 @@ class PositionControllerNode(Node):
                                               if self.wind_rx_s is not None else 'none'),
                                           'soft_limit_clamped': ','.join(self.clamped_axes)
                                           or 'none',
-                                          'plant_final_limit': final or 'none'})
+                                          'plant_final_limit': final or 'none',
+                                          'nonfinite_outputs': self.nonfinite_outputs})
         if self.ident is not None:
             st.values.update({'ident_phase': self.ident.phase, 'ident_reason': self.ident.reason,
                               'ident_samples': self.ident.samples})
