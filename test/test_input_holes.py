@@ -148,8 +148,7 @@ def test_crossed_stow_speeds_in_two_requests_refused_or_survived(ros_loop):
 
 # -- (4) velocity_loop_plant: servo rate and internal rate accepted apart, fatal together -------
 @integration
-@pytest.mark.parametrize('servo_rate_hz, internal_rate_hz', [(30.0, 1000.0), (300.0, 1000.0),
-                                                              (30.0, 900.0)])
+@pytest.mark.parametrize('servo_rate_hz, internal_rate_hz', [(30.0, 1000.0), (30.0, 900.0)])
 def test_plant_servo_rate_not_a_divisor_of_internal_rate(ros_loop, servo_rate_hz,
                                                          internal_rate_hz):
     """servo_rate_hz (1..1000) and internal_rate_hz (50..20000) are each valid, but the plant

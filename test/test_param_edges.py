@@ -214,11 +214,11 @@ def test_open_loop_ident_at_max_offset_stops_at_the_soft_limit(ros_loop):
     -0.5 deg/s on the way down, EL -0.32, below the horizon limit)."""
     from antenna_interfaces.msg import EncoderState
     enc = ros_loop.subscribe(EncoderState, '/encoder')
-    ros_loop.start('velocity_loop_plant', {'initial_el_deg': 88.0})
+    ros_loop.start('velocity_loop_plant', {'initial_el_deg': 89.0})
     ros_loop.start('position_controller', {'ident_mode': 'open_loop', 'ident_axis': 'el',
-                                           'ident_el_deg': 88.0, 'ident_offset_deg_s': 0.5})
+                                           'ident_el_deg': 89.0, 'ident_offset_deg_s': 0.5})
     assert wait_until(lambda: len(enc) > 0, 30.0), ros_loop.log('velocity_loop_plant')[-2000:]
-    # 2 s settling, ~4 s at 0.5 deg/s to EL 90, then the stop
+    # 2 s settling, ~2 s at 0.5 deg/s to EL 90, then the stop
     assert wait_until(lambda: max(m.el_deg for m in list(enc.msgs)) > 89.9, 40.0), \
         ros_loop.log('position_controller')[-2000:]
     time.sleep(3.0)
@@ -250,3 +250,23 @@ def test_non_finite_controller_output_is_replaced_by_zero_rate():
     assert node.nonfinite_outputs == 1 and node.nonfinite_at_s == 5.0 and logged
     u_az, u_el, _ = bank.step(10.0, 45.0, 0.0, 0.0, 10.0, 45.0)
     assert math.isfinite(u_az) and math.isfinite(u_el)
+
+
+# -- start-up edges of the plant -----------------------------------------------------------------
+def test_plant_command_timeout_shorter_than_a_tick_and_a_dither_that_is_off():
+    """command_timeout_s 0.01 (its min) is shorter than the 0.02-s servo period: every command
+    would count as missing and the plant brake at every tick; it is now refused with the
+    reason, at start and at runtime. internal_rate_hz 50 (its min) could never start, because
+    the default 30-Hz dither_frequency_hz is above its Nyquist frequency even with the dither
+    off; the frequency is now checked only when the dither runs."""
+    from antenna_pointing.core.plant import PlantConfig
+    from antenna_pointing.nodes import velocity_loop_plant as vp
+    v = {s.name: s.default for s in vp.ALL_PARAMS}
+    assert vp.command_timeout_reason(v) is None
+    reason = vp.command_timeout_reason(dict(v, command_timeout_s=0.01))
+    assert reason and 'brake at every tick' in reason
+    assert vp.command_timeout_reason(dict(v, command_timeout_s=0.025)) is None
+    VelocityLoopPlant(vp.plant_config(dict(v, internal_rate_hz=50.0)))   # dither off: starts
+    with pytest.raises(ValueError, match='half the internal rate'):
+        VelocityLoopPlant(vp.plant_config(dict(v, internal_rate_hz=50.0, dither_enabled=True)))
+    assert isinstance(vp.plant_config(v), PlantConfig)

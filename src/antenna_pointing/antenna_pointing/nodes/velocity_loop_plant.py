@@ -230,6 +230,18 @@ def plant_config(values: dict) -> PlantConfig:
 #: every parameter the node declares (the README tables come from this list)
 ALL_PARAMS = PARAMS + TRACK_PARAMS + DRIVE_PARAMS + LOCKSTEP_PARAMS + SCHEDULING_PARAMS
 
+def command_timeout_reason(v: dict) -> str | None:
+    """Why `command_timeout_s` cannot work at this servo rate, else None: below 1.25 servo
+    periods every command, answered within the tick, would count as missing (brakes on at
+    every tick)."""
+    period = 1.0 / v['servo_rate_hz']
+    if v['command_timeout_s'] < 1.25 * period:
+        return (f'command_timeout_s {v["command_timeout_s"]:g} s is shorter than 1.25 servo '
+                f'periods ({1.25 * period:g} s at {v["servo_rate_hz"]:g} Hz): the plant would '
+                'brake at every tick')
+    return None
+
+
 class VelocityLoopPlantNode(Node):
 
     def __init__(self):
@@ -248,6 +260,9 @@ class VelocityLoopPlantNode(Node):
         self.incl_timer = None
         self.dt_s = 1.0 / v['servo_rate_hz']
         self.guard = InputGuard(self)
+        reason = command_timeout_reason(v)
+        if reason:
+            raise StartupError(reason)
         steps = v['internal_rate_hz'] / v['servo_rate_hz']
         if abs(steps - round(steps)) > 1e-9 * steps:
             raise StartupError(
@@ -380,6 +395,9 @@ class VelocityLoopPlantNode(Node):
 
     # -- parameters -------------------------------------------------------------------------
     def _validate(self, candidate: dict, changes: dict) -> str | None:
+        reason = command_timeout_reason(candidate)
+        if reason:
+            return reason
         if not hasattr(self, 'plant'):
             return None  # at start-up the constructors validate the whole config
         track_changes = {TRACK_KEYS[k]: candidate[k] for k in TRACK_KEYS if k in changes}
