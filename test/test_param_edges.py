@@ -253,12 +253,13 @@ def test_non_finite_controller_output_is_replaced_by_zero_rate():
 
 
 # -- start-up edges of the plant -----------------------------------------------------------------
-def test_plant_command_timeout_shorter_than_a_tick_and_a_dither_that_is_off():
+def test_plant_command_timeout_shorter_than_a_tick_and_the_dither_nyquist():
     """command_timeout_s 0.01 (its min) is shorter than the 0.02-s servo period: every command
     would count as missing and the plant brake at every tick; it is now refused with the
-    reason, at start and at runtime. internal_rate_hz 50 (its min) could never start, because
-    the default 30-Hz dither_frequency_hz is above its Nyquist frequency even with the dither
-    off; the frequency is now checked only when the dither runs."""
+    reason, at start and at runtime. internal_rate_hz 50 (its min) with the default 30-Hz
+    dither_frequency_hz (above its 25-Hz Nyquist frequency) is refused with that reason even
+    with the dither off, as `ros2 param set dither_frequency_hz` of such a value is: the
+    reason names the parameter to lower, and a lower one starts."""
     from antenna_pointing.core.plant import PlantConfig
     from antenna_pointing.nodes import velocity_loop_plant as vp
     v = {s.name: s.default for s in vp.ALL_PARAMS}
@@ -266,7 +267,7 @@ def test_plant_command_timeout_shorter_than_a_tick_and_a_dither_that_is_off():
     reason = vp.command_timeout_reason(dict(v, command_timeout_s=0.01))
     assert reason and 'brake at every tick' in reason
     assert vp.command_timeout_reason(dict(v, command_timeout_s=0.025)) is None
-    VelocityLoopPlant(vp.plant_config(dict(v, internal_rate_hz=50.0)))   # dither off: starts
-    with pytest.raises(ValueError, match='half the internal rate'):
-        VelocityLoopPlant(vp.plant_config(dict(v, internal_rate_hz=50.0, dither_enabled=True)))
+    with pytest.raises(ValueError, match='dither_frequency_hz must be below half the internal'):
+        VelocityLoopPlant(vp.plant_config(dict(v, internal_rate_hz=50.0)))
+    VelocityLoopPlant(vp.plant_config(dict(v, internal_rate_hz=50.0, dither_frequency_hz=20.0)))
     assert isinstance(vp.plant_config(v), PlantConfig)

@@ -368,8 +368,7 @@ def validate_effects(e: DriveEffects, internal_rate_hz: float | None = None) -> 
         return f"dither_amplitude_deg_s must be >= 0 (got {e.dither_amplitude_deg_s})"
     if e.dither_frequency_hz <= 0:
         return f"dither_frequency_hz must be > 0 (got {e.dither_frequency_hz})"
-    if (internal_rate_hz is not None and e.dither_enabled
-            and e.dither_frequency_hz >= 0.5 * internal_rate_hz):   # (checked when it runs)
+    if internal_rate_hz is not None and e.dither_frequency_hz >= 0.5 * internal_rate_hz:
         return (f"dither_frequency_hz must be below half the internal rate "
                 f"({0.5 * internal_rate_hz:g} Hz) (got {e.dither_frequency_hz})")
     return None

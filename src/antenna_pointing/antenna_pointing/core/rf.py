@@ -50,7 +50,6 @@ from collections import deque
 from typing import Any
 
 import numpy as np
-import control as ct
 
 __all__ = [
     "MU",
@@ -683,6 +682,7 @@ def monopulse_loop_parameters(k: float, T_s: float) -> dict:
     """
     if _positive("k", k) or _positive("T_s", T_s):
         raise ValueError(_positive("k", k) or _positive("T_s", T_s))
+    import control as ct     # here only: rf_sensor never needs it (1.3 s of its start-up)
     G = ct.tf([1.0], [T_s, 1.0])
     F = ct.tf([k], [1.0, 0.0])
     H = ct.feedback(G * F, 1)
