@@ -271,3 +271,21 @@ def test_plant_command_timeout_shorter_than_a_tick_and_the_dither_nyquist():
         VelocityLoopPlant(vp.plant_config(dict(v, internal_rate_hz=50.0)))
     VelocityLoopPlant(vp.plant_config(dict(v, internal_rate_hz=50.0, dither_frequency_hz=20.0)))
     assert isinstance(vp.plant_config(v), PlantConfig)
+
+
+# -- cpp_ko at its min ---------------------------------------------------------------------------
+@pytest.mark.parametrize('kind, model', [('pi', 'dsn34m'), ('lqg', 'dsn34m')])
+def test_cpp_ko_zero_is_refused(kind, model):
+    """cpp_ko 0 (its min): the CPP gain ko + kv exp(-beta |e|) (eq 11.7) goes to 0 for a large
+    error, so alpha = 1 - dt k -> 1 (eq 11.6) and the preprocessed command stalled short of a
+    10-deg step (the antenna far from its target, no error reported). Refused with the reason,
+    for the preprocessor itself and through the node's validation, whichever type is active."""
+    from antenna_pointing.core.controller import CommandPreprocessor
+    with pytest.raises(ValueError, match='stalls short of a large step'):
+        CommandPreprocessor(0.02, ko=0.0)
+    values = _controller_values(controller_type=kind, design_model=model)
+    bank = _bank(values)
+    reason = _set(bank, values, {'cpp_ko': 0.0})
+    assert reason and 'cpp_ko' in reason and 'stalls' in reason
+    assert values['cpp_ko'] == 0.88
+    assert _set(bank, values, {'cpp_ko': 0.5}) is None

@@ -90,6 +90,12 @@ def _clamp(x: float, lo: float, hi: float) -> float:
 # Fig. 3.7 limiters
 # --------------------------------------------------------------------------------------------
 
+#: why ``cpp_ko`` must be positive (CommandPreprocessor, every controller's CPP)
+CPP_KO_STALL = ("must be > 0: the CPP gain ko + kv exp(-beta |e|) tends to ko for large errors, "
+                "and with ko = 0 the preprocessed command stalls short of a large step "
+                "(alpha = 1 - dt k -> 1, eq 11.6)")
+
+
 class RateAccelLimiter:
     """Rate limiter followed by an acceleration limiter (Fig. 3.7), one call per tick.
 
@@ -341,6 +347,8 @@ class CommandPreprocessor:
                 return reason
         merged = self.params()
         merged.update(changes)
+        if merged["ko"] <= 0:
+            return "ko " + CPP_KO_STALL
         kmax = merged["ko"] + merged["kv"]
         if kmax <= 0:
             return "ko + kv must be > 0 (the CPP error would never decay, eq 11.6)"
@@ -514,6 +522,8 @@ class PIAxisController:
         reason = antiwindup_reason(self.dt_s, p["kaw"], p["ki"], p["antiwindup"])
         if reason:
             return reason
+        if p["cpp_ko"] <= 0:
+            return "cpp_ko " + CPP_KO_STALL
         kmax = p["cpp_ko"] + p["cpp_kv"]
         if kmax <= 0:
             return "cpp_ko + cpp_kv must be > 0 (the CPP error would never decay, eq 11.6)"

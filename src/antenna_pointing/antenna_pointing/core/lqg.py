@@ -51,8 +51,8 @@ from typing import Any, Sequence
 import control as ct
 import numpy as np
 
-from .controller import (AxisServoState, CommandPreprocessor, DEFAULT_DT_S, PIAxisController,
-                         held_at_final_limit,
+from .controller import (CPP_KO_STALL, AxisServoState, CommandPreprocessor, DEFAULT_DT_S,
+                         PIAxisController, held_at_final_limit,
                          RateAccelLimiter, _check_bool, _check_gain, _check_limit, _is_real)
 from .model_prep import DesignModel, augment_integral, design_model_34m
 
@@ -439,6 +439,8 @@ class ModelBasedAxisController:
         if "cpp_ko" in p or "cpp_kv" in p:
             ko = p.get("cpp_ko", getattr(self, "cpp_ko", 0.88))
             kv = p.get("cpp_kv", getattr(self, "cpp_kv", 5.0))
+            if ko <= 0:
+                return "cpp_ko " + CPP_KO_STALL
             if ko + kv <= 0:
                 return "cpp_ko + cpp_kv must be > 0 (the CPP error would never decay, eq 11.6)"
             if self.dt_s * (ko + kv) >= 2.0:

@@ -74,7 +74,8 @@ CONTROLLER_PARAMS = [
     ParamSpec('feedforward', True, 'Add the command rate to the velocity command (Ch. 7.5).'),
     ParamSpec('antiwindup', True, 'Anti-windup feedback of uo - u into the integral (Fig. 11.11).'),
     ParamSpec('cpp', True, 'Command preprocessor in front of the controller (Fig. 11.1).'),
-    ParamSpec('cpp_ko', 0.88, 'CPP constant gain ko of ki = ko + kv exp(-beta|e|) (eq 11.7).',
+    ParamSpec('cpp_ko', 0.88, 'CPP constant gain ko of ki = ko + kv exp(-beta|e|) (eq 11.7); '
+              'must be > 0 (the gain for large errors: at 0 a large step stalls, eq 11.6).',
               min=0.0, max=100.0),
     ParamSpec('cpp_kv', 5.0, 'CPP variable gain kv (eq 11.7).', min=0.0, max=100.0),
     ParamSpec('cpp_beta', 20.0, 'CPP error exponential beta, 1/deg (eq 11.7).',
