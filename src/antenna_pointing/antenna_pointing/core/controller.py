@@ -220,8 +220,10 @@ class RateAccelLimiter:
                 pmax = self._envelope(self.pos_max_deg - y_deg)
             if self.pos_min_deg > -math.inf:
                 pmin = -self._envelope(y_deg - self.pos_min_deg)
-        if not switches:
-            return pmin, pmax
+        return self._with_switches(pmin, pmax) if switches else (pmin, pmax)
+
+    def _with_switches(self, pmin: float, pmax: float) -> tuple[float, float]:
+        """Bounds ``(pmin, pmax)`` with nothing into a tripped final limit switch."""
         if self.blocked > 0:
             pmax = min(pmax, 0.0)
         elif self.blocked < 0:
@@ -233,8 +235,8 @@ class RateAccelLimiter:
         Returns ``(u_deg_s, rate_limited, accel_limited)`` (``rate_limited`` also when the
         envelope clamped; :attr:`position_limited` tells which)."""
         self.position_limited = False
-        pmin, pmax = self.position_bounds(y_deg)
         emin, emax = self.position_bounds(y_deg, switches=False)    # the envelope alone
+        pmin, pmax = self._with_switches(emin, emax)
         vmax = min(self.rate_limit_deg_s, pmax)
         vmin = max(-self.rate_limit_deg_s, pmin)
         v = uo_deg_s
@@ -347,11 +349,9 @@ class CommandPreprocessor:
                 return reason
         merged = self.params()
         merged.update(changes)
-        if merged["ko"] <= 0:
+        if merged["ko"] <= 0:                   # (kv >= 0: then ko + kv > 0 too)
             return "ko " + CPP_KO_STALL
         kmax = merged["ko"] + merged["kv"]
-        if kmax <= 0:
-            return "ko + kv must be > 0 (the CPP error would never decay, eq 11.6)"
         if self.dt_s * kmax >= 2.0:
             return (f"dt*(ko + kv) must be < 2 for a stable CPP (eq 11.6, |1 - dt k| < 1); "
                     f"got {self.dt_s * kmax:.4g}")
@@ -522,11 +522,9 @@ class PIAxisController:
         reason = antiwindup_reason(self.dt_s, p["kaw"], p["ki"], p["antiwindup"])
         if reason:
             return reason
-        if p["cpp_ko"] <= 0:
+        if p["cpp_ko"] <= 0:                    # (kv >= 0: then ko + kv > 0 too)
             return "cpp_ko " + CPP_KO_STALL
         kmax = p["cpp_ko"] + p["cpp_kv"]
-        if kmax <= 0:
-            return "cpp_ko + cpp_kv must be > 0 (the CPP error would never decay, eq 11.6)"
         if self.dt_s * kmax >= 2.0:
             return (f"dt*(cpp_ko + cpp_kv) must be < 2 for a stable CPP (eq 11.6); "
                     f"got {self.dt_s * kmax:.4g}")

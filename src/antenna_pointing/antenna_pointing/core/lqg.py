@@ -439,10 +439,8 @@ class ModelBasedAxisController:
         if "cpp_ko" in p or "cpp_kv" in p:
             ko = p.get("cpp_ko", getattr(self, "cpp_ko", 0.88))
             kv = p.get("cpp_kv", getattr(self, "cpp_kv", 5.0))
-            if ko <= 0:
+            if ko <= 0:                   # (kv >= 0: then ko + kv > 0 too)
                 return "cpp_ko " + CPP_KO_STALL
-            if ko + kv <= 0:
-                return "cpp_ko + cpp_kv must be > 0 (the CPP error would never decay, eq 11.6)"
             if self.dt_s * (ko + kv) >= 2.0:
                 return (f"dt*(cpp_ko + cpp_kv) must be < 2 for a stable CPP (eq 11.6); got "
                         f"{self.dt_s * (ko + kv):.4g}")
