@@ -113,3 +113,35 @@ def test_soft_limits_stale_wind_and_refusals(ros_loop):
     kept = ros_loop.get_params('position_controller', ['encoder_timeout_s', 'stow_el_deg', 'kp'])
     assert kept == {'encoder_timeout_s': 0.03, 'stow_el_deg': 90.0, 'kp': 0.6}
     assert ros_loop.procs['position_controller'].poll() is None
+
+
+def test_single_loop_pid_stops_at_the_soft_limit(ros_loop):
+    """params/rigid_single_loop.yaml through ROS (Ch. 10: the plant without its velocity loop,
+    the PID commanding the drive torque): a fixed target 2 deg beyond the AZ soft limit brings
+    the antenna to rest at the limit, not past it, with every drive command inside the torque
+    clip and no overspeed trip (before single_loop the same loop ran 3.9 deg past the limit,
+    test_safety_limits.test_single_loop_pid_stops_at_the_soft_limits)."""
+    from antenna_interfaces.msg import VelocityCommand
+    enc = ros_loop.subscribe(EncoderState, '/encoder')
+    cmds = ros_loop.subscribe(VelocityCommand, '/velocity_command')
+    diags = ros_loop.subscribe(DiagnosticArray, '/diagnostics')
+    pfile = 'params/rigid_single_loop.yaml'
+    ros_loop.start('velocity_loop_plant', {'initial_az_deg': 264.0}, params_file=pfile)
+    ros_loop.start('position_controller', {}, params_file=pfile)
+    ros_loop.start('trajectory_predict', {'profile': 'fixed', 'az_deg': 272.0, 'el_deg': 45.0,
+                                          'step_az_deg': 0.0})
+    assert wait_until(lambda: len(enc) > 50, 30.0), ros_loop.log('position_controller')
+    t0 = time.monotonic()
+    # 6 deg at 0.8 deg/s, braking at 0.2 deg/s^2 for the last 1.6 deg: about 12 s
+    assert wait_until(lambda: abs(enc.last().az_deg - 270.0) < 1e-3, 40.0), \
+        (enc.last().az_deg, ros_loop.log('position_controller')[-1500:])
+    time.sleep(2.0)
+    w = enc.since(t0)
+    assert max(m.az_deg for m in w) <= 270.0 + 1e-3, max(m.az_deg for m in w)
+    assert max(abs(m.az_rate_deg_s) for m in w) < 0.9
+    assert max(abs(c.az_rate_deg_s) for c in cmds.since(t0)) <= 0.4 + 1e-9
+    plant = node_status(diags, 'velocity_loop_plant')
+    kv = {x.key: x.value for x in plant.values}
+    assert (kv['overspeed'], kv['overspeed_trips']) == ('none', '0'), kv
+    assert {x.key: x.value for x in node_status(diags, 'position_controller').values
+            }.get('soft_limit_clamped') == 'az'

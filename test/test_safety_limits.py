@@ -217,6 +217,101 @@ def test_single_loop_brake_stops_the_axis(model, stop_deg):
     assert s.az_deg < 271.0 + stop_deg + 0.05, s.az_deg
 
 
+# -- single-loop control (Ch. 10): the soft limits on the preprocessed command ------------------
+SINGLE_LOOP = dict(controller_type='pid', single_loop=True, cpp=True, feedforward=False,
+                   pid_kp=10.0, pid_ki=6.0, pid_kd=5.0, pid_tau_s=0.01,
+                   pid_d_on_measurement=False)
+
+
+def _single_loop_slew(values: dict, az0: float, az_cmd: float, el0: float, el_cmd: float,
+                      T: float = 60.0):
+    """The bank slewing the rigid single-loop plant (limits on) from (az0, el0) toward the
+    commands; returns (peak az, lowest el, peak |rate|, final sample, plant)."""
+    bank = ControllerBank(DT, values, lambda a: design_model_builtin('rigid', a, DT,
+                                                                     single_loop=True))
+    plant = VelocityLoopPlant(PlantConfig(model='rigid', velocity_loop=False),
+                              az_deg=az0, el_deg=el0)
+    s = plant.step(0.0, 0.0, 0.0)
+    bank.reset(s.az_deg, s.el_deg)
+    bank.set_position_limits('az', -270.0, 270.0, 0.5)
+    bank.set_position_limits('el', 0.0, 90.0, 0.5)
+    top, bottom, rate = -1e9, 1e9, 0.0
+    for _ in range(int(T / DT)):
+        bank.set_final_limits(s.az_final_limit, s.el_final_limit)
+        u_az, u_el, _ = bank.step(az_cmd, el_cmd, 0.0, 0.0, s.az_deg, s.el_deg)
+        if values['single_loop']:                                   # the torque clip
+            assert abs(u_az) <= 0.4 + 1e-12 and abs(u_el) <= 0.4 + 1e-12
+        s = plant.step(u_az, u_el, DT)
+        top, bottom = max(top, s.az_deg), min(bottom, s.el_deg)
+        rate = max(rate, abs(s.az_rate_deg_s), abs(s.el_rate_deg_s))
+    return top, bottom, rate, s, plant
+
+
+def test_single_loop_pid_stops_at_the_soft_limits():
+    """params/rigid_single_loop.yaml's PID slewing the rigid antenna without its velocity loop
+    10 deg onto the AZ upper and the EL lower soft limit, with commands beyond them (the node
+    clamps them; here unclamped, so the braking alone holds them): it stops at the limits
+    within 1 mdeg and below the rated 0.8 deg/s + 10 %, with no overspeed trip. Before, the
+    limiter bounded the torque as if it were a rate: the same gains ran 3.9 deg past the AZ
+    limit into the final limit switch (the plant's overspeed trip held them to 1 deg/s)."""
+    v = dict(node_values('params/rigid.yaml'), **SINGLE_LOOP)
+    top, bottom, rate, s, plant = _single_loop_slew(v, 260.0, 275.0, 10.0, -5.0)
+    assert top - 270.0 < 1e-3 and bottom > -1e-3, (top, bottom)
+    assert abs(s.az_deg - 270.0) < 1e-3 and abs(s.el_deg) < 1e-3     # arrived
+    assert rate < 0.88 and plant.overspeed_trips == 0, rate
+    assert (s.az_final_limit, s.el_final_limit) == (0, 0)
+    # the velocity-loop PID (single_loop false: the output limited as a rate) on the same plant
+    old = dict(v, single_loop=False)
+    top, _, rate, s, plant = _single_loop_slew(old, 260.0, 275.0, 45.0, 45.0)
+    assert top - 270.0 > 1.0 and plant.overspeed_trips > 0, top     # what single_loop mends
+    assert rate < 0.8 * plant.OVERSPEED_FACTOR + 0.05, rate          # the plant's backstop
+
+
+def test_single_loop_plant_clips_the_torque_and_trips_on_overspeed():
+    """Without the velocity loop (limits on) a drive command of 5 is clipped to the torque of
+    the rated 0.4 deg/s^2; above 1.25 x 0.8 deg/s the overspeed trip brakes the axis until it
+    is below 0.8 deg/s, then lets the command act again: the rate stays near 1 deg/s."""
+    plant = VelocityLoopPlant(PlantConfig(model='rigid', velocity_loop=False), az_deg=0.0)
+    s = plant.step(0.0, 0.0, 0.0)
+    s = plant.step(5.0, 0.0, 1.0)
+    assert s.az_rate_deg_s == pytest.approx(0.4, rel=1e-6)            # 0.4 deg/s^2 for 1 s
+    peak = 0.0
+    for _ in range(int(20.0 / DT)):
+        s = plant.step(5.0, 0.0, DT)
+        peak = max(peak, s.az_rate_deg_s)
+    assert plant.overspeed_trips >= 2
+    assert 1.0 <= peak < 1.0 + 0.4 * DT + 1e-9, peak
+    assert s.az_rate_deg_s > 0.75
+
+
+def test_single_loop_refusals():
+    """single_loop runs the PID only (a PI cannot stabilize J s^2, eq 10.6), with the CPP on,
+    no feedforward and the derivative on the error; its stability guard checks the antenna
+    without the velocity loop: Table 10.1's single-loop gains, for a 1-kHz loop, are refused
+    at the 50-Hz servo."""
+    from antenna_pointing.core.pid import TABLE_10_1
+    v = dict(node_values('params/rigid.yaml'), **SINGLE_LOOP)
+    factory = lambda a: design_model_builtin('rigid', a, DT, single_loop=True)   # noqa: E731
+    for kind in ('pi', 'lqg', 'hinf'):
+        with pytest.raises(ValueError, match='cannot run single-loop'):
+            ControllerBank(DT, dict(v, controller_type=kind), factory)
+    bank = ControllerBank(DT, v, factory)
+    for change, match in (({'controller_type': 'pi'}, 'cannot run single-loop'),
+                          ({'cpp': False}, 'needs cpp true'),
+                          ({'feedforward': True}, 'needs feedforward false'),
+                          ({'pid_d_on_measurement': True}, 'needs d_on_measurement false')):
+        reason, _ = bank.validate(dict(v, **change), change)
+        assert reason and match in reason, (change, reason)
+    g = TABLE_10_1['without_velocity_loop']
+    t10 = {'pid_kp': g['kp'], 'pid_ki': g['ki'], 'pid_kd': g['kd'], 'kaw': 0.1}
+    reason, _ = bank.validate(dict(v, **t10), t10)
+    assert reason and 'do not stabilize' in reason
+    # a PI gain change is not judged on the single-loop model (no PI runs there)
+    assert bank.validate(dict(v, kp=2.5), {'kp': 2.5})[0] is None
+    with pytest.raises(ValueError, match='no single-loop form'):
+        design_model_builtin('lmt50m', 'az', DT, single_loop=True)
+
+
 def test_limiter_blocked_by_a_final_limit_switch():
     lim = RateAccelLimiter(0.8, 0.4, DT)
     for side in (1, -1):
@@ -298,12 +393,17 @@ def test_bank_refuses_unstable_pi_and_pid_gains_with_reason():
 
 
 @pytest.mark.parametrize('params_file', ['params/dsn34m.yaml', 'params/lmt50m.yaml',
-                                         'params/lmt50m_ll.yaml', 'params/rigid.yaml'])
+                                         'params/lmt50m_ll.yaml', 'params/rigid.yaml',
+                                         'params/rigid_single_loop.yaml'])
 def test_params_files_pass_the_stability_guard(params_file):
     v = node_values(params_file)
     dt = 1.0 / v['servo_rate_hz']
-    bank = ControllerBank(dt, v, lambda a: design_model_builtin(v['design_model'], a, dt))
-    assert bank.stability_reason('pi', v) is None
+    bank = ControllerBank(dt, v, lambda a: design_model_builtin(v['design_model'], a, dt,
+                                                                single_loop=v['single_loop']))
+    if v['single_loop']:         # no PI runs single-loop (eq 10.6)
+        assert 'do not stabilize' in bank.stability_reason('pi', v)
+    else:
+        assert bank.stability_reason('pi', v) is None
     if params_file != 'params/lmt50m.yaml':     # its PID is the LP one, for lmt50m_ll.yaml
         assert bank.stability_reason('pid', v) is None
     else:

@@ -119,6 +119,15 @@ class RateAccelLimiter:
     envelope also bounds the output after the acceleration limiter (safety first): a rate that
     can no longer stop in the distance left at the acceleration limit (that limit cut mid-slew,
     a soft limit moved in front of the moving antenna) steps down to the envelope.
+
+    ``drive_command = True`` (single-loop control, Ch. 10: the output is the drive torque
+    command, not a rate): the output is clipped to ``+-accel_limit_deg_s2`` (the torque of the
+    rated acceleration for the unit-inertia models of Ch. 10, as the plant clips it), with no
+    slew limit (a torque slewing at 0.4 per second lags the loop into a growing limit cycle) and
+    no envelope (a rate bound on a torque brakes nothing); the controller applies
+    :meth:`envelope_bounds` to its preprocessed command instead
+    (:class:`~antenna_pointing.core.pid.PIDAxisController`), and :meth:`position_bounds` then
+    gives the final limit switches only.
     """
 
     PARAMS = ("rate_limit_deg_s", "accel_limit_deg_s2")
@@ -144,6 +153,8 @@ class RateAccelLimiter:
         #: the plant's encoder message): no rate into it, a clamp anti-windup sees like the
         #: soft limits' (the integrators do not wind up while the plant brakes the axis)
         self.blocked = 0
+        #: the output is a drive torque command (single-loop control: see the class doc)
+        self.drive_command = False
 
     def validate(self, changes: dict) -> str | None:
         """Return None if ``changes`` are acceptable, else a reason string."""
@@ -214,13 +225,20 @@ class RateAccelLimiter:
         """``(v_min, v_max)``: the rates the soft-limit envelope and (``switches``) a tripped
         final limit switch allow at encoder ``y_deg`` (``(-inf, inf)`` without limits). Also
         for what is added after the limiter (dither, the open-loop test signal)."""
-        pmax, pmin = math.inf, -math.inf
-        if self._pos_active and y_deg is not None:
-            if self.pos_max_deg < math.inf:
-                pmax = self._envelope(self.pos_max_deg - y_deg)
-            if self.pos_min_deg > -math.inf:
-                pmin = -self._envelope(y_deg - self.pos_min_deg)
+        pmin, pmax = (self.envelope_bounds(y_deg) if not self.drive_command
+                      else (-math.inf, math.inf))
         return self._with_switches(pmin, pmax) if switches else (pmin, pmax)
+
+    def envelope_bounds(self, x_deg: float | None) -> tuple[float, float]:
+        """``(v_min, v_max)``: the rates with which an axis at ``x_deg`` can still stop at the
+        soft limits (the braking envelope alone; ``(-inf, inf)`` without limits)."""
+        pmax, pmin = math.inf, -math.inf
+        if self._pos_active and x_deg is not None:
+            if self.pos_max_deg < math.inf:
+                pmax = self._envelope(self.pos_max_deg - x_deg)
+            if self.pos_min_deg > -math.inf:
+                pmin = -self._envelope(x_deg - self.pos_min_deg)
+        return pmin, pmax
 
     def _with_switches(self, pmin: float, pmax: float) -> tuple[float, float]:
         """Bounds ``(pmin, pmax)`` with nothing into a tripped final limit switch."""
@@ -235,6 +253,11 @@ class RateAccelLimiter:
         Returns ``(u_deg_s, rate_limited, accel_limited)`` (``rate_limited`` also when the
         envelope clamped; :attr:`position_limited` tells which)."""
         self.position_limited = False
+        if self.drive_command:      # a torque: clipped, not slewed, no envelope (class doc)
+            pmin, pmax = self._with_switches(-self.accel_limit_deg_s2, self.accel_limit_deg_s2)
+            v = min(max(uo_deg_s, pmin), pmax)
+            self.u_deg_s = v
+            return v, v != uo_deg_s, False
         emin, emax = self.position_bounds(y_deg, switches=False)    # the envelope alone
         pmin, pmax = self._with_switches(emin, emax)
         vmax = min(self.rate_limit_deg_s, pmax)
@@ -380,8 +403,14 @@ class CommandPreprocessor:
         self.e_deg = self.r_prev_deg - self.rp_deg
         self.gain = self.ko + self.kv * math.exp(-self.beta * abs(self.e_deg))
 
-    def step(self, r_deg: float) -> tuple[float, float, bool, float]:
-        """One CPP tick. Returns ``(rp_deg, rp_rate_deg_s, limited, gain)``."""
+    def step(self, r_deg: float, rate_min_deg_s: float = -math.inf,
+             rate_max_deg_s: float = math.inf) -> tuple[float, float, bool, float]:
+        """One CPP tick. Returns ``(rp_deg, rp_rate_deg_s, limited, gain)``.
+
+        ``rate_min_deg_s`` / ``rate_max_deg_s``: a further bound on the preprocessed rate
+        ``u`` after its own limits, winning over the acceleration limit (the soft-limit
+        braking envelope of single-loop control, :class:`~antenna_pointing.core.pid.
+        PIDAxisController`; ``limited`` is then set)."""
         dt = self.dt_s
         e_prev = self.e_deg
         v = (r_deg - self.r_prev_deg) / dt                                   # eq 11.2
@@ -399,6 +428,10 @@ class CommandPreprocessor:
             u, limited = vmax, True
         elif u < -vmax:
             u, limited = -vmax, True
+        if u > rate_max_deg_s:                                               # soft limits
+            u, limited = rate_max_deg_s, True
+        elif u < rate_min_deg_s:
+            u, limited = rate_min_deg_s, True
         rp = self.rp_deg + dt * u                                            # eq 11.1
         self.rp_deg = rp
         self.u_deg_s = u

@@ -354,15 +354,37 @@ _BUILTIN_PLANTS = {"dsn34m": dict(model="dsn34m"), "lmt50m": dict(model="lmt50m"
                    "rigid": dict(model="rigid")}
 
 
-def design_model_builtin(name: str, axis: str = "az", dt_s: float = SERVO_DT_S) -> DesignModel:
+def design_model_builtin(name: str, axis: str = "az", dt_s: float = SERVO_DT_S,
+                         single_loop: bool = False) -> DesignModel:
     """Design model ``name`` (:data:`BUILTIN_DESIGN_MODELS`) of ``axis``: the velocity loop of
     that plant configuration (``lmt50m_lqg``: the LMT with its LQG velocity loop, Ch. 8.5.5, the
     LP / LL systems), prepared as :func:`design_model_34m` does (the 34-m: 13 states; the LMT:
-    its 11; the LMT LQG loop: 13; the rigid antenna: 2)."""
+    its 11; the LMT LQG loop: 13; the rigid antenna: 2). ``single_loop``: the same antenna
+    without the velocity loop (Ch. 10, input the drive command; ``rigid`` and ``dsn34m``
+    only), the plant single-loop PID control runs on."""
     if name not in BUILTIN_DESIGN_MODELS:
         raise ValueError(f"design model must be one of {BUILTIN_DESIGN_MODELS} (got {name!r})")
     from .plant import PlantConfig
-    return design_model_34m(axis, dt_s, plant_config=PlantConfig(**_BUILTIN_PLANTS[name]))
+    cfg = dict(_BUILTIN_PLANTS[name])
+    if single_loop:
+        if name not in ("rigid", "dsn34m"):
+            raise ValueError(f"design model {name!r} has no single-loop form (rigid and dsn34m "
+                             "only, Ch. 10)")
+        return _single_loop_model(axis, dt_s, PlantConfig(**cfg, velocity_loop=False))
+    return design_model_34m(axis, dt_s, plant_config=PlantConfig(**cfg))
+
+
+def _single_loop_model(axis: str, dt_s: float, cfg, el_deg: float = 45.0) -> DesignModel:
+    """The plant without its velocity loop (drive command -> encoder deg), ZOH at ``dt_s``,
+    unreduced and not modal (the rigid ``J s^2`` has a repeated pole at 0): the model the
+    single-loop PID's stability guard checks (:func:`core.switching.loop_spectral_radius`)."""
+    from .plant import VelocityLoopPlant
+    full = siso_rate_to_encoder(VelocityLoopPlant(cfg, el_deg=el_deg).axis_models(el_deg)[axis])
+    notes = (f"{cfg.model} {axis.upper()} without the velocity loop (Ch. 10), {full.nstates} "
+             f"states, ZOH dt = {dt_s} s")
+    m = DesignModel(np.asarray(full.A), np.asarray(full.B), np.asarray(full.C),
+                    np.asarray(full.D), 0.0, axis, notes)
+    return _discretize(m, dt_s)
 
 
 # --------------------------------------------------------------------------------------------

@@ -27,6 +27,20 @@ eq 10.7 gives the loop without velocity feedback a 21 Hz bandwidth and a 0.02 s 
 is bumpless: the filtered derivative ``d_f`` is stored without ``kd``, and after a gain change
 the integral is re-solved so that the unlimited output for the last inputs is unchanged.
 
+Single-loop mode (``single_loop=True``, the plant's ``velocity_loop`` false): the output is the
+drive (torque) command, so nothing in the drive limits the antenna's rate. The rate, the
+acceleration and the soft limits are then held by the preprocessed command, which the PID follows
+(eq 11.1-11.7 with the soft-limit braking envelope of
+:meth:`~antenna_pointing.core.controller.RateAccelLimiter.envelope_bounds` on ``rp``, from
+``rp``'s distance to the limits): the CPP must be on, and the feedforward (a rate added to a
+velocity command, Ch. 7.5) and ``d_on_measurement`` (the CPP leaves no step to kick the
+derivative; on the encoder alone the PID lags the braking command past the limit) off. The output, a torque, is clipped to ``+-accel_limit_deg_s2``
+(the torque of the rated acceleration of the unit-inertia Ch. 10 models, as the plant clips its
+drive command without the velocity loop; no slew limit, no envelope on it:
+:attr:`RateAccelLimiter.drive_command`). Before, the rate limits and the envelope acted on that
+torque as if it were a rate, and the single-loop PID ran 2-50 deg past a soft limit
+(``test_single_loop_pid_stops_at_the_soft_limits``).
+
 Gains of Table 10.1 (rigid antenna, ``J = 1``): :data:`TABLE_10_1`.  ROS parameter names of the
 position controller node for this type: :data:`NODE_PARAMS` (``pid_kp``, ``pid_ki``, ``pid_kd``,
 ``pid_tau_s``).
@@ -37,7 +51,8 @@ from __future__ import annotations
 from .controller import (AxisServoState, DEFAULT_DT_S, PIAxisController, _check_gain,
                          held_at_final_limit)
 
-__all__ = ["PIDAxisController", "TABLE_10_1", "NODE_PARAMS", "PID_KEYS", "LP_PID"]
+__all__ = ["PIDAxisController", "TABLE_10_1", "NODE_PARAMS", "PID_KEYS", "LP_PID",
+           "single_loop_reason"]
 
 #: Table 10.1: controller gains of the rigid antenna (J = 1 N m s^2/rad).
 TABLE_10_1 = {
@@ -47,7 +62,7 @@ TABLE_10_1 = {
 #: PID of the LP configuration of the LMT (Ch. 8.5.5): kp 10, ki 6, kd 5.
 LP_PID = dict(kp=10.0, ki=6.0, kd=5.0)
 #: Constructor keys of the PID proper (the shared CPP / limiter / anti-windup keys come on top).
-PID_KEYS = ("kp", "ki", "kd", "tau_s", "d_on_measurement")
+PID_KEYS = ("kp", "ki", "kd", "tau_s", "d_on_measurement", "single_loop")
 
 #: Node parameters (name, default, description, min, max) of the ``pid`` controller type.
 NODE_PARAMS = (
@@ -61,6 +76,25 @@ NODE_PARAMS = (
     ("pid_d_on_measurement", False, "derivative on the encoder only (no derivative kick); "
      "the Fig. 10.2 results need it", None, None),
 )
+
+
+def single_loop_reason(p: dict) -> str | None:
+    """Why the PID parameter set ``p`` cannot run single-loop (module doc), else None."""
+    if not p.get("single_loop", False):
+        return None
+    if not p["cpp"]:
+        return ("single_loop needs cpp true: without the velocity loop the output is the drive "
+                "torque, and only the preprocessed command (eq 11.1-11.7, with the soft-limit "
+                "braking on it) bounds the antenna's rate and keeps it inside the soft limits")
+    if p["d_on_measurement"]:
+        return ("single_loop needs d_on_measurement false: the preprocessed command has no step "
+                "to kick the derivative, and on the encoder alone the PID lags the braking "
+                "command past the soft limit (0.14 deg at kp 10, ki 6, kd 5)")
+    if p["feedforward"]:
+        return ("single_loop needs feedforward false: the feedforward adds the command rate to "
+                "a velocity command (Ch. 7.5); without the velocity loop the output is the "
+                "drive torque")
+    return None
 
 
 class PIDAxisController(PIAxisController):
@@ -79,22 +113,23 @@ class PIDAxisController(PIAxisController):
     Defaults: the Table 10.1 gains with the velocity loop (kp 2.2, ki 1.4, kd 0), ``tau_s`` 0.01.
     """
 
-    PARAMS = ("kp", "ki", "kd", "tau_s", "d_on_measurement", "kaw", "feedforward", "antiwindup", "cpp", "cpp_ko",
+    PARAMS = ("kp", "ki", "kd", "tau_s", "d_on_measurement", "single_loop", "kaw", "feedforward", "antiwindup", "cpp", "cpp_ko",
               "cpp_kv", "cpp_beta", "cpp_accel_fraction", "rate_limit_deg_s",
               "accel_limit_deg_s2")
-    _BOOLS = ("feedforward", "antiwindup", "cpp", "ki_guard", "d_on_measurement")
+    _BOOLS = ("feedforward", "antiwindup", "cpp", "ki_guard", "d_on_measurement", "single_loop")
     _GAINS = ("kp", "ki", "kd", "tau_s", "kaw", "cpp_ko", "cpp_kv", "cpp_beta")
 
     def __init__(self, dt_s: float = DEFAULT_DT_S, kp: float = 2.2, ki: float = 1.4,
                  kd: float = 0.0, tau_s: float = 0.01, d_on_measurement: bool = False,
-                 kaw: float = 2.0,
+                 single_loop: bool = False, kaw: float = 2.0,
                  feedforward: bool = False, antiwindup: bool = True, cpp: bool = False,
                  cpp_ko: float = 0.88, cpp_kv: float = 5.0, cpp_beta: float = 20.0,
                  cpp_accel_fraction: float = 0.9, rate_limit_deg_s: float = 0.8,
                  accel_limit_deg_s2: float = 0.4, y0_deg: float = 0.0):
         # the PI constructor validates through our _validate_full and sets every PARAMS key
-        self.kd, self.tau_s, self.d_on_measurement = 0.0, 0.0, False
-        self._pid_init = dict(kd=kd, tau_s=tau_s, d_on_measurement=d_on_measurement)
+        self.kd, self.tau_s, self.d_on_measurement, self.single_loop = 0.0, 0.0, False, False
+        self._pid_init = dict(kd=kd, tau_s=tau_s, d_on_measurement=d_on_measurement,
+                              single_loop=single_loop)
         super().__init__(dt_s, kp=kp, ki=ki, kaw=kaw, feedforward=feedforward,
                          antiwindup=antiwindup, cpp=cpp, cpp_ko=cpp_ko, cpp_kv=cpp_kv,
                          cpp_beta=cpp_beta, cpp_accel_fraction=cpp_accel_fraction,
@@ -105,6 +140,8 @@ class PIDAxisController(PIAxisController):
             raise ValueError(reason)
         self.kd, self.tau_s = float(kd), float(tau_s)
         self.d_on_measurement = d_on_measurement
+        self.single_loop = single_loop
+        self.limiter.drive_command = single_loop
         self._x_prev = self._dsignal(self._last_r, self._last_y)
         del self._pid_init
 
@@ -118,15 +155,21 @@ class PIDAxisController(PIAxisController):
         p.setdefault("kd", getattr(self, "kd", 0.0))
         p.setdefault("tau_s", getattr(self, "tau_s", 0.0))
         p.setdefault("d_on_measurement", getattr(self, "d_on_measurement", False))
+        p.setdefault("single_loop", getattr(self, "single_loop", False))
         for k in ("kd", "tau_s"):
             reason = _check_gain(k, p[k])
             if reason:
                 return reason
-        if not isinstance(p["d_on_measurement"], bool):
-            return f"d_on_measurement must be a bool (got {p['d_on_measurement']!r})"
+        for k in ("d_on_measurement", "single_loop"):
+            if not isinstance(p[k], bool):
+                return f"{k} must be a bool (got {p[k]!r})"
+        reason = single_loop_reason(p)
+        if reason:
+            return reason
         if p["ki_guard"] is not False:
             return "ki_guard is not a PID parameter (eq 7.10 applies to the PI only)"
-        base = {k: v for k, v in p.items() if k not in ("kd", "tau_s", "d_on_measurement")}
+        base = {k: v for k, v in p.items()
+                if k not in ("kd", "tau_s", "d_on_measurement", "single_loop")}
         reason = super()._validate_full(base)
         if reason:
             return reason
@@ -164,6 +207,7 @@ class PIDAxisController(PIAxisController):
         self.preprocessor.set_params(**self._cpp_kwargs(p))
         if self.cpp and not cpp_was_on:
             self.preprocessor.reset(self._last_r, rate0_deg_s=self._last_r_rate)
+        self.limiter.drive_command = self.single_loop
         if "d_on_measurement" in changes:   # restart the difference from the new signal
             ref = self.preprocessor.rp_deg if self.cpp else self._last_r
             self._x_prev = self._dsignal(ref, self._last_y)
@@ -201,7 +245,11 @@ class PIDAxisController(PIAxisController):
              ) -> tuple[float, AxisServoState]:
         """One servo tick (module doc). Returns ``(u, AxisServoState)``; ``u`` is the limited
         output (velocity command with the velocity loop, drive command without it)."""
-        if self.cpp:
+        if self.single_loop:   # the soft limits brake the preprocessed command (module doc)
+            lo, hi = self.limiter._with_switches(
+                *self.limiter.envelope_bounds(self.preprocessor.rp_deg))
+            ref, ref_rate, cpp_limited, gain = self.preprocessor.step(r_deg, lo, hi)
+        elif self.cpp:
             ref, ref_rate, cpp_limited, gain = self.preprocessor.step(r_deg)
         else:
             ref, ref_rate, cpp_limited, gain = r_deg, r_rate_deg_s, False, 0.0

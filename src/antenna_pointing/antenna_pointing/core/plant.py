@@ -267,6 +267,9 @@ class VelocityLoopPlant:
         self._rng = np.random.default_rng(config.seed)
         self._az_cache: dict = {}
         self._nl: list = [None, None]   # core.drive.NonlinearAxis per axis, or None (linear)
+        #: single loop: the axes whose overspeed trip brakes them, and the trips so far
+        self.overspeed = [False, False]
+        self.overspeed_trips = 0
         self._build()
         self.reset(az_deg, el_deg)
 
@@ -499,7 +502,15 @@ class VelocityLoopPlant:
         # rated MIN_BRAKE_DECEL_DEG_S2, whatever lower acceleration limit was set for motion
         accel = (max(cfg.accel_limit_deg_s2, self.MIN_BRAKE_DECEL_DEG_S2) if braking
                  else cfg.accel_limit_deg_s2)
-        if cfg.limits_enabled:
+        if cfg.limits_enabled and not cfg.velocity_loop:
+            # single loop (Ch. 10): the drive command is a torque, clipped at the torque of the
+            # rated acceleration (the model's drive-command scale times accel); no rate limit
+            # (nothing in the drive measures the rate: the overspeed trip of step() guards it)
+            # and no slew limit (the current loop is fast)
+            tmax = self._drive_scale() * accel
+            target = min(max(cmd, -tmax), tmax)
+            rate_lim = target != cmd
+        elif cfg.limits_enabled:
             rl = cfg.rate_limit_deg_s
             target = min(max(cmd, -rl), rl)
             rate_lim = target != cmd
@@ -559,9 +570,17 @@ class VelocityLoopPlant:
         if not all(math.isfinite(c) for c in cmds):
             raise ValueError(f"rate commands must be finite (got {cmds})")
         braking = [False, False]
+        c = self._cfg
         for i in range(2):      # a final limit switch brakes a command further into it
             side = self._final_limit(i)
-            if brake or side * cmds[i] > 0.0:
+            if c.limits_enabled and not c.velocity_loop:   # single loop: the overspeed trip
+                rate = abs(float(self._true_out(i)[1]))
+                if not self.overspeed[i] and rate > self.OVERSPEED_FACTOR * c.rate_limit_deg_s:
+                    self.overspeed[i] = True
+                    self.overspeed_trips += 1
+                elif self.overspeed[i] and rate < c.rate_limit_deg_s:
+                    self.overspeed[i] = False
+            if brake or side * cmds[i] > 0.0 or self.overspeed[i]:
                 cmds[i] = self._brake_command(i)
                 braking[i] = True
         tq = [0.0, 0.0]
@@ -605,6 +624,16 @@ class VelocityLoopPlant:
     #: structure without the tachometer loop (1 s diverges)
     SINGLE_LOOP_BRAKE_TAU_S = {"rigid": 0.5, "dsn34m": 5.0}
 
+    #: single-loop overspeed trip: above this multiple of rate_limit_deg_s the drive brakes
+    #: the axis (until it is back below rate_limit_deg_s), see :meth:`step`
+    OVERSPEED_FACTOR = 1.25
+
+    def _drive_scale(self) -> float:
+        """Drive command per deg/s^2 of acceleration without the velocity loop (``J`` of the
+        rigid model, 1 for the 34-m model normalized to 1/s^2)."""
+        c = self._cfg
+        return c.rigid_inertia if c.model == "rigid" else 1.0
+
     def _brake_command(self, i: int) -> float:
         """The command that brakes axis ``i``: zero rate through the velocity loop; without it
         (``velocity_loop=False``, Ch. 10) zero drive torque would let the axis coast, so the
@@ -617,8 +646,8 @@ class VelocityLoopPlant:
         c = self._cfg
         if c.velocity_loop:
             return 0.0
-        m = c.rigid_inertia if c.model == "rigid" else 1.0
-        return -float(self._true_out(i)[1]) * m / self.SINGLE_LOOP_BRAKE_TAU_S[c.model]
+        return (-float(self._true_out(i)[1]) * self._drive_scale()
+                / self.SINGLE_LOOP_BRAKE_TAU_S[c.model])
 
     def _final_limit(self, i: int, angle_deg: float | None = None) -> int:
         """+1 / -1 when axis ``i``'s true angle (``angle_deg``, default the current one) is at

@@ -35,6 +35,17 @@ from .model_prep import DesignModel
 from .pid import PIDAxisController, PID_KEYS
 
 CONTROLLER_TYPES = ('pi', 'lqg', 'hinf', 'pid')
+
+
+def single_loop_type_reason(kind: str, values: dict) -> str | None:
+    """Why controller type ``kind`` cannot run with the node's ``single_loop`` true (the
+    plant's velocity loop off, Ch. 10), else None: only the PID can."""
+    if values.get('single_loop', False) and kind != 'pid':
+        return (f'controller_type {kind} cannot run single-loop (single_loop true: the plant\'s '
+                'velocity loop off, Ch. 10): a PI cannot stabilize the J s^2 plant (eq 10.6) '
+                'and the LQG / H-inf design models include the velocity loop; use pid '
+                '(eq 10.2, the derivative stabilizes it, eq 10.7)')
+    return None
 #: defaults of optional pid_* node parameters (used when the node does not declare them)
 _PID_OPTIONAL = {'tau_s': 0.01, 'd_on_measurement': False}
 #: Runtime parameters every controller type takes (Ch. 11.1: CPP, anti-windup, limiters).
@@ -62,7 +73,9 @@ def type_params(kind: str, values: dict, axis: str = 'az') -> dict:
         return {k: values[k] for k in PI_KEYS + SHARED_KEYS}
     if kind == 'pid':
         out = {k: (values['pid_' + k] if k not in _PID_OPTIONAL
-                   else values.get('pid_' + k, _PID_OPTIONAL[k])) for k in PID_KEYS}
+                   else values.get('pid_' + k, _PID_OPTIONAL[k]))
+               for k in PID_KEYS if k != 'single_loop'}
+        out['single_loop'] = bool(values.get('single_loop', False))
         out.update({k: values[k] for k in SHARED_KEYS})
         return out
     keys = LQG_KEYS if kind == 'lqg' else HINF_KEYS
@@ -321,6 +334,9 @@ class ControllerBank:
         self._designer = designer
         self._models: dict[str, DesignModel] = {}
         self.kind = values['controller_type']
+        reason = single_loop_type_reason(self.kind, values)
+        if reason:
+            raise ValueError(reason)
         # the PI set must be valid whatever type starts (eq 7.10 guard), as :meth:`validate`
         # holds it at every change: a later switch to 'pi' installs it
         PIAxisController(dt_s, **type_params('pi', values))
@@ -385,13 +401,16 @@ class ControllerBank:
         kind = candidate['controller_type']
         if kind not in CONTROLLER_TYPES:
             return f'unknown controller type {kind!r} (valid: {CONTROLLER_TYPES})', None
+        reason = single_loop_type_reason(kind, candidate)
+        if reason:
+            return reason, None
         if any(k in changes for k in PI_KEYS + SHARED_KEYS) or (kind == 'pi' != self.kind):
             try:   # the PI set must stay valid whatever type is active (eq 7.10 guard)
                 PIAxisController(self.dt_s, **type_params('pi', candidate))
             except ValueError as exc:
                 return str(exc), None
         if kind == 'pid' and (kind != self.kind or any(k.startswith('pid_') for k in changes)
-                              or any(k in changes for k in SHARED_KEYS)):
+                              or any(k in changes for k in SHARED_KEYS + ('single_loop',))):
             try:
                 PIDAxisController(self.dt_s, **type_params('pid', candidate))
             except (ValueError, KeyError) as exc:
@@ -400,7 +419,8 @@ class ControllerBank:
         # sound), the PID ones when the PID is or becomes active
         guard_on = candidate.get('stability_guard', True) and (
             'stability_guard' in changes or kind != self.kind)
-        if any(k in changes for k in PI_KEYS) or (kind == 'pi' and guard_on):
+        if not candidate.get('single_loop', False) and (   # (no PI runs single-loop)
+                any(k in changes for k in PI_KEYS) or (kind == 'pi' and guard_on)):
             reason = self.stability_reason('pi', candidate)
             if reason:
                 return reason, None
@@ -444,7 +464,7 @@ class ControllerBank:
                 self.axes[a].swap_gains(staged[1][a], type_params(kind, values, a))
         if kind == 'pid':
             tp = type_params('pid', values)
-            sub = {k: tp[k] for k in PID_KEYS if 'pid_' + k in changes}
+            sub = {k: tp[k] for k in PID_KEYS if 'pid_' + k in changes or k in changes}
             sub.update({k: values[k] for k in SHARED_KEYS if k in changes})
             if sub:
                 for a in ('az', 'el'):

@@ -96,8 +96,15 @@ CONTROLLER_PARAMS = [
     ParamSpec('stability_guard', True, 'Reject PI (kp, ki) and PID (pid_*) gains under which '
               'the position loop around the design model (design_model) is unstable (e.g. kp '
               '1.6 on the 34-m, Fig. 7.7); false runs them anyway. The check is as good as the '
-              'design model: set it false for single-loop control (plant velocity_loop false), '
-              'which no built-in design model describes.'),
+              'design model (with single_loop: the same antenna without its velocity loop).'),
+    ParamSpec('single_loop', False, 'Single-loop control (Ch. 10, Fig. 10.1b): the plant runs '
+              'without its velocity loop (velocity_loop_plant velocity_loop false) and the '
+              'output is the drive torque command. Only controller_type pid, with cpp true, '
+              'feedforward false and pid_d_on_measurement false: the preprocessed command '
+              'carries the rate and acceleration limits and the soft-limit braking, the output '
+              'is clipped to +-accel_limit_deg_s2 (the torque of the rated acceleration, unit '
+              'inertia); the stability guard checks the design model without the velocity loop '
+              '(rigid, dsn34m). Set at start.', read_only=True),
 ]
 LOCKSTEP_INPUTS = ('pointing_command', 'rf_sensor', 'tlc_lookup')
 # /servo_state writer history, in ticks: 20 s at 50 Hz, about 3 s of lock-step at its ~7x real
@@ -109,9 +116,9 @@ NODE_PARAMS = [
     lockstep_wait_param('pointing_command', 'pointing_command; correction sources rf_sensor, '
                         'tlc_lookup'),
     ParamSpec('controller_type', 'pi', 'Position controller: pi (PI + feedforward, Ch. 7), '
-              'lqg (tracking LQG, Ch. 8), hinf (tracking H-infinity, Ch. 9), pid (single-loop '
-              'PID, Ch. 10; with the plant velocity_loop false); switched at runtime '
-              'bumplessly.', choices=CONTROLLER_TYPES),
+              'lqg (tracking LQG, Ch. 8), hinf (tracking H-infinity, Ch. 9), pid (PID, eq 10.2: '
+              'the LP position loop of Ch. 8.5.5, and with single_loop true the single-loop '
+              'control of Ch. 10); switched at runtime bumplessly.', choices=CONTROLLER_TYPES),
     ParamSpec('design_model', 'dsn34m', 'Design model of lqg/hinf, to match the plant: dsn34m '
               '(the 34-m velocity loop of Ch. 2, reduced to 13 states, Ch. 4), lmt50m (the LMT '
               'PI velocity loop, Ch. 8.5.3), lmt50m_lqg (the LMT LQG velocity loop, Ch. 8.5.5: '
@@ -403,7 +410,8 @@ class PositionControllerNode(Node):
             if abs(model.dt_s - self.dt_s) > 1e-9:
                 raise ValueError(f'{path}: model dt {model.dt_s} s != servo dt {self.dt_s} s')
             return model
-        return design_model_builtin(v['design_model'], axis, self.dt_s)
+        return design_model_builtin(v['design_model'], axis, self.dt_s,
+                                    single_loop=v['single_loop'])
 
     # -- parameters -------------------------------------------------------------------------
     def _validate(self, candidate: dict, changes: dict) -> str | None:
@@ -419,6 +427,10 @@ class PositionControllerNode(Node):
         if not candidate['el_min_deg'] <= candidate['stow_el_deg'] <= candidate['el_max_deg']:
             return (f'stow_el_deg {candidate["stow_el_deg"]:g} must lie within the elevation '
                     f'soft limits [{candidate["el_min_deg"]:g}, {candidate["el_max_deg"]:g}]')
+        if candidate['single_loop'] and candidate['dither_enabled']:
+            return ('dither_enabled with single_loop: the dither is a rate added to the velocity '
+                    'command (eq 11.15), and the single-loop output is a torque; use the '
+                    'plant-side dither (velocity_loop_plant dither_*)')
         if not hasattr(self, 'bank'):
             return None  # at start-up the constructors validate the full set
         # the whole candidate set (with the changes accepted earlier and not yet applied), not

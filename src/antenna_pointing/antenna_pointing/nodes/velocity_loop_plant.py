@@ -84,7 +84,9 @@ PARAMS = [
               'control (Ch. 10): the position controller commands the drive directly, and the '
               'brake (command timeout, final limit switch) is a rate feedback on the drive '
               'command (rigid tau 0.5 s; 34-m 5 s: 2.6 deg to stop from 0.5 deg/s, so widen the '
-              'final limits).'),
+              'final limits). With limits on, the drive command (a torque) is clipped at the '
+              'torque of accel_limit_deg_s2 and an overspeed trip brakes an axis above 1.25 x '
+              'rate_limit_deg_s (ERROR on /diagnostics). position_controller single_loop true.'),
     ParamSpec('velocity_controller', 'pi', 'Velocity-loop controller of the lmt50m model: pi '
               '(PI 300/300 AZ, 300/400 EL at 1 ms, Ch. 8.5.3: the PP and PL systems of '
               'Fig. 8.21) or lqg (the LQG velocity loop of Ch. 8.5.5: the LP and LL systems; '
@@ -660,6 +662,15 @@ class VelocityLoopPlantNode(Node):
             st.level = DiagnosticStatus.ERROR
             st.message = (f'final limit switch ({self._final_limit_text()}): commands further '
                           'into it braked; ' + st.message)
+        if not self.params.values['velocity_loop']:     # single loop: the overspeed trip
+            over = [a for a, o in zip(('az', 'el'), self.plant.overspeed) if o]
+            st.values['overspeed'] = ', '.join(over) or 'none'
+            st.values['overspeed_trips'] = self.plant.overspeed_trips
+            if over:
+                st.level = DiagnosticStatus.ERROR
+                st.message = (f'overspeed ({", ".join(over)}: above '
+                              f'{self.plant.OVERSPEED_FACTOR:g} x rate_limit_deg_s without the '
+                              'velocity loop): drive braking; ' + st.message)
 
     def _backlash_diagnostics(self, st: DiagnosticState) -> None:
         """With backlash on: Ch. 11.3.1's rule "the torque bias should be greater than 2kb"
