@@ -10,6 +10,7 @@ import time
 
 import pytest
 from antenna_interfaces.msg import EncoderState, PointingCommand, RfBeamError
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
 from ros_harness import node_status, sim_s, stamped_between, start_lockstep_loop, wait_until
 
@@ -48,6 +49,7 @@ def test_rf_closed_loop_conscan_then_monopulse_and_bad_params(ros_loop):
     enc = ros_loop.subscribe(EncoderState, '/encoder', depth=1000)
     cmds = ros_loop.subscribe(PointingCommand, '/pointing_command')
     rfe = ros_loop.subscribe(RfBeamError, '/rf_beam_error', depth=1000)
+    diags = ros_loop.subscribe(DiagnosticArray, '/diagnostics')
     start_lockstep_loop(ros_loop, {
         'position_controller': {'kp': 0.6, 'ki': 0.06,
                                 'lockstep_wait_for': 'pointing_command,rf_sensor'},
@@ -116,6 +118,8 @@ def test_rf_closed_loop_conscan_then_monopulse_and_bad_params(ros_loop):
     bad = [({'conscan_radius_mdeg': 20.0}, 'beamwidth'),
            ({'scan_period_s': -5.0}, 'period'),
            ({'rf_gain': math.nan}, 'rf_gain'),
+           ({'rf_gain': 40.0}, 'pi/2'),                 # k x the 0.1-s delay = 4
+           ({'monopulse_delay_s': 10.0}, 'pi/2'),
            ({'mode': 'bogus'}, 'mode'),
            ({'lissajous_n': 2, 'lissajous_m': 2}, 'n != m')]
     for change, word in bad:
@@ -128,6 +132,34 @@ def test_rf_closed_loop_conscan_then_monopulse_and_bad_params(ros_loop):
     n = len(rfe)
     time.sleep(1.0)
     assert len(rfe) - n > 30
+    # a gain the delay bound lets through (12 x 0.1 s < pi/2) but above the critical gain of
+    # this PI loop (6.65, Table 12.2): the correction swings clamp to clamp, the RF controller
+    # opens the loop (correction 0: the beam back on the command) and says so; a gain change
+    # closes it again and the beam returns onto the target (where the drift left it)
+    def beam_mdeg(t_a, t_b):                  # mean beam offset from the command, EL and XEL
+        errs = true_errors(stamped_between(enc, t_a, t_b), cmd, 0.0, 0.0)
+        return (-sum(e[1] for e in errs) / len(errs), -sum(e[2] for e in errs) / len(errs))
+    t_on = now()
+    target = beam_mdeg(t_on - 1.0, t_on)      # the converged loop: the beam on the target
+    rf_status = lambda: node_status(diags, 'rf_sensor')            # noqa: E731
+    res = ros_loop.set_params('rf_sensor', {'rf_gain': 12.0})
+    assert all(r.successful for r in res), [r.reason for r in res]
+    assert wait_until(lambda: rf_status() is not None
+                      and 'RF loop unstable' in rf_status().message, 60.0), rf_status()
+    st = rf_status()
+    assert st.level == DiagnosticStatus.ERROR
+    assert {kv.key: kv.value for kv in st.values}['loop_trips'] == '1'
+    t_trip = now() + 15.0             # the PI loop settles from the jump of the correction
+    assert wait_until(lambda: now() >= t_trip + 1.0, 60.0)
+    opened = beam_mdeg(t_trip, t_trip + 1.0)
+    assert abs(opened[0]) < 0.3 and abs(opened[1]) < 0.3, opened
+    res = ros_loop.set_params('rf_sensor', {'rf_gain': 0.75})
+    assert all(r.successful for r in res), [r.reason for r in res]
+    t_re = now() + 20.0               # from 7 mdeg off: the type-1 loop of Table 12.1
+    assert wait_until(lambda: now() >= t_re + 2.0, 60.0)
+    back = beam_mdeg(t_re, t_re + 2.0)
+    assert abs(back[0] - target[0]) < 0.3 and abs(back[1] - target[1]) < 0.3, (back, target)
+    assert wait_until(lambda: rf_status().level == DiagnosticStatus.OK, 5.0), rf_status()
 
     # the other scans at runtime, one period each: each gives estimates by its own method
     for mode in ('sliding', 'lissajous', 'rosette'):

@@ -130,6 +130,73 @@ def test_rf_controller_integrates_and_is_bumpless():
     assert c.el_mdeg == pytest.approx(2.0)
 
 
+def _simplified_rf_loop_radius(k: float, T_s: float, delay_s: float, dt: float = 0.01) -> float:
+    """Spectral radius of the discrete simplified RF loop: the forward-Euler integrator k/s
+    (RfBeamController), a measurement delay of delay_s / dt samples and the position loop
+    1/(1 + T s) of eq 12.1 (exact ZOH)."""
+    d = int(round(delay_s / dt))
+    a = math.exp(-dt / T_s)
+    n = 2 + d                      # state [c, y, delay line (e_{k-1} ... e_{k-d})]
+    M = np.zeros((n, n))
+    # e_k = -y_k (target 0); c_{k+1} = c_k + k dt e_{k-d}; y_{k+1} = a y_k + (1 - a) c_k
+    M[0, 0] = 1.0
+    if d == 0:
+        M[0, 1] = -k * dt
+    else:
+        M[0, 1 + d] = k * dt
+        M[2, 1] = -1.0
+        for i in range(3, n):
+            M[i, i - 1] = 1.0
+    M[1, 0], M[1, 1] = 1.0 - a, a
+    return float(np.max(np.abs(np.linalg.eigvals(M))))
+
+
+def test_monopulse_gain_bound_holds_for_any_position_loop():
+    """eq 12.1-12.8 with a measurement delay tau: the critical RF gain lies between 1/tau (a
+    slow position loop) and pi/(2 tau) (an instant one), so k tau < 1 is stable and
+    k tau >= pi/2 unstable whatever the position-loop time constant T; the node refuses the
+    latter (rf_gain 40 or monopulse_delay_s 10 swung the correction clamp to clamp)."""
+    tau = 0.1
+    for T in (0.02, 0.159, 1.592, 30.0):
+        # (the discrete integrator and hold add about 1.5 samples to the delay: 0.9, not 1)
+        assert _simplified_rf_loop_radius(0.9 / tau, T, tau, dt=0.002) < 1.0, T
+        assert _simplified_rf_loop_radius(1.02 * math.pi / (2 * tau), T, tau) > 1.0, T
+    assert rf.monopulse_gain_reason(0.75, 0.1) is None
+    assert rf.monopulse_gain_reason(15.0, 0.1) is None          # below pi/2 / tau = 15.7
+    assert 'pi/2' in rf.monopulse_gain_reason(40.0, 0.1)
+    assert 'below 0.157' in rf.monopulse_gain_reason(0.75, 10.0)
+    assert rf.monopulse_gain_reason(40.0, 0.0) is None          # no delay: k dt < 1 rules
+
+
+def test_rf_controller_opens_an_unstable_loop_and_rearms():
+    """An unstable loop (k 15 with a 0.1-s delay over the LQG-like T 0.159 s: critical 10.9)
+    swings the correction clamp to clamp; at the third swing the controller opens the loop and
+    holds the correction at 0 until rearm(). A target that moves from one clamp to the other
+    once (a legitimate -100 -> +100 mdeg move) does not trip it."""
+    from collections import deque
+
+    def run(c, target, seconds, T=0.159, delay=0.1):
+        line, y = deque([0.0] * int(round(delay / c.dt_s))), 0.0
+        for _ in range(int(seconds / c.dt_s)):
+            line.append(target - y)
+            el, _ = c.step(line.popleft(), 0.0)
+            y += c.dt_s * (el - y) / T
+        return y
+    c = rf.RfBeamController(0.02, k=15.0)
+    run(c, 5.0, 30.0)
+    assert c.tripped and 'EL correction swung' in c.tripped
+    assert (c.el_mdeg, c.xel_mdeg) == (0.0, 0.0)
+    assert c.step(10.0, 10.0) == (0.0, 0.0)                     # held open
+    c.set_params(k=0.75)
+    c.rearm()
+    assert abs(run(c, 5.0, 30.0) - 5.0) < 1e-3 and c.tripped is None
+    ok = rf.RfBeamController(0.02, k=0.75, max_correction_mdeg=100.0)
+    run(ok, -150.0, 60.0)
+    assert ok.el_mdeg == -100.0
+    run(ok, 150.0, 60.0)
+    assert ok.el_mdeg == 100.0 and ok.tripped is None
+
+
 def test_receiver_noise_from_snr_and_seeded():
     a = rf.RfReceiver(snr_db=20.0, seed=3)
     b = rf.RfReceiver(snr_db=20.0, seed=3)

@@ -616,9 +616,19 @@ class RfBeamController(_Params):
     correction, clamped to ``+-max_correction_mdeg`` (anti-windup).  ``enabled=False`` freezes it.
     Book gains: ``k = 0.75`` over the PI position loop, ``k = 1.0`` over the LQG (Ch. 12.1).
     Parameter changes are bumpless (the integrator state is kept).
+
+    Instability trip (a safety addition): an unstable RF loop (a gain above the critical gain of
+    Table 12.2, a long measurement delay) swings the correction from clamp to clamp. When one
+    axis hits opposite clamps :attr:`TRIP_ALTERNATIONS` times in a row, each within
+    :attr:`TRIP_WINDOW_S` of the last, the controller opens the loop: the correction returns to 0
+    (the uncorrected command) and is held there, :attr:`tripped` gives the reason, until
+    :meth:`rearm` (a target that legitimately moves from one clamp to the other does it once).
     """
 
     PARAMS = ("k", "scan_gain", "max_correction_mdeg", "enabled")
+    #: clamp-to-opposite-clamp swings of one axis that open the loop, and their time window (s)
+    TRIP_ALTERNATIONS = 3
+    TRIP_WINDOW_S = 120.0
 
     def __init__(self, dt_s: float = 0.02, k: float = 0.75, scan_gain: float = 1.0,
                  max_correction_mdeg: float = 100.0, enabled: bool = True):
@@ -647,30 +657,73 @@ class RfBeamController(_Params):
 
     def reset(self, el_mdeg: float = 0.0, xel_mdeg: float = 0.0) -> None:
         self.el_mdeg, self.xel_mdeg = float(el_mdeg), float(xel_mdeg)
+        self.rearm()
 
-    def _clamp(self) -> None:
+    def rearm(self) -> None:
+        """Close a tripped loop again (the correction starts from where it is: 0 after a trip)."""
+        #: why the loop was opened (None: not tripped)
+        self.tripped: str | None = None
+        self._t = 0.0
+        self._rails = {"el": [], "xel": []}     # (side, time) of the alternating clamp hits
+
+    def _clamp(self, dt_s: float) -> None:
         c = self._p["max_correction_mdeg"]
-        self.el_mdeg = min(max(self.el_mdeg, -c), c)
-        self.xel_mdeg = min(max(self.xel_mdeg, -c), c)
+        self._t += dt_s
+        for axis in ("el", "xel"):
+            name = axis + "_mdeg"
+            x = getattr(self, name)
+            side = 1 if x >= c else -1 if x <= -c else 0
+            setattr(self, name, min(max(x, -c), c))
+            hits = self._rails[axis]
+            if not side or (hits and hits[-1][0] == side):
+                continue
+            if hits and self._t - hits[-1][1] > self.TRIP_WINDOW_S:
+                hits.clear()
+            hits.append((side, self._t))
+            if len(hits) > self.TRIP_ALTERNATIONS:
+                self.tripped = (f"RF loop unstable: the {axis.upper()} correction swung between "
+                                f"its +-{c:g} mdeg clamps {self.TRIP_ALTERNATIONS} times (a gain "
+                                "above the critical one, Table 12.2, or a long measurement "
+                                "delay); loop opened, correction 0")
+                self.el_mdeg = self.xel_mdeg = 0.0
+                return
 
     def step(self, el_error_mdeg: float, xel_error_mdeg: float) -> tuple[float, float]:
         """Monopulse integrator step; returns the correction ``(el, xel)`` mdeg.  A non-finite
         measurement (a detector out of lock) is not integrated: the correction holds."""
-        if self._p["enabled"] and math.isfinite(el_error_mdeg) and math.isfinite(xel_error_mdeg):
+        if (self._p["enabled"] and self.tripped is None and math.isfinite(el_error_mdeg)
+                and math.isfinite(xel_error_mdeg)):
             kd = self._p["k"] * self.dt_s
             self.el_mdeg += kd * el_error_mdeg
             self.xel_mdeg += kd * xel_error_mdeg
-            self._clamp()
+            self._clamp(self.dt_s)
         return self.el_mdeg, self.xel_mdeg
 
-    def update_scan(self, s_el_mdeg: float, s_xel_mdeg: float) -> tuple[float, float]:
-        """Scan update with the estimated target offset ``s_hat`` (same frame as ``c``)."""
-        if self._p["enabled"]:
+    def update_scan(self, s_el_mdeg: float, s_xel_mdeg: float,
+                    period_s: float = 0.0) -> tuple[float, float]:
+        """Scan update with the estimated target offset ``s_hat`` (same frame as ``c``);
+        ``period_s``: the time since the last update (for the trip window)."""
+        if self._p["enabled"] and self.tripped is None:
             g = self._p["scan_gain"]
             self.el_mdeg += g * (s_el_mdeg - self.el_mdeg)
             self.xel_mdeg += g * (s_xel_mdeg - self.xel_mdeg)
-            self._clamp()
+            self._clamp(period_s)
         return self.el_mdeg, self.xel_mdeg
+
+
+def monopulse_gain_reason(k: float, delay_s: float) -> str | None:
+    """Why the RF gain ``k`` (1/s) with the monopulse measurement delay ``delay_s`` cannot close
+    a stable RF loop, else None. The simplified loop of eq 12.1-12.8 with the delay,
+    ``k e^(-s tau) / (s (1 + T s))``, has its critical gain between ``1/tau`` (slow position
+    loop, T >> tau) and ``pi / (2 tau)`` (T = 0): at ``k tau >= pi/2`` no position loop makes
+    it stable. (The full-model critical gains are lower: Table 12.2, 5.6-6.7 here at 0.1 s; the
+    trip of :class:`RfBeamController` covers those.)"""
+    if delay_s > 0 and k * delay_s >= math.pi / 2:
+        return (f"rf_gain {k:g} with monopulse_delay_s {delay_s:g} makes the RF loop unstable: "
+                f"k x delay = {k * delay_s:.3g} >= pi/2 (the integrator k/s with the delay has "
+                f"no phase margin left for any position loop, eq 12.1-12.8); keep rf_gain below "
+                f"{math.pi / (2 * delay_s):.3g} (and below the critical gain of Table 12.2)")
+    return None
 
 
 def monopulse_loop_parameters(k: float, T_s: float) -> dict:

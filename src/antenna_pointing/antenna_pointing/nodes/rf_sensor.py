@@ -38,6 +38,13 @@ measurement while the sum channel is below the difference channel's null leakage
 /rf_beam_error is `valid` false (with the last good measurement), /diagnostics is WARN and
 counts `out_of_lock_ticks`.
 
+RF loop stability: `rf_gain` x `monopulse_delay_s` >= pi/2 is refused (no position loop keeps
+the k/s loop with that delay stable, `core.rf.monopulse_gain_reason`); a loop that goes unstable
+anyway (a gain above Table 12.2's critical gain) swings its correction from clamp to clamp, and
+after 3 such swings the RF controller opens the loop itself: correction 0, /diagnostics ERROR
+with the reason, `loop_trips` counted, until one of rf_gain, scan_gain, max_correction_mdeg,
+closed_loop, mode or monopulse_delay_s is changed.
+
 Stale commands: when the latest /pointing_command is older than `command_timeout_s` (default
 0.5 s, the position controller's own timeout: from then on the controller holds the encoder
 position and ignores corrections) the sensor suspends sensing and /diagnostics is WARN
@@ -102,7 +109,9 @@ PARAMS = [
     ParamSpec('snr_db', 200.0, 'Carrier power SNR: power noise = p0 10^(-snr/20) (scans).',
               min=-20.0, max=300.0),
     ParamSpec('rf_gain', 0.75, 'Monopulse RF controller gain k of k/s (eq 12.8; 0.75 over PI, '
-              '1.0 over LQG), 1/s.', min=0.0, max=40.0),
+              '1.0 over LQG), 1/s. Refused at rf_gain x monopulse_delay_s >= pi/2 (unstable '
+              'over any position loop); above the critical gain of Table 12.2 the loop opens '
+              'itself (ERROR, loop_trips).', min=0.0, max=40.0),
     ParamSpec('scan_gain', 1.0, 'Fraction of the estimated scan error applied per estimate.',
               min=0.0, max=1.5),
     ParamSpec('max_correction_mdeg', 100.0, 'Clamp of the accumulated correction (mdeg).',
@@ -229,6 +238,9 @@ def validate_all(v: dict, dt_s: float, changes: dict | None = None) -> str | Non
             except ValueError as exc:
                 raise ValueError(f'mode {m}: {exc}') from None
         build_monopulse(v, dt_s)
+        reason = rf.monopulse_gain_reason(v['rf_gain'], v['monopulse_delay_s'])
+        if reason:
+            return reason
         rf.RfReceiver(**receiver_kwargs(v))
         rf.RfBeamController(dt_s, k=v['rf_gain'], scan_gain=v['scan_gain'],
                             max_correction_mdeg=v['max_correction_mdeg'],
@@ -237,6 +249,10 @@ def validate_all(v: dict, dt_s: float, changes: dict | None = None) -> str | Non
         return str(exc)
     return None
 
+
+#: a change of any of these closes an RF loop that opened itself again
+REARM_KEYS = ('rf_gain', 'scan_gain', 'max_correction_mdeg', 'closed_loop', 'mode',
+              'monopulse_delay_s')
 
 #: every parameter the node declares (the README tables come from this list)
 ALL_PARAMS = PARAMS + SCHEDULING_PARAMS
@@ -265,6 +281,8 @@ class RfSensorNode(Node):
         self.stale = False
         self.stale_ticks = 0
         self.out_of_lock_ticks = 0      # monopulse samples with the detector out of lock
+        self.loop_trips = 0             # times the RF loop opened itself (RfBeamController)
+        self.last_estimate_t = None     # scan time of the last estimate
         self.tick0 = None
         self.scan_t0 = 0.0
         self.samples = 0
@@ -304,9 +322,13 @@ class RfSensorNode(Node):
         self.rfc.set_params(k=v['rf_gain'], scan_gain=v['scan_gain'],
                             max_correction_mdeg=v['max_correction_mdeg'],
                             enabled=v['closed_loop'])
+        if self.rfc.tripped and any(k in REARM_KEYS for k in changes):
+            self.rfc.rearm()
+            self.get_logger().info(f'RF loop re-armed ({", ".join(sorted(changes))} changed)')
         if any(k in scan_keys_of(v['mode']) for k in changes):
             self.scan = build_scan(v, self.dt_s)
             self.scan_t0 = t_s          # a new scan starts at its origin
+            self.last_estimate_t = None
             self.valid = False
         elif v['mode'] not in SCAN_OF_MODE:
             self.scan = None
@@ -370,6 +392,7 @@ class RfSensorNode(Node):
                 # a fresh window: no estimate mixes samples from before and after the gap
                 self.get_logger().info('pointing commands back: scan restarted')
                 self.scan_t0 = t_s
+                self.last_estimate_t = None
                 if self.scan is not None:
                     self.scan.reset()
                 self.mono.reset()
@@ -415,11 +438,18 @@ class RfSensorNode(Node):
                 self.estimates += 1
                 self.last_meas = (est[0] - self.rfc.el_mdeg, est[1] - self.rfc.xel_mdeg)
                 self.valid = True
-                self.rfc.update_scan(*est)
+                since = 0.0 if self.last_estimate_t is None else ts - self.last_estimate_t
+                self.last_estimate_t = ts
+                self.rfc.update_scan(*est, period_s=max(since, 0.0))
             scan_el, scan_xel = self.scan.pattern.offset(ts + self.dt_s)  # next tick's offset
         else:
             power = self.receiver.power(e_el, e_xel, t_s)
             self.valid = False
+        if self.rfc.tripped and not getattr(self, '_trip_reported', False):
+            self.loop_trips += 1
+            self.get_logger().error(self.rfc.tripped + '; lower rf_gain (or the delay), or '
+                                    'set closed_loop, then the loop closes again')
+        self._trip_reported = bool(self.rfc.tripped)
         self.last_power = float(power)
         self.samples += 1
         out = RfBeamError()
@@ -455,6 +485,8 @@ class RfSensorNode(Node):
             msg = (f'mode {v["mode"]}: pointing commands stale (none for {age:.1f} s > '
                    f'command_timeout_s {v["command_timeout_s"]:g} s): sensing suspended, '
                    'correction held')
+        elif self.rfc.tripped:
+            level, msg = DiagnosticStatus.ERROR, f'mode {v["mode"]}: {self.rfc.tripped}'
         elif v['mode'] == 'monopulse' and self.samples and not self.valid:
             level = DiagnosticStatus.WARN
             msg = ('mode monopulse: detector out of lock (sum channel below the null leakage: '
@@ -465,7 +497,8 @@ class RfSensorNode(Node):
             'mode': v['mode'], 'closed_loop': v['closed_loop'],
             'command_age_s': '' if age is None else f'{age:.3f}',
             'commands_stale': self.stale, 'stale_ticks': self.stale_ticks,
-            'out_of_lock_ticks': self.out_of_lock_ticks, 'samples': self.samples,
+            'out_of_lock_ticks': self.out_of_lock_ticks, 'loop_trips': self.loop_trips,
+            'samples': self.samples,
             'estimates': self.estimates, 'correction_el_mdeg': f'{self.rfc.el_mdeg:.4f}',
             'correction_xel_mdeg': f'{self.rfc.xel_mdeg:.4f}',
             'true_error_el_mdeg': f'{self.last_true_error[0]:.4f}',
