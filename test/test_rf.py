@@ -84,6 +84,32 @@ def test_sliding_window_updates_every_dT_after_first_period():
     assert np.diff(times) == pytest.approx(5.0)
 
 
+@pytest.mark.parametrize("estimator", ["log", "linear"])
+def test_sliding_sums_equal_the_window_least_squares(estimator):
+    """push() slides the normal-equation sums by one sample (O(1) per estimate, whatever the
+    window); each estimate equals estimate() on the same window's samples, through three
+    window lengths of noisy, lagging data updated at every sample."""
+    pat = rf.ScanPattern("conscan", 1.55, 2.0)
+    est = rf.ScanEstimator(pat, DT, sliding=True, update_s=DT, estimator=estimator)
+    rng = np.random.default_rng(3)
+    n = est.samples_per_period
+    rows, worst, count = [], 0.0, 0
+    for i in range(3 * n + 7):
+        t = i * DT
+        ae, ax = pat.offset(t)
+        ae, ax = 0.9 * ae + rng.normal(0, 0.05), 0.9 * ax + rng.normal(0, 0.05)
+        p = rf.beam_power(0.4 - ae, -0.3 - ax) * (1 + rng.normal(0, 0.05))
+        rows.append((p, ae, ax))
+        got = est.push(t, p, ae, ax)
+        if got is not None:
+            w = np.array(rows[-n:])
+            ref = est.estimate(w[:, 0], w[:, 1], w[:, 2])
+            worst = max(worst, abs(got[0] - ref[0]), abs(got[1] - ref[1]))
+            count += 1
+    assert count == 2 * n + 8
+    assert worst < 1e-10, worst
+
+
 def test_monopulse_loop_poles_match_eq_12_9():
     for k, T, w0, f0, z in ((0.75, 1.592, 0.69, 0.11, 0.46), (1.0, 0.159, 2.51, 0.40, 1.25)):
         p = rf.monopulse_loop_parameters(k, T)

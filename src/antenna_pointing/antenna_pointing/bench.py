@@ -758,6 +758,34 @@ def plant_line(c: dict) -> str:
             f'{c["both_motors_demo_tick_us_p99"]:.0f}.')
 
 
+def scan_costs(period_s: float = 3600.0, n_push: int = 20000, dt: float = 0.02) -> dict:
+    """Per-sample cost (us) of the sliding-window scan estimator (Ch. 12.3.2) with a
+    ``period_s`` window updated at every sample (the worst case rf_sensor can be set to), once
+    the window is full; and the window's memory."""
+    from antenna_pointing.core import rf
+    pat = rf.ScanPattern('conscan', 1.55, period_s)
+    est = rf.ScanEstimator(pat, dt, sliding=True, update_s=dt)
+    n = est.samples_per_period
+    for i in range(n):
+        est.push(i * dt, 1.0)
+    dts = []
+    for i in range(n, n + n_push):
+        t0 = time.perf_counter()
+        est.push(i * dt, 1.0)
+        dts.append(time.perf_counter() - t0)
+    dts.sort()
+    return {'period_s': period_s, 'window_samples': n,
+            'push_us_p50': 1e6 * dts[len(dts) // 2], 'push_us_p99': 1e6 * dts[int(0.99 * len(dts))],
+            'window_mb': est._ring.nbytes / 1e6}
+
+
+def scan_line(c: dict) -> str:
+    return (f'Sliding scan estimator, a {c["period_s"]:g}-s window ({c["window_samples"]} '
+            f'samples) updated at every 20-ms sample: {c["push_us_p50"]:.0f} / '
+            f'{c["push_us_p99"]:.0f} us p50 / p99 per sample (estimate included), window '
+            f'{c["window_mb"]:.1f} MB.')
+
+
 def markdown(res: dict) -> str:
     lines = [f'Machine: {res["machine"]}', '',
              '| servo rate | scheduling | echo floor p50 / p99 / max (ms) | loop latency p50 / p99 / max (ms) '
@@ -801,6 +829,8 @@ def markdown(res: dict) -> str:
         lines += ['', recompute_line(res['recompute'])]
     if res.get('plant'):
         lines += ['', plant_line(res['plant'])]
+    if res.get('scan'):
+        lines += ['', scan_line(res['scan'])]
     return '\n'.join(lines) + '\n'
 
 
@@ -833,7 +863,8 @@ def main(argv=None) -> int:
                     help='only the gain recompute through the parameter path (three nodes, '
                          'about a minute)')
     ap.add_argument('--plant-only', action='store_true',
-                    help='only the plant tick cost (in process, no node; a few seconds)')
+                    help='only the plant tick and scan estimator costs (in process, no node; '
+                    'a few seconds)')
     ap.add_argument('--out', type=Path, default=Path('artifacts'))
     args = ap.parse_args(argv)
     schedulings = [x.strip() for x in args.scheduling.split(',') if x.strip()]
@@ -853,7 +884,7 @@ def main(argv=None) -> int:
     except (OSError, IndexError):
         pass
     if args.plant_only:
-        print(f'Machine: {machine}\n\n{plant_line(plant_costs())}')
+        print(f'Machine: {machine}\n\n{plant_line(plant_costs())}\n\n{scan_line(scan_costs())}')
         return 0
     if args.recompute_only:
         print(f'Machine: {machine}\n\n{recompute_line(recompute_via_ros(env, args.out))}')
@@ -892,6 +923,7 @@ def main(argv=None) -> int:
     res['recompute'] = recompute_via_ros(env, args.out)
     print('[bench] plant tick cost ...', flush=True)
     res['plant'] = plant_costs()
+    res['scan'] = scan_costs()
     md = markdown(res)
     (args.out / 'bench.json').write_text(json.dumps(res, indent=1))
     (args.out / 'bench.md').write_text(md)

@@ -353,6 +353,14 @@ class ScanEstimator(_Params):
     offset ``r k(t)``).  ``estimator``: ``'log'`` (exact for the Gaussian beam, eq 12.31) or
     ``'linear'`` (eq 12.22-12.28 verbatim, ``g`` of eq 12.23 with ``p0``).  ``dt_s``: sampling
     period, fixed.  Parameter changes clear the window (a new scan starts).
+
+    Cost: :meth:`push` keeps the window's normal-equation sums (the 3 x 3 ``K^T K`` and ``K^T y``
+    of eq 12.28 with an intercept, which gives the linear estimator's centred regression the
+    same slopes) and slides them by one sample, so an estimate costs O(1) whatever the window:
+    a 3600-s sliding scan updated every 20-ms tick used to rebuild and solve a 180 000-row
+    least-squares problem per tick. The sums are recomputed from the window once per window
+    length, so rounding does not accumulate; the estimates equal :meth:`estimate` on the
+    window's samples (to about 1e-12).
     """
 
     PARAMS = ("beamwidth_mdeg", "p0", "sliding", "update_s", "estimator", "power_floor")
@@ -421,18 +429,58 @@ class ScanEstimator(_Params):
     def reset(self) -> None:
         """Start a new scan window (keeps the estimate count)."""
         n = self.samples_per_period
-        self._buf = deque(maxlen=n)
+        self._ring = np.zeros((n, 3))       # the window's (a_el, a_xel, y) rows (24 B each)
+        self._count = 0                     # samples pushed into this window
+        self._sums = [0.0] * 9              # sums of _terms() over the window
         self._since = 0
         self._first_done = False
+
+    def _y(self, power: float, a_el: float, a_xel: float) -> float:
+        """The regression target of a sample: ``ln p + mu |a|^2 / h^2`` (log) or ``p``."""
+        p = self._p
+        if p["estimator"] == "log":
+            return (math.log(max(power, p["power_floor"]))
+                    + MU * (a_el * a_el + a_xel * a_xel) / p["beamwidth_mdeg"] ** 2)
+        return power
+
+    @staticmethod
+    def _terms(ae: float, ax: float, y: float) -> tuple:
+        """``[1, ae, ax, ae^2, ae ax, ax^2, y, ae y, ax y]`` of one sample (plain floats: a
+        sample costs microseconds, not numpy's per-call overhead)."""
+        return (1.0, ae, ax, ae * ae, ae * ax, ax * ax, y, ae * y, ax * y)
+
+    def _solve(self) -> tuple[float, float]:
+        """eq 12.28 from the sums: regressor ``[1, c a_el, c a_xel]`` (``c = 2 mu / h^2``,
+        times ``p0`` for the linear estimator), so the slopes are ``(S^-1 b)[1:] / c``."""
+        n, se, sx, see, sex, sxx, sy, sey, sxy = self._sums
+        S = np.array([[n, se, sx], [se, see, sex], [sx, sex, sxx]])
+        th = np.linalg.solve(S, np.array([sy, sey, sxy]))
+        c = 2 * MU / self._p["beamwidth_mdeg"] ** 2
+        if self._p["estimator"] == "linear":
+            c *= self._p["p0"]
+        return float(th[1] / c), float(th[2] / c)
 
     def push(self, t_s: float, power: float, a_el: float | None = None,
              a_xel: float | None = None):
         if a_el is None or a_xel is None:
             a_el, a_xel = self.pattern.offset(t_s)
-        self._buf.append((float(t_s), float(power), float(a_el), float(a_xel)))
-        self._since += 1
+        a_el, a_xel = float(a_el), float(a_xel)
         n = self.samples_per_period
-        if len(self._buf) < n:
+        i = self._count % n
+        row = (a_el, a_xel, self._y(float(power), a_el, a_xel))
+        sums = self._sums
+        if self._count >= n:
+            sums[:] = [a - b for a, b in zip(sums, self._terms(*self._ring[i].tolist()))]
+        self._ring[i] = row
+        sums[:] = [a + b for a, b in zip(sums, self._terms(*row))]
+        self._count += 1
+        if i == n - 1:          # once per window length: the exact sums again (no drift)
+            ae, ax, y = self._ring[:, 0], self._ring[:, 1], self._ring[:, 2]
+            self._sums = [float(n), float(ae.sum()), float(ax.sum()), float(ae @ ae),
+                          float(ae @ ax), float(ax @ ax), float(y.sum()), float(ae @ y),
+                          float(ax @ y)]
+        self._since += 1
+        if self._count < n:
             return None
         if self._p["sliding"] and self._first_done:
             step = max(1, int(round(self._p["update_s"] / self.dt_s)))
@@ -442,8 +490,7 @@ class ScanEstimator(_Params):
             return None
         self._since = 0
         self._first_done = True
-        arr = np.asarray(self._buf)
-        est = self.estimate(arr[:, 1], arr[:, 2], arr[:, 3])
+        est = self._solve()
         self.estimates += 1
         self.last_estimate = est
         return est
