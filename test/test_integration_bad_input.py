@@ -140,15 +140,20 @@ def test_stalled_controller_is_no_encoder_loss(ros_loop):
     pub_enc = ros_loop.publisher(EncoderState, '/encoder')
     assert wait_until(lambda: pub_enc.get_subscription_count() > 0
                       and ros_loop.node.count_publishers('/velocity_command') > 0, 20.0)
-    n, stop_at, cont_at = 300, 100, 108
+    # an 80-ms stall at k = 100, and a 1.5-s one at k = 300 (after it, DDS took ~6 ms to hand
+    # over the waiting samples, and a watchdog judging a quarter period after waking reported
+    # a false loss)
+    n, stalls = 500, {100: 108, 300: 450}
     sent = []
+    cont_at = None
     for k in range(n):
         m = EncoderState(az_deg=1.0, el_deg=45.0, tick=k)
         m.header.stamp = ros_loop.node.get_clock().now().to_msg()
         sent.append((m.header.stamp.sec, m.header.stamp.nanosec))
         pub_enc.publish(m)
-        if k == stop_at:
+        if k in stalls:
             os.kill(proc.pid, signal.SIGSTOP)
+            cont_at = stalls[k]
         if k == cont_at:
             os.kill(proc.pid, signal.SIGCONT)
         time.sleep(0.01)
@@ -171,7 +176,8 @@ def test_stalled_controller_is_no_encoder_loss(ros_loop):
     assert not zero, f'{len(zero)} watchdog zero-rate commands while the encoder was coming'
     # from k = 50 on (the first samples meet a controller still starting up), every one, the
     # samples that waited out the stall too
-    unanswered = [k for k, st in enumerate(sent) if k >= 50 and st not in answered]
+    # (the long stall's samples beyond the reader's queue are lost in DDS, not in the node)
+    unanswered = [k for k, st in enumerate(sent) if 50 <= k < 300 and st not in answered]
     assert not unanswered, unanswered
 
 

@@ -61,12 +61,17 @@ class WindStow:
         for k, v in changes.items():
             setattr(self.params, k, v)
 
-    def update(self, t_s: float, mean_speed_m_s: float | None) -> str:
+    def update(self, t_s: float, mean_speed_m_s: float | None,
+               sample_t_s: float | None = None) -> str:
         """One tick; ``mean_speed_m_s=None``: no fresh wind data (the anemometer's stream
         stopped). Without data the state is kept: a stowed antenna is not released (the calm
         period must be observed, so it restarts when data return) and a tracking one is not
-        stowed (the node reports the stale data instead)."""
+        stowed (the node reports the stale data instead). ``sample_t_s``: the time of the wind
+        sample ``mean_speed_m_s`` is (default ``t_s``): the calm period is measured between
+        samples, so one calm reading followed by silence is no calm period (the node re-uses
+        its latest sample at every tick until it is stale, and that released the stow)."""
         p = self.params
+        ts = t_s if sample_t_s is None else sample_t_s
         if not p.enabled:
             if self.state == STOW:
                 self.state, self.reason = NORMAL, 'wind stow disabled'
@@ -87,14 +92,14 @@ class WindStow:
         # STOW: release after the wind stayed below the release speed for the hold time
         if mean_speed_m_s < p.release_speed_m_s:
             if self._calm_since is None:
-                self._calm_since = t_s
-            if t_s - self._calm_since >= p.release_hold_s:
+                self._calm_since = ts
+            if ts - self._calm_since >= p.release_hold_s:
                 self.state = NORMAL
                 self.reason = (f'wind below {p.release_speed_m_s:g} m/s for '
                                f'{p.release_hold_s:g} s: released')
                 return self.state
             self.reason = (f'stowed: wind {mean_speed_m_s:.1f} m/s below release speed for '
-                           f'{t_s - self._calm_since:.0f} of {p.release_hold_s:g} s')
+                           f'{ts - self._calm_since:.0f} of {p.release_hold_s:g} s')
         else:
             self._calm_since = None
             self.reason = f'stowed: wind {mean_speed_m_s:.1f} m/s'

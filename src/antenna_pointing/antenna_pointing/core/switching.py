@@ -480,6 +480,28 @@ class ControllerBank:
         self.axes['az'].reset(az_deg)
         self.axes['el'].reset(el_deg)
 
+    def start_moving(self, az_deg: float, el_deg: float, az_rate_deg_s: float,
+                     el_rate_deg_s: float) -> None:
+        """Start (after :meth:`reset`) on an antenna already moving at the measured rates: the
+        output starts at them (within the rate limit), as a bumpless hand-over from a
+        controller that held the encoder position with that output (:func:`handover`), and
+        leaves them at the acceleration limit. A controller restarted in a lock-step run
+        (where nothing brakes between ticks) stepped the velocity command from 0.05 deg/s to 0
+        in one tick, 6.7x its acceleration limit. Not for single-loop control (the output is a
+        torque there, not a rate): it starts from zero torque."""
+        for a, y, v in (('az', az_deg, az_rate_deg_s), ('el', el_deg, el_rate_deg_s)):
+            c = self.axes[a]
+            if getattr(c, 'single_loop', False) or not np.isfinite(v) or v == 0.0:
+                continue
+            lim = c.limiter.rate_limit_deg_s
+            u = float(min(max(v, -lim), lim))
+
+            class _Held:            # the outgoing controller handover() reads
+                _last_y = _last_r = float(y)
+                _last_r_rate = 0.0
+                last_output_deg_s = u
+            handover(_Held, c)
+
     def resume(self, az_deg: float, el_deg: float) -> None:
         """Continue after an encoder outage during which zero rate was commanded: the output
         limiter restarts from that zero, a model-based estimate restarts at rest at the

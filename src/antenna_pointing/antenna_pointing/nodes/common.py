@@ -20,6 +20,7 @@ import rclpy.executors
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -115,6 +116,37 @@ class StartupError(RuntimeError):
     """A parameter file or override that the node cannot start with (reported, exit code 2)."""
 
 
+#: why ``use_sim_time`` must follow ``lockstep`` (refused otherwise, at start and at runtime)
+SIM_TIME_REASON = ('use_sim_time {value} with lockstep {lockstep}: sim time is for lock-step runs '
+                   '(lockstep:=true sets it); without lock-step the watchdogs (the hold on a '
+                   'missing command stream, zero rate on a missing encoder, the plant\'s brake) '
+                   'and /diagnostics would wait on a /clock that nothing publishes')
+
+
+def sim_time_reason(value: Any, lockstep: bool, at_start: bool = False) -> str | None:
+    """Why ``use_sim_time`` = ``value`` cannot be set on a node with ``lockstep``, else None
+    (``at_start``: a lock-step node switches to sim time itself, after its parameters)."""
+    if bool(value) != bool(lockstep) and not (at_start and lockstep):
+        return SIM_TIME_REASON.format(value=str(bool(value)).lower(),
+                                      lockstep=str(bool(lockstep)).lower())
+    return None
+
+
+def guard_sim_time(node: Node, lockstep: bool) -> None:
+    """Refuse ``use_sim_time`` changes on ``node`` (a node without a ParameterBridge, e.g. a
+    servo companion node) that do not match ``lockstep``; a start-time override is checked by
+    the main node's ParameterBridge."""
+    def on_set(params):
+        for p in params:
+            if p.name == 'use_sim_time':
+                reason = sim_time_reason(p.value, lockstep)
+                if reason:
+                    node.get_logger().warning(f'parameter change rejected: {reason}')
+                    return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+    node.add_on_set_parameters_callback(on_set)
+
+
 class ParameterBridge:
     """Declares `specs` on `node`, validates changes, and queues accepted ones for the next tick.
 
@@ -141,6 +173,11 @@ class ParameterBridge:
             if reason:
                 raise StartupError(f'parameter {reason}')
             self.values[spec.name] = value
+        if 'lockstep' in self.values:     # every node of the suite: sim time only in lock-step
+            reason = sim_time_reason(node.get_parameter('use_sim_time').value,
+                                     self.values['lockstep'], at_start=True)
+            if reason:
+                raise StartupError(reason)
         if validator is not None:
             reason = validator(dict(self.values), dict(self.values))
             if reason:
@@ -150,6 +187,10 @@ class ParameterBridge:
     def _on_set(self, params: list[Parameter]) -> SetParametersResult:
         changes: dict[str, Any] = {}
         for p in params:
+            if p.name == 'use_sim_time' and 'lockstep' in self.values:
+                reason = sim_time_reason(p.value, self.values['lockstep'])
+                if reason:
+                    return self._reject(reason)
             spec = self.specs.get(p.name)
             if spec is None:
                 continue  # e.g. use_sim_time: not ours
@@ -266,12 +307,33 @@ class DiagnosticState:
     values: dict = field(default_factory=dict)
 
 
+#: a lock-step node that worked no tick for this long (wall s) reports WARN
+LOCKSTEP_IDLE_WARN_S = 2.0
+
+
+def diagnostics_timer(node: Node, callback: Callable[[], None], period_s: float = 1.0):
+    """The 1-Hz /diagnostics timer on the steady clock: in lock-step the node's clock is sim
+    time, which stops with the loop, and so did every report (a frozen loop looked OK)."""
+    return node.create_timer(period_s, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+
 def publish_diagnostics(node: Node, publisher, name: str, state: DiagnosticState,
                         guard: InputGuard | None, params: ParameterBridge | None) -> None:
     """One DiagnosticStatus `name` with the node's state, dropped-input and rejected-param counts."""
-    st = DiagnosticStatus(level=state.level, name=name, message=state.message,
-                          hardware_id='antenna')
+    level, message = state.level, state.message
+    gate = getattr(node, 'gate', None)
+    idle = gate.idle_s() if isinstance(gate, LockstepGate) else None
+    if idle is not None and idle > LOCKSTEP_IDLE_WARN_S:
+        # a stopped lock-step loop (a node missing, the plant stopped) is the safe state, but
+        # it must be seen: these reports run on the steady clock (diagnostics_timer)
+        waiting = ', '.join(gate.waiting_for()) or 'the next /encoder tick'
+        if level < DiagnosticStatus.WARN:
+            level = DiagnosticStatus.WARN
+        message = f'lock-step: no tick worked for {idle:.1f} s (waiting for {waiting}); ' + message
+    st = DiagnosticStatus(level=level, name=name, message=message, hardware_id='antenna')
     kv = [KeyValue(key=k, value=str(v)) for k, v in state.values.items()]
+    if gate is not None and isinstance(gate, LockstepGate):
+        kv.append(KeyValue(key='lockstep_restarts', value=str(gate.restarts)))
     if guard is not None:
         kv.append(KeyValue(key='dropped_total', value=str(guard.total)))
         for topic, n in sorted(guard.dropped.items()):
@@ -363,6 +425,21 @@ def take_pending(subscription, callback: Callable[[Any], None], limit: int = 16)
 
 def stamp_to_s(stamp) -> float:
     return stamp.sec + 1e-9 * stamp.nanosec
+
+
+def stamp_reason(stamp_s: float, now_s: float, window_s: float) -> str | None:
+    """Why a message stamped ``stamp_s`` is not plausible at ``now_s`` (the node's clock; in
+    lock-step the current tick), else None: a zero stamp (no time at all: ``ros2 topic pub``
+    without a header; stamp it, e.g. ``'{header: {stamp: now}, ...}'``), or a stamp more than
+    ``window_s`` from now (a replayed, wall-clock-stamped or clock-skewed stream). ``now_s``
+    <= 0: the clock is not known yet (sim time before the first /clock), only the zero stamp is
+    judged. Each such message is dropped and counted (InputGuard)."""
+    if stamp_s == 0.0:
+        return 'zero header.stamp (stamp the message with its time, e.g. header: {stamp: now})'
+    if now_s > 0.0 and abs(stamp_s - now_s) > window_s:
+        return (f'stamped {stamp_s - now_s:+.3f} s from now, beyond the +-{window_s:g} s the '
+                'node accepts')
+    return None
 
 
 def stamp_to_ns(stamp) -> int:
@@ -498,18 +575,40 @@ class LockstepGate:
     The work runs (once, in the callback that completes the set) as soon as every stream has
     reached ``t_ns``; a tick already done (a re-sent sample) is not worked again, its outputs
     are re-published (``repeat``).  Pure Python, no ROS.
+
+    Restart: a tick older than the last one done means the plant started over (a restarted
+    plant begins again at its epoch; or the last tick done was a stray sample stamped ahead).
+    The gate then starts over from that tick (:attr:`restarts`; ``on_restart(old_ns, new_ns)``
+    lets the node forget inputs stamped after it) instead of ignoring every tick for good:
+    before, one restart froze the loop. An input that arrived for the new tick before the
+    sample that revealed the restart still counts.
     """
 
     def __init__(self, streams: Iterable[str]):
         self.latest_ns = {s: -1 for s in streams}
+        self._seen_ns = {s: -1 for s in streams}     # the last stamp each stream delivered
         self.pending: tuple[int, Callable[[], None]] | None = None
         self.done_ns = -1
         self.ticks = 0
+        self.restarts = 0
+        self.on_restart: Callable[[int, int], None] | None = None
+        #: time.monotonic() of the last tick worked (None: none yet): /diagnostics reports a
+        #: loop that stopped
+        self.last_work_s: float | None = None
 
     def offer(self, t_ns: int, work: Callable[[], None],
               repeat: Callable[[], None] | None = None) -> bool:
         """``repeat``: what to do for a re-sent tick already done (re-publish its outputs, so
         a node that joined late and missed them still gets them)."""
+        if t_ns < self.done_ns:
+            old = self.done_ns
+            self.restarts += 1
+            self.done_ns = -1
+            self.pending = None
+            for s, seen in self._seen_ns.items():
+                self.latest_ns[s] = seen if seen <= t_ns else -1
+            if self.on_restart is not None:
+                self.on_restart(old, t_ns)
         if t_ns <= self.done_ns:
             if t_ns == self.done_ns and repeat is not None:
                 repeat()
@@ -518,9 +617,15 @@ class LockstepGate:
         return self.poll()
 
     def arrived(self, stream: str, t_ns: int) -> bool:
-        if stream in self.latest_ns and t_ns > self.latest_ns[stream]:
-            self.latest_ns[stream] = t_ns
+        if stream in self.latest_ns:
+            self._seen_ns[stream] = t_ns
+            if t_ns > self.latest_ns[stream]:
+                self.latest_ns[stream] = t_ns
         return self.poll()
+
+    def idle_s(self) -> float | None:
+        """Wall seconds since the last tick worked (None before the first)."""
+        return None if self.last_work_s is None else time.monotonic() - self.last_work_s
 
     def waiting_for(self) -> list[str]:
         if self.pending is None:
@@ -534,6 +639,7 @@ class LockstepGate:
         self.pending = None
         self.done_ns = t_ns
         self.ticks += 1
+        self.last_work_s = time.monotonic()
         work()
         return True
 

@@ -52,6 +52,8 @@ from antenna_pointing.core.switching import (CONTROLLER_TYPES, ControllerBank,
                                              worker_init)
 from antenna_pointing.core.ident import IDENT_MODES, WhiteNoiseParams, WhiteNoiseTest
 from antenna_pointing.core.stow import STOW, StowParams, WindStow
+from antenna_pointing.nodes.common import guard_sim_time, stamp_reason
+from antenna_pointing.nodes.common import diagnostics_timer
 from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, all_finite,
                                            command_reject_reason, DiagnosticState, InputGuard,
                                            lockstep_wait_param, LockstepGate, ParameterBridge,
@@ -340,6 +342,7 @@ class PositionControllerNode(Node):
         # LQG/H-inf design (15-500 ms, in a worker process) without delaying a servo tick.
         # The companion is a hidden node (leading underscore) with the same topics.
         self.servo_node = Node('_' + NODE_NAME + '_servo')
+        guard_sim_time(self.servo_node, self.params.values['lockstep'])
         sn = self.servo_node
         self.pub_cmd = sn.create_publisher(VelocityCommand, 'velocity_command', qos)
         # deep history (SERVO_STATE_DEPTH ticks): a recorder falling behind (lock-step runs at
@@ -357,9 +360,10 @@ class PositionControllerNode(Node):
         self.lock_now_s = 0.0
         if self.lockstep:
             self.gate = LockstepGate(parse_wait_for(v['lockstep_wait_for'], LOCKSTEP_INPUTS))
+            self.gate.on_restart = self._lockstep_restart
             use_sim_time(self, sn)
         sn.create_timer(0.25 * self.dt_s, self._watchdog)   # loss seen <= 1.75 ticks + jitter
-        sn.create_timer(1.0, self._diagnostics)
+        diagnostics_timer(sn, self._diagnostics)
         if v['design_worker_at_start']:
             self._design_pool()
         names, values = gain_report(self.bank.axes['az'], self.bank.axes['el'])
@@ -485,7 +489,11 @@ class PositionControllerNode(Node):
 
     # -- inputs -----------------------------------------------------------------------------
     def _on_command(self, msg: PointingCommand) -> None:
-        reason = command_reject_reason(msg)
+        # the stamp is the command's time: it is extrapolated from there to the encoder's
+        # (a zero or old stamp was extrapolated by command_timeout_s of rate: 0.1 deg off at
+        # 0.2 deg/s while /servo_state showed 1 mdeg)
+        reason = command_reject_reason(msg) or stamp_reason(
+            stamp_to_s(msg.header.stamp), self._now_s(), self.params.values['command_timeout_s'])
         if reason:
             self.guard.drop('/pointing_command', reason)
             return
@@ -498,6 +506,8 @@ class PositionControllerNode(Node):
         if not all_finite(msg.mean_speed_m_s) or not 0.0 <= msg.mean_speed_m_s < 200.0:
             self.guard.drop('/wind_disturbance', f'mean speed {msg.mean_speed_m_s!r} m/s')
             return
+        if self._stamp_dropped('/wind_disturbance', msg, 'wind_timeout_s'):
+            return
         self.wind_speed_m_s = msg.mean_speed_m_s
         self.wind_rx_s = self._rx_s(msg)
 
@@ -508,6 +518,8 @@ class PositionControllerNode(Node):
             return
         if max(map(abs, vals)) > self.params.values['max_correction_mdeg']:
             self.guard.drop('/pointing_correction', 'offset beyond max_correction_mdeg')
+            return
+        if self._stamp_dropped('/pointing_correction', msg, 'correction_timeout_s'):
             return
         src = msg.source or 'unnamed'
         rx_s = self._rx_s(msg)
@@ -562,6 +574,9 @@ class PositionControllerNode(Node):
                                    'deg: resuming from zero rate')
         if not self.initialized:
             self.bank.reset(msg.az_deg, msg.el_deg)
+            # the antenna may be moving (a restart in a lock-step run: nothing brakes there)
+            self.bank.start_moving(msg.az_deg, msg.el_deg, msg.az_rate_deg_s,
+                                   msg.el_rate_deg_s)
             self.hold_az, self.hold_el = msg.az_deg, msg.el_deg
             self.initialized = True
             self.get_logger().info(f'initialized at encoder az {msg.az_deg:.4f}, '
@@ -582,7 +597,8 @@ class PositionControllerNode(Node):
         fresh = self.cmd is not None and now_s - self.cmd_rx_s <= v['command_timeout_s']
         was_stowed = self.stow.state == STOW
         if self.wind_speed_m_s is not None:
-            self.stow.update(now_s, None if self.wind_stale(now_s) else self.wind_speed_m_s)
+            self.stow.update(now_s, None if self.wind_stale(now_s) else self.wind_speed_m_s,
+                             self.wind_rx_s)
         if self.stow.state == STOW:
             if not was_stowed:
                 self.stow_az = msg.az_deg
@@ -731,11 +747,13 @@ class PositionControllerNode(Node):
         self.watchdog_stalls += asleep
         if now_s - self.enc_rx_s > timeout and not self.lockstep:
             # A watchdog that was itself asleep (the process or the machine stalled) cannot tell
-            # a lost encoder from samples not yet delivered: it judges a quarter period after
-            # waking. Samples already waiting are answered first: rclpy runs this timer before
-            # them (take_pending).
+            # a lost encoder from samples not yet delivered: it judges an encoder timeout after
+            # waking (after a whole-process stall DDS needs a few ms to hand over the samples
+            # that came meanwhile: a quarter period was too short after 1.5 s of SIGSTOP).
+            # Samples already waiting are answered first: rclpy runs this timer before them
+            # (take_pending).
             if asleep:
-                self.watchdog_defer_until_s = now_s + 0.25 * self.dt_s
+                self.watchdog_defer_until_s = now_s + max(0.25 * self.dt_s, timeout)
                 self.watchdog_deferrals += 1
             if now_s < self.watchdog_defer_until_s:
                 return
@@ -816,6 +834,32 @@ class PositionControllerNode(Node):
     def wind_stale(self, now_s: float) -> bool:
         return (self.wind_rx_s is not None
                 and now_s - self.wind_rx_s > self.params.values['wind_timeout_s'])
+
+    def _lockstep_restart(self, old_ns: int, new_ns: int) -> None:
+        """The lock-step time went back (LockstepGate): start over at the next tick, at the
+        encoder (and its rate), without the inputs stamped after the new time."""
+        t = new_ns * 1e-9
+        self.get_logger().warning(
+            f'lock-step time went back from {old_ns * 1e-9:.3f} to {t:.3f} s (the plant '
+            'restarted, or a stray /encoder sample was ahead of the loop): starting over')
+        self.initialized = False
+        if self.cmd is not None and self.cmd_rx_s > t:
+            self.cmd = None
+        self.corrections = {k: c for k, c in self.corrections.items() if c[3] <= t}
+        if self.wind_rx_s is not None and self.wind_rx_s > t:
+            self.wind_rx_s = self.wind_speed_m_s = None
+
+    def _stamp_dropped(self, topic: str, msg, timeout_param: str) -> bool:
+        """In lock-step an input's stamp is its receive time (:meth:`_rx_s`), so it must be
+        near the current tick: a wall-clock-stamped correction sent once never expired there,
+        and a zero-stamped one was ignored uncounted. Dropped and counted, True, if not."""
+        if not self.lockstep:
+            return False
+        reason = stamp_reason(stamp_to_s(msg.header.stamp), self._now_s(),
+                              self.params.values[timeout_param])
+        if reason:
+            self.guard.drop(topic, reason)
+        return reason is not None
 
     def _rx_s(self, msg) -> float:
         """Receive time of an input: in lock-step the tick it is stamped for."""

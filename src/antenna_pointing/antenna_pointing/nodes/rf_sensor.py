@@ -73,6 +73,8 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from antenna_pointing.core import rf
+from antenna_pointing.nodes.common import stamp_reason
+from antenna_pointing.nodes.common import diagnostics_timer
 from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, aux_encoder_qos,
                                            command_reject_reason, DiagnosticState, InputGuard,
                                            LockstepGate, ParameterBridge, ParamSpec,
@@ -304,7 +306,8 @@ class RfSensorNode(Node):
             # the encoder tick t is worked once the pointing command stamped t is in
             use_sim_time(self)
             self.gate = LockstepGate(('pointing_command',))
-        self.create_timer(1.0, self._diagnostics)
+            self.gate.on_restart = self._lockstep_restart
+        diagnostics_timer(self, self._diagnostics)
         self.get_logger().info(f'rf_sensor: mode {v["mode"]}, closed_loop {v["closed_loop"]}')
 
     # -- parameters -------------------------------------------------------------------------
@@ -338,7 +341,10 @@ class RfSensorNode(Node):
 
     # -- inputs -----------------------------------------------------------------------------
     def _on_command(self, msg: PointingCommand) -> None:
-        reason = command_reject_reason(msg)
+        # the command is extrapolated from its stamp (a zero or old stamp by 0.5 s of rate)
+        reason = command_reject_reason(msg) or stamp_reason(
+            stamp_to_s(msg.header.stamp), self.get_clock().now().nanoseconds * 1e-9,
+            self.params.values['command_timeout_s'])
         if reason:
             self.guard.drop('/pointing_command', reason)
             return
@@ -346,6 +352,22 @@ class RfSensorNode(Node):
         self.cmd_rx_s = self._rx_s(msg)
         if self.lockstep:
             self.gate.arrived('pointing_command', stamp_to_ns(msg.header.stamp))
+
+    def _lockstep_restart(self, old_ns: int, new_ns: int) -> None:
+        """The lock-step time went back (the plant restarted): the scan and the detector start
+        over, and a command stamped after the new time is forgotten."""
+        t = new_ns * 1e-9
+        self.get_logger().warning(f'lock-step time went back from {old_ns * 1e-9:.3f} to '
+                                  f'{t:.3f} s: the scan starts over')
+        self.tick0 = None
+        self.scan_t0 = 0.0
+        self.last_estimate_t = None
+        if self.scan is not None:
+            self.scan.reset()
+        self.mono.reset()
+        self.valid = False
+        if self.cmd is not None and self.cmd_rx_s > t:
+            self.cmd = None
 
     def _rx_s(self, msg) -> float:
         """Receive time of an input (the position controller's rule): lock-step its stamp."""

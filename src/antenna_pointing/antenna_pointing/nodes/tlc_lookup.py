@@ -60,6 +60,8 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from antenna_pointing.core.tlc import (RecordingWriter, TlcTable, build_table,
                                        read_recording)
+from antenna_pointing.nodes.common import guard_sim_time
+from antenna_pointing.nodes.common import diagnostics_timer
 from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SANE_AZ_DEG, SCHEDULING_PARAMS,
                                            all_finite, aux_encoder_qos, DiagnosticState,
                                            InputGuard, LockstepGate,
@@ -128,6 +130,7 @@ class TlcLookupNode(Node):
         # being parsed in a service or parameter callback (this node, its own thread) does not
         # hold up the corrections
         self.servo_node = Node('_' + NODE_NAME + '_servo')
+        guard_sim_time(self.servo_node, self.params.values['lockstep'])
         sn = self.servo_node
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                          history=HistoryPolicy.KEEP_LAST)
@@ -141,7 +144,7 @@ class TlcLookupNode(Node):
         sn.create_subscription(Inclinometers, 'inclinometers', self._on_inclinometers, 50)
         self.create_service(LoadFile, '~/load_table', self._on_load_table)
         self.create_service(LoadFile, '~/build_table', self._on_build_table)
-        sn.create_timer(1.0, self._diagnostics)
+        diagnostics_timer(sn, self._diagnostics)
         self._started = True
         self.get_logger().info(f'TLC lookup, table {self.table_path or "(none)"}, '
                                f'enabled={v["enabled"]}')

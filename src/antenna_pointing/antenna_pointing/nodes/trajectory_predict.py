@@ -44,6 +44,8 @@ from antenna_pointing.core.targets import Site, make_source
 from antenna_pointing.core.trajectory import PROFILE_NAMES, make_profile
 from antenna_pointing.core.wrap import (TrackLimits, TrackRefused, choose_wrap, great_circle_deg,
                                         plan_track, slew_time_s)
+from antenna_pointing.nodes.common import guard_sim_time
+from antenna_pointing.nodes.common import diagnostics_timer
 from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SANE_AZ_DEG, SCHEDULING_PARAMS,
                                            all_finite, DiagnosticState, InputGuard, LockstepGate,
                                            ParameterBridge, ParamSpec, position_reject_reason,
@@ -229,6 +231,7 @@ class TrajectoryPredictNode(Node):
         # publisher and timer on a companion node of their own executor thread (run_node): a
         # track plan in a parameter or service callback never delays a command
         self.servo_node = Node('_' + NODE_NAME + '_publisher')
+        guard_sim_time(self.servo_node, self.params.values['lockstep'])
         self.pub = self.servo_node.create_publisher(PointingCommand, 'pointing_command', qos)
         self.pub_diag = self.servo_node.create_publisher(DiagnosticArray, 'diagnostics', 10)
         self.servo_node.create_subscription(EncoderState, 'encoder', self._on_encoder, qos)
@@ -243,7 +246,7 @@ class TrajectoryPredictNode(Node):
             self._candidate = None      # the start-up check's copy: its time is not sim time
         else:
             self.servo_node.create_timer(self.dt_s, self._tick)
-        self.servo_node.create_timer(1.0, self._diagnostics)
+        diagnostics_timer(self.servo_node, self._diagnostics)
         self.create_service(LoadFile, '~/load_predicts', self._on_load_predicts)
         self.create_service(SetMode, '~/set_mode', self._on_set_mode)
         self.get_logger().info(f'profile {v["profile"]} at {v["publish_rate_hz"]:g} Hz')

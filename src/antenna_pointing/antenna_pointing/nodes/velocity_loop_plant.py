@@ -64,6 +64,8 @@ from std_srvs.srv import Trigger
 from antenna_pointing.core.drive import DEFAULT_MAX_MOTOR_TORQUE_NM, backlash_bias_rule
 from antenna_pointing.core.plant import PlantConfig, VelocityLoopPlant, nonlinear_axes
 from antenna_pointing.core.track import TrackConfig, TrackModel
+from antenna_pointing.nodes.common import LOCKSTEP_IDLE_WARN_S, stamp_reason
+from antenna_pointing.nodes.common import diagnostics_timer
 from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, all_finite,
                                            DiagnosticState, InputGuard, LatencyStats,
                                            lockstep_wait_param, ParameterBridge, ParamSpec,
@@ -305,7 +307,7 @@ class VelocityLoopPlantNode(Node):
         else:
             self.timer = self.create_timer(self.dt_s, self._tick)
         self._start_inclinometer_timer(v['inclinometer_rate_hz'])
-        self.create_timer(1.0, self._diagnostics)
+        diagnostics_timer(self, self._diagnostics)
         self.stats_tick0 = 0
         self.create_service(Trigger, '~/reset_statistics', self._on_reset_statistics)
         self.get_logger().info(
@@ -339,6 +341,7 @@ class VelocityLoopPlantNode(Node):
     def _begin_lockstep(self) -> None:
         """Publish the sample of tick 0 (the antenna at rest at its initial position)."""
         self.lock_started = True
+        self.lock_advance_wall_ns = self.lock_sent_wall.now().nanoseconds
         self._publish_tick(self.plant.step(0.0, 0.0, 0.0))
 
     def _publish_tick(self, sample, resend: bool = False) -> None:
@@ -354,12 +357,7 @@ class VelocityLoopPlantNode(Node):
         if not self.lock_started:
             if self.pub_enc.get_subscription_count() >= self.lock_start_subscribers:
                 self._begin_lockstep()
-            else:       # no /clock yet, so no sim-time diagnostics timer: report at 1 Hz here
-                now = self.lock_sent_wall.now().nanoseconds
-                if now - self.lock_sent_ns >= 1_000_000_000:
-                    self.lock_sent_ns = now
-                    self._diagnostics()
-            return
+            return      # (/diagnostics run on the steady clock, also before the first tick)
         now = self.lock_sent_wall.now().nanoseconds
         if (now - self.lock_sent_ns) * 1e-9 < self.params.values['lockstep_resend_s']:
             return
@@ -380,11 +378,15 @@ class VelocityLoopPlantNode(Node):
             return
         if self.lock_wall_t0 is None:
             self.lock_wall_t0 = self.lock_sent_wall.now().nanoseconds
+        self.lock_advance_wall_ns = self.lock_sent_wall.now().nanoseconds
         self.latency.add((self.lock_sent_wall.now().nanoseconds - self.lock_sent_ns) * 1e-9)
         self._apply_params()
         self.braking = False
+        # the real-time rule in sim time: wind older than wind_timeout_s is dropped (a
+        # stream that stopped was applied for ever)
+        fresh = 1e-9 * self.sim_ns - self.wind_rx_s <= self.params.values['wind_timeout_s']
         s = self.plant.step(self.cmd_az, self.cmd_el, self.dt_s, brake=False,
-                            disturbance=self.wind)
+                            disturbance=self.wind if fresh else None)
         self.sim_ns += self.tick_ns
         self._publish_tick(s)
 
@@ -486,10 +488,20 @@ class VelocityLoopPlantNode(Node):
                 self.answered = True
                 self._lockstep_advance()
             return
+        enc_stamp = stamp_to_s(msg.encoder_stamp)
+        if enc_stamp > 0.0 and self.last_enc_stamp_ns is not None:
+            # an answer to an encoder sample older than the brake timeout (a replayed or stuck
+            # stream) is no command: it must not keep the brake off, nor its latency count
+            # (one 50-s-old stamp set latency_max_ms to 50 000); zero: a manual command
+            age = 1e-9 * self.last_enc_stamp_ns - enc_stamp
+            timeout = self.params.values['command_timeout_s']
+            if not -timeout <= age <= timeout:
+                self.guard.drop('/velocity_command', f'answers an encoder sample {age:+.3f} s '
+                                f'from the latest one (beyond command_timeout_s {timeout:g})')
+                return
         self.cmd_az = msg.az_rate_deg_s
         self.cmd_el = msg.el_rate_deg_s
         self.last_cmd_time = self.get_clock().now().nanoseconds * 1e-9
-        enc_stamp = stamp_to_s(msg.encoder_stamp)
         if enc_stamp > 0.0:
             # loop latency: encoder published -> velocity command received here
             self.latency.add(self.last_cmd_time - enc_stamp)
@@ -508,12 +520,19 @@ class VelocityLoopPlantNode(Node):
                 max(map(abs, vels)) > MAX_WIND_VELOCITY_DEG_S:
             self.guard.drop('/wind_disturbance', 'disturbance out of range')
             return
+        if self.lockstep:   # the stamp is the sample's sim time: near the current tick
+            reason = stamp_reason(stamp_to_s(msg.header.stamp), 1e-9 * self.sim_ns,
+                                  self.params.values['wind_timeout_s'])
+            if reason:
+                self.guard.drop('/wind_disturbance', reason)
+                return
         self.wind = {'az_torque_nm': msg.az_torque_nm, 'el_torque_nm': msg.el_torque_nm,
                      'az_velocity_deg_s': msg.az_velocity_deg_s,
                      'el_velocity_deg_s': msg.el_velocity_deg_s,
                      'az_dish_moment_nm': msg.az_dish_moment_nm,
                      'el_dish_moment_nm': msg.el_dish_moment_nm}
-        self.wind_rx_s = self.get_clock().now().nanoseconds * 1e-9
+        self.wind_rx_s = (stamp_to_s(msg.header.stamp) if self.lockstep
+                          else self.get_clock().now().nanoseconds * 1e-9)
         if self.lockstep:
             t_ns = stamp_to_ns(msg.header.stamp)
             if t_ns > self.lock_wind_ns:
@@ -623,6 +642,14 @@ class VelocityLoopPlantNode(Node):
             waiting = self._lockstep_waiting()
             st = DiagnosticState(DiagnosticStatus.OK, 'lock-step: ' + (
                 'waiting for ' + ', '.join(waiting) if waiting else 'stepping'))
+            last = getattr(self, 'lock_advance_wall_ns', None)
+            frozen_s = (None if last is None or not self.lock_started
+                        else (self.lock_sent_wall.now().nanoseconds - last) * 1e-9)
+            if frozen_s is not None and frozen_s > LOCKSTEP_IDLE_WARN_S:
+                # the safe state (nothing moves between ticks), but it must be seen
+                st.level = DiagnosticStatus.WARN
+                st.message = (f'lock-step frozen for {frozen_s:.1f} s: waiting for '
+                              f'{", ".join(waiting) or "nothing"} (a node stopped?)')
             st.values = {'lockstep': True, 'ticks': self.tick,
                          'sim_time_s': f'{(self.sim_ns - self.lock_sim_t0_ns) * 1e-9:.3f}',
                          'sim_speed_x_real_time': f'{self.sim_speed():.2f}',

@@ -40,6 +40,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from antenna_pointing.core import wind
 from antenna_pointing.core.lockstep import wind_disturbance
+from antenna_pointing.nodes.common import diagnostics_timer
 from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, DiagnosticState,
                                            InputGuard, LockstepGate, ParameterBridge, ParamSpec,
                                            position_reject_reason, publish_diagnostics, run_node,
@@ -134,7 +135,7 @@ class WindDisturbanceNode(Node):
             self.timer = None
         else:
             self.timer = self.create_timer(self.dt_s, self._tick)
-        self.create_timer(1.0, self._diagnostics)
+        diagnostics_timer(self, self._diagnostics)
         self.get_logger().info(
             f'wind {v["mean_speed_m_s"]:.3g} m/s from {v["direction_deg"]:g} deg, gust model '
             f'{v["gust_model"]}, {v["output_rate_hz"]:g} Hz')
