@@ -484,8 +484,8 @@ class ControllerBank:
                      el_rate_deg_s: float) -> None:
         """Start (after :meth:`reset`) on an antenna already moving at the measured rates: the
         output starts at them (within the rate limit), as a bumpless hand-over from a
-        controller that held the encoder position with that output (:func:`handover`), and
-        leaves them at the acceleration limit. A controller restarted in a lock-step run
+        controller that tracked the encoder position moving at that rate (:func:`handover`),
+        and leaves them at the acceleration limit. A controller restarted in a lock-step run
         (where nothing brakes between ticks) stepped the velocity command from 0.05 deg/s to 0
         in one tick, 6.7x its acceleration limit. Not for single-loop control (the output is a
         torque there, not a rate): it starts from zero torque."""
@@ -496,10 +496,10 @@ class ControllerBank:
             lim = c.limiter.rate_limit_deg_s
             u = float(min(max(v, -lim), lim))
 
-            class _Held:            # the outgoing controller handover() reads
-                _last_y = _last_r = float(y)
-                _last_r_rate = 0.0
-                last_output_deg_s = u
+            class _Held:            # the outgoing controller handover() reads: tracking the
+                _last_y = _last_r = float(y)      # encoder at the antenna's rate (a feedforward
+                _last_r_rate = u                  # carries it, not the integral: no overshoot
+                last_output_deg_s = u             # of the rate when the command has that rate)
             handover(_Held, c)
 
     def resume(self, az_deg: float, el_deg: float) -> None:

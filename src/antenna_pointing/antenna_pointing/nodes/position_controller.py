@@ -358,6 +358,7 @@ class PositionControllerNode(Node):
                                qos)
         self.lockstep = v['lockstep']
         self.lock_now_s = 0.0
+        self.lock_seen_s = 0.0
         if self.lockstep:
             self.gate = LockstepGate(parse_wait_for(v['lockstep_wait_for'], LOCKSTEP_INPUTS))
             self.gate.on_restart = self._lockstep_restart
@@ -493,7 +494,8 @@ class PositionControllerNode(Node):
         # (a zero or old stamp was extrapolated by command_timeout_s of rate: 0.1 deg off at
         # 0.2 deg/s while /servo_state showed 1 mdeg)
         reason = command_reject_reason(msg) or stamp_reason(
-            stamp_to_s(msg.header.stamp), self._now_s(), self.params.values['command_timeout_s'])
+            stamp_to_s(msg.header.stamp), self._stamp_now_s(),
+            self.params.values['command_timeout_s'])
         if reason:
             self.guard.drop('/pointing_command', reason)
             return
@@ -554,6 +556,7 @@ class PositionControllerNode(Node):
             self.guard.drop('/encoder', reason)
             return
         if self.lockstep:
+            self.lock_seen_s = stamp_to_s(msg.header.stamp)   # the loop's time for the stamps
             self.gate.offer(stamp_to_ns(msg.header.stamp), lambda: self._servo_tick(msg),
                             repeat=lambda: self.pub_cmd.publish(self.last_out))
         else:
@@ -855,11 +858,17 @@ class PositionControllerNode(Node):
         and a zero-stamped one was ignored uncounted. Dropped and counted, True, if not."""
         if not self.lockstep:
             return False
-        reason = stamp_reason(stamp_to_s(msg.header.stamp), self._now_s(),
+        reason = stamp_reason(stamp_to_s(msg.header.stamp), self._stamp_now_s(),
                               self.params.values[timeout_param])
         if reason:
             self.guard.drop(topic, reason)
         return reason is not None
+
+    def _stamp_now_s(self) -> float:
+        """The time an input's stamp is judged against: in lock-step the latest /encoder tick
+        received (not the last one worked: after a plant restart the new tick's command must
+        pass before that tick can be worked), else the clock."""
+        return self.lock_seen_s if self.lockstep else self._now_s()
 
     def _rx_s(self, msg) -> float:
         """Receive time of an input: in lock-step the tick it is stamped for."""
