@@ -180,3 +180,45 @@ def test_probe_markdown_lists_the_long_gaps():
                           'stalls': [[100.0, 0.042], [200.0, 0.006]]}], 250.0, 'test VM')
     row = [ln for ln in md.splitlines() if ln.startswith('| 0 |')][0]
     assert row == '| 0 | SCHED_FIFO 99 | 2 | 1 | 41.0 | 100.00: 42.0 |'
+
+
+BOOL_WORD_PROBE = textwrap.dedent('''
+    import json
+    import rclpy
+    from rclpy.parameter import Parameter
+    from antenna_pointing.nodes.common import ParameterBridge, ParamSpec
+    rclpy.init()
+    spec = ParamSpec('mode', 'off', 'RF sensing', choices=('off', 'monopulse'))
+    # -p mode:=off: the YAML parser hands the node a bool False
+    node = rclpy.create_node('bool_word_probe',
+                             parameter_overrides=[Parameter('mode', Parameter.Type.BOOL, False)])
+    bridge = ParameterBridge(node, [spec])
+    out = {'start': bridge.values['mode'], 'start_param': node.get_parameter('mode').value}
+    ok = node.set_parameters([Parameter('mode', Parameter.Type.STRING, 'monopulse')])[0]
+    bridge.take_pending()
+    # ros2 param set /rf_sensor mode off: again a bool
+    off = node.set_parameters([Parameter('mode', Parameter.Type.BOOL, False)])[0]
+    out.update(set_ok=ok.successful, off_ok=off.successful, off_value=bridge.values['mode'],
+               pending=bridge.take_pending(), after=node.get_parameter('mode').value,
+               again=bridge.take_pending())
+    yes = node.set_parameters([Parameter('mode', Parameter.Type.BOOL, True)])[0]
+    out.update(true_refused=not yes.successful, true_reason=yes.reason)
+    print(json.dumps(out))
+    node.destroy_node()
+    rclpy.shutdown()
+''')
+
+
+def test_choice_words_yaml_reads_as_bools_are_accepted():
+    """`ros2 param set /rf_sensor mode off` and `-p mode:=off` deliver a bool False (YAML
+    1.1 reads off as false): the node refused the first with a type error and stopped at the
+    second. A string parameter with such a choice takes the bool as that choice and stores it
+    back as the string; a bool with no such choice (True here) is still refused."""
+    out = subprocess.run([sys.executable, '-c', BOOL_WORD_PROBE], capture_output=True,
+                         text=True, timeout=60, env=dict(os.environ))
+    assert out.returncode == 0, out.stderr[-2000:]
+    r = json.loads(out.stdout.strip().splitlines()[-1])
+    assert r['start'] == 'off' and r['start_param'] == 'off', r
+    assert r['set_ok'] and r['off_ok'] and r['off_value'] == 'off', r
+    assert r['pending'] == {'mode': 'off'} and r['after'] == 'off' and r['again'] == {}, r
+    assert r['true_refused'] and 'must be a string' in r['true_reason'], r

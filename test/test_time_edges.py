@@ -115,7 +115,7 @@ def test_stale_stamps_and_sim_time_in_real_time(ros_loop):
     latency_max_ms 50 000). (2) use_sim_time is refused at runtime on the plant, and a node
     started with it (no lock-step) exits with the reason. (3) The controller drops pointing
     commands with a zero or a 100-s-old stamp (they were extrapolated by command_timeout_s of
-    rate) and holds; stamped ones it tracks."""
+    rate) and holds; stamped ones it tracks; a duplicated encoder sample is dropped."""
     from antenna_interfaces.msg import EncoderState, PointingCommand, ServoState, VelocityCommand
     from diagnostic_msgs.msg import DiagnosticArray
     from ros_harness import wait_until
@@ -164,6 +164,12 @@ def test_stale_stamps_and_sim_time_in_real_time(ros_loop):
         pcmd.publish(c)
         time.sleep(0.02)
     assert wait_until(lambda: servo.last().mode == 'TRACK', 2.0), servo.last().mode
+    # a duplicated /encoder sample (a replayed message) is not a second servo tick
+    pub_enc = ros_loop.publisher(EncoderState, '/encoder')
+    assert wait_until(lambda: pub_enc.get_subscription_count() > 0, 10.0)
+    pub_enc.publish(enc.last())
+    assert wait_until(lambda: int(_values(diags, 'position_controller')[1].get(
+        'dropped/encoder', 0)) >= 1, 5.0), _values(diags, 'position_controller')
 
 
 def rclpy_duration(seconds: float):
@@ -222,3 +228,37 @@ def test_frozen_lockstep_loop_is_reported_and_old_wind_expires(ros_loop):
                       .message, 6.0), _values(diags, 'velocity_loop_plant')
     assert _values(diags, 'velocity_loop_plant')[0].level == DiagnosticStatus.WARN
     assert time.monotonic() - t0 < 4.5
+
+
+@pytest.mark.parametrize('kind', ['pi', 'lqg'])
+def test_hold_at_the_stopping_point_does_not_reverse(kind):
+    """A slew at 0.8 deg/s whose command stream stops: holding the encoder position of that
+    moment ran the antenna 0.89 deg past it and back; the hold at the stopping point
+    (core.controller.stopping_point_deg, the CPP's 0.36 deg/s^2) stops within 10 mdeg of it."""
+    from antenna_pointing.core.controller import stopping_point_deg
+    from antenna_pointing.core.model_prep import design_model_builtin
+    from antenna_pointing.core.plant import PlantConfig, VelocityLoopPlant
+    from antenna_pointing.core.switching import ControllerBank
+    from test_safety_limits import DT, node_values
+    v = dict(node_values(), controller_type=kind)
+    past = {}
+    for rule in ('encoder', 'stop'):
+        bank = ControllerBank(DT, v, lambda a: design_model_builtin('dsn34m', a, DT))
+        plant = VelocityLoopPlant(PlantConfig(), az_deg=0.0, el_deg=45.0)
+        s = plant.step(0.0, 0.0, 0.0)
+        bank.reset(s.az_deg, s.el_deg)
+        for _ in range(int(10.0 / DT)):                  # slewing toward 20 deg
+            u_az, u_el, _ = bank.step(20.0, 45.0, 0.0, 0.0, s.az_deg, s.el_deg)
+            s = plant.step(u_az, u_el, DT)
+        assert s.az_rate_deg_s == pytest.approx(0.8, abs=0.01)
+        a = v['cpp_accel_fraction'] * v['accel_limit_deg_s2']
+        hold = s.az_deg if rule == 'encoder' else stopping_point_deg(s.az_deg,
+                                                                     s.az_rate_deg_s, a)
+        top = -1e9
+        for _ in range(int(40.0 / DT)):
+            u_az, u_el, _ = bank.step(hold, 45.0, 0.0, 0.0, s.az_deg, s.el_deg)
+            s = plant.step(u_az, u_el, DT)
+            top = max(top, s.az_deg)
+        past[rule] = top - hold
+        assert abs(s.az_deg - hold) < 1e-4                # at rest at the hold point
+    assert past['encoder'] > 0.85 and past['stop'] < 0.01, past

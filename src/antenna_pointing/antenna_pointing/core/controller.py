@@ -289,6 +289,17 @@ class RateAccelLimiter:
         return v, rate_limited, accel_limited
 
 
+def stopping_point_deg(y_deg: float, rate_deg_s: float, accel_deg_s2: float) -> float:
+    """Where an axis at ``y_deg`` moving at ``rate_deg_s`` comes to rest decelerating at
+    ``accel_deg_s2``: ``y + v |v| / (2 a)`` (``y`` for a non-finite rate or acceleration). The
+    position controller's hold point when the command stream stops (a safety choice; the book
+    has none): holding the encoder position of that moment made a 0.8-deg/s slew run 0.89 deg
+    past it and drive back."""
+    if not (math.isfinite(rate_deg_s) and math.isfinite(accel_deg_s2) and accel_deg_s2 > 0):
+        return float(y_deg)
+    return float(y_deg + rate_deg_s * abs(rate_deg_s) / (2.0 * accel_deg_s2))
+
+
 def antiwindup_reason(dt_s: float, kaw: float, ki: float, antiwindup: bool = True) -> str | None:
     """Why the anti-windup loop of eq 11.8 is unstable, else None.
 

@@ -26,6 +26,11 @@ from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 
+#: the words YAML 1.1 reads as booleans: `ros2 param set /rf_sensor mode off` and
+#: `-p mode:=off` deliver a bool False, not the string 'off'
+YAML_BOOL_WORDS = {False: ('off', 'no', 'false', 'n'), True: ('on', 'yes', 'true', 'y')}
+
+
 @dataclass(frozen=True)
 class ParamSpec:
     """One ROS parameter: default (its type is the parameter's type), description and range."""
@@ -38,9 +43,23 @@ class ParamSpec:
     choices: tuple = ()
     read_only: bool = False
 
+    def bool_alias(self, value: Any) -> str | None:
+        """The choice a YAML-parsed bool stands for (False -> 'off' ...), for a string
+        parameter with such a choice; else None."""
+        if not isinstance(value, bool) or not isinstance(self.default, str):
+            return None
+        for word in YAML_BOOL_WORDS[value]:
+            if word in self.choices:
+                return word
+        return None
+
     def descriptor(self) -> ParameterDescriptor:
         d = ParameterDescriptor(name=self.name, description=self.description,
                                 read_only=self.read_only)
+        # a string choice YAML reads as a bool: the parameter takes the bool too (and the
+        # bridge sets it back to the string), else `ros2 param set ... mode off` is refused
+        # with a type error and `-p mode:=off` stops the node at start
+        d.dynamic_typing = self.bool_alias(False) is not None or self.bool_alias(True) is not None
         constraints = []
         if isinstance(self.default, (bool, list)):
             pass
@@ -63,7 +82,11 @@ class ParamSpec:
 
 
 def _plain_value(spec: ParamSpec, value: Any) -> Any:
-    """rclpy hands arrays over as array.array and ints where a float was declared."""
+    """rclpy hands arrays over as array.array and ints where a float was declared (and a
+    YAML-parsed bool where a choice like 'off' was meant: :meth:`ParamSpec.bool_alias`)."""
+    alias = spec.bool_alias(value)
+    if alias is not None:
+        return alias
     if isinstance(spec.default, list) and not isinstance(value, (str, bytes)) \
             and hasattr(value, '__iter__'):
         return [float(x) for x in value]
@@ -161,6 +184,7 @@ class ParameterBridge:
         self._validator = validator
         self._lock = threading.Lock()
         self._pending: dict[str, Any] = {}
+        self._retype: dict[str, str] = {}     # accepted bools to store as their choice string
         self.rejected = 0
         self.values: dict[str, Any] = {}
         for spec in self.specs.values():
@@ -173,6 +197,9 @@ class ParameterBridge:
             if reason:
                 raise StartupError(f'parameter {reason}')
             self.values[spec.name] = value
+            if value != p.value or type(value) is not type(p.value):
+                if isinstance(value, str):    # -p mode:=off: stored as the string it means
+                    node.set_parameters([Parameter(spec.name, Parameter.Type.STRING, value)])
         if 'lockstep' in self.values:     # every node of the suite: sim time only in lock-step
             reason = sim_time_reason(node.get_parameter('use_sim_time').value,
                                      self.values['lockstep'], at_start=True)
@@ -198,6 +225,11 @@ class ParameterBridge:
             reason = check_value(spec, value)
             if reason:
                 return self._reject(reason)
+            if isinstance(value, str) and not isinstance(p.value, str):
+                self._retype[p.name] = value
+            elif self._retype.get(p.name) == value and isinstance(p.value, str):
+                del self._retype[p.name]      # the string itself, set back by take_pending
+                continue
             changes[p.name] = value
         if not changes:
             return SetParametersResult(successful=True)
@@ -223,9 +255,13 @@ class ParameterBridge:
         return SetParametersResult(successful=False, reason=reason)
 
     def take_pending(self) -> dict[str, Any]:
-        """Accepted changes since the last call (applied by the node at its tick)."""
+        """Accepted changes since the last call (applied by the node at its tick). A bool
+        accepted for a choice string (``mode off``) is stored back as that string here."""
         with self._lock:
             pending, self._pending = self._pending, {}
+            retype = dict(self._retype)
+        for name, value in retype.items():
+            self._node.set_parameters([Parameter(name, Parameter.Type.STRING, value)])
         return pending
 
 

@@ -6,7 +6,8 @@ Fig. 3.7. The encoder is the servo clock: each /encoder sample is answered at on
 /velocity_command (the command is brought to the encoder's time with its rate). A watchdog timer
 covers the missing-input cases:
 
-* no /pointing_command for `command_timeout_s`: HOLD at the encoder position of that moment;
+* no /pointing_command for `command_timeout_s`: HOLD where the antenna can stop (the encoder
+  position of that moment plus its braking distance, `core.controller.stopping_point_deg`);
 * no /encoder for `encoder_timeout_s`: command zero rate and report ERROR; when the encoder comes
   back the controller re-initializes from it (bumpless); a loss while holding keeps the held
   position (the hold is not moved by a glitch of the encoder).
@@ -52,6 +53,7 @@ from antenna_pointing.core.switching import (CONTROLLER_TYPES, ControllerBank,
                                              worker_init)
 from antenna_pointing.core.ident import IDENT_MODES, WhiteNoiseParams, WhiteNoiseTest
 from antenna_pointing.core.stow import STOW, StowParams, WindStow
+from antenna_pointing.core.controller import stopping_point_deg
 from antenna_pointing.nodes.common import guard_sim_time, stamp_reason
 from antenna_pointing.nodes.common import diagnostics_timer
 from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, all_finite,
@@ -359,6 +361,7 @@ class PositionControllerNode(Node):
         self.lockstep = v['lockstep']
         self.lock_now_s = 0.0
         self.lock_seen_s = 0.0
+        self.last_enc_ns = 0            # stamp of the last encoder sample answered (real time)
         if self.lockstep:
             self.gate = LockstepGate(parse_wait_for(v['lockstep_wait_for'], LOCKSTEP_INPUTS))
             self.gate.on_restart = self._lockstep_restart
@@ -560,6 +563,16 @@ class PositionControllerNode(Node):
             self.gate.offer(stamp_to_ns(msg.header.stamp), lambda: self._servo_tick(msg),
                             repeat=lambda: self.pub_cmd.publish(self.last_out))
         else:
+            # a sample seen again, or one older than the last answered (a duplicated, replayed
+            # or reordered message) is not a new servo tick: it would step the integrators and
+            # the CPP a second time. (A jump back by a second or more is a new stream: a clock
+            # that was set back.)
+            t_ns = stamp_to_ns(msg.header.stamp)
+            if t_ns and 0 <= self.last_enc_ns - t_ns < 1_000_000_000:
+                self.guard.drop('/encoder', 'not newer than the last sample answered '
+                                '(a duplicated or replayed message)')
+                return
+            self.last_enc_ns = t_ns
             self._servo_tick(msg)
 
     def _servo_tick(self, msg: EncoderState) -> None:
@@ -580,7 +593,7 @@ class PositionControllerNode(Node):
             # the antenna may be moving (a restart in a lock-step run: nothing brakes there)
             self.bank.start_moving(msg.az_deg, msg.el_deg, msg.az_rate_deg_s,
                                    msg.el_rate_deg_s)
-            self.hold_az, self.hold_el = msg.az_deg, msg.el_deg
+            self.hold_az, self.hold_el = self._stop_point(msg)
             self.initialized = True
             self.get_logger().info(f'initialized at encoder az {msg.az_deg:.4f}, '
                                    f'el {msg.el_deg:.4f} deg')
@@ -638,14 +651,14 @@ class PositionControllerNode(Node):
             r_el += c_el
             v_az, v_el = self.cmd.az_rate_deg_s, self.cmd.el_rate_deg_s
         else:
-            # hold where the encoder is when the commands stop (or stopped during an encoder
-            # loss); an encoder loss while already holding keeps the held position
+            # hold where the antenna can stop when the commands stop (or stopped during an
+            # encoder loss); an encoder loss while already holding keeps the held position
             if self.mode == 'TRACK' or (self.mode == 'NO_ENCODER'
                                         and self.mode_before_loss != 'HOLD'):
                 if self.mode == 'TRACK':
                     self.get_logger().warning(f'no pointing command for more than '
                                               f'{v["command_timeout_s"]:g} s: holding')
-                self.hold_az, self.hold_el = msg.az_deg, msg.el_deg
+                self.hold_az, self.hold_el = self._stop_point(msg)
             self.mode = 'HOLD'
             r_az, r_el, v_az, v_el = self.hold_az, self.hold_el, 0.0, 0.0
         # soft limits: never command past them
@@ -863,6 +876,16 @@ class PositionControllerNode(Node):
         if reason:
             self.guard.drop(topic, reason)
         return reason is not None
+
+    def _stop_point(self, msg: EncoderState) -> tuple[float, float]:
+        """Where the antenna comes to rest from the encoder's position and rate, decelerating
+        at the loop's acceleration limit (the CPP's share when it is on): ``y + v |v| / (2 a)``.
+        The hold point of a command stream that stopped: holding the encoder position of that
+        moment made a 0.8-deg/s slew run 0.89 deg past it and drive back (now 8 mdeg)."""
+        v = self.params.values
+        a = v['accel_limit_deg_s2'] * (v['cpp_accel_fraction'] if v['cpp'] else 1.0)
+        return (stopping_point_deg(msg.az_deg, msg.az_rate_deg_s, a),
+                stopping_point_deg(msg.el_deg, msg.el_rate_deg_s, a))
 
     def _stamp_now_s(self) -> float:
         """The time an input's stamp is judged against: in lock-step the latest /encoder tick
