@@ -246,3 +246,19 @@ def test_backlash_bias_rule_of_ch_11_3_1():
     b = np.radians(0.003)
     t = drive.backlash_torque_nm(np.array([2 * b, 3 * b]), b, rule["stiffness_nm_rad"])
     assert (t[1] - t[0]) / b == pytest.approx(rule["stiffness_nm_rad"])
+
+
+def test_dither_fades_symmetrically_near_a_soft_limit():
+    """Dither.step with the velocity command and the rates the soft-limit envelope allows:
+    the amplitude shrinks to the room left (u +- amplitude inside the bounds, a clipped dither
+    would be rectified into a drift), zero at the limit, the full amplitude far from it."""
+    import math
+    from antenna_pointing.core.drive import Dither
+    d = Dither(0.18, 10.0, enabled=True, sample_rate_hz=50.0)
+    t = [k * 0.02 + 0.005 for k in range(50)]
+    free = [d.step(x) for x in t]
+    near = [d.step(x, 0.01, -math.inf, 0.1) for x in t]     # 0.09 deg/s of room
+    assert max(map(abs, free)) == pytest.approx(0.18, rel=0.01)
+    assert max(abs(0.01 + x) for x in near) <= 0.1 + 1e-12
+    assert all(n == pytest.approx(f * 0.09 / 0.18) for n, f in zip(near, free))   # scaled
+    assert all(d.step(x, 0.1, -math.inf, 0.1) == 0.0 for x in t)

@@ -263,11 +263,22 @@ class Dither:
         for k, v in changes.items():
             setattr(self, k, float(v) if k != "enabled" else bool(v))
 
-    def step(self, t_s: float) -> float:
-        """Dither velocity [deg/s] to add at time ``t_s`` (0 when disabled)."""
+    def step(self, t_s: float, u_deg_s: float = 0.0, rate_min_deg_s: float = -math.inf,
+             rate_max_deg_s: float = math.inf) -> float:
+        """Dither velocity [deg/s] to add at time ``t_s`` (0 when disabled).
+
+        ``u_deg_s`` and ``[rate_min_deg_s, rate_max_deg_s]``: the velocity command the dither
+        is added to and the rates allowed there (a soft limit's braking envelope,
+        :meth:`~antenna_pointing.core.controller.RateAccelLimiter.position_bounds`). Near a
+        limit the dither fades so that ``u +- amplitude`` stays inside them: symmetric, because
+        a clipped dither would be rectified into a drift away from the limit."""
         if not self.enabled or self.amplitude_deg_s == 0.0:
             return 0.0
-        return self.amplitude_deg_s * math.sin(2.0 * math.pi * self.frequency_hz * t_s)
+        d = self.amplitude_deg_s * math.sin(2.0 * math.pi * self.frequency_hz * t_s)
+        room = min(rate_max_deg_s - u_deg_s, u_deg_s - rate_min_deg_s)
+        if room < self.amplitude_deg_s:
+            d *= max(room, 0.0) / self.amplitude_deg_s
+        return d
 
 
 # --------------------------------------------------------------------------------------------

@@ -679,17 +679,9 @@ class PositionControllerNode(Node):
         out.header.stamp = msg.header.stamp if self.lockstep else self.get_clock().now().to_msg()
         out.encoder_stamp = msg.header.stamp
         if self.mode == 'TRACK':
-            d = self.dither.step(now_s)           # eq 11.15 (zero when disabled)
-            if d:
-                # near a soft limit the dither fades so that u +- its amplitude stays inside
-                # the braking envelope (symmetric: a clipped dither would be rectified into a
-                # drift away from the limit)
-                lo, hi = self.bank.axes['az'].limiter.position_bounds(msg.az_deg)
-                room = min(hi - u_az, u_az - lo)
-                amp = self.dither.amplitude_deg_s
-                if room < amp:
-                    d *= max(room, 0.0) / amp
-            u_az += d
+            # eq 11.15 (zero when disabled), faded near a soft limit (core Dither.step)
+            lo, hi = self.bank.axes['az'].limiter.position_bounds(msg.az_deg)
+            u_az += self.dither.step(now_s, u_az, lo, hi)
         elif self.mode == 'IDENT':
             du = self.ident.excitation(now_s)
             lim = v['rate_limit_deg_s']
