@@ -308,3 +308,20 @@ def test_node_declares_command_timeout():
     from antenna_pointing.nodes.rf_sensor import ALL_PARAMS
     spec = {s.name: s for s in ALL_PARAMS}['command_timeout_s']
     assert spec.default == 0.5 and spec.min > 0 and spec.description
+
+
+def test_no_scan_estimate_with_the_target_outside_the_beam():
+    """A scan window whose mean power is below 0.1 p0 (the target ~0.9 beamwidths off or more:
+    the antenna still acquiring) gives no estimate: its fit drove the correction to the clamp
+    in real time. The next window on the target estimates again, exactly."""
+    pat = rf.book_scan("conscan", period_s=2.0)
+    est = rf.ScanEstimator(pat, DT)
+    got = []
+    for i in range(int(6.0 / DT)):
+        t = i * DT
+        ae, ax = pat.offset(t)
+        s = (40.0, -30.0) if t < 4.0 else (0.9, -0.6)       # 50 mdeg off, then on target
+        got.append(est.push(t, rf.beam_power(s[0] - ae, s[1] - ax), ae, ax))
+    ests = [g for g in got if g is not None]
+    assert est.rejected == 2 and est.last_mean_power > 0.9
+    assert len(ests) == 1 and ests[0] == pytest.approx((0.9, -0.6), abs=1e-9)

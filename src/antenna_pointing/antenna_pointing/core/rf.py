@@ -354,6 +354,12 @@ class ScanEstimator(_Params):
     ``'linear'`` (eq 12.22-12.28 verbatim, ``g`` of eq 12.23 with ``p0``).  ``dt_s``: sampling
     period, fixed.  Parameter changes clear the window (a new scan starts).
 
+    Out of the beam: a window whose mean power is below :attr:`MIN_POWER_FRACTION` of ``p0``
+    gives no estimate (:attr:`rejected` counts them, :attr:`last_mean_power` says why): its
+    power is noise, and in real time, where the scan started while the antenna was still
+    acquiring the target, that first estimate drove the correction to its clamp, from where
+    the beam never found the target again.
+
     Cost: :meth:`push` keeps the window's normal-equation sums (the 3 x 3 ``K^T K`` and ``K^T y``
     of eq 12.28 with an intercept, which gives the linear estimator's centred regression the
     same slopes) and slides them by one sample, so an estimate costs O(1) whatever the window:
@@ -364,6 +370,9 @@ class ScanEstimator(_Params):
     """
 
     PARAMS = ("beamwidth_mdeg", "p0", "sliding", "update_s", "estimator", "power_floor")
+    #: no estimate from a window whose mean received power is below this share of ``p0``:
+    #: the target is more than ~0.9 beamwidths off (outside the beam, eq 12.18)
+    MIN_POWER_FRACTION = 0.1
 
     def __init__(self, pattern: ScanPattern, dt_s: float = 0.02,
                  beamwidth_mdeg: float = KA_BEAMWIDTH_MDEG, p0: float = 1.0,
@@ -380,6 +389,8 @@ class ScanEstimator(_Params):
             raise ValueError(r)
         self._p = p
         self.estimates = 0
+        self.rejected = 0               # windows with the target outside the beam: no estimate
+        self.last_mean_power: float | None = None
         self.last_estimate: tuple[float, float] | None = None
         self.reset()
 
@@ -429,9 +440,9 @@ class ScanEstimator(_Params):
     def reset(self) -> None:
         """Start a new scan window (keeps the estimate count)."""
         n = self.samples_per_period
-        self._ring = np.zeros((n, 3))       # the window's (a_el, a_xel, y) rows (24 B each)
+        self._ring = np.zeros((n, 4))       # the window's (a_el, a_xel, y, power) rows
         self._count = 0                     # samples pushed into this window
-        self._sums = [0.0] * 9              # sums of _terms() over the window
+        self._sums = [0.0] * 10             # sums of _terms() over the window
         self._since = 0
         self._first_done = False
 
@@ -444,15 +455,15 @@ class ScanEstimator(_Params):
         return power
 
     @staticmethod
-    def _terms(ae: float, ax: float, y: float) -> tuple:
-        """``[1, ae, ax, ae^2, ae ax, ax^2, y, ae y, ax y]`` of one sample (plain floats: a
+    def _terms(ae: float, ax: float, y: float, p: float) -> tuple:
+        """``[1, ae, ax, ae^2, ae ax, ax^2, y, ae y, ax y, p]`` of one sample (plain floats: a
         sample costs microseconds, not numpy's per-call overhead)."""
-        return (1.0, ae, ax, ae * ae, ae * ax, ax * ax, y, ae * y, ax * y)
+        return (1.0, ae, ax, ae * ae, ae * ax, ax * ax, y, ae * y, ax * y, p)
 
     def _solve(self) -> tuple[float, float]:
         """eq 12.28 from the sums: regressor ``[1, c a_el, c a_xel]`` (``c = 2 mu / h^2``,
         times ``p0`` for the linear estimator), so the slopes are ``(S^-1 b)[1:] / c``."""
-        n, se, sx, see, sex, sxx, sy, sey, sxy = self._sums
+        n, se, sx, see, sex, sxx, sy, sey, sxy, _ = self._sums
         S = np.array([[n, se, sx], [se, see, sex], [sx, sex, sxx]])
         th = np.linalg.solve(S, np.array([sy, sey, sxy]))
         c = 2 * MU / self._p["beamwidth_mdeg"] ** 2
@@ -467,7 +478,7 @@ class ScanEstimator(_Params):
         a_el, a_xel = float(a_el), float(a_xel)
         n = self.samples_per_period
         i = self._count % n
-        row = (a_el, a_xel, self._y(float(power), a_el, a_xel))
+        row = (a_el, a_xel, self._y(float(power), a_el, a_xel), float(power))
         sums = self._sums
         if self._count >= n:
             sums[:] = [a - b for a, b in zip(sums, self._terms(*self._ring[i].tolist()))]
@@ -478,7 +489,7 @@ class ScanEstimator(_Params):
             ae, ax, y = self._ring[:, 0], self._ring[:, 1], self._ring[:, 2]
             self._sums = [float(n), float(ae.sum()), float(ax.sum()), float(ae @ ae),
                           float(ae @ ax), float(ax @ ax), float(y.sum()), float(ae @ y),
-                          float(ax @ y)]
+                          float(ax @ y), float(self._ring[:, 3].sum())]
         self._since += 1
         if self._count < n:
             return None
@@ -490,6 +501,14 @@ class ScanEstimator(_Params):
             return None
         self._since = 0
         self._first_done = True
+        mean_power = self._sums[9] / self._sums[0]
+        self.last_mean_power = mean_power
+        if mean_power < self.MIN_POWER_FRACTION * self._p["p0"]:
+            # the target is outside the beam (the antenna still acquiring, a slew): the
+            # received power is noise and the fit of eq 12.28 meaningless; it drove the
+            # correction to its clamp in real time, from where the beam never found the target
+            self.rejected += 1
+            return None
         est = self._solve()
         self.estimates += 1
         self.last_estimate = est

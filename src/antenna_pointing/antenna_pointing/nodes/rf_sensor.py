@@ -509,6 +509,13 @@ class RfSensorNode(Node):
                    'correction held')
         elif self.rfc.tripped:
             level, msg = DiagnosticStatus.ERROR, f'mode {v["mode"]}: {self.rfc.tripped}'
+        elif (v['mode'] in SCAN_OF_MODE and self.scan is not None
+              and self.scan.last_mean_power is not None
+              and self.scan.last_mean_power < self.scan.MIN_POWER_FRACTION * self.scan.p0):
+            level = DiagnosticStatus.WARN
+            msg = (f'mode {v["mode"]}: target outside the beam (mean power '
+                   f'{self.scan.last_mean_power:.3g} of the last scan, below '
+                   f'{self.scan.MIN_POWER_FRACTION:g}): no estimate, correction held')
         elif v['mode'] == 'monopulse' and self.samples and not self.valid:
             level = DiagnosticStatus.WARN
             msg = ('mode monopulse: detector out of lock (sum channel below the null leakage: '
@@ -520,6 +527,7 @@ class RfSensorNode(Node):
             'command_age_s': '' if age is None else f'{age:.3f}',
             'commands_stale': self.stale, 'stale_ticks': self.stale_ticks,
             'out_of_lock_ticks': self.out_of_lock_ticks, 'loop_trips': self.loop_trips,
+            'rejected_estimates': self.scan.rejected if self.scan is not None else 0,
             'samples': self.samples,
             'estimates': self.estimates, 'correction_el_mdeg': f'{self.rfc.el_mdeg:.4f}',
             'correction_xel_mdeg': f'{self.rfc.xel_mdeg:.4f}',
