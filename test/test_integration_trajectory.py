@@ -119,3 +119,59 @@ def test_operating_modes_and_real_targets(ros_loop):
     assert cmds.last().az_rate_deg_s == 0.0 and cmds.last().el_rate_deg_s == 0.0
     r = call(mode='DANCE')
     assert not r.accepted and 'unknown mode' in r.reason
+
+
+def test_stow_holds_against_parameter_changes_and_commands_stay_inside_the_limits(ros_loop):
+    """(1) A STOW accepted and a source parameter set right after it (within the tick): the
+    STOW was silently cancelled in 3 of 5 tries; a profile change also took the antenna out of
+    STOW with the request's other values unused. Parameters set while stowed are now kept for
+    the next ~/set_mode TRACK, which then applies every one of them. (2) STOW to a stow
+    elevation outside the limits is refused as SLEW is. (3) A test profile beyond the limits
+    (a sine to el 140) is clamped to them, flagged out of coverage and WARN on /diagnostics;
+    a fixed az 360 is north on the wrap (0)."""
+    from antenna_interfaces.srv import SetMode
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from ros_harness import node_status
+    cmds = ros_loop.subscribe(PointingCommand, '/pointing_command')
+    diags = ros_loop.subscribe(DiagnosticArray, '/diagnostics')
+    ros_loop.start('trajectory_predict', {'profile': 'fixed', 'az_deg': 360.0, 'el_deg': 40.0})
+    assert wait_until(lambda: len(cmds) > 5, 30.0), ros_loop.log('trajectory_predict')
+    assert cmds.last().az_deg == 0.0 and cmds.last().in_coverage
+    client = ros_loop.node.create_client(SetMode, '/trajectory_predict/set_mode')
+    assert client.wait_for_service(timeout_sec=10.0)
+
+    def call(**kw):
+        fut = client.call_async(SetMode.Request(**kw))
+        assert wait_until(fut.done, 30.0)
+        return fut.result()
+    for k in range(3):
+        assert call(mode='STOW').accepted
+        res = ros_loop.set_params('trajectory_predict', {'az_deg': 11.0 + k})
+        assert res[0].successful
+        time.sleep(0.3)
+        assert cmds.last().mode == 'STOW' and cmds.last().el_deg == 90.0, cmds.last()
+    res = ros_loop.set_params('trajectory_predict', {'profile': 'fixed', 'az_deg': 33.0,
+                                                     'el_deg': 33.0})
+    assert all(r.successful for r in res)
+    time.sleep(0.3)
+    assert cmds.last().mode == 'STOW', cmds.last()
+    assert call(mode='TRACK').accepted
+    assert wait_until(lambda: cmds.last().mode == 'TRACK', 3.0)
+    assert (cmds.last().az_deg, cmds.last().el_deg) == (33.0, 33.0)
+    res = ros_loop.set_params('trajectory_predict', {'stow_el_deg': 95.0})
+    assert res[0].successful                    # a parameter; the request is what is checked
+    r = call(mode='STOW')
+    assert not r.accepted and 'elevation 95' in r.reason, r.reason
+    res = ros_loop.set_params('trajectory_predict', {'profile': 'sine', 'el_deg': 95.0,
+                                                     'sine_el_amplitude_deg': 45.0,
+                                                     'sine_period_s': 2.0})
+    assert all(r.successful for r in res)
+    t0 = time.monotonic()
+    time.sleep(2.5)
+    w = cmds.since(t0)
+    assert max(m.el_deg for m in w) <= 90.0 and min(m.el_deg for m in w) >= 45.0
+    assert any(not m.in_coverage for m in w)
+    assert wait_until(lambda: node_status(diags, 'trajectory_predict') is not None
+                      and node_status(diags, 'trajectory_predict').level == DiagnosticStatus.WARN
+                      and 'out of coverage' in node_status(diags, 'trajectory_predict').message,
+                      3.0), node_status(diags, 'trajectory_predict')

@@ -29,6 +29,7 @@ Services
 """
 from __future__ import annotations
 
+import dataclasses
 import datetime as dt
 import math
 import threading
@@ -162,8 +163,13 @@ def build_profile(v: dict, epoch: dt.datetime, current_az_deg: float | None):
     with the cable wrap chosen from `current_az_deg`."""
     name = v['profile']
     base = dict(az_base_deg=v['az_deg'], el_base_deg=v['el_deg'])
-    if name == 'fixed':
-        return make_profile('fixed', az_deg=v['az_deg'], el_deg=v['el_deg']), 0.0
+    if name == 'fixed':       # the same direction on a branch of the cable wrap (az 360: 0)
+        az, lim = v['az_deg'], limits_from(v)
+        while az > lim.az_max_deg and az - 360.0 >= lim.az_min_deg:
+            az -= 360.0
+        while az < lim.az_min_deg and az + 360.0 <= lim.az_max_deg:
+            az += 360.0
+        return make_profile('fixed', az_deg=az, el_deg=v['el_deg']), 0.0
     if name == 'step':
         return make_profile('step', t0_s=v['step_time_s'], az_amplitude_deg=v['step_az_deg'],
                             el_amplitude_deg=v['step_el_deg'], **base), 0.0
@@ -210,6 +216,7 @@ class TrajectoryPredictNode(Node):
         super().__init__(NODE_NAME)
         self._lock = threading.Lock()
         self._candidate = None
+        self._track_request = False     # ~/set_mode TRACK is setting the profile
         self.enc_az = self.enc_el = None
         self.last_msg = None             # the last /pointing_command published
         self.params = ParameterBridge(self, ALL_PARAMS, self._validate)
@@ -224,6 +231,8 @@ class TrajectoryPredictNode(Node):
         self.active = Active(profile, self._mode_of(v['profile']), v['profile'],
                              v['target_name'], self.get_clock().now().nanoseconds, err)
         self.published = 0
+        self.clamped = 0                # samples clamped to the limits (_within_limits)
+        self.in_coverage = True
         self.last_error = ''
         self.guard = InputGuard(self)
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
@@ -277,14 +286,27 @@ class TrajectoryPredictNode(Node):
         except (ValueError, OSError) as exc:
             self.last_error = str(exc)
             return str(exc)
-        # a source parameter changes what is commanded only while that source is commanded
-        # (TRACK/TEST); in STOP/SLEW/STOW it is checked and kept for the next TRACK
-        if 'profile' in changes or self.active.mode in ('TRACK', 'TEST'):
+        # a source parameter (the profile too) changes what is commanded only while a source
+        # is commanded (TRACK/TEST); in STOP/SLEW/STOW it is checked and kept for the next
+        # ~/set_mode TRACK. The mode is the one requested last (a STOW accepted in this tick
+        # is still pending): a parameter set right after a STOW silently cancelled it, and a
+        # profile change took the antenna out of STOW with the request's other values unused
+        if self._track_request or self._mode_now() in ('TRACK', 'TEST'):
             with self._lock:
                 self._candidate = Active(profile, self._mode_of(candidate['profile']),
                                          candidate['profile'], candidate['target_name'],
                                          self._now_ns(), err)
         return None
+
+    def _mode_now(self) -> str:
+        """The mode last requested: a pending (accepted, not yet swapped in) one, else the
+        active one."""
+        with self._lock:
+            c = self._candidate
+        if c is not None:
+            return c.mode
+        active = getattr(self, 'active', None)      # (None: the start-up check)
+        return active.mode if active is not None else 'TRACK'
 
     def _on_load_predicts(self, request, response):
         # atomically: one by one, a refused file would leave `profile predicts` accepted with
@@ -318,8 +340,8 @@ class TrajectoryPredictNode(Node):
                 if abs(az) > SANE_AZ_DEG:
                     raise ValueError(f'{mode}: azimuth {az:g} deg is not a position '
                                      f'(|az| <= {SANE_AZ_DEG:g})')
-                if not limits.el_min_deg <= el <= limits.el_max_deg and mode == 'SLEW':
-                    raise ValueError(f'SLEW: elevation {el:g} deg outside the limits '
+                if not limits.el_min_deg <= el <= limits.el_max_deg:   # (STOW too: el 95)
+                    raise ValueError(f'{mode}: elevation {el:g} deg outside the limits '
                                      f'[{limits.el_min_deg:g}, {limits.el_max_deg:g}]')
                 # the branch nearest the antenna: its encoder, else the last command (the
                 # antenna follows it); never a guess (a 358-deg slew for a 2-deg one)
@@ -339,7 +361,11 @@ class TrajectoryPredictNode(Node):
                                      f'(valid: {", ".join(PROFILES)})')
                 # through the parameter: validated, planned from now, and the parameter set
                 # stays the truth of what is tracked
-                result = self.set_parameters([Parameter('profile', value=target)])[0]
+                self._track_request = True      # builds the track even from STOP/STOW
+                try:
+                    result = self.set_parameters([Parameter('profile', value=target)])[0]
+                finally:
+                    self._track_request = False
                 if not result.successful:
                     raise ValueError(result.reason)
                 self.get_logger().info(f'mode TRACK: {target}')
@@ -389,9 +415,17 @@ class TrajectoryPredictNode(Node):
                         a.profile, a.unavoidable_error_mdeg = build_profile(
                             self.params.values, self._utc_now(), self.enc_az)
                     except (ValueError, OSError) as exc:      # (a TLE file gone since)
-                        self.last_error = str(exc)
-                        self.get_logger().error(f'cannot plan at the sim epoch: {exc}')
+                        # never the start-up plan, made for the wall clock's epoch: hold
+                        self.last_error = f'cannot plan at the sim epoch: {exc}'
+                        self.get_logger().error(self.last_error + ': STOP')
+                        here = ((self.enc_az, self.enc_el) if self.enc_az is not None
+                                else (self.params.values['stow_az_deg'],
+                                      self.params.values['stow_el_deg']))
+                        a = self.active = Active(make_profile('fixed', az_deg=here[0],
+                                                              el_deg=here[1]),
+                                                 'STOP', 'fixed', 'stop', now_ns)
         s = a.profile.sample((now_ns - a.t0_ns) * 1e-9)
+        s, clamped = self._within_limits(s)
         msg = PointingCommand()
         msg.header.stamp = stamp
         msg.header.frame_id = 'antenna'
@@ -399,7 +433,8 @@ class TrajectoryPredictNode(Node):
         msg.az_deg, msg.el_deg = s.az_deg, s.el_deg
         msg.az_rate_deg_s, msg.el_rate_deg_s = s.az_rate_deg_s, s.el_rate_deg_s
         msg.az_accel_deg_s2, msg.el_accel_deg_s2 = s.az_accel_deg_s2, s.el_accel_deg_s2
-        msg.in_coverage = not s.out_of_coverage
+        msg.in_coverage = not s.out_of_coverage and not clamped
+        self.in_coverage = msg.in_coverage
         msg.unavoidable_error_mdeg = a.unavoidable_error_mdeg
         if self.enc_az is not None:
             err_mdeg = 1000.0 * float(great_circle_deg(s.az_deg, s.el_deg, self.enc_az,
@@ -411,12 +446,40 @@ class TrajectoryPredictNode(Node):
         self.last_msg = msg
         self.published += 1
 
+    def _within_limits(self, s):
+        """The sample clamped to the cable wrap and elevation limits (a test profile, a fixed
+        position or a predicts table can ask for any position: a sine to el 140, a ramp without
+        end, a step of 360 deg), its rates zeroed on a clamped axis; and whether it was."""
+        lim = limits_from(self.params.values)
+        az = min(max(s.az_deg, lim.az_min_deg), lim.az_max_deg)
+        el = min(max(s.el_deg, lim.el_min_deg), lim.el_max_deg)
+        if az == s.az_deg and el == s.el_deg:
+            return s, False
+        self.clamped += 1
+        return dataclasses.replace(
+            s, az_deg=az, el_deg=el,
+            az_rate_deg_s=s.az_rate_deg_s if az == s.az_deg else 0.0,
+            el_rate_deg_s=s.el_rate_deg_s if el == s.el_deg else 0.0,
+            az_accel_deg_s2=s.az_accel_deg_s2 if az == s.az_deg else 0.0,
+            el_accel_deg_s2=s.el_accel_deg_s2 if el == s.el_deg else 0.0), True
+
     def _diagnostics(self) -> None:
         a = self.active
         st = DiagnosticState(DiagnosticStatus.OK, f'{a.mode} {a.source} {a.target}'.rstrip(),
                              {'published': self.published, 'mode': a.mode,
-                              'last_error': self.last_error,
+                              'last_error': self.last_error, 'clamped_commands': self.clamped,
+                              'in_coverage': self.in_coverage,
                               'unavoidable_error_mdeg': f'{a.unavoidable_error_mdeg:.1f}'})
+        if a.mode in ('TRACK', 'TEST') and self.last_msg is not None and not self.in_coverage:
+            # the command holds a set point: LOS, the end of track_window_s, a predicts table
+            # before its first or after its last row, or a profile beyond the limits
+            st.level = DiagnosticStatus.WARN
+            st.message = (f'{a.mode} {a.source}: out of coverage (the target below the limits, '
+                          'past the planned window or the table, or the profile beyond the '
+                          'limits: the command holds at its limit); ' + st.message)
+        if self.last_error.startswith('cannot plan'):
+            st.level = DiagnosticStatus.ERROR
+            st.message = f'{self.last_error}; ' + st.message
         publish_diagnostics(self, self.pub_diag, NODE_NAME, st, self.guard, self.params)
 
     def destroy_node(self):
