@@ -13,6 +13,19 @@ from ros_harness import wait_until
 pytestmark = pytest.mark.integration
 
 
+def set_mode_caller(ros_loop):
+    """``call(mode=..., ...)``: a blocking ~/set_mode request, its response."""
+    from antenna_interfaces.srv import SetMode
+    client = ros_loop.node.create_client(SetMode, '/trajectory_predict/set_mode')
+    assert client.wait_for_service(timeout_sec=10.0)
+
+    def call(**kw):
+        fut = client.call_async(SetMode.Request(**kw))
+        assert wait_until(fut.done, 30.0)
+        return fut.result()
+    return call
+
+
 def test_predicts_file_loaded_and_bad_file_refused(ros_loop, tmp_path):
     good = tmp_path / 'pass.csv'
     good.write_text('time_s,az_deg,el_deg\n' + ''.join(
@@ -59,7 +72,6 @@ def _ra_near_meridian_deg(lon_deg: float, hours_east: float = -1.5) -> float:
 
 
 def test_operating_modes_and_real_targets(ros_loop):
-    from antenna_interfaces.srv import SetMode
     cmds = ros_loop.subscribe(PointingCommand, '/pointing_command')
     ros_loop.start('velocity_loop_plant', {'model': 'dsn34m', 'initial_az_deg': 10.0,
                                            'initial_el_deg': 40.0})
@@ -73,13 +85,7 @@ def test_operating_modes_and_real_targets(ros_loop):
                                           'on_target_threshold_mdeg': 10.0})
     assert wait_until(lambda: cmds.last() is not None and cmds.last().on_target, 30.0), \
         ros_loop.log('trajectory_predict')
-    client = ros_loop.node.create_client(SetMode, '/trajectory_predict/set_mode')
-    assert client.wait_for_service(timeout_sec=10.0)
-
-    def call(**kw):
-        fut = client.call_async(SetMode.Request(**kw))
-        assert wait_until(fut.done, 30.0)
-        return fut.result()
+    call = set_mode_caller(ros_loop)
 
     # a celestial source near the meridian: tracked at about the sidereal rate
     r = call(mode='TRACK', target='celestial')
@@ -129,7 +135,6 @@ def test_stow_holds_against_parameter_changes_and_commands_stay_inside_the_limit
     elevation outside the limits is refused as SLEW is. (3) A test profile beyond the limits
     (a sine to el 140) is clamped to them, flagged out of coverage and WARN on /diagnostics;
     a fixed az 360 is north on the wrap (0)."""
-    from antenna_interfaces.srv import SetMode
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
     from ros_harness import node_status
     cmds = ros_loop.subscribe(PointingCommand, '/pointing_command')
@@ -137,13 +142,7 @@ def test_stow_holds_against_parameter_changes_and_commands_stay_inside_the_limit
     ros_loop.start('trajectory_predict', {'profile': 'fixed', 'az_deg': 360.0, 'el_deg': 40.0})
     assert wait_until(lambda: len(cmds) > 5, 30.0), ros_loop.log('trajectory_predict')
     assert cmds.last().az_deg == 0.0 and cmds.last().in_coverage
-    client = ros_loop.node.create_client(SetMode, '/trajectory_predict/set_mode')
-    assert client.wait_for_service(timeout_sec=10.0)
-
-    def call(**kw):
-        fut = client.call_async(SetMode.Request(**kw))
-        assert wait_until(fut.done, 30.0)
-        return fut.result()
+    call = set_mode_caller(ros_loop)
     for k in range(3):
         assert call(mode='STOW').accepted
         res = ros_loop.set_params('trajectory_predict', {'az_deg': 11.0 + k})
