@@ -127,3 +127,21 @@ def test_make_profile(tmp_path):
         make_profile("predicts")
     with pytest.raises(ValueError):
         make_profile("ramp", az_rate_deg_s=float("nan"))
+
+
+def test_predicts_table_crossing_north_gaps_and_degenerate_steps():
+    """A table crossing north (355 ... 359, 0 ... 5 at 1 s) is unwrapped: commanded through
+    360 at 1 deg/s, not through the south at 425 deg/s; rows 1e-9 s apart (rates of 7e19
+    deg/s) and a gap beyond 2.5x the median step (the spline bends through it) are refused
+    with the reason."""
+    from antenna_pointing.core.trajectory import PredictsTable
+    t = np.arange(11.0)
+    az = [(355.0 + k) % 360.0 for k in range(11)]
+    p = PredictsTable(t, az, [45.0] * 11)
+    s = [p.sample(x) for x in np.arange(0.0, 10.0, 0.02)]
+    assert max(abs(x.az_rate_deg_s) for x in s) == pytest.approx(1.0, abs=0.01)
+    assert s[0].az_deg == pytest.approx(355.0) and s[-1].az_deg == pytest.approx(364.98)
+    with pytest.raises(ValueError, match='apart'):
+        PredictsTable([0.0, 1e-9, 2e-9, 3e-9, 1.0], [10.0] * 5, [45.0] * 5)
+    with pytest.raises(ValueError, match='gap of 600'):
+        PredictsTable([0, 10, 20, 30, 630, 640], [10.0] * 6, [45.0] * 6)

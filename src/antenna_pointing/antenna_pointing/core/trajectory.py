@@ -212,10 +212,17 @@ class PredictsTable(Profile):
 
     Use :meth:`from_csv` for files with columns ``time_s, az_deg, el_deg`` (optional header
     line, blank lines and ``#`` comments ignored).
+
+    The azimuths are unwrapped (consecutive rows less than 180 deg apart: a table crossing
+    north, 359 -> 0, is not a 359-deg swing through the south), and a table is refused with
+    the reason when its rows are closer than :attr:`MIN_STEP_S` (1e-9 s apart the spline's
+    rates reached 7e19 deg/s) or a gap exceeds 2.5 times the median step (the spline bends
+    through a gap: el 45 -> 10 over 600 s overshot to 49.6), as ``dsn_predicts`` does.
     """
 
     name = "predicts"
     MIN_ROWS = 4
+    MIN_STEP_S = 1e-3
 
     def __init__(self, time_s: Sequence[float], az_deg: Sequence[float],
                  el_deg: Sequence[float], source: str = "<arrays>",
@@ -239,11 +246,24 @@ class PredictsTable(Profile):
             i = bad[0]
             raise ValueError(f"{source}: time_s must be strictly increasing; row {i + 2} "
                              f"(t = {t[i + 1]!r}) follows row {i + 1} (t = {t[i]!r})")
+        bad = np.flatnonzero(d < self.MIN_STEP_S)
+        if bad.size:
+            i = bad[0]
+            raise ValueError(f"{source}: rows {i + 1} and {i + 2} are {d[i]:.3g} s apart (less "
+                             f"than {self.MIN_STEP_S:g} s: no rate can be taken between them)")
+        gap = 2.5 * float(np.median(d))
+        bad = np.flatnonzero(d > gap)
+        if bad.size:
+            i = bad[0]
+            raise ValueError(f"{source}: a gap of {d[i]:g} s after row {i + 1} (t = {t[i]!r}), "
+                             f"more than 2.5 x the median step {np.median(d):g} s: split the "
+                             "table or fill the gap")
         for name, arr, (lo, hi) in (("az_deg", az, az_range_deg), ("el_deg", el, el_range_deg)):
             bad = np.flatnonzero((arr < lo) | (arr > hi))
             if bad.size:
                 raise ValueError(f"{source}: {name} = {arr[bad[0]]!r} at row {bad[0] + 1} is "
                                  f"outside [{lo}, {hi}] deg")
+        az = np.degrees(np.unwrap(np.radians(az)))     # the north crossing (module doc)
         self.source = source
         self.time_s, self.az_deg, self.el_deg = t, az, el
         self.t_start_s = float(t[0])

@@ -188,7 +188,14 @@ def build_profile(v: dict, epoch: dt.datetime, current_az_deg: float | None):
     if name == 'predicts':
         if not v['predicts_file']:
             raise ValueError('profile predicts needs predicts_file')
-        return make_profile('predicts', path=v['predicts_file']), 0.0
+        table = make_profile('predicts', path=v['predicts_file'])
+        # on the cable-wrap branch that holds the whole (unwrapped) table, nearest the antenna
+        # (a table at az 300 was commanded past the 270-deg wrap); refused if none does
+        w = choose_wrap(table.az_deg, limits_from(v), current_az_deg)
+        if w.offset_deg:
+            table = type(table)(table.time_s, table.az_deg + w.offset_deg, table.el_deg,
+                                source=table.source)
+        return table, 0.0
     site = Site.from_params(v['site_lat_deg'], v['site_lon_deg'], v['site_height_m'],
                             v['pressure_hpa'], temperature_c=v['temperature_c'],
                             relative_humidity=v['relative_humidity'],
