@@ -55,6 +55,8 @@ from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SANE_AZ_DEG, SCHEDULI
 
 NODE_NAME = 'trajectory_predict'
 TARGET_TYPES = ('tle', 'celestial', 'dsn_predicts')
+#: a real target's plan is renewed this long (at most a quarter window) before it ends
+REPLAN_MARGIN_S = 120.0
 PROFILES = tuple(PROFILE_NAMES) + TARGET_TYPES
 MODES = ('STOP', 'SLEW', 'TRACK', 'STOW')
 
@@ -123,7 +125,9 @@ PARAMS = [
               min=1e-6, max=50.0),
     ParamSpec('keyhole_planning', True, 'Plan high passes within the drive limits (zenith '
               'keyhole) instead of commanding the raw target.'),
-    ParamSpec('track_window_s', 3600.0, 'Real targets: planning window from acquisition (s).',
+    ParamSpec('track_window_s', 3600.0, 'Real targets: planning window from acquisition (s); '
+              'a source still up is re-planned from now 2 minutes (at most a quarter window) '
+              'before the plan ends.',
               min=10.0, max=86400.0),
     ParamSpec('on_target_threshold_mdeg', 2.0, 'On-target when the command - encoder distance '
               'is below this (mdeg).', min=0.0, max=1e6),
@@ -263,6 +267,11 @@ class TrajectoryPredictNode(Node):
         else:
             self.servo_node.create_timer(self.dt_s, self._tick)
         diagnostics_timer(self.servo_node, self._diagnostics)
+        # a real target is planned over track_window_s: re-planned from now before the plan
+        # ends (in this node's executor, off the publishing thread), so a source still up is
+        # tracked on (the command froze at the window's end, silently)
+        self._replan_refused_t0 = None
+        self.create_timer(1.0, self._replan_check)
         self.create_service(LoadFile, '~/load_predicts', self._on_load_predicts)
         self.create_service(SetMode, '~/set_mode', self._on_set_mode)
         self.get_logger().info(f'profile {v["profile"]} at {v["publish_rate_hz"]:g} Hz')
@@ -304,6 +313,22 @@ class TrajectoryPredictNode(Node):
                                          candidate['profile'], candidate['target_name'],
                                          self._now_ns(), err)
         return None
+
+    def _replan_check(self) -> None:
+        a, v = self.active, self.params.values
+        if (a.mode != 'TRACK' or a.source not in TARGET_TYPES or a.t0_ns is None
+                or self._candidate is not None or self._replan_refused_t0 == a.t0_ns):
+            return
+        window = v['track_window_s']
+        if (self._now_ns() - a.t0_ns) * 1e-9 < window - min(REPLAN_MARGIN_S, 0.25 * window):
+            return
+        result = self.set_parameters([Parameter('profile', value=a.source)])[0]
+        if result.successful:
+            self.get_logger().info(f'{a.source} {a.target}: re-planned for the next '
+                                   f'{window:g} s')
+        else:                       # (set, or gone: the command holds, out of coverage)
+            self._replan_refused_t0 = a.t0_ns
+            self.get_logger().warning(f'{a.source} {a.target}: no new plan ({result.reason})')
 
     def _mode_now(self) -> str:
         """The mode last requested: a pending (accepted, not yet swapped in) one, else the
