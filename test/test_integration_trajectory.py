@@ -157,6 +157,9 @@ def test_stow_holds_against_parameter_changes_and_commands_stay_inside_the_limit
     assert call(mode='TRACK').accepted
     assert wait_until(lambda: cmds.last().mode == 'TRACK', 3.0)
     assert (cmds.last().az_deg, cmds.last().el_deg) == (33.0, 33.0)
+    # the target's name alone reaches the output at once (it lagged one change behind)
+    assert ros_loop.set_params('trajectory_predict', {'target_name': 'cal'})[0].successful
+    assert wait_until(lambda: cmds.last().target == 'cal', 2.0), cmds.last().target
     res = ros_loop.set_params('trajectory_predict', {'stow_el_deg': 95.0})
     assert res[0].successful                    # a parameter; the request is what is checked
     r = call(mode='STOW')

@@ -95,23 +95,23 @@ PARAMS = [
               min=0.0, max=360.0),
     ParamSpec('dec_deg', 12.39112, 'celestial: declination J2000 (deg).', min=-90.0, max=90.0),
     ParamSpec('pm_ra_cosdec_mas_yr', 0.0, 'celestial: proper motion in RA*cos(dec), mas/yr.',
-              min=-1e6, max=1e6),
+              min=-1e5, max=1e5),
     ParamSpec('pm_dec_mas_yr', 0.0, 'celestial: proper motion in dec, mas/yr.',
-              min=-1e6, max=1e6),
+              min=-1e5, max=1e5),
     ParamSpec('site_lat_deg', 35.4259, 'Site geodetic latitude (deg; default DSS-14 Goldstone).',
               min=-90.0, max=90.0),
     ParamSpec('site_lon_deg', -116.8895, 'Site longitude, east positive (deg).',
               min=-180.0, max=360.0),
     ParamSpec('site_height_m', 1002.0, 'Site height above the WGS84 ellipsoid (m).',
-              min=-500.0, max=10000.0),
+              min=-500.0, max=9000.0),
     ParamSpec('pressure_hpa', -1.0, 'Air pressure for refraction (hPa; negative = standard '
               'atmosphere at the site height).', min=-1.0, max=1200.0),
     ParamSpec('temperature_c', 15.0, 'Air temperature for refraction (C).', min=-80.0, max=60.0),
     ParamSpec('relative_humidity', 0.5, 'Relative humidity 0..1 for refraction.',
               min=0.0, max=1.0),
     ParamSpec('wavelength_um', 35700.0, 'Observing wavelength (um; > 100 = radio; 8.4 GHz X band '
-              '= 35700).', min=0.1, max=1e9),
-    ParamSpec('dut1_s', 0.0, 'UT1 - UTC (s).', min=-1.0, max=1.0),
+              '= 35700).', min=0.2, max=1e9),
+    ParamSpec('dut1_s', 0.0, 'UT1 - UTC (s).', min=-0.9, max=0.9),
     ParamSpec('az_wrap_min_deg', -270.0, 'Cable wrap: lowest azimuth (deg).',
               min=-720.0, max=720.0),
     ParamSpec('az_wrap_max_deg', 270.0, 'Cable wrap: highest azimuth (deg).',
@@ -291,6 +291,14 @@ class TrajectoryPredictNode(Node):
 
     # -- parameters -------------------------------------------------------------------------
     def _validate(self, candidate: dict, changes: dict) -> str | None:
+        if 'target_name' in changes:    # the name of what is tracked: at once (it lagged one
+            with self._lock:            # change behind, and alone it never reached the output)
+                c = self._candidate
+                if c is not None and c.mode in ('TRACK', 'TEST'):
+                    c.target = changes['target_name']
+                elif getattr(self, 'active', None) is not None and \
+                        self.active.mode in ('TRACK', 'TEST'):
+                    self.active.target = changes['target_name']
         if not any(k in PROFILE_KEYS for k in changes):
             return None
         try:
