@@ -303,8 +303,10 @@ class TrajectoryPredictNode(Node):
             return None
         try:
             limits_from(candidate)
-            if changes.get('predicts_file') and candidate['profile'] != 'dsn_predicts':
-                # a new file is checked at once, whichever profile is active
+            if changes.get('predicts_file') and candidate['profile'] not in ('dsn_predicts',
+                                                                              'predicts'):
+                # a new file is checked at once, whichever profile is active (profile
+                # predicts: by build_profile below, once: a 44-MB table was parsed twice)
                 make_profile('predicts', path=changes['predicts_file'])
             profile, err = build_profile(candidate, self._utc_now(), self.enc_az)
         except (ValueError, OSError) as exc:
