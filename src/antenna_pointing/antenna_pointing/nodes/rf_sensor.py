@@ -46,8 +46,8 @@ with the reason, `loop_trips` counted, until one of rf_gain, scan_gain, max_corr
 closed_loop, mode or monopulse_delay_s is changed.
 
 Stale commands: when the latest /pointing_command is older than `command_timeout_s` (default
-0.5 s, the position controller's own timeout: from then on the controller holds the encoder
-position and ignores corrections) the sensor suspends sensing and /diagnostics is WARN
+0.5 s, the position controller's own timeout: from then on the controller holds where the
+antenna can stop and ignores corrections) the sensor suspends sensing and /diagnostics is WARN
 ('pointing commands stale'). Meanwhile no scan offset is added (the scan stops, as the antenna
 holds), no estimate is made and the RF integrator does not move (the true target, the command,
 is unknown: the power would be measured against a command that no longer applies and would wind
