@@ -119,8 +119,9 @@ def test_single_loop_pid_stops_at_the_soft_limit(ros_loop):
     """params/rigid_single_loop.yaml through ROS (Ch. 10: the plant without its velocity loop,
     the PID commanding the drive torque), in lock-step: a fixed target 2 deg beyond the AZ soft
     limit (set to 268 deg) brings the antenna to rest at the limit, not past it, with every
-    drive command inside the torque clip and no overspeed trip (before single_loop the same loop ran 3.9 deg past
-    the limit, test_safety_limits.test_single_loop_pid_stops_at_the_soft_limits). In lock-step
+    drive command inside the torque clip and no overspeed trip (before single_loop the same
+    loop ran 3.9 deg past the limit, test_safety_limits.test_single_loop_pid_stops_at_the_soft_
+    limits). In lock-step
     because single-loop control at 50 Hz has little delay margin: under CI load a controller
     answering 0.34 s late made the real-time loop unstable (real drives run it at 1 kHz)."""
     import yaml

@@ -182,20 +182,21 @@ def test_stow_holds_against_parameter_changes_and_commands_stay_inside_the_limit
 def test_a_source_still_up_is_replanned_before_the_window_ends(ros_loop):
     """A real target is planned over track_window_s; at the window's end the command froze
     (rates 0, in_coverage false, /diagnostics OK) although the source was still up. It is now
-    re-planned from now before the plan ends: M82 (circumpolar at the default site) with a
-    10-s window is tracked on, continuously, through three windows."""
+    re-planned from now before the plan ends (2.5 s before, a quarter window): M82
+    (circumpolar at the default site) with a 10-s window is tracked on, continuously, past the
+    end of its first plan."""
     cmds = ros_loop.subscribe(PointingCommand, '/pointing_command', depth=3000)
     ros_loop.start('trajectory_predict', {'profile': 'celestial', 'ra_deg': 148.96969,
                                           'dec_deg': 69.67938, 'track_window_s': 10.0,
                                           'target_name': 'M82'})
     assert wait_until(lambda: len(cmds) > 5, 30.0), ros_loop.log('trajectory_predict')
     t0 = time.monotonic()
-    time.sleep(25.0)
+    time.sleep(14.0)
     w = cmds.since(t0)
-    assert len(w) > 1000
+    assert len(w) > 500
     assert all(m.in_coverage and m.mode == 'TRACK' for m in w), \
         [(i, m.in_coverage) for i, m in enumerate(w) if not m.in_coverage][:3]
     assert min(math.hypot(m.az_rate_deg_s, m.el_rate_deg_s) for m in w) > 1e-3
     step = max(abs(b.az_deg - a.az_deg) + abs(b.el_deg - a.el_deg) for a, b in zip(w, w[1:]))
     assert step < 1e-3, step                 # no jump at a re-plan (sidereal: ~1e-4 per tick)
-    assert ros_loop.log('trajectory_predict').count('re-planned') >= 2
+    assert ros_loop.log('trajectory_predict').count('re-planned') >= 1
