@@ -590,9 +590,12 @@ class PositionControllerNode(Node):
                                    'deg: resuming from zero rate')
         if not self.initialized:
             self.bank.reset(msg.az_deg, msg.el_deg)
-            # the antenna may be moving (a restart in a lock-step run: nothing brakes there)
-            self.bank.start_moving(msg.az_deg, msg.el_deg, msg.az_rate_deg_s,
-                                   msg.el_rate_deg_s)
+            # the antenna may be moving (a restart in a lock-step run: nothing brakes there);
+            # drives that brake follow a zero command: start there (the rate the encoder then
+            # shows is the structure ringing down, not motion a command should carry on)
+            if not msg.braking:
+                self.bank.start_moving(msg.az_deg, msg.el_deg, msg.az_rate_deg_s,
+                                       msg.el_rate_deg_s)
             self.hold_az, self.hold_el = self._stop_point(msg)
             self.initialized = True
             self.get_logger().info(f'initialized at encoder az {msg.az_deg:.4f}, '
