@@ -131,7 +131,8 @@ def test_stopping_trajectory_holds_position(ros_loop):
     assert ros_loop.stop('trajectory_predict') == 0
     assert wait_until(lambda: servo.last().mode == 'HOLD', 5.0)
     held_cmd = servo.last().az.command_deg
-    time.sleep(12.0)           # come to rest at the held position (7 time constants)
+    time.sleep(8.0)            # come to rest at the held position (4.7 time constants;
+    #                            it holds where it can stop: no slew back)
     t0 = time.monotonic()
     time.sleep(3.0)
     held = enc.since(t0)

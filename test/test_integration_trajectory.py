@@ -191,7 +191,7 @@ def test_a_source_still_up_is_replanned_before_the_window_ends(ros_loop):
                                           'target_name': 'M82'})
     assert wait_until(lambda: len(cmds) > 5, 30.0), ros_loop.log('trajectory_predict')
     t0 = time.monotonic()
-    time.sleep(14.0)
+    time.sleep(12.0)
     w = cmds.since(t0)
     assert len(w) > 500
     assert all(m.in_coverage and m.mode == 'TRACK' for m in w), \
