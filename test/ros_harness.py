@@ -1,9 +1,11 @@
 """Start antenna_pointing nodes as separate processes and talk to them through ROS only.
 
-What a user does with `ros2 run`, `ros2 topic echo` and `ros2 param set`, done from a test: node
-processes are started with `python -m antenna_pointing.nodes.<node> --ros-args ...`; the test's own
-rclpy node subscribes to topics and calls the nodes' parameter services
-(`/<node>/set_parameters`, rcl_interfaces/srv/SetParameters, the service `ros2 param set` calls).
+What a user does with `ros2 run`, `ros2 topic echo` and `ros2 param set`, done from a test: each
+node runs its own `main(["<node>", "--ros-args", ...])` in a process of its own (forked from a
+forkserver that has the node modules imported, or as `python -m antenna_pointing.nodes.<node>
+--ros-args ...`: see TEST_SPAWN); the test's own rclpy node subscribes to topics and calls the
+nodes' parameter services (`/<node>/set_parameters`, rcl_interfaces/srv/SetParameters, the
+service `ros2 param set` calls).
 
 Every process runs with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a ROS_DOMAIN_ID of its own
 test (the whole run is inside a private network namespace when root: see scripts/isolated).
@@ -44,6 +46,86 @@ def next_domain_id() -> int:
     if 'PYTEST_XDIST_WORKER' not in os.environ:
         return 101 + (_BASE + n) % 100
     return 101 + 25 * (_WORKER % 4) + (_BASE + n) % 25
+
+
+#: how the node processes start. 'fork' (the default): forked from a forkserver of this test
+#: worker that has imported the six node modules once (multiprocessing's forkserver); each node
+#: then runs its own ``main(argv)`` in a process of its own with the loop's environment, as
+#: below. A `python -m` start spends 1.5-3.6 CPU-s importing rclpy, numpy, scipy and
+#: python-control before it creates its node: with ~110 node starts that was a third of the
+#: integration suite's CPU, and each test waited that long for its loop. 'exec': every node is
+#: started as `python -m antenna_pointing.nodes.<node> --ros-args ...` (what `ros2 run` runs);
+#: the tests of bad start-up arguments always start that way.
+TEST_SPAWN = os.environ.get('ANTENNA_TEST_SPAWN', 'fork')
+NODE_MODULES = tuple(f'antenna_pointing.nodes.{n}' for n in (
+    'position_controller', 'velocity_loop_plant', 'trajectory_predict', 'wind_disturbance',
+    'rf_sensor', 'tlc_lookup'))
+_FORKSERVER = None
+
+
+def _forkserver():
+    """This worker's forkserver context, the node modules preloaded (started at first use)."""
+    global _FORKSERVER
+    if _FORKSERVER is None:
+        import multiprocessing
+        ctx = multiprocessing.get_context('forkserver')
+        ctx.set_forkserver_preload(list(NODE_MODULES) + [__name__])
+        _FORKSERVER = ctx
+    return _FORKSERVER
+
+
+def _run_forked_node(module: str, argv: list, env: dict, log_path: str) -> None:
+    """The forked node process: the loop's environment, stdout and stderr to the node's log,
+    then the node's own ``main(argv)`` (its exit code is the process's)."""
+    import importlib
+    os.environ.clear()
+    os.environ.update(env)
+    fd = os.open(log_path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    os.dup2(fd, 1)
+    os.dup2(fd, 2)
+    os.close(fd)
+    for stream in (sys.stdout, sys.stderr):
+        stream.reconfigure(line_buffering=True)
+    code = importlib.import_module(module).main(argv)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    raise SystemExit(code)
+
+
+class ForkedNode:
+    """A forked node process with the part of the subprocess.Popen interface the tests use
+    (pid, poll, wait, send_signal, kill, terminate, returncode)."""
+
+    def __init__(self, proc, args: list):
+        self._proc = proc
+        self.args = args
+
+    @property
+    def pid(self) -> int:
+        return self._proc.pid
+
+    @property
+    def returncode(self) -> int | None:
+        return self._proc.exitcode
+
+    def poll(self) -> int | None:
+        return None if self._proc.is_alive() else self._proc.exitcode
+
+    def wait(self, timeout: float | None = None) -> int:
+        self._proc.join(timeout)
+        if self._proc.exitcode is None:
+            raise subprocess.TimeoutExpired(self.args, timeout)
+        return self._proc.exitcode
+
+    def send_signal(self, sig: int) -> None:
+        if self.poll() is None:
+            os.kill(self.pid, sig)
+
+    def terminate(self) -> None:
+        self.send_signal(signal.SIGTERM)
+
+    def kill(self) -> None:
+        self.send_signal(signal.SIGKILL)
 
 
 #: the servo pair runs under station scheduling (bench, demo); ANTENNA_TEST_SCHEDULING=normal
@@ -102,8 +184,12 @@ class RosLoop:
 
     # -- processes --------------------------------------------------------------------------
     def start(self, node: str, params: dict[str, Any] | None = None,
-              params_file: str | None = None, extra_args: list[str] | None = None
-              ) -> subprocess.Popen:
+              params_file: str | None = None, extra_args: list[str] | None = None,
+              spawn: str | None = None) -> subprocess.Popen | ForkedNode:
+        """Start ``node`` in a process of its own with ``params`` (``-p k:=v``), a
+        ``params_file`` and ``extra_args`` after ``--ros-args``; ``spawn`` 'fork' or 'exec'
+        (default :data:`TEST_SPAWN`)."""
+        spawn = spawn or TEST_SPAWN
         params = dict(params or {})
         if (node in SERVO_PAIR and TEST_SCHEDULING == 'station' and not params.get('lockstep')
                 and 'realtime_priority' not in params and not params_file):
@@ -127,8 +213,17 @@ class RosLoop:
                 v = 'true' if v else 'false'
             cmd += ['-p', f'{k}:={v}']
         cmd += extra_args or []
-        log = open(self.log_dir / f'{node}.log', 'ab')
-        proc = subprocess.Popen(cmd, env=self.env, stdout=log, stderr=subprocess.STDOUT)
+        log_path = self.log_dir / f'{node}.log'
+        if spawn == 'fork':
+            argv = [node] + cmd[3:]
+            mp = _forkserver().Process(target=_run_forked_node, name=node, daemon=False,
+                                       args=(f'antenna_pointing.nodes.{node}', argv,
+                                             self.env, str(log_path)))
+            mp.start()
+            proc = ForkedNode(mp, cmd)
+        else:
+            log = open(log_path, 'ab')
+            proc = subprocess.Popen(cmd, env=self.env, stdout=log, stderr=subprocess.STDOUT)
         self.procs[node] = proc
         return proc
 

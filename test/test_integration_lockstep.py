@@ -146,9 +146,9 @@ def test_lockstep_tick_0_waits_for_the_encoder_readers(ros_loop):
                 if st.name == 'velocity_loop_plant':
                     return {kv.key: kv.value for kv in st.values}.get('lockstep_waiting_for')
         return None
-    assert wait_until(lambda: waiting_for() is not None, 30.0), \
-        ros_loop.log('velocity_loop_plant')
-    assert waiting_for() == 'encoder_subscribers (1/2)'
+    # the plant reports (0/2) until discovery has matched the test's reader
+    assert wait_until(lambda: waiting_for() == 'encoder_subscribers (1/2)', 30.0), \
+        (waiting_for(), ros_loop.log('velocity_loop_plant'))
     time.sleep(1.0)
     assert len(enc) == 0                                    # one reader of two: no tick yet
     late = ros_loop.subscribe(EncoderState, '/encoder')     # the second reader

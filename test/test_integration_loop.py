@@ -21,11 +21,11 @@ PLANT = {'model': 'dsn34m'}
 P_ONLY = {'kp': 0.5, 'ki': 0.0, 'feedforward': False, 'cpp': False}
 
 
-def start_loop(loop, plant=None, controller=None, trajectory=None):
-    loop.start('velocity_loop_plant', {**PLANT, **(plant or {})})
-    loop.start('position_controller', controller or {})
+def start_loop(loop, plant=None, controller=None, trajectory=None, spawn=None):
+    loop.start('velocity_loop_plant', {**PLANT, **(plant or {})}, spawn=spawn)
+    loop.start('position_controller', controller or {}, spawn=spawn)
     loop.start('trajectory_predict', trajectory or {'profile': 'fixed', 'az_deg': 0.0,
-                                                    'el_deg': 45.0})
+                                                    'el_deg': 45.0}, spawn=spawn)
 
 
 def wait_tracking(loop, servo, timeout=30.0):
@@ -40,12 +40,14 @@ def mean_error(msgs, axis='az'):
 
 
 def test_loop_tracks_ramp(ros_loop):
-    """PI + feedforward follows a 0.02 deg/s azimuth ramp; the encoder moves at the ramp rate."""
+    """PI + feedforward follows a 0.02 deg/s azimuth ramp; the encoder moves at the ramp rate.
+    The three nodes start as `ros2 run` starts them (`python -m antenna_pointing.nodes.<node>`,
+    not forked from the test worker's preloaded forkserver as in the other tests)."""
     servo = ros_loop.subscribe(ServoState, '/servo_state')
     enc = ros_loop.subscribe(EncoderState, '/encoder')
     start_loop(ros_loop, controller={'kp': 0.6, 'ki': 0.06, 'feedforward': True, 'cpp': True},
                trajectory={'profile': 'ramp', 'ramp_az_rate_deg_s': 0.02,
-                           'ramp_el_rate_deg_s': -0.01})
+                           'ramp_el_rate_deg_s': -0.01}, spawn='exec')
     wait_tracking(ros_loop, servo)
 
     def acquired():

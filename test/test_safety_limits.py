@@ -164,19 +164,27 @@ def test_final_limit_switch_stops_a_controller_with_wrong_soft_limits(kind):
     s = plant.step(0.0, 0.0, 0.0)
     bank.reset(s.az_deg, s.el_deg)
     bank.set_position_limits('az', -300.0, 300.0, 0.5)
-    top = -1e9
-    for _ in range(int(40.0 / DT)):
+    top, n = -1e9, int(40.0 / DT)
+    in_switch = []
+    for k in range(n):
         bank.set_final_limits(s.az_final_limit, s.el_final_limit)   # as position_controller
-        u_az, u_el, _ = bank.step(290.0, 45.0, 0.0, 0.0, s.az_deg, s.el_deg)
+        u_az, u_el, (st, _) = bank.step(290.0, 45.0, 0.0, 0.0, s.az_deg, s.el_deg)
         s = plant.step(u_az, u_el, DT)
         top = max(top, s.az_deg)
+        if k >= n // 2:
+            in_switch.append(s.az_final_limit)
     # the PI arrives at the full 0.8 deg/s: 0.8 deg to stop at 0.4 deg/s^2, detected within a tick
     assert s.az_final_limit == 1 and 271.0 <= top < 271.0 + 0.8 ** 2 / 0.8 + 0.8 * DT + 0.01, top
     # the controller commands nothing into the switch, does not integrate the 19-deg error the
     # switch holds, and its CPP waits at the encoder
     c = bank.axes['az']
     assert u_az <= 0.0                      # nothing into the switch
-    assert abs(c.ei) < 0.1 and abs(c.preprocessor.rp_deg - s.az_deg) < 0.02   # PI was -18 deg s
+    # held there for the last 20 s: the integrator relaxed the output to the switch's zero rate
+    # (a frozen one kept the slew's -0.056 deg/s: the H-inf backed out, the switch cleared, it
+    # drove back in, and hunted in and out every ~10 s)
+    assert set(in_switch) == {1} and abs(st.velocity_command_unlimited_deg_s) < 0.005, \
+        (set(in_switch), st.velocity_command_unlimited_deg_s)
+    assert abs(c.ei) < 0.5 and abs(c.preprocessor.rp_deg - s.az_deg) < 0.02   # PI was -18 deg s
     # back inside the wrap it settles as after a fresh 6.8-deg slew (PI 0.16 mdeg at 30 s;
     # before, integrator and CPP had first to unwind for ~20 s: 49 s to 2 mdeg; LQG / H-inf
     # ~25 s with 18-38 mdeg of overshoot)

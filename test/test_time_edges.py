@@ -149,6 +149,19 @@ def test_stale_stamps_and_sim_time_in_real_time(ros_loop):
     pcmd = ros_loop.publisher(PointingCommand, '/pointing_command')
     assert wait_until(lambda: pcmd.get_subscription_count() > 0 and len(servo) > 10, 30.0)
     now = ros_loop.node.get_clock().now
+
+    def dropped():
+        v = _values(diags, 'position_controller')
+        return int(v[1].get('dropped/pointing_command', 0)) if v else 0
+    # first until the controller has seen one (the writer's match on this side can come before
+    # the reader's: under CI load the first samples of a new writer were lost), then 1 s of them
+    for _ in range(20):
+        if dropped() > 0:
+            break
+        pcmd.publish(PointingCommand(az_deg=0.05, el_deg=45.0, mode='TRACK'))
+        wait_until(lambda: dropped() > 0, 1.2)
+    n0 = dropped()
+    assert n0 > 0, _values(diags, 'position_controller')
     for k in range(50):                                    # 1 s: zero, then 100-s-old stamps
         c = PointingCommand(az_deg=0.05, el_deg=45.0, az_rate_deg_s=0.2, mode='TRACK')
         if k % 2:
@@ -156,8 +169,8 @@ def test_stale_stamps_and_sim_time_in_real_time(ros_loop):
         pcmd.publish(c)
         time.sleep(0.02)
     assert all(s.mode == 'HOLD' for s in servo.msgs[-10:]), servo.last().mode
-    assert wait_until(lambda: int(_values(diags, 'position_controller')[1].get(
-        'dropped/pointing_command', 0)) >= 50, 5.0), _values(diags, 'position_controller')
+    assert wait_until(lambda: dropped() >= n0 + 50, 5.0), (n0, _values(diags,
+                                                                       'position_controller'))
     for _ in range(25):
         c = PointingCommand(az_deg=0.05, el_deg=45.0, mode='TRACK')
         c.header.stamp = now().to_msg()

@@ -285,6 +285,12 @@ class RateAccelLimiter:
             v, rate_limited, accel_limited, self.position_limited = emax, True, False, True
         elif v < emin:
             v, rate_limited, accel_limited, self.position_limited = emin, True, False, True
+        # and nothing into a tripped final limit switch, at once: the plant has braked the
+        # axis and refuses such a rate (an accel-limited ramp down sent it for a few ticks)
+        if v > pmax:
+            v, rate_limited, accel_limited = pmax, True, False
+        elif v < pmin:
+            v, rate_limited, accel_limited = pmin, True, False
         self.u_deg_s = v
         return v, rate_limited, accel_limited
 
@@ -315,16 +321,27 @@ def antiwindup_reason(dt_s: float, kaw: float, ki: float, antiwindup: bool = Tru
     return None
 
 
-def held_at_final_limit(ctrl, e_deg: float, r_deg: float, y_deg: float) -> bool:
+def held_at_final_limit(ctrl, e_deg: float, r_deg: float, y_deg: float,
+                        uo_deg_s: float = 0.0) -> bool:
     """True when the plant's final limit switch (``ctrl.limiter.blocked``) holds the axis short
-    of the command (servo error ``e_deg`` toward the switch): the axis controller then skips
-    its integration, and its CPP (if on) waits at the encoder instead of running on beyond the
-    switch, from where it would have to run all the way back before the antenna could move.
-    Every controller type (PI, PID, LQG, H-inf) calls it before integrating."""
+    of the command (servo error ``e_deg`` toward the switch): the axis controller then does
+    not integrate the error the switch holds, and its CPP (if on) waits at the encoder instead
+    of running on beyond the switch, from where it would have to run all the way back before
+    the antenna could move. Every controller type (PI, PID, LQG, H-inf) calls it before
+    integrating.
+
+    With anti-windup on, the integrator then relaxes the unlimited output ``uo_deg_s`` toward
+    the zero rate the switch allows (eq 11.8 with the error term dropped:
+    ``e_i -= dt kaw uo``; stable as :func:`antiwindup_reason` checks). A frozen integrator
+    kept the output the slew had left it (an H-inf held -0.056 deg/s): the antenna backed out
+    of the switch, the switch cleared, the controller drove it back in, and it hunted in and
+    out of the switch every ~10 s."""
     if ctrl.limiter.blocked * e_deg <= 0.0:
         return False
     if ctrl.cpp:
         ctrl.preprocessor.reset(r_deg, y_deg, 0.0)
+    if ctrl.antiwindup:
+        ctrl.ei -= ctrl.dt_s * ctrl.kaw * uo_deg_s
     return True
 
 
@@ -662,7 +679,7 @@ class PIAxisController:
         if self.feedforward:
             uo += ref_rate
         u, rate_lim, acc_lim = self.limiter.step(uo, y_deg)
-        if held_at_final_limit(self, e, r_deg, y_deg):
+        if held_at_final_limit(self, e, r_deg, y_deg, uo):
             pass
         elif self.antiwindup:
             self.ei += self.dt_s * (e - self.kaw * (uo - u))          # eq 11.8, Fig. 11.11

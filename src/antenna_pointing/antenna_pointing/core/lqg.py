@@ -625,7 +625,7 @@ class ModelBasedAxisController:
         u, rate_lim, acc_lim = self.limiter.step(uo, y_deg)
         if self._worst:   # H-inf central controller: worst-case disturbance estimate (eq 9.9)
             w_hat = self._wi * self.ei + self._wp * e - float(self._wx @ xc)
-        if held_at_final_limit(self, e, r_deg, y_deg):
+        if held_at_final_limit(self, e, r_deg, y_deg, uo):
             pass
         elif self.antiwindup:
             self.ei += self.dt_s * (e - self.kaw * (uo - u))          # eq 11.8

@@ -262,7 +262,7 @@ class PIDAxisController(PIAxisController):
         if self.feedforward:
             uo += ref_rate
         u, rate_lim, acc_lim = self.limiter.step(uo, y_deg)
-        if held_at_final_limit(self, e, r_deg, y_deg):
+        if held_at_final_limit(self, e, r_deg, y_deg, uo):
             pass
         elif self.antiwindup:
             self.ei += dt * (e - self.kaw * (uo - u))                  # eq 11.8

@@ -402,7 +402,12 @@ class PositionControllerNode(Node):
     def destroy_node(self):
         pool = getattr(self, '_pool', None)
         if pool is not None:
+            # a design in flight would hold the node's exit until it ends (an H-inf synthesis
+            # takes seconds under load): its worker is stopped, not waited for
+            workers = list((getattr(pool, '_processes', None) or {}).values())
             pool.shutdown(wait=False, cancel_futures=True)
+            for w in workers:
+                w.terminate()
         if getattr(self, 'servo_node', None) is not None:
             self.servo_node.destroy_node()
         return super().destroy_node()
