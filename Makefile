@@ -30,9 +30,7 @@ all: install
 $(VENV)/.deps-stamp: Makefile
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PIP) install -q --upgrade pip
-	# --no-compile: the modules a run imports are byte-compiled at their first import (~2 s);
-	# compiling every installed module took 21 s of a 56-s install
-	$(PIP) install -q --no-compile $(ROS_WHEELS) $(PY_DEPS)
+	$(PIP) install -q $(ROS_WHEELS) $(PY_DEPS)
 	@touch $@
 
 venv: $(VENV)/.deps-stamp
