@@ -15,3 +15,26 @@ def ros_loop(tmp_path):
     loop = RosLoop(tmp_path / 'logs')
     yield loop
     loop.close()
+
+
+#: the slowest integration tests (20-35 s each, most of it real-time waiting), started first:
+#: xdist hands the first quarter of the tests out at once, and a long test collected late was
+#: the last minute of a run on one worker while the other idled (38 % idle CPU on average)
+SLOW_FIRST = (
+    'test_tlc_table_reduces_true_beam_error',
+    'test_rf_closed_loop_conscan_then_monopulse_and_bad_params',
+    'test_white_noise_test_recorded_and_identified',
+    'test_soft_limits_stale_wind_and_refusals',
+    'test_runtime_kp_change_changes_response',
+    'test_switch_pi_lqg_hinf_while_tracking',
+    'test_stopping_trajectory_holds_position',
+    'test_stopping_controller_brakes_plant',
+    'test_lockstep_is_deterministic_and_equals_the_in_process_loop',
+    'test_recording_is_standard_ros2_mcap_and_reports',
+    'test_loop_tracks_ramp',
+)
+
+
+def pytest_collection_modifyitems(config, items):
+    rank = {name: i for i, name in enumerate(SLOW_FIRST)}
+    items.sort(key=lambda item: rank.get(getattr(item, 'originalname', item.name), len(rank)))

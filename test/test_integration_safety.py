@@ -148,3 +148,37 @@ def test_single_loop_pid_stops_at_the_soft_limit(ros_loop):
     assert wait_until(lambda: node_status(diags, 'velocity_loop_plant') is not None, 10.0)
     kv = {x.key: x.value for x in node_status(diags, 'velocity_loop_plant').values}
     assert (kv['overspeed'], kv['overspeed_trips']) == ('none', '0'), kv
+
+
+def test_controller_refuses_a_plant_of_the_other_kind(ros_loop):
+    """A rate controller (single_loop false) on a plant run without its velocity loop
+    (velocity_loop false: its input is a drive torque) commands nothing: the plant stays
+    braked, /diagnostics says ERROR and why. Made the same kind at runtime (`ros2 param set
+    velocity_loop_plant velocity_loop true`), the controller starts at the encoder and the
+    antenna holds where it is."""
+    from antenna_interfaces.msg import ServoState, VelocityCommand
+    enc = ros_loop.subscribe(EncoderState, '/encoder')
+    cmds = ros_loop.subscribe(VelocityCommand, '/velocity_command')
+    servo = ros_loop.subscribe(ServoState, '/servo_state')
+    diags = ros_loop.subscribe(DiagnosticArray, '/diagnostics')
+    ros_loop.start('velocity_loop_plant', {'model': 'rigid', 'velocity_loop': False,
+                                           'initial_az_deg': 10.0, 'initial_el_deg': 45.0})
+    ros_loop.start('position_controller', {})
+    assert wait_until(lambda: controller_status(diags) is not None
+                      and controller_status(diags).level == DiagnosticStatus.ERROR, 30.0), \
+        ros_loop.log('position_controller')
+    st = controller_status(diags)
+    kv = {x.key: x.value for x in st.values}
+    assert kv['mode'] == 'LOOP_MISMATCH' and 'velocity_loop false' in st.message, st
+    time.sleep(1.0)
+    assert len(cmds) == 0 and len(servo) == 0          # nothing commanded, no servo tick
+    assert enc.last().single_loop and enc.last().braking
+    assert int({x.key: x.value for x in controller_status(diags).values}[
+        'loop_mismatch_samples']) > 20
+    res = ros_loop.set_params('velocity_loop_plant', {'velocity_loop': True})
+    assert res[0].successful, res[0].reason
+    assert wait_until(lambda: len(servo) > 25 and not enc.last().braking, 10.0), \
+        ros_loop.log('position_controller')
+    assert servo.last().mode == 'HOLD' and abs(enc.last().az_deg - 10.0) < 1e-3
+    assert wait_until(lambda: controller_status(diags).level < DiagnosticStatus.ERROR, 5.0), \
+        controller_status(diags)

@@ -145,3 +145,7 @@ def test_predicts_table_crossing_north_gaps_and_degenerate_steps():
         PredictsTable([0.0, 1e-9, 2e-9, 3e-9, 1.0], [10.0] * 5, [45.0] * 5)
     with pytest.raises(ValueError, match='gap of 600'):
         PredictsTable([0, 10, 20, 30, 630, 640], [10.0] * 6, [45.0] * 6)
+    # times of 1e300 (evenly spaced: no gap) overflowed the spline's slopes, and scipy's
+    # reason ("`dydx` must contain only finite values") named no file
+    with pytest.raises(ValueError, match=r'p\.csv: time_s = 1e\+300 at row 1 is beyond'):
+        PredictsTable([1e300 * k for k in range(1, 6)], [10.0] * 5, [45.0] * 5, source='p.csv')

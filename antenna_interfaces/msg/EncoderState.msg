@@ -14,3 +14,5 @@ bool az_accel_limited
 bool el_accel_limited
 int8 az_final_limit         # at/past a final limit switch: +1 upper, -1 lower, 0 none (commands
 int8 el_final_limit         #   further into it are braked; commands out of it pass)
+bool single_loop             # no velocity loop (velocity_loop false, Ch. 10): the drive input is a
+                             #   torque command; position_controller commands only a plant of its kind

@@ -223,6 +223,9 @@ class PredictsTable(Profile):
     name = "predicts"
     MIN_ROWS = 4
     MIN_STEP_S = 1e-3
+    #: times are seconds (Unix time is 1.8e9): beyond this a table is not one (times of 1e300
+    #: overflowed the spline's slopes, and scipy's reason named no file)
+    MAX_ABS_TIME_S = 1e11
 
     def __init__(self, time_s: Sequence[float], az_deg: Sequence[float],
                  el_deg: Sequence[float], source: str = "<arrays>",
@@ -240,6 +243,10 @@ class PredictsTable(Profile):
             bad = np.flatnonzero(~np.isfinite(arr))
             if bad.size:
                 raise ValueError(f"{source}: {name} is not finite (NaN/inf) at row {bad[0] + 1}")
+        bad = np.flatnonzero(np.abs(t) > self.MAX_ABS_TIME_S)
+        if bad.size:
+            raise ValueError(f"{source}: time_s = {float(t[bad[0]])!r} at row {bad[0] + 1} is beyond "
+                             f"+-{self.MAX_ABS_TIME_S:g} s (seconds, e.g. Unix time, expected)")
         d = np.diff(t)
         bad = np.flatnonzero(d <= 0)
         if bad.size:
@@ -268,7 +275,10 @@ class PredictsTable(Profile):
         self.time_s, self.az_deg, self.el_deg = t, az, el
         self.t_start_s = float(t[0])
         self.t_end_s = float(t[-1])
-        self._spline = CubicSpline(t, np.column_stack([az, el]), axis=0)
+        try:
+            self._spline = CubicSpline(t, np.column_stack([az, el]), axis=0)
+        except ValueError as exc:       # scipy's reason names no file
+            raise ValueError(f"{source}: no cubic spline through the rows: {exc}") from exc
         self._d1 = self._spline.derivative(1)
         self._d2 = self._spline.derivative(2)
         self._first = TrajectorySample(float(az[0]), float(el[0]), out_of_coverage=True)

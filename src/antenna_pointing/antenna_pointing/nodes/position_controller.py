@@ -330,6 +330,8 @@ class PositionControllerNode(Node):
         self.zero_sent_s = -1.0
         self.initialized = False     # controller state taken from the encoder
         self.encoder_lost = False    # zero rate commanded while the encoder was missing
+        self.loop_mismatch = None    # why the plant is not of this controller's kind (or None)
+        self.loop_mismatch_samples = 0
         self.mode_before_loss = None  # the mode an encoder loss interrupted
         self.mode = 'HOLD'
         self.hold_az = self.hold_el = 0.0
@@ -563,6 +565,8 @@ class PositionControllerNode(Node):
         if reason:
             self.guard.drop('/encoder', reason)
             return
+        if self._plant_of_another_kind(msg):
+            return
         if self.lockstep:
             self.lock_seen_s = stamp_to_s(msg.header.stamp)   # the loop's time for the stamps
             self.gate.offer(stamp_to_ns(msg.header.stamp), lambda: self._servo_tick(msg),
@@ -579,6 +583,37 @@ class PositionControllerNode(Node):
                 return
             self.last_enc_ns = t_ns
             self._servo_tick(msg)
+
+    def _plant_of_another_kind(self, msg: EncoderState) -> bool:
+        """True, and nothing is commanded, while the plant is not of this controller's kind
+        (EncoderState single_loop, i.e. velocity_loop_plant velocity_loop false, against this
+        node's `single_loop`). A rate command read as a drive torque, or a torque read as a
+        rate, is a loop the design never saw: a PI around J s^2 is unstable (eq 10.6). With no
+        velocity command the plant brakes at its command timeout (in lock-step the loop waits),
+        the encoder watchdog stays quiet, and /diagnostics says ERROR and why. When the two
+        agree again the controller starts afresh at the encoder."""
+        plant_single = bool(getattr(msg, 'single_loop', False))
+        mine = bool(self.params.values['single_loop'])
+        if plant_single == mine:
+            if self.loop_mismatch is not None:
+                self.loop_mismatch = None
+                self.initialized = False
+                self.get_logger().info('the plant is of this controller\'s kind again: '
+                                       'starting at the encoder')
+            return False
+        if self.loop_mismatch is None:
+            self.loop_mismatch = (
+                'the plant runs without its velocity loop (velocity_loop false: its input is a '
+                'drive torque) but single_loop is false' if plant_single else
+                'the plant closes its velocity loop (its input is a rate) but single_loop is '
+                'true') + ': nothing commanded (the plant brakes); start both for the same loop'
+            self.get_logger().error(self.loop_mismatch)
+        first = self.mode != 'LOOP_MISMATCH'
+        self.mode = 'LOOP_MISMATCH'
+        self.loop_mismatch_samples += 1
+        if first:
+            self._diagnostics()           # the ERROR at once, not at the next 1 Hz report
+        return True
 
     def _servo_tick(self, msg: EncoderState) -> None:
         """Answer one encoder sample with one velocity command (and the servo state)."""
@@ -753,8 +788,8 @@ class PositionControllerNode(Node):
 
     # -- watchdog ---------------------------------------------------------------------------
     def _watchdog(self) -> None:
-        if self.enc_rx_s is None:
-            return
+        if self.enc_rx_s is None or self.loop_mismatch is not None:
+            return                        # no plant yet, or one it must not command
         timeout = self.params.values['encoder_timeout_s']
         now_s = self._now_s()
         asleep = (self.watchdog_s is not None and not self.lockstep
@@ -796,12 +831,14 @@ class PositionControllerNode(Node):
     def _diagnostics(self) -> None:
         level = {'TRACK': DiagnosticStatus.OK, 'HOLD': DiagnosticStatus.WARN,
                  'STOW': DiagnosticStatus.WARN,
-                 'NO_ENCODER': DiagnosticStatus.ERROR}.get(self.mode, DiagnosticStatus.OK)
+                 'NO_ENCODER': DiagnosticStatus.ERROR,
+                 'LOOP_MISMATCH': DiagnosticStatus.ERROR}.get(self.mode, DiagnosticStatus.OK)
         if self.mode.startswith('IDENT'):
             level = DiagnosticStatus.WARN
         msg = {'TRACK': 'tracking', 'HOLD': 'holding position: no pointing command',
                'STOW': f'wind stow: {self.stow.reason}',
-               'NO_ENCODER': 'no encoder: commanding zero rate'}.get(self.mode, self.mode)
+               'NO_ENCODER': 'no encoder: commanding zero rate',
+               'LOOP_MISMATCH': self.loop_mismatch}.get(self.mode, self.mode)
         if self.ident is not None and self.mode.startswith('IDENT'):
             msg = f'white-noise test: {self.ident.reason}'
 
@@ -838,7 +875,9 @@ class PositionControllerNode(Node):
                                           'soft_limit_clamped': ','.join(self.clamped_axes)
                                           or 'none',
                                           'plant_final_limit': final or 'none',
-                                          'nonfinite_outputs': self.nonfinite_outputs})
+                                          'nonfinite_outputs': self.nonfinite_outputs,
+                                          'loop_mismatch_samples':
+                                              self.loop_mismatch_samples})
         if self.ident is not None:
             st.values.update({'ident_phase': self.ident.phase, 'ident_reason': self.ident.reason,
                               'ident_samples': self.ident.samples})

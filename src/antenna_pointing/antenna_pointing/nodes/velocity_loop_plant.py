@@ -588,6 +588,7 @@ class VelocityLoopPlantNode(Node):
         msg.az_rate_limited, msg.el_rate_limited = s.az_rate_limited, s.el_rate_limited
         msg.az_accel_limited, msg.el_accel_limited = s.az_accel_limited, s.el_accel_limited
         msg.az_final_limit, msg.el_final_limit = s.az_final_limit, s.el_final_limit
+        msg.single_loop = not self.params.values['velocity_loop']
         if (s.az_final_limit, s.el_final_limit) != self.final_limits:
             self._final_limit_changed(s)
         self.pub_enc.publish(msg)
