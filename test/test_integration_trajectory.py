@@ -134,7 +134,8 @@ def test_stow_holds_against_parameter_changes_and_commands_stay_inside_the_limit
     the next ~/set_mode TRACK, which then applies every one of them. (2) STOW to a stow
     elevation outside the limits is refused as SLEW is. (3) A test profile beyond the limits
     (a sine to el 140) is clamped to them, flagged out of coverage and WARN on /diagnostics;
-    a fixed az 360 is north on the wrap (0)."""
+    a fixed az 360 is north on the wrap (0). (4) With slew_wrap as_given a SLEW's azimuth is
+    the wrap position itself (-200, not 160 on the nearest branch), refused outside the wrap."""
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
     from ros_harness import node_status
     cmds = ros_loop.subscribe(PointingCommand, '/pointing_command')
@@ -160,6 +161,15 @@ def test_stow_holds_against_parameter_changes_and_commands_stay_inside_the_limit
     # the target's name alone reaches the output at once (it lagged one change behind)
     assert ros_loop.set_params('trajectory_predict', {'target_name': 'cal'})[0].successful
     assert wait_until(lambda: cmds.last().target == 'cal', 2.0), cmds.last().target
+    r = call(mode='SLEW', az_deg=-200.0, el_deg=40.0)       # nearest the antenna at 33
+    assert r.accepted and wait_until(lambda: cmds.last().mode == 'SLEW', 3.0), r.reason
+    assert cmds.last().az_deg == pytest.approx(160.0)
+    assert ros_loop.set_params('trajectory_predict', {'slew_wrap': 'as_given'})[0].successful
+    r = call(mode='SLEW', az_deg=-200.0, el_deg=40.0)
+    assert r.accepted and wait_until(lambda: cmds.last().az_deg == pytest.approx(-200.0), 3.0)
+    r = call(mode='SLEW', az_deg=300.0, el_deg=40.0)
+    assert not r.accepted and 'outside the cable wrap' in r.reason, r.reason
+    assert call(mode='TRACK').accepted                      # back to the profile (33, 33)
     res = ros_loop.set_params('trajectory_predict', {'stow_el_deg': 95.0})
     assert res[0].successful                    # a parameter; the request is what is checked
     r = call(mode='STOW')

@@ -133,9 +133,14 @@ PARAMS = [
               'is below this (mdeg).', min=0.0, max=1e6),
     ParamSpec('stow_az_deg', 0.0, 'Stow azimuth (deg).', min=-360.0, max=360.0),
     ParamSpec('stow_el_deg', 90.0, 'Stow elevation (deg, zenith).', min=-5.0, max=95.0),
+    ParamSpec('slew_wrap', 'nearest', 'Cable-wrap branch of a ~/set_mode SLEW: nearest (az_deg '
+              'modulo 360, on the branch nearest the antenna) or as_given (az_deg is the wrap '
+              'position itself, e.g. -200 to unwind the cable; refused outside '
+              'az_min_deg..az_max_deg).', choices=('nearest', 'as_given')),
 ]
 PROFILE_KEYS = tuple(s.name for s in PARAMS if s.name not in (
-    'publish_rate_hz', 'on_target_threshold_mdeg', 'stow_az_deg', 'stow_el_deg', 'target_name'))
+    'publish_rate_hz', 'on_target_threshold_mdeg', 'stow_az_deg', 'stow_el_deg', 'target_name',
+    'slew_wrap'))
 
 
 def limits_from(v: dict) -> TrackLimits:
@@ -385,16 +390,24 @@ class TrajectoryPredictNode(Node):
                 if not limits.el_min_deg <= el <= limits.el_max_deg:   # (STOW too: el 95)
                     raise ValueError(f'{mode}: elevation {el:g} deg outside the limits '
                                      f'[{limits.el_min_deg:g}, {limits.el_max_deg:g}]')
-                # the branch nearest the antenna: its encoder, else the last command (the
-                # antenna follows it); never a guess (a 358-deg slew for a 2-deg one)
-                here = self.enc_az if self.enc_az is not None else (
-                    self.last_msg.az_deg if self.last_msg is not None else None)
-                if here is None:
-                    raise ValueError(f'{mode} needs the antenna azimuth to choose the cable-wrap '
-                                     'branch (no /encoder and no command yet)')
-                w = choose_wrap([az % 360.0], limits, here)
-                new = Active(make_profile('fixed', az_deg=(az % 360.0) + w.offset_deg,
-                                          el_deg=el),
+                if mode == 'SLEW' and v['slew_wrap'] == 'as_given':
+                    # the operator's own branch (unwinding the cable, say)
+                    if not limits.az_min_deg <= az <= limits.az_max_deg:
+                        raise ValueError(f'SLEW: azimuth {az:g} deg outside the cable wrap '
+                                         f'[{limits.az_min_deg:g}, {limits.az_max_deg:g}] '
+                                         '(slew_wrap as_given)')
+                    az_wrap = az
+                else:
+                    # the branch nearest the antenna: its encoder, else the last command (the
+                    # antenna follows it); never a guess (a 358-deg slew for a 2-deg one)
+                    here = self.enc_az if self.enc_az is not None else (
+                        self.last_msg.az_deg if self.last_msg is not None else None)
+                    if here is None:
+                        raise ValueError(f'{mode} needs the antenna azimuth to choose the '
+                                         'cable-wrap branch (no /encoder and no command yet)')
+                    w = choose_wrap([az % 360.0], limits, here)
+                    az_wrap = (az % 360.0) + w.offset_deg
+                new = Active(make_profile('fixed', az_deg=az_wrap, el_deg=el),
                              mode, 'fixed', request.target or mode.lower(), now_ns)
             elif mode == 'TRACK':
                 target = request.target or v['profile']
