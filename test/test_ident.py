@@ -145,6 +145,27 @@ def test_cli_simulate_and_identify(tmp_path, capsys):
     bad.write_text("# rate_hz=30\nt_s,u_deg_s,y_deg\n0,0,0\n")
     assert ident_cli.main(["identify", str(bad)]) == 2
     assert "too short" in capsys.readouterr().err
+    # the recording as its own --out: refused before the identification, the data kept
+    size = rec.stat().st_size
+    assert ident_cli.main(["identify", str(rec), "--out", str(rec)]) == 2
+    assert "is the input file" in capsys.readouterr().err and rec.stat().st_size == size
+
+
+def test_identify_refuses_an_output_unrelated_to_the_input(tmp_path, capsys):
+    """White noise in, independent noise out (coherence 0.03): no model is identified; it used
+    to write a 'fundamental 6.19 Hz' design model and exit 0."""
+    import json
+    from antenna_pointing import ident_cli
+    rng = np.random.default_rng(1)
+    n = 4096
+    path = tmp_path / "noise.npz"
+    np.savez(path, t=np.arange(n) / 30.0, u=0.01 * rng.standard_normal(n),
+             y=rng.standard_normal(n), rate_hz=30.0, config=json.dumps({}))
+    out = tmp_path / "model.npz"
+    assert ident_cli.main(["identify", str(path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "does not follow its input" in err and "0 %" in err, err
+    assert not out.exists()
 
 
 class _NoRosNode:

@@ -175,6 +175,17 @@ def test_record_refuses_a_missing_folder_and_never_creates_it(tmp_path, capsys):
     assert not missing.exists()
 
 
+def test_record_with_a_mistyped_type_leaves_an_existing_file(tmp_path):
+    """The types are looked up before the file is opened: a mistyped one emptied an existing
+    recording of that name."""
+    from antenna_pointing import record
+    path = tmp_path / 'precious.mcap'
+    path.write_bytes(b'x' * 1000)
+    with pytest.raises(FileNotFoundError, match='std_msgs/msg/Nope'):
+        record.Recorder(_NoRosNode(), path, {'/x': 'std_msgs/msg/Nope'})
+    assert path.read_bytes() == b'x' * 1000
+
+
 def _small_mcap(path):
     from antenna_pointing.record import Recorder
     rec = Recorder(_NoRosNode(), path, ['/servo_state'])

@@ -235,3 +235,14 @@ def test_recording_writer_reports_a_later_write_failure(tmp_path):
     assert 'No space left on device' in w.error and 'after 1 rows' in w.error
     assert not w.open and w.rows == 1
     assert not w.write_row(0.2, 1.2, [0] * 4, [0] * 4)
+
+
+def test_a_cut_off_below_three_cycles_per_revolution_is_refused():
+    """Below 3 cycles per revolution the smoothing ate the axis tilt (4.19 mdeg came out 0.09
+    at 1e-3 cycles/deg, the table mean -7.9 mdeg at 1e-4) and exited 0."""
+    from antenna_pointing.core.tlc import build_table
+    rec = TrackModel(TrackConfig()).simulate_slew(sample_rate_hz=2.0)
+    with pytest.raises(ValueError, match='below 3 cycles per revolution'):
+        build_table(rec['az_deg'], rec['x_mdeg'], rec['y_mdeg'], cutoff_cycles_per_deg=1e-3)
+    b = build_table(rec['az_deg'], rec['x_mdeg'], rec['y_mdeg'], cutoff_cycles_per_deg=3 / 360)
+    assert b.tilt.amplitude_mdeg > 1.0

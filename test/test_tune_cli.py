@@ -127,3 +127,18 @@ def test_no_stabilizing_design_writes_no_yaml(tmp_path, capsys, monkeypatch):
     assert tune_cli.main(["lqg", "--maxiter", "1", "--out", str(out)], out=io.StringIO()) == 1
     assert "no stabilizing LQG design" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_a_missed_constraint_or_an_empty_q_f_writes_no_yaml(tmp_path, capsys):
+    """The best design found is reported, not written, when it misses a constraint (t_s <= 1 s:
+    best 2.97 s; it was written with exit 0); an empty --q-f (written as `lqg_q_f: []`, a file
+    position_controller cannot load) is refused."""
+    out = tmp_path / "t.yaml"
+    assert tune_cli.main(["lqg", "--maxiter", "2", "--constrain", "t_s<=1", "--out", str(out)],
+                         out=io.StringIO()) == 1
+    err = capsys.readouterr().err
+    assert "misses: t_s <= 1 (best" in err and "not written" in err, err
+    assert not out.exists()
+    assert tune_cli.main(["lqg", "--maxiter", "1", "--q-f", "--out", str(out)]) == 2
+    assert "--q-f needs at least one value" in capsys.readouterr().err
+    assert not out.exists()

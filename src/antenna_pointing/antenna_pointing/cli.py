@@ -72,15 +72,20 @@ def _parent_error(p: str) -> str | None:
     return None
 
 
-def check_output_file(path, what: str = 'output file') -> str:
+def check_output_file(path, what: str = 'output file', inputs=()) -> str:
     """Refuse, before any work, an output file that cannot be written: a directory, a missing
-    or unwritable parent directory (never created).  ValueError
+    or unwritable parent directory (never created), or one of the run's ``inputs`` (it would
+    overwrite the data it is made from).  ValueError
     "cannot write {what} '{path}': {reason}"."""
     p = os.fspath(path)
     if not p:
         raise ValueError(f'cannot write {what}: no file name given')
     why = None
-    if os.path.isdir(p):
+    same = [i for i in inputs if os.path.exists(p) and os.path.exists(i)
+            and os.path.samefile(p, i)]
+    if same:
+        why = f'it is the input file {os.fspath(same[0])!r}'
+    elif os.path.isdir(p):
         why = 'is a directory'
     elif p.endswith(os.sep):
         why = 'names a directory (ends with /), not a file'

@@ -223,8 +223,8 @@ def _identify(a) -> int:
     from antenna_pointing.core import ident
     # output paths first: refused before the identification, not after it
     if a.out:
-        check_output_file(a.out, "--out")
-        check_output_file(_design_model_path(a.out), "--out")
+        check_output_file(a.out, "--out", inputs=[a.recording])
+        check_output_file(_design_model_path(a.out), "--out", inputs=[a.recording])
     if a.plots:
         check_output_dir(a.plots, "--plots")
     print(f"loading {a.recording}")

@@ -188,6 +188,10 @@ class Recorder:
         if not self.path.parent.is_dir():      # never create directories (a typo, /x/...)
             raise FileNotFoundError(f'directory {str(self.path.parent)!r} does not exist')
         self.topics = {t: normalize_type(ty) for t, ty in topics.items()}
+        # every type's definition and class before the file is opened: a mistyped type emptied
+        # an existing recording of that name
+        definitions = {typ: message_definition(typ) for typ in set(self.topics.values())}
+        classes = {typ: message_class(typ) for typ in definitions}
         self.counts = {t: 0 for t in self.topics}
         self._node = node
         self._lock = threading.Lock()
@@ -202,10 +206,10 @@ class Recorder:
         for topic, typ in self.topics.items():
             if typ not in schemas:
                 schemas[typ] = self._writer.register_schema(
-                    name=typ, encoding='ros2msg', data=message_definition(typ).encode())
+                    name=typ, encoding='ros2msg', data=definitions[typ].encode())
             self._channels[topic] = self._writer.register_channel(
                 topic=topic, message_encoding='cdr', schema_id=schemas[typ])
-            cls = message_class(typ)
+            cls = classes[typ]
             self._subs.append(node.create_subscription(
                 cls, topic, lambda data, t=topic: self._write_raw(t, data), qos, raw=True))
 

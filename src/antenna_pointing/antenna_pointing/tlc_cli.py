@@ -33,8 +33,8 @@ def build_parser(ap: argparse.ArgumentParser | None = None) -> argparse.Argument
     b.add_argument('recording', help='CSV or .npz recording (format: see module doc)')
     b.add_argument('-o', '--output', help='table file (default RECORDING.tlc.csv)')
     b.add_argument('--cutoff', type=float, default=_tlc.DEFAULT_CUTOFF_CYCLES_PER_DEG,
-                   help='zero-phase smoothing cut-off, cycles per deg, > 0 and below the '
-                        'grid Nyquist (default %(default)s)')
+                   help='zero-phase smoothing cut-off, cycles per deg, from 3 cycles per '
+                        'revolution (0.00833) to below the grid Nyquist (default %(default)s)')
     b.add_argument('--step', type=float, default=0.25, help='table azimuth step, deg')
     s = sub.add_parser('simulate-slew', help='write a simulated slew recording')
     s.add_argument('output', help='CSV or .npz file')
@@ -54,7 +54,8 @@ def main(argv=None) -> int:
             check_positive('--cutoff', args.cutoff)
             check_positive('--step', args.step)
             out = args.output or os.path.splitext(args.recording)[0] + '.tlc.csv'
-            check_output_file(out, '--output' if args.output else 'table')
+            check_output_file(out, '--output' if args.output else 'table',
+                              inputs=[args.recording])
             rec = _tlc.read_recording(args.recording)
             built = _tlc.build_table(rec['az_deg'], rec['x_mdeg'], rec['y_mdeg'],
                                      cutoff_cycles_per_deg=args.cutoff,

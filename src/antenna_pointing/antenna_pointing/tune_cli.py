@@ -62,6 +62,9 @@ def check_lqg_weights(args, n_modes: int | None = None) -> None:
     for opt, v in (("--q-i", args.q_i), ("--q-p", args.q_p), ("--v-u", args.v_u)):
         if not (math.isfinite(v) and v >= 0):
             raise ValueError(f"{opt} must be finite and >= 0 (got {v})")
+    if not args.q_f:
+        raise ValueError("--q-f needs at least one value (0 for no weight on the flexible "
+                         "modes): an empty list is no parameter position_controller can load")
     for i, v in enumerate(args.q_f):
         if not (math.isfinite(v) and v >= 0):
             raise ValueError(f"--q-f must be finite and >= 0 (entry {i + 1} is {v})")
@@ -147,6 +150,18 @@ def main(argv=None, out=None) -> int:
         print(f"error: no stabilizing LQG design in {res['evaluations']} evaluation(s) from "
               "these initial weights" + (f"; {args.out} not written" if args.out else "")
               + " (try other --q-i/--q-p/--q-f or a larger --maxiter)", file=sys.stderr)
+        return 1
+    # the best design found is not one that was asked for: a violated constraint or a step
+    # response that never settles is reported, and nothing is written
+    t = res["terms"]
+    unmet = [f"{k} {op} {val:g} (best {t.get(k, math.nan):.4g})" for k, (op, val) in cons.items()
+             if not (t.get(k, math.nan) >= val if op == ">=" else t.get(k, math.nan) <= val)]
+    unmet += [f"{k} is {v}" for k, v in t.items() if not math.isfinite(v) and k not in cons]
+    if unmet:
+        print("error: the best design misses: " + "; ".join(unmet)
+              + (f"; {args.out} not written" if args.out else "")
+              + " (relax the constraints, or try other initial weights or a larger --maxiter)",
+              file=sys.stderr)
         return 1
     if args.out:
         try:

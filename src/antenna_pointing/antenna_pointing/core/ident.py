@@ -624,8 +624,8 @@ def _db_err(G_model, G_ref, mask) -> float:
 
 def identify(rec: Recording, order: int = 40, reduce: int = 14, markov: str = "okid",
              dt_s: float = SERVO_DT_S, axis: str | None = None, out_path=None,
-             diameter_m: float = 34.0, band_hz=(0.06, 6.0), min_coherence: float = 0.8
-             ) -> IdentResult:
+             diameter_m: float = 34.0, band_hz=(0.06, 6.0), min_coherence: float = 0.8,
+             min_coherent_fraction: float = 0.25) -> IdentResult:
     """Recording -> spectral estimate, order-``order`` model, ``reduce``-state model, design
     model (discrete at ``dt_s``, modal, position first; saved to ``out_path`` if given).
 
@@ -633,10 +633,25 @@ def identify(rec: Recording, order: int = 40, reduce: int = 14, markov: str = "o
     coherence exceeds ``min_coherence``, Fig. 3.8), ``tf_error_db_max_full`` (the order-
     ``order`` model), ``coherence_mean`` (over ``band_hz``), ``fundamental_hz`` and the
     eq 3.14 check, ``n_states`` of the models.
+
+    ValueError when less than ``min_coherent_fraction`` of ``band_hz`` has a coherence
+    (eq 3.5) above ``min_coherence``: the output there is not the response to the input (the
+    test signal off, another axis recorded, noise only), and a model fitted to it is none. A
+    simulated test gives 0.99-1.0; white noise against independent noise gave 0 and a
+    "fundamental 6.19 Hz" design model written without a word.
     """
     _check(rec)
     axis = axis or rec.config.get("axis", "")
     est = spectral_estimate(rec)
+    band = (est.f_hz >= band_hz[0]) & (est.f_hz <= band_hz[1])
+    coherent = float(np.mean(est.coherence[band] > min_coherence)) if np.any(band) else 0.0
+    if coherent < min_coherent_fraction:
+        raise ValueError(
+            f"the recording's output does not follow its input: coherence above "
+            f"{min_coherence:g} in {100 * coherent:.0f} % of {band_hz[0]:g}-{band_hz[1]:g} Hz "
+            f"(mean {float(np.mean(est.coherence[band])) if np.any(band) else 0.0:.3f}; at "
+            f"least {100 * min_coherent_fraction:.0f} % needed, eq 3.5): is the test signal on "
+            "and the tested axis recorded? No model identified")
     ident = identify_state_space(rec, order=order, markov=markov)
     red = reduce_identified(ident, reduce)
     notes = (f"identified from a {len(rec.t)}-sample white-noise test at {rec.rate_hz} Hz "
@@ -644,7 +659,6 @@ def identify(rec: Recording, order: int = 40, reduce: int = 14, markov: str = "o
              f"states (Ch. 3.2, 4.4); test config {json.dumps(rec.config)}")
     dm = prepare_design_model(red, dt_s=dt_s, order=None, axis=axis, notes=notes)
     dt_rec = 1.0 / rec.rate_hz
-    band = (est.f_hz >= band_hz[0]) & (est.f_hz <= band_hz[1])
     mask = band & (est.coherence > min_coherence)
     G_red = discrete_frf(red, est.f_hz, dt_rec)
     G_full = discrete_frf(ident.position_d, est.f_hz)

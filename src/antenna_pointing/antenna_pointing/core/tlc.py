@@ -71,6 +71,11 @@ MAX_TABLE_VALUE_MDEG = 1000.0
 #: Zero-phase smoothing cut-off (cycles per deg of azimuth): passes features of ~2 deg and
 #: longer (track segment shapes, gaps smoothed by the wheels), removes the inclinometer noise.
 DEFAULT_CUTOFF_CYCLES_PER_DEG = 0.5
+#: the lowest smoothing cut-off of a table build: 3 cycles per revolution. Lower, the filter
+#: eats the axis tilt (1 cycle per revolution: 4.19 mdeg came out 0.09 at 1e-3 cycles/deg) and
+#: its transient outlasts the three-revolution periodic extension (a table mean of -7.9 mdeg
+#: at 1e-4, "Singular matrix" at 1e-9)
+MIN_CUTOFF_CYCLES_PER_DEG = 3.0 / 360.0
 _GRID_STEP_DEG = 0.05
 _SEAM_TOL_MDEG = 0.01
 #: Largest TLC table file read (bytes): ~180 000 rows, 50 times a 0.1-deg table (3600 rows,
@@ -343,6 +348,10 @@ def build_table(az_deg, x_mdeg, y_mdeg, cutoff_cycles_per_deg: float = DEFAULT_C
     if not (0 < table_step_deg <= MAX_TABLE_GAP_DEG):
         raise ValueError(f"table_step_deg must be in (0, {MAX_TABLE_GAP_DEG:g}] "
                          f"(got {table_step_deg})")
+    if 0 < cutoff_cycles_per_deg < MIN_CUTOFF_CYCLES_PER_DEG:       # (<= 0: unfiltered)
+        raise ValueError(f"cut-off {cutoff_cycles_per_deg:g} cycles/deg is below 3 cycles per "
+                         f"revolution ({MIN_CUTOFF_CYCLES_PER_DEG:.5f} cycles/deg): it would "
+                         "filter out the axis tilt (1 cycle per revolution)")
     # one revolution, ascending in azimuth
     if az[-1] < az[0]:
         az, x, y = az[::-1], x[::-1], y[::-1]
