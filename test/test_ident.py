@@ -202,3 +202,25 @@ def test_mcap_with_dropped_ticks_is_refused_with_where(tmp_path):
         recording_from_mcap(_servo_mcap(tmp_path / "gaps.mcap", ticks))
     with pytest.raises(ValueError, match="out of order or repeated"):
         recording_from_mcap(_servo_mcap(tmp_path / "rep.mcap", [1, 2, 3, 3, 4]))
+
+
+def test_malformed_recordings_and_test_arguments_are_refused_with_the_reason(tmp_path):
+    """Each of these ended in a traceback (TypeError, AttributeError, ZeroDivisionError, out
+    of memory) or ran silently wrong (NaN wind: no wind; el 200)."""
+    import json
+    from antenna_pointing.core import ident
+    n = 64
+    t, u, y = np.arange(n) / 30.0, np.zeros(n), np.zeros(n)
+    np.savez(tmp_path / "rate.npz", t=t, u=u, y=y, rate_hz=np.array([30.0, 30.0]))
+    np.savez(tmp_path / "cfg.npz", t=t, u=u, y=y, rate_hz=30.0, config=json.dumps([1, 2]))
+    (tmp_path / "t.csv").write_text("t_s,u_deg_s,y_deg\n" + "0.0,0.0,0.0\n" * n)
+    for name, why in (("rate.npz", "rate_hz must be one number"),
+                      ("cfg.npz", "config must be a JSON object"),
+                      ("t.csv", "t_s does not increase")):
+        with pytest.raises(ValueError, match=why):
+            ident.Recording.load(tmp_path / name)
+    for kw, why in ((dict(duration_s=1e12), "duration_s must be in"),
+                    (dict(wind_kmh=math.nan), "wind_kmh must be finite"),
+                    (dict(el_deg=200.0), "el_deg must be in")):
+        with pytest.raises(ValueError, match=why):
+            ident.white_noise_test("el", **{"duration_s": 10.0, **kw})

@@ -7,6 +7,7 @@ records ~5 s like `ros2 bag record -s mcap` would; the file is checked with mcap
 """
 from __future__ import annotations
 
+import math
 import re
 import signal
 import subprocess
@@ -196,6 +197,29 @@ def _small_mcap(path):
         rec.write('/servo_state', m, t_ns=k * 20_000_000)
     rec.close()
     return path
+
+
+def test_report_says_how_many_servo_errors_were_not_finite(tmp_path, capsys):
+    """3 finite servo errors of 39: the statistics say they are over 3 ticks (they read as the
+    run's); none finite: the report is still written (the scatter plot's NaN limits ended it
+    with a misleading "cannot read recording")."""
+    from antenna_pointing import report
+    from antenna_pointing.record import Recorder
+    for name, finite in (('few.mcap', 3), ('none.mcap', 0)):
+        rec = Recorder(_NoRosNode(), tmp_path / name, ['/servo_state'])
+        for k in range(1, 40):
+            m = ServoState()
+            m.mode, m.ticks = 'TRACK', k
+            m.az.servo_error_mdeg = m.el.servo_error_mdeg = 0.1 * k if k <= finite else math.nan
+            rec.write('/servo_state', m, t_ns=k * 20_000_000)
+        rec.close()
+    assert report.main([str(tmp_path / 'few.mcap')]) == 0
+    out = capsys.readouterr().out
+    assert 'rms 0.2160 mdeg, peak 0.3000 mdeg (over 3 of 39 ticks: 36 not finite' in out, out
+    assert report.main([str(tmp_path / 'none.mcap')]) == 0
+    out = capsys.readouterr().out
+    assert 'servo error AZ: no finite sample in 39 tick(s)' in out, out
+    assert (tmp_path / 'none_report' / 'error_scatter.png').stat().st_size > 1000
 
 
 def test_report_bad_recording_is_a_one_line_error_with_a_reason(tmp_path, capsys):

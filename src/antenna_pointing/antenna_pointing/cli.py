@@ -1,4 +1,4 @@
-"""`antenna-pointing`: batch scenarios of the book's figures (and, later, tools).
+"""`antenna-pointing`: batch scenarios of the book's figures, and the tools below.
 
     antenna-pointing scenario list
     antenna-pointing scenario run NAME [--json] [--plot FILE]
@@ -172,6 +172,10 @@ def _plot(result: dict, path: str) -> None:
 def cmd_scenario(args) -> int:
     from antenna_pointing.core import scenario_index as scenarios
     if args.action == 'list':
+        if args.name:
+            print(f'error: scenario list takes no name (got {args.name!r}); to run one: '
+                  f'antenna-pointing scenario run {args.name}', file=sys.stderr)
+            return 2
         for name in scenarios.list_scenarios():
             print(f'{name:32s} {scenarios.SCENARIOS[name].description}')
         return 0

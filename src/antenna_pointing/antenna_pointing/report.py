@@ -83,6 +83,20 @@ def error_stats(err_mdeg: np.ndarray) -> tuple[float, float]:
     return float(np.sqrt(np.mean(e ** 2))), float(np.max(np.abs(e)))
 
 
+def _error_line(label: str, err_mdeg) -> str:
+    """``servo error AZ: rms .. mdeg, peak .. mdeg``, saying over how many ticks when some were
+    not finite (dropped from the statistics), and that there are none when none is."""
+    e = np.asarray(err_mdeg, dtype=float)
+    n_ok = int(np.count_nonzero(np.isfinite(e)))
+    if n_ok == 0:
+        return f'servo error {label}: no finite sample in {e.size} tick(s)'
+    rms, pk = error_stats(e)
+    line = f'servo error {label}: rms {rms:.4f} mdeg, peak {pk:.4f} mdeg'
+    if n_ok < e.size:
+        line += f' (over {n_ok} of {e.size} ticks: {e.size - n_ok} not finite, left out)'
+    return line
+
+
 def summary_text(path, rec: dict, s: dict) -> str:
     lines = [f'recording: {path}']
     all_t = [t for _, ts, _ in rec.values() for t in ts]
@@ -91,16 +105,15 @@ def summary_text(path, rec: dict, s: dict) -> str:
     if s:
         n = len(s['t'])
         rate = (n - 1) / s['t'][-1] if n > 1 and s['t'][-1] > 0 else math.nan
-        lines.append(f'servo ticks: {n} ({rate:.2f} Hz)')
+        lines.append(f'servo ticks: {n} ({rate:.2f} Hz)' if math.isfinite(rate) else
+                     f'servo ticks: {n} (no rate: a single tick or no time span)')
         for ax in ('az', 'el'):
-            rms, pk = error_stats(s[f'{ax}_servo_error_mdeg'])
-            lines.append(f'servo error {ax.upper()}: rms {rms:.4f} mdeg, peak {pk:.4f} mdeg')
+            lines.append(_error_line(ax.upper(), s[f'{ax}_servo_error_mdeg']))
         track = np.array([m == 'TRACK' for m in s['mode']])
         if track.any() and not track.all():
             for ax in ('az', 'el'):
-                rms, pk = error_stats(s[f'{ax}_servo_error_mdeg'][track])
-                lines.append(f'servo error {ax.upper()} (TRACK only): rms {rms:.4f} mdeg, '
-                             f'peak {pk:.4f} mdeg')
+                lines.append(_error_line(f'{ax.upper()} (TRACK only)',
+                                         s[f'{ax}_servo_error_mdeg'][track]))
         for ax in ('az', 'el'):
             frac = {k: float(np.mean(s[f'{ax}_{k}'])) for k in
                     ('rate_limited', 'accel_limited', 'cpp_limited')}
@@ -149,7 +162,9 @@ def _figures(rec: dict, s: dict, out: Path) -> list[Path]:
     fig, a = plt.subplots(figsize=(6, 6))
     e_az, e_el = s['az_servo_error_mdeg'], s['el_servo_error_mdeg']
     a.plot(e_az, e_el, '.', ms=2)
-    lim = max(float(np.nanmax(np.abs(np.r_[e_az, e_el]))) if len(e_az) else 1.0, 1e-6) * 1.1
+    both = np.abs(np.r_[e_az, e_el])
+    both = both[np.isfinite(both)]            # none finite: an empty plot, not a crash
+    lim = max(float(np.max(both)) if both.size else 1.0, 1e-6) * 1.1
     a.set_xlim(-lim, lim)
     a.set_ylim(-lim, lim)
     a.set_aspect('equal')

@@ -53,6 +53,8 @@ def main(argv=None) -> int:
             # filter off while the table header still claimed a Butterworth cut-off
             check_positive('--cutoff', args.cutoff)
             check_positive('--step', args.step)
+            if args.step < 1e-3:     # (1e-7 asked for 3.6e9 rows: out of memory)
+                raise ValueError(f'--step must be >= 0.001 deg (got {args.step:g})')
             out = args.output or os.path.splitext(args.recording)[0] + '.tlc.csv'
             check_output_file(out, '--output' if args.output else 'table',
                               inputs=[args.recording])
@@ -67,6 +69,8 @@ def main(argv=None) -> int:
             return 0
         if args.tlc_command == 'simulate-slew':
             check_output_file(args.output, 'output')
+            if not 0 < args.rate_hz <= 1000.0:    # (1e9 Hz: out of memory)
+                raise ValueError(f'--rate-hz must be in (0, 1000] (got {args.rate_hz:g})')
             model = TrackModel(TrackConfig(track_seed=args.seed, inclinometer_noise_mdeg=args.noise,
                                            noise_seed=args.seed))
             rec = model.simulate_slew(sample_rate_hz=args.rate_hz)

@@ -168,15 +168,29 @@ class Recording:
             if rate is None:
                 if len(t) < 2:
                     raise ValueError(f"{path}: no '# rate_hz=' line and too few samples")
-                rate = 1.0 / float(np.median(np.diff(t)))
-            return cls(t, u, y, float(rate), cfg)
+                step = float(np.median(np.diff(t)))
+                if not step > 0:
+                    raise ValueError(f"{path}: no '# rate_hz=' line, and t_s does not "
+                                     f"increase (median step {step:g} s)")
+                rate = 1.0 / step
+            return cls(t, u, y, float(rate), _config_dict(cfg, path))
         with np.load(path, allow_pickle=False) as z:
             missing = [k for k in ("t", "u", "y", "rate_hz") if k not in z.files]
             if missing:
                 raise ValueError(f"{path}: missing channel(s) {missing} (have {z.files})")
             cfg = json.loads(str(z["config"])) if "config" in z.files else {}
+            rate = z["rate_hz"]
+            if rate.size != 1:
+                raise ValueError(f"{path}: rate_hz must be one number (got shape {rate.shape})")
             return cls(z["t"].astype(float), z["u"].astype(float), z["y"].astype(float),
-                       float(z["rate_hz"]), cfg)
+                       float(rate.reshape(())), _config_dict(cfg, path))
+
+
+def _config_dict(cfg, path) -> dict:
+    """A recording's test configuration: a JSON object (a list or a number is refused)."""
+    if not isinstance(cfg, dict):
+        raise ValueError(f"{path}: config must be a JSON object (got {type(cfg).__name__})")
+    return cfg
 
 
 def validate_recording(rec: Recording, min_samples: int = MIN_SAMPLES,
@@ -226,6 +240,10 @@ def _check(rec: Recording) -> None:
 # --------------------------------------------------------------------------------------------
 # white-noise test (Ch. 3.1)
 # --------------------------------------------------------------------------------------------
+#: the longest simulated white-noise test (a day: 1e12 s asked for terabytes of samples)
+MAX_TEST_S = 86400.0
+
+
 def white_noise_test(axis: str = "el", duration_s: float = 600.0, rate_hz: float = 30.0,
                      amplitude_deg_s: float = 0.01, offset_deg_s: float | None = None,
                      closed_loop: bool = False, wind_kmh: float = 0.0, wind_seed: int = 1,
@@ -245,12 +263,14 @@ def white_noise_test(axis: str = "el", duration_s: float = 600.0, rate_hz: float
         raise ValueError(f"axis must be 'az' or 'el' (got {axis!r})")
     if not (rate_hz >= MIN_RATE_HZ and math.isfinite(rate_hz)):
         raise ValueError(f"rate_hz must be >= {MIN_RATE_HZ} (eq 3.12, got {rate_hz})")
-    if not (duration_s > 0 and math.isfinite(duration_s)):
-        raise ValueError(f"duration_s must be > 0 (got {duration_s})")
+    if not (0 < duration_s <= MAX_TEST_S):
+        raise ValueError(f"duration_s must be in (0, {MAX_TEST_S:g}] s (a day; got {duration_s})")
     if not (amplitude_deg_s > 0 and math.isfinite(amplitude_deg_s)):
         raise ValueError(f"amplitude_deg_s must be > 0 (got {amplitude_deg_s})")
-    if wind_kmh < 0:
-        raise ValueError(f"wind_kmh must be >= 0 (got {wind_kmh})")
+    if not (wind_kmh >= 0 and math.isfinite(wind_kmh)):      # (NaN ran without wind)
+        raise ValueError(f"wind_kmh must be finite and >= 0 (got {wind_kmh})")
+    if not (-90.0 <= el_deg <= 90.0):
+        raise ValueError(f"el_deg must be in [-90, 90] (got {el_deg})")
     base = plant_config if plant_config is not None else PlantConfig(limits_enabled=False)
     k_int = int(math.ceil(1000.0 / rate_hz))
     cfg = replace(base, internal_rate_hz=k_int * rate_hz)

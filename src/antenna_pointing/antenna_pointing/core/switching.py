@@ -256,8 +256,13 @@ def worker_init(nice: int = 10, parent_pid: int | None = None) -> None:
     modules imported up front, and an exit of its own when the process that started it is gone
     (a SIGKILLed controller must not leave an orphaned worker holding ~200 MB)."""
     import os
+    import signal
     import threading
     import time
+    # a Ctrl-C at the terminal reaches the whole process group: the node ends the worker (or
+    # it ends itself when the node is gone), so it is not the worker's to answer (it printed a
+    # KeyboardInterrupt traceback under the node's clean shutdown)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         os.nice(nice)
     except OSError:

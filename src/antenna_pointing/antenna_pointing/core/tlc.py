@@ -468,6 +468,9 @@ def read_recording(path: str) -> dict:
         raise ValueError("no recording file given")
     _check_file_size(path, MAX_RECORDING_FILE_BYTES, "recording")
     if str(path).endswith(".npz"):
+        if not zipfile.is_zipfile(path):     # (np.load called other bytes "pickled data")
+            raise ValueError(f"cannot read {path}: not an .npz archive, or a truncated one "
+                             "(numpy savez: a zip of arrays az_deg, x_mdeg, y_mdeg)")
         try:
             with np.load(path, allow_pickle=False) as d:
                 missing = [k for k in ("az_deg", "x_mdeg", "y_mdeg") if k not in d]
