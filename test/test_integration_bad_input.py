@@ -126,38 +126,54 @@ def test_encoder_loss_commands_zero_and_reports_error(ros_loop):
 
 
 def test_stalled_controller_is_no_encoder_loss(ros_loop):
-    """A controller that itself stalls (SIGSTOP for 80 ms while the encoder keeps coming) wakes
+    """A controller that itself stalls (SIGSTOP for 90 ms while the encoder keeps coming) wakes
     with its watchdog timer overdue and the samples waiting: it answers them and reports no
     encoder loss and no zero-rate command (where the executor runs the overdue timer first, the
     watchdog judges only a quarter period after waking). The test plays the encoder at 100 Hz with
-    a 60-ms encoder timeout, so that its own hiccups on a loaded machine (a 30-ms one once gave a
-    true loss report here) stay below it while the 80-ms stall is beyond it."""
+    an 80-ms encoder timeout, so that its own hiccups on a loaded machine (a 30-ms one once gave a
+    true loss report here with a 30-ms timeout, and CI once reported a loss 0.5 s before the end
+    with a 60-ms one) stay below it while the 90-ms stall is beyond it (longer, it overflows the
+    10-sample encoder queue and the oldest samples are lost in DDS)."""
     import os
     import signal
     diags = ros_loop.subscribe(DiagnosticArray, '/diagnostics')
     cmds = ros_loop.subscribe(VelocityCommand, '/velocity_command')
-    proc = ros_loop.start('position_controller', {'encoder_timeout_s': 0.06})
+    proc = ros_loop.start('position_controller', {'encoder_timeout_s': 0.08})
     pub_enc = ros_loop.publisher(EncoderState, '/encoder')
     assert wait_until(lambda: pub_enc.get_subscription_count() > 0
                       and ros_loop.node.count_publishers('/velocity_command') > 0, 20.0)
-    # an 80-ms stall at k = 100, and a 1.5-s one at k = 300 (after it, DDS took ~6 ms to hand
+    # a 90-ms stall at k = 100, and a 1.5-s one at k = 300 (after it, DDS took ~6 ms to hand
     # over the waiting samples, and a watchdog judging a quarter period after waking reported
     # a false loss)
-    n, stalls = 500, {100: 108, 300: 450}
-    sent = []
+    n, stalls = 500, {100: 109, 300: 450}
+    sent, sent_at = [], []
     cont_at = None
-    for k in range(n):
-        m = EncoderState(az_deg=1.0, el_deg=45.0, tick=k)
-        m.header.stamp = ros_loop.node.get_clock().now().to_msg()
-        sent.append((m.header.stamp.sec, m.header.stamp.nanosec))
-        pub_enc.publish(m)
-        if k in stalls:
-            os.kill(proc.pid, signal.SIGSTOP)
-            cont_at = stalls[k]
-        if k == cont_at:
-            os.kill(proc.pid, signal.SIGCONT)
-        time.sleep(0.01)
+    # the test's encoder above the controller's SCHED_FIFO 50 where permitted: catching up
+    # after the 1.5-s stall, the controller (and the other test worker) once starved this
+    # thread past a 60-ms timeout, a true loss (CI: ERROR 0.5 s before the end)
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(60))
+        raised = True
+    except OSError:
+        raised = False
+    try:
+        for k in range(n):
+            m = EncoderState(az_deg=1.0, el_deg=45.0, tick=k)
+            m.header.stamp = ros_loop.node.get_clock().now().to_msg()
+            sent.append((m.header.stamp.sec, m.header.stamp.nanosec))
+            sent_at.append(time.monotonic())
+            pub_enc.publish(m)
+            if k in stalls:
+                os.kill(proc.pid, signal.SIGSTOP)
+                cont_at = stalls[k]
+            if k == cont_at:
+                os.kill(proc.pid, signal.SIGCONT)
+            time.sleep(0.01)
+    finally:
+        if raised:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     t_end = time.monotonic()          # the encoder stops here: a real loss follows
+    gap_ms = 1e3 * max(b - a for a, b in zip(sent_at, sent_at[1:]))
     time.sleep(1.5)
     # the watchdog woke late (the stall happened and was seen); whether it then had to defer
     # depends on the executor's order (the SingleThreadedExecutor runs the overdue timer before
@@ -168,11 +184,16 @@ def test_stalled_controller_is_no_encoder_loss(ros_loop):
         errors = [t for a, t in zip(diags.msgs, diags.times) if t < t_end and any(
             s.name == 'position_controller' and s.level == DiagnosticStatus.ERROR
             for s in a.status)]
+        why = [s.message for a, t in zip(diags.msgs, diags.times) if t < t_end
+               for s in a.status if s.name == 'position_controller'
+               and s.level == DiagnosticStatus.ERROR]
     with cmds.lock:
         zero = [t for m, t in zip(cmds.msgs, cmds.times) if t < t_end
                 and m.encoder_stamp.sec == 0 and m.encoder_stamp.nanosec == 0]
         answered = {(m.encoder_stamp.sec, m.encoder_stamp.nanosec) for m in cmds.msgs}
-    assert not errors, f'encoder loss reported {t_end - errors[0]:.3f} s before the stream ended'
+    assert not errors, (f'ERROR reported {t_end - errors[0]:.3f} s before the stream ended: '
+                        f'{why[0]} (the test\'s longest gap between two samples {gap_ms:.0f} '
+                        f'ms, SCHED_FIFO {raised}); ' + ros_loop.log('position_controller')[-1500:])
     assert not zero, f'{len(zero)} watchdog zero-rate commands while the encoder was coming'
     # from k = 50 on (the first samples meet a controller still starting up), every one, the
     # samples that waited out the stall too
