@@ -665,11 +665,12 @@ def identify(rec: Recording, order: int = 40, reduce: int = 14, markov: str = "o
     est = spectral_estimate(rec)
     band = (est.f_hz >= band_hz[0]) & (est.f_hz <= band_hz[1])
     coherent = float(np.mean(est.coherence[band] > min_coherence)) if np.any(band) else 0.0
+    coherence_mean = float(np.mean(est.coherence[band])) if np.any(band) else 0.0
     if coherent < min_coherent_fraction:
         raise ValueError(
             f"the recording's output does not follow its input: coherence above "
             f"{min_coherence:g} in {100 * coherent:.0f} % of {band_hz[0]:g}-{band_hz[1]:g} Hz "
-            f"(mean {float(np.mean(est.coherence[band])) if np.any(band) else 0.0:.3f}; at "
+            f"(mean {coherence_mean:.3f}; at "
             f"least {100 * min_coherent_fraction:.0f} % needed, eq 3.5): is the test signal on "
             "and the tested axis recorded? No model identified")
     ident = identify_state_space(rec, order=order, markov=markov)
@@ -686,8 +687,8 @@ def identify(rec: Recording, order: int = 40, reduce: int = 14, markov: str = "o
     metrics = {
         "tf_error_db_max": _db_err(G_red, est.G_position, mask),
         "tf_error_db_max_full": _db_err(G_full, est.G_position, mask),
-        "coherence_mean": float(np.mean(est.coherence[band])),
-        "coherent_fraction": float(np.mean(est.coherence[band] > min_coherence)),
+        "coherence_mean": coherence_mean,
+        "coherent_fraction": coherent,
         "n_states_identified": int(ident.position_d.nstates),
         "n_states_reduced": int(red.nstates),
         "n_modes_removed": int(ident.n_removed),

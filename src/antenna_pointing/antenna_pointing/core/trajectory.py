@@ -245,8 +245,9 @@ class PredictsTable(Profile):
                 raise ValueError(f"{source}: {name} is not finite (NaN/inf) at row {bad[0] + 1}")
         bad = np.flatnonzero(np.abs(t) > self.MAX_ABS_TIME_S)
         if bad.size:
-            raise ValueError(f"{source}: time_s = {float(t[bad[0]])!r} at row {bad[0] + 1} is beyond "
-                             f"+-{self.MAX_ABS_TIME_S:g} s (seconds, e.g. Unix time, expected)")
+            raise ValueError(f"{source}: time_s = {float(t[bad[0]])!r} at row {bad[0] + 1} is "
+                             f"beyond +-{self.MAX_ABS_TIME_S:g} s (seconds, e.g. Unix time, "
+                             "expected)")
         d = np.diff(t)
         bad = np.flatnonzero(d <= 0)
         if bad.size:
