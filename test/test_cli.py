@@ -39,6 +39,12 @@ def test_unknown_scenario_is_a_clear_error():
     assert out.returncode == 2 and 'unknown scenario' in out.stderr
 
 
+def test_scenario_list_takes_no_name(capsys):
+    from antenna_pointing import cli
+    assert cli.main(['scenario', 'list', 'extra']) == 2          # (it was silently ignored)
+    assert "scenario list takes no name (got 'extra')" in capsys.readouterr().err
+
+
 # -- bad input: one-line errors, exit 2, output paths refused before the work -------------------
 
 

@@ -166,13 +166,17 @@ def test_cli_build(tmp_path, capsys):
     bad.write_text('a,b\n1,2\n')
     assert tlc_cli.main(['build', str(bad)]) == 2
     assert 'columns' in capsys.readouterr().err
-    # the recording as its own output, sizes that ran out of memory, a cut-off under the tilt
+    # the recording as its own output, sizes that ran out of memory, a cut-off under the tilt,
+    # random bytes named .npz
     size = rec.stat().st_size
+    noise = tmp_path / 'noise.npz'
+    noise.write_bytes(bytes(range(256)))
     for argv, why in ((['build', str(rec), '-o', str(rec)], 'is the input file'),
                       (['build', str(rec), '--step', '1e-7'], '--step must be >= 0.001'),
                       (['build', str(rec), '--cutoff', '1e-4'], 'below 3 cycles per revolution'),
                       (['simulate-slew', str(tmp_path / 'x.csv'), '--rate-hz', '1e9'],
-                       '--rate-hz must be in')):
+                       '--rate-hz must be in'),
+                      (['build', str(noise)], 'not an .npz archive')):     # (said "pickled")
         assert tlc_cli.main(argv) == 2
         assert why in capsys.readouterr().err, argv
     assert rec.stat().st_size == size
