@@ -13,9 +13,9 @@ import time
 import numpy as np
 import pytest
 from antenna_interfaces.msg import EncoderState, ServoState
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
-from ros_harness import RosLoop, wait_until
+from ros_harness import RosLoop, node_status, wait_until
 
 pytestmark = pytest.mark.integration
 
@@ -130,6 +130,30 @@ def test_lockstep_freezes_without_the_controller(ros_loop):
     stamps = {(m.header.stamp.sec, m.header.stamp.nanosec) for m in enc.msgs}
     assert len(stamps) == 1                                 # tick 0 re-sent, never advanced
     assert len({(m.az_deg, m.el_deg) for m in enc.msgs}) == 1
+
+
+def test_lockstep_reports_a_second_clock_publisher(ros_loop):
+    """A second /clock (another simulation, a bag played with --clock) makes the sim time of
+    every lock-step node jump between the two clocks: /diagnostics says so, as an ERROR with
+    `clock_publishers`, instead of a loop that drops its inputs as stale without a reason."""
+    from rosgraph_msgs.msg import Clock as ClockMsg
+    diags = ros_loop.subscribe(DiagnosticArray, '/diagnostics')
+    ros_loop.start('velocity_loop_plant', {'lockstep': True, 'lockstep_resend_s': 0.2})
+
+    def plant_status():
+        st = node_status(diags, 'velocity_loop_plant')
+        return None if st is None else (st.level, {kv.key: kv.value for kv in st.values})
+    assert wait_until(lambda: plant_status() is not None
+                      and plant_status()[1].get('clock_publishers') == '1', 30.0), \
+        (plant_status(), ros_loop.log('velocity_loop_plant'))
+    assert plant_status()[0] != DiagnosticStatus.ERROR
+    foreign = ros_loop.publisher(ClockMsg, '/clock')
+    foreign.publish(ClockMsg())
+    assert wait_until(lambda: plant_status()[1].get('clock_publishers') == '2', 15.0), \
+        plant_status()
+    level, _ = plant_status()
+    st = node_status(diags, 'velocity_loop_plant')
+    assert level == DiagnosticStatus.ERROR and '2 publishers on /clock' in st.message, st
 
 
 def test_lockstep_tick_0_waits_for_the_encoder_readers(ros_loop):

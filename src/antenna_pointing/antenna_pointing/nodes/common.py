@@ -353,6 +353,17 @@ def diagnostics_timer(node: Node, callback: Callable[[], None], period_s: float 
     return node.create_timer(period_s, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
 
+def clock_publishers(node: Node) -> int | None:
+    """The number of /clock publishers a lock-step node sees (None: not in lock-step). One is
+    the plant; more is a misconfigured graph that /diagnostics reports as an ERROR."""
+    if not getattr(node, 'lockstep', False):
+        return None
+    try:
+        return node.count_publishers('/clock')
+    except Exception:           # the node is being destroyed
+        return None
+
+
 def publish_diagnostics(node: Node, publisher, name: str, state: DiagnosticState,
                         guard: InputGuard | None, params: ParameterBridge | None) -> None:
     """One DiagnosticStatus `name` with the node's state, dropped-input and rejected-param counts."""
@@ -366,8 +377,18 @@ def publish_diagnostics(node: Node, publisher, name: str, state: DiagnosticState
         if level < DiagnosticStatus.WARN:
             level = DiagnosticStatus.WARN
         message = f'lock-step: no tick worked for {idle:.1f} s (waiting for {waiting}); ' + message
+    clocks = clock_publishers(node)
+    if clocks is not None and clocks > 1:
+        # a second /clock (another simulation, a bag played with --clock) makes every node's
+        # sim time jump between the two: inputs look stale, ticks look like restarts
+        level = DiagnosticStatus.ERROR
+        message = (f'lock-step: {clocks} publishers on /clock (only velocity_loop_plant may '
+                   'publish it; another simulation, or a bag played with --clock?): sim time '
+                   'jumps between them; ' + message)
     st = DiagnosticStatus(level=level, name=name, message=message, hardware_id='antenna')
     kv = [KeyValue(key=k, value=str(v)) for k, v in state.values.items()]
+    if clocks is not None:
+        kv.append(KeyValue(key='clock_publishers', value=str(clocks)))
     if gate is not None and isinstance(gate, LockstepGate):
         kv.append(KeyValue(key='lockstep_restarts', value=str(gate.restarts)))
     if guard is not None:
