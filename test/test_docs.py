@@ -1,7 +1,7 @@
 """The README documents every node parameter and every topic the nodes use."""
 from pathlib import Path
 
-from antenna_pointing.docs import NODE_MODULES, node_params
+from antenna_pointing.docs import NODE_MODULES, node_params, params_section
 
 README = (Path(__file__).resolve().parents[1] / 'README.md').read_text()
 
@@ -10,6 +10,15 @@ def test_readme_lists_every_parameter():
     missing = [f'{node}.{s.name}' for node in NODE_MODULES
                for s in (node_params(node) or []) if f'`{s.name}`' not in README]
     assert not missing, f'README.md lacks parameters {missing}: python -m antenna_pointing.docs --readme'
+
+
+def test_readme_parameter_tables_are_the_descriptors():
+    """The tables are what the descriptors say now (defaults, ranges, descriptions), not only
+    names that appear somewhere in the README."""
+    begin, end = '<!-- params:begin -->', '<!-- params:end -->'
+    block = README[README.index(begin) + len(begin):README.index(end)]
+    assert block.strip() == params_section().strip(), \
+        'README.md parameter tables are stale: python -m antenna_pointing.docs --readme'
 
 
 def test_readme_lists_every_topic():

@@ -238,10 +238,11 @@ def status_value(st, key):
 
 def test_rf_conscan_stale_commands_and_mode_constraints(ros_loop):
     """Real time. (1) conscan starts with scan_period_s 2 < sliding_update_s 5 (a sliding-only
-    constraint) and accepts a period of 0.16 s; switching into sliding then is refused with the
-    reason. (2) When /pointing_command stops the sensor reports WARN 'stale' on /diagnostics,
+    constraint), refuses a period of 0.16 s (a 6-Hz scan: above max_scan_frequency_hz) and
+    accepts 1 s; switching into sliding then is refused with the reason. (2) When /pointing_command stops the sensor reports WARN 'stale' on /diagnostics,
     makes no estimate and holds its correction without the scan offset; when the commands come
-    back it is OK again and the scan gives estimates again."""
+    back it is OK again and the scan gives estimates again. (3) A target outside the beam:
+    no estimate, `valid` false, `rejected_estimates` counted."""
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
     diags = ros_loop.subscribe(DiagnosticArray, '/diagnostics', depth=1000)
     rfe = ros_loop.subscribe(RfBeamError, '/rf_beam_error', depth=1000)
@@ -256,11 +257,14 @@ def test_rf_conscan_stale_commands_and_mode_constraints(ros_loop):
         assert wait_until(lambda: (st := rf_status(diags)) is not None
                           and st.level == DiagnosticStatus.OK, 5.0), rf_status(diags)
 
-        # (1) a conscan period below sliding_update_s is fine; sliding is refused with it
-        for period in (0.16, 2.0):
+        # (1) a conscan period below sliding_update_s is fine; sliding is refused with it;
+        # a scan faster than max_scan_frequency_hz is refused with the reason
+        r = ros_loop.set_params('rf_sensor', {'scan_period_s': 0.16})
+        assert not r[0].successful and 'rigid body' in r[0].reason, r[0].reason
+        for period in (1.0, 2.0):
             r = ros_loop.set_params('rf_sensor', {'scan_period_s': period})
             assert r[0].successful, r[0].reason
-            if period == 0.16:
+            if period == 1.0:
                 r = ros_loop.set_params('rf_sensor', {'mode': 'sliding'})
                 assert not r[0].successful and 'update_s' in r[0].reason, r[0].reason
                 assert ros_loop.get_params('rf_sensor', ['mode'])['mode'] == 'conscan'
@@ -295,6 +299,25 @@ def test_rf_conscan_stale_commands_and_mode_constraints(ros_loop):
         assert wait_until(lambda: any(m.valid for m in rfe.since(t_back)), 6.0)
         moving = servo.corr.since(t_back + 0.5)
         assert len({round(c.el_offset_mdeg, 6) for c in moving}) > 10, 'the scan moves again'
+
+        # (3) the target jumps 80 mdeg off (outside the beam): the windows give no estimate,
+        # /rf_beam_error says so (valid false, not the last estimate kept as valid) and the
+        # rejections are counted; back on target, estimates again
+        r = ros_loop.set_params('rf_sensor', {'target_offset_el_mdeg': 80.0})
+        assert r[0].successful, r[0].reason
+        assert wait_until(lambda: (st := rf_status(diags)) is not None
+                          and 'outside the beam' in st.message
+                          and int(status_value(st, 'rejected_estimates')) >= 1, 8.0), \
+            rf_status(diags)
+        t_out = time.monotonic()
+        time.sleep(2.5)                          # another window outside the beam
+        out = rfe.since(t_out)
+        assert len(out) > 50 and not any(m.valid for m in out), \
+            sum(m.valid for m in out)
+        r = ros_loop.set_params('rf_sensor', {'target_offset_el_mdeg': 3.0})
+        assert r[0].successful, r[0].reason
+        t_on = time.monotonic()
+        assert wait_until(lambda: any(m.valid for m in rfe.since(t_on)), 8.0)
         assert ros_loop.procs['rf_sensor'].poll() is None
     finally:
         servo.close()

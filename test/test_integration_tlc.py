@@ -301,6 +301,10 @@ def test_large_build_keeps_corrections_flowing_and_bad_requests_refused(ros_loop
         assert ros_loop.get_params('tlc_lookup', ['record_file'])['record_file'] == ''
         assert wait_until(lambda: diag_of(diags, 'refused/tlc_lookup/load_table') == '2', 3.0), \
             diag_of(diags, 'refused/tlc_lookup/load_table')
+        # a refused ~/load_table is a refused request, not also a rejected parameter: the
+        # three rejected parameters are the three set_params above
+        assert wait_until(lambda: diag_of(diags, 'rejected_parameters') == '3', 3.0), \
+            diag_of(diags, 'rejected_parameters')
         st = diag_of(diags, None)
         assert st.level == DiagnosticStatus.OK and diag_of(diags, 'recording') == 'False', st
         assert ros_loop.procs['tlc_lookup'].poll() is None

@@ -275,10 +275,18 @@ def test_node_checks_scan_constraints_of_the_mode_in_use_only():
     from antenna_pointing.nodes.rf_sensor import validate_all
     dt = 0.02
     # conscan with a period below sliding_update_s (5 s): a valid conscan (start and change)
-    for period in (2.0, 0.16):
+    for period in (2.0, 1.0):
         v = _node_params(mode='conscan', scan_period_s=period)
         assert validate_all(v, dt) is None
         assert validate_all(v, dt, {'scan_period_s': period}) is None
+    # a scan faster than max_scan_frequency_hz (1 Hz): refused, the antenna would not follow
+    # it as a rigid body; a stiffer antenna may raise the limit
+    r = validate_all(_node_params(mode='conscan', scan_period_s=0.5), dt, {'scan_period_s': 0.5})
+    assert r and 'max_frequency_hz' in r and 'rigid' in r, r
+    assert validate_all(_node_params(mode='conscan', scan_period_s=0.5, max_scan_frequency_hz=2.0),
+                        dt, {'scan_period_s': 0.5}) is None
+    r = validate_all(_node_params(mode='lissajous', scan_period_s=3.0), dt, {'mode': 'lissajous'})
+    assert r and '1.33-Hz' in r, r                      # harmonic 4 of a 3-s period
     # ... and in the modes that use no scan at all
     assert validate_all(_node_params(mode='monopulse', scan_period_s=0.16), dt,
                         {'scan_period_s': 0.16}) is None
@@ -325,3 +333,48 @@ def test_no_scan_estimate_with_the_target_outside_the_beam():
     ests = [g for g in got if g is not None]
     assert est.rejected == 2 and est.last_mean_power > 0.9
     assert len(ests) == 1 and ests[0] == pytest.approx((0.9, -0.6), abs=1e-9)
+
+
+def test_no_scan_estimate_when_the_antenna_does_not_move():
+    """Measured offsets with no spread (the antenna stopped): eq 12.28 is singular, or nearly,
+    and its estimate is not a measurement. No estimate, no exception, the reason given."""
+    pat = rf.book_scan("conscan", period_s=2.0)
+    est = rf.ScanEstimator(pat, DT)
+    n = int(2.0 / DT)
+    for still in (0.0, 0.1):                       # no motion; a tenth of the radius
+        got = []
+        for i in range(n):
+            ae, ax = (still * x for x in pat.offset(i * DT))
+            got.append(est.push(i * DT, rf.beam_power(2.0 - ae, -1.5 - ax), ae, ax))
+        assert all(g is None for g in got)
+        assert 'did not follow the scan' in est.last_reject_reason
+    assert est.rejected == 2 and est.estimates == 0
+    for i in range(n):                             # the whole radius: an exact estimate
+        ae, ax = pat.offset(i * DT)
+        e = est.push(i * DT, rf.beam_power(2.0 - ae, -1.5 - ax), ae, ax)
+    assert e == pytest.approx((2.0, -1.5), abs=1e-9) and est.last_reject_reason is None
+
+
+def test_log_estimator_power_floor_at_low_snr():
+    """A noise sample near zero or below entered the log estimator at 1e-6 (ln = -13.8): at
+    0 dB SNR the estimates scattered by 4.7 mdeg. At the 0.05 p0 floor they scatter less than
+    the 1.55-mdeg scan radius, and at 40 dB the floor changes nothing."""
+    pat = rf.book_scan("conscan")
+    t = np.arange(3000) * DT
+    ae, ax = pat.offset(t)
+    for snr, bound in ((0.0, 1.5), (40.0, 0.02)):
+        est = rf.ScanEstimator(pat, DT)
+        rx = rf.RfReceiver(snr_db=snr, seed=1)
+        e = np.array([est.estimate(rx.power(2 - ae, -1.5 - ax, t), ae, ax) for _ in range(100)])
+        assert np.std(e[:, 0]) < bound, (snr, np.std(e[:, 0]))
+
+
+def test_a_lower_correction_clamp_holds_at_once():
+    """max_correction_mdeg lowered at runtime clamps the correction from the next sample (it
+    waited for the next estimate: up to a scan period, or for ever with the loop open), and is
+    not counted as a swing towards the trip."""
+    c = rf.RfBeamController(DT, scan_gain=1.0)
+    c.update_scan(4.0, -3.0, period_s=2.0)
+    c.set_params(max_correction_mdeg=1.0)
+    assert (c.el_mdeg, c.xel_mdeg) == (1.0, -1.0)
+    assert c.tripped is None and c._rails == {"el": [], "xel": []}

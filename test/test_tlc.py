@@ -146,6 +146,37 @@ def test_bad_recordings_are_refused(tmp_path):
         build_table(rec['az_deg'], rec['x_mdeg'], rec['y_mdeg'])
 
 
+def test_a_recording_with_a_hole_is_refused():
+    """A recording pause or lost /inclinometers messages: the grid bridged a 179-deg hole
+    with a straight line and the tilt fit of the whole table went wrong (4.2 -> 2.5 mdeg)."""
+    m = TrackModel(TrackConfig(inclinometer_noise_mdeg=0.0))
+    rec = m.simulate_slew(sample_rate_hz=10.0)
+    keep = (rec['az_deg'] < 180.0) | (rec['az_deg'] > 359.0)
+    with pytest.raises(ValueError, match='hole of 179'):
+        build_table(rec['az_deg'][keep], rec['x_mdeg'][keep], rec['y_mdeg'][keep])
+    keep = (rec['az_deg'] < 100.0) | (rec['az_deg'] > 101.5)      # 1.5 deg: within the rule
+    b = build_table(rec['az_deg'][keep], rec['x_mdeg'][keep], rec['y_mdeg'][keep])
+    assert b.tilt.amplitude_mdeg == pytest.approx(
+        build_table(rec['az_deg'], rec['x_mdeg'], rec['y_mdeg']).tilt.amplitude_mdeg, rel=0.02)
+
+
+def test_cross_elevation_correction_fades_below_max_el():
+    """tlc_lookup max_el_deg: the XEL correction fades to zero over the 2 deg below (no step
+    of xel/cos EL in the azimuth command); the EL correction holds at every elevation."""
+    from antenna_pointing.core.tlc import XEL_TAPER_DEG
+    az = np.arange(0.0, 360.0, 5.0)
+    tab = TlcTable(az, 0 * az + 2.0, 0 * az + 3.0, 0 * az + 7.0)
+    full = tab.correction_mdeg(10.0, 80.0)
+    assert tab.correction_mdeg(10.0, 80.0, 89.0) == pytest.approx(full)
+    els = np.linspace(85.0, 90.0, 5001)
+    c_el, c_xel = tab.correction_mdeg(10.0, els, 89.0)
+    assert np.all(c_el == -2.0)
+    assert np.all(c_xel[els >= 89.0] == 0.0)
+    assert np.max(np.abs(np.diff(c_xel))) < 3.0 * (els[1] - els[0]) / XEL_TAPER_DEG * 1.01
+    mid = tab.correction_mdeg(10.0, 88.0, 89.0)[1]
+    assert mid == pytest.approx(0.5 * 3.0 * math.sin(math.radians(88.0)))
+
+
 def test_descending_slew_gives_same_table():
     m = TrackModel(TrackConfig(track_seed=0, inclinometer_noise_mdeg=0.0))
     up = m.simulate_slew(sample_rate_hz=1.0, noise=False)

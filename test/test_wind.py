@@ -93,13 +93,17 @@ def test_table_5_1_coefficients():
     assert wind.az_torque_coefficient(90.0, 10.0) == pytest.approx(v, abs=1e-9)
     # EL torque at 30 deg: a0 + a1 (sin 90), cos 90 = 0
     assert wind.el_torque_coefficient(30.0) == pytest.approx(0.06066 - 0.03338, abs=1e-9)
-    for y in np.linspace(1, 179, 23):
+    taper = wind.AZ_TORQUE_YAW_TAPER_DEG
+    for y in np.linspace(taper, 180.0 - taper, 23):     # the fit itself outside the tapers
         assert wind.az_torque_coefficient(y, 10.0) == pytest.approx(_direct("az_el10", y))
         assert wind.az_torque_coefficient(y, 60.0) == pytest.approx(_direct("az_el60", y))
         assert wind.az_torque_coefficient(-y, 60.0) == pytest.approx(-_direct("az_el60", y))
     mid = 0.5 * (_direct("az_el10", 100.0) + _direct("az_el60", 100.0))
     assert wind.az_torque_coefficient(100.0, 35.0) == pytest.approx(mid)
-    assert wind.az_torque_coefficient(100.0, 80.0) == pytest.approx(_direct("az_el60", 100.0))
+    # faded from EL 60 (the table's last) to zero at the zenith
+    assert wind.az_torque_coefficient(100.0, 80.0) == pytest.approx(
+        _direct("az_el60", 100.0) / 3.0)
+    assert wind.az_torque_coefficient(100.0, 90.0) == 0.0
     for e in (10, 45, 89):
         assert wind.el_torque_coefficient(e) == pytest.approx(_direct("el", e))
     # coefficient ranges (eq 5.29 text: -0.05..0.25; Fig. 5.5b: 0..0.12)
@@ -107,6 +111,25 @@ def test_table_5_1_coefficients():
     assert -0.05 <= min(c) and max(c) <= 0.25
     ce = [wind.el_torque_coefficient(e) for e in range(10, 91)]
     assert 0.0 <= min(ce) and max(ce) <= 0.12
+
+
+@pytest.mark.parametrize("el", [10.0, 35.0, 60.0, 75.0])
+def test_yaw_torque_is_continuous_and_odd_through_yaw_0_and_180(el):
+    """The fit is -0.0075 (EL 10) / +0.022 (EL 60) at yaw 0 and 180, where the anti-symmetric
+    yaw torque changes sign: tapered there, the torque has no step when the antenna azimuth
+    crosses the wind direction (it stepped by 3.5e5 N m at 20 m/s, EL 60)."""
+    assert abs(wind.fourier_coefficient(0.0, "az_el60")) > 0.02    # what the taper is for
+    for y0 in (0.0, 180.0):
+        for eps in (1e-6, 1e-3):
+            a = wind.az_torque_coefficient(y0 + eps, el)
+            b = wind.az_torque_coefficient(y0 - eps, el)
+            assert abs(a - b) < 1e-4 and abs(a) < 1e-4, (y0, eps, a, b)
+    ys = np.arange(-360.0, 360.0, 0.05)
+    c = np.array([wind.az_torque_coefficient(y, el) for y in ys])
+    # no step anywhere: the largest change per 0.05 deg is the slope of the fit or the taper's
+    assert np.max(np.abs(np.diff(c))) < 0.05 * 0.03 / wind.AZ_TORQUE_YAW_TAPER_DEG + 1e-3
+    for y in (5.0, 40.0, 100.0, 170.0):
+        assert wind.az_torque_coefficient(-y, el) == pytest.approx(-wind.az_torque_coefficient(y, el))
 
 
 def test_steady_torque_scaling():
@@ -178,6 +201,7 @@ def test_gust_generator_rejects_bad_params():
     cases = [({"mean_speed_m_s": -1.0}, "mean_speed_m_s"), ({"mean_speed_m_s": math.nan}, "finite"),
              ({"z_m": 0.1}, "z0_m"), ({"z0_m": 25.0}, "z_m"), ({"z0_m": 0.0}, "z0_m"),
              ({"z_m": 0.15}, "z0_m"), ({"z0_m": 20.0}, "z_m"),          # z = z0: log(z/z0) = 0
+             ({"z0_m": 2.5}, "log law"),          # z/z0 = 8: alpha 0.47 (book 0.2)
              ({"model": 4}, "model"), ({"model": 2.0}, "model"), ({"seed": -3}, "seed"),
              ({"kd_nms_deg": 0.0}, "kd"), ({"bogus": 1}, "unknown")]
     before = g.params()
@@ -203,6 +227,47 @@ def test_speed_change_rescales_without_spike():
     ref = wind.GustGenerator(model=2, mean_speed_m_s=16.0, seed=2)
     ref.series(200)
     assert g2.step()["az_torque_nm"] == pytest.approx(ref.step()["az_torque_nm"])
+
+
+def test_a_new_sample_period_continues_the_gusts():
+    """`set_dt` (the node's output_rate_hz): the new filters start where the gusts are, not
+    from a fresh stationary draw (a median jump of 0.8 sigma), and the output keeps unit std."""
+    jumps, steps = [], []
+    for seed in range(20):
+        g = wind.GustGenerator(model=2, mean_speed_m_s=10.0, seed=seed)
+        s = g.series(400)["az_torque_nm"]
+        steps.append(abs(s[-1] - s[-2]))
+        g.set_dt(0.01)
+        jumps.append(abs(g.step()["az_torque_nm"] - s[-1]))
+    sigma = wind.axis_torque_gain(10.0, wind.gust_alpha())
+    assert np.median(jumps) < 3.0 * np.median(steps) and np.median(jumps) < 0.3 * sigma, \
+        (np.median(jumps) / sigma, np.median(steps) / sigma)
+    g = wind.GustGenerator(model=2, mean_speed_m_s=10.0, seed=1)
+    g.series(100)
+    g.set_dt(0.01)
+    assert g.dt_s == 0.01
+    assert np.std(g.series(200_000)["dv_az"]) == pytest.approx(1.0, rel=0.15)
+    with pytest.raises(ValueError):
+        g.set_dt(0.0)
+
+
+def test_node_passes_only_the_changed_gust_parameters():
+    """A direction or speed change must not pass the seed again (the core restarts the noise
+    stream on a seed change: a sweep replayed the same gusts at every step)."""
+    from antenna_pointing.nodes.wind_disturbance import gust_changes
+    v = {'mean_speed_m_s': 5.0, 'terrain_z_m': 20.0, 'terrain_z0_m': 0.15, 'gust_model': 2,
+         'seed': 7, 'drive_gain_nms_deg': 1.1e8, 'direction_deg': 30.0, 'mean_speed_kmh': 18.0}
+    assert gust_changes(v, {'direction_deg': 30.0}) == {'direction_deg': 30.0}
+    assert gust_changes(v, {'mean_speed_kmh': 18.0}) == {'mean_speed_m_s': 5.0}
+    assert gust_changes(v, {'steady_enabled': False}) == {}
+    assert gust_changes(v, {'seed': 7}) == {'seed': 7}
+    g = wind.GustGenerator(model=2, seed=7)
+    ref = wind.GustGenerator(model=2, seed=7)
+    a = [g.step()["az_torque_nm"] for _ in range(100)]
+    g.set_params(**gust_changes(v, {'direction_deg': 30.0}))
+    b = [g.step()["az_torque_nm"] for _ in range(100)]
+    r = [ref.step()["az_torque_nm"] for _ in range(200)]
+    assert np.allclose(a + b, r)                     # the stream went on
 
 
 def _servo_std(speed, seed=3, dur=120.0):

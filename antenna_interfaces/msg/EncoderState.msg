@@ -1,6 +1,6 @@
 # Velocity-loop plant output at the servo rate (velocity_loop_plant).
 std_msgs/Header header
-uint64 tick                 # servo tick counter of the plant
+uint64 tick                 # servo tick k of the plant (the first sample is 0; lock-step stamp epoch + k dt)
 float64 az_deg              # encoder (quantized, with encoder noise)
 float64 el_deg
 float64 az_rate_deg_s       # tachometer-like rate at the encoder

@@ -4,7 +4,8 @@ float64 preprocessed_command_deg      # r_p: command preprocessor output (eq 11.
 float64 encoder_deg                   # y
 float64 servo_error_mdeg              # e = r - y (Ch. 6.1)
 float64 integral_deg_times_s        # e_i, integral of the servo error (eq 7.1), deg*s
-float64 velocity_command_deg_s        # u, limited output (Fig. 3.7)
+float64 velocity_command_deg_s        # u as sent: limited output (Fig. 3.7) plus dither and test signal;
+                                      # single loop (EncoderState.single_loop): a torque command, deg/s^2 at unit inertia
 float64 velocity_command_unlimited_deg_s  # u_o, controller output before the limiters
 bool rate_limited
 bool accel_limited

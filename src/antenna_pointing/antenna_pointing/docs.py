@@ -36,7 +36,15 @@ def _range(s) -> str:
         return ' / '.join(str(c) for c in s.choices)
     if s.min is None and s.max is None:
         return ''
-    return f'[{s.min:g}, {s.max:g}]'
+    return f'[{_num(s.min)}, {_num(s.max)}]'
+
+
+def _num(v) -> str:
+    """A number as a user would type it back: ints exact, floats to 12 digits (``:g`` gave
+    1.76723e+09 for the lock-step epoch 1767225600, 4400 s off when copied)."""
+    if isinstance(v, int) and not isinstance(v, bool):
+        return str(v)
+    return f'{v:.12g}'
 
 
 def _fmt_default(v) -> str:
@@ -46,7 +54,7 @@ def _fmt_default(v) -> str:
         return repr(v)
     if isinstance(v, (list, tuple)):
         return '[' + ', '.join(_fmt_default(x) for x in v) + ']'
-    return f'{v:g}'
+    return _num(v)
 
 
 def table(node: str) -> str:
@@ -80,6 +88,11 @@ def scenario_table() -> str:
     return '\n'.join(lines) + '\n'
 
 
+def params_section() -> str:
+    """The README's parameter tables (between ``<!-- params:begin/end -->``)."""
+    return '\n'.join(t for t in (table(n) for n in NODE_MODULES) if t)
+
+
 def _replace(text: str, tag: str, body: str) -> str:
     begin, end = f'<!-- {tag}:begin -->', f'<!-- {tag}:end -->'
     i, j = text.index(begin) + len(begin), text.index(end)
@@ -90,7 +103,7 @@ def main(argv=None) -> int:
     import sys
     from pathlib import Path
     argv = sys.argv[1:] if argv is None else argv
-    tables = '\n'.join(t for t in (table(n) for n in NODE_MODULES) if t)
+    tables = params_section()
     if '--readme' not in argv:
         print(tables)
         return 0

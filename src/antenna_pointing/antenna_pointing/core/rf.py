@@ -30,9 +30,15 @@ Estimators
 of the power, eq 12.31 (``p = pm exp(2 mu a.s / h^2)``): with ``y = ln p + mu |a|^2/h^2`` the model
 ``y = ln p0 - mu |s|^2/h^2 + (2 mu/h^2) a.s`` is *linear* in ``[1, a]``, so without noise the
 estimate is exact for any offset inside the beam.  ``estimator='linear'`` is eq 12.22-12.28
-verbatim: ``dp = p - mean(p)`` regressed on ``g k_i`` with ``g = 2 p0 mu r/h^2`` (eq 12.23); it
-has the small bias of the first-order expansion eq 12.19.  For noise, both behave the same (the
-log estimator weights ``dp/p ~ dp/pm``).
+verbatim: ``dp = p - mean(p)`` regressed on ``g k_i`` with ``g = 2 p0 mu r/h^2`` (eq 12.23), the
+offset from the window's mean position; it has the small bias of the first-order expansion
+eq 12.19 (-0.15 mdeg for a (2, -1.5) mdeg offset on the book's conscan).  Under power noise they
+differ: at 20 dB SNR and above both scatter alike (the log estimator weights ``dp/p ~ dp/pm``),
+below it the logarithm of noisy powers biases the log estimate (one 60-s conscan, (2, -1.5) mdeg
+off: bias +0.03 / +0.22 / +0.77 mdeg at 20 / 12 / 6 dB, std 0.10 / 0.29 / 0.73; linear -0.15 and
+0.09 / 0.23 / 0.46), so use ``linear`` at low SNR.  Powers below ``power_floor`` x ``p0`` (0.05)
+enter the log estimator at that floor (a noise sample near zero or negative was taken at 1e-6,
+ln = -13.8, and threw the estimate 5 mdeg at 0 dB).
 
 The regressor is the scan pattern (``a_i`` of eq 12.11 etc.) unless the caller passes the
 *measured* antenna offsets (encoder minus command) with each sample: then the position loop's
@@ -353,12 +359,16 @@ class ScanEstimator(_Params):
     offset ``r k(t)``).  ``estimator``: ``'log'`` (exact for the Gaussian beam, eq 12.31) or
     ``'linear'`` (eq 12.22-12.28 verbatim, ``g`` of eq 12.23 with ``p0``).  ``dt_s``: sampling
     period, fixed.  Parameter changes clear the window (a new scan starts).
+    ``max_frequency_hz``: the highest scan harmonic, ``max(n, m) / period_s``, allowed (1 Hz:
+    below the structure's first modes, so the beam follows the encoder).
 
-    Out of the beam: a window whose mean power is below :attr:`MIN_POWER_FRACTION` of ``p0``
-    gives no estimate (:attr:`rejected` counts them, :attr:`last_mean_power` says why): its
-    power is noise, and in real time, where the scan started while the antenna was still
-    acquiring the target, that first estimate drove the correction to its clamp, from where
-    the beam never found the target again.
+    Windows that give no estimate (:attr:`rejected` counts them, :attr:`last_reject_reason`
+    says why): the target out of the beam (mean power below :attr:`MIN_POWER_FRACTION` of
+    ``p0``: the power is noise, and in real time, where the scan started while the antenna was
+    still acquiring the target, that first estimate drove the correction to its clamp, from
+    where the beam never found the target again); the antenna not following the scan (its
+    measured offsets spread less than :attr:`MIN_FOLLOW_FRACTION` of the radius, or a singular
+    fit); an estimate more than a beamwidth from the scan centre (noise).
 
     Cost: :meth:`push` keeps the window's normal-equation sums (the 3 x 3 ``K^T K`` and ``K^T y``
     of eq 12.28 with an intercept, which gives the linear estimator's centred regression the
@@ -369,28 +379,34 @@ class ScanEstimator(_Params):
     window's samples (to about 1e-12).
     """
 
-    PARAMS = ("beamwidth_mdeg", "p0", "sliding", "update_s", "estimator", "power_floor")
+    PARAMS = ("beamwidth_mdeg", "p0", "sliding", "update_s", "estimator", "power_floor",
+              "max_frequency_hz")
     #: no estimate from a window whose mean received power is below this share of ``p0``:
     #: the target is more than ~0.9 beamwidths off (outside the beam, eq 12.18)
     MIN_POWER_FRACTION = 0.1
+    #: no estimate from a window in which the antenna moved less than this share of the scan
+    #: radius (the measured offsets' spread, :meth:`_followed_reason`)
+    MIN_FOLLOW_FRACTION = 0.25
 
     def __init__(self, pattern: ScanPattern, dt_s: float = 0.02,
                  beamwidth_mdeg: float = KA_BEAMWIDTH_MDEG, p0: float = 1.0,
                  sliding: bool = False, update_s: float = 5.0, estimator: str = "log",
-                 power_floor: float = 1e-6):
+                 power_floor: float = 0.05, max_frequency_hz: float = 1.0):
         if _positive("dt_s", dt_s):
             raise ValueError(_positive("dt_s", dt_s))
         self.dt_s = float(dt_s)
         self.pattern = pattern
         p = dict(beamwidth_mdeg=beamwidth_mdeg, p0=p0, sliding=sliding, update_s=update_s,
-                 estimator=estimator, power_floor=power_floor)
+                 estimator=estimator, power_floor=power_floor, max_frequency_hz=max_frequency_hz)
         r = self._check(p)
         if r:
             raise ValueError(r)
         self._p = p
         self.estimates = 0
-        self.rejected = 0               # windows with the target outside the beam: no estimate
+        self.rejected = 0               # windows that gave no estimate (last_reject_reason)
         self.last_mean_power: float | None = None
+        #: why the last window gave no estimate (None: it gave one, or no window yet)
+        self.last_reject_reason: str | None = None
         self.last_estimate: tuple[float, float] | None = None
         self.reset()
 
@@ -398,7 +414,8 @@ class ScanEstimator(_Params):
         pattern = pattern or self.pattern
         r = (_positive("beamwidth_mdeg", p["beamwidth_mdeg"]) or _positive("p0", p["p0"])
              or _bool("sliding", p["sliding"]) or _positive("update_s", p["update_s"])
-             or _positive("power_floor", p["power_floor"]))
+             or _positive("power_floor", p["power_floor"])
+             or _positive("max_frequency_hz", p["max_frequency_hz"]))
         if r:
             return r
         if p["estimator"] not in ("log", "linear"):
@@ -416,6 +433,15 @@ class ScanEstimator(_Params):
         if n < 8 * max(pat["n"], pat["m"]):
             return (f"scan period {pat['period_s']:g} s is too short for dt = {self.dt_s:g} s "
                     f"(need at least {8 * max(pat['n'], pat['m'])} samples per period)")
+        f = max(pat["n"], pat["m"]) / pat["period_s"]
+        if f > p["max_frequency_hz"]:
+            # the antenna must follow the scan as a rigid body: a faster scan rings the
+            # structure (34-m: 2-3 Hz modes), the beam then differs from the encoder the
+            # estimate uses, and the scan loop diverged (0.5-s conscan: 18 mdeg, 0.2 s: 32 mdeg)
+            return (f"scan period {pat['period_s']:g} s gives a {f:.3g}-Hz scan "
+                    f"(harmonic {max(pat['n'], pat['m'])}), above max_frequency_hz "
+                    f"{p['max_frequency_hz']:g} Hz: the antenna would not follow it as a rigid "
+                    f"body (at least {max(pat['n'], pat['m']) / p['max_frequency_hz']:.3g} s)")
         if p["sliding"] and p["update_s"] > pat["period_s"]:
             return (f"update_s = {p['update_s']:g} s must not exceed the scan period "
                     f"{pat['period_s']:g} s (sliding window, Ch. 12.3.2)")
@@ -450,7 +476,7 @@ class ScanEstimator(_Params):
         """The regression target of a sample: ``ln p + mu |a|^2 / h^2`` (log) or ``p``."""
         p = self._p
         if p["estimator"] == "log":
-            return (math.log(max(power, p["power_floor"]))
+            return (math.log(max(power, p["power_floor"] * p["p0"]))
                     + MU * (a_el * a_el + a_xel * a_xel) / p["beamwidth_mdeg"] ** 2)
         return power
 
@@ -460,15 +486,41 @@ class ScanEstimator(_Params):
         sample costs microseconds, not numpy's per-call overhead)."""
         return (1.0, ae, ax, ae * ae, ae * ax, ax * ax, y, ae * y, ax * y, p)
 
+    def _followed_reason(self) -> str | None:
+        """Why the window's antenna offsets cannot carry an estimate, else None: the antenna
+        did not make the scan (a stopped position loop, a braked plant, a constant /encoder).
+        The centred covariance of the measured offsets must have both eigenvalues at least
+        that of a scan of :attr:`MIN_FOLLOW_FRACTION` of the radius (``(f r)^2 / 2``): with no
+        motion eq 12.28 is singular (the node crashed) and nearly no motion made the estimates
+        run to the correction's clamp, where the beam never found the target again."""
+        n, se, sx, see, sex, sxx = self._sums[:6]
+        me, mx = se / n, sx / n
+        cov = np.array([[see / n - me * me, sex / n - me * mx],
+                        [sex / n - me * mx, sxx / n - mx * mx]])
+        need = (self.MIN_FOLLOW_FRACTION * self.pattern.radius_mdeg) ** 2 / 2.0
+        low = float(np.linalg.eigvalsh(cov)[0])
+        if not low >= need:
+            return (f"the antenna did not follow the scan (measured scan motion "
+                    f"{math.sqrt(max(low, 0.0) * 2.0):.3g} mdeg, below "
+                    f"{self.MIN_FOLLOW_FRACTION:g} of the {self.pattern.radius_mdeg:g}-mdeg radius)")
+        return None
+
     def _solve(self) -> tuple[float, float]:
         """eq 12.28 from the sums: regressor ``[1, c a_el, c a_xel]`` (``c = 2 mu / h^2``,
-        times ``p0`` for the linear estimator), so the slopes are ``(S^-1 b)[1:] / c``."""
+        times ``p0`` for the linear estimator), so the slopes are ``(S^-1 b)[1:] / c``.
+
+        The log estimate is the target offset itself (the frame of ``a``); the linear one
+        (eq 12.22-12.28, a first-order expansion about the scan centre) is the offset from
+        the window's mean position, which is added: fed as it was to the RF loop's
+        ``c += g (s - c)`` the correction was subtracted twice (half the offset at g 0.5, a
+        limit cycle at 1.5). ``numpy.linalg.LinAlgError`` if singular."""
         n, se, sx, see, sex, sxx, sy, sey, sxy, _ = self._sums
         S = np.array([[n, se, sx], [se, see, sex], [sx, sex, sxx]])
         th = np.linalg.solve(S, np.array([sy, sey, sxy]))
         c = 2 * MU / self._p["beamwidth_mdeg"] ** 2
         if self._p["estimator"] == "linear":
             c *= self._p["p0"]
+            return float(se / n + th[1] / c), float(sx / n + th[2] / c)
         return float(th[1] / c), float(th[2] / c)
 
     def push(self, t_s: float, power: float, a_el: float | None = None,
@@ -507,12 +559,32 @@ class ScanEstimator(_Params):
             # the target is outside the beam (the antenna still acquiring, a slew): the
             # received power is noise and the fit of eq 12.28 meaningless; it drove the
             # correction to its clamp in real time, from where the beam never found the target
-            self.rejected += 1
-            return None
-        est = self._solve()
+            return self._reject(
+                f"target outside the beam (mean power {mean_power:.3g} of the last scan, "
+                f"below {self.MIN_POWER_FRACTION:g})")
+        reason = self._followed_reason()
+        if reason:
+            return self._reject(reason)
+        try:
+            est = self._solve()
+        except np.linalg.LinAlgError:
+            return self._reject("the scan regressors are singular (no scan motion)")
+        n, se, sx = self._sums[:3]
+        off = math.hypot(est[0] - se / n, est[1] - sx / n)
+        if not off <= self._p["beamwidth_mdeg"]:
+            # inside the beam (the power check) the estimate cannot be a beamwidth from the
+            # scan centre: noise (a low SNR), not a measurement
+            return self._reject(f"estimate {off:.3g} mdeg from the scan centre, beyond the "
+                                f"{self._p['beamwidth_mdeg']:g}-mdeg beam (noise)")
         self.estimates += 1
         self.last_estimate = est
+        self.last_reject_reason = None
         return est
+
+    def _reject(self, reason: str) -> None:
+        self.rejected += 1
+        self.last_reject_reason = reason
+        return None
 
     def estimate(self, power, a_el, a_xel) -> tuple[float, float]:
         """Least-squares estimate (eq 12.28) from one window of samples."""
@@ -522,7 +594,8 @@ class ScanEstimator(_Params):
         a_el = np.asarray(a_el, float)
         a_xel = np.asarray(a_xel, float)
         if p["estimator"] == "log":
-            y = np.log(np.maximum(power, p["power_floor"])) + MU * (a_el ** 2 + a_xel ** 2) / h2
+            y = (np.log(np.maximum(power, p["power_floor"] * p["p0"]))
+                 + MU * (a_el ** 2 + a_xel ** 2) / h2)
             K = np.column_stack([np.ones_like(y), 2 * MU / h2 * a_el, 2 * MU / h2 * a_xel])
             sol = np.linalg.lstsq(K, y, rcond=None)[0]
             return float(sol[1]), float(sol[2])
@@ -530,7 +603,7 @@ class ScanEstimator(_Params):
         dp = power - power.mean()
         K = 2 * p["p0"] * MU / h2 * np.column_stack([a_el - a_el.mean(), a_xel - a_xel.mean()])
         sol = np.linalg.lstsq(K, dp, rcond=None)[0]
-        return float(sol[0]), float(sol[1])
+        return float(a_el.mean() + sol[0]), float(a_xel.mean() + sol[1])
 
 
 # --------------------------------------------------------------------------------------------
@@ -724,6 +797,14 @@ class RfBeamController(_Params):
     def reset(self, el_mdeg: float = 0.0, xel_mdeg: float = 0.0) -> None:
         self.el_mdeg, self.xel_mdeg = float(el_mdeg), float(xel_mdeg)
         self.rearm()
+
+    def _applied(self, old: dict, changes: dict) -> None:
+        # a lower clamp holds from the next sample, not from the next estimate (a 60-s scan
+        # kept the old correction for up to a minute; off or open, never): clamped at once,
+        # not counted as a swing towards the trip
+        c = self._p["max_correction_mdeg"]
+        self.el_mdeg = min(max(self.el_mdeg, -c), c)
+        self.xel_mdeg = min(max(self.xel_mdeg, -c), c)
 
     def rearm(self) -> None:
         """Close a tripped loop again (the correction starts from where it is: 0 after a trip)."""

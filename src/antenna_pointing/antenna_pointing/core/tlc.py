@@ -54,7 +54,7 @@ from .track import H_OVER_L, PeriodicInterp, _check_coverage, _read_csv
 __all__ = [
     "TlcTable", "TiltEstimate", "TableBuild", "estimate_axis_tilt", "remove_axis_tilt",
     "smooth_periodic", "build_table", "build_table_from_recording", "read_recording",
-    "write_recording", "RECORDING_COLUMNS", "TABLE_COLUMNS", "MAX_TABLE_GAP_DEG",
+    "write_recording", "RECORDING_COLUMNS", "TABLE_COLUMNS", "MAX_TABLE_GAP_DEG", "XEL_TAPER_DEG",
     "MAX_RECORDING_GAP_DEG", "DEFAULT_CUTOFF_CYCLES_PER_DEG", "MAX_TABLE_FILE_BYTES",
     "MAX_RECORDING_FILE_BYTES", "RecordingWriter",
 ]
@@ -64,8 +64,10 @@ RECORDING_COLUMNS = ("t_s", "az_deg") + tuple(f"x{i}_mdeg" for i in range(1, 5))
     + tuple(f"y{i}_mdeg" for i in range(1, 5))
 #: Largest azimuth spacing allowed in a table (deg), including the wrap-around gap.
 MAX_TABLE_GAP_DEG = 10.0
-#: A recording must span at least 360 deg minus this (deg).
+#: A recording must span at least 360 deg minus this (deg), with no larger hole between samples.
 MAX_RECORDING_GAP_DEG = 2.0
+#: The cross-elevation correction fades to zero over this band below max_el_deg (deg).
+XEL_TAPER_DEG = 2.0
 #: Table values beyond this are not alidade rotations (mdeg).
 MAX_TABLE_VALUE_MDEG = 1000.0
 #: Zero-phase smoothing cut-off (cycles per deg of azimuth): passes features of ~2 deg and
@@ -176,10 +178,19 @@ class TlcTable:
         x, y, _ = self.rotations(az_deg)
         return x, -y * np.sin(np.radians(np.asarray(el_deg, dtype=float)))
 
-    def correction_mdeg(self, az_deg, el_deg):
+    def correction_mdeg(self, az_deg, el_deg, max_el_deg: float | None = None):
         """Command correction ``(el_offset, xel_offset)`` [mdeg] that cancels the predicted
-        error: ``(-X, +Y sin EL)`` (added to the command by the position controller)."""
+        error: ``(-X, +Y sin EL)`` (added to the command by the position controller).
+
+        ``max_el_deg``: no cross-elevation correction above it (the controller turns xel into
+        ``xel / cos EL`` of azimuth, unbounded at the zenith); it fades linearly to zero over
+        :data:`XEL_TAPER_DEG` below, so the azimuth command does not step (switched off at once,
+        it stepped by 0.19 deg at EL 89). The EL correction holds at every elevation."""
         d_el, d_xel = self.pointing_error_mdeg(az_deg, el_deg)
+        if max_el_deg is not None:
+            fade = np.clip((max_el_deg - np.asarray(el_deg, dtype=float)) / XEL_TAPER_DEG,
+                           0.0, 1.0)
+            d_xel = d_xel * fade
         return -d_el, -d_xel
 
 
@@ -310,6 +321,13 @@ def _check_recording(az, x, y) -> str | None:
     if span < 360.0 - MAX_RECORDING_GAP_DEG:
         return (f"recording spans {span:.3g} deg of azimuth; a table needs a full revolution "
                 f"(>= {360.0 - MAX_RECORDING_GAP_DEG:g} deg)")
+    gap = float(np.max(np.abs(d)))
+    if gap > MAX_RECORDING_GAP_DEG:
+        # a recording pause, or /inclinometers messages lost: the grid would bridge the hole
+        # with a straight line, and the tilt fit of the whole table would go wrong with it
+        i = int(np.argmax(np.abs(d)))
+        return (f"recording has a hole of {gap:.3g} deg of azimuth ({az[i]:g} -> {az[i + 1]:g} "
+                f"deg; at most {MAX_RECORDING_GAP_DEG:g} deg between samples)")
     return None
 
 

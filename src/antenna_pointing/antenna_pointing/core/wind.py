@@ -148,14 +148,22 @@ def _pos(name: str, v: Any) -> str | None:
     return r
 
 
+#: the smallest dish height over terrain roughness, z/z0, for eq 5.15
+TERRAIN_MIN_Z_OVER_Z0 = 10.0
+
+
 def _terrain(z: Any, z0: Any) -> str | None:
     for n, v in (("z_m", z), ("z0_m", z0)):
         r = _pos(n, v)
         if r:
             return r
-    if z <= z0:
-        return (f"z_m (height of the dish centre, {z}) must be > z0_m (terrain roughness "
-                f"height, {z0}) for eq 5.15")
+    if z < TERRAIN_MIN_Z_OVER_Z0 * z0:
+        # the log law of eq 5.15 holds well above the roughness height; at z/z0 = 1.001 the
+        # gust intensity alpha was 1959 (book: 0.2), a gust std of 17 km/s
+        return (f"z_m (height of the dish centre, {z}) must be at least "
+                f"{TERRAIN_MIN_Z_OVER_Z0:g} x z0_m (terrain roughness height, {z0}) for the log "
+                f"law of eq 5.15 (gust intensity alpha at most "
+                f"{math.sqrt(6.0) * 0.4 / math.log(TERRAIN_MIN_Z_OVER_Z0):.2f})")
     return None
 
 
@@ -178,7 +186,7 @@ def dynamic_pressure(speed_m_s: float, rho: float = RHO_AIR) -> float:
 
 
 def surface_drag_coefficient(z_m: float, z0_m: float) -> float:
-    """Surface drag coefficient ``kappa = 1/(2.5 ln(z/z0))^2``, eq 5.15 (``z > z0 > 0``)."""
+    """Surface drag coefficient ``kappa = 1/(2.5 ln(z/z0))^2``, eq 5.15 (``z >= 10 z0 > 0``)."""
     r = _terrain(z_m, z0_m)
     if r:
         raise ValueError(r)
@@ -230,21 +238,38 @@ def _wrap180(angle_deg: float) -> float:
     return a
 
 
+#: yaw band (deg) next to yaw 0 and 180 in which the fitted yaw torque is tapered to zero
+AZ_TORQUE_YAW_TAPER_DEG = 10.0
+#: elevation (deg) at which the yaw torque has faded out: the dish looks up, the antenna is near
+#: symmetric about its azimuth axis
+AZ_TORQUE_ZENITH_EL_DEG = 90.0
+
+
 def az_torque_coefficient(yaw_deg: float, el_deg: float) -> float:
     """Dimensionless azimuth (yaw) torque, eq 5.10 / Table 5.1 / Fig. 5.5a.
 
     The table covers yaw 0-180 deg at EL = 10 and 60 deg.  Other yaw angles use the
     anti-symmetry of the yaw torque (Ch. 5.1.3, Fig. 5.7): ``tau(-yaw) = -tau(yaw)``, yaw wrapped
-    to (-180, 180].  Elevations are interpolated linearly between 10 and 60 deg and held
-    constant outside (the table gives no other elevations).
+    to (-180, 180].  The Fourier fit is not zero where the anti-symmetry needs it, at yaw 0 and
+    180 (-0.0075 at EL 10, +0.022 at EL 60), so the odd extension alone stepped by twice that
+    whenever the antenna azimuth crossed the wind direction (3.5e5 N m at 20 m/s, EL 60); within
+    ``AZ_TORQUE_YAW_TAPER_DEG`` of yaw 0 and 180 the fit is tapered linearly to zero (our
+    assumption; the fit is unchanged elsewhere).  Elevations are interpolated linearly between 10
+    and 60 deg, held below 10 deg, and faded linearly to zero from 60 deg to the zenith (our
+    assumption: the table gives no other elevations, and a dish looking up has no yaw torque by
+    symmetry).
     """
     y = _wrap180(float(yaw_deg))
     sign = -1.0 if y < 0 else 1.0
-    t10 = fourier_coefficient(abs(y), "az_el10")
-    t60 = fourier_coefficient(abs(y), "az_el60")
+    a = abs(y)
+    taper = min(1.0, a / AZ_TORQUE_YAW_TAPER_DEG, (180.0 - a) / AZ_TORQUE_YAW_TAPER_DEG)
+    t10 = fourier_coefficient(a, "az_el10")
+    t60 = fourier_coefficient(a, "az_el60")
     e0, e1 = _AZ_TABLE_ELEVATIONS
-    w = min(max((float(el_deg) - e0) / (e1 - e0), 0.0), 1.0)
-    return sign * ((1.0 - w) * t10 + w * t60)
+    el = float(el_deg)
+    w = min(max((el - e0) / (e1 - e0), 0.0), 1.0)
+    fade = min(1.0, max(0.0, (AZ_TORQUE_ZENITH_EL_DEG - el) / (AZ_TORQUE_ZENITH_EL_DEG - e1)))
+    return sign * taper * fade * ((1.0 - w) * t10 + w * t60)
 
 
 def el_torque_coefficient(el_deg: float, yaw_deg: float = 180.0) -> float:
@@ -366,6 +391,17 @@ class DavenportFilter:
         P = sla.solve_discrete_lyapunov(self.A, np.outer(self.B, self.B))
         L = np.linalg.cholesky(P + 1e-12 * np.eye(len(P)) * np.trace(P))
         return L @ rng.standard_normal(len(P))
+
+    def stationary_state_given_output(self, y: float, rng: np.random.Generator) -> np.ndarray:
+        """A state drawn from the stationary distribution conditioned on ``C x = y`` (a filter
+        at a new sample period that continues the gust another filter has reached)."""
+        P = sla.solve_discrete_lyapunov(self.A, np.outer(self.B, self.B))
+        pc = P @ self.C
+        s = float(self.C @ pc)
+        mean = pc * (float(y) / s)
+        cov = P - np.outer(pc, pc) / s
+        lam, vec = np.linalg.eigh(0.5 * (cov + cov.T))
+        return mean + vec @ (np.sqrt(np.clip(lam, 0.0, None)) * rng.standard_normal(len(lam)))
 
     def step(self, w: float) -> float:
         """One sample: white-noise input ``w`` -> gust ``dv_o`` (unit std)."""
@@ -641,6 +677,20 @@ class GustGenerator:
         self._gains = None
         if "seed" in changes:
             self._rng = np.random.default_rng(self._p["seed"])
+
+    def set_dt(self, dt_s: float) -> None:
+        """A new sample period (eq 5.17 is discretized for it): new filters whose states are
+        drawn conditioned on the gusts reached, so the output continues without a jump (a
+        fresh stationary draw stepped the torque by ~0.8 sigma); the white-noise stream goes
+        on."""
+        r = _pos("dt_s", dt_s)
+        if r:
+            raise ValueError(r)
+        new = [DavenportFilter(dt_s), DavenportFilter(dt_s)]
+        for old, f in zip(self._filters, new):
+            f.x = f.stationary_state_given_output(float(old.C @ old.x), self._rng)
+        self._filters = new
+        self.dt_s = float(dt_s)
 
     def _reseed(self, seed: int) -> None:
         self._rng = np.random.default_rng(seed)

@@ -186,6 +186,9 @@ class ParameterBridge:
         self._pending: dict[str, Any] = {}
         self._retype: dict[str, str] = {}     # accepted bools to store as their choice string
         self.rejected = 0
+        #: False while a service sets a parameter on its own behalf (tlc_lookup ~/load_table):
+        #: its refusal is counted as a refused request, not as a rejected parameter as well
+        self.counting_rejections = True
         self.values: dict[str, Any] = {}
         for spec in self.specs.values():
             try:
@@ -250,7 +253,8 @@ class ParameterBridge:
         return SetParametersResult(successful=True)
 
     def _reject(self, reason: str) -> SetParametersResult:
-        self.rejected += 1
+        if self.counting_rejections:
+            self.rejected += 1
         self._node.get_logger().warning(f'parameter change rejected: {reason}')
         return SetParametersResult(successful=False, reason=reason)
 

@@ -25,12 +25,22 @@ Thin adapter over `core.rf`. Each /encoder sample (the servo clock) it
 
 Mode and parameter changes are validated (e.g. scan radius >= beamwidth, non-positive period, NaN
 are rejected with a reason) and applied at the next encoder sample; the accumulated correction is
-kept (bumpless); a change of the scan in use restarts its window. A combination is checked
+kept (bumpless); a change of the scan in use restarts its estimator window, while the scan goes
+on at its phase (a new period or radius moves the antenna on without a jump; a switch between
+scan types starts the new pattern at the same phase); a change passes only what changed to the
+core objects (a seed restarts a noise stream, nothing else does). A combination is checked
 against the constraints of the mode in use only (a `scan_period_s` below `sliding_update_s` is
 fine in `conscan`): switching into a mode checks that mode's constraints and refuses the switch
 with the reason; a change of a parameter that only one other scan uses (its radius or
 harmonics, `sliding_update_s`) is checked against that scan too, so a bad value is refused at
 once rather than at the switch.
+
+Scan windows that give no estimate (the correction holds, /rf_beam_error `valid` false,
+/diagnostics WARN with the reason, `rejected_estimates` counted over every scan): the target
+outside the beam (mean power below 0.1 p0), the antenna not following the scan (its measured
+offsets spread less than a quarter of the radius: a stopped position loop, a braked plant, a
+constant /encoder; such a window crashed the node or ran the correction to its clamp), an
+estimate more than a beamwidth from the scan centre (noise).
 
 Out of lock: the nonlinear monopulse detector (`monopulse_detector nonlinear`) has no
 measurement while the sum channel is below the difference channel's null leakage (beam more than
@@ -125,9 +135,15 @@ PARAMS = [
     ParamSpec('rosette_radius_mdeg', 1.10, 'Rosette radius (Fig. 12.23); must be below '
               'beamwidth_mdeg.', min=0.01, max=1000.0),
     ParamSpec('scan_period_s', 60.0, 'Scan period T of every scan type (Ch. 12.3.1: 60 s); at '
-              'least 8 max(n, m) servo samples of the scan in use (and at least '
-              'sliding_update_s in mode sliding); a switch to a scan it does not suit is '
-              'refused.', min=0.1, max=3600.0),
+              'least 8 max(n, m) servo samples of the scan in use, at least max(n, m) / '
+              'max_scan_frequency_hz (and at least sliding_update_s in mode sliding); a switch '
+              'to a scan it does not suit is refused. A change keeps the scan phase (no jump).',
+              min=0.1, max=3600.0),
+    ParamSpec('max_scan_frequency_hz', 1.0, 'Highest scan harmonic allowed, max(n, m) / '
+              'scan_period_s (Hz): the antenna must follow the scan as a rigid body, below its '
+              'first structural modes (34-m: 2-3 Hz), or the beam differs from the encoder the '
+              'estimate uses (a 0.5-s conscan diverged to 18 mdeg). Raise it for a stiffer '
+              'antenna.', min=0.01, max=25.0),
     ParamSpec('sliding_update_s', 5.0, 'Sliding-window update interval dT (Ch. 12.3.2); at '
               'most scan_period_s, checked in mode sliding, when switching to it and when '
               'this is changed (other modes do not use it).', min=0.02, max=3600.0),
@@ -135,8 +151,9 @@ PARAMS = [
     ParamSpec('lissajous_m', 4, 'Lissajous XEL harmonic m (eq 12.29).', min=1, max=50),
     ParamSpec('rosette_n', 1, 'Rosette harmonic n (eq 12.36).', min=1, max=50),
     ParamSpec('rosette_m', 3, 'Rosette harmonic m (eq 12.36).', min=1, max=50),
-    ParamSpec('estimator', 'log', 'Scan least squares: log (exact, eq 12.31) or linear '
-              '(eq 12.22-12.28).', choices=('log', 'linear')),
+    ParamSpec('estimator', 'log', 'Scan least squares: log (exact without noise, eq 12.31; '
+              'biased below ~15 dB SNR) or linear (eq 12.22-12.28: a first-order bias, robust '
+              'at low SNR).', choices=('log', 'linear')),
     ParamSpec('monopulse_detector', 'linear', 'Monopulse detector: linear or nonlinear '
               '(Fig. 12.9b).', choices=('linear', 'nonlinear')),
     ParamSpec('monopulse_noise_mdeg', 0.0, 'Monopulse receiver (BVR) noise, 1 sigma (mdeg).',
@@ -191,16 +208,25 @@ def build_scan(v: dict, dt_s: float) -> rf.ScanEstimator:
     pattern = rf.ScanPattern(**scan_pattern_kwargs(v))
     return rf.ScanEstimator(pattern, dt_s, beamwidth_mdeg=v['beamwidth_mdeg'],
                             sliding=v['mode'] == 'sliding', update_s=v['sliding_update_s'],
-                            estimator=v['estimator'])
+                            estimator=v['estimator'], max_frequency_hz=v['max_scan_frequency_hz'])
+
+
+#: MonopulseDetector keyword of each node parameter (seed: the node's + 1)
+MONO_KWARGS = {'monopulse_detector': 'detector', 'monopulse_noise_mdeg': 'noise_mdeg',
+               'monopulse_delay_s': 'delay_s', 'beamwidth_mdeg': 'beamwidth_mdeg',
+               'monopulse_snr_db_hz': 'snr_db', 'null_depth_db': 'null_depth_db',
+               'calib_phase_deg': 'calib_phase_deg', 'monopulse_demod_noise_deg': 'demod_noise_deg',
+               'seed': 'seed'}
+
+
+def monopulse_kwargs(v: dict, keys=None) -> dict:
+    """MonopulseDetector kwargs of parameter set `v` (only `keys`, if given)."""
+    return {MONO_KWARGS[k]: (v[k] + 1 if k == 'seed' else v[k])
+            for k in (MONO_KWARGS if keys is None else keys) if k in MONO_KWARGS}
 
 
 def build_monopulse(v: dict, dt_s: float) -> rf.MonopulseDetector:
-    return rf.MonopulseDetector(dt_s, detector=v['monopulse_detector'],
-                                noise_mdeg=v['monopulse_noise_mdeg'],
-                                delay_s=v['monopulse_delay_s'], beamwidth_mdeg=v['beamwidth_mdeg'],
-                                snr_db=v['monopulse_snr_db_hz'], null_depth_db=v['null_depth_db'],
-                                calib_phase_deg=v['calib_phase_deg'],
-                                demod_noise_deg=v['monopulse_demod_noise_deg'], seed=v['seed'] + 1)
+    return rf.MonopulseDetector(dt_s, **monopulse_kwargs(v))
 
 
 #: parameters that only one scan mode uses (conscan_radius_mdeg: sliding too, whose
@@ -209,7 +235,8 @@ OWN_SCAN_PARAMS = {'conscan_radius_mdeg': 'conscan', 'sliding_update_s': 'slidin
                    'lissajous_radius_mdeg': 'lissajous', 'lissajous_n': 'lissajous',
                    'lissajous_m': 'lissajous', 'rosette_radius_mdeg': 'rosette',
                    'rosette_n': 'rosette', 'rosette_m': 'rosette'}
-SHARED_SCAN_KEYS = ('scan_period_s', 'beamwidth_mdeg', 'estimator', 'mode')
+SHARED_SCAN_KEYS = ('scan_period_s', 'beamwidth_mdeg', 'estimator', 'mode',
+                    'max_scan_frequency_hz')
 
 
 def scan_keys_of(mode: str) -> set:
@@ -284,9 +311,13 @@ class RfSensorNode(Node):
         self.stale_ticks = 0
         self.out_of_lock_ticks = 0      # monopulse samples with the detector out of lock
         self.loop_trips = 0             # times the RF loop opened itself (RfBeamController)
-        self.last_estimate_t = None     # scan time of the last estimate
+        self.rejected_estimates = 0     # scan windows that gave no estimate (all scans)
+        self.last_reject_reason = None  # why the last window gave none (None: it gave one)
+        self.last_estimate_t = None     # node time of the last estimate
         self.tick0 = None
-        self.scan_t0 = 0.0
+        self.last_tick = None
+        self.t_ticks = 0                # ticks since the first sample (the node's time)
+        self.scan_u = 0.0               # scan phase, periods since the scan origin (mod 1)
         self.samples = 0
         self.estimates = 0
         self.last_meas = (0.0, 0.0)
@@ -321,7 +352,11 @@ class RfSensorNode(Node):
         if not changes:
             return
         v = self.params.values
-        self.receiver.set_params(**receiver_kwargs(v))
+        # only what changed: a `seed` among the changes restarts the noise stream, and every
+        # change (a gain, a scan period) used to pass it again and replay the same noise
+        rx = {k: v[k] for k in RECEIVER_KEYS if k in changes}
+        if rx:
+            self.receiver.set_params(**rx)
         self.rfc.set_params(k=v['rf_gain'], scan_gain=v['scan_gain'],
                             max_correction_mdeg=v['max_correction_mdeg'],
                             enabled=v['closed_loop'])
@@ -329,14 +364,21 @@ class RfSensorNode(Node):
             self.rfc.rearm()
             self.get_logger().info(f'RF loop re-armed ({", ".join(sorted(changes))} changed)')
         if any(k in scan_keys_of(v['mode']) for k in changes):
+            # a new estimator window; the scan goes on at its phase (scan_u), so a period or
+            # radius change moves the antenna on without a jump (restarting at the origin
+            # stepped the offset by up to twice the radius)
             self.scan = build_scan(v, self.dt_s)
-            self.scan_t0 = t_s          # a new scan starts at its origin
             self.last_estimate_t = None
             self.valid = False
         elif v['mode'] not in SCAN_OF_MODE:
             self.scan = None
-        if any(k in MONO_KEYS for k in changes) or changes.get('mode') == 'monopulse':
-            self.mono = build_monopulse(v, self.dt_s)
+        mono = [k for k in MONO_KEYS if k in changes]
+        if 'monopulse_detector' in changes:
+            self.mono = build_monopulse(v, self.dt_s)     # another kind of detector
+        elif mono:
+            self.mono.set_params(**monopulse_kwargs(v, mono))   # delay line and noise go on
+        if changes.get('mode') == 'monopulse':
+            self.mono.reset()
         self.get_logger().info(f'applied {changes}')
 
     # -- inputs -----------------------------------------------------------------------------
@@ -360,7 +402,7 @@ class RfSensorNode(Node):
         self.get_logger().warning(f'lock-step time went back from {old_ns * 1e-9:.3f} to '
                                   f'{t:.3f} s: the scan starts over')
         self.tick0 = None
-        self.scan_t0 = 0.0
+        self.scan_u = 0.0
         self.last_estimate_t = None
         if self.scan is not None:
             self.scan.reset()
@@ -398,8 +440,20 @@ class RfSensorNode(Node):
         if self.cmd is None:
             return
         if self.tick0 is None:
-            self.tick0 = msg.tick
-        t_s = (msg.tick - self.tick0) * self.dt_s
+            self.tick0 = self.last_tick = msg.tick
+            self.t_ticks = 0
+        else:
+            step = int(msg.tick) - int(self.last_tick)
+            if step < 1:
+                # the tick went back: a restarted plant (real time; lock-step restarts through
+                # the gate). The node's time goes on, so a target step or drift is not undone
+                self.get_logger().warning(
+                    f'/encoder tick went back ({self.last_tick} -> {msg.tick}: the plant '
+                    'restarted?): the scan goes on')
+                step = 1
+            self.t_ticks += step
+            self.last_tick = msg.tick
+        t_s = self.t_ticks * self.dt_s
         self._apply_params(t_s)
         v = self.params.values
         cmd = self.cmd
@@ -413,7 +467,7 @@ class RfSensorNode(Node):
             else:
                 # a fresh window: no estimate mixes samples from before and after the gap
                 self.get_logger().info('pointing commands back: scan restarted')
-                self.scan_t0 = t_s
+                self.scan_u = 0.0
                 self.last_estimate_t = None
                 if self.scan is not None:
                     self.scan.reset()
@@ -452,18 +506,26 @@ class RfSensorNode(Node):
                 self.out_of_lock_ticks += 1
         elif mode in SCAN_OF_MODE:
             power = self.receiver.power(e_el, e_xel, t_s)
-            ts = t_s - self.scan_t0
+            period = self.scan.pattern.period_s
+            ts = self.scan_u * period
             a_el = 1e3 * (msg.el_deg - c_el)
             a_xel = 1e3 * (msg.az_deg - c_az) * cos_el
+            rejected = self.scan.rejected
             est = self.scan.push(ts, power, a_el, a_xel)
+            if self.scan.rejected > rejected:   # a window that gave no estimate
+                self.rejected_estimates += 1
+                self.last_reject_reason = self.scan.last_reject_reason
+                self.valid = False              # the last estimate is no longer a measurement
             if est is not None:
                 self.estimates += 1
+                self.last_reject_reason = None
                 self.last_meas = (est[0] - self.rfc.el_mdeg, est[1] - self.rfc.xel_mdeg)
                 self.valid = True
-                since = 0.0 if self.last_estimate_t is None else ts - self.last_estimate_t
-                self.last_estimate_t = ts
+                since = 0.0 if self.last_estimate_t is None else t_s - self.last_estimate_t
+                self.last_estimate_t = t_s
                 self.rfc.update_scan(*est, period_s=max(since, 0.0))
-            scan_el, scan_xel = self.scan.pattern.offset(ts + self.dt_s)  # next tick's offset
+            self.scan_u = (self.scan_u + self.dt_s / period) % 1.0
+            scan_el, scan_xel = self.scan.pattern.offset(self.scan_u * period)  # next tick's
         else:
             power = self.receiver.power(e_el, e_xel, t_s)
             self.valid = False
@@ -500,22 +562,19 @@ class RfSensorNode(Node):
     def _diagnostics(self) -> None:
         v = self.params.values
         age = self.command_age_s()
-        if self.cmd is None:
+        if self.rfc.tripped:            # the highest level first: an opened loop is an ERROR
+            level, msg = DiagnosticStatus.ERROR, f'mode {v["mode"]}: {self.rfc.tripped}'
+        elif self.cmd is None:
             level, msg = DiagnosticStatus.WARN, 'waiting for /pointing_command'
         elif self.stale or age > v['command_timeout_s']:
             level = DiagnosticStatus.WARN
             msg = (f'mode {v["mode"]}: pointing commands stale (none for {age:.1f} s > '
                    f'command_timeout_s {v["command_timeout_s"]:g} s): sensing suspended, '
                    'correction held')
-        elif self.rfc.tripped:
-            level, msg = DiagnosticStatus.ERROR, f'mode {v["mode"]}: {self.rfc.tripped}'
-        elif (v['mode'] in SCAN_OF_MODE and self.scan is not None
-              and self.scan.last_mean_power is not None
-              and self.scan.last_mean_power < self.scan.MIN_POWER_FRACTION * self.scan.p0):
+        elif v['mode'] in SCAN_OF_MODE and self.last_reject_reason:
             level = DiagnosticStatus.WARN
-            msg = (f'mode {v["mode"]}: target outside the beam (mean power '
-                   f'{self.scan.last_mean_power:.3g} of the last scan, below '
-                   f'{self.scan.MIN_POWER_FRACTION:g}): no estimate, correction held')
+            msg = (f'mode {v["mode"]}: {self.last_reject_reason}: no estimate, correction '
+                   'held')
         elif v['mode'] == 'monopulse' and self.samples and not self.valid:
             level = DiagnosticStatus.WARN
             msg = ('mode monopulse: detector out of lock (sum channel below the null leakage: '
@@ -527,7 +586,7 @@ class RfSensorNode(Node):
             'command_age_s': '' if age is None else f'{age:.3f}',
             'commands_stale': self.stale, 'stale_ticks': self.stale_ticks,
             'out_of_lock_ticks': self.out_of_lock_ticks, 'loop_trips': self.loop_trips,
-            'rejected_estimates': self.scan.rejected if self.scan is not None else 0,
+            'rejected_estimates': self.rejected_estimates,
             'samples': self.samples,
             'estimates': self.estimates, 'correction_el_mdeg': f'{self.rfc.el_mdeg:.4f}',
             'correction_xel_mdeg': f'{self.rfc.xel_mdeg:.4f}',

@@ -44,7 +44,7 @@ Services
                  table path and the estimated azimuth-axis tilt
 Parameters
   enabled (bool), table_file (string; setting it loads the table, refused if bad or empty),
-  record_file (string), max_el_deg (no correction above this elevation)
+  record_file (string), max_el_deg (no cross-elevation correction above it, faded over the 2 deg below)
 """
 from __future__ import annotations
 
@@ -87,9 +87,12 @@ PARAMS = [
               'non-regular file, a missing directory or a file that cannot be opened for '
               'writing is refused with the reason; a later write failure is an ERROR on '
               '/diagnostics.'),
-    ParamSpec('max_el_deg', 89.0, 'No correction above this elevation (xel/cos(EL) grows '
-              'without bound towards the zenith).', min=0.0, max=90.0),
+    ParamSpec('max_el_deg', 89.0, 'No cross-elevation correction above this elevation '
+              '(xel/cos(EL) grows without bound towards the zenith): it fades linearly to zero '
+              'over the 2 deg below (no step in the azimuth command); the elevation correction '
+              'holds at every elevation.', min=0.0, max=90.0),
 ]
+
 
 
 #: every parameter the node declares (the README tables come from this list)
@@ -252,7 +255,11 @@ class TlcLookupNode(Node):
 
     # -- services (the parameter thread) ------------------------------------------------------
     def _load(self, path: str) -> tuple[bool, str]:
-        result = self.set_parameters([Parameter('table_file', value=path)])[0]
+        self.params.counting_rejections = False    # a refusal counts as a refused request
+        try:
+            result = self.set_parameters([Parameter('table_file', value=path)])[0]
+        finally:
+            self.params.counting_rejections = True
         if result.successful:
             return True, f'loaded TLC table {path} (applied from the next tick)'
         return False, result.reason
@@ -313,8 +320,8 @@ class TlcLookupNode(Node):
         out.header.stamp = msg.header.stamp
         out.header.frame_id = 'antenna'
         out.source = SOURCE
-        if v['enabled'] and table is not None and msg.el_deg <= v['max_el_deg']:
-            d_el, d_xel = table.correction_mdeg(msg.az_deg, msg.el_deg)
+        if v['enabled'] and table is not None:
+            d_el, d_xel = table.correction_mdeg(msg.az_deg, msg.el_deg, v['max_el_deg'])
             out.el_offset_mdeg, out.xel_offset_mdeg = float(d_el), float(d_xel)
         self.pub.publish(out)
         self.last_msg = out

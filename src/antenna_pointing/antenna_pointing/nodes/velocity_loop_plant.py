@@ -453,7 +453,10 @@ class VelocityLoopPlantNode(Node):
             return
         x, y = self.track.inclinometers(self.last_sample.az_deg)
         msg = Inclinometers()
-        msg.header.stamp = self.get_clock().now().to_msg()
+        # in lock-step the sample's own stamp: the clock the timer reads comes back through
+        # /clock and was at times a tick behind the sample it reads the azimuth of
+        msg.header.stamp = self.last_sample_stamp if self.lockstep else \
+            self.get_clock().now().to_msg()
         msg.header.frame_id = 'alidade'
         msg.az_deg = self.last_sample.az_deg + 1e-3 * float(self.track.rotations(
             self.last_sample.az_deg)[2])          # the azimuth encoder (sees Z)
@@ -574,13 +577,14 @@ class VelocityLoopPlantNode(Node):
     def _publish_sample(self, s, stamp, new_tick: bool = True) -> None:
         """Encoder, drive state and joint states of one plant sample, stamped `stamp`."""
         self.last_sample = s             # before the track model: what a re-send publishes
+        self.last_sample_stamp = stamp
         if self.track_enabled:
             s = self.track.apply_to_sample(s)
         self.tick += int(new_tick)
         msg = EncoderState()
         msg.header.stamp = stamp
         msg.header.frame_id = 'antenna'
-        msg.tick = self.tick
+        msg.tick = self.tick - 1      # k of t_k = epoch + k dt: the first sample is tick 0
         msg.az_deg, msg.el_deg = s.az_deg, s.el_deg
         msg.az_rate_deg_s, msg.el_rate_deg_s = s.az_rate_deg_s, s.el_rate_deg_s
         msg.beam_az_deg, msg.beam_el_deg = s.beam_az_deg, s.beam_el_deg

@@ -58,8 +58,8 @@ PARAMS = [
               min=-1.0, max=360.0),
     ParamSpec('direction_deg', 0.0, 'Wind direction (deg, same frame as azimuth); yaw angle = '
               'direction - azimuth (Ch. 5.1.3).', min=-360.0, max=360.0),
-    ParamSpec('terrain_z_m', 20.0, 'Height of the dish centre above ground z (eq 5.15), m; > '
-              'terrain_z0_m.', min=0.01, max=1000.0),
+    ParamSpec('terrain_z_m', 20.0, 'Height of the dish centre above ground z (eq 5.15), m; at '
+              'least 10 x terrain_z0_m (the log law; gust intensity alpha <= 0.43).', min=0.01, max=1000.0),
     ParamSpec('terrain_z0_m', 0.15, 'Terrain roughness height z0 (eq 5.15), m (Goldstone 0.1-0.3).',
               min=1e-4, max=100.0),
     ParamSpec('gust_model', 2, 'Gust model (Fig. 5.8): 1 force on the dish, 2 torque at the drives, '
@@ -71,8 +71,8 @@ PARAMS = [
     ParamSpec('drive_gain_nms_deg', wind.KD_34M, 'Model 3: drive gain kd of filter F (eq 5.39-5.40), '
               'N m s/deg (34-m: 1.1e8).', min=1.0, max=1e12),
     ParamSpec('output_rate_hz', 50.0, 'Publication rate; the Davenport filter is discretized for '
-              'it (eq 5.17 at 50 Hz), so a change rebuilds the gust filters and restarts their '
-              'noise stream. Lock-step: the output follows the servo ticks (a change is refused).',
+              'it (eq 5.17 at 50 Hz): a change rebuilds the gust filters, their states drawn to '
+              'continue the gusts reached (no jump). Lock-step: the output follows the servo ticks (a change is refused).',
               min=1.0, max=1000.0),
 ]
 
@@ -91,6 +91,15 @@ def _effective_speed(values: dict, changes: dict) -> float:
 
 def gust_kwargs(values: dict) -> dict:
     return {core: values[ros] for ros, core in _GUST_KEYS.items()}
+
+
+def gust_changes(values: dict, changes: dict) -> dict:
+    """The GustGenerator keyword changes of accepted parameter `changes` (`values` already
+    holds them, mean_speed_m_s the effective speed): only what changed. The core restarts the
+    white-noise stream on a `seed` among its changes, and every change used to pass the seed
+    again, so a speed or direction sweep replayed the same gusts at each step."""
+    return {core: values[ros] for ros, core in _GUST_KEYS.items()
+            if ros in changes or (ros == 'mean_speed_m_s' and 'mean_speed_kmh' in changes)}
 
 
 #: every parameter the node declares (the README tables come from this list)
@@ -170,13 +179,15 @@ class WindDisturbanceNode(Node):
         kmh_used = 'mean_speed_kmh' in changes and changes['mean_speed_kmh'] >= 0
         v['mean_speed_m_s'] = speed
         if 'output_rate_hz' in changes and self.timer is not None:
-            # eq 5.17 is discretized for the sample period: new filters, a new timer
+            # eq 5.17 is discretized for the sample period: new filters that continue the
+            # gusts reached (GustGenerator.set_dt), a new timer
             self.dt_s = 1.0 / v['output_rate_hz']
-            self.gusts = wind.GustGenerator(dt_s=self.dt_s, **gust_kwargs(v))
+            self.gusts.set_dt(self.dt_s)
             self.destroy_timer(self.timer)
             self.timer = self.create_timer(self.dt_s, self._tick)
-        else:
-            self.gusts.set_params(**gust_kwargs(v))
+        changed = gust_changes(v, changes)
+        if changed:
+            self.gusts.set_params(**changed)
         self.steady.set_params(direction_deg=v['direction_deg'], mean_speed_m_s=speed)
         # keep the two speed parameters consistent (outside the on-set callback)
         if kmh_used:

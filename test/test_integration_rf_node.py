@@ -1,0 +1,166 @@
+"""rf_sensor's node logic, in process: the real RfSensorNode (its parameter callbacks, its
+_apply_params) fed /pointing_command and /encoder by calling its callbacks one servo tick at a
+time, with an ideal position loop (encoder = command + the correction published the tick
+before). What is asserted is the node's own bookkeeping around the core objects: scan phase
+across parameter changes, windows with no scan motion, the linear estimator in the loop, the
+noise streams across changes, a plant whose tick goes back.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import rclpy
+from antenna_interfaces.msg import EncoderState, PointingCommand
+from rclpy.parameter import Parameter
+
+from ros_harness import next_domain_id
+
+pytestmark = pytest.mark.integration
+
+EL0 = 45.0
+
+
+class Driver:
+    """One in-process rf_sensor on its own ROS domain (nothing else on it)."""
+
+    def __init__(self, params: dict):
+        from antenna_pointing.nodes.rf_sensor import RfSensorNode
+        args = ['rf_sensor', '--ros-args']
+        for k, v in params.items():
+            v = ('true' if v else 'false') if isinstance(v, bool) else v
+            args += ['-p', f'{k}:={v}']
+        rclpy.init(args=args, domain_id=next_domain_id())
+        self.node = RfSensorNode()
+        self.tick = 0
+        self.corr = (0.0, 0.0)
+        self.pubs = []              # (el, xel) of every /pointing_correction
+        self.errs = []              # every /rf_beam_error
+        pub_corr, pub_err = self.node.pub_corr.publish, self.node.pub_err.publish
+
+        def corr(msg):
+            self.corr = (msg.el_offset_mdeg, msg.xel_offset_mdeg)
+            self.pubs.append(self.corr)
+            pub_corr(msg)
+
+        def err(msg):
+            self.errs.append(msg)
+            pub_err(msg)
+        self.node.pub_corr.publish = corr
+        self.node.pub_err.publish = err
+
+    def _stamp(self, msg):
+        msg.header.stamp = self.node.get_clock().now().to_msg()
+        return msg
+
+    def step(self, n: int = 1, follow: bool = True, tick: int | None = None) -> None:
+        for _ in range(n):
+            self.node._on_command(self._stamp(PointingCommand(mode='TRACK', az_deg=0.0,
+                                                              el_deg=EL0)))
+            el, az = EL0, 0.0
+            if follow:
+                el = EL0 + 1e-3 * self.corr[0]
+                az = 1e-3 * self.corr[1] / math.cos(math.radians(EL0))
+            e = EncoderState(tick=self.tick if tick is None else tick, az_deg=az, el_deg=el,
+                             beam_az_deg=az, beam_el_deg=el)
+            self.node._on_encoder(self._stamp(e))
+            self.tick += 1
+
+    def set(self, **values) -> None:
+        res = self.node.set_parameters([Parameter(k, value=v) for k, v in values.items()])
+        assert all(r.successful for r in res), [r.reason for r in res]
+
+    def jump(self, i: int) -> float:
+        return math.hypot(self.pubs[i][0] - self.pubs[i - 1][0],
+                          self.pubs[i][1] - self.pubs[i - 1][1])
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        rclpy.try_shutdown()
+
+
+@pytest.fixture
+def driver():
+    made = []
+
+    def make(**params):
+        d = Driver(params)
+        made.append(d)
+        return d
+    yield make
+    for d in made:
+        d.close()
+
+
+@pytest.mark.parametrize('change', [{'scan_period_s': 2.1}, {'conscan_radius_mdeg': 1.5},
+                                    {'estimator': 'linear'}, {'beamwidth_mdeg': 17.5}])
+def test_a_scan_change_mid_scan_moves_on_without_a_jump(driver, change):
+    """The scan keeps its phase across a change (it restarted at its origin: a 3-mdeg step at
+    phase pi); the published correction moves by a normal tick's step, plus a radius change's
+    own 0.05 mdeg."""
+    d = driver(mode='conscan', scan_period_s=2.0)
+    d.step(150)                                   # 1.5 periods: phase pi
+    normal = max(d.jump(i) for i in range(2, 150))
+    d.set(**change)
+    d.step(3)
+    assert d.jump(150) < normal + 0.06, (d.jump(150), normal)
+
+
+def test_a_window_without_scan_motion_gives_no_estimate(driver):
+    """A constant /encoder (a stopped position loop, a braked plant, `ros2 topic pub`): the fit
+    of eq 12.28 is singular (the node crashed at the end of the first window) or, with little
+    motion, runs the correction to its clamp. No estimate, the correction held, the reason on
+    /diagnostics, /rf_beam_error not valid."""
+    d = driver(mode='conscan', scan_period_s=2.0, closed_loop=True)
+    d.step(400, follow=False)                    # 4 windows, the antenna never moves
+    n = d.node
+    assert n.estimates == 0 and n.rejected_estimates == 4
+    assert 'did not follow the scan' in n.last_reject_reason
+    assert d.corr == pytest.approx(n.scan.pattern.offset(n.scan_u * 2.0), abs=1e-9)
+    assert (n.rfc.el_mdeg, n.rfc.xel_mdeg) == (0.0, 0.0)
+    assert not any(m.valid for m in d.errs)
+    d.step(250)                                   # the antenna follows again: estimates
+    assert n.estimates >= 1 and n.last_reject_reason is None
+
+
+@pytest.mark.parametrize('gain', [0.5, 1.0, 1.5])
+def test_the_linear_estimator_closes_the_loop_on_the_target(driver, gain):
+    """eq 12.22-12.28 estimate the offset from the scan centre; the loop's c += g (s - c)
+    needs the target offset: it settled at half the offset (g 0.5) or in a limit cycle (1.5)."""
+    d = driver(mode='conscan', scan_period_s=2.0, estimator='linear', scan_gain=gain,
+               target_offset_el_mdeg=2.0, target_offset_xel_mdeg=-1.5)
+    d.step(100 * 30)
+    c = (d.node.rfc.el_mdeg, d.node.rfc.xel_mdeg)
+    # the first-order bias of eq 12.19 only (about 0.15 mdeg at this offset, smaller near it)
+    assert c == pytest.approx((2.0, -1.5), abs=0.05), c
+
+
+def test_an_unrelated_change_does_not_replay_the_noise(driver):
+    """Only what changed reaches the core: a `seed` among the receiver's changes restarts its
+    noise, and every change (here scan_gain, with the loop open) used to pass it again."""
+    params = dict(mode='conscan', scan_period_s=2.0, closed_loop=False, snr_db=20.0, seed=3)
+    a, b = driver(**params), None
+    a.step(600)
+    a.close()
+    b = driver(**params)
+    b.step(300)
+    b.set(scan_gain=0.9)
+    b.step(300)
+    pa = np.array([m.received_power for m in a.errs])
+    pb = np.array([m.received_power for m in b.errs])
+    assert np.array_equal(pa, pb)                # the same noise stream, change or not
+
+
+def test_a_plant_restart_does_not_undo_the_target_step(driver):
+    """Real time, the plant restarted (its tick back to 0): the node's time goes on, so a
+    target step already made stays (the time restarted and the step was undone)."""
+    d = driver(mode='conscan', scan_period_s=2.0, target_step_time_s=2.0,
+               target_step_el_mdeg=3.0)
+    d.step(250)
+    before = d.node.last_true_error
+    d.tick = 0
+    d.step(400)
+    after = d.node.last_true_error
+    assert d.node.t_ticks == 649
+    assert d.node.rfc.el_mdeg == pytest.approx(3.0, abs=0.05), (before, after)
