@@ -190,24 +190,54 @@ def test_cpp_switch_on_bumpless_with_limits():
     jump, natural, ctl = _run_and_change({"cpp": True}, kp=1.0, ki=0.2, rate=0.05,
                                          rate_limit_deg_s=0.8, accel_limit_deg_s2=0.4)
     assert jump <= 3 * natural + 1e-9
-    assert ctl.preprocessor.e_deg == pytest.approx(0.0, abs=1e-9)
+    # the CPP took over at the antenna: its error is the servo error of the ramp (rate / kp
+    # = 0.05 deg without feedforward), closing at the CPP's gain
+    assert abs(ctl.preprocessor.e_deg) < 0.05
+
+
+def test_cpp_switched_on_mid_step_profiles_the_step():
+    """cpp on in the middle of a 10-deg step: the profile starts at the antenna at the output
+    rate and brings it in at the CPP's limits (it started at the end of the step with zero
+    error and did nothing: the step overshot as without the CPP)."""
+    def run(switch_at):
+        ctl = PIAxisController(0.02, kp=0.6, ki=0.06, feedforward=True, cpp=switch_at == 0)
+        y, peak = 0.0, 0.0
+        for k in range(3000):
+            if k == switch_at and k:
+                ctl.set_params(cpp=True)
+            u, _ = ctl.step(10.0, 0.0, y)
+            y += 0.02 * u
+            peak = max(peak, y)
+        return peak - 10.0, y
+    over_off, _ = run(-1)
+    over_mid, y_mid = run(250)                      # 5 s in, at the rate limit
+    over_on, _ = run(0)
+    assert over_off > 0.2                            # the PI alone overshoots a large step
+    assert over_mid < 0.02 and over_on < 0.02, (over_off, over_mid, over_on)
+    assert y_mid == pytest.approx(10.0, abs=1e-3)
 
 
 def test_cpp_switch_off_bumpless():
     # during a 5 deg step the CPP error is large; switching the CPP off makes the reference
-    # jump from rp to r, which the integrator re-solve must absorb (no jump in uo)
+    # jump from rp to r. The output is at the rate limit (0.8 deg/s): it stays there, the
+    # integral left alone (re-solved to hold uo it wound up against the raw step)
     ctl = PIAxisController(0.02, kp=1.0, ki=0.2, cpp=True)
-    y, uos = 0.0, []
+    y, us, eis = 0.0, [], []
     for k in range(300):
         if k == 200:
             naive = ctl.kp * (5.0 - ctl.preprocessor.rp_deg)
+            ei0 = ctl.ei
             ctl.set_params(cpp=False)
+            assert ctl.ei == ei0
         u, s = ctl.step(5.0, 0.0, y)
-        uos.append(s.velocity_command_unlimited_deg_s)
+        us.append(u)
         y += 0.02 * u
     assert naive > 1.0
-    jump = abs(uos[200] - uos[199])
-    assert jump < 0.02 < 0.02 * naive
+    assert us[199] == us[200] == pytest.approx(0.8)
+    # not saturated: the unlimited output goes on (the integral re-solved)
+    jump, natural, _ = _run_and_change({"cpp": False}, kp=1.0, ki=0.2,
+                                       rate=0.05, cpp=True)
+    assert jump <= 3 * natural + 1e-9
 
 
 def test_rejections_keep_old_values():
@@ -282,3 +312,54 @@ def test_step_speed():
         y += 0.02 * u
     per_tick = (time.perf_counter() - t0) / 20000
     assert per_tick < 50e-6
+
+
+def test_a_rate_limit_cut_mid_slew_is_reached_at_the_acceleration_limit():
+    """rate_limit_deg_s 0.8 -> 0.1 mid-slew: the CPP's rate comes down at its acceleration
+    limit (cut in one tick, the profile fell behind the antenna, which ran past it and then
+    reversed at -0.1 deg/s for 2.5 s with the target 27 deg ahead)."""
+    ctl = PIAxisController(0.02, kp=0.6, ki=0.06, feedforward=True, cpp=True)
+    y, us, rates = 0.0, [], []
+    for k in range(1500):
+        if k == 200:
+            ctl.set_params(rate_limit_deg_s=0.1)
+        u, s = ctl.step(30.0, 0.0, y)
+        us.append(u)
+        rates.append(ctl.preprocessor.u_deg_s)
+        y += 0.02 * u
+    du = np.abs(np.diff(rates))
+    assert du.max() <= ctl.preprocessor.accel_limit_deg_s2 * 0.02 * (1 + 1e-9)
+    assert min(us[200:]) > 0.0, min(us[200:])       # never backs away from the target
+    assert rates[-1] == pytest.approx(0.1)
+
+
+@pytest.mark.parametrize("start, to", [("lqg", "pi"), ("pi", "lqg"), ("pi", "pid")])
+def test_a_type_switch_mid_slew_keeps_the_profile(start, to):
+    """controller_type switched 5 s into a 10-deg slew (CPP on): the incoming controller takes
+    the outgoing one's preprocessor state, and its integral is solved against that profile.
+    It started at the end of the step with zero CPP error and an integral solved against the
+    whole remaining step: 2 deg short 15 s later (lqg -> pi), creeping in."""
+    from antenna_pointing.core.model_prep import design_model_builtin
+    from antenna_pointing.core.switching import ControllerBank
+    from antenna_pointing.nodes.position_controller import ALL_PARAMS
+    base = dict({p.name: p.default for p in ALL_PARAMS}, pid_kp=0.6, pid_ki=0.06, pid_kd=0.0)
+
+    def error_mdeg_at(switch: bool, t_s=(15.0, 20.0)):
+        v = dict(base, controller_type=start)
+        bank = ControllerBank(0.02, v, lambda a: design_model_builtin('dsn34m', a, 0.02))
+        bank.reset(0.0, 45.0)
+        y, out = 0.0, {}
+        for i in range(int(max(t_s) / 0.02)):
+            if switch and i == 250:
+                v2 = dict(v, controller_type=to)
+                reason, staged = bank.validate(v2, {'controller_type': to})
+                assert reason is None, reason
+                bank.apply(v2, {'controller_type': to}, staged)
+            u, _, _ = bank.step(10.0, 45.0, 0.0, 0.0, y, 45.0)
+            y += u * 0.02
+            if round((i + 1) * 0.02, 6) in t_s:
+                out[round((i + 1) * 0.02, 6)] = 1e3 * (10.0 - y)
+        return out
+    ref, got = error_mdeg_at(False), error_mdeg_at(True)
+    for t in (15.0, 20.0):     # within the settling of the two controllers' own responses
+        assert abs(got[t]) < max(3.0 * abs(ref[t]), 20.0), (t, ref, got)

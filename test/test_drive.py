@@ -208,7 +208,7 @@ def test_runtime_switch_is_bumpless_at_constant_rate():
     ({"torque_bias_pct": -1.0}, "torque_bias_pct"),
     ({"drive_axes": "x"}, "drive_axes"),
     ({"friction_location": "wheel"}, "friction_location"),
-    ({"dither_frequency_hz": 600.0}, "dither_frequency_hz"),
+    ({"dither_enabled": True, "dither_frequency_hz": 600.0}, "dither_frequency_hz"),
     ({"friction_enabled": True, "model": "rigid"}, "dsn34m"),
 ])
 def test_validation_rejects_with_reasons(changes, word):

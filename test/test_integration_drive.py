@@ -82,12 +82,14 @@ def test_nonlinear_parameters_runtime_tunable_and_validated(ros_loop):
             ('velocity_loop_plant', {'torque_bias_fade_pct': -5.0}),
             ('velocity_loop_plant', {'max_motor_torque_nm': 0.0}),
             ('velocity_loop_plant', {'dither_amplitude_deg_s': -0.1}),
-            ('velocity_loop_plant', {'dither_frequency_hz': 900.0}),    # above the 500-Hz Nyquist
+            # above the 500-Hz Nyquist frequency, with the dither on (off, it is not used)
+            ('velocity_loop_plant', {'dither_enabled': True, 'dither_frequency_hz': 900.0}),
             ('position_controller', {'dither_amplitude_deg_s': -0.1}),
             ('position_controller', {'dither_frequency_hz': 30.0})):    # above the 25-Hz Nyquist
-        r = ros_loop.set_params(node, change)
-        (name, _), = change.items()
-        assert not r[0].successful and name in r[0].reason, (node, change, r[0].reason)
+        r = (ros_loop.set_params_atomically(node, change) if len(change) > 1
+             else ros_loop.set_params(node, change)[0])
+        name = list(change)[-1]
+        assert not r.successful and name in r.reason, (node, change, r.reason)
     r = ros_loop.set_params('velocity_loop_plant', {'backlash_enabled': True,
                                                     'torque_bias_pct': 15.0,
                                                     'friction_enabled': True,

@@ -257,9 +257,9 @@ def test_plant_command_timeout_shorter_than_a_tick_and_the_dither_nyquist():
     """command_timeout_s 0.01 (its min) is shorter than the 0.02-s servo period: every command
     would count as missing and the plant brake at every tick; it is now refused with the
     reason, at start and at runtime. internal_rate_hz 50 (its min) with the default 30-Hz
-    dither_frequency_hz (above its 25-Hz Nyquist frequency) is refused with that reason even
-    with the dither off, as `ros2 param set dither_frequency_hz` of such a value is: the
-    reason names the parameter to lower, and a lower one starts."""
+    dither_frequency_hz (above its 25-Hz Nyquist frequency) starts with the dither off and
+    is refused with the reason once the dither is on (at start or by `ros2 param set
+    dither_enabled true`): the reason names the parameter to lower, and a lower one starts."""
     from antenna_pointing.core.plant import PlantConfig
     from antenna_pointing.nodes import velocity_loop_plant as vp
     v = {s.name: s.default for s in vp.ALL_PARAMS}
@@ -267,9 +267,13 @@ def test_plant_command_timeout_shorter_than_a_tick_and_the_dither_nyquist():
     reason = vp.command_timeout_reason(dict(v, command_timeout_s=0.01))
     assert reason and 'brake at every tick' in reason
     assert vp.command_timeout_reason(dict(v, command_timeout_s=0.025)) is None
+    p = VelocityLoopPlant(vp.plant_config(dict(v, internal_rate_hz=50.0)))   # dither off
     with pytest.raises(ValueError, match='dither_frequency_hz must be below half the internal'):
-        VelocityLoopPlant(vp.plant_config(dict(v, internal_rate_hz=50.0)))
-    VelocityLoopPlant(vp.plant_config(dict(v, internal_rate_hz=50.0, dither_frequency_hz=20.0)))
+        VelocityLoopPlant(vp.plant_config(dict(v, internal_rate_hz=50.0, dither_enabled=True)))
+    reason = p.validate({'dither_enabled': True})
+    assert reason and 'dither_frequency_hz must be below half the internal' in reason
+    VelocityLoopPlant(vp.plant_config(dict(v, internal_rate_hz=50.0, dither_enabled=True,
+                                           dither_frequency_hz=20.0)))
     assert isinstance(vp.plant_config(v), PlantConfig)
 
 

@@ -186,10 +186,22 @@ def test_set_params_runtime_is_bumpless():
     s2 = p.step(0.3, 0.3, TICK)
     assert abs(s2.az_deg - pos) < 0.6 * TICK
     assert s2.t_s == pytest.approx(s1.t_s + 2 * TICK)
-    # model change: at rest at the current encoder position
+    # model change while moving: the new model in steady motion at the current position and
+    # rate (it was put at rest: a 0.3 deg/s stop in one tick, 15 deg/s^2)
     p.set_params(model="rigid")
-    s3 = p.step(0.0, 0.0, TICK)
-    assert s3.az_deg == pytest.approx(s2.az_deg, abs=1e-3)
+    s3 = p.step(0.3, 0.3, TICK)
+    assert s3.az_deg == pytest.approx(s2.az_deg + s2.az_rate_deg_s * TICK, abs=1e-3)
+    assert s3.az_rate_deg_s == pytest.approx(s2.az_rate_deg_s, abs=0.01)
+    # a parameter of the model not in use changes nothing
+    q = VelocityLoopPlant(PlantConfig(), 0.0, 45.0)
+    run(q, 0.5, 0.5, 3.0)
+    r0 = q.step(0.5, 0.5, TICK)
+    q.set_params(rigid_ko=30.0, rigid_inertia=2.0)
+    r1 = q.step(0.5, 0.5, TICK)
+    assert r1.az_rate_deg_s == pytest.approx(r0.az_rate_deg_s, abs=0.01)   # not 0.5 -> 0
+    # velocity_loop: switched at rest only (the other loop's input is a torque)
+    reason = q.validate({"velocity_loop": False})
+    assert reason and "stop the antenna first" in reason
 
 
 def test_duration_must_be_multiple_of_internal_step():
@@ -367,3 +379,69 @@ def test_lmt_lqg_velocity_loop_is_a_plant_parameter():
     assert p.config.model == "lmt50m"
     with pytest.raises(ValueError, match="velocity_controller must be one of"):
         p.set_params(velocity_controller="pid")
+
+
+def test_a_final_limit_switch_brakes_a_zero_command_at_the_brake_deceleration():
+    """In the switch and still moving into it, a zero (or outward) command, what the position
+    controller sends once it knows of the switch, is reached at the brake's 0.4 deg/s^2 at
+    least: at a lowered accel_limit_deg_s2 (0.05) the axis ran 6.4 deg past the switch."""
+    for after in (0.8, 0.0, -0.001):
+        p = VelocityLoopPlant(PlantConfig(accel_limit_deg_s2=0.05), az_deg=240.0, el_deg=45.0)
+        s = p.step(0.8, 0.0, TICK)
+        while not s.az_final_limit:
+            s = p.step(0.8, 0.0, TICK)
+        furthest = s.az_deg
+        while s.az_rate_deg_s > 0:
+            s = p.step(after, 0.0, TICK)
+            furthest = max(furthest, s.az_deg)
+        # v^2 / 2a at 0.4 deg/s^2 from 0.8 deg/s: 0.8 deg past the 271-deg switch
+        assert furthest - 271.0 < 0.85, (after, furthest)
+
+
+def test_an_overspeed_trip_does_not_outlive_the_single_loop():
+    """The trip guards the single loop only; set latched with the limits off it braked the
+    axis for good, unreported."""
+    q = VelocityLoopPlant(PlantConfig(model="rigid", velocity_loop=False, rate_limit_deg_s=0.1))
+    for _ in range(200):
+        q.step(0.4, 0.0, TICK)
+        if q.overspeed[0]:
+            break
+    assert q.overspeed[0]
+    q.set_params(limits_enabled=False)
+    for _ in range(50):
+        s = q.step(0.0, 0.0, TICK)
+    assert not q.overspeed[0]
+    for _ in range(100):
+        s = q.step(0.2, 0.0, TICK)
+    assert s.az_rate_deg_s > 0.1                 # the torque accelerates it: not braked
+
+
+def test_switching_to_the_nonlinear_drive_under_steady_wind_is_bumpless():
+    """The simulation an axis moves to starts in steady motion under the held wind torque
+    (the integrator that holds it, the structure's deflection): without it, a 3.7-mdeg
+    transient after the switch under 2e5 N m."""
+    wind = {"az_torque_nm": 2.0e5}
+    for on, off in (({"torque_bias_pct": 15.0}, {"torque_bias_pct": 0.0}),):
+        p = VelocityLoopPlant(PlantConfig(), az_deg=10.0, el_deg=40.0)
+        for _ in range(1500):
+            ref = p.step(0.0, 0.0, TICK, disturbance=wind)
+        for change in (on, off):                 # linear -> nonlinear -> linear
+            p.set_params(**change)
+            az = [p.step(0.0, 0.0, TICK, disturbance=wind).az_deg for _ in range(250)]
+            assert max(abs(a - ref.az_deg) for a in az) < 0.05e-3, change
+
+
+def test_the_nonlinear_az_axis_follows_the_elevation():
+    """az_elevation_dependent: the nonlinear AZ structure changes with the elevation bin, as
+    the linear one does (it was fixed at the axis' creation)."""
+    from antenna_pointing.core import drive as _drive
+    p = VelocityLoopPlant(PlantConfig(az_elevation_dependent=True, friction_enabled=True),
+                          az_deg=0.0, el_deg=10.0)
+    a10 = p._nl[0].A.copy()
+    for _ in range(int(80 / 0.5 / TICK) + 10):     # EL 10 -> 85 at 0.5 deg/s
+        s = p.step(0.0, 0.5, TICK)
+        if s.el_deg > 85.0:
+            break
+    ref = _drive.NonlinearAxis(p._nonlinear_model(0, s.el_deg), p.dt_s)
+    assert not np.allclose(p._nl[0].A, a10)
+    assert np.allclose(p._nl[0].A, ref.A)

@@ -115,3 +115,19 @@ def test_simulated_slew_record_shape():
     rec = m.simulate_slew(rate_deg_s=0.05, sample_rate_hz=1.0)
     assert rec['x_mdeg'].shape == (7201, 4)
     assert rec['az_deg'][-1] == pytest.approx(360.0)
+
+
+def test_track_effect_weight_and_encoder_quantization():
+    """apply_to_sample(weight, encoder_resolution_deg): the plant fades the track in over 5 s
+    (switched on at runtime it stepped the encoder by 3.7 mdeg in one tick) and quantizes the
+    azimuth encoder with Z in it (Z was added after the quantization)."""
+    from antenna_pointing.core.plant import PlantConfig, VelocityLoopPlant
+    m = TrackModel(TrackConfig())
+    s = VelocityLoopPlant(PlantConfig(), az_deg=49.5, el_deg=45.0).step(0.0, 0.0, 0.02)
+    full = m.apply_to_sample(s)
+    half = m.apply_to_sample(s, 0.5)
+    assert half.beam_el_deg - s.beam_el_deg == pytest.approx(
+        0.5 * (full.beam_el_deg - s.beam_el_deg))
+    assert m.apply_to_sample(s, 0.0).az_deg == s.az_deg
+    q = m.apply_to_sample(s, 1.0, encoder_resolution_deg=1e-3)
+    assert q.az_deg == pytest.approx(round(full.az_deg / 1e-3) * 1e-3, abs=1e-12)

@@ -321,6 +321,37 @@ def antiwindup_reason(dt_s: float, kaw: float, ki: float, antiwindup: bool = Tru
     return None
 
 
+def cpp_take_over(pre: "CommandPreprocessor", r_deg: float, y_deg: float,
+                  u_deg_s: float) -> None:
+    """Switch command preprocessor ``pre`` on under way: its profile starts at the antenna
+    (``rp = y``) at the present output rate ``u`` and runs to the command ``r`` at the CPP's
+    limits. Started at the command with zero error, as before, it did nothing for a step
+    under way (a 10-deg step overshot 0.36 deg with the CPP switched on mid-step, as without
+    it; 0.004 deg with it from the start)."""
+    pre.reset(r_deg, rp0_deg=y_deg, rate0_deg_s=u_deg_s)
+
+
+def bumpless_target(ctrl, uo_before: float, uo_after: float) -> float | None:
+    """The unlimited output a re-solved integral must give for the last inputs after a
+    change (``uo_before`` before it, ``uo_after`` after it with the integral as it is), or
+    None: leave the integral alone.
+
+    Not at the rate limit: ``uo_before`` (the output goes on; an acceleration-limited output
+    follows it at the limiter's pace). Saturated (a slew at the rate limit, ``|uo| > |u|``):
+    if ``uo_after`` is still beyond ``u`` on the same side the output stays held and the
+    integral is left alone; else the output sent, ``u``. Re-solving against a saturated
+    ``uo`` wound the integral up (-69 deg s after kp 0.6 -> 1.2 mid-slew; a switch mid-slew
+    left the antenna 2 deg short 15 s later, creeping in)."""
+    u, uo = ctrl._last_u, ctrl._last_uo
+    lim = ctrl.limiter.rate_limit_deg_s
+    saturated = abs(u) >= lim * (1.0 - 1e-9) and abs(uo) > abs(u) and uo * u > 0.0
+    if not saturated:
+        return uo_before
+    if (uo_before - u) * (uo_after - u) > 0.0:
+        return None
+    return u
+
+
 def held_at_final_limit(ctrl, e_deg: float, r_deg: float, y_deg: float,
                         uo_deg_s: float = 0.0) -> bool:
     """True when the plant's final limit switch (``ctrl.limiter.blocked``) holds the axis short
@@ -451,7 +482,10 @@ class CommandPreprocessor:
             u, limited = u_prev + du_max, True
         elif u - u_prev < -du_max:
             u, limited = u_prev - du_max, True
-        vmax = self.rate_limit_deg_s
+        # a rate limit lowered below the present rate is reached at the acceleration limit
+        # (cut in one tick, 0.8 -> 0.1 deg/s, the profile fell behind the antenna, which ran
+        # past it and reversed for 2.5 s with the target 27 deg ahead)
+        vmax = max(self.rate_limit_deg_s, abs(u_prev) - du_max)
         if u > vmax:                                                         # velocity limit
             u, limited = vmax, True
         elif u < -vmax:
@@ -614,11 +648,13 @@ class PIAxisController:
     def set_params(self, **changes) -> None:
         """Apply parameter changes bumplessly; raise ValueError (state untouched) if invalid.
 
-        Bumpless transfer: when the CPP is switched on it is initialised at the current raw
-        command and command rate (zero CPP error, so the reference does not move); then, if
-        ``kp``, ``ki``, ``feedforward`` or ``cpp`` changed and the new ``ki > 0``, the
-        integrator state ``ei`` is re-solved so that the unlimited output ``uo`` for the last
-        inputs is unchanged.  Limit changes keep the limiter state (the output can move at
+        Bumpless transfer: when the CPP is switched on it takes over at the antenna
+        (:func:`cpp_take_over`: its profile starts at the encoder at the output rate, so a
+        step under way is profiled); then, if ``kp``, ``ki``, ``feedforward`` or ``cpp``
+        changed and the new ``ki > 0``, the integrator state ``ei`` is re-solved so that the
+        output continues (:func:`bumpless_target`: the unlimited output, or the limited one
+        when the limiter held it: re-solved against the unlimited output of a saturated slew
+        the integral wound up to -69 deg s and the slew crept in for a minute).  Limit changes keep the limiter state (the output can move at
         most ``accel_limit*dt`` per tick).  With ``ki = 0`` there is no integrator to absorb
         a gain change; the output limiter then bounds the transient.
         """
@@ -635,10 +671,12 @@ class PIAxisController:
                                 accel_limit_deg_s2=p["accel_limit_deg_s2"])
         self.preprocessor.set_params(**self._cpp_kwargs(p))
         if self.cpp and not cpp_was_on:
-            self.preprocessor.reset(self._last_r, rate0_deg_s=self._last_r_rate)
+            cpp_take_over(self.preprocessor, self._last_r, self._last_y, self._last_u)
         if any(k in changes for k in ("kp", "ki", "feedforward", "cpp")) and self.ki > 0:
-            uo_after = self._uo_at_last_inputs()
-            self.ei += (uo_before - uo_after) / self.ki
+            after = self._uo_at_last_inputs()
+            target = bumpless_target(self, uo_before, after)
+            if target is not None:
+                self.ei += (target - after) / self.ki
 
     # -- state --------------------------------------------------------------------------
     def reset(self, y_deg: float, r_deg: float | None = None) -> None:

@@ -379,7 +379,10 @@ def validate_effects(e: DriveEffects, internal_rate_hz: float | None = None) -> 
         return f"dither_amplitude_deg_s must be >= 0 (got {e.dither_amplitude_deg_s})"
     if e.dither_frequency_hz <= 0:
         return f"dither_frequency_hz must be > 0 (got {e.dither_frequency_hz})"
-    if internal_rate_hz is not None and e.dither_frequency_hz >= 0.5 * internal_rate_hz:
+    if (internal_rate_hz is not None and e.dither_enabled
+            and e.dither_frequency_hz >= 0.5 * internal_rate_hz):
+        # checked when the dither is on (set on later: checked then): a plant at the lowest
+        # internal rate, 50 Hz, refused to start with its dither off
         return (f"dither_frequency_hz must be below half the internal rate "
                 f"({0.5 * internal_rate_hz:g} Hz) (got {e.dither_frequency_hz})")
     return None
@@ -463,14 +466,23 @@ def two_motor_axis_model(drive: models.DriveParams = models.DSN34M_DRIVE,
 
 
 def steady_motion_state(sys_c: ct.StateSpace, rest_dir: np.ndarray, enc_index: int,
-                        pos_deg: float, rate_deg_s: float) -> np.ndarray:
+                        pos_deg: float, rate_deg_s: float, inputs=None) -> np.ndarray:
     """State of a velocity loop (input 0 = rate command, unity DC rate gain) in steady motion
     at ``rate_deg_s`` with the encoder output ``enc_index`` at ``pos_deg``: solves
-    ``A x + B_0 v = rest_dir v`` and ``C_enc x = pos`` (least squares, exact when consistent).
-    Used to switch between the linear and the nonlinear simulation without a jump."""
+    ``A x + B w = rest_dir v`` and ``C_enc x = pos`` (least squares, exact when consistent),
+    ``w`` the held inputs (``inputs``, default the rate command ``v`` and nothing else: a
+    steady wind torque among them gives the integrators that hold it and the structure's
+    deflection under it). Used to switch between the linear and the nonlinear simulation
+    without a jump."""
     Ac, Bc, Cc = np.asarray(sys_c.A), np.asarray(sys_c.B), np.asarray(sys_c.C)
+    w = np.zeros(Bc.shape[1])
+    if inputs is None:
+        w[0] = rate_deg_s
+    else:
+        k = min(len(inputs), len(w))
+        w[:k] = np.asarray(inputs, dtype=float)[:k]
     M = np.vstack([Ac, Cc[enc_index]])
-    rhs = np.concatenate([(rest_dir - Bc[:, 0]) * rate_deg_s, [pos_deg]])
+    rhs = np.concatenate([rest_dir * rate_deg_s - Bc @ w, [pos_deg]])
     x, *_ = np.linalg.lstsq(M, rhs, rcond=None)
     return x
 
@@ -576,6 +588,17 @@ class NonlinearAxis:
         self.cwm_A = self.c_wm @ self.A
         self.cwm_B = self.c_wm @ self.B_other
 
+    def set_model(self, sys_c: ct.StateSpace) -> None:
+        """Another structure of the same layout (the AZ model at another elevation, Ch. 3.2.4):
+        re-discretized, the state kept, as the linear path swaps its AZ model."""
+        if np.asarray(sys_c.A).shape != np.asarray(self.sys_c.A).shape:
+            raise ValueError("set_model: the new model has another state dimension")
+        Ac, Cc = np.asarray(sys_c.A), np.asarray(sys_c.C)
+        v = null_space(Ac)[:, 0]
+        self.sys_c = sys_c
+        self.rest_dir = v / (Cc[TM_OUTPUTS.index("encoder_deg")] @ v)
+        self.set_dt(self.dt_s)
+
     def set_effects(self, effects: DriveEffects) -> None:
         """Change the effect parameters (state kept: bumpless up to the physics)."""
         reason = validate_effects(effects)
@@ -584,13 +607,18 @@ class NonlinearAxis:
         self.effects = effects
 
     # -- state
-    def steady_state(self, pos_deg: float, rate_deg_s: float = 0.0) -> np.ndarray:
-        """State of steady motion at ``rate_deg_s`` passing ``pos_deg`` (linear part, no effects)."""
+    def steady_state(self, pos_deg: float, rate_deg_s: float = 0.0,
+                     torque_nm: float = 0.0) -> np.ndarray:
+        """State of steady motion at ``rate_deg_s`` passing ``pos_deg`` under a held torque
+        ``torque_nm`` at the axis (linear part, no effects; the velocity input, command plus
+        velocity disturbance, is the rate)."""
         return steady_motion_state(self.sys_c, self.rest_dir,
-                                   TM_OUTPUTS.index("encoder_deg"), pos_deg, rate_deg_s)
+                                   TM_OUTPUTS.index("encoder_deg"), pos_deg, rate_deg_s,
+                                   inputs=[rate_deg_s, torque_nm])
 
-    def reset(self, pos_deg: float, rate_deg_s: float = 0.0, t_s: float = 0.0) -> None:
-        self.x = self.steady_state(pos_deg, rate_deg_s)
+    def reset(self, pos_deg: float, rate_deg_s: float = 0.0, t_s: float = 0.0,
+              torque_nm: float = 0.0) -> None:
+        self.x = self.steady_state(pos_deg, rate_deg_s, torque_nm)
         self.t_s = float(t_s)
 
     def outputs(self) -> np.ndarray:

@@ -52,7 +52,7 @@ import control as ct
 import numpy as np
 
 from .controller import (CPP_KO_STALL, AxisServoState, CommandPreprocessor, DEFAULT_DT_S,
-                         PIAxisController, held_at_final_limit,
+                         PIAxisController, bumpless_target, cpp_take_over, held_at_final_limit,
                          RateAccelLimiter, _check_bool, _check_gain, _check_limit, _is_real)
 from .model_prep import DesignModel, augment_integral, design_model_34m
 
@@ -498,7 +498,7 @@ class ModelBasedAxisController:
                                 accel_limit_deg_s2=p["accel_limit_deg_s2"])
         self.preprocessor.set_params(**self._cpp_kwargs(p))
         if self.cpp and not cpp_was_on:
-            self.preprocessor.reset(self._last_r, rate0_deg_s=self._last_r_rate)
+            cpp_take_over(self.preprocessor, self._last_r, self._last_y, self._last_u)
         if new_gains is not None:
             self._design_params = merged
             self._install(new_gains, uo_before)
@@ -544,7 +544,10 @@ class ModelBasedAxisController:
 
     def _resolve_integral(self, uo_before: float) -> None:
         if self._ki > 0:
-            self.ei += (uo_before - self._uo_at_last_inputs()) / self._ki
+            after = self._uo_at_last_inputs()
+            target = bumpless_target(self, uo_before, after)   # left alone while saturated
+            if target is not None:
+                self.ei += (target - after) / self._ki
 
     def _uo_at_last_inputs(self) -> float:
         """Unlimited output the controller would produce now for the last (r, r_rate, y)."""
@@ -575,14 +578,16 @@ class ModelBasedAxisController:
         self._last_uo = self._last_u = 0.0
 
     def bumpless_init(self, y_deg: float, u_deg_s: float, r_deg: float,
-                      r_rate_deg_s: float | None = None) -> None:
+                      r_rate_deg_s: float | None = None, cpp_state: tuple | None = None) -> None:
         """Take over mid-track from another controller (e.g. the PI) without a jump in ``u``.
 
         The estimate is put at the steady state of the design model for the constant
         velocity command ``u_deg_s`` at position ``y_deg`` (flexible part
-        ``x_f = (I - A_f)^-1 B_f u``), the limiter output at ``u_deg_s``, the CPP at ``r_deg``
-        with zero error and rate ``r_rate_deg_s`` (default ``u_deg_s``), and the integral is
-        solved so that the unlimited output equals ``u_deg_s`` (needs ``ki > 0``).
+        ``x_f = (I - A_f)^-1 B_f u``), the limiter output at ``u_deg_s``, the CPP at
+        ``cpp_state`` ``(r_prev, rp, rate)`` (the outgoing controller's, default a profile
+        from the antenna at ``u_deg_s``: :func:`core.switching.cpp_state_of`), and the
+        integral is solved so that the unlimited output equals ``u_deg_s`` (needs
+        ``ki > 0``).
         """
         y, u, r = float(y_deg), float(u_deg_s), float(r_deg)
         rate = u if r_rate_deg_s is None else float(r_rate_deg_s)
@@ -595,7 +600,8 @@ class ModelBasedAxisController:
         # x_hat is the prediction for this tick: xc = x_hat when y = C x_hat
         self.x_hat = xh
         self.limiter.reset(u)
-        self.preprocessor.reset(r, rate0_deg_s=rate)
+        c = cpp_state or (r, y, u)
+        self.preprocessor.reset(c[0], rp0_deg=c[1], rate0_deg_s=c[2])
         self._last_r, self._last_r_rate, self._last_y = r, rate, y
         self.ei = 0.0
         self._last_uo = self._last_u = u

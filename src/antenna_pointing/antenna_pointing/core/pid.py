@@ -49,7 +49,7 @@ position controller node for this type: :data:`NODE_PARAMS` (``pid_kp``, ``pid_k
 from __future__ import annotations
 
 from .controller import (AxisServoState, DEFAULT_DT_S, PIAxisController, _check_gain,
-                         held_at_final_limit)
+                         bumpless_target, cpp_take_over, held_at_final_limit)
 
 __all__ = ["PIDAxisController", "TABLE_10_1", "NODE_PARAMS", "PID_KEYS", "LP_PID",
            "single_loop_reason"]
@@ -206,14 +206,17 @@ class PIDAxisController(PIAxisController):
                                 accel_limit_deg_s2=p["accel_limit_deg_s2"])
         self.preprocessor.set_params(**self._cpp_kwargs(p))
         if self.cpp and not cpp_was_on:
-            self.preprocessor.reset(self._last_r, rate0_deg_s=self._last_r_rate)
+            cpp_take_over(self.preprocessor, self._last_r, self._last_y, self._last_u)
         self.limiter.drive_command = self.single_loop
         if "d_on_measurement" in changes:   # restart the difference from the new signal
             ref = self.preprocessor.rp_deg if self.cpp else self._last_r
             self._x_prev = self._dsignal(ref, self._last_y)
         if any(k in changes for k in ("kp", "ki", "kd", "feedforward", "cpp",
                                       "d_on_measurement")) and self.ki > 0:
-            self.ei += (uo_before - self._uo_at_last_inputs()) / self.ki
+            after = self._uo_at_last_inputs()
+            target = bumpless_target(self, uo_before, after)
+            if target is not None:
+                self.ei += (target - after) / self.ki
 
     # -- state --------------------------------------------------------------------------
     def reset(self, y_deg: float, r_deg: float | None = None) -> None:
@@ -228,18 +231,22 @@ class PIDAxisController(PIAxisController):
         return -y if getattr(self, "d_on_measurement", False) else ref - y
 
     def handover_from(self, y_deg: float, r_deg: float, r_rate_deg_s: float,
-                      u_deg_s: float) -> None:
-        """Take over mid-track with output ``u_deg_s`` (see :func:`core.switching.handover`)."""
+                      u_deg_s: float, cpp_state: tuple | None = None) -> None:
+        """Take over mid-track with output ``u_deg_s`` (see :func:`core.switching.handover`;
+        ``cpp_state``: ``(r_prev, rp, rate)`` of the preprocessor, default a profile from the
+        antenna at ``u_deg_s``)."""
         self.reset(y_deg, r_deg)
         self.limiter.reset(u_deg_s)
         if self.cpp:
-            self.preprocessor.reset(r_deg, rate0_deg_s=r_rate_deg_s)
+            c = cpp_state or (r_deg, y_deg, u_deg_s)
+            self.preprocessor.reset(c[0], rp0_deg=c[1], rate0_deg_s=c[2])
         self._last_r, self._last_r_rate, self._last_y = r_deg, r_rate_deg_s, y_deg
         self._last_u = self._last_uo = u_deg_s
-        self._x_prev = self._dsignal(r_deg, y_deg)
-        if self.ki > 0:
-            ff = r_rate_deg_s if self.feedforward else 0.0
-            self.ei = (u_deg_s - self.kp * (r_deg - y_deg) - ff) / self.ki
+        ref = self.preprocessor.rp_deg if self.cpp else r_deg
+        self._x_prev = self._dsignal(ref, y_deg)
+        if self.ki > 0:                 # the output sent, from the reference the PID will use
+            self.ei = 0.0
+            self.ei = (u_deg_s - self._uo_at_last_inputs()) / self.ki
 
     def step(self, r_deg: float, r_rate_deg_s: float, y_deg: float
              ) -> tuple[float, AxisServoState]:

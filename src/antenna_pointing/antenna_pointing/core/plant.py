@@ -298,7 +298,16 @@ class VelocityLoopPlant:
             cfg = replace(self._cfg, **changes)
         except TypeError as exc:  # pragma: no cover - defensive
             return str(exc)
-        return validate_config(cfg)
+        reason = validate_config(cfg)
+        if reason is None and cfg.velocity_loop != self._cfg.velocity_loop:
+            rates = [abs(float(self._true_out(i)[1])) for i in range(2)]
+            if max(rates) > self.MAX_RATE_FOR_LOOP_CHANGE_DEG_S:
+                # a drive does not switch its tachometer loop at speed: the other loop's input
+                # is another quantity (a rate, a torque), so the antenna would stop in one tick
+                return (f"velocity_loop: stop the antenna first (rates az {rates[0]:.3g}, el "
+                        f"{rates[1]:.3g} deg/s; the loop changes at rest, below "
+                        f"{self.MAX_RATE_FOR_LOOP_CHANGE_DEG_S:g} deg/s)")
+        return reason
 
     def set_params(self, **changes) -> None:
         """Apply parameter changes at runtime (raises ValueError and keeps the old config if invalid).
@@ -314,8 +323,11 @@ class VelocityLoopPlant:
         old = self._cfg
         new = replace(old, **changes)
         snap = [tuple(float(v) for v in self._true_out(i)[:2]) for i in range(2)]
-        structural = (new.model != old.model or new.rigid_inertia != old.rigid_inertia
-                      or new.rigid_ko != old.rigid_ko or new.velocity_loop != old.velocity_loop
+        # the rigid model's parameters rebuild only the rigid model (a change of one the model
+        # in use ignores stopped a moving 34-m in one tick)
+        rigid = new.model == "rigid" and old.model == "rigid" and (
+            new.rigid_inertia != old.rigid_inertia or new.rigid_ko != old.rigid_ko)
+        structural = (new.model != old.model or rigid or new.velocity_loop != old.velocity_loop
                       or new.velocity_controller != old.velocity_controller)
         rebuild = structural or new.internal_rate_hz != old.internal_rate_hz \
             or new.az_elevation_dependent != old.az_elevation_dependent
@@ -331,24 +343,56 @@ class VelocityLoopPlant:
                 self._axes, self._az_cache = saved
                 raise
             self._t0, self._k = t_s, 0
-            if structural:  # new state vector: at rest at the current encoder positions
-                self._x = [self._axes[i].rest_dir * pos[i] for i in range(2)]
-                self._u = [0.0, 0.0]
+            if structural:
+                # a new state vector: in steady motion at the current position and rate under
+                # the held disturbances, with the velocity loop on both sides (it put a moving
+                # antenna at rest in one tick); without it (a velocity_loop change is refused
+                # while the antenna moves) at rest
+                for i in range(2):
+                    ax = self._axes[i]
+                    if new.velocity_loop and old.velocity_loop:
+                        self._x[i] = self._steady_linear(i, pos[i], snap[i][1])
+                    else:
+                        self._x[i] = ax.rest_dir * pos[i]
+                        self._u[i] = 0.0
         self._cfg = new
         self._sync_drive(old, snap, structural)
         if new.seed != old.seed:
             self._rng = np.random.default_rng(new.seed)
 
     # ------------------------------------------------------------------ nonlinear drive (Ch. 11)
-    def _make_nonlinear(self, i: int, el_deg: float) -> "_drive.NonlinearAxis":
+    def _nl_az_key(self, el_deg: float):
+        """The elevation bin of the nonlinear AZ structure (None: one model for all)."""
+        if not self._cfg.az_elevation_dependent:
+            return None
+        return round(float(np.clip(el_deg, -90.0, 180.0)) / _AZ_ELEVATION_BIN_DEG)
+
+    def _nonlinear_model(self, i: int, el_deg: float) -> ct.StateSpace:
         if i == 0:
-            st = models.AZ_STRUCTURE
-            if self._cfg.az_elevation_dependent:
-                st = models.az_structure_at_elevation(el_deg)
+            key = self._nl_az_key(el_deg)
+            st = (models.AZ_STRUCTURE if key is None
+                  else models.az_structure_at_elevation(key * _AZ_ELEVATION_BIN_DEG))
         else:
             st = models.EL_STRUCTURE
-        sys_c = _drive.two_motor_axis_model(models.DSN34M_DRIVE, st)
-        return _drive.NonlinearAxis(sys_c, self.dt_s, drive_effects(self._cfg))
+        return _drive.two_motor_axis_model(models.DSN34M_DRIVE, st)
+
+    def _make_nonlinear(self, i: int, el_deg: float) -> "_drive.NonlinearAxis":
+        nl = _drive.NonlinearAxis(self._nonlinear_model(i, el_deg), self.dt_s,
+                                  drive_effects(self._cfg))
+        if i == 0:
+            nl.az_key = self._nl_az_key(el_deg)
+        return nl
+
+    def _update_nonlinear_az(self, el_deg: float) -> None:
+        """The nonlinear AZ axis follows the elevation as the linear one does (its structure
+        was fixed at the axis' creation, and az_elevation_dependent was ignored)."""
+        nl = self._nl[0]
+        if nl is None:
+            return
+        key = self._nl_az_key(el_deg)
+        if key != getattr(nl, "az_key", None):
+            nl.set_model(self._nonlinear_model(0, el_deg))
+            nl.az_key = key
 
     def _sync_drive(self, old: PlantConfig, snap, structural: bool) -> None:
         """After a parameter change: move axes between the linear and the nonlinear simulation
@@ -363,15 +407,18 @@ class VelocityLoopPlant:
             if i in want:
                 if nl is None or structural:
                     nl = self._make_nonlinear(i, el_now)
-                    nl.reset(pos, 0.0 if structural else rate, self.t_s)
+                    tq, _, dm = self._dist[i]
+                    moving = not structural or (new.velocity_loop and old.velocity_loop)
+                    nl.reset(pos, rate if moving else 0.0, self.t_s, torque_nm=tq + dm)
                     self._nl[i] = nl
                 else:
                     if new.internal_rate_hz != old.internal_rate_hz:
                         nl.set_dt(self.dt_s)
                     nl.set_effects(drive_effects(new))
+                    if i == 0 and new.az_elevation_dependent != old.az_elevation_dependent:
+                        self._update_nonlinear_az(el_now)
             elif nl is not None:
-                ax = self._axes[i]
-                self._x[i] = _drive.steady_motion_state(ax.sys_c, ax.rest_dir, 0, pos, rate)
+                self._x[i] = self._steady_linear(i, pos, rate)
                 self._nl[i] = None
 
     def drive_state(self) -> dict:
@@ -447,10 +494,19 @@ class VelocityLoopPlant:
         self._axes[0] = self._az_axis_for(el_deg)
         self._x = [self._axes[0].rest_dir * float(az_deg), self._axes[1].rest_dir * float(el_deg)]
         self._u = [0.0, 0.0]  # applied (limited) rate commands, deg/s
+        self._dist = [(0.0, 0.0, 0.0), (0.0, 0.0, 0.0)]   # disturbances of the last step
         self._nl = [None, None]
         for i in nonlinear_axes(self._cfg):
             self._nl[i] = self._make_nonlinear(i, float(el_deg))
             self._nl[i].reset((az_deg, el_deg)[i], 0.0, 0.0)
+
+    def _steady_linear(self, i: int, pos: float, rate: float) -> np.ndarray:
+        """Linear state of axis ``i`` in steady motion at ``pos``, ``rate`` under the
+        disturbances of the last step (the velocity input ``u + v_dist`` is the rate)."""
+        ax = self._axes[i]
+        tq, vd, dm = self._dist[i]
+        return _drive.steady_motion_state(ax.sys_c, ax.rest_dir, 0, pos, rate,
+                                          inputs=[rate - vd, tq, vd, dm])
 
     def _true_out(self, i: int) -> np.ndarray:
         if self._nl[i] is not None:
@@ -571,17 +627,27 @@ class VelocityLoopPlant:
             raise ValueError(f"rate commands must be finite (got {cmds})")
         braking = [False, False]
         c = self._cfg
+        single = c.limits_enabled and not c.velocity_loop
         for i in range(2):      # a final limit switch brakes a command further into it
             side = self._final_limit(i)
-            if c.limits_enabled and not c.velocity_loop:   # single loop: the overspeed trip
-                rate = abs(float(self._true_out(i)[1]))
-                if not self.overspeed[i] and rate > self.OVERSPEED_FACTOR * c.rate_limit_deg_s:
+            rate = float(self._true_out(i)[1])
+            if single:          # single loop: the overspeed trip
+                if not self.overspeed[i] and abs(rate) > self.OVERSPEED_FACTOR * c.rate_limit_deg_s:
                     self.overspeed[i] = True
                     self.overspeed_trips += 1
-                elif self.overspeed[i] and rate < c.rate_limit_deg_s:
+                elif self.overspeed[i] and abs(rate) < c.rate_limit_deg_s:
                     self.overspeed[i] = False
-            if brake or side * cmds[i] > 0.0 or self.overspeed[i]:
+            elif self.overspeed[i]:
+                # the trip guards the single loop only: with the velocity loop back (or the
+                # limits off) a latched trip braked the axis for good, unreported
+                self.overspeed[i] = False
+            if brake or side * cmds[i] > 0.0 or (single and self.overspeed[i]):
                 cmds[i] = self._brake_command(i)
+                braking[i] = True
+            elif side * rate > 0.0:
+                # in a final limit switch and still moving into it under a zero (or outward)
+                # command: that command is reached at the brake's deceleration at least (at a
+                # lowered accel_limit_deg_s2 the axis ran 3-6 deg past the switch)
                 braking[i] = True
         tq = [0.0, 0.0]
         vd = [0.0, 0.0]
@@ -596,8 +662,10 @@ class VelocityLoopPlant:
                   float(disturbance.get("el_velocity_deg_s", 0.0))]
             dm = [float(disturbance.get("az_dish_moment_nm", 0.0)),
                   float(disturbance.get("el_dish_moment_nm", 0.0))]
+        self._dist = [(tq[i], vd[i], dm[i]) for i in range(2)]   # held: for a model switch
         if self._cfg.az_elevation_dependent and self._cfg.model != "rigid":
             self._axes[0] = self._az_axis_for(self._true_out(1)[0])
+            self._update_nonlinear_az(self._true_out(1)[0])
         flags = [(False, False), (False, False)]
         if n > 0:
             flags = [self._advance_axis(i, cmds[i], n, tq[i], vd[i], dm[i], braking[i])
@@ -613,6 +681,9 @@ class VelocityLoopPlant:
             az_accel_limited=flags[0][1], el_accel_limited=flags[1][1],
             az_final_limit=self._final_limit(0, y[0][0]),
             el_final_limit=self._final_limit(1, y[1][0]))
+
+    #: the fastest rate (deg/s) at which velocity_loop may be switched (at rest)
+    MAX_RATE_FOR_LOOP_CHANGE_DEG_S = 1e-3
 
     #: the deceleration a brake reaches at least, deg/s^2 (the 34-m drives' rated 0.4): an
     #: ``accel_limit_deg_s2`` set lower (it may go down to 1e-6) slows commanded motion, not

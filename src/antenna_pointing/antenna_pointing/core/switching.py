@@ -185,25 +185,39 @@ def make_controller(kind: str, dt_s: float, model: DesignModel | None, values: d
                **type_params(kind, values, axis), **shared)
 
 
+def cpp_state_of(old, y_deg: float, u_deg_s: float) -> tuple[float, float, float]:
+    """``(r_prev, rp, rate)`` for the command preprocessor of a controller taking over from
+    ``old``: ``old``'s own preprocessor state when its CPP is on (the profile of a slew goes
+    on), else a profile from the antenna at its output rate. The incoming CPP used to start
+    at the raw command with zero error, the end of a step under way, and the integral was
+    solved against the whole remaining step: a switch mid-slew left the antenna 2 deg short
+    15 s later, creeping in."""
+    pre = getattr(old, 'preprocessor', None)
+    if getattr(old, 'cpp', False) and pre is not None:
+        return pre.r_prev_deg, pre.rp_deg, pre.u_deg_s
+    return old._last_r, y_deg, u_deg_s
+
+
 def handover(old, new) -> None:
     """Start ``new`` where ``old`` left off (see the module doc); ``old`` is not modified."""
     y, r = old._last_y, old._last_r
     r_rate, u = old._last_r_rate, old.last_output_deg_s
+    cpp = cpp_state_of(old, y, u)
     if isinstance(new, PIDAxisController):
-        new.handover_from(y, r, r_rate, u)
+        new.handover_from(y, r, r_rate, u, cpp_state=cpp)
         return
     if isinstance(new, PIAxisController):
         new.reset(y, r)
         new.limiter.reset(u)
         if new.cpp:
-            new.preprocessor.reset(r, rate0_deg_s=r_rate)
+            new.preprocessor.reset(cpp[0], rp0_deg=cpp[1], rate0_deg_s=cpp[2])
         new._last_r, new._last_r_rate, new._last_y = r, r_rate, y
         new._last_u = new._last_uo = u
-        if new.ki > 0:
-            ff = r_rate if new.feedforward else 0.0
-            new.ei = (u - new.kp * (r - y) - ff) / new.ki
+        if new.ki > 0:                  # the output sent, from the reference the PI will use
+            new.ei = 0.0
+            new.ei = (u - new._uo_at_last_inputs()) / new.ki
         return
-    new.bumpless_init(y, u, r, r_rate)
+    new.bumpless_init(y, u, r, r_rate, cpp_state=cpp)
 
 
 def gain_report(ctl, el_ctl=None) -> tuple[list[str], list[float]]:

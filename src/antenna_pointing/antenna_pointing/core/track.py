@@ -452,18 +452,25 @@ class TrackModel:
         xel_y = -y * np.sin(el)
         return {"el": x, "xel_y": xel_y, "z": z, "xel_total": z * np.cos(el) + xel_y}
 
-    def apply_to_sample(self, sample):
+    def apply_to_sample(self, sample, weight: float = 1.0, encoder_resolution_deg: float = 0.0):
         """Add the track effect to a :class:`~antenna_pointing.core.plant.PlantSample`.
 
         Azimuth encoder += Z (the encoder sees the alidade twist, Fig. 13.11); beam az += Z +
         (-Y sin EL)/cos EL; beam el += X.  The elevation encoder is unaffected.  The track is
-        evaluated at the plant's azimuth (mod 360 deg) and the beam elevation.
+        evaluated at the plant's azimuth (mod 360 deg) and the beam elevation.  ``weight``
+        (0..1) scales the effect (the plant fades the track in and out when it is switched on
+        or off: a physical antenna cannot jump); ``encoder_resolution_deg`` > 0 quantizes the
+        azimuth encoder again, Z included (the encoder reads the twisted alidade).
         """
         e = self.beam_effect_mdeg(sample.az_deg, sample.beam_el_deg)
         off = beam_offsets_deg(e, sample.beam_el_deg)
-        return replace(sample, az_deg=sample.az_deg + off["encoder_az"],
-                       beam_az_deg=sample.beam_az_deg + off["beam_az"],
-                       beam_el_deg=sample.beam_el_deg + off["beam_el"])
+        w = float(weight)
+        az = sample.az_deg + w * off["encoder_az"]
+        if encoder_resolution_deg > 0:
+            az = encoder_resolution_deg * round(az / encoder_resolution_deg)
+        return replace(sample, az_deg=az,
+                       beam_az_deg=sample.beam_az_deg + w * off["beam_az"],
+                       beam_el_deg=sample.beam_el_deg + w * off["beam_el"])
 
     def simulate_slew(self, rate_deg_s: float = 0.05, sample_rate_hz: float = 1.0,
                       az0_deg: float = 0.0, span_deg: float = 360.0,

@@ -352,9 +352,13 @@ class DavenportFilter:
     (``control.sample_system``; at 0.02 s it is eq 5.17 to the printed digits) scaled by
     ``1/sigma`` where ``sigma^2 = C P C^T + D D^T`` is its stationary output variance for unit
     white noise, ``P`` from the discrete Lyapunov equation ``P = A P A^T + B B^T``.  So the output
-    has unit standard deviation at any sample rate, and its spectrum keeps the Davenport shape
-    (eq 5.14) up to the Nyquist frequency.  (The book's filter is already scaled for 0.02 s:
-    ``sigma = 1.007`` there.)
+    has unit standard deviation at any sample rate, and its spectrum keeps the shape of eq 5.16
+    up to the Nyquist frequency.  That is the Davenport shape (eq 5.14) of the fit speed
+    :data:`DAVENPORT_FIT_SPEED_M_S` only: Davenport's spectrum moves with the mean speed (its
+    ``f S`` peak from 0.003 Hz at 2 m/s to 0.043 Hz at 30 m/s) while this one filter, as in the
+    book, serves every speed (the gust std scales with the speed, eq 5.23; at 2 m/s the filter
+    has 3.3x Davenport's density at 2 Hz, at 30 m/s 0.54x).  (The book's filter is already
+    scaled for 0.02 s: ``sigma = 1.007`` there.)
     """
 
     def __init__(self, dt_s: float = 0.02):

@@ -213,6 +213,16 @@ class ParameterBridge:
             if reason:
                 raise StartupError(f'parameters rejected: {reason}')
         node.add_on_set_parameters_callback(self._on_set)
+        # a params file or -p override naming a parameter this node does not declare (a typo,
+        # `kpp: 1.6`, `controller_typ: lqg`) is ignored by ROS without a word: said at start
+        # and on /diagnostics (`unknown_parameters`)
+        overrides = getattr(node, '_parameter_overrides', None) or {}
+        declared = set(getattr(node, '_parameters', {}) or {}) | set(self.specs)
+        self.unknown_overrides = sorted(n for n in overrides if n not in declared)
+        if self.unknown_overrides:
+            node.get_logger().warning(
+                'parameters given but not declared by this node, ignored (a typo?): '
+                + ', '.join(self.unknown_overrides))
 
     def _on_set(self, params: list[Parameter]) -> SetParametersResult:
         changes: dict[str, Any] = {}
@@ -404,6 +414,8 @@ def publish_diagnostics(node: Node, publisher, name: str, state: DiagnosticState
             kv.append(KeyValue(key=f'refused{srv}', value=str(n)))
     if params is not None:
         kv.append(KeyValue(key='rejected_parameters', value=str(params.rejected)))
+        if getattr(params, 'unknown_overrides', None):
+            kv.append(KeyValue(key='unknown_parameters', value=','.join(params.unknown_overrides)))
     if GC_PAUSES._installed:
         kv += [KeyValue(key=k, value=str(v)) for k, v in GC_PAUSES.summary().items()]
     sched = getattr(node, 'scheduling', None)

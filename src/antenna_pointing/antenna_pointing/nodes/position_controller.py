@@ -97,6 +97,11 @@ CONTROLLER_PARAMS = [
               'to lqg/hinf or a weight change waits for no process start (about 3 s of CPU and '
               '100 MB); false: started at the first design (a PI/PID-only station).',
               read_only=True),
+    ParamSpec('design_timeout_s', 60.0, 'An LQG/H-inf design (in the worker process) taking '
+              'longer than this is abandoned, its worker stopped and the change refused with '
+              'the reason; the running controller stays (a hung worker held the parameter '
+              'thread for good). A worker that died is replaced and the design tried again.',
+              min=1.0, max=3600.0),
     ParamSpec('stability_guard', True, 'Reject PI (kp, ki) and PID (pid_*) gains under which '
               'the position loop around the design model (design_model) is unstable (e.g. kp '
               '1.6 on the 34-m, Fig. 7.7); false runs them anyway. The check is as good as the '
@@ -378,10 +383,48 @@ class PositionControllerNode(Node):
 
     def _designer(self, kind: str, values: dict):
         """LQG/H-inf designs run in a worker process: a Python thread would hold this
-        process's GIL and delay the servo callbacks for the 15-500 ms of a design."""
+        process's GIL and delay the servo callbacks for the 15-500 ms of a design.
+
+        A worker that died (killed, out of memory) is replaced and the design tried once more
+        (a broken pool refused every later design until the node restarted); a design that
+        takes longer than `design_timeout_s` is abandoned, its worker stopped, and the change
+        refused (a stopped worker held the parameter thread, and every parameter request
+        behind it, for good). Either way the running controller stays."""
+        from concurrent.futures import TimeoutError as FutureTimeout
+        from concurrent.futures.process import BrokenProcessPool
         plain = {k: (list(x) if isinstance(x, (list, tuple)) else x) for k, x in values.items()}
-        return self._design_pool().submit(design_in_worker, kind, plain, self._model_source(),
-                                          self.dt_s).result()
+        timeout_s = self.params.values['design_timeout_s']
+        for attempt in (1, 2):
+            try:
+                future = self._design_pool().submit(design_in_worker, kind, plain,
+                                                    self._model_source(), self.dt_s)
+                return future.result(timeout=timeout_s)
+            except BrokenProcessPool:
+                self._drop_design_pool()
+                self.get_logger().warning(f'the design worker died (attempt {attempt}): '
+                                          'a new one')
+                if attempt == 2:
+                    raise ValueError('the design worker died twice: design refused, the '
+                                     'running controller stays') from None
+            except FutureTimeout:
+                self._drop_design_pool()
+                raise ValueError(f'the {kind} design took longer than {timeout_s:g} s: '
+                                 'abandoned (worker stopped), the running controller '
+                                 'stays') from None
+
+    def _drop_design_pool(self) -> None:
+        """Stop the design worker now, without waiting for a design in flight."""
+        pool = getattr(self, '_pool', None)
+        self._pool = None
+        if pool is None:
+            return
+        workers = list((getattr(pool, '_processes', None) or {}).values())
+        pool.shutdown(wait=False, cancel_futures=True)
+        for w in workers:
+            try:
+                w.kill()            # SIGKILL: a stopped (SIGSTOP) worker ignores SIGTERM
+            except (OSError, ValueError):     # already gone
+                pass
 
     def _model_source(self) -> tuple:
         v = self.params.values
@@ -402,14 +445,9 @@ class PositionControllerNode(Node):
         return self._pool
 
     def destroy_node(self):
-        pool = getattr(self, '_pool', None)
-        if pool is not None:
-            # a design in flight would hold the node's exit until it ends (an H-inf synthesis
-            # takes seconds under load): its worker is stopped, not waited for
-            workers = list((getattr(pool, '_processes', None) or {}).values())
-            pool.shutdown(wait=False, cancel_futures=True)
-            for w in workers:
-                w.terminate()
+        # a design in flight would hold the node's exit until it ends (an H-inf synthesis
+        # takes seconds under load): its worker is stopped, not waited for
+        self._drop_design_pool()
         if getattr(self, 'servo_node', None) is not None:
             self.servo_node.destroy_node()
         return super().destroy_node()
@@ -649,8 +687,7 @@ class PositionControllerNode(Node):
                                           ' deg: pointing commands ignored until ident_mode off')
             elif self.ident is not None:
                 self.ident = None
-                self.bank.resume(msg.az_deg, msg.el_deg)
-                self.hold_az, self.hold_el = msg.az_deg, msg.el_deg
+                self._continue_moving(msg)
                 self.mode = 'HOLD'
                 self.get_logger().info('white-noise test off: back to the pointing commands')
         fresh = self.cmd is not None and now_s - self.cmd_rx_s <= v['command_timeout_s']
@@ -660,14 +697,16 @@ class PositionControllerNode(Node):
                              self.wind_rx_s)
         if self.stow.state == STOW:
             if not was_stowed:
-                self.stow_az = msg.az_deg
+                # where the azimuth can stop (the encoder of that moment made a 0.8-deg/s
+                # slew run 0.88 deg past it and drive back)
+                self.stow_az = self._stop_point(msg)[0]
                 self.get_logger().warning(f'WIND STOW: {self.stow.reason}')
             self.mode = 'STOW'
             r_az, r_el, v_az, v_el = self.stow_az, v['stow_el_deg'], 0.0, 0.0
         elif was_stowed:
             self.get_logger().info(f'wind stow released: {self.stow.reason}')
             self.mode = 'HOLD'
-            self.hold_az, self.hold_el = msg.az_deg, msg.el_deg
+            self.hold_az, self.hold_el = self._stop_point(msg)   # released while moving
             r_az, r_el, v_az, v_el = self.hold_az, self.hold_el, 0.0, 0.0
         elif self.ident is not None:
             phase_before = self.ident.phase
@@ -677,7 +716,7 @@ class PositionControllerNode(Node):
             if phase != phase_before:
                 self.get_logger().info(f'white-noise test: {self.ident.reason}')
                 if phase == 'DONE':
-                    self.bank.resume(msg.az_deg, msg.el_deg)   # from the test's last input
+                    self._continue_moving(msg, hold=False)     # from the test's last input
             self.mode = 'IDENT' if phase == 'RUNNING' else 'IDENT_' + phase
             r_az, r_el, v_az, v_el = self.ident.reference(now_s, msg.az_deg, msg.el_deg)
         elif fresh:
@@ -923,8 +962,25 @@ class PositionControllerNode(Node):
         moment made a 0.8-deg/s slew run 0.89 deg past it and drive back (now 8 mdeg)."""
         v = self.params.values
         a = v['accel_limit_deg_s2'] * (v['cpp_accel_fraction'] if v['cpp'] else 1.0)
-        return (stopping_point_deg(msg.az_deg, msg.az_rate_deg_s, a),
-                stopping_point_deg(msg.el_deg, msg.el_rate_deg_s, a))
+        # the measured rate within the drives' rate limit: a glitched (finite) 50 deg/s put
+        # the hold point 3500 deg away, and the antenna slewed to the cable-wrap limit
+        lim = v['rate_limit_deg_s']
+        az_rate = min(max(msg.az_rate_deg_s, -lim), lim)
+        el_rate = min(max(msg.el_rate_deg_s, -lim), lim)
+        return (stopping_point_deg(msg.az_deg, az_rate, a),
+                stopping_point_deg(msg.el_deg, el_rate, a))
+
+    def _continue_moving(self, msg: EncoderState, hold: bool = True) -> None:
+        """Back from a white-noise test to the position loop: the controllers take over the
+        antenna as it moves (its measured rates, at the acceleration limit from there) and,
+        `hold`, hold where it can stop. `resume` (for an encoder outage, where zero rate was
+        commanded) restarted the output at zero: a step of 0.79 deg/s in one tick."""
+        self.bank.resume(msg.az_deg, msg.el_deg)
+        if not msg.braking:
+            self.bank.start_moving(msg.az_deg, msg.el_deg, msg.az_rate_deg_s,
+                                   msg.el_rate_deg_s)
+        if hold:
+            self.hold_az, self.hold_el = self._stop_point(msg)
 
     def _stamp_now_s(self) -> float:
         """The time an input's stamp is judged against: in lock-step the latest /encoder tick

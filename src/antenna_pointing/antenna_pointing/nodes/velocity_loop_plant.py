@@ -80,7 +80,8 @@ MAX_ACCEPTED_RATE_DEG_S = 100.0
 PARAMS = [
     ParamSpec('model', 'dsn34m', 'Velocity-loop model: dsn34m (34-m antenna, Ch. 2.2-2.4), '
               'rigid (eq 2.1-2.3) or lmt50m (LMT-like 50-m telescope, Ch. 8.5). A change '
-              're-initializes the plant at rest at its position.',
+              'starts the new model in steady motion at the present position and rate (under '
+              'the wind it is in); without the velocity loop at rest.',
               choices=('dsn34m', 'rigid', 'lmt50m')),
     ParamSpec('velocity_loop', True, 'Drive tachometer (rate) feedback on; false = single-loop '
               'control (Ch. 10): the position controller commands the drive directly, and the '
@@ -88,7 +89,8 @@ PARAMS = [
               'command (rigid tau 0.5 s; 34-m 5 s: 2.6 deg to stop from 0.5 deg/s, so widen the '
               'final limits). With limits on, the drive command (a torque) is clipped at the '
               'torque of accel_limit_deg_s2 and an overspeed trip brakes an axis above 1.25 x '
-              'rate_limit_deg_s (ERROR on /diagnostics). position_controller single_loop true.'),
+              'rate_limit_deg_s (ERROR on /diagnostics). position_controller single_loop true. '
+              'Changed at rest only (below 1 mdeg/s: the other loop takes another input).'),
     ParamSpec('velocity_controller', 'pi', 'Velocity-loop controller of the lmt50m model: pi '
               '(PI 300/300 AZ, 300/400 EL at 1 ms, Ch. 8.5.3: the PP and PL systems of '
               'Fig. 8.21) or lqg (the LQG velocity loop of Ch. 8.5.5: the LP and LL systems; '
@@ -134,8 +136,9 @@ PARAMS = [
 ]
 TRACK_PARAMS = [
     ParamSpec('track_enabled', False, 'Azimuth track unevenness (Ch. 13): alidade rotations '
-              'X, Y, Z(az) enter the azimuth encoder (Z) and the true beam (X, -Y sin EL, Z); '
-              'inclinometers published on /inclinometers.'),
+              'X, Y, Z(az) enter the azimuth encoder (Z, quantized with it) and the true beam '
+              '(X, -Y sin EL, Z); inclinometers published on /inclinometers. Set at runtime the '
+              'effect fades in (cleared: out) over 5 s: an antenna does not jump.'),
     ParamSpec('track_seed', 0, 'Seed of the generated track profile (and of the inclinometer '
               'noise).', min=0, max=2**31 - 1),
     ParamSpec('track_unevenness_pp_mm', 1.2, 'Peak-to-peak unevenness of the generated track '
@@ -152,6 +155,9 @@ TRACK_PARAMS = [
     ParamSpec('inclinometer_rate_hz', 10.0, 'Inclinometer publication rate.', min=0.1,
               max=1000.0),
 ]
+#: the track effect fades in (out) over this time when track_enabled is set (cleared), s
+TRACK_FADE_S = 5.0
+
 TRACK_KEYS = {'track_seed': 'track_seed', 'track_unevenness_pp_mm': 'track_unevenness_pp_mm',
               'axis_tilt_mdeg': 'axis_tilt_mdeg', 'axis_tilt_phase_deg': 'axis_tilt_phase_deg',
               'track_file': 'track_file', 'inclinometer_noise_mdeg': 'inclinometer_noise_mdeg'}
@@ -260,6 +266,7 @@ class VelocityLoopPlantNode(Node):
         except ValueError as exc:
             raise StartupError(str(exc)) from exc
         self.track_enabled = v['track_enabled']
+        self.track_weight = 1.0 if self.track_enabled else 0.0
         self.last_sample = None
         self.incl_timer = None
         self.dt_s = 1.0 / v['servo_rate_hz']
@@ -452,6 +459,7 @@ class VelocityLoopPlantNode(Node):
         if not self.track_enabled or self.last_sample is None:
             return
         x, y = self.track.inclinometers(self.last_sample.az_deg)
+        x, y = x * self.track_weight, y * self.track_weight     # faded in as the beam effect
         msg = Inclinometers()
         # in lock-step the sample's own stamp: the clock the timer reads comes back through
         # /clock and was at times a tick behind the sample it reads the azimuth of
@@ -492,6 +500,11 @@ class VelocityLoopPlantNode(Node):
                 self._lockstep_advance()
             return
         enc_stamp = stamp_to_s(msg.encoder_stamp)
+        if enc_stamp < 0.0:
+            # not a time of this plant (a negative-seconds stamp was taken as an unstamped
+            # manual command and kept the brake off)
+            self.guard.drop('/velocity_command', f'encoder_stamp {enc_stamp:.3f} s is negative')
+            return
         if enc_stamp > 0.0 and self.last_enc_stamp_ns is not None:
             # an answer to an encoder sample older than the brake timeout (a replayed or stuck
             # stream) is no command: it must not keep the brake off, nor its latency count
@@ -578,8 +591,13 @@ class VelocityLoopPlantNode(Node):
         """Encoder, drive state and joint states of one plant sample, stamped `stamp`."""
         self.last_sample = s             # before the track model: what a re-send publishes
         self.last_sample_stamp = stamp
-        if self.track_enabled:
-            s = self.track.apply_to_sample(s)
+        if new_tick:                     # the track fades in and out (TRACK_FADE_S)
+            step = self.dt_s / TRACK_FADE_S
+            goal = 1.0 if self.track_enabled else 0.0
+            self.track_weight = min(max(goal, self.track_weight - step), self.track_weight + step)
+        if self.track_weight > 0.0:
+            s = self.track.apply_to_sample(
+                s, self.track_weight, self.params.values['encoder_resolution_deg'])
         self.tick += int(new_tick)
         msg = EncoderState()
         msg.header.stamp = stamp
@@ -625,8 +643,12 @@ class VelocityLoopPlantNode(Node):
         if self.pub_drive is None:
             return
         ds = self.plant.drive_state()
-        if ds['az'] is None and ds['el'] is None:
+        active = ds['az'] is not None or ds['el'] is not None
+        if not active and not getattr(self, 'drive_was_active', False):
             return
+        # one message with both axes inactive when the nonlinear drive goes off, so that a
+        # reader does not keep the last currents as if they were still flowing
+        self.drive_was_active = active
         m = DriveState()
         m.header = header
         for ax in ('az', 'el'):

@@ -1,0 +1,205 @@
+"""position_controller's node logic, in process: the real PositionControllerNode (its
+parameter callbacks, its modes) fed /pointing_command, /encoder and /wind_disturbance by calling
+its callbacks one servo tick at a time, on a clock of the test's own, with an ideal rate plant
+(the position integrates the last velocity command). Asserted: where it holds after a wind stow
+or a white-noise test ends while the antenna moves, a glitched encoder rate, the design worker
+dying or hanging, parameters given that the node does not declare.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import time
+
+import pytest
+import rclpy
+from antenna_interfaces.msg import EncoderState, PointingCommand, WindDisturbance
+from builtin_interfaces.msg import Time as TimeMsg
+from rclpy.parameter import Parameter
+from rclpy.time import Time
+
+from ros_harness import next_domain_id
+
+pytestmark = pytest.mark.integration
+
+DT = 0.02
+ACCEL_STEP = 0.4 * DT               # one tick of the 0.4 deg/s^2 acceleration limit
+
+
+class Driver:
+    def __init__(self, params: dict, az0: float = 0.0, el0: float = 45.0):
+        from antenna_pointing.nodes.position_controller import PositionControllerNode
+        args = ['position_controller', '--ros-args']
+        for k, v in params.items():
+            v = ('true' if v else 'false') if isinstance(v, bool) else v
+            args += ['-p', f'{k}:={v}']
+        rclpy.init(args=args, domain_id=next_domain_id())
+        self.node = PositionControllerNode()
+        self.t_ns = 1_000_000_000_000
+        self.az, self.el = az0, el0
+        self.v_az = self.v_el = 0.0
+        self.rate_glitch = None
+        self.out = []
+        publish = self.node.pub_cmd.publish
+
+        def cmd(m):
+            self.out.append((m.az_rate_deg_s, m.el_rate_deg_s))
+            publish(m)
+        self.node.pub_cmd.publish = cmd
+        drv = self
+
+        class Clock:
+            def now(self):
+                return Time(nanoseconds=drv.t_ns)
+        self.node.get_clock = lambda: Clock()
+        self.node.servo_node.get_clock = lambda: Clock()
+
+    def _stamp(self):
+        return TimeMsg(sec=self.t_ns // 10**9, nanosec=self.t_ns % 10**9)
+
+    def command(self, az: float, el: float) -> None:
+        m = PointingCommand(mode='TRACK', az_deg=float(az), el_deg=float(el))
+        m.header.stamp = self._stamp()
+        self.node._on_command(m)
+
+    def wind(self, speed_m_s: float) -> None:
+        m = WindDisturbance(mean_speed_m_s=float(speed_m_s))
+        m.header.stamp = self._stamp()
+        self.node._on_wind(m)
+
+    def tick(self, n: int = 1, az=None, el=None, wind=None) -> None:
+        for _ in range(n):
+            if az is not None:
+                self.command(az, el)
+            if wind is not None:
+                self.wind(wind)
+            rate_az = self.v_az if self.rate_glitch is None else self.rate_glitch
+            e = EncoderState(az_deg=self.az, el_deg=self.el, az_rate_deg_s=rate_az,
+                             el_rate_deg_s=self.v_el)
+            e.header.stamp = self._stamp()
+            n0 = len(self.out)
+            self.node._on_encoder(e)
+            if len(self.out) > n0:
+                self.v_az, self.v_el = self.out[-1]
+            self.az += self.v_az * DT
+            self.el += self.v_el * DT
+            self.t_ns += int(DT * 1e9)
+
+    def set(self, **values):
+        return self.node.set_parameters([Parameter(k, value=v) for k, v in values.items()])
+
+    def max_step(self, i0: int) -> float:
+        return max(abs(self.out[i][k] - self.out[i - 1][k])
+                   for i in range(i0 + 1, len(self.out)) for k in (0, 1))
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        rclpy.try_shutdown()
+
+
+@pytest.fixture
+def driver():
+    made = []
+
+    def make(params=None, **kw):
+        d = Driver({'design_worker_at_start': False, **(params or {})}, **kw)
+        made.append(d)
+        return d
+    yield make
+    for d in made:
+        d.close()
+
+
+def test_a_wind_stow_mid_slew_holds_azimuth_where_it_can_stop(driver):
+    """The stow drives EL to the zenith and holds AZ: at the stopping point of the moment, not
+    at the encoder (a 0.8-deg/s slew ran 0.88 deg past it and drove back)."""
+    d = driver(el0=20.0)
+    d.tick(300, az=60.0, el=20.0)                 # slewing in AZ at the rate limit
+    assert d.v_az == pytest.approx(0.8, abs=0.01)
+    d.tick(1, wind=25.0)
+    assert d.node.mode == 'STOW'
+    azs = []
+    for _ in range(200):
+        d.tick(1, wind=25.0)
+        azs.append(d.az)
+    assert max(azs) - d.node.stow_az < 0.02, (max(azs), d.node.stow_az)
+    assert d.max_step(300) <= ACCEL_STEP * 1.01
+
+
+def test_ident_off_while_moving_goes_on_at_the_acceleration_limit(driver):
+    """ident_mode off while the test still brings the antenna to ident_el_deg at 0.8 deg/s:
+    the controllers take the antenna over as it moves (the output restarted at zero: 0.79
+    deg/s in one tick), and hold where it can stop."""
+    d = driver(el0=10.0)
+    d.tick(5, az=0.0, el=10.0)
+    assert d.set(ident_mode='open_loop', ident_axis='el', ident_el_deg=60.0)[0].successful
+    d.tick(300, az=0.0, el=10.0)
+    assert d.v_el > 0.7
+    i0 = len(d.out)
+    assert d.set(ident_mode='off')[0].successful
+    els = []
+    for _ in range(300):
+        d.tick(1)                                  # no pointing commands: HOLD
+        els.append(d.el)
+    assert d.node.mode == 'HOLD'
+    assert d.max_step(i0 - 1) <= ACCEL_STEP * 1.01, d.max_step(i0 - 1)
+    assert max(els) - d.node.hold_el < 0.02
+
+
+def test_a_glitched_encoder_rate_does_not_move_the_hold_point_away(driver):
+    """The hold point when the commands stop is y + v|v|/2a from the encoder's rate: a finite
+    but false 50 deg/s put it 3500 deg away and the antenna slewed to the cable-wrap limit.
+    The rate is taken within the rate limit."""
+    d = driver()
+    d.tick(100, az=5.0, el=45.0)
+    d.rate_glitch = 50.0
+    d.tick(60)                                     # the commands stop: HOLD
+    d.rate_glitch = None
+    assert d.node.mode == 'HOLD'
+    # at most the stopping distance of the rate limit, 0.8^2 / (2 * 0.4 * 0.9) deg
+    assert abs(d.node.hold_az - d.az) < 1.0, (d.node.hold_az, d.az)
+
+
+def test_a_dead_design_worker_is_replaced(driver):
+    """The worker killed (out of memory, an operator): the next design starts a new one
+    (every later LQG / H-inf design was refused until the node restarted)."""
+    d = driver({'design_worker_at_start': True})
+    d.tick(5, az=0.0, el=45.0)
+    assert d.set(controller_type='lqg')[0].successful
+    assert d.set(controller_type='pi')[0].successful
+    for pid in list(d.node._pool._processes):
+        os.kill(pid, signal.SIGKILL)
+    time.sleep(0.5)
+    r = d.set(controller_type='lqg')[0]
+    assert r.successful, r.reason
+    d.tick(1, az=0.0, el=45.0)
+    assert d.node.bank.kind == 'lqg'
+
+
+def test_a_hung_design_is_abandoned_after_the_timeout(driver):
+    """A worker that stops answering (SIGSTOP) held the parameter thread, and every parameter
+    request behind it, for good: after design_timeout_s the change is refused with the reason,
+    the running controller stays, and the next design gets a new worker."""
+    d = driver({'design_worker_at_start': True, 'design_timeout_s': 3.0})
+    d.tick(5, az=0.0, el=45.0)
+    assert d.set(controller_type='lqg')[0].successful
+    d.tick(1, az=0.0, el=45.0)                     # applied at the next tick
+    pids = list(d.node._pool._processes)
+    for pid in pids:
+        os.kill(pid, signal.SIGSTOP)
+    t0 = time.monotonic()
+    r = d.set(lqg_q_p=20.0)[0]
+    assert not r.successful and 'longer than 3 s' in r.reason, r.reason
+    assert time.monotonic() - t0 < 10.0
+    assert d.node.bank.kind == 'lqg'
+    # a new worker for the next design (its start and warm-up take longer than 3 s)
+    assert d.set(design_timeout_s=60.0)[0].successful
+    r = d.set(lqg_q_p=20.0)[0]
+    assert r.successful, r.reason
+
+
+def test_parameters_the_node_does_not_declare_are_reported(driver):
+    """`kpp: 1.6` or `controller_typ: lqg` in a params file: ROS ignores them without a word;
+    the node says so at start and on /diagnostics (`unknown_parameters`)."""
+    d = driver({'kpp': 1.6, 'controller_typ': 'lqg'})
+    assert d.node.params.unknown_overrides == ['controller_typ', 'kpp']
