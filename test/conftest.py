@@ -17,6 +17,15 @@ def ros_loop(tmp_path):
     loop.close()
 
 
+@pytest.fixture
+def closing():
+    """`closing(x)` registers an object (an in-process node driver) closed after the test."""
+    made = []
+    yield made.append
+    for x in reversed(made):
+        x.close()
+
+
 #: the slowest integration tests (20-35 s each, most of it real-time waiting), started first:
 #: xdist hands the first quarter of the tests out at once, and a long test collected late was
 #: the last minute of a run on one worker while the other idled (38 % idle CPU on average)

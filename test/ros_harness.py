@@ -325,6 +325,23 @@ class RosLoop:
                 for n, v in zip(names, res.values)}
 
 
+class InProcessNode:
+    """One node class of the suite built in this process (its parameter callbacks and input
+    callbacks called directly by a test), on a ROS domain of its own; `close()` ends it."""
+
+    def __init__(self, node_cls, name: str, params: dict):
+        args = [name, '--ros-args']
+        for k, v in params.items():
+            v = ('true' if v else 'false') if isinstance(v, bool) else v
+            args += ['-p', f'{k}:={v}']
+        rclpy.init(args=args, domain_id=next_domain_id())
+        self.node = node_cls()
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        rclpy.try_shutdown()
+
+
 def wait_until(predicate: Callable[[], bool], timeout: float, period: float = 0.02) -> bool:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:

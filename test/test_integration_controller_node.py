@@ -12,13 +12,12 @@ import signal
 import time
 
 import pytest
-import rclpy
 from antenna_interfaces.msg import EncoderState, PointingCommand, WindDisturbance
 from builtin_interfaces.msg import Time as TimeMsg
 from rclpy.parameter import Parameter
 from rclpy.time import Time
 
-from ros_harness import next_domain_id
+from ros_harness import InProcessNode
 
 pytestmark = pytest.mark.integration
 
@@ -26,15 +25,10 @@ DT = 0.02
 ACCEL_STEP = 0.4 * DT               # one tick of the 0.4 deg/s^2 acceleration limit
 
 
-class Driver:
+class Driver(InProcessNode):
     def __init__(self, params: dict, az0: float = 0.0, el0: float = 45.0):
         from antenna_pointing.nodes.position_controller import PositionControllerNode
-        args = ['position_controller', '--ros-args']
-        for k, v in params.items():
-            v = ('true' if v else 'false') if isinstance(v, bool) else v
-            args += ['-p', f'{k}:={v}']
-        rclpy.init(args=args, domain_id=next_domain_id())
-        self.node = PositionControllerNode()
+        super().__init__(PositionControllerNode, 'position_controller', params)
         self.t_ns = 1_000_000_000_000
         self.az, self.el = az0, el0
         self.v_az = self.v_el = 0.0
@@ -92,22 +86,15 @@ class Driver:
         return max(abs(self.out[i][k] - self.out[i - 1][k])
                    for i in range(i0 + 1, len(self.out)) for k in (0, 1))
 
-    def close(self) -> None:
-        self.node.destroy_node()
-        rclpy.try_shutdown()
 
 
 @pytest.fixture
-def driver():
-    made = []
-
+def driver(closing):
     def make(params=None, **kw):
         d = Driver({'design_worker_at_start': False, **(params or {})}, **kw)
-        made.append(d)
+        closing(d)
         return d
-    yield make
-    for d in made:
-        d.close()
+    return make
 
 
 def test_a_wind_stow_mid_slew_holds_azimuth_where_it_can_stop(driver):
@@ -180,10 +167,11 @@ def test_a_hung_design_is_abandoned_after_the_timeout(driver):
     """A worker that stops answering (SIGSTOP) held the parameter thread, and every parameter
     request behind it, for good: after design_timeout_s the change is refused with the reason,
     the running controller stays, and the next design gets a new worker."""
-    d = driver({'design_worker_at_start': True, 'design_timeout_s': 3.0})
+    d = driver({'design_worker_at_start': True})
     d.tick(5, az=0.0, el=45.0)
-    assert d.set(controller_type='lqg')[0].successful
+    assert d.set(controller_type='lqg')[0].successful   # the worker's warm-up: seconds
     d.tick(1, az=0.0, el=45.0)                     # applied at the next tick
+    assert d.set(design_timeout_s=3.0)[0].successful
     pids = list(d.node._pool._processes)
     for pid in pids:
         os.kill(pid, signal.SIGSTOP)

@@ -11,28 +11,22 @@ import math
 
 import numpy as np
 import pytest
-import rclpy
 from antenna_interfaces.msg import EncoderState, PointingCommand
 from rclpy.parameter import Parameter
 
-from ros_harness import next_domain_id
+from ros_harness import InProcessNode
 
 pytestmark = pytest.mark.integration
 
 EL0 = 45.0
 
 
-class Driver:
+class Driver(InProcessNode):
     """One in-process rf_sensor on its own ROS domain (nothing else on it)."""
 
     def __init__(self, params: dict):
         from antenna_pointing.nodes.rf_sensor import RfSensorNode
-        args = ['rf_sensor', '--ros-args']
-        for k, v in params.items():
-            v = ('true' if v else 'false') if isinstance(v, bool) else v
-            args += ['-p', f'{k}:={v}']
-        rclpy.init(args=args, domain_id=next_domain_id())
-        self.node = RfSensorNode()
+        super().__init__(RfSensorNode, 'rf_sensor', params)
         self.tick = 0
         self.corr = (0.0, 0.0)
         self.pubs = []              # (el, xel) of every /pointing_correction
@@ -75,22 +69,15 @@ class Driver:
         return math.hypot(self.pubs[i][0] - self.pubs[i - 1][0],
                           self.pubs[i][1] - self.pubs[i - 1][1])
 
-    def close(self) -> None:
-        self.node.destroy_node()
-        rclpy.try_shutdown()
 
 
 @pytest.fixture
-def driver():
-    made = []
-
+def driver(closing):
     def make(**params):
         d = Driver(params)
-        made.append(d)
+        closing(d)
         return d
-    yield make
-    for d in made:
-        d.close()
+    return make
 
 
 @pytest.mark.parametrize('change', [{'scan_period_s': 2.1}, {'conscan_radius_mdeg': 1.5},
