@@ -333,19 +333,23 @@ def test_a_rate_limit_cut_mid_slew_is_reached_at_the_acceleration_limit():
     assert rates[-1] == pytest.approx(0.1)
 
 
+@pytest.mark.parametrize("cpp", [True, False])
 @pytest.mark.parametrize("start, to", [("lqg", "pi"), ("pi", "lqg"), ("pi", "pid")])
-def test_a_type_switch_mid_slew_keeps_the_profile(start, to):
-    """controller_type switched 5 s into a 10-deg slew (CPP on): the incoming controller takes
-    the outgoing one's preprocessor state, and its integral is solved against that profile.
-    It started at the end of the step with zero CPP error and an integral solved against the
-    whole remaining step: 2 deg short 15 s later (lqg -> pi), creeping in."""
+def test_a_type_switch_mid_slew_keeps_the_profile(start, to, cpp):
+    """controller_type switched 5 s into a 10-deg slew: with the CPP the incoming controller
+    takes the outgoing one's preprocessor state and its integral is solved against that
+    profile; without it, at the rate limit, the integral is left at zero (the output stays
+    held). Before, the CPP started at the end of the step with zero error and the integral
+    was solved against the whole remaining step (or, without a CPP, against the held output):
+    2 deg short 15 s later (lqg -> pi), creeping in."""
     from antenna_pointing.core.model_prep import design_model_builtin
     from antenna_pointing.core.switching import ControllerBank
     from antenna_pointing.nodes.position_controller import ALL_PARAMS
-    base = dict({p.name: p.default for p in ALL_PARAMS}, pid_kp=0.6, pid_ki=0.06, pid_kd=0.0)
+    base = dict({p.name: p.default for p in ALL_PARAMS}, pid_kp=0.6, pid_ki=0.06, pid_kd=0.0,
+                cpp=cpp)
 
-    def error_mdeg_at(switch: bool, t_s=(15.0, 20.0)):
-        v = dict(base, controller_type=start)
+    def error_mdeg_at(switch: bool, t_s=(15.0, 20.0), first=start):
+        v = dict(base, controller_type=first)
         bank = ControllerBank(0.02, v, lambda a: design_model_builtin('dsn34m', a, 0.02))
         bank.reset(0.0, 45.0)
         y, out = 0.0, {}
@@ -360,6 +364,7 @@ def test_a_type_switch_mid_slew_keeps_the_profile(start, to):
             if round((i + 1) * 0.02, 6) in t_s:
                 out[round((i + 1) * 0.02, 6)] = 1e3 * (10.0 - y)
         return out
-    ref, got = error_mdeg_at(False), error_mdeg_at(True)
+    ref, ref_to, got = error_mdeg_at(False), error_mdeg_at(False, first=to), error_mdeg_at(True)
     for t in (15.0, 20.0):     # within the settling of the two controllers' own responses
-        assert abs(got[t]) < max(3.0 * abs(ref[t]), 20.0), (t, ref, got)
+        own = max(abs(ref[t]), abs(ref_to[t]))
+        assert abs(got[t]) < max(3.0 * own, 20.0), (t, ref, ref_to, got)

@@ -224,3 +224,41 @@ def test_malformed_recordings_and_test_arguments_are_refused_with_the_reason(tmp
                     (dict(el_deg=200.0), "el_deg must be in")):
         with pytest.raises(ValueError, match=why):
             ident.white_noise_test("el", **{"duration_s": 10.0, **kw})
+
+
+def _db_from_truth(rec, model):
+    est = ident.spectral_estimate(rec)
+    band = (est.f_hz >= 0.06) & (est.f_hz <= 6.0)
+    true = ident.discrete_frf(ident.true_axis_model("el"), est.f_hz, 1.0 / rec.rate_hz)
+    got = ident.discrete_frf(model, est.f_hz, 1.0 / rec.rate_hz)
+    return float(np.max(np.abs(20 * np.log10(np.abs(got[band] / true[band])))))
+
+
+@pytest.mark.parametrize("rate_hz", [30.0, 50.0])
+def test_okid_in_wind_follows_the_truth_at_any_sample_rate(rate_hz):
+    """The OKID observer and ERA horizons are 5 s, not 60 / 100 samples: in 12-km/h wind the
+    order-40 model was 3.9 dB (30 Hz) and 7.3 dB (50 Hz) from the true 34-m EL model, farther
+    than the spectral data it was fitted to (1.7-1.9 dB)."""
+    rec = ident.white_noise_test("el", 300.0, rate_hz=rate_hz, wind_kmh=12.0, seed=0,
+                                 wind_seed=1)
+    im = ident.identify_state_space(rec, order=40)
+    assert _db_from_truth(rec, im.position_d) < 1.0
+
+
+def test_fft_markov_keeps_the_rigid_body_gain(clean_rec):
+    """A real mode slower than the Hankel span (the Welch window's bias) took over the rigid-
+    body gain of the FFT path (-0.36 for 1.0) and the design model was unusable."""
+    from antenna_pointing.core.reduction import split_rigid
+    res = ident.identify(clean_rec, markov="fft", axis="el")
+    rigid, _ = split_rigid(res.reduced, 1e-6)
+    assert float((rigid.C @ rigid.B)[0, 0]) == pytest.approx(1.0, abs=0.02)
+
+
+def test_identify_reports_the_reduction_error(clean_rec):
+    """The truncated model against the full one where the data are coherent, and a warning
+    above 1 dB (a real mode dropped for noise modes went unsaid)."""
+    res = ident.identify(clean_rec, order=40, reduce=14)
+    assert res.metrics["reduction_error_db_max"] < 0.1 and res.metrics["warnings"] == []
+    small = ident.identify(clean_rec, order=40, reduce=4)
+    assert small.metrics["reduction_error_db_max"] > 1.0
+    assert "try a larger --reduce" in small.metrics["warnings"][0]

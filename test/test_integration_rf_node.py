@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 import pytest
-from antenna_interfaces.msg import EncoderState, PointingCommand
+from antenna_interfaces.msg import EncoderState, PointingCommand, PointingCorrection
 from rclpy.parameter import Parameter
 
 from ros_harness import InProcessNode
@@ -48,16 +48,25 @@ class Driver(InProcessNode):
         msg.header.stamp = self.node.get_clock().now().to_msg()
         return msg
 
-    def step(self, n: int = 1, follow: bool = True, tick: int | None = None) -> None:
+    def step(self, n: int = 1, follow: bool = True, tick: int | None = None,
+             other=(0.0, 0.0)) -> None:
+        """`other`: (el, xel) mdeg of another correction source (tlc_lookup) that the
+        controller adds to the command and that cancels a beam error of the structure (the
+        track): the encoder moves by it, the beam does not."""
+        cos_el = math.cos(math.radians(EL0))
         for _ in range(n):
             self.node._on_command(self._stamp(PointingCommand(mode='TRACK', az_deg=0.0,
                                                               el_deg=EL0)))
+            if other != (0.0, 0.0):
+                self.node._on_correction(self._stamp(PointingCorrection(
+                    source='tlc_lookup', el_offset_mdeg=other[0], xel_offset_mdeg=other[1])))
             el, az = EL0, 0.0
             if follow:
-                el = EL0 + 1e-3 * self.corr[0]
-                az = 1e-3 * self.corr[1] / math.cos(math.radians(EL0))
+                el = EL0 + 1e-3 * (self.corr[0] + other[0])
+                az = 1e-3 * (self.corr[1] + other[1]) / cos_el
             e = EncoderState(tick=self.tick if tick is None else tick, az_deg=az, el_deg=el,
-                             beam_az_deg=az, beam_el_deg=el)
+                             beam_az_deg=az - 1e-3 * other[1] / cos_el,
+                             beam_el_deg=el - 1e-3 * other[0])
             self.node._on_encoder(self._stamp(e))
             self.tick += 1
 
@@ -151,3 +160,15 @@ def test_a_plant_restart_does_not_undo_the_target_step(driver):
     after = d.node.last_true_error
     assert d.node.t_ticks == 649
     assert d.node.rfc.el_mdeg == pytest.approx(3.0, abs=0.05), (before, after)
+
+
+def test_the_scan_is_measured_from_the_command_with_the_other_corrections(driver):
+    """The controller adds tlc_lookup's corrections to the command: the encoder moves by them
+    while the beam (whose track error they cancel) does not. Measured from the bare command,
+    the scan offsets carried the TLC's (3, 4) mdeg into the estimate, and the loop put the
+    beam that far off the target (the demo's scan centre stayed 1.5 / 3.8 mdeg off)."""
+    d = driver(mode='conscan', scan_period_s=2.0, target_offset_el_mdeg=2.0,
+               target_offset_xel_mdeg=-1.5)
+    d.step(100 * 12, other=(3.0, 4.0))
+    c = (d.node.rfc.el_mdeg, d.node.rfc.xel_mdeg)
+    assert c == pytest.approx((2.0, -1.5), abs=0.05), c

@@ -20,7 +20,7 @@ from antenna_interfaces.srv import LoadFile
 from antenna_pointing.core.tlc import TlcTable, write_recording
 from antenna_pointing.core.track import TrackModel
 from antenna_pointing.nodes.velocity_loop_plant import track_config
-from ros_harness import wait_until
+from ros_harness import stable_count, wait_until
 
 pytestmark = pytest.mark.integration
 
@@ -161,15 +161,20 @@ def test_plant_publishes_inclinometers_and_records(ros_loop, tmp_path):
     assert len(m.x_mdeg) == 4 and all(math.isfinite(v) for v in m.x_mdeg)
     data = read_recording(str(rec))
     assert data['x_mdeg'].shape[1] == 4 and len(data['az_deg']) >= 10
-    # disabling the track stops the inclinometers; a bad track file is refused
+    # disabling the track fades it out over TRACK_FADE_S, then the inclinometers stop; a bad
+    # track file is refused
+    from antenna_pointing.nodes.velocity_loop_plant import TRACK_FADE_S
     r = ros_loop.set_params('velocity_loop_plant', {'track_file': str(tmp_path / 'nope.csv')})
     assert not r[0].successful and 'cannot read' in r[0].reason
+    full = max(abs(v) for v in incl.last().x_mdeg)
     r = ros_loop.set_params('velocity_loop_plant', {'track_enabled': False})
     assert r[0].successful
-    time.sleep(0.5)
-    n = len(incl)
+    time.sleep(0.5 * TRACK_FADE_S)
+    assert max(abs(v) for v in incl.last().x_mdeg) < 0.8 * full      # fading
+    # the fade counts plant ticks: under load it may take longer than TRACK_FADE_S of wall time
+    n = stable_count(lambda: len(incl), timeout=3 * TRACK_FADE_S, hold_s=1.0)
     time.sleep(1.0)
-    assert len(incl) == n
+    assert len(incl) == n and max(abs(v) for v in incl.last().x_mdeg) < 0.05 * full
 
 
 class EncoderFeed:

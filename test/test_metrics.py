@@ -139,3 +139,60 @@ def test_transfer_peak_and_disturbance_step():
     assert d["settling_time_s"] == pytest.approx(ts, abs=2e-3)
     assert disturbance_step(t, np.zeros_like(t))["settling_time_s"] == 0.0
     assert disturbance_step(t, np.ones_like(t))["settling_time_s"] == math.inf
+
+
+def test_stability_margins_first_crossovers_and_closed_loop_stability():
+    """Several crossovers (the discrete 34-m P loop at kp 5: |L| = 1 three times around its
+    structural modes): the margins are those of the first crossovers (Ch. 6.1), every one is
+    listed, and the closed-loop poles decide stability (python-control's choice read a
+    continuous version of this unstable loop as GM 1.85, +5.3 dB)."""
+    from antenna_pointing.core import models
+    from antenna_pointing.core.metrics import pi_open_loop, stability_margins
+    g = models.dsn34m_velocity_loop("az")
+    p = control.ss(g.A, g.B[:, :1], g.C[:1, :], 0)
+    m = stability_margins(pi_open_loop(p, 5.0, 0.0, 0.02))
+    assert m["gain_margin"] < 1.0 and not m["closed_loop_stable"]
+    assert len(m["gain_crossovers_hz"]) >= 2
+    assert m["phase_margin_deg"] == m["phase_margins_deg"][0] > 0.0    # the first looks fine
+    assert m["worst_phase_margin_deg"] < 0.0                            # a later one does not
+    assert m["phase_crossover_hz"] == min(m["phase_crossovers_hz"])
+    ok = stability_margins(pi_open_loop(p, 0.6, 0.0, 0.02))
+    assert ok["closed_loop_stable"] and ok["gain_margin"] > 1.0
+
+
+def test_stability_margins_of_a_low_crossover_discrete_loop():
+    """A rigid P loop at 50 Hz with its crossover near 0.03 Hz: the phase margin is read
+    there (python-control's fallback grid started at 0.16 Hz and returned inf)."""
+    from antenna_pointing.core import models
+    from antenna_pointing.core.metrics import pi_open_loop, stability_margins
+    g = models.rigid_velocity_loop()
+    p = control.ss(g.A, g.B[:, :1], g.C[:1, :], 0)
+    m = stability_margins(pi_open_loop(p, 0.2, 0.0, 0.02))
+    assert math.isfinite(m["phase_margin_deg"]) and 80.0 < m["phase_margin_deg"] < 95.0
+    assert m["gain_crossover_hz"] == pytest.approx(0.2 / (2 * math.pi), rel=0.05)
+
+
+def test_time_domain_criteria_refuse_non_finite_data_and_unverified_settling():
+    """NaN counted as inside the band (a response that diverged to NaN got the clean settling
+    time); an oscillation whose last sample is inside the band read as settled at 9.99 s."""
+    from antenna_pointing.core.metrics import overshoot_pct, settling_time_s
+    t = np.arange(0.0, 10.0, 0.01)
+    y = 1.0 - np.exp(-t)
+    y_nan = y.copy()
+    y_nan[600:] = np.nan
+    with pytest.raises(ValueError, match="non-finite"):
+        settling_time_s(t, y_nan, 1.0, initial=0.0)
+    with pytest.raises(ValueError, match="non-finite"):
+        overshoot_pct(y_nan, 1.0, initial=0.0)
+    wobble = 1.0 + 0.5 * np.sin(2 * np.pi * t)
+    wobble[-1] = 1.0
+    assert settling_time_s(t, wobble, 1.0, initial=0.0) == math.inf
+    assert settling_time_s(t, y, 1.0, initial=0.0) == pytest.approx(-math.log(0.03), abs=0.02)
+
+
+def test_bandwidth_of_an_unstable_system_is_nan():
+    from antenna_pointing.core.metrics import bandwidth_hz
+    assert math.isnan(bandwidth_hz(control.tf([1.0], [1.0, -1.0])))
+    assert math.isnan(bandwidth_hz(control.tf([1.0], [1.0, -1.12], 0.02)))
+    assert bandwidth_hz(control.tf([1.0], [1.0, 1.0])) == pytest.approx(1 / (2 * math.pi),
+                                                                       rel=1e-3)

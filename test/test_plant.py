@@ -396,6 +396,16 @@ def test_a_final_limit_switch_brakes_a_zero_command_at_the_brake_deceleration():
             furthest = max(furthest, s.az_deg)
         # v^2 / 2a at 0.4 deg/s^2 from 0.8 deg/s: 0.8 deg past the 271-deg switch
         assert furthest - 271.0 < 0.85, (after, furthest)
+    # without the velocity loop a zero command is zero torque: the brake (it coasted on)
+    p = VelocityLoopPlant(PlantConfig(model="rigid", velocity_loop=False), az_deg=270.5,
+                          el_deg=45.0)
+    s = p.step(0.0, 0.0, TICK)
+    for _ in range(50):                          # a torque pulse: 0.4 deg/s towards the switch
+        s = p.step(0.4, 0.0, TICK)
+    assert s.az_rate_deg_s > 0.3 and not s.az_final_limit
+    for _ in range(int(30 / TICK)):
+        s = p.step(0.0, 0.0, TICK)
+    assert abs(s.az_rate_deg_s) < 1e-3 and s.az_deg < 272.0, (s.az_deg, s.az_rate_deg_s)
 
 
 def test_an_overspeed_trip_does_not_outlive_the_single_loop():

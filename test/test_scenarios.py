@@ -119,6 +119,7 @@ def test_fig7_7_high_gain_unstable():
     # the kp 0.6 loop is critical_kp / 0.6, the kp 1.6 loop has none (gain margin < 1)
     assert m["gain_margin_kp0_6"] == pytest.approx(m["critical_kp"] / 0.6, rel=0.01)
     assert m["gain_margin_kp1_6"] < 1.0 and m["phase_margin_deg_kp0_6"] > 45.0
+    assert m["margins_closed_loop_stable_kp0_6"] and not m["margins_closed_loop_stable_kp1_6"]
 
 
 # --------------------------------------------------------------------------------------------

@@ -240,6 +240,8 @@ def _identify(a) -> int:
     m = res.metrics
     print(f"  coherence mean 0.06-6 Hz: {m['coherence_mean']:.3f}")
     print(f"  max |identified - data| where coherence > 0.8: {m['tf_error_db_max']:.2f} dB")
+    for w in m.get('warnings', []):
+        print(f"  WARNING: {w}", file=sys.stderr)
     print(f"  states: identified {m['n_states_identified']}, reduced {m['n_states_reduced']}, "
           f"design model {res.design_model.nstates} (dt {res.design_model.dt_s} s)")
     modes = ", ".join(f"{fz:.3f} Hz/{z:.3f}" for fz, z in ident.flexible_modes(res.reduced))

@@ -149,6 +149,9 @@ class RateAccelLimiter:
         self.reaction_s = 0.1
         self._pos_active = False        # finite limits and braking on (set_position_limits)
         self.position_limited = False   # the soft-limit envelope clamped the last output
+        #: the last output was held at a bound (rate limit, envelope, switch, torque clip),
+        #: not merely slewed by the acceleration limit
+        self.clipped = False
         #: the drive's final limit switch in this direction (+1 upper, -1 lower, 0 none, from
         #: the plant's encoder message): no rate into it, a clamp anti-windup sees like the
         #: soft limits' (the integrators do not wind up while the plant brakes the axis)
@@ -178,6 +181,7 @@ class RateAccelLimiter:
     def reset(self, u_deg_s: float = 0.0) -> None:
         """Set the previous output (e.g. 0 at rest)."""
         self.u_deg_s = float(u_deg_s)
+        self.clipped = False
 
     @staticmethod
     def check_position_limits(lo: Any, hi: Any, approach_fraction: Any = 0.5,
@@ -257,6 +261,7 @@ class RateAccelLimiter:
             pmin, pmax = self._with_switches(-self.accel_limit_deg_s2, self.accel_limit_deg_s2)
             v = min(max(uo_deg_s, pmin), pmax)
             self.u_deg_s = v
+            self.clipped = v != uo_deg_s
             return v, v != uo_deg_s, False
         emin, emax = self.position_bounds(y_deg, switches=False)    # the envelope alone
         pmin, pmax = self._with_switches(emin, emax)
@@ -292,6 +297,7 @@ class RateAccelLimiter:
         elif v < pmin:
             v, rate_limited, accel_limited = pmin, True, False
         self.u_deg_s = v
+        self.clipped = rate_limited and not accel_limited
         return v, rate_limited, accel_limited
 
 
@@ -336,20 +342,48 @@ def bumpless_target(ctrl, uo_before: float, uo_after: float) -> float | None:
     change (``uo_before`` before it, ``uo_after`` after it with the integral as it is), or
     None: leave the integral alone.
 
-    Not at the rate limit: ``uo_before`` (the output goes on; an acceleration-limited output
-    follows it at the limiter's pace). Saturated (a slew at the rate limit, ``|uo| > |u|``):
-    if ``uo_after`` is still beyond ``u`` on the same side the output stays held and the
+    Not held at a bound: ``uo_before`` (the output goes on; an acceleration-limited output
+    follows it at the limiter's pace). Held (a slew at the rate limit, the single loop's torque
+    clip, the soft-limit envelope: :func:`held_output`): if ``uo_after`` is still beyond ``u`` on the same side the output stays held and the
     integral is left alone; else the output sent, ``u``. Re-solving against a saturated
     ``uo`` wound the integral up (-69 deg s after kp 0.6 -> 1.2 mid-slew; a switch mid-slew
     left the antenna 2 deg short 15 s later, creeping in)."""
-    u, uo = ctrl._last_u, ctrl._last_uo
-    lim = ctrl.limiter.rate_limit_deg_s
-    saturated = abs(u) >= lim * (1.0 - 1e-9) and abs(uo) > abs(u) and uo * u > 0.0
-    if not saturated:
+    uo = held_output(ctrl)
+    if uo is None:
         return uo_before
+    u = ctrl._last_u
     if (uo_before - u) * (uo_after - u) > 0.0:
         return None
     return u
+
+
+def held_output(ctrl) -> float | None:
+    """The unlimited output of controller ``ctrl``'s last tick when its limiter held the
+    output at a bound below it (rate limit, soft-limit envelope, switch, single-loop torque
+    clip: :attr:`RateAccelLimiter.clipped`), else None."""
+    limiter = getattr(ctrl, 'limiter', None)
+    if limiter is None or not getattr(limiter, 'clipped', False):
+        return None
+    u, uo = ctrl._last_u, ctrl._last_uo
+    return uo if abs(uo) > abs(u) and uo * u >= 0.0 and uo != u else None
+
+
+def solve_handover_integral(ctrl, u_deg_s: float, ki: float,
+                            uo_held: float | None = None) -> None:
+    """The integral of a controller taking over with output ``u_deg_s``: solved so that its
+    unlimited output for the last inputs is ``u`` (the output goes on), unless the outgoing
+    controller was held at a bound (``uo_held``, :func:`held_output`) and the incoming one
+    is beyond it on the same side with a zero integral: then zero, and the output stays held.
+    Solved against the output of a saturated slew without a CPP, the integral wound up to
+    -55 deg s (lqg -> pi mid-slew: 2 deg short 15 s later)."""
+    ctrl.ei = 0.0
+    after = ctrl._uo_at_last_inputs()
+    if uo_held is not None and (uo_held - u_deg_s) * (after - u_deg_s) > 0.0:
+        ctrl._last_uo = after
+        ctrl.limiter.clipped = True
+        return
+    if ki > 0:
+        ctrl.ei = (u_deg_s - after) / ki
 
 
 def held_at_final_limit(ctrl, e_deg: float, r_deg: float, y_deg: float,

@@ -512,6 +512,13 @@ class IdentifiedModel:
     method: str
 
 
+#: identify(): a reduced model further than this (dB) from the full one is warned about
+MAX_REDUCTION_ERROR_DB = 1.0
+
+#: the OKID observer order and the ERA Hankel rows, s (module doc)
+MARKOV_HORIZON_S = 5.0
+
+
 def identify_state_space(rec: Recording, order: int = 40, markov: str = "okid",
                          p: int | None = None, n_markov: int | None = None) -> IdentifiedModel:
     """Eq 3.13 of order ``order`` from a recording (OKID/FFT Markov parameters + ERA, module
@@ -522,10 +529,14 @@ def identify_state_space(rec: Recording, order: int = 40, markov: str = "okid",
         raise ValueError(f"order must be an integer in 1..200 (got {order!r})")
     dt = 1.0 / rec.rate_hz
     u, v = _velocity(rec)
-    rows = max(2 * order, 100)
+    # the horizons in time, not samples: the 34-m's 2.9-Hz mode (damping 0.015) rings for
+    # ~3.6 s; 60 samples (2 s at 30 Hz, 0.6 s at 100 Hz) biased the OKID observer under wind
+    # (3.9 dB off at 30 Hz, 10 dB at 100 Hz; 0.2-0.8 dB with 5 s)
+    span = int(round(MARKOV_HORIZON_S * rec.rate_hz))
+    rows = max(2 * order, span)
     n_markov = n_markov or 2 * rows + 2
     if markov == "okid":
-        p = p or max(order + 20, 60)
+        p = p or max(order + 20, span)
         h = okid_markov(u, v, n_markov, p)
     elif markov == "fft":
         est = spectral_estimate(rec)
@@ -535,7 +546,10 @@ def identify_state_space(rec: Recording, order: int = 40, markov: str = "okid",
     else:
         raise ValueError(f"markov must be 'okid' or 'fft' (got {markov!r})")
     A, B, C, D, sv = era(h, order, dt, rows)
-    A, B, C, removed = _clean_modes(A, B, C)
+    # a real mode slower than the Hankel span is not resolved by it: the FFT Markov
+    # parameters' window bias made one at z = 0.9999 that took over the rigid-body gain
+    # (-0.36 for 1.0); such modes are dropped with the unstable ones
+    A, B, C, removed = _clean_modes(A, B, C, r_max=min(0.99999, math.exp(-1.0 / rows)))
     n = A.shape[0]
     vel = ct.ss(A, B, C, D, dt)
     # position: y[k+1] = y[k] + dt v[k] = y[k] + dt (C x + D u)
@@ -652,7 +666,9 @@ def identify(rec: Recording, order: int = 40, reduce: int = 14, markov: str = "o
     ``metrics``: ``tf_error_db_max`` (reduced model vs data over ``band_hz`` where the
     coherence exceeds ``min_coherence``, Fig. 3.8), ``tf_error_db_max_full`` (the order-
     ``order`` model), ``coherence_mean`` (over ``band_hz``), ``fundamental_hz`` and the
-    eq 3.14 check, ``n_states`` of the models.
+    eq 3.14 check, ``n_states`` of the models, ``reduction_error_db_max`` (the reduced model
+    against the full one where the data are coherent) and ``warnings`` (a reduction error
+    above :data:`MAX_REDUCTION_ERROR_DB`).
 
     ValueError when less than ``min_coherent_fraction`` of ``band_hz`` has a coherence
     (eq 3.5) above ``min_coherence``: the output there is not the response to the input (the
@@ -694,7 +710,14 @@ def identify(rec: Recording, order: int = 40, reduce: int = 14, markov: str = "o
         "n_modes_removed": int(ident.n_removed),
         "fundamental_hz": f0,
         "eq3_14": fundamental_frequency_check(f0, diameter_m),
+        # the truncation against the model it truncates (not the data): a real mode the
+        # balanced truncation dropped for noise modes shows here (3.5 dB, 50-Hz test in wind)
+        "reduction_error_db_max": _db_err(G_red, G_full, mask),
     }
+    metrics["warnings"] = [] if metrics["reduction_error_db_max"] <= MAX_REDUCTION_ERROR_DB else [
+        f"the {red.nstates}-state model is {metrics['reduction_error_db_max']:.2f} dB from the "
+        f"order-{order} model it was reduced from (more than {MAX_REDUCTION_ERROR_DB:g} dB where "
+        f"the data are coherent): a mode may have been dropped; try a larger --reduce"]
     if out_path is not None:
         metrics["design_model_path"] = str(save_design_model(dm, out_path))
     return IdentResult(est, ident, red, dm, metrics)

@@ -53,6 +53,7 @@ import numpy as np
 
 from .controller import (CPP_KO_STALL, AxisServoState, CommandPreprocessor, DEFAULT_DT_S,
                          PIAxisController, bumpless_target, cpp_take_over, held_at_final_limit,
+                         solve_handover_integral,
                          RateAccelLimiter, _check_bool, _check_gain, _check_limit, _is_real)
 from .model_prep import DesignModel, augment_integral, design_model_34m
 
@@ -578,7 +579,8 @@ class ModelBasedAxisController:
         self._last_uo = self._last_u = 0.0
 
     def bumpless_init(self, y_deg: float, u_deg_s: float, r_deg: float,
-                      r_rate_deg_s: float | None = None, cpp_state: tuple | None = None) -> None:
+                      r_rate_deg_s: float | None = None, cpp_state: tuple | None = None,
+                      uo_held: float | None = None) -> None:
         """Take over mid-track from another controller (e.g. the PI) without a jump in ``u``.
 
         The estimate is put at the steady state of the design model for the constant
@@ -603,9 +605,9 @@ class ModelBasedAxisController:
         c = cpp_state or (r, y, u)
         self.preprocessor.reset(c[0], rp0_deg=c[1], rate0_deg_s=c[2])
         self._last_r, self._last_r_rate, self._last_y = r, rate, y
-        self.ei = 0.0
         self._last_uo = self._last_u = u
-        self._resolve_integral(u)
+        # the output sent (held at a bound by the outgoing controller: left held)
+        solve_handover_integral(self, u, self._ki, uo_held)
 
     @property
     def held_command_deg(self) -> float:

@@ -9,8 +9,9 @@
 * rms / peak of servo errors;
 * disturbance-step peak and settling (:func:`disturbance_step`), the peak of a (disturbance)
   transfer function (:func:`transfer_peak`);
-* gain and phase margins of a loop transfer function (:func:`stability_margins`, python-control's
-  ``stability_margins``), e.g. of the PI loop :func:`pi_open_loop`.
+* gain and phase margins of a loop transfer function at its first crossovers, every crossing
+  and the closed-loop stability (:func:`stability_margins`), e.g. of the PI loop
+  :func:`pi_open_loop`.
 
 Also closed-loop builders of the PI (+feedforward) controller around a velocity-loop plant:
 eq 7.12-7.14 (continuous) and its discrete-time analogue that matches
@@ -55,6 +56,11 @@ def _arrays(*xs):
         raise ValueError("empty signal")
     if any(len(a) != n for a in out):
         raise ValueError("signals must have equal length")
+    for a in out:
+        if not np.all(np.isfinite(a)):
+            # NaN compared as "inside the band": a response that went NaN got the settling
+            # time of a clean one, an all-NaN one 0 s and 0 % overshoot
+            raise ValueError(f"signal has {int(np.sum(~np.isfinite(a)))} non-finite samples")
     return out
 
 
@@ -67,14 +73,17 @@ def _amplitude(y: np.ndarray, target: float, initial: float | None) -> tuple[flo
 
 
 def settling_time_s(t: Sequence[float], y: Sequence[float], target: float, band: float = 0.03,
-                    initial: float | None = None, t0: float | None = None) -> float:
+                    initial: float | None = None, t0: float | None = None,
+                    min_settled_fraction: float = 0.05) -> float:
     """Settling time (Ch. 6.1, Fig. 6.1): time after which ``y`` stays within
     ``+-band*|target - initial|`` of ``target``.
 
     ``initial`` is the pre-step value (default ``y[0]``), ``t0`` the step time (default
     ``t[0]``); the result is measured from ``t0``.  The exit from the band is linearly
     interpolated between samples.  Returns 0 if ``y`` never leaves the band and ``math.inf``
-    if the last sample is still outside it.
+    if the last sample is still outside it, or if ``y`` has been inside it for less than
+    ``min_settled_fraction`` of the record at its end (an oscillation whose last sample
+    happened to be inside the band read as settled: unverified, not settled).
     """
     t, y = _arrays(t, y)
     _, amp = _amplitude(y, target, initial)
@@ -85,7 +94,7 @@ def settling_time_s(t: Sequence[float], y: Sequence[float], target: float, band:
     if outside.size == 0:
         return max(0.0, float(t[0]) - t0)
     k = int(outside[-1])
-    if k == len(y) - 1:
+    if k == len(y) - 1 or t[-1] - t[k] < min_settled_fraction * (t[-1] - t[0]):
         return math.inf
     d0, d1 = dev[k], dev[k + 1]
     frac = (d0 - tol) / (d0 - d1) if d0 != d1 else 1.0
@@ -152,6 +161,18 @@ def _siso(sys) -> control.LTI:
     raise TypeError(f"expected a python-control TransferFunction or StateSpace (got {type(sys)})")
 
 
+def _stable(sys) -> bool:
+    """No pole outside the unit circle (discrete) or in the right half plane. Poles on the
+    boundary are allowed: a realization may carry an integrator the output does not see (the
+    position state of a rate loop)."""
+    p = np.asarray(sys.poles())
+    if p.size == 0:
+        return True
+    if sys.isdtime(strict=True):
+        return bool(np.all(np.abs(p) <= 1.0 + 1e-9))
+    return bool(np.all(p.real <= 1e-9))
+
+
 def _magnitude(sys, f_hz: np.ndarray) -> np.ndarray:
     w = 2.0 * np.pi * np.asarray(f_hz, dtype=float)
     if sys.isdtime(strict=True):
@@ -173,9 +194,12 @@ def bandwidth_hz(sys, f_min_hz: float = 1e-4, f_max_hz: float | None = None,
 
     Works for continuous and discrete systems (discrete: up to the Nyquist frequency).
     Returns ``math.inf`` if ``|T|`` never drops below the level up to ``f_max_hz``
-    (default 1 kHz continuous, Nyquist discrete).
+    (default 1 kHz continuous, Nyquist discrete), and ``math.nan`` for an unstable system,
+    which has no frequency response to read.
     """
     sys = _siso(sys)
+    if not _stable(sys):
+        return math.nan
     if sys.isdtime(strict=True):
         nyq = 0.5 / sys.dt
         f_max_hz = nyq if f_max_hz is None else min(f_max_hz, nyq)
@@ -310,33 +334,108 @@ def transfer_peak(sys, f_min_hz: float = 1e-3, f_max_hz: float | None = None,
     return float(mag[k]), float(f[k])
 
 
-def stability_margins(loop) -> dict:
+def _response(sys, f_hz: np.ndarray) -> np.ndarray:
+    """Complex frequency response of a SISO system at ``f_hz`` (z = exp(j w dt) if discrete)."""
+    w = 2.0 * np.pi * np.asarray(f_hz, dtype=float)
+    x = np.exp(1j * w * sys.dt) if sys.isdtime(strict=True) else 1j * w
+    return np.asarray(sys(x, squeeze=True), dtype=complex).reshape(-1)
+
+
+def _crossings(f: np.ndarray, x: np.ndarray) -> list[tuple[float, int]]:
+    """``(f, k)`` where ``x`` changes sign between samples k and k+1 (log-linear interpolation
+    of the frequency)."""
+    out = []
+    for k in np.flatnonzero(np.signbit(x[:-1]) != np.signbit(x[1:])):
+        a, b = x[k], x[k + 1]
+        frac = a / (a - b) if a != b else 0.0
+        out.append((float(10 ** (math.log10(f[k]) + frac * math.log10(f[k + 1] / f[k]))),
+                    int(k)))
+    return out
+
+
+def closed_loop_stable(loop) -> bool:
+    """Whether the negative-feedback loop around ``loop`` is stable (closed-loop poles: left
+    half plane, or inside the unit circle for a discrete loop)."""
+    g = _siso(loop)
+    poles = control.feedback(g, 1).poles()
+    if g.isdtime(strict=True):
+        return bool(np.all(np.abs(poles) < 1.0 - 1e-12))
+    return bool(np.all(poles.real < -1e-12))
+
+
+def stability_margins(loop, f_min_hz: float = 1e-5, f_max_hz: float | None = None,
+                      n: int = 40_000) -> dict:
     """Gain and phase margins of the loop transfer function ``loop`` (negative feedback,
-    continuous or discrete), by :func:`control.stability_margins`: ``gain_margin`` (factor; inf
-    when the phase never crosses -180 deg), ``gain_margin_db``, ``phase_margin_deg`` (inf when
-    |L| never crosses 1), ``phase_crossover_hz`` (where the gain margin is read) and
-    ``gain_crossover_hz``."""
-    import warnings
-    with warnings.catch_warnings():
-        # python-control says when it falls back from its polynomial method to the frequency
-        # response for accuracy (a high-order discrete loop): the result is the accurate one
-        warnings.filterwarnings("ignore", message="stability_margins: Falling back")
-        gm, pm, _, wpc, wgc, _ = control.stability_margins(_siso(loop))
-    gm, pm = float(gm), float(pm)
-    return {"gain_margin": gm,
-            "gain_margin_db": 20.0 * math.log10(gm) if gm > 0 else -math.inf,
-            "phase_margin_deg": pm,
-            "phase_crossover_hz": float(wpc) / (2 * math.pi),
-            "gain_crossover_hz": float(wgc) / (2 * math.pi)}
+    continuous or discrete), read as Ch. 6.1 defines them: the phase margin ``180 + arg L`` at
+    the first (lowest) gain crossover |L| = 1, the gain margin ``1/|L|`` at the first phase
+    crossover arg L = -180 deg (mod 360), from the frequency response on a log grid of ``n``
+    points over ``[f_min_hz, f_max_hz]`` (default: to Nyquist, or 1 kHz for a continuous loop)
+    with the crossings interpolated.
+
+    Returns ``gain_margin`` (factor; inf when the phase never crosses -180 deg),
+    ``gain_margin_db``, ``phase_margin_deg`` (inf when |L| never crosses 1, in (-180, 180]),
+    ``phase_crossover_hz``, ``gain_crossover_hz``; every crossing as ``gain_margins`` /
+    ``phase_margins_deg`` (with their frequencies ``phase_crossovers_hz`` /
+    ``gain_crossovers_hz``), the smallest of them as ``worst_gain_margin`` /
+    ``worst_phase_margin_deg``, and ``closed_loop_stable`` (the closed-loop poles: with several
+    crossings a margin alone does not tell).
+
+    python-control's ``stability_margins`` picked the gain margin nearest 1 and the smallest
+    phase margin over all crossings (an unstable 34-m P loop read GM 1.85, +5.3 dB) and, for a
+    discrete loop whose crossover lay below its fallback grid, returned PM inf.
+    """
+    g = _siso(loop)
+    if f_max_hz is None:
+        f_max_hz = 0.5 / g.dt * (1.0 - 1e-9) if g.isdtime(strict=True) else 1e3
+    f = np.logspace(math.log10(f_min_hz), math.log10(f_max_hz), int(n))
+    h = _response(g, f)
+    mag = np.abs(h)
+    phase = np.degrees(np.unwrap(np.angle(h)))
+    gc = _crossings(f, np.log(np.maximum(mag, 1e-300)))
+    pm, f_gc = [], []
+    for fc, k in gc:                    # 180 + arg L, wrapped to (-180, 180]
+        ph = np.interp(math.log10(fc), np.log10(f[k:k + 2]), phase[k:k + 2])
+        x = float((ph + 360.0) % 360.0 - 180.0)
+        pm.append(180.0 if x == -180.0 else x)
+        f_gc.append(fc)
+    # phase crossovers: arg L = -180 deg + 360 m, where (phase + 180)/360 passes an integer
+    turns = (phase + 180.0) / 360.0
+    fl = np.floor(turns)
+    gm, f_pc = [], []
+    for k in np.flatnonzero(fl[:-1] != fl[1:]):
+        m_int = max(fl[k], fl[k + 1])
+        frac = (m_int - turns[k]) / (turns[k + 1] - turns[k])
+        lf = math.log10(f[k]) + frac * math.log10(f[k + 1] / f[k])
+        m = 10 ** (math.log10(mag[k]) + frac * math.log10(mag[k + 1] / mag[k]))
+        gm.append(float(1.0 / m) if m > 0 else math.inf)
+        f_pc.append(float(10 ** lf))
+    g_first = gm[0] if gm else math.inf
+    p_first = pm[0] if pm else math.inf
+    return {"gain_margin": g_first,
+            "gain_margin_db": 20.0 * math.log10(g_first) if g_first > 0 else -math.inf,
+            "phase_margin_deg": p_first,
+            "phase_crossover_hz": f_pc[0] if f_pc else math.nan,
+            "gain_crossover_hz": f_gc[0] if f_gc else math.nan,
+            "gain_margins": gm, "phase_crossovers_hz": f_pc,
+            "phase_margins_deg": pm, "gain_crossovers_hz": f_gc,
+            "worst_gain_margin": min(gm, key=lambda x: abs(math.log(x)) if x > 0 else math.inf)
+            if gm else math.inf,
+            "worst_phase_margin_deg": min(pm) if pm else math.inf,
+            "closed_loop_stable": closed_loop_stable(g)}
 
 
-def pi_open_loop(plant, kp: float, ki: float, dt_s: float) -> control.TransferFunction:
+def pi_open_loop(plant, kp: float, ki: float, dt_s: float) -> control.StateSpace:
     """Discrete loop transfer ``L(z) = (kp + ki dt/(z - 1)) G(z)`` of the PI controller of
     :meth:`PIAxisController.step` (``u = kp e + ki ei``, ``ei += dt e``) around the plant ``G``
-    (rate command -> encoder, ZOH at ``dt_s``), for :func:`stability_margins`."""
+    (rate command -> encoder, ZOH at ``dt_s``), for :func:`stability_margins`. Kept in state
+    space: converted to a polynomial transfer function (``ss2tf``, ``minreal``) the 18-state
+    34-m loop was up to 96 % off in magnitude below 0.01 Hz (a low-gain PI read PM 7.6 deg for
+    76.8)."""
     p = _as_ss(plant)
     if not p.isdtime(strict=True):
         p = control.sample_system(p, dt_s, method="zoh")
-    z = control.tf([1.0, 0.0], [1.0], dt_s)
-    c = kp + ki * dt_s / (z - 1.0) if ki else control.tf([kp], [1.0], dt_s)
-    return control.minreal(c * control.ss2tf(p), verbose=False)
+    if ki:
+        c = control.ss([[1.0]], [[1.0]], [[ki * dt_s]], [[kp]], dt_s)   # kp + ki dt/(z - 1)
+    else:
+        c = control.ss([], [], [], [[kp]], dt_s)
+    return control.series(c, p)

@@ -49,7 +49,8 @@ position controller node for this type: :data:`NODE_PARAMS` (``pid_kp``, ``pid_k
 from __future__ import annotations
 
 from .controller import (AxisServoState, DEFAULT_DT_S, PIAxisController, _check_gain,
-                         bumpless_target, cpp_take_over, held_at_final_limit)
+                         bumpless_target, cpp_take_over, held_at_final_limit,
+                         solve_handover_integral)
 
 __all__ = ["PIDAxisController", "TABLE_10_1", "NODE_PARAMS", "PID_KEYS", "LP_PID",
            "single_loop_reason"]
@@ -231,10 +232,12 @@ class PIDAxisController(PIAxisController):
         return -y if getattr(self, "d_on_measurement", False) else ref - y
 
     def handover_from(self, y_deg: float, r_deg: float, r_rate_deg_s: float,
-                      u_deg_s: float, cpp_state: tuple | None = None) -> None:
+                      u_deg_s: float, cpp_state: tuple | None = None,
+                      uo_held: float | None = None) -> None:
         """Take over mid-track with output ``u_deg_s`` (see :func:`core.switching.handover`;
         ``cpp_state``: ``(r_prev, rp, rate)`` of the preprocessor, default a profile from the
-        antenna at ``u_deg_s``)."""
+        antenna at ``u_deg_s``; ``uo_held``: the outgoing unlimited output when it was held at a
+        bound, :func:`core.controller.solve_handover_integral`)."""
         self.reset(y_deg, r_deg)
         self.limiter.reset(u_deg_s)
         if self.cpp:
@@ -244,9 +247,8 @@ class PIDAxisController(PIAxisController):
         self._last_u = self._last_uo = u_deg_s
         ref = self.preprocessor.rp_deg if self.cpp else r_deg
         self._x_prev = self._dsignal(ref, y_deg)
-        if self.ki > 0:                 # the output sent, from the reference the PID will use
-            self.ei = 0.0
-            self.ei = (u_deg_s - self._uo_at_last_inputs()) / self.ki
+        # the output sent, from the reference the PID will use (held: left held)
+        solve_handover_integral(self, u_deg_s, self.ki, uo_held)
 
     def step(self, r_deg: float, r_rate_deg_s: float, y_deg: float
              ) -> tuple[float, AxisServoState]:

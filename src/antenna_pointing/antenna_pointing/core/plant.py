@@ -314,8 +314,10 @@ class VelocityLoopPlant:
 
         Limits, encoder and noise parameters take effect at the next step without disturbing
         the state.  Changing ``internal_rate_hz`` re-discretizes and keeps the (continuous)
-        state; changing the model or the rigid parameters rebuilds the model and puts the
-        antenna at rest at its current encoder position.  Changing ``seed`` re-seeds the noise.
+        state; changing the model, the velocity controller or (of the rigid model) the rigid
+        parameters rebuilds the model in steady motion at the present position and rate under
+        the held disturbances; ``velocity_loop`` changes at rest only (refused while moving),
+        and the new loop starts at rest.  Changing ``seed`` re-seeds the noise.
         """
         reason = self.validate(changes)
         if reason is not None:
@@ -647,7 +649,11 @@ class VelocityLoopPlant:
             elif side * rate > 0.0:
                 # in a final limit switch and still moving into it under a zero (or outward)
                 # command: that command is reached at the brake's deceleration at least (at a
-                # lowered accel_limit_deg_s2 the axis ran 3-6 deg past the switch)
+                # lowered accel_limit_deg_s2 the axis ran 3-6 deg past the switch). Without
+                # the velocity loop a zero command is zero torque and the axis coasted on
+                # (18 deg past): the brake, unless the torque pushes it out
+                if not c.velocity_loop and side * cmds[i] >= 0.0:
+                    cmds[i] = self._brake_command(i)
                 braking[i] = True
         tq = [0.0, 0.0]
         vd = [0.0, 0.0]

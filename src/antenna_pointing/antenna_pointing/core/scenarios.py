@@ -235,6 +235,7 @@ def fig7_7_pi_flexible() -> dict:
         metrics[f"gain_margin_{tag}"] = mg["gain_margin"]
         metrics[f"phase_margin_deg_{tag}"] = mg["phase_margin_deg"]
         metrics[f"phase_crossover_hz_{tag}"] = mg["phase_crossover_hz"]
+        metrics[f"margins_closed_loop_stable_{tag}"] = mg["closed_loop_stable"]
     book = {"settling_time_s_kp0_6": 6.0, "overshoot_pct_kp0_6": 0.0, "stable_kp1_6": False}
     notes = ("34-m AZIMUTH axis (45 deg elevation mean model), discrete P loop (PI with ki = 0) at "
              "dt = 0.02 s, 20-mdeg step. Limits OFF in controller and plant: the first tick asks "
@@ -242,7 +243,8 @@ def fig7_7_pi_flexible() -> dict:
              "would be hit for ~2 ticks; the book's figure is a linear analysis. Stability from the "
              "discrete closed-loop eigenvalues (spectral radius < 1) AND the simulated kp = 1.6 "
              "oscillation decaying (last-5-s peak < half the 5-10 s peak). Gain and phase "
-             "margins of the loop kp G(z) (core.metrics.stability_margins): the gain margin at "
+             "margins of the loop kp G(z) (core.metrics.stability_margins, at the first "
+             "crossovers as Ch. 6.1 reads them; the loop has several): the gain margin at "
              "kp 0.6 is critical_kp / 0.6; at kp 1.6 it is below 1 (unstable), the phase "
              "crossover at the 2.2-Hz structural mode.")
     return {"metrics": metrics, "book": book, "notes": notes, "series": series}

@@ -122,7 +122,7 @@ def fig8_25_lmt_configurations() -> dict:
             if axis == "el":
                 metrics[f"bandwidth_hz_{kind}_el"] = c.bandwidth_hz()
                 cl = c.closed_loop()
-                t = np.arange(0.0, 4.0, lmt.DT_S)
+                t = np.arange(0.0, 10.0, lmt.DT_S)   # long enough to see it settled
                 y = ct.forced_response(cl[0, 0], t, np.full_like(t, 0.01)).y[0]
                 metrics[f"settling_time_s_{kind}_el"] = settling_time_s(t, y, 0.01, initial=0.0)
                 metrics[f"overshoot_pct_{kind}_el"] = overshoot_pct(y, 0.01, initial=0.0)

@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from .controller import PIAxisController, antiwindup_reason
+from .controller import PIAxisController, antiwindup_reason, held_output, solve_handover_integral
 from .hinf import HinfAxisController, design_hinf
 from .lqg import LQGAxisController, LQGGains, design_lqg
 from .model_prep import DesignModel
@@ -203,8 +203,9 @@ def handover(old, new) -> None:
     y, r = old._last_y, old._last_r
     r_rate, u = old._last_r_rate, old.last_output_deg_s
     cpp = cpp_state_of(old, y, u)
+    held = held_output(old)
     if isinstance(new, PIDAxisController):
-        new.handover_from(y, r, r_rate, u, cpp_state=cpp)
+        new.handover_from(y, r, r_rate, u, cpp_state=cpp, uo_held=held)
         return
     if isinstance(new, PIAxisController):
         new.reset(y, r)
@@ -213,11 +214,10 @@ def handover(old, new) -> None:
             new.preprocessor.reset(cpp[0], rp0_deg=cpp[1], rate0_deg_s=cpp[2])
         new._last_r, new._last_r_rate, new._last_y = r, r_rate, y
         new._last_u = new._last_uo = u
-        if new.ki > 0:                  # the output sent, from the reference the PI will use
-            new.ei = 0.0
-            new.ei = (u - new._uo_at_last_inputs()) / new.ki
+        # the output sent, from the reference the PI will use (held: left held)
+        solve_handover_integral(new, u, new.ki, held)
         return
-    new.bumpless_init(y, u, r, r_rate, cpp_state=cpp)
+    new.bumpless_init(y, u, r, r_rate, cpp_state=cpp, uo_held=held)
 
 
 def gain_report(ctl, el_ctl=None) -> tuple[list[str], list[float]]:

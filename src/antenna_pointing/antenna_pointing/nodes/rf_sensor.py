@@ -69,6 +69,7 @@ samples from before and after the gap; the held correction continues bumplessly.
 Topics
   sub /encoder             antenna_interfaces/EncoderState        deg (beam_* = true RF beam)
   sub /pointing_command    antenna_interfaces/PointingCommand     deg, deg/s
+  sub /pointing_correction antenna_interfaces/PointingCorrection  mdeg, the other sources' (tlc_lookup)
   pub /rf_beam_error       antenna_interfaces/RfBeamError         mdeg, normalized power
   pub /pointing_correction antenna_interfaces/PointingCorrection  mdeg (source rf_sensor)
   pub /diagnostics         diagnostic_msgs/DiagnosticArray        1 Hz
@@ -93,6 +94,10 @@ from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, au
                                            use_sim_time)
 
 NODE_NAME = 'rf_sensor'
+#: the other /pointing_correction sources: dropped beyond this magnitude (mdeg) or when
+#: silent for this long (s; the position controller's correction_timeout_s default)
+MAX_OTHER_CORRECTION_MDEG = 500.0
+OTHER_CORRECTION_TIMEOUT_S = 2.0
 MODES = ('off', 'monopulse', 'conscan', 'sliding', 'lissajous', 'rosette')
 SCAN_OF_MODE = {'conscan': 'conscan', 'sliding': 'conscan', 'lissajous': 'lissajous',
                 'rosette': 'rosette'}
@@ -332,6 +337,9 @@ class RfSensorNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
         self.create_subscription(PointingCommand, 'pointing_command', self._on_command, qos)
         self.create_subscription(EncoderState, 'encoder', self._on_encoder, aux_encoder_qos())
+        self.create_subscription(PointingCorrection, 'pointing_correction',
+                                 self._on_correction, qos)
+        self.other_corrections = {}     # source -> (az, el, xel mdeg, receive time)
         self.lockstep = v['lockstep']
         if self.lockstep:
             # the encoder tick t is worked once the pointing command stamped t is in
@@ -373,8 +381,9 @@ class RfSensorNode(Node):
         elif v['mode'] not in SCAN_OF_MODE:
             self.scan = None
         mono = [k for k in MONO_KEYS if k in changes]
-        if 'monopulse_detector' in changes:
-            self.mono = build_monopulse(v, self.dt_s)     # another kind of detector
+        if 'monopulse_detector' in changes or 'beamwidth_mdeg' in changes:
+            # another kind of detector, or a beamwidth (its slope range is derived from it)
+            self.mono = build_monopulse(v, self.dt_s)
         elif mono:
             self.mono.set_params(**monopulse_kwargs(v, mono))   # delay line and noise go on
         if changes.get('mode') == 'monopulse':
@@ -394,6 +403,35 @@ class RfSensorNode(Node):
         self.cmd_rx_s = self._rx_s(msg)
         if self.lockstep:
             self.gate.arrived('pointing_command', stamp_to_ns(msg.header.stamp))
+
+    def _on_correction(self, msg: PointingCorrection) -> None:
+        """The other sources' corrections (tlc_lookup): the position controller adds them to
+        the command, so the scan's antenna offsets are measured from the command with them
+        (measured from the bare command, the TLC's 3-4 mdeg entered the estimate, and the RF
+        loop put the beam that far off the target)."""
+        if msg.source == NODE_NAME:
+            return
+        vals = (msg.az_offset_mdeg, msg.el_offset_mdeg, msg.xel_offset_mdeg)
+        if not all(math.isfinite(x) and abs(x) <= MAX_OTHER_CORRECTION_MDEG for x in vals):
+            self.guard.drop('/pointing_correction',
+                            f'non-finite or beyond {MAX_OTHER_CORRECTION_MDEG:g} mdeg')
+            return
+        if len(self.other_corrections) >= 8 and msg.source not in self.other_corrections:
+            self.guard.drop('/pointing_correction', 'more than 8 sources')
+            return
+        self.other_corrections[msg.source or 'unnamed'] = (*vals, self._rx_s(msg))
+
+    def _other_corrections_deg(self, now_s: float, el_deg: float) -> tuple[float, float]:
+        """(az, el) in deg of the live other corrections, as the controller sums them."""
+        cos_el = max(math.cos(math.radians(el_deg)), 0.05)
+        d_az = d_el = 0.0
+        for src, (az, el, xel, t) in list(self.other_corrections.items()):
+            if now_s - t > OTHER_CORRECTION_TIMEOUT_S:
+                del self.other_corrections[src]
+                continue
+            d_az += 1e-3 * (az + xel / cos_el)
+            d_el += 1e-3 * el
+        return d_az, d_el
 
     def _lockstep_restart(self, old_ns: int, new_ns: int) -> None:
         """The lock-step time went back (the plant restarted): the scan and the detector start
@@ -508,8 +546,11 @@ class RfSensorNode(Node):
             power = self.receiver.power(e_el, e_xel, t_s)
             period = self.scan.pattern.period_s
             ts = self.scan_u * period
-            a_el = 1e3 * (msg.el_deg - c_el)
-            a_xel = 1e3 * (msg.az_deg - c_az) * cos_el
+            # the antenna's offsets from the command the controller uses, the other sources'
+            # corrections in it (this node's own correction is part of the offset)
+            o_az, o_el = self._other_corrections_deg(self._rx_s(msg), c_el)
+            a_el = 1e3 * (msg.el_deg - c_el - o_el)
+            a_xel = 1e3 * (msg.az_deg - c_az - o_az) * cos_el
             rejected = self.scan.rejected
             est = self.scan.push(ts, power, a_el, a_xel)
             if self.scan.rejected > rejected:   # a window that gave no estimate

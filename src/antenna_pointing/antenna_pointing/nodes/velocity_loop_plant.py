@@ -95,7 +95,8 @@ PARAMS = [
               '(PI 300/300 AZ, 300/400 EL at 1 ms, Ch. 8.5.3: the PP and PL systems of '
               'Fig. 8.21) or lqg (the LQG velocity loop of Ch. 8.5.5: the LP and LL systems; '
               'position_controller design_model lmt50m_lqg). Other models have their PI loop '
-              'only. A change re-initializes the plant at rest at its position.',
+              'only. A change starts the new loop in steady motion at the present position '
+              'and rate.',
               choices=('pi', 'lqg')),
     ParamSpec('servo_rate_hz', 50.0, 'Encoder publication rate (servo rate, dt = 0.02 s at 50 Hz).',
               min=1.0, max=1000.0, read_only=True),
@@ -456,18 +457,21 @@ class VelocityLoopPlantNode(Node):
 
     def _publish_inclinometers(self) -> None:
         """Four two-axis inclinometers at the alidade (Fig. 13.2) at the plant's azimuth."""
-        if not self.track_enabled or self.last_sample is None:
+        if self.track_weight <= 0.0 or self.last_sample is None:
             return
+        w = self.track_weight               # faded in and out as the beam effect
         x, y = self.track.inclinometers(self.last_sample.az_deg)
-        x, y = x * self.track_weight, y * self.track_weight     # faded in as the beam effect
+        x, y = x * w, y * w
         msg = Inclinometers()
         # in lock-step the sample's own stamp: the clock the timer reads comes back through
         # /clock and was at times a tick behind the sample it reads the azimuth of
         msg.header.stamp = self.last_sample_stamp if self.lockstep else \
             self.get_clock().now().to_msg()
         msg.header.frame_id = 'alidade'
-        msg.az_deg = self.last_sample.az_deg + 1e-3 * float(self.track.rotations(
+        az = self.last_sample.az_deg + 1e-3 * w * float(self.track.rotations(
             self.last_sample.az_deg)[2])          # the azimuth encoder (sees Z)
+        res = self.params.values['encoder_resolution_deg']
+        msg.az_deg = res * round(az / res) if res > 0 else az
         msg.x_mdeg = [float(v) for v in x]
         msg.y_mdeg = [float(v) for v in y]
         self.pub_incl.publish(msg)
