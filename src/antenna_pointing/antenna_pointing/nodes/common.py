@@ -496,6 +496,23 @@ def take_pending(subscription, callback: Callable[[Any], None], limit: int = 16)
     return n
 
 
+def live_corrections_deg(corrections: dict, now_s: float, el_deg: float,
+                         timeout_s: float) -> tuple[float, float]:
+    """Sum (az, el) in deg of the /pointing_correction sources in `corrections` (source ->
+    (az, el, xel mdeg, receive time)) heard within `timeout_s` of `now_s`; xel becomes az
+    through 1/cos(el) (cos clamped at 0.05: no blow-up near the zenith). Expired sources are
+    removed. The position controller's sum, and rf_sensor's of the other sources."""
+    d_az = d_el = 0.0
+    cos_el = max(math.cos(math.radians(el_deg)), 0.05)
+    for src, (az, el, xel, t) in list(corrections.items()):
+        if now_s - t > timeout_s:
+            del corrections[src]
+            continue
+        d_az += 1e-3 * (az + xel / cos_el)
+        d_el += 1e-3 * el
+    return d_az, d_el
+
+
 def stamp_to_s(stamp) -> float:
     return stamp.sec + 1e-9 * stamp.nanosec
 

@@ -55,7 +55,7 @@ from antenna_pointing.core.ident import IDENT_MODES, WhiteNoiseParams, WhiteNois
 from antenna_pointing.core.stow import STOW, StowParams, WindStow
 from antenna_pointing.core.controller import stopping_point_deg
 from antenna_pointing.nodes.common import guard_sim_time, stamp_reason
-from antenna_pointing.nodes.common import diagnostics_timer
+from antenna_pointing.nodes.common import diagnostics_timer, live_corrections_deg
 from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, all_finite,
                                            command_reject_reason, DiagnosticState, InputGuard,
                                            lockstep_wait_param, LockstepGate, ParameterBridge,
@@ -587,16 +587,8 @@ class PositionControllerNode(Node):
 
     def correction_deg(self, now_s: float, el_deg: float) -> tuple[float, float]:
         """Sum of the live corrections (az, el) in deg; xel becomes az through 1/cos(el)."""
-        timeout = self.params.values['correction_timeout_s']
-        d_az = d_el = 0.0
-        cos_el = max(math.cos(math.radians(el_deg)), 0.05)   # no blow-up near the zenith
-        for src, (az, el, xel, t) in list(self.corrections.items()):
-            if now_s - t > timeout:
-                del self.corrections[src]
-                continue
-            d_az += 1e-3 * (az + xel / cos_el)
-            d_el += 1e-3 * el
-        return d_az, d_el
+        return live_corrections_deg(self.corrections, now_s, el_deg,
+                                    self.params.values['correction_timeout_s'])
 
     def _on_encoder(self, msg: EncoderState) -> None:
         reason = position_reject_reason(msg.az_deg, msg.el_deg)

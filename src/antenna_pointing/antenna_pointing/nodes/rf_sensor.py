@@ -85,7 +85,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from antenna_pointing.core import rf
 from antenna_pointing.nodes.common import stamp_reason
-from antenna_pointing.nodes.common import diagnostics_timer
+from antenna_pointing.nodes.common import diagnostics_timer, live_corrections_deg
 from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, aux_encoder_qos,
                                            command_reject_reason, DiagnosticState, InputGuard,
                                            LockstepGate, ParameterBridge, ParamSpec,
@@ -423,15 +423,8 @@ class RfSensorNode(Node):
 
     def _other_corrections_deg(self, now_s: float, el_deg: float) -> tuple[float, float]:
         """(az, el) in deg of the live other corrections, as the controller sums them."""
-        cos_el = max(math.cos(math.radians(el_deg)), 0.05)
-        d_az = d_el = 0.0
-        for src, (az, el, xel, t) in list(self.other_corrections.items()):
-            if now_s - t > OTHER_CORRECTION_TIMEOUT_S:
-                del self.other_corrections[src]
-                continue
-            d_az += 1e-3 * (az + xel / cos_el)
-            d_el += 1e-3 * el
-        return d_az, d_el
+        return live_corrections_deg(self.other_corrections, now_s, el_deg,
+                                    OTHER_CORRECTION_TIMEOUT_S)
 
     def _lockstep_restart(self, old_ns: int, new_ns: int) -> None:
         """The lock-step time went back (the plant restarted): the scan and the detector start
