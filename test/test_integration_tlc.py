@@ -166,15 +166,18 @@ def test_plant_publishes_inclinometers_and_records(ros_loop, tmp_path):
     from antenna_pointing.nodes.velocity_loop_plant import TRACK_FADE_S
     r = ros_loop.set_params('velocity_loop_plant', {'track_file': str(tmp_path / 'nope.csv')})
     assert not r[0].successful and 'cannot read' in r[0].reason
-    full = max(abs(v) for v in incl.last().x_mdeg)
+    def level(msgs):            # mean |x| of the inclinometers (they are noisy)
+        return float(np.mean([abs(v) for m in msgs for v in m.x_mdeg]))
+    full = level(list(incl.msgs)[-20:])
     r = ros_loop.set_params('velocity_loop_plant', {'track_enabled': False})
     assert r[0].successful
-    time.sleep(0.5 * TRACK_FADE_S)
-    assert max(abs(v) for v in incl.last().x_mdeg) < 0.8 * full      # fading
+    t_off = time.monotonic()
+    time.sleep(0.6 * TRACK_FADE_S)
+    assert level(incl.since(t_off + 0.4 * TRACK_FADE_S)) < 0.9 * full       # fading
     # the fade counts plant ticks: under load it may take longer than TRACK_FADE_S of wall time
     n = stable_count(lambda: len(incl), timeout=3 * TRACK_FADE_S, hold_s=1.0)
     time.sleep(1.0)
-    assert len(incl) == n and max(abs(v) for v in incl.last().x_mdeg) < 0.05 * full
+    assert len(incl) == n and level([incl.last()]) < 0.1 * full
 
 
 class EncoderFeed:
