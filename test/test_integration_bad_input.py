@@ -216,3 +216,24 @@ def test_malformed_params_file_clear_error(tmp_path, ros_loop, content, expect):
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2, proc.stdout + proc.stderr
     assert 'error: cannot start' in proc.stderr and expect in proc.stderr, proc.stderr
+
+
+def test_a_params_file_with_an_undeclared_name_is_reported(tmp_path, ros_loop):
+    """A typo in a params file (`kpp`, `controller_typ`): ROS ignores it without a word; the
+    node logs it at start and lists it on /diagnostics (`unknown_parameters`)."""
+    f = tmp_path / 'typo.yaml'
+    f.write_text('/position_controller:\n  ros__parameters:\n    kpp: 1.6\n'
+                 '    controller_typ: lqg\n')
+    diags = ros_loop.subscribe(DiagnosticArray, '/diagnostics')
+    ros_loop.start('position_controller', {'design_worker_at_start': False},
+                   params_file=str(f))
+
+    def unknown():
+        for arr in reversed(diags.msgs):
+            for st in arr.status:
+                if st.name == 'position_controller':
+                    return {kv.key: kv.value for kv in st.values}.get('unknown_parameters')
+        return None
+    assert wait_until(lambda: unknown() is not None, 30.0), ros_loop.log('position_controller')
+    assert unknown() == 'controller_typ,kpp'
+    assert 'not declared by this node' in ros_loop.log('position_controller')

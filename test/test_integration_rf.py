@@ -188,13 +188,17 @@ def test_rf_closed_loop_conscan_then_monopulse_and_bad_params(ros_loop):
 class IdealServo:
     """The probe as trajectory + plant at 50 Hz (real time): /pointing_command fixed at
     (0, EL0) while `commanding` is set, /encoder = that command plus the latest rf_sensor
-    correction (a perfect servo one tick late), so the scan moves the beam."""
+    correction (a perfect servo one tick late), so the scan moves the beam. `other` (el, xel
+    mdeg): a tlc_lookup-like source the probe also publishes and adds to the encoder, whose
+    track error it cancels (the beam does not move by it)."""
 
-    def __init__(self, loop):
+    def __init__(self, loop, other=(0.0, 0.0)):
         import threading
         from antenna_interfaces.msg import PointingCorrection
         self.loop = loop
+        self.other = other
         self.corr = loop.subscribe(PointingCorrection, '/pointing_correction')
+        self.pub_other = loop.publisher(PointingCorrection, '/pointing_correction')
         self.pub_enc = loop.publisher(EncoderState, '/encoder')
         self.pub_cmd = loop.publisher(PointingCommand, '/pointing_command')
         self.commanding = threading.Event()
@@ -212,16 +216,33 @@ class IdealServo:
                 c.header.stamp = stamp
                 c.az_deg, c.el_deg, c.mode = 0.0, EL0, 'TRACK'
                 self.pub_cmd.publish(c)
-            m = self.corr.last()
+            if self.other != (0.0, 0.0):
+                from antenna_interfaces.msg import PointingCorrection
+                o = PointingCorrection(source='tlc_lookup', el_offset_mdeg=self.other[0],
+                                       xel_offset_mdeg=self.other[1])
+                o.header.stamp = stamp
+                self.pub_other.publish(o)
+            m = self.rf_correction()
             el_off, xel_off = (m.el_offset_mdeg, m.xel_offset_mdeg) if m else (0.0, 0.0)
+            cos_el = math.cos(math.radians(EL0))
             e = EncoderState()
             e.header.stamp = stamp
             e.tick = k
-            e.el_deg = e.beam_el_deg = EL0 + 1e-3 * el_off
-            e.az_deg = e.beam_az_deg = 1e-3 * xel_off / math.cos(math.radians(EL0))
+            e.el_deg = EL0 + 1e-3 * (el_off + self.other[0])
+            e.az_deg = 1e-3 * (xel_off + self.other[1]) / cos_el
+            e.beam_el_deg = e.el_deg - 1e-3 * self.other[0]
+            e.beam_az_deg = e.az_deg - 1e-3 * self.other[1] / cos_el
             self.pub_enc.publish(e)
             k += 1
             time.sleep(max(0.0, t0 + k * dt - time.monotonic()))
+
+    def rf_correction(self):
+        """The latest /pointing_correction of rf_sensor (the probe's own are on the topic too)."""
+        with self.corr.lock:
+            for m in reversed(self.corr.msgs):
+                if m.source == 'rf_sensor':
+                    return m
+        return None
 
     def close(self):
         self.stop.set()
@@ -319,5 +340,34 @@ def test_rf_conscan_stale_commands_and_mode_constraints(ros_loop):
         t_on = time.monotonic()
         assert wait_until(lambda: any(m.valid for m in rfe.since(t_on)), 8.0)
         assert ros_loop.procs['rf_sensor'].poll() is None
+    finally:
+        servo.close()
+
+
+def test_rf_scan_is_measured_from_the_command_with_the_tlc_corrections(ros_loop):
+    """Real time, through ROS: a tlc_lookup source corrects the command by (3, 4) mdeg (the
+    probe adds it to the encoder; the beam, whose track error it cancels, does not move).
+    rf_sensor measures its scan from that corrected command, so its correction converges on
+    the target (2, -1.5) mdeg, not on the target plus the TLC's offsets (the demo's scan
+    centre was 1.5 / 3.8 mdeg off)."""
+    ros_loop.start('rf_sensor', {'mode': 'conscan', 'scan_period_s': 2.0, 'closed_loop': True,
+                                 'conscan_radius_mdeg': RADIUS, 'target_offset_el_mdeg': 2.0,
+                                 'target_offset_xel_mdeg': -1.5})
+    servo = IdealServo(ros_loop, other=(3.0, 4.0))
+    try:
+        def converged():
+            m = servo.rf_correction()
+            return m is not None and len(servo.corr) > 300
+        assert wait_until(converged, 30.0), ros_loop.log('rf_sensor')[-2000:]
+        time.sleep(8.0)                           # four more 2-s windows
+        # the correction is the scan offset plus the loop's c: average over a whole circle
+        t0 = time.monotonic()
+        time.sleep(2.0)
+        got = [m for m in servo.corr.since(t0) if m.source == 'rf_sensor']
+        assert len(got) > 50
+        el = sum(m.el_offset_mdeg for m in got) / len(got)
+        xel = sum(m.xel_offset_mdeg for m in got) / len(got)
+        assert el == pytest.approx(2.0, abs=0.3) and xel == pytest.approx(-1.5, abs=0.3), \
+            (el, xel)
     finally:
         servo.close()
