@@ -10,7 +10,7 @@ import pytest
 from antenna_interfaces.msg import EncoderState, PointingCommand, ServoState, VelocityCommand
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
-from ros_harness import wait_until
+from ros_harness import node_status, wait_until
 
 pytestmark = pytest.mark.integration
 
@@ -229,11 +229,9 @@ def test_a_params_file_with_an_undeclared_name_is_reported(tmp_path, ros_loop):
                    params_file=str(f))
 
     def unknown():
-        for arr in reversed(diags.msgs):
-            for st in arr.status:
-                if st.name == 'position_controller':
-                    return {kv.key: kv.value for kv in st.values}.get('unknown_parameters')
-        return None
+        st = node_status(diags, 'position_controller')
+        return None if st is None else {kv.key: kv.value for kv in st.values}.get(
+            'unknown_parameters')
     assert wait_until(lambda: unknown() is not None, 30.0), ros_loop.log('position_controller')
     assert unknown() == 'controller_typ,kpp'
     assert 'not declared by this node' in ros_loop.log('position_controller')
