@@ -364,7 +364,7 @@ class VelocityLoopPlant:
 
     # ------------------------------------------------------------------ nonlinear drive (Ch. 11)
     def _nl_az_key(self, el_deg: float):
-        """The elevation bin of the nonlinear AZ structure (None: one model for all)."""
+        """The elevation bin of the AZ structure (None: one model for all elevations)."""
         if not self._cfg.az_elevation_dependent:
             return None
         return round(float(np.clip(el_deg, -90.0, 180.0)) / _AZ_ELEVATION_BIN_DEG)
@@ -464,10 +464,7 @@ class VelocityLoopPlant:
         return ct.ss(sys.A, np.hstack([B, B[:, 1:2]]), sys.C, np.hstack([D, D[:, 1:2]]))
 
     def _az_axis_for(self, el_deg: float) -> _DiscreteAxis:
-        if self._cfg.model in ("rigid", "lmt50m") or not self._cfg.az_elevation_dependent:
-            key = None
-        else:
-            key = round(float(np.clip(el_deg, -90.0, 180.0)) / _AZ_ELEVATION_BIN_DEG)
+        key = None if self._cfg.model in ("rigid", "lmt50m") else self._nl_az_key(el_deg)
         ax = self._az_cache.get(key)
         if ax is None:
             el = 45.0 if key is None else key * _AZ_ELEVATION_BIN_DEG
@@ -670,8 +667,9 @@ class VelocityLoopPlant:
                   float(disturbance.get("el_dish_moment_nm", 0.0))]
         self._dist = [(tq[i], vd[i], dm[i]) for i in range(2)]   # held: for a model switch
         if self._cfg.az_elevation_dependent and self._cfg.model != "rigid":
-            self._axes[0] = self._az_axis_for(self._true_out(1)[0])
-            self._update_nonlinear_az(self._true_out(1)[0])
+            el_now = self._true_out(1)[0]
+            self._axes[0] = self._az_axis_for(el_now)
+            self._update_nonlinear_az(el_now)
         flags = [(False, False), (False, False)]
         if n > 0:
             flags = [self._advance_axis(i, cmds[i], n, tq[i], vd[i], dm[i], braking[i])
