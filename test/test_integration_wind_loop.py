@@ -59,6 +59,10 @@ def test_servo_error_grows_with_wind_speed(ros_loop):
                for m in w)
 
 
+def stamp_ns(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
 def test_wind_stow_engages_and_releases_with_hysteresis(ros_loop):
     """In lock-step: the stow slews and the release hold time run in sim time."""
     servo = ros_loop.subscribe(ServoState, '/servo_state', depth=1000)
@@ -80,13 +84,15 @@ def test_wind_stow_engages_and_releases_with_hysteresis(ros_loop):
     assert wait_until(lambda: sim_s(servo.last()) >= t_hold + 4.0, 20.0)
     assert all(m.mode == 'STOW' for m in stamped_between(servo, t_hold, t_hold + 4.0))
     assert ros_loop.set_params('wind_disturbance', {'mean_speed_m_s': 5.0})[0].successful
-    t_calm = sim_s(servo.last())
+    calm = servo.last()
+    t_calm = sim_s(calm)
     assert wait_until(lambda: servo.last().mode == 'TRACK', 10.0)
-    t_release = next(sim_s(m) for m in stamped_between(servo, t_calm, 1e12)
-                     if m.mode == 'TRACK')
+    released = next(m for m in stamped_between(servo, t_calm, 1e12) if m.mode == 'TRACK')
+    # in integer nanoseconds: seconds near 1.77e9 as floats lose 1e-7 s, and a release
+    # exactly 2.8 s (140 ticks) after t_calm read 2.79999995
+    held_s = 1e-9 * (stamp_ns(released.header.stamp) - stamp_ns(calm.header.stamp))
     # t_calm is the probe's latest tick when the change was accepted: a few ticks either way
-    assert 2.8 <= t_release - t_calm <= 3.6, ('release after the 3-s hold time (sim time)',
-                                              t_release - t_calm)
+    assert 2.8 <= held_s <= 3.6, ('release after the 3-s hold time (sim time)', held_s)
     assert wait_until(lambda: abs(servo.last().el.encoder_deg - 45.0) < 0.01, 40.0)
     stow_diag = [kv.value for a in diags.msgs for st in a.status
                  if st.name == 'position_controller' for kv in st.values
