@@ -262,3 +262,20 @@ def test_identify_reports_the_reduction_error(clean_rec):
     small = ident.identify(clean_rec, order=40, reduce=4)
     assert small.metrics["reduction_error_db_max"] > 1.0
     assert "try a larger --reduce" in small.metrics["warnings"][0]
+
+
+@pytest.mark.parametrize("rate_hz", [30.0, 50.0, 200.0, 333.0])
+def test_mcap_servo_rate_is_read_from_the_stamps_exactly(rate_hz):
+    """The period was the median stamp spacing rounded to 0.1 ms: a 30-Hz test read 30.03 Hz
+    (every frequency of the identified model 0.1 % off) and 333 Hz read 333.3.  Now the
+    least-squares slope of stamp over tick, with the real-time timer's jitter in it."""
+    from antenna_pointing.ident_cli import servo_period_s
+    rng = np.random.default_rng(1)
+    ticks = np.arange(7, 3007)
+    t0_ns = 1_766_000_000 * 10**9
+    stamps_ns = t0_ns + np.round((ticks / rate_hz + rng.normal(0, 2e-4, ticks.size)) * 1e9)
+    dt = servo_period_s(ticks, 1e-9 * (stamps_ns - stamps_ns[0]))
+    assert 1.0 / dt == pytest.approx(rate_hz, rel=1e-12)
+    odd = 29.97                                     # not a round rate: the fit itself
+    assert 1.0 / servo_period_s(ticks, ticks / odd) == pytest.approx(odd, rel=1e-6)
+    assert servo_period_s(ticks, np.zeros(ticks.size)) <= 0

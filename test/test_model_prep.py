@@ -120,3 +120,33 @@ def test_builtin_design_models_match_their_plant(name, states, dt):
     assert abs(float(np.real(cl(1.0))) - 1.0) < 1e-6               # unit DC gain (integral)
     with pytest.raises(ValueError, match="design model"):
         design_model_builtin("gbt100m", "el")
+
+
+def test_design_model_is_resampled_to_the_servo_period(tmp_path):
+    """A design model written at one period serves a controller at another (the controller
+    refused a 30-Hz identification model at its 50 Hz): ZOH back to continuous time and
+    again, the state coordinates kept.  The 34-m EL model made at 0.02 s, resampled to
+    0.01 s, has the frequency response of the one made at 0.01 s."""
+    from antenna_pointing.core import switching
+    m20 = mp.design_model_34m("el", 0.02)
+    m10 = mp.design_model_34m("el", 0.01)
+    r = mp.resample_design_model(m20, 0.01)
+    assert r.dt_s == 0.01 and r.position_first and r.n_rigid == m20.n_rigid
+    assert mp.resample_design_model(m20, 0.02) is m20
+    w = 2 * np.pi * np.logspace(-2, np.log10(20), 60)
+    a = ct.frequency_response(r.to_ss(), w).complex.ravel()
+    b = ct.frequency_response(m10.to_ss(), w).complex.ravel()
+    assert np.max(np.abs(a - b) / np.abs(b)) < 1e-6
+    cont = mp.DesignModel(*ct.ssdata(m10.to_ss())[:3], np.zeros((1, 1)), 0.0)
+    assert mp.resample_design_model(cont, 0.02).dt_s == 0.02
+    # a pole on the negative real axis has no continuous original: refused with the reason
+    neg = mp.DesignModel(np.array([[1.0, 0.0], [0.0, -0.5]]), np.ones((2, 1)),
+                         np.ones((1, 2)), np.zeros((1, 1)), 0.02)
+    with pytest.raises(ValueError, match="no continuous ZOH original"):
+        mp.resample_design_model(neg, 0.01)
+    # the design worker (the node's lqg/hinf designs) reads a file model the same way
+    p = tmp_path / "el30.npz"
+    mp.save_design_model(mp.design_model_34m("el", 1 / 30), p)
+    models, _ = switching.design_in_worker("lqg", None, ("file", str(p), str(p)), 0.02,
+                                           models_only=True)
+    assert models["el"].dt_s == 0.02

@@ -140,7 +140,7 @@ def recording_from_mcap(path, axis: str | None = None):
                 if m.mode != "IDENT":
                     continue
                 ticks.append(m.ticks)
-                stamps.append(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec)
+                stamps.append(m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec)
                 for ax in ("az", "el"):
                     a = getattr(m, ax)
                     u[ax].append(a.velocity_command_deg_s)
@@ -163,8 +163,7 @@ def recording_from_mcap(path, axis: str | None = None):
         raise ValueError(f"{path}: {gaps} servo ticks missing from the test (dropped messages: "
                          f"{int(np.sum(steps > 1))} gap(s), the longest {int(steps[k]) - 1} "
                          f"ticks after tick {int(ticks[k])}): the spectra need every sample")
-    dt = float(np.median(np.diff(stamps)))
-    dt = round(dt, 4) if dt > 0 else dt
+    dt = servo_period_s(ticks, 1e-9 * (np.asarray(stamps) - stamps[0]))   # ns near 1.8e18
     if not dt > 0:
         raise ValueError(f"{path}: time stamps do not advance")
     if axis is None:
@@ -172,6 +171,23 @@ def recording_from_mcap(path, axis: str | None = None):
     t = (ticks - ticks[0]) * dt
     cfg = {"source": str(path), "axis": axis, "servo_ticks": int(len(ticks))}
     return ident.Recording(t, np.asarray(u[axis]), np.asarray(y[axis]), 1.0 / dt, cfg)
+
+
+def servo_period_s(ticks, stamps) -> float:
+    """The servo period from the message stamps: the least-squares slope of stamp over tick
+    (the timer's jitter averages out), its rate snapped to the nearest 0.01 Hz when within
+    1e-4 of it (so 30 Hz reads 30 Hz, not 30.03 as a period rounded to 0.1 ms did).  Zero or
+    negative when the stamps do not advance."""
+    k = np.asarray(ticks, float) - float(ticks[0])
+    s = np.asarray(stamps, float) - float(stamps[0])
+    if k[-1] <= 0:
+        return 0.0
+    kc = k - k.mean()
+    dt = float(np.dot(kc, s - s.mean()) / np.dot(kc, kc))
+    if not dt > 0:
+        return dt
+    rate = round(1.0 / dt, 2)
+    return 1.0 / rate if rate > 0 and abs(rate * dt - 1.0) < 1e-4 else dt
 
 
 RECORDING_SUFFIXES = (".mcap", ".npz", ".csv")

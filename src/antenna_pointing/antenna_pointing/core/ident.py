@@ -72,8 +72,8 @@ import scipy.linalg as sla
 import scipy.signal as sps
 
 from .controller import PositionController
-from .model_prep import (SERVO_DT_S, DesignModel, prepare_design_model, save_design_model,
-                         siso_rate_to_encoder)
+from .model_prep import (SERVO_DT_S, DesignModel, d2c_zoh, prepare_design_model,
+                         save_design_model, siso_rate_to_encoder)
 from .plant import PlantConfig, VelocityLoopPlant
 from .reduction import balanced_truncation
 from .wind import GustGenerator, kmh_to_m_s
@@ -485,17 +485,6 @@ def _clean_modes(A, B, C, z_min: float = 1e-4, r_max: float = 0.99999):
     return Ar, Br, Cr, removed
 
 
-def _d2c(A, B, dt_s):
-    """Continuous ``(Ac, Bc)`` whose ZOH discretization is ``(A, B)``: ``logm`` of
-    ``[[A, B], [0, I]]`` divided by ``dt`` (exact inverse of eq 2.34)."""
-    n, m = B.shape
-    M = np.block([[A, B], [np.zeros((m, n)), np.eye(m)]])
-    L = sla.logm(M)
-    L = np.real_if_close(L, tol=1e6)
-    L = np.real(L) / dt_s
-    return L[:n, :n], L[:n, n:]
-
-
 @dataclass
 class IdentifiedModel:
     """Result of :func:`identify_state_space`: the discrete velocity system ``velocity_d``
@@ -557,7 +546,7 @@ def identify_state_space(rec: Recording, order: int = 40, markov: str = "okid",
     Bp = np.vstack([dt * D, B])
     Cp = np.hstack([np.ones((1, 1)), np.zeros((1, n))])
     pos_d = ct.ss(Ap, Bp, Cp, np.zeros((1, 1)), dt)
-    Ac, Bc = _d2c(Ap, Bp, dt)
+    Ac, Bc = d2c_zoh(Ap, Bp, dt)
     pos_c = ct.ss(Ac, Bc, Cp, np.zeros((1, 1)))
     return IdentifiedModel(vel, pos_d, pos_c, sv, removed, h, markov)
 

@@ -300,6 +300,46 @@ def _discretize(model: DesignModel, dt_s: float) -> DesignModel:
                        model.position_first, model.mode_freqs_hz)
 
 
+def d2c_zoh(A, B, dt_s: float, strict: bool = False):
+    """Continuous ``(Ac, Bc)`` whose ZOH discretization at ``dt_s`` is ``(A, B)``: ``logm``
+    of ``[[A, B], [0, I]]`` divided by ``dt`` (the exact inverse of eq 2.34).  ``strict``:
+    ValueError when the logarithm is not real (a discrete pole on the negative real axis, or
+    a mode above the Nyquist frequency, has no continuous ZOH original)."""
+    import scipy.linalg as sla
+    A = np.asarray(A, float)
+    B = np.asarray(B, float)
+    n, m = B.shape
+    M = np.block([[A, B], [np.zeros((m, n)), np.eye(m)]])
+    L = sla.logm(M)
+    if strict and np.iscomplexobj(L):
+        imag = float(np.max(np.abs(L.imag)))
+        if imag > 1e-6 * max(1.0, float(np.max(np.abs(L.real)))):
+            raise ValueError(f"the model has no continuous ZOH original (imaginary part "
+                             f"{imag:.3g} in log(A)): a pole on the negative real axis or a "
+                             "mode above the Nyquist frequency of its sample time")
+    L = np.real_if_close(L, tol=1e6)
+    L = np.real(L) / dt_s
+    return L[:n, :n], L[:n, n:]
+
+
+def resample_design_model(model: DesignModel, dt_s: float) -> DesignModel:
+    """The design model at the servo period ``dt_s`` (ZOH, eq 2.34), state coordinates kept
+    (so the modal, position-first structure stays): a continuous model is discretized; a
+    discrete one at another period goes back to continuous time first (:func:`d2c_zoh`); one
+    already at ``dt_s`` is returned as it is.  A model identified from a 30-Hz test thus
+    serves a 50-Hz controller.  ValueError when it cannot be (see :func:`d2c_zoh`)."""
+    if not (dt_s > 0 and math.isfinite(dt_s)):
+        raise ValueError(f"servo period must be > 0 (got {dt_s})")
+    if model.is_discrete and abs(model.dt_s - dt_s) <= 1e-9 * dt_s:
+        return model
+    if model.is_discrete:
+        Ac, Bc = d2c_zoh(model.A, model.B, model.dt_s, strict=True)
+        model = DesignModel(Ac, Bc, model.C, model.D, 0.0, model.axis, model.notes,
+                            model.n_rigid, model.mode_sizes, model.position_first,
+                            model.mode_freqs_hz)
+    return _discretize(model, dt_s)
+
+
 def prepare_design_model(sys, dt_s: float = SERVO_DT_S, order: int | None = 12,
                          axis: str = "", notes: str = "") -> DesignModel:
     """Continuous SISO velocity loop -> reduced, modal, position-first, discrete design model.

@@ -45,7 +45,8 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from antenna_pointing.core.hinf import HINF_DEFAULT_WEIGHTS
 from antenna_pointing.core.lqg import BOOK_FIG8_17_WEIGHTS as LQG_W
-from antenna_pointing.core.model_prep import design_model_builtin, load_design_model
+from antenna_pointing.core.model_prep import (design_model_builtin, load_design_model,
+                                              resample_design_model)
 from antenna_pointing.core.drive import Dither
 from antenna_pointing.core.pid import NODE_PARAMS as PID_NODE_PARAMS
 from antenna_pointing.core.switching import (CONTROLLER_TYPES, ControllerBank,
@@ -460,9 +461,11 @@ class PositionControllerNode(Node):
             if not path:
                 raise ValueError(f'design_model is file but design_model_file_{axis} is empty')
             model = load_design_model(path)
-            if abs(model.dt_s - self.dt_s) > 1e-9:
-                raise ValueError(f'{path}: model dt {model.dt_s} s != servo dt {self.dt_s} s')
-            return model
+            try:
+                return resample_design_model(model, self.dt_s)   # e.g. a 30-Hz test, 50 Hz
+            except ValueError as exc:
+                raise ValueError(f'{path}: model at dt {model.dt_s} s, servo dt {self.dt_s} '
+                                 f's: {exc}') from None
         return design_model_builtin(v['design_model'], axis, self.dt_s,
                                     single_loop=v['single_loop'])
 
