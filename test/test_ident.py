@@ -279,3 +279,13 @@ def test_mcap_servo_rate_is_read_from_the_stamps_exactly(rate_hz):
     odd = 29.97                                     # not a round rate: the fit itself
     assert 1.0 / servo_period_s(ticks, ticks / odd) == pytest.approx(odd, rel=1e-6)
     assert servo_period_s(ticks, np.zeros(ticks.size)) <= 0
+
+
+def test_closed_loop_test_with_destabilizing_gains_is_refused_with_the_reason():
+    """kp 2 destabilizes the 34-m EL position loop: the simulated test ran on to an encoder at
+    91 582 deg and handed that recording on (whatever identify then said was about a test
+    that never was).  Now the test stops when the loop diverges and says so."""
+    with pytest.raises(ValueError, match=r"closed loop diverged.*kp 2.*lower kp"):
+        ident.white_noise_test("el", 60.0, closed_loop=True, pi_gains=dict(kp=2.0), seed=0)
+    ok = ident.white_noise_test("el", 60.0, closed_loop=True, pi_gains=dict(kp=1.5), seed=0)
+    assert np.all(np.isfinite(ok.y))

@@ -128,6 +128,15 @@ def test_transfer_peak_and_disturbance_step():
     pk, f = transfer_peak(control.tf([1.0], [1.0, 2 * z, 1.0]))
     assert pk == pytest.approx(1 / (2 * z * math.sqrt(1 - z * z)), rel=1e-3)
     assert f == pytest.approx(math.sqrt(1 - 2 * z * z) / (2 * math.pi), rel=5e-3)
+    for z in (0.002, 0.0005):                            # narrower than the grid spacing
+        wn = 2 * math.pi * 2.3
+        for g in (control.tf([wn * wn], [1.0, 2 * z * wn, wn * wn]),
+                  control.sample_system(control.tf([wn * wn], [1.0, 2 * z * wn, wn * wn]),
+                                        0.002)):
+            pk, f = transfer_peak(g)
+            exact = 1 / (2 * z * math.sqrt(1 - z * z))
+            assert pk == pytest.approx(exact, rel=2e-3 if g.dt else 1e-6), (z, g.dt)
+            assert f == pytest.approx(2.3 * math.sqrt(1 - 2 * z * z), rel=1e-4)
     t = np.linspace(0.0, 20.0, 20001)
     y = t * np.exp(-t)                                   # peak 1/e at t = 1
     d = disturbance_step(t, y, band=0.03)

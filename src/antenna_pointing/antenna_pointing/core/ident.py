@@ -87,6 +87,9 @@ __all__ = [
     "MIN_RATE_HZ", "MIN_SAMPLES",
 ]
 
+#: Closed-loop test (Fig. 3.3): a servo error beyond this means the position loop diverged
+DIVERGED_ERROR_DEG = 10.0
+
 #: Lowest accepted test sampling rate: ``fs > 2 f_b`` with the 34-m velocity-loop bandwidth
 #: below 10 Hz (eq 3.12).
 MIN_RATE_HZ = 20.0
@@ -305,6 +308,12 @@ def white_noise_test(axis: str = "el", duration_s: float = 600.0, rate_hz: float
             rr = [0.0, 0.0]
             r[i] = y0 + offset_deg_s * t[k]                   # slow ramp at the offset rate
             rr[i] = offset_deg_s
+            if not abs(r[i] - enc[i]) <= DIVERGED_ERROR_DEG:       # (NaN too)
+                raise ValueError(
+                    f"the closed loop diverged: servo error {r[i] - enc[i]:.3g} deg at t = "
+                    f"{t[k]:.2f} s; the PI gains (kp {g['kp']:g}, ki {g['ki']:g}) do not "
+                    f"stabilize the {axis.upper()} position loop (Fig. 3.3 needs a stable "
+                    "loop: lower kp)")
             u_az, u_el, _ = ctl.step(r[0], r[1], rr[0], rr[1], enc[0], enc[1])
             uk = (u_az, u_el)[i] + noise[k]                   # Fig. 3.3: u = u_o + u_f
         u[k] = uk

@@ -324,13 +324,32 @@ def transfer_peak(sys, f_min_hz: float = 1e-3, f_max_hz: float | None = None,
                   n: int = 4000) -> tuple[float, float]:
     """Peak magnitude of a SISO transfer function over ``[f_min_hz, f_max_hz]`` (log grid;
     default top: 20 Hz, or Nyquist for a discrete system) and the frequency of the peak, Hz.
-    Used for the disturbance transfer function (wind torque -> servo error, Ch. 6.1)."""
+    Used for the disturbance transfer function (wind torque -> servo error, Ch. 6.1).
+
+    The grid is joined by the poles' natural frequencies in the range (a mode damped 0.002 is
+    0.4 % wide at half power, about the grid's spacing), and the largest point is refined by a
+    bounded search between its neighbours: the grid maximum alone read a 0.002-damped peak
+    6 % low."""
+    from scipy.optimize import minimize_scalar
     g = _siso(sys)
+    discrete = g.isdtime(strict=True)
     if f_max_hz is None:
-        f_max_hz = 0.5 / g.dt if g.isdtime(strict=True) else 20.0
+        f_max_hz = 0.5 / g.dt if discrete else 20.0
     f = np.logspace(math.log10(f_min_hz), math.log10(f_max_hz), n)
+    p = np.asarray(g.poles(), dtype=complex)
+    if discrete:
+        p = np.log(p[p != 0]) / g.dt
+    fp = np.abs(p) / (2.0 * math.pi)
+    f = np.unique(np.concatenate([f, fp[(fp > f_min_hz) & (fp < f_max_hz)]]))
     mag = _magnitude(g, f)
     k = int(np.argmax(mag))
+    lo, hi = math.log10(f[max(k - 1, 0)]), math.log10(f[min(k + 1, len(f) - 1)])
+    if hi > lo and np.isfinite(mag[k]):
+        res = minimize_scalar(lambda x: -float(_magnitude(g, np.array([10.0 ** x]))[0]),
+                              bounds=(lo, hi), method="bounded",
+                              options={"xatol": 1e-9 * max(1.0, abs(lo))})
+        if np.isfinite(res.fun) and -res.fun > mag[k]:
+            return float(-res.fun), float(10.0 ** res.x)
     return float(mag[k]), float(f[k])
 
 

@@ -298,7 +298,12 @@ def fig7_10_feedforward() -> dict:
              "values are given as *_el. The one-tick feedforward impulse excites the lightly "
              "damped 2.1 Hz structural mode of the plant model (rate transfer-function "
              "resonance peak ~12), hence the large feedforward overshoot and the long ringing "
-             "that dominates settling_time_s_pi_ff.")
+             "that dominates settling_time_s_pi_ff. bandwidth_hz_pi_ff is the metric's literal "
+             "Ch. 6.1 reading, the first frequency 3 dB below the low-frequency level: with "
+             "feedforward |T| rises instead (+2.9 dB at 1 Hz, +5.4 at 1.4 Hz, +26 at the "
+             "2.28-Hz peak) and first drops 3 dB below at 2.78 Hz. NOT reproduced: the book's "
+             "1.4 Hz (2x); the book's plant has less resonance in this loop, and no reading of "
+             "this |T| (peak, -3 dB from the peak) gives 1.4 Hz.")
     series = {"encoder_pi_deg": _series(t, res[False]["encoder"]),
               "encoder_pi_ff_deg": _series(t, res[True]["encoder"])}
     return {"metrics": metrics, "book": book, "notes": notes, "series": series}
