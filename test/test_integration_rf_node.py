@@ -103,6 +103,23 @@ def test_a_scan_change_mid_scan_moves_on_without_a_jump(driver, change):
     assert d.jump(150) < normal + 0.06, (d.jump(150), normal)
 
 
+@pytest.mark.parametrize('mode', ['lissajous', 'rosette', 'monopulse', 'off'])
+def test_a_mode_switch_mid_scan_blends_the_scan_offset_without_a_step(driver, mode):
+    """A switch from conscan to another pattern (at the same phase) or to no scan stepped the
+    scan offset by up to the radius in one tick; now the step fades out over one period."""
+    d = driver(mode='conscan', scan_period_s=4.0)   # (lissajous: 4 harmonics in 1 Hz)
+    d.step(300)                                   # phase pi: the offset is at -radius
+    normal = max(d.jump(i) for i in range(2, 300))
+    d.set(mode=mode)
+    d.step(400)
+    jumps = [d.jump(i) for i in range(300, 700)]
+    after = max(d.jump(i) for i in range(550, 700))          # the new pattern's own steps
+    assert max(jumps) < max(normal, after) + 0.5 * normal, (max(jumps), normal, after)
+    if mode in ('monopulse', 'off'):
+        # the scan is gone once the blend is over (the correction is the RF loop's alone)
+        assert after < 0.1 * normal, (after, normal)
+
+
 def test_a_window_without_scan_motion_gives_no_estimate(driver):
     """A constant /encoder (a stopped position loop, a braked plant, `ros2 topic pub`): the fit
     of eq 12.28 is singular (the node crashed at the end of the first window) or, with little

@@ -323,6 +323,9 @@ class RfSensorNode(Node):
         self.last_tick = None
         self.t_ticks = 0                # ticks since the first sample (the node's time)
         self.scan_u = 0.0               # scan phase, periods since the scan origin (mod 1)
+        self.scan_out = (0.0, 0.0)      # the scan offset last published (EL, XEL mdeg)
+        self.blend_pending = False      # a scan change: blend from scan_out at the next tick
+        self.blend = None               # [d_el, d_xel, time left s, duration s]
         self.samples = 0
         self.estimates = 0
         self.last_meas = (0.0, 0.0)
@@ -371,6 +374,8 @@ class RfSensorNode(Node):
         if self.rfc.tripped and any(k in REARM_KEYS for k in changes):
             self.rfc.rearm()
             self.get_logger().info(f'RF loop re-armed ({", ".join(sorted(changes))} changed)')
+        if 'mode' in changes or any(k in scan_keys_of(v['mode']) for k in changes):
+            self.blend_pending = True   # no step in the scan offset (see _blend_scan)
         if any(k in scan_keys_of(v['mode']) for k in changes):
             # a new estimator window; the scan goes on at its phase (scan_u), so a period or
             # radius change moves the antenna on without a jump (restarting at the origin
@@ -491,6 +496,7 @@ class RfSensorNode(Node):
         stale = self.command_age_s(self._rx_s(msg)) > v['command_timeout_s']
         if stale != self.stale:
             self.stale = stale
+            self.blend_pending = True
             if stale:
                 self.get_logger().warning(
                     f'no /pointing_command for more than {v["command_timeout_s"]:g} s: '
@@ -563,6 +569,7 @@ class RfSensorNode(Node):
         else:
             power = self.receiver.power(e_el, e_xel, t_s)
             self.valid = False
+        scan_el, scan_xel = self._blend_scan(scan_el, scan_xel)
         if self.rfc.tripped and not getattr(self, '_trip_reported', False):
             self.loop_trips += 1
             self.get_logger().error(self.rfc.tripped + '; lower rf_gain (or the delay), or '
@@ -587,6 +594,30 @@ class RfSensorNode(Node):
         corr.xel_offset_mdeg = scan_xel + c_xel
         self.pub_corr.publish(corr)
         self.last_out = (out, corr)
+
+    def _blend_scan(self, scan_el: float, scan_xel: float) -> tuple[float, float]:
+        """The scan offset to publish: after a change of mode, pattern, radius or period (or
+        sensing suspended and resumed) the step between the last published offset and the
+        new pattern's fades out linearly over one scan period (0.5-5 s; 1 s to no scan).  A
+        switch conscan -> lissajous at the same phase, or a scan stopped, stepped the
+        correction by up to the radius (twice it at a radius change), a step the position
+        loop rang on.  The estimators see it: they fit the measured antenna offsets."""
+        if self.blend_pending:
+            self.blend_pending = False
+            d = (self.scan_out[0] - scan_el, self.scan_out[1] - scan_xel)
+            if math.hypot(*d) > 1e-9:
+                period = self.scan.pattern.period_s if self.scan is not None else 1.0
+                T = min(max(period, 0.5), 5.0)
+                self.blend = [d[0], d[1], T, T]
+        if self.blend is not None:
+            self.blend[2] -= self.dt_s
+            w = max(self.blend[2], 0.0) / self.blend[3]
+            scan_el += w * self.blend[0]
+            scan_xel += w * self.blend[1]
+            if self.blend[2] <= 0.0:
+                self.blend = None
+        self.scan_out = (scan_el, scan_xel)
+        return scan_el, scan_xel
 
     def _republish(self) -> None:
         if getattr(self, 'last_out', None) is not None:
