@@ -131,3 +131,45 @@ def test_track_effect_weight_and_encoder_quantization():
     assert m.apply_to_sample(s, 0.0).az_deg == s.az_deg
     q = m.apply_to_sample(s, 1.0, encoder_resolution_deg=1e-3)
     assert q.az_deg == pytest.approx(round(full.az_deg / 1e-3) * 1e-3, abs=1e-12)
+
+
+def test_a_runtime_track_change_fades_in_without_a_step():
+    """A new track (seed, unevenness, file) or axis tilt stepped the alidade rotations, the
+    beam and the inclinometers at once; with fade_s the old geometry fades into the new one
+    (the plant node fades a runtime change over its TRACK_FADE_S, as enabling the track)."""
+    from antenna_pointing.core.track import TrackConfig, TrackModel
+    az = 123.4
+    old = TrackModel(TrackConfig(track_seed=1))
+    new = TrackModel(TrackConfig(track_seed=7, axis_tilt_mdeg=2.0))
+    m = TrackModel(TrackConfig(track_seed=1))
+    m.set_params(fade_s=1.0, track_seed=7, axis_tilt_mdeg=2.0)
+    assert m.fading
+    x0 = np.array(old.rotations(az))
+    x1 = np.array(new.rotations(az))
+    assert np.max(np.abs(x1 - x0)) > 0.3                    # the two tracks differ
+    np.testing.assert_allclose(m.rotations(az), x0, atol=1e-12)
+    series = []
+    for _ in range(100):                                    # 100 ticks of 10 ms
+        m.advance(0.01)
+        series.append(np.array(m.rotations(az)))
+    steps = np.max(np.abs(np.diff(np.vstack([x0] + series), axis=0)), axis=0)
+    assert np.all(steps <= 1.01 * np.abs(x1 - x0) / 100 + 1e-12)
+    assert not m.fading
+    np.testing.assert_allclose(m.rotations(az), x1, atol=1e-12)
+    e_new, e_m = new.beam_effect_mdeg(az, 40.0), m.beam_effect_mdeg(az, 40.0)
+    for k in e_new:
+        assert e_m[k] == pytest.approx(e_new[k], abs=1e-12)
+    np.testing.assert_allclose(m.inclinometers(az, noise=False), new.inclinometers(az, noise=False),
+                               atol=1e-12)
+    # halfway through a second change: the blend of the first result and the third track
+    m.set_params(fade_s=1.0, track_seed=3)
+    third = TrackModel(TrackConfig(track_seed=3, axis_tilt_mdeg=2.0))
+    for _ in range(50):
+        m.advance(0.01)
+    np.testing.assert_allclose(m.rotations(az),
+                               0.5 * (x1 + np.array(third.rotations(az))), atol=1e-9)
+    # without fade_s a change is at once, as before
+    m2 = TrackModel(TrackConfig(track_seed=1))
+    m2.set_params(track_seed=7, axis_tilt_mdeg=2.0)
+    assert not m2.fading
+    np.testing.assert_allclose(m2.rotations(az), x1, atol=1e-12)

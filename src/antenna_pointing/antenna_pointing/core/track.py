@@ -63,6 +63,7 @@ Pointing effect on the true RF beam (Ch. 13.5)
 
 from __future__ import annotations
 
+import copy
 import csv
 import math
 import os
@@ -363,6 +364,8 @@ class TrackModel:
         self._cfg = cfg
         self.profile = profile if profile is not None else _make_profile(cfg)
         self._rng = np.random.default_rng(cfg.noise_seed)
+        self._old = None            # the track before a faded change (a frozen copy)
+        self._fade = (0.0, 0.0)     # (time faded, fade time) s
 
     @property
     def config(self) -> TrackConfig:
@@ -379,19 +382,55 @@ class TrackModel:
             return f"unknown track parameter(s): {sorted(unknown)}"
         return validate_track_config(replace(self._cfg, **changes))
 
-    def set_params(self, **changes) -> None:
+    def set_params(self, fade_s: float = 0.0, **changes) -> None:
         """Apply changes (ValueError and no change if invalid).  A new seed / pp / file makes a
-        new track: the alidade rotations change at once (a different antenna site, not a
-        bumpless tuning change); noise parameters take effect at the next reading."""
+        new track, a new axis tilt a new tilt.  With ``fade_s`` 0 the alidade rotations change
+        at once (a different antenna site); with ``fade_s`` > 0 the old geometry fades into
+        the new one over that time, as :meth:`advance` is called (the plant node: a runtime
+        change must not step the beam and encoder, as switching the track on and off does
+        not).  Noise parameters take effect at the next reading."""
         reason = self.validate(changes)
         if reason:
             raise ValueError(reason)
         new = replace(self._cfg, **changes)
+        geometry = any(getattr(new, k) != getattr(self._cfg, k)
+                       for k in _PROFILE_KEYS + ("axis_tilt_mdeg", "axis_tilt_phase_deg"))
+        if geometry and fade_s > 0:
+            old = copy.copy(self)        # frozen: its profile and tilt are replaced, not changed
+            self._old, self._fade = old, (0.0, float(fade_s))
         if any(getattr(new, k) != getattr(self._cfg, k) for k in _PROFILE_KEYS):
             self.profile = _make_profile(new)
         if new.noise_seed != self._cfg.noise_seed:
             self._rng = np.random.default_rng(new.noise_seed)
         self._cfg = new
+
+    @property
+    def fading(self) -> bool:
+        """True while a change made with ``fade_s`` is fading in."""
+        return self._old is not None
+
+    def advance(self, dt_s: float) -> None:
+        """Move a faded change on by ``dt_s`` (see :meth:`set_params`)."""
+        if self._old is not None:
+            t, T = self._fade
+            t += dt_s
+            if t >= T:
+                self._old, self._fade = None, (0.0, 0.0)
+            else:
+                self._fade = (t, T)
+
+    def _mixed(self, new, old_value):
+        """``m new + (1 - m) old`` during a fade (m = time faded / fade time)."""
+        m = self._fade[0] / self._fade[1]
+        return m * new + (1.0 - m) * old_value
+
+    def _tilt_harmonics(self, az_deg):
+        """The axis-tilt harmonics of eq 13.1 (faded during a change)."""
+        tx, ty = self.tilt.harmonics(az_deg)
+        if self._old is not None:
+            ox, oy = self._old._tilt_harmonics(az_deg)
+            tx, ty = self._mixed(tx, ox), self._mixed(ty, oy)
+        return tx, ty
 
     # -- geometry ------------------------------------------------------------------------
     def _frames(self, az_deg):
@@ -403,6 +442,9 @@ class TrackModel:
         r_r = k * (h_rl - h_rr)           # roll of the rear frame
         p_l = k * (h_fl - h_rl)           # pitch of the left side (about x)
         p_r = k * (h_fr - h_rr)
+        if self._old is not None:
+            return tuple(self._mixed(a, b)
+                         for a, b in zip((r_f, r_r, p_l, p_r), self._old._frames(az_deg)))
         return r_f, r_r, p_l, p_r
 
     def rotations(self, az_deg):
@@ -425,7 +467,7 @@ class TrackModel:
         r_f, r_r, p_l, p_r = self._frames(az)
         x, y, z = self.rotations(az)
         s = _SIDE_BENDING * (r_f - r_r)              # local side bending, cancels in eq 13.11
-        tx, ty = self.tilt.harmonics(az)
+        tx, ty = self._tilt_harmonics(az)
         xs = np.stack([y + s, y - s, r_f, r_r], axis=-1) + tx[..., None]
         ys = np.stack([x + s, x, x, x], axis=-1) + ty[..., None]
         sd = self._cfg.inclinometer_noise_mdeg
@@ -446,7 +488,7 @@ class TrackModel:
         x, y, z = self.rotations(az_deg)
         el = np.radians(np.asarray(el_deg, dtype=float))
         if self._cfg.axis_tilt_in_beam:
-            tx, ty = self.tilt.harmonics(az_deg)
+            tx, ty = self._tilt_harmonics(az_deg)
             x = x + ty
             y = y + tx
         xel_y = -y * np.sin(el)

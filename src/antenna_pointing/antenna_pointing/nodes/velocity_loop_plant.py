@@ -139,7 +139,9 @@ TRACK_PARAMS = [
     ParamSpec('track_enabled', False, 'Azimuth track unevenness (Ch. 13): alidade rotations '
               'X, Y, Z(az) enter the azimuth encoder (Z, quantized with it) and the true beam '
               '(X, -Y sin EL, Z); inclinometers published on /inclinometers. Set at runtime the '
-              'effect fades in (cleared: out) over 5 s: an antenna does not jump.'),
+              'effect fades in (cleared: out) over 5 s: an antenna does not jump. So does a '
+              'new track or axis tilt (track_seed, track_unevenness_pp_mm, track_file, '
+              'axis_tilt_*) set at runtime: the old geometry fades into the new one.'),
     ParamSpec('track_seed', 0, 'Seed of the generated track profile (and of the inclinometer '
               'noise).', min=0, max=2**31 - 1),
     ParamSpec('track_unevenness_pp_mm', 1.2, 'Peak-to-peak unevenness of the generated track '
@@ -440,7 +442,8 @@ class VelocityLoopPlantNode(Node):
             track_changes['noise_seed'] = changes['track_seed']
         if track_changes:
             try:
-                self.track.set_params(**track_changes)
+                # a new track or axis tilt fades in, as enabling the track does
+                self.track.set_params(fade_s=TRACK_FADE_S, **track_changes)
                 self.get_logger().info(f'track: applied {track_changes}')
             except ValueError as exc:   # e.g. the track file changed since it was validated
                 self.get_logger().error(f'track change refused: {exc}')
@@ -599,6 +602,7 @@ class VelocityLoopPlantNode(Node):
             step = self.dt_s / TRACK_FADE_S
             goal = 1.0 if self.track_enabled else 0.0
             self.track_weight = min(max(goal, self.track_weight - step), self.track_weight + step)
+            self.track.advance(self.dt_s)
         if self.track_weight > 0.0:
             s = self.track.apply_to_sample(
                 s, self.track_weight, self.params.values['encoder_resolution_deg'])
