@@ -1,10 +1,12 @@
 """The console scripts of `pip install .` and the `antenna-pointing scenario` CLI."""
 import json
+import os
 import subprocess
 import sys
 from importlib.metadata import entry_points
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from cli_checks import one_line_error
@@ -142,3 +144,49 @@ def test_tlc_build_refuses_a_missing_output_folder(slew_recording, tmp_path, cap
     out = tmp_path / 'nonexistent_dir' / 't.csv'
     assert cli.main(['tlc', 'build', str(slew_recording), '-o', str(out)]) == 2
     one_line_error(capsys, str(out), 'does not exist')
+
+
+def _deny(monkeypatch, denied: Path, mode: int):
+    """The os.access answer of a user without `mode` on `denied` (the tests run as root, for
+    whom every file is readable and writable)."""
+    real = os.access
+
+    def access(p, m, *a, **k):
+        if os.path.abspath(os.fspath(p)) == str(denied.resolve()) and m & mode:
+            return False
+        return real(p, m, *a, **k)
+    monkeypatch.setattr(os, 'access', access)
+
+
+def test_permission_denied_paths_are_one_line_errors(tmp_path, capsys, monkeypatch):
+    """An unreadable input and an unwritable output or output folder are refused before any
+    work, with the reason; an open that fails all the same (the permission taken away
+    after the check) is one error line too."""
+    from antenna_pointing import cli, ident_cli, tlc_cli
+    rec = tmp_path / 'rec.npz'
+    rec.write_bytes(b'x')
+    with monkeypatch.context() as m:
+        _deny(m, rec, os.R_OK)
+        assert cli.main(['identify', str(rec)]) == 2
+        one_line_error(capsys, str(rec), 'permission denied')
+    locked = tmp_path / 'locked'
+    locked.mkdir()
+    with monkeypatch.context() as m:
+        _deny(m, locked, os.W_OK)
+        assert tlc_cli.main(['simulate-slew', str(locked / 's.csv')]) == 2
+        one_line_error(capsys, 'not writable')
+    out = tmp_path / 'old.npz'
+    out.write_bytes(b'')
+    with monkeypatch.context() as m:
+        _deny(m, out, os.W_OK)
+        assert cli.main(['identify', str(rec), '--out', str(out)]) == 2
+        one_line_error(capsys, '--out', 'not writable')
+
+    def refused(*a, **k):
+        raise PermissionError(13, 'Permission denied')
+    good = tmp_path / 'good.npz'
+    good.write_bytes(b'PK\x05\x06' + b'\x00' * 18)          # an empty zip: passes the checks
+    with monkeypatch.context() as m:
+        m.setattr(np, 'load', refused)
+        assert ident_cli.main(['identify', str(good)]) == 2
+        one_line_error(capsys, 'Permission denied')
