@@ -495,8 +495,9 @@ class RfSensorNode(Node):
         cmd = self.cmd
         stale = self.command_age_s(self._rx_s(msg)) > v['command_timeout_s']
         if stale != self.stale:
+            # (no blend: the controller holds without commands, corrections unused)
             self.stale = stale
-            self.blend_pending = True
+            self.blend = None
             if stale:
                 self.get_logger().warning(
                     f'no /pointing_command for more than {v["command_timeout_s"]:g} s: '
@@ -596,8 +597,8 @@ class RfSensorNode(Node):
         self.last_out = (out, corr)
 
     def _blend_scan(self, scan_el: float, scan_xel: float) -> tuple[float, float]:
-        """The scan offset to publish: after a change of mode, pattern, radius or period (or
-        sensing suspended and resumed) the step between the last published offset and the
+        """The scan offset to publish: after a change of mode, pattern, radius or period the
+        step between the last published offset and the
         new pattern's fades out linearly over one scan period (0.5-5 s; 1 s to no scan).  A
         switch conscan -> lissajous at the same phase, or a scan stopped, stepped the
         correction by up to the radius (twice it at a radius change), a step the position
