@@ -142,7 +142,8 @@ PARAMS = [
     ParamSpec('scan_period_s', 60.0, 'Scan period T of every scan type (Ch. 12.3.1: 60 s); at '
               'least 8 max(n, m) servo samples of the scan in use, at least max(n, m) / '
               'max_scan_frequency_hz (and at least sliding_update_s in mode sliding); a switch '
-              'to a scan it does not suit is refused. A change keeps the scan phase (no jump).',
+              'to a scan it does not suit is refused. A change keeps the scan phase, and the '
+              'step to the new pattern (mode, radius) fades out over one period.',
               min=0.1, max=3600.0),
     ParamSpec('max_scan_frequency_hz', 1.0, 'Highest scan harmonic allowed, max(n, m) / '
               'scan_period_s (Hz): the antenna must follow the scan as a rigid body, below its '
@@ -598,11 +599,11 @@ class RfSensorNode(Node):
 
     def _blend_scan(self, scan_el: float, scan_xel: float) -> tuple[float, float]:
         """The scan offset to publish: after a change of mode, pattern, radius or period the
-        step between the last published offset and the
-        new pattern's fades out linearly over one scan period (0.5-5 s; 1 s to no scan).  A
-        switch conscan -> lissajous at the same phase, or a scan stopped, stepped the
-        correction by up to the radius (twice it at a radius change), a step the position
-        loop rang on.  The estimators see it: they fit the measured antenna offsets."""
+        step between the last published offset and the new pattern's fades out linearly over
+        one scan period (0.5-5 s; 1 s to no scan).  A switch conscan -> lissajous at the same
+        phase, or a scan stopped, stepped the correction by up to the radius (twice it at a
+        radius change), a step the position loop rang on.  The estimators see the blend: they
+        fit the measured antenna offsets."""
         if self.blend_pending:
             self.blend_pending = False
             d = (self.scan_out[0] - scan_el, self.scan_out[1] - scan_xel)
