@@ -210,3 +210,32 @@ def test_a_source_still_up_is_replanned_before_the_window_ends(ros_loop):
     step = max(abs(b.az_deg - a.az_deg) + abs(b.el_deg - a.el_deg) for a, b in zip(w, w[1:]))
     assert step < 1e-3, step                 # no jump at a re-plan (sidereal: ~1e-4 per tick)
     assert ros_loop.log('trajectory_predict').count('re-planned') >= 1
+
+
+def test_a_real_target_plan_starts_at_its_own_epoch(closing, monkeypatch):
+    """The plan of a real target is made for the instant t0 it starts from. The node took
+    the plan's epoch before planning and t0 after it, so the command lagged the target by
+    the planning time (0.2 s for a keyhole plan: 155 mdeg on a LEO pass). In process, with
+    a planning that takes 0.3 s, at start-up and at a parameter change."""
+    import datetime as dt
+    from rclpy.parameter import Parameter
+    from ros_harness import InProcessNode
+    from antenna_pointing.nodes import trajectory_predict as tp
+    epochs = []
+    real = tp.build_profile
+
+    def slow(values, utc, enc_az):
+        epochs.append(utc)
+        time.sleep(0.3)
+        return real(values, utc, enc_az)
+    monkeypatch.setattr(tp, 'build_profile', slow)
+    d = InProcessNode(tp.TrajectoryPredictNode, 'trajectory_predict',
+                      {'profile': 'celestial', 'ra_deg': 148.96969, 'dec_deg': 69.67938})
+    closing(d)
+
+    def t0_utc(active):
+        return dt.datetime(1970, 1, 1) + dt.timedelta(microseconds=active.t0_ns / 1000.0)
+    assert abs((t0_utc(d.node.active) - epochs[-1]).total_seconds()) < 1e-5
+    res = d.node.set_parameters([Parameter('ra_deg', value=150.0)])
+    assert res[0].successful, res[0].reason
+    assert abs((t0_utc(d.node._candidate) - epochs[-1]).total_seconds()) < 1e-5

@@ -241,11 +241,12 @@ class TrajectoryPredictNode(Node):
         self.dt_s = 1.0 / v['publish_rate_hz']
         try:
             limits_from(v)
-            profile, err = build_profile(v, self._utc_now(), None)
+            t0_ns = self._now_ns()      # the plan's epoch and its start: one instant
+            profile, err = build_profile(v, self._utc_of(t0_ns), None)
         except ValueError as exc:
             raise StartupError(str(exc)) from exc
         self.active = Active(profile, self._mode_of(v['profile']), v['profile'],
-                             v['target_name'], self.get_clock().now().nanoseconds, err)
+                             v['target_name'], t0_ns, err)
         self.published = 0
         self.clamped = 0                # samples clamped to the limits (_within_limits)
         self.in_coverage = True
@@ -292,7 +293,11 @@ class TrajectoryPredictNode(Node):
         return self.get_clock().now().nanoseconds
 
     def _utc_now(self) -> dt.datetime:
-        return dt.datetime(1970, 1, 1) + dt.timedelta(microseconds=self._now_ns() / 1000.0)
+        return self._utc_of(self._now_ns())
+
+    @staticmethod
+    def _utc_of(t_ns: int) -> dt.datetime:
+        return dt.datetime(1970, 1, 1) + dt.timedelta(microseconds=t_ns / 1000.0)
 
     # -- parameters -------------------------------------------------------------------------
     def _validate(self, candidate: dict, changes: dict) -> str | None:
@@ -313,7 +318,11 @@ class TrajectoryPredictNode(Node):
                 # a new file is checked at once, whichever profile is active (profile
                 # predicts: by build_profile below, once: a 44-MB table was parsed twice)
                 make_profile('predicts', path=changes['predicts_file'])
-            profile, err = build_profile(candidate, self._utc_now(), self.enc_az)
+            # the epoch of the plan is the instant it starts from (t0_ns): taken after the
+            # planning, t0 made the command lag the target by the planning time (0.2 s for a
+            # keyhole plan: 155 mdeg on a LEO pass)
+            t0_ns = self._now_ns()
+            profile, err = build_profile(candidate, self._utc_of(t0_ns), self.enc_az)
         except (ValueError, OSError) as exc:
             self.last_error = str(exc)
             return str(exc)
@@ -326,7 +335,7 @@ class TrajectoryPredictNode(Node):
             with self._lock:
                 self._candidate = Active(profile, self._mode_of(candidate['profile']),
                                          candidate['profile'], candidate['target_name'],
-                                         self._now_ns(), err)
+                                         t0_ns, err)
         return None
 
     def _replan_check(self) -> None:
