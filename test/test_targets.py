@@ -94,25 +94,61 @@ def test_tle_rates_and_accels_equal_finite_differences(tle):
     assert np.max(np.abs(st.az_accel_deg_s2 - a_az)) < 2e-3 * np.max(np.abs(a_az)) + 1e-5
 
 
-def test_tle_refraction_matches_erfa(site):
-    """Our refraction (eraAtioq formula) equals the observed-minus-geometric el of atco13."""
-    el_geo_list, el_obs_list = [], []
-    for dec in np.linspace(-40, 80, 25):
-        kw = dict(pr=0, pd=0, px=0, rv=0)
-        args = (math.radians(100.0), math.radians(dec), 0, 0, 0, 0, 2460389.5, 0.2, 0.0,
-                site.lon_rad, site.lat_rad, site.height_m, 0, 0)
-        _, z0, *_ = erfa.atco13(*args, 0.0, 10.0, 0.5, 35700.0)
-        _, z1, *_ = erfa.atco13(*args, site.effective_pressure_hpa, 10.0, 0.5, 35700.0)
-        el_geo_list.append(math.pi / 2 - z0)
-        el_obs_list.append(math.pi / 2 - z1)
-    el_geo, el_obs = np.array(el_geo_list), np.array(el_obs_list)
-    m = el_geo > math.radians(3)
-    ours = refract_el_rad(el_geo[m], site.refa, site.refb)
-    assert np.max(np.abs(np.degrees(ours - el_obs[m]))) < MDEG
+def _ray_traced_refraction_rad(site, el_obs_rad):
+    """Refraction of an exponential atmosphere (ERFA's own surface refractivity and scale
+    height, eraRefco's radio formula) by the Bouguer invariant n r cos(el) = const, integrated
+    over height: an independent reference (audit of 2026-12-23)."""
+    from scipy.integrate import quad
+    p, tc, rh = site.effective_pressure_hpa, site.temperature_c, site.relative_humidity
+    t = tc + 273.15
+    ps = 10.0 ** ((0.7859 + 0.03477 * tc) / (1.0 + 0.00412 * tc)) * (
+        1.0 + p * (4.5e-6 + 6e-10 * tc * tc))
+    pw = rh * ps / (1.0 - (1.0 - rh) * ps / p)
+    gamma = (77.6890e-6 * p - (6.3938e-6 - 0.375463 / t) * pw) / t
+    R0 = 6371.0 + site.height_m / 1000.0
+    H = 4.4474e-6 * t * R0
+    k = (1 + gamma) * R0 * math.cos(el_obs_rad)
+
+    def f(x):                                   # h = x^2 km
+        h = x * x
+        n = 1 + gamma * math.exp(-h / H)
+        q = n * n * (R0 + h) ** 2 - k * k
+        return 0.0 if q <= 0 else gamma / H * math.exp(-h / H) * k / (n * math.sqrt(q)) * 2 * x
+    return quad(f, 0.0, math.sqrt(120.0), limit=400, epsabs=1e-14)[0]
+
+
+def test_refraction_is_ray_traced_to_the_horizon(site):
+    """The site's refraction (PAL's ray trace) against an independent ray trace, and ERFA's
+    A tan z + B tan^3 z (what atco13 uses) beside it: alike above 20 deg; below 10 deg ERFA's
+    reads too little (2.8 mdeg at 6 deg, 51 at 3 deg, and below 2.9 deg a constant 0.19 deg),
+    the ray trace does not.  A TLE target's observed elevation is the same refraction."""
+    for el_o in (45.0, 20.0, 10.0, 8.0, 6.0, 5.0, 4.0, 3.0, 2.0, 1.0, 0.0):
+        eo = math.radians(el_o)
+        ray = _ray_traced_refraction_rad(site, eo)
+        eg = eo - ray
+        ours = math.degrees(site.observed_el_rad(np.array([eg]))[0] - eg)
+        erfa_r = math.degrees(refract_el_rad(np.array([eg]), site.refa, site.refb)[0] - eg)
+        ray = math.degrees(ray)
+        if el_o >= 20.0:
+            assert abs(ours - erfa_r) < 0.01 * MDEG and abs(ours - ray) < 0.05 * MDEG
+        else:       # the two ray traces: 0.5 mdeg at 6 deg, 10 % of the refraction at 0 deg
+            assert abs(ours - ray) < max(0.5 * MDEG, 0.1 * ray), (el_o, ours, ray)
+            if el_o <= 6.0:
+                assert abs(erfa_r - ray) > 4 * abs(ours - ray), (el_o, ours, erfa_r, ray)
+    # the rate by the chain rule; pressure 0: none
+    eg = np.radians([2.0, 5.0, 30.0])
+    obs, rate = site.observed_el_rad(eg, np.ones(3))
+    d = 1e-6
+    fd = (site.observed_el_rad(eg + d) - site.observed_el_rad(eg - d)) / (2 * d)
+    np.testing.assert_allclose(rate, fd, rtol=1e-6)
+    vac = Site(**{**DSS14, "pressure_hpa": 0.0})
+    np.testing.assert_array_equal(vac.observed_el_rad(eg), eg)
     src = TleSource(*LEO_TLE, site, epoch=LEO_EPOCH, refraction=True)
     geo = TleSource(*LEO_TLE, site, epoch=LEO_EPOCH, refraction=False)
     s, g = src.sample(700.0), geo.sample(700.0)
-    assert 0.005 < s.el_deg - g.el_deg < 0.2
+    assert s.el_deg == pytest.approx(math.degrees(site.observed_el_rad(math.radians(g.el_deg))),
+                                     abs=1e-9)
+    assert 0.005 < s.el_deg - g.el_deg < 0.7
     assert abs(s.az_deg - g.az_deg) < 1e-9
 
 
@@ -128,8 +164,8 @@ def _virgo_a(site):
             math.radians(187.70593), math.radians(12.39112),
             50.0 / math.cos(math.radians(12.39112)) * math.pi / 648e6, -30.0 * math.pi / 648e6,
             0.010, 20.0, j1, j2 + t_s / 86400, 0.0, site.lon_rad, site.lat_rad, site.height_m,
-            0.0, 0.0, site.effective_pressure_hpa, 10.0, 0.5, 35700.0)
-        return aob, zob
+            0.0, 0.0, 0.0, 10.0, 0.5, 35700.0)       # unrefracted: the site's refraction
+        return aob, math.pi / 2 - site.observed_el_rad(math.pi / 2 - zob)
     return src, atco13
 
 

@@ -3,7 +3,7 @@
 <package format="3">
   <name>antenna_pointing</name>
   <version>0.1.0</version>
-  <description>Antenna pointing nodes: trajectory_predict, position_controller, velocity_loop_plant, wind_disturbance, rf_sensor, tlc_lookup (Gawronski, Modeling and Control of Antennas and Telescopes). Also needs from pip: control, slycot, sgp4, pyerfa, mcap.</description>
+  <description>Antenna pointing nodes: trajectory_predict, position_controller, velocity_loop_plant, wind_disturbance, rf_sensor, tlc_lookup (Gawronski, Modeling and Control of Antennas and Telescopes). Also needs from pip: control, slycot, sgp4, pyerfa, palpy, mcap.</description>
   <maintainer email="antenna-pointing@example.org">antenna_pointing developers</maintainer>
   <license>Apache-2.0</license>
 

@@ -1,7 +1,8 @@
 """ament_python setup for colcon users (`colcon build`, then `ros2 run antenna_pointing <node>`).
 
-python-control, slycot, sgp4 (TLE targets), pyerfa (astrometry) and mcap (recordings) are not
-rosdep keys: `pip install "control>=0.10" slycot sgp4 pyerfa mcap` on the host.
+python-control, slycot, sgp4 (TLE targets), pyerfa (astrometry), palpy (refraction) and mcap
+(recordings) are not rosdep keys: `pip install "control>=0.10" slycot sgp4 pyerfa palpy mcap` on
+the host.
 """
 from glob import glob
 

@@ -35,13 +35,15 @@ Sources
         el = atan2(U, hypot(E, N)).  Rates are ANALYTIC from rho_dot = v_ITRS (the site is fixed
         in ITRS); accelerations are central differences (h = 0.25 s) of these analytic rates,
         i.e. of the exact SGP4 model, never of sampled commands.  Optional refraction
-        (``refraction=True``): the A tan z + B tan^3 z model with ``erfa.refco`` constants and the
-        formula of ERFA's ``eraAtioq`` (which ``erfa.atco13`` uses); its rate by the chain rule.
+        (``refraction=True``): the site's ray-traced refraction (:meth:`Site.observed_el_rad`,
+        PAL ``refro``); its rate by the chain rule.
     :class:`CelestialSource`
         RA/Dec (ICRS, J2000.0 catalogue epoch), optional proper motion (mu_alpha* = mu_alpha cos
         dec, mu_delta in mas/yr, as in Hipparcos/Gaia), parallax, radial velocity ->
-        ``erfa.atco13`` observed az/zenith distance with the site's UT1-UTC, polar motion,
-        pressure, temperature, humidity and wavelength (refraction; radio if > 100 um).  Rates
+        ``erfa.atco13`` observed az/zenith distance with the site's UT1-UTC and polar motion,
+        unrefracted, then the site's ray-traced refraction for its pressure, temperature,
+        humidity and wavelength (:meth:`Site.observed_el_rad`; ERFA's own A tan z + B tan^3 z
+        is 2.6 mdeg short at 6 deg, 430 at the horizon).  Rates
         and accelerations: 5-point central differences of these positions at h = 1 s
         (truncation ~ h^4 f^(5), negligible for sidereal motion).  The positions are atco13's in
         ERFA's split form (``apco13`` per 2 s, then ``aper13``/``atciq``/``atioq`` per time;
@@ -94,6 +96,7 @@ from __future__ import annotations
 
 import csv
 import datetime as _dt
+import functools
 import math
 import os
 import re
@@ -289,6 +292,34 @@ class Site:
         refa, refb = erfa.refco(self.effective_pressure_hpa, self.temperature_c,
                                 self.relative_humidity, self.wavelength_um)
         self.refa, self.refb = float(refa), float(refb)
+        self._refraction = None             # the ray-traced table, made on first use
+
+    def _refraction_table(self):
+        if self._refraction is None:
+            self._refraction = _refraction_spline(
+                self.height_m, self.temperature_c, self.effective_pressure_hpa,
+                self.relative_humidity, self.wavelength_um, self.lat_rad)
+        return self._refraction
+
+    def observed_el_rad(self, el_rad, rate=None):
+        """Observed (refracted) elevation of a geometric elevation, rad, and with ``rate`` (the
+        geometric elevation rate) the observed rate too: ``(el, el_rate)``.  The refraction is
+        PAL's ray trace through the site's atmosphere (:func:`_refraction_spline`), valid to
+        the horizon.  ERFA's A tan z + B tan^3 z (``eraRefco`` / ``eraAtioq``, what ``atco13``
+        uses) agrees with it to 0.01 mdeg above 20 deg but reads the refraction too small
+        below 10 deg: 2.8 mdeg at 6 deg (the default el_min), 51 mdeg at 3 deg, and a
+        constant 0.19 deg below 2.9 deg (0.62 deg at the horizon).  Below the table (observed
+        -1 deg) the refraction is held at its last value; pressure 0: no refraction."""
+        el = np.asarray(el_rad, dtype=float)
+        if self.effective_pressure_hpa <= 0.0:
+            return el if rate is None else (el, np.asarray(rate, dtype=float))
+        spline, lo, hi = self._refraction_table()
+        e = np.clip(el, lo, hi)
+        obs = el + spline(e)
+        if rate is None:
+            return obs
+        inside = (el > lo) & (el < hi)
+        return obs, np.asarray(rate, dtype=float) * (1.0 + np.where(inside, spline(e, 1), 0.0))
 
     @property
     def effective_pressure_hpa(self) -> float:
@@ -301,9 +332,30 @@ class Site:
 DSS14 = dict(lat_deg=35.4259, lon_deg=-116.8895, height_m=1002.0, name="DSS-14")
 
 
+@functools.lru_cache(maxsize=16)
+def _refraction_spline(height_m: float, temperature_c: float, pressure_hpa: float,
+                       relative_humidity: float, wavelength_um: float, lat_rad: float):
+    """Refraction R (rad) as a cubic spline of the GEOMETRIC elevation, from ``palpy.refro``
+    (PAL/SLALIB ``refro``: Hohenkerk & Sinclair's ray trace through a model troposphere and
+    stratosphere, the radio refractivity of Rueger 2002 above 100 um; lapse rate 6.5 K/km)
+    at observed elevations -1 .. 90 deg, 0.05-deg steps below 15 deg.  Returns ``(spline,
+    el_geo_min, el_geo_max)``; cached per atmosphere (440 ray traces, ~40 ms)."""
+    import palpy
+    el_o = np.concatenate([np.arange(-1.0, 15.0, 0.05), np.arange(15.0, 30.0, 0.25),
+                           np.arange(30.0, 90.0, 1.0), [90.0]])
+    z = np.radians(90.0 - el_o)
+    R = np.asarray(palpy.refroVector(z, height_m, 273.15 + temperature_c, pressure_hpa,
+                                     relative_humidity, wavelength_um, lat_rad, 0.0065,
+                                     1e-10), dtype=float)
+    el_g = np.radians(el_o) - R
+    return CubicSpline(el_g, R), float(el_g[0]), float(el_g[-1])
+
+
 def refract_el_rad(el_rad, refa: float, refb: float):
     """Observed elevation from geometric elevation, A tan z + B tan^3 z model with the
-    precautions and Newton-Raphson correction of ERFA ``eraAtioq`` (CELMIN 1e-6, SELMIN 0.05)."""
+    precautions and Newton-Raphson correction of ERFA ``eraAtioq`` (CELMIN 1e-6, SELMIN 0.05).
+    Not used for targets (see :meth:`Site.observed_el_rad`: wrong below 10 deg); kept as
+    ERFA's model for comparison."""
     el = np.asarray(el_rad, dtype=float)
     r = np.maximum(np.cos(el), 1e-6)
     z = np.maximum(np.sin(el), 0.05)
@@ -553,12 +605,8 @@ class TleSource(SkySource):
         el = np.arctan2(u, h)
         az_dot = (n * ed - e * nd) / h2
         el_dot = (ud * h2 - u * (e * ed + n * nd)) / ((h2 + u * u) * h)
-        if self.refraction and self.site.refa != 0.0:
-            d = 1e-6
-            f0 = refract_el_rad(el, self.site.refa, self.site.refb)
-            df = (refract_el_rad(el + d, self.site.refa, self.site.refb)
-                  - refract_el_rad(el - d, self.site.refa, self.site.refb)) / (2 * d)
-            el, el_dot = f0, el_dot * df
+        if self.refraction:
+            el, el_dot = self.site.observed_el_rad(el, el_dot)
         return az, el, az_dot, el_dot
 
     def _azel_rad(self, t):
@@ -629,9 +677,10 @@ class CelestialSource(SkySource):
         if new:
             s = self.site
             j1, j2 = self.jd(np.asarray(new, dtype=float) * self.ASTROM_CHUNK_S)
+            # pressure 0: no refraction in atioq; the site's ray-traced one is applied after
             ast, _eo = erfa.apco13(
                 j1, j2, s.dut1_s, s.lon_rad, s.lat_rad, s.height_m,
-                s.xp_arcsec * _ARCSEC2RAD, s.yp_arcsec * _ARCSEC2RAD, s.effective_pressure_hpa,
+                s.xp_arcsec * _ARCSEC2RAD, s.yp_arcsec * _ARCSEC2RAD, 0.0,
                 s.temperature_c, s.relative_humidity, s.wavelength_um)
             if len(cache) + len(new) > 4096:      # ~2 MB: an hour's plan and its ticks
                 cache.clear()
@@ -666,7 +715,8 @@ class CelestialSource(SkySource):
         ri, di = erfa.atciq(self.ra_deg * _D2R, self.dec_deg * _D2R, self._pr, self._pd,
                             self.parallax_mas * 1e-3, self.radial_velocity_km_s, ast)
         aob, zob, *_ = erfa.atioq(ri, di, ast)
-        return np.asarray(aob, dtype=float), math.pi / 2 - np.asarray(zob, dtype=float)
+        el = s.observed_el_rad(math.pi / 2 - np.asarray(zob, dtype=float))
+        return np.asarray(aob, dtype=float), el
 
 
 # --- fixed ---------------------------------------------------------------------------------
