@@ -30,18 +30,29 @@ def tle(site):
 
 
 def _reference_azel(line1, line2, site, jd1, jd2):
-    """Independent route: sgp4 TEME -> R3(GMST82) (erfa.rz) -> polar motion (erfa.pom00) ->
-    topocentric -> meridian frame (erfa.rz(lon)) -> hour angle/dec -> erfa.hd2ae(phi)."""
+    """Independent route, in the inertial TEME frame: the site taken there (erfa.pom00 and
+    R3(GMST82) with erfa.rz, transposed), the light time iterated to convergence against the
+    satellite's sgp4 position, the diurnal aberration of the site's inertial velocity
+    w z x r_site (first order); then back to ITRS -> meridian frame (erfa.rz(lon)) -> hour
+    angle/dec -> erfa.hd2ae(phi)."""
+    c = 299792.458
     sat = Satrec.twoline2rv(line1, line2)
-    e, r, _ = sat.sgp4(jd1, jd2)
-    assert e == 0
     gst = erfa.gmst82(jd1, jd2 + site.dut1_s / 86400.0)
-    r_pef = erfa.rxp(erfa.rz(gst, erfa.ir()), np.array(r))
-    r_itrs = erfa.rxp(erfa.pom00(site.xp_arcsec * math.pi / 648000,
-                                 site.yp_arcsec * math.pi / 648000, 0.0), r_pef)
+    to_itrs = erfa.rxr(erfa.pom00(site.xp_arcsec * math.pi / 648000,
+                                  site.yp_arcsec * math.pi / 648000, 0.0),
+                       erfa.rz(gst, erfa.ir()))
     xyz = np.asarray(erfa.gd2gc(1, math.radians(site.lon_deg), math.radians(site.lat_deg),
                                 site.height_m)) / 1000.0
-    rho = erfa.rxp(erfa.rz(math.radians(site.lon_deg), erfa.ir()), r_itrs - xyz)
+    site_teme = erfa.trxp(to_itrs, xyz)
+    tau = 0.0
+    for _ in range(4):
+        e, r, _ = sat.sgp4(jd1, jd2 - tau / 86400.0)
+        assert e == 0
+        rho_teme = np.array(r) - site_teme
+        tau = np.linalg.norm(rho_teme) / c
+    v_site = 7.292115146706979e-5 * np.array([-site_teme[1], site_teme[0], 0.0])
+    u = rho_teme / np.linalg.norm(rho_teme) + v_site / c
+    rho = erfa.rxp(erfa.rz(math.radians(site.lon_deg), erfa.ir()), erfa.rxp(to_itrs, u))
     ha = -math.atan2(rho[1], rho[0])
     dec = math.atan2(rho[2], math.hypot(rho[0], rho[1]))
     az, el = erfa.hd2ae(ha, dec, math.radians(site.lat_deg))
@@ -50,12 +61,30 @@ def _reference_azel(line1, line2, site, jd1, jd2):
 
 @pytest.mark.parametrize("t_s", [540.0, 800.0, 905.0, 921.3, 940.0, 1100.0, 1290.0, 3000.0])
 def test_tle_azel_equals_sgp4_plus_site_transform(tle, site, t_s):
+    """To 1e-3 mdeg (measured 2e-5): the light time and aberration included; without them
+    (the geometric direction, as before) the pass is 1.4 mdeg off at its fastest."""
     s = tle.sample(t_s)
     j1, j2 = tle.jd(t_s)
     az, el = _reference_azel(*LEO_TLE, site, j1, float(j2))
     d_az = (s.az_deg - az + 180.0) % 360.0 - 180.0
-    assert abs(d_az) * math.cos(math.radians(el)) < MDEG
-    assert abs(s.el_deg - el) < MDEG
+    assert abs(d_az) * math.cos(math.radians(el)) < 1e-3 * MDEG
+    assert abs(s.el_deg - el) < 1e-3 * MDEG
+
+
+def test_tle_light_time_is_applied(tle):
+    """The signal received at t left the satellite tau = range / c earlier (3-10 ms on a LEO):
+    the commanded direction differs from the geometric one by up to 1.4 mdeg on the pass."""
+    t = np.arange(560.0, 1280.0, 5.0)
+    az, el = tle.position(t)
+    j1, j2 = tle.jd(t)
+    jd = np.full_like(t, j1)
+    r, _ = tle._sgp4(t, jd, j2)
+    geo, _ = tle._itrs_topocentric(t, jd, j2, r, 0 * r)
+    enu = geo @ tle.site.enu.T
+    az0 = np.degrees(np.arctan2(enu[:, 0], enu[:, 1])) % 360
+    el0 = np.degrees(np.arctan2(enu[:, 2], np.hypot(enu[:, 0], enu[:, 1])))
+    d = 1000 * great_circle_deg(az, el, az0, el0)
+    assert 1.0 < np.max(d) < 2.0, np.max(d)
 
 
 def test_tle_with_polar_motion_and_dut1():
@@ -65,8 +94,8 @@ def test_tle_with_polar_motion_and_dut1():
         j1, j2 = src.jd(t)
         az, el = _reference_azel(*LEO_TLE, site, j1, float(j2))
         s = src.sample(t)
-        assert abs(((s.az_deg - az + 180) % 360 - 180) * math.cos(math.radians(el))) < MDEG
-        assert abs(s.el_deg - el) < MDEG
+        assert abs(((s.az_deg - az + 180) % 360 - 180) * math.cos(math.radians(el))) < 1e-3 * MDEG
+        assert abs(s.el_deg - el) < 1e-3 * MDEG
 
 
 def _fd(f, t, h):
@@ -387,3 +416,13 @@ def test_make_source_and_fixed(site):
 def test_stale_tle_window_refused(tle):
     assert tle.check_window(0.0, 3600.0) is None
     assert "days from its epoch" in tle.check_window(0.0, 30 * 86400.0)
+
+
+def test_a_tle_with_a_garbled_drag_field_is_refused(site):
+    """sgp4 reads a garbled ndot / nddot / bstar as NaN without an error: the source was made
+    and planning refused it as "outside the elevation limits (max el nan)"."""
+    from antenna_pointing.core.targets import tle_checksum
+    l1 = LEO_TLE[0][:33] + "xxxxxxxxxx" + LEO_TLE[0][43:68]
+    l1 += str(tle_checksum(l1))
+    with pytest.raises(ValueError, match="not a number"):
+        TleSource(l1, LEO_TLE[1], site)

@@ -31,7 +31,8 @@ Sources
             r_ITRS = W r_PEF,  v_ITRS = W v_PEF           W = erfa.pom00(xp, yp, 0)
 
         Site position ``erfa.gd2gc(WGS84, lon, lat, h)``; topocentric vector rho = r_ITRS - r_site
-        rotated into local East-North-Up with the geodetic latitude/longitude.  az = atan2(E, N),
+        with the light time (the satellite at t - range/c in the Earth's frame of t) and the
+        site's diurnal aberration (:meth:`TleSource.topocentric`), rotated into local East-North-Up with the geodetic latitude/longitude.  az = atan2(E, N),
         el = atan2(U, hypot(E, N)).  Rates are ANALYTIC from rho_dot = v_ITRS (the site is fixed
         in ITRS); accelerations are central differences (h = 0.25 s) of these analytic rates,
         i.e. of the exact SGP4 model, never of sampled commands.  Optional refraction
@@ -120,6 +121,7 @@ __all__ = [
 
 #: Earth rotation rate used with GMST82 for TEME -> PEF (Vallado 2006).
 EARTH_ROTATION_RAD_S = 7.292115146706979e-5
+SPEED_OF_LIGHT_KM_S = 299792.458
 _D2R = math.pi / 180.0
 _R2D = 180.0 / math.pi
 _MAS2RAD = _D2R / 3.6e6
@@ -549,10 +551,17 @@ class TleSource(SkySource):
         self.line1, self.line2 = line1.rstrip(), line2.rstrip()
         self.tle_epoch_jd = (float(sat.jdsatepoch), float(sat.jdsatepochF))
         super().__init__(self.tle_epoch_jd if epoch is None else epoch, site)
-        e, _, _ = sat.sgp4(*self.tle_epoch_jd)
+        e, r0, v0 = sat.sgp4(*self.tle_epoch_jd)
         if e:
             raise ValueError(f"sgp4 cannot propagate the TLE at its epoch: "
                              f"{SGP4_ERRORS.get(e, e)}")
+        drag = {"ndot": sat.ndot, "nddot": sat.nddot, "bstar": sat.bstar}
+        bad = [k for k, x in drag.items() if not math.isfinite(x)]
+        if bad or not all(math.isfinite(x) for x in (*r0, *v0)):
+            # sgp4 reads a garbled line-1 field as NaN without an error; planning then said
+            # "outside the elevation limits (max el nan)"
+            raise ValueError(f"TLE line 1: field(s) {', '.join(bad) or 'of the orbit'} not a "
+                             "number (sgp4 reads them as NaN)")
         self.refraction = bool(refraction)
         self.max_tle_age_days = _real("max_tle_age_days", max_tle_age_days, 0.0)
         if name:
@@ -570,16 +579,45 @@ class TleSource(SkySource):
                         f"{self.max_tle_age_days:g} days); get a fresh TLE")
         return None
 
-    def topocentric(self, t_s):
-        """(rho_enu_km, rhodot_enu_km_s) arrays (n, 3) in the site's East-North-Up frame."""
-        t = np.atleast_1d(np.asarray(t_s, dtype=float))
-        j1, j2 = self.jd(t)
-        jd = np.full_like(t, j1)
+    def _sgp4(self, t, jd, j2):
         e, r, v = self.sat.sgp4_array(jd, j2)
         bad = np.flatnonzero(e)
         if bad.size:
             raise ValueError(f"sgp4 propagation failed at t = {t[bad[0]]:g} s: "
                              f"{SGP4_ERRORS.get(int(e[bad[0]]), e[bad[0]])}")
+        if not (np.all(np.isfinite(r)) and np.all(np.isfinite(v))):
+            raise ValueError("sgp4 gave a non-finite satellite state (a malformed TLE field)")
+        return r, v
+
+    def topocentric(self, t_s):
+        """(rho_enu_km, rhodot_enu_km_s) arrays (n, 3) in the site's East-North-Up frame: the
+        direction the signal received at t comes from.  Light time: the satellite where it was
+        at t - tau (tau = range / c, one iteration: 1e-7 s), in the Earth's frame of the
+        reception time t (the site moved with the Earth while the signal travelled); then the
+        diurnal aberration of the site's velocity w x r_site (first order).  Together 1.4 mdeg
+        on a LEO pass, 0.75 on a GPS-like orbit (audit of 2026-12-23); geometric before."""
+        t = np.atleast_1d(np.asarray(t_s, dtype=float))
+        j1, j2 = self.jd(t)
+        jd = np.full_like(t, j1)
+        r, _ = self._sgp4(t, jd, j2)
+        rho0, _ = self._itrs_topocentric(t, jd, j2, r, np.zeros_like(r))
+        tau = np.linalg.norm(rho0, axis=1) / SPEED_OF_LIGHT_KM_S
+        r, v = self._sgp4(t - tau, jd, j2 - tau / _DAY_S)
+        rho, rd = self._itrs_topocentric(t, jd, j2, r, v)
+        # d/dt r(t - tau(t)) = v (1 - tau_dot), tau_dot = range rate / c (2e-5 on a LEO)
+        tau_dot = np.sum(rho * rd, axis=1) / (np.linalg.norm(rho, axis=1)
+                                              * SPEED_OF_LIGHT_KM_S)
+        rho, rd = self._itrs_topocentric(t, jd, j2, r, v * (1.0 - tau_dot)[:, None])
+        site = self.site
+        # aberration: the site moves at w x r_site (km/s, ITRS ~ the Earth's frame)
+        vs = EARTH_ROTATION_RAD_S * np.array([-site.itrs_m[1], site.itrs_m[0], 0.0]) / 1000.0
+        rng = np.linalg.norm(rho, axis=1, keepdims=True)
+        rho = rho + rng * (vs[None, :] / SPEED_OF_LIGHT_KM_S)
+        return rho @ site.enu.T, rd @ site.enu.T
+
+    def _itrs_topocentric(self, t, jd, j2, r, v):
+        """TEME state (r, v) rotated into ITRS with the Earth's orientation at t (UT1 of t):
+        the site-to-satellite vector and its rate, km, km/s (ITRS)."""
         site = self.site
         # UT1 for GMST82: split so that the large part stays exact
         gst = erfa.gmst82(jd, j2 + site.dut1_s / _DAY_S)
@@ -592,8 +630,7 @@ class TleSource(SkySource):
         vp[:, 1] -= w * rp[:, 0]
         ri = rp @ site.pom.T
         vi = vp @ site.pom.T
-        rho = ri - site.itrs_m[None, :] / 1000.0
-        return rho @ site.enu.T, vi @ site.enu.T
+        return ri - site.itrs_m[None, :] / 1000.0, vi
 
     def _angles(self, t):
         rho, rd = self.topocentric(t)
