@@ -149,3 +149,31 @@ def test_predicts_table_crossing_north_gaps_and_degenerate_steps():
     # reason ("`dydx` must contain only finite values") named no file
     with pytest.raises(ValueError, match=r'p\.csv: time_s = 1e\+300 at row 1 is beyond'):
         PredictsTable([1e300 * k for k in range(1, 6)], [10.0] * 5, [45.0] * 5, source='p.csv')
+
+
+def test_trajectory_predict_passes_the_earth_orientation_and_tle_age_to_the_plan():
+    """build_profile (the node's planner): the polar motion parameters reach the site (1 mdeg
+    on a LEO pass; they were not node parameters), and max_tle_age_days bounds the TLE's age
+    (3 days by default: SGP4 drifts ~0.1 deg per day on a LEO; the core allowed 14)."""
+    import datetime as dt
+    from antenna_pointing.core.scenarios_targets import LEO_TLE
+    from antenna_pointing.core.wrap import great_circle_deg
+    from antenna_pointing.nodes import trajectory_predict as tp
+    v = {p.name: p.default for p in tp.PARAMS}
+    v.update(profile='tle', tle_line1=LEO_TLE[0], tle_line2=LEO_TLE[1], keyhole_planning=False,
+             track_window_s=1800.0)
+    epoch = dt.datetime(2024, 3, 20, 0, 10)
+    p0, _ = tp.build_profile(v, epoch, 0.0)
+    p1, _ = tp.build_profile({**v, 'polar_motion_x_arcsec': 0.3,
+                              'polar_motion_y_arcsec': 0.4}, epoch, 0.0)
+    t = p0.t_aos_s + 60.0
+    a, b = p0.target_sample(t), p1.target_sample(t)
+    assert 0.2 < 1000 * great_circle_deg(a.az_deg, a.el_deg, b.az_deg, b.el_deg) < 5.0
+    assert v['max_tle_age_days'] == 3.0
+    with pytest.raises(ValueError, match="days from its epoch"):
+        tp.build_profile(v, dt.datetime(2024, 3, 24, 0, 10), 0.0)
+    late = {**v, 'max_tle_age_days': 10.0}
+    try:
+        tp.build_profile(late, dt.datetime(2024, 3, 24, 0, 10), 0.0)
+    except ValueError as exc:               # (no pass in that window is fine; not the age)
+        assert "days from its epoch" not in str(exc)

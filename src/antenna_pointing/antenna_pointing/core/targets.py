@@ -535,7 +535,7 @@ class TleSource(SkySource):
     _H_ACC_S = 0.25
 
     def __init__(self, line1: str, line2: str, site: Site, epoch=None, refraction: bool = True,
-                 max_tle_age_days: float = 14.0, name: str | None = None):
+                 max_tle_age_days: float = 3.0, name: str | None = None):
         reason = check_tle(line1, line2)
         if reason:
             raise ValueError(reason)

@@ -111,7 +111,15 @@ PARAMS = [
               min=0.0, max=1.0),
     ParamSpec('wavelength_um', 35700.0, 'Observing wavelength (um; > 100 = radio; 8.4 GHz X band '
               '= 35700).', min=0.2, max=1e9),
-    ParamSpec('dut1_s', 0.0, 'UT1 - UTC (s).', min=-0.9, max=0.9),
+    ParamSpec('dut1_s', 0.0, 'UT1 - UTC (s), from IERS Bulletin A (-0.11 s in Dec 2026). Left at '
+              '0 it costs up to 5 mdeg on a LEO pass, 0.5 mdeg on a star.', min=-0.9, max=0.9),
+    ParamSpec('polar_motion_x_arcsec', 0.0, 'Pole coordinate x_p (arcsec, IERS Bulletin A; '
+              'about 0.1): 1 mdeg on a LEO pass, 0.1 on a star.', min=-1.0, max=1.0),
+    ParamSpec('polar_motion_y_arcsec', 0.0, 'Pole coordinate y_p (arcsec, IERS Bulletin A; '
+              'about 0.35).', min=-1.0, max=1.0),
+    ParamSpec('max_tle_age_days', 3.0, 'A TLE farther than this from its epoch is refused '
+              '(SGP4 drifts 1-3 km per day on a LEO: 0.1 deg per day at 1000 km; the '
+              'diagnostics warn from 1 day).', min=0.01, max=30.0),
     ParamSpec('az_wrap_min_deg', -270.0, 'Cable wrap: lowest azimuth (deg).',
               min=-720.0, max=720.0),
     ParamSpec('az_wrap_max_deg', 270.0, 'Cable wrap: highest azimuth (deg).',
@@ -138,6 +146,9 @@ PARAMS = [
               'position itself, e.g. -200 to unwind the cable; refused outside '
               'az_min_deg..az_max_deg).', choices=('nearest', 'as_given')),
 ]
+#: trajectory_predict warns of a TLE older than this (days)
+TLE_AGE_WARN_DAYS = 1.0
+
 PROFILE_KEYS = tuple(s.name for s in PARAMS if s.name not in (
     'publish_rate_hz', 'on_target_threshold_mdeg', 'stow_az_deg', 'stow_el_deg', 'target_name',
     'slew_wrap'))
@@ -208,9 +219,12 @@ def build_profile(v: dict, epoch: dt.datetime, current_az_deg: float | None):
     site = Site.from_params(v['site_lat_deg'], v['site_lon_deg'], v['site_height_m'],
                             v['pressure_hpa'], temperature_c=v['temperature_c'],
                             relative_humidity=v['relative_humidity'],
-                            wavelength_um=v['wavelength_um'], dut1_s=v['dut1_s'])
+                            wavelength_um=v['wavelength_um'], dut1_s=v['dut1_s'],
+                            xp_arcsec=v['polar_motion_x_arcsec'],
+                            yp_arcsec=v['polar_motion_y_arcsec'])
     if name == 'tle':
-        src = make_source('tle', site, epoch, tle_line1=v['tle_line1'], tle_line2=v['tle_line2'])
+        src = make_source('tle', site, epoch, tle_line1=v['tle_line1'], tle_line2=v['tle_line2'],
+                          max_tle_age_days=v['max_tle_age_days'])
     elif name == 'celestial':
         src = make_source('celestial', site, epoch, ra_deg=v['ra_deg'], dec_deg=v['dec_deg'],
                           pm_ra_cosdec_mas_yr=v['pm_ra_cosdec_mas_yr'],
@@ -534,6 +548,14 @@ class TrajectoryPredictNode(Node):
                               'last_error': self.last_error, 'clamped_commands': self.clamped,
                               'in_coverage': self.in_coverage,
                               'unavoidable_error_mdeg': f'{a.unavoidable_error_mdeg:.1f}'})
+        age = self._tle_age_days(a)
+        if age is not None:
+            st.values['tle_age_days'] = f'{age:.2f}'
+            if abs(age) > TLE_AGE_WARN_DAYS:
+                st.level = DiagnosticStatus.WARN
+                st.message = (f'TLE {age:+.1f} days from its epoch (more than '
+                              f'{TLE_AGE_WARN_DAYS:g}: ~0.1 deg per day on a LEO, get a fresh '
+                              'one); ' + st.message)
         if a.mode in ('TRACK', 'TEST') and self.last_msg is not None and not self.in_coverage:
             # the command holds a set point: LOS, the end of track_window_s, a predicts table
             # before its first or after its last row, or a profile beyond the limits
@@ -545,6 +567,13 @@ class TrajectoryPredictNode(Node):
             st.level = DiagnosticStatus.ERROR
             st.message = f'{self.last_error}; ' + st.message
         publish_diagnostics(self, self.pub_diag, NODE_NAME, st, self.guard, self.params)
+
+    def _tle_age_days(self, a) -> float | None:
+        """Age of the tracked TLE now (days after its epoch), None if no TLE is tracked."""
+        src = getattr(a.profile, 'source', None)
+        if a.mode != 'TRACK' or not hasattr(src, 'tle_age_days') or a.t0_ns is None:
+            return None
+        return src.tle_age_days((self._now_ns() - a.t0_ns) * 1e-9)
 
     def destroy_node(self):
         self.servo_node.destroy_node()
