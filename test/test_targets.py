@@ -277,6 +277,31 @@ def test_tle_nonnumeric_field_with_valid_checksum(site):
     assert "non-numeric" in check_tle(LEO_TLE[0], l2)
 
 
+def _with_field(line, col, text):
+    from antenna_pointing.core.targets import tle_checksum
+    out = line[:col] + text + line[col + len(text):68]
+    return out + str(tle_checksum(out))
+
+
+@pytest.mark.parametrize("l1,l2,reason", [
+    (_with_field(LEO_TLE[0], 20, "400.00000000"), LEO_TLE[1], "day of year 400"),
+    (LEO_TLE[0], _with_field(LEO_TLE[1], 34, "999.0000"), "argument of perigee 999"),
+    (LEO_TLE[0], _with_field(LEO_TLE[1], 17, "-10.0000"), "right ascension of the node -10"),
+    (LEO_TLE[0], _with_field(LEO_TLE[1], 43, "360.0000"), "mean anomaly 360"),
+])
+def test_out_of_range_tle_fields_are_refused(l1, l2, reason):
+    """Accepted before (day 400 read as February of the next year, perigee 999 deg)."""
+    assert reason in check_tle(l1, l2)
+
+
+def test_second_60_is_refused_on_a_day_without_a_leap_second():
+    """12:00:60 became 12:01:00 with only a warning; 23:59:60 of a leap-second day stays."""
+    with pytest.raises(ValueError, match="past the end of its minute"):
+        parse_time_utc("2024-02-03T12:00:60")
+    j1, j2 = parse_time_utc("2016-12-31T23:59:60.5Z")
+    assert j1 + j2 < sum(parse_time_utc("2017-01-01T00:00:00Z"))
+
+
 def test_format_tle_roundtrip():
     l1, l2 = format_tle(42, "2024-03-20T12:00:00Z", 51.6, 123.4567, 0.0012345, 45.0, 300.0,
                         15.5, bstar=-2.5e-5)

@@ -168,10 +168,18 @@ def parse_time_utc(text: str) -> tuple[float, float]:
                              "or YYYY-DDDTHH:MM:SS[.s])")
         y, mo, da = int(m.group(1)), int(m.group(2)), int(m.group(3))
         hh, mi, sec = int(m.group(4)), int(m.group(5)), float(m.group(6))
+    import warnings
     try:
-        d1, d2 = erfa.dtf2d("UTC", y, mo, da, hh, mi, sec)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", erfa.ErfaWarning)
+            d1, d2 = erfa.dtf2d("UTC", y, mo, da, hh, mi, sec)
     except (erfa.ErfaError, ValueError) as exc:
         raise ValueError(f"invalid UTC time {s!r}: {exc}") from None
+    for w in caught:
+        if "end of day" in str(w.message):      # :60 on a day without a leap second
+            raise ValueError(f"invalid UTC time {s!r}: second {sec:g} is past the end of its "
+                             "minute (no leap second that day)")
+        warnings.warn(w.message, w.category, stacklevel=2)   # (dubious year: passed on)
     return float(d1), float(d2)
 
 
@@ -513,8 +521,16 @@ def check_tle(line1: str, line2: str) -> str | None:
         ecc = float("0." + l2[26:33].strip())
         n = float(l2[52:63])
         float(l1[18:32])
+        day = float(l1[20:32])
+        angles = {"right ascension of the node": float(l2[17:25]),
+                  "argument of perigee": float(l2[34:42]), "mean anomaly": float(l2[43:51])}
     except ValueError:
         return "TLE has a non-numeric orbital element field"
+    if not 1.0 <= day < 367.0:          # (day 400 was read as February of the next year)
+        return f"TLE epoch day of year {day} outside [1, 367)"
+    for what, x in angles.items():
+        if not 0.0 <= x < 360.0:
+            return f"TLE {what} {x} deg outside [0, 360)"
     if not 0.0 <= inc <= 180.0:
         return f"TLE inclination {inc} deg outside [0, 180]"
     if not 0.0 <= ecc < 1.0:
