@@ -239,3 +239,29 @@ def test_a_real_target_plan_starts_at_its_own_epoch(closing, monkeypatch):
     res = d.node.set_parameters([Parameter('ra_deg', value=150.0)])
     assert res[0].successful, res[0].reason
     assert abs((t0_utc(d.node._candidate) - epochs[-1]).total_seconds()) < 1e-5
+
+
+def test_on_target_in_a_keyhole_plan_means_on_the_target(closing):
+    """A keyhole plan leaves the target near the zenith: an antenna on the planned command read
+    on_target true while 27 deg off the satellite. In process, with a stand-in plan 5 deg off
+    its target: on the command, not on the target, is not on target."""
+    from antenna_pointing.core.trajectory import TrajectorySample
+    from ros_harness import InProcessNode
+    from antenna_pointing.nodes import trajectory_predict as tp
+    d = InProcessNode(tp.TrajectoryPredictNode, 'trajectory_predict',
+                      {'profile': 'fixed', 'az_deg': 10.0, 'el_deg': 80.0})
+    closing(d)
+    node, out = d.node, []
+    node.pub.publish = out.append
+
+    class Plan:
+        def sample(self, t):
+            return TrajectorySample(10.0, 80.0)
+
+        def target_sample(self, t):
+            return TrajectorySample(10.0, 85.0)
+    for err_mdeg, on in ((5000.0, False), (0.0, True)):
+        node._candidate = tp.Active(Plan(), 'TRACK', 'tle', 'sat', node._now_ns(), err_mdeg)
+        node.enc_az, node.enc_el = 10.0, 80.0
+        node._tick()
+        assert out[-1].on_target is on, (err_mdeg, out[-1])

@@ -138,7 +138,8 @@ PARAMS = [
               'before the plan ends.',
               min=10.0, max=86400.0),
     ParamSpec('on_target_threshold_mdeg', 2.0, 'On-target when the command - encoder distance '
-              'is below this (mdeg).', min=0.0, max=1e6),
+              'is below this (mdeg); in a keyhole plan that leaves the target, the target - '
+              'encoder distance too.', min=0.0, max=1e6),
     ParamSpec('stow_az_deg', 0.0, 'Stow azimuth (deg).', min=-360.0, max=360.0),
     ParamSpec('stow_el_deg', 90.0, 'Stow elevation (deg, zenith).', min=-5.0, max=95.0),
     ParamSpec('slew_wrap', 'nearest', 'Cable-wrap branch of a ~/set_mode SLEW: nearest (az_deg '
@@ -517,7 +518,14 @@ class TrajectoryPredictNode(Node):
         if self.enc_az is not None:
             err_mdeg = 1000.0 * float(great_circle_deg(s.az_deg, s.el_deg, self.enc_az,
                                                        self.enc_el))
-            msg.on_target = err_mdeg < self.params.values['on_target_threshold_mdeg']
+            thr = self.params.values['on_target_threshold_mdeg']
+            msg.on_target = err_mdeg < thr
+            if msg.on_target and a.unavoidable_error_mdeg > thr:
+                # a keyhole plan leaves the target: on the command is not on the target (it
+                # read true 27 deg off a satellite)
+                g = a.profile.target_sample((now_ns - a.t0_ns) * 1e-9)
+                msg.on_target = 1000.0 * float(great_circle_deg(
+                    g.az_deg, g.el_deg, self.enc_az, self.enc_el)) < thr
             msg.time_to_target_s = 0.0 if msg.on_target else slew_time_s(
                 self.enc_az, self.enc_el, s.az_deg, s.el_deg, limits_from(self.params.values))
         self.pub.publish(msg)
