@@ -273,3 +273,26 @@ def test_el_axis_weights_of_its_own():
     assert np.allclose(bank.axes["el"].gains.K,
                        lqg.design_lqg(models["el"], q_i=3.0, q_p=10.0, q_f=(5.0,)).K)
     assert "el_q_p" not in gain_report(bank.axes["az"], bank.axes["el"])[0]
+
+
+@pytest.mark.parametrize("q_f, rate, limit_mdeg", [((50.0,), 0.1, 0.1), ((500.0,), 0.5, 0.1)])
+def test_a_q_f_swap_on_a_ramp_is_bumpless_in_the_servo_error(model, q_f, rate, limit_mdeg):
+    """A q_f change moves the estimator gain M (V = Q): the swap re-solved the integral against
+    an innovation no tick sees and the servo error jumped (q_f 5 -> 50 at 0.1 deg/s: 6.3 mdeg,
+    5 -> 500 at 0.5 deg/s: 126 mdeg; steady error 0.03 mdeg). Default limits."""
+    ctl = lqg.LQGAxisController(0.02, model)
+    new = lqg.design_lqg(model, q_f=q_f)
+    A, B, C = model.A, model.B.ravel(), model.C.ravel()
+    x = np.zeros(model.nstates)
+    e = []
+    for k in range(1500):
+        r = rate * k * 0.02
+        y = float(C @ x)
+        if k == 700:
+            ctl.swap_gains(new)
+        u, _ = ctl.step(r, rate, y)
+        x = A @ x + B * u
+        e.append(r - y)
+    e = 1000 * np.abs(np.array(e))
+    before = np.max(e[650:700])                     # 0.03 / 0.54 mdeg, still settling at 0.5
+    assert np.max(e[700:]) < before + limit_mdeg, (np.max(e[700:]), before)

@@ -551,15 +551,18 @@ class ModelBasedAxisController:
                 self.ei += (target - after) / self._ki
 
     def _uo_at_last_inputs(self) -> float:
-        """Unlimited output the controller would produce now for the last (r, r_rate, y)."""
+        """Unlimited output the controller would produce at the next tick for the last
+        (r, r_rate, y), its estimate x_hat (already the prediction for that tick) taken at
+        zero innovation.  With the innovation of the last reading against that prediction
+        (about -rate dt, an innovation no tick sees) a gain swap that changed M (V = Q: every
+        q_f change) re-solved the integral against it: q_f 5 -> 50 on a 0.1-deg/s ramp gave a
+        6.3-mdeg transient, 5 -> 500 at 0.5 deg/s 126 mdeg (audit of 2026-12-23)."""
         if self.cpp:
             ref, ref_rate = self.preprocessor.rp_deg, self.preprocessor.u_deg_s
         else:
             ref, ref_rate = self._last_r, self._last_r_rate
         y = self._last_y
-        xh = self.x_hat
-        xc = xh + self._M * (y - self._C0 * xh[0])
-        uo = self._ki * self.ei + self._kp * (ref - y) - float(self._kx @ xc)
+        uo = self._ki * self.ei + self._kp * (ref - y) - float(self._kx @ self.x_hat)
         if self.feedforward:
             uo += ref_rate
         return uo
