@@ -150,3 +150,30 @@ def test_design_model_is_resampled_to_the_servo_period(tmp_path):
     models, _ = switching.design_in_worker("lqg", None, ("file", str(p), str(p)), 0.02,
                                            models_only=True)
     assert models["el"].dt_s == 0.02
+
+
+@pytest.mark.parametrize("suffix", [".npz", ".json"])
+def test_a_saved_design_model_keeps_its_mode_frequencies(tmp_path, suffix):
+    """save/load dropped mode_freqs_hz, and the H-inf wind scaling of B1 (Ch. 9.4) then became
+    [1] broadcast over B1: the same model designed another controller from a file (gamma 488
+    -> 3973 at b1_gain 1000). Saved now; from an older file recomputed from the blocks."""
+    import json as _json
+    from antenna_pointing.core.hinf import design_hinf, wind_mode_scaling
+    m = mp.design_model_34m("az")
+    back = mp.load_design_model(mp.save_design_model(m, tmp_path / f"m{suffix}"))
+    assert back.mode_freqs_hz == pytest.approx(m.mode_freqs_hz, rel=1e-12)
+    np.testing.assert_allclose(wind_mode_scaling(back), wind_mode_scaling(m))
+    assert mp.block_frequencies_hz(m) == pytest.approx(m.mode_freqs_hz, rel=1e-9)
+    g0 = design_hinf(m, b1_gain=1e3).info["gamma"]
+    assert design_hinf(back, b1_gain=1e3).info["gamma"] == pytest.approx(g0, rel=1e-9)
+    # a file of before (no mode_freqs_hz): the frequencies from the modal blocks
+    old = tmp_path / "old.json"
+    d = _json.loads((tmp_path / "m.json").read_text()) if suffix == ".json" else None
+    if d is not None:
+        d.pop("mode_freqs_hz")
+        old.write_text(_json.dumps(d))
+        assert mp.load_design_model(old).mode_freqs_hz == pytest.approx(m.mode_freqs_hz,
+                                                                          rel=1e-9)
+    bare = mp.DesignModel(m.A, m.B, m.C, m.D, m.dt_s, "az", "", m.n_rigid, m.mode_sizes, True)
+    with pytest.raises(ValueError, match="mode frequencies"):
+        design_hinf(bare)

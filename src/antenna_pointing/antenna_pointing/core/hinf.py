@@ -95,11 +95,18 @@ def wind_mode_scaling(model: DesignModel, f_ref_hz: float = 0.1) -> np.ndarray:
         return float(abs(H(np.exp(1j * 2 * math.pi * f_hz * dt))))
 
     ref = mag(f_ref_hz)
-    freqs = model.mode_freqs_hz or ()
+    freqs = model.mode_freqs_hz
+    if freqs is None or model.mode_sizes is None or len(freqs) != len(model.mode_sizes):
+        # (a model read from a file lost its frequencies, and the scale [1] broadcast over B1:
+        # the Ch. 9.4 wind shaping silently dropped, gamma 488 -> 3973 at b1_gain 1000)
+        raise ValueError("the H-inf wind scaling needs the design model's mode frequencies "
+                         "(mode_freqs_hz, one per modal block)")
     s = [1.0]
     for size, f in zip(model.mode_sizes, freqs):
         f_eval = min(f, 0.49 / dt)
         s += [mag(f_eval) / ref] * size
+    if len(s) != model.nstates:
+        raise ValueError(f"wind scaling of {len(s)} states for a {model.nstates}-state model")
     return np.asarray(s)
 
 
@@ -173,7 +180,10 @@ def design_hinf(model: DesignModel, q_i: float = 300.0, q_p: float = 1000.0,
         raise DesignError(str(exc)) from None
     aug = augment_integral(model)
     A, B2 = aug.A, aug.B
-    scale = wind_mode_scaling(model, f_ref_hz) * b1_gain
+    try:
+        scale = wind_mode_scaling(model, f_ref_hz) * b1_gain
+    except ValueError as exc:
+        raise DesignError(str(exc)) from None
     B1p = (scale * model.B.ravel()).reshape(-1, 1)
     B1 = np.vstack([np.zeros((1, 1)), B1p])
     qvec = np.concatenate([[q_i, q_p], qf])

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import control as ct
@@ -439,6 +439,8 @@ def save_design_model(model: DesignModel, path) -> Path:
     if model.n_rigid is not None:
         d["n_rigid"] = int(model.n_rigid)
         d["mode_sizes"] = np.asarray(model.mode_sizes or (), dtype=int)
+    if model.mode_freqs_hz is not None:     # (the H-inf wind scaling of B1 reads them)
+        d["mode_freqs_hz"] = np.asarray(model.mode_freqs_hz, dtype=float)
     if path.suffix == ".json":
         j = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in d.items()}
         j["position_first"] = bool(model.position_first)
@@ -490,8 +492,34 @@ def load_design_model(path) -> DesignModel:
                          f"D {D.shape} are not a SISO state-space model") from None
     n_rigid = raw.get("n_rigid")
     sizes = raw.get("mode_sizes")
-    return DesignModel(A, B, C, D, scal("dt", 0.0, float), scal("axis", "", str),
-                       scal("notes", "", str),
-                       None if n_rigid is None else int(np.asarray(n_rigid).item()),
-                       None if sizes is None else tuple(int(v) for v in np.asarray(sizes).ravel()),
-                       scal("position_first", False, bool))
+    freqs = raw.get("mode_freqs_hz")
+    m = DesignModel(A, B, C, D, scal("dt", 0.0, float), scal("axis", "", str),
+                    scal("notes", "", str),
+                    None if n_rigid is None else int(np.asarray(n_rigid).item()),
+                    None if sizes is None else tuple(int(v) for v in np.asarray(sizes).ravel()),
+                    scal("position_first", False, bool))
+    if m.n_rigid is None or m.mode_sizes is None:
+        return m
+    if m.n_rigid + sum(m.mode_sizes) != n:
+        raise ValueError(f"{path}: n_rigid {m.n_rigid} + mode_sizes {list(m.mode_sizes)} != "
+                         f"{n} states")
+    if freqs is None:       # (a file written before they were saved): from the modal blocks
+        freqs = block_frequencies_hz(m)
+    freqs = tuple(float(f) for f in np.asarray(freqs, dtype=float).ravel())
+    if len(freqs) != len(m.mode_sizes) or not all(math.isfinite(f) and f >= 0 for f in freqs):
+        raise ValueError(f"{path}: mode_freqs_hz must give one frequency >= 0 per modal block "
+                         f"({len(m.mode_sizes)}), got {list(freqs)}")
+    return replace(m, mode_freqs_hz=freqs)
+
+
+def block_frequencies_hz(model: DesignModel) -> tuple[float, ...]:
+    """Natural frequency |lambda| / 2 pi of each modal block after the rigid body (Hz; the
+    continuous pole of a discrete model: log(z) / dt), as :func:`modal_form` records them."""
+    out, i = [], int(model.n_rigid)
+    for size in model.mode_sizes:
+        lam = np.linalg.eigvals(model.A[i:i + size, i:i + size])
+        if model.is_discrete:
+            lam = np.log(lam.astype(complex)) / model.dt_s
+        out.append(float(np.max(np.abs(lam))) / (2.0 * math.pi))
+        i += size
+    return tuple(out)
