@@ -296,3 +296,16 @@ def test_a_q_f_swap_on_a_ramp_is_bumpless_in_the_servo_error(model, q_f, rate, l
     e = 1000 * np.abs(np.array(e))
     before = np.max(e[650:700])                     # 0.03 / 0.54 mdeg, still settling at 0.5
     assert np.max(e[700:]) < before + limit_mdeg, (np.max(e[700:]), before)
+
+
+def test_lqr_gains_do_not_depend_on_a_common_weight_scale(model):
+    """K is invariant to scaling Q and R together. Through slycot unscaled, weights x1e6 moved
+    k_i by 3.7 % and a flexible gain 2.3x (Riccati residual 1e-3, accepted)."""
+    w = dict(q_i=1.0, q_p=1e-3, q_f=[1.0] * 6, r=1.0)
+    base = lqg.design_lqg(model, **w)
+    for s in (1e3, 1e6):
+        g = lqg.design_lqg(model, **{k: (np.multiply(v, s).tolist() if isinstance(v, list)
+                                          else v * s) for k, v in w.items()})
+        assert g.ki == pytest.approx(base.ki, rel=1e-6)
+        assert g.kp == pytest.approx(base.kp, rel=1e-6)
+        np.testing.assert_allclose(g.kx, base.kx, rtol=1e-5, atol=1e-9 * np.max(np.abs(base.kx)))

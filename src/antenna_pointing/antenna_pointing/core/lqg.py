@@ -110,6 +110,30 @@ def _riccati(fn, *args):
         return fn(*args, method="scipy")
 
 
+def _dare_residual(A, B, Q, R, S) -> float:
+    """Relative residual of the discrete Riccati equation A'SA - S - A'SB (R + B'SB)^-1 B'SA
+    + Q = 0."""
+    BS = B.T @ S
+    res = A.T @ S @ A - S - (A.T @ S @ B) @ np.linalg.solve(R + BS @ B, BS @ A) + Q
+    return float(np.linalg.norm(res) / max(np.linalg.norm(Q), np.linalg.norm(S), 1e-300))
+
+
+def _dlqr(A, B, Q, R):
+    """``control.dlqr`` on weights normalised by their largest entry (the gain is invariant
+    to a common scale; slycot's solution is not: weights x1e6 moved k_i by 3.7 % and a
+    flexible gain 2.3x, residual 1e-3), and scipy's solver when the residual stays above
+    1e-9.  Returns ``(K, S, E)`` for the weights as given."""
+    scale = float(max(np.max(np.abs(Q)), np.max(np.abs(R))))
+    Qs, Rs = Q / scale, R / scale
+    K, S, E = _riccati(ct.dlqr, A, B, Qs, Rs)
+    if _dare_residual(A, B, Qs, Rs, np.asarray(S)) > 1e-9:
+        K2, S2, E2 = ct.dlqr(A, B, Qs, Rs, method="scipy")
+        if _dare_residual(A, B, Qs, Rs, np.asarray(S2)) < _dare_residual(A, B, Qs, Rs,
+                                                                         np.asarray(S)):
+            K, S, E = K2, S2, E2
+    return K, np.asarray(S) * scale, E
+
+
 def _spectral_radius(M: np.ndarray) -> float:
     return float(np.max(np.abs(np.linalg.eigvals(M)))) if M.size else 0.0
 
@@ -239,13 +263,13 @@ def design_lqg(model: DesignModel, q_i: float = 3.0, q_p: float = 10.0,
         if q_i > 0:
             aug = augment_integral(model)
             Q = np.diag(np.concatenate([[q_i, q_p], qf]))
-            K, S, _ = _riccati(ct.dlqr, aug.A, aug.B, Q, R)
+            K, S, _ = _dlqr(aug.A, aug.B, Q, R)
             K = np.asarray(K).ravel()
             ki, kp, Kf = float(K[0]), float(K[1]), K[2:]
             Acl = aug.A - aug.B @ K.reshape(1, -1)
         else:
             Q = np.diag(np.concatenate([[q_p], qf]))
-            K, S, _ = _riccati(ct.dlqr, A, B, Q, R)
+            K, S, _ = _dlqr(A, B, Q, R)
             K = np.concatenate([[0.0], np.asarray(K).ravel()])
             ki, kp, Kf = 0.0, float(K[1]), K[2:]
             Acl = A - B @ K[1:].reshape(1, -1)
