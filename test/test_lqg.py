@@ -309,3 +309,24 @@ def test_lqr_gains_do_not_depend_on_a_common_weight_scale(model):
         assert g.ki == pytest.approx(base.ki, rel=1e-6)
         assert g.kp == pytest.approx(base.kp, rel=1e-6)
         np.testing.assert_allclose(g.kx, base.kx, rtol=1e-5, atol=1e-9 * np.max(np.abs(base.kx)))
+
+
+def test_the_model_based_classes_check_the_antiwindup_loop(model):
+    """Eq 11.8 (dt kaw k_i < 2) was checked only by the ROS ControllerBank: the classes took
+    q_i = q_p = 1e4 (k_i 57.6, dt kaw k_i 2.3) and a saturated step ran the integral to 1e12
+    in 2 s; validate(kaw=100) said yes and the step diverged in 22 ticks."""
+    from antenna_pointing.core.hinf import HinfAxisController
+    with pytest.raises(ValueError, match="anti-windup loop is unstable"):
+        lqg.LQGAxisController(0.02, model, q_i=1e4, q_p=1e4)
+    ok = lqg.LQGAxisController(0.02, model, q_i=1e4, q_p=1e4, antiwindup=False)
+    assert ok.gains.ki > 50
+    ctl = lqg.LQGAxisController(0.02, model)
+    assert "anti-windup" in ctl.validate({"kaw": 100.0})
+    assert "anti-windup" in ctl.validate({"q_i": 1e4, "q_p": 1e4})
+    with pytest.raises(ValueError, match="anti-windup"):
+        ctl.set_params(kaw=100.0)
+    assert ctl.kaw != 100.0
+    with pytest.raises(ValueError, match="anti-windup"):
+        ctl.swap_gains(ok.gains)
+    h = HinfAxisController(0.02, model)
+    assert "anti-windup" in h.validate({"kaw": 1000.0})

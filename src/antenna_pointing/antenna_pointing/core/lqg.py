@@ -53,7 +53,7 @@ import numpy as np
 
 from .controller import (CPP_KO_STALL, AxisServoState, CommandPreprocessor, DEFAULT_DT_S,
                          PIAxisController, bumpless_target, cpp_take_over, held_at_final_limit,
-                         solve_handover_integral,
+                         solve_handover_integral, antiwindup_reason,
                          RateAccelLimiter, _check_bool, _check_gain, _check_limit, _is_real)
 from .model_prep import DesignModel, augment_integral, design_model_34m
 
@@ -423,10 +423,20 @@ class ModelBasedAxisController:
             setattr(self, k, v if k in self._BOOLS else float(v))
         self._design_params = dict(design_params)
         self.gains = self._design(self._design_params)  # raises DesignError if not stabilizing
+        reason = self._antiwindup_reason(self.gains.ki, {})
+        if reason:
+            raise ValueError(reason)
         self.limiter = RateAccelLimiter(self.rate_limit_deg_s, self.accel_limit_deg_s2, self.dt_s)
         self.preprocessor = CommandPreprocessor(self.dt_s, **self._cpp_kwargs(self.params()))
         self._unpack()
         self.reset(y0_deg)
+
+    def _antiwindup_reason(self, ki: float, runtime: dict) -> str | None:
+        """Eq 11.8 for the designed k_i with the (changed) kaw / antiwindup: the classes were
+        left to the ROS ControllerBank, and q_i = q_p = 1e4 (k_i 57.6) ran the integral to
+        1e12 in 2 s of a saturated step."""
+        return antiwindup_reason(self.dt_s, float(runtime.get("kaw", self.kaw)), ki,
+                                 bool(runtime.get("antiwindup", self.antiwindup)))
 
     # -- subclass hooks -------------------------------------------------------------------
     def _design(self, p: dict) -> LQGGains:  # pragma: no cover - abstract
@@ -483,6 +493,7 @@ class ModelBasedAxisController:
         if reason:
             return reason
         design = {k: v for k, v in changes.items() if k in self.DESIGN_PARAMS}
+        ki = self.gains.ki
         if design:
             merged = dict(self._design_params)
             merged.update(design)
@@ -490,10 +501,10 @@ class ModelBasedAxisController:
             if reason:
                 return reason
             try:
-                self._design(merged)
+                ki = self._design(merged).ki
             except (DesignError, ValueError, TypeError) as exc:
                 return str(exc)
-        return None
+        return self._antiwindup_reason(ki, runtime)
 
     def set_params(self, **changes) -> None:
         """Apply changes bumplessly (weights: redesign + :meth:`swap_gains`); ValueError and
@@ -514,6 +525,10 @@ class ModelBasedAxisController:
             if reason:
                 raise ValueError(reason)
             new_gains = self._design(merged)  # raises DesignError (ValueError): state untouched
+        reason = self._antiwindup_reason(self.gains.ki if new_gains is None else new_gains.ki,
+                                         runtime)
+        if reason:
+            raise ValueError(reason)
         uo_before = self._uo_at_last_inputs()
         cpp_was_on = self.cpp
         for k, v in runtime.items():
@@ -551,6 +566,9 @@ class ModelBasedAxisController:
             raise TypeError(f"gains must be LQGGains (got {type(gains)})")
         if not math.isclose(gains.dt_s, self.dt_s, rel_tol=1e-9):
             raise ValueError(f"gains dt {gains.dt_s} != controller dt_s {self.dt_s}")
+        reason = self._antiwindup_reason(gains.ki, {})
+        if reason:
+            raise ValueError(reason)
         if design_params is not None:
             unknown = set(design_params) - set(self.DESIGN_PARAMS)
             if unknown:
