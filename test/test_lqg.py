@@ -330,3 +330,14 @@ def test_the_model_based_classes_check_the_antiwindup_loop(model):
         ctl.swap_gains(ok.gains)
     h = HinfAxisController(0.02, model)
     assert "anti-windup" in h.validate({"kaw": 1000.0})
+
+
+def test_gains_given_at_construction_bring_their_weights(model):
+    """params() reported the constructor's default weights, and a later q_f change redesigned
+    from them (k_p 23.6 -> 3.6)."""
+    g = lqg.design_lqg(model, q_i=30.0, q_p=1000.0)
+    ctl = lqg.LQGAxisController(0.02, model, gains=g)
+    assert ctl.params()["q_i"] == 30.0 and ctl.params()["q_p"] == 1000.0
+    ctl.set_params(q_f=[6.0])
+    assert ctl.gains.kp == pytest.approx(lqg.design_lqg(model, q_i=30.0, q_p=1000.0,
+                                                        q_f=[6.0]).kp)

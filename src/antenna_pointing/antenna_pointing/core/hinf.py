@@ -283,6 +283,9 @@ class HinfAxisController(ModelBasedAxisController):
         pre = getattr(self, "_pre_gains", None)
         if pre is not None:
             self._pre_gains = None
+            # the weights they were designed with are the controller's (it reported the
+            # defaults, and the next weight change redesigned from them: k_p 23.6 -> 3.6)
+            p.update({k: v for k, v in pre.weights.items() if k in p})
             return pre
         p = dict(p)
         if isinstance(p.get("q_f"), list):
