@@ -341,3 +341,13 @@ def test_gains_given_at_construction_bring_their_weights(model):
     ctl.set_params(q_f=[6.0])
     assert ctl.gains.kp == pytest.approx(lqg.design_lqg(model, q_i=30.0, q_p=1000.0,
                                                         q_f=[6.0]).kp)
+
+
+def test_swap_gains_refuses_gains_of_another_model(model):
+    from antenna_pointing.core.model_prep import design_model_34m
+    ctl = lqg.LQGAxisController(0.02, model)
+    other = design_model_34m("el" if model.axis == "az" else "az")
+    assert other.nstates == model.nstates
+    with pytest.raises(ValueError, match="another design model"):
+        ctl.swap_gains(lqg.design_lqg(other))
+    ctl.swap_gains(lqg.design_lqg(model, q_p=20.0))

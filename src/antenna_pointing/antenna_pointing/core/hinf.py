@@ -35,8 +35,12 @@ central controller of eq 9.9-9.10, the estimate of the worst-case disturbance
 the control law ``w_hat = wi e_i + wp e - wx xc``, entering as ``x_hat+ = ... + B1p w_hat``
 (``LQGGains.bw, wi, wp, wx``). ``worst_case=False`` drops it (an observer of the plant alone;
 the separation principle then holds). At the default weights ``gamma`` is large (~50-260 on
-the 34-m), so the term is small: with ``b1_gain`` 1000 it moves a 10-mdeg step response by
-~0.01 mdeg and the disturbance peak of ``d -> y`` by 4 %.
+the 34-m), so the term is small: at ``b1_gain`` 1 it moves nothing measurable; with
+``b1_gain`` 1000 it moves a 10-mdeg step response by ~0.12 mdeg and the disturbance peak of
+``d -> y`` by -1.2 % (measured by the audit of 2026-12-23; this said 0.01 mdeg and 4 %).
+``gamma`` is not a certified bound of the discrete loop: at small ``b1_gain`` gamma_min is the
+measurement-noise floor ``sqrt(q_p w)``, and at ``gamma_factor`` near 1 the achieved
+``||T_wz||_inf`` can exceed gamma by ~7 %; at the default 1.5 it stays below (34 < 47.5).
 
 Closed loop (eq 9.13-9.16): :func:`hinf_closed_loop` (the same discrete equations as
 :func:`antenna_pointing.core.lqg.observer_closed_loop`).
@@ -199,6 +203,8 @@ def design_hinf(model: DesignModel, q_i: float = 300.0, q_p: float = 1000.0,
     if not ok:
         raise DesignError(f"no H-infinity controller with gamma <= {gamma_max:g} for these "
                           "weights (Riccati conditions eq 9.5-9.8 fail)")
+    if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol >= 1e-9):
+        raise DesignError(f"tol must be >= 1e-9 (got {tol!r}; 0 never ends the bisection)")
     lo, hi = 0.0, gamma_max
     # geometric bisection on the feasibility boundary
     lo = 1e-6

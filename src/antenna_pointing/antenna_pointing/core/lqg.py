@@ -569,6 +569,10 @@ class ModelBasedAxisController:
         reason = self._antiwindup_reason(gains.ki, {})
         if reason:
             raise ValueError(reason)
+        if gains.n == self.gains.n and not np.allclose(gains.A, self.gains.A, rtol=1e-8,
+                                                       atol=1e-12):
+            # (EL gains went into an AZ controller: only dt and the order were compared)
+            raise ValueError("gains designed on another design model (A differs)")
         if design_params is not None:
             unknown = set(design_params) - set(self.DESIGN_PARAMS)
             if unknown:
