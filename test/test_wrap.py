@@ -176,3 +176,26 @@ def test_limits_validate_and_slew_time():
     assert slew_time_s(0, 45, 10, 45, lim) == pytest.approx(10 / 0.8 + 0.8 / 0.4)
     assert slew_time_s(0, 45, 0.4, 45, lim) == pytest.approx(2 * math.sqrt(0.4 / 0.4))
     assert great_circle_deg(10.0, 90.0, 200.0, 90.0) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_a_keyhole_plan_commands_the_exact_source_where_it_can():
+    """An 88-deg LEO pass: the LP window (padded by 300 s) covered the whole pass, and where
+    the plan lay on the target at its 0.9-s nodes its rate zigzagged +-0.14 deg/s between
+    them (30 mdeg off, more than the 17-mdeg X-band beam): within the beam 17.6 % of the pass.
+    Now the plan keeps its rate on the target's and is trimmed to where it leaves it: 44.6 %
+    (a rate-limited follower: 47.5 %, with a 70-deg worst error instead of 27); no rate step
+    beyond the acceleration limit at the plan's ends."""
+    from antenna_pointing.core.targets import DSS14, Site, TleSource
+    from antenna_pointing.core.wrap import plan_track
+    tle = ("1 99100U 00001A   26357.64625000  .00000000  00000-0  10000-3 0  9990",
+           "2 99100  97.5000 214.0000 0010000  90.0000 297.0000 14.80000000    11")
+    p = plan_track(TleSource(*tle, Site(**DSS14), epoch="2026-12-23T15:30:36Z"), 0, 3600)
+    assert p.keyhole and p.max_error_mdeg > 20000
+    t = np.arange(p.t_aos_s, p.t_los_s, 0.02)
+    a = p.profile.sample_array(t)
+    g = [p.profile.target_sample(x) for x in t[::5]]
+    e = 1000 * great_circle_deg(a[::5, 0], a[::5, 1], np.array([s.az_deg for s in g]),
+                                np.array([s.el_deg for s in g]))
+    assert np.mean(e < 17.0) > 0.4, np.mean(e < 17.0)
+    assert np.max(np.abs(np.diff(a[:, 2:4], axis=0))) <= 0.4 * 0.02 + 1e-9
+    assert p.profile.az_plan.t_end_s < p.t_los_s - 100            # trimmed

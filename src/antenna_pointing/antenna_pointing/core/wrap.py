@@ -24,7 +24,12 @@ respects all limits:
        x[k+1] = x[k] + h v[k] + h^2/2 a[k],  v[k+1] = v[k] + h a[k]
        |v| <= plan_margin*rate_limit, |a| <= plan_margin*accel_limit, x inside the wrap / el limits
        stage 1: minimize s   s.t.  w[k] |x[k] - r[k]| <= s      (w = cos(el) for az, 1 for el)
-       stage 2: s <= s*(1 + 1e-6) + 1e-9, minimize sum w[k] |x[k] - r[k]|
+       stage 2: s <= s*(1 + 1e-6) + 1e-9,
+                minimize sum w[k] (|x[k] - r[k]| + 0.1 s |v[k] - r_rate[k]|)
+
+   and the plan is trimmed to the nodes where it leaves the target (position or rate): there
+   the exact source is commanded (between the nodes the plan's quadratic pieces would miss a
+   trackable target by up to 30 mdeg at the 0.9-s grid of an hour's window).
 
    ``w[k] |x - r|`` is the small-angle cross-elevation (az) or elevation pointing error; the true
    great-circle error (``erfa.seps``) between target and plan is reported as ``max_error_mdeg``
@@ -56,6 +61,12 @@ from scipy import sparse
 from scipy.optimize import linprog
 
 from .trajectory import Profile, TrajectorySample
+
+#: a plan node this close to the target (weighted, deg) is on it (see plan_axis)
+TRIM_TOL_DEG = 1e-6
+TRIM_TOL_DEG_S = 1e-5
+#: plan_axis stage 2: weight of the rate error against the position error (s)
+RATE_PENALTY_S = 0.1
 
 __all__ = ["TrackLimits", "TrackRefused", "WrapChoice", "AxisPlan", "TrackPlan", "PlannedTrack",
            "unwrap_az_deg", "choose_wrap", "visible_intervals", "plan_axis", "plan_track",
@@ -245,11 +256,14 @@ class AxisPlan:
 
 
 def plan_axis(t0_s: float, h_s: float, r, r_rate0: float, weight, rate_limit: float,
-              accel_limit: float, x_min: float, x_max: float, end_state=None) -> AxisPlan:
+              accel_limit: float, x_min: float, x_max: float, end_state=None,
+              r_rate=None) -> AxisPlan:
     """Minimax-error trajectory within rate/accel/position limits (two-stage LP, module doc).
 
     ``r``: target on the grid; the plan starts at ``r[0]`` with rate ``clip(r_rate0)``;
-    ``end_state = (x, v)`` fixes the last node (None = free).  Raises TrackRefused if infeasible.
+    ``end_state = (x, v)`` fixes the last node (None = free); ``r_rate``: the target's rate at
+    the nodes (stage 2 then also keeps the plan's rate on it where it can).  Raises
+    TrackRefused if infeasible.  The plan is trimmed to where it leaves the target (below).
     """
     r = np.asarray(r, dtype=float)
     w = np.maximum(np.asarray(weight, dtype=float), 1e-6)
@@ -301,24 +315,53 @@ def plan_axis(t0_s: float, h_s: float, r, r_rate0: float, weight, rate_limit: fl
     c1[i_s] = 1.0
     z = solve(c1, A_eq1, beq, A_ub1, b_ub1, bounds + [(0.0, None)])
     s_opt = float(z[i_s])
-    # stage 2: variables [x, v, a, s, d]; d >= |x - r|, s <= s_opt(1+1e-6)+1e-9
-    nvar2 = nvar + n
-    id_ = nvar
-    A_eq2 = sparse.hstack([A_eq1, sparse.csr_matrix((neq, n))]).tocsr()
-    A_ub2 = sparse.vstack([
-        sparse.hstack([A_ub1, sparse.csr_matrix((2 * n, n))]),
-        sparse.csr_matrix((np.concatenate([np.ones(n), -np.ones(n), -np.ones(n), -np.ones(n)]),
-                           (np.concatenate([kk, kk, n + kk, n + kk]),
-                            np.concatenate([ix + kk, id_ + kk, ix + kk, id_ + kk]))),
-                          shape=(2 * n, nvar2))]).tocsr()
-    b_ub2 = np.concatenate([b_ub1, r, -r])
+    # stage 2: variables [x, v, a, s, d, dv]; d >= |x - r|, s <= s_opt(1+1e-6)+1e-9, and with
+    # the target rates dv >= |v - r_rate| at a small cost (RATE_PENALTY_S): matching the
+    # positions at the nodes alone left the node velocities free, and the plan zigzagged
+    # between the nodes on the target (v off by +-0.14 deg/s, 30 mdeg between the nodes)
+    rr = None if r_rate is None else np.asarray(r_rate, dtype=float)
+    nd = n if rr is not None else 0
+    nvar2 = nvar + n + nd
+    id_, idv = nvar, nvar + n
+    A_eq2 = sparse.hstack([A_eq1, sparse.csr_matrix((neq, n + nd))]).tocsr()
+    blocks = [sparse.hstack([A_ub1, sparse.csr_matrix((2 * n, n + nd))]),
+              sparse.csr_matrix((np.concatenate([np.ones(n), -np.ones(n), -np.ones(n),
+                                                 -np.ones(n)]),
+                                 (np.concatenate([kk, kk, n + kk, n + kk]),
+                                  np.concatenate([ix + kk, id_ + kk, ix + kk, id_ + kk]))),
+                                shape=(2 * n, nvar2))]
+    b_ub2 = [b_ub1, r, -r]
+    if rr is not None:
+        blocks.append(sparse.csr_matrix(
+            (np.concatenate([np.ones(n), -np.ones(n), -np.ones(n), -np.ones(n)]),
+             (np.concatenate([kk, kk, n + kk, n + kk]),
+              np.concatenate([iv + kk, idv + kk, iv + kk, idv + kk]))), shape=(2 * n, nvar2)))
+        b_ub2 += [rr, -rr]
+    A_ub2 = sparse.vstack(blocks).tocsr()
+    b_ub2 = np.concatenate(b_ub2)
     c2 = np.zeros(nvar2)
-    c2[id_:] = w * h
+    c2[id_:id_ + n] = w * h
+    if rr is not None:
+        c2[idv:] = w * h * RATE_PENALTY_S
     z = solve(c2, A_eq2, beq, A_ub2, b_ub2,
-              bounds + [(0.0, s_opt * (1 + 1e-6) + 1e-9)] + [(0.0, None)] * n)
+              bounds + [(0.0, s_opt * (1 + 1e-6) + 1e-9)] + [(0.0, None)] * (n + nd))
     x, v, a = z[ix:ix + n], z[iv:iv + n], z[ia:ia + n - 1]
+    # where the plan lies on the target at its nodes (the padding of the LP window, often the
+    # whole pass), the exact source is commanded: between the nodes the piecewise-constant
+    # acceleration missed it by up to 30 mdeg at h = 0.9 s (more than the X-band beam).  The
+    # plan keeps the span from the node before the first one off the target to the node after
+    # the last one.
+    miss = w * np.abs(x - r) > TRIM_TOL_DEG
+    if rr is not None:
+        miss |= np.abs(v - rr) > TRIM_TOL_DEG_S
+    off = np.flatnonzero(miss)
+    k0, k1 = (0, n - 1) if not off.size else (max(int(off[0]) - 1, 0),
+                                                min(int(off[-1]) + 1, n - 1))
+    if k1 - k0 < 1:
+        k0, k1 = 0, n - 1
+    x, v, a = x[k0:k1 + 1], v[k0:k1 + 1], a[k0:k1]
     # the LP solution is feasible to ~1e-9; clip tiny excursions so the limits hold exactly
-    return AxisPlan(float(t0_s), h, x, np.clip(v, -rate_limit, rate_limit),
+    return AxisPlan(float(t0_s) + k0 * h, h, x, np.clip(v, -rate_limit, rate_limit),
                     np.clip(a, -accel_limit, accel_limit), s_opt)
 
 
@@ -479,7 +522,8 @@ def plan_track(source, t0_s: float, t1_s: float, limits: TrackLimits | None = No
             lo, hi = ((limits.az_min_deg, limits.az_max_deg) if ax == "az"
                       else (limits.el_min_deg, limits.el_max_deg))
             end = (r[-1], rate[j1]) if j1 < len(tv) - 1 else None
-            plans[ax] = plan_axis(tv[j0], dt_s, r, rate[j0], wgt, vmax, amax, lo, hi, end)
+            plans[ax] = plan_axis(tv[j0], dt_s, r, rate[j0], wgt, vmax, amax, lo, hi, end,
+                                  r_rate=rate[j0:j1 + 1])
             notes.append(f"{ax} re-planned over {tv[j0]:g}..{tv[j1]:g} s (target needs "
                          f"{req_rate[ax]:.3f} deg/s, {req_acc[ax]:.3f} deg/s^2; plan within "
                          f"{vmax:.3f} deg/s, {amax:.3f} deg/s^2)")
