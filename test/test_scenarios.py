@@ -245,6 +245,15 @@ def test_fig7_5_trends(key):
     assert r["metrics"][key] is r["book"][key]
 
 
+@pytest.mark.xfail(strict=True, reason="book miss (README, known misses): the settling time "
+                   "does not fall steadily with ki on the rigid antenna (kp 0.5: 14.84, 14.83, "
+                   "13.29, 14.65 s over ki = 0.2-0.8 kp; kp 1: 10.75, 7.34, 5.82, 7.46 s): a "
+                   "large ki adds overshoot that leaves the 3 % band later")
+def test_fig7_5_settling_decreases_with_ki():
+    r = result("fig7_5_rigid_pi")
+    assert r["metrics"]["settling_decreases_with_ki"] is True
+
+
 @pytest.mark.parametrize("key", ["settling_time_s_max_kp0_5", "settling_time_s_min_kp3",
                                  "bandwidth_hz_min_kp0_5", "bandwidth_hz_max_kp3"])
 def test_fig7_5_extremes(key):

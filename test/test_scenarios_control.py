@@ -100,6 +100,13 @@ def test_fig8_15():
     assert m["max_accel_deg_s2"] > 10 * 0.4          # far beyond the 0.4 deg/s^2 limit
 
 
+@pytest.mark.xfail(strict=True, reason="book miss (README, known misses): the high-gain LQG asks "
+                   "15.0 deg/s^2 in the step (book: 'up to 10 deg/s2', +50 %)")
+def test_fig8_15_peak_acceleration():
+    r = run("fig8_15_high_gain_accel_limit")
+    close(r["metrics"], r["book"], "max_accel_deg_s2")
+
+
 def test_table8_1_orderings_az():
     m = run("table8_1_pi_vs_lqg_wind")["metrics"]
     assert m["rms_mdeg_lqg_az"] < m["rms_mdeg_pi_az"]

@@ -51,9 +51,34 @@ def test_fig8_25_ordering(fig825, axis):
     assert r[0] > r[1] > r[2] > r[3] > 0
 
 
-@pytest.mark.parametrize("key", ["rms_mdeg_pp_az", "rms_mdeg_pp_el", "rms_mdeg_pl_az",
-                                 "rms_mdeg_pl_el", "rms_mdeg_lp_az", "rms_mdeg_lp_el"])
+@pytest.mark.parametrize("key", ["rms_mdeg_pp_az", "rms_mdeg_pp_el"])
+def test_fig8_25_pp_calibration(fig825, key):
+    """PP is the calibration (the gust torque k_T per axis, core.lmt.LMT_K_T, is chosen so that
+    PP gives the book's 0.35 / 1.4 mdeg): this checks the fit, it reproduces nothing."""
+    assert fig825["metrics"][key] == pytest.approx(fig825["book"][key], rel=1e-3)
+
+
+@pytest.mark.parametrize("key", ["rms_mdeg_pl_az", "rms_mdeg_pl_el", "rms_mdeg_lp_az",
+                                 "rms_mdeg_lp_el"])
 def test_fig8_25_values(fig825, key):
+    """Model predictions with that calibration."""
+    assert fig825["metrics"][key] == pytest.approx(fig825["book"][key], rel=REL_TOL)
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "book miss (README, known misses): the linear EL step of a raw 10-mdeg step with the "
+    "one-tick feedforward pulse (no CPP): bandwidth PP 1.25 Hz (book 1.8), LP 6.5 (20), LL 11 "
+    "(40); settling PP 3.9 s (3), PL 3.3 (1.2), LP 1.8 (0.6), LL 0.11 (0.5)"))
+@pytest.mark.parametrize("key", ["bandwidth_hz_pp_el", "bandwidth_hz_lp_el",
+                                 "bandwidth_hz_ll_el", "settling_time_s_pp_el",
+                                 "settling_time_s_pl_el", "settling_time_s_lp_el",
+                                 "settling_time_s_ll_el"])
+def test_fig8_25_step_values_missing(fig825, key):
+    assert fig825["metrics"][key] == pytest.approx(fig825["book"][key], rel=REL_TOL)
+
+
+def test_fig8_25_step_values(fig825):
+    key = "bandwidth_hz_pl_el"
     assert fig825["metrics"][key] == pytest.approx(fig825["book"][key], rel=REL_TOL)
 
 

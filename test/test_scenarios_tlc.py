@@ -38,6 +38,16 @@ def test_table13_1_within_tolerance(table, key):
     assert m[key] == pytest.approx(b[key], rel=REL_TOL), (key, m[key], b[key])
 
 
+@pytest.mark.xfail(strict=True, reason="book miss (README, known misses): the track seed is "
+                   "the one whose off-table errors are closest to Table 13.1 (XEL off 18.2 vs "
+                   "20.4); in this model XEL off equals the table prediction below 72 deg, so "
+                   "the predicted XEL is 18.4 mdeg against the book's 12 (+53 %): no seed of "
+                   "0-7 meets both")
+def test_table13_1_xel_predicted(table):
+    m, b = table['metrics'], table['book']
+    assert m['pp_mdeg_xel_predicted'] == pytest.approx(b['pp_mdeg_xel_predicted'], rel=REL_TOL)
+
+
 def test_table13_1_xel_on_documented_miss(table):
     """Book 2.2 mdeg XEL with the table on includes the RF measurement noise (0.72 mdeg std,
     Ch. 13.6) that the simulation does not have: ours is lower (~1.5 mdeg, -34 %), a miss on

@@ -482,6 +482,7 @@ def fig7_5_rigid_pi() -> dict:
         "ki_guard_off_for": guard_off,
     }
     book = {"settling_decreases_with_kp": True, "bandwidth_increases_with_kp": True,
+            "settling_decreases_with_ki": True,             # "and also decreases with ki"
             "settling_time_s_max_kp0_5": 12.0, "settling_time_s_min_kp3": 3.0,
             "bandwidth_hz_min_kp0_5": 0.1, "bandwidth_hz_max_kp3": 0.6}
     notes = ("Rigid antenna (plant model 'rigid', J = 1, ko = 20, eq 2.3), discrete PI at "
