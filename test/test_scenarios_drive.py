@@ -45,7 +45,9 @@ def test_controller_dither_works_only_past_the_acceleration_limit(dither):
     assert m["peak_error_mdeg_with_controller_dither"] > m["peak_error_mdeg_without_dither"]
 
 
-def test_torque_bias_current_and_gap(bias):
+def test_torque_bias_current_calibration_and_gap(bias):
+    """The ~1 A constant-velocity current is the friction calibration read back (Tc is set
+    from the book's +-1 A); the gap times and the opposite mean torques are results."""
     m, b = bias["metrics"], bias["book"]
     assert m["steady_current_a_0pct"] == pytest.approx(b["steady_current_a_0pct"], rel=REL)
     assert m["bias_opposite_mean_torques_15pct"] is True

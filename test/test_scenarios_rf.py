@@ -32,10 +32,13 @@ def test_registered_in_index():
 
 def test_table12_1(results):
     r = run(results, "table12_1_monopulse_loop")
+    # eq 12.9 with the book's T gives Table 12.1 (a formula check: not in `book`)
+    table = dict(omega0_rad_s_pi=0.69, omega0_rad_s_lqg=2.51, f0_hz_pi=0.11, f0_hz_lqg=0.40,
+                 zeta_pi=0.46, zeta_lqg=1.25)
     for k in ("omega0_rad_s", "f0_hz", "zeta"):
         for c in ("pi", "lqg"):
             close(r, f"{k}_{c}")
-            close(r, f"{k}_{c}_bookT", 0.01)
+            assert r["metrics"][f"{k}_{c}_bookT"] == pytest.approx(table[f"{k}_{c}"], rel=0.01)
 
 
 def test_table12_2(results):

@@ -26,8 +26,6 @@ def test_axis_tilt_recovered(tilt):
     m = tilt['metrics']
     assert abs(m['tilt_amplitude_mdeg'] - 4.2) < 0.2
     assert abs(m['tilt_phase_error_deg']) < 3.0
-    assert m['track_pp_mm'] == pytest.approx(1.2)
-    assert m['shim_x_tilt_inclinometer3_mdeg'] == pytest.approx(14.8)
     json.dumps(tilt)
 
 

@@ -137,7 +137,8 @@ def fig8_17_lqg_gui_tuning() -> dict:
     model = design_model_34m("az")
     lin = PlantConfig(limits_enabled=False)
     out, series = {}, {}
-    for tag, w in (("a", dict(q_i=0.1, q_p=0.3, q_f=(5.0,))), ("b", dict(BOOK_FIG8_17_WEIGHTS))):
+    # step 2 of the GUI: q_ei 0.1, q_e 0.3 "and zero for frequency weights" (8.52 s, 18 %)
+    for tag, w in (("a", dict(q_i=0.1, q_p=0.3, q_f=(0.0,))), ("b", dict(BOOK_FIG8_17_WEIGHTS))):
         ctl = LQGAxisController(SERVO_DT_S, model, **w, **_NO_LIMITS)
         r = simulate_axis(ctl, T, "az", r_func=lambda t: amp, plant_config=lin)
         ts, os_ = _step_metrics(r["t"], r["y"], amp)
@@ -155,7 +156,7 @@ def fig8_17_lqg_gui_tuning() -> dict:
     notes = ("34-m AZIMUTH, LQG (Q = V, R = W = 1) on the 14-state design model (balanced "
              "truncation of the 18-state velocity loop to 12 stable states + rigid body, modal, "
              "position first, integral-augmented, dt = 0.02 s). Step 'b' = Fig. 8.17b weights "
-             "q_ei 3, q_e 10, q_f1 5; '_step2' = GUI step 2/3 weights q_ei 0.1, q_e 0.3, q_f1 5 "
+             "q_ei 3, q_e 10, q_f1 5; '_step2' = GUI step 2 weights q_ei 0.1, q_e 0.3, q_f 0 "
              "(book 8.52 s, 18 %, 0.21 Hz). 10-mdeg step simulated on VelocityLoopPlant with "
              "limits OFF (linear, the GUI's 1-deg step scaled), settling 3 % band; bandwidth "
              "from the discrete closed loop with the full 18-state plant.")

@@ -91,8 +91,6 @@ def fig3_8_identification() -> dict:
         "coherence_above_0_8_band_hz": [0.06, 6.0],
         "identified_order": 40,
         "reduced_order_max": 14,
-        "lqg_rms_ratio_identified_vs_true_max": 1.2,
-        "tf_error_db_max_target": 3.5,
         "eq3_14_34m_hz": 20.0 * 34.0 ** -0.7,
     }
     f, gd, gi, gt, coh = _thin(est.f_hz[1:], np.abs(est.G_velocity[1:]),

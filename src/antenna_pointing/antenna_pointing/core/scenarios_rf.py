@@ -156,13 +156,12 @@ def table12_1_monopulse_loop() -> dict:
         metrics[f"zeta_{kind}_bookT"] = pb["zeta"]
     book.update(omega0_rad_s_pi=0.69, omega0_rad_s_lqg=2.51, f0_hz_pi=0.11, f0_hz_lqg=0.40,
                 zeta_pi=0.46, zeta_lqg=1.25, T_s_pi=1.592, T_s_lqg=0.159,
-                position_loop_bandwidth_hz_pi=0.1, position_loop_bandwidth_hz_lqg=1.0,
-                omega0_rad_s_pi_bookT=0.69, omega0_rad_s_lqg_bookT=2.51, f0_hz_pi_bookT=0.11,
-                f0_hz_lqg_bookT=0.40, zeta_pi_bookT=0.46, zeta_lqg_bookT=1.25)
+                position_loop_bandwidth_hz_pi=0.1, position_loop_bandwidth_hz_lqg=1.0)
     notes = ("eq 12.1: G = 1/(1+Ts) with T = 1/(2 pi f_o), f_o the -3 dB bandwidth of this suite's "
              "34-m AZ position loop (command -> RF beam, discrete, 50 Hz); F = k/s (k 0.75 PI, "
              "1.0 LQG); omega_o, zeta from the closed-loop poles of eq 12.2 (= eq 12.9). '_bookT' "
-             "uses the book's T (1.592 s, 0.159 s) and reproduces Table 12.1 exactly. The suite's "
+             "is a formula check, not a result: eq 12.9 with the book's own T (1.592 s, "
+             "0.159 s) gives Table 12.1's omega_o, f_o, zeta (tested to 1 %). The suite's "
              "LQG (Fig. 8.17b weights) has a 0.77 Hz bandwidth, not the book's 1.0 Hz.")
     return {"metrics": metrics, "book": book, "notes": notes, "series": {}}
 

@@ -155,8 +155,10 @@ def sec13_3_axis_tilt() -> dict:
         "raw_noise_mdeg": SLEW_NOISE_MDEG,
         "slew_samples": int(len(np.arange(0.0, 360.0 / SLEW_RATE_DEG_S, 1 / SLEW_SAMPLE_RATE_HZ))),
     }
-    book = {"tilt_amplitude_mdeg": 4.2, "tilt_phase_deg": 274.5, "track_pp_mm": 1.2,
-            "shim_x_tilt_inclinometer3_mdeg": SHIM_TILT_MDEG}
+    # the tilt is the book's, put into the simulated inclinometers: recovering it checks the
+    # estimator (eq 13.7, 13.9), it is not an agreement with a measurement.  (The track's
+    # 1.2 mm p-p and the shim's 14.8 mdeg are inputs: reported, not compared.)
+    book = {"tilt_amplitude_mdeg": 4.2, "tilt_phase_deg": 274.5}
     notes = (f"Simulated track (seed {TLC_TRACK_SEED}, 1.2 mm p-p, planar part removed) with an "
              "azimuth-axis tilt a = 4.2 mdeg, phi = 274.5 deg; one revolution at 0.05 deg/s "
              f"(Ch. 13.2), inclinometers at {SLEW_SAMPLE_RATE_HZ:g} Hz with "

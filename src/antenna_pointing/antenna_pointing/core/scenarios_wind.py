@@ -121,15 +121,14 @@ def _fig5_5() -> dict:
     c10 = np.array([wind.az_torque_coefficient(y, 10.0) for y in yaw])
     c60 = np.array([wind.az_torque_coefficient(y, 60.0) for y in yaw])
     cel = np.array([wind.el_torque_coefficient(e) for e in el])
+    # (the series at these angles are checked against a second evaluation of Table 5.1 in the
+    # tests; that is a self-check of eq 5.10, not a book comparison, so not in `book`)
     metrics, book = {}, {}
     for y in (30.0, 90.0, 120.0, 150.0):
         metrics[f"az_el10_yaw{y:g}"] = wind.az_torque_coefficient(y, 10.0)
-        book[f"az_el10_yaw{y:g}"] = _table_direct("az_el10", y)
         metrics[f"az_el60_yaw{y:g}"] = wind.az_torque_coefficient(y, 60.0)
-        book[f"az_el60_yaw{y:g}"] = _table_direct("az_el60", y)
     for e in (10.0, 30.0, 60.0, 90.0):
         metrics[f"el_el{e:g}"] = wind.el_torque_coefficient(e)
-        book[f"el_el{e:g}"] = _table_direct("el", e)
     metrics.update({
         "az_el10_max": float(c10.max()), "az_el10_max_yaw_deg": float(yaw[np.argmax(c10)]),
         "az_el60_max": float(c60.max()), "az_min": float(min(c10.min(), c60.min())),
@@ -378,7 +377,8 @@ def _table5_2() -> dict:
     metrics["kt_pinion_az_per_v2"] = wind.pinion_torque_gain("az", 1.0)
     metrics["kt_pinion_el_per_v2"] = wind.pinion_torque_gain("el", 1.0)
     metrics["axis_torque_gain_per_v2"] = wind.axis_torque_gain(1.0)
-    book["kt_pinion_az_per_v2"], book["kt_pinion_el_per_v2"] = 44.4, 294.7
+    # (the EL pinion gain is 294.7 by construction: NP_EL is defined from it; not a result)
+    book["kt_pinion_az_per_v2"] = 44.4
     notes = (f"34-m plant (1 kHz, limiters on), PI kp {PI_GAINS['kp']} ki {PI_GAINS['ki']} at "
              f"0.02 s holding AZ 0 / EL 45, 32 km/h gusts, {_SIM_S:g} s (first {_SKIP_S:g} s "
              "discarded), same seed for every model. Models 2 and 3 use c_t = 0.25 for front and "
