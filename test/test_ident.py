@@ -264,7 +264,7 @@ def test_identify_reports_the_reduction_error(clean_rec):
     assert "try a larger --reduce" in small.metrics["warnings"][0]
 
 
-@pytest.mark.parametrize("rate_hz", [30.0, 50.0, 200.0, 333.0])
+@pytest.mark.parametrize("rate_hz", [30.0, 50.0, 200.0, 333.0, 1 / 0.03, 1 / 0.007])
 def test_mcap_servo_rate_is_read_from_the_stamps_exactly(rate_hz):
     """The period was the median stamp spacing rounded to 0.1 ms: a 30-Hz test read 30.03 Hz
     (every frequency of the identified model 0.1 % off) and 333 Hz read 333.3.  Now the

@@ -296,8 +296,10 @@ def test_out_of_range_tle_fields_are_refused(l1, l2, reason):
 
 def test_second_60_is_refused_on_a_day_without_a_leap_second():
     """12:00:60 became 12:01:00 with only a warning; 23:59:60 of a leap-second day stays."""
-    with pytest.raises(ValueError, match="past the end of its minute"):
-        parse_time_utc("2024-02-03T12:00:60")
+    for text in ("2024-02-03T12:00:60", "2030-03-05T12:00:75", "2016-12-31T23:58:60",
+                 "2016-12-30T23:59:60"):        # (2030: a "dubious" year for ERFA)
+        with pytest.raises(ValueError, match="past the end of its minute"):
+            parse_time_utc(text)
     j1, j2 = parse_time_utc("2016-12-31T23:59:60.5Z")
     assert j1 + j2 < sum(parse_time_utc("2017-01-01T00:00:00Z"))
 
@@ -451,3 +453,23 @@ def test_a_tle_with_a_garbled_drag_field_is_refused(site):
     l1 += str(tle_checksum(l1))
     with pytest.raises(ValueError, match="not a number"):
         TleSource(l1, LEO_TLE[1], site)
+
+
+@pytest.mark.parametrize("temperature_c, humidity", [(30.0, 1.0), (40.0, 0.8), (60.0, 1.0)])
+def test_refraction_in_warm_humid_air(temperature_c, humidity):
+    """PAL's radio ray trace turns erratic near the horizon in warm, humid air (-15.6, +2.9,
+    +12 deg within 0.15 deg at 30 C, 100 %): the table's geometric elevations stopped rising
+    and every target plan was refused ("x must be strictly increasing"). The table now keeps
+    the good part above the horizon (ERFA's model if none); plans go on."""
+    from antenna_pointing.core.wrap import plan_track
+    site = Site(**DSS14, temperature_c=temperature_c, relative_humidity=humidity)
+    eg = np.radians(np.linspace(-3.0, 89.0, 500))
+    obs, rate = site.observed_el_rad(eg, np.ones_like(eg))
+    R = np.degrees(obs - eg)
+    assert np.all(np.isfinite(R)) and np.all((R >= 0) & (R < 3.0))
+    assert np.all(np.diff(obs) > 0) and np.all(rate > 0)
+    at6 = R[np.argmin(np.abs(np.degrees(obs) - 6.0))]
+    erfa6 = math.degrees(refract_el_rad(np.array([math.radians(6.0) - math.radians(at6)]),
+                                        site.refa, site.refb)[0]) - (6.0 - at6)
+    assert 0.8 * erfa6 < at6 < 1.5 * erfa6, (at6, erfa6)
+    plan_track(TleSource(*LEO_TLE, site, epoch=LEO_EPOCH), 0.0, 1800.0)

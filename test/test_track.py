@@ -168,6 +168,13 @@ def test_a_runtime_track_change_fades_in_without_a_step():
         m.advance(0.01)
     np.testing.assert_allclose(m.rotations(az),
                                0.5 * (x1 + np.array(third.rotations(az))), atol=1e-9)
+    # a change without fade_s during a fade is at once, the fade dropped; fade_s validated
+    m.set_params(track_seed=7)
+    assert not m.fading
+    np.testing.assert_allclose(m.rotations(az), x1, atol=1e-12)
+    for bad in (float("inf"), float("nan"), -1.0):
+        with pytest.raises(ValueError, match="fade_s"):
+            m.set_params(fade_s=bad, track_seed=2)
     # without fade_s a change is at once, as before
     m2 = TrackModel(TrackConfig(track_seed=1))
     m2.set_params(track_seed=7, axis_tilt_mdeg=2.0)

@@ -175,9 +175,10 @@ def recording_from_mcap(path, axis: str | None = None):
 
 def servo_period_s(ticks, stamps) -> float:
     """The servo period from the message stamps: the least-squares slope of stamp over tick
-    (the timer's jitter averages out), its rate snapped to the nearest 0.01 Hz when within
-    1e-4 of it (so 30 Hz reads 30 Hz, not 30.03 as a period rounded to 0.1 ms did).  Zero or
-    negative when the stamps do not advance."""
+    (the timer's jitter averages out), snapped to the nearer of a rate rounded to 0.01 Hz and
+    a period rounded to 1 us when within 1e-4 of it (so 30 Hz reads 30 Hz, not 30.03 as a
+    period rounded to 0.1 ms did, and 0.03 s stays 0.03 s).  Zero or negative when the stamps
+    do not advance."""
     k = np.asarray(ticks, float) - float(ticks[0])
     s = np.asarray(stamps, float) - float(stamps[0])
     if k[-1] <= 0:
@@ -186,8 +187,13 @@ def servo_period_s(ticks, stamps) -> float:
     dt = float(np.dot(kc, s - s.mean()) / np.dot(kc, kc))
     if not dt > 0:
         return dt
-    rate = round(1.0 / dt, 2)
-    return 1.0 / rate if rate > 0 and abs(rate * dt - 1.0) < 1e-4 else dt
+    # the servo period is a round rate (30 Hz: a timer of 33 333 333 ns) or a round period
+    # (0.03 s): the nearer of the two snaps, if within 1e-4 (snapping the rate alone made an
+    # exact 0.03 s 0.030003)
+    cands = [c for c in (1.0 / round(1.0 / dt, 2) if round(1.0 / dt, 2) > 0 else None,
+                         round(dt, 6) if round(dt, 6) > 0 else None) if c is not None]
+    best = min(cands, key=lambda c: abs(c - dt)) if cands else dt
+    return best if abs(best / dt - 1.0) < 1e-4 else dt
 
 
 RECORDING_SUFFIXES = (".mcap", ".npz", ".csv")

@@ -174,6 +174,10 @@ def design_hinf(model: DesignModel, q_i: float = 300.0, q_p: float = 1000.0,
         reason = f"gamma_factor must be > 1 (got {gamma_factor!r})"
     if reason is None and not isinstance(worst_case, (bool, np.bool_)):
         reason = f"worst_case must be a bool (got {worst_case!r})"
+    if reason is None and (isinstance(tol, (bool, np.bool_))
+                           or not isinstance(tol, (int, float, np.floating))
+                           or not math.isfinite(tol) or tol < 1e-9):
+        reason = f"tol must be a number >= 1e-9 (got {tol!r}; 0 never ends the bisection)"
     if reason is None and q_i <= 0:
         reason = "q_i must be > 0 for the tracking H-infinity controller (integral upgrade)"
     if reason:
@@ -203,8 +207,6 @@ def design_hinf(model: DesignModel, q_i: float = 300.0, q_p: float = 1000.0,
     if not ok:
         raise DesignError(f"no H-infinity controller with gamma <= {gamma_max:g} for these "
                           "weights (Riccati conditions eq 9.5-9.8 fail)")
-    if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol >= 1e-9):
-        raise DesignError(f"tol must be >= 1e-9 (got {tol!r}; 0 never ends the bisection)")
     lo, hi = 0.0, gamma_max
     # geometric bisection on the feasibility boundary
     lo = 1e-6

@@ -175,12 +175,25 @@ def parse_time_utc(text: str) -> tuple[float, float]:
             d1, d2 = erfa.dtf2d("UTC", y, mo, da, hh, mi, sec)
     except (erfa.ErfaError, ValueError) as exc:
         raise ValueError(f"invalid UTC time {s!r}: {exc}") from None
+    if sec >= 60.0 and not (hh == 23 and mi == 59 and sec < 61.0
+                            and _leap_second_at_end_of(y, mo, da)):
+        # (read from the message, ERFA's "end of day" warning was missed in the years it
+        # also calls dubious: 2030-03-05T12:00:75 became 12:01:15)
+        raise ValueError(f"invalid UTC time {s!r}: second {sec:g} is past the end of its "
+                         "minute (only 23:59:60 of a leap-second day has a 61st second)")
     for w in caught:
-        if "end of day" in str(w.message):      # :60 on a day without a leap second
-            raise ValueError(f"invalid UTC time {s!r}: second {sec:g} is past the end of its "
-                             "minute (no leap second that day)")
-        warnings.warn(w.message, w.category, stacklevel=2)   # (dubious year: passed on)
+        if "end of day" not in str(w.message):
+            warnings.warn(w.message, w.category, stacklevel=2)   # (dubious year: passed on)
     return float(d1), float(d2)
+
+
+def _leap_second_at_end_of(y: int, mo: int, da: int) -> bool:
+    """True if UTC day y-mo-da ends with a leap second (TAI - UTC one more the next day)."""
+    import warnings
+    nxt = _dt.date(y, mo, da) + _dt.timedelta(days=1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", erfa.ErfaWarning)
+        return erfa.dat(nxt.year, nxt.month, nxt.day, 0.0) - erfa.dat(y, mo, da, 0.0) > 0.5
 
 
 def epoch_to_jd(epoch) -> tuple[float, float]:
@@ -323,7 +336,16 @@ class Site:
         el = np.asarray(el_rad, dtype=float)
         if self.effective_pressure_hpa <= 0.0:
             return el if rate is None else (el, np.asarray(rate, dtype=float))
-        spline, lo, hi = self._refraction_table()
+        table = self._refraction_table()
+        if table is None:                   # the ray trace failed for this atmosphere
+            obs = refract_el_rad(el, self.refa, self.refb)
+            if rate is None:
+                return obs
+            d = 1e-6
+            df = (refract_el_rad(el + d, self.refa, self.refb)
+                  - refract_el_rad(el - d, self.refa, self.refb)) / (2 * d)
+            return obs, np.asarray(rate, dtype=float) * df
+        spline, lo, hi = table
         e = np.clip(el, lo, hi)
         obs = el + spline(e)
         if rate is None:
@@ -349,7 +371,8 @@ def _refraction_spline(height_m: float, temperature_c: float, pressure_hpa: floa
     (PAL/SLALIB ``refro``: Hohenkerk & Sinclair's ray trace through a model troposphere and
     stratosphere, the radio refractivity of Rueger 2002 above 100 um; lapse rate 6.5 K/km)
     at observed elevations -1 .. 90 deg, 0.05-deg steps below 15 deg.  Returns ``(spline,
-    el_geo_min, el_geo_max)``; cached per atmosphere (440 ray traces, ~40 ms)."""
+    el_geo_min, el_geo_max)``, or None when the ray trace fails for this atmosphere (below);
+    cached per atmosphere (440 ray traces, ~40 ms)."""
     import palpy
     el_o = np.concatenate([np.arange(-1.0, 15.0, 0.05), np.arange(15.0, 30.0, 0.25),
                            np.arange(30.0, 90.0, 1.0), [90.0]])
@@ -358,7 +381,18 @@ def _refraction_spline(height_m: float, temperature_c: float, pressure_hpa: floa
                                      relative_humidity, wavelength_um, lat_rad, 0.0065,
                                      1e-10), dtype=float)
     el_g = np.radians(el_o) - R
-    return CubicSpline(el_g, R), float(el_g[0]), float(el_g[-1])
+    # warm, humid air (radio: from 25 C at 100 % humidity, 35 C at 80 %) makes the ray trace
+    # erratic near the horizon (-15.6, +2.9, +12 deg within 0.15 deg at 30 C, 100 %): the
+    # table keeps the nodes above the highest bad one -- a finite refraction in [0, 3) deg,
+    # falling with elevation, the geometric elevation rising -- and holds its lowest value
+    # below; if that leaves nothing below 5 deg, ERFA's A tan z + B tan^3 z serves instead
+    good = np.isfinite(R) & (R >= 0.0) & (R < math.radians(3.0))
+    good[:-1] &= (np.diff(el_g) > 0.0) & (np.diff(R) <= 1e-12)
+    bad = np.flatnonzero(~good)
+    start = int(bad[-1]) + 1 if bad.size else 0
+    if start >= len(el_o) - 3 or el_o[start] > 5.0:
+        return None
+    return (CubicSpline(el_g[start:], R[start:]), float(el_g[start]), float(el_g[-1]))
 
 
 def refract_el_rad(el_rad, refa: float, refb: float):

@@ -143,7 +143,8 @@ PARAMS = [
               'least 8 max(n, m) servo samples of the scan in use, at least max(n, m) / '
               'max_scan_frequency_hz (and at least sliding_update_s in mode sliding); a switch '
               'to a scan it does not suit is refused. A change keeps the scan phase, and the '
-              'step to the new pattern (mode, radius) fades out over one period.',
+              'step to the new pattern (mode, radius) fades out over one scan period, held '
+              'to 0.5-5 s (1 s to a mode without a scan).',
               min=0.1, max=3600.0),
     ParamSpec('max_scan_frequency_hz', 1.0, 'Highest scan harmonic allowed, max(n, m) / '
               'scan_period_s (Hz): the antenna must follow the scan as a rigid body, below its '
