@@ -300,6 +300,8 @@ def test_second_60_is_refused_on_a_day_without_a_leap_second():
                  "2016-12-30T23:59:60"):        # (2030: a "dubious" year for ERFA)
         with pytest.raises(ValueError, match="past the end of its minute"):
             parse_time_utc(text)
+    with pytest.raises(ValueError, match="invalid UTC time"):
+        parse_time_utc("9999-12-31T23:59:60")        # (no next day: OverflowError before)
     j1, j2 = parse_time_utc("2016-12-31T23:59:60.5Z")
     assert j1 + j2 < sum(parse_time_utc("2017-01-01T00:00:00Z"))
 
@@ -455,8 +457,9 @@ def test_a_tle_with_a_garbled_drag_field_is_refused(site):
         TleSource(l1, LEO_TLE[1], site)
 
 
-@pytest.mark.parametrize("temperature_c, humidity", [(30.0, 1.0), (40.0, 0.8), (60.0, 1.0)])
-def test_refraction_in_warm_humid_air(temperature_c, humidity):
+@pytest.mark.parametrize("temperature_c, humidity, ray_traced", [
+    (30.0, 1.0, True), (40.0, 0.8, True), (48.0, 0.6, True), (60.0, 1.0, False)])
+def test_refraction_in_warm_humid_air(temperature_c, humidity, ray_traced):
     """PAL's radio ray trace turns erratic near the horizon in warm, humid air (-15.6, +2.9,
     +12 deg within 0.15 deg at 30 C, 100 %): the table's geometric elevations stopped rising
     and every target plan was refused ("x must be strictly increasing"). The table now keeps
@@ -468,8 +471,13 @@ def test_refraction_in_warm_humid_air(temperature_c, humidity):
     R = np.degrees(obs - eg)
     assert np.all(np.isfinite(R)) and np.all((R >= 0) & (R < 3.0))
     assert np.all(np.diff(obs) > 0) and np.all(rate > 0)
-    at6 = R[np.argmin(np.abs(np.degrees(obs) - 6.0))]
-    erfa6 = math.degrees(refract_el_rad(np.array([math.radians(6.0) - math.radians(at6)]),
-                                        site.refa, site.refb)[0]) - (6.0 - at6)
-    assert 0.8 * erfa6 < at6 < 1.5 * erfa6, (at6, erfa6)
+    erfa_obs = refract_el_rad(eg, site.refa, site.refb)
+    assert (site._refraction_table() is not None) is ray_traced
+    if ray_traced:          # near ERFA's at 6 deg (ERFA reads too little low down)
+        at6 = R[np.argmin(np.abs(np.degrees(obs) - 6.0))]
+        erfa6 = math.degrees(refract_el_rad(np.array([math.radians(6.0 - at6)]),
+                                            site.refa, site.refb)[0]) - (6.0 - at6)
+        assert 0.8 * erfa6 < at6 < 1.5 * erfa6, (at6, erfa6)
+    else:                   # no good ray trace at all: ERFA's model, as it is
+        np.testing.assert_array_equal(obs, erfa_obs)
     plan_track(TleSource(*LEO_TLE, site, epoch=LEO_EPOCH), 0.0, 1800.0)

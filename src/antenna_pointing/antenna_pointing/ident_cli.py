@@ -19,6 +19,7 @@ or foreign recording, an output path whose folder does not exist -- checked befo
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -184,16 +185,20 @@ def servo_period_s(ticks, stamps) -> float:
     if k[-1] <= 0:
         return 0.0
     kc = k - k.mean()
-    dt = float(np.dot(kc, s - s.mean()) / np.dot(kc, kc))
+    kk = float(np.dot(kc, kc))
+    dt = float(np.dot(kc, s - s.mean()) / kk)
     if not dt > 0:
         return dt
     # the servo period is a round rate (30 Hz: a timer of 33 333 333 ns) or a round period
-    # (0.03 s): the nearer of the two snaps, if within 1e-4 (snapping the rate alone made an
-    # exact 0.03 s 0.030003)
+    # (0.03 s): the nearer of the two snaps when the fit cannot tell them from it (within 4
+    # standard errors of the slope, at least 1e-7; snapping the rate alone made an exact
+    # 0.03 s 0.030003, and a fixed 1e-4 snapped a jittered short record to any round period)
+    res = (s - s.mean()) - dt * kc
+    se = math.sqrt(float(np.dot(res, res)) / max(len(k) - 2, 1) / kk)
     cands = [c for c in (1.0 / round(1.0 / dt, 2) if round(1.0 / dt, 2) > 0 else None,
                          round(dt, 6) if round(dt, 6) > 0 else None) if c is not None]
     best = min(cands, key=lambda c: abs(c - dt)) if cands else dt
-    return best if abs(best / dt - 1.0) < 1e-4 else dt
+    return best if abs(best - dt) <= max(4.0 * se, 1e-7 * dt) else dt
 
 
 RECORDING_SUFFIXES = (".mcap", ".npz", ".csv")

@@ -106,7 +106,7 @@ from typing import Iterable
 
 import erfa
 import numpy as np
-from scipy.interpolate import CubicHermiteSpline, CubicSpline
+from scipy.interpolate import CubicHermiteSpline, CubicSpline, PchipInterpolator
 from sgp4.api import Satrec, SGP4_ERRORS
 
 from .trajectory import PROFILE_NAMES as TEST_PROFILE_NAMES
@@ -158,7 +158,10 @@ def parse_time_utc(text: str) -> tuple[float, float]:
         ndays = 366 if (y % 4 == 0 and (y % 100 != 0 or y % 400 == 0)) else 365
         if not 1 <= doy <= ndays:
             raise ValueError(f"day of year {doy} out of range in time {s!r}")
-        d = _dt.date(y, 1, 1) + _dt.timedelta(days=doy - 1)
+        try:
+            d = _dt.date(y, 1, 1) + _dt.timedelta(days=doy - 1)
+        except (OverflowError, ValueError) as exc:
+            raise ValueError(f"invalid UTC time {s!r}: {exc}") from None
         mo, da = d.month, d.day
         hh, mi, sec = int(m.group(3)), int(m.group(4)), float(m.group(5))
     else:
@@ -175,8 +178,11 @@ def parse_time_utc(text: str) -> tuple[float, float]:
             d1, d2 = erfa.dtf2d("UTC", y, mo, da, hh, mi, sec)
     except (erfa.ErfaError, ValueError) as exc:
         raise ValueError(f"invalid UTC time {s!r}: {exc}") from None
-    if sec >= 60.0 and not (hh == 23 and mi == 59 and sec < 61.0
-                            and _leap_second_at_end_of(y, mo, da)):
+    try:
+        leap = sec >= 60.0 and hh == 23 and mi == 59 and _leap_second_at_end_of(y, mo, da)
+    except (OverflowError, ValueError) as exc:      # (9999-12-31: no next day)
+        raise ValueError(f"invalid UTC time {s!r}: {exc}") from None
+    if sec >= 60.0 and not (leap and sec < 61.0):
         # (read from the message, ERFA's "end of day" warning was missed in the years it
         # also calls dubious: 2030-03-05T12:00:75 became 12:01:15)
         raise ValueError(f"invalid UTC time {s!r}: second {sec:g} is past the end of its "
@@ -315,10 +321,10 @@ class Site:
         refa, refb = erfa.refco(self.effective_pressure_hpa, self.temperature_c,
                                 self.relative_humidity, self.wavelength_um)
         self.refa, self.refb = float(refa), float(refb)
-        self._refraction = None             # the ray-traced table, made on first use
+        self._refraction = _NOT_MADE        # the ray-traced table, made on first use
 
     def _refraction_table(self):
-        if self._refraction is None:
+        if self._refraction is _NOT_MADE:   # (None: no table for this atmosphere, ERFA's)
             self._refraction = _refraction_spline(
                 self.height_m, self.temperature_c, self.effective_pressure_hpa,
                 self.relative_humidity, self.wavelength_um, self.lat_rad)
@@ -364,10 +370,13 @@ class Site:
 DSS14 = dict(lat_deg=35.4259, lon_deg=-116.8895, height_m=1002.0, name="DSS-14")
 
 
+_NOT_MADE = object()
+
+
 @functools.lru_cache(maxsize=16)
 def _refraction_spline(height_m: float, temperature_c: float, pressure_hpa: float,
                        relative_humidity: float, wavelength_um: float, lat_rad: float):
-    """Refraction R (rad) as a cubic spline of the GEOMETRIC elevation, from ``palpy.refro``
+    """Refraction R (rad) as a monotone cubic of the GEOMETRIC elevation, from ``palpy.refro``
     (PAL/SLALIB ``refro``: Hohenkerk & Sinclair's ray trace through a model troposphere and
     stratosphere, the radio refractivity of Rueger 2002 above 100 um; lapse rate 6.5 K/km)
     at observed elevations -1 .. 90 deg, 0.05-deg steps below 15 deg.  Returns ``(spline,
@@ -392,14 +401,17 @@ def _refraction_spline(height_m: float, temperature_c: float, pressure_hpa: floa
     start = int(bad[-1]) + 1 if bad.size else 0
     if start >= len(el_o) - 3 or el_o[start] > 5.0:
         return None
-    return (CubicSpline(el_g[start:], R[start:]), float(el_g[start]), float(el_g[-1]))
+    # monotone (PCHIP): a cubic spline overshot below the horizon in hot air (48 C, 60 %: the
+    # observed elevation fell with the geometric); 0.001 mdeg from refro between the nodes
+    return (PchipInterpolator(el_g[start:], R[start:]), float(el_g[start]), float(el_g[-1]))
 
 
 def refract_el_rad(el_rad, refa: float, refb: float):
     """Observed elevation from geometric elevation, A tan z + B tan^3 z model with the
     precautions and Newton-Raphson correction of ERFA ``eraAtioq`` (CELMIN 1e-6, SELMIN 0.05).
-    Not used for targets (see :meth:`Site.observed_el_rad`: wrong below 10 deg); kept as
-    ERFA's model for comparison."""
+    Used for targets only where PAL's ray trace fails (hot, humid air: from ~47 C at 70 %
+    humidity, :func:`_refraction_spline`); otherwise :meth:`Site.observed_el_rad`'s ray trace
+    (this model is wrong below 10 deg)."""
     el = np.asarray(el_rad, dtype=float)
     r = np.maximum(np.cos(el), 1e-6)
     z = np.maximum(np.sin(el), 0.05)

@@ -388,16 +388,17 @@ class TrackModel:
         at once (a different antenna site); with ``fade_s`` > 0 the old geometry fades into
         the new one over that time, as :meth:`advance` is called (the plant node: a runtime
         change must not step the beam and encoder, as switching the track on and off does
-        not).  Noise parameters take effect at the next reading."""
-        if not (isinstance(fade_s, (int, float)) and math.isfinite(fade_s) and fade_s >= 0):
+        not).  ``y_gain`` and ``axis_tilt_in_beam`` change at once.  Noise parameters take
+        effect at the next reading."""
+        if isinstance(fade_s, bool) or not (isinstance(fade_s, (int, float))
+                                            and math.isfinite(fade_s) and fade_s >= 0):
             raise ValueError(f"fade_s must be finite and >= 0 (got {fade_s!r})")
         reason = self.validate(changes)
         if reason:
             raise ValueError(reason)
         new = replace(self._cfg, **changes)
         geometry = any(getattr(new, k) != getattr(self._cfg, k)
-                       for k in _PROFILE_KEYS + ("axis_tilt_mdeg", "axis_tilt_phase_deg",
-                                                 "y_gain", "axis_tilt_in_beam"))
+                       for k in _PROFILE_KEYS + ("axis_tilt_mdeg", "axis_tilt_phase_deg"))
         if geometry and fade_s > 0:
             old = copy.copy(self)        # frozen: its profile and tilt are replaced, not changed
             self._old, self._fade = old, (0.0, float(fade_s))
