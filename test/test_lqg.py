@@ -351,3 +351,17 @@ def test_swap_gains_refuses_gains_of_another_model(model):
     with pytest.raises(ValueError, match="another design model"):
         ctl.swap_gains(lqg.design_lqg(other))
     ctl.swap_gains(lqg.design_lqg(model, q_p=20.0))
+
+
+def test_the_spectral_radius_over_elevations_shows_the_one_elevation_design():
+    """Designs are made and checked on the 45-deg model (README). On the elevation-dependent
+    34-m AZ (Ch. 3.2.4) the default H-inf and a high-gain LQG exceed rho 1 above 75 deg EL;
+    the Fig. 8.17b LQG stays below 1 everywhere (0.9942-0.9944). H-inf: 0.9978 at 45 deg,
+    1.0010 at 75, 1.0027 at 90."""
+    from antenna_pointing.core.hinf import design_hinf
+    from antenna_pointing.core.model_prep import design_model_34m
+    m = design_model_34m("az")
+    book = lqg.spectral_radius_over_elevations(lqg.design_lqg(m, **lqg.BOOK_FIG8_17_WEIGHTS))
+    assert max(book.values()) < 1.0
+    high = lqg.spectral_radius_over_elevations(design_hinf(m), el_deg=[45.0, 80.0, 90.0])
+    assert high[45.0] < 1.0 < high[80.0] and high[90.0] > 1.0, high

@@ -58,6 +58,7 @@ from .controller import (CPP_KO_STALL, AxisServoState, CommandPreprocessor, DEFA
 from .model_prep import DesignModel, augment_integral, design_model_34m
 
 __all__ = ["LQGGains", "design_lqg", "expand_mode_weights", "LQGAxisController",
+           "spectral_radius_over_elevations",
            "ModelBasedAxisController", "observer_closed_loop", "lqg_closed_loop",
            "DesignError", "BOOK_FIG8_17_WEIGHTS"]
 
@@ -381,6 +382,27 @@ def lqg_closed_loop(gains: LQGGains, plant=None) -> dict[str, ct.StateSpace]:
     full = observer_closed_loop(gains, plant)
     return {"full": full, "ry": full[0, 0], "dy": full[0, 1], "ru": full[1, 0],
             "du": full[1, 1]}
+
+
+def spectral_radius_over_elevations(gains: LQGGains, axis: str = "az", el_deg=None,
+                                    plant_config=None) -> dict[float, float]:
+    """Closed-loop spectral radius of ``gains`` (LQG or H-inf, designed on one model) on the
+    full velocity loop at each elevation of ``el_deg`` (default 0-90 deg in 5-deg steps): the
+    check the design itself does not make.  ``plant_config`` default: the 34-m with its
+    elevation-dependent azimuth (Ch. 3.2.4, ``az_elevation_dependent``).  The default H-inf
+    and a high-gain LQG (300 / 1000 / 5), designed at 45 deg, exceed 1 above 75 deg EL on AZ;
+    the Fig. 8.17b LQG does not.  Returns ``{el_deg: rho}``."""
+    from .model_prep import siso_rate_to_encoder
+    from .plant import PlantConfig, VelocityLoopPlant
+    cfg = plant_config if plant_config is not None else PlantConfig(az_elevation_dependent=True)
+    els = np.arange(0.0, 90.1, 5.0) if el_deg is None else np.atleast_1d(el_deg)
+    plant = VelocityLoopPlant(cfg)
+    out = {}
+    for el in els:
+        g = siso_rate_to_encoder(plant.axis_models(float(el))[axis])
+        cl = observer_closed_loop(gains, ct.sample_system(g, gains.dt_s, method="zoh"))
+        out[float(el)] = _spectral_radius(np.asarray(cl.A))
+    return out
 
 
 # --------------------------------------------------------------------------------------------
