@@ -29,7 +29,7 @@ def tle(site):
     return TleSource(*LEO_TLE, site, epoch=LEO_EPOCH, refraction=False)
 
 
-def _reference_azel(line1, line2, site, jd1, jd2):
+def _reference_azel(line1, line2, site, jd1, jd2, light_time=True):
     """Independent route, in the inertial TEME frame: the site taken there (erfa.pom00 and
     R3(GMST82) with erfa.rz, transposed), the light time iterated to convergence against the
     satellite's sgp4 position, the diurnal aberration of the site's inertial velocity
@@ -45,13 +45,13 @@ def _reference_azel(line1, line2, site, jd1, jd2):
                                 site.height_m)) / 1000.0
     site_teme = erfa.trxp(to_itrs, xyz)
     tau = 0.0
-    for _ in range(4):
+    for _ in range(4 if light_time else 1):
         e, r, _ = sat.sgp4(jd1, jd2 - tau / 86400.0)
         assert e == 0
         rho_teme = np.array(r) - site_teme
         tau = np.linalg.norm(rho_teme) / c
     v_site = 7.292115146706979e-5 * np.array([-site_teme[1], site_teme[0], 0.0])
-    u = rho_teme / np.linalg.norm(rho_teme) + v_site / c
+    u = rho_teme / np.linalg.norm(rho_teme) + (v_site / c if light_time else 0.0)
     rho = erfa.rxp(erfa.rz(math.radians(site.lon_deg), erfa.ir()), erfa.rxp(to_itrs, u))
     ha = -math.atan2(rho[1], rho[0])
     dec = math.atan2(rho[2], math.hypot(rho[0], rho[1]))
@@ -76,14 +76,10 @@ def test_tle_light_time_is_applied(tle):
     the commanded direction differs from the geometric one by up to 1.4 mdeg on the pass."""
     t = np.arange(560.0, 1280.0, 5.0)
     az, el = tle.position(t)
-    j1, j2 = tle.jd(t)
-    jd = np.full_like(t, j1)
-    r, _ = tle._sgp4(t, jd, j2)
-    geo, _ = tle._itrs_topocentric(t, jd, j2, r, 0 * r)
-    enu = geo @ tle.site.enu.T
-    az0 = np.degrees(np.arctan2(enu[:, 0], enu[:, 1])) % 360
-    el0 = np.degrees(np.arctan2(enu[:, 2], np.hypot(enu[:, 0], enu[:, 1])))
-    d = 1000 * great_circle_deg(az, el, az0, el0)
+    geo = [_reference_azel(*LEO_TLE, tle.site, *(lambda j: (j[0], float(j[1])))(tle.jd(x)),
+                           light_time=False) for x in t]
+    d = 1000 * great_circle_deg(az, el, np.array([g[0] for g in geo]),
+                                np.array([g[1] for g in geo]))
     assert 1.0 < np.max(d) < 2.0, np.max(d)
 
 

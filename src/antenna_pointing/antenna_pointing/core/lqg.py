@@ -127,10 +127,10 @@ def _dlqr(A, B, Q, R):
     scale = float(max(np.max(np.abs(Q)), np.max(np.abs(R))))
     Qs, Rs = Q / scale, R / scale
     K, S, E = _riccati(ct.dlqr, A, B, Qs, Rs)
-    if _dare_residual(A, B, Qs, Rs, np.asarray(S)) > 1e-9:
+    res = _dare_residual(A, B, Qs, Rs, np.asarray(S))
+    if res > 1e-9:
         K2, S2, E2 = ct.dlqr(A, B, Qs, Rs, method="scipy")
-        if _dare_residual(A, B, Qs, Rs, np.asarray(S2)) < _dare_residual(A, B, Qs, Rs,
-                                                                         np.asarray(S)):
+        if _dare_residual(A, B, Qs, Rs, np.asarray(S2)) < res:
             K, S, E = K2, S2, E2
     return K, np.asarray(S) * scale, E
 

@@ -334,9 +334,7 @@ def resample_design_model(model: DesignModel, dt_s: float) -> DesignModel:
         return model
     if model.is_discrete:
         Ac, Bc = d2c_zoh(model.A, model.B, model.dt_s, strict=True)
-        model = DesignModel(Ac, Bc, model.C, model.D, 0.0, model.axis, model.notes,
-                            model.n_rigid, model.mode_sizes, model.position_first,
-                            model.mode_freqs_hz)
+        model = replace(model, A=Ac, B=Bc, dt_s=0.0)
     return _discretize(model, dt_s)
 
 

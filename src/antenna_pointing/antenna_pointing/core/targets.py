@@ -32,7 +32,8 @@ Sources
 
         Site position ``erfa.gd2gc(WGS84, lon, lat, h)``; topocentric vector rho = r_ITRS - r_site
         with the light time (the satellite at t - range/c in the Earth's frame of t) and the
-        site's diurnal aberration (:meth:`TleSource.topocentric`), rotated into local East-North-Up with the geodetic latitude/longitude.  az = atan2(E, N),
+        site's diurnal aberration (:meth:`TleSource.topocentric`), rotated into local
+        East-North-Up with the geodetic latitude/longitude.  az = atan2(E, N),
         el = atan2(U, hypot(E, N)).  Rates are ANALYTIC from rho_dot = v_ITRS (the site is fixed
         in ITRS); accelerations are central differences (h = 0.25 s) of these analytic rates,
         i.e. of the exact SGP4 model, never of sampled commands.  Optional refraction
@@ -101,6 +102,7 @@ import functools
 import math
 import os
 import re
+import warnings
 from dataclasses import dataclass, fields
 from typing import Iterable
 
@@ -171,7 +173,6 @@ def parse_time_utc(text: str) -> tuple[float, float]:
                              "or YYYY-DDDTHH:MM:SS[.s])")
         y, mo, da = int(m.group(1)), int(m.group(2)), int(m.group(3))
         hh, mi, sec = int(m.group(4)), int(m.group(5)), float(m.group(6))
-    import warnings
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", erfa.ErfaWarning)
@@ -195,7 +196,6 @@ def parse_time_utc(text: str) -> tuple[float, float]:
 
 def _leap_second_at_end_of(y: int, mo: int, da: int) -> bool:
     """True if UTC day y-mo-da ends with a leap second (TAI - UTC one more the next day)."""
-    import warnings
     nxt = _dt.date(y, mo, da) + _dt.timedelta(days=1)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", erfa.ErfaWarning)
@@ -661,38 +661,32 @@ class TleSource(SkySource):
         t = np.atleast_1d(np.asarray(t_s, dtype=float))
         j1, j2 = self.jd(t)
         jd = np.full_like(t, j1)
-        r, _ = self._sgp4(t, jd, j2)
-        rho0, _ = self._itrs_topocentric(t, jd, j2, r, np.zeros_like(r))
-        tau = np.linalg.norm(rho0, axis=1) / SPEED_OF_LIGHT_KM_S
-        r, v = self._sgp4(t - tau, jd, j2 - tau / _DAY_S)
-        rho, rd = self._itrs_topocentric(t, jd, j2, r, v)
-        # d/dt r(t - tau(t)) = v (1 - tau_dot), tau_dot = range rate / c (2e-5 on a LEO)
-        tau_dot = np.sum(rho * rd, axis=1) / (np.linalg.norm(rho, axis=1)
-                                              * SPEED_OF_LIGHT_KM_S)
-        rho, rd = self._itrs_topocentric(t, jd, j2, r, v * (1.0 - tau_dot)[:, None])
         site = self.site
-        # aberration: the site moves at w x r_site (km/s, ITRS ~ the Earth's frame)
-        vs = EARTH_ROTATION_RAD_S * np.array([-site.itrs_m[1], site.itrs_m[0], 0.0]) / 1000.0
-        rng = np.linalg.norm(rho, axis=1, keepdims=True)
-        rho = rho + rng * (vs[None, :] / SPEED_OF_LIGHT_KM_S)
-        return rho @ site.enu.T, rd @ site.enu.T
-
-    def _itrs_topocentric(self, t, jd, j2, r, v):
-        """TEME state (r, v) rotated into ITRS with the Earth's orientation at t (UT1 of t):
-        the site-to-satellite vector and its rate, km, km/s (ITRS)."""
-        site = self.site
-        # UT1 for GMST82: split so that the large part stays exact
+        # the Earth's orientation at the reception time t: UT1 for GMST82, split so that the
+        # large part stays exact; R3(gst): x' = c x + s y, y' = -s x + c y
         gst = erfa.gmst82(jd, j2 + site.dut1_s / _DAY_S)
-        c, s = np.cos(gst), np.sin(gst)
-        # R3(gst): x' = c x + s y, y' = -s x + c y
-        rp = np.column_stack([c * r[:, 0] + s * r[:, 1], -s * r[:, 0] + c * r[:, 1], r[:, 2]])
-        vp = np.column_stack([c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1], v[:, 2]])
+        c, sn = np.cos(gst), np.sin(gst)
+
+        def r3(x):
+            return np.column_stack([c * x[:, 0] + sn * x[:, 1], -sn * x[:, 0] + c * x[:, 1],
+                                    x[:, 2]])
+        site_km = site.itrs_m[None, :] / 1000.0
+        r, _ = self._sgp4(t, jd, j2)
+        tau = np.linalg.norm(r3(r) @ site.pom.T - site_km, axis=1) / SPEED_OF_LIGHT_KM_S
+        r, v = self._sgp4(t - tau, jd, j2 - tau / _DAY_S)
+        rp, vp = r3(r), r3(v)
+        rho = rp @ site.pom.T - site_km
         w = EARTH_ROTATION_RAD_S
-        vp[:, 0] += w * rp[:, 1]   # - w x r = (w y, -w x, 0)
-        vp[:, 1] -= w * rp[:, 0]
-        ri = rp @ site.pom.T
+        spin = np.column_stack([w * rp[:, 1], -w * rp[:, 0], np.zeros(len(t))])   # - w x r
         vi = vp @ site.pom.T
-        return ri - site.itrs_m[None, :] / 1000.0, vi
+        # d/dt r(t - tau(t)) = v (1 - tau_dot), tau_dot = range rate / c (2e-5 on a LEO)
+        rd = vi + spin @ site.pom.T
+        tau_dot = np.sum(rho * rd, axis=1) / (np.linalg.norm(rho, axis=1) * SPEED_OF_LIGHT_KM_S)
+        rd = rd - tau_dot[:, None] * vi
+        # aberration: the site moves at w x r_site (km/s, ITRS ~ the Earth's frame)
+        vs = w * np.array([-site_km[0, 1], site_km[0, 0], 0.0])
+        rho = rho + np.linalg.norm(rho, axis=1, keepdims=True) * (vs / SPEED_OF_LIGHT_KM_S)
+        return rho @ site.enu.T, rd @ site.enu.T
 
     def _angles(self, t):
         rho, rd = self.topocentric(t)

@@ -324,18 +324,18 @@ def plan_axis(t0_s: float, h_s: float, r, r_rate0: float, weight, rate_limit: fl
     nvar2 = nvar + n + nd
     id_, idv = nvar, nvar + n
     A_eq2 = sparse.hstack([A_eq1, sparse.csr_matrix((neq, n + nd))]).tocsr()
-    blocks = [sparse.hstack([A_ub1, sparse.csr_matrix((2 * n, n + nd))]),
-              sparse.csr_matrix((np.concatenate([np.ones(n), -np.ones(n), -np.ones(n),
-                                                 -np.ones(n)]),
-                                 (np.concatenate([kk, kk, n + kk, n + kk]),
-                                  np.concatenate([ix + kk, id_ + kk, ix + kk, id_ + kk]))),
-                                shape=(2 * n, nvar2))]
-    b_ub2 = [b_ub1, r, -r]
-    if rr is not None:
-        blocks.append(sparse.csr_matrix(
+
+    def abs_rows(i_var: int, i_bound: int):
+        """Rows of var - bound <= ref and -var - bound <= -ref (bound >= |var - ref|)."""
+        return sparse.csr_matrix(
             (np.concatenate([np.ones(n), -np.ones(n), -np.ones(n), -np.ones(n)]),
              (np.concatenate([kk, kk, n + kk, n + kk]),
-              np.concatenate([iv + kk, idv + kk, iv + kk, idv + kk]))), shape=(2 * n, nvar2)))
+              np.concatenate([i_var + kk, i_bound + kk, i_var + kk, i_bound + kk]))),
+            shape=(2 * n, nvar2))
+    blocks = [sparse.hstack([A_ub1, sparse.csr_matrix((2 * n, n + nd))]), abs_rows(ix, id_)]
+    b_ub2 = [b_ub1, r, -r]
+    if rr is not None:
+        blocks.append(abs_rows(iv, idv))
         b_ub2 += [rr, -rr]
     A_ub2 = sparse.vstack(blocks).tocsr()
     b_ub2 = np.concatenate(b_ub2)
