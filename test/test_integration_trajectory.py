@@ -210,6 +210,23 @@ def test_a_source_still_up_is_replanned_before_the_window_ends(ros_loop):
     step = max(abs(b.az_deg - a.az_deg) + abs(b.el_deg - a.el_deg) for a, b in zip(w, w[1:]))
     assert step < 1e-3, step                 # no jump at a re-plan (sidereal: ~1e-4 per tick)
     assert ros_loop.log('trajectory_predict').count('re-planned') >= 1
+    # each command is the source at its own stamp (an independent evaluation at the node's
+    # default site): the plan's start was taken after the planning, and the command lagged by
+    # the planning time (~15 ms for M82 here: 0.05-0.08 mdeg at its sidereal rate; a keyhole
+    # plan takes 0.2 s)
+    import datetime as dt
+    from antenna_pointing.core.targets import CelestialSource, Site
+    from antenna_pointing.core.wrap import great_circle_deg
+    site = Site.from_params(35.4259, -116.8895, 1002.0, -1.0, temperature_c=15.0,
+                            relative_humidity=0.5, wavelength_um=35700.0)
+    errs = []
+    for m in w[::100]:
+        utc = dt.datetime(1970, 1, 1) + dt.timedelta(
+            microseconds=(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec) / 1000.0)
+        g = CelestialSource(148.96969, 69.67938, site, utc).sample(0.0)
+        err = 1000.0 * float(great_circle_deg(m.az_deg, m.el_deg, g.az_deg, g.el_deg))
+        errs.append(err)
+    assert max(errs) < 0.005, errs           # measured 4e-6; the old node 0.05-0.08
 
 
 def test_a_real_target_plan_starts_at_its_own_epoch(closing, monkeypatch):
