@@ -134,17 +134,59 @@ def test_stalled_controller_is_no_encoder_loss(ros_loop):
     true loss report here with a 30-ms timeout, and CI once reported a loss 0.5 s before the end
     with a 60-ms one) stay below it while the 90-ms stall is beyond it (longer, it overflows the
     10-sample encoder queue and the oldest samples are lost in DDS)."""
-    import os
-    import signal
     diags = ros_loop.subscribe(DiagnosticArray, '/diagnostics')
     cmds = ros_loop.subscribe(VelocityCommand, '/velocity_command')
-    proc = ros_loop.start('position_controller', {'encoder_timeout_s': 0.08})
     pub_enc = ros_loop.publisher(EncoderState, '/encoder')
-    assert wait_until(lambda: pub_enc.get_subscription_count() > 0
-                      and ros_loop.node.count_publishers('/velocity_command') > 0, 20.0)
-    # a 90-ms stall at k = 100, and a 1.5-s one at k = 300 (after it, DDS took ~6 ms to hand
-    # over the waiting samples, and a watchdog judging a quarter period after waking reported
-    # a false loss)
+    timeout_ms = 80.0
+    # the premise is an encoder that keeps coming: where a loss was reported and the machine
+    # itself had frozen the test's stream for most of the timeout (this VM stalls its CPUs for
+    # 20-100 ms now and then; CI once had a 96-ms gap), the loss is true, and the run is made
+    # again with a fresh controller, up to three times
+    for _attempt in range(3):
+        if _attempt:
+            ros_loop.stop('position_controller')
+        t_start = time.monotonic()
+        proc = ros_loop.start('position_controller', {'encoder_timeout_s': timeout_ms / 1e3})
+        assert wait_until(lambda: pub_enc.get_subscription_count() > 0
+                          and ros_loop.node.count_publishers('/velocity_command') > 0, 20.0)
+        sent, t_end, gap_ms, raised = _play_stalled_encoder(ros_loop, pub_enc, proc)
+        time.sleep(1.5)
+        with diags.lock:
+            errors = [t for a, t in zip(diags.msgs, diags.times) if t_start < t < t_end and any(
+                s.name == 'position_controller' and s.level == DiagnosticStatus.ERROR
+                for s in a.status)]
+            why = [s.message for a, t in zip(diags.msgs, diags.times) if t_start < t < t_end
+                   for s in a.status if s.name == 'position_controller'
+                   and s.level == DiagnosticStatus.ERROR]
+        if not errors or gap_ms < 0.85 * timeout_ms:
+            break
+    # the watchdog woke late (the stall happened and was seen); whether it then had to defer
+    # depends on the executor's order (the SingleThreadedExecutor runs the overdue timer before
+    # the waiting samples, the EventsExecutor runs them in the order they came)
+    assert diag_value(diags, 'position_controller', 'watchdog_stalls') not in (None, '0'), \
+        'the stall was not seen by the watchdog'
+    with cmds.lock:
+        zero = [t for m, t in zip(cmds.msgs, cmds.times) if t_start < t < t_end
+                and m.encoder_stamp.sec == 0 and m.encoder_stamp.nanosec == 0]
+        answered = {(m.encoder_stamp.sec, m.encoder_stamp.nanosec) for m in cmds.msgs}
+    assert not errors, (f'ERROR reported {t_end - errors[0]:.3f} s before the stream ended: '
+                        f'{why[0]} (the test\'s longest gap between two samples {gap_ms:.0f} '
+                        f'ms, SCHED_FIFO {raised}); ' + ros_loop.log('position_controller')[-1500:])
+    assert not zero, f'{len(zero)} watchdog zero-rate commands while the encoder was coming'
+    # from k = 50 on (the first samples meet a controller still starting up), every one, the
+    # samples that waited out the stall too
+    # (the long stall's samples beyond the reader's queue are lost in DDS, not in the node)
+    unanswered = [k for k, st in enumerate(sent) if 50 <= k < 300 and st not in answered]
+    assert not unanswered, unanswered
+
+
+def _play_stalled_encoder(ros_loop, pub_enc, proc):
+    """The encoder at 100 Hz for 5 s with the controller stopped (SIGSTOP) for 90 ms at
+    k = 100 and 1.5 s at k = 300 (after it, DDS took ~6 ms to hand over the waiting samples,
+    and a watchdog judging a quarter period after waking reported a false loss). Returns
+    (sent stamps, end time, the longest gap between two samples ms, SCHED_FIFO raised)."""
+    import os
+    import signal
     n, stalls = 500, {100: 109, 300: 450}
     sent, sent_at = [], []
     cont_at = None
@@ -174,32 +216,7 @@ def test_stalled_controller_is_no_encoder_loss(ros_loop):
             os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     t_end = time.monotonic()          # the encoder stops here: a real loss follows
     gap_ms = 1e3 * max(b - a for a, b in zip(sent_at, sent_at[1:]))
-    time.sleep(1.5)
-    # the watchdog woke late (the stall happened and was seen); whether it then had to defer
-    # depends on the executor's order (the SingleThreadedExecutor runs the overdue timer before
-    # the waiting samples, the EventsExecutor runs them in the order they came)
-    assert diag_value(diags, 'position_controller', 'watchdog_stalls') not in (None, '0'), \
-        'the stall was not seen by the watchdog'
-    with diags.lock:
-        errors = [t for a, t in zip(diags.msgs, diags.times) if t < t_end and any(
-            s.name == 'position_controller' and s.level == DiagnosticStatus.ERROR
-            for s in a.status)]
-        why = [s.message for a, t in zip(diags.msgs, diags.times) if t < t_end
-               for s in a.status if s.name == 'position_controller'
-               and s.level == DiagnosticStatus.ERROR]
-    with cmds.lock:
-        zero = [t for m, t in zip(cmds.msgs, cmds.times) if t < t_end
-                and m.encoder_stamp.sec == 0 and m.encoder_stamp.nanosec == 0]
-        answered = {(m.encoder_stamp.sec, m.encoder_stamp.nanosec) for m in cmds.msgs}
-    assert not errors, (f'ERROR reported {t_end - errors[0]:.3f} s before the stream ended: '
-                        f'{why[0]} (the test\'s longest gap between two samples {gap_ms:.0f} '
-                        f'ms, SCHED_FIFO {raised}); ' + ros_loop.log('position_controller')[-1500:])
-    assert not zero, f'{len(zero)} watchdog zero-rate commands while the encoder was coming'
-    # from k = 50 on (the first samples meet a controller still starting up), every one, the
-    # samples that waited out the stall too
-    # (the long stall's samples beyond the reader's queue are lost in DDS, not in the node)
-    unanswered = [k for k, st in enumerate(sent) if 50 <= k < 300 and st not in answered]
-    assert not unanswered, unanswered
+    return sent, t_end, gap_ms, raised
 
 
 @pytest.mark.parametrize('content, expect', [
