@@ -46,12 +46,14 @@ install: $(VENV)/.install-stamp
 demo: install
 	$(ISOLATED) $(PY) -m antenna_pointing.demo --duration $(DURATION) $(if $(filter 1 true yes,$(LOCKSTEP)),--lockstep) $(DEMO_ARGS)
 
-# Core, scenario and CLI tests on both cores; then the integration tests (node processes talking
-# over DDS) two at a time, each loop in a ROS domain of its own, the servo pair of a real-time
-# loop under SCHED_FIFO where permitted (test/ros_harness.py).
+# Core, scenario and CLI tests on both cores, one BLAS thread per worker; then the integration
+# tests (node processes talking over DDS, mostly waiting in real time) three at a time, each loop
+# in a ROS domain of its own, the servo pair of a real-time loop under SCHED_FIFO where permitted
+# (test/ros_harness.py).
+TEST_ENV := OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
 test: install
-	$(ISOLATED) $(PY) -m pytest -q -m "not integration" -n 2 --dist loadfile $(PYTEST_ARGS)
-	$(ISOLATED) $(PY) -m pytest -q -m integration -n 2 --dist loadgroup --durations=8 $(PYTEST_ARGS)
+	$(TEST_ENV) $(ISOLATED) $(PY) -m pytest -q -m "not integration" -n 2 --dist loadfile $(PYTEST_ARGS)
+	$(TEST_ENV) $(ISOLATED) $(PY) -m pytest -q -m integration -n 3 --dist loadgroup --durations=8 $(PYTEST_ARGS)
 
 bench: install
 	$(ISOLATED) $(PY) -m antenna_pointing.bench $(BENCH_ARGS)

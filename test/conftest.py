@@ -7,6 +7,11 @@ import pytest
 
 # Every process of the suite keeps DDS discovery on this machine.
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+# One BLAS thread per process (as the nodes take, antenna_pointing/nodes/__init__.py): two
+# workers on two CPUs with OpenBLAS's spinning threads ran the core tests 200 s instead of 140 s.
+# The Makefile sets it too, since numpy may be imported before this file.
+for _var in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
+    os.environ.setdefault(_var, '1')
 
 
 @pytest.fixture
