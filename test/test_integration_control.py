@@ -115,3 +115,21 @@ def test_switch_pi_lqg_hinf_while_tracking(ros_loop):
     g = gains()
     assert g['el_q_p'] == pytest.approx(30.0) and g['q_p'] == pytest.approx(20.0)
     assert g['el_kp'] != pytest.approx(g['kp'], rel=0.05)
+    # the AZ gain schedule by elevation at runtime (designs and band checks in the worker): the
+    # antenna near 45 deg EL runs the 45-deg design of the 30-deg bands; a step below 5 deg is
+    # refused with the reason and the schedule stays; off again: no design elevation reported
+    res = ros_loop.set_params('velocity_loop_plant', {'az_elevation_dependent': True})
+    assert res[0].successful, res[0].reason
+    res = ros_loop.set_params('position_controller', {'az_schedule_step_deg': 30.0})
+    assert res[0].successful, res[0].reason
+    assert wait_until(lambda: gains().get('az_design_el_deg') == pytest.approx(45.0), 5.0), \
+        gains()
+    res = ros_loop.set_params('position_controller', {'az_schedule_step_deg': 3.0})
+    assert not res[0].successful and '>= 5.0' in res[0].reason, res[0].reason
+    time.sleep(1.0)
+    window = servo.since(time.monotonic() - 0.8)
+    assert len(window) > 20 and gains().get('az_design_el_deg') == pytest.approx(45.0)
+    assert all(abs(m.az.servo_error_mdeg) < 5.0 and m.mode == 'TRACK' for m in window)
+    res = ros_loop.set_params('position_controller', {'az_schedule_step_deg': 0.0})
+    assert res[0].successful, res[0].reason
+    assert wait_until(lambda: 'az_design_el_deg' not in gains(), 5.0), gains()

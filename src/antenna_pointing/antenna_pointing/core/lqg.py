@@ -385,22 +385,29 @@ def lqg_closed_loop(gains: LQGGains, plant=None) -> dict[str, ct.StateSpace]:
 
 
 def spectral_radius_over_elevations(gains: LQGGains, axis: str = "az", el_deg=None,
-                                    plant_config=None) -> dict[float, float]:
+                                    plant_config=None, cache: dict | None = None
+                                    ) -> dict[float, float]:
     """Closed-loop spectral radius of ``gains`` (LQG or H-inf, designed on one model) on the
     full velocity loop at each elevation of ``el_deg`` (default 0-90 deg in 5-deg steps): the
     check the design itself does not make.  ``plant_config`` default: the 34-m with its
     elevation-dependent azimuth (Ch. 3.2.4, ``az_elevation_dependent``).  The default H-inf
     and a high-gain LQG (300 / 1000 / 5), designed at 45 deg, exceed 1 above 75 deg EL on AZ;
-    the Fig. 8.17b LQG does not.  Returns ``{el_deg: rho}``."""
+    the Fig. 8.17b LQG does not.  ``cache``: a dict that keeps the discretized loops (of one
+    ``plant_config``) for later calls.  Returns ``{el_deg: rho}``."""
     from .model_prep import siso_rate_to_encoder
     from .plant import PlantConfig, VelocityLoopPlant
     cfg = plant_config if plant_config is not None else PlantConfig(az_elevation_dependent=True)
     els = np.arange(0.0, 90.1, 5.0) if el_deg is None else np.atleast_1d(el_deg)
-    plant = VelocityLoopPlant(cfg)
+    cache = {} if cache is None else cache
+    plant = None
     out = {}
     for el in els:
-        g = siso_rate_to_encoder(plant.axis_models(float(el))[axis])
-        cl = observer_closed_loop(gains, ct.sample_system(g, gains.dt_s, method="zoh"))
+        key = (axis, round(float(el), 6), gains.dt_s)
+        if key not in cache:
+            plant = plant or VelocityLoopPlant(cfg)
+            g = siso_rate_to_encoder(plant.axis_models(float(el))[axis])
+            cache[key] = ct.sample_system(g, gains.dt_s, method="zoh")
+        cl = observer_closed_loop(gains, cache[key])
         out[float(el)] = _spectral_radius(np.asarray(cl.A))
     return out
 

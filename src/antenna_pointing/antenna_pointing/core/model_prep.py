@@ -392,14 +392,26 @@ _BUILTIN_PLANTS = {"dsn34m": dict(model="dsn34m"), "lmt50m": dict(model="lmt50m"
                    "rigid": dict(model="rigid")}
 
 
+def elevation_plant_config(name: str):
+    """The plant configuration of built-in design model ``name`` with the elevation-dependent
+    azimuth (Ch. 3.2.4), for the AZ gain schedule (:mod:`.schedule`); ValueError for a model
+    whose azimuth does not depend on elevation (only ``dsn34m``'s does)."""
+    from .plant import PlantConfig
+    if name != "dsn34m":
+        raise ValueError(f"design model {name!r} has no elevation-dependent azimuth (dsn34m "
+                         "only, Ch. 3.2.4): no gain schedule")
+    return PlantConfig(**_BUILTIN_PLANTS[name], az_elevation_dependent=True)
+
+
 def design_model_builtin(name: str, axis: str = "az", dt_s: float = SERVO_DT_S,
-                         single_loop: bool = False) -> DesignModel:
+                         single_loop: bool = False, el_deg: float | None = None) -> DesignModel:
     """Design model ``name`` (:data:`BUILTIN_DESIGN_MODELS`) of ``axis``: the velocity loop of
     that plant configuration (``lmt50m_lqg``: the LMT with its LQG velocity loop, Ch. 8.5.5, the
     LP / LL systems), prepared as :func:`design_model_34m` does (the 34-m: 13 states; the LMT:
     its 11; the LMT LQG loop: 13; the rigid antenna: 2). ``single_loop``: the same antenna
     without the velocity loop (Ch. 10, input the drive command; ``rigid`` and ``dsn34m``
-    only), the plant single-loop PID control runs on."""
+    only), the plant single-loop PID control runs on. ``el_deg``: the model at that elevation of
+    the elevation-dependent plant (:func:`elevation_plant_config`; the AZ gain schedule)."""
     if name not in BUILTIN_DESIGN_MODELS:
         raise ValueError(f"design model must be one of {BUILTIN_DESIGN_MODELS} (got {name!r})")
     from .plant import PlantConfig
@@ -409,6 +421,9 @@ def design_model_builtin(name: str, axis: str = "az", dt_s: float = SERVO_DT_S,
             raise ValueError(f"design model {name!r} has no single-loop form (rigid and dsn34m "
                              "only, Ch. 10)")
         return _single_loop_model(axis, dt_s, PlantConfig(**cfg, velocity_loop=False))
+    if el_deg is not None:      # the AZ model at that elevation (the gain schedule)
+        return design_model_34m(axis, dt_s, plant_config=elevation_plant_config(name),
+                                el_deg=float(el_deg))
     return design_model_34m(axis, dt_s, plant_config=PlantConfig(**cfg))
 
 

@@ -33,6 +33,7 @@ from .hinf import HinfAxisController, design_hinf
 from .lqg import LQGAxisController, LQGGains, design_lqg
 from .model_prep import DesignModel
 from .pid import PIDAxisController, PID_KEYS
+from .schedule import design_schedule, schedule_elevations, schedule_index
 
 CONTROLLER_TYPES = ('pi', 'lqg', 'hinf', 'pid')
 
@@ -56,6 +57,8 @@ LQG_KEYS = ('q_i', 'q_p', 'q_f', 'r', 'w', 'v_equals_q', 'v_p', 'v_f', 'v_u')
 HINF_KEYS = ('q_i', 'q_p', 'q_f', 'r', 'w', 'b1_gain', 'gamma_factor', 'worst_case')
 #: node parameter prefix of each model-based type (and of the PID)
 PREFIX = {'lqg': 'lqg_', 'hinf': 'hinf_', 'pid': 'pid_'}
+#: the AZ gain schedule of the model-based types by elevation (:mod:`.schedule`)
+SCHEDULE_KEYS = ('az_schedule_step_deg', 'az_schedule_hysteresis_deg')
 
 
 #: Weights the EL axis of a model-based type may have of its own (``lqg_el_separate``:
@@ -224,8 +227,9 @@ def gain_report(ctl, el_ctl=None) -> tuple[list[str], list[float]]:
     """Names and values of the active gains for /servo_state: the weights and limits and the
     designed gains of ``ctl`` (AZ); of a model-based type also the EL axis' designed gains
     ``el_kp``, ``el_ki`` (``el_ctl``), its weights ``el_q_i``, ``el_q_p``, ``el_q_f<i>`` when
-    they differ from the AZ ones (``lqg_el_separate``, ``hinf_el_separate``) and, for H-inf,
-    ``gamma`` / ``el_gamma`` (eq 9.9: the attenuation level the design reached)."""
+    they differ from the AZ ones (``lqg_el_separate``, ``hinf_el_separate``), for H-inf,
+    ``gamma`` / ``el_gamma`` (eq 9.9: the attenuation level the design reached), and with an
+    AZ gain schedule ``az_design_el_deg``, the elevation of the AZ design in use."""
     p = ctl.params()
     names, values = [], []
     if isinstance(ctl, PIDAxisController):
@@ -251,6 +255,9 @@ def gain_report(ctl, el_ctl=None) -> tuple[list[str], list[float]]:
     names += ['kp', 'ki', 'kaw', 'rate_limit_deg_s', 'accel_limit_deg_s2']
     values += [float(ctl.gains.kp), float(ctl.gains.ki), float(p['kaw']),
                float(p['rate_limit_deg_s']), float(p['accel_limit_deg_s2'])]
+    if getattr(ctl, 'schedule_el_deg', None) is not None:     # the AZ gain schedule's design
+        names.append('az_design_el_deg')
+        values.append(float(ctl.schedule_el_deg))
     if el_ctl is not None and getattr(el_ctl, 'gains', None) is not None:
         names += ['el_kp', 'el_ki']
         values += [float(el_ctl.gains.kp), float(el_ctl.gains.ki)]
@@ -318,7 +325,58 @@ def design_in_worker(kind: str, values: dict | None, model_source: tuple, dt_s: 
     models = _WORKER_MODELS[key]
     if models_only:
         return models, {}
-    return models, {a: design(kind, models[a], values, a) for a in ('az', 'el')}
+    gains = {a: design(kind, models[a], values, a) for a in ('az', 'el')}
+    if schedule_elevations(values.get('az_schedule_step_deg', 0.0)):
+        if model_source[0] == 'file':
+            raise ValueError(FILE_SCHEDULE_REASON)
+        src = _WORKER_SCHEDULES.get(key)
+        if src is None:
+            src = _WORKER_SCHEDULES[key] = ElevationModels(model_source[0], dt_s)
+        gains['az_schedule'] = design_az_schedule(kind, values, src)
+    return models, gains
+
+
+_WORKER_SCHEDULES: dict = {}
+FILE_SCHEDULE_REASON = ('an AZ gain schedule (az_schedule_step_deg) needs the AZ design model '
+                         'at each elevation: design_model dsn34m (a model file holds one)')
+
+
+class ElevationModels:
+    """The AZ design models of built-in design model ``name`` by elevation and the check of a
+    design on its full elevation-dependent velocity loop (:mod:`.schedule`); cached per
+    elevation. ValueError for a model without an elevation-dependent azimuth."""
+
+    def __init__(self, name: str, dt_s: float):
+        from .model_prep import elevation_plant_config
+        self.name, self.dt_s = name, dt_s
+        self.plant_config = elevation_plant_config(name)
+        self._models: dict[float, DesignModel] = {}
+        self._loops: dict[tuple, Any] = {}
+
+    def model(self, el_deg: float) -> DesignModel:
+        from .model_prep import design_model_builtin
+        el = round(float(el_deg), 6)
+        if el not in self._models:
+            self._models[el] = design_model_builtin(self.name, 'az', self.dt_s, el_deg=el)
+        return self._models[el]
+
+    def radius(self, gains: LQGGains, el_deg: list[float]) -> dict[float, float]:
+        """Closed-loop spectral radius of ``gains`` on the full AZ velocity loop at each
+        elevation (:func:`~antenna_pointing.core.lqg.spectral_radius_over_elevations`, the
+        discretized loops cached: a weight change re-checks the same elevations)."""
+        from .lqg import spectral_radius_over_elevations
+        return spectral_radius_over_elevations(gains, 'az', el_deg,
+                                               plant_config=self.plant_config,
+                                               cache=self._loops)
+
+
+def design_az_schedule(kind: str, values: dict, source: ElevationModels) -> list:
+    """The AZ gain schedule ``[(el_deg, model, gains), ...]`` of ``values``
+    (``az_schedule_step_deg``, ``az_schedule_hysteresis_deg``) for model-based ``kind``, each
+    design checked over its band (:func:`.schedule.design_schedule`)."""
+    els = schedule_elevations(values.get('az_schedule_step_deg', 0.0))
+    return design_schedule(kind, els, lambda m: design(kind, m, values, 'az'), source.model,
+                           source.radius, values.get('az_schedule_hysteresis_deg', 1.0))
 
 
 def copy_runtime(values: dict) -> dict[str, Any]:
@@ -327,10 +385,11 @@ def copy_runtime(values: dict) -> dict[str, Any]:
 
 def _antiwindup_reason_of(kind: str, dt_s: float, values: dict, gains: dict) -> str | None:
     """eq 11.8 stability (:func:`antiwindup_reason`) with the designed integral gains."""
-    for a in ('az', 'el'):
-        reason = antiwindup_reason(dt_s, values['kaw'], gains[a].ki, values['antiwindup'])
+    sched = [(f'AZ at {el:g} deg EL', g) for el, _, g in gains.get('az_schedule') or ()]
+    for name, g in [(a.upper(), gains[a]) for a in ('az', 'el')] + sched:
+        reason = antiwindup_reason(dt_s, values['kaw'], g.ki, values['antiwindup'])
         if reason:
-            return (f'{kind} design ({a.upper()}): {reason}; the design\'s k_i grows with '
+            return (f'{kind} design ({name}): {reason}; the design\'s k_i grows with '
                     f'the integral weight q_i and falls with r')
     return None
 
@@ -348,12 +407,26 @@ class ControllerBank:
     waits for a design.
     """
 
-    def __init__(self, dt_s: float, values: dict, model_factory, designer=None):
+    def __init__(self, dt_s: float, values: dict, model_factory, designer=None,
+                 elevation_models=None):
         self.dt_s = dt_s
         self._model_factory = model_factory
         self._designer = designer
+        #: ``elevation_models()`` -> :class:`ElevationModels` (the AZ gain schedule; None: no
+        #: schedule can be made, az_schedule_step_deg must stay 0)
+        self._elevation_models_factory = elevation_models
+        self._elevation_models_made = None
         self._models: dict[str, DesignModel] = {}
+        #: the AZ gain schedule [(el_deg, model, gains), ...] of the active model-based type
+        #: (None: off), the index in use and the last elevation reading
+        self._schedule: list | None = None
+        self._sched_i: int | None = None
+        self._last_el: float | None = None
+        self._values = dict(values)
         self.kind = values['controller_type']
+        reason = self._schedule_params_reason(values, values)
+        if reason:
+            raise ValueError(reason)
         reason = single_loop_type_reason(self.kind, values)
         if reason:
             raise ValueError(reason)
@@ -364,7 +437,7 @@ class ControllerBank:
             reason = self.stability_reason(self.kind, values)
             if reason:
                 raise ValueError(reason)
-        staged = ({a: design(self.kind, self.model(a), values, a) for a in ('az', 'el')}
+        staged = (self._design_all(self.kind, values, in_process=True)
                   if self.kind not in ('pi', 'pid') else None)
         if staged is not None:
             reason = _antiwindup_reason_of(self.kind, dt_s, values, staged)
@@ -373,6 +446,7 @@ class ControllerBank:
         self.axes = {a: make_controller(self.kind, dt_s, self.model(a) if staged else None,
                                         values, staged[a] if staged else None, axis=a)
                      for a in ('az', 'el')}
+        self._schedule = staged.get('az_schedule') if staged else None
         #: soft limits and braking share of each axis (:meth:`set_position_limits`)
         self._pos_limits = {a: (-np.inf, np.inf, 0.0, 0.1) for a in ('az', 'el')}
 
@@ -405,15 +479,76 @@ class ControllerBank:
             self._models[axis] = self._model_factory(axis)
         return self._models[axis]
 
-    def _design_all(self, kind: str, values: dict) -> dict[str, LQGGains]:
-        """Gains of both axes; through ``designer(kind, values) -> (models, gains)`` when one
-        was given (e.g. a worker process, so that no design holds this process's GIL)."""
-        if self._designer is None:
-            return {a: design(kind, self.model(a), values, a) for a in ('az', 'el')}
+    def _design_all(self, kind: str, values: dict, in_process: bool = False) -> dict:
+        """Gains of both axes (and ``'az_schedule'``, the AZ gain schedule, when
+        ``az_schedule_step_deg`` is on); through ``designer(kind, values) -> (models, gains)``
+        when one was given (e.g. a worker process, so that no design holds this process's
+        GIL) and not ``in_process``."""
+        if self._designer is None or in_process:
+            gains = {a: design(kind, self.model(a), values, a) for a in ('az', 'el')}
+            if schedule_elevations(values.get('az_schedule_step_deg', 0.0)):
+                gains['az_schedule'] = design_az_schedule(kind, values,
+                                                          self._elevation_models())
+            return gains
         models, gains = self._designer(kind, values)
         for a in ('az', 'el'):
             self._models.setdefault(a, models[a])
         return gains
+
+    def _elevation_models(self) -> 'ElevationModels':
+        if self._elevation_models_made is None:
+            if self._elevation_models_factory is None:
+                raise ValueError('an AZ gain schedule (az_schedule_step_deg) needs the AZ '
+                                 'design model at each elevation; none is at hand')
+            self._elevation_models_made = self._elevation_models_factory()
+        return self._elevation_models_made
+
+    def _schedule_params_reason(self, candidate: dict, changes: dict) -> str | None:
+        """Why ``az_schedule_step_deg`` cannot be used (a step between 0 and 5 deg, or no
+        elevation-dependent design models), else None."""
+        if not any(k in changes for k in SCHEDULE_KEYS):
+            return None
+        try:
+            if schedule_elevations(candidate.get('az_schedule_step_deg', 0.0)):
+                self._elevation_models()
+        except ValueError as exc:
+            return str(exc)
+        return None
+
+    @property
+    def schedule_el_deg(self) -> float | None:
+        """Design elevation of the AZ controller in use (None: no schedule)."""
+        return getattr(self.axes['az'], 'schedule_el_deg', None) if self._schedule else None
+
+    def _install(self, a: str, kind: str, model: DesignModel, gains: LQGGains,
+                 schedule_el: float | None = None) -> None:
+        """Put ``gains`` designed on ``model`` into axis ``a``: a bumpless gain swap when the
+        running controller has that model, else a new controller with a hand-over (a
+        scheduled design, or leaving the schedule)."""
+        old = self.axes[a]
+        if getattr(old, 'design_model', None) is model:
+            old.swap_gains(gains, type_params(kind, self._values, a))
+            new = old
+        else:
+            new = make_controller(kind, self.dt_s, model, self._values, gains, axis=a)
+            handover(old, new)
+            new.limiter.set_position_limits(*self._pos_limits[a])
+            new.limiter.blocked = old.limiter.blocked
+            self.axes[a] = new
+        new.schedule_el_deg = schedule_el
+
+    def _schedule_to(self, el_deg: float, fresh: bool = False) -> None:
+        """Use the scheduled AZ design of ``el_deg`` (hysteresis about the one in use)."""
+        self._last_el = float(el_deg) if np.isfinite(el_deg) else self._last_el
+        if not self._schedule:
+            return
+        els = [e for e, _, _ in self._schedule]
+        i = schedule_index(els, el_deg, None if fresh else self._sched_i,
+                           self._values.get('az_schedule_hysteresis_deg', 1.0))
+        el, model, gains = self._schedule[i]
+        if i != self._sched_i or self.axes['az'].design_model is not model:
+            self._install('az', self.kind, model, gains, schedule_el=el)
+        self._sched_i = i
 
     def validate(self, candidate: dict, changes: dict):
         """``(reason, staged)``: reason None if acceptable; staged = (kind, {axis: gains}) when
@@ -448,10 +583,14 @@ class ControllerBank:
             reason = self.stability_reason('pid', candidate)
             if reason:
                 return reason, None
+        reason = self._schedule_params_reason(candidate, changes)
+        if reason:
+            return reason, None
         staged = None
         if kind not in ('pi', 'pid'):
             prefix = PREFIX[kind]
-            if kind != self.kind or any(k.startswith(prefix) for k in changes):
+            if kind != self.kind or any(k.startswith(prefix) or k in SCHEDULE_KEYS
+                                        for k in changes):
                 try:
                     staged = (kind, self._design_all(kind, candidate))
                 except (ValueError, TypeError, np.linalg.LinAlgError) as exc:
@@ -466,6 +605,7 @@ class ControllerBank:
     def apply(self, values: dict, changes: dict, staged) -> None:
         """Install accepted changes at a tick (bumpless)."""
         kind = values['controller_type']
+        self._values = dict(values)
         if kind != self.kind:
             gains = staged[1] if staged and staged[0] == kind else None
             model_based = kind not in ('pi', 'pid')
@@ -478,10 +618,14 @@ class ControllerBank:
                 new.limiter.set_position_limits(*self._pos_limits[a])
                 self.axes[a] = new
             self.kind = kind
+            self._set_schedule(gains.get('az_schedule') if gains else None)
             return
         if staged and staged[0] == kind:
-            for a in ('az', 'el'):
-                self.axes[a].swap_gains(staged[1][a], type_params(kind, values, a))
+            self._install('el', kind, self.model('el'), staged[1]['el'])
+            schedule = staged[1].get('az_schedule')
+            if schedule is None:
+                self._install('az', kind, self.model('az'), staged[1]['az'])
+            self._set_schedule(schedule)
         if kind == 'pid':
             tp = type_params('pid', values)
             sub = {k: tp[k] for k in PID_KEYS if 'pid_' + k in changes or k in changes}
@@ -496,7 +640,15 @@ class ControllerBank:
             for a in ('az', 'el'):
                 self.axes[a].set_params(**sub)
 
+    def _set_schedule(self, schedule: list | None) -> None:
+        """Take a new AZ gain schedule (None: none); its design for the last elevation
+        reading goes in now, bumplessly."""
+        self._schedule, self._sched_i = schedule, None
+        if schedule and self._last_el is not None:
+            self._schedule_to(self._last_el, fresh=True)
+
     def reset(self, az_deg: float, el_deg: float) -> None:
+        self._schedule_to(el_deg, fresh=True)
         self.axes['az'].reset(az_deg)
         self.axes['el'].reset(el_deg)
 
@@ -544,6 +696,7 @@ class ControllerBank:
         self.axes['el'].limiter.blocked = int(el_side)
 
     def step(self, r_az, r_el, v_az, v_el, y_az, y_el):
+        self._schedule_to(y_el)
         u_az, s_az = self.axes['az'].step(r_az, v_az, y_az)
         u_el, s_el = self.axes['el'].step(r_el, v_el, y_el)
         return u_az, u_el, (s_az, s_el)

@@ -50,8 +50,9 @@ from antenna_pointing.core.model_prep import (design_model_builtin, load_design_
 from antenna_pointing.core.drive import Dither
 from antenna_pointing.core.pid import NODE_PARAMS as PID_NODE_PARAMS
 from antenna_pointing.core.switching import (CONTROLLER_TYPES, ControllerBank,
-                                             design_in_worker, gain_report, warm_up,
-                                             worker_init)
+                                             FILE_SCHEDULE_REASON, ElevationModels,
+                                             design_in_worker, gain_report,
+                                             warm_up, worker_init)
 from antenna_pointing.core.ident import IDENT_MODES, WhiteNoiseParams, WhiteNoiseTest
 from antenna_pointing.core.stow import STOW, StowParams, WindStow
 from antenna_pointing.core.controller import stopping_point_deg
@@ -220,6 +221,19 @@ MODEL_BASED_PARAMS = [
     ParamSpec('hinf_worst_case', True, 'The central H-inf estimator with the worst-case '
               'disturbance term rho^-2 B1 B1^T S x_hat (eq 9.9, the book); false drops it '
               '(an observer of the plant alone, separation principle).'),
+    ParamSpec('az_schedule_step_deg', 0.0, 'AZ gain schedule of lqg/hinf by elevation (the AZ '
+              'structure changes with elevation, Ch. 3.2.4): 0 off, one AZ design on the 45-deg '
+              'model (the default H-inf then reaches |z| 1.0027 at 90 deg EL on the '
+              'elevation-dependent plant); else one AZ design at the centre of each band no '
+              'wider than this over 0-90 deg EL (30: at 15, 45 and 75 deg), each checked on the '
+              'elevation-dependent velocity loop over its band and refused with the reason if '
+              'it does not stabilize it, switched with a bumpless hand-over where the elevation '
+              'leaves a band. design_model dsn34m only; for the plant with '
+              'az_elevation_dependent true. /servo_state reports az_design_el_deg.',
+              min=0.0, max=90.0),
+    ParamSpec('az_schedule_hysteresis_deg', 1.0, 'The AZ design in use is kept this far beyond '
+              'the edges of its band (az_schedule_step_deg), so that an antenna on an edge does '
+              'not switch back and forth.', min=0.0, max=5.0),
 ]
 MODEL_BASED_PARAMS += [ParamSpec(n, d, desc + '.', min=lo, max=hi)
                        for n, d, desc, lo, hi in PID_NODE_PARAMS]
@@ -309,7 +323,8 @@ class PositionControllerNode(Node):
         v = self.params.values
         self.dt_s = 1.0 / v['servo_rate_hz']
         try:
-            self.bank = ControllerBank(self.dt_s, v, self._design_model, self._designer)
+            self.bank = ControllerBank(self.dt_s, v, self._design_model, self._designer,
+                                       self._elevation_models)
             self._apply_soft_limits()
             self.stow = WindStow(StowParams(**{STOW_KEYS[k]: v[k] for k in STOW_KEYS}))
             self.dither = Dither(sample_rate_hz=v['servo_rate_hz'],
@@ -468,6 +483,14 @@ class PositionControllerNode(Node):
                                  f's: {exc}') from None
         return design_model_builtin(v['design_model'], axis, self.dt_s,
                                     single_loop=v['single_loop'])
+
+    def _elevation_models(self) -> ElevationModels:
+        """The AZ design models by elevation of the AZ gain schedule (az_schedule_step_deg):
+        built-in dsn34m only (ValueError with the reason otherwise)."""
+        v = self.params.values
+        if v['design_model'] == 'file':
+            raise ValueError(FILE_SCHEDULE_REASON)
+        return ElevationModels(v['design_model'], self.dt_s)
 
     # -- parameters -------------------------------------------------------------------------
     def _validate(self, candidate: dict, changes: dict) -> str | None:

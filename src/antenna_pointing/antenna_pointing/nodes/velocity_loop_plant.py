@@ -91,6 +91,11 @@ PARAMS = [
               'torque of accel_limit_deg_s2 and an overspeed trip brakes an axis above 1.25 x '
               'rate_limit_deg_s (ERROR on /diagnostics). position_controller single_loop true. '
               'Changed at rest only (below 1 mdeg/s: the other loop takes another input).'),
+    ParamSpec('az_elevation_dependent', False, 'dsn34m: the azimuth structure follows the '
+              'elevation (Ch. 3.2.4: the lowest AZ mode 1.94 Hz at 15 deg EL, 1.75 Hz at 75 '
+              'deg; re-discretized per 5 deg); false: the 45-deg model at every elevation. A '
+              'model-based position controller designed at one elevation may not hold the '
+              'others: position_controller az_schedule_step_deg.'),
     ParamSpec('velocity_controller', 'pi', 'Velocity-loop controller of the lmt50m model: pi '
               '(PI 300/300 AZ, 300/400 EL at 1 ms, Ch. 8.5.3: the PP and PL systems of '
               'Fig. 8.21) or lqg (the LQG velocity loop of Ch. 8.5.5: the LP and LL systems; '
@@ -232,7 +237,7 @@ PLANT_KEYS = ('model', 'velocity_loop', 'velocity_controller', 'rate_limit_deg_s
               'accel_limit_deg_s2', 'limits_enabled', 'encoder_resolution_deg',
               'encoder_noise_deg', 'seed', 'rigid_inertia', 'rigid_ko', 'final_limits_enabled',
               'az_final_limit_min_deg', 'az_final_limit_max_deg', 'el_final_limit_min_deg',
-              'el_final_limit_max_deg') + DRIVE_KEYS
+              'el_final_limit_max_deg', 'az_elevation_dependent') + DRIVE_KEYS
 
 
 def plant_config(values: dict) -> PlantConfig:
