@@ -557,7 +557,42 @@ def controller_costs(n_ticks: int = 20000) -> dict:
             fn(model, **kw)
             reps.append(time.perf_counter() - t0)
         out[f'{name}_recompute_ms_median'] = 1e3 * sorted(reps)[len(reps) // 2]
+    out.update(schedule_costs())
     return out
+
+
+def schedule_costs(reps: int = 3) -> dict:
+    """The AZ gain schedule of 30-deg bands (three designs, each checked at three elevations
+    of the full elevation-dependent loop, core.schedule): the first design (its models and
+    loops built) and a weight change after it (cached), ms, for the LQG and the H-inf; as the
+    design worker makes them."""
+    from antenna_pointing.core.switching import ElevationModels, design_az_schedule
+    from antenna_pointing.nodes.position_controller import ALL_PARAMS
+    values = {p.name: p.default for p in ALL_PARAMS}
+    values['az_schedule_step_deg'] = 30.0
+    em = ElevationModels('dsn34m', 0.02)
+    out = {}
+    for kind in ('lqg', 'hinf'):
+        t0 = time.perf_counter()
+        design_az_schedule(kind, values, em)
+        out[f'{kind}_schedule_first_ms'] = 1e3 * (time.perf_counter() - t0)
+        times = []
+        for k in range(reps):
+            v = dict(values, **{f'{kind}_q_p': values[f'{kind}_q_p'] * (1.1 + 0.1 * k)})
+            t0 = time.perf_counter()
+            design_az_schedule(kind, v, em)
+            times.append(time.perf_counter() - t0)
+        out[f'{kind}_schedule_change_ms_median'] = 1e3 * sorted(times)[len(times) // 2]
+    return out
+
+
+def schedule_line(c: dict) -> str:
+    return (f'AZ gain schedule (30-deg bands: three designs, each checked at three elevations of '
+            f'the full loop; in process, as the design worker runs it): LQG first '
+            f'{c["lqg_schedule_first_ms"]:.0f} ms (the AZ models of the three elevations '
+            f'built), after a weight change {c["lqg_schedule_change_ms_median"]:.0f} ms; '
+            f'H-inf {c["hinf_schedule_first_ms"]:.0f} / '
+            f'{c["hinf_schedule_change_ms_median"]:.0f} ms.')
 
 
 RECOMPUTE_STEPS = (('lqg', 'lqg_q_p', (20.0, 30.0)), ('hinf', 'hinf_q_p', (1000.0, 1100.0)))
@@ -825,6 +860,8 @@ def markdown(res: dict) -> str:
                   f'after a weight change: LQG {c["lqg_recompute_ms_median"]:.1f} ms, H-inf '
                   f'{c["hinf_recompute_ms_median"]:.1f} ms (the design call alone, in '
                   f'process); design model build {c["design_model_build_ms"]:.0f} ms.']
+        if 'lqg_schedule_first_ms' in c:
+            lines += ['', schedule_line(c)]
     if res.get('recompute'):
         lines += ['', recompute_line(res['recompute'])]
     if res.get('plant'):
@@ -863,8 +900,8 @@ def main(argv=None) -> int:
                     help='only the gain recompute through the parameter path (three nodes, '
                          'about a minute)')
     ap.add_argument('--plant-only', action='store_true',
-                    help='only the plant tick and scan estimator costs (in process, no node; '
-                    'a few seconds)')
+                    help='only the plant tick, scan estimator and gain schedule costs (in '
+                    'process, no node; a few seconds)')
     ap.add_argument('--out', type=Path, default=Path('artifacts'))
     args = ap.parse_args(argv)
     schedulings = [x.strip() for x in args.scheduling.split(',') if x.strip()]
@@ -884,7 +921,8 @@ def main(argv=None) -> int:
     except (OSError, IndexError):
         pass
     if args.plant_only:
-        print(f'Machine: {machine}\n\n{plant_line(plant_costs())}\n\n{scan_line(scan_costs())}')
+        print(f'Machine: {machine}\n\n{plant_line(plant_costs())}\n\n{scan_line(scan_costs())}'
+              f'\n\n{schedule_line(schedule_costs())}')
         return 0
     if args.recompute_only:
         print(f'Machine: {machine}\n\n{recompute_line(recompute_via_ros(env, args.out))}')
