@@ -3,7 +3,7 @@
 std_msgs/Header header
 string mode            # TRACK, SLEW, STOP, STOW (operating mode), TEST (built-in test profile)
 string source          # profile or source type: step, ramp, sine, acquire_track, predicts, fixed,
-                       # tle, celestial, dsn_predicts
+                       # tle, celestial, body (Sun, Moon, planet), dsn_predicts
 string target          # target name (satellite, radio source, file) or ''
 float64 az_deg         # on the chosen cable-wrap branch
 float64 el_deg

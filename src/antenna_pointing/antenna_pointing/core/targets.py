@@ -116,7 +116,8 @@ from .trajectory import Profile, TrajectorySample, make_profile
 
 __all__ = [
     "Site", "AzElState", "SkySource", "TleSource", "CelestialSource", "FixedSource",
-    "PredictsSource", "SampledSource", "tabulate", "make_source", "SOURCE_TYPES", "epoch_to_jd",
+    "PredictsSource", "SampledSource", "BodySource", "BODIES", "tabulate", "make_source",
+    "SOURCE_TYPES", "epoch_to_jd",
     "parse_time_utc", "format_tle", "check_tle", "tle_checksum", "refract_el_rad",
     "EARTH_ROTATION_RAD_S", "DSS14",
 ]
@@ -812,6 +813,115 @@ class CelestialSource(SkySource):
         return np.asarray(aob, dtype=float), el
 
 
+# --- solar-system bodies ---------------------------------------------------------------------
+
+#: bodies of :class:`BodySource` (their centres)
+BODIES = ("sun", "moon", "mercury", "venus", "mars", "jupiter", "saturn", "uranus", "neptune")
+_PLAN94 = {"mercury": 1, "venus": 2, "mars": 4, "jupiter": 5, "saturn": 6, "uranus": 7,
+           "neptune": 8}
+AU_KM = 149597870.7
+_C_AU_DAY = SPEED_OF_LIGHT_KM_S * _DAY_S / AU_KM
+
+
+class BodySource(SkySource):
+    """The Sun, the Moon or a major planet: topocentric apparent az/el of its centre.
+
+    Ephemerides: ERFA's ``epv00`` (the Earth, barycentric and heliocentric), ``plan94``
+    (planets, heliocentric; Simon et al. 1994: rms 334-564 000 km against DE200, seen from
+    the Earth under 10 arcsec for Mercury, Venus and Neptune, 23-40 arcsec = 6-11 mdeg for
+    Jupiter, Saturn and Uranus) and ``moon98`` (the Moon, geocentric; Meeus: 2.9 arcsec rms,
+    18 worst). The pipeline is far better than these (below); a JPL ephemeris comes in as a
+    predicts file. The
+    direction is the body where it was when the light left it (light time, iterated) seen from
+    the site where it is at reception (topocentric: the Moon's parallax is up to 0.95 deg),
+    deflected by the Sun (``erfa.ld``; not for the Sun itself), with the aberration of the
+    site's barycentric velocity (annual + diurnal, ``erfa.ab``), rotated to the site's
+    horizon through ``erfa.c2t06a`` (IAU 2006/2000A, ERA with UT1 = UTC + dut1, polar motion);
+    then the site's ray-traced refraction (``refraction``). TT from UTC through
+    ``erfa.utctai``; TDB = TT (1.7 ms at most: 2 m of lunar motion). Rates and accelerations:
+    the base class's differences. Against astropy's ``get_body`` / ``AltAz`` (its own
+    pipeline on the same ERFA ephemerides, the same Earth orientation) within 0.015 arcsec for
+    every body over a day at DSS-14 (test_bodies.py).
+    """
+
+    name = "body"
+    _H_S = 1.0
+
+    def __init__(self, body: str, site: Site, epoch, refraction: bool = True,
+                 name: str | None = None):
+        key = str(body).strip().lower()
+        if key not in BODIES:
+            raise ValueError(f"body must be one of {', '.join(BODIES)} (got {body!r})")
+        if not isinstance(site, Site):
+            raise ValueError("BodySource needs a Site")
+        super().__init__(epoch, site)
+        self.body = key
+        self.refraction = bool(refraction)
+        self.name = name or key
+
+    def _times(self, t):
+        j1, j2 = self.jd(t)
+        j1 = np.full_like(j2, j1)
+        tai1, tai2 = erfa.utctai(j1, j2)
+        tt1, tt2 = erfa.taitt(tai1, tai2)
+        u1, u2 = erfa.utcut1(j1, j2, self.site.dut1_s)
+        return tt1, tt2, u1, u2
+
+    def _helio_au(self, tt1, tt2):
+        """Heliocentric position of a planet (AU) at TT (TDB)."""
+        return erfa.plan94(tt1, tt2, _PLAN94[self.body])["p"]
+
+    def topocentric_gcrs_au(self, t_s):
+        """``(q, obs_v, obs_helio)``: the natural (light-time) direction vector site -> body
+        in the GCRS (AU, n x 3), the site's barycentric velocity (AU/day) and heliocentric
+        position (AU)."""
+        t = np.atleast_1d(np.asarray(t_s, dtype=float))
+        tt1, tt2, u1, u2 = self._times(t)
+        s = self.site
+        pvh, pvb = erfa.epv00(tt1, tt2)
+        # the site in the GCRS: ITRS position and its rotation velocity, through the
+        # terrestrial-to-celestial matrix (the transpose of c2t06a's)
+        rc2t = erfa.c2t06a(tt1, tt2, u1, u2, s.xp_arcsec * _ARCSEC2RAD,
+                           s.yp_arcsec * _ARCSEC2RAD)
+        r_itrs = s.itrs_m / (1000.0 * AU_KM)
+        v_itrs = EARTH_ROTATION_RAD_S * _DAY_S * np.array([-r_itrs[1], r_itrs[0], 0.0])
+        r_obs = np.einsum("nji,j->ni", rc2t, r_itrs)
+        v_obs = np.einsum("nji,j->ni", rc2t, v_itrs)
+        earth_h, earth_v = pvh["p"], pvb["v"]
+        tau = np.zeros(len(t))
+        for _ in range(3):          # light time: 1.3 s (Moon) to 4 h (Neptune)
+            d = tau / _DAY_S
+            if self.body == "sun":
+                q = -earth_h - r_obs
+            elif self.body == "moon":
+                q = erfa.moon98(tt1, tt2 - d)["p"] - earth_v * d[:, None] - r_obs
+            else:
+                q = self._helio_au(tt1, tt2 - d) - earth_h - r_obs
+            tau = np.linalg.norm(q, axis=1) / _C_AU_DAY * _DAY_S
+        return q, earth_v + v_obs, earth_h + r_obs, rc2t
+
+    def _azel_rad(self, t):
+        q, v, obs_h, rc2t = self.topocentric_gcrs_au(t)
+        dist = np.linalg.norm(q, axis=1)
+        p = q / dist[:, None]
+        em = np.linalg.norm(obs_h, axis=1)
+        e = obs_h / em[:, None]
+        if self.body != "sun":      # deflection by the Sun's gravity (body beyond or near)
+            qh = q + obs_h
+            qn = qh / np.linalg.norm(qh, axis=1)[:, None]
+            p = erfa.ld(1.0, p, qn, e, em, 1e-9)
+        vc = v / _C_AU_DAY
+        bm1 = np.sqrt(1.0 - np.sum(vc * vc, axis=1))
+        p = erfa.ab(p, vc, em, bm1)
+        p_itrs = np.einsum("nij,nj->ni", rc2t, p)
+        enu = p_itrs @ self.site.enu.T
+        az = np.arctan2(enu[:, 0], enu[:, 1])
+        el = np.arctan2(enu[:, 2], np.hypot(enu[:, 0], enu[:, 1]))
+        if self.refraction:
+            el = self.site.observed_el_rad(el)
+        return az, el
+
+
 # --- fixed ---------------------------------------------------------------------------------
 
 class FixedSource(SkySource):
@@ -1026,7 +1136,7 @@ def tabulate(source: SkySource, t0_s: float, t1_s: float, step_s: float = 10.0
 # factory
 # ------------------------------------------------------------------------------------------
 
-SOURCE_TYPES = ("tle", "celestial", "fixed", "predicts") + tuple(
+SOURCE_TYPES = ("tle", "celestial", "body", "fixed", "predicts") + tuple(
     p for p in TEST_PROFILE_NAMES if p not in ("fixed", "predicts"))
 
 
@@ -1034,7 +1144,8 @@ def make_source(source_type: str, site: Site | None = None, epoch=None, **params
     """Build a source (or a built-in test profile) by name; ValueError with a reason.
 
     ``tle``: ``tle_line1``, ``tle_line2`` (+ ``refraction``); ``celestial``: ``ra_deg``,
-    ``dec_deg`` (+ proper motion etc.); ``fixed``: ``az_deg``, ``el_deg``; ``predicts``:
+    ``dec_deg`` (+ proper motion etc.); ``body``: ``body`` (:data:`BODIES`); ``fixed``:
+    ``az_deg``, ``el_deg``; ``predicts``:
     ``predicts_file`` (+ ``max_gap_s``); other names go to :func:`trajectory.make_profile`.
     """
     key = str(source_type).strip().lower()
@@ -1049,6 +1160,10 @@ def make_source(source_type: str, site: Site | None = None, epoch=None, **params
                 raise ValueError("source celestial needs a site and an epoch")
             return CelestialSource(params.pop("ra_deg"), params.pop("dec_deg"), site, epoch,
                                    **params)
+        if key == "body":
+            if site is None or epoch is None:
+                raise ValueError("source body needs a site and an epoch")
+            return BodySource(params.pop("body"), site, epoch, **params)
         if key == "fixed":
             return FixedSource(params.pop("az_deg", 0.0), params.pop("el_deg", 45.0),
                                **({"epoch": epoch} if epoch is not None else {}), site=site,

@@ -41,7 +41,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from antenna_pointing.core.targets import Site, make_source
+from antenna_pointing.core.targets import BODIES, Site, make_source
 from antenna_pointing.core.trajectory import PROFILE_NAMES, make_profile
 from antenna_pointing.core.wrap import (TrackLimits, TrackRefused, choose_wrap, great_circle_deg,
                                         plan_track, slew_time_s)
@@ -54,7 +54,7 @@ from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SANE_AZ_DEG, SCHEDULI
                                            StartupError, ThreadScheduling, use_sim_time)
 
 NODE_NAME = 'trajectory_predict'
-TARGET_TYPES = ('tle', 'celestial', 'dsn_predicts')
+TARGET_TYPES = ('tle', 'celestial', 'body', 'dsn_predicts')
 #: a real target's plan is renewed this long (at most a quarter window) before it ends
 REPLAN_MARGIN_S = 120.0
 PROFILES = tuple(PROFILE_NAMES) + TARGET_TYPES
@@ -91,6 +91,10 @@ PARAMS = [
     ParamSpec('tle_line1', '', 'tle: line 1 of the two-line element set.'),
     ParamSpec('tle_line2', '', 'tle: line 2 of the two-line element set.'),
     ParamSpec('target_name', '', 'Name shown in /pointing_command.target.'),
+    ParamSpec('body', 'moon', 'body: the Sun, the Moon or a major planet (its centre; ERFA '
+              'epv00 / moon98 / plan94 ephemerides, topocentric with light time, aberration and '
+              'refraction). Mind the Sun: a large dish focuses it on the subreflector.',
+              choices=BODIES),
     ParamSpec('ra_deg', 187.70593, 'celestial: right ascension J2000 (deg; default Virgo A).',
               min=0.0, max=360.0),
     ParamSpec('dec_deg', 12.39112, 'celestial: declination J2000 (deg).', min=-90.0, max=90.0),
@@ -230,6 +234,8 @@ def build_profile(v: dict, epoch: dt.datetime, current_az_deg: float | None):
         src = make_source('celestial', site, epoch, ra_deg=v['ra_deg'], dec_deg=v['dec_deg'],
                           pm_ra_cosdec_mas_yr=v['pm_ra_cosdec_mas_yr'],
                           pm_dec_mas_yr=v['pm_dec_mas_yr'])
+    elif name == 'body':
+        src = make_source('body', site, epoch, body=v['body'])
     elif name == 'dsn_predicts':
         if not v['predicts_file']:
             raise ValueError('profile dsn_predicts needs predicts_file')

@@ -1,0 +1,99 @@
+"""Solar-system bodies as targets (core.targets.BodySource; trajectory_predict profile body).
+
+The reference is astropy (``get_body`` transformed to ``AltAz``): its own implementation of
+light time, deflection, aberration, precession-nutation and the topocentric transformation,
+on the same ERFA ephemerides (``solar_system_ephemeris`` 'builtin': epv00, plan94, moon98) and
+the same Earth orientation (UT1 - UTC and polar motion of astropy's bundled IERS table, given
+to the Site). No network: astropy's IERS download is off.
+"""
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+from antenna_pointing.core.targets import BODIES, DSS14, BodySource, Site, make_source
+
+EPOCH = "2026-12-23T18:00:00"
+
+
+@pytest.fixture(scope="module")
+def astropy_reference():
+    from astropy.utils import iers
+    iers.conf.auto_download = False
+    iers.conf.auto_max_age = None
+    import astropy.units as u
+    from astropy.coordinates import AltAz, EarthLocation, get_body, solar_system_ephemeris
+    from astropy.time import Time
+    ts = np.arange(0.0, 86400.0, 1800.0)
+    t = Time(EPOCH, scale="utc") + ts * u.s
+    dut1 = float(np.asarray(t[0].delta_ut1_utc))
+    xp, yp = (float(u.Quantity(x).to_value(u.arcsec))
+              for x in iers.earth_orientation_table.get().pm_xy(t[0]))
+    t.delta_ut1_utc = dut1           # one UT1 - UTC over the day, as the Site holds one
+    site = Site(DSS14["lat_deg"], DSS14["lon_deg"], DSS14["height_m"], pressure_hpa=0.0,
+                dut1_s=dut1, xp_arcsec=xp, yp_arcsec=yp)
+    loc = EarthLocation.from_geodetic(site.lon_deg * u.deg, site.lat_deg * u.deg,
+                                      site.height_m * u.m)
+    frame = AltAz(obstime=t, location=loc, pressure=0)
+    ref = {}
+    with solar_system_ephemeris.set("builtin"), warnings.catch_warnings():
+        warnings.simplefilter("ignore")          # (IERS table age)
+        for b in BODIES:
+            aa = get_body(b, t, loc).transform_to(frame)
+            ref[b] = (aa.az.deg, aa.alt.deg)
+    return site, ts, ref
+
+
+@pytest.mark.parametrize("body", BODIES)
+def test_body_directions_equal_astropys(astropy_reference, body):
+    """Topocentric apparent az/el of each body's centre over a day: within 0.05 arcsec of
+    astropy (measured 0.001-0.014 arcsec). Measured on this day, for scale: leaving out the
+    aberration moves the Sun, the Moon and Jupiter by 21, 21 and 12 arcsec, the light time by
+    21 (the Sun), 1.0 (the Moon) and 3.9 arcsec (Jupiter), the Moon's parallax by 3680."""
+    site, ts, ref = astropy_reference
+    az, el = BodySource(body, site, EPOCH, refraction=False).position(ts)
+    daz = ((az - ref[body][0] + 180.0) % 360.0 - 180.0) * np.cos(np.radians(el))
+    sep = 3600.0 * np.hypot(daz, el - ref[body][1])
+    assert sep.max() < 0.05, (body, sep.max())
+
+
+def test_refraction_raises_the_body_and_the_plan_is_the_source():
+    """With refraction the Moon stands higher (the site's ray trace); trajectory_predict's
+    profile body plans the same source: its command at the start is the body there."""
+    from antenna_pointing.core.wrap import great_circle_deg
+    from antenna_pointing.nodes import trajectory_predict as tp
+    import datetime as dt
+    site = Site(DSS14["lat_deg"], DSS14["lon_deg"], DSS14["height_m"])
+    ts = np.arange(0.0, 86400.0, 600.0)
+    geo = BodySource("moon", site, EPOCH, refraction=False).position(ts)[1]
+    obs = BodySource("moon", site, EPOCH).position(ts)[1]
+    up = geo > 5.0
+    assert up.any() and np.all(obs[up] > geo[up]) and np.all(obs[up] - geo[up] < 0.2)
+    # the node's planning, at an instant when the Moon is up
+    k = int(np.argmax(geo))
+    utc = dt.datetime(2026, 12, 23, 18, 0, 0) + dt.timedelta(seconds=float(ts[k]))
+    v = {s.name: s.default for s in tp.ALL_PARAMS}
+    v.update(profile="body", body="moon")
+    profile, _ = tp.build_profile(v, utc, None)
+    node_site = Site.from_params(v["site_lat_deg"], v["site_lon_deg"], v["site_height_m"],
+                                 v["pressure_hpa"], temperature_c=v["temperature_c"],
+                                 relative_humidity=v["relative_humidity"],
+                                 wavelength_um=v["wavelength_um"], dut1_s=v["dut1_s"],
+                                 xp_arcsec=v["polar_motion_x_arcsec"],
+                                 yp_arcsec=v["polar_motion_y_arcsec"])
+    for t in (0.0, 600.0):
+        a, b = profile.sample(t), BodySource("moon", node_site, utc).sample(t)
+        assert 1000.0 * float(great_circle_deg(a.az_deg, a.el_deg, b.az_deg, b.el_deg)) < 1e-3
+        assert a.el_rate_deg_s == pytest.approx(b.el_rate_deg_s, abs=1e-6)
+
+
+def test_unknown_body_refused():
+    site = Site(DSS14["lat_deg"], DSS14["lon_deg"], DSS14["height_m"])
+    with pytest.raises(ValueError, match="body must be one of"):
+        make_source("body", site, EPOCH, body="pluto")
+    with pytest.raises(ValueError, match="needs a site and an epoch"):
+        make_source("body", site, None, body="moon")
+    assert math.isfinite(float(BodySource("sun", site, EPOCH).sample(0.0).az_deg))
