@@ -78,12 +78,7 @@ def test_refraction_raises_the_body_and_the_plan_is_the_source():
     v = {s.name: s.default for s in tp.ALL_PARAMS}
     v.update(profile="body", body="moon")
     profile, _ = tp.build_profile(v, utc, None)
-    node_site = Site.from_params(v["site_lat_deg"], v["site_lon_deg"], v["site_height_m"],
-                                 v["pressure_hpa"], temperature_c=v["temperature_c"],
-                                 relative_humidity=v["relative_humidity"],
-                                 wavelength_um=v["wavelength_um"], dut1_s=v["dut1_s"],
-                                 xp_arcsec=v["polar_motion_x_arcsec"],
-                                 yp_arcsec=v["polar_motion_y_arcsec"])
+    node_site = tp.site_from(v)
     for t in (0.0, 600.0):
         a, b = profile.sample(t), BodySource("moon", node_site, utc).sample(t)
         assert 1000.0 * float(great_circle_deg(a.az_deg, a.el_deg, b.az_deg, b.el_deg)) < 1e-3

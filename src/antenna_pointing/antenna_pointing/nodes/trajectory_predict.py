@@ -181,6 +181,16 @@ class Active:
         self.unavoidable_error_mdeg = unavoidable_error_mdeg
 
 
+def site_from(v: dict) -> Site:
+    """The observing site and atmosphere of the node parameters ``v``."""
+    return Site.from_params(v['site_lat_deg'], v['site_lon_deg'], v['site_height_m'],
+                            v['pressure_hpa'], temperature_c=v['temperature_c'],
+                            relative_humidity=v['relative_humidity'],
+                            wavelength_um=v['wavelength_um'], dut1_s=v['dut1_s'],
+                            xp_arcsec=v['polar_motion_x_arcsec'],
+                            yp_arcsec=v['polar_motion_y_arcsec'])
+
+
 def build_profile(v: dict, epoch: dt.datetime, current_az_deg: float | None):
     """(profile, unavoidable error mdeg) for the parameter set `v` (ValueError with a reason).
 
@@ -221,12 +231,7 @@ def build_profile(v: dict, epoch: dt.datetime, current_az_deg: float | None):
             table = type(table)(table.time_s, table.az_deg + w.offset_deg, table.el_deg,
                                 source=table.source)
         return table, 0.0
-    site = Site.from_params(v['site_lat_deg'], v['site_lon_deg'], v['site_height_m'],
-                            v['pressure_hpa'], temperature_c=v['temperature_c'],
-                            relative_humidity=v['relative_humidity'],
-                            wavelength_um=v['wavelength_um'], dut1_s=v['dut1_s'],
-                            xp_arcsec=v['polar_motion_x_arcsec'],
-                            yp_arcsec=v['polar_motion_y_arcsec'])
+    site = site_from(v)
     if name == 'tle':
         src = make_source('tle', site, epoch, tle_line1=v['tle_line1'], tle_line2=v['tle_line2'],
                           max_tle_age_days=v['max_tle_age_days'])
