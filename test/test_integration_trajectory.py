@@ -97,6 +97,35 @@ def test_operating_modes_and_real_targets(ros_loop):
     rate = math.hypot(m.az_rate_deg_s * math.cos(math.radians(m.el_deg)), m.el_rate_deg_s)
     assert rate == pytest.approx(360.0 / 86164.1 * math.cos(math.radians(20.0)), rel=0.05)
     assert not m.on_target and m.time_to_target_s > 0.0     # still slewing there
+    # the Sun, Moon or planet standing highest now: TRACK of profile body; a body below 6 deg
+    # EL for the whole window is refused with the reason (the Sun by night, say)
+    import datetime as dt
+    from antenna_pointing.core.targets import BODIES, BodySource
+    from antenna_pointing.nodes.trajectory_predict import ALL_PARAMS, site_from
+    v = {s.name: s.default for s in ALL_PARAMS}
+    now = dt.datetime.now(dt.timezone.utc).replace(tzinfo=None)
+    el = {b: float(BodySource(b, site_from(v), now).position([30.0])[1][0]) for b in BODIES}
+    high, low = max(el, key=el.get), min(el, key=el.get)
+    res = ros_loop.set_params('trajectory_predict', {'body': high})
+    assert res[0].successful, res[0].reason
+    r = call(mode='TRACK', target='body')
+    if el[high] > 12.0:
+        assert r.accepted, r.reason
+        assert wait_until(lambda: cmds.last().source == 'body', 5.0)
+        m = cmds.last()
+        ref = BodySource(high, site_from(v), dt.datetime(1970, 1, 1) + dt.timedelta(
+            microseconds=(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec) / 1000.0))
+        g = ref.sample(0.0)
+        assert abs(m.el_deg - g.el_deg) < 1e-4 and abs((m.az_deg - g.az_deg + 180.0) % 360.0
+                                                       - 180.0) < 1e-4, (high, m, g)
+    else:                                       # setting or rising through the low sky
+        assert r.accepted or 'elevation' in r.reason, (high, el[high], r.reason)
+    if el[low] < -20.0:                         # below the horizon all of the next hour
+        res = ros_loop.set_params('trajectory_predict', {'body': low})
+        assert not res[0].successful and 'elevation' in res[0].reason, (low, res[0].reason)
+    r = call(mode='TRACK', target='celestial')
+    assert r.accepted, r.reason
+    assert wait_until(lambda: cmds.last().source == 'celestial', 5.0)
     # never above the horizon from 35 deg N: refused with the reason, the target stays
     res = ros_loop.set_params('trajectory_predict', {'dec_deg': -80.0})
     assert not res[0].successful and 'elevation' in res[0].reason, res[0].reason

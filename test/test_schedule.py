@@ -174,3 +174,51 @@ def test_a_model_file_or_a_bank_without_elevation_models_has_no_schedule(tmp_pat
     with pytest.raises(ValueError, match='a model file holds one'):
         design_in_worker('lqg', _values(controller_type='lqg', az_schedule_step_deg=30.0),
                          ('file', *paths), DT)
+
+
+def test_an_antiwindup_change_is_checked_against_every_band(hinf_bank_30):
+    """eq 11.8 with each band's k_i (12.46 / 12.57 / 12.67 for the default H-inf): kaw 7.93
+    holds the 45-deg design but not the 75-deg one. It was accepted at 50 deg EL and the
+    servo tick raised at 61 deg (review of 2026-12-23); now refused with the band named."""
+    bank = _bank(controller_type='hinf', az_schedule_step_deg=30.0)
+    bank.reset(0.0, 50.0)
+    cand = _values(controller_type='hinf', az_schedule_step_deg=30.0, kaw=7.93)
+    reason, _ = bank.validate(cand, {'kaw': 7.93})
+    assert reason and 'AZ at 75 deg EL' in reason and 'anti-windup' in reason, reason
+    # a fault at the tick all the same (a kaw put in behind validate's back): the design in
+    # use stays, the fault is reported, no tick raises
+    bank._values['kaw'] = 7.93
+    for k in range(700):
+        el = 50.0 + 0.02 * k
+        bank.step(0.0, el, 0.0, 0.0, 0.0, el)
+    assert bank.schedule_el_deg == 45.0 and 'could not go in' in bank.schedule_fault
+
+
+def test_a_redesign_in_the_worker_swaps_the_gains_bumplessly():
+    """The worker's designs come back as copies of the design models: each redesign put a new
+    AZ controller in by hand-over (an EL-only weight change moved the AZ servo error by
+    0.49 mdeg, review of 2026-12-23). Same matrices: the running controller swaps its gains."""
+    import pickle
+    bank = ControllerBank(DT, _values(controller_type='lqg', az_schedule_step_deg=30.0),
+                          lambda a: design_model_builtin('dsn34m', a, DT),
+                          lambda k, v: pickle.loads(pickle.dumps(
+                              design_in_worker(k, v, ('dsn34m',), DT))),
+                          elevation_models=_elevation_models)
+    bank.reset(0.0, 50.0)
+    az_before = bank.axes['az']
+    cand = _values(controller_type='lqg', az_schedule_step_deg=30.0, lqg_el_separate=True,
+                   lqg_el_q_p=30.0)
+    reason, staged = bank.validate(cand, {'lqg_el_separate': True, 'lqg_el_q_p': 30.0})
+    assert reason is None and staged[1]['az_schedule'][1][1] is not bank._schedule[1][1]
+    bank.apply(cand, {'lqg_el_separate': True, 'lqg_el_q_p': 30.0}, staged)
+    assert bank.axes['az'] is az_before and bank.schedule_el_deg == 45.0
+
+
+def test_a_reading_that_is_not_finite_keeps_the_band():
+    bank = _bank(controller_type='hinf', az_schedule_step_deg=30.0)
+    bank.reset(0.0, 80.0)
+    assert bank.schedule_el_deg == 75.0
+    bank.reset(0.0, float('nan'))             # picked the 15-deg design before
+    assert bank.schedule_el_deg == 75.0
+    bank.step(0.0, 80.0, 0.0, 0.0, 0.0, float('nan'))
+    assert bank.schedule_el_deg == 75.0

@@ -102,7 +102,7 @@ def design_schedule(kind: str, els: list[float], design: Callable, model_at: Cal
             lo, hi = band_edges(els, i)
             raise ValueError(
                 f"the AZ {kind} designed at {el:g} deg EL does not stabilize its band "
-                f"{lo:g}-{hi:g} deg (closed-loop |z| {rho[worst]:.4f} at {worst:g} deg on the "
+                f"{lo:g}-{hi:g} deg (closed-loop |z| {rho[worst]:.6f} at {worst:g} deg on the "
                 "elevation-dependent velocity loop); use a smaller az_schedule_step_deg")
         out.append((el, model, gains))
     return out

@@ -379,6 +379,17 @@ def design_az_schedule(kind: str, values: dict, source: ElevationModels) -> list
                            source.radius, values.get('az_schedule_hysteresis_deg', 1.0))
 
 
+def same_model(a: DesignModel | None, b: DesignModel | None) -> bool:
+    """Whether two design models are the same model (the object, or equal matrices: the
+    design worker's come back as copies)."""
+    if a is b:
+        return True
+    if a is None or b is None:
+        return False
+    return (a.dt_s == b.dt_s and all(np.array_equal(getattr(a, k), getattr(b, k))
+                                     for k in ('A', 'B', 'C', 'D')))
+
+
 def copy_runtime(values: dict) -> dict[str, Any]:
     return {k: values[k] for k in SHARED_KEYS}
 
@@ -421,7 +432,12 @@ class ControllerBank:
         #: (None: off), the index in use and the last elevation reading
         self._schedule: list | None = None
         self._sched_i: int | None = None
+        self._sched_failed: int | None = None
         self._last_el: float | None = None
+        #: why the scheduled design of the present band is not in use (None: no fault)
+        self.schedule_fault: str | None = None
+        #: the gains of the last accepted validate() not yet applied (their eq 11.8 check)
+        self._pending: dict | None = None
         self._values = dict(values)
         self.kind = values['controller_type']
         reason = self._schedule_params_reason(values, values)
@@ -526,7 +542,7 @@ class ControllerBank:
         running controller has that model, else a new controller with a hand-over (a
         scheduled design, or leaving the schedule)."""
         old = self.axes[a]
-        if getattr(old, 'design_model', None) is model:
+        if same_model(getattr(old, 'design_model', None), model):
             old.swap_gains(gains, type_params(kind, self._values, a))
             new = old
         else:
@@ -538,17 +554,36 @@ class ControllerBank:
         new.schedule_el_deg = schedule_el
 
     def _schedule_to(self, el_deg: float, fresh: bool = False) -> None:
-        """Use the scheduled AZ design of ``el_deg`` (hysteresis about the one in use)."""
-        self._last_el = float(el_deg) if np.isfinite(el_deg) else self._last_el
+        """Use the scheduled AZ design of ``el_deg`` (hysteresis about the one in use). A
+        non-finite reading counts as the last finite one (none yet: the design in use stays).
+        A design that cannot go in (it was checked at design time, so this is a fault) leaves
+        the one in use running and is reported in :attr:`schedule_fault`; it is not tried
+        again at every tick."""
+        if np.isfinite(el_deg):
+            self._last_el = float(el_deg)
+        elif self._last_el is not None:
+            el_deg = self._last_el
+        elif self._sched_i is not None or not fresh:
+            return
+        else:
+            el_deg = 45.0           # nothing known yet: the unscheduled design's elevation
         if not self._schedule:
             return
         els = [e for e, _, _ in self._schedule]
         i = schedule_index(els, el_deg, None if fresh else self._sched_i,
                            self._values.get('az_schedule_hysteresis_deg', 1.0))
         el, model, gains = self._schedule[i]
-        if i != self._sched_i or self.axes['az'].design_model is not model:
-            self._install('az', self.kind, model, gains, schedule_el=el)
-        self._sched_i = i
+        if i == self._sched_failed:
+            return
+        if i != self._sched_i or not same_model(self.axes['az'].design_model, model):
+            try:
+                self._install('az', self.kind, model, gains, schedule_el=el)
+            except ValueError as exc:
+                self._sched_failed = i
+                self.schedule_fault = (f'the AZ design of {el:g} deg EL could not go in: '
+                                       f'{exc}; the {self.schedule_el_deg} deg one stays')
+                return
+        self._sched_i, self._sched_failed = i, None
 
     def validate(self, candidate: dict, changes: dict):
         """``(reason, staged)``: reason None if acceptable; staged = (kind, {axis: gains}) when
@@ -596,16 +631,23 @@ class ControllerBank:
                 except (ValueError, TypeError, np.linalg.LinAlgError) as exc:
                     return f'{kind} design failed: {exc}', None
             if staged is not None or any(k in changes for k in ('kaw', 'antiwindup')):
-                gains = staged[1] if staged else {a: self.axes[a].gains for a in ('az', 'el')}
+                # every design that may go in: the staged ones, else those of a design accepted
+                # but not yet applied, else the running ones with every band of the schedule
+                gains = staged[1] if staged else self._pending or {
+                    'az': self.axes['az'].gains, 'el': self.axes['el'].gains,
+                    'az_schedule': self._schedule}
                 reason = _antiwindup_reason_of(kind, self.dt_s, candidate, gains)
                 if reason:
                     return reason, None
+        if staged is not None:
+            self._pending = staged[1]
         return None, staged
 
     def apply(self, values: dict, changes: dict, staged) -> None:
         """Install accepted changes at a tick (bumpless)."""
         kind = values['controller_type']
         self._values = dict(values)
+        self._pending = None
         if kind != self.kind:
             gains = staged[1] if staged and staged[0] == kind else None
             model_based = kind not in ('pi', 'pid')
@@ -644,6 +686,7 @@ class ControllerBank:
         """Take a new AZ gain schedule (None: none); its design for the last elevation
         reading goes in now, bumplessly."""
         self._schedule, self._sched_i = schedule, None
+        self._sched_failed, self.schedule_fault = None, None
         if schedule and self._last_el is not None:
             self._schedule_to(self._last_el, fresh=True)
 

@@ -915,6 +915,9 @@ class PositionControllerNode(Node):
             level = max(level, DiagnosticStatus.ERROR)
             msg += (f'; {self.nonfinite_outputs} non-finite controller output(s) replaced by '
                     'zero rate (controllers restarted; the last within 10 s)')
+        if self.bank.schedule_fault:
+            level = max(level, DiagnosticStatus.ERROR)
+            msg += '; AZ gain schedule: ' + self.bank.schedule_fault
         st = DiagnosticState(level, msg, {'mode': self.mode, 'ticks': self.ticks,
                                           'encoder_losses': self.encoder_losses,
                                           'watchdog_deferrals': self.watchdog_deferrals,
@@ -938,6 +941,8 @@ class PositionControllerNode(Node):
         if self.ident is not None:
             st.values.update({'ident_phase': self.ident.phase, 'ident_reason': self.ident.reason,
                               'ident_samples': self.ident.samples})
+        if self.bank.schedule_el_deg is not None:
+            st.values['az_design_el_deg'] = f'{self.bank.schedule_el_deg:g}'
         if self.lockstep:
             st.values['lockstep_waiting_for'] = ','.join(self.gate.waiting_for())
             st.values['lockstep_ticks'] = self.gate.ticks
