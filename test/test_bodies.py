@@ -49,15 +49,17 @@ def astropy_reference():
 
 @pytest.mark.parametrize("body", BODIES)
 def test_body_directions_equal_astropys(astropy_reference, body):
-    """Topocentric apparent az/el of each body's centre over a day: within 0.05 arcsec of
-    astropy (measured 0.001-0.014 arcsec). Measured on this day, for scale: leaving out the
-    aberration moves the Sun, the Moon and Jupiter by 21, 21 and 12 arcsec, the light time by
-    21 (the Sun), 1.0 (the Moon) and 3.9 arcsec (Jupiter), the Moon's parallax by 3680."""
+    """Topocentric apparent az/el of each body's centre over a day: within 0.02 arcsec of
+    astropy (measured 0.001 for the Moon and the planets, 0.007 for the Sun; 0.003-0.014
+    before the Sun's motion about the barycentre entered the light time). For scale, on this
+    day: leaving out the aberration moves the Sun, the Moon and Jupiter by 21, 21 and 12
+    arcsec; the light time moves the Moon by 21.6 and Jupiter by 8.6 (review of 2026-12-23);
+    the Moon's parallax is 3680."""
     site, ts, ref = astropy_reference
     az, el = BodySource(body, site, EPOCH, refraction=False).position(ts)
     daz = ((az - ref[body][0] + 180.0) % 360.0 - 180.0) * np.cos(np.radians(el))
     sep = 3600.0 * np.hypot(daz, el - ref[body][1])
-    assert sep.max() < 0.05, (body, sep.max())
+    assert sep.max() < 0.02, (body, sep.max())
 
 
 def test_refraction_raises_the_body_and_the_plan_is_the_source():
@@ -92,3 +94,43 @@ def test_unknown_body_refused():
     with pytest.raises(ValueError, match="needs a site and an epoch"):
         make_source("body", site, None, body="moon")
     assert math.isfinite(float(BodySource("sun", site, EPOCH).sample(0.0).az_deg))
+    # beyond the years of the ephemerides: refused with the reason
+    with warnings.catch_warnings():         # (ERFA: UTC of 2099 is a 'dubious year')
+        warnings.simplefilter("ignore")
+        late = BodySource("moon", site, "2099-12-31T00:00:00")
+    assert "outside 1900-2100" in late.check_window(0.0, 3 * 86400.0)
+    assert BodySource("moon", site, EPOCH).check_window(0.0, 3600.0) is None
+
+
+def test_sun_avoidance_refuses_a_plan_that_comes_near_the_sun():
+    """A celestial source 3 deg from the Sun: refused with sun_avoidance_deg 5 (time and
+    separation named), planned with 2; the Sun itself is refused at any zone; a SLEW check at
+    the Sun's own direction is refused, one 20 deg away is not."""
+    import datetime as dt
+    import erfa
+    from antenna_pointing.core.targets import sun_avoidance_reason, sun_separation_deg
+    from antenna_pointing.nodes import trajectory_predict as tp
+    v = {s.name: s.default for s in tp.ALL_PARAMS}
+    site = tp.site_from(v)
+    # an instant with the Sun high at the default site (DSS-14): about 20 UTC
+    utc = dt.datetime(2026, 12, 23, 20, 0, 0)
+    sun = BodySource("sun", site, utc, refraction=False)
+    saz, sel = (float(x[0]) for x in sun.position([0.0]))
+    assert sel > 25.0
+    # the Sun's apparent RA/Dec, then a source 3 deg north of it (fixed ICRS: it stays ~3 deg
+    # off over the hour; the Sun moves 0.04 deg)
+    q = sun.topocentric_gcrs_au([0.0])[0][0]          # its direction in the GCRS
+    ra, dec = erfa.c2s(q)
+    src = dict(v, profile="celestial", ra_deg=math.degrees(ra) % 360.0,
+               dec_deg=math.degrees(dec) + 3.0)
+    with pytest.raises(ValueError, match=r"within (2\.9|3\.0)\d deg of the Sun \(from t = 0 s"):
+        tp.build_profile(dict(src, sun_avoidance_deg=5.0), utc, None)
+    profile, _ = tp.build_profile(dict(src, sun_avoidance_deg=2.0), utc, None)
+    a = profile.sample(600.0)
+    sep = float(sun_separation_deg(site, utc, [600.0], [a.az_deg], [a.el_deg])[0])
+    assert 2.5 < sep < 3.5
+    with pytest.raises(ValueError, match="of the Sun"):
+        tp.build_profile(dict(v, profile="body", body="sun", sun_avoidance_deg=0.5), utc, None)
+    assert "of the Sun" in sun_avoidance_reason(site, utc, [0.0], [saz], [sel], 1.0)
+    assert sun_avoidance_reason(site, utc, [0.0], [saz], [sel + 20.0], 10.0) is None
+    assert sun_avoidance_reason(site, utc, [0.0], [saz], [sel], 0.0) is None      # off

@@ -4,6 +4,7 @@ from __future__ import annotations
 import math
 import time
 
+import numpy as np
 import pytest
 from antenna_interfaces.msg import PointingCommand
 from antenna_interfaces.srv import LoadFile
@@ -86,6 +87,23 @@ def test_operating_modes_and_real_targets(ros_loop):
     assert wait_until(lambda: cmds.last() is not None and cmds.last().on_target, 30.0), \
         ros_loop.log('trajectory_predict')
     call = set_mode_caller(ros_loop)
+    import datetime as dt
+    from antenna_pointing.core.targets import BODIES, BodySource
+    from antenna_pointing.nodes.trajectory_predict import ALL_PARAMS, site_from
+    v = {s.name: s.default for s in ALL_PARAMS}
+    # Sun avoidance (set while the profile is fixed: no real-target plan to re-check): a SLEW
+    # to the Sun's direction is refused with the reason (below the elevation limit, for the
+    # elevation)
+    res = ros_loop.set_params('trajectory_predict', {'sun_avoidance_deg': 10.0})
+    assert res[0].successful, res[0].reason
+    s_az, s_el = (float(x[0]) for x in BodySource('sun', site_from(v), dt.datetime.now(
+        dt.timezone.utc).replace(tzinfo=None)).position([0.0]))
+    r = call(mode='SLEW', az_deg=s_az, el_deg=s_el)
+    assert not r.accepted
+    assert ('of the Sun' in r.reason) if s_el >= v['el_min_deg'] else ('elevation' in r.reason), \
+        (s_el, r.reason)
+    res = ros_loop.set_params('trajectory_predict', {'sun_avoidance_deg': 0.0})
+    assert res[0].successful, res[0].reason
 
     # a celestial source near the meridian: tracked at about the sidereal rate
     r = call(mode='TRACK', target='celestial')
@@ -97,32 +115,41 @@ def test_operating_modes_and_real_targets(ros_loop):
     rate = math.hypot(m.az_rate_deg_s * math.cos(math.radians(m.el_deg)), m.el_rate_deg_s)
     assert rate == pytest.approx(360.0 / 86164.1 * math.cos(math.radians(20.0)), rel=0.05)
     assert not m.on_target and m.time_to_target_s > 0.0     # still slewing there
-    # the Sun, Moon or planet standing highest now: TRACK of profile body; a body below 6 deg
-    # EL for the whole window is refused with the reason (the Sun by night, say)
-    import datetime as dt
-    from antenna_pointing.core.targets import BODIES, BodySource
-    from antenna_pointing.nodes.trajectory_predict import ALL_PARAMS, site_from
-    v = {s.name: s.default for s in ALL_PARAMS}
+    # the Sun, Moon or planet standing highest over the next hour: TRACK of profile body, each
+    # command the body at its stamp; the one staying lowest (below the elevation limit all
+    # hour) is refused with the reason (the Sun by night, say). Which case ran is printed.
     now = dt.datetime.now(dt.timezone.utc).replace(tzinfo=None)
-    el = {b: float(BodySource(b, site_from(v), now).position([30.0])[1][0]) for b in BODIES}
-    high, low = max(el, key=el.get), min(el, key=el.get)
+    hour = np.arange(0.0, 3601.0, 60.0)
+    top = {b: float(np.max(BodySource(b, site_from(v), now).position(hour)[1])) for b in BODIES}
+    high, low = max(top, key=top.get), min(top, key=top.get)
+    el_min = v['el_min_deg']
+    print(f'bodies, highest in the next hour: {high} {top[high]:.1f} deg, lowest {low} '
+          f'{top[low]:.1f} deg')
     res = ros_loop.set_params('trajectory_predict', {'body': high})
     assert res[0].successful, res[0].reason
     r = call(mode='TRACK', target='body')
-    if el[high] > 12.0:
+    tracking = r.accepted
+    if top[high] > el_min + 2.0:
         assert r.accepted, r.reason
         assert wait_until(lambda: cmds.last().source == 'body', 5.0)
         m = cmds.last()
-        ref = BodySource(high, site_from(v), dt.datetime(1970, 1, 1) + dt.timedelta(
-            microseconds=(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec) / 1000.0))
-        g = ref.sample(0.0)
+        g = BodySource(high, site_from(v), dt.datetime(1970, 1, 1) + dt.timedelta(
+            microseconds=(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec) / 1000.0)
+            ).sample(0.0)
         assert abs(m.el_deg - g.el_deg) < 1e-4 and abs((m.az_deg - g.az_deg + 180.0) % 360.0
                                                        - 180.0) < 1e-4, (high, m, g)
-    else:                                       # setting or rising through the low sky
-        assert r.accepted or 'elevation' in r.reason, (high, el[high], r.reason)
-    if el[low] < -20.0:                         # below the horizon all of the next hour
+    elif top[high] < el_min - 2.0:              # every body below the limit all hour
+        assert not r.accepted and 'elevation' in r.reason, (high, r.reason)
+    else:                                       # at the limit: either, with the reason
+        assert r.accepted or 'elevation' in r.reason, (high, top[high], r.reason)
+    if top[low] < el_min - 2.0:
         res = ros_loop.set_params('trajectory_predict', {'body': low})
-        assert not res[0].successful and 'elevation' in res[0].reason, (low, res[0].reason)
+        if tracking:                            # the body plan re-made for it: refused
+            assert not res[0].successful and 'elevation' in res[0].reason, (low, res[0].reason)
+        else:                                   # (profile still celestial) TRACK it: refused
+            assert res[0].successful, res[0].reason
+            r = call(mode='TRACK', target='body')
+            assert not r.accepted and 'elevation' in r.reason, (low, r.reason)
     r = call(mode='TRACK', target='celestial')
     assert r.accepted, r.reason
     assert wait_until(lambda: cmds.last().source == 'celestial', 5.0)

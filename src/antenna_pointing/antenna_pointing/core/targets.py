@@ -116,7 +116,8 @@ from .trajectory import Profile, TrajectorySample, make_profile
 
 __all__ = [
     "Site", "AzElState", "SkySource", "TleSource", "CelestialSource", "FixedSource",
-    "PredictsSource", "SampledSource", "BodySource", "BODIES", "tabulate", "make_source",
+    "PredictsSource", "SampledSource", "BodySource", "BODIES", "sun_avoidance_reason",
+    "sun_separation_deg", "tabulate", "make_source",
     "SOURCE_TYPES", "epoch_to_jd",
     "parse_time_utc", "format_tle", "check_tle", "tle_checksum", "refract_el_rad",
     "EARTH_ROTATION_RAD_S", "DSS14",
@@ -827,11 +828,13 @@ class BodySource(SkySource):
     """The Sun, the Moon or a major planet: topocentric apparent az/el of its centre.
 
     Ephemerides: ERFA's ``epv00`` (the Earth, barycentric and heliocentric), ``plan94``
-    (planets, heliocentric; Simon et al. 1994: rms 334-564 000 km against DE200, seen from
-    the Earth under 10 arcsec for Mercury, Venus and Neptune, 23-40 arcsec = 6-11 mdeg for
-    Jupiter, Saturn and Uranus) and ``moon98`` (the Moon, geocentric; Meeus: 2.9 arcsec rms,
-    18 worst). The pipeline is far better than these (below); a JPL ephemeris comes in as a
-    predicts file. The
+    (planets, heliocentric, Simon et al. 1994, J2000 mean equator: 0.023 arcsec from the
+    GCRS; ERFA's comparison with DE200 over 1960-2025 gives rms 334-564 000 km, seen from the
+    Earth under 10 arcsec for Mercury, Venus and Neptune, 23-40 arcsec = 6-11 mdeg for
+    Jupiter, Saturn and Uranus, and about 97 arcsec = 27 mdeg at worst for Mars and Jupiter at
+    opposition) and ``moon98`` (the Moon, geocentric; Meeus: 2.9 arcsec rms, 18 worst). The
+    pipeline is far better than these (below); a JPL ephemeris comes in as a predicts file.
+    The
     direction is the body where it was when the light left it (light time, iterated) seen from
     the site where it is at reception (topocentric: the Moon's parallax is up to 0.95 deg),
     deflected by the Sun (``erfa.ld``; not for the Sun itself), with the aberration of the
@@ -840,8 +843,10 @@ class BodySource(SkySource):
     then the site's ray-traced refraction (``refraction``). TT from UTC through
     ``erfa.utctai``; TDB = TT (1.7 ms at most: 2 m of lunar motion). Rates and accelerations:
     the base class's differences. Against astropy's ``get_body`` / ``AltAz`` (its own
-    pipeline on the same ERFA ephemerides, the same Earth orientation) within 0.015 arcsec for
-    every body over a day at DSS-14 (test_bodies.py).
+    light time, topocentric geometry and Earth orientation on the same ERFA ephemerides and
+    the same Earth orientation data; deflection and aberration are the same ERFA calls) within
+    0.007 arcsec for every body over a day at DSS-14 (test_bodies.py). Windows outside
+    1900-2100 are refused (:meth:`check_window`).
     """
 
     name = "body"
@@ -859,6 +864,18 @@ class BodySource(SkySource):
         self.refraction = bool(refraction)
         self.name = name or key
 
+    #: the years the ephemerides are stated for (epv00: 1900-2100; ERFA's accuracy figures
+    #: of plan94 and moon98 end there too): JD of 1900-01-01 and 2100-01-01
+    VALID_JD = (2415020.5, 2488069.5)
+
+    def check_window(self, t0_s: float, t1_s: float) -> str | None:
+        j1, j2 = self.jd(np.array([t0_s, t1_s], dtype=float))
+        jd = j1 + j2
+        if jd[0] < self.VALID_JD[0] or jd[1] > self.VALID_JD[1]:
+            return (f"{self.body}: the window lies outside 1900-2100, the years ERFA's "
+                    "ephemerides (epv00, plan94, moon98) are stated for")
+        return None
+
     def _times(self, t):
         j1, j2 = self.jd(t)
         j1 = np.full_like(j2, j1)
@@ -871,45 +888,87 @@ class BodySource(SkySource):
         """Heliocentric position of a planet (AU) at TT (TDB)."""
         return erfa.plan94(tt1, tt2, _PLAN94[self.body])["p"]
 
-    def topocentric_gcrs_au(self, t_s):
-        """``(q, obs_v, obs_helio)``: the natural (light-time) direction vector site -> body
-        in the GCRS (AU, n x 3), the site's barycentric velocity (AU/day) and heliocentric
-        position (AU)."""
-        t = np.atleast_1d(np.asarray(t_s, dtype=float))
+    #: the slowly varying parts (the Earth's ephemeris, precession-nutation) are computed once
+    #: per chunk of this many seconds and carried to each time (see topocentric_gcrs_au)
+    CHUNK_S = 20.0
+
+    def _chunks(self, keys: np.ndarray) -> dict:
+        """Per chunk k (t = k CHUNK_S): the Earth's heliocentric position and velocity, its
+        barycentric velocity, the Sun's barycentric velocity (AU, AU/day) and the GCRS->CIRS
+        matrix (``erfa.c2i06a``); cached."""
+        if not hasattr(self, "_chunk_cache"):
+            self._chunk_cache = {}
+        cache = self._chunk_cache
+        new = [int(k) for k in np.unique(keys) if int(k) not in cache]
+        if new:
+            tt1, tt2, _, _ = self._times(np.asarray(new, dtype=float) * self.CHUNK_S)
+            pvh, pvb = erfa.epv00(tt1, tt2)
+            rc2i = erfa.c2i06a(tt1, tt2)
+            if len(cache) + len(new) > 20000:
+                cache.clear()
+            for i, k in enumerate(new):
+                cache[k] = (pvh["p"][i], pvh["v"][i], pvb["v"][i], pvb["v"][i] - pvh["v"][i],
+                            rc2i[i])
+        return cache
+
+    def topocentric_gcrs_au(self, t_s, chunk=None):
+        """``(q, obs_v, obs_helio, rc2t)``: the natural (light-time) vector site -> body in the
+        GCRS (AU, n x 3), the site's barycentric velocity (AU/day), its heliocentric position
+        (AU) and the GCRS -> ITRS matrices.
+
+        The Earth's ephemeris (``epv00``) and the precession-nutation (``c2i06a``) are taken
+        at the start of each CHUNK_S (``chunk``: the chunk of each time, default its own),
+        the Earth carried on with its velocity (its acceleration leaves 1.2 m in 20 s) and
+        precession-nutation held (3e-5 arcsec); the Earth rotation angle and the bodies'
+        ephemerides are evaluated at each time. Light time: the body where it was at t - tau,
+        the site (and the Sun, 13 m/s about the barycentre) where they are at t."""
+        t = np.atleast_1d(np.asarray(t_s, dtype=float)).ravel()
+        k = np.asarray(np.floor(t / self.CHUNK_S) if chunk is None else chunk,
+                       dtype=np.int64).ravel()
+        cache = self._chunks(k)
+        uniq, inv = np.unique(k, return_inverse=True)
+        parts = [np.array([cache[int(j)][m] for j in uniq])[inv] for m in range(5)]
+        earth_h0, earth_hv, earth_v, sun_v, rc2i = parts
+        dd = (t - k * self.CHUNK_S) / _DAY_S
+        earth_h = earth_h0 + earth_hv * dd[:, None]
         tt1, tt2, u1, u2 = self._times(t)
         s = self.site
-        pvh, pvb = erfa.epv00(tt1, tt2)
-        # the site in the GCRS: ITRS position and its rotation velocity, through the
-        # terrestrial-to-celestial matrix (the transpose of c2t06a's)
-        rc2t = erfa.c2t06a(tt1, tt2, u1, u2, s.xp_arcsec * _ARCSEC2RAD,
-                           s.yp_arcsec * _ARCSEC2RAD)
+        # GCRS -> ITRS: polar motion x Earth rotation angle x (GCRS -> CIRS), as c2t06a
+        rc2t = np.einsum("ij,njk->nik", s.pom, erfa.rz(erfa.era00(u1, u2), rc2i))
+        # the site in the GCRS: its ITRS position and rotation velocity through the transpose
         r_itrs = s.itrs_m / (1000.0 * AU_KM)
         v_itrs = EARTH_ROTATION_RAD_S * _DAY_S * np.array([-r_itrs[1], r_itrs[0], 0.0])
         r_obs = np.einsum("nji,j->ni", rc2t, r_itrs)
         v_obs = np.einsum("nji,j->ni", rc2t, v_itrs)
-        earth_h, earth_v = pvh["p"], pvb["v"]
         tau = np.zeros(len(t))
         for _ in range(3):          # light time: 1.3 s (Moon) to 4 h (Neptune)
             d = tau / _DAY_S
             if self.body == "sun":
-                q = -earth_h - r_obs
+                q = -earth_h - r_obs - sun_v * d[:, None]
             elif self.body == "moon":
                 q = erfa.moon98(tt1, tt2 - d)["p"] - earth_v * d[:, None] - r_obs
             else:
-                q = self._helio_au(tt1, tt2 - d) - earth_h - r_obs
+                q = self._helio_au(tt1, tt2 - d) - sun_v * d[:, None] - earth_h - r_obs
             tau = np.linalg.norm(q, axis=1) / _C_AU_DAY * _DAY_S
         return q, earth_v + v_obs, earth_h + r_obs, rc2t
 
-    def _azel_rad(self, t):
-        q, v, obs_h, rc2t = self.topocentric_gcrs_au(t)
+    def _stencil_azel_rad(self, t, offs):
+        # every point of a sample's stencil with the sample's own chunk (no step between two
+        # chunks inside a difference)
+        anchor = np.repeat(np.floor(t / self.CHUNK_S), len(offs))
+        return self._azel_rad((t[:, None] + offs[None, :]).ravel(), anchor)
+
+    def _azel_rad(self, t, chunk=None):
+        shape = np.shape(t)
+        q, v, obs_h, rc2t = self.topocentric_gcrs_au(t, chunk)
         dist = np.linalg.norm(q, axis=1)
         p = q / dist[:, None]
         em = np.linalg.norm(obs_h, axis=1)
         e = obs_h / em[:, None]
-        if self.body != "sun":      # deflection by the Sun's gravity (body beyond or near)
+        if self.body != "sun":      # deflection by the Sun's gravity (ERFA's limiter 1e-6)
             qh = q + obs_h
             qn = qh / np.linalg.norm(qh, axis=1)[:, None]
-            p = erfa.ld(1.0, p, qn, e, em, 1e-9)
+            p = erfa.ld(1.0, p, qn, e, em, 1e-6)
         vc = v / _C_AU_DAY
         bm1 = np.sqrt(1.0 - np.sum(vc * vc, axis=1))
         p = erfa.ab(p, vc, em, bm1)
@@ -919,7 +978,37 @@ class BodySource(SkySource):
         el = np.arctan2(enu[:, 2], np.hypot(enu[:, 0], enu[:, 1]))
         if self.refraction:
             el = self.site.observed_el_rad(el)
+        if len(shape) > 1:
+            az, el = az.reshape(shape), el.reshape(shape)
         return az, el
+
+
+def sun_separation_deg(site: Site, epoch, t_s, az_deg, el_deg) -> np.ndarray:
+    """Angle (deg) between the az/el directions at ``t_s`` (s after ``epoch``) and the Sun's
+    observed (refracted) direction from ``site``."""
+    t = np.atleast_1d(np.asarray(t_s, dtype=float))
+    saz, sel = BodySource("sun", site, epoch).position(t)
+    return np.degrees(erfa.seps(np.radians(saz), np.radians(sel),
+                                np.radians(np.asarray(az_deg, dtype=float)),
+                                np.radians(np.asarray(el_deg, dtype=float))))
+
+
+def sun_avoidance_reason(site: Site, epoch, t_s, az_deg, el_deg, zone_deg: float) -> str | None:
+    """Why the commands ``az_deg, el_deg`` at ``t_s`` must not be used: they come within
+    ``zone_deg`` of the Sun (a large dish focuses sunlight on its subreflector and feeds), at
+    the first such time; None if they stay out (or ``zone_deg`` is 0). Only the commanded
+    points are checked, not the path a slew takes to them."""
+    if not zone_deg > 0.0:
+        return None
+    t = np.atleast_1d(np.asarray(t_s, dtype=float))
+    sep = sun_separation_deg(site, epoch, t, az_deg, el_deg)
+    inside = np.flatnonzero(sep < zone_deg)
+    if not inside.size:
+        return None
+    k = int(inside[0])
+    return (f"the command comes within {float(np.min(sep)):.2f} deg of the Sun (from "
+            f"t = {t[k]:g} s, at {float(sep[k]):.2f} deg; sun_avoidance_deg {zone_deg:g}): "
+            "track outside that time (a shorter track_window_s) or another target")
 
 
 # --- fixed ---------------------------------------------------------------------------------

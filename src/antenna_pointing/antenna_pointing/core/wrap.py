@@ -460,9 +460,11 @@ class TrackPlan:
 
 def plan_track(source, t0_s: float, t1_s: float, limits: TrackLimits | None = None,
                current_az_deg: float | None = None, dt_s: float | None = None,
-               keyhole: bool = True, keyhole_pad_s: float = 300.0) -> TrackPlan:
+               keyhole: bool = True, keyhole_pad_s: float = 300.0, avoid=None) -> TrackPlan:
     """Plan the track of ``source`` over ``[t0_s, t1_s]`` (see the module doc); raises
-    :class:`TrackRefused` (a ValueError) with the reason."""
+    :class:`TrackRefused` (a ValueError) with the reason. ``avoid(t_s, az_deg, el_deg)``:
+    the reason why the planned commands (arrays on the planning grid) must not be used, or
+    None (e.g. :func:`~antenna_pointing.core.targets.sun_avoidance_reason`)."""
     limits = limits or TrackLimits()
     if not (math.isfinite(t0_s) and math.isfinite(t1_s) and t1_s > t0_s):
         raise TrackRefused(f"track window must have t1 > t0 (got {t0_s}, {t1_s})")
@@ -539,6 +541,10 @@ def plan_track(source, t0_s: float, t1_s: float, limits: TrackLimits | None = No
         m = (tv >= p.t0_s) & (tv <= p.t_end_s)
         el_c[m] = p.at_array(tv[m])[0]
     err = 1000.0 * great_circle_deg(az_c, el_c, az_ref, el[sl])
+    if avoid is not None:
+        reason = avoid(tv, az_c, el_c)
+        if reason:
+            raise TrackRefused(reason)
     return TrackPlan(prof, wrap, float(tv[0]), float(tv[-1]), float(np.max(el[sl])),
                      any(p is not None for p in plans.values()),
                      tuple(a for a, p in plans.items() if p is not None), req_rate, req_acc,

@@ -41,7 +41,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from antenna_pointing.core.targets import BODIES, Site, make_source
+from antenna_pointing.core.targets import BODIES, Site, make_source, sun_avoidance_reason
 from antenna_pointing.core.trajectory import PROFILE_NAMES, make_profile
 from antenna_pointing.core.wrap import (TrackLimits, TrackRefused, choose_wrap, great_circle_deg,
                                         plan_track, slew_time_s)
@@ -137,6 +137,12 @@ PARAMS = [
               min=1e-6, max=50.0),
     ParamSpec('keyhole_planning', True, 'Plan high passes within the drive limits (zenith '
               'keyhole) instead of commanding the raw target.'),
+    ParamSpec('sun_avoidance_deg', 0.0, 'Real targets and SLEW: a plan whose commands come '
+              'within this angle of the Sun (deg) anywhere in track_window_s is refused, and so '
+              'is a SLEW to such a point, with the time and the separation (a large dish '
+              'focuses sunlight on its subreflector and feeds); 0 off. The commanded points are '
+              'checked, not the path a slew takes to them; STOW is never refused.',
+              min=0.0, max=45.0),
     ParamSpec('track_window_s', 3600.0, 'Real targets: planning window from acquisition (s); '
               'a source still up is re-planned from now 2 minutes (at most a quarter window) '
               'before the plan ends.',
@@ -247,8 +253,12 @@ def build_profile(v: dict, epoch: dt.datetime, current_az_deg: float | None):
         src = make_source('predicts', site, epoch, predicts_file=v['predicts_file'])
     else:
         raise ValueError(f'unknown profile {name!r}')
+    zone = v['sun_avoidance_deg']
+    avoid = ((lambda t, az, el: sun_avoidance_reason(site, epoch, t, az, el, zone))
+             if zone > 0.0 else None)
     plan = plan_track(src, 0.0, v['track_window_s'], limits_from(v),
-                      current_az_deg=current_az_deg, keyhole=v['keyhole_planning'])
+                      current_az_deg=current_az_deg, keyhole=v['keyhole_planning'],
+                      avoid=avoid)
     return plan.profile, plan.max_error_mdeg if plan.keyhole else 0.0
 
 
@@ -442,6 +452,11 @@ class TrajectoryPredictNode(Node):
                                          'cable-wrap branch (no /encoder and no command yet)')
                     w = choose_wrap([az % 360.0], limits, here)
                     az_wrap = (az % 360.0) + w.offset_deg
+                if mode == 'SLEW':      # (a stow is never refused)
+                    reason = sun_avoidance_reason(site_from(v), self._utc_of(now_ns), [0.0],
+                                                  [az], [el], v['sun_avoidance_deg'])
+                    if reason:
+                        raise ValueError(f'SLEW: {reason}')
                 new = Active(make_profile('fixed', az_deg=az_wrap, el_deg=el),
                              mode, 'fixed', request.target or mode.lower(), now_ns)
             elif mode == 'TRACK':
