@@ -314,6 +314,47 @@ def test_a_real_target_plan_starts_at_its_own_epoch(closing, monkeypatch):
     assert abs((t0_utc(d.node._candidate) - epochs[-1]).total_seconds()) < 1e-5
 
 
+def test_a_real_target_that_set_is_planned_for_its_next_pass(closing, monkeypatch):
+    """A LEO pass ends inside the 2-h window: the node held the set point until the window's
+    end (the next pass, 90 min later, went untracked unless the operator asked again). 2 s
+    after the set point it is now planned from then, and its plan is the next pass (the
+    command waits at its rise point, out of coverage). In process, on a clock of the test."""
+    import datetime as dt
+    from antenna_pointing.core.targets import format_tle
+    from ros_harness import InProcessNode
+    from antenna_pointing.nodes import trajectory_predict as tp
+    # passes over the node's default site (DSS-14) at 290-990 s and 6360-6960 s after 00:00
+    l1, l2 = format_tle(40001, "2026-06-01T00:00:00Z", 98.7, 150.0, 0.001, 0.0, 0.0, 14.2)
+    epoch_ns = int((dt.datetime(2026, 6, 1) - dt.datetime(1970, 1, 1)).total_seconds()) * 10**9
+    now = {'ns': epoch_ns + 400 * 10**9}
+    monkeypatch.setattr(tp.TrajectoryPredictNode, '_now_ns', lambda self: now['ns'])
+    d = InProcessNode(tp.TrajectoryPredictNode, 'trajectory_predict',
+                      {'profile': 'tle', 'tle_line1': l1, 'tle_line2': l2,
+                       'track_window_s': 7200.0, 'keyhole_planning': False})
+    closing(d)
+    node = d.node
+    node.pub.publish = lambda m: None
+    node._tick()                                    # (the start-up plan swapped in)
+    assert node._candidate is None
+    first = node.active
+    los = first.profile.t_los_s
+    assert 580.0 < los < 600.0 and first.profile.t_aos_s == 0.0, (first.profile.t_aos_s, los)
+    now['ns'] = first.t0_ns + int((los + 1.0) * 1e9)      # set, 1 s ago: not yet
+    node._replan_check()
+    assert node._candidate is None
+    now['ns'] = first.t0_ns + int((los + 3.0) * 1e9)
+    node._replan_check()
+    assert node._candidate is not None and node._candidate.t0_ns == now['ns']
+    node._tick()                                    # swapped in at the next tick
+    nxt = node.active.profile
+    assert node.active is not first
+    aos = (now['ns'] - epoch_ns) * 1e-9 + nxt.t_aos_s   # since 00:00
+    assert 6350.0 < aos < 6370.0, aos
+    wait = nxt.sample(0.0)
+    assert wait.out_of_coverage and wait.az_rate_deg_s == 0.0
+    assert abs(wait.el_deg - nxt.sample(nxt.t_aos_s).el_deg) < 1e-6   # at the rise point
+
+
 def test_on_target_in_a_keyhole_plan_means_on_the_target(closing):
     """A keyhole plan leaves the target near the zenith: an antenna on the planned command read
     on_target true while 27 deg off the satellite. In process, with a stand-in plan 5 deg off

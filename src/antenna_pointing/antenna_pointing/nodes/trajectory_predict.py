@@ -57,6 +57,8 @@ NODE_NAME = 'trajectory_predict'
 TARGET_TYPES = ('tle', 'celestial', 'body', 'dsn_predicts')
 #: a real target's plan is renewed this long (at most a quarter window) before it ends
 REPLAN_MARGIN_S = 120.0
+#: a real target that set inside its window is planned again this long after its set point (s)
+LOS_REPLAN_S = 2.0
 PROFILES = tuple(PROFILE_NAMES) + TARGET_TYPES
 MODES = ('STOP', 'SLEW', 'TRACK', 'STOW')
 
@@ -145,7 +147,9 @@ PARAMS = [
               min=0.0, max=45.0),
     ParamSpec('track_window_s', 3600.0, 'Real targets: planning window from acquisition (s); '
               'a source still up is re-planned from now 2 minutes (at most a quarter window) '
-              'before the plan ends.',
+              'before the plan ends, and one that set inside the window 2 s after its set '
+              'point, for its next pass in a window from then (the antenna waits at the rise '
+              'point).',
               min=10.0, max=86400.0),
     ParamSpec('on_target_threshold_mdeg', 2.0, 'On-target when the command - encoder distance '
               'is below this (mdeg); in a keyhole plan that leaves the target, the target - '
@@ -312,7 +316,7 @@ class TrajectoryPredictNode(Node):
         # a real target is planned over track_window_s: re-planned from now before the plan
         # ends (in this node's executor, off the publishing thread), so a source still up is
         # tracked on (the command froze at the window's end, silently)
-        self._replan_refused_t0 = None
+        self._replan_refused_t0 = None      # (t0 of the plan, when its re-plan was refused)
         self.create_timer(1.0, self._replan_check)
         self.create_service(LoadFile, '~/load_predicts', self._on_load_predicts)
         self.create_service(SetMode, '~/set_mode', self._on_set_mode)
@@ -377,17 +381,28 @@ class TrajectoryPredictNode(Node):
     def _replan_check(self) -> None:
         a, v = self.active, self.params.values
         if (a.mode != 'TRACK' or a.source not in TARGET_TYPES or a.t0_ns is None
-                or self._candidate is not None or self._replan_refused_t0 == a.t0_ns):
+                or self._candidate is not None):
             return
         window = v['track_window_s']
-        if (self._now_ns() - a.t0_ns) * 1e-9 < window - min(REPLAN_MARGIN_S, 0.25 * window):
+        if (self._replan_refused_t0 is not None and self._replan_refused_t0[0] == a.t0_ns
+                and (self._now_ns() - self._replan_refused_t0[1]) * 1e-9
+                < max(60.0, 0.25 * window)):
+            return                      # refused: tried again a quarter window later
+        elapsed = (self._now_ns() - a.t0_ns) * 1e-9
+        los = getattr(a.profile, 't_los_s', None)
+        # the source set (or left the elevation limits) inside the window: planned again at
+        # once, for its next pass in a window from now (the antenna waits at its rise point),
+        # instead of holding the set point until the window's end
+        gone = los is not None and los < window - 1.0 and elapsed > los + LOS_REPLAN_S
+        if elapsed < window - min(REPLAN_MARGIN_S, 0.25 * window) and not gone:
             return
         result = self.set_parameters([Parameter('profile', value=a.source)])[0]
         if result.successful:
-            self.get_logger().info(f'{a.source} {a.target}: re-planned for the next '
-                                   f'{window:g} s')
+            self.get_logger().info(f'{a.source} {a.target}: '
+                                   + ('set; planned for its next pass' if gone else 're-planned')
+                                   + f' in the next {window:g} s')
         else:                       # (set, or gone: the command holds, out of coverage)
-            self._replan_refused_t0 = a.t0_ns
+            self._replan_refused_t0 = (a.t0_ns, self._now_ns())
             self.get_logger().warning(f'{a.source} {a.target}: no new plan ({result.reason})')
 
     def _mode_now(self) -> str:
