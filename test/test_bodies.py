@@ -123,7 +123,7 @@ def test_sun_avoidance_refuses_a_plan_that_comes_near_the_sun():
     ra, dec = erfa.c2s(q)
     src = dict(v, profile="celestial", ra_deg=math.degrees(ra) % 360.0,
                dec_deg=math.degrees(dec) + 3.0)
-    with pytest.raises(ValueError, match=r"within (2\.9|3\.0)\d deg of the Sun \(from t = 0 s"):
+    with pytest.raises(ValueError, match=r"within (2\.9|3\.0)\d deg of the Sun .*first at 2026-12-23 20:00 UTC \(t = 0 s"):
         tp.build_profile(dict(src, sun_avoidance_deg=5.0), utc, None)
     profile, _ = tp.build_profile(dict(src, sun_avoidance_deg=2.0), utc, None)
     a = profile.sample(600.0)
@@ -134,3 +134,52 @@ def test_sun_avoidance_refuses_a_plan_that_comes_near_the_sun():
     assert "of the Sun" in sun_avoidance_reason(site, utc, [0.0], [saz], [sel], 1.0)
     assert sun_avoidance_reason(site, utc, [0.0], [saz], [sel + 20.0], 10.0) is None
     assert sun_avoidance_reason(site, utc, [0.0], [saz], [sel], 0.0) is None      # off
+
+
+def test_sun_avoidance_covers_held_points_fixed_targets_tables_and_coarse_grids(tmp_path):
+    """Review of 2026-12-23: (1) a source rising an hour after the Sun along its path was
+    accepted with a 10-deg zone while the antenna, waiting at its rise point, had the Sun come
+    within 0.07 deg; (2) a TRACK of the fixed profile and a predicts table skipped the check;
+    (3) a SLEW was checked only at the request, while the point is held; (4) commands a grid
+    step apart could step across the zone."""
+    import datetime as dt
+    import erfa
+    from antenna_pointing.core.targets import sun_avoidance_reason
+    from antenna_pointing.nodes import trajectory_predict as tp
+    v = {s.name: s.default for s in tp.ALL_PARAMS}
+    site = tp.site_from(v)
+    day = dt.datetime(2026, 6, 1, 10, 0, 0)
+    t = np.arange(0.0, 6 * 3600.0, 60.0)
+    sun = BodySource("sun", site, day)
+    epoch = day + dt.timedelta(seconds=float(t[int(np.argmax(sun.position(t)[1] > -2.0))]))
+    ra, dec = erfa.c2s(BodySource("sun", site, epoch, refraction=False)
+                       .topocentric_gcrs_au([0.0])[0][0])
+    src = dict(v, profile="celestial", ra_deg=(math.degrees(ra) + 15.0) % 360.0,
+               dec_deg=math.degrees(dec), track_window_s=3 * 3600.0, sun_avoidance_deg=10.0)
+    with pytest.raises(ValueError, match="of the Sun"):                           # (1)
+        tp.build_profile(src, epoch, None)
+    saz, sel = (float(x[0]) for x in BodySource("sun", site, epoch).position([1800.0]))
+    noon = day + dt.timedelta(hours=9.5)                       # the Sun high at DSS-14
+    naz, nel = (float(x[0]) for x in BodySource("sun", site, noon).position([0.0]))
+    with pytest.raises(ValueError, match="of the Sun"):                           # (2) fixed
+        tp.build_profile(dict(v, profile="fixed", az_deg=naz, el_deg=nel,
+                              sun_avoidance_deg=5.0), noon, None)
+    assert tp.build_profile(dict(v, profile="fixed", az_deg=naz, el_deg=nel), noon, None)
+    # (3) a held point the Sun reaches 30 min after the request (SLEW and fixed alike)
+    assert "of the Sun" in tp.held_point_sun_reason(dict(v, sun_avoidance_deg=2.0), epoch,
+                                                    saz, sel)
+    assert tp.held_point_sun_reason(dict(v, sun_avoidance_deg=2.0, track_window_s=600.0),
+                                    epoch, saz, sel) is None
+    # (4) a fast pass sampled 8 deg apart, crossing 1 deg from the Sun between two samples
+    az = naz + np.array([-12.0, -4.0, 4.0, 12.0]) / math.cos(math.radians(nel))
+    el = np.full(4, nel + 1.0)
+    assert sun_avoidance_reason(site, noon, [0.0, 10.0, 20.0, 30.0], az, el, 2.0)
+    assert sun_avoidance_reason(site, noon, [0.0, 10.0, 20.0, 30.0], az, el + 8.0, 2.0) is None
+    # (2) a predicts table across the Sun, through the node's planning
+    f = tmp_path / "predicts.csv"
+    f.write_text("time_s,az_deg,el_deg\n" + "".join(
+        f"{10.0 * k:g},{naz + 0.5 * (k - 10):.6f},{nel:.6f}\n" for k in range(21)))
+    with pytest.raises(ValueError, match="predicts table: the command comes within"):
+        tp.build_profile(dict(v, profile="predicts", predicts_file=str(f),
+                              sun_avoidance_deg=1.0), noon, None)
+    assert tp.build_profile(dict(v, profile="predicts", predicts_file=str(f)), noon, None)

@@ -314,11 +314,14 @@ def test_a_real_target_plan_starts_at_its_own_epoch(closing, monkeypatch):
     assert abs((t0_utc(d.node._candidate) - epochs[-1]).total_seconds()) < 1e-5
 
 
-def test_a_real_target_that_set_is_planned_for_its_next_pass(closing, monkeypatch):
-    """A LEO pass ends inside the 2-h window: the node held the set point until the window's
-    end (the next pass, 90 min later, went untracked unless the operator asked again). 2 s
-    after the set point it is now planned from then, and its plan is the next pass (the
-    command waits at its rise point, out of coverage). In process, on a clock of the test."""
+@pytest.mark.parametrize('window_s', [7200.0, 86400.0])
+def test_a_real_target_that_set_is_planned_for_its_next_pass(closing, monkeypatch, window_s):
+    """A LEO pass ends inside the window: the node held the set point until the window's end
+    (the next pass, 90 min later, went untracked unless the operator asked again). A grid step
+    and 2 s after the set point it is now planned from then, and its plan is the next pass
+    (the command waits at its rise point, out of coverage). With a day's window the grid step
+    is 21.6 s: re-planned 2 s after the last visible sample the source was still up, and the
+    one-sample interval was refused (review of 2026-12-23). In process, on a test clock."""
     import datetime as dt
     from antenna_pointing.core.targets import format_tle
     from ros_harness import InProcessNode
@@ -330,26 +333,26 @@ def test_a_real_target_that_set_is_planned_for_its_next_pass(closing, monkeypatc
     monkeypatch.setattr(tp.TrajectoryPredictNode, '_now_ns', lambda self: now['ns'])
     d = InProcessNode(tp.TrajectoryPredictNode, 'trajectory_predict',
                       {'profile': 'tle', 'tle_line1': l1, 'tle_line2': l2,
-                       'track_window_s': 7200.0, 'keyhole_planning': False})
+                       'track_window_s': window_s, 'keyhole_planning': False})
     closing(d)
     node = d.node
     node.pub.publish = lambda m: None
     node._tick()                                    # (the start-up plan swapped in)
     assert node._candidate is None
     first = node.active
-    los = first.profile.t_los_s
-    assert 580.0 < los < 600.0 and first.profile.t_aos_s == 0.0, (first.profile.t_aos_s, los)
-    now['ns'] = first.t0_ns + int((los + 1.0) * 1e9)      # set, 1 s ago: not yet
+    los, step = first.profile.t_los_s, first.profile.grid_step_s
+    assert 570.0 < los < 600.0 and first.profile.t_aos_s == 0.0, (first.profile.t_aos_s, los)
+    now['ns'] = first.t0_ns + int((los + step + 1.0) * 1e9)      # not yet
     node._replan_check()
     assert node._candidate is None
-    now['ns'] = first.t0_ns + int((los + 3.0) * 1e9)
+    now['ns'] = first.t0_ns + int((los + step + 3.0) * 1e9)
     node._replan_check()
     assert node._candidate is not None and node._candidate.t0_ns == now['ns']
     node._tick()                                    # swapped in at the next tick
     nxt = node.active.profile
     assert node.active is not first
     aos = (now['ns'] - epoch_ns) * 1e-9 + nxt.t_aos_s   # since 00:00
-    assert 6350.0 < aos < 6370.0, aos
+    assert 6340.0 < aos < 6390.0, aos
     wait = nxt.sample(0.0)
     assert wait.out_of_coverage and wait.az_rate_deg_s == 0.0
     assert abs(wait.el_deg - nxt.sample(nxt.t_aos_s).el_deg) < 1e-6   # at the rise point

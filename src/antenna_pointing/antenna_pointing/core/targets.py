@@ -983,6 +983,10 @@ class BodySource(SkySource):
         return az, el
 
 
+#: the Sun's apparent motion across the sky, at most (deg/s)
+_SUN_RATE_DEG_S = 15.0 / 3600.0
+
+
 def sun_separation_deg(site: Site, epoch, t_s, az_deg, el_deg) -> np.ndarray:
     """Angle (deg) between the az/el directions at ``t_s`` (s after ``epoch``) and the Sun's
     observed (refracted) direction from ``site``."""
@@ -994,21 +998,38 @@ def sun_separation_deg(site: Site, epoch, t_s, az_deg, el_deg) -> np.ndarray:
 
 
 def sun_avoidance_reason(site: Site, epoch, t_s, az_deg, el_deg, zone_deg: float) -> str | None:
-    """Why the commands ``az_deg, el_deg`` at ``t_s`` must not be used: they come within
-    ``zone_deg`` of the Sun (a large dish focuses sunlight on its subreflector and feeds), at
-    the first such time; None if they stay out (or ``zone_deg`` is 0). Only the commanded
-    points are checked, not the path a slew takes to them."""
+    """Why the commands ``az_deg, el_deg`` at the times ``t_s`` (s after ``epoch``, in time
+    order) must not be used: they come within ``zone_deg`` of the Sun (a large dish focuses
+    sunlight on its subreflector and feeds), at the first such time (UTC); None if they stay
+    out (or ``zone_deg`` is 0). Between two samples the command may pass closer than either:
+    each sample counts as inside when its separation less half the angle to its farther
+    neighbour (the command's step and the Sun's) is inside (a fast pass on a coarse grid
+    steps degrees). Only commanded points are checked, not the path a slew takes to them."""
     if not zone_deg > 0.0:
         return None
     t = np.atleast_1d(np.asarray(t_s, dtype=float))
-    sep = sun_separation_deg(site, epoch, t, az_deg, el_deg)
-    inside = np.flatnonzero(sep < zone_deg)
+    az = np.atleast_1d(np.asarray(az_deg, dtype=float))
+    el = np.atleast_1d(np.asarray(el_deg, dtype=float))
+    sep = sun_separation_deg(site, epoch, t, az, el)
+    margin = np.zeros_like(sep)
+    if len(t) > 1:              # the command's step and the Sun's (15 deg/h at most)
+        step = np.degrees(erfa.seps(np.radians(az[:-1]), np.radians(el[:-1]),
+                                    np.radians(az[1:]), np.radians(el[1:])))
+        step = step + _SUN_RATE_DEG_S * np.abs(np.diff(t))
+        margin[:-1] = step
+        margin[1:] = np.maximum(margin[1:], step)
+        margin *= 0.5
+    inside = np.flatnonzero(sep - margin < zone_deg)
     if not inside.size:
         return None
     k = int(inside[0])
-    return (f"the command comes within {float(np.min(sep)):.2f} deg of the Sun (from "
-            f"t = {t[k]:g} s, at {float(sep[k]):.2f} deg; sun_avoidance_deg {zone_deg:g}): "
-            "track outside that time (a shorter track_window_s) or another target")
+    j1, j2 = epoch_to_jd(epoch)
+    y, mo, d, hmsf = erfa.d2dtf("UTC", 0, j1, j2 + t[k] / _DAY_S)
+    when = f"{int(y):04d}-{int(mo):02d}-{int(d):02d} {int(hmsf[0]):02d}:{int(hmsf[1]):02d} UTC"
+    return (f"the command comes within {float(np.min(sep)):.2f} deg of the Sun "
+            f"(sun_avoidance_deg {zone_deg:g}), first at {when} (t = {t[k]:.0f} s, "
+            f"{float(sep[k]):.2f} deg): another time or target, or a shorter track_window_s "
+            "if that is later in the window")
 
 
 # --- fixed ---------------------------------------------------------------------------------

@@ -383,6 +383,8 @@ class PlannedTrack(Profile):
         self._t = np.asarray(t_grid, dtype=float)
         self._az_ref = np.asarray(az_ref_deg, dtype=float)
         self.t_aos_s, self.t_los_s = float(t_aos_s), float(t_los_s)
+        #: spacing of the planning grid (s): the true rise and set lie up to a step outside
+        self.grid_step_s = float(self._t[1] - self._t[0]) if len(self._t) > 1 else 0.0
         self.az_plan, self.el_plan = az_plan, el_plan
         self._aos = self._inside(self.t_aos_s)
         self._los = self._inside(self.t_los_s)
@@ -493,9 +495,13 @@ def plan_track(source, t0_s: float, t1_s: float, limits: TrackLimits | None = No
         raise TrackRefused(f"target {where} the elevation limits [{limits.el_min_deg:g}, "
                            f"{limits.el_max_deg:g}] deg for the whole window {t0_s:g}..{t1_s:g} s "
                            f"(max el {el[i]:.2f} deg at t = {t[i]:g} s){never}")
-    i0, i1 = iv[0]
-    if i1 - i0 < 2:
+    # the first interval of at least three samples (a pass ending in the first grid step,
+    # as when a set source is re-planned from just before its true set, is no pass)
+    long_enough = [(a, b) for a, b in iv if b - a >= 2]
+    if not long_enough:
+        i0, i1 = iv[0]
         raise TrackRefused(f"target inside the elevation limits for only {t[i1] - t[i0]:g} s")
+    i0, i1 = long_enough[0]
     sl = slice(i0, i1 + 1)
     tv = t[sl]
     azu = unwrap_az_deg(st.az_deg[sl])
@@ -541,8 +547,13 @@ def plan_track(source, t0_s: float, t1_s: float, limits: TrackLimits | None = No
         m = (tv >= p.t0_s) & (tv <= p.t_end_s)
         el_c[m] = p.at_array(tv[m])[0]
     err = 1000.0 * great_circle_deg(az_c, el_c, az_ref, el[sl])
-    if avoid is not None:
-        reason = avoid(tv, az_c, el_c)
+    if avoid is not None:           # every command of the window: the holds at the rise and
+        before, after = t[:i0], t[i1 + 1:]      # set points too (the antenna waits there)
+        reason = avoid(np.concatenate([before, tv, after]),
+                       np.concatenate([np.full(len(before), az_c[0]), az_c,
+                                       np.full(len(after), az_c[-1])]),
+                       np.concatenate([np.full(len(before), el_c[0]), el_c,
+                                       np.full(len(after), el_c[-1])]))
         if reason:
             raise TrackRefused(reason)
     return TrackPlan(prof, wrap, float(tv[0]), float(tv[-1]), float(np.max(el[sl])),

@@ -34,6 +34,7 @@ import datetime as dt
 import math
 import threading
 
+import numpy as np
 from antenna_interfaces.msg import EncoderState, PointingCommand
 from antenna_interfaces.srv import LoadFile, SetMode
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -41,7 +42,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from antenna_pointing.core.targets import BODIES, Site, make_source, sun_avoidance_reason
+from antenna_pointing.core.targets import (BODIES, Site, make_source, sun_avoidance_reason,
+                                           sun_separation_deg)
 from antenna_pointing.core.trajectory import PROFILE_NAMES, make_profile
 from antenna_pointing.core.wrap import (TrackLimits, TrackRefused, choose_wrap, great_circle_deg,
                                         plan_track, slew_time_s)
@@ -139,11 +141,12 @@ PARAMS = [
               min=1e-6, max=50.0),
     ParamSpec('keyhole_planning', True, 'Plan high passes within the drive limits (zenith '
               'keyhole) instead of commanding the raw target.'),
-    ParamSpec('sun_avoidance_deg', 0.0, 'Real targets and SLEW: a plan whose commands come '
-              'within this angle of the Sun (deg) anywhere in track_window_s is refused, and so '
-              'is a SLEW to such a point, with the time and the separation (a large dish '
-              'focuses sunlight on its subreflector and feeds); 0 off. The commanded points are '
-              'checked, not the path a slew takes to them; STOW is never refused.',
+    ParamSpec('sun_avoidance_deg', 0.0, 'A real-target plan (its holds at rise and set '
+              'included), a predicts table, a fixed target or a SLEW point whose command comes '
+              'within this angle of the Sun (deg) within track_window_s is refused, with the '
+              'UTC time and the separation (a large dish focuses sunlight on its subreflector '
+              'and feeds); /diagnostics is ERROR while the command is inside; 0 off. The path '
+              'of a slew is not checked; STOW is never refused.',
               min=0.0, max=45.0),
     ParamSpec('track_window_s', 3600.0, 'Real targets: planning window from acquisition (s); '
               'a source still up is re-planned from now 2 minutes (at most a quarter window) '
@@ -191,6 +194,18 @@ class Active:
         self.unavoidable_error_mdeg = unavoidable_error_mdeg
 
 
+def held_point_sun_reason(v: dict, epoch, az_deg: float, el_deg: float) -> str | None:
+    """Why a direction held from ``epoch`` on (a fixed profile, a SLEW) must not be commanded:
+    the Sun comes within ``sun_avoidance_deg`` of it within track_window_s (checked every
+    10 s); None if not, or off."""
+    zone = v['sun_avoidance_deg']
+    if not zone > 0.0:
+        return None
+    t = np.arange(0.0, v['track_window_s'] + 10.0, 10.0)
+    return sun_avoidance_reason(site_from(v), epoch, t, np.full(len(t), az_deg),
+                                np.full(len(t), el_deg), zone)
+
+
 def site_from(v: dict) -> Site:
     """The observing site and atmosphere of the node parameters ``v``."""
     return Site.from_params(v['site_lat_deg'], v['site_lon_deg'], v['site_height_m'],
@@ -214,6 +229,9 @@ def build_profile(v: dict, epoch: dt.datetime, current_az_deg: float | None):
             az -= 360.0
         while az < lim.az_min_deg and az + 360.0 <= lim.az_max_deg:
             az += 360.0
+        reason = held_point_sun_reason(v, epoch, az, v['el_deg'])
+        if reason:
+            raise ValueError(reason)
         return make_profile('fixed', az_deg=az, el_deg=v['el_deg']), 0.0
     if name == 'step':
         return make_profile('step', t0_s=v['step_time_s'], az_amplitude_deg=v['step_az_deg'],
@@ -240,6 +258,11 @@ def build_profile(v: dict, epoch: dt.datetime, current_az_deg: float | None):
         if w.offset_deg:
             table = type(table)(table.time_s, table.az_deg + w.offset_deg, table.el_deg,
                                 source=table.source)
+        if v['sun_avoidance_deg'] > 0.0:        # the table's rows, from the profile's start
+            reason = sun_avoidance_reason(site_from(v), epoch, table.time_s, table.az_deg,
+                                          table.el_deg, v['sun_avoidance_deg'])
+            if reason:
+                raise ValueError(f'predicts table: {reason}')
         return table, 0.0
     site = site_from(v)
     if name == 'tle':
@@ -392,8 +415,11 @@ class TrajectoryPredictNode(Node):
         los = getattr(a.profile, 't_los_s', None)
         # the source set (or left the elevation limits) inside the window: planned again at
         # once, for its next pass in a window from now (the antenna waits at its rise point),
-        # instead of holding the set point until the window's end
-        gone = los is not None and los < window - 1.0 and elapsed > los + LOS_REPLAN_S
+        # instead of holding the set point until the window's end. The set point is the last
+        # visible sample of the plan's grid: the true set is up to a grid step later.
+        step = getattr(a.profile, 'grid_step_s', 0.0)
+        gone = (los is not None and los < window - step - 1.0
+                and elapsed > los + step + LOS_REPLAN_S)
         if elapsed < window - min(REPLAN_MARGIN_S, 0.25 * window) and not gone:
             return
         result = self.set_parameters([Parameter('profile', value=a.source)])[0]
@@ -467,10 +493,9 @@ class TrajectoryPredictNode(Node):
                                          'cable-wrap branch (no /encoder and no command yet)')
                     w = choose_wrap([az % 360.0], limits, here)
                     az_wrap = (az % 360.0) + w.offset_deg
-                if mode == 'SLEW':      # (a stow is never refused)
-                    reason = sun_avoidance_reason(site_from(v), self._utc_of(now_ns), [0.0],
-                                                  [az], [el], v['sun_avoidance_deg'])
-                    if reason:
+                if mode == 'SLEW':      # the point is held: the Sun may come to it (a stow is
+                    reason = held_point_sun_reason(v, self._utc_of(now_ns), az, el)  # never
+                    if reason:                                                # refused)
                         raise ValueError(f'SLEW: {reason}')
                 new = Active(make_profile('fixed', az_deg=az_wrap, el_deg=el),
                              mode, 'fixed', request.target or mode.lower(), now_ns)
@@ -615,6 +640,16 @@ class TrajectoryPredictNode(Node):
         if self.last_error.startswith('cannot plan'):
             st.level = DiagnosticStatus.ERROR
             st.message = f'{self.last_error}; ' + st.message
+        zone = self.params.values['sun_avoidance_deg']
+        if zone > 0.0 and self.last_msg is not None:
+            m = self.last_msg
+            sep = float(sun_separation_deg(site_from(self.params.values), self._utc_now(),
+                                           [0.0], [m.az_deg], [m.el_deg])[0])
+            st.values['sun_separation_deg'] = f'{sep:.2f}'
+            if sep < zone:              # (a stow, a test profile, or the Sun's own motion)
+                st.level = DiagnosticStatus.ERROR
+                st.message = (f'the command is {sep:.2f} deg from the Sun (sun_avoidance_deg '
+                              f'{zone:g}); ' + st.message)
         publish_diagnostics(self, self.pub_diag, NODE_NAME, st, self.guard, self.params)
 
     def _tle_age_days(self, a) -> float | None:
