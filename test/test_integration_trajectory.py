@@ -358,6 +358,49 @@ def test_a_real_target_that_set_is_planned_for_its_next_pass(closing, monkeypatc
     assert abs(wait.el_deg - nxt.sample(nxt.t_aos_s).el_deg) < 1e-6   # at the rise point
 
 
+def test_raising_the_sun_zone_into_a_track_stops_it(closing, monkeypatch):
+    """sun_avoidance_deg raised while the tracked source heads into the new zone was refused
+    and the track went on into the Sun (review of 2026-12-23): now taken, and the track stops
+    (holds at the encoder). In process, on a test clock, a source 3 deg from the Sun."""
+    import datetime as dt
+    import erfa
+    from rclpy.parameter import Parameter
+    from antenna_pointing.core.targets import BodySource
+    from ros_harness import InProcessNode
+    from antenna_pointing.nodes import trajectory_predict as tp
+    utc = dt.datetime(2026, 12, 23, 20, 0, 0)
+    now = {'ns': int((utc - dt.datetime(1970, 1, 1)).total_seconds()) * 10**9}
+    monkeypatch.setattr(tp.TrajectoryPredictNode, '_now_ns', lambda self: now['ns'])
+    v = {s.name: s.default for s in tp.ALL_PARAMS}
+    ra, dec = erfa.c2s(BodySource('sun', tp.site_from(v), utc, refraction=False)
+                       .topocentric_gcrs_au([0.0])[0][0])
+    d = InProcessNode(tp.TrajectoryPredictNode, 'trajectory_predict',
+                      {'profile': 'celestial', 'ra_deg': math.degrees(ra) % 360.0,
+                       'dec_deg': math.degrees(dec) + 3.0})
+    closing(d)
+    node = d.node
+    node.pub.publish = lambda m: None
+    node._tick()
+    assert node.active.source == 'celestial' and node.active.mode == 'TRACK'
+    node.enc_az, node.enc_el = 160.0, 30.0
+    res = node.set_parameters([Parameter('sun_avoidance_deg', value=5.0)])
+    assert res[0].successful, res[0].reason
+    node._tick()
+    a = node.active
+    assert a.mode == 'STOP' and (a.profile.sample(0.0).az_deg, a.profile.sample(0.0).el_deg) \
+        == pytest.approx((160.0, 30.0))
+    assert 'of the Sun' in node.last_error
+    # stopped, the zone can be changed either way; a TRACK of the source inside it is refused
+    for zone in (2.0, 6.0):
+        res = node.set_parameters([Parameter('sun_avoidance_deg', value=zone)])
+        assert res[0].successful, res[0].reason
+    node._tick()
+    assert node.active.mode == 'STOP'
+    from antenna_interfaces.srv import SetMode
+    r = node._on_set_mode(SetMode.Request(mode='TRACK', target='celestial'), SetMode.Response())
+    assert not r.accepted and 'of the Sun' in r.reason, r.reason
+
+
 def test_on_target_in_a_keyhole_plan_means_on_the_target(closing):
     """A keyhole plan leaves the target near the zenith: an antenna on the planned command read
     on_target true while 27 deg off the satellite. In process, with a stand-in plan 5 deg off

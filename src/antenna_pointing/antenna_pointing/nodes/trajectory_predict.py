@@ -362,6 +362,23 @@ class TrajectoryPredictNode(Node):
     def _utc_of(t_ns: int) -> dt.datetime:
         return dt.datetime(1970, 1, 1) + dt.timedelta(microseconds=t_ns / 1000.0)
 
+    def _sun_zone_raised(self, zone: float, why: str) -> str | None:
+        """The Sun zone raised so that the profile's target enters it: taken (a safety
+        setting must not be refused for the target it guards against); a track under way stops
+        and holds at the encoder (else the last command). The next TRACK of the target is
+        refused. Refused only while tracking with no position to hold."""
+        if self._mode_now() in ('TRACK', 'TEST'):
+            here = ((self.enc_az, self.enc_el) if self.enc_az is not None else
+                    (self.last_msg.az_deg, self.last_msg.el_deg) if self.last_msg is not None
+                    else None)
+            if here is None:
+                return why
+            with self._lock:
+                self._candidate = Active(make_profile('fixed', az_deg=here[0], el_deg=here[1]),
+                                         'STOP', 'fixed', 'stop', self._now_ns())
+            self.get_logger().warning(f'sun_avoidance_deg {zone:g}: the track stops ({why})')
+        return None
+
     # -- parameters -------------------------------------------------------------------------
     def _validate(self, candidate: dict, changes: dict) -> str | None:
         if 'target_name' in changes:    # the name of what is tracked: at once (it lagged one
@@ -388,6 +405,8 @@ class TrajectoryPredictNode(Node):
             profile, err = build_profile(candidate, self._utc_of(t0_ns), self.enc_az)
         except (ValueError, OSError) as exc:
             self.last_error = str(exc)
+            if set(changes) == {'sun_avoidance_deg'} and 'of the Sun' in str(exc):
+                return self._sun_zone_raised(changes['sun_avoidance_deg'], str(exc))
             return str(exc)
         # a source parameter (the profile too) changes what is commanded only while a source
         # is commanded (TRACK/TEST); in STOP/SLEW/STOW it is checked and kept for the next
