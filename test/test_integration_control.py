@@ -133,3 +133,40 @@ def test_switch_pi_lqg_hinf_while_tracking(ros_loop):
     res = ros_loop.set_params('position_controller', {'az_schedule_step_deg': 0.0})
     assert res[0].successful, res[0].reason
     assert wait_until(lambda: 'az_design_el_deg' not in gains(), 5.0), gains()
+
+
+def test_the_gain_schedule_changes_band_through_ros(ros_loop):
+    """The AZ gain schedule as the nodes run it (lock-step): the elevation-dependent plant,
+    the H-inf with 30-deg bands and an EL ramp from 57 deg at 0.5 deg/s. /servo_state reports
+    the 45-deg design, then the 75-deg one from where the elevation passes 61 deg (the band
+    edge plus the hysteresis); at that tick the AZ controller's own output moves less than one
+    tick's acceleration limit and no limiter acts."""
+    from ros_harness import start_lockstep_loop
+    servo = ros_loop.subscribe(ServoState, '/servo_state', depth=2000)
+    start_lockstep_loop(ros_loop, {
+        'position_controller': {'controller_type': 'hinf', 'az_schedule_step_deg': 30.0,
+                                'design_worker_at_start': False},
+        'trajectory_predict': {'profile': 'ramp', 'az_deg': 10.0, 'el_deg': 57.0,
+                               'ramp_az_rate_deg_s': 0.01, 'ramp_el_rate_deg_s': 0.5}},
+        {'model': 'dsn34m', 'az_elevation_dependent': True, 'initial_az_deg': 10.0,
+         'initial_el_deg': 57.0})
+    assert wait_until(lambda: len(servo) >= 600, 120.0), (
+        len(servo), ros_loop.log('position_controller')[-2000:])
+    with servo.lock:
+        msgs = sorted(servo.msgs, key=lambda m: m.ticks)[:600]
+
+    def design_el(m):
+        g = dict(zip(m.gain_names, m.gain_values))
+        return g.get('az_design_el_deg')
+    els = [design_el(m) for m in msgs]
+    changes = [k for k in range(1, len(els)) if els[k] != els[k - 1]]
+    assert els[0] == 45.0 and els[-1] == 75.0 and len(changes) == 1, (els[0], els[-1], changes)
+    k = changes[0]
+    a, b = msgs[k - 1], msgs[k]
+    assert b.ticks == a.ticks + 1
+    assert 60.9 < b.el.encoder_deg < 61.2, b.el.encoder_deg
+    jump = abs(b.az.velocity_command_unlimited_deg_s - a.az.velocity_command_unlimited_deg_s)
+    assert jump <= ACCEL_LIMIT * DT, jump
+    assert not (b.az.accel_limited or b.az.rate_limited)
+    after = [abs(m.az.servo_error_mdeg) for m in msgs[k:k + 100]]
+    assert max(after) < 0.5, max(after)
