@@ -13,6 +13,8 @@
     command_timeout_s: 0.2
     initial_az_deg: 0.0
     initial_el_deg: 45.0
+    az_elevation_dependent: false  # true: the AZ structure follows the elevation (Ch. 3.2.4);
+    #                                then give lqg / hinf az_schedule_step_deg (30) below
 
 /position_controller:
   ros__parameters:
@@ -37,6 +39,9 @@
     pid_kd: 0.0                  #   antenna's critical gain 1.31 and the guard refuses it
     command_timeout_s: 0.5
     encoder_timeout_s: 0.03       # 1.5 servo periods: zero rate and ERROR within 2 ticks
+    az_schedule_step_deg: 0.0     # lqg / hinf: one AZ design per elevation band (30: 15, 45,
+    #                               75 deg); the 45-deg H-inf is unstable above 75 deg EL on
+    #                               the elevation-dependent plant
 
 /trajectory_predict:
   ros__parameters:
@@ -47,6 +52,7 @@
     sine_az_amplitude_deg: 2.0
     sine_el_amplitude_deg: 1.0
     sine_period_s: 120.0
+    sun_avoidance_deg: 0.0       # e.g. 10: refuse real targets, tables and slews near the Sun
 
 /wind_disturbance:
   ros__parameters:
