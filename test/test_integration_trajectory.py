@@ -399,6 +399,22 @@ def test_raising_the_sun_zone_into_a_track_stops_it(closing, monkeypatch):
     from antenna_interfaces.srv import SetMode
     r = node._on_set_mode(SetMode.Request(mode='TRACK', target='celestial'), SetMode.Response())
     assert not r.accepted and 'of the Sun' in r.reason, r.reason
+    # the monitor: /diagnostics is ERROR with the separation while the command is inside the
+    # zone (say an operator's fixed test profile there), OK-level when it is not
+    from antenna_interfaces.msg import PointingCommand
+    from diagnostic_msgs.msg import DiagnosticStatus
+    out = []
+    node.pub_diag.publish = out.append
+    saz, sel = (float(x[0]) for x in BodySource('sun', tp.site_from(v), utc).position([0.0]))
+    for az, el in ((saz, sel + 1.0), (saz, sel + 30.0)):
+        node.last_msg = PointingCommand(az_deg=az, el_deg=el)
+        node._diagnostics()
+    inside, outside = (next(st for st in arr.status if st.name == 'trajectory_predict')
+                       for arr in out)
+    kv = {k.key: k.value for k in inside.values}
+    assert inside.level == DiagnosticStatus.ERROR and 'from the Sun' in inside.message
+    assert float(kv['sun_separation_deg']) == pytest.approx(1.0, abs=0.05)
+    assert 'from the Sun' not in outside.message
 
 
 def test_on_target_in_a_keyhole_plan_means_on_the_target(closing):
