@@ -378,3 +378,26 @@ def test_a_lower_correction_clamp_holds_at_once():
     c.set_params(max_correction_mdeg=1.0)
     assert (c.el_mdeg, c.xel_mdeg) == (1.0, -1.0)
     assert c.tripped is None and c._rails == {"el": [], "xel": []}
+
+
+def test_a_scan_that_reaches_outside_the_beam_is_refused():
+    """The radius was held below the beamwidth, but a Lissajous reaches sqrt 2 r from its
+    centre and a rosette 2 r: a rosette of r = 12 in a 17-mdeg beam estimated a (3, -2) mdeg
+    offset as (0.63, -0.41), its weak samples clipped at the floor (audit of 2026-12-23).
+    Now refused with the reach named; just inside it is taken."""
+    est = rf.ScanEstimator(rf.book_scan("conscan"), 0.02)
+    h = est.params()["beamwidth_mdeg"]
+    for kind, reach in (("conscan", 1.0), ("lissajous", math.sqrt(2.0)), ("rosette", 2.0)):
+        pat = rf.book_scan(kind).params()
+        over = est.check_pattern(dict(pat, radius_mdeg=1.01 * h / reach))
+        assert over and f"the {kind} reaches" in over, over
+        assert est.check_pattern(dict(pat, radius_mdeg=0.99 * h / reach)) is None
+
+
+def test_xel_keeps_its_sign_over_the_top():
+    """cos(el) held at 0.05 in magnitude near the zenith: above 92.9 deg it returned +0.05
+    where cos(el) is negative, the XEL sign flipped (audit of 2026-12-23)."""
+    from antenna_pointing.core.wrap import clamped_cos_el
+    assert clamped_cos_el(0.0) == pytest.approx(1.0)
+    assert clamped_cos_el(89.9) == 0.05 and clamped_cos_el(90.1) == -0.05
+    assert clamped_cos_el(120.0) == pytest.approx(-0.5)

@@ -89,6 +89,11 @@ BOOK_SCANS = {
 }
 
 
+#: the farthest a scan of radius r goes from its centre, in r: |k(t)| at most 1 (conscan,
+#: eq 12.11), sqrt 2 (Lissajous, eq 12.29), 2 (rosette, eq 12.36)
+SCAN_REACH = {"conscan": 1.0, "lissajous": math.sqrt(2.0), "rosette": 2.0}
+
+
 # --------------------------------------------------------------------------------------------
 # validation helpers
 # --------------------------------------------------------------------------------------------
@@ -426,9 +431,12 @@ class ScanEstimator(_Params):
         """Reason why scan pattern parameters ``pat`` cannot be used with this estimator."""
         p = p or self._p
         h = p["beamwidth_mdeg"]
-        if pat["radius_mdeg"] >= h:
-            return (f"scan radius {pat['radius_mdeg']:g} mdeg must be below the beamwidth "
-                    f"{h:g} mdeg (the scan would leave the beam)")
+        reach = pat["radius_mdeg"] * SCAN_REACH.get(pat["kind"], 1.0)
+        if reach >= h:
+            return (f"scan radius {pat['radius_mdeg']:g} mdeg: the {pat['kind']} reaches "
+                    f"{reach:.3g} mdeg from the centre, which must be below the beamwidth "
+                    f"{h:g} mdeg (the scan would leave the beam; the weak samples bias the "
+                    f"estimate)")
         n = pat["period_s"] / self.dt_s
         if n < 8 * max(pat["n"], pat["m"]):
             return (f"scan period {pat['period_s']:g} s is too short for dt = {self.dt_s:g} s "

@@ -26,6 +26,7 @@ from .tlc import TlcTable, build_table
 from .track import (K_MDEG_PER_MM, SHIM_MM, SHIM_TILT_MDEG, TrackConfig, TrackModel,
                     TrackProfile, pointing_error_mdeg)
 from .trajectory import TrajectorySample
+from .wrap import clamped_cos_el
 
 __all__ = ["SCENARIOS", "TLC_TRACK_SEED", "Fig13_12Track", "simulate_track_pass",
            "slew_table"]
@@ -107,7 +108,7 @@ def simulate_track_pass(track: TrackModel, table: TlcTable | None, profile=None,
         r_az, r_el = c.az_deg, c.el_deg
         if table is not None:
             d_el, d_xel = table.correction_mdeg(s.az_deg, s.el_deg)
-            r_az += 1e-3 * float(d_xel) / max(math.cos(math.radians(r_el)), 0.05)
+            r_az += 1e-3 * float(d_xel) / clamped_cos_el(r_el)
             r_el += 1e-3 * float(d_el)
         out["t"][k] = t
         out["cmd_az"][k], out["cmd_el"][k] = c.az_deg, c.el_deg

@@ -549,10 +549,12 @@ class TrackModel:
 def beam_offsets_deg(effect: dict, el_deg: float) -> dict:
     """Encoder/beam offsets [deg] from :meth:`TrackModel.beam_effect_mdeg` at elevation ``el``.
 
-    The cross-elevation part becomes azimuth through 1/cos(EL) (cos clamped at 0.05, as the
-    position controller does for corrections).
+    The cross-elevation part becomes azimuth through 1/cos(EL) (|cos| held at 0.05 or more,
+    :func:`~antenna_pointing.core.wrap.clamped_cos_el`, as the position controller does for
+    corrections).
     """
-    cos_el = max(math.cos(math.radians(float(el_deg))), 0.05)
+    from .wrap import clamped_cos_el
+    cos_el = clamped_cos_el(float(el_deg))
     z = float(effect["z"]) * 1e-3
     return {"encoder_az": z, "beam_az": z + float(effect["xel_y"]) * 1e-3 / cos_el,
             "beam_el": float(effect["el"]) * 1e-3}

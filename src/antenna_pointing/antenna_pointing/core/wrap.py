@@ -139,6 +139,13 @@ class TrackLimits:
             setattr(self, k, float(v))
 
 
+def clamped_cos_el(el_deg: float) -> float:
+    """cos(el) held at least 0.05 in magnitude, with its sign: xel / cos(el) does not blow up
+    near the zenith, and beyond it (over the top) XEL keeps its sign."""
+    c = math.cos(math.radians(el_deg))
+    return math.copysign(max(abs(c), 0.05), c)
+
+
 def great_circle_deg(az1_deg, el1_deg, az2_deg, el2_deg):
     """Angle between two az/el directions (deg), ``erfa.seps``."""
     return np.degrees(erfa.seps(np.asarray(az1_deg) * _D2R, np.asarray(el1_deg) * _D2R,

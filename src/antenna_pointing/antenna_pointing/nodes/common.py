@@ -25,6 +25,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from antenna_pointing.core.wrap import clamped_cos_el
+
 
 #: the words YAML 1.1 reads as booleans: `ros2 param set /rf_sensor mode off` and
 #: `-p mode:=off` deliver a bool False, not the string 'off'
@@ -500,10 +502,11 @@ def live_corrections_deg(corrections: dict, now_s: float, el_deg: float,
                          timeout_s: float) -> tuple[float, float]:
     """Sum (az, el) in deg of the /pointing_correction sources in `corrections` (source ->
     (az, el, xel mdeg, receive time)) heard within `timeout_s` of `now_s`; xel becomes az
-    through 1/cos(el) (cos clamped at 0.05: no blow-up near the zenith). Expired sources are
+    through 1/cos(el) (|cos| held at 0.05 or more: no blow-up near the zenith,
+    :func:`clamped_cos_el`). Expired sources are
     removed. The position controller's sum, and rf_sensor's of the other sources."""
     d_az = d_el = 0.0
-    cos_el = max(math.cos(math.radians(el_deg)), 0.05)
+    cos_el = clamped_cos_el(el_deg)
     for src, (az, el, xel, t) in list(corrections.items()):
         if now_s - t > timeout_s:
             del corrections[src]

@@ -85,6 +85,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from antenna_pointing.core import rf
 from antenna_pointing.nodes.common import stamp_reason
+from antenna_pointing.core.wrap import clamped_cos_el
 from antenna_pointing.nodes.common import diagnostics_timer, live_corrections_deg
 from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, aux_encoder_qos,
                                            command_reject_reason, DiagnosticState, InputGuard,
@@ -135,10 +136,12 @@ PARAMS = [
               min=0.001, max=1000.0),
     ParamSpec('conscan_radius_mdeg', 1.55, 'Conscan (and sliding) radius (Ch. 12.3.1); must '
               'be below beamwidth_mdeg.', min=0.01, max=1000.0),
-    ParamSpec('lissajous_radius_mdeg', 1.55, 'Lissajous radius (Fig. 12.20); must be below '
-              'beamwidth_mdeg.', min=0.01, max=1000.0),
-    ParamSpec('rosette_radius_mdeg', 1.10, 'Rosette radius (Fig. 12.23); must be below '
-              'beamwidth_mdeg.', min=0.01, max=1000.0),
+    ParamSpec('lissajous_radius_mdeg', 1.55, 'Lissajous radius (Fig. 12.20); the pattern '
+              'reaches sqrt 2 times it from the centre, which must be below beamwidth_mdeg.',
+              min=0.01, max=1000.0),
+    ParamSpec('rosette_radius_mdeg', 1.10, 'Rosette radius (Fig. 12.23); the pattern reaches '
+              'twice it from the centre, which must be below beamwidth_mdeg.',
+              min=0.01, max=1000.0),
     ParamSpec('scan_period_s', 60.0, 'Scan period T of every scan type (Ch. 12.3.1: 60 s); at '
               'least 8 max(n, m) servo samples of the scan in use, at least max(n, m) / '
               'max_scan_frequency_hz (and at least sliding_update_s in mode sliding); a switch '
@@ -517,7 +520,7 @@ class RfSensorNode(Node):
         lead = max(0.0, min(stamp_to_s(msg.header.stamp) - stamp_to_s(cmd.header.stamp), 0.5))
         c_az = cmd.az_deg + cmd.az_rate_deg_s * lead
         c_el = cmd.el_deg + cmd.el_rate_deg_s * lead
-        cos_el = max(math.cos(math.radians(c_el)), 0.05)
+        cos_el = clamped_cos_el(c_el)
         # true target (EL, XEL offsets from the command, mdeg)
         off_el = v['target_offset_el_mdeg'] + self.drift_mdeg[0]
         off_xel = v['target_offset_xel_mdeg'] + self.drift_mdeg[1]
