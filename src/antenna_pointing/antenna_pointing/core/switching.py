@@ -575,7 +575,7 @@ class ControllerBank:
         el, model, gains = self._schedule[i]
         if i == self._sched_failed:
             return
-        if i != self._sched_i or not same_model(self.axes['az'].design_model, model):
+        if i != self._sched_i:      # (a new schedule resets _sched_i: its design goes in)
             try:
                 self._install('az', self.kind, model, gains, schedule_el=el)
             except ValueError as exc:
