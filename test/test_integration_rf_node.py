@@ -189,3 +189,76 @@ def test_the_scan_is_measured_from_the_command_with_the_other_corrections(driver
     d.step(100 * 12, other=(3.0, 4.0))
     c = (d.node.rfc.el_mdeg, d.node.rfc.xel_mdeg)
     assert c == pytest.approx((2.0, -1.5), abs=0.05), c
+
+
+def test_opening_the_loop_fades_the_correction_and_closing_it_starts_from_zero(driver):
+    """closed_loop false froze the accumulated correction, and true again added the stale value
+    back in one tick (up to max_correction_mdeg). Now opening fades it out over 2 s and the
+    integrator restarts from 0: no step either way; /rf_beam_error, while open, is the whole
+    measured error (it was reported against the correction no longer applied)."""
+    d = driver(mode='conscan', scan_period_s=2.0, target_offset_el_mdeg=6.0,
+               target_offset_xel_mdeg=-4.5)
+    d.step(100 * 8)
+    n = d.node
+    assert (n.rfc.el_mdeg, n.rfc.xel_mdeg) == pytest.approx((6.0, -4.5), abs=0.05)
+    normal = max(d.jump(i) for i in range(600, 800))           # the scan's own steps
+    d.set(closed_loop=False)
+    d.step(100 * 6)
+    fade = max(d.jump(i) for i in range(800, 1400))
+    # 7.5 mdeg faded over 100 ticks: 0.075 mdeg per tick on top of the scan's steps
+    assert fade < normal + 0.1, (fade, normal)
+    assert (n.rfc.el_mdeg, n.rfc.xel_mdeg) == (0.0, 0.0)
+    scan = n.scan.pattern.offset(n.scan_u * 2.0)
+    assert d.corr == pytest.approx(scan, abs=1e-9)             # the scan only
+    last = [m for m in d.errs[-200:] if m.valid][-1]
+    assert (last.el_error_mdeg, last.xel_error_mdeg) == pytest.approx((6.0, -4.5), abs=0.05)
+    d.set(closed_loop=True)
+    d.step(100 * 8)
+    assert max(d.jump(i) for i in range(1400, 2200)) < 7.6     # an estimate's own step
+    assert d.jump(1400) < normal + 1e-6
+    assert (n.rfc.el_mdeg, n.rfc.xel_mdeg) == pytest.approx((6.0, -4.5), abs=0.05)
+
+
+def test_a_scan_estimate_above_the_uncertainty_bound_is_refused(driver):
+    """max_estimate_sigma_mdeg: a 2-s conscan at 20 dB SNR estimates with ~0.5 mdeg 1 sigma
+    (eq 12.28); below that bound no estimate is made and /diagnostics says why."""
+    d = driver(mode='conscan', scan_period_s=2.0, snr_db=20.0, seed=5,
+               target_offset_el_mdeg=1.0)
+    d.step(100 * 4)
+    n = d.node
+    assert n.estimates == 4 and n.rejected_estimates == 0
+    sig = n.scan.last_sigma_mdeg
+    assert 0.2 < max(sig) < 1.0, sig
+    d.set(max_estimate_sigma_mdeg=0.1)
+    d.step(100 * 4)
+    assert n.estimates == 4 and n.rejected_estimates >= 3
+    assert 'uncertainty' in n.last_reject_reason
+
+
+def test_the_other_corrections_timeout_is_a_parameter(driver):
+    """The measured scan offsets leave out another source's correction once it is silent for
+    correction_timeout_s (it was a constant 2 s, whatever the controller's timeout)."""
+    import time
+    d = driver(mode='conscan', scan_period_s=2.0, correction_timeout_s=0.3)
+    d.step(5, other=(3.0, 4.0))
+    now = d.node.get_clock().now().nanoseconds * 1e-9
+    assert d.node._other_corrections_deg(now, EL0)[1] == pytest.approx(3e-3)
+    time.sleep(0.5)
+    now = d.node.get_clock().now().nanoseconds * 1e-9
+    assert d.node._other_corrections_deg(now, EL0) == (0.0, 0.0)
+
+
+def test_monopulse_out_of_lock_fades_the_held_correction_back_to_the_predicts(driver):
+    """The target jumps 40 mdeg (beyond the 27-mdeg lock range): the detector is out of lock,
+    the correction holds, and after lock_timeout_s it fades back to 0 over 2 s (it held the
+    beam off for good, a stale correction applied to whatever came next)."""
+    d = driver(mode='monopulse', lock_timeout_s=1.0, target_offset_el_mdeg=5.0)
+    d.step(100 * 8)
+    n = d.node
+    assert n.rfc.el_mdeg == pytest.approx(5.0, abs=0.05)
+    d.set(target_offset_el_mdeg=45.0)
+    d.step(100 * 4)
+    assert n.rfc.lock_resets == 1 and n.rfc.el_mdeg == 0.0
+    assert d.corr == (0.0, 0.0)
+    assert max(d.jump(i) for i in range(800, 1200)) < 5.0 / 100 + 1e-6   # faded, no step
+    assert n.out_of_lock_ticks > 300 and not d.errs[-1].valid

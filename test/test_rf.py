@@ -401,3 +401,111 @@ def test_xel_keeps_its_sign_over_the_top():
     assert clamped_cos_el(0.0) == pytest.approx(1.0)
     assert clamped_cos_el(89.9) == 0.05 and clamped_cos_el(90.1) == -0.05
     assert clamped_cos_el(120.0) == pytest.approx(-0.5)
+
+
+def _noisy_scan_estimates(kind: str, radius_mdeg: float, snr_db: float, seeds: int,
+                          s=(0.3, -0.2), **est_kw):
+    """Estimates and their eq 12.28 sigmas of one 60-s window per seed (receiver noise)."""
+    out, sig = [], []
+    for seed in range(seeds):
+        pat = rf.book_scan(kind)
+        pat.set_params(radius_mdeg=radius_mdeg)
+        est = rf.ScanEstimator(pat, DT, **est_kw)
+        rx = rf.RfReceiver(snr_db=snr_db, seed=seed)
+        r = None
+        for i in range(int(60 / DT)):
+            t = i * DT
+            ae, ax = pat.offset(t)
+            r = est.push(t, rx.power(s[0] - ae, s[1] - ax, t), ae, ax) or r
+        out.append(r)
+        sig.append(est.last_sigma_mdeg)
+    return out, np.array(sig), est
+
+
+@pytest.mark.parametrize("kind,estimator", [("conscan", "log"), ("lissajous", "linear"),
+                                            ("rosette", "log")])
+def test_estimate_sigma_from_the_residuals_matches_the_scatter(kind, estimator):
+    """eq 12.28's covariance sigma^2 (K^T K)^-1, sigma^2 from the window's residuals, predicts
+    the estimates' scatter over receiver-noise seeds (10 % power noise, Table 12.5)."""
+    est, sig, _ = _noisy_scan_estimates(kind, rf.book_scan(kind).radius_mdeg, 20.0, 30,
+                                        estimator=estimator)
+    scatter = np.array(est).std(axis=0)
+    assert sig.mean(axis=0) == pytest.approx(scatter, rel=0.35), (sig.mean(axis=0), scatter)
+    assert 0.05 < sig.mean() < 0.15
+
+
+def test_a_noisy_estimate_is_rejected_by_its_uncertainty():
+    """A 0.1-mdeg conscan at 20 dB SNR: the estimates scatter by ~1.4 mdeg, all inside the
+    beam, and each stepped the correction on noise; above max_sigma_mdeg none is made."""
+    est, sig, e = _noisy_scan_estimates("conscan", 0.1, 20.0, 3)
+    assert est == [None] * 3 and e.rejected == 1 and e.estimates == 0
+    assert "uncertainty" in e.last_reject_reason and (sig > 1.0).all()
+    est, sig, e = _noisy_scan_estimates("conscan", 0.1, 20.0, 3, max_sigma_mdeg=5.0)
+    assert None not in est and e.estimates == 1
+
+
+def test_a_non_finite_sample_is_dropped_not_summed():
+    """One NaN power in a sliding conscan (10-s window, 1-s updates): it entered the running
+    sums and every estimate for about two windows was rejected as noise."""
+    pat = rf.ScanPattern("conscan", 1.55, 10.0)
+    est = rf.ScanEstimator(pat, DT, sliding=True, update_s=1.0)
+    got = []
+    for i in range(int(40 / DT)):
+        t = i * DT
+        ae, ax = pat.offset(t)
+        p = math.nan if i == int(10.2 / DT) else rf.beam_power(0.5 - ae, -0.3 - ax)
+        r = est.push(t, p)
+        if r is not None:
+            got.append(r)
+    assert est.rejected == 0 and est.dropped_nonfinite == 1
+    assert len(got) >= 29
+    assert np.allclose(got, [(0.5, -0.3)] * len(got), atol=1e-9)
+
+
+@pytest.mark.parametrize("detector", ["linear", "nonlinear"])
+def test_monopulse_out_of_lock_in_a_slew_holds_the_correction(detector):
+    """Slews with a 300-mdeg lag, 5 s each in alternating directions (on/off nodding): the
+    linear detector measured the lag as it stood, ran the integrator to its 100-mdeg clamp
+    (5.7 s to unwind after each slew) and tripped the loop as unstable after 4 slews. Both
+    detectors are out of lock beyond the sum channel's null leakage (1.58 beamwidths)."""
+    mono = rf.MonopulseDetector(DT, detector=detector, noise_mdeg=0.0, snr_db=math.inf)
+    rfc = rf.RfBeamController(DT, k=0.75)
+    peak = 0.0
+    for n in range(4):
+        sign = 1 if n % 2 == 0 else -1
+        for i in range(int(20 / DT)):
+            t = i * DT
+            lag = 300.0 * min(t / 0.5, 1.0, max(0.0, (5.5 - t) / 0.5))
+            m_el, m_xel, _ = mono.step(sign * lag - rfc.el_mdeg, 0.0)   # target - beam
+            c = rfc.step(m_el, m_xel)
+            peak = max(peak, abs(c[0]))
+    assert rfc.tripped is None
+    assert peak < 3.0, peak
+    assert math.isnan(mono.measure(300.0, 0.0)[0])
+    assert math.isfinite(mono.measure(20.0, 0.0)[0])               # in lock inside 1.58 h
+
+
+def test_out_of_lock_for_the_timeout_returns_the_correction_to_zero():
+    """A held correction that put the beam out of the lock range (or was held through a slew
+    onto another target) kept it out for good; after lock_timeout_s out of lock it returns to
+    0 (the predicts), once, and says what it dropped."""
+    c = rf.RfBeamController(DT, k=1.0, lock_timeout_s=2.0)
+    for _ in range(100):
+        c.step(10.0, -5.0)
+    held = (c.el_mdeg, c.xel_mdeg)
+    assert held == pytest.approx((20.0, -10.0))
+    for _ in range(99):
+        assert c.step(math.nan, math.nan) == held
+    assert c.released is None
+    assert c.step(math.nan, math.nan) == (0.0, 0.0)
+    assert c.lock_resets == 1 and c.released == pytest.approx(held) and c.released is None
+    for _ in range(200):
+        c.step(math.nan, math.nan)
+    assert c.lock_resets == 1 and c.tripped is None
+
+
+def test_mono_lock_radius_is_where_the_detector_loses_lock():
+    m = rf.MonopulseDetector(DT, noise_mdeg=0.0)
+    r = m.lock_radius_mdeg
+    assert r == pytest.approx(1.58 * 17.0, rel=0.01)
+    assert math.isfinite(m.measure(0.99 * r, 0.0)[0]) and math.isnan(m.measure(1.01 * r, 0.0)[0])

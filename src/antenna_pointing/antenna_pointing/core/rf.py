@@ -123,6 +123,13 @@ def _nonneg(name: str, x: Any) -> str | None:
     return None if x >= 0 else f"{name} must be >= 0 (got {x!r})"
 
 
+def _positive_or_inf(name: str, x: Any) -> str | None:
+    """> 0, +inf allowed (never), NaN rejected."""
+    if _real(x) and x == math.inf:
+        return None
+    return _positive(name, x)
+
+
 def _snr(name: str, x: Any) -> str | None:
     """SNR in dB: a real number, +inf allowed (no noise), NaN rejected."""
     if not _real(x):
@@ -373,7 +380,15 @@ class ScanEstimator(_Params):
     still acquiring the target, that first estimate drove the correction to its clamp, from
     where the beam never found the target again); the antenna not following the scan (its
     measured offsets spread less than :attr:`MIN_FOLLOW_FRACTION` of the radius, or a singular
-    fit); an estimate more than a beamwidth from the scan centre (noise).
+    fit); an estimate more than a beamwidth from the scan centre (noise); an estimate whose
+    1-sigma uncertainty exceeds ``max_sigma_mdeg`` (noise: a low SNR or a small radius). The
+    uncertainty is eq 12.28's covariance ``sigma^2 (K^T K)^-1`` with ``sigma^2`` the window's
+    residual variance (:attr:`last_sigma_mdeg`, per axis): the beamwidth bound alone let a
+    0.1-mdeg conscan at 20 dB SNR step the correction by up to 3.3 mdeg on noise every period.
+
+    A sample with a non-finite power or offset is not entered (:attr:`dropped_nonfinite`
+    counts it): one NaN in the running sums rejected every estimate for about two windows, as
+    "noise".
 
     Cost: :meth:`push` keeps the window's normal-equation sums (the 3 x 3 ``K^T K`` and ``K^T y``
     of eq 12.28 with an intercept, which gives the linear estimator's centred regression the
@@ -385,7 +400,7 @@ class ScanEstimator(_Params):
     """
 
     PARAMS = ("beamwidth_mdeg", "p0", "sliding", "update_s", "estimator", "power_floor",
-              "max_frequency_hz")
+              "max_frequency_hz", "max_sigma_mdeg")
     #: no estimate from a window whose mean received power is below this share of ``p0``:
     #: the target is more than ~0.9 beamwidths off (outside the beam, eq 12.18)
     MIN_POWER_FRACTION = 0.1
@@ -396,13 +411,15 @@ class ScanEstimator(_Params):
     def __init__(self, pattern: ScanPattern, dt_s: float = 0.02,
                  beamwidth_mdeg: float = KA_BEAMWIDTH_MDEG, p0: float = 1.0,
                  sliding: bool = False, update_s: float = 5.0, estimator: str = "log",
-                 power_floor: float = 0.05, max_frequency_hz: float = 1.0):
+                 power_floor: float = 0.05, max_frequency_hz: float = 1.0,
+                 max_sigma_mdeg: float = 1.0):
         if _positive("dt_s", dt_s):
             raise ValueError(_positive("dt_s", dt_s))
         self.dt_s = float(dt_s)
         self.pattern = pattern
         p = dict(beamwidth_mdeg=beamwidth_mdeg, p0=p0, sliding=sliding, update_s=update_s,
-                 estimator=estimator, power_floor=power_floor, max_frequency_hz=max_frequency_hz)
+                 estimator=estimator, power_floor=power_floor, max_frequency_hz=max_frequency_hz,
+                 max_sigma_mdeg=max_sigma_mdeg)
         r = self._check(p)
         if r:
             raise ValueError(r)
@@ -413,6 +430,9 @@ class ScanEstimator(_Params):
         #: why the last window gave no estimate (None: it gave one, or no window yet)
         self.last_reject_reason: str | None = None
         self.last_estimate: tuple[float, float] | None = None
+        #: 1-sigma uncertainty (EL, XEL mdeg) of the last window's estimate (eq 12.28)
+        self.last_sigma_mdeg: tuple[float, float] | None = None
+        self.dropped_nonfinite = 0      # samples with a non-finite power or offset, not used
         self.reset()
 
     def _check(self, p: dict, pattern: ScanPattern | None = None) -> str | None:
@@ -420,7 +440,8 @@ class ScanEstimator(_Params):
         r = (_positive("beamwidth_mdeg", p["beamwidth_mdeg"]) or _positive("p0", p["p0"])
              or _bool("sliding", p["sliding"]) or _positive("update_s", p["update_s"])
              or _positive("power_floor", p["power_floor"])
-             or _positive("max_frequency_hz", p["max_frequency_hz"]))
+             or _positive("max_frequency_hz", p["max_frequency_hz"])
+             or _positive("max_sigma_mdeg", p["max_sigma_mdeg"]))
         if r:
             return r
         if p["estimator"] not in ("log", "linear"):
@@ -476,7 +497,7 @@ class ScanEstimator(_Params):
         n = self.samples_per_period
         self._ring = np.zeros((n, 4))       # the window's (a_el, a_xel, y, power) rows
         self._count = 0                     # samples pushed into this window
-        self._sums = [0.0] * 10             # sums of _terms() over the window
+        self._sums = [0.0] * 11             # sums of _terms() over the window
         self._since = 0
         self._first_done = False
 
@@ -490,9 +511,9 @@ class ScanEstimator(_Params):
 
     @staticmethod
     def _terms(ae: float, ax: float, y: float, p: float) -> tuple:
-        """``[1, ae, ax, ae^2, ae ax, ax^2, y, ae y, ax y, p]`` of one sample (plain floats: a
-        sample costs microseconds, not numpy's per-call overhead)."""
-        return (1.0, ae, ax, ae * ae, ae * ax, ax * ax, y, ae * y, ax * y, p)
+        """``[1, ae, ax, ae^2, ae ax, ax^2, y, ae y, ax y, p, y^2]`` of one sample (plain floats:
+        a sample costs microseconds, not numpy's per-call overhead)."""
+        return (1.0, ae, ax, ae * ae, ae * ax, ax * ax, y, ae * y, ax * y, p, y * y)
 
     def _followed_reason(self) -> str | None:
         """Why the window's antenna offsets cannot carry an estimate, else None: the antenna
@@ -513,32 +534,43 @@ class ScanEstimator(_Params):
                     f"{self.MIN_FOLLOW_FRACTION:g} of the {self.pattern.radius_mdeg:g}-mdeg radius)")
         return None
 
-    def _solve(self) -> tuple[float, float]:
+    def _solve(self) -> tuple[float, float, float, float]:
         """eq 12.28 from the sums: regressor ``[1, c a_el, c a_xel]`` (``c = 2 mu / h^2``,
         times ``p0`` for the linear estimator), so the slopes are ``(S^-1 b)[1:] / c``.
+        Returns ``(s_el, s_xel, sigma_el, sigma_xel)``: the estimate and its 1-sigma
+        uncertainty, ``sqrt(sigma^2 (S^-1)_ii) / c`` with ``sigma^2 = (y^T y - theta^T b) /
+        (n - 3)``, the residual variance of the fit.
 
         The log estimate is the target offset itself (the frame of ``a``); the linear one
         (eq 12.22-12.28, a first-order expansion about the scan centre) is the offset from
         the window's mean position, which is added: fed as it was to the RF loop's
         ``c += g (s - c)`` the correction was subtracted twice (half the offset at g 0.5, a
         limit cycle at 1.5). ``numpy.linalg.LinAlgError`` if singular."""
-        n, se, sx, see, sex, sxx, sy, sey, sxy, _ = self._sums
+        n, se, sx, see, sex, sxx, sy, sey, sxy, _, syy = self._sums
         S = np.array([[n, se, sx], [se, see, sex], [sx, sex, sxx]])
-        th = np.linalg.solve(S, np.array([sy, sey, sxy]))
+        b = np.array([sy, sey, sxy])
+        th = np.linalg.solve(S, b)
         c = 2 * MU / self._p["beamwidth_mdeg"] ** 2
+        var = max(syy - float(th @ b), 0.0) / max(n - 3.0, 1.0)
+        Si = np.diag(np.linalg.inv(S))
+        sig = (math.sqrt(var * max(Si[1], 0.0)), math.sqrt(var * max(Si[2], 0.0)))
         if self._p["estimator"] == "linear":
             c *= self._p["p0"]
-            return float(se / n + th[1] / c), float(sx / n + th[2] / c)
-        return float(th[1] / c), float(th[2] / c)
+            return (float(se / n + th[1] / c), float(sx / n + th[2] / c),
+                    sig[0] / c, sig[1] / c)
+        return float(th[1] / c), float(th[2] / c), sig[0] / c, sig[1] / c
 
     def push(self, t_s: float, power: float, a_el: float | None = None,
              a_xel: float | None = None):
         if a_el is None or a_xel is None:
             a_el, a_xel = self.pattern.offset(t_s)
-        a_el, a_xel = float(a_el), float(a_xel)
+        a_el, a_xel, power = float(a_el), float(a_xel), float(power)
+        if not (math.isfinite(power) and math.isfinite(a_el) and math.isfinite(a_xel)):
+            self.dropped_nonfinite += 1
+            return None
         n = self.samples_per_period
         i = self._count % n
-        row = (a_el, a_xel, self._y(float(power), a_el, a_xel), float(power))
+        row = (a_el, a_xel, self._y(power, a_el, a_xel), power)
         sums = self._sums
         if self._count >= n:
             sums[:] = [a - b for a, b in zip(sums, self._terms(*self._ring[i].tolist()))]
@@ -549,7 +581,7 @@ class ScanEstimator(_Params):
             ae, ax, y = self._ring[:, 0], self._ring[:, 1], self._ring[:, 2]
             self._sums = [float(n), float(ae.sum()), float(ax.sum()), float(ae @ ae),
                           float(ae @ ax), float(ax @ ax), float(y.sum()), float(ae @ y),
-                          float(ax @ y), float(self._ring[:, 3].sum())]
+                          float(ax @ y), float(self._ring[:, 3].sum()), float(y @ y)]
         self._since += 1
         if self._count < n:
             return None
@@ -574,9 +606,11 @@ class ScanEstimator(_Params):
         if reason:
             return self._reject(reason)
         try:
-            est = self._solve()
+            *est, sig_el, sig_xel = self._solve()
         except np.linalg.LinAlgError:
             return self._reject("the scan regressors are singular (no scan motion)")
+        est = (est[0], est[1])
+        self.last_sigma_mdeg = (sig_el, sig_xel)
         n, se, sx = self._sums[:3]
         off = math.hypot(est[0] - se / n, est[1] - sx / n)
         if not off <= self._p["beamwidth_mdeg"]:
@@ -584,6 +618,11 @@ class ScanEstimator(_Params):
             # scan centre: noise (a low SNR), not a measurement
             return self._reject(f"estimate {off:.3g} mdeg from the scan centre, beyond the "
                                 f"{self._p['beamwidth_mdeg']:g}-mdeg beam (noise)")
+        sig = max(sig_el, sig_xel)
+        if not sig <= self._p["max_sigma_mdeg"]:
+            return self._reject(
+                f"estimate uncertainty {sig:.3g} mdeg (1 sigma, eq 12.28 residuals) above "
+                f"{self._p['max_sigma_mdeg']:g} mdeg (noise: a low SNR or a small scan radius)")
         self.estimates += 1
         self.last_estimate = est
         self.last_reject_reason = None
@@ -640,12 +679,16 @@ class MonopulseDetector(_Params):
 
     ``power``: the sum-channel power ``g^2`` (eq 12.18 with ``p0 = 1``), undelayed.
 
-    Out of lock (nonlinear detector): while the sum channel ``g`` is below the null leakage
+    Out of lock (both detectors): while the sum channel ``g`` is below the null leakage
     ``10^(-null_depth_db/20)`` (and below :data:`SUM_FLOOR` with an infinite null depth) the
     ratio ``h/g`` points along the leak, not at the target, and grows without bound as the beam
     leaves the target (``g`` underflows to 0 at ~23 beamwidths): the measurement is NaN (no
     measurement, delayed as any other), which :meth:`RfBeamController.step` does not integrate.
-    At the default 30 dB null this is ``theta > 1.58 beamwidth`` (27 mdeg at Ka band).
+    At the default 30 dB null this is ``theta > 1.58 beamwidth`` (27 mdeg at Ka band). The
+    linear detector is the nonlinear one's small-error model (Ch. 12.2) and has the same lock
+    range: ungated, it measured a 300-mdeg slew lag as it stood and ran the RF integrator to
+    its clamp in a slew (5.7 s to unwind, pointed off the target), and slews in alternating
+    directions tripped the loop as unstable.
     """
 
     PARAMS = ("detector", "noise_mdeg", "delay_s", "beamwidth_mdeg", "snr_db", "null_depth_db",
@@ -700,6 +743,14 @@ class MonopulseDetector(_Params):
     def delay_samples(self) -> int:
         return int(round(self._p["delay_s"] / self.dt_s))
 
+    @property
+    def lock_radius_mdeg(self) -> float:
+        """The beam error (mdeg) beyond which the detector is out of lock: the sum channel
+        ``exp(-mu theta^2 / (2 h^2))`` at the null leakage (or :data:`SUM_FLOOR`)."""
+        p = self._p
+        leak = 0.0 if p["null_depth_db"] == math.inf else 10.0 ** (-p["null_depth_db"] / 20.0)
+        return p["beamwidth_mdeg"] * math.sqrt(-2.0 * math.log(max(leak, SUM_FLOOR)) / MU)
+
     def reset(self, keep: bool = False) -> None:
         """Clear the delay line (``keep``: refill it with the latest measurement)."""
         last = self._line[-1] if keep and getattr(self, "_line", None) else (0.0, 0.0)
@@ -710,22 +761,22 @@ class MonopulseDetector(_Params):
         """Undelayed detector output for a true error ``target - beam`` (mdeg)."""
         p = self._p
         rng = self._rng
-        if p["detector"] == "linear":
-            sd = p["noise_mdeg"]
-            if sd > 0:
-                return (el_error_mdeg + sd * rng.standard_normal(),
-                        xel_error_mdeg + sd * rng.standard_normal())
-            return el_error_mdeg, xel_error_mdeg
         h = p["beamwidth_mdeg"]
-        kappa = 1.0 / p["slope_range_mdeg"]
         theta = math.hypot(el_error_mdeg, xel_error_mdeg)
-        phi = math.atan2(xel_error_mdeg, el_error_mdeg)
         g = math.exp(-MU * theta ** 2 / (2.0 * h * h))
         leak = 0.0 if p["null_depth_db"] == math.inf else 10.0 ** (-p["null_depth_db"] / 20.0)
         if g < max(leak, SUM_FLOOR):
             # out of lock: the sum channel is below the difference channel's null leakage (the
             # ratio would be the leak's own direction, leak/g, not the target's) or gone
             return math.nan, math.nan
+        if p["detector"] == "linear":
+            sd = p["noise_mdeg"]
+            if sd > 0:
+                return (el_error_mdeg + sd * rng.standard_normal(),
+                        xel_error_mdeg + sd * rng.standard_normal())
+            return el_error_mdeg, xel_error_mdeg
+        kappa = 1.0 / p["slope_range_mdeg"]
+        phi = math.atan2(xel_error_mdeg, el_error_mdeg)
         diff = g * math.tanh(kappa * theta) * complex(math.cos(phi), math.sin(phi)) + leak
         ratio = diff / g
         if p["snr_db"] != math.inf:
@@ -765,25 +816,40 @@ class RfBeamController(_Params):
     Parameter changes are bumpless (the integrator state is kept).
 
     Instability trip (a safety addition): an unstable RF loop (a gain above the critical gain of
-    Table 12.2, a long measurement delay) swings the correction from clamp to clamp. When one
-    axis hits opposite clamps :attr:`TRIP_ALTERNATIONS` times in a row, each within
-    :attr:`TRIP_WINDOW_S` of the last, the controller opens the loop: the correction returns to 0
-    (the uncorrected command) and is held there, :attr:`tripped` gives the reason, until
-    :meth:`rearm` (a target that legitimately moves from one clamp to the other does it once).
+    Table 12.2, a long measurement delay) swings the correction from side to side with a
+    growing amplitude. When one axis reaches opposite rails :attr:`TRIP_ALTERNATIONS` times in
+    a row, each within :attr:`TRIP_WINDOW_S` of the last, the controller opens the loop: the
+    correction returns to 0 (the uncorrected command) and is held there, :attr:`tripped` gives
+    the reason, until :meth:`rearm` (a target that legitimately moves from one rail to the
+    other does it once). The rails are the clamps ``+-max_correction_mdeg``, and for the
+    monopulse integrator ``+-trip_swing_mdeg`` if lower (the node sets the detector's lock
+    radius, :attr:`MonopulseDetector.lock_radius_mdeg`): with the detector out of lock beyond
+    27 mdeg a swing never reached the 100-mdeg clamp, the beam left the lock range and the
+    held correction kept it there.
+
+    Lock loss (monopulse): a measurement that stays non-finite (the detector out of lock) for
+    ``lock_timeout_s`` returns the correction to 0, the blind pointing on the predicts, from
+    where the detector can lock again (:attr:`lock_resets`); a held correction that had put
+    the beam out of the lock range, or one held through a slew onto another target, kept it
+    out for good.  A trip or a lock reset leaves the correction it dropped in
+    :attr:`released` (``(el, xel)``, None when read), for the caller to fade out.
     """
 
-    PARAMS = ("k", "scan_gain", "max_correction_mdeg", "enabled")
+    PARAMS = ("k", "scan_gain", "max_correction_mdeg", "enabled", "trip_swing_mdeg",
+              "lock_timeout_s")
     #: clamp-to-opposite-clamp swings of one axis that open the loop, and their time window (s)
     TRIP_ALTERNATIONS = 3
     TRIP_WINDOW_S = 120.0
 
     def __init__(self, dt_s: float = 0.02, k: float = 0.75, scan_gain: float = 1.0,
-                 max_correction_mdeg: float = 100.0, enabled: bool = True):
+                 max_correction_mdeg: float = 100.0, enabled: bool = True,
+                 trip_swing_mdeg: float = math.inf, lock_timeout_s: float = 10.0):
         if _positive("dt_s", dt_s):
             raise ValueError(_positive("dt_s", dt_s))
         self.dt_s = float(dt_s)
         p = dict(k=k, scan_gain=scan_gain, max_correction_mdeg=max_correction_mdeg,
-                 enabled=enabled)
+                 enabled=enabled, trip_swing_mdeg=trip_swing_mdeg,
+                 lock_timeout_s=lock_timeout_s)
         r = self._check(p)
         if r:
             raise ValueError(r)
@@ -793,7 +859,9 @@ class RfBeamController(_Params):
     def _check(self, p: dict) -> str | None:
         r = (_nonneg("k", p["k"]) or _nonneg("scan_gain", p["scan_gain"])
              or _positive("max_correction_mdeg", p["max_correction_mdeg"])
-             or _bool("enabled", p["enabled"]))
+             or _bool("enabled", p["enabled"]) or _positive_or_inf("trip_swing_mdeg",
+                                                                   p["trip_swing_mdeg"])
+             or _positive_or_inf("lock_timeout_s", p["lock_timeout_s"]))
         if r:
             return r
         if p["k"] * self.dt_s >= 1.0:
@@ -804,7 +872,21 @@ class RfBeamController(_Params):
 
     def reset(self, el_mdeg: float = 0.0, xel_mdeg: float = 0.0) -> None:
         self.el_mdeg, self.xel_mdeg = float(el_mdeg), float(xel_mdeg)
+        self.lock_resets = getattr(self, "lock_resets", 0)
+        self._released: tuple[float, float] | None = None
+        self._unlocked_s = 0.0
         self.rearm()
+
+    @property
+    def released(self) -> tuple[float, float] | None:
+        """The correction a trip or a lock reset dropped (once; None after it is read)."""
+        r, self._released = self._released, None
+        return r
+
+    def _release(self) -> None:
+        if self.el_mdeg or self.xel_mdeg:
+            self._released = (self.el_mdeg, self.xel_mdeg)
+        self.el_mdeg = self.xel_mdeg = 0.0
 
     def _applied(self, old: dict, changes: dict) -> None:
         # a lower clamp holds from the next sample, not from the next estimate (a 60-s scan
@@ -821,13 +903,14 @@ class RfBeamController(_Params):
         self._t = 0.0
         self._rails = {"el": [], "xel": []}     # (side, time) of the alternating clamp hits
 
-    def _clamp(self, dt_s: float) -> None:
+    def _clamp(self, dt_s: float, rail: float = math.inf) -> None:
         c = self._p["max_correction_mdeg"]
+        rail = min(c, rail)
         self._t += dt_s
         for axis in ("el", "xel"):
             name = axis + "_mdeg"
             x = getattr(self, name)
-            side = 1 if x >= c else -1 if x <= -c else 0
+            side = 1 if x >= rail else -1 if x <= -rail else 0
             setattr(self, name, min(max(x, -c), c))
             hits = self._rails[axis]
             if not side or (hits and hits[-1][0] == side):
@@ -837,21 +920,29 @@ class RfBeamController(_Params):
             hits.append((side, self._t))
             if len(hits) > self.TRIP_ALTERNATIONS:
                 self.tripped = (f"RF loop unstable: the {axis.upper()} correction swung between "
-                                f"its +-{c:g} mdeg clamps {self.TRIP_ALTERNATIONS} times (a gain "
+                                f"+-{rail:.3g} mdeg {self.TRIP_ALTERNATIONS} times (a gain "
                                 "above the critical one, Table 12.2, or a long measurement "
                                 "delay); loop opened, correction 0")
-                self.el_mdeg = self.xel_mdeg = 0.0
+                self._release()
                 return
 
     def step(self, el_error_mdeg: float, xel_error_mdeg: float) -> tuple[float, float]:
         """Monopulse integrator step; returns the correction ``(el, xel)`` mdeg.  A non-finite
         measurement (a detector out of lock) is not integrated: the correction holds."""
-        if (self._p["enabled"] and self.tripped is None and math.isfinite(el_error_mdeg)
-                and math.isfinite(xel_error_mdeg)):
+        if not (self._p["enabled"] and self.tripped is None):
+            return self.el_mdeg, self.xel_mdeg
+        if math.isfinite(el_error_mdeg) and math.isfinite(xel_error_mdeg):
+            self._unlocked_s = 0.0
             kd = self._p["k"] * self.dt_s
             self.el_mdeg += kd * el_error_mdeg
             self.xel_mdeg += kd * xel_error_mdeg
-            self._clamp(self.dt_s)
+            self._clamp(self.dt_s, self._p["trip_swing_mdeg"])
+        else:
+            self._t += self.dt_s
+            self._unlocked_s += self.dt_s
+            if self._unlocked_s >= self._p["lock_timeout_s"] and (self.el_mdeg or self.xel_mdeg):
+                self.lock_resets += 1
+                self._release()
         return self.el_mdeg, self.xel_mdeg
 
     def update_scan(self, s_el_mdeg: float, s_xel_mdeg: float,

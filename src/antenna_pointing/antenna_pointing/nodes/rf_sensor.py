@@ -23,6 +23,12 @@ Thin adapter over `core.rf`. Each /encoder sample (the servo clock) it
    'rf_sensor': EL = scan_el + c_el, XEL = scan_xel + c_xel; AZ = 0 -- the position controller
    turns XEL into AZ by 1/cos(el)). With `closed_loop` false the correction is the scan only.
 
+Opening the loop (`closed_loop` false) fades the accumulated correction out over
+`CORRECTION_FADE_S` and restarts the RF integrator from 0, so closing it again starts from the
+uncorrected command (no step): it used to freeze the correction and add the stale value back in
+one tick when the loop closed, up to max_correction_mdeg. While open, /rf_beam_error is the
+whole measured error (no correction applied).
+
 Mode and parameter changes are validated (e.g. scan radius >= beamwidth, non-positive period, NaN
 are rejected with a reason) and applied at the next encoder sample; the accumulated correction is
 kept (bumpless); a change of the scan in use restarts its estimator window, while the scan goes
@@ -40,18 +46,26 @@ Scan windows that give no estimate (the correction holds, /rf_beam_error `valid`
 outside the beam (mean power below 0.1 p0), the antenna not following the scan (its measured
 offsets spread less than a quarter of the radius: a stopped position loop, a braked plant, a
 constant /encoder; such a window crashed the node or ran the correction to its clamp), an
-estimate more than a beamwidth from the scan centre (noise).
+estimate more than a beamwidth from the scan centre (noise), an estimate whose 1-sigma
+uncertainty (eq 12.28 covariance from the fit's residuals, /diagnostics
+`estimate_sigma_{el,xel}_mdeg`) exceeds `max_estimate_sigma_mdeg` (noise: a low SNR or a small
+radius).
 
-Out of lock: the nonlinear monopulse detector (`monopulse_detector nonlinear`) has no
-measurement while the sum channel is below the difference channel's null leakage (beam more than
+Out of lock (monopulse): out of lock for `lock_timeout_s` (default 10 s), the correction fades
+back to 0, the blind pointing on the predicts, from where the detector can lock again
+(`lock_resets`; a held correction that had taken the beam out of the lock range, or one held
+through a long slew onto another target, kept the beam out of it for good).
+
+Out of lock: the monopulse detector (linear or nonlinear) has no measurement while the sum channel is below the difference channel's null leakage (beam more than
 ~1.6 beamwidths off the target at the 30 dB null, as in a slew): the RF integrator holds,
 /rf_beam_error is `valid` false (with the last good measurement), /diagnostics is WARN and
 counts `out_of_lock_ticks`.
 
 RF loop stability: `rf_gain` x `monopulse_delay_s` >= pi/2 is refused (no position loop keeps
 the k/s loop with that delay stable, `core.rf.monopulse_gain_reason`); a loop that goes unstable
-anyway (a gain above Table 12.2's critical gain) swings its correction from clamp to clamp, and
-after 3 such swings the RF controller opens the loop itself: correction 0, /diagnostics ERROR
+anyway (a gain above Table 12.2's critical gain) swings its correction from side to side, and
+after 3 swings between the rails (the clamps, or for monopulse the detector's lock radius if
+lower) the RF controller opens the loop itself: correction 0 (faded over 2 s), /diagnostics ERROR
 with the reason, `loop_trips` counted, until one of rf_gain, scan_gain, max_correction_mdeg,
 closed_loop, mode or monopulse_delay_s is changed.
 
@@ -95,10 +109,10 @@ from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, au
                                            use_sim_time)
 
 NODE_NAME = 'rf_sensor'
-#: the other /pointing_correction sources: dropped beyond this magnitude (mdeg) or when
-#: silent for this long (s; the position controller's correction_timeout_s default)
+#: the other /pointing_correction sources: dropped beyond this magnitude (mdeg)
 MAX_OTHER_CORRECTION_MDEG = 500.0
-OTHER_CORRECTION_TIMEOUT_S = 2.0
+#: the accumulated RF correction fades out over this time when the loop is opened (s)
+CORRECTION_FADE_S = 2.0
 MODES = ('off', 'monopulse', 'conscan', 'sliding', 'lissajous', 'rosette')
 SCAN_OF_MODE = {'conscan': 'conscan', 'sliding': 'conscan', 'lissajous': 'lissajous',
                 'rosette': 'rosette'}
@@ -172,8 +186,10 @@ PARAMS = [
               max=10.0),
     ParamSpec('monopulse_snr_db_hz', 200.0, 'Nonlinear detector: Pc/N0 (dB-Hz).', min=-20.0,
               max=300.0),
-    ParamSpec('null_depth_db', 30.0, 'Nonlinear detector: null depth (dB).', min=0.0,
-              max=300.0),
+    ParamSpec('null_depth_db', 30.0, 'Monopulse null depth (dB; Fig. 12.9b). Sets the lock '
+              'range of both detectors: out of lock (no measurement, correction held) where '
+              'the sum channel is below the null leakage, 1.58 beamwidths off at 30 dB.',
+              min=0.0, max=300.0),
     ParamSpec('calib_phase_deg', 0.0, 'Nonlinear detector: calibration phase error (deg).',
               min=-89.0, max=89.0),
     ParamSpec('monopulse_demod_noise_deg', 0.0, 'Nonlinear detector: receiver demodulation '
@@ -187,6 +203,16 @@ PARAMS = [
     ParamSpec('position_noise_xel_mdeg', 0.0, 'Scans: antenna position noise in XEL, 1 sigma '
               'per sample.', min=0.0, max=100.0),
     ParamSpec('seed', 0, 'Random seed of the noises.', min=0, max=2**31 - 1),
+    ParamSpec('lock_timeout_s', 10.0, 'Monopulse: out of lock for this long, the correction '
+              'fades back to 0 (blind pointing on the predicts), from where the detector can '
+              'lock again.', min=0.1, max=3600.0),
+    ParamSpec('max_estimate_sigma_mdeg', 1.0, 'Scans: no estimate whose 1-sigma uncertainty '
+              '(eq 12.28 covariance from the fit residuals) exceeds this (mdeg): noise, from a '
+              'low SNR or a small radius, would step the correction.', min=0.001, max=1000.0),
+    ParamSpec('correction_timeout_s', 2.0, 'The other /pointing_correction sources (tlc_lookup) '
+              'silent for longer are left out of the measured scan offsets; set it to the '
+              'position controller\'s correction_timeout_s, after which it drops them too.',
+              min=0.01, max=3600.0),
     ParamSpec('command_timeout_s', 0.5, 'Pointing commands older than this are stale (the '
               'position controller holds after its own command_timeout_s, 0.5 s): sensing is '
               'suspended (no scan offset, no estimate, the correction held) and /diagnostics '
@@ -218,7 +244,8 @@ def build_scan(v: dict, dt_s: float) -> rf.ScanEstimator:
     pattern = rf.ScanPattern(**scan_pattern_kwargs(v))
     return rf.ScanEstimator(pattern, dt_s, beamwidth_mdeg=v['beamwidth_mdeg'],
                             sliding=v['mode'] == 'sliding', update_s=v['sliding_update_s'],
-                            estimator=v['estimator'], max_frequency_hz=v['max_scan_frequency_hz'])
+                            estimator=v['estimator'], max_frequency_hz=v['max_scan_frequency_hz'],
+                            max_sigma_mdeg=v['max_estimate_sigma_mdeg'])
 
 
 #: MonopulseDetector keyword of each node parameter (seed: the node's + 1)
@@ -246,7 +273,7 @@ OWN_SCAN_PARAMS = {'conscan_radius_mdeg': 'conscan', 'sliding_update_s': 'slidin
                    'lissajous_m': 'lissajous', 'rosette_radius_mdeg': 'rosette',
                    'rosette_n': 'rosette', 'rosette_m': 'rosette'}
 SHARED_SCAN_KEYS = ('scan_period_s', 'beamwidth_mdeg', 'estimator', 'mode',
-                    'max_scan_frequency_hz')
+                    'max_scan_frequency_hz', 'max_estimate_sigma_mdeg')
 
 
 def scan_keys_of(mode: str) -> set:
@@ -281,12 +308,18 @@ def validate_all(v: dict, dt_s: float, changes: dict | None = None) -> str | Non
         if reason:
             return reason
         rf.RfReceiver(**receiver_kwargs(v))
-        rf.RfBeamController(dt_s, k=v['rf_gain'], scan_gain=v['scan_gain'],
-                            max_correction_mdeg=v['max_correction_mdeg'],
-                            enabled=v['closed_loop'])
+        rf.RfBeamController(dt_s, **controller_kwargs(v))
     except ValueError as exc:
         return str(exc)
     return None
+
+
+def controller_kwargs(v: dict) -> dict:
+    """RfBeamController kwargs of parameter set `v` (the trip rail, the detector's lock radius,
+    comes from the detector: :meth:`RfSensorNode._sync_trip_rail`)."""
+    return dict(k=v['rf_gain'], scan_gain=v['scan_gain'],
+                max_correction_mdeg=v['max_correction_mdeg'], enabled=v['closed_loop'],
+                lock_timeout_s=v['lock_timeout_s'])
 
 
 #: a change of any of these closes an RF loop that opened itself again
@@ -309,11 +342,10 @@ class RfSensorNode(Node):
         if reason:
             raise StartupError(reason)
         self.receiver = rf.RfReceiver(**receiver_kwargs(v))
-        self.rfc = rf.RfBeamController(self.dt_s, k=v['rf_gain'], scan_gain=v['scan_gain'],
-                                       max_correction_mdeg=v['max_correction_mdeg'],
-                                       enabled=v['closed_loop'])
+        self.rfc = rf.RfBeamController(self.dt_s, **controller_kwargs(v))
         self.scan = build_scan(v, self.dt_s) if v['mode'] in SCAN_OF_MODE else None
         self.mono = build_monopulse(v, self.dt_s)
+        self._sync_trip_rail()
         self.guard = InputGuard(self)
         self.cmd = None
         self.cmd_rx_s = 0.0             # receive time of self.cmd (lock-step: its stamp)
@@ -331,6 +363,7 @@ class RfSensorNode(Node):
         self.scan_out = (0.0, 0.0)      # the scan offset last published (EL, XEL mdeg)
         self.blend_pending = False      # a scan change: blend from scan_out at the next tick
         self.blend = None               # [d_el, d_xel, time left s, duration s]
+        self.corr_fade = None           # the correction fading out of an opened loop, as blend
         self.samples = 0
         self.estimates = 0
         self.last_meas = (0.0, 0.0)
@@ -373,9 +406,12 @@ class RfSensorNode(Node):
         rx = {k: v[k] for k in RECEIVER_KEYS if k in changes}
         if rx:
             self.receiver.set_params(**rx)
-        self.rfc.set_params(k=v['rf_gain'], scan_gain=v['scan_gain'],
-                            max_correction_mdeg=v['max_correction_mdeg'],
-                            enabled=v['closed_loop'])
+        self.rfc.set_params(**controller_kwargs(v))
+        if 'closed_loop' in changes and not v['closed_loop']:
+            # opened: the correction fades out and the integrator restarts from 0, so a
+            # loop closed again starts from the uncorrected command (module docstring)
+            self._fade_out(self.rfc.el_mdeg, self.rfc.xel_mdeg)
+            self.rfc.reset()
         if self.rfc.tripped and any(k in REARM_KEYS for k in changes):
             self.rfc.rearm()
             self.get_logger().info(f'RF loop re-armed ({", ".join(sorted(changes))} changed)')
@@ -398,7 +434,24 @@ class RfSensorNode(Node):
             self.mono.set_params(**monopulse_kwargs(v, mono))   # delay line and noise go on
         if changes.get('mode') == 'monopulse':
             self.mono.reset()
+        self._sync_trip_rail()
         self.get_logger().info(f'applied {changes}')
+
+    def _sync_trip_rail(self) -> None:
+        """The RF controller's trip rail: the detector's lock radius (an unstable loop's swings
+        leave the lock range before they reach the clamps)."""
+        self.rfc.set_params(trip_swing_mdeg=self.mono.lock_radius_mdeg)
+
+    def _fade_out(self, el_mdeg: float, xel_mdeg: float) -> None:
+        """Fade a dropped correction out of /pointing_correction over CORRECTION_FADE_S (on
+        top of what is left of an earlier fade)."""
+        if self.corr_fade is not None:
+            f = self.corr_fade
+            w = max(f[2], 0.0) / f[3]
+            el_mdeg, xel_mdeg = el_mdeg + w * f[0], xel_mdeg + w * f[1]
+        self.corr_fade = None
+        if math.hypot(el_mdeg, xel_mdeg) > 1e-9:
+            self.corr_fade = [el_mdeg, xel_mdeg, CORRECTION_FADE_S, CORRECTION_FADE_S]
 
     # -- inputs -----------------------------------------------------------------------------
     def _on_command(self, msg: PointingCommand) -> None:
@@ -434,7 +487,7 @@ class RfSensorNode(Node):
     def _other_corrections_deg(self, now_s: float, el_deg: float) -> tuple[float, float]:
         """(az, el) in deg of the live other corrections, as the controller sums them."""
         return live_corrections_deg(self.other_corrections, now_s, el_deg,
-                                    OTHER_CORRECTION_TIMEOUT_S)
+                                    self.params.values['correction_timeout_s'])
 
     def _lockstep_restart(self, old_ns: int, new_ns: int) -> None:
         """The lock-step time went back (the plant restarted): the scan and the detector start
@@ -576,6 +629,13 @@ class RfSensorNode(Node):
             power = self.receiver.power(e_el, e_xel, t_s)
             self.valid = False
         scan_el, scan_xel = self._blend_scan(scan_el, scan_xel)
+        released = self.rfc.released         # a trip or a lock reset dropped the correction
+        if released is not None:
+            self._fade_out(*released)
+            if not self.rfc.tripped:
+                self.get_logger().warning(
+                    f'monopulse out of lock for {v["lock_timeout_s"]:g} s: correction '
+                    f'({released[0]:.3g}, {released[1]:.3g}) mdeg faded back to 0 (the predicts)')
         if self.rfc.tripped and not getattr(self, '_trip_reported', False):
             self.loop_trips += 1
             self.get_logger().error(self.rfc.tripped + '; lower rf_gain (or the delay), or '
@@ -595,6 +655,14 @@ class RfSensorNode(Node):
         corr.source = NODE_NAME
         c_el = self.rfc.el_mdeg if v['closed_loop'] else 0.0
         c_xel = self.rfc.xel_mdeg if v['closed_loop'] else 0.0
+        if self.corr_fade is not None:
+            f = self.corr_fade
+            f[2] -= self.dt_s
+            w = max(f[2], 0.0) / f[3]
+            c_el += w * f[0]
+            c_xel += w * f[1]
+            if f[2] <= 0.0:
+                self.corr_fade = None
         corr.az_offset_mdeg = 0.0
         corr.el_offset_mdeg = scan_el + c_el
         corr.xel_offset_mdeg = scan_xel + c_xel
@@ -624,6 +692,11 @@ class RfSensorNode(Node):
                 self.blend = None
         self.scan_out = (scan_el, scan_xel)
         return scan_el, scan_xel
+
+    def _sigma(self, i: int) -> str:
+        """The last scan estimate's 1-sigma uncertainty on axis `i` ('' without one)."""
+        s = getattr(self.scan, 'last_sigma_mdeg', None)
+        return '' if s is None else f'{s[i]:.4f}'
 
     def _republish(self) -> None:
         if getattr(self, 'last_out', None) is not None:
@@ -657,10 +730,12 @@ class RfSensorNode(Node):
             'command_age_s': '' if age is None else f'{age:.3f}',
             'commands_stale': self.stale, 'stale_ticks': self.stale_ticks,
             'out_of_lock_ticks': self.out_of_lock_ticks, 'loop_trips': self.loop_trips,
+            'lock_resets': self.rfc.lock_resets,
             'rejected_estimates': self.rejected_estimates,
             'samples': self.samples,
             'estimates': self.estimates, 'correction_el_mdeg': f'{self.rfc.el_mdeg:.4f}',
             'correction_xel_mdeg': f'{self.rfc.xel_mdeg:.4f}',
+            'estimate_sigma_el_mdeg': self._sigma(0), 'estimate_sigma_xel_mdeg': self._sigma(1),
             'true_error_el_mdeg': f'{self.last_true_error[0]:.4f}',
             'true_error_xel_mdeg': f'{self.last_true_error[1]:.4f}',
             'received_power': f'{self.last_power:.5f}'})
