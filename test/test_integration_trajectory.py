@@ -441,3 +441,82 @@ def test_on_target_in_a_keyhole_plan_means_on_the_target(closing):
         node.enc_az, node.enc_el = 10.0, 80.0
         node._tick()
         assert out[-1].on_target is on, (err_mdeg, out[-1])
+
+
+def test_a_slew_across_the_sun_is_routed_around_it(closing, monkeypatch):
+    """sun_avoidance_deg checked a SLEW's end point only: a slew from one side of the Sun to
+    the other passed through it. Now the path is checked and the slew routed (over the Sun
+    here), or refused with every route's reason; a slew clear of it is commanded as before, and
+    STOW is never refused or routed. In process, on a test clock."""
+    import datetime as dt
+    from antenna_interfaces.srv import SetMode
+    from antenna_pointing.core.targets import BodySource, sun_separation_deg
+    from ros_harness import InProcessNode
+    from antenna_pointing.nodes import trajectory_predict as tp
+    utc = dt.datetime(2026, 12, 23, 20, 0, 0)
+    now = {'ns': int((utc - dt.datetime(1970, 1, 1)).total_seconds()) * 10**9}
+    monkeypatch.setattr(tp.TrajectoryPredictNode, '_now_ns', lambda self: now['ns'])
+    v = {s.name: s.default for s in tp.ALL_PARAMS}
+    site = tp.site_from(v)
+    saz, sel = (float(x[0]) for x in BodySource('sun', site, utc).position([0.0]))
+    d = InProcessNode(tp.TrajectoryPredictNode, 'trajectory_predict',
+                      {'profile': 'fixed', 'az_deg': saz - 30.0, 'el_deg': sel,
+                       'sun_avoidance_deg': 5.0})
+    closing(d)
+    node = d.node
+    node.pub.publish = lambda m: None
+    node._tick()
+    node.enc_az, node.enc_el = saz - 30.0, sel
+
+    def slew(az, el, mode='SLEW'):
+        return node._on_set_mode(SetMode.Request(mode=mode, az_deg=az, el_deg=el),
+                                 SetMode.Response())
+    r = slew(saz + 30.0, sel)
+    assert r.accepted, r.reason
+    node._tick()
+    a = node.active
+    assert a.mode == 'SLEW' and a.source == 'slew_route'
+    route = a.profile
+    t, az, el = route.path(0.5)
+    assert float(sun_separation_deg(site, utc, t, az, el).min()) > 5.0
+    assert (az[0], el[0]) == pytest.approx((saz - 30.0, sel))
+    assert (az[-1], el[-1]) == pytest.approx((saz + 30.0, sel))
+    # the direct slew there passes within 0.1 deg of the Sun
+    plan = tp.slew_path_plan(dict(v, sun_avoidance_deg=5.0), utc, (saz - 30.0, sel),
+                             (saz + 30.0, sel))
+    assert 'passes 0.1' in plan.refused['direct'], plan.refused
+    # the commands follow the route, with its rates
+    now['ns'] += int(30e9)
+    out = []
+    node.pub.publish = out.append
+    from builtin_interfaces.msg import Time
+    node._tick(Time(sec=now['ns'] // 10**9, nanosec=now['ns'] % 10**9))   # at the test clock
+    s = route.sample((now['ns'] - a.t0_ns) * 1e-9)
+    assert (out[-1].az_deg, out[-1].el_deg, out[-1].el_rate_deg_s) == pytest.approx(
+        (s.az_deg, s.el_deg, s.el_rate_deg_s))
+    # clear of the Sun: the point, as before
+    node.enc_az, node.enc_el = saz + 30.0, sel
+    r = slew(saz + 30.0, sel + 10.0)
+    assert r.accepted
+    node._tick()
+    assert node.active.source == 'fixed'
+    node.enc_az, node.enc_el = saz - 30.0, sel     # STOW (at the zenith) is never routed
+    r = slew(0.0, 0.0, mode='STOW')
+    assert r.accepted, r.reason
+    node._tick()
+    assert node.active.mode == 'STOW' and node.active.source == 'fixed'
+    # straight up the Sun's azimuth past it, the wrap too narrow to go beside it and the
+    # zenith route through it too: refused with every route's reason, the active kept
+    from rclpy.parameter import Parameter
+    node.enc_az, node.enc_el = saz, sel - 15.0
+    res = node.set_parameters([Parameter('az_wrap_min_deg', value=saz - 5.0),
+                               Parameter('az_wrap_max_deg', value=saz + 5.0),
+                               Parameter('sun_avoidance_deg', value=10.0)])
+    assert all(x.successful for x in res), [x.reason for x in res]
+    node._tick()
+    before = node.active
+    r = slew(saz, sel + 12.0)
+    assert not r.accepted and 'no slew path stays clear' in r.reason, r.reason
+    assert 'direct: passes' in r.reason and 'via elevation 90.0 deg: passes' in r.reason
+    node._tick()
+    assert node.active is before

@@ -199,3 +199,70 @@ def test_a_keyhole_plan_commands_the_exact_source_where_it_can():
     assert np.mean(e < 17.0) > 0.4, np.mean(e < 17.0)
     assert np.max(np.abs(np.diff(a[:, 2:4], axis=0))) <= 0.4 * 0.02 + 1e-9
     assert p.profile.az_plan.t_end_s < p.t_los_s - 100            # trimmed
+
+
+def test_slew_route_legs_are_rest_to_rest_within_the_limits():
+    """A route's legs: each axis a trapezoidal rate profile within the margin of the limits,
+    continuous in position and rate, at rest at each waypoint; the end is held."""
+    from antenna_pointing.core.wrap import SlewRoute
+    lim = TrackLimits()
+    r = SlewRoute((10.0, 20.0), [(10.0, 60.0), (50.0, 60.0), (50.5, 30.0)], lim, margin=0.9)
+    t = np.arange(0.0, r.duration_s + 5.0, 0.01)
+    s = [r.sample(float(x)) for x in t]
+    az = np.array([p.az_deg for p in s])
+    el = np.array([p.el_deg for p in s])
+    ra = np.array([p.az_rate_deg_s for p in s])
+    re = np.array([p.el_rate_deg_s for p in s])
+    acc = np.array([[p.az_accel_deg_s2, p.el_accel_deg_s2] for p in s])
+    assert max(np.abs(ra).max(), np.abs(re).max()) <= 0.9 * 0.8 + 1e-9
+    assert np.abs(acc).max() <= 0.9 * 0.4 + 1e-9
+    assert np.abs(np.diff(az)).max() < 0.72 * 0.01 + 1e-9 and np.abs(np.diff(el)).max() < 0.0073
+    assert np.abs(np.diff(ra)).max() < 0.0037 and np.abs(np.diff(re)).max() < 0.0037
+    # the rates are the positions' derivatives (feed-forward)
+    assert np.allclose(np.gradient(az, t)[1:-1], ra[1:-1], atol=0.004)
+    for wp in r.waypoints[:2]:          # at rest at the waypoints
+        i = int(np.argmin(np.hypot(az - wp[0], el - wp[1])))
+        assert abs(ra[i]) + abs(re[i]) < 0.01
+    assert (az[-1], el[-1]) == (50.5, 30.0) and ra[-1] == re[-1] == 0.0
+
+
+def test_plan_slew_takes_the_shortest_clear_route():
+    """A keep-out disc on the direct path (a stand-in for the Sun): the direct slew when it is
+    clear, else the shortest route that is; refused with every route's reason if none is."""
+    from antenna_pointing.core.wrap import plan_slew
+    lim = TrackLimits()
+
+    def disc(c, r):
+        def clear(t, az, el):
+            d = np.hypot((az - c[0]) * np.cos(np.radians(el)), el - c[1])
+            return None if d.min() >= r else f"{d.min():.2f} deg from the disc"
+        return clear
+    assert plan_slew((100.0, 30.0), (160.0, 30.0), lim, disc((130.0, 60.0), 5.0)).name == \
+        "direct"
+    p = plan_slew((100.0, 30.0), (160.0, 30.0), lim, disc((130.0, 30.0), 5.0),
+                  via_el_deg=[37.0, 23.0, 90.0])
+    assert p.name in ("via elevation 37.0 deg", "via elevation 23.0 deg"), p.name
+    assert set(p.refused) == {"direct", "elevation first", "azimuth first"}
+    t, az, el = p.route.path(0.5)
+    assert disc((130.0, 30.0), 5.0)(t, az, el) is None
+    # straight up through the disc: beside it in azimuth
+    p = plan_slew((130.0, 10.0), (130.0, 50.0), lim, disc((130.0, 30.0), 5.0),
+                  via_el_deg=[37.0, 23.0], via_az_deg=[121.0, 139.0])
+    assert p.name.startswith("via azimuth"), p.name
+    with pytest.raises(TrackRefused, match="no slew path stays clear: direct: .*azimuth first"):
+        plan_slew((130.0, 10.0), (130.0, 50.0), lim, disc((130.0, 30.0), 5.0))
+
+
+def test_the_position_loop_follows_a_slew_route():
+    """The route is commanded with its rates and accelerations: the 34-m's PI loop with
+    feed-forward and the CPP (the node defaults) follows it within 0.02 deg, so the path the
+    Sun avoidance checked is the path the antenna takes."""
+    from antenna_pointing.core.scenarios import simulate, _AZ0_DEG, _EL0_DEG
+    from antenna_pointing.core.wrap import SlewRoute
+    r = SlewRoute((_AZ0_DEG, _EL0_DEG), [(_AZ0_DEG, _EL0_DEG + 10.0),
+                                         (_AZ0_DEG + 30.0, _EL0_DEG + 10.0),
+                                         (_AZ0_DEG + 30.0, _EL0_DEG)], TrackLimits(), 0.9)
+    for axis in ("az", "el"):
+        rec = simulate(r, r.duration_s + 5.0, axis=axis,
+                       controller=dict(feedforward=True, cpp=True))
+        assert np.abs(rec["encoder"] - rec["command"]).max() < 0.02, axis

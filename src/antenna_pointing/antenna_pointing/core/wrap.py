@@ -228,6 +228,129 @@ def slew_time_s(az_from_deg: float, el_from_deg: float, az_to_deg: float, el_to_
                     limits.el_accel_limit_deg_s2))
 
 
+def _trapezoid(d: float, v: float, a: float):
+    """A rest-to-rest time-optimal move of ``d`` at rate limit ``v`` and acceleration limit
+    ``a``: ``(duration, f)``, ``f(t) -> (x, rate, accel)`` for ``t`` in ``[0, duration]``
+    (held at ``d`` after it)."""
+    s = 1.0 if d >= 0.0 else -1.0
+    d = abs(d)
+    if d == 0.0:
+        return 0.0, lambda t: (0.0, 0.0, 0.0)
+    if d >= v * v / a:
+        t1, vp = v / a, v
+        T = d / v + v / a
+    else:
+        t1 = math.sqrt(d / a)
+        vp, T = a * t1, 2.0 * t1
+
+    def f(t: float):
+        if t <= 0.0:
+            return 0.0, 0.0, 0.0
+        if t >= T:
+            return s * d, 0.0, 0.0
+        if t < t1:
+            return s * 0.5 * a * t * t, s * a * t, s * a
+        if t <= T - t1:
+            return s * (0.5 * a * t1 * t1 + vp * (t - t1)), s * vp, 0.0
+        r = T - t
+        return s * (d - 0.5 * a * r * r), s * a * r, -s * a
+    return T, f
+
+
+class SlewRoute(Profile):
+    """A rest-to-rest slew through waypoints (:func:`plan_slew`, the Sun avoidance): leg by
+    leg from ``start`` through each ``(az, el)`` of ``waypoints``, both axes of a leg starting
+    together, each on its own trapezoidal rate profile within ``margin`` of the drive limits
+    (the controller follows it with the feed-forward of its rates and accelerations); the last
+    point is held after the last leg."""
+
+    name = "slew_route"
+
+    def __init__(self, start: tuple[float, float], waypoints, limits: TrackLimits,
+                 margin: float = 1.0):
+        self.start = (float(start[0]), float(start[1]))
+        self.waypoints = [(float(a), float(e)) for a, e in waypoints]
+        if not self.waypoints:
+            raise ValueError("a slew route needs at least one waypoint")
+        va, aa = margin * limits.az_rate_limit_deg_s, margin * limits.az_accel_limit_deg_s2
+        ve, ae = margin * limits.el_rate_limit_deg_s, margin * limits.el_accel_limit_deg_s2
+        self.legs = []                  # (t0, (az0, el0), f_az, f_el)
+        t, here = 0.0, self.start
+        for p in self.waypoints:
+            Ta, fa = _trapezoid(p[0] - here[0], va, aa)
+            Te, fe = _trapezoid(p[1] - here[1], ve, ae)
+            self.legs.append((t, here, fa, fe))
+            t += max(Ta, Te)
+            here = p
+        self.duration_s = t
+
+    def sample(self, t_s: float) -> TrajectorySample:
+        if t_s >= self.duration_s:
+            return TrajectorySample(*self.waypoints[-1])
+        leg = self.legs[0]
+        for lg in self.legs:
+            if lg[0] <= t_s:
+                leg = lg
+        t0, (az0, el0), fa, fe = leg
+        xa, va, aa = fa(t_s - t0)
+        xe, ve, ae = fe(t_s - t0)
+        return TrajectorySample(az0 + xa, el0 + xe, va, ve, aa, ae)
+
+    def path(self, step_s: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(t, az, el)`` of the route every ``step_s`` and at its end."""
+        t = np.append(np.arange(0.0, self.duration_s, step_s), self.duration_s)
+        pts = [self.sample(float(x)) for x in t]
+        return t, np.array([p.az_deg for p in pts]), np.array([p.el_deg for p in pts])
+
+
+@dataclass
+class SlewPlan:
+    """:func:`plan_slew`'s answer: the route taken (``waypoints`` ``[]``: the direct slew),
+    its name, its duration, and why each route tried before it was refused."""
+    name: str
+    waypoints: list
+    route: SlewRoute
+    refused: dict = field(default_factory=dict)
+
+
+def plan_slew(start: tuple[float, float], end: tuple[float, float], limits: TrackLimits,
+              clear, via_el_deg=(), via_az_deg=(), step_s: float = 1.0) -> SlewPlan:
+    """The first slew from ``start`` to ``end`` (az, el deg) whose path ``clear(t, az, el)``
+    passes (None; else the reason): the direct slew (both axes at once at the full drive
+    limits, as the position controller slews to a held point), then, commanded as a
+    :class:`SlewRoute` within ``limits.plan_margin`` of the limits, elevation first, azimuth
+    first, over or under at each of ``via_el_deg`` (EL there, AZ, EL to the end) and beside
+    at each of ``via_az_deg`` (AZ there, EL, AZ to the end; inside the wrap); of those that
+    pass, the shortest. ``TrackRefused`` with every route's reason if none passes."""
+    (az0, el0), (az1, el1) = start, end
+    routes = [("direct", [], 1.0), ("elevation first", [(az0, el1), (az1, el1)],
+                                    limits.plan_margin),
+              ("azimuth first", [(az1, el0), (az1, el1)], limits.plan_margin)]
+    for e in via_el_deg:
+        if limits.el_min_deg <= e <= limits.el_max_deg:
+            routes.append((f"via elevation {e:.1f} deg",
+                           [(az0, e), (az1, e), (az1, el1)], limits.plan_margin))
+    for a in via_az_deg:
+        if limits.az_min_deg <= a <= limits.az_max_deg:
+            routes.append((f"via azimuth {a:.1f} deg",
+                           [(a, el0), (a, el1), (az1, el1)], limits.plan_margin))
+    refused, ok = {}, []
+    for name, pts, margin in routes:
+        route = SlewRoute(start, pts or [end], limits, margin)
+        reason = clear(*route.path(step_s))
+        if reason is None:
+            if name == "direct":
+                return SlewPlan(name, [], route, refused)
+            ok.append((route.duration_s, name, pts, route))
+        else:
+            refused[name] = reason
+    if not ok:
+        raise TrackRefused("no slew path stays clear: " + "; ".join(
+            f"{k}: {r}" for k, r in refused.items()))
+    _, name, pts, route = min(ok, key=lambda x: x[0])
+    return SlewPlan(name, pts, route, refused)
+
+
 # ------------------------------------------------------------------------------------------
 # keyhole planning
 # ------------------------------------------------------------------------------------------

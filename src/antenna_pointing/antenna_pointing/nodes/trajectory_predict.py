@@ -19,6 +19,13 @@ Operating modes (service ~/set_mode, antenna_interfaces/SetMode): STOP (hold the
 position), SLEW (to az_deg/el_deg, within the limits), TRACK (the configured `profile`; `target`
 may name the profile), STOW (stow position). The mode shows in every /pointing_command.
 
+Sun avoidance (`sun_avoidance_deg` > 0): plans and held points that come within the zone are
+refused; a SLEW whose path from the antenna would cross it (both axes at once at the drive
+limits, as the position controller slews to a held point) is commanded instead as a route
+(source `slew_route`: rest-to-rest legs within plan_margin of the limits, with rates and
+accelerations for the feed-forward) -- elevation first, azimuth first, or over or under the
+Sun, the shortest that stays clear -- and refused with every route's reason if none does.
+
 Topics
   sub /encoder           antenna_interfaces/EncoderState     for on-target / time to target / STOP
   pub /pointing_command  antenna_interfaces/PointingCommand  deg, deg/s, deg/s^2, servo rate
@@ -46,7 +53,7 @@ from antenna_pointing.core.targets import (BODIES, Site, make_source, sun_avoida
                                            sun_separation_deg)
 from antenna_pointing.core.trajectory import PROFILE_NAMES, make_profile
 from antenna_pointing.core.wrap import (TrackLimits, TrackRefused, choose_wrap, great_circle_deg,
-                                        plan_track, slew_time_s)
+                                        plan_slew, plan_track, slew_time_s)
 from antenna_pointing.nodes.common import guard_sim_time
 from antenna_pointing.nodes.common import diagnostics_timer
 from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SANE_AZ_DEG, SCHEDULING_PARAMS,
@@ -145,8 +152,10 @@ PARAMS = [
               'included), a predicts table, a fixed target or a SLEW point whose command comes '
               'within this angle of the Sun (deg) within track_window_s is refused, with the '
               'UTC time and the separation (a large dish focuses sunlight on its subreflector '
-              'and feeds); /diagnostics is ERROR while the command is inside; 0 off. The path '
-              'of a slew is not checked; STOW is never refused.',
+              'and feeds); /diagnostics is ERROR while the command is inside; 0 off. A SLEW '
+              'whose path from the antenna crosses the zone is routed around it (elevation or '
+              'azimuth first, or over or under the Sun), and refused if no route is clear; the '
+              'slew to a track\'s first point is not checked; STOW is never refused or routed.',
               min=0.0, max=45.0),
     ParamSpec('track_window_s', 3600.0, 'Real targets: planning window from acquisition (s); '
               'a source still up is re-planned from now 2 minutes (at most a quarter window) '
@@ -204,6 +213,50 @@ def held_point_sun_reason(v: dict, epoch, az_deg: float, el_deg: float) -> str |
     t = np.arange(0.0, v['track_window_s'] + 10.0, 10.0)
     return sun_avoidance_reason(site_from(v), epoch, t, np.full(len(t), az_deg),
                                 np.full(len(t), el_deg), zone)
+
+
+def slew_path_plan(v: dict, epoch, start: tuple[float, float], end: tuple[float, float]):
+    """The SLEW from the antenna at ``start`` to ``end`` (az on its wrap branch, el; deg) that
+    keeps out of ``sun_avoidance_deg`` of the Sun on the way (:func:`core.wrap.plan_slew`): None
+    when the zone is off or the direct slew is clear (the point is commanded and the position
+    controller slews to it), else the :class:`core.wrap.SlewPlan` whose route is commanded.
+    ``TrackRefused`` when no route is clear. An antenna already inside the zone (the Sun came
+    to the held point) may leave it: a path is checked from where it is 1 deg outside."""
+    zone = v['sun_avoidance_deg']
+    if not zone > 0.0:
+        return None
+    site = site_from(v)
+
+    def clear(t, az, el):
+        sep = sun_separation_deg(site, epoch, t, az, el)
+        k = 0
+        if sep[0] < zone:
+            out = np.flatnonzero(sep >= zone + 1.0)
+            if not out.size:
+                return (f'does not leave the zone (closest {float(np.min(sep)):.2f} deg from '
+                        'the Sun)')
+            k = int(out[0])
+        # between two samples the path may pass closer than either: half a step of margin
+        step = great_circle_deg(az[:-1], el[:-1], az[1:], el[1:])
+        margin = 0.5 * np.maximum(np.append(step, 0.0), np.insert(step, 0, 0.0))
+        inside = np.flatnonzero(sep[k:] - margin[k:] < zone)
+        if not inside.size:
+            return None
+        i = k + int(inside[0])
+        return (f'passes {float(np.min(sep[k:])):.2f} deg from the Sun (zone {zone:g} deg), '
+                f'{t[i]:.0f} s into the slew at az {az[i]:.1f}, el {el[i]:.1f} deg')
+
+    from antenna_pointing.core.targets import BodySource
+    saz, sel = (float(x[0]) for x in BodySource('sun', site, epoch).position([0.0]))
+    lim = limits_from(v)
+    via_el = [sel + zone + 2.0, sel - zone - 2.0, lim.el_max_deg]
+    # beside the Sun, on the wrap branch of the slew (its azimuth is 0..360)
+    mid = 0.5 * (start[0] + end[0])
+    saz += 360.0 * round((mid - saz) / 360.0)
+    daz = (zone + 2.0) / max(math.cos(math.radians(sel)), 0.05)
+    via_az = [saz - daz, saz + daz] if daz < 180.0 else []
+    plan = plan_slew(start, end, lim, clear, via_el_deg=via_el, via_az_deg=via_az)
+    return None if plan.name == 'direct' else plan
 
 
 def site_from(v: dict) -> Site:
@@ -512,12 +565,24 @@ class TrajectoryPredictNode(Node):
                                          'cable-wrap branch (no /encoder and no command yet)')
                     w = choose_wrap([az % 360.0], limits, here)
                     az_wrap = (az % 360.0) + w.offset_deg
+                profile, source = make_profile('fixed', az_deg=az_wrap, el_deg=el), 'fixed'
                 if mode == 'SLEW':      # the point is held: the Sun may come to it (a stow is
                     reason = held_point_sun_reason(v, self._utc_of(now_ns), az, el)  # never
                     if reason:                                                # refused)
                         raise ValueError(f'SLEW: {reason}')
-                new = Active(make_profile('fixed', az_deg=az_wrap, el_deg=el),
-                             mode, 'fixed', request.target or mode.lower(), now_ns)
+                    if self.enc_az is not None:     # and the path there (module docstring)
+                        try:
+                            plan = slew_path_plan(v, self._utc_of(now_ns),
+                                                  (self.enc_az, self.enc_el), (az_wrap, el))
+                        except TrackRefused as exc:
+                            raise ValueError(f'SLEW: {exc}') from None
+                        if plan is not None:
+                            profile, source = plan.route, 'slew_route'
+                            self.get_logger().info(
+                                f'SLEW routed around the Sun, {plan.name} '
+                                f'({plan.route.duration_s:.0f} s; direct: '
+                                f'{plan.refused.get("direct")})')
+                new = Active(profile, mode, source, request.target or mode.lower(), now_ns)
             elif mode == 'TRACK':
                 target = request.target or v['profile']
                 if target not in PROFILES:
