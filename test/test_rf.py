@@ -509,3 +509,47 @@ def test_mono_lock_radius_is_where_the_detector_loses_lock():
     r = m.lock_radius_mdeg
     assert r == pytest.approx(1.58 * 17.0, rel=0.01)
     assert math.isfinite(m.measure(0.99 * r, 0.0)[0]) and math.isnan(m.measure(1.01 * r, 0.0)[0])
+
+
+def _first_order_rf_loop(target, k=0.75, T_s=1.4, duration_s=600.0, **det):
+    """The simplified RF loop of eq 12.1-12.8 (position loop 1/(1 + T s)) with the monopulse
+    detector: (time of the trip or None, lock resets)."""
+    mono = rf.MonopulseDetector(DT, **det)
+    c = rf.RfBeamController(DT, k=k, trip_swing_mdeg=mono.lock_radius_mdeg)
+    beam, trip = 0.0, None
+    for i in range(int(duration_s / DT)):
+        m, _, _ = mono.step(target(i * DT) - beam, 0.0)
+        ce, _ = c.step(m, 0.0)
+        beam += DT / T_s * (ce - beam)
+        if c.tripped and trip is None:
+            trip = i * DT
+    return trip, c.lock_resets
+
+
+def test_the_trip_wants_growing_swings_not_large_corrections():
+    """Rails at the lock radius tripped loops that were stable: a target moving +-30 mdeg over
+    2 minutes (the beam error 3 mdeg) at 200 s, one stepping +-20 mdeg every 30 s at 104 s.
+    An unstable gain still trips, within seconds; noise at 12 dB-Hz does not."""
+    assert _first_order_rf_loop(lambda t: 30.0 * math.sin(2 * math.pi * t / 120.0),
+                                noise_mdeg=1.0)[0] is None
+    trip, resets = _first_order_rf_loop(lambda t: 20.0 if int(t // 30) % 2 == 0 else -20.0,
+                                        noise_mdeg=1.0)
+    assert trip is None and resets >= 15     # each 40-mdeg step leaves the lock range
+    assert _first_order_rf_loop(lambda t: 5.0, detector="nonlinear", noise_mdeg=0.0,
+                                snr_db=12.0, duration_s=300.0)[0] is None
+    trip, _ = _first_order_rf_loop(lambda t: 5.0, k=12.0, T_s=0.2, duration_s=60.0,
+                                   noise_mdeg=1.0)
+    assert trip is not None and trip < 15.0
+
+
+def test_null_depth_zero_is_refused_and_the_gate_change_keeps_the_window():
+    with pytest.raises(ValueError, match="null_depth_db must be > 0"):
+        rf.MonopulseDetector(DT, null_depth_db=0.0)
+    pat = rf.book_scan("conscan")
+    est = rf.ScanEstimator(pat, DT)
+    for i in range(100):
+        est.push(i * DT, 1.0)
+    est.set_params(max_sigma_mdeg=0.5)
+    assert est._count == 100
+    est.set_params(estimator="linear")
+    assert est._count == 0

@@ -119,3 +119,30 @@ def test_an_unstable_monopulse_loop_trips_before_it_leaves_the_lock_range():
     late = r["t"] > 15.0
     assert (r["corr_el"][late] == 0.0).all() and (r["corr_xel"][late] == 0.0).all()
     assert np.hypot(r["err_el"][late], r["err_xel"][late]).max() < 7.0
+
+
+def test_a_stable_ringing_acquisition_does_not_trip():
+    """rf_gain 6 over the PI loop, below the critical 6.65: acquiring a 20-mdeg offset the
+    correction rings from -38 to +78 mdeg and settles. The review of the lock-radius rails
+    found it tripped at 5.8 s (swings beyond 27 mdeg counted as clamp hits); the trip now
+    wants swings that grow."""
+    from antenna_pointing.core.scenarios_rf import simulate_rf_loop
+    r = simulate_rf_loop("pi", k=6.0, duration_s=60.0, target_offset_mdeg=(20.0, 0.0),
+                         detector={"noise_mdeg": 0.0})
+    assert r["corr_el"].max() > 60.0 and r["corr_el"].min() < -30.0      # it does ring
+    assert abs(r["err_el"][-1]) < 1.0                                   # settled on it
+
+
+def test_an_unstable_loop_that_keeps_losing_lock_trips():
+    """Over the node's PI (feed-forward and the CPP on) rf_gain 12 throws the beam out of the
+    lock range within 1.5 s, again and again (lock, swing, lose it): no clean growing swings,
+    and each lock reset re-acquired into the same instability. Three RF-driven lock losses
+    (the correction moving more than half the lock radius in the 2 s before) open the loop."""
+    from antenna_pointing.core.scenarios_rf import simulate_rf_loop
+    r = simulate_rf_loop("pi", k=12.0, duration_s=15.0, target_offset_mdeg=(5.0, -3.0),
+                         detector={"noise_mdeg": 0.0},
+                         pi_kwargs=dict(feedforward=True, cpp=True, kp=0.6, ki=0.06))
+    assert np.isnan(r["meas_el"]).any()                     # it did lose lock
+    late = r["t"] > 10.0
+    assert (r["corr_el"][late] == 0.0).all() and (r["corr_xel"][late] == 0.0).all()
+    assert np.hypot(r["err_el"][late], r["err_xel"][late]).max() < 7.0

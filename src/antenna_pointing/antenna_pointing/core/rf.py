@@ -385,6 +385,8 @@ class ScanEstimator(_Params):
     uncertainty is eq 12.28's covariance ``sigma^2 (K^T K)^-1`` with ``sigma^2`` the window's
     residual variance (:attr:`last_sigma_mdeg`, per axis): the beamwidth bound alone let a
     0.1-mdeg conscan at 20 dB SNR step the correction by up to 3.3 mdeg on noise every period.
+    The residuals see white noise only: an error correlated with the scan (a power variation at
+    the scan frequency, Fig. 12.25) biases the estimate without raising its sigma.
 
     A sample with a non-finite power or offset is not entered (:attr:`dropped_nonfinite`
     counts it): one NaN in the running sums rejected every estimate for about two windows, as
@@ -477,7 +479,8 @@ class ScanEstimator(_Params):
         return None
 
     def _applied(self, old: dict, changes: dict) -> None:
-        self.reset()
+        if set(changes) - {"max_sigma_mdeg"}:   # (the gate alone keeps the window)
+            self.reset()
 
     def set_pattern(self, **changes) -> None:
         """Change the scan pattern (validated against the beamwidth; restarts the window)."""
@@ -728,6 +731,9 @@ class MonopulseDetector(_Params):
             return r
         if p["delay_s"] > 10.0:
             return f"delay_s must be <= 10 s (got {p['delay_s']})"
+        if not p["null_depth_db"] > 0.0:
+            return (f"null_depth_db must be > 0 (got {p['null_depth_db']}): at 0 dB the "
+                    "difference channel's leak equals the sum channel, never in lock")
         if abs(p["calib_phase_deg"]) >= 90.0:
             return (f"|calib_phase_deg| must be < 90 (got {p['calib_phase_deg']}): the loop "
                     "would push the antenna away from the target")
@@ -804,6 +810,42 @@ class MonopulseDetector(_Params):
 # --------------------------------------------------------------------------------------------
 # RF controller, Ch. 12.1
 # --------------------------------------------------------------------------------------------
+class _Swings:
+    """Peak-to-peak swings of one axis of the RF correction (:class:`RfBeamController`'s trip):
+    a peak is where the correction turned back by more than the hysteresis."""
+
+    def __init__(self):
+        self.ext: float | None = None   # the running extreme (or the start)
+        self.dirn = 0                   # +1 rising, -1 falling, 0 not yet moving
+        self.prev: float | None = None  # the last peak (or the start)
+        self.last_swing: float | None = None
+        self.t_last = 0.0
+        self.streak = 0                 # growing swings in a row
+
+    def push(self, x: float, t: float, hyst: float, min_swing: float, growth: float,
+             window_s: float) -> float | None:
+        """Add a sample; returns the swing just completed (at a peak), else None."""
+        if self.ext is None:
+            self.ext = x
+            return None
+        if self.dirn == 0:
+            if abs(x - self.ext) >= hyst:
+                self.prev, self.dirn, self.ext = self.ext, (1 if x > self.ext else -1), x
+            return None
+        if (x - self.ext) * self.dirn > 0:
+            self.ext = x
+            return None
+        if (self.ext - x) * self.dirn < hyst:
+            return None
+        swing = abs(self.ext - self.prev)
+        grows = (self.last_swing is not None and swing >= min_swing
+                 and swing > growth * self.last_swing and t - self.t_last <= window_s)
+        self.streak = self.streak + 1 if grows else 0
+        self.last_swing, self.t_last = swing, t
+        self.prev, self.ext, self.dirn = self.ext, x, -self.dirn
+        return swing
+
+
 class RfBeamController(_Params):
     """The RF beam controller ``F(s) = k/s`` (eq 12.8) on the EL and XEL beam errors.
 
@@ -817,15 +859,25 @@ class RfBeamController(_Params):
 
     Instability trip (a safety addition): an unstable RF loop (a gain above the critical gain of
     Table 12.2, a long measurement delay) swings the correction from side to side with a
-    growing amplitude. When one axis reaches opposite rails :attr:`TRIP_ALTERNATIONS` times in
-    a row, each within :attr:`TRIP_WINDOW_S` of the last, the controller opens the loop: the
-    correction returns to 0 (the uncorrected command) and is held there, :attr:`tripped` gives
-    the reason, until :meth:`rearm` (a target that legitimately moves from one rail to the
-    other does it once). The rails are the clamps ``+-max_correction_mdeg``, and for the
-    monopulse integrator ``+-trip_swing_mdeg`` if lower (the node sets the detector's lock
-    radius, :attr:`MonopulseDetector.lock_radius_mdeg`): with the detector out of lock beyond
-    27 mdeg a swing never reached the 100-mdeg clamp, the beam left the lock range and the
-    held correction kept it there.
+    growing amplitude, until it runs from clamp to clamp. The controller opens the loop (the
+    correction returns to 0, the uncorrected command, and is held there; :attr:`tripped` gives
+    the reason, until :meth:`rearm`) when one axis
+
+    * hits opposite clamps ``+-max_correction_mdeg`` :attr:`TRIP_ALTERNATIONS` times in a
+      row, each within :attr:`TRIP_WINDOW_S` of the last (a target that legitimately moves
+      from one clamp to the other does it once); or, monopulse,
+    * lets the beam out of the detector's lock range :attr:`TRIP_ALTERNATIONS` times within
+      :attr:`TRIP_WINDOW_S` while driving it: the correction moved by more than half the
+      swing scale (below) in the last :attr:`TRIP_DRIVE_S` (in a slew or at a target jump
+      the correction stands nearly still as the beam leaves); or, monopulse,
+    * swings :attr:`TRIP_ALTERNATIONS` times in a row each by more than :attr:`TRIP_GROWTH`
+      times the swing before (peak to peak, the peaks found with a hysteresis of a tenth of
+      the swing scale, so noise makes none), the last at least half the swing scale
+      ``min(trip_swing_mdeg, max_correction_mdeg)`` (the node sets the detector's lock radius,
+      :attr:`MonopulseDetector.lock_radius_mdeg`, 27 mdeg at Ka band): the detector is out of
+      lock before the swings reach the 100-mdeg clamps, and the held correction kept the beam
+      out of the lock range. A ringing that decays, or a target that moves to and fro by the
+      same amount, does not trip it.
 
     Lock loss (monopulse): a measurement that stays non-finite (the detector out of lock) for
     ``lock_timeout_s`` returns the correction to 0, the blind pointing on the predicts, from
@@ -837,9 +889,14 @@ class RfBeamController(_Params):
 
     PARAMS = ("k", "scan_gain", "max_correction_mdeg", "enabled", "trip_swing_mdeg",
               "lock_timeout_s")
-    #: clamp-to-opposite-clamp swings of one axis that open the loop, and their time window (s)
+    #: clamp-to-opposite-clamp swings (or growing swings) of one axis that open the loop, and
+    #: their time window (s)
     TRIP_ALTERNATIONS = 3
     TRIP_WINDOW_S = 120.0
+    #: a swing counts as growing above this factor of the one before
+    TRIP_GROWTH = 1.05
+    #: a lock loss is RF-driven when the correction moved this recently (s)
+    TRIP_DRIVE_S = 2.0
 
     def __init__(self, dt_s: float = 0.02, k: float = 0.75, scan_gain: float = 1.0,
                  max_correction_mdeg: float = 100.0, enabled: bool = True,
@@ -887,6 +944,7 @@ class RfBeamController(_Params):
         if self.el_mdeg or self.xel_mdeg:
             self._released = (self.el_mdeg, self.xel_mdeg)
         self.el_mdeg = self.xel_mdeg = 0.0
+        self._swings = {"el": _Swings(), "xel": _Swings()}
 
     def _applied(self, old: dict, changes: dict) -> None:
         # a lower clamp holds from the next sample, not from the next estimate (a 60-s scan
@@ -902,16 +960,61 @@ class RfBeamController(_Params):
         self.tripped: str | None = None
         self._t = 0.0
         self._rails = {"el": [], "xel": []}     # (side, time) of the alternating clamp hits
+        self._swings = {"el": _Swings(), "xel": _Swings()}
+        self._unlocked_s = 0.0
+        self._locked = False
+        #: the correction over the last TRIP_DRIVE_S in lock
+        self._recent = deque(maxlen=max(2, int(round(self.TRIP_DRIVE_S / self.dt_s))))
+        self._driven_losses: list[float] = []   # times the RF loop drove the beam out of lock
 
-    def _clamp(self, dt_s: float, rail: float = math.inf) -> None:
+    def _lock_lost(self) -> None:
+        """Lock lost: an RF-driven loss (the correction moved more than half the swing scale
+        in the last :attr:`TRIP_DRIVE_S`) counts towards the trip; a slew or a target jump
+        moves the beam out of lock with the correction nearly still."""
+        scale = min(self._p["max_correction_mdeg"], self._p["trip_swing_mdeg"])
+        recent, self._recent = self._recent, deque(maxlen=self._recent.maxlen)
+        if not recent:
+            return
+        c = recent[-1]
+        if not max(math.hypot(c[0] - e, c[1] - x) for e, x in recent) >= 0.5 * scale:
+            return
+        losses = [t for t in self._driven_losses if self._t - t <= self.TRIP_WINDOW_S]
+        losses.append(self._t)
+        self._driven_losses = losses
+        if len(losses) >= self.TRIP_ALTERNATIONS:
+            self.tripped = (f"RF loop unstable: the correction drove the beam out of the "
+                            f"detector's lock range {len(losses)} times within "
+                            f"{self.TRIP_WINDOW_S:g} s (moving more than {0.5 * scale:.3g} mdeg "
+                            "each time; a gain above the critical one, Table 12.2, or a long "
+                            "measurement delay); loop opened, correction 0")
+            self._release()
+
+    def reset_lock_timer(self) -> None:
+        """Start the out-of-lock time over (a new mode, a new delay line, commands back)."""
+        self._unlocked_s = 0.0
+
+    def _clamp(self, dt_s: float, swings: bool = False) -> None:
         c = self._p["max_correction_mdeg"]
-        rail = min(c, rail)
+        scale = min(c, self._p["trip_swing_mdeg"])
         self._t += dt_s
         for axis in ("el", "xel"):
             name = axis + "_mdeg"
             x = getattr(self, name)
-            side = 1 if x >= rail else -1 if x <= -rail else 0
+            side = 1 if x >= c else -1 if x <= -c else 0
             setattr(self, name, min(max(x, -c), c))
+            if swings:
+                last = self._swings[axis].push(min(max(x, -c), c), self._t, 0.1 * scale,
+                                               0.5 * scale, self.TRIP_GROWTH,
+                                               self.TRIP_WINDOW_S)
+                if last is not None and self._swings[axis].streak >= self.TRIP_ALTERNATIONS:
+                    self.tripped = (
+                        f"RF loop unstable: the {axis.upper()} correction swung "
+                        f"{self.TRIP_ALTERNATIONS} times in a row by more than "
+                        f"{self.TRIP_GROWTH:g} times the swing before, the last {last:.3g} "
+                        "mdeg peak to peak (a gain above the critical one, Table 12.2, or a "
+                        "long measurement delay); loop opened, correction 0")
+                    self._release()
+                    return
             hits = self._rails[axis]
             if not side or (hits and hits[-1][0] == side):
                 continue
@@ -920,7 +1023,7 @@ class RfBeamController(_Params):
             hits.append((side, self._t))
             if len(hits) > self.TRIP_ALTERNATIONS:
                 self.tripped = (f"RF loop unstable: the {axis.upper()} correction swung between "
-                                f"+-{rail:.3g} mdeg {self.TRIP_ALTERNATIONS} times (a gain "
+                                f"its +-{c:g} mdeg clamps {self.TRIP_ALTERNATIONS} times (a gain "
                                 "above the critical one, Table 12.2, or a long measurement "
                                 "delay); loop opened, correction 0")
                 self._release()
@@ -932,14 +1035,21 @@ class RfBeamController(_Params):
         if not (self._p["enabled"] and self.tripped is None):
             return self.el_mdeg, self.xel_mdeg
         if math.isfinite(el_error_mdeg) and math.isfinite(xel_error_mdeg):
+            self._locked = True
             self._unlocked_s = 0.0
             kd = self._p["k"] * self.dt_s
             self.el_mdeg += kd * el_error_mdeg
             self.xel_mdeg += kd * xel_error_mdeg
-            self._clamp(self.dt_s, self._p["trip_swing_mdeg"])
+            self._clamp(self.dt_s, swings=True)
+            self._recent.append((self.el_mdeg, self.xel_mdeg))
         else:
             self._t += self.dt_s
             self._unlocked_s += self.dt_s
+            if self._locked:                    # lock lost
+                self._locked = False
+                self._lock_lost()
+                if self.tripped is not None:
+                    return self.el_mdeg, self.xel_mdeg
             if self._unlocked_s >= self._p["lock_timeout_s"] and (self.el_mdeg or self.xel_mdeg):
                 self.lock_resets += 1
                 self._release()

@@ -74,9 +74,10 @@ def lqg_gains(axis: str):
     return g
 
 
-def _make_controller(kind: str, axis: str):
+def _make_controller(kind: str, axis: str, pi_kwargs: dict | None = None):
     if kind == "pi":
-        return PIAxisController(SERVO_DT_S, feedforward=False, cpp=False, **PI_GAINS)
+        return PIAxisController(SERVO_DT_S, **{"feedforward": False, "cpp": False, **PI_GAINS,
+                                               **(pi_kwargs or {})})
     return LQGAxisController(SERVO_DT_S, _design_model(axis), gains=lqg_gains(axis))
 
 
@@ -210,7 +211,7 @@ def simulate_rf_loop(kind: str = "pi", k: float | None = None, duration_s: float
                      detector: dict | None = None, target_offset_mdeg=(0.0, 0.0),
                      wind_m_s: float = 0.0, servo_noise_deg_s: float = 0.0,
                      encoder_error: bool = False, closed_loop: bool = True,
-                     seed: int = 0) -> dict[str, np.ndarray]:
+                     seed: int = 0, pi_kwargs: dict | None = None) -> dict[str, np.ndarray]:
     """Both axes of the 34-m antenna with the position loop ``kind`` ('pi' | 'lqg'), the RF
     controller ``k/s`` (default the nominal gain) and a monopulse detector (``detector``: kwargs of
     :class:`core.rf.MonopulseDetector`; default linear, 1-mdeg noise, 0.1-s delay).
@@ -218,7 +219,8 @@ def simulate_rf_loop(kind: str = "pi", k: float | None = None, duration_s: float
     The target sits at the initial command (AZ 0, EL 45 deg) plus ``target_offset_mdeg`` (EL, XEL).
     Disturbances: wind gusts (``core.wind.GustGenerator`` model 2, drive torque, mean speed
     ``wind_m_s``), servo noise (white velocity-input noise, deg/s 1 sigma), AZ encoder error
-    (:class:`_EncoderError`).  Returns arrays ``t``, ``err_el``, ``err_xel`` (true RF beam error
+    (:class:`_EncoderError`).  ``pi_kwargs``: PIAxisController keywords over the book's PI
+    (no feed-forward, no CPP).  Returns arrays ``t``, ``err_el``, ``err_xel`` (true RF beam error
     target - beam, mdeg), ``beam_el``, ``beam_xel`` (beam offset from the initial command, mdeg),
     ``meas_el``, ``meas_xel`` (detector output), ``corr_el``, ``corr_xel``, ``enc_az`` (mdeg) and
     ``err_enc_el``, ``err_enc_xel`` (target - true encoder angle, mdeg: the antenna output of an
@@ -228,7 +230,7 @@ def simulate_rf_loop(kind: str = "pi", k: float | None = None, duration_s: float
     dt = SERVO_DT_S
     rng = np.random.default_rng(seed)
     plant = VelocityLoopPlant(PlantConfig(), az_deg=0.0, el_deg=_EL0)
-    ctl = [_make_controller(kind, "az"), _make_controller(kind, "el")]
+    ctl = [_make_controller(kind, "az", pi_kwargs), _make_controller(kind, "el", pi_kwargs)]
     ctl[0].reset(0.0)
     ctl[1].reset(_EL0)
     k = RF_GAIN[kind] if k is None else k

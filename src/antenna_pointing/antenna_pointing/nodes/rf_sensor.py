@@ -64,8 +64,9 @@ counts `out_of_lock_ticks`.
 RF loop stability: `rf_gain` x `monopulse_delay_s` >= pi/2 is refused (no position loop keeps
 the k/s loop with that delay stable, `core.rf.monopulse_gain_reason`); a loop that goes unstable
 anyway (a gain above Table 12.2's critical gain) swings its correction from side to side, and
-after 3 swings between the rails (the clamps, or for monopulse the detector's lock radius if
-lower) the RF controller opens the loop itself: correction 0 (faded over 2 s), /diagnostics ERROR
+after 3 clamp-to-clamp swings, or (monopulse) 3 swings in a row each 5 % larger than the last
+and the last at least half the detector's lock radius (core.rf.RfBeamController), the RF
+controller opens the loop itself: correction 0 (faded over 2 s), /diagnostics ERROR
 with the reason, `loop_trips` counted, until one of rf_gain, scan_gain, max_correction_mdeg,
 closed_loop, mode or monopulse_delay_s is changed.
 
@@ -189,7 +190,7 @@ PARAMS = [
     ParamSpec('null_depth_db', 30.0, 'Monopulse null depth (dB; Fig. 12.9b). Sets the lock '
               'range of both detectors: out of lock (no measurement, correction held) where '
               'the sum channel is below the null leakage, 1.58 beamwidths off at 30 dB.',
-              min=0.0, max=300.0),
+              min=1.0, max=300.0),
     ParamSpec('calib_phase_deg', 0.0, 'Nonlinear detector: calibration phase error (deg).',
               min=-89.0, max=89.0),
     ParamSpec('monopulse_demod_noise_deg', 0.0, 'Nonlinear detector: receiver demodulation '
@@ -273,7 +274,7 @@ OWN_SCAN_PARAMS = {'conscan_radius_mdeg': 'conscan', 'sliding_update_s': 'slidin
                    'lissajous_m': 'lissajous', 'rosette_radius_mdeg': 'rosette',
                    'rosette_n': 'rosette', 'rosette_m': 'rosette'}
 SHARED_SCAN_KEYS = ('scan_period_s', 'beamwidth_mdeg', 'estimator', 'mode',
-                    'max_scan_frequency_hz', 'max_estimate_sigma_mdeg')
+                    'max_scan_frequency_hz')
 
 
 def scan_keys_of(mode: str) -> set:
@@ -303,12 +304,12 @@ def validate_all(v: dict, dt_s: float, changes: dict | None = None) -> str | Non
                 build_scan({**v, 'mode': m}, dt_s)
             except ValueError as exc:
                 raise ValueError(f'mode {m}: {exc}') from None
-        build_monopulse(v, dt_s)
+        mono = build_monopulse(v, dt_s)
         reason = rf.monopulse_gain_reason(v['rf_gain'], v['monopulse_delay_s'])
         if reason:
             return reason
         rf.RfReceiver(**receiver_kwargs(v))
-        rf.RfBeamController(dt_s, **controller_kwargs(v))
+        rf.RfBeamController(dt_s, **controller_kwargs(v), trip_swing_mdeg=mono.lock_radius_mdeg)
     except ValueError as exc:
         return str(exc)
     return None
@@ -407,14 +408,16 @@ class RfSensorNode(Node):
         if rx:
             self.receiver.set_params(**rx)
         self.rfc.set_params(**controller_kwargs(v))
+        if self.rfc.tripped and any(k in REARM_KEYS for k in changes):
+            self.rfc.rearm()
+            self.get_logger().info(f'RF loop re-armed ({", ".join(sorted(changes))} changed)')
         if 'closed_loop' in changes and not v['closed_loop']:
             # opened: the correction fades out and the integrator restarts from 0, so a
             # loop closed again starts from the uncorrected command (module docstring)
             self._fade_out(self.rfc.el_mdeg, self.rfc.xel_mdeg)
             self.rfc.reset()
-        if self.rfc.tripped and any(k in REARM_KEYS for k in changes):
-            self.rfc.rearm()
-            self.get_logger().info(f'RF loop re-armed ({", ".join(sorted(changes))} changed)')
+        if 'max_estimate_sigma_mdeg' in changes and self.scan is not None:
+            self.scan.set_params(max_sigma_mdeg=v['max_estimate_sigma_mdeg'])  # window kept
         if 'mode' in changes or any(k in scan_keys_of(v['mode']) for k in changes):
             self.blend_pending = True   # no step in the scan offset (see _blend_scan)
         if any(k in scan_keys_of(v['mode']) for k in changes):
@@ -434,6 +437,8 @@ class RfSensorNode(Node):
             self.mono.set_params(**monopulse_kwargs(v, mono))   # delay line and noise go on
         if changes.get('mode') == 'monopulse':
             self.mono.reset()
+        if 'mode' in changes or 'monopulse_delay_s' in changes:
+            self.rfc.reset_lock_timer()
         self._sync_trip_rail()
         self.get_logger().info(f'applied {changes}')
 
@@ -501,6 +506,7 @@ class RfSensorNode(Node):
         if self.scan is not None:
             self.scan.reset()
         self.mono.reset()
+        self.rfc.reset_lock_timer()
         self.valid = False
         if self.cmd is not None and self.cmd_rx_s > t:
             self.cmd = None
@@ -568,6 +574,7 @@ class RfSensorNode(Node):
                 if self.scan is not None:
                     self.scan.reset()
                 self.mono.reset()
+                self.rfc.reset_lock_timer()
                 self.valid = False
         self.stale_ticks += stale
         lead = max(0.0, min(stamp_to_s(msg.header.stamp) - stamp_to_s(cmd.header.stamp), 0.5))
