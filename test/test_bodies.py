@@ -183,3 +183,75 @@ def test_sun_avoidance_covers_held_points_fixed_targets_tables_and_coarse_grids(
         tp.build_profile(dict(v, profile="predicts", predicts_file=str(f),
                               sun_avoidance_deg=1.0), noon, None)
     assert tp.build_profile(dict(v, profile="predicts", predicts_file=str(f)), noon, None)
+
+
+def _sun_at(utc):
+    import datetime as dt  # noqa: F401
+    from antenna_pointing.nodes import trajectory_predict as tp
+    v = {s.name: s.default for s in tp.ALL_PARAMS}
+    site = tp.site_from(v)
+    saz, sel = (float(x[0]) for x in BodySource("sun", site, utc).position([0.0]))
+    return tp, v, site, saz, sel
+
+
+def test_a_slew_path_from_inside_the_zone_comes_no_closer_to_the_sun():
+    """Review of the slew routes: an antenna 4 deg beside the Sun (zone 5) sent to its far
+    side was passed as "direct" (the samples were skipped until the path was out) and went
+    0.016 deg from the Sun's centre. Leaving the zone, a path must not come closer."""
+    import datetime as dt
+    from antenna_pointing.core.targets import sun_separation_deg
+    utc = dt.datetime(2026, 12, 23, 20, 0, 0)
+    tp, v, site, saz, sel = _sun_at(utc)
+    c = math.cos(math.radians(sel))
+    start, end = (saz - 4.0 / c, sel), (saz + 10.0 / c, sel)
+    try:
+        plan = tp.slew_path_plan(dict(v, sun_avoidance_deg=5.0), utc, start, end)
+    except ValueError as exc:
+        assert "closer to the Sun" in str(exc)
+        return
+    assert plan is not None and "closer to the Sun" in plan.refused["direct"], plan.refused
+    t, az, el = plan.route.path(0.2)
+    sep = sun_separation_deg(site, utc, t, az, el)
+    assert sep.min() >= sep[0] - 0.05, (sep.min(), sep[0])
+
+
+def test_a_moving_antenna_is_planned_from_where_it_stops():
+    """A slew planned from the encoder as if at rest, the antenna moving at 0.8 deg/s, left
+    the checked path by 0.6 deg: the antenna brakes first (0.8 deg at 0.4 deg/s^2), the check
+    covers the braking, the route starts where it stops; braking into the zone is refused."""
+    import datetime as dt
+    utc = dt.datetime(2026, 12, 23, 20, 0, 0)
+    tp, v, site, saz, sel = _sun_at(utc)
+    c = math.cos(math.radians(sel))
+    vz = dict(v, sun_avoidance_deg=5.0)
+    plan = tp.slew_path_plan(vz, utc, (saz - 30.0 / c, sel), (saz + 30.0 / c, sel),
+                             rate=(0.8, 0.0))
+    assert plan.route.start == pytest.approx((saz - 30.0 / c + 0.8, sel))
+    # heading at the Sun from 5.6 deg: the braking (0.8 deg) reaches the 5-deg zone
+    with pytest.raises(ValueError, match="no slew path stays clear"):
+        tp.slew_path_plan(vz, utc, (saz - 5.6 / c, sel), (saz - 20.0 / c, sel),
+                          rate=(0.8, 0.0))
+    assert tp.slew_path_plan(vz, utc, (saz - 5.6 / c, sel), (saz - 20.0 / c, sel),
+                             rate=(0.0, 0.0)) is None       # at rest: direct, away
+
+
+def test_beside_the_sun_high_up_uses_the_great_circle_offset():
+    """With the Sun at 65 deg EL and a 20-deg zone the small-angle azimuth offset (52 deg)
+    passed 19.9 deg from the Sun and the route was refused; the vertical circle's own
+    distance, sin d = cos(el) sin(daz), gives one that is clear (63 deg)."""
+    import datetime as dt
+    from antenna_pointing.core.targets import sun_separation_deg
+    day = dt.datetime(2026, 6, 1, 15, 0, 0)
+    tp, v, site, _, _ = _sun_at(day)
+    sun = BodySource("sun", site, day)
+    t = np.arange(0.0, 6 * 3600.0, 60.0)
+    saz_t, sel_t = sun.position(t)
+    k = int(np.argmin(np.abs(sel_t - 65.0)))
+    utc = day + dt.timedelta(seconds=float(t[k]))
+    tp, v, site, saz, sel = _sun_at(utc)
+    assert abs(sel - 65.0) < 1.0
+    plan = tp.slew_path_plan(dict(v, sun_avoidance_deg=20.0), utc, (saz, sel - 30.0),
+                             (saz, min(sel + 22.0, 89.0)))
+    assert plan.name.startswith("via azimuth"), (plan.name, plan.refused)
+    tt, az, el = plan.route.path(0.5)
+    assert sun_separation_deg(site, utc, tt, az, el).min() > 20.0

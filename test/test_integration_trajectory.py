@@ -494,6 +494,12 @@ def test_a_slew_across_the_sun_is_routed_around_it(closing, monkeypatch):
     s = route.sample((now['ns'] - a.t0_ns) * 1e-9)
     assert (out[-1].az_deg, out[-1].el_deg, out[-1].el_rate_deg_s) == pytest.approx(
         (s.az_deg, s.el_deg, s.el_rate_deg_s))
+    # on target and the time to it are the route's end's (the route starts at the encoder:
+    # on_target read true at its start, and the time to target was the next sample's)
+    node.enc_az, node.enc_el = s.az_deg, s.el_deg        # the antenna on the route
+    node._tick(Time(sec=now['ns'] // 10**9, nanosec=now['ns'] % 10**9))
+    assert not out[-1].on_target
+    assert out[-1].time_to_target_s == pytest.approx(route.duration_s - 30.0, abs=0.05)
     # clear of the Sun: the point, as before
     node.enc_az, node.enc_el = saz + 30.0, sel
     r = slew(saz + 30.0, sel + 10.0)

@@ -518,18 +518,28 @@ def _first_order_rf_loop(target, k=0.75, T_s=1.4, duration_s=600.0, **det):
     c = rf.RfBeamController(DT, k=k, trip_swing_mdeg=mono.lock_radius_mdeg)
     beam, trip = 0.0, None
     for i in range(int(duration_s / DT)):
-        m, _, _ = mono.step(target(i * DT) - beam, 0.0)
-        ce, _ = c.step(m, 0.0)
+        m, _, p = mono.step(target(i * DT) - beam, 0.0)
+        ce, _ = c.step(m, 0.0, p)
         beam += DT / T_s * (ce - beam)
         if c.tripped and trip is None:
             trip = i * DT
     return trip, c.lock_resets
 
 
-def test_the_trip_wants_growing_swings_not_large_corrections():
-    """Rails at the lock radius tripped loops that were stable: a target moving +-30 mdeg over
-    2 minutes (the beam error 3 mdeg) at 200 s, one stepping +-20 mdeg every 30 s at 104 s.
-    An unstable gain still trips, within seconds; noise at 12 dB-Hz does not."""
+def _ramps(rate_mdeg_s, top_mdeg=60.0, every_s=40.0):
+    """A slew lag: out at `rate` to `top`, held, back, every `every_s`."""
+    def f(t):
+        u = t % every_s
+        return min(rate_mdeg_s * u, top_mdeg, max(0.0, rate_mdeg_s * (every_s - 5.0 - u)))
+    return f
+
+
+def test_the_trip_wants_the_beam_swinging_through_the_target():
+    """Two reviews: rails at the lock radius tripped stable loops (a target moving +-30 mdeg
+    over 2 minutes at 200 s, one stepping +-20 mdeg every 30 s at 104 s), and counting lock
+    losses the correction drove tripped a loop chasing a 15-mdeg/s slew lag at 48 s. A loss
+    counts only after the beam swung through the target. An unstable gain trips within
+    seconds; noise at 12 dB-Hz does not."""
     assert _first_order_rf_loop(lambda t: 30.0 * math.sin(2 * math.pi * t / 120.0),
                                 noise_mdeg=1.0)[0] is None
     trip, resets = _first_order_rf_loop(lambda t: 20.0 if int(t // 30) % 2 == 0 else -20.0,
@@ -537,6 +547,10 @@ def test_the_trip_wants_growing_swings_not_large_corrections():
     assert trip is None and resets >= 15     # each 40-mdeg step leaves the lock range
     assert _first_order_rf_loop(lambda t: 5.0, detector="nonlinear", noise_mdeg=0.0,
                                 snr_db=12.0, duration_s=300.0)[0] is None
+    for rate, k, T in ((15.0, 0.75, 1.4), (25.0, 1.0, 0.8)):
+        trip, resets = _first_order_rf_loop(_ramps(rate), k=k, T_s=T, duration_s=300.0,
+                                            noise_mdeg=1.0)
+        assert trip is None, (rate, trip)
     trip, _ = _first_order_rf_loop(lambda t: 5.0, k=12.0, T_s=0.2, duration_s=60.0,
                                    noise_mdeg=1.0)
     assert trip is not None and trip < 15.0

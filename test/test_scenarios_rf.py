@@ -107,16 +107,17 @@ def test_fig12_19(results):
     close(r, "final_estimate_el_mdeg_conscan", 0.01)
 
 
-def test_an_unstable_monopulse_loop_trips_before_it_leaves_the_lock_range():
+def test_an_unstable_monopulse_loop_opens_itself():
     """rf_gain 12 over the PI loop (critical 6.65, Table 12.2): the correction swings with a
     growing amplitude; the detector's lock range (27 mdeg) ends before the 100-mdeg clamps, so
-    the trip counted nothing, the beam left the lock range and the held correction kept it 60
-    mdeg off the target. The trip's rails are the lock radius: the loop opens, the beam returns
-    to the command, 5.8 mdeg from the target."""
+    the clamp trip counted nothing, the beam left the lock range and the held correction kept
+    it 60 mdeg off the target. Now the lock losses after swinging through the target count,
+    the out-of-lock time returns the correction to the predicts, and the loop opens: the beam
+    back on the command, 5.8 mdeg from the target."""
     from antenna_pointing.core.scenarios_rf import simulate_rf_loop
-    r = simulate_rf_loop("pi", k=12.0, duration_s=20.0, target_offset_mdeg=(5.0, -3.0),
+    r = simulate_rf_loop("pi", k=12.0, duration_s=60.0, target_offset_mdeg=(5.0, -3.0),
                          detector={"noise_mdeg": 0.0})
-    late = r["t"] > 15.0
+    late = r["t"] > 50.0
     assert (r["corr_el"][late] == 0.0).all() and (r["corr_xel"][late] == 0.0).all()
     assert np.hypot(r["err_el"][late], r["err_xel"][late]).max() < 7.0
 

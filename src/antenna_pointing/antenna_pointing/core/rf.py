@@ -810,42 +810,6 @@ class MonopulseDetector(_Params):
 # --------------------------------------------------------------------------------------------
 # RF controller, Ch. 12.1
 # --------------------------------------------------------------------------------------------
-class _Swings:
-    """Peak-to-peak swings of one axis of the RF correction (:class:`RfBeamController`'s trip):
-    a peak is where the correction turned back by more than the hysteresis."""
-
-    def __init__(self):
-        self.ext: float | None = None   # the running extreme (or the start)
-        self.dirn = 0                   # +1 rising, -1 falling, 0 not yet moving
-        self.prev: float | None = None  # the last peak (or the start)
-        self.last_swing: float | None = None
-        self.t_last = 0.0
-        self.streak = 0                 # growing swings in a row
-
-    def push(self, x: float, t: float, hyst: float, min_swing: float, growth: float,
-             window_s: float) -> float | None:
-        """Add a sample; returns the swing just completed (at a peak), else None."""
-        if self.ext is None:
-            self.ext = x
-            return None
-        if self.dirn == 0:
-            if abs(x - self.ext) >= hyst:
-                self.prev, self.dirn, self.ext = self.ext, (1 if x > self.ext else -1), x
-            return None
-        if (x - self.ext) * self.dirn > 0:
-            self.ext = x
-            return None
-        if (self.ext - x) * self.dirn < hyst:
-            return None
-        swing = abs(self.ext - self.prev)
-        grows = (self.last_swing is not None and swing >= min_swing
-                 and swing > growth * self.last_swing and t - self.t_last <= window_s)
-        self.streak = self.streak + 1 if grows else 0
-        self.last_swing, self.t_last = swing, t
-        self.prev, self.ext, self.dirn = self.ext, x, -self.dirn
-        return swing
-
-
 class RfBeamController(_Params):
     """The RF beam controller ``F(s) = k/s`` (eq 12.8) on the EL and XEL beam errors.
 
@@ -858,29 +822,34 @@ class RfBeamController(_Params):
     Parameter changes are bumpless (the integrator state is kept).
 
     Instability trip (a safety addition): an unstable RF loop (a gain above the critical gain of
-    Table 12.2, a long measurement delay) swings the correction from side to side with a
-    growing amplitude, until it runs from clamp to clamp. The controller opens the loop (the
-    correction returns to 0, the uncorrected command, and is held there; :attr:`tripped` gives
-    the reason, until :meth:`rearm`) when one axis
+    Table 12.2, a long measurement delay) swings the beam about the target with a growing
+    amplitude. The controller opens the loop (the correction returns to 0, the uncorrected
+    command, and is held there; :attr:`tripped` gives the reason, until :meth:`rearm`) when
 
-    * hits opposite clamps ``+-max_correction_mdeg`` :attr:`TRIP_ALTERNATIONS` times in a
-      row, each within :attr:`TRIP_WINDOW_S` of the last (a target that legitimately moves
-      from one clamp to the other does it once); or, monopulse,
-    * lets the beam out of the detector's lock range :attr:`TRIP_ALTERNATIONS` times within
-      :attr:`TRIP_WINDOW_S` while driving it: the correction moved by more than half the
-      swing scale (below) in the last :attr:`TRIP_DRIVE_S` (in a slew or at a target jump
-      the correction stands nearly still as the beam leaves); or, monopulse,
-    * swings :attr:`TRIP_ALTERNATIONS` times in a row each by more than :attr:`TRIP_GROWTH`
-      times the swing before (peak to peak, the peaks found with a hysteresis of a tenth of
-      the swing scale, so noise makes none), the last at least half the swing scale
-      ``min(trip_swing_mdeg, max_correction_mdeg)`` (the node sets the detector's lock radius,
-      :attr:`MonopulseDetector.lock_radius_mdeg`, 27 mdeg at Ka band): the detector is out of
-      lock before the swings reach the 100-mdeg clamps, and the held correction kept the beam
-      out of the lock range. A ringing that decays, or a target that moves to and fro by the
-      same amount, does not trip it.
+    * one axis hits opposite clamps ``+-max_correction_mdeg`` :attr:`TRIP_ALTERNATIONS` times
+      in a row, each within :attr:`TRIP_WINDOW_S` of the last (a target that legitimately
+      moves from one clamp to the other does it once); or, monopulse,
+    * the beam leaves the detector's lock range :attr:`TRIP_ALTERNATIONS` times within
+      :attr:`TRIP_LOSS_WINDOW_S` while swinging through it: in the last :attr:`TRIP_DRIVE_S`
+      in lock the beam passed within half a beamwidth of the target (the sum power ``power``
+      given to :meth:`step` at least :attr:`TRIP_POWER`) and the measured error, averaged
+      over :attr:`TRIP_SMOOTH_S`, went beyond ``+h`` and ``-h`` on one axis, ``h`` a quarter
+      of the swing scale ``min(trip_swing_mdeg, max_correction_mdeg)`` (the node sets the
+      detector's lock radius, :attr:`MonopulseDetector.lock_radius_mdeg`, 27 mdeg at Ka
+      band: ``h`` 6.8 mdeg). With the detector out of lock beyond 27 mdeg an unstable loop's
+      swings never reached the 100-mdeg clamps, and the held correction kept the beam out of
+      the lock range. A slew, a ramp the loop chases or a target jump leaves lock with the
+      error on one side; at the beam's edge the error is noise (300 mdeg a sample at 12
+      dB-Hz), which the power condition leaves out.
+
+    Not caught: an oscillation that stays inside the lock range (a limit cycle below the lock
+    radius), and one that grows so slowly that its lock losses are more than
+    :attr:`TRIP_LOSS_WINDOW_S` apart (each ends in a lock reset, below).
 
     Lock loss (monopulse): a measurement that stays non-finite (the detector out of lock) for
-    ``lock_timeout_s`` returns the correction to 0, the blind pointing on the predicts, from
+    ``lock_timeout_s`` (in-lock stretches shorter than :attr:`LOCK_CONFIRM_S` do not restart
+    the time: a beam flickering at the lock range's edge held it off) returns the correction
+    to 0, the blind pointing on the predicts, from
     where the detector can lock again (:attr:`lock_resets`); a held correction that had put
     the beam out of the lock range, or one held through a slew onto another target, kept it
     out for good.  A trip or a lock reset leaves the correction it dropped in
@@ -889,14 +858,19 @@ class RfBeamController(_Params):
 
     PARAMS = ("k", "scan_gain", "max_correction_mdeg", "enabled", "trip_swing_mdeg",
               "lock_timeout_s")
-    #: clamp-to-opposite-clamp swings (or growing swings) of one axis that open the loop, and
-    #: their time window (s)
+    #: clamp-to-opposite-clamp swings (or oscillating lock losses) that open the loop
     TRIP_ALTERNATIONS = 3
+    #: the time window of the clamp hits (s)
     TRIP_WINDOW_S = 120.0
-    #: a swing counts as growing above this factor of the one before
-    TRIP_GROWTH = 1.05
-    #: a lock loss is RF-driven when the correction moved this recently (s)
+    #: the time window of the oscillating lock losses (s)
+    TRIP_LOSS_WINDOW_S = 600.0
+    #: the measured error before a lock loss that is looked at (s), and its averaging (s)
     TRIP_DRIVE_S = 2.0
+    TRIP_SMOOTH_S = 0.2
+    #: the sum power (of the boresight's) the beam must have had before such a lock loss
+    TRIP_POWER = 0.5
+    #: in lock this long, the out-of-lock time starts over (s)
+    LOCK_CONFIRM_S = 1.0
 
     def __init__(self, dt_s: float = 0.02, k: float = 0.75, scan_gain: float = 1.0,
                  max_correction_mdeg: float = 100.0, enabled: bool = True,
@@ -931,7 +905,6 @@ class RfBeamController(_Params):
         self.el_mdeg, self.xel_mdeg = float(el_mdeg), float(xel_mdeg)
         self.lock_resets = getattr(self, "lock_resets", 0)
         self._released: tuple[float, float] | None = None
-        self._unlocked_s = 0.0
         self.rearm()
 
     @property
@@ -941,10 +914,10 @@ class RfBeamController(_Params):
         return r
 
     def _release(self) -> None:
-        if self.el_mdeg or self.xel_mdeg:
+        if math.hypot(self.el_mdeg, self.xel_mdeg) > 1e-9:
             self._released = (self.el_mdeg, self.xel_mdeg)
         self.el_mdeg = self.xel_mdeg = 0.0
-        self._swings = {"el": _Swings(), "xel": _Swings()}
+        self.reset_lock_timer()
 
     def _applied(self, old: dict, changes: dict) -> None:
         # a lower clamp holds from the next sample, not from the next estimate (a 60-s scan
@@ -960,61 +933,54 @@ class RfBeamController(_Params):
         self.tripped: str | None = None
         self._t = 0.0
         self._rails = {"el": [], "xel": []}     # (side, time) of the alternating clamp hits
-        self._swings = {"el": _Swings(), "xel": _Swings()}
-        self._unlocked_s = 0.0
-        self._locked = False
-        #: the correction over the last TRIP_DRIVE_S in lock
-        self._recent = deque(maxlen=max(2, int(round(self.TRIP_DRIVE_S / self.dt_s))))
-        self._driven_losses: list[float] = []   # times the RF loop drove the beam out of lock
-
-    def _lock_lost(self) -> None:
-        """Lock lost: an RF-driven loss (the correction moved more than half the swing scale
-        in the last :attr:`TRIP_DRIVE_S`) counts towards the trip; a slew or a target jump
-        moves the beam out of lock with the correction nearly still."""
-        scale = min(self._p["max_correction_mdeg"], self._p["trip_swing_mdeg"])
-        recent, self._recent = self._recent, deque(maxlen=self._recent.maxlen)
-        if not recent:
-            return
-        c = recent[-1]
-        if not max(math.hypot(c[0] - e, c[1] - x) for e, x in recent) >= 0.5 * scale:
-            return
-        losses = [t for t in self._driven_losses if self._t - t <= self.TRIP_WINDOW_S]
-        losses.append(self._t)
-        self._driven_losses = losses
-        if len(losses) >= self.TRIP_ALTERNATIONS:
-            self.tripped = (f"RF loop unstable: the correction drove the beam out of the "
-                            f"detector's lock range {len(losses)} times within "
-                            f"{self.TRIP_WINDOW_S:g} s (moving more than {0.5 * scale:.3g} mdeg "
-                            "each time; a gain above the critical one, Table 12.2, or a long "
-                            "measurement delay); loop opened, correction 0")
-            self._release()
+        self._losses: list[float] = []          # times of oscillating lock losses
+        self.reset_lock_timer()
 
     def reset_lock_timer(self) -> None:
-        """Start the out-of-lock time over (a new mode, a new delay line, commands back)."""
+        """Start the lock bookkeeping over (a new mode, a new delay line, commands back, the
+        correction moved by other means): the out-of-lock time and the error history."""
         self._unlocked_s = 0.0
+        self._locked_s = 0.0                    # in lock since (s)
+        self._locked = False
+        n = max(1, int(round(self.TRIP_SMOOTH_S / self.dt_s)))
+        self._smooth = deque(maxlen=n)          # the last measured errors (el, xel)
+        self._smooth_sum = [0.0, 0.0]
+        #: the averaged error over the last TRIP_DRIVE_S in lock, with its times
+        self._recent = deque()
 
-    def _clamp(self, dt_s: float, swings: bool = False) -> None:
+    def _lock_lost(self) -> None:
+        """Lock lost: one while the beam was oscillating about the target (the averaged error
+        beyond +-h on one axis in the last TRIP_DRIVE_S) counts towards the trip."""
+        h = 0.25 * min(self._p["max_correction_mdeg"], self._p["trip_swing_mdeg"])
+        recent = self._recent
+        swung = bool(recent) and max(r[3] for r in recent) >= self.TRIP_POWER and any(
+            max(r[1 + i] for r in recent) >= h and min(r[1 + i] for r in recent) <= -h
+            for i in (0, 1))
+        unlocked = self._unlocked_s
+        self.reset_lock_timer()
+        self._unlocked_s = unlocked + self.dt_s
+        if not swung:
+            return
+        losses = [t for t in self._losses if self._t - t <= self.TRIP_LOSS_WINDOW_S]
+        losses.append(self._t)
+        self._losses = losses
+        if len(losses) >= self.TRIP_ALTERNATIONS:
+            self.tripped = (f"RF loop unstable: the beam left the detector's lock range "
+                            f"{len(losses)} times within {self.TRIP_LOSS_WINDOW_S:g} s, each "
+                            f"time swinging about the target (the measured error beyond "
+                            f"+-{h:.3g} mdeg in the {self.TRIP_DRIVE_S:g} s before; a gain above "
+                            "the critical one, Table 12.2, or a long measurement delay); loop "
+                            "opened, correction 0")
+            self._release()
+
+    def _clamp(self, dt_s: float) -> None:
         c = self._p["max_correction_mdeg"]
-        scale = min(c, self._p["trip_swing_mdeg"])
         self._t += dt_s
         for axis in ("el", "xel"):
             name = axis + "_mdeg"
             x = getattr(self, name)
             side = 1 if x >= c else -1 if x <= -c else 0
             setattr(self, name, min(max(x, -c), c))
-            if swings:
-                last = self._swings[axis].push(min(max(x, -c), c), self._t, 0.1 * scale,
-                                               0.5 * scale, self.TRIP_GROWTH,
-                                               self.TRIP_WINDOW_S)
-                if last is not None and self._swings[axis].streak >= self.TRIP_ALTERNATIONS:
-                    self.tripped = (
-                        f"RF loop unstable: the {axis.upper()} correction swung "
-                        f"{self.TRIP_ALTERNATIONS} times in a row by more than "
-                        f"{self.TRIP_GROWTH:g} times the swing before, the last {last:.3g} "
-                        "mdeg peak to peak (a gain above the critical one, Table 12.2, or a "
-                        "long measurement delay); loop opened, correction 0")
-                    self._release()
-                    return
             hits = self._rails[axis]
             if not side or (hits and hits[-1][0] == side):
                 continue
@@ -1029,27 +995,44 @@ class RfBeamController(_Params):
                 self._release()
                 return
 
-    def step(self, el_error_mdeg: float, xel_error_mdeg: float) -> tuple[float, float]:
+    def step(self, el_error_mdeg: float, xel_error_mdeg: float,
+             power: float = 1.0) -> tuple[float, float]:
         """Monopulse integrator step; returns the correction ``(el, xel)`` mdeg.  A non-finite
-        measurement (a detector out of lock) is not integrated: the correction holds."""
+        measurement (a detector out of lock) is not integrated: the correction holds.
+        ``power``: the sum-channel power, of the boresight's (:meth:`MonopulseDetector.step`),
+        for the trip."""
         if not (self._p["enabled"] and self.tripped is None):
             return self.el_mdeg, self.xel_mdeg
         if math.isfinite(el_error_mdeg) and math.isfinite(xel_error_mdeg):
             self._locked = True
-            self._unlocked_s = 0.0
+            self._locked_s += self.dt_s
+            if self._locked_s >= self.LOCK_CONFIRM_S:
+                self._unlocked_s = 0.0
+            sm, ss = self._smooth, self._smooth_sum
+            if len(sm) == sm.maxlen:
+                old = sm[0]
+                ss[0] -= old[0]
+                ss[1] -= old[1]
+            sm.append((el_error_mdeg, xel_error_mdeg))
+            ss[0] += el_error_mdeg
+            ss[1] += xel_error_mdeg
+            rec = self._recent
+            rec.append((self._t, ss[0] / len(sm), ss[1] / len(sm),
+                        power if math.isfinite(power) else 0.0))
+            while rec and self._t - rec[0][0] > self.TRIP_DRIVE_S:
+                rec.popleft()
             kd = self._p["k"] * self.dt_s
             self.el_mdeg += kd * el_error_mdeg
             self.xel_mdeg += kd * xel_error_mdeg
-            self._clamp(self.dt_s, swings=True)
-            self._recent.append((self.el_mdeg, self.xel_mdeg))
+            self._clamp(self.dt_s)
         else:
             self._t += self.dt_s
-            self._unlocked_s += self.dt_s
             if self._locked:                    # lock lost
-                self._locked = False
                 self._lock_lost()
                 if self.tripped is not None:
                     return self.el_mdeg, self.xel_mdeg
+            else:
+                self._unlocked_s += self.dt_s
             if self._unlocked_s >= self._p["lock_timeout_s"] and (self.el_mdeg or self.xel_mdeg):
                 self.lock_resets += 1
                 self._release()
@@ -1064,6 +1047,7 @@ class RfBeamController(_Params):
             self.el_mdeg += g * (s_el_mdeg - self.el_mdeg)
             self.xel_mdeg += g * (s_xel_mdeg - self.xel_mdeg)
             self._clamp(period_s)
+            self.reset_lock_timer()
         return self.el_mdeg, self.xel_mdeg
 
 

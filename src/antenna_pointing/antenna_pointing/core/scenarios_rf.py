@@ -254,8 +254,8 @@ def simulate_rf_loop(kind: str = "pi", k: float | None = None, duration_s: float
         t = i * dt
         e_el = 1e3 * (tgt_el - s.beam_el_deg)
         e_xel = 1e3 * (tgt_az - s.beam_az_deg) * cos_el
-        m_el, m_xel, _ = det.step(e_el, e_xel)
-        c_el, c_xel = rfc.step(m_el, m_xel)
+        m_el, m_xel, p_sum = det.step(e_el, e_xel)
+        c_el, c_xel = rfc.step(m_el, m_xel, p_sum)
         r_az = 1e-3 * c_xel / cos_el      # XEL -> AZ (Fig. 12.9a), done by position_controller
         r_el = _EL0 + 1e-3 * c_el
         y_az = s.az_deg + enc_err(t)

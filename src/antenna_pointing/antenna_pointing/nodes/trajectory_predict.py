@@ -215,47 +215,93 @@ def held_point_sun_reason(v: dict, epoch, az_deg: float, el_deg: float) -> str |
                                 np.full(len(t), el_deg), zone)
 
 
-def slew_path_plan(v: dict, epoch, start: tuple[float, float], end: tuple[float, float]):
+#: the path a slew is checked on is this much wider than the zone (deg): the antenna follows
+#: the modelled path within 0.023 deg (direct) and 0.017 deg (a route) on the 34-m
+PATH_TOLERANCE_DEG = 0.1
+
+
+def slew_path_plan(v: dict, epoch, start: tuple[float, float], end: tuple[float, float],
+                   rate: tuple[float, float] = (0.0, 0.0)):
     """The SLEW from the antenna at ``start`` to ``end`` (az on its wrap branch, el; deg) that
     keeps out of ``sun_avoidance_deg`` of the Sun on the way (:func:`core.wrap.plan_slew`): None
     when the zone is off or the direct slew is clear (the point is commanded and the position
     controller slews to it), else the :class:`core.wrap.SlewPlan` whose route is commanded.
-    ``TrackRefused`` when no route is clear. An antenna already inside the zone (the Sun came
-    to the held point) may leave it: a path is checked from where it is 1 deg outside."""
+    ``TrackRefused`` when no route is clear.
+
+    * ``rate``: the antenna's (az, el) rate, deg/s. A moving antenna first brakes at the
+      acceleration limit; the check covers the braking and the route starts where it stops (a
+      slew planned from the encoder as if at rest overshot the checked path by 0.9 deg).
+    * An antenna already inside the zone (the Sun came to the held point) may leave it, on a
+      path that comes no closer to the Sun than it is until it is out (skipping the samples
+      until it was out sent one 4 deg from the Sun through it).
+    * The zone is widened by :data:`PATH_TOLERANCE_DEG` for the path."""
     zone = v['sun_avoidance_deg']
     if not zone > 0.0:
         return None
     site = site_from(v)
+    lim = limits_from(v)
+    # the braking of a moving antenna (per axis at its acceleration limit)
+    brake_t, stop = 0.0, list(start)
+    acc = (lim.az_accel_limit_deg_s2, lim.el_accel_limit_deg_s2)
+    for i in (0, 1):
+        if rate[i]:
+            stop[i] += rate[i] * abs(rate[i]) / (2.0 * acc[i])
+            brake_t = max(brake_t, abs(rate[i]) / acc[i])
+    tb = np.append(np.arange(0.0, brake_t, 0.5), brake_t) if brake_t > 0.0 else np.zeros(0)
+
+    def braked(t):                          # position while braking, per axis
+        out = []
+        for i in (0, 1):
+            r, a = rate[i], acc[i]
+            tt = np.minimum(t, abs(r) / a)
+            out.append(start[i] + r * tt - np.sign(r) * 0.5 * a * tt * tt)
+        return out
+    pre = braked(tb) if tb.size else None
+    wide = zone + PATH_TOLERANCE_DEG
 
     def clear(t, az, el):
+        if pre is not None:                 # (the route's first sample is the stop point)
+            t = np.concatenate([tb, brake_t + t[1:]])
+            az = np.concatenate([pre[0], az[1:]])
+            el = np.concatenate([pre[1], el[1:]])
         sep = sun_separation_deg(site, epoch, t, az, el)
-        k = 0
-        if sep[0] < zone:
-            out = np.flatnonzero(sep >= zone + 1.0)
-            if not out.size:
-                return (f'does not leave the zone (closest {float(np.min(sep)):.2f} deg from '
-                        'the Sun)')
-            k = int(out[0])
         # between two samples the path may pass closer than either: half a step of margin
         step = great_circle_deg(az[:-1], el[:-1], az[1:], el[1:])
         margin = 0.5 * np.maximum(np.append(step, 0.0), np.insert(step, 0, 0.0))
-        inside = np.flatnonzero(sep[k:] - margin[k:] < zone)
+        low = sep - margin
+        k = 0
+        if sep[0] < wide:                   # inside: out without coming closer
+            out = np.flatnonzero(low >= wide)
+            k = int(out[0]) if out.size else len(sep)
+            closer = np.flatnonzero(low[:k] < low[0] - 0.01)
+            if closer.size:
+                i = int(closer[0])
+                return (f'comes closer to the Sun while inside the zone ({float(sep[i]):.2f} '
+                        f'deg, {t[i]:.0f} s into the slew; it started {float(sep[0]):.2f} deg '
+                        'from it)')
+            if k == len(sep):
+                return (f'does not leave the zone (closest {float(np.min(sep)):.2f} deg from '
+                        'the Sun)')
+        inside = np.flatnonzero(low[k:] < wide)
         if not inside.size:
             return None
-        i = k + int(inside[0])
-        return (f'passes {float(np.min(sep[k:])):.2f} deg from the Sun (zone {zone:g} deg), '
+        i = k + int(np.argmin(sep[k:]))
+        return (f'passes {float(sep[i]):.2f} deg from the Sun (zone {zone:g} deg), '
                 f'{t[i]:.0f} s into the slew at az {az[i]:.1f}, el {el[i]:.1f} deg')
 
     from antenna_pointing.core.targets import BodySource
     saz, sel = (float(x[0]) for x in BodySource('sun', site, epoch).position([0.0]))
-    lim = limits_from(v)
-    via_el = [sel + zone + 2.0, sel - zone - 2.0, lim.el_max_deg]
-    # beside the Sun, on the wrap branch of the slew (its azimuth is 0..360)
-    mid = 0.5 * (start[0] + end[0])
+    via_el = [sel + wide + 2.0, sel - wide - 2.0, lim.el_max_deg]
+    # beside the Sun, on the wrap branch of the slew (its azimuth is 0..360): the azimuth
+    # whose vertical circle passes the zone and 2 deg from the Sun, sin d = cos(el) sin(daz)
+    # (the small-angle offset passed closer above the Sun's elevation)
+    mid = 0.5 * (stop[0] + end[0])
     saz += 360.0 * round((mid - saz) / 360.0)
-    daz = (zone + 2.0) / max(math.cos(math.radians(sel)), 0.05)
-    via_az = [saz - daz, saz + daz] if daz < 180.0 else []
-    plan = plan_slew(start, end, lim, clear, via_el_deg=via_el, via_az_deg=via_az)
+    ratio = math.sin(math.radians(min(wide + 2.0, 90.0))) / max(
+        math.cos(math.radians(sel)), 1e-9)
+    via_az = ([saz - math.degrees(math.asin(ratio)), saz + math.degrees(math.asin(ratio))]
+              if ratio <= 1.0 else [])
+    plan = plan_slew(tuple(stop), end, lim, clear, via_el_deg=via_el, via_az_deg=via_az)
     return None if plan.name == 'direct' else plan
 
 
@@ -350,6 +396,7 @@ class TrajectoryPredictNode(Node):
         self._candidate = None
         self._track_request = False     # ~/set_mode TRACK is setting the profile
         self.enc_az = self.enc_el = None
+        self.enc_rate = (0.0, 0.0)
         self.last_msg = None             # the last /pointing_command published
         self.params = ParameterBridge(self, ALL_PARAMS, self._validate)
         self.scheduling = ThreadScheduling(self, self.params.values)
@@ -573,7 +620,8 @@ class TrajectoryPredictNode(Node):
                     if self.enc_az is not None:     # and the path there (module docstring)
                         try:
                             plan = slew_path_plan(v, self._utc_of(now_ns),
-                                                  (self.enc_az, self.enc_el), (az_wrap, el))
+                                                  (self.enc_az, self.enc_el), (az_wrap, el),
+                                                  rate=self.enc_rate)
                         except TrackRefused as exc:
                             raise ValueError(f'SLEW: {exc}') from None
                         if plan is not None:
@@ -582,6 +630,9 @@ class TrajectoryPredictNode(Node):
                                 f'SLEW routed around the Sun, {plan.name} '
                                 f'({plan.route.duration_s:.0f} s; direct: '
                                 f'{plan.refused.get("direct")})')
+                    elif v['sun_avoidance_deg'] > 0.0:
+                        self.get_logger().warning('SLEW: no /encoder yet, the path to the '
+                                                  'point is not checked for the Sun')
                 new = Active(profile, mode, source, request.target or mode.lower(), now_ns)
             elif mode == 'TRACK':
                 target = request.target or v['profile']
@@ -619,6 +670,9 @@ class TrajectoryPredictNode(Node):
             self.guard.drop('/encoder', reason)
             return
         self.enc_az, self.enc_el = msg.az_deg, msg.el_deg
+        rates = (msg.az_rate_deg_s, msg.el_rate_deg_s)
+        self.enc_rate = rates if all(math.isfinite(r) and abs(r) < 100.0 for r in rates) \
+            else (0.0, 0.0)
         if self.lockstep:
             t_ns = stamp_to_ns(msg.header.stamp)
             self.gate.offer(t_ns, lambda: self._tick(msg.header.stamp),
@@ -666,7 +720,11 @@ class TrajectoryPredictNode(Node):
         self.in_coverage = msg.in_coverage
         msg.unavoidable_error_mdeg = a.unavoidable_error_mdeg
         if self.enc_az is not None:
-            err_mdeg = 1000.0 * float(great_circle_deg(s.az_deg, s.el_deg, self.enc_az,
+            goal, left_s = s, 0.0
+            if a.source == 'slew_route':        # on target: at the route's end, not on it
+                goal = a.profile.sample(a.profile.duration_s)
+                left_s = max(0.0, a.profile.duration_s - (now_ns - a.t0_ns) * 1e-9)
+            err_mdeg = 1000.0 * float(great_circle_deg(goal.az_deg, goal.el_deg, self.enc_az,
                                                        self.enc_el))
             thr = self.params.values['on_target_threshold_mdeg']
             msg.on_target = err_mdeg < thr
@@ -676,8 +734,9 @@ class TrajectoryPredictNode(Node):
                 g = a.profile.target_sample((now_ns - a.t0_ns) * 1e-9)
                 msg.on_target = 1000.0 * float(great_circle_deg(
                     g.az_deg, g.el_deg, self.enc_az, self.enc_el)) < thr
-            msg.time_to_target_s = 0.0 if msg.on_target else slew_time_s(
-                self.enc_az, self.enc_el, s.az_deg, s.el_deg, limits_from(self.params.values))
+            msg.time_to_target_s = 0.0 if msg.on_target else left_s or slew_time_s(
+                self.enc_az, self.enc_el, goal.az_deg, goal.el_deg,
+                limits_from(self.params.values))
         self.pub.publish(msg)
         self.last_msg = msg
         self.published += 1
