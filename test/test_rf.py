@@ -534,12 +534,13 @@ def _ramps(rate_mdeg_s, top_mdeg=60.0, every_s=40.0):
     return f
 
 
-def test_the_trip_wants_the_beam_swinging_through_the_target():
-    """Two reviews: rails at the lock radius tripped stable loops (a target moving +-30 mdeg
-    over 2 minutes at 200 s, one stepping +-20 mdeg every 30 s at 104 s), and counting lock
-    losses the correction drove tripped a loop chasing a 15-mdeg/s slew lag at 48 s. A loss
-    counts only after the beam swung through the target. An unstable gain trips within
-    seconds; noise at 12 dB-Hz does not."""
+def test_the_trip_counts_lock_losses_from_the_target_not_large_corrections():
+    """Three reviews: rails at the lock radius tripped stable loops (a target moving +-30 mdeg
+    over 2 minutes at 200 s, one stepping +-20 mdeg every 30 s at 104 s), counting lock
+    losses the correction drove tripped a loop chasing a 15-mdeg/s slew lag at 48 s, and
+    rules on the measured error tripped on detector noise. Five lock losses from the target
+    within a minute open the loop: an unstable gain does it within seconds; steps, ramps and
+    noise at 12 dB-Hz do not."""
     assert _first_order_rf_loop(lambda t: 30.0 * math.sin(2 * math.pi * t / 120.0),
                                 noise_mdeg=1.0)[0] is None
     trip, resets = _first_order_rf_loop(lambda t: 20.0 if int(t // 30) % 2 == 0 else -20.0,
@@ -553,7 +554,7 @@ def test_the_trip_wants_the_beam_swinging_through_the_target():
         assert trip is None, (rate, trip)
     trip, _ = _first_order_rf_loop(lambda t: 5.0, k=12.0, T_s=0.2, duration_s=60.0,
                                    noise_mdeg=1.0)
-    assert trip is not None and trip < 15.0
+    assert trip is not None and trip < 30.0
 
 
 def test_null_depth_zero_is_refused_and_the_gate_change_keeps_the_window():

@@ -137,13 +137,13 @@ def test_a_stable_ringing_acquisition_does_not_trip():
 def test_an_unstable_loop_that_keeps_losing_lock_trips():
     """Over the node's PI (feed-forward and the CPP on) rf_gain 12 throws the beam out of the
     lock range within 1.5 s, again and again (lock, swing, lose it): no clean growing swings,
-    and each lock reset re-acquired into the same instability. Three RF-driven lock losses
-    (the correction moving more than half the lock radius in the 2 s before) open the loop."""
+    and each lock reset re-acquired into the same instability. Five lock losses from the
+    target (within half a beamwidth of it in the 2 s before) in a minute open the loop."""
     from antenna_pointing.core.scenarios_rf import simulate_rf_loop
-    r = simulate_rf_loop("pi", k=12.0, duration_s=15.0, target_offset_mdeg=(5.0, -3.0),
+    r = simulate_rf_loop("pi", k=12.0, duration_s=30.0, target_offset_mdeg=(5.0, -3.0),
                          detector={"noise_mdeg": 0.0},
                          pi_kwargs=dict(feedforward=True, cpp=True, kp=0.6, ki=0.06))
     assert np.isnan(r["meas_el"]).any()                     # it did lose lock
-    late = r["t"] > 10.0
+    late = r["t"] > 20.0
     assert (r["corr_el"][late] == 0.0).all() and (r["corr_xel"][late] == 0.0).all()
     assert np.hypot(r["err_el"][late], r["err_xel"][late]).max() < 7.0

@@ -558,6 +558,7 @@ def controller_costs(n_ticks: int = 20000) -> dict:
             reps.append(time.perf_counter() - t0)
         out[f'{name}_recompute_ms_median'] = 1e3 * sorted(reps)[len(reps) // 2]
     out.update(schedule_costs())
+    out.update(route_costs())
     return out
 
 
@@ -584,6 +585,40 @@ def schedule_costs(reps: int = 3) -> dict:
             times.append(time.perf_counter() - t0)
         out[f'{kind}_schedule_change_ms_median'] = 1e3 * sorted(times)[len(times) // 2]
     return out
+
+
+def route_costs(reps: int = 5) -> dict:
+    """Sun-avoiding SLEW planning (trajectory_predict.slew_path_plan, in process): a 60-deg
+    slew across the Sun routed over it, and a 500-deg azimuth slew (two passes of the Sun's
+    azimuth); the median of ``reps``, ms."""
+    import datetime as dt
+    from antenna_pointing.core.targets import BodySource
+    from antenna_pointing.nodes import trajectory_predict as tp
+    v = {p.name: p.default for p in tp.ALL_PARAMS}
+    v['sun_avoidance_deg'] = 5.0
+    utc = dt.datetime(2026, 12, 23, 20, 0, 0)
+    saz, sel = (float(x[0]) for x in BodySource('sun', tp.site_from(v), utc).position([0.0]))
+    c = math.cos(math.radians(sel))
+    out = {}
+    for name, start, end in (('routed', (saz - 30.0 / c, sel), (saz + 30.0 / c, sel)),
+                             ('long', (-250.0, sel + 3.0), (250.0, sel - 3.0))):
+        times = []
+        for _ in range(reps):
+            t0 = time.perf_counter()
+            try:
+                plan = tp.slew_path_plan(v, utc, start, end)
+            except ValueError:
+                plan = None
+            times.append(time.perf_counter() - t0)
+        out[f'route_{name}_ms'] = 1e3 * sorted(times)[len(times) // 2]
+        out[f'route_{name}_name'] = 'refused' if plan is None else plan.name
+    return out
+
+
+def route_line(c: dict) -> str:
+    return (f'Sun-avoiding SLEW planning (in process): a 60-deg slew across the Sun '
+            f'{c["route_routed_ms"]:.0f} ms ({c["route_routed_name"]}); a 500-deg azimuth slew '
+            f'{c["route_long_ms"]:.0f} ms ({c["route_long_name"]}).')
 
 
 def schedule_line(c: dict) -> str:
@@ -862,6 +897,8 @@ def markdown(res: dict) -> str:
                   f'process); design model build {c["design_model_build_ms"]:.0f} ms.']
         if 'lqg_schedule_first_ms' in c:
             lines += ['', schedule_line(c)]
+        if 'route_routed_ms' in c:
+            lines += ['', route_line(c)]
     if res.get('recompute'):
         lines += ['', recompute_line(res['recompute'])]
     if res.get('plant'):
@@ -922,7 +959,7 @@ def main(argv=None) -> int:
         pass
     if args.plant_only:
         print(f'Machine: {machine}\n\n{plant_line(plant_costs())}\n\n{scan_line(scan_costs())}'
-              f'\n\n{schedule_line(schedule_costs())}')
+              f'\n\n{schedule_line(schedule_costs())}\n\n{route_line(route_costs())}')
         return 0
     if args.recompute_only:
         print(f'Machine: {machine}\n\n{recompute_line(recompute_via_ros(env, args.out))}')

@@ -829,27 +829,28 @@ class RfBeamController(_Params):
     * one axis hits opposite clamps ``+-max_correction_mdeg`` :attr:`TRIP_ALTERNATIONS` times
       in a row, each within :attr:`TRIP_WINDOW_S` of the last (a target that legitimately
       moves from one clamp to the other does it once); or, monopulse,
-    * the beam leaves the detector's lock range :attr:`TRIP_ALTERNATIONS` times within
-      :attr:`TRIP_LOSS_WINDOW_S` while swinging through it: in the last :attr:`TRIP_DRIVE_S`
-      in lock the beam passed within half a beamwidth of the target (the sum power ``power``
-      given to :meth:`step` at least :attr:`TRIP_POWER`) and the measured error, averaged
-      over :attr:`TRIP_SMOOTH_S`, went beyond ``+h`` and ``-h`` on one axis, ``h`` a quarter
-      of the swing scale ``min(trip_swing_mdeg, max_correction_mdeg)`` (the node sets the
-      detector's lock radius, :attr:`MonopulseDetector.lock_radius_mdeg`, 27 mdeg at Ka
-      band: ``h`` 6.8 mdeg). With the detector out of lock beyond 27 mdeg an unstable loop's
-      swings never reached the 100-mdeg clamps, and the held correction kept the beam out of
-      the lock range. A slew, a ramp the loop chases or a target jump leaves lock with the
-      error on one side; at the beam's edge the error is noise (300 mdeg a sample at 12
-      dB-Hz), which the power condition leaves out.
+    * the beam falls out of the detector's lock range from the target
+      :attr:`TRIP_FAST_LOSSES` times within :attr:`TRIP_FAST_WINDOW_S`: each time it had been
+      within half a beamwidth of the target (the sum power ``power`` given to :meth:`step`
+      at least :attr:`TRIP_POWER`) in the :attr:`TRIP_DRIVE_S` before. With the detector out
+      of lock beyond 27 mdeg an unstable loop's swings never reached the 100-mdeg clamps,
+      and the held correction kept the beam out of the lock range; over the node's PI (the
+      CPP on) rf_gain 12 loses lock six times in its first 5 s. A slew, a target step
+      beyond the lock range or a ramp the loop chases also leave lock from the target, once
+      each: on/off nodding every 20 s makes 3 in a minute. (Two earlier rules, growing
+      swings of the correction and losses after the measured error swung through the
+      target, tripped stable loops on detector noise, at 12 dB-Hz 15 mdeg a sample on the
+      target and 490 at the lock range's edge.)
 
     Not caught: an oscillation that stays inside the lock range (a limit cycle below the lock
-    radius), and one that grows so slowly that its lock losses are more than
-    :attr:`TRIP_LOSS_WINDOW_S` apart (each ends in a lock reset, below).
+    radius; the book PI with a 40-deg calibration phase error sits in one, 7-17 mdeg rms),
+    and one that grows so slowly that it loses lock less often (the book PI at rf_gain 8:
+    each loss ends in a lock reset, below, and the growth starts over).
 
     Lock loss (monopulse): a measurement that stays non-finite (the detector out of lock) for
-    ``lock_timeout_s`` (in-lock stretches shorter than :attr:`LOCK_CONFIRM_S` do not restart
-    the time: a beam flickering at the lock range's edge held it off) returns the correction
-    to 0, the blind pointing on the predicts, from
+    ``lock_timeout_s`` with a correction held (in-lock stretches shorter than
+    :attr:`LOCK_CONFIRM_S` do not restart the time: a beam flickering at the lock range's
+    edge held it off) returns the correction to 0, the blind pointing on the predicts, from
     where the detector can lock again (:attr:`lock_resets`); a held correction that had put
     the beam out of the lock range, or one held through a slew onto another target, kept it
     out for good.  A trip or a lock reset leaves the correction it dropped in
@@ -858,16 +859,15 @@ class RfBeamController(_Params):
 
     PARAMS = ("k", "scan_gain", "max_correction_mdeg", "enabled", "trip_swing_mdeg",
               "lock_timeout_s")
-    #: clamp-to-opposite-clamp swings (or oscillating lock losses) that open the loop
+    #: clamp-to-opposite-clamp swings that open the loop, and their time window (s)
     TRIP_ALTERNATIONS = 3
-    #: the time window of the clamp hits (s)
     TRIP_WINDOW_S = 120.0
-    #: the time window of the oscillating lock losses (s)
-    TRIP_LOSS_WINDOW_S = 600.0
-    #: the measured error before a lock loss that is looked at (s), and its averaging (s)
+    #: lock losses from the target that open the loop, and their time window (s)
+    TRIP_FAST_LOSSES = 5
+    TRIP_FAST_WINDOW_S = 60.0
+    #: "from the target": within this time before the loss (s) the sum power (of the
+    #: boresight's) was at least TRIP_POWER (within half a beamwidth)
     TRIP_DRIVE_S = 2.0
-    TRIP_SMOOTH_S = 0.2
-    #: the sum power (of the boresight's) the beam must have had before such a lock loss
     TRIP_POWER = 0.5
     #: in lock this long, the out-of-lock time starts over (s)
     LOCK_CONFIRM_S = 1.0
@@ -933,7 +933,7 @@ class RfBeamController(_Params):
         self.tripped: str | None = None
         self._t = 0.0
         self._rails = {"el": [], "xel": []}     # (side, time) of the alternating clamp hits
-        self._losses: list[float] = []          # times of oscillating lock losses
+        self._losses: list[float] = []          # times of lock losses from the target
         self.reset_lock_timer()
 
     def reset_lock_timer(self) -> None:
@@ -942,35 +942,26 @@ class RfBeamController(_Params):
         self._unlocked_s = 0.0
         self._locked_s = 0.0                    # in lock since (s)
         self._locked = False
-        n = max(1, int(round(self.TRIP_SMOOTH_S / self.dt_s)))
-        self._smooth = deque(maxlen=n)          # the last measured errors (el, xel)
-        self._smooth_sum = [0.0, 0.0]
-        #: the averaged error over the last TRIP_DRIVE_S in lock, with its times
-        self._recent = deque()
+        self._on_target_t: float | None = None  # the last in-lock time within half a beam
 
     def _lock_lost(self) -> None:
-        """Lock lost: one while the beam was oscillating about the target (the averaged error
-        beyond +-h on one axis in the last TRIP_DRIVE_S) counts towards the trip."""
-        h = 0.25 * min(self._p["max_correction_mdeg"], self._p["trip_swing_mdeg"])
-        recent = self._recent
-        swung = bool(recent) and max(r[3] for r in recent) >= self.TRIP_POWER and any(
-            max(r[1 + i] for r in recent) >= h and min(r[1 + i] for r in recent) <= -h
-            for i in (0, 1))
+        """Lock lost: one from the target (within half a beamwidth of it in the last
+        TRIP_DRIVE_S) counts towards the trip."""
+        on = self._on_target_t
         unlocked = self._unlocked_s
         self.reset_lock_timer()
         self._unlocked_s = unlocked + self.dt_s
-        if not swung:
+        if on is None or self._t - on > self.TRIP_DRIVE_S:
             return
-        losses = [t for t in self._losses if self._t - t <= self.TRIP_LOSS_WINDOW_S]
+        losses = [t for t in self._losses if self._t - t <= self.TRIP_FAST_WINDOW_S]
         losses.append(self._t)
         self._losses = losses
-        if len(losses) >= self.TRIP_ALTERNATIONS:
-            self.tripped = (f"RF loop unstable: the beam left the detector's lock range "
-                            f"{len(losses)} times within {self.TRIP_LOSS_WINDOW_S:g} s, each "
-                            f"time swinging about the target (the measured error beyond "
-                            f"+-{h:.3g} mdeg in the {self.TRIP_DRIVE_S:g} s before; a gain above "
-                            "the critical one, Table 12.2, or a long measurement delay); loop "
-                            "opened, correction 0")
+        if len(losses) >= self.TRIP_FAST_LOSSES:
+            self.tripped = (f"RF loop unstable: the beam fell out of the detector's lock range "
+                            f"from the target {len(losses)} times within "
+                            f"{self.TRIP_FAST_WINDOW_S:g} s (a gain above the critical one, "
+                            "Table 12.2, or a long measurement delay); loop opened, "
+                            "correction 0")
             self._release()
 
     def _clamp(self, dt_s: float) -> None:
@@ -1008,19 +999,8 @@ class RfBeamController(_Params):
             self._locked_s += self.dt_s
             if self._locked_s >= self.LOCK_CONFIRM_S:
                 self._unlocked_s = 0.0
-            sm, ss = self._smooth, self._smooth_sum
-            if len(sm) == sm.maxlen:
-                old = sm[0]
-                ss[0] -= old[0]
-                ss[1] -= old[1]
-            sm.append((el_error_mdeg, xel_error_mdeg))
-            ss[0] += el_error_mdeg
-            ss[1] += xel_error_mdeg
-            rec = self._recent
-            rec.append((self._t, ss[0] / len(sm), ss[1] / len(sm),
-                        power if math.isfinite(power) else 0.0))
-            while rec and self._t - rec[0][0] > self.TRIP_DRIVE_S:
-                rec.popleft()
+            if power >= self.TRIP_POWER:        # (NaN: not)
+                self._on_target_t = self._t
             kd = self._p["k"] * self.dt_s
             self.el_mdeg += kd * el_error_mdeg
             self.xel_mdeg += kd * xel_error_mdeg
@@ -1031,8 +1011,10 @@ class RfBeamController(_Params):
                 self._lock_lost()
                 if self.tripped is not None:
                     return self.el_mdeg, self.xel_mdeg
-            else:
+            elif self.el_mdeg or self.xel_mdeg:
                 self._unlocked_s += self.dt_s
+            else:
+                self._unlocked_s = 0.0          # (nothing held: nothing to time out)
             if self._unlocked_s >= self._p["lock_timeout_s"] and (self.el_mdeg or self.xel_mdeg):
                 self.lock_resets += 1
                 self._release()

@@ -64,9 +64,8 @@ counts `out_of_lock_ticks`.
 RF loop stability: `rf_gain` x `monopulse_delay_s` >= pi/2 is refused (no position loop keeps
 the k/s loop with that delay stable, `core.rf.monopulse_gain_reason`); a loop that goes unstable
 anyway (a gain above Table 12.2's critical gain) swings its correction from side to side, and
-after 3 clamp-to-clamp swings, or (monopulse) 3 lock losses within 10 minutes each after the
-beam swung through the target (within half a beamwidth of it, the measured error beyond a
-quarter of the lock radius on both sides in the 2 s before; core.rf.RfBeamController), the RF
+after 3 clamp-to-clamp swings, or (monopulse) 5 lock losses within a minute each from the
+target (within half a beamwidth of it in the 2 s before; core.rf.RfBeamController), the RF
 controller opens the loop itself: correction 0 (faded over 2 s), /diagnostics ERROR
 with the reason, `loop_trips` counted, until one of rf_gain, scan_gain, max_correction_mdeg,
 closed_loop, mode or monopulse_delay_s is changed.
