@@ -120,7 +120,10 @@ def test_switch_pi_lqg_hinf_while_tracking(ros_loop):
     # refused with the reason and the schedule stays; off again: no design elevation reported
     res = ros_loop.set_params('velocity_loop_plant', {'az_elevation_dependent': True})
     assert res[0].successful, res[0].reason
-    res = ros_loop.set_params('position_controller', {'az_schedule_step_deg': 30.0})
+    # (the answer waits for three designs and their band checks in the low-priority design
+    # worker, 1.5 s on an idle machine: a CI run at three tests a time took over 10 s)
+    res = ros_loop.set_params('position_controller', {'az_schedule_step_deg': 30.0},
+                              timeout=60.0)
     assert res[0].successful, res[0].reason
     assert wait_until(lambda: gains().get('az_design_el_deg') == pytest.approx(45.0), 5.0), \
         gains()
@@ -130,7 +133,7 @@ def test_switch_pi_lqg_hinf_while_tracking(ros_loop):
     window = servo.since(time.monotonic() - 0.8)
     assert len(window) > 20 and gains().get('az_design_el_deg') == pytest.approx(45.0)
     assert all(abs(m.az.servo_error_mdeg) < 5.0 and m.mode == 'TRACK' for m in window)
-    res = ros_loop.set_params('position_controller', {'az_schedule_step_deg': 0.0})
+    res = ros_loop.set_params('position_controller', {'az_schedule_step_deg': 0.0}, timeout=60.0)
     assert res[0].successful, res[0].reason
     assert wait_until(lambda: 'az_design_el_deg' not in gains(), 5.0), gains()
 

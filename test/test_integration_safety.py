@@ -172,6 +172,8 @@ def test_controller_refuses_a_plant_of_the_other_kind(ros_loop):
     assert kv['mode'] == 'LOOP_MISMATCH' and 'velocity_loop false' in st.message, st
     time.sleep(1.0)
     assert len(cmds) == 0 and len(servo) == 0          # nothing commanded, no servo tick
+    # (the test's own /encoder subscription may be discovered after the controller's)
+    assert wait_until(lambda: enc.last() is not None, 10.0), 'no /encoder received'
     assert enc.last().single_loop and enc.last().braking
     assert int({x.key: x.value for x in controller_status(diags).values}[
         'loop_mismatch_samples']) > 20
