@@ -49,21 +49,21 @@ class Driver(InProcessNode):
         return msg
 
     def step(self, n: int = 1, follow: bool = True, tick: int | None = None,
-             other=(0.0, 0.0)) -> None:
+             other=(0.0, 0.0), cmd_az: float = 0.0) -> None:
         """`other`: (el, xel) mdeg of another correction source (tlc_lookup) that the
         controller adds to the command and that cancels a beam error of the structure (the
         track): the encoder moves by it, the beam does not."""
         cos_el = math.cos(math.radians(EL0))
         for _ in range(n):
-            self.node._on_command(self._stamp(PointingCommand(mode='TRACK', az_deg=0.0,
+            self.node._on_command(self._stamp(PointingCommand(mode='TRACK', az_deg=cmd_az,
                                                               el_deg=EL0)))
             if other != (0.0, 0.0):
                 self.node._on_correction(self._stamp(PointingCorrection(
                     source='tlc_lookup', el_offset_mdeg=other[0], xel_offset_mdeg=other[1])))
-            el, az = EL0, 0.0
+            el, az = EL0, cmd_az
             if follow:
                 el = EL0 + 1e-3 * (self.corr[0] + other[0])
-                az = 1e-3 * (self.corr[1] + other[1]) / cos_el
+                az = cmd_az + 1e-3 * (self.corr[1] + other[1]) / cos_el
             e = EncoderState(tick=self.tick if tick is None else tick, az_deg=az, el_deg=el,
                              beam_az_deg=az - 1e-3 * other[1] / cos_el,
                              beam_el_deg=el - 1e-3 * other[0])
@@ -262,3 +262,24 @@ def test_monopulse_out_of_lock_fades_the_held_correction_back_to_the_predicts(dr
     assert d.corr == (0.0, 0.0)
     assert max(d.jump(i) for i in range(800, 1200)) < 5.0 / 100 + 1e-6   # faded, no step
     assert n.out_of_lock_ticks > 300 and not d.errs[-1].valid
+
+
+def test_a_command_that_moves_does_not_count_towards_the_rf_trip(driver):
+    """A nod or a slew takes the beam out of lock by the position loop's lag: five such losses
+    a minute (nodding every 10 s) would open the RF loop as unstable. For 2 s after the
+    command jumps (or while it moves faster than 0.05 deg/s) a loss does not count."""
+    d = driver(mode='monopulse')
+    d.step(100)
+    rfc = d.node.rfc
+    assert rfc._on_target_t is not None               # steady, on the target
+    d.step(1, cmd_az=0.05)                            # a 35-mdeg nod (on the sky)
+    assert rfc._on_target_t is None
+    d.step(90, cmd_az=0.05)
+    assert rfc._on_target_t is None                   # within 2 s of it
+    d.step(20, cmd_az=0.05)
+    assert rfc._on_target_t is not None               # steady again
+    rfc._lock_lost()
+    assert len(rfc._losses) == 1                      # a loss from the target counts
+    d.step(1, cmd_az=0.0)
+    rfc._lock_lost()
+    assert len(rfc._losses) == 1                      # one just after a nod does not

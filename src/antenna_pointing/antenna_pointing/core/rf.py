@@ -837,7 +837,9 @@ class RfBeamController(_Params):
       and the held correction kept the beam out of the lock range; over the node's PI (the
       CPP on) rf_gain 12 loses lock six times in its first 5 s. A slew, a target step
       beyond the lock range or a ramp the loop chases also leave lock from the target, once
-      each: on/off nodding every 20 s makes 3 in a minute. (Two earlier rules, growing
+      each (3 a minute at steps every 20 s); a caller that knows the command moved (a nod, a
+      slew: the position loop's lag takes the beam out of lock) calls
+      :meth:`forget_target`, and such a loss does not count. (Two earlier rules, growing
       swings of the correction and losses after the measured error swung through the
       target, tripped stable loops on detector noise, at 12 dB-Hz 15 mdeg a sample on the
       target and 490 at the lock range's edge.)
@@ -935,6 +937,11 @@ class RfBeamController(_Params):
         self._rails = {"el": [], "xel": []}     # (side, time) of the alternating clamp hits
         self._losses: list[float] = []          # times of lock losses from the target
         self.reset_lock_timer()
+
+    def forget_target(self) -> None:
+        """The command moved (a nod, a step, a slew): a lock loss in the next
+        TRIP_DRIVE_S is the position loop's lag, not the RF loop's; it does not count."""
+        self._on_target_t = None
 
     def reset_lock_timer(self) -> None:
         """Start the lock bookkeeping over (a new mode, a new delay line, commands back, the

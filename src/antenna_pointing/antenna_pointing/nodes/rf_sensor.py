@@ -65,8 +65,10 @@ RF loop stability: `rf_gain` x `monopulse_delay_s` >= pi/2 is refused (no positi
 the k/s loop with that delay stable, `core.rf.monopulse_gain_reason`); a loop that goes unstable
 anyway (a gain above Table 12.2's critical gain) swings its correction from side to side, and
 after 3 clamp-to-clamp swings, or (monopulse) 5 lock losses within a minute each from the
-target (within half a beamwidth of it in the 2 s before; core.rf.RfBeamController), the RF
-controller opens the loop itself: correction 0 (faded over 2 s), /diagnostics ERROR
+target (within half a beamwidth of it in the 2 s before; core.rf.RfBeamController) while the
+command held still (a command that jumped by more than 1 mdeg or moved faster than 0.05 deg/s
+in the 2 s before -- a nod, a step, a slew -- takes the beam out of lock by the position
+loop's lag: not counted), the RF controller opens the loop itself: correction 0 (faded over 2 s), /diagnostics ERROR
 with the reason, `loop_trips` counted, until one of rf_gain, scan_gain, max_correction_mdeg,
 closed_loop, mode or monopulse_delay_s is changed.
 
@@ -114,6 +116,9 @@ NODE_NAME = 'rf_sensor'
 MAX_OTHER_CORRECTION_MDEG = 500.0
 #: the accumulated RF correction fades out over this time when the loop is opened (s)
 CORRECTION_FADE_S = 2.0
+#: a command faster than this (deg/s, on the sky) is a slew: the RF trip does not count lock
+#: losses then (sidereal tracking is 0.004 deg/s, a deep-space target less)
+SLEW_RATE_DEG_S = 0.05
 MODES = ('off', 'monopulse', 'conscan', 'sliding', 'lissajous', 'rosette')
 SCAN_OF_MODE = {'conscan': 'conscan', 'sliding': 'conscan', 'lissajous': 'lissajous',
                 'rosette': 'rosette'}
@@ -365,6 +370,8 @@ class RfSensorNode(Node):
         self.blend_pending = False      # a scan change: blend from scan_out at the next tick
         self.blend = None               # [d_el, d_xel, time left s, duration s]
         self.corr_fade = None           # the correction fading out of an opened loop, as blend
+        self._prev_cmd = None           # (t, az, el, rates) of the last tick's command
+        self._moved_until = -1.0        # the command moved: RF lock losses until then not counted
         self.samples = 0
         self.estimates = 0
         self.last_meas = (0.0, 0.0)
@@ -442,6 +449,23 @@ class RfSensorNode(Node):
         self._sync_trip_rail()
         self.get_logger().info(f'applied {changes}')
 
+    def _command_moving(self, t_s: float, az: float, el: float, cmd, cos_el: float) -> bool:
+        """A command that jumped (more than 1 mdeg from the last one carried on at its rate:
+        a nod, a step, a new target) or moves fast (above SLEW_RATE_DEG_S) takes the beam
+        out of lock by the position loop's lag: for the next 2 s a lock loss is not the RF
+        loop's and does not count towards its trip (RfBeamController.forget_target)."""
+        prev = self._prev_cmd
+        self._prev_cmd = (t_s, az, el, cmd.az_rate_deg_s, cmd.el_rate_deg_s)
+        moved = math.hypot(cmd.az_rate_deg_s * cos_el, cmd.el_rate_deg_s) > SLEW_RATE_DEG_S
+        if prev is not None:
+            dt = t_s - prev[0]
+            jump = math.hypot((az - prev[1] - prev[3] * dt) * cos_el,
+                              el - prev[2] - prev[4] * dt)
+            moved = moved or 1e3 * jump > 1.0
+        if moved:
+            self._moved_until = t_s + self.rfc.TRIP_DRIVE_S
+        return t_s < self._moved_until
+
     def _sync_trip_rail(self) -> None:
         """The RF controller's trip rail: the detector's lock radius (an unstable loop's swings
         leave the lock range before they reach the clamps)."""
@@ -501,6 +525,7 @@ class RfSensorNode(Node):
         self.get_logger().warning(f'lock-step time went back from {old_ns * 1e-9:.3f} to '
                                   f'{t:.3f} s: the scan starts over')
         self.tick0 = None
+        self._prev_cmd, self._moved_until = None, -1.0
         self.scan_u = 0.0
         self.last_estimate_t = None
         if self.scan is not None:
@@ -581,6 +606,7 @@ class RfSensorNode(Node):
         c_az = cmd.az_deg + cmd.az_rate_deg_s * lead
         c_el = cmd.el_deg + cmd.el_rate_deg_s * lead
         cos_el = clamped_cos_el(c_el)
+        moving = self._command_moving(t_s, c_az, c_el, cmd, cos_el)
         # true target (EL, XEL offsets from the command, mdeg)
         off_el = v['target_offset_el_mdeg'] + self.drift_mdeg[0]
         off_xel = v['target_offset_xel_mdeg'] + self.drift_mdeg[1]
@@ -635,6 +661,8 @@ class RfSensorNode(Node):
         else:
             power = self.receiver.power(e_el, e_xel, t_s)
             self.valid = False
+        if moving:
+            self.rfc.forget_target()
         scan_el, scan_xel = self._blend_scan(scan_el, scan_xel)
         released = self.rfc.released         # a trip or a lock reset dropped the correction
         if released is not None:
