@@ -51,15 +51,14 @@ uncertainty (eq 12.28 covariance from the fit's residuals, /diagnostics
 `estimate_sigma_{el,xel}_mdeg`) exceeds `max_estimate_sigma_mdeg` (noise: a low SNR or a small
 radius).
 
-Out of lock (monopulse): out of lock for `lock_timeout_s` (default 10 s), the correction fades
+Out of lock: the monopulse detector (linear or nonlinear) has no measurement while the sum
+channel is below the difference channel's null leakage (beam more than ~1.6 beamwidths off the
+target at the 30 dB null, as in a slew): the RF integrator holds, /rf_beam_error is `valid`
+false (with the last good measurement), /diagnostics is WARN and counts `out_of_lock_ticks`.
+Out of lock for `lock_timeout_s` (default 10 s) with a correction held, the correction fades
 back to 0, the blind pointing on the predicts, from where the detector can lock again
 (`lock_resets`; a held correction that had taken the beam out of the lock range, or one held
 through a long slew onto another target, kept the beam out of it for good).
-
-Out of lock: the monopulse detector (linear or nonlinear) has no measurement while the sum channel is below the difference channel's null leakage (beam more than
-~1.6 beamwidths off the target at the 30 dB null, as in a slew): the RF integrator holds,
-/rf_beam_error is `valid` false (with the last good measurement), /diagnostics is WARN and
-counts `out_of_lock_ticks`.
 
 RF loop stability: `rf_gain` x `monopulse_delay_s` >= pi/2 is refused (no position loop keeps
 the k/s loop with that delay stable, `core.rf.monopulse_gain_reason`); a loop that goes unstable
@@ -68,9 +67,9 @@ after 3 clamp-to-clamp swings, or (monopulse) 5 lock losses within a minute each
 target (within half a beamwidth of it in the 2 s before; core.rf.RfBeamController) while the
 command held still (a command that jumped by more than 1 mdeg or moved faster than 0.05 deg/s
 in the 2 s before -- a nod, a step, a slew -- takes the beam out of lock by the position
-loop's lag: not counted), the RF controller opens the loop itself: correction 0 (faded over 2 s), /diagnostics ERROR
-with the reason, `loop_trips` counted, until one of rf_gain, scan_gain, max_correction_mdeg,
-closed_loop, mode or monopulse_delay_s is changed.
+loop's lag: not counted), the RF controller opens the loop itself: correction 0 (faded over
+2 s), /diagnostics ERROR with the reason, `loop_trips` counted, until one of rf_gain,
+scan_gain, max_correction_mdeg, closed_loop, mode or monopulse_delay_s is changed.
 
 Stale commands: when the latest /pointing_command is older than `command_timeout_s` (default
 0.5 s, the position controller's own timeout: from then on the controller holds where the
