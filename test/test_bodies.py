@@ -186,7 +186,6 @@ def test_sun_avoidance_covers_held_points_fixed_targets_tables_and_coarse_grids(
 
 
 def _sun_at(utc):
-    import datetime as dt  # noqa: F401
     from antenna_pointing.nodes import trajectory_predict as tp
     v = {s.name: s.default for s in tp.ALL_PARAMS}
     site = tp.site_from(v)

@@ -515,7 +515,7 @@ def _first_order_rf_loop(target, k=0.75, T_s=1.4, duration_s=600.0, **det):
     """The simplified RF loop of eq 12.1-12.8 (position loop 1/(1 + T s)) with the monopulse
     detector: (time of the trip or None, lock resets)."""
     mono = rf.MonopulseDetector(DT, **det)
-    c = rf.RfBeamController(DT, k=k, trip_swing_mdeg=mono.lock_radius_mdeg)
+    c = rf.RfBeamController(DT, k=k)
     beam, trip = 0.0, None
     for i in range(int(duration_s / DT)):
         m, _, p = mono.step(target(i * DT) - beam, 0.0)

@@ -859,8 +859,7 @@ class RfBeamController(_Params):
     :attr:`released` (``(el, xel)``, None when read), for the caller to fade out.
     """
 
-    PARAMS = ("k", "scan_gain", "max_correction_mdeg", "enabled", "trip_swing_mdeg",
-              "lock_timeout_s")
+    PARAMS = ("k", "scan_gain", "max_correction_mdeg", "enabled", "lock_timeout_s")
     #: clamp-to-opposite-clamp swings that open the loop, and their time window (s)
     TRIP_ALTERNATIONS = 3
     TRIP_WINDOW_S = 120.0
@@ -876,13 +875,12 @@ class RfBeamController(_Params):
 
     def __init__(self, dt_s: float = 0.02, k: float = 0.75, scan_gain: float = 1.0,
                  max_correction_mdeg: float = 100.0, enabled: bool = True,
-                 trip_swing_mdeg: float = math.inf, lock_timeout_s: float = 10.0):
+                 lock_timeout_s: float = 10.0):
         if _positive("dt_s", dt_s):
             raise ValueError(_positive("dt_s", dt_s))
         self.dt_s = float(dt_s)
         p = dict(k=k, scan_gain=scan_gain, max_correction_mdeg=max_correction_mdeg,
-                 enabled=enabled, trip_swing_mdeg=trip_swing_mdeg,
-                 lock_timeout_s=lock_timeout_s)
+                 enabled=enabled, lock_timeout_s=lock_timeout_s)
         r = self._check(p)
         if r:
             raise ValueError(r)
@@ -892,8 +890,7 @@ class RfBeamController(_Params):
     def _check(self, p: dict) -> str | None:
         r = (_nonneg("k", p["k"]) or _nonneg("scan_gain", p["scan_gain"])
              or _positive("max_correction_mdeg", p["max_correction_mdeg"])
-             or _bool("enabled", p["enabled"]) or _positive_or_inf("trip_swing_mdeg",
-                                                                   p["trip_swing_mdeg"])
+             or _bool("enabled", p["enabled"])
              or _positive_or_inf("lock_timeout_s", p["lock_timeout_s"]))
         if r:
             return r

@@ -236,9 +236,7 @@ def simulate_rf_loop(kind: str = "pi", k: float | None = None, duration_s: float
     k = RF_GAIN[kind] if k is None else k
     det = rf.MonopulseDetector(dt, **{"delay_s": MONOPULSE_DELAY_S, "seed": seed + 1,
                                       **(detector or {})})
-    # the trip rail as rf_sensor sets it: the detector's lock radius
-    rfc = rf.RfBeamController(dt, k=k, enabled=closed_loop,
-                              trip_swing_mdeg=det.lock_radius_mdeg)
+    rfc = rf.RfBeamController(dt, k=k, enabled=closed_loop)
     gust = wind.GustGenerator(model=2, mean_speed_m_s=wind_m_s, dt_s=dt, seed=seed + 2) \
         if wind_m_s > 0 else None
     enc_err = _EncoderError(np.random.default_rng(seed + 3), encoder_error)

@@ -308,20 +308,19 @@ def validate_all(v: dict, dt_s: float, changes: dict | None = None) -> str | Non
                 build_scan({**v, 'mode': m}, dt_s)
             except ValueError as exc:
                 raise ValueError(f'mode {m}: {exc}') from None
-        mono = build_monopulse(v, dt_s)
+        build_monopulse(v, dt_s)
         reason = rf.monopulse_gain_reason(v['rf_gain'], v['monopulse_delay_s'])
         if reason:
             return reason
         rf.RfReceiver(**receiver_kwargs(v))
-        rf.RfBeamController(dt_s, **controller_kwargs(v), trip_swing_mdeg=mono.lock_radius_mdeg)
+        rf.RfBeamController(dt_s, **controller_kwargs(v))
     except ValueError as exc:
         return str(exc)
     return None
 
 
 def controller_kwargs(v: dict) -> dict:
-    """RfBeamController kwargs of parameter set `v` (the trip rail, the detector's lock radius,
-    comes from the detector: :meth:`RfSensorNode._sync_trip_rail`)."""
+    """RfBeamController kwargs of parameter set `v`."""
     return dict(k=v['rf_gain'], scan_gain=v['scan_gain'],
                 max_correction_mdeg=v['max_correction_mdeg'], enabled=v['closed_loop'],
                 lock_timeout_s=v['lock_timeout_s'])
@@ -350,7 +349,6 @@ class RfSensorNode(Node):
         self.rfc = rf.RfBeamController(self.dt_s, **controller_kwargs(v))
         self.scan = build_scan(v, self.dt_s) if v['mode'] in SCAN_OF_MODE else None
         self.mono = build_monopulse(v, self.dt_s)
-        self._sync_trip_rail()
         self.guard = InputGuard(self)
         self.cmd = None
         self.cmd_rx_s = 0.0             # receive time of self.cmd (lock-step: its stamp)
@@ -445,7 +443,6 @@ class RfSensorNode(Node):
             self.mono.reset()
         if 'mode' in changes or 'monopulse_delay_s' in changes:
             self.rfc.reset_lock_timer()
-        self._sync_trip_rail()
         self.get_logger().info(f'applied {changes}')
 
     def _command_moving(self, t_s: float, az: float, el: float, cmd, cos_el: float) -> bool:
@@ -464,11 +461,6 @@ class RfSensorNode(Node):
         if moved:
             self._moved_until = t_s + self.rfc.TRIP_DRIVE_S
         return t_s < self._moved_until
-
-    def _sync_trip_rail(self) -> None:
-        """The RF controller's trip rail: the detector's lock radius (an unstable loop's swings
-        leave the lock range before they reach the clamps)."""
-        self.rfc.set_params(trip_swing_mdeg=self.mono.lock_radius_mdeg)
 
     def _fade_out(self, el_mdeg: float, xel_mdeg: float) -> None:
         """Fade a dropped correction out of /pointing_correction over CORRECTION_FADE_S (on
