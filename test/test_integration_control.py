@@ -38,7 +38,10 @@ def test_switch_pi_lqg_hinf_while_tracking(ros_loop):
     time.sleep(1.0)
     t_switch = time.monotonic()
     for kind in ('lqg', 'hinf', 'pi', 'lqg'):
-        res = ros_loop.set_params('position_controller', {'controller_type': kind})
+        # the parameter answer waits for the design, in a nice-10 worker process: on a loaded
+        # CI machine (three loops at once) the first LQG design once took more than 10 s
+        res = ros_loop.set_params('position_controller', {'controller_type': kind},
+                                   timeout=60.0)
         assert res[0].successful, res[0].reason
         assert wait_until(lambda: servo.last().controller_type == kind, 5.0), kind
         time.sleep(2.0)
