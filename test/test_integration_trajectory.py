@@ -526,3 +526,113 @@ def test_a_slew_across_the_sun_is_routed_around_it(closing, monkeypatch):
     assert 'direct: passes' in r.reason and 'via elevation 90.0 deg: passes' in r.reason
     node._tick()
     assert node.active is before
+
+
+def test_a_track_acquisition_across_the_sun_is_routed_around_it(closing, monkeypatch):
+    """The slew onto a TRACK from the antenna was not checked for the Sun (a SLEW's path was):
+    a held point or a star beyond the Sun was acquired straight through it. Now the direct
+    acquisition is checked, and across the zone it is commanded as a route onto where the
+    target is at the route's end, then the track (on_target and time_to_target are the route
+    end's until then); with no route clear the TRACK is refused and the active kept; a clear
+    acquisition is the track as before. In process, on a test clock."""
+    import datetime as dt
+    import erfa
+    from builtin_interfaces.msg import Time
+    from rclpy.parameter import Parameter
+    from antenna_pointing.core.targets import BodySource, sun_separation_deg
+    from antenna_pointing.core.wrap import AcquisitionRoute
+    from ros_harness import InProcessNode
+    from antenna_pointing.nodes import trajectory_predict as tp
+    utc = dt.datetime(2026, 12, 23, 20, 0, 0)
+    now = {'ns': int((utc - dt.datetime(1970, 1, 1)).total_seconds()) * 10**9}
+    monkeypatch.setattr(tp.TrajectoryPredictNode, '_now_ns', lambda self: now['ns'])
+    v = {s.name: s.default for s in tp.ALL_PARAMS}
+    site = tp.site_from(v)
+    saz, sel = (float(x[0]) for x in BodySource('sun', site, utc).position([0.0]))
+    d = InProcessNode(tp.TrajectoryPredictNode, 'trajectory_predict',
+                      {'profile': 'fixed', 'az_deg': saz - 30.0, 'el_deg': sel,
+                       'sun_avoidance_deg': 5.0})
+    closing(d)
+    node = d.node
+    out = []
+    node.pub.publish = out.append
+    node._tick()
+    node.enc_az, node.enc_el = saz - 30.0, sel
+
+    def tick(dt_s=0.0):
+        now['ns'] += int(dt_s * 1e9)
+        node._tick(Time(sec=now['ns'] // 10**9, nanosec=now['ns'] % 10**9))
+        return out[-1]
+    # a held point beyond the Sun, set by parameter while tracking: routed
+    res = node.set_parameters([Parameter('az_deg', value=saz + 30.0)])
+    assert res[0].successful, res[0].reason
+    tick()
+    a = node.active
+    assert a.mode == 'TRACK' and a.source == 'fixed' and isinstance(a.profile, AcquisitionRoute)
+    t, az, el = a.profile.route.path(0.5)
+    assert float(sun_separation_deg(site, utc, t, az, el).min()) > 5.0
+    assert (az[0], el[0]) == pytest.approx((saz - 30.0, sel))
+    assert (az[-1], el[-1]) == pytest.approx((saz + 30.0, sel))
+    acq = a.profile.acquisition_s
+    m = tick(20.0)
+    s = a.profile.route.sample(20.0)
+    assert (m.az_deg, m.el_deg) == pytest.approx((s.az_deg, s.el_deg))
+    node.enc_az, node.enc_el = s.az_deg, s.el_deg          # the antenna on the route
+    m = tick()
+    assert not m.on_target and m.time_to_target_s == pytest.approx(acq - 20.0, abs=0.05)
+    node.enc_az, node.enc_el = saz + 30.0, sel
+    m = tick(acq)                                           # the route done: the point
+    assert (m.az_deg, m.el_deg, m.mode) == pytest.approx((saz + 30.0, sel, 'TRACK'))
+    assert m.on_target
+    # a star beyond the Sun (the direct acquisition passes within the zone): the route ends
+    # where the star is at the route's end, and the star is tracked from there
+    ra, dec = erfa.c2s(BodySource('sun', site, utc, refraction=False)
+                       .topocentric_gcrs_au([0.0])[0][0])
+    star = {'ra_deg': (math.degrees(ra) + 25.0) % 360.0, 'dec_deg': math.degrees(dec)}
+    from antenna_pointing.core.targets import make_source
+    st = make_source('celestial', site, utc, **star)
+    s0 = st.sample(0.0)
+    start = (2.0 * saz - s0.az_deg, 2.0 * sel - s0.el_deg)   # the Sun midway
+    node.enc_az, node.enc_el = start
+    res = node.set_parameters_atomically([Parameter('ra_deg', value=star['ra_deg']),
+                                          Parameter('dec_deg', value=star['dec_deg']),
+                                          Parameter('profile', value='celestial')])
+    assert res.successful, res.reason
+    tick()
+    a = node.active
+    assert a.source == 'celestial' and isinstance(a.profile, AcquisitionRoute), a.profile
+    t0 = (now['ns'] - a.t0_ns) * 1e-9
+    _, plan = tp.acquisition_plan(node.params.values, utc, start, (0.0, 0.0),
+                                  a.profile.profile)
+    assert 'passes' in plan.refused['direct'], plan.refused
+    t, az, el = a.profile.route.path(0.5)
+    assert float(sun_separation_deg(site, tp.TrajectoryPredictNode._utc_of(a.t0_ns), t, az,
+                                    el).min()) > 5.0
+    acq = a.profile.acquisition_s
+    end, target = a.profile.route.sample(acq), a.profile.profile.sample(acq)
+    assert 1000.0 * float(tp.great_circle_deg(end.az_deg, end.el_deg, target.az_deg,
+                                              target.el_deg)) < 5.0
+    m = tick(acq + 1.0 - t0)
+    assert (m.az_deg, m.el_deg) == pytest.approx((target.az_deg, target.el_deg), abs=0.01)
+    # clear of the Sun: the track as it is (the antenna beside the star)
+    node.enc_az, node.enc_el = m.az_deg, m.el_deg + 10.0
+    res = node.set_parameters([Parameter('dec_deg', value=star['dec_deg'] + 0.5)])
+    assert res[0].successful, res[0].reason
+    tick()
+    assert not isinstance(node.active.profile, AcquisitionRoute)
+    # no route clear (the wrap too narrow to go beside the Sun, over it through it too):
+    # refused with the reason, the active kept
+    node.enc_az, node.enc_el = saz, sel - 15.0
+    res = node.set_parameters_atomically([
+        Parameter('profile', value='fixed'), Parameter('az_deg', value=saz),
+        Parameter('el_deg', value=sel - 15.0), Parameter('az_wrap_min_deg', value=saz - 5.0),
+        Parameter('az_wrap_max_deg', value=saz + 5.0),
+        Parameter('sun_avoidance_deg', value=10.0)])
+    assert res.successful, res.reason
+    tick()
+    before = node.active
+    res = node.set_parameters([Parameter('el_deg', value=sel + 12.0)])
+    assert not res[0].successful and 'acquisition: no slew path stays clear' in \
+        res[0].reason, res[0].reason
+    tick()
+    assert node.active is before

@@ -253,6 +253,33 @@ def test_plan_slew_takes_the_shortest_clear_route():
         plan_slew((130.0, 10.0), (130.0, 50.0), lim, disc((130.0, 30.0), 5.0))
 
 
+def test_an_acquisition_route_is_the_route_then_the_profile():
+    """AcquisitionRoute (a TRACK entered around the Sun): the route's samples while it runs,
+    the profile's from its end on; the profile's own attributes (a track's set time, its exact
+    target) pass through."""
+    from antenna_pointing.core.trajectory import TrajectorySample
+    from antenna_pointing.core.wrap import AcquisitionRoute, SlewRoute
+
+    class Track:
+        name, t_los_s = "sat", 500.0
+
+        def sample(self, t):
+            return TrajectorySample(50.0 + 0.01 * t, 40.0, 0.01, 0.0)
+
+        def target_sample(self, t):
+            return TrajectorySample(51.0, 41.0)
+    r = SlewRoute((10.0, 20.0), [(10.0, 60.0), (51.0, 40.0)], TrackLimits(), margin=0.9)
+    a = AcquisitionRoute(r, Track(), "via elevation 60.0 deg")
+    assert a.acquisition_s == r.duration_s and a.name == "sat" and a.t_los_s == 500.0
+    for t in (0.0, 10.0, r.duration_s - 0.01):
+        assert a.sample(t) == r.sample(t)
+    for t in (r.duration_s, r.duration_s + 10.0):
+        assert a.sample(t) == Track().sample(t)
+    assert (a.target_sample(3.0).az_deg, a.route_name) == (51.0, "via elevation 60.0 deg")
+    with pytest.raises(AttributeError):
+        a.grid_step_s
+
+
 def test_the_position_loop_follows_a_slew_route():
     """The route is commanded with its rates and accelerations: the 34-m's PI loop with
     feed-forward and the CPP (the node defaults) follows it within 0.02 deg, so the path the

@@ -70,7 +70,8 @@ RATE_PENALTY_S = 0.1
 
 __all__ = ["TrackLimits", "TrackRefused", "WrapChoice", "AxisPlan", "TrackPlan", "PlannedTrack",
            "unwrap_az_deg", "choose_wrap", "visible_intervals", "plan_axis", "plan_track",
-           "great_circle_deg", "slew_time_s", "wrap_violations"]
+           "great_circle_deg", "slew_time_s", "wrap_violations", "SlewRoute", "SlewPlan",
+           "AcquisitionRoute", "plan_slew"]
 
 _D2R = math.pi / 180.0
 
@@ -301,6 +302,35 @@ class SlewRoute(Profile):
         t = np.append(np.arange(0.0, self.duration_s, step_s), self.duration_s)
         pts = [self.sample(float(x)) for x in t]
         return t, np.array([p.az_deg for p in pts]), np.array([p.el_deg for p in pts])
+
+
+class AcquisitionRoute(Profile):
+    """A track (or a held point) entered along a :class:`SlewRoute`: the route while
+    ``t_s < acquisition_s`` (its duration), the profile itself from then on. The Sun avoidance
+    of trajectory_predict uses it when the direct acquisition slew from the antenna onto a
+    target would cross the zone. Everything else (``t_los_s``, ``grid_step_s``,
+    ``target_sample`` ...) is the profile's own."""
+
+    def __init__(self, route: SlewRoute, profile: Profile, name: str = ""):
+        self.route, self.profile = route, profile
+        self.name = getattr(profile, "name", "track")
+        #: where the route goes (``plan_slew``'s name of it)
+        self.route_name = name
+        self.acquisition_s = float(route.duration_s)
+
+    def sample(self, t_s: float) -> TrajectorySample:
+        if t_s < self.acquisition_s:
+            return self.route.sample(t_s)
+        return self.profile.sample(t_s)
+
+    def target_sample(self, t_s: float) -> TrajectorySample:
+        f = getattr(self.profile, "target_sample", self.profile.sample)
+        return f(t_s)
+
+    def __getattr__(self, name):
+        if name in ("route", "profile"):        # (not set yet: copy, pickle)
+            raise AttributeError(name)
+        return getattr(self.profile, name)
 
 
 @dataclass

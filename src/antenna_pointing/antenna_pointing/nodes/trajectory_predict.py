@@ -24,7 +24,11 @@ refused; a SLEW whose path from the antenna would cross it (both axes at once at
 limits, as the position controller slews to a held point) is commanded instead as a route
 (source `slew_route`: rest-to-rest legs within plan_margin of the limits, with rates and
 accelerations for the feed-forward) -- elevation first, azimuth first, or over or under the
-Sun, the shortest that stays clear -- and refused with every route's reason if none does.
+Sun, the shortest that stays clear -- and refused with every route's reason if none does. The
+slew onto a TRACK (a real target, a held `fixed` point, a predicts table) from the antenna is
+checked the same way: a direct acquisition across the zone is commanded as such a route onto the
+target's position at the route's end, then the track (on_target and time_to_target are the
+route end's until then), or the TRACK is refused.
 
 Topics
   sub /encoder           antenna_interfaces/EncoderState     for on-target / time to target / STOP
@@ -52,8 +56,8 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from antenna_pointing.core.targets import (BODIES, Site, make_source, sun_avoidance_reason,
                                            sun_separation_deg)
 from antenna_pointing.core.trajectory import PROFILE_NAMES, make_profile
-from antenna_pointing.core.wrap import (TrackLimits, TrackRefused, choose_wrap, great_circle_deg,
-                                        plan_slew, plan_track, slew_time_s)
+from antenna_pointing.core.wrap import (AcquisitionRoute, TrackLimits, TrackRefused, choose_wrap,
+                                        great_circle_deg, plan_slew, plan_track, slew_time_s)
 from antenna_pointing.nodes.common import guard_sim_time
 from antenna_pointing.nodes.common import diagnostics_timer
 from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SANE_AZ_DEG, SCHEDULING_PARAMS,
@@ -154,8 +158,9 @@ PARAMS = [
               'UTC time and the separation (a large dish focuses sunlight on its subreflector '
               'and feeds); /diagnostics is ERROR while the command is inside; 0 off. A SLEW '
               'whose path from the antenna crosses the zone is routed around it (elevation or '
-              'azimuth first, or over or under the Sun), and refused if no route is clear; the '
-              'slew to a track\'s first point is not checked; STOW is never refused or routed.',
+              'azimuth first, or over or under the Sun), and refused if no route is clear; so '
+              'is the slew onto a TRACK from the antenna (routed onto the target, then the '
+              'track); STOW is never refused or routed.',
               min=0.0, max=45.0),
     ParamSpec('track_window_s', 3600.0, 'Real targets: planning window from acquisition (s); '
               'a source still up is re-planned from now 2 minutes (at most a quarter window) '
@@ -303,6 +308,69 @@ def slew_path_plan(v: dict, epoch, start: tuple[float, float], end: tuple[float,
               if ratio <= 1.0 else [])
     plan = plan_slew(tuple(stop), end, lim, clear, via_el_deg=via_el, via_az_deg=via_az)
     return None if plan.name == 'direct' else plan
+
+
+#: the direct acquisition's meeting point with a moving target: fixed-point iterations of
+#: "the slew time to where the target is at the end of the slew", to this tolerance (s)
+ACQUISITION_TOL_S = 0.5
+
+
+def acquisition_meeting(profile, start: tuple[float, float], limits: TrackLimits,
+                        t0_s: float = 0.0) -> tuple[float, float, float]:
+    """Where a direct slew from ``start`` at profile time ``t0_s`` meets ``profile``: ``(az,
+    el, t)`` with ``t - t0_s`` the rest-to-rest slew time onto the profile's position at ``t``
+    (fixed-point iterations, :data:`ACQUISITION_TOL_S`)."""
+    t_s = t0_s
+    for _ in range(6):
+        s = profile.sample(t_s)
+        t_new = t0_s + slew_time_s(start[0], start[1], s.az_deg, s.el_deg, limits)
+        if abs(t_new - t_s) < ACQUISITION_TOL_S:
+            t_s = t_new
+            break
+        t_s = t_new
+    s = profile.sample(t_s)
+    return s.az_deg, s.el_deg, t_s
+
+
+def acquisition_plan(v: dict, epoch, start: tuple[float, float] | None,
+                     rate: tuple[float, float], profile):
+    """The TRACK of ``profile`` (profile time 0 at ``epoch``) entered from the antenna at
+    ``start`` (its encoder az on the wrap branch, el; deg) clear of the Sun: ``(profile,
+    plan)``, with ``plan`` None when the zone is off, the encoder unknown, or the direct
+    acquisition stays clear (the profile as it is: the position controller slews onto it);
+    else ``(AcquisitionRoute, SlewPlan)``: the route onto the target's position at the route's
+    end, then the profile. ``TrackRefused`` when no route is clear.
+
+    The direct acquisition is modelled as the direct slew onto where the target is when the
+    slew ends (:func:`acquisition_meeting`; the controller chases a moving target, and at the
+    slow celestial and GEO rates the two meet there). A route ends at rest at the target's
+    position at the route's end (planned twice: the route takes longer than the direct slew);
+    what is left, from the route's end onto the moved target, is checked as a slew too."""
+    if start is None or not v['sun_avoidance_deg'] > 0.0:
+        return profile, None
+    lim = limits_from(v)
+    az, el, _ = acquisition_meeting(profile, start, lim)
+    plan = slew_path_plan(v, epoch, start, (az, el), rate)
+    if plan is None:
+        return profile, None
+    end = profile.sample(plan.route.duration_s)
+    again = slew_path_plan(v, epoch, start, (end.az_deg, end.el_deg), rate)
+    if again is not None:
+        plan = again
+    t_end = plan.route.duration_s
+    last = plan.route.sample(t_end)
+    az2, el2, _ = acquisition_meeting(profile, (last.az_deg, last.el_deg), lim, t_end)
+    if float(great_circle_deg(last.az_deg, last.el_deg, az2, el2)) > 0.01:
+        try:
+            rest = slew_path_plan(v, epoch + dt.timedelta(seconds=t_end),
+                                  (last.az_deg, last.el_deg), (az2, el2))
+        except TrackRefused as exc:
+            rest = exc
+        if rest is not None:
+            raise TrackRefused('the acquisition is routed around the Sun, but the target '
+                               'moves on while the route is slewed, and the rest of the '
+                               'slew onto it would cross the zone')
+    return AcquisitionRoute(plan.route, profile, plan.name), plan
 
 
 def site_from(v: dict) -> Site:
@@ -514,11 +582,34 @@ class TrajectoryPredictNode(Node):
         # is still pending): a parameter set right after a STOW silently cancelled it, and a
         # profile change took the antenna out of STOW with the request's other values unused
         if self._track_request or self._mode_now() in ('TRACK', 'TEST'):
+            if self._mode_of(candidate['profile']) == 'TRACK':
+                # the slew onto it from the antenna, clear of the Sun (acquisition_plan)
+                try:
+                    profile = self._acquisition(candidate, t0_ns, profile)
+                except TrackRefused as exc:
+                    self.last_error = f'acquisition: {exc}'
+                    return self.last_error
             with self._lock:
                 self._candidate = Active(profile, self._mode_of(candidate['profile']),
                                          candidate['profile'], candidate['target_name'],
                                          t0_ns, err)
         return None
+
+    def _acquisition(self, v: dict, t0_ns: int, profile):
+        """``profile`` entered from the encoder clear of the Sun (:func:`acquisition_plan`):
+        itself, or an AcquisitionRoute onto it (TrackRefused if no route is clear)."""
+        if self.enc_az is None:
+            if v['sun_avoidance_deg'] > 0.0:
+                self.get_logger().warning('TRACK: no /encoder yet, the slew onto the target is '
+                                          'not checked for the Sun')
+            return profile
+        out, plan = acquisition_plan(v, self._utc_of(t0_ns), (self.enc_az, self.enc_el),
+                                     self.enc_rate, profile)
+        if plan is not None:
+            self.get_logger().info(f'TRACK acquisition routed around the Sun, {plan.name} '
+                                   f'({plan.route.duration_s:.0f} s; direct: '
+                                   f'{plan.refused.get("direct")})')
+        return out
 
     def _replan_check(self) -> None:
         a, v = self.active, self.params.values
@@ -697,6 +788,7 @@ class TrajectoryPredictNode(Node):
                     try:
                         a.profile, a.unavoidable_error_mdeg = build_profile(
                             self.params.values, self._utc_now(), self.enc_az)
+                        a.profile = self._acquisition(self.params.values, now_ns, a.profile)
                     except (ValueError, OSError) as exc:      # (a TLE file gone since)
                         # never the start-up plan, made for the wall clock's epoch: hold
                         self.last_error = f'cannot plan at the sim epoch: {exc}'
@@ -721,9 +813,14 @@ class TrajectoryPredictNode(Node):
         msg.unavoidable_error_mdeg = a.unavoidable_error_mdeg
         if self.enc_az is not None:
             goal, left_s = s, 0.0
+            elapsed_s = (now_ns - a.t0_ns) * 1e-9
+            acq_s = getattr(a.profile, 'acquisition_s', 0.0)   # a TRACK's acquisition route
             if a.source == 'slew_route':        # on target: at the route's end, not on it
                 goal = a.profile.sample(a.profile.duration_s)
-                left_s = max(0.0, a.profile.duration_s - (now_ns - a.t0_ns) * 1e-9)
+                left_s = max(0.0, a.profile.duration_s - elapsed_s)
+            elif elapsed_s < acq_s:
+                goal = a.profile.sample(acq_s)
+                left_s = acq_s - elapsed_s
             err_mdeg = 1000.0 * float(great_circle_deg(goal.az_deg, goal.el_deg, self.enc_az,
                                                        self.enc_el))
             thr = self.params.values['on_target_threshold_mdeg']
