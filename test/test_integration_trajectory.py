@@ -443,21 +443,18 @@ def test_on_target_in_a_keyhole_plan_means_on_the_target(closing):
         assert out[-1].on_target is on, (err_mdeg, out[-1])
 
 
-def test_a_slew_across_the_sun_is_routed_around_it(closing, monkeypatch):
-    """sun_avoidance_deg checked a SLEW's end point only: a slew from one side of the Sun to
-    the other passed through it. Now the path is checked and the slew routed (over the Sun
-    here), or refused with every route's reason; a slew clear of it is commanded as before, and
-    STOW is never refused or routed. In process, on a test clock."""
+def sun_side_node(closing, monkeypatch):
+    """An in-process trajectory_predict on a test clock (2026-12-23 20:00 UTC), Sun zone 5 deg,
+    holding a fixed point 30 deg of azimuth before the Sun with the encoder there: ``(node,
+    now, utc, site, sun_az_deg, sun_el_deg)``; ``now['ns']`` is the node's clock."""
     import datetime as dt
-    from antenna_interfaces.srv import SetMode
-    from antenna_pointing.core.targets import BodySource, sun_separation_deg
+    from antenna_pointing.core.targets import BodySource
     from ros_harness import InProcessNode
     from antenna_pointing.nodes import trajectory_predict as tp
     utc = dt.datetime(2026, 12, 23, 20, 0, 0)
     now = {'ns': int((utc - dt.datetime(1970, 1, 1)).total_seconds()) * 10**9}
     monkeypatch.setattr(tp.TrajectoryPredictNode, '_now_ns', lambda self: now['ns'])
-    v = {s.name: s.default for s in tp.ALL_PARAMS}
-    site = tp.site_from(v)
+    site = tp.site_from({s.name: s.default for s in tp.ALL_PARAMS})
     saz, sel = (float(x[0]) for x in BodySource('sun', site, utc).position([0.0]))
     d = InProcessNode(tp.TrajectoryPredictNode, 'trajectory_predict',
                       {'profile': 'fixed', 'az_deg': saz - 30.0, 'el_deg': sel,
@@ -467,6 +464,20 @@ def test_a_slew_across_the_sun_is_routed_around_it(closing, monkeypatch):
     node.pub.publish = lambda m: None
     node._tick()
     node.enc_az, node.enc_el = saz - 30.0, sel
+    return node, now, utc, site, saz, sel
+
+
+def test_a_slew_across_the_sun_is_routed_around_it(closing, monkeypatch):
+    """sun_avoidance_deg checked a SLEW's end point only: a slew from one side of the Sun to
+    the other passed through it. Now the path is checked and the slew routed (over the Sun
+    here), or refused with every route's reason; a slew clear of it is commanded as before, and
+    STOW is never refused or routed. In process, on a test clock."""
+    from antenna_interfaces.srv import SetMode
+    from antenna_pointing.core.targets import sun_separation_deg
+    from antenna_pointing.nodes import trajectory_predict as tp
+    node, now, utc, site, saz, sel = sun_side_node(closing, monkeypatch)
+    v = {s.name: s.default for s in tp.ALL_PARAMS}
+    node.pub.publish = lambda m: None
 
     def slew(az, el, mode='SLEW'):
         return node._on_set_mode(SetMode.Request(mode=mode, az_deg=az, el_deg=el),
@@ -535,29 +546,15 @@ def test_a_track_acquisition_across_the_sun_is_routed_around_it(closing, monkeyp
     target is at the route's end, then the track (on_target and time_to_target are the route
     end's until then); with no route clear the TRACK is refused and the active kept; a clear
     acquisition is the track as before. In process, on a test clock."""
-    import datetime as dt
     import erfa
     from builtin_interfaces.msg import Time
     from rclpy.parameter import Parameter
     from antenna_pointing.core.targets import BodySource, sun_separation_deg
     from antenna_pointing.core.wrap import AcquisitionRoute
-    from ros_harness import InProcessNode
     from antenna_pointing.nodes import trajectory_predict as tp
-    utc = dt.datetime(2026, 12, 23, 20, 0, 0)
-    now = {'ns': int((utc - dt.datetime(1970, 1, 1)).total_seconds()) * 10**9}
-    monkeypatch.setattr(tp.TrajectoryPredictNode, '_now_ns', lambda self: now['ns'])
-    v = {s.name: s.default for s in tp.ALL_PARAMS}
-    site = tp.site_from(v)
-    saz, sel = (float(x[0]) for x in BodySource('sun', site, utc).position([0.0]))
-    d = InProcessNode(tp.TrajectoryPredictNode, 'trajectory_predict',
-                      {'profile': 'fixed', 'az_deg': saz - 30.0, 'el_deg': sel,
-                       'sun_avoidance_deg': 5.0})
-    closing(d)
-    node = d.node
+    node, now, utc, site, saz, sel = sun_side_node(closing, monkeypatch)
     out = []
     node.pub.publish = out.append
-    node._tick()
-    node.enc_az, node.enc_el = saz - 30.0, sel
 
     def tick(dt_s=0.0):
         now['ns'] += int(dt_s * 1e9)
