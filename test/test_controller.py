@@ -133,6 +133,41 @@ def test_cpp_large_step_book_values():
     assert abs(rp[-1] - 10.0) < 1e-9
 
 
+def test_cpp_does_not_feed_a_correction_forward():
+    """A pointing correction in the command (``offset_deg``, Ch. 12-13) passes the CPP with the
+    command but its rate is not fed forward: in the linear regime the feed-forward rate is the
+    command's own (fed forward, the RF loop's correction rate passed the velocity loop's 1.7-Hz
+    resonance), the preprocessed command is the whole command (eq 11.5); a jump in the
+    correction is still shaped like a command step (limited, no jump in the profile)."""
+    dt = 0.02
+    cpp = CommandPreprocessor(dt)
+    cpp.reset(0.0, rate0_deg_s=0.01 + 0.002 * 2.0 * math.pi * 1.7)   # moving with both
+    for i in range(1, 300):
+        t = i * dt
+        c = 0.002 * math.sin(2.0 * math.pi * 1.7 * t)           # 2 mdeg at 1.7 Hz
+        rp, ff, limited, _ = cpp.step(0.01 * t + c, offset_deg=c)
+        assert not limited
+        assert rp == pytest.approx(0.01 * t + c, abs=1e-13)
+        if i > 1:
+            assert ff == pytest.approx(0.01, abs=1e-9)
+    # a 20-mdeg jump of the correction: profiled at the CPP's acceleration limit
+    c0, r0 = c, 0.01 * t + c
+    out = []
+    for j in range(1, 200):
+        r = r0 + 0.01 * j * dt + 0.02
+        out.append(cpp.step(r, offset_deg=c0 + 0.02))
+    rp = np.array([o[0] for o in out])
+    assert out[0][2]                                         # limited: shaped
+    assert np.abs(np.diff(rp)).max() < 0.02 * 0.5            # no jump
+    assert rp[-1] == pytest.approx(r, abs=1e-6)
+    # after a reset the correction before is not known: nothing subtracted at the first tick
+    cpp.reset(0.0)
+    _, ff, limited, _ = cpp.step(0.0001, offset_deg=0.0001)
+    assert not limited and ff == pytest.approx(0.0001 / dt)
+    _, ff, _, _ = cpp.step(0.0002, offset_deg=0.0002)
+    assert ff == pytest.approx(0.0, abs=1e-9)
+
+
 def test_cpp_validation():
     cpp = CommandPreprocessor(0.02)
     assert cpp.validate({"ko": -1.0}) is not None

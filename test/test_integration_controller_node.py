@@ -191,3 +191,34 @@ def test_parameters_the_node_does_not_declare_are_reported(driver):
     the node says so at start and on /diagnostics (`unknown_parameters`)."""
     d = driver({'kpp': 1.6, 'controller_typ': 'lqg'})
     assert d.node.params.unknown_overrides == ['controller_typ', 'kpp']
+
+
+def test_the_feedback_part_of_a_correction_is_not_fed_forward():
+    """A /pointing_correction swinging 1 mdeg at 1.7 Hz (the 34-m velocity loop's resonance):
+    as an open-loop correction (a scan pattern, a TLC table) its rate is fed forward with the
+    command's (0.011 deg/s in the velocity command); as the feedback part (feedback_*: the RF
+    loop's correction) only the PI's answer to it reaches the velocity command (the CPP
+    differentiated the RF loop's output into the feed-forward, and over the node's PI the
+    monopulse loop went unstable from rf_gain 1.4)."""
+    import math
+    from antenna_interfaces.msg import PointingCorrection
+    swing = {}
+    for feedback in (False, True):
+        d = Driver({'design_worker_at_start': False})      # (one node at a time)
+        try:
+            d.tick(50, az=0.0, el=45.0)
+            rates = []
+            for k in range(150):
+                c = 1.0 * math.sin(2.0 * math.pi * 1.7 * k * DT)
+                m = PointingCorrection(source='rf_sensor', el_offset_mdeg=c)
+                if feedback:
+                    m.feedback_el_mdeg = c
+                m.header.stamp = d._stamp()
+                d.node._on_correction(m)
+                d.tick(1, az=0.0, el=45.0)
+                rates.append(d.out[-1][1])
+        finally:
+            d.close()
+        swing[feedback] = max(rates[50:]) - min(rates[50:])
+    assert swing[False] == pytest.approx(2 * 2.0 * math.pi * 1.7 * 0.001, rel=0.2)
+    assert swing[True] < 0.1 * swing[False], swing

@@ -149,13 +149,16 @@ def test_rf_closed_loop_conscan_then_monopulse_and_bad_params(ros_loop):
     st = rf_status()
     assert st.level == DiagnosticStatus.ERROR
     assert {kv.key: kv.value for kv in st.values}['loop_trips'] == '1'
-    t_trip = now() + 10.0             # the PI loop settles from the jump of the correction
+    # the PI loop settles from the correction's fade (its slow pole, 8 s: the correction's
+    # rate is not fed forward; 0.2 mdeg off 14 s after the fade in the core loop, 0.32 in
+    # the node loop 16 s after it)
+    t_trip = now() + 24.0
     assert wait_until(lambda: now() >= t_trip + 1.0, 60.0)
     opened = beam_mdeg(t_trip, t_trip + 1.0)
     assert abs(opened[0]) < 0.3 and abs(opened[1]) < 0.3, opened
     res = ros_loop.set_params('rf_sensor', {'rf_gain': 0.75})
     assert all(r.successful for r in res), [r.reason for r in res]
-    t_re = now() + 10.0               # from 7 mdeg off: the type-1 loop of Table 12.1
+    t_re = now() + 14.0               # from 7 mdeg off: the type-1 loop of Table 12.1
     assert wait_until(lambda: now() >= t_re + 2.0, 60.0)
     back = beam_mdeg(t_re, t_re + 2.0)
     assert abs(back[0] - target[0]) < 0.3 and abs(back[1] - target[1]) < 0.3, (back, target)

@@ -443,10 +443,11 @@ def test_on_target_in_a_keyhole_plan_means_on_the_target(closing):
         assert out[-1].on_target is on, (err_mdeg, out[-1])
 
 
-def sun_side_node(closing, monkeypatch):
+def sun_side_node(closing, monkeypatch, az_offset_deg=-30.0):
     """An in-process trajectory_predict on a test clock (2026-12-23 20:00 UTC), Sun zone 5 deg,
-    holding a fixed point 30 deg of azimuth before the Sun with the encoder there: ``(node,
-    now, utc, site, sun_az_deg, sun_el_deg)``; ``now['ns']`` is the node's clock."""
+    holding a fixed point ``az_offset_deg`` of azimuth from the Sun, the encoder 30 deg before
+    the Sun: ``(node, now, utc, site, sun_az_deg, sun_el_deg)``; ``now['ns']`` is the node's
+    clock."""
     import datetime as dt
     from antenna_pointing.core.targets import BodySource
     from ros_harness import InProcessNode
@@ -457,12 +458,16 @@ def sun_side_node(closing, monkeypatch):
     site = tp.site_from({s.name: s.default for s in tp.ALL_PARAMS})
     saz, sel = (float(x[0]) for x in BodySource('sun', site, utc).position([0.0]))
     d = InProcessNode(tp.TrajectoryPredictNode, 'trajectory_predict',
-                      {'profile': 'fixed', 'az_deg': saz - 30.0, 'el_deg': sel,
+                      {'profile': 'fixed', 'az_deg': saz + az_offset_deg, 'el_deg': sel,
                        'sun_avoidance_deg': 5.0})
     closing(d)
     node = d.node
-    node.pub.publish = lambda m: None
+    out = []
+    node.pub.publish = out.append
     node._tick()
+    # the start-up TRACK's acquisition is checked at the first encoder sample: no command
+    # before it
+    assert out == [] and node._acq_pending
     node.enc_az, node.enc_el = saz - 30.0, sel
     return node, now, utc, site, saz, sel
 
@@ -599,7 +604,8 @@ def test_a_track_acquisition_across_the_sun_is_routed_around_it(closing, monkeyp
     a = node.active
     assert a.source == 'celestial' and isinstance(a.profile, AcquisitionRoute), a.profile
     t0 = (now['ns'] - a.t0_ns) * 1e-9
-    _, plan = tp.acquisition_plan(node.params.values, utc, start, (0.0, 0.0),
+    _, plan = tp.acquisition_plan(node.params.values,
+                                  tp.TrajectoryPredictNode._utc_of(a.t0_ns), start, (0.0, 0.0),
                                   a.profile.profile)
     assert 'passes' in plan.refused['direct'], plan.refused
     t, az, el = a.profile.route.path(0.5)
@@ -631,5 +637,41 @@ def test_a_track_acquisition_across_the_sun_is_routed_around_it(closing, monkeyp
     res = node.set_parameters([Parameter('el_deg', value=sel + 12.0)])
     assert not res[0].successful and 'acquisition: no slew path stays clear' in \
         res[0].reason, res[0].reason
+    assert node.last_error.startswith('acquisition: no slew path stays clear')
+    assert node.params.values['el_deg'] == sel - 15.0
     tick()
     assert node.active is before
+
+
+def test_the_start_up_track_and_a_raised_zone_check_the_acquisition(closing, monkeypatch):
+    """The start-up TRACK was planned before any encoder sample and its acquisition never
+    checked; now nothing is published until the first sample, and the TRACK is planned from
+    it (routed here: the held point is beyond the Sun). Raising sun_avoidance_deg while the
+    antenna slews straight at the Sun is taken (a safety setting), the track stops at the
+    encoder: no route leaves from 1 deg before the Sun at 0.8 deg/s. In process."""
+    from builtin_interfaces.msg import Time
+    from rclpy.parameter import Parameter
+    from antenna_pointing.core.wrap import AcquisitionRoute
+    node, now, utc, site, saz, sel = sun_side_node(closing, monkeypatch, az_offset_deg=30.0)
+    out = []
+    node.pub.publish = out.append
+    node._tick(Time(sec=now['ns'] // 10**9, nanosec=now['ns'] % 10**9))
+    a = node.active
+    assert len(out) == 1 and not node._acq_pending
+    assert a.mode == 'TRACK' and isinstance(a.profile, AcquisitionRoute)
+    assert (out[-1].az_deg, out[-1].el_deg) == pytest.approx((saz - 30.0, sel))
+    # the zone off, a direct TRACK onto the point; the antenna 1 deg before the Sun, at speed
+    res = node.set_parameters([Parameter('sun_avoidance_deg', value=0.0)])
+    assert res[0].successful
+    res = node.set_parameters([Parameter('az_deg', value=saz + 31.0)])
+    assert res[0].successful
+    node._tick()
+    assert not isinstance(node.active.profile, AcquisitionRoute)
+    node.enc_az, node.enc_el, node.enc_rate = saz - 1.0, sel, (0.8, 0.0)
+    res = node.set_parameters([Parameter('sun_avoidance_deg', value=5.0)])
+    assert res[0].successful, res[0].reason
+    assert node.params.values['sun_avoidance_deg'] == 5.0
+    node._tick()
+    a = node.active
+    assert a.mode == 'STOP' and a.profile.sample(0.0).az_deg == pytest.approx(saz - 1.0)
+    assert node.last_error.startswith('acquisition:'), node.last_error

@@ -134,16 +134,40 @@ def test_a_stable_ringing_acquisition_does_not_trip():
     assert abs(r["err_el"][-1]) < 1.0                                   # settled on it
 
 
+def test_over_the_node_pi_the_rf_loop_has_the_pi_loops_critical_gain():
+    """Over the node's PI (feed-forward and the CPP on) the monopulse loop went unstable from
+    rf_gain 1.4: the CPP differentiated the RF correction into the feed-forward, through the
+    34-m velocity loop's 1.7-Hz resonance (the beam swung 10 mdeg for a 1-mdeg swing of the
+    correction). The correction's rate is not fed forward now: the loop acquires a 5-mdeg
+    offset at rf_gain 1.5 and 6 as over the plain PI (critical 6.65, Table 12.2)."""
+    from antenna_pointing.core.scenarios_rf import simulate_rf_loop
+    node_pi = dict(feedforward=True, cpp=True, kp=0.6, ki=0.06)
+    for k in (1.5, 6.0):
+        r = simulate_rf_loop("pi", k=k, duration_s=40.0, target_offset_mdeg=(5.0, 0.0),
+                             detector={"noise_mdeg": 0.0}, pi_kwargs=node_pi)
+        late = r["t"] > 30.0
+        assert np.abs(r["err_el"][late]).max() < 0.5, k
+        assert r["corr_el"][-1] == pytest.approx(5.0, abs=0.5), k       # not tripped
+    # at rf_gain 1.5 the acquisition is the plain PI's within 0.3 mdeg
+    plain = simulate_rf_loop("pi", k=1.5, duration_s=10.0, target_offset_mdeg=(5.0, 0.0),
+                             detector={"noise_mdeg": 0.0})
+    n = len(plain["t"])
+    r = simulate_rf_loop("pi", k=1.5, duration_s=10.0, target_offset_mdeg=(5.0, 0.0),
+                         detector={"noise_mdeg": 0.0}, pi_kwargs=node_pi)
+    assert np.abs(r["err_el"][:n] - plain["err_el"]).max() < 0.5
+
+
 def test_an_unstable_loop_that_keeps_losing_lock_trips():
     """Over the node's PI (feed-forward and the CPP on) rf_gain 12 throws the beam out of the
-    lock range within 1.5 s, again and again (lock, swing, lose it): no clean growing swings,
-    and each lock reset re-acquired into the same instability. Five lock losses from the
-    target (within half a beamwidth of it in the 2 s before) in a minute open the loop."""
+    lock range, again and again (lock, swing, lose it), and each lock reset re-acquires into
+    the same instability. Five lock losses from the target (within half a beamwidth of it in
+    the 2 s before) in a minute open the loop, 26 s in (within 20 s when the CPP still fed the
+    correction's rate forward)."""
     from antenna_pointing.core.scenarios_rf import simulate_rf_loop
-    r = simulate_rf_loop("pi", k=12.0, duration_s=30.0, target_offset_mdeg=(5.0, -3.0),
+    r = simulate_rf_loop("pi", k=12.0, duration_s=45.0, target_offset_mdeg=(5.0, -3.0),
                          detector={"noise_mdeg": 0.0},
                          pi_kwargs=dict(feedforward=True, cpp=True, kp=0.6, ki=0.06))
     assert np.isnan(r["meas_el"]).any()                     # it did lose lock
-    late = r["t"] > 20.0
+    late = r["t"] > 38.0
     assert (r["corr_el"][late] == 0.0).all() and (r["corr_xel"][late] == 0.0).all()
     assert np.hypot(r["err_el"][late], r["err_xel"][late]).max() < 7.0

@@ -431,6 +431,18 @@ class CommandPreprocessor:
     (eq 11.6).  The gain uses the previous error ``e_{i-1}`` (the only causal choice,
     consistent with eq 11.4/11.5).  Book defaults: ``ko = 0.88``, ``kv = 5``, ``beta = 20``,
     ``a_max = 0.9 * 0.4 deg/s^2``, ``v_max = 0.8 deg/s`` (Ch. 11.1.1, Fig. 11.5).
+
+    **Feedback corrections** (``offset_deg`` of :meth:`step`: the part ``c`` of ``r`` that is
+    the output of a loop closed around the position loop, the RF beam loop of Ch. 12) pass
+    through the preprocessor with the command, so that a jump in one is shaped like a command
+    step, but their rate is not fed forward: the rate the controller feeds forward
+    (``ff_rate_deg_s``, the second value of :meth:`step`) is ``u_i - (c_i - c_{i-1}) / dt``
+    while the limits do not act (``u_i`` when they do). Fed forward, the RF loop's correction
+    rate passed the 34-m velocity loop's 1.7-Hz resonance and made the monopulse loop unstable
+    from ``k`` = 1.4 (without the CPP the controller feeds the command's own rate forward, no
+    correction's). Open-loop corrections (a TLC table, Ch. 13) are fed forward with the
+    command: their rate is the track's bumps passing at the tracking rate, which the
+    feed-forward follows (without it Table 13.1's EL reduction fell from 5.5 to 3.7).
     """
 
     PARAMS = ("ko", "kv", "beta", "rate_limit_deg_s", "accel_limit_deg_s2")
@@ -493,18 +505,27 @@ class CommandPreprocessor:
         self.rp_deg = float(r0_deg if rp0_deg is None else rp0_deg)
         v = float(rate0_deg_s)
         self.u_deg_s = _clamp(v, -self.rate_limit_deg_s, self.rate_limit_deg_s)
+        self.ff_rate_deg_s = self.u_deg_s
+        self.offset_prev_deg: float | None = None     # unknown: no correction rate next tick
         self.e_deg = self.r_prev_deg - self.rp_deg
         self.gain = self.ko + self.kv * math.exp(-self.beta * abs(self.e_deg))
 
     def step(self, r_deg: float, rate_min_deg_s: float = -math.inf,
-             rate_max_deg_s: float = math.inf) -> tuple[float, float, bool, float]:
-        """One CPP tick. Returns ``(rp_deg, rp_rate_deg_s, limited, gain)``.
+             rate_max_deg_s: float = math.inf, offset_deg: float | None = None
+             ) -> tuple[float, float, bool, float]:
+        """One CPP tick. Returns ``(rp_deg, ff_rate_deg_s, limited, gain)``: the preprocessed
+        command and the rate to feed forward, ``u_i`` less the rate of the correction
+        ``offset_deg`` in ``r_deg`` (class doc; None: no correction, or not known).
 
         ``rate_min_deg_s`` / ``rate_max_deg_s``: a further bound on the preprocessed rate
         ``u`` after its own limits, winning over the acceleration limit (the soft-limit
         braking envelope of single-loop control, :class:`~antenna_pointing.core.pid.
         PIDAxisController`; ``limited`` is then set)."""
         dt = self.dt_s
+        v_off = 0.0
+        if offset_deg is not None and self.offset_prev_deg is not None:
+            v_off = (offset_deg - self.offset_prev_deg) / dt
+        self.offset_prev_deg = offset_deg
         e_prev = self.e_deg
         v = (r_deg - self.r_prev_deg) / dt                                   # eq 11.2
         k = self.ko + self.kv * math.exp(-self.beta * abs(e_prev))           # eq 11.7
@@ -534,7 +555,8 @@ class CommandPreprocessor:
         self.r_prev_deg = r_deg
         self.e_deg = r_deg - rp                                              # eq 11.3
         self.gain = k
-        return rp, u, limited, k
+        self.ff_rate_deg_s = u if limited else u - v_off
+        return rp, self.ff_rate_deg_s, limited, k
 
 
 # --------------------------------------------------------------------------------------------
@@ -671,7 +693,7 @@ class PIAxisController:
     def _uo_at_last_inputs(self) -> float:
         """Unlimited output the controller would produce now for the last (r, r_rate, y)."""
         if self.cpp:
-            ref, ref_rate = self.preprocessor.rp_deg, self.preprocessor.u_deg_s
+            ref, ref_rate = self.preprocessor.rp_deg, self.preprocessor.ff_rate_deg_s
         else:
             ref, ref_rate = self._last_r, self._last_r_rate
         uo = self.kp * (ref - self._last_y) + self.ki * self.ei
@@ -736,14 +758,18 @@ class PIAxisController:
     def last_output_deg_s(self) -> float:
         return self._last_u
 
-    def step(self, r_deg: float, r_rate_deg_s: float, y_deg: float) -> tuple[float, AxisServoState]:
-        """One servo tick: command ``r_deg`` (rate ``r_rate_deg_s``), encoder ``y_deg``.
+    def step(self, r_deg: float, r_rate_deg_s: float, y_deg: float,
+             offset_deg: float | None = None) -> tuple[float, AxisServoState]:
+        """One servo tick: command ``r_deg`` (rate ``r_rate_deg_s``), encoder ``y_deg``;
+        ``offset_deg``: the pointing correction included in ``r_deg`` (its rate is not fed
+        forward, :class:`CommandPreprocessor`; ``r_rate_deg_s`` is the rate without it).
 
         Returns ``(u_deg_s, state)``; ``u_deg_s`` is the limited velocity command.
         To hold position, pass ``r_deg = held encoder position`` and ``r_rate_deg_s = 0``.
         """
         if self.cpp:
-            ref, ref_rate, cpp_limited, gain = self.preprocessor.step(r_deg)
+            ref, ref_rate, cpp_limited, gain = self.preprocessor.step(r_deg,
+                                                                      offset_deg=offset_deg)
         else:
             ref, ref_rate, cpp_limited, gain = r_deg, r_rate_deg_s, False, 0.0
         e = ref - y_deg

@@ -633,7 +633,7 @@ class ModelBasedAxisController:
         q_f change) re-solved the integral against it: q_f 5 -> 50 on a 0.1-deg/s ramp gave a
         6.3-mdeg transient, 5 -> 500 at 0.5 deg/s 126 mdeg (audit of 2026-12-23)."""
         if self.cpp:
-            ref, ref_rate = self.preprocessor.rp_deg, self.preprocessor.u_deg_s
+            ref, ref_rate = self.preprocessor.rp_deg, self.preprocessor.ff_rate_deg_s
         else:
             ref, ref_rate = self._last_r, self._last_r_rate
         y = self._last_y
@@ -695,11 +695,14 @@ class ModelBasedAxisController:
     def last_output_deg_s(self) -> float:
         return self._last_u
 
-    def step(self, r_deg: float, r_rate_deg_s: float, y_deg: float
-             ) -> tuple[float, AxisServoState]:
-        """One servo tick (module doc). Returns ``(u_deg_s, AxisServoState)``."""
+    def step(self, r_deg: float, r_rate_deg_s: float, y_deg: float,
+             offset_deg: float | None = None) -> tuple[float, AxisServoState]:
+        """One servo tick (module doc). Returns ``(u_deg_s, AxisServoState)``.
+        ``offset_deg``: the pointing correction in ``r_deg``, not fed forward
+        (:class:`~antenna_pointing.core.controller.CommandPreprocessor`)."""
         if self.cpp:
-            ref, ref_rate, cpp_limited, gain = self.preprocessor.step(r_deg)
+            ref, ref_rate, cpp_limited, gain = self.preprocessor.step(r_deg,
+                                                                      offset_deg=offset_deg)
         else:
             ref, ref_rate, cpp_limited, gain = r_deg, r_rate_deg_s, False, 0.0
         e = ref - y_deg

@@ -178,7 +178,7 @@ class PIDAxisController(PIAxisController):
 
     def _uo_at_last_inputs(self) -> float:
         if self.cpp:
-            ref, ref_rate = self.preprocessor.rp_deg, self.preprocessor.u_deg_s
+            ref, ref_rate = self.preprocessor.rp_deg, self.preprocessor.ff_rate_deg_s
         else:
             ref, ref_rate = self._last_r, self._last_r_rate
         uo = self.kp * (ref - self._last_y) + self.ki * self.ei + self.kd * self.d_f
@@ -250,16 +250,20 @@ class PIDAxisController(PIAxisController):
         # the output sent, from the reference the PID will use (held: left held)
         solve_handover_integral(self, u_deg_s, self.ki, uo_held)
 
-    def step(self, r_deg: float, r_rate_deg_s: float, y_deg: float
-             ) -> tuple[float, AxisServoState]:
+    def step(self, r_deg: float, r_rate_deg_s: float, y_deg: float,
+             offset_deg: float | None = None) -> tuple[float, AxisServoState]:
         """One servo tick (module doc). Returns ``(u, AxisServoState)``; ``u`` is the limited
-        output (velocity command with the velocity loop, drive command without it)."""
+        output (velocity command with the velocity loop, drive command without it).
+        ``offset_deg``: the pointing correction in ``r_deg``, not fed forward
+        (:class:`~antenna_pointing.core.controller.CommandPreprocessor`)."""
         if self.single_loop:   # the soft limits brake the preprocessed command (module doc)
             lo, hi = self.limiter._with_switches(
                 *self.limiter.envelope_bounds(self.preprocessor.rp_deg))
-            ref, ref_rate, cpp_limited, gain = self.preprocessor.step(r_deg, lo, hi)
+            ref, ref_rate, cpp_limited, gain = self.preprocessor.step(r_deg, lo, hi,
+                                                                      offset_deg)
         elif self.cpp:
-            ref, ref_rate, cpp_limited, gain = self.preprocessor.step(r_deg)
+            ref, ref_rate, cpp_limited, gain = self.preprocessor.step(r_deg,
+                                                                      offset_deg=offset_deg)
         else:
             ref, ref_rate, cpp_limited, gain = r_deg, r_rate_deg_s, False, 0.0
         e = ref - y_deg

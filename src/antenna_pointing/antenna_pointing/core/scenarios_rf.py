@@ -257,8 +257,8 @@ def simulate_rf_loop(kind: str = "pi", k: float | None = None, duration_s: float
         r_az = 1e-3 * c_xel / cos_el      # XEL -> AZ (Fig. 12.9a), done by position_controller
         r_el = _EL0 + 1e-3 * c_el
         y_az = s.az_deg + enc_err(t)
-        u_az, _ = ctl[0].step(r_az, 0.0, y_az)
-        u_el, _ = ctl[1].step(r_el, 0.0, s.el_deg)
+        u_az, _ = ctl[0].step(r_az, 0.0, y_az, r_az)        # (the correction: not fed forward)
+        u_el, _ = ctl[1].step(r_el, 0.0, s.el_deg, r_el - _EL0)
         dist = {}
         if gust is not None:
             g = gust.step()

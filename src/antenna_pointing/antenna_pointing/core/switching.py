@@ -738,8 +738,10 @@ class ControllerBank:
         self.axes['az'].limiter.blocked = int(az_side)
         self.axes['el'].limiter.blocked = int(el_side)
 
-    def step(self, r_az, r_el, v_az, v_el, y_az, y_el):
+    def step(self, r_az, r_el, v_az, v_el, y_az, y_el, off_az=None, off_el=None):
+        """One tick of both axes; ``off_az`` / ``off_el``: the pointing corrections in
+        ``r_az`` / ``r_el`` (deg; their rate is not fed forward, CommandPreprocessor)."""
         self._schedule_to(y_el)
-        u_az, s_az = self.axes['az'].step(r_az, v_az, y_az)
-        u_el, s_el = self.axes['el'].step(r_el, v_el, y_el)
+        u_az, s_az = self.axes['az'].step(r_az, v_az, y_az, off_az)
+        u_el, s_el = self.axes['el'].step(r_el, v_el, y_el, off_el)
         return u_az, u_el, (s_az, s_el)

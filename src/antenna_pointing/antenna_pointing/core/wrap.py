@@ -263,7 +263,9 @@ class SlewRoute(Profile):
     leg from ``start`` through each ``(az, el)`` of ``waypoints``, both axes of a leg starting
     together, each on its own trapezoidal rate profile within ``margin`` of the drive limits
     (the controller follows it with the feed-forward of its rates and accelerations); the last
-    point is held after the last leg."""
+    point is held after the last leg. ``delay_s``: the start point is held that long first
+    (the braking of a moving antenna onto it, :func:`plan_slew`'s caller); ``duration_s``
+    includes it, :meth:`path` does not (the route's own legs)."""
 
     name = "slew_route"
 
@@ -283,11 +285,21 @@ class SlewRoute(Profile):
             self.legs.append((t, here, fa, fe))
             t += max(Ta, Te)
             here = p
-        self.duration_s = t
+        self.legs_s = t
+        self.delay_s = 0.0
+
+    @property
+    def duration_s(self) -> float:
+        return self.delay_s + self.legs_s
 
     def sample(self, t_s: float) -> TrajectorySample:
-        if t_s >= self.duration_s:
+        return self._legs_sample(t_s - self.delay_s)
+
+    def _legs_sample(self, t_s: float) -> TrajectorySample:
+        if t_s >= self.legs_s:
             return TrajectorySample(*self.waypoints[-1])
+        if t_s <= 0.0:
+            return TrajectorySample(*self.start)
         leg = self.legs[0]
         for lg in self.legs:
             if lg[0] <= t_s:
@@ -298,9 +310,10 @@ class SlewRoute(Profile):
         return TrajectorySample(az0 + xa, el0 + xe, va, ve, aa, ae)
 
     def path(self, step_s: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(t, az, el)`` of the route every ``step_s`` and at its end."""
-        t = np.append(np.arange(0.0, self.duration_s, step_s), self.duration_s)
-        pts = [self.sample(float(x)) for x in t]
+        """``(t, az, el)`` of the route's legs (from their start, without ``delay_s``) every
+        ``step_s`` and at their end."""
+        t = np.append(np.arange(0.0, self.legs_s, step_s), self.legs_s)
+        pts = [self._legs_sample(float(x)) for x in t]
         return t, np.array([p.az_deg for p in pts]), np.array([p.el_deg for p in pts])
 
 

@@ -77,7 +77,9 @@ CONTROLLER_PARAMS = [
     ParamSpec('kaw', 2.0, 'Anti-windup gain kaw, G_aw = kaw/s (eq 11.8); dt kaw ki must stay '
               'below 2 with the integral gain in use (PI, PID or the LQG / H-inf design k_i), '
               'else the saturated integrator diverges.', min=0.0, max=1000.0),
-    ParamSpec('feedforward', True, 'Add the command rate to the velocity command (Ch. 7.5).'),
+    ParamSpec('feedforward', True, 'Add the command rate to the velocity command (Ch. 7.5); '
+              'not the rate of the feedback part of a /pointing_correction (feedback_*: the RF '
+              'loop\'s correction).'),
     ParamSpec('antiwindup', True, 'Anti-windup feedback of uo - u into the integral (Fig. 11.11).'),
     ParamSpec('cpp', True, 'Command preprocessor in front of the controller (Fig. 11.1).'),
     ParamSpec('cpp_ko', 0.88, 'CPP constant gain ko of ki = ko + kv exp(-beta|e|) (eq 11.7); '
@@ -339,6 +341,8 @@ class PositionControllerNode(Node):
         self.ident: WhiteNoiseTest | None = None
         self._ident_restart = v['ident_mode'] != 'off'
         self.corrections: dict[str, tuple[float, float, float, float]] = {}  # src -> az, el, xel, t
+        self.feedback_corrections: dict[str, tuple[float, float, float, float]] = {}  # their
+        # feedback parts (PointingCorrection feedback_*: the RF loop's, not fed forward)
         self.stow_az = 0.0
         self.guard = InputGuard(self)
         self.cmd: PointingCommand | None = None
@@ -589,10 +593,11 @@ class PositionControllerNode(Node):
 
     def _on_correction(self, msg: PointingCorrection) -> None:
         vals = (msg.az_offset_mdeg, msg.el_offset_mdeg, msg.xel_offset_mdeg)
-        if not all_finite(*vals):
+        fb = (msg.feedback_az_mdeg, msg.feedback_el_mdeg, msg.feedback_xel_mdeg)
+        if not all_finite(*vals, *fb):
             self.guard.drop('/pointing_correction', 'non-finite offset')
             return
-        if max(map(abs, vals)) > self.params.values['max_correction_mdeg']:
+        if max(map(abs, vals + fb)) > self.params.values['max_correction_mdeg']:
             self.guard.drop('/pointing_correction', 'offset beyond max_correction_mdeg')
             return
         if self._stamp_dropped('/pointing_correction', msg, 'correction_timeout_s'):
@@ -603,18 +608,22 @@ class PositionControllerNode(Node):
             timeout = self.params.values['correction_timeout_s']
             for old in [k for k, c in self.corrections.items() if rx_s - c[3] > timeout]:
                 del self.corrections[old]               # (pruned here too: also in HOLD)
+                self.feedback_corrections.pop(old, None)
             if len(self.corrections) >= MAX_CORRECTION_SOURCES:
                 self.guard.drop('/pointing_correction',
                                 f'more than {MAX_CORRECTION_SOURCES} live correction sources')
                 return
         self.corrections[src] = (*vals, rx_s)
+        self.feedback_corrections[src] = (*fb, rx_s)
         if self.lockstep:
             self.gate.arrived(msg.source, stamp_to_ns(msg.header.stamp))
 
-    def correction_deg(self, now_s: float, el_deg: float) -> tuple[float, float]:
-        """Sum of the live corrections (az, el) in deg; xel becomes az through 1/cos(el)."""
-        return live_corrections_deg(self.corrections, now_s, el_deg,
-                                    self.params.values['correction_timeout_s'])
+    def correction_deg(self, now_s: float, el_deg: float, feedback: bool = False
+                       ) -> tuple[float, float]:
+        """Sum of the live corrections (az, el) in deg; xel becomes az through 1/cos(el).
+        ``feedback``: of their feedback parts only (not fed forward, CommandPreprocessor)."""
+        return live_corrections_deg(self.feedback_corrections if feedback else self.corrections,
+                                    now_s, el_deg, self.params.values['correction_timeout_s'])
 
     def _on_encoder(self, msg: EncoderState) -> None:
         reason = position_reject_reason(msg.az_deg, msg.el_deg)
@@ -709,6 +718,7 @@ class PositionControllerNode(Node):
                 self.mode = 'HOLD'
                 self.get_logger().info('white-noise test off: back to the pointing commands')
         fresh = self.cmd is not None and now_s - self.cmd_rx_s <= v['command_timeout_s']
+        off: list[float | None] = [None, None]     # the corrections in the command (TRACK)
         was_stowed = self.stow.state == STOW
         if self.wind_speed_m_s is not None:
             self.stow.update(now_s, None if self.wind_stale(now_s) else self.wind_speed_m_s,
@@ -749,6 +759,8 @@ class PositionControllerNode(Node):
             c_az, c_el = self.correction_deg(now_s, r_el)
             r_az += c_az
             r_el += c_el
+            # the feedback part: shaped by the CPP with the command, its rate not fed forward
+            off = list(self.correction_deg(now_s, r_el, feedback=True))
             v_az, v_el = self.cmd.az_rate_deg_s, self.cmd.el_rate_deg_s
         else:
             # hold where the antenna can stop when the commands stop (or stopped during an
@@ -766,15 +778,17 @@ class PositionControllerNode(Node):
         r_el_c = min(max(r_el, v['el_min_deg']), v['el_max_deg'])
         if r_az_c != r_az:
             v_az = 0.0
+            off[0] = None
         if r_el_c != r_el:
             v_el = 0.0
+            off[1] = None
         self.clamped_axes = tuple(a for a, c, r in (('az', r_az_c, r_az), ('el', r_el_c, r_el))
                                   if c != r)
         # the plant's final limit switches: nothing commanded further into one (anti-windup)
         self.final_limits = (getattr(msg, 'az_final_limit', 0), getattr(msg, 'el_final_limit', 0))
         self.bank.set_final_limits(*self.final_limits)
         u_az, u_el, (s_az, s_el) = self.bank.step(r_az_c, r_el_c, v_az, v_el,
-                                                  msg.az_deg, msg.el_deg)
+                                                  msg.az_deg, msg.el_deg, *off)
         out = VelocityCommand()
         out.header.stamp = msg.header.stamp if self.lockstep else self.get_clock().now().to_msg()
         out.encoder_stamp = msg.header.stamp
@@ -963,6 +977,8 @@ class PositionControllerNode(Node):
         if self.cmd is not None and self.cmd_rx_s > t:
             self.cmd = None
         self.corrections = {k: c for k, c in self.corrections.items() if c[3] <= t}
+        self.feedback_corrections = {k: c for k, c in self.feedback_corrections.items()
+                                     if k in self.corrections}
         if self.wind_rx_s is not None and self.wind_rx_s > t:
             self.wind_rx_s = self.wind_speed_m_s = None
 

@@ -692,6 +692,10 @@ class RfSensorNode(Node):
         corr.az_offset_mdeg = 0.0
         corr.el_offset_mdeg = scan_el + c_el
         corr.xel_offset_mdeg = scan_xel + c_xel
+        # the RF loop's correction is feedback (its rate not fed forward by the position
+        # controller: through the velocity loop's resonance it made the loop unstable); the
+        # scan pattern is not
+        corr.feedback_el_mdeg, corr.feedback_xel_mdeg = c_el, c_xel
         self.pub_corr.publish(corr)
         self.last_out = (out, corr)
 

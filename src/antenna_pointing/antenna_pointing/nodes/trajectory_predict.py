@@ -239,7 +239,8 @@ def slew_path_plan(v: dict, epoch, start: tuple[float, float], end: tuple[float,
     * An antenna already inside the zone (the Sun came to the held point) may leave it, on a
       path that comes no closer to the Sun than it is until it is out (skipping the samples
       until it was out sent one 4 deg from the Sun through it).
-    * The zone is widened by :data:`PATH_TOLERANCE_DEG` for the path."""
+    * The zone is widened by :data:`PATH_TOLERANCE_DEG` for the path, less within that
+      distance of the end point (0 there: the point's own check covers it)."""
     zone = v['sun_avoidance_deg']
     if not zone > 0.0:
         return None
@@ -262,7 +263,6 @@ def slew_path_plan(v: dict, epoch, start: tuple[float, float], end: tuple[float,
             out.append(start[i] + r * tt - np.sign(r) * 0.5 * a * tt * tt)
         return out
     pre = braked(tb) if tb.size else None
-    wide = zone + PATH_TOLERANCE_DEG
 
     def clear(t, az, el):
         if pre is not None:                 # (the route's first sample is the stop point)
@@ -274,8 +274,13 @@ def slew_path_plan(v: dict, epoch, start: tuple[float, float], end: tuple[float,
         step = great_circle_deg(az[:-1], el[:-1], az[1:], el[1:])
         margin = 0.5 * np.maximum(np.append(step, 0.0), np.insert(step, 0, 0.0))
         low = sep - margin
+        # the tolerance narrows to 0 at the end: the antenna arrives on the end point, which
+        # the point's own check covers (a point 5.05 deg from the Sun with a 5-deg zone was
+        # accepted, and every path onto it refused)
+        wide = zone + np.minimum(PATH_TOLERANCE_DEG,
+                                 great_circle_deg(az, el, end[0], end[1]))
         k = 0
-        if sep[0] < wide:                   # inside: out without coming closer
+        if sep[0] < wide[0]:                # inside: out without coming closer
             out = np.flatnonzero(low >= wide)
             k = int(out[0]) if out.size else len(sep)
             closer = np.flatnonzero(low[:k] < low[0] - 0.01)
@@ -287,7 +292,7 @@ def slew_path_plan(v: dict, epoch, start: tuple[float, float], end: tuple[float,
             if k == len(sep):
                 return (f'does not leave the zone (closest {float(np.min(sep)):.2f} deg from '
                         'the Sun)')
-        inside = np.flatnonzero(low[k:] < wide)
+        inside = np.flatnonzero(low[k:] < wide[k:])
         if not inside.size:
             return None
         i = k + int(np.argmin(sep[k:]))
@@ -296,6 +301,7 @@ def slew_path_plan(v: dict, epoch, start: tuple[float, float], end: tuple[float,
 
     from antenna_pointing.core.targets import BodySource
     saz, sel = (float(x[0]) for x in BodySource('sun', site, epoch).position([0.0]))
+    wide = zone + PATH_TOLERANCE_DEG
     via_el = [sel + wide + 2.0, sel - wide - 2.0, lim.el_max_deg]
     # beside the Sun, on the wrap branch of the slew (its azimuth is 0..360): the azimuth
     # whose vertical circle passes the zone and 2 deg from the Sun, sin d = cos(el) sin(daz)
@@ -307,7 +313,13 @@ def slew_path_plan(v: dict, epoch, start: tuple[float, float], end: tuple[float,
     via_az = ([saz - math.degrees(math.asin(ratio)), saz + math.degrees(math.asin(ratio))]
               if ratio <= 1.0 else [])
     plan = plan_slew(tuple(stop), end, lim, clear, via_el_deg=via_el, via_az_deg=via_az)
-    return None if plan.name == 'direct' else plan
+    if plan.name == 'direct':
+        return None
+    # commanded from now: the stop point held while the antenna brakes onto it, then the legs
+    # (the route from t 0 ran ahead of the braking antenna by the braking time, off the path
+    # the check covered)
+    plan.route.delay_s = brake_t
+    return plan
 
 
 #: the direct acquisition's meeting point with a moving target: fixed-point iterations of
@@ -336,27 +348,39 @@ def acquisition_plan(v: dict, epoch, start: tuple[float, float] | None,
                      rate: tuple[float, float], profile):
     """The TRACK of ``profile`` (profile time 0 at ``epoch``) entered from the antenna at
     ``start`` (its encoder az on the wrap branch, el; deg) clear of the Sun: ``(profile,
-    plan)``, with ``plan`` None when the zone is off, the encoder unknown, or the direct
-    acquisition stays clear (the profile as it is: the position controller slews onto it);
-    else ``(AcquisitionRoute, SlewPlan)``: the route onto the target's position at the route's
-    end, then the profile. ``TrackRefused`` when no route is clear.
+    plan)``, with ``plan`` None when the zone is off, the encoder unknown, the antenna already
+    on the target (within :data:`PATH_TOLERANCE_DEG`: a re-plan of the track it follows, whose
+    own path the track's check covers), or the direct acquisition stays clear (the profile as
+    it is: the position controller slews onto it); else ``(AcquisitionRoute, SlewPlan)``: the
+    route onto the target's position at the route's end, then the profile. ``TrackRefused``
+    when no route is clear.
 
     The direct acquisition is modelled as the direct slew onto where the target is when the
-    slew ends (:func:`acquisition_meeting`; the controller chases a moving target, and at the
-    slow celestial and GEO rates the two meet there). A route ends at rest at the target's
-    position at the route's end (planned twice: the route takes longer than the direct slew);
-    what is left, from the route's end onto the moved target, is checked as a slew too."""
+    slew ends (:func:`acquisition_meeting`). That is the path the controller takes onto a held
+    point (a fixed target, the rise point a plan holds before the source rises) and, within the
+    path tolerance, onto the slow celestial and GEO rates; onto a fast target already up (a LEO
+    overhead) the controller chases it on another path, and the check is an estimate. A route
+    ends at rest at the target's position at the route's end (planned again until its duration
+    agrees within :data:`ACQUISITION_TOL_S`); what is left, from the route's end onto the target
+    moved on, is checked as a slew too."""
     if start is None or not v['sun_avoidance_deg'] > 0.0:
         return profile, None
     lim = limits_from(v)
     az, el, _ = acquisition_meeting(profile, start, lim)
+    if float(great_circle_deg(start[0], start[1], az, el)) < PATH_TOLERANCE_DEG:
+        return profile, None
     plan = slew_path_plan(v, epoch, start, (az, el), rate)
     if plan is None:
         return profile, None
-    end = profile.sample(plan.route.duration_s)
-    again = slew_path_plan(v, epoch, start, (end.az_deg, end.el_deg), rate)
-    if again is not None:
+    for _ in range(4):
+        end = profile.sample(plan.route.duration_s)
+        again = slew_path_plan(v, epoch, start, (end.az_deg, end.el_deg), rate)
+        if again is None:               # (clear onto the later point: keep the route found)
+            break
+        converged = abs(again.route.duration_s - plan.route.duration_s) < ACQUISITION_TOL_S
         plan = again
+        if converged:
+            break
     t_end = plan.route.duration_s
     last = plan.route.sample(t_end)
     az2, el2, _ = acquisition_meeting(profile, (last.az_deg, last.el_deg), lim, t_end)
@@ -476,6 +500,9 @@ class TrajectoryPredictNode(Node):
             profile, err = build_profile(v, self._utc_of(t0_ns), None)
         except ValueError as exc:
             raise StartupError(str(exc)) from exc
+        self._acq_pending = False       # a TRACK's acquisition not yet checked (no encoder)
+        if self._mode_of(v['profile']) == 'TRACK':
+            profile = self._acquisition(v, t0_ns, profile)
         self.active = Active(profile, self._mode_of(v['profile']), v['profile'],
                              v['target_name'], t0_ns, err)
         self.published = 0
@@ -588,6 +615,9 @@ class TrajectoryPredictNode(Node):
                     profile = self._acquisition(candidate, t0_ns, profile)
                 except TrackRefused as exc:
                     self.last_error = f'acquisition: {exc}'
+                    if set(changes) == {'sun_avoidance_deg'}:   # taken: the track stops
+                        return self._sun_zone_raised(changes['sun_avoidance_deg'],
+                                                     self.last_error)
                     return self.last_error
             with self._lock:
                 self._candidate = Active(profile, self._mode_of(candidate['profile']),
@@ -597,11 +627,16 @@ class TrajectoryPredictNode(Node):
 
     def _acquisition(self, v: dict, t0_ns: int, profile):
         """``profile`` entered from the encoder clear of the Sun (:func:`acquisition_plan`):
-        itself, or an AcquisitionRoute onto it (TrackRefused if no route is clear)."""
+        itself, or an AcquisitionRoute onto it (TrackRefused if no route is clear). With no
+        encoder yet (the node's start) the check is pending: nothing is published until the
+        first /encoder sample, when the TRACK is planned again from it (_tick)."""
+        self._acq_pending = False
         if self.enc_az is None:
             if v['sun_avoidance_deg'] > 0.0:
-                self.get_logger().warning('TRACK: no /encoder yet, the slew onto the target is '
-                                          'not checked for the Sun')
+                self._acq_pending = True
+                self.get_logger().warning('TRACK: no /encoder yet: the slew onto the target is '
+                                          'checked for the Sun at the first encoder sample, '
+                                          'no command until then')
             return profile
         out, plan = acquisition_plan(v, self._utc_of(t0_ns), (self.enc_az, self.enc_el),
                                      self.enc_rate, profile)
@@ -622,6 +657,8 @@ class TrajectoryPredictNode(Node):
                 < max(60.0, 0.25 * window)):
             return                      # refused: tried again a quarter window later
         elapsed = (self._now_ns() - a.t0_ns) * 1e-9
+        if elapsed < getattr(a.profile, 'acquisition_s', 0.0):
+            return                      # on the acquisition route (a short window)
         los = getattr(a.profile, 't_los_s', None)
         # the source set (or left the elevation limits) inside the window: planned again at
         # once, for its next pass in a window from now (the antenna waits at its rise point),
@@ -799,6 +836,10 @@ class TrajectoryPredictNode(Node):
                         a = self.active = Active(make_profile('fixed', az_deg=here[0],
                                                               el_deg=here[1]),
                                                  'STOP', 'fixed', 'stop', now_ns)
+        if self._acq_pending and a.mode == 'TRACK':
+            if self.enc_az is None:
+                return                  # no command before the acquisition is checked
+            a = self._acquire_from_encoder(a, now_ns)
         s = a.profile.sample((now_ns - a.t0_ns) * 1e-9)
         s, clamped = self._within_limits(s)
         msg = PointingCommand()
@@ -819,7 +860,7 @@ class TrajectoryPredictNode(Node):
                 goal = a.profile.sample(a.profile.duration_s)
                 left_s = max(0.0, a.profile.duration_s - elapsed_s)
             elif elapsed_s < acq_s:
-                goal = a.profile.sample(acq_s)
+                goal = a.profile.route.sample(acq_s)
                 left_s = acq_s - elapsed_s
             err_mdeg = 1000.0 * float(great_circle_deg(goal.az_deg, goal.el_deg, self.enc_az,
                                                        self.enc_el))
@@ -837,6 +878,23 @@ class TrajectoryPredictNode(Node):
         self.pub.publish(msg)
         self.last_msg = msg
         self.published += 1
+
+    def _acquire_from_encoder(self, a: Active, now_ns: int) -> Active:
+        """The start-up TRACK planned again from now and the first encoder sample, its
+        acquisition checked for the Sun; a STOP at the encoder if it cannot be."""
+        v = self.params.values
+        try:
+            profile, err = build_profile(v, self._utc_of(now_ns), self.enc_az)
+            profile = self._acquisition(v, now_ns, profile)
+            new = Active(profile, a.mode, a.source, a.target, now_ns, err)
+        except (ValueError, OSError) as exc:
+            self._acq_pending = False
+            self.last_error = f'cannot plan the acquisition from the encoder: {exc}'
+            self.get_logger().error(self.last_error + ': STOP')
+            new = Active(make_profile('fixed', az_deg=self.enc_az, el_deg=self.enc_el),
+                         'STOP', 'fixed', 'stop', now_ns)
+        self.active = new
+        return new
 
     def _within_limits(self, s):
         """The sample clamped to the cable wrap and elevation limits (a test profile, a fixed
