@@ -168,6 +168,43 @@ def test_cpp_does_not_feed_a_correction_forward():
     assert ff == pytest.approx(0.0, abs=1e-9)
 
 
+def test_a_switch_while_a_feedback_correction_ramps_is_bumpless():
+    """A controller taking over (core.switching.handover: a type switch, the AZ gain schedule)
+    while the RF correction ramps (10 mdeg/s, an acquisition): the incoming preprocessor goes
+    on with the outgoing one's feed-forward rate and last correction.
+    Reset without them, the integral was solved against a feed-forward holding the
+    correction's rate, which the next tick took out: -10 mdeg/s in the velocity command,
+    -2.5 mdeg/s 2 s later."""
+    from antenna_pointing.core.pid import PIDAxisController
+    from antenna_pointing.core.switching import handover
+    dt = 0.02
+
+    def run(change=None, cpp=True, n=400, at=200):
+        c = PIAxisController(dt, kp=0.6, ki=0.06, feedforward=True, cpp=cpp)
+        c.reset(45.0)
+        y, us = 45.0, []
+        for i in range(n):
+            t = i * dt
+            off = 0.010 * t                                 # the RF correction, ramping
+            if i == at and change is not None:
+                c = change(c)
+            u, _ = c.step(45.0 + 0.005 * t + off, 0.005, y, off)
+            us.append(u)
+            y += u * dt                                     # an ideal velocity loop
+        return np.array(us)
+
+    def to(cls, **kw):
+        def change(old):
+            new = cls(dt, kp=0.6, ki=0.06, feedforward=True, cpp=True, **kw)
+            handover(old, new)
+            return new
+        return change
+
+    base = run()
+    for changed in (run(to(PIAxisController)), run(to(PIDAxisController, kd=0.0))):
+        assert np.abs(changed - base).max() < 1e-4                 # deg/s
+
+
 def test_cpp_validation():
     cpp = CommandPreprocessor(0.02)
     assert cpp.validate({"ko": -1.0}) is not None

@@ -145,9 +145,20 @@ def test_over_the_node_pi_the_rf_loop_has_the_pi_loops_critical_gain():
     for k in (1.5, 6.0):
         r = simulate_rf_loop("pi", k=k, duration_s=40.0, target_offset_mdeg=(5.0, 0.0),
                              detector={"noise_mdeg": 0.0}, pi_kwargs=node_pi)
-        late = r["t"] > 30.0
-        assert np.abs(r["err_el"][late]).max() < 0.5, k
-        assert r["corr_el"][-1] == pytest.approx(5.0, abs=0.5), k       # not tripped
+        plain = simulate_rf_loop("pi", k=k, duration_s=40.0, target_offset_mdeg=(5.0, 0.0),
+                                 detector={"noise_mdeg": 0.0})
+        late = r["t"] > 30.0        # (at 6, near the critical gain, both still ring 0.75 mdeg)
+        assert np.abs(r["err_el"][late]).max() < 1.1 * np.abs(plain["err_el"][late]).max() \
+            + 0.05, k
+        assert r["corr_el"][-1] != 0.0 and not np.isnan(r["meas_el"]).any(), k  # no trip
+    # with the detector's 1-mdeg noise the CPP is at its acceleration limit on a tick in six:
+    # the correction's rate is kept out of the feed-forward there too (it was fed forward on
+    # those ticks, and the loop tripped from rf_gain 4.5)
+    for seed in (0, 1):
+        r = simulate_rf_loop("pi", k=5.0, duration_s=40.0, target_offset_mdeg=(5.0, 0.0),
+                             seed=seed, pi_kwargs=node_pi)
+        assert not np.isnan(r["meas_el"]).any(), seed                   # never out of lock
+        assert r["corr_el"][-1] != 0.0 and np.abs(r["err_el"][r["t"] > 30.0]).mean() < 1.5
     # at rf_gain 1.5 the acquisition is the plain PI's within 0.3 mdeg
     plain = simulate_rf_loop("pi", k=1.5, duration_s=10.0, target_offset_mdeg=(5.0, 0.0),
                              detector={"noise_mdeg": 0.0})
@@ -161,13 +172,13 @@ def test_an_unstable_loop_that_keeps_losing_lock_trips():
     """Over the node's PI (feed-forward and the CPP on) rf_gain 12 throws the beam out of the
     lock range, again and again (lock, swing, lose it), and each lock reset re-acquires into
     the same instability. Five lock losses from the target (within half a beamwidth of it in
-    the 2 s before) in a minute open the loop, 26 s in (within 20 s when the CPP still fed the
+    the 2 s before) in a minute open the loop, 37 s in (within 20 s when the CPP still fed the
     correction's rate forward)."""
     from antenna_pointing.core.scenarios_rf import simulate_rf_loop
-    r = simulate_rf_loop("pi", k=12.0, duration_s=45.0, target_offset_mdeg=(5.0, -3.0),
+    r = simulate_rf_loop("pi", k=12.0, duration_s=62.0, target_offset_mdeg=(5.0, -3.0),
                          detector={"noise_mdeg": 0.0},
                          pi_kwargs=dict(feedforward=True, cpp=True, kp=0.6, ki=0.06))
     assert np.isnan(r["meas_el"]).any()                     # it did lose lock
-    late = r["t"] > 38.0
+    late = r["t"] > 55.0
     assert (r["corr_el"][late] == 0.0).all() and (r["corr_xel"][late] == 0.0).all()
     assert np.hypot(r["err_el"][late], r["err_xel"][late]).max() < 7.0

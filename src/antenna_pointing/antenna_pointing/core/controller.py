@@ -327,14 +327,31 @@ def antiwindup_reason(dt_s: float, kaw: float, ki: float, antiwindup: bool = Tru
     return None
 
 
+def note_offset(ctrl, offset_deg: float | None) -> None:
+    """Keep a controller's last feedback correction (``_last_off``) and its rate
+    (``_last_off_rate``: 0 across a jump, faster than the CPP's rate limit, or when not known),
+    what a preprocessor taking over carries on (:func:`cpp_take_over`, core.switching)."""
+    prev = getattr(ctrl, '_last_off', None)
+    rate = 0.0
+    if offset_deg is not None and prev is not None:
+        rate = (offset_deg - prev) / ctrl.dt_s
+        if abs(rate) > ctrl.preprocessor.rate_limit_deg_s:
+            rate = 0.0
+    ctrl._last_off, ctrl._last_off_rate = offset_deg, rate
+
+
 def cpp_take_over(pre: "CommandPreprocessor", r_deg: float, y_deg: float,
-                  u_deg_s: float) -> None:
+                  u_deg_s: float, ff_rate_deg_s: float | None = None,
+                  offset_deg: float | None = None) -> None:
     """Switch command preprocessor ``pre`` on under way: its profile starts at the antenna
     (``rp = y``) at the present output rate ``u`` and runs to the command ``r`` at the CPP's
     limits. Started at the command with zero error, as before, it did nothing for a step
     under way (a 10-deg step overshot 0.36 deg with the CPP switched on mid-step, as without
-    it; 0.004 deg with it from the start)."""
-    pre.reset(r_deg, rp0_deg=y_deg, rate0_deg_s=u_deg_s)
+    it; 0.004 deg with it from the start). ``ff_rate_deg_s``, ``offset_deg``: the rate to
+    feed forward (default ``u``; ``u`` less the feedback correction's rate, which the next
+    tick's feed-forward leaves out) and the last feedback correction, carried on."""
+    pre.restore((r_deg, y_deg, u_deg_s, u_deg_s if ff_rate_deg_s is None else ff_rate_deg_s,
+                 offset_deg))
 
 
 def bumpless_target(ctrl, uo_before: float, uo_after: float) -> float | None:
@@ -436,8 +453,12 @@ class CommandPreprocessor:
     the output of a loop closed around the position loop, the RF beam loop of Ch. 12) pass
     through the preprocessor with the command, so that a jump in one is shaped like a command
     step, but their rate is not fed forward: the rate the controller feeds forward
-    (``ff_rate_deg_s``, the second value of :meth:`step`) is ``u_i - (c_i - c_{i-1}) / dt``
-    while the limits do not act (``u_i`` when they do). Fed forward, the RF loop's correction
+    (``ff_rate_deg_s``, the second value of :meth:`step`) is ``u_i - (c_i - c_{i-1}) / dt``,
+    limited or not (with only the unlimited ticks so, a noisy correction at the acceleration
+    limit was fed forward on a tick in six, and the RF loop tripped from ``k`` = 4.5). A jump of
+    the correction (faster than the CPP's rate limit, or ``c`` None: not known, the set of
+    sources changed) is not subtracted: it is shaped like a command step. Fed forward, the RF
+    loop's correction
     rate passed the 34-m velocity loop's 1.7-Hz resonance and made the monopulse loop unstable
     from ``k`` = 1.4 (without the CPP the controller feeds the command's own rate forward, no
     correction's). Open-loop corrections (a TLC table, Ch. 13) are fed forward with the
@@ -525,6 +546,8 @@ class CommandPreprocessor:
         v_off = 0.0
         if offset_deg is not None and self.offset_prev_deg is not None:
             v_off = (offset_deg - self.offset_prev_deg) / dt
+            if abs(v_off) > self.rate_limit_deg_s:      # a jump: shaped, not subtracted
+                v_off = 0.0
         self.offset_prev_deg = offset_deg
         e_prev = self.e_deg
         v = (r_deg - self.r_prev_deg) / dt                                   # eq 11.2
@@ -555,8 +578,24 @@ class CommandPreprocessor:
         self.r_prev_deg = r_deg
         self.e_deg = r_deg - rp                                              # eq 11.3
         self.gain = k
-        self.ff_rate_deg_s = u if limited else u - v_off
+        self.ff_rate_deg_s = u - v_off
         return rp, self.ff_rate_deg_s, limited, k
+
+    def state(self) -> tuple:
+        """The state a controller taking over continues from (:meth:`restore`)."""
+        return (self.r_prev_deg, self.rp_deg, self.u_deg_s, self.ff_rate_deg_s,
+                self.offset_prev_deg)
+
+    def restore(self, state: tuple) -> None:
+        """:meth:`reset` to ``(r_prev, rp, rate[, ff_rate, offset_prev])``: a controller
+        taking over (core.switching.handover) goes on with the outgoing one's profile and,
+        given, its feed-forward rate and last feedback correction (without them the integral
+        was solved against a feed-forward holding the correction's rate, which the next tick
+        took out: a 10-mdeg/s step in the velocity command, 2.5 mdeg/s 2 s later)."""
+        self.reset(state[0], rp0_deg=state[1], rate0_deg_s=state[2])
+        if len(state) > 3:
+            self.ff_rate_deg_s = float(state[3])
+            self.offset_prev_deg = state[4]
 
 
 # --------------------------------------------------------------------------------------------
@@ -727,7 +766,9 @@ class PIAxisController:
                                 accel_limit_deg_s2=p["accel_limit_deg_s2"])
         self.preprocessor.set_params(**self._cpp_kwargs(p))
         if self.cpp and not cpp_was_on:
-            cpp_take_over(self.preprocessor, self._last_r, self._last_y, self._last_u)
+            cpp_take_over(self.preprocessor, self._last_r, self._last_y, self._last_u,
+                          self._last_u - getattr(self, '_last_off_rate', 0.0),
+                          getattr(self, '_last_off', None))
         if any(k in changes for k in ("kp", "ki", "feedforward", "cpp")) and self.ki > 0:
             after = self._uo_at_last_inputs()
             target = bumpless_target(self, uo_before, after)
@@ -772,6 +813,7 @@ class PIAxisController:
                                                                       offset_deg=offset_deg)
         else:
             ref, ref_rate, cpp_limited, gain = r_deg, r_rate_deg_s, False, 0.0
+        note_offset(self, offset_deg)
         e = ref - y_deg
         uo = self.kp * e + self.ki * self.ei
         if self.feedforward:

@@ -53,6 +53,7 @@ import numpy as np
 
 from .controller import (CPP_KO_STALL, AxisServoState, CommandPreprocessor, DEFAULT_DT_S,
                          PIAxisController, bumpless_target, cpp_take_over, held_at_final_limit,
+                         note_offset,
                          solve_handover_integral, antiwindup_reason,
                          RateAccelLimiter, _check_bool, _check_gain, _check_limit, _is_real)
 from .model_prep import DesignModel, augment_integral, design_model_34m
@@ -567,7 +568,9 @@ class ModelBasedAxisController:
                                 accel_limit_deg_s2=p["accel_limit_deg_s2"])
         self.preprocessor.set_params(**self._cpp_kwargs(p))
         if self.cpp and not cpp_was_on:
-            cpp_take_over(self.preprocessor, self._last_r, self._last_y, self._last_u)
+            cpp_take_over(self.preprocessor, self._last_r, self._last_y, self._last_u,
+                          self._last_u - getattr(self, '_last_off_rate', 0.0),
+                          getattr(self, '_last_off', None))
         if new_gains is not None:
             self._design_params = merged
             self._install(new_gains, uo_before)
@@ -681,7 +684,7 @@ class ModelBasedAxisController:
         self.x_hat = xh
         self.limiter.reset(u)
         c = cpp_state or (r, y, u)
-        self.preprocessor.reset(c[0], rp0_deg=c[1], rate0_deg_s=c[2])
+        self.preprocessor.restore(c)
         self._last_r, self._last_r_rate, self._last_y = r, rate, y
         self._last_uo = self._last_u = u
         # the output sent (held at a bound by the outgoing controller: left held)
@@ -705,6 +708,7 @@ class ModelBasedAxisController:
                                                                       offset_deg=offset_deg)
         else:
             ref, ref_rate, cpp_limited, gain = r_deg, r_rate_deg_s, False, 0.0
+        note_offset(self, offset_deg)
         e = ref - y_deg
         xh = self.x_hat
         xc = xh + self._M * (y_deg - self._C0 * xh[0])

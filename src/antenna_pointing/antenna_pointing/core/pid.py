@@ -50,7 +50,7 @@ from __future__ import annotations
 
 from .controller import (AxisServoState, DEFAULT_DT_S, PIAxisController, _check_gain,
                          bumpless_target, cpp_take_over, held_at_final_limit,
-                         solve_handover_integral)
+                         note_offset, solve_handover_integral)
 
 __all__ = ["PIDAxisController", "TABLE_10_1", "NODE_PARAMS", "PID_KEYS", "LP_PID",
            "single_loop_reason"]
@@ -207,7 +207,9 @@ class PIDAxisController(PIAxisController):
                                 accel_limit_deg_s2=p["accel_limit_deg_s2"])
         self.preprocessor.set_params(**self._cpp_kwargs(p))
         if self.cpp and not cpp_was_on:
-            cpp_take_over(self.preprocessor, self._last_r, self._last_y, self._last_u)
+            cpp_take_over(self.preprocessor, self._last_r, self._last_y, self._last_u,
+                          self._last_u - getattr(self, '_last_off_rate', 0.0),
+                          getattr(self, '_last_off', None))
         self.limiter.drive_command = self.single_loop
         if "d_on_measurement" in changes:   # restart the difference from the new signal
             ref = self.preprocessor.rp_deg if self.cpp else self._last_r
@@ -242,7 +244,7 @@ class PIDAxisController(PIAxisController):
         self.limiter.reset(u_deg_s)
         if self.cpp:
             c = cpp_state or (r_deg, y_deg, u_deg_s)
-            self.preprocessor.reset(c[0], rp0_deg=c[1], rate0_deg_s=c[2])
+            self.preprocessor.restore(c)
         self._last_r, self._last_r_rate, self._last_y = r_deg, r_rate_deg_s, y_deg
         self._last_u = self._last_uo = u_deg_s
         ref = self.preprocessor.rp_deg if self.cpp else r_deg
@@ -266,6 +268,7 @@ class PIDAxisController(PIAxisController):
                                                                       offset_deg=offset_deg)
         else:
             ref, ref_rate, cpp_limited, gain = r_deg, r_rate_deg_s, False, 0.0
+        note_offset(self, offset_deg)
         e = ref - y_deg
         dt = self.dt_s
         x = -y_deg if self.d_on_measurement else e

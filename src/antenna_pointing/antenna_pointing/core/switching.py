@@ -188,8 +188,8 @@ def make_controller(kind: str, dt_s: float, model: DesignModel | None, values: d
                **type_params(kind, values, axis), **shared)
 
 
-def cpp_state_of(old, y_deg: float, u_deg_s: float) -> tuple[float, float, float]:
-    """``(r_prev, rp, rate)`` for the command preprocessor of a controller taking over from
+def cpp_state_of(old, y_deg: float, u_deg_s: float) -> tuple:
+    """``(r_prev, rp, rate, ff_rate, offset_prev)`` for the command preprocessor of a controller taking over from
     ``old``: ``old``'s own preprocessor state when its CPP is on (the profile of a slew goes
     on), else a profile from the antenna at its output rate. The incoming CPP used to start
     at the raw command with zero error, the end of a step under way, and the integral was
@@ -197,8 +197,11 @@ def cpp_state_of(old, y_deg: float, u_deg_s: float) -> tuple[float, float, float
     15 s later, creeping in."""
     pre = getattr(old, 'preprocessor', None)
     if getattr(old, 'cpp', False) and pre is not None:
-        return pre.r_prev_deg, pre.rp_deg, pre.u_deg_s
-    return old._last_r, y_deg, u_deg_s
+        return pre.state()
+    # (to feed forward: the output rate less the feedback correction's, which the next tick
+    # leaves out; and the last feedback correction: CommandPreprocessor.restore)
+    return (old._last_r, y_deg, u_deg_s, u_deg_s - getattr(old, '_last_off_rate', 0.0),
+            getattr(old, '_last_off', None))
 
 
 def handover(old, new) -> None:
@@ -207,6 +210,8 @@ def handover(old, new) -> None:
     r_rate, u = old._last_r_rate, old.last_output_deg_s
     cpp = cpp_state_of(old, y, u)
     held = held_output(old)
+    new._last_off = getattr(old, '_last_off', None)
+    new._last_off_rate = getattr(old, '_last_off_rate', 0.0)
     if isinstance(new, PIDAxisController):
         new.handover_from(y, r, r_rate, u, cpp_state=cpp, uo_held=held)
         return
@@ -214,7 +219,7 @@ def handover(old, new) -> None:
         new.reset(y, r)
         new.limiter.reset(u)
         if new.cpp:
-            new.preprocessor.reset(cpp[0], rp0_deg=cpp[1], rate0_deg_s=cpp[2])
+            new.preprocessor.restore(cpp)
         new._last_r, new._last_r_rate, new._last_y = r, r_rate, y
         new._last_u = new._last_uo = u
         # the output sent, from the reference the PI will use (held: left held)

@@ -343,6 +343,7 @@ class PositionControllerNode(Node):
         self.corrections: dict[str, tuple[float, float, float, float]] = {}  # src -> az, el, xel, t
         self.feedback_corrections: dict[str, tuple[float, float, float, float]] = {}  # their
         # feedback parts (PointingCorrection feedback_*: the RF loop's, not fed forward)
+        self._fb_sources: frozenset = frozenset()     # the live ones at the last TRACK tick
         self.stow_az = 0.0
         self.guard = InputGuard(self)
         self.cmd: PointingCommand | None = None
@@ -757,10 +758,16 @@ class PositionControllerNode(Node):
             r_az = self.cmd.az_deg + self.cmd.az_rate_deg_s * lead
             r_el = self.cmd.el_deg + self.cmd.el_rate_deg_s * lead
             c_az, c_el = self.correction_deg(now_s, r_el)
+            # the feedback part (the same elevation for its xel): shaped by the CPP with the
+            # command, its rate not fed forward; None (a jump, shaped as a command step) in the
+            # tick the set of sources changes
+            off = list(self.correction_deg(now_s, r_el, feedback=True))
+            fb_sources = frozenset(self.feedback_corrections)
+            if fb_sources != self._fb_sources:
+                off = [None, None]
+            self._fb_sources = fb_sources
             r_az += c_az
             r_el += c_el
-            # the feedback part: shaped by the CPP with the command, its rate not fed forward
-            off = list(self.correction_deg(now_s, r_el, feedback=True))
             v_az, v_el = self.cmd.az_rate_deg_s, self.cmd.el_rate_deg_s
         else:
             # hold where the antenna can stop when the commands stop (or stopped during an
