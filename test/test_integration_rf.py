@@ -142,8 +142,13 @@ def test_rf_closed_loop_conscan_then_monopulse_and_bad_params(ros_loop):
     t_on = now()
     target = beam_mdeg(t_on - 1.0, t_on)      # the converged loop: the beam on the target
     rf_status = lambda: node_status(diags, 'rf_sensor')            # noqa: E731
-    res = ros_loop.set_params('rf_sensor', {'rf_gain': 12.0})
+    # (with a 5-mdeg target step towards the command to start the swing: from the converged
+    # loop alone it took 109 sim s to trip)
+    KICK = -5.0
+    res = ros_loop.set_params('rf_sensor', {'rf_gain': 12.0,
+                                            'target_step_el_mdeg': STEP_EL + KICK})
     assert all(r.successful for r in res), [r.reason for r in res]
+    target = (target[0] + KICK, target[1])
     assert wait_until(lambda: rf_status() is not None
                       and 'RF loop unstable' in rf_status().message, 60.0), rf_status()
     st = rf_status()
@@ -158,19 +163,19 @@ def test_rf_closed_loop_conscan_then_monopulse_and_bad_params(ros_loop):
     assert abs(opened[0]) < 0.3 and abs(opened[1]) < 0.3, opened
     res = ros_loop.set_params('rf_sensor', {'rf_gain': 0.75})
     assert all(r.successful for r in res), [r.reason for r in res]
-    t_re = now() + 14.0               # from 7 mdeg off: the type-1 loop of Table 12.1
+    t_re = now() + 14.0               # from 3 mdeg off: the type-1 loop of Table 12.1
     assert wait_until(lambda: now() >= t_re + 2.0, 60.0)
     back = beam_mdeg(t_re, t_re + 2.0)
     assert abs(back[0] - target[0]) < 0.3 and abs(back[1] - target[1]) < 0.3, (back, target)
     assert wait_until(lambda: rf_status().level == DiagnosticStatus.OK, 5.0), rf_status()
 
-    # the other scans at runtime, one period each: each gives estimates by its own method
+    # the other scans at runtime, one 5-s period each: each gives estimates by its own method
     for mode in ('sliding', 'lissajous', 'rosette'):
-        res = ros_loop.set_params('rf_sensor', {'mode': mode})
+        res = ros_loop.set_params('rf_sensor', {'mode': mode, 'scan_period_s': 5.0})
         assert all(r.successful for r in res), (mode, [r.reason for r in res])
         t_m = now()
-        assert wait_until(lambda: now() >= t_m + PERIOD + 1.0, 60.0), mode
-        got = stamped_between(rfe, t_m, t_m + PERIOD + 1.0)
+        assert wait_until(lambda: now() >= t_m + 6.0, 60.0), mode
+        got = stamped_between(rfe, t_m, t_m + 6.0)
         assert any(m.valid and m.method == mode for m in got), (mode, {m.method for m in got})
         assert all(math.isfinite(m.el_error_mdeg) and math.isfinite(m.xel_error_mdeg)
                    for m in got)
