@@ -28,7 +28,8 @@ Sun, the shortest that stays clear -- and refused with every route's reason if n
 slew onto a TRACK (a real target, a held `fixed` point, a predicts table) from the antenna is
 checked the same way: a direct acquisition across the zone is commanded as such a route onto the
 target's position at the route's end, then the track (on_target and time_to_target are the
-route end's until then), or the TRACK is refused.
+route end's until then), or the TRACK is refused. With the zone on, a TRACK at start-up is
+published only from the first /encoder sample, from which it is planned and checked.
 
 Topics
   sub /encoder           antenna_interfaces/EncoderState     for on-target / time to target / STOP
