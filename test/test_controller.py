@@ -141,7 +141,7 @@ def test_cpp_does_not_feed_a_correction_forward():
     correction is still shaped like a command step (limited, no jump in the profile)."""
     dt = 0.02
     cpp = CommandPreprocessor(dt)
-    cpp.reset(0.0, rate0_deg_s=0.01 + 0.002 * 2.0 * math.pi * 1.7)   # moving with both
+    cpp.restore((0.0, 0.0, 0.01, 0.0, 0.0))        # tracking the command, no correction yet
     for i in range(1, 300):
         t = i * dt
         c = 0.002 * math.sin(2.0 * math.pi * 1.7 * t)           # 2 mdeg at 1.7 Hz
@@ -160,7 +160,7 @@ def test_cpp_does_not_feed_a_correction_forward():
     assert out[0][2]                                         # limited: shaped
     assert np.abs(np.diff(rp)).max() < 0.02 * 0.5            # no jump
     assert rp[-1] == pytest.approx(r, abs=1e-6)
-    # after a reset the correction before is not known: nothing subtracted at the first tick
+    # after a reset the correction before is not known: its first value is shaped (a jump)
     cpp.reset(0.0)
     _, ff, limited, _ = cpp.step(0.0001, offset_deg=0.0001)
     assert not limited and ff == pytest.approx(0.0001 / dt)

@@ -151,14 +151,18 @@ def test_over_the_node_pi_the_rf_loop_has_the_pi_loops_critical_gain():
         assert np.abs(r["err_el"][late]).max() < 1.1 * np.abs(plain["err_el"][late]).max() \
             + 0.05, k
         assert r["corr_el"][-1] != 0.0 and not np.isnan(r["meas_el"]).any(), k  # no trip
-    # with the detector's 1-mdeg noise the CPP is at its acceleration limit on a tick in six:
-    # the correction's rate is kept out of the feed-forward there too (it was fed forward on
-    # those ticks, and the loop tripped from rf_gain 4.5)
-    for seed in (0, 1):
-        r = simulate_rf_loop("pi", k=5.0, duration_s=40.0, target_offset_mdeg=(5.0, 0.0),
+    # with the detector's 1-mdeg noise, near the critical gain: the plain PI's errors (the
+    # correction's rate subtracted from the feed-forward instead, it stayed in on the ticks at
+    # the CPP's acceleration limit, a tick in six, and the loop tripped from rf_gain 4.5)
+    for k, seed in ((5.0, 0), (6.0, 1)):
+        r = simulate_rf_loop("pi", k=k, duration_s=40.0, target_offset_mdeg=(5.0, 0.0),
                              seed=seed, pi_kwargs=node_pi)
+        plain = simulate_rf_loop("pi", k=k, duration_s=40.0, target_offset_mdeg=(5.0, 0.0),
+                                 seed=seed)
         assert not np.isnan(r["meas_el"]).any(), seed                   # never out of lock
-        assert r["corr_el"][-1] != 0.0 and np.abs(r["err_el"][r["t"] > 30.0]).mean() < 1.5
+        late = r["t"] > 30.0
+        rms, rms_plain = (float(np.sqrt(np.mean(x["err_el"][late] ** 2))) for x in (r, plain))
+        assert rms == pytest.approx(rms_plain, rel=0.05), (k, rms, rms_plain)
     # at rf_gain 1.5 the acquisition is the plain PI's within 0.3 mdeg
     plain = simulate_rf_loop("pi", k=1.5, duration_s=10.0, target_offset_mdeg=(5.0, 0.0),
                              detector={"noise_mdeg": 0.0})

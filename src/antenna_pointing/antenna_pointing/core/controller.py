@@ -350,8 +350,8 @@ def cpp_take_over(pre: "CommandPreprocessor", r_deg: float, y_deg: float,
     it; 0.004 deg with it from the start). ``ff_rate_deg_s``, ``offset_deg``: the rate to
     feed forward (default ``u``; ``u`` less the feedback correction's rate, which the next
     tick's feed-forward leaves out) and the last feedback correction, carried on."""
-    pre.restore((r_deg, y_deg, u_deg_s, u_deg_s if ff_rate_deg_s is None else ff_rate_deg_s,
-                 offset_deg))
+    pre.restore((r_deg, y_deg, u_deg_s if ff_rate_deg_s is None else ff_rate_deg_s,
+                 offset_deg, 0.0 if offset_deg is None else offset_deg))
 
 
 def bumpless_target(ctrl, uo_before: float, uo_after: float) -> float | None:
@@ -450,20 +450,21 @@ class CommandPreprocessor:
     ``a_max = 0.9 * 0.4 deg/s^2``, ``v_max = 0.8 deg/s`` (Ch. 11.1.1, Fig. 11.5).
 
     **Feedback corrections** (``offset_deg`` of :meth:`step`: the part ``c`` of ``r`` that is
-    the output of a loop closed around the position loop, the RF beam loop of Ch. 12) pass
-    through the preprocessor with the command, so that a jump in one is shaped like a command
-    step, but their rate is not fed forward: the rate the controller feeds forward
-    (``ff_rate_deg_s``, the second value of :meth:`step`) is ``u_i - (c_i - c_{i-1}) / dt``,
-    limited or not (with only the unlimited ticks so, a noisy correction at the acceleration
-    limit was fed forward on a tick in six, and the RF loop tripped from ``k`` = 4.5). A jump of
-    the correction (faster than the CPP's rate limit, or ``c`` None: not known, the set of
-    sources changed) is not subtracted: it is shaped like a command step. Fed forward, the RF
-    loop's correction
-    rate passed the 34-m velocity loop's 1.7-Hz resonance and made the monopulse loop unstable
-    from ``k`` = 1.4 (without the CPP the controller feeds the command's own rate forward, no
-    correction's). Open-loop corrections (a TLC table, Ch. 13) are fed forward with the
-    command: their rate is the track's bumps passing at the tracking rate, which the
-    feed-forward follows (without it Table 13.1's EL reduction fell from 5.5 to 3.7).
+    the output of a loop closed around the position loop, the RF beam loop of Ch. 12) are
+    passed by: the preprocessor runs on ``r - c`` and adds ``c`` to its output, so the
+    controller sees ``c`` as it does without the CPP, and the rate it feeds forward
+    (``ff_rate_deg_s``, the second value of :meth:`step`) is that of the rest. Fed forward
+    through the CPP, the RF loop's correction rate passed the 34-m velocity loop's 1.7-Hz
+    resonance and made the monopulse loop unstable from ``k`` = 1.4; subtracting its rate from
+    the feed-forward instead left it in on the ticks at the acceleration limit (a tick in six
+    with 1-mdeg detector noise: a trip from ``k`` = 4.5), and a scan update's few-mdeg step came
+    out as a rate spike. A jump of ``c`` (not known before or now: a source appearing or
+    expiring; more than the rate limit in one tick) moves into the preprocessor's frame and is
+    shaped like a command step. The price: a small step of ``c`` settles on the PI loop's own
+    dynamics (15 s at kp 0.6), as without the CPP, not in the CPP's 0.5 s. Open-loop
+    corrections (a TLC table, Ch. 13) are fed forward with the command: their rate is the
+    track's bumps passing at the tracking rate, which the feed-forward follows (without it
+    Table 13.1's EL reduction fell from 5.5 to 3.7).
     """
 
     PARAMS = ("ko", "kv", "beta", "rate_limit_deg_s", "accel_limit_deg_s2")
@@ -527,7 +528,8 @@ class CommandPreprocessor:
         v = float(rate0_deg_s)
         self.u_deg_s = _clamp(v, -self.rate_limit_deg_s, self.rate_limit_deg_s)
         self.ff_rate_deg_s = self.u_deg_s
-        self.offset_prev_deg: float | None = None     # unknown: no correction rate next tick
+        self.offset_prev_deg: float | None = None     # the last feedback correction (None: not
+        self.bypass_deg = 0.0                         # known); the part of it passed by
         self.e_deg = self.r_prev_deg - self.rp_deg
         self.gain = self.ko + self.kv * math.exp(-self.beta * abs(self.e_deg))
 
@@ -535,22 +537,26 @@ class CommandPreprocessor:
              rate_max_deg_s: float = math.inf, offset_deg: float | None = None
              ) -> tuple[float, float, bool, float]:
         """One CPP tick. Returns ``(rp_deg, ff_rate_deg_s, limited, gain)``: the preprocessed
-        command and the rate to feed forward, ``u_i`` less the rate of the correction
-        ``offset_deg`` in ``r_deg`` (class doc; None: no correction, or not known).
+        command (the feedback correction ``offset_deg`` in ``r_deg`` passed by it, class doc)
+        and the rate to feed forward, the preprocessed rate ``u`` of the rest.
 
         ``rate_min_deg_s`` / ``rate_max_deg_s``: a further bound on the preprocessed rate
         ``u`` after its own limits, winning over the acceleration limit (the soft-limit
         braking envelope of single-loop control, :class:`~antenna_pointing.core.pid.
         PIDAxisController`; ``limited`` is then set)."""
         dt = self.dt_s
-        v_off = 0.0
-        if offset_deg is not None and self.offset_prev_deg is not None:
-            v_off = (offset_deg - self.offset_prev_deg) / dt
-            if abs(v_off) > self.rate_limit_deg_s:      # a jump: shaped, not subtracted
-                v_off = 0.0
+        c = 0.0 if offset_deg is None else float(offset_deg)
+        b = self.bypass_deg
+        # the preprocessor runs on the command less the correction c; a jump of c (not known
+        # before or now, or faster than the rate limit) moves into its frame: shaped
+        jump = (offset_deg is None or self.offset_prev_deg is None
+                or abs(c - b) > self.rate_limit_deg_s * dt)
+        base = b + (c - b if jump else 0.0)
+        r_prev = self.r_prev_deg - base
+        rp_prev = self.rp_deg - base
         self.offset_prev_deg = offset_deg
         e_prev = self.e_deg
-        v = (r_deg - self.r_prev_deg) / dt                                   # eq 11.2
+        v = (r_deg - c - r_prev) / dt                                        # eq 11.2
         k = self.ko + self.kv * math.exp(-self.beta * abs(e_prev))           # eq 11.7
         u = k * e_prev + v                                                   # eq 11.4
         limited = False
@@ -572,30 +578,32 @@ class CommandPreprocessor:
             u, limited = rate_max_deg_s, True
         elif u < rate_min_deg_s:
             u, limited = rate_min_deg_s, True
-        rp = self.rp_deg + dt * u                                            # eq 11.1
-        self.rp_deg = rp
+        rp = rp_prev + dt * u                                                # eq 11.1
+        self.rp_deg = rp + c                    # (the whole preprocessed command)
         self.u_deg_s = u
         self.r_prev_deg = r_deg
-        self.e_deg = r_deg - rp                                              # eq 11.3
+        self.bypass_deg = c
+        self.e_deg = r_deg - c - rp                                          # eq 11.3
         self.gain = k
-        self.ff_rate_deg_s = u - v_off
-        return rp, self.ff_rate_deg_s, limited, k
+        self.ff_rate_deg_s = u
+        return self.rp_deg, u, limited, k
 
     def state(self) -> tuple:
         """The state a controller taking over continues from (:meth:`restore`)."""
-        return (self.r_prev_deg, self.rp_deg, self.u_deg_s, self.ff_rate_deg_s,
-                self.offset_prev_deg)
+        return (self.r_prev_deg, self.rp_deg, self.u_deg_s, self.offset_prev_deg,
+                self.bypass_deg)
 
     def restore(self, state: tuple) -> None:
-        """:meth:`reset` to ``(r_prev, rp, rate[, ff_rate, offset_prev])``: a controller
+        """:meth:`reset` to ``(r_prev, rp, rate[, offset_prev, bypass])``: a controller
         taking over (core.switching.handover) goes on with the outgoing one's profile and,
-        given, its feed-forward rate and last feedback correction (without them the integral
-        was solved against a feed-forward holding the correction's rate, which the next tick
-        took out: a 10-mdeg/s step in the velocity command, 2.5 mdeg/s 2 s later)."""
+        given, its last feedback correction and the part of it passed by (without them the
+        integral was solved against a feed-forward holding the correction's rate, which the
+        next tick took out: a 10-mdeg/s step in the velocity command, 2.5 mdeg/s 2 s later)."""
         self.reset(state[0], rp0_deg=state[1], rate0_deg_s=state[2])
         if len(state) > 3:
-            self.ff_rate_deg_s = float(state[3])
-            self.offset_prev_deg = state[4]
+            self.offset_prev_deg = state[3]
+            self.bypass_deg = float(state[4])
+            self.e_deg = self.r_prev_deg - self.rp_deg
 
 
 # --------------------------------------------------------------------------------------------

@@ -189,7 +189,7 @@ def make_controller(kind: str, dt_s: float, model: DesignModel | None, values: d
 
 
 def cpp_state_of(old, y_deg: float, u_deg_s: float) -> tuple:
-    """``(r_prev, rp, rate, ff_rate, offset_prev)`` for the command preprocessor of a controller taking over from
+    """``(r_prev, rp, rate, offset_prev, bypass)`` for the command preprocessor of a controller taking over from
     ``old``: ``old``'s own preprocessor state when its CPP is on (the profile of a slew goes
     on), else a profile from the antenna at its output rate. The incoming CPP used to start
     at the raw command with zero error, the end of a step under way, and the integral was
@@ -198,10 +198,11 @@ def cpp_state_of(old, y_deg: float, u_deg_s: float) -> tuple:
     pre = getattr(old, 'preprocessor', None)
     if getattr(old, 'cpp', False) and pre is not None:
         return pre.state()
-    # (to feed forward: the output rate less the feedback correction's, which the next tick
-    # leaves out; and the last feedback correction: CommandPreprocessor.restore)
-    return (old._last_r, y_deg, u_deg_s, u_deg_s - getattr(old, '_last_off_rate', 0.0),
-            getattr(old, '_last_off', None))
+    # (its rate: the output rate less the feedback correction's, which the preprocessor passes
+    # by; and the last feedback correction: CommandPreprocessor.restore)
+    off = getattr(old, '_last_off', None)
+    return (old._last_r, y_deg, u_deg_s - getattr(old, '_last_off_rate', 0.0), off,
+            0.0 if off is None else off)
 
 
 def handover(old, new) -> None:
