@@ -341,16 +341,16 @@ def note_offset(ctrl, offset_deg: float | None) -> None:
 
 
 def cpp_take_over(pre: "CommandPreprocessor", r_deg: float, y_deg: float,
-                  u_deg_s: float, ff_rate_deg_s: float | None = None,
+                  u_deg_s: float, rate_deg_s: float | None = None,
                   offset_deg: float | None = None) -> None:
     """Switch command preprocessor ``pre`` on under way: its profile starts at the antenna
     (``rp = y``) at the present output rate ``u`` and runs to the command ``r`` at the CPP's
     limits. Started at the command with zero error, as before, it did nothing for a step
     under way (a 10-deg step overshot 0.36 deg with the CPP switched on mid-step, as without
-    it; 0.004 deg with it from the start). ``ff_rate_deg_s``, ``offset_deg``: the rate to
+    it; 0.004 deg with it from the start). ``rate_deg_s``, ``offset_deg``: the rate to
     feed forward (default ``u``; ``u`` less the feedback correction's rate, which the next
     tick's feed-forward leaves out) and the last feedback correction, carried on."""
-    pre.restore((r_deg, y_deg, u_deg_s if ff_rate_deg_s is None else ff_rate_deg_s,
+    pre.restore((r_deg, y_deg, u_deg_s if rate_deg_s is None else rate_deg_s,
                  offset_deg, 0.0 if offset_deg is None else offset_deg))
 
 
@@ -453,7 +453,7 @@ class CommandPreprocessor:
     the output of a loop closed around the position loop, the RF beam loop of Ch. 12) are
     passed by: the preprocessor runs on ``r - c`` and adds ``c`` to its output, so the
     controller sees ``c`` as it does without the CPP, and the rate it feeds forward
-    (``ff_rate_deg_s``, the second value of :meth:`step`) is that of the rest. Fed forward
+    (``u``, the second value of :meth:`step`) is that of the rest. Fed forward
     through the CPP, the RF loop's correction rate passed the 34-m velocity loop's 1.7-Hz
     resonance and made the monopulse loop unstable from ``k`` = 1.4; subtracting its rate from
     the feed-forward instead left it in on the ticks at the acceleration limit (a tick in six
@@ -527,7 +527,6 @@ class CommandPreprocessor:
         self.rp_deg = float(r0_deg if rp0_deg is None else rp0_deg)
         v = float(rate0_deg_s)
         self.u_deg_s = _clamp(v, -self.rate_limit_deg_s, self.rate_limit_deg_s)
-        self.ff_rate_deg_s = self.u_deg_s
         self.offset_prev_deg: float | None = None     # the last feedback correction (None: not
         self.bypass_deg = 0.0                         # known); the part of it passed by
         self.e_deg = self.r_prev_deg - self.rp_deg
@@ -536,7 +535,7 @@ class CommandPreprocessor:
     def step(self, r_deg: float, rate_min_deg_s: float = -math.inf,
              rate_max_deg_s: float = math.inf, offset_deg: float | None = None
              ) -> tuple[float, float, bool, float]:
-        """One CPP tick. Returns ``(rp_deg, ff_rate_deg_s, limited, gain)``: the preprocessed
+        """One CPP tick. Returns ``(rp_deg, rp_rate_deg_s, limited, gain)``: the preprocessed
         command (the feedback correction ``offset_deg`` in ``r_deg`` passed by it, class doc)
         and the rate to feed forward, the preprocessed rate ``u`` of the rest.
 
@@ -585,7 +584,6 @@ class CommandPreprocessor:
         self.bypass_deg = c
         self.e_deg = r_deg - c - rp                                          # eq 11.3
         self.gain = k
-        self.ff_rate_deg_s = u
         return self.rp_deg, u, limited, k
 
     def state(self) -> tuple:
@@ -740,7 +738,7 @@ class PIAxisController:
     def _uo_at_last_inputs(self) -> float:
         """Unlimited output the controller would produce now for the last (r, r_rate, y)."""
         if self.cpp:
-            ref, ref_rate = self.preprocessor.rp_deg, self.preprocessor.ff_rate_deg_s
+            ref, ref_rate = self.preprocessor.rp_deg, self.preprocessor.u_deg_s
         else:
             ref, ref_rate = self._last_r, self._last_r_rate
         uo = self.kp * (ref - self._last_y) + self.ki * self.ei

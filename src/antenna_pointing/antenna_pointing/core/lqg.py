@@ -636,7 +636,7 @@ class ModelBasedAxisController:
         q_f change) re-solved the integral against it: q_f 5 -> 50 on a 0.1-deg/s ramp gave a
         6.3-mdeg transient, 5 -> 500 at 0.5 deg/s 126 mdeg (audit of 2026-12-23)."""
         if self.cpp:
-            ref, ref_rate = self.preprocessor.rp_deg, self.preprocessor.ff_rate_deg_s
+            ref, ref_rate = self.preprocessor.rp_deg, self.preprocessor.u_deg_s
         else:
             ref, ref_rate = self._last_r, self._last_r_rate
         y = self._last_y

@@ -178,7 +178,7 @@ class PIDAxisController(PIAxisController):
 
     def _uo_at_last_inputs(self) -> float:
         if self.cpp:
-            ref, ref_rate = self.preprocessor.rp_deg, self.preprocessor.ff_rate_deg_s
+            ref, ref_rate = self.preprocessor.rp_deg, self.preprocessor.u_deg_s
         else:
             ref, ref_rate = self._last_r, self._last_r_rate
         uo = self.kp * (ref - self._last_y) + self.ki * self.ei + self.kd * self.d_f
