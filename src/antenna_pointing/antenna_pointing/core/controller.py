@@ -340,6 +340,14 @@ def note_offset(ctrl, offset_deg: float | None) -> None:
     ctrl._last_off, ctrl._last_off_rate = offset_deg, rate
 
 
+def cpp_switched_on(ctrl) -> None:
+    """``cpp`` switched on at runtime in controller ``ctrl`` (:func:`cpp_take_over` from its
+    last inputs and output, the feedback correction's rate left out of the profile's rate)."""
+    cpp_take_over(ctrl.preprocessor, ctrl._last_r, ctrl._last_y, ctrl._last_u,
+                  ctrl._last_u - getattr(ctrl, '_last_off_rate', 0.0),
+                  getattr(ctrl, '_last_off', None))
+
+
 def cpp_take_over(pre: "CommandPreprocessor", r_deg: float, y_deg: float,
                   u_deg_s: float, rate_deg_s: float | None = None,
                   offset_deg: float | None = None) -> None:
@@ -601,7 +609,6 @@ class CommandPreprocessor:
         if len(state) > 3:
             self.offset_prev_deg = state[3]
             self.bypass_deg = float(state[4])
-            self.e_deg = self.r_prev_deg - self.rp_deg
 
 
 # --------------------------------------------------------------------------------------------
@@ -772,9 +779,7 @@ class PIAxisController:
                                 accel_limit_deg_s2=p["accel_limit_deg_s2"])
         self.preprocessor.set_params(**self._cpp_kwargs(p))
         if self.cpp and not cpp_was_on:
-            cpp_take_over(self.preprocessor, self._last_r, self._last_y, self._last_u,
-                          self._last_u - getattr(self, '_last_off_rate', 0.0),
-                          getattr(self, '_last_off', None))
+            cpp_switched_on(self)
         if any(k in changes for k in ("kp", "ki", "feedforward", "cpp")) and self.ki > 0:
             after = self._uo_at_last_inputs()
             target = bumpless_target(self, uo_before, after)

@@ -52,7 +52,7 @@ import control as ct
 import numpy as np
 
 from .controller import (CPP_KO_STALL, AxisServoState, CommandPreprocessor, DEFAULT_DT_S,
-                         PIAxisController, bumpless_target, cpp_take_over, held_at_final_limit,
+                         PIAxisController, bumpless_target, cpp_switched_on, held_at_final_limit,
                          note_offset,
                          solve_handover_integral, antiwindup_reason,
                          RateAccelLimiter, _check_bool, _check_gain, _check_limit, _is_real)
@@ -568,9 +568,7 @@ class ModelBasedAxisController:
                                 accel_limit_deg_s2=p["accel_limit_deg_s2"])
         self.preprocessor.set_params(**self._cpp_kwargs(p))
         if self.cpp and not cpp_was_on:
-            cpp_take_over(self.preprocessor, self._last_r, self._last_y, self._last_u,
-                          self._last_u - getattr(self, '_last_off_rate', 0.0),
-                          getattr(self, '_last_off', None))
+            cpp_switched_on(self)
         if new_gains is not None:
             self._design_params = merged
             self._install(new_gains, uo_before)

@@ -49,7 +49,7 @@ position controller node for this type: :data:`NODE_PARAMS` (``pid_kp``, ``pid_k
 from __future__ import annotations
 
 from .controller import (AxisServoState, DEFAULT_DT_S, PIAxisController, _check_gain,
-                         bumpless_target, cpp_take_over, held_at_final_limit,
+                         bumpless_target, cpp_switched_on, held_at_final_limit,
                          note_offset, solve_handover_integral)
 
 __all__ = ["PIDAxisController", "TABLE_10_1", "NODE_PARAMS", "PID_KEYS", "LP_PID",
@@ -207,9 +207,7 @@ class PIDAxisController(PIAxisController):
                                 accel_limit_deg_s2=p["accel_limit_deg_s2"])
         self.preprocessor.set_params(**self._cpp_kwargs(p))
         if self.cpp and not cpp_was_on:
-            cpp_take_over(self.preprocessor, self._last_r, self._last_y, self._last_u,
-                          self._last_u - getattr(self, '_last_off_rate', 0.0),
-                          getattr(self, '_last_off', None))
+            cpp_switched_on(self)
         self.limiter.drive_command = self.single_loop
         if "d_on_measurement" in changes:   # restart the difference from the new signal
             ref = self.preprocessor.rp_deg if self.cpp else self._last_r

@@ -189,9 +189,10 @@ def make_controller(kind: str, dt_s: float, model: DesignModel | None, values: d
 
 
 def cpp_state_of(old, y_deg: float, u_deg_s: float) -> tuple:
-    """``(r_prev, rp, rate, offset_prev, bypass)`` for the command preprocessor of a controller taking over from
-    ``old``: ``old``'s own preprocessor state when its CPP is on (the profile of a slew goes
-    on), else a profile from the antenna at its output rate. The incoming CPP used to start
+    """``(r_prev, rp, rate, offset_prev, bypass)`` for the command preprocessor of a
+    controller taking over from ``old``: ``old``'s own preprocessor state when its CPP is on
+    (the profile of a slew goes on), else a profile from the antenna at its output rate (the
+    feedback correction's rate left out). The incoming CPP used to start
     at the raw command with zero error, the end of a step under way, and the integral was
     solved against the whole remaining step: a switch mid-slew left the antenna 2 deg short
     15 s later, creeping in."""

@@ -337,10 +337,10 @@ def acquisition_meeting(profile, start: tuple[float, float], limits: TrackLimits
     for _ in range(6):
         s = profile.sample(t_s)
         t_new = t0_s + slew_time_s(start[0], start[1], s.az_deg, s.el_deg, limits)
-        if abs(t_new - t_s) < ACQUISITION_TOL_S:
-            t_s = t_new
-            break
+        done = abs(t_new - t_s) < ACQUISITION_TOL_S
         t_s = t_new
+        if done:
+            break
     s = profile.sample(t_s)
     return s.az_deg, s.el_deg, t_s
 
