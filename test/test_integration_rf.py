@@ -9,7 +9,7 @@ import math
 import time
 
 import pytest
-from antenna_interfaces.msg import EncoderState, PointingCommand, RfBeamError
+from antenna_interfaces.msg import EncoderState, PointingCommand, RfBeamError, ServoState
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
 from ros_harness import node_status, sim_s, stamped_between, start_lockstep_loop, wait_until
@@ -50,6 +50,7 @@ def test_rf_closed_loop_conscan_then_monopulse_and_bad_params(ros_loop):
     cmds = ros_loop.subscribe(PointingCommand, '/pointing_command')
     rfe = ros_loop.subscribe(RfBeamError, '/rf_beam_error', depth=1000)
     diags = ros_loop.subscribe(DiagnosticArray, '/diagnostics')
+    servo = ros_loop.subscribe(ServoState, '/servo_state', depth=3000)
     start_lockstep_loop(ros_loop, {
         'position_controller': {'kp': 0.6, 'ki': 0.06,
                                 'lockstep_wait_for': 'pointing_command,rf_sensor'},
@@ -77,6 +78,22 @@ def test_rf_closed_loop_conscan_then_monopulse_and_bad_params(ros_loop):
     assert peak < 1.3 * RADIUS, f'peak true error {peak:.3f} mdeg'
     assert any(m.valid and m.method == 'conscan'
                for m in stamped_between(rfe, t0, t0 + PERIOD + 1.0))
+    # the first scan update steps the correction by the 5-mdeg offset: the controller's
+    # preprocessor shapes it like a command step and feeds it forward (a scan's correction is
+    # not feedback_*), so the antenna takes it within 5 s; passed by unshaped, as the
+    # monopulse correction is, it settled on the PI's slow pole (still 10 % off after 9.5 s)
+    cos_el = math.cos(math.radians(EL0))
+    states = stamped_between(servo, t_start, t0)
+    ref = [(1e3 * m.el.command_deg, 1e3 * m.az.command_deg * cos_el) for m in states]
+    jumps = [i for i in range(1, len(ref))
+             if math.dist(ref[i], ref[i - 1]) > 0.5 * math.hypot(OFF_EL, OFF_XEL)]
+    assert len(jumps) == 1, f'one scan update with the offset expected, at {jumps}'
+    i = jumps[0]
+    t_up = sim_s(states[i])
+    assert t_up == pytest.approx(t_start + PERIOD, abs=0.1)
+    late = [m for m in states[i:] if sim_s(m) >= t_up + 5.0]
+    assert late and max(math.hypot(m.el.servo_error_mdeg, m.az.servo_error_mdeg * cos_el)
+                        for m in late) < 0.1 * math.hypot(OFF_EL, OFF_XEL)
 
     res = ros_loop.set_params('rf_sensor', {'mode': 'monopulse', 'rf_gain': 0.75})
     assert all(r.successful for r in res), [r.reason for r in res]

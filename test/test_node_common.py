@@ -222,3 +222,16 @@ def test_choice_words_yaml_reads_as_bools_are_accepted():
     assert r['set_ok'] and r['off_ok'] and r['off_value'] == 'off', r
     assert r['pending'] == {'mode': 'off'} and r['after'] == 'off' and r['again'] == {}, r
     assert r['true_refused'] and 'must be a string' in r['true_reason'], r
+
+
+def test_a_part_moved_between_open_loop_and_feedback_is_told_from_a_feedback_change():
+    """rf_sensor switching conscan -> monopulse: its 5-mdeg correction, open loop in the scan,
+    becomes the feedback part; the total stays. A monopulse step of the correction moves both."""
+    from antenna_pointing.nodes.common import feedback_reclassified
+    scan = (0.0, 5.0, -3.0, 0.0, 0.0, 0.0)
+    mono = (0.0, 5.0, -3.0, 0.0, 5.0, -3.0)
+    assert feedback_reclassified(scan, mono) and feedback_reclassified(mono, scan)
+    step = (0.0, 5.1, -3.0, 0.0, 5.1, -3.0)
+    assert not feedback_reclassified(mono, step)
+    assert not feedback_reclassified(scan, (0.0, 6.0, -3.0, 0.0, 0.0, 0.0))   # a scan update
+    assert not feedback_reclassified(mono, mono)

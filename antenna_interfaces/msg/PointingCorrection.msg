@@ -5,8 +5,9 @@ float64 az_offset_mdeg
 float64 el_offset_mdeg
 float64 xel_offset_mdeg     # cross-elevation (az offset = xel / cos(el))
 # the part of the offsets above that is the output of a loop closed around the position loop
-# (rf_sensor: the RF beam loop's correction, not the scan pattern): position_controller does not
-# feed its rate forward; the rest (a scan pattern, a TLC table, a pointing model) is fed forward
+# at the servo rate (rf_sensor: the monopulse loop's correction): position_controller does not
+# feed its rate forward; the rest (a scan pattern, a scan's correction, which steps once per
+# estimate, a TLC table, a pointing model) is shaped and fed forward
 float64 feedback_az_mdeg
 float64 feedback_el_mdeg
 float64 feedback_xel_mdeg

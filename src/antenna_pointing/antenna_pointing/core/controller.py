@@ -458,8 +458,9 @@ class CommandPreprocessor:
     ``a_max = 0.9 * 0.4 deg/s^2``, ``v_max = 0.8 deg/s`` (Ch. 11.1.1, Fig. 11.5).
 
     **Feedback corrections** (``offset_deg`` of :meth:`step`: the part ``c`` of ``r`` that is
-    the output of a loop closed around the position loop, the RF beam loop of Ch. 12) are
-    passed by: the preprocessor runs on ``r - c`` and adds ``c`` to its output, so the
+    the output of a loop closed around the position loop at the servo rate, the monopulse
+    loop of Ch. 12.2; a scan's correction steps once per estimate and is shaped as a command
+    step) are passed by: the preprocessor runs on ``r - c`` and adds ``c`` to its output, so the
     controller sees ``c`` as it does without the CPP, and the rate it feeds forward
     (``u``, the second value of :meth:`step`) is that of the rest. Fed forward
     through the CPP, the RF loop's correction rate passed the 34-m velocity loop's 1.7-Hz

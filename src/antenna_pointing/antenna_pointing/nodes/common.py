@@ -516,6 +516,23 @@ def live_corrections_deg(corrections: dict, now_s: float, el_deg: float,
     return d_az, d_el
 
 
+def feedback_reclassified(old: tuple, new: tuple, eps_mdeg: float = 1e-9) -> bool:
+    """Whether a /pointing_correction source moved part of its correction between its
+    open-loop part and its feedback part (``feedback_*``) from message ``old`` to ``new``
+    (each ``(az, el, xel, fb_az, fb_el, fb_xel)`` mdeg): a feedback part that changed while
+    the source's total did not follow it (by less than half). rf_sensor does so when the
+    mode changes between a scan (its correction open loop: shaped and fed forward) and the
+    monopulse (feedback). Passed by as a change of the feedback part, the total already in the
+    preprocessed command was counted twice (a 5-mdeg excursion of the beam for a 5-mdeg
+    correction); the position controller shapes that tick instead (``offset_deg`` None,
+    :meth:`core.controller.CommandPreprocessor.step`), which leaves the command continuous."""
+    for i in range(3):
+        d_fb = new[3 + i] - old[3 + i]
+        if abs(d_fb) > eps_mdeg and abs(new[i] - old[i]) < 0.5 * abs(d_fb):
+            return True
+    return False
+
+
 def stamp_to_s(stamp) -> float:
     return stamp.sec + 1e-9 * stamp.nanosec
 

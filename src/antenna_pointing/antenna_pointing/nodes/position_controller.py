@@ -57,7 +57,8 @@ from antenna_pointing.core.ident import IDENT_MODES, WhiteNoiseParams, WhiteNois
 from antenna_pointing.core.stow import STOW, StowParams, WindStow
 from antenna_pointing.core.controller import stopping_point_deg
 from antenna_pointing.nodes.common import guard_sim_time, stamp_reason
-from antenna_pointing.nodes.common import diagnostics_timer, live_corrections_deg
+from antenna_pointing.nodes.common import (diagnostics_timer, feedback_reclassified,
+                                            live_corrections_deg)
 from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, all_finite,
                                            command_reject_reason, DiagnosticState, InputGuard,
                                            lockstep_wait_param, LockstepGate, ParameterBridge,
@@ -78,8 +79,8 @@ CONTROLLER_PARAMS = [
               'below 2 with the integral gain in use (PI, PID or the LQG / H-inf design k_i), '
               'else the saturated integrator diverges.', min=0.0, max=1000.0),
     ParamSpec('feedforward', True, 'Add the command rate to the velocity command (Ch. 7.5); '
-              'not the rate of the feedback part of a /pointing_correction (feedback_*: the RF '
-              'loop\'s correction).'),
+              'not the rate of the feedback part of a /pointing_correction (feedback_*: the '
+              'monopulse loop\'s correction).'),
     ParamSpec('antiwindup', True, 'Anti-windup feedback of uo - u into the integral (Fig. 11.11).'),
     ParamSpec('cpp', True, 'Command preprocessor in front of the controller (Fig. 11.1).'),
     ParamSpec('cpp_ko', 0.88, 'CPP constant gain ko of ki = ko + kv exp(-beta|e|) (eq 11.7); '
@@ -344,6 +345,7 @@ class PositionControllerNode(Node):
         self.feedback_corrections: dict[str, tuple[float, float, float, float]] = {}  # their
         # feedback parts (PointingCorrection feedback_*: the RF loop's, not fed forward)
         self._fb_sources: frozenset = frozenset()     # the live ones at the last TRACK tick
+        self._fb_reclassified = False                 # a source moved a part into/out of them
         self.stow_az = 0.0
         self.guard = InputGuard(self)
         self.cmd: PointingCommand | None = None
@@ -614,6 +616,10 @@ class PositionControllerNode(Node):
                 self.guard.drop('/pointing_correction',
                                 f'more than {MAX_CORRECTION_SOURCES} live correction sources')
                 return
+        last, last_fb = self.corrections.get(src), self.feedback_corrections.get(src)
+        if last is not None and last_fb is not None and feedback_reclassified(
+                (*last[:3], *last_fb[:3]), (*vals, *fb)):
+            self._fb_reclassified = True        # (the next TRACK tick shapes it)
         self.corrections[src] = (*vals, rx_s)
         self.feedback_corrections[src] = (*fb, rx_s)
         if self.lockstep:
@@ -760,12 +766,14 @@ class PositionControllerNode(Node):
             c_az, c_el = self.correction_deg(now_s, r_el)
             # the feedback part (the same elevation for its xel): shaped by the CPP with the
             # command, its rate not fed forward; None (a jump, shaped as a command step) in the
-            # tick the set of sources changes
+            # tick the set of sources changes or a source moves a part between its open-loop
+            # and feedback parts (nodes.common.feedback_reclassified)
             off = list(self.correction_deg(now_s, r_el, feedback=True))
             fb_sources = frozenset(self.feedback_corrections)
-            if fb_sources != self._fb_sources:
+            if fb_sources != self._fb_sources or self._fb_reclassified:
                 off = [None, None]
             self._fb_sources = fb_sources
+            self._fb_reclassified = False
             r_az += c_az
             r_el += c_el
             v_az, v_el = self.cmd.az_rate_deg_s, self.cmd.el_rate_deg_s

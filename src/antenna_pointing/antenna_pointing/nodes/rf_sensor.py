@@ -692,10 +692,14 @@ class RfSensorNode(Node):
         corr.az_offset_mdeg = 0.0
         corr.el_offset_mdeg = scan_el + c_el
         corr.xel_offset_mdeg = scan_xel + c_xel
-        # the RF loop's correction is feedback (its rate not fed forward by the position
-        # controller: through the velocity loop's resonance it made the loop unstable); the
-        # scan pattern is not
-        corr.feedback_el_mdeg, corr.feedback_xel_mdeg = c_el, c_xel
+        # the monopulse loop's correction is feedback (its rate not fed forward by the
+        # position controller: through the velocity loop's resonance it made the loop
+        # unstable). A scan's is not: it steps once per estimate (a scan update), which the
+        # controller's preprocessor shapes like a command step and feeds forward, so the
+        # antenna takes it in about 0.5 s, not on the PI loop's slow pole (15 s); the scan
+        # pattern is not feedback either
+        if mode == 'monopulse':
+            corr.feedback_el_mdeg, corr.feedback_xel_mdeg = c_el, c_xel
         self.pub_corr.publish(corr)
         self.last_out = (out, corr)
 
