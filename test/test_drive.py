@@ -77,8 +77,33 @@ def test_motor_friction_stuck_motors_held_jointly_and_breakaway_limited():
     T2, regime2 = drive._motor_friction(np.zeros(2), w_free, ax.m_bf, 0.8 * ts, ts, 1e-3)
     assert regime2 == "breakaway" and np.max(np.abs(T2)) == pytest.approx(ts)
     # moving motors: Coulomb against their own rate
-    T3, regime3 = drive._motor_friction(np.array([1.0, -1.0]), w_free, ax.m_bf, 7.0, 9.0, 1e-3)
+    w = np.array([1.0, -1.0])
+    T3, regime3 = drive._motor_friction(w, w, ax.m_bf, 7.0, 9.0, 1e-3)
     assert regime3 == "moving" and tuple(T3) == (-7.0, 7.0)
+    # ... unless it would reverse a shaft within the step: that one is stopped (eq 11.14)
+    big = 1.5 * float(np.max(np.abs(w / np.diag(ax.m_bf))))
+    T4, regime4 = drive._motor_friction(w, w, ax.m_bf, big, 2 * big, 1e-3)
+    assert regime4 == "stuck" and np.max(np.abs(w + ax.m_bf @ T4)) < 1e-9
+
+
+def test_coulomb_friction_never_reverses_the_wheel():
+    """Audit (helper-52): outside the band the Coulomb torque was held over the whole internal
+    step; where it changes the rate by more than 2 v_t in a step (50 Hz internal, or v_t 1e-5
+    deg/s at 1 kHz) it threw a wheel at +1.2 v_t to -15.7 v_t and back, every step, for good:
+    friction doing work. Now the wheel stops (and sticks) where the torque would reverse it."""
+    sysc = drive.two_motor_axis_model()
+    for rate_hz, vt in ((1000.0, 1e-5), (50.0, 0.00067)):
+        for location in ("drive_point", "motors"):
+            e = drive.DriveEffects(friction_enabled=True, friction_velocity_threshold_deg_s=vt,
+                                   friction_location=location)
+            ax = drive.NonlinearAxis(sysc, 1.0 / rate_hz, e)
+            ax.reset(0.0, 1.2 * vt)
+            v = [ax.drive_state()["drive_rate_deg_s"]]
+            for _ in range(40):
+                ax.run([1.2 * vt])
+                v.append(ax.drive_state()["drive_rate_deg_s"])
+            v = np.array(v) / vt
+            assert v.min() > -1.0, (rate_hz, location, v[:6])   # never thrown back past -v_t
 
 
 def test_motor_friction_same_constant_velocity_current_as_drive_point_friction():
@@ -233,15 +258,16 @@ def test_nonlinear_step_speed():
 
 def test_backlash_bias_rule_of_ch_11_3_1():
     """"The torque bias should be greater than 2kb" (Ch. 11.3.1), k the gearbox stiffness (the
-    spring whose dead zone is eq 11.21): 0.003 deg gives 2kb = 178 N m, 5.6 % of the maximum
-    motor torque at the gearbox output; 15 % meets it, 5 % does not."""
+    spring whose dead zone is eq 11.21): 0.003 deg gives 2kb = 178 N m; the bias is the two
+    motors' torque difference, 2 beta T_max N at the gearbox outputs (each motor +-beta,
+    Fig. 11.20), so beta 2.8 % meets it: 15 % does, 2 % does not."""
     from antenna_pointing.core.models import DSN34M_DRIVE
     rule = drive.backlash_bias_rule(0.003, 15.0, drive.DEFAULT_MAX_MOTOR_TORQUE_NM)
     assert rule["stiffness_nm_rad"] == DSN34M_DRIVE.kg
     assert rule["two_kb_nm"] == pytest.approx(178.0, abs=0.1)
-    assert rule["bias_torque_nm"] == pytest.approx(0.15 * 9.02 * 354, rel=1e-3)
-    assert rule["bias_needed_pct"] == pytest.approx(5.57, abs=0.01) and rule["bias_ok"]
-    assert not drive.backlash_bias_rule(0.003, 5.0, drive.DEFAULT_MAX_MOTOR_TORQUE_NM)["bias_ok"]
+    assert rule["bias_torque_nm"] == pytest.approx(2 * 0.15 * 9.02 * 354, rel=1e-3)
+    assert rule["bias_needed_pct"] == pytest.approx(2.79, abs=0.01) and rule["bias_ok"]
+    assert not drive.backlash_bias_rule(0.003, 2.0, drive.DEFAULT_MAX_MOTOR_TORQUE_NM)["bias_ok"]
     # the same k is the slope of the eq 11.21 dead zone outside the gap
     b = np.radians(0.003)
     t = drive.backlash_torque_nm(np.array([2 * b, 3 * b]), b, rule["stiffness_nm_rad"])
@@ -262,3 +288,27 @@ def test_dither_fades_symmetrically_near_a_soft_limit():
     assert max(abs(0.01 + x) for x in near) <= 0.1 + 1e-12
     assert all(n == pytest.approx(f * 0.09 / 0.18) for n, f in zip(near, free))   # scaled
     assert all(d.step(x, 0.1, -math.inf, 0.1) == 0.0 for x in t)
+
+
+def test_core_drive_checks_refuse_infinite_friction_and_an_aliased_dither():
+    """Audit (helper-52): mu r F overflowing to inf was accepted (a moving wheel got T = -inf,
+    then NaN), and NonlinearAxis took a 30-Hz dither at its own 50-Hz step (aliased to
+    20 Hz); an empty run reset the reported friction regime to 'off'."""
+    sysc = drive.two_motor_axis_model()
+    with pytest.raises(ValueError, match="finite"):
+        drive.NonlinearAxis(sysc, 1e-3, drive.DriveEffects(friction_mu=1e200,
+                                                            friction_radius_m=1e200))
+    e = drive.DriveEffects(dither_enabled=True, dither_amplitude_deg_s=0.01,
+                           dither_frequency_hz=30.0)
+    with pytest.raises(ValueError, match="half the internal rate"):
+        drive.NonlinearAxis(sysc, 1.0 / 50.0, e)
+    ax = drive.NonlinearAxis(sysc, 1e-3, e)
+    with pytest.raises(ValueError, match="half the internal rate"):
+        ax.set_dt(1.0 / 50.0)
+    assert ax.dt_s == 1e-3
+    ax = drive.NonlinearAxis(sysc, 1e-3, drive.DriveEffects(friction_enabled=True))
+    ax.reset(0.0, 0.0)
+    ax.run([0.0] * 10)
+    before = dict(ax._last)
+    ax.run([])
+    assert ax._last == before and before["regime"] == "stuck"

@@ -108,7 +108,8 @@ def test_nonlinear_parameters_runtime_tunable_and_validated(ros_loop):
     assert got == {'backlash_gap_deg': 0.004, 'friction_alpha': 1.3,
                    'friction_location': 'motors'}
     # /diagnostics: the 2kb rule of Ch. 11.3.1 (k the gearbox stiffness); 15 % meets it for a
-    # 0.004-deg gap (needs 7.4 %), 5 % does not and the plant warns
+    # 0.004-deg gap (needs 3.7 %: the torque difference 2 beta T_max N > 2kb), 3 % does not and
+    # the plant warns
     diag = ros_loop.subscribe(DiagnosticArray, '/diagnostics')
 
     def plant_status():
@@ -119,10 +120,10 @@ def test_nonlinear_parameters_runtime_tunable_and_validated(ros_loop):
         return None, {}
     assert wait_until(lambda: 'torque_bias_needed_pct' in plant_status()[1], 5.0)
     st, kv = plant_status()
-    assert float(kv['torque_bias_needed_pct']) == pytest.approx(7.43, abs=0.01)
+    assert float(kv['torque_bias_needed_pct']) == pytest.approx(3.715, abs=0.01)
     assert float(kv['backlash_stiffness_nm_rad']) == pytest.approx(1.7e6)
     assert st.level == DiagnosticStatus.OK, st.message
-    r = ros_loop.set_params('velocity_loop_plant', {'torque_bias_pct': 5.0})
+    r = ros_loop.set_params('velocity_loop_plant', {'torque_bias_pct': 3.0})
     assert r[0].successful, r[0].reason
     n = len(diag)
     assert wait_until(lambda: len(diag) > n + 1 and plant_status()[0].level

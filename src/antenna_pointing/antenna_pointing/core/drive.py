@@ -83,8 +83,9 @@ is ``Tc = 2 * 1.787 * 14920 = 5.33e4 N m`` about the axis, obtained from eq 11.1
 about the axis, ~ azimuth track radius) and ``F = 3.95e6 N`` (~400 t on the track).  The
 maximum motor torque "308" (book units) against "61 per A" gives ``i_max = 5.05 A``, i.e.
 ``max_motor_torque_nm = 9.02``.  The backlash gap (not given) is 0.003 deg at the gearbox output:
-``2 k b = 178 N m`` < the 15 % bias torque at the gearbox output (``0.15*9.02*354 = 479 N m``),
-as eq 11.21's "bias should be greater than 2kb" requires.
+``2 k b = 178 N m`` < the torque difference of a 15 % bias at the gearbox outputs (each motor
++-15 %, Fig. 11.20: ``2*0.15*9.02*354 = 958 N m``), as Ch. 11.3.1's "the torque bias Delta T
+should be greater than 2kb" requires.
 """
 
 from __future__ import annotations
@@ -197,13 +198,16 @@ def backlash_bias_rule(gap_deg: float, torque_bias_pct: float, max_motor_torque_
 
     ``k`` is the drive's gearbox stiffness ``drive.kg`` (the spring of the linear drive, so the
     dead zone of eq 11.21 is that spring with the gap cut out), ``b`` the gap at the gearbox
-    output in rad; the bias torque at the gearbox output is ``beta T_max N``. Returns
-    ``stiffness_nm_rad``, ``two_kb_nm``, ``bias_torque_nm`` and ``bias_needed_pct`` (the
-    smallest bias meeting the rule, % of the maximum motor torque), ``bias_ok``.
+    output in rad. The book's torque bias is "the torque difference" of the two drives; with
+    ``torque_bias_pct`` beta each motor's offset (+-beta at zero load, Fig. 11.20's curves) it
+    is ``Delta T = 2 beta T_max N`` at the gearbox outputs. Returns ``stiffness_nm_rad``,
+    ``two_kb_nm``, ``bias_torque_nm`` (Delta T) and ``bias_needed_pct`` (the smallest beta
+    meeting the rule, % of the maximum motor torque), ``bias_ok``. (The check compared one
+    motor's offset with 2kb before, twice as strict as the book: audit, helper-52.)
     """
     k = float(drive.kg)
     two_kb = 2.0 * k * math.radians(gap_deg)
-    per_pct = max_motor_torque_nm * drive.N / 100.0
+    per_pct = 2.0 * max_motor_torque_nm * drive.N / 100.0      # Delta T per % of beta
     bias = torque_bias_pct * per_pct
     return {"stiffness_nm_rad": k, "two_kb_nm": two_kb, "bias_torque_nm": bias,
             "bias_needed_pct": two_kb / per_pct, "bias_ok": bool(bias > two_kb)}
@@ -375,6 +379,9 @@ def validate_effects(e: DriveEffects, internal_rate_hz: float | None = None) -> 
                 f"({e.torque_bias_fade_pct}) or a motor torque would fall as the load rises")
     if e.max_motor_torque_nm <= 0:
         return f"max_motor_torque_nm must be > 0 (got {e.max_motor_torque_nm})"
+    if not (math.isfinite(e.coulomb_torque_nm) and math.isfinite(e.stiction_torque_nm)):
+        return ("the Coulomb torque mu r F (eq 11.10) and the stiction alpha Tc (eq 11.11) must "
+                f"be finite (got {e.coulomb_torque_nm!r}, {e.stiction_torque_nm!r})")
     if e.dither_amplitude_deg_s < 0:
         return f"dither_amplitude_deg_s must be >= 0 (got {e.dither_amplitude_deg_s})"
     if e.dither_frequency_hz <= 0:
@@ -507,6 +514,14 @@ def _motor_friction(w, w_free, m_bf, tc, ts, vt):
             T[k] = tc
         else:
             stuck.append(k)
+    # a moving motor that the Coulomb torque held over the step would reverse is stopped
+    # instead (dry friction never drives a shaft back; it chattered through zero)
+    nxt = w_free + m_bf @ T
+    for k in (0, 1):
+        if k not in stuck and nxt[k] * w[k] <= 0.0:
+            stuck.append(k)
+            T[k] = 0.0
+    stuck.sort()
     if not stuck:
         return T, "moving"
     free = w_free + m_bf @ T
@@ -547,7 +562,7 @@ class NonlinearAxis:
         self.sys_c = sys_c
         self.drive = drive
         self.effects = effects or DriveEffects()
-        reason = validate_effects(self.effects)
+        reason = validate_effects(self.effects, 1.0 / dt_s)   # (a dither beyond Nyquist)
         if reason:
             raise ValueError(reason)
         Ac, Cc = np.asarray(sys_c.A), np.asarray(sys_c.C)
@@ -565,6 +580,9 @@ class NonlinearAxis:
 
     # -- configuration
     def set_dt(self, dt_s: float) -> None:
+        reason = validate_effects(self.effects, 1.0 / dt_s)
+        if reason:
+            raise ValueError(reason)
         sd = models.discretize(self.sys_c, dt_s)
         self.dt_s = float(dt_s)
         self.A = np.asarray(sd.A)
@@ -601,7 +619,7 @@ class NonlinearAxis:
 
     def set_effects(self, effects: DriveEffects) -> None:
         """Change the effect parameters (state kept: bumpless up to the physics)."""
-        reason = validate_effects(effects)
+        reason = validate_effects(effects, 1.0 / self.dt_s)
         if reason:
             raise ValueError(reason)
         self.effects = effects
@@ -629,6 +647,8 @@ class NonlinearAxis:
     def run(self, u_seq, torque_nm: float = 0.0, vdist_deg_s: float = 0.0) -> None:
         """Advance ``len(u_seq)`` internal steps; ``u_seq[j]`` is the (limited) rate command
         held over step ``j``; the disturbances are held over the whole call."""
+        if len(u_seq) == 0:
+            return                              # (nothing stepped: the last state stands)
         e = self.effects
         d = self.drive
         N, np_, kg, kc = d.N, d.n_pinion, d.kg, d.kc
@@ -677,12 +697,15 @@ class NonlinearAxis:
                 uo[4], uo[5] = vb, -vb
             if fric:
                 v = y[3]
-                if v > vt:
-                    T, regime = -tc, "moving"
-                elif v < -vt:
-                    T, regime = tc, "moving"
+                v_free = cwA @ x + cwB @ uo     # the next rate without friction
+                T = -tc if v > vt else tc if v < -vt else 0.0
+                # eq 11.9 outside the band, unless the Coulomb torque held over the step
+                # would reverse the wheel: dry friction stops it, it never drives it back
+                # (at 50 Hz internal, or a small v_t, it chattered through zero for good)
+                if T and (v_free + cbf * T) * v > 0.0:
+                    regime = "moving"
                 else:  # eq 11.13-11.14: torque stopping the wheel at the next sample
-                    T = -(cwA @ x + cwB @ uo) / cbf
+                    T = -v_free / cbf
                     if T > ts:
                         T, regime = ts, "breakaway"
                     elif T < -ts:

@@ -208,12 +208,12 @@ def fig11_24_torque_bias() -> dict:
             axis=1))))
     metrics["encoder_roughness_no_backlash"] = roughness(ref["encoder_deg"])
     # scale of what backlash can do: the gap seen at the axis, and the largest gap that the
-    # 15 % bias closes (bias torque > 2 k b, Ch. 11.3.1)
+    # 15 % bias closes (the torque difference 2 beta T_max N > 2 k b, Ch. 11.3.1)
     cfg = PlantConfig()
     drv = models.DSN34M_DRIVE
     metrics["gap_at_axis_mdeg"] = 1e3 * cfg.backlash_gap_deg / drv.n_pinion
     metrics["largest_gap_closed_by_15pct_bias_deg"] = float(
-        0.15 * cfg.max_motor_torque_nm * drv.N / (2.0 * drv.kg) / models.DEG)
+        2.0 * 0.15 * cfg.max_motor_torque_nm * drv.N / (2.0 * drv.kg) / models.DEG)
     metrics["bias_opposite_mean_torques_15pct"] = bool(
         metrics["mean_motor_current_a_15pct"][0] > 0 > metrics["mean_motor_current_a_15pct"][1])
     # "less chaotic with the bias": the backlash-induced roughness halved (see the notes)
@@ -227,8 +227,9 @@ def fig11_24_torque_bias() -> dict:
         "friction in each gearbox on the motor shaft, as in the book's model (Fig. 11.21d, "
         "friction_location = motors): Tc = 5.33e4 N m about the axis, i.e. 1.787 N m per motor "
         "shaft, the book's +-1 A per motor at constant velocity (Fig. 11.22). Backlash gap "
-        "0.003 deg at each gearbox output (not given in the book; 2 k b = 178 N m < the 15 % "
-        "bias, 479 N m at the gearbox output, as Ch. 11.3.1 requires), torque bias 0 % and 15 % "
+        "0.003 deg at each gearbox output (not given in the book; 2 k b = 178 N m < the torque "
+        "difference of the 15 % bias, +-479 N m at the gearbox outputs, as Ch. 11.3.1 "
+        "requires), torque bias 0 % and 15 % "
         "of the maximum motor torque (9.02 N m = the book's 308/61 A), faded out at 50 % load "
         "(Fig. 11.20). Sampled at 500 Hz. encoder_roughness = rms of the encoder's second "
         "difference / dt^2; backlash_roughness = the same of the encoder minus the "
@@ -241,8 +242,8 @@ def fig11_24_torque_bias() -> dict:
         "11.23/11.25 (smoother_with_bias = backlash_roughness halved): the bias lowers the "
         "encoder roughness by only ~9 % and the backlash-induced part by ~6 %. The reason is "
         "one of scale: the gap seen at the axis is 0.003 deg / 42 (pinion ratio) = 0.07 mdeg, "
-        "and the book's own rule (bias > 2 k b) bounds it for a 15 % bias to 0.008 deg at the "
-        "gearbox output, 0.19 mdeg at the axis, while the square-wave edges ring the lightly "
+        "and the book's own rule (bias > 2 k b) bounds it for a 15 % bias to 0.016 deg at the "
+        "gearbox output, 0.38 mdeg at the axis, while the square-wave edges ring the lightly "
         "damped 2-3 Hz structure by ~2 mdeg in every run (the roughness without backlash is "
         "as large). With friction lumped at the drive point instead (friction_location = "
         "drive_point) the gears carry the friction load in steady motion and stay engaged, "

@@ -202,8 +202,10 @@ DRIVE_PARAMS = [
     ParamSpec('backlash_enabled', False, 'Backlash dead zone at each gearbox (eq 11.21).'),
     ParamSpec('backlash_gap_deg', 0.003, 'Backlash gap b at the gearbox output, deg (eq 11.21); '
               'a negative gap is refused.', min=0.0, max=0.5),
-    ParamSpec('torque_bias_pct', 0.0, 'Counter-torque of the two motors, % of the maximum motor '
-              'torque (Fig. 11.20; Ch. 11.3.2 test: 15).', min=0.0, max=99.0),
+    ParamSpec('torque_bias_pct', 0.0, 'Counter-torque of the two motors: each motor\'s offset '
+              'at zero load, +- this % of the maximum motor torque (Fig. 11.20; the torque '
+              'difference, Ch. 11.3.1\'s Delta T, is twice it; Ch. 11.3.2 test: 15).',
+              min=0.0, max=99.0),
     ParamSpec('torque_bias_fade_pct', 50.0, 'Axis load (% of max) at which the bias has faded '
               'out (Fig. 11.20).', min=0.1, max=100.0),
     ParamSpec('max_motor_torque_nm', DEFAULT_MAX_MOTOR_TORQUE_NM, 'Maximum motor torque, N m '
