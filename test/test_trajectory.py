@@ -177,3 +177,69 @@ def test_trajectory_predict_passes_the_earth_orientation_and_tle_age_to_the_plan
         tp.build_profile(late, dt.datetime(2024, 3, 24, 0, 10), 0.0)
     except ValueError as exc:               # (no pass in that window is fine; not the age)
         assert "days from its epoch" not in str(exc)
+
+
+# ---------------------------------------------------------------- audit of the predicts reader
+def _rows(n=10):
+    return ''.join(f'{i},{10 + 0.1 * i},45\n' for i in range(n))
+
+
+def test_predicts_file_lines_are_read_one_by_one(tmp_path):
+    """Audit (helper-53): one csv.reader over the file let a quote in a comment join the data
+    rows after it into the comment, dropped silently; a BOM spoiled the header; a 200-kB line
+    raised csv.Error (a traceback at node start); float() read '1_0' as 10."""
+    from antenna_pointing.core.trajectory import make_profile
+    p = tmp_path / 'q.csv'
+    rows = _rows()
+    for text in ('#site,"DSS-14\n' + rows[:30] + '#end"\n' + rows[30:],
+                 '#site,"DSS-14\n' + rows, '\ufefftime_s,az_deg,el_deg\n' + rows):
+        p.write_text(text, encoding='utf-8')
+        t = make_profile('predicts', path=p)
+        assert len(t.time_s) == 10 and t.t_start_s == 0.0
+    for text, why in (('x' * 200000 + '\n' + rows, '1: a line of 200000 characters'),
+                      ('1_0,10,45\n' + rows, '1: malformed row'),
+                      (rows + '10,11,4\u0665\n', '11: malformed row')):
+        p.write_text(text, encoding='utf-8')
+        with pytest.raises(ValueError, match=why):
+            make_profile('predicts', path=p)
+
+
+def test_predicts_time_base_and_near_duplicate_rows_are_refused():
+    from antenna_pointing.core.trajectory import PredictsTable
+    t = 1.8e9 + np.arange(0.0, 600.0)            # Unix seconds: held out of coverage for good
+    with pytest.raises(ValueError, match='seconds from the profile start'):
+        PredictsTable(t, 100 + 0.01 * np.arange(600), np.full(600, 45.0))
+    t = np.arange(0.0, 21.0)
+    az = 100 + 0.1 * t
+    t2, az2 = np.insert(t, 11, 10.002), np.insert(az, 11, 100 + 0.1 * 10.002 + 0.001)
+    with pytest.raises(ValueError, match='duplicated row'):   # the spline swung 85 mdeg
+        PredictsTable(t2, az2, np.full(len(t2), 45.0))
+
+
+def test_a_table_moves_onto_a_wrap_branch_beyond_360_deg():
+    """A 540-deg wrap [-90, 450] with the antenna at 400: the table goes 360 up (it was
+    refused by the raw files' +-360 range)."""
+    from antenna_pointing.core.trajectory import PredictsTable
+    from antenna_pointing.core.wrap import TrackLimits, choose_wrap
+    t = np.arange(0.0, 20.0)
+    table = PredictsTable(t, 30 + t, np.full(20, 40.0))
+    w = choose_wrap(table.az_deg, TrackLimits(az_min_deg=-90.0, az_max_deg=450.0),
+                    current_az_deg=400.0)
+    s = table.shifted(w.offset_deg)
+    assert w.offset_deg == 360.0
+    assert s.sample(1.0).az_deg == pytest.approx(391.0)
+    assert s.sample(1.5).az_rate_deg_s == pytest.approx(1.0)
+    assert table.sample(1.0).az_deg == pytest.approx(31.0)        # the original kept
+
+
+def test_acquire_track_holds_the_start_until_acquire_time():
+    """acquire_start_az_deg had no effect in the node (no t0 passed: the jump at once)."""
+    import datetime as dt
+    from antenna_pointing.nodes.trajectory_predict import PARAMS, build_profile
+    v = {p.name: p.default for p in PARAMS}
+    v.update(profile='acquire_track', acquire_time_s=5.0)
+    prof, _ = build_profile(v, dt.datetime(2026, 1, 1, tzinfo=dt.timezone.utc), None)
+    assert prof.sample(4.9).az_deg == 10.0 and prof.sample(5.0).az_deg == 24.0
+    v['acquire_time_s'] = 0.0
+    prof, _ = build_profile(v, dt.datetime(2026, 1, 1, tzinfo=dt.timezone.utc), None)
+    assert prof.sample(0.0).az_deg == 24.0

@@ -8,8 +8,9 @@ from __future__ import annotations
 
 import os
 
-#: Largest input file read (bytes); a 1-s predicts table for a day is about 3 MB.
-MAX_INPUT_FILE_BYTES = 256 * 1024 * 1024
+#: Largest input file read (bytes); a 1-s predicts table for a day is about 3 MB, so this is
+#: three weeks of it. (256 MiB let one request take about 38 s and 4 GB to parse: an audit.)
+MAX_INPUT_FILE_BYTES = 64 * 1024 * 1024
 
 
 def check_input_file(path, what: str = 'file') -> str:
@@ -30,13 +31,18 @@ def check_input_file(path, what: str = 'file') -> str:
 def read_text_lines(path, what: str = 'file') -> list[str]:
     """The lines of a UTF-8 text file (newlines stripped); ValueError with the reason."""
     path = check_input_file(path, what)
+    lines: list[str] = []
     try:
-        with open(path, newline='', encoding='utf-8') as f:
+        # utf-8-sig: a byte-order mark (a CSV saved by a spreadsheet) is not part of the text
+        with open(path, newline='', encoding='utf-8-sig') as f:
             # line by line (the file is read in chunks): one read() and splitlines() of a
             # 54-MB predicts file held the GIL for 0.17 s, a gap in a node's servo stream
-            return [line.rstrip('\r\n') for line in f]
+            for line in f:
+                lines.append(line.rstrip('\r\n'))
     except OSError as exc:
         raise ValueError(f'cannot read {what} {path!r}: {exc.strerror or exc}') from None
     except UnicodeDecodeError as exc:
-        raise ValueError(f'cannot read {what} {path!r}: not UTF-8 text ({exc.reason} at byte '
-                         f'{exc.start})') from None
+        # (exc.start counts within the chunk being decoded, not the file: the line is named)
+        raise ValueError(f'cannot read {what} {path!r}: not UTF-8 text ({exc.reason} on or '
+                         f'after line {len(lines) + 1})') from None
+    return lines

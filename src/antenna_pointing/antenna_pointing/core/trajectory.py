@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import csv
 import math
+import re
 import os
 from dataclasses import dataclass, asdict
 from typing import Iterable, Sequence
@@ -71,10 +72,22 @@ def _num(name: str, x, positive: bool = False) -> float:
 
 def _is_float(text: str) -> bool:
     try:
-        float(text)
+        _plain_float(text)
     except ValueError:
         return False
     return True
+
+
+_PLAIN_NUMBER = re.compile(r"[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?"
+                           r"|[+-]?(nan|inf|infinity)", re.IGNORECASE)
+
+
+def _plain_float(text: str) -> float:
+    """``float(text)`` of a plain decimal number only (NaN and inf too: refused later with
+    their row): Python's float() also read '1_0.5' as 10.5 and Arabic-Indic digits."""
+    if not _PLAIN_NUMBER.fullmatch(text):
+        raise ValueError(f"not a plain number: {text!r}")
+    return float(text)
 
 
 class Profile:
@@ -211,7 +224,9 @@ class PredictsTable(Profile):
     rate/acceleration and ``out_of_coverage = True``.
 
     Use :meth:`from_csv` for files with columns ``time_s, az_deg, el_deg`` (optional header
-    line, blank lines and ``#`` comments ignored).
+    line, blank lines and whole-line ``#`` comments ignored).  The times are seconds from the
+    profile start: a table that starts more than :attr:`MAX_START_S` from 0 (Unix time, say)
+    is refused, as the node would hold its first row out of coverage for good.
 
     The azimuths are unwrapped (consecutive rows less than 180 deg apart: a table crossing
     north, 359 -> 0, is not a 359-deg swing through the south), and a table is refused with
@@ -223,9 +238,16 @@ class PredictsTable(Profile):
     name = "predicts"
     MIN_ROWS = 4
     MIN_STEP_S = 1e-3
-    #: times are seconds (Unix time is 1.8e9): beyond this a table is not one (times of 1e300
-    #: overflowed the spline's slopes, and scipy's reason named no file)
+    #: a step shorter than this fraction of the median step is a duplicated row (two files
+    #: joined at a seam: a row 2 ms after another in a 1-s table, 1 mdeg off, swung the spline
+    #: 85 mdeg off the path at 6x the rate)
+    MIN_STEP_FRACTION = 0.1
+    #: times are seconds: beyond this a table is not one (times of 1e300 overflowed the
+    #: spline's slopes, and scipy's reason named no file)
     MAX_ABS_TIME_S = 1e11
+    #: the first row's time: within a day of the profile start (a table in Unix seconds, 1.8e9,
+    #: was loaded and its first row held, out of coverage, for 57 years)
+    MAX_START_S = 86400.0
 
     def __init__(self, time_s: Sequence[float], az_deg: Sequence[float],
                  el_deg: Sequence[float], source: str = "<arrays>",
@@ -245,33 +267,57 @@ class PredictsTable(Profile):
                 raise ValueError(f"{source}: {name} is not finite (NaN/inf) at row {bad[0] + 1}")
         bad = np.flatnonzero(np.abs(t) > self.MAX_ABS_TIME_S)
         if bad.size:
-            raise ValueError(f"{source}: time_s = {float(t[bad[0]])!r} at row {bad[0] + 1} is "
-                             f"beyond +-{self.MAX_ABS_TIME_S:g} s (seconds, e.g. Unix time, "
-                             "expected)")
+            raise ValueError(f"{source}: time_s = {float(t[bad[0]]):g} at row {bad[0] + 1} is "
+                             f"beyond +-{self.MAX_ABS_TIME_S:g} s (seconds from the profile "
+                             "start expected)")
+        if abs(t[0]) > self.MAX_START_S:
+            raise ValueError(f"{source}: the first row's time_s is {float(t[0]):.10g} s; the "
+                             "times are seconds from the profile start (Unix time? subtract "
+                             "the start; within "
+                             f"{self.MAX_START_S:g} s of 0 expected)")
         d = np.diff(t)
         bad = np.flatnonzero(d <= 0)
         if bad.size:
             i = bad[0]
             raise ValueError(f"{source}: time_s must be strictly increasing; row {i + 2} "
-                             f"(t = {t[i + 1]!r}) follows row {i + 1} (t = {t[i]!r})")
+                             f"(t = {float(t[i + 1]):g}) follows row {i + 1} "
+                             f"(t = {float(t[i]):g})")
         bad = np.flatnonzero(d < self.MIN_STEP_S)
         if bad.size:
             i = bad[0]
             raise ValueError(f"{source}: rows {i + 1} and {i + 2} are {d[i]:.3g} s apart (less "
                              f"than {self.MIN_STEP_S:g} s: no rate can be taken between them)")
-        gap = 2.5 * float(np.median(d))
+        med = float(np.median(d))
+        bad = np.flatnonzero(d < self.MIN_STEP_FRACTION * med)
+        if bad.size:
+            i = bad[0]
+            raise ValueError(f"{source}: rows {i + 1} and {i + 2} are {d[i]:.3g} s apart, less "
+                             f"than {self.MIN_STEP_FRACTION:g} x the median step {med:g} s: a "
+                             "duplicated row? (the spline rings between them)")
+        gap = 2.5 * med
         bad = np.flatnonzero(d > gap)
         if bad.size:
             i = bad[0]
-            raise ValueError(f"{source}: a gap of {d[i]:g} s after row {i + 1} (t = {t[i]!r}), "
-                             f"more than 2.5 x the median step {np.median(d):g} s: split the "
-                             "table or fill the gap")
+            raise ValueError(f"{source}: a gap of {d[i]:g} s after row {i + 1} "
+                             f"(t = {float(t[i]):g}), more than 2.5 x the median step "
+                             f"{med:g} s: split the table or fill the gap")
         for name, arr, (lo, hi) in (("az_deg", az, az_range_deg), ("el_deg", el, el_range_deg)):
             bad = np.flatnonzero((arr < lo) | (arr > hi))
             if bad.size:
-                raise ValueError(f"{source}: {name} = {arr[bad[0]]!r} at row {bad[0] + 1} is "
-                                 f"outside [{lo}, {hi}] deg")
+                raise ValueError(f"{source}: {name} = {float(arr[bad[0]]):g} at row "
+                                 f"{bad[0] + 1} is outside [{lo}, {hi}] deg")
         az = np.degrees(np.unwrap(np.radians(az)))     # the north crossing (module doc)
+        self._build(source, t, az, el)
+
+    def shifted(self, az_offset_deg: float) -> "PredictsTable":
+        """The same table moved by ``az_offset_deg`` (a cable-wrap branch, +-360 or +-720 deg:
+        not checked against the raw files' azimuth range again, which refused a table put on
+        a branch beyond 360 deg of a 540-deg wrap)."""
+        new = object.__new__(type(self))
+        new._build(self.source, self.time_s, self.az_deg + float(az_offset_deg), self.el_deg)
+        return new
+
+    def _build(self, source: str, t: np.ndarray, az: np.ndarray, el: np.ndarray) -> None:
         self.source = source
         self.time_s, self.az_deg, self.el_deg = t, az, el
         self.t_start_s = float(t[0])
@@ -304,15 +350,27 @@ class PredictsTable(Profile):
         el: list[float] = []
         seen_data = False
         header_ok = ("time_s", "az_deg", "el_deg")
-        for lineno, row in enumerate(csv.reader(lines), start=1):
+        for lineno, line in enumerate(lines, start=1):
+            # line by line, comments before any CSV parsing: one csv.reader over the file let
+            # a quote in a comment ('#site,"DSS-14') join the data rows after it into one
+            # record, dropped as the comment (and counted records, not lines)
+            if not line.strip() or line.lstrip().startswith("#"):
+                continue
+            if len(line) > 1000:
+                raise ValueError(f"{source}:{lineno}: a line of {len(line)} characters is not a "
+                                 "row of time_s, az_deg, el_deg")
+            try:
+                row = next(csv.reader([line]))
+            except csv.Error as exc:
+                raise ValueError(f"{source}:{lineno}: {exc}") from None
             fields = [c.strip() for c in row]
-            if not fields or all(c == "" for c in fields) or fields[0].startswith("#"):
+            if all(c == "" for c in fields):
                 continue
             if len(fields) != 3:
                 raise ValueError(f"{source}:{lineno}: expected 3 columns (time_s, az_deg, el_deg), "
                                  f"got {len(fields)}: {','.join(fields)!r}")
             try:
-                vals = [float(c) for c in fields]
+                vals = [_plain_float(c) for c in fields]
             except ValueError:
                 if not seen_data and all(not _is_float(c) for c in fields):
                     # optional header, only as the first non-comment line

@@ -95,14 +95,17 @@ PARAMS = [
     ParamSpec('sine_az_amplitude_deg', 1.0, 'sine: azimuth amplitude (deg).', min=0.0, max=180.0),
     ParamSpec('sine_el_amplitude_deg', 0.5, 'sine: elevation amplitude (deg).', min=0.0, max=45.0),
     ParamSpec('sine_period_s', 60.0, 'sine: period (s).', min=0.1, max=1e6),
-    ParamSpec('acquire_start_az_deg', 10.0, 'acquire_track: initial azimuth (Fig. 11.7: 10).',
-              min=-360.0, max=360.0),
+    ParamSpec('acquire_start_az_deg', 10.0, 'acquire_track: initial azimuth (Fig. 11.7: 10), '
+              'commanded until acquire_time_s.', min=-360.0, max=360.0),
+    ParamSpec('acquire_time_s', 0.0, 'acquire_track: time after the profile start at which the '
+              'command jumps from the initial azimuth to the target (0: at once, the antenna\'s '
+              'own position is the start).', min=0.0, max=1e6),
     ParamSpec('acquire_target_az_deg', 24.0, 'acquire_track: target azimuth at the start '
               '(Fig. 11.7: 24).', min=-360.0, max=360.0),
     ParamSpec('acquire_target_rate_deg_s', 0.005, 'acquire_track: target azimuth rate.',
               min=-20.0, max=20.0),
     ParamSpec('predicts_file', '', 'predicts / dsn_predicts: the file (predicts: CSV time_s, '
-              'az_deg, el_deg relative to the start; dsn_predicts: time (UTC or s), az, el '
+              'az_deg, el_deg, seconds from the profile start, README "Predicts files"; dsn_predicts: time (UTC or s), az, el '
               '[, rates]).'),
     ParamSpec('tle_line1', '', 'tle: line 1 of the two-line element set.'),
     ParamSpec('tle_line2', '', 'tle: line 2 of the two-line element set.'),
@@ -439,7 +442,8 @@ def build_profile(v: dict, epoch: dt.datetime, current_az_deg: float | None):
         return make_profile('acquire_track', az_start_deg=v['acquire_start_az_deg'],
                             az_target_deg=v['acquire_target_az_deg'],
                             az_target_rate_deg_s=v['acquire_target_rate_deg_s'],
-                            el_start_deg=v['el_deg'], el_target_deg=v['el_deg']), 0.0
+                            el_start_deg=v['el_deg'], el_target_deg=v['el_deg'],
+                            t0_s=v['acquire_time_s']), 0.0
     if name == 'predicts':
         if not v['predicts_file']:
             raise ValueError('profile predicts needs predicts_file')
@@ -448,8 +452,7 @@ def build_profile(v: dict, epoch: dt.datetime, current_az_deg: float | None):
         # (a table at az 300 was commanded past the 270-deg wrap); refused if none does
         w = choose_wrap(table.az_deg, limits_from(v), current_az_deg)
         if w.offset_deg:
-            table = type(table)(table.time_s, table.az_deg + w.offset_deg, table.el_deg,
-                                source=table.source)
+            table = table.shifted(w.offset_deg)     # (a branch beyond +-360 deg too)
         if v['sun_avoidance_deg'] > 0.0:        # the table's rows, from the profile's start
             reason = sun_avoidance_reason(site_from(v), epoch, table.time_s, table.az_deg,
                                           table.el_deg, v['sun_avoidance_deg'])
