@@ -283,3 +283,40 @@ def test_a_command_that_moves_does_not_count_towards_the_rf_trip(driver):
     d.step(1, cmd_az=0.0)
     rfc._lock_lost()
     assert len(rfc._losses) == 1                      # one just after a nod does not
+
+
+def test_an_oscillation_in_lock_is_a_warning_and_ends_with_the_loop(driver):
+    """A monopulse loop swinging 5 mdeg at 0.3 Hz in lock (the detector's output replaced:
+    what a loop above its critical gain, or with a calibration phase error, measures) is a
+    WARN on /diagnostics after two 10-s blocks, with the slow rms; opening the loop ends it."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+    d = driver(mode='monopulse')
+    n = d.node
+    t = [0.0]
+
+    def swinging(e_el, e_xel):
+        t[0] += 0.02
+        w = 2 * math.pi * 0.3 * t[0]
+        return 5.0 * math.sin(w), 5.0 * math.cos(w), 1.0
+    n.mono.step = swinging
+    out = []
+    n.pub_diag.publish = out.append
+
+    def status():
+        n._diagnostics()
+        st = next(s for s in out[-1].status if s.name == 'rf_sensor')
+        return st, {k.key: k.value for k in st.values}
+    d.step(50 * 15)
+    assert status()[0].level == DiagnosticStatus.OK              # one block so far
+    d.step(50 * 6)
+    st, kv = status()
+    assert st.level == DiagnosticStatus.WARN and 'oscillates in lock' in st.message, st.message
+    assert float(kv['error_slow_rms_mdeg']) == pytest.approx(5.0, rel=0.1)
+    d.set(limit_cycle_warn_beamwidths=0.0)                      # 0: off
+    assert status()[0].level == DiagnosticStatus.OK
+    d.set(limit_cycle_warn_beamwidths=0.2)
+    assert status()[0].level == DiagnosticStatus.WARN
+    d.set(closed_loop=False)
+    d.step(2)
+    st, kv = status()
+    assert st.level == DiagnosticStatus.OK and kv['error_slow_rms_mdeg'] == '', st.message

@@ -568,3 +568,64 @@ def test_null_depth_zero_is_refused_and_the_gate_change_keeps_the_window():
     assert est._count == 100
     est.set_params(estimator="linear")
     assert est._count == 0
+
+
+# ---------------------------------------------------------------- an oscillation in lock
+def test_limit_cycle_monitor_separates_a_slow_oscillation_from_detector_noise():
+    """core.rf.LimitCycleMonitor: 15-mdeg white detector noise (12 dB-Hz) is not an
+    oscillation; a 5-mdeg, 0.3-Hz swing under 1-mdeg noise is, after two 10-s blocks; an
+    acquisition transient fills one block only; out of lock (NaN) gives no value."""
+    from antenna_pointing.core.rf import LimitCycleMonitor
+    rng = np.random.default_rng(0)
+    dt = 0.02
+    t = np.arange(0.0, 60.0, dt)
+    cases = {
+        "noise": (15.0 * rng.standard_normal(t.size), 15.0 * rng.standard_normal(t.size)),
+        "cycle": (5.0 * np.sin(2 * np.pi * 0.3 * t) + rng.standard_normal(t.size),
+                  5.0 * np.cos(2 * np.pi * 0.3 * t) + rng.standard_normal(t.size)),
+        "acquisition": (20.0 * np.exp(-t / 1.5) + rng.standard_normal(t.size),
+                        rng.standard_normal(t.size)),
+    }
+    flags = {}
+    for name, (el, xel) in cases.items():
+        mon = LimitCycleMonitor(dt)
+        blocks, flag = [], []
+        for a, b in zip(el, xel):
+            v = mon.push(a, b)
+            if v is not None:
+                blocks.append(v)
+                flag.append(mon.oscillating(3.4))
+        assert len(blocks) == 6, name
+        flags[name] = flag
+        if name == "noise":
+            assert max(blocks) < 3.0, blocks          # (the threshold: 3.4)
+        if name == "cycle":
+            assert min(blocks) == pytest.approx(5.0, rel=0.1), blocks   # 2 axes x 5/sqrt 2
+    assert flags["cycle"] == [False] + [True] * 5
+    assert not any(flags["noise"]) and not any(flags["acquisition"])
+    mon = LimitCycleMonitor(dt)
+    for _ in range(2000):
+        assert mon.push(math.nan, math.nan) is None
+    assert mon.slow_rms_mdeg is None and not mon.oscillating(0.1)
+    assert not mon.oscillating(0.0)                 # 0: off
+
+
+def test_the_book_pi_above_its_critical_gain_is_seen_oscillating_in_lock():
+    """rf_gain 8 over the book PI (critical 6.65, Table 12.2) grows without tripping (each
+    lock loss ends in a lock reset: RfBeamController's doc); a 40-deg calibration phase error
+    holds a limit cycle at k 0.75. The monitor flags both within 20 s and not the nominal
+    loop (0.75) or the 25 km/h gusts."""
+    from antenna_pointing.core.rf import LimitCycleMonitor
+    from antenna_pointing.core.scenarios_rf import WIND_25_KMH_M_S, simulate_rf_loop
+    runs = {"k8": dict(k=8.0), "phase40": dict(k=0.75, detector={
+                "detector": "nonlinear", "calib_phase_deg": 40.0}),
+            "nominal": dict(k=0.75), "wind": dict(k=0.75, wind_m_s=WIND_25_KMH_M_S)}
+    for name, kw in runs.items():
+        r = simulate_rf_loop("pi", duration_s=40.0, target_offset_mdeg=(5.0, -3.0), **kw)
+        mon = LimitCycleMonitor(0.02)
+        flag = []
+        for a, b in zip(r["meas_el"], r["meas_xel"]):
+            if mon.push(a, b) is not None:
+                flag.append(mon.oscillating(0.2 * 17.0))
+        assert flag == ([False, True, True, True] if name in ("k8", "phase40")
+                        else [False] * 4), (name, flag)

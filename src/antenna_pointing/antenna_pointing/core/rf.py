@@ -59,6 +59,7 @@ import numpy as np
 
 __all__ = [
     "MU",
+    "LimitCycleMonitor",
     "KA_BEAMWIDTH_MDEG",
     "beam_power",
     "RfReceiver",
@@ -844,10 +845,11 @@ class RfBeamController(_Params):
       target, tripped stable loops on detector noise, at 12 dB-Hz 15 mdeg a sample on the
       target and 490 at the lock range's edge.)
 
-    Not caught: an oscillation that stays inside the lock range (a limit cycle below the lock
-    radius; the book PI with a 40-deg calibration phase error sits in one, 7-17 mdeg rms),
-    and one that grows so slowly that it loses lock less often (the book PI at rf_gain 8:
-    each loss ends in a lock reset, below, and the growth starts over).
+    Not tripped on: an oscillation that stays inside the lock range (a limit cycle below the
+    lock radius; the book PI with a 40-deg calibration phase error sits in one, 7-17 mdeg
+    rms), and one that grows so slowly that it loses lock less often (the book PI at rf_gain
+    8: each loss ends in a lock reset, below, and the growth starts over). Both are seen by
+    :class:`LimitCycleMonitor` (rf_sensor: a WARN, the loop left closed).
 
     Lock loss (monopulse): a measurement that stays non-finite (the detector out of lock) for
     ``lock_timeout_s`` with a correction held (in-lock stretches shorter than
@@ -1035,6 +1037,82 @@ class RfBeamController(_Params):
             self._clamp(period_s)
             self.reset_lock_timer()
         return self.el_mdeg, self.xel_mdeg
+
+
+class LimitCycleMonitor:
+    """Watch a closed monopulse loop for an oscillation that stays in lock (a safety addition:
+    :class:`RfBeamController`'s trip does not see one, its docstring).
+
+    The measured error (EL, XEL mdeg, at ``dt_s``) is cut into blocks of ``block_s`` and those
+    into sub-blocks of ``sub_s``. The slow part of the error in a block is its variance less
+    the detector noise's, per axis: ``var_j(mean_j) - mean_j(var_j) / n_j`` over the
+    sub-blocks ``j`` (the noise, white at the sample rate, averages down in a sub-block; the
+    loop's own oscillation, 0.1-1 Hz, does not), summed over the two axes: ``slow_rms_mdeg``
+    of the last block. A locked loop near its target shows the residual of the disturbances
+    only (the book PI at k 0.75 with 1-mdeg noise: 0.1-0.3 mdeg; 25 km/h gusts: 0.5-0.75;
+    k 6, below the critical 6.65, rings at 0.3-2); an unstable loop grows (the book PI at
+    k 8: 4-7 mdeg), a 40-deg calibration phase error holds a limit cycle (4-6 mdeg).
+    :meth:`oscillating` is true when the last two blocks are both above the threshold
+    (an acquisition fills one block, not two). Samples out of lock (NaN) are left out; a
+    block mostly out of lock gives no value and clears the flag (the out-of-lock report
+    covers it).
+    """
+
+    def __init__(self, dt_s: float = 0.02, block_s: float = 10.0, sub_s: float = 0.5):
+        self.n_sub = max(2, int(round(sub_s / dt_s)))
+        self.subs_per_block = max(5, int(round(block_s / sub_s)))
+        self.reset()
+
+    def reset(self) -> None:
+        """Start over (a new mode, the loop opened or closed, a lock reset, a trip)."""
+        self._sub = ([], [])                    # samples of the running sub-block per axis
+        self._means = ([], [])                  # sub-block means and noise variances ...
+        self._noise = ([], [])                  # ... of the running block
+        self._count = 0                         # samples in the running sub-block
+        self._subs = 0                          # sub-blocks in the running block
+        self._blocks: list[float | None] = []   # slow rms of the last two blocks
+        self.slow_rms_mdeg: float | None = None
+
+    def push(self, el_mdeg: float, xel_mdeg: float) -> float | None:
+        """One measurement (NaN: out of lock); the block's slow rms when a block ends."""
+        for a, x in enumerate((el_mdeg, xel_mdeg)):
+            if math.isfinite(x):
+                self._sub[a].append(float(x))
+        self._count += 1
+        if self._count < self.n_sub:
+            return None
+        self._count = 0
+        for a in (0, 1):
+            xs = self._sub[a]
+            if len(xs) >= max(2, self.n_sub // 2):
+                m = sum(xs) / len(xs)
+                self._means[a].append(m)
+                self._noise[a].append(sum((x - m) ** 2 for x in xs) / (len(xs) - 1) / len(xs))
+            xs.clear()
+        self._subs += 1
+        if self._subs < self.subs_per_block:
+            return None
+        self._subs = 0
+        total: float | None = 0.0
+        for a in (0, 1):
+            ms, ws = self._means[a], self._noise[a]
+            if len(ms) < self.subs_per_block // 2:
+                total = None
+            elif total is not None:
+                mean = sum(ms) / len(ms)
+                var = sum((m - mean) ** 2 for m in ms) / (len(ms) - 1)
+                total += var - sum(ws) / len(ws)
+            ms.clear()
+            ws.clear()
+        rms = None if total is None else math.sqrt(max(total, 0.0))
+        self._blocks = (self._blocks + [rms])[-2:]
+        self.slow_rms_mdeg = rms
+        return rms
+
+    def oscillating(self, threshold_mdeg: float) -> bool:
+        """The last two blocks' slow rms both above ``threshold_mdeg`` (0 or less: never)."""
+        return (threshold_mdeg > 0.0 and len(self._blocks) == 2
+                and all(b is not None and b > threshold_mdeg for b in self._blocks))
 
 
 def monopulse_gain_reason(k: float, delay_s: float) -> str | None:

@@ -211,6 +211,12 @@ PARAMS = [
     ParamSpec('lock_timeout_s', 10.0, 'Monopulse: out of lock for this long, the correction '
               'fades back to 0 (blind pointing on the predicts), from where the detector can '
               'lock again.', min=0.1, max=3600.0),
+    ParamSpec('limit_cycle_warn_beamwidths', 0.2, 'Monopulse, closed loop: /diagnostics WARN '
+              'when the slow part of the measured error (detector noise removed, '
+              'core.rf.LimitCycleMonitor) exceeds this many beamwidths rms in two consecutive '
+              '10-s blocks: an oscillation in lock (a gain above the critical one, Table 12.2, '
+              'or a calibration phase error) that the trip does not catch; 0 = off.',
+              min=0.0, max=2.0),
     ParamSpec('max_estimate_sigma_mdeg', 1.0, 'Scans: no estimate whose 1-sigma uncertainty '
               '(eq 12.28 covariance from the fit residuals) exceeds this (mdeg): noise, from a '
               'low SNR or a small radius, would step the correction.', min=0.001, max=1000.0),
@@ -349,6 +355,8 @@ class RfSensorNode(Node):
         self.rfc = rf.RfBeamController(self.dt_s, **controller_kwargs(v))
         self.scan = build_scan(v, self.dt_s) if v['mode'] in SCAN_OF_MODE else None
         self.mono = build_monopulse(v, self.dt_s)
+        self.cycle = rf.LimitCycleMonitor(self.dt_s)    # an oscillation in lock (monopulse)
+        self.cycle_watching = False     # the monitor has samples of the running loop
         self.guard = InputGuard(self)
         self.cmd = None
         self.cmd_rx_s = 0.0             # receive time of self.cmd (lock-step: its stamp)
@@ -619,6 +627,9 @@ class RfSensorNode(Node):
         elif mode == 'monopulse':
             m_el, m_xel, power = self.mono.step(e_el, e_xel)
             self.rfc.step(m_el, m_xel, power)   # holds on a NaN (detector out of lock)
+            if v['closed_loop'] and self.rfc.tripped is None:
+                self.cycle.push(m_el, m_xel)
+                self.cycle_watching = True
             self.valid = math.isfinite(m_el) and math.isfinite(m_xel)
             if self.valid:
                 self.last_meas = (m_el, m_xel)
@@ -656,6 +667,10 @@ class RfSensorNode(Node):
             self.rfc.forget_target()
         scan_el, scan_xel = self._blend_scan(scan_el, scan_xel)
         released = self.rfc.released         # a trip or a lock reset dropped the correction
+        if self.cycle_watching and (released is not None or stale or mode != 'monopulse'
+                                    or not v['closed_loop'] or self.rfc.tripped):
+            self.cycle.reset()                  # (the loop that was watched has ended)
+            self.cycle_watching = False
         if released is not None:
             self._fade_out(*released)
             if not self.rfc.tripped:
@@ -757,6 +772,12 @@ class RfSensorNode(Node):
             level = DiagnosticStatus.WARN
             msg = ('mode monopulse: detector out of lock (sum channel below the null leakage: '
                    'beam too far off the target), correction held')
+        elif self.cycle.oscillating(v['limit_cycle_warn_beamwidths'] * v['beamwidth_mdeg']):
+            level = DiagnosticStatus.WARN
+            msg = (f'mode monopulse: the RF loop oscillates in lock: the slow part of the '
+                   f'measured error is {self.cycle.slow_rms_mdeg:.2f} mdeg rms (more than '
+                   f'{v["limit_cycle_warn_beamwidths"]:g} beamwidths) for 20 s; lower rf_gain '
+                   '(Table 12.2 critical gain) or check calib_phase_deg')
         else:
             level, msg = DiagnosticStatus.OK, f'mode {v["mode"]}'
         st = DiagnosticState(level, msg, {
@@ -772,7 +793,9 @@ class RfSensorNode(Node):
             'estimate_sigma_el_mdeg': self._sigma(0), 'estimate_sigma_xel_mdeg': self._sigma(1),
             'true_error_el_mdeg': f'{self.last_true_error[0]:.4f}',
             'true_error_xel_mdeg': f'{self.last_true_error[1]:.4f}',
-            'received_power': f'{self.last_power:.5f}'})
+            'received_power': f'{self.last_power:.5f}',
+            'error_slow_rms_mdeg': ('' if self.cycle.slow_rms_mdeg is None
+                                    else f'{self.cycle.slow_rms_mdeg:.3f}')})
         publish_diagnostics(self, self.pub_diag, NODE_NAME, st, self.guard, self.params)
 
 
