@@ -83,14 +83,17 @@ def test_rf_closed_loop_conscan_then_monopulse_and_bad_params(ros_loop):
     # not feedback_*), so the antenna takes it within 5 s; passed by unshaped, as the
     # monopulse correction is, it settled on the PI's slow pole (still 10 % off after 9.5 s)
     cos_el = math.cos(math.radians(EL0))
-    states = stamped_between(servo, t_start, t0)
+    with enc.lock:      # (the probe may hear the loop from some ticks in: from tick 0)
+        t_origin = sim_s(enc.msgs[0]) - enc.msgs[0].tick / 50.0
+    states = stamped_between(servo, t_origin + PERIOD - 1.0, t0)
     ref = [(1e3 * m.el.command_deg, 1e3 * m.az.command_deg * cos_el) for m in states]
-    jumps = [i for i in range(1, len(ref))
-             if math.dist(ref[i], ref[i - 1]) > 0.5 * math.hypot(OFF_EL, OFF_XEL)]
-    assert len(jumps) == 1, f'one scan update with the offset expected, at {jumps}'
+    jumps = [i for i in range(1, len(ref)) if states[i].ticks == states[i - 1].ticks + 1
+             and math.dist(ref[i], ref[i - 1]) > 0.5 * math.hypot(OFF_EL, OFF_XEL)]
+    assert len(jumps) == 1, (f'one scan update with the offset expected, at '
+                             f'{[sim_s(states[i]) - t_origin for i in jumps]} s')
     i = jumps[0]
     t_up = sim_s(states[i])
-    assert t_up == pytest.approx(t_start + PERIOD, abs=0.1)
+    assert t_up == pytest.approx(t_origin + PERIOD, abs=0.1)
     late = [m for m in states[i:] if sim_s(m) >= t_up + 5.0]
     assert late and max(math.hypot(m.el.servo_error_mdeg, m.az.servo_error_mdeg * cos_el)
                         for m in late) < 0.1 * math.hypot(OFF_EL, OFF_XEL)

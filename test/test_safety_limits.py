@@ -427,6 +427,7 @@ def test_stow_is_not_released_on_stale_wind_data():
         assert s.update(t, None) == STOW    # ... but then no data: not released
     assert 'no fresh wind data' in s.reason
     assert s.update(30.0, 5.0) == STOW      # the calm period starts again with fresh data
-    assert s.update(39.0, 5.0) == STOW
+    for t in np.arange(31.0, 40.0, 1.0):    # (observed: samples 1 s apart, a tenth of it)
+        assert s.update(t, 5.0) == STOW
     assert s.update(40.0, 5.0) == NORMAL
     assert s.update(41.0, None) == NORMAL   # no data does not stow either

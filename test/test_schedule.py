@@ -222,3 +222,35 @@ def test_a_reading_that_is_not_finite_keeps_the_band():
     assert bank.schedule_el_deg == 75.0
     bank.step(0.0, 80.0, 0.0, 0.0, 0.0, float('nan'))
     assert bank.schedule_el_deg == 75.0
+
+
+def test_a_type_toggled_away_and_back_between_ticks_installs_nothing_unchecked():
+    """Audit (helper-55): validate checked only each request's own keys against the applied
+    type, apply installed them all at the next tick. Running hinf, 'pi' then 'kaw 30' then
+    'hinf' were each accepted and 'kaw 30' raised in the servo tick (the node ended); running
+    lqg, 'pi', 'lqg_q_i 30', 'lqg' left q_i 3 running while the parameter said 30."""
+    from antenna_pointing.core.model_prep import design_model_builtin
+
+    def requests(applied, seq):
+        bank = ControllerBank(DT, applied, lambda a: design_model_builtin('dsn34m', a, DT))
+        bank.reset(10.0, 40.0)
+        pending, staged, reasons = {}, None, []
+        for changes in seq:
+            cand = {**applied, **pending, **changes}
+            reason, st = bank.validate(cand, changes)
+            reasons.append(reason)
+            if reason is None:
+                pending.update(changes)
+                staged = st
+        bank.apply({**applied, **pending}, pending, staged)
+        return bank, reasons
+    bank, reasons = requests(_values(controller_type='hinf'),
+                             ({'controller_type': 'pi'}, {'kaw': 30.0},
+                              {'controller_type': 'hinf'}))
+    assert reasons[:2] == [None, None] and 'anti-windup loop is unstable' in reasons[2]
+    assert bank.kind == 'pi'            # (what was accepted: pi with kaw 30, checked as pi)
+    bank, reasons = requests(_values(controller_type='lqg'),
+                             ({'controller_type': 'pi'}, {'lqg_q_i': 30.0},
+                              {'controller_type': 'lqg'}))
+    assert reasons == [None, None, None] and bank.kind == 'lqg'
+    assert bank.axes['az'].params()['q_i'] == 30.0

@@ -1,3 +1,5 @@
+import math
+
 import pytest
 
 from antenna_pointing.core.stow import NORMAL, STOW, StowParams, WindStow
@@ -8,11 +10,11 @@ def test_stow_engages_and_releases_with_hysteresis():
     assert s.update(0.0, 19.9) == NORMAL
     assert s.update(1.0, 20.5) == STOW
     assert s.update(2.0, 17.0) == STOW          # between the thresholds: stays stowed
-    assert s.update(10.0, 14.0) == STOW         # calm starts
-    assert s.update(60.0, 14.0) == STOW         # 50 s of calm
+    for t in range(10, 61):                     # calm starts at 10 (1-Hz samples) ...
+        assert s.update(float(t), 14.0) == STOW # ... 50 s of calm
     assert s.update(65.0, 16.0) == STOW         # a gust resets the hold
-    assert s.update(70.0, 14.0) == STOW
-    assert s.update(129.0, 14.0) == STOW
+    for t in range(70, 130):
+        assert s.update(float(t), 14.0) == STOW
     assert s.update(130.0, 14.0) == NORMAL      # 60 s calm
     assert s.engagements == 1
 
@@ -29,3 +31,41 @@ def test_bad_stow_parameters_rejected_old_values_kept():
 def test_disabled_never_stows():
     s = WindStow(StowParams(enabled=False))
     assert s.update(0.0, 50.0) == NORMAL
+
+
+def test_the_calm_period_is_observed_sample_by_sample():
+    """Audit (helper-55): two calm samples release_hold_s apart released the stow with nothing
+    seen between them (a clock step forward); time going back held it for the rewind too
+    (calm -3702 of 600 s); a lowered release speed kept the calm measured against the old one;
+    -inf counted as calm."""
+    from antenna_pointing.core.stow import NORMAL, STOW, StowParams, WindStow
+    def stowed():
+        s = WindStow(StowParams())
+        assert s.update(0.0, 25.0) == STOW
+        return s
+    s = stowed()
+    s.update(1.0, 5.0)
+    assert s.update(3601.0, 5.0) == STOW                    # a 3600-s jump: starts over
+    assert s.update(3601.0 + 600.0, 5.0, max_gap_s=1000.0) == STOW    # gap > hold / 10
+    t = 4201.0
+    while s.update(t, 5.0, max_gap_s=5.0) == STOW:          # 1-Hz samples: released
+        t += 1.0
+        assert t < 4201.0 + 601.0
+    assert t == pytest.approx(4201.0 + 600.0)
+    s = stowed()
+    for t in range(1, 100):
+        s.update(4000.0 + t, 5.0)
+    s.update(0.0, 5.0)                                      # time went back
+    assert 'for 0 of' in s.reason
+    t = 0.0
+    while s.update(t, 5.0) == STOW:
+        t += 1.0
+    assert t == 600.0
+    s = stowed()
+    for t in range(1, 400):
+        s.update(float(t), 12.0)                            # calm below 15 ...
+    s.set_params(release_speed_m_s=10.0)                    # ... not below 10
+    assert s.update(400.0, 9.0) == STOW and 'for 0 of' in s.reason
+    s = stowed()
+    s.update(1.0, 5.0)
+    assert s.update(2.0, -math.inf) == STOW and 'no fresh wind data' in s.reason

@@ -45,6 +45,7 @@ class WindStow:
         self.state = NORMAL
         self.reason = 'wind below the stow speed'
         self._calm_since: float | None = None
+        self._last_sample_t: float | None = None
         self.engagements = 0
 
     def validate(self, changes: dict) -> str | None:
@@ -58,25 +59,44 @@ class WindStow:
         reason = self.validate(changes)
         if reason:
             raise ValueError(reason)
+        if any(k in changes and changes[k] != getattr(self.params, k)
+               for k in ('release_speed_m_s', 'release_hold_s')):
+            self._calm_since = None     # (a calm measured against the old release rule)
         for k, v in changes.items():
             setattr(self.params, k, v)
 
     def update(self, t_s: float, mean_speed_m_s: float | None,
-               sample_t_s: float | None = None) -> str:
+               sample_t_s: float | None = None, max_gap_s: float = math.inf) -> str:
         """One tick; ``mean_speed_m_s=None``: no fresh wind data (the anemometer's stream
         stopped). Without data the state is kept: a stowed antenna is not released (the calm
         period must be observed, so it restarts when data return) and a tracking one is not
         stowed (the node reports the stale data instead). ``sample_t_s``: the time of the wind
         sample ``mean_speed_m_s`` is (default ``t_s``): the calm period is measured between
         samples, so one calm reading followed by silence is no calm period (the node re-uses
-        its latest sample at every tick until it is stale, and that released the stow)."""
+        its latest sample at every tick until it is stale, and that released the stow).
+
+        The calm period is observed, sample by sample: it starts over when two samples are
+        more than ``max_gap_s`` apart (also from the hold time: at most a tenth of it) or when
+        time goes back (a clock step, a lock-step restart). Two calm samples ``release_hold_s``
+        apart released the stow, with nothing seen between them, and a time that went back
+        held it for the rewind as well (audit, helper-55). A speed that is not a finite
+        number >= 0 counts as no data."""
         p = self.params
         ts = t_s if sample_t_s is None else sample_t_s
+        if mean_speed_m_s is not None and not (math.isfinite(mean_speed_m_s)
+                                               and mean_speed_m_s >= 0.0):
+            mean_speed_m_s = None
+        if mean_speed_m_s is not None:
+            last, self._last_sample_t = self._last_sample_t, ts
+            gap = min(max_gap_s, 0.1 * p.release_hold_s)
+            if last is not None and (ts < last or ts - last > gap):
+                self._calm_since = None
         if not p.enabled:
             if self.state == STOW:
                 self.state, self.reason = NORMAL, 'wind stow disabled'
             return self.state
         if mean_speed_m_s is None:
+            self._last_sample_t = None
             if self.state == STOW:
                 self._calm_since = None
                 self.reason = 'stowed: no fresh wind data, release waits for them'

@@ -412,6 +412,9 @@ def _antiwindup_reason_of(kind: str, dt_s: float, values: dict, gains: dict) -> 
     return None
 
 
+_MISSING = object()      # (a value not among the applied ones)
+
+
 class ControllerBank:
     """The position loop's two axis controllers (az, el) of one switchable type.
 
@@ -443,8 +446,6 @@ class ControllerBank:
         self._last_el: float | None = None
         #: why the scheduled design of the present band is not in use (None: no fault)
         self.schedule_fault: str | None = None
-        #: the gains of the last accepted validate() not yet applied (their eq 11.8 check)
-        self._pending: dict | None = None
         self._values = dict(values)
         self.kind = values['controller_type']
         reason = self._schedule_params_reason(values, values)
@@ -532,10 +533,16 @@ class ControllerBank:
         if not any(k in changes for k in SCHEDULE_KEYS):
             return None
         try:
-            if schedule_elevations(candidate.get('az_schedule_step_deg', 0.0)):
+            els = schedule_elevations(candidate.get('az_schedule_step_deg', 0.0))
+            if els:
                 self._elevation_models()
         except ValueError as exc:
             return str(exc)
+        hyst = candidate.get('az_schedule_hysteresis_deg', 1.0)
+        if els and not hyst < 0.5 * 90.0 / len(els):
+            return (f'az_schedule_hysteresis_deg {hyst:g} must be below half the band width '
+                    f'({90.0 / len(els):g} deg): the design in use was kept past the next '
+                    'band, which was skipped')
         return None
 
     @property
@@ -591,10 +598,21 @@ class ControllerBank:
                                        f'{exc}; the {self.schedule_el_deg} deg one stays')
                 return
         self._sched_i, self._sched_failed = i, None
+        self.schedule_fault = None          # (a band left whose design could not go in)
 
     def validate(self, candidate: dict, changes: dict):
         """``(reason, staged)``: reason None if acceptable; staged = (kind, {axis: gains}) when
-        a design was run for the candidate."""
+        a design was run for the candidate.
+
+        Every check runs on what differs from the applied values (:attr:`_values`), not on the
+        request's own ``changes``: :meth:`apply` installs the whole difference at the next tick.
+        Checking the request alone let a type toggled away and back between two ticks
+        (``pi``, ``kaw 30``, ``hinf``: each request fine against what it saw) install unchecked
+        values: a ``kaw`` that raised in the servo tick and ended the node, PID gains the
+        stability guard refuses, an LQG weight reported set and never designed in (audit,
+        helper-55). The staged design is thus always the candidate's own."""
+        changes = {k: v for k, v in candidate.items() if k in changes
+                   or self._values.get(k, _MISSING) != v}
         kind = candidate['controller_type']
         if kind not in CONTROLLER_TYPES:
             return f'unknown controller type {kind!r} (valid: {CONTROLLER_TYPES})', None
@@ -638,23 +656,21 @@ class ControllerBank:
                 except (ValueError, TypeError, np.linalg.LinAlgError) as exc:
                     return f'{kind} design failed: {exc}', None
             if staged is not None or any(k in changes for k in ('kaw', 'antiwindup')):
-                # every design that may go in: the staged ones, else those of a design accepted
-                # but not yet applied, else the running ones with every band of the schedule
-                gains = staged[1] if staged else self._pending or {
+                # every design that may go in: the staged ones, else the running ones (the
+                # candidate differs from them in nothing a design depends on) with every band
+                # of the schedule
+                gains = staged[1] if staged else {
                     'az': self.axes['az'].gains, 'el': self.axes['el'].gains,
                     'az_schedule': self._schedule}
                 reason = _antiwindup_reason_of(kind, self.dt_s, candidate, gains)
                 if reason:
                     return reason, None
-        if staged is not None:
-            self._pending = staged[1]
         return None, staged
 
     def apply(self, values: dict, changes: dict, staged) -> None:
         """Install accepted changes at a tick (bumpless)."""
         kind = values['controller_type']
         self._values = dict(values)
-        self._pending = None
         if kind != self.kind:
             gains = staged[1] if staged and staged[0] == kind else None
             model_based = kind not in ('pi', 'pid')

@@ -236,7 +236,8 @@ MODEL_BASED_PARAMS = [
               min=0.0, max=90.0),
     ParamSpec('az_schedule_hysteresis_deg', 1.0, 'The AZ design in use is kept this far beyond '
               'the edges of its band (az_schedule_step_deg), so that an antenna on an edge does '
-              'not switch back and forth.', min=0.0, max=5.0),
+              'not switch back and forth (0 chattered: 5000 hand-overs in 10 000 noisy ticks on '
+              'an edge); below half the step.', min=0.1, max=5.0),
 ]
 MODEL_BASED_PARAMS += [ParamSpec(n, d, desc + '.', min=lo, max=hi)
                        for n, d, desc, lo, hi in PID_NODE_PARAMS]
@@ -264,7 +265,9 @@ STOW_PARAMS = [
     ParamSpec('stow_release_wind_speed_m_s', 15.0, 'The wind must stay below this speed '
               '(lower than the stow speed) ...', min=0.0, max=100.0),
     ParamSpec('stow_release_hold_s', 600.0, '... for this long before tracking is allowed '
-              'again.', min=0.0, max=86400.0),
+              'again, observed: the calm period starts over at a gap between wind samples of '
+              'more than a tenth of it (or wind_timeout_s), or when time goes back.',
+              min=0.0, max=86400.0),
     ParamSpec('stow_el_deg', 90.0, 'Stow elevation (zenith); azimuth stays where it was.',
               min=-90.0, max=180.0),
 ]
@@ -321,6 +324,7 @@ class PositionControllerNode(Node):
     def __init__(self):
         super().__init__(NODE_NAME)
         self._staged = None              # gains designed in the parameter thread
+        self.apply_fault = None          # why the last parameter change did not go in
         self.params = ParameterBridge(self, ALL_PARAMS, self._validate)
         self.scheduling = ThreadScheduling(self, self.params.values)
         v = self.params.values
@@ -537,8 +541,8 @@ class PositionControllerNode(Node):
             return None
         # runs in the parameter service's thread: designs here, never in a servo tick
         reason, staged = self.bank.validate(candidate, changes)
-        if reason is None and staged is not None:
-            self._staged = staged
+        if reason is None:
+            self._staged = staged       # (None too: the candidate needs no new design)
         return reason
 
     def _apply_soft_limits(self) -> None:
@@ -552,7 +556,15 @@ class PositionControllerNode(Node):
         if any(k in CONTROL_KEYS for k in changes):
             staged, self._staged = self._staged, None
             kind_before = self.bank.kind
-            self.bank.apply(self.params.values, changes, staged)
+            try:
+                self.bank.apply(self.params.values, changes, staged)
+                self.apply_fault = None
+            except (ValueError, TypeError) as exc:     # (LinAlgError is a ValueError)
+                # a check missed (validate checks the whole candidate): the running controllers
+                # stay, an ERROR says so, the node goes on (it ended in the servo tick)
+                self.apply_fault = f'{", ".join(sorted(changes))} not applied: {exc}'
+                self.get_logger().error(self.apply_fault + ' (the running controllers stay)')
+                return
             if self.bank.kind != kind_before:
                 self.get_logger().info(f'controller {kind_before} -> {self.bank.kind} '
                                        '(bumpless hand-over)')
@@ -729,7 +741,7 @@ class PositionControllerNode(Node):
         was_stowed = self.stow.state == STOW
         if self.wind_speed_m_s is not None:
             self.stow.update(now_s, None if self.wind_stale(now_s) else self.wind_speed_m_s,
-                             self.wind_rx_s)
+                             self.wind_rx_s, max_gap_s=v['wind_timeout_s'])
         if self.stow.state == STOW:
             if not was_stowed:
                 # where the azimuth can stop (the encoder of that moment made a 0.8-deg/s
@@ -947,6 +959,9 @@ class PositionControllerNode(Node):
         if self.bank.schedule_fault:
             level = max(level, DiagnosticStatus.ERROR)
             msg += '; AZ gain schedule: ' + self.bank.schedule_fault
+        if self.apply_fault:
+            level = max(level, DiagnosticStatus.ERROR)
+            msg += '; ' + self.apply_fault
         st = DiagnosticState(level, msg, {'mode': self.mode, 'ticks': self.ticks,
                                           'encoder_losses': self.encoder_losses,
                                           'watchdog_deferrals': self.watchdog_deferrals,
