@@ -177,3 +177,40 @@ def test_a_saved_design_model_keeps_its_mode_frequencies(tmp_path, suffix):
     bare = mp.DesignModel(m.A, m.B, m.C, m.D, m.dt_s, "az", "", m.n_rigid, m.mode_sizes, True)
     with pytest.raises(ValueError, match="mode frequencies"):
         design_hinf(bare)
+
+
+def test_an_odd_order_keeps_the_modes_whole():
+    """Audit (helper-54): order 11 cut a lightly damped mode in half, a spurious real pole at
+    0.95 Hz below the first mode, where q_f[0] and the H-inf wind scaling went. The order is
+    raised by one instead."""
+    from antenna_pointing.core import model_prep as mp
+    from antenna_pointing.core.plant import PlantConfig, VelocityLoopPlant
+    full = mp.siso_rate_to_encoder(
+        VelocityLoopPlant(PlantConfig(), el_deg=45.0).axis_models(45.0)["az"])
+    m11, m12 = (mp.prepare_design_model(full, 0.02, k) for k in (11, 12))
+    assert m11.mode_sizes == m12.mode_sizes == (2,) * 6
+    assert np.allclose(m11.mode_freqs_hz, m12.mode_freqs_hz)
+
+
+def test_malformed_design_model_files_are_refused_with_a_value_error(tmp_path):
+    import json
+    from antenna_pointing.core import model_prep as mp
+    m = mp.design_model_builtin('dsn34m', 'az', 0.02)
+    good = {'A': m.A.tolist(), 'B': m.B.ravel().tolist(), 'C': m.C.ravel().tolist(),
+            'dt': 0.02, 'n_rigid': 1, 'mode_sizes': list(m.mode_sizes),
+            'position_first': True}
+    cases = {'list': [1, 2], 'pf': {**good, 'position_first': 'false'},
+             'dt': {**good, 'dt': [0.02]}, 'sizes': {**good, 'mode_sizes': [4, 0, 2, 2, 2, 2]},
+             'D': {**good, 'D': 0.5}}
+    for name, raw in cases.items():
+        p = tmp_path / f'{name}.json'
+        p.write_text(json.dumps(raw))
+        with pytest.raises(ValueError):
+            mp.load_design_model(p)
+    p = tmp_path / 'bad.npz'
+    p.write_bytes(b'not a zip')
+    with pytest.raises(ValueError, match='not a design model file'):
+        mp.load_design_model(p)
+    p = tmp_path / 'good.json'
+    p.write_text(json.dumps(good))
+    assert mp.load_design_model(p).mode_sizes == m.mode_sizes

@@ -246,8 +246,9 @@ def design_lqg(model: DesignModel, q_i: float = 3.0, q_p: float = 10.0,
     """Pure LQG design (no side effects; safe in a worker thread). See the module doc.
 
     Raises :class:`DesignError` (a ValueError) with the reason when the weights are invalid
-    or give no stabilizing controller / estimator (e.g. ``q_p = 0`` with ``V = Q``: the
-    rigid-body mode of the estimator is then not stabilizable).
+    or give no stabilizing controller / estimator (e.g. ``q_p = 0`` and every ``q_f = 0`` with
+    ``V = Q`` and ``v_u = 0``: no process noise reaches the rigid-body mode of the estimator;
+    with ``q_f > 0`` it does, through the position-first coordinates).
     """
     _check_design_model(model)
     reason = check_weights(q_i, q_p, q_f, r, w, v_equals_q, v_p, v_f, v_u)
@@ -290,7 +291,8 @@ def design_lqg(model: DesignModel, q_i: float = 3.0, q_p: float = 10.0,
                            np.array([[float(w) / scale]]))
     except Exception as exc:
         raise DesignError(f"no stabilizing estimator for these weights (dlqe: {exc}); "
-                          "the estimator needs a position weight > 0 (V = Q, Ch. 8.4.1)") from None
+                          "the estimator needs some process noise on the rigid body: q_p, q_f or v_u > 0 "
+                          "(V = Q, Ch. 8.4.1)") from None
     L = np.asarray(L).reshape(n, 1)
     P = np.asarray(P) * scale
     Wn = np.array([[float(w)]])

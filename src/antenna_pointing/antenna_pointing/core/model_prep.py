@@ -30,6 +30,7 @@ Input: velocity (rate) command in deg/s; output: encoder angle in deg.
 from __future__ import annotations
 
 import json
+import zipfile
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -354,7 +355,7 @@ def prepare_design_model(sys, dt_s: float = SERVO_DT_S, order: int | None = 12,
     if s.ninputs != 1 or s.noutputs != 1:
         s = siso_rate_to_encoder(s)
     if order is not None:
-        s = balanced_truncation(s, order)
+        s = balanced_truncation(s, order, keep_modes_whole=True)
     m, _ = modal_form(s, axis=axis, notes=notes)
     if dt_s and dt_s > 0:
         m = _discretize(m, dt_s)
@@ -468,9 +469,18 @@ def save_design_model(model: DesignModel, path) -> Path:
 def load_design_model(path) -> DesignModel:
     """Read a design model file (``.npz`` or ``.json``, format in the module doc).
 
-    Raises ValueError with a clear message for missing keys or malformed matrices.
+    Raises ValueError with a clear message for missing keys or malformed matrices (a JSON
+    list, a corrupt ``.npz``, a list for a scalar: TypeError and BadZipFile escaped, which
+    the callers do not catch; audit, helper-54).
     """
-    path = Path(path)
+    try:
+        return _load_design_model(Path(path))
+    except (TypeError, KeyError, OSError, zipfile.BadZipFile, EOFError) as exc:
+        raise ValueError(f"{path}: not a design model file ({type(exc).__name__}: {exc})") \
+            from None
+
+
+def _load_design_model(path: Path) -> DesignModel:
     if not path.exists():
         raise ValueError(f"design model file {path} does not exist")
     if path.suffix == ".json":
@@ -479,8 +489,18 @@ def load_design_model(path) -> DesignModel:
         except json.JSONDecodeError as exc:
             raise ValueError(f"{path}: not valid JSON ({exc})") from None
     else:
-        with np.load(path, allow_pickle=False) as z:
-            raw = {k: z[k] for k in z.files}
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                raw = {k: z[k] for k in z.files}
+        except ValueError as exc:       # (numpy's reason names neither file nor format)
+            raise ValueError(f"{path}: not a design model file (.npz of A, B, C, ...: "
+                             f"{exc})") from None
+        except AttributeError:          # a .npy array, not an archive
+            raise ValueError(f"{path}: not a design model file (an array, not an .npz "
+                             "archive of A, B, C, ...)") from None
+    if not isinstance(raw, dict):
+        raise ValueError(f"{path}: the top level must be an object of A, B, C, ... (got "
+                         f"{type(raw).__name__})")
     missing = [k for k in ("A", "B", "C") if k not in raw]
     if missing:
         raise ValueError(f"{path}: missing key(s) {missing} (need A, B, C; optional D, dt, axis, "
@@ -489,6 +509,12 @@ def load_design_model(path) -> DesignModel:
     def scal(k, default, typ):
         v = raw.get(k, default)
         v = v.item() if isinstance(v, np.ndarray) else v
+        if typ is bool:
+            if not isinstance(v, (bool, np.bool_)):
+                raise ValueError(f"{path}: {k} must be true or false (got {v!r})")
+            return bool(v)
+        if isinstance(v, (list, dict)):
+            raise ValueError(f"{path}: {k} must be a single value (got {v!r})")
         return typ(v)
 
     A = np.atleast_2d(np.asarray(raw["A"], dtype=float))
@@ -503,6 +529,10 @@ def load_design_model(path) -> DesignModel:
     except ValueError:
         raise ValueError(f"{path}: matrix shapes A {A.shape}, B {B.shape}, C {C.shape}, "
                          f"D {D.shape} are not a SISO state-space model") from None
+    if np.any(D != 0.0):
+        raise ValueError(f"{path}: D = {D.item()!r}: a design model must be strictly proper "
+                         "(D = 0; the designs and their closed-loop check have no "
+                         "feed-through, a D was taken as 0)")
     n_rigid = raw.get("n_rigid")
     sizes = raw.get("mode_sizes")
     freqs = raw.get("mode_freqs_hz")
@@ -516,6 +546,17 @@ def load_design_model(path) -> DesignModel:
     if m.n_rigid + sum(m.mode_sizes) != n:
         raise ValueError(f"{path}: n_rigid {m.n_rigid} + mode_sizes {list(m.mode_sizes)} != "
                          f"{n} states")
+    if any(k not in (1, 2) for k in m.mode_sizes):
+        raise ValueError(f"{path}: mode_sizes must be 1 (a real pole) or 2 (a mode) each, got "
+                         f"{list(m.mode_sizes)} (the per-mode weights went to other states)")
+    i = m.n_rigid       # the blocks must be the model's: A block diagonal under them
+    for k in m.mode_sizes:
+        off = A[i:i + k].copy()
+        off[:, i:i + k] = 0.0
+        if np.any(np.abs(off[:, m.n_rigid:]) > 1e-9 * max(1.0, np.abs(A).max())):
+            raise ValueError(f"{path}: A is not block diagonal under mode_sizes "
+                             f"{list(m.mode_sizes)} (states {i}..{i + k - 1} couple to others)")
+        i += k
     if freqs is None:       # (a file written before they were saved): from the modal blocks
         freqs = block_frequencies_hz(m)
     freqs = tuple(float(f) for f in np.asarray(freqs, dtype=float).ravel())

@@ -69,12 +69,29 @@ def hankel_singular_values(sys, zero_tol: float = _ZERO_TOL) -> np.ndarray:
     return np.concatenate([np.full(nr, np.inf), np.sort(hsv)[::-1]])
 
 
-def balanced_truncation(sys, order: int, zero_tol: float = _ZERO_TOL) -> ct.StateSpace:
+def _spurious_real_pole(reduced: ct.StateSpace, full: ct.StateSpace) -> bool:
+    """A real pole of ``reduced`` with no real pole of ``full`` within 20 % of it."""
+    def real(p):
+        return [x.real for x in p if abs(x.imag) <= 1e-9 * max(abs(x), 1.0)]
+    full_real = real(np.linalg.eigvals(np.asarray(full.A))) if full.nstates else []
+    for x in real(np.linalg.eigvals(np.asarray(reduced.A))) if reduced.nstates else []:
+        if not any(abs(x - y) <= 0.2 * abs(y) for y in full_real):
+            return True
+    return False
+
+
+def balanced_truncation(sys, order: int, zero_tol: float = _ZERO_TOL,
+                        keep_modes_whole: bool = False) -> ct.StateSpace:
     """Balanced truncation (Ch. 4.2) of a continuous system with rigid-body poles (Ch. 4.4).
 
     ``order``: number of STABLE states retained (the rigid-body states are always kept, so the
     result has ``order + n_rigid`` states).  The stable part is reduced with
     ``control.balred(..., method='truncate')`` (slycot ab09ad); the rigid part is added back.
+    ``keep_modes_whole`` (the design models, :func:`model_prep.prepare_design_model`): an
+    order that splits a lightly damped mode is raised by one: half a mode came out as a
+    spurious real pole (34-m AZ, order 11: at 0.95 Hz, below the first mode, where ``q_f[0]``
+    and the H-infinity wind scaling then went; audit, helper-54). A real pole of the reduced
+    model is spurious when the full model has no real pole within 20 % of it.
     """
     s = ct.ss(sys)
     if s.isdtime(strict=True):
@@ -82,9 +99,13 @@ def balanced_truncation(sys, order: int, zero_tol: float = _ZERO_TOL) -> ct.Stat
     rigid, stable = split_rigid(s, zero_tol)
     if order < 0:
         raise ValueError(f"order must be >= 0 (got {order})")
-    if order < stable.nstates:
+    stable_r = stable
+    while order < stable.nstates:
         stable_r = ct.balred(stable, order, method="truncate") if order > 0 else \
             ct.ss(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), stable.D)
+        if not keep_modes_whole or not _spurious_real_pole(stable_r, stable):
+            break
+        order += 1                  # (the mode kept whole)
     else:
         stable_r = stable
     if rigid is None:

@@ -219,8 +219,11 @@ MODEL_BASED_PARAMS = [
     ParamSpec('hinf_w', 1.0, 'H-inf measurement-noise weight.', min=1e-12, max=1e9),
     ParamSpec('hinf_b1_gain', 1.0, 'Scale of the disturbance input B1 (wind filter at the '
               'natural frequencies, Ch. 9.4).', min=0.0, max=1e9),
-    ParamSpec('hinf_gamma_factor', 1.5, 'gamma = factor x the smallest achievable gamma '
-              '(bisection, eq 9.5-9.12).', min=1.0001, max=1e6),
+    ParamSpec('hinf_gamma_factor', 1.5, 'gamma = factor x the smallest gamma for which the '
+              'Riccati conditions hold (bisection, eq 9.5-9.12); a design parameter, not a '
+              'certified bound: near factor 1 the built controller\'s closed-loop norm exceeds '
+              'gamma by up to ~7 % (it integrates the measured error, a current estimator of the '
+              'plant part), from 1.1 it stays below.', min=1.0001, max=1e6),
     ParamSpec('hinf_worst_case', True, 'The central H-inf estimator with the worst-case '
               'disturbance term rho^-2 B1 B1^T S x_hat (eq 9.9, the book); false drops it '
               '(an observer of the plant alone, separation principle).'),
