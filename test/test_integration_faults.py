@@ -128,10 +128,12 @@ def test_controller_sigkill_restart_resumes_smoothly(ros_loop):
         (first_track.ticks, first_track.az.servo_error_mdeg, states[-1].az.servo_error_mdeg)
     assert ros_loop.procs['velocity_loop_plant'].poll() is None
     assert ros_loop.procs['trajectory_predict'].poll() is None
-    # the killed controller's design worker noticed and exited: no orphan left behind
+    # the killed controller's design worker noticed and exited: no orphan left behind. It
+    # runs at nice 10 and checks its parent every 0.5 s between its own computations: on the
+    # loaded CI machine (three loops at once) it was still runnable, unscheduled, after 5 s
     assert wait_until(lambda: not any(os.path.exists(f'/proc/{w}') and
                                       'Z' not in Path(f'/proc/{w}/stat').read_text().split()[2]
-                                      for w in workers), 5.0), \
+                                      for w in workers), 30.0), \
         {w: Path(f'/proc/{w}/stat').read_text()[:80] for w in workers
          if os.path.exists(f'/proc/{w}')}
 
