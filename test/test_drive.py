@@ -312,3 +312,17 @@ def test_core_drive_checks_refuse_infinite_friction_and_an_aliased_dither():
     before = dict(ax._last)
     ax.run([])
     assert ax._last == before and before["regime"] == "stuck"
+
+
+def test_backlash_with_gearbox_damping_is_refused():
+    """Audit (helper-52): a gearbox damping cg passed 267 N m with the teeth apart (eq 11.21:
+    no torque inside the gap) while drive_state reported 0."""
+    from dataclasses import replace
+    from antenna_pointing.core.models import DSN34M_DRIVE
+    d = replace(DSN34M_DRIVE, cg=2e4)
+    e = drive.DriveEffects(backlash_enabled=True, backlash_gap_deg=0.05)
+    with pytest.raises(ValueError, match='gearbox damping'):
+        drive.NonlinearAxis(drive.two_motor_axis_model(d), 1e-3, e, drive=d)
+    ax = drive.NonlinearAxis(drive.two_motor_axis_model(d), 1e-3, drive=d)   # no backlash: ok
+    with pytest.raises(ValueError, match='gearbox damping'):
+        ax.set_effects(e)

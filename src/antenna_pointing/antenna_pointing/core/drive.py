@@ -550,6 +550,16 @@ def _motor_friction(w, w_free, m_bf, tc, ts, vt):
 _REGIMES = ("off", "moving", "stuck", "breakaway")
 
 
+def _backlash_damping_reason(e: DriveEffects, drive: models.DriveParams) -> str | None:
+    """Backlash is the gearbox spring with the gap cut out (eq 11.21); a gearbox damping
+    ``cg`` would still pass torque with the teeth apart (267 N m at cg 2e4 while drive_state
+    said 0: audit, helper-52), so the two together are refused."""
+    if e.backlash_enabled and e.backlash_gap_deg > 0 and drive.cg != 0.0:
+        return (f"backlash with gearbox damping cg = {drive.cg:g} N m s/rad is not modelled "
+                "(the damping would pass torque inside the gap; the DSN drives have cg = 0)")
+    return None
+
+
 class NonlinearAxis:
     """One axis with friction, backlash and the two-motor torque bias, stepped at ``dt_s``.
 
@@ -562,7 +572,8 @@ class NonlinearAxis:
         self.sys_c = sys_c
         self.drive = drive
         self.effects = effects or DriveEffects()
-        reason = validate_effects(self.effects, 1.0 / dt_s)   # (a dither beyond Nyquist)
+        reason = (validate_effects(self.effects, 1.0 / dt_s)   # (a dither beyond Nyquist)
+                  or _backlash_damping_reason(self.effects, drive))
         if reason:
             raise ValueError(reason)
         Ac, Cc = np.asarray(sys_c.A), np.asarray(sys_c.C)
@@ -619,7 +630,8 @@ class NonlinearAxis:
 
     def set_effects(self, effects: DriveEffects) -> None:
         """Change the effect parameters (state kept: bumpless up to the physics)."""
-        reason = validate_effects(effects, 1.0 / self.dt_s)
+        reason = (validate_effects(effects, 1.0 / self.dt_s)
+                  or _backlash_damping_reason(effects, self.drive))
         if reason:
             raise ValueError(reason)
         self.effects = effects
