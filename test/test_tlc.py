@@ -291,3 +291,25 @@ def test_a_cut_off_below_three_cycles_per_revolution_is_refused():
         build_table(rec['az_deg'], rec['x_mdeg'], rec['y_mdeg'], cutoff_cycles_per_deg=1e-3)
     b = build_table(rec['az_deg'], rec['x_mdeg'], rec['y_mdeg'], cutoff_cycles_per_deg=3 / 360)
     assert b.tilt.amplitude_mdeg > 1.0
+
+
+def test_a_slew_with_encoder_steps_and_servo_jitter_makes_a_table():
+    """Audit (helper-57): a strictly monotonic azimuth was required, and a 1-mdeg encoder at
+    100 Hz (repeated samples) or 3 mdeg of servo jitter at 10 Hz (steps back) had a valid slew
+    refused; the table from the jittered slew is as good as from a clean one. A slew that
+    turns back is still refused."""
+    from antenna_pointing.core import track
+    m = track.TrackModel()
+    rec = m.simulate_slew(rate_deg_s=0.05, sample_rate_hz=10.0, noise=True)
+    az = rec['az_deg'] + 0.003 * np.random.default_rng(0).standard_normal(len(rec['az_deg']))
+    assert np.sum(np.diff(az) <= 0) > 1000
+    b = build_table(az, rec['x_mdeg'], rec['y_mdeg'])
+    q = np.arange(0.0, 360.0, 0.1)
+    for u, v in zip(b.table.rotations(q), m.rotations(q)):
+        assert np.sqrt(np.mean((u - v) ** 2)) < 0.4
+    az_q = 0.001 * np.round(rec['az_deg'] / 0.001)          # a 1-mdeg encoder
+    build_table(az_q, rec['x_mdeg'], rec['y_mdeg'])
+    turn = rec['az_deg'].copy()
+    turn[2000:2100] = turn[2000] - np.linspace(0.0, 0.5, 100)   # backs up 0.5 deg
+    with pytest.raises(ValueError, match='one slew in one direction'):
+        build_table(turn, rec['x_mdeg'], rec['y_mdeg'])

@@ -305,6 +305,10 @@ class TableBuild:
     y_detilted_mdeg: np.ndarray
 
 
+#: a slew record's azimuth may step back by this much (servo jitter, deg)
+RECORDING_JITTER_DEG = 0.02
+
+
 def _check_recording(az, x, y) -> str | None:
     if az.ndim != 1 or x.shape != (len(az), 4) or y.shape != (len(az), 4):
         return (f"recording must have az_deg (n,) and x_mdeg, y_mdeg (n, 4) "
@@ -315,8 +319,13 @@ def _check_recording(az, x, y) -> str | None:
         if not np.all(np.isfinite(v)):
             return f"recording {name} contains NaN or infinite values"
     d = np.diff(az)
-    if not (np.all(d > 0) or np.all(d < 0)):
-        return "recording azimuth must be strictly monotonic (one constant-rate slew)"
+    a = az * np.sign(az[-1] - az[0])
+    if not a[-1] > a[0] or np.max(np.maximum.accumulate(a) - a) > RECORDING_JITTER_DEG:
+        # one slew: samples that repeat (a coarse encoder) or step back by the servo jitter
+        # are taken (the grid bins them); a slew that turns back is not (a strictly monotonic
+        # azimuth refused a valid 10-Hz slew with 3 mdeg of jitter: audit, helper-57)
+        return ("recording azimuth must be one slew in one direction (backing up by at most "
+                f"{RECORDING_JITTER_DEG:g} deg, the servo jitter)")
     span = abs(az[-1] - az[0])
     if span < 360.0 - MAX_RECORDING_GAP_DEG:
         return (f"recording spans {span:.3g} deg of azimuth; a table needs a full revolution "
@@ -354,8 +363,9 @@ def build_table(az_deg, x_mdeg, y_mdeg, cutoff_cycles_per_deg: float = DEFAULT_C
                 source: str = "") -> TableBuild:
     """TLC table from a constant-rate slew record (module docstring, steps 1-3).
 
-    ``az_deg`` (n,) azimuth encoder, ``x_mdeg``, ``y_mdeg`` (n, 4) inclinometer tilts.  Only the
-    first revolution of the record is used.  ValueError with the reason for a bad record.
+    ``az_deg`` (n,) azimuth encoder, ``x_mdeg``, ``y_mdeg`` (n, 4) inclinometer tilts.  One
+    revolution is used, from the lowest azimuth of the record up (the first in time of an
+    ascending slew, the last of a descending one).  ValueError with the reason for a bad record.
     """
     az = np.asarray(az_deg, dtype=float).ravel()
     x = np.asarray(x_mdeg, dtype=float)

@@ -108,8 +108,9 @@ DISTURBANCE_KEYS = ("az_torque_nm", "el_torque_nm", "az_velocity_deg_s", "el_vel
 #: Davenport filter, eq 5.16 (continuous, s in 1/s).
 DAVENPORT_NUM = (3.9021, 230.1426, -686.3151, 3.4197)
 DAVENPORT_DEN = (0.331, 38.2997, 224.7118, 22.7788, 0.3538)
-#: Mean speed at which the normalized eq 5.16 best fits the normalized Davenport spectrum (found by
-#: fitting; 8.94 m/s = 20 mph is also the book's example speed in Ch. 5.2.1).
+#: Mean speed at which eq 5.16 stands for the Davenport spectrum: the book's example speed of
+#: Ch. 5.2.1 (8.94 m/s = 20 mph). A least-squares fit of the normalized spectra gives 9.2-9.8
+#: m/s (an audit, helper-57, and the sec5_2 scenario), close to it; the book's speed is kept.
 DAVENPORT_FIT_SPEED_M_S = 8.94
 
 #: Table 5.1: (alpha_o, a0, a1..a5, b1..b5) for the AZ torque at EL = 10 and 60 deg and the EL torque.
@@ -287,7 +288,10 @@ def steady_torques_nm(direction_deg: float, mean_speed_m_s: float, az_deg: float
                       ad_m3: float = AD_34M, rho: float = RHO_AIR) -> tuple[float, float]:
     """Steady (mean) wind torques about the AZ and EL axes, eq 5.2: ``T = p A D tau``.
 
-    Yaw angle ``= direction - azimuth`` (wind direction relative to the antenna azimuth).
+    Yaw angle ``= direction - azimuth`` (wind direction relative to the antenna azimuth). The
+    book calls the yaw "the difference between the antenna azimuth position and the wind
+    direction" (Ch. 5.1.3) without its sign, nor the sign of a positive torque; the AZ yaw
+    torque is odd in yaw, so the other order flips the sign of the AZ steady torque only.
     """
     p = dynamic_pressure(mean_speed_m_s, rho)
     yaw = _wrap180(direction_deg - az_deg)
@@ -595,7 +599,7 @@ class GustGenerator:
     mean_speed_m_s : mean wind speed ``v_m`` (>= 0).
     dt_s : sample period (fixed; the Davenport filter is discretized and normalized for it).
     seed : white-noise seed (identical seed -> identical series).
-    z_m, z0_m : dish-centre height and terrain roughness height (eq 5.15), ``z > z0 > 0``.
+    z_m, z0_m : dish-centre height and terrain roughness height (eq 5.15), ``z >= 10 z0 > 0``.
     k_T : quadratic-law torque coefficient (eq 5.32), default 4661 N s^2/m (34-m, ``c_t = 0.25``).
     k_F : quadratic-law force coefficient (eq 5.19), default 0.00223 (book's force scaling).
     kd_nms_deg : drive gain of filter F (eq 5.39-5.40), default 1.1e8.
@@ -726,7 +730,10 @@ class GustGenerator:
     # -- stepping -------------------------------------------------------------------------------
     def step(self, antenna_az_deg: float = 0.0) -> dict:
         """One sample of the gust disturbances (see the class docstring); ``antenna_az_deg``
-        sets the model-1 yaw angle ``direction_deg - antenna_az_deg``."""
+        sets the model-1 yaw angle ``direction_deg - antenna_az_deg`` (a non-finite azimuth
+        counts as 0: inf raised a math domain error, NaN gave NaN torques)."""
+        if not math.isfinite(antenna_az_deg):
+            antenna_az_deg = 0.0
         w = self._rng.standard_normal(2)
         dv = [self._filters[0].step(w[0]), self._filters[1].step(w[1])]
         m = self._p["model"]

@@ -57,7 +57,8 @@ PARAMS = [
               '(>= 0) it sets mean_speed_m_s = value/3.6 (km/h wins if both are set).',
               min=-1.0, max=360.0),
     ParamSpec('direction_deg', 0.0, 'Wind direction (deg, same frame as azimuth); yaw angle = '
-              'direction - azimuth (Ch. 5.1.3).', min=-360.0, max=360.0),
+              'direction - azimuth (the book, Ch. 5.1.3, gives the difference, not its sign: '
+              'the other order flips the steady AZ torque).', min=-360.0, max=360.0),
     ParamSpec('terrain_z_m', 20.0, 'Height of the dish centre above ground z (eq 5.15), m; at '
               'least 10 x terrain_z0_m (the log law; gust intensity alpha <= 0.43).', min=0.01, max=1000.0),
     ParamSpec('terrain_z0_m', 0.15, 'Terrain roughness height z0 (eq 5.15), m (Goldstone 0.1-0.3).',
