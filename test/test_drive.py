@@ -326,3 +326,12 @@ def test_backlash_with_gearbox_damping_is_refused():
     ax = drive.NonlinearAxis(drive.two_motor_axis_model(d), 1e-3, drive=d)   # no backlash: ok
     with pytest.raises(ValueError, match='gearbox damping'):
         ax.set_effects(e)
+
+
+def test_without_friction_torque_a_moving_wheel_reads_moving():
+    """Review (helper-56): friction_mu 0 gave T = -0.0, falsy, and every step read breakaway."""
+    e = drive.DriveEffects(friction_enabled=True, friction_mu=0.0)
+    ax = drive.NonlinearAxis(drive.two_motor_axis_model(), 1e-3, e)
+    ax.reset(0.0, 0.1)
+    ax.run([0.1] * 20)
+    assert ax._last["regime"] == "moving"

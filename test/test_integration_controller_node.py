@@ -222,3 +222,36 @@ def test_the_feedback_part_of_a_correction_is_not_fed_forward():
         swing[feedback] = max(rates[50:]) - min(rates[50:])
     assert swing[False] == pytest.approx(2 * 2.0 * math.pi * 1.7 * 0.001, rel=0.2)
     assert swing[True] < 0.1 * swing[False], swing
+
+
+def test_a_change_that_fails_to_go_in_is_an_error_and_the_rest_goes_in(driver):
+    """Review (helper-56): an apply that raised (a check validate missed: none is known, so
+    it is forced here) returned before the batch's stow change, recorded the failed change as
+    applied, and the next good apply cleared the ERROR. Now the rest goes in, the running
+    controllers and their record stay, and the ERROR holds until the keys are set again."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+    d = driver({})
+    d.tick(5, az=0.0, el=45.0)
+    n = d.node
+    real_apply = n.bank.apply
+
+    def failing(*a, **k):
+        raise ValueError('forced')
+    n.bank.apply = failing
+    kp0 = n.bank._values['kp']
+    assert all(r.successful for r in d.set(kp=0.5, stow_wind_speed_m_s=18.0))
+    d.tick(1, az=0.0, el=45.0)
+    assert n.stow.params.stow_speed_m_s == 18.0                 # the rest of the batch
+    assert n.bank._values['kp'] == kp0 and n.apply_fault is not None
+    out = []
+    n.pub_diag.publish = out.append
+    n._diagnostics()
+    st = next(s for s in out[-1].status if s.name == 'position_controller')
+    assert st.level == DiagnosticStatus.ERROR and 'kp not applied: forced' in st.message
+    n.bank.apply = real_apply
+    assert d.set(ki=0.05)[0].successful                         # another key: still ERROR
+    d.tick(1, az=0.0, el=45.0)
+    assert n.apply_fault is not None
+    assert d.set(kp=0.55)[0].successful                         # set again: in, cleared
+    d.tick(1, az=0.0, el=45.0)
+    assert n.apply_fault is None and n.bank._values['kp'] == 0.55

@@ -310,7 +310,8 @@ def test_an_oscillation_in_lock_is_a_warning_and_ends_with_the_loop(driver):
     assert status()[0].level == DiagnosticStatus.OK              # one block so far
     d.step(50 * 6)
     st, kv = status()
-    assert st.level == DiagnosticStatus.WARN and 'oscillates in lock' in st.message, st.message
+    assert st.level == DiagnosticStatus.WARN, st.message
+    assert 'large slow pointing error in lock' in st.message, st.message
     assert float(kv['error_slow_rms_mdeg']) == pytest.approx(5.0, rel=0.1)
     d.set(limit_cycle_warn_beamwidths=0.0)                      # 0: off
     assert status()[0].level == DiagnosticStatus.OK

@@ -69,3 +69,16 @@ def test_the_calm_period_is_observed_sample_by_sample():
     s = stowed()
     s.update(1.0, 5.0)
     assert s.update(2.0, -math.inf) == STOW and 'no fresh wind data' in s.reason
+
+
+def test_a_short_hold_is_released_at_the_wind_sample_rate():
+    """Review (helper-56): a tenth of a 5-s hold, 0.5 s, was below the 1-Hz sample spacing, so
+    the calm period started over at every sample and the stow was never released."""
+    from antenna_pointing.core.stow import STOW, StowParams, WindStow
+    s = WindStow(StowParams(release_hold_s=5.0))
+    assert s.update(0.0, 25.0) == STOW
+    t = 1.0
+    while s.update(t, 5.0, max_gap_s=5.0) == STOW:
+        t += 1.0
+        assert t < 10.0
+    assert t == 6.0

@@ -243,3 +243,15 @@ def test_acquire_track_holds_the_start_until_acquire_time():
     v['acquire_time_s'] = 0.0
     prof, _ = build_profile(v, dt.datetime(2026, 1, 1, tzinfo=dt.timezone.utc), None)
     assert prof.sample(0.0).az_deg == 24.0
+
+
+def test_a_short_end_row_or_an_extra_row_on_the_path_is_a_table():
+    """Review (helper-56): the duplicated-row rule refused a 60-s table whose LOS row is 5.3 s
+    after the last grid row, and the start rule a table planned 25 h ahead."""
+    from antenna_pointing.core.trajectory import PredictsTable
+    t = np.append(np.arange(0.0, 3601.0, 60.0), 3605.3)
+    PredictsTable(t, 100 + 0.01 * t, 20 + 0.005 * t)
+    t = np.insert(np.arange(0.0, 601.0, 60.0), 6, 330.0)       # an extra row on the path
+    PredictsTable(t, 100 + 0.01 * t, 20 + 0.005 * t)
+    t = 90000.0 + 10.0 * np.arange(10)
+    PredictsTable(t, 100 + 0.001 * t, np.full(10, 30.0))

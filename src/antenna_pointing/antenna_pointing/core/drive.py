@@ -714,7 +714,7 @@ class NonlinearAxis:
                 # eq 11.9 outside the band, unless the Coulomb torque held over the step
                 # would reverse the wheel: dry friction stops it, it never drives it back
                 # (at 50 Hz internal, or a small v_t, it chattered through zero for good)
-                if T and (v_free + cbf * T) * v > 0.0:
+                if abs(v) > vt and (v_free + cbf * T) * v > 0.0:
                     regime = "moving"
                 else:  # eq 11.13-11.14: torque stopping the wheel at the next sample
                     T = -v_free / cbf

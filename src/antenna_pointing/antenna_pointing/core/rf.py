@@ -1051,7 +1051,9 @@ class LimitCycleMonitor:
     of the last block. A locked loop near its target shows the residual of the disturbances
     only (the book PI at k 0.75 with 1-mdeg noise: 0.1-0.3 mdeg; 25 km/h gusts: 0.5-0.75;
     k 6, below the critical 6.65, rings at 0.3-2); an unstable loop grows (the book PI at
-    k 8: 4-7 mdeg), a 40-deg calibration phase error holds a limit cycle (4-6 mdeg).
+    k 8: 4-7 mdeg), a 40-deg calibration phase error holds a limit cycle (4-6 mdeg). The
+    measure is of a slow error, not of an oscillation only: in 19 m/s wind, just below the
+    stow speed, the nominal loop's slow error is 4-5 mdeg (a review, helper-56), flagged too.
     :meth:`oscillating` is true when the last two blocks are both above the threshold
     (an acquisition fills one block, not two). Samples out of lock (NaN) are left out; a
     block mostly out of lock gives no value and clears the flag (the out-of-lock report

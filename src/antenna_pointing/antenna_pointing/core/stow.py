@@ -12,6 +12,9 @@ import math
 from dataclasses import dataclass
 
 NORMAL = 'NORMAL'
+#: the smallest gap between wind samples that starts a calm period over (s): a hold of a few
+#: sample periods (5 s at 1 Hz) restarted at every sample and was never released
+MIN_GAP_S = 2.0
 STOW = 'STOW'
 
 
@@ -76,7 +79,8 @@ class WindStow:
         its latest sample at every tick until it is stale, and that released the stow).
 
         The calm period is observed, sample by sample: it starts over when two samples are
-        more than ``max_gap_s`` apart (also from the hold time: at most a tenth of it) or when
+        more than ``max_gap_s`` apart (also from the hold time: a tenth of it, at least
+        :data:`MIN_GAP_S`, so that a short hold is not shorter than the sample spacing) or when
         time goes back (a clock step, a lock-step restart). Two calm samples ``release_hold_s``
         apart released the stow, with nothing seen between them, and a time that went back
         held it for the rewind as well (audit, helper-55). A speed that is not a finite
@@ -88,7 +92,7 @@ class WindStow:
             mean_speed_m_s = None
         if mean_speed_m_s is not None:
             last, self._last_sample_t = self._last_sample_t, ts
-            gap = min(max_gap_s, 0.1 * p.release_hold_s)
+            gap = min(max_gap_s, max(0.1 * p.release_hold_s, MIN_GAP_S))
             if last is not None and (ts < last or ts - last > gap):
                 self._calm_since = None
         if not p.enabled:

@@ -216,6 +216,17 @@ class AcquireAndTrack(Profile):
                                 self.az_target_rate_deg_s, self.el_target_rate_deg_s)
 
 
+def _inconsistent_step(i: int, d: np.ndarray, az: np.ndarray, el: np.ndarray) -> bool:
+    """Whether the rate across the short step ``i`` (rows i, i+1) differs from the mean of
+    its neighbours' rates by more than half the larger of them (and 1 mdeg/s)."""
+    for x in (az, el):
+        r = np.diff(x[i - 1:i + 3]) / d[i - 1:i + 2]
+        ref = 0.5 * (r[0] + r[2])
+        if abs(r[1] - ref) > 0.5 * max(abs(r[0]), abs(r[2])) + 1e-3:
+            return True
+    return False
+
+
 class PredictsTable(Profile):
     """Time-tagged az/el predicts interpolated with a cubic spline (scipy ``CubicSpline``).
 
@@ -238,16 +249,18 @@ class PredictsTable(Profile):
     name = "predicts"
     MIN_ROWS = 4
     MIN_STEP_S = 1e-3
-    #: a step shorter than this fraction of the median step is a duplicated row (two files
-    #: joined at a seam: a row 2 ms after another in a 1-s table, 1 mdeg off, swung the spline
-    #: 85 mdeg off the path at 6x the rate)
+    #: a step shorter than this fraction of the median step, inside the table, whose rate is
+    #: unlike its neighbours' is a duplicated row (two files joined at a seam: a row 2 ms after
+    #: another in a 1-s table, 1 mdeg off, swung the spline 85 mdeg off the path at 6x the
+    #: rate); a short first or last step (an AOS/LOS row off the grid), or an extra row on
+    #: the path (a culmination), is not
     MIN_STEP_FRACTION = 0.1
     #: times are seconds: beyond this a table is not one (times of 1e300 overflowed the
     #: spline's slopes, and scipy's reason named no file)
     MAX_ABS_TIME_S = 1e11
-    #: the first row's time: within a day of the profile start (a table in Unix seconds, 1.8e9,
-    #: was loaded and its first row held, out of coverage, for 57 years)
-    MAX_START_S = 86400.0
+    #: the first row's time: below this (a table in Unix seconds, 1.8e9, was loaded and its
+    #: first row held, out of coverage, for 57 years; a start days ahead is a table)
+    MAX_START_S = 1e8
 
     def __init__(self, time_s: Sequence[float], az_deg: Sequence[float],
                  el_deg: Sequence[float], source: str = "<arrays>",
@@ -273,8 +286,7 @@ class PredictsTable(Profile):
         if abs(t[0]) > self.MAX_START_S:
             raise ValueError(f"{source}: the first row's time_s is {float(t[0]):.10g} s; the "
                              "times are seconds from the profile start (Unix time? subtract "
-                             "the start; within "
-                             f"{self.MAX_START_S:g} s of 0 expected)")
+                             f"the start; below {self.MAX_START_S:g} s expected)")
         d = np.diff(t)
         bad = np.flatnonzero(d <= 0)
         if bad.size:
@@ -288,12 +300,12 @@ class PredictsTable(Profile):
             raise ValueError(f"{source}: rows {i + 1} and {i + 2} are {d[i]:.3g} s apart (less "
                              f"than {self.MIN_STEP_S:g} s: no rate can be taken between them)")
         med = float(np.median(d))
-        bad = np.flatnonzero(d < self.MIN_STEP_FRACTION * med)
-        if bad.size:
-            i = bad[0]
-            raise ValueError(f"{source}: rows {i + 1} and {i + 2} are {d[i]:.3g} s apart, less "
-                             f"than {self.MIN_STEP_FRACTION:g} x the median step {med:g} s: a "
-                             "duplicated row? (the spline rings between them)")
+        for i in np.flatnonzero(d < self.MIN_STEP_FRACTION * med):
+            if 0 < i < len(d) - 1 and _inconsistent_step(i, d, az, el):
+                raise ValueError(f"{source}: rows {i + 1} and {i + 2} are {d[i]:.3g} s apart "
+                                 f"(less than {self.MIN_STEP_FRACTION:g} x the median step "
+                                 f"{med:g} s) with a rate unlike their neighbours': a "
+                                 "duplicated row? (the spline rings between them)")
         gap = 2.5 * med
         bad = np.flatnonzero(d > gap)
         if bad.size:

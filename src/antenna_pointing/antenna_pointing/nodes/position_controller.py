@@ -269,7 +269,8 @@ STOW_PARAMS = [
               '(lower than the stow speed) ...', min=0.0, max=100.0),
     ParamSpec('stow_release_hold_s', 600.0, '... for this long before tracking is allowed '
               'again, observed: the calm period starts over at a gap between wind samples of '
-              'more than a tenth of it (or wind_timeout_s), or when time goes back.',
+              'more than a tenth of it (at least 2 s; at most wind_timeout_s), or when time '
+              'goes back.',
               min=0.0, max=86400.0),
     ParamSpec('stow_el_deg', 90.0, 'Stow elevation (zenith); azimuth stays where it was.',
               min=-90.0, max=180.0),
@@ -327,7 +328,7 @@ class PositionControllerNode(Node):
     def __init__(self):
         super().__init__(NODE_NAME)
         self._staged = None              # gains designed in the parameter thread
-        self.apply_fault = None          # why the last parameter change did not go in
+        self.apply_fault = None          # (keys, why) a parameter change did not go in
         self.params = ParameterBridge(self, ALL_PARAMS, self._validate)
         self.scheduling = ThreadScheduling(self, self.params.values)
         v = self.params.values
@@ -559,20 +560,27 @@ class PositionControllerNode(Node):
         if any(k in CONTROL_KEYS for k in changes):
             staged, self._staged = self._staged, None
             kind_before = self.bank.kind
+            applied_before = dict(self.bank._values)
             try:
                 self.bank.apply(self.params.values, changes, staged)
-                self.apply_fault = None
+                if self.apply_fault and self.apply_fault[0] <= set(changes):
+                    self.apply_fault = None     # (the keys that failed, set again and in)
             except (ValueError, TypeError) as exc:     # (LinAlgError is a ValueError)
                 # a check missed (validate checks the whole candidate): the running controllers
-                # stay, an ERROR says so, the node goes on (it ended in the servo tick)
-                self.apply_fault = f'{", ".join(sorted(changes))} not applied: {exc}'
-                self.get_logger().error(self.apply_fault + ' (the running controllers stay)')
-                return
-            if self.bank.kind != kind_before:
-                self.get_logger().info(f'controller {kind_before} -> {self.bank.kind} '
-                                       '(bumpless hand-over)')
-            self.get_logger().info('applied ' + ', '.join(
-                f'{k}={v}' for k, v in changes.items() if k in CONTROL_KEYS))
+                # stay, an ERROR says so until those keys are set again and go in, and the node
+                # goes on (it ended in the servo tick); the rest of the batch is applied
+                self.bank._values = applied_before
+                keys = {k for k in changes if k in CONTROL_KEYS}
+                self.apply_fault = (keys, f'{", ".join(sorted(keys))} not applied: {exc}; the '
+                                    'running controllers stay (the parameters read back as set: '
+                                    'set them again)')
+                self.get_logger().error(self.apply_fault[1])
+            else:
+                if self.bank.kind != kind_before:
+                    self.get_logger().info(f'controller {kind_before} -> {self.bank.kind} '
+                                           '(bumpless hand-over)')
+                self.get_logger().info('applied ' + ', '.join(
+                    f'{k}={v}' for k, v in changes.items() if k in CONTROL_KEYS))
         stow_changes = {STOW_KEYS[k]: v for k, v in changes.items() if k in STOW_KEYS}
         if stow_changes:
             self.stow.set_params(**stow_changes)
@@ -964,7 +972,7 @@ class PositionControllerNode(Node):
             msg += '; AZ gain schedule: ' + self.bank.schedule_fault
         if self.apply_fault:
             level = max(level, DiagnosticStatus.ERROR)
-            msg += '; ' + self.apply_fault
+            msg += '; ' + self.apply_fault[1]
         st = DiagnosticState(level, msg, {'mode': self.mode, 'ticks': self.ticks,
                                           'encoder_losses': self.encoder_losses,
                                           'watchdog_deferrals': self.watchdog_deferrals,

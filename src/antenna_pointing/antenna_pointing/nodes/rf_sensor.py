@@ -213,9 +213,10 @@ PARAMS = [
               'lock again.', min=0.1, max=3600.0),
     ParamSpec('limit_cycle_warn_beamwidths', 0.2, 'Monopulse, closed loop: /diagnostics WARN '
               'when the slow part of the measured error (detector noise removed, '
-              'core.rf.LimitCycleMonitor) exceeds this many beamwidths rms in two consecutive '
-              '10-s blocks: an oscillation in lock (a gain above the critical one, Table 12.2, '
-              'or a calibration phase error) that the trip does not catch; 0 = off.',
+              'core.rf.LimitCycleMonitor; not while the command moves) exceeds this many '
+              'beamwidths rms in two consecutive 10-s blocks: an oscillation in lock (a gain '
+              'above the critical one, Table 12.2, or a calibration phase error) that the trip '
+              'does not catch, or a strong disturbance (19 m/s wind); 0 = off.',
               min=0.0, max=2.0),
     ParamSpec('max_estimate_sigma_mdeg', 1.0, 'Scans: no estimate whose 1-sigma uncertainty '
               '(eq 12.28 covariance from the fit residuals) exceeds this (mdeg): noise, from a '
@@ -627,8 +628,8 @@ class RfSensorNode(Node):
         elif mode == 'monopulse':
             m_el, m_xel, power = self.mono.step(e_el, e_xel)
             self.rfc.step(m_el, m_xel, power)   # holds on a NaN (detector out of lock)
-            if v['closed_loop'] and self.rfc.tripped is None:
-                self.cycle.push(m_el, m_xel)
+            if v['closed_loop'] and self.rfc.tripped is None and not moving:
+                self.cycle.push(m_el, m_xel)    # (suspended while the command moves: a nod)
                 self.cycle_watching = True
             self.valid = math.isfinite(m_el) and math.isfinite(m_xel)
             if self.valid:
@@ -711,8 +712,8 @@ class RfSensorNode(Node):
         # position controller: through the velocity loop's resonance it made the loop
         # unstable). A scan's is not: it steps once per estimate (a scan update), which the
         # controller's preprocessor shapes like a command step and feeds forward, so the
-        # antenna takes it in about 0.5 s, not on the PI loop's slow pole (15 s); the scan
-        # pattern is not feedback either
+        # antenna takes it in about 4 s (ringing on the 34-m's PI + feed-forward), not on the
+        # PI loop's slow pole (10 % off after 9.5 s); the scan pattern is not feedback either
         if mode == 'monopulse':
             corr.feedback_el_mdeg, corr.feedback_xel_mdeg = c_el, c_xel
         self.pub_corr.publish(corr)
@@ -774,10 +775,12 @@ class RfSensorNode(Node):
                    'beam too far off the target), correction held')
         elif self.cycle.oscillating(v['limit_cycle_warn_beamwidths'] * v['beamwidth_mdeg']):
             level = DiagnosticStatus.WARN
-            msg = (f'mode monopulse: the RF loop oscillates in lock: the slow part of the '
+            msg = (f'mode monopulse: a large slow pointing error in lock: the slow part of the '
                    f'measured error is {self.cycle.slow_rms_mdeg:.2f} mdeg rms (more than '
-                   f'{v["limit_cycle_warn_beamwidths"]:g} beamwidths) for 20 s; lower rf_gain '
-                   '(Table 12.2 critical gain) or check calib_phase_deg')
+                   f'{v["limit_cycle_warn_beamwidths"]:g} beamwidths) for 20 s: the RF loop '
+                   'oscillating (rf_gain above the critical gain, Table 12.2, or a calibration '
+                   'phase error: calib_phase_deg) or a strong disturbance (wind near the stow '
+                   'speed)')
         else:
             level, msg = DiagnosticStatus.OK, f'mode {v["mode"]}'
         st = DiagnosticState(level, msg, {
