@@ -78,25 +78,33 @@ def test_rf_closed_loop_conscan_then_monopulse_and_bad_params(ros_loop):
     assert peak < 1.3 * RADIUS, f'peak true error {peak:.3f} mdeg'
     assert any(m.valid and m.method == 'conscan'
                for m in stamped_between(rfe, t0, t0 + PERIOD + 1.0))
-    # the first scan update steps the correction by the 5-mdeg offset: the controller's
-    # preprocessor shapes it like a command step and feeds it forward (a scan's correction is
-    # not feedback_*), so the antenna takes it within 5 s; passed by unshaped, as the
-    # monopulse correction is, it settled on the PI's slow pole (still 10 % off after 9.5 s)
+    # the first scan update steps the correction by the 5-mdeg offset. rf_sensor publishes the
+    # step as a 2-s raised-cosine ramp, and the controller's preprocessor feeds it forward (a
+    # scan's correction is not feedback_*): the antenna follows it, and 5 s after the update
+    # the servo error is within 10 % of the step; passed by, as the monopulse correction is, it
+    # settled on the PI's slow pole (10 % off after 9.5 s); a step fed forward rang 35 % for 4 s
     cos_el = math.cos(math.radians(EL0))
     with enc.lock:      # (the probe may hear the loop from some ticks in: from tick 0)
         t_origin = sim_s(enc.msgs[0]) - enc.msgs[0].tick / 50.0
-    states = stamped_between(servo, t_origin + PERIOD - 1.0, t0)
-    ref = [(1e3 * m.el.command_deg, 1e3 * m.az.command_deg * cos_el) for m in states]
-    jumps = [i for i in range(1, len(ref)) if states[i].ticks == states[i - 1].ticks + 1
-             and math.dist(ref[i], ref[i - 1]) > 0.5 * math.hypot(OFF_EL, OFF_XEL)]
-    assert len(jumps) == 1, (f'one scan update with the offset expected, at '
-                             f'{[sim_s(states[i]) - t_origin for i in jumps]} s')
-    i = jumps[0]
-    t_up = sim_s(states[i])
-    assert t_up == pytest.approx(t_origin + PERIOD, abs=0.1)
-    late = [m for m in states[i:] if sim_s(m) >= t_up + 5.0]
-    assert late and max(math.hypot(m.el.servo_error_mdeg, m.az.servo_error_mdeg * cos_el)
-                        for m in late) < 0.1 * math.hypot(OFF_EL, OFF_XEL)
+    by_tick = {m.ticks: m for m in stamped_between(servo, t_origin, t0)}
+
+    def ref(m):
+        return 1e3 * m.el.command_deg, 1e3 * m.az.command_deg * cos_el
+
+    def delta(k):       # the reference less its value a period before: the correction's change
+        a, b = by_tick.get(k), by_tick.get(k - int(PERIOD * 50))
+        return None if a is None or b is None else math.dist(ref(a), ref(b))
+    step = math.hypot(OFF_EL, OFF_XEL)
+    k_up = next(k for k in sorted(by_tick) if sim_s(by_tick[k]) >= t_origin + PERIOD)
+    start, ramped = delta(k_up + 2), delta(k_up + 110)
+    assert start is not None and ramped is not None, 'servo states missing around the update'
+    assert start < 0.05 * step and ramped == pytest.approx(step, rel=0.1), (start, ramped)
+    assert 0.3 * step < delta(k_up + 50) < 0.7 * step                  # halfway at 1 s: a ramp
+    errs = [(sim_s(m) - sim_s(by_tick[k_up]), math.hypot(m.el.servo_error_mdeg,
+                                                          m.az.servo_error_mdeg * cos_el))
+            for k, m in sorted(by_tick.items()) if k >= k_up]
+    assert max(e for t, e in errs if t >= 5.0) < 0.1 * step
+    assert max(e for t, e in errs) < 0.3 * step                         # followed, no ringing
 
     res = ros_loop.set_params('rf_sensor', {'mode': 'monopulse', 'rf_gain': 0.75})
     assert all(r.successful for r in res), [r.reason for r in res]

@@ -321,3 +321,21 @@ def test_an_oscillation_in_lock_is_a_warning_and_ends_with_the_loop(driver):
     d.step(2)
     st, kv = status()
     assert st.level == DiagnosticStatus.OK and kv['error_slow_rms_mdeg'] == '', st.message
+
+
+def test_a_scan_update_is_published_as_a_ramp(driver):
+    """A conscan update steps the correction (here by the 5-mdeg offset); it is published as a
+    2-s raised-cosine ramp, which the position controller feeds forward without ringing the
+    structure (fed forward as a step, 35 % for 4 s). The ramp ends on the estimate."""
+    d = driver(mode='conscan', scan_period_s=10.0, closed_loop=True,
+               target_offset_el_mdeg=4.0, target_offset_xel_mdeg=-3.0)
+    d.step(50 * 10 + 5)
+    n = d.node
+    assert n.rfc.el_mdeg == pytest.approx(4.0, abs=0.2)          # the first estimate is in
+    assert n.scan_step is not None                               # ... and being ramped
+    d.step(50 * 3)
+    assert n.scan_step is None
+    jumps = [d.jump(i) for i in range(1, len(d.pubs))]
+    assert max(jumps) < 0.15, max(jumps)                         # no step anywhere
+    i_up = 50 * 10
+    assert d.jump(i_up + 50) > 3 * d.jump(i_up - 50)             # the ramp's rate, mid-way

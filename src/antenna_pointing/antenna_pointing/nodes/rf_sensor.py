@@ -115,6 +115,8 @@ NODE_NAME = 'rf_sensor'
 MAX_OTHER_CORRECTION_MDEG = 500.0
 #: the accumulated RF correction fades out over this time when the loop is opened (s)
 CORRECTION_FADE_S = 2.0
+#: a scan update's step of the correction is published as a ramp of this duration (s)
+SCAN_STEP_S = 2.0
 #: a command faster than this (deg/s, on the sky) is a slew: the RF trip does not count lock
 #: losses then (sidereal tracking is 0.004 deg/s, a deep-space target less)
 SLEW_RATE_DEG_S = 0.05
@@ -376,6 +378,8 @@ class RfSensorNode(Node):
         self.blend_pending = False      # a scan change: blend from scan_out at the next tick
         self.blend = None               # [d_el, d_xel, time left s, duration s]
         self.corr_fade = None           # the correction fading out of an opened loop, as blend
+        self.scan_c = None              # the scan correction last published (EL, XEL mdeg)
+        self.scan_step = None           # [from, to, time in, duration] of a shaped scan update
         self._prev_cmd = None           # (t, az, el, rates) of the last tick's command
         self._moved_until = -1.0        # the command moved: RF lock losses until then not counted
         self.samples = 0
@@ -697,6 +701,7 @@ class RfSensorNode(Node):
         corr.source = NODE_NAME
         c_el = self.rfc.el_mdeg if v['closed_loop'] else 0.0
         c_xel = self.rfc.xel_mdeg if v['closed_loop'] else 0.0
+        c_el, c_xel = self._shape_scan_step(c_el, c_xel, mode in SCAN_OF_MODE)
         if self.corr_fade is not None:
             f = self.corr_fade
             f[2] -= self.dt_s
@@ -710,14 +715,45 @@ class RfSensorNode(Node):
         corr.xel_offset_mdeg = scan_xel + c_xel
         # the monopulse loop's correction is feedback (its rate not fed forward by the
         # position controller: through the velocity loop's resonance it made the loop
-        # unstable). A scan's is not: it steps once per estimate (a scan update), which the
-        # controller's preprocessor shapes like a command step and feeds forward, so the
-        # antenna takes it in about 4 s (ringing on the 34-m's PI + feed-forward), not on the
-        # PI loop's slow pole (10 % off after 9.5 s); the scan pattern is not feedback either
+        # unstable). A scan's is not: it steps once per estimate (a scan update), published
+        # as a ramp (_shape_scan_step) that the controller feeds forward, so the antenna
+        # follows it, not the PI loop's slow pole (10 % off after 9.5 s); the scan pattern is
+        # not feedback either
         if mode == 'monopulse':
             corr.feedback_el_mdeg, corr.feedback_xel_mdeg = c_el, c_xel
         self.pub_corr.publish(corr)
         self.last_out = (out, corr)
+
+    def _shape_scan_step(self, c_el: float, c_xel: float, scanning: bool) -> tuple[float, float]:
+        """The scan correction to publish: a scan update's step of the correction goes out
+        as a raised-cosine ramp over SCAN_STEP_S (a quarter period for short scans): rate and
+        position continuous, so the position controller's feed-forward of it does not ring
+        the 34-m structure (a 5-mdeg step, shaped only by the preprocessor's acceleration
+        limit, rang 35 % for 4 s and biased the next estimate; the estimators fit the
+        measured antenna offsets, so the ramp does not bias them). Not in monopulse (the
+        loop's own correction) or without a scan (passed through as it is)."""
+        target = (c_el, c_xel)
+        if not scanning or self.corr_fade is not None:     # (a released one fades instead)
+            self.scan_step = None
+            self.scan_c = target
+            return target
+        if self.scan_c is None:
+            self.scan_c = target
+        if self.scan_step is None or self.scan_step[1] != target:
+            if target == self.scan_c and self.scan_step is None:
+                return target
+            period = self.scan.pattern.period_s if self.scan is not None else 1.0
+            self.scan_step = [self.scan_c, target, 0.0, min(SCAN_STEP_S, 0.25 * period)]
+        start, end, t, T = self.scan_step
+        t += self.dt_s
+        w = 0.5 * (1.0 - math.cos(math.pi * min(t / T, 1.0)))
+        out = (start[0] + w * (end[0] - start[0]), start[1] + w * (end[1] - start[1]))
+        self.scan_c = out
+        if t >= T:
+            self.scan_step = None
+        else:
+            self.scan_step[2] = t
+        return out
 
     def _blend_scan(self, scan_el: float, scan_xel: float) -> tuple[float, float]:
         """The scan offset to publish: after a change of mode, pattern, radius or period the
