@@ -79,7 +79,7 @@ def test_rf_closed_loop_conscan_then_monopulse_and_bad_params(ros_loop):
     assert any(m.valid and m.method == 'conscan'
                for m in stamped_between(rfe, t0, t0 + PERIOD + 1.0))
     # the first scan update steps the correction by the 5-mdeg offset. rf_sensor publishes the
-    # step as a 2-s raised-cosine ramp, and the controller's preprocessor feeds it forward (a
+    # step shaped (critically damped, 95 % in 2 s), and the controller feeds it forward (a
     # scan's correction is not feedback_*): the antenna follows it, and 5 s after the update
     # the servo error is within 10 % of the step; passed by, as the monopulse correction is, it
     # settled on the PI's slow pole (10 % off after 9.5 s); a step fed forward rang 35 % for 4 s
@@ -99,7 +99,7 @@ def test_rf_closed_loop_conscan_then_monopulse_and_bad_params(ros_loop):
     start, ramped = delta(k_up + 2), delta(k_up + 110)
     assert start is not None and ramped is not None, 'servo states missing around the update'
     assert start < 0.05 * step and ramped == pytest.approx(step, rel=0.1), (start, ramped)
-    assert 0.3 * step < delta(k_up + 50) < 0.7 * step                  # halfway at 1 s: a ramp
+    assert 0.2 * step < delta(k_up + 25) < 0.6 * step                  # 36 % at 0.5 s: shaped
     errs = [(sim_s(m) - sim_s(by_tick[k_up]), math.hypot(m.el.servo_error_mdeg,
                                                           m.az.servo_error_mdeg * cos_el))
             for k, m in sorted(by_tick.items()) if k >= k_up]

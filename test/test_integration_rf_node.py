@@ -323,19 +323,38 @@ def test_an_oscillation_in_lock_is_a_warning_and_ends_with_the_loop(driver):
     assert st.level == DiagnosticStatus.OK and kv['error_slow_rms_mdeg'] == '', st.message
 
 
-def test_a_scan_update_is_published_as_a_ramp(driver):
-    """A conscan update steps the correction (here by the 5-mdeg offset); it is published as a
-    2-s raised-cosine ramp, which the position controller feeds forward without ringing the
-    structure (fed forward as a step, 35 % for 4 s). The ramp ends on the estimate."""
-    d = driver(mode='conscan', scan_period_s=10.0, closed_loop=True,
-               target_offset_el_mdeg=4.0, target_offset_xel_mdeg=-3.0)
-    d.step(50 * 10 + 5)
+@pytest.mark.parametrize('case', ['conscan', 'sliding', 'opened', 'monopulse'])
+def test_a_scan_update_is_published_shaped(driver, case):
+    """A conscan update steps the correction (here by the 5-mdeg offset); it is published
+    through a critically damped filter (95 % in 2 s), which the position controller feeds
+    forward without ringing the structure (fed forward as a step, 35 % for 4 s). Review
+    (helper-58): a raised-cosine ramp restarted at zero rate at every sliding-window update;
+    leaving it mid-way (loop opened, monopulse) published the rest in one tick."""
+    offsets = dict(target_offset_el_mdeg=4.0, target_offset_xel_mdeg=-3.0, closed_loop=True,
+                   scan_period_s=10.0)
+    if case == 'sliding':       # an estimate every 0.1 s: followed, not restarted
+        d = driver(mode='sliding', sliding_update_s=0.1, **offsets)
+        d.step(50 * 15)
+        assert d.node.scan_c[0] == pytest.approx(4.0, abs=0.3)
+        return
+    d = driver(mode='conscan', **offsets)
     n = d.node
-    assert n.rfc.el_mdeg == pytest.approx(4.0, abs=0.2)          # the first estimate is in
-    assert n.scan_step is not None                               # ... and being ramped
-    d.step(50 * 3)
-    assert n.scan_step is None
-    jumps = [d.jump(i) for i in range(1, len(d.pubs))]
-    assert max(jumps) < 0.15, max(jumps)                         # no step anywhere
-    i_up = 50 * 10
-    assert d.jump(i_up + 50) > 3 * d.jump(i_up - 50)             # the ramp's rate, mid-way
+    if case == 'conscan':
+        d.step(50 * 10 + 5)
+        assert n.rfc.el_mdeg == pytest.approx(4.0, abs=0.2)      # the first estimate is in
+        assert n.scan_v[0] > 0.1                                 # ... and on its way
+        d.step(50 * 3)
+        assert abs(n.scan_v[0]) < 0.05
+        assert n.scan_c[0] == pytest.approx(n.rfc.el_mdeg, abs=0.05)
+        jumps = [d.jump(i) for i in range(1, len(d.pubs))]
+        assert max(jumps) < 0.15, max(jumps)                     # no step anywhere
+        return
+    d.step(50 * 10 + 10)
+    if case == 'opened':        # faded from what was published: no jump
+        d.set(closed_loop=False)
+        d.step(50 * 3)
+        assert max(d.jump(i) for i in range(50 * 10, len(d.pubs))) < 0.15
+    else:                       # the monopulse integrator takes the published value over
+        d.set(mode='monopulse')
+        d.step(5)
+        assert max(d.jump(i) for i in range(50 * 10, len(d.pubs))) < 1.6   # (the scan radius)

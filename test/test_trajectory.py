@@ -255,3 +255,17 @@ def test_a_short_end_row_or_an_extra_row_on_the_path_is_a_table():
     PredictsTable(t, 100 + 0.01 * t, 20 + 0.005 * t)
     t = 90000.0 + 10.0 * np.arange(10)
     PredictsTable(t, 100 + 0.001 * t, np.full(10, 30.0))
+
+
+def test_a_duplicated_end_row_or_one_in_a_fast_table_is_refused():
+    """Review (helper-58): end steps were never checked, and the tolerance grew with the
+    table's rate (a 1-deg/s table's seam passed)."""
+    from antenna_pointing.core.trajectory import PredictsTable
+    t = np.arange(0.0, 21.0)
+    for rate in (0.1, 1.0):
+        az = 100 + rate * t
+        for k in (1, 11, 21):               # after the first row, inside, after the last
+            t2 = np.insert(t, k, t[k - 1] + 0.002)
+            az2 = np.insert(az, k, az[k - 1] + rate * 0.002 + 0.001)
+            with pytest.raises(ValueError, match='duplicated row'):
+                PredictsTable(t2, az2, np.full(len(t2), 45.0))

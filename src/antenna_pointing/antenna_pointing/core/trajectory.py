@@ -217,12 +217,16 @@ class AcquireAndTrack(Profile):
 
 
 def _inconsistent_step(i: int, d: np.ndarray, az: np.ndarray, el: np.ndarray) -> bool:
-    """Whether the rate across the short step ``i`` (rows i, i+1) differs from the mean of
-    its neighbours' rates by more than half the larger of them (and 1 mdeg/s)."""
+    """Whether the rate across the short step ``i`` (rows i, i+1) differs from its
+    neighbours' (the mean of both, or the one an end step has) by more than a fifth of the
+    larger of them and 1 mdeg/s."""
+    nb = [j for j in (i - 1, i + 1) if 0 <= j < len(d)]
+    if not nb:
+        return False
     for x in (az, el):
-        r = np.diff(x[i - 1:i + 3]) / d[i - 1:i + 2]
-        ref = 0.5 * (r[0] + r[2])
-        if abs(r[1] - ref) > 0.5 * max(abs(r[0]), abs(r[2])) + 1e-3:
+        r = np.diff(x) / d
+        ref = float(np.mean([r[j] for j in nb]))
+        if abs(r[i] - ref) > 0.2 * max(abs(r[j]) for j in nb) + 1e-3:
             return True
     return False
 
@@ -249,11 +253,11 @@ class PredictsTable(Profile):
     name = "predicts"
     MIN_ROWS = 4
     MIN_STEP_S = 1e-3
-    #: a step shorter than this fraction of the median step, inside the table, whose rate is
-    #: unlike its neighbours' is a duplicated row (two files joined at a seam: a row 2 ms after
-    #: another in a 1-s table, 1 mdeg off, swung the spline 85 mdeg off the path at 6x the
-    #: rate); a short first or last step (an AOS/LOS row off the grid), or an extra row on
-    #: the path (a culmination), is not
+    #: a step shorter than this fraction of the median step whose rate is unlike its
+    #: neighbours' is a duplicated row (two files joined at a seam: a row 2 ms after another
+    #: in a 1-s table, 1 mdeg off, swung the spline 85 mdeg off the path at 6x the rate); a
+    #: short end step on the path (an AOS/LOS row off the grid), or an extra row on the path
+    #: (a culmination), is not
     MIN_STEP_FRACTION = 0.1
     #: times are seconds: beyond this a table is not one (times of 1e300 overflowed the
     #: spline's slopes, and scipy's reason named no file)
@@ -301,7 +305,7 @@ class PredictsTable(Profile):
                              f"than {self.MIN_STEP_S:g} s: no rate can be taken between them)")
         med = float(np.median(d))
         for i in np.flatnonzero(d < self.MIN_STEP_FRACTION * med):
-            if 0 < i < len(d) - 1 and _inconsistent_step(i, d, az, el):
+            if _inconsistent_step(i, d, az, el):
                 raise ValueError(f"{source}: rows {i + 1} and {i + 2} are {d[i]:.3g} s apart "
                                  f"(less than {self.MIN_STEP_FRACTION:g} x the median step "
                                  f"{med:g} s) with a rate unlike their neighbours': a "

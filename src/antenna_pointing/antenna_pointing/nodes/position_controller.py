@@ -563,14 +563,17 @@ class PositionControllerNode(Node):
             applied_before = dict(self.bank._values)
             try:
                 self.bank.apply(self.params.values, changes, staged)
-                if self.apply_fault and self.apply_fault[0] <= set(changes):
-                    self.apply_fault = None     # (the keys that failed, set again and in)
+                if self.apply_fault:            # the keys that failed, set again and in
+                    keys = self.apply_fault[0] - set(changes)
+                    self.apply_fault = (keys, self.apply_fault[1]) if keys else None
             except (ValueError, TypeError) as exc:     # (LinAlgError is a ValueError)
                 # a check missed (validate checks the whole candidate): the running controllers
                 # stay, an ERROR says so until those keys are set again and go in, and the node
                 # goes on (it ended in the servo tick); the rest of the batch is applied
                 self.bank._values = applied_before
                 keys = {k for k in changes if k in CONTROL_KEYS}
+                if self.apply_fault:            # (an earlier fault's keys still count)
+                    keys |= self.apply_fault[0]
                 self.apply_fault = (keys, f'{", ".join(sorted(keys))} not applied: {exc}; the '
                                     'running controllers stay (the parameters read back as set: '
                                     'set them again)')

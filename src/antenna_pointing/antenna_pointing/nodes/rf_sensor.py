@@ -115,8 +115,9 @@ NODE_NAME = 'rf_sensor'
 MAX_OTHER_CORRECTION_MDEG = 500.0
 #: the accumulated RF correction fades out over this time when the loop is opened (s)
 CORRECTION_FADE_S = 2.0
-#: a scan update's step of the correction is published as a ramp of this duration (s)
-SCAN_STEP_S = 2.0
+#: a scan update's step of the correction is published through a critically damped filter of
+#: this natural frequency (rad/s; 95 % of a step in 1.9 s)
+SCAN_STEP_OMEGA = 2.5
 #: a command faster than this (deg/s, on the sky) is a slew: the RF trip does not count lock
 #: losses then (sidereal tracking is 0.004 deg/s, a deep-space target less)
 SLEW_RATE_DEG_S = 0.05
@@ -379,7 +380,7 @@ class RfSensorNode(Node):
         self.blend = None               # [d_el, d_xel, time left s, duration s]
         self.corr_fade = None           # the correction fading out of an opened loop, as blend
         self.scan_c = None              # the scan correction last published (EL, XEL mdeg)
-        self.scan_step = None           # [from, to, time in, duration] of a shaped scan update
+        self.scan_v = (0.0, 0.0)        # ... and its rate (mdeg/s): _shape_scan_step
         self._prev_cmd = None           # (t, az, el, rates) of the last tick's command
         self._moved_until = -1.0        # the command moved: RF lock losses until then not counted
         self.samples = 0
@@ -477,7 +478,11 @@ class RfSensorNode(Node):
 
     def _fade_out(self, el_mdeg: float, xel_mdeg: float) -> None:
         """Fade a dropped correction out of /pointing_correction over CORRECTION_FADE_S (on
-        top of what is left of an earlier fade)."""
+        top of what is left of an earlier fade). A scan correction still on its way fades from
+        what was published (it jumped to the RF controller's value first)."""
+        if self._scan_shaping():
+            el_mdeg, xel_mdeg = self.scan_c
+        self.scan_c, self.scan_v = None, (0.0, 0.0)
         if self.corr_fade is not None:
             f = self.corr_fade
             w = max(f[2], 0.0) / f[3]
@@ -633,7 +638,7 @@ class RfSensorNode(Node):
             m_el, m_xel, power = self.mono.step(e_el, e_xel)
             self.rfc.step(m_el, m_xel, power)   # holds on a NaN (detector out of lock)
             if v['closed_loop'] and self.rfc.tripped is None and not moving:
-                self.cycle.push(m_el, m_xel)    # (suspended while the command moves: a nod)
+                self.cycle.push(m_el, m_xel)
                 self.cycle_watching = True
             self.valid = math.isfinite(m_el) and math.isfinite(m_xel)
             if self.valid:
@@ -673,7 +678,8 @@ class RfSensorNode(Node):
         scan_el, scan_xel = self._blend_scan(scan_el, scan_xel)
         released = self.rfc.released         # a trip or a lock reset dropped the correction
         if self.cycle_watching and (released is not None or stale or mode != 'monopulse'
-                                    or not v['closed_loop'] or self.rfc.tripped):
+                                    or not v['closed_loop'] or self.rfc.tripped or moving):
+            # (a moving command, a nod: started over; frozen, an old WARN outlived its cause)
             self.cycle.reset()                  # (the loop that was watched has ended)
             self.cycle_watching = False
         if released is not None:
@@ -716,7 +722,7 @@ class RfSensorNode(Node):
         # the monopulse loop's correction is feedback (its rate not fed forward by the
         # position controller: through the velocity loop's resonance it made the loop
         # unstable). A scan's is not: it steps once per estimate (a scan update), published
-        # as a ramp (_shape_scan_step) that the controller feeds forward, so the antenna
+        # shaped (_shape_scan_step) and fed forward by the controller, so the antenna
         # follows it, not the PI loop's slow pole (10 % off after 9.5 s); the scan pattern is
         # not feedback either
         if mode == 'monopulse':
@@ -726,34 +732,52 @@ class RfSensorNode(Node):
 
     def _shape_scan_step(self, c_el: float, c_xel: float, scanning: bool) -> tuple[float, float]:
         """The scan correction to publish: a scan update's step of the correction goes out
-        as a raised-cosine ramp over SCAN_STEP_S (a quarter period for short scans): rate and
-        position continuous, so the position controller's feed-forward of it does not ring
-        the 34-m structure (a 5-mdeg step, shaped only by the preprocessor's acceleration
-        limit, rang 35 % for 4 s and biased the next estimate; the estimators fit the
-        measured antenna offsets, so the ramp does not bias them). Not in monopulse (the
-        loop's own correction) or without a scan (passed through as it is)."""
+        through a critically damped second-order filter (natural frequency SCAN_STEP_OMEGA,
+        95 % of a step in about 2 s): position and rate continuous, so the position
+        controller's feed-forward of it does not ring the 34-m structure (a 5-mdeg step,
+        shaped only by the preprocessor's acceleration limit, rang 35 % for 4 s and biased
+        the next estimate). Updates that follow each other faster than that (a sliding
+        window) are tracked, not restarted. The estimators fit the measured antenna offsets,
+        so the shaping does not bias them. Not in monopulse (the loop's own correction): on a
+        switch to it, or to off, mid-way, the RF controller takes the published value over,
+        so nothing jumps; a correction released mid-way fades from what was published
+        (:meth:`_fade_out`). A scan update arriving during a fade takes the fade over."""
         target = (c_el, c_xel)
-        if not scanning or self.corr_fade is not None:     # (a released one fades instead)
-            self.scan_step = None
-            self.scan_c = target
+        if not scanning:
+            if self.scan_c is not None and self.scan_c != target and self.params.values[
+                    'closed_loop'] and self.corr_fade is None:
+                self.rfc.el_mdeg, self.rfc.xel_mdeg = self.scan_c     # (continuity)
+                target = self.scan_c
+            self.scan_c, self.scan_v = None, (0.0, 0.0)
             return target
+        if self.corr_fade is not None:
+            if target == (0.0, 0.0):
+                self.scan_c, self.scan_v = None, (0.0, 0.0)
+                return target                   # (the fade publishes the rest)
+            f = self.corr_fade                  # an estimate during the fade: shaped from
+            w = max(f[2], 0.0) / f[3]           # the whole published value, fade ended
+            base = self.scan_c or (0.0, 0.0)
+            self.scan_c = (base[0] + w * f[0], base[1] + w * f[1])
+            self.corr_fade = None
         if self.scan_c is None:
-            self.scan_c = target
-        if self.scan_step is None or self.scan_step[1] != target:
-            if target == self.scan_c and self.scan_step is None:
-                return target
-            period = self.scan.pattern.period_s if self.scan is not None else 1.0
-            self.scan_step = [self.scan_c, target, 0.0, min(SCAN_STEP_S, 0.25 * period)]
-        start, end, t, T = self.scan_step
-        t += self.dt_s
-        w = 0.5 * (1.0 - math.cos(math.pi * min(t / T, 1.0)))
-        out = (start[0] + w * (end[0] - start[0]), start[1] + w * (end[1] - start[1]))
-        self.scan_c = out
-        if t >= T:
-            self.scan_step = None
-        else:
-            self.scan_step[2] = t
-        return out
+            self.scan_c, self.scan_v = target, (0.0, 0.0)
+            return target
+        if self.stale:                          # commands stale: the correction is held
+            self.scan_v = (0.0, 0.0)
+            return self.scan_c
+        wn, dt = SCAN_STEP_OMEGA, self.dt_s
+        out, vel = [], []
+        for x, v, r in zip(self.scan_c, self.scan_v, target):
+            v += dt * (wn * wn * (r - x) - 2.0 * wn * v)       # semi-implicit Euler
+            x += dt * v
+            out.append(x)
+            vel.append(v)
+        self.scan_c, self.scan_v = tuple(out), tuple(vel)
+        return self.scan_c
+
+    def _scan_shaping(self) -> bool:
+        """A shaped scan correction is on its way to the RF controller's value."""
+        return self.scan_c is not None and self.scan_c != (self.rfc.el_mdeg, self.rfc.xel_mdeg)
 
     def _blend_scan(self, scan_el: float, scan_xel: float) -> tuple[float, float]:
         """The scan offset to publish: after a change of mode, pattern, radius or period the
