@@ -269,3 +269,13 @@ def test_a_duplicated_end_row_or_one_in_a_fast_table_is_refused():
             az2 = np.insert(az, k, az[k - 1] + rate * 0.002 + 0.001)
             with pytest.raises(ValueError, match='duplicated row'):
                 PredictsTable(t2, az2, np.full(len(t2), 45.0))
+
+
+def test_a_short_step_across_north_is_judged_on_the_unwrapped_azimuth():
+    """A row just after the 359 -> 0 crossing, on the path: its rate is the path's, not
+    -359 deg over the short step."""
+    from antenna_pointing.core.trajectory import PredictsTable
+    t = np.arange(0.0, 21.0)
+    t2 = np.insert(t, 11, 10.05)
+    az = np.mod(350.0 + 1.0 * t2 - 0.0, 360.0)          # 360 at t = 10: 0 from there on
+    PredictsTable(t2, az, np.full(len(t2), 45.0))

@@ -216,15 +216,14 @@ class AcquireAndTrack(Profile):
                                 self.az_target_rate_deg_s, self.el_target_rate_deg_s)
 
 
-def _inconsistent_step(i: int, d: np.ndarray, az: np.ndarray, el: np.ndarray) -> bool:
+def _inconsistent_step(i: int, rates: tuple[np.ndarray, ...]) -> bool:
     """Whether the rate across the short step ``i`` (rows i, i+1) differs from its
     neighbours' (the mean of both, or the one an end step has) by more than a fifth of the
-    larger of them and 1 mdeg/s."""
-    nb = [j for j in (i - 1, i + 1) if 0 <= j < len(d)]
+    larger of them and 1 mdeg/s; ``rates``: per axis, the rate of every step (deg/s)."""
+    nb = [j for j in (i - 1, i + 1) if 0 <= j < len(rates[0])]
     if not nb:
         return False
-    for x in (az, el):
-        r = np.diff(x) / d
+    for r in rates:
         ref = float(np.mean([r[j] for j in nb]))
         if abs(r[i] - ref) > 0.2 * max(abs(r[j]) for j in nb) + 1e-3:
             return True
@@ -304,8 +303,11 @@ class PredictsTable(Profile):
             raise ValueError(f"{source}: rows {i + 1} and {i + 2} are {d[i]:.3g} s apart (less "
                              f"than {self.MIN_STEP_S:g} s: no rate can be taken between them)")
         med = float(np.median(d))
-        for i in np.flatnonzero(d < self.MIN_STEP_FRACTION * med):
-            if _inconsistent_step(i, d, az, el):
+        az_u = np.degrees(np.unwrap(np.radians(az)))   # the north crossing (class doc)
+        short = np.flatnonzero(d < self.MIN_STEP_FRACTION * med)
+        rates = (np.diff(az_u) / d, np.diff(el) / d) if short.size else ()
+        for i in short:
+            if _inconsistent_step(i, rates):
                 raise ValueError(f"{source}: rows {i + 1} and {i + 2} are {d[i]:.3g} s apart "
                                  f"(less than {self.MIN_STEP_FRACTION:g} x the median step "
                                  f"{med:g} s) with a rate unlike their neighbours': a "
@@ -322,8 +324,7 @@ class PredictsTable(Profile):
             if bad.size:
                 raise ValueError(f"{source}: {name} = {float(arr[bad[0]]):g} at row "
                                  f"{bad[0] + 1} is outside [{lo}, {hi}] deg")
-        az = np.degrees(np.unwrap(np.radians(az)))     # the north crossing (module doc)
-        self._build(source, t, az, el)
+        self._build(source, t, az_u, el)
 
     def shifted(self, az_offset_deg: float) -> "PredictsTable":
         """The same table moved by ``az_offset_deg`` (a cable-wrap branch, +-360 or +-720 deg:
