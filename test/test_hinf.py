@@ -161,3 +161,20 @@ def test_worst_case_term_of_eq_9_9(model):
     k = lmt.controller_ss(ctl)                             # inputs [r, y] -> u (linear form)
     uk = ct.forced_response(k, t, np.vstack([r, ys])).y[0]
     assert np.allclose(uk, us, atol=1e-9)
+
+
+def test_large_weights_widen_the_gamma_search_and_f_ref_stays_below_nyquist(model):
+    """Audit (helper-54, low): hinf_w or hinf_b1_gain 1e9 (README maxima) put the noise floor
+    above the hard-coded gamma_max 1e6 and were always refused; a gamma_factor of 1e6 was
+    capped at 1e6, silently; f_ref_hz above Nyquist aliased (50.1 Hz at 50 Hz was the design
+    of 0.1 Hz)."""
+    from antenna_pointing.core.hinf import DesignError, design_hinf
+    base = design_hinf(model)
+    g = design_hinf(model, w=1e9)
+    assert g.info['gamma_min'] > 1e6 and g.info['gamma'] == pytest.approx(
+        1.5 * g.info['gamma_min'])
+    g = design_hinf(model, gamma_factor=1e6)
+    assert g.info['gamma'] == pytest.approx(1e6 * base.info['gamma_min'])
+    with pytest.raises(DesignError, match='Nyquist'):
+        design_hinf(model, f_ref_hz=50.1)
+    assert design_hinf(model, f_ref_hz=24.4).info['gamma_min'] > 0

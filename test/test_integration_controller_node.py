@@ -255,3 +255,33 @@ def test_a_change_that_fails_to_go_in_is_an_error_and_the_rest_goes_in(driver):
     assert d.set(kp=0.55)[0].successful                         # set again: in, cleared
     d.tick(1, az=0.0, el=45.0)
     assert n.apply_fault is None and n.bank._values['kp'] == 0.55
+
+
+def test_an_armed_stow_without_wind_data_is_a_warning(driver):
+    """Audit (helper-57, low): with the stow armed and no anemometer publishing, the stow can
+    never engage, and the diagnostics only showed wind_speed_m_s None. After wind_timeout_s
+    without a first sample the node warns; a wind sample, or the stow disabled, clears it."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+    d = driver({})
+    n = d.node
+    out = []
+    n.pub_diag.publish = out.append
+
+    def status():
+        n._diagnostics()
+        return next(s for s in out[-1].status if s.name == 'position_controller')
+    d.tick(5, az=0.0, el=45.0)
+    assert 'no wind data' not in status().message          # the first report starts the wait
+    d.tick(int(5.5 / DT), az=0.0, el=45.0)                  # wind_timeout_s 5 s
+    st = status()
+    assert st.level == DiagnosticStatus.WARN and 'wind stow armed but no wind data' in st.message
+    assert d.set(stow_enabled=False)[0].successful
+    d.tick(1, az=0.0, el=45.0)
+    assert 'no wind data' not in status().message          # disabled: nothing to warn of
+    assert d.set(stow_enabled=True)[0].successful
+    d.tick(1, az=0.0, el=45.0)
+    assert 'no wind data' not in status().message          # armed again: the wait restarts
+    d.tick(int(5.5 / DT), az=0.0, el=45.0)
+    assert 'wind stow armed but no wind data' in status().message
+    d.tick(1, az=0.0, el=45.0, wind=8.0)
+    assert 'no wind data' not in status().message

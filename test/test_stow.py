@@ -82,3 +82,32 @@ def test_a_short_hold_is_released_at_the_wind_sample_rate():
         t += 1.0
         assert t < 10.0
     assert t == 6.0
+
+
+def test_a_short_hold_over_a_sparse_stream_is_released():
+    """Review (helper-58): a short hold (under 20 s) over wind samples more than 2 s apart,
+    though fresh (within wind_timeout_s), started over at every sample: never released. A gap
+    up to 1.5x the stream's own spacing now keeps the calm going; a jump in a regular stream
+    still starts it over."""
+    s = WindStow(StowParams(release_hold_s=5.0))
+    assert s.update(0.0, 25.0) == STOW
+    t, released = 3.0, None
+    while t < 30.0:                                 # 3-s samples, re-offered every 0.1 s
+        for k in range(30):
+            if s.update(t + 0.1 * k, 5.0, t, max_gap_s=5.0) == NORMAL:
+                released = t
+                break
+        if released is not None:
+            break
+        t += 3.0
+    assert released == 9.0                          # calm from 3 s, 6 s of it seen at 9 s
+    s = WindStow(StowParams(release_hold_s=5.0))
+    assert s.update(0.0, 25.0) == STOW
+    for t in (1.0, 2.0, 3.0, 7.0, 8.0):             # 1-Hz samples, one 4-s hole (< 5 s)
+        state = s.update(t, 5.0, max_gap_s=5.0)
+    assert state == STOW and 'for 1 of' in s.reason # the hole started the calm over at 7 s
+    s = WindStow(StowParams(release_hold_s=5.0))
+    assert s.update(0.0, 25.0) == STOW
+    for t in (3.0, 6.0, 12.0, 15.0):                # a 6-s gap in a 3-s stream, above 5 s
+        state = s.update(t, 5.0, max_gap_s=5.0)
+    assert state == STOW and 'for 3 of' in s.reason

@@ -477,3 +477,10 @@ def test_refraction_in_warm_humid_air(temperature_c, humidity, ray_traced):
     else:                   # no good ray trace at all: ERFA's model, as it is
         np.testing.assert_array_equal(obs, erfa_obs)
     plan_track(TleSource(*LEO_TLE, site, epoch=LEO_EPOCH), 0.0, 1800.0)
+
+
+def test_predicts_source_errors_name_the_file_line(tmp_path):
+    """Audit (helper-53, low): the data row only was named (and as np.float64(95.0))."""
+    text = "# c\n# c2\ntime, az_deg, el_deg\n0 10 45\n10 10 45\n20 10 95\n30 10 45\n40 10 45\n"
+    with pytest.raises(ValueError, match=r'el_deg = 95 at row 3 \(line 6\) is outside'):
+        PredictsSource.from_file(_write(tmp_path, text))

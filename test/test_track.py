@@ -180,3 +180,16 @@ def test_a_runtime_track_change_fades_in_without_a_step():
     m2.set_params(track_seed=7, axis_tilt_mdeg=2.0)
     assert not m2.fading
     np.testing.assert_allclose(m2.rotations(az), x1, atol=1e-12)
+
+
+def test_a_360_row_is_azimuth_0_and_must_agree_with_a_0_row():
+    """Audit (helper-57, low): the 360-deg row was dropped without a look, as TlcTable does
+    not: a profile over 5..360 deg lost its azimuth-0 height (h(357.5) read 0, not 2.5), and a
+    0 row unlike the 360 row went through."""
+    p = TrackProfile(np.arange(5.0, 361.0, 5.0), np.r_[np.zeros(71), 5.0])
+    assert p.height(0.0) == pytest.approx(5.0) and p.height(357.5) == pytest.approx(2.5)
+    assert p.height(2.5) == pytest.approx(2.5)
+    with pytest.raises(ValueError, match='0 and 360 deg disagree'):
+        TrackProfile(np.arange(0.0, 361.0, 5.0), np.r_[np.zeros(72), 5.0])
+    p = TrackProfile(np.arange(0.0, 361.0, 5.0), np.r_[1.0, np.zeros(71), 1.0])
+    assert len(p.az_deg) == 72 and p.height(360.0) == pytest.approx(1.0)

@@ -279,3 +279,13 @@ def test_a_short_step_across_north_is_judged_on_the_unwrapped_azimuth():
     t2 = np.insert(t, 11, 10.05)
     az = np.mod(350.0 + 1.0 * t2 - 0.0, 360.0)          # 360 at t = 10: 0 from there on
     PredictsTable(t2, az, np.full(len(t2), 45.0))
+
+
+def test_predicts_errors_name_the_file_line(tmp_path):
+    """Audit (helper-53, low): an error named the data row only; behind comments and a header
+    the user had to count. The file line is named beside the row."""
+    text = "# c\n# c2\ntime_s,az_deg,el_deg\n0,10,45\n10,10,45\n5,10,45\n30,10,45\n40,10,45\n"
+    with pytest.raises(ValueError, match=r'row 3 \(line 6\) .* follows row 2 \(line 5\)'):
+        PredictsTable.from_csv(_write(tmp_path, text))
+    with pytest.raises(ValueError, match=r'follows row 2 \(t'):      # arrays: rows only
+        PredictsTable([0, 10, 5, 30, 40], [10.0] * 5, [45.0] * 5)

@@ -251,6 +251,24 @@ def test_a_new_sample_period_continues_the_gusts():
         g.set_dt(0.0)
 
 
+def test_a_new_sample_period_gives_no_model3_velocity_spike():
+    """Audit (helper-57, low): after set_dt the model-3 velocity's first sample was a dt_old
+    difference of dv_o over dt_new (3.4 sigma of the new series from 0.02 to 0.002 s); a
+    set_dt to the same period drew new states and moved the white-noise stream on."""
+    firsts = []
+    for seed in range(20):
+        g = wind.GustGenerator(model=3, dt_s=0.02, seed=seed)
+        g.series(2000)
+        g.set_dt(0.002)
+        s = g.series(2000)["az_velocity_deg_s"]
+        firsts.append(abs(s[0]) / np.std(s[5:]))
+    assert max(firsts) < 2.0, firsts              # was 3.4 sigma for seed 2 (10x a sample)
+    g = wind.GustGenerator(model=3, dt_s=0.02, seed=2)
+    ref = wind.GustGenerator(model=3, dt_s=0.02, seed=2)
+    g.set_dt(0.02)
+    assert all(g.step() == ref.step() for _ in range(10))
+
+
 def test_node_passes_only_the_changed_gust_parameters():
     """A direction or speed change must not pass the seed again (the core restarts the noise
     stream on a seed change: a sweep replayed the same gusts at every step)."""

@@ -89,6 +89,12 @@ def davenport_filter_d(dt_s: float = 0.02):
     return ct.sample_system(Hc, dt_s, method="zoh")
 
 
+#: the upper bound of the gamma search, and the widened one tried when it fails (when the
+#: caller gives no ``gamma_max``)
+GAMMA_MAX = 1e6
+GAMMA_MAX_WIDE = 1e12
+
+
 def wind_mode_scaling(model: DesignModel, f_ref_hz: float = 0.1) -> np.ndarray:
     """Per-state scale of ``B1`` (Ch. 9.4): wind-filter gain at each mode's natural frequency
     relative to its gain at ``f_ref_hz`` (used for the position state)."""
@@ -98,6 +104,10 @@ def wind_mode_scaling(model: DesignModel, f_ref_hz: float = 0.1) -> np.ndarray:
     def mag(f_hz):
         return float(abs(H(np.exp(1j * 2 * math.pi * f_hz * dt))))
 
+    if not 0.0 < f_ref_hz < 0.49 / dt:
+        # (above Nyquist the filter aliases: 50.1 Hz at 50 Hz was the design of 0.1 Hz)
+        raise ValueError(f"f_ref_hz must be in (0, {0.49 / dt:g}) Hz, below the Nyquist "
+                         f"frequency of dt {dt:g} s (got {f_ref_hz:g})")
     ref = mag(f_ref_hz)
     freqs = model.mode_freqs_hz
     if freqs is None or model.mode_sizes is None or len(freqs) != len(model.mode_sizes):
@@ -161,7 +171,8 @@ def _hinf_conditions(A, B1, B2, Q, r, Ap, C1p, C2, B1p, w, gamma):
 def design_hinf(model: DesignModel, q_i: float = 300.0, q_p: float = 1000.0,
                 q_f: Sequence[float] = (5.0,), r: float = 1.0, w: float = 1.0,
                 b1_gain: float = 1.0, f_ref_hz: float = 0.1, gamma_factor: float = 1.5,
-                gamma_max: float = 1e6, tol: float = 1e-3, worst_case: bool = True) -> LQGGains:
+                gamma_max: float | None = None, tol: float = 1e-3,
+                worst_case: bool = True) -> LQGGains:
     """Pure tracking H-infinity design (module doc); :class:`DesignError` if infeasible."""
     _check_design_model(model)
     reason = check_weights(q_i, q_p, q_f, r, w)
@@ -203,7 +214,15 @@ def design_hinf(model: DesignModel, q_i: float = 300.0, q_p: float = 1000.0,
     def feas(g):
         return _hinf_conditions(A, B1, B2, Q, r, Ap, C1p, C2, B1p, w, g)
 
+    widen = gamma_max is None         # (an explicit gamma_max is a hard bound)
+    gamma_max = GAMMA_MAX if widen else float(gamma_max)
     ok, _ = feas(gamma_max)
+    if not ok and widen:
+        # large weights in the README ranges (hinf_w or hinf_b1_gain 1e6, q_p 1e9) put the
+        # noise floor sqrt(q_p w) above 1e6 and were always refused (audit helper-54): the
+        # search widens; the usual bound is kept first so that no existing design moves
+        gamma_max = GAMMA_MAX_WIDE
+        ok, _ = feas(gamma_max)
     if not ok:
         raise DesignError(f"no H-infinity controller with gamma <= {gamma_max:g} for these "
                           "weights (Riccati conditions eq 9.5-9.8 fail)")
@@ -217,7 +236,7 @@ def design_hinf(model: DesignModel, q_i: float = 300.0, q_p: float = 1000.0,
         else:
             lo = mid
     gamma_min = hi
-    gamma = min(gamma_factor * gamma_min, gamma_max)
+    gamma = gamma_factor * gamma_min     # (was capped at gamma_max, silently: factor 1e6 said 1e6)
     ok, d = feas(gamma)
     if not ok:  # feasibility is not always monotone numerically; fall back to gamma_min
         gamma = gamma_min

@@ -15,6 +15,11 @@ NORMAL = 'NORMAL'
 #: the smallest gap between wind samples that starts a calm period over (s): a hold of a few
 #: sample periods (5 s at 1 Hz) restarted at every sample and was never released
 MIN_GAP_S = 2.0
+#: a gap up to this many times the stream's own spacing (the shortest of its last
+#: :data:`SPACING_GAPS` gaps) keeps a calm period going: a short hold over a sparse stream
+#: (3-s samples, fresh for 5 s) started over at every sample and was never released
+SPACING_FACTOR = 1.5
+SPACING_GAPS = 3
 STOW = 'STOW'
 
 
@@ -49,6 +54,7 @@ class WindStow:
         self.reason = 'wind below the stow speed'
         self._calm_since: float | None = None
         self._last_sample_t: float | None = None
+        self._gaps: list[float] = []        # the stream's last sample spacings (s)
         self.engagements = 0
 
     def validate(self, changes: dict) -> str | None:
@@ -79,9 +85,13 @@ class WindStow:
         its latest sample at every tick until it is stale, and that released the stow).
 
         The calm period is observed, sample by sample: it starts over when two samples are
-        more than ``max_gap_s`` apart (also from the hold time: a tenth of it, at least
-        :data:`MIN_GAP_S`, so that a short hold is not shorter than the sample spacing) or when
-        time goes back (a clock step, a lock-step restart). Two calm samples ``release_hold_s``
+        more than ``max_gap_s`` apart (the node passes its ``wind_timeout_s``: older data are
+        stale) or when time goes back (a clock step, a lock-step restart). Within
+        ``max_gap_s`` the gap may be a tenth of the hold time, at least :data:`MIN_GAP_S`, or
+        :data:`SPACING_FACTOR` times the stream's own spacing (the shortest of its last
+        :data:`SPACING_GAPS` gaps), whichever is longest: a long hold is watched at ten points
+        at least, a short one at the rate the anemometer gives, and a single jump in a regular
+        stream still starts it over. Two calm samples ``release_hold_s``
         apart released the stow, with nothing seen between them, and a time that went back
         held it for the rewind as well (audit, helper-55). A speed that is not a finite
         number >= 0 counts as no data."""
@@ -92,9 +102,15 @@ class WindStow:
             mean_speed_m_s = None
         if mean_speed_m_s is not None:
             last, self._last_sample_t = self._last_sample_t, ts
-            gap = min(max_gap_s, max(0.1 * p.release_hold_s, MIN_GAP_S))
+            spacing = min(self._gaps) if self._gaps else 0.0
+            gap = min(max_gap_s, max(0.1 * p.release_hold_s, MIN_GAP_S,
+                                     SPACING_FACTOR * spacing))
             if last is not None and (ts < last or ts - last > gap):
                 self._calm_since = None
+            if last is not None and ts < last:
+                self._gaps = []
+            elif last is not None and ts > last:      # (the node re-offers a sample per tick)
+                self._gaps = (self._gaps + [ts - last])[-SPACING_GAPS:]
         if not p.enabled:
             if self.state == STOW:
                 self.state, self.reason = NORMAL, 'wind stow disabled'

@@ -104,7 +104,7 @@ import os
 import re
 import warnings
 from dataclasses import dataclass, fields
-from typing import Iterable
+from typing import Iterable, Sequence
 
 import erfa
 import numpy as np
@@ -1066,7 +1066,14 @@ class SampledSource(SkySource):
 
     def __init__(self, t_s, az_deg, el_deg, az_rate_deg_s=None, el_rate_deg_s=None,
                  epoch=2451545.0, site: Site | None = None, max_gap_s: float | None = None,
-                 source: str = "<arrays>"):
+                 source: str = "<arrays>", row_lines: Sequence[int] | None = None):
+        # ``row_lines``: the file line of each row (from_lines), named in the errors beside
+        # the row number (rows after comments and a header were counted, not their lines)
+        def rn(i: int) -> str:
+            i = int(i)
+            if row_lines is not None and 0 <= i < len(row_lines):
+                return f"row {i + 1} (line {row_lines[i]})"
+            return f"row {i + 1}"
         t = np.asarray(t_s, dtype=float)
         az = np.asarray(az_deg, dtype=float)
         el = np.asarray(el_deg, dtype=float)
@@ -1085,12 +1092,12 @@ class SampledSource(SkySource):
         for nm, c in cols:
             bad = np.flatnonzero(~np.isfinite(c))
             if bad.size:
-                raise ValueError(f"{source}: {nm} is not finite at row {bad[0] + 1}")
+                raise ValueError(f"{source}: {nm} is not finite at {rn(bad[0])}")
         d = np.diff(t)
         bad = np.flatnonzero(d <= 0)
         if bad.size:
             i = bad[0]
-            raise ValueError(f"{source}: times must be strictly increasing (row {i + 2}, "
+            raise ValueError(f"{source}: times must be strictly increasing ({rn(i + 1)}, "
                              f"t = {t[i + 1]:.3f} s, follows t = {t[i]:.3f} s)")
         if max_gap_s is None:
             max_gap_s = 2.5 * float(np.median(d))
@@ -1098,19 +1105,20 @@ class SampledSource(SkySource):
         bad = np.flatnonzero(d > max_gap_s * (1 + 1e-9))
         if bad.size:
             i = bad[0]
-            raise ValueError(f"{source}: gap of {d[i]:.3f} s between rows {i + 1} and {i + 2} "
+            raise ValueError(f"{source}: gap of {d[i]:.3f} s between {rn(i)} and {rn(i + 1)} "
                              f"(t = {t[i]:.3f} .. {t[i + 1]:.3f} s) exceeds max_gap_s = "
                              f"{max_gap_s:.3f} s")
         for nm, c, lo, hi in (("az_deg", az, -360.0, 720.0), ("el_deg", el, -90.0, 90.0)):
             bad = np.flatnonzero((c < lo) | (c > hi))
             if bad.size:
-                raise ValueError(f"{source}: {nm} = {c[bad[0]]!r} at row {bad[0] + 1} is outside "
+                raise ValueError(f"{source}: {nm} = {float(c[bad[0]]):g} at {rn(bad[0])} "
+                                 "is outside "
                                  f"[{lo}, {hi}]")
         if rates:
             for nm, c in cols[3:]:
                 bad = np.flatnonzero(np.abs(c) > 50.0)
                 if bad.size:
-                    raise ValueError(f"{source}: {nm} = {c[bad[0]]!r} at row {bad[0] + 1} "
+                    raise ValueError(f"{source}: {nm} = {float(c[bad[0]]):g} at {rn(bad[0])} "
                                      "exceeds 50 deg/s")
         super().__init__(epoch, site)
         self.source = source
@@ -1215,7 +1223,7 @@ class PredictsSource(SampledSource):
             epoch = jd0 if jd0 is not None else 2451545.0
         rates = (v[:, 2], v[:, 3]) if v.shape[1] == 4 else (None, None)
         return cls(np.round(np.array(t), 6), v[:, 0], v[:, 1], *rates, epoch=epoch, site=site,
-                   max_gap_s=max_gap_s, source=source)
+                   max_gap_s=max_gap_s, source=source, row_lines=linenos)
 
 
 def _is_number(s: str) -> bool:

@@ -142,8 +142,10 @@ class TrackProfile:
         reason = _check_profile(az, h)
         if reason:
             raise ValueError(f"track profile{(' ' + source) if source else ''}: {reason}")
-        if az[-1] >= 360.0:           # 360 duplicates 0
+        if az[-1] == 360.0 and az[0] == 0.0:       # the 360 row duplicates 0
             az, h = az[:-1], h[:-1]
+        elif az[-1] == 360.0:                       # the 360 row is azimuth 0 (was dropped)
+            az, h = np.r_[0.0, az[:-1]], np.r_[h[-1], h[:-1]]
         self.az_deg = az
         self.height_mm = h
         self.source = source
@@ -227,6 +229,10 @@ def _remove_planar(h: np.ndarray) -> np.ndarray:
     return np.fft.irfft(c, n=len(h))
 
 
+#: how far the 0- and 360-deg rows of a track profile may disagree (mm)
+_SEAM_TOL_MM = 1e-3
+
+
 def _check_profile(az: np.ndarray, h: np.ndarray) -> str | None:
     if az.shape != h.shape:
         return "az_deg and height_mm differ in length"
@@ -234,7 +240,11 @@ def _check_profile(az: np.ndarray, h: np.ndarray) -> str | None:
         return f"needs at least 4 points (got {len(az)})"
     if not (np.all(np.isfinite(az)) and np.all(np.isfinite(h))):
         return "contains NaN or infinite values"
-    return _check_coverage(az)
+    reason = _check_coverage(az)
+    if reason is None and az[0] == 0.0 and az[-1] == 360.0 and abs(h[0] - h[-1]) > _SEAM_TOL_MM:
+        # (the 360 row was dropped without a look, as TlcTable does not)
+        reason = f"rows at az 0 and 360 deg disagree ({h[0]:g} vs {h[-1]:g} mm)"
+    return reason
 
 
 def _check_coverage(az: np.ndarray, max_gap_deg: float = _MAX_PROFILE_GAP_DEG) -> str | None:

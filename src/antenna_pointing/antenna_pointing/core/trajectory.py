@@ -268,7 +268,15 @@ class PredictsTable(Profile):
     def __init__(self, time_s: Sequence[float], az_deg: Sequence[float],
                  el_deg: Sequence[float], source: str = "<arrays>",
                  az_range_deg: tuple[float, float] = AZ_RANGE_DEG,
-                 el_range_deg: tuple[float, float] = EL_RANGE_DEG):
+                 el_range_deg: tuple[float, float] = EL_RANGE_DEG,
+                 row_lines: Sequence[int] | None = None):
+        # ``row_lines``: the file line of each row (from_csv), named in the errors beside the
+        # row number (a file with comments and a header had its rows counted, not its lines)
+        def rn(i: int) -> str:
+            i = int(i)
+            if row_lines is not None and 0 <= i < len(row_lines):
+                return f"row {i + 1} (line {row_lines[i]})"
+            return f"row {i + 1}"
         t = np.asarray(time_s, dtype=float)
         az = np.asarray(az_deg, dtype=float)
         el = np.asarray(el_deg, dtype=float)
@@ -280,10 +288,10 @@ class PredictsTable(Profile):
         for name, arr in (("time_s", t), ("az_deg", az), ("el_deg", el)):
             bad = np.flatnonzero(~np.isfinite(arr))
             if bad.size:
-                raise ValueError(f"{source}: {name} is not finite (NaN/inf) at row {bad[0] + 1}")
+                raise ValueError(f"{source}: {name} is not finite (NaN/inf) at {rn(bad[0])}")
         bad = np.flatnonzero(np.abs(t) > self.MAX_ABS_TIME_S)
         if bad.size:
-            raise ValueError(f"{source}: time_s = {float(t[bad[0]]):g} at row {bad[0] + 1} is "
+            raise ValueError(f"{source}: time_s = {float(t[bad[0]]):g} at {rn(bad[0])} is "
                              f"beyond +-{self.MAX_ABS_TIME_S:g} s (seconds from the profile "
                              "start expected)")
         if abs(t[0]) > self.MAX_START_S:
@@ -294,13 +302,13 @@ class PredictsTable(Profile):
         bad = np.flatnonzero(d <= 0)
         if bad.size:
             i = bad[0]
-            raise ValueError(f"{source}: time_s must be strictly increasing; row {i + 2} "
-                             f"(t = {float(t[i + 1]):g}) follows row {i + 1} "
+            raise ValueError(f"{source}: time_s must be strictly increasing; {rn(i + 1)} "
+                             f"(t = {float(t[i + 1]):g}) follows {rn(i)} "
                              f"(t = {float(t[i]):g})")
         bad = np.flatnonzero(d < self.MIN_STEP_S)
         if bad.size:
             i = bad[0]
-            raise ValueError(f"{source}: rows {i + 1} and {i + 2} are {d[i]:.3g} s apart (less "
+            raise ValueError(f"{source}: {rn(i)} and {rn(i + 1)} are {d[i]:.3g} s apart (less "
                              f"than {self.MIN_STEP_S:g} s: no rate can be taken between them)")
         med = float(np.median(d))
         az_u = np.degrees(np.unwrap(np.radians(az)))   # the north crossing (class doc)
@@ -308,7 +316,7 @@ class PredictsTable(Profile):
         rates = (np.diff(az_u) / d, np.diff(el) / d) if short.size else ()
         for i in short:
             if _inconsistent_step(i, rates):
-                raise ValueError(f"{source}: rows {i + 1} and {i + 2} are {d[i]:.3g} s apart "
+                raise ValueError(f"{source}: {rn(i)} and {rn(i + 1)} are {d[i]:.3g} s apart "
                                  f"(less than {self.MIN_STEP_FRACTION:g} x the median step "
                                  f"{med:g} s) with a rate unlike their neighbours': a "
                                  "duplicated row? (the spline rings between them)")
@@ -316,14 +324,14 @@ class PredictsTable(Profile):
         bad = np.flatnonzero(d > gap)
         if bad.size:
             i = bad[0]
-            raise ValueError(f"{source}: a gap of {d[i]:g} s after row {i + 1} "
+            raise ValueError(f"{source}: a gap of {d[i]:g} s after {rn(i)} "
                              f"(t = {float(t[i]):g}), more than 2.5 x the median step "
                              f"{med:g} s: split the table or fill the gap")
         for name, arr, (lo, hi) in (("az_deg", az, az_range_deg), ("el_deg", el, el_range_deg)):
             bad = np.flatnonzero((arr < lo) | (arr > hi))
             if bad.size:
-                raise ValueError(f"{source}: {name} = {float(arr[bad[0]]):g} at row "
-                                 f"{bad[0] + 1} is outside [{lo}, {hi}] deg")
+                raise ValueError(f"{source}: {name} = {float(arr[bad[0]]):g} at "
+                                 f"{rn(bad[0])} is outside [{lo}, {hi}] deg")
         self._build(source, t, az_u, el)
 
     def shifted(self, az_offset_deg: float) -> "PredictsTable":
@@ -355,13 +363,16 @@ class PredictsTable(Profile):
         from .files import read_text_lines
         path = os.fspath(path)
         lines = read_text_lines(path, "predicts file")
-        t, az, el = cls.parse_rows(lines, source=path)
-        return cls(t, az, el, source=path, **kwargs)
+        row_lines: list[int] = []
+        t, az, el = cls.parse_rows(lines, source=path, row_lines=row_lines)
+        return cls(t, az, el, source=path, row_lines=row_lines, **kwargs)
 
     @staticmethod
-    def parse_rows(lines: Iterable[str], source: str = "<text>"
+    def parse_rows(lines: Iterable[str], source: str = "<text>",
+                   row_lines: list[int] | None = None
                    ) -> tuple[list[float], list[float], list[float]]:
-        """Parse CSV lines into ``(time_s, az_deg, el_deg)`` lists; ValueError on bad rows."""
+        """Parse CSV lines into ``(time_s, az_deg, el_deg)`` lists; ValueError on bad rows.
+        ``row_lines``, if given, gets each row's line number."""
         t: list[float] = []
         az: list[float] = []
         el: list[float] = []
@@ -399,6 +410,8 @@ class PredictsTable(Profile):
                 raise ValueError(f"{source}:{lineno}: malformed row (non-numeric value; "
                                  f"expected time_s, az_deg, el_deg): {','.join(fields)!r}") from None
             seen_data = True
+            if row_lines is not None:
+                row_lines.append(lineno)
             t.append(vals[0])
             az.append(vals[1])
             el.append(vals[2])

@@ -694,9 +694,17 @@ class GustGenerator:
         r = _pos("dt_s", dt_s)
         if r:
             raise ValueError(r)
+        if float(dt_s) == self.dt_s:
+            return          # (it drew new states, and the white-noise stream moved on)
         new = [DavenportFilter(dt_s), DavenportFilter(dt_s)]
-        for old, f in zip(self._filters, new):
-            f.x = f.stationary_state_given_output(float(old.C @ old.x), self._rng)
+        ratio = float(dt_s) / self.dt_s
+        for i, (old, f) in enumerate(zip(self._filters, new)):
+            y_next = float(old.C @ old.x)       # where the old filter goes next: the new start
+            f.x = f.stationary_state_given_output(y_next, self._rng)
+            # model 3 differentiates dv_o over one period: the last output is moved back to one
+            # NEW period before y_next (it is one old period before), else the first velocity
+            # is a dt_old difference over dt_new (3.4 sigma from 0.02 to 0.002 s, audit F3)
+            self._dv_prev[i] = y_next - (y_next - self._dv_prev[i]) * ratio
         self._filters = new
         self.dt_s = float(dt_s)
 

@@ -218,7 +218,7 @@ MODEL_BASED_PARAMS = [
     ParamSpec('hinf_r', 1.0, 'H-inf control weight.', min=1e-9, max=1e9),
     ParamSpec('hinf_w', 1.0, 'H-inf measurement-noise weight.', min=1e-12, max=1e9),
     ParamSpec('hinf_b1_gain', 1.0, 'Scale of the disturbance input B1 (wind filter at the '
-              'natural frequencies, Ch. 9.4).', min=0.0, max=1e9),
+              'natural frequencies, Ch. 9.4).', min=1e-9, max=1e9),
     ParamSpec('hinf_gamma_factor', 1.5, 'gamma = factor x the smallest gamma for which the '
               'Riccati conditions hold (bisection, eq 9.5-9.12); a design parameter, not a '
               'certified bound: near factor 1 the built controller\'s closed-loop norm exceeds '
@@ -269,8 +269,8 @@ STOW_PARAMS = [
               '(lower than the stow speed) ...', min=0.0, max=100.0),
     ParamSpec('stow_release_hold_s', 600.0, '... for this long before tracking is allowed '
               'again, observed: the calm period starts over at a gap between wind samples of '
-              'more than a tenth of it (at least 2 s; at most wind_timeout_s), or when time '
-              'goes back.',
+              'more than a tenth of it (at least 2 s, or 1.5x the stream\'s own spacing; at '
+              'most wind_timeout_s), or when time goes back.',
               min=0.0, max=86400.0),
     ParamSpec('stow_el_deg', 90.0, 'Stow elevation (zenith); azimuth stays where it was.',
               min=-90.0, max=180.0),
@@ -344,6 +344,7 @@ class PositionControllerNode(Node):
             raise StartupError(str(exc)) from exc
         self.wind_speed_m_s: float | None = None
         self.wind_rx_s: float | None = None
+        self.no_wind_since_s: float | None = None     # the first report without wind data
         self.clamped_axes: tuple[str, ...] = ()   # axes whose command the soft limits clamp
         self.nonfinite_outputs = 0      # velocity commands replaced by zero (not finite)
         self.nonfinite_at_s: float | None = None     # the last one (ERROR for 10 s)
@@ -966,6 +967,16 @@ class PositionControllerNode(Node):
         if self.wind_speed_m_s is not None and self.wind_stale(now_s):
             level = max(level, DiagnosticStatus.WARN)
             msg += f'; wind data stale ({now_s - self.wind_rx_s:.1f} s old)'
+        # an armed stow with no anemometer cannot engage: say so once the node has waited
+        # wind_timeout_s for the first sample (audit: the diagnostics only showed None)
+        if self.wind_rx_s is not None or not self.stow.params.enabled:
+            self.no_wind_since_s = None
+        elif self.no_wind_since_s is None or now_s < self.no_wind_since_s:
+            self.no_wind_since_s = now_s
+        elif now_s - self.no_wind_since_s > self.params.values['wind_timeout_s']:
+            level = max(level, DiagnosticStatus.WARN)
+            msg += ('; wind stow armed but no wind data (/wind_disturbance) received: it '
+                    'cannot engage')
         if self.nonfinite_at_s is not None and now_s - self.nonfinite_at_s < 10.0:
             level = max(level, DiagnosticStatus.ERROR)
             msg += (f'; {self.nonfinite_outputs} non-finite controller output(s) replaced by '
