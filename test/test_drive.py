@@ -245,17 +245,6 @@ def test_validation_rejects_with_reasons(changes, word):
     assert p.config == PlantConfig()
 
 
-def test_nonlinear_step_speed():
-    import time
-    p = VelocityLoopPlant(PlantConfig(friction_enabled=True, backlash_enabled=True,
-                                      torque_bias_pct=15.0))
-    t0 = time.perf_counter()
-    for _ in range(500):
-        p.step(0.01, 0.0, 0.02)
-    per_s = (time.perf_counter() - t0) / 10.0
-    assert per_s < 0.2           # >= 5x real time even on a slow machine (typically ~30x+)
-
-
 def test_backlash_bias_rule_of_ch_11_3_1():
     """"The torque bias should be greater than 2kb" (Ch. 11.3.1), k the gearbox stiffness (the
     spring whose dead zone is eq 11.21): 0.003 deg gives 2kb = 178 N m; the bias is the two

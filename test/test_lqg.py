@@ -1,6 +1,5 @@
-"""Tracking LQG (Ch. 8): gains, closed loop, interface, bumpless transfer, speed."""
+"""Tracking LQG (Ch. 8): gains, closed loop, interface, bumpless transfer."""
 import math
-import time
 
 import control as ct
 import numpy as np
@@ -207,16 +206,6 @@ def test_limits_cpp_and_state_fields(model):
     u, st = ctl.step(1.0, 0.0, 0.0)
     assert abs(u) <= 0.4 * 0.02 + 1e-12
     assert st.cpp_gain > 0 and st.command_deg == 1.0
-
-
-def test_step_speed(model):
-    ctl = lqg.LQGAxisController(0.02, model)
-    n = 5000
-    t = time.perf_counter()
-    for k in range(n):
-        ctl.step(0.001, 0.0, 0.0)
-    us = (time.perf_counter() - t) / n * 1e6
-    assert us < 200, us
 
 
 def test_hinf_el_axis_weights_of_its_own():

@@ -161,3 +161,20 @@ def test_switching_pid_type_and_node_params():
     assert bank.axes["el"].kd == pytest.approx(0.3)
     bad = dict(new, pid_kd=-1.0)
     assert bank.validate(bad, {"pid_kd": -1.0})[0] is not None
+
+
+@pytest.mark.parametrize("toggle_on", [True, False])
+def test_a_cpp_switch_gives_no_derivative_kick(toggle_on):
+    """Audit (helper-59, low): switching cpp on a PID with kd > 0 kept the derivative's last
+    input: the next tick differentiated the jump from r to rp (or back), uo about +-65 deg/s
+    at kd 0.5, and the anti-windup moved the integral (ei 0.13 -> 3.5, or -16.9)."""
+    c = PIDAxisController(kp=2.2, ki=1.4, kd=0.5, tau_s=0.05, cpp=not toggle_on,
+                          rate_limit_deg_s=0.8, accel_limit_deg_s2=0.4)
+    y, uos = 0.0, []
+    for k in range(140):
+        if k == 100:
+            c.set_params(cpp=toggle_on)
+        u, s = c.step(10.0, 0.0, y)
+        uos.append(s.velocity_command_unlimited_deg_s)
+        y += 0.02 * u
+    assert max(abs(v) for v in uos[100:]) < 10.0, max(abs(v) for v in uos[100:])   # was 65

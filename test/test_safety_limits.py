@@ -35,10 +35,11 @@ def test_envelope_holds_the_rate_to_what_can_stop_at_the_limit():
     # far from the limits: the rate limit alone
     u, rate_lim, _ = lim.step(5.0, 0.0)
     assert u == pytest.approx(0.008) and not lim.position_limited
-    # 0.1 deg short of the upper limit: at most the v with v t_r + v^2 / (2 a) = 0.1 deg toward
-    # it (a = 0.5 * 0.4, t_r = 0.1 s: 0.181 deg/s)
-    v_max = math.sqrt(0.02 ** 2 + 2 * 0.2 * 0.1) - 0.02
-    assert v_max * 0.1 + v_max ** 2 / 0.4 == pytest.approx(0.1)
+    # 0.1 deg short of the upper limit: at most the v with v t + v^2 / (2 a) = 0.1 deg toward
+    # it (a = 0.5 * 0.4, t = t_r + 1.5 dt = 0.13 s, the discrete stopping distance: 0.176 deg/s)
+    t = 0.1 + 1.5 * DT
+    v_max = math.sqrt((0.2 * t) ** 2 + 2 * 0.2 * 0.1) - 0.2 * t
+    assert v_max * t + v_max ** 2 / 0.4 == pytest.approx(0.1)
     lim.reset(0.8)
     u, rate_lim, acc_lim = lim.step(5.0, 269.9)
     assert rate_lim and lim.position_limited
@@ -48,8 +49,10 @@ def test_envelope_holds_the_rate_to_what_can_stop_at_the_limit():
     for _ in range(200):
         u, *_ = lim.step(5.0, 269.9)
     assert u == pytest.approx(v_max)
-    lim.set_position_limits(-270.0, 270.0, 0.5, reaction_s=0.0)   # no reaction time: sqrt(2ad)
-    assert lim.step(5.0, 269.9)[0] == pytest.approx(min(math.sqrt(2 * 0.2 * 0.1), v_max + 0.008))
+    lim.set_position_limits(-270.0, 270.0, 0.5, reaction_s=0.0)   # no reaction time: 1.5 dt
+    t = 1.5 * DT
+    v0 = math.sqrt((0.2 * t) ** 2 + 2 * 0.2 * 0.1) - 0.2 * t
+    assert lim.step(5.0, 269.9)[0] == pytest.approx(min(v0, v_max + 0.008))
     # away from the limit: unrestricted; at or past it: nothing toward it
     lim.reset(0.0)
     assert lim.step(-5.0, 269.99)[0] == pytest.approx(-0.008)
@@ -59,6 +62,23 @@ def test_envelope_holds_the_rate_to_what_can_stop_at_the_limit():
     assert lim.step(5.0, 270.5)[0] == 0.0
     lim.reset(0.0)
     assert lim.step(-5.0, -270.2)[0] == 0.0
+
+
+@pytest.mark.parametrize("frac, t_r", [(1.0, 0.0), (0.9, 0.0), (1.0, 0.1), (0.5, 0.1)])
+def test_braking_onto_a_soft_limit_keeps_the_acceleration_limit_and_the_limit(frac, t_r):
+    """Audit (helper-59, low): the continuous stopping distance, held a tick after the encoder
+    sample, braked at up to 0.6 deg/s^2 against 0.4 in the last ticks and stopped 0.06 mdeg past
+    the soft limit with braking 1 and reaction 0 (accepted values)."""
+    from antenna_pointing.core.controller import PIAxisController
+    c = PIAxisController(DT, kp=0.6, ki=0.06, cpp=True, feedforward=True)
+    c.limiter.set_position_limits(-270.0, 10.0, frac, t_r)
+    y, prev, amax, ymax = 0.0, 0.0, 0.0, -1e9
+    for _ in range(3000):
+        u, _ = c.step(20.0, 0.0, y)
+        amax, prev = max(amax, abs(u - prev) / DT), u
+        y += DT * u
+        ymax = max(ymax, y)
+    assert amax <= 0.4 * (1 + 1e-9) and ymax <= 10.0 + 1e-9, (amax, ymax)
 
 
 def test_envelope_off_without_limits_or_encoder_or_fraction():

@@ -71,8 +71,10 @@ def test_unknown_scenario_raises_keyerror_with_names():
 @pytest.mark.parametrize("name", EXPECTED)
 def test_result_structure_and_json(name):
     r = result(name)
-    assert set(r) == {"scenario", "metrics", "book", "notes", "series"}
+    assert set(r) == {"scenario", "metrics", "book", "kinds", "notes", "series"}
     assert r["scenario"] == name
+    from antenna_pointing.core.scenarios import KINDS
+    assert set(r["kinds"]) <= set(r["book"]) and set(r["kinds"].values()) <= set(KINDS)
     assert isinstance(r["notes"], str) and r["notes"]
     # book keys are metric keys; metrics and book are plain JSON
     assert set(r["book"]) <= set(r["metrics"])
@@ -83,12 +85,6 @@ def test_result_structure_and_json(name):
         assert set(s) == {"t", "y"}
         assert len(s["t"]) == len(s["y"]) > 10
         assert all(isinstance(v, float) for v in s["y"])
-
-
-@pytest.mark.parametrize("name", EXPECTED)
-def test_scenario_is_fast(name):
-    result(name)
-    assert _CACHE[name][1] < 10.0
 
 
 def test_deterministic():

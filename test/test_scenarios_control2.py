@@ -113,7 +113,7 @@ def test_fig8_25_improvement_factors(fig825):
     assert m["ratio_pp_pl_az"] == pytest.approx(2.3, rel=REL_TOL)
     assert m["ratio_pp_pl_el"] == pytest.approx(1.9, rel=REL_TOL)
     assert m["ratio_pp_lp_az"] == pytest.approx(30.0, rel=REL_TOL)
-    assert m["ratio_pp_lp_el"] > 5.0
+    assert m["ratio_pp_lp_el"] == pytest.approx(10.0, rel=REL_TOL)   # (was > 5: audit)
 
 
 def test_lmt_velocity_loops():

@@ -71,7 +71,7 @@ def test_torque_bias_lowers_encoder_roughness(bias):
     "book miss (README, known misses): the 15 % bias lowers the backlash-induced encoder "
     "roughness by ~6 % (0.030 -> 0.028 deg/s^2) and the encoder roughness by ~9 %, not the "
     "book's chaotic-to-smooth contrast (criterion: halved): the gap seen at the axis is "
-    "0.07 mdeg (0.19 mdeg at most under the book's bias > 2 k b rule) while the square-wave "
+    "0.07 mdeg (0.38 mdeg at most under the book's bias > 2 k b rule) while the square-wave "
     "edges ring the 2-3 Hz structure by ~2 mdeg in every run"))
 def test_torque_bias_smooths_encoder(bias):
     assert bias["metrics"]["smoother_with_bias"] is True

@@ -79,9 +79,39 @@ def test_fig12_11(results):
     assert m["circling_radius_mdeg_snr12"] > 2 * m["circling_radius_mdeg_snr40"]
     close(r, "mean_beam_el_mdeg_snr40")
     close(r, "mean_beam_xel_mdeg_snr40")
-    # detector noise alone at 40 dB-Hz matches the book's 0.5 mdeg; 12 dB-Hz gives ~3 (book 5)
+    # not Fig. 12.11's setup (the book's run has wind, servo noise and encoder errors too):
+    # the detector noise alone at 40 dB-Hz gives the book's 0.5 mdeg
     assert m["circling_radius_mdeg_snr40_detector_only"] == pytest.approx(0.5, rel=TOL)
     assert 2.0 < m["circling_radius_mdeg_snr12"] < 5.0 * (1 + TOL)
+
+
+# -- book values not reached (README, known misses): kept as strict xfails with the numbers, so
+# the day the model reaches them the suite says so (audit helper-60: they were asserted as
+# misses in passing tests)
+@pytest.mark.xfail(strict=True, reason="book miss: Table 12.2 PI EL critical gain 6.65 against "
+                   "16.7 (-60 %): the book's EL and AZ PI loops differ, the suite's are nearly "
+                   "identical")
+def test_table12_2_pi_el(results):
+    close(run(results, "table12_2_monopulse_critical_gain"), "critical_gain_pi_el")
+
+
+@pytest.mark.xfail(strict=True, reason="book miss: Fig. 12.8 LQG total rms 0.75 mdeg against "
+                   "< 0.2: the wind-excited 2-4 Hz structural modes of the plant dominate, the "
+                   "0.35-0.4 Hz RF loop removes only the slow part")
+def test_fig12_8_lqg(results):
+    close(run(results, "fig12_8_monopulse_errors"), "total_rms_mdeg_lqg_nominal")
+
+
+@pytest.mark.xfail(strict=True, reason="book miss: Fig. 12.11 circling radius 0.86 mdeg at "
+                   "40 dB-Hz (book 0.5, +73 %) with wind, servo noise and encoder errors")
+def test_fig12_11_snr40(results):
+    close(run(results, "fig12_11_monopulse_acquisition"), "circling_radius_mdeg_snr40")
+
+
+@pytest.mark.xfail(strict=True, reason="book miss: Fig. 12.11 circling radius 2.86 mdeg at "
+                   "12 dB-Hz (book 5, -43 %)")
+def test_fig12_11_snr12(results):
+    close(run(results, "fig12_11_monopulse_acquisition"), "circling_radius_mdeg_snr12")
 
 
 def test_tables12_3_4(results):

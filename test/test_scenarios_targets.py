@@ -37,9 +37,6 @@ def test_leo_pass(results):
     assert m["max_accel_deg_s2"] <= 0.9 * 0.4 + 1e-9
     assert m["planned_axes"] == ["az"]
     for ctl in ("pi_ff", "lqg"):
-        if m[f"peak_error_mdeg_{ctl}_planned"] is None:
-            assert ctl == "lqg" and "LQG unavailable" in r["notes"]
-            continue
         planned = m[f"peak_error_mdeg_{ctl}_planned"]
         unplanned = m[f"peak_error_mdeg_{ctl}_unplanned"]
         assert planned < 100.0                    # servo follows the planned command

@@ -46,13 +46,21 @@ def test_table13_1_xel_predicted(table):
     assert m['pp_mdeg_xel_predicted'] == pytest.approx(b['pp_mdeg_xel_predicted'], rel=REL_TOL)
 
 
-def test_table13_1_xel_on_documented_miss(table):
-    """Book 2.2 mdeg XEL with the table on includes the RF measurement noise (0.72 mdeg std,
-    Ch. 13.6) that the simulation does not have: ours is lower (~1.5 mdeg, -34 %), a miss on
-    the good side; it must not be worse than the book."""
+def test_table13_1_xel_on_below_the_book_and_a_fifth_of_off(table):
+    """Measured, not the book's value (see the strict xfail below): with the table on the XEL
+    error is no worse than the book's and below a fifth of the error without it."""
     m = table['metrics']
     assert m['pp_mdeg_xel_on'] < table['book']['pp_mdeg_xel_on'] * (1 + REL_TOL)
     assert m['pp_mdeg_xel_on'] < m['pp_mdeg_xel_off'] / 5
+
+
+@pytest.mark.xfail(strict=True, reason="book miss (README, known misses): XEL with the table "
+                   "on 1.45 mdeg against the book's 2.2 (-34 %): the book's value is measured "
+                   "RF beam data (0.72 mdeg std, Ch. 13.6), the simulated beam has no RF "
+                   "measurement noise (audit helper-60: it had been counted within tolerance)")
+def test_table13_1_xel_on(table):
+    m, b = table['metrics'], table['book']
+    assert m['pp_mdeg_xel_on'] == pytest.approx(b['pp_mdeg_xel_on'], rel=REL_TOL)
 
 
 def test_z_is_removed_by_the_servo(table):

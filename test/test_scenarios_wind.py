@@ -37,7 +37,8 @@ def test_fig5_9(results):
     assert m["max_log10_error_discrete_dt0.02_below_5hz"] < 0.1
     for k in ("raw_std_book_filter_dt0.02", "output_std_dt0.02", "output_std_dt0.001"):
         assert m[k] == pytest.approx(1.0, rel=0.06)
-    assert m["fit_speed_m_s"] == pytest.approx(8.94, rel=0.1)
+    # a regression check of the fit (9.2 m/s), not a book value: the book gives no fit speed
+    assert m["fit_speed_m_s"] == pytest.approx(9.2, rel=0.05)
 
 
 def test_fig5_5(results):

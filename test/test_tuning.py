@@ -47,3 +47,15 @@ def test_fine_tune_meets_a_violated_constraint_and_lowers_the_index():
 def test_fine_tune_refuses_unknown_terms():
     with pytest.raises(ValueError, match="unknown eq 8.27 term"):
         tuning.fine_tune(design_model_34m("el"), Q0, {"bogus": 1.0})
+
+
+def test_index_spec_is_checked():
+    """Audit (helper-59, low): a constraint ('<', 5) was read as '>=', silently; negative
+    weights were accepted (through the Python API; the CLI checked its own)."""
+    with pytest.raises(ValueError, match="operator must be"):
+        tuning.index_8_27(TERMS, {"t_s": 1.0}, {"t_s": ("<", 5.0)})
+    with pytest.raises(ValueError, match=">= 0"):
+        tuning.index_8_27(TERMS, {"t_s": -10.0})
+    with pytest.raises(ValueError, match="finite"):
+        tuning.index_8_27(TERMS, {"t_s": 1.0}, {"t_s": ("<=", math.nan)})
+    assert tuning.index_spec_reason({"t_s": 1.0}, {"t_s": 5.0, "f_o": (">=", 1.0)}) is None

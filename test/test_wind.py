@@ -161,7 +161,8 @@ def test_steady_wind_rejects_bad_params():
 # ---------------------------------------------------------------- gusts
 def test_gains_reproduce_book():
     assert wind.pinion_torque_gain("az", 1.0) == pytest.approx(44.4, rel=1e-3)   # eq 5.37
-    assert wind.pinion_torque_gain("el", 1.0) == pytest.approx(294.7, rel=1e-3)  # eq 5.38
+    # (eq 5.38's EL 294.7 is not checked: NP_EL is defined from it, so it held for any k_T;
+    # audit helper-60)
     assert wind.dish_force_gain(1.0) == pytest.approx(0.000892, rel=1e-3)        # eq 5.27
     assert wind.dish_force_gain(8.94) == pytest.approx(0.0713, rel=1e-2)
     kd = wind.drive_gain_from_model("el")

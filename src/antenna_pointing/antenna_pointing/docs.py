@@ -74,16 +74,22 @@ def scenario_table() -> str:
     import json
     from antenna_pointing.cli import _jsonable
     from antenna_pointing.core.scenario_index import SCENARIOS
-    lines = ['| scenario | metric | this suite | book |', '|---|---|---|---|']
+    from antenna_pointing.core.scenarios import KINDS
+    lines = ['| scenario | metric | this suite | book | kind |', '|---|---|---|---|---|']
     for name, sc in SCENARIOS.items():
         r = sc.run()
         m, b = _jsonable(r['metrics']), _jsonable(r['book'])
+        kinds = r.get('kinds', {})
+        unknown = set(kinds.values()) - set(KINDS)
+        if unknown:
+            raise ValueError(f'{name}: unknown kinds {sorted(unknown)} (valid: {list(KINDS)})')
         first = True
         for k, v in m.items():
             if k not in b:
                 continue
             fmt = lambda x: (f'{x:.4g}' if isinstance(x, float) else json.dumps(x))  # noqa: E731
-            lines.append(f'| {name if first else ""} | `{k}` | {fmt(v)} | {fmt(b[k])} |')
+            lines.append(f'| {name if first else ""} | `{k}` | {fmt(v)} | {fmt(b[k])} | '
+                         f'{kinds.get(k, "")} |')
             first = False
     return '\n'.join(lines) + '\n'
 

@@ -215,13 +215,19 @@ class RateAccelLimiter:
             math.isfinite(self.pos_min_deg) or math.isfinite(self.pos_max_deg))
 
     def _envelope(self, d_deg: float) -> float:
-        """Largest rate toward a limit ``d_deg`` away that can still stop at it."""
+        """Largest rate toward a limit ``d_deg`` away that can still stop at it: ``v t + v^2 /
+        (2 a) = d`` with ``t`` the reaction time plus 1.5 ticks, the discrete stopping distance
+        (half a tick of the staircase deceleration, and the tick the rate is held after the
+        encoder sample it was computed from). The continuous formula alone braked at up to
+        0.6 deg/s^2 against a 0.4 limit in the last ticks and stopped 0.06 mdeg past the soft
+        limit with braking 1 and reaction 0 (audit helper-59)."""
         if d_deg <= 0.0:
             return 0.0
         a = self.approach_fraction * self.accel_limit_deg_s2
+        t_r = self.reaction_s + 1.5 * self.dt_s
         if not math.isfinite(a):
-            return d_deg / self.reaction_s if self.reaction_s > 0 else math.inf
-        at = a * self.reaction_s
+            return d_deg / t_r
+        at = a * t_r
         return math.sqrt(at * at + 2.0 * a * d_deg) - at
 
     def position_bounds(self, y_deg: float | None,
@@ -297,7 +303,11 @@ class RateAccelLimiter:
         elif v < pmin:
             v, rate_limited, accel_limited = pmin, True, False
         self.u_deg_s = v
-        self.clipped = rate_limited and not accel_limited
+        # held: a bound clamped the unlimited output, also while the acceleration limiter
+        # still slews toward it (audit helper-59: a gain change or a switch in the first 2 s
+        # of a slew without CPP re-solved the integral against the saturated output,
+        # ei -1.5 -> -99.5 deg s, and the antenna stopped 1.3-2 deg short)
+        self.clipped = rate_limited
         return v, rate_limited, accel_limited
 
 
@@ -390,7 +400,9 @@ def held_output(ctrl) -> float | None:
     if limiter is None or not getattr(limiter, 'clipped', False):
         return None
     u, uo = ctrl._last_u, ctrl._last_uo
-    return uo if abs(uo) > abs(u) and uo * u >= 0.0 and uo != u else None
+    # (the bound has uo's sign, or is 0; the output sent may still be on its way to it, from
+    # the other side of zero)
+    return uo if uo != u else None
 
 
 def solve_handover_integral(ctrl, u_deg_s: float, ki: float,
@@ -411,6 +423,38 @@ def solve_handover_integral(ctrl, u_deg_s: float, ki: float,
         ctrl.ei = (u_deg_s - after) / ki
 
 
+#: a command, rate, encoder value or correction beyond this is not one (deg, deg/s)
+MAX_INPUT = 1e6
+
+
+def bad_inputs(r_deg: float, r_rate_deg_s: float, y_deg: float,
+               offset_deg: float | None = None) -> bool:
+    """Whether a tick's inputs are not finite numbers below :data:`MAX_INPUT`: a NaN went
+    through the limiter (every comparison false) and poisoned the integral and the CPP for
+    good; a 1e300 feed-forward rate wound the integral to -4e298 and the axis ran away at the
+    rate limit (audit helper-59). The node drops such messages; the core's batch users did
+    not."""
+    vals = (r_deg, r_rate_deg_s, y_deg) + (() if offset_deg is None else (offset_deg,))
+    try:
+        return not all(math.isfinite(v) and abs(v) < MAX_INPUT for v in vals)
+    except TypeError:
+        return True
+
+
+def brake_on_bad_inputs(ctrl, r_deg: float, y_deg: float) -> tuple[float, "AxisServoState"]:
+    """The tick of an axis controller whose inputs are bad (:func:`bad_inputs`): its state
+    is left as it was, and the output goes to zero rate at the acceleration limit (a safe
+    stop; the envelope still applies at a finite encoder). The state reports a NaN servo
+    error; ``ctrl.bad_input_ticks`` counts such ticks."""
+    ctrl.bad_input_ticks = getattr(ctrl, 'bad_input_ticks', 0) + 1
+    y = y_deg if isinstance(y_deg, (int, float)) and math.isfinite(y_deg) else None
+    u, rate_lim, acc_lim = ctrl.limiter.step(0.0, y)
+    ctrl._last_u = u
+    nan = math.nan
+    return u, AxisServoState(r_deg, nan, y_deg, nan, ctrl.ei, u, 0.0, rate_lim, acc_lim,
+                             False, 0.0)
+
+
 def held_at_final_limit(ctrl, e_deg: float, r_deg: float, y_deg: float,
                         uo_deg_s: float = 0.0) -> bool:
     """True when the plant's final limit switch (``ctrl.limiter.blocked``) holds the axis short
@@ -426,7 +470,7 @@ def held_at_final_limit(ctrl, e_deg: float, r_deg: float, y_deg: float,
     kept the output the slew had left it (an H-inf held -0.056 deg/s): the antenna backed out
     of the switch, the switch cleared, the controller drove it back in, and it hunted in and
     out of the switch every ~10 s."""
-    if ctrl.limiter.blocked * e_deg <= 0.0:
+    if not ctrl.limiter.blocked * e_deg > 0.0:       # (NaN counted as held)
         return False
     if ctrl.cpp:
         ctrl.preprocessor.reset(r_deg, y_deg, 0.0)
@@ -819,7 +863,10 @@ class PIAxisController:
 
         Returns ``(u_deg_s, state)``; ``u_deg_s`` is the limited velocity command.
         To hold position, pass ``r_deg = held encoder position`` and ``r_rate_deg_s = 0``.
+        Bad inputs (:func:`bad_inputs`): :func:`brake_on_bad_inputs`.
         """
+        if bad_inputs(r_deg, r_rate_deg_s, y_deg, offset_deg):
+            return brake_on_bad_inputs(self, r_deg, y_deg)
         if self.cpp:
             ref, ref_rate, cpp_limited, gain = self.preprocessor.step(r_deg,
                                                                       offset_deg=offset_deg)

@@ -52,8 +52,8 @@ import control as ct
 import numpy as np
 
 from .controller import (CPP_KO_STALL, AxisServoState, CommandPreprocessor, DEFAULT_DT_S,
-                         PIAxisController, bumpless_target, cpp_switched_on, held_at_final_limit,
-                         note_offset,
+                         PIAxisController, bad_inputs, brake_on_bad_inputs, bumpless_target,
+                         cpp_switched_on, held_at_final_limit, note_offset,
                          solve_handover_integral, antiwindup_reason,
                          RateAccelLimiter, _check_bool, _check_gain, _check_limit, _is_real)
 from .model_prep import DesignModel, augment_integral, design_model_34m
@@ -703,6 +703,8 @@ class ModelBasedAxisController:
         """One servo tick (module doc). Returns ``(u_deg_s, AxisServoState)``.
         ``offset_deg``: the pointing correction in ``r_deg``, not fed forward
         (:class:`~antenna_pointing.core.controller.CommandPreprocessor`)."""
+        if bad_inputs(r_deg, r_rate_deg_s, y_deg, offset_deg):
+            return brake_on_bad_inputs(self, r_deg, y_deg)
         if self.cpp:
             ref, ref_rate, cpp_limited, gain = self.preprocessor.step(r_deg,
                                                                       offset_deg=offset_deg)

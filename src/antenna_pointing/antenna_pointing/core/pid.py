@@ -5,7 +5,9 @@ first-order lag of time constant ``tau_s`` (``tau_s = 0``: pure backward differe
 velocity loop the output is the velocity command (Fig. 10.1a); without it (single-loop control,
 Fig. 10.1b, ``PlantConfig(velocity_loop=False)``) the output drives the torque command directly
 -- the PI alone cannot stabilize the ``J s^2`` plant (eq 10.6, Routh-Hurwitz), the derivative
-term does (eq 10.7, stable for ``kd > 0``).
+term can (eq 10.7: ``J s^3 + kd s^2 + kp s + ki``, stable for positive gains with
+``kd kp > J ki``; the book's "stable for kd > 0" leaves out that condition: kd 0.1, kp 1, ki 1
+on J = 1 diverges; the node's stability guard refuses such gains).
 
 Per tick (``dt = dt_s``; the same command preprocessor, limiters and anti-windup as
 :class:`~antenna_pointing.core.controller.PIAxisController`)::
@@ -49,7 +51,8 @@ position controller node for this type: :data:`NODE_PARAMS` (``pid_kp``, ``pid_k
 from __future__ import annotations
 
 from .controller import (AxisServoState, DEFAULT_DT_S, PIAxisController, _check_gain,
-                         bumpless_target, cpp_switched_on, held_at_final_limit,
+                         bad_inputs, brake_on_bad_inputs, bumpless_target, cpp_switched_on,
+                         held_at_final_limit,
                          note_offset, solve_handover_integral)
 
 __all__ = ["PIDAxisController", "TABLE_10_1", "NODE_PARAMS", "PID_KEYS", "LP_PID",
@@ -69,9 +72,10 @@ PID_KEYS = ("kp", "ki", "kd", "tau_s", "d_on_measurement", "single_loop")
 NODE_PARAMS = (
     ("pid_kp", 2.2, "PID proportional gain (eq 10.2; Table 10.1 with velocity loop: 2.2)",
      0.0, 1.0e4),
-    ("pid_ki", 1.4, "PID integral gain, 1/s (eq 10.2; Table 10.1: 1.4)", 0.0, 1.0e4),
-    ("pid_kd", 0.0, "PID derivative gain, s (eq 10.2; Table 10.1: 0 with, 130 without the "
-     "velocity loop)", 0.0, 1.0e4),
+    ("pid_ki", 1.4, "PID integral gain, 1/s^2 with the velocity loop (eq 10.2; Table 10.1: "
+     "1.4)", 0.0, 1.0e4),
+    ("pid_kd", 0.0, "PID derivative gain, dimensionless with the velocity loop (eq 10.2; "
+     "Table 10.1: 0 with, 130 without the velocity loop)", 0.0, 1.0e4),
     ("pid_tau_s", 0.01, "time constant of the derivative filter kd s/(tau s + 1), s "
      "(0 = plain backward difference)", 0.0, 10.0),
     ("pid_d_on_measurement", False, "derivative on the encoder only (no derivative kick); "
@@ -209,7 +213,10 @@ class PIDAxisController(PIAxisController):
         if self.cpp and not cpp_was_on:
             cpp_switched_on(self)
         self.limiter.drive_command = self.single_loop
-        if "d_on_measurement" in changes:   # restart the difference from the new signal
+        if "d_on_measurement" in changes or self.cpp != cpp_was_on:
+            # restart the difference from the new signal (the cpp switch moves the reference
+            # from r to rp or back: a kick of the whole remaining step, uo -65 deg/s at kd
+            # 0.5, and the anti-windup moved the integral; audit helper-59)
             ref = self.preprocessor.rp_deg if self.cpp else self._last_r
             self._x_prev = self._dsignal(ref, self._last_y)
         if any(k in changes for k in ("kp", "ki", "kd", "feedforward", "cpp",
@@ -256,6 +263,8 @@ class PIDAxisController(PIAxisController):
         output (velocity command with the velocity loop, drive command without it).
         ``offset_deg``: the pointing correction in ``r_deg``, not fed forward
         (:class:`~antenna_pointing.core.controller.CommandPreprocessor`)."""
+        if bad_inputs(r_deg, r_rate_deg_s, y_deg, offset_deg):
+            return brake_on_bad_inputs(self, r_deg, y_deg)
         if self.single_loop:   # the soft limits brake the preprocessed command (module doc)
             lo, hi = self.limiter._with_switches(
                 *self.limiter.envelope_bounds(self.preprocessor.rp_deg))

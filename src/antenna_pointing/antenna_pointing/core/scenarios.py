@@ -13,12 +13,13 @@ continuous model (:meth:`VelocityLoopPlant.axis_models`).
 Registry: :data:`SCENARIOS` (name -> :class:`Scenario`), :func:`list_scenarios`,
 :func:`run_scenario`.  ``Scenario.run()`` returns::
 
-    {"scenario": name, "metrics": {...}, "book": {...}, "notes": str,
+    {"scenario": name, "metrics": {...}, "book": {...}, "kinds": {...}, "notes": str,
      "series": {name: {"t": [...], "y": [...]}, ...}}
 
 ``metrics`` and ``book`` hold plain floats / bools / lists (JSON-serializable); ``book`` holds the
-book's values under the same keys as ``metrics`` where the book gives one.  ``series`` is for
-plotting (downsampled).
+book's values under the same keys as ``metrics`` where the book gives one.  ``kinds`` marks a
+compared metric that is not a plain simulation result (:data:`KINDS`; the README's results table
+shows it).  ``series`` is for plotting (downsampled).
 
 Conventions used by the scenarios (and by ``test/test_scenarios.py``):
 
@@ -36,6 +37,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+
+#: what a compared metric is when it is not a plain simulation result (``kinds`` of a
+#: scenario's result; audit helper-60: such rows read as reproductions)
+KINDS = {
+    "limit": "a limit of the controller, read back from the simulation",
+    "formula": "arithmetic on the book's constants, no simulation",
+    "derived": "a closed-form function of another simulated row of the same table",
+    "calibrated": "a model parameter was set so that this row matches the book",
+    "input": "the book's value is put into the simulation and recovered",
+    "seed chosen": "a random track seed was chosen among eight to match these rows",
+    "tuned": "gains or weights the book does not give were searched to match these rows",
+    "qualitative": "the book says it in words ('very close'); 1 stands for that",
+}
 from typing import Callable
 
 import numpy as np
@@ -306,7 +320,8 @@ def fig7_10_feedforward() -> dict:
              "this |T| (peak, -3 dB from the peak) gives 1.4 Hz.")
     series = {"encoder_pi_deg": _series(t, res[False]["encoder"]),
               "encoder_pi_ff_deg": _series(t, res[True]["encoder"])}
-    return {"metrics": metrics, "book": book, "notes": notes, "series": series}
+    kinds = {"settling_time_s_pi": "tuned", "bandwidth_hz_pi": "tuned"}
+    return {"kinds": kinds, "metrics": metrics, "book": book, "notes": notes, "series": series}
 
 
 #: PI gains "as in service" (params/dsn34m.yaml): Fig. 7.7 low-gain kp, ki below eq 7.10.
@@ -347,7 +362,8 @@ def fig11_6_cpp_large_step() -> dict:
     series = {"preprocessed_deg": _series(t, rp), "preprocessed_rate_deg_s": _series(t, rp_rate),
               "preprocessed_accel_deg_s2": _series(t, rp_acc), "encoder_deg": _series(t, y),
               "antenna_rate_deg_s": _series(t, ant_rate)}
-    return {"metrics": metrics, "book": book, "notes": notes, "series": series}
+    kinds = {"max_rate_deg_s": "limit", "max_accel_deg_s2": "limit"}
+    return {"kinds": kinds, "metrics": metrics, "book": book, "notes": notes, "series": series}
 
 
 def fig11_8_cpp_small_step() -> dict:
@@ -515,7 +531,8 @@ class Scenario:
     def run(self) -> dict:
         r = self.func()
         return {"scenario": self.name, "metrics": _plain(r["metrics"]), "book": _plain(r["book"]),
-                "notes": str(r["notes"]), "series": r["series"]}
+                "kinds": dict(r.get("kinds", {})), "notes": str(r["notes"]),
+                "series": r["series"]}
 
 
 def _plain(x):

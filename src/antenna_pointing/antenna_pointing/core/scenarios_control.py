@@ -249,7 +249,10 @@ def fig9_4_pi_lqg_hinf() -> dict:
              "between (0.12 Hz, IAE 109). velocity_offset_error_mdeg: the steady-state error "
              "in a 0.1 deg/s velocity offset (Ch. 6.1, Fig. 6.2; ramp command from t = 0, no "
              "feedforward, mean over 18-20 s; the book gives no value).")
-    return {"metrics": metrics, "book": book, "notes": notes, "series": series}
+    kinds = {"settling_time_s_lqg": "tuned", "settling_time_s_hinf": "tuned",
+             "bandwidth_hz_lqg": "tuned", "bandwidth_hz_hinf": "tuned",
+             "disturbance_step_iae_lqg": "tuned", "disturbance_step_iae_hinf": "tuned"}
+    return {"kinds": kinds, "metrics": metrics, "book": book, "notes": notes, "series": series}
 
 
 def _settled(t, y, amp, T):

@@ -150,7 +150,8 @@ def fig11_17_dither() -> dict:
         "(*_limits_off) it works as the plant-side dither does.")
     series = {"pointing_error_no_dither_mdeg": _series(r0["t"], r0["pointing_error_mdeg"]),
               "pointing_error_dither_mdeg": _series(r1["t"], r1["pointing_error_mdeg"])}
-    return {"metrics": metrics, "book": book, "notes": notes, "series": series}
+    kinds = {"peak_error_mdeg_without_dither": "calibrated"}
+    return {"kinds": kinds, "metrics": metrics, "book": book, "notes": notes, "series": series}
 
 
 def square_wave_test(bias_pct: float, backlash: bool = True, friction: bool = True,
@@ -255,7 +256,8 @@ def fig11_24_torque_bias() -> dict:
         series[f"encoder_{tag}_deg"] = _series(r["t"], r["encoder_deg"])
         series[f"motor1_current_{tag}_a"] = _series(r["t"], r["current_a"][:, 0])
         series[f"motor2_current_{tag}_a"] = _series(r["t"], r["current_a"][:, 1])
-    return {"metrics": metrics, "book": book, "notes": notes, "series": series}
+    kinds = {"steady_current_a_0pct": "calibrated"}
+    return {"kinds": kinds, "metrics": metrics, "book": book, "notes": notes, "series": series}
 
 
 SCENARIOS: dict[str, Scenario] = {s.name: s for s in (

@@ -164,7 +164,10 @@ def table12_1_monopulse_loop() -> dict:
              "is a formula check, not a result: eq 12.9 with the book's own T (1.592 s, "
              "0.159 s) gives Table 12.1's omega_o, f_o, zeta (tested to 1 %). The suite's "
              "LQG (Fig. 8.17b weights) has a 0.77 Hz bandwidth, not the book's 1.0 Hz.")
-    return {"metrics": metrics, "book": book, "notes": notes, "series": {}}
+    kinds = {"T_s_pi": "derived", "T_s_lqg": "derived", "omega0_rad_s_pi": "derived",
+             "omega0_rad_s_lqg": "derived", "f0_hz_pi": "derived", "f0_hz_lqg": "derived",
+             "zeta_pi": "derived", "zeta_lqg": "derived"}
+    return {"kinds": kinds, "metrics": metrics, "book": book, "notes": notes, "series": {}}
 
 
 def table12_2_monopulse_critical_gain() -> dict:
@@ -417,10 +420,13 @@ def table12_3_4_scan_position_noise() -> dict:
     metrics = {}
     for kind in rf.SCAN_KINDS:
         for noise in ("el", "xel"):
-            f_el, f_xel = _scan_errors(kind, noise, first_order=True)
+            # a draw of its own per noise axis: with one seed for both, the EL -> XEL and
+            # XEL -> EL entries were the same draw mirrored (audit helper-60)
+            seed = 3 if noise == "el" else 4
+            f_el, f_xel = _scan_errors(kind, noise, first_order=True, seed=seed)
             metrics[f"err_mdeg_{kind}_{noise}_el"] = f_el
             metrics[f"err_mdeg_{kind}_{noise}_xel"] = f_xel
-            e_el, e_xel = _scan_errors(kind, noise, trials=150)
+            e_el, e_xel = _scan_errors(kind, noise, trials=150, seed=seed)
             metrics[f"err_mdeg_{kind}_{noise}_el_gaussian"] = e_el
             metrics[f"err_mdeg_{kind}_{noise}_xel_gaussian"] = e_xel
     b = {("conscan", "el"): (0.025, 0.013), ("lissajous", "el"): (0.025, 0.017),

@@ -80,14 +80,12 @@ def _commands(profile, t) -> np.ndarray:
 
 
 def _lqg_pair():
-    """Two LQG axis controllers (az, el), or (None, reason) if core.lqg is unusable."""
-    try:
-        from .lqg import LQGAxisController
-        from .model_prep import design_model_34m
-        return (LQGAxisController(SERVO_DT_S, design_model_34m("az"), feedforward=True),
-                LQGAxisController(SERVO_DT_S, design_model_34m("el"), feedforward=True)), ""
-    except Exception as exc:  # the LQG module is another helper's work in progress
-        return None, f"LQG unavailable: {type(exc).__name__}: {exc}"
+    """Two LQG axis controllers (az, el). (A catch-all made any LQG failure None metrics, and
+    the test then skipped every LQG check: audit helper-60.)"""
+    from .lqg import LQGAxisController
+    from .model_prep import design_model_34m
+    return (LQGAxisController(SERVO_DT_S, design_model_34m("az"), feedforward=True),
+            LQGAxisController(SERVO_DT_S, design_model_34m("el"), feedforward=True))
 
 
 def simulate_track(cmd: np.ndarray, t: np.ndarray, controller: str = "pi_ff",
@@ -103,10 +101,7 @@ def simulate_track(cmd: np.ndarray, t: np.ndarray, controller: str = "pi_ff",
                                  **PI_FF)
         step = ctl.step
     elif controller == "lqg":
-        pair, reason = _lqg_pair()
-        if pair is None:
-            raise RuntimeError(reason)
-        ca, ce = pair
+        ca, ce = _lqg_pair()
         ca.reset(float(cmd[0, 0]))
         ce.reset(float(cmd[0, 1]))
 
@@ -144,17 +139,9 @@ def leo_pass() -> dict:
     tgt = cmd_u  # raw target on the chosen branch (before AOS: hold = same for both)
     metrics: dict = {}
     series = {}
-    notes_lqg = ""
-    lqg_ok = _lqg_pair()[0] is not None
-    if not lqg_ok:
-        notes_lqg = _lqg_pair()[1]
     for ctl in ("pi_ff", "lqg"):
         for tag, cmd in (("planned", cmd_p), ("unplanned", cmd_u)):
             key = f"{ctl}_{tag}"
-            if ctl == "lqg" and not lqg_ok:
-                metrics[f"peak_error_mdeg_{key}"] = None
-                metrics[f"peak_pointing_error_mdeg_{key}"] = None
-                continue
             r = simulate_track(cmd, t, ctl)
             servo = 1000.0 * great_circle_deg(cmd[:, 0], cmd[:, 1], r["az"], r["el"])
             point = 1000.0 * great_circle_deg(tgt[:, 0], tgt[:, 1], r["az"], r["el"])
@@ -204,7 +191,7 @@ def leo_pass() -> dict:
         "degrees; peak pointing error with planning ~= the plan's unavoidable error and below "
         "the unplanned one. PI+FF: kp 0.6, ki 0.06, feedforward of the command rate, "
         "anti-windup kaw 2, CPP off. LQG: Fig. 8.17b weights (q_i 3, q_p 10, q_f 5) per axis "
-        "with feedforward. " + notes_lqg)
+        "with feedforward.")
     return {"metrics": metrics, "book": {}, "notes": notes, "series": series}
 
 

@@ -177,7 +177,8 @@ def sec13_3_axis_tilt() -> dict:
                                         "y": list(map(float, b.x_smoothed_mdeg[::20, 0]))},
               "incl1_x_detilted_mdeg": {"t": list(map(float, b.grid_az_deg[::20])),
                                         "y": list(map(float, b.x_detilted_mdeg[::20, 0]))}}
-    return {"metrics": metrics, "book": book, "notes": notes, "series": series}
+    kinds = {"tilt_amplitude_mdeg": "input", "tilt_phase_deg": "input"}
+    return {"kinds": kinds, "metrics": metrics, "book": book, "notes": notes, "series": series}
 
 
 def _pp(x) -> float:
@@ -242,7 +243,8 @@ def table13_1_tlc_on_off() -> dict:
               "err_xel_off_mdeg": _series(t, res[False]["err_xel"]),
               "err_xel_on_mdeg": _series(t, res[True]["err_xel"]),
               "cmd_az_deg": _series(t, r["cmd_az"]), "cmd_el_deg": _series(t, r["cmd_el"])}
-    return {"metrics": m, "book": book, "notes": notes, "series": series}
+    kinds = {"pp_mdeg_el_off": "seed chosen", "pp_mdeg_xel_off": "seed chosen"}
+    return {"kinds": kinds, "metrics": m, "book": book, "notes": notes, "series": series}
 
 
 SCENARIOS: dict[str, Scenario] = {s.name: s for s in (

@@ -86,8 +86,10 @@ def _fig5_9() -> dict:
         "output_std_dt0.02": stds[0.02],
         "output_std_dt0.001": stds[0.001],
     }
+    # (no fit speed: the book does not give one; its 8.94 m/s is the speed of the eq 5.19
+    # force-gain example, shown as "book" until an audit, helper-60)
     book = {"raw_std_book_filter_dt0.02": 1.0, "output_std_dt0.02": 1.0,
-            "output_std_dt0.001": 1.0, "fit_speed_m_s": 8.94}
+            "output_std_dt0.001": 1.0}
     notes = ("All curves normalized to unit variance: max_log10_error is the continuous filter "
              "eq 5.16 (one-sided PSD 2|H|^2/||H||_2^2, as plotted in Fig. 5.9); the discrete one "
              "is 2*dt*|Hd|^2 (zoh of eq 5.16 at 0.02 s, Lyapunov-normalized; its error grows "
@@ -152,7 +154,8 @@ def _fig5_5() -> dict:
              "the text gives with eq 5.29; the series is Table 5.1's as printed.")
     series = {"az_el10": _series(yaw, c10), "az_el60": _series(yaw, c60),
               "el": _series(el, cel)}
-    return {"metrics": metrics, "book": book, "notes": notes, "series": series}
+    kinds = {"alpha_t": "formula"}
+    return {"kinds": kinds, "metrics": metrics, "book": book, "notes": notes, "series": series}
 
 
 # --------------------------------------------------------------------------------------------
@@ -209,7 +212,9 @@ def _fig5_12() -> dict:
              "3 mdeg sits at the low end of the spread.")
     series = {"el_encoder_model2_mdeg": _series(t[:2000], y2[:2000]),
               "el_encoder_model3_mdeg": _series(t[:2000], y3[:2000])}
-    return {"metrics": metrics, "book": book, "notes": notes, "series": series}
+    kinds = {"correlation": "qualitative", "rms_ratio": "qualitative",
+             "correlation_model_kd": "qualitative", "rms_ratio_model_kd": "qualitative"}
+    return {"kinds": kinds, "metrics": metrics, "book": book, "notes": notes, "series": series}
 
 
 # --------------------------------------------------------------------------------------------

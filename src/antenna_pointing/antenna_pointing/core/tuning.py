@@ -72,7 +72,8 @@ def performance_terms(gains, plant=None, t_end_s: float = 20.0,
     except Exception:  # pragma: no cover
         e_w = math.inf
     return {
-        "e_r": 1000.0 * ramp_steady_state_error(t, ramp, yr, t_from_s=t[-int(2.0 / dt)]),
+        # a magnitude, as the book's servo error (signed, a lead lowered the index)
+        "e_r": 1000.0 * abs(ramp_steady_state_error(t, ramp, yr, t_from_s=t[-int(2.0 / dt)])),
         "e_dmax": float(np.max(np.abs(yd))),
         "e_w": e_w,
         "e_o": overshoot_pct(y, 1.0, initial=0.0),
@@ -83,8 +84,33 @@ def performance_terms(gains, plant=None, t_end_s: float = 20.0,
     }
 
 
+def index_spec_reason(weights: dict, constraints: dict | None = None) -> str | None:
+    """Why eq 8.27 weights / constraints are not acceptable (None: they are): terms of
+    :data:`TERMS`, weights finite and >= 0, constraints ``limit`` (``<=``) or ``(op, limit)``
+    with ``op`` ``'<='`` or ``'>='`` and a finite limit (any other op was read as ``'>='``:
+    ``('<', 5)`` inverted the constraint, silently)."""
+    for k in list(weights) + list(constraints or {}):
+        if k not in TERMS:
+            return f"unknown eq 8.27 term {k!r} (valid: {', '.join(TERMS)})"
+    for k, w in weights.items():
+        if isinstance(w, bool) or not isinstance(w, (int, float)) or not math.isfinite(w) \
+                or w < 0:
+            return f"the weight of {k} must be a finite number >= 0 (got {w!r})"
+    for k, c in (constraints or {}).items():
+        op, lim = (c if isinstance(c, tuple) and len(c) == 2 else ("<=", c))
+        if op not in ("<=", ">="):
+            return f"constraint on {k}: the operator must be '<=' or '>=' (got {op!r})"
+        if isinstance(lim, bool) or not isinstance(lim, (int, float)) or not math.isfinite(lim):
+            return f"constraint on {k}: the limit must be a finite number (got {lim!r})"
+    return None
+
+
 def index_8_27(terms: dict, weights: dict, constraints: dict | None = None) -> float:
-    """Eq 8.27 with the ``3 - f_o`` bandwidth term, plus penalties for violated constraints."""
+    """Eq 8.27 with the ``3 - f_o`` bandwidth term, plus penalties for violated constraints
+    (ValueError for weights or constraints :func:`index_spec_reason` refuses)."""
+    reason = index_spec_reason(weights, constraints)
+    if reason:
+        raise ValueError(reason)
     val = 0.0
     for k in TERMS:
         wk = float(weights.get(k, 0.0))
@@ -114,9 +140,9 @@ def fine_tune(model: DesignModel, q0: dict, index_weights: dict,
     ``progress(iteration, weights, index, terms)`` is called after every evaluation that
     improved the best index.  Returns ``{'weights', 'index', 'terms', 'evaluations'}``.
     """
-    for k in list(index_weights) + list(constraints or {}):
-        if k not in TERMS:
-            raise ValueError(f"unknown eq 8.27 term {k!r} (valid: {', '.join(TERMS)})")
+    reason = index_spec_reason(index_weights, constraints)
+    if reason:
+        raise ValueError(reason)
     nf = len(q0.get("q_f", ()))
 
     def unpack(x):

@@ -144,7 +144,10 @@ NODE_PARAMS = [
     ParamSpec('design_model_file_el', '', 'Design model file (.npz/.json) of the elevation axis.',
               read_only=True),
     ParamSpec('servo_rate_hz', 50.0, 'Servo rate of the controller (dt = 1/servo_rate_hz); '
-              'must match the plant encoder rate.', min=1.0, max=1000.0, read_only=True),
+              'must match the plant encoder rate. It must also exceed (cpp_ko + cpp_kv) / 2, '
+              '2.94 Hz with the book\'s CPP gains, even with cpp false (eq 11.6: the CPP '
+              'is kept ready to switch on), and ki kaw / 2 with anti-windup.',
+              min=1.0, max=1000.0, read_only=True),
     ParamSpec('command_timeout_s', 0.5, 'Hold position when no pointing command arrived for '
               'this long.', min=0.01, max=60.0),
     ParamSpec('encoder_timeout_s', 0.03, 'Command zero rate and report ERROR when no encoder '
