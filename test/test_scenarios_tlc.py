@@ -36,31 +36,31 @@ def test_table13_1_within_tolerance(table, key):
     assert m[key] == pytest.approx(b[key], rel=REL_TOL), (key, m[key], b[key])
 
 
-@pytest.mark.xfail(strict=True, reason="book miss (README, known misses): the track seed is "
-                   "the one whose off-table errors are closest to Table 13.1 (XEL off 18.2 vs "
-                   "20.4); in this model XEL off equals the table prediction below 72 deg, so "
-                   "the predicted XEL is 18.4 mdeg against the book's 12 (+53 %): no seed of "
-                   "0-7 meets both")
-def test_table13_1_xel_predicted(table):
+#: book misses (README, known misses), kept as strict xfails with the numbers
+TABLE13_1_MISSES = {
+    'pp_mdeg_xel_predicted': "the track seed is the one whose off-table errors are closest to "
+    "Table 13.1 (XEL off 18.2 vs 20.4); in this model XEL off equals the table prediction "
+    "below 72 deg, so the predicted XEL is 18.4 mdeg against the book's 12 (+53 %): no seed "
+    "of 0-7 meets both",
+    'pp_mdeg_xel_on': "XEL with the table on 1.45 mdeg against the book's 2.2 (-34 %): the "
+    "book's value is measured RF beam data (0.72 mdeg std, Ch. 13.6), the simulated beam has "
+    "no RF measurement noise (audit helper-60: it had been counted within tolerance)",
+}
+
+
+@pytest.mark.parametrize('key', [pytest.param(k, marks=pytest.mark.xfail(
+    strict=True, reason='book miss: ' + why)) for k, why in TABLE13_1_MISSES.items()])
+def test_table13_1_misses(table, key):
     m, b = table['metrics'], table['book']
-    assert m['pp_mdeg_xel_predicted'] == pytest.approx(b['pp_mdeg_xel_predicted'], rel=REL_TOL)
+    assert m[key] == pytest.approx(b[key], rel=REL_TOL)
 
 
 def test_table13_1_xel_on_below_the_book_and_a_fifth_of_off(table):
-    """Measured, not the book's value (see the strict xfail below): with the table on the XEL
+    """Measured, not the book's value (see the strict xfails above): with the table on the XEL
     error is no worse than the book's and below a fifth of the error without it."""
     m = table['metrics']
     assert m['pp_mdeg_xel_on'] < table['book']['pp_mdeg_xel_on'] * (1 + REL_TOL)
     assert m['pp_mdeg_xel_on'] < m['pp_mdeg_xel_off'] / 5
-
-
-@pytest.mark.xfail(strict=True, reason="book miss (README, known misses): XEL with the table "
-                   "on 1.45 mdeg against the book's 2.2 (-34 %): the book's value is measured "
-                   "RF beam data (0.72 mdeg std, Ch. 13.6), the simulated beam has no RF "
-                   "measurement noise (audit helper-60: it had been counted within tolerance)")
-def test_table13_1_xel_on(table):
-    m, b = table['metrics'], table['book']
-    assert m['pp_mdeg_xel_on'] == pytest.approx(b['pp_mdeg_xel_on'], rel=REL_TOL)
 
 
 def test_z_is_removed_by_the_servo(table):
