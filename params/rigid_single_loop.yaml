@@ -2,8 +2,9 @@
 # Ch. 10, Fig. 10.1b). The position controller drives the torque directly; the command
 # preprocessor (eq 11.1-11.7) carries the 0.8 deg/s and 0.36 deg/s^2 limits and the soft-limit
 # braking, and the PID follows it. Table 10.1's single-loop gains (kp 300, ki 240, kd 130) are
-# for a 1-kHz loop: at this 50-Hz servo the stability guard refuses them (closed-loop |z| 1.13),
-# so this file uses the LP PID of Ch. 8.5.5 (kp 10, ki 6, kd 5; |z| 0.979).
+# for a 1-kHz loop: at this 50-Hz servo they are refused (with this file's kaw 2 by the
+# anti-windup check, dt kaw ki = 9.6 >= 2; with a small kaw by the stability guard, closed-loop
+# |z| 1.13), so this file uses the LP PID of Ch. 8.5.5 (kp 10, ki 6, kd 5; |z| 0.979).
 /velocity_loop_plant:
   ros__parameters:
     model: rigid

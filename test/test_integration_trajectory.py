@@ -226,10 +226,16 @@ def test_stow_holds_against_parameter_changes_and_commands_stay_inside_the_limit
     r = call(mode='SLEW', az_deg=300.0, el_deg=40.0)
     assert not r.accepted and 'outside the cable wrap' in r.reason, r.reason
     assert call(mode='TRACK').accepted                      # back to the profile (33, 33)
+    # a stow elevation outside the limits is refused when set (accepted, it failed only when
+    # the STOW, the safety action, was asked for: audit helper-61), and so is a limit change
+    # that would leave the stow outside
     res = ros_loop.set_params('trajectory_predict', {'stow_el_deg': 95.0})
-    assert res[0].successful                    # a parameter; the request is what is checked
+    assert not res[0].successful and 'stow_el_deg 95 must lie within' in res[0].reason
+    res = ros_loop.set_params('trajectory_predict', {'el_max_deg': 85.0})
+    assert not res[0].successful and 'a STOW to it would be refused' in res[0].reason
     r = call(mode='STOW')
-    assert not r.accepted and 'elevation 95' in r.reason, r.reason
+    assert r.accepted, r.reason
+    assert call(mode='TRACK').accepted
     res = ros_loop.set_params('trajectory_predict', {'profile': 'sine', 'el_deg': 95.0,
                                                      'sine_el_amplitude_deg': 45.0,
                                                      'sine_period_s': 2.0})

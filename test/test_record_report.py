@@ -222,6 +222,28 @@ def test_report_says_how_many_servo_errors_were_not_finite(tmp_path, capsys):
     assert (tmp_path / 'none_report' / 'error_scatter.png').stat().st_size > 1000
 
 
+def test_report_times_a_lockstep_recording_by_its_stamps(tmp_path, capsys):
+    """Audit (helper-61, medium): the report timed /servo_state by the recorder's wall clock:
+    a lock-step demo at 1.6x real time read 79 Hz for its 50-Hz loop, 40.7 s for 29.7 s, and
+    the spectrum's frequencies 1.6x too high. The header stamps (sim time) are used now."""
+    from antenna_pointing import report
+    from antenna_pointing.record import Recorder
+    from builtin_interfaces.msg import Time as TimeMsg
+    rec = Recorder(_NoRosNode(), tmp_path / 'ls.mcap', ['/servo_state'])
+    for k in range(1, 501):
+        m = ServoState()
+        m.mode, m.ticks = 'TRACK', k
+        ns = 1_000_000_000_000 + k * 20_000_000          # sim time: 50 Hz
+        m.header.stamp = TimeMsg(sec=ns // 10**9, nanosec=ns % 10**9)
+        rec.write('/servo_state', m, t_ns=k * 12_500_000)  # received at 80 Hz (wall clock)
+    rec.close()
+    r = report.read_recording(tmp_path / 'ls.mcap')
+    s = report.servo_series(r)
+    assert s['t'][-1] == pytest.approx(499 * 0.02)
+    text = report.summary_text('ls.mcap', r, s)
+    assert 'duration: 9.98 s' in text and '(50.00 Hz)' in text, text
+
+
 def test_report_bad_recording_is_a_one_line_error_with_a_reason(tmp_path, capsys):
     from antenna_pointing import report
     (tmp_path / 'empty.mcap').write_bytes(b'')

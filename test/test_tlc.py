@@ -291,6 +291,8 @@ def test_a_cut_off_below_three_cycles_per_revolution_is_refused():
         build_table(rec['az_deg'], rec['x_mdeg'], rec['y_mdeg'], cutoff_cycles_per_deg=1e-3)
     b = build_table(rec['az_deg'], rec['x_mdeg'], rec['y_mdeg'], cutoff_cycles_per_deg=3 / 360)
     assert b.tilt.amplitude_mdeg > 1.0
+    # the bound as the README and --help round it (refused before: audit helper-61)
+    build_table(rec['az_deg'], rec['x_mdeg'], rec['y_mdeg'], cutoff_cycles_per_deg=0.00833)
 
 
 def test_a_slew_with_encoder_steps_and_servo_jitter_makes_a_table():

@@ -363,7 +363,14 @@ def summarize_beam(beams, rfs, offsets, diag) -> None:
               f'XEL {offsets[1]:g} mdeg): first 10 s rms EL {first[0]:.3f} / XEL '
               f'{first[1]:.3f} mdeg; scan centre over the last 20 s EL {centre[0]:.3f} / XEL '
               f'{centre[1]:.3f} mdeg (the beam circles it at the scan radius)')
-    print(f'  rf_sensor estimates: {len(rfs)}'
+    # the estimates rf_sensor made (its /diagnostics count): /rf_beam_error is valid at every
+    # tick after an estimate, so its valid messages counted ticks, not estimates (524 for 1;
+    # audit helper-61)
+    rf = diag.get('rf_sensor', {})
+    made = rf.get('estimates', 'unknown')
+    rejected = rf.get('rejected_estimates')
+    print(f'  rf_sensor estimates: {made}'
+          + (f' ({rejected} rejected)' if rejected not in (None, '0') else '')
           + (f', last EL {rfs[-1][1]:.3f} / XEL {rfs[-1][2]:.3f} mdeg' if rfs else ''))
     if wind:
         print('  wind: ' + ', '.join(f'{k} {v}' for k, v in wind.items()

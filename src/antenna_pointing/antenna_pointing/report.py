@@ -54,12 +54,33 @@ def read_recording(path) -> dict:
     return {t: (e[0], e[1], e[2]) for t, e in out.items()}
 
 
+def message_times(times, msgs) -> list[float]:
+    """The times of a topic's messages: their header stamps when every decoded message has a
+    non-zero one and they do not go back, else the recorder's receive times ``times``. A
+    lock-step recording runs in sim time: timed by the wall clock its 50-Hz servo read 79 Hz
+    and its spectrum 1.6x too high in frequency (audit helper-61); ``identify`` used the stamps
+    already."""
+    stamps = []
+    for t, m in zip(times, msgs):
+        st = getattr(getattr(m, 'header', None), 'stamp', None)
+        if st is None:
+            return list(times)
+        x = st.sec + 1e-9 * st.nanosec
+        if x <= 0.0 or (stamps and x < stamps[-1]):
+            return list(times)
+        stamps.append(x)
+    return stamps
+
+
 def servo_series(rec: dict) -> dict[str, np.ndarray]:
-    """Arrays from /servo_state: t (s from the first sample) and per-axis fields."""
+    """Arrays from /servo_state: t (s from the first sample, :func:`message_times`) and
+    per-axis fields."""
     if SERVO_TOPIC not in rec:
         return {}
     _, times, msgs = rec[SERVO_TOPIC]
     pairs = [(t, m) for t, m in zip(times, msgs) if m is not None]
+    pairs = list(zip(message_times([t for t, _ in pairs], [m for _, m in pairs]),
+                     [m for _, m in pairs]))
     if not pairs:
         return {}
     t0 = pairs[0][0]
@@ -99,8 +120,16 @@ def _error_line(label: str, err_mdeg) -> str:
 
 def summary_text(path, rec: dict, s: dict) -> str:
     lines = [f'recording: {path}']
-    all_t = [t for _, ts, _ in rec.values() for t in ts]
-    dur = (max(all_t) - min(all_t)) if all_t else 0.0
+    spans = {}
+    for topic, (_, ts, ms) in rec.items():
+        ok = [(t, m) for t, m in zip(ts, ms) if m is not None]
+        tt = message_times([t for t, _ in ok], [m for _, m in ok]) if ok else list(ts)
+        spans[topic] = tt
+    if s:       # the servo's own time (sim time in lock-step)
+        dur = float(s['t'][-1]) if len(s['t']) else 0.0
+    else:
+        all_t = [t for ts in spans.values() for t in ts]
+        dur = (max(all_t) - min(all_t)) if all_t else 0.0
     lines.append(f'duration: {dur:.2f} s')
     if s:
         n = len(s['t'])
@@ -123,7 +152,7 @@ def summary_text(path, rec: dict, s: dict) -> str:
         lines.append(f'no {SERVO_TOPIC} messages: no servo error statistics')
     lines.append('messages per topic:')
     for topic in sorted(rec):
-        typ, ts, _ = rec[topic]
+        typ, ts = rec[topic][0], spans[topic]
         span = ts[-1] - ts[0] if len(ts) > 1 else 0.0
         hz = f', {(len(ts) - 1) / span:.1f} Hz' if span > 0 else ''
         lines.append(f'  {topic:24s} {len(ts):7d}  {typ}{hz}')
@@ -204,6 +233,8 @@ def _figures(rec: dict, s: dict, out: Path) -> list[Path]:
     if ENCODER_TOPIC in rec:
         _, et, em = rec[ENCODER_TOPIC]
         pairs = [(x, m) for x, m in zip(et, em) if m is not None]
+        pairs = list(zip(message_times([x for x, _ in pairs], [m for _, m in pairs]),
+                         [m for _, m in pairs]))
         if pairs:
             enc = (np.array([x - s['t0'] for x, _ in pairs]), pairs)
     fig, ax = plt.subplots(2, 2, figsize=(11, 6.5), sharex=True)

@@ -1,4 +1,5 @@
-"""Start the pointing loop the demo starts: plant, controller, wind, RF sensor, TLC, trajectory.
+"""Start the six nodes the demo starts: plant, controller, wind, RF sensor, TLC, trajectory
+(with the params file alone: the demo's own overrides are in README "With a ROS 2 Jazzy install").
 
     ros2 launch antenna_pointing pointing.launch.py [params_file:=/path/to/dsn34m.yaml]
         [lockstep:=true] [tlc_table:=/path/to/table.csv]

@@ -376,10 +376,12 @@ def build_table(az_deg, x_mdeg, y_mdeg, cutoff_cycles_per_deg: float = DEFAULT_C
     if not (0 < table_step_deg <= MAX_TABLE_GAP_DEG):
         raise ValueError(f"table_step_deg must be in (0, {MAX_TABLE_GAP_DEG:g}] "
                          f"(got {table_step_deg})")
-    if 0 < cutoff_cycles_per_deg < MIN_CUTOFF_CYCLES_PER_DEG:       # (<= 0: unfiltered)
+    # (<= 0: unfiltered; the bound rounded as documented, 0.00833, is taken: it was refused
+    # with a message giving the same 0.00833 as the bound, audit helper-61)
+    if 0 < cutoff_cycles_per_deg < MIN_CUTOFF_CYCLES_PER_DEG * (1.0 - 1e-3):
         raise ValueError(f"cut-off {cutoff_cycles_per_deg:g} cycles/deg is below 3 cycles per "
-                         f"revolution ({MIN_CUTOFF_CYCLES_PER_DEG:.5f} cycles/deg): it would "
-                         "filter out the axis tilt (1 cycle per revolution)")
+                         f"revolution (3/360 = {MIN_CUTOFF_CYCLES_PER_DEG:.6f} cycles/deg): it "
+                         "would filter out the axis tilt (1 cycle per revolution)")
     # one revolution, ascending in azimuth
     if az[-1] < az[0]:
         az, x, y = az[::-1], x[::-1], y[::-1]

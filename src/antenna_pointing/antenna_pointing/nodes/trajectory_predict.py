@@ -176,11 +176,12 @@ PARAMS = [
               'is below this (mdeg); in a keyhole plan that leaves the target, the target - '
               'encoder distance too.', min=0.0, max=1e6),
     ParamSpec('stow_az_deg', 0.0, 'Stow azimuth (deg).', min=-360.0, max=360.0),
-    ParamSpec('stow_el_deg', 90.0, 'Stow elevation (deg, zenith).', min=-5.0, max=95.0),
+    ParamSpec('stow_el_deg', 90.0, 'Stow elevation (deg, zenith); within el_min_deg..'
+              'el_max_deg (checked when any of the three is set).', min=-5.0, max=95.0),
     ParamSpec('slew_wrap', 'nearest', 'Cable-wrap branch of a ~/set_mode SLEW: nearest (az_deg '
               'modulo 360, on the branch nearest the antenna) or as_given (az_deg is the wrap '
               'position itself, e.g. -200 to unwind the cable; refused outside '
-              'az_min_deg..az_max_deg).', choices=('nearest', 'as_given')),
+              'az_wrap_min_deg..az_wrap_max_deg).', choices=('nearest', 'as_given')),
 ]
 #: trajectory_predict warns of a TLE older than this (days)
 TLE_AGE_WARN_DAYS = 1.0
@@ -580,6 +581,13 @@ class TrajectoryPredictNode(Node):
 
     # -- parameters -------------------------------------------------------------------------
     def _validate(self, candidate: dict, changes: dict) -> str | None:
+        if any(k in changes for k in ('stow_el_deg', 'el_min_deg', 'el_max_deg')) and not (
+                candidate['el_min_deg'] <= candidate['stow_el_deg'] <= candidate['el_max_deg']):
+            # (accepted, a stow elevation outside the limits failed only when a STOW, the
+            # safety action, was asked for; audit helper-61)
+            return (f'stow_el_deg {candidate["stow_el_deg"]:g} must lie within the elevation '
+                    f'limits el_min_deg..el_max_deg [{candidate["el_min_deg"]:g}, '
+                    f'{candidate["el_max_deg"]:g}]: a STOW to it would be refused')
         if 'target_name' in changes:    # the name of what is tracked: at once (it lagged one
             with self._lock:            # change behind, and alone it never reached the output)
                 c = self._candidate
