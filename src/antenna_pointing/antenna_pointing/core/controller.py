@@ -434,9 +434,10 @@ def bad_inputs(r_deg: float, r_rate_deg_s: float, y_deg: float,
     good; a 1e300 feed-forward rate wound the integral to -4e298 and the axis ran away at the
     rate limit (audit helper-59). The node drops such messages; the core's batch users did
     not."""
-    vals = (r_deg, r_rate_deg_s, y_deg) + (() if offset_deg is None else (offset_deg,))
+    m = MAX_INPUT        # (comparisons are false for NaN: it fails them, as +-inf does)
     try:
-        return not all(math.isfinite(v) and abs(v) < MAX_INPUT for v in vals)
+        return not (-m < r_deg < m and -m < r_rate_deg_s < m and -m < y_deg < m
+                    and (offset_deg is None or -m < offset_deg < m))
     except TypeError:
         return True
 
