@@ -187,8 +187,8 @@ def test_stow_holds_against_parameter_changes_and_commands_stay_inside_the_limit
     """(1) A STOW accepted and a source parameter set right after it (within the tick): the
     STOW was silently cancelled in 3 of 5 tries; a profile change also took the antenna out of
     STOW with the request's other values unused. Parameters set while stowed are now kept for
-    the next ~/set_mode TRACK, which then applies every one of them. (2) STOW to a stow
-    elevation outside the limits is refused as SLEW is. (3) A test profile beyond the limits
+    the next ~/set_mode TRACK, which then applies every one of them. (2) A STOW to a stow
+    elevation outside the limits goes to the limit (a STOW is never refused) and WARNs. (3) A test profile beyond the limits
     (a sine to el 140) is clamped to them, flagged out of coverage and WARN on /diagnostics;
     a fixed az 360 is north on the wrap (0). (4) With slew_wrap as_given a SLEW's azimuth is
     the wrap position itself (-200, not 160 on the nearest branch), refused outside the wrap."""
@@ -226,16 +226,17 @@ def test_stow_holds_against_parameter_changes_and_commands_stay_inside_the_limit
     r = call(mode='SLEW', az_deg=300.0, el_deg=40.0)
     assert not r.accepted and 'outside the cable wrap' in r.reason, r.reason
     assert call(mode='TRACK').accepted                      # back to the profile (33, 33)
-    # a stow elevation outside the limits is refused when set (accepted, it failed only when
-    # the STOW, the safety action, was asked for: audit helper-61), and so is a limit change
-    # that would leave the stow outside
+    # a stow elevation outside the limits: the STOW goes to the limit, never refused (it was
+    # refused when asked for: audit helper-61), and /diagnostics warns
     res = ros_loop.set_params('trajectory_predict', {'stow_el_deg': 95.0})
-    assert not res[0].successful and 'stow_el_deg 95 must lie within' in res[0].reason
-    res = ros_loop.set_params('trajectory_predict', {'el_max_deg': 85.0})
-    assert not res[0].successful and 'a STOW to it would be refused' in res[0].reason
+    assert res[0].successful
     r = call(mode='STOW')
     assert r.accepted, r.reason
+    assert wait_until(lambda: cmds.last().mode == 'STOW' and cmds.last().el_deg == 90.0, 3.0)
+    assert wait_until(lambda: 'a STOW goes to 90' in
+                      node_status(diags, 'trajectory_predict').message, 3.0)
     assert call(mode='TRACK').accepted
+    assert ros_loop.set_params('trajectory_predict', {'stow_el_deg': 90.0})[0].successful
     res = ros_loop.set_params('trajectory_predict', {'profile': 'sine', 'el_deg': 95.0,
                                                      'sine_el_amplitude_deg': 45.0,
                                                      'sine_period_s': 2.0})

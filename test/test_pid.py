@@ -178,3 +178,25 @@ def test_a_cpp_switch_gives_no_derivative_kick(toggle_on):
         uos.append(s.velocity_command_unlimited_deg_s)
         y += 0.02 * u
     assert max(abs(v) for v in uos[100:]) < 10.0, max(abs(v) for v in uos[100:])   # was 65
+
+
+@pytest.mark.parametrize("bad", ["command", "encoder"])
+def test_single_loop_bad_inputs_brake_the_axis(bad):
+    """Review (helper-62, medium): in single loop the output is a torque, and the bad-input
+    tick's zero output let the J s^2 axis coast at 0.8 deg/s through a 6-deg soft limit (to
+    8.7 deg). It now brakes the last measured rate at the acceleration limit."""
+    dt = 0.02
+    c = PIDAxisController(dt, kp=10, ki=6, kd=5, tau_s=0.01, single_loop=True, kaw=2.0,
+                          cpp=True, rate_limit_deg_s=0.8, accel_limit_deg_s2=0.4)
+    c.limiter.set_position_limits(-270.0, 6.0, 0.5, 0.1)
+    y = v = 0.0
+    ymax = -1e9
+    for k in range(int(12 / dt)):
+        late = k * dt >= 5.0
+        r = math.nan if late and bad == "command" else 10.0
+        u, _ = c.step(r, 0.0, math.nan if late and bad == "encoder" else y)
+        assert abs(u) <= 0.4 + 1e-12
+        y += v * dt + 0.5 * u * dt * dt
+        v += u * dt
+        ymax = max(ymax, y)
+    assert ymax < 6.0 and abs(v) < 1e-3, (ymax, v)

@@ -111,3 +111,23 @@ def test_a_short_hold_over_a_sparse_stream_is_released():
     for t in (3.0, 6.0, 12.0, 15.0):                # a 6-s gap in a 3-s stream, above 5 s
         state = s.update(t, 5.0, max_gap_s=5.0)
     assert state == STOW and 'for 3 of' in s.reason
+
+
+def test_duplicated_samples_do_not_shrink_the_spacing():
+    """Review (helper-62): a sample delivered twice 10 ms apart made the stream's spacing 10 ms
+    and the allowed gap 2 s again: a 3-s stream with a 5-s hold was never released. Without
+    max_gap_s (the core default) the spacing rule is off: a 600-s hold over 200-s samples was
+    released after four of them."""
+    s = WindStow(StowParams(release_hold_s=5.0))
+    assert s.update(0.0, 25.0) == STOW
+    released = None
+    for k in range(1, 10):
+        t = 3.0 * k
+        for ts in (t, t + 0.01):                    # each sample twice
+            if s.update(ts, 5.0, ts, max_gap_s=5.0) == NORMAL and released is None:
+                released = ts
+    assert released is not None and released <= 12.01, released
+    s = WindStow(StowParams(release_hold_s=600.0))
+    assert s.update(0.0, 25.0) == STOW
+    for t in (200.0, 400.0, 600.0, 800.0, 1000.0):
+        assert s.update(t, 5.0) == STOW, t

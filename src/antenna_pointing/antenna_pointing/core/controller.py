@@ -445,11 +445,22 @@ def bad_inputs(r_deg: float, r_rate_deg_s: float, y_deg: float,
 def brake_on_bad_inputs(ctrl, r_deg: float, y_deg: float) -> tuple[float, "AxisServoState"]:
     """The tick of an axis controller whose inputs are bad (:func:`bad_inputs`): its state
     is left as it was, and the output goes to zero rate at the acceleration limit (a safe
-    stop; the envelope still applies at a finite encoder). The state reports a NaN servo
+    stop; the envelope still applies at a finite encoder; a single-loop torque brakes the last
+    measured rate). The state reports a NaN servo
     error; ``ctrl.bad_input_ticks`` counts such ticks."""
     ctrl.bad_input_ticks = getattr(ctrl, 'bad_input_ticks', 0) + 1
     y = y_deg if isinstance(y_deg, (int, float)) and math.isfinite(y_deg) else None
-    u, rate_lim, acc_lim = ctrl.limiter.step(0.0, y)
+    lim = ctrl.limiter
+    if lim.drive_command:
+        # single loop: the output is a torque (unit inertia), and zero torque let the axis
+        # coast at 0.8 deg/s through the soft limit (review helper-62): brake the rate the
+        # controller last measured (``_v_est``) at the acceleration limit, counting it down
+        v = getattr(ctrl, '_v_est', 0.0)
+        a = max(-lim.accel_limit_deg_s2, min(lim.accel_limit_deg_s2, -v / ctrl.dt_s))
+        ctrl._v_est = v + a * ctrl.dt_s
+        u, rate_lim, acc_lim = lim.step(a, y)
+    else:
+        u, rate_lim, acc_lim = lim.step(0.0, y)
     ctrl._last_u = u
     nan = math.nan
     return u, AxisServoState(r_deg, nan, y_deg, nan, ctrl.ei, u, 0.0, rate_lim, acc_lim,
@@ -471,7 +482,7 @@ def held_at_final_limit(ctrl, e_deg: float, r_deg: float, y_deg: float,
     kept the output the slew had left it (an H-inf held -0.056 deg/s): the antenna backed out
     of the switch, the switch cleared, the controller drove it back in, and it hunted in and
     out of the switch every ~10 s."""
-    if not ctrl.limiter.blocked * e_deg > 0.0:       # (NaN counted as held)
+    if not ctrl.limiter.blocked * e_deg > 0.0:       # (a NaN error is not held)
         return False
     if ctrl.cpp:
         ctrl.preprocessor.reset(r_deg, y_deg, 0.0)

@@ -236,7 +236,9 @@ def design_hinf(model: DesignModel, q_i: float = 300.0, q_p: float = 1000.0,
         else:
             lo = mid
     gamma_min = hi
-    gamma = gamma_factor * gamma_min     # (was capped at gamma_max, silently: factor 1e6 said 1e6)
+    # capped only at an explicit gamma_max (a hard bound); the search's own bound capped a
+    # gamma_factor of 1e6 at 1e6, silently
+    gamma = gamma_factor * gamma_min if widen else min(gamma_factor * gamma_min, gamma_max)
     ok, d = feas(gamma)
     if not ok:  # feasibility is not always monotone numerically; fall back to gamma_min
         gamma = gamma_min

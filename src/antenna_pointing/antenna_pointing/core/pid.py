@@ -278,6 +278,8 @@ class PIDAxisController(PIAxisController):
         note_offset(self, offset_deg)
         e = ref - y_deg
         dt = self.dt_s
+        # the measured rate, for a brake on bad inputs (single loop: brake_on_bad_inputs)
+        self._v_est = (y_deg - self._last_y) / dt
         x = -y_deg if self.d_on_measurement else e
         self.d_f = (self.tau_s * self.d_f + (x - self._x_prev)) / (self.tau_s + dt)
         self._x_prev = x

@@ -176,13 +176,24 @@ PARAMS = [
               'is below this (mdeg); in a keyhole plan that leaves the target, the target - '
               'encoder distance too.', min=0.0, max=1e6),
     ParamSpec('stow_az_deg', 0.0, 'Stow azimuth (deg).', min=-360.0, max=360.0),
-    ParamSpec('stow_el_deg', 90.0, 'Stow elevation (deg, zenith); within el_min_deg..'
-              'el_max_deg (checked when any of the three is set).', min=-5.0, max=95.0),
+    ParamSpec('stow_el_deg', 90.0, 'Stow elevation (deg, zenith); a STOW goes to it held to '
+              'el_min_deg..el_max_deg (never refused; /diagnostics WARN while it is outside).',
+              min=-5.0, max=95.0),
     ParamSpec('slew_wrap', 'nearest', 'Cable-wrap branch of a ~/set_mode SLEW: nearest (az_deg '
               'modulo 360, on the branch nearest the antenna) or as_given (az_deg is the wrap '
               'position itself, e.g. -200 to unwind the cable; refused outside '
               'az_wrap_min_deg..az_wrap_max_deg).', choices=('nearest', 'as_given')),
 ]
+def stow_elevation(v: dict) -> float:
+    """The elevation a STOW goes to: ``stow_el_deg`` held to ``el_min_deg..el_max_deg``. A
+    STOW, the safety action, is never refused for its elevation: one outside the limits was
+    accepted as a parameter and refused only when the STOW was asked for (audit helper-61),
+    and refusing the parameter instead made a consistent batch depend on its order (ROS sets
+    parameters one at a time) and a params file that lowers el_max_deg alone fail to start
+    (review helper-62). /diagnostics warns while the two differ."""
+    return min(max(float(v['stow_el_deg']), float(v['el_min_deg'])), float(v['el_max_deg']))
+
+
 #: trajectory_predict warns of a TLE older than this (days)
 TLE_AGE_WARN_DAYS = 1.0
 
@@ -581,13 +592,6 @@ class TrajectoryPredictNode(Node):
 
     # -- parameters -------------------------------------------------------------------------
     def _validate(self, candidate: dict, changes: dict) -> str | None:
-        if any(k in changes for k in ('stow_el_deg', 'el_min_deg', 'el_max_deg')) and not (
-                candidate['el_min_deg'] <= candidate['stow_el_deg'] <= candidate['el_max_deg']):
-            # (accepted, a stow elevation outside the limits failed only when a STOW, the
-            # safety action, was asked for; audit helper-61)
-            return (f'stow_el_deg {candidate["stow_el_deg"]:g} must lie within the elevation '
-                    f'limits el_min_deg..el_max_deg [{candidate["el_min_deg"]:g}, '
-                    f'{candidate["el_max_deg"]:g}]: a STOW to it would be refused')
         if 'target_name' in changes:    # the name of what is tracked: at once (it lagged one
             with self._lock:            # change behind, and alone it never reached the output)
                 c = self._candidate
@@ -726,7 +730,7 @@ class TrajectoryPredictNode(Node):
                              'STOP', 'fixed', 'stop', now_ns)
             elif mode in ('SLEW', 'STOW'):
                 az, el = ((request.az_deg, request.el_deg) if mode == 'SLEW'
-                          else (v['stow_az_deg'], v['stow_el_deg']))
+                          else (v['stow_az_deg'], stow_elevation(v)))
                 if not all_finite(az, el):
                     raise ValueError(f'{mode}: az/el must be finite (got {az}, {el})')
                 if abs(az) > SANE_AZ_DEG:
@@ -947,6 +951,12 @@ class TrajectoryPredictNode(Node):
             st.message = (f'{a.mode} {a.source}: out of coverage (the target below the limits, '
                           'past the planned window or the table, or the profile beyond the '
                           'limits: the command holds at its limit); ' + st.message)
+        v = self.params.values
+        if stow_elevation(v) != v['stow_el_deg']:
+            st.level = max(st.level, DiagnosticStatus.WARN)
+            st.message = (f'stow_el_deg {v["stow_el_deg"]:g} is outside the elevation limits '
+                          f'[{v["el_min_deg"]:g}, {v["el_max_deg"]:g}]: a STOW goes to '
+                          f'{stow_elevation(v):g} deg; ' + st.message)
         if self.last_error.startswith('cannot plan'):
             st.level = DiagnosticStatus.ERROR
             st.message = f'{self.last_error}; ' + st.message
