@@ -32,7 +32,9 @@ Velocity loops:
   integral of the antenna-velocity error, process noise at the drive input and at the torque
   input (where the wind enters), measurements tachometer + encoder rate; implemented at 1 ms by
   the bilinear (Tustin) transform.  Weights :data:`VELOCITY_LQG_WEIGHTS` (chosen, the book
-  gives none: the velocity-loop bandwidth is set near the book's 1.8 Hz EL value).
+  gives none). Measured (audit helper-63): EL bandwidth 2.90 Hz against the book's 1.8
+  (+61 %; its 0.22-s settling matches the book's 0.2 s), AZ 14.9 Hz (the book gives no AZ
+  value); the LP/LL wind factors of Fig. 8.25 are reached with this wide AZ loop.
 
 Position-loop LQG (PL, LL): :class:`~antenna_pointing.core.lqg.LQGAxisController` on the
 design model of the closed velocity loop (:func:`design_model_for`, balanced truncation,

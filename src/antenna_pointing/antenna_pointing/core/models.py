@@ -42,16 +42,25 @@ Drive values (Table 2.1) and the assumptions needed to close the diagram
 -------------------------------------------------------------------------
 ``k1=716.2 V s/rad``, ``k5=ks=0.8`` (the table lists ``ks``; Fig. 2.8 shows ``k1 k5``; we take
 ``k5 = ks``), so the command amplifier gives 10 V per deg/s; ``kt=0.0384 V s/rad``, hence the
-overall motor-to-axis ratio is ``N_total = k1*k5/kt = 14920.8`` -- this agrees with the friction
-test of Ch. 11 where a motor torque of 61 corresponds to an axis torque of 9.1e5 (ratio 14918).
-With the gearbox ratio ``N=354`` the pinion/bull-gear ratio is ``Np = N_total/N = 42.15``.
+overall motor-to-axis ratio is ``N_total = k1*k5/kt = 14920.8`` (exact by the loop's construction;
+the Ch. 11 friction test's "61 kGm motor torque, 9.1e5 axis torque" ratio 14918 is no check: with
+km = 1.787 N m/A its 1 A is not 61 of any unit, and two motors carry it; audit helper-63).
+With the gearbox ratio ``N=354`` the pinion/bull-gear ratio is ``Np = N_total/N = 42.15``, as eq
+5.37's ``Np = 42`` for the 34-m azimuth.
 ``kr=80``, ``tau1=0.00637 s``, ``tau2=0.094 s``, ``tau3=0.002 s``, ``kc=0.1266 V/A``, ``kf=54``,
 ``tau4=0.00484 s``, ``tau5=0.0021 s``, ``Ra=0.456 Ohm``, ``La=0.011 H``, ``km=1.787 Nm/A``,
 ``kb=1.79 V s/rad``, ``Jm=0.14 N m s^2``, ``kg=1.7e6 Nm/rad``.
 Not given by the book and chosen here:
 
 * ``ki = 75 1/s`` (the current-loop integral gain is missing from Table 2.1): current-loop
-  crossover 40 Hz, phase margin 32 deg.
+  crossover 40 Hz, phase margin 32 deg. With it the motor-only rate loop has a gain margin of
+  4.8 on the motor inertia: ``Jm x 0.1`` (the Fig. 2.13 study, whose bandwidth the book says
+  "changed insignificantly") is unstable here (46.5 Hz; ``Jm x 0.01`` for any ki, so the book's
+  rate loop is not this continuous reading of Fig. 2.8), and a 10x stiffer gearbox lowers the
+  bandwidth slightly (1.79 -> 1.70 Hz) where Fig. 2.11 says it rises (the -3 dB point is an
+  anti-resonance notch, below). ``ki >= 300`` would keep ``Jm x 0.1`` stable with the nominal
+  loop unchanged to 3 digits, but the Fig. 8.15 high-gain LQG then settles without the command
+  preprocessor, which the book says it does not (audit helper-63): kept at 75.
 * ``n_drives = 2`` per axis (Ch. 11.3.2: "the drive consists of two motors").
 * ``tau6 = 0.7304 s`` of Table 2.1 cannot be placed in the garbled diagram and is not used.
 * no gearbox damping (``cg = 0``); all damping of the drive mode comes from the loops.
@@ -81,9 +90,15 @@ Resulting properties (checked in ``test/test_models.py``; numbers for the defaul
 -----------------------------------------------------------------------------------------
 Velocity-loop rate transfer function (command -> encoder rate, Fig. 2.10 / Fig. 7.2 shape: the
 position transfer function is an integrator up to ~1 Hz): 1.0 at DC, 1.22 (EL) / 1.35 (AZ) at
-1 Hz; -3 dB bandwidth 1.8 Hz (EL) / 2.8 Hz (AZ, the resonance keeps the magnitude up); largest
-resonance 12.6 at 2.44 Hz (EL) / 11.6 at 2.30 Hz (AZ), further resonances at 2.9-3.9 Hz,
-roll-off above 4 Hz (|H(10 Hz)| < 0.1).
+1 Hz; -3 dB bandwidth 1.8 Hz (EL: an anti-resonance notch, |H| 0.66 at 1.80 Hz, just below the
+6.8 peak at 1.98 Hz, not a roll-off) / 2.8 Hz (AZ, the resonance keeps the magnitude up); largest
+resonance 12.6 at 2.44 Hz (EL) / 11.6 at 2.30 Hz (AZ), further peaks (EL) 6.8 at 1.98, 4.3 at
+3.56 and 6.1 at 4.48 Hz (AZ 2.1 at 1.66, 3.7 at 3.35, 2.9 at 4.09 Hz); |H(10 Hz)| < 0.1.
+AZ and EL respond nearly alike to a torque (12.47 / 12.46 mdeg per 1e6 N m at 0.1 Hz, 9.5 of the
+12.45 static from the gearbox wind-up): both axes have the four modes of Fig. 2.3 and the one
+drive of Table 2.1, and the reflected motor inertia, 6.2e7 kg m^2, outweighs the axis inertias.
+The book's results where the axes differ by a large factor (Table 5.2 AZ, Table 8.1 EL/AZ,
+Table 12.2 PI EL) are missed by this construction (README, known misses).
 Position loop with a discrete P controller ``u = kp (r - y)`` at 50 Hz (ZOH, Fig. 7.7):
 
 * ``kp = 0.6``: 20-mdeg step settles to +-3 % in 5.98 s (EL) / 5.92 s (AZ), overshoot 0.03 % /
@@ -104,7 +119,12 @@ Elevation dependence of the azimuth model (Ch. 3.2.4, Fig. 3.10a): the azimuth i
 ``J_az(el) = 2.2e7 + 0.6e7 sin^2(el)`` (the dish's axial inertia exceeds its transverse one), the
 first-mode frequency scales as ``sqrt(J_az(45)/J_az(el))`` and its damping decreases with
 elevation, ``zeta_1(el) = 0.02 (1.25 - 0.5 sin^2(el))``.  The elevation model does not depend on
-elevation (Fig. 3.9).
+elevation (Fig. 3.9).  Not the book's trend in full (audit helper-63): Fig. 3.10a shows the
+first mode's damping falling, as here, and the THIRD mode's frequency rising, with no magnitude;
+the first mode's frequency fall (2.23 -> 1.98 Hz over 10-90 deg) is this model's inertia
+reasoning, not a book observation. Tried: the book's trend (first frequency fixed, the third
++-5 % over 0-90 deg) makes the 45-deg H-inf unstable from 61 deg EL (|z| 1.0012; +-2.5 %: from
+75 deg), so the elevation figures of the AZ gain schedule (README) depend on this choice.
 """
 
 from __future__ import annotations
@@ -587,7 +607,8 @@ def dsn34m_no_velocity_loop(axis: str, elevation_deg: float = 45.0, **overrides
 #   spring ``Tg = kg (th_d - th_pinion)``; ``kv = 0.1 deg/s per V * b`` so that 10 V gives
 #   1 deg/s at steady state; ``b = (Js + Jd)/tau_m`` with the mechanical time constant
 #   ``tau_m = 4 s`` chosen so that the book's PI 300/300 closes the velocity loop at ~1.0 Hz;
-#   ``kg`` puts the locked-structure drive mode at 6 Hz (a stiff drive, LMT "sturdy");
+#   ``kg`` puts the two-inertia drive mode (drive against the rigid structure) at 6 Hz (a stiff
+#   drive, LMT "sturdy"; the locked-structure mode sqrt(kg/Jd) is then 4.9 Hz);
 # * structure: axis inertias of a 50-m dish (the 34-m values scaled by (50/34)^5 ~ 7): EL
 #   1.0e8, AZ 1.6e8 kg m^2, drive inertia half of that; modes: a dish-rocking fundamental
 #   (1.7 Hz EL -- the book's value -- and 1.9 Hz AZ), non-collocated (phi_drive 0.2, encoder 1,
@@ -599,7 +620,7 @@ class LMTDriveParams:
 
     drive_inertia: float          # Jd, kg m^2 (reflected to the axis)
     tau_m_s: float = 4.0          # mechanical time constant (Js + Jd)/b
-    drive_mode_hz: float = 6.0    # locked-structure drive mode sqrt(kg (1/Jd + 1/Js))
+    drive_mode_hz: float = 6.0    # two-inertia drive mode sqrt(kg (1/Jd + 1/Js))
     deg_s_per_volt: float = 0.1   # steady-state velocity per volt (10 V -> 1 deg/s)
 
 
