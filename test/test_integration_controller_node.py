@@ -285,3 +285,21 @@ def test_an_armed_stow_without_wind_data_is_a_warning(driver):
     assert 'wind stow armed but no wind data' in status().message
     d.tick(1, az=0.0, el=45.0, wind=8.0)
     assert 'no wind data' not in status().message
+
+
+def test_a_stow_elevation_outside_the_soft_limits_is_held_to_them(driver):
+    """Review (helper-64): stow_el_deg outside the soft limits was refused as a parameter, so a
+    params file that lowers el_max_deg alone failed to start and a batch depended on its order.
+    The stow goes to the limit and /diagnostics warns."""
+    d = driver({'el_max_deg': 85.0})                       # stow_el_deg 90 left as it is
+    out = []
+    d.node.pub_diag.publish = out.append
+    d.tick(5, az=0.0, el=45.0, wind=5.0)
+    d.node._diagnostics()
+    st = next(s for s in out[-1].status if s.name == 'position_controller')
+    assert 'a stow goes to 85 deg' in st.message, st.message
+    d.tick(1, az=0.0, el=45.0, wind=25.0)
+    assert d.node.mode == 'STOW'
+    for _ in range(3000):
+        d.tick(1, wind=25.0)
+    assert d.el == pytest.approx(85.0, abs=0.01)

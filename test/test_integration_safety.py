@@ -105,7 +105,6 @@ def test_soft_limits_stale_wind_and_refusals(ros_loop):
         controller_status(diags)
     # refused with the reason, the old value kept
     for change, word in (({'encoder_timeout_s': 0.005}, '1.25 servo periods'),
-                         ({'stow_el_deg': 95.0}, 'soft limits'),
                          ({'kp': 1.6}, 'do not stabilize'),
                          ({'rate_limit_deg_s': 0.0}, '')):
         res = ros_loop.set_params('position_controller', change)

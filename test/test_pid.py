@@ -180,7 +180,7 @@ def test_a_cpp_switch_gives_no_derivative_kick(toggle_on):
     assert max(abs(v) for v in uos[100:]) < 10.0, max(abs(v) for v in uos[100:])   # was 65
 
 
-@pytest.mark.parametrize("bad", ["command", "encoder"])
+@pytest.mark.parametrize("bad", ["command", "encoder", "intermittent"])
 def test_single_loop_bad_inputs_brake_the_axis(bad):
     """Review (helper-62, medium): in single loop the output is a torque, and the bad-input
     tick's zero output let the J s^2 axis coast at 0.8 deg/s through a 6-deg soft limit (to
@@ -190,13 +190,26 @@ def test_single_loop_bad_inputs_brake_the_axis(bad):
                           cpp=True, rate_limit_deg_s=0.8, accel_limit_deg_s2=0.4)
     c.limiter.set_position_limits(-270.0, 6.0, 0.5, 0.1)
     y = v = 0.0
-    ymax = -1e9
+    ymax, vmax = -1e9, 0.0
     for k in range(int(12 / dt)):
         late = k * dt >= 5.0
-        r = math.nan if late and bad == "command" else 10.0
+        # intermittent (review helper-64): one good tick in 51 made a one-tick rate of 51
+        # ticks of motion, 5.8 deg/s, and the brake drove the axis at it
+        cmd_bad = late and (bad == "command" or (bad == "intermittent" and k % 51))
+        r = math.nan if cmd_bad else 10.0
         u, _ = c.step(r, 0.0, math.nan if late and bad == "encoder" else y)
         assert abs(u) <= 0.4 + 1e-12
         y += v * dt + 0.5 * u * dt * dt
         v += u * dt
-        ymax = max(ymax, y)
-    assert ymax < 6.0 and abs(v) < 1e-3, (ymax, v)
+        ymax, vmax = max(ymax, y), max(vmax, abs(v))
+    assert ymax < 6.0 + 1e-3 and vmax <= 0.8 * 1.25, (ymax, vmax)
+    if bad != "intermittent":
+        assert abs(v) < 1e-3, v
+    # after a reset at rest, bad inputs leave the axis at rest (a stale rate pushed it)
+    c.reset(20.0)
+    y, v = 20.0, 0.0
+    for _ in range(500):
+        u, _ = c.step(math.nan, 0.0, y)
+        y += v * dt + 0.5 * u * dt * dt
+        v += u * dt
+    assert y == pytest.approx(20.0, abs=1e-9) and v == pytest.approx(0.0, abs=1e-9)

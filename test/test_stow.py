@@ -115,9 +115,9 @@ def test_a_short_hold_over_a_sparse_stream_is_released():
 
 def test_duplicated_samples_do_not_shrink_the_spacing():
     """Review (helper-62): a sample delivered twice 10 ms apart made the stream's spacing 10 ms
-    and the allowed gap 2 s again: a 3-s stream with a 5-s hold was never released. Without
-    max_gap_s (the core default) the spacing rule is off: a 600-s hold over 200-s samples was
-    released after four of them."""
+    and the allowed gap 2 s again: a 3-s stream with a 5-s hold was never released. The rule is
+    the same without max_gap_s (the core default; a review had it off there, and then the 3-s
+    stream was never released either, helper-64); a jump in a regular stream starts over."""
     s = WindStow(StowParams(release_hold_s=5.0))
     assert s.update(0.0, 25.0) == STOW
     released = None
@@ -127,7 +127,14 @@ def test_duplicated_samples_do_not_shrink_the_spacing():
             if s.update(ts, 5.0, ts, max_gap_s=5.0) == NORMAL and released is None:
                 released = ts
     assert released is not None and released <= 12.01, released
-    s = WindStow(StowParams(release_hold_s=600.0))
+    s = WindStow(StowParams(release_hold_s=5.0))
     assert s.update(0.0, 25.0) == STOW
-    for t in (200.0, 400.0, 600.0, 800.0, 1000.0):
-        assert s.update(t, 5.0) == STOW, t
+    t = 3.0
+    while s.update(t, 5.0) == STOW:                 # max_gap_s default (inf)
+        t += 3.0
+        assert t < 30.0
+    s = WindStow(StowParams(release_hold_s=60.0))
+    assert s.update(0.0, 25.0) == STOW
+    for t in range(1, 40):                          # 1-Hz samples, then a 20-s jump
+        s.update(float(t), 5.0)
+    assert s.update(59.0, 5.0) == STOW and 'for 0 of' in s.reason

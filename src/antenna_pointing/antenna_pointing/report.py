@@ -60,14 +60,21 @@ def message_times(times, msgs) -> list[float]:
     lock-step recording runs in sim time: timed by the wall clock its 50-Hz servo read 79 Hz
     and its spectrum 1.6x too high in frequency (audit helper-61); ``identify`` used the stamps
     already."""
+    stamps = header_stamps(msgs)
+    return list(times) if stamps is None else stamps
+
+
+def header_stamps(msgs) -> list[float] | None:
+    """The messages' header stamps (s), or None when one has none, a zero one, or one that goes
+    back (then the receive times are the time base: :func:`message_times`)."""
     stamps = []
-    for t, m in zip(times, msgs):
+    for m in msgs:
         st = getattr(getattr(m, 'header', None), 'stamp', None)
         if st is None:
-            return list(times)
+            return None
         x = st.sec + 1e-9 * st.nanosec
         if x <= 0.0 or (stamps and x < stamps[-1]):
-            return list(times)
+            return None
         stamps.append(x)
     return stamps
 
@@ -92,6 +99,7 @@ def servo_series(rec: dict) -> dict[str, np.ndarray]:
                   'cpp_limited'):
             s[f'{ax}_{f}'] = np.array([float(getattr(getattr(m, ax), f)) for _, m in pairs])
     s['t0'] = t0
+    s['stamped'] = header_stamps([m for _, m in pairs]) is not None
     return s
 
 
@@ -233,9 +241,12 @@ def _figures(rec: dict, s: dict, out: Path) -> list[Path]:
     if ENCODER_TOPIC in rec:
         _, et, em = rec[ENCODER_TOPIC]
         pairs = [(x, m) for x, m in zip(et, em) if m is not None]
+        stamped = header_stamps([m for _, m in pairs]) is not None
         pairs = list(zip(message_times([x for x, _ in pairs], [m for _, m in pairs]),
                          [m for _, m in pairs]))
-        if pairs:
+        if pairs and stamped == s.get('stamped', False):
+            # (on one time base with the servo only: a topic on receive times beside one on
+            # stamps was 3.1e7 s off in the figure; review helper-64)
             enc = (np.array([x - s['t0'] for x, _ in pairs]), pairs)
     fig, ax = plt.subplots(2, 2, figsize=(11, 6.5), sharex=True)
     for j, name in enumerate(('az', 'el')):

@@ -438,7 +438,7 @@ def bad_inputs(r_deg: float, r_rate_deg_s: float, y_deg: float,
     try:
         return not (-m < r_deg < m and -m < r_rate_deg_s < m and -m < y_deg < m
                     and (offset_deg is None or -m < offset_deg < m))
-    except TypeError:
+    except Exception:    # (a string, an array, Decimal('NaN'): not a number)
         return True
 
 
@@ -453,12 +453,22 @@ def brake_on_bad_inputs(ctrl, r_deg: float, y_deg: float) -> tuple[float, "AxisS
     lim = ctrl.limiter
     if lim.drive_command:
         # single loop: the output is a torque (unit inertia), and zero torque let the axis
-        # coast at 0.8 deg/s through the soft limit (review helper-62): brake the rate the
-        # controller last measured (``_v_est``) at the acceleration limit, counting it down
+        # coast at 0.8 deg/s through the soft limit (review helper-62): brake the axis's rate
+        # at the acceleration limit. The rate is measured from the encoder while it is finite
+        # (a closed brake), else the last one counted down with the torque applied (a clipped
+        # torque brakes nothing); bounded by the plant's overspeed trip, 1.25 x the rate
+        # limit (review helper-64: an unmeasured or stale estimate drove the axis at 5.8 deg/s)
+        dt = ctrl.dt_s
+        vmax = 1.25 * lim.rate_limit_deg_s
         v = getattr(ctrl, '_v_est', 0.0)
-        a = max(-lim.accel_limit_deg_s2, min(lim.accel_limit_deg_s2, -v / ctrl.dt_s))
-        ctrl._v_est = v + a * ctrl.dt_s
+        yt = getattr(ctrl, '_y_tick', None)
+        if y is not None:
+            v = (y - yt) / dt if yt is not None else v
+            ctrl._y_tick = y
+        v = max(-vmax, min(vmax, v))
+        a = max(-lim.accel_limit_deg_s2, min(lim.accel_limit_deg_s2, -v / dt))
         u, rate_lim, acc_lim = lim.step(a, y)
+        ctrl._v_est = max(-vmax, min(vmax, v + u * dt))
     else:
         u, rate_lim, acc_lim = lim.step(0.0, y)
     ctrl._last_u = u

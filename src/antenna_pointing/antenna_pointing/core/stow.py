@@ -89,12 +89,12 @@ class WindStow:
         The calm period is observed, sample by sample: it starts over when two samples are
         more than ``max_gap_s`` apart (the node passes its ``wind_timeout_s``: older data are
         stale) or when time goes back (a clock step, a lock-step restart). Within
-        ``max_gap_s`` the gap may be a tenth of the hold time, at least :data:`MIN_GAP_S`, or,
-        with a finite ``max_gap_s``, :data:`SPACING_FACTOR` times the stream's own spacing (the
-        shortest of its last :data:`SPACING_GAPS` gaps of at least :data:`DUPLICATE_GAP_S`),
-        whichever is longest: a short hold is watched at the rate the anemometer gives, a
-        single jump in a regular stream still starts it over, and without ``max_gap_s`` a
-        long hold is watched at ten points at least. Two calm samples ``release_hold_s``
+        ``max_gap_s`` the gap may be a tenth of the hold time, at least :data:`MIN_GAP_S`, or
+        :data:`SPACING_FACTOR` times the stream's own spacing (the shortest of its last
+        :data:`SPACING_GAPS` gaps of at least :data:`DUPLICATE_GAP_S`), whichever is longest:
+        a hold is watched at every sample the anemometer gives (a short hold over a sparse
+        stream is released; a sparse stream, 200-s samples, releases a 600-s hold after four
+        calm ones), and a single jump in a regular stream still starts it over. Two calm samples ``release_hold_s``
         apart released the stow, with nothing seen between them, and a time that went back
         held it for the rewind as well (audit, helper-55). A speed that is not a finite
         number >= 0 counts as no data."""
@@ -105,9 +105,7 @@ class WindStow:
             mean_speed_m_s = None
         if mean_speed_m_s is not None:
             last, self._last_sample_t = self._last_sample_t, ts
-            # the stream's own spacing counts only under a finite max_gap_s (the node's
-            # staleness bound): without one a long hold is watched at ten points at least
-            spacing = (min(self._gaps) if self._gaps and math.isfinite(max_gap_s) else 0.0)
+            spacing = min(self._gaps) if self._gaps else 0.0
             gap = min(max_gap_s, max(0.1 * p.release_hold_s, MIN_GAP_S,
                                      SPACING_FACTOR * spacing))
             if last is not None and (ts < last or ts - last > gap):

@@ -275,7 +275,9 @@ STOW_PARAMS = [
               'more than a tenth of it (at least 2 s, or 1.5x the stream\'s own spacing; at '
               'most wind_timeout_s), or when time goes back.',
               min=0.0, max=86400.0),
-    ParamSpec('stow_el_deg', 90.0, 'Stow elevation (zenith); azimuth stays where it was.',
+    ParamSpec('stow_el_deg', 90.0, 'Stow elevation (zenith); azimuth stays where it was. A '
+              'stow goes to it held to el_min_deg..el_max_deg (never refused; /diagnostics '
+              'WARN while it is outside).',
               min=-90.0, max=180.0),
 ]
 IDENT_PARAMS = [
@@ -305,6 +307,14 @@ IDENT_KEYS = {p.name: p.name[len('ident_'):] for p in IDENT_PARAMS}
 
 def ident_params(values: dict) -> WhiteNoiseParams:
     return WhiteNoiseParams(**{IDENT_KEYS[k]: values[k] for k in IDENT_KEYS})
+
+
+def stow_el_within(v: dict) -> float:
+    """The stow elevation held to the soft limits. Refused as a parameter when outside, it
+    made a consistent batch depend on its order (ROS sets parameters one at a time) and a
+    params file that lowers el_max_deg alone fail to start (review helper-64); the stow, the
+    safety action, is never refused."""
+    return min(max(float(v['stow_el_deg']), float(v['el_min_deg'])), float(v['el_max_deg']))
 
 
 STOW_KEYS = {'stow_enabled': 'enabled', 'stow_wind_speed_m_s': 'stow_speed_m_s',
@@ -522,9 +532,6 @@ class PositionControllerNode(Node):
             return (f'encoder_timeout_s {candidate["encoder_timeout_s"]:g} s is shorter than '
                     f'1.25 servo periods ({1.25 * period:g} s at {candidate["servo_rate_hz"]:g} '
                     'Hz): every encoder sample would count as a loss')
-        if not candidate['el_min_deg'] <= candidate['stow_el_deg'] <= candidate['el_max_deg']:
-            return (f'stow_el_deg {candidate["stow_el_deg"]:g} must lie within the elevation '
-                    f'soft limits [{candidate["el_min_deg"]:g}, {candidate["el_max_deg"]:g}]')
         if candidate['single_loop'] and candidate['dither_enabled']:
             return ('dither_enabled with single_loop: the dither is a rate added to the velocity '
                     'command (eq 11.15), and the single-loop output is a torque; use the '
@@ -767,7 +774,7 @@ class PositionControllerNode(Node):
                 self.stow_az = self._stop_point(msg)[0]
                 self.get_logger().warning(f'WIND STOW: {self.stow.reason}')
             self.mode = 'STOW'
-            r_az, r_el, v_az, v_el = self.stow_az, v['stow_el_deg'], 0.0, 0.0
+            r_az, r_el, v_az, v_el = self.stow_az, stow_el_within(v), 0.0, 0.0
         elif was_stowed:
             self.get_logger().info(f'wind stow released: {self.stow.reason}')
             self.mode = 'HOLD'
@@ -967,6 +974,10 @@ class PositionControllerNode(Node):
         if final:
             level = max(level, DiagnosticStatus.ERROR)
             msg += f'; plant at its final limit switch ({final}): nothing commanded into it'
+        if stow_el_within(self.params.values) != self.params.values['stow_el_deg']:
+            level = max(level, DiagnosticStatus.WARN)
+            msg += (f'; stow_el_deg {self.params.values["stow_el_deg"]:g} outside the elevation '
+                    f'soft limits: a stow goes to {stow_el_within(self.params.values):g} deg')
         if self.wind_speed_m_s is not None and self.wind_stale(now_s):
             level = max(level, DiagnosticStatus.WARN)
             msg += f'; wind data stale ({now_s - self.wind_rx_s:.1f} s old)'
