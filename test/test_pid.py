@@ -213,3 +213,33 @@ def test_single_loop_bad_inputs_brake_the_axis(bad):
         y += v * dt + 0.5 * u * dt * dt
         v += u * dt
     assert y == pytest.approx(20.0, abs=1e-9) and v == pytest.approx(0.0, abs=1e-9)
+
+
+def test_single_loop_brake_estimate_is_robust():
+    """Review (helper-65): the single-loop brake's rate (1) took the start position for a
+    reading (y0 0, encoder 45: +1 deg/s on the first tick, then driven at -1 deg/s on a NaN
+    encoder), (2) took one difference over NaN-encoder ticks as one tick's, and (3) braked the
+    whole one-tick rate at once: 1e-3 deg of encoder noise gave full torque on 91 % of the
+    ticks. Now a filtered estimate, braked over 10 ticks."""
+    dt = 0.02
+    def make():
+        return PIDAxisController(dt, kp=10, ki=6, kd=5, tau_s=0.01, single_loop=True,
+                                 kaw=2.0, cpp=True, rate_limit_deg_s=0.8,
+                                 accel_limit_deg_s2=0.4)
+    c = make()                                   # y0 0, the encoder at 45
+    y, v = 45.0, 0.0
+    for k in range(500):
+        u, _ = c.step(45.0 if k == 0 else math.nan, 0.0, y if k == 0 else math.nan)
+        y += v * dt + 0.5 * u * dt * dt
+        v += u * dt
+    assert abs(y - 45.0) < 0.01 and abs(v) < 1e-6, (y, v)     # (was 45 -> 36.2 deg)
+    c = make()
+    c.reset(10.0)
+    rng = np.random.default_rng(1)
+    y, v, full = 10.0, 0.0, 0
+    for k in range(3000):                        # bad commands, a noisy encoder at rest
+        u, _ = c.step(math.nan, 0.0, y + 1e-3 * rng.standard_normal())
+        full += abs(u) >= 0.4 - 1e-12
+        y += v * dt + 0.5 * u * dt * dt
+        v += u * dt
+    assert full < 0.05 * 3000 and abs(y - 10.0) < 0.01, (full, y)

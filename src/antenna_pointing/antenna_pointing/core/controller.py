@@ -442,6 +442,31 @@ def bad_inputs(r_deg: float, r_rate_deg_s: float, y_deg: float,
         return True
 
 
+#: the single-loop bad-input brake: the gain of its rate estimate's correction per tick, and
+#: its braking time constant in ticks
+RATE_FILTER_GAIN = 0.2
+BRAKE_TAU_TICKS = 10
+
+
+def observe_rate(ctrl, y_deg: float | None) -> float:
+    """The rate estimate ``ctrl._v_est`` of a single-loop axis (its output a torque at unit
+    inertia), updated for this tick and returned: predicted with the last tick's torque
+    (``ctrl._last_u``), corrected by ``RATE_FILTER_GAIN`` toward the encoder's one-tick
+    difference when this tick's and the last tick's encoders are finite (``y_deg`` None: not
+    finite), bounded by the plant's overspeed trip, 1.25 x the rate limit. ``ctrl._y_tick``:
+    the last tick's encoder (None after a reset, a start or a NaN tick: a start position is
+    no reading)."""
+    dt = ctrl.dt_s
+    vmax = 1.25 * ctrl.limiter.rate_limit_deg_s
+    v = getattr(ctrl, '_v_est', 0.0) + getattr(ctrl, '_last_u', 0.0) * dt
+    yt = getattr(ctrl, '_y_tick', None)
+    if y_deg is not None and yt is not None:
+        v += RATE_FILTER_GAIN * ((y_deg - yt) / dt - v)
+    v = max(-vmax, min(vmax, v))
+    ctrl._v_est, ctrl._y_tick = v, y_deg
+    return v
+
+
 def brake_on_bad_inputs(ctrl, r_deg: float, y_deg: float) -> tuple[float, "AxisServoState"]:
     """The tick of an axis controller whose inputs are bad (:func:`bad_inputs`): its state
     is left as it was, and the output goes to zero rate at the acceleration limit (a safe
@@ -458,17 +483,15 @@ def brake_on_bad_inputs(ctrl, r_deg: float, y_deg: float) -> tuple[float, "AxisS
         # (a closed brake), else the last one counted down with the torque applied (a clipped
         # torque brakes nothing); bounded by the plant's overspeed trip, 1.25 x the rate
         # limit (review helper-64: an unmeasured or stale estimate drove the axis at 5.8 deg/s)
-        dt = ctrl.dt_s
-        vmax = 1.25 * lim.rate_limit_deg_s
-        v = getattr(ctrl, '_v_est', 0.0)
-        yt = getattr(ctrl, '_y_tick', None)
-        if y is not None:
-            v = (y - yt) / dt if yt is not None else v
-            ctrl._y_tick = y
-        v = max(-vmax, min(vmax, v))
-        a = max(-lim.accel_limit_deg_s2, min(lim.accel_limit_deg_s2, -v / dt))
+        # (review helper-65: a one-tick difference across NaN-encoder ticks and a start
+        # position taken for a reading drove the axis past the overspeed trip, and braking
+        # the whole rate in one tick turned 1e-3 deg of encoder noise into full torque on 91 %
+        # of the ticks: the rate is now estimated by observe_rate and braked over
+        # BRAKE_TAU_TICKS)
+        v = observe_rate(ctrl, y)
+        a = -v / (BRAKE_TAU_TICKS * ctrl.dt_s)
+        a = max(-lim.accel_limit_deg_s2, min(lim.accel_limit_deg_s2, a))
         u, rate_lim, acc_lim = lim.step(a, y)
-        ctrl._v_est = max(-vmax, min(vmax, v + u * dt))
     else:
         u, rate_lim, acc_lim = lim.step(0.0, y)
     ctrl._last_u = u

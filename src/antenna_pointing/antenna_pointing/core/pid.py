@@ -52,7 +52,7 @@ from __future__ import annotations
 
 from .controller import (AxisServoState, DEFAULT_DT_S, PIAxisController, _check_gain,
                          bad_inputs, brake_on_bad_inputs, bumpless_target, cpp_switched_on,
-                         held_at_final_limit,
+                         held_at_final_limit, observe_rate,
                          note_offset, solve_handover_integral)
 
 __all__ = ["PIDAxisController", "TABLE_10_1", "NODE_PARAMS", "PID_KEYS", "LP_PID",
@@ -231,7 +231,7 @@ class PIDAxisController(PIAxisController):
         """Hold at ``y_deg`` (as the PI); the derivative filter starts at rest with the
         error of the held command."""
         super().reset(y_deg, r_deg)
-        self._y_tick, self._v_est = y_deg, 0.0       # (the bad-input brake's rate: at rest)
+        self._y_tick, self._v_est = None, 0.0        # (the bad-input brake: at rest, no reading)
         self.d_f = 0.0
         self._x_prev = self._dsignal(self._last_r, self._last_y)
 
@@ -279,12 +279,8 @@ class PIDAxisController(PIAxisController):
         note_offset(self, offset_deg)
         e = ref - y_deg
         dt = self.dt_s
-        # the measured rate, for a brake on bad inputs (single loop: brake_on_bad_inputs),
-        # from the last finite encoder of any tick, bounded by the overspeed trip
-        yt = getattr(self, '_y_tick', None)
-        vmax = 1.25 * self.limiter.rate_limit_deg_s
-        self._v_est = max(-vmax, min(vmax, (y_deg - yt) / dt)) if yt is not None else 0.0
-        self._y_tick = y_deg
+        if self.single_loop:    # the rate, for a brake on bad inputs (brake_on_bad_inputs)
+            observe_rate(self, y_deg)
         x = -y_deg if self.d_on_measurement else e
         self.d_f = (self.tau_s * self.d_f + (x - self._x_prev)) / (self.tau_s + dt)
         self._x_prev = x
