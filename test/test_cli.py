@@ -31,7 +31,8 @@ def test_scenario_list_and_run_json():
                          capture_output=True, text=True, check=True)
     res = json.loads(out.stdout)
     assert res['scenario'] == 'fig11_6_cpp_large_step'
-    assert set(res) == {'scenario', 'metrics', 'book'}
+    assert set(res) == {'scenario', 'metrics', 'book', 'kinds'}
+    assert res['kinds'] == {'max_rate_deg_s': 'limit', 'max_accel_deg_s2': 'limit'}
     assert res['metrics']['max_rate_deg_s'] == pytest.approx(res['book']['max_rate_deg_s'], rel=0.3)
 
 

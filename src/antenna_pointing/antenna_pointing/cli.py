@@ -9,7 +9,8 @@
 
 Scenarios step the same core objects as the ROS nodes (plant, controller, trajectory),
 deterministically and faster than real time. `--json` prints one JSON object
-{"scenario": NAME, "metrics": {...}, "book": {...}}.
+{"scenario": NAME, "metrics": {...}, "book": {...}, "kinds": {...}} (``kinds``: a compared metric
+that is not a plain simulation result, core.scenarios.KINDS).
 """
 from __future__ import annotations
 
@@ -203,14 +204,15 @@ def cmd_scenario(args) -> int:
                   file=sys.stderr)
             return 2
     out = {'scenario': result['scenario'], 'metrics': _jsonable(result['metrics']),
-           'book': _jsonable(result['book'])}
+           'book': _jsonable(result['book']), 'kinds': dict(result.get('kinds', {}))}
     if args.json:
         print(json.dumps(out))
     else:
         print(f'scenario {out["scenario"]}')
         for k, v in out['metrics'].items():
             book = out['book'].get(k, '')
-            print(f'  {k:40s} {v!s:>24s}   book: {book}')
+            kind = out['kinds'].get(k)
+            print(f'  {k:40s} {v!s:>24s}   book: {book}' + (f' ({kind})' if kind else ''))
         if result.get('notes'):
             print('notes:', result['notes'])
     return 0
