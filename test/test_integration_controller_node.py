@@ -303,3 +303,25 @@ def test_a_stow_elevation_outside_the_soft_limits_is_held_to_them(driver):
     for _ in range(3000):
         d.tick(1, wind=25.0)
     assert d.el == pytest.approx(85.0, abs=0.01)
+
+
+def test_an_integer_for_a_float_parameter_is_taken(driver):
+    """Audit (helper-66, medium): `ros2 param set /position_controller kp 1` (an integer) was
+    refused by rclpy's type check, and `-p command_timeout_s:=1` or `kp: 1` in a params file
+    ended the node at start. An integer is the float it means; a list of integers for a float
+    list too."""
+    from rcl_interfaces.msg import ParameterType
+    d = driver({'command_timeout_s': 1, 'kp': 1})            # integer overrides at start
+    n = d.node
+    assert n.params.values['command_timeout_s'] == 1.0
+    assert n.get_parameter('kp').type_ == Parameter.Type.DOUBLE
+    r = d.set(kp=0.5)
+    assert r[0].successful
+    r = n.set_parameters([Parameter('ki', Parameter.Type.INTEGER, 0)])
+    assert r[0].successful, r[0].reason
+    assert n.get_parameter('ki').value == 0.0 and isinstance(n.get_parameter('ki').value, float)
+    r = n.set_parameters([Parameter('lqg_q_f', Parameter.Type.INTEGER_ARRAY, [5])])
+    assert r[0].successful, r[0].reason
+    assert n.get_parameter('lqg_q_f').value == [5.0]
+    assert n.get_parameter('lqg_q_f').to_parameter_msg().value.type == \
+        ParameterType.PARAMETER_DOUBLE_ARRAY

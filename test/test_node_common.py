@@ -203,6 +203,11 @@ BOOL_WORD_PROBE = textwrap.dedent('''
                again=bridge.take_pending())
     yes = node.set_parameters([Parameter('mode', Parameter.Type.BOOL, True)])[0]
     out.update(true_refused=not yes.successful, true_reason=yes.reason)
+    # off as a bool, then monopulse, in one tick: the parameter must read what the node runs
+    node.set_parameters([Parameter('mode', Parameter.Type.BOOL, False)])
+    node.set_parameters([Parameter('mode', Parameter.Type.STRING, 'monopulse')])
+    out.update(last=bridge.take_pending(), last_param=node.get_parameter('mode').value,
+               last_value=bridge.values['mode'])
     print(json.dumps(out))
     node.destroy_node()
     rclpy.shutdown()
@@ -222,6 +227,9 @@ def test_choice_words_yaml_reads_as_bools_are_accepted():
     assert r['set_ok'] and r['off_ok'] and r['off_value'] == 'off', r
     assert r['pending'] == {'mode': 'off'} and r['after'] == 'off' and r['again'] == {}, r
     assert r['true_refused'] and 'must be a string' in r['true_reason'], r
+    # (audit helper-66: the node ran monopulse and the parameter read 'off')
+    assert r['last'] == {'mode': 'monopulse'} and r['last_param'] == 'monopulse', r
+    assert r['last_value'] == 'monopulse', r
 
 
 def test_a_part_moved_between_open_loop_and_feedback_is_told_from_a_feedback_change():

@@ -192,6 +192,19 @@ class ParameterBridge:
         #: its refusal is counted as a refused request, not as a rejected parameter as well
         self.counting_rejections = True
         self.values: dict[str, Any] = {}
+        # an integer for a float parameter (`ros2 param set ... rate_limit_deg_s 1`,
+        # `-p servo_rate_hz:=100`, `command_timeout_s: 1` in a params file) was refused by
+        # rclpy's type check, and at start it ended the node (audit helper-66): taken as the
+        # float it means, in the overrides before the declaration and in a pre-set callback
+        overrides = getattr(node, '_parameter_overrides', None)
+        if isinstance(overrides, dict):
+            for name, p in list(overrides.items()):
+                q = self._as_float(p)
+                if q is not p:
+                    overrides[name] = q
+        if hasattr(node, 'add_pre_set_parameters_callback'):
+            node.add_pre_set_parameters_callback(
+                lambda params: [self._as_float(p) for p in params])
         for spec in self.specs.values():
             try:
                 p = node.declare_parameter(spec.name, spec.default, spec.descriptor())
@@ -226,6 +239,20 @@ class ParameterBridge:
                 'parameters given but not declared by this node, ignored (a typo?): '
                 + ', '.join(self.unknown_overrides))
 
+    def _as_float(self, p: Parameter) -> Parameter:
+        """``p`` as a DOUBLE (DOUBLE_ARRAY) parameter when it is an integer (integer array)
+        given for a float (float list) parameter of this node; else ``p`` itself."""
+        spec = self.specs.get(p.name)
+        if spec is None or isinstance(spec.default, bool):
+            return p
+        if isinstance(spec.default, float) and p.type_ == Parameter.Type.INTEGER:
+            return Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
+        if (isinstance(spec.default, list) and spec.default
+                and all(isinstance(x, float) for x in spec.default)
+                and p.type_ == Parameter.Type.INTEGER_ARRAY):
+            return Parameter(p.name, Parameter.Type.DOUBLE_ARRAY, [float(x) for x in p.value])
+        return p
+
     def _on_set(self, params: list[Parameter]) -> SetParametersResult:
         changes: dict[str, Any] = {}
         for p in params:
@@ -245,6 +272,11 @@ class ParameterBridge:
             elif self._retype.get(p.name) == value and isinstance(p.value, str):
                 del self._retype[p.name]      # the string itself, set back by take_pending
                 continue
+            else:
+                # a later value of the same parameter: the bool's string is not set back
+                # over it (`mode off` as a bool, then `mode scan`: the node ran scan and the
+                # parameter read 'off'; audit helper-66)
+                self._retype.pop(p.name, None)
             changes[p.name] = value
         if not changes:
             return SetParametersResult(successful=True)

@@ -46,6 +46,7 @@ nodes that join late, and the nodes ignore a tick they have already done.
 from __future__ import annotations
 
 import math
+import time
 
 from antenna_interfaces.msg import EncoderState, Inclinometers, VelocityCommand, WindDisturbance
 try:  # added with the Ch. 11 drive model; absent until antenna_interfaces is rebuilt
@@ -292,7 +293,12 @@ class VelocityLoopPlantNode(Node):
                 f'per servo tick (e.g. internal_rate_hz {math.ceil(steps) * v["servo_rate_hz"]:g})')
         self.cmd_az = 0.0
         self.cmd_el = 0.0
-        self.last_cmd_time = None     # monotonic-ish node clock seconds of the last command
+        self.last_cmd_time = None     # node clock seconds of the last command (latency)
+        #: steady clock of the last command and wind sample: the brake watchdog and the wind
+        #: expiry (on the system clock a step back released the brake for as long as the step,
+        #: and the plant drove on the last command with nothing arriving; audit helper-66)
+        self.last_cmd_mono: float | None = None
+        self.wind_rx_mono = -1e18
         self.braking = True           # no command yet: brakes on
         self.brake_events = 0
         self.final_limits = (0, 0)          # (az, el) final limit switch states (+1 / -1 / 0)
@@ -532,6 +538,7 @@ class VelocityLoopPlantNode(Node):
         self.cmd_az = msg.az_rate_deg_s
         self.cmd_el = msg.el_rate_deg_s
         self.last_cmd_time = self.get_clock().now().nanoseconds * 1e-9
+        self.last_cmd_mono = time.monotonic()
         if enc_stamp > 0.0:
             # loop latency: encoder published -> velocity command received here
             self.latency.add(self.last_cmd_time - enc_stamp)
@@ -563,6 +570,7 @@ class VelocityLoopPlantNode(Node):
                      'el_dish_moment_nm': msg.el_dish_moment_nm}
         self.wind_rx_s = (stamp_to_s(msg.header.stamp) if self.lockstep
                           else self.get_clock().now().nanoseconds * 1e-9)
+        self.wind_rx_mono = time.monotonic()
         if self.lockstep:
             t_ns = stamp_to_ns(msg.header.stamp)
             if t_ns > self.lock_wind_ns:
@@ -575,9 +583,9 @@ class VelocityLoopPlantNode(Node):
         if not self.answered:
             self.taken_at_tick += take_pending(self.cmd_sub, self._on_command)
         now = self.get_clock().now()
-        now_s = now.nanoseconds * 1e-9
         timeout = self.params.values['command_timeout_s']
-        stale = self.last_cmd_time is None or (now_s - self.last_cmd_time) > timeout
+        mono = time.monotonic()
+        stale = self.last_cmd_mono is None or (mono - self.last_cmd_mono) > timeout
         if stale and not self.braking:
             self.brake_events += 1
             self.get_logger().warning(
@@ -593,7 +601,7 @@ class VelocityLoopPlantNode(Node):
                 self.get_logger().warning(f'missed tick {self.tick}: no answer to the encoder '
                                           f'sample of {late_ms:.1f} ms ago')
         self.last_tick_ns = now.nanoseconds
-        wind = self.wind if now_s - self.wind_rx_s <= self.params.values['wind_timeout_s'] \
+        wind = self.wind if mono - self.wind_rx_mono <= self.params.values['wind_timeout_s'] \
             else None
         s = self.plant.step(self.cmd_az, self.cmd_el, self.dt_s, brake=self.braking,
                             disturbance=wind)
