@@ -315,3 +315,24 @@ def test_a_slew_with_encoder_steps_and_servo_jitter_makes_a_table():
     turn[2000:2100] = turn[2000] - np.linspace(0.0, 0.5, 100)   # backs up 0.5 deg
     with pytest.raises(ValueError, match='one slew in one direction'):
         build_table(turn, rec['x_mdeg'], rec['y_mdeg'])
+
+
+def test_a_file_that_reports_no_size_or_unpacks_huge_is_refused(tmp_path):
+    """Audit (helper-67, high): the size checks trusted the size the filesystem reports: a
+    /proc file reports 0 bytes, and /proc/self/pagemap (no newline) was read without end (300
+    MB/s until the node would be killed); a 292-kB .npz of zeros unpacked to 300 MB (one of
+    the 32-MiB file limit to about 34 GB). The bytes read and the arrays' unpacked sizes are
+    bounded now."""
+    import time
+    from antenna_pointing.core.tlc import TlcTable, read_recording
+    for load in (TlcTable.from_file, read_recording):
+        t0 = time.monotonic()
+        with pytest.raises(ValueError, match='more than'):
+            load('/proc/self/pagemap')
+        assert time.monotonic() - t0 < 20.0
+    p = tmp_path / 'bomb.npz'
+    z = np.zeros(6_000_000)                          # 48 MB per array, 3 arrays
+    np.savez_compressed(p, az_deg=z, x_mdeg=z, y_mdeg=z)
+    assert p.stat().st_size < 1_000_000
+    with pytest.raises(ValueError, match='unpack to more than'):
+        read_recording(str(p))

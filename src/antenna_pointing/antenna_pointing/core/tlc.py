@@ -88,6 +88,40 @@ MAX_TABLE_FILE_BYTES = 8 * 1024 * 1024
 MAX_RECORDING_FILE_BYTES = 32 * 1024 * 1024
 
 
+#: the most an .npz recording may unpack to (bytes): a 292-kB archive of zeros unpacked to
+#: 300 MB, and one of the 32-MiB file limit would be about 34 GB (audit helper-67)
+MAX_RECORDING_UNPACKED_BYTES = 128 * 1024 * 1024
+
+
+def _check_npz_unpacked(path, limit: int) -> None:
+    """ValueError unless the arrays of the .npz archive ``path`` unpack to at most ``limit``
+    bytes, by the members' declared sizes and their .npy headers' shapes (what np.load
+    allocates), read without unpacking the data."""
+    total = 0
+    try:
+        with zipfile.ZipFile(path) as z:
+            for info in z.infolist():
+                total += info.file_size
+                if total > limit:
+                    raise ValueError(f"cannot read {path}: its arrays unpack to more than "
+                                     f"{limit / 2**20:g} MiB")
+                if not info.filename.endswith(".npy"):
+                    continue
+                with z.open(info) as f:
+                    version = np.lib.format.read_magic(f)
+                    read = (np.lib.format.read_array_header_1_0 if version == (1, 0)
+                            else np.lib.format.read_array_header_2_0)
+                    shape, _, dtype = read(f)
+                n = int(np.prod(shape, dtype=object)) * dtype.itemsize
+                if n > info.file_size:
+                    raise ValueError(f"cannot read {path}: {info.filename} claims {n} bytes "
+                                     f"of data in a {info.file_size}-byte member")
+    except (OSError, EOFError, zipfile.BadZipFile, ValueError, TypeError) as exc:
+        if isinstance(exc, ValueError) and str(exc).startswith(f"cannot read {path}"):
+            raise
+        raise ValueError(f"cannot read {path}: {exc}") from None
+
+
 def _check_file_size(path, limit: int, what: str) -> str:
     """`path` if it names a readable regular file of at most `limit` bytes; else ValueError."""
     from .files import check_input_file
@@ -140,12 +174,9 @@ class TlcTable:
             raise ValueError("no TLC table file given")
         _check_file_size(path, MAX_TABLE_FILE_BYTES, "TLC table")
         rows = _read_csv(path, TABLE_COLUMNS)
-        comments = []
-        try:
-            with open(path) as f:
-                comments = [ln[1:].strip() for ln in f if ln.lstrip().startswith("#")]
-        except OSError:  # pragma: no cover - read just succeeded
-            pass
+        from .files import read_text_lines     # (bounded by the bytes read, as _read_csv)
+        comments = [ln[1:].strip() for ln in read_text_lines(path, "TLC table")
+                    if ln.lstrip().startswith("#")]
         try:
             tab = cls(rows["az_deg"], rows["x_mdeg"], rows["y_mdeg"], rows["z_mdeg"],
                       comments=comments)
@@ -501,6 +532,7 @@ def read_recording(path: str) -> dict:
         if not zipfile.is_zipfile(path):     # (np.load called other bytes "pickled data")
             raise ValueError(f"cannot read {path}: not an .npz archive, or a truncated one "
                              "(numpy savez: a zip of arrays az_deg, x_mdeg, y_mdeg)")
+        _check_npz_unpacked(path, MAX_RECORDING_UNPACKED_BYTES)
         try:
             with np.load(path, allow_pickle=False) as d:
                 missing = [k for k in ("az_deg", "x_mdeg", "y_mdeg") if k not in d]

@@ -188,6 +188,11 @@ class ParameterBridge:
         self._pending: dict[str, Any] = {}
         self._retype: dict[str, str] = {}     # accepted bools to store as their choice string
         self.rejected = 0
+        #: the number of the accepted request that last changed each parameter (1, 2, ...):
+        #: which of two changes pending for the same tick came later (wind_disturbance's two
+        #: speed parameters)
+        self.change_seq: dict[str, int] = {}
+        self._requests = 0
         #: False while a service sets a parameter on its own behalf (tlc_lookup ~/load_table):
         #: its refusal is counted as a refused request, not as a rejected parameter as well
         self.counting_rejections = True
@@ -294,6 +299,9 @@ class ParameterBridge:
         with self._lock:
             self._pending.update(changes)
             self.values.update(changes)
+            self._requests += 1
+            for k in changes:
+                self.change_seq[k] = self._requests
         return SetParametersResult(successful=True)
 
     def _reject(self, reason: str) -> SetParametersResult:

@@ -173,7 +173,7 @@ class TlcLookupNode(Node):
             path = changes['record_file']
             current = self.record
             if current is not None and os.path.abspath(path) == os.path.abspath(current.path):
-                pass          # the file being recorded: closed and opened anew at the tick
+                pass          # the file being recorded: it goes on (reopened, it was wiped)
             else:
                 try:
                     writer = self._open_record(path)
@@ -202,6 +202,13 @@ class TlcLookupNode(Node):
             self.table = table                 # one reference: the tick sees old or new
             self.table_path = changes['table_file']
             self.get_logger().info(f'TLC table {self.table_path} loaded')
+        path = changes.get('record_file')
+        if (path and writer is None and self.record is not None
+                and os.path.abspath(path) == os.path.abspath(self.record.path)):
+            # the file being recorded set again (a repeated param set, a params-file reload):
+            # the recording goes on; it was reopened for writing and wiped, 100 rows to 0,
+            # without a word (audit helper-67)
+            changes = {k: v for k, v in changes.items() if k != 'record_file'}
         if 'record_file' in changes:
             self._close_record()
             self.record_error = ''

@@ -21,7 +21,7 @@ structure at the dish (`VelocityLoopPlant.step(..., disturbance=...)` keys of th
 Wind speed: `mean_speed_m_s` is the canonical parameter.  `mean_speed_kmh` is a convenience: -1
 (default) means unused; setting it to a value >= 0 (at start-up or at runtime, alone or together
 with `mean_speed_m_s`) sets `mean_speed_m_s = mean_speed_kmh / 3.6` -- **km/h wins** when both
-are given.  After `mean_speed_m_s` is set alone, a used `mean_speed_kmh` is re-synced to it.
+are given in one request (of two requests before a tick, the later wins).  After `mean_speed_m_s` is set alone, a used `mean_speed_kmh` is re-synced to it.
 
 Topics
   sub /encoder            antenna_interfaces/EncoderState     az_deg, el_deg (non-finite dropped)
@@ -176,6 +176,13 @@ class WindDisturbanceNode(Node):
         if not changes:
             return
         v = self.params.values
+        seq = self.params.change_seq
+        if ('mean_speed_kmh' in changes and 'mean_speed_m_s' in changes
+                and seq.get('mean_speed_m_s', 0) > seq.get('mean_speed_kmh', 0)):
+            # two requests before this tick, m/s the later: it wins (km/h wins only when both
+            # come in one request; the later m/s request was discarded, and the node ran at
+            # the earlier km/h: audit helper-67)
+            changes = {k: x for k, x in changes.items() if k != 'mean_speed_kmh'}
         speed = _effective_speed(v, changes)
         kmh_used = 'mean_speed_kmh' in changes and changes['mean_speed_kmh'] >= 0
         v['mean_speed_m_s'] = speed
