@@ -48,3 +48,59 @@ def test_a_system_clock_step_back_does_not_release_the_brake(closing, monkeypatc
     tick(int(2.0 / 0.02))
     assert n.braking                             # still braking on the steady clock
     assert abs(n.last_sample.az_deg - az0) < 0.05, (az0, n.last_sample.az_deg)   # 0.5 deg/s: 1 deg
+
+
+def test_lockstep_drops_wind_stamped_ahead_of_the_tick(closing):
+    """Audit (helper-66, medium): in lock-step a wind sample stamped 0.9 s ahead satisfied the
+    wait for wind up to its stamp: 40 ticks ran on commands alone, with that future wind, and
+    nothing was counted."""
+    from builtin_interfaces.msg import Time as TimeMsg
+    from antenna_interfaces.msg import WindDisturbance
+    from antenna_pointing.nodes.velocity_loop_plant import VelocityLoopPlantNode
+    d = InProcessNode(VelocityLoopPlantNode, 'velocity_loop_plant',
+                      {'lockstep': True, 'lockstep_wait_for': 'velocity_command,wind_disturbance'})
+    closing(d)
+    n = d.node
+
+    def ts(ns):
+        return TimeMsg(sec=ns // 10**9, nanosec=ns % 10**9)
+
+    def cmd():
+        m = VelocityCommand(az_rate_deg_s=0.1)
+        m.encoder_stamp = ts(n.sim_ns)
+        n._on_command(m)
+
+    def wind(ns, tq=1000.0):
+        m = WindDisturbance(az_torque_nm=tq)
+        m.header.stamp = ts(ns)
+        n._on_wind(m)
+    t0 = n.tick
+    for _ in range(5):
+        wind(n.sim_ns)
+        cmd()
+    assert n.tick - t0 == 5
+    wind(n.sim_ns + 900_000_000, tq=5e7)             # 45 ticks ahead
+    t1 = n.tick
+    for _ in range(40):
+        cmd()                                        # no wind for these ticks
+    assert n.tick == t1 and n.guard.dropped.get('/wind_disturbance') == 1
+    assert n.wind['az_torque_nm'] == 1000.0
+
+
+def test_a_command_before_the_first_encoder_sample_and_manual_commands(closing):
+    """Audit (helper-66, low): a stamped command before the plant published any encoder sample
+    skipped the age check (a replayed stream released the brake, latency_max_ms 3 600 000);
+    manual commands (encoder_stamp 0) counted and logged every tick as missed."""
+    from builtin_interfaces.msg import Time as TimeMsg
+    from antenna_pointing.nodes.velocity_loop_plant import VelocityLoopPlantNode
+    d = InProcessNode(VelocityLoopPlantNode, 'velocity_loop_plant', {})
+    closing(d)
+    n = d.node
+    m = VelocityCommand(az_rate_deg_s=0.5)
+    m.encoder_stamp = TimeMsg(sec=1_700_000_000)
+    n._on_command(m)
+    assert n.guard.dropped.get('/velocity_command') == 1 and n.last_cmd_mono is None
+    for _ in range(20):
+        n._on_command(VelocityCommand(az_rate_deg_s=0.1))     # manual: encoder_stamp 0
+        n._tick()
+    assert not n.braking and n.missed_ticks == 0

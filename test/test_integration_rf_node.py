@@ -358,3 +358,39 @@ def test_a_scan_update_is_published_shaped(driver, case):
         d.set(mode='monopulse')
         d.step(5)
         assert max(d.jump(i) for i in range(50 * 10, len(d.pubs))) < 1.6   # (the scan radius)
+
+
+def test_lockstep_other_corrections_are_judged_by_their_stamps(closing):
+    """Audit (helper-67, medium): in lock-step a wall-clock-stamped correction of another source
+    never expired and biased the scan's measured offsets 5 mdeg for a whole run, and a
+    zero-stamped one vanished uncounted; the position controller drops both."""
+    from antenna_interfaces.msg import EncoderState, PointingCommand, PointingCorrection
+    from ros_harness import InProcessNode
+    from antenna_pointing.nodes.rf_sensor import RfSensorNode
+    d = InProcessNode(RfSensorNode, 'rf_sensor', {'lockstep': True, 'mode': 'conscan',
+                                                  'scan_period_s': 8.0})
+    closing(d)
+    n = d.node
+    seen = []
+    push = n.scan.push
+    n.scan.push = lambda ts, p, a_el, a_xel: (seen.append((a_el, a_xel)),
+                                              push(ts, p, a_el, a_xel))[1]
+
+    def stamp(m, t):
+        m.header.stamp.sec = int(t)
+        m.header.stamp.nanosec = int(round((t - int(t)) * 1e9))
+        return m
+    n._on_correction(stamp(PointingCorrection(source='tlc_lookup', el_offset_mdeg=5.0), 1.8e9))
+    n._on_correction(stamp(PointingCorrection(source='zero_stamped', el_offset_mdeg=3.0), 0.0))
+    assert n.guard.dropped.get('/pointing_correction') == 1          # the zero stamp
+    for k in range(1, 301):
+        t = 100.0 + 0.02 * k
+        n._on_command(stamp(PointingCommand(mode='TRACK', az_deg=0.0, el_deg=45.0), t))
+        n._on_encoder(stamp(EncoderState(tick=k, az_deg=0.0, el_deg=45.0, beam_az_deg=0.0,
+                                         beam_el_deg=45.0), t))
+        if k == 150:                                 # one stamped with the wall clock, now
+            n._on_correction(stamp(PointingCorrection(source='tlc_lookup',
+                                                      el_offset_mdeg=5.0), 1.8e9))
+    assert n.other_corrections == {}
+    assert n.guard.dropped.get('/pointing_correction') == 2
+    assert max(abs(a) for a, _ in seen[-100:]) < 1e-9       # the antenna measured on the command

@@ -348,15 +348,37 @@ def validate_track_config(cfg: TrackConfig) -> str | None:
         return f"track_file must be a string (got {cfg.track_file!r})"
     if cfg.track_file:
         try:
-            TrackProfile.from_file(cfg.track_file)
+            _profile_from_file(cfg.track_file)
         except ValueError as exc:
             return str(exc)
     return None
 
 
+#: the last track file read: ``(path, mtime_ns, size) -> TrackProfile``. The plant node checks a
+#: new track_file in its parameter callback and applies it in its servo tick: the file was
+#: parsed three times, twice in the tick (5 s without /encoder for a 21-MB file; audit
+#: helper-66); a profile is never changed in place, so one read serves all three
+_PROFILE_CACHE: dict = {}
+
+
+def _profile_from_file(path: str) -> TrackProfile:
+    try:
+        st = os.stat(path)
+        key = (os.path.abspath(path), st.st_mtime_ns, st.st_size)
+    except OSError:
+        key = None                   # (from_file says why)
+    if key is not None and key in _PROFILE_CACHE:
+        return _PROFILE_CACHE[key]
+    prof = TrackProfile.from_file(path)
+    if key is not None:
+        _PROFILE_CACHE.clear()
+        _PROFILE_CACHE[key] = prof
+    return prof
+
+
 def _make_profile(cfg: TrackConfig) -> TrackProfile:
     if cfg.track_file:
-        return TrackProfile.from_file(cfg.track_file)
+        return _profile_from_file(cfg.track_file)
     return TrackProfile.generate(seed=cfg.track_seed, pp_mm=cfg.track_unevenness_pp_mm)
 
 

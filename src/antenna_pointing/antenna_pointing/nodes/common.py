@@ -548,7 +548,9 @@ def live_corrections_deg(corrections: dict, now_s: float, el_deg: float,
     d_az = d_el = 0.0
     cos_el = clamped_cos_el(el_deg)
     for src, (az, el, xel, t) in list(corrections.items()):
-        if now_s - t > timeout_s:
+        if abs(now_s - t) > timeout_s:
+            # (ahead of now too: a wall-clock stamp taken in before the first lock-step tick
+            # never expired and biased rf_sensor's scan 5 mdeg for a whole run; audit helper-67)
             del corrections[src]
             continue
         d_az += 1e-3 * (az + xel / cos_el)

@@ -517,6 +517,17 @@ class RfSensorNode(Node):
             self.guard.drop('/pointing_correction',
                             f'non-finite or beyond {MAX_OTHER_CORRECTION_MDEG:g} mdeg')
             return
+        if self.lockstep:
+            # its stamp is its receive time here, so it must be near the current tick, as the
+            # position controller judges it: a wall-clock-stamped one never expired and biased
+            # the scan's offsets 5 mdeg for a whole run, a zero-stamped one vanished uncounted
+            # (audit helper-67)
+            reason = stamp_reason(stamp_to_s(msg.header.stamp),
+                                  getattr(self, 'lock_seen_s', 0.0),
+                                  self.params.values['correction_timeout_s'])
+            if reason:
+                self.guard.drop('/pointing_correction', reason)
+                return
         if len(self.other_corrections) >= 8 and msg.source not in self.other_corrections:
             self.guard.drop('/pointing_correction', 'more than 8 sources')
             return
@@ -544,6 +555,7 @@ class RfSensorNode(Node):
         self.valid = False
         if self.cmd is not None and self.cmd_rx_s > t:
             self.cmd = None
+        self.other_corrections = {k: c for k, c in self.other_corrections.items() if c[3] <= t}
 
     def _rx_s(self, msg) -> float:
         """Receive time of an input (the position controller's rule): lock-step its stamp."""
@@ -564,6 +576,7 @@ class RfSensorNode(Node):
             self.guard.drop('/encoder', reason)
             return
         if self.lockstep:
+            self.lock_seen_s = stamp_to_s(msg.header.stamp)     # (the tick inputs are judged at)
             self.gate.offer(stamp_to_ns(msg.header.stamp), lambda: self._work(msg),
                             repeat=self._republish)
         else:

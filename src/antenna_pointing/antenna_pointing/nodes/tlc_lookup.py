@@ -86,7 +86,9 @@ PARAMS = [
               'x1..x4_mdeg, y1..y4_mdeg); set empty to stop and close it. A directory, a '
               'non-regular file, a missing directory or a file that cannot be opened for '
               'writing is refused with the reason; a later write failure is an ERROR on '
-              '/diagnostics.'),
+              '/diagnostics. The node applies it at its next /encoder tick (it runs on the '
+              'encoder): rows are written from then on; set again to the file being '
+              'recorded, the recording goes on.'),
     ParamSpec('max_el_deg', 89.0, 'No cross-elevation correction above this elevation '
               '(xel/cos(EL) grows without bound towards the zenith): it fades linearly to zero '
               'over the 2 deg below (no step in the azimuth command); the elevation correction '
@@ -165,7 +167,11 @@ class TlcLookupNode(Node):
                 if not path:
                     raise ValueError('table_file: no TLC table file given (to stop applying '
                                      'the table set enabled false)')
-                table = TlcTable.from_file(path)
+                busy, self.busy = self.busy, self.busy or f'loading {path}'   # (audit: '')
+                try:
+                    table = TlcTable.from_file(path)
+                finally:
+                    self.busy = busy
             except ValueError as exc:
                 self.last_error = str(exc)
                 return str(exc)

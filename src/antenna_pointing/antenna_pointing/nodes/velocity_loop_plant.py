@@ -298,6 +298,7 @@ class VelocityLoopPlantNode(Node):
         #: expiry (on the system clock a step back released the brake for as long as the step,
         #: and the plant drove on the last command with nothing arriving; audit helper-66)
         self.last_cmd_mono: float | None = None
+        self.last_cmd_stamped = False   # the last command answered an encoder sample
         self.wind_rx_mono = -1e18
         self.braking = True           # no command yet: brakes on
         self.brake_events = 0
@@ -525,6 +526,13 @@ class VelocityLoopPlantNode(Node):
             # manual command and kept the brake off)
             self.guard.drop('/velocity_command', f'encoder_stamp {enc_stamp:.3f} s is negative')
             return
+        if enc_stamp > 0.0 and self.last_enc_stamp_ns is None:
+            # no encoder sample published yet: it answers none of this plant's (a replayed
+            # stream at start released the brake and set latency_max_ms to 3 600 000; audit
+            # helper-66)
+            self.guard.drop('/velocity_command', 'answers an encoder sample before the first '
+                            'one this plant published')
+            return
         if enc_stamp > 0.0 and self.last_enc_stamp_ns is not None:
             # an answer to an encoder sample older than the brake timeout (a replayed or stuck
             # stream) is no command: it must not keep the brake off, nor its latency count
@@ -539,6 +547,7 @@ class VelocityLoopPlantNode(Node):
         self.cmd_el = msg.el_rate_deg_s
         self.last_cmd_time = self.get_clock().now().nanoseconds * 1e-9
         self.last_cmd_mono = time.monotonic()
+        self.last_cmd_stamped = enc_stamp > 0.0
         if enc_stamp > 0.0:
             # loop latency: encoder published -> velocity command received here
             self.latency.add(self.last_cmd_time - enc_stamp)
@@ -560,6 +569,12 @@ class VelocityLoopPlantNode(Node):
         if self.lockstep:   # the stamp is the sample's sim time: near the current tick
             reason = stamp_reason(stamp_to_s(msg.header.stamp), 1e-9 * self.sim_ns,
                                   self.params.values['wind_timeout_s'])
+            if reason is None and stamp_to_ns(msg.header.stamp) > self.sim_ns:
+                # a sample of a tick not yet published: it satisfied the wait for wind up to
+                # its stamp, 50 ticks ran on commands alone with that future wind (audit
+                # helper-66)
+                reason = (f'stamped {1e-9 * (stamp_to_ns(msg.header.stamp) - self.sim_ns):.3f}'
+                          ' s ahead of the current tick')
             if reason:
                 self.guard.drop('/wind_disturbance', reason)
                 return
@@ -595,7 +610,9 @@ class VelocityLoopPlantNode(Node):
         self.braking = stale
         if self.last_tick_ns is not None:
             self.jitter.add(abs((now.nanoseconds - self.last_tick_ns) * 1e-9 - self.dt_s))
-            if not self.answered and not stale:
+            # (a manual command, encoder_stamp 0, answers no sample: no tick is missed; every
+            # tick was counted and logged, 50 warnings a second; audit helper-66)
+            if not self.answered and not stale and self.last_cmd_stamped:
                 self.missed_ticks += 1
                 late_ms = (now.nanoseconds - self.last_enc_stamp_ns) * 1e-6
                 self.get_logger().warning(f'missed tick {self.tick}: no answer to the encoder '
