@@ -28,27 +28,43 @@ def check_input_file(path, what: str = 'file') -> str:
     return path
 
 
+def _read_unsized_lines(path: str, what: str) -> list[str]:
+    """The lines of a file that reports no size (a /proc file, or empty), read in binary with
+    the bytes counted, a line at most the rest of the limit: /proc/self/pagemap (0 bytes, no
+    newline) was read without end, 300 MB/s until the node would be killed (audit helper-67;
+    counted in characters, a multibyte file passed the limit, review helper-68)."""
+    lines: list[str] = []
+    total = 0
+    with open(path, 'rb') as f:
+        while True:
+            raw = f.readline(MAX_INPUT_FILE_BYTES + 1 - total)
+            if not raw:
+                break
+            total += len(raw)
+            if total > MAX_INPUT_FILE_BYTES:
+                raise ValueError(f'cannot read {what} {path!r}: more than '
+                                 f'{MAX_INPUT_FILE_BYTES} bytes')
+            try:
+                line = raw.decode('utf-8-sig' if not lines else 'utf-8')
+            except UnicodeDecodeError as exc:
+                raise ValueError(f'cannot read {what} {path!r}: not UTF-8 text ({exc.reason} '
+                                 f'on line {len(lines) + 1})') from None
+            lines.append(line.rstrip('\r\n'))
+    return lines
+
+
 def read_text_lines(path, what: str = 'file') -> list[str]:
     """The lines of a UTF-8 text file (newlines stripped); ValueError with the reason."""
     path = check_input_file(path, what)
     lines: list[str] = []
-    total = 0
     try:
+        if os.path.getsize(path) == 0:
+            return _read_unsized_lines(path, what)
         # utf-8-sig: a byte-order mark (a CSV saved by a spreadsheet) is not part of the text
         with open(path, newline='', encoding='utf-8-sig') as f:
             # line by line (the file is read in chunks): one read() and splitlines() of a
             # 54-MB predicts file held the GIL for 0.17 s, a gap in a node's servo stream
-            while True:
-                # the size counted as read, a line at most the rest of it: a /proc file
-                # reports 0 bytes, and /proc/self/pagemap (no newline) read without end, 300
-                # MB/s until the node would be killed (audit helper-67)
-                line = f.readline(MAX_INPUT_FILE_BYTES + 1 - total)
-                if not line:
-                    break
-                total += len(line)
-                if total > MAX_INPUT_FILE_BYTES:
-                    raise ValueError(f'cannot read {what} {path!r}: more than '
-                                     f'{MAX_INPUT_FILE_BYTES} bytes')
+            for line in f:
                 lines.append(line.rstrip('\r\n'))
     except OSError as exc:
         raise ValueError(f'cannot read {what} {path!r}: {exc.strerror or exc}') from None

@@ -496,6 +496,17 @@ class RecordingWriter:
     def open(self) -> bool:
         return self._f is not None
 
+    def is_file(self, path) -> bool:
+        """Whether ``path`` names the very file this writer writes (the same device and inode:
+        a path of a file renamed or deleted since names another one, or none)."""
+        if self._f is None:
+            return False
+        try:
+            a, b = os.fstat(self._f.fileno()), os.stat(path)
+        except (OSError, ValueError):
+            return False
+        return (a.st_dev, a.st_ino) == (b.st_dev, b.st_ino)
+
     def _write(self, text: str) -> bool:
         if self._f is None:
             return False

@@ -363,8 +363,9 @@ _PROFILE_CACHE: dict = {}
 
 def _profile_from_file(path: str) -> TrackProfile:
     try:
-        st = os.stat(path)
-        key = (os.path.abspath(path), st.st_mtime_ns, st.st_size)
+        st = os.stat(path)     # (the inode and ctime too: a rewrite that kept size and
+        key = (os.path.abspath(path), st.st_dev, st.st_ino, st.st_mtime_ns, st.st_ctime_ns,
+               st.st_size)     # mtime, cp -p or touch -r, served the old one; review helper-68)
     except OSError:
         key = None                   # (from_file says why)
     if key is not None and key in _PROFILE_CACHE:

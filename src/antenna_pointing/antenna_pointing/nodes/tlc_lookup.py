@@ -178,7 +178,7 @@ class TlcLookupNode(Node):
         if 'record_file' in changes and changes['record_file']:
             path = changes['record_file']
             current = self.record
-            if current is not None and os.path.abspath(path) == os.path.abspath(current.path):
+            if current is not None and current.is_file(path):
                 pass          # the file being recorded: it goes on (reopened, it was wiped)
             else:
                 try:
@@ -209,11 +209,11 @@ class TlcLookupNode(Node):
             self.table_path = changes['table_file']
             self.get_logger().info(f'TLC table {self.table_path} loaded')
         path = changes.get('record_file')
-        if (path and writer is None and self.record is not None
-                and os.path.abspath(path) == os.path.abspath(self.record.path)):
+        if path and writer is None and self.record is not None and self.record.is_file(path):
             # the file being recorded set again (a repeated param set, a params-file reload):
             # the recording goes on; it was reopened for writing and wiped, 100 rows to 0,
-            # without a word (audit helper-67)
+            # without a word (audit helper-67). The very file: one renamed or deleted since
+            # is not it, and the path is opened anew (review helper-68)
             changes = {k: v for k, v in changes.items() if k != 'record_file'}
         if 'record_file' in changes:
             self._close_record()
