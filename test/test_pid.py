@@ -243,3 +243,29 @@ def test_single_loop_brake_estimate_is_robust():
         y += v * dt + 0.5 * u * dt * dt
         v += u * dt
     assert full < 0.05 * 3000 and abs(y - 10.0) < 0.01, (full, y)
+
+
+def test_a_single_loop_handover_carries_the_brake_rate_estimate():
+    """Review (helper-65, low): a hand-over reset the bad-input brake's rate estimate to rest,
+    so a NaN encoder right after it let an axis moving at 0.5 deg/s coast (5 deg in 10 s)."""
+    from antenna_pointing.core.switching import handover
+    dt = 0.02
+
+    def make():
+        return PIDAxisController(dt, kp=10, ki=6, kd=5, tau_s=0.01, single_loop=True,
+                                 kaw=2.0, cpp=True, rate_limit_deg_s=0.8,
+                                 accel_limit_deg_s2=0.4)
+    old = make()
+    y, v = 0.0, 0.0
+    for k in range(400):                         # a ramp at 0.5 deg/s
+        u, _ = old.step(0.5 * k * dt, 0.5, y)
+        y += v * dt + 0.5 * u * dt * dt
+        v += u * dt
+    assert v == pytest.approx(0.5, abs=0.05)
+    new = make()
+    handover(old, new)
+    for _ in range(500):                         # then bad commands and no encoder
+        u, _ = new.step(math.nan, 0.0, math.nan)
+        y += v * dt + 0.5 * u * dt * dt
+        v += u * dt
+    assert abs(v) < 0.05, v

@@ -242,6 +242,21 @@ def test_report_times_a_lockstep_recording_by_its_stamps(tmp_path, capsys):
     assert s['t'][-1] == pytest.approx(499 * 0.02)
     text = report.summary_text('ls.mcap', r, s)
     assert 'duration: 9.98 s' in text and '(50.00 Hz)' in text, text
+    # a message before the clock started (zero stamp) first: placed by its receive time, the
+    # rest on the stamps (it had put the whole topic on receive times; review helper-65)
+    rec = Recorder(_NoRosNode(), tmp_path / 'ls0.mcap', ['/servo_state'])
+    for k in range(0, 501):
+        m = ServoState()
+        m.mode, m.ticks = 'TRACK', k
+        if k:
+            ns = 1_000_000_000_000 + k * 20_000_000
+            m.header.stamp = TimeMsg(sec=ns // 10**9, nanosec=ns % 10**9)
+        rec.write('/servo_state', m, t_ns=(k + 1) * 12_500_000)
+    rec.close()
+    r = report.read_recording(tmp_path / 'ls0.mcap')
+    s = report.servo_series(r)
+    assert s['stamped'] and s['t'][-1] == pytest.approx(499 * 0.02 + 0.0125)
+    assert np.all(np.diff(s['t']) > 0)
 
 
 def test_report_bad_recording_is_a_one_line_error_with_a_reason(tmp_path, capsys):

@@ -60,22 +60,37 @@ def message_times(times, msgs) -> list[float]:
     lock-step recording runs in sim time: timed by the wall clock its 50-Hz servo read 79 Hz
     and its spectrum 1.6x too high in frequency (audit helper-61); ``identify`` used the stamps
     already."""
-    stamps = header_stamps(msgs)
+    stamps = header_stamps(msgs, times)
     return list(times) if stamps is None else stamps
 
 
-def header_stamps(msgs) -> list[float] | None:
-    """The messages' header stamps (s), or None when one has none, a zero one, or one that goes
-    back (then the receive times are the time base: :func:`message_times`)."""
-    stamps = []
+def header_stamps(msgs, times=None) -> list[float] | None:
+    """The messages' header stamps (s), or None when one has none, a zero one after the first
+    stamped one, or one that goes back (then the receive times are the time base:
+    :func:`message_times`). Zero-stamped messages before the first stamped one (a node
+    publishing before its clock starts) are placed by their receive times ``times`` before
+    it; one zero stamp there had put the whole topic on receive times (review helper-65)."""
+    stamps: list[float | None] = []
+    last = None
     for m in msgs:
         st = getattr(getattr(m, 'header', None), 'stamp', None)
         if st is None:
             return None
         x = st.sec + 1e-9 * st.nanosec
-        if x <= 0.0 or (stamps and x < stamps[-1]):
+        if x <= 0.0:
+            if last is not None or times is None:
+                return None
+            stamps.append(None)
+            continue
+        if last is not None and x < last:
             return None
         stamps.append(x)
+        last = x
+    lead = next((i for i, v in enumerate(stamps) if v is not None), None)
+    if lead is None:
+        return None if stamps else []
+    for i in range(lead):
+        stamps[i] = stamps[lead] - (times[lead] - times[i])
     return stamps
 
 
@@ -99,7 +114,7 @@ def servo_series(rec: dict) -> dict[str, np.ndarray]:
                   'cpp_limited'):
             s[f'{ax}_{f}'] = np.array([float(getattr(getattr(m, ax), f)) for _, m in pairs])
     s['t0'] = t0
-    s['stamped'] = header_stamps([m for _, m in pairs]) is not None
+    s['stamped'] = header_stamps([m for _, m in pairs], [t for t, _ in pairs]) is not None
     return s
 
 
@@ -241,7 +256,7 @@ def _figures(rec: dict, s: dict, out: Path) -> list[Path]:
     if ENCODER_TOPIC in rec:
         _, et, em = rec[ENCODER_TOPIC]
         pairs = [(x, m) for x, m in zip(et, em) if m is not None]
-        stamped = header_stamps([m for _, m in pairs]) is not None
+        stamped = header_stamps([m for _, m in pairs], [x for x, _ in pairs]) is not None
         pairs = list(zip(message_times([x for x, _ in pairs], [m for _, m in pairs]),
                          [m for _, m in pairs]))
         if pairs and stamped == s.get('stamped', False):

@@ -216,6 +216,11 @@ def handover(old, new) -> None:
     new._last_off_rate = getattr(old, '_last_off_rate', 0.0)
     if isinstance(new, PIDAxisController):
         new.handover_from(y, r, r_rate, u, cpp_state=cpp, uo_held=held)
+        # the single-loop bad-input brake's rate estimate and last reading go on (reset at
+        # rest, a NaN encoder right after a hand-over let a moving axis coast; review
+        # helper-65)
+        if getattr(new, 'single_loop', False) and hasattr(old, '_v_est'):
+            new._v_est, new._y_tick = old._v_est, getattr(old, '_y_tick', None)
         return
     if isinstance(new, PIAxisController):
         new.reset(y, r)
