@@ -204,7 +204,7 @@ def cmd_scenario(args) -> int:
                   file=sys.stderr)
             return 2
     out = {'scenario': result['scenario'], 'metrics': _jsonable(result['metrics']),
-           'book': _jsonable(result['book']), 'kinds': dict(result.get('kinds', {}))}
+           'book': _jsonable(result['book']), 'kinds': result['kinds']}
     if args.json:
         print(json.dumps(out))
     else:

@@ -74,15 +74,11 @@ def scenario_table() -> str:
     import json
     from antenna_pointing.cli import _jsonable
     from antenna_pointing.core.scenario_index import SCENARIOS
-    from antenna_pointing.core.scenarios import KINDS
     lines = ['| scenario | metric | this suite | book | kind |', '|---|---|---|---|---|']
     for name, sc in SCENARIOS.items():
         r = sc.run()
         m, b = _jsonable(r['metrics']), _jsonable(r['book'])
-        kinds = r.get('kinds', {})
-        unknown = set(kinds.values()) - set(KINDS)
-        if unknown:
-            raise ValueError(f'{name}: unknown kinds {sorted(unknown)} (valid: {list(KINDS)})')
+        kinds = r['kinds']              # (Scenario.run checks them against KINDS)
         first = True
         for k, v in m.items():
             if k not in b:

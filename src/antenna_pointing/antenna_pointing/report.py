@@ -60,8 +60,13 @@ def message_times(times, msgs) -> list[float]:
     lock-step recording runs in sim time: timed by the wall clock its 50-Hz servo read 79 Hz
     and its spectrum 1.6x too high in frequency (audit helper-61); ``identify`` used the stamps
     already."""
+    return time_base(times, msgs)[0]
+
+
+def time_base(times, msgs) -> tuple[list[float], bool]:
+    """``(times, stamped)``: :func:`message_times`, and whether they are the stamps."""
     stamps = header_stamps(msgs, times)
-    return list(times) if stamps is None else stamps
+    return (list(times), False) if stamps is None else (stamps, True)
 
 
 def header_stamps(msgs, times=None) -> list[float] | None:
@@ -101,8 +106,8 @@ def servo_series(rec: dict) -> dict[str, np.ndarray]:
         return {}
     _, times, msgs = rec[SERVO_TOPIC]
     pairs = [(t, m) for t, m in zip(times, msgs) if m is not None]
-    pairs = list(zip(message_times([t for t, _ in pairs], [m for _, m in pairs]),
-                     [m for _, m in pairs]))
+    tt, stamped = time_base([t for t, _ in pairs], [m for _, m in pairs])
+    pairs = list(zip(tt, [m for _, m in pairs]))
     if not pairs:
         return {}
     t0 = pairs[0][0]
@@ -114,7 +119,7 @@ def servo_series(rec: dict) -> dict[str, np.ndarray]:
                   'cpp_limited'):
             s[f'{ax}_{f}'] = np.array([float(getattr(getattr(m, ax), f)) for _, m in pairs])
     s['t0'] = t0
-    s['stamped'] = header_stamps([m for _, m in pairs], [t for t, _ in pairs]) is not None
+    s['stamped'] = stamped
     return s
 
 
@@ -256,9 +261,8 @@ def _figures(rec: dict, s: dict, out: Path) -> list[Path]:
     if ENCODER_TOPIC in rec:
         _, et, em = rec[ENCODER_TOPIC]
         pairs = [(x, m) for x, m in zip(et, em) if m is not None]
-        stamped = header_stamps([m for _, m in pairs], [x for x, _ in pairs]) is not None
-        pairs = list(zip(message_times([x for x, _ in pairs], [m for _, m in pairs]),
-                         [m for _, m in pairs]))
+        te, stamped = time_base([x for x, _ in pairs], [m for _, m in pairs])
+        pairs = list(zip(te, [m for _, m in pairs]))
         if pairs and stamped == s.get('stamped', False):
             # (on one time base with the servo only: a topic on receive times beside one on
             # stamps was 3.1e7 s off in the figure; review helper-64)

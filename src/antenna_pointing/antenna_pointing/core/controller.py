@@ -470,24 +470,16 @@ def observe_rate(ctrl, y_deg: float | None) -> float:
 def brake_on_bad_inputs(ctrl, r_deg: float, y_deg: float) -> tuple[float, "AxisServoState"]:
     """The tick of an axis controller whose inputs are bad (:func:`bad_inputs`): its state
     is left as it was, and the output goes to zero rate at the acceleration limit (a safe
-    stop; the envelope still applies at a finite encoder; a single-loop torque brakes the last
-    measured rate). The state reports a NaN servo
-    error; ``ctrl.bad_input_ticks`` counts such ticks."""
+    stop; the envelope still applies at a finite encoder). A single-loop output is a torque:
+    it brakes the axis's estimated rate (:func:`observe_rate`) over :data:`BRAKE_TAU_TICKS`.
+    The state reports a NaN servo error; ``ctrl.bad_input_ticks`` counts such ticks."""
     ctrl.bad_input_ticks = getattr(ctrl, 'bad_input_ticks', 0) + 1
     y = y_deg if isinstance(y_deg, (int, float)) and math.isfinite(y_deg) else None
     lim = ctrl.limiter
     if lim.drive_command:
-        # single loop: the output is a torque (unit inertia), and zero torque let the axis
-        # coast at 0.8 deg/s through the soft limit (review helper-62): brake the axis's rate
-        # at the acceleration limit. The rate is measured from the encoder while it is finite
-        # (a closed brake), else the last one counted down with the torque applied (a clipped
-        # torque brakes nothing); bounded by the plant's overspeed trip, 1.25 x the rate
-        # limit (review helper-64: an unmeasured or stale estimate drove the axis at 5.8 deg/s)
-        # (review helper-65: a one-tick difference across NaN-encoder ticks and a start
-        # position taken for a reading drove the axis past the overspeed trip, and braking
-        # the whole rate in one tick turned 1e-3 deg of encoder noise into full torque on 91 %
-        # of the ticks: the rate is now estimated by observe_rate and braked over
-        # BRAKE_TAU_TICKS)
+        # (zero torque let the axis coast through a soft limit, review helper-62; a stale
+        # one-tick rate drove it at 5.8 deg/s, helper-64; braking a one-tick rate at once
+        # turned 1e-3 deg of encoder noise into full torque on 91 % of the ticks, helper-65)
         v = observe_rate(ctrl, y)
         a = -v / (BRAKE_TAU_TICKS * ctrl.dt_s)
         a = max(-lim.accel_limit_deg_s2, min(lim.accel_limit_deg_s2, a))

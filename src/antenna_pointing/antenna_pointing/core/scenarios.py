@@ -530,6 +530,10 @@ class Scenario:
 
     def run(self) -> dict:
         r = self.func()
+        unknown = set(r.get("kinds", {}).values()) - set(KINDS)
+        if unknown:
+            raise ValueError(f"{self.name}: unknown kinds {sorted(unknown)} "
+                             f"(valid: {list(KINDS)})")
         return {"scenario": self.name, "metrics": _plain(r["metrics"]), "book": _plain(r["book"]),
                 "kinds": dict(r.get("kinds", {})), "notes": str(r["notes"]),
                 "series": r["series"]}

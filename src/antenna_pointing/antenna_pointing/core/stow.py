@@ -94,9 +94,9 @@ class WindStow:
         :data:`SPACING_GAPS` gaps of at least :data:`DUPLICATE_GAP_S`), whichever is longest:
         a hold is watched at every sample the anemometer gives (a short hold over a sparse
         stream is released; a sparse stream, 200-s samples, releases a 600-s hold after four
-        calm ones), and a single jump in a regular stream still starts it over. Two calm samples ``release_hold_s``
-        apart released the stow, with nothing seen between them, and a time that went back
-        held it for the rewind as well (audit, helper-55). A speed that is not a finite
+        calm ones), and a single jump in a regular stream still starts it over. Two calm
+        samples ``release_hold_s`` apart released the stow, with nothing seen between them,
+        and a time that went back held it for the rewind as well (audit, helper-55). A speed that is not a finite
         number >= 0 counts as no data."""
         p = self.params
         ts = t_s if sample_t_s is None else sample_t_s

@@ -97,29 +97,29 @@ def _check_npz_unpacked(path, limit: int) -> None:
     """ValueError unless the arrays of the .npz archive ``path`` unpack to at most ``limit``
     bytes, by the members' declared sizes and their .npy headers' shapes (what np.load
     allocates), read without unpacking the data."""
-    total = 0
     try:
-        with zipfile.ZipFile(path) as z:
-            for info in z.infolist():
-                total += info.file_size
-                if total > limit:
-                    raise ValueError(f"cannot read {path}: its arrays unpack to more than "
-                                     f"{limit / 2**20:g} MiB")
-                if not info.filename.endswith(".npy"):
-                    continue
+        z = zipfile.ZipFile(path)
+    except (OSError, zipfile.BadZipFile) as exc:
+        raise ValueError(f"cannot read {path}: {exc}") from None
+    with z:
+        if sum(info.file_size for info in z.infolist()) > limit:
+            raise ValueError(f"cannot read {path}: its arrays unpack to more than "
+                             f"{limit / 2**20:g} MiB")
+        for info in z.infolist():
+            if not info.filename.endswith(".npy"):
+                continue
+            try:
                 with z.open(info) as f:
                     version = np.lib.format.read_magic(f)
                     read = (np.lib.format.read_array_header_1_0 if version == (1, 0)
                             else np.lib.format.read_array_header_2_0)
                     shape, _, dtype = read(f)
-                n = int(np.prod(shape, dtype=object)) * dtype.itemsize
-                if n > info.file_size:
-                    raise ValueError(f"cannot read {path}: {info.filename} claims {n} bytes "
-                                     f"of data in a {info.file_size}-byte member")
-    except (OSError, EOFError, zipfile.BadZipFile, ValueError, TypeError) as exc:
-        if isinstance(exc, ValueError) and str(exc).startswith(f"cannot read {path}"):
-            raise
-        raise ValueError(f"cannot read {path}: {exc}") from None
+            except (OSError, EOFError, zipfile.BadZipFile, ValueError, TypeError) as exc:
+                raise ValueError(f"cannot read {path}: {info.filename}: {exc}") from None
+            n = int(np.prod(shape, dtype=object)) * dtype.itemsize
+            if n > info.file_size:
+                raise ValueError(f"cannot read {path}: {info.filename} claims {n} bytes of "
+                                 f"data in a {info.file_size}-byte member")
 
 
 def _check_file_size(path, limit: int, what: str) -> str:
@@ -173,10 +173,8 @@ class TlcTable:
         if not path:
             raise ValueError("no TLC table file given")
         _check_file_size(path, MAX_TABLE_FILE_BYTES, "TLC table")
-        rows = _read_csv(path, TABLE_COLUMNS)
-        from .files import read_text_lines     # (bounded by the bytes read, as _read_csv)
-        comments = [ln[1:].strip() for ln in read_text_lines(path, "TLC table")
-                    if ln.lstrip().startswith("#")]
+        comments: list[str] = []
+        rows = _read_csv(path, TABLE_COLUMNS, comments)      # (one read: bounded, as all)
         try:
             tab = cls(rows["az_deg"], rows["x_mdeg"], rows["y_mdeg"], rows["z_mdeg"],
                       comments=comments)

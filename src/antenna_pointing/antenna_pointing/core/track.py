@@ -262,11 +262,18 @@ def _check_coverage(az: np.ndarray, max_gap_deg: float = _MAX_PROFILE_GAP_DEG) -
     return None
 
 
-def _read_csv(path: str, columns: tuple[str, ...]) -> dict[str, np.ndarray]:
-    """Read a numeric CSV with exactly ``columns`` (any order); '#' lines are comments."""
+def _read_csv(path: str, columns: tuple[str, ...],
+              comments: list[str] | None = None) -> dict[str, np.ndarray]:
+    """Read a numeric CSV with exactly ``columns`` (any order); '#' lines are comments
+    (appended, without the '#', to ``comments`` if given)."""
     from .files import read_text_lines
-    lines = [ln for ln in read_text_lines(path, "CSV file")
-             if ln.strip() and not ln.lstrip().startswith("#")]
+    lines = []
+    for ln in read_text_lines(path, "CSV file"):
+        if ln.lstrip().startswith("#"):
+            if comments is not None:
+                comments.append(ln.lstrip()[1:].strip())
+        elif ln.strip():
+            lines.append(ln)
     if not lines:
         raise ValueError(f"{path}: empty file (expected header {','.join(columns)})")
     reader = csv.reader(lines)
@@ -354,7 +361,7 @@ def validate_track_config(cfg: TrackConfig) -> str | None:
     return None
 
 
-#: the last track file read: ``(path, mtime_ns, size) -> TrackProfile``. The plant node checks a
+#: the last track file read, by path, inode, mtime, ctime and size. The plant node checks a
 #: new track_file in its parameter callback and applies it in its servo tick: the file was
 #: parsed three times, twice in the tick (5 s without /encoder for a 21-MB file; audit
 #: helper-66); a profile is never changed in place, so one read serves all three

@@ -594,6 +594,17 @@ def stamp_reason(stamp_s: float, now_s: float, window_s: float) -> str | None:
     return None
 
 
+def stow_elevation(v: dict) -> float:
+    """The elevation a stow goes to: ``stow_el_deg`` held to ``el_min_deg..el_max_deg`` of the
+    parameter values ``v`` (trajectory_predict's track limits, position_controller's soft
+    limits). A stow, the safety action, is never refused for its elevation: refused when the
+    STOW was asked for (audit helper-61), or refused as a parameter, which made a consistent
+    batch depend on its order (ROS sets parameters one at a time) and a params file that
+    lowers el_max_deg alone fail to start (reviews helper-62, -64). The nodes warn on
+    /diagnostics while the two differ."""
+    return min(max(float(v['stow_el_deg']), float(v['el_min_deg'])), float(v['el_max_deg']))
+
+
 def stamp_to_ns(stamp) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 

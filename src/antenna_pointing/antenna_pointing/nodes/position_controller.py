@@ -56,7 +56,7 @@ from antenna_pointing.core.switching import (CONTROLLER_TYPES, ControllerBank,
 from antenna_pointing.core.ident import IDENT_MODES, WhiteNoiseParams, WhiteNoiseTest
 from antenna_pointing.core.stow import STOW, StowParams, WindStow
 from antenna_pointing.core.controller import stopping_point_deg
-from antenna_pointing.nodes.common import guard_sim_time, stamp_reason
+from antenna_pointing.nodes.common import guard_sim_time, stamp_reason, stow_elevation
 from antenna_pointing.nodes.common import (diagnostics_timer, feedback_reclassified,
                                             live_corrections_deg)
 from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, all_finite,
@@ -307,14 +307,6 @@ IDENT_KEYS = {p.name: p.name[len('ident_'):] for p in IDENT_PARAMS}
 
 def ident_params(values: dict) -> WhiteNoiseParams:
     return WhiteNoiseParams(**{IDENT_KEYS[k]: values[k] for k in IDENT_KEYS})
-
-
-def stow_el_within(v: dict) -> float:
-    """The stow elevation held to the soft limits. Refused as a parameter when outside, it
-    made a consistent batch depend on its order (ROS sets parameters one at a time) and a
-    params file that lowers el_max_deg alone fail to start (review helper-64); the stow, the
-    safety action, is never refused."""
-    return min(max(float(v['stow_el_deg']), float(v['el_min_deg'])), float(v['el_max_deg']))
 
 
 STOW_KEYS = {'stow_enabled': 'enabled', 'stow_wind_speed_m_s': 'stow_speed_m_s',
@@ -774,7 +766,7 @@ class PositionControllerNode(Node):
                 self.stow_az = self._stop_point(msg)[0]
                 self.get_logger().warning(f'WIND STOW: {self.stow.reason}')
             self.mode = 'STOW'
-            r_az, r_el, v_az, v_el = self.stow_az, stow_el_within(v), 0.0, 0.0
+            r_az, r_el, v_az, v_el = self.stow_az, stow_elevation(v), 0.0, 0.0
         elif was_stowed:
             self.get_logger().info(f'wind stow released: {self.stow.reason}')
             self.mode = 'HOLD'
@@ -974,10 +966,10 @@ class PositionControllerNode(Node):
         if final:
             level = max(level, DiagnosticStatus.ERROR)
             msg += f'; plant at its final limit switch ({final}): nothing commanded into it'
-        if stow_el_within(self.params.values) != self.params.values['stow_el_deg']:
+        if stow_elevation(self.params.values) != self.params.values['stow_el_deg']:
             level = max(level, DiagnosticStatus.WARN)
             msg += (f'; stow_el_deg {self.params.values["stow_el_deg"]:g} outside the elevation '
-                    f'soft limits: a stow goes to {stow_el_within(self.params.values):g} deg')
+                    f'soft limits: a stow goes to {stow_elevation(self.params.values):g} deg')
         if self.wind_speed_m_s is not None and self.wind_stale(now_s):
             level = max(level, DiagnosticStatus.WARN)
             msg += f'; wind data stale ({now_s - self.wind_rx_s:.1f} s old)'

@@ -59,7 +59,7 @@ from antenna_pointing.core.targets import (BODIES, Site, make_source, sun_avoida
 from antenna_pointing.core.trajectory import PROFILE_NAMES, make_profile
 from antenna_pointing.core.wrap import (AcquisitionRoute, TrackLimits, TrackRefused, choose_wrap,
                                         great_circle_deg, plan_slew, plan_track, slew_time_s)
-from antenna_pointing.nodes.common import guard_sim_time
+from antenna_pointing.nodes.common import guard_sim_time, stow_elevation
 from antenna_pointing.nodes.common import diagnostics_timer
 from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SANE_AZ_DEG, SCHEDULING_PARAMS,
                                            all_finite, DiagnosticState, InputGuard, LockstepGate,
@@ -184,15 +184,6 @@ PARAMS = [
               'position itself, e.g. -200 to unwind the cable; refused outside '
               'az_wrap_min_deg..az_wrap_max_deg).', choices=('nearest', 'as_given')),
 ]
-def stow_elevation(v: dict) -> float:
-    """The elevation a STOW goes to: ``stow_el_deg`` held to ``el_min_deg..el_max_deg``. A
-    STOW, the safety action, is never refused for its elevation: one outside the limits was
-    accepted as a parameter and refused only when the STOW was asked for (audit helper-61),
-    and refusing the parameter instead made a consistent batch depend on its order (ROS sets
-    parameters one at a time) and a params file that lowers el_max_deg alone fail to start
-    (review helper-62). /diagnostics warns while the two differ."""
-    return min(max(float(v['stow_el_deg']), float(v['el_min_deg'])), float(v['el_max_deg']))
-
 
 #: trajectory_predict warns of a TLE older than this (days)
 TLE_AGE_WARN_DAYS = 1.0

@@ -21,7 +21,8 @@ structure at the dish (`VelocityLoopPlant.step(..., disturbance=...)` keys of th
 Wind speed: `mean_speed_m_s` is the canonical parameter.  `mean_speed_kmh` is a convenience: -1
 (default) means unused; setting it to a value >= 0 (at start-up or at runtime, alone or together
 with `mean_speed_m_s`) sets `mean_speed_m_s = mean_speed_kmh / 3.6` -- **km/h wins** when both
-are given in one request (of two requests before a tick, the later wins).  After `mean_speed_m_s` is set alone, a used `mean_speed_kmh` is re-synced to it.
+are given in one request (of two requests before a tick, the later wins).  After
+`mean_speed_m_s` is set alone, a used `mean_speed_kmh` is re-synced to it.
 
 Topics
   sub /encoder            antenna_interfaces/EncoderState     az_deg, el_deg (non-finite dropped)
