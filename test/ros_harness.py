@@ -31,6 +31,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from antenna_pointing.bench import SERVO_PAIR, STATION_PRIORITY
+from antenna_pointing.nodes.common import make_executor
 
 _COUNTER = itertools.count()
 _BASE = os.getpid() % 50
@@ -68,8 +69,24 @@ def _forkserver():
     global _FORKSERVER
     if _FORKSERVER is None:
         import multiprocessing
+        from multiprocessing import forkserver
         ctx = multiprocessing.get_context('forkserver')
-        ctx.set_forkserver_preload(list(NODE_MODULES) + [__name__])
+        # the node modules, this module, and last the start-up work every node would repeat
+        ctx.set_forkserver_preload(list(NODE_MODULES) + [__name__, 'forkserver_warm'])
+        # Python 3.11's forkserver imports its preload modules before it takes the parent's
+        # sys.path (only the forked children take it), and it drops an ImportError silently:
+        # this directory (on sys.path by pytest, not on PYTHONPATH) reaches it through the
+        # environment it starts with
+        here = str(Path(__file__).resolve().parent)
+        old = os.environ.get('PYTHONPATH')
+        os.environ['PYTHONPATH'] = here + (os.pathsep + old if old else '')
+        try:
+            forkserver.ensure_running()
+        finally:
+            if old is None:
+                del os.environ['PYTHONPATH']
+            else:
+                os.environ['PYTHONPATH'] = old
         _FORKSERVER = ctx
     return _FORKSERVER
 
@@ -165,20 +182,34 @@ class RosLoop:
         self.procs: dict[str, subprocess.Popen] = {}
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx, domain_id=self.domain_id)
-        self.node = rclpy.create_node(f'test_probe_{os.getpid()}', context=self.ctx)
-        # the SingleThreadedExecutor (not the nodes' EventsExecutor): a test creates clients and
-        # subscriptions from its own thread while this one spins, and this executor rebuilds its
-        # wait set at every turn (with the EventsExecutor a parameter answer was once lost)
+        # Two probe nodes. `node` (clients, publishers, services a test calls) spins on the
+        # SingleThreadedExecutor: a test creates and destroys clients from its own thread while
+        # this one spins, and that executor rebuilds its wait set at every turn (with the
+        # EventsExecutor a parameter answer was once lost). `topics_node` holds the topic
+        # subscriptions of `subscribe()` and spins on the nodes' executor (rclpy's
+        # EventsExecutor, `nodes.common.make_executor`): dispatched from C++, a message costs
+        # it a fifth of what the SingleThreadedExecutor's wait-set rebuild costs (a real-time
+        # loop's four 50-Hz topics: 12 % of a core -> 5 %, more in a lock-step loop); a message
+        # that arrives before the executor has taken up a new subscription waits in the
+        # subscription's history. Neither node offers parameter services: nothing asks them.
+        self.node = rclpy.create_node(f'test_probe_{os.getpid()}', context=self.ctx,
+                                      start_parameter_services=False)
+        self.topics_node = rclpy.create_node(f'test_probe_{os.getpid()}_topics', context=self.ctx,
+                                             start_parameter_services=False)
         self.executor = SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)
+        self.topics_executor = make_executor(context=self.ctx)
+        self.topics_executor.add_node(self.topics_node)
         self._stop_spin = threading.Event()
-        self._spin = threading.Thread(target=self._spin_forever, daemon=True)
-        self._spin.start()
+        self._spins = [threading.Thread(target=self._spin_forever, args=(ex,), daemon=True)
+                       for ex in (self.executor, self.topics_executor)]
+        for t in self._spins:
+            t.start()
 
-    def _spin_forever(self):
+    def _spin_forever(self, executor):
         try:
             while not self._stop_spin.is_set() and self.ctx.ok():
-                self.executor.spin_once(timeout_sec=0.05)
+                executor.spin_once(timeout_sec=0.05)
         except Exception:  # context shut down under us
             pass
 
@@ -262,9 +293,12 @@ class RosLoop:
         # under a spin in progress ended standalone scripts with "terminate called without an
         # active exception"
         self._stop_spin.set()
-        self._spin.join(2.0)
-        self.executor.shutdown()
+        for t in self._spins:
+            t.join(2.0)
+        for ex in (self.executor, self.topics_executor):
+            ex.shutdown()
         self.node.destroy_node()
+        self.topics_node.destroy_node()
         rclpy.try_shutdown(context=self.ctx)
         return codes
 
@@ -279,7 +313,7 @@ class RosLoop:
                 rec.times.append(time.monotonic())
         qos = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE if reliable
                          else ReliabilityPolicy.BEST_EFFORT)
-        self.node.create_subscription(msg_type, topic, cb, qos)
+        self.topics_node.create_subscription(msg_type, topic, cb, qos)
         return rec
 
     def publisher(self, msg_type, topic: str):

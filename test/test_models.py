@@ -252,3 +252,47 @@ def test_az_calibration_holds_over_elevation(el):
     G = M.dsn34m_velocity_loop("az", el)
     assert max_abs_pole(G, 0.6) < 1.0
     assert max_abs_pole(G, 1.6) >= 1.0
+
+
+# ---------------------------------------------------------------- models built once per process
+def test_built_models_are_kept_and_handed_out_as_copies():
+    """`built_once`: the same arguments give the model built the first time (the same
+    matrices and signal names), each caller its own arrays; other arguments another model."""
+    a = M.dsn34m_velocity_loop("az", 30.0)
+    b = M.dsn34m_velocity_loop("az", 30.0)
+    assert a is not b and a.A is not b.A
+    for m in "ABCD":
+        np.testing.assert_array_equal(getattr(a, m), getattr(b, m))
+    assert a.input_labels == b.input_labels == list(M.INPUTS)
+    assert a.output_labels == b.output_labels == list(M.OUTPUTS)
+    assert a.isctime() and b.isctime() and a.name == b.name
+    a.A[0, 0] += 1.0                         # a caller changing its copy changes no other one
+    c = M.dsn34m_velocity_loop("az", 30.0)
+    np.testing.assert_array_equal(c.A, b.A)
+    other = M.dsn34m_velocity_loop("az", 60.0)
+    assert not np.array_equal(other.A, b.A)  # the AZ model depends on the elevation
+    # the same model as building it from its blocks every time
+    fresh = M.velocity_loop_from.__wrapped__(*M._dsn34m_parts("az", 30.0, {}))
+    np.testing.assert_array_equal(fresh.A, b.A)
+    np.testing.assert_array_equal(fresh.B, b.B)
+
+
+def test_built_once_bounds_its_cache_and_builds_unhashable_arguments_each_time():
+    calls = []
+
+    @M.built_once
+    def build(k, modes=()):
+        calls.append(k)
+        return ct.ss([[-1.0 * (k + 1)]], [[1.0]], [[1.0]], [[0.0]])
+
+    for k in range(M.MODEL_CACHE_SIZE + 10):
+        build(k)
+    assert build.cache_len() == M.MODEL_CACHE_SIZE
+    n = len(calls)
+    build(M.MODEL_CACHE_SIZE + 9)            # kept: not built again
+    assert len(calls) == n
+    build(0)                                 # the oldest went first: built again
+    assert len(calls) == n + 1
+    build(1, modes=[1, 2])                   # a list does not hash: built, not kept
+    build(1, modes=[1, 2])
+    assert calls[-2:] == [1, 1]

@@ -417,6 +417,7 @@ def _gain(mat, inputs, outputs, name) -> ct.StateSpace:
                  outputs=list(outputs), name=name)
 
 
+@models.built_once
 def two_motor_axis_model(drive: models.DriveParams = models.DSN34M_DRIVE,
                          structure: models.AxisStructure = models.AZ_STRUCTURE) -> ct.StateSpace:
     """Continuous linear part of the two-motor axis (Fig. 11.21 with Fig. 2.8 drives).

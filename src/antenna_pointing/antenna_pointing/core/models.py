@@ -129,7 +129,9 @@ reasoning, not a book observation. Tried: the book's trend (first frequency fixe
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from dataclasses import dataclass, field, fields, replace
+import functools
 import math
 
 import numpy as np
@@ -208,6 +210,56 @@ def rigid_velocity_loop(inertia: float = 1.0, ko: float = 20.0,
     C = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 0.0]])
     return ct.ss(A, B, C, np.zeros((3, 3)), inputs=list(INPUTS), outputs=list(OUTPUTS),
                  name="rigid")
+
+
+# --------------------------------------------------------------------------------------------
+# Built models, kept per process
+# --------------------------------------------------------------------------------------------
+#: most models :func:`built_once` keeps per builder (the least recently used goes first): the
+#: AZ models over the elevation bins of a plant, the LQG/H-inf design models, the test models
+MODEL_CACHE_SIZE = 256
+
+
+def copy_ss(sys: ct.StateSpace) -> ct.StateSpace:
+    """A copy of a state-space model, its own arrays, the same signal names, name and dt
+    (a plain `StateSpace`: an interconnection's subsystem list is not kept)."""
+    return ct.ss(np.array(sys.A), np.array(sys.B), np.array(sys.C), np.array(sys.D),
+                 sys.dt, inputs=list(sys.input_labels), outputs=list(sys.output_labels),
+                 states=list(sys.state_labels), name=sys.name)
+
+
+def built_once(builder):
+    """Keep the models `builder` returns, by its arguments, and hand out copies.
+
+    The block interconnections of Fig. 2.8 (python-control's `interconnect`, which linearizes
+    the connected blocks numerically) take 30 ms per model; a plant, a controller's design
+    model and every scenario built the same few models again, in every process (11 % of the
+    core tests' CPU, and 0.7 s of each position_controller start). The builders are pure
+    functions of hashable arguments (axis names, elevations, frozen dataclasses); arguments
+    that do not hash (a structure with its modes in a list) are built each time. Each caller
+    gets a copy of its own (:func:`copy_ss`, 40 us), so changing one never changes another."""
+    cache: OrderedDict = OrderedDict()
+
+    @functools.wraps(builder)
+    def wrapper(*args, **kwargs):
+        key = (args, tuple(sorted(kwargs.items())))
+        try:
+            hash(key)
+        except TypeError:
+            return builder(*args, **kwargs)
+        sys = cache.get(key)
+        if sys is None:
+            sys = builder(*args, **kwargs)
+            cache[key] = sys
+            if len(cache) > MODEL_CACHE_SIZE:
+                cache.popitem(last=False)
+        else:
+            cache.move_to_end(key)
+        return copy_ss(sys)
+
+    wrapper.cache_clear = cache.clear
+    wrapper.cache_len = lambda: len(cache)
+    return wrapper
 
 
 # --------------------------------------------------------------------------------------------
@@ -387,6 +439,7 @@ def _gain(mat, inputs, outputs, name) -> ct.StateSpace:
                  outputs=list(outputs), name=name)
 
 
+@built_once
 def velocity_loop_from(drive: DriveParams, structure: AxisStructure) -> ct.StateSpace:
     """Interconnect the drive of Fig. 2.8 with a modal structure (Fig. 2.9).
 
@@ -535,6 +588,7 @@ def rigid_torque_plant(inertia: float = 1.0, drive_gain: float = 1.0,
                  name="rigid_no_velocity_loop")
 
 
+@built_once
 def drive_without_velocity_loop(drive: DriveParams, structure: AxisStructure,
                                 normalize: bool = True) -> ct.StateSpace:
     """The 34-m drive of Fig. 2.8 with the velocity feedback removed (Fig. 10.6).
@@ -642,6 +696,7 @@ LMT_OPEN_OUTPUTS = ("encoder_deg", "encoder_rate_deg_s", "beam_deg", "tach_rate_
 LMT_OPEN_INPUTS = ("drive_voltage_v", "drive_torque_disturbance_nm")
 
 
+@built_once
 def lmt50m_open_loop(axis: str) -> ct.StateSpace:
     """Open-loop LMT-like axis (velocity feedback removed, Ch. 8.5.5): inputs
     :data:`LMT_OPEN_INPUTS` (drive voltage V, axis torque disturbance N m), outputs

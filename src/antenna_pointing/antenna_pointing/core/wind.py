@@ -541,6 +541,7 @@ def _structure_with_dish(structure: models.AxisStructure, scale: float = 1.0) ->
                  inputs=["T_ax", "M_dish"], outputs=list(base.output_labels), name="structure")
 
 
+@models.built_once
 def dish_force_velocity_loop(axis: str, elevation_deg: float = 45.0,
                              dish_participation_scale: float = 1.0) -> ct.StateSpace:
     """34-m velocity loop (Fig. 2.8-2.9) with a fourth input, the dish moment [N m].
