@@ -12,6 +12,7 @@ test (the whole run is inside a private network namespace when root: see scripts
 """
 from __future__ import annotations
 
+import faulthandler
 import itertools
 import os
 import signal
@@ -168,6 +169,25 @@ class Received:
         return len(self.msgs)
 
 
+def _executor_keeping_faulthandler(ctx):
+    """`make_executor(ctx)`, with the faulthandler left where it is: rclpy's EventsExecutor()
+    calls `faulthandler.enable()` on sys.stderr, in a test pytest's capture file (pytest's
+    own handler writes to a copy of the real stderr), and a crashed worker's traceback would
+    go with that file."""
+    if not faulthandler.is_enabled():
+        return make_executor(context=ctx)
+    enable = faulthandler.enable
+    faulthandler.enable = lambda *args, **kwargs: None
+    try:
+        return make_executor(context=ctx)
+    finally:
+        faulthandler.enable = enable
+
+
+#: the shallowest history of a probe subscription (samples): more than a lock-step test's ticks
+PROBE_MIN_DEPTH = 20000
+
+
 class RosLoop:
     """A test's ROS domain: node processes plus a probe node spinning in a thread."""
 
@@ -198,7 +218,7 @@ class RosLoop:
                                              start_parameter_services=False)
         self.executor = SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)
-        self.topics_executor = make_executor(context=self.ctx)
+        self.topics_executor = _executor_keeping_faulthandler(self.ctx)
         self.topics_executor.add_node(self.topics_node)
         self._stop_spin = threading.Event()
         self._spins = [threading.Thread(target=self._spin_forever, args=(ex,), daemon=True)
@@ -305,6 +325,13 @@ class RosLoop:
     # -- topics -----------------------------------------------------------------------------
     def subscribe(self, msg_type, topic: str, reliable: bool = True,
                   depth: int = 100) -> Received:
+        """Every message of `topic` from now on, in `Received` (kept in order, with the time
+        each came). The subscription's history is at least :data:`PROBE_MIN_DEPTH` samples
+        whatever `depth` says: a lock-step loop runs ~10x real time (500 samples/s a topic)
+        and waits for no probe, and a probe that fell 1000 samples behind on a loaded machine
+        lost the run's first samples from a 1000-deep history (one CI run). (A reliable
+        writer does not wait for a KEEP_LAST reader: the reader drops its oldest samples.)"""
+        depth = max(depth, PROBE_MIN_DEPTH)
         rec = Received()
 
         def cb(msg):

@@ -133,6 +133,7 @@ from collections import OrderedDict
 from dataclasses import dataclass, field, fields, replace
 import functools
 import math
+import threading
 
 import numpy as np
 import control as ct
@@ -234,11 +235,16 @@ def built_once(builder):
     The block interconnections of Fig. 2.8 (python-control's `interconnect`, which linearizes
     the connected blocks numerically) take 30 ms per model; a plant, a controller's design
     model and every scenario built the same few models again, in every process (11 % of the
-    core tests' CPU, and 0.7 s of each position_controller start). The builders are pure
-    functions of hashable arguments (axis names, elevations, frozen dataclasses); arguments
-    that do not hash (a structure with its modes in a list) are built each time. Each caller
-    gets a copy of its own (:func:`copy_ss`, 40 us), so changing one never changes another."""
+    core tests' CPU, and 0.7 s of each position_controller start). The builders are functions
+    of hashable arguments (axis names, elevations, frozen dataclasses) and of this module's
+    constants (:data:`DSN34M_DRIVE`, the structures, :data:`LMT_DRIVE`), which nothing changes
+    at run time: code that did would have to call ``builder.cache_clear()``. Arguments that do
+    not hash (a structure with its modes in a list) are built each time. What is kept is a
+    plain copy (:func:`copy_ss`: 6 kB, not the interconnection's 60 kB of blocks), and each
+    caller gets a copy of its own (40 us), so changing one never changes another. Thread-safe
+    (a lock around the lookups; two threads missing at once both build)."""
     cache: OrderedDict = OrderedDict()
+    lock = threading.Lock()
 
     @functools.wraps(builder)
     def wrapper(*args, **kwargs):
@@ -247,14 +253,16 @@ def built_once(builder):
             hash(key)
         except TypeError:
             return builder(*args, **kwargs)
-        sys = cache.get(key)
+        with lock:
+            sys = cache.get(key)
+            if sys is not None:
+                cache.move_to_end(key)
         if sys is None:
-            sys = builder(*args, **kwargs)
-            cache[key] = sys
-            if len(cache) > MODEL_CACHE_SIZE:
-                cache.popitem(last=False)
-        else:
-            cache.move_to_end(key)
+            sys = copy_ss(builder(*args, **kwargs))
+            with lock:
+                cache[key] = sys
+                while len(cache) > MODEL_CACHE_SIZE:
+                    cache.popitem(last=False)
         return copy_ss(sys)
 
     wrapper.cache_clear = cache.clear
