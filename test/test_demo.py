@@ -32,3 +32,37 @@ def test_drive_summary(capsys):
     assert out[1].startswith('  drives EL') and 'stuck 100.0 %' in out[1]
     demo.summarize_drives([])
     assert 'linear' in capsys.readouterr().out
+
+
+def test_the_tools_keep_their_ros_traffic_local():
+    """Audit (helper-72, high): a bare `python -m antenna_pointing.bench` or `.demo` ran in
+    domain 0 and its own monitors used the default (subnet) discovery: the tools now set
+    LOCALHOST and a domain of their own in their process environment, unless the user did."""
+    from antenna_pointing.demo import keep_ros_local
+    env = {}
+    keep_ros_local(env)
+    assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
+    assert 5 <= int(env['ROS_DOMAIN_ID']) <= 94
+    env = {'ROS_DOMAIN_ID': '42', 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
+    keep_ros_local(env)
+    assert env == {'ROS_DOMAIN_ID': '42', 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
+
+
+def test_machine_probes_are_collected_after_their_run():
+    """Audit (helper-72, high): `make probe` (300 s) killed every probe at 30 s and reported
+    nothing: the probes are waited for their whole run (plus 30 s)."""
+    from antenna_pointing.bench import collect_probes
+
+    class Probe:
+        def __init__(self):
+            self.timeouts = []
+
+        def communicate(self, timeout=None):
+            self.timeouts.append(timeout)
+            return '{"cpu": 0}\n', None
+
+        def kill(self):
+            raise AssertionError('killed')
+    probes = [Probe(), Probe()]
+    assert collect_probes(probes, 300.0) == [{'cpu': 0}, {'cpu': 0}]
+    assert all(p.timeouts[0] > 300.0 for p in probes)

@@ -38,7 +38,7 @@ import threading
 import time
 from pathlib import Path
 
-from antenna_pointing.demo import DRIVE_EFFECTS
+from antenna_pointing.demo import DRIVE_EFFECTS, keep_ros_local
 
 NODES = ('velocity_loop_plant', 'position_controller', 'trajectory_predict', 'wind_disturbance',
          'rf_sensor', 'tlc_lookup')
@@ -207,11 +207,15 @@ def start_probes(duration_s: float, env) -> list:
                              stderr=subprocess.DEVNULL, text=True) for c in cpus]
 
 
-def collect_probes(procs) -> list[dict]:
+def collect_probes(procs, duration_s: float = 0.0) -> list[dict]:
+    """The probes' results: each prints its JSON when its `duration_s` run ends (a probe
+    still running 30 s after that is killed). Collected right after the start (`--probe`)
+    they were killed at 30 s, and a 300-s `make probe` reported nothing."""
     out = []
+    deadline = time.monotonic() + duration_s + 30.0
     for p in procs:
         try:
-            text, _ = p.communicate(timeout=30)
+            text, _ = p.communicate(timeout=max(1.0, deadline - time.monotonic()))
         except subprocess.TimeoutExpired:
             p.kill()
             text, _ = p.communicate()
@@ -945,8 +949,8 @@ def main(argv=None) -> int:
     if not schedulings or any(x not in ('station', 'normal') for x in schedulings):
         ap.error(f'--scheduling: station and/or normal (got {args.scheduling!r})')
     args.out.mkdir(parents=True, exist_ok=True)
+    keep_ros_local()                 # this process's monitors and every node it starts
     env = dict(os.environ)
-    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     machine = (f'{platform.node() or "host"}: {platform.processor() or platform.machine()}, '
                f'{os.cpu_count()} cores, Python {platform.python_version()}, {platform.system()} '
                f'{platform.release()}')
@@ -966,7 +970,7 @@ def main(argv=None) -> int:
         return 0
     if args.probe is not None:
         print(f'[bench] machine probes only, {args.probe:g} s ...', flush=True)
-        probes = collect_probes(start_probes(args.probe, env))
+        probes = collect_probes(start_probes(args.probe, env), args.probe)
         (args.out / 'probe.json').write_text(json.dumps(probes, indent=1))
         print(probe_markdown(probes, args.probe, machine))
         return 0

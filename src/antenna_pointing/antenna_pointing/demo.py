@@ -120,6 +120,19 @@ def default_params_file() -> Path | None:
         return None
 
 
+def keep_ros_local(environ=os.environ) -> None:
+    """The network rule for a tool that runs a loop of its own (the demo, the bench): DDS
+    discovery on this machine (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless the user set
+    it) and a ``ROS_DOMAIN_ID`` of its own (5-94, as scripts/isolated picks, unless set), in
+    this process's environment, so that its own participants (the demo's monitor and
+    recorder, the bench's monitors) and every node it starts have both. Before, only the
+    nodes' environment had the range, and a bare ``python -m antenna_pointing.bench`` ran in
+    domain 0 with its monitor on the subnet."""
+    import random
+    environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    environ.setdefault('ROS_DOMAIN_ID', str(random.randint(5, 94)))
+
+
 def start_nodes(params_file: Path | None, log_dir: Path, extra: dict[str, list[str]],
                 nodes=NODES, procs=None):
     env = dict(os.environ)
@@ -171,6 +184,7 @@ def main(argv=None) -> int:
     ap.add_argument('--linear-drives', action='store_true',
                     help='no drive friction, backlash or torque bias (default: on, both axes)')
     args = ap.parse_args(argv)
+    keep_ros_local()
 
     import rclpy
     from antenna_pointing.nodes.common import make_executor, spin_until
