@@ -484,3 +484,23 @@ def test_predicts_source_errors_name_the_file_line(tmp_path):
     text = "# c\n# c2\ntime, az_deg, el_deg\n0 10 45\n10 10 45\n20 10 95\n30 10 45\n40 10 45\n"
     with pytest.raises(ValueError, match=r'el_deg = 95 at row 3 \(line 6\) is outside'):
         PredictsSource.from_file(_write(tmp_path, text))
+
+
+def test_a_source_reused_over_long_windows_keeps_the_chunks_it_needs():
+    """Audit (helper-70, medium): the bounded chunk caches of CelestialSource and BodySource
+    were cleared whole when full, dropping chunks the same call still read: a source planned
+    a third time, or sampled late in a 10000-s window, raised KeyError (not a refusal)."""
+    from antenna_pointing.core.targets import BodySource, Site
+    from antenna_pointing.core.wrap import TrackLimits, plan_track
+    site = Site(**DSS14)
+    src = CelestialSource(100.0, 20.0, site, "2024-03-20T00:00:00Z")
+    for t0 in (0.0, 3480.0, 6960.0):
+        plan_track(src, t0, t0 + 3600.0, TrackLimits(), current_az_deg=0.0)
+    plan = plan_track(CelestialSource(100.0, 20.0, site, "2024-03-20T00:00:00Z"), 0.0,
+                      10000.0, TrackLimits(), current_az_deg=0.0)
+    assert plan.profile.sample_array(np.arange(9000.0, 10000.0, 1.0)).shape == (1000, 6)
+    moon = BodySource('moon', site, "2024-03-20T00:00:00Z")
+    k = moon.CHUNK_S
+    moon.position(np.arange(0.0, 19000 * k, k))
+    late = moon.position(np.arange(18000 * k, 20005 * k, k))
+    assert np.all(np.isfinite(np.asarray(late[0], dtype=float)))

@@ -76,6 +76,29 @@ def test_lockstep_gate_starts_over_when_time_goes_back():
     assert gate.offer(60, lambda: worked.append(60)) and worked[-1] == 60
 
 
+def test_lockstep_gate_tells_a_stale_sample_from_a_restart_and_an_input_from_the_future():
+    """Audit (helper-71, high): any /encoder sample older than the last tick done was taken
+    for a plant restart (every node started over and worked an old tick again); an input
+    stamped several ticks ahead counted as arrived for every tick before it. Only a plant's
+    tick 0 is a restart now; an older sample at another tick is stale (the node drops it),
+    and an input more than one tick ahead of the newest /encoder tick has a reason to drop."""
+    gate, worked = LockstepGate(('pointing_command',)), []
+    for t in (100, 120, 140):
+        gate.arrived('pointing_command', t)
+        assert gate.offer(t, lambda t=t: worked.append(t))
+    assert gate.stale(120, first_tick=False) and gate.stale_samples == 1
+    assert not gate.stale(140, first_tick=False)            # the last tick again: a re-send
+    assert not gate.stale(160, first_tick=False)            # the next tick
+    assert not gate.stale(20, first_tick=True)              # a restarted plant's tick 0
+    assert gate.restarts == 0 and gate.stale_samples == 1
+    period = 20
+    assert gate.ahead_reason(160, 140, period) is None      # one tick ahead: a faster node
+    reason = gate.ahead_reason(240, 140, period)
+    assert reason is not None and 'ticks ahead' in reason
+    assert gate.ahead_reason(240, -1, period) is None       # no tick seen yet
+    assert gate.ahead_reason(240, 140, 0) is None           # period not known
+
+
 def test_controller_starts_from_the_moving_antennas_rate():
     """A controller (re)started on a moving antenna (lock-step: nothing brakes between ticks)
     started its output from 0: a velocity-command step of 0.05 deg/s, 6.7x the per-tick

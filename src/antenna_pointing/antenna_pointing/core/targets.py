@@ -721,6 +721,13 @@ class TleSource(SkySource):
 
 # --- celestial -----------------------------------------------------------------------------
 
+def _evict_except(cache: dict, wanted: set) -> None:
+    """Drop every entry of ``cache`` whose key is not in ``wanted`` (a bounded chunk cache
+    making room while keeping what the current call still reads)."""
+    for k in [k for k in cache if k not in wanted]:
+        del cache[k]
+
+
 class CelestialSource(SkySource):
     """ICRS (J2000) radio/optical source via ``erfa.atco13`` (observed az/el with refraction).
 
@@ -778,7 +785,10 @@ class CelestialSource(SkySource):
                 s.xp_arcsec * _ARCSEC2RAD, s.yp_arcsec * _ARCSEC2RAD, 0.0,
                 s.temperature_c, s.relative_humidity, s.wavelength_um)
             if len(cache) + len(new) > 4096:      # ~2 MB: an hour's plan and its ticks
-                cache.clear()
+                # the chunks not asked for go: clearing all dropped the cached ones this call
+                # still needed (KeyError on a source planned a third time, or sampled late in
+                # a long window; audit helper-70)
+                _evict_except(cache, {int(k) for k in chunks})
             cache.update(zip(new, np.atleast_1d(ast)))
         return cache
 
@@ -905,7 +915,7 @@ class BodySource(SkySource):
             pvh, pvb = erfa.epv00(tt1, tt2)
             rc2i = erfa.c2i06a(tt1, tt2)
             if len(cache) + len(new) > 20000:
-                cache.clear()
+                _evict_except(cache, {int(k) for k in keys})     # (as in CelestialSource)
             for i, k in enumerate(new):
                 cache[k] = (pvh["p"][i], pvh["v"][i], pvb["v"][i], pvb["v"][i] - pvh["v"][i],
                             rc2i[i])

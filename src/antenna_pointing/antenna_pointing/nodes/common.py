@@ -447,6 +447,7 @@ def publish_diagnostics(node: Node, publisher, name: str, state: DiagnosticState
         kv.append(KeyValue(key='clock_publishers', value=str(clocks)))
     if gate is not None and isinstance(gate, LockstepGate):
         kv.append(KeyValue(key='lockstep_restarts', value=str(gate.restarts)))
+        kv.append(KeyValue(key='lockstep_stale_samples', value=str(gate.stale_samples)))
     if guard is not None:
         kv.append(KeyValue(key='dropped_total', value=str(guard.total)))
         for topic, n in sorted(guard.dropped.items()):
@@ -730,6 +731,11 @@ def use_sim_time(*nodes: Node) -> None:
         n.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, True)])
 
 
+#: the reason a node gives for a stale lock-step /encoder sample (LockstepGate.stale)
+STALE_SAMPLE_REASON = ('older than the last lock-step tick worked and not a restarted plant\'s '
+                       'tick 0 (a replayed, duplicated or reordered sample)')
+
+
 class LockstepGate:
     """The work of one tick waits until every awaited input stream delivered that tick.
 
@@ -739,8 +745,10 @@ class LockstepGate:
     reached ``t_ns``; a tick already done (a re-sent sample) is not worked again, its outputs
     are re-published (``repeat``).  Pure Python, no ROS.
 
-    Restart: a tick older than the last one done means the plant started over (a restarted
-    plant begins again at its epoch; or the last tick done was a stray sample stamped ahead).
+    Restart: a tick older than the last one done, at the plant's tick 0, means the plant started
+    over (a restarted plant begins again at its epoch; or the last tick done was a stray sample
+    stamped ahead); an older sample at another tick is stale (:meth:`stale`: the node drops it
+    before offering it).
     The gate then starts over from that tick (:attr:`restarts`; ``on_restart(old_ns, new_ns)``
     lets the node forget inputs stamped after it) instead of ignoring every tick for good:
     before, one restart froze the loop. An input that arrived for the new tick before the
@@ -754,10 +762,36 @@ class LockstepGate:
         self.done_ns = -1
         self.ticks = 0
         self.restarts = 0
+        self.stale_samples = 0
         self.on_restart: Callable[[int, int], None] | None = None
         #: time.monotonic() of the last tick worked (None: none yet): /diagnostics reports a
         #: loop that stopped
         self.last_work_s: float | None = None
+
+    def stale(self, t_ns: int, first_tick: bool) -> bool:
+        """True (and counted, :attr:`stale_samples`) for an /encoder sample older than the
+        last tick done that is not a plant's first tick (``first_tick``: EncoderState.tick 0):
+        a replayed, duplicated or reordered sample, or another plant's, which the node drops.
+        Only a restarted plant begins again at tick 0 (and re-sends it until it is answered):
+        before, any older sample was taken for a restart, and every node started over and
+        worked an old tick again (audit helper-71)."""
+        if t_ns < self.done_ns and not first_tick:
+            self.stale_samples += 1
+            return True
+        return False
+
+    def ahead_reason(self, t_ns: int, seen_ns: int, period_ns: int) -> str | None:
+        """Why an input stamped ``t_ns`` cannot be the answer to a tick of this loop when the
+        newest /encoder tick seen is ``seen_ns``, else None: stamped more than one period ahead
+        of it. An input answers the tick it is stamped for, which its node saw on /encoder
+        first; one tick ahead happens (a faster node's answer to the next tick), two never in
+        a healthy loop. The gate counts an input as arrived for every tick up to its stamp:
+        one stamped five ticks ahead let four ticks run without their own inputs, on its
+        values (audit helper-71)."""
+        if seen_ns >= 0 and period_ns > 0 and t_ns > seen_ns + 1.5 * period_ns:
+            return (f'stamped {(t_ns - seen_ns) / period_ns:.1f} ticks ahead of the newest '
+                    '/encoder tick (at most one: a lock-step input answers a tick it saw)')
+        return None
 
     def offer(self, t_ns: int, work: Callable[[], None],
               repeat: Callable[[], None] | None = None) -> bool:

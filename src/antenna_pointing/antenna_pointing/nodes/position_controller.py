@@ -59,7 +59,8 @@ from antenna_pointing.core.controller import stopping_point_deg
 from antenna_pointing.nodes.common import guard_sim_time, stamp_reason, stow_elevation
 from antenna_pointing.nodes.common import (diagnostics_timer, feedback_reclassified,
                                             live_corrections_deg)
-from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, all_finite,
+from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, STALE_SAMPLE_REASON,
+                                           all_finite,
                                            command_reject_reason, DiagnosticState, InputGuard,
                                            lockstep_wait_param, LockstepGate, ParameterBridge,
                                            ParamSpec, parse_wait_for, position_reject_reason,
@@ -405,6 +406,7 @@ class PositionControllerNode(Node):
         self.lockstep = v['lockstep']
         self.lock_now_s = 0.0
         self.lock_seen_s = 0.0
+        self.cmd_ns = -1                # lock-step: the stamp of the command held
         self.last_enc_ns = 0            # stamp of the last encoder sample answered (real time)
         if self.lockstep:
             self.gate = LockstepGate(parse_wait_for(v['lockstep_wait_for'], LOCKSTEP_INPUTS))
@@ -603,16 +605,46 @@ class PositionControllerNode(Node):
         # the stamp is the command's time: it is extrapolated from there to the encoder's
         # (a zero or old stamp was extrapolated by command_timeout_s of rate: 0.1 deg off at
         # 0.2 deg/s while /servo_state showed 1 mdeg)
-        reason = command_reject_reason(msg) or stamp_reason(
-            stamp_to_s(msg.header.stamp), self._stamp_now_s(),
-            self.params.values['command_timeout_s'])
-        if reason:
-            self.guard.drop('/pointing_command', reason)
+        content = command_reject_reason(msg)
+        stamp = self._input_stamp_reason(msg, 'command_timeout_s')
+        if content or stamp:
+            self.guard.drop('/pointing_command', content or stamp)
+            self._arrived_unusable('pointing_command', msg, content, stamp)
+            return
+        if self.lockstep and stamp_to_ns(msg.header.stamp) < self.cmd_ns:
+            # an older command than the one held (a second publisher, a replay): it would
+            # be used for this tick in place of the tick's own (audit helper-71)
+            self.guard.drop('/pointing_command', 'older than the command already held '
+                            '(lock-step: a second publisher or a replay)')
             return
         self.cmd = msg
         self.cmd_rx_s = self._rx_s(msg)
         if self.lockstep:
-            self.gate.arrived('pointing_command', stamp_to_ns(msg.header.stamp))
+            self.cmd_ns = stamp_to_ns(msg.header.stamp)
+            self.gate.arrived('pointing_command', self.cmd_ns)
+
+    def _input_stamp_reason(self, msg, timeout_param: str) -> str | None:
+        """Why an input's stamp is not plausible now (:func:`stamp_reason`; in lock-step
+        also one stamped more than a tick ahead of the newest /encoder tick,
+        :meth:`LockstepGate.ahead_reason`), else None."""
+        t_s = stamp_to_s(msg.header.stamp)
+        reason = stamp_reason(t_s, self._stamp_now_s(), self.params.values[timeout_param])
+        if reason is None and self.lockstep:
+            reason = self.gate.ahead_reason(stamp_to_ns(msg.header.stamp),
+                                            int(round(self.lock_seen_s * 1e9)),
+                                            int(round(self.dt_s * 1e9)))
+        return reason
+
+    def _arrived_unusable(self, stream: str, msg, content: str | None,
+                          stamp: str | None) -> None:
+        """Lock-step: an awaited input whose stamp answers a tick but whose content was
+        refused (out of range, beyond max_correction_mdeg) still counts as arrived for its
+        tick, which then runs on the last good value (held, as in real time, until its
+        timeout). Waiting for it froze the loop for good: its node re-publishes the same
+        message at every re-send (e.g. max_correction_mdeg lowered under a live correction;
+        audit helper-71)."""
+        if self.lockstep and content and not stamp:
+            self.gate.arrived(stream, stamp_to_ns(msg.header.stamp))
 
     def _on_wind(self, msg: WindDisturbance) -> None:
         if not all_finite(msg.mean_speed_m_s) or not 0.0 <= msg.mean_speed_m_s < 200.0:
@@ -626,15 +658,23 @@ class PositionControllerNode(Node):
     def _on_correction(self, msg: PointingCorrection) -> None:
         vals = (msg.az_offset_mdeg, msg.el_offset_mdeg, msg.xel_offset_mdeg)
         fb = (msg.feedback_az_mdeg, msg.feedback_el_mdeg, msg.feedback_xel_mdeg)
+        content = None
         if not all_finite(*vals, *fb):
-            self.guard.drop('/pointing_correction', 'non-finite offset')
-            return
-        if max(map(abs, vals + fb)) > self.params.values['max_correction_mdeg']:
-            self.guard.drop('/pointing_correction', 'offset beyond max_correction_mdeg')
-            return
-        if self._stamp_dropped('/pointing_correction', msg, 'correction_timeout_s'):
+            content = 'non-finite offset'
+        elif max(map(abs, vals + fb)) > self.params.values['max_correction_mdeg']:
+            content = 'offset beyond max_correction_mdeg'
+        stamp = (self._input_stamp_reason(msg, 'correction_timeout_s') if self.lockstep
+                 else None)
+        if content or stamp:
+            self.guard.drop('/pointing_correction', content or stamp)
+            self._arrived_unusable(msg.source, msg, content, stamp)
             return
         src = msg.source or 'unnamed'
+        held = self.corrections.get(src)
+        if self.lockstep and held is not None and stamp_to_s(msg.header.stamp) < held[3]:
+            self.guard.drop('/pointing_correction', 'older than the correction already held '
+                            'from its source (lock-step: a second publisher or a replay)')
+            return
         rx_s = self._rx_s(msg)
         if src not in self.corrections and len(self.corrections) >= MAX_CORRECTION_SOURCES:
             timeout = self.params.values['correction_timeout_s']
@@ -669,6 +709,9 @@ class PositionControllerNode(Node):
         if self._plant_of_another_kind(msg):
             return
         if self.lockstep:
+            if self.gate.stale(stamp_to_ns(msg.header.stamp), msg.tick == 0):
+                self.guard.drop('/encoder', STALE_SAMPLE_REASON)
+                return
             self.lock_seen_s = stamp_to_s(msg.header.stamp)   # the loop's time for the stamps
             self.gate.offer(stamp_to_ns(msg.header.stamp), lambda: self._servo_tick(msg),
                             repeat=lambda: self.pub_cmd.publish(self.last_out))
@@ -1037,6 +1080,7 @@ class PositionControllerNode(Node):
         self.initialized = False
         if self.cmd is not None and self.cmd_rx_s > t:
             self.cmd = None
+            self.cmd_ns = -1
         self.corrections = {k: c for k, c in self.corrections.items() if c[3] <= t}
         self.feedback_corrections = {k: c for k, c in self.feedback_corrections.items()
                                      if k in self.corrections}

@@ -103,7 +103,8 @@ from antenna_pointing.core import rf
 from antenna_pointing.nodes.common import stamp_reason
 from antenna_pointing.core.wrap import clamped_cos_el
 from antenna_pointing.nodes.common import diagnostics_timer, live_corrections_deg
-from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, aux_encoder_qos,
+from antenna_pointing.nodes.common import (STALE_SAMPLE_REASON,
+                                           LOCKSTEP_PARAM, SCHEDULING_PARAMS, aux_encoder_qos,
                                            command_reject_reason, DiagnosticState, InputGuard,
                                            LockstepGate, ParameterBridge, ParamSpec,
                                            position_reject_reason, publish_diagnostics, run_node,
@@ -494,11 +495,20 @@ class RfSensorNode(Node):
     # -- inputs -----------------------------------------------------------------------------
     def _on_command(self, msg: PointingCommand) -> None:
         # the command is extrapolated from its stamp (a zero or old stamp by 0.5 s of rate)
-        reason = command_reject_reason(msg) or stamp_reason(
-            stamp_to_s(msg.header.stamp), self.get_clock().now().nanoseconds * 1e-9,
-            self.params.values['command_timeout_s'])
-        if reason:
-            self.guard.drop('/pointing_command', reason)
+        content = command_reject_reason(msg)
+        stamp = stamp_reason(stamp_to_s(msg.header.stamp),
+                             self.get_clock().now().nanoseconds * 1e-9,
+                             self.params.values['command_timeout_s'])
+        if stamp is None and self.lockstep:
+            stamp = self.gate.ahead_reason(stamp_to_ns(msg.header.stamp),
+                                           int(round(getattr(self, 'lock_seen_s', -1e-9) * 1e9)),
+                                           int(round((self.dt_s or 0.0) * 1e9)))
+        if content or stamp:
+            self.guard.drop('/pointing_command', content or stamp)
+            if self.lockstep and content and not stamp:
+                # the tick's command came, unusable: the tick runs on the last good one
+                # (waiting froze the loop: the same message comes at every re-send)
+                self.gate.arrived('pointing_command', stamp_to_ns(msg.header.stamp))
             return
         self.cmd = msg
         self.cmd_rx_s = self._rx_s(msg)
@@ -574,6 +584,9 @@ class RfSensorNode(Node):
             position_reject_reason(msg.beam_az_deg, msg.beam_el_deg)
         if reason:
             self.guard.drop('/encoder', reason)
+            return
+        if self.lockstep and self.gate.stale(stamp_to_ns(msg.header.stamp), msg.tick == 0):
+            self.guard.drop('/encoder', STALE_SAMPLE_REASON)
             return
         if self.lockstep:
             self.lock_seen_s = stamp_to_s(msg.header.stamp)     # (the tick inputs are judged at)

@@ -62,7 +62,8 @@ from antenna_pointing.core.tlc import (RecordingWriter, TlcTable, build_table,
                                        read_recording)
 from antenna_pointing.nodes.common import guard_sim_time
 from antenna_pointing.nodes.common import diagnostics_timer
-from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SANE_AZ_DEG, SCHEDULING_PARAMS,
+from antenna_pointing.nodes.common import (STALE_SAMPLE_REASON,
+                                           LOCKSTEP_PARAM, SANE_AZ_DEG, SCHEDULING_PARAMS,
                                            all_finite, aux_encoder_qos, DiagnosticState,
                                            InputGuard, LockstepGate,
                                            ParameterBridge, ParamSpec, position_reject_reason,
@@ -318,6 +319,9 @@ class TlcLookupNode(Node):
         reason = position_reject_reason(msg.az_deg, msg.el_deg)
         if reason:
             self.guard.drop('/encoder', reason)
+            return
+        if self.lockstep and self.gate.stale(stamp_to_ns(msg.header.stamp), msg.tick == 0):
+            self.guard.drop('/encoder', STALE_SAMPLE_REASON)
             return
         if self.lockstep:
             self.gate.offer(stamp_to_ns(msg.header.stamp), lambda: self._correct(msg),

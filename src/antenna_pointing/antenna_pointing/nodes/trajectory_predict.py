@@ -61,7 +61,8 @@ from antenna_pointing.core.wrap import (AcquisitionRoute, TrackLimits, TrackRefu
                                         great_circle_deg, plan_slew, plan_track, slew_time_s)
 from antenna_pointing.nodes.common import guard_sim_time, stow_elevation
 from antenna_pointing.nodes.common import diagnostics_timer
-from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SANE_AZ_DEG, SCHEDULING_PARAMS,
+from antenna_pointing.nodes.common import (STALE_SAMPLE_REASON,
+                                           LOCKSTEP_PARAM, SANE_AZ_DEG, SCHEDULING_PARAMS,
                                            all_finite, DiagnosticState, InputGuard, LockstepGate,
                                            ParameterBridge, ParamSpec, position_reject_reason,
                                            publish_diagnostics, run_node, stamp_to_ns,
@@ -803,6 +804,9 @@ class TrajectoryPredictNode(Node):
         reason = position_reject_reason(msg.az_deg, msg.el_deg)
         if reason:
             self.guard.drop('/encoder', reason)
+            return
+        if self.lockstep and self.gate.stale(stamp_to_ns(msg.header.stamp), msg.tick == 0):
+            self.guard.drop('/encoder', STALE_SAMPLE_REASON)
             return
         self.enc_az, self.enc_el = msg.az_deg, msg.el_deg
         rates = (msg.az_rate_deg_s, msg.el_rate_deg_s)

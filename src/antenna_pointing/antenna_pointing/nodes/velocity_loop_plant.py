@@ -559,13 +559,13 @@ class VelocityLoopPlantNode(Node):
         torques = (msg.az_torque_nm, msg.el_torque_nm, msg.az_dish_moment_nm,
                    msg.el_dish_moment_nm)
         vels = (msg.az_velocity_deg_s, msg.el_velocity_deg_s)
+        content = None
         if not all_finite(*torques, *vels):
-            self.guard.drop('/wind_disturbance', 'non-finite value')
-            return
-        if max(map(abs, torques)) > MAX_WIND_TORQUE_NM or \
+            content = 'non-finite value'
+        elif max(map(abs, torques)) > MAX_WIND_TORQUE_NM or \
                 max(map(abs, vels)) > MAX_WIND_VELOCITY_DEG_S:
-            self.guard.drop('/wind_disturbance', 'disturbance out of range')
-            return
+            content = 'disturbance out of range'
+        reason = None
         if self.lockstep:   # the stamp is the sample's sim time: near the current tick
             reason = stamp_reason(stamp_to_s(msg.header.stamp), 1e-9 * self.sim_ns,
                                   self.params.values['wind_timeout_s'])
@@ -575,9 +575,15 @@ class VelocityLoopPlantNode(Node):
                 # helper-66)
                 reason = (f'stamped {1e-9 * (stamp_to_ns(msg.header.stamp) - self.sim_ns):.3f}'
                           ' s ahead of the current tick')
-            if reason:
-                self.guard.drop('/wind_disturbance', reason)
-                return
+        if content or reason:
+            self.guard.drop('/wind_disturbance', content or reason)
+            if self.lockstep and content and not reason:
+                # the tick's wind came, unusable: the tick runs on the last good wind (held,
+                # as in real time, until wind_timeout_s) instead of waiting for a sample its
+                # node re-publishes unchanged at every re-send (audit helper-71)
+                self.lock_wind_ns = max(self.lock_wind_ns, stamp_to_ns(msg.header.stamp))
+                self._lockstep_advance()
+            return
         self.wind = {'az_torque_nm': msg.az_torque_nm, 'el_torque_nm': msg.el_torque_nm,
                      'az_velocity_deg_s': msg.az_velocity_deg_s,
                      'el_velocity_deg_s': msg.el_velocity_deg_s,

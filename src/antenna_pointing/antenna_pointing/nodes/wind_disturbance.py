@@ -42,7 +42,8 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from antenna_pointing.core import wind
 from antenna_pointing.core.lockstep import wind_disturbance
 from antenna_pointing.nodes.common import diagnostics_timer
-from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, DiagnosticState,
+from antenna_pointing.nodes.common import (STALE_SAMPLE_REASON,
+                                           LOCKSTEP_PARAM, SCHEDULING_PARAMS, DiagnosticState,
                                            InputGuard, LockstepGate, ParameterBridge, ParamSpec,
                                            position_reject_reason, publish_diagnostics, run_node,
                                            stamp_to_ns, StartupError, ThreadScheduling,
@@ -212,6 +213,9 @@ class WindDisturbanceNode(Node):
         reason = position_reject_reason(msg.az_deg, msg.el_deg)
         if reason:
             self.guard.drop('/encoder', reason)
+            return
+        if self.lockstep and self.gate.stale(stamp_to_ns(msg.header.stamp), msg.tick == 0):
+            self.guard.drop('/encoder', STALE_SAMPLE_REASON)
             return
         self.az_deg, self.el_deg = msg.az_deg, msg.el_deg
         self.encoder_seen = True

@@ -1,0 +1,108 @@
+"""position_controller's lock-step inputs, in process: the real PositionControllerNode (its
+input callbacks called directly by the test, its publisher captured), lock-step on, awaiting
+the trajectory's commands and rf_sensor's corrections. Audit helper-71: an awaited input
+refused for its content froze the loop for good; an old command from a second publisher was
+used for the tick; a command stamped ticks ahead let ticks run without their own; one stale
+/encoder sample restarted the controller."""
+from __future__ import annotations
+
+import pytest
+from antenna_interfaces.msg import EncoderState, PointingCommand, PointingCorrection
+from builtin_interfaces.msg import Time
+from std_msgs.msg import Header
+from rclpy.parameter import Parameter
+
+from ros_harness import InProcessNode
+
+pytestmark = pytest.mark.integration
+
+EPOCH_NS = 1_767_225_600 * 10**9
+T_NS = 20_000_000                                   # 50 Hz
+
+
+def _stamp(k: int) -> Time:
+    ns = EPOCH_NS + k * T_NS
+    return Time(sec=ns // 10**9, nanosec=ns % 10**9)
+
+
+class Loop:
+    """The controller and what the test sends it, tick by tick."""
+
+    def __init__(self, closing):
+        from antenna_pointing.nodes.position_controller import PositionControllerNode
+        d = InProcessNode(PositionControllerNode, 'position_controller', {
+            'lockstep': True, 'design_worker_at_start': False,
+            'lockstep_wait_for': 'pointing_command,rf_sensor'})
+        closing(d)
+        self.node = n = d.node
+        self.answered, self.r_az = [], []
+        n.pub_cmd.publish = lambda m: self.answered.append(
+            (m.encoder_stamp.sec * 10**9 + m.encoder_stamp.nanosec - EPOCH_NS) // T_NS)
+        step = n.bank.step
+        n.bank.step = lambda r_az, *a: (self.r_az.append(round(r_az, 6)), step(r_az, *a))[1]
+
+    def enc(self, k, tick=None):
+        self.node._on_encoder(EncoderState(header=Header(stamp=_stamp(k)), az_deg=10.0,
+                                           el_deg=45.0, tick=k if tick is None else tick))
+
+    def cmd(self, k, az=None):
+        az = 10.0 + 0.1 * k * T_NS * 1e-9 if az is None else az
+        self.node._on_command(PointingCommand(header=Header(stamp=_stamp(k)), az_deg=az,
+                                              el_deg=45.0, az_rate_deg_s=0.1, mode='TRACK'))
+
+    def corr(self, k, el=1.0):
+        self.node._on_correction(PointingCorrection(header=Header(stamp=_stamp(k)),
+                                                    source='rf_sensor', el_offset_mdeg=el))
+
+    def dropped(self, topic):
+        return self.node.guard.dropped.get(topic, 0)
+
+
+def test_a_refused_correction_answers_its_tick(closing):
+    loop = Loop(closing)
+    for k in range(3):
+        loop.enc(k), loop.cmd(k), loop.corr(k, el=50.0)
+    assert loop.answered == [0, 1, 2]
+    res = loop.node.set_parameters([Parameter('max_correction_mdeg', value=20.0)])
+    assert res[0].successful
+    loop.enc(3), loop.cmd(3), loop.corr(3, el=50.0)          # now beyond max_correction_mdeg
+    assert loop.answered == [0, 1, 2, 3], loop.node.gate.waiting_for()
+    assert loop.dropped('/pointing_correction') == 1
+    loop.enc(4), loop.cmd(4), loop.corr(4, el=5.0)           # a correction it takes again
+    assert loop.answered[-1] == 4
+
+
+def test_an_older_command_is_not_used_for_the_tick(closing):
+    loop = Loop(closing)
+    for k in range(3):
+        loop.enc(k), loop.cmd(k), loop.corr(k)
+    loop.enc(3), loop.cmd(3), loop.cmd(0, az=12.0), loop.corr(3)   # a second, older writer
+    assert loop.answered == [0, 1, 2, 3]
+    assert loop.r_az[-1] == round(10.0 + 0.1 * 3 * T_NS * 1e-9, 6)
+    assert loop.dropped('/pointing_command') == 1
+
+
+def test_a_command_stamped_ticks_ahead_is_dropped(closing):
+    loop = Loop(closing)
+    for k in range(2):
+        loop.enc(k), loop.cmd(k), loop.corr(k)
+    loop.cmd(6)                                              # five ticks ahead of tick 1
+    assert loop.dropped('/pointing_command') == 1
+    loop.enc(2), loop.corr(2)
+    assert loop.answered == [0, 1]                           # tick 2 waits for its own command
+    loop.cmd(2)
+    assert loop.answered == [0, 1, 2]
+
+
+def test_a_stale_encoder_sample_is_dropped_not_a_restart(closing):
+    loop = Loop(closing)
+    for k in range(6):
+        loop.enc(k), loop.cmd(k), loop.corr(k)
+    loop.enc(1)                                              # a duplicated tick-1 sample
+    assert loop.node.gate.restarts == 0 and loop.node.initialized
+    assert loop.dropped('/encoder') == 1 and loop.node.gate.stale_samples == 1
+    loop.cmd(6), loop.corr(6), loop.enc(6)
+    assert loop.answered == [0, 1, 2, 3, 4, 5, 6]
+    # a restarted plant begins again at tick 0, earlier: that is a restart
+    loop.cmd(0), loop.corr(0), loop.enc(0, tick=0)
+    assert loop.node.gate.restarts == 1
