@@ -293,3 +293,24 @@ def test_the_position_loop_follows_a_slew_route():
         rec = simulate(r, r.duration_s + 5.0, axis=axis,
                        controller=dict(feedforward=True, cpp=True))
         assert np.abs(rec["encoder"] - rec["command"]).max() < 0.02, axis
+
+
+@pytest.mark.parametrize("window_s, phase_s", [(86400.0, 0.0), (86400.0, 9.0), (43200.0, 5.4)])
+def test_a_zenith_keyhole_is_seen_in_a_long_window(window_s, phase_s):
+    """Audit (helper-70, high): the limits were checked on the planning grid, window / 4000
+    (21.6 s for 24 h); a near-zenith LEO pass's keyhole (8-19 s above the rate limit) fell
+    between two samples, the plan said no keyhole, and the raw target was commanded through
+    the zenith at ~370 deg/s (18.6 deg a tick). A fast target's long window now plans on a
+    2-s grid: the keyhole is planned and the commands stay within the drives' rate."""
+    from antenna_pointing.core.targets import DSS14, Site, TleSource, format_tle
+    epoch = "2026-12-23T15:30:36Z"
+    l1, l2 = format_tle(99100, epoch, 97.5, 213.9, 0.001, 90.0, 297.0, 14.8, bstar=1e-4)
+    src = TleSource(l1, l2, Site(**DSS14), epoch=epoch)
+    t_zenith = 142.8                                  # an 89.9-deg pass
+    t0 = t_zenith - 600.0 - phase_s
+    plan = plan_track(src, t0, t0 + window_s, TrackLimits(), current_az_deg=0.0)
+    assert "az" in plan.planned_axes
+    ts = np.arange(t_zenith - 60.0, t_zenith + 60.0, 0.05)
+    c = plan.profile.sample_array(ts)
+    assert np.abs(c[:, 2]).max() <= TrackLimits().az_rate_limit_deg_s
+    assert np.abs(np.diff(c[:, 0])).max() < 0.05     # deg a 50-ms tick

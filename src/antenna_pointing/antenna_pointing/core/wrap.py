@@ -633,6 +633,17 @@ class TrackPlan:
     t_grid_s: np.ndarray = field(default=None, repr=False)
 
 
+#: the coarsest planning grid (s) for a window whose target rises above
+#: KEYHOLE_CHECK_EL_DEG: fine enough to see the shortest zenith keyhole (a LEO pass 0.2 deg
+#: from the zenith exceeds the 34-m rate limit for about 8 s)
+KEYHOLE_GRID_S = 2.0
+#: elevation (deg) above which a long window is planned on the KEYHOLE_GRID_S grid ...
+KEYHOLE_CHECK_EL_DEG = 80.0
+#: ... when the target is fast (a peak elevation rate above this, deg/s: a satellite; the
+#: sidereal rate is 0.0042 deg/s)
+KEYHOLE_FAST_EL_RATE_DEG_S = 0.05
+
+
 def plan_track(source, t0_s: float, t1_s: float, limits: TrackLimits | None = None,
                current_az_deg: float | None = None, dt_s: float | None = None,
                keyhole: bool = True, keyhole_pad_s: float = 300.0, avoid=None) -> TrackPlan:
@@ -647,7 +658,8 @@ def plan_track(source, t0_s: float, t1_s: float, limits: TrackLimits | None = No
     reason = check(t0_s, t1_s) if check else None
     if reason:
         raise TrackRefused(reason)
-    if dt_s is None:
+    default_grid = dt_s is None
+    if default_grid:
         dt_s = max(0.5, (t1_s - t0_s) / 4000.0)
     n = int(math.floor((t1_s - t0_s) / dt_s + 1e-9)) + 1
     t = t0_s + dt_s * np.arange(n)
@@ -656,6 +668,17 @@ def plan_track(source, t0_s: float, t1_s: float, limits: TrackLimits | None = No
     except ValueError as exc:
         raise TrackRefused(str(exc)) from None
     el = st.el_deg
+    if (default_grid and dt_s > KEYHOLE_GRID_S and keyhole
+            and np.any((el > KEYHOLE_CHECK_EL_DEG) & (el <= limits.el_max_deg))
+            and np.max(np.abs(st.el_rate_deg_s)) > KEYHOLE_FAST_EL_RATE_DEG_S):
+        # the limits are checked on the grid: on a long window's grid (10.8 s at 12 h, 21.6 s
+        # at 24 h) the 8-19 s keyhole of a LEO pass near the zenith fell between two samples,
+        # and the raw source was commanded through it at 370 deg/s (audit helper-70). A fast
+        # target's window that gets that high is planned on a grid that sees it (a sidereal
+        # source's keyhole lasts minutes: its grid sees it, and a 2-s grid over a day of it
+        # cost 4 s of CPU)
+        return plan_track(source, t0_s, t1_s, limits, current_az_deg, KEYHOLE_GRID_S,
+                          keyhole, keyhole_pad_s, avoid)
     iv = visible_intervals(t, el, limits.el_min_deg, limits.el_max_deg)
     if not iv:
         i = int(np.argmax(el))
