@@ -66,3 +66,64 @@ def test_machine_probes_are_collected_after_their_run():
     probes = [Probe(), Probe()]
     assert collect_probes(probes, 300.0) == [{'cpu': 0}, {'cpu': 0}]
     assert all(p.timeouts[0] > 300.0 for p in probes)
+
+
+def test_the_bench_stops_its_nodes_when_a_run_ends_early():
+    """Audit (helper-72, high): a run that raised (a plant that never offered
+    ~/reset_statistics) left the nodes it had started running for good."""
+    from antenna_pointing.bench import nodes_stopped_on_error
+
+    class Proc:
+        def __init__(self):
+            self.signals, self.returncode = [], None
+
+        def send_signal(self, sig):
+            self.signals.append(sig)
+            self.returncode = -sig
+
+        def wait(self, timeout=None):
+            return self.returncode
+
+        def kill(self):
+            self.returncode = -9
+    procs = {'velocity_loop_plant': Proc(), 'position_controller': Proc()}
+    import signal
+    import pytest
+    with pytest.raises(RuntimeError):
+        with nodes_stopped_on_error(procs):
+            raise RuntimeError('the plant offers no ~/reset_statistics')
+    assert all(p.signals == [signal.SIGINT] for p in procs.values())
+    fine = {'velocity_loop_plant': Proc()}
+    with nodes_stopped_on_error(fine):
+        pass
+    assert fine['velocity_loop_plant'].signals == []         # a run that ends well stops its own
+
+
+def test_the_demo_stops_the_nodes_it_started_and_kills_them_on_a_second_interrupt():
+    """Audit (helper-72, high): the demo's nodes run in sessions of their own; a second Ctrl-C
+    while they were stopping left the rest running, and a stop before every node was started
+    failed on the missing ones."""
+    import signal
+
+    class Proc:
+        def __init__(self, hangs=False):
+            self.signals, self.returncode, self.hangs = [], None, hangs
+
+        def poll(self):
+            return self.returncode
+
+        def send_signal(self, sig):
+            self.signals.append(sig)
+            if not self.hangs:
+                self.returncode = -sig
+
+        def wait(self, timeout=None):
+            if self.returncode is None:
+                raise KeyboardInterrupt             # the user presses Ctrl-C again
+            return self.returncode
+
+        def kill(self):
+            self.returncode = -9
+    procs = {'velocity_loop_plant': Proc(), 'position_controller': Proc(hangs=True)}
+    codes = demo.stop_nodes(procs)                 # (four nodes were never started)
+    assert codes == {'velocity_loop_plant': -signal.SIGINT, 'position_controller': -9}

@@ -27,6 +27,7 @@ BENCHMARKS.md with the machine description).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
@@ -352,6 +353,23 @@ def stop_nodes(procs) -> dict:
     return codes
 
 
+@contextlib.contextmanager
+def nodes_stopped_on_error(procs):
+    """The bench's nodes stopped when a run ends early (an exception, Ctrl-C, SIGTERM): a
+    plant that failed to start raised out of the run and left the other five running for
+    good, the servo pair at SCHED_FIFO 50 (audit helper-72)."""
+    try:
+        yield
+    except BaseException:
+        stop_nodes(procs)
+        raise
+
+
+def _interrupt(signum, frame):
+    """SIGTERM / SIGHUP: end the bench as Ctrl-C does (its nodes stopped)."""
+    raise KeyboardInterrupt
+
+
 def run_loop(rate_hz: float, duration_s: float, env, log_dir: Path,
              samples: list | None = None, scheduling: str = 'station') -> dict:
     """The six-node loop in real time; `samples`: append (t, {node: VmRSS MB}) each minute.
@@ -364,54 +382,56 @@ def run_loop(rate_hz: float, duration_s: float, env, log_dir: Path,
     from antenna_interfaces.msg import ServoState
     tag = f'{int(rate_hz)}_{scheduling}'
     procs = start_nodes(node_args(rate_hz, scheduling=scheduling), env, log_dir, tag)
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    node = rclpy.create_node('bench_monitor', context=ctx)
-    diag, modes = {}, []
-    node.create_subscription(DiagnosticArray, '/diagnostics', lambda a: diag.update(
-        {s.name: {kv.key: kv.value for kv in s.values} for s in a.status}), 50)
-    node.create_subscription(ServoState, '/servo_state', lambda m: modes.append(m.mode), 100)
-    ex = make_executor(context=ctx)
-    ex.add_node(node)
-    stop = threading.Event()
-    th = threading.Thread(target=spin_until, args=(ex, stop.is_set, ctx), daemon=True)
-    th.start()
-    t0 = time.monotonic()
-    while not (modes and modes[-1] == 'TRACK') and time.monotonic() - t0 < 60:
-        time.sleep(0.1)
-    time.sleep(2.0)
-    reset = node.create_client(Trigger, '/velocity_loop_plant/reset_statistics')
-    if not reset.wait_for_service(timeout_sec=10.0):
-        raise RuntimeError('the plant offers no ~/reset_statistics')
-    fut = reset.call_async(Trigger.Request())
-    t_wait = time.monotonic()
-    while not fut.done() and time.monotonic() - t_wait < 10.0:
-        time.sleep(0.01)
-    if not (fut.done() and fut.result().success):
-        raise RuntimeError('statistics reset failed')
-    cpu0 = {n: _proc_stats(p.pid).get('cpu_s', 0.0) for n, p in procs.items()}
-    machine0 = cpu_times()
-    wall_run = time.time()
-    probes = start_probes(duration_s + 1.2, env)
-    t_run = time.monotonic()
-    while time.monotonic() - t_run < duration_s:
-        if samples is not None:
-            samples.append((time.monotonic() - t_run,
-                            {n: _proc_stats(p.pid).get('VmRSS', float('nan'))
-                             for n, p in procs.items()}))
-        time.sleep(min(60.0, max(0.0, duration_s - (time.monotonic() - t_run))))
-    time.sleep(1.2)   # one more diagnostics period
-    plant = dict(diag.get('velocity_loop_plant', {}))
-    machine1 = cpu_times()
-    steal_pct = (100.0 * (machine1['steal_s'] - machine0['steal_s'])
-                 / ((duration_s + 1.2) * (os.cpu_count() or 1))) if machine0 else float('nan')
-    sched = {n: diag.get(n, {}).get('scheduling', '?') for n in procs}
-    gc_pauses = {n: {k: diag.get(n, {}).get(k, '?') for k in
-                     ('gc_collections', 'gc_max_pause_ms', 'gc_pauses_over_5ms')} for n in procs}
-    stats = {n: _proc_stats(p.pid) for n, p in procs.items()}
-    for n in procs:
-        stats[n]['cpu_pct'] = 100.0 * (stats[n].get('cpu_s', 0.0) - cpu0[n]) / (duration_s + 1.2)
-    codes = stop_nodes(procs)
+    with nodes_stopped_on_error(procs):
+        ctx = rclpy.Context()
+        rclpy.init(context=ctx)
+        node = rclpy.create_node('bench_monitor', context=ctx)
+        diag, modes = {}, []
+        node.create_subscription(DiagnosticArray, '/diagnostics', lambda a: diag.update(
+            {s.name: {kv.key: kv.value for kv in s.values} for s in a.status}), 50)
+        node.create_subscription(ServoState, '/servo_state', lambda m: modes.append(m.mode), 100)
+        ex = make_executor(context=ctx)
+        ex.add_node(node)
+        stop = threading.Event()
+        th = threading.Thread(target=spin_until, args=(ex, stop.is_set, ctx), daemon=True)
+        th.start()
+        t0 = time.monotonic()
+        while not (modes and modes[-1] == 'TRACK') and time.monotonic() - t0 < 60:
+            time.sleep(0.1)
+        time.sleep(2.0)
+        reset = node.create_client(Trigger, '/velocity_loop_plant/reset_statistics')
+        if not reset.wait_for_service(timeout_sec=10.0):
+            raise RuntimeError('the plant offers no ~/reset_statistics')
+        fut = reset.call_async(Trigger.Request())
+        t_wait = time.monotonic()
+        while not fut.done() and time.monotonic() - t_wait < 10.0:
+            time.sleep(0.01)
+        if not (fut.done() and fut.result().success):
+            raise RuntimeError('statistics reset failed')
+        cpu0 = {n: _proc_stats(p.pid).get('cpu_s', 0.0) for n, p in procs.items()}
+        machine0 = cpu_times()
+        wall_run = time.time()
+        probes = start_probes(duration_s + 1.2, env)
+        t_run = time.monotonic()
+        while time.monotonic() - t_run < duration_s:
+            if samples is not None:
+                samples.append((time.monotonic() - t_run,
+                                {n: _proc_stats(p.pid).get('VmRSS', float('nan'))
+                                 for n, p in procs.items()}))
+            time.sleep(min(60.0, max(0.0, duration_s - (time.monotonic() - t_run))))
+        time.sleep(1.2)   # one more diagnostics period
+        plant = dict(diag.get('velocity_loop_plant', {}))
+        machine1 = cpu_times()
+        steal_pct = (100.0 * (machine1['steal_s'] - machine0['steal_s'])
+                     / ((duration_s + 1.2) * (os.cpu_count() or 1))) if machine0 else float('nan')
+        sched = {n: diag.get(n, {}).get('scheduling', '?') for n in procs}
+        gc_keys = ('gc_collections', 'gc_max_pause_ms', 'gc_pauses_over_5ms')
+        gc_pauses = {n: {k: diag.get(n, {}).get(k, '?') for k in gc_keys} for n in procs}
+        stats = {n: _proc_stats(p.pid) for n, p in procs.items()}
+        for n in procs:
+            stats[n]['cpu_pct'] = (100.0 * (stats[n].get('cpu_s', 0.0) - cpu0[n])
+                                   / (duration_s + 1.2))
+        codes = stop_nodes(procs)
     stalls = stall_summary(collect_probes(probes),
                            missed_tick_times(log_dir / f'bench_velocity_loop_plant_{tag}.log',
                                              wall_run), 1.0 / rate_hz)
@@ -444,24 +464,25 @@ def run_lockstep(sim_s: float, env, log_dir: Path, rate_hz: float = 50.0) -> dic
     from diagnostic_msgs.msg import DiagnosticArray
     args = node_args(rate_hz, lockstep=True, scheduling='normal')   # every node is in the chain
     procs = start_nodes(args, env, log_dir, 'lockstep', order=NODES[1:])
-    time.sleep(8.0)                          # the nodes up before the clock starts
-    procs.update(start_nodes(args, env, log_dir, 'lockstep', order=NODES[:1]))
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    node = rclpy.create_node('bench_lockstep_monitor', context=ctx)
-    diag = {}
-    node.create_subscription(DiagnosticArray, '/diagnostics', lambda a: diag.update(
-        {s.name: {kv.key: kv.value for kv in s.values} for s in a.status}), 50)
-    ex = make_executor(context=ctx)
-    ex.add_node(node)
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < 30.0 * sim_s:
-        ex.spin_once(timeout_sec=0.1)
-        d = diag.get('velocity_loop_plant', {})
-        if float(d.get('sim_time_s', 0.0)) >= sim_s:
-            break
-    d = dict(diag.get('velocity_loop_plant', {}))
-    codes = stop_nodes(procs)
+    with nodes_stopped_on_error(procs):
+        time.sleep(8.0)                          # the nodes up before the clock starts
+        procs.update(start_nodes(args, env, log_dir, 'lockstep', order=NODES[:1]))
+        ctx = rclpy.Context()
+        rclpy.init(context=ctx)
+        node = rclpy.create_node('bench_lockstep_monitor', context=ctx)
+        diag = {}
+        node.create_subscription(DiagnosticArray, '/diagnostics', lambda a: diag.update(
+            {s.name: {kv.key: kv.value for kv in s.values} for s in a.status}), 50)
+        ex = make_executor(context=ctx)
+        ex.add_node(node)
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 30.0 * sim_s:
+            ex.spin_once(timeout_sec=0.1)
+            d = diag.get('velocity_loop_plant', {})
+            if float(d.get('sim_time_s', 0.0)) >= sim_s:
+                break
+        d = dict(diag.get('velocity_loop_plant', {}))
+        codes = stop_nodes(procs)
     ex.shutdown()
     node.destroy_node()
     rclpy.try_shutdown(context=ctx)
@@ -950,6 +971,8 @@ def main(argv=None) -> int:
         ap.error(f'--scheduling: station and/or normal (got {args.scheduling!r})')
     args.out.mkdir(parents=True, exist_ok=True)
     keep_ros_local()                 # this process's monitors and every node it starts
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, _interrupt)
     env = dict(os.environ)
     machine = (f'{platform.node() or "host"}: {platform.processor() or platform.machine()}, '
                f'{os.cpu_count()} cores, Python {platform.python_version()}, {platform.system()} '

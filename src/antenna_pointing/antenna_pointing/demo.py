@@ -151,19 +151,34 @@ def start_nodes(params_file: Path | None, log_dir: Path, extra: dict[str, list[s
     return procs
 
 
+def _interrupt(signum, frame):
+    """SIGTERM / SIGHUP: end the demo as Ctrl-C does (its nodes stopped in order)."""
+    raise KeyboardInterrupt
+
+
 def stop_nodes(procs) -> dict[str, int]:
+    """SIGINT to every node started, then wait for each (10 s, then SIGKILL). A second
+    Ctrl-C while waiting kills the rest at once: each node runs in a session of its own, and
+    an interrupted wait left them running."""
     codes = {}
-    for node in reversed(NODES):
-        p = procs[node]
-        if p.poll() is None:
-            p.send_signal(signal.SIGINT)
-    for node in reversed(NODES):
-        p = procs[node]
-        try:
-            codes[node] = p.wait(10)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            codes[node] = p.wait(5)
+    names = [n for n in reversed(NODES) if n in procs]
+    for node in names:
+        if procs[node].poll() is None:
+            procs[node].send_signal(signal.SIGINT)
+    try:
+        for node in names:
+            p = procs[node]
+            try:
+                codes[node] = p.wait(10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                codes[node] = p.wait(5)
+    except KeyboardInterrupt:
+        for node in names:
+            if procs[node].poll() is None:
+                procs[node].kill()
+        for node in names:
+            codes[node] = procs[node].wait(5)
     return codes
 
 
@@ -276,27 +291,33 @@ def main(argv=None) -> int:
     extra = demo_overrides(args.out, args.lockstep, not args.normal_scheduling,
                            not args.linear_drives)
     t_start = time.monotonic()
-    if args.lockstep:
-        # every node first, the plant (the clock) last: the sim starts when the loop is there
-        procs = start_nodes(params_file, log_dir, extra, nodes=NODES[1:])
-        while node.count_publishers('/servo_state') < 1 and time.monotonic() - t_start < 30.0:
-            time.sleep(0.1)
-        time.sleep(1.0)
-        # tick 0 waits until the plant has matched every /encoder reader seen by now (the
-        # nodes', the recorder's and this monitor's): the recording starts at tick 0
-        extra['velocity_loop_plant'] = extra.get('velocity_loop_plant', []) + [
-            '-p', f'lockstep_start_subscribers:={node.count_subscribers("/encoder")}']
-        start_nodes(params_file, log_dir, extra, nodes=NODES[:1], procs=procs)
-    else:
-        # the loop first (plant and controller holding), then the trajectory: its profile
-        # time starts when the loop can follow it
-        procs = start_nodes(params_file, log_dir, extra, nodes=NODES[:-1])
-        while not rows and time.monotonic() - t_start < 30.0:
-            time.sleep(0.1)
-        start_nodes(params_file, log_dir, extra, nodes=NODES[-1:], procs=procs)
     t_track = None
     interrupted = False
+    procs: dict = {}
+    # a node runs in a session of its own (Ctrl-C reaches the demo, which stops the nodes in
+    # order): the demo is all that stops them, from the first start on. A Ctrl-C, SIGTERM or
+    # hang-up during the start-up wait left them running (audit helper-72)
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, _interrupt)
     try:
+        if args.lockstep:
+            # every node first, the plant (the clock) last: the sim starts when the loop is there
+            start_nodes(params_file, log_dir, extra, nodes=NODES[1:], procs=procs)
+            while node.count_publishers('/servo_state') < 1 and time.monotonic() - t_start < 30.0:
+                time.sleep(0.1)
+            time.sleep(1.0)
+            # tick 0 waits until the plant has matched every /encoder reader seen by now (the
+            # nodes', the recorder's and this monitor's): the recording starts at tick 0
+            extra['velocity_loop_plant'] = extra.get('velocity_loop_plant', []) + [
+                '-p', f'lockstep_start_subscribers:={node.count_subscribers("/encoder")}']
+            start_nodes(params_file, log_dir, extra, nodes=NODES[:1], procs=procs)
+        else:
+            # the loop first (plant and controller holding), then the trajectory: its profile
+            # time starts when the loop can follow it
+            start_nodes(params_file, log_dir, extra, nodes=NODES[:-1], procs=procs)
+            while not rows and time.monotonic() - t_start < 30.0:
+                time.sleep(0.1)
+            start_nodes(params_file, log_dir, extra, nodes=NODES[-1:], procs=procs)
         wall_limit = (args.duration + 30.0) if not args.lockstep else 30.0 + 10.0 * args.duration
         while time.monotonic() - t_start < wall_limit:
             time.sleep(0.5)
