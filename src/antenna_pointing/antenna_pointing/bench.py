@@ -888,8 +888,12 @@ def markdown(res: dict) -> str:
              f'({" / ".join(SHORT[n] for n in NODES)}) | CPU % '
              f'({" / ".join(SHORT[n] for n in NODES)}) |',
              '|---|---|---|---|---|---|---|---|---|---|']
+    nan = float('nan')
     for r in res['runs']:
-        fl, lp = r['floor']['latency'], r['loop']['latency']
+        lp = r['loop']['latency']
+        # an echo floor that got no answer has no percentiles: nan, not a KeyError that lost
+        # the whole bench's results (audit helper-72)
+        fl = {k: r['floor']['latency'].get(k, nan) for k in ('p50_ms', 'p99_ms', 'max_ms')}
         mem = ' / '.join(f'{r["loop"]["nodes"][n].get("VmHWM", float("nan")):.0f}' for n in NODES)
         cpu = ' / '.join(f'{r["loop"]["nodes"][n].get("cpu_pct", float("nan")):.1f}' for n in NODES)
         lines.append(
@@ -1014,6 +1018,8 @@ def main(argv=None) -> int:
                   flush=True)
             loop = run_loop(rate, args.duration, env, args.out, scheduling=sched)
             res['runs'].append({'rate_hz': rate, 'floor': floor, 'loop': loop})
+            # kept as it comes: a failure in a later phase lost every loop run (audit helper-72)
+            (args.out / 'bench.json').write_text(json.dumps(res, indent=1))
     if args.lockstep_sim > 0:
         print(f'[bench] lock-step speed, {args.lockstep_sim:g} sim s ...', flush=True)
         res['lockstep'] = run_lockstep(args.lockstep_sim, env, args.out)
@@ -1026,8 +1032,8 @@ def main(argv=None) -> int:
     print('[bench] plant tick cost ...', flush=True)
     res['plant'] = plant_costs()
     res['scan'] = scan_costs()
-    md = markdown(res)
     (args.out / 'bench.json').write_text(json.dumps(res, indent=1))
+    md = markdown(res)
     (args.out / 'bench.md').write_text(md)
     print(md)
     return 0
