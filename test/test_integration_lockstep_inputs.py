@@ -106,3 +106,38 @@ def test_a_stale_encoder_sample_is_dropped_not_a_restart(closing):
     # a restarted plant begins again at tick 0, earlier: that is a restart
     loop.cmd(0), loop.corr(0), loop.enc(0, tick=0)
     assert loop.node.gate.restarts == 1
+
+
+def test_corrections_that_are_not_awaited_are_reported(closing):
+    """Audit (helper-71, high): corrections from a source the controller does not await are
+    summed at whichever tick they arrive (another machine, other commands), silently. The
+    controller now says so on /diagnostics (WARN, naming the source)."""
+    loop = Loop(closing)
+    published = []
+    loop.node.pub_diag.publish = published.append
+    for k in range(3):
+        loop.enc(k), loop.cmd(k), loop.corr(k)
+    loop.node._diagnostics()
+    assert 'not awaited' not in published[-1].status[0].message
+    loop.node._on_correction(PointingCorrection(header=Header(stamp=_stamp(3)),
+                                                source='tlc_lookup', el_offset_mdeg=0.5))
+    loop.node._diagnostics()
+    st = published[-1].status[0]
+    assert st.level >= b'\x01' and 'tlc_lookup' in st.message and 'not awaited' in st.message
+
+
+def test_a_plant_without_lockstep_under_a_lockstep_controller_is_reported(closing):
+    """Audit (helper-71, medium): a plant started without lockstep:=true (no /clock) under
+    lock-step nodes ran them, nondeterministically, with only clock_publishers=0 reported at
+    level OK. After 100 ticks without a /clock publisher the nodes WARN."""
+    from antenna_pointing.nodes.common import LOCKSTEP_NO_CLOCK_TICKS
+    loop = Loop(closing)
+    published = []
+    loop.node.pub_diag.publish = published.append
+    loop.node.servo_node.count_publishers = lambda topic: 0
+    loop.node.count_publishers = lambda topic: 0
+    for k in range(LOCKSTEP_NO_CLOCK_TICKS + 2):
+        loop.enc(k), loop.cmd(k), loop.corr(k)
+    loop.node._diagnostics()
+    st = published[-1].status[0]
+    assert st.level >= b'\x01' and 'no /clock publisher' in st.message, st.message

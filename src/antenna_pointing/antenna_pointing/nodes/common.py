@@ -420,6 +420,11 @@ def clock_publishers(node: Node) -> int | None:
         return None
 
 
+#: lock-step ticks worked before a node reports that nothing publishes /clock (discovery of
+#: the plant's /clock may come a little after its first /encoder samples)
+LOCKSTEP_NO_CLOCK_TICKS = 100
+
+
 def publish_diagnostics(node: Node, publisher, name: str, state: DiagnosticState,
                         guard: InputGuard | None, params: ParameterBridge | None) -> None:
     """One DiagnosticStatus `name` with the node's state, dropped-input and rejected-param counts."""
@@ -434,6 +439,14 @@ def publish_diagnostics(node: Node, publisher, name: str, state: DiagnosticState
             level = DiagnosticStatus.WARN
         message = f'lock-step: no tick worked for {idle:.1f} s (waiting for {waiting}); ' + message
     clocks = clock_publishers(node)
+    if (clocks == 0 and isinstance(gate, LockstepGate)
+            and gate.ticks > LOCKSTEP_NO_CLOCK_TICKS):
+        # /encoder ticks come but nothing publishes /clock: the plant runs without lockstep
+        # and waits for no node (audit helper-71)
+        level = max(level, DiagnosticStatus.WARN)
+        message = ('lock-step: no /clock publisher while /encoder ticks come (the plant runs '
+                   'without lockstep:=true): this loop is neither in step nor '
+                   'deterministic; ' + message)
     if clocks is not None and clocks > 1:
         # a second /clock (another simulation, a bag played with --clock) makes every node's
         # sim time jump between the two: inputs look stale, ticks look like restarts

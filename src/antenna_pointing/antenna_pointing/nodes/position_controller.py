@@ -407,6 +407,7 @@ class PositionControllerNode(Node):
         self.lock_now_s = 0.0
         self.lock_seen_s = 0.0
         self.cmd_ns = -1                # lock-step: the stamp of the command held
+        self.unawaited_sources: set[str] = set()   # lock-step: correction sources not awaited
         self.last_enc_ns = 0            # stamp of the last encoder sample answered (real time)
         if self.lockstep:
             self.gate = LockstepGate(parse_wait_for(v['lockstep_wait_for'], LOCKSTEP_INPUTS))
@@ -692,6 +693,8 @@ class PositionControllerNode(Node):
         self.corrections[src] = (*vals, rx_s)
         self.feedback_corrections[src] = (*fb, rx_s)
         if self.lockstep:
+            if src not in self.gate.latest_ns and len(self.unawaited_sources) < 8:
+                self.unawaited_sources.add(src)
             self.gate.arrived(msg.source, stamp_to_ns(msg.header.stamp))
 
     def correction_deg(self, now_s: float, el_deg: float, feedback: bool = False
@@ -1036,6 +1039,13 @@ class PositionControllerNode(Node):
         if self.apply_fault:
             level = max(level, DiagnosticStatus.ERROR)
             msg += '; ' + self.apply_fault[1]
+        if self.unawaited_sources:
+            # their corrections are summed at whichever tick they happen to arrive: the same
+            # run gives other commands on another machine (audit helper-71)
+            level = max(level, DiagnosticStatus.WARN)
+            msg += ('; lock-step: corrections from ' + ', '.join(sorted(self.unawaited_sources))
+                    + ' are not awaited (add them to lockstep_wait_for): this run is not '
+                    'deterministic')
         st = DiagnosticState(level, msg, {'mode': self.mode, 'ticks': self.ticks,
                                           'encoder_losses': self.encoder_losses,
                                           'watchdog_deferrals': self.watchdog_deferrals,
