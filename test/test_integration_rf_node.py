@@ -394,3 +394,54 @@ def test_lockstep_other_corrections_are_judged_by_their_stamps(closing):
     assert n.other_corrections == {}
     assert n.guard.dropped.get('/pointing_correction') == 2
     assert max(abs(a) for a, _ in seen[-100:]) < 1e-9       # the antenna measured on the command
+
+
+def test_lockstep_rf_sensor_can_await_the_tlc_correction_of_its_tick(closing):
+    """Audit (helper-71, high): rf_sensor measures the scan offsets with the other sources'
+    corrections (tlc_lookup) but could not await them: the estimate took the TLC correction of
+    this tick or of the last one, by arrival order. With lockstep_wait_for including
+    tlc_lookup a tick waits for it; not awaited, the node says the run is not deterministic."""
+    from antenna_interfaces.msg import EncoderState, PointingCommand, PointingCorrection
+    from ros_harness import InProcessNode
+    from antenna_pointing.nodes.rf_sensor import RfSensorNode
+
+    def stamp(m, t):
+        m.header.stamp.sec = int(t)
+        m.header.stamp.nanosec = int(round((t - int(t)) * 1e9))
+        return m
+
+    def run(wait_for, tlc_first):
+        d = InProcessNode(RfSensorNode, 'rf_sensor', {'lockstep': True, 'mode': 'conscan',
+                                                      'scan_period_s': 8.0,
+                                                      'lockstep_wait_for': wait_for})
+        try:
+            return drive(d.node, tlc_first)
+        finally:
+            d.close()
+
+    def drive(n, tlc_first):
+        seen = []
+        push = n.scan.push
+        n.scan.push = lambda ts, p, a_el, a_xel: (seen.append(round(a_el, 9)),
+                                                  push(ts, p, a_el, a_xel))[1]
+        for k in range(1, 41):
+            t = 100.0 + 0.02 * k
+            corr = stamp(PointingCorrection(source='tlc_lookup', el_offset_mdeg=0.1 * k), t)
+            if tlc_first:
+                n._on_correction(corr)
+            n._on_command(stamp(PointingCommand(mode='TRACK', az_deg=0.0, el_deg=45.0), t))
+            n._on_encoder(stamp(EncoderState(tick=k, az_deg=0.0, el_deg=45.0,
+                                             beam_az_deg=0.0, beam_el_deg=45.0), t))
+            if not tlc_first:
+                n._on_correction(corr)
+        published = []
+        n.pub_diag.publish = published.append
+        n._diagnostics()
+        return seen, published[-1].status[0].message
+    awaited = [run('pointing_command,tlc_lookup', first) for first in (True, False)]
+    assert awaited[0][0] == awaited[1][0] and len(awaited[0][0]) >= 39   # arrival order: same
+    assert 'not awaited' not in awaited[0][1]
+    seen_a, _ = run('pointing_command', True)
+    seen_b, message = run('pointing_command', False)
+    assert seen_a != seen_b                      # what the audit found: order-dependent
+    assert 'tlc_lookup' in message and 'not awaited' in message

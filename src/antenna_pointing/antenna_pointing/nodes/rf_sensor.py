@@ -105,6 +105,7 @@ from antenna_pointing.core.wrap import clamped_cos_el
 from antenna_pointing.nodes.common import diagnostics_timer, live_corrections_deg
 from antenna_pointing.nodes.common import (STALE_SAMPLE_REASON,
                                            LOCKSTEP_PARAM, SCHEDULING_PARAMS, aux_encoder_qos,
+                                           lockstep_wait_param, parse_wait_for,
                                            command_reject_reason, DiagnosticState, InputGuard,
                                            LockstepGate, ParameterBridge, ParamSpec,
                                            position_reject_reason, publish_diagnostics, run_node,
@@ -128,6 +129,10 @@ SCAN_OF_MODE = {'conscan': 'conscan', 'sliding': 'conscan', 'lissajous': 'lissaj
 
 PARAMS = [
     LOCKSTEP_PARAM,
+    lockstep_wait_param('pointing_command', 'pointing_command; tlc_lookup, whose corrections '
+                        'the scan offsets are measured with (await it when it runs: else the '
+                        'estimate takes its correction of this tick or of the last one, by '
+                        'arrival order)'),
     ParamSpec('mode', 'off', 'RF sensing: ' + ', '.join(MODES) + ' (Ch. 12).', choices=MODES),
     ParamSpec('closed_loop', True, 'Close the RF loop: add the accumulated RF correction.'),
     ParamSpec('servo_rate_hz', 50.0, 'Encoder rate (sample period of the sensor).', min=1.0,
@@ -343,6 +348,8 @@ REARM_KEYS = ('rf_gain', 'scan_gain', 'max_correction_mdeg', 'closed_loop', 'mod
 
 #: every parameter the node declares (the README tables come from this list)
 ALL_PARAMS = PARAMS + SCHEDULING_PARAMS
+#: what rf_sensor may await in lock-step (lockstep_wait_for)
+LOCKSTEP_INPUTS = ('pointing_command', 'tlc_lookup')
 
 class RfSensorNode(Node):
 
@@ -402,10 +409,11 @@ class RfSensorNode(Node):
                                  self._on_correction, qos)
         self.other_corrections = {}     # source -> (az, el, xel mdeg, receive time)
         self.lockstep = v['lockstep']
+        self.unawaited_sources: set[str] = set()   # lock-step: correction sources not awaited
         if self.lockstep:
             # the encoder tick t is worked once the pointing command stamped t is in
             use_sim_time(self)
-            self.gate = LockstepGate(('pointing_command',))
+            self.gate = LockstepGate(parse_wait_for(v['lockstep_wait_for'], LOCKSTEP_INPUTS))
             self.gate.on_restart = self._lockstep_restart
         diagnostics_timer(self, self._diagnostics)
         self.get_logger().info(f'rf_sensor: mode {v["mode"]}, closed_loop {v["closed_loop"]}')
@@ -523,10 +531,10 @@ class RfSensorNode(Node):
         if msg.source == NODE_NAME:
             return
         vals = (msg.az_offset_mdeg, msg.el_offset_mdeg, msg.xel_offset_mdeg)
+        content = None
         if not all(math.isfinite(x) and abs(x) <= MAX_OTHER_CORRECTION_MDEG for x in vals):
-            self.guard.drop('/pointing_correction',
-                            f'non-finite or beyond {MAX_OTHER_CORRECTION_MDEG:g} mdeg')
-            return
+            content = f'non-finite or beyond {MAX_OTHER_CORRECTION_MDEG:g} mdeg'
+        reason = None
         if self.lockstep:
             # its stamp is its receive time here, so it must be near the current tick, as the
             # position controller judges it: a wall-clock-stamped one never expired and biased
@@ -535,13 +543,21 @@ class RfSensorNode(Node):
             reason = stamp_reason(stamp_to_s(msg.header.stamp),
                                   getattr(self, 'lock_seen_s', 0.0),
                                   self.params.values['correction_timeout_s'])
-            if reason:
-                self.guard.drop('/pointing_correction', reason)
-                return
+        if content or reason:
+            self.guard.drop('/pointing_correction', content or reason)
+            if self.lockstep and content and not reason:
+                # an awaited source's unusable correction still answers its tick (held last
+                # good one), as in position_controller: waiting for it froze the loop
+                self.gate.arrived(msg.source, stamp_to_ns(msg.header.stamp))
+            return
         if len(self.other_corrections) >= 8 and msg.source not in self.other_corrections:
             self.guard.drop('/pointing_correction', 'more than 8 sources')
             return
         self.other_corrections[msg.source or 'unnamed'] = (*vals, self._rx_s(msg))
+        if self.lockstep:
+            if msg.source not in self.gate.latest_ns and len(self.unawaited_sources) < 8:
+                self.unawaited_sources.add(msg.source or 'unnamed')
+            self.gate.arrived(msg.source, stamp_to_ns(msg.header.stamp))
 
     def _other_corrections_deg(self, now_s: float, el_deg: float) -> tuple[float, float]:
         """(az, el) in deg of the live other corrections, as the controller sums them."""
@@ -869,6 +885,13 @@ class RfSensorNode(Node):
                    'speed)')
         else:
             level, msg = DiagnosticStatus.OK, f'mode {v["mode"]}'
+        if self.unawaited_sources and SCAN_OF_MODE.get(v['mode']):
+            # the scan offsets are measured with their corrections of this tick or the last
+            # one, by arrival order (audit helper-71)
+            level = max(level, DiagnosticStatus.WARN)
+            msg += ('; lock-step: corrections from ' + ', '.join(sorted(self.unawaited_sources))
+                    + ' are not awaited (add them to lockstep_wait_for): this run is not '
+                    'deterministic')
         st = DiagnosticState(level, msg, {
             'mode': v['mode'], 'closed_loop': v['closed_loop'],
             'command_age_s': '' if age is None else f'{age:.3f}',
