@@ -399,6 +399,7 @@ def run_loop(rate_hz: float, duration_s: float, env, log_dir: Path,
         t0 = time.monotonic()
         while not (modes and modes[-1] == 'TRACK') and time.monotonic() - t0 < 60:
             time.sleep(0.1)
+        tracked = bool(modes) and modes[-1] == 'TRACK'
         time.sleep(2.0)
         reset = node.create_client(Trigger, '/velocity_loop_plant/reset_statistics')
         if not reset.wait_for_service(timeout_sec=10.0):
@@ -432,6 +433,9 @@ def run_loop(rate_hz: float, duration_s: float, env, log_dir: Path,
         for n in procs:
             stats[n]['cpu_pct'] = (100.0 * (stats[n].get('cpu_s', 0.0) - cpu0[n])
                                    / (duration_s + 1.2))
+        # a node that exited during the run: its figures are not of a loop (a dead controller
+        # leaves a braking plant, which counts no missed ticks; audit helper-72)
+        died = sorted(n for n, p in procs.items() if p.poll() is not None)
         codes = stop_nodes(procs)
     stalls = stall_summary(collect_probes(probes),
                            missed_tick_times(log_dir / f'bench_velocity_loop_plant_{tag}.log',
@@ -456,6 +460,7 @@ def run_loop(rate_hz: float, duration_s: float, env, log_dir: Path,
         'scheduling': scheduling, 'node_scheduling': sched, 'gc_pauses': gc_pauses,
         'steal_pct': steal_pct,
         'nodes': stats, 'exit_codes': codes,
+        'reached_track': tracked, 'nodes_died': died,
     }
 
 
@@ -906,6 +911,13 @@ def markdown(res: dict) -> str:
             f'| {r["loop"].get("steal_pct", float("nan")):.1f} % | {mem} | {cpu} |')
     for r in res['runs']:
         lines += ['', stall_line(r['loop'])]
+        bad = ([f'node(s) exited during the run: {", ".join(r["loop"]["nodes_died"])}']
+               if r['loop'].get('nodes_died') else [])
+        if r['loop'].get('reached_track') is False:
+            bad.append('the loop never reached TRACK')
+        if bad:
+            lines += [f'**The {r["rate_hz"]:g}-Hz run is not a measurement of the loop: '
+                      f'{"; ".join(bad)}** (logs in the output folder).']
     ls = res.get('lockstep')
     if ls:
         lines += ['', f'Lock-step, six nodes at {ls["rate_hz"]:g} Hz: {ls["x_real_time"]:.2f}x real '
