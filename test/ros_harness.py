@@ -200,6 +200,7 @@ class RosLoop:
         self.env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
         self.env['PYTHONUNBUFFERED'] = '1'
         self.procs: dict[str, subprocess.Popen] = {}
+        self.subscriptions: dict[str, int] = {}     # topic -> subscriptions of this probe
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx, domain_id=self.domain_id)
         # Two probe nodes. `node` (clients, publishers, services a test calls) spins on the
@@ -332,6 +333,7 @@ class RosLoop:
         lost the run's first samples from a 1000-deep history (one CI run). (A reliable
         writer does not wait for a KEEP_LAST reader: the reader drops its oldest samples.)"""
         depth = max(depth, PROBE_MIN_DEPTH)
+        self.subscriptions[topic] = self.subscriptions.get(topic, 0) + 1
         rec = Received()
 
         def cb(msg):
@@ -444,6 +446,12 @@ def start_lockstep_loop(loop: 'RosLoop', nodes: dict[str, dict], plant: dict,
         loop.start(name, {'lockstep': True, **params})
     if 'position_controller' in nodes:
         assert wait_until(lambda: loop.node.count_publishers('/servo_state') >= 1, timeout)
+    # every node started reads /encoder in lock-step, and so do the probe's own subscriptions:
+    # the count waits for all of them first. A count taken while one node was not discovered
+    # yet (a loaded machine) let the plant start before it matched the probe, and the test
+    # lost the run's first 9-18 sim seconds (two CI runs)
+    expected = len(nodes) + loop.subscriptions.get('/encoder', 0)
+    wait_until(lambda: loop.node.count_subscribers('/encoder') >= expected, timeout)
     n_subs = stable_count(lambda: loop.node.count_subscribers('/encoder'), timeout)
     loop.start('velocity_loop_plant', {'lockstep': True, 'lockstep_start_subscribers': n_subs,
                                        **plant})
