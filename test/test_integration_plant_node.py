@@ -104,3 +104,44 @@ def test_a_command_before_the_first_encoder_sample_and_manual_commands(closing):
         n._on_command(VelocityCommand(az_rate_deg_s=0.1))     # manual: encoder_stamp 0
         n._tick()
     assert not n.braking and n.missed_ticks == 0
+
+
+@pytest.mark.parametrize('wait_for, warned', [('velocity_command', True),
+                                              ('velocity_command,wind_disturbance', False)])
+def test_lockstep_wind_that_is_not_awaited_is_reported(closing, wait_for, warned):
+    """Audit (helper-71, high): with the default lockstep_wait_for (velocity_command) a wind
+    node's samples were used from this tick or the last one by arrival order, silently; an
+    out-of-range wind sample that is awaited answers its tick (it froze the loop before)."""
+    from builtin_interfaces.msg import Time as TimeMsg
+    from antenna_interfaces.msg import WindDisturbance
+    from antenna_pointing.nodes.velocity_loop_plant import VelocityLoopPlantNode
+    d = InProcessNode(VelocityLoopPlantNode, 'velocity_loop_plant',
+                      {'lockstep': True, 'lockstep_wait_for': wait_for})
+    closing(d)
+    n = d.node
+    published = []
+    n.pub_diag.publish = published.append
+
+    def ts(ns):
+        return TimeMsg(sec=ns // 10**9, nanosec=ns % 10**9)
+
+    def wind(tq):
+        m = WindDisturbance(az_torque_nm=tq)
+        m.header.stamp = ts(n.sim_ns)
+        n._on_wind(m)
+
+    def cmd():
+        m = VelocityCommand(az_rate_deg_s=0.0)
+        m.encoder_stamp = ts(n.sim_ns)
+        n._on_command(m)
+    n.lock_started = True
+    t0 = n.tick
+    for _ in range(3):
+        wind(1000.0)
+        cmd()
+    wind(1e12)                                   # out of range: dropped, still this tick's
+    cmd()
+    assert n.tick == t0 + 4, (n.tick, t0, n._lockstep_waiting())
+    n._diagnostics()
+    message = published[-1].status[0].message
+    assert ('not awaited' in message) == warned, message

@@ -350,6 +350,7 @@ class VelocityLoopPlantNode(Node):
         self.tick_ns = int(round(self.dt_s * 1e9))
         self.sim_ns = int(round(v['lockstep_epoch_s'] * 1e9))
         self.lock_wind_ns = -1
+        self.wind_unawaited = False     # lock-step: wind comes but is not awaited
         self.lock_sent_wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.lock_sent_ns = 0
         self.lock_resends = 0
@@ -596,6 +597,7 @@ class VelocityLoopPlantNode(Node):
             t_ns = stamp_to_ns(msg.header.stamp)
             if t_ns > self.lock_wind_ns:
                 self.lock_wind_ns = t_ns
+            self.wind_unawaited = 'wind_disturbance' not in self.wait_for
             self._lockstep_advance()
 
     # -- servo tick -------------------------------------------------------------------------
@@ -723,6 +725,11 @@ class VelocityLoopPlantNode(Node):
                 st.level = DiagnosticStatus.WARN
                 st.message = (f'lock-step frozen for {frozen_s:.1f} s: waiting for '
                               f'{", ".join(waiting) or "nothing"} (a node stopped?)')
+            elif self.wind_unawaited:
+                # the wind of this tick or of the last one, by arrival order (audit helper-71)
+                st.level = DiagnosticStatus.WARN
+                st.message += ('; /wind_disturbance is not awaited (add wind_disturbance to '
+                               'lockstep_wait_for): this run is not deterministic')
             st.values = {'lockstep': True, 'ticks': self.tick,
                          'sim_time_s': f'{(self.sim_ns - self.lock_sim_t0_ns) * 1e-9:.3f}',
                          'sim_speed_x_real_time': f'{self.sim_speed():.2f}',
