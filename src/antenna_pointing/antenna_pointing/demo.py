@@ -293,7 +293,7 @@ def main(argv=None) -> int:
                            not args.linear_drives)
     t_start = time.monotonic()
     t_track = None
-    interrupted = False
+    interrupted = dead_early = False
     procs: dict = {}
     # a node runs in a session of its own (Ctrl-C reaches the demo, which stops the nodes in
     # order): the demo is all that stops them, from the first start on. A Ctrl-C, SIGTERM or
@@ -325,6 +325,7 @@ def main(argv=None) -> int:
             dead = [n for n, p in procs.items() if p.poll() is not None]
             if dead:
                 print(f'\nnode(s) exited early: {dead}; see {log_dir}')
+                dead_early = True
                 break
             with lock:
                 last = rows[-1] if rows else None
@@ -356,9 +357,13 @@ def main(argv=None) -> int:
     with lock:
         beams = [r for r in beam_rows if t_track is not None and r[0] >= t_track]
         rfs = list(rf_rows)
-    ok = summarize(data, diag, codes, args.out, interrupted)
+    ok = summarize(data, diag, codes, args.out, interrupted,
+                   0.0 if dead_early else args.duration)
     summarize_beam(beams, rfs, offsets, diag)
-    settle_s = min(10.0, 0.5 * args.duration)      # as the servo summary's "after acquisition"
+    # as the servo summary's "after acquisition": half the span tracked, at most 10 s (from
+    # --duration, a run stopped early had an empty drive window and said "linear")
+    span = data[-1][0] - data[0][0] if len(data) > 1 else 0.0
+    settle_s = min(10.0, 0.5 * span)
     with lock:
         drives = [r for t, r in drive_rows if t_track is not None and t >= t_track + settle_s]
     summarize_drives(drives)
@@ -433,9 +438,10 @@ def summarize_drives(rows) -> None:
         print('  drives: linear (no /drive_state)')
 
 
-def summarize(data, diag, codes, out: Path, interrupted: bool) -> bool:
+def summarize(data, diag, codes, out: Path, interrupted: bool,
+              duration_s: float = 0.0) -> bool:
     if len(data) < 2:
-        print('no servo data received: the loop did not run (see artifacts/logs)')
+        print('no servo data in TRACK: the loop did not track (see artifacts/logs)')
         print('exit codes:', codes)
         return False
     t0 = data[0][0]
@@ -455,6 +461,11 @@ def summarize(data, diag, codes, out: Path, interrupted: bool) -> bool:
     plant_dropped = diag.get('velocity_loop_plant', {}).get('dropped_total', '0')
     lat = diag.get('velocity_loop_plant', {})
     print(f'summary ({span:.1f} s{" , interrupted" if interrupted else ""}):')
+    if not interrupted and duration_s and span < 0.95 * duration_s:
+        # the wall-clock limit counts from before the nodes start: a slow start-up ate into
+        # the run (audit helper-72)
+        print(f'  (tracked {span:.1f} s of the {duration_s:g} s asked: the run reached its '
+              'wall-clock limit first)')
     print(f'  servo error AZ: rms {rms_az:.4f} mdeg, peak {pk_az:.4f} mdeg')
     print(f'  servo error EL: rms {rms_el:.4f} mdeg, peak {pk_el:.4f} mdeg')
     print(f'  after acquisition (t >= {settle:.0f} s): AZ rms {trms_az:.4f} / peak '
@@ -465,7 +476,8 @@ def summarize(data, diag, codes, out: Path, interrupted: bool) -> bool:
               f'{lat.get("sim_time_s")} s, tick round trip p50 '
               f'{lat.get("tick_round_trip_p50_ms")} ms, re-sent ticks {lat.get("lockstep_resends")}')
     if 'latency_p50_ms' in lat:
-        print(f'  loop latency encoder->plant: p50 {lat["latency_p50_ms"]} ms, '
+        print(f'  loop latency encoder->plant since the plant started (holding and '
+              f'acquisition included): p50 {lat["latency_p50_ms"]} ms, '
               f'p99 {lat["latency_p99_ms"]} ms, max {lat["latency_max_ms"]} ms')
     print(f'  messages dropped: controller {dropped}, plant {plant_dropped}')
     print(f'  node exit codes: {codes}')

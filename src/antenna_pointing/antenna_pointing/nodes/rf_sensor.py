@@ -504,8 +504,12 @@ class RfSensorNode(Node):
     def _on_command(self, msg: PointingCommand) -> None:
         # the command is extrapolated from its stamp (a zero or old stamp by 0.5 s of rate)
         content = command_reject_reason(msg)
-        stamp = stamp_reason(stamp_to_s(msg.header.stamp),
-                             self.get_clock().now().nanoseconds * 1e-9,
+        # judged at the newest /encoder tick in lock-step, as position_controller does: /clock
+        # is another topic, and after a plant restart the new tick-0 command could come before
+        # the new /clock and be dropped (audit helper-71)
+        now_s = (getattr(self, 'lock_seen_s', 0.0) if self.lockstep
+                 else self.get_clock().now().nanoseconds * 1e-9)
+        stamp = stamp_reason(stamp_to_s(msg.header.stamp), now_s,
                              self.params.values['command_timeout_s'])
         if stamp is None and self.lockstep:
             stamp = self.gate.ahead_reason(stamp_to_ns(msg.header.stamp),
