@@ -749,6 +749,16 @@ STALE_SAMPLE_REASON = ('older than the last lock-step tick worked and not a rest
                        'tick 0 (a replayed, duplicated or reordered sample)')
 
 
+def dropped_stale_sample(node, msg) -> bool:
+    """True, and the /encoder sample ``msg`` dropped and counted on the node's guard, when the
+    node is in lock-step and the sample is stale (:meth:`LockstepGate.stale`): the check every
+    lock-step node makes before offering a sample to its gate."""
+    if not node.lockstep or not node.gate.stale(stamp_to_ns(msg.header.stamp), msg.tick == 0):
+        return False
+    node.guard.drop('/encoder', STALE_SAMPLE_REASON)
+    return True
+
+
 class LockstepGate:
     """The work of one tick waits until every awaited input stream delivered that tick.
 

@@ -59,7 +59,7 @@ from antenna_pointing.core.controller import stopping_point_deg
 from antenna_pointing.nodes.common import guard_sim_time, stamp_reason, stow_elevation
 from antenna_pointing.nodes.common import (diagnostics_timer, feedback_reclassified,
                                             live_corrections_deg)
-from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, STALE_SAMPLE_REASON,
+from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, dropped_stale_sample,
                                            all_finite,
                                            command_reject_reason, DiagnosticState, InputGuard,
                                            lockstep_wait_param, LockstepGate, ParameterBridge,
@@ -711,10 +711,9 @@ class PositionControllerNode(Node):
             return
         if self._plant_of_another_kind(msg):
             return
+        if dropped_stale_sample(self, msg):
+            return
         if self.lockstep:
-            if self.gate.stale(stamp_to_ns(msg.header.stamp), msg.tick == 0):
-                self.guard.drop('/encoder', STALE_SAMPLE_REASON)
-                return
             self.lock_seen_s = stamp_to_s(msg.header.stamp)   # the loop's time for the stamps
             self.gate.offer(stamp_to_ns(msg.header.stamp), lambda: self._servo_tick(msg),
                             repeat=lambda: self.pub_cmd.publish(self.last_out))

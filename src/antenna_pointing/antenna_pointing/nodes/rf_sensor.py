@@ -103,7 +103,7 @@ from antenna_pointing.core import rf
 from antenna_pointing.nodes.common import stamp_reason
 from antenna_pointing.core.wrap import clamped_cos_el
 from antenna_pointing.nodes.common import diagnostics_timer, live_corrections_deg
-from antenna_pointing.nodes.common import (STALE_SAMPLE_REASON,
+from antenna_pointing.nodes.common import (dropped_stale_sample,
                                            LOCKSTEP_PARAM, SCHEDULING_PARAMS, aux_encoder_qos,
                                            lockstep_wait_param, parse_wait_for,
                                            command_reject_reason, DiagnosticState, InputGuard,
@@ -605,8 +605,7 @@ class RfSensorNode(Node):
         if reason:
             self.guard.drop('/encoder', reason)
             return
-        if self.lockstep and self.gate.stale(stamp_to_ns(msg.header.stamp), msg.tick == 0):
-            self.guard.drop('/encoder', STALE_SAMPLE_REASON)
+        if dropped_stale_sample(self, msg):
             return
         if self.lockstep:
             self.lock_seen_s = stamp_to_s(msg.header.stamp)     # (the tick inputs are judged at)

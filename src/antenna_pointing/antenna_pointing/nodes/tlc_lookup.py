@@ -62,7 +62,7 @@ from antenna_pointing.core.tlc import (RecordingWriter, TlcTable, build_table,
                                        read_recording)
 from antenna_pointing.nodes.common import guard_sim_time
 from antenna_pointing.nodes.common import diagnostics_timer
-from antenna_pointing.nodes.common import (STALE_SAMPLE_REASON,
+from antenna_pointing.nodes.common import (dropped_stale_sample,
                                            LOCKSTEP_PARAM, SANE_AZ_DEG, SCHEDULING_PARAMS,
                                            all_finite, aux_encoder_qos, DiagnosticState,
                                            InputGuard, LockstepGate,
@@ -320,8 +320,7 @@ class TlcLookupNode(Node):
         if reason:
             self.guard.drop('/encoder', reason)
             return
-        if self.lockstep and self.gate.stale(stamp_to_ns(msg.header.stamp), msg.tick == 0):
-            self.guard.drop('/encoder', STALE_SAMPLE_REASON)
+        if dropped_stale_sample(self, msg):
             return
         if self.lockstep:
             self.gate.offer(stamp_to_ns(msg.header.stamp), lambda: self._correct(msg),

@@ -61,7 +61,7 @@ from antenna_pointing.core.wrap import (AcquisitionRoute, TrackLimits, TrackRefu
                                         great_circle_deg, plan_slew, plan_track, slew_time_s)
 from antenna_pointing.nodes.common import guard_sim_time, stow_elevation
 from antenna_pointing.nodes.common import diagnostics_timer
-from antenna_pointing.nodes.common import (STALE_SAMPLE_REASON,
+from antenna_pointing.nodes.common import (dropped_stale_sample,
                                            LOCKSTEP_PARAM, SANE_AZ_DEG, SCHEDULING_PARAMS,
                                            all_finite, DiagnosticState, InputGuard, LockstepGate,
                                            ParameterBridge, ParamSpec, position_reject_reason,
@@ -805,8 +805,7 @@ class TrajectoryPredictNode(Node):
         if reason:
             self.guard.drop('/encoder', reason)
             return
-        if self.lockstep and self.gate.stale(stamp_to_ns(msg.header.stamp), msg.tick == 0):
-            self.guard.drop('/encoder', STALE_SAMPLE_REASON)
+        if dropped_stale_sample(self, msg):
             return
         self.enc_az, self.enc_el = msg.az_deg, msg.el_deg
         rates = (msg.az_rate_deg_s, msg.el_rate_deg_s)

@@ -42,7 +42,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from antenna_pointing.core import wind
 from antenna_pointing.core.lockstep import wind_disturbance
 from antenna_pointing.nodes.common import diagnostics_timer
-from antenna_pointing.nodes.common import (STALE_SAMPLE_REASON,
+from antenna_pointing.nodes.common import (dropped_stale_sample,
                                            LOCKSTEP_PARAM, SCHEDULING_PARAMS, DiagnosticState,
                                            InputGuard, LockstepGate, ParameterBridge, ParamSpec,
                                            position_reject_reason, publish_diagnostics, run_node,
@@ -214,8 +214,7 @@ class WindDisturbanceNode(Node):
         if reason:
             self.guard.drop('/encoder', reason)
             return
-        if self.lockstep and self.gate.stale(stamp_to_ns(msg.header.stamp), msg.tick == 0):
-            self.guard.drop('/encoder', STALE_SAMPLE_REASON)
+        if dropped_stale_sample(self, msg):
             return
         self.az_deg, self.el_deg = msg.az_deg, msg.el_deg
         self.encoder_seen = True
