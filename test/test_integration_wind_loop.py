@@ -67,6 +67,7 @@ def test_wind_stow_engages_and_releases_with_hysteresis(ros_loop):
     """In lock-step: the stow slews and the release hold time run in sim time."""
     servo = ros_loop.subscribe(ServoState, '/servo_state', depth=1000)
     diags = ros_loop.subscribe(DiagnosticArray, '/diagnostics')
+    wind = ros_loop.subscribe(WindDisturbance, '/wind_disturbance', depth=20000)
     start_lockstep_loop(ros_loop, {
         'position_controller': {'stow_wind_speed_m_s': 10.0, 'stow_release_wind_speed_m_s': 7.0,
                                 'stow_release_hold_s': 3.0, 'stow_el_deg': 50.0},
@@ -84,15 +85,22 @@ def test_wind_stow_engages_and_releases_with_hysteresis(ros_loop):
     assert wait_until(lambda: sim_s(servo.last()) >= t_hold + 4.0, 20.0)
     assert all(m.mode == 'STOW' for m in stamped_between(servo, t_hold, t_hold + 4.0))
     assert ros_loop.set_params('wind_disturbance', {'mean_speed_m_s': 5.0})[0].successful
-    calm = servo.last()
-    t_calm = sim_s(calm)
     assert wait_until(lambda: servo.last().mode == 'TRACK', 10.0)
-    released = next(m for m in stamped_between(servo, t_calm, 1e12) if m.mode == 'TRACK')
-    # in integer nanoseconds: seconds near 1.77e9 as floats lose 1e-7 s, and a release
-    # exactly 2.8 s (140 ticks) after t_calm read 2.79999995
+    # the hold starts at the first wind sample below the release speed (its sim stamp); the
+    # probe's latest servo sample when the change was accepted lags the lock-step loop by
+    # an unknown number of ticks on a loaded machine, so it is no reference
+    last_windy = max(i for i, m in enumerate(wind.msgs) if m.mean_speed_m_s > 8.0)
+    calm = wind.msgs[last_windy + 1]
+    assert calm.mean_speed_m_s == pytest.approx(5.0)
+    released = next(m for m in servo.msgs
+                    if stamp_ns(m.header.stamp) > stamp_ns(calm.header.stamp)
+                    and m.mode == 'TRACK')
+    # in integer nanoseconds: seconds near 1.77e9 as floats lose 1e-7 s
     held_s = 1e-9 * (stamp_ns(released.header.stamp) - stamp_ns(calm.header.stamp))
-    # t_calm is the probe's latest tick when the change was accepted: a few ticks either way
-    assert 2.8 <= held_s <= 3.6, ('release after the 3-s hold time (sim time)', held_s)
+    # 3.04 s measured (the sample reaches the controller's next tick, the release shows a tick
+    # later). The controller does not await the wind, so on a loaded machine the sample may
+    # come a few ticks later still; a hold in wall time would be ~30 s of sim time
+    assert 2.95 <= held_s <= 3.3, ('release after the 3-s hold time (sim time)', held_s)
     assert wait_until(lambda: abs(servo.last().el.encoder_deg - 45.0) < 0.01, 40.0)
     stow_diag = [kv.value for a in diags.msgs for st in a.status
                  if st.name == 'position_controller' for kv in st.values
