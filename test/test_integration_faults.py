@@ -162,7 +162,12 @@ def test_parameter_storm_does_not_disturb_loop(ros_loop):
     # `ros2 param set`); a storm of 100 requests/s needs one persistent client, pipelined
     from rcl_interfaces.srv import SetParameters
     from rclpy.parameter import Parameter
-    client = ros_loop.node.create_client(SetParameters, '/position_controller/set_parameters')
+    # (history 1000, as the parameter services keep: the default service QoS keeps 10, and
+    # a reliable writer overwrites its oldest unacknowledged sample when full; with 300
+    # pipelined requests on a loaded machine 10 requests were lost, their futures never done)
+    from rclpy.qos import qos_profile_parameters
+    client = ros_loop.node.create_client(SetParameters, '/position_controller/set_parameters',
+                                         qos_profile=qos_profile_parameters)
     assert client.wait_for_service(timeout_sec=10.0)
     sent = []                                   # (valid?, request, future)
     t0 = time.monotonic()

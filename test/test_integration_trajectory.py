@@ -304,10 +304,10 @@ def test_a_real_target_plan_starts_at_its_own_epoch(closing, monkeypatch):
     epochs = []
     real = tp.build_profile
 
-    def slow(values, utc, enc_az):
+    def slow(values, utc, enc_az, start_state=None):
         epochs.append(utc)
         time.sleep(0.3)
-        return real(values, utc, enc_az)
+        return real(values, utc, enc_az, start_state)
     monkeypatch.setattr(tp, 'build_profile', slow)
     d = InProcessNode(tp.TrajectoryPredictNode, 'trajectory_predict',
                       {'profile': 'celestial', 'ra_deg': 148.96969, 'dec_deg': 69.67938})
@@ -363,6 +363,52 @@ def test_a_real_target_that_set_is_planned_for_its_next_pass(closing, monkeypatc
     wait = nxt.sample(0.0)
     assert wait.out_of_coverage and wait.az_rate_deg_s == 0.0
     assert abs(wait.el_deg - nxt.sample(nxt.t_aos_s).el_deg) < 1e-6   # at the rise point
+
+
+def test_a_replan_inside_a_keyhole_starts_from_the_command(closing, monkeypatch):
+    """A LEO pass near the zenith: the keyhole plan lags the target by tens of degrees in AZ.
+    A re-plan there (120 s before the window ends) started the new plan on the target, and
+    the command stepped 50 deg (audit helper-70). It now starts from the command it replaces
+    and rejoins the target within the drive limits. In process, on a test clock."""
+    import datetime as dt
+    from antenna_pointing.core.scenarios_targets import LEO_EPOCH, LEO_TLE
+    from antenna_pointing.core.wrap import TrackLimits
+    from ros_harness import InProcessNode
+    from antenna_pointing.nodes import trajectory_predict as tp
+    epoch = dt.datetime.fromisoformat(LEO_EPOCH.replace('Z', ''))
+    now = {'ns': int((epoch - dt.datetime(1970, 1, 1)).total_seconds()) * 10**9}
+    monkeypatch.setattr(tp.TrajectoryPredictNode, '_now_ns', lambda self: now['ns'])
+    d = InProcessNode(tp.TrajectoryPredictNode, 'trajectory_predict',
+                      {'profile': 'tle', 'tle_line1': LEO_TLE[0], 'tle_line2': LEO_TLE[1],
+                       'track_window_s': 1000.0})
+    closing(d)
+    node = d.node
+    node.pub.publish = lambda m: None
+    node._tick()
+    first = node.active
+    assert first.profile.az_plan is not None            # the keyhole plan
+    t_r = 885.0                     # 115 s before the window's end: re-planned
+    old = first.profile.sample(t_r)
+    lag = abs(old.az_deg - first.profile.target_sample(t_r).az_deg)
+    assert lag > 20.0, lag           # (50 deg at 890 s)
+    now['ns'] = first.t0_ns + int(t_r * 1e9)
+    node._replan_check()
+    assert node._candidate is not None, node.last_error
+    node._tick()
+    new = node.active.profile
+    assert node.active is not first and node.active.t0_ns == now['ns']
+    s = new.sample(0.0)
+    assert abs(s.az_deg - old.az_deg) < 1e-6 and abs(s.el_deg - old.el_deg) < 1e-6
+    assert abs(s.az_rate_deg_s - old.az_rate_deg_s) < 1e-6
+    # within the planning limits, and on the target again once the keyhole is past
+    lim = TrackLimits()
+    t = np.arange(0.0, new.t_los_s, 0.05)
+    c = new.sample_array(t)
+    assert np.max(np.abs(c[:, 2:4])) <= lim.plan_margin * lim.az_rate_limit_deg_s + 1e-9
+    assert np.max(np.abs(np.diff(c[:, 2:4], axis=0))) <= 0.05 * 0.4 + 1e-9
+    assert new.az_plan.t_end_s < new.t_los_s
+    g = new.target_sample(new.az_plan.t_end_s + 1.0)
+    assert abs(new.sample(new.az_plan.t_end_s + 1.0).az_deg - g.az_deg) < 1e-9
 
 
 def test_raising_the_sun_zone_into_a_track_stops_it(closing, monkeypatch):

@@ -146,7 +146,33 @@ def test_no_keyhole_when_within_limits(site):
     plan = plan_track(src, 0.0, 1800.0, TrackLimits(), current_az_deg=180.0)
     assert not plan.keyhole and plan.max_error_mdeg < 1e-6
     s, e = plan.profile.sample(900.0), src.sample(900.0)
-    assert abs(s.az_deg - e.az_deg) < 1e-9 and s.el_deg == e.el_deg
+    assert abs(s.az_deg - plan.wrap.offset_deg - e.az_deg) < 1e-9 and s.el_deg == e.el_deg
+
+
+def test_the_wrap_branch_holds_the_rest_of_the_pass():
+    """A source still up at the window's end: the branch is chosen for the rest of its pass
+    too. M87's 8.5-h pass at DSS-14 runs az 116 -> 281 deg; the first 30 min (116-124) fit
+    branch 0, nearest an antenna at az 180, but the pass leaves it 7.3 h on (270 deg): each
+    re-plan keeps the branch it holds, and one then unwound 360 deg mid-pass (7.5 min lost at
+    0.8 deg/s; audit helper-70). Now branch -360 from the start, and the re-plans stay on it."""
+    site = Site(**DSS14)
+    src = CelestialSource(187.70593, 12.39112, site, "2024-03-20T06:00:00Z")
+    lim = TrackLimits()
+    up = src.evaluate(np.arange(0.0, 12 * 3600.0, 60.0))
+    vis = np.flatnonzero(up.el_deg >= lim.el_min_deg)
+    assert vis[0] == 0 and (vis[-1] - vis[0] + 1) == len(vis)       # one pass, up at t0
+    pass_az = unwrap_az_deg(up.az_deg[vis])
+    assert np.ptp(pass_az) < 540.0 and np.min(pass_az) < 180.0 < np.max(pass_az) - 90.0
+    p = plan_track(src, 0.0, 1800.0, lim, current_az_deg=180.0)
+    branch = p.wrap.offset_deg
+    assert wrap_violations(pass_az + branch, lim) == 0, (branch, pass_az[[0, -1]])
+    # hourly re-plans over the pass (each from the command's az): never a 360-deg jump
+    az = p.profile.sample(1799.0).az_deg
+    for t0 in np.arange(1800.0, vis[-1] * 60.0 - 1800.0, 3600.0):
+        q = plan_track(src, t0, t0 + 1800.0, lim, current_az_deg=az)
+        assert q.wrap.offset_deg == branch, t0
+        assert abs(q.profile.sample(t0).az_deg - az) < 20.0
+        az = q.profile.sample(t0 + 1799.0).az_deg
 
 
 def test_plan_axis_exact_when_feasible_and_rate_limited_when_not():
@@ -314,3 +340,31 @@ def test_a_zenith_keyhole_is_seen_in_a_long_window(window_s, phase_s):
     c = plan.profile.sample_array(ts)
     assert np.abs(c[:, 2]).max() <= TrackLimits().az_rate_limit_deg_s
     assert np.abs(np.diff(c[:, 0])).max() < 0.05     # deg a 50-ms tick
+
+
+def test_a_replan_starts_from_the_command_it_replaces(site):
+    """plan_track(start_state=): an axis whose start command is off the target is planned
+    from it (position and rate continuous) and rejoins the exact target; a start on the
+    target changes nothing (a sidereal re-plan)."""
+    src = CelestialSource(187.70593, 12.39112, site, "2024-03-20T06:00:00Z")
+    lim = TrackLimits()
+    on = src.sample(0.0)
+    on.az_deg += plan_track(src, 0.0, 3600.0, lim).wrap.offset_deg     # (the pass's branch)
+    same = plan_track(src, 0.0, 3600.0, lim, start_state={
+        "az": (on.az_deg, on.az_rate_deg_s), "el": (on.el_deg, on.el_rate_deg_s)})
+    assert not same.keyhole and same.planned_axes == ()
+    p = plan_track(src, 0.0, 3600.0, lim, start_state={
+        "az": (on.az_deg - 3.0, 0.5), "el": (on.el_deg, on.el_rate_deg_s)})
+    assert p.planned_axes == ("az",)
+    s = p.profile.sample(0.0)
+    assert s.az_deg == pytest.approx(on.az_deg - 3.0, abs=1e-9)
+    assert s.az_rate_deg_s == pytest.approx(0.5, abs=1e-9)
+    assert s.el_deg == pytest.approx(on.el_deg, abs=1e-9)
+    t = np.arange(0.0, 120.0, 0.05)
+    c = p.profile.sample_array(t)
+    assert np.max(np.abs(c[:, 2])) <= lim.plan_margin * lim.az_rate_limit_deg_s + 1e-9
+    assert np.max(np.abs(np.diff(c[:, 2]))) <= 0.05 * lim.plan_margin * 0.4 + 1e-9
+    ap = p.profile.az_plan
+    assert ap.t_end_s < 60.0                # 3 deg at 0.72 deg/s: caught up within a minute
+    g = p.profile.target_sample(ap.t_end_s + 1.0)
+    assert p.profile.sample(ap.t_end_s + 1.0).az_deg == pytest.approx(g.az_deg, abs=1e-9)

@@ -14,7 +14,9 @@ respects all limits:
    the visible interval and shifted by the multiple of 360 deg for which the WHOLE pass lies inside
    ``[az_min_deg + margin, az_max_deg - margin]`` (e.g. -270..+270).  Among several valid branches
    the one closest to the current antenna azimuth (shortest slew to acquisition) wins, ties by the
-   larger limit margin.  No branch -> refused (azimuth span too large for the wrap).
+   larger limit margin.  No branch -> refused (azimuth span too large for the wrap).  A source
+   still up at the window's end is followed past it (:func:`_rest_of_pass_az`) and the branch
+   must hold the rest of its pass too (else the window's part alone is used).
 3. **Zenith keyhole** (:func:`plan_axis`): if the target needs more than ``plan_margin`` times the
    rate or acceleration limit of an axis (high passes: ``az_rate ~ w / cos(el)``), that axis is
    re-planned as the trajectory within the limits that minimizes the maximum pointing error, by
@@ -65,6 +67,10 @@ from .trajectory import Profile, TrajectorySample
 #: a plan node this close to the target (weighted, deg) is on it (see plan_axis)
 TRIM_TOL_DEG = 1e-6
 TRIM_TOL_DEG_S = 1e-5
+#: a re-plan's start command this far off the target (weighted deg, deg/s) is planned from
+#: (plan_track ``start_state``): 1 mdeg, 1 mdeg/s (a sidereal re-plan's command is on it)
+START_TOL_DEG = 1e-3
+START_TOL_DEG_S = 1e-3
 #: plan_axis stage 2: weight of the rate error against the position error (s)
 RATE_PENALTY_S = 0.1
 
@@ -430,13 +436,14 @@ class AxisPlan:
 
 def plan_axis(t0_s: float, h_s: float, r, r_rate0: float, weight, rate_limit: float,
               accel_limit: float, x_min: float, x_max: float, end_state=None,
-              r_rate=None) -> AxisPlan:
+              r_rate=None, start_state=None) -> AxisPlan:
     """Minimax-error trajectory within rate/accel/position limits (two-stage LP, module doc).
 
     ``r``: target on the grid; the plan starts at ``r[0]`` with rate ``clip(r_rate0)``;
     ``end_state = (x, v)`` fixes the last node (None = free); ``r_rate``: the target's rate at
-    the nodes (stage 2 then also keeps the plan's rate on it where it can).  Raises
-    TrackRefused if infeasible.  The plan is trimmed to where it leaves the target (below).
+    the nodes (stage 2 then also keeps the plan's rate on it where it can); ``start_state = (x,
+    v)`` starts the plan there instead (the command of a plan being replaced, off the target
+    in its keyhole).  Raises TrackRefused if infeasible.  The plan is trimmed to where it leaves the target (below).
     """
     r = np.asarray(r, dtype=float)
     w = np.maximum(np.asarray(weight, dtype=float), 1e-6)
@@ -458,7 +465,8 @@ def plan_axis(t0_s: float, h_s: float, r, r_rate0: float, weight, rate_limit: fl
     rows = np.concatenate([rows, [m0, m0 + 1]])
     cols = np.concatenate([cols, [ix, iv]])
     vals = np.concatenate([vals, [1.0, 1.0]])
-    beq = [np.zeros(2 * (n - 1)), [r[0], float(np.clip(r_rate0, -rate_limit, rate_limit))]]
+    x0, v0 = (r[0], r_rate0) if start_state is None else start_state
+    beq = [np.zeros(2 * (n - 1)), [float(x0), float(np.clip(v0, -rate_limit, rate_limit))]]
     neq = m0 + 2
     if end_state is not None:
         rows = np.concatenate([rows, [neq, neq + 1]])
@@ -644,13 +652,60 @@ KEYHOLE_CHECK_EL_DEG = 80.0
 KEYHOLE_FAST_EL_RATE_DEG_S = 0.05
 
 
+#: the rest of a pass still up at the window's end is looked at (for the cable-wrap branch)
+#: up to this long after the window, on this grid, for a fast target (a satellite: it sets
+#: within minutes; its az moves ~4 deg per step at the zenith-keyhole's edge) ...
+PASS_LOOKAHEAD_FAST_S, PASS_LOOKAHEAD_FAST_STEP_S = 3 * 3600.0, 2.0
+#: ... and for a slow one (sidereal: a day; 0.25 deg of hour angle per step)
+PASS_LOOKAHEAD_SLOW_S, PASS_LOOKAHEAD_SLOW_STEP_S = 24 * 3600.0, 60.0
+
+
+def _rest_of_pass_az(source, t1_s: float, az_last_deg: float, st, limits: TrackLimits):
+    """The source's continuous az after ``t1_s`` until it leaves the elevation limits (or
+    the look-ahead ends), continuing from ``az_last_deg``; None where the source does not
+    cover that time. The window's branch chosen for the window alone did not always hold
+    the rest of the pass: the re-plan at the window's end then took another branch, and the
+    antenna unwound 360 deg mid-pass (audit helper-70)."""
+    fast = (np.max(np.abs(st.el_rate_deg_s)) > KEYHOLE_FAST_EL_RATE_DEG_S
+            or np.max(np.abs(st.az_rate_deg_s)) > 10 * KEYHOLE_FAST_EL_RATE_DEG_S)
+    span, step = ((PASS_LOOKAHEAD_FAST_S, PASS_LOOKAHEAD_FAST_STEP_S) if fast
+                  else (PASS_LOOKAHEAD_SLOW_S, PASS_LOOKAHEAD_SLOW_STEP_S))
+    check = getattr(source, "check_window", None)
+    if check is not None and check(t1_s, t1_s + span):
+        return None
+    t_all = t1_s + step * np.arange(1, int(span / step) + 1)
+    az_up = []
+    for t in np.array_split(t_all, 6):      # (most passes set in the first chunk)
+        try:
+            la = source.evaluate(t)
+        except ValueError:
+            return None
+        out = np.flatnonzero((la.el_deg < limits.el_min_deg) | (la.el_deg > limits.el_max_deg))
+        az_up.append(la.az_deg[:int(out[0]) if out.size else len(t)])
+        if out.size:
+            break
+    if not az_up[0].size:
+        return None
+    # (np.unwrap keeps the first sample's branch: the window's last az)
+    return unwrap_az_deg(np.concatenate([[az_last_deg], *az_up]))[1:]
+
+
 def plan_track(source, t0_s: float, t1_s: float, limits: TrackLimits | None = None,
                current_az_deg: float | None = None, dt_s: float | None = None,
-               keyhole: bool = True, keyhole_pad_s: float = 300.0, avoid=None) -> TrackPlan:
+               keyhole: bool = True, keyhole_pad_s: float = 300.0, avoid=None,
+               start_state: dict | None = None) -> TrackPlan:
     """Plan the track of ``source`` over ``[t0_s, t1_s]`` (see the module doc); raises
     :class:`TrackRefused` (a ValueError) with the reason. ``avoid(t_s, az_deg, el_deg)``:
     the reason why the planned commands (arrays on the planning grid) must not be used, or
-    None (e.g. :func:`~antenna_pointing.core.targets.sun_avoidance_reason`)."""
+    None (e.g. :func:`~antenna_pointing.core.targets.sun_avoidance_reason`).
+
+    ``start_state``: ``{"az": (deg, deg/s), "el": (deg, deg/s)}``, the command at ``t0_s`` of
+    the plan this one replaces (a re-plan of the same target before its window ends). Where
+    the source is up at ``t0_s`` and an axis's command is off the target (inside a keyhole
+    plan: 8-25 deg behind a LEO near the zenith), that axis is planned from it (the
+    :func:`plan_axis` LP, from the command instead of the target) until it rejoins the
+    target: a re-plan started on the target made the command step by the keyhole's lag
+    (audit helper-70). The az of ``start_state`` is on the cable-wrap branch of the command."""
     limits = limits or TrackLimits()
     if not (math.isfinite(t0_s) and math.isfinite(t1_s) and t1_s > t0_s):
         raise TrackRefused(f"track window must have t1 > t0 (got {t0_s}, {t1_s})")
@@ -678,7 +733,7 @@ def plan_track(source, t0_s: float, t1_s: float, limits: TrackLimits | None = No
         # source's keyhole lasts minutes: its grid sees it, and a 2-s grid over a day of it
         # cost 4 s of CPU)
         return plan_track(source, t0_s, t1_s, limits, current_az_deg, KEYHOLE_GRID_S,
-                          keyhole, keyhole_pad_s, avoid)
+                          keyhole, keyhole_pad_s, avoid, start_state)
     iv = visible_intervals(t, el, limits.el_min_deg, limits.el_max_deg)
     if not iv:
         i = int(np.argmax(el))
@@ -701,7 +756,12 @@ def plan_track(source, t0_s: float, t1_s: float, limits: TrackLimits | None = No
     sl = slice(i0, i1 + 1)
     tv = t[sl]
     azu = unwrap_az_deg(st.az_deg[sl])
-    wrap = choose_wrap(azu, limits, current_az_deg)
+    rest = _rest_of_pass_az(source, t1_s, azu[-1], st, limits) if i1 == n - 1 else None
+    try:                                # the branch that holds the rest of the pass too
+        wrap = choose_wrap(azu if rest is None else np.concatenate([azu, rest]), limits,
+                           current_az_deg)
+    except TrackRefused:                # (that span does not fit: the window's alone)
+        wrap = choose_wrap(azu, limits, current_az_deg)
     az_ref = azu + wrap.offset_deg
     req_rate = {"az": float(np.max(np.abs(st.az_rate_deg_s[sl]))),
                 "el": float(np.max(np.abs(st.el_rate_deg_s[sl])))}
@@ -710,25 +770,52 @@ def plan_track(source, t0_s: float, t1_s: float, limits: TrackLimits | None = No
     plans: dict[str, AxisPlan | None] = {"az": None, "el": None}
     notes = []
     pm = limits.plan_margin
-    if keyhole:
+    # the command of the plan replaced, where the source is up from t0 (else the antenna
+    # slews onto the rise point and waits there, as on any acquisition)
+    starts = start_state if (start_state and i0 == 0) else {}
+    if keyhole or starts:
         for ax in ("az", "el"):
             vmax = pm * getattr(limits, f"{ax}_rate_limit_deg_s")
             amax = pm * getattr(limits, f"{ax}_accel_limit_deg_s2")
             rate = getattr(st, f"{ax}_rate_deg_s")[sl]
             acc = getattr(st, f"{ax}_accel_deg_s2")[sl]
-            bad = np.flatnonzero((np.abs(rate) > vmax) | (np.abs(acc) > amax))
-            if not bad.size:
+            bad = (np.flatnonzero((np.abs(rate) > vmax) | (np.abs(acc) > amax)) if keyhole
+                   else np.zeros(0, dtype=int))
+            r_all = az_ref if ax == "az" else el[sl]
+            w0 = math.cos(el[sl][0] * _D2R) if ax == "az" else 1.0
+            x_start = None
+            if ax in starts:
+                xs, vs = (float(q) for q in starts[ax])
+                if (w0 * abs(xs - r_all[0]) > START_TOL_DEG
+                        or abs(vs - rate[0]) > START_TOL_DEG_S):
+                    x_start = (xs, vs)
+            if not bad.size and x_start is None:
                 continue
-            j0 = max(0, bad[0] - int(round(keyhole_pad_s / dt_s)))
-            j1 = min(len(tv) - 1, bad[-1] + int(round(keyhole_pad_s / dt_s)))
-            r = (az_ref if ax == "az" else el[sl])[j0:j1 + 1]
-            wgt = np.cos(el[sl][j0:j1 + 1] * _D2R) if ax == "az" else np.ones(j1 - j0 + 1)
+            pad = int(round(keyhole_pad_s / dt_s))
+            j0 = 0 if x_start is not None else max(0, bad[0] - pad)
+            j1 = bad[-1] + pad if bad.size else 0
+            if x_start is not None:     # long enough to catch up: a rest-to-rest slew of the
+                d = abs(x_start[0] - r_all[0])          # offset, against the target's rate
+                catch_s = (d / vmax + vmax / amax + abs(x_start[1]) / amax) * (
+                    1.0 + float(np.max(np.abs(rate[:pad + 1]))) / vmax) * 2.0
+                j1 = max(j1, int(math.ceil(catch_s / dt_s)) + pad)
+            j1 = min(len(tv) - 1, j1)
             lo, hi = ((limits.az_min_deg, limits.az_max_deg) if ax == "az"
                       else (limits.el_min_deg, limits.el_max_deg))
-            end = (r[-1], rate[j1]) if j1 < len(tv) - 1 else None
-            plans[ax] = plan_axis(tv[j0], dt_s, r, rate[j0], wgt, vmax, amax, lo, hi, end,
-                                  r_rate=rate[j0:j1 + 1])
-            notes.append(f"{ax} re-planned over {tv[j0]:g}..{tv[j1]:g} s (target needs "
+            wgt_all = np.cos(el[sl] * _D2R) if ax == "az" else np.ones(len(tv))
+            while True:
+                end = (r_all[j1], rate[j1]) if j1 < len(tv) - 1 else None
+                try:
+                    plans[ax] = plan_axis(tv[j0], dt_s, r_all[j0:j1 + 1], rate[j0],
+                                          wgt_all[j0:j1 + 1], vmax, amax, lo, hi, end,
+                                          r_rate=rate[j0:j1 + 1], start_state=x_start)
+                    break
+                except TrackRefused:
+                    if end is None or x_start is None:
+                        raise
+                    j1 = min(len(tv) - 1, 2 * j1)    # too short to catch up from the start
+            what = "re-planned" if bad.size else "planned from the replaced plan's command"
+            notes.append(f"{ax} {what} over {tv[j0]:g}..{tv[j1]:g} s (target needs "
                          f"{req_rate[ax]:.3f} deg/s, {req_acc[ax]:.3f} deg/s^2; plan within "
                          f"{vmax:.3f} deg/s, {amax:.3f} deg/s^2)")
     prof = PlannedTrack(source, tv, az_ref, tv[0], tv[-1], plans["az"], plans["el"])

@@ -415,11 +415,13 @@ def site_from(v: dict) -> Site:
                             yp_arcsec=v['polar_motion_y_arcsec'])
 
 
-def build_profile(v: dict, epoch: dt.datetime, current_az_deg: float | None):
+def build_profile(v: dict, epoch: dt.datetime, current_az_deg: float | None,
+                  start_state: dict | None = None):
     """(profile, unavoidable error mdeg) for the parameter set `v` (ValueError with a reason).
 
     Test profiles start at profile time 0; a real target is planned over the window from `epoch`
-    with the cable wrap chosen from `current_az_deg`."""
+    with the cable wrap chosen from `current_az_deg`, and from `start_state` (the command of
+    the plan it replaces, :func:`~antenna_pointing.core.wrap.plan_track`) when given."""
     name = v['profile']
     base = dict(az_base_deg=v['az_deg'], el_base_deg=v['el_deg'])
     if name == 'fixed':       # the same direction on a branch of the cable wrap (az 360: 0)
@@ -484,7 +486,7 @@ def build_profile(v: dict, epoch: dt.datetime, current_az_deg: float | None):
              if zone > 0.0 else None)
     plan = plan_track(src, 0.0, v['track_window_s'], limits_from(v),
                       current_az_deg=current_az_deg, keyhole=v['keyhole_planning'],
-                      avoid=avoid)
+                      avoid=avoid, start_state=start_state)
     return plan.profile, plan.max_error_mdeg if plan.keyhole else 0.0
 
 
@@ -543,6 +545,7 @@ class TrajectoryPredictNode(Node):
         # ends (in this node's executor, off the publishing thread), so a source still up is
         # tracked on (the command froze at the window's end, silently)
         self._replan_refused_t0 = None      # (t0 of the plan, when its re-plan was refused)
+        self._replanning = False            # _replan_check's set: from the active command
         self.create_timer(1.0, self._replan_check)
         self.create_service(LoadFile, '~/load_predicts', self._on_load_predicts)
         self.create_service(SetMode, '~/set_mode', self._on_set_mode)
@@ -605,7 +608,8 @@ class TrajectoryPredictNode(Node):
             # planning, t0 made the command lag the target by the planning time (0.2 s for a
             # keyhole plan: 155 mdeg on a LEO pass)
             t0_ns = self._now_ns()
-            profile, err = build_profile(candidate, self._utc_of(t0_ns), self.enc_az)
+            profile, err = build_profile(candidate, self._utc_of(t0_ns), self.enc_az,
+                                         self._replan_start(candidate, t0_ns))
         except (ValueError, OSError) as exc:
             self.last_error = str(exc)
             if set(changes) == {'sun_avoidance_deg'} and 'of the Sun' in str(exc):
@@ -632,6 +636,20 @@ class TrajectoryPredictNode(Node):
                                          candidate['profile'], candidate['target_name'],
                                          t0_ns, err)
         return None
+
+    def _replan_start(self, v: dict, t0_ns: int) -> dict | None:
+        """The active command at ``t0_ns`` as a plan's start state, while ``_replan_check``
+        re-plans the target it tracks (None otherwise): the new plan starts from it, not from
+        the target, which a keyhole plan lags by up to tens of degrees (a 50-deg command step
+        at a LEO pass's re-plan, audit helper-70)."""
+        a = getattr(self, 'active', None)
+        if (not getattr(self, '_replanning', False) or a is None or a.mode != 'TRACK' or a.t0_ns is None
+                or a.source != v['profile']):
+            return None
+        s = a.profile.sample((t0_ns - a.t0_ns) * 1e-9)
+        if s.out_of_coverage:           # (holding a rise or set point: no track to join)
+            return None
+        return {'az': (s.az_deg, s.az_rate_deg_s), 'el': (s.el_deg, s.el_rate_deg_s)}
 
     def _acquisition(self, v: dict, t0_ns: int, profile):
         """``profile`` entered from the encoder clear of the Sun (:func:`acquisition_plan`):
@@ -677,7 +695,11 @@ class TrajectoryPredictNode(Node):
                 and elapsed > los + step + LOS_REPLAN_S)
         if elapsed < window - min(REPLAN_MARGIN_S, 0.25 * window) and not gone:
             return
-        result = self.set_parameters([Parameter('profile', value=a.source)])[0]
+        self._replanning = not gone     # (a set source's next pass starts at its rise)
+        try:
+            result = self.set_parameters([Parameter('profile', value=a.source)])[0]
+        finally:
+            self._replanning = False
         if result.successful:
             self.get_logger().info(f'{a.source} {a.target}: '
                                    + ('set; planned for its next pass' if gone else 're-planned')
