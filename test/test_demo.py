@@ -127,3 +127,33 @@ def test_the_demo_stops_the_nodes_it_started_and_kills_them_on_a_second_interrup
     procs = {'velocity_loop_plant': Proc(), 'position_controller': Proc(hangs=True)}
     codes = demo.stop_nodes(procs)                 # (four nodes were never started)
     assert codes == {'velocity_loop_plant': -signal.SIGINT, 'position_controller': -9}
+
+
+def test_a_short_soak_reports_no_memory_growth_and_a_zero_soak_is_refused(monkeypatch, tmp_path):
+    """A soak ended before a sample after the 5-min reference: its growth read "+0.00 %" (the
+    reference was the last sample), and `--soak 0` crashed in the report. Now n/a, and a
+    duration <= 0 is refused by the argument parser."""
+    import pytest
+    from antenna_pointing import bench
+    lp = {'missed_ticks': 0, 'ticks': 10, 'latency': {'p50_ms': 1.0, 'p99_ms': 2.0,
+                                                      'max_ms': 3.0}, 'nodes': {}}
+    for samples in ([], [(60.0, {'velocity_loop_plant': 50.0})],
+                    [(60.0, {'velocity_loop_plant': 50.0}),
+                     (300.0, {'velocity_loop_plant': 51.0})]):
+        monkeypatch.setattr(bench, 'run_loop', lambda *a, s=samples, **k: (
+            k['samples'].extend(s), lp)[1])
+        r = bench.soak(120.0, {}, tmp_path)
+        assert r['memory_growth_pct'] == {}
+        monkeypatch.setattr(bench, 'stall_line', lambda lp: '')
+        md = bench.soak_markdown(r, 'test machine')
+        assert 'n/a' in md and '+0.00' not in md
+    samples = [(300.0, {'velocity_loop_plant': 50.0}), (900.0, {'velocity_loop_plant': 51.0})]
+    monkeypatch.setattr(bench, 'run_loop', lambda *a, **k: (k['samples'].extend(samples), lp)[1])
+    r = bench.soak(900.0, {}, tmp_path)
+    assert r['memory_growth_pct']['velocity_loop_plant'] == pytest.approx(2.0)
+    assert '+2.00 %' in bench.soak_markdown(r, 'test machine')
+    for argv in (['--soak', '0'], ['--soak', 'nan'], ['--duration', '-5'],
+                 ['--lockstep-sim', '-1']):
+        with pytest.raises(SystemExit) as exc:
+            bench.main(argv)
+        assert exc.value.code == 2, argv

@@ -405,7 +405,11 @@ def test_a_replan_inside_a_keyhole_starts_from_the_command(closing, monkeypatch)
     t = np.arange(0.0, new.t_los_s, 0.05)
     c = new.sample_array(t)
     assert np.max(np.abs(c[:, 2:4])) <= lim.plan_margin * lim.az_rate_limit_deg_s + 1e-9
-    assert np.max(np.abs(np.diff(c[:, 2:4], axis=0))) <= 0.05 * 0.4 + 1e-9
+    assert np.max(np.abs(np.diff(c[:, 2:4], axis=0))) <= (
+        0.05 * lim.plan_margin * lim.az_accel_limit_deg_s2 + 1e-9)
+    # on the command's branch: no 360-deg unwind planned from it
+    assert new.target_sample(0.0).az_deg == pytest.approx(
+        first.profile.target_sample(t_r).az_deg, abs=1e-6)
     assert new.az_plan.t_end_s < new.t_los_s
     g = new.target_sample(new.az_plan.t_end_s + 1.0)
     assert abs(new.sample(new.az_plan.t_end_s + 1.0).az_deg - g.az_deg) < 1e-9

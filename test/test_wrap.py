@@ -368,3 +368,54 @@ def test_a_replan_starts_from_the_command_it_replaces(site):
     assert ap.t_end_s < 60.0                # 3 deg at 0.72 deg/s: caught up within a minute
     g = p.profile.target_sample(ap.t_end_s + 1.0)
     assert p.profile.sample(ap.t_end_s + 1.0).az_deg == pytest.approx(g.az_deg, abs=1e-9)
+
+
+def test_a_replan_stays_on_the_branch_of_its_start_command(site):
+    """Review of the start_state change (helper-73): the branch was chosen from
+    current_az_deg alone; with none (or the encoder a branch away) a source that two
+    branches hold was put on the other one, and the plan from the command unwound 360 deg.
+    Now the start command's az picks the branch. A start the limits cannot plan from (outside
+    the wrap) is planned from the target, with a note, not refused."""
+    lim = TrackLimits()
+    src = FixedSource(100.0, 45.0)
+    assert plan_track(src, 0.0, 600.0, lim).wrap.offset_deg == 0.0      # the larger margin
+    p = plan_track(src, 0.0, 600.0, lim, start_state={"az": (-259.0, 0.0), "el": (45.0, 0.0)})
+    assert p.wrap.offset_deg == -360.0
+    c = p.profile.sample_array(np.arange(0.0, 600.0, 0.1))
+    assert c[0, 0] == pytest.approx(-259.0) and np.min(c[:, 0]) > -261.0
+    assert c[-1, 0] == pytest.approx(-260.0, abs=1e-9)     # on the target again
+    q = plan_track(src, 0.0, 600.0, TrackLimits(az_min_deg=-100.0, az_max_deg=200.0),
+                   start_state={"az": (250.0, 0.0), "el": (45.0, 0.0)})
+    assert q.profile.sample(0.0).az_deg == pytest.approx(100.0)
+    assert "no plan from the replaced plan's command" in q.notes
+
+
+def test_the_wrap_look_ahead_is_shortened_to_what_the_source_covers(site):
+    """A source that refuses the day's look-ahead (a TLE near its age limit) lost all of it,
+    and the branch was chosen for the window alone (review helper-73). It is halved until
+    the source covers it: M87's pass (116 -> 281 deg, 8.5 h) on a source valid for 13 h
+    still gets the branch that holds it all."""
+    class Covered(CelestialSource):
+        def check_window(self, t0_s, t1_s):
+            return "beyond the source's validity" if t1_s > 13 * 3600.0 else None
+    src = Covered(187.70593, 12.39112, site, "2024-03-20T06:00:00Z")
+    assert plan_track(src, 0.0, 1800.0, TrackLimits(), current_az_deg=180.0
+                      ).wrap.offset_deg == -360.0
+
+
+def test_a_near_zenith_pass_swings_the_way_the_wrap_holds(site):
+    """A pass 0.02 deg from the zenith swings 184 deg through the south (88 -> 272), which
+    a -270..270 wrap with the rest of its path does not hold, and it was refused (audit
+    helper-70, finding 4). The keyhole plan re-plans the swing anyway: it now also tries
+    the swing the other way round (through the north), within the drive limits."""
+    src = CelestialSource(100.0, 35.4259, site, "2024-03-20T00:00:00Z")
+    tz = 9400.65                                        # culmination, el 89.98 deg
+    lim = TrackLimits()
+    p = plan_track(src, tz - 1800.0, tz + 1800.0, lim, current_az_deg=0.0)
+    assert p.max_el_deg > 89.9 and "other way round" in p.notes
+    t = np.arange(p.t_aos_s, p.t_los_s, 0.1)
+    c = p.profile.sample_array(t)
+    assert wrap_violations(c[:, 0], lim) == 0
+    assert np.max(np.abs(c[:, 2])) <= lim.plan_margin * lim.az_rate_limit_deg_s + 1e-9
+    assert np.max(np.abs(np.diff(c[:, 2]))) <= 0.1 * lim.plan_margin * 0.4 + 1e-9
+    assert p.max_error_mdeg < 300.0            # 182 mdeg: the keyhole's own error

@@ -271,7 +271,7 @@ def _proc_stats(pid: int) -> dict:
         for ln in Path(f'/proc/{pid}/status').read_text().splitlines():
             if ln.startswith(('VmHWM', 'VmRSS')):
                 k, v = ln.split(':')
-                st[k] = int(v.split()[0]) / 1024.0      # MB
+                st[k] = int(v.split()[0]) / 1024.0      # MiB (the kB of /proc are KiB)
         fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
         ticks = os.sysconf('SC_CLK_TCK')
         st['cpu_s'] = (int(fields[11]) + int(fields[12])) / ticks
@@ -373,7 +373,7 @@ def _interrupt(signum, frame):
 
 def run_loop(rate_hz: float, duration_s: float, env, log_dir: Path,
              samples: list | None = None, scheduling: str = 'station') -> dict:
-    """The six-node loop in real time; `samples`: append (t, {node: VmRSS MB}) each minute.
+    """The six-node loop in real time; `samples`: append (t, {node: VmRSS MiB}) each minute.
 
     The plant's statistics are reset (`~/reset_statistics`) once the loop tracks, so start-up
     (imports, the controller's first design) is not in the figures."""
@@ -500,13 +500,21 @@ def run_lockstep(sim_s: float, env, log_dir: Path, rate_hz: float = 50.0) -> dic
             'resends': int(d.get('lockstep_resends', -1)), 'exit_codes': codes}
 
 
+#: the soak's memory reference: the RSS sample at 5 minutes
+SOAK_REF_S = 300.0
+
+
 def soak(duration_s: float, env, out: Path, scheduling: str = 'station') -> dict:
     samples: list = []
     loop = run_loop(50.0, duration_s, env, out, samples=samples, scheduling=scheduling)
-    ref = next((m for t, m in samples if t >= 300.0), samples[0][1] if samples else {})
-    last = samples[-1][1] if samples else {}
-    growth = {n: 100.0 * (last[n] - ref[n]) / ref[n] for n in NODES
-              if n in last and n in ref and ref[n] > 0}
+    # growth from the sample at 5 min (start-up allocations done) to the last; a soak with
+    # no sample after the 5-min one has no growth to report (it read "+0.00 %")
+    i_ref = next((i for i, (t, _) in enumerate(samples) if t >= SOAK_REF_S), None)
+    growth = {}
+    if i_ref is not None and i_ref < len(samples) - 1:
+        ref, last = samples[i_ref][1], samples[-1][1]
+        growth = {n: 100.0 * (last[n] - ref[n]) / ref[n] for n in NODES
+                  if n in last and n in ref and ref[n] > 0}
     return {'duration_s': duration_s, 'loop': loop, 'rss_samples': samples,
             'memory_growth_pct': growth}
 
@@ -520,14 +528,17 @@ def soak_markdown(r: dict, machine: str) -> str:
              f'{lp["latency"]["p50_ms"]:.3f} / {lp["latency"]["p99_ms"]:.3f} / '
              f'{lp["latency"]["max_ms"]:.3f} ms; CPU steal {lp.get("steal_pct", float("nan")):.1f} %.',
              '', stall_line(lp), '',
-             '| node | RSS at 5 min (MB) | RSS at end (MB) | growth | peak (VmHWM, MB) | CPU % |',
+             '| node | RSS at 5 min (MiB) | RSS at end (MiB) | growth | peak (VmHWM, MiB) | CPU % |',
              '|---|---|---|---|---|---|']
-    ref = next((m for t, m in r['rss_samples'] if t >= 300.0), r['rss_samples'][0][1])
-    last = r['rss_samples'][-1][1]
+    samples = r['rss_samples']
+    ref = next((m for t, m in samples if t >= SOAK_REF_S), {})
+    last = samples[-1][1] if samples else {}
     for n in NODES:
         st = lp['nodes'].get(n, {})
+        g = r['memory_growth_pct'].get(n)
+        growth = f'{g:+.2f} %' if g is not None else 'n/a (no sample after 5 min)'
         lines.append(f'| {n} | {ref.get(n, float("nan")):.1f} | {last.get(n, float("nan")):.1f} '
-                     f'| {r["memory_growth_pct"].get(n, float("nan")):+.2f} % '
+                     f'| {growth} '
                      f'| {st.get("VmHWM", float("nan")):.0f} | {st.get("cpu_pct", float("nan")):.1f} |')
     return '\n'.join(lines) + '\n'
 
@@ -890,7 +901,7 @@ def scan_line(c: dict) -> str:
 def markdown(res: dict) -> str:
     lines = [f'Machine: {res["machine"]}', '',
              '| servo rate | scheduling | echo floor p50 / p99 / max (ms) | loop latency p50 / p99 / max (ms) '
-             '| p99 / floor p99 | tick jitter p99 (ms) | missed ticks | CPU steal | peak memory MB '
+             '| p99 / floor p99 | tick jitter p99 (ms) | missed ticks | CPU steal | peak memory MiB '
              f'({" / ".join(SHORT[n] for n in NODES)}) | CPU % '
              f'({" / ".join(SHORT[n] for n in NODES)}) |',
              '|---|---|---|---|---|---|---|---|---|---|']
@@ -983,6 +994,12 @@ def main(argv=None) -> int:
                     'process, no node; a few seconds)')
     ap.add_argument('--out', type=Path, default=Path('artifacts'))
     args = ap.parse_args(argv)
+    for flag, val in (('--soak', args.soak), ('--duration', args.duration),
+                      ('--echo-duration', args.echo_duration), ('--probe', args.probe)):
+        if val is not None and not (math.isfinite(val) and val > 0.0):
+            ap.error(f'{flag}: a duration in seconds > 0 (got {val:g})')
+    if not (math.isfinite(args.lockstep_sim) and args.lockstep_sim >= 0.0):
+        ap.error(f'--lockstep-sim: seconds >= 0 (0 skips it; got {args.lockstep_sim:g})')
     schedulings = [x.strip() for x in args.scheduling.split(',') if x.strip()]
     if not schedulings or any(x not in ('station', 'normal') for x in schedulings):
         ap.error(f'--scheduling: station and/or normal (got {args.scheduling!r})')

@@ -167,17 +167,18 @@ def unwrap_az_deg(az_deg) -> np.ndarray:
 @dataclass
 class WrapChoice:
     offset_deg: float          # added to the continuous source azimuth
-    az_start_deg: float
+    az_start_deg: float        # the window's first and last az on the chosen branch
     az_end_deg: float
-    az_lo_deg: float           # extremes of the pass on the chosen branch
-    az_hi_deg: float
-    margin_deg: float          # smallest distance to a wrap limit
+    az_lo_deg: float           # extremes of the pass on the chosen branch (in plan_track: the
+    az_hi_deg: float           # window and the rest of the pass looked ahead)
+    margin_deg: float          # smallest distance to a wrap limit (of those extremes)
     n_candidates: int
 
 
-def choose_wrap(az_unwrapped_deg, limits: TrackLimits, current_az_deg: float | None = None
-                ) -> WrapChoice:
-    """Choose the 360-deg branch keeping the whole pass inside the wrap (see module doc)."""
+def choose_wrap(az_unwrapped_deg, limits: TrackLimits, current_az_deg: float | None = None,
+                n_window: int | None = None) -> WrapChoice:
+    """Choose the 360-deg branch keeping the whole pass inside the wrap (see module doc);
+    ``n_window``: the first samples that are the window (``az_end_deg`` is its last)."""
     az = np.asarray(az_unwrapped_deg, dtype=float)
     lo, hi = float(np.min(az)), float(np.max(az))
     m = limits.wrap_margin_deg
@@ -195,7 +196,8 @@ def choose_wrap(az_unwrapped_deg, limits: TrackLimits, current_az_deg: float | N
                            f"(margin {m:g} deg)")
     cands.sort()
     _, _, off, margin = cands[0]
-    return WrapChoice(off, float(az[0] + off), float(az[-1] + off), lo + off, hi + off,
+    end = az[-1] if n_window is None else az[n_window - 1]
+    return WrapChoice(off, float(az[0] + off), float(end + off), lo + off, hi + off,
                       float(margin), len(cands))
 
 
@@ -658,6 +660,22 @@ KEYHOLE_FAST_EL_RATE_DEG_S = 0.05
 PASS_LOOKAHEAD_FAST_S, PASS_LOOKAHEAD_FAST_STEP_S = 3 * 3600.0, 2.0
 #: ... and for a slow one (sidereal: a day; 0.25 deg of hour angle per step)
 PASS_LOOKAHEAD_SLOW_S, PASS_LOOKAHEAD_SLOW_STEP_S = 24 * 3600.0, 60.0
+#: a look-ahead the source refuses (a TLE near its age limit) is halved down to this (s)
+PASS_LOOKAHEAD_MIN_S = 600.0
+
+
+def _reversed_swing(az_unwrapped_deg, az_rate_deg_s, rate_limit_deg_s: float):
+    """The same pass with its zenith-keyhole swing the other way round: the az after the
+    fastest sample shifted by -360 deg times the swing's sign (a pass that culminates a few
+    hundredths of a degree from the zenith swings ~180 deg either way at nearly the same
+    pointing error; the keyhole plan re-plans the swing anyway). None without a keyhole."""
+    rate = np.asarray(az_rate_deg_s, dtype=float)
+    if not rate.size or np.max(np.abs(rate)) <= rate_limit_deg_s:
+        return None
+    k = int(np.argmax(np.abs(rate)))
+    out = np.array(az_unwrapped_deg, dtype=float)
+    out[k + 1:] -= math.copysign(360.0, rate[k])
+    return out
 
 
 def _rest_of_pass_az(source, t1_s: float, az_last_deg: float, st, limits: TrackLimits):
@@ -671,17 +689,23 @@ def _rest_of_pass_az(source, t1_s: float, az_last_deg: float, st, limits: TrackL
     span, step = ((PASS_LOOKAHEAD_FAST_S, PASS_LOOKAHEAD_FAST_STEP_S) if fast
                   else (PASS_LOOKAHEAD_SLOW_S, PASS_LOOKAHEAD_SLOW_STEP_S))
     check = getattr(source, "check_window", None)
-    if check is not None and check(t1_s, t1_s + span):
-        return None
-    t_all = t1_s + step * np.arange(1, int(span / step) + 1)
+    while check is not None and check(t1_s, t1_s + span):
+        span *= 0.5                 # (a TLE near its age limit: as far as it is valid)
+        if span < PASS_LOOKAHEAD_MIN_S:
+            return None
+    t_all = t1_s + step * np.arange(1, max(int(span / step), 1) + 1)
     az_up = []
-    for t in np.array_split(t_all, 6):      # (most passes set in the first chunk)
+    for t in np.array_split(t_all, min(6, len(t_all))):     # (most passes set in the first)
         try:
-            la = source.evaluate(t)
+            try:
+                az, el = source.position(t)         # (positions only: 5x cheaper)
+            except (AttributeError, NotImplementedError):
+                la = source.evaluate(t)
+                az, el = la.az_deg, la.el_deg
         except ValueError:
             return None
-        out = np.flatnonzero((la.el_deg < limits.el_min_deg) | (la.el_deg > limits.el_max_deg))
-        az_up.append(la.az_deg[:int(out[0]) if out.size else len(t)])
+        out = np.flatnonzero((el < limits.el_min_deg) | (el > limits.el_max_deg))
+        az_up.append(az[:int(out[0]) if out.size else len(t)])
         if out.size:
             break
     if not az_up[0].size:
@@ -716,6 +740,14 @@ def plan_track(source, t0_s: float, t1_s: float, limits: TrackLimits | None = No
     default_grid = dt_s is None
     if default_grid:
         dt_s = max(0.5, (t1_s - t0_s) / 4000.0)
+    if not (math.isfinite(dt_s) and dt_s > 0.0):
+        raise ValueError(f"plan_track: dt_s must be > 0 (got {dt_s})")
+    if not (math.isfinite(keyhole_pad_s) and keyhole_pad_s >= 2.0 * dt_s):
+        raise ValueError(f"plan_track: keyhole_pad_s must be at least two grid steps "
+                         f"({2.0 * dt_s:g} s; got {keyhole_pad_s})")
+    if t1_s - t0_s < 2.0 * dt_s:
+        raise TrackRefused(f"track window {t1_s - t0_s:g} s is shorter than two planning "
+                           f"steps ({2.0 * dt_s:g} s)")
     n = int(math.floor((t1_s - t0_s) / dt_s + 1e-9)) + 1
     t = t0_s + dt_s * np.arange(n)
     try:
@@ -757,22 +789,41 @@ def plan_track(source, t0_s: float, t1_s: float, limits: TrackLimits | None = No
     tv = t[sl]
     azu = unwrap_az_deg(st.az_deg[sl])
     rest = _rest_of_pass_az(source, t1_s, azu[-1], st, limits) if i1 == n - 1 else None
-    try:                                # the branch that holds the rest of the pass too
-        wrap = choose_wrap(azu if rest is None else np.concatenate([azu, rest]), limits,
-                           current_az_deg)
-    except TrackRefused:                # (that span does not fit: the window's alone)
-        wrap = choose_wrap(azu, limits, current_az_deg)
+    # the command of the plan replaced, where the source is up from t0 (else the antenna
+    # slews onto the rise point and waits there, as on any acquisition); its az picks the
+    # branch (the re-plan stays on the branch the command is on)
+    starts = start_state if (start_state and i0 == 0) else {}
+    near_az = starts["az"][0] if "az" in starts else current_az_deg
+    # the branch that holds the rest of the pass too, else the window's part alone; each
+    # also with a zenith swing the other way round (finding 4 of audit helper-70)
+    rev = (_reversed_swing(azu, st.az_rate_deg_s[sl],
+                           limits.plan_margin * limits.az_rate_limit_deg_s) if keyhole else None)
+    tries = []
+    for a, turned in ((azu, False), (rev, True)):
+        if a is not None and rest is not None:
+            tries.append((np.concatenate([a, rest + (a[-1] - azu[-1])]), turned))
+    tries += [(a, turned) for a, turned in ((azu, False), (rev, True)) if a is not None]
+    wrap, refused, turned_swing = None, None, False
+    for a, turned in tries:
+        try:
+            wrap = choose_wrap(a, limits, near_az, n_window=len(azu))
+        except TrackRefused as exc:
+            refused = refused or exc
+            continue
+        if turned:
+            turned_swing, azu = True, a[:len(azu)].copy()
+        break
+    if wrap is None:
+        raise refused
     az_ref = azu + wrap.offset_deg
     req_rate = {"az": float(np.max(np.abs(st.az_rate_deg_s[sl]))),
                 "el": float(np.max(np.abs(st.el_rate_deg_s[sl])))}
     req_acc = {"az": float(np.max(np.abs(st.az_accel_deg_s2[sl]))),
                "el": float(np.max(np.abs(st.el_accel_deg_s2[sl])))}
     plans: dict[str, AxisPlan | None] = {"az": None, "el": None}
-    notes = []
+    notes = (["the zenith swing is planned the other way round than the target's (the "
+              "target's way does not fit the cable wrap)"] if turned_swing else [])
     pm = limits.plan_margin
-    # the command of the plan replaced, where the source is up from t0 (else the antenna
-    # slews onto the rise point and waits there, as on any acquisition)
-    starts = start_state if (start_state and i0 == 0) else {}
     if keyhole or starts:
         for ax in ("az", "el"):
             vmax = pm * getattr(limits, f"{ax}_rate_limit_deg_s")
@@ -782,12 +833,10 @@ def plan_track(source, t0_s: float, t1_s: float, limits: TrackLimits | None = No
             bad = (np.flatnonzero((np.abs(rate) > vmax) | (np.abs(acc) > amax)) if keyhole
                    else np.zeros(0, dtype=int))
             r_all = az_ref if ax == "az" else el[sl]
-            w0 = math.cos(el[sl][0] * _D2R) if ax == "az" else 1.0
             x_start = None
-            if ax in starts:
-                xs, vs = (float(q) for q in starts[ax])
-                if (w0 * abs(xs - r_all[0]) > START_TOL_DEG
-                        or abs(vs - rate[0]) > START_TOL_DEG_S):
+            if ax in starts:            # (unweighted: near the zenith a weighted 1 mdeg was
+                xs, vs = (float(q) for q in starts[ax])         # a 1-deg az step)
+                if abs(xs - r_all[0]) > START_TOL_DEG or abs(vs - rate[0]) > START_TOL_DEG_S:
                     x_start = (xs, vs)
             if not bad.size and x_start is None:
                 continue
@@ -803,6 +852,7 @@ def plan_track(source, t0_s: float, t1_s: float, limits: TrackLimits | None = No
             lo, hi = ((limits.az_min_deg, limits.az_max_deg) if ax == "az"
                       else (limits.el_min_deg, limits.el_max_deg))
             wgt_all = np.cos(el[sl] * _D2R) if ax == "az" else np.ones(len(tv))
+            what = "re-planned" if bad.size else "planned from the replaced plan's command"
             while True:
                 end = (r_all[j1], rate[j1]) if j1 < len(tv) - 1 else None
                 try:
@@ -811,10 +861,24 @@ def plan_track(source, t0_s: float, t1_s: float, limits: TrackLimits | None = No
                                           r_rate=rate[j0:j1 + 1], start_state=x_start)
                     break
                 except TrackRefused:
-                    if end is None or x_start is None:
+                    if x_start is None:
                         raise
-                    j1 = min(len(tv) - 1, 2 * j1)    # too short to catch up from the start
-            what = "re-planned" if bad.size else "planned from the replaced plan's command"
+                    if end is not None:         # too short to catch up from the start
+                        j1 = min(len(tv) - 1, 2 * j1)
+                        continue
+                    # no plan from the command within the limits (it lies outside them, or
+                    # cannot reach the target in the window): planned from the target, as
+                    # an acquisition (the position controller slews onto it)
+                    notes.append(f"{ax}: no plan from the replaced plan's command "
+                                 f"({x_start[0]:.3f} deg, {x_start[1]:.3f} deg/s) within the "
+                                 f"limits; planned from the target")
+                    x_start = None
+                    if not bad.size:
+                        break
+                    j0, j1 = max(0, bad[0] - pad), min(len(tv) - 1, bad[-1] + pad)
+                    what = "re-planned"
+            if plans[ax] is None:
+                continue
             notes.append(f"{ax} {what} over {tv[j0]:g}..{tv[j1]:g} s (target needs "
                          f"{req_rate[ax]:.3f} deg/s, {req_acc[ax]:.3f} deg/s^2; plan within "
                          f"{vmax:.3f} deg/s, {amax:.3f} deg/s^2)")
