@@ -419,3 +419,31 @@ def test_a_near_zenith_pass_swings_the_way_the_wrap_holds(site):
     assert np.max(np.abs(c[:, 2])) <= lim.plan_margin * lim.az_rate_limit_deg_s + 1e-9
     assert np.max(np.abs(np.diff(c[:, 2]))) <= 0.1 * lim.plan_margin * 0.4 + 1e-9
     assert p.max_error_mdeg < 300.0            # 182 mdeg: the keyhole's own error
+
+
+def test_the_command_starts_and_ends_a_pass_at_rest_within_the_limits(site):
+    """Audit helper-70, finding 5: the command holds the rise / set point at rest before /
+    after the pass and stepped to / from the target's rate there, so the servo overshot the
+    set point by v^2/2a (past el_max_deg when that limit ended the interval: 0.26 deg at
+    0.43 deg/s). The pass is now entered and left at rest within the drive limits. The LEO
+    pass with el_max 80 deg (it leaves the limits at el 79.68 deg moving 0.43 deg/s in el,
+    0.72 in az), and a low pass that rises and sets inside the window."""
+    src = TleSource(*LEO_TLE, site, epoch=LEO_EPOCH)
+    for t0, t1, lim in ((480.0, 4080.0, TrackLimits(el_max_deg=80.0)),
+                        (6660.0, 10260.0, TrackLimits())):
+        p = plan_track(src, t0, t1, lim, current_az_deg=0.0)
+        assert p.t_aos_s > t0 and p.t_los_s < t1
+        dt = 0.02
+        t = np.arange(p.t_aos_s - 1.0, p.t_los_s + 1.0, dt)
+        c = p.profile.sample_array(t)
+        amax = lim.plan_margin * lim.az_accel_limit_deg_s2
+        assert np.max(np.abs(np.diff(c[:, 2:4], axis=0))) <= amax * dt + 1e-9
+        for x in (p.t_aos_s, p.t_los_s):
+            s = p.profile.sample(x)
+            # (a rate below 1 mdeg/s, START_TOL_DEG_S, is stepped to: a step of < 3e-5 deg)
+            assert abs(s.az_rate_deg_s) <= 1e-3 and abs(s.el_rate_deg_s) <= 1e-3
+        assert np.max(c[:, 1]) <= lim.el_max_deg and np.min(c[:, 1]) >= lim.el_min_deg - 1e-9
+        # at the rise and set points themselves (the holds are continuous with the pass)
+        g0, g1 = p.profile.target_sample(p.t_aos_s), p.profile.target_sample(p.t_los_s)
+        assert abs(c[t >= p.t_aos_s][0, 1] - g0.el_deg) < 0.01
+        assert abs(c[-1, 0] - g1.az_deg) < 1e-6 and abs(c[-1, 1] - g1.el_deg) < 1e-6

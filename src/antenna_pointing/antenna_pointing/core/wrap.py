@@ -38,6 +38,11 @@ respects all limits:
    and ``rms_error_mdeg`` (the unavoidable error of the keyhole).  The LP window is the interval
    where the limits are exceeded, padded by ``keyhole_pad_s`` (and clipped to the pass); interior
    window ends match the target's position and rate, so the plan joins the exact source smoothly.
+   A rise or set inside the window is entered and left at rest (the command holds the rise /
+   set point before / after it): the same LP from rest at the rise point onto the target's
+   state (over 4 v/a + 10 s), and from the target's state to rest at the set point, or the
+   keyhole plan itself where it reaches that end (a rate step there made the servo overshoot
+   the set point by v^2/2a, past ``el_max_deg`` when that limit ended the interval).
    The axes are planned separately (elevation is usually within its limits and tracked exactly);
    a joint az/el plan (raising el towards the zenith during the az swing) could reduce the error
    further and is not done.
@@ -560,7 +565,7 @@ class PlannedTrack(Profile):
     name = "track"
 
     def __init__(self, source, t_grid, az_ref_deg, t_aos_s: float, t_los_s: float,
-                 az_plan: AxisPlan | None = None, el_plan: AxisPlan | None = None):
+                 az_plan=None, el_plan=None):
         self.source = source
         self.name = getattr(source, "name", "track")
         self._t = np.asarray(t_grid, dtype=float)
@@ -568,7 +573,14 @@ class PlannedTrack(Profile):
         self.t_aos_s, self.t_los_s = float(t_aos_s), float(t_los_s)
         #: spacing of the planning grid (s): the true rise and set lie up to a step outside
         self.grid_step_s = float(self._t[1] - self._t[0]) if len(self._t) > 1 else 0.0
-        self.az_plan, self.el_plan = az_plan, el_plan
+        # each axis: its plans (an AxisPlan, a list of them, or None), in time order; az_plan
+        # / el_plan: the longest (the keyhole's; the others join the rise / set point)
+        self.segments: list[tuple[str, AxisPlan]] = []
+        for ax, plans in (("az", az_plan), ("el", el_plan)):
+            plans = [] if plans is None else [plans] if isinstance(plans, AxisPlan) else plans
+            self.segments += [(ax, q) for q in plans]
+            setattr(self, f"{ax}_plan", max(plans, key=lambda q: q.t_end_s - q.t0_s)
+                    if plans else None)
         self._aos = self._inside(self.t_aos_s)
         self._los = self._inside(self.t_los_s)
 
@@ -576,8 +588,8 @@ class PlannedTrack(Profile):
         s = self.source.sample(t)
         ref = float(np.interp(t, self._t, self._az_ref))
         s.az_deg += 360.0 * round((ref - s.az_deg) / 360.0)
-        for plan, ax in ((self.az_plan, "az"), (self.el_plan, "el")):
-            if plan is not None and plan.t0_s <= t <= plan.t_end_s:
+        for ax, plan in self.segments:
+            if plan.t0_s <= t <= plan.t_end_s:
                 x, v, a = plan.at(t)
                 setattr(s, f"{ax}_deg", x)
                 setattr(s, f"{ax}_rate_deg_s", v)
@@ -607,14 +619,14 @@ class PlannedTrack(Profile):
             ref = np.interp(ti, self._t, self._az_ref)
             cols = [s.az_deg + 360.0 * np.round((ref - s.az_deg) / 360.0), s.el_deg,
                     s.az_rate_deg_s, s.el_rate_deg_s, s.az_accel_deg_s2, s.el_accel_deg_s2]
-            for i, (plan, _) in enumerate(((self.az_plan, "az"), (self.el_plan, "el"))):
-                if plan is not None:
-                    m = (plan.t0_s <= ti) & (ti <= plan.t_end_s)
-                    if m.any():
-                        x, v, a = plan.at_array(ti[m])
-                        for j, val in zip((i, 2 + i, 4 + i), (x, v, a)):
-                            cols[j] = np.array(cols[j], dtype=float)
-                            cols[j][m] = val
+            for ax, plan in self.segments:
+                i = 0 if ax == "az" else 1
+                m = (plan.t0_s <= ti) & (ti <= plan.t_end_s)
+                if m.any():
+                    x, v, a = plan.at_array(ti[m])
+                    for j, val in zip((i, 2 + i, 4 + i), (x, v, a)):
+                        cols[j] = np.array(cols[j], dtype=float)
+                        cols[j][m] = val
             out[inside] = np.column_stack(cols)
         return out
 
@@ -652,6 +664,38 @@ KEYHOLE_CHECK_EL_DEG = 80.0
 #: ... when the target is fast (a peak elevation rate above this, deg/s: a satellite; the
 #: sidereal rate is 0.0042 deg/s)
 KEYHOLE_FAST_EL_RATE_DEG_S = 0.05
+
+
+def edge_nodes(rate_deg_s: float, vmax: float, amax: float, dt_s: float) -> int:
+    """Grid steps of a rise / set plan onto / off the target's rate from rest: 4 v/a + 10 s."""
+    return int(math.ceil((4.0 * min(abs(rate_deg_s), vmax) / amax + 10.0) / dt_s))
+
+
+def _plan_range(tv, dt_s: float, r, rate, wgt, vmax: float, amax: float, lo: float,
+                hi: float, j0: int, j1: int, start_state, end_at_rest: bool):
+    """:func:`plan_axis` over the nodes ``j0..j1`` of a pass's grid: from ``start_state``
+    (None: the target's state at ``j0``), onto the target's state at ``j1`` (the pass's last
+    node: free, or at rest there with ``end_at_rest``). Too short to get there within the
+    limits: widened (later ``j1``; an earlier ``j0`` for an end at rest) until it is, else
+    TrackRefused. Returns ``(plan, j0, j1)``."""
+    L = len(tv)
+    while True:
+        if j1 < L - 1:
+            end = (r[j1], rate[j1])
+        else:
+            end = (r[-1], 0.0) if end_at_rest else None
+        try:
+            return plan_axis(tv[j0], dt_s, r[j0:j1 + 1], rate[j0], wgt[j0:j1 + 1], vmax, amax,
+                             lo, hi, end, r_rate=rate[j0:j1 + 1], start_state=start_state
+                             ), j0, j1
+        except TrackRefused:
+            grow = max(j1 - j0, 10)
+            if j1 < L - 1:
+                j1 = min(L - 1, j1 + grow)
+            elif end is not None and j0 > 0 and start_state is None:
+                j0 = max(0, j0 - grow)
+            else:
+                raise
 
 
 #: the rest of a pass still up at the window's end is looked at (for the cable-wrap branch)
@@ -820,10 +864,12 @@ def plan_track(source, t0_s: float, t1_s: float, limits: TrackLimits | None = No
                 "el": float(np.max(np.abs(st.el_rate_deg_s[sl])))}
     req_acc = {"az": float(np.max(np.abs(st.az_accel_deg_s2[sl]))),
                "el": float(np.max(np.abs(st.el_accel_deg_s2[sl])))}
-    plans: dict[str, AxisPlan | None] = {"az": None, "el": None}
     notes = (["the zenith swing is planned the other way round than the target's (the "
               "target's way does not fit the cable wrap)"] if turned_swing else [])
     pm = limits.plan_margin
+    main_axes = []                  # axes re-planned for a keyhole or from a start command
+    segs: dict[str, list[AxisPlan]] = {"az": [], "el": []}
+    L = len(tv)
     if keyhole or starts:
         for ax in ("az", "el"):
             vmax = pm * getattr(limits, f"{ax}_rate_limit_deg_s")
@@ -838,34 +884,34 @@ def plan_track(source, t0_s: float, t1_s: float, limits: TrackLimits | None = No
                 xs, vs = (float(q) for q in starts[ax])         # a 1-deg az step)
                 if abs(xs - r_all[0]) > START_TOL_DEG or abs(vs - rate[0]) > START_TOL_DEG_S:
                     x_start = (xs, vs)
-            if not bad.size and x_start is None:
-                continue
             pad = int(round(keyhole_pad_s / dt_s))
-            j0 = 0 if x_start is not None else max(0, bad[0] - pad)
-            j1 = bad[-1] + pad if bad.size else 0
-            if x_start is not None:     # long enough to catch up: a rest-to-rest slew of the
-                d = abs(x_start[0] - r_all[0])          # offset, against the target's rate
-                catch_s = (d / vmax + vmax / amax + abs(x_start[1]) / amax) * (
-                    1.0 + float(np.max(np.abs(rate[:pad + 1]))) / vmax) * 2.0
-                j1 = max(j1, int(math.ceil(catch_s / dt_s)) + pad)
-            j1 = min(len(tv) - 1, j1)
             lo, hi = ((limits.az_min_deg, limits.az_max_deg) if ax == "az"
                       else (limits.el_min_deg, limits.el_max_deg))
-            wgt_all = np.cos(el[sl] * _D2R) if ax == "az" else np.ones(len(tv))
-            what = "re-planned" if bad.size else "planned from the replaced plan's command"
-            while True:
-                end = (r_all[j1], rate[j1]) if j1 < len(tv) - 1 else None
+            wgt_all = np.cos(el[sl] * _D2R) if ax == "az" else np.ones(L)
+
+            def plan(j0, j1, first, at_rest):
+                return _plan_range(tv, dt_s, r_all, rate, wgt_all, vmax, amax, lo, hi, j0, j1,
+                                   first, at_rest)
+
+            def node(t_s):
+                return int(round((t_s - tv[0]) / dt_s))
+            # 1. the keyhole, or the catch-up from a replaced plan's command (free at the
+            # pass's end, trimmed to where it leaves the target: plan_axis)
+            main, span = None, None
+            if bad.size or x_start is not None:
+                j0 = 0 if x_start is not None else max(0, bad[0] - pad)
+                j1 = bad[-1] + pad if bad.size else 0
+                if x_start is not None:     # long enough to catch up: a rest-to-rest slew
+                    d = abs(x_start[0] - r_all[0])      # of the offset, against the rate
+                    catch_s = (d / vmax + vmax / amax + abs(x_start[1]) / amax) * (
+                        1.0 + float(np.max(np.abs(rate[:pad + 1]))) / vmax) * 2.0
+                    j1 = max(j1, int(math.ceil(catch_s / dt_s)) + pad)
+                span = [j0, min(L - 1, j1)]
                 try:
-                    plans[ax] = plan_axis(tv[j0], dt_s, r_all[j0:j1 + 1], rate[j0],
-                                          wgt_all[j0:j1 + 1], vmax, amax, lo, hi, end,
-                                          r_rate=rate[j0:j1 + 1], start_state=x_start)
-                    break
+                    main, j0, j1 = plan(span[0], span[1], x_start, False)
                 except TrackRefused:
                     if x_start is None:
                         raise
-                    if end is not None:         # too short to catch up from the start
-                        j1 = min(len(tv) - 1, 2 * j1)
-                        continue
                     # no plan from the command within the limits (it lies outside them, or
                     # cannot reach the target in the window): planned from the target, as
                     # an acquisition (the position controller slews onto it)
@@ -873,26 +919,56 @@ def plan_track(source, t0_s: float, t1_s: float, limits: TrackLimits | None = No
                                  f"({x_start[0]:.3f} deg, {x_start[1]:.3f} deg/s) within the "
                                  f"limits; planned from the target")
                     x_start = None
-                    if not bad.size:
-                        break
-                    j0, j1 = max(0, bad[0] - pad), min(len(tv) - 1, bad[-1] + pad)
-                    what = "re-planned"
-            if plans[ax] is None:
-                continue
-            notes.append(f"{ax} {what} over {tv[j0]:g}..{tv[j1]:g} s (target needs "
-                         f"{req_rate[ax]:.3f} deg/s, {req_acc[ax]:.3f} deg/s^2; plan within "
-                         f"{vmax:.3f} deg/s, {amax:.3f} deg/s^2)")
-    prof = PlannedTrack(source, tv, az_ref, tv[0], tv[-1], plans["az"], plans["el"])
+                    if bad.size:
+                        span = [max(0, bad[0] - pad), min(L - 1, bad[-1] + pad)]
+                        main, j0, j1 = plan(span[0], span[1], None, False)
+                if main is not None:
+                    span = [j0, j1]
+                    what = "re-planned" if bad.size else "planned from the replaced plan's command"
+                    notes.append(f"{ax} {what} over {tv[j0]:g}..{tv[j1]:g} s (target needs "
+                                 f"{req_rate[ax]:.3f} deg/s, {req_acc[ax]:.3f} deg/s^2; plan "
+                                 f"within {vmax:.3f} deg/s, {amax:.3f} deg/s^2)")
+                    main_axes.append(ax)
+            # 2. a rise / set inside the window: the command holds the rise / set point at
+            # rest before / after it, and stepped to / from the target's rate there (audit
+            # helper-70, finding 5: the servo overshot the set point by v^2/2a, past
+            # el_max_deg when that limit ended the interval): planned from / to rest there,
+            # by the main plan where it reaches that end
+            entry = keyhole and i0 > 0 and abs(rate[0]) > START_TOL_DEG_S
+            leave = keyhole and i1 < n - 1 and abs(rate[-1]) > START_TOL_DEG_S
+            edges = []
+            if main is not None:
+                k0, k1 = node(main.t0_s), node(main.t_end_s)
+                e_in = entry and k0 <= edge_nodes(rate[0], vmax, amax, dt_s) + 1
+                e_out = leave and k1 >= L - 2 - edge_nodes(rate[-1], vmax, amax, dt_s)
+                if e_in or e_out:
+                    try:
+                        main, _, _ = plan(0 if e_in else span[0], L - 1 if e_out else span[1],
+                                          (float(r_all[0]), 0.0) if e_in else
+                                          (x_start if span[0] == 0 else None), e_out)
+                    except TrackRefused:        # (kept: the position controller's ramps)
+                        notes.append(f"{ax}: no plan from / to rest at the rise / set point")
+                entry, leave = entry and not e_in, leave and not e_out
+            try:
+                if entry:
+                    edges.append(plan(0, min(L - 1, edge_nodes(rate[0], vmax, amax, dt_s)),
+                                      (float(r_all[0]), 0.0), False)[0])
+                if leave:
+                    edges.append(plan(max(0, L - 1 - edge_nodes(rate[-1], vmax, amax, dt_s)),
+                                      L - 1, None, True)[0])
+            except TrackRefused:
+                notes.append(f"{ax}: no plan from / to rest at the rise / set point")
+            if edges:
+                notes.append(f"{ax} planned from / to rest at the rise / set point")
+            segs[ax] = sorted(([main] if main is not None else []) + edges,
+                              key=lambda q: q.t0_s)
+    prof = PlannedTrack(source, tv, az_ref, tv[0], tv[-1], segs["az"], segs["el"])
     # unavoidable pointing error: plan vs exact target on the grid
     az_c, el_c = az_ref.copy(), el[sl].copy()
-    if plans["az"] is not None:
-        p = plans["az"]
-        m = (tv >= p.t0_s) & (tv <= p.t_end_s)
-        az_c[m] = p.at_array(tv[m])[0]
-    if plans["el"] is not None:
-        p = plans["el"]
-        m = (tv >= p.t0_s) & (tv <= p.t_end_s)
-        el_c[m] = p.at_array(tv[m])[0]
+    for ax, cmd in (("az", az_c), ("el", el_c)):
+        for p in segs[ax]:
+            m = (tv >= p.t0_s) & (tv <= p.t_end_s)
+            cmd[m] = p.at_array(tv[m])[0]
     err = 1000.0 * great_circle_deg(az_c, el_c, az_ref, el[sl])
     if avoid is not None:           # every command of the window: the holds at the rise and
         before, after = t[:i0], t[i1 + 1:]      # set points too (the antenna waits there)
@@ -904,6 +980,6 @@ def plan_track(source, t0_s: float, t1_s: float, limits: TrackLimits | None = No
         if reason:
             raise TrackRefused(reason)
     return TrackPlan(prof, wrap, float(tv[0]), float(tv[-1]), float(np.max(el[sl])),
-                     any(p is not None for p in plans.values()),
-                     tuple(a for a, p in plans.items() if p is not None), req_rate, req_acc,
+                     bool(main_axes), tuple(a for a in ("az", "el") if a in main_axes),
+                     req_rate, req_acc,
                      float(np.max(err)), float(np.sqrt(np.mean(err ** 2))), "; ".join(notes), t)
