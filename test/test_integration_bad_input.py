@@ -149,7 +149,7 @@ def test_stalled_controller_is_no_encoder_loss(ros_loop):
         proc = ros_loop.start('position_controller', {'encoder_timeout_s': timeout_ms / 1e3})
         assert wait_until(lambda: pub_enc.get_subscription_count() > 0
                           and ros_loop.node.count_publishers('/velocity_command') > 0, 20.0)
-        sent, t_end, gap_ms, raised = _play_stalled_encoder(ros_loop, pub_enc, proc)
+        sent, t_end, gap_ms, raised, woken = _play_stalled_encoder(ros_loop, pub_enc, proc)
         time.sleep(1.5)
         with diags.lock:
             errors = [t for a, t in zip(diags.msgs, diags.times) if t_start < t < t_end and any(
@@ -158,7 +158,9 @@ def test_stalled_controller_is_no_encoder_loss(ros_loop):
             why = [s.message for a, t in zip(diags.msgs, diags.times) if t_start < t < t_end
                    for s in a.status if s.name == 'position_controller'
                    and s.level == DiagnosticStatus.ERROR]
-        if not errors or gap_ms < 0.85 * timeout_ms:
+        if not errors or (gap_ms < 0.85 * timeout_ms
+                          and not _handed_over_late(ros_loop.log('position_controller'), woken,
+                                                    timeout_ms / 1e3)):
             break
     # the watchdog woke late (the stall happened and was seen); whether it then had to defer
     # depends on the executor's order (the SingleThreadedExecutor runs the overdue timer before
@@ -180,15 +182,41 @@ def test_stalled_controller_is_no_encoder_loss(ros_loop):
     assert not unanswered, unanswered
 
 
+def _handed_over_late(log: str, woken: list, timeout_s: float, within_s: float = 0.01
+                      ) -> bool:
+    """Whether each loss the controller reported during the stream came after its whole
+    deferral (a timeout after the SIGCONT before it: the watchdog judged when it should) and
+    ended within `within_s` (the samples were in DDS, not lost, and handed over late). Three
+    loops at once on the 2-CPU machine run six SCHED_FIFO servo processes; the DDS receive
+    thread of the woken controller is not one of them, and once it was starved for the whole
+    80-ms deferral: the ERROR came 1.7 ms before the samples. The run is then made again, as
+    for a stall of the test's own stream; a watchdog judging early (the defect this test is
+    for) reports its loss within the deferral, and fails. `woken`: wall times of the SIGCONTs
+    and, last, of the stream's end."""
+    import re
+    stamps = {k: [float(t) for t in re.findall(
+        r'\[(?:ERROR|INFO)\] \[([0-9.]+)\] \[position_controller\]: ' + text, log)]
+        for k, text in (('lost', 'no encoder sample'), ('back', 'encoder back'))}
+    *conts, end = woken
+    lost = [t for t in stamps['lost'] if t < end]
+    def after_deferral(t):
+        last = max((c for c in conts if c <= t), default=None)
+        return last is not None and t - last >= 0.9 * timeout_s
+    return bool(lost) and all(after_deferral(t) and any(0.0 <= b - t < within_s
+                                                        for b in stamps['back'])
+                              for t in lost)
+
+
 def _play_stalled_encoder(ros_loop, pub_enc, proc):
     """The encoder at 100 Hz for 5 s with the controller stopped (SIGSTOP) for 90 ms at
     k = 100 and 1.5 s at k = 300 (after it, DDS took ~6 ms to hand over the waiting samples,
     and a watchdog judging a quarter period after waking reported a false loss). Returns
-    (sent stamps, end time, the longest gap between two samples ms, SCHED_FIFO raised)."""
+    (sent stamps, end time, the longest gap between two samples ms, SCHED_FIFO raised, wall
+    times of the SIGCONTs and of the end)."""
     import os
     import signal
     n, stalls = 500, {100: 109, 300: 450}
-    sent, sent_at = [], []
+    sent, sent_at, woken = [], [], []
     cont_at = None
     # the test's encoder above the controller's SCHED_FIFO 50 where permitted: catching up
     # after the 1.5-s stall, the controller (and the other test worker) once starved this
@@ -210,13 +238,15 @@ def _play_stalled_encoder(ros_loop, pub_enc, proc):
                 cont_at = stalls[k]
             if k == cont_at:
                 os.kill(proc.pid, signal.SIGCONT)
+                woken.append(time.time())
             time.sleep(0.01)
     finally:
         if raised:
             os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     t_end = time.monotonic()          # the encoder stops here: a real loss follows
+    woken.append(time.time())
     gap_ms = 1e3 * max(b - a for a, b in zip(sent_at, sent_at[1:]))
-    return sent, t_end, gap_ms, raised
+    return sent, t_end, gap_ms, raised, woken
 
 
 @pytest.mark.parametrize('content, expect', [

@@ -443,7 +443,40 @@ def test_the_command_starts_and_ends_a_pass_at_rest_within_the_limits(site):
             # (a rate below 1 mdeg/s, START_TOL_DEG_S, is stepped to: a step of < 3e-5 deg)
             assert abs(s.az_rate_deg_s) <= 1e-3 and abs(s.el_rate_deg_s) <= 1e-3
         assert np.max(c[:, 1]) <= lim.el_max_deg and np.min(c[:, 1]) >= lim.el_min_deg - 1e-9
-        # at the rise and set points themselves (the holds are continuous with the pass)
+        # from the rise point; to rest where the plan stops, held after the set (pinned to
+        # the set point, the keyhole plan reaching it had 5x its error: review helper-74)
         g0, g1 = p.profile.target_sample(p.t_aos_s), p.profile.target_sample(p.t_los_s)
-        assert abs(c[t >= p.t_aos_s][0, 1] - g0.el_deg) < 0.01
-        assert abs(c[-1, 0] - g1.az_deg) < 1e-6 and abs(c[-1, 1] - g1.el_deg) < 1e-6
+        assert abs(p.profile.sample(p.t_aos_s).el_deg - g0.el_deg) < 1e-9
+        held = p.profile.sample(p.t_los_s + 60.0)
+        assert held.out_of_coverage
+        assert abs(c[-1, 0] - held.az_deg) < 1e-9 and abs(c[-1, 1] - held.el_deg) < 1e-9
+        miss = 1000.0 * float(great_circle_deg(held.az_deg, held.el_deg, g1.az_deg, g1.el_deg))
+        assert miss <= p.max_error_mdeg + 1e-6, (miss, p.max_error_mdeg)
+
+
+def test_rise_and_set_plans_on_long_windows_short_passes_and_their_error(site):
+    """Review helper-74 of the rise / set plans: (1) on a window over ~11 h (grid step > 10 s)
+    a rise / set plan had 2 nodes and plan_axis raised ValueError; (2) their error was
+    measured at the grid nodes only (0.4 mdeg reported, 9 mdeg between them) and the node
+    reported none; (3) pinned to the set point, a keyhole plan reaching the set had 5x its
+    error (2935 -> 15434 mdeg at el_max 84.99); (4) on a short pass the two widened into
+    each other and the pass did not start at rest."""
+    src = TleSource(*LEO_TLE, site, epoch=LEO_EPOCH)
+    p = plan_track(TleSource(*WRAP_TLE, site, epoch=LEO_EPOCH), 0.0, 86400.0)      # (1)
+    assert p.profile.segments and p.t_los_s < 86400.0
+    p = plan_track(src, 1000.0, 1600.0)                                             # (2)
+    assert not p.keyhole and p.profile.segments
+    t = np.arange(p.t_aos_s, p.t_los_s, 0.01)
+    c, g = p.profile.sample_array(t), p.profile.target_array(t)
+    true_max = float(np.max(1000.0 * great_circle_deg(c[:, 0], c[:, 1], g[:, 0], g[:, 1])))
+    assert true_max > 2.0 and p.max_error_mdeg == pytest.approx(true_max, rel=0.05)
+    p = plan_track(src, 480.0, 4080.0, TrackLimits(el_max_deg=84.99))               # (3)
+    assert p.keyhole and p.max_error_mdeg < 4000.0          # 3080 (free end: 2935)
+    lim = TrackLimits(el_min_deg=84.5)                                              # (4)
+    p = plan_track(src, 480.0, 4080.0, lim)
+    t = np.arange(p.t_aos_s, p.t_los_s, 0.01)
+    c = p.profile.sample_array(t)
+    assert np.max(np.abs(np.diff(c[:, 2:4], axis=0))) <= 0.01 * 0.36 + 1e-9
+    for x in (p.t_aos_s, p.t_los_s):
+        s = p.profile.sample(x)
+        assert abs(s.az_rate_deg_s) < 1e-9 and abs(s.el_rate_deg_s) < 1e-9

@@ -14,4 +14,4 @@ float64 el_accel_deg_s2
 bool in_coverage       # false when a table is sampled outside its time span (clamped)
 bool on_target         # great-circle distance command - encoder (and, in a keyhole plan, target - encoder) below on_target_threshold_mdeg
 float64 time_to_target_s        # rest-to-rest slew time estimate to the command (0 when on target)
-float64 unavoidable_error_mdeg  # keyhole plan: peak distance planned track - true target
+float64 unavoidable_error_mdeg  # peak distance planned track - true target (keyhole, rise/set)

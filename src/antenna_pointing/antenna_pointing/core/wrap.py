@@ -76,6 +76,8 @@ TRIM_TOL_DEG_S = 1e-5
 #: (plan_track ``start_state``): 1 mdeg, 1 mdeg/s (a sidereal re-plan's command is on it)
 START_TOL_DEG = 1e-3
 START_TOL_DEG_S = 1e-3
+#: the step (s) at which a plan's error against the target is evaluated between the nodes
+ERROR_STEP_S = 0.1
 #: plan_axis stage 2: weight of the rate error against the position error (s)
 RATE_PENALTY_S = 0.1
 
@@ -447,7 +449,8 @@ def plan_axis(t0_s: float, h_s: float, r, r_rate0: float, weight, rate_limit: fl
     """Minimax-error trajectory within rate/accel/position limits (two-stage LP, module doc).
 
     ``r``: target on the grid; the plan starts at ``r[0]`` with rate ``clip(r_rate0)``;
-    ``end_state = (x, v)`` fixes the last node (None = free); ``r_rate``: the target's rate at
+    ``end_state = (x, v)`` fixes the last node (None = free; ``(None, v)``: its rate only);
+    ``r_rate``: the target's rate at
     the nodes (stage 2 then also keeps the plan's rate on it where it can); ``start_state = (x,
     v)`` starts the plan there instead (the command of a plan being replaced, off the target
     in its keyhole).  Raises TrackRefused if infeasible.  The plan is trimmed to where it leaves the target (below).
@@ -475,7 +478,13 @@ def plan_axis(t0_s: float, h_s: float, r, r_rate0: float, weight, rate_limit: fl
     x0, v0 = (r[0], r_rate0) if start_state is None else start_state
     beq = [np.zeros(2 * (n - 1)), [float(x0), float(np.clip(v0, -rate_limit, rate_limit))]]
     neq = m0 + 2
-    if end_state is not None:
+    if end_state is not None and end_state[0] is None:       # the end's rate only
+        rows = np.concatenate([rows, [neq]])
+        cols = np.concatenate([cols, [iv + n - 1]])
+        vals = np.concatenate([vals, [1.0]])
+        beq.append([float(np.clip(end_state[1], -rate_limit, rate_limit))])
+        neq += 1
+    elif end_state is not None:
         rows = np.concatenate([rows, [neq, neq + 1]])
         cols = np.concatenate([cols, [ix + n - 1, iv + n - 1]])
         vals = np.concatenate([vals, [1.0, 1.0]])
@@ -557,6 +566,11 @@ def plan_axis(t0_s: float, h_s: float, r, r_rate0: float, weight, rate_limit: fl
 # the track
 # ------------------------------------------------------------------------------------------
 
+#: a plan covers the instants this close (s) to its first and last node (the set point is
+#: a plan's last node: the float sum of the nodes missed it by an ulp, review helper-74)
+SEGMENT_TOL_S = 1e-9
+
+
 class PlannedTrack(Profile):
     """Command Profile of a :class:`TrackPlan`: the source on the chosen wrap branch, the
     keyhole plan where planned, holding the rise/set point outside the visible interval
@@ -589,7 +603,7 @@ class PlannedTrack(Profile):
         ref = float(np.interp(t, self._t, self._az_ref))
         s.az_deg += 360.0 * round((ref - s.az_deg) / 360.0)
         for ax, plan in self.segments:
-            if plan.t0_s <= t <= plan.t_end_s:
+            if plan.t0_s - SEGMENT_TOL_S <= t <= plan.t_end_s + SEGMENT_TOL_S:
                 x, v, a = plan.at(t)
                 setattr(s, f"{ax}_deg", x)
                 setattr(s, f"{ax}_rate_deg_s", v)
@@ -621,7 +635,7 @@ class PlannedTrack(Profile):
                     s.az_rate_deg_s, s.el_rate_deg_s, s.az_accel_deg_s2, s.el_accel_deg_s2]
             for ax, plan in self.segments:
                 i = 0 if ax == "az" else 1
-                m = (plan.t0_s <= ti) & (ti <= plan.t_end_s)
+                m = (plan.t0_s - SEGMENT_TOL_S <= ti) & (ti <= plan.t_end_s + SEGMENT_TOL_S)
                 if m.any():
                     x, v, a = plan.at_array(ti[m])
                     for j, val in zip((i, 2 + i, 4 + i), (x, v, a)):
@@ -629,6 +643,14 @@ class PlannedTrack(Profile):
                         cols[j][m] = val
             out[inside] = np.column_stack(cols)
         return out
+
+    def target_array(self, t_s) -> np.ndarray:
+        """:meth:`target_sample` at many times: an (n, 2) array of az (on the branch), el."""
+        t = np.atleast_1d(np.asarray(t_s, dtype=float))
+        s = self.source.evaluate(t)
+        ref = np.interp(t, self._t, self._az_ref)
+        return np.column_stack([s.az_deg + 360.0 * np.round((ref - s.az_deg) / 360.0),
+                                s.el_deg])
 
     def target_sample(self, t_s: float) -> TrajectorySample:
         """The exact source on the chosen branch (no keyhole plan), for error evaluation."""
@@ -649,8 +671,9 @@ class TrackPlan:
     planned_axes: tuple[str, ...]
     required_max_rate_deg_s: dict       # target's peak |rate| per axis over the pass
     required_max_accel_deg_s2: dict
-    max_error_mdeg: float               # great-circle plan vs target (unavoidable), max
-    rms_error_mdeg: float
+    max_error_mdeg: float               # great-circle plan vs target (unavoidable), max (grid
+    #                                     nodes, and each plan at ERROR_STEP_S between them)
+    rms_error_mdeg: float               # (at the grid nodes)
     notes: str = ""
     t_grid_s: np.ndarray = field(default=None, repr=False)
 
@@ -667,23 +690,31 @@ KEYHOLE_FAST_EL_RATE_DEG_S = 0.05
 
 
 def edge_nodes(rate_deg_s: float, vmax: float, amax: float, dt_s: float) -> int:
-    """Grid steps of a rise / set plan onto / off the target's rate from rest: 4 v/a + 10 s."""
-    return int(math.ceil((4.0 * min(abs(rate_deg_s), vmax) / amax + 10.0) / dt_s))
+    """Grid steps of a rise / set plan onto / off the target's rate from rest: 4 v/a + 10 s,
+    at least 2 (plan_axis needs 3 nodes: a day's window has a 21.6-s grid)."""
+    return max(2, int(math.ceil((4.0 * min(abs(rate_deg_s), vmax) / amax + 10.0) / dt_s)))
 
 
 def _plan_range(tv, dt_s: float, r, rate, wgt, vmax: float, amax: float, lo: float,
                 hi: float, j0: int, j1: int, start_state, end_at_rest: bool):
     """:func:`plan_axis` over the nodes ``j0..j1`` of a pass's grid: from ``start_state``
     (None: the target's state at ``j0``), onto the target's state at ``j1`` (the pass's last
-    node: free, or at rest there with ``end_at_rest``). Too short to get there within the
+    node: free, or at rest with ``end_at_rest``, where the plan stops). Too short to get there within the
     limits: widened (later ``j1``; an earlier ``j0`` for an end at rest) until it is, else
     TrackRefused. Returns ``(plan, j0, j1)``."""
     L = len(tv)
+    if L < 3:
+        raise TrackRefused("a pass of fewer than 3 planning steps cannot be planned")
+    j1 = max(j1, min(L - 1, j0 + 2))
+    j0 = min(j0, j1 - 2)
     while True:
         if j1 < L - 1:
             end = (r[j1], rate[j1])
         else:
-            end = (r[-1], 0.0) if end_at_rest else None
+            # at rest where the plan stops (the set point is held from there): pinned to the
+            # target's set point as well, a keyhole plan reaching the set had 5x its error
+            # (review helper-74)
+            end = (None, 0.0) if end_at_rest else None
         try:
             return plan_axis(tv[j0], dt_s, r[j0:j1 + 1], rate[j0], wgt[j0:j1 + 1], vmax, amax,
                              lo, hi, end, r_rate=rate[j0:j1 + 1], start_state=start_state
@@ -949,15 +980,24 @@ def plan_track(source, t0_s: float, t1_s: float, limits: TrackLimits | None = No
                     except TrackRefused:        # (kept: the position controller's ramps)
                         notes.append(f"{ax}: no plan from / to rest at the rise / set point")
                 entry, leave = entry and not e_in, leave and not e_out
-            try:
-                if entry:
-                    edges.append(plan(0, min(L - 1, edge_nodes(rate[0], vmax, amax, dt_s)),
-                                      (float(r_all[0]), 0.0), False)[0])
-                if leave:
-                    edges.append(plan(max(0, L - 1 - edge_nodes(rate[-1], vmax, amax, dt_s)),
-                                      L - 1, None, True)[0])
-            except TrackRefused:
-                notes.append(f"{ax}: no plan from / to rest at the rise / set point")
+            ranges = []
+            if entry:
+                ranges.append((0, min(L - 1, edge_nodes(rate[0], vmax, amax, dt_s))))
+            if leave:
+                ranges.append((max(0, L - 1 - edge_nodes(rate[-1], vmax, amax, dt_s)), L - 1))
+            for j0, j1 in ranges:
+                try:
+                    edges.append(plan(j0, j1, (float(r_all[0]), 0.0) if j0 == 0 else None,
+                                      j1 == L - 1 and leave)[0])
+                except TrackRefused:
+                    notes.append(f"{ax}: no plan from / to rest at the rise / set point")
+            if len(edges) == 2 and edges[0].t_end_s >= edges[1].t0_s - 0.5 * dt_s:
+                # (widened into each other: a short pass) one plan, from rest to rest
+                try:
+                    edges = [plan(0, L - 1, (float(r_all[0]), 0.0), True)[0]]
+                except TrackRefused:
+                    edges = edges[:1]
+                    notes.append(f"{ax}: no plan to rest at the set point")
             if edges:
                 notes.append(f"{ax} planned from / to rest at the rise / set point")
             segs[ax] = sorted(([main] if main is not None else []) + edges,
@@ -970,6 +1010,15 @@ def plan_track(source, t0_s: float, t1_s: float, limits: TrackLimits | None = No
             m = (tv >= p.t0_s) & (tv <= p.t_end_s)
             cmd[m] = p.at_array(tv[m])[0]
     err = 1000.0 * great_circle_deg(az_c, el_c, az_ref, el[sl])
+    # ... and between the nodes where a plan is commanded (at the nodes alone a rise / set
+    # plan's 9 mdeg read 0.4: review helper-74)
+    err_max = float(np.max(err))
+    fine = [np.arange(q.t0_s, q.t_end_s, min(ERROR_STEP_S, dt_s)) for _, q in prof.segments]
+    if fine:
+        tf = np.concatenate(fine)
+        cf, gf = prof.sample_array(tf), prof.target_array(tf)
+        err_max = max(err_max, float(np.max(1000.0 * great_circle_deg(
+            cf[:, 0], cf[:, 1], gf[:, 0], gf[:, 1]))))
     if avoid is not None:           # every command of the window: the holds at the rise and
         before, after = t[:i0], t[i1 + 1:]      # set points too (the antenna waits there)
         reason = avoid(np.concatenate([before, tv, after]),
@@ -982,4 +1031,4 @@ def plan_track(source, t0_s: float, t1_s: float, limits: TrackLimits | None = No
     return TrackPlan(prof, wrap, float(tv[0]), float(tv[-1]), float(np.max(el[sl])),
                      bool(main_axes), tuple(a for a in ("az", "el") if a in main_axes),
                      req_rate, req_acc,
-                     float(np.max(err)), float(np.sqrt(np.mean(err ** 2))), "; ".join(notes), t)
+                     err_max, float(np.sqrt(np.mean(err ** 2))), "; ".join(notes), t)

@@ -487,7 +487,9 @@ def build_profile(v: dict, epoch: dt.datetime, current_az_deg: float | None,
     plan = plan_track(src, 0.0, v['track_window_s'], limits_from(v),
                       current_az_deg=current_az_deg, keyhole=v['keyhole_planning'],
                       avoid=avoid, start_state=start_state)
-    return plan.profile, plan.max_error_mdeg if plan.keyhole else 0.0
+    # (a keyhole, a replaced plan's catch-up, a rise / set from / to rest: the commands leave
+    # the target, by this much at most; on_target then checks the target too)
+    return plan.profile, plan.max_error_mdeg if plan.profile.segments else 0.0
 
 
 class TrajectoryPredictNode(Node):
