@@ -480,3 +480,20 @@ def test_rise_and_set_plans_on_long_windows_short_passes_and_their_error(site):
     for x in (p.t_aos_s, p.t_los_s):
         s = p.profile.sample(x)
         assert abs(s.az_rate_deg_s) < 1e-9 and abs(s.el_rate_deg_s) < 1e-9
+
+
+def test_the_node_reports_the_error_of_a_rise_or_set_plan():
+    """trajectory_predict's unavoidable_error_mdeg (and with it on_target's check of the
+    target) came only with a keyhole plan: a pass that rises inside the window, entered from
+    rest, leaves the target by several mdeg and reported 0 (review helper-74)."""
+    import datetime as dt
+    from antenna_pointing.nodes import trajectory_predict as tp
+    v = {s.name: s.default for s in tp.ALL_PARAMS}
+    v.update(profile="tle", tle_line1=LEO_TLE[0], tle_line2=LEO_TLE[1], track_window_s=600.0)
+    epoch = dt.datetime.fromisoformat(LEO_EPOCH.replace("Z", "")) + dt.timedelta(seconds=1000)
+    profile, err = tp.build_profile(v, epoch, None)      # (the LEO pass sets at ~1300 s)
+    assert profile.segments
+    assert err > v["on_target_threshold_mdeg"], err
+    v.update(profile="celestial", ra_deg=148.96969, dec_deg=69.67938)   # M82: up all day
+    _, err = tp.build_profile(v, epoch, None)
+    assert err == 0.0
