@@ -87,6 +87,48 @@ def test_lockstep_drops_wind_stamped_ahead_of_the_tick(closing):
     assert n.wind['az_torque_nm'] == 1000.0
 
 
+def test_lockstep_commands_to_another_tick_and_second_answers_are_counted(closing):
+    """Audit (helper-71, M2): in lock-step a command answering another tick, and a second
+    answer to the current one (a second commander, or a repeat while the tick waits for its
+    wind), were dropped with nothing on /diagnostics. They are counted apart; the tick's first
+    answer is the one used."""
+    from builtin_interfaces.msg import Time as TimeMsg
+    from antenna_interfaces.msg import WindDisturbance
+    from antenna_pointing.nodes.velocity_loop_plant import VelocityLoopPlantNode
+    d = InProcessNode(VelocityLoopPlantNode, 'velocity_loop_plant',
+                      {'lockstep': True, 'lockstep_wait_for': 'velocity_command,wind_disturbance'})
+    closing(d)
+    n = d.node
+
+    def ts(ns):
+        return TimeMsg(sec=ns // 10**9, nanosec=ns % 10**9)
+
+    def cmd(ns, rate):
+        m = VelocityCommand(az_rate_deg_s=rate)
+        m.encoder_stamp = ts(ns)
+        n._on_command(m)
+
+    def wind():
+        m = WindDisturbance()
+        m.header.stamp = ts(n.sim_ns)
+        n._on_wind(m)
+    t0, now = n.tick, n.sim_ns
+    cmd(now - 20_000_000, 0.3)                  # the tick before: not this tick's answer
+    assert n.lock_wrong_tick_commands == 1 and not n.answered
+    cmd(now, 0.1)                               # the answer; the tick waits for its wind
+    cmd(now, 0.5)                               # a second answer to it
+    assert n.tick == t0 and n.lock_repeat_answers == 1 and n.cmd_az == 0.1
+    wind()
+    assert n.tick == t0 + 1
+    cmd(now, 0.2)                               # an answer to the tick just run
+    assert n.lock_wrong_tick_commands == 2 and n.lock_repeat_answers == 1
+    vals = {}
+    n.pub_diag.publish = lambda a: vals.update({kv.key: kv.value for st in a.status
+                                                for kv in st.values})
+    n._diagnostics()
+    assert vals['lockstep_wrong_tick_commands'] == '2' and vals['lockstep_repeat_answers'] == '1'
+
+
 def test_a_command_before_the_first_encoder_sample_and_manual_commands(closing):
     """Audit (helper-66, low): a stamped command before the plant published any encoder sample
     skipped the age check (a replayed stream released the brake, latency_max_ms 3 600 000);

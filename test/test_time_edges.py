@@ -76,6 +76,28 @@ def test_lockstep_gate_starts_over_when_time_goes_back():
     assert gate.offer(60, lambda: worked.append(60)) and worked[-1] == 60
 
 
+def test_lockstep_gate_counts_skipped_ticks_and_keeps_a_restarts_input_in_any_order():
+    """Audit helper-71, M3 and M5: a pending tick replaced by a newer one (its input never
+    came) was skipped uncounted; at a restart the gate kept only each stream's last stamp, so
+    an old run's duplicate that came after the new run's input made it forget that input."""
+    gate, worked = LockstepGate(('rf_sensor',)), []
+    gate.arrived('rf_sensor', 100)
+    assert gate.offer(100, lambda: worked.append(100))
+    assert gate.offer(120, lambda: worked.append(120)) is False      # no input for 120 ...
+    assert gate.offer(140, lambda: worked.append(140)) is False      # ... and 140 comes
+    gate.arrived('rf_sensor', 140)
+    assert worked == [100, 140] and gate.skipped == 1
+    # a restart: the new run's tick-0 input, then an old run's duplicate, then the sample
+    for order in (('new', 'old'), ('old', 'new')):
+        g, done = LockstepGate(('pointing_command',)), []
+        g.arrived('pointing_command', 500)
+        assert g.offer(500, lambda: done.append(500))
+        for which in order:
+            g.arrived('pointing_command', 20 if which == 'new' else 500)
+        assert g.offer(20, lambda: done.append(20)), order      # worked at once, either way
+        assert done == [500, 20] and g.restarts == 1
+
+
 def test_lockstep_gate_tells_a_stale_sample_from_a_restart_and_an_input_from_the_future():
     """Audit (helper-71, high): any /encoder sample older than the last tick done was taken
     for a plant restart (every node started over and worked an old tick again); an input

@@ -7,6 +7,7 @@ applies queued changes at its next tick, so a change never lands in the middle o
 """
 from __future__ import annotations
 
+import collections
 import math
 import os
 import sys
@@ -461,6 +462,7 @@ def publish_diagnostics(node: Node, publisher, name: str, state: DiagnosticState
     if gate is not None and isinstance(gate, LockstepGate):
         kv.append(KeyValue(key='lockstep_restarts', value=str(gate.restarts)))
         kv.append(KeyValue(key='lockstep_stale_samples', value=str(gate.stale_samples)))
+        kv.append(KeyValue(key='lockstep_skipped_ticks', value=str(gate.skipped)))
     if guard is not None:
         kv.append(KeyValue(key='dropped_total', value=str(guard.total)))
         for topic, n in sorted(guard.dropped.items()):
@@ -759,6 +761,10 @@ def dropped_stale_sample(node, msg) -> bool:
     return True
 
 
+#: stamps per stream the gate remembers for a restart (LockstepGate._seen_ns)
+SEEN_STAMPS = 8
+
+
 class LockstepGate:
     """The work of one tick waits until every awaited input stream delivered that tick.
 
@@ -780,12 +786,18 @@ class LockstepGate:
 
     def __init__(self, streams: Iterable[str]):
         self.latest_ns = {s: -1 for s in streams}
-        self._seen_ns = {s: -1 for s in streams}     # the last stamp each stream delivered
+        # the stamps each stream delivered last (a few: at a restart the newest of them up to
+        # the new tick counts; with the last one alone, an old run's duplicate that came after
+        # the new run's input made the gate forget that input: audit helper-71, M5)
+        self._seen_ns = {s: collections.deque(maxlen=SEEN_STAMPS) for s in streams}
         self.pending: tuple[int, Callable[[], None]] | None = None
         self.done_ns = -1
         self.ticks = 0
         self.restarts = 0
         self.stale_samples = 0
+        #: ticks never worked: pending when a newer one was offered (an input that did not
+        #: come in time, then the next /encoder tick; audit helper-71, M3)
+        self.skipped = 0
         self.on_restart: Callable[[int, int], None] | None = None
         #: time.monotonic() of the last tick worked (None: none yet): /diagnostics reports a
         #: loop that stopped
@@ -826,19 +838,21 @@ class LockstepGate:
             self.done_ns = -1
             self.pending = None
             for s, seen in self._seen_ns.items():
-                self.latest_ns[s] = seen if seen <= t_ns else -1
+                self.latest_ns[s] = max((x for x in seen if x <= t_ns), default=-1)
             if self.on_restart is not None:
                 self.on_restart(old, t_ns)
         if t_ns <= self.done_ns:
             if t_ns == self.done_ns and repeat is not None:
                 repeat()
             return False
+        if self.pending is not None and self.pending[0] < t_ns:
+            self.skipped += 1
         self.pending = (t_ns, work)
         return self.poll()
 
     def arrived(self, stream: str, t_ns: int) -> bool:
         if stream in self.latest_ns:
-            self._seen_ns[stream] = t_ns
+            self._seen_ns[stream].append(t_ns)
             if t_ns > self.latest_ns[stream]:
                 self.latest_ns[stream] = t_ns
         return self.poll()

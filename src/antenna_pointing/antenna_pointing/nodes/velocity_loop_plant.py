@@ -312,6 +312,8 @@ class VelocityLoopPlantNode(Node):
         self.answered = True                # the last encoder sample got its command
         self.missed_ticks = 0               # encoder samples not answered before the next tick
         self.taken_at_tick = 0              # commands waiting when a late tick woke (take_pending)
+        self.lock_repeat_answers = 0        # lock-step: further answers to the current tick
+        self.lock_wrong_tick_commands = 0   # ... and answers to another tick (not used)
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                          history=HistoryPolicy.KEEP_LAST)
         self.pub_enc = self.create_publisher(EncoderState, 'encoder', qos)
@@ -520,6 +522,12 @@ class VelocityLoopPlantNode(Node):
                 self.cmd_az, self.cmd_el = msg.az_rate_deg_s, msg.el_rate_deg_s
                 self.answered = True
                 self._lockstep_advance()
+            elif stamp_to_ns(msg.encoder_stamp) == self.last_enc_stamp_ns:
+                # a second answer to this tick: a re-sent tick's repeat (the first one counts),
+                # or a second commander (audit helper-71, M2)
+                self.lock_repeat_answers += 1
+            else:               # an answer to another tick (late, after a re-send, or stray)
+                self.lock_wrong_tick_commands += 1
             return
         enc_stamp = stamp_to_s(msg.encoder_stamp)
         if enc_stamp < 0.0:
@@ -735,6 +743,8 @@ class VelocityLoopPlantNode(Node):
                          'sim_speed_x_real_time': f'{self.sim_speed():.2f}',
                          'lockstep_waiting_for': ','.join(waiting),
                          'lockstep_resends': self.lock_resends,
+                         'lockstep_repeat_answers': self.lock_repeat_answers,
+                         'lockstep_wrong_tick_commands': self.lock_wrong_tick_commands,
                          'model': self.params.values['model'],
                          'track_enabled': self.track_enabled}
             st.values.update({k.replace('latency', 'tick_round_trip'): v
