@@ -14,6 +14,20 @@ from ros_harness import InProcessNode
 pytestmark = pytest.mark.integration
 
 
+def _stamp(ns: int):
+    from builtin_interfaces.msg import Time as TimeMsg
+    return TimeMsg(sec=ns // 10**9, nanosec=ns % 10**9)
+
+
+def _lockstep_plant_awaiting_wind(closing):
+    """An in-process lock-step plant that awaits the velocity command and the wind."""
+    from antenna_pointing.nodes.velocity_loop_plant import VelocityLoopPlantNode
+    d = InProcessNode(VelocityLoopPlantNode, 'velocity_loop_plant',
+                      {'lockstep': True, 'lockstep_wait_for': 'velocity_command,wind_disturbance'})
+    closing(d)
+    return d.node
+
+
 def test_a_system_clock_step_back_does_not_release_the_brake(closing, monkeypatch):
     """Audit (helper-66, high): the missing-command brake was timed on the system clock; a
     step back of the clock while braking released the brake for as long as the step, and the
@@ -54,16 +68,9 @@ def test_lockstep_drops_wind_stamped_ahead_of_the_tick(closing):
     """Audit (helper-66, medium): in lock-step a wind sample stamped 0.9 s ahead satisfied the
     wait for wind up to its stamp: 40 ticks ran on commands alone, with that future wind, and
     nothing was counted."""
-    from builtin_interfaces.msg import Time as TimeMsg
     from antenna_interfaces.msg import WindDisturbance
-    from antenna_pointing.nodes.velocity_loop_plant import VelocityLoopPlantNode
-    d = InProcessNode(VelocityLoopPlantNode, 'velocity_loop_plant',
-                      {'lockstep': True, 'lockstep_wait_for': 'velocity_command,wind_disturbance'})
-    closing(d)
-    n = d.node
-
-    def ts(ns):
-        return TimeMsg(sec=ns // 10**9, nanosec=ns % 10**9)
+    n = _lockstep_plant_awaiting_wind(closing)
+    ts = _stamp
 
     def cmd():
         m = VelocityCommand(az_rate_deg_s=0.1)
@@ -92,16 +99,9 @@ def test_lockstep_commands_to_another_tick_and_second_answers_are_counted(closin
     answer to the current one (a second commander, or a repeat while the tick waits for its
     wind), were dropped with nothing on /diagnostics. They are counted apart; the tick's first
     answer is the one used."""
-    from builtin_interfaces.msg import Time as TimeMsg
     from antenna_interfaces.msg import WindDisturbance
-    from antenna_pointing.nodes.velocity_loop_plant import VelocityLoopPlantNode
-    d = InProcessNode(VelocityLoopPlantNode, 'velocity_loop_plant',
-                      {'lockstep': True, 'lockstep_wait_for': 'velocity_command,wind_disturbance'})
-    closing(d)
-    n = d.node
-
-    def ts(ns):
-        return TimeMsg(sec=ns // 10**9, nanosec=ns % 10**9)
+    n = _lockstep_plant_awaiting_wind(closing)
+    ts = _stamp
 
     def cmd(ns, rate):
         m = VelocityCommand(az_rate_deg_s=rate)
