@@ -96,6 +96,15 @@ def test_lockstep_gate_counts_skipped_ticks_and_keeps_a_restarts_input_in_any_or
             g.arrived('pointing_command', 20 if which == 'new' else 500)
         assert g.offer(20, lambda: done.append(20)), order      # worked at once, either way
         assert done == [500, 20] and g.restarts == 1
+    # ... but not on the old run's own input: a plant restarted at the same epoch after five
+    # ticks (review helper-75: the old tick-0 input let the new tick 0 run without its own)
+    g, done = LockstepGate(('pointing_command',)), []
+    for t in (0, 20, 40, 60, 80):
+        g.arrived('pointing_command', t)
+        assert g.offer(t, lambda t=t: done.append(t))
+    assert g.offer(0, lambda: done.append('new 0')) is False and g.restarts == 1
+    g.arrived('pointing_command', 0)                        # the new run's answer
+    assert done[-1] == 'new 0'
 
 
 def test_lockstep_gate_tells_a_stale_sample_from_a_restart_and_an_input_from_the_future():

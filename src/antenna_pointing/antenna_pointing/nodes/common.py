@@ -786,9 +786,11 @@ class LockstepGate:
 
     def __init__(self, streams: Iterable[str]):
         self.latest_ns = {s: -1 for s in streams}
-        # the stamps each stream delivered last (a few: at a restart the newest of them up to
-        # the new tick counts; with the last one alone, an old run's duplicate that came after
-        # the new run's input made the gate forget that input: audit helper-71, M5)
+        # the stamps each stream delivered since the last tick worked (a few: at a restart the
+        # newest of them up to the new tick counts; with the last one alone, an old run's
+        # duplicate that came after the new run's input made the gate forget that input:
+        # audit helper-71, M5). Kept from before that tick, the old run's own tick-0 input
+        # counted for the new run's tick 0 at the same epoch (review helper-75)
         self._seen_ns = {s: collections.deque(maxlen=SEEN_STAMPS) for s in streams}
         self.pending: tuple[int, Callable[[], None]] | None = None
         self.done_ns = -1
@@ -872,6 +874,8 @@ class LockstepGate:
         t_ns, work = self.pending
         self.pending = None
         self.done_ns = t_ns
+        for seen in self._seen_ns.values():
+            seen.clear()
         self.ticks += 1
         self.last_work_s = time.monotonic()
         work()
