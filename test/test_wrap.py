@@ -497,3 +497,19 @@ def test_the_node_reports_the_error_of_a_rise_or_set_plan():
     v.update(profile="celestial", ra_deg=148.96969, dec_deg=69.67938)   # M82: up all day
     _, err = tp.build_profile(v, epoch, None)
     assert err == 0.0
+
+
+def test_plan_track_refuses_bad_grids_and_windows_shorter_than_two_steps():
+    """Audit helper-70 (low): dt_s 0 raised ZeroDivisionError, -1 and nan other errors; a
+    keyhole_pad_s under a grid step made the LP infeasible or plan_axis raise; a window under
+    ~1 s was refused as "inside the elevation limits for only 0.5 s" for a source always up."""
+    src = FixedSource(10.0, 45.0)
+    for dt in (0.0, -1.0, math.nan, math.inf):
+        with pytest.raises(ValueError, match="dt_s"):
+            plan_track(src, 0.0, 600.0, dt_s=dt)
+    for pad in (0.0, 0.5, math.nan):
+        with pytest.raises(ValueError, match="keyhole_pad_s"):
+            plan_track(src, 0.0, 600.0, keyhole_pad_s=pad)
+    with pytest.raises(TrackRefused, match="shorter than two planning steps"):
+        plan_track(src, 0.0, 0.6)
+    assert plan_track(src, 0.0, 1.0).t_los_s == pytest.approx(1.0)
