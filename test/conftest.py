@@ -46,6 +46,10 @@ SLOW_FIRST = (
     'test_lockstep_is_deterministic_and_equals_the_in_process_loop',
     'test_recording_is_standard_ros2_mcap_and_reports',
     'test_loop_tracks_ramp',
+    # (22-30 s in this session's runs)
+    'test_crossed_stow_speeds_in_two_requests_refused_or_survived',
+    'test_a_dead_design_worker_is_replaced',
+    'test_dither_at_runtime_lowers_low_rate_tracking_error',
 )
 
 
