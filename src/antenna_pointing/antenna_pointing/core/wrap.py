@@ -72,8 +72,9 @@ from .trajectory import Profile, TrajectorySample
 #: a plan node this close to the target (weighted, deg) is on it (see plan_axis)
 TRIM_TOL_DEG = 1e-6
 TRIM_TOL_DEG_S = 1e-5
-#: a re-plan's start command this far off the target (weighted deg, deg/s) is planned from
-#: (plan_track ``start_state``): 1 mdeg, 1 mdeg/s (a sidereal re-plan's command is on it)
+#: a re-plan's start command this far off the target (deg, deg/s; unweighted) is planned from
+#: (plan_track ``start_state``), and a rise / set rate above START_TOL_DEG_S is planned from /
+#: to rest: 1 mdeg, 1 mdeg/s (a sidereal re-plan's command is on the target)
 START_TOL_DEG = 1e-3
 START_TOL_DEG_S = 1e-3
 #: the step (s) at which a plan's error against the target is evaluated between the nodes
@@ -450,10 +451,10 @@ def plan_axis(t0_s: float, h_s: float, r, r_rate0: float, weight, rate_limit: fl
 
     ``r``: target on the grid; the plan starts at ``r[0]`` with rate ``clip(r_rate0)``;
     ``end_state = (x, v)`` fixes the last node (None = free; ``(None, v)``: its rate only);
-    ``r_rate``: the target's rate at
-    the nodes (stage 2 then also keeps the plan's rate on it where it can); ``start_state = (x,
-    v)`` starts the plan there instead (the command of a plan being replaced, off the target
-    in its keyhole).  Raises TrackRefused if infeasible.  The plan is trimmed to where it leaves the target (below).
+    ``r_rate``: the target's rate at the nodes (stage 2 then also keeps the plan's rate on it
+    where it can); ``start_state = (x, v)`` starts the plan there instead (the command of a
+    plan being replaced, off the target in its keyhole; or at rest at a rise point).  Raises
+    TrackRefused if infeasible.  The plan is trimmed to where it leaves the target (below).
     """
     r = np.asarray(r, dtype=float)
     w = np.maximum(np.asarray(weight, dtype=float), 1e-6)
@@ -689,7 +690,7 @@ KEYHOLE_CHECK_EL_DEG = 80.0
 KEYHOLE_FAST_EL_RATE_DEG_S = 0.05
 
 
-def edge_nodes(rate_deg_s: float, vmax: float, amax: float, dt_s: float) -> int:
+def _edge_nodes(rate_deg_s: float, vmax: float, amax: float, dt_s: float) -> int:
     """Grid steps of a rise / set plan onto / off the target's rate from rest: 4 v/a + 10 s,
     at least 2 (plan_axis needs 3 nodes: a day's window has a 21.6-s grid)."""
     return max(2, int(math.ceil((4.0 * min(abs(rate_deg_s), vmax) / amax + 10.0) / dt_s)))
@@ -699,9 +700,9 @@ def _plan_range(tv, dt_s: float, r, rate, wgt, vmax: float, amax: float, lo: flo
                 hi: float, j0: int, j1: int, start_state, end_at_rest: bool):
     """:func:`plan_axis` over the nodes ``j0..j1`` of a pass's grid: from ``start_state``
     (None: the target's state at ``j0``), onto the target's state at ``j1`` (the pass's last
-    node: free, or at rest with ``end_at_rest``, where the plan stops). Too short to get there within the
-    limits: widened (later ``j1``; an earlier ``j0`` for an end at rest) until it is, else
-    TrackRefused. Returns ``(plan, j0, j1)``."""
+    node: free, or at rest with ``end_at_rest``, where the plan stops). Too short to get there
+    within the limits: widened (later ``j1``; an earlier ``j0`` for an end at rest) until it
+    is, else TrackRefused. Returns ``(plan, j0, j1)``."""
     L = len(tv)
     if L < 3:
         raise TrackRefused("a pass of fewer than 3 planning steps cannot be planned")
@@ -970,8 +971,8 @@ def plan_track(source, t0_s: float, t1_s: float, limits: TrackLimits | None = No
             edges = []
             if main is not None:
                 k0, k1 = node(main.t0_s), node(main.t_end_s)
-                e_in = entry and k0 <= edge_nodes(rate[0], vmax, amax, dt_s) + 1
-                e_out = leave and k1 >= L - 2 - edge_nodes(rate[-1], vmax, amax, dt_s)
+                e_in = entry and k0 <= _edge_nodes(rate[0], vmax, amax, dt_s) + 1
+                e_out = leave and k1 >= L - 2 - _edge_nodes(rate[-1], vmax, amax, dt_s)
                 if e_in or e_out:
                     try:
                         main, _, _ = plan(0 if e_in else span[0], L - 1 if e_out else span[1],
@@ -982,9 +983,9 @@ def plan_track(source, t0_s: float, t1_s: float, limits: TrackLimits | None = No
                 entry, leave = entry and not e_in, leave and not e_out
             ranges = []
             if entry:
-                ranges.append((0, min(L - 1, edge_nodes(rate[0], vmax, amax, dt_s))))
+                ranges.append((0, min(L - 1, _edge_nodes(rate[0], vmax, amax, dt_s))))
             if leave:
-                ranges.append((max(0, L - 1 - edge_nodes(rate[-1], vmax, amax, dt_s)), L - 1))
+                ranges.append((max(0, L - 1 - _edge_nodes(rate[-1], vmax, amax, dt_s)), L - 1))
             for j0, j1 in ranges:
                 try:
                     edges.append(plan(j0, j1, (float(r_all[0]), 0.0) if j0 == 0 else None,
@@ -1007,7 +1008,7 @@ def plan_track(source, t0_s: float, t1_s: float, limits: TrackLimits | None = No
     az_c, el_c = az_ref.copy(), el[sl].copy()
     for ax, cmd in (("az", az_c), ("el", el_c)):
         for p in segs[ax]:
-            m = (tv >= p.t0_s) & (tv <= p.t_end_s)
+            m = (tv >= p.t0_s - SEGMENT_TOL_S) & (tv <= p.t_end_s + SEGMENT_TOL_S)
             cmd[m] = p.at_array(tv[m])[0]
     err = 1000.0 * great_circle_deg(az_c, el_c, az_ref, el[sl])
     # ... and between the nodes where a plan is commanded (at the nodes alone a rise / set

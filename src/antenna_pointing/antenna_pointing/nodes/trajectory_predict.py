@@ -644,9 +644,9 @@ class TrajectoryPredictNode(Node):
         re-plans the target it tracks (None otherwise): the new plan starts from it, not from
         the target, which a keyhole plan lags by up to tens of degrees (a 50-deg command step
         at a LEO pass's re-plan, audit helper-70)."""
-        a = getattr(self, 'active', None)
-        if (not getattr(self, '_replanning', False) or a is None or a.mode != 'TRACK' or a.t0_ns is None
-                or a.source != v['profile']):
+        a = getattr(self, 'active', None)           # (None, unset: the start-up check)
+        if (not getattr(self, '_replanning', False) or a is None or a.mode != 'TRACK'
+                or a.t0_ns is None or a.source != v['profile']):
             return None
         s = a.profile.sample((t0_ns - a.t0_ns) * 1e-9)
         if s.out_of_coverage:           # (holding a rise or set point: no track to join)
