@@ -141,3 +141,18 @@ def test_a_plant_without_lockstep_under_a_lockstep_controller_is_reported(closin
     loop.node._diagnostics()
     st = published[-1].status[0]
     assert st.level >= b'\x01' and 'no /clock publisher' in st.message, st.message
+
+
+def test_a_plant_started_again_at_a_later_epoch_is_a_restart(closing):
+    """Lock-step audit L2: a plant started again with a later epoch sent its tick 0 stamped
+    after the last tick done, and the controller answered it as the next tick, on the old
+    run's state (its integrator, its command). Its tick 0 starts the controller over now, at
+    the encoder, and waits for the new run's own inputs."""
+    loop = Loop(closing)
+    for k in range(4):
+        loop.enc(k), loop.cmd(k), loop.corr(k)
+    loop.enc(100, tick=0)
+    assert loop.node.gate.restarts == 1 and loop.answered == [0, 1, 2, 3]
+    assert not loop.node.initialized
+    loop.cmd(100), loop.corr(100)
+    assert loop.answered[-1] == 100 and loop.node.initialized

@@ -94,6 +94,32 @@ def test_lockstep_drops_wind_stamped_ahead_of_the_tick(closing):
     assert n.wind['az_torque_nm'] == 1000.0
 
 
+def test_lockstep_an_earlier_ticks_wind_sent_again_does_not_replace_the_ticks(closing):
+    """Lock-step audit: the wind node re-publishes its last sample when the plant re-sends a
+    tick; arriving after the next tick's wind, that earlier sample replaced it, and the tick
+    stepped on the older gust. It is dropped and counted now."""
+    from antenna_interfaces.msg import WindDisturbance
+    n = _lockstep_plant_awaiting_wind(closing)
+
+    def wind(ns, tq):
+        m = WindDisturbance(az_torque_nm=tq)
+        m.header.stamp = _stamp(ns)
+        n._on_wind(m)
+
+    def cmd():
+        m = VelocityCommand(az_rate_deg_s=0.1)
+        m.encoder_stamp = _stamp(n.sim_ns)
+        n._on_command(m)
+    wind(n.sim_ns, 1000.0)
+    cmd()
+    wind(n.sim_ns, 2000.0)                           # the next tick's wind
+    wind(n.sim_ns - 20_000_000, 1000.0)              # the last tick's, sent again
+    assert n.wind['az_torque_nm'] == 2000.0
+    assert n.guard.dropped.get('/wind_disturbance') == 1
+    wind(n.sim_ns, 2000.0)                           # this tick's again: the same wind, taken
+    assert n.guard.dropped.get('/wind_disturbance') == 1
+
+
 def test_lockstep_commands_to_another_tick_and_second_answers_are_counted(closing):
     """Audit (helper-71, M2): in lock-step a command answering another tick, and a second
     answer to the current one (a second commander, or a repeat while the tick waits for its

@@ -732,3 +732,39 @@ def test_the_start_up_track_and_a_raised_zone_check_the_acquisition(closing, mon
     a = node.active
     assert a.mode == 'STOP' and a.profile.sample(0.0).az_deg == pytest.approx(saz - 1.0)
     assert node.last_error.startswith('acquisition:'), node.last_error
+
+
+def _lockstep_encoder(node, t_ns: int, tick: int, az_deg: float = 10.0) -> None:
+    from antenna_interfaces.msg import EncoderState
+    from builtin_interfaces.msg import Time
+    from std_msgs.msg import Header
+    node._on_encoder(EncoderState(header=Header(stamp=Time(sec=t_ns // 10**9,
+                                                           nanosec=t_ns % 10**9)),
+                                  tick=tick, az_deg=az_deg, el_deg=45.0))
+
+
+def test_lockstep_command_starts_over_with_a_restarted_plant(closing):
+    """Lock-step audit L2: trajectory_predict had no restart handling. A plant started again
+    at a later epoch was answered as the next tick (a ramp went on from the old run's start,
+    100 s of it ahead), and at an earlier one the profile's time was negative. The command
+    starts over at the new tick 0 now, as a node started with the plant would: the new run
+    gets the old run's commands. In process, the node's /encoder callback called directly."""
+    from ros_harness import InProcessNode
+    from antenna_pointing.nodes import trajectory_predict as tp
+    d = InProcessNode(tp.TrajectoryPredictNode, 'trajectory_predict',
+                      {'lockstep': True, 'profile': 'ramp', 'ramp_az_rate_deg_s': 0.5})
+    closing(d)
+    node, out = d.node, []
+    node.pub.publish = out.append
+    epoch, dt_ns = 1_767_225_600 * 10**9, 20_000_000
+    for k in range(50):
+        _lockstep_encoder(node, epoch + k * dt_ns, k)
+    first = [m.az_deg for m in out[:3]]
+    assert out[-1].az_deg == pytest.approx(first[0] + 0.5 * 0.98)
+    for start in (epoch + 100 * 10**9, epoch - 100 * 10**9):      # later, then earlier
+        n0 = len(out)
+        for k in range(3):
+            _lockstep_encoder(node, start + k * dt_ns, k, az_deg=20.0)
+        assert [m.az_deg for m in out[n0:]] == pytest.approx(first), start
+        assert [m.header.stamp.sec for m in out[n0:]] == [start // 10**9] * 3
+    assert node.gate.restarts == 2

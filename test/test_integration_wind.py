@@ -116,3 +116,32 @@ def test_bad_startup_parameter_exits_with_reason(ros_loop):
     proc = ros_loop.start(NODE, {'terrain_z_m': 0.1, 'terrain_z0_m': 0.2})
     assert proc.wait(30) == 2
     assert 'z0_m' in ros_loop.log(NODE)
+
+
+def test_lockstep_gusts_start_over_with_a_restarted_plant(closing):
+    """Lock-step audit L2: a plant started again (here at a later epoch) was answered as the
+    next tick, and the gust series went on: the new run met other gusts than a new run does.
+    The series starts over from its seed now. In process, the /encoder callback called
+    directly."""
+    from builtin_interfaces.msg import Time
+    from std_msgs.msg import Header
+    from ros_harness import InProcessNode
+    from antenna_pointing.nodes.wind_disturbance import WindDisturbanceNode
+    d = InProcessNode(WindDisturbanceNode, NODE, {'lockstep': True, 'mean_speed_kmh': 32.0})
+    closing(d)
+    node, out = d.node, []
+    node.pub.publish = out.append
+
+    def run(epoch_ns, n):
+        n0 = len(out)
+        for k in range(n):
+            t = epoch_ns + k * 20_000_000
+            node._on_encoder(EncoderState(header=Header(stamp=Time(sec=t // 10**9,
+                                                                   nanosec=t % 10**9)),
+                                          tick=k, az_deg=0.0, el_deg=45.0))
+        return [(m.az_torque_nm, m.el_torque_nm) for m in out[n0:]]
+    first = run(1_767_225_600 * 10**9, 40)
+    again = run(1_767_225_700 * 10**9, 40)
+    assert node.gate.restarts == 1 and len(again) == 40
+    assert np.std([a for a, _ in first]) > 0.0
+    assert again == first

@@ -130,6 +130,58 @@ def test_lockstep_gate_tells_a_stale_sample_from_a_restart_and_an_input_from_the
     assert gate.ahead_reason(240, 140, 0) is None           # period not known
 
 
+def test_lockstep_gate_knows_a_plant_restarted_at_the_same_or_a_later_epoch():
+    """Lock-step audit L1 and L2: only a tick 0 stamped before the last tick done was taken for
+    a restart. A plant started again at a later epoch (its tick 0 after tick 4) was worked as
+    the next tick, on the old run's state; one started again at the last tick's stamp, or
+    after its tick 0 only from another position, was taken for a re-send (the old answer
+    re-published, and the new run's tick 1 worked on the old run's inputs). The tick number
+    and the sample tell them apart now; a re-sent tick 0 is still a re-send."""
+    pc = 'pointing_command'
+    g, done, restarts = LockstepGate((pc,)), [], []
+    g.on_restart = lambda old, new: restarts.append((old, new))
+    for k in range(5):
+        g.arrived(pc, 20 * k)
+        assert g.offer(20 * k, lambda k=k: done.append(k), tick=k, sample=('a', k))
+    # a later epoch: the new run's tick 0 at 1000 waits for its own command
+    assert g.offer(1000, lambda: done.append('b0'), tick=0, sample=('b', 0)) is False
+    assert restarts == [(80, 1000)] and g.restarts == 1
+    g.arrived(pc, 1000)
+    for k in (1, 2):
+        g.arrived(pc, 1000 + 20 * k)
+        assert g.offer(1000 + 20 * k, lambda k=k: done.append(f'b{k}'), tick=k,
+                       sample=('b', k))
+    assert done[-3:] == ['b0', 'b1', 'b2']
+    # a plant started at the stamp of the last tick done (its tick 2): a restart, not a re-send
+    repeats = []
+    assert g.offer(1040, lambda: done.append('c0'), repeat=lambda: repeats.append(1040),
+                   tick=0, sample=('c', 0)) is False
+    assert repeats == [] and restarts[-1] == (1040, 1040) and g.restarts == 2
+    g.arrived(pc, 1040)
+    assert done[-1] == 'c0'
+    # tick 0 re-sent (the same sample): re-published, not worked again, no restart
+    assert g.offer(1040, lambda: done.append('again'), repeat=lambda: repeats.append(1040),
+                   tick=0, sample=('c', 0)) is False
+    assert repeats == [1040] and g.restarts == 2 and done[-1] == 'c0'
+    # started again right after its tick 0, at the same epoch but elsewhere: a restart, and
+    # the old run's tick 1, pending, is not worked on the new run's inputs
+    assert g.offer(1060, lambda: done.append('c1'), tick=1, sample=('c', 1)) is False
+    assert g.offer(1040, lambda: done.append('d0'), tick=0, sample=('d', 0)) is False
+    assert g.restarts == 3 and g.pending[0] == 1040
+    g.arrived(pc, 1040)                     # the new run's command for its tick 0
+    assert done[-1] == 'd0'
+    assert g.offer(1060, lambda: done.append('d1'), tick=1, sample=('d', 1)) is False
+    g.arrived(pc, 1060)
+    assert done[-1] == 'd1' and 'c1' not in done
+    # samples without their tick numbers: the stamp alone (an older one is a restart)
+    g2, done2 = LockstepGate(()), []
+    assert g2.offer(100, lambda: done2.append(100))
+    assert g2.offer(100, lambda: done2.append('again')) is False and g2.restarts == 0
+    assert g2.offer(120, lambda: done2.append(120), tick=0) and g2.restarts == 0
+    assert g2.offer(20, lambda: done2.append(20)) and g2.restarts == 1
+    assert done2 == [100, 120, 20]
+
+
 def test_controller_starts_from_the_moving_antennas_rate():
     """A controller (re)started on a moving antenna (lock-step: nothing brakes between ticks)
     started its output from 0: a velocity-command step of 0.05 deg/s, 6.7x the per-tick

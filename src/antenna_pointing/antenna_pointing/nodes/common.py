@@ -761,6 +761,21 @@ def dropped_stale_sample(node, msg) -> bool:
     return True
 
 
+def offer_encoder(node, msg, work: Callable[[], None],
+                  repeat: Callable[[], None] | None = None) -> bool:
+    """Offer the lock-step /encoder sample ``msg`` to ``node.gate`` with its stamp, its tick
+    number and its contents (:meth:`LockstepGate.offer`): what every lock-step node does with
+    a sample it did not drop."""
+    return node.gate.offer(stamp_to_ns(msg.header.stamp), work, repeat, tick=int(msg.tick),
+                           sample=encoder_sample_key(msg))
+
+
+def encoder_sample_key(msg) -> tuple:
+    """What a re-sent /encoder sample repeats exactly: its tick and readings."""
+    return (int(msg.tick), msg.az_deg, msg.el_deg, msg.az_rate_deg_s, msg.el_rate_deg_s,
+            msg.beam_az_deg, msg.beam_el_deg)
+
+
 #: stamps per stream the gate remembers for a restart (LockstepGate._seen_ns)
 SEEN_STAMPS = 8
 
@@ -774,10 +789,14 @@ class LockstepGate:
     reached ``t_ns``; a tick already done (a re-sent sample) is not worked again, its outputs
     are re-published (``repeat``).  Pure Python, no ROS.
 
-    Restart: a tick older than the last one done, at the plant's tick 0, means the plant started
-    over (a restarted plant begins again at its epoch; or the last tick done was a stray sample
-    stamped ahead); an older sample at another tick is stale (:meth:`stale`: the node drops it
-    before offering it).
+    Restart: a sample at the plant's tick 0 (``tick``) after the gate worked a later tick, or
+    stamped otherwise than the tick 0 it worked, or with other contents (``sample``) than it,
+    means the plant started over: a restarted plant begins again at its epoch, which may be the
+    old one, a later one (``lockstep_epoch_s`` set anew) or an earlier one. A tick older than
+    the last one done that is not a tick 0 is stale (:meth:`stale`: the node drops it before
+    offering it); without the tick number, an older stamp alone is taken for a restart. The
+    one case no sample tells apart: a plant restarted right after its tick 0 with the same
+    epoch and the same first sample; then the re-published answer is the one a new run gets.
     The gate then starts over from that tick (:attr:`restarts`; ``on_restart(old_ns, new_ns)``
     lets the node forget inputs stamped after it) instead of ignoring every tick for good:
     before, one restart froze the loop. An input that arrived for the new tick before the
@@ -792,8 +811,10 @@ class LockstepGate:
         # audit helper-71, M5). Kept from before that tick, the old run's own tick-0 input
         # counted for the new run's tick 0 at the same epoch (review helper-75)
         self._seen_ns = {s: collections.deque(maxlen=SEEN_STAMPS) for s in streams}
-        self.pending: tuple[int, Callable[[], None]] | None = None
+        self.pending: tuple[int, Callable[[], None], int | None, Any] | None = None
         self.done_ns = -1
+        self.done_tick: int | None = None      # the plant's tick number of the tick done
+        self._done_sample: Any = None          # and its sample (a re-send carries the same)
         self.ticks = 0
         self.restarts = 0
         self.stale_samples = 0
@@ -830,14 +851,30 @@ class LockstepGate:
                     '/encoder tick (at most one: a lock-step input answers a tick it saw)')
         return None
 
-    def offer(self, t_ns: int, work: Callable[[], None],
-              repeat: Callable[[], None] | None = None) -> bool:
-        """``repeat``: what to do for a re-sent tick already done (re-publish its outputs, so
-        a node that joined late and missed them still gets them)."""
+    def restarted(self, t_ns: int, tick: int | None = None, sample: Any = None) -> bool:
+        """True if the sample stamped ``t_ns`` (the plant's ``tick``, its contents ``sample``)
+        shows that the plant started over (class docstring): a plant restarted at the same or
+        a later epoch sent a tick 0 that was taken for a re-send or for the next tick (lock-step
+        audit, L1 and L2); without ``tick``, an older stamp alone."""
         if t_ns < self.done_ns:
+            return True
+        if tick != 0 or self.done_tick is None:
+            return False
+        return (self.done_tick != 0 or t_ns != self.done_ns
+                or (sample is not None and sample != self._done_sample))
+
+    def offer(self, t_ns: int, work: Callable[[], None],
+              repeat: Callable[[], None] | None = None, tick: int | None = None,
+              sample: Any = None) -> bool:
+        """``repeat``: what to do for a re-sent tick already done (re-publish its outputs, so
+        a node that joined late and missed them still gets them). ``tick``: the plant's tick
+        number of the sample, ``sample``: its contents (any value compared with ``==``), which
+        tell a restarted plant from a re-sent tick (:meth:`restarted`)."""
+        if self.restarted(t_ns, tick, sample):
             old = self.done_ns
             self.restarts += 1
             self.done_ns = -1
+            self.done_tick = self._done_sample = None
             self.pending = None
             for s, seen in self._seen_ns.items():
                 self.latest_ns[s] = max((x for x in seen if x <= t_ns), default=-1)
@@ -849,7 +886,7 @@ class LockstepGate:
             return False
         if self.pending is not None and self.pending[0] < t_ns:
             self.skipped += 1
-        self.pending = (t_ns, work)
+        self.pending = (t_ns, work, tick, sample)
         return self.poll()
 
     def arrived(self, stream: str, t_ns: int) -> bool:
@@ -871,7 +908,7 @@ class LockstepGate:
     def poll(self) -> bool:
         if self.pending is None or self.waiting_for():
             return False
-        t_ns, work = self.pending
+        t_ns, work, self.done_tick, self._done_sample = self.pending
         self.pending = None
         self.done_ns = t_ns
         for seen in self._seen_ns.values():

@@ -60,6 +60,7 @@ from antenna_pointing.nodes.common import guard_sim_time, stamp_reason, stow_ele
 from antenna_pointing.nodes.common import (diagnostics_timer, feedback_reclassified,
                                             live_corrections_deg)
 from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, dropped_stale_sample,
+                                           offer_encoder,
                                            all_finite,
                                            command_reject_reason, DiagnosticState, InputGuard,
                                            lockstep_wait_param, LockstepGate, ParameterBridge,
@@ -715,8 +716,8 @@ class PositionControllerNode(Node):
             return
         if self.lockstep:
             self.lock_seen_s = stamp_to_s(msg.header.stamp)   # the loop's time for the stamps
-            self.gate.offer(stamp_to_ns(msg.header.stamp), lambda: self._servo_tick(msg),
-                            repeat=lambda: self.pub_cmd.publish(self.last_out))
+            offer_encoder(self, msg, lambda: self._servo_tick(msg),
+                          repeat=lambda: self.pub_cmd.publish(self.last_out))
         else:
             # a sample seen again, or one older than the last answered (a duplicated, replayed
             # or reordered message) is not a new servo tick: it would step the integrators and

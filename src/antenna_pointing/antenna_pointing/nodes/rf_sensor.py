@@ -103,7 +103,7 @@ from antenna_pointing.core import rf
 from antenna_pointing.nodes.common import stamp_reason
 from antenna_pointing.core.wrap import clamped_cos_el
 from antenna_pointing.nodes.common import diagnostics_timer, live_corrections_deg
-from antenna_pointing.nodes.common import (dropped_stale_sample,
+from antenna_pointing.nodes.common import (dropped_stale_sample, offer_encoder,
                                            LOCKSTEP_PARAM, SCHEDULING_PARAMS, aux_encoder_qos,
                                            lockstep_wait_param, parse_wait_for,
                                            command_reject_reason, DiagnosticState, InputGuard,
@@ -609,8 +609,7 @@ class RfSensorNode(Node):
             return
         if self.lockstep:
             self.lock_seen_s = stamp_to_s(msg.header.stamp)     # (the tick inputs are judged at)
-            self.gate.offer(stamp_to_ns(msg.header.stamp), lambda: self._work(msg),
-                            repeat=self._republish)
+            offer_encoder(self, msg, lambda: self._work(msg), repeat=self._republish)
         else:
             self._work(msg)
 

@@ -62,7 +62,7 @@ from antenna_pointing.core.tlc import (RecordingWriter, TlcTable, build_table,
                                        read_recording)
 from antenna_pointing.nodes.common import guard_sim_time
 from antenna_pointing.nodes.common import diagnostics_timer
-from antenna_pointing.nodes.common import (dropped_stale_sample,
+from antenna_pointing.nodes.common import (dropped_stale_sample, offer_encoder,
                                            LOCKSTEP_PARAM, SANE_AZ_DEG, SCHEDULING_PARAMS,
                                            all_finite, aux_encoder_qos, DiagnosticState,
                                            InputGuard, LockstepGate,
@@ -323,8 +323,8 @@ class TlcLookupNode(Node):
         if dropped_stale_sample(self, msg):
             return
         if self.lockstep:
-            self.gate.offer(stamp_to_ns(msg.header.stamp), lambda: self._correct(msg),
-                            repeat=lambda: self.pub.publish(self.last_msg))
+            offer_encoder(self, msg, lambda: self._correct(msg),
+                          repeat=lambda: self.pub.publish(self.last_msg))
         else:
             self._correct(msg)
 

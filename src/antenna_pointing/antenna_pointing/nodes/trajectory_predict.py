@@ -61,7 +61,7 @@ from antenna_pointing.core.wrap import (AcquisitionRoute, TrackLimits, TrackRefu
                                         great_circle_deg, plan_slew, plan_track, slew_time_s)
 from antenna_pointing.nodes.common import guard_sim_time, stow_elevation
 from antenna_pointing.nodes.common import diagnostics_timer
-from antenna_pointing.nodes.common import (dropped_stale_sample,
+from antenna_pointing.nodes.common import (dropped_stale_sample, offer_encoder,
                                            LOCKSTEP_PARAM, SANE_AZ_DEG, SCHEDULING_PARAMS,
                                            all_finite, DiagnosticState, InputGuard, LockstepGate,
                                            ParameterBridge, ParamSpec, position_reject_reason,
@@ -538,6 +538,7 @@ class TrajectoryPredictNode(Node):
             # plan) starts at the first tick's sim time
             use_sim_time(self, self.servo_node)
             self.gate = LockstepGate(())
+            self.gate.on_restart = self._lockstep_restart
             self.active.t0_ns = None
             self._candidate = None      # the start-up check's copy: its time is not sim time
         else:
@@ -837,8 +838,35 @@ class TrajectoryPredictNode(Node):
             else (0.0, 0.0)
         if self.lockstep:
             t_ns = stamp_to_ns(msg.header.stamp)
-            self.gate.offer(t_ns, lambda: self._tick(msg.header.stamp),
-                            repeat=lambda: self.pub.publish(self.last_msg))
+            offer_encoder(self, msg, lambda: self._tick(msg.header.stamp),
+                          repeat=lambda: self.pub.publish(self.last_msg))
+
+    def _lockstep_restart(self, old_ns: int, new_ns: int) -> None:
+        """The plant started over (LockstepGate): so does the command, as at the node's start:
+        the profile of the parameters from the new tick 0 (a real target planned again for the
+        new sim epoch from the encoder, at that tick). A SLEW, STOW or STOP asked for in the
+        old run ends with it. Before, the profile went on in the old run's time: from a time
+        gone back the elapsed time was negative, or the plan was for another epoch."""
+        v = self.params.values
+        self.get_logger().warning(f'lock-step time went from {old_ns * 1e-9:.3f} to '
+                                  f'{new_ns * 1e-9:.3f} s (the plant started over): the '
+                                  f'command starts over ({v["profile"]})')
+        with self._lock:
+            self._candidate = None
+        self._replan_refused_t0 = None
+        mode, profile, err = self._mode_of(v['profile']), self.active.profile, 0.0
+        try:
+            if v['profile'] not in TARGET_TYPES:    # (a target is planned at the tick)
+                profile, err = build_profile(v, self._utc_of(new_ns), self.enc_az)
+                if mode == 'TRACK':
+                    profile = self._acquisition(v, new_ns, profile)
+        except (ValueError, OSError) as exc:        # (a predicts file gone, the Sun)
+            self.last_error = f'cannot start over: {exc}'
+            self.get_logger().error(self.last_error + ': STOP')
+            self.active = Active(make_profile('fixed', az_deg=self.enc_az, el_deg=self.enc_el),
+                                 'STOP', 'fixed', 'stop', new_ns)
+            return
+        self.active = Active(profile, mode, v['profile'], v['target_name'], None, err)
 
     def _tick(self, stamp=None) -> None:
         self.params.take_pending()

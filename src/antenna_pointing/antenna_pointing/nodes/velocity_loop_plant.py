@@ -584,6 +584,10 @@ class VelocityLoopPlantNode(Node):
                 # helper-66)
                 reason = (f'stamped {1e-9 * (stamp_to_ns(msg.header.stamp) - self.sim_ns):.3f}'
                           ' s ahead of the current tick')
+            elif reason is None and stamp_to_ns(msg.header.stamp) < self.lock_wind_ns:
+                # a late re-send of an earlier tick's wind: it replaced the wind of the tick
+                # held, which then stepped on the older gust (lock-step audit)
+                reason = 'older than the wind sample held (an earlier tick\'s, sent again)'
         if content or reason:
             self.guard.drop('/wind_disturbance', content or reason)
             if self.lockstep and content and not reason:

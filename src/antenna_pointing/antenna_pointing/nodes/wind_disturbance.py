@@ -42,7 +42,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from antenna_pointing.core import wind
 from antenna_pointing.core.lockstep import wind_disturbance
 from antenna_pointing.nodes.common import diagnostics_timer
-from antenna_pointing.nodes.common import (dropped_stale_sample,
+from antenna_pointing.nodes.common import (dropped_stale_sample, offer_encoder,
                                            LOCKSTEP_PARAM, SCHEDULING_PARAMS, DiagnosticState,
                                            InputGuard, LockstepGate, ParameterBridge, ParamSpec,
                                            position_reject_reason, publish_diagnostics, run_node,
@@ -143,6 +143,7 @@ class WindDisturbanceNode(Node):
             # one gust step per /encoder tick, stamped with it (output_rate_hz = servo rate)
             use_sim_time(self)
             self.gate = LockstepGate(())
+            self.gate.on_restart = self._lockstep_restart
             self.lock_last_ns = None
             self.timer = None
         else:
@@ -220,8 +221,18 @@ class WindDisturbanceNode(Node):
         self.encoder_seen = True
         if self.lockstep:
             t_ns = stamp_to_ns(msg.header.stamp)
-            self.gate.offer(t_ns, lambda: self._lockstep_tick(t_ns, msg.header.stamp),
-                            repeat=lambda: self.pub.publish(self.last_msg))
+            offer_encoder(self, msg, lambda: self._lockstep_tick(t_ns, msg.header.stamp),
+                          repeat=lambda: self.pub.publish(self.last_msg))
+
+    def _lockstep_restart(self, old_ns: int, new_ns: int) -> None:
+        """The plant started over (LockstepGate): the gust series starts over from its seed,
+        so a restarted run meets the gusts a new run meets (the series went on, and the first
+        period was taken for a change of the servo rate)."""
+        self.get_logger().warning(f'lock-step time went from {old_ns * 1e-9:.3f} to '
+                                  f'{new_ns * 1e-9:.3f} s (the plant started over): the gusts '
+                                  'start over from their seed')
+        self.lock_last_ns = None
+        self.gusts.reset()
 
     def _lockstep_tick(self, t_ns: int, stamp) -> None:
         if self.lock_last_ns is not None and \
