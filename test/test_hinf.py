@@ -75,7 +75,7 @@ def test_validate_and_swap(model, gains):
     with pytest.raises(ValueError):
         ctl.set_params(q_p=float("nan"))
     assert ctl.params() == before
-    ctl.swap_gains(lqg.design_lqg(model, 3, 10, [5]))
+    ctl.swap_gains(hinf.design_hinf(model, q_i=100, q_p=300, q_f=[5]))
     u, st = ctl.step(0.0, 0.0, 0.0)
     assert math.isfinite(u)
 
@@ -178,3 +178,39 @@ def test_large_weights_widen_the_gamma_search_and_f_ref_stays_below_nyquist(mode
     with pytest.raises(DesignError, match='Nyquist'):
         design_hinf(model, f_ref_hz=50.1)
     assert design_hinf(model, f_ref_hz=24.4).info['gamma_min'] > 0
+
+
+def test_gains_given_to_a_controller_are_checked():
+    """Audit helper-77, M1: gains given to the constructor ran unchecked: EL gains in an AZ
+    controller, 0.05-s gains at 0.02 s, LQG gains as an H-inf (whose weights it then
+    reported); swap_gains refused the first two only."""
+    m_el, m_az = mp.design_model_34m("el", 0.02), mp.design_model_34m("az", 0.02)
+    g_el = hinf.design_hinf(m_el)
+    cases = ((m_az, g_el, "another design model"),
+             (m_el, hinf.design_hinf(mp.design_model_34m("el", 0.05)), "dt"),
+             (m_el, lqg.design_lqg(m_el), "lqg design for a hinf"))
+    for model, gains, why in cases:
+        with pytest.raises(ValueError, match=why):
+            hinf.HinfAxisController(0.02, m_el if model is m_el else model, gains=gains)
+        c = hinf.HinfAxisController(0.02, model)
+        with pytest.raises(ValueError, match=why):
+            c.swap_gains(gains)
+    with pytest.raises(ValueError, match="hinf design for a lqg"):
+        lqg.LQGAxisController(0.02, m_el, gains=g_el)
+    ok = hinf.HinfAxisController(0.02, m_el, gains=g_el)       # its own: taken, as before
+    assert ok.gains is g_el
+
+
+@pytest.mark.parametrize("gamma_max", [-1e6, 0.0, math.nan, math.inf, "1e6", True])
+def test_gamma_max_is_checked(model, gamma_max):
+    """Audit helper-77, L1: a negative gamma_max passed the gamma^2 conditions, skipped the
+    bisection and reported gamma -1.5e6; a string was float()-ed."""
+    with pytest.raises(lqg.DesignError, match="gamma_max"):
+        hinf.design_hinf(model, gamma_max=gamma_max)
+
+
+def test_scalar_mode_weights_are_refused_with_a_reason():
+    """Audit helper-77, L4: q_f=5.0 raised a bare TypeError in the constructors."""
+    for cls in (hinf.HinfAxisController, lqg.LQGAxisController):
+        with pytest.raises(ValueError, match="q_f must be a list"):
+            cls(0.02, q_f=5.0)

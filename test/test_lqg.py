@@ -186,19 +186,39 @@ def test_set_params_bumpless_and_runtime(model):
     assert ctl.params()["q_p"] == 20.0 and isinstance(ctl.params()["q_f"], list)
 
 
-def test_bumpless_init_from_pi(model):
-    pi = PIAxisController(0.02, kp=0.6, ki=0.06, rate_limit_deg_s=INF, accel_limit_deg_s2=INF)
-    A, B = model.A, model.B.ravel()
-    x = np.zeros(model.nstates)
-    rate = 0.1
-    for k in range(1500):
-        u, _ = pi.step(rate * k * 0.02, rate, float(x[0]))
+@pytest.mark.parametrize('kind, e_max_mdeg', [('lqg', 0.005), ('hinf', 0.1)])
+def test_bumpless_init_from_pi(kind, e_max_mdeg):
+    """PI -> LQG / H-inf mid-ramp at 0.5 deg/s through switching.handover, as the node hands
+    over, with no limits to hide a jump: the unlimited output goes on and the servo error
+    stays small. The estimate was put at the last encoder reading while it is the prediction
+    for the next tick: the first tick's innovation of u dt gave 0.76 mdeg (LQG) and 6.4 mdeg
+    (H-inf, b1_gain 1000) of transient, first output jumps of 8e-3 deg/s (audit helper-77, H2;
+    this test fed bumpless_init the next tick's encoder and bounded the jump by the
+    acceleration limit, which held for any hand-over)."""
+    from antenna_pointing.core import hinf
+    from antenna_pointing.core.switching import handover
+    dt, rate = 0.02, 0.5
+    m = mp.design_model_34m("el", dt)
+    A, B, C = m.A, m.B.ravel(), m.C.ravel()
+    lim = dict(rate_limit_deg_s=INF, accel_limit_deg_s2=INF)
+    ctl = PIAxisController(dt, kp=0.6, ki=0.06, feedforward=True, **lim)
+    x, errs, jumps = np.zeros(m.nstates), [], []
+    for k in range(4000):
+        if k == 3000:
+            new = (lqg.LQGAxisController(dt, m, feedforward=True, **lim) if kind == 'lqg'
+                   else hinf.HinfAxisController(dt, m, feedforward=True, b1_gain=1000.0, **lim))
+            u_last = ctl.last_output_deg_s
+            handover(ctl, new)
+            ctl = new
+        y, r = float(C @ x), rate * k * dt
+        u, st = ctl.step(r, rate, y)
+        if k == 3000:
+            jumps.append(st.velocity_command_unlimited_deg_s - u_last)
+        if k >= 3000:
+            errs.append(1000.0 * (r - y))
         x = A @ x + B * u
-    ctl = lqg.LQGAxisController(0.02, model)
-    k = 1500
-    ctl.bumpless_init(float(x[0]), u, rate * k * 0.02, rate)
-    u2, _ = ctl.step(rate * k * 0.02, rate, float(x[0]))
-    assert abs(u2 - u) <= 0.4 * 0.02
+    assert abs(jumps[0]) < 1e-6, jumps
+    assert max(map(abs, errs)) < e_max_mdeg, max(map(abs, errs))
 
 
 def test_limits_cpp_and_state_fields(model):

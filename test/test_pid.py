@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from antenna_pointing.core import lmt, models, switching
+from antenna_pointing.core.controller import PIAxisController
 from antenna_pointing.core.pid import NODE_PARAMS, TABLE_10_1, PIDAxisController
 from antenna_pointing.core.plant import PlantConfig, VelocityLoopPlant
 from antenna_pointing.core.scenarios_control import simulate_axis
@@ -269,3 +270,83 @@ def test_a_single_loop_handover_carries_the_brake_rate_estimate():
         y += v * dt + 0.5 * u * dt * dt
         v += u * dt
     assert abs(v) < 0.05, v
+
+
+#: the servo period of the ramp runs below (the 34-m rate, 50 Hz)
+RAMP_DT = 0.02
+
+
+def _ramp_run(switch, n=3000, k_switch=1500, rate=0.1):
+    """A 0.1-deg/s ramp on an ideal velocity loop (y += u dt), tracked by a PI with
+    feedforward; ``switch(ctl)`` at ``k_switch`` returns the controller that goes on. The
+    largest |servo error| (mdeg) after the switch."""
+    ctl = PIAxisController(RAMP_DT, kp=0.6, ki=0.06, feedforward=True, rate_limit_deg_s=1.0,
+                           accel_limit_deg_s2=0.4)
+    y, e_max = 0.0, 0.0
+    for k in range(n):
+        if k == k_switch:
+            ctl = switch(ctl)
+        r = rate * k * RAMP_DT
+        u, _ = ctl.step(r, rate, y)
+        if k >= k_switch:
+            e_max = max(e_max, abs(1000.0 * (r - y)))
+        y += u * RAMP_DT
+    return e_max
+
+
+def _ramp_pid(**kw):
+    base = dict(kp=0.6, ki=0.06, kd=1.0, tau_s=0.2, feedforward=True, rate_limit_deg_s=1.0,
+                accel_limit_deg_s2=0.4)
+    return PIDAxisController(RAMP_DT, **{**base, **kw})
+
+
+def test_derivative_on_the_encoder_is_bumpless_at_a_hand_over_and_a_toggle():
+    """Audit helper-77, H1: with the derivative on the encoder the filtered derivative of an
+    axis moving at v is -v, and a hand-over started it at rest (0), a toggle of
+    d_on_measurement kept the old signal's: kd v came in unabsorbed, 115 mdeg of servo error
+    on a 0.1-deg/s ramp at kd 1 (and the test above only compared the re-solved output)."""
+    def to_pid(dmeas):
+        def switch(old):
+            new = _ramp_pid(d_on_measurement=dmeas)
+            switching.handover(old, new)
+            return new
+        return switch
+    assert _ramp_run(to_pid(False)) < 0.05
+    assert _ramp_run(to_pid(True)) < 0.05
+
+    def toggled(value):
+        def switch(old):
+            new = _ramp_pid(d_on_measurement=not value)
+            switching.handover(old, new)
+            new.set_params(d_on_measurement=value)
+            return new
+        return switch
+    for value in (True, False):
+        assert _ramp_run(toggled(value)) < 0.05, value
+
+
+def test_derivative_restarts_after_bad_inputs():
+    """Audit helper-77, L2: the first good tick after a run of bad ones differenced the whole
+    gap's change at once (a kick of -0.27 deg/s on a 0.1-deg/s ramp after 10 NaN ticks)."""
+    c = _ramp_pid(d_on_measurement=True, tau_s=0.01)
+    y, out = 0.0, []
+    for k in range(400):
+        r = 0.1 * k * RAMP_DT
+        bad = 200 <= k < 210
+        u, st = c.step(math.nan if bad else r, 0.1, y)
+        if k == 210:
+            out.append(st.velocity_command_unlimited_deg_s)
+        y += u * RAMP_DT
+    assert out[0] > 0.0, out
+
+
+def test_single_loop_is_not_changed_at_runtime():
+    """Audit helper-77, L4: set_params(single_loop=True) on a running PID turned its output
+    from a velocity command into a torque, silently (the node's parameter is read-only; the
+    class took it)."""
+    c = _ramp_pid()
+    reason = c.validate({"single_loop": True})
+    assert reason is not None and "built" in reason
+    with pytest.raises(ValueError):
+        c.set_params(single_loop=True)
+    assert c.single_loop is False and c.validate({"single_loop": False}) is None

@@ -57,7 +57,8 @@ from scipy.linalg import solve_discrete_are
 
 from .controller import DEFAULT_DT_S, _check_gain
 from .lqg import (DesignError, LQGGains, ModelBasedAxisController, _check_design_model,
-                  _spectral_radius, check_weights, expand_mode_weights, lqg_closed_loop)
+                  _spectral_radius, check_weights, expand_mode_weights, lqg_closed_loop,
+                  weights_tuple)
 from .model_prep import DesignModel, augment_integral
 
 __all__ = ["design_hinf", "hinf_closed_loop", "HinfAxisController", "wind_mode_scaling",
@@ -191,6 +192,13 @@ def design_hinf(model: DesignModel, q_i: float = 300.0, q_p: float = 1000.0,
         reason = f"tol must be a number >= 1e-9 (got {tol!r}; 0 never ends the bisection)"
     if reason is None and q_i <= 0:
         reason = "q_i must be > 0 for the tracking H-infinity controller (integral upgrade)"
+    if reason is None and gamma_max is not None and (
+            isinstance(gamma_max, (bool, np.bool_))
+            or not isinstance(gamma_max, (int, float, np.integer, np.floating))
+            or not math.isfinite(gamma_max) or gamma_max <= 1e-6):
+        # (a negative bound passed the gamma^2 checks and skipped the bisection: gamma
+        # -1.5e6 reported; a string was float()-ed: audit helper-77, L1)
+        reason = f"gamma_max must be a finite number > 1e-6, or None (got {gamma_max!r})"
     if reason:
         raise DesignError(reason)
     try:
@@ -285,6 +293,7 @@ class HinfAxisController(ModelBasedAxisController):
     :class:`~antenna_pointing.core.controller.PIAxisController`.
     """
 
+    KIND = "hinf"
     DESIGN_PARAMS = ("q_i", "q_p", "q_f", "r", "w", "b1_gain", "f_ref_hz", "gamma_factor",
                      "worst_case")
     PARAMS = DESIGN_PARAMS + ModelBasedAxisController.RUNTIME_PARAMS
@@ -299,7 +308,7 @@ class HinfAxisController(ModelBasedAxisController):
                  cpp_kv: float = 5.0, cpp_beta: float = 20.0, cpp_accel_fraction: float = 0.9,
                  rate_limit_deg_s: float = 0.8, accel_limit_deg_s2: float = 0.4,
                  y0_deg: float = 0.0, gains: LQGGains | None = None):
-        design = dict(q_i=q_i, q_p=q_p, q_f=tuple(q_f), r=r, w=w, b1_gain=b1_gain,
+        design = dict(q_i=q_i, q_p=q_p, q_f=weights_tuple(q_f), r=r, w=w, b1_gain=b1_gain,
                       f_ref_hz=f_ref_hz, gamma_factor=gamma_factor, worst_case=worst_case)
         runtime = dict(kaw=kaw, feedforward=feedforward, antiwindup=antiwindup, cpp=cpp,
                        cpp_ko=cpp_ko, cpp_kv=cpp_kv, cpp_beta=cpp_beta,
@@ -309,13 +318,8 @@ class HinfAxisController(ModelBasedAxisController):
         self._init_runtime(dt_s, design_model, design, runtime, y0_deg)
 
     def _design(self, p: dict) -> LQGGains:
-        pre = getattr(self, "_pre_gains", None)
-        if pre is not None:
-            self._pre_gains = None
-            # the weights they were designed with are the controller's (it reported the
-            # defaults, and the next weight change redesigned from them: k_p 23.6 -> 3.6)
-            p.update({k: v for k, v in pre.weights.items() if k in p})
-            return pre
+        if getattr(self, "_pre_gains", None) is not None:   # (designed elsewhere)
+            return self._given_gains(p)
         p = dict(p)
         if isinstance(p.get("q_f"), list):
             p["q_f"] = tuple(p["q_f"])

@@ -419,6 +419,13 @@ def spectral_radius_over_elevations(gains: LQGGains, axis: str = "az", el_deg=No
 # the axis controller
 # --------------------------------------------------------------------------------------------
 
+def weights_tuple(q):
+    """Per-mode weights ``q`` as a tuple where they are a sequence; anything else as given,
+    for the design's check to refuse with its reason (``tuple(5.0)`` raised a bare TypeError
+    in the constructors: audit helper-77, L4)."""
+    return tuple(q) if isinstance(q, (list, tuple, np.ndarray)) else q
+
+
 class ModelBasedAxisController:
     """Common runtime of the observer-based controllers (LQG, H-infinity); see the module doc.
 
@@ -429,6 +436,9 @@ class ModelBasedAxisController:
     (switch in from another controller mid-track).  Subclasses define ``DESIGN_PARAMS`` and
     ``_design(params) -> LQGGains``.
     """
+
+    #: the design kind this controller runs (LQGGains.kind)
+    KIND = ""
 
     DESIGN_PARAMS: tuple[str, ...] = ()
     RUNTIME_PARAMS = ("kaw", "feedforward", "antiwindup", "cpp", "cpp_ko", "cpp_kv", "cpp_beta",
@@ -596,21 +606,47 @@ class ModelBasedAxisController:
         the gains were designed with (recorded for :meth:`params`)."""
         if not isinstance(gains, LQGGains):
             raise TypeError(f"gains must be LQGGains (got {type(gains)})")
-        if not math.isclose(gains.dt_s, self.dt_s, rel_tol=1e-9):
-            raise ValueError(f"gains dt {gains.dt_s} != controller dt_s {self.dt_s}")
+        reason = self._gains_reason(gains, self.gains.A if gains.n == self.gains.n else None)
+        if reason:
+            raise ValueError(reason)
         reason = self._antiwindup_reason(gains.ki, {})
         if reason:
             raise ValueError(reason)
-        if gains.n == self.gains.n and not np.allclose(gains.A, self.gains.A, rtol=1e-8,
-                                                       atol=1e-12):
-            # (EL gains went into an AZ controller: only dt and the order were compared)
-            raise ValueError("gains designed on another design model (A differs)")
         if design_params is not None:
             unknown = set(design_params) - set(self.DESIGN_PARAMS)
             if unknown:
                 raise ValueError(f"unknown design parameters {sorted(unknown)}")
             self._design_params = {**self._design_params, **design_params}
         self._install(gains, self._uo_at_last_inputs())
+
+    def _gains_reason(self, gains: LQGGains, A=None) -> str | None:
+        """Why ``gains`` cannot run in this controller, else None: another kind of design
+        (``KIND``), another servo period, or (``A``: the plant part they must have) another
+        design model. Gains given to the constructor were not checked at all: EL gains ran
+        in an AZ controller, 0.05-s gains at 0.02 s, LQG gains as an H-inf (audit helper-77,
+        M1); a swap compared dt and the order only (EL gains into an AZ controller)."""
+        if gains.kind != self.KIND:
+            return f"gains of a {gains.kind} design for a {self.KIND} controller"
+        if not math.isclose(gains.dt_s, self.dt_s, rel_tol=1e-9):
+            return f"gains dt {gains.dt_s} != controller dt_s {self.dt_s}"
+        if A is not None and (np.shape(gains.A) != np.shape(A)
+                              or not np.allclose(gains.A, A, rtol=1e-8, atol=1e-12)):
+            return "gains designed on another design model (A differs)"
+        return None
+
+    def _given_gains(self, p: dict) -> LQGGains:
+        """The gains given to the constructor, checked (:meth:`_gains_reason` against the
+        design model); the weights they were designed with become the controller's (it
+        reported the defaults, and the next weight change redesigned from them: k_p 23.6 ->
+        3.6)."""
+        pre, self._pre_gains = self._pre_gains, None
+        if not isinstance(pre, LQGGains):
+            raise ValueError(f"gains must be LQGGains (got {type(pre).__name__})")
+        reason = self._gains_reason(pre, self.design_model.A)
+        if reason:
+            raise ValueError(reason)
+        p.update({k: v for k, v in pre.weights.items() if k in p})
+        return pre
 
     def _install(self, gains: LQGGains, uo_before: float) -> None:
         same_dim = gains.n == self.gains.n
@@ -680,8 +716,13 @@ class ModelBasedAxisController:
         xh[0] = y
         Af, Bf = A[1:, 1:], B[1:]
         xh[1:] = np.linalg.solve(np.eye(n - 1) - Af, Bf * u)
-        # x_hat is the prediction for this tick: xc = x_hat when y = C x_hat
-        self.x_hat = xh
+        # x_hat is the prediction for the next tick, as step() leaves it (eq 8.13): the
+        # estimate at y moved on one tick with u. Left at y, the first tick met an innovation
+        # of u dt that M spread into the flexible states: 0.76 mdeg for the LQG and 6.4 mdeg
+        # for an H-inf at b1_gain 1000 taking over at 0.5 deg/s (audit helper-77, H2). (The
+        # H-inf worst-case term of the prediction is left out: it is zero at rest and small
+        # in steady tracking.)
+        self.x_hat = self._Aest @ xh + self._B * u
         self.limiter.reset(u)
         c = cpp_state or (r, y, u)
         self.preprocessor.restore(c)
@@ -755,6 +796,7 @@ class LQGAxisController(ModelBasedAxisController):
     Defaults: the Fig. 8.17b weights ``q_i = 3, q_p = 10, q_f = [5]``.
     """
 
+    KIND = "lqg"
     DESIGN_PARAMS = ("q_i", "q_p", "q_f", "r", "w", "v_equals_q", "v_p", "v_f", "v_u")
     PARAMS = DESIGN_PARAMS + ModelBasedAxisController.RUNTIME_PARAMS
 
@@ -768,8 +810,9 @@ class LQGAxisController(ModelBasedAxisController):
                  cpp_beta: float = 20.0, cpp_accel_fraction: float = 0.9,
                  rate_limit_deg_s: float = 0.8, accel_limit_deg_s2: float = 0.4,
                  y0_deg: float = 0.0, gains: LQGGains | None = None):
-        design = dict(q_i=q_i, q_p=q_p, q_f=tuple(q_f), r=r, w=w, v_equals_q=v_equals_q,
-                      v_p=v_p, v_f=None if v_f is None else tuple(v_f), v_u=v_u)
+        design = dict(q_i=q_i, q_p=q_p, q_f=weights_tuple(q_f), r=r, w=w,
+                      v_equals_q=v_equals_q, v_p=v_p,
+                      v_f=None if v_f is None else weights_tuple(v_f), v_u=v_u)
         runtime = dict(kaw=kaw, feedforward=feedforward, antiwindup=antiwindup, cpp=cpp,
                        cpp_ko=cpp_ko, cpp_kv=cpp_kv, cpp_beta=cpp_beta,
                        cpp_accel_fraction=cpp_accel_fraction, rate_limit_deg_s=rate_limit_deg_s,
@@ -787,13 +830,8 @@ class LQGAxisController(ModelBasedAxisController):
                              p["v_p"], p["v_f"], p.get("v_u", 0.0))
 
     def _design(self, p: dict) -> LQGGains:
-        pre = getattr(self, "_pre_gains", None)
-        if pre is not None:  # gains supplied at construction (designed elsewhere)
-            self._pre_gains = None
-            # the weights they were designed with are the controller's (it reported the
-            # defaults, and the next weight change redesigned from them: k_p 23.6 -> 3.6)
-            p.update({k: v for k, v in pre.weights.items() if k in p})
-            return pre
+        if getattr(self, "_pre_gains", None) is not None:   # (designed elsewhere)
+            return self._given_gains(p)
         reason = self._validate_design_scalars(p)
         if reason:
             raise DesignError(reason)

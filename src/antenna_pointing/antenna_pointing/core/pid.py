@@ -26,8 +26,11 @@ is then ``(kp s + ki)/(J s^3 + kd s^2 + kp s + ki)`` instead of eq 10.7.  This i
 book's Fig. 10.2a / 10.3a results (3.5 s settling and 0.6 Hz bandwidth for BOTH rigid loops)
 consistent with the Table 10.1 gains: with the derivative on the error, the ``kd s^2`` zero of
 eq 10.7 gives the loop without velocity feedback a 21 Hz bandwidth and a 0.02 s settling time.  :meth:`PIDAxisController.set_params`
-is bumpless: the filtered derivative ``d_f`` is stored without ``kd``, and after a gain change
-the integral is re-solved so that the unlimited output for the last inputs is unchanged.
+is bumpless: the filtered derivative ``d_f`` is stored without ``kd``, a change of
+``d_on_measurement`` starts it at the new signal's derivative (``-rate`` on the encoder, 0 on
+the error), and after a gain change the integral is re-solved so that the unlimited output for
+the last inputs is unchanged. A hand-over (:func:`~antenna_pointing.core.switching.handover`)
+starts ``d_f`` the same way.
 
 Single-loop mode (``single_loop=True``, the plant's ``velocity_loop`` false): the output is the
 drive (torque) command, so nothing in the drive limits the antenna's rate. The rate, the
@@ -180,6 +183,16 @@ class PIDAxisController(PIAxisController):
             return reason
         return None
 
+    def validate(self, changes: dict) -> str | None:
+        """None if ``changes`` are valid, else why not; ``single_loop`` is fixed when the
+        controller is built (a change turned its output from a rate into a torque, silently:
+        audit helper-77, L4)."""
+        if ("single_loop" in changes and hasattr(self, "single_loop")
+                and changes["single_loop"] != self.single_loop):
+            return ("single_loop is set when the controller is built (its output is a rate "
+                    "with the velocity loop, a torque without it): build another controller")
+        return super().validate(changes)
+
     def _uo_at_last_inputs(self) -> float:
         if self.cpp:
             ref, ref_rate = self.preprocessor.rp_deg, self.preprocessor.u_deg_s
@@ -219,6 +232,11 @@ class PIDAxisController(PIAxisController):
             # 0.5, and the anti-windup moved the integral; audit helper-59)
             ref = self.preprocessor.rp_deg if self.cpp else self._last_r
             self._x_prev = self._dsignal(ref, self._last_y)
+        if "d_on_measurement" in changes:
+            # the new signal's derivative (-rate on the encoder): the old one's kept gave
+            # kd times the rate of output transient, 115 mdeg on a 0.1-deg/s ramp at kd 1
+            # (audit helper-77, H1); the integral is re-solved against it below
+            self.d_f = self._steady_derivative(self._last_u)
         if any(k in changes for k in ("kp", "ki", "kd", "feedforward", "cpp",
                                       "d_on_measurement")) and self.ki > 0:
             after = self._uo_at_last_inputs()
@@ -234,6 +252,13 @@ class PIDAxisController(PIAxisController):
         self._y_tick, self._v_est = None, 0.0        # (the bad-input brake: at rest, no reading)
         self.d_f = 0.0
         self._x_prev = self._dsignal(self._last_r, self._last_y)
+        self._x_stale = False
+
+    def _steady_derivative(self, rate_deg_s: float) -> float:
+        """The filtered derivative ``d_f`` of an axis tracking at ``rate_deg_s`` (the velocity
+        command, which the velocity loop follows): ``-rate`` on the encoder
+        (``d_on_measurement``), 0 on the error (steady while tracking)."""
+        return -float(rate_deg_s) if getattr(self, "d_on_measurement", False) else 0.0
 
     def _dsignal(self, ref: float, y: float) -> float:
         """Input of the derivative term: the error, or ``-y`` (``d_on_measurement``)."""
@@ -255,6 +280,10 @@ class PIDAxisController(PIAxisController):
         self._last_u = self._last_uo = u_deg_s
         ref = self.preprocessor.rp_deg if self.cpp else r_deg
         self._x_prev = self._dsignal(ref, y_deg)
+        # the derivative of the moving axis: at rest (reset), kd u came in unabsorbed with
+        # the derivative on the encoder, 115 mdeg on a 0.1-deg/s ramp at kd 1 (audit
+        # helper-77, H1). (d_on_measurement is off in single-loop mode, where u is a torque.)
+        self.d_f = self._steady_derivative(u_deg_s)
         # the output sent, from the reference the PID will use (held: left held)
         solve_handover_integral(self, u_deg_s, self.ki, uo_held)
 
@@ -265,6 +294,7 @@ class PIDAxisController(PIAxisController):
         ``offset_deg``: the pointing correction in ``r_deg``, not fed forward
         (:class:`~antenna_pointing.core.controller.CommandPreprocessor`)."""
         if bad_inputs(r_deg, r_rate_deg_s, y_deg, offset_deg):
+            self._x_stale = True
             return brake_on_bad_inputs(self, r_deg, y_deg)
         if self.single_loop:   # the soft limits brake the preprocessed command (module doc)
             lo, hi = self.limiter._with_switches(
@@ -282,6 +312,10 @@ class PIDAxisController(PIAxisController):
         if self.single_loop:    # the rate, for a brake on bad inputs (brake_on_bad_inputs)
             observe_rate(self, y_deg)
         x = -y_deg if self.d_on_measurement else e
+        if getattr(self, "_x_stale", False):
+            # the first good tick after bad ones: the difference restarts here (the whole
+            # gap's change in one tick kicked the output, audit helper-77, L2)
+            self._x_prev, self._x_stale = x, False
         self.d_f = (self.tau_s * self.d_f + (x - self._x_prev)) / (self.tau_s + dt)
         self._x_prev = x
         uo = self.kp * e + self.ki * self.ei + self.kd * self.d_f

@@ -12,10 +12,12 @@ encoder reading, command, command rate and limited output ``u``, so the first ou
 controller equals the last output of the old one (up to one tick of the acceleration limit):
 
 * to LQG / H-inf: :meth:`ModelBasedAxisController.bumpless_init` (estimate at the design
-  model's steady state for ``u``, integral solved for ``u``);
+  model's steady state for ``u``, predicted one tick on as a running estimator leaves it,
+  integral solved for ``u``);
 * to PI: integral solved so that ``kp e + ki e_i (+ feedforward rate) = u``, limiter at ``u``,
   CPP at the command;
-* to PID: the same, with the derivative filter at rest
+* to PID: the same, with the derivative filter at the moving axis's derivative (``-u`` with
+  the derivative on the encoder, else 0)
   (:meth:`~antenna_pointing.core.pid.PIDAxisController.handover_from`).
 
 Runtime parameters shared by every type are listed in :data:`SHARED_KEYS`; each type's own
