@@ -156,7 +156,9 @@ PARAMS = [
     ParamSpec('accel_limit_deg_s2', 0.4, 'Drive acceleration limit used for planning (0.4).',
               min=1e-6, max=50.0),
     ParamSpec('keyhole_planning', True, 'Plan high passes within the drive limits (zenith '
-              'keyhole) instead of commanding the raw target.'),
+              'keyhole), and the entry at a rise and the exit at a set from and to rest, '
+              'instead of commanding the raw target (false: the raw target throughout, its '
+              'rate stepping at rise and set; the controller\'s limits take the step).'),
     ParamSpec('sun_avoidance_deg', 0.0, 'A real-target plan (its holds at rise and set '
               'included), a predicts table, a fixed target or a SLEW point whose command comes '
               'within this angle of the Sun (deg) within track_window_s is refused, with the '
