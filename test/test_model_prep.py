@@ -62,23 +62,135 @@ def test_position_first_and_augmentation():
     assert np.allclose(aug.A[1:, 0], 0) and aug.B[0, 0] == 0
     # continuous augmentation is eq 6.6
     red = rd.balanced_truncation(mp.siso_rate_to_encoder(VelocityLoopPlant().axis_models()["el"]), 12)
-    mc, _ = mp.position_first(mp.modal_form(red)[0])
+    mm = mp.modal_form(red)[0]
+    mc, _ = mp.position_first(mm)
     ac = mp.augment_integral(mc)
     assert ac.A[0, 0] == 0 and np.allclose(ac.A[0, 1:], mc.C)
+    # audit helper-76, L9: position first (eq 6.1-6.3) is a similarity: the same transfer
+    # function, continuous and discrete (the design model = ZOH of the modal model, position
+    # first)
+    f = np.logspace(-2, 1.3, 40)
+    assert np.allclose(_freq(mc.to_ss(), f), _freq(red, f), rtol=1e-8)
+    assert np.allclose(_freq(mc.to_ss(), f), _freq(mm.to_ss(), f), rtol=1e-8)
+    dm = mp.prepare_design_model(mp.siso_rate_to_encoder(VelocityLoopPlant().axis_models()["el"]),
+                                 0.02, 12)
+    zoh = ct.sample_system(red, 0.02, method="zoh")
+    fd = np.logspace(-2, np.log10(20), 40)
+    assert np.allclose(_freq(dm.to_ss(), fd), _freq(zoh, fd), rtol=1e-6)
+
+
+def _exact_block_norms(m):
+    """Reference norms of each modal block from python-control: H2 from the Gramian, H-inf
+    on a dense grid refined around its peak, Hankel from hsvd."""
+    from scipy.optimize import minimize_scalar
+    out = {"h2": [], "hinf": [], "hankel": []}
+    for sl in m.mode_slices():
+        s = ct.ss(m.A[sl, sl], m.B[sl], m.C[:, sl], 0)
+        P = ct.lyap(s.A, s.B @ s.B.T)
+        out["h2"].append(float(np.sqrt((s.C @ P @ s.C.T)[0, 0])))
+        w = np.logspace(-3, 4, 40000)
+        g = np.abs(s(1j * w)).ravel()
+        k = int(np.argmax(g))
+        lo, hi = w[max(k - 1, 0)], w[min(k + 1, len(w) - 1)]
+        best = minimize_scalar(lambda x: -abs(complex(s(1j * x).item())), bounds=(lo, hi),
+                               method="bounded", options={"xatol": 1e-10 * hi})
+        out["hinf"].append(max(float(g[k]), -best.fun, abs(complex(s(0).item()))))
+        out["hankel"].append(float(np.max(ct.hsvd(s))))
+    return {k: np.asarray(v) for k, v in out.items()}
 
 
 def test_modal_reduction_keeps_rigid_and_ranks(full_az):
+    """The modes kept are the ones of the largest norms; audit helper-76, L3 / L9: the ranking
+    was checked only against the code's own closed forms (eq 4.4-4.6), and ``hinf == 2 hankel``
+    ("eq 4.7") held by construction. The norms are now the exact per-block ones, compared with
+    python-control's; the light-damping closed forms differ at the zeta = 0.71 block."""
     m, _ = mp.modal_form(full_az)
-    for norm in ("h2", "hinf", "hankel"):
-        r = rd.modal_reduction(m, 3, norm)
-        lam = np.linalg.eigvals(r.A)
-        assert np.sum(np.abs(lam) < 1e-7) == 1
-        assert len(r.mode_sizes) == 3
-        n = rd.modal_norms(m)[norm]
-        kept = rd.modal_norms(r)[norm]
-        assert np.isclose(np.sort(kept)[::-1], np.sort(n)[::-1][:3]).all()
+    exact = _exact_block_norms(m)
     n = rd.modal_norms(m)
-    assert np.allclose(n["hinf"], 2 * n["hankel"])                  # eq 4.7
+    for norm in ("h2", "hinf", "hankel"):
+        np.testing.assert_allclose(n[norm], exact[norm], rtol=1e-6)
+        for k in (3, 5):
+            r = rd.modal_reduction(m, k, norm)
+            lam = np.linalg.eigvals(r.A)
+            assert np.sum(np.abs(lam) < 1e-7) == 1
+            assert len(r.mode_sizes) == k
+            want = sorted(np.argsort(-exact[norm])[:k])
+            assert np.allclose(r.mode_freqs_hz, np.asarray(m.mode_freqs_hz)[want])
+    # the closed forms (closed_form=True): eq 4.7 by construction, good for light damping only
+    c = rd.modal_norms(m, closed_form=True)
+    assert np.allclose(c["hinf"], 2 * c["hankel"])
+    np.testing.assert_allclose(c["h2"], exact["h2"], rtol=1e-6)     # exact for this block form
+    light = n["zeta"] < 0.05
+    np.testing.assert_allclose(c["hinf"][light], exact["hinf"][light], rtol=0.01)
+    heavy = int(np.argmax(np.where(np.asarray(m.mode_sizes) == 2, n["zeta"], 0)))
+    assert n["zeta"][heavy] > 0.5 and c["hinf"][heavy] < 0.8 * exact["hinf"][heavy]
+    # with the closed forms the top 5 by H-inf was another set (the 2.90 Hz block for 2.94 Hz)
+    assert set(np.argsort(-c["hinf"])[:5]) != set(np.argsort(-exact["hinf"])[:5])
+    assert set(np.argsort(-n["hinf"])[:5]) == set(np.argsort(-exact["hinf"])[:5])
+
+
+def test_modal_reduction_refuses_position_first_and_bad_counts(full_az):
+    """Audit helper-76, M1: a position-first model (eq 6.1-6.3, C = [1, 0 ... 0]) has every
+    modal norm 0: the first blocks were kept and the row-0 couplings of eq 6.2 cut (30 % low
+    at 0.1 Hz), position_first reset to False. L6: n_modes 2.0 raised a TypeError, -3 kept
+    no mode."""
+    pf = mp.prepare_design_model(full_az, dt_s=0.0, order=None)
+    assert pf.position_first and not pf.is_discrete
+    for f in (lambda: rd.modal_reduction(pf, 4, "hinf"), lambda: rd.modal_norms(pf)):
+        with pytest.raises(ValueError, match="position-first"):
+            f()
+    with pytest.raises(ValueError, match="not in modal coordinates"):
+        rd.modal_reduction(mp.augment_integral(mp.modal_form(full_az)[0]), 2)
+    m, _ = mp.modal_form(full_az)
+    for bad in (2.0, -3, True, "2"):
+        with pytest.raises(ValueError, match="n_modes must be an integer >= 0"):
+            rd.modal_reduction(m, bad)
+    with pytest.raises(ValueError, match="n_modes 11 > the 10 modal blocks"):
+        rd.modal_reduction(m, 11)
+    assert rd.modal_reduction(m, 0).mode_sizes == ()
+    assert rd.modal_reduction(m, np.int64(2)).mode_sizes == (2, 2)
+
+
+@pytest.mark.parametrize("dt", [-0.02, float("nan"), float("inf"), None, True, "0.02"])
+def test_a_bad_servo_period_is_refused(full_az, dt):
+    """Audit helper-76, L5: dt_s -0.02 or NaN silently gave a continuous model whose notes read
+    "ZOH dt = -0.02 s"."""
+    with pytest.raises(ValueError, match="dt_s .* must be a finite number >= 0"):
+        mp.prepare_design_model(full_az, dt, 12)
+    with pytest.raises(ValueError, match="dt_s .* must be a finite number >= 0"):
+        mp.design_model_34m("el", dt_s=dt)
+
+
+def test_design_model_checks_its_modal_layout():
+    """Audit helper-76, L5: n_rigid / mode_sizes were not checked against the state count;
+    design_lqg then reported "no stabilizing controller" (dlqr: incompatible dimensions)."""
+    d = mp.design_model_34m("el")
+    args = (d.A, d.B, d.C, d.D, d.dt_s, "el", "")
+    for n_rigid, sizes, match in ((1, (2, 2), r"n_rigid 1 \+ mode_sizes \[2, 2\] = 5 states"),
+                                  (1, (4, 4, 4), "must be 1 .* or 2"),
+                                  (-1, None, "n_rigid must be an integer in 0..13"),
+                                  (14, None, "n_rigid must be an integer in 0..13"),
+                                  (1.0, None, "n_rigid must be an integer")):
+        with pytest.raises(ValueError, match=match):
+            mp.DesignModel(*args, n_rigid, sizes, True)
+    assert mp.DesignModel(*args, d.n_rigid, d.mode_sizes, True).mode_sizes == d.mode_sizes
+    # a file with a wrong layout: the reason names the file
+    import json
+    import tempfile
+    from pathlib import Path
+    with tempfile.TemporaryDirectory() as td:
+        p = Path(td) / "bad.json"
+        p.write_text(json.dumps({"A": d.A.tolist(), "B": d.B.ravel().tolist(),
+                                 "C": d.C.ravel().tolist(), "n_rigid": 20}))
+        with pytest.raises(ValueError, match="bad.json: n_rigid must be"):
+            mp.load_design_model(p)
+
+
+def test_modal_form_records_float_frequencies(full_az):
+    """Audit helper-76, L8: mode_freqs_hz held np.float64, not the documented float tuple."""
+    m, _ = mp.modal_form(full_az)
+    assert isinstance(m.mode_freqs_hz, tuple)
+    assert all(type(f) is float for f in m.mode_freqs_hz)
 
 
 @pytest.mark.parametrize("suffix", [".npz", ".json"])

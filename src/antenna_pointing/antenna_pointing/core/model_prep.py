@@ -95,6 +95,11 @@ class DesignModel:
                 raise ValueError(f"{name} contains non-finite values")
         if not (self.dt_s >= 0 and math.isfinite(self.dt_s)):
             raise ValueError(f"dt_s must be >= 0 (got {self.dt_s})")
+        # audit helper-76, L5: n_rigid / mode_sizes were not checked against the state count;
+        # design_lqg then reported the mismatch as "no stabilizing controller"
+        reason = _modal_layout_reason(self.n_rigid, self.mode_sizes, n)
+        if reason:
+            raise ValueError(reason)
         for name, M in (("A", A), ("B", B), ("C", C), ("D", D)):
             M.setflags(write=False)
             object.__setattr__(self, name, M)
@@ -122,6 +127,25 @@ class DesignModel:
             out.append(slice(k, k + s))
             k += s
         return out
+
+
+def _modal_layout_reason(n_rigid, mode_sizes, n: int) -> str | None:
+    """Why ``n_rigid`` / ``mode_sizes`` are no modal layout of ``n`` states (None: they are):
+    ``n_rigid`` an integer in 0..n, each block size 1 (a real pole) or 2 (a mode, eq 2.25), and
+    ``n_rigid + sum(mode_sizes) == n`` when both are given."""
+    def is_int(v):
+        return isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
+    if n_rigid is not None and not (is_int(n_rigid) and 0 <= n_rigid <= n):
+        return f"n_rigid must be an integer in 0..{n} (the state count; got {n_rigid!r})"
+    if mode_sizes is not None:
+        sizes = list(mode_sizes)
+        if not all(is_int(k) and k in (1, 2) for k in sizes):
+            return (f"mode_sizes must be 1 (a real pole) or 2 (a mode, eq 2.25) each (got "
+                    f"{sizes!r})")
+        if n_rigid is not None and n_rigid + sum(sizes) != n:
+            return (f"n_rigid {n_rigid} + mode_sizes {sizes} = {n_rigid + sum(sizes)} states, "
+                    f"but the model has {n}")
+    return None
 
 
 def siso_rate_to_encoder(sys: ct.StateSpace) -> ct.StateSpace:
@@ -186,7 +210,7 @@ def modal_form(sys, zero_tol: float = _ZERO_POLE_TOL, axis: str = "", notes: str
             rows.append(np.real(Vinv[i]).reshape(1, -1))
             blocks_A.append(np.array([[lam[i].real]]))
             sizes.append(1)
-            freqs.append(abs(lam[i]) / (2 * math.pi))
+            freqs.append(float(abs(lam[i])) / (2 * math.pi))     # (a float, as documented)
         else:
             # real invariant subspace of the pair (rows of T): Re/Im of the left eigenvector
             Ti = np.vstack([Vinv[i].real, Vinv[i].imag])
@@ -199,7 +223,8 @@ def modal_form(sys, zero_tol: float = _ZERO_POLE_TOL, axis: str = "", notes: str
             rows.append(S @ Ti)
             blocks_A.append(Ab)
             sizes.append(2)
-            freqs.append(wn / (2 * math.pi))
+            # audit helper-76, L8: np.float64 was stored, the field is a float tuple
+            freqs.append(float(wn) / (2 * math.pi))
     T = np.vstack(rows)
     Am = T @ A @ np.linalg.inv(T)
     Bm = T @ B
@@ -339,6 +364,15 @@ def resample_design_model(model: DesignModel, dt_s: float) -> DesignModel:
     return _discretize(model, dt_s)
 
 
+def _check_servo_period(dt_s) -> None:
+    """ValueError unless ``dt_s`` is a finite number >= 0 (audit helper-76, L5: a negative or
+    NaN ``dt_s`` silently gave a continuous model whose notes read "ZOH dt = -0.02 s")."""
+    if isinstance(dt_s, (bool, np.bool_)) or not isinstance(dt_s, (int, float, np.floating)) \
+            or not (math.isfinite(dt_s) and dt_s >= 0):
+        raise ValueError(f"dt_s (the servo period, s) must be a finite number >= 0, 0 = "
+                         f"continuous (got {dt_s!r})")
+
+
 def prepare_design_model(sys, dt_s: float = SERVO_DT_S, order: int | None = 12,
                          axis: str = "", notes: str = "") -> DesignModel:
     """Continuous SISO velocity loop -> reduced, modal, position-first, discrete design model.
@@ -347,9 +381,12 @@ def prepare_design_model(sys, dt_s: float = SERVO_DT_S, order: int | None = 12,
     (:func:`antenna_pointing.core.reduction.balanced_truncation`, rigid-body poles always
     kept); None = no reduction.  Then :func:`modal_form`, ZOH at ``dt_s`` (``dt_s = 0``: stay
     continuous) and :func:`position_first`.  The integral augmentation is left to the
-    controller design (:func:`augment_integral`).
+    controller design (:func:`augment_integral`).  ValueError for a ``dt_s`` that is not a
+    finite number >= 0.
     """
     from .reduction import balanced_truncation  # local import (reduction imports us)
+
+    _check_servo_period(dt_s)
 
     s = ct.ss(sys)
     if s.ninputs != 1 or s.noutputs != 1:
@@ -357,7 +394,7 @@ def prepare_design_model(sys, dt_s: float = SERVO_DT_S, order: int | None = 12,
     if order is not None:
         s = balanced_truncation(s, order, keep_modes_whole=True)
     m, _ = modal_form(s, axis=axis, notes=notes)
-    if dt_s and dt_s > 0:
+    if dt_s > 0:
         m = _discretize(m, dt_s)
     m, _ = position_first(m)
     return m
@@ -376,6 +413,7 @@ def design_model_34m(axis: str = "az", dt_s: float = SERVO_DT_S, order: int | No
     axis = axis.lower()
     if axis not in ("az", "el"):
         raise ValueError(f"axis must be 'az' or 'el' (got {axis!r})")
+    _check_servo_period(dt_s)       # (before the plant model is built)
     plant = VelocityLoopPlant(plant_config or PlantConfig(), el_deg=el_deg)
     full = siso_rate_to_encoder(plant.axis_models(el_deg)[axis])
     notes = (f"34-m {axis.upper()} velocity loop from VelocityLoopPlant.axis_models(), "
@@ -536,19 +574,23 @@ def _load_design_model(path: Path) -> DesignModel:
     n_rigid = raw.get("n_rigid")
     sizes = raw.get("mode_sizes")
     freqs = raw.get("mode_freqs_hz")
-    m = DesignModel(A, B, C, D, scal("dt", 0.0, float), scal("axis", "", str),
-                    scal("notes", "", str),
-                    None if n_rigid is None else int(np.asarray(n_rigid).item()),
-                    None if sizes is None else tuple(int(v) for v in np.asarray(sizes).ravel()),
-                    scal("position_first", False, bool))
+    n_rigid = None if n_rigid is None else int(np.asarray(n_rigid).item())
+    sizes = None if sizes is None else tuple(int(v) for v in np.asarray(sizes).ravel())
+    if n_rigid is not None and sizes is not None:     # (the file's reasons, with its path)
+        if n_rigid + sum(sizes) != n:
+            raise ValueError(f"{path}: n_rigid {n_rigid} + mode_sizes {list(sizes)} != "
+                             f"{n} states")
+        if any(k not in (1, 2) for k in sizes):
+            raise ValueError(f"{path}: mode_sizes must be 1 (a real pole) or 2 (a mode) each, "
+                             f"got {list(sizes)} (the per-mode weights went to other states)")
+    dt, ax, nt = scal("dt", 0.0, float), scal("axis", "", str), scal("notes", "", str)
+    pf = scal("position_first", False, bool)
+    try:
+        m = DesignModel(A, B, C, D, dt, ax, nt, n_rigid, sizes, pf)
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from None
     if m.n_rigid is None or m.mode_sizes is None:
         return m
-    if m.n_rigid + sum(m.mode_sizes) != n:
-        raise ValueError(f"{path}: n_rigid {m.n_rigid} + mode_sizes {list(m.mode_sizes)} != "
-                         f"{n} states")
-    if any(k not in (1, 2) for k in m.mode_sizes):
-        raise ValueError(f"{path}: mode_sizes must be 1 (a real pole) or 2 (a mode) each, got "
-                         f"{list(m.mode_sizes)} (the per-mode weights went to other states)")
     i = m.n_rigid       # the blocks must be the model's: A block diagonal under them
     for k in m.mode_sizes:
         off = A[i:i + k].copy()
