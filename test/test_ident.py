@@ -19,17 +19,28 @@ def windy_rec():
     return ident.white_noise_test("el", 300.0, wind_kmh=40.0, seed=0, wind_seed=1)
 
 
+def _assert_modes_match(idm, true, f_tol=0.02, zeta_tol=0.10):
+    """Each true mode has an identified one within ``f_tol`` in frequency and ``zeta_tol``
+    (relative) in damping: a pole is both (audit helper-80, L5)."""
+    for ft, zt in true:
+        fi, zi = min(idm, key=lambda m: abs(m[0] - ft))
+        assert abs(fi - ft) / ft < f_tol, (ft, zt, idm)
+        assert abs(zi - zt) / zt < zeta_tol, (ft, zt, idm)
+
+
 def test_noise_free_identification_recovers_true_poles(clean_rec):
     res = ident.identify(clean_rec, order=40, reduce=14)
     true = ident.flexible_modes(ident.true_axis_model("el"))
     idm = ident.flexible_modes(res.reduced)
     assert len(true) == 5
-    for ft, zt in true:
-        fi, zi = min(idm, key=lambda m: abs(m[0] - ft))
-        assert abs(fi - ft) / ft < 0.02
+    _assert_modes_match(idm, true)
     assert res.reduced.nstates <= 14
-    # order 40 + the integrator, minus modes without a continuous equivalent
-    assert 30 <= res.metrics["n_states_identified"] <= 41
+    # audit helper-80, M3: the ERA order is where the Hankel singular values drop (14 of 40
+    # for noise-free data, + the integrator), no longer 40 + 1 minus the cleaned modes
+    assert res.metrics["era_order"] == 14
+    assert 12 <= res.metrics["n_states_identified"] <= 15
+    fixed = ident.identify_state_space(clean_rec, order=40, sv_tol=0.0)   # the old behaviour
+    assert fixed.era_order == 40 and 30 <= fixed.position_d.nstates <= 41
     # the rigid-body pole is kept
     lam = np.linalg.eigvals(np.asarray(res.reduced.A))
     assert np.sum(np.abs(lam) < 1e-6) == 1
@@ -53,8 +64,9 @@ def test_fft_markov_path(clean_rec):
     true = ident.flexible_modes(ident.true_axis_model("el"))
     idm = ident.flexible_modes(red)
     assert len(idm) == len(true)
-    for (fi, _), (ft, _) in zip(idm, true):
+    for (fi, zi), (ft, zt) in zip(idm, true):
         assert abs(fi - ft) / ft < 0.02
+        assert abs(zi - zt) / zt < 0.25       # the Hann window widens the peaks (L5)
 
 
 def test_closed_loop_test_runs_and_identifies():
@@ -289,3 +301,185 @@ def test_closed_loop_test_with_destabilizing_gains_is_refused_with_the_reason():
         ident.white_noise_test("el", 60.0, closed_loop=True, pi_gains=dict(kp=2.0), seed=0)
     ok = ident.white_noise_test("el", 60.0, closed_loop=True, pi_gains=dict(kp=1.5), seed=0)
     assert np.all(np.isfinite(ok.y))
+
+
+# --------------------------------------------------------------------------------------------
+# audit helper-80 (H1, M2, M3, L2, L3, L5)
+# --------------------------------------------------------------------------------------------
+def _zoh_recording(sys_c, fs=30.0, duration_s=300.0, seed=0, config=None):
+    """A noise-free open-loop test (Fig. 3.2) of a continuous model, ZOH at ``fs``."""
+    import control as ct
+    import scipy.signal as sps
+    d = ct.sample_system(sys_c, 1.0 / fs, method="zoh")
+    n = int(round(duration_s * fs))
+    u = 0.008 + 0.01 * np.random.default_rng(seed).standard_normal(n)
+    _, y, _ = sps.dlsim(tuple(np.asarray(M) for M in (d.A, d.B, d.C, d.D)) + (1.0 / fs,), u)
+    return ident.Recording(np.arange(n) / fs, u, 45.0 + y[:, 0], fs,
+                           {"axis": "el"} if config is None else config)
+
+
+@pytest.fixture(scope="module")
+def light_rec():
+    """The 34-m EL model with its modal damping x 0.4: zeta 1.1 % at 1.95 Hz, 0.62 % at
+    2.94 Hz (zeta wn 0.14 and 0.11 rad/s, below the old 0.2 rad/s cut)."""
+    import control as ct
+    from antenna_pointing.core.model_prep import modal_form
+    m, _ = modal_form(ident.true_axis_model("el"))
+    A, k = m.A.copy(), m.n_rigid
+    for sz in m.mode_sizes:
+        if sz == 2:
+            A[k + 1, k + 1] *= 0.4
+        k += sz
+    sys_c = ct.ss(A, m.B, m.C, m.D)
+    return _zoh_recording(sys_c), sys_c
+
+
+def test_lightly_damped_modes_are_kept(light_rec):
+    """H1: the Hankel-span cut |z| < exp(-1/rows) threw away every complex mode with
+    zeta wn < 0.2 rad/s: here the 1.95- and 2.94-Hz modes (the fundamental read 2.46 Hz, the
+    model 16 dB from the data, no warning).  Now it applies to real poles only."""
+    rec, sys_c = light_rec
+    res = ident.identify(rec, axis="el")
+    true = [m for m in ident.flexible_modes(sys_c) if m[0] < 6.0 and m[1] < 0.1]
+    assert min(z for _, z in true) < 0.007
+    _assert_modes_match(ident.flexible_modes(res.reduced), true)
+    assert res.metrics["fundamental_hz"] == pytest.approx(1.9453, rel=0.005)
+    assert res.metrics["fit_error_db_max"] < 0.5 and res.metrics["warnings"] == []
+
+
+def test_identify_warns_when_the_model_is_far_from_the_data(light_rec, monkeypatch):
+    """H1: a model that lost a mode went to the design-model file without a word (only the
+    reduction error was checked).  The fit error -- the model's response to the recorded
+    input, estimated like the data -- is warned about above 3 dB."""
+    rec, _ = light_rec
+    orig = ident._clean_modes
+
+    def old_cut(A, B, C, z_min=1e-4, r_max=0.99999, r_max_real=None):   # the span on all
+        return orig(A, B, C, z_min, min(r_max, r_max_real or r_max))
+    monkeypatch.setattr(ident, "_clean_modes", old_cut)
+    res = ident.identify(rec, axis="el")
+    assert res.metrics["fit_error_db_max"] > 10.0
+    assert any("from the data" in w and "a mode may be missing" in w
+               for w in res.metrics["warnings"]), res.metrics["warnings"]
+
+
+def test_rigid_antenna_is_identified_as_rigid():
+    """M3: the ERA order was always 40 and the reduction always 14 states: a rigid antenna
+    (poles 0 and -20) came out as 14 states of numerical-noise modes, "fundamental 1.47 Hz,
+    softer than average".  The order now follows the Hankel singular values."""
+    from antenna_pointing.core.plant import PlantConfig
+    cfg = PlantConfig(model="rigid", limits_enabled=False)
+    rec = ident.white_noise_test("el", 120.0, plant_config=cfg)
+    res = ident.identify(rec, axis="el")
+    assert res.metrics["era_order"] == 1
+    assert res.reduced.nstates == 2 and res.design_model.nstates == 2
+    assert ident.flexible_modes(res.reduced) == []
+    assert res.metrics["fundamental_hz"] is None and res.metrics["eq3_14"] is None
+    assert any("no lightly damped mode" in w for w in res.metrics["warnings"])
+    lam = sorted(np.linalg.eigvals(np.asarray(res.reduced.A)).real)
+    assert lam[0] == pytest.approx(-20.0, rel=0.01) and abs(lam[1]) < 1e-6
+    # the old fixed order stays available
+    old = ident.identify(rec, axis="el", sv_tol=0.0)
+    assert old.metrics["era_order"] == 40 and old.reduced.nstates == 14
+    # the reduction alone also drops the states that carry nothing (Hankel SVs ~1e-10)
+    assert ident.reduce_identified(old.identified, 14).nstates == 2
+
+
+def test_okid_least_squares_stays_within_its_memory_budget(clean_rec, monkeypatch):
+    """M2: OKID built an N x (2p + 1) regressor for any N (a 600 000-sample 50-Hz record:
+    2.4 GB, a MemoryError traceback).  Above MAX_OKID_LSQ_BYTES every m-th equation is used;
+    the identified modes stay."""
+    budget = 4 * 2**20                 # the 9000-sample test needs 21 MB without the limit
+    monkeypatch.setattr(ident, "MAX_OKID_LSQ_BYTES", budget)
+    sizes = []
+    lstsq = np.linalg.lstsq
+
+    def spy(a, b, **kw):
+        sizes.append(a.nbytes)
+        return lstsq(a, b, **kw)
+    monkeypatch.setattr(np.linalg, "lstsq", spy)
+    res = ident.identify(clean_rec, axis="el")
+    assert sizes and max(sizes) <= budget
+    _assert_modes_match(ident.flexible_modes(res.reduced),
+                        ident.flexible_modes(ident.true_axis_model("el")))
+    # not even the 3p + 2 equations fit: refused before allocating, with the reason
+    u, v = ident._velocity(clean_rec)
+    with pytest.raises(ValueError, match=r"over the 0 MiB budget.*resample"):
+        ident.okid_markov(u, v, 100, p=150, max_bytes=100_000)
+
+
+def test_okid_rate_too_high_for_the_budget_is_refused_by_the_validator():
+    """M2/L3: at 400 Hz the 5-s observer (p = 2000) alone needs 275 MiB: the validator says
+    so (before any allocation); the FFT path (no OKID) is not concerned."""
+    n = 8003
+    rng = np.random.default_rng(0)
+    rec = ident.Recording(np.arange(n) / 400.0, rng.standard_normal(n),
+                          np.cumsum(rng.standard_normal(n)), 400.0, {})
+    assert "too high for OKID" in ident.validate_recording(rec)
+    assert ident.validate_recording(rec, okid_order=None) is None
+    with pytest.raises(ValueError, match="too high for OKID"):
+        ident.identify_state_space(rec)
+
+
+def test_cli_out_of_memory_is_a_reason_not_a_traceback(tmp_path, capsys, clean_rec,
+                                                       monkeypatch):
+    """M2: the CLI caught ValueError/OSError only; a MemoryError escaped as a traceback."""
+    from antenna_pointing import ident_cli
+
+    def boom(*a, **k):
+        raise MemoryError()
+    p = clean_rec.save(tmp_path / "r.npz")
+    monkeypatch.setattr(ident, "identify", boom)
+    assert ident_cli.main(["identify", str(p)]) == 2
+    assert "out of memory" in capsys.readouterr().err
+
+
+def test_axis_is_honoured_or_a_mismatch_refused(tmp_path, capsys, clean_rec):
+    """L2: --axis was ignored for .npz/.csv: an EL test written as an 'az' request gave an
+    EL design model, rc 0.  Now a mismatch with the recording's config is refused, and a
+    recording without an axis takes --axis."""
+    from antenna_pointing import ident_cli
+    el = clean_rec.save(tmp_path / "el.npz")
+    assert ident_cli.main(["identify", str(el), "--axis", "az"]) == 2
+    assert "is a test of EL" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="is a test of EL"):
+        ident.identify(clean_rec, axis="az")
+    bare = ident.Recording(clean_rec.t, clean_rec.u, clean_rec.y, clean_rec.rate_hz, {})
+    p = bare.save(tmp_path / "bare.csv")
+    out = tmp_path / "m.npz"
+    assert ident_cli.main(["identify", str(p), "--axis", "az", "--out", str(out)]) == 0
+    assert load_design_model(out).axis == "az"
+
+
+def test_min_samples_and_the_rate_aware_minimum():
+    """L3: MIN_SAMPLES said "8 segments of 256" but 2048 samples (2047 velocity samples)
+    made 128-sample segments; and a 2048-sample 200-Hz record passed the validator, then OKID
+    (p = 1000 needs 4p + 3) refused it with another reason."""
+    rng = np.random.default_rng(0)
+
+    def rec(n, fs):
+        return ident.Recording(np.arange(n) / fs, rng.standard_normal(n),
+                               np.cumsum(rng.standard_normal(n)), fs, {})
+    assert ident.MIN_SAMPLES == 2049
+    assert ident.spectral_estimate(rec(2049, 30.0)).nperseg == 256
+    assert "too short" in ident.validate_recording(rec(2048, 30.0))
+    assert ident.min_samples_at(30.0) == 2049 and ident.min_samples_at(200.0) == 4003
+    r200 = rec(2049, 200.0)
+    why = ident.validate_recording(r200)
+    assert "too short for OKID at 200 Hz" in why and "4003" in why
+    assert ident.validate_recording(r200, okid_order=None) is None      # spectra, FFT path
+    assert ident.validate_recording(rec(4003, 200.0)) is None
+
+
+def test_cli_rigid_recording_reports_no_fundamental(tmp_path, capsys):
+    """M3: the CLI printed the eq 3.14 verdict of whatever mode there was; with no lightly
+    damped mode it says so (and does not fail on the missing check)."""
+    from antenna_pointing import ident_cli
+    from antenna_pointing.core.plant import PlantConfig
+    rec = ident.white_noise_test("el", 90.0, plant_config=PlantConfig(model="rigid",
+                                                                      limits_enabled=False))
+    p = rec.save(tmp_path / "rigid.npz")
+    assert ident_cli.main(["identify", str(p), "--axis", "el"]) == 0
+    cap = capsys.readouterr()
+    assert "no lightly damped mode identified" in cap.out
+    assert "ERA order 1," in cap.out and "WARNING: no lightly damped mode" in cap.err

@@ -19,4 +19,8 @@ def test_fig3_8_identification_metrics():
     assert m["lqg_rms_ratio_identified_vs_true"] < ACCEPT_LQG_RMS_RATIO
     assert m["lqg_rms_ratio_identified_vs_true"] > 0.7
     assert m["fundamental_hz"] > m["eq3_14_hz"]
+    # audit helper-80: in 12 km/h wind no Hankel singular value falls below the 1e-8 floor,
+    # so the order is the old fixed 40 (M3); the model fits its data, no warning (H1)
+    assert m["era_order"] == 40
+    assert m["fit_error_db_max"] < 3.0 and m["n_warnings"] == 0
     assert len(r["series"]["f_hz"]) == len(r["series"]["coherence"]) > 50

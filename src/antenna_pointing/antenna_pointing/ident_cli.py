@@ -1,7 +1,7 @@
 """`antenna-pointing ident ...`: velocity-loop identification from white-noise tests (Ch. 3).
 
     identify RECORDING.mcap|.npz|.csv [--axis el] [--out MODEL.npz] [--order 40] [--reduce 14] [--plots DIR]
-             [--markov okid|fft] [--diameter 34]
+             [--markov okid|fft] [--diameter 34] [--sv-tol 1e-8]
     simulate-test OUT.npz|OUT.csv [--axis el] [--wind-kmh 12] [--duration 600]
              [--rate 30] [--amplitude 0.01] [--closed-loop] [--el 45] [--seed 0]
 
@@ -13,8 +13,19 @@ data), ``fig3_5_coherence.png``, ``fig3_8_identified.png`` (identified model vs 
 simulated recordings, the plant's analytic model).  ``simulate-test`` produces a recording
 with the core plant (no ROS).
 
+``--order`` / ``--reduce`` are upper bounds: the ERA order stops where the Hankel singular
+values fall below ``--sv-tol`` of the largest (0: exactly ``--order``), and the reduction drops
+states that carry nothing (a rigid antenna: 2 states).  ``--axis`` is the tested axis: for an
+.mcap it picks the axis, for .npz/.csv it names the design model's axis and a recording whose
+``config`` says it tested the other axis is refused.  Memory: OKID's least squares is kept
+within ``core.ident.MAX_OKID_LSQ_BYTES`` (128 MiB): a longer recording uses every m-th equation
+(all samples still go into the spectra), a rate whose 5-s OKID horizon alone needs more
+(above ~330 Hz) is refused with the reason; warnings (the model far from the data, a lossy
+reduction, no flexible mode) go to stderr.
+
 `main(argv)` returns the exit code: 0 ok, 2 bad input (reason on stderr: an unreadable, empty
-or foreign recording, an output path whose folder does not exist -- checked before the work).
+or foreign recording, an output path whose folder does not exist -- checked before the work,
+an axis mismatch, out of memory).
 """
 from __future__ import annotations
 
@@ -34,10 +45,17 @@ def build_parser(ap: argparse.ArgumentParser | None = None) -> argparse.Argument
     p.add_argument("recording", help="recording .mcap (antenna-pointing record of a "
                    "position_controller ident_mode test) or .npz/.csv (core.ident.Recording)")
     p.add_argument("--axis", choices=("az", "el"), default=None,
-                   help=".mcap: the tested axis (default: the one with the larger input)")
+                   help="the tested axis: .mcap: picks it (default: the one with the larger "
+                   "input); .npz/.csv: the design model's axis, refused if the recording's "
+                   "config names the other one")
     p.add_argument("--out", default=None, help="design model file (.npz/.json)")
-    p.add_argument("--order", type=int, default=40, help="identified order (eq 3.13)")
-    p.add_argument("--reduce", type=int, default=14, help="states after reduction (Ch. 4.4)")
+    p.add_argument("--order", type=int, default=40,
+                   help="largest identified order (eq 3.13)")
+    p.add_argument("--reduce", type=int, default=14,
+                   help="largest number of states after reduction (Ch. 4.4)")
+    p.add_argument("--sv-tol", type=float, default=None,
+                   help="ERA order: keep Hankel singular values above this fraction of the "
+                   "largest (default core.ident.HANKEL_SV_TOL = 1e-8; 0 = exactly --order)")
     p.add_argument("--plots", default=None, help="directory for PNG plots")
     p.add_argument("--markov", choices=("okid", "fft"), default="okid")
     p.add_argument("--diameter", type=float, default=34.0, help="antenna diameter m (eq 3.14)")
@@ -256,27 +274,39 @@ def _identify(a) -> int:
         check_output_dir(a.plots, "--plots")
     print(f"loading {a.recording}")
     rec = load_recording(a.recording, a.axis)
-    reason = ident.validate_recording(rec)
+    reason = ident.validate_recording(rec, okid_order=a.order if a.markov == "okid" else None)
     if reason:
         raise ValueError(f"bad recording: {reason}")
+    rec_axis = rec.config.get("axis", "")
+    if a.axis and rec_axis and rec_axis != a.axis:
+        # audit helper-80, L2: --axis was ignored for .npz/.csv
+        raise ValueError(f"--axis {a.axis} given, but {a.recording} is a test of "
+                         f"{str(rec_axis).upper()} (config axis {rec_axis!r})")
     print(f"  {len(rec.t)} samples at {rec.rate_hz} Hz ({len(rec.t) / rec.rate_hz:.0f} s), "
           f"config {rec.config}")
-    print(f"identifying: spectral estimate, OKID/ERA order {a.order}, reduction to {a.reduce}")
+    sv_tol = ident.HANKEL_SV_TOL if a.sv_tol is None else a.sv_tol
+    print(f"identifying: spectral estimate, OKID/ERA order <= {a.order}, reduction to <= "
+          f"{a.reduce}")
     res = ident.identify(rec, order=a.order, reduce=a.reduce, markov=a.markov,
-                         out_path=a.out, diameter_m=a.diameter)
+                         out_path=a.out, diameter_m=a.diameter, axis=a.axis, sv_tol=sv_tol)
     m = res.metrics
     print(f"  coherence mean 0.06-6 Hz: {m['coherence_mean']:.3f}")
-    print(f"  max |identified - data| where coherence > 0.8: {m['tf_error_db_max']:.2f} dB")
+    print(f"  max |identified - data| where coherence > 0.8: {m['tf_error_db_max']:.2f} dB "
+          f"(fit, same spectral window: {m['fit_error_db_max']:.2f} dB)")
     for w in m.get('warnings', []):
         print(f"  WARNING: {w}", file=sys.stderr)
-    print(f"  states: identified {m['n_states_identified']}, reduced {m['n_states_reduced']}, "
+    print(f"  states: ERA order {m['era_order']}, identified {m['n_states_identified']}, "
+          f"reduced {m['n_states_reduced']}, "
           f"design model {res.design_model.nstates} (dt {res.design_model.dt_s} s)")
     modes = ", ".join(f"{fz:.3f} Hz/{z:.3f}" for fz, z in ident.flexible_modes(res.reduced))
     print(f"  flexible modes (freq/zeta): {modes}")
     e = m["eq3_14"]
-    print(f"  fundamental {e['fundamental_hz']:.3f} Hz vs eq 3.14 {e['eq3_14_hz']:.3f} Hz for "
-          f"{e['diameter_m']:.0f} m: {'stiffer' if e['stiffer_than_average'] else 'softer'} "
-          "than average")
+    if e is None:
+        print("  fundamental: no lightly damped mode identified (no eq 3.14 check)")
+    else:
+        print(f"  fundamental {e['fundamental_hz']:.3f} Hz vs eq 3.14 {e['eq3_14_hz']:.3f} Hz "
+              f"for {e['diameter_m']:.0f} m: "
+              f"{'stiffer' if e['stiffer_than_average'] else 'softer'} than average")
     if a.out:
         print(f"wrote design model {m['design_model_path']}")
     if a.plots:
@@ -309,6 +339,12 @@ def main(argv=None) -> int:
         return _identify(a) if a.ident_command == "identify" else _simulate(a)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except MemoryError:            # audit helper-80, M2: a reason, not a traceback
+        from antenna_pointing.core import ident
+        print(f"error: out of memory identifying {getattr(a, 'recording', '')!s} (OKID is "
+              f"kept within {ident.MAX_OKID_LSQ_BYTES / 2**20:.0f} MiB; the spectra and ERA "
+              "need memory in proportion to the recording: use a shorter one)", file=sys.stderr)
         return 2
     except OSError as exc:          # e.g. the output folder removed or full during the run
         from antenna_pointing.cli import exc_reason

@@ -40,15 +40,20 @@ Pipeline (all ROS-free, deterministic):
      system Markov parameters (impulse response) of the *velocity-output* system (stable:
      the rigid-body integrator is removed by the difference); alternatively
      ``markov='fft'``: the inverse FFT of the estimated velocity FRF;
-   * ERA: SVD of the Hankel matrix of the Markov parameters, realization of order ``order``;
-   * modes with no continuous-time equivalent (negative real ``z``) and unstable spurious
-     modes are removed (documented in the result);
+   * ERA: SVD of the Hankel matrix of the Markov parameters, realization of order at most
+     ``order``: the Hankel singular values below :data:`HANKEL_SV_TOL` of the largest (the
+     numerical floor) are not realized, so a rigid antenna is not given 40 states of noise;
+   * modes with no continuous-time equivalent (negative real ``z``), unstable spurious
+     modes and real modes slower than the Hankel span are removed (documented in the
+     result); lightly damped complex modes are kept whatever their decay time;
    * the integrator is put back exactly: ``y[k+1] = y[k] + dt v[k]``, giving the discrete
      position model with one pole at ``z = 1`` (rigid body), converted to continuous time
      with the matrix logarithm of the ZOH relation (``scipy.linalg.logm``).
 
 4. **Reduction** (Ch. 4.4) -- :func:`~antenna_pointing.core.reduction.balanced_truncation`
-   to ``<= reduce`` states, rigid-body mode kept; then
+   to ``<= reduce`` states (states with negligible Hankel singular values dropped),
+   rigid-body mode kept; :func:`identify` warns when the model's response to the recorded
+   input is more than :data:`MAX_FIT_ERROR_DB` from the data; then
    :func:`~antenna_pointing.core.model_prep.prepare_design_model` (modal, ZOH at the servo
    period 0.02 s, position first) and :func:`~antenna_pointing.core.model_prep.save_design_model`:
    the file loads into ``position_controller`` (``design_model:=file``) and
@@ -84,7 +89,8 @@ __all__ = [
     "identify_state_space", "reduce_identified", "identify", "IdentResult",
     "fundamental_frequency_check", "fundamental_frequency_hz", "flexible_modes",
     "identify_az_at_elevations", "discrete_frf", "true_axis_model",
-    "MIN_RATE_HZ", "MIN_SAMPLES",
+    "MIN_RATE_HZ", "MIN_SAMPLES", "min_samples_at", "okid_observer_order", "okid_lsq_bytes",
+    "MAX_OKID_LSQ_BYTES", "HANKEL_SV_TOL", "MAX_FIT_ERROR_DB",
 ]
 
 #: Closed-loop test (Fig. 3.3): a servo error beyond this means the position loop diverged
@@ -93,8 +99,12 @@ DIVERGED_ERROR_DEG = 10.0
 #: Lowest accepted test sampling rate: ``fs > 2 f_b`` with the 34-m velocity-loop bandwidth
 #: below 10 Hz (eq 3.12).
 MIN_RATE_HZ = 20.0
-#: Shortest accepted recording (samples): 8 segments of 256 samples for eq 3.1-3.3.
-MIN_SAMPLES = 2048
+#: Shortest accepted recording (samples).  The spectra (eq 3.1-3.3) are made on the N - 1
+#: velocity samples with segments of the largest power of two <= (N - 1)/8: 2049 samples give
+#: 8 segments of 256 (50 % overlap: 15 averages), lines every fs/256 (0.117 Hz at 30 Hz).
+#: (audit helper-80, L3: it was 2048 "for 8 segments of 256", which made 128-sample segments.)
+#: The OKID least squares needs more at high rates: :func:`min_samples_at` (4p + 3, p = 5 s).
+MIN_SAMPLES = 2049
 _AXES = ("az", "el")
 
 
@@ -196,13 +206,41 @@ def _config_dict(cfg, path) -> dict:
     return cfg
 
 
+def okid_observer_order(rate_hz: float, order: int = 40) -> int:
+    """The OKID observer order ``p`` used by :func:`identify_state_space` at ``rate_hz``: the
+    :data:`MARKOV_HORIZON_S` (5 s) horizon in samples, at least ``order + 20``."""
+    return max(int(order) + 20, int(round(MARKOV_HORIZON_S * rate_hz)))
+
+
+def min_samples_at(rate_hz: float, okid_order: int | None = 40) -> int:
+    """The shortest usable recording at ``rate_hz``: :data:`MIN_SAMPLES` (eq 3.1-3.3) and, for
+    OKID (``okid_order`` not None), ``4p + 3`` samples (the N - 1 velocity samples give the
+    least squares more than ``3p`` equations for its ``2p + 1`` unknowns, p from
+    :func:`okid_observer_order`): 2049 up to 100 Hz, 4003 at 200 Hz.
+    (audit helper-80, L3: a 2048-sample 200-Hz record passed the validator and was then
+    refused by OKID with another reason.)"""
+    n = MIN_SAMPLES
+    if okid_order is not None and math.isfinite(rate_hz) and rate_hz > 0:
+        n = max(n, 4 * okid_observer_order(rate_hz, okid_order) + 3)
+    return n
+
+
+def okid_lsq_bytes(n_rows: int, p: int) -> int:
+    """Bytes of the OKID least-squares regressor: ``n_rows x (2p + 1)`` float64."""
+    return 8 * int(n_rows) * (2 * int(p) + 1)
+
+
 def validate_recording(rec: Recording, min_samples: int = MIN_SAMPLES,
-                       min_rate_hz: float = MIN_RATE_HZ) -> str | None:
+                       min_rate_hz: float = MIN_RATE_HZ, okid_order: int | None = 40
+                       ) -> str | None:
     """None if ``rec`` is usable for eq 3.1-3.5 and eq 3.13, else the reason.
 
     Checks: channels present and 1-D of equal length, finite values, at least ``min_samples``
-    samples, ``rate_hz >= min_rate_hz`` (eq 3.12) and time stamps spaced by ``1/rate_hz``
-    (within 1 %), an input that actually varies.
+    samples (and, with ``okid_order`` -- the OKID path of eq 3.13 -- the rate-aware
+    :func:`min_samples_at`), ``rate_hz >= min_rate_hz`` (eq 3.12) and time stamps spaced by
+    ``1/rate_hz`` (within 1 %), an input that actually varies, and (OKID) a rate whose 5-s
+    observer horizon fits the least-squares memory budget :data:`MAX_OKID_LSQ_BYTES` (longer
+    recordings are not refused: OKID then uses every m-th equation, :func:`okid_markov`).
     """
     for name in ("t", "u", "y"):
         v = getattr(rec, name, None)
@@ -215,7 +253,7 @@ def validate_recording(rec: Recording, min_samples: int = MIN_SAMPLES,
         return f"channel lengths differ (t {len(t)}, u {len(u)}, y {len(y)})"
     if len(t) < min_samples:
         return (f"recording too short: {len(t)} samples, need >= {min_samples} "
-                f"(eq 3.1-3.3 average over segments)")
+                f"(eq 3.1-3.3 average over 8 segments of 256)")
     for name, v in (("t", t), ("u", u), ("y", y)):
         if not np.all(np.isfinite(v)):
             return f"channel '{name}' contains non-finite values"
@@ -231,11 +269,33 @@ def validate_recording(rec: Recording, min_samples: int = MIN_SAMPLES,
                 f"{float(np.median(dt)):.6g} s): wrong rate or dropped samples")
     if float(np.std(u)) <= 0.0:
         return "input channel 'u' is constant (no excitation)"
+    if okid_order is not None:
+        # audit helper-80, L3/M2: the OKID length and memory follow the rate (p = 5 s)
+        p = okid_observer_order(rate, okid_order)
+        b = okid_lsq_bytes(3 * p + 2, p)
+        if b > MAX_OKID_LSQ_BYTES:
+            return (f"sampling rate {rate:g} Hz too high for OKID: the 5-s observer order "
+                    f"p = {p} needs a least-squares matrix of at least {b / 2**20:.0f} MiB "
+                    f"(budget {MAX_OKID_LSQ_BYTES / 2**20:.0f} MiB); resample the recording "
+                    f"below {_max_okid_rate_hz():.0f} Hz (fs > 2 f_b, eq 3.12, is met far "
+                    "below) or use markov='fft'")
+        need = 4 * p + 3
+        if len(t) < need:
+            return (f"recording too short for OKID at {rate:g} Hz: {len(t)} samples, need >= "
+                    f"{need} (4p + 3 with the 5-s observer order p = {p}; eq 3.13)")
     return None
 
 
-def _check(rec: Recording) -> None:
-    r = validate_recording(rec)
+def _max_okid_rate_hz() -> float:
+    """The highest rate whose 5-s OKID problem (3p + 2 equations) fits MAX_OKID_LSQ_BYTES."""
+    p = int(math.sqrt(MAX_OKID_LSQ_BYTES / 48.0))
+    while okid_lsq_bytes(3 * p + 2, p) > MAX_OKID_LSQ_BYTES:
+        p -= 1
+    return p / MARKOV_HORIZON_S
+
+
+def _check(rec: Recording, okid_order: int | None = None) -> None:
+    r = validate_recording(rec, okid_order=okid_order)
     if r is not None:
         raise ValueError(f"bad recording: {r}")
 
@@ -385,23 +445,44 @@ def spectral_estimate(rec: Recording, nperseg: int | None = None) -> SpectralEst
 # --------------------------------------------------------------------------------------------
 # Markov parameters (OKID / FFT) and ERA (eq 3.13)
 # --------------------------------------------------------------------------------------------
-def okid_markov(u, v, n_markov: int, p: int = 60) -> np.ndarray:
+def okid_markov(u, v, n_markov: int, p: int = 60,
+                max_bytes: int | None = None) -> np.ndarray:
     """System Markov parameters ``h[0..n_markov-1]`` (``h[0] = D``) of the SISO system u -> v
     by OKID (Juang 1994, Ch. 6): least-squares observer Markov parameters of order ``p``
     (``v[k] = D u[k] + sum_i a_i u[k-i] + b_i v[k-i]``), then the recursion
     ``h_k = a_k + b_k D + sum_{i<k} b_i h_{k-i}`` (``h_k = sum_i b_i h_{k-i}`` for k > p).
-    Means are removed first (the test's velocity offset)."""
+    Means are removed first (the test's velocity offset).
+
+    Memory: the regressor has one row per equation ``k = p..N-1`` and ``2p + 1`` columns.
+    When it would exceed ``max_bytes`` (default :data:`MAX_OKID_LSQ_BYTES`, 128 MiB: 55 700
+    equations at 30 Hz, 33 500 at 50 Hz -- the book records 20 000-40 000 samples) only every
+    m-th equation is used, spread over the whole recording (each equation still uses its own
+    full ``p``-sample history: the signals are not decimated); ValueError, before allocating,
+    when even the ``3p + 2`` equations the fit needs do not fit (a rate far above eq 3.12's
+    need).  (audit helper-80, M2: a 600 000-sample 50-Hz record asked for a 2.4-GB matrix
+    and ended in a MemoryError.)"""
     u = np.asarray(u, float) - np.mean(u)
     v = np.asarray(v, float) - np.mean(v)
     N = len(u)
     if N <= 4 * p + 1:
         raise ValueError(f"too few samples ({N}) for OKID with p = {p}")
-    cols = [u[p:]]
+    budget = MAX_OKID_LSQ_BYTES if max_bytes is None else int(max_bytes)
+    rows_max = budget // okid_lsq_bytes(1, p)
+    if rows_max < 3 * p + 2:
+        raise ValueError(
+            f"OKID with observer order p = {p} needs a least-squares matrix of at least "
+            f"{okid_lsq_bytes(3 * p + 2, p) / 2**20:.0f} MiB (3p + 2 equations x 2p + 1 "
+            f"unknowns), over the {budget / 2**20:.0f} MiB budget: resample the recording to a "
+            "lower rate (eq 3.12) or use markov='fft'")
+    n_eq = N - p
+    step = max(1, -(-n_eq // rows_max))                 # ceil: every step-th equation
+    k = p + step * np.arange(-(-n_eq // step))
+    Phi = np.empty((len(k), 2 * p + 1))
+    Phi[:, 0] = u[k]
     for i in range(1, p + 1):
-        cols.append(u[p - i:N - i])
-        cols.append(v[p - i:N - i])
-    Phi = np.column_stack(cols)
-    theta, *_ = np.linalg.lstsq(Phi, v[p:], rcond=None)
+        Phi[:, 2 * i - 1] = u[k - i]
+        Phi[:, 2 * i] = v[k - i]
+    theta, *_ = np.linalg.lstsq(Phi, v[k], rcond=None)
     D = theta[0]
     a = np.concatenate([[0.0], theta[1::2]])
     b = np.concatenate([[0.0], theta[2::2]])
@@ -426,12 +507,15 @@ def fft_markov(est: SpectralEstimate, n_markov: int) -> np.ndarray:
     return g[:n_markov]
 
 
-def era(h: np.ndarray, order: int, dt_s: float, rows: int | None = None
+def era(h: np.ndarray, order: int, dt_s: float, rows: int | None = None,
+        sv_tol: float = 0.0
         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Eigensystem Realization Algorithm (Juang 1994, Ch. 5) of SISO Markov parameters ``h``
     (``h[0] = D``): ``H0 = [h_{1+i+j}]``, ``H1 = [h_{2+i+j}]`` (``rows x rows``), ``H0 = U S V^T``,
     ``A = S^-1/2 U^T H1 V S^-1/2``, ``B = S^1/2 V^T[:, 0]``, ``C = U[0] S^1/2``, ``D = h[0]``.
-    Returns ``(A, B, C, D, singular_values)``."""
+    The realization has ``order`` states, or fewer with ``sv_tol > 0``: only the singular
+    values ``s_k > sv_tol s_1`` are kept (the system's order, Ch. 3.2.2: the rest is the
+    numerical floor).  Returns ``(A, B, C, D, singular_values)`` (all of them)."""
     h = np.asarray(h, float)
     if rows is None:
         rows = (len(h) - 2) // 2
@@ -443,6 +527,9 @@ def era(h: np.ndarray, order: int, dt_s: float, rows: int | None = None
     H0 = h[1 + idx]
     H1 = h[2 + idx]
     U, s, Vt = np.linalg.svd(H0)
+    if sv_tol > 0 and s[0] > 0:
+        # audit helper-80, M3: the order from the Hankel singular values, capped at order
+        order = max(1, min(order, int(np.sum(s > sv_tol * s[0]))))
     Un, sn, Vn = U[:, :order], s[:order], Vt[:order].T
     si = 1.0 / np.sqrt(sn)
     A = (si[:, None] * (Un.T @ H1 @ Vn)) * si[None, :]
@@ -452,10 +539,13 @@ def era(h: np.ndarray, order: int, dt_s: float, rows: int | None = None
     return A, B, C, D, s
 
 
-def _clean_modes(A, B, C, z_min: float = 1e-4, r_max: float = 0.99999):
+def _clean_modes(A, B, C, z_min: float = 1e-4, r_max: float = 0.99999,
+                 r_max_real: float | None = None):
     """Real block-modal realization of the modes of ``(A, B, C)`` that have a continuous-time
-    equivalent: ``|z| < r_max`` (stable), ``|z| > z_min`` and not on the negative real axis.
-    Returns ``(A, B, C, n_removed)``."""
+    equivalent: ``|z| < r_max`` (stable), ``|z| > z_min`` and not on the negative real axis;
+    real poles also ``z < r_max_real`` (default ``r_max``).  Returns ``(A, B, C, n_removed)``.
+    """
+    r_real = r_max if r_max_real is None else min(r_max, r_max_real)
     lam, V = np.linalg.eig(A)
     Vi = np.linalg.inv(V)
     b = Vi @ B[:, 0]
@@ -475,7 +565,9 @@ def _clean_modes(A, B, C, z_min: float = 1e-4, r_max: float = 0.99999):
                 z, kk = np.conj(z), j
             else:
                 kk = k
-        ok = z_min < abs(z) < r_max and not (is_real and z.real < 0)
+        # audit helper-80, H1: the Hankel-span cut is for real poles only; a lightly damped
+        # complex pair rings longer than the span (zeta wn < 0.2 rad/s: 2.9 Hz, zeta < 1.1 %)
+        ok = z_min < abs(z) < (r_real if is_real else r_max) and not (is_real and z.real < 0)
         if not ok:
             removed += 1 if is_real else 2
             continue
@@ -499,7 +591,8 @@ class IdentifiedModel:
     """Result of :func:`identify_state_space`: the discrete velocity system ``velocity_d``
     (u -> v, after mode cleaning), the discrete position system ``position_d`` (rigid-body pole
     at z = 1), its continuous equivalent ``position_c``, the Hankel singular values and the
-    number of removed modes."""
+    number of removed modes; ``era_order``: the order of the ERA realization (before
+    the cleaning)."""
 
     velocity_d: ct.StateSpace
     position_d: ct.StateSpace
@@ -508,6 +601,7 @@ class IdentifiedModel:
     n_removed: int
     markov: np.ndarray
     method: str
+    era_order: int = 0
 
 
 #: identify(): a reduced model further than this (dB) from the full one is warned about
@@ -516,15 +610,43 @@ MAX_REDUCTION_ERROR_DB = 1.0
 #: the OKID observer order and the ERA Hankel rows, s (module doc)
 MARKOV_HORIZON_S = 5.0
 
+#: OKID least-squares budget (bytes of the regressor): longer recordings use every m-th
+#: equation, rates whose 5-s horizon alone exceeds it (above ~330 Hz) are refused
+#: (:func:`okid_markov`; audit helper-80, M2)
+MAX_OKID_LSQ_BYTES = 128 * 2**20
+
+#: ERA order selection (eq 3.13): Hankel singular values below this fraction of the largest
+#: are the numerical floor, not the system.  A noise-free test of the 34-m EL loop has 14
+#: above 1e-8 (the 15th at 2e-10, the rest at 1e-12..1e-11), a rigid antenna one (audit
+#: helper-80, M3: the order-40 realization of a rigid antenna was 36 states of numerical-noise
+#: modes, "fundamental 1.47 Hz").  In wind the noise floor is at 1e-3..1e-2 and no value falls
+#: below: the order stays ``order`` (40) as before.  0 = the fixed order.
+HANKEL_SV_TOL = 1e-8
+
+#: identify(): a model further than this (dB) from the data -- its own response to the
+#: recorded input, estimated like the data (eq 3.1-3.4) -- is warned about (audit helper-80, H1)
+MAX_FIT_ERROR_DB = 3.0
+
 
 def identify_state_space(rec: Recording, order: int = 40, markov: str = "okid",
-                         p: int | None = None, n_markov: int | None = None) -> IdentifiedModel:
+                         p: int | None = None, n_markov: int | None = None,
+                         sv_tol: float = HANKEL_SV_TOL) -> IdentifiedModel:
     """Eq 3.13 of order ``order`` from a recording (OKID/FFT Markov parameters + ERA, module
     doc); the rigid-body integrator is handled by identifying the velocity output and
-    integrating exactly."""
-    _check(rec)
+    integrating exactly.
+
+    ``order`` is the largest ERA order: with ``sv_tol > 0`` (default :data:`HANKEL_SV_TOL`)
+    the realization keeps only the Hankel singular values above ``sv_tol`` times the largest
+    (Ch. 3.2.2: the order is where the singular values drop); ``sv_tol = 0``: exactly
+    ``order`` (the behaviour before audit helper-80, M3).  OKID's least squares is kept within
+    :data:`MAX_OKID_LSQ_BYTES` (:func:`okid_markov`)."""
+    if markov not in ("okid", "fft"):
+        raise ValueError(f"markov must be 'okid' or 'fft' (got {markov!r})")
     if not (isinstance(order, (int, np.integer)) and 1 <= order <= 200):
         raise ValueError(f"order must be an integer in 1..200 (got {order!r})")
+    if not (isinstance(sv_tol, (int, float, np.floating)) and 0.0 <= sv_tol < 1.0):
+        raise ValueError(f"sv_tol must be a number in [0, 1) (got {sv_tol!r})")
+    _check(rec, okid_order=order if markov == "okid" and p is None else None)
     dt = 1.0 / rec.rate_hz
     u, v = _velocity(rec)
     # the horizons in time, not samples: the 34-m's 2.9-Hz mode (damping 0.015) rings for
@@ -534,20 +656,22 @@ def identify_state_space(rec: Recording, order: int = 40, markov: str = "okid",
     rows = max(2 * order, span)
     n_markov = n_markov or 2 * rows + 2
     if markov == "okid":
-        p = p or max(order + 20, span)
+        p = p or okid_observer_order(rec.rate_hz, order)
         h = okid_markov(u, v, n_markov, p)
-    elif markov == "fft":
+    else:
         est = spectral_estimate(rec)
         n_markov = min(n_markov, est.nperseg)
         rows = min(rows, (n_markov - 2) // 2)
         h = fft_markov(est, n_markov)
-    else:
-        raise ValueError(f"markov must be 'okid' or 'fft' (got {markov!r})")
-    A, B, C, D, sv = era(h, order, dt, rows)
+    A, B, C, D, sv = era(h, order, dt, rows, sv_tol=sv_tol)
+    era_order = A.shape[0]
     # a real mode slower than the Hankel span is not resolved by it: the FFT Markov
     # parameters' window bias made one at z = 0.9999 that took over the rigid-body gain
-    # (-0.36 for 1.0); such modes are dropped with the unstable ones
-    A, B, C, removed = _clean_modes(A, B, C, r_max=min(0.99999, math.exp(-1.0 / rows)))
+    # (-0.36 for 1.0); such real modes are dropped with the unstable ones.  (audit
+    # helper-80, H1: complex pairs keep the stability bound 0.99999 only -- the span cut
+    # removed every structural mode with zeta wn < 0.2 rad/s)
+    A, B, C, removed = _clean_modes(A, B, C, r_max=0.99999,
+                                    r_max_real=math.exp(-1.0 / rows))
     n = A.shape[0]
     vel = ct.ss(A, B, C, D, dt)
     # position: y[k+1] = y[k] + dt v[k] = y[k] + dt (C x + D u)
@@ -557,17 +681,35 @@ def identify_state_space(rec: Recording, order: int = 40, markov: str = "okid",
     pos_d = ct.ss(Ap, Bp, Cp, np.zeros((1, 1)), dt)
     Ac, Bc = d2c_zoh(Ap, Bp, dt)
     pos_c = ct.ss(Ac, Bc, Cp, np.zeros((1, 1)))
-    return IdentifiedModel(vel, pos_d, pos_c, sv, removed, h, markov)
+    return IdentifiedModel(vel, pos_d, pos_c, sv, removed, h, markov, era_order)
 
 
-def reduce_identified(model: IdentifiedModel | ct.StateSpace, reduce: int = 14
-                      ) -> ct.StateSpace:
-    """Balanced truncation (Ch. 4.4) of the continuous identified position model to
-    ``reduce`` states in total (the rigid-body state + ``reduce - 1`` stable states)."""
+#: reduce_identified(): balanced (Hankel) singular values of the stable part below this
+#: fraction of the largest are dropped even when ``reduce`` would keep them (audit
+#: helper-80, M3).  The Gramians' numerical floor is ~1e-8 of the largest (sqrt of the
+#: machine precision; a 40-state rigid-antenna model had one at 1.3e-8); dropping states below
+#: 1e-6 changes the model by less than twice their sum (the balanced-truncation bound, Ch. 4.2)
+REDUCE_HSV_TOL = 1e-6
+
+
+def reduce_identified(model: IdentifiedModel | ct.StateSpace, reduce: int = 14,
+                      hsv_tol: float = REDUCE_HSV_TOL) -> ct.StateSpace:
+    """Balanced truncation (Ch. 4.4, eq 4.11-4.12: the rigid body kept) of the continuous
+    identified position model to at most ``reduce`` states in total (the rigid-body state +
+    up to ``reduce - 1`` stable states); stable states whose Hankel singular values are below
+    ``hsv_tol`` times the largest carry nothing and are dropped (the book: "n <= 14").
+    ``hsv_tol = 0``: exactly ``reduce`` states when the model has them."""
+    from .reduction import split_rigid
     sys = model.position_c if isinstance(model, IdentifiedModel) else model
     if not (isinstance(reduce, (int, np.integer)) and reduce >= 2):
         raise ValueError(f"reduce must be an integer >= 2 (got {reduce!r})")
-    return balanced_truncation(sys, int(reduce) - 1, zero_tol=1e-6)
+    keep = int(reduce) - 1
+    if hsv_tol > 0:
+        _, stable = split_rigid(ct.ss(sys), 1e-6)
+        if stable.nstates:
+            hsv = np.abs(np.asarray(ct.hsvd(stable)))    # (complex at the 1e-10 floor)
+            keep = min(keep, int(np.sum(hsv > hsv_tol * float(np.max(hsv)))))
+    return balanced_truncation(sys, keep, zero_tol=1e-6)
 
 
 # --------------------------------------------------------------------------------------------
@@ -654,19 +796,72 @@ def _db_err(G_model, G_ref, mask) -> float:
     return float(np.max(np.abs(20 * np.log10(np.abs(G_model[mask]) / np.abs(G_ref[mask])))))
 
 
+def _simulate_d(sys_d: ct.StateSpace, u: np.ndarray) -> np.ndarray:
+    """Output of a discrete SISO system for input ``u`` from rest (modal: one first-order
+    ``lfilter`` per eigenvalue; ``scipy.signal.dlsim`` where the eigenvectors are ill
+    conditioned)."""
+    A, B, C, D = (np.asarray(M, float) for M in (sys_d.A, sys_d.B, sys_d.C, sys_d.D))
+    y = D[0, 0] * u
+    if A.shape[0] == 0:
+        return y
+    lam, V = np.linalg.eig(A)
+    if np.linalg.cond(V) > 1e8:
+        _, yd, _ = sps.dlsim((A, B, C, D, 1.0), u)
+        return yd[:, 0]
+    g = (C[0] @ V) * np.linalg.solve(V, B[:, 0])
+    out = np.zeros(len(u), complex)
+    for lk, gk in zip(lam, g):       # x[k+1] = lam x[k] + u[k], y += g x
+        out += gk * sps.lfilter([0.0, 1.0], [1.0, -lk], u.astype(complex))
+    return y + out.real
+
+
+def model_fit_error_db(model: ct.StateSpace, rec: Recording, est: SpectralEstimate,
+                       mask: np.ndarray) -> float:
+    """Max dB difference, over the lines ``mask``, between the data estimate ``est`` and the
+    same estimate (eq 3.1-3.4, the same Welch segments) of ``model``'s response to the
+    recorded input: the Hann-window smoothing of a lightly damped resonance is in both, so a
+    correct model gives ~0 dB (the data noise aside) where the FRF against the data showed
+    1.6 dB; a mode missing from the model shows in full (audit helper-80, H1: 14 dB)."""
+    if not np.any(mask):
+        return math.nan
+    dt = 1.0 / rec.rate_hz
+    s = ct.ss(model)
+    if not s.isdtime(strict=True):
+        s = ct.sample_system(s, dt, method="zoh")
+    u = np.asarray(rec.u, float)
+    y = _simulate_d(s, u)
+    sim = Recording(np.asarray(rec.t, float), u, y, rec.rate_hz, {})
+    em = spectral_estimate(sim, nperseg=est.nperseg)
+    return _db_err(em.G_position, est.G_position, mask)
+
+
 def identify(rec: Recording, order: int = 40, reduce: int = 14, markov: str = "okid",
              dt_s: float = SERVO_DT_S, axis: str | None = None, out_path=None,
              diameter_m: float = 34.0, band_hz=(0.06, 6.0), min_coherence: float = 0.8,
-             min_coherent_fraction: float = 0.25) -> IdentResult:
+             min_coherent_fraction: float = 0.25, sv_tol: float = HANKEL_SV_TOL
+             ) -> IdentResult:
     """Recording -> spectral estimate, order-``order`` model, ``reduce``-state model, design
     model (discrete at ``dt_s``, modal, position first; saved to ``out_path`` if given).
 
+    ``order`` / ``reduce`` are upper bounds: the ERA order is cut where the Hankel singular
+    values fall below ``sv_tol`` of the largest (:func:`identify_state_space`; 0 = exactly
+    ``order``, the behaviour before audit helper-80), and the balanced truncation drops
+    states with negligible Hankel singular values (:func:`reduce_identified`) -- a rigid
+    antenna gives a 2-state model, not 14 states of noise modes.
+
+    ``axis``: the tested axis of the design model (default the recording's ``config`` axis);
+    ValueError when the recording says it is a test of the other axis.
+
     ``metrics``: ``tf_error_db_max`` (reduced model vs data over ``band_hz`` where the
     coherence exceeds ``min_coherence``, Fig. 3.8), ``tf_error_db_max_full`` (the order-
-    ``order`` model), ``coherence_mean`` (over ``band_hz``), ``fundamental_hz`` and the
-    eq 3.14 check, ``n_states`` of the models, ``reduction_error_db_max`` (the reduced model
-    against the full one where the data are coherent) and ``warnings`` (a reduction error
-    above :data:`MAX_REDUCTION_ERROR_DB`).
+    ``order`` model), ``fit_error_db_max`` (:func:`model_fit_error_db`: the reduced model's
+    response to the recorded input, estimated like the data, against the data, same lines),
+    ``coherence_mean`` (over ``band_hz``), ``fundamental_hz`` and the eq 3.14 check (None
+    when the model has no lightly damped mode), ``n_states`` of the models, ``era_order``,
+    ``reduction_error_db_max`` (the reduced model against the full one where the data are
+    coherent) and ``warnings``: a reduction error above :data:`MAX_REDUCTION_ERROR_DB`, a fit
+    error above :data:`MAX_FIT_ERROR_DB` (the model is not the data: a mode lost), no
+    lightly damped mode.
 
     ValueError when less than ``min_coherent_fraction`` of ``band_hz`` has a coherence
     (eq 3.5) above ``min_coherence``: the output there is not the response to the input (the
@@ -674,8 +869,16 @@ def identify(rec: Recording, order: int = 40, reduce: int = 14, markov: str = "o
     simulated test gives 0.99-1.0; white noise against independent noise gave 0 and a
     "fundamental 6.19 Hz" design model written without a word.
     """
-    _check(rec)
-    axis = axis or rec.config.get("axis", "")
+    _check(rec, okid_order=order if markov == "okid" else None)
+    rec_axis = rec.config.get("axis", "") if isinstance(rec.config, dict) else ""
+    if axis and rec_axis and axis != rec_axis:
+        # audit helper-80, L2: a test of one axis is not a design model of the other
+        raise ValueError(f"axis {axis!r} asked for, but the recording is a test of "
+                         f"{str(rec_axis).upper()} (config axis {rec_axis!r}); no model "
+                         "identified")
+    if axis and axis not in _AXES:
+        raise ValueError(f"axis must be 'az' or 'el' (got {axis!r})")
+    axis = axis or rec_axis
     est = spectral_estimate(rec)
     band = (est.f_hz >= band_hz[0]) & (est.f_hz <= band_hz[1])
     coherent = float(np.mean(est.coherence[band] > min_coherence)) if np.any(band) else 0.0
@@ -687,35 +890,53 @@ def identify(rec: Recording, order: int = 40, reduce: int = 14, markov: str = "o
             f"(mean {coherence_mean:.3f}; at "
             f"least {100 * min_coherent_fraction:.0f} % needed, eq 3.5): is the test signal on "
             "and the tested axis recorded? No model identified")
-    ident = identify_state_space(rec, order=order, markov=markov)
-    red = reduce_identified(ident, reduce)
+    ident = identify_state_space(rec, order=order, markov=markov, sv_tol=sv_tol)
+    red = reduce_identified(ident, reduce, hsv_tol=REDUCE_HSV_TOL if sv_tol > 0 else 0.0)
     notes = (f"identified from a {len(rec.t)}-sample white-noise test at {rec.rate_hz} Hz "
-             f"(OKID/ERA order {order}, {markov}), balanced truncation to {red.nstates} "
+             f"(OKID/ERA order {ident.era_order} of max {order}, {markov}), balanced "
+             f"truncation to {red.nstates} "
              f"states (Ch. 3.2, 4.4); test config {json.dumps(rec.config)}")
     dm = prepare_design_model(red, dt_s=dt_s, order=None, axis=axis, notes=notes)
     dt_rec = 1.0 / rec.rate_hz
     mask = band & (est.coherence > min_coherence)
     G_red = discrete_frf(red, est.f_hz, dt_rec)
     G_full = discrete_frf(ident.position_d, est.f_hz)
-    f0 = fundamental_frequency_hz(red)
+    f0 = fundamental_frequency_hz(red) if flexible_modes(red) else None
     metrics = {
         "tf_error_db_max": _db_err(G_red, est.G_position, mask),
         "tf_error_db_max_full": _db_err(G_full, est.G_position, mask),
+        "fit_error_db_max": model_fit_error_db(red, rec, est, mask),
         "coherence_mean": coherence_mean,
         "coherent_fraction": coherent,
         "n_states_identified": int(ident.position_d.nstates),
         "n_states_reduced": int(red.nstates),
         "n_modes_removed": int(ident.n_removed),
+        "era_order": int(ident.era_order),
         "fundamental_hz": f0,
-        "eq3_14": fundamental_frequency_check(f0, diameter_m),
+        "eq3_14": fundamental_frequency_check(f0, diameter_m) if f0 is not None else None,
         # the truncation against the model it truncates (not the data): a real mode the
         # balanced truncation dropped for noise modes shows here (3.5 dB, 50-Hz test in wind)
         "reduction_error_db_max": _db_err(G_red, G_full, mask),
     }
-    metrics["warnings"] = [] if metrics["reduction_error_db_max"] <= MAX_REDUCTION_ERROR_DB else [
-        f"the {red.nstates}-state model is {metrics['reduction_error_db_max']:.2f} dB from the "
-        f"order-{order} model it was reduced from (more than {MAX_REDUCTION_ERROR_DB:g} dB where "
-        f"the data are coherent): a mode may have been dropped; try a larger --reduce"]
+    warnings = []
+    if metrics["reduction_error_db_max"] > MAX_REDUCTION_ERROR_DB:
+        warnings.append(
+            f"the {red.nstates}-state model is {metrics['reduction_error_db_max']:.2f} dB from "
+            f"the order-{ident.era_order} model it was reduced from (more than "
+            f"{MAX_REDUCTION_ERROR_DB:g} dB where the data are coherent): a mode may have been "
+            "dropped; try a larger --reduce")
+    if metrics["fit_error_db_max"] > MAX_FIT_ERROR_DB:
+        # audit helper-80, H1: a lost structural mode went into the design model unsaid
+        warnings.append(
+            f"the identified model is {metrics['fit_error_db_max']:.2f} dB from the data (its "
+            f"response to the recorded input, estimated like the data, eq 3.1-3.4; more than "
+            f"{MAX_FIT_ERROR_DB:g} dB where the coherence is above {min_coherence:g}): a mode "
+            "may be missing or wrong; check fig3_8_identified.png before using the design "
+            "model")
+    if f0 is None:
+        warnings.append("no lightly damped mode identified (a rigid structure in the band?): "
+                        "no fundamental frequency, no eq 3.14 check")
+    metrics["warnings"] = warnings
     if out_path is not None:
         metrics["design_model_path"] = str(save_design_model(dm, out_path))
     return IdentResult(est, ident, red, dm, metrics)

@@ -2,7 +2,9 @@
 
 ``fig3_8_identification``: a simulated open-loop white-noise test (Fig. 3.2) of the 34-m EL
 velocity loop in 12 km/h wind gusts, identified with :func:`core.ident.identify` (spectral
-estimate eq 3.1-3.5, OKID/ERA of order 40 eq 3.13, balanced truncation to 14 states Ch. 4.4),
+estimate eq 3.1-3.5, OKID/ERA of order <= 40 eq 3.13 -- cut where the Hankel singular values
+reach the noise floor; in this wind none does and the order is 40, as before audit helper-80
+M3 --, balanced truncation to <= 14 states Ch. 4.4),
 then used as the design model of an LQG (Fig. 8.17b weights) that runs on the *true* plant in
 16 km/h gusts, compared with the same LQG designed on the true (analytic) model.
 
@@ -81,6 +83,9 @@ def fig3_8_identification() -> dict:
         "fundamental_hz": m["fundamental_hz"],
         "eq3_14_hz": m["eq3_14"]["eq3_14_hz"],
         "n_states_identified": m["n_states_identified"],
+        "era_order": m["era_order"],
+        "fit_error_db_max": m["fit_error_db_max"],
+        "n_warnings": len(m["warnings"]),
         "n_states_design_model": res.design_model.nstates,
         "lqg_rms_identified_mdeg": rms_id,
         "lqg_rms_true_mdeg": rms_true,
@@ -104,12 +109,16 @@ def fig3_8_identification() -> dict:
     notes = (f"Open-loop white-noise test (Fig. 3.2), 34-m EL, {TEST_WIND_KMH} km/h model-2 "
              f"gusts, {len(rec.t)} samples at {rec.rate_hz} Hz ({TEST_DURATION_S} s; the book "
              "uses 20,000-40,000 samples -- shortened to keep the scenario fast). Velocity FRF "
-             "from the differentiated encoder (eq 3.1-3.5, Welch). OKID/ERA order 40 (eq 3.13), "
+             f"from the differentiated encoder (eq 3.1-3.5, Welch). OKID/ERA order "
+             f"{m['era_order']} (<= 40, Hankel singular values above 1e-8 of the largest; "
+             "eq 3.13), "
              f"balanced truncation to {m['n_states_reduced']} states, design model "
              f"{res.design_model.nstates} states at 0.02 s. tf_error_db_max: reduced model vs "
              "data where coherence > 0.8 in 0.06-6 Hz (Fig. 3.8); its size is dominated by the "
              "Hann-window smoothing of the data estimate at the lightly damped resonances "
-             "(the noise-free test gives ~1.6 dB). LQG (Fig. 8.17b weights, no limits) on the "
+             "(the noise-free test gives ~1.6 dB); fit_error_db_max: the model's response to the "
+             "recorded input estimated like the data, against the data (the window in both; "
+             "warned above 3 dB). LQG (Fig. 8.17b weights, no limits) on the "
              f"true plant in {LQG_WIND_KMH} km/h gusts, RMS after 10 s of {LQG_SIM_S} s. "
              "Series magnitudes are of the velocity loop (rate command -> rate).")
     return {"metrics": metrics, "book": book, "notes": notes, "series": series}
@@ -118,6 +127,7 @@ def fig3_8_identification() -> dict:
 SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
     Scenario("fig3_8_identification",
              "Fig. 3.4-3.8: white-noise test of the 34-m EL loop in 12 km/h wind, OKID/ERA "
-             "order 40, reduced to 14 states, LQG on it vs on the true model in 16 km/h wind",
+             "order <= 40, reduced to <= 14 states, LQG on it vs on the true model in 16 km/h "
+             "wind",
              fig3_8_identification),
 )}
