@@ -325,3 +325,44 @@ def test_an_integer_for_a_float_parameter_is_taken(driver):
     assert n.get_parameter('lqg_q_f').value == [5.0]
     assert n.get_parameter('lqg_q_f').to_parameter_msg().value.type == \
         ParameterType.PARAMETER_DOUBLE_ARRAY
+
+
+def test_a_wind_stow_ends_a_white_noise_test(driver):
+    """Audit helper-80, L4: a wind stow during a white-noise test left it running; after the
+    release it went on from the stow position, and its record was refused as "servo ticks
+    missing". The stow ends it (DONE, saying why), and it holds where the stow released."""
+    d = driver()
+    d.tick(5, az=0.0, el=45.0)
+    assert d.set(ident_mode='open_loop', ident_duration_s=60.0)[0].successful
+    d.tick(200)
+    assert d.node.ident.phase == 'RUNNING'
+    d.tick(5, wind=25.0)
+    assert d.node.mode == 'STOW' and d.node.ident.phase == 'DONE'
+    assert 'wind stow' in d.node.ident.reason
+
+
+def test_a_white_noise_test_outside_the_elevation_limits_is_refused(driver):
+    """Audit helper-80, L1: ident_el_deg beyond el_max_deg was accepted; the reference was
+    clamped to the limit and the test waited for its elevation for ever."""
+    d = driver()
+    assert d.set(el_max_deg=88.0)[0].successful
+    assert d.set(ident_el_deg=89.0)[0].successful         # (no test: not checked yet)
+    res = d.set(ident_mode='open_loop')
+    assert not res[0].successful and 'soft limits' in res[0].reason, res[0].reason
+    assert d.node.params.values['ident_mode'] == 'off'
+    assert d.set(ident_el_deg=80.0)[0].successful
+    assert d.set(ident_mode='open_loop')[0].successful
+    res = d.set(el_max_deg=70.0)                 # a limit that would exclude the running test
+    assert not res[0].successful and 'ident_el_deg' in res[0].reason
+
+
+def test_ident_clip_warning():
+    """Audit helper-80, M1: the test signal goes around the controller's limiter, and the
+    default 0.01-deg/s noise stepped beyond what 0.4 deg/s2 allows in a 50-Hz tick: with the
+    drives' limits on the test was clipped (40 % of the ticks), silently. The node says so
+    when a test starts; the default amplitude (now 0.005) is inside."""
+    from antenna_pointing.nodes.position_controller import ALL_PARAMS, ident_clip_warning
+    v = {p.name: p.default for p in ALL_PARAMS}
+    assert ident_clip_warning(v, 0.02) == ''
+    w = ident_clip_warning(dict(v, ident_amplitude_deg_s=0.01), 0.02)
+    assert 'clipped' in w and '0.0057' in w

@@ -156,3 +156,32 @@ def test_a_plant_started_again_at_a_later_epoch_is_a_restart(closing):
     assert not loop.node.initialized
     loop.cmd(100), loop.corr(100)
     assert loop.answered[-1] == 100 and loop.node.initialized
+
+
+@pytest.mark.parametrize('start', [100, 0])
+def test_a_restarted_runs_inputs_that_come_before_its_tick_0_count(closing, start):
+    """Review helper-79, L1: the new run's command and correction reaching the controller
+    before the /encoder tick 0 that shows the restart were dropped for their stamps (ahead
+    of the old run's ticks at a later epoch, older than the ones held at the same epoch), and
+    the loop stalled until the plant's re-send. They are taken at the restart now."""
+    loop = Loop(closing)
+    for k in range(4):
+        loop.enc(k), loop.cmd(k), loop.corr(k)
+    loop.cmd(start), loop.corr(start)          # the new run's answers, before its tick 0
+    loop.enc(start, tick=0)
+    assert loop.node.gate.restarts == 1 and loop.answered[-1] == start, loop.answered
+
+
+def test_a_restart_forgets_the_old_runs_command(closing):
+    """Review helper-79, L2: at a later-epoch restart the controller kept the old run's command
+    (it forgot only inputs stamped after the new time); when the new run's first command was
+    refused for its content, tick 0 ran on the old run's. It holds at the encoder now."""
+    loop = Loop(closing)
+    for k in range(4):
+        loop.enc(k), loop.cmd(k, az=12.0), loop.corr(k)
+    loop.enc(25, tick=0)
+    assert loop.node.cmd is None and loop.node.corrections == {}
+    loop.cmd(25, az=float('nan'))              # refused for its content: its tick runs
+    loop.corr(25)
+    assert loop.answered[-1] == 25
+    assert loop.r_az[-1] != 12.0, loop.r_az[-3:]

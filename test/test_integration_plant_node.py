@@ -213,3 +213,23 @@ def test_lockstep_wind_that_is_not_awaited_is_reported(closing, wait_for, warned
     n._diagnostics()
     message = published[-1].status[0].message
     assert ('not awaited' in message) == warned, message
+
+
+def test_lockstep_a_re_sent_tick_is_the_tick_sent(closing):
+    """Review helper-79, M2: a re-sent tick was built anew, and with the track model on, an
+    encoder_resolution_deg change while tick 0 waited made the re-send differ: every
+    lock-step node took it for a restarted plant. The re-send is the tick's message again."""
+    from rclpy.parameter import Parameter
+    from antenna_pointing.nodes.velocity_loop_plant import VelocityLoopPlantNode
+    d = InProcessNode(VelocityLoopPlantNode, 'velocity_loop_plant',
+                      {'lockstep': True, 'track_enabled': True})
+    closing(d)
+    n, sent = d.node, []
+    n.pub_enc.publish = sent.append
+    if not n.lock_started:
+        n._begin_lockstep()
+    n._publish_tick(n.last_sample, resend=True)         # what _lockstep_resend does
+    res = n.set_parameters([Parameter('encoder_resolution_deg', value=0.001)])
+    assert res[0].successful, res[0].reason
+    n._publish_tick(n.last_sample, resend=True)
+    assert len(sent) == 2 and sent[1] == sent[0] and sent[0].tick == 0

@@ -743,12 +743,10 @@ def _lockstep_encoder(node, t_ns: int, tick: int, az_deg: float = 10.0) -> None:
                                   tick=tick, az_deg=az_deg, el_deg=45.0))
 
 
-def test_lockstep_command_starts_over_with_a_restarted_plant(closing):
-    """Lock-step audit L2: trajectory_predict had no restart handling. A plant started again
-    at a later epoch was answered as the next tick (a ramp went on from the old run's start,
-    100 s of it ahead), and at an earlier one the profile's time was negative. The command
-    starts over at the new tick 0 now, as a node started with the plant would: the new run
-    gets the old run's commands. In process, the node's /encoder callback called directly."""
+def _ramp_run_of_a_second(closing):
+    """An in-process lock-step trajectory_predict with a 0.5-deg/s AZ ramp, its /encoder
+    callback fed 50 ticks (1 s) from the default epoch: ``(node, published commands, epoch
+    ns, tick ns)``."""
     from ros_harness import InProcessNode
     from antenna_pointing.nodes import trajectory_predict as tp
     d = InProcessNode(tp.TrajectoryPredictNode, 'trajectory_predict',
@@ -759,6 +757,16 @@ def test_lockstep_command_starts_over_with_a_restarted_plant(closing):
     epoch, dt_ns = 1_767_225_600 * 10**9, 20_000_000
     for k in range(50):
         _lockstep_encoder(node, epoch + k * dt_ns, k)
+    return node, out, epoch, dt_ns
+
+
+def test_lockstep_command_starts_over_with_a_restarted_plant(closing):
+    """Lock-step audit L2: trajectory_predict had no restart handling. A plant started again
+    at a later epoch was answered as the next tick (a ramp went on from the old run's start,
+    100 s of it ahead), and at an earlier one the profile's time was negative. The command
+    starts over at the new tick 0 now, as a node started with the plant would: the new run
+    gets the old run's commands. In process, the node's /encoder callback called directly."""
+    node, out, epoch, dt_ns = _ramp_run_of_a_second(closing)
     first = [m.az_deg for m in out[:3]]
     assert out[-1].az_deg == pytest.approx(first[0] + 0.5 * 0.98)
     for start in (epoch + 100 * 10**9, epoch - 100 * 10**9):      # later, then earlier
@@ -768,3 +776,32 @@ def test_lockstep_command_starts_over_with_a_restarted_plant(closing):
         assert [m.az_deg for m in out[n0:]] == pytest.approx(first), start
         assert [m.header.stamp.sec for m in out[n0:]] == [start // 10**9] * 3
     assert node.gate.restarts == 2
+
+
+def test_lockstep_a_request_timed_in_another_run_starts_at_the_tick(closing, monkeypatch):
+    """Review helper-79, M3: a parameter change validated while the node started over at a
+    restart was timed in the old run (its sim time), and installed at the new tick 0 its ramp
+    ran 100 s ahead: a 59-deg command step. The restart times new requests in the new run,
+    and a request timed in another run (older or later than one second before the tick it is
+    installed at) starts at that tick."""
+    from rclpy.parameter import Parameter
+    from antenna_pointing.nodes import trajectory_predict as tp
+    node, out, epoch, dt_ns = _ramp_run_of_a_second(closing)
+    real, armed = tp.build_profile, [True]
+
+    def change_meanwhile(*a, **kw):         # the parameter thread, inside the restart
+        if armed and armed.pop():
+            assert node.set_parameters([Parameter('ramp_az_rate_deg_s', value=0.6)])[0] \
+                .successful
+        return real(*a, **kw)
+    monkeypatch.setattr(tp, 'build_profile', change_meanwhile)
+    start = epoch + 100 * 10**9
+    for k in range(3):
+        _lockstep_encoder(node, start + k * dt_ns, k, az_deg=20.0)
+    assert not armed and [m.az_deg for m in out[-3:]] == pytest.approx([0.0, 0.012, 0.024])
+    # a request timed in another run, installed at the next tick: started there
+    node._candidate = tp.Active(tp.make_profile('ramp', az_rate_deg_s=1.0), 'TEST', 'ramp',
+                                'ramp', start - 50 * 10**9)
+    _lockstep_encoder(node, start + 3 * dt_ns, 3, az_deg=20.0)
+    _lockstep_encoder(node, start + 4 * dt_ns, 4, az_deg=20.0)
+    assert [m.az_deg for m in out[-2:]] == pytest.approx([0.0, 0.02])

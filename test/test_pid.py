@@ -350,3 +350,22 @@ def test_single_loop_is_not_changed_at_runtime():
     with pytest.raises(ValueError):
         c.set_params(single_loop=True)
     assert c.single_loop is False and c.validate({"single_loop": False}) is None
+
+
+def test_derivative_restarts_after_an_encoder_outage():
+    """Review helper-79, L4: after an encoder outage (no steps; ControllerBank.resume at the
+    return) the first tick differenced the whole outage's motion: -0.57 deg/s on a 0.1-deg/s
+    ramp at kd 1 (the bad-input fix did not cover it)."""
+    def mk():
+        return PIDAxisController(RAMP_DT, kp=2.2, ki=1.4, kd=1.0, tau_s=0.01,
+                                 d_on_measurement=True, feedforward=True)
+    c, y, rate = mk(), 0.0, 0.1
+    for k in range(500):
+        u, _ = c.step(rate * k * RAMP_DT, rate, y)
+        y += u * RAMP_DT
+    y += 10 * rate * RAMP_DT                        # 10 ticks without the encoder
+    bank = switching.ControllerBank.__new__(switching.ControllerBank)
+    bank.axes = {'az': c, 'el': mk()}
+    bank.resume(y, 45.0)
+    _, st = c.step(rate * 510 * RAMP_DT, rate, y)
+    assert st.velocity_command_unlimited_deg_s > 0.0, st

@@ -8,6 +8,7 @@ time.
 """
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -173,6 +174,11 @@ def test_lockstep_gate_knows_a_plant_restarted_at_the_same_or_a_later_epoch():
     assert g.offer(1060, lambda: done.append('d1'), tick=1, sample=('d', 1)) is False
     g.arrived(pc, 1060)
     assert done[-1] == 'd1' and 'c1' not in done
+    # a NaN in the sample: its re-send is still a re-send (NaN != NaN made it a restart)
+    from antenna_interfaces.msg import EncoderState
+    from antenna_pointing.nodes.common import encoder_sample_key
+    m = EncoderState(tick=0, az_deg=1.0, el_deg=45.0, az_rate_deg_s=math.nan)
+    assert encoder_sample_key(m) == encoder_sample_key(m)
     # samples without their tick numbers: the stamp alone (an older one is a restart)
     g2, done2 = LockstepGate(()), []
     assert g2.offer(100, lambda: done2.append(100))
@@ -381,3 +387,31 @@ def test_hold_at_the_stopping_point_does_not_reverse(kind):
         past[rule] = top - hold
         assert abs(s.az_deg - hold) < 1e-4                # at rest at the hold point
     assert past['encoder'] > 0.85 and past['stop'] < 0.01, past
+
+
+@pytest.mark.parametrize('kind, extra', [('lqg', {}), ('hinf', {'hinf_b1_gain': 1000.0})])
+def test_a_controller_started_on_a_moving_antenna_meets_no_innovation(kind, extra):
+    """Review helper-79, M1: the node starts a controller on a moving antenna with
+    bank.reset + bank.start_moving and steps it at the same encoder reading; start_moving's
+    hand-over, which now predicts the estimate one tick on, then met an innovation of -u dt:
+    1.4 mdeg (LQG) and 3.0 mdeg (H-inf, b1_gain 1000) at 0.5 deg/s. It hands over from a
+    controller one tick back along the motion now. The AZ design model as the plant, moving
+    steadily at 0.5 deg/s."""
+    from test_schedule import _bank
+    rate, dt = 0.5, 0.02
+    b = _bank(controller_type=kind, **extra)
+    m = b.model('az')
+    A, B, C = m.A, m.B.ravel(), m.C.ravel()
+    x = np.zeros(m.nstates)
+    x[1:] = np.linalg.solve(np.eye(m.nstates - 1) - A[1:, 1:], B[1:] * rate)
+    x[0] = 100.0
+    y = float(C @ x)
+    b.reset(y, 45.0)
+    b.start_moving(y, 45.0, rate, 0.0)
+    errs = []
+    for k in range(300):
+        y, r = float(C @ x), 100.0 + rate * k * dt
+        u, _, _ = b.step(r, 45.0, rate, 0.0, y, 45.0)
+        errs.append(1000.0 * abs(r - y))
+        x = A @ x + B * u
+    assert max(errs) < 0.05, max(errs)

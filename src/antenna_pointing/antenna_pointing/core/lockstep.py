@@ -67,8 +67,10 @@ def reference_run(n_ticks: int, dt_s: float, plant, bank, profile,
             "velocity_command_el_deg_s", "encoder_az_deg", "encoder_el_deg")
     rec = {k: np.empty(n_ticks) for k in keys}
     s = plant.step(0.0, 0.0, 0.0)           # tick 0: the antenna at rest
-    bank.reset(s.az_deg, s.el_deg)          # as position_controller starts: at the encoder,
-    bank.start_moving(s.az_deg, s.el_deg, s.az_rate_deg_s, s.el_rate_deg_s)   # and its rate
+    # as position_controller starts: at the encoder; not from its rate (start_moving), since
+    # the plant's tick 0 says braking (no command yet), and the drives that brake follow a
+    # zero command (a rate of 3e-10 deg/s there moved this loop off the nodes' by 4e-8 mdeg)
+    bank.reset(s.az_deg, s.el_deg)
     for k in range(n_ticks):
         c = profile.sample(k * dt_s)
         r_az = min(max(c.az_deg, az_min), az_max)

@@ -741,10 +741,18 @@ class ControllerBank:
             lim = c.limiter.rate_limit_deg_s
             u = float(min(max(v, -lim), lim))
 
-            class _Held:            # the outgoing controller handover() reads: tracking the
-                _last_y = _last_r = float(y)      # encoder at the antenna's rate (a feedforward
-                _last_r_rate = u                  # carries it, not the integral: no overshoot
-                last_output_deg_s = u             # of the rate when the command has that rate)
+            # the outgoing controller handover() reads: it tracked the encoder moving at the
+            # antenna's rate (a feedforward carries it, not the integral: no overshoot of the
+            # rate when the command has that rate) and served the tick before, one tick back
+            # along the motion: this controller's first step is at this reading (a hand-over
+            # predicts on to the next one; from here an LQG met an innovation of u dt,
+            # review helper-79, M1)
+            y_prev = float(y) - u * c.dt_s
+
+            class _Held:
+                _last_y = _last_r = y_prev
+                _last_r_rate = u
+                last_output_deg_s = u
             handover(_Held, c)
 
     def resume(self, az_deg: float, el_deg: float) -> None:
@@ -759,6 +767,12 @@ class ControllerBank:
             if hasattr(c, 'x_hat'):
                 c.x_hat = np.zeros_like(c.x_hat)
                 c.x_hat[0] = y
+            if isinstance(c, PIDAxisController):
+                # the derivative restarts at this reading, at rest: the first tick differenced
+                # the whole outage's motion (-0.57 deg/s on a 0.1-deg/s ramp at kd 1, review
+                # helper-79, L4)
+                c.d_f = c._steady_derivative(0.0)
+                c._x_stale = True
 
     def set_final_limits(self, az_side: int, el_side: int) -> None:
         """The plant's final limit switch states from the encoder message (+1 upper, -1 lower,

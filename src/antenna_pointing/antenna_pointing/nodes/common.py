@@ -771,9 +771,12 @@ def offer_encoder(node, msg, work: Callable[[], None],
 
 
 def encoder_sample_key(msg) -> tuple:
-    """What a re-sent /encoder sample repeats exactly: its tick and readings."""
-    return (int(msg.tick), msg.az_deg, msg.el_deg, msg.az_rate_deg_s, msg.el_rate_deg_s,
-            msg.beam_az_deg, msg.beam_el_deg)
+    """What a re-sent /encoder sample repeats exactly: its tick and readings (a NaN as the
+    string 'nan', which equals itself: a NaN rate made every re-send differ, review
+    helper-79, L3)."""
+    vals = (msg.az_deg, msg.el_deg, msg.az_rate_deg_s, msg.el_rate_deg_s, msg.beam_az_deg,
+            msg.beam_el_deg)
+    return (int(msg.tick),) + tuple(v if v == v else 'nan' for v in vals)
 
 
 #: stamps per stream the gate remembers for a restart (LockstepGate._seen_ns)

@@ -34,6 +34,7 @@ rf_sensor, tlc_lookup) delivered their message stamped t; timeouts count in sim 
 """
 from __future__ import annotations
 
+import collections
 import math
 import os
 
@@ -290,8 +291,13 @@ IDENT_PARAMS = [
               'it (re)starts a test; off returns to the pointing commands. Record /servo_state '
               'and identify: antenna-pointing identify FILE.mcap.', choices=IDENT_MODES),
     ParamSpec('ident_axis', 'el', 'Axis under test.', choices=('az', 'el')),
-    ParamSpec('ident_amplitude_deg_s', 0.01, 'Noise standard deviation, deg/s; keep it inside '
-              'the acceleration limit (a clipped test is nonlinear: lower coherence).',
+    ParamSpec('ident_amplitude_deg_s', 0.005, 'Noise standard deviation, deg/s; keep its typical '
+              'step (sqrt(2) times it) inside what the acceleration limit allows in one servo '
+              'tick (accel_limit_deg_s2 / servo_rate_hz: 0.008 deg/s for 0.4 deg/s2 at 50 Hz, '
+              'so at most about 0.0057): beyond it the drives\' limiter clips the test, which '
+              'is then nonlinear, and the recorded velocity command is not what the drive '
+              'applied (lower coherence; logged and on /diagnostics when a test starts). The '
+              'book asks for a noise above the disturbances (Ch. 3.1.2).',
               min=1e-6, max=0.5),
     ParamSpec('ident_offset_deg_s', 0.008, 'Velocity offset, deg/s (about 1 % of the maximum '
               'rate, Ch. 3.1.3).', min=-0.5, max=0.5),
@@ -328,6 +334,24 @@ ALL_PARAMS = (CONTROLLER_PARAMS + NODE_PARAMS + MODEL_BASED_PARAMS + DITHER_PARA
 #: Live /pointing_correction sources summed at most (rf_sensor, tlc_lookup, a pointing model,
 #: ...): each is bounded by max_correction_mdeg, and so is their number, hence their sum.
 MAX_CORRECTION_SOURCES = 8
+
+
+def ident_clip_warning(v: dict, dt_s: float) -> str:
+    """Why the white-noise test of parameters ``v`` will be clipped by an acceleration limit
+    (its typical noise step, sqrt(2) ``ident_amplitude_deg_s``, beyond what
+    ``accel_limit_deg_s2`` allows in one servo tick ``dt_s``), else ''. The test signal
+    goes around the controller's limiter, and the drives' own limiter (the plant's
+    ``limits_enabled``) then clips it: a nonlinear test whose recorded command is not what
+    the drive applied (default amplitude 0.01 at 50 Hz: 40 % of the ticks clipped, coherence
+    0.85, 3.7 dB off; audit helper-80, M1)."""
+    step = math.sqrt(2.0) * v['ident_amplitude_deg_s']
+    allowed = v['accel_limit_deg_s2'] * dt_s
+    if step <= allowed:
+        return ''
+    return (f'the typical noise step {step:.4g} deg/s is beyond the {allowed:.4g} deg/s the '
+            f"acceleration limit {v['accel_limit_deg_s2']:g} deg/s2 allows in one servo tick: "
+            "with the drives' limits on the test is clipped (nonlinear; lower coherence); "
+            f'ident_amplitude_deg_s <= {allowed / math.sqrt(2.0):.2g} keeps it linear')
 
 
 class PositionControllerNode(Node):
@@ -414,6 +438,8 @@ class PositionControllerNode(Node):
             self.gate = LockstepGate(parse_wait_for(v['lockstep_wait_for'], LOCKSTEP_INPUTS))
             self.gate.on_restart = self._lockstep_restart
             use_sim_time(self, sn)
+        self._restart_stash = collections.deque(maxlen=8)   # (_stash_for_restart)
+        self.ident_warning = ''         # why the running white-noise test is clipped
         sn.create_timer(0.25 * self.dt_s, self._watchdog)   # loss seen <= 1.75 ticks + jitter
         diagnostics_timer(sn, self._diagnostics)
         if v['design_worker_at_start']:
@@ -544,10 +570,18 @@ class PositionControllerNode(Node):
             reason = self.dither.validate({DITHER_KEYS[k]: candidate[k] for k in DITHER_KEYS})
             if reason:
                 return reason
-        if any(k in IDENT_KEYS for k in changes) and candidate['ident_mode'] != 'off':
+        if candidate['ident_mode'] != 'off' and any(
+                k in IDENT_KEYS or k in ('el_min_deg', 'el_max_deg') for k in changes):
             reason = ident_params(candidate).validate()
             if reason:
                 return reason
+            el = candidate['ident_el_deg']
+            if not candidate['el_min_deg'] <= el <= candidate['el_max_deg']:
+                # the reference was clamped to the limit, and the test waited for the antenna
+                # to reach ident_el_deg for ever (audit helper-80, L1)
+                return (f'ident_el_deg {el:g} outside the elevation soft limits '
+                        f"[{candidate['el_min_deg']:g}, {candidate['el_max_deg']:g}]: the test "
+                        'could never reach its elevation')
         if not any(k in CONTROL_KEYS for k in changes):
             return None
         # runs in the parameter service's thread: designs here, never in a servo tick
@@ -612,12 +646,15 @@ class PositionControllerNode(Node):
         if content or stamp:
             self.guard.drop('/pointing_command', content or stamp)
             self._arrived_unusable('pointing_command', msg, content, stamp)
+            if stamp and not content:
+                self._stash_for_restart(self._on_command, msg)
             return
         if self.lockstep and stamp_to_ns(msg.header.stamp) < self.cmd_ns:
             # an older command than the one held (a second publisher, a replay): it would
             # be used for this tick in place of the tick's own (audit helper-71)
             self.guard.drop('/pointing_command', 'older than the command already held '
                             '(lock-step: a second publisher or a replay)')
+            self._stash_for_restart(self._on_command, msg)
             return
         self.cmd = msg
         self.cmd_rx_s = self._rx_s(msg)
@@ -670,12 +707,15 @@ class PositionControllerNode(Node):
         if content or stamp:
             self.guard.drop('/pointing_correction', content or stamp)
             self._arrived_unusable(msg.source, msg, content, stamp)
+            if stamp and not content:
+                self._stash_for_restart(self._on_correction, msg)
             return
         src = msg.source or 'unnamed'
         held = self.corrections.get(src)
         if self.lockstep and held is not None and stamp_to_s(msg.header.stamp) < held[3]:
             self.guard.drop('/pointing_correction', 'older than the correction already held '
                             'from its source (lock-step: a second publisher or a replay)')
+            self._stash_for_restart(self._on_correction, msg)
             return
         rx_s = self._rx_s(msg)
         if src not in self.corrections and len(self.corrections) >= MAX_CORRECTION_SOURCES:
@@ -794,6 +834,9 @@ class PositionControllerNode(Node):
                 self.get_logger().warning(f'white-noise test {v["ident_mode"]} on '
                                           f'{v["ident_axis"].upper()} at EL {v["ident_el_deg"]:g}'
                                           ' deg: pointing commands ignored until ident_mode off')
+                self.ident_warning = ident_clip_warning(v, self.dt_s)
+                if self.ident_warning:
+                    self.get_logger().warning(f'white-noise test: {self.ident_warning}')
             elif self.ident is not None:
                 self.ident = None
                 self._continue_moving(msg)
@@ -811,12 +854,19 @@ class PositionControllerNode(Node):
                 # slew run 0.88 deg past it and drive back)
                 self.stow_az = self._stop_point(msg)[0]
                 self.get_logger().warning(f'WIND STOW: {self.stow.reason}')
+                if self.ident is not None and self.ident.phase != 'DONE':
+                    # a test went on from the stow after the release, its record refused as
+                    # "servo ticks missing" (audit helper-80, L4): it ends here, saying why
+                    self.ident.phase, self.ident.reason = 'DONE', 'interrupted by a wind stow'
+                    self.get_logger().warning('white-noise test interrupted by the wind stow')
             self.mode = 'STOW'
             r_az, r_el, v_az, v_el = self.stow_az, stow_elevation(v), 0.0, 0.0
         elif was_stowed:
             self.get_logger().info(f'wind stow released: {self.stow.reason}')
             self.mode = 'HOLD'
             self.hold_az, self.hold_el = self._stop_point(msg)   # released while moving
+            if self.ident is not None:          # (a test the stow ended holds here too)
+                self.ident.hold = [self.hold_az, self.hold_el]
             r_az, r_el, v_az, v_el = self.hold_az, self.hold_el, 0.0, 0.0
         elif self.ident is not None:
             phase_before = self.ident.phase
@@ -1069,6 +1119,8 @@ class PositionControllerNode(Node):
         if self.ident is not None:
             st.values.update({'ident_phase': self.ident.phase, 'ident_reason': self.ident.reason,
                               'ident_samples': self.ident.samples})
+            if self.ident_warning:
+                st.values['ident_warning'] = self.ident_warning
         if self.bank.schedule_el_deg is not None:
             st.values['az_design_el_deg'] = f'{self.bank.schedule_el_deg:g}'
         if self.lockstep:
@@ -1080,22 +1132,40 @@ class PositionControllerNode(Node):
         return (self.wind_rx_s is not None
                 and now_s - self.wind_rx_s > self.params.values['wind_timeout_s'])
 
+    def _stash_for_restart(self, callback, msg) -> None:
+        """Lock-step: an input dropped for its stamp (ahead of the newest /encoder tick, or
+        older than the one held) may be a restarted plant's new run, come before the sample
+        that shows the restart: kept (the last few) for :meth:`_lockstep_restart`, which
+        takes those stamped at the new tick. Dropped for good, they stalled the loop until
+        the plant's re-send (review helper-79, L1)."""
+        if self.lockstep:
+            self._restart_stash.append((callback, msg))
+
     def _lockstep_restart(self, old_ns: int, new_ns: int) -> None:
-        """The lock-step time went back (LockstepGate): start over at the next tick, at the
-        encoder (and its rate), without the inputs stamped after the new time."""
+        """The lock-step time went back or the plant started over (LockstepGate): start over
+        at the next tick, at the encoder (and its rate), with the inputs stamped at the new
+        tick only: an input of the old run stamped later (a time gone back) or earlier (a
+        plant started at a later epoch, whose tick 0 ran on the old run's command when the
+        new run's was refused, review helper-79, L2) is forgotten. The new run's inputs that
+        came before the sample and were dropped for their stamp are taken now."""
         t = new_ns * 1e-9
         self.get_logger().warning(
-            f'lock-step time went back from {old_ns * 1e-9:.3f} to {t:.3f} s (the plant '
-            'restarted, or a stray /encoder sample was ahead of the loop): starting over')
+            f'lock-step time went from {old_ns * 1e-9:.3f} to {t:.3f} s (the plant '
+            'started over, or a stray /encoder sample was ahead of the loop): starting over')
         self.initialized = False
-        if self.cmd is not None and self.cmd_rx_s > t:
+        if self.cmd is not None and self.cmd_ns != new_ns:
             self.cmd = None
             self.cmd_ns = -1
-        self.corrections = {k: c for k, c in self.corrections.items() if c[3] <= t}
+        # (stamps in s: the same tick within a microsecond, ticks are 1 ms apart or more)
+        self.corrections = {k: c for k, c in self.corrections.items() if abs(c[3] - t) < 1e-6}
         self.feedback_corrections = {k: c for k, c in self.feedback_corrections.items()
                                      if k in self.corrections}
         if self.wind_rx_s is not None and self.wind_rx_s > t:
             self.wind_rx_s = self.wind_speed_m_s = None
+        stash, self._restart_stash = list(self._restart_stash), collections.deque(maxlen=8)
+        for callback, msg in stash:
+            if stamp_to_ns(msg.header.stamp) == new_ns:
+                callback(msg)
 
     def _stamp_dropped(self, topic: str, msg, timeout_param: str) -> bool:
         """In lock-step an input's stamp is its receive time (:meth:`_rx_s`), so it must be

@@ -569,11 +569,13 @@ class RfSensorNode(Node):
                                     self.params.values['correction_timeout_s'])
 
     def _lockstep_restart(self, old_ns: int, new_ns: int) -> None:
-        """The lock-step time went back (the plant restarted): the scan and the detector start
-        over, and a command stamped after the new time is forgotten."""
+        """The plant started over (LockstepGate): the scan and the detector start over, and
+        the old run's command and corrections are forgotten, except those stamped at the new
+        tick (at a later epoch, the old ones were kept, and used when the new run's were
+        refused: review helper-79, L2)."""
         t = new_ns * 1e-9
-        self.get_logger().warning(f'lock-step time went back from {old_ns * 1e-9:.3f} to '
-                                  f'{t:.3f} s: the scan starts over')
+        self.get_logger().warning(f'lock-step time went from {old_ns * 1e-9:.3f} to '
+                                  f'{t:.3f} s (the plant started over): the scan starts over')
         self.tick0 = None
         self._prev_cmd, self._moved_until = None, -1.0
         self.scan_u = 0.0
@@ -583,9 +585,11 @@ class RfSensorNode(Node):
         self.mono.reset()
         self.rfc.reset_lock_timer()
         self.valid = False
-        if self.cmd is not None and self.cmd_rx_s > t:
+        # (stamps in s: the same tick within a microsecond, ticks are 1 ms apart or more)
+        if self.cmd is not None and abs(self.cmd_rx_s - t) >= 1e-6:
             self.cmd = None
-        self.other_corrections = {k: c for k, c in self.other_corrections.items() if c[3] <= t}
+        self.other_corrections = {k: c for k, c in self.other_corrections.items()
+                                  if abs(c[3] - t) < 1e-6}
 
     def _rx_s(self, msg) -> float:
         """Receive time of an input (the position controller's rule): lock-step its stamp."""

@@ -70,6 +70,9 @@ from antenna_pointing.nodes.common import (dropped_stale_sample, offer_encoder,
 
 NODE_NAME = 'trajectory_predict'
 TARGET_TYPES = ('tle', 'celestial', 'body', 'dsn_predicts')
+#: lock-step: a requested profile is installed at the next tick, at most this long after the
+#: tick it was timed at (ns of sim time); an older or later one was timed in another run
+CANDIDATE_AGE_NS = 1_000_000_000
 #: a real target's plan is renewed this long (at most a quarter window) before it ends
 REPLAN_MARGIN_S = 120.0
 #: a real target that set inside its window is planned again this long after its set point (s)
@@ -849,12 +852,18 @@ class TrajectoryPredictNode(Node):
         new sim epoch from the encoder, at that tick). A SLEW, STOW or STOP asked for in the
         old run ends with it. Before, the profile went on in the old run's time: from a time
         gone back the elapsed time was negative, or the plan was for another epoch."""
-        v = self.params.values
         self.get_logger().warning(f'lock-step time went from {old_ns * 1e-9:.3f} to '
                                   f'{new_ns * 1e-9:.3f} s (the plant started over): the '
-                                  f'command starts over ({v["profile"]})')
+                                  f'command starts over ({self.params.values["profile"]})')
+        self._start_over(new_ns)
+
+    def _start_over(self, new_ns: int) -> None:
+        """The command of the parameters' profile from the lock-step tick ``new_ns`` on, as
+        at the node's start (:meth:`_lockstep_restart`)."""
+        v = self.params.values
         with self._lock:
             self._candidate = None
+            self.lock_now_ns = new_ns       # (a request from now on is timed in the new run)
         self._replan_refused_t0 = None
         mode, profile, err = self._mode_of(v['profile']), self.active.profile, 0.0
         try:
@@ -874,8 +883,20 @@ class TrajectoryPredictNode(Node):
         self.params.take_pending()
         with self._lock:
             if self._candidate is not None:
-                self.active, self._candidate = self._candidate, None
-                self.get_logger().info(f'{self.active.mode} {self.active.source} (re)started')
+                c, self._candidate = self._candidate, None
+                if (stamp is not None and c.t0_ns is not None
+                        and not 0 <= stamp_to_ns(stamp) - c.t0_ns <= CANDIDATE_AGE_NS):
+                    # lock-step: timed in another run (requested while the plant started
+                    # over, or before the first tick): it starts at this tick, as at the
+                    # node's start (a real target planned for it); run at its own time, the
+                    # profile jumped (59 deg after a restart 100 s later, review helper-79,
+                    # M3)
+                    self.get_logger().warning(
+                        f'{c.mode} {c.source}: timed {(stamp_to_ns(stamp) - c.t0_ns) * 1e-9:g}'
+                        ' s of sim time before this tick (another run): started at this tick')
+                    c.t0_ns = None
+                self.active = c
+                self.get_logger().info(f'{c.mode} {c.source} (re)started')
         a = self.active
         if stamp is None:
             now = self.get_clock().now()
@@ -885,7 +906,9 @@ class TrajectoryPredictNode(Node):
             self.lock_now_ns = now_ns
             if a.t0_ns is None:
                 a.t0_ns = now_ns
-                if self.params.values['profile'] in TARGET_TYPES:   # plan from the sim epoch
+                # plan from the sim epoch: the parameters' target (a SLEW or STOW started at
+                # this tick is not replaced by it)
+                if a.source in TARGET_TYPES and a.source == self.params.values['profile']:
                     try:
                         a.profile, a.unavoidable_error_mdeg = build_profile(
                             self.params.values, self._utc_now(), self.enc_az)

@@ -647,7 +647,16 @@ class VelocityLoopPlantNode(Node):
         self.answered = False
 
     def _publish_sample(self, s, stamp, new_tick: bool = True) -> None:
-        """Encoder, drive state and joint states of one plant sample, stamped `stamp`."""
+        """Encoder, drive state and joint states of one plant sample, stamped `stamp`. A
+        re-sent tick (``new_tick`` false) publishes the tick's /encoder and /joint_states
+        messages again, exactly: built anew, a parameter changed while the tick waited (the
+        track model's encoder_resolution_deg) made a re-sent tick 0 differ, and every
+        lock-step node took it for a restarted plant (review helper-79, M2)."""
+        last = getattr(self, 'last_enc_msg', None)
+        if not new_tick and last is not None and last.header.stamp == stamp:
+            self.pub_enc.publish(last)
+            self.pub_js.publish(self.last_js_msg)
+            return
         self.last_sample = s             # before the track model: what a re-send publishes
         self.last_sample_stamp = stamp
         if new_tick:                     # the track fades in and out (TRACK_FADE_S)
@@ -674,6 +683,7 @@ class VelocityLoopPlantNode(Node):
         if (s.az_final_limit, s.el_final_limit) != self.final_limits:
             self._final_limit_changed(s)
         self.pub_enc.publish(msg)
+        self.last_enc_msg = msg
         self._publish_drive_state(msg.header)
         js = JointState()
         js.header = msg.header
@@ -681,6 +691,7 @@ class VelocityLoopPlantNode(Node):
         js.position = [math.radians(s.az_deg), math.radians(s.el_deg)]
         js.velocity = [math.radians(s.az_rate_deg_s), math.radians(s.el_rate_deg_s)]
         self.pub_js.publish(js)
+        self.last_js_msg = js
 
     def _final_limit_changed(self, s) -> None:
         new = (s.az_final_limit, s.el_final_limit)
