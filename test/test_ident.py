@@ -337,9 +337,11 @@ def light_rec():
 def test_lightly_damped_modes_are_kept(light_rec):
     """H1: the Hankel-span cut |z| < exp(-1/rows) threw away every complex mode with
     zeta wn < 0.2 rad/s: here the 1.95- and 2.94-Hz modes (the fundamental read 2.46 Hz, the
-    model 16 dB from the data, no warning).  Now it applies to real poles only."""
+    model 16 dB from the data, no warning).  identify() now also realizes the model without
+    that cut on complex pairs and keeps the one that fits the data better: this one."""
     rec, sys_c = light_rec
     res = ident.identify(rec, axis="el")
+    assert res.metrics["slow_pairs_cut"] is False
     true = [m for m in ident.flexible_modes(sys_c) if m[0] < 6.0 and m[1] < 0.1]
     assert min(z for _, z in true) < 0.007
     _assert_modes_match(ident.flexible_modes(res.reduced), true)
@@ -483,3 +485,21 @@ def test_cli_rigid_recording_reports_no_fundamental(tmp_path, capsys):
     cap = capsys.readouterr()
     assert "no lightly damped mode identified" in cap.out
     assert "ERA order 1," in cap.out and "WARNING: no lightly damped mode" in cap.err
+
+
+def test_a_windy_record_keeps_the_cut_of_slow_pairs_when_it_fits_better():
+    """Review helper-82: with the Hankel-span cut on real poles only, a 70-s record in 12 km/h
+    wind kept spurious slow pairs (2.58 Hz at zeta 0.4 %, 1.18 Hz, 3.29 Hz) that the balanced
+    truncation kept in place of the 2.94-Hz mode: 2.87 dB from the true plant, 0.25 dB with
+    the cut. identify() realizes both and keeps the one that fits the recorded data better."""
+    rec = ident.white_noise_test("el", 70, wind_kmh=12, seed=108, wind_seed=208)
+    res = ident.identify(rec, axis="el")
+    true = ident.true_axis_model("el")
+    est = res.estimate
+    mask = est.band(0.06, 6.0, 0.8)
+    err = ident._db_err(ident.discrete_frf(res.reduced, est.f_hz, 1 / 30),
+                        ident.discrete_frf(true, est.f_hz, 1 / 30), mask)
+    assert res.metrics["slow_pairs_cut"] is True and err < 1.0, err
+    got = ident.flexible_modes(res.reduced)
+    for f_true, _ in (m for m in ident.flexible_modes(true) if m[0] < 6.0 and m[1] < 0.1):
+        assert min(abs(f - f_true) / f_true for f, _ in got) < 0.02, (f_true, got)

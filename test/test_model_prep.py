@@ -257,11 +257,12 @@ def test_design_model_is_resampled_to_the_servo_period(tmp_path):
     with pytest.raises(ValueError, match="no continuous ZOH original"):
         mp.resample_design_model(neg, 0.01)
     # the design worker (the node's lqg/hinf designs) reads a file model the same way
-    p = tmp_path / "el30.npz"
+    p, p_az = tmp_path / "el30.npz", tmp_path / "az30.npz"
     mp.save_design_model(mp.design_model_34m("el", 1 / 30), p)
-    models, _ = switching.design_in_worker("lqg", None, ("file", str(p), str(p)), 0.02,
+    mp.save_design_model(mp.design_model_34m("az", 1 / 30), p_az)
+    models, _ = switching.design_in_worker("lqg", None, ("file", str(p_az), str(p)), 0.02,
                                            models_only=True)
-    assert models["el"].dt_s == 0.02
+    assert models["el"].dt_s == 0.02 and models["az"].dt_s == 0.02
 
 
 @pytest.mark.parametrize("suffix", [".npz", ".json"])
@@ -326,3 +327,18 @@ def test_malformed_design_model_files_are_refused_with_a_value_error(tmp_path):
     p = tmp_path / 'good.json'
     p.write_text(json.dumps(good))
     assert mp.load_design_model(p).mode_sizes == m.mode_sizes
+
+
+def test_a_design_model_file_of_the_other_axis_is_refused(tmp_path):
+    """Audit helper-80, L2 (rest): the node loaded a model file for either axis without
+    comparing its axis label: an identified EL model given as design_model_file_az was
+    designed on without a word. A file without a label is taken for either axis."""
+    from antenna_pointing.core.model_prep import load_design_model, save_design_model
+    el = mp.design_model_34m("el")
+    path = save_design_model(el, tmp_path / "el.npz")
+    assert load_design_model(path, "el").axis == "el"
+    with pytest.raises(ValueError, match="EL axis' design model"):
+        load_design_model(path, "az")
+    import dataclasses
+    bare = save_design_model(dataclasses.replace(el, axis=""), tmp_path / "bare.npz")
+    assert load_design_model(bare, "az").axis == ""

@@ -539,11 +539,19 @@ def era(h: np.ndarray, order: int, dt_s: float, rows: int | None = None,
     return A, B, C, D, s
 
 
+#: _clean_modes(): a complex mode damped less than this (0.1 %) is an ERA noise mode, not a
+#: structure's (the 34-m's are 0.5-3.6 %, Table 2.1; noise modes of windy records came out at
+#: 0.02-0.04 %, with Hankel singular values large enough for the reduction to keep them in
+#: place of real modes: review helper-82)
+ZETA_MIN_COMPLEX = 1e-3
+
+
 def _clean_modes(A, B, C, z_min: float = 1e-4, r_max: float = 0.99999,
-                 r_max_real: float | None = None):
+                 r_max_real: float | None = None, zeta_min: float = ZETA_MIN_COMPLEX):
     """Real block-modal realization of the modes of ``(A, B, C)`` that have a continuous-time
     equivalent: ``|z| < r_max`` (stable), ``|z| > z_min`` and not on the negative real axis;
-    real poles also ``z < r_max_real`` (default ``r_max``).  Returns ``(A, B, C, n_removed)``.
+    real poles also ``z < r_max_real`` (default ``r_max``), complex pairs a damping of at
+    least ``zeta_min`` (of ``s = ln z / dt``).  Returns ``(A, B, C, n_removed)``.
     """
     r_real = r_max if r_max_real is None else min(r_max, r_max_real)
     lam, V = np.linalg.eig(A)
@@ -568,6 +576,9 @@ def _clean_modes(A, B, C, z_min: float = 1e-4, r_max: float = 0.99999,
         # audit helper-80, H1: the Hankel-span cut is for real poles only; a lightly damped
         # complex pair rings longer than the span (zeta wn < 0.2 rad/s: 2.9 Hz, zeta < 1.1 %)
         ok = z_min < abs(z) < (r_real if is_real else r_max) and not (is_real and z.real < 0)
+        if ok and not is_real:
+            s_dt = np.log(z)                      # s dt of the pair's upper pole
+            ok = -s_dt.real / abs(s_dt) >= zeta_min
         if not ok:
             removed += 1 if is_real else 2
             continue
@@ -602,6 +613,10 @@ class IdentifiedModel:
     markov: np.ndarray
     method: str
     era_order: int = 0
+    #: the ERA realization before cleaning (``identify_state_space(_era=...)`` reuses it)
+    era_realization: tuple | None = None
+    #: complex pairs slower than the Hankel span were removed (identify_state_space)
+    slow_pairs_cut: bool = False
 
 
 #: identify(): a reduced model further than this (dB) from the full one is warned about
@@ -630,7 +645,8 @@ MAX_FIT_ERROR_DB = 3.0
 
 def identify_state_space(rec: Recording, order: int = 40, markov: str = "okid",
                          p: int | None = None, n_markov: int | None = None,
-                         sv_tol: float = HANKEL_SV_TOL) -> IdentifiedModel:
+                         sv_tol: float = HANKEL_SV_TOL, cut_slow_pairs: bool = False,
+                         _era: tuple | None = None) -> IdentifiedModel:
     """Eq 3.13 of order ``order`` from a recording (OKID/FFT Markov parameters + ERA, module
     doc); the rigid-body integrator is handled by identifying the velocity output and
     integrating exactly.
@@ -639,7 +655,16 @@ def identify_state_space(rec: Recording, order: int = 40, markov: str = "okid",
     the realization keeps only the Hankel singular values above ``sv_tol`` times the largest
     (Ch. 3.2.2: the order is where the singular values drop); ``sv_tol = 0``: exactly
     ``order`` (the behaviour before audit helper-80, M3).  OKID's least squares is kept within
-    :data:`MAX_OKID_LSQ_BYTES` (:func:`okid_markov`)."""
+    :data:`MAX_OKID_LSQ_BYTES` (:func:`okid_markov`).
+
+    ``cut_slow_pairs``: complex pairs decaying slower than the Hankel span (5 s) are removed
+    too, as real poles are (before audit helper-80, H1, always: it removed lightly damped
+    structural modes; on windy records it also removed spurious pairs that the reduction
+    kept in place of real modes, review helper-82: :func:`identify` tries both and keeps the
+    model that fits the data better). ``_era``: the realization of an earlier call on the same
+    recording (``IdentifiedModel.era_realization``), not computed again."""
+    if _era is not None:
+        return _finish_identification(rec, *_era, cut_slow_pairs=cut_slow_pairs)
     if markov not in ("okid", "fft"):
         raise ValueError(f"markov must be 'okid' or 'fft' (got {markov!r})")
     if not (isinstance(order, (int, np.integer)) and 1 <= order <= 200):
@@ -664,14 +689,24 @@ def identify_state_space(rec: Recording, order: int = 40, markov: str = "okid",
         rows = min(rows, (n_markov - 2) // 2)
         h = fft_markov(est, n_markov)
     A, B, C, D, sv = era(h, order, dt, rows, sv_tol=sv_tol)
+    return _finish_identification(rec, A, B, C, D, sv, h, rows, markov,
+                                  cut_slow_pairs=cut_slow_pairs)
+
+
+def _finish_identification(rec, A, B, C, D, sv, h, rows, markov, cut_slow_pairs=False):
+    """The ERA realization ``(A, B, C, D)`` cleaned (:func:`_clean_modes`) and integrated to
+    the position: the rest of :func:`identify_state_space`."""
+    dt = 1.0 / rec.rate_hz
+    era_realization = (A, B, C, D, sv, h, rows, markov)
     era_order = A.shape[0]
     # a real mode slower than the Hankel span is not resolved by it: the FFT Markov
     # parameters' window bias made one at z = 0.9999 that took over the rigid-body gain
     # (-0.36 for 1.0); such real modes are dropped with the unstable ones.  (audit
     # helper-80, H1: complex pairs keep the stability bound 0.99999 only -- the span cut
     # removed every structural mode with zeta wn < 0.2 rad/s)
-    A, B, C, removed = _clean_modes(A, B, C, r_max=0.99999,
-                                    r_max_real=math.exp(-1.0 / rows))
+    r_span = math.exp(-1.0 / rows)
+    A, B, C, removed = _clean_modes(A, B, C, r_max=min(0.99999, r_span) if cut_slow_pairs
+                                    else 0.99999, r_max_real=r_span)
     n = A.shape[0]
     vel = ct.ss(A, B, C, D, dt)
     # position: y[k+1] = y[k] + dt v[k] = y[k] + dt (C x + D u)
@@ -681,7 +716,8 @@ def identify_state_space(rec: Recording, order: int = 40, markov: str = "okid",
     pos_d = ct.ss(Ap, Bp, Cp, np.zeros((1, 1)), dt)
     Ac, Bc = d2c_zoh(Ap, Bp, dt)
     pos_c = ct.ss(Ac, Bc, Cp, np.zeros((1, 1)))
-    return IdentifiedModel(vel, pos_d, pos_c, sv, removed, h, markov, era_order)
+    return IdentifiedModel(vel, pos_d, pos_c, sv, removed, h, markov, era_order,
+                           era_realization, cut_slow_pairs)
 
 
 #: reduce_identified(): balanced (Hankel) singular values of the stable part below this
@@ -821,7 +857,10 @@ def model_fit_error_db(model: ct.StateSpace, rec: Recording, est: SpectralEstima
     same estimate (eq 3.1-3.4, the same Welch segments) of ``model``'s response to the
     recorded input: the Hann-window smoothing of a lightly damped resonance is in both, so a
     correct model gives ~0 dB (the data noise aside) where the FRF against the data showed
-    1.6 dB; a mode missing from the model shows in full (audit helper-80, H1: 14 dB)."""
+    1.6 dB; a mode missing from a clean record's model showed 14 dB (audit helper-80, H1).
+    In wind the data's own noise sets a floor (the true plant scores 2.3-2.6 dB at 24 km/h,
+    3.4-3.6 dB at 30 km/h), and a model without the 2.94-Hz mode scored 2.7 dB on a 70-s record
+    at 16 km/h (review helper-82): a small value is no proof that every mode is there."""
     if not np.any(mask):
         return math.nan
     dt = 1.0 / rec.rate_hz
@@ -840,8 +879,9 @@ def identify(rec: Recording, order: int = 40, reduce: int = 14, markov: str = "o
              diameter_m: float = 34.0, band_hz=(0.06, 6.0), min_coherence: float = 0.8,
              min_coherent_fraction: float = 0.25, sv_tol: float = HANKEL_SV_TOL
              ) -> IdentResult:
-    """Recording -> spectral estimate, order-``order`` model, ``reduce``-state model, design
-    model (discrete at ``dt_s``, modal, position first; saved to ``out_path`` if given).
+    """Recording -> spectral estimate, ERA model (order at most ``order``), ``reduce``-state
+    model, design model (discrete at ``dt_s``, modal, position first; saved to ``out_path``
+    if given).
 
     ``order`` / ``reduce`` are upper bounds: the ERA order is cut where the Hankel singular
     values fall below ``sv_tol`` of the largest (:func:`identify_state_space`; 0 = exactly
@@ -853,8 +893,10 @@ def identify(rec: Recording, order: int = 40, reduce: int = 14, markov: str = "o
     ValueError when the recording says it is a test of the other axis.
 
     ``metrics``: ``tf_error_db_max`` (reduced model vs data over ``band_hz`` where the
-    coherence exceeds ``min_coherence``, Fig. 3.8), ``tf_error_db_max_full`` (the order-
-    ``order`` model), ``fit_error_db_max`` (:func:`model_fit_error_db`: the reduced model's
+    coherence exceeds ``min_coherence``, Fig. 3.8), ``tf_error_db_max_full`` (the ERA model
+    before the reduction), ``slow_pairs_cut`` (the realization kept: with the complex pairs
+    slower than the Hankel span removed, or not; the one that fits the data better),
+    ``fit_error_db_max`` (:func:`model_fit_error_db`: the reduced model's
     response to the recorded input, estimated like the data, against the data, same lines),
     ``coherence_mean`` (over ``band_hz``), ``fundamental_hz`` and the eq 3.14 check (None
     when the model has no lightly damped mode), ``n_states`` of the models, ``era_order``,
@@ -871,6 +913,7 @@ def identify(rec: Recording, order: int = 40, reduce: int = 14, markov: str = "o
     """
     _check(rec, okid_order=order if markov == "okid" else None)
     rec_axis = rec.config.get("axis", "") if isinstance(rec.config, dict) else ""
+    rec_axis = str(rec_axis).strip().lower()       # ('EL' skipped the check: review helper-82)
     if axis and rec_axis and axis != rec_axis:
         # audit helper-80, L2: a test of one axis is not a design model of the other
         raise ValueError(f"axis {axis!r} asked for, but the recording is a test of "
@@ -891,21 +934,34 @@ def identify(rec: Recording, order: int = 40, reduce: int = 14, markov: str = "o
             f"least {100 * min_coherent_fraction:.0f} % needed, eq 3.5): is the test signal on "
             "and the tested axis recorded? No model identified")
     ident = identify_state_space(rec, order=order, markov=markov, sv_tol=sv_tol)
-    red = reduce_identified(ident, reduce, hsv_tol=REDUCE_HSV_TOL if sv_tol > 0 else 0.0)
+    hsv_tol = REDUCE_HSV_TOL if sv_tol > 0 else 0.0
+    red = reduce_identified(ident, reduce, hsv_tol=hsv_tol)
+    mask = band & (est.coherence > min_coherence)
+    fit = model_fit_error_db(red, rec, est, mask)
+    # the realization cleaned of the complex pairs slower than the Hankel span too: on a windy
+    # record the pairs kept are spurious as often as they are lightly damped modes (0.25 dB
+    # from the true plant with the cut, 2.9 dB without: review helper-82), on a clean one the
+    # cut drops real modes (13.8 dB: audit helper-80, H1). The model that fits the recorded
+    # data better is kept.
+    alt = identify_state_space(rec, _era=ident.era_realization, cut_slow_pairs=True)
+    red_alt = reduce_identified(alt, reduce, hsv_tol=hsv_tol)
+    fit_alt = model_fit_error_db(red_alt, rec, est, mask)
+    if fit_alt < fit:
+        ident, red, fit = alt, red_alt, fit_alt
     notes = (f"identified from a {len(rec.t)}-sample white-noise test at {rec.rate_hz} Hz "
              f"(OKID/ERA order {ident.era_order} of max {order}, {markov}), balanced "
              f"truncation to {red.nstates} "
              f"states (Ch. 3.2, 4.4); test config {json.dumps(rec.config)}")
     dm = prepare_design_model(red, dt_s=dt_s, order=None, axis=axis, notes=notes)
     dt_rec = 1.0 / rec.rate_hz
-    mask = band & (est.coherence > min_coherence)
     G_red = discrete_frf(red, est.f_hz, dt_rec)
     G_full = discrete_frf(ident.position_d, est.f_hz)
     f0 = fundamental_frequency_hz(red) if flexible_modes(red) else None
     metrics = {
         "tf_error_db_max": _db_err(G_red, est.G_position, mask),
         "tf_error_db_max_full": _db_err(G_full, est.G_position, mask),
-        "fit_error_db_max": model_fit_error_db(red, rec, est, mask),
+        "fit_error_db_max": fit,
+        "slow_pairs_cut": bool(ident.slow_pairs_cut),
         "coherence_mean": coherence_mean,
         "coherent_fraction": coherent,
         "n_states_identified": int(ident.position_d.nstates),

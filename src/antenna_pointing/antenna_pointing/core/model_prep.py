@@ -504,18 +504,27 @@ def save_design_model(model: DesignModel, path) -> Path:
     return path
 
 
-def load_design_model(path) -> DesignModel:
+def load_design_model(path, axis: str | None = None) -> DesignModel:
     """Read a design model file (``.npz`` or ``.json``, format in the module doc).
 
     Raises ValueError with a clear message for missing keys or malformed matrices (a JSON
     list, a corrupt ``.npz``, a list for a scalar: TypeError and BadZipFile escaped, which
-    the callers do not catch; audit, helper-54).
+    the callers do not catch; audit, helper-54). ``axis`` ('az' | 'el'): the axis the model
+    is loaded for; a file labelled with the other axis is refused (an identified EL model
+    given as design_model_file_az was designed on without a word: audit helper-80, L2). A
+    file without an axis label is taken for either.
     """
     try:
-        return _load_design_model(Path(path))
+        model = _load_design_model(Path(path))
     except (TypeError, KeyError, OSError, zipfile.BadZipFile, EOFError) as exc:
         raise ValueError(f"{path}: not a design model file ({type(exc).__name__}: {exc})") \
             from None
+    label = (model.axis or "").strip().lower()
+    if axis is not None and label in ("az", "el") and label != axis.lower():
+        raise ValueError(f"{path}: the {label.upper()} axis' design model (its axis label), "
+                         f"given for {axis.upper()} (to use one model for both axes, save "
+                         "it with an empty axis label)")
+    return model
 
 
 def _load_design_model(path: Path) -> DesignModel:

@@ -142,9 +142,11 @@ NODE_PARAMS = [
               'plant velocity_controller lqg), rigid (the rigid antenna, Ch. 10), or file '
               '(design_model_file_az/_el, e.g. from identification).',
               choices=('dsn34m', 'lmt50m', 'lmt50m_lqg', 'rigid', 'file'), read_only=True),
-    ParamSpec('design_model_file_az', '', 'Design model file (.npz/.json) of the azimuth axis.',
+    ParamSpec('design_model_file_az', '', 'Design model file (.npz/.json) of the azimuth axis '
+              '(a file labelled for EL is refused; an unlabelled one is taken).',
               read_only=True),
-    ParamSpec('design_model_file_el', '', 'Design model file (.npz/.json) of the elevation axis.',
+    ParamSpec('design_model_file_el', '', 'Design model file (.npz/.json) of the elevation axis '
+              '(a file labelled for AZ is refused; an unlabelled one is taken).',
               read_only=True),
     ParamSpec('servo_rate_hz', 50.0, 'Servo rate of the controller (dt = 1/servo_rate_hz); '
               'must match the plant encoder rate. It must also exceed (cpp_ko + cpp_kv) / 2, '
@@ -526,7 +528,7 @@ class PositionControllerNode(Node):
             path = v[f'design_model_file_{axis}']
             if not path:
                 raise ValueError(f'design_model is file but design_model_file_{axis} is empty')
-            model = load_design_model(path)
+            model = load_design_model(path, axis)
             try:
                 return resample_design_model(model, self.dt_s)   # e.g. a 30-Hz test, 50 Hz
             except ValueError as exc:
