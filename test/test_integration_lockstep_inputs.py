@@ -185,3 +185,21 @@ def test_a_restart_forgets_the_old_runs_command(closing):
     loop.corr(25)
     assert loop.answered[-1] == 25
     assert loop.r_az[-1] != 12.0, loop.r_az[-3:]
+
+
+def test_an_old_runs_late_input_is_not_taken_at_a_restart(closing):
+    """Review helper-83: the inputs dropped for their stamps were kept until a restart, so an
+    old run's late duplicate of its tick-0 command, dropped during the run, answered the new
+    tick 0 at a same-epoch restart (r_az 12.0 for the new run's 10.0). Only those dropped
+    since the last tick worked are taken now."""
+    loop = Loop(closing)
+    for k in range(2):
+        loop.enc(k), loop.cmd(k), loop.corr(k)
+    loop.cmd(0, az=12.0)                       # the old run's late duplicate: dropped, older
+    for k in range(2, 6):
+        loop.enc(k), loop.cmd(k), loop.corr(k)
+    loop.enc(0, tick=0)                        # the plant starts over at the same epoch
+    loop.corr(0)
+    assert loop.answered[-1] == 5              # tick 0 waits for the new run's command
+    loop.cmd(0, az=10.0)
+    assert loop.answered[-1] == 0 and loop.r_az[-1] == 10.0, loop.r_az[-3:]

@@ -782,8 +782,10 @@ def test_lockstep_a_request_timed_in_another_run_starts_at_the_tick(closing, mon
     """Review helper-79, M3: a parameter change validated while the node started over at a
     restart was timed in the old run (its sim time), and installed at the new tick 0 its ramp
     ran 100 s ahead: a 59-deg command step. The restart times new requests in the new run,
-    and a request timed in another run (older or later than one second before the tick it is
-    installed at) starts at that tick."""
+    and a request timed in another run (before a restart, or before the first tick) starts
+    at the tick it is installed at. A request of the same run is not (review helper-83: an age
+    limit of 1 s of sim time took a keyhole re-plan, 0.23 s of wall time at 4x real time, for
+    another run's and re-planned it without its start state: a 50-deg step)."""
     from rclpy.parameter import Parameter
     from antenna_pointing.nodes import trajectory_predict as tp
     node, out, epoch, dt_ns = _ramp_run_of_a_second(closing)
@@ -799,9 +801,22 @@ def test_lockstep_a_request_timed_in_another_run_starts_at_the_tick(closing, mon
     for k in range(3):
         _lockstep_encoder(node, start + k * dt_ns, k, az_deg=20.0)
     assert not armed and [m.az_deg for m in out[-3:]] == pytest.approx([0.0, 0.012, 0.024])
-    # a request timed in another run, installed at the next tick: started there
+    # a request timed in another run (before the restart), installed at the next tick:
+    # started there
     node._candidate = tp.Active(tp.make_profile('ramp', az_rate_deg_s=1.0), 'TEST', 'ramp',
-                                'ramp', start - 50 * 10**9)
+                                'ramp', start - 50 * 10**9, run=node._run - 1)
     _lockstep_encoder(node, start + 3 * dt_ns, 3, az_deg=20.0)
     _lockstep_encoder(node, start + 4 * dt_ns, 4, az_deg=20.0)
     assert [m.az_deg for m in out[-2:]] == pytest.approx([0.0, 0.02])
+
+
+def test_lockstep_a_request_of_the_same_run_keeps_its_time(closing):
+    """Review helper-83: a request timed many ticks before it is installed (a plan that took
+    longer than a second of sim time) was taken for another run's and started at the tick."""
+    from antenna_pointing.nodes import trajectory_predict as tp
+    node, out, epoch, dt_ns = _ramp_run_of_a_second(closing)
+    t0 = epoch + 49 * dt_ns
+    node._candidate = tp.Active(tp.make_profile('ramp', az_rate_deg_s=1.0), 'TEST', 'ramp',
+                                'ramp', t0 - 2 * 10**9, run=node._run_now())
+    _lockstep_encoder(node, epoch + 50 * dt_ns, 50)
+    assert out[-1].az_deg == pytest.approx(1.0 * (2.0 + 0.02))

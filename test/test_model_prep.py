@@ -342,3 +342,17 @@ def test_a_design_model_file_of_the_other_axis_is_refused(tmp_path):
     import dataclasses
     bare = save_design_model(dataclasses.replace(el, axis=""), tmp_path / "bare.npz")
     assert load_design_model(bare, "az").axis == ""
+
+
+def test_one_design_model_file_for_both_axes_is_taken(tmp_path):
+    """Review helper-83: the axis-label check stopped the node when one identified model was
+    given for both axes (identify always labels it). The same file for both is meant: taken."""
+    from antenna_pointing.core import switching
+    p = mp.save_design_model(mp.design_model_34m("el", 0.02), tmp_path / "el.npz")
+    models, _ = switching.design_in_worker("lqg", None, ("file", str(p), str(p)), 0.02,
+                                           models_only=True)
+    assert models["az"].axis == "el" and models["el"].axis == "el"
+    other = mp.save_design_model(mp.design_model_34m("az", 0.02), tmp_path / "az.npz")
+    with pytest.raises(ValueError, match="given for AZ"):
+        switching.design_in_worker("lqg", None, ("file", str(p), str(other)), 0.02,
+                                   models_only=True)

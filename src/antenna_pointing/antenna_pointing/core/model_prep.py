@@ -522,8 +522,8 @@ def load_design_model(path, axis: str | None = None) -> DesignModel:
     label = (model.axis or "").strip().lower()
     if axis is not None and label in ("az", "el") and label != axis.lower():
         raise ValueError(f"{path}: the {label.upper()} axis' design model (its axis label), "
-                         f"given for {axis.upper()} (to use one model for both axes, save "
-                         "it with an empty axis label)")
+                         f"given for {axis.upper()} (to design both axes on one model, give "
+                         "the same file for both)")
     return model
 
 

@@ -293,13 +293,15 @@ IDENT_PARAMS = [
               'it (re)starts a test; off returns to the pointing commands. Record /servo_state '
               'and identify: antenna-pointing identify FILE.mcap.', choices=IDENT_MODES),
     ParamSpec('ident_axis', 'el', 'Axis under test.', choices=('az', 'el')),
-    ParamSpec('ident_amplitude_deg_s', 0.005, 'Noise standard deviation, deg/s; keep its typical '
-              'step (sqrt(2) times it) inside what the acceleration limit allows in one servo '
-              'tick (accel_limit_deg_s2 / servo_rate_hz: 0.008 deg/s for 0.4 deg/s2 at 50 Hz, '
-              'so at most about 0.0057): beyond it the drives\' limiter clips the test, which '
-              'is then nonlinear, and the recorded velocity command is not what the drive '
-              'applied (lower coherence; logged and on /diagnostics when a test starts). The '
-              'book asks for a noise above the disturbances (Ch. 3.1.2).',
+    ParamSpec('ident_amplitude_deg_s', 0.005, 'Noise standard deviation, deg/s. The test signal '
+              'goes around the controller\'s limiter; where a noise step is beyond what the '
+              'acceleration limit allows in one servo tick (accel_limit_deg_s2 / servo_rate_hz: '
+              '0.008 deg/s for 0.4 deg/s2 at 50 Hz), the drives\' limiter (the plant\'s '
+              'limits_enabled) clips it: a nonlinear test whose recorded velocity command is not '
+              'what the drive applied (lower coherence). At 50 Hz about 15 % of the ticks are '
+              'clipped at 0.005, 40 % at 0.01; a typical step (sqrt(2) times it) beyond the '
+              'one-tick step is logged and on /diagnostics when a test starts. The book asks '
+              'for a noise above the disturbances (Ch. 3.1.2).',
               min=1e-6, max=0.5),
     ParamSpec('ident_offset_deg_s', 0.008, 'Velocity offset, deg/s (about 1 % of the maximum '
               'rate, Ch. 3.1.3).', min=-0.5, max=0.5),
@@ -353,7 +355,9 @@ def ident_clip_warning(v: dict, dt_s: float) -> str:
     return (f'the typical noise step {step:.4g} deg/s is beyond the {allowed:.4g} deg/s the '
             f"acceleration limit {v['accel_limit_deg_s2']:g} deg/s2 allows in one servo tick: "
             "with the drives' limits on the test is clipped (nonlinear; lower coherence); "
-            f'ident_amplitude_deg_s <= {allowed / math.sqrt(2.0):.2g} keeps it linear')
+            f'ident_amplitude_deg_s <= {allowed / math.sqrt(2.0):.2g} keeps the typical step '
+            'inside (its larger steps are still clipped: about 15 % of the ticks at 0.005 '
+            'deg/s and 50 Hz)')
 
 
 class PositionControllerNode(Node):
@@ -528,7 +532,9 @@ class PositionControllerNode(Node):
             path = v[f'design_model_file_{axis}']
             if not path:
                 raise ValueError(f'design_model is file but design_model_file_{axis} is empty')
-            model = load_design_model(path, axis)
+            other = v[f'design_model_file_{"el" if axis == "az" else "az"}']
+            # one file given for both axes: meant (its axis label is not checked)
+            model = load_design_model(path, None if other == path else axis)
             try:
                 return resample_design_model(model, self.dt_s)   # e.g. a 30-Hz test, 50 Hz
             except ValueError as exc:
@@ -572,13 +578,20 @@ class PositionControllerNode(Node):
             reason = self.dither.validate({DITHER_KEYS[k]: candidate[k] for k in DITHER_KEYS})
             if reason:
                 return reason
-        if candidate['ident_mode'] != 'off' and any(
-                k in IDENT_KEYS or k in ('el_min_deg', 'el_max_deg') for k in changes):
+        # a test running, or asked for and not yet started (it starts at the next tick)
+        test = getattr(self, 'ident', None)
+        running = ((test is not None and test.phase != 'DONE')
+                   or (test is None and self.params.values['ident_mode'] != 'off'))
+        if candidate['ident_mode'] != 'off' and (
+                any(k in IDENT_KEYS for k in changes)
+                or (running and any(k in ('el_min_deg', 'el_max_deg') for k in changes))):
             reason = ident_params(candidate).validate()
             if reason:
                 return reason
             el = candidate['ident_el_deg']
-            if not candidate['el_min_deg'] <= el <= candidate['el_max_deg']:
+            # (strictly inside: at the limit itself the test stopped after 0.12 s; a limit
+            # change is checked only while a test runs, not after one ended: review helper-83)
+            if not candidate['el_min_deg'] < el < candidate['el_max_deg']:
                 # the reference was clamped to the limit, and the test waited for the antenna
                 # to reach ident_el_deg for ever (audit helper-80, L1)
                 return (f'ident_el_deg {el:g} outside the elevation soft limits '
@@ -808,6 +821,10 @@ class PositionControllerNode(Node):
         """Answer one encoder sample with one velocity command (and the servo state)."""
         if self.lockstep:
             self.lock_now_s = stamp_to_s(msg.header.stamp)
+            # only the inputs dropped since the last tick worked may be a restart's new run
+            # (kept longer, an old run's late duplicate of its tick-0 command answered the
+            # new tick 0 at a same-epoch restart: review helper-83)
+            self._restart_stash.clear()
         now_s = self._now_s()
         self.enc_rx_s = now_s
         self._apply_params()
@@ -1137,8 +1154,8 @@ class PositionControllerNode(Node):
     def _stash_for_restart(self, callback, msg) -> None:
         """Lock-step: an input dropped for its stamp (ahead of the newest /encoder tick, or
         older than the one held) may be a restarted plant's new run, come before the sample
-        that shows the restart: kept (the last few) for :meth:`_lockstep_restart`, which
-        takes those stamped at the new tick. Dropped for good, they stalled the loop until
+        that shows the restart: kept (the last few since the last tick worked) for
+        :meth:`_lockstep_restart`, which takes those stamped at the new tick. Dropped for good, they stalled the loop until
         the plant's re-send (review helper-79, L1)."""
         if self.lockstep:
             self._restart_stash.append((callback, msg))

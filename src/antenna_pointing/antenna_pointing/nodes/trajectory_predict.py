@@ -70,9 +70,6 @@ from antenna_pointing.nodes.common import (dropped_stale_sample, offer_encoder,
 
 NODE_NAME = 'trajectory_predict'
 TARGET_TYPES = ('tle', 'celestial', 'body', 'dsn_predicts')
-#: lock-step: a requested profile is installed at the next tick, at most this long after the
-#: tick it was timed at (ns of sim time); an older or later one was timed in another run
-CANDIDATE_AGE_NS = 1_000_000_000
 #: a real target's plan is renewed this long (at most a quarter window) before it ends
 REPLAN_MARGIN_S = 120.0
 #: a real target that set inside its window is planned again this long after its set point (s)
@@ -211,14 +208,21 @@ def limits_from(v: dict) -> TrackLimits:
 #: every parameter the node declares (the README tables come from this list)
 ALL_PARAMS = PARAMS + SCHEDULING_PARAMS
 
+#: Active.run of a request not checked against the lock-step run
+ANY_RUN = 'any'
+
+
 class Active:
     """What the node publishes: a profile, its mode, target name and the time it started."""
 
     def __init__(self, profile, mode: str, source: str, target: str, t0_ns: int,
-                 unavoidable_error_mdeg: float = 0.0):
+                 unavoidable_error_mdeg: float = 0.0, run=ANY_RUN):
         self.profile, self.mode, self.source, self.target = profile, mode, source, target
         self.t0_ns = t0_ns
         self.unavoidable_error_mdeg = unavoidable_error_mdeg
+        #: lock-step: the run (TrajectoryPredictNode._run) its t0_ns was taken in; None:
+        #: before the first tick (not sim time); ANY_RUN: not checked
+        self.run = run
 
 
 def held_point_sun_reason(v: dict, epoch, az_deg: float, el_deg: float) -> str | None:
@@ -538,6 +542,7 @@ class TrajectoryPredictNode(Node):
         self.servo_node.create_subscription(EncoderState, 'encoder', self._on_encoder, qos)
         self.lockstep = v['lockstep']
         self.lock_now_ns = None
+        self._run = 0                   # lock-step: plant restarts seen (Active.run)
         if self.lockstep:
             # one command per /encoder tick, stamped with it; the profile (and a real target's
             # plan) starts at the first tick's sim time
@@ -563,6 +568,15 @@ class TrajectoryPredictNode(Node):
     def _mode_of(profile: str) -> str:
         return 'TRACK' if profile in TARGET_TYPES or profile in ('predicts', 'fixed') else 'TEST'
 
+    def _run_now(self):
+        """The lock-step run a request timed now belongs to (:attr:`Active.run`): the number
+        of plant restarts seen, None before the first tick (the time is not sim time then),
+        ANY_RUN without lock-step. Read before the time (:meth:`_now_ns`): a restart in
+        between makes the request the old run's, which is started at its tick."""
+        if not getattr(self, 'lockstep', False):
+            return ANY_RUN
+        return None if getattr(self, 'lock_now_ns', None) is None else self._run
+
     def _now_ns(self) -> int:
         """Node time; in lock-step the sim time of the last tick."""
         if getattr(self, 'lock_now_ns', None) is not None:
@@ -587,9 +601,10 @@ class TrajectoryPredictNode(Node):
                     else None)
             if here is None:
                 return why
+            run = self._run_now()
             with self._lock:
                 self._candidate = Active(make_profile('fixed', az_deg=here[0], el_deg=here[1]),
-                                         'STOP', 'fixed', 'stop', self._now_ns())
+                                         'STOP', 'fixed', 'stop', self._now_ns(), run=run)
             self.get_logger().warning(f'sun_avoidance_deg {zone:g}: the track stops ({why})')
         return None
 
@@ -615,6 +630,7 @@ class TrajectoryPredictNode(Node):
             # the epoch of the plan is the instant it starts from (t0_ns): taken after the
             # planning, t0 made the command lag the target by the planning time (0.2 s for a
             # keyhole plan: 155 mdeg on a LEO pass)
+            run = self._run_now()
             t0_ns = self._now_ns()
             profile, err = build_profile(candidate, self._utc_of(t0_ns), self.enc_az,
                                          self._replan_start(candidate, t0_ns))
@@ -642,7 +658,7 @@ class TrajectoryPredictNode(Node):
             with self._lock:
                 self._candidate = Active(profile, self._mode_of(candidate['profile']),
                                          candidate['profile'], candidate['target_name'],
-                                         t0_ns, err)
+                                         t0_ns, err, run=run)
         return None
 
     def _replan_start(self, v: dict, t0_ns: int) -> dict | None:
@@ -741,6 +757,7 @@ class TrajectoryPredictNode(Node):
     def _on_set_mode(self, request, response):
         mode = request.mode.strip().upper()
         v = self.params.values
+        run = self._run_now()
         now_ns = self._now_ns()
         response.accepted, response.reason = True, ''
         try:
@@ -824,6 +841,7 @@ class TrajectoryPredictNode(Node):
             self.guard.refuse('/trajectory_predict/set_mode', str(exc))
             self.get_logger().warning(f'set_mode {mode} refused: {exc}')
             return response
+        new.run = run
         with self._lock:
             self._candidate = new
         self.get_logger().info(f'mode {new.mode}: {new.source} {new.target}'.rstrip())
@@ -864,6 +882,7 @@ class TrajectoryPredictNode(Node):
         with self._lock:
             self._candidate = None
             self.lock_now_ns = new_ns       # (a request from now on is timed in the new run)
+            self._run += 1
         self._replan_refused_t0 = None
         mode, profile, err = self._mode_of(v['profile']), self.active.profile, 0.0
         try:
@@ -884,16 +903,17 @@ class TrajectoryPredictNode(Node):
         with self._lock:
             if self._candidate is not None:
                 c, self._candidate = self._candidate, None
-                if (stamp is not None and c.t0_ns is not None
-                        and not 0 <= stamp_to_ns(stamp) - c.t0_ns <= CANDIDATE_AGE_NS):
+                if (stamp is not None and c.t0_ns is not None and c.run != ANY_RUN
+                        and c.run != self._run):
                     # lock-step: timed in another run (requested while the plant started
                     # over, or before the first tick): it starts at this tick, as at the
                     # node's start (a real target planned for it); run at its own time, the
                     # profile jumped (59 deg after a restart 100 s later, review helper-79,
-                    # M3)
+                    # M3). (By the run, not by the request's age: a keyhole re-plan takes
+                    # more than a second of sim time at 4x real time, review helper-83.)
                     self.get_logger().warning(
-                        f'{c.mode} {c.source}: timed {(stamp_to_ns(stamp) - c.t0_ns) * 1e-9:g}'
-                        ' s of sim time before this tick (another run): started at this tick')
+                        f'{c.mode} {c.source}: timed in another lock-step run (before the '
+                        'plant started over, or before its first tick): started at this tick')
                     c.t0_ns = None
                 self.active = c
                 self.get_logger().info(f'{c.mode} {c.source} (re)started')
