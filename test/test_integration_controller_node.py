@@ -366,3 +366,32 @@ def test_ident_clip_warning():
     assert ident_clip_warning(v, 0.02) == ''
     w = ident_clip_warning(dict(v, ident_amplitude_deg_s=0.01), 0.02)
     assert 'clipped' in w and '0.0057' in w
+
+
+def test_a_test_asked_for_again_or_at_start_is_checked_against_the_limits(driver):
+    """Review helper-84: a test asked for again after one ended was not taken as pending, so
+    an elevation limit set right after it went in and the test positioned for ever; at start
+    ident_el_deg was not checked at all."""
+    d = driver()
+    assert d.set(ident_duration_s=1.0)[0].successful
+    assert d.set(ident_mode='open_loop')[0].successful
+    d.tick(200)
+    assert d.node.ident.phase == 'DONE'
+    assert d.set(el_max_deg=40.0)[0].successful          # (none running: taken)
+    assert d.set(el_max_deg=90.0)[0].successful
+    assert d.set(ident_mode='open_loop')[0].successful   # asked for again
+    res = d.set(el_max_deg=40.0)
+    assert not res[0].successful and 'ident_el_deg' in res[0].reason
+
+
+def test_a_test_in_the_start_parameters_is_checked_against_the_limits():
+    """Review helper-84: at start ident_el_deg was not checked against the elevation limits
+    (a test at el_max_deg 88 positioned for ever)."""
+    import rclpy
+    from antenna_pointing.nodes.common import StartupError
+    try:
+        with pytest.raises(StartupError, match='ident_el_deg'):
+            Driver({'design_worker_at_start': False, 'ident_mode': 'open_loop',
+                    'ident_el_deg': 88.0, 'el_max_deg': 88.0})
+    finally:
+        rclpy.try_shutdown()

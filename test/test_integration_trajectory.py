@@ -820,3 +820,27 @@ def test_lockstep_a_request_of_the_same_run_keeps_its_time(closing):
                                 'ramp', t0 - 2 * 10**9, run=node._run_now())
     _lockstep_encoder(node, epoch + 50 * dt_ns, 50)
     assert out[-1].az_deg == pytest.approx(1.0 * (2.0 + 0.02))
+
+
+def test_lockstep_a_slew_before_the_first_tick_is_refused_when_the_sun_is_watched(closing):
+    """Review helper-83: in lock-step, before the plant's first tick the node has no sim time
+    (the unset /clock is 1970): a SLEW's Sun check was made for that epoch. With
+    sun_avoidance_deg on it is refused, with the reason, until the plant runs; a STOW (never
+    refused) is taken."""
+    from antenna_interfaces.srv import SetMode
+    from ros_harness import InProcessNode
+    from antenna_pointing.nodes import trajectory_predict as tp
+    d = InProcessNode(tp.TrajectoryPredictNode, 'trajectory_predict',
+                      {'lockstep': True, 'profile': 'fixed', 'sun_avoidance_deg': 5.0})
+    closing(d)
+    node = d.node
+    node.enc_az, node.enc_el = 10.0, 45.0
+
+    def ask(mode):
+        return node._on_set_mode(SetMode.Request(mode=mode, az_deg=20.0, el_deg=40.0),
+                                 SetMode.Response())
+    r = ask('SLEW')
+    assert not r.accepted and 'first /encoder tick' in r.reason
+    assert ask('STOW').accepted
+    _lockstep_encoder(node, 1_767_225_600 * 10**9, 0)
+    assert ask('SLEW').accepted

@@ -352,6 +352,10 @@ def test_one_design_model_file_for_both_axes_is_taken(tmp_path):
     models, _ = switching.design_in_worker("lqg", None, ("file", str(p), str(p)), 0.02,
                                            models_only=True)
     assert models["az"].axis == "el" and models["el"].axis == "el"
+    import os                       # the same file by another path (review helper-84)
+    models, _ = switching.design_in_worker("lqg", None, ("file", str(p), os.path.relpath(p)),
+                                           0.02, models_only=True)
+    assert models["az"].axis == "el"
     other = mp.save_design_model(mp.design_model_34m("az", 0.02), tmp_path / "az.npz")
     with pytest.raises(ValueError, match="given for AZ"):
         switching.design_in_worker("lqg", None, ("file", str(p), str(other)), 0.02,

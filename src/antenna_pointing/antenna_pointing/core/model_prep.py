@@ -48,6 +48,7 @@ __all__ = [
     "siso_rate_to_encoder",
     "save_design_model",
     "load_design_model",
+    "same_file",
     "SERVO_DT_S",
 ]
 
@@ -502,6 +503,13 @@ def save_design_model(model: DesignModel, path) -> Path:
             path = path.with_suffix(".npz")
         np.savez(path, position_first=bool(model.position_first), **d)
     return path
+
+
+def same_file(a, b) -> bool:
+    """Whether two paths name the same file (an absolute and a relative path too; review
+    helper-84), by their resolved paths."""
+    import os
+    return bool(a) and bool(b) and os.path.realpath(a) == os.path.realpath(b)
 
 
 def load_design_model(path, axis: str | None = None) -> DesignModel:

@@ -326,13 +326,14 @@ def design_in_worker(kind: str, values: dict | None, model_source: tuple, dt_s: 
     the design models of ``model_source`` -- ``(name,)`` of a built-in model (``dsn34m``,
     ``lmt50m``, ``rigid``) or ``('file', path_az, path_el)`` -- and returns ``(models, gains)``
     for both axes."""
-    from .model_prep import design_model_builtin, load_design_model, resample_design_model
+    from .model_prep import (design_model_builtin, load_design_model, resample_design_model,
+                             same_file)
     key = (model_source, dt_s)
     if key not in _WORKER_MODELS:
         if model_source[0] == 'file':       # at the servo period, as the node's own copy
             _WORKER_MODELS[key] = {
                 a: resample_design_model(load_design_model(
-                    p, None if model_source[1] == model_source[2] else a), dt_s)
+                    p, None if same_file(model_source[1], model_source[2]) else a), dt_s)
                 for a, p in (('az', model_source[1]), ('el', model_source[2]))}
         else:
             _WORKER_MODELS[key] = {a: design_model_builtin(model_source[0], a, dt_s)

@@ -311,6 +311,12 @@ class ParameterBridge:
         self._node.get_logger().warning(f'parameter change rejected: {reason}')
         return SetParametersResult(successful=False, reason=reason)
 
+    def is_pending(self, name: str) -> bool:
+        """Whether a change of ``name`` was accepted and the node has not taken it yet
+        (:meth:`take_pending`): e.g. for a validator, a request that acts at the next tick."""
+        with self._lock:
+            return name in self._pending
+
     def take_pending(self) -> dict[str, Any]:
         """Accepted changes since the last call (applied by the node at its tick). A bool
         accepted for a choice string (``mode off``) is stored back as that string here."""

@@ -47,7 +47,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from antenna_pointing.core.hinf import HINF_DEFAULT_WEIGHTS
 from antenna_pointing.core.lqg import BOOK_FIG8_17_WEIGHTS as LQG_W
 from antenna_pointing.core.model_prep import (design_model_builtin, load_design_model,
-                                              resample_design_model)
+                                              resample_design_model, same_file)
 from antenna_pointing.core.drive import Dither
 from antenna_pointing.core.pid import NODE_PARAMS as PID_NODE_PARAMS
 from antenna_pointing.core.switching import (CONTROLLER_TYPES, ControllerBank,
@@ -340,6 +340,18 @@ ALL_PARAMS = (CONTROLLER_PARAMS + NODE_PARAMS + MODEL_BASED_PARAMS + DITHER_PARA
 MAX_CORRECTION_SOURCES = 8
 
 
+def ident_el_reason(v: dict) -> str | None:
+    """Why the white-noise test of parameters ``v`` can never reach ``ident_el_deg``, else
+    None: it is not strictly inside the elevation soft limits. The reference was clamped to
+    the limit and the test waited for its elevation for ever (audit helper-80, L1); at the
+    limit itself it stopped after 0.12 s (review helper-83)."""
+    el = v['ident_el_deg']
+    if v['el_min_deg'] < el < v['el_max_deg']:
+        return None
+    return (f"ident_el_deg {el:g} not inside the elevation soft limits [{v['el_min_deg']:g}, "
+            f"{v['el_max_deg']:g}]: the test could never reach its elevation")
+
+
 def ident_clip_warning(v: dict, dt_s: float) -> str:
     """Why the white-noise test of parameters ``v`` will be clipped by an acceleration limit
     (its typical noise step, sqrt(2) ``ident_amplitude_deg_s``, beyond what
@@ -534,7 +546,7 @@ class PositionControllerNode(Node):
                 raise ValueError(f'design_model is file but design_model_file_{axis} is empty')
             other = v[f'design_model_file_{"el" if axis == "az" else "az"}']
             # one file given for both axes: meant (its axis label is not checked)
-            model = load_design_model(path, None if other == path else axis)
+            model = load_design_model(path, None if same_file(other, path) else axis)
             try:
                 return resample_design_model(model, self.dt_s)   # e.g. a 30-Hz test, 50 Hz
             except ValueError as exc:
@@ -567,7 +579,9 @@ class PositionControllerNode(Node):
                     'command (eq 11.15), and the single-loop output is a torque; use the '
                     'plant-side dither (velocity_loop_plant dither_*)')
         if not hasattr(self, 'bank'):
-            return None  # at start-up the constructors validate the full set
+            # at start-up the constructors validate the full set; a test asked for in the
+            # parameters is checked here (it positioned for ever, review helper-84)
+            return ident_el_reason(candidate) if candidate['ident_mode'] != 'off' else None
         # the whole candidate set (with the changes accepted earlier and not yet applied), not
         # the changes against the applied set: two requests between ticks must not cross
         if any(k in changes for k in STOW_KEYS):
@@ -579,8 +593,10 @@ class PositionControllerNode(Node):
             if reason:
                 return reason
         # a test running, or asked for and not yet started (it starts at the next tick)
+        # (asked for again after one ended, the new one is pending too: review helper-84)
         test = getattr(self, 'ident', None)
         running = ((test is not None and test.phase != 'DONE')
+                   or self._ident_restart or self.params.is_pending('ident_mode')
                    or (test is None and self.params.values['ident_mode'] != 'off'))
         if candidate['ident_mode'] != 'off' and (
                 any(k in IDENT_KEYS for k in changes)
@@ -588,15 +604,11 @@ class PositionControllerNode(Node):
             reason = ident_params(candidate).validate()
             if reason:
                 return reason
-            el = candidate['ident_el_deg']
-            # (strictly inside: at the limit itself the test stopped after 0.12 s; a limit
-            # change is checked only while a test runs, not after one ended: review helper-83)
-            if not candidate['el_min_deg'] < el < candidate['el_max_deg']:
-                # the reference was clamped to the limit, and the test waited for the antenna
-                # to reach ident_el_deg for ever (audit helper-80, L1)
-                return (f'ident_el_deg {el:g} outside the elevation soft limits '
-                        f"[{candidate['el_min_deg']:g}, {candidate['el_max_deg']:g}]: the test "
-                        'could never reach its elevation')
+            # (a limit change is checked only while a test runs or is pending, not after one
+            # ended: review helper-83)
+            reason = ident_el_reason(candidate)
+            if reason:
+                return reason
         if not any(k in CONTROL_KEYS for k in changes):
             return None
         # runs in the parameter service's thread: designs here, never in a servo tick
@@ -773,6 +785,12 @@ class PositionControllerNode(Node):
             self.lock_seen_s = stamp_to_s(msg.header.stamp)   # the loop's time for the stamps
             offer_encoder(self, msg, lambda: self._servo_tick(msg),
                           repeat=lambda: self.pub_cmd.publish(self.last_out))
+            # only the inputs dropped since the last /encoder sample may be a restart's new
+            # run (the sample just offered used them if it showed one): kept longer, an old
+            # run's late duplicate of its tick-0 command answered a same-epoch restart
+            # (review helper-83); cleared when a tick was worked, a new run's command that
+            # came between that tick and the restart sample was lost (review helper-84)
+            self._restart_stash.clear()
         else:
             # a sample seen again, or one older than the last answered (a duplicated, replayed
             # or reordered message) is not a new servo tick: it would step the integrators and
@@ -821,10 +839,6 @@ class PositionControllerNode(Node):
         """Answer one encoder sample with one velocity command (and the servo state)."""
         if self.lockstep:
             self.lock_now_s = stamp_to_s(msg.header.stamp)
-            # only the inputs dropped since the last tick worked may be a restart's new run
-            # (kept longer, an old run's late duplicate of its tick-0 command answered the
-            # new tick 0 at a same-epoch restart: review helper-83)
-            self._restart_stash.clear()
         now_s = self._now_s()
         self.enc_rx_s = now_s
         self._apply_params()

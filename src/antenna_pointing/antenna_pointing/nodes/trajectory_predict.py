@@ -796,6 +796,13 @@ class TrajectoryPredictNode(Node):
                     w = choose_wrap([az % 360.0], limits, here)
                     az_wrap = (az % 360.0) + w.offset_deg
                 profile, source = make_profile('fixed', az_deg=az_wrap, el_deg=el), 'fixed'
+                if (mode == 'SLEW' and self.lockstep and self.lock_now_ns is None
+                        and v['sun_avoidance_deg'] > 0.0):
+                    # no sim time before the plant's first tick: the Sun was checked for the
+                    # 1970 epoch of the unset /clock (review helper-83)
+                    raise ValueError('SLEW: lock-step, before the first /encoder tick there is '
+                                     'no sim time to check the Sun at; ask again once the '
+                                     'plant runs')
                 if mode == 'SLEW':      # the point is held: the Sun may come to it (a stow is
                     reason = held_point_sun_reason(v, self._utc_of(now_ns), az, el)  # never
                     if reason:                                                # refused)
@@ -867,8 +874,9 @@ class TrajectoryPredictNode(Node):
     def _lockstep_restart(self, old_ns: int, new_ns: int) -> None:
         """The plant started over (LockstepGate): so does the command, as at the node's start:
         the profile of the parameters from the new tick 0 (a real target planned again for the
-        new sim epoch from the encoder, at that tick). A SLEW, STOW or STOP asked for in the
-        old run ends with it. Before, the profile went on in the old run's time: from a time
+        new sim epoch from the encoder, at that tick). A SLEW, STOW or STOP active in the old
+        run ends with it; one asked for while the plant starts over (timed in the old run) is
+        started at the new tick (:class:`Active` ``run``). Before, the profile went on in the old run's time: from a time
         gone back the elapsed time was negative, or the plan was for another epoch."""
         self.get_logger().warning(f'lock-step time went from {old_ns * 1e-9:.3f} to '
                                   f'{new_ns * 1e-9:.3f} s (the plant started over): the '
