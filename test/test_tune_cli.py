@@ -177,7 +177,7 @@ def test_a_missed_constraint_or_an_empty_q_f_writes_no_yaml(tmp_path, capsys):
     assert "misses: t_s <= 1 (best" in err and "not written" in err, err
     assert not out.exists()
     assert tune_cli.main(["lqg", "--maxiter", "1", "--q-f", "--out", str(out)]) == 2
-    assert "--q-f needs at least one value" in capsys.readouterr().err
+    assert "--q-f: lqg_q_f needs at least one value" in capsys.readouterr().err
     assert not out.exists()
 
 

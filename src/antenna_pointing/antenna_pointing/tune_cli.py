@@ -79,24 +79,16 @@ def _number(text: str, where: str) -> float:
 
 def check_lqg_weights(args, n_modes: int | None = None) -> None:
     """The LQG weight options (--q-i, --q-p, --q-f, --v-u): finite and inside the ranges of
-    position_controller's parameters (``core.tuning.NODE_PARAM_RANGES``: [0, 1e9], v_u
-    [0, 1e12]; audit helper-76, H1: --v-u 1e13 was written, a file the node refuses), and no
-    more --q-f entries than the design model has flexible modes (``n_modes``); ValueError."""
-    from antenna_pointing.core.tuning import NODE_PARAM_RANGES
+    position_controller's parameters (:func:`antenna_pointing.core.tuning.param_reason`:
+    [0, 1e9], v_u [0, 1e12]; audit helper-76, H1: --v-u 1e13 was written, a file the node
+    refuses), and no more --q-f entries than the design model has flexible modes
+    (``n_modes``); ValueError, naming the option."""
+    from antenna_pointing.core.tuning import param_reason
     for opt, v, key in (("--q-i", args.q_i, "lqg_q_i"), ("--q-p", args.q_p, "lqg_q_p"),
-                        ("--v-u", args.v_u, "lqg_v_u")):
-        lo, hi = NODE_PARAM_RANGES[key]
-        if not (math.isfinite(v) and lo <= v <= hi):
-            raise ValueError(f"{opt} must be finite and in [{lo:g}, {hi:g}] (the range of "
-                             f"position_controller's {key}; got {v})")
-    if not args.q_f:
-        raise ValueError("--q-f needs at least one value (0 for no weight on the flexible "
-                         "modes): an empty list is no parameter position_controller can load")
-    lo, hi = NODE_PARAM_RANGES["lqg_q_f"]
-    for i, v in enumerate(args.q_f):
-        if not (math.isfinite(v) and lo <= v <= hi):
-            raise ValueError(f"--q-f must be finite and in [{lo:g}, {hi:g}] (the range of "
-                             f"position_controller's lqg_q_f; entry {i + 1} is {v})")
+                        ("--q-f", args.q_f, "lqg_q_f"), ("--v-u", args.v_u, "lqg_v_u")):
+        reason = param_reason(key, v)
+        if reason:
+            raise ValueError(f"{opt}: {reason}")
     if n_modes is not None and len(args.q_f) > n_modes:
         raise ValueError(f"--q-f has {len(args.q_f)} entries but the {args.axis.upper()} design "
                          f"model has {n_modes} flexible mode(s): give at most {n_modes} "
