@@ -113,6 +113,40 @@ def test_a_wind_stow_mid_slew_holds_azimuth_where_it_can_stop(driver):
     assert d.max_step(300) <= ACCEL_STEP * 1.01
 
 
+def test_every_wind_sample_reaches_the_stow(driver):
+    """Audit (helper-97, medium): the stow saw only the wind sample current at a servo tick.
+    A gust between two ticks did not restart the release hold (released 10.0 s after the calm
+    began, hold 10 s), and a spell above the stow speed during an encoder outage that ended
+    before the next tick never stowed (next test). Each sample now goes to the stow as it
+    comes."""
+    d = driver({'stow_release_hold_s': 10.0})
+    d.tick(50, az=10.0, el=45.0, wind=5.0)
+    d.tick(5, az=10.0, el=45.0, wind=25.0)
+    assert d.node.mode == 'STOW'
+    t_calm = d.t_ns
+    d.tick(int(5.0 / DT), az=10.0, el=45.0, wind=14.0)      # 5 s calm
+    d.wind(16.0)                                             # a gust between two ticks ...
+    d.t_ns += 10_000_000
+    d.wind(14.0)                                             # ... over before the next one
+    d.t_ns -= 10_000_000
+    while d.node.mode == 'STOW' and d.t_ns - t_calm < 30e9:
+        d.tick(1, az=10.0, el=45.0, wind=14.0)
+    assert (d.t_ns - t_calm) * 1e-9 > 15.0, 'the gust restarts the 10-s hold'
+
+
+def test_wind_above_the_stow_speed_during_an_encoder_outage_stows(driver):
+    """Audit (helper-97): 25 m/s for 1.5 s while no /encoder sample comes, then 18 m/s
+    (between the thresholds): the spell was never seen by the stow, which stayed NORMAL."""
+    e = driver({'stow_release_hold_s': 10.0})
+    e.tick(50, az=10.0, el=45.0, wind=5.0)
+    for _ in range(int(1.5 / DT)):
+        e.wind(25.0)
+        e.t_ns += int(DT * 1e9)
+    e.tick(20, az=10.0, el=45.0, wind=18.0)
+    assert e.node.mode == 'STOW' and e.node.stow.engagements == 1
+    assert e.v_el > 0.0, 'driving to the zenith stow'
+
+
 def test_ident_off_while_moving_goes_on_at_the_acceleration_limit(driver):
     """ident_mode off while the test still brings the antenna to ident_el_deg at 0.8 deg/s:
     the controllers take the antenna over as it moves (the output restarted at zero: 0.79

@@ -7,7 +7,8 @@ used for the tick; a command stamped ticks ahead let ticks run without their own
 from __future__ import annotations
 
 import pytest
-from antenna_interfaces.msg import EncoderState, PointingCommand, PointingCorrection
+from antenna_interfaces.msg import (EncoderState, PointingCommand, PointingCorrection,
+                                    WindDisturbance)
 from builtin_interfaces.msg import Time
 from std_msgs.msg import Header
 from rclpy.parameter import Parameter
@@ -28,11 +29,11 @@ def _stamp(k: int) -> Time:
 class Loop:
     """The controller and what the test sends it, tick by tick."""
 
-    def __init__(self, closing):
+    def __init__(self, closing, wait_for='pointing_command,rf_sensor', **params):
         from antenna_pointing.nodes.position_controller import PositionControllerNode
         d = InProcessNode(PositionControllerNode, 'position_controller', {
             'lockstep': True, 'design_worker_at_start': False,
-            'lockstep_wait_for': 'pointing_command,rf_sensor'})
+            'lockstep_wait_for': wait_for, **params})
         closing(d)
         self.node = n = d.node
         self.answered, self.r_az = [], []
@@ -53,6 +54,10 @@ class Loop:
     def corr(self, k, el=1.0):
         self.node._on_correction(PointingCorrection(header=Header(stamp=_stamp(k)),
                                                     source='rf_sensor', el_offset_mdeg=el))
+
+    def wind(self, k, speed_m_s):
+        self.node._on_wind(WindDisturbance(header=Header(stamp=_stamp(k)),
+                                           mean_speed_m_s=float(speed_m_s)))
 
     def dropped(self, topic):
         return self.node.guard.dropped.get(topic, 0)
@@ -124,6 +129,46 @@ def test_corrections_that_are_not_awaited_are_reported(closing):
     loop.node._diagnostics()
     st = published[-1].status[0]
     assert st.level >= b'\x01' and 'tlc_lookup' in st.message and 'not awaited' in st.message
+
+
+def test_an_awaited_wind_stows_at_its_own_tick(closing):
+    """Audit (helper-97, low): the controller could not await /wind_disturbance, so a wind
+    sample was used at the tick it happened to arrive before or after (stow times a tick
+    apart between identical runs), and one stamped ticks ahead was taken (a release 4.9 s early
+    in sim time). Awaited, a tick waits for its wind; one stamped ahead is dropped."""
+    loop = Loop(closing, 'pointing_command,wind_disturbance', stow_wind_speed_m_s=10.0,
+                stow_release_wind_speed_m_s=7.0)
+    for k in range(3):
+        loop.enc(k), loop.cmd(k), loop.wind(k, 5.0)
+    assert loop.answered == [0, 1, 2]
+    loop.enc(3), loop.cmd(3)
+    assert loop.answered == [0, 1, 2], 'tick 3 waits for its wind'
+    loop.wind(3, 12.0)
+    assert loop.answered[-1] == 3 and loop.node.mode == 'STOW'
+    loop.wind(9, 5.0)                                         # six ticks ahead of tick 3
+    assert loop.dropped('/wind_disturbance') == 1 and loop.node.stow.state == 'STOW'
+    loop.wind(2, 5.0)                                         # older than the one held
+    assert loop.dropped('/wind_disturbance') == 2
+    published = []
+    loop.node.pub_diag.publish = published.append
+    loop.node._diagnostics()
+    assert 'wind_disturbance is not awaited' not in published[-1].status[0].message
+
+
+def test_wind_that_is_not_awaited_is_reported(closing):
+    """Wind samples coming in lock-step without wind_disturbance in lockstep_wait_for: the
+    stow is not deterministic, and /diagnostics says so."""
+    loop = Loop(closing, 'pointing_command')
+    published = []
+    loop.node.pub_diag.publish = published.append
+    for k in range(3):
+        loop.enc(k), loop.cmd(k)
+    loop.node._diagnostics()
+    assert 'wind_disturbance is not awaited' not in published[-1].status[0].message
+    loop.wind(3, 5.0)
+    loop.node._diagnostics()
+    st = published[-1].status[0]
+    assert st.level >= b'\x01' and 'wind_disturbance is not awaited' in st.message
 
 
 def test_a_plant_without_lockstep_under_a_lockstep_controller_is_reported(closing):

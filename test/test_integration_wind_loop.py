@@ -70,7 +70,8 @@ def test_wind_stow_engages_and_releases_with_hysteresis(ros_loop):
     wind = ros_loop.subscribe(WindDisturbance, '/wind_disturbance', depth=20000)
     start_lockstep_loop(ros_loop, {
         'position_controller': {'stow_wind_speed_m_s': 10.0, 'stow_release_wind_speed_m_s': 7.0,
-                                'stow_release_hold_s': 3.0, 'stow_el_deg': 50.0},
+                                'stow_release_hold_s': 3.0, 'stow_el_deg': 50.0,
+                                'lockstep_wait_for': 'pointing_command,wind_disturbance'},
         'trajectory_predict': {'profile': 'fixed', 'az_deg': 0.0, 'el_deg': 45.0},
         'wind_disturbance': {'mean_speed_m_s': 5.0, 'gusts_enabled': False,
                              'steady_enabled': False}},
@@ -97,10 +98,10 @@ def test_wind_stow_engages_and_releases_with_hysteresis(ros_loop):
                     and m.mode == 'TRACK')
     # in integer nanoseconds: seconds near 1.77e9 as floats lose 1e-7 s
     held_s = 1e-9 * (stamp_ns(released.header.stamp) - stamp_ns(calm.header.stamp))
-    # 3.04 s measured (the sample reaches the controller's next tick, the release shows a tick
-    # later). The controller does not await the wind, so on a loaded machine the sample may
-    # come a few ticks later still; a hold in wall time would be ~30 s of sim time
-    assert 2.95 <= held_s <= 3.3, ('release after the 3-s hold time (sim time)', held_s)
+    # the controller awaits the wind: each tick works on its own sample, so the release comes
+    # at the tick 3 s after the calm sample's (a hold in wall time would be ~30 s of sim time;
+    # not awaited, the sample reached the tick it happened to, 3.04 s measured)
+    assert 2.999 <= held_s <= 3.021, ('release at the 3-s hold time (sim time)', held_s)
     assert wait_until(lambda: abs(servo.last().el.encoder_deg - 45.0) < 0.01, 40.0)
     stow_diag = [kv.value for a in diags.msgs for st in a.status
                  if st.name == 'position_controller' for kv in st.values

@@ -26,6 +26,9 @@ def test_bad_stow_parameters_rejected_old_values_kept():
     with pytest.raises(ValueError):
         s.set_params(release_hold_s=-1.0)
     assert s.params.release_hold_s == 600.0
+    # audit helper-97: a release speed of 0 was accepted, and no wind is below 0 m/s
+    assert 'never be released' in s.validate({'release_speed_m_s': 0.0})
+    assert s.validate({'release_speed_m_s': 0.1}) is None
 
 
 def test_disabled_never_stows():

@@ -326,7 +326,7 @@ def node_args(rate_hz: float, lockstep: bool = False,
             args[n] += p(lockstep='true')
         args['velocity_loop_plant'] += p(lockstep_wait_for='velocity_command,wind_disturbance')
         args['position_controller'] += p(lockstep_wait_for='pointing_command,rf_sensor,'
-                                                           'tlc_lookup')
+                                                           'tlc_lookup,wind_disturbance')
         args['rf_sensor'] += p(lockstep_wait_for='pointing_command,tlc_lookup')
     return args
 

@@ -102,7 +102,7 @@ def demo_overrides(out: Path, lockstep: bool, station_scheduling: bool = True,
             extra[node] += p(lockstep='true')
         extra['velocity_loop_plant'] += p(lockstep_wait_for='velocity_command,wind_disturbance')
         extra['position_controller'] += p(
-            lockstep_wait_for='pointing_command,rf_sensor,tlc_lookup')
+            lockstep_wait_for='pointing_command,rf_sensor,tlc_lookup,wind_disturbance')
         extra['rf_sensor'] += p(lockstep_wait_for='pointing_command,tlc_lookup')
     return extra
 

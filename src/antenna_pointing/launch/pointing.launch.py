@@ -28,7 +28,8 @@ NODES = ('velocity_loop_plant', 'position_controller', 'wind_disturbance', 'rf_s
          'tlc_lookup', 'trajectory_predict')
 #: What each node awaits per tick in lock-step (read-only parameters, unused otherwise).
 LOCKSTEP_WAIT_FOR = {'velocity_loop_plant': 'velocity_command,wind_disturbance',
-                     'position_controller': 'pointing_command,rf_sensor,tlc_lookup',
+                     'position_controller': 'pointing_command,rf_sensor,tlc_lookup,'
+                                            'wind_disturbance',
                      'rf_sensor': 'pointing_command,tlc_lookup'}
 SERVO_PAIR = ('velocity_loop_plant', 'position_controller')
 

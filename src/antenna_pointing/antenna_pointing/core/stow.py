@@ -38,6 +38,10 @@ def validate_stow(p: dict) -> str | None:
         v = p[k]
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
             return f'{k} must be a finite number >= 0 (got {v!r})'
+    if p['release_speed_m_s'] <= 0.0:
+        # (no mean wind is below 0 m/s: the stow would never be released; audit helper-97)
+        return (f'release_speed_m_s must be above 0 (got {p["release_speed_m_s"]!r}): no wind '
+                'is below 0 m/s, the stow would never be released')
     if p['release_speed_m_s'] >= p['stow_speed_m_s']:
         return (f'release_speed_m_s ({p["release_speed_m_s"]:g}) must be below stow_speed_m_s '
                 f'({p["stow_speed_m_s"]:g}) for hysteresis')

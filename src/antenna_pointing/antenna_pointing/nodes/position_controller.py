@@ -123,7 +123,7 @@ CONTROLLER_PARAMS = [
               'inertia); the stability guard checks the design model without the velocity loop '
               '(rigid, dsn34m). Set at start.', read_only=True),
 ]
-LOCKSTEP_INPUTS = ('pointing_command', 'rf_sensor', 'tlc_lookup')
+LOCKSTEP_INPUTS = ('pointing_command', 'rf_sensor', 'tlc_lookup', 'wind_disturbance')
 # /servo_state writer history, in ticks: 20 s at 50 Hz, about 3 s of lock-step at its ~7x real
 # time. A reliable KEEP_LAST writer drops the oldest unacknowledged sample when it is full, so
 # this is how long a recorder may stall without losing a tick of a white-noise test (Ch. 3).
@@ -131,7 +131,7 @@ SERVO_STATE_DEPTH = 1000
 NODE_PARAMS = [
     LOCKSTEP_PARAM,
     lockstep_wait_param('pointing_command', 'pointing_command; correction sources rf_sensor, '
-                        'tlc_lookup'),
+                        'tlc_lookup; wind_disturbance, for the wind stow'),
     ParamSpec('controller_type', 'pi', 'Position controller: pi (PI + feedforward, Ch. 7), '
               'lqg (tracking LQG, Ch. 8), hinf (tracking H-infinity, Ch. 9), pid (PID, eq 10.2: '
               'the LP position loop of Ch. 8.5.5, and with single_loop true the single-loop '
@@ -274,7 +274,7 @@ STOW_PARAMS = [
     ParamSpec('stow_wind_speed_m_s', 20.0, 'Mean wind speed that engages the stow (20 m/s = '
               '72 km/h, the 34-m operating limit).', min=0.0, max=100.0),
     ParamSpec('stow_release_wind_speed_m_s', 15.0, 'The wind must stay below this speed '
-              '(lower than the stow speed) ...', min=0.0, max=100.0),
+              '(above 0, lower than the stow speed) ...', min=0.0, max=100.0),
     ParamSpec('stow_release_hold_s', 600.0, '... for this long before tracking is allowed '
               'again, observed: the calm period starts over at a gap between wind samples of '
               'more than a tenth of it (at least 2 s, or 1.5x the stream\'s own spacing; at '
@@ -405,6 +405,8 @@ class PositionControllerNode(Node):
         self._fb_sources: frozenset = frozenset()     # the live ones at the last TRACK tick
         self._fb_reclassified = False                 # a source moved a part into/out of them
         self.stow_az = 0.0
+        self.stowed_at_tick = False     # the stow state the servo tick last acted on
+        self.wind_unawaited = False     # lock-step: wind samples come, not awaited
         self.guard = InputGuard(self)
         self.cmd: PointingCommand | None = None
         self.cmd_rx_s: float | None = None
@@ -713,13 +715,36 @@ class PositionControllerNode(Node):
             self.gate.arrived(stream, stamp_to_ns(msg.header.stamp))
 
     def _on_wind(self, msg: WindDisturbance) -> None:
+        """Every wind sample goes to the stow state machine as it comes (audit helper-97):
+        offered only at the servo tick, a gust between two ticks, or one during an encoder
+        outage, did not restart the release hold, and a spell above the stow speed that ended
+        before the next tick never stowed. In lock-step a sample is judged by its stamp as
+        the commands are (within ``wind_timeout_s`` of the tick, at most one tick ahead of the
+        newest /encoder tick, not older than the one held), and ``wind_disturbance`` in
+        ``lockstep_wait_for`` makes the tick wait for its own sample (deterministic stow
+        times; not awaited, /diagnostics says the run is not deterministic)."""
+        content = None
         if not all_finite(msg.mean_speed_m_s) or not 0.0 <= msg.mean_speed_m_s < 200.0:
-            self.guard.drop('/wind_disturbance', f'mean speed {msg.mean_speed_m_s!r} m/s')
-            return
-        if self._stamp_dropped('/wind_disturbance', msg, 'wind_timeout_s'):
+            content = f'mean speed {msg.mean_speed_m_s!r} m/s'
+        stamp = self._input_stamp_reason(msg, 'wind_timeout_s') if self.lockstep else None
+        if (stamp is None and not content and self.lockstep and self.wind_rx_s is not None
+                and stamp_to_s(msg.header.stamp) < self.wind_rx_s):
+            stamp = ('older than the wind sample already held (lock-step: a second '
+                     'publisher or a replay)')
+        if content or stamp:
+            self.guard.drop('/wind_disturbance', content or stamp)
+            self._arrived_unusable('wind_disturbance', msg, content, stamp)
+            if stamp and not content:
+                self._stash_for_restart(self._on_wind, msg)
             return
         self.wind_speed_m_s = msg.mean_speed_m_s
         self.wind_rx_s = self._rx_s(msg)
+        self.stow.update(self.wind_rx_s, self.wind_speed_m_s, self.wind_rx_s,
+                         max_gap_s=self.params.values['wind_timeout_s'])
+        if self.lockstep:
+            if 'wind_disturbance' not in self.gate.latest_ns:
+                self.wind_unawaited = True
+            self.gate.arrived('wind_disturbance', stamp_to_ns(msg.header.stamp))
 
     def _on_correction(self, msg: PointingCorrection) -> None:
         vals = (msg.az_offset_mdeg, msg.el_offset_mdeg, msg.xel_offset_mdeg)
@@ -877,7 +902,8 @@ class PositionControllerNode(Node):
                 self.get_logger().info('white-noise test off: back to the pointing commands')
         fresh = self.cmd is not None and now_s - self.cmd_rx_s <= v['command_timeout_s']
         off: list[float | None] = [None, None]     # the corrections in the command (TRACK)
-        was_stowed = self.stow.state == STOW
+        # (the state this tick last acted on: a wind sample may have moved the stow since)
+        was_stowed = self.stowed_at_tick
         if self.wind_speed_m_s is not None:
             self.stow.update(now_s, None if self.wind_stale(now_s) else self.wind_speed_m_s,
                              self.wind_rx_s, max_gap_s=v['wind_timeout_s'])
@@ -893,8 +919,10 @@ class PositionControllerNode(Node):
                     self.ident.phase, self.ident.reason = 'DONE', 'interrupted by a wind stow'
                     self.get_logger().warning('white-noise test interrupted by the wind stow')
             self.mode = 'STOW'
+            self.stowed_at_tick = True
             r_az, r_el, v_az, v_el = self.stow_az, stow_elevation(v), 0.0, 0.0
         elif was_stowed:
+            self.stowed_at_tick = False
             self.get_logger().info(f'wind stow released: {self.stow.reason}')
             self.mode = 'HOLD'
             self.hold_az, self.hold_el = self._stop_point(msg)   # released while moving
@@ -1129,6 +1157,11 @@ class PositionControllerNode(Node):
             msg += ('; lock-step: corrections from ' + ', '.join(sorted(self.unawaited_sources))
                     + ' are not awaited (add them to lockstep_wait_for): this run is not '
                     'deterministic')
+        if self.wind_unawaited:
+            # a sample used at the tick it arrives before or after: stow times a tick apart
+            level = max(level, DiagnosticStatus.WARN)
+            msg += ('; lock-step: /wind_disturbance is not awaited (add wind_disturbance to '
+                    'lockstep_wait_for): the wind stow is not deterministic')
         st = DiagnosticState(level, msg, {'mode': self.mode, 'ticks': self.ticks,
                                           'encoder_losses': self.encoder_losses,
                                           'watchdog_deferrals': self.watchdog_deferrals,
@@ -1199,18 +1232,6 @@ class PositionControllerNode(Node):
         for callback, msg in stash:
             if stamp_to_ns(msg.header.stamp) == new_ns:
                 callback(msg)
-
-    def _stamp_dropped(self, topic: str, msg, timeout_param: str) -> bool:
-        """In lock-step an input's stamp is its receive time (:meth:`_rx_s`), so it must be
-        near the current tick: a wall-clock-stamped correction sent once never expired there,
-        and a zero-stamped one was ignored uncounted. Dropped and counted, True, if not."""
-        if not self.lockstep:
-            return False
-        reason = stamp_reason(stamp_to_s(msg.header.stamp), self._stamp_now_s(),
-                              self.params.values[timeout_param])
-        if reason:
-            self.guard.drop(topic, reason)
-        return reason is not None
 
     def _stop_point(self, msg: EncoderState) -> tuple[float, float]:
         """Where the antenna comes to rest from the encoder's position and rate, decelerating
