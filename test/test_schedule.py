@@ -218,7 +218,8 @@ def test_a_reading_that_is_not_finite_keeps_the_band():
     bank = _bank(controller_type='hinf', az_schedule_step_deg=30.0)
     bank.reset(0.0, 80.0)
     assert bank.schedule_el_deg == 75.0
-    bank.reset(0.0, float('nan'))             # picked the 15-deg design before
+    with pytest.raises(ValueError):           # picked the 15-deg design before; now refused
+        bank.reset(0.0, float('nan'))         # (a NaN position poisoned the controllers)
     assert bank.schedule_el_deg == 75.0
     bank.step(0.0, 80.0, 0.0, 0.0, 0.0, float('nan'))
     assert bank.schedule_el_deg == 75.0

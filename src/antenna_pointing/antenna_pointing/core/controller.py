@@ -474,6 +474,13 @@ def brake_on_bad_inputs(ctrl, r_deg: float, y_deg: float) -> tuple[float, "AxisS
     it brakes the axis's estimated rate (:func:`observe_rate`) over :data:`BRAKE_TAU_TICKS`.
     The state reports a NaN servo error; ``ctrl.bad_input_ticks`` counts such ticks."""
     ctrl.bad_input_ticks = getattr(ctrl, 'bad_input_ticks', 0) + 1
+    if not getattr(ctrl, 'braked', False):
+        # the last good tick's output, which its state and readings (_last_r, _last_y: left
+        # as they were) give: a hand-over right after bad ticks solves for it, not for the
+        # braked output (that lost the tracking integral: 52 mdeg on a 0.1-deg/s ramp after
+        # 5 NaN ticks, audit helper-96)
+        ctrl.u_before_brake = ctrl._last_u
+    ctrl.braked = True
     y = y_deg if isinstance(y_deg, (int, float)) and math.isfinite(y_deg) else None
     lim = ctrl.limiter
     if lim.drive_command:
@@ -686,8 +693,13 @@ class CommandPreprocessor:
         taking over (core.switching.handover) goes on with the outgoing one's profile and,
         given, its last feedback correction and the part of it passed by (without them the
         integral was solved against a feed-forward holding the correction's rate, which the
-        next tick took out: a 10-mdeg/s step in the velocity command, 2.5 mdeg/s 2 s later)."""
-        self.reset(state[0], rp0_deg=state[1], rate0_deg_s=state[2])
+        next tick took out: a 10-mdeg/s step in the velocity command, 2.5 mdeg/s 2 s later).
+        The carried rate is kept, above a lowered rate limit too: :meth:`step` ramps it down
+        at the acceleration limit (clamped here, a hand-over in the 2 s after a cut from 0.8
+        to 0.1 deg/s took the profile's rate down in one tick, and the antenna backed away
+        0.17 deg with the target 30 deg ahead: audit helper-96)."""
+        self.reset(state[0], rp0_deg=state[1])
+        self.u_deg_s = float(state[2])
         if len(state) > 3:
             self.offset_prev_deg = state[3]
             self.bypass_deg = float(state[4])
@@ -926,6 +938,7 @@ class PIAxisController:
         self._last_y = y_deg
         self._last_uo = uo
         self._last_u = u
+        self.braked = False             # (brake_on_bad_inputs)
         return u, AxisServoState(r_deg, ref, y_deg, 1000.0 * e, self.ei, u, uo,
                                  rate_lim, acc_lim, cpp_limited, gain)
 

@@ -597,19 +597,24 @@ class ModelBasedAxisController:
         self._worst = g.worst_case
         self._bw, self._wi, self._wp, self._wx = np.array(g.bw), g.wi, g.wp, np.array(g.wx)
 
-    def swap_gains(self, gains: LQGGains, design_params: dict | None = None) -> None:
+    def swap_gains(self, gains: LQGGains, design_params: dict | None = None,
+                   runtime: dict | None = None) -> None:
         """Install gains computed off the control path (e.g. :func:`design_lqg` in a worker
         thread) bumplessly: the integral state is re-solved so that the unlimited output for
         the last inputs is unchanged (needs ``ki > 0``; with ``ki = 0`` the limiter bounds the
         transient).  The estimate is kept (same design model) or re-initialised at the last
         encoder reading at rest (different state dimension).  ``design_params``: the weights
-        the gains were designed with (recorded for :meth:`params`)."""
+        the gains were designed with (recorded for :meth:`params`). ``runtime``: the ``kaw``
+        / ``antiwindup`` that go in with them (set by the caller next, as the ControllerBank
+        does), for the eq 11.8 check: checked against the old kaw, a request that lowered
+        kaw to suit the new k_i was refused after the EL axis had its gains (audit
+        helper-96)."""
         if not isinstance(gains, LQGGains):
             raise TypeError(f"gains must be LQGGains (got {type(gains)})")
         reason = self._gains_reason(gains, self.gains.A if gains.n == self.gains.n else None)
         if reason:
             raise ValueError(reason)
-        reason = self._antiwindup_reason(gains.ki, {})
+        reason = self._antiwindup_reason(gains.ki, runtime or {})
         if reason:
             raise ValueError(reason)
         if design_params is not None:
@@ -772,6 +777,7 @@ class ModelBasedAxisController:
             self.x_hat = self.x_hat + self._bw * w_hat
         self._last_r, self._last_r_rate, self._last_y = r_deg, r_rate_deg_s, y_deg
         self._last_uo, self._last_u = uo, u
+        self.braked = False             # (brake_on_bad_inputs)
         return u, AxisServoState(r_deg, ref, y_deg, 1000.0 * e, self.ei, u, uo, rate_lim,
                                  acc_lim, cpp_limited, gain)
 

@@ -330,6 +330,7 @@ class PIDAxisController(PIAxisController):
             self.ei += dt * e
         self._last_r, self._last_r_rate, self._last_y = r_deg, r_rate_deg_s, y_deg
         self._last_uo, self._last_u = uo, u
+        self.braked = False             # (brake_on_bad_inputs)
         return u, AxisServoState(r_deg, ref, y_deg, 1000.0 * e, self.ei, u, uo, rate_lim,
                                  acc_lim, cpp_limited, gain)
 

@@ -26,11 +26,13 @@ Runtime parameters shared by every type are listed in :data:`SHARED_KEYS`; each 
 """
 from __future__ import annotations
 
+import copy
 from typing import Any
 
 import numpy as np
 
-from .controller import PIAxisController, antiwindup_reason, held_output, solve_handover_integral
+from .controller import (PIAxisController, antiwindup_reason, bad_inputs, held_output,
+                         solve_handover_integral)
 from .hinf import HinfAxisController, design_hinf
 from .lqg import LQGAxisController, LQGGains, design_lqg
 from .model_prep import DesignModel
@@ -212,8 +214,21 @@ def handover(old, new) -> None:
     """Start ``new`` where ``old`` left off (see the module doc); ``old`` is not modified."""
     y, r = old._last_y, old._last_r
     r_rate, u = old._last_r_rate, old.last_output_deg_s
+    # right after bad-input ticks (brake_on_bad_inputs): the readings are the last good
+    # tick's, so is the output solved for; the limiter goes on from the braked output sent
+    u_sent = u
+    braked = getattr(old, 'braked', False)
+    if braked:
+        u = old.u_before_brake
     cpp = cpp_state_of(old, y, u)
-    held = held_output(old)
+    held = None if braked else held_output(old)
+    _handover(old, new, y, r, r_rate, u, cpp, held)
+    if braked and u_sent != u:
+        new.limiter.reset(u_sent)
+        new._last_u = u_sent
+
+
+def _handover(old, new, y, r, r_rate, u, cpp, held) -> None:
     new._last_off = getattr(old, '_last_off', None)
     new._last_off_rate = getattr(old, '_last_off_rate', 0.0)
     if isinstance(new, PIDAxisController):
@@ -549,9 +564,9 @@ class ControllerBank:
             return str(exc)
         hyst = candidate.get('az_schedule_hysteresis_deg', 1.0)
         if els and not hyst < 0.5 * 90.0 / len(els):
-            return (f'az_schedule_hysteresis_deg {hyst:g} must be below half the band width '
-                    f'({90.0 / len(els):g} deg): the design in use was kept past the next '
-                    'band, which was skipped')
+            return (f'az_schedule_hysteresis_deg {hyst:g} must be below '
+                    f'{0.5 * 90.0 / len(els):g} deg, half the band width ({90.0 / len(els):g} '
+                    'deg): the design in use was kept past the next band, which was skipped')
         return None
 
     @property
@@ -566,7 +581,10 @@ class ControllerBank:
         scheduled design, or leaving the schedule)."""
         old = self.axes[a]
         if same_model(getattr(old, 'design_model', None), model):
-            old.swap_gains(gains, type_params(kind, self._values, a))
+            # (checked with the kaw / antiwindup being applied with them, set next by apply)
+            old.swap_gains(gains, type_params(kind, self._values, a),
+                           {k: self._values[k] for k in ('kaw', 'antiwindup')
+                            if k in self._values})
             new = old
         else:
             new = make_controller(kind, self.dt_s, model, self._values, gains, axis=a)
@@ -581,8 +599,10 @@ class ControllerBank:
         non-finite reading counts as the last finite one (none yet: the design in use stays).
         A design that cannot go in (it was checked at design time, so this is a fault) leaves
         the one in use running and is reported in :attr:`schedule_fault`; it is not tried
-        again at every tick."""
-        if np.isfinite(el_deg):
+        again at every tick. A reading the axis controllers refuse (:func:`bad_inputs`: 1e300,
+        a string) counts as not finite too: one EL reading of 1e300 switched the AZ design
+        15 -> 75 -> 15 deg, and a string raised (audit helper-96)."""
+        if not bad_inputs(0.0, 0.0, el_deg):
             self._last_el = float(el_deg)
         elif self._last_el is not None:
             el_deg = self._last_el
@@ -677,7 +697,20 @@ class ControllerBank:
         return None, staged
 
     def apply(self, values: dict, changes: dict, staged) -> None:
-        """Install accepted changes at a tick (bumpless)."""
+        """Install accepted changes at a tick (bumpless), all or nothing: a change that
+        fails (a check :meth:`validate` missed) leaves the bank as it was and raises (it had
+        given the EL axis its new gains before the AZ axis refused them, and the node said
+        the running controllers stayed: audit helper-96). The snapshot is a deep copy of the
+        two axis controllers, ~0.1 ms."""
+        snapshot = dict(self.__dict__, axes=copy.deepcopy(self.axes))
+        try:
+            self._apply(values, changes, staged)
+        except Exception:
+            self.__dict__.clear()
+            self.__dict__.update(snapshot)
+            raise
+
+    def _apply(self, values: dict, changes: dict, staged) -> None:
         kind = values['controller_type']
         self._values = dict(values)
         if kind != self.kind:
@@ -722,7 +755,17 @@ class ControllerBank:
         if schedule and self._last_el is not None:
             self._schedule_to(self._last_el, fresh=True)
 
+    @staticmethod
+    def _check_positions(what: str, az_deg, el_deg) -> None:
+        """ValueError unless both positions are numbers (finite, below MAX_INPUT): a NaN
+        given to :meth:`reset`, :meth:`start_moving` or :meth:`resume` made every later
+        output NaN, good ticks too (audit helper-96)."""
+        for name, y in (('az', az_deg), ('el', el_deg)):
+            if bad_inputs(0.0, 0.0, y):
+                raise ValueError(f'{what}: {name} position {y!r} deg is not a finite number')
+
     def reset(self, az_deg: float, el_deg: float) -> None:
+        self._check_positions('reset', az_deg, el_deg)
         self._schedule_to(el_deg, fresh=True)
         self.axes['az'].reset(az_deg)
         self.axes['el'].reset(el_deg)
@@ -736,6 +779,7 @@ class ControllerBank:
         (where nothing brakes between ticks) stepped the velocity command from 0.05 deg/s to 0
         in one tick, 6.7x its acceleration limit. Not for single-loop control (the output is a
         torque there, not a rate): it starts from zero torque."""
+        self._check_positions('start_moving', az_deg, el_deg)
         for a, y, v in (('az', az_deg, az_rate_deg_s), ('el', el_deg, el_rate_deg_s)):
             c = self.axes[a]
             if getattr(c, 'single_loop', False) or not np.isfinite(v) or v == 0.0:
@@ -761,6 +805,7 @@ class ControllerBank:
         """Continue after an encoder outage during which zero rate was commanded: the output
         limiter restarts from that zero, a model-based estimate restarts at rest at the
         encoder; the integrators and the command preprocessor keep their state (bumpless)."""
+        self._check_positions('resume', az_deg, el_deg)
         for a, y in (('az', az_deg), ('el', el_deg)):
             c = self.axes[a]
             c.limiter.reset(0.0)
