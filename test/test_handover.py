@@ -129,3 +129,77 @@ def test_the_hysteresis_refusal_names_the_limit_it_enforces():
     changes = {'az_schedule_step_deg': 30.0, 'az_schedule_hysteresis_deg': 15.0}
     reason, _ = b.validate(dict(b._values, **changes), changes)
     assert 'must be below 15 deg' in reason
+
+
+def _ramp_with_bad_ticks(first, to, switch_at, n=6500, nbad=5, **values):
+    """A 0.1-deg/s AZ ramp (feedforward off), ``nbad`` NaN encoder ticks at tick 5000 and a
+    switch to ``to`` at ``switch_at`` (None: none): the peak error after the bad ticks."""
+    b = _bank(controller_type=first, feedforward=False, pid_kp=0.6, pid_ki=0.06, **values)
+    y, err = 10.0, []
+    b.reset(y, 80.0)
+    for i in range(n):
+        if i == switch_at:
+            _request(b, controller_type=to)
+        yy = float('nan') if 5000 <= i < 5000 + nbad else y
+        u, _, _ = b.step(10.0 + 0.1 * i * DT, 80.0, 0.1, 0.0, yy, 80.0)
+        err.append(1e3 * (10.0 + 0.1 * i * DT - y))
+        y += u * DT
+    return np.abs(np.array(err[5000:])).max()
+
+
+@pytest.mark.parametrize('delay', [1, 3])
+@pytest.mark.parametrize('first,to', [('pi', 'lqg'), ('pi', 'pid')])
+def test_a_switch_a_few_ticks_after_bad_input_ticks_solves_for_the_unlimited_output(
+        first, to, delay):
+    """Review helper-101: on the ticks after the bad ones the limiter climbs back from the
+    braked output; solved for that output, the hand-over lost the integral all the same (44,
+    34, 24 mdeg a tick, two, three after). It solves for the outgoing unlimited output."""
+    peak_no_switch = _ramp_with_bad_ticks(first, to, None)
+    peak = _ramp_with_bad_ticks(first, to, 5005 + delay)
+    assert peak < 1.1 * peak_no_switch + 0.1, (peak, peak_no_switch)
+
+
+def test_a_scheduled_switch_after_bad_input_ticks_hands_the_brake_on():
+    """Review helper-101: with an AZ schedule the switch hands over twice (the type's design,
+    then the band's); the second hand-over solved for the braked output again: 9.3 mdeg,
+    against 2.5 without the schedule."""
+    peak_no_switch = _ramp_with_bad_ticks('pi', 'lqg', None)
+    peak = _ramp_with_bad_ticks('pi', 'lqg', 5005, az_schedule_step_deg=30.0)
+    assert peak < 1.1 * peak_no_switch + 0.1, (peak, peak_no_switch)
+
+
+def test_a_reset_ends_the_brake_a_later_switch_would_hand_over():
+    """Review helper-101: ``braked`` outlived a reset, and a switch after it handed the
+    pre-reset output (0.1 deg/s) to the new controller: a held antenna moved 129 mdeg."""
+    nan = float('nan')
+    b = _bank(controller_type='lqg', pid_kp=0.6, pid_ki=0.06)
+    y = 10.0
+    b.reset(y, 45.0)
+    for i in range(1000):
+        u, _, _ = b.step(10.0 + 0.1 * i * DT, 45.0, 0.1, 0.0, y, 45.0)
+        y += u * DT
+    for i in range(5):
+        b.step(10.0 + 0.1 * (1000 + i) * DT, 45.0, 0.1, 0.0, nan, 45.0)
+    y_hold = y
+    b.reset(y, 45.0)
+    _request(b, controller_type='pi')
+    moved = 0.0
+    for _ in range(1000):
+        u, _, _ = b.step(y_hold, 45.0, 0.0, 0.0, y, 45.0)
+        y += u * DT
+        moved = max(moved, abs(y - y_hold))
+    assert moved < 1e-5
+
+
+def test_a_switch_after_bad_ticks_on_a_rate_limited_slew_leaves_the_integral_alone():
+    """Review helper-101: the brake tick cleared the limiter's held flag, and the hand-over
+    solved the integral against the rate limit (ei -215; 10 mdeg reached 31 s later)."""
+    b = _bank(controller_type='lqg', feedforward=False, cpp=False)
+    y = 10.0
+    b.reset(y, 45.0)
+    for i in range(505):
+        yy = float('nan') if i >= 500 else y
+        u, _, _ = b.step(40.0, 45.0, 0.0, 0.0, yy, 45.0)
+        y += u * DT
+    _request(b, controller_type='pi')
+    assert abs(b.axes['az'].ei) < 1e-6

@@ -475,11 +475,13 @@ def brake_on_bad_inputs(ctrl, r_deg: float, y_deg: float) -> tuple[float, "AxisS
     The state reports a NaN servo error; ``ctrl.bad_input_ticks`` counts such ticks."""
     ctrl.bad_input_ticks = getattr(ctrl, 'bad_input_ticks', 0) + 1
     if not getattr(ctrl, 'braked', False):
-        # the last good tick's output, which its state and readings (_last_r, _last_y: left
-        # as they were) give: a hand-over right after bad ticks solves for it, not for the
-        # braked output (that lost the tracking integral: 52 mdeg on a 0.1-deg/s ramp after
-        # 5 NaN ticks, audit helper-96)
+        # the last good tick's output and whether it was held at a bound, which its state and
+        # readings (_last_r, _last_y, _last_uo: left as they were) give: a hand-over right
+        # after bad ticks solves for them, not for the braked output (that lost the tracking
+        # integral: 52 mdeg on a 0.1-deg/s ramp after 5 NaN ticks, audit helper-96; and
+        # wound it up on a rate-limited slew, review helper-101)
         ctrl.u_before_brake = ctrl._last_u
+        ctrl.held_before_brake = held_output(ctrl)
     ctrl.braked = True
     y = y_deg if isinstance(y_deg, (int, float)) and math.isfinite(y_deg) else None
     lim = ctrl.limiter
@@ -887,6 +889,7 @@ class PIAxisController:
         y = float(y_deg)
         r = y if r_deg is None else float(r_deg)
         self.ei = 0.0
+        self.braked = False             # (a reset starts after any bad-input ticks)
         self.limiter.reset(0.0)
         self.preprocessor.reset(r)
         self._last_r = r

@@ -693,6 +693,7 @@ class ModelBasedAxisController:
         y = float(y_deg)
         r = y if r_deg is None else float(r_deg)
         self.ei = 0.0
+        self.braked = False             # (a reset starts after any bad-input ticks)
         self.x_hat = np.zeros(self.gains.n)
         self.x_hat[0] = y
         self.limiter.reset(0.0)
@@ -715,6 +716,7 @@ class ModelBasedAxisController:
         """
         y, u, r = float(y_deg), float(u_deg_s), float(r_deg)
         rate = u if r_rate_deg_s is None else float(r_rate_deg_s)
+        self.braked = False             # (core.switching.handover carries a brake over)
         A, B = self.gains.A, self.gains.B
         n = self.gains.n
         xh = np.zeros(n)

@@ -27,6 +27,7 @@ Runtime parameters shared by every type are listed in :data:`SHARED_KEYS`; each 
 from __future__ import annotations
 
 import copy
+import math
 from typing import Any
 
 import numpy as np
@@ -213,19 +214,25 @@ def cpp_state_of(old, y_deg: float, u_deg_s: float) -> tuple:
 def handover(old, new) -> None:
     """Start ``new`` where ``old`` left off (see the module doc); ``old`` is not modified."""
     y, r = old._last_y, old._last_r
-    r_rate, u = old._last_r_rate, old.last_output_deg_s
-    # right after bad-input ticks (brake_on_bad_inputs): the readings are the last good
-    # tick's, so is the output solved for; the limiter goes on from the braked output sent
-    u_sent = u
+    r_rate, u_sent = old._last_r_rate, old.last_output_deg_s
+    # right after bad-input ticks (brake_on_bad_inputs) the readings are the last good
+    # tick's, and so are the output and the bound it was held at
     braked = getattr(old, 'braked', False)
-    if braked:
-        u = old.u_before_brake
-    cpp = cpp_state_of(old, y, u)
-    held = None if braked else held_output(old)
+    held = old.held_before_brake if braked else held_output(old)
+    uo = getattr(old, '_last_uo', u_sent)
+    # the output solved for: the outgoing unlimited output when the limiter was on its way to
+    # it (acceleration-limited, or climbing back after a brake: 44 mdeg on a ramp when the
+    # switch came a tick after the bad ticks, review helper-101), the output sent otherwise
+    # (held at a bound: solve_handover_integral); the limiter goes on from the output sent
+    u = uo if held is None and math.isfinite(uo) else u_sent
+    cpp = cpp_state_of(old, y, old.u_before_brake if braked else u_sent)
     _handover(old, new, y, r, r_rate, u, cpp, held)
-    if braked and u_sent != u:
+    if u_sent != u:
         new.limiter.reset(u_sent)
         new._last_u = u_sent
+    if braked:          # (a second hand-over, the AZ schedule's design, solves the same)
+        new.braked, new.u_before_brake = True, old.u_before_brake
+        new.held_before_brake = held
 
 
 def _handover(old, new, y, r, r_rate, u, cpp, held) -> None:
