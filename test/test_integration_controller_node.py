@@ -147,6 +147,20 @@ def test_wind_above_the_stow_speed_during_an_encoder_outage_stows(driver):
     assert e.v_el > 0.0, 'driving to the zenith stow'
 
 
+def test_a_stow_engaged_and_released_between_two_ticks_is_acted_on(driver):
+    """Review helper-100: with the stow engaged and released between two ticks (a hold
+    shorter than an encoder outage) the tick saw NORMAL twice: counted, never logged, and the
+    antenna went on tracking. The tick acts on it: the antenna holds where it can stop."""
+    d = driver({'stow_release_hold_s': 0.5})
+    d.tick(50, az=10.0, el=45.0, wind=5.0)
+    for speed in [25.0] * 10 + [5.0] * 60:                  # no /encoder for 1.4 s
+        d.wind(speed)
+        d.t_ns += int(DT * 1e9)
+    assert d.node.stow.state == 'NORMAL' and d.node.stow.engagements == 1
+    d.tick(1, az=10.0, el=45.0, wind=5.0)
+    assert d.node.mode == 'HOLD'
+
+
 def test_ident_off_while_moving_goes_on_at_the_acceleration_limit(driver):
     """ident_mode off while the test still brings the antenna to ident_el_deg at 0.8 deg/s:
     the controllers take the antenna over as it moves (the output restarted at zero: 0.79

@@ -169,6 +169,37 @@ def test_wind_that_is_not_awaited_is_reported(closing):
     loop.node._diagnostics()
     st = published[-1].status[0]
     assert st.level >= b'\x01' and 'wind_disturbance is not awaited' in st.message
+    # the stow off, the wind does nothing to the controller: no warning (review helper-100)
+    assert loop.node.set_parameters([Parameter('stow_enabled', value=False)])[0].successful
+    loop.enc(4), loop.cmd(4)                                    # (applied at the tick)
+    loop.node._diagnostics()
+    assert 'wind_disturbance is not awaited' not in published[-1].status[0].message
+
+
+def test_a_restarted_run_starts_unstowed(closing):
+    """Review helper-100: a plant restarted while the old run was stowed kept the new,
+    calm run stowed for the whole release hold."""
+    loop = Loop(closing, 'pointing_command,wind_disturbance', stow_wind_speed_m_s=10.0,
+                stow_release_wind_speed_m_s=7.0, stow_release_hold_s=600.0)
+    for k in range(3):
+        loop.enc(k), loop.cmd(k), loop.wind(k, 12.0)
+    assert loop.node.mode == 'STOW' and loop.node.stow.engagements == 1
+    loop.cmd(0), loop.wind(0, 5.0), loop.enc(0, tick=0)         # the plant started over
+    assert loop.node.gate.restarts == 1
+    for k in range(1, 4):
+        loop.enc(k), loop.cmd(k), loop.wind(k, 5.0)
+    assert loop.node.stow.state == 'NORMAL' and loop.node.mode != 'STOW'
+    assert loop.node.stow.engagements == 1                     # (counted on)
+
+
+def test_an_input_before_the_first_encoder_tick_is_not_ahead(closing):
+    """Review helper-100: an input that came before the controller's first /encoder sample
+    was dropped as '8.8e10 ticks ahead', and tick 0 waited for the plant's re-send."""
+    loop = Loop(closing, 'pointing_command,wind_disturbance')
+    loop.wind(0, 5.0), loop.cmd(0)
+    assert loop.dropped('/wind_disturbance') == 0 and loop.dropped('/pointing_command') == 0
+    loop.enc(0)
+    assert loop.answered == [0]
 
 
 def test_a_plant_without_lockstep_under_a_lockstep_controller_is_reported(closing):

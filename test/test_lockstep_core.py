@@ -116,3 +116,15 @@ def test_reference_run_tracks_a_ramp_and_the_wind_helper():
     assert set(w_on) >= {'az_torque_nm', 'el_torque_nm', 'az_velocity_deg_s',
                          'el_velocity_deg_s', 'dish_force_n'}
     assert w_on['el_torque_nm'] != 0.0
+
+
+def test_gate_idle_counts_from_the_first_offer_before_any_tick_is_worked():
+    """Review helper-100: a loop frozen at tick 0 (an awaited node never came) had no idle
+    time, so no 'no tick worked' warning; the controller said 'no pointing command'."""
+    import time
+    from antenna_pointing.nodes.common import LockstepGate
+    gate = LockstepGate(['wind_disturbance'])
+    assert gate.idle_s() is None
+    gate.offer(0, lambda: None)
+    time.sleep(0.01)
+    assert gate.idle_s() >= 0.01 and gate.waiting_for() == ['wind_disturbance']

@@ -9,8 +9,8 @@ with the params file and this file's arguments, which replace the same keys of t
 
 Each node is its own process. Defaults to the installed params/dsn34m.yaml (34-m antenna).
 `lockstep:=true` runs the loop in lock-step sim time (the plant publishes /clock and advances a
-tick once the controller, which awaits the trajectory, rf_sensor and tlc_lookup of that tick,
-and the wind node have answered; see README "Lock-step simulation"). `tlc_table` is a table
+tick once the controller, which awaits the trajectory, rf_sensor, tlc_lookup and wind node of
+that tick, and the wind node have answered; see README "Lock-step simulation"). `tlc_table` is a table
 built with `antenna-pointing tlc build` (empty: no correction). `realtime_priority` (SCHED_FIFO,
 needs CAP_SYS_NICE or an rtprio limit) is given to the servo pair, plant and controller, and
 `aux_nice` to the four other nodes, as `make bench` runs them (README "Real time").

@@ -834,6 +834,10 @@ class LockstepGate:
         #: time.monotonic() of the last tick worked (None: none yet): /diagnostics reports a
         #: loop that stopped
         self.last_work_s: float | None = None
+        #: time.monotonic() of the first tick offered: before the first tick is worked the
+        #: idle time counts from it (a loop frozen at tick 0, waiting for a node that never
+        #: came, was reported as the controller's 'no pointing command': review helper-100)
+        self._first_offer_s: float | None = None
 
     def stale(self, t_ns: int, first_tick: bool) -> bool:
         """True (and counted, :attr:`stale_samples`) for an /encoder sample older than the
@@ -855,7 +859,9 @@ class LockstepGate:
         a healthy loop. The gate counts an input as arrived for every tick up to its stamp:
         one stamped five ticks ahead let four ticks run without their own inputs, on its
         values (audit helper-71)."""
-        if seen_ns >= 0 and period_ns > 0 and t_ns > seen_ns + 1.5 * period_ns:
+        # (seen_ns 0: no /encoder tick yet; an input that came first was '8.8e10 ticks
+        # ahead', and tick 0 waited for the plant's re-send: review helper-100)
+        if seen_ns > 0 and period_ns > 0 and t_ns > seen_ns + 1.5 * period_ns:
             return (f'stamped {(t_ns - seen_ns) / period_ns:.1f} ticks ahead of the newest '
                     '/encoder tick (at most one: a lock-step input answers a tick it saw)')
         return None
@@ -895,6 +901,8 @@ class LockstepGate:
             return False
         if self.pending is not None and self.pending[0] < t_ns:
             self.skipped += 1
+        if self._first_offer_s is None:
+            self._first_offer_s = time.monotonic()
         self.pending = (t_ns, work, tick, sample)
         return self.poll()
 
@@ -906,8 +914,10 @@ class LockstepGate:
         return self.poll()
 
     def idle_s(self) -> float | None:
-        """Wall seconds since the last tick worked (None before the first)."""
-        return None if self.last_work_s is None else time.monotonic() - self.last_work_s
+        """Wall seconds since the last tick worked; before the first, since the first tick
+        was offered (None before that)."""
+        since = self.last_work_s if self.last_work_s is not None else self._first_offer_s
+        return None if since is None else time.monotonic() - since
 
     def waiting_for(self) -> list[str]:
         if self.pending is None:

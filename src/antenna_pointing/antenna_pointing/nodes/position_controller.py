@@ -29,12 +29,14 @@ Topics
   pub /diagnostics       diagnostic_msgs/DiagnosticArray     1 Hz, and at once on encoder loss
 
 Lock-step (`lockstep:=true`): sim time; the answer to the /encoder sample of tick t waits until
-the inputs named in `lockstep_wait_for` (pointing_command, and correction sources such as
-rf_sensor, tlc_lookup) delivered their message stamped t; timeouts count in sim time.
+the inputs named in `lockstep_wait_for` (pointing_command, correction sources such as
+rf_sensor, tlc_lookup, and wind_disturbance for the wind stow) delivered their message
+stamped t; timeouts count in sim time.
 """
 from __future__ import annotations
 
 import collections
+import dataclasses
 import math
 import os
 
@@ -406,6 +408,7 @@ class PositionControllerNode(Node):
         self._fb_reclassified = False                 # a source moved a part into/out of them
         self.stow_az = 0.0
         self.stowed_at_tick = False     # the stow state the servo tick last acted on
+        self._engagements_acted = 0     # the stow engagements it acted on
         self.wind_unawaited = False     # lock-step: wind samples come, not awaited
         self.guard = InputGuard(self)
         self.cmd: PointingCommand | None = None
@@ -902,12 +905,17 @@ class PositionControllerNode(Node):
                 self.get_logger().info('white-noise test off: back to the pointing commands')
         fresh = self.cmd is not None and now_s - self.cmd_rx_s <= v['command_timeout_s']
         off: list[float | None] = [None, None]     # the corrections in the command (TRACK)
-        # (the state this tick last acted on: a wind sample may have moved the stow since)
+        # (the state this tick last acted on: a wind sample may have moved the stow since, or
+        # engaged and released it between two ticks: a hold of 0, an encoder outage longer
+        # than the hold; that is acted on too, engaged and released: review helper-100)
         was_stowed = self.stowed_at_tick
-        if self.wind_speed_m_s is not None:
-            self.stow.update(now_s, None if self.wind_stale(now_s) else self.wind_speed_m_s,
-                             self.wind_rx_s, max_gap_s=v['wind_timeout_s'])
-        if self.stow.state == STOW:
+        engaged = self.stow.engagements != self._engagements_acted
+        self._engagements_acted = self.stow.engagements
+        # (without fresh data too: a stow disabled releases with no wind known)
+        fresh_wind = self.wind_speed_m_s is not None and not self.wind_stale(now_s)
+        self.stow.update(now_s, self.wind_speed_m_s if fresh_wind else None,
+                         self.wind_rx_s if fresh_wind else None, max_gap_s=v['wind_timeout_s'])
+        if self.stow.state == STOW or (engaged and not was_stowed):
             if not was_stowed:
                 # where the azimuth can stop (the encoder of that moment made a 0.8-deg/s
                 # slew run 0.88 deg past it and drive back)
@@ -918,10 +926,11 @@ class PositionControllerNode(Node):
                     # "servo ticks missing" (audit helper-80, L4): it ends here, saying why
                     self.ident.phase, self.ident.reason = 'DONE', 'interrupted by a wind stow'
                     self.get_logger().warning('white-noise test interrupted by the wind stow')
-            self.mode = 'STOW'
             self.stowed_at_tick = True
+        if self.stow.state == STOW:
+            self.mode = 'STOW'
             r_az, r_el, v_az, v_el = self.stow_az, stow_elevation(v), 0.0, 0.0
-        elif was_stowed:
+        elif self.stowed_at_tick:
             self.stowed_at_tick = False
             self.get_logger().info(f'wind stow released: {self.stow.reason}')
             self.mode = 'HOLD'
@@ -1157,7 +1166,7 @@ class PositionControllerNode(Node):
             msg += ('; lock-step: corrections from ' + ', '.join(sorted(self.unawaited_sources))
                     + ' are not awaited (add them to lockstep_wait_for): this run is not '
                     'deterministic')
-        if self.wind_unawaited:
+        if self.wind_unawaited and self.stow.params.enabled:
             # a sample used at the tick it arrives before or after: stow times a tick apart
             level = max(level, DiagnosticStatus.WARN)
             msg += ('; lock-step: /wind_disturbance is not awaited (add wind_disturbance to '
@@ -1228,6 +1237,12 @@ class PositionControllerNode(Node):
                                      if k in self.corrections}
         if self.wind_rx_s is not None and self.wind_rx_s > t:
             self.wind_rx_s = self.wind_speed_m_s = None
+        # the new run starts unstowed, its calm period unobserved (the old run's stow held a
+        # calm new run stowed for the whole hold: review helper-100); engagements count on
+        count = self.stow.engagements
+        self.stow = WindStow(dataclasses.replace(self.stow.params))
+        self.stow.engagements = self._engagements_acted = count
+        self.stowed_at_tick = False
         stash, self._restart_stash = list(self._restart_stash), collections.deque(maxlen=8)
         for callback, msg in stash:
             if stamp_to_ns(msg.header.stamp) == new_ns:
