@@ -187,6 +187,72 @@ def test_record_with_a_mistyped_type_leaves_an_existing_file(tmp_path):
     assert path.read_bytes() == b'x' * 1000
 
 
+def test_record_bad_topic_name_is_one_line_error_and_leaves_the_file(tmp_path, capsys):
+    """Audit rec-1 (high): '/bad topic' reached create_subscription after the output file was
+    opened: a traceback (exit 1) and the recording of that name cut to its 52-byte header.
+    rcl's name check now runs first, in parse_topics (before rclpy.init) and in Recorder."""
+    from antenna_pointing import record
+    path = tmp_path / 'precious.mcap'
+    path.write_bytes(b'x' * 1000)
+    for bad in ('/bad topic:std_msgs/msg/String', '/1abc:std_msgs/msg/String',
+                '/a//b:std_msgs/msg/String'):
+        assert record.main([str(path), '--duration', '1', '--topics', bad]) == 2
+        one_line_error(capsys, 'invalid topic name', bad.split(':')[0])
+        assert path.read_bytes() == b'x' * 1000
+    with pytest.raises(ValueError, match="invalid topic name '/bad topic'"):
+        record.Recorder(_NoRosNode(), path, {'/bad topic': 'std_msgs/msg/String'})
+    assert path.read_bytes() == b'x' * 1000
+
+
+def test_record_refuses_an_existing_recording_without_force(tmp_path, capsys):
+    """Audit rec-10: `record run1.mcap` run again erased the first run without a word."""
+    from antenna_pointing import record
+    path = tmp_path / 'run1.mcap'
+    path.write_bytes(b'x' * 1000)
+    assert record.main([str(path), '--duration', '1']) == 2
+    one_line_error(capsys, 'run1.mcap', 'holds 1000 bytes', '--force')
+    assert path.read_bytes() == b'x' * 1000
+    path.write_bytes(b'')                      # an empty file holds no recording
+    assert record.existing_recording_error(path) is None
+
+
+def test_recorder_write_error_is_kept_not_raised(tmp_path):
+    """Audit rec-4: on /dev/full (a full disk) the OSError of the chunk flush or of close() was
+    a traceback; the recorder now stops writing, keeps the error, and closes the file."""
+    import errno
+    from antenna_pointing.record import Recorder
+    rec = Recorder(_NoRosNode(), '/dev/full', ['/servo_state'])
+    n = 300                                     # 6 s at 50 Hz: the chunk is flushed every 2 s
+    for k in range(n):
+        rec.write('/servo_state', ServoState(), t_ns=k * 20_000_000)
+    counts = rec.close()                        # no exception
+    assert rec.error is not None and rec.error.errno == errno.ENOSPC
+    # the first flush (2 s in) failed: the messages after it were not counted as recorded
+    assert counts['/servo_state'] <= 101 < n
+
+
+@integration
+def test_record_write_error_and_empty_recording_exit_codes(tmp_path):
+    """`record /dev/full`: one error line, exit 2 (a traceback, exit 1 before); nothing received:
+    a warning and exit 1 (it was exit 0, so `record x && report x` passed on no data). Both give
+    up DISCOVERY_GRACE_S + --duration after the start (no publisher here)."""
+    from antenna_pointing.record import DISCOVERY_GRACE_S
+    runs = {name: subprocess.Popen([sys.executable, '-m', 'antenna_pointing.record', out,
+                                    '--duration', '0.1', '--topics', '/encoder'],
+                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            for name, out in (('full', '/dev/full'), ('empty', str(tmp_path / 'e.mcap')))}
+    res = {name: (p.wait(timeout=DISCOVERY_GRACE_S + 40),) + p.communicate() for name, p in
+           runs.items()}
+    rc, out, err = res['full']
+    assert rc == 2 and 'Traceback' not in err, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: cannot write recording '/dev/full': "
+                                                   'No space left on device'), err
+    rc, out, err = res['empty']
+    assert rc == 1 and 'wrote' in out and '/encoder 0' in out, out + err
+    assert err.startswith('warning: no message was received on any topic'), err
+
+
 def _small_mcap(path):
     from antenna_pointing.record import Recorder
     rec = Recorder(_NoRosNode(), path, ['/servo_state'])

@@ -151,14 +151,33 @@ def message_class(type_name: str):
         return getattr(importlib.import_module(f'{pkg}.msg'), name)
 
 
+def check_topic_name(topic: str) -> str:
+    """`topic` if rcl accepts it as a full topic name, else ValueError with rcl's reason.
+
+    rclpy.validate_full_topic_name is rcl's own check (no rclpy.init, no network); it ran only
+    inside create_subscription, after the output file had been opened: '/bad topic' was a
+    traceback and a 52-byte file in place of the recording of that name (audit rec-1)."""
+    from rclpy.exceptions import InvalidTopicNameException
+    from rclpy.validate_full_topic_name import validate_full_topic_name
+    try:
+        validate_full_topic_name(topic)
+    except InvalidTopicNameException as exc:
+        # its message is 'Invalid topic name: REASON:' then the name and a caret under it
+        why = str(exc).splitlines()[0].removeprefix('Invalid topic name: ').rstrip(':')
+        raise ValueError(f'invalid topic name {topic!r}: {why}') from None
+    return topic
+
+
 def parse_topics(items) -> dict[str, str]:
-    """--topics entries: a known topic name, or `topic:pkg/msg/Type` for any other."""
+    """--topics entries: a known topic name, or `topic:pkg/msg/Type` for any other; every name
+    checked (:func:`check_topic_name`) and every type name well-formed, before anything starts."""
     if not items:
         return dict(LOOP_TOPICS)
     out = {}
     for item in items:
         topic, _, typ = item.partition(':')
         topic = topic if topic.startswith('/') else '/' + topic
+        check_topic_name(topic)
         if typ:
             out[topic] = normalize_type(typ)
         elif topic in KNOWN_TOPICS:
@@ -169,12 +188,26 @@ def parse_topics(items) -> dict[str, str]:
     return out
 
 
+#: The recorder hands its chunk to the file at least this often (in the messages' log time),
+#: so a killed recorder (SIGKILL, OOM, power loss) loses at most about this much: with mcap's
+#: default 1 MiB chunks a full-loop recording (about 0.8 kB per 50-Hz tick, 40 kB/s) reached the
+#: disk only every 20-25 s, and a killed one of less than that held no message at all (audit
+#: rec-2). A 2-s chunk of the full loop is about 80 kB before compression.
+FLUSH_INTERVAL_S = 2.0
+
+
 class Recorder:
     """Records `topics` ({topic: type} or a list of known topic names; default LOOP_TOPICS) seen by
     `node` into an MCAP file at `path` (ROS 2 profile, ros2msg schemas, cdr messages).
 
     The node's executor delivers the messages; writes are serialized by a lock, so any executor
     works. close() writes the MCAP summary and returns the per-topic message counts.
+
+    Everything that can be refused (topic names, types, the subscriptions) is checked before the
+    file is opened, so a refused recorder leaves an existing file of that name as it was. A write
+    error (disk full, /dev/full) stops the recording: ``error`` holds it, the messages after it
+    are dropped, and close() still closes the file (what reached the disk stays readable: the
+    chunks are flushed every FLUSH_INTERVAL_S).
     """
 
     def __init__(self, node, path, topics=None, qos_depth: int = 1000):
@@ -187,41 +220,79 @@ class Recorder:
         self.path = Path(path)
         if not self.path.parent.is_dir():      # never create directories (a typo, /x/...)
             raise FileNotFoundError(f'directory {str(self.path.parent)!r} does not exist')
-        self.topics = {t: normalize_type(ty) for t, ty in topics.items()}
+        self.topics = {check_topic_name(t): normalize_type(ty) for t, ty in topics.items()}
         # every type's definition and class before the file is opened: a mistyped type emptied
         # an existing recording of that name
         definitions = {typ: message_definition(typ) for typ in set(self.topics.values())}
-        classes = {typ: message_class(typ) for typ in definitions}
+        classes = {}
+        for typ in definitions:
+            try:
+                classes[typ] = message_class(typ)
+            except (ImportError, AttributeError, ValueError) as exc:
+                raise ValueError(f'message type {typ} has a .msg file but no Python class '
+                                 f'here: {exc}') from None
         self.counts = {t: 0 for t in self.topics}
+        self.error: OSError | None = None
         self._node = node
         self._lock = threading.Lock()
-        self._file = open(self.path, 'wb')
-        self._writer = Writer(self._file)
-        self._writer.start(profile='ros2', library='antenna_pointing record')
+        self._writer = None              # (a message before the file is open is not recorded)
         self._closed = False
-        schemas: dict[str, int] = {}
-        self._channels: dict[str, int] = {}
         self._subs = []
         qos = QoSProfile(depth=qos_depth, reliability=ReliabilityPolicy.RELIABLE)
+        # the subscriptions before the file too: create_subscription is rcl's last word on a
+        # name, and what it refuses must not cost the file
+        try:
+            for topic, typ in self.topics.items():
+                self._subs.append(node.create_subscription(
+                    classes[typ], topic, lambda data, t=topic: self._write_raw(t, data), qos,
+                    raw=True))
+        except Exception as exc:
+            self._destroy_subscriptions()
+            raise ValueError(f'cannot subscribe: {" ".join(str(exc).split())}') from None
+        try:
+            self._file = open(self.path, 'wb')
+        except OSError:
+            self._destroy_subscriptions()
+            raise
+        writer = Writer(self._file)
+        writer.start(profile='ros2', library='antenna_pointing record')
+        schemas: dict[str, int] = {}
+        self._channels: dict[str, int] = {}
         for topic, typ in self.topics.items():
             if typ not in schemas:
-                schemas[typ] = self._writer.register_schema(
+                schemas[typ] = writer.register_schema(
                     name=typ, encoding='ros2msg', data=definitions[typ].encode())
-            self._channels[topic] = self._writer.register_channel(
+            self._channels[topic] = writer.register_channel(
                 topic=topic, message_encoding='cdr', schema_id=schemas[typ])
-            cls = classes[typ]
-            self._subs.append(node.create_subscription(
-                cls, topic, lambda data, t=topic: self._write_raw(t, data), qos, raw=True))
+        self._flushed_ns = None
+        with self._lock:
+            self._writer = writer
+
+    def _destroy_subscriptions(self) -> None:
+        for s in self._subs:
+            try:
+                self._node.destroy_subscription(s)
+            except Exception:   # node already destroyed
+                pass
+        self._subs = []
 
     def _write_raw(self, topic: str, data: bytes, t_ns: int | None = None) -> None:
         t_ns = time.time_ns() if t_ns is None else t_ns
         with self._lock:
-            if self._closed:
+            if self._closed or self._writer is None or self.error is not None:
                 return
-            self._writer.add_message(channel_id=self._channels[topic], log_time=t_ns,
-                                     data=bytes(data), publish_time=t_ns,
-                                     sequence=self.counts[topic])
-            self.counts[topic] += 1
+            try:
+                self._writer.add_message(channel_id=self._channels[topic], log_time=t_ns,
+                                         data=bytes(data), publish_time=t_ns,
+                                         sequence=self.counts[topic])
+                self.counts[topic] += 1
+                if self._flushed_ns is None:
+                    self._flushed_ns = t_ns
+                elif t_ns - self._flushed_ns >= FLUSH_INTERVAL_S * 1e9:
+                    self._writer.flush()        # the chunk so far to the file (and the OS)
+                    self._flushed_ns = t_ns
+            except OSError as exc:              # disk full, /dev/full, a removed USB disk
+                self.error = exc
 
     def write(self, topic: str, msg, t_ns: int | None = None) -> None:
         """Record an in-process message on one of the recorded topics (serialize_message, CDR)."""
@@ -233,35 +304,57 @@ class Recorder:
         return sum(self.counts.values())
 
     def close(self) -> dict[str, int]:
-        """Stop recording and finish the file (idempotent)."""
+        """Stop recording and finish the file (idempotent). A write error, here or before, is
+        kept in ``error`` (the file is closed all the same), not raised."""
         with self._lock:
             if self._closed:
                 return dict(self.counts)
             self._closed = True
-            for s in self._subs:
+            self._destroy_subscriptions()
+            if self.error is None:
                 try:
-                    self._node.destroy_subscription(s)
-                except Exception:   # node already destroyed
-                    pass
-            self._writer.finish()
-            self._file.close()
+                    self._writer.finish()
+                except OSError as exc:
+                    self.error = exc
+            try:
+                self._file.close()
+            except OSError as exc:              # the buffered rest could not be written
+                self.error = self.error or exc
         return dict(self.counts)
 
 
+#: With --duration and no message at all, the recorder gives up this long after its start
+#: plus the duration (the duration counts from the first message): then exit 1 and a warning.
 DISCOVERY_GRACE_S = 10.0
 
 
+def existing_recording_error(path) -> str | None:
+    """Why writing `path` would erase data (a non-empty file is there), else None."""
+    p = os.fspath(path)
+    if os.path.isfile(p) and os.path.getsize(p) > 0:
+        return (f'it exists and holds {os.path.getsize(p)} bytes (a recording would be erased); '
+                'pass --force to overwrite it')
+    return None
+
+
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog='antenna-pointing record',
-                                 description='record the pointing loop topics to MCAP (ROS 2 '
-                                             'profile, readable by ros2 bag and Foxglove)')
-    ap.add_argument('file', type=Path, help='output FILE.mcap')
+    ap = argparse.ArgumentParser(
+        prog='antenna-pointing record',
+        description='record the pointing loop topics to MCAP (ROS 2 profile, readable by ros2 bag '
+                    'and Foxglove). Exit 0: recorded; 1: no message arrived (the file holds the '
+                    f'channels only; with --duration S it gives up {DISCOVERY_GRACE_S:g} + S s '
+                    'after the start); 2: bad input or a write error (one error: line).')
+    ap.add_argument('file', type=Path, help='output FILE.mcap (an existing non-empty file is '
+                                            'refused unless --force)')
     ap.add_argument('--duration', type=float, default=None,
                     help='seconds to record (finite, > 0), counted from the first message '
                          'received (default: until Ctrl-C)')
     ap.add_argument('--topics', nargs='+', default=None, metavar='TOPIC',
-                    help='topics to record (default: the loop topics); TOPIC:pkg/msg/Type '
-                         'for a topic outside ' + ', '.join(KNOWN_TOPICS))
+                    help='topics to record (default: the loop topics ' + ', '.join(LOOP_TOPICS)
+                         + '); a known name (also ' + ', '.join(EXTRA_TOPICS)
+                         + '), or TOPIC:pkg/msg/Type for any other')
+    ap.add_argument('--force', action='store_true',
+                    help='overwrite an existing non-empty FILE')
     args = ap.parse_args(argv)
     from antenna_pointing.cli import check_output_file, exc_reason
     try:
@@ -271,7 +364,11 @@ def main(argv=None) -> int:
                              ' omit it to record until Ctrl-C')
         # before ROS starts; the parent folder must exist (it is not created)
         check_output_file(args.file, 'recording')
+        # every topic name and type name before the file is touched
         topics = parse_topics(args.topics)
+        why = None if args.force else existing_recording_error(args.file)
+        if why:
+            raise ValueError(f'cannot write recording {str(args.file)!r}: {why}')
     except ValueError as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 2
@@ -305,7 +402,7 @@ def main(argv=None) -> int:
     t0 = time.monotonic()
     t_first = None
     try:
-        while not stop.is_set():
+        while not stop.is_set() and rec.error is None:
             now = time.monotonic()
             if t_first is None and rec.total:
                 t_first = now
@@ -321,9 +418,23 @@ def main(argv=None) -> int:
         ex.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
-    print(f'wrote {args.file}: {sum(counts.values())} messages in '
+    total = sum(counts.values())
+    if rec.error is not None:
+        # (a traceback from close() before; what reached the disk is readable by `report`)
+        print(f'error: cannot write recording {str(args.file)!r}: {exc_reason(rec.error)} '
+              f'({total} messages recorded before)', file=sys.stderr)
+        return 2
+    print(f'wrote {args.file}: {total} messages in '
           f'{time.monotonic() - t0:.1f} s; ' + ', '.join(f'{t} {n}' for t, n in counts.items()),
           flush=True)
+    if total == 0:
+        # `record x --duration 60 && report x` passed on no data (audit rec-6)
+        print('warning: no message was received on any topic (is the loop running, on this '
+              'ROS_DOMAIN_ID?); the file holds the channels only', file=sys.stderr)
+        return 1
+    silent = [t for t, n in counts.items() if n == 0]
+    if silent:
+        print('warning: no message on ' + ', '.join(silent), file=sys.stderr)
     return 0
 
 
