@@ -42,6 +42,23 @@ def test_unknown_scenario_is_a_clear_error():
     assert out.returncode == 2 and 'unknown scenario' in out.stderr
 
 
+def test_a_keyerror_inside_a_scenario_is_not_an_unknown_scenario(capsys, monkeypatch):
+    """Audit rec-9: `except KeyError` around the run turned a bug inside a valid scenario (a
+    missing dict key) into "unknown scenario 'NAME'; valid: ... NAME ..." and hid it."""
+    from antenna_pointing import cli
+    from antenna_pointing.core import scenario_index
+
+    def buggy(name):
+        assert name in scenario_index.SCENARIOS
+        return {}['metrics']
+    monkeypatch.setattr(scenario_index, 'run_scenario', buggy)
+    with pytest.raises(KeyError, match='metrics'):
+        cli.main(['scenario', 'run', 'fig5_5_steady_torque'])
+    assert 'unknown scenario' not in capsys.readouterr().err
+    assert cli.main(['scenario', 'run', 'nope']) == 2              # a wrong name still is
+    one_line_error(capsys, "unknown scenario 'nope'", 'fig5_5_steady_torque')
+
+
 def test_scenario_list_takes_no_name(capsys):
     from antenna_pointing import cli
     assert cli.main(['scenario', 'list', 'extra']) == 2          # (it was silently ignored)

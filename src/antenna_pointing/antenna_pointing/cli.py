@@ -190,12 +190,14 @@ def cmd_scenario(args) -> int:
         except ValueError as exc:
             print(f'error: {exc}', file=sys.stderr)
             return 2
-    try:
-        result = scenarios.run_scenario(args.name)
-    except KeyError:
+    # the name is checked before the run: a KeyError raised inside a valid scenario (a bug)
+    # read "unknown scenario NAME" beside NAME in the list of valid ones (audit rec-9); an
+    # exception of the run is its own traceback
+    if args.name not in scenarios.SCENARIOS:
         print(f'error: unknown scenario {args.name!r}; valid: '
               + ', '.join(scenarios.list_scenarios()), file=sys.stderr)
         return 2
+    result = scenarios.run_scenario(args.name)
     if args.plot:
         try:
             _plot(result, args.plot)
