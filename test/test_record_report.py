@@ -8,6 +8,7 @@ records ~5 s like `ros2 bag record -s mcap` would; the file is checked with mcap
 from __future__ import annotations
 
 import math
+import os
 import re
 import signal
 import subprocess
@@ -112,7 +113,8 @@ def test_recording_is_standard_ros2_mcap_and_reports(recording, tmp_path):
 
 @integration
 def test_record_stops_cleanly_on_sigint(ros_loop, tmp_path):
-    """Ctrl-C ends the recorder with exit 0 and a complete (readable) file."""
+    """Ctrl-C ends the recorder with a complete (readable) file; nothing is published here, so
+    it says so and exits 1 (test_record_write_error_and_empty_recording_exit_codes)."""
     from mcap.reader import make_reader
     path = tmp_path / 'sigint.mcap'
     proc = subprocess.Popen([sys.executable, '-m', 'antenna_pointing.record', str(path),
@@ -126,7 +128,7 @@ def test_record_stops_cleanly_on_sigint(ros_loop, tmp_path):
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert proc.returncode == 0, out + err
+    assert proc.returncode == 1 and 'warning: no message was received' in err, out + err
     with open(path, 'rb') as f:
         summary = make_reader(f).get_summary()
     assert summary is not None
@@ -216,19 +218,59 @@ def test_record_refuses_an_existing_recording_without_force(tmp_path, capsys):
     assert record.existing_recording_error(path) is None
 
 
-def test_recorder_write_error_is_kept_not_raised(tmp_path):
-    """Audit rec-4: on /dev/full (a full disk) the OSError of the chunk flush or of close() was
-    a traceback; the recorder now stops writing, keeps the error, and closes the file."""
+class _DiskFillsAfter:
+    """A file whose disk fills after `limit` bytes (what the Recorder opens, in its place)."""
+
+    def __init__(self, f, limit: int):
+        self._f, self._left = f, limit
+
+    def write(self, data):
+        if len(data) > self._left:
+            import errno
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        self._left -= len(data)
+        return self._f.write(data)
+
+    def __getattr__(self, name):         # tell, flush, close
+        return getattr(self._f, name)
+
+
+def test_recorder_write_error_is_kept_not_raised(tmp_path, monkeypatch):
+    """Audit rec-4: a full disk's OSError in a chunk flush (inside a subscription callback) or in
+    close() was a traceback; the recorder now stops writing, keeps the error, and closes the
+    file; what reached the disk before stays readable. On /dev/full the header fails already:
+    an OSError from the constructor (the CLI's one error line), no subscription left behind."""
+    import builtins
     import errno
-    from antenna_pointing.record import Recorder
-    rec = Recorder(_NoRosNode(), '/dev/full', ['/servo_state'])
-    n = 300                                     # 6 s at 50 Hz: the chunk is flushed every 2 s
+    from antenna_pointing import record, report
+    path = tmp_path / 'full.mcap'
+    monkeypatch.setattr(record, 'open', lambda p, mode: _DiskFillsAfter(builtins.open(p, mode),
+                                                                        15_000), raising=False)
+    rec = record.Recorder(_NoRosNode(), path, ['/servo_state'])
+    n = 1500                                    # 30 s at 50 Hz: the chunk flushed every 2 s
     for k in range(n):
-        rec.write('/servo_state', ServoState(), t_ns=k * 20_000_000)
+        m = ServoState()
+        m.mode, m.ticks = 'TRACK', k
+        rec.write('/servo_state', m, t_ns=10**18 + k * 20_000_000)
     counts = rec.close()                        # no exception
     assert rec.error is not None and rec.error.errno == errno.ENOSPC
-    # the first flush (2 s in) failed: the messages after it were not counted as recorded
-    assert counts['/servo_state'] <= 101 < n
+    assert 0 < counts['/servo_state'] < n       # the messages after the failed flush: dropped
+    r = report.read_recording(path)             # the flushed chunks before it are there
+    assert r.truncated and 0 < len(r['/servo_state'][1]) <= counts['/servo_state']
+    monkeypatch.undo()
+
+    class Subs(_NoRosNode):
+        made = 0
+
+        def create_subscription(self, *a, **k):
+            Subs.made += 1
+            return Subs.made
+
+        def destroy_subscription(self, sub):
+            Subs.made -= 1
+    with pytest.raises(OSError) as exc:
+        record.Recorder(Subs(), '/dev/full', ['/servo_state', '/encoder'])
+    assert exc.value.errno == errno.ENOSPC and Subs.made == 0
 
 
 @integration
@@ -246,8 +288,9 @@ def test_record_write_error_and_empty_recording_exit_codes(tmp_path):
     rc, out, err = res['full']
     assert rc == 2 and 'Traceback' not in err, err
     lines = err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: cannot write recording '/dev/full': "
-                                                   'No space left on device'), err
+    assert len(lines) == 1 and re.fullmatch(r"error: cannot (write recording|record to) "
+                                            r"'/dev/full': No space left on device.*",
+                                            lines[0]), err
     rc, out, err = res['empty']
     assert rc == 1 and 'wrote' in out and '/encoder 0' in out, out + err
     assert err.startswith('warning: no message was received on any topic'), err
@@ -357,3 +400,217 @@ def test_report_refuses_a_bad_out_folder_before_reading(tmp_path, capsys, monkey
     monkeypatch.undo()
     assert report.main([str(good), '--out', str(tmp_path / 'r')]) == 0
     assert (tmp_path / 'r' / 'summary.txt').is_file()
+
+
+def _stamp(ns):
+    from builtin_interfaces.msg import Time as TimeMsg
+    return TimeMsg(sec=ns // 10**9, nanosec=ns % 10**9)
+
+
+def test_report_reads_a_killed_recording_up_to_its_last_flush(tmp_path, capsys):
+    """Audit rec-2: a recording whose end is missing (the recorder killed, the disk full) was
+    refused whole ("unknown (opcode 19) record has length ..."), and with mcap's 1 MiB chunks a
+    killed 60-s recording held no message at all. The file on disk while the recorder runs is
+    what a SIGKILL leaves (nothing is buffered in Python between the 2-s flushes): report reads
+    it, says it is truncated and how many messages it read, and at most 2 s were lost."""
+    from antenna_interfaces.msg import EncoderState
+    from antenna_pointing import report
+    from antenna_pointing.record import Recorder
+    path = tmp_path / 'run.mcap'
+    rec = Recorder(_NoRosNode(), path, ['/servo_state', '/encoder'])
+    n_ticks = 3000                                   # 60 s at 50 Hz
+    kept_s = []
+    for k in range(1, n_ticks + 1):
+        if k % 500 == 0:                             # "killed" after 10, 20, ... 50 s
+            r = report.read_recording(path)
+            n_read = sum(len(e[1]) for e in r.values())
+            assert r.truncated
+            kept_s.append((2 * (k - 1) - n_read) / (2 * 50))
+        ns = 10**12 + k * 20_000_000
+        m = ServoState()
+        m.mode, m.ticks, m.header.stamp = 'TRACK', k, _stamp(ns)
+        m.az.servo_error_mdeg = m.el.servo_error_mdeg = math.sin(k / 10)
+        rec.write('/servo_state', m, t_ns=ns)
+        e = EncoderState()
+        e.header.stamp = _stamp(ns)
+        rec.write('/encoder', e, t_ns=ns + 1000)
+    killed = tmp_path / 'killed.mcap'
+    killed.write_bytes(path.read_bytes())            # the recorder "killed" here
+    rec.close()
+    assert report.main([str(killed)]) == 0
+    out = capsys.readouterr().out
+    got = re.search(r'truncated recording: killed\.mcap ends without its MCAP summary .*?; '
+                    r'(\d+) messages read', out)
+    assert got, out
+    n_read = int(got.group(1))
+    lost_s = (2 * n_ticks - n_read) / (2 * 50)       # 2 topics at 50 Hz
+    assert 0 < lost_s <= 2.05, lost_s
+    assert all(0 <= x <= 2.05 for x in kept_s), kept_s       # seconds lost at each "kill"
+    servo_ticks = int(re.search(r'servo ticks: (\d+) \(50\.00 Hz\)', out).group(1))
+    assert servo_ticks >= n_ticks - 101
+    assert (tmp_path / 'killed_report' / 'servo_error.png').stat().st_size > 5000
+
+
+def _servo_run(path, stamps_ns, recv_ns):
+    from antenna_pointing.record import Recorder
+    rec = Recorder(_NoRosNode(), path, ['/servo_state'])
+    for k, (st, rv) in enumerate(zip(stamps_ns, recv_ns)):
+        m = ServoState()
+        m.mode, m.ticks = 'TRACK', k
+        if st:
+            m.header.stamp = _stamp(st)
+        rec.write('/servo_state', m, t_ns=rv)
+    rec.close()
+    return path
+
+
+def test_report_time_base_per_stamp_segment_and_always_said(tmp_path):
+    """Audit rec-3: one stamp going back (a lock-step plant restarted) or one zero stamp put the
+    whole of /servo_state on the wall-clock receive times, silently: 80 Hz for a 50-Hz loop. The
+    stamps are used per monotone segment now, and a "time base" line says which times are used."""
+    from antenna_pointing import report
+    epoch, wall = 1767225600 * 10**9, 1798100000 * 10**9
+    recv = [wall + k * 12_500_000 for k in range(1000)]          # received at 80 Hz
+    plain = _servo_run(tmp_path / 'plain.mcap', [epoch + k * 20_000_000 for k in range(1000)],
+                       recv)
+    restart = _servo_run(tmp_path / 'restart.mcap',
+                         [epoch + (k % 500) * 20_000_000 for k in range(1000)], recv)
+    zero = _servo_run(tmp_path / 'zero.mcap',
+                      [0 if k == 300 else epoch + k * 20_000_000 for k in range(1000)], recv)
+    texts = {}
+    for p in (plain, restart, zero):
+        r = report.read_recording(p)
+        s = report.servo_series(r)
+        texts[p.stem] = report.summary_text(p, r, s)
+        assert s['stamped'] and np.all(np.diff(s['t']) >= 0), p
+        assert '(50.00 Hz)' in texts[p.stem], texts[p.stem]
+    assert 'time base: /servo_state header stamps\n' in texts['plain']
+    assert 'duration: 19.98 s' in texts['plain']
+    # two 9.98-s segments of sim time joined by the 12.5-ms receive-time gap
+    assert 'duration: 19.97 s' in texts['restart'], texts['restart']
+    assert re.search(r'time base: /servo_state header stamps in 2 segment\(s\) \(a stamp went '
+                     r'back 1 time', texts['restart']), texts['restart']
+    assert re.search(r'time base: /servo_state header stamps in 2 segment\(s\) \(1 zero stamp',
+                     texts['zero']), texts['zero']
+    # no header at all: the receive times, and said so
+    r = report.read_recording(_servo_run(tmp_path / 'nost.mcap', [0] * 100, recv[:100]))
+    text = report.summary_text('nost', r, report.servo_series(r))
+    assert 'time base: /servo_state receive times (every header stamp is zero)' in text, text
+    assert '(80.00 Hz)' in text
+
+
+def test_report_duration_without_servo_state_is_one_topics_span(tmp_path):
+    """Audit rec-5: without /servo_state the duration was max - min over all topics, each on
+    its own time base: a lock-step /encoder (sim-time stamps) beside a topic on receive times
+    (wall clock) read 3.1e7 s for a 10-s run."""
+    from antenna_interfaces.msg import EncoderState
+    from std_msgs.msg import String
+    from antenna_pointing import report
+    from antenna_pointing.record import Recorder
+    epoch, wall = 1767225600 * 10**9, 1798100000 * 10**9
+    rec = Recorder(_NoRosNode(), tmp_path / 'ls.mcap',
+                   {'/encoder': 'antenna_interfaces/msg/EncoderState',
+                    '/note': 'std_msgs/msg/String'})
+    for k in range(500):
+        e = EncoderState()
+        e.header.stamp = _stamp(epoch + k * 20_000_000)
+        rec.write('/encoder', e, t_ns=wall + k * 12_500_000)
+        if k % 50 == 0:
+            rec.write('/note', String(data='x'), t_ns=wall + k * 12_500_000)
+    rec.close()
+    r = report.read_recording(tmp_path / 'ls.mcap')
+    text = report.summary_text('ls', r, report.servo_series(r))
+    assert 'duration: 9.98 s (the longest span of one topic: /encoder)' in text, text
+    assert ('time base: each topic its own: /encoder header stamps; /note receive times (no '
+            'header stamp)') in text, text
+
+
+def test_report_of_a_recording_without_messages_is_an_error(tmp_path, capsys):
+    """Audit rec-6: a recording with no message gave exit 0, "duration: 0.00 s" and an empty
+    topic list; now an error (exit 2) naming the silent channels, and no report folder. A
+    channel without a message beside others is listed with 0."""
+    from antenna_pointing import report
+    from antenna_pointing.record import Recorder
+    Recorder(_NoRosNode(), tmp_path / 'empty.mcap', ['/servo_state', '/encoder']).close()
+    assert report.main([str(tmp_path / 'empty.mcap')]) == 2
+    one_line_error(capsys, "cannot read recording", "empty.mcap': it holds no message",
+                   '(channels: /encoder, /servo_state)')
+    assert not (tmp_path / 'empty_report').exists()
+    rec = Recorder(_NoRosNode(), tmp_path / 'some.mcap', ['/servo_state', '/encoder'])
+    for k in range(1, 40):
+        rec.write('/servo_state', ServoState(), t_ns=k * 20_000_000)
+    rec.close()
+    assert report.main([str(tmp_path / 'some.mcap')]) == 0
+    assert re.search(r'\n  /encoder +0  antenna_interfaces/msg/EncoderState\n',
+                     capsys.readouterr().out)
+
+
+def test_report_says_servo_state_could_not_be_decoded(tmp_path, capsys):
+    """Audit rec-7: /servo_state of a type not installed here (a renamed package) read "no
+    /servo_state messages" beside a count of 100 of them."""
+    from mcap.writer import Writer
+    from rclpy.serialization import serialize_message
+    from antenna_pointing import report
+    path = tmp_path / 'foreign.mcap'
+    with open(path, 'wb') as f:
+        w = Writer(f)
+        w.start(profile='ros2', library='test')
+        sid = w.register_schema(name='other_pkg/msg/ServoState', encoding='ros2msg', data=b'')
+        cid = w.register_channel(topic='/servo_state', message_encoding='cdr', schema_id=sid)
+        for k in range(100):
+            w.add_message(channel_id=cid, log_time=10**18 + k * 20_000_000, publish_time=0,
+                          data=serialize_message(ServoState()))
+        w.finish()
+    assert report.main([str(path)]) == 0
+    out = capsys.readouterr().out
+    assert ('/servo_state: 100 messages of type other_pkg/msg/ServoState could not be decoded '
+            '(the type is not installed here)') in out, out
+    assert 'no /servo_state messages' not in out
+
+
+def test_report_reads_a_ros2_bag_folder(tmp_path, capsys):
+    """The docstring said report reads `ros2 bag record -s mcap` output: that is a folder
+    (metadata.yaml, `<name>_0.mcap`, `_1.mcap` when split), and `report BAGDIR` said "is a
+    directory". Its .mcap files are read together now."""
+    from antenna_pointing import report
+    from antenna_pointing.record import Recorder
+    bag = tmp_path / 'bag'
+    bag.mkdir()
+    (bag / 'metadata.yaml').write_text('rosbag2_bagfile_information: {}\n')
+    for part in range(2):
+        rec = Recorder(_NoRosNode(), bag / f'bag_{part}.mcap', ['/servo_state'])
+        for k in range(100):
+            n = part * 100 + k
+            m = ServoState()
+            m.mode, m.ticks, m.header.stamp = 'TRACK', n, _stamp(10**12 + n * 20_000_000)
+            rec.write('/servo_state', m, t_ns=10**18 + n * 20_000_000)
+        rec.close()
+    assert report.main([str(bag) + '/']) == 0
+    out = capsys.readouterr().out
+    assert 'servo ticks: 200 (50.00 Hz)' in out and 'duration: 3.98 s' in out, out
+    assert (tmp_path / 'bag_report' / 'summary.txt').is_file()
+
+
+def test_report_labels_a_single_loop_command_as_torque(tmp_path, monkeypatch):
+    """Audit rec-11: limiters.png labelled u "velocity command, deg/s" also for a single-loop
+    recording (EncoderState.single_loop), where it is a torque command in deg/s^2."""
+    import matplotlib.axes
+    from antenna_interfaces.msg import EncoderState
+    from antenna_pointing import report
+    from antenna_pointing.record import Recorder
+    labels = []
+    orig = matplotlib.axes.Axes.set_ylabel
+    monkeypatch.setattr(matplotlib.axes.Axes, 'set_ylabel',
+                        lambda self, text, *a, **k: (labels.append(text),
+                                                     orig(self, text, *a, **k))[1])
+    for name, single in (('dual', False), ('single', True)):
+        rec = Recorder(_NoRosNode(), tmp_path / f'{name}.mcap', ['/servo_state', '/encoder'])
+        for k in range(1, 40):
+            rec.write('/servo_state', ServoState(), t_ns=k * 20_000_000)
+            rec.write('/encoder', EncoderState(single_loop=single), t_ns=k * 20_000_000 + 1)
+        rec.close()
+        labels.clear()
+        report.make_report(tmp_path / f'{name}.mcap')
+        want = ('AZ torque command, deg/s$^2$' if single else 'AZ velocity command, deg/s')
+        assert want in labels, labels
+        assert ('AZ velocity command, deg/s' in labels) is not single, labels

@@ -255,15 +255,24 @@ class Recorder:
             self._destroy_subscriptions()
             raise
         writer = Writer(self._file)
-        writer.start(profile='ros2', library='antenna_pointing record')
         schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
-        for topic, typ in self.topics.items():
-            if typ not in schemas:
-                schemas[typ] = writer.register_schema(
-                    name=typ, encoding='ros2msg', data=definitions[typ].encode())
-            self._channels[topic] = writer.register_channel(
-                topic=topic, message_encoding='cdr', schema_id=schemas[typ])
+        try:
+            writer.start(profile='ros2', library='antenna_pointing record')
+            for topic, typ in self.topics.items():
+                if typ not in schemas:
+                    schemas[typ] = writer.register_schema(
+                        name=typ, encoding='ros2msg', data=definitions[typ].encode())
+                self._channels[topic] = writer.register_channel(
+                    topic=topic, message_encoding='cdr', schema_id=schemas[typ])
+            self._file.flush()      # the MCAP header on disk: a killed recorder's file is MCAP
+        except OSError:             # (/dev/full, a full disk)
+            self._destroy_subscriptions()
+            try:
+                self._file.close()
+            except OSError:
+                pass
+            raise
         self._flushed_ns = None
         with self._lock:
             self._writer = writer

@@ -1,23 +1,30 @@
 """`antenna-pointing report FILE.mcap [--out DIR]`: book-style figures of a recorded loop run.
 
-Reads an MCAP recording (`record`, demo.py's artifacts/demo.mcap, or `ros2 bag record -s mcap`
-of the same topics), deserializes the CDR messages with the Python classes of their schema names
-(rclpy.serialization.deserialize_message; the classes from rosidl_runtime_py get_message when
-installed, else the generated `pkg.msg` modules) and writes to DIR (default: next to the file,
-`<stem>_report/`):
+Reads an MCAP recording (`record`, demo.py's artifacts/demo.mcap, or the folder `ros2 bag record
+-s mcap` writes of the same topics: metadata.yaml and its `<name>_0.mcap`, `_1.mcap`, ... files,
+read together; one of them can be given too), deserializes the CDR messages with the Python
+classes of their schema names (rclpy.serialization.deserialize_message; the classes from
+rosidl_runtime_py get_message when installed, else the generated `pkg.msg` modules) and writes to
+DIR (default: next to the file, `<stem>_report/`):
 
 - servo_error.png      command, encoder and servo error e = r - y per axis (Ch. 6.1)
 - error_scatter.png    AZ-EL servo-error scatter, as the book's Fig. 6.6 (wind-gust errors)
 - error_spectrum.png   power spectral density of the servo error per axis (scipy.signal.welch)
 - limiters.png         velocity command u vs uo, and rate / acceleration / CPP limiter activity
                        (Fig. 3.7, Fig. 11.1) with the plant's drive limiter flags from /encoder
-- summary.txt          duration, rms and peak servo error per axis (Ch. 6.1 criteria),
-                       messages per topic; also printed.
+- summary.txt          duration, the time base (header stamps or receive times, and why),
+                       rms and peak servo error per axis (Ch. 6.1 criteria), messages per
+                       topic (every channel, also one without a message); also printed.
+
+The file is read sequentially, so a recording whose end is missing (a killed recorder, a full
+disk) is reported up to its last complete chunk, with a "truncated recording" line. A recording
+without any message is an error (exit 2), not an empty report.
 """
 from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -27,99 +34,246 @@ SERVO_TOPIC = '/servo_state'
 ENCODER_TOPIC = '/encoder'
 
 
-def read_recording(path) -> dict:
-    """Messages of an MCAP file: {topic: (type, [log_time_s...], [msg...])}.
+class Recording(dict):
+    """{topic: (type, [log_time_s...], [msg...])} of one recording, and what the reading found:
 
-    A channel whose type cannot be imported is counted but not decoded (msgs None).
+    - ``channels``: {topic: type} of every channel, also those without a message;
+    - ``undecodable``: {topic: type} of the channels whose messages could not be decoded (the
+      type is not installed here; their msgs are None);
+    - ``truncated``: the file(s) end without the MCAP footer (see :func:`read_recording`);
+    - ``notes``: lines for the summary (the truncation, with how many messages were read).
     """
-    from mcap.reader import make_reader
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.channels: dict[str, str] = {}
+        self.undecodable: dict[str, str] = {}
+        self.truncated = False
+        self.notes: list[str] = []
+
+
+def mcap_files(path) -> list[Path]:
+    """The MCAP files of a recording: `path` itself, or of a folder (what `ros2 bag record -s
+    mcap` writes: metadata.yaml and `<name>_0.mcap`, `<name>_1.mcap`, ... when split) its .mcap
+    files in split order. A folder without one: ValueError."""
+    path = Path(path)
+    if not path.is_dir():
+        return [path]
+    files = [f for f in path.iterdir() if f.suffix == '.mcap' and f.is_file()]
+    if not files:
+        raise ValueError(f'cannot read recording {str(path)!r}: is a directory without a .mcap '
+                         'file (a ros2 bag folder holds them)')
+
+    def split_index(f: Path):
+        tail = f.stem.rpartition('_')[2]
+        return (int(tail) if tail.isdigit() else -1, f.name)
+    return sorted(files, key=split_index)
+
+
+def _read_records(path: Path, file_no: int, rows: list, channels: dict, schemas: dict
+                  ) -> str | None:
+    """The schemas, channels and messages of one MCAP file, in file order: messages appended to
+    `rows` as (log_time_ns, file_no, channel_id, data), channels and schemas keyed by
+    (file_no, id). Returns None, or the note that the file's end is missing.
+
+    Read sequentially (mcap's StreamReader, no seek to the summary): a file whose end is missing
+    (the recorder killed, the disk full, still recording) gives every message of its complete
+    chunks; the seeking reader refused the whole file with a cryptic record-length error (audit
+    rec-2). A file that is not MCAP (no MCAP header) is still an error."""
+    from mcap.records import Channel, Footer, Header, Message, Schema
+    from mcap.stream_reader import StreamReader
+    header, n0 = False, len(rows)
+    with open(path, 'rb') as f:
+        try:
+            for r in StreamReader(f).records:
+                if isinstance(r, Message):
+                    rows.append((r.log_time, file_no, r.channel_id, r.data))
+                elif isinstance(r, Channel):
+                    channels.setdefault((file_no, r.id), r)
+                elif isinstance(r, Schema):
+                    schemas.setdefault((file_no, r.id), r)
+                elif isinstance(r, Header):
+                    header = True
+                elif isinstance(r, Footer):
+                    return None
+        except Exception as exc:
+            if not header:          # not an MCAP file at all: as before, one error line
+                raise
+            from antenna_pointing.cli import exc_reason
+            why = exc_reason(exc)
+        else:
+            why = 'no footer'
+    return (f'truncated recording: {path.name} ends without its MCAP summary (the recorder was '
+            f'killed, the disk filled, or it is still recording); {len(rows) - n0} messages '
+            f'read, up to its last complete chunk ({why})')
+
+
+def read_recording(path) -> Recording:
+    """Messages of an MCAP file (or of a `ros2 bag` folder's .mcap files, :func:`mcap_files`):
+    a :class:`Recording`, {topic: (type, [log_time_s...], [msg...])} in log-time order.
+
+    A channel whose type cannot be imported is counted but not decoded (msgs None; listed in
+    ``undecodable``). A file whose end is missing is read up to there (``truncated``, ``notes``).
+    """
     from rclpy.serialization import deserialize_message
     from antenna_pointing.record import message_class
-    out: dict[str, list] = {}
-    classes: dict[str, object] = {}
-    with open(path, 'rb') as f:
-        reader = make_reader(f)
-        for schema, channel, message in reader.iter_messages(log_time_order=True):
-            name = schema.name if schema is not None else ''
-            entry = out.setdefault(channel.topic, [name, [], []])
-            if name not in classes:
-                try:
-                    classes[name] = (message_class(name)
-                                     if channel.message_encoding == 'cdr' else None)
-                except Exception:
-                    classes[name] = None
-            cls = classes[name]
-            entry[1].append(message.log_time * 1e-9)
-            entry[2].append(deserialize_message(message.data, cls) if cls is not None else None)
-    return {t: (e[0], e[1], e[2]) for t, e in out.items()}
+    out = Recording()
+    rows: list = []
+    channels: dict = {}
+    schemas: dict = {}
+    for k, f in enumerate(mcap_files(path)):
+        note = _read_records(f, k, rows, channels, schemas)
+        if note:
+            out.truncated = True
+            out.notes.append(note)
+    rows.sort(key=lambda r: r[0])           # stable: the file order within one log time
+    info = {}
+    for (k, cid), ch in channels.items():
+        sch = schemas.get((k, ch.schema_id))
+        typ = sch.name if sch is not None else ''
+        out.channels.setdefault(ch.topic, typ)
+        info[(k, cid)] = (ch.topic, typ, ch.message_encoding)
+    classes: dict[tuple, object] = {}
+    for t_ns, k, cid, data in rows:
+        topic, typ, enc = info.get((k, cid), (f'(channel {cid})', '', ''))
+        entry = out.setdefault(topic, (typ, [], []))
+        if (typ, enc) not in classes:
+            try:
+                classes[(typ, enc)] = message_class(typ) if enc == 'cdr' else None
+            except Exception:
+                classes[(typ, enc)] = None
+        cls = classes[(typ, enc)]
+        entry[1].append(t_ns * 1e-9)
+        entry[2].append(deserialize_message(data, cls) if cls is not None else None)
+        if cls is None:
+            out.undecodable[topic] = typ or '(no schema)'
+    return out
 
 
 def message_times(times, msgs) -> list[float]:
-    """The times of a topic's messages: their header stamps when every decoded message has a
-    non-zero one and they do not go back, else the recorder's receive times ``times``. A
-    lock-step recording runs in sim time: timed by the wall clock its 50-Hz servo read 79 Hz
-    and its spectrum 1.6x too high in frequency (audit helper-61); ``identify`` used the stamps
-    already."""
-    return time_base(times, msgs)[0]
+    """The times of a topic's messages on its :func:`time_axis`: the header stamps where the
+    messages have them, else the recorder's receive times ``times``. A lock-step recording runs
+    in sim time: timed by the wall clock its 50-Hz servo read 79 Hz and its spectrum 1.6x too
+    high in frequency (audit helper-61); ``identify`` used the stamps already."""
+    return time_axis(times, msgs)['t']
 
 
 def time_base(times, msgs) -> tuple[list[float], bool]:
     """``(times, stamped)``: :func:`message_times`, and whether they are the stamps."""
-    stamps = header_stamps(msgs, times)
-    return (list(times), False) if stamps is None else (stamps, True)
+    ax = time_axis(times, msgs)
+    return ax['t'], ax['stamped']
 
 
-def header_stamps(msgs, times=None) -> list[float] | None:
-    """The messages' header stamps (s), or None when one has none, a zero one after the first
-    stamped one, or one that goes back (then the receive times are the time base:
-    :func:`message_times`). Zero-stamped messages before the first stamped one (a node
-    publishing before its clock starts) are placed by their receive times ``times`` before
-    it; one zero stamp there had put the whole topic on receive times (review helper-65)."""
+def time_axis(times, msgs) -> dict:
+    """A topic's time axis from its header stamps, per monotone segment.
+
+    Returns {'t': [s...], 'stamped': bool, 'segments': [(first, last) index of each stamped
+    segment], 'back': how often a stamp went back, 'zero': how many zero stamps after the first
+    non-zero one, 'why': why the receive times are used (when not stamped)}.
+
+    A stamp that goes back (a lock-step plant restarted: sim time starts again) or a zero stamp
+    (a publisher before its clock) ends a segment; the next stamped message starts a new one.
+    Within a segment the stamps are the times; a segment, and a zero-stamped message, is joined
+    to what comes before by the receive-time gap (all that is known across the break), so the
+    axis never goes back. One such stamp had put the whole topic on the receive times, silently:
+    a restarted lock-step run read 80 Hz for its 50-Hz loop (audit rec-3). Zero stamps before the
+    first non-zero one are placed before it by their receive times (review helper-65). The
+    receive times are the axis only when a message has no header stamp or every stamp is zero.
+    """
+    times = list(times)
     stamps: list[float | None] = []
-    last = None
     for m in msgs:
         st = getattr(getattr(m, 'header', None), 'stamp', None)
         if st is None:
-            return None
+            return {'t': times, 'stamped': False, 'segments': [], 'back': 0, 'zero': 0,
+                    'why': 'no header stamp' if msgs else 'no message'}
         x = st.sec + 1e-9 * st.nanosec
-        if x <= 0.0:
-            if last is not None or times is None:
-                return None
-            stamps.append(None)
-            continue
-        if last is not None and x < last:
-            return None
-        stamps.append(x)
-        last = x
+        stamps.append(x if x > 0.0 else None)
     lead = next((i for i, v in enumerate(stamps) if v is not None), None)
     if lead is None:
-        return None if stamps else []
-    for i in range(lead):
-        stamps[i] = stamps[lead] - (times[lead] - times[i])
-    return stamps
+        return {'t': times, 'stamped': False, 'segments': [], 'back': 0, 'zero': 0,
+                'why': 'every header stamp is zero' if msgs else 'no message'}
+    t = [stamps[lead] - (times[lead] - times[i]) for i in range(lead)]
+    segments: list[list[int]] = []
+    back = zero = 0
+    last_stamp = seg_stamp0 = seg_t0 = None
+    broken = False
+    for i in range(lead, len(stamps)):
+        x = stamps[i]
+        if x is None:                               # a zero stamp: placed by receive time
+            zero += 1
+            broken = True
+            t.append(t[-1] + max(times[i] - times[i - 1], 0.0))
+            continue
+        if last_stamp is not None and not broken and x >= last_stamp:
+            t.append(seg_t0 + (x - seg_stamp0))
+            segments[-1][1] = i
+        else:                                       # the first, or after a break
+            if last_stamp is not None and not broken:
+                back += 1
+            v = x if i == lead else t[-1] + max(times[i] - times[i - 1], 0.0)
+            seg_t0, seg_stamp0 = v, x
+            t.append(v)
+            segments.append([i, i])
+        last_stamp, broken = x, False
+    return {'t': t, 'stamped': True, 'segments': [tuple(s) for s in segments], 'back': back,
+            'zero': zero, 'why': ''}
+
+
+def axis_rate_hz(ax: dict) -> float:
+    """Messages per second of a :func:`time_axis`: over the stamped segments only (the
+    receive-time joins between them are no sample spacing), else over the whole axis."""
+    t = ax['t']
+    if ax['stamped']:
+        n = sum(b - a for a, b in ax['segments'])
+        span = sum(t[b] - t[a] for a, b in ax['segments'])
+    else:
+        n, span = len(t) - 1, (t[-1] - t[0]) if t else 0.0
+    return n / span if n > 0 and span > 0 else math.nan
+
+
+def time_base_text(topic: str, ax: dict) -> str:
+    """The summary's "time base:" words for one topic's axis."""
+    if not ax['stamped']:
+        return f'{topic} receive times ({ax["why"]})'
+    n = len(ax['segments'])
+    if n == 1 and not ax['zero']:
+        return f'{topic} header stamps'
+    why = []
+    if ax['back']:
+        why.append(f'a stamp went back {ax["back"]} time(s), e.g. a restarted lock-step plant')
+    if ax['zero']:
+        why.append(f'{ax["zero"]} zero stamp(s)')
+    return (f'{topic} header stamps in {n} segment(s) ({"; ".join(why)}; joined by the receive '
+            'times; the rate is over the segments)')
 
 
 def servo_series(rec: dict) -> dict[str, np.ndarray]:
-    """Arrays from /servo_state: t (s from the first sample, :func:`message_times`) and
-    per-axis fields."""
+    """Arrays from /servo_state: t (s from the first sample, :func:`time_axis`) and per-axis
+    fields; also the axis itself ('axis'), its 'rate_hz' (:func:`axis_rate_hz`) and 'single_loop'
+    (the /encoder flag: velocity_command_deg_s is then a torque command in deg/s^2)."""
     if SERVO_TOPIC not in rec:
         return {}
     _, times, msgs = rec[SERVO_TOPIC]
     pairs = [(t, m) for t, m in zip(times, msgs) if m is not None]
-    tt, stamped = time_base([t for t, _ in pairs], [m for _, m in pairs])
-    pairs = list(zip(tt, [m for _, m in pairs]))
     if not pairs:
         return {}
+    ax = time_axis([t for t, _ in pairs], [m for _, m in pairs])
+    pairs = list(zip(ax['t'], [m for _, m in pairs]))
     t0 = pairs[0][0]
     s = {'t': np.array([t - t0 for t, _ in pairs]),
          'mode': [m.mode for _, m in pairs]}
-    for ax in ('az', 'el'):
+    for name in ('az', 'el'):
         for f in ('command_deg', 'encoder_deg', 'servo_error_mdeg', 'velocity_command_deg_s',
                   'velocity_command_unlimited_deg_s', 'rate_limited', 'accel_limited',
                   'cpp_limited'):
-            s[f'{ax}_{f}'] = np.array([float(getattr(getattr(m, ax), f)) for _, m in pairs])
+            s[f'{name}_{f}'] = np.array([float(getattr(getattr(m, name), f)) for _, m in pairs])
     s['t0'] = t0
-    s['stamped'] = stamped
+    s['stamped'] = ax['stamped']
+    s['axis'] = ax
+    s['rate_hz'] = axis_rate_hz(ax)
+    enc = [m for m in rec.get(ENCODER_TOPIC, (None, [], []))[2] if m is not None]
+    s['single_loop'] = bool(enc) and any(getattr(m, 'single_loop', False) for m in enc)
     return s
 
 
@@ -148,20 +302,32 @@ def _error_line(label: str, err_mdeg) -> str:
 
 def summary_text(path, rec: dict, s: dict) -> str:
     lines = [f'recording: {path}']
-    spans = {}
+    lines += list(getattr(rec, 'notes', []))
+    axes = {}
     for topic, (_, ts, ms) in rec.items():
         ok = [(t, m) for t, m in zip(ts, ms) if m is not None]
-        tt = message_times([t for t, _ in ok], [m for _, m in ok]) if ok else list(ts)
-        spans[topic] = tt
+        axes[topic] = (time_axis([t for t, _ in ok], [m for _, m in ok]) if ok else
+                       {'t': list(ts), 'stamped': False, 'segments': [], 'back': 0, 'zero': 0,
+                        'why': 'not decoded'})
     if s:       # the servo's own time (sim time in lock-step)
         dur = float(s['t'][-1]) if len(s['t']) else 0.0
+        lines.append(f'duration: {dur:.2f} s')
+        lines.append('time base: ' + time_base_text(SERVO_TOPIC, s['axis']))
     else:
-        all_t = [t for ts in spans.values() for t in ts]
-        dur = (max(all_t) - min(all_t)) if all_t else 0.0
-    lines.append(f'duration: {dur:.2f} s')
+        # each topic on its own base (stamps in sim time, receive times on the wall clock):
+        # max - min over all of them read 3.1e7 s for a 10-s lock-step run (audit rec-5)
+        spans = {t: (a['t'][-1] - a['t'][0]) if len(a['t']) > 1 else 0.0
+                 for t, a in axes.items()}
+        longest = max(spans, key=spans.get) if spans else None
+        dur = spans[longest] if longest else 0.0
+        lines.append(f'duration: {dur:.2f} s' + (f' (the longest span of one topic: {longest})'
+                                                 if longest else ''))
+        lines.append('time base: each topic its own: ' + '; '.join(
+            time_base_text(t, axes[t]) for t in sorted(axes)) if axes else
+            'time base: none (no message)')
     if s:
         n = len(s['t'])
-        rate = (n - 1) / s['t'][-1] if n > 1 and s['t'][-1] > 0 else math.nan
+        rate = s['rate_hz']
         lines.append(f'servo ticks: {n} ({rate:.2f} Hz)' if math.isfinite(rate) else
                      f'servo ticks: {n} (no rate: a single tick or no time span)')
         for ax in ('az', 'el'):
@@ -176,14 +342,25 @@ def summary_text(path, rec: dict, s: dict) -> str:
                     ('rate_limited', 'accel_limited', 'cpp_limited')}
             lines.append(f'limiters {ax.upper()}: ' + ', '.join(
                 f'{k} {100 * v:.1f}%' for k, v in frac.items()))
+    elif SERVO_TOPIC in getattr(rec, 'undecodable', {}):
+        # (it read "no /servo_state messages" beside a count of them; audit rec-7)
+        lines.append(f'{SERVO_TOPIC}: {len(rec[SERVO_TOPIC][1])} messages of type '
+                     f'{rec.undecodable[SERVO_TOPIC]} could not be decoded (the type is not '
+                     'installed here): no servo error statistics')
     else:
         lines.append(f'no {SERVO_TOPIC} messages: no servo error statistics')
     lines.append('messages per topic:')
-    for topic in sorted(rec):
-        typ, ts = rec[topic][0], spans[topic]
-        span = ts[-1] - ts[0] if len(ts) > 1 else 0.0
-        hz = f', {(len(ts) - 1) / span:.1f} Hz' if span > 0 else ''
-        lines.append(f'  {topic:24s} {len(ts):7d}  {typ}{hz}')
+    channels = dict(getattr(rec, 'channels', {}))
+    channels.update({t: e[0] for t, e in rec.items()})
+    for topic in sorted(channels):
+        typ = channels[topic]
+        ts = axes[topic]['t'] if topic in axes else []
+        hz = ''
+        if topic in axes:
+            r = axis_rate_hz(axes[topic])
+            hz = f', {r:.1f} Hz' if math.isfinite(r) else ''
+        note = ' (not decoded)' if topic in getattr(rec, 'undecodable', {}) else ''
+        lines.append(f'  {topic:24s} {len(ts):7d}  {typ}{hz}{note}')
     return '\n'.join(lines) + '\n'
 
 
@@ -271,7 +448,10 @@ def _figures(rec: dict, s: dict, out: Path) -> list[Path]:
     for j, name in enumerate(('az', 'el')):
         ax[0, j].plot(t, s[f'{name}_velocity_command_unlimited_deg_s'], label='uo (unlimited)')
         ax[0, j].plot(t, s[f'{name}_velocity_command_deg_s'], '--', label='u (limited)')
-        ax[0, j].set_ylabel(f'{name.upper()} velocity command, deg/s')
+        # single loop (no velocity loop, Ch. 10): u is a torque command at unit inertia
+        # (ServoAxis.msg), not a velocity
+        ax[0, j].set_ylabel(f'{name.upper()} torque command, deg/s$^2$' if s['single_loop']
+                            else f'{name.upper()} velocity command, deg/s')
         ax[0, j].legend(fontsize=8)
         flags = [('rate_limited', 'controller rate limit'),
                  ('accel_limited', 'controller accel limit'), ('cpp_limited', 'CPP limit')]
@@ -296,10 +476,17 @@ def _figures(rec: dict, s: dict, out: Path) -> list[Path]:
     return written
 
 
+class EmptyRecording(ValueError):
+    """A recording with no message (nothing was received, or its end is missing)."""
+
+
 def default_out(path, out=None) -> Path:
     """The output folder: `out`, else `<stem>_report` next to the recording."""
     path = Path(path)
-    return Path(out) if out else path.with_name(path.stem + '_report')
+    if out:
+        return Path(out)
+    path = Path(os.path.normpath(path))     # a bag folder given as 'bag/': bag_report
+    return path.with_name(path.stem + '_report')
 
 
 def make_report(path, out=None) -> tuple[str, list[Path]]:
@@ -307,6 +494,13 @@ def make_report(path, out=None) -> tuple[str, list[Path]]:
     path = Path(path)
     out = default_out(path, out)
     rec = read_recording(path)
+    if not any(len(e[1]) for e in rec.values()):
+        # an empty run is no report: exit 0 and "duration: 0.00 s" let
+        # `record x && report x` pass on no data (audit rec-6)
+        why = [('channels: ' + ', '.join(sorted(rec.channels))) if rec.channels else
+               'no channel'] + rec.notes
+        raise EmptyRecording(f'cannot read recording {str(path)!r}: it holds no message '
+                             f'({"; ".join(why)})')
     out.mkdir(exist_ok=True)
     s = servo_series(rec)
     text = summary_text(path, rec, s)
@@ -319,13 +513,21 @@ def make_report(path, out=None) -> tuple[str, list[Path]]:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='antenna-pointing report',
                                  description='figures and a summary of an MCAP recording')
-    ap.add_argument('file', type=Path, help='FILE.mcap (from antenna-pointing record or the demo)')
+    ap.add_argument('file', type=Path,
+                    help='FILE.mcap (from antenna-pointing record or the demo), or the folder '
+                         '`ros2 bag record -s mcap` writes (its .mcap files, split ones too); a '
+                         'file whose end is missing (a killed recorder) is read up to there')
     ap.add_argument('--out', type=Path, default=None,
-                    help='output folder (default: <FILE stem>_report next to the file)')
+                    help='output folder, created (its parent must exist; default: '
+                         '<FILE stem>_report next to FILE)')
     args = ap.parse_args(argv)
     from antenna_pointing.cli import check_input_file, check_output_dir, exc_reason
     try:
-        check_input_file(args.file, 'recording')
+        if args.file.is_dir():
+            for f in mcap_files(args.file):
+                check_input_file(f, 'recording')
+        else:
+            check_input_file(args.file, 'recording')
         # the folder itself is created, a missing parent is not (a typo must not make trees)
         check_output_dir(default_out(args.file, args.out),
                          '--out' if args.out else 'report folder')
@@ -334,9 +536,14 @@ def main(argv=None) -> int:
         return 2
     try:
         text, files = make_report(args.file, args.out)
-    except Exception as exc:   # a truncated or foreign file: say so, no traceback
+    except EmptyRecording as exc:
+        print(f'error: {exc}', file=sys.stderr)
+        return 2
+    except Exception as exc:   # a foreign or damaged file: say so, no traceback
         written = getattr(exc, 'filename', None)
-        if isinstance(exc, OSError) and written and Path(written) != args.file:
+        out_dir = default_out(args.file, args.out)
+        if isinstance(exc, OSError) and written and out_dir in (Path(written),
+                                                                Path(written).parent):
             # writing the figures (the folder removed meanwhile, disk full, ...)
             print(f'error: cannot write the report to {written!r}: {exc_reason(exc)}',
                   file=sys.stderr)
