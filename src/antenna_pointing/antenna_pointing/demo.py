@@ -387,7 +387,11 @@ def main(argv=None) -> int:
           f'{TARGET["dec_deg"]:g} deg, DSS-14 site); TLC table {tlc.get("table_file", "-")}: '
           f'{tlc.get("published", 0)} corrections published')
     if recorder is not None:
-        print(f'  recording: {recorder.path} ({sum(rec_counts.values())} messages; '
+        # (a write error no longer raises from close(): Recorder.error; the recording is a
+        # convenience, never a failure of the loop)
+        failed = (f'; WRITE FAILED: {recorder.error.strerror or recorder.error}, the messages '
+                  'after it not recorded' if recorder.error is not None else '')
+        print(f'  recording: {recorder.path} ({sum(rec_counts.values())} messages{failed}; '
               f'antenna-pointing report {recorder.path})')
     return 0 if ok else 1
 

@@ -1,9 +1,11 @@
-"""`antenna-pointing record FILE.mcap [--duration S] [--topics ...]`: record the pointing loop.
+"""`antenna-pointing record FILE.mcap [--duration S] [--topics ...] [--force]`: record the loop.
 
 Subscribes to the loop topics (README "Nodes and topics": /pointing_command, /encoder,
 /velocity_command, /servo_state, /wind_disturbance, /rf_beam_error, /pointing_correction,
-/diagnostics, /joint_states) and writes them to an MCAP file in the standard ROS 2 profile, the
-layout `ros2 bag record -s mcap` writes, so `ros2 bag info/play`, Foxglove and `report` read it:
+/diagnostics, /joint_states) and writes them to one MCAP file in the standard ROS 2 profile, the
+layout of the .mcap file(s) `ros2 bag record -s mcap` writes into its bag folder (beside a
+metadata.yaml, which this file has not), so `ros2 bag info/play`, Foxglove and `report` read
+it:
 
 - profile 'ros2'; one schema per message type, named `pkg/msg/Type`, encoding 'ros2msg', data =
   the complete message definition (the type's .msg text, then every nested type, e.g.
@@ -17,7 +19,10 @@ layout `ros2 bag record -s mcap` writes, so `ros2 bag info/play`, Foxglove and `
 The .msg files come from the installed share directories (ament_index_python
 get_package_share_directory, else <prefix>/share/<pkg> of the Python prefix and of
 AMENT_PREFIX_PATH). The recording stops cleanly (the MCAP summary and footer written) on SIGINT,
-SIGTERM or after --duration seconds.
+SIGTERM or after --duration seconds; the data reach the file every FLUSH_INTERVAL_S (2 s), so a
+killed recorder loses no more (`report` reads such a file up to there). Topic names and types
+are checked before the file is opened; an existing non-empty FILE is refused without --force.
+Exit 0 recorded, 1 nothing received (a warning), 2 bad input or a write error (one `error:` line).
 
 Python API (reused by demo.py on its monitor node):
 
