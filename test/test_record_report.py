@@ -206,6 +206,22 @@ def test_record_bad_topic_name_is_one_line_error_and_leaves_the_file(tmp_path, c
     assert path.read_bytes() == b'x' * 1000
 
 
+def test_record_refuses_a_mistyped_type_before_ros_starts(tmp_path, capsys, monkeypatch):
+    """The types are looked up with the names, before rclpy.init (the README's one `error:`
+    line and exit 2 for bad input; the file of that name untouched)."""
+    import rclpy
+    from antenna_pointing import record
+
+    def no_init(*a, **k):
+        raise AssertionError('ROS started before the topic types were checked')
+    monkeypatch.setattr(rclpy, 'init', no_init)
+    path = tmp_path / 'precious.mcap'
+    path.write_bytes(b'x' * 1000)
+    assert record.main([str(path), '--topics', '/x:std_msgs/msg/Nope']) == 2
+    one_line_error(capsys, 'no .msg definition for std_msgs/msg/Nope')
+    assert path.read_bytes() == b'x' * 1000
+
+
 def test_record_refuses_an_existing_recording_without_force(tmp_path, capsys):
     """Audit rec-10: `record run1.mcap` run again erased the first run without a word."""
     from antenna_pointing import record

@@ -193,6 +193,20 @@ def parse_topics(items) -> dict[str, str]:
     return out
 
 
+def resolve_types(types) -> tuple[dict[str, str], dict[str, type]]:
+    """({type: ros2msg definition}, {type: Python class}) of message type names; a type without
+    an installed .msg file is FileNotFoundError, one without a Python class ValueError."""
+    definitions = {typ: message_definition(typ) for typ in sorted(set(types))}
+    classes = {}
+    for typ in definitions:
+        try:
+            classes[typ] = message_class(typ)
+        except (ImportError, AttributeError, ValueError) as exc:
+            raise ValueError(f'message type {typ} has a .msg file but no Python class '
+                             f'here: {exc}') from None
+    return definitions, classes
+
+
 #: The recorder hands its chunk to the file at least this often (in the messages' log time),
 #: so a killed recorder (SIGKILL, OOM, power loss) loses at most about this much: with mcap's
 #: default 1 MiB chunks a full-loop recording (about 0.8 kB per 50-Hz tick, 40 kB/s) reached the
@@ -228,14 +242,7 @@ class Recorder:
         self.topics = {check_topic_name(t): normalize_type(ty) for t, ty in topics.items()}
         # every type's definition and class before the file is opened: a mistyped type emptied
         # an existing recording of that name
-        definitions = {typ: message_definition(typ) for typ in set(self.topics.values())}
-        classes = {}
-        for typ in definitions:
-            try:
-                classes[typ] = message_class(typ)
-            except (ImportError, AttributeError, ValueError) as exc:
-                raise ValueError(f'message type {typ} has a .msg file but no Python class '
-                                 f'here: {exc}') from None
+        definitions, classes = resolve_types(self.topics.values())
         self.counts = {t: 0 for t in self.topics}
         self.error: OSError | None = None
         self._node = node
@@ -378,8 +385,12 @@ def main(argv=None) -> int:
                              ' omit it to record until Ctrl-C')
         # before ROS starts; the parent folder must exist (it is not created)
         check_output_file(args.file, 'recording')
-        # every topic name and type name before the file is touched
+        # every topic name and type before ROS starts and before the file is touched
         topics = parse_topics(args.topics)
+        try:
+            resolve_types(topics.values())
+        except FileNotFoundError as exc:
+            raise ValueError(str(exc)) from None
         why = None if args.force else existing_recording_error(args.file)
         if why:
             raise ValueError(f'cannot write recording {str(args.file)!r}: {why}')

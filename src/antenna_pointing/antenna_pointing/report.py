@@ -97,9 +97,13 @@ def _read_records(path: Path, file_no: int, rows: list, channels: dict, schemas:
                 elif isinstance(r, Footer):
                     return None
         except Exception as exc:
-            if not header:          # not an MCAP file at all: as before, one error line
-                raise
+            from mcap.exceptions import InvalidMagic
             from antenna_pointing.cli import exc_reason
+            if isinstance(exc, InvalidMagic):   # not an MCAP file: one error line, as before
+                raise
+            if not header:          # (it read "unpack requires a buffer of 8 bytes")
+                raise ValueError('truncated before the end of its MCAP header '
+                                 f'({exc_reason(exc)})') from None
             why = exc_reason(exc)
         else:
             why = 'no footer'
