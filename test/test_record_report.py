@@ -630,3 +630,31 @@ def test_report_labels_a_single_loop_command_as_torque(tmp_path, monkeypatch):
         want = ('AZ torque command, deg/s$^2$' if single else 'AZ velocity command, deg/s')
         assert want in labels, labels
         assert ('AZ velocity command, deg/s' in labels) is not single, labels
+
+
+def test_report_keeps_only_the_stamps_of_topics_it_does_not_plot(tmp_path):
+    """Audit rec-8 (in part): every decoded message of every topic was kept (about 1.7 kB each,
+    some 2 GB for an hour of the full loop). make_report keeps whole messages of /servo_state
+    and /encoder only (the figures'), of the others their stamps: the same summary."""
+    from antenna_interfaces.msg import EncoderState, PointingCommand
+    from sensor_msgs.msg import JointState
+    from antenna_pointing import report
+    from antenna_pointing.record import Recorder
+    path = tmp_path / 'loop.mcap'
+    rec = Recorder(_NoRosNode(), path, ['/servo_state', '/encoder', '/pointing_command',
+                                        '/joint_states'])
+    for k in range(1, 200):
+        ns = 10**12 + k * 20_000_000
+        for topic, cls in (('/servo_state', ServoState), ('/encoder', EncoderState),
+                           ('/pointing_command', PointingCommand),
+                           ('/joint_states', JointState)):
+            m = cls()
+            m.header.stamp = _stamp(0 if (topic == '/joint_states' and k == 50) else ns)
+            rec.write(topic, m, t_ns=10**18 + k * 12_500_000)
+    rec.close()
+    full = report.read_recording(path)
+    lean = report.read_recording(path, full_topics={'/servo_state', '/encoder'})
+    assert isinstance(lean['/pointing_command'][2][0], report.StampOnly)
+    assert isinstance(lean['/servo_state'][2][0], ServoState)
+    assert (report.summary_text(path, lean, report.servo_series(lean))
+            == report.summary_text(path, full, report.servo_series(full)))

@@ -27,6 +27,7 @@ import math
 import os
 import sys
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -112,12 +113,36 @@ def _read_records(path: Path, file_no: int, rows: list, channels: dict, schemas:
             f'read, up to its last complete chunk ({why})')
 
 
-def read_recording(path) -> Recording:
+class _Time(NamedTuple):
+    sec: int
+    nanosec: int
+
+
+class _Header(NamedTuple):
+    stamp: _Time
+
+
+class StampOnly(NamedTuple):
+    """What :func:`read_recording` keeps of a message whose topic is not in ``full_topics``:
+    its header stamp (``header.stamp.sec`` / ``.nanosec`` as in the message), or header None
+    when it has none."""
+    header: _Header | None
+
+
+def _stamp_only(msg) -> StampOnly:
+    st = getattr(getattr(msg, 'header', None), 'stamp', None)
+    return StampOnly(None if st is None else _Header(_Time(st.sec, st.nanosec)))
+
+
+def read_recording(path, full_topics=None) -> Recording:
     """Messages of an MCAP file (or of a `ros2 bag` folder's .mcap files, :func:`mcap_files`):
     a :class:`Recording`, {topic: (type, [log_time_s...], [msg...])} in log-time order.
 
     A channel whose type cannot be imported is counted but not decoded (msgs None; listed in
     ``undecodable``). A file whose end is missing is read up to there (``truncated``, ``notes``).
+    With ``full_topics`` (a set of topics), the messages of the other topics are kept as their
+    :class:`StampOnly` (the summary needs only their times): every decoded message of every
+    topic kept took about 1.7 kB a message, 2 GB for an hour of the full loop (audit rec-8).
     """
     from rclpy.serialization import deserialize_message
     from antenna_pointing.record import message_class
@@ -148,7 +173,10 @@ def read_recording(path) -> Recording:
                 classes[(typ, enc)] = None
         cls = classes[(typ, enc)]
         entry[1].append(t_ns * 1e-9)
-        entry[2].append(deserialize_message(data, cls) if cls is not None else None)
+        msg = deserialize_message(data, cls) if cls is not None else None
+        if msg is not None and full_topics is not None and topic not in full_topics:
+            msg = _stamp_only(msg)
+        entry[2].append(msg)
         if cls is None:
             out.undecodable[topic] = typ or '(no schema)'
     return out
@@ -497,7 +525,7 @@ def make_report(path, out=None) -> tuple[str, list[Path]]:
     """Read `path`, write the figures and summary.txt to `out`; returns (summary, files)."""
     path = Path(path)
     out = default_out(path, out)
-    rec = read_recording(path)
+    rec = read_recording(path, full_topics={SERVO_TOPIC, ENCODER_TOPIC})   # (what _figures uses)
     if not any(len(e[1]) for e in rec.values()):
         # an empty run is no report: exit 0 and "duration: 0.00 s" let
         # `record x && report x` pass on no data (audit rec-6)
