@@ -462,6 +462,13 @@ def test_report_reads_a_killed_recording_up_to_its_last_flush(tmp_path, capsys):
     lost_s = (2 * n_ticks - n_read) / (2 * 50)       # 2 topics at 50 Hz
     assert 0 < lost_s <= 2.05, lost_s
     assert all(0 <= x <= 2.05 for x in kept_s), kept_s       # seconds lost at each "kill"
+    # the loop goes quiet after 1 s: the recorder's idle loop flushes those messages 2 s on
+    quiet = Recorder(_NoRosNode(), tmp_path / 'quiet.mcap', ['/servo_state'])
+    for k in range(50):
+        quiet.write('/servo_state', ServoState(), t_ns=10**18 + k * 20_000_000)
+    quiet.flush_if_due(10**18 + 3 * 10**9)
+    assert len(report.read_recording(tmp_path / 'quiet.mcap')['/servo_state'][1]) == 50
+    quiet.close()
     servo_ticks = int(re.search(r'servo ticks: (\d+) \(50\.00 Hz\)', out).group(1))
     assert servo_ticks >= n_ticks - 101
     assert (tmp_path / 'killed_report' / 'servo_error.png').stat().st_size > 5000

@@ -286,6 +286,7 @@ class Recorder:
                 pass
             raise
         self._flushed_ns = None
+        self._unflushed = 0             # messages written since the last flush
         with self._lock:
             self._writer = writer
 
@@ -307,12 +308,30 @@ class Recorder:
                                          data=bytes(data), publish_time=t_ns,
                                          sequence=self.counts[topic])
                 self.counts[topic] += 1
+                self._unflushed += 1
                 if self._flushed_ns is None:
                     self._flushed_ns = t_ns
-                elif t_ns - self._flushed_ns >= FLUSH_INTERVAL_S * 1e9:
-                    self._writer.flush()        # the chunk so far to the file (and the OS)
-                    self._flushed_ns = t_ns
+                self._flush_if_due(t_ns)
             except OSError as exc:              # disk full, /dev/full, a removed USB disk
+                self.error = exc
+
+    def _flush_if_due(self, t_ns: int) -> None:
+        """(under the lock) The chunk so far to the file (and the OS) when FLUSH_INTERVAL_S has
+        passed since the last flush and a message is waiting."""
+        if self._unflushed and t_ns - self._flushed_ns >= FLUSH_INTERVAL_S * 1e9:
+            self._writer.flush()
+            self._flushed_ns, self._unflushed = t_ns, 0
+
+    def flush_if_due(self, t_ns: int | None = None) -> None:
+        """:meth:`_flush_if_due` at `t_ns` (default: now), for a recorder's idle loop: the last
+        messages before the loop went quiet reach the file without waiting for the next one."""
+        t_ns = time.time_ns() if t_ns is None else t_ns
+        with self._lock:
+            if self._closed or self._writer is None or self.error is not None:
+                return
+            try:
+                self._flush_if_due(t_ns)
+            except OSError as exc:
                 self.error = exc
 
     def write(self, topic: str, msg, t_ns: int | None = None) -> None:
@@ -436,6 +455,7 @@ def main(argv=None) -> int:
                 if now - start >= args.duration:
                     break
             ex.spin_once(timeout_sec=0.05)
+            rec.flush_if_due()
     finally:
         counts = rec.close()
         for s, h in old.items():
