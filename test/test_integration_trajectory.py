@@ -365,14 +365,11 @@ def test_a_real_target_that_set_is_planned_for_its_next_pass(closing, monkeypatc
     assert abs(wait.el_deg - nxt.sample(nxt.t_aos_s).el_deg) < 1e-6   # at the rise point
 
 
-def test_a_replan_inside_a_keyhole_starts_from_the_command(closing, monkeypatch):
-    """A LEO pass near the zenith: the keyhole plan lags the target by tens of degrees in AZ.
-    A re-plan there (120 s before the window ends) started the new plan on the target, and
-    the command stepped 50 deg (audit helper-70). It now starts from the command it replaces
-    and rejoins the target within the drive limits. In process, on a test clock."""
+def _leo_pass_node(closing, monkeypatch):
+    """An in-process trajectory_predict tracking the LEO test pass (a keyhole plan over a
+    1000-s window) on a test clock: ``(node, now)``, ``now['ns']`` the node's clock."""
     import datetime as dt
     from antenna_pointing.core.scenarios_targets import LEO_EPOCH, LEO_TLE
-    from antenna_pointing.core.wrap import TrackLimits
     from ros_harness import InProcessNode
     from antenna_pointing.nodes import trajectory_predict as tp
     epoch = dt.datetime.fromisoformat(LEO_EPOCH.replace('Z', ''))
@@ -385,6 +382,16 @@ def test_a_replan_inside_a_keyhole_starts_from_the_command(closing, monkeypatch)
     node = d.node
     node.pub.publish = lambda m: None
     node._tick()
+    return node, now
+
+
+def test_a_replan_inside_a_keyhole_starts_from_the_command(closing, monkeypatch):
+    """A LEO pass near the zenith: the keyhole plan lags the target by tens of degrees in AZ.
+    A re-plan there (120 s before the window ends) started the new plan on the target, and
+    the command stepped 50 deg (audit helper-70). It now starts from the command it replaces
+    and rejoins the target within the drive limits. In process, on a test clock."""
+    from antenna_pointing.core.wrap import TrackLimits
+    node, now = _leo_pass_node(closing, monkeypatch)
     first = node.active
     assert first.profile.az_plan is not None            # the keyhole plan
     t_r = 885.0                     # 115 s before the window's end: re-planned
@@ -844,3 +851,144 @@ def test_lockstep_a_slew_before_the_first_tick_is_refused_when_the_sun_is_watche
     assert ask('STOW').accepted
     _lockstep_encoder(node, 1_767_225_600 * 10**9, 0)
     assert ask('SLEW').accepted
+
+
+class _Drive:
+    """trajectory_predict in process, its ticks stamped by the test (lock-step-like), its
+    commands captured (audit helper-102)."""
+
+    def __init__(self, closing, params):
+        from ros_harness import InProcessNode
+        from antenna_pointing.nodes import trajectory_predict as tp
+        d = InProcessNode(tp.TrajectoryPredictNode, 'trajectory_predict', params)
+        closing(d)
+        self.node = d.node
+        self.msgs = []
+        self.node.pub.publish = self.msgs.append
+        self.t = self.node.active.t0_ns
+
+    def tick(self, dt_s=0.02):
+        from builtin_interfaces.msg import Time
+        self.t += int(round(dt_s * 1e9))
+        self.node._tick(Time(sec=self.t // 10**9, nanosec=self.t % 10**9))
+        return self.msgs[-1]
+
+    def run(self, seconds, dt_s=0.02):
+        for _ in range(int(round(seconds / dt_s))):
+            self.tick(dt_s)
+        return self.msgs[-1]
+
+    def set(self, **kw):
+        from rclpy.parameter import Parameter
+        return self.node.set_parameters([Parameter(k, value=v) for k, v in kw.items()])
+
+    def encoder(self, az, el, az_rate=0.0, el_rate=0.0):
+        from antenna_interfaces.msg import EncoderState
+        self.node._on_encoder(EncoderState(az_deg=az, el_deg=el, az_rate_deg_s=az_rate,
+                                           el_rate_deg_s=el_rate))
+
+    def mode(self, mode, az=0.0, el=0.0):
+        from antenna_interfaces.srv import SetMode
+        return self.node._on_set_mode(SetMode.Request(mode=mode, az_deg=az, el_deg=el),
+                                      SetMode.Response())
+
+
+@pytest.mark.parametrize('profile,extra,change', [
+    ('predicts', {}, {'rate_limit_deg_s': 0.7}),
+    ('predicts', {}, {'dut1_s': -0.11}),
+    ('ramp', {'ramp_az_rate_deg_s': 0.1, 'az_deg': 10.0}, {'el_max_deg': 89.0}),
+    ('sine', {'sine_az_amplitude_deg': 5.0, 'sine_period_s': 60.0, 'az_deg': 10.0},
+     {'temperature_c': 20.0})])
+def test_a_limit_or_site_change_goes_on_with_the_profile(closing, tmp_path, profile, extra,
+                                                         change):
+    """Audit (helper-102, high): any profile key restarted the running profile from its start:
+    a predicts table went back to its first row (az 20 -> 10), a sine stepped 4.3 deg. A
+    change of a key that is not the profile's own goes on with it."""
+    path = tmp_path / 'p.csv'
+    path.write_text('time_s,az_deg,el_deg\n' + ''.join(
+        f'{t},{10 + 0.1 * t:.6f},{40 + 0.05 * t:.6f}\n' for t in range(601)))
+    if profile == 'predicts':
+        extra = {'predicts_file': str(path)}
+    d = _Drive(closing, {'profile': profile, **extra})
+    before = d.run(100.0)
+    assert all(r.successful for r in d.set(**change))
+    after = d.tick()
+    assert abs(after.az_deg - before.az_deg) < 0.01 and abs(after.el_deg - before.el_deg) < 0.01
+    assert abs(after.az_rate_deg_s - before.az_rate_deg_s) < 0.01
+    # the profile's own key starts it anew, as before
+    own = {'predicts': {'predicts_file': str(path)}, 'ramp': {'ramp_az_rate_deg_s': 0.1},
+           'sine': {'sine_period_s': 60.0}}[profile]
+    assert all(r.successful for r in d.set(**own))
+    assert abs(d.tick().az_deg - 10.0) < 0.05
+
+
+def test_a_parameter_change_in_a_keyhole_plan_starts_from_the_command(closing, monkeypatch):
+    """Audit (helper-102, high): a dut1_s change on a LEO pass's keyhole plan planned anew
+    from the target, which the plan lags: the command stepped 44-50 deg in AZ."""
+    from rclpy.parameter import Parameter
+    node, now = _leo_pass_node(closing, monkeypatch)
+    first = node.active
+    t_c = 870.0
+    old = first.profile.sample(t_c)
+    assert abs(old.az_deg - first.profile.target_sample(t_c).az_deg) > 20.0   # in the keyhole
+    now['ns'] = first.t0_ns + int(t_c * 1e9)
+    assert node.set_parameters([Parameter('dut1_s', value=-0.11)])[0].successful
+    node._tick()
+    s = node.active.profile.sample(0.0)
+    assert node.active is not first
+    # (EL is on the target, moved 0.1 mdeg by the dut1_s change itself)
+    assert abs(s.az_deg - old.az_deg) < 1e-6 and abs(s.el_deg - old.el_deg) < 1e-3
+
+
+def test_stop_holds_where_the_antenna_can_stop(closing):
+    """Audit (helper-102, medium): STOP held the encoder position of the request; a slewing
+    antenna ran v|v|/2a past it (0.8 deg at 0.8 deg/s) and drove back."""
+    d = _Drive(closing, {'profile': 'ramp', 'ramp_az_rate_deg_s': 0.8, 'az_deg': 10.0})
+    d.run(1.0)
+    d.encoder(100.0, 45.0, az_rate=0.8)
+    assert d.mode('STOP').accepted
+    m = d.tick()
+    assert m.mode == 'STOP' and m.az_deg == pytest.approx(100.0 + 0.8 ** 2 / (2 * 0.4))
+    assert m.el_deg == pytest.approx(45.0)
+
+
+def test_a_target_outside_the_limits_is_refused_while_tracked(closing, tmp_path):
+    """Audit (helper-102, medium): a fixed point or a predicts table outside the limits was
+    accepted and commanded held at the limit (a SLEW there is refused). Refused while it is
+    tracked; with nothing tracked (a STOW) a limit change is taken and a TRACK refused."""
+    d = _Drive(closing, {'profile': 'fixed', 'az_deg': 100.0, 'el_deg': 45.0})
+    d.encoder(100.0, 45.0)
+    d.run(0.1)
+    r = d.set(el_deg=3.0)[0]
+    assert not r.successful and 'elevation 3 deg outside the limits' in r.reason
+    r = d.set(az_wrap_min_deg=120.0)[0]
+    assert not r.successful and 'no branch inside the cable wrap' in r.reason
+    path = tmp_path / 'low.csv'
+    path.write_text(''.join(f'{t},{100 + 0.01 * t},{2 + 0.001 * t}\n' for t in range(100)))
+    r = d.set(predicts_file=str(path), profile='predicts')
+    assert r[0].successful and not r[1].successful
+    assert 'no row inside the elevation limits' in r[1].reason
+    assert d.tick().el_deg == pytest.approx(45.0)
+    assert d.mode('STOW').accepted
+    d.tick()
+    assert d.set(az_wrap_min_deg=120.0)[0].successful          # nothing tracked
+    r = d.mode('TRACK')
+    assert not r.accepted and 'no branch inside the cable wrap' in r.reason
+
+
+def test_profiles_go_on_a_branch_of_the_cable_wrap(closing):
+    """Audit (helper-102, low): a sine based at az 300 on the +-270 wrap sat clamped at 270;
+    a fixed target at az 100 with the antenna at -250 was commanded at 100 (a 350-deg slew)
+    where -260 is 10 deg away; with a [10, 350] wrap a STOW to stow_az_deg 0 was refused."""
+    d = _Drive(closing, {'profile': 'sine', 'az_deg': 300.0, 'sine_az_amplitude_deg': 1.0})
+    m = d.run(5.0)
+    assert -61.0 < m.az_deg < -59.0 and m.in_coverage
+    d.encoder(-250.0, 45.0)
+    assert all(r.successful for r in d.set(profile='fixed', az_deg=100.0))
+    assert d.tick().az_deg == pytest.approx(-260.0)
+    assert all(r.successful for r in d.set(az_wrap_min_deg=10.0, az_wrap_max_deg=350.0,
+                                           az_deg=100.0))
+    d.encoder(100.0, 45.0)
+    r = d.mode('STOW')
+    assert r.accepted, r.reason
+    assert d.tick().az_deg == pytest.approx(10.0)

@@ -193,3 +193,16 @@ def test_a_360_row_is_azimuth_0_and_must_agree_with_a_0_row():
         TrackProfile(np.arange(0.0, 361.0, 5.0), np.r_[np.zeros(72), 5.0])
     p = TrackProfile(np.arange(0.0, 361.0, 5.0), np.r_[1.0, np.zeros(71), 1.0])
     assert len(p.az_deg) == 72 and p.height(360.0) == pytest.approx(1.0)
+
+
+def test_the_beam_keeps_the_cross_elevation_error_near_the_zenith():
+    """Audit (helper-102, low): the cross-elevation error became azimuth through cos(EL) held
+    at 0.05, and every consumer reads it back as d_az cos(EL): above EL 87 deg the beam lost
+    it (35 % kept at EL 89). Now eq 13.17's -Y sin(EL) is kept to 0.06 deg from the zenith."""
+    import math
+    from antenna_pointing.core.track import beam_offsets_deg
+    for el in (30.0, 87.0, 89.0, 89.9):
+        e = {'el': 0.0, 'xel_y': -6.85 * math.sin(math.radians(el)), 'z': 0.0}
+        off = beam_offsets_deg(e, el)
+        xel_mdeg = 1e3 * off['beam_az'] * math.cos(math.radians(el))
+        assert xel_mdeg == pytest.approx(e['xel_y'], rel=1e-9)

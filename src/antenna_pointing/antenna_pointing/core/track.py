@@ -528,8 +528,9 @@ class TrackModel:
         Returns ``el`` = X (eq 13.16), ``xel_y`` = -Y sin(EL) (the part that stays in the
         beam), ``z`` = Z (azimuth rotation seen by the azimuth encoder; its cross-elevation
         effect is Z cos(EL), eq 13.17) and ``xel_total`` = Z cos(EL) - Y sin(EL) (eq 13.17).
-        With ``axis_tilt_in_beam`` the axis-tilt pointing effect (x-harmonic in EL, y-harmonic
-        as an elevation-axis tilt) is added to ``el`` and ``xel_y``.
+        With ``axis_tilt_in_beam`` the axis-tilt pointing effect (the y-harmonic in EL, the
+        x-harmonic as an elevation-axis tilt, eq 13.10-13.11) is added to ``el`` and
+        ``xel_y``.
         """
         x, y, z = self.rotations(az_deg)
         el = np.radians(np.asarray(el_deg, dtype=float))
@@ -589,12 +590,13 @@ class TrackModel:
 def beam_offsets_deg(effect: dict, el_deg: float) -> dict:
     """Encoder/beam offsets [deg] from :meth:`TrackModel.beam_effect_mdeg` at elevation ``el``.
 
-    The cross-elevation part becomes azimuth through 1/cos(EL) (|cos| held at 0.05 or more,
-    :func:`~antenna_pointing.core.wrap.clamped_cos_el`, as the position controller does for
-    corrections).
+    The cross-elevation part becomes azimuth through 1/cos(EL), |cos| held at 1e-3 or more
+    (0.06 deg from the zenith): every consumer reads the beam's cross-elevation back as
+    d_az cos(EL), so the floor of 0.05 the position controller holds its corrections to lost
+    the track's error above EL 87 deg (35 % of it kept at EL 89: audit helper-102).
     """
-    from .wrap import clamped_cos_el
-    cos_el = clamped_cos_el(float(el_deg))
+    c = math.cos(math.radians(float(el_deg)))
+    cos_el = math.copysign(max(abs(c), 1e-3), c)
     z = float(effect["z"]) * 1e-3
     return {"encoder_az": z, "beam_az": z + float(effect["xel_y"]) * 1e-3 / cos_el,
             "beam_el": float(effect["el"]) * 1e-3}

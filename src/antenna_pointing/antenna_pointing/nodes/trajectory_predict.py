@@ -56,6 +56,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from antenna_pointing.core.targets import (BODIES, Site, make_source, sun_avoidance_reason,
                                            sun_separation_deg)
+from antenna_pointing.core.controller import stopping_point_deg
 from antenna_pointing.core.trajectory import PROFILE_NAMES, make_profile
 from antenna_pointing.core.wrap import (AcquisitionRoute, TrackLimits, TrackRefused, choose_wrap,
                                         great_circle_deg, plan_slew, plan_track, slew_time_s)
@@ -178,7 +179,9 @@ PARAMS = [
     ParamSpec('on_target_threshold_mdeg', 2.0, 'On-target when the command - encoder distance '
               'is below this (mdeg); in a keyhole plan that leaves the target, the target - '
               'encoder distance too.', min=0.0, max=1e6),
-    ParamSpec('stow_az_deg', 0.0, 'Stow azimuth (deg).', min=-360.0, max=360.0),
+    ParamSpec('stow_az_deg', 0.0, 'Stow azimuth (deg); a STOW goes to it on the cable-wrap '
+              'branch nearest the antenna, held to the wrap if no branch holds it (never '
+              'refused).', min=-360.0, max=360.0),
     ParamSpec('stow_el_deg', 90.0, 'Stow elevation (deg, zenith); a STOW goes to it held to '
               'el_min_deg..el_max_deg (never refused; /diagnostics WARN while it is outside).',
               min=-5.0, max=95.0),
@@ -194,6 +197,25 @@ TLE_AGE_WARN_DAYS = 1.0
 PROFILE_KEYS = tuple(s.name for s in PARAMS if s.name not in (
     'publish_rate_hz', 'on_target_threshold_mdeg', 'stow_az_deg', 'stow_el_deg', 'target_name',
     'slew_wrap'))
+#: the parameters that say what each profile commands: a change of one (or of ``profile``)
+#: starts it anew; a change of any other profile key (limits, site, atmosphere, time
+#: corrections, the Sun zone, planning) goes on with it: a test profile or a predicts table
+#: from its own start, a real target planned from the command (a dut1_s change sent a table
+#: back to its first row and stepped a keyhole pass 44 deg: audit helper-102). A fixed
+#: target has no time to go on from.
+OWN_KEYS = {
+    'step': ('az_deg', 'el_deg', 'step_az_deg', 'step_el_deg', 'step_time_s'),
+    'ramp': ('az_deg', 'el_deg', 'ramp_az_rate_deg_s', 'ramp_el_rate_deg_s'),
+    'sine': ('az_deg', 'el_deg', 'sine_az_amplitude_deg', 'sine_el_amplitude_deg',
+             'sine_period_s'),
+    'acquire_track': ('el_deg', 'acquire_start_az_deg', 'acquire_time_s',
+                      'acquire_target_az_deg', 'acquire_target_rate_deg_s'),
+    'predicts': ('predicts_file',),
+    'tle': ('tle_line1', 'tle_line2', 'max_tle_age_days'),
+    'celestial': ('ra_deg', 'dec_deg', 'pm_ra_cosdec_mas_yr', 'pm_dec_mas_yr'),
+    'body': ('body',),
+    'dsn_predicts': ('predicts_file',),
+}
 
 
 def limits_from(v: dict) -> TrackLimits:
@@ -223,6 +245,26 @@ class Active:
         #: lock-step: the run (TrajectoryPredictNode._run) its t0_ns was taken in; None:
         #: before the first tick (not sim time); ANY_RUN: not checked
         self.run = run
+
+
+class OutsideLimits(ValueError):
+    """A fixed target or a predicts table the limits do not hold (build_profile): refused
+    while it is commanded (TRACK), kept for a later TRACK otherwise, which is refused then
+    (a limit narrowed during a STOW is not refused for a target nobody tracks)."""
+
+
+def wrap_branch_deg(az_deg: float, lim: TrackLimits, current_az_deg: float | None) -> float:
+    """``az_deg`` on the branch of the cable wrap nearest ``current_az_deg`` (the antenna),
+    or, not known, nearest ``az_deg`` itself; the nearest the wrap holds, else (no branch
+    inside) the one nearest the wrap."""
+    ref = az_deg if current_az_deg is None else current_az_deg
+    base = az_deg % 360.0
+    cands = [base + 360.0 * k for k in range(-3, 4)]
+    inside = [c for c in cands if lim.az_min_deg <= c <= lim.az_max_deg]
+    if inside:
+        return min(inside, key=lambda c: (abs(c - ref), c))
+    mid = 0.5 * (lim.az_min_deg + lim.az_max_deg)
+    return min(cands, key=lambda c: abs(c - mid))
 
 
 def held_point_sun_reason(v: dict, epoch, az_deg: float, el_deg: float) -> str | None:
@@ -432,13 +474,23 @@ def build_profile(v: dict, epoch: dt.datetime, current_az_deg: float | None,
     with the cable wrap chosen from `current_az_deg`, and from `start_state` (the command of
     the plan it replaces, :func:`~antenna_pointing.core.wrap.plan_track`) when given."""
     name = v['profile']
-    base = dict(az_base_deg=v['az_deg'], el_base_deg=v['el_deg'])
+    lim = limits_from(v)
+    # a test profile's base on a branch of the cable wrap when it is not on one itself (based
+    # at az 300 on a +-270 wrap, a ramp sat clamped at 270: audit helper-102)
+    shift = 0.0 if lim.az_min_deg <= v['az_deg'] <= lim.az_max_deg else (
+        wrap_branch_deg(v['az_deg'], lim, None) - v['az_deg'])
+    base = dict(az_base_deg=v['az_deg'] + shift, el_base_deg=v['el_deg'])
     if name == 'fixed':       # the same direction on a branch of the cable wrap (az 360: 0)
-        az, lim = v['az_deg'], limits_from(v)
-        while az > lim.az_max_deg and az - 360.0 >= lim.az_min_deg:
-            az -= 360.0
-        while az < lim.az_min_deg and az + 360.0 <= lim.az_max_deg:
-            az += 360.0
+        # the branch nearest the antenna (it slewed 350 deg for a target 10 deg away on the
+        # other branch); one inside the limits, else refused (it was held at the limit,
+        # silently: audit helper-102)
+        az = wrap_branch_deg(v['az_deg'], lim, current_az_deg)
+        if not lim.az_min_deg <= az <= lim.az_max_deg:
+            raise OutsideLimits(f'fixed: azimuth {v["az_deg"]:g} deg has no branch inside the '
+                             f'cable wrap [{lim.az_min_deg:g}, {lim.az_max_deg:g}] deg')
+        if not lim.el_min_deg <= v['el_deg'] <= lim.el_max_deg:
+            raise OutsideLimits(f'fixed: elevation {v["el_deg"]:g} deg outside the limits '
+                             f'[{lim.el_min_deg:g}, {lim.el_max_deg:g}]')
         reason = held_point_sun_reason(v, epoch, az, v['el_deg'])
         if reason:
             raise ValueError(reason)
@@ -453,9 +505,12 @@ def build_profile(v: dict, epoch: dt.datetime, current_az_deg: float | None,
         return make_profile('sine', az_amplitude_deg=v['sine_az_amplitude_deg'],
                             el_amplitude_deg=v['sine_el_amplitude_deg'],
                             period_s=v['sine_period_s'], **base), 0.0
-    if name == 'acquire_track':
-        return make_profile('acquire_track', az_start_deg=v['acquire_start_az_deg'],
-                            az_target_deg=v['acquire_target_az_deg'],
+    if name == 'acquire_track':       # (the start on a branch, the target moved with it)
+        a0 = v['acquire_start_az_deg']
+        shift = 0.0 if lim.az_min_deg <= a0 <= lim.az_max_deg else (
+            wrap_branch_deg(a0, lim, None) - a0)
+        return make_profile('acquire_track', az_start_deg=a0 + shift,
+                            az_target_deg=v['acquire_target_az_deg'] + shift,
                             az_target_rate_deg_s=v['acquire_target_rate_deg_s'],
                             el_start_deg=v['el_deg'], el_target_deg=v['el_deg'],
                             t0_s=v['acquire_time_s']), 0.0
@@ -465,9 +520,15 @@ def build_profile(v: dict, epoch: dt.datetime, current_az_deg: float | None,
         table = make_profile('predicts', path=v['predicts_file'])
         # on the cable-wrap branch that holds the whole (unwrapped) table, nearest the antenna
         # (a table at az 300 was commanded past the 270-deg wrap); refused if none does
-        w = choose_wrap(table.az_deg, limits_from(v), current_az_deg)
+        w = choose_wrap(table.az_deg, lim, current_az_deg)
         if w.offset_deg:
             table = table.shifted(w.offset_deg)     # (a branch beyond +-360 deg too)
+        els = np.asarray(table.el_deg)
+        if not np.any((els >= lim.el_min_deg) & (els <= lim.el_max_deg)):
+            # (a table wholly below the limit was commanded held at it: audit helper-102)
+            raise OutsideLimits(f'predicts table: no row inside the elevation limits '
+                             f'[{lim.el_min_deg:g}, {lim.el_max_deg:g}] (its rows '
+                             f'{els.min():g} to {els.max():g} deg)')
         if v['sun_avoidance_deg'] > 0.0:        # the table's rows, from the profile's start
             reason = sun_avoidance_reason(site_from(v), epoch, table.time_s, table.az_deg,
                                           table.el_deg, v['sun_avoidance_deg'])
@@ -596,6 +657,8 @@ class TrajectoryPredictNode(Node):
         and holds at the encoder (else the last command). The next TRACK of the target is
         refused. Refused only while tracking with no position to hold."""
         if self._mode_now() in ('TRACK', 'TEST'):
+            # (at the encoder, not where it can stop (STOP): heading into the Sun, the point
+            # where it can stop lies further in; the antenna drives back out to the encoder's)
             here = ((self.enc_az, self.enc_el) if self.enc_az is not None else
                     (self.last_msg.az_deg, self.last_msg.el_deg) if self.last_msg is not None
                     else None)
@@ -632,9 +695,17 @@ class TrajectoryPredictNode(Node):
             # keyhole plan: 155 mdeg on a LEO pass)
             run = self._run_now()
             t0_ns = self._now_ns()
-            profile, err = build_profile(candidate, self._utc_of(t0_ns), self.enc_az,
-                                         self._replan_start(candidate, t0_ns))
+            start = self._replan_start(candidate, t0_ns)
+            cont = self._continued(candidate, changes)
+            if cont is not None and cont.source in TARGET_TYPES:
+                start = start or self._command_state(cont, t0_ns)
+            elif cont is not None:
+                t0_ns, run = cont.t0_ns, cont.run     # (it goes on from its own start)
+            profile, err = build_profile(candidate, self._utc_of(t0_ns), self.enc_az, start)
         except (ValueError, OSError) as exc:
+            if isinstance(exc, OutsideLimits) and not (
+                    self._track_request or self._mode_now() in ('TRACK', 'TEST')):
+                return None                 # (not commanded now: a TRACK of it is refused)
             self.last_error = str(exc)
             if set(changes) == {'sun_avoidance_deg'} and 'of the Sun' in str(exc):
                 return self._sun_zone_raised(changes['sun_avoidance_deg'], str(exc))
@@ -645,8 +716,10 @@ class TrajectoryPredictNode(Node):
         # is still pending): a parameter set right after a STOW silently cancelled it, and a
         # profile change took the antenna out of STOW with the request's other values unused
         if self._track_request or self._mode_now() in ('TRACK', 'TEST'):
-            if self._mode_of(candidate['profile']) == 'TRACK':
-                # the slew onto it from the antenna, clear of the Sun (acquisition_plan)
+            if self._mode_of(candidate['profile']) == 'TRACK' and not (
+                    cont is not None and cont.source == 'predicts'):
+                # the slew onto it from the antenna, clear of the Sun (acquisition_plan; not
+                # onto a table going on from its start, which it models from profile time 0)
                 try:
                     profile = self._acquisition(candidate, t0_ns, profile)
                 except TrackRefused as exc:
@@ -670,10 +743,36 @@ class TrajectoryPredictNode(Node):
         if (not getattr(self, '_replanning', False) or a is None or a.mode != 'TRACK'
                 or a.t0_ns is None or a.source != v['profile']):
             return None
+        return self._command_state(a, t0_ns)
+
+    @staticmethod
+    def _command_state(a: Active, t0_ns: int) -> dict | None:
+        """The command of ``a`` at ``t0_ns`` as a plan's start state (None while it holds a
+        rise or set point: no track to join)."""
         s = a.profile.sample((t0_ns - a.t0_ns) * 1e-9)
-        if s.out_of_coverage:           # (holding a rise or set point: no track to join)
+        if s.out_of_coverage:
             return None
         return {'az': (s.az_deg, s.az_rate_deg_s), 'el': (s.el_deg, s.el_rate_deg_s)}
+
+    def _continued(self, v: dict, changes: dict) -> Active | None:
+        """The running (or accepted, pending) profile that a change of ``changes`` goes on
+        with (:data:`OWN_KEYS`), else None: the same source in TRACK or TEST, none of its own
+        keys nor ``profile`` in the change, not the node's own re-plan, and not a predicts
+        table or test profile still on its acquisition route."""
+        own = OWN_KEYS.get(v['profile'])
+        if own is None or 'profile' in changes or any(k in changes for k in own) \
+                or getattr(self, '_replanning', False):
+            return None
+        with self._lock:
+            a = self._candidate
+        if a is None:
+            a = getattr(self, 'active', None)
+        if (a is None or a.mode not in ('TRACK', 'TEST') or a.source != v['profile']
+                or a.t0_ns is None):
+            return None
+        if a.source not in TARGET_TYPES and isinstance(a.profile, AcquisitionRoute):
+            return None
+        return a
 
     def _acquisition(self, v: dict, t0_ns: int, profile):
         """``profile`` entered from the encoder clear of the Sun (:func:`acquisition_plan`):
@@ -765,7 +864,7 @@ class TrajectoryPredictNode(Node):
             if mode == 'STOP':
                 if self.enc_az is None:
                     raise ValueError('STOP needs the encoder position (no /encoder yet)')
-                new = Active(make_profile('fixed', az_deg=self.enc_az, el_deg=self.enc_el),
+                new = Active(self._stop_profile(),
                              'STOP', 'fixed', 'stop', now_ns)
             elif mode in ('SLEW', 'STOW'):
                 az, el = ((request.az_deg, request.el_deg) if mode == 'SLEW'
@@ -790,6 +889,19 @@ class TrajectoryPredictNode(Node):
                     # antenna follows it); never a guess (a 358-deg slew for a 2-deg one)
                     here = self.enc_az if self.enc_az is not None else (
                         self.last_msg.az_deg if self.last_msg is not None else None)
+                if mode == 'STOW':
+                    # never refused: on the branch nearest the antenna (nearest the stow
+                    # azimuth itself if not known), held to the wrap when none holds it (with
+                    # a [10, 350] wrap stow_az_deg 0 was refused: audit helper-102)
+                    az_wrap = wrap_branch_deg(az, limits, here)
+                    held = min(max(az_wrap, limits.az_min_deg), limits.az_max_deg)
+                    if held != az_wrap:
+                        self.get_logger().warning(
+                            f'STOW: stow_az_deg {az:g} has no branch inside the cable wrap '
+                            f'[{limits.az_min_deg:g}, {limits.az_max_deg:g}]: stowing at '
+                            f'{held:g}')
+                    az_wrap = held
+                elif not (mode == 'SLEW' and v['slew_wrap'] == 'as_given'):
                     if here is None:
                         raise ValueError(f'{mode} needs the antenna azimuth to choose the '
                                          'cable-wrap branch (no /encoder and no command yet)')
@@ -901,7 +1013,7 @@ class TrajectoryPredictNode(Node):
         except (ValueError, OSError) as exc:        # (a predicts file gone, the Sun)
             self.last_error = f'cannot start over: {exc}'
             self.get_logger().error(self.last_error + ': STOP')
-            self.active = Active(make_profile('fixed', az_deg=self.enc_az, el_deg=self.enc_el),
+            self.active = Active(self._stop_profile(),
                                  'STOP', 'fixed', 'stop', new_ns)
             return
         self.active = Active(profile, mode, v['profile'], v['target_name'], None, err)
@@ -945,7 +1057,7 @@ class TrajectoryPredictNode(Node):
                         # never the start-up plan, made for the wall clock's epoch: hold
                         self.last_error = f'cannot plan at the sim epoch: {exc}'
                         self.get_logger().error(self.last_error + ': STOP')
-                        here = ((self.enc_az, self.enc_el) if self.enc_az is not None
+                        here = (self._stop_point() if self.enc_az is not None
                                 else (self.params.values['stow_az_deg'],
                                       self.params.values['stow_el_deg']))
                         a = self.active = Active(make_profile('fixed', az_deg=here[0],
@@ -1006,10 +1118,28 @@ class TrajectoryPredictNode(Node):
             self._acq_pending = False
             self.last_error = f'cannot plan the acquisition from the encoder: {exc}'
             self.get_logger().error(self.last_error + ': STOP')
-            new = Active(make_profile('fixed', az_deg=self.enc_az, el_deg=self.enc_el),
+            new = Active(self._stop_profile(),
                          'STOP', 'fixed', 'stop', now_ns)
         self.active = new
         return new
+
+    def _stop_point(self) -> tuple[float, float]:
+        """Where the antenna can stop (the encoder known): the encoder plus the braking
+        distance at its rate, ``v |v| / 2a`` at ``accel_limit_deg_s2`` (the rate held to
+        ``rate_limit_deg_s``), within the limits. A STOP at the encoder made a 0.8-deg/s slew
+        run 0.89 deg past it and drive back (audit helper-102), as the controller's own hold
+        did before it held its stopping point."""
+        v = self.params.values
+        lim, a, r = limits_from(v), v['accel_limit_deg_s2'], v['rate_limit_deg_s']
+        az = stopping_point_deg(self.enc_az, min(max(self.enc_rate[0], -r), r), a)
+        el = stopping_point_deg(self.enc_el, min(max(self.enc_rate[1], -r), r), a)
+        return (min(max(az, lim.az_min_deg), lim.az_max_deg),
+                min(max(el, lim.el_min_deg), lim.el_max_deg))
+
+    def _stop_profile(self):
+        """A STOP's profile: held at :meth:`_stop_point`."""
+        az, el = self._stop_point()
+        return make_profile('fixed', az_deg=az, el_deg=el)
 
     def _within_limits(self, s):
         """The sample clamped to the cable wrap and elevation limits (a test profile, a fixed
