@@ -548,6 +548,101 @@ def test_report_duration_without_servo_state_is_one_topics_span(tmp_path):
             'header stamp)') in text, text
 
 
+def _servo_summary(path):
+    from antenna_pointing import report
+    r = report.read_recording(path)
+    s = report.servo_series(r)
+    return s, report.summary_text(path, r, s)
+
+
+def test_report_a_stray_stamp_does_not_shift_the_rest(tmp_path):
+    """Review rec-1: one stamp out of line (a message delivered 1 s late, a stamp 100 s in the
+    past or the future) started a segment, and the next good message went on from it: the rest
+    of /servo_state moved by the stray's error, 20.98 s and 47.6 Hz or 119.98 s and 8.3 Hz for a
+    19.98-s 50-Hz run. A lone stray is placed by its receive time now, and said so; the tick rate
+    is the median step, which 25 lost ticks (a 0.5-s hole, no break) do not lower either."""
+    wall = 1798100000 * 10**9
+    stamps = [wall + k * 20_000_000 for k in range(1000)]
+    recv = [x + 3_000_000 for x in stamps]                       # a real-time loop, 3-ms latency
+    cases = {}
+    order = sorted(range(1000), key=lambda k: recv[k] if k != 500 else recv[550] + 1000)
+    cases['delayed1s'] = ([stamps[k] for k in order], [recv[k] if k != 500 else recv[550] + 1000
+                                                       for k in order])
+    for name, off_ns in (('past100', -100 * 10**9), ('future100', 100 * 10**9),
+                         ('future05', 500_000_000)):
+        cases[name] = ([x + off_ns if k == 500 else x for k, x in enumerate(stamps)], recv)
+    for name, (st, rv) in cases.items():
+        s, text = _servo_summary(_servo_run(tmp_path / f'{name}.mcap', st, rv))
+        assert 'duration: 19.98 s' in text and '(50.00 Hz)' in text, (name, text)
+        assert re.search(r'time base: /servo_state header stamps; 1 stray stamp\(s\) out of line '
+                         r'.* placed by their receive times', text), (name, text)
+        assert 'ServoState, 50.0 Hz' in text, (name, text)
+        assert np.all(np.diff(s['t']) >= 0), name
+        assert s['t'][-1] == pytest.approx(19.98) and s['t'][600] == pytest.approx(12.0), name
+    kept = [k for k in range(1000) if not 400 <= k < 425]        # 25 ticks lost: a 0.5-s hole
+    s, text = _servo_summary(_servo_run(tmp_path / 'hole.mcap', [stamps[k] for k in kept],
+                                        [recv[k] for k in kept]))
+    assert 'duration: 19.98 s' in text and 'servo ticks: 975 (50.00 Hz)' in text, text
+    assert 'time base: /servo_state header stamps\n' in text, text
+
+
+def test_report_a_forward_stamp_jump_is_a_segment_break(tmp_path):
+    """Review rec-3: a lock-step plant restarted at a later epoch (common.py: the old epoch, a
+    later one or an earlier one) keeps the stamps monotone, and the day between the epochs was
+    counted as time: 86409.98 s and 0.01 Hz for a 20-s run. A step far beyond the receive-time
+    step (FORWARD_BREAK_S + FORWARD_BREAK_RATIO x it) starts a segment now; a real pause, in the
+    receive times too (the loop stalled 5 s), stays time."""
+    from antenna_pointing import report
+    epoch, wall = 1767225600 * 10**9, 1798100000 * 10**9
+    recv = [wall + k * 12_500_000 for k in range(1000)]          # lock-step at 1.6x real time
+    day = 86400 * 10**9
+    s, text = _servo_summary(_servo_run(
+        tmp_path / 'later.mcap', [epoch + k * 20_000_000 + (day if k >= 500 else 0)
+                                  for k in range(1000)], recv))
+    assert 'duration: 19.97 s' in text and '(50.00 Hz)' in text, text
+    assert re.search(r'time base: /servo_state header stamps in 2 segment\(s\) \(a stamp jumped 1 '
+                     r'time\(s\) more than 1 s \+ 10x the receive-time step ahead', text), text
+    assert report.FORWARD_BREAK_S == 1.0 and report.FORWARD_BREAK_RATIO == 10.0
+    stall = [wall + k * 20_000_000 + (5 * 10**9 if k >= 500 else 0) for k in range(1000)]
+    s, text = _servo_summary(_servo_run(tmp_path / 'stall.mcap', stall,
+                                        [x + 3_000_000 for x in stall]))
+    assert 'duration: 24.98 s' in text and 'servo ticks: 1000 (50.00 Hz)' in text, text
+    assert 'time base: /servo_state header stamps\n' in text, text
+
+
+def test_report_interleaved_stamps_of_several_publishers_use_receive_times(tmp_path):
+    """Review rec-2: /pointing_correction has two publishers (tlc_lookup and rf_sensor, stamped
+    with the encoder tick they answer); with one a tick behind, every second stamp went back and
+    started a 2-message segment: 25 Hz for 100 messages a second, and (no /servo_state) twice the
+    duration. Stamps out of order often are left for the receive times, and the time-base line
+    says so; a few back-steps (restarts) keep their segments (test above)."""
+    from antenna_interfaces.msg import EncoderState, PointingCorrection
+    from antenna_pointing import report
+    from antenna_pointing.record import Recorder
+    wall = 1798100000 * 10**9
+    st = [wall + k * 20_000_000 for k in range(1000)]
+    rv = [x + 3_000_000 for x in st]
+    path = tmp_path / 'twopub.mcap'
+    rec = Recorder(_NoRosNode(), path, ['/pointing_correction', '/encoder'])
+    for k in range(1, 1000):
+        for stamp_ns, recv_ns in ((st[k], rv[k]), (st[k - 1], rv[k] + 1_000_000)):  # B behind
+            c = PointingCorrection()
+            c.header.stamp = _stamp(stamp_ns)
+            rec.write('/pointing_correction', c, t_ns=recv_ns)
+        e = EncoderState()
+        e.header.stamp = _stamp(st[k])
+        rec.write('/encoder', e, t_ns=rv[k])
+    rec.close()
+    r = report.read_recording(path)
+    text = report.summary_text(path, r, report.servo_series(r))
+    assert 'duration: 19.96 s (the longest span of one topic: /pointing_correction)' in text, text
+    assert re.search(r'/pointing_correction +1998 +antenna_interfaces/msg/PointingCorrection, '
+                     r'100\.0 Hz', text), text
+    assert ('/pointing_correction receive times (the header stamps are out of order at 999 of '
+            '1998 messages: several publishers whose stamps interleave?)') in text, text
+    assert '/encoder header stamps;' in text, text
+
+
 def test_report_of_a_recording_without_messages_is_an_error(tmp_path, capsys):
     """Audit rec-6: a recording with no message gave exit 0, "duration: 0.00 s" and an empty
     topic list; now an error (exit 2) naming the silent channels, and no report folder. A

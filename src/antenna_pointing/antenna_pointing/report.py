@@ -196,65 +196,143 @@ def time_base(times, msgs) -> tuple[list[float], bool]:
     return ax['t'], ax['stamped']
 
 
+#: A stamp step larger than FORWARD_BREAK_S + FORWARD_BREAK_RATIO x the receive-time step is a
+#: break (a new segment), not time: a lock-step plant restarted at a later epoch keeps the stamps
+#: monotone, and its day-long jump read 86409.98 s and 0.01 Hz for a 20-s run (review rec-3). A
+#: real pause (the loop stalled 5 s) moves the receive times as much and stays time; the ratio
+#: leaves room for a lock-step run faster than real time that lost some messages.
+FORWARD_BREAK_S = 1.0
+FORWARD_BREAK_RATIO = 10.0
+#: How many messages after one whose stamp is out of line with its segment are looked at for one
+#: in line again: those between are strays (a message delivered late, a glitched stamp), placed
+#: by their receive times, and the segment goes on. A stray that started a segment of its own
+#: moved the rest of the topic by its error: one stamp 100 s off read 119.98 s and 8.3 Hz for a
+#: 19.98-s 50-Hz run (review rec-1). A restart stays out of line for much longer than this.
+STRAY_LOOKAHEAD = 5
+#: Stamps out of order (strays and back-steps) at more than OUT_OF_ORDER_MIN messages and more
+#: than OUT_OF_ORDER_FRACTION of them: the topic's stamps interleave (several publishers, e.g.
+#: tlc_lookup and rf_sensor on /pointing_correction one tick apart), and its receive times are
+#: the axis; as segments it read a quarter of its rate and twice its duration (review rec-2).
+OUT_OF_ORDER_MIN = 3
+OUT_OF_ORDER_FRACTION = 0.01
+
+
+def _receive_axis(times, why: str, **counts) -> dict:
+    ax = {'t': list(times), 'stamped': False, 'segments': [], 'back': 0, 'jump': 0,
+          'stray': 0, 'zero': 0, 'why': why}
+    ax.update(counts)
+    return ax
+
+
 def time_axis(times, msgs) -> dict:
-    """A topic's time axis from its header stamps, per monotone segment.
+    """A topic's time axis from its header stamps, per segment.
 
     Returns {'t': [s...], 'stamped': bool, 'segments': [(first, last) index of each stamped
-    segment], 'back': how often a stamp went back, 'zero': how many zero stamps after the first
-    non-zero one, 'why': why the receive times are used (when not stamped)}.
+    segment], 'back': how often a stamp went back for good, 'jump': how often it jumped forward
+    far beyond the receive times (:data:`FORWARD_BREAK_S`), 'stray': how many stamps were out of
+    line with the messages around them (:data:`STRAY_LOOKAHEAD`), 'zero': how many zero stamps
+    after the first non-zero one, 'why': why the receive times are used (when not stamped)}.
 
-    A stamp that goes back (a lock-step plant restarted: sim time starts again) or a zero stamp
-    (a publisher before its clock) ends a segment; the next stamped message starts a new one.
-    Within a segment the stamps are the times; a segment, and a zero-stamped message, is joined
-    to what comes before by the receive-time gap (all that is known across the break), so the
-    axis never goes back. One such stamp had put the whole topic on the receive times, silently:
-    a restarted lock-step run read 80 Hz for its 50-Hz loop (audit rec-3). Zero stamps before the
-    first non-zero one are placed before it by their receive times (review helper-65). The
-    receive times are the axis only when a message has no header stamp or every stamp is zero.
+    A stamp that goes back and stays back (a lock-step plant restarted: sim time starts again),
+    one that jumps forward far beyond the receive-time step (a restart at a later epoch) or a
+    zero stamp (a publisher before its clock) ends a segment; the next stamped message starts a
+    new one. Within a segment the stamps are the times; a stray stamp, a segment, and a
+    zero-stamped message are joined to what comes before by the receive-time gap (all that is
+    known there), so the axis never goes back. One such stamp had put the whole topic on the
+    receive times, silently: a restarted lock-step run read 80 Hz for its 50-Hz loop (audit
+    rec-3). Zero stamps before the first non-zero one are placed before it by their receive
+    times (review helper-65). The receive times are the axis when a message has no header
+    stamp, every stamp is zero, or the stamps are out of order often (:data:`OUT_OF_ORDER_MIN`).
     """
     times = list(times)
     stamps: list[float | None] = []
     for m in msgs:
         st = getattr(getattr(m, 'header', None), 'stamp', None)
         if st is None:
-            return {'t': times, 'stamped': False, 'segments': [], 'back': 0, 'zero': 0,
-                    'why': 'no header stamp' if msgs else 'no message'}
+            return _receive_axis(times, 'no header stamp' if msgs else 'no message')
         x = st.sec + 1e-9 * st.nanosec
         stamps.append(x if x > 0.0 else None)
     lead = next((i for i, v in enumerate(stamps) if v is not None), None)
     if lead is None:
-        return {'t': times, 'stamped': False, 'segments': [], 'back': 0, 'zero': 0,
-                'why': 'every header stamp is zero' if msgs else 'no message'}
+        return _receive_axis(times, 'every header stamp is zero' if msgs else 'no message')
+    n = len(stamps)
+
+    def in_line(a: int, b: int) -> bool:
+        """b's stamp goes on from a's: not back, and no jump far beyond the receive times."""
+        d_s = stamps[b] - stamps[a]
+        return 0.0 <= d_s <= FORWARD_BREAK_S + FORWARD_BREAK_RATIO * max(times[b] - times[a],
+                                                                         0.0)
+
+    def back_in_line(j: int, i: int) -> int | None:
+        """The first message after i (up to STRAY_LOOKAHEAD, no zero stamp between) whose stamp
+        goes on from j's."""
+        for k in range(i + 1, min(i + 1 + STRAY_LOOKAHEAD, n)):
+            if stamps[k] is None:
+                return None
+            if in_line(j, k):
+                return k
+        return None
+
     t = [stamps[lead] - (times[lead] - times[i]) for i in range(lead)]
     segments: list[list[int]] = []
-    back = zero = 0
-    last_stamp = seg_stamp0 = seg_t0 = None
-    broken = False
-    for i in range(lead, len(stamps)):
+    back = jump = stray = zero = 0
+    j = None                    # the last message timed by its stamp, in the current segment
+    seg_stamp0 = seg_t0 = 0.0
+    i = lead
+    while i < n:
         x = stamps[i]
         if x is None:                               # a zero stamp: placed by receive time
             zero += 1
-            broken = True
+            j = None
             t.append(t[-1] + max(times[i] - times[i - 1], 0.0))
+            i += 1
             continue
-        if last_stamp is not None and not broken and x >= last_stamp:
+        k = None
+        if j is not None:
+            if in_line(j, i):
+                # a stamp ahead that the next message does not follow (but would from j): i is
+                # the stray (a glitch less than FORWARD_BREAK_S ahead)
+                nxt = i + 1 if i + 1 < n and stamps[i + 1] is not None else None
+                k = nxt if (nxt is not None and not in_line(i, nxt) and in_line(j, nxt)) else i
+            else:
+                k = back_in_line(j, i)
+        if k == i:                                  # goes on in its segment
             t.append(seg_t0 + (x - seg_stamp0))
             segments[-1][1] = i
-        else:                                       # the first, or after a break
-            if last_stamp is not None and not broken:
-                back += 1
+            j = i
+            i += 1
+        elif k is not None:                         # strays i..k-1: by their receive times
+            t_k = seg_t0 + (stamps[k] - seg_stamp0)
+            for m in range(i, k):
+                t.append(min(max(t[-1], t[j] + times[m] - times[j]), t_k))
+            stray += k - i
+            i = k
+        else:                                       # the first, or a new segment
+            if j is not None:
+                if x < stamps[j]:
+                    back += 1
+                else:
+                    jump += 1
             v = x if i == lead else t[-1] + max(times[i] - times[i - 1], 0.0)
             seg_t0, seg_stamp0 = v, x
             t.append(v)
             segments.append([i, i])
-        last_stamp, broken = x, False
-    return {'t': t, 'stamped': True, 'segments': [tuple(s) for s in segments], 'back': back,
-            'zero': zero, 'why': ''}
+            j = i
+            i += 1
+    counts = {'back': back, 'jump': jump, 'stray': stray, 'zero': zero}
+    disorder = back + stray
+    if disorder > OUT_OF_ORDER_MIN and disorder > OUT_OF_ORDER_FRACTION * n:
+        return _receive_axis(times, f'the header stamps are out of order at {disorder} of {n} '
+                             'messages: several publishers whose stamps interleave?', **counts)
+    return {'t': t, 'stamped': True, 'segments': [tuple(s) for s in segments], 'why': '',
+            **counts}
 
 
 def axis_rate_hz(ax: dict) -> float:
     """Messages per second of a :func:`time_axis`: over the stamped segments only (the
-    receive-time joins between them are no sample spacing), else over the whole axis."""
+    receive-time joins between them are no sample spacing), else over the whole axis. A count
+    over a span, not a median step: a topic with several publishers (/diagnostics, one a node)
+    has steps of any length between theirs."""
     t = ax['t']
     if ax['stamped']:
         n = sum(b - a for a, b in ax['segments'])
@@ -264,26 +342,49 @@ def axis_rate_hz(ax: dict) -> float:
     return n / span if n > 0 and span > 0 else math.nan
 
 
+def axis_tick_rate_hz(ax: dict) -> float:
+    """The tick rate of a one-publisher periodic topic (/servo_state): 1 / the median step of
+    its axis within the stamped segments (else of the whole axis), what the spectrum's fs is
+    too; a stray stamp, a join or a pause the segments missed does not move it. No step > 0 in
+    the median: :func:`axis_rate_hz`."""
+    t = np.asarray(ax['t'], dtype=float)
+    if ax['stamped']:
+        steps = np.concatenate([np.diff(t[a:b + 1]) for a, b in ax['segments']] or [[]])
+    else:
+        steps = np.diff(t)
+    dt = float(np.median(steps)) if steps.size else 0.0
+    return 1.0 / dt if dt > 0 else axis_rate_hz(ax)
+
+
 def time_base_text(topic: str, ax: dict) -> str:
     """The summary's "time base:" words for one topic's axis."""
     if not ax['stamped']:
         return f'{topic} receive times ({ax["why"]})'
     n = len(ax['segments'])
-    if n == 1 and not ax['zero']:
-        return f'{topic} header stamps'
-    why = []
-    if ax['back']:
-        why.append(f'a stamp went back {ax["back"]} time(s), e.g. a restarted lock-step plant')
-    if ax['zero']:
-        why.append(f'{ax["zero"]} zero stamp(s)')
-    return (f'{topic} header stamps in {n} segment(s) ({"; ".join(why)}; joined by the receive '
-            'times; the rate is over the segments)')
+    text = f'{topic} header stamps'
+    if n > 1 or ax['zero']:
+        why = []
+        if ax['back']:
+            why.append(f'a stamp went back {ax["back"]} time(s), e.g. a restarted lock-step '
+                       'plant')
+        if ax['jump']:
+            why.append(f'a stamp jumped {ax["jump"]} time(s) more than {FORWARD_BREAK_S:g} s + '
+                       f'{FORWARD_BREAK_RATIO:g}x the receive-time step ahead, e.g. a lock-step '
+                       'plant restarted at a later epoch')
+        if ax['zero']:
+            why.append(f'{ax["zero"]} zero stamp(s)')
+        text += f' in {n} segment(s) ({"; ".join(why)}; joined by the receive times)'
+    if ax['stray']:
+        text += (f'; {ax["stray"]} stray stamp(s) out of line with the messages around them '
+                 '(a late message, a glitch) placed by their receive times')
+    return text
 
 
 def servo_series(rec: dict) -> dict[str, np.ndarray]:
     """Arrays from /servo_state: t (s from the first sample, :func:`time_axis`) and per-axis
-    fields; also the axis itself ('axis'), its 'rate_hz' (:func:`axis_rate_hz`) and 'single_loop'
-    (the /encoder flag: velocity_command_deg_s is then a torque command in deg/s^2)."""
+    fields; also the axis itself ('axis'), its 'rate_hz' (:func:`axis_tick_rate_hz`) and
+    'single_loop' (the /encoder flag: velocity_command_deg_s is then a torque command in
+    deg/s^2)."""
     if SERVO_TOPIC not in rec:
         return {}
     _, times, msgs = rec[SERVO_TOPIC]
@@ -303,7 +404,7 @@ def servo_series(rec: dict) -> dict[str, np.ndarray]:
     s['t0'] = t0
     s['stamped'] = ax['stamped']
     s['axis'] = ax
-    s['rate_hz'] = axis_rate_hz(ax)
+    s['rate_hz'] = axis_tick_rate_hz(ax)
     enc = [m for m in rec.get(ENCODER_TOPIC, (None, [], []))[2] if m is not None]
     s['single_loop'] = bool(enc) and any(getattr(m, 'single_loop', False) for m in enc)
     return s
@@ -339,8 +440,7 @@ def summary_text(path, rec: dict, s: dict) -> str:
     for topic, (_, ts, ms) in rec.items():
         ok = [(t, m) for t, m in zip(ts, ms) if m is not None]
         axes[topic] = (time_axis([t for t, _ in ok], [m for _, m in ok]) if ok else
-                       {'t': list(ts), 'stamped': False, 'segments': [], 'back': 0, 'zero': 0,
-                        'why': 'not decoded'})
+                       _receive_axis(ts, 'not decoded'))
     if s:       # the servo's own time (sim time in lock-step)
         dur = float(s['t'][-1]) if len(s['t']) else 0.0
         lines.append(f'duration: {dur:.2f} s')
