@@ -20,7 +20,7 @@ ROS_WHEELS := "ros-jazzy-rclpy[fastrtps]" ros-jazzy-common-interfaces \
 	ros-jazzy-ament-cmake-pytest
 # (astropy: only the tests' independent reference for the Sun, Moon and planets, test_bodies.py)
 PY_DEPS := numpy scipy control slycot matplotlib pyyaml pytest scikit-build-core empy lark \
-	sgp4 pyerfa palpy mcap hypothesis pytest-xdist astropy
+	sgp4 pyerfa palpy 'mcap>=1.6' hypothesis pytest-xdist astropy
 
 SOURCES := $(shell find src antenna_interfaces -type f -not -path '*/__pycache__/*' 2>/dev/null) pyproject.toml
 

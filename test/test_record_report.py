@@ -289,6 +289,64 @@ def test_recorder_write_error_is_kept_not_raised(tmp_path, monkeypatch):
     assert exc.value.errno == errno.ENOSPC and Subs.made == 0
 
 
+def test_recorder_without_mcap_writer_flush_records_unchunked(tmp_path, monkeypatch):
+    """Review rec-4: Writer.flush() is new in mcap (1.6 has it); with an older mcap every
+    recording longer than 2 s was an AttributeError out of the subscription callback. Without
+    it the recorder writes unchunked (each message to the file at once), so the 2-s flush still
+    holds, and ``note`` says why (the CLI and the demo print it)."""
+    import mcap.writer
+    from antenna_pointing import report
+    from antenna_pointing.record import Recorder
+    monkeypatch.delattr(mcap.writer.Writer, 'flush')        # as an mcap before Writer.flush()
+    path = tmp_path / 'old.mcap'
+    rec = Recorder(_NoRosNode(), path, ['/servo_state'])
+    for k in range(200):                                    # 4 s at 50 Hz: flushed twice
+        m = ServoState()
+        m.mode, m.ticks = 'TRACK', k
+        rec.write('/servo_state', m, t_ns=10**18 + k * 20_000_000)
+    assert rec.error is None
+    assert not rec.chunked and 'has no Writer.flush()' in rec.note and 'mcap>=1.6' in rec.note
+    killed = tmp_path / 'killed.mcap'
+    killed.write_bytes(path.read_bytes())                   # a SIGKILL here
+    r = report.read_recording(killed)
+    assert r.truncated and len(r['/servo_state'][1]) >= 200 - 2 * 50
+    assert rec.close() == {'/servo_state': 200} and rec.error is None
+    assert len(report.read_recording(path)['/servo_state'][1]) == 200
+    monkeypatch.undo()
+    assert Recorder(_NoRosNode(), tmp_path / 'new.mcap', ['/servo_state']).note is None
+
+
+def test_recorder_fsyncs_at_each_flush(tmp_path, monkeypatch):
+    """Review rec-5: "a power loss loses at most 2 s" was promised, but nothing was fsynced
+    (mcap's Writer.flush() does not): the chunks waited in the page cache for the kernel's
+    writeback, about 30 s. Each 2-s flush fsyncs the file now, after the chunk is written, and
+    close() once more; /dev/null (which fsync refuses, EINVAL) records as before."""
+    from antenna_pointing import record
+    synced = []
+    real_fsync = os.fsync
+
+    def fsync(fd):
+        synced.append(os.fstat(fd).st_size)
+        real_fsync(fd)
+    monkeypatch.setattr(record.os, 'fsync', fsync)
+    rec = record.Recorder(_NoRosNode(), tmp_path / 'run.mcap', ['/servo_state'])
+    for k in range(1500):                                   # 30 s at 50 Hz
+        m = ServoState()
+        m.mode, m.ticks = 'TRACK', k
+        rec.write('/servo_state', m, t_ns=10**18 + k * 20_000_000)
+        if k == 1499:
+            n_flushes = len(synced)
+    rec.close()
+    assert n_flushes == 14, synced                          # every 2 s of the 29.98 s
+    assert synced == sorted(set(synced)) and len(synced) == 15     # each after new data; close
+    assert synced[-1] == (tmp_path / 'run.mcap').stat().st_size
+    synced.clear()
+    null = record.Recorder(_NoRosNode(), '/dev/null', ['/servo_state'])
+    for k in range(200):
+        null.write('/servo_state', ServoState(), t_ns=10**18 + k * 20_000_000)
+    assert null.close() == {'/servo_state': 200} and null.error is None and synced == []
+
+
 @integration
 def test_record_write_error_and_empty_recording_exit_codes(tmp_path):
     """`record /dev/full`: one error line, exit 2 (a traceback, exit 1 before); nothing received:

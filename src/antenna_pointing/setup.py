@@ -1,8 +1,8 @@
 """ament_python setup for colcon users (`colcon build`, then `ros2 run antenna_pointing <node>`).
 
 python-control, slycot, sgp4 (TLE targets), pyerfa (astrometry), palpy (refraction) and mcap
-(recordings) are not rosdep keys: `pip install "control>=0.10" slycot sgp4 pyerfa palpy mcap` on
-the host.
+(recordings) are not rosdep keys: `pip install "control>=0.10" slycot sgp4 pyerfa palpy
+"mcap>=1.6"` on the host (mcap 1.6 has Writer.flush(), the recorder's 2-s flush).
 """
 from glob import glob
 

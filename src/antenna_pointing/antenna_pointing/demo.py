@@ -284,6 +284,8 @@ def main(argv=None) -> int:
         from antenna_pointing.record import Recorder
         try:
             recorder = Recorder(node, args.out / 'demo.mcap')
+            if recorder.note:
+                print(f'(recording: {recorder.note})')
         except Exception as exc:   # recording is a convenience, never a failure of the loop
             print(f'(not recording: {exc})')
     ex = make_executor()

@@ -19,9 +19,10 @@ it:
 The .msg files come from the installed share directories (ament_index_python
 get_package_share_directory, else <prefix>/share/<pkg> of the Python prefix and of
 AMENT_PREFIX_PATH). The recording stops cleanly (the MCAP summary and footer written) on SIGINT,
-SIGTERM or after --duration seconds; the data reach the file every FLUSH_INTERVAL_S (2 s), so a
-killed recorder loses no more (`report` reads such a file up to there). Topic names and types
-are checked before the file is opened; an existing non-empty FILE is refused without --force.
+SIGTERM or after --duration seconds; the data reach the disk (fsync) every FLUSH_INTERVAL_S (2 s),
+so a killed recorder or a power loss loses no more (`report` reads such a file up to there).
+Topic names and types are checked before the file is opened; an existing non-empty FILE is
+refused without --force.
 Exit 0 recorded, 1 nothing received (a warning), 2 bad input or a write error (one `error:` line).
 
 Python API (reused by demo.py on its monitor node):
@@ -29,6 +30,7 @@ Python API (reused by demo.py on its monitor node):
     rec = Recorder(node, 'artifacts/demo.mcap')      # default topics; or topics=[...]
     ...spin the node...
     rec.close()                                       # -> {topic: message count}
+    rec.note                                          # None, or a line for the user (old mcap)
 """
 from __future__ import annotations
 
@@ -37,6 +39,7 @@ import math
 import os
 import re
 import signal
+import stat
 import sys
 import threading
 import time
@@ -208,10 +211,15 @@ def resolve_types(types) -> tuple[dict[str, str], dict[str, type]]:
 
 
 #: The recorder hands its chunk to the file at least this often (in the messages' log time),
-#: so a killed recorder (SIGKILL, OOM, power loss) loses at most about this much: with mcap's
-#: default 1 MiB chunks a full-loop recording (about 0.8 kB per 50-Hz tick, 40 kB/s) reached the
-#: disk only every 20-25 s, and a killed one of less than that held no message at all (audit
-#: rec-2). A 2-s chunk of the full loop is about 80 kB before compression.
+#: and fsyncs it, so a killed recorder (SIGKILL, OOM) or a power loss loses at most about this
+#: much: with mcap's default 1 MiB chunks a full-loop recording (about 0.8 kB per 50-Hz tick,
+#: 40 kB/s) reached the disk only every 20-25 s, and a killed one of less than that held no
+#: message at all (audit rec-2). A 2-s chunk of the full loop is about 80 kB before compression.
+#: Without the fsync the chunk waited in the page cache, up to the kernel's writeback interval
+#: (about 30 s) after a power loss (review rec-5); measured on ext4 (a virtual disk) the fsync
+#: took a median 0.25 ms a flush (100k messages: 245k instead of 350k messages/s in-process,
+#: far above any loop rate); a slow SD card takes longer, once every 2 s, within the
+#: subscriptions' queue depth.
 FLUSH_INTERVAL_S = 2.0
 
 
@@ -266,7 +274,27 @@ class Recorder:
         except OSError:
             self._destroy_subscriptions()
             raise
-        writer = Writer(self._file)
+        # Writer.flush() (finish the open chunk, write it out) is new in mcap: 1.6 has it, and
+        # pyproject asks for that; with an older mcap each due flush was an AttributeError out of
+        # the subscription callback (review rec-4). Without it the messages are written
+        # unchunked (each one to the file at once, no compression: 3.6x the size of a synthetic
+        # /servo_state + /encoder run), so the 2-s flush still holds; ``note`` says so.
+        self.chunked = callable(getattr(Writer, 'flush', None))
+        self.note: str | None = None
+        if self.chunked:
+            writer = Writer(self._file)
+        else:
+            import mcap
+            writer = Writer(self._file, use_chunking=False)
+            self.note = (f'mcap {getattr(mcap, "__version__", "(unknown version)")} has no '
+                         'Writer.flush(): recording unchunked and uncompressed, so that the data '
+                         f'still reach the file every {FLUSH_INTERVAL_S:g} s (pip install '
+                         '"mcap>=1.6" for chunks)')
+        # fsync only a regular file: on /dev/null or a pipe it is EINVAL, and nothing to keep
+        try:
+            self._fsync = stat.S_ISREG(os.fstat(self._file.fileno()).st_mode)
+        except (OSError, AttributeError, ValueError):
+            self._fsync = False
         schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
         try:
@@ -316,11 +344,19 @@ class Recorder:
                 self.error = exc
 
     def _flush_if_due(self, t_ns: int) -> None:
-        """(under the lock) The chunk so far to the file (and the OS) when FLUSH_INTERVAL_S has
-        passed since the last flush and a message is waiting."""
+        """(under the lock) The chunk so far to the file, the OS and the disk (fsync) when
+        FLUSH_INTERVAL_S has passed since the last flush and a message is waiting."""
         if self._unflushed and t_ns - self._flushed_ns >= FLUSH_INTERVAL_S * 1e9:
-            self._writer.flush()
+            if self.chunked:
+                self._writer.flush()
+            else:                               # (unchunked: the messages are written already)
+                self._file.flush()
+            self._sync()
             self._flushed_ns, self._unflushed = t_ns, 0
+
+    def _sync(self) -> None:
+        if self._fsync:
+            os.fsync(self._file.fileno())
 
     def flush_if_due(self, t_ns: int | None = None) -> None:
         """:meth:`_flush_if_due` at `t_ns` (default: now), for a recorder's idle loop: the last
@@ -354,6 +390,8 @@ class Recorder:
             if self.error is None:
                 try:
                     self._writer.finish()
+                    self._file.flush()
+                    self._sync()                # (the summary too survives a power loss)
                 except OSError as exc:
                     self.error = exc
             try:
@@ -438,6 +476,8 @@ def main(argv=None) -> int:
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     ex = make_executor()
     ex.add_node(node)
+    if rec.note:
+        print(f'warning: {rec.note}', file=sys.stderr, flush=True)
     print(f'recording {", ".join(topics)} to {args.file}'
           + (f' for {args.duration:g} s' if args.duration is not None else ' (Ctrl-C to stop)'),
           flush=True)
