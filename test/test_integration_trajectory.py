@@ -857,15 +857,18 @@ class _Drive:
     """trajectory_predict in process, its ticks stamped by the test (lock-step-like), its
     commands captured (audit helper-102)."""
 
-    def __init__(self, closing, params):
+    def __init__(self, closing, params, monkeypatch=None, t_ns=None):
         from ros_harness import InProcessNode
         from antenna_pointing.nodes import trajectory_predict as tp
+        if monkeypatch is not None:         # the node's clock is the test's
+            monkeypatch.setattr(tp.TrajectoryPredictNode, '_now_ns', lambda node: self.t)
+        self.t = t_ns
         d = InProcessNode(tp.TrajectoryPredictNode, 'trajectory_predict', params)
         closing(d)
         self.node = d.node
         self.msgs = []
         self.node.pub.publish = self.msgs.append
-        self.t = self.node.active.t0_ns
+        self.t = self.node.active.t0_ns if t_ns is None else t_ns
 
     def tick(self, dt_s=0.02):
         from builtin_interfaces.msg import Time
@@ -992,3 +995,112 @@ def test_profiles_go_on_a_branch_of_the_cable_wrap(closing):
     r = d.mode('STOW')
     assert r.accepted, r.reason
     assert d.tick().az_deg == pytest.approx(10.0)
+
+
+#: 2026-03-20 17:00 UTC: the Sun at az 121.2, el 36.1 from DSS-14
+SUN_AT_121_NS = 1774026000 * 10**9
+
+
+def _table(tmp_path, name='t.csv'):
+    """A predicts table from az 141, el 36 (east of the Sun at SUN_AT_121_NS), moving away."""
+    path = tmp_path / name
+    path.write_text('time_s,az_deg,el_deg\n' + ''.join(
+        f'{t},{141 + 0.005 * t:.6f},{36 + 0.002 * t:.6f}\n' for t in range(0, 3601, 10)))
+    return str(path)
+
+
+def test_a_table_acquired_around_the_sun_goes_on_after_its_route(closing, monkeypatch,
+                                                                 tmp_path):
+    """Review helper-105 (high): a table whose acquisition was routed around the Sun stays
+    wrapped in its route, which the going-on test took for 'on the route' for good: a
+    rate_limit_deg_s change 1500 s in sent it back to its first row (az 148.5 -> 141)."""
+    from antenna_pointing.core.wrap import AcquisitionRoute
+    d = _Drive(closing, {'profile': 'fixed', 'az_deg': 101.0, 'el_deg': 36.0}, monkeypatch,
+               SUN_AT_121_NS)
+    d.encoder(101.0, 36.0)
+    d.tick()
+    assert all(r.successful for r in d.set(sun_avoidance_deg=5.0))
+    assert all(r.successful for r in d.set(predicts_file=_table(tmp_path), profile='predicts'))
+    d.tick()
+    assert isinstance(d.node.active.profile, AcquisitionRoute)
+    m = d.run(1500.0, dt_s=0.5)
+    assert m.az_deg == pytest.approx(148.5, abs=0.01)
+    d.encoder(m.az_deg, m.el_deg, az_rate=0.005, el_rate=0.002)
+    assert all(r.successful for r in d.set(rate_limit_deg_s=0.7))
+    assert d.tick(0.5).az_deg == pytest.approx(148.5 + 0.0025, abs=0.001)
+
+
+def test_the_sun_zone_raised_during_the_slew_onto_a_table_routes_it(closing, monkeypatch,
+                                                                   tmp_path):
+    """Review helper-105 (high, safety): a table that goes on skipped the acquisition check,
+    so the zone raised while the antenna slewed onto the table across the Sun was taken with
+    no route, and the antenna slewed on through the Sun."""
+    from antenna_pointing.core.wrap import AcquisitionRoute
+    d = _Drive(closing, {'profile': 'fixed', 'az_deg': 101.0, 'el_deg': 36.0}, monkeypatch,
+               SUN_AT_121_NS)
+    d.encoder(101.0, 36.0)
+    d.tick()
+    assert all(r.successful for r in d.set(predicts_file=_table(tmp_path), profile='predicts'))
+    d.run(5.0)
+    d.encoder(104.0, 36.0, az_rate=0.8)              # slewing at the Sun (az 121) toward 141
+    assert all(r.successful for r in d.set(sun_avoidance_deg=5.0))
+    m = d.tick()
+    assert isinstance(d.node.active.profile, AcquisitionRoute) and m.mode == 'TRACK'
+
+
+def test_a_past_conjunction_of_a_table_going_on_is_not_checked(closing, monkeypatch, tmp_path):
+    """Review helper-105: a table going on was checked for the Sun over its rows already
+    flown: raising the zone 20 minutes after a conjunction stopped the track."""
+    path = tmp_path / 'past.csv'         # 20 min ago 8 deg from the Sun, now 32 deg away
+    path.write_text(''.join(f'{t},{min(129.0 + 0.03 * t, 167.0):.4f},36.0\n'
+                            for t in range(0, 3601, 10)))
+    d = _Drive(closing, {'profile': 'fixed', 'az_deg': 129.0, 'el_deg': 36.0}, monkeypatch,
+               SUN_AT_121_NS)
+    d.encoder(129.0, 36.0)
+    d.tick()
+    assert all(r.successful for r in d.set(predicts_file=str(path), profile='predicts'))
+    m = d.run(1300.0, dt_s=0.5)
+    d.encoder(m.az_deg, m.el_deg)
+    r = d.set(sun_avoidance_deg=9.5)[0]
+    assert r.successful, r.reason
+    assert d.tick(0.5).mode == 'TRACK', d.node.last_error
+
+
+def test_lockstep_a_change_before_the_first_tick_then_a_limit_change_goes_on(closing):
+    """Review helper-105: a request restarted at the first tick of another lock-step run kept
+    its old run, and every later change that goes on restarted the profile (az 20 -> 0)."""
+    from ros_harness import InProcessNode
+    from rclpy.parameter import Parameter
+    from antenna_pointing.nodes import trajectory_predict as tp
+    d = InProcessNode(tp.TrajectoryPredictNode, 'trajectory_predict',
+                      {'lockstep': True, 'profile': 'ramp', 'ramp_az_rate_deg_s': 0.5})
+    closing(d)
+    node, out = d.node, []
+    node.pub.publish = out.append
+    assert node.set_parameters([Parameter('ramp_az_rate_deg_s', value=0.2)])[0].successful
+    epoch, dt_ns = 1_767_225_600 * 10**9, 20_000_000
+    for k in range(500):                                   # 10 s
+        _lockstep_encoder(node, epoch + k * dt_ns, k)
+    before = out[-1].az_deg
+    assert before == pytest.approx(0.2 * 499 * 0.02, abs=1e-6)
+    assert node.set_parameters([Parameter('rate_limit_deg_s', value=0.7)])[0].successful
+    _lockstep_encoder(node, epoch + 500 * dt_ns, 500)
+    assert out[-1].az_deg == pytest.approx(before + 0.2 * 0.02, abs=1e-6)
+
+
+def test_a_profile_goes_on_on_its_branch_when_the_wrap_changes(closing, tmp_path):
+    """Review helper-105: widening the wrap flipped a sine based at 300 (running at -60) by
+    +360 deg; a table that a narrowed wrap no longer holds was refused during a STOW."""
+    d = _Drive(closing, {'profile': 'sine', 'az_deg': 300.0, 'sine_az_amplitude_deg': 1.0})
+    m = d.run(5.0)
+    assert all(r.successful for r in d.set(az_wrap_max_deg=360.0))
+    assert abs(d.tick().az_deg - m.az_deg) < 0.01
+    path = tmp_path / 'p.csv'
+    path.write_text(''.join(f'{t},{100 + 0.01 * t},45\n' for t in range(100)))
+    assert all(r.successful for r in d.set(predicts_file=str(path), profile='predicts'))
+    d.encoder(100.0, 45.0)
+    d.tick()
+    assert d.mode('STOW').accepted
+    d.tick()
+    r = d.set(az_wrap_min_deg=-50.0, az_wrap_max_deg=50.0)
+    assert all(x.successful for x in r), [x.reason for x in r]

@@ -102,6 +102,30 @@ class Profile:
         return self.sample(t_s)
 
 
+class Continued(Profile):
+    """``profile`` from ``offset_s`` of its own time on: ``sample(t)`` is
+    ``profile.sample(t + offset_s)``. trajectory_predict re-bases a running test profile or
+    predicts table to the instant a parameter change that goes on with it is taken (a new
+    start there, so that the acquisition and the Sun checks run from now). Other attributes
+    are the profile's own."""
+
+    def __init__(self, profile: Profile, offset_s: float):
+        self.profile, self.offset_s = profile, float(offset_s)
+        self.name = getattr(profile, "name", "profile")
+
+    def sample(self, t_s: float) -> TrajectorySample:
+        return self.profile.sample(t_s + self.offset_s)
+
+    def target_sample(self, t_s: float) -> TrajectorySample:
+        f = getattr(self.profile, "target_sample", self.profile.sample)
+        return f(t_s + self.offset_s)
+
+    def __getattr__(self, name):
+        if name in ("profile", "offset_s"):     # (not set yet: copy, pickle)
+            raise AttributeError(name)
+        return getattr(self.profile, name)
+
+
 class Fixed(Profile):
     """Constant command (hold a position)."""
 

@@ -15,8 +15,8 @@ never runs into a limit, refused (with the reason; the previous target stays) wh
 the elevation limits for the whole window, keyhole-planned within the drive limits when
 `keyhole_planning` is on.
 
-Operating modes (service ~/set_mode, antenna_interfaces/SetMode): STOP (hold the current encoder
-position), SLEW (to az_deg/el_deg, within the limits), TRACK (the configured `profile`; `target`
+Operating modes (service ~/set_mode, antenna_interfaces/SetMode): STOP (hold where the antenna
+can stop: the encoder plus its braking distance), SLEW (to az_deg/el_deg, within the limits), TRACK (the configured `profile`; `target`
 may name the profile), STOW (stow position). The mode shows in every /pointing_command.
 
 Sun avoidance (`sun_avoidance_deg` > 0): plans and held points that come within the zone are
@@ -57,7 +57,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from antenna_pointing.core.targets import (BODIES, Site, make_source, sun_avoidance_reason,
                                            sun_separation_deg)
 from antenna_pointing.core.controller import stopping_point_deg
-from antenna_pointing.core.trajectory import PROFILE_NAMES, make_profile
+from antenna_pointing.core.trajectory import PROFILE_NAMES, Continued, make_profile
 from antenna_pointing.core.wrap import (AcquisitionRoute, TrackLimits, TrackRefused, choose_wrap,
                                         great_circle_deg, plan_slew, plan_track, slew_time_s)
 from antenna_pointing.nodes.common import guard_sim_time, stow_elevation
@@ -255,16 +255,58 @@ class OutsideLimits(ValueError):
 
 def wrap_branch_deg(az_deg: float, lim: TrackLimits, current_az_deg: float | None) -> float:
     """``az_deg`` on the branch of the cable wrap nearest ``current_az_deg`` (the antenna),
-    or, not known, nearest ``az_deg`` itself; the nearest the wrap holds, else (no branch
-    inside) the one nearest the wrap."""
+    or, not known, nearest ``az_deg`` itself; the nearest the wrap holds, a tie to the one
+    farther from the wrap's ends (as :func:`~antenna_pointing.core.wrap.choose_wrap` chooses a
+    SLEW's), else (no branch inside) the one nearest the wrap."""
     ref = az_deg if current_az_deg is None else current_az_deg
     base = az_deg % 360.0
     cands = [base + 360.0 * k for k in range(-3, 4)]
     inside = [c for c in cands if lim.az_min_deg <= c <= lim.az_max_deg]
     if inside:
-        return min(inside, key=lambda c: (abs(c - ref), c))
+        return min(inside, key=lambda c: (round(abs(c - ref), 9),
+                                          -min(c - lim.az_min_deg, lim.az_max_deg - c)))
     mid = 0.5 * (lim.az_min_deg + lim.az_max_deg)
     return min(cands, key=lambda c: abs(c - mid))
+
+
+def build_test_profile(v: dict, lim: TrackLimits, from_s: float = 0.0,
+                 ref_az_deg: float | None = None):
+    """The test profile (step, ramp, sine, acquire_track) of the parameters ``v``, on a
+    branch of the cable wrap: its base (acquire_track: its start) as given when the wrap holds
+    it, else on the branch nearest it (based at az 300 on a +-270 wrap, a ramp sat clamped at
+    270: audit helper-102), acquire_track's target on the branch nearest its start; going on
+    from its own time ``from_s``, shifted by the turns that put its command there nearest
+    ``ref_az_deg``, the command it runs (a wrap change flipped a sine 360 deg: review
+    helper-105)."""
+    def make(shift: float):
+        name = v['profile']
+        base = dict(az_base_deg=v['az_deg'] + shift, el_base_deg=v['el_deg'])
+        if name == 'step':
+            return make_profile('step', t0_s=v['step_time_s'],
+                                az_amplitude_deg=v['step_az_deg'],
+                                el_amplitude_deg=v['step_el_deg'], **base)
+        if name == 'ramp':
+            return make_profile('ramp', az_rate_deg_s=v['ramp_az_rate_deg_s'],
+                                el_rate_deg_s=v['ramp_el_rate_deg_s'], **base)
+        if name == 'sine':
+            return make_profile('sine', az_amplitude_deg=v['sine_az_amplitude_deg'],
+                                el_amplitude_deg=v['sine_el_amplitude_deg'],
+                                period_s=v['sine_period_s'], **base)
+        a0 = v['acquire_start_az_deg'] + shift
+        return make_profile('acquire_track', az_start_deg=a0,
+                            az_target_deg=wrap_branch_deg(v['acquire_target_az_deg'], lim, a0),
+                            az_target_rate_deg_s=v['acquire_target_rate_deg_s'],
+                            el_start_deg=v['el_deg'], el_target_deg=v['el_deg'],
+                            t0_s=v['acquire_time_s'])
+    a = v['acquire_start_az_deg'] if v['profile'] == 'acquire_track' else v['az_deg']
+    shift = 0.0 if lim.az_min_deg <= a <= lim.az_max_deg else wrap_branch_deg(a, lim, None) - a
+    profile = make(shift)
+    if ref_az_deg is not None:
+        az = profile.sample(from_s).az_deg
+        turns = wrap_branch_deg(az, lim, ref_az_deg) - az
+        if abs(turns) > 1e-9:
+            profile = make(shift + turns)
+    return profile
 
 
 def held_point_sun_reason(v: dict, epoch, az_deg: float, el_deg: float) -> str | None:
@@ -467,19 +509,21 @@ def site_from(v: dict) -> Site:
 
 
 def build_profile(v: dict, epoch: dt.datetime, current_az_deg: float | None,
-                  start_state: dict | None = None):
+                  start_state: dict | None = None, from_s: float = 0.0,
+                  branch_ref_az_deg: float | None = None):
     """(profile, unavoidable error mdeg) for the parameter set `v` (ValueError with a reason).
 
     Test profiles start at profile time 0; a real target is planned over the window from `epoch`
     with the cable wrap chosen from `current_az_deg`, and from `start_state` (the command of
-    the plan it replaces, :func:`~antenna_pointing.core.wrap.plan_track`) when given."""
+    the plan it replaces, :func:`~antenna_pointing.core.wrap.plan_track`) when given.
+    A test profile or table that goes on from its own time ``from_s`` (``epoch`` its time 0)
+    stays on the cable-wrap branch of its command ``branch_ref_az_deg`` (a wrap change flipped
+    a sine 360 deg), and a table's Sun check covers its rows from ``from_s`` on (a conjunction
+    20 minutes past stopped the track: review helper-105)."""
     name = v['profile']
     lim = limits_from(v)
-    # a test profile's base on a branch of the cable wrap when it is not on one itself (based
-    # at az 300 on a +-270 wrap, a ramp sat clamped at 270: audit helper-102)
-    shift = 0.0 if lim.az_min_deg <= v['az_deg'] <= lim.az_max_deg else (
-        wrap_branch_deg(v['az_deg'], lim, None) - v['az_deg'])
-    base = dict(az_base_deg=v['az_deg'] + shift, el_base_deg=v['el_deg'])
+    if name in ('step', 'ramp', 'sine', 'acquire_track'):
+        return build_test_profile(v, lim, from_s, branch_ref_az_deg), 0.0
     if name == 'fixed':       # the same direction on a branch of the cable wrap (az 360: 0)
         # the branch nearest the antenna (it slewed 350 deg for a target 10 deg away on the
         # other branch); one inside the limits, else refused (it was held at the limit,
@@ -495,32 +539,21 @@ def build_profile(v: dict, epoch: dt.datetime, current_az_deg: float | None,
         if reason:
             raise ValueError(reason)
         return make_profile('fixed', az_deg=az, el_deg=v['el_deg']), 0.0
-    if name == 'step':
-        return make_profile('step', t0_s=v['step_time_s'], az_amplitude_deg=v['step_az_deg'],
-                            el_amplitude_deg=v['step_el_deg'], **base), 0.0
-    if name == 'ramp':
-        return make_profile('ramp', az_rate_deg_s=v['ramp_az_rate_deg_s'],
-                            el_rate_deg_s=v['ramp_el_rate_deg_s'], **base), 0.0
-    if name == 'sine':
-        return make_profile('sine', az_amplitude_deg=v['sine_az_amplitude_deg'],
-                            el_amplitude_deg=v['sine_el_amplitude_deg'],
-                            period_s=v['sine_period_s'], **base), 0.0
-    if name == 'acquire_track':       # (the start on a branch, the target moved with it)
-        a0 = v['acquire_start_az_deg']
-        shift = 0.0 if lim.az_min_deg <= a0 <= lim.az_max_deg else (
-            wrap_branch_deg(a0, lim, None) - a0)
-        return make_profile('acquire_track', az_start_deg=a0 + shift,
-                            az_target_deg=v['acquire_target_az_deg'] + shift,
-                            az_target_rate_deg_s=v['acquire_target_rate_deg_s'],
-                            el_start_deg=v['el_deg'], el_target_deg=v['el_deg'],
-                            t0_s=v['acquire_time_s']), 0.0
     if name == 'predicts':
         if not v['predicts_file']:
             raise ValueError('profile predicts needs predicts_file')
         table = make_profile('predicts', path=v['predicts_file'])
         # on the cable-wrap branch that holds the whole (unwrapped) table, nearest the antenna
         # (a table at az 300 was commanded past the 270-deg wrap); refused if none does
-        w = choose_wrap(table.az_deg, lim, current_az_deg)
+        # (going on: the branch of the row it is at nearest its command, the whole table held;
+        # row 0 against the antenna flipped a wide wrap's branch by 360 deg: review helper-105)
+        az = (np.r_[table.sample(from_s).az_deg, table.az_deg] if branch_ref_az_deg is not None
+              else table.az_deg)
+        try:
+            w = choose_wrap(az, lim, current_az_deg if branch_ref_az_deg is None
+                            else branch_ref_az_deg)
+        except TrackRefused as exc:     # (a STOW's narrowed wrap is not refused for it)
+            raise OutsideLimits(f'predicts table: {exc}') from None
         if w.offset_deg:
             table = table.shifted(w.offset_deg)     # (a branch beyond +-360 deg too)
         els = np.asarray(table.el_deg)
@@ -530,8 +563,12 @@ def build_profile(v: dict, epoch: dt.datetime, current_az_deg: float | None,
                              f'[{lim.el_min_deg:g}, {lim.el_max_deg:g}] (its rows '
                              f'{els.min():g} to {els.max():g} deg)')
         if v['sun_avoidance_deg'] > 0.0:        # the table's rows, from the profile's start
-            reason = sun_avoidance_reason(site_from(v), epoch, table.time_s, table.az_deg,
-                                          table.el_deg, v['sun_avoidance_deg'])
+            ahead = np.asarray(table.time_s) >= from_s - 1e-9
+            ahead[max(int(np.argmax(ahead)) - 1, 0)] = True   # (and the row it is past)
+            reason = sun_avoidance_reason(site_from(v), epoch, np.asarray(table.time_s)[ahead],
+                                          np.asarray(table.az_deg)[ahead],
+                                          np.asarray(table.el_deg)[ahead],
+                                          v['sun_avoidance_deg'])
             if reason:
                 raise ValueError(f'predicts table: {reason}')
         return table, 0.0
@@ -696,12 +733,20 @@ class TrajectoryPredictNode(Node):
             run = self._run_now()
             t0_ns = self._now_ns()
             start = self._replan_start(candidate, t0_ns)
-            cont = self._continued(candidate, changes)
+            cont = self._continued(candidate, changes, t0_ns)
+            from_s, ref = 0.0, None
             if cont is not None and cont.source in TARGET_TYPES:
                 start = start or self._command_state(cont, t0_ns)
             elif cont is not None:
-                t0_ns, run = cont.t0_ns, cont.run     # (it goes on from its own start)
-            profile, err = build_profile(candidate, self._utc_of(t0_ns), self.enc_az, start)
+                # it goes on from where it is (its own time from_s), re-based to start now;
+                # on the cable-wrap branch it runs on (the command's)
+                from_s = (t0_ns - cont.t0_ns) * 1e-9 + getattr(cont.profile, 'offset_s', 0.0)
+                ref = cont.profile.sample((t0_ns - cont.t0_ns) * 1e-9).az_deg
+            going_on = {'from_s': from_s, 'branch_ref_az_deg': ref} if ref is not None else {}
+            profile, err = build_profile(candidate, self._utc_of(t0_ns - int(from_s * 1e9)),
+                                         self.enc_az, start, **going_on)
+            if from_s:
+                profile = Continued(profile, from_s)
         except (ValueError, OSError) as exc:
             if isinstance(exc, OutsideLimits) and not (
                     self._track_request or self._mode_now() in ('TRACK', 'TEST')):
@@ -716,10 +761,8 @@ class TrajectoryPredictNode(Node):
         # is still pending): a parameter set right after a STOW silently cancelled it, and a
         # profile change took the antenna out of STOW with the request's other values unused
         if self._track_request or self._mode_now() in ('TRACK', 'TEST'):
-            if self._mode_of(candidate['profile']) == 'TRACK' and not (
-                    cont is not None and cont.source == 'predicts'):
-                # the slew onto it from the antenna, clear of the Sun (acquisition_plan; not
-                # onto a table going on from its start, which it models from profile time 0)
+            if self._mode_of(candidate['profile']) == 'TRACK':
+                # the slew onto it from the antenna, clear of the Sun (acquisition_plan)
                 try:
                     profile = self._acquisition(candidate, t0_ns, profile)
                 except TrackRefused as exc:
@@ -754,11 +797,13 @@ class TrajectoryPredictNode(Node):
             return None
         return {'az': (s.az_deg, s.az_rate_deg_s), 'el': (s.el_deg, s.el_rate_deg_s)}
 
-    def _continued(self, v: dict, changes: dict) -> Active | None:
+    def _continued(self, v: dict, changes: dict, now_ns: int) -> Active | None:
         """The running (or accepted, pending) profile that a change of ``changes`` goes on
-        with (:data:`OWN_KEYS`), else None: the same source in TRACK or TEST, none of its own
-        keys nor ``profile`` in the change, not the node's own re-plan, and not a predicts
-        table or test profile still on its acquisition route."""
+        with (:data:`OWN_KEYS`), else None: the same source in TRACK or TEST, timed in this
+        lock-step run, none of its own keys nor ``profile`` in the change, not the node's own
+        re-plan, and not on its acquisition route at ``now_ns`` (planned again from the
+        encoder then, as before: a plan from the route's command crossed the Sun, review
+        helper-105)."""
         own = OWN_KEYS.get(v['profile'])
         if own is None or 'profile' in changes or any(k in changes for k in own) \
                 or getattr(self, '_replanning', False):
@@ -768,9 +813,9 @@ class TrajectoryPredictNode(Node):
         if a is None:
             a = getattr(self, 'active', None)
         if (a is None or a.mode not in ('TRACK', 'TEST') or a.source != v['profile']
-                or a.t0_ns is None):
+                or a.t0_ns is None or a.run not in (ANY_RUN, self._run_now())):
             return None
-        if a.source not in TARGET_TYPES and isinstance(a.profile, AcquisitionRoute):
+        if (now_ns - a.t0_ns) * 1e-9 < getattr(a.profile, 'acquisition_s', 0.0):
             return None
         return a
 
@@ -1035,6 +1080,8 @@ class TrajectoryPredictNode(Node):
                         f'{c.mode} {c.source}: timed in another lock-step run (before the '
                         'plant started over, or before its first tick): started at this tick')
                     c.t0_ns = None
+                    if isinstance(c.profile, Continued):    # (went on in that run)
+                        c.profile = c.profile.profile
                 self.active = c
                 self.get_logger().info(f'{c.mode} {c.source} (re)started')
         a = self.active
@@ -1045,7 +1092,7 @@ class TrajectoryPredictNode(Node):
             now_ns = stamp_to_ns(stamp)
             self.lock_now_ns = now_ns
             if a.t0_ns is None:
-                a.t0_ns = now_ns
+                a.t0_ns, a.run = now_ns, self._run     # (timed in this run from now on)
                 # plan from the sim epoch: the parameters' target (a SLEW or STOW started at
                 # this tick is not replaced by it)
                 if a.source in TARGET_TYPES and a.source == self.params.values['profile']:
@@ -1086,7 +1133,7 @@ class TrajectoryPredictNode(Node):
             if a.source == 'slew_route':        # on target: at the route's end, not on it
                 goal = a.profile.sample(a.profile.duration_s)
                 left_s = max(0.0, a.profile.duration_s - elapsed_s)
-            elif elapsed_s < acq_s:
+            elif 0.0 < acq_s and elapsed_s < acq_s:    # (a clock stepped back: no route)
                 goal = a.profile.route.sample(acq_s)
                 left_s = acq_s - elapsed_s
             err_mdeg = 1000.0 * float(great_circle_deg(goal.az_deg, goal.el_deg, self.enc_az,
