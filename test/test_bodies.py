@@ -196,18 +196,16 @@ def _sun_at(utc):
 def test_a_slew_path_from_inside_the_zone_comes_no_closer_to_the_sun():
     """Review of the slew routes: an antenna 4 deg beside the Sun (zone 5) sent to its far
     side was passed as "direct" (the samples were skipped until the path was out) and went
-    0.016 deg from the Sun's centre. Leaving the zone, a path must not come closer."""
+    0.016 deg from the Sun's centre. Leaving the zone, a path must not come closer; a route
+    round it exists (every route was refused as 'coming closer' while it sped up going away,
+    and an early return passed the test on that refusal: audit helper-106)."""
     import datetime as dt
     from antenna_pointing.core.targets import sun_separation_deg
     utc = dt.datetime(2026, 12, 23, 20, 0, 0)
     tp, v, site, saz, sel = _sun_at(utc)
     c = math.cos(math.radians(sel))
     start, end = (saz - 4.0 / c, sel), (saz + 10.0 / c, sel)
-    try:
-        plan = tp.slew_path_plan(dict(v, sun_avoidance_deg=5.0), utc, start, end)
-    except ValueError as exc:
-        assert "closer to the Sun" in str(exc)
-        return
+    plan = tp.slew_path_plan(dict(v, sun_avoidance_deg=5.0), utc, start, end)
     assert plan is not None and "closer to the Sun" in plan.refused["direct"], plan.refused
     t, az, el = plan.route.path(0.2)
     sep = sun_separation_deg(site, utc, t, az, el)
@@ -254,3 +252,23 @@ def test_beside_the_sun_high_up_uses_the_great_circle_offset():
     assert plan.name.startswith("via azimuth"), (plan.name, plan.refused)
     tt, az, el = plan.route.path(0.5)
     assert sun_separation_deg(site, utc, tt, az, el).min() > 20.0
+
+
+def test_the_closest_approach_between_two_path_samples():
+    """sun_path_separation_deg: a segment across the Sun has its closest approach between the
+    samples (not at either end); one going straight away or sideways from it comes no closer
+    than its nearer end, however long its step (audit helper-106: half a step off both ends
+    read a path speeding up away from the Sun as coming closer)."""
+    import datetime as dt
+    from antenna_pointing.core.targets import sun_path_separation_deg
+    utc = dt.datetime(2026, 12, 23, 20, 0, 0)
+    tp, v, site, saz, sel = _sun_at(utc)
+    c = math.cos(math.radians(sel))
+    t = [0.0, 1.0]
+    # (a step of a slew: az and el linear in time are a great circle within 1e-3 deg)
+    sep, seg = sun_path_separation_deg(site, utc, t, [saz - 0.5 / c, saz + 0.5 / c], [sel, sel])
+    assert sep.min() > 0.49 and seg[0] < 0.01                 # across the Sun
+    sep, seg = sun_path_separation_deg(site, utc, t, [saz + 4.0 / c, saz + 9.0 / c], [sel, sel])
+    assert seg[0] == pytest.approx(sep[0], abs=1e-3)          # straight away
+    sep, seg = sun_path_separation_deg(site, utc, t, [saz + 4.0 / c] * 2, [sel, sel + 3.0])
+    assert seg[0] == pytest.approx(sep[0], abs=1e-3)          # sideways, away

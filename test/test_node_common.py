@@ -169,7 +169,6 @@ def test_gc_pauses_counts_collections_and_the_longest_pause():
         s = p.summary()
         assert int(s['gc_collections'].split('/')[2]) >= 1
         assert float(s['gc_max_pause_ms']) > 0.0
-        assert int(s['gc_pauses_over_5ms']) >= 0
     finally:
         gc.callbacks.remove(p._callback)
 

@@ -133,7 +133,8 @@ def test_controller_accel_limit_at_its_min_never_passes_the_soft_limit():
     loop = _ServoLoop(bank, values, az_deg=265.0, el_deg=45.0)
     loop.run(300.0, 45.0, 2.0)                      # slewing toward az 270 at 0.8 deg/s
     reason = _set(bank, values, {'accel_limit_deg_s2': 1e-6})
-    if reason is not None:
+    if reason is not None:          # (refused: with the reason, naming the parameter)
+        assert 'accel_limit_deg_s2' in reason, reason
         return
     loop.run(300.0, 45.0, 30.0)
     assert loop.max_az <= values['az_max_deg'] + 0.01, (
@@ -157,7 +158,8 @@ def test_plant_accel_limit_at_its_min_still_stops_at_the_final_limit():
         plant.step(0.8, 0.0, 0.02)
     v['accel_limit_deg_s2'] = 1e-6
     reason = plant.validate({k: v[k] for k in vp.PLANT_KEYS})   # the node's _validate
-    if reason is not None:
+    if reason is not None:          # (refused: with the reason, naming the parameter)
+        assert 'accel' in reason, reason
         return
     plant.set_params(accel_limit_deg_s2=1e-6)       # the node's _apply_params at the tick
     max_az = -math.inf

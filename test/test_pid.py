@@ -88,19 +88,21 @@ def test_rigid_torque_plant_and_34m_without_velocity_loop():
 
 
 def test_bumpless_set_params():
+    """Gain changes with a 5-mdeg error standing (the antenna held off the command): the
+    unlimited output for the last inputs is unchanged by each, and the next tick's output at
+    the same inputs moves by about one integral step, not by the gain change (kp 10 -> 20
+    alone would bump it 50 mdeg/s; audit helper-106: the last check could not fail)."""
     c = PIDAxisController(DT, kp=10.0, ki=6.0, kd=5.0, tau_s=0.05, feedforward=True)
     c.reset(0.0)
-    y = 0.0
     for k in range(300):
-        u, _ = c.step(0.01 * min(1.0, k / 100), 0.0, y)
-        y += 0.5 * (0.01 * min(1.0, k / 100) - y) * DT * 10
+        u, _ = c.step(0.01 * min(1.0, k / 100), 0.0, 0.005)
     before = c._uo_at_last_inputs()
     for change in (dict(kp=20.0), dict(kd=1.0), dict(ki=3.0), dict(d_on_measurement=True),
                    dict(tau_s=0.2)):
         c.set_params(**change)
         assert c._uo_at_last_inputs() == pytest.approx(before, abs=1e-9), change
-    u_next, _ = c.step(c._last_r, 0.0, c._last_y)
-    assert abs(u_next - c._last_uo) < 1e-6 or abs(u_next - before) < 0.05
+    c.step(c._last_r, 0.0, c._last_y)
+    assert abs(c._last_uo - before) < 0.005, (c._last_uo, before)
 
 
 @pytest.mark.parametrize("bad", [dict(kp=-1.0), dict(kd=float("nan")), dict(tau_s=-0.1),

@@ -290,18 +290,6 @@ def test_fig_7_7_through_plant(axis):
     assert late >= early > 1e-6
 
 
-def test_speed_report(capsys):
-    """Not a timed assertion: prints the real-time factor of two 34-m axes at 1 kHz."""
-    p = VelocityLoopPlant(PlantConfig(), 0.0, 45.0)
-    n = 2000
-    t0 = time.perf_counter()
-    for k in range(n):
-        p.step(0.5 * math.sin(0.01 * k), 0.3 * math.cos(0.013 * k), TICK)
-    el = time.perf_counter() - t0
-    with capsys.disabled():
-        print(f"\n[plant speed] {el / n * 1e6:.1f} us per 20-ms tick, {n * TICK / el:.0f}x real time")
-
-
 def test_full_rate_step_encoder_rate_rings_at_most_5pct_over_the_limit():
     """The rate limiter bounds the drives' command; the encoder rate of the flexible structure
     overshoots it at the end of the accelerating slew (the bound the fuzz test uses, +8 %)."""

@@ -132,7 +132,7 @@ def test_fig7_10_pi_without_feedforward(key):
     assert_within_book(result("fig7_10_feedforward"), key)
 
 
-@pytest.mark.xfail(strict=True, reason="book miss (README, known misses): the feedforward step "
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason="book miss (README, known misses): the feedforward step "
                    "is the velocity loop's own step response; the resonance that makes kp = 1.6 "
                    "unstable (Fig. 7.7) rings it: 10.6 s vs 4 s, 2.8 Hz vs 1.4 Hz")
 @pytest.mark.parametrize("key", ["settling_time_s_pi_ff", "bandwidth_hz_pi_ff"])
@@ -174,14 +174,14 @@ def test_fig11_8_cpp_settles_fast():
     assert 0.0 < r["metrics"]["cpp_settling_time_s"] < r["book"]["cpp_settling_time_s"]
 
 
-@pytest.mark.xfail(strict=True, reason="book miss (README, known misses): the antenna reaches "
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason="book miss (README, known misses): the antenna reaches "
                    "the CPP command in 0.3 s, then rings at 2.3 Hz (the Fig. 7.7 resonance): "
                    "7 s vs 1.25 s")
 def test_fig11_8_antenna_settling():
     assert_within_book(result("fig11_8_cpp_small_step"), "antenna_settling_time_s")
 
 
-@pytest.mark.xfail(strict=True, reason="book miss (README, known misses): 24 % overshoot of "
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason="book miss (README, known misses): 24 % overshoot of "
                    "the ringing vs 'very little'")
 def test_fig11_8_antenna_small_overshoot():
     r = result("fig11_8_cpp_small_step")
@@ -209,7 +209,7 @@ def test_fig11_12_without_antiwindup_large_oscillation():
     assert m["overshoot_deg_without_aw"] > 5.0 * m["overshoot_deg_with_aw"]
 
 
-@pytest.mark.xfail(strict=True, reason="book miss (README, known misses): without anti-windup "
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason="book miss (README, known misses): without anti-windup "
                    "the 10-deg offset overshoots 69 % and rings for 33 s but decays; a sustained "
                    "limit cycle needs kp >= 1.3, above this plant's critical gain")
 def test_fig11_12_without_antiwindup_unstable():
@@ -241,7 +241,7 @@ def test_fig7_5_trends(key):
     assert r["metrics"][key] is r["book"][key]
 
 
-@pytest.mark.xfail(strict=True, reason="book miss (README, known misses): the settling time "
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason="book miss (README, known misses): the settling time "
                    "does not fall steadily with ki on the rigid antenna (kp 0.5: 14.84, 14.83, "
                    "13.29, 14.65 s over ki = 0.2-0.8 kp; kp 1: 10.75, 7.34, 5.82, 7.46 s): a "
                    "large ki adds overshoot that leaves the 3 % band later")

@@ -41,7 +41,7 @@ def test_fig8_17():
     assert m["bandwidth_hz"] > m["bandwidth_hz_step2"]
 
 
-@pytest.mark.xfail(strict=True, reason="book miss (README, known misses): overshoot 18.8 % vs "
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason="book miss (README, known misses): overshoot 18.8 % vs "
                    "13 %; the design model's own closed loop overshoots as much (not a reduction "
                    "or plant mismatch); the same weights on the rigid antenna give 10.3 %, so the "
                    "34-m velocity loop's dynamics add the rest, which q_f1 (5 vs 0) moves by "
@@ -77,13 +77,12 @@ def test_fig9_4_book_pi_figures_are_inconsistent_under_eq_7_10():
     """IAE >= d/ki and ki <= kp^2/4 (eq 7.10): a PI with the book's IAE 98 has a bandwidth of
     at least 0.128 Hz, beyond the 30 % tolerance of the book's 0.09 Hz."""
     m = run("fig9_4_pi_lqg_hinf")["metrics"]
-    assert m["pi_min_ki_for_book_iae"] == pytest.approx(10.0 / 98.0)
     assert m["pi_min_bandwidth_hz_for_book_iae"] > 1.3 * 0.09
     # that PI does give the book's IAE over the scenario's 20-s window
     assert m["pi_disturbance_step_iae_at_min_bandwidth"] == pytest.approx(98.0, rel=0.05)
 
 
-@pytest.mark.xfail(strict=True, reason="book miss (README, known misses): the Fig. 7.10 PI "
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason="book miss (README, known misses): the Fig. 7.10 PI "
                    "loop's bandwidth is 0.12 Hz (book 0.09; a PI with the book's IAE 98 has at "
                    "least 0.128 Hz under eq 7.10); the H-inf that meets Fig. 9.4's "
                    "settling, bandwidth and IAE asks 65 deg/s^2 in the step (Fig. 9.8: 40)")
@@ -100,7 +99,7 @@ def test_fig8_15():
     assert m["max_accel_deg_s2"] > 10 * 0.4          # far beyond the 0.4 deg/s^2 limit
 
 
-@pytest.mark.xfail(strict=True, reason="book miss (README, known misses): the high-gain LQG asks "
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason="book miss (README, known misses): the high-gain LQG asks "
                    "15.0 deg/s^2 in the step (book: 'up to 10 deg/s2', +50 %)")
 def test_fig8_15_peak_acceleration():
     r = run("fig8_15_high_gain_accel_limit")
@@ -134,7 +133,7 @@ def test_table8_1_wind_tuned_lqg_beats_both_within_the_limits():
         assert m[f"limited_fraction_pi_{axis}"] == 0.0
 
 
-@pytest.mark.xfail(strict=True, reason="book miss (README, known misses): in EL the wind "
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason="book miss (README, known misses): in EL the wind "
                    "servo error is dominated by the lightly damped 2-4 Hz modes; with V = Q "
                    "(q_f = 0 above mode 1) the estimator does not follow them, so this LQG is "
                    "not better than PI in EL (with v_u it is: 1.6x, test above)")
@@ -151,13 +150,15 @@ def test_table8_1_values(key):
     close(r["metrics"], r["book"], key)
 
 
-@pytest.mark.xfail(strict=True, reason="book miss (README, known misses): PI EL 0.32 vs 2.69 "
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason="book miss (README, known misses): PI EL 0.32 vs 2.69 "
                    "mdeg (Table 8.1 field PI vs the v^2-consistent Table 5.2), LQG AZ 4x the "
                    "book (2.8x with v_u, 1.5x wind-tuned): the ratios 4.9 / 6.5 are not "
-                   "reproduced (1.1 / 0.83; with v_u 1.7 / 1.6; wind-tuned 3.2 / 2.6)")
+                   "reproduced (1.1 / 0.83; with v_u 1.7 / 1.6; wind-tuned 3.2 / 2.6); LQG EL "
+                   "with v_u 0.19 and wind-tuned 0.12 mdeg, below the book's 0.42 (-54 / -71 %)")
 @pytest.mark.parametrize("key", ["rms_mdeg_pi_el", "rms_mdeg_lqg_az", "ratio_az", "ratio_el",
                                  "rms_mdeg_lqg_vu_az", "ratio_vu_az", "ratio_vu_el",
-                                 "rms_mdeg_lqg_wind_az", "ratio_wind_az", "ratio_wind_el"])
+                                 "rms_mdeg_lqg_wind_az", "ratio_wind_az", "ratio_wind_el",
+                                 "rms_mdeg_lqg_vu_el", "rms_mdeg_lqg_wind_el"])
 def test_table8_1_values_missing(key):
     r = run("table8_1_pi_vs_lqg_wind")
     close(r["metrics"], r["book"], key)

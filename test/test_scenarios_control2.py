@@ -65,7 +65,7 @@ def test_fig8_25_values(fig825, key):
     assert fig825["metrics"][key] == pytest.approx(fig825["book"][key], rel=REL_TOL)
 
 
-@pytest.mark.xfail(strict=True, reason=(
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
     "book miss (README, known misses): the linear EL step of a raw 10-mdeg step with the "
     "one-tick feedforward pulse (no CPP): bandwidth PP 1.25 Hz (book 1.8), LP 6.5 (20), LL 11 "
     "(40); settling PP 3.9 s (3), PL 3.3 (1.2), LP 1.8 (0.6), LL 0.11 (0.5)"))
@@ -82,7 +82,7 @@ def test_fig8_25_step_values(fig825):
     assert fig825["metrics"][key] == pytest.approx(fig825["book"][key], rel=REL_TOL)
 
 
-@pytest.mark.xfail(strict=True, reason=(
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
     "book miss (README, known misses): LL rms 0.006 mdeg AZ / 0.081 mdeg EL vs book 0.0012 / "
     "0.0057: with the LP velocity loop (the book: 'identical') our LMT-like model leaves the "
     "wind error above the position-loop bandwidth (11-25 Hz here, book 40 Hz); position-LQG "

@@ -67,7 +67,7 @@ def test_torque_bias_lowers_encoder_roughness(bias):
     assert m["gap_at_axis_mdeg"] < 0.1
 
 
-@pytest.mark.xfail(strict=True, reason=(
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
     "book miss (README, known misses): the 15 % bias lowers the backlash-induced encoder "
     "roughness by ~6 % (0.030 -> 0.028 deg/s^2) and the encoder roughness by ~9 %, not the "
     "book's chaotic-to-smooth contrast (criterion: halved): the gap seen at the axis is "

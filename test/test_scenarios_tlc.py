@@ -49,7 +49,8 @@ TABLE13_1_MISSES = {
 
 
 @pytest.mark.parametrize('key', [pytest.param(k, marks=pytest.mark.xfail(
-    strict=True, reason='book miss: ' + why)) for k, why in TABLE13_1_MISSES.items()])
+    strict=True, raises=AssertionError, reason='book miss: ' + why))
+    for k, why in TABLE13_1_MISSES.items()])
 def test_table13_1_misses(table, key):
     m, b = table['metrics'], table['book']
     assert m[key] == pytest.approx(b[key], rel=REL_TOL)

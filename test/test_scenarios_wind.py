@@ -75,7 +75,7 @@ def test_fig5_12_peak_spread_over_seeds(results):
     assert m["el_encoder_peak_mdeg_model2_40s"] <= m["el_encoder_peak_mdeg_model2_40s_max_20_seeds"]
 
 
-@pytest.mark.xfail(strict=True, reason="Fig. 5.12 spans ~+-3 mdeg; our 40-s peak is 6.6 mdeg "
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason="Fig. 5.12 spans ~+-3 mdeg; our 40-s peak is 6.6 mdeg "
                    "with the scenario's seed and 5.2 mdeg in the median of 20 seeds (range "
                    "3.1-6.6; the wind speed of Fig. 5.12 is not stated; we use 32 km/h)")
 @pytest.mark.parametrize("key", ["el_encoder_peak_mdeg_model2_40s",
@@ -100,7 +100,7 @@ def test_table5_2_within_30pct(results, key):
 
 
 @pytest.mark.parametrize("key", MISS_KEYS)
-@pytest.mark.xfail(strict=True, reason="AZ: our AZ velocity loop has the same drive and nearly "
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason="AZ: our AZ velocity loop has the same drive and nearly "
                    "the same torque sensitivity as EL, so AZ errors ~ EL errors (2.7-14x the "
                    "book); model 1 front EL / side AZ: the dish participation of the chosen "
                    "modal model (phi_beam) over-excites the 2.1-Hz dish mode (~3x); *_lqg: "
@@ -116,8 +116,6 @@ def test_table5_2_speed_squared_and_field(results):
     m = r["metrics"]
     assert m["speed_squared_ratio_az"] == pytest.approx(4.0, rel=0.01)
     assert m["speed_squared_ratio_el"] == pytest.approx(4.0, rel=0.01)
-    lo, hi = r["book"]["field_mdeg_side_el"]
-    assert lo <= m["std_mdeg_side_el_model2"] <= hi
     assert m["kt_pinion_az_per_v2"] == pytest.approx(44.4, rel=0.01)
     # the PI integrator removes the steady torque: steady wind adds (almost) nothing to the std
     assert m["std_mdeg_front_el_model2_with_steady"] == pytest.approx(
@@ -125,6 +123,23 @@ def test_table5_2_speed_squared_and_field(results):
     # rigid-body equivalent of model 1 is model 2 by construction
     assert m["std_mdeg_front_el_model1_rigid_equivalent"] == pytest.approx(
         m["std_mdeg_front_el_model2"], rel=1e-6)
+
+
+def test_table5_2_side_el_within_the_field_data(results):
+    r = results["table5_2_wind_servo_errors"]
+    lo, hi = r["book"]["field_mdeg_side_el"]
+    assert lo <= r["metrics"]["std_mdeg_side_el_model2"] <= hi
+
+
+@pytest.mark.parametrize("side,axis", [("front", "el"), ("front", "az"), ("side", "az")])
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason="book miss (README, known "
+                   "misses): the field ranges of Table 5.2 other than side EL are not met by "
+                   "model 2 (front EL 1.30 against 0.6-1.2; AZ 2.7-3.9x the book: our AZ axis "
+                   "responds to torque as EL does); audit helper-106: only side EL was checked")
+def test_table5_2_within_the_other_field_data(results, side, axis):
+    r = results["table5_2_wind_servo_errors"]
+    lo, hi = r["book"][f"field_mdeg_{side}_{axis}"]
+    assert lo <= r["metrics"][f"std_mdeg_{side}_{axis}_model2"] <= hi
 
 
 def test_table5_2_lqg_in_service_lowers_both_axes(results):

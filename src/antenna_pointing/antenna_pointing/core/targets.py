@@ -1087,6 +1087,45 @@ def sun_separation_deg(site: Site, epoch, t_s, az_deg, el_deg) -> np.ndarray:
                                 np.radians(np.asarray(el_deg, dtype=float))))
 
 
+def _unit(az_deg, el_deg) -> np.ndarray:
+    a, e = np.radians(az_deg), np.radians(el_deg)
+    return np.stack([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)], axis=-1)
+
+
+def sun_path_separation_deg(site: Site, epoch, t_s, az_deg, el_deg) -> tuple:
+    """``(sep, seg)``: the Sun's separation (deg) at each sample of the path ``az_deg,
+    el_deg`` at ``t_s`` (s after ``epoch``), and the closest it comes along each segment
+    between two samples, taken as a great-circle arc with the Sun where it is at the
+    segment's start (it moves 0.004 deg/s at most): the distance to the arc's great circle
+    where the foot of the perpendicular lies on the arc, else the nearer end. (Half a step
+    off both samples read an antenna that speeds up sideways past the Sun, or straight away
+    from it, as coming closer: audit helper-106.)"""
+    t = np.atleast_1d(np.asarray(t_s, dtype=float))
+    az = np.atleast_1d(np.asarray(az_deg, dtype=float))
+    el = np.atleast_1d(np.asarray(el_deg, dtype=float))
+    saz, sel = BodySource("sun", site, epoch).position(t)
+    sep = np.degrees(erfa.seps(np.radians(saz), np.radians(sel), np.radians(az),
+                               np.radians(el)))
+    if len(t) < 2:
+        return sep, np.zeros(0)
+    p, q, s = _unit(az[:-1], el[:-1]), _unit(az[1:], el[1:]), _unit(saz[:-1], sel[:-1])
+    n = np.cross(p, q)
+    norm = np.linalg.norm(n, axis=-1)
+    seg = np.minimum(sep[:-1], sep[1:])
+    ok = norm > 1e-12                       # (a segment of zero length: its ends)
+    n_hat = n[ok] / norm[ok, None]
+    sn = np.einsum('ij,ij->i', s[ok], n_hat)
+    foot = s[ok] - sn[:, None] * n_hat
+    on_arc = ((np.einsum('ij,ij->i', np.cross(p[ok], foot), n_hat) >= 0.0)
+              & (np.einsum('ij,ij->i', np.cross(foot, q[ok]), n_hat) >= 0.0)
+              & (np.einsum('ij,ij->i', foot, p[ok] + q[ok]) > 0.0))
+    d = np.degrees(np.arcsin(np.clip(np.abs(sn), 0.0, 1.0)))
+    seg_ok = seg[ok]
+    seg_ok[on_arc] = np.minimum(seg_ok[on_arc], d[on_arc])
+    seg[ok] = seg_ok
+    return sep, seg
+
+
 def sun_avoidance_reason(site: Site, epoch, t_s, az_deg, el_deg, zone_deg: float) -> str | None:
     """Why the commands ``az_deg, el_deg`` at the times ``t_s`` (s after ``epoch``, in time
     order) must not be used: they come within ``zone_deg`` of the Sun (a large dish focuses

@@ -55,7 +55,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from antenna_pointing.core.targets import (BODIES, Site, make_source, sun_avoidance_reason,
-                                           sun_separation_deg)
+                                           sun_path_separation_deg, sun_separation_deg)
 from antenna_pointing.core.controller import stopping_point_deg
 from antenna_pointing.core.trajectory import PROFILE_NAMES, Continued, make_profile
 from antenna_pointing.core.wrap import (AcquisitionRoute, TrackLimits, TrackRefused, choose_wrap,
@@ -370,11 +370,12 @@ def slew_path_plan(v: dict, epoch, start: tuple[float, float], end: tuple[float,
             t = np.concatenate([tb, brake_t + t[1:]])
             az = np.concatenate([pre[0], az[1:]])
             el = np.concatenate([pre[1], el[1:]])
-        sep = sun_separation_deg(site, epoch, t, az, el)
-        # between two samples the path may pass closer than either: half a step of margin
-        step = great_circle_deg(az[:-1], el[:-1], az[1:], el[1:])
-        margin = 0.5 * np.maximum(np.append(step, 0.0), np.insert(step, 0, 0.0))
-        low = sep - margin
+        # between two samples the path may pass closer than either: the closest it comes on
+        # each segment (sun_path_separation_deg). Half a step off both samples read an
+        # antenna that speeds up going away from the Sun as coming closer, and a slew out of
+        # the zone to its far side was refused on every route (audit helper-106)
+        sep, seg = sun_path_separation_deg(site, epoch, t, az, el)
+        low = np.minimum(sep, np.minimum(np.append(seg, np.inf), np.insert(seg, 0, np.inf)))
         # the tolerance narrows to 0 at the end: the antenna arrives on the end point, which
         # the point's own check covers (a point 5.05 deg from the Sun with a 5-deg zone was
         # accepted, and every path onto it refused)
