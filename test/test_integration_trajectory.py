@@ -1104,3 +1104,66 @@ def test_a_profile_goes_on_on_its_branch_when_the_wrap_changes(closing, tmp_path
     d.tick()
     r = d.set(az_wrap_min_deg=-50.0, az_wrap_max_deg=50.0)
     assert all(x.successful for x in r), [x.reason for x in r]
+
+
+def test_a_profile_clamped_at_the_wrap_stays_on_its_branch(closing):
+    """Review helper-108: a sine 260 +- 20 at its peak (commanded held at the 270 wrap limit)
+    jumped -350 deg on a temperature_c change: its branch was taken through the wrap's choice,
+    which can only answer a branch inside."""
+    d = _Drive(closing, {'profile': 'sine', 'az_deg': 260.0, 'sine_az_amplitude_deg': 20.0,
+                         'sine_period_s': 60.0})
+    m = d.run(15.0)                                          # the peak: 280, held at 270
+    assert m.az_deg == pytest.approx(270.0)
+    assert all(r.successful for r in d.set(temperature_c=20.0))
+    assert d.tick().az_deg == pytest.approx(270.0)
+
+
+def test_a_change_on_a_tables_acquisition_route_keeps_the_tables_time(closing, monkeypatch,
+                                                                     tmp_path):
+    """Review helper-108: a change 40 s into a table's acquisition route (around the Sun)
+    restarted the table at row 0 from then: it ran 40.5 s late for good."""
+    from antenna_pointing.core.wrap import AcquisitionRoute
+    d = _Drive(closing, {'profile': 'fixed', 'az_deg': 101.0, 'el_deg': 36.0,
+                         'sun_avoidance_deg': 5.0}, monkeypatch, SUN_AT_121_NS)
+    d.encoder(101.0, 36.0)
+    d.tick()
+    t_load = d.t
+    assert all(r.successful for r in d.set(predicts_file=_table(tmp_path), profile='predicts'))
+    d.tick()
+    assert isinstance(d.node.active.profile, AcquisitionRoute)
+    m = d.run(40.0, dt_s=0.5)
+    d.encoder(m.az_deg, m.el_deg, m.az_rate_deg_s, m.el_rate_deg_s)
+    assert all(r.successful for r in d.set(temperature_c=20.0))
+    m = d.run(1400.0, dt_s=0.5)
+    t = (d.t - t_load) * 1e-9 - 0.02         # (the table was taken at the tick after t_load)
+    assert m.az_deg == pytest.approx(141.0 + 0.005 * t, abs=0.002)
+
+
+def test_a_going_on_table_is_checked_on_its_rows_ahead(closing, monkeypatch, tmp_path):
+    """Review helper-108: only the Sun check skipped the rows already flown: a wrap that holds
+    every row ahead was refused, a table whose rows ahead all lie below a raised el_min_deg
+    was accepted, and an ended table had only its row 0 checked for the Sun (a zone raised
+    while it held its last row, 36 deg from the Sun, stopped it)."""
+    path = tmp_path / 'a.csv'                                # az 100 -> 244, then el 20
+    path.write_text(''.join(f'{t},{100 + 0.04 * t:.3f},{40.0 if t < 3000 else 20.0}\n'
+                            for t in range(0, 3601, 10)))
+    d = _Drive(closing, {'profile': 'fixed', 'az_deg': 100.0, 'el_deg': 40.0}, monkeypatch,
+               SUN_AT_121_NS)
+    d.encoder(100.0, 40.0)
+    d.tick()
+    assert all(r.successful for r in d.set(predicts_file=str(path), profile='predicts'))
+    m = d.run(3020.0, dt_s=1.0)
+    d.encoder(m.az_deg, m.el_deg, 0.04)
+    r = d.set(az_wrap_min_deg=180.0)[0]
+    assert r.successful, r.reason
+    r = d.set(el_min_deg=25.0)[0]
+    assert not r.successful and 'no row ahead inside the elevation limits' in r.reason
+    ended = tmp_path / 'e.csv'                               # ends at 1300 s, 36 deg away
+    ended.write_text(''.join(f'{t},{129.0 + 0.03 * t:.3f},36.0\n' for t in range(0, 1301, 10)))
+    assert all(x.successful for x in d.set(az_wrap_min_deg=-270.0))
+    assert all(x.successful for x in d.set(predicts_file=str(ended)))
+    m = d.run(1500.0, dt_s=0.5)
+    d.encoder(m.az_deg, m.el_deg)
+    r = d.set(sun_avoidance_deg=9.5)[0]
+    assert r.successful, r.reason
+    assert d.tick(0.5).mode == 'TRACK', d.node.last_error

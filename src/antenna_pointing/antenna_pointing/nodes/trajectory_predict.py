@@ -302,9 +302,11 @@ def build_test_profile(v: dict, lim: TrackLimits, from_s: float = 0.0,
     shift = 0.0 if lim.az_min_deg <= a <= lim.az_max_deg else wrap_branch_deg(a, lim, None) - a
     profile = make(shift)
     if ref_az_deg is not None:
-        az = profile.sample(from_s).az_deg
-        turns = wrap_branch_deg(az, lim, ref_az_deg) - az
-        if abs(turns) > 1e-9:
+        # the turns that put it where it runs (its unclamped command): through the wrap's
+        # choice, a profile clamped at the wrap was moved a full turn inside (review
+        # helper-108)
+        turns = 360.0 * round((ref_az_deg - profile.sample(from_s).az_deg) / 360.0)
+        if turns:
             profile = make(shift + turns)
     return profile
 
@@ -544,12 +546,19 @@ def build_profile(v: dict, epoch: dt.datetime, current_az_deg: float | None,
         if not v['predicts_file']:
             raise ValueError('profile predicts needs predicts_file')
         table = make_profile('predicts', path=v['predicts_file'])
+        # the rows still ahead (going on from from_s: from the row it is past; a table that
+        # ended, its last row), which the wrap, elevation and Sun checks look at (rows already
+        # flown refused a wrap that holds the rest, and a conjunction 20 min past stopped the
+        # track: reviews helper-105, helper-108)
+        t_rows = np.asarray(table.time_s)
+        i0 = int(np.searchsorted(t_rows, from_s - 1e-9)) if from_s > 0.0 else 0
+        keep = slice(max(min(i0, len(t_rows) - 1) - 1, 0) if from_s > 0.0 else 0, None)
         # on the cable-wrap branch that holds the whole (unwrapped) table, nearest the antenna
         # (a table at az 300 was commanded past the 270-deg wrap); refused if none does
-        # (going on: the branch of the row it is at nearest its command, the whole table held;
+        # (going on: the branch of the row it is at nearest its command, the rows ahead held;
         # row 0 against the antenna flipped a wide wrap's branch by 360 deg: review helper-105)
-        az = (np.r_[table.sample(from_s).az_deg, table.az_deg] if branch_ref_az_deg is not None
-              else table.az_deg)
+        az = (np.r_[table.sample(from_s).az_deg, np.asarray(table.az_deg)[keep]]
+              if branch_ref_az_deg is not None else table.az_deg)
         try:
             w = choose_wrap(az, lim, current_az_deg if branch_ref_az_deg is None
                             else branch_ref_az_deg)
@@ -557,18 +566,17 @@ def build_profile(v: dict, epoch: dt.datetime, current_az_deg: float | None,
             raise OutsideLimits(f'predicts table: {exc}') from None
         if w.offset_deg:
             table = table.shifted(w.offset_deg)     # (a branch beyond +-360 deg too)
-        els = np.asarray(table.el_deg)
+        els = np.asarray(table.el_deg)[keep]
         if not np.any((els >= lim.el_min_deg) & (els <= lim.el_max_deg)):
             # (a table wholly below the limit was commanded held at it: audit helper-102)
-            raise OutsideLimits(f'predicts table: no row inside the elevation limits '
-                             f'[{lim.el_min_deg:g}, {lim.el_max_deg:g}] (its rows '
-                             f'{els.min():g} to {els.max():g} deg)')
+            raise OutsideLimits(f'predicts table: no row {"ahead " if from_s else ""}inside '
+                                f'the elevation limits [{lim.el_min_deg:g}, '
+                                f'{lim.el_max_deg:g}] (its rows {els.min():g} to '
+                                f'{els.max():g} deg)')
         if v['sun_avoidance_deg'] > 0.0:        # the table's rows, from the profile's start
-            ahead = np.asarray(table.time_s) >= from_s - 1e-9
-            ahead[max(int(np.argmax(ahead)) - 1, 0)] = True   # (and the row it is past)
-            reason = sun_avoidance_reason(site_from(v), epoch, np.asarray(table.time_s)[ahead],
-                                          np.asarray(table.az_deg)[ahead],
-                                          np.asarray(table.el_deg)[ahead],
+            reason = sun_avoidance_reason(site_from(v), epoch, t_rows[keep],
+                                          np.asarray(table.az_deg)[keep],
+                                          np.asarray(table.el_deg)[keep],
                                           v['sun_avoidance_deg'])
             if reason:
                 raise ValueError(f'predicts table: {reason}')
@@ -802,9 +810,10 @@ class TrajectoryPredictNode(Node):
         """The running (or accepted, pending) profile that a change of ``changes`` goes on
         with (:data:`OWN_KEYS`), else None: the same source in TRACK or TEST, timed in this
         lock-step run, none of its own keys nor ``profile`` in the change, not the node's own
-        re-plan, and not on its acquisition route at ``now_ns`` (planned again from the
-        encoder then, as before: a plan from the route's command crossed the Sun, review
-        helper-105)."""
+        re-plan, and, a real target, not on its acquisition route at ``now_ns`` (planned again
+        from the encoder then, as before: a plan from the route's command crossed the Sun,
+        review helper-105). A table on its route goes on, its route planned again (its rows
+        are timed from its start: restarted, it ran late for good, review helper-108)."""
         own = OWN_KEYS.get(v['profile'])
         if own is None or 'profile' in changes or any(k in changes for k in own) \
                 or getattr(self, '_replanning', False):
@@ -816,8 +825,9 @@ class TrajectoryPredictNode(Node):
         if (a is None or a.mode not in ('TRACK', 'TEST') or a.source != v['profile']
                 or a.t0_ns is None or a.run not in (ANY_RUN, self._run_now())):
             return None
-        if (now_ns - a.t0_ns) * 1e-9 < getattr(a.profile, 'acquisition_s', 0.0):
-            return None
+        if (a.source in TARGET_TYPES
+                and (now_ns - a.t0_ns) * 1e-9 < getattr(a.profile, 'acquisition_s', 0.0)):
+            return None                 # (a table on its route goes on: its rows are timed)
         return a
 
     def _acquisition(self, v: dict, t0_ns: int, profile):
@@ -1081,8 +1091,13 @@ class TrajectoryPredictNode(Node):
                         f'{c.mode} {c.source}: timed in another lock-step run (before the '
                         'plant started over, or before its first tick): started at this tick')
                     c.t0_ns = None
-                    if isinstance(c.profile, Continued):    # (went on in that run)
-                        c.profile = c.profile.profile
+                    inner = getattr(c.profile, 'profile', None)     # (a route's or a
+                    if isinstance(c.profile, Continued) or isinstance(inner, Continued):
+                        # went on in that run: from its start here, as a new request
+                        c.profile = (c.profile if isinstance(c.profile, Continued)
+                                     else inner).profile
+                        if c.mode == 'TRACK':
+                            self._acq_pending = True        # (planned again at this tick)
                 self.active = c
                 self.get_logger().info(f'{c.mode} {c.source} (re)started')
         a = self.active
