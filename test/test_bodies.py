@@ -265,10 +265,32 @@ def test_the_closest_approach_between_two_path_samples():
     tp, v, site, saz, sel = _sun_at(utc)
     c = math.cos(math.radians(sel))
     t = [0.0, 1.0]
-    # (a step of a slew: az and el linear in time are a great circle within 1e-3 deg)
+    # (a 1-deg step at constant elevation: within 1e-3 deg of its great circle)
     sep, seg = sun_path_separation_deg(site, utc, t, [saz - 0.5 / c, saz + 0.5 / c], [sel, sel])
     assert sep.min() > 0.49 and seg[0] < 0.01                 # across the Sun
     sep, seg = sun_path_separation_deg(site, utc, t, [saz + 4.0 / c, saz + 9.0 / c], [sel, sel])
     assert seg[0] == pytest.approx(sep[0], abs=1e-3)          # straight away
     sep, seg = sun_path_separation_deg(site, utc, t, [saz + 4.0 / c] * 2, [sel, sel + 3.0])
     assert seg[0] == pytest.approx(sep[0], abs=1e-3)          # sideways, away
+
+
+@pytest.mark.parametrize("start,end", [
+    ((179.58775, 30.45245), (191.88345, 27.23977)),     # out of the zone and back in
+    ((185.33104, 31.29025), (166.19191, 36.00942)),     # the same, shallower
+    ((183.40976, 28.82154), (171.35372, 29.12079))])    # 0.23 deg closer in its first step
+def test_a_path_out_of_the_zone_neither_comes_closer_nor_comes_back(start, end):
+    """Review helper-107: with the segment check, a route that left the zone and crossed back
+    in (5.16 deg out, then 3.85) was accepted, and so was one that came 0.23 deg closer in
+    its first step. Each is now routed so that, sampled every 10 ms, it comes no closer than
+    it started while inside, and once out stays out of the zone."""
+    import datetime as dt
+    from antenna_pointing.core.targets import sun_separation_deg
+    utc = dt.datetime(2026, 12, 23, 20, 0, 0)
+    tp, v, site, saz, sel = _sun_at(utc)
+    plan = tp.slew_path_plan(dict(v, sun_avoidance_deg=5.0), utc, start, end)
+    assert plan is not None                            # (the direct slew is not clear)
+    t, az, el = plan.route.path(0.01)
+    sep = sun_separation_deg(site, utc, t, az, el)
+    out = int(np.flatnonzero(sep >= 5.0)[0])
+    assert sep[:out].min() >= sep[0] - 0.01
+    assert sep[out:].min() >= 5.0

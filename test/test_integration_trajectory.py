@@ -1048,18 +1048,25 @@ def test_the_sun_zone_raised_during_the_slew_onto_a_table_routes_it(closing, mon
     assert isinstance(d.node.active.profile, AcquisitionRoute) and m.mode == 'TRACK'
 
 
+def _tracking_table(closing, monkeypatch, tmp_path, az, el, rows: str):
+    """A _Drive on the SUN_AT_121_NS clock, the antenna at (az, el), tracking the predicts
+    table ``rows`` (CSV text) loaded at its first tick."""
+    path = tmp_path / 'rows.csv'
+    path.write_text(rows)
+    d = _Drive(closing, {'profile': 'fixed', 'az_deg': az, 'el_deg': el}, monkeypatch,
+               SUN_AT_121_NS)
+    d.encoder(az, el)
+    d.tick()
+    assert all(r.successful for r in d.set(predicts_file=str(path), profile='predicts'))
+    return d
+
+
 def test_a_past_conjunction_of_a_table_going_on_is_not_checked(closing, monkeypatch, tmp_path):
     """Review helper-105: a table going on was checked for the Sun over its rows already
     flown: raising the zone 20 minutes after a conjunction stopped the track."""
-    path = tmp_path / 'past.csv'         # 20 min ago 8 deg from the Sun, now 32 deg away
-    path.write_text(''.join(f'{t},{min(129.0 + 0.03 * t, 167.0):.4f},36.0\n'
-                            for t in range(0, 3601, 10)))
-    d = _Drive(closing, {'profile': 'fixed', 'az_deg': 129.0, 'el_deg': 36.0}, monkeypatch,
-               SUN_AT_121_NS)
-    d.encoder(129.0, 36.0)
-    d.tick()
-    assert all(r.successful for r in d.set(predicts_file=str(path), profile='predicts'))
-    m = d.run(1300.0, dt_s=0.5)
+    d = _tracking_table(closing, monkeypatch, tmp_path, 129.0, 36.0, ''.join(
+        f'{t},{min(129.0 + 0.03 * t, 167.0):.4f},36.0\n' for t in range(0, 3601, 10)))
+    m = d.run(1300.0, dt_s=0.5)        # 20 min ago 8 deg from the Sun, now 32 deg away
     d.encoder(m.az_deg, m.el_deg)
     r = d.set(sun_avoidance_deg=9.5)[0]
     assert r.successful, r.reason
@@ -1144,14 +1151,8 @@ def test_a_going_on_table_is_checked_on_its_rows_ahead(closing, monkeypatch, tmp
     every row ahead was refused, a table whose rows ahead all lie below a raised el_min_deg
     was accepted, and an ended table had only its row 0 checked for the Sun (a zone raised
     while it held its last row, 36 deg from the Sun, stopped it)."""
-    path = tmp_path / 'a.csv'                                # az 100 -> 244, then el 20
-    path.write_text(''.join(f'{t},{100 + 0.04 * t:.3f},{40.0 if t < 3000 else 20.0}\n'
-                            for t in range(0, 3601, 10)))
-    d = _Drive(closing, {'profile': 'fixed', 'az_deg': 100.0, 'el_deg': 40.0}, monkeypatch,
-               SUN_AT_121_NS)
-    d.encoder(100.0, 40.0)
-    d.tick()
-    assert all(r.successful for r in d.set(predicts_file=str(path), profile='predicts'))
+    d = _tracking_table(closing, monkeypatch, tmp_path, 100.0, 40.0, ''.join(   # az 100-244
+        f'{t},{100 + 0.04 * t:.3f},{40.0 if t < 3000 else 20.0}\n' for t in range(0, 3601, 10)))
     m = d.run(3020.0, dt_s=1.0)
     d.encoder(m.az_deg, m.el_deg, 0.04)
     r = d.set(az_wrap_min_deg=180.0)[0]

@@ -323,6 +323,11 @@ def held_point_sun_reason(v: dict, epoch, az_deg: float, el_deg: float) -> str |
                                 np.full(len(t), el_deg), zone)
 
 
+#: a slew's path is checked at samples this far apart (s), and each step's chord taken as the
+#: path less the most it can bend off it: each axis accelerates on its own, so in one step the
+#: path leaves the chord by up to a dt^2 / 8 per axis (0.063 deg measured at 1-s steps, review
+#: helper-107; 0.025 deg at 0.5 s, both axes at 0.4 deg/s^2)
+SUN_PATH_STEP_S = 0.5
 #: the path a slew is checked on is this much wider than the zone (deg): the antenna follows
 #: the modelled path within 0.023 deg (direct) and 0.017 deg (a route) on the 34-m
 PATH_TOLERANCE_DEG = 0.1
@@ -352,6 +357,7 @@ def slew_path_plan(v: dict, epoch, start: tuple[float, float], end: tuple[float,
     # the braking of a moving antenna (per axis at its acceleration limit)
     brake_t, stop = 0.0, list(start)
     acc = (lim.az_accel_limit_deg_s2, lim.el_accel_limit_deg_s2)
+    bend = (acc[0] + acc[1]) * SUN_PATH_STEP_S ** 2 / 8.0
     for i in (0, 1):
         if rate[i]:
             stop[i] += rate[i] * abs(rate[i]) / (2.0 * acc[i])
@@ -377,7 +383,6 @@ def slew_path_plan(v: dict, epoch, start: tuple[float, float], end: tuple[float,
         # antenna that speeds up going away from the Sun as coming closer, and a slew out of
         # the zone to its far side was refused on every route (audit helper-106)
         sep, seg = sun_path_separation_deg(site, epoch, t, az, el)
-        low = np.minimum(sep, np.minimum(np.append(seg, np.inf), np.insert(seg, 0, np.inf)))
         # the tolerance narrows to 0 at the end: the antenna arrives on the end point, which
         # the point's own check covers (a point 5.05 deg from the Sun with a 5-deg zone was
         # accepted, and every path onto it refused)
@@ -385,18 +390,28 @@ def slew_path_plan(v: dict, epoch, start: tuple[float, float], end: tuple[float,
                                  great_circle_deg(az, el, end[0], end[1]))
         k = 0
         if sep[0] < wide[0]:                # inside: out without coming closer
-            out = np.flatnonzero(low >= wide)
+            # out: the first sample outside; up to it no sample or segment closer than the
+            # start (its first step too: review helper-107, an approach of 0.23 deg in the
+            # first step passed, the baseline held that step's own closest point)
+            out = np.flatnonzero(sep >= wide)
             k = int(out[0]) if out.size else len(sep)
-            closer = np.flatnonzero(low[:k] < low[0] - 0.01)
+            near = np.minimum(sep[:k], seg[:k]) if k < len(sep) else np.minimum(
+                sep, np.append(seg, np.inf))
+            closer = np.flatnonzero(near < sep[0] - 0.01)
             if closer.size:
                 i = int(closer[0])
-                return (f'comes closer to the Sun while inside the zone ({float(sep[i]):.2f} '
+                return (f'comes closer to the Sun while inside the zone ({float(near[i]):.2f} '
                         f'deg, {t[i]:.0f} s into the slew; it started {float(sep[0]):.2f} deg '
                         'from it)')
             if k == len(sep):
                 return (f'does not leave the zone (closest {float(np.min(sep)):.2f} deg from '
                         'the Sun)')
-        inside = np.flatnonzero(low[k:] < wide[k:])
+        # from there on every sample and segment outside (a route out of the zone and back in
+        # passed: review helper-107), each segment less the most the commanded path can bend
+        # off its chord in one step (SUN_PATH_STEP_S)
+        rest = np.minimum(sep[k:], np.append(seg[k:] - bend, np.inf))
+        bound = np.minimum(wide[k:], np.append(wide[k + 1:], np.inf))
+        inside = np.flatnonzero(rest < bound)
         if not inside.size:
             return None
         i = k + int(np.argmin(sep[k:]))
@@ -416,7 +431,8 @@ def slew_path_plan(v: dict, epoch, start: tuple[float, float], end: tuple[float,
         math.cos(math.radians(sel)), 1e-9)
     via_az = ([saz - math.degrees(math.asin(ratio)), saz + math.degrees(math.asin(ratio))]
               if ratio <= 1.0 else [])
-    plan = plan_slew(tuple(stop), end, lim, clear, via_el_deg=via_el, via_az_deg=via_az)
+    plan = plan_slew(tuple(stop), end, lim, clear, via_el_deg=via_el, via_az_deg=via_az,
+                     step_s=SUN_PATH_STEP_S)
     if plan.name == 'direct':
         return None
     # commanded from now: the stop point held while the antenna brakes onto it, then the legs
