@@ -648,8 +648,8 @@ def test_report_a_forward_stamp_jump_is_a_segment_break(tmp_path):
     """Review rec-3: a lock-step plant restarted at a later epoch (common.py: the old epoch, a
     later one or an earlier one) keeps the stamps monotone, and the day between the epochs was
     counted as time: 86409.98 s and 0.01 Hz for a 20-s run. A step far beyond the receive-time
-    step (FORWARD_BREAK_S + FORWARD_BREAK_RATIO x it) starts a segment now; a real pause, in the
-    receive times too (the loop stalled 5 s), stays time."""
+    step (FORWARD_BREAK_S + FORWARD_BREAK_RATIO x it, at the topic's speed) starts a segment now;
+    a real pause, in the receive times too (the loop stalled 5 s), stays time."""
     from antenna_pointing import report
     epoch, wall = 1767225600 * 10**9, 1798100000 * 10**9
     recv = [wall + k * 12_500_000 for k in range(1000)]          # lock-step at 1.6x real time
@@ -659,7 +659,7 @@ def test_report_a_forward_stamp_jump_is_a_segment_break(tmp_path):
                                   for k in range(1000)], recv))
     assert 'duration: 19.97 s' in text and '(50.00 Hz)' in text, text
     assert re.search(r'time base: /servo_state header stamps in 2 segment\(s\) \(a stamp jumped 1 '
-                     r'time\(s\) more than 1 s \+ 10x the receive-time step ahead', text), text
+                     r'time\(s\) more than 1 s \+ 10x the usual step ahead', text), text
     assert report.FORWARD_BREAK_S == 1.0 and report.FORWARD_BREAK_RATIO == 10.0
     stall = [wall + k * 20_000_000 + (5 * 10**9 if k >= 500 else 0) for k in range(1000)]
     s, text = _servo_summary(_servo_run(tmp_path / 'stall.mcap', stall,
@@ -668,37 +668,132 @@ def test_report_a_forward_stamp_jump_is_a_segment_break(tmp_path):
     assert 'time base: /servo_state header stamps\n' in text, text
 
 
-def test_report_interleaved_stamps_of_several_publishers_use_receive_times(tmp_path):
+def _topic_hz(text, topic):
+    """The rate on a topic's "messages per topic" line, and the line."""
+    line = next(x for x in text.splitlines() if x.startswith(f'  {topic} '))
+    return float(re.search(r', ([0-9.]+) Hz', line).group(1)), line
+
+
+def test_report_interleaved_stamps_of_several_publishers_are_sorted(tmp_path):
     """Review rec-2: /pointing_correction has two publishers (tlc_lookup and rf_sensor, stamped
     with the encoder tick they answer); with one a tick behind, every second stamp went back and
     started a 2-message segment: 25 Hz for 100 messages a second, and (no /servo_state) twice the
-    duration. Stamps out of order often are left for the receive times, and the time-base line
-    says so; a few back-steps (restarts) keep their segments (test above)."""
-    from antenna_interfaces.msg import EncoderState, PointingCorrection
+    duration. Review rec2-2: left for the receive times instead, in lock-step (the wall clock,
+    here 7.5x real time) it read 750 Hz beside the 50-Hz /servo_state, and with /servo_state
+    present nothing said so. The two publishers share one clock: their stamps, sorted, are the
+    axis now (100 Hz of sim time); stamps that interleave far apart (two clocks) are left for the
+    receive times, and the topic's own line says so."""
+    from antenna_interfaces.msg import PointingCorrection
     from antenna_pointing import report
     from antenna_pointing.record import Recorder
+    epoch, wall = 1767225600 * 10**9, 1798100000 * 10**9
+    st = [epoch + k * 20_000_000 for k in range(1000)]
+    rv = [wall + k * 20_000_000 * 2 // 15 for k in range(1000)]     # lock-step at 7.5x
+    texts = {}
+    for name, b_offset in (('oneclock', 0), ('twoclocks', wall - epoch)):
+        path = tmp_path / f'{name}.mcap'
+        rec = Recorder(_NoRosNode(), path, ['/pointing_correction', '/servo_state'])
+        for k in range(1, 1000):
+            for stamp_ns, recv_ns in ((st[k], rv[k]), (st[k - 1] + b_offset, rv[k] + 100_000)):
+                c = PointingCorrection()
+                c.header.stamp = _stamp(stamp_ns)
+                rec.write('/pointing_correction', c, t_ns=recv_ns)      # B a tick behind A
+            m = ServoState()
+            m.mode, m.header.stamp = 'TRACK', _stamp(st[k])
+            rec.write('/servo_state', m, t_ns=rv[k])
+        rec.close()
+        r = report.read_recording(path)
+        texts[name] = report.summary_text(path, r, report.servo_series(r))
+    text = texts['oneclock']
+    hz, line = _topic_hz(text, '/pointing_correction')
+    assert hz == pytest.approx(100.0, abs=0.11) and '1998' in line, text
+    assert '(stamps sorted: several publishers)' in line, line
+    assert _topic_hz(text, '/servo_state')[0] == pytest.approx(50.0), text
+    ax = report.time_axis(*report.read_recording(tmp_path / 'oneclock.mcap')
+                          ['/pointing_correction'][1:])
+    assert ax['interleaved'] and 'header stamps sorted (out of order at' in \
+        report.time_base_text('/pointing_correction', ax)
+    hz, line = _topic_hz(texts['twoclocks'], '/pointing_correction')
+    assert hz == pytest.approx(750.0, rel=0.01), texts['twoclocks']
+    assert '(by receive times: stamps out of order)' in line, line
+
+
+def test_report_lockstep_restarts_are_segments_not_disorder(tmp_path):
+    """Review rec2-1: every restart of a lock-step plant (a back-step that starts a long
+    segment) was counted as "out of order"; 6 runs of 50 ticks (5 restarts, 1.7 % of the
+    messages) put /servo_state on the receive times, the wall clock at 7.5x: 375 Hz for its
+    50-Hz loop, and the spectrum's fs with it. A back-step followed by more than
+    STRAY_LOOKAHEAD in-order messages is a restart now: 6 segments, 50 Hz."""
+    epoch, wall = 1767225600 * 10**9, 1798100000 * 10**9
+    st = [epoch + (k % 50) * 20_000_000 for k in range(300)]
+    rv = [wall + k * 20_000_000 * 2 // 15 for k in range(300)]     # lock-step at 7.5x
+    s, text = _servo_summary(_servo_run(tmp_path / 'restarts.mcap', st, rv))
+    assert 'servo ticks: 300 (50.00 Hz)' in text, text
+    assert re.search(r'time base: /servo_state header stamps in 6 segment\(s\) \(a stamp went '
+                     r'back 5 time', text), text
+    assert s['axis']['disorder'] == 0 and s['rate_hz'] == pytest.approx(50.0)
+
+
+def test_report_a_short_run_of_stray_stamps_does_not_shift_the_rest(tmp_path):
+    """Review rec2-5: the stray rule looked one message ahead, so two or three consecutive
+    stamps less than 1 s ahead (glitches) were taken as time, and the next good one as a
+    restart: 20.48 s or 20.88 s for a 19.98-s run, "a stamp went back". A run of up to
+    STRAY_LOOKAHEAD stamps ahead, followed by one in line with the segment before them, is
+    strays now. A real step ahead that the run goes on from (0.5 s of ticks lost) stays time,
+    and a restart after a few ticks (it goes back behind the segment) stays a restart."""
     wall = 1798100000 * 10**9
-    st = [wall + k * 20_000_000 for k in range(1000)]
-    rv = [x + 3_000_000 for x in st]
-    path = tmp_path / 'twopub.mcap'
-    rec = Recorder(_NoRosNode(), path, ['/pointing_correction', '/encoder'])
-    for k in range(1, 1000):
-        for stamp_ns, recv_ns in ((st[k], rv[k]), (st[k - 1], rv[k] + 1_000_000)):  # B behind
-            c = PointingCorrection()
-            c.header.stamp = _stamp(stamp_ns)
-            rec.write('/pointing_correction', c, t_ns=recv_ns)
-        e = EncoderState()
-        e.header.stamp = _stamp(st[k])
-        rec.write('/encoder', e, t_ns=rv[k])
-    rec.close()
-    r = report.read_recording(path)
-    text = report.summary_text(path, r, report.servo_series(r))
-    assert 'duration: 19.96 s (the longest span of one topic: /pointing_correction)' in text, text
-    assert re.search(r'/pointing_correction +1998 +antenna_interfaces/msg/PointingCorrection, '
-                     r'100\.0 Hz', text), text
-    assert ('/pointing_correction receive times (the header stamps are out of order at 999 of '
-            '1998 messages: several publishers whose stamps interleave?)') in text, text
-    assert '/encoder header stamps;' in text, text
+    stamps = [wall + k * 20_000_000 for k in range(1000)]
+    recv = [x + 3_000_000 for x in stamps]                       # a real-time loop, 3-ms latency
+    for run, off_ns in ((2, 500_000_000), (3, 900_000_000), (4, 300_000_000)):
+        st = [x + off_ns if 500 <= k < 500 + run else x for k, x in enumerate(stamps)]
+        s, text = _servo_summary(_servo_run(tmp_path / f'run{run}.mcap', st, recv))
+        assert 'duration: 19.98 s' in text, (run, text)
+        assert re.search(rf'time base: /servo_state header stamps; {run} stray stamp\(s\)',
+                         text), (run, text)
+        assert s['t'][600] == pytest.approx(12.0), run
+    st = [x + (500_000_000 if k >= 500 else 0) for k, x in enumerate(stamps)]
+    s, text = _servo_summary(_servo_run(tmp_path / 'ahead.mcap', st, recv))
+    assert 'duration: 20.48 s' in text and 'time base: /servo_state header stamps\n' in text, text
+    st = stamps[:500] + [stamps[0] + k * 20_000_000 for k in range(500)]
+    s, text = _servo_summary(_servo_run(tmp_path / 'restart.mcap', st, recv))
+    assert re.search(r'in 2 segment\(s\) \(a stamp went back 1 time', text), text
+
+
+def test_report_a_faster_lockstep_diagnostics_is_not_split(tmp_path):
+    """Review rec2-4: /diagnostics is sent by 1-Hz steady-clock timers but stamped in sim time,
+    so in lock-step its stamp step is the sim speed x its receive step; against a jump limit of
+    1 s + 10x the receive step, every step was a "jump" above about 11x real time (15x: no Hz at
+    all), and the burst after a 3-s recorder stall at 7.5x split it too. The limit is 10x the
+    topic's usual step now: its median stamp step, or its receive step at its own speed (the
+    median stamp / receive step ratio); a restart a day later is still a break."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from antenna_pointing import report
+    epoch, wall = 1767225600.0, 1798100000.0
+
+    def axis(stamps, recv):
+        msgs = []
+        for x in stamps:
+            d = DiagnosticArray()
+            d.header.stamp = _stamp(int(round(x * 1e9)))
+            msgs.append(d)
+        return report.time_axis(recv, msgs)
+    for speed in (12.0, 15.0, 25.0):            # two nodes' 1-Hz timers, 0.4 s apart
+        recv = sorted([wall + s for s in range(300)] + [wall + s + 0.4 for s in range(300)])
+        ax = axis([epoch + (r - wall) * speed for r in recv], recv)
+        assert ax['stamped'] and len(ax['segments']) == 1 and ax['jump'] == 0, speed
+        assert ax['t'][-1] - ax['t'][0] == pytest.approx(299.4 * speed), speed
+        assert report.axis_rate_hz(ax) == pytest.approx(2.0 / speed, rel=0.01), speed
+    # 7.5x, the recorder stalled 3 s: the queued messages received in a burst
+    recv = sorted([wall + s for s in range(300)] + [wall + s + 0.4 for s in range(300)])
+    stamps = [epoch + (r - wall) * 7.5 for r in recv]
+    recv = [wall + 150 + 3 + 1e-4 * k if wall + 150 <= r < wall + 153 else r
+            for k, r in enumerate(recv)]
+    ax = axis(stamps, recv)
+    assert len(ax['segments']) == 1 and ax['jump'] == 0 and ax['stray'] == 0
+    assert ax['t'][-1] - ax['t'][0] == pytest.approx(299.4 * 7.5)
+    recv = [wall + s for s in range(300)]
+    ax = axis([epoch + s * 12.0 + (86400 if s >= 150 else 0) for s in range(300)], recv)
+    assert len(ax['segments']) == 2 and ax['jump'] == 1
 
 
 def test_report_of_a_recording_without_messages_is_an_error(tmp_path, capsys):

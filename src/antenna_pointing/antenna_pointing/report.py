@@ -196,30 +196,50 @@ def time_base(times, msgs) -> tuple[list[float], bool]:
     return ax['t'], ax['stamped']
 
 
-#: A stamp step larger than FORWARD_BREAK_S + FORWARD_BREAK_RATIO x the receive-time step is a
+#: A stamp step larger than FORWARD_BREAK_S + FORWARD_BREAK_RATIO x the topic's usual step is a
 #: break (a new segment), not time: a lock-step plant restarted at a later epoch keeps the stamps
-#: monotone, and its day-long jump read 86409.98 s and 0.01 Hz for a 20-s run (review rec-3). A
-#: real pause (the loop stalled 5 s) moves the receive times as much and stays time; the ratio
-#: leaves room for a lock-step run faster than real time that lost some messages.
+#: monotone, and its day-long jump read 86409.98 s and 0.01 Hz for a 20-s run (review rec-3).
+#: The usual step is the larger of the topic's median stamp step and its receive-time step times
+#: its speed (the median ratio of stamp step to receive step, at least 1): /diagnostics is sent
+#: by 1-Hz steady-clock timers but stamped in sim time, so in lock-step its stamp steps are the
+#: sim speed x its receive steps, and against 10x the receive step alone every one of them was a
+#: "jump" above about 11x real time, and the burst after a 3-s recorder stall at 7.5x (review
+#: rec2-4). A real pause (the loop stalled 5 s) moves the receive times as much and stays time;
+#: the ratio leaves room for a run that lost some messages.
 FORWARD_BREAK_S = 1.0
 FORWARD_BREAK_RATIO = 10.0
 #: How many messages after one whose stamp is out of line with its segment are looked at for one
 #: in line again: those between are strays (a message delivered late, a glitched stamp), placed
 #: by their receive times, and the segment goes on. A stray that started a segment of its own
 #: moved the rest of the topic by its error: one stamp 100 s off read 119.98 s and 8.3 Hz for a
-#: 19.98-s 50-Hz run (review rec-1). A restart stays out of line for much longer than this.
+#: 19.98-s 50-Hz run (review rec-1). A run of up to this many stamps ahead (less than the jump
+#: limit) followed by one in line with the segment before them, and going on, is strays too:
+#: looked at one message ahead only, two stamps 0.5 s ahead were taken as time and the next
+#: message as a restart (review rec2-5). A restart stays out of line for much longer than this,
+#: and goes back behind the segment, not into it. A back-step that starts a segment of more than
+#: this many messages is a restart; a shorter one is the interleaving pattern.
 STRAY_LOOKAHEAD = 5
-#: Stamps out of order (strays and back-steps) at more than OUT_OF_ORDER_MIN messages and more
-#: than OUT_OF_ORDER_FRACTION of them: the topic's stamps interleave (several publishers, e.g.
-#: tlc_lookup and rf_sensor on /pointing_correction one tick apart), and its receive times are
-#: the axis; as segments it read a quarter of its rate and twice its duration (review rec-2).
+#: Stamps out of order (strays, and back-steps that start a segment of at most STRAY_LOOKAHEAD
+#: messages) at more than OUT_OF_ORDER_MIN messages and more than OUT_OF_ORDER_FRACTION of them:
+#: the topic's stamps interleave (several publishers, e.g. tlc_lookup and rf_sensor on
+#: /pointing_correction one tick apart); as segments it read a quarter of its rate and twice its
+#: duration (review rec-2). A restart (a back-step followed by a long segment) is not disorder:
+#: counted as one, 6 lock-step runs of 50 ticks put /servo_state on the wall clock, 375 Hz for
+#: its 50-Hz loop (review rec2-1).
 OUT_OF_ORDER_MIN = 3
 OUT_OF_ORDER_FRACTION = 0.01
+#: Interleaved stamps no more than this far behind the latest one before them share one clock:
+#: the topic's axis is then its stamps sorted (in lock-step, sim time). On the receive times
+#: instead (the wall clock in lock-step) /pointing_correction read 750 Hz beside the 50-Hz
+#: /servo_state, and nothing said so (review rec2-2). Stamps further apart (a publisher on
+#: another clock, glitches), or interleaving with restarts or zero stamps, leave the receive
+#: times, said on the topic's own line too.
+INTERLEAVE_MAX_S = 1.0
 
 
 def _receive_axis(times, why: str, **counts) -> dict:
     ax = {'t': list(times), 'stamped': False, 'segments': [], 'back': 0, 'jump': 0,
-          'stray': 0, 'zero': 0, 'why': why}
+          'stray': 0, 'zero': 0, 'disorder': 0, 'interleaved': False, 'why': why}
     ax.update(counts)
     return ax
 
@@ -229,20 +249,24 @@ def time_axis(times, msgs) -> dict:
 
     Returns {'t': [s...], 'stamped': bool, 'segments': [(first, last) index of each stamped
     segment], 'back': how often a stamp went back for good, 'jump': how often it jumped forward
-    far beyond the receive times (:data:`FORWARD_BREAK_S`), 'stray': how many stamps were out of
-    line with the messages around them (:data:`STRAY_LOOKAHEAD`), 'zero': how many zero stamps
-    after the first non-zero one, 'why': why the receive times are used (when not stamped)}.
+    far beyond the topic's usual step (:data:`FORWARD_BREAK_S`), 'stray': how many stamps were
+    out of line with the messages around them (:data:`STRAY_LOOKAHEAD`), 'zero': how many zero
+    stamps after the first non-zero one, 'disorder': how many stamps were out of order (strays
+    and short back-step segments), 'interleaved': whether the axis is the stamps sorted, 'why':
+    why the receive times are used (when not stamped)}.
 
     A stamp that goes back and stays back (a lock-step plant restarted: sim time starts again),
-    one that jumps forward far beyond the receive-time step (a restart at a later epoch) or a
-    zero stamp (a publisher before its clock) ends a segment; the next stamped message starts a
-    new one. Within a segment the stamps are the times; a stray stamp, a segment, and a
+    one that jumps forward far beyond the usual step (a restart at a later epoch) or a zero
+    stamp (a publisher before its clock) ends a segment; the next stamped message starts a new
+    one. Within a segment the stamps are the times; a stray stamp, a segment, and a
     zero-stamped message are joined to what comes before by the receive-time gap (all that is
     known there), so the axis never goes back. One such stamp had put the whole topic on the
     receive times, silently: a restarted lock-step run read 80 Hz for its 50-Hz loop (audit
     rec-3). Zero stamps before the first non-zero one are placed before it by their receive
-    times (review helper-65). The receive times are the axis when a message has no header
-    stamp, every stamp is zero, or the stamps are out of order often (:data:`OUT_OF_ORDER_MIN`).
+    times (review helper-65). Stamps out of order often (:data:`OUT_OF_ORDER_MIN`) are
+    interleaved publishers: sorted, they are the axis when they keep close
+    (:data:`INTERLEAVE_MAX_S`). The receive times are the axis when a message has no header
+    stamp, every stamp is zero, or the stamps are out of order often and not close.
     """
     times = list(times)
     stamps: list[float | None] = []
@@ -256,12 +280,25 @@ def time_axis(times, msgs) -> dict:
     if lead is None:
         return _receive_axis(times, 'every header stamp is zero' if msgs else 'no message')
     n = len(stamps)
+    # the topic's usual step (FORWARD_BREAK_S): its median stamp step, and its speed
+    pairs = [(stamps[b] - stamps[b - 1], times[b] - times[b - 1]) for b in range(1, n)
+             if stamps[b] is not None and stamps[b - 1] is not None]
+    steps = [d for d, _ in pairs if d > 0.0]
+    median_step = float(np.median(steps)) if steps else 0.0
+    ratios = [d / r for d, r in pairs if d > 0.0 and r > 0.0]
+    speed = max(float(np.median(ratios)), 1.0) if ratios else 1.0
 
     def in_line(a: int, b: int) -> bool:
-        """b's stamp goes on from a's: not back, and no jump far beyond the receive times."""
+        """b's stamp goes on from a's: not back, and no jump far beyond the usual step."""
         d_s = stamps[b] - stamps[a]
-        return 0.0 <= d_s <= FORWARD_BREAK_S + FORWARD_BREAK_RATIO * max(times[b] - times[a],
-                                                                         0.0)
+        return 0.0 <= d_s <= FORWARD_BREAK_S + FORWARD_BREAK_RATIO * max(
+            speed * max(times[b] - times[a], 0.0), median_step)
+
+    # next_break[i]: the first message after i whose stamp does not go on from the one before
+    next_break = [n] * (n + 1)
+    for b in range(n - 1, 0, -1):
+        ok = stamps[b] is not None and stamps[b - 1] is not None and in_line(b - 1, b)
+        next_break[b - 1] = next_break[b] if ok else b
 
     def back_in_line(j: int, i: int) -> int | None:
         """The first message after i (up to STRAY_LOOKAHEAD, no zero stamp between) whose stamp
@@ -273,8 +310,21 @@ def time_axis(times, msgs) -> dict:
                 return k
         return None
 
+    def after_run_ahead(j: int, i: int) -> int:
+        """i, in line with j, and up to STRAY_LOOKAHEAD-1 messages after it ahead of the segment:
+        the first message after them when it goes on from j (not from them) and the message
+        after it goes on from it, else i (i is no stray)."""
+        m = next_break[i]
+        if (m - i > STRAY_LOOKAHEAD or m >= n or stamps[m] is None or not in_line(j, m)
+                or in_line(i, m)):
+            return i
+        if m + 1 < n and (stamps[m + 1] is None or not in_line(m, m + 1)):
+            return i
+        return m
+
     t = [stamps[lead] - (times[lead] - times[i]) for i in range(lead)]
     segments: list[list[int]] = []
+    kinds: list[str] = []                   # how each segment started
     back = jump = stray = zero = 0
     j = None                    # the last message timed by its stamp, in the current segment
     seg_stamp0 = seg_t0 = 0.0
@@ -289,13 +339,7 @@ def time_axis(times, msgs) -> dict:
             continue
         k = None
         if j is not None:
-            if in_line(j, i):
-                # a stamp ahead that the next message does not follow (but would from j): i is
-                # the stray (a glitch less than FORWARD_BREAK_S ahead)
-                nxt = i + 1 if i + 1 < n and stamps[i + 1] is not None else None
-                k = nxt if (nxt is not None and not in_line(i, nxt) and in_line(j, nxt)) else i
-            else:
-                k = back_in_line(j, i)
+            k = after_run_ahead(j, i) if in_line(j, i) else back_in_line(j, i)
         if k == i:                                  # goes on in its segment
             t.append(seg_t0 + (x - seg_stamp0))
             segments[-1][1] = i
@@ -308,24 +352,40 @@ def time_axis(times, msgs) -> dict:
             stray += k - i
             i = k
         else:                                       # the first, or a new segment
+            kind = 'first' if i == lead else 'zero'
             if j is not None:
                 if x < stamps[j]:
                     back += 1
+                    kind = 'back'
                 else:
                     jump += 1
+                    kind = 'jump'
             v = x if i == lead else t[-1] + max(times[i] - times[i - 1], 0.0)
             seg_t0, seg_stamp0 = v, x
             t.append(v)
             segments.append([i, i])
+            kinds.append(kind)
             j = i
             i += 1
-    counts = {'back': back, 'jump': jump, 'stray': stray, 'zero': zero}
-    disorder = back + stray
+    short_back = sum(1 for (a, b), kind in zip(segments, kinds)
+                     if kind == 'back' and b - a + 1 <= STRAY_LOOKAHEAD)
+    disorder = stray + short_back
+    counts = {'back': back, 'jump': jump, 'stray': stray, 'zero': zero, 'disorder': disorder}
     if disorder > OUT_OF_ORDER_MIN and disorder > OUT_OF_ORDER_FRACTION * n:
+        lag, top = 0.0, stamps[lead]
+        for x in stamps[lead:]:
+            if x is not None:
+                lag, top = max(lag, top - x), max(top, x)
+        if (lead == 0 and zero == 0 and jump == 0 and back == short_back
+                and lag <= INTERLEAVE_MAX_S):
+            return {'t': sorted(stamps), 'stamped': True, 'segments': [(0, n - 1)], 'why': '',
+                    'interleaved': True, **counts}
         return _receive_axis(times, f'the header stamps are out of order at {disorder} of {n} '
-                             'messages: several publishers whose stamps interleave?', **counts)
+                             'messages and not within '
+                             f'{INTERLEAVE_MAX_S:g} s of each other (several clocks, restarts '
+                             'or glitches?)', **counts)
     return {'t': t, 'stamped': True, 'segments': [tuple(s) for s in segments], 'why': '',
-            **counts}
+            'interleaved': False, **counts}
 
 
 def axis_rate_hz(ax: dict) -> float:
@@ -360,6 +420,10 @@ def time_base_text(topic: str, ax: dict) -> str:
     """The summary's "time base:" words for one topic's axis."""
     if not ax['stamped']:
         return f'{topic} receive times ({ax["why"]})'
+    if ax.get('interleaved'):
+        return (f'{topic} header stamps sorted (out of order at {ax["disorder"]} of '
+                f'{len(ax["t"])} messages: several publishers whose stamps interleave, on one '
+                'clock)')
     n = len(ax['segments'])
     text = f'{topic} header stamps'
     if n > 1 or ax['zero']:
@@ -369,7 +433,7 @@ def time_base_text(topic: str, ax: dict) -> str:
                        'plant')
         if ax['jump']:
             why.append(f'a stamp jumped {ax["jump"]} time(s) more than {FORWARD_BREAK_S:g} s + '
-                       f'{FORWARD_BREAK_RATIO:g}x the receive-time step ahead, e.g. a lock-step '
+                       f'{FORWARD_BREAK_RATIO:g}x the usual step ahead, e.g. a lock-step '
                        'plant restarted at a later epoch')
         if ax['zero']:
             why.append(f'{ax["zero"]} zero stamp(s)')
@@ -492,6 +556,11 @@ def summary_text(path, rec: dict, s: dict) -> str:
             r = axis_rate_hz(axes[topic])
             hz = f', {r:.1f} Hz' if math.isfinite(r) else ''
         note = ' (not decoded)' if topic in getattr(rec, 'undecodable', {}) else ''
+        if topic in axes and axes[topic]['disorder'] and not axes[topic]['stamped']:
+            # (beside /servo_state's sim-time rates a wall-clock one said nothing; review rec2-2)
+            note += ' (by receive times: stamps out of order)'
+        elif topic in axes and axes[topic].get('interleaved'):
+            note += ' (stamps sorted: several publishers)'
         lines.append(f'  {topic:24s} {len(ts):7d}  {typ}{hz}{note}')
     return '\n'.join(lines) + '\n'
 
