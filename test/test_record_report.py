@@ -320,13 +320,20 @@ def test_recorder_fsyncs_at_each_flush(tmp_path, monkeypatch):
     """Review rec-5: "a power loss loses at most 2 s" was promised, but nothing was fsynced
     (mcap's Writer.flush() does not): the chunks waited in the page cache for the kernel's
     writeback, about 30 s. Each 2-s flush fsyncs the file now, after the chunk is written, and
-    close() once more; /dev/null (which fsync refuses, EINVAL) records as before."""
+    close() once more; /dev/null (which fsync refuses, EINVAL) records as before. Review rec2-6:
+    the file's directory is fsynced once too, at the start (the new entry; a power loss on vfat
+    could lose the whole file), and never again."""
+    import stat
     from antenna_pointing import record
-    synced = []
+    synced, dirs = [], []
     real_fsync = os.fsync
 
     def fsync(fd):
-        synced.append(os.fstat(fd).st_size)
+        st = os.fstat(fd)
+        if stat.S_ISDIR(st.st_mode):
+            dirs.append((st.st_dev, st.st_ino, len(synced)))
+        else:
+            synced.append(st.st_size)
         real_fsync(fd)
     monkeypatch.setattr(record.os, 'fsync', fsync)
     rec = record.Recorder(_NoRosNode(), tmp_path / 'run.mcap', ['/servo_state'])
@@ -340,11 +347,49 @@ def test_recorder_fsyncs_at_each_flush(tmp_path, monkeypatch):
     assert n_flushes == 14, synced                          # every 2 s of the 29.98 s
     assert synced == sorted(set(synced)) and len(synced) == 15     # each after new data; close
     assert synced[-1] == (tmp_path / 'run.mcap').stat().st_size
+    st = tmp_path.stat()
+    assert dirs == [(st.st_dev, st.st_ino, 0)], dirs       # its directory, once, at the start
     synced.clear()
     null = record.Recorder(_NoRosNode(), '/dev/null', ['/servo_state'])
     for k in range(200):
         null.write('/servo_state', ServoState(), t_ns=10**18 + k * 20_000_000)
     assert null.close() == {'/servo_state': 200} and null.error is None and synced == []
+
+
+@pytest.mark.parametrize('code', ['EINVAL', 'EROFS', 'ENOTSUP', 'EIO', 'ENOSPC'])
+def test_recorder_goes_on_where_the_filesystem_cannot_fsync(tmp_path, monkeypatch, code):
+    """Review rec2-3: a regular file whose filesystem has no fsync (VirtualBox shared folders:
+    EINVAL; some network mounts: EROFS, ENOTSUP) stopped the recording at its first 2-s flush,
+    as a write error: the rest dropped, no summary, exit 2. Those errors turn the fsync off now,
+    with ``fsync_note``, and the recording goes on to a complete file; EIO and ENOSPC from fsync
+    (the data did not reach the disk) are write errors still."""
+    import errno
+    import stat
+    from antenna_pointing import record, report
+    calls = []
+
+    def fsync(fd):
+        if stat.S_ISDIR(os.fstat(fd).st_mode):      # (the directory's: test above)
+            return
+        calls.append(fd)
+        raise OSError(getattr(errno, code), os.strerror(getattr(errno, code)))
+    monkeypatch.setattr(record.os, 'fsync', fsync)
+    path = tmp_path / 'run.mcap'
+    rec = record.Recorder(_NoRosNode(), path, ['/servo_state'])
+    for k in range(500):                                    # 10 s at 50 Hz: 4 flushes
+        m = ServoState()
+        m.mode, m.ticks = 'TRACK', k
+        rec.write('/servo_state', m, t_ns=10**18 + k * 20_000_000)
+    counts = rec.close()
+    r = report.read_recording(path)
+    if code in ('EIO', 'ENOSPC'):
+        assert rec.error is not None and rec.error.errno == getattr(errno, code)
+        assert counts['/servo_state'] < 500 and rec.fsync_note is None
+        return
+    assert rec.error is None and counts == {'/servo_state': 500}
+    assert not r.truncated and len(r['/servo_state'][1]) == 500
+    assert 'cannot fsync' in rec.fsync_note and 'not necessarily the disk' in rec.fsync_note
+    assert len(calls) == 1                          # the first flush's: then off
 
 
 @integration

@@ -395,6 +395,8 @@ def main(argv=None) -> int:
                   'after it not recorded' if recorder.error is not None else '')
         print(f'  recording: {recorder.path} ({sum(rec_counts.values())} messages{failed}; '
               f'antenna-pointing report {recorder.path})')
+        if recorder.fsync_note:
+            print(f'  (recording: {recorder.fsync_note})')
     return 0 if ok else 1
 
 

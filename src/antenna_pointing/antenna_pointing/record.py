@@ -20,7 +20,9 @@ The .msg files come from the installed share directories (ament_index_python
 get_package_share_directory, else <prefix>/share/<pkg> of the Python prefix and of
 AMENT_PREFIX_PATH). The recording stops cleanly (the MCAP summary and footer written) on SIGINT,
 SIGTERM or after --duration seconds; the data reach the disk (fsync) every FLUSH_INTERVAL_S (2 s),
-so a killed recorder or a power loss loses no more (`report` reads such a file up to there).
+so a killed recorder or a power loss loses no more (`report` reads such a file up to there); the
+file's directory is fsynced once (best effort), and a filesystem that cannot fsync
+(FSYNC_UNSUPPORTED) records without it, with a warning.
 Topic names and types are checked before the file is opened; an existing non-empty FILE is
 refused without --force.
 Exit 0 recorded, 1 nothing received (a warning), 2 bad input or a write error (one `error:` line).
@@ -31,10 +33,12 @@ Python API (reused by demo.py on its monitor node):
     ...spin the node...
     rec.close()                                       # -> {topic: message count}
     rec.note                                          # None, or a line for the user (old mcap)
+    rec.fsync_note                                    # None, or: this filesystem cannot fsync
 """
 from __future__ import annotations
 
 import argparse
+import errno
 import math
 import os
 import re
@@ -221,6 +225,12 @@ def resolve_types(types) -> tuple[dict[str, str], dict[str, type]]:
 #: far above any loop rate); a slow SD card takes longer, once every 2 s, within the
 #: subscriptions' queue depth.
 FLUSH_INTERVAL_S = 2.0
+#: fsync errors that mean "this file cannot be synced" (fsync(2): a file that does not support
+#: synchronization), not a failed write: VirtualBox shared folders and some network mounts give
+#: EINVAL, others EROFS or ENOTSUP. Taken as write errors they stopped the recording at its first
+#: 2-s flush, a recording that had worked before the fsync (review rec2-3); the recorder now
+#: goes on without the fsync and says so (``fsync_note``). EIO, ENOSPC, EDQUOT stay write errors.
+FSYNC_UNSUPPORTED = frozenset({errno.EINVAL, errno.EROFS, errno.ENOTSUP, errno.EOPNOTSUPP})
 
 
 class Recorder:
@@ -281,6 +291,7 @@ class Recorder:
         # /servo_state + /encoder run), so the 2-s flush still holds; ``note`` says so.
         self.chunked = callable(getattr(Writer, 'flush', None))
         self.note: str | None = None
+        self.fsync_note: str | None = None      # set when the filesystem cannot fsync
         if self.chunked:
             writer = Writer(self._file)
         else:
@@ -306,6 +317,7 @@ class Recorder:
                 self._channels[topic] = writer.register_channel(
                     topic=topic, message_encoding='cdr', schema_id=schemas[typ])
             self._file.flush()      # the MCAP header on disk: a killed recorder's file is MCAP
+            self._sync_directory()
         except OSError:             # (/dev/full, a full disk)
             self._destroy_subscriptions()
             try:
@@ -355,8 +367,37 @@ class Recorder:
             self._flushed_ns, self._unflushed = t_ns, 0
 
     def _sync(self) -> None:
+        """fsync the file (a regular one); a filesystem that cannot (:data:`FSYNC_UNSUPPORTED`)
+        turns the fsync off, with ``fsync_note``; any other OSError is a write error."""
         if self._fsync:
-            os.fsync(self._file.fileno())
+            try:
+                os.fsync(self._file.fileno())
+            except OSError as exc:
+                if exc.errno not in FSYNC_UNSUPPORTED:
+                    raise
+                self._fsync = False
+                self.fsync_note = (f'this filesystem cannot fsync {str(self.path)!r} '
+                                   f'({exc.strerror or exc}): the data reach the file every '
+                                   f'{FLUSH_INTERVAL_S:g} s but not necessarily the disk, so a '
+                                   'power loss may lose more')
+
+    def _sync_directory(self) -> None:
+        """fsync the file's directory once, best effort: fsync(2) of the file alone does not
+        make its new directory entry durable, and on a filesystem without a journal covering it
+        (vfat or exFAT on an SD card) a power loss could lose the whole new file (review
+        rec2-6). A directory that cannot be opened or synced is left as it is."""
+        if not self._fsync:
+            return
+        try:
+            fd = os.open(self.path.parent, os.O_RDONLY)
+        except OSError:
+            return
+        try:
+            os.fsync(fd)
+        except OSError:
+            pass
+        finally:
+            os.close(fd)
 
     def flush_if_due(self, t_ns: int | None = None) -> None:
         """:meth:`_flush_if_due` at `t_ns` (default: now), for a recorder's idle loop: the last
@@ -485,8 +526,12 @@ def main(argv=None) -> int:
     # machine) does not eat the window; with nothing arriving it gives up DISCOVERY_GRACE_S later.
     t0 = time.monotonic()
     t_first = None
+    fsync_warned = False
     try:
         while not stop.is_set() and rec.error is None:
+            if rec.fsync_note and not fsync_warned:     # (said when it happens, once)
+                print(f'warning: {rec.fsync_note}', file=sys.stderr, flush=True)
+                fsync_warned = True
             now = time.monotonic()
             if t_first is None and rec.total:
                 t_first = now
@@ -504,6 +549,8 @@ def main(argv=None) -> int:
         node.destroy_node()
         rclpy.try_shutdown()
     total = sum(counts.values())
+    if rec.fsync_note and not fsync_warned:             # (first found at close())
+        print(f'warning: {rec.fsync_note}', file=sys.stderr, flush=True)
     if rec.error is not None:
         # (a traceback from close() before; what reached the disk is readable by `report`)
         print(f'error: cannot write recording {str(args.file)!r}: {exc_reason(rec.error)} '
