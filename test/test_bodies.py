@@ -294,3 +294,44 @@ def test_a_path_out_of_the_zone_neither_comes_closer_nor_comes_back(start, end):
     out = int(np.flatnonzero(sep >= 5.0)[0])
     assert sep[:out].min() >= sep[0] - 0.01
     assert sep[out:].min() >= 5.0
+
+
+def test_an_antenna_just_outside_the_band_slews_away_direct():
+    """Review helper-111: the chord's bend was taken off every segment, also one whose nearest
+    point is its own end: an antenna at rest 5.10-5.125 deg from the Sun (zone 5, band 5.1)
+    had every slew refused, radially outward too."""
+    import datetime as dt
+    utc = dt.datetime(2026, 12, 23, 20, 0, 0)
+    tp, v, site, saz, sel = _sun_at(utc)
+    c = math.cos(math.radians(sel))
+    for r0 in (5.105, 5.11, 5.124):
+        assert tp.slew_path_plan(dict(v, sun_avoidance_deg=5.0), utc, (saz + r0 / c, sel),
+                                 (saz + 15.0 / c, sel)) is None, r0
+
+
+def test_a_going_on_table_is_checked_from_its_row_and_its_held_end():
+    """Review helper-111: a table going on kept one past row more than its rows ahead (on row
+    j exactly, row j-1's Sun was checked), and an ended table, holding its last row, had that
+    row checked at its own past time: the Sun coming to the held point passed."""
+    import datetime as dt
+    from antenna_pointing.core.targets import BodySource
+    t0 = dt.datetime(2026, 3, 20, 17, 0, 0)
+    tp, v, site, saz, sel = _sun_at(t0)
+
+    def build(rows, from_s, path):
+        path.write_text(''.join(f'{t},{a:.5f},{e:.5f}\n' for t, a, e in rows))
+        w = dict(v, profile='predicts', predicts_file=str(path), sun_avoidance_deg=3.0)
+        return tp.build_profile(w, t0, rows[0][1], from_s=from_s,
+                                branch_ref_az_deg=rows[0][1])
+    import pathlib
+    import tempfile
+    d = pathlib.Path(tempfile.mkdtemp())
+    rows = [(t, saz + 6.0 + 0.1 * t, sel) for t in (0, 100, 200, 300)]   # row 0 5.2 deg away
+    with pytest.raises(ValueError, match="of the Sun"):
+        build(rows, 99.0, d / "a.csv")
+    build(rows, 100.0, d / "b.csv")                  # on row 1: row 0 is flown
+    p = tuple(float(x[0]) for x in BodySource("sun", site, t0 + dt.timedelta(seconds=1800))
+              .position([0.0]))                      # where the Sun is at 1800 s, +1 deg AZ
+    rows = [(t, p[0] + 1.0 - 0.01 * (300 - t), p[1]) for t in (0, 100, 200, 300)]
+    with pytest.raises(ValueError, match="of the Sun"):
+        build(rows, 1500.0, d / "c.csv")             # ended, holding its last row

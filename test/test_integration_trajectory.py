@@ -1168,3 +1168,38 @@ def test_a_going_on_table_is_checked_on_its_rows_ahead(closing, monkeypatch, tmp
     r = d.set(sun_avoidance_deg=9.5)[0]
     assert r.successful, r.reason
     assert d.tick(0.5).mode == 'TRACK', d.node.last_error
+
+
+def test_lockstep_a_table_requested_in_another_run_is_acquired_from_this_runs_antenna(
+        closing, tmp_path):
+    """Review helper-111: a TRACK of a table timed in another lock-step run kept the
+    acquisition planned from that run's encoder (az 160): in this run the antenna at az 101
+    was commanded straight onto the table at 141 across the Sun at 121. It is planned again
+    from this run's encoder: routed around the Sun."""
+    from antenna_interfaces.msg import EncoderState
+    from builtin_interfaces.msg import Time
+    from rclpy.parameter import Parameter
+    from std_msgs.msg import Header
+    from ros_harness import InProcessNode
+    from antenna_pointing.core.wrap import AcquisitionRoute
+    from antenna_pointing.nodes import trajectory_predict as tp
+    d = InProcessNode(tp.TrajectoryPredictNode, 'trajectory_predict',
+                      {'lockstep': True, 'profile': 'fixed', 'az_deg': 160.0, 'el_deg': 36.0,
+                       'sun_avoidance_deg': 5.0, 'predicts_file': _table(tmp_path)})
+    closing(d)
+    node = d.node
+    node.pub.publish = lambda m: None
+    k = [0]
+
+    def enc(az):
+        t = SUN_AT_121_NS + k[0] * 20_000_000
+        node._on_encoder(EncoderState(header=Header(stamp=Time(sec=t // 10**9,
+                                                               nanosec=t % 10**9)),
+                                      tick=k[0], az_deg=az, el_deg=36.0))
+        k[0] += 1
+    for _ in range(5):
+        enc(160.0)
+    assert node.set_parameters([Parameter('profile', value='predicts')])[0].successful
+    node._candidate.run = node._run - 1          # (timed before a restart of the plant)
+    enc(101.0)
+    assert isinstance(node.active.profile, AcquisitionRoute)

@@ -409,7 +409,12 @@ def slew_path_plan(v: dict, epoch, start: tuple[float, float], end: tuple[float,
         # from there on every sample and segment outside (a route out of the zone and back in
         # passed: review helper-107), each segment less the most the commanded path can bend
         # off its chord in one step (SUN_PATH_STEP_S)
-        rest = np.minimum(sep[k:], np.append(seg[k:] - bend, np.inf))
+        # (the bend only where the segment comes closest inside itself: off a segment whose
+        # nearest point is its own end, it refused an antenna at rest just outside the band
+        # whatever its slew, review helper-111)
+        ends = np.minimum(sep[:-1], sep[1:])
+        seg_b = np.where(seg < ends - 1e-12, seg - bend, seg)
+        rest = np.minimum(sep[k:], np.append(seg_b[k:], np.inf))
         bound = np.minimum(wide[k:], np.append(wide[k + 1:], np.inf))
         inside = np.flatnonzero(rest < bound)
         if not inside.size:
@@ -567,8 +572,8 @@ def build_profile(v: dict, epoch: dt.datetime, current_az_deg: float | None,
         # flown refused a wrap that holds the rest, and a conjunction 20 min past stopped the
         # track: reviews helper-105, helper-108)
         t_rows = np.asarray(table.time_s)
-        i0 = int(np.searchsorted(t_rows, from_s - 1e-9)) if from_s > 0.0 else 0
-        keep = slice(max(min(i0, len(t_rows) - 1) - 1, 0) if from_s > 0.0 else 0, None)
+        i0 = int(np.searchsorted(t_rows, from_s + 1e-9, side='right')) - 1
+        keep = slice(max(i0, 0), None)      # (the row at or before from_s on)
         # on the cable-wrap branch that holds the whole (unwrapped) table, nearest the antenna
         # (a table at az 300 was commanded past the 270-deg wrap); refused if none does
         # (going on: the branch of the row it is at nearest its command, the rows ahead held;
@@ -594,6 +599,12 @@ def build_profile(v: dict, epoch: dt.datetime, current_az_deg: float | None,
                                           np.asarray(table.az_deg)[keep],
                                           np.asarray(table.el_deg)[keep],
                                           v['sun_avoidance_deg'])
+            if not reason:
+                # and its last row, held from its end on (or from now, ended): the Sun coming
+                # to the held point was not checked (review helper-111)
+                held_from = max(float(t_rows[-1]), from_s)
+                reason = held_point_sun_reason(v, epoch + dt.timedelta(seconds=held_from),
+                                               float(table.az_deg[-1]), float(table.el_deg[-1]))
             if reason:
                 raise ValueError(f'predicts table: {reason}')
         return table, 0.0
@@ -1112,8 +1123,11 @@ class TrajectoryPredictNode(Node):
                         # went on in that run: from its start here, as a new request
                         c.profile = (c.profile if isinstance(c.profile, Continued)
                                      else inner).profile
-                        if c.mode == 'TRACK':
-                            self._acq_pending = True        # (planned again at this tick)
+                    if c.mode == 'TRACK' and c.source not in TARGET_TYPES:
+                        # its acquisition was planned from that run's encoder: planned again
+                        # from this one's (a table was commanded past the Sun: review
+                        # helper-111); a real target is planned at this tick below
+                        self._acq_pending = True
                 self.active = c
                 self.get_logger().info(f'{c.mode} {c.source} (re)started')
         a = self.active
