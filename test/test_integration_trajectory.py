@@ -1203,3 +1203,22 @@ def test_lockstep_a_table_requested_in_another_run_is_acquired_from_this_runs_an
     node._candidate.run = node._run - 1          # (timed before a restart of the plant)
     enc(101.0)
     assert isinstance(node.active.profile, AcquisitionRoute)
+
+
+def test_a_command_faster_than_the_drives_is_a_warning(closing):
+    """Audit (helper-102, 7): a 20-deg/s ramp or a sine of 11 000 deg/s was accepted with the
+    0.8-deg/s rate limit and nothing said it. It stays accepted (the controller's limits take
+    it), and /diagnostics is WARN with the peak rate while it runs."""
+    d = _Drive(closing, {'profile': 'ramp', 'ramp_az_rate_deg_s': 0.5})
+    published = []
+    d.node.pub_diag.publish = published.append
+    d.run(1.0)
+    d.node._diagnostics()
+    st = published[-1].status[0]
+    assert 'beyond rate_limit_deg_s' not in st.message
+    assert all(r.successful for r in d.set(ramp_az_rate_deg_s=2.0))
+    d.run(1.0)
+    d.node._diagnostics()
+    st = published[-1].status[0]
+    assert st.level >= b'\x01' and 'asks 2 deg/s, beyond rate_limit_deg_s 0.8' in st.message
+    assert dict((kv.key, kv.value) for kv in st.values)['peak_command_rate_deg_s'] == '2'

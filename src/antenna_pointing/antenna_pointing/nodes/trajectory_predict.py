@@ -662,6 +662,8 @@ class TrajectoryPredictNode(Node):
                              v['target_name'], t0_ns, err)
         self.published = 0
         self.clamped = 0                # samples clamped to the limits (_within_limits)
+        #: the fastest command rate (deg/s, either axis) of TRACK/TEST since the last report
+        self.peak_rate_deg_s = 0.0
         self.in_coverage = True
         self.last_error = ''
         self.guard = InputGuard(self)
@@ -1162,6 +1164,9 @@ class TrajectoryPredictNode(Node):
             a = self._acquire_from_encoder(a, now_ns)
         s = a.profile.sample((now_ns - a.t0_ns) * 1e-9)
         s, clamped = self._within_limits(s)
+        if a.mode in ('TRACK', 'TEST'):
+            self.peak_rate_deg_s = max(self.peak_rate_deg_s, abs(s.az_rate_deg_s),
+                                       abs(s.el_rate_deg_s))
         msg = PointingCommand()
         msg.header.stamp = stamp
         msg.header.frame_id = 'antenna'
@@ -1279,6 +1284,16 @@ class TrajectoryPredictNode(Node):
             st.message = (f'stow_el_deg {v["stow_el_deg"]:g} is outside the elevation limits '
                           f'[{v["el_min_deg"]:g}, {v["el_max_deg"]:g}]: a STOW goes to '
                           f'{stow_elevation(v):g} deg; ' + st.message)
+        # a command faster than the drives (a test profile, a predicts table, a raw target
+        # without keyhole planning) is taken by the position controller's limits, and the
+        # servo error grows: said, not refused (audit helper-102)
+        peak, self.peak_rate_deg_s = self.peak_rate_deg_s, 0.0
+        st.values['peak_command_rate_deg_s'] = f'{peak:.4g}'
+        if peak > v['rate_limit_deg_s'] * (1.0 + 1e-6):
+            st.level = max(st.level, DiagnosticStatus.WARN)
+            st.message = (f'the command asks {peak:.3g} deg/s, beyond rate_limit_deg_s '
+                          f'{v["rate_limit_deg_s"]:g} (the position controller\'s limits take '
+                          'it: the servo error grows); ' + st.message)
         if self.last_error.startswith('cannot plan'):
             st.level = DiagnosticStatus.ERROR
             st.message = f'{self.last_error}; ' + st.message
