@@ -335,3 +335,25 @@ def test_a_going_on_table_is_checked_from_its_row_and_its_held_end():
     rows = [(t, p[0] + 1.0 - 0.01 * (300 - t), p[1]) for t in (0, 100, 200, 300)]
     with pytest.raises(ValueError, match="of the Sun"):
         build(rows, 1500.0, d / "c.csv")             # ended, holding its last row
+
+
+def test_an_ended_tables_hold_is_checked_where_it_is_commanded(monkeypatch, tmp_path):
+    """Review helper-112: a table still running was refused for its hold after its end
+    (sources 12-17 deg ahead of the Sun on their daily path). Only an ended table's hold, the
+    point it commands now, is checked, from now. (An ended table whose last row lies outside
+    the elevation limits is refused by the limits already: no row ahead inside them.)"""
+    import datetime as dt
+    tp, v, site, saz, sel = _sun_at(dt.datetime(2026, 3, 20, 13, 0, 0))
+    calls = []
+    monkeypatch.setattr(tp, 'held_point_sun_reason',
+                        lambda w, epoch, az, el: calls.append((epoch, az, el)))
+    path = tmp_path / 't.csv'
+    path.write_text(''.join(f'{t},{100.0 - 0.01 * t:.3f},{20.0 - 0.03 * t:.3f}\n'
+                            for t in range(0, 301, 10)))          # ends at az 97, el 11
+    w = dict(v, profile='predicts', predicts_file=str(path), sun_avoidance_deg=5.0)
+    t0 = dt.datetime(2026, 3, 20, 13, 0, 0)
+    tp.build_profile(w, t0, 100.0, from_s=100.0, branch_ref_az_deg=99.0)     # running
+    assert calls == []
+    tp.build_profile(w, t0, 97.0, from_s=500.0, branch_ref_az_deg=97.0)      # ended
+    assert calls == [(t0 + dt.timedelta(seconds=500.0), pytest.approx(97.0),
+                      pytest.approx(11.0))]

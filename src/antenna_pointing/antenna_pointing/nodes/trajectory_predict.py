@@ -599,12 +599,15 @@ def build_profile(v: dict, epoch: dt.datetime, current_az_deg: float | None,
                                           np.asarray(table.az_deg)[keep],
                                           np.asarray(table.el_deg)[keep],
                                           v['sun_avoidance_deg'])
-            if not reason:
-                # and its last row, held from its end on (or from now, ended): the Sun coming
-                # to the held point was not checked (review helper-111)
-                held_from = max(float(t_rows[-1]), from_s)
-                reason = held_point_sun_reason(v, epoch + dt.timedelta(seconds=held_from),
-                                               float(table.az_deg[-1]), float(table.el_deg[-1]))
+            if not reason and from_s >= float(t_rows[-1]):
+                # an ended table holds its last row (held to the elevation limits, as
+                # commanded): that point from now on, as a fixed one (the Sun coming to it
+                # was not checked: review helper-111; a table still running is checked on
+                # its rows, its hold after the end not: a source 12-17 deg ahead of the Sun
+                # on its daily path was refused for it, review helper-112)
+                el_held = min(max(float(table.el_deg[-1]), lim.el_min_deg), lim.el_max_deg)
+                reason = held_point_sun_reason(v, epoch + dt.timedelta(seconds=from_s),
+                                               float(table.az_deg[-1]), el_held)
             if reason:
                 raise ValueError(f'predicts table: {reason}')
         return table, 0.0
