@@ -182,20 +182,6 @@ def read_recording(path, full_topics=None) -> Recording:
     return out
 
 
-def message_times(times, msgs) -> list[float]:
-    """The times of a topic's messages on its :func:`time_axis`: the header stamps where the
-    messages have them, else the recorder's receive times ``times``. A lock-step recording runs
-    in sim time: timed by the wall clock its 50-Hz servo read 79 Hz and its spectrum 1.6x too
-    high in frequency (audit helper-61); ``identify`` used the stamps already."""
-    return time_axis(times, msgs)['t']
-
-
-def time_base(times, msgs) -> tuple[list[float], bool]:
-    """``(times, stamped)``: :func:`message_times`, and whether they are the stamps."""
-    ax = time_axis(times, msgs)
-    return ax['t'], ax['stamped']
-
-
 #: A stamp step larger than FORWARD_BREAK_S + FORWARD_BREAK_RATIO x the topic's usual step is a
 #: break (a new segment), not time: a lock-step plant restarted at a later epoch keeps the stamps
 #: monotone, and its day-long jump read 86409.98 s and 0.01 Hz for a 20-s run (review rec-3).
@@ -639,7 +625,8 @@ def _figures(rec: dict, s: dict, out: Path) -> list[Path]:
     if ENCODER_TOPIC in rec:
         _, et, em = rec[ENCODER_TOPIC]
         pairs = [(x, m) for x, m in zip(et, em) if m is not None]
-        te, stamped = time_base([x for x, _ in pairs], [m for _, m in pairs])
+        ax_e = time_axis([x for x, _ in pairs], [m for _, m in pairs])
+        te, stamped = ax_e['t'], ax_e['stamped']
         pairs = list(zip(te, [m for _, m in pairs]))
         if pairs and stamped == s.get('stamped', False):
             # (on one time base with the servo only: a topic on receive times beside one on

@@ -1087,11 +1087,6 @@ def sun_separation_deg(site: Site, epoch, t_s, az_deg, el_deg) -> np.ndarray:
                                 np.radians(np.asarray(el_deg, dtype=float))))
 
 
-def _unit(az_deg, el_deg) -> np.ndarray:
-    a, e = np.radians(az_deg), np.radians(el_deg)
-    return np.stack([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)], axis=-1)
-
-
 def sun_path_separation_deg(site: Site, epoch, t_s, az_deg, el_deg) -> tuple:
     """``(sep, seg)``: the Sun's separation (deg) at each sample of the path ``az_deg,
     el_deg`` at ``t_s`` (s after ``epoch``), and the closest it comes along each segment
@@ -1108,7 +1103,9 @@ def sun_path_separation_deg(site: Site, epoch, t_s, az_deg, el_deg) -> tuple:
                                np.radians(el)))
     if len(t) < 2:
         return sep, np.zeros(0)
-    p, q, s = _unit(az[:-1], el[:-1]), _unit(az[1:], el[1:]), _unit(saz[:-1], sel[:-1])
+    p = erfa.s2c(np.radians(az[:-1]), np.radians(el[:-1]))        # unit vectors
+    q = erfa.s2c(np.radians(az[1:]), np.radians(el[1:]))
+    s = erfa.s2c(np.radians(saz[:-1]), np.radians(sel[:-1]))
     n = np.cross(p, q)
     norm = np.linalg.norm(n, axis=-1)
     seg = np.minimum(sep[:-1], sep[1:])

@@ -16,8 +16,8 @@ the elevation limits for the whole window, keyhole-planned within the drive limi
 `keyhole_planning` is on.
 
 Operating modes (service ~/set_mode, antenna_interfaces/SetMode): STOP (hold where the antenna
-can stop: the encoder plus its braking distance), SLEW (to az_deg/el_deg, within the limits), TRACK (the configured `profile`; `target`
-may name the profile), STOW (stow position). The mode shows in every /pointing_command.
+can stop: the encoder plus its braking distance), SLEW (to az_deg/el_deg, within the limits),
+TRACK (the configured `profile`; `target` may name the profile), STOW (stow position). The mode shows in every /pointing_command.
 
 Sun avoidance (`sun_avoidance_deg` > 0): plans and held points that come within the zone are
 refused; a SLEW whose path from the antenna would cross it (both axes at once at the drive
@@ -270,7 +270,7 @@ def wrap_branch_deg(az_deg: float, lim: TrackLimits, current_az_deg: float | Non
 
 
 def build_test_profile(v: dict, lim: TrackLimits, from_s: float = 0.0,
-                 ref_az_deg: float | None = None):
+                       ref_az_deg: float | None = None):
     """The test profile (step, ramp, sine, acquire_track) of the parameters ``v``, on a
     branch of the cable wrap: its base (acquire_track: its start) as given when the wrap holds
     it, else on the branch nearest it (based at az 300 on a +-270 wrap, a ramp sat clamped at
@@ -555,10 +555,10 @@ def build_profile(v: dict, epoch: dt.datetime, current_az_deg: float | None,
         az = wrap_branch_deg(v['az_deg'], lim, current_az_deg)
         if not lim.az_min_deg <= az <= lim.az_max_deg:
             raise OutsideLimits(f'fixed: azimuth {v["az_deg"]:g} deg has no branch inside the '
-                             f'cable wrap [{lim.az_min_deg:g}, {lim.az_max_deg:g}] deg')
+                                f'cable wrap [{lim.az_min_deg:g}, {lim.az_max_deg:g}] deg')
         if not lim.el_min_deg <= v['el_deg'] <= lim.el_max_deg:
             raise OutsideLimits(f'fixed: elevation {v["el_deg"]:g} deg outside the limits '
-                             f'[{lim.el_min_deg:g}, {lim.el_max_deg:g}]')
+                                f'[{lim.el_min_deg:g}, {lim.el_max_deg:g}]')
         reason = held_point_sun_reason(v, epoch, az, v['el_deg'])
         if reason:
             raise ValueError(reason)
@@ -857,9 +857,9 @@ class TrajectoryPredictNode(Node):
         if (a is None or a.mode not in ('TRACK', 'TEST') or a.source != v['profile']
                 or a.t0_ns is None or a.run not in (ANY_RUN, self._run_now())):
             return None
-        if (a.source in TARGET_TYPES
+        if (a.source in TARGET_TYPES     # (a table on its route goes on: its rows are timed)
                 and (now_ns - a.t0_ns) * 1e-9 < getattr(a.profile, 'acquisition_s', 0.0)):
-            return None                 # (a table on its route goes on: its rows are timed)
+            return None
         return a
 
     def _acquisition(self, v: dict, t0_ns: int, profile):
