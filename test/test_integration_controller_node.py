@@ -33,6 +33,7 @@ class Driver(InProcessNode):
         self.az, self.el = az0, el0
         self.v_az = self.v_el = 0.0
         self.rate_glitch = None
+        self.accel = None               # deg/s^2: the drives' rate follows the command at it
         self.out = []
         publish = self.node.pub_cmd.publish
 
@@ -61,20 +62,38 @@ class Driver(InProcessNode):
         m.header.stamp = self._stamp()
         self.node._on_wind(m)
 
-    def tick(self, n: int = 1, az=None, el=None, wind=None) -> None:
+    def tick(self, n: int = 1, az=None, el=None, wind=None, encoder: bool = True,
+             ahead_s: float = 0.0) -> None:
+        """n servo ticks; ``encoder`` False: the sample is lost (the watchdog runs at
+        mid-tick and at the tick's end instead); ``ahead_s``: the sample stamped that far ahead
+        of the clock."""
         for _ in range(n):
             if az is not None:
                 self.command(az, el)
             if wind is not None:
                 self.wind(wind)
-            rate_az = self.v_az if self.rate_glitch is None else self.rate_glitch
-            e = EncoderState(az_deg=self.az, el_deg=self.el, az_rate_deg_s=rate_az,
-                             el_rate_deg_s=self.v_el)
-            e.header.stamp = self._stamp()
-            n0 = len(self.out)
-            self.node._on_encoder(e)
-            if len(self.out) > n0:
-                self.v_az, self.v_el = self.out[-1]
+            if encoder:
+                rate_az = self.v_az if self.rate_glitch is None else self.rate_glitch
+                e = EncoderState(az_deg=self.az, el_deg=self.el, az_rate_deg_s=rate_az,
+                                 el_rate_deg_s=self.v_el)
+                e.header.stamp = self._stamp()
+                if ahead_s:
+                    t = self.t_ns + int(ahead_s * 1e9)
+                    e.header.stamp = TimeMsg(sec=t // 10**9, nanosec=t % 10**9)
+                self.node._on_encoder(e)
+            else:
+                for _ in range(2):
+                    self.t_ns += int(0.5 * DT * 1e9)
+                    self.node._watchdog()
+                self.t_ns -= int(DT * 1e9)
+            if self.out:
+                u_az, u_el = self.out[-1]
+                if self.accel is None:
+                    self.v_az, self.v_el = u_az, u_el
+                else:
+                    a = self.accel * DT
+                    self.v_az += min(max(u_az - self.v_az, -a), a)
+                    self.v_el += min(max(u_el - self.v_el, -a), a)
             self.az += self.v_az * DT
             self.el += self.v_el * DT
             self.t_ns += int(DT * 1e9)
@@ -193,6 +212,69 @@ def test_a_glitched_encoder_rate_does_not_move_the_hold_point_away(driver):
     assert d.node.mode == 'HOLD'
     # at most the stopping distance of the rate limit, 0.8^2 / (2 * 0.4 * 0.9) deg
     assert abs(d.node.hold_az - d.az) < 1.0, (d.node.hold_az, d.az)
+
+
+def test_the_encoder_back_after_an_outage_resumes_from_the_measured_rate(driver):
+    """Two /encoder samples lost in a 0.8-deg/s slew: the watchdog commands zero rate and the
+    drives begin to slow the antenna (0.4 deg/s^2). When the encoder returns, the output goes
+    on from the antenna's measured rate: it restarted at zero (0.000, then 0.008 deg/s) and
+    the antenna had to slow down to meet it (audit helper-114)."""
+    d = driver()
+    d.accel = 0.4
+    d.tick(400, az=30.0, el=45.0)
+    assert d.node.mode == 'TRACK' and abs(d.v_az - 0.8) < 1e-9, (d.node.mode, d.v_az)
+    d.tick(2, az=30.0, el=45.0, encoder=False)
+    assert d.node.mode == 'NO_ENCODER' and d.out[-1] == (0.0, 0.0)
+    v_lost = d.v_az                     # what the drives kept of the slew's rate
+    assert 0.7 < v_lost < 0.8
+    n0 = len(d.out)
+    d.tick(1, az=30.0, el=45.0)
+    assert d.node.mode == 'TRACK'
+    assert d.out[n0][0] >= v_lost - 1e-9, (d.out[n0][0], v_lost)
+    d.tick(50, az=30.0, el=45.0)
+    assert min(u for u, _ in d.out[n0:]) >= v_lost - 1e-9
+    assert abs(d.v_az - 0.8) < 1e-9
+
+
+def test_an_encoder_sample_stamped_ahead_of_the_clock_is_dropped(driver):
+    """One /encoder sample stamped 0.5 s ahead of the clock (a skewed or mis-stamped plant)
+    is dropped and counted. Answered, its stamp made every good sample after it "not newer
+    than the last answered": the controller was blind for 0.46 s, zero rate and an ERROR
+    (audit helper-114)."""
+    d = driver()
+    d.tick(50, az=1.0, el=45.0)
+    n0 = len(d.out)
+    d.tick(1, az=1.0, el=45.0, ahead_s=0.5)
+    assert len(d.out) == n0 and d.node.guard.dropped.get('/encoder') == 1
+    d.tick(30, az=1.0, el=45.0)
+    assert d.node.mode == 'TRACK' and len(d.out) == n0 + 30
+    assert d.node.guard.dropped.get('/encoder') == 1
+    # a sample within encoder_timeout_s ahead (two clocks a few ms apart) is answered
+    d.tick(1, az=1.0, el=45.0, ahead_s=0.5 * d.node.params.values['encoder_timeout_s'])
+    assert len(d.out) == n0 + 31
+
+
+def test_a_hold_without_the_cpp_mid_slew_stops_where_the_antenna_can(driver):
+    """The commands stop during a 0.8-deg/s slew with `cpp false`: the antenna brakes along the
+    curve to the hold point (where it can stop, at 0.9 of the acceleration limit) and stops
+    within a few mdeg of it, the PI's own lag on the deceleration. The integral wound up in
+    the saturated slew acted on a step to the hold point: 1.06 deg back and 67 s to settle
+    (audit helper-114)."""
+    d = driver({'cpp': False})
+    d.accel = 0.4
+    d.tick(420, az=30.0, el=45.0)
+    assert abs(d.v_az - 0.8) < 1e-9
+    d.tick(int(0.7 / DT))               # command_timeout_s 0.5: HOLD
+    assert d.node.mode == 'HOLD'
+    hold = d.node.hold_az
+    assert d.v_az > 0.5                 # braking
+    peak = d.az
+    for _ in range(int(30.0 / DT)):
+        d.tick()
+        peak = max(peak, d.az)
+        assert d.az > peak - 0.006, (d.az, peak)        # no reversal
+    assert peak < hold + 0.006, (peak, hold)
+    assert abs(d.az - hold) < 0.001, (d.az, hold)
 
 
 def test_a_dead_design_worker_is_replaced(driver):

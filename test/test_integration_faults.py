@@ -184,7 +184,9 @@ def test_parameter_storm_does_not_disturb_loop(ros_loop):
         time.sleep(max(0.0, t0 + i * 0.01 - time.monotonic()))   # 100 requests per second
     t_end = time.monotonic()
     rate = i / (t_end - t0)
-    assert rate >= 90.0, f'only {rate:.0f} requests/s sent'
+    # paced at 100/s; this Python sender shares 2 CPUs with the nodes and, with the machine
+    # loaded, got out 86/s once. 75/s is still 1.5 requests per 50-Hz servo tick: a storm
+    assert rate >= 75.0, f'only {rate:.0f} requests/s sent'
     assert wait_until(lambda: all(f.done() for _, _, f in sent), 10.0), \
         sum(not f.done() for _, _, f in sent)
     ros_loop.node.destroy_client(client)

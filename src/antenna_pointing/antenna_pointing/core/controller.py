@@ -322,6 +322,24 @@ def stopping_point_deg(y_deg: float, rate_deg_s: float, accel_deg_s2: float) -> 
     return float(y_deg + rate_deg_s * abs(rate_deg_s) / (2.0 * accel_deg_s2))
 
 
+def braking_reference(y_deg: float, rate_deg_s: float, accel_deg_s2: float, t_s: float
+                      ) -> tuple[float, float]:
+    """Position and rate, ``t_s`` after the start, of an axis that decelerates from
+    ``y_deg`` at ``rate_deg_s`` at ``accel_deg_s2`` to rest at :func:`stopping_point_deg`, and
+    stays there. The position controller's HOLD reference without the command preprocessor (a
+    step to the stopping point, taken by the PI with the integral of a saturated slew, reversed
+    the antenna by 1.06 deg: audit helper-114); with it the CPP shapes the step."""
+    stop = stopping_point_deg(y_deg, rate_deg_s, accel_deg_s2)
+    if not (math.isfinite(rate_deg_s) and math.isfinite(accel_deg_s2) and accel_deg_s2 > 0):
+        return stop, 0.0
+    t_stop = abs(rate_deg_s) / accel_deg_s2
+    if t_s >= t_stop:
+        return stop, 0.0
+    t = max(t_s, 0.0)
+    a = math.copysign(accel_deg_s2, rate_deg_s)
+    return float(y_deg + rate_deg_s * t - 0.5 * a * t * t), float(rate_deg_s - a * t)
+
+
 def antiwindup_reason(dt_s: float, kaw: float, ki: float, antiwindup: bool = True) -> str | None:
     """Why the anti-windup loop of eq 11.8 is unstable, else None.
 

@@ -58,7 +58,7 @@ from antenna_pointing.core.switching import (CONTROLLER_TYPES, ControllerBank,
                                              warm_up, worker_init)
 from antenna_pointing.core.ident import IDENT_MODES, WhiteNoiseParams, WhiteNoiseTest
 from antenna_pointing.core.stow import STOW, StowParams, WindStow
-from antenna_pointing.core.controller import stopping_point_deg
+from antenna_pointing.core.controller import braking_reference, stopping_point_deg
 from antenna_pointing.nodes.common import guard_sim_time, stamp_reason, stow_elevation
 from antenna_pointing.nodes.common import (diagnostics_timer, feedback_reclassified,
                                             live_corrections_deg)
@@ -73,6 +73,9 @@ from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, dr
                                            use_sim_time)
 
 NODE_NAME = 'position_controller'
+#: without the CPP, a HOLD brakes to its hold point at this fraction of accel_limit_deg_s2:
+#: the controller's margin to correct (at the whole limit the stop overshot by 7.5 mdeg)
+BRAKE_FRACTION = 0.9
 
 CONTROLLER_PARAMS = [
     ParamSpec('kp', 0.6, 'Proportional gain kp of the PI controller (eq 7.1), 1/s.',
@@ -426,6 +429,7 @@ class PositionControllerNode(Node):
         self.mode_before_loss = None  # the mode an encoder loss interrupted
         self.mode = 'HOLD'
         self.hold_az = self.hold_el = 0.0
+        self.brake_ref = None        # without the CPP: the braking curve to the hold point
         self.ticks = 0
         self.encoder_losses = 0
         self.final_limits = (0, 0)      # the plant's final limit switches, from /encoder
@@ -825,6 +829,17 @@ class PositionControllerNode(Node):
             # the CPP a second time. (A jump back by a second or more is a new stream: a clock
             # that was set back.)
             t_ns = stamp_to_ns(msg.header.stamp)
+            # a sample stamped ahead of this node's clock by more than the encoder timeout
+            # (a clock-skewed or mis-stamped plant) is dropped: answered, its stamp made every
+            # good sample after it "not newer" and the watchdog held zero rate until the clock
+            # caught up (0.46 s blind from one sample 0.5 s ahead, audit helper-114)
+            now_s = self._now_s()
+            ahead_s = 1e-9 * t_ns - now_s
+            if t_ns and now_s > 0 and ahead_s > self.params.values['encoder_timeout_s']:
+                self.guard.drop('/encoder', f'stamped {ahead_s:+.3f} s ahead of this node\'s '
+                                'clock, beyond encoder_timeout_s (a clock-skewed or mis-stamped '
+                                'sample)')
+                return
             if t_ns and 0 <= self.last_enc_ns - t_ns < 1_000_000_000:
                 self.guard.drop('/encoder', 'not newer than the last sample answered '
                                 '(a duplicated or replayed message)')
@@ -873,9 +888,12 @@ class PositionControllerNode(Node):
         v = self.params.values
         if self.encoder_lost:
             self.encoder_lost = False
-            self.bank.resume(msg.az_deg, msg.el_deg)
+            # from the antenna's measured rates (the drives only began to slow it on the
+            # watchdog's zero): resumed from zero, a 0.8-deg/s slew was commanded 0.000 and
+            # then ramped back up from 0.008 deg/s after one late sample (audit helper-114)
+            self._continue_moving(msg, hold=False)
             self.get_logger().info(f'encoder back at az {msg.az_deg:.4f}, el {msg.el_deg:.4f} '
-                                   'deg: resuming from zero rate')
+                                   'deg: resuming from the measured rates')
         if not self.initialized:
             self.bank.reset(msg.az_deg, msg.el_deg)
             # the antenna may be moving (a restart in a lock-step run: nothing brakes there);
@@ -884,7 +902,7 @@ class PositionControllerNode(Node):
             if not msg.braking:
                 self.bank.start_moving(msg.az_deg, msg.el_deg, msg.az_rate_deg_s,
                                        msg.el_rate_deg_s)
-            self.hold_az, self.hold_el = self._stop_point(msg)
+            self._set_hold(msg)
             self.initialized = True
             self.get_logger().info(f'initialized at encoder az {msg.az_deg:.4f}, '
                                    f'el {msg.el_deg:.4f} deg')
@@ -934,10 +952,10 @@ class PositionControllerNode(Node):
             self.stowed_at_tick = False
             self.get_logger().info(f'wind stow released: {self.stow.reason}')
             self.mode = 'HOLD'
-            self.hold_az, self.hold_el = self._stop_point(msg)   # released while moving
+            self._hold_moving(msg)              # released while moving
             if self.ident is not None:          # (a test the stow ended holds here too)
                 self.ident.hold = [self.hold_az, self.hold_el]
-            r_az, r_el, v_az, v_el = self.hold_az, self.hold_el, 0.0, 0.0
+            r_az, r_el, v_az, v_el = self._hold_reference(now_s)
         elif self.ident is not None:
             phase_before = self.ident.phase
             phase = self.ident.update(now_s, msg.az_deg, msg.el_deg,
@@ -980,9 +998,9 @@ class PositionControllerNode(Node):
                 if self.mode == 'TRACK':
                     self.get_logger().warning(f'no pointing command for more than '
                                               f'{v["command_timeout_s"]:g} s: holding')
-                self.hold_az, self.hold_el = self._stop_point(msg)
+                self._hold_moving(msg)
             self.mode = 'HOLD'
-            r_az, r_el, v_az, v_el = self.hold_az, self.hold_el, 0.0, 0.0
+            r_az, r_el, v_az, v_el = self._hold_reference(now_s)
         # soft limits: never command past them
         r_az_c = min(max(r_az, v['az_min_deg']), v['az_max_deg'])
         r_el_c = min(max(r_el, v['el_min_deg']), v['el_max_deg'])
@@ -1254,7 +1272,7 @@ class PositionControllerNode(Node):
         The hold point of a command stream that stopped: holding the encoder position of that
         moment made a 0.8-deg/s slew run 0.89 deg past it and drive back (now 8 mdeg)."""
         v = self.params.values
-        a = v['accel_limit_deg_s2'] * (v['cpp_accel_fraction'] if v['cpp'] else 1.0)
+        a = v['accel_limit_deg_s2'] * (v['cpp_accel_fraction'] if v['cpp'] else BRAKE_FRACTION)
         # the measured rate within the drives' rate limit: a glitched (finite) 50 deg/s put
         # the hold point 3500 deg away, and the antenna slewed to the cable-wrap limit
         lim = v['rate_limit_deg_s']
@@ -1263,17 +1281,51 @@ class PositionControllerNode(Node):
         return (stopping_point_deg(msg.az_deg, az_rate, a),
                 stopping_point_deg(msg.el_deg, el_rate, a))
 
+    def _set_hold(self, msg: EncoderState) -> None:
+        """Hold where the antenna can stop (:meth:`_stop_point`); without the CPP along the
+        braking curve there (:func:`core.controller.braking_reference`), else the CPP shapes
+        the step to it."""
+        self.hold_az, self.hold_el = self._stop_point(msg)
+        self.brake_ref = None
+        v = self.params.values
+        if not v['cpp']:
+            lim = v['rate_limit_deg_s']
+            self.brake_ref = (self._now_s(), v['accel_limit_deg_s2'] * BRAKE_FRACTION,
+                              [(msg.az_deg, min(max(msg.az_rate_deg_s, -lim), lim)),
+                               (msg.el_deg, min(max(msg.el_rate_deg_s, -lim), lim))])
+
+    def _hold_moving(self, msg: EncoderState) -> None:
+        """HOLD from a motion the controllers did not command to stop (the commands stopped,
+        a wind stow released): without the CPP the controllers also take the antenna over as
+        it moves (:meth:`_continue_moving`): the integral wound up in a saturated slew acted
+        on the stop and reversed the antenna by 1.06 deg, settling in 67 s (audit
+        helper-114). With the CPP its own state shapes the stop."""
+        if self.params.values['cpp']:
+            self._set_hold(msg)
+        else:
+            self._continue_moving(msg)
+
+    def _hold_reference(self, now_s: float) -> tuple[float, float, float, float]:
+        """The HOLD reference (az, el, az rate, el rate): the hold point at rest, or without
+        the CPP the braking curve to it (:meth:`_set_hold`)."""
+        if self.brake_ref is None:
+            return self.hold_az, self.hold_el, 0.0, 0.0
+        t0, a, axes = self.brake_ref
+        (r_az, v_az), (r_el, v_el) = (braking_reference(y, rate, a, now_s - t0)
+                                      for y, rate in axes)
+        return r_az, r_el, v_az, v_el
+
     def _continue_moving(self, msg: EncoderState, hold: bool = True) -> None:
-        """Back from a white-noise test to the position loop: the controllers take over the
-        antenna as it moves (its measured rates, at the acceleration limit from there) and,
-        `hold`, hold where it can stop. `resume` (for an encoder outage, where zero rate was
-        commanded) restarted the output at zero: a step of 0.79 deg/s in one tick."""
+        """Back from a white-noise test or an encoder outage to the position loop, or into a
+        HOLD without the CPP: the controllers take over the antenna as it moves (its measured
+        rates, at the acceleration limit from there) and, `hold`, hold where it can stop.
+        `resume` alone restarted the output at zero: a step of 0.79 deg/s in one tick."""
         self.bank.resume(msg.az_deg, msg.el_deg)
         if not msg.braking:
             self.bank.start_moving(msg.az_deg, msg.el_deg, msg.az_rate_deg_s,
                                    msg.el_rate_deg_s)
         if hold:
-            self.hold_az, self.hold_el = self._stop_point(msg)
+            self._set_hold(msg)
 
     def _stamp_now_s(self) -> float:
         """The time an input's stamp is judged against: in lock-step the latest /encoder tick
