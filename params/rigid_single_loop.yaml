@@ -43,3 +43,10 @@
     el_deg: 45.0
     step_az_deg: 0.02
     step_time_s: 2.0
+
+/wind_disturbance:
+  ros__parameters:
+    # the rigid model (J, ko normalized, eq 2.1-2.3) takes no wind torque (the wind node's
+    # torques are the 34-m antenna's, Ch. 5): the gust velocity input only (Fig. 5.8 model 3)
+    steady_enabled: false
+    gust_model: 3

@@ -277,6 +277,30 @@ def test_a_hold_without_the_cpp_mid_slew_stops_where_the_antenna_can(driver):
     assert abs(d.az - hold) < 0.001, (d.az, hold)
 
 
+def test_every_refused_parameter_request_is_counted_once(driver):
+    """rclpy refuses a value outside its descriptor (range, type) before the node's on-set
+    callback runs: those refusals were not in `rejected_parameters` (audits helper-113,
+    -115). Through the parameter service's path (set_parameters_atomically, what `ros2 param
+    set` reaches) every refusal counts once: the descriptor's, the callback's own (ki above
+    0.25 kp^2, eq 7.10), an undeclared name; an accepted change does not."""
+    from rclpy.exceptions import ParameterNotDeclaredException
+    d = driver()
+    n = d.node
+    r0 = n.params.rejected
+    set_ = n.set_parameters_atomically
+    assert not set_([Parameter('kp', value=-1.0)]).successful           # descriptor range
+    assert n.params.rejected == r0 + 1
+    assert not set_([Parameter('kp', value='high')]).successful         # descriptor type
+    assert n.params.rejected == r0 + 2
+    assert not set_([Parameter('ki', value=0.5)]).successful            # callback: eq 7.10
+    assert n.params.rejected == r0 + 3
+    with pytest.raises(ParameterNotDeclaredException):
+        set_([Parameter('kpp', value=1.0)])
+    assert n.params.rejected == r0 + 4
+    assert set_([Parameter('kp', value=0.7)]).successful
+    assert n.params.rejected == r0 + 4 and n.get_parameter('kp').value == 0.7
+
+
 def test_a_dead_design_worker_is_replaced(driver):
     """The worker killed (out of memory, an operator): the next design starts a new one
     (every later LQG / H-inf design was refused until the node restarted)."""

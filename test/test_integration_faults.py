@@ -204,14 +204,13 @@ def test_parameter_storm_does_not_disturb_loop(ros_loop):
                for m in window) < 1.0
     missed1 = missed_after(time.monotonic())
     assert missed1 - missed0 <= quiet + 2, {'quiet 3 s': quiet, 'storm 3 s': missed1 - missed0}
-    # the on-set callback counts what it rejects (eq 7.10); out-of-range values are refused by
-    # the parameter descriptors before it, in rclpy, and are not in this counter. /diagnostics
-    # comes at 1 Hz: the array after the last rejection (the one just before it once had 17
-    # of 18)
-    n_ki = sum(1 for q, _ in bad_results if 'ki' in q)
+    # every refusal is counted: the on-set callback's (eq 7.10) and the descriptors' (out of
+    # range, refused in rclpy before it). /diagnostics comes at 1 Hz: the array after the last
+    # rejection (the one just before it once had 17 of 18)
+    n_bad = len(bad_results)
     assert wait_until(lambda: int(diag_value(diags, 'position_controller',
-                                             'rejected_parameters', '0')) >= n_ki, 3.0), \
-        (diag_value(diags, 'position_controller', 'rejected_parameters', '0'), n_ki)
+                                             'rejected_parameters', '0')) >= n_bad, 3.0), \
+        (diag_value(diags, 'position_controller', 'rejected_parameters', '0'), n_bad)
     kp = ros_loop.get_params('position_controller', ['kp'])['kp']
     assert kp in (0.5, 0.7)
 

@@ -233,3 +233,72 @@ def test_lockstep_a_re_sent_tick_is_the_tick_sent(closing):
     assert res[0].successful, res[0].reason
     n._publish_tick(n.last_sample, resend=True)
     assert len(sent) == 2 and sent[1] == sent[0] and sent[0].tick == 0
+
+
+def _plant_with_diagnostics(closing, params):
+    from antenna_pointing.nodes.velocity_loop_plant import VelocityLoopPlantNode
+    d = InProcessNode(VelocityLoopPlantNode, 'velocity_loop_plant', params)
+    closing(d)
+    n = d.node
+    sent = []
+    n.pub_diag.publish = sent.append
+
+    def status():
+        n._diagnostics()
+        st = [s for s in sent[-1].status if 'velocity_loop_plant' in s.name][0]
+        return st, {kv.key: kv.value for kv in st.values}
+    return n, status
+
+
+def test_the_rigid_model_leaves_out_the_wind_torques_and_says_so(closing):
+    """The wind node's torques are the 34-m's (Ch. 5): its default 32-km/h gusts (6.6e4 N m)
+    drove the rigid velocity loop (J 1, ko 20: droop T / ko) at 1.9e5 deg/s through the final
+    limits (audit helper-113). The rigid model takes the gust velocity input only and says so
+    (WARN, `wind_torques_ignored`)."""
+    from antenna_interfaces.msg import WindDisturbance
+    from diagnostic_msgs.msg import DiagnosticStatus
+    n, status = _plant_with_diagnostics(closing, {'model': 'rigid'})
+    for _ in range(50):
+        n._on_wind(WindDisturbance(az_torque_nm=6.6e4, el_torque_nm=5.2e4,
+                                   az_dish_moment_nm=1e4, az_velocity_deg_s=0.01))
+        n._on_command(VelocityCommand())
+        n._tick()
+    s = n.last_sample
+    # the velocity input alone: 0.01 deg/s (the rigid loop follows it)
+    assert abs(s.az_rate_deg_s - 0.01) < 2e-3 and abs(s.el_rate_deg_s) < 1e-6, s
+    st, kv = status()
+    assert st.level == DiagnosticStatus.WARN and 'wind torques not applied' in st.message, st
+    assert int(kv['wind_torques_ignored']) == 50, kv
+
+
+def test_the_34m_model_takes_the_wind_torques(closing):
+    """(the counterpart: the torques are the 34-m's)"""
+    from antenna_interfaces.msg import WindDisturbance
+    n2, status2 = _plant_with_diagnostics(closing, {'model': 'dsn34m'})
+    for _ in range(50):
+        n2._on_wind(WindDisturbance(az_torque_nm=6.6e4))
+        n2._on_command(VelocityCommand())
+        n2._tick()
+    assert abs(n2.last_sample.az_rate_deg_s) > 1e-6
+    assert 'wind_torques_ignored' not in status2()[1]
+
+
+def test_an_axis_driven_above_the_rate_limit_is_an_error(closing):
+    """With the velocity loop, nothing reported an axis a disturbance drove far above the
+    rate limit (audit helper-113): /diagnostics ERROR `overspeed` above 1.25 x
+    rate_limit_deg_s, with the measured rate, and `overspeed_ticks`."""
+    from antenna_interfaces.msg import WindDisturbance
+    from diagnostic_msgs.msg import DiagnosticStatus
+    n, status = _plant_with_diagnostics(closing, {'model': 'dsn34m'})
+    for _ in range(20):
+        n._on_command(VelocityCommand(az_rate_deg_s=0.8))
+        n._tick()
+    st, kv = status()
+    assert kv['overspeed'] == 'none' and st.level < DiagnosticStatus.ERROR, (st.message, kv)
+    for _ in range(100):
+        n._on_wind(WindDisturbance(el_velocity_deg_s=5.0))
+        n._on_command(VelocityCommand())
+        n._tick()
+    st, kv = status()
+    assert st.level == DiagnosticStatus.ERROR and 'overspeed' in st.message, st
+    assert kv['overspeed'].startswith('el ') and int(kv['overspeed_ticks']) > 50, kv

@@ -151,6 +151,7 @@ def test_noise_deterministic_with_seed():
     {"encoder_resolution_deg": float("inf")},
     {"model": "70m"},
     {"rigid_ko": 0.0},
+    {"model": "rigid", "rigid_ko": 1e12, "rigid_inertia": 1e-3},
     {"seed": -1},
     {"limits_enabled": "yes"},
     {"no_such_param": 1},
@@ -394,6 +395,59 @@ def test_a_final_limit_switch_brakes_a_zero_command_at_the_brake_deceleration():
     for _ in range(int(30 / TICK)):
         s = p.step(0.0, 0.0, TICK)
     assert abs(s.az_rate_deg_s) < 1e-3 and s.az_deg < 272.0, (s.az_deg, s.az_rate_deg_s)
+
+
+def test_a_weak_outward_torque_in_a_final_limit_switch_still_brakes_the_single_loop():
+    """Without the velocity loop, in the switch and moving into it, a weak outward drive
+    torque (-0.001) is the brake's, or stronger: passed as it was, the rigid axis coasted
+    14.7 deg past the switch (audit helper-113). A strong outward torque is passed."""
+    ends = {}
+    for outward in (0.0, -1e-3, -0.4):
+        p = VelocityLoopPlant(PlantConfig(model="rigid", velocity_loop=False), az_deg=269.0,
+                              el_deg=45.0)
+        s = p.step(0.0, 0.0, 0.0)
+        while s.az_rate_deg_s < 0.5:
+            s = p.step(0.4, 0.0, TICK)
+        while s.az_deg < 271.0:
+            s = p.step(0.0, 0.0, TICK)
+        furthest = s.az_deg
+        for _ in range(int(30 / TICK)):
+            s = p.step(outward, 0.0, TICK)
+            furthest = max(furthest, s.az_deg)
+        ends[outward] = (furthest, s.az_rate_deg_s)
+    assert ends[-1e-3][0] < 271.5 and abs(ends[-1e-3][0] - ends[0.0][0]) < 0.01, ends
+    assert ends[-0.4][0] <= ends[0.0][0] and ends[-0.4][1] < -0.5, ends   # driven out
+
+
+def test_the_wind_velocity_input_does_not_drive_an_axis_further_into_a_final_limit():
+    """Gust model 3's velocity input is added after the limiter and the brake: 5 deg/s of it
+    drove an axis 26 deg past its switch with no command at all (audit helper-113). In the
+    switch, the part of it further in is not applied; out of the switch it is."""
+    p = VelocityLoopPlant(PlantConfig(), az_deg=270.0, el_deg=45.0)
+    wind = {"az_velocity_deg_s": 0.5}
+    s = p.step(0.0, 0.0, TICK, disturbance=wind)
+    furthest = s.az_deg
+    for _ in range(int(20 / TICK)):
+        s = p.step(0.0, 0.0, TICK, brake=True, disturbance=wind)
+        furthest = max(furthest, s.az_deg)
+    # (0.5 deg/s: 0.31 deg to stop at 0.4 deg/s^2; 20 s of it: 10 deg)
+    assert s.az_final_limit == 1 and furthest < 271.2 and abs(s.az_rate_deg_s) < 1e-3, \
+        (furthest, s.az_rate_deg_s)
+    # outward it still acts (the brake's zero rate command is all that holds the axis)
+    for _ in range(int(2 / TICK)):
+        s = p.step(0.0, 0.0, TICK, disturbance={"az_velocity_deg_s": -0.5})
+    assert s.az_rate_deg_s < -0.3 and s.az_deg < furthest - 0.3, s
+
+
+def test_non_finite_disturbances_are_refused():
+    """A NaN wind made the plant's state NaN for good, and a NaN position trips no limit."""
+    p = VelocityLoopPlant(PlantConfig(), az_deg=10.0, el_deg=45.0)
+    for bad in (math.nan, math.inf):
+        for key in ("az_torque_nm", "el_velocity_deg_s", "az_dish_moment_nm"):
+            with pytest.raises(ValueError, match="finite"):
+                p.step(0.0, 0.0, TICK, disturbance={key: bad})
+    s = p.step(0.0, 0.0, TICK)
+    assert math.isfinite(s.az_deg) and abs(s.az_deg - 10.0) < 1e-6
 
 
 def test_an_overspeed_trip_does_not_outlive_the_single_loop():

@@ -137,6 +137,9 @@ class PlantSample:
 
 
 _CONFIG_FIELDS = {f.name for f in fields(PlantConfig)}
+#: the fastest rigid velocity loop taken, ko / J (rad/s; the book's is 20, eq 2.3)
+MAX_RIGID_BANDWIDTH_RAD_S = 1e6
+
 _DIST_KEYS = ("az_torque_nm", "el_torque_nm", "az_velocity_deg_s", "el_velocity_deg_s",
               "az_dish_moment_nm", "el_dish_moment_nm")
 
@@ -159,6 +162,12 @@ def validate_config(cfg: PlantConfig) -> str | None:
     for name in ("encoder_resolution_deg", "encoder_noise_deg"):
         if getattr(cfg, name) < 0:
             return f"{name} must be >= 0 (got {getattr(cfg, name)})"
+    if cfg.model == "rigid" and cfg.rigid_ko / cfg.rigid_inertia > MAX_RIGID_BANDWIDTH_RAD_S:
+        # (beyond about 2e15 the steady motion a rebuild starts from lost the position: a
+        # moving axis at 101 deg restarted at 0.01, audit helper-113)
+        return (f"rigid_ko / rigid_inertia (the velocity-loop bandwidth ko / J of eq 2.3, "
+                f"{cfg.rigid_ko / cfg.rigid_inertia:.3g} rad/s) must be <= "
+                f"{MAX_RIGID_BANDWIDTH_RAD_S:g} rad/s")
     if cfg.internal_rate_hz > 1e5:
         return f"internal_rate_hz must be <= 1e5 (got {cfg.internal_rate_hz})"
     if isinstance(cfg.seed, bool) or not isinstance(cfg.seed, (int, np.integer)) or cfg.seed < 0:
@@ -648,9 +657,12 @@ class VelocityLoopPlant:
                 # command: that command is reached at the brake's deceleration at least (at a
                 # lowered accel_limit_deg_s2 the axis ran 3-6 deg past the switch). Without
                 # the velocity loop a zero command is zero torque and the axis coasted on
-                # (18 deg past): the brake, unless the torque pushes it out
-                if not c.velocity_loop and side * cmds[i] >= 0.0:
-                    cmds[i] = self._brake_command(i)
+                # (18 deg past): the brake, or the command where it pushes out harder (a weak
+                # outward torque, -0.001, let the rigid axis coast 14.7 deg past: audit
+                # helper-113)
+                if not c.velocity_loop:
+                    b = self._brake_command(i)
+                    cmds[i] = min(cmds[i], b) if side > 0 else max(cmds[i], b)
                 braking[i] = True
         tq = [0.0, 0.0]
         vd = [0.0, 0.0]
@@ -665,6 +677,15 @@ class VelocityLoopPlant:
                   float(disturbance.get("el_velocity_deg_s", 0.0))]
             dm = [float(disturbance.get("az_dish_moment_nm", 0.0)),
                   float(disturbance.get("el_dish_moment_nm", 0.0))]
+            if not all(math.isfinite(x) for x in tq + vd + dm):
+                # (a NaN made the state NaN for good, and a NaN position trips no limit)
+                raise ValueError(f"disturbances must be finite (got {disturbance})")
+            for i in range(2):
+                # the velocity input (gust model 3, added after the limiter and the brake) is
+                # not applied further into a final limit switch the axis is in: the brake holds
+                # it there (5 deg/s of it drove the axis 26 deg past: audit helper-113)
+                if self._final_limit(i) * vd[i] > 0.0:
+                    vd[i] = 0.0
         self._dist = [(tq[i], vd[i], dm[i]) for i in range(2)]   # held: for a model switch
         if self._cfg.az_elevation_dependent and self._cfg.model != "rigid":
             el_now = self._true_out(1)[0]
@@ -716,8 +737,8 @@ class VelocityLoopPlant:
         scale, ``rigid_inertia`` for ``rigid``, 1 for the 34-m model normalized to 1/s^2;
         ``tau`` = :attr:`SINGLE_LOOP_BRAKE_TAU_S`), held over the step like any command and
         passed through the Fig. 3.7 limiters.  From 0.5 deg/s it stops the rigid axis in 0.25
-        deg and the 34-m in 2.6 deg (1.35 / 4.3 deg with the limiters acting on the drive
-        command): single-loop control needs final limit switches further out than 1 deg."""
+        deg (0.36 deg with the limiters acting on the drive command) and the 34-m in 2.5 deg
+        (with or without them; audit helper-113): single-loop control needs final limit switches further out than 1 deg."""
         c = self._cfg
         if c.velocity_loop:
             return 0.0

@@ -234,6 +234,7 @@ class ParameterBridge:
             if reason:
                 raise StartupError(f'parameters rejected: {reason}')
         node.add_on_set_parameters_callback(self._on_set)
+        self._count_refusals_before_the_callback(node)
         # a params file or -p override naming a parameter this node does not declare (a typo,
         # `kpp: 1.6`, `controller_typ: lqg`) is ignored by ROS without a word: said at start
         # and on /diagnostics (`unknown_parameters`)
@@ -244,6 +245,32 @@ class ParameterBridge:
             node.get_logger().warning(
                 'parameters given but not declared by this node, ignored (a typo?): '
                 + ', '.join(self.unknown_overrides))
+
+    def _count_refusals_before_the_callback(self, node: Node) -> None:
+        """rclpy refuses a value outside its descriptor (range, type, read-only) before the
+        on-set callback sees it: those refusals were missing from `rejected_parameters` and
+        from the log (3 of 6 in a wind_disturbance run, 8 of 15 in a plant run: audits
+        helper-113, -115). The parameter services set through ``set_parameters_atomically``;
+        a refusal there that the callback did not make is counted and logged here."""
+        self._callback = threading.local()
+        original = node.set_parameters_atomically
+
+        def counted(parameter_list):
+            self._callback.rejected = False
+            try:
+                result = original(parameter_list)
+            except Exception as exc:      # ParameterNotDeclaredException: refused, re-raised
+                self._count_refusal(str(exc))
+                raise
+            if not result.successful and not self._callback.rejected:
+                self._count_refusal(result.reason)
+            return result
+        node.set_parameters_atomically = counted
+
+    def _count_refusal(self, reason: str) -> None:
+        if self.counting_rejections:
+            self.rejected += 1
+        self._node.get_logger().warning(f'parameter change rejected: {reason}')
 
     def _as_float(self, p: Parameter) -> Parameter:
         """``p`` as a DOUBLE (DOUBLE_ARRAY) parameter when it is an integer (integer array)
@@ -306,9 +333,10 @@ class ParameterBridge:
         return SetParametersResult(successful=True)
 
     def _reject(self, reason: str) -> SetParametersResult:
-        if self.counting_rejections:
-            self.rejected += 1
-        self._node.get_logger().warning(f'parameter change rejected: {reason}')
+        callback = getattr(self, '_callback', None)
+        if callback is not None:
+            callback.rejected = True
+        self._count_refusal(reason)
         return SetParametersResult(successful=False, reason=reason)
 
     def is_pending(self, name: str) -> bool:

@@ -87,7 +87,7 @@ PARAMS = [
     ParamSpec('velocity_loop', True, 'Drive tachometer (rate) feedback on; false = single-loop '
               'control (Ch. 10): the position controller commands the drive directly, and the '
               'brake (command timeout, final limit switch) is a rate feedback on the drive '
-              'command (rigid tau 0.5 s; 34-m 5 s: 2.6 deg to stop from 0.5 deg/s, so widen the '
+              'command (rigid tau 0.5 s; 34-m 5 s: 2.5 deg to stop from 0.5 deg/s, so widen the '
               'final limits). With limits on, the drive command (a torque) is clipped at the '
               'torque of accel_limit_deg_s2 and an overspeed trip brakes an axis above 1.25 x '
               'rate_limit_deg_s (ERROR on /diagnostics). position_controller single_loop true. '
@@ -130,7 +130,8 @@ PARAMS = [
     ParamSpec('seed', 0, 'Random seed of the encoder noise.', min=0, max=2**31 - 1),
     ParamSpec('rigid_inertia', 1.0, 'Rigid model: inertia J (eq 2.1), N m s^2/rad.',
               min=1e-6, max=1e9),
-    ParamSpec('rigid_ko', 20.0, 'Rigid model: velocity-loop gain ko (eq 2.3), N m s.',
+    ParamSpec('rigid_ko', 20.0, 'Rigid model: velocity-loop gain ko (eq 2.3), N m s; ko / J '
+              'at most 1e6 rad/s.',
               min=1e-6, max=1e12),
     ParamSpec('initial_az_deg', 0.0, 'Azimuth at start (deg).', min=-360.0, max=360.0,
               read_only=True),
@@ -302,6 +303,9 @@ class VelocityLoopPlantNode(Node):
         self.wind_rx_mono = -1e18
         self.braking = True           # no command yet: brakes on
         self.brake_events = 0
+        self.wind_torques_ignored = 0   # wind samples whose torques the rigid model left out
+        self.last_rates = (0.0, 0.0)    # the last sample's true rates (deg/s)
+        self.overspeed_ticks = 0        # velocity loop: samples above 1.25 x the rate limit
         self.final_limits = (0, 0)          # (az, el) final limit switch states (+1 / -1 / 0)
         self.final_limit_trips = 0
         self.tick = 0
@@ -413,7 +417,7 @@ class VelocityLoopPlantNode(Node):
         # stream that stopped was applied for ever)
         fresh = 1e-9 * self.sim_ns - self.wind_rx_s <= self.params.values['wind_timeout_s']
         s = self.plant.step(self.cmd_az, self.cmd_el, self.dt_s, brake=False,
-                            disturbance=self.wind if fresh else None)
+                            disturbance=self._wind_for_model(self.wind if fresh else None))
         self.sim_ns += self.tick_ns
         self._publish_tick(s)
 
@@ -641,10 +645,26 @@ class VelocityLoopPlantNode(Node):
         wind = self.wind if mono - self.wind_rx_mono <= self.params.values['wind_timeout_s'] \
             else None
         s = self.plant.step(self.cmd_az, self.cmd_el, self.dt_s, brake=self.braking,
-                            disturbance=wind)
+                            disturbance=self._wind_for_model(wind))
         self._publish_sample(s, now.to_msg())
         self.last_enc_stamp_ns = now.nanoseconds
         self.answered = False
+
+    #: the wind inputs in N m (wind_disturbance's torques: the 34-m antenna's, eq 5.35-5.38)
+    TORQUE_KEYS = ('az_torque_nm', 'el_torque_nm', 'az_dish_moment_nm', 'el_dish_moment_nm')
+
+    def _wind_for_model(self, wind: dict | None) -> dict | None:
+        """The wind sample this model takes: the rigid model (eq 2.1-2.3, J and ko in the
+        book's normalized units, J = 1 N m s^2/rad) takes the gust velocity input (gust
+        model 3, deg/s) only. The wind node's torques are the 34-m's (Ch. 5): its default 32
+        km/h gusts, 6.6e4 N m, drove the rigid velocity loop (droop T / ko) at 1.9e5 deg/s
+        through the final limits (audit helper-113). Counted in `wind_torques_ignored` and
+        said on /diagnostics."""
+        if wind is None or self.params.values['model'] != 'rigid':
+            return wind
+        if any(wind.get(k, 0.0) for k in self.TORQUE_KEYS):
+            self.wind_torques_ignored += 1
+        return {k: (0.0 if k in self.TORQUE_KEYS else x) for k, x in wind.items()}
 
     def _publish_sample(self, s, stamp, new_tick: bool = True) -> None:
         """Encoder, drive state and joint states of one plant sample, stamped `stamp`. A
@@ -674,6 +694,10 @@ class VelocityLoopPlantNode(Node):
         msg.tick = self.tick - 1      # k of t_k = epoch + k dt: the first sample is tick 0
         msg.az_deg, msg.el_deg = s.az_deg, s.el_deg
         msg.az_rate_deg_s, msg.el_rate_deg_s = s.az_rate_deg_s, s.el_rate_deg_s
+        if new_tick:
+            self.last_rates = (s.az_rate_deg_s, s.el_rate_deg_s)
+            lim = self.plant.OVERSPEED_FACTOR * self.params.values['rate_limit_deg_s']
+            self.overspeed_ticks += max(map(abs, self.last_rates)) > lim
         msg.beam_az_deg, msg.beam_el_deg = s.beam_az_deg, s.beam_el_deg
         msg.braking = self.braking
         msg.az_rate_limited, msg.el_rate_limited = s.az_rate_limited, s.el_rate_limited
@@ -787,13 +811,34 @@ class VelocityLoopPlantNode(Node):
 
     def _final_limit_diagnostics(self, st: DiagnosticState) -> None:
         """An axis in a final limit switch is an ERROR: the position controller's soft limits
-        should have stopped it (a wrong soft limit, a failed controller)."""
+        should have stopped it (a wrong soft limit, a failed controller). With the velocity
+        loop, an axis measured above 1.25 x rate_limit_deg_s is an ERROR too (nothing the
+        commands can reach: a disturbance drives it). The rigid model leaving out wind
+        torques is a WARN."""
+        if self.wind_torques_ignored:
+            st.values['wind_torques_ignored'] = self.wind_torques_ignored
+            if st.level < DiagnosticStatus.WARN:
+                st.level = DiagnosticStatus.WARN
+            st.message += ('; wind torques not applied: the rigid model takes the gust '
+                           'velocity input only (wind_disturbance gust_model 3, steady wind '
+                           'off; its torques are the 34-m\'s)')
         st.values['final_limit'] = self._final_limit_text() or 'none'
         st.values['final_limit_trips'] = self.final_limit_trips
         if any(self.final_limits):
             st.level = DiagnosticStatus.ERROR
             st.message = (f'final limit switch ({self._final_limit_text()}): commands further '
                           'into it braked; ' + st.message)
+        if self.params.values['velocity_loop']:
+            lim = self.plant.OVERSPEED_FACTOR * self.params.values['rate_limit_deg_s']
+            fast = [f'{a} {r:.3g} deg/s' for a, r in
+                    (('az', self.last_rates[0]), ('el', self.last_rates[1])) if abs(r) > lim]
+            st.values['overspeed'] = ', '.join(fast) or 'none'
+            st.values['overspeed_ticks'] = self.overspeed_ticks
+            if fast:
+                st.level = DiagnosticStatus.ERROR
+                st.message = (f'overspeed ({", ".join(fast)}: above '
+                              f'{self.plant.OVERSPEED_FACTOR:g} x rate_limit_deg_s with the '
+                              'velocity loop: a disturbance drives the axis); ' + st.message)
         if not self.params.values['velocity_loop']:     # single loop: the overspeed trip
             over = [a for a, o in zip(('az', 'el'), self.plant.overspeed) if o]
             st.values['overspeed'] = ', '.join(over) or 'none'
