@@ -7,6 +7,7 @@ import time
 import numpy as np
 import pytest
 from antenna_interfaces.msg import EncoderState, WindDisturbance
+from diagnostic_msgs.msg import DiagnosticStatus
 
 from antenna_pointing.core import wind
 from ros_harness import wait_until
@@ -145,3 +146,102 @@ def test_lockstep_gusts_start_over_with_a_restarted_plant(closing):
     assert node.gate.restarts == 1 and len(again) == 40
     assert np.std([a for a, _ in first]) > 0.0
     assert again == first
+
+
+def _lockstep_node(closing, params):
+    from ros_harness import InProcessNode
+    from antenna_pointing.nodes.wind_disturbance import WindDisturbanceNode
+    d = InProcessNode(WindDisturbanceNode, NODE, {'lockstep': True, **params})
+    closing(d)
+    node, out, diags = d.node, [], []
+    node.pub.publish = out.append
+    node.pub_diag.publish = diags.append
+    from rosgraph_msgs.msg import Clock
+    node.create_publisher(Clock, '/clock', 1)   # one /clock publisher, as with the plant
+    return node, out, diags
+
+
+def _ticks(node, epoch_ns, period_ns, n, tick0=0):
+    from builtin_interfaces.msg import Time
+    from std_msgs.msg import Header
+    for k in range(n):
+        t = epoch_ns + k * period_ns
+        node._on_encoder(EncoderState(header=Header(stamp=Time(sec=t // 10**9,
+                                                               nanosec=t % 10**9)),
+                                      tick=tick0 + k, az_deg=10.0, el_deg=45.0))
+
+
+def _status(node, diags):
+    node._diagnostics()
+    st = diags[-1].status[0]
+    return st, {kv.key: kv.value for kv in st.values}
+
+
+def _lag1(x):
+    x = np.asarray(x) - np.mean(x)
+    return float(x[1:] @ x[:-1] / (x @ x))
+
+
+EPOCH_NS = 1_767_225_600 * 10**9
+
+
+def test_lockstep_gusts_are_discretized_for_the_encoder_tick_period(closing):
+    """Audit helper-115 (F1): in lock-step one gust step is one /encoder tick, but the filter
+    was discretized for 1/output_rate_hz (0.02 s by default): under a 1-kHz plant
+    (params/lmt50m.yaml) the gusts ran 20 times fast in sim time (model-3 velocity std 0.17
+    of the model's at 1 ms) while /diagnostics said OK. The node measures the tick period and
+    re-discretizes: its series has the std and lag-1 autocorrelation of the core's
+    GustGenerator at 0.001 s (the velocity of eq 5.40, dominated by the white-noise term, is
+    within 0.3 % between seeds over 10 s), and /diagnostics reports step_s 0.001."""
+    n = 10_000
+    node, out, diags = _lockstep_node(closing, {'gust_model': 3, 'seed': 3})
+    assert node.params.values['output_rate_hz'] == 50.0         # the default, not the servo
+    _ticks(node, EPOCH_NS, 1_000_000, n)
+    assert len(out) == n
+    ref = wind.GustGenerator(model=3, dt_s=0.001, seed=3,
+                             mean_speed_m_s=node.params.values['mean_speed_m_s'])
+    r = ref.series(n)
+    for axis in ('az', 'el'):
+        got = np.array([getattr(m, f'{axis}_velocity_deg_s') for m in out])
+        want = r[f'{axis}_velocity_deg_s']
+        assert got.std() == pytest.approx(want.std(), rel=0.03), axis
+        assert _lag1(got) == pytest.approx(_lag1(want), abs=0.02), axis
+    st, kv = _status(node, diags)
+    assert st.level == DiagnosticStatus.OK, st.message
+    assert kv['step_s'] == '0.001' and kv['encoder_period_s'] == '0.001'
+    assert node.gusts.dt_s == pytest.approx(0.001)
+    # a runtime output_rate_hz change is still refused, for a reason that is true (it said
+    # 'set the servo rate instead': the node never reads the servo rate)
+    from rclpy.parameter import Parameter
+    res = node.set_parameters([Parameter('output_rate_hz', value=1000.0)])[0]
+    assert not res.successful
+    assert 'servo rate' not in res.reason and 'tick period' in res.reason, res.reason
+
+
+def test_lockstep_torque_gusts_at_1ms_and_a_restart_reproduces_them(closing):
+    """Model 2 under 1-ms ticks: the gust torque's one-tick increments (the filter's
+    white-noise term at that period) have the std of the core's generator at 0.001 s (at the
+    0.02-s filter they were 3.4 times larger); a restarted plant (a later epoch) meets the
+    same gusts again, bit for bit, although the filters were re-discretized in the first run;
+    a tick period that changes mid-run is followed and WARNed."""
+    n = 4000
+    node, out, diags = _lockstep_node(closing, {'gust_model': 2, 'steady_enabled': False})
+    _ticks(node, EPOCH_NS, 1_000_000, n)
+    first = [(m.az_torque_nm, m.el_torque_nm) for m in out]
+    ref = wind.GustGenerator(model=2, dt_s=0.001, seed=0,
+                             mean_speed_m_s=node.params.values['mean_speed_m_s']).series(n)
+    got = np.array([e for _, e in first])
+    assert np.diff(got).std() == pytest.approx(np.diff(ref['el_torque_nm']).std(), rel=0.05)
+    n0 = len(out)
+    _ticks(node, EPOCH_NS + 100 * 10**9, 1_000_000, n)
+    again = [(m.az_torque_nm, m.el_torque_nm) for m in out[n0:]]
+    assert node.gate.restarts == 1
+    assert again == first
+    st, kv = _status(node, diags)
+    assert st.level == DiagnosticStatus.OK and kv['step_s'] == '0.001', (st.message, kv)
+    # the plant's ticks become 2 ms (another plant, a changed rate): followed and reported
+    _ticks(node, EPOCH_NS + 100 * 10**9 + n * 1_000_000, 2_000_000, 10, tick0=n)
+    st, kv = _status(node, diags)
+    assert st.level == DiagnosticStatus.WARN and 'changed mid-run' in st.message, st.message
+    assert kv['step_s'] == '0.002' and kv['encoder_period_changes'] == '1'
+    assert node.gusts.dt_s == pytest.approx(0.002)

@@ -344,3 +344,21 @@ def test_model1_moment_split_by_yaw_through_the_dish():
     assert a == pytest.approx(b)
     assert a["el_dish_moment_nm"] == pytest.approx(m * a["dish_force_n"])
     assert set(wind.DISTURBANCE_KEYS) <= set(a)
+
+
+def test_reset_at_a_sample_period_is_a_new_generator_at_it():
+    """`reset(dt_s=...)` (the lock-step node's restart, audit helper-115): after a set_dt the
+    series starts over as a new generator at that period gives it, bit for bit (a plain
+    reset kept the re-discretized filters, and a restarted run's first sample differed)."""
+    for model in (1, 2, 3):
+        g = wind.GustGenerator(model=model, seed=4)
+        g.series(30)
+        g.set_dt(0.001)
+        g.series(30)
+        g.reset(dt_s=0.02)
+        ref = wind.GustGenerator(model=model, seed=4)
+        assert g.dt_s == 0.02
+        a, b = g.series(50), ref.series(50)
+        assert all(np.array_equal(a[k], b[k]) for k in a), model
+    with pytest.raises(ValueError):
+        g.reset(dt_s=-1.0)

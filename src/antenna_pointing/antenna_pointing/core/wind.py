@@ -715,10 +715,21 @@ class GustGenerator:
             f.x = f.stationary_state(self._rng)
         self._dv_prev = [float(f.C @ f.x) for f in self._filters]
 
-    def reset(self, seed: int | None = None) -> None:
-        """Restart the series (with ``seed`` or the current one)."""
+    def reset(self, seed: int | None = None, dt_s: float | None = None) -> None:
+        """Restart the series (with ``seed`` or the current one; at the sample period ``dt_s``
+        or the current one): the series a new generator with these values gives.  A lock-step
+        node restarted with its plant goes back to its first-tick period this way (its filters
+        were re-discretized for the measured tick period, :meth:`set_dt`, and a restart on
+        those gave another first sample than the first run: audit helper-115)."""
+        if dt_s is not None:
+            r = _pos("dt_s", dt_s)
+            if r:
+                raise ValueError(r)
         if seed is not None:
             self.set_params(seed=seed)
+        if dt_s is not None and float(dt_s) != self.dt_s:
+            self._filters = [DavenportFilter(dt_s), DavenportFilter(dt_s)]
+            self.dt_s = float(dt_s)
         self._reseed(self._p["seed"])
 
     # -- gains ----------------------------------------------------------------------------------

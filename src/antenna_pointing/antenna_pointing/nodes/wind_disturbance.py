@@ -1,6 +1,7 @@
 """wind_disturbance: steady wind torques and wind gusts (Ch. 5) at the plant inputs, as a ROS 2 node.
 
-Thin adapter over `core.wind`: a timer at `output_rate_hz` (default 50 Hz) publishes
+Thin adapter over `core.wind`: a timer at `output_rate_hz` (default 50 Hz) publishes (lock-step:
+one message per /encoder tick, the gust filter discretized for the tick period, below)
 
 * the steady wind torques about AZ and EL (eq 5.1-5.10, Table 5.1; `SteadyWind`) for the yaw angle
   `direction_deg - antenna azimuth` and the antenna elevation taken from /encoder (AZ 0 / EL 45
@@ -24,9 +25,20 @@ with `mean_speed_m_s`) sets `mean_speed_m_s = mean_speed_kmh / 3.6` -- **km/h wi
 are given in one request (of two requests before a tick, the later wins).  After
 `mean_speed_m_s` is set alone, a used `mean_speed_kmh` is re-synced to it.
 
+Lock-step: the Davenport filter (eq 5.16-5.17) is discretized for its sample period, and in
+lock-step one sample is one /encoder tick, whatever `output_rate_hz` says.  The tick period is
+measured from the stamps of the first two ticks of a run (their difference over the difference
+of their tick numbers, so a dropped sample does not double it) and the filters are
+re-discretized for it (`GustGenerator.set_dt`: the gusts continue, no jump); the first tick of a
+run is stepped at 1/`output_rate_hz`.  Before, a 1-kHz plant (params/lmt50m.yaml) stepped the
+filter of 0.02 s once per 1 ms: the gusts ran 20 times fast in sim time, their energy moved from
+0.1-1 Hz into the 1-5 Hz of the structural modes, and /diagnostics said OK (audit helper-115).
+/diagnostics reports the period in use (`step_s`) and WARNs when the tick period changed
+mid-run (the filter follows it) or lies outside the 1/`output_rate_hz` range (0.001-1 s).
+
 Topics
   sub /encoder            antenna_interfaces/EncoderState     az_deg, el_deg (non-finite dropped)
-  pub /wind_disturbance   antenna_interfaces/WindDisturbance  output rate
+  pub /wind_disturbance   antenna_interfaces/WindDisturbance  output rate (lock-step: per tick)
   pub /diagnostics        diagnostic_msgs/DiagnosticArray     1 Hz
 """
 from __future__ import annotations
@@ -75,9 +87,21 @@ PARAMS = [
               'N m s/deg (34-m: 1.1e8).', min=1.0, max=1e12),
     ParamSpec('output_rate_hz', 50.0, 'Publication rate; the Davenport filter is discretized for '
               'it (eq 5.17 at 50 Hz): a change rebuilds the gust filters, their states drawn to '
-              'continue the gusts reached (no jump). Lock-step: the output follows the servo ticks (a change is refused).',
+              'continue the gusts reached (no jump). Lock-step: one output per /encoder tick, the '
+              'filter discretized for the tick period measured from the stamps (diagnostics '
+              'step_s); this rate gives only the first tick of a run (a change is refused).',
               min=1.0, max=1000.0),
 ]
+
+#: the tick periods the gust filter is built for (s): 1/output_rate_hz of its range
+STEP_RANGE_S = (1e-3, 1.0)
+
+
+def same_period(a_s: float, b_s: float) -> bool:
+    """Two sample periods equal up to the rounding of nanosecond stamps (the plant's tick of
+    1/300 s is 3333333 ns): a re-discretization for a rounding would draw new filter states."""
+    return abs(a_s - b_s) <= max(2e-9, 1e-6 * max(abs(a_s), abs(b_s)))
+
 
 _GUST_KEYS = {'mean_speed_m_s': 'mean_speed_m_s', 'terrain_z_m': 'z_m', 'terrain_z0_m': 'z0_m',
               'gust_model': 'model', 'seed': 'seed', 'drive_gain_nms_deg': 'kd_nms_deg',
@@ -140,11 +164,16 @@ class WindDisturbanceNode(Node):
                                             history=HistoryPolicy.KEEP_LAST))
         self.lockstep = v['lockstep']
         if self.lockstep:
-            # one gust step per /encoder tick, stamped with it (output_rate_hz = servo rate)
+            # one gust step per /encoder tick, stamped with it, the filter discretized for the
+            # tick period (measured on the first two ticks: _lockstep_period)
             use_sim_time(self)
             self.gate = LockstepGate(())
             self.gate.on_restart = self._lockstep_restart
             self.lock_last_ns = None
+            self.lock_last_tick = None
+            self.lock_period_s = None       # the tick period of this run (None: not measured)
+            self.period_changes = 0         # mid-run changes of the tick period (this run)
+            self.period_note = ''           # the last of them, for /diagnostics
             self.timer = None
         else:
             self.timer = self.create_timer(self.dt_s, self._tick)
@@ -161,8 +190,12 @@ class WindDisturbanceNode(Node):
         cand = dict(candidate)
         cand['mean_speed_m_s'] = _effective_speed(candidate, changes)
         if 'output_rate_hz' in changes and getattr(self, 'lockstep', False):
-            return ('output_rate_hz: in lock-step the wind follows the /encoder ticks (one gust '
-                    'step per servo tick); set the servo rate instead')
+            # (the reason said 'set the servo rate instead', which changes nothing here: the
+            # node never reads the servo rate, it measures the tick period: audit helper-115)
+            return ('output_rate_hz cannot change in lock-step: one gust step per /encoder '
+                    'tick, the filter discretized for the tick period measured from the stamps '
+                    f'(diagnostics step_s, now {self.dt_s:g} s); output_rate_hz, read at start, '
+                    'only gives the first tick of a run its period')
         if not hasattr(self, 'gusts'):
             # start-up: check the whole set with a throw-away core object
             try:
@@ -221,28 +254,55 @@ class WindDisturbanceNode(Node):
         self.encoder_seen = True
         if self.lockstep:
             t_ns = stamp_to_ns(msg.header.stamp)
-            offer_encoder(self, msg, lambda: self._lockstep_tick(t_ns, msg.header.stamp),
+            offer_encoder(self, msg,
+                          lambda: self._lockstep_tick(t_ns, int(msg.tick), msg.header.stamp),
                           repeat=lambda: self.pub.publish(self.last_msg))
 
     def _lockstep_restart(self, old_ns: int, new_ns: int) -> None:
         """The plant started over (LockstepGate): the gust series starts over from its seed,
         so a restarted run meets the gusts a new run meets (the series went on, and the first
-        period was taken for a change of the servo rate)."""
+        period was taken for a change of the servo rate): the filters go back to the first
+        tick's period 1/output_rate_hz, and the new run's tick period is measured again."""
         self.get_logger().warning(f'lock-step time went from {old_ns * 1e-9:.3f} to '
                                   f'{new_ns * 1e-9:.3f} s (the plant started over): the gusts '
                                   'start over from their seed')
-        self.lock_last_ns = None
-        self.gusts.reset()
+        self.lock_last_ns = self.lock_last_tick = self.lock_period_s = None
+        self.period_changes, self.period_note = 0, ''
+        self.dt_s = 1.0 / self.params.values['output_rate_hz']
+        self.gusts.reset(dt_s=self.dt_s)
 
-    def _lockstep_tick(self, t_ns: int, stamp) -> None:
-        if self.lock_last_ns is not None and \
-                abs((t_ns - self.lock_last_ns) * 1e-9 - self.dt_s) > 1e-6:
-            self.get_logger().warning(
-                f'lock-step: encoder period {(t_ns - self.lock_last_ns) * 1e-9:g} s differs '
-                f'from 1/output_rate_hz = {self.dt_s:g} s: the gust spectrum is off',
-                throttle_duration_sec=10.0)
-        self.lock_last_ns = t_ns
+    def _lockstep_tick(self, t_ns: int, tick: int, stamp) -> None:
+        if self.lock_last_ns is not None and t_ns > self.lock_last_ns:
+            # the period over the ticks between the two samples (a sample dropped for its
+            # content, or lost, is not a period of two ticks); without tick numbers, the stamps
+            n = tick - self.lock_last_tick if tick > self.lock_last_tick else 1
+            self._lockstep_period((t_ns - self.lock_last_ns) * 1e-9 / n)
+        self.lock_last_ns, self.lock_last_tick = t_ns, tick
         self._tick(stamp)
+
+    def _lockstep_period(self, period_s: float) -> None:
+        """The gust filter's sample period from the /encoder tick period: eq 5.17 is the ZOH of
+        eq 5.16 for one sample period, and in lock-step a sample is one tick. Stepping the
+        filter of 1/output_rate_hz once per tick scaled sim time by the ratio of the two
+        (20 at 1 kHz: audit helper-115). A run's first period sets it; a later change (a
+        plant that changed its rate, another plant's ticks) is followed and reported."""
+        if self.lock_period_s is not None and same_period(period_s, self.lock_period_s):
+            return
+        old = self.lock_period_s
+        self.lock_period_s = period_s
+        if old is not None:
+            self.period_changes += 1
+            self.period_note = (f'the /encoder tick period changed mid-run from {old:g} to '
+                                f'{period_s:g} s (the gust filter follows it)')
+            self.get_logger().warning(f'lock-step: {self.period_note}')
+        if not same_period(period_s, self.dt_s):
+            if old is None:
+                self.get_logger().info(
+                    f'lock-step: /encoder tick period {period_s:g} s: the gust filter is '
+                    f'discretized for it (1/output_rate_hz = {self.dt_s:g} s gave the first '
+                    'tick only)')
+            self.gusts.set_dt(period_s)
+            self.dt_s = period_s
 
     # -- output -----------------------------------------------------------------------------
     def _tick(self, stamp=None) -> None:
@@ -268,13 +328,31 @@ class WindDisturbanceNode(Node):
 
     def _diagnostics(self) -> None:
         v = self.params.values
-        st = DiagnosticState(DiagnosticStatus.OK if self.encoder_seen else DiagnosticStatus.WARN,
-                             'publishing' if self.encoder_seen else
-                             'publishing; no /encoder yet (yaw from AZ 0, EL 45)',
-                             {'published': self.published, 'mean_speed_m_s': v['mean_speed_m_s'],
-                              'gust_model': v['gust_model'], 'alpha': f'{self.gusts.alpha:.4f}'})
+        level = DiagnosticStatus.OK if self.encoder_seen else DiagnosticStatus.WARN
+        message = ('publishing' if self.encoder_seen else
+                   'publishing; no /encoder yet (yaw from AZ 0, EL 45)')
+        # the gust filter's sample period (lock-step: the /encoder tick period once measured)
+        values = {'published': self.published, 'mean_speed_m_s': v['mean_speed_m_s'],
+                  'gust_model': v['gust_model'], 'alpha': f'{self.gusts.alpha:.4f}',
+                  'step_s': f'{self.dt_s:g}'}
+        if self.lockstep:
+            values['encoder_period_s'] = ('not measured yet' if self.lock_period_s is None
+                                          else f'{self.lock_period_s:g}')
+            values['encoder_period_changes'] = self.period_changes
+            warn = []
+            if self.period_changes:
+                warn.append(f'lock-step: {self.period_note}')
+            lo, hi = STEP_RANGE_S
+            if self.lock_period_s is not None and \
+                    not (lo - 1e-12 <= self.lock_period_s <= hi + 1e-12):
+                warn.append(f'lock-step: /encoder tick period {self.lock_period_s:g} s outside '
+                            f'{lo:g}-{hi:g} s (the range of 1/output_rate_hz): the gust filter '
+                            'is used at a period it is not checked for')
+            if warn:
+                level = max(level, DiagnosticStatus.WARN)
+                message = '; '.join(warn + [message])
+        st = DiagnosticState(level, message, values)
         publish_diagnostics(self, self.pub_diag, NODE_NAME, st, self.guard, self.params)
-
 
 def main(args=None) -> int:
     return run_node(WindDisturbanceNode, args)
