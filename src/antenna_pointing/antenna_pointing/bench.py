@@ -163,14 +163,75 @@ def run_echo(rate_hz: float, duration_s: float, env) -> dict:
 # -- machine probe -------------------------------------------------------------------------
 PROBE_PERIOD_S = 0.001
 PROBE_STALL_S = 0.005
+PR_SET_PDEATHSIG = 1                  # <linux/prctl.h>
 
 
-def machine_probe(cpu: int, duration_s: float) -> int:
+def probe_late_min_s(period_s: float | None = None) -> float:
+    """The lateness from which a probe records a wake-up: PROBE_STALL_S, or less for a servo
+    period of `period_s` so that every gap of one servo period or more is recorded. At 200 Hz
+    (5 ms) a 5-ms lateness is a 6-ms gap, and the 5-6 ms gaps, a whole period, went unseen by
+    `stalls_period` and the missed-in-stall count (audit helper-116). At least one probe period
+    (a 2-ms gap), so that a very fast loop does not record every wake-up."""
+    if period_s is None or not math.isfinite(period_s):
+        return PROBE_STALL_S
+    return max(PROBE_PERIOD_S, min(PROBE_STALL_S, period_s - PROBE_PERIOD_S))
+
+
+def die_with_parent() -> None:
+    """Have the kernel SIGKILL this process when its parent ends (Linux prctl
+    PR_SET_PDEATHSIG): a bench ended by SIGKILL cannot stop its FIFO-99 probes (audit
+    helper-116). Elsewhere nothing; :func:`probe_gaps` also checks its parent."""
+    if not sys.platform.startswith('linux'):
+        return
+    try:
+        import ctypes
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(ctypes.c_int(PR_SET_PDEATHSIG), ctypes.c_ulong(signal.SIGKILL),
+                   ctypes.c_ulong(0), ctypes.c_ulong(0), ctypes.c_ulong(0))
+    except (OSError, AttributeError):
+        pass
+
+
+def probe_gaps(duration_s: float, late_min_s: float = PROBE_STALL_S,
+               parent_pid: int | None = None, mono=time.monotonic, wall=time.time,
+               sleep=time.sleep, getppid=os.getppid):
+    """The probe's loop: PROBE_PERIOD_S sleeps for `duration_s`; returns ([wall start s, gap s]
+    of the wake-ups `late_min_s` or more late, worst lateness s, whether it ran to its end).
+    It ends early, within about 0.3 s, when its parent is no longer `parent_pid` (the bench
+    is gone: a probe reparented to init ran on at FIFO 99 for its whole duration, audit
+    helper-116)."""
+    stalls = []
+    worst = 0.0
+    last = mono()
+    end = last + duration_s
+    k = 0
+    while last < end:
+        sleep(PROBE_PERIOD_S)
+        now = mono()
+        late = now - last - PROBE_PERIOD_S
+        if late > worst:
+            worst = late
+        if late >= late_min_s and len(stalls) < 100000:
+            stalls.append([wall() - (now - last), now - last])
+        last = now
+        k += 1
+        if parent_pid is not None and not k % 256 and getppid() != parent_pid:
+            return stalls, worst, False
+    return stalls, worst, True
+
+
+def machine_probe(cpu: int, duration_s: float, late_min_s: float = PROBE_STALL_S,
+                  parent_pid: int | None = None) -> int:
     """A cyclictest-like probe: one process pinned to `cpu` at SCHED_FIFO 99 (above every node)
-    sleeping PROBE_PERIOD_S; prints the wake-ups that came PROBE_STALL_S or more late as
-    [wall start s, gap s]. Nothing in this VM can hold a FIFO-99 task off its CPU for
-    milliseconds, so such a gap is the machine's (the hypervisor ran something else)."""
+    sleeping PROBE_PERIOD_S; prints the wake-ups that came `late_min_s` (PROBE_STALL_S, less
+    at a short servo period: :func:`probe_late_min_s`) or more late as [wall start s, gap s].
+    Nothing in this VM can hold a FIFO-99 task off its CPU for milliseconds, so such a gap is
+    the machine's (the hypervisor ran something else). It dies with its parent, `parent_pid`
+    (:func:`die_with_parent`, :func:`probe_gaps`)."""
     import gc
+    die_with_parent()
+    if parent_pid is not None and os.getppid() != parent_pid:
+        return 1                      # the bench ended before the prctl took hold
     try:
         os.sched_setaffinity(0, {cpu})
     except OSError:
@@ -182,30 +243,56 @@ def machine_probe(cpu: int, duration_s: float) -> int:
         sched = f'normal ({e.strerror})'
     gc.collect()
     gc.freeze()
-    stalls = []
-    worst = 0.0
-    mono, wall, sleep = time.monotonic, time.time, time.sleep
-    last = mono()
-    end = last + duration_s
-    while last < end:
-        sleep(PROBE_PERIOD_S)
-        now = mono()
-        late = now - last - PROBE_PERIOD_S
-        if late > worst:
-            worst = late
-        if late >= PROBE_STALL_S and len(stalls) < 100000:
-            stalls.append([wall() - (now - last), now - last])
-        last = now
+    stalls, worst, whole = probe_gaps(duration_s, late_min_s, parent_pid)
+    if not whole:
+        return 1                      # nobody to report to
     print(json.dumps({'cpu': cpu, 'scheduling': sched, 'max_late_ms': 1e3 * worst,
-                      'stalls': stalls}))
+                      'stall_late_ms': 1e3 * late_min_s, 'stalls': stalls}))
     return 0
 
 
-def start_probes(duration_s: float, env) -> list:
+def start_probes(duration_s: float, env, period_s: float | None = None) -> list:
+    """One :func:`machine_probe` per CPU of this process, for `duration_s`, recording every gap
+    of one servo period `period_s` or more (:func:`probe_late_min_s`). Stop them with
+    :func:`kill_probes` (or :func:`probes_killed_on_error`) if they are not collected."""
     cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity') else [0]
-    return [subprocess.Popen([sys.executable, '-m', 'antenna_pointing.bench', '_probe', str(c),
-                              str(duration_s)], env=env, stdout=subprocess.PIPE,
-                             stderr=subprocess.DEVNULL, text=True) for c in cpus]
+    late = probe_late_min_s(period_s)
+    procs = []
+    try:
+        for c in cpus:
+            procs.append(subprocess.Popen(
+                [sys.executable, '-m', 'antenna_pointing.bench', '_probe', str(c),
+                 repr(float(duration_s)), repr(late), str(os.getpid())], env=env,
+                stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True))
+    except BaseException:
+        kill_probes(procs)
+        raise
+    return procs
+
+
+def kill_probes(procs) -> None:
+    """SIGKILL the probes still running (they are FIFO 99; their output is not wanted)."""
+    for p in procs:
+        if p.poll() is None:
+            p.kill()
+    for p in procs:
+        try:
+            p.communicate(timeout=5)
+        except (subprocess.TimeoutExpired, OSError, ValueError):
+            pass
+
+
+@contextlib.contextmanager
+def probes_killed_on_error(procs):
+    """The machine probes `procs` (a list, which may be filled inside) killed when the run ends
+    early: an exception, Ctrl-C, or SIGTERM / SIGHUP (:func:`install_signal_handlers`). They
+    outlived a bench stopped by `make`'s SIGTERM, pinned one per CPU at FIFO 99 for their
+    whole duration (audit helper-116)."""
+    try:
+        yield procs
+    except BaseException:
+        kill_probes(procs)
+        raise
 
 
 def collect_probes(procs, duration_s: float = 0.0) -> list[dict]:
@@ -224,6 +311,11 @@ def collect_probes(procs, duration_s: float = 0.0) -> list[dict]:
         if lines:
             out.append(json.loads(lines[-1]))
     return out
+
+
+def _stalls_5ms(p: dict) -> int:
+    """A probe's wake-ups PROBE_STALL_S or more late (it may have recorded smaller ones)."""
+    return sum(1 for _, g in p['stalls'] if g - PROBE_PERIOD_S >= PROBE_STALL_S - 1e-9)
 
 
 def missed_tick_times(log: Path, since_wall_s: float) -> list[tuple[float, float]]:
@@ -254,7 +346,7 @@ def stall_summary(probes: list[dict], misses: list[tuple[float, float]],
                    if any(a < t and b > t - 1e-3 * waited_ms - period_s for a, b in stalls))
     return {'probes': [{'cpu': p['cpu'], 'scheduling': p['scheduling'],
                         'max_late_ms': p['max_late_ms'],
-                        'stalls_5ms': len(p['stalls']),
+                        'stalls_5ms': _stalls_5ms(p),
                         'stalls_period': sum(1 for _, g in p['stalls'] if g >= period_s)}
                        for p in probes],
             'missed_logged': len(misses), 'missed_in_machine_stall': in_stall,
@@ -333,11 +425,14 @@ def node_args(rate_hz: float, lockstep: bool = False,
 
 def start_nodes(args, env, log_dir: Path, tag: str, order=NODES) -> dict:
     procs = {}
-    for n in order:
-        log = open(log_dir / f'bench_{n}_{tag}.log', 'wb')
-        procs[n] = subprocess.Popen([sys.executable, '-m', f'antenna_pointing.nodes.{n}',
-                                     '--ros-args'] + args[n], env=env, stdout=log,
-                                    stderr=subprocess.STDOUT)
+    # a SIGTERM (KeyboardInterrupt) between two starts stops the ones already started: the
+    # caller's nodes_stopped_on_error has no `procs` yet (audit helper-116)
+    with nodes_stopped_on_error(procs):
+        for n in order:
+            with open(log_dir / f'bench_{n}_{tag}.log', 'wb') as log:
+                procs[n] = subprocess.Popen([sys.executable, '-m', f'antenna_pointing.nodes.{n}',
+                                             '--ros-args'] + args[n], env=env, stdout=log,
+                                            stderr=subprocess.STDOUT)
     return procs
 
 
@@ -367,8 +462,25 @@ def nodes_stopped_on_error(procs):
 
 
 def _interrupt(signum, frame):
-    """SIGTERM / SIGHUP: end the bench as Ctrl-C does (its nodes stopped)."""
+    """SIGTERM / SIGHUP: end the bench as Ctrl-C does (its nodes stopped, its probes killed)."""
     raise KeyboardInterrupt
+
+
+def install_signal_handlers() -> None:
+    """SIGTERM and SIGHUP (`make` passes SIGTERM on, `timeout`, a closed terminal) end the bench
+    as Ctrl-C does: a KeyboardInterrupt in the main thread, which stops the nodes
+    (:func:`nodes_stopped_on_error`, SIGINT) and kills the probes
+    (:func:`probes_killed_on_error`)."""
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, _interrupt)
+
+
+def brake_events_of(plant_diag: dict) -> int | None:
+    """The plant's `brake_events` (/diagnostics), None when it did not report them."""
+    try:
+        return int(plant_diag['brake_events'])
+    except (KeyError, TypeError, ValueError):
+        return None
 
 
 def run_loop(rate_hz: float, duration_s: float, env, log_dir: Path,
@@ -383,7 +495,8 @@ def run_loop(rate_hz: float, duration_s: float, env, log_dir: Path,
     from antenna_interfaces.msg import ServoState
     tag = f'{int(rate_hz)}_{scheduling}'
     procs = start_nodes(node_args(rate_hz, scheduling=scheduling), env, log_dir, tag)
-    with nodes_stopped_on_error(procs):
+    probes: list = []                # killed on any early end (audit helper-116)
+    with nodes_stopped_on_error(procs), probes_killed_on_error(probes):   # probes first
         ctx = rclpy.Context()
         rclpy.init(context=ctx)
         node = rclpy.create_node('bench_monitor', context=ctx)
@@ -410,10 +523,13 @@ def run_loop(rate_hz: float, duration_s: float, env, log_dir: Path,
             time.sleep(0.01)
         if not (fut.done() and fut.result().success):
             raise RuntimeError('statistics reset failed')
+        # the plant's brake events are not reset with its statistics: counted from its last
+        # report before the reset (up to a second before it, so a brake there counts too)
+        brake0 = brake_events_of(diag.get('velocity_loop_plant', {}))
         cpu0 = {n: _proc_stats(p.pid).get('cpu_s', 0.0) for n, p in procs.items()}
         machine0 = cpu_times()
         wall_run = time.time()
-        probes = start_probes(duration_s + 1.2, env)
+        probes += start_probes(duration_s + 1.2, env, period_s=1.0 / rate_hz)
         t_run = time.monotonic()
         while time.monotonic() - t_run < duration_s:
             if samples is not None:
@@ -437,9 +553,11 @@ def run_loop(rate_hz: float, duration_s: float, env, log_dir: Path,
         # leaves a braking plant, which counts no missed ticks; audit helper-72)
         died = sorted(n for n, p in procs.items() if p.poll() is not None)
         codes = stop_nodes(procs)
-    stalls = stall_summary(collect_probes(probes),
+        probed = collect_probes(probes)
+    stalls = stall_summary(probed,
                            missed_tick_times(log_dir / f'bench_velocity_loop_plant_{tag}.log',
                                              wall_run), 1.0 / rate_hz)
+    brake1 = brake_events_of(plant)
     stop.set()
     th.join(2)
     ex.shutdown()
@@ -455,6 +573,7 @@ def run_loop(rate_hz: float, duration_s: float, env, log_dir: Path,
                         'max_ms': f(plant, 'tick_jitter_max_ms')},
         'missed_ticks': int(plant.get('missed_ticks', -1)),
         'ticks': int(plant.get('statistics_ticks', 0)),
+        'brake_events': None if brake0 is None or brake1 is None else brake1 - brake0,
         'commands_taken_at_tick': int(plant.get('commands_taken_at_tick', -1)),
         'machine_stalls': stalls,
         'scheduling': scheduling, 'node_scheduling': sched, 'gc_pauses': gc_pauses,
@@ -519,17 +638,60 @@ def soak(duration_s: float, env, out: Path, scheduling: str = 'station') -> dict
             'memory_growth_pct': growth}
 
 
+def servo_scheduling(lp: dict) -> str:
+    """A run's scheduling as asked (`--scheduling`) and as the servo pair got it (their
+    /diagnostics `scheduling`): bench.md said "station" for a run whose SCHED_FIFO had been
+    refused (no root, CAP_SYS_NICE or rtprio limit: the nodes ran at normal priority), and that
+    table is what BENCHMARKS.md copies (audit helper-116)."""
+    import re
+    asked = lp.get('scheduling', 'normal')
+    got = lp.get('node_scheduling')
+    if not got:
+        return f'{asked} (the nodes\' scheduling not reported)'
+    cell = lambda v: re.sub(r', \d+ threads$', '', str(v)).replace('|', '/')  # noqa: E731
+    return f'{asked}: ' + ', '.join(f'{SHORT[n]} {cell(got.get(n, "?"))}' for n in SERVO_PAIR)
+
+
+def brake_text(lp: dict) -> str:
+    be = lp.get('brake_events')
+    return 'n/a' if be is None else f'{be}'
+
+
+def run_defects(lp: dict) -> list[str]:
+    """Why a loop run is not a measurement of the loop (empty: it is one)."""
+    bad = ([f'node(s) exited during the run: {", ".join(lp["nodes_died"])}']
+           if lp.get('nodes_died') else [])
+    if lp.get('reached_track') is False:
+        bad.append('the loop never reached TRACK')
+    got = lp.get('node_scheduling')
+    if lp.get('scheduling') == 'station' and got and any(
+            not str(got.get(n, '?')).startswith('SCHED_FIFO') for n in SERVO_PAIR):
+        bad.append(f'SCHED_FIFO refused ({servo_scheduling(lp)})')
+    # once no command has come for command_timeout_s the plant brakes and counts no missed
+    # tick, so a controller or DDS outage longer than that reads as a handful of misses
+    # (audit helper-116: 150 unanswered samples counted 9): its brake events say so
+    if lp.get('brake_events'):
+        bad.append(f'the plant braked {lp["brake_events"]} time(s) for want of velocity '
+                   'commands (its missed ticks leave out the samples unanswered while braking)')
+    return bad
+
+
 def soak_markdown(r: dict, machine: str) -> str:
     lp = r['loop']
     lines = [f'Machine: {machine}', '',
-             f'Soak ({r["duration_s"]:g} s, 50 Hz, six nodes, real time, '
-             f'{lp.get("scheduling", "normal")} scheduling): missed ticks '
-             f'{lp["missed_ticks"]} of {lp["ticks"]}; loop latency p50 / p99 / max '
+             f'Soak ({r["duration_s"]:g} s, 50 Hz, six nodes, real time, scheduling '
+             f'{servo_scheduling(lp)}): missed ticks '
+             f'{lp["missed_ticks"]} of {lp["ticks"]}; plant brake events {brake_text(lp)}; '
+             f'loop latency p50 / p99 / max '
              f'{lp["latency"]["p50_ms"]:.3f} / {lp["latency"]["p99_ms"]:.3f} / '
              f'{lp["latency"]["max_ms"]:.3f} ms; CPU steal {lp.get("steal_pct", float("nan")):.1f} %.',
              '', stall_line(lp), '',
              '| node | RSS at 5 min (MiB) | RSS at end (MiB) | growth | peak (VmHWM, MiB) | CPU % |',
              '|---|---|---|---|---|---|']
+    bad = run_defects(lp)
+    if bad:
+        lines[2:2] = [f'**The soak is not a measurement of the loop: {"; ".join(bad)}** (logs in '
+                      'the output folder).', '']
     samples = r['rss_samples']
     ref = next((m for t, m in samples if t >= SOAK_REF_S), {})
     last = samples[-1][1] if samples else {}
@@ -799,7 +961,7 @@ def probe_markdown(probes: list[dict], duration_s: float, machine: str) -> str:
              '| gaps >= 10 ms (start, wall s: ms) |', '|---|---|---|---|---|---|']
     for p in probes:
         big = ', '.join(f'{s0:.2f}: {1e3 * g:.1f}' for s0, g in p['stalls'] if g >= 0.010)
-        lines.append(f'| {p["cpu"]} | {p["scheduling"]} | {len(p["stalls"])} '
+        lines.append(f'| {p["cpu"]} | {p["scheduling"]} | {_stalls_5ms(p)} '
                      f'| {sum(1 for _, g in p["stalls"] if g >= 0.020)} '
                      f'| {p["max_late_ms"]:.1f} | {big or "-"} |')
     return '\n'.join(lines) + '\n'
@@ -939,10 +1101,11 @@ def okid_line(c: dict) -> str:
 def markdown(res: dict) -> str:
     lines = [f'Machine: {res["machine"]}', '',
              '| servo rate | scheduling | echo floor p50 / p99 / max (ms) | loop latency p50 / p99 / max (ms) '
-             '| p99 / floor p99 | tick jitter p99 (ms) | missed ticks | CPU steal | peak memory MiB '
+             '| p99 / floor p99 | tick jitter p99 (ms) | missed ticks | plant brake events '
+             '| CPU steal | peak memory MiB '
              f'({" / ".join(SHORT[n] for n in NODES)}) | CPU % '
              f'({" / ".join(SHORT[n] for n in NODES)}) |',
-             '|---|---|---|---|---|---|---|---|---|---|']
+             '|---|---|---|---|---|---|---|---|---|---|---|']
     nan = float('nan')
     for r in res['runs']:
         lp = r['loop']['latency']
@@ -952,18 +1115,15 @@ def markdown(res: dict) -> str:
         mem = ' / '.join(f'{r["loop"]["nodes"][n].get("VmHWM", float("nan")):.0f}' for n in NODES)
         cpu = ' / '.join(f'{r["loop"]["nodes"][n].get("cpu_pct", float("nan")):.1f}' for n in NODES)
         lines.append(
-            f'| {r["rate_hz"]:g} Hz | {r["loop"].get("scheduling", "normal")} '
+            f'| {r["rate_hz"]:g} Hz | {servo_scheduling(r["loop"])} '
             f'| {fl["p50_ms"]:.3f} / {fl["p99_ms"]:.3f} / {fl["max_ms"]:.3f} '
             f'| {lp["p50_ms"]:.3f} / {lp["p99_ms"]:.3f} / {lp["max_ms"]:.3f} '
             f'| {lp["p99_ms"] / fl["p99_ms"]:.2f} | {r["loop"]["tick_jitter"]["p99_ms"]:.3f} '
-            f'| {r["loop"]["missed_ticks"]} of {r["loop"]["ticks"]} '
+            f'| {r["loop"]["missed_ticks"]} of {r["loop"]["ticks"]} | {brake_text(r["loop"])} '
             f'| {r["loop"].get("steal_pct", float("nan")):.1f} % | {mem} | {cpu} |')
     for r in res['runs']:
         lines += ['', stall_line(r['loop'])]
-        bad = ([f'node(s) exited during the run: {", ".join(r["loop"]["nodes_died"])}']
-               if r['loop'].get('nodes_died') else [])
-        if r['loop'].get('reached_track') is False:
-            bad.append('the loop never reached TRACK')
+        bad = run_defects(r['loop'])
         if bad:
             lines += [f'**The {r["rate_hz"]:g}-Hz run is not a measurement of the loop: '
                       f'{"; ".join(bad)}** (logs in the output folder).']
@@ -1008,7 +1168,9 @@ def main(argv=None) -> int:
     if argv and argv[0] == '_echo_client':
         return echo_client(float(argv[1]), float(argv[2]))
     if argv and argv[0] == '_probe':
-        return machine_probe(int(argv[1]), float(argv[2]))
+        return machine_probe(int(argv[1]), float(argv[2]),
+                             float(argv[3]) if len(argv) > 3 else PROBE_STALL_S,
+                             int(argv[4]) if len(argv) > 4 else None)
     if argv and argv[0] == '_recompute_client':
         return recompute_client(int(argv[1]))
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -1040,13 +1202,24 @@ def main(argv=None) -> int:
             ap.error(f'{flag}: a duration in seconds > 0 (got {val:g})')
     if not (math.isfinite(args.lockstep_sim) and args.lockstep_sim >= 0.0):
         ap.error(f'--lockstep-sim: seconds >= 0 (0 skips it; got {args.lockstep_sim:g})')
+    # like the durations: `50,abc` was a traceback, `0` a division by zero in the echo client
+    # (reported as "echo client failed") after the echo server had started (audit helper-116)
+    rates = []
+    for x in (x.strip() for x in args.rates.split(',')):
+        try:
+            rate = float(x)
+        except ValueError:
+            rate = math.nan
+        if not (math.isfinite(rate) and rate > 0.0):
+            ap.error(f'--rates: comma-separated servo rates in Hz > 0 (got {x!r} in '
+                     f'{args.rates!r})')
+        rates.append(rate)
     schedulings = [x.strip() for x in args.scheduling.split(',') if x.strip()]
     if not schedulings or any(x not in ('station', 'normal') for x in schedulings):
         ap.error(f'--scheduling: station and/or normal (got {args.scheduling!r})')
     args.out.mkdir(parents=True, exist_ok=True)
     keep_ros_local()                 # this process's monitors and every node it starts
-    for sig in (signal.SIGTERM, signal.SIGHUP):
-        signal.signal(sig, _interrupt)
+    install_signal_handlers()
     env = dict(os.environ)
     machine = (f'{platform.node() or "host"}: {platform.processor() or platform.machine()}, '
                f'{os.cpu_count()} cores, Python {platform.python_version()}, {platform.system()} '
@@ -1068,7 +1241,10 @@ def main(argv=None) -> int:
         return 0
     if args.probe is not None:
         print(f'[bench] machine probes only, {args.probe:g} s ...', flush=True)
-        probes = collect_probes(start_probes(args.probe, env), args.probe)
+        started: list = []
+        with probes_killed_on_error(started):
+            started += start_probes(args.probe, env)
+            probes = collect_probes(started, args.probe)
         (args.out / 'probe.json').write_text(json.dumps(probes, indent=1))
         print(probe_markdown(probes, args.probe, machine))
         return 0
@@ -1081,7 +1257,7 @@ def main(argv=None) -> int:
         print(md)
         return 0
     res = {'machine': machine, 'runs': []}
-    for rate in [float(r) for r in args.rates.split(',')]:
+    for rate in rates:
         print(f'[bench] echo floor at {rate:g} Hz for {args.echo_duration:g} s ...', flush=True)
         floor = run_echo(rate, args.echo_duration, env)
         for sched in schedulings:

@@ -1,0 +1,86 @@
+"""scripts/isolated without iproute2 (audit helper-116): as root the private network namespace
+no longer depends on `ip` (loopback up by python3's ioctl); where no namespace can be made it
+says so on stderr; not root it passes the command through without a word."""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+ISOLATED = ROOT / 'scripts' / 'isolated'
+
+#: run inside: its network namespace, the interfaces it sees, and a UDP datagram to itself on
+#: 127.0.0.1 (which fails with the loopback down: ROS needs it)
+INSIDE = '''
+import json, os, socket
+s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+s.settimeout(2.0)
+try:
+    s.bind(("127.0.0.1", 0))
+    s.sendto(b"ping", s.getsockname())
+    lo_ok = s.recv(16) == b"ping"
+except OSError:
+    lo_ok = False
+print(json.dumps({"netns": os.readlink("/proc/self/ns/net"),
+                  "ifaces": [n for _, n in socket.if_nameindex()], "lo_ok": lo_ok,
+                  "netns_env": os.environ.get("ANTENNA_ISOLATED_NETNS", "")}))
+'''
+
+
+def _bin(tmp_path, tools) -> Path:
+    """A PATH of only `tools` (no `ip`), python3 the real interpreter (not a shim)."""
+    d = tmp_path / 'bin'
+    d.mkdir()
+    for t in tools:
+        (d / t).symlink_to(shutil.which(t))
+    (d / 'python3').symlink_to(os.path.realpath(sys.executable))
+    return d
+
+
+def _run(path: Path):
+    env = {k: v for k, v in os.environ.items() if k != 'ANTENNA_ISOLATED_NETNS'}
+    env['PATH'] = str(path)
+    r = subprocess.run([str(ISOLATED), 'python3', '-c', INSIDE], env=env, capture_output=True,
+                       text=True, timeout=30)
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout.strip().splitlines()[-1]), r.stderr
+
+
+def _can_unshare() -> bool:
+    return os.geteuid() == 0 and subprocess.run(
+        ['unshare', '-n', 'true'], capture_output=True).returncode == 0
+
+
+def test_isolated_without_ip_still_makes_the_namespace_or_says_why(tmp_path):
+    ours = os.readlink('/proc/self/ns/net')
+    assert shutil.which('ip', path=str(_bin(tmp_path, ('bash', 'env', 'id', 'unshare')))) is None
+    got, err = _run(tmp_path / 'bin')
+    assert got['lo_ok'], got                     # whatever the case, loopback works
+    if _can_unshare():
+        # its own namespace, loopback up and nothing else there, no warning
+        assert got['netns'] != ours and got['netns_env'] == '1'
+        assert got['ifaces'] == ['lo'] and err == ''
+    elif os.geteuid() == 0:
+        assert got['netns'] == ours and 'localhost discovery only' in err
+    else:
+        assert got['netns'] == ours and err == ''     # not root: passed through, silent
+
+
+def test_isolated_as_root_without_a_namespace_warns_and_runs(tmp_path):
+    """No `unshare` either: the command runs (no failure), on localhost discovery, and root is
+    told on stderr; not root, nothing is said."""
+    d = tmp_path / 'bin'
+    d.mkdir()
+    for t in ('bash', 'env', 'id'):
+        (d / t).symlink_to(shutil.which(t))
+    (d / 'python3').symlink_to(os.path.realpath(sys.executable))
+    got, err = _run(d)
+    assert got['netns'] == os.readlink('/proc/self/ns/net') and got['lo_ok']
+    if os.geteuid() == 0:
+        assert 'warning' in err and 'DDS stays on localhost discovery only' in err, err
+    else:
+        assert err == ''
