@@ -392,8 +392,8 @@ class InProcessNode:
     """One node class of the suite built in this process (its parameter callbacks and input
     callbacks called directly by a test), on a ROS domain of its own; `close()` ends it."""
 
-    def __init__(self, node_cls, name: str, params: dict):
-        args = [name, '--ros-args']
+    def __init__(self, node_cls, name: str, params: dict, ros_args: tuple[str, ...] = ()):
+        args = [name, '--ros-args', *ros_args]
         for k, v in params.items():
             v = ('true' if v else 'false') if isinstance(v, bool) else v
             args += ['-p', f'{k}:={v}']

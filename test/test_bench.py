@@ -253,10 +253,14 @@ def test_the_probe_records_every_gap_of_one_servo_period():
     assert not whole
 
 
-@pytest.mark.parametrize('rates', ['50,abc', '0', '-5', 'nan', 'inf', '50,,100'])
+@pytest.mark.parametrize('rates', ['50,abc', '0', '-5', 'nan', 'inf', '50,,100', '0.04', '0.5',
+                                   '20', '300', '2000'])
 def test_bad_rates_are_refused_like_the_durations(rates, tmp_path, capsys):
     """Audit helper-116: `--rates 50,abc` ended in a traceback, `--rates 0` in a division by
-    zero inside the echo client (after the echo server had started)."""
+    zero inside the echo client (after the echo server had started). Review helper-120: rates
+    the nodes refuse (below 1 Hz, 0.04 rounded to 0.0, 300 Hz: no whole internal steps, 20 Hz:
+    below the controller's encoder timeout, above 1000 Hz) started the nodes, and a traceback
+    came 72 s later."""
     with pytest.raises(SystemExit) as exc:
         bench.main(['--rates', rates, '--out', str(tmp_path)])
     assert exc.value.code == 2
@@ -302,6 +306,32 @@ def test_bench_md_labels_the_scheduling_the_servo_pair_got():
     md = bench.markdown(res)
     assert '| normal: plant normal, controller normal |' in _row(md)
     assert 'not a measurement' not in md
+
+
+def test_an_unreported_scheduling_is_not_called_a_refusal():
+    """Review helper-120: a servo pair whose /diagnostics never said its scheduling was
+    flagged "SCHED_FIFO refused (station: plant ?, controller ?)"."""
+    res, loop = _result('SCHED_FIFO 50, 23 threads')
+    loop['node_scheduling'] = {'velocity_loop_plant': 'SCHED_FIFO 50'}
+    bad = bench.run_defects(loop)
+    assert any('not reported' in b for b in bad) and not any('refused' in b for b in bad), bad
+
+
+def test_probes_are_started_from_the_main_thread_only():
+    """Review helper-120: PR_SET_PDEATHSIG follows the starting thread; probes started from a
+    worker thread were killed when it ended, the bench alive, and reported nothing."""
+    import threading
+    err = []
+
+    def worker():
+        try:
+            bench.start_probes(1.0, dict(os.environ))
+        except RuntimeError as exc:
+            err.append(str(exc))
+    t = threading.Thread(target=worker)
+    t.start()
+    t.join(10.0)
+    assert err and 'main thread' in err[0], err
 
 
 def test_a_run_with_plant_brake_events_is_flagged():

@@ -277,6 +277,43 @@ def test_a_hold_without_the_cpp_mid_slew_stops_where_the_antenna_can(driver):
     assert abs(d.az - hold) < 0.001, (d.az, hold)
 
 
+def test_a_sample_stamped_just_ahead_does_not_shadow_the_next(driver):
+    """A sample stamped ahead by less than encoder_timeout_s is answered, and held at the
+    clock: its stamp (0.028 s ahead) made the next good sample "not newer" (review
+    helper-119). An exact duplicate of it is still dropped."""
+    d = driver()
+    d.tick(50, az=1.0, el=45.0)
+    n0 = len(d.out)
+    d.tick(1, az=1.0, el=45.0, ahead_s=0.028)
+    d.tick(5, az=1.0, el=45.0)
+    assert len(d.out) == n0 + 6 and not d.node.guard.dropped.get('/encoder'), \
+        d.node.guard.dropped
+    m = EncoderState(az_deg=d.az, el_deg=d.el)
+    m.header.stamp = d._stamp()
+    d.node._on_encoder(m)
+    d.node._on_encoder(m)               # the same sample again
+    assert d.node.guard.dropped.get('/encoder') == 1
+
+
+def test_the_cpp_switched_off_during_a_hold_plans_it_again(driver):
+    """`cpp false` set while the antenna brakes into a HOLD (planned with the CPP): the hold
+    is planned again from the motion (the braking curve), not a step to the hold point that
+    overshot it by 0.4 deg and drove back (review helper-119)."""
+    d = driver()
+    d.accel = 0.4
+    d.tick(420, az=30.0, el=45.0)
+    d.tick(int(0.55 / DT))              # command_timeout_s 0.5: HOLD, braking
+    assert d.node.mode == 'HOLD' and d.v_az > 0.7
+    assert d.set(cpp=False)[0].successful
+    d.tick(1)
+    hold = d.node.hold_az
+    peak = d.az
+    for _ in range(int(20.0 / DT)):
+        d.tick()
+        peak = max(peak, d.az)
+    assert peak < hold + 0.006 and abs(d.az - hold) < 0.002, (peak, d.az, hold)
+
+
 def test_every_refused_parameter_request_is_counted_once(driver):
     """rclpy refuses a value outside its descriptor (range, type) before the node's on-set
     callback runs: those refusals were not in `rejected_parameters` (audits helper-113,

@@ -302,3 +302,23 @@ def test_an_axis_driven_above_the_rate_limit_is_an_error(closing):
     st, kv = status()
     assert st.level == DiagnosticStatus.ERROR and 'overspeed' in st.message, st
     assert kv['overspeed'].startswith('el ') and int(kv['overspeed_ticks']) > 50, kv
+
+
+@pytest.mark.parametrize('module, cls, name', [
+    ('position_controller', 'PositionControllerNode', 'position_controller'),
+    ('tlc_lookup', 'TlcLookupNode', 'tlc_lookup'),
+    ('trajectory_predict', 'TrajectoryPredictNode', 'trajectory_predict')])
+def test_a_launch_name_remap_renames_the_main_node_only(closing, module, cls, name):
+    """`ros2 launch` (launch_ros `name=`) passes `-r __node:=<name>`, which renames every node
+    of the process: the helper node took the main node's name, two nodes answered its
+    parameter requests and `ros2 param get / set` failed at random (audit helper-121). Each
+    helper keeps its own name."""
+    import importlib
+    node_cls = getattr(importlib.import_module(f'antenna_pointing.nodes.{module}'), cls)
+    d = InProcessNode(node_cls, name, {'design_worker_at_start': False}
+                      if module == 'position_controller' else {},
+                      ros_args=('-r', f'__node:={name}'))
+    closing(d)
+    main, helper = d.node, d.node.servo_node
+    assert main.get_name() == name
+    assert helper.get_name().startswith('_' + name + '_') and helper.get_name() != name

@@ -62,12 +62,50 @@ def test_isolated_without_ip_still_makes_the_namespace_or_says_why(tmp_path):
     assert got['lo_ok'], got                     # whatever the case, loopback works
     if _can_unshare():
         # its own namespace, loopback up and nothing else there, no warning
-        assert got['netns'] != ours and got['netns_env'] == '1'
+        # (the marker holds the namespace's id: one leaked elsewhere is not taken for it)
+        assert got['netns'] != ours and got['netns_env'] in (got['netns'], 'unknown')
         assert got['ifaces'] == ['lo'] and err == ''
     elif os.geteuid() == 0:
         assert got['netns'] == ours and 'localhost discovery only' in err
     else:
         assert got['netns'] == ours and err == ''     # not root: passed through, silent
+
+
+def test_isolated_keeps_dds_on_this_machine_whatever_the_environment_says(tmp_path):
+    """Another discovery range, static peers or a DDS vendor profile (which can name peers
+    elsewhere) given to a run are overridden and said on stderr; a namespace marker leaked
+    from another shell is not taken for isolation: as root the run gets its own namespace
+    (review helper-120)."""
+    env = {**os.environ, 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET',
+           'ROS_STATIC_PEERS': '192.0.2.1', 'CYCLONEDDS_URI': '/tmp/x.xml',
+           'FASTRTPS_DEFAULT_PROFILES_FILE': '/tmp/y.xml', 'ANTENNA_ISOLATED_NETNS': '1'}
+    probe = ('import json, os; print(json.dumps({k: os.environ.get(k) for k in ('
+             '"ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_STATIC_PEERS", "CYCLONEDDS_URI", '
+             '"FASTRTPS_DEFAULT_PROFILES_FILE", "LO_UP_PY")} | '
+             '{"netns": os.readlink("/proc/self/ns/net")}))')
+    r = subprocess.run([str(ISOLATED), sys.executable, '-c', probe], env=env,
+                       capture_output=True, text=True, timeout=30)
+    assert r.returncode == 0, r.stderr
+    got = json.loads(r.stdout.strip().splitlines()[-1])
+    assert got['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
+    assert all(got[k] is None for k in ('ROS_STATIC_PEERS', 'CYCLONEDDS_URI',
+                                        'FASTRTPS_DEFAULT_PROFILES_FILE', 'LO_UP_PY')), got
+    assert 'overridden' in r.stderr and 'ROS_STATIC_PEERS unset' in r.stderr, r.stderr
+    if _can_unshare():
+        assert got['netns'] != os.readlink('/proc/self/ns/net'), got
+
+
+def test_isolated_passes_signals_and_exit_codes_as_the_command_gives_them(tmp_path):
+    """Without `ip` too (loopback up by Python) the command is exec'd from bash, not from
+    Python: SIGPIPE keeps its default (`yes | head` ends 141, not "Broken pipe"), and the
+    exit code is the command's (review helper-120)."""
+    d = _bin(tmp_path, ('bash', 'env', 'id', 'unshare', 'yes', 'head', 'readlink'))
+    env = {k: v for k, v in os.environ.items() if k != 'ANTENNA_ISOLATED_NETNS'}
+    env['PATH'] = str(d)
+    r = subprocess.run([str(ISOLATED), 'bash', '-c', 'yes | head -1 >/dev/null; '
+                        'echo ${PIPESTATUS[0]}; exit 42'], capture_output=True, text=True,
+                       timeout=30, env=env)
+    assert r.returncode == 42 and r.stdout.split() == ['141'], (r.returncode, r.stdout, r.stderr)
 
 
 def test_isolated_as_root_without_a_namespace_warns_and_runs(tmp_path):

@@ -9,7 +9,7 @@ import pytest
 import control as ct
 
 from antenna_pointing.core import models as M
-from antenna_pointing.core.plant import PlantConfig, PlantSample, VelocityLoopPlant
+from antenna_pointing.core.plant import PlantConfig, PlantSample, VelocityLoopPlant, validate_config
 
 warnings.filterwarnings("ignore", category=FutureWarning)
 
@@ -428,7 +428,7 @@ def test_the_wind_velocity_input_does_not_drive_an_axis_further_into_a_final_lim
     s = p.step(0.0, 0.0, TICK, disturbance=wind)
     furthest = s.az_deg
     for _ in range(int(20 / TICK)):
-        s = p.step(0.0, 0.0, TICK, brake=True, disturbance=wind)
+        s = p.step(0.0, 0.0, TICK, disturbance=wind)     # a zero command, not braked
         furthest = max(furthest, s.az_deg)
     # (0.5 deg/s: 0.31 deg to stop at 0.4 deg/s^2; 20 s of it: 10 deg)
     assert s.az_final_limit == 1 and furthest < 271.2 and abs(s.az_rate_deg_s) < 1e-3, \
@@ -437,6 +437,29 @@ def test_the_wind_velocity_input_does_not_drive_an_axis_further_into_a_final_lim
     for _ in range(int(2 / TICK)):
         s = p.step(0.0, 0.0, TICK, disturbance={"az_velocity_deg_s": -0.5})
     assert s.az_rate_deg_s < -0.3 and s.az_deg < furthest - 0.3, s
+
+
+def test_the_missing_command_brake_holds_against_the_wind_velocity_input():
+    """Braked (no velocity command: ``brake``), the gust velocity input is not applied: 0.5
+    deg/s of it moved a braked axis 5 deg in 10 s (review helper-119)."""
+    p = VelocityLoopPlant(PlantConfig(), az_deg=100.0, el_deg=45.0)
+    for _ in range(int(10 / TICK)):
+        s = p.step(0.0, 0.0, TICK, brake=True, disturbance={"az_velocity_deg_s": 0.5,
+                                                             "el_velocity_deg_s": -0.5})
+    assert abs(s.az_deg - 100.0) < 1e-3 and abs(s.el_deg - 45.0) < 1e-3, s
+    s = p.step(0.0, 0.0, TICK, disturbance={"az_velocity_deg_s": 0.5})
+    for _ in range(int(1 / TICK)):
+        s = p.step(0.0, 0.0, TICK, disturbance={"az_velocity_deg_s": 0.5})
+    assert s.az_rate_deg_s > 0.3          # not braked: it acts
+
+
+def test_the_rigid_bandwidth_cap_is_for_the_velocity_loop_only():
+    """ko / J <= 1e6 rad/s bounds the rigid velocity loop (eq 2.3); without it (single loop,
+    J s^2) ko is not used and a small J is taken (review helper-119)."""
+    assert validate_config(PlantConfig(
+        model="rigid", velocity_loop=False, rigid_inertia=1e-5)) is None
+    assert "ko / J" in validate_config(PlantConfig(
+        model="rigid", rigid_inertia=1e-5))
 
 
 def test_non_finite_disturbances_are_refused():

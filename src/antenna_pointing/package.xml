@@ -26,7 +26,6 @@
   <exec_depend>launch_ros</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
-  <test_depend>python3-astropy</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

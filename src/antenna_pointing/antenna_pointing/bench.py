@@ -255,6 +255,11 @@ def start_probes(duration_s: float, env, period_s: float | None = None) -> list:
     """One :func:`machine_probe` per CPU of this process, for `duration_s`, recording every gap
     of one servo period `period_s` or more (:func:`probe_late_min_s`). Stop them with
     :func:`kill_probes` (or :func:`probes_killed_on_error`) if they are not collected."""
+    # their PR_SET_PDEATHSIG follows the thread that starts them: started from a worker
+    # thread they were killed when it ended, with the bench alive (review helper-120)
+    if threading.current_thread() is not threading.main_thread():
+        raise RuntimeError('start_probes: call it from the main thread (the probes die with '
+                           'the thread that starts them)')
     cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity') else [0]
     late = probe_late_min_s(period_s)
     procs = []
@@ -395,10 +400,34 @@ def cpu_times() -> dict:
     return {'steal_s': (f[7] if len(f) > 7 else 0) / os.sysconf('SC_CLK_TCK')}
 
 
+def servo_rate_reason(rate_hz: float) -> str | None:
+    """Why the nodes, at their defaults, refuse the servo rate ``rate_hz``, else None: the
+    plant's servo_rate_hz range, its whole internal steps per tick (internal_rate_hz), its
+    command timeout and the controller's encoder timeout (1.25 servo periods at least)."""
+    from antenna_pointing.nodes import position_controller as pc
+    from antenna_pointing.nodes import velocity_loop_plant as vlp
+    plant = {s.name: s.default for s in vlp.ALL_PARAMS}
+    spec = next(s for s in vlp.ALL_PARAMS if s.name == 'servo_rate_hz')
+    if not spec.min <= rate_hz <= spec.max:
+        return f'the plant takes servo_rate_hz {spec.min:g}-{spec.max:g} Hz'
+    steps = plant['internal_rate_hz'] / rate_hz
+    if abs(steps - round(steps)) > 1e-9 * steps:
+        return (f'not a whole divisor of the plant\'s internal_rate_hz '
+                f'{plant["internal_rate_hz"]:g}')
+    reason = vlp.command_timeout_reason({**plant, 'servo_rate_hz': rate_hz})
+    if reason:
+        return reason
+    timeout = next(s.default for s in pc.NODE_PARAMS if s.name == 'encoder_timeout_s')
+    if timeout < 1.25 / rate_hz:
+        return (f'the controller\'s encoder_timeout_s {timeout:g} s is shorter than 1.25 servo '
+                'periods')
+    return None
+
+
 def node_args(rate_hz: float, lockstep: bool = False,
               scheduling: str = 'station') -> dict[str, list[str]]:
     """`--ros-args` of the six nodes at `rate_hz` (every node at the servo rate)."""
-    rate = f'{rate_hz:.1f}'
+    rate = repr(float(rate_hz))      # (not rounded: 0.04 went out as 0.0)
     p = lambda **kw: [x for k, v in kw.items() for x in ('-p', f'{k}:={v}')]  # noqa: E731
     args = {
         'velocity_loop_plant': p(servo_rate_hz=rate, model='dsn34m', track_enabled='true'),
@@ -664,9 +693,12 @@ def run_defects(lp: dict) -> list[str]:
     if lp.get('reached_track') is False:
         bad.append('the loop never reached TRACK')
     got = lp.get('node_scheduling')
-    if lp.get('scheduling') == 'station' and got and any(
-            not str(got.get(n, '?')).startswith('SCHED_FIFO') for n in SERVO_PAIR):
-        bad.append(f'SCHED_FIFO refused ({servo_scheduling(lp)})')
+    if lp.get('scheduling') == 'station' and got:
+        said = [str(got.get(n, '?')) for n in SERVO_PAIR]
+        if '?' in said:     # (an unreported scheduling read as a refusal: review helper-120)
+            bad.append(f'the servo pair\'s scheduling not reported ({servo_scheduling(lp)})')
+        elif any(not x.startswith('SCHED_FIFO') for x in said):
+            bad.append(f'SCHED_FIFO refused ({servo_scheduling(lp)})')
     # once no command has come for command_timeout_s the plant brakes and counts no missed
     # tick, so a controller or DDS outage longer than that reads as a handful of misses
     # (audit helper-116: 150 unanswered samples counted 9): its brake events say so
@@ -1213,6 +1245,9 @@ def main(argv=None) -> int:
         if not (math.isfinite(rate) and rate > 0.0):
             ap.error(f'--rates: comma-separated servo rates in Hz > 0 (got {x!r} in '
                      f'{args.rates!r})')
+        why = servo_rate_reason(rate)
+        if why:     # (0.5, 300, 2000 Hz started the nodes and ended in a traceback 72 s
+            ap.error(f'--rates: {rate:g} Hz: {why}')     # later: review helper-120)
         rates.append(rate)
     schedulings = [x.strip() for x in args.scheduling.split(',') if x.strip()]
     if not schedulings or any(x not in ('station', 'normal') for x in schedulings):

@@ -110,7 +110,7 @@ def demo_overrides(out: Path, lockstep: bool, station_scheduling: bool = True,
 def default_params_file() -> Path | None:
     here = Path(__file__).resolve()
     for cand in (Path.cwd() / 'params' / 'dsn34m.yaml',
-                 here.parents[2] / 'params' / 'dsn34m.yaml'):
+                 here.parents[1] / 'params' / 'dsn34m.yaml'):    # the package's symlink
         if cand.exists():
             return cand
     try:

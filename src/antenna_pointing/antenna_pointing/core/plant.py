@@ -162,7 +162,8 @@ def validate_config(cfg: PlantConfig) -> str | None:
     for name in ("encoder_resolution_deg", "encoder_noise_deg"):
         if getattr(cfg, name) < 0:
             return f"{name} must be >= 0 (got {getattr(cfg, name)})"
-    if cfg.model == "rigid" and cfg.rigid_ko / cfg.rigid_inertia > MAX_RIGID_BANDWIDTH_RAD_S:
+    if (cfg.model == "rigid" and cfg.velocity_loop
+            and cfg.rigid_ko / cfg.rigid_inertia > MAX_RIGID_BANDWIDTH_RAD_S):
         # (beyond about 2e15 the steady motion a rebuild starts from lost the position: a
         # moving axis at 101 deg restarted at 0.01, audit helper-113)
         return (f"rigid_ko / rigid_inertia (the velocity-loop bandwidth ko / J of eq 2.3, "
@@ -682,9 +683,11 @@ class VelocityLoopPlant:
                 raise ValueError(f"disturbances must be finite (got {disturbance})")
             for i in range(2):
                 # the velocity input (gust model 3, added after the limiter and the brake) is
-                # not applied further into a final limit switch the axis is in: the brake holds
-                # it there (5 deg/s of it drove the axis 26 deg past: audit helper-113)
-                if self._final_limit(i) * vd[i] > 0.0:
+                # not applied further into a final limit switch the axis is in, nor while the
+                # missing-command brake holds it (``brake``): the brake holds the axis (5 deg/s
+                # of it drove the axis 26 deg past: audit helper-113; braked, 0.5 deg/s moved
+                # it 5 deg in 10 s: review helper-119)
+                if brake or self._final_limit(i) * vd[i] > 0.0:
                     vd[i] = 0.0
         self._dist = [(tq[i], vd[i], dm[i]) for i in range(2)]   # held: for a model switch
         if self._cfg.az_elevation_dependent and self._cfg.model != "rigid":

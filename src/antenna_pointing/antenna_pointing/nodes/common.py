@@ -400,6 +400,16 @@ def aux_encoder_qos() -> QoSProfile:
                       history=HistoryPolicy.KEEP_LAST)
 
 
+def helper_node(name: str) -> Node:
+    """A node of the process besides its main one (a servo-timer or publisher node), named
+    ``name`` whatever the process' arguments say: `ros2 launch` (launch_ros ``name=``) passes
+    ``-r __node:=<name>``, which renames every node of the process, and the helper took the
+    main node's name; two nodes of one name answered its parameter requests, and `ros2 param
+    get / set` failed at random (audit helper-121). Its own remap wins over the global one;
+    topic remaps and the namespace still apply."""
+    return Node(name, cli_args=['--ros-args', '-r', f'__node:={name}'])
+
+
 class InputGuard:
     """Counts and reports dropped input messages; warns at most once per `throttle_s` per topic."""
 

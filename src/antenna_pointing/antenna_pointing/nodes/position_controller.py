@@ -59,7 +59,7 @@ from antenna_pointing.core.switching import (CONTROLLER_TYPES, ControllerBank,
 from antenna_pointing.core.ident import IDENT_MODES, WhiteNoiseParams, WhiteNoiseTest
 from antenna_pointing.core.stow import STOW, StowParams, WindStow
 from antenna_pointing.core.controller import braking_reference, stopping_point_deg
-from antenna_pointing.nodes.common import guard_sim_time, stamp_reason, stow_elevation
+from antenna_pointing.nodes.common import guard_sim_time, helper_node, stamp_reason, stow_elevation
 from antenna_pointing.nodes.common import (diagnostics_timer, feedback_reclassified,
                                             live_corrections_deg)
 from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, dropped_stale_sample,
@@ -430,6 +430,7 @@ class PositionControllerNode(Node):
         self.mode = 'HOLD'
         self.hold_az = self.hold_el = 0.0
         self.brake_ref = None        # without the CPP: the braking curve to the hold point
+        self.hold_cpp = True         # the CPP setting the hold was planned with
         self.ticks = 0
         self.encoder_losses = 0
         self.final_limits = (0, 0)      # the plant's final limit switches, from /encoder
@@ -440,7 +441,7 @@ class PositionControllerNode(Node):
         # (run_node): this node keeps the parameters, whose on-set callback may wait for an
         # LQG/H-inf design (15-500 ms, in a worker process) without delaying a servo tick.
         # The companion is a hidden node (leading underscore) with the same topics.
-        self.servo_node = Node('_' + NODE_NAME + '_servo')
+        self.servo_node = helper_node('_' + NODE_NAME + '_servo')
         guard_sim_time(self.servo_node, self.params.values['lockstep'])
         sn = self.servo_node
         self.pub_cmd = sn.create_publisher(VelocityCommand, 'velocity_command', qos)
@@ -460,7 +461,9 @@ class PositionControllerNode(Node):
         self.lock_seen_s = 0.0
         self.cmd_ns = -1                # lock-step: the stamp of the command held
         self.unawaited_sources: set[str] = set()   # lock-step: correction sources not awaited
-        self.last_enc_ns = 0            # stamp of the last encoder sample answered (real time)
+        self.last_enc_ns = 0            # stamp of the last encoder sample answered (real time),
+        #                                 at most the clock of its arrival
+        self.last_enc_stamp_ns = 0      # its stamp itself (an exact duplicate of it is dropped)
         if self.lockstep:
             self.gate = LockstepGate(parse_wait_for(v['lockstep_wait_for'], LOCKSTEP_INPUTS))
             self.gate.on_restart = self._lockstep_restart
@@ -840,11 +843,15 @@ class PositionControllerNode(Node):
                                 'clock, beyond encoder_timeout_s (a clock-skewed or mis-stamped '
                                 'sample)')
                 return
-            if t_ns and 0 <= self.last_enc_ns - t_ns < 1_000_000_000:
+            if t_ns and (t_ns == self.last_enc_stamp_ns
+                         or 0 <= self.last_enc_ns - t_ns < 1_000_000_000):
                 self.guard.drop('/encoder', 'not newer than the last sample answered '
                                 '(a duplicated or replayed message)')
                 return
-            self.last_enc_ns = t_ns
+            # (a sample stamped ahead within the tolerance is held at the clock: 0.028 s ahead,
+            # it shadowed the next two good samples and the watchdog fired, review helper-119)
+            self.last_enc_ns = min(t_ns, int(round(now_s * 1e9))) if now_s > 0 else t_ns
+            self.last_enc_stamp_ns = t_ns
             self._servo_tick(msg)
 
     def _plant_of_another_kind(self, msg: EncoderState) -> bool:
@@ -967,6 +974,11 @@ class PositionControllerNode(Node):
                     self._continue_moving(msg, hold=False)     # from the test's last input
             self.mode = 'IDENT' if phase == 'RUNNING' else 'IDENT_' + phase
             r_az, r_el, v_az, v_el = self.ident.reference(now_s, msg.az_deg, msg.el_deg)
+            if (phase == 'DONE' and self.brake_ref is not None
+                    and (r_az, r_el) == (self.hold_az, self.hold_el)):
+                # a test held at the node's hold point (a stow released it): the braking
+                # curve there, as in HOLD (review helper-119)
+                r_az, r_el, v_az, v_el = self._hold_reference(now_s)
         elif fresh:
             if self.mode != 'TRACK':
                 self.get_logger().info('pointing commands received: tracking')
@@ -998,6 +1010,11 @@ class PositionControllerNode(Node):
                 if self.mode == 'TRACK':
                     self.get_logger().warning(f'no pointing command for more than '
                                               f'{v["command_timeout_s"]:g} s: holding')
+                self._hold_moving(msg)
+            elif self.mode == 'HOLD' and self.hold_cpp != v['cpp']:
+                # the CPP switched during a hold: planned again from the motion (off while
+                # still braking, the step to the hold point overshot it by 0.4 deg, review
+                # helper-119)
                 self._hold_moving(msg)
             self.mode = 'HOLD'
             r_az, r_el, v_az, v_el = self._hold_reference(now_s)
@@ -1288,6 +1305,7 @@ class PositionControllerNode(Node):
         self.hold_az, self.hold_el = self._stop_point(msg)
         self.brake_ref = None
         v = self.params.values
+        self.hold_cpp = bool(v['cpp'])
         if not v['cpp']:
             lim = v['rate_limit_deg_s']
             self.brake_ref = (self._now_s(), v['accel_limit_deg_s2'] * BRAKE_FRACTION,

@@ -64,7 +64,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from antenna_pointing.core.tlc import (MAX_RECORDING_FILE_BYTES, RecordingWriter, TlcTable,
                                        build_table, read_recording)
-from antenna_pointing.nodes.common import guard_sim_time
+from antenna_pointing.nodes.common import guard_sim_time, helper_node
 from antenna_pointing.nodes.common import diagnostics_timer
 from antenna_pointing.nodes.common import (dropped_stale_sample, offer_encoder,
                                            LOCKSTEP_PARAM, SANE_AZ_DEG, SCHEDULING_PARAMS,
@@ -146,7 +146,7 @@ class TlcLookupNode(Node):
         # the servo entities on a node of their own, spun by run_node's main thread: a table
         # being parsed in a service or parameter callback (this node, its own thread) does not
         # hold up the corrections
-        self.servo_node = Node('_' + NODE_NAME + '_servo')
+        self.servo_node = helper_node('_' + NODE_NAME + '_servo')
         guard_sim_time(self.servo_node, self.params.values['lockstep'])
         sn = self.servo_node
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,

@@ -60,7 +60,7 @@ from antenna_pointing.core.controller import stopping_point_deg
 from antenna_pointing.core.trajectory import PROFILE_NAMES, Continued, make_profile
 from antenna_pointing.core.wrap import (AcquisitionRoute, TrackLimits, TrackRefused, choose_wrap,
                                         great_circle_deg, plan_slew, plan_track, slew_time_s)
-from antenna_pointing.nodes.common import guard_sim_time, stow_elevation
+from antenna_pointing.nodes.common import guard_sim_time, helper_node, stow_elevation
 from antenna_pointing.nodes.common import diagnostics_timer
 from antenna_pointing.nodes.common import (dropped_stale_sample, offer_encoder,
                                            LOCKSTEP_PARAM, SANE_AZ_DEG, SCHEDULING_PARAMS,
@@ -674,7 +674,7 @@ class TrajectoryPredictNode(Node):
                          history=HistoryPolicy.KEEP_LAST)
         # publisher and timer on a companion node of their own executor thread (run_node): a
         # track plan in a parameter or service callback never delays a command
-        self.servo_node = Node('_' + NODE_NAME + '_publisher')
+        self.servo_node = helper_node('_' + NODE_NAME + '_publisher')
         guard_sim_time(self.servo_node, self.params.values['lockstep'])
         self.pub = self.servo_node.create_publisher(PointingCommand, 'pointing_command', qos)
         self.pub_diag = self.servo_node.create_publisher(DiagnosticArray, 'diagnostics', 10)

@@ -659,8 +659,8 @@ class VelocityLoopPlantNode(Node):
         model 3, deg/s) only. The wind node's torques are the 34-m's (Ch. 5): its default 32
         km/h gusts, 6.6e4 N m, drove the rigid velocity loop (droop T / ko) at 1.9e5 deg/s
         through the final limits (audit helper-113). Counted in `wind_torques_ignored` and
-        said on /diagnostics."""
-        if wind is None or self.params.values['model'] != 'rigid':
+        said on /diagnostics (the servo ticks whose wind had torques)."""
+        if wind is None or self.plant.config.model != 'rigid':     # the model running
             return wind
         if any(wind.get(k, 0.0) for k in self.TORQUE_KEYS):
             self.wind_torques_ignored += 1
@@ -838,7 +838,8 @@ class VelocityLoopPlantNode(Node):
                 st.level = DiagnosticStatus.ERROR
                 st.message = (f'overspeed ({", ".join(fast)}: above '
                               f'{self.plant.OVERSPEED_FACTOR:g} x rate_limit_deg_s with the '
-                              'velocity loop: a disturbance drives the axis); ' + st.message)
+                              'velocity loop: a disturbance drives the axis, or the structure '
+                              'rings on a fast step); ' + st.message)
         if not self.params.values['velocity_loop']:     # single loop: the overspeed trip
             over = [a for a, o in zip(('az', 'el'), self.plant.overspeed) if o]
             st.values['overspeed'] = ', '.join(over) or 'none'
