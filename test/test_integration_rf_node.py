@@ -536,3 +536,225 @@ def test_near_the_zenith_the_true_cross_elevation_is_the_sky_angle(driver):
     n._on_encoder(d._stamp(EncoderState(tick=0, az_deg=0.1, el_deg=el, beam_az_deg=0.1,
                                         beam_el_deg=el)))
     assert n.last_true_error[1] == pytest.approx(-100.0 * math.cos(math.radians(el)), rel=1e-9)
+
+
+# -- audit helper-122 ---------------------------------------------------------------------------
+T0 = 100.0          # the lock-step runs' epoch (s)
+
+
+def _at(msg, t: float):
+    """`msg` stamped `t` s (lock-step: sim time)."""
+    msg.header.stamp.sec = int(t)
+    msg.header.stamp.nanosec = int(round((t - int(t)) * 1e9))
+    return msg
+
+
+def _ls_command(d, k: int, el: float = EL0):
+    d.node._on_command(_at(PointingCommand(mode='TRACK', az_deg=0.0, el_deg=el), T0 + 0.02 * k))
+
+
+def _ls_encoder(d, k: int):
+    """The lock-step /encoder sample of tick `k`: the antenna (and the beam) at the command plus
+    the correction published the tick before (an ideal position loop)."""
+    cos_el = math.cos(math.radians(EL0))
+    el, az = EL0 + 1e-3 * d.corr[0], 1e-3 * d.corr[1] / cos_el
+    msg = _at(EncoderState(tick=k, az_deg=az, el_deg=el, beam_az_deg=az, beam_el_deg=el),
+              T0 + 0.02 * k)
+    d.node._on_encoder(msg)
+    return msg                  # (a re-send is this very message)
+
+
+def _ls_run(d, k0: int, k1: int, encoder_first_at_0: bool = False) -> None:
+    for k in range(k0, k1):
+        if k == 0 and encoder_first_at_0:
+            _ls_encoder(d, k)
+            _ls_command(d, k)
+        else:
+            _ls_command(d, k)
+            _ls_encoder(d, k)
+
+
+RESTART_CASES = {
+    'monopulse': dict(mode='monopulse', monopulse_noise_mdeg=1.0, target_offset_el_mdeg=5.0,
+                      target_offset_xel_mdeg=-3.0, target_drift_el_mdeg_s=0.2),
+    'conscan': dict(mode='conscan', scan_period_s=2.0, target_offset_el_mdeg=2.0,
+                    target_offset_xel_mdeg=-1.5, snr_db=40.0),
+    'tripped': dict(mode='monopulse', rf_gain=15.0, monopulse_noise_mdeg=0.0,
+                    target_offset_el_mdeg=5.0),
+}
+
+
+@pytest.mark.parametrize('case', sorted(RESTART_CASES))
+def test_lockstep_a_restarted_run_equals_a_fresh_node(driver, case):
+    """Audit helper-122: a lock-step plant restart kept the old run's RF correction (tick 0 of
+    the new run went out with it: 3.5 mdeg for a fresh node's 1.5), its trip (an opened loop
+    and its ERROR), the scan shaping, blend and fade, the limit-cycle monitor and the noise
+    streams. The new run now publishes exactly what a fresh node fed the same inputs does."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+    params = dict(lockstep=True, **RESTART_CASES[case])
+    d = driver(**params)
+    _ls_run(d, 0, 800 if case != 'conscan' else 1500)
+    n = d.node
+    if case == 'tripped':
+        assert n.rfc.tripped and _status(d)[0].level == DiagnosticStatus.ERROR  # opened
+    else:
+        assert math.hypot(n.rfc.el_mdeg, n.rfc.xel_mdeg) > 1.0  # the old run's correction
+    start = len(d.pubs), len(d.errs)
+    d.corr = (0.0, 0.0)                 # the new run's antenna starts at the command, too
+    _ls_run(d, 0, 300, encoder_first_at_0=True)                # the new run, same epoch
+    assert n.gate.restarts == 1
+    restarted = (d.pubs[start[0]:],
+                 [(m.valid, m.el_error_mdeg, m.xel_error_mdeg, m.received_power)
+                  for m in d.errs[start[1]:]])
+    d.close()
+    f = driver(**params)
+    _ls_run(f, 0, 300, encoder_first_at_0=True)
+    fresh = (f.pubs, [(m.valid, m.el_error_mdeg, m.xel_error_mdeg, m.received_power)
+                      for m in f.errs])
+    assert len(restarted[0]) == len(fresh[0]) == 300
+    assert restarted[0] == fresh[0]
+    assert restarted[1] == fresh[1]
+
+
+@pytest.mark.parametrize('wait_for', ['pointing_command', 'pointing_command,tlc_lookup'])
+def test_lockstep_the_new_runs_inputs_that_came_before_the_restart_sample_are_taken(
+        driver, wait_for):
+    """Audit helper-122: the new run's tick-0 command (and an awaited tlc_lookup correction)
+    that reached rf_sensor before the /encoder tick 0 showing the restart were dropped for
+    their stamps and forgotten: tick 0 waited for the plant's re-send, and the controller that
+    awaits rf_sensor with it. Kept as position_controller keeps them, they are taken at the
+    restart, and tick 0 is answered at once."""
+    d = driver(lockstep=True, mode='conscan', scan_period_s=2.0, lockstep_wait_for=wait_for)
+    n = d.node
+    tlc = 'tlc_lookup' in wait_for
+
+    def corr(k, el):
+        n._on_correction(_at(PointingCorrection(source='tlc_lookup', el_offset_mdeg=el),
+                             T0 + 0.02 * k))
+    for k in range(150):                        # 3 s: tick 0's stamp is stale by now
+        if tlc:
+            corr(k, 1.0)
+        _ls_command(d, k)
+        _ls_encoder(d, k)
+    published = len(d.pubs)
+    dropped = sum(n.guard.dropped.values())
+    _ls_command(d, 0)                           # the new run's, first
+    if tlc:
+        corr(0, 2.0)
+    assert sum(n.guard.dropped.values()) == dropped + 1 + tlc       # dropped for the stamp
+    _ls_encoder(d, 0)                           # the sample that shows the restart
+    assert n.gate.restarts == 1 and n.gate.waiting_for() == []
+    assert len(d.pubs) == published + 1         # tick 0 answered, no re-send needed
+    assert n.cmd.header.stamp.sec == int(T0) and n.cmd.header.stamp.nanosec == 0
+    if tlc:
+        assert n.other_corrections['tlc_lookup'][1] == 2.0
+    if tlc:
+        corr(1, 2.0)
+    _ls_command(d, 1)                           # the stash is cleared at each sample: an
+    _ls_encoder(d, 1)                           # old input never comes back
+    assert len(d.pubs) == published + 2 and not n._restart_stash
+
+
+def test_lockstep_a_tick_whose_command_is_refused_with_none_held_is_answered(driver):
+    """Audit helper-122: the tick's command refused for its content (EL 200 deg) with no good
+    command held (a run's first tick, or after a restart) was worked with nothing published:
+    a controller awaiting rf_sensor waited for good, every re-send repeating the bad command.
+    Now the tick is answered with the held correction, 0, stamped with the tick; /diagnostics
+    stays WARN 'waiting for /pointing_command'."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+    d = driver(lockstep=True, mode='conscan', scan_period_s=2.0)
+    n = d.node
+    stamps = []
+    pub = n.pub_corr.publish
+    n.pub_corr.publish = lambda m: (stamps.append((m.header.stamp.sec, m.header.stamp.nanosec,
+                                                   m.source)), pub(m))[1]
+    for restart in (False, True):
+        if restart:
+            _ls_run(d, 0, 50)
+            assert n.cmd is not None
+        before = len(d.pubs)
+        sample = _ls_encoder(d, 0)
+        _ls_command(d, 0, el=200.0)             # out of range: dropped for its content
+        assert n.gate.ticks >= 1 and n.gate.waiting_for() == []
+        assert len(d.pubs) == before + 1, restart
+        assert d.pubs[-1] == (0.0, 0.0) and stamps[-1] == (int(T0), 0, 'rf_sensor')
+        assert not d.errs[-1].valid
+        st, _ = _status(d)
+        assert st.level == DiagnosticStatus.WARN and 'waiting for /pointing_command' in st.message
+        n._on_encoder(sample)                   # the plant's re-send: the answer again
+        assert len(d.pubs) == before + 2 and d.pubs[-1] == (0.0, 0.0)
+        _ls_run(d, 1, 3)                        # good commands: the node runs
+        assert len(d.pubs) == before + 4 and n.cmd is not None
+
+
+def test_a_stray_far_ahead_encoder_tick_does_not_move_the_target_on(driver):
+    """Audit helper-122 (real time): one /encoder sample with tick 10^9 was taken as 2e7 s of
+    the plant's time: the target's drift jumped to 200 000 mdeg and its step fired, for good
+    (the plant's next sample only 'went back', one tick on). A jump beyond the time since the
+    last sample (plus TICK_JUMP_SLACK_S) is now one tick, counted in `tick_jumps`."""
+    d = driver(mode='conscan', scan_period_s=2.0, target_drift_el_mdeg_s=0.01,
+               target_step_time_s=3600.0, target_step_el_mdeg=5.0)
+    n = d.node
+    d.step(50)
+    d.step(1, tick=10 ** 9)                     # the stray sample
+    d.tick = 51
+    d.step(10)                                  # the plant goes on
+    assert n.t_ticks == 60 and _status(d)[1]['tick_jumps'] == '1'    # one tick each
+    assert n.drift_mdeg[0] == pytest.approx(0.01 * 0.02 * 61, abs=1e-9)
+    assert abs(n.last_true_error[0]) < 2.0      # the scan's radius: no drift, no step
+    d.step(1, tick=d.tick + 9)                  # a gap of 9 ticks is the plant's time
+    assert n.t_ticks == 70 and _status(d)[1]['tick_jumps'] == '1'
+
+
+@pytest.mark.parametrize('change', [{'beamwidth_mdeg': 17.5},
+                                    {'monopulse_detector': 'nonlinear'}])
+def test_a_detector_change_keeps_its_noise_and_delay_line(driver, change):
+    """Audit helper-122: a beamwidth or detector change rebuilt the monopulse detector: its
+    noise replayed from the seed and its delay line restarted (the module docstring says only
+    a seed restarts a noise stream). Now it is changed in place: the measurements go on as
+    without the change (beamwidth, linear detector), the line's five are those measured
+    before it, and the noise stream is the same one."""
+    params = dict(mode='monopulse', monopulse_noise_mdeg=1.0, closed_loop=False, seed=3)
+    a = driver(**params)
+    a.step(200)
+    rng = a.node.mono._rng
+    a.set(**change)
+    a.step(20)
+    got = [m.el_error_mdeg for m in a.errs[200:]]
+    assert a.node.mono._rng is rng
+    if 'beamwidth_mdeg' in change:
+        assert a.node.mono.slope_range_mdeg == pytest.approx(
+            a.node.mono.slope_range_for(17.5))
+    assert all(m.valid for m in a.errs[200:])
+    a.close()
+    b = driver(**params)
+    b.step(220)
+    want = [m.el_error_mdeg for m in b.errs[200:]]
+    if 'beamwidth_mdeg' in change:
+        assert got == want
+    else:
+        assert got[:5] == want[:5] and got[5:] != want[5:]
+
+
+@pytest.mark.parametrize('offset', [40.0, 5.0])
+def test_a_restarted_delay_line_is_no_measurement(driver, offset):
+    """Audit helper-122: switched to monopulse, the restarted delay line reported 0.1 s of
+    valid zero-error measurements, out of lock too (40 mdeg off; the lock range is 27), and
+    the RF controller took them for lock. Now /rf_beam_error is not valid until the first
+    measurement comes through; the fill is not counted as out of lock."""
+    d = driver(mode='off', target_offset_el_mdeg=offset, monopulse_noise_mdeg=0.0)
+    d.step(10)
+    n = d.node
+    d.set(mode='monopulse')
+    locked = []
+    for _ in range(10):
+        d.step(1)
+        locked.append(n.rfc._locked)
+    valid = [m.valid for m in d.errs[10:]]
+    fill = n.mono.delay_samples
+    assert valid[:fill] == [False] * fill and locked[:fill] == [False] * fill
+    if offset > n.mono.lock_radius_mdeg:
+        assert not any(valid) and n.out_of_lock_ticks == 10 - fill
+    else:
+        assert all(valid[fill:]) and n.out_of_lock_ticks == 0
+        assert d.errs[10 + fill].el_error_mdeg == pytest.approx(offset, abs=1e-9)

@@ -784,3 +784,39 @@ def test_a_stuck_axis_nodded_stays_within_the_limit():
             c.command_jumped(el=True, xel=False)
         c.step(5.0, 0.0, achieved=(0.0, 0.0))
     assert c.el_mdeg <= 1.25 * 17.0 + 1e-9 and c.tripped is None
+
+
+def test_a_restarted_delay_line_reports_no_measurement_until_one_comes_through():
+    """Audit helper-122: a new or reset delay line was filled with a zero error, so for 0.1 s
+    the detector reported a valid measurement on the target even out of lock, and the RF
+    controller took it for lock (then lost it). Now the fill is NaN (no measurement,
+    ``filling``): the controller holds, is not in lock and counts no lock loss."""
+    det = rf.MonopulseDetector(DT, noise_mdeg=0.0, delay_s=0.1)
+    rfc = rf.RfBeamController(DT, k=0.75)
+    d = det.delay_samples
+    assert d == 5
+    for start in range(2):                       # a new line, then one reset mid-run
+        if start:
+            for _ in range(20):
+                det.step(2.0, 1.0)
+            rfc.reset_lock_timer()
+            det.reset()
+        outs, locked, fills = [], [], []
+        for i in range(d + 3):
+            el, xel, _ = det.step(40.0, 0.0)     # out of lock (27 mdeg range) all along
+            outs.append((el, xel))
+            fills.append(getattr(det, "filling", None))
+            rfc.step(el, xel, 0.0)
+            locked.append(rfc._locked)
+        assert all(math.isnan(el) and math.isnan(xel) for el, xel in outs)
+        assert fills == [True] * d + [False] * 3
+        assert not any(locked) and rfc._losses == []
+    det.reset()                                  # in lock: the first real one comes after d
+    outs = [det.step(3.0, -1.0)[:2] for _ in range(d + 1)]
+    assert all(math.isnan(o[0]) for o in outs[:d]) and outs[d] == pytest.approx((3.0, -1.0))
+    assert not det.filling
+    det.set_params(delay_s=0.2)                  # a new delay: refilled with the latest one
+    assert [det.step(0.5, 0.5)[:2] for _ in range(10)] == [pytest.approx((3.0, -1.0))] * 10
+    assert not det.filling
+    none = rf.MonopulseDetector(DT, noise_mdeg=0.0, delay_s=0.0)
+    assert none.step(1.0, 2.0)[:2] == (1.0, 2.0) and not none.filling

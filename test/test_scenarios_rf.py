@@ -7,6 +7,15 @@ import pytest
 from antenna_pointing.core import scenarios_rf as S
 from antenna_pointing.core.scenario_index import SCENARIOS as ALL
 
+
+def _in_lock(r):
+    """The detector output of a simulate_rf_loop run after its delay line filled (NaN before:
+    no measurement yet, audit helper-122), NaN where out of lock."""
+    fill = int(round(S.MONOPULSE_DELAY_S / (r["t"][1] - r["t"][0])))
+    assert np.isnan(r["meas_el"][:fill]).all()
+    return r["meas_el"][fill:]
+
+
 TOL = 0.30
 
 
@@ -161,7 +170,7 @@ def test_a_stable_acquisition_near_the_critical_gain_does_not_trip():
     r = simulate_rf_loop("pi", k=6.0, duration_s=60.0, target_offset_mdeg=(20.0, 0.0),
                          detector={"noise_mdeg": 0.0})
     assert 20.0 < r["corr_el"].max() < 60.0 and r["corr_el"].min() > -5.0
-    assert not np.isnan(r["meas_el"]).any()
+    assert not np.isnan(_in_lock(r)).any()
     assert abs(r["err_el"][-1]) < 1.0 and r["corr_el"][-1] != 0.0      # settled, not opened
 
 
@@ -181,7 +190,7 @@ def test_over_the_node_pi_the_rf_loop_has_the_pi_loops_critical_gain():
         late = r["t"] > 30.0        # (at 6, near the critical gain, both still ring 0.75 mdeg)
         assert np.abs(r["err_el"][late]).max() < 1.1 * np.abs(plain["err_el"][late]).max() \
             + 0.05, k
-        assert r["corr_el"][-1] != 0.0 and not np.isnan(r["meas_el"]).any(), k  # no trip
+        assert r["corr_el"][-1] != 0.0 and not np.isnan(_in_lock(r)).any(), k  # no trip
     # with the detector's 1-mdeg noise, near the critical gain: the plain PI's errors (the
     # correction's rate subtracted from the feed-forward instead, it stayed in on the ticks at
     # the CPP's acceleration limit, a tick in six, and the loop tripped from rf_gain 4.5)
@@ -190,7 +199,7 @@ def test_over_the_node_pi_the_rf_loop_has_the_pi_loops_critical_gain():
                              seed=seed, pi_kwargs=node_pi)
         plain = simulate_rf_loop("pi", k=k, duration_s=40.0, target_offset_mdeg=(5.0, 0.0),
                                  seed=seed)
-        assert not np.isnan(r["meas_el"]).any(), seed                   # never out of lock
+        assert not np.isnan(_in_lock(r)).any(), seed                    # never out of lock
         late = r["t"] > 30.0
         rms, rms_plain = (float(np.sqrt(np.mean(x["err_el"][late] ** 2))) for x in (r, plain))
         assert rms == pytest.approx(rms_plain, rel=0.05), (k, rms, rms_plain)

@@ -684,6 +684,8 @@ class MonopulseDetector(_Params):
 
     ``step(el_error_mdeg, xel_error_mdeg) -> (el_meas, xel_meas, power)`` once per sample
     ``dt_s``; the measurement is delayed by ``delay_s`` (0.1 s, Ch. 12.2.5; rounded to samples).
+    A new or reset delay line holds no measurement: NaN (:attr:`filling`) until the first one
+    comes through.
 
     * ``detector='linear'``: ``e_meas = e + eta``, ``eta`` white, ``noise_mdeg`` 1 sigma per axis
       (the 1-mdeg "monopulse receiver noise" of Ch. 12.2.4).
@@ -726,7 +728,7 @@ class MonopulseDetector(_Params):
             raise ValueError(_positive("dt_s", dt_s))
         self.dt_s = float(dt_s)
         if slope_range_mdeg is None:
-            slope_range_mdeg = 2.0 * beamwidth_mdeg / MU   # squint h/4: kappa = mu/(2h)
+            slope_range_mdeg = self.slope_range_for(beamwidth_mdeg)
         p = dict(detector=detector, noise_mdeg=noise_mdeg, delay_s=delay_s,
                  beamwidth_mdeg=beamwidth_mdeg, snr_db=snr_db, null_depth_db=null_depth_db,
                  calib_phase_deg=calib_phase_deg, demod_noise_deg=demod_noise_deg,
@@ -736,7 +738,16 @@ class MonopulseDetector(_Params):
             raise ValueError(r)
         self._p = p
         self._rng = np.random.default_rng(seed)
+        #: the output of the last :meth:`step` was a fill of the delay line, no measurement
+        #: (the line restarted less than ``delay_s`` ago)
+        self.filling = False
         self.reset()
+
+    @staticmethod
+    def slope_range_for(beamwidth_mdeg: float) -> float:
+        """The default ``slope_range_mdeg`` of a beamwidth: the squint ``h/4``, ``kappa = mu/(2h)``
+        (a caller that changes ``beamwidth_mdeg`` passes it too, :meth:`set_params`)."""
+        return 2.0 * beamwidth_mdeg / MU
 
     def _check(self, p: dict) -> str | None:
         if p["detector"] not in ("linear", "nonlinear"):
@@ -778,10 +789,17 @@ class MonopulseDetector(_Params):
         return p["beamwidth_mdeg"] * math.sqrt(-2.0 * math.log(max(leak, SUM_FLOOR)) / MU)
 
     def reset(self, keep: bool = False) -> None:
-        """Clear the delay line (``keep``: refill it with the latest measurement)."""
-        last = self._line[-1] if keep and getattr(self, "_line", None) else (0.0, 0.0)
+        """Clear the delay line: until the first measurement comes through it (``delay_s``) the
+        output is NaN, no measurement (:attr:`filling`), which :meth:`RfBeamController.step`
+        does not integrate and does not take for lock. ``keep`` (a new ``delay_s``): refill it
+        with the latest measurement, if there is one. (The line was filled with a zero error:
+        for 0.1 s a restarted detector reported a valid measurement, on the target, even out
+        of lock, and the RF controller took it for lock: audit helper-122.)"""
+        last = self._last if keep else None
         d = self.delay_samples
-        self._line = deque([last] * d, maxlen=d + 1)
+        self._last = last
+        self._fill = 0 if last is not None else d       # fill samples still in the line
+        self._line = deque([last or (math.nan, math.nan)] * d, maxlen=d + 1)
 
     def measure(self, el_error_mdeg: float, xel_error_mdeg: float) -> tuple[float, float]:
         """Undelayed detector output for a true error ``target - beam`` (mdeg)."""
@@ -821,9 +839,14 @@ class MonopulseDetector(_Params):
         return el, xel
 
     def step(self, el_error_mdeg: float, xel_error_mdeg: float) -> tuple[float, float, float]:
+        """The delayed measurement ``(el, xel)`` (NaN out of lock, and while the line fills:
+        :attr:`filling`) and the undelayed sum-channel power."""
         m = self.measure(el_error_mdeg, xel_error_mdeg)
+        self._last = m
         self._line.append(m)
         el, xel = self._line.popleft() if len(self._line) > self.delay_samples else m
+        self.filling = self._fill > 0
+        self._fill = max(self._fill - 1, 0)
         return el, xel, beam_power(el_error_mdeg, xel_error_mdeg, 1.0, self._p["beamwidth_mdeg"])
 
 

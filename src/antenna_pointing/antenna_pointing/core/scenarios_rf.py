@@ -241,7 +241,8 @@ def simulate_rf_loop(kind: str = "pi", k: float | None = None, duration_s: float
     (:class:`_EncoderError`).  ``pi_kwargs``: PIAxisController keywords over the book's PI
     (no feed-forward, no CPP).  Returns arrays ``t``, ``err_el``, ``err_xel`` (true RF beam error
     target - beam, mdeg), ``beam_el``, ``beam_xel`` (beam offset from the initial command, mdeg),
-    ``meas_el``, ``meas_xel`` (detector output), ``corr_el``, ``corr_xel``, ``enc_az`` (mdeg) and
+    ``meas_el``, ``meas_xel`` (detector output: NaN out of lock, and for the delay at the
+    start, while the delay line fills), ``corr_el``, ``corr_xel``, ``enc_az`` (mdeg) and
     ``err_enc_el``, ``err_enc_xel`` (target - true encoder angle, mdeg: the antenna output of an
     identified encoder-output model such as the book's).
     """

@@ -34,7 +34,8 @@ are rejected with a reason) and applied at the next encoder sample; the accumula
 kept (bumpless); a change of the scan in use restarts its estimator window, while the scan goes
 on at its phase (a new period or radius moves the antenna on without a jump; a switch between
 scan types starts the new pattern at the same phase); a change passes only what changed to the
-core objects (a seed restarts a noise stream, nothing else does). A combination is checked
+core objects (a seed restarts a noise stream, nothing else does: a beamwidth or a detector
+change too is made in place, the detector's delay line and noise go on). A combination is checked
 against the constraints of the mode in use only (a `scan_period_s` below `sliding_update_s` is
 fine in `conscan`): switching into a mode checks that mode's constraints and refuses the switch
 with the reason; a change of a parameter that only one other scan uses (its radius or
@@ -80,7 +81,18 @@ is unknown: the power would be measured against a command that no longer applies
 the correction up); the accumulated correction is held and still published each tick (a
 lock-step controller awaits it), /rf_beam_error is `valid` false. When commands come back the
 scan (or monopulse delay line) restarts from its origin with a fresh window, so no estimate mixes
-samples from before and after the gap; the held correction continues bumplessly.
+samples from before and after the gap; the held correction continues bumplessly. A restarted
+(or new) monopulse delay line has no measurement until the first one comes through it
+(`monopulse_delay_s`): /rf_beam_error is `valid` false, the integrator holds, and it is not
+counted as out of lock.
+
+Lock-step: a restarted plant's run starts as a fresh node would (the RF correction, a tripped
+loop, the scan and its shaping, the detector and the noises from their seeds, the target drift
+and step start over); its tick-0 command and corrections that came before the /encoder sample
+showing the restart are taken at the restart. A tick whose command was refused for its content
+with no good command held is still answered: a zero correction stamped with the tick. Real
+time: an /encoder tick further ahead than the time since the last sample allows (a stray
+sample) is taken as one tick (`tick_jumps`), so the target's drift and step do not jump.
 
 Topics
   sub /encoder             antenna_interfaces/EncoderState        deg (beam_* = true RF beam)
@@ -92,6 +104,7 @@ Topics
 """
 from __future__ import annotations
 
+import collections
 import math
 
 from antenna_interfaces.msg import EncoderState, PointingCommand, PointingCorrection, RfBeamError
@@ -120,6 +133,9 @@ CORRECTION_FADE_S = 2.0
 #: a scan update's step of the correction is published through a critically damped filter of
 #: this natural frequency (rad/s; 95 % of a step in 1.9 s)
 SCAN_STEP_OMEGA = 2.5
+#: real time: an /encoder tick may run ahead of the node's receive clock by this much (s; the
+#: stamps' and the executor's jitter) before the jump is taken for a stray sample (_work)
+TICK_JUMP_SLACK_S = 1.0
 #: a command faster than this (deg/s, on the sky) is a slew: the RF trip does not count lock
 #: losses then (sidereal tracking is 0.004 deg/s, a deep-space target less)
 SLEW_RATE_DEG_S = 0.05
@@ -387,6 +403,8 @@ class RfSensorNode(Node):
         self.last_estimate_t = None     # node time of the last estimate
         self.tick0 = None
         self.last_tick = None
+        self.last_tick_rx_s = 0.0       # receive time of the last tick worked (_rx_s)
+        self.tick_jumps = 0             # real time: /encoder ticks too far ahead (_work)
         self.t_ticks = 0                # ticks since the first sample (the node's time)
         self.scan_u = 0.0               # scan phase, periods since the scan origin (mod 1)
         self.scan_out = (0.0, 0.0)      # the scan offset last published (EL, XEL mdeg)
@@ -414,6 +432,7 @@ class RfSensorNode(Node):
         self.create_subscription(PointingCorrection, 'pointing_correction',
                                  self._on_correction, qos)
         self.other_corrections = {}     # source -> (az, el, xel mdeg, receive time)
+        self._restart_stash = collections.deque(maxlen=8)   # (_stash_for_restart)
         self.lockstep = v['lockstep']
         self.unawaited_sources: set[str] = set()   # lock-step: correction sources not awaited
         if self.lockstep:
@@ -463,11 +482,14 @@ class RfSensorNode(Node):
         elif v['mode'] not in SCAN_OF_MODE:
             self.scan = None
         mono = [k for k in MONO_KEYS if k in changes]
-        if 'monopulse_detector' in changes or 'beamwidth_mdeg' in changes:
-            # another kind of detector, or a beamwidth (its slope range is derived from it)
-            self.mono = build_monopulse(v, self.dt_s)
-        elif mono:
-            self.mono.set_params(**monopulse_kwargs(v, mono))   # delay line and noise go on
+        if mono:
+            # delay line and noise go on (a detector or beamwidth change rebuilt the detector:
+            # its noise replayed from the seed and its delay line restarted: audit helper-122)
+            kw = monopulse_kwargs(v, mono)
+            if 'beamwidth_mdeg' in changes:     # (the slope range is derived from it)
+                kw['slope_range_mdeg'] = rf.MonopulseDetector.slope_range_for(
+                    v['beamwidth_mdeg'])
+            self.mono.set_params(**kw)
         if changes.get('mode') == 'monopulse':
             self.mono.reset()
         if 'mode' in changes or 'monopulse_delay_s' in changes:
@@ -529,6 +551,8 @@ class RfSensorNode(Node):
                 # the tick's command came, unusable: the tick runs on the last good one
                 # (waiting froze the loop: the same message comes at every re-send)
                 self.gate.arrived('pointing_command', stamp_to_ns(msg.header.stamp))
+            if stamp and not content:
+                self._stash_for_restart(self._on_command, msg)
             return
         self.cmd = msg
         self.cmd_rx_s = self._rx_s(msg)
@@ -561,6 +585,8 @@ class RfSensorNode(Node):
                 # an awaited source's unusable correction still answers its tick (held last
                 # good one), as in position_controller: waiting for it froze the loop
                 self.gate.arrived(msg.source, stamp_to_ns(msg.header.stamp))
+            if reason and not content:
+                self._stash_for_restart(self._on_correction, msg)
             return
         if len(self.other_corrections) >= 8 and msg.source not in self.other_corrections:
             self.guard.drop('/pointing_correction', 'more than 8 sources')
@@ -576,14 +602,32 @@ class RfSensorNode(Node):
         return live_corrections_deg(self.other_corrections, now_s, el_deg,
                                     self.params.values['correction_timeout_s'])
 
+    def _stash_for_restart(self, callback, msg) -> None:
+        """Lock-step: an input dropped for its stamp may be a restarted plant's new run, come
+        before the /encoder sample that shows the restart (trajectory_predict answers the new
+        tick 0 before rf_sensor, at nice 5, sees it): kept (the last few since the last
+        /encoder sample) for :meth:`_lockstep_restart`, which takes those stamped at the new
+        tick, as position_controller does. Dropped for good, tick 0 waited for the plant's
+        re-send, the controller that awaits rf_sensor with it (audit helper-122)."""
+        if self.lockstep:
+            self._restart_stash.append((callback, msg))
+
     def _lockstep_restart(self, old_ns: int, new_ns: int) -> None:
-        """The plant started over (LockstepGate): the scan and the detector start over, and
-        the old run's command and corrections are forgotten, except those stamped at the new
-        tick (at a later epoch, the old ones were kept, and used when the new run's were
-        refused: review helper-79, L2)."""
+        """The plant started over (LockstepGate): the new run starts as a fresh node would.
+        The scan, the detector (its delay line and its noise, from the seed, as
+        wind_disturbance's gusts), the target drift and step, the RF correction and the loop's
+        trip, the scan shaping, blend and fade and the limit-cycle monitor start over (the old
+        run's correction went out at the new tick 0, a tripped loop stayed open: audit
+        helper-122); the counters on /diagnostics go on. The old run's command and
+        corrections are forgotten, except those stamped at the new tick (at a later epoch,
+        the old ones were kept, and used when the new run's were refused: review helper-79,
+        L2); the new run's that came before the sample and were dropped for their stamps are
+        taken now (:meth:`_stash_for_restart`)."""
         t = new_ns * 1e-9
         self.get_logger().warning(f'lock-step time went from {old_ns * 1e-9:.3f} to '
-                                  f'{t:.3f} s (the plant started over): the scan starts over')
+                                  f'{t:.3f} s (the plant started over): the RF sensing starts '
+                                  'over')
+        v = self.params.values
         self.tick0 = None
         self.drift_mdeg = [0.0, 0.0]    # a new run: its target drift starts over, as its step
         self._prev_cmd, self._moved_until = None, -1.0
@@ -592,13 +636,30 @@ class RfSensorNode(Node):
         if self.scan is not None:
             self.scan.reset()
         self.mono.reset()
-        self.rfc.reset_lock_timer()
+        self.receiver.set_params(seed=v['seed'])            # (the noises from their seeds)
+        self.mono.set_params(seed=v['seed'] + 1)
+        self.rfc.reset()                # correction 0, re-armed: rails, losses, lock timer
+        self._trip_reported = False
+        self.cycle.reset()
+        self.cycle_watching = False
+        self.scan_c, self.scan_v = None, (0.0, 0.0)
+        self.blend, self.blend_pending, self.corr_fade = None, False, None
+        self.scan_out = (0.0, 0.0)
+        self.last_meas = (0.0, 0.0)
+        self.last_reject_reason = None
+        self.not_following_reported = False
+        self.stale = False
         self.valid = False
+        self.last_out = None
         # (stamps in s: the same tick within a microsecond, ticks are 1 ms apart or more)
         if self.cmd is not None and abs(self.cmd_rx_s - t) >= 1e-6:
             self.cmd = None
         self.other_corrections = {k: c for k, c in self.other_corrections.items()
                                   if abs(c[3] - t) < 1e-6}
+        stash, self._restart_stash = list(self._restart_stash), collections.deque(maxlen=8)
+        for callback, msg in stash:
+            if stamp_to_ns(msg.header.stamp) == new_ns:
+                callback(msg)
 
     def _rx_s(self, msg) -> float:
         """Receive time of an input (the position controller's rule): lock-step its stamp."""
@@ -623,12 +684,18 @@ class RfSensorNode(Node):
         if self.lockstep:
             self.lock_seen_s = stamp_to_s(msg.header.stamp)     # (the tick inputs are judged at)
             offer_encoder(self, msg, lambda: self._work(msg), repeat=self._republish)
+            # only the inputs dropped since the last /encoder sample may be a restart's new
+            # run (the sample just offered used them if it showed one), as position_controller
+            # keeps them (review helpers-83, -84)
+            self._restart_stash.clear()
         else:
             self._work(msg)
 
     def _work(self, msg: EncoderState) -> None:
         """One encoder tick: beam error, scan estimate, correction."""
         if self.cmd is None:
+            if self.lockstep:
+                self._answer_without_command(msg)
             return
         step = 1
         key = (stamp_to_ns(msg.header.stamp),) + encoder_sample_key(msg)
@@ -644,6 +711,7 @@ class RfSensorNode(Node):
                 # restarted twice sends its tick 0 at another stamp (review helper-88)
                 self.duplicate_samples += 1
                 return
+            rx_s = self._rx_s(msg)
             if step < 1:
                 # the tick went back: a restarted plant (real time; lock-step restarts through
                 # the gate). The node's time goes on, so a target step or drift is not undone
@@ -651,8 +719,21 @@ class RfSensorNode(Node):
                     f'/encoder tick went back ({self.last_tick} -> {msg.tick}: the plant '
                     'restarted?): the scan goes on')
                 step = 1
+            elif (step - 1) * self.dt_s > rx_s - self.last_tick_rx_s + TICK_JUMP_SLACK_S:
+                # ahead by more ticks than the time since the last sample allows (a stray
+                # sample, a second plant, a glitch): a new stream, one tick on, as a tick that
+                # went back. Taken as elapsed it moved the target's drift and step on for
+                # good, the target out of the beam (tick 10^9: 2e7 s; audit helper-122). Not
+                # dropped: a stream that really jumped would be dropped for good after it
+                self.tick_jumps += 1
+                self.get_logger().warning(
+                    f'/encoder tick jumped {self.last_tick} -> {msg.tick} in '
+                    f'{rx_s - self.last_tick_rx_s:.3f} s (a stray sample, another plant?): '
+                    'taken as one tick, the target goes on from where it is')
+                step = 1
             self.t_ticks += step
             self.last_tick = msg.tick
+        self.last_tick_rx_s = self._rx_s(msg)
         self.last_sample_key = key
         t_s = self.t_ticks * self.dt_s
         self._apply_params(t_s)
@@ -728,7 +809,7 @@ class RfSensorNode(Node):
             self.valid = math.isfinite(m_el) and math.isfinite(m_xel)
             if self.valid:
                 self.last_meas = (m_el, m_xel)
-            else:
+            elif not self.mono.filling:         # (filling: no measurement yet, not out of lock)
                 self.out_of_lock_ticks += 1
         elif mode in SCAN_OF_MODE:
             power = self.receiver.power(e_el, e_xel, t_s)
@@ -812,6 +893,27 @@ class RfSensorNode(Node):
         # not feedback either
         if mode == 'monopulse':
             corr.feedback_el_mdeg, corr.feedback_xel_mdeg = c_el, c_xel
+        self.pub_corr.publish(corr)
+        self.last_out = (out, corr)
+
+    def _answer_without_command(self, msg: EncoderState) -> None:
+        """Lock-step, no good command held (the first ticks of a run, or after a restart)
+        while the tick's command came refused for its content: the tick is answered with the
+        held correction, 0 (nothing sensed yet), stamped with the tick, and /rf_beam_error not
+        valid; /diagnostics stays WARN 'waiting for /pointing_command'. Unanswered, a
+        controller that awaits rf_sensor waited for good: every re-send repeats the same bad
+        command (audit helper-122; README: an awaited input refused for its content still
+        answers its tick)."""
+        out = RfBeamError()
+        out.header.stamp = msg.header.stamp
+        out.method = self.params.values['mode']
+        out.el_error_mdeg, out.xel_error_mdeg = self.last_meas
+        out.received_power = 0.0
+        out.valid = False
+        corr = PointingCorrection()
+        corr.header.stamp = msg.header.stamp
+        corr.source = NODE_NAME
+        self.pub_err.publish(out)
         self.pub_corr.publish(corr)
         self.last_out = (out, corr)
 
@@ -914,7 +1016,8 @@ class RfSensorNode(Node):
             level = DiagnosticStatus.WARN
             msg = (f'mode {v["mode"]}: {self.last_reject_reason}: no estimate, correction '
                    'held')
-        elif v['mode'] == 'monopulse' and self.samples and not self.valid:
+        elif v['mode'] == 'monopulse' and self.samples and not self.valid and \
+                not self.mono.filling:
             level = DiagnosticStatus.WARN
             msg = ('mode monopulse: detector out of lock (sum channel below the null leakage: '
                    'beam too far off the target), correction held')
@@ -946,7 +1049,7 @@ class RfSensorNode(Node):
             'commands_stale': self.stale, 'stale_ticks': self.stale_ticks,
             'out_of_lock_ticks': self.out_of_lock_ticks, 'loop_trips': self.loop_trips,
             'not_following': self.rfc.not_following,
-            'duplicate_samples': self.duplicate_samples,
+            'duplicate_samples': self.duplicate_samples, 'tick_jumps': self.tick_jumps,
             'not_following_events': self.not_following_events,
             'lock_resets': self.rfc.lock_resets,
             'rejected_estimates': self.rejected_estimates,
