@@ -758,3 +758,44 @@ def test_a_restarted_delay_line_is_no_measurement(driver, offset):
     else:
         assert all(valid[fill:]) and n.out_of_lock_ticks == 0
         assert d.errs[10 + fill].el_error_mdeg == pytest.approx(offset, abs=1e-9)
+
+
+def test_lockstep_an_old_runs_input_stashed_before_a_resend_does_not_answer_a_restart(driver):
+    """The stash is cleared at each /encoder sample (the controller's rule, reviews helper-83/
+    -84): an old run's late duplicate of its tick-0 command (EL 45), dropped for its stamp
+    before a re-send of the old run's last tick, must not answer a later same-epoch restart
+    whose command is another (EL 46): tick 0 waits for the new run's (review helper-124)."""
+    d = driver(lockstep=True, mode='conscan', scan_period_s=2.0)
+    n = d.node
+    last = None
+    for k in range(150):
+        _ls_command(d, k)
+        last = _ls_encoder(d, k)
+    _ls_command(d, 0, el=45.0)              # the old run's duplicate: dropped, stashed
+    n._on_encoder(last)                     # a re-send of the old run's last tick
+    published = len(d.pubs)
+    n._on_encoder(_at(EncoderState(tick=0, az_deg=0.0, el_deg=46.0, beam_az_deg=0.0,
+                                   beam_el_deg=46.0), T0))          # the restart, same epoch
+    assert n.gate.restarts == 1 and n.gate.waiting_for() == ['pointing_command'], \
+        n.gate.waiting_for()
+    assert len(d.pubs) == published
+    _ls_command(d, 0, el=46.0)              # the new run's
+    assert len(d.pubs) == published + 1 and n.cmd.el_deg == 46.0
+
+
+def test_the_delay_lines_fill_does_not_time_out_a_correction_handed_over(driver):
+    """Conscan, then monopulse with lock_timeout_s 0.1 s, the detector's delay 0.1 s: the
+    delay line's fill (no measurement yet) counted towards the lock timeout, and the scan's
+    correction (3, -2) mdeg, on the target, was released as 'out of lock' and faded to 0
+    (review helper-124). The fill holds the correction and the lock timers."""
+    d = driver(mode='conscan', scan_period_s=2.0, target_offset_el_mdeg=3.0,
+               target_offset_xel_mdeg=-2.0, lock_timeout_s=0.1)
+    n = d.node
+    d.step(1500)                            # 30 s of conscan
+    c0 = (n.rfc.el_mdeg, n.rfc.xel_mdeg)
+    assert abs(c0[0] - 3.0) < 1.0 and abs(c0[1] + 2.0) < 1.0, c0
+    d.set(mode='monopulse')
+    d.step(20)
+    assert n.rfc.lock_resets == 0 and n.out_of_lock_ticks == 0, n.rfc.lock_resets
+    assert abs(n.rfc.el_mdeg - 3.0) < 1.0 and abs(n.rfc.xel_mdeg + 2.0) < 1.0, \
+        (n.rfc.el_mdeg, n.rfc.xel_mdeg)

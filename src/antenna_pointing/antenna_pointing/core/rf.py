@@ -1178,14 +1178,22 @@ class RfBeamController(_Params):
                 return
 
     def step(self, el_error_mdeg: float, xel_error_mdeg: float,
-             power: float = 1.0, achieved=None) -> tuple[float, float]:
+             power: float = 1.0, achieved=None,
+             no_measurement: bool = False) -> tuple[float, float]:
         """Monopulse integrator step; returns the correction ``(el, xel)`` mdeg.  A non-finite
         measurement (a detector out of lock) is not integrated: the correction holds.
         ``power``: the sum-channel power, of the boresight's (:meth:`MonopulseDetector.step`),
         for the trip.  ``achieved``: ``(el, xel)`` mdeg, the antenna's measured offset from
         the command (encoder - command - other corrections), for the anti-windup (class
-        doc); None: not checked."""
+        doc); None: not checked. ``no_measurement``: the detector's delay line is filling
+        (:attr:`MonopulseDetector.filling`): no measurement at all, neither in lock nor out of
+        it; the time goes on, the correction and the lock timers hold (the fill counted
+        towards ``lock_timeout_s``: a correction handed over from a scan was released at
+        monopulse_delay_s >= lock_timeout_s, review helper-124)."""
         if not (self._p["enabled"] and self.tripped is None):
+            return self.el_mdeg, self.xel_mdeg
+        if no_measurement:
+            self._t += self.dt_s
             return self.el_mdeg, self.xel_mdeg
         if achieved is not None and not (math.isfinite(achieved[0])
                                          and math.isfinite(achieved[1])):

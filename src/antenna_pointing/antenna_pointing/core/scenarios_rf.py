@@ -276,7 +276,8 @@ def simulate_rf_loop(kind: str = "pi", k: float | None = None, duration_s: float
         y_az = s.az_deg + enc_err(t)
         # (the antenna's measured offset from the command, for the anti-windup: as rf_sensor)
         c_el, c_xel = rfc.step(m_el, m_xel, p_sum,
-                               achieved=(1e3 * (s.el_deg - _EL0), 1e3 * y_az * cos_el))
+                               achieved=(1e3 * (s.el_deg - _EL0), 1e3 * y_az * cos_el),
+                               no_measurement=det.filling)
         r_az = 1e-3 * c_xel / cos_el      # XEL -> AZ (Fig. 12.9a), done by position_controller
         r_el = _EL0 + 1e-3 * c_el
         u_az, _ = ctl[0].step(r_az, 0.0, y_az, r_az)        # (the correction: not fed forward)

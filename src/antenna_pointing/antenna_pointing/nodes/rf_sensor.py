@@ -795,7 +795,8 @@ class RfSensorNode(Node):
             # follow (the anti-windup: the antenna's offset from the command, as for a scan)
             o_az, o_el = self._other_corrections_deg(self._rx_s(msg), c_el)
             self.rfc.step(m_el, m_xel, power, achieved=(
-                1e3 * (msg.el_deg - c_el - o_el), 1e3 * (msg.az_deg - c_az - o_az) * cos_el))
+                1e3 * (msg.el_deg - c_el - o_el), 1e3 * (msg.az_deg - c_az - o_az) * cos_el),
+                no_measurement=self.mono.filling)
             if self.rfc.not_following and not self.not_following_reported:
                 self.not_following_events += 1
                 self.get_logger().warning(
