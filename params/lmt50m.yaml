@@ -57,3 +57,7 @@
     sine_az_amplitude_deg: 2.0
     sine_el_amplitude_deg: 1.0
     sine_period_s: 120.0
+
+/rf_sensor:
+  ros__parameters:
+    servo_rate_hz: 1000.0        # the plant's (its time is its /encoder ticks x 1 / this rate)

@@ -34,6 +34,7 @@ class Driver(InProcessNode):
         self.v_az = self.v_el = 0.0
         self.rate_glitch = None
         self.accel = None               # deg/s^2: the drives' rate follows the command at it
+        self.enc_fields = {}            # more EncoderState fields (the plant's model, rate...)
         self.out = []
         publish = self.node.pub_cmd.publish
 
@@ -77,6 +78,8 @@ class Driver(InProcessNode):
                 e = EncoderState(az_deg=self.az, el_deg=self.el, az_rate_deg_s=rate_az,
                                  el_rate_deg_s=self.v_el)
                 e.header.stamp = self._stamp()
+                for k, val in self.enc_fields.items():
+                    setattr(e, k, val)
                 if ahead_s:
                     t = self.t_ns + int(ahead_s * 1e9)
                     e.header.stamp = TimeMsg(sec=t // 10**9, nanosec=t % 10**9)
@@ -312,6 +315,71 @@ def test_the_cpp_switched_off_during_a_hold_plans_it_again(driver):
         d.tick()
         peak = max(peak, d.az)
     assert peak < hold + 0.006 and abs(d.az - hold) < 0.002, (peak, d.az, hold)
+
+
+@pytest.mark.parametrize('fields, word', [
+    ({'model': 'rigid'}, 'design_model'),
+    ({'model': 'lmt50m_lqg'}, 'design_model'),
+    ({'servo_rate_hz': 1000.0}, 'servo_rate_hz')])
+def test_a_plant_of_another_model_or_rate_is_not_commanded(driver, fields, word):
+    """The plant's model (switched at runtime, or another params file) or servo rate not this
+    controller's: its gains were designed and checked on another plant (the rigid PI on the
+    34-m vibrated at 22 mdeg; a 50-Hz controller on the 1-kHz LMT limit-cycled at 989 mdeg,
+    audit helper-125). Nothing is commanded (the plant brakes), ERROR says why; when the plant
+    agrees again the controller starts afresh at the encoder."""
+    d = driver()
+    d.enc_fields = {'model': 'dsn34m', 'servo_rate_hz': 50.0}
+    d.tick(10, az=1.0, el=45.0)
+    n0 = len(d.out)
+    assert n0 == 10 and d.node.mode != 'LOOP_MISMATCH'
+    d.enc_fields.update(fields)
+    d.tick(10, az=1.0, el=45.0)
+    assert len(d.out) == n0 and d.node.mode == 'LOOP_MISMATCH'
+    assert word in d.node.loop_mismatch, d.node.loop_mismatch
+    d.enc_fields = {'model': 'dsn34m', 'servo_rate_hz': 50.0}
+    d.tick(5, az=1.0, el=45.0)
+    assert len(d.out) == n0 + 5 and d.node.mode == 'TRACK'
+
+
+def _diag(d):
+    sent = []
+    d.node.pub_diag.publish = sent.append
+    d.node._diagnostics()
+    st = [x for x in sent[-1].status if 'position_controller' in x.name][0]
+    return st, {kv.key: kv.value for kv in st.values}
+
+
+def test_drives_slower_than_the_controller_plans_are_an_error(driver):
+    """The plant's drive limits below this controller's (one `ros2 param set` on the plant):
+    its soft-limit braking, hold points and anti-windup assume faster drives; with 0.1
+    against 0.4 deg/s^2 the antenna ran 1.1 deg past the soft limit into the final switch,
+    every node OK until then (audit helper-125). /diagnostics ERROR names both."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+    d = driver()
+    d.enc_fields = {'rate_limit_deg_s': 0.8, 'accel_limit_deg_s2': 0.4}
+    d.tick(5, az=1.0, el=45.0)
+    st, kv = _diag(d)
+    assert 'slower' not in st.message and float(kv['plant_accel_limit_deg_s2']) == 0.4
+    d.enc_fields = {'rate_limit_deg_s': 0.8, 'accel_limit_deg_s2': 0.1}
+    d.tick(1, az=1.0, el=45.0)
+    st, kv = _diag(d)
+    assert st.level == DiagnosticStatus.ERROR and 'accel_limit_deg_s2 0.4 here, 0.1' in \
+        st.message, st.message
+
+
+def test_corrections_dropped_for_their_size_are_said(driver):
+    """A correction above max_correction_mdeg (rf_sensor may clamp at up to 1000 mdeg, this
+    node drops above 500) is dropped as bad input: the source's correction then expired with
+    every node OK (audit helper-125). /diagnostics WARN names the source and the size."""
+    from antenna_interfaces.msg import PointingCorrection
+    from diagnostic_msgs.msg import DiagnosticStatus
+    d = driver()
+    d.tick(5, az=1.0, el=45.0)
+    m = PointingCorrection(source='rf_sensor', el_offset_mdeg=510.0)
+    m.header.stamp = d._stamp()
+    d.node._on_correction(m)
+    st, _ = _diag(d)
+    assert st.level >= DiagnosticStatus.WARN and 'rf_sensor 510 mdeg' in st.message, st.message
 
 
 def test_every_refused_parameter_request_is_counted_once(driver):

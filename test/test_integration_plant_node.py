@@ -7,6 +7,7 @@ import time
 
 import pytest
 from antenna_interfaces.msg import VelocityCommand
+from rclpy.parameter import Parameter
 from rclpy.time import Time
 
 from ros_harness import InProcessNode
@@ -322,3 +323,25 @@ def test_a_launch_name_remap_renames_the_main_node_only(closing, module, cls, na
     main, helper = d.node, d.node.servo_node
     assert main.get_name() == name
     assert helper.get_name().startswith('_' + name + '_') and helper.get_name() != name
+
+
+def test_the_encoder_says_the_plants_model_rate_and_limits(closing):
+    """What position_controller and rf_sensor check themselves against (audit helper-125):
+    the model as design_model names it (lmt50m with its LQG velocity loop: lmt50m_lqg), the
+    servo rate, the drive limiters (inf with the limits off)."""
+    import math
+    from antenna_pointing.nodes.velocity_loop_plant import VelocityLoopPlantNode, plant_model_name
+    d = InProcessNode(VelocityLoopPlantNode, 'velocity_loop_plant',
+                      {'model': 'dsn34m', 'accel_limit_deg_s2': 0.3})
+    closing(d)
+    n = d.node
+    n._tick()
+    m = n.last_enc_msg
+    assert (m.model, m.servo_rate_hz, m.rate_limit_deg_s, m.accel_limit_deg_s2) == \
+        ('dsn34m', 50.0, 0.8, 0.3), m
+    assert plant_model_name('lmt50m', 'lqg') == 'lmt50m_lqg'
+    assert plant_model_name('lmt50m', 'pi') == 'lmt50m'
+    n.set_parameters([Parameter('limits_enabled', value=False)])
+    n._tick()
+    n._tick()
+    assert math.isinf(n.last_enc_msg.rate_limit_deg_s)

@@ -799,3 +799,37 @@ def test_the_delay_lines_fill_does_not_time_out_a_correction_handed_over(driver)
     assert n.rfc.lock_resets == 0 and n.out_of_lock_ticks == 0, n.rfc.lock_resets
     assert abs(n.rfc.el_mdeg - 3.0) < 1.0 and abs(n.rfc.xel_mdeg + 2.0) < 1.0, \
         (n.rfc.el_mdeg, n.rfc.xel_mdeg)
+
+
+def test_a_plant_at_another_servo_rate_suspends_sensing_and_says_why(driver):
+    """rf_sensor's time is its /encoder ticks x 1 / servo_rate_hz: under the 1-kHz LMT plant
+    (its params files had no rf_sensor rate) it ran 20x fast, gains and scans with it,
+    reported as 'detector out of lock' (audit helper-125). A plant that says another rate
+    (EncoderState servo_rate_hz): sensing suspended, correction held, ERROR says why."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+    d = driver(mode='conscan', scan_period_s=2.0, target_offset_el_mdeg=3.0)
+    n = d.node
+    d.step(300)
+    held = (n.rfc.el_mdeg, n.rfc.xel_mdeg)
+    assert abs(held[0]) > 0.5
+    # (the Driver's encoder samples carry no rate, 0: unknown, not judged)
+    orig = EncoderState.__init__
+
+    def with_rate(self, *a, **kw):
+        orig(self, *a, **kw)
+        self.servo_rate_hz = 1000.0
+    EncoderState.__init__ = with_rate
+    try:
+        d.step(100)
+    finally:
+        EncoderState.__init__ = orig
+    # held, published without the scan's offset (the scan stops)
+    assert n.stale and (n.rfc.el_mdeg, n.rfc.xel_mdeg) == held, held
+    assert abs(d.corr[0] - held[0]) < 0.01 and abs(d.corr[1] - held[1]) < 0.01, (d.corr, held)
+    sent = []
+    n.pub_diag.publish = sent.append
+    n._diagnostics()
+    st = [x for x in sent[-1].status if x.name.endswith('rf_sensor')][0]
+    assert st.level == DiagnosticStatus.ERROR and '1000 Hz' in st.message, st.message
+    d.step(10)                              # the rate agrees again (unknown): sensing back
+    assert not n.stale and n.rate_mismatch is None

@@ -162,7 +162,7 @@ def test_controller_refuses_a_plant_of_the_other_kind(ros_loop):
     diags = ros_loop.subscribe(DiagnosticArray, '/diagnostics')
     ros_loop.start('velocity_loop_plant', {'model': 'rigid', 'velocity_loop': False,
                                            'initial_az_deg': 10.0, 'initial_el_deg': 45.0})
-    ros_loop.start('position_controller', {})
+    ros_loop.start('position_controller', {'design_model': 'rigid'})
     assert wait_until(lambda: controller_status(diags) is not None
                       and controller_status(diags).level == DiagnosticStatus.ERROR, 30.0), \
         ros_loop.log('position_controller')

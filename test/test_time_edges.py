@@ -257,7 +257,7 @@ def test_stale_stamps_and_sim_time_in_real_time(ros_loop):
     assert proc.wait(timeout=60) == 2
     assert 'sim time is for lock-step' in ros_loop.log('wind_disturbance')
     # (3) the controller on the plant, the test sending the pointing commands
-    ros_loop.start('position_controller', {})
+    ros_loop.start('position_controller', {'design_model': 'rigid'})
     pcmd = ros_loop.publisher(PointingCommand, '/pointing_command')
     assert wait_until(lambda: pcmd.get_subscription_count() > 0 and len(servo) > 10, 30.0)
     now = ros_loop.node.get_clock().now

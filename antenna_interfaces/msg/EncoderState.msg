@@ -16,3 +16,8 @@ int8 az_final_limit         # at/past a final limit switch: +1 upper, -1 lower, 
 int8 el_final_limit         #   further into it are braked; commands out of it pass)
 bool single_loop             # no velocity loop (velocity_loop false, Ch. 10): the drive input is a
                              #   torque command; position_controller commands only a plant of its kind
+string model                 # the plant's model as position_controller design_model names it:
+                             #   dsn34m, lmt50m, lmt50m_lqg (LQG velocity loop), rigid
+float64 servo_rate_hz        # the plant's servo rate (the encoder's rate)
+float64 rate_limit_deg_s     # the plant's drive limiters (Fig. 3.7)
+float64 accel_limit_deg_s2

@@ -426,6 +426,9 @@ class PositionControllerNode(Node):
         self.encoder_lost = False    # zero rate commanded while the encoder was missing
         self.loop_mismatch = None    # why the plant is not of this controller's kind (or None)
         self.loop_mismatch_samples = 0
+        self.plant_limits = (0.0, 0.0)   # the plant's drive limiters (EncoderState; 0 unknown)
+        #: source -> (time, size) of its last correction dropped for its size
+        self.oversized_corrections: dict[str, tuple[float, float]] = {}
         self.mode_before_loss = None  # the mode an encoder loss interrupted
         self.mode = 'HOLD'
         self.hold_az = self.hold_el = 0.0
@@ -764,6 +767,12 @@ class PositionControllerNode(Node):
             content = 'non-finite offset'
         elif max(map(abs, vals + fb)) > self.params.values['max_correction_mdeg']:
             content = 'offset beyond max_correction_mdeg'
+            # (said on /diagnostics: rf_sensor may clamp at up to 1000 mdeg, and a held RF
+            # correction above this node's 500 expired with every node OK, audit helper-125)
+            if len(self.oversized_corrections) < MAX_CORRECTION_SOURCES or \
+                    (msg.source or 'unnamed') in self.oversized_corrections:
+                self.oversized_corrections[msg.source or 'unnamed'] = (
+                    self._stamp_now_s(), max(map(abs, vals + fb)))
         stamp = (self._input_stamp_reason(msg, 'correction_timeout_s') if self.lockstep
                  else None)
         if content or stamp:
@@ -856,27 +865,24 @@ class PositionControllerNode(Node):
 
     def _plant_of_another_kind(self, msg: EncoderState) -> bool:
         """True, and nothing is commanded, while the plant is not of this controller's kind
-        (EncoderState single_loop, i.e. velocity_loop_plant velocity_loop false, against this
-        node's `single_loop`). A rate command read as a drive torque, or a torque read as a
-        rate, is a loop the design never saw: a PI around J s^2 is unstable (eq 10.6). With no
-        velocity command the plant brakes at its command timeout (in lock-step the loop waits),
-        the encoder watchdog stays quiet, and /diagnostics says ERROR and why. When the two
-        agree again the controller starts afresh at the encoder."""
-        plant_single = bool(getattr(msg, 'single_loop', False))
-        mine = bool(self.params.values['single_loop'])
-        if plant_single == mine:
+        (:meth:`_mismatch_reason`: its loop, its model, its servo rate). A rate command read
+        as a drive torque, or a torque read as a rate, is a loop the design never saw: a PI
+        around J s^2 is unstable (eq 10.6); the rigid PI (kp 2.0) on the 34-m plant vibrated
+        at 22 mdeg, a 50-Hz controller on the 1-kHz LMT limit-cycled at 989 mdeg (audit
+        helper-125). With no velocity command the plant brakes at its command timeout (in
+        lock-step the loop waits), the encoder watchdog stays quiet, and /diagnostics says
+        ERROR and why. When the two agree again the controller starts afresh at the
+        encoder."""
+        reason = self._mismatch_reason(msg)
+        if reason is None:
             if self.loop_mismatch is not None:
                 self.loop_mismatch = None
                 self.initialized = False
                 self.get_logger().info('the plant is of this controller\'s kind again: '
                                        'starting at the encoder')
             return False
-        if self.loop_mismatch is None:
-            self.loop_mismatch = (
-                'the plant runs without its velocity loop (velocity_loop false: its input is a '
-                'drive torque) but single_loop is false' if plant_single else
-                'the plant closes its velocity loop (its input is a rate) but single_loop is '
-                'true') + ': nothing commanded (the plant brakes); start both for the same loop'
+        if self.loop_mismatch != reason:
+            self.loop_mismatch = reason
             self.get_logger().error(self.loop_mismatch)
         first = self.mode != 'LOOP_MISMATCH'
         self.mode = 'LOOP_MISMATCH'
@@ -884,6 +890,49 @@ class PositionControllerNode(Node):
         if first:
             self._diagnostics()           # the ERROR at once, not at the next 1 Hz report
         return True
+
+    def _faster_than_the_plant(self) -> str:
+        """Which of this node's drive limits exceed the plant's (EncoderState
+        rate_limit_deg_s, accel_limit_deg_s2; unknown: 0), as text, else ''. With the plant's
+        acceleration at 0.1 and this node's at 0.4 deg/s^2 the antenna ran 1.1 deg past the
+        soft limit into the final switch, every node OK until then (audit helper-125)."""
+        v = self.params.values
+        out = []
+        for name, mine, plant, unit in (('rate_limit_deg_s', v['rate_limit_deg_s'],
+                                         self.plant_limits[0], 'deg/s'),
+                                        ('accel_limit_deg_s2', v['accel_limit_deg_s2'],
+                                         self.plant_limits[1], 'deg/s^2')):
+            if plant > 0.0 and mine > plant * (1.0 + 1e-9):
+                out.append(f'{name} {mine:g} here, {plant:g} {unit} in the plant')
+        return ', '.join(out)
+
+    def _mismatch_reason(self, msg: EncoderState) -> str | None:
+        """Why this controller must not command the plant of ``msg``, else None: the loop
+        (EncoderState single_loop, velocity_loop_plant velocity_loop false, against this node's
+        `single_loop`), the model (EncoderState model against `design_model`, which the gains
+        were designed and checked on; not for `file`) and the servo rate (EncoderState
+        servo_rate_hz against `servo_rate_hz`: every design is discrete at one period). A
+        plant that does not say its model or rate (empty, 0) is not judged on them."""
+        v = self.params.values
+        plant_single = bool(getattr(msg, 'single_loop', False))
+        if plant_single != bool(v['single_loop']):
+            return ('the plant runs without its velocity loop (velocity_loop false: its input '
+                    'is a drive torque) but single_loop is false' if plant_single else
+                    'the plant closes its velocity loop (its input is a rate) but single_loop '
+                    'is true') + ': nothing commanded (the plant brakes); start both for the ' \
+                'same loop'
+        model = str(getattr(msg, 'model', '') or '')
+        if model and v['design_model'] != 'file' and model != v['design_model']:
+            return (f'the plant runs model {model} but design_model is {v["design_model"]} '
+                    '(the gains were designed and checked on it): nothing commanded (the plant '
+                    f'brakes); start the controller with design_model {model}')
+        rate = float(getattr(msg, 'servo_rate_hz', 0.0) or 0.0)
+        if rate > 0.0 and abs(rate - v['servo_rate_hz']) > 1e-6 * rate:
+            return (f'the plant runs at {rate:g} Hz but servo_rate_hz is '
+                    f'{v["servo_rate_hz"]:g} (every design is discrete at its period): nothing '
+                    f'commanded (the plant brakes); start the controller with servo_rate_hz '
+                    f'{rate:g}')
+        return None
 
     def _servo_tick(self, msg: EncoderState) -> None:
         """Answer one encoder sample with one velocity command (and the servo state)."""
@@ -893,6 +942,8 @@ class PositionControllerNode(Node):
         self.enc_rx_s = now_s
         self._apply_params()
         v = self.params.values
+        self.plant_limits = (float(getattr(msg, 'rate_limit_deg_s', 0.0) or 0.0),
+                             float(getattr(msg, 'accel_limit_deg_s2', 0.0) or 0.0))
         if self.encoder_lost:
             self.encoder_lost = False
             # from the antenna's measured rates (the drives only began to slow it on the
@@ -1188,6 +1239,21 @@ class PositionControllerNode(Node):
             level = max(level, DiagnosticStatus.ERROR)
             msg += (f'; {self.nonfinite_outputs} non-finite controller output(s) replaced by '
                     'zero rate (controllers restarted; the last within 10 s)')
+        faster = self._faster_than_the_plant()
+        if faster:
+            level = max(level, DiagnosticStatus.ERROR)
+            msg += ('; the plant\'s drives are slower than this controller plans (' + faster +
+                    '): its soft-limit braking, hold points and anti-windup assume faster drives, '
+                    'and the antenna can run past the soft limits (set rate_limit_deg_s / '
+                    'accel_limit_deg_s2 to the plant\'s)')
+        big = {src: size for src, (t, size) in self.oversized_corrections.items()
+               if now_s - t <= max(10.0, self.params.values['correction_timeout_s'])}
+        if big:
+            level = max(level, DiagnosticStatus.WARN)
+            msg += ('; corrections dropped for their size (' + ', '.join(
+                f'{src} {size:.0f} mdeg' for src, size in sorted(big.items())) +
+                f' > max_correction_mdeg {self.params.values["max_correction_mdeg"]:g}): '
+                'each such source falls back to nothing when its last good correction expires')
         if self.bank.schedule_fault:
             level = max(level, DiagnosticStatus.ERROR)
             msg += '; AZ gain schedule: ' + self.bank.schedule_fault
@@ -1225,7 +1291,9 @@ class PositionControllerNode(Node):
                                           'plant_final_limit': final or 'none',
                                           'nonfinite_outputs': self.nonfinite_outputs,
                                           'loop_mismatch_samples':
-                                              self.loop_mismatch_samples})
+                                              self.loop_mismatch_samples,
+                                          'plant_rate_limit_deg_s': self.plant_limits[0],
+                                          'plant_accel_limit_deg_s2': self.plant_limits[1]})
         if self.ident is not None:
             st.values.update({'ident_phase': self.ident.phase, 'ident_reason': self.ident.reason,
                               'ident_samples': self.ident.samples})

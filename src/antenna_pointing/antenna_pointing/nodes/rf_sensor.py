@@ -391,6 +391,7 @@ class RfSensorNode(Node):
         self.cmd = None
         self.cmd_rx_s = 0.0             # receive time of self.cmd (lock-step: its stamp)
         self.stale = False
+        self.rate_mismatch = None       # why the plant's servo rate is not this node's
         self.stale_ticks = 0
         self.out_of_lock_ticks = 0      # monopulse samples with the detector out of lock
         self.not_following_events = 0   # monopulse: times the integrator was held (anti-windup)
@@ -739,12 +740,26 @@ class RfSensorNode(Node):
         self._apply_params(t_s)
         v = self.params.values
         cmd = self.cmd
-        stale = self.command_age_s(self._rx_s(msg)) > v['command_timeout_s']
+        # the node's time is its ticks times 1 / servo_rate_hz: under a plant at another rate
+        # (the 1-kHz LMT files had no rf_sensor rate) it ran 20x fast, the monopulse gain and
+        # the scans with it, reported as "detector out of lock" (audit helper-125)
+        rate = float(getattr(msg, 'servo_rate_hz', 0.0) or 0.0)
+        mismatch = (f'the plant runs at {rate:g} Hz but servo_rate_hz is '
+                    f'{v["servo_rate_hz"]:g} (this node\'s time, scans and gains would run '
+                    f'{rate / v["servo_rate_hz"]:.3g}x off): sensing suspended, correction held; '
+                    f'start rf_sensor with servo_rate_hz {rate:g}'
+                    if rate > 0.0 and abs(rate - v['servo_rate_hz']) > 1e-6 * rate else None)
+        if mismatch != self.rate_mismatch:
+            self.rate_mismatch = mismatch
+            if mismatch:
+                self.get_logger().error(mismatch)
+        stale = (self.command_age_s(self._rx_s(msg)) > v['command_timeout_s']
+                 or mismatch is not None)
         if stale != self.stale:
             # (no blend: the controller holds without commands, corrections unused)
             self.stale = stale
             self.blend = None
-            if stale:
+            if stale and not mismatch:
                 self.get_logger().warning(
                     f'no /pointing_command for more than {v["command_timeout_s"]:g} s: '
                     'sensing suspended, correction held')
@@ -1004,7 +1019,9 @@ class RfSensorNode(Node):
     def _diagnostics(self) -> None:
         v = self.params.values
         age = self.command_age_s()
-        if self.rfc.tripped:            # the highest level first: an opened loop is an ERROR
+        if self.rate_mismatch:
+            level, msg = DiagnosticStatus.ERROR, self.rate_mismatch
+        elif self.rfc.tripped:          # the highest level first: an opened loop is an ERROR
             level, msg = DiagnosticStatus.ERROR, f'mode {v["mode"]}: {self.rfc.tripped}'
         elif self.cmd is None:
             level, msg = DiagnosticStatus.WARN, 'waiting for /pointing_command'

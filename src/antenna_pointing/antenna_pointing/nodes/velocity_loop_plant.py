@@ -252,6 +252,12 @@ def plant_config(values: dict) -> PlantConfig:
 #: every parameter the node declares (the README tables come from this list)
 ALL_PARAMS = PARAMS + TRACK_PARAMS + DRIVE_PARAMS + LOCKSTEP_PARAMS + SCHEDULING_PARAMS
 
+def plant_model_name(model: str, velocity_controller: str) -> str:
+    """The plant's model as position_controller's design_model names it (EncoderState
+    ``model``): lmt50m with its LQG velocity loop is lmt50m_lqg (Ch. 8.5.5)."""
+    return 'lmt50m_lqg' if model == 'lmt50m' and velocity_controller == 'lqg' else model
+
+
 def command_timeout_reason(v: dict) -> str | None:
     """Why `command_timeout_s` cannot work at this servo rate, else None: below 1.25 servo
     periods every command, answered within the tick, would count as missing (brakes on at
@@ -704,6 +710,14 @@ class VelocityLoopPlantNode(Node):
         msg.az_accel_limited, msg.el_accel_limited = s.az_accel_limited, s.el_accel_limited
         msg.az_final_limit, msg.el_final_limit = s.az_final_limit, s.el_final_limit
         msg.single_loop = not self.params.values['velocity_loop']
+        # what the controller checks its design against (audit helper-125: a plant switched
+        # to another model, rate or limits ran on under a controller designed for the first)
+        cfg = self.plant.config
+        msg.model = plant_model_name(cfg.model, cfg.velocity_controller)
+        msg.servo_rate_hz = float(self.params.values['servo_rate_hz'])
+        lim = cfg.limits_enabled      # (limits off: none, inf)
+        msg.rate_limit_deg_s = float(cfg.rate_limit_deg_s) if lim else math.inf
+        msg.accel_limit_deg_s2 = float(cfg.accel_limit_deg_s2) if lim else math.inf
         if (s.az_final_limit, s.el_final_limit) != self.final_limits:
             self._final_limit_changed(s)
         self.pub_enc.publish(msg)
