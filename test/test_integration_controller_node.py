@@ -349,22 +349,34 @@ def _diag(d):
     return st, {kv.key: kv.value for kv in st.values}
 
 
-def test_drives_slower_than_the_controller_plans_are_an_error(driver):
+def test_drives_slower_than_the_controller_plans_are_planned_with(driver):
     """The plant's drive limits below this controller's (one `ros2 param set` on the plant):
-    its soft-limit braking, hold points and anti-windup assume faster drives; with 0.1
-    against 0.4 deg/s^2 the antenna ran 1.1 deg past the soft limit into the final switch,
-    every node OK until then (audit helper-125). /diagnostics ERROR names both."""
+    planned with its own, the soft-limit braking came too late: with 0.1 against 0.4 deg/s^2
+    the antenna ran 1.1 deg past the soft limit into the final switch, every node OK until
+    then (audit helper-125, review helper-128). The controller plans with the plant's limits
+    (its limiters, the braking envelope) and says so (WARN); back up, its own again."""
     from diagnostic_msgs.msg import DiagnosticStatus
-    d = driver()
+    d = driver({'az_max_deg': 10.0})
+    d.accel = 0.1                               # the drives: 0.1 deg/s^2
     d.enc_fields = {'rate_limit_deg_s': 0.8, 'accel_limit_deg_s2': 0.4}
-    d.tick(5, az=1.0, el=45.0)
+    d.tick(5, az=0.0, el=45.0)
     st, kv = _diag(d)
     assert 'slower' not in st.message and float(kv['plant_accel_limit_deg_s2']) == 0.4
     d.enc_fields = {'rate_limit_deg_s': 0.8, 'accel_limit_deg_s2': 0.1}
-    d.tick(1, az=1.0, el=45.0)
+    furthest = 0.0
+    for _ in range(int(90.0 / DT)):             # a slew at the soft limit (the target beyond)
+        d.tick(1, az=20.0, el=45.0)
+        furthest = max(furthest, d.az)
+    assert furthest <= 10.0 + 0.005, furthest
+    assert abs(d.az - 10.0) < 0.01, d.az
+    assert d.node.bank.axes['az'].limiter.accel_limit_deg_s2 == 0.1
     st, kv = _diag(d)
-    assert st.level == DiagnosticStatus.ERROR and 'accel_limit_deg_s2 0.4 here, 0.1' in \
+    assert st.level == DiagnosticStatus.WARN and 'accel_limit_deg_s2 0.4 here, 0.1' in \
         st.message, st.message
+    d.enc_fields = {'rate_limit_deg_s': 0.8, 'accel_limit_deg_s2': 0.4}
+    d.tick(1, az=0.0, el=45.0)
+    assert d.node.bank.axes['az'].limiter.accel_limit_deg_s2 == 0.4
+    assert d.node.bank.axes['el'].limiter.accel_limit_deg_s2 == 0.4
 
 
 def test_corrections_dropped_for_their_size_are_said(driver):
@@ -380,6 +392,25 @@ def test_corrections_dropped_for_their_size_are_said(driver):
     d.node._on_correction(m)
     st, _ = _diag(d)
     assert st.level >= DiagnosticStatus.WARN and 'rf_sensor 510 mdeg' in st.message, st.message
+
+
+def test_eight_stale_oversized_sources_do_not_silence_a_new_one(driver):
+    """The table of sources whose corrections were dropped for their size is pruned of those
+    older than its window: after 8 sources once, a later rf_sensor was never named (review
+    helper-128)."""
+    from antenna_interfaces.msg import PointingCorrection
+    d = driver()
+    d.tick(5, az=1.0, el=45.0)
+    for i in range(8):
+        m = PointingCorrection(source=f'src{i}', el_offset_mdeg=600.0)
+        m.header.stamp = d._stamp()
+        d.node._on_correction(m)
+    d.tick(int(12.0 / DT), az=1.0, el=45.0)          # past the 10-s window
+    m = PointingCorrection(source='rf_sensor', el_offset_mdeg=510.0)
+    m.header.stamp = d._stamp()
+    d.node._on_correction(m)
+    st, _ = _diag(d)
+    assert 'rf_sensor 510 mdeg' in st.message and 'src0' not in st.message, st.message
 
 
 def test_every_refused_parameter_request_is_counted_once(driver):

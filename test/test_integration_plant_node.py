@@ -345,3 +345,28 @@ def test_the_encoder_says_the_plants_model_rate_and_limits(closing):
     n._tick()
     n._tick()
     assert math.isinf(n.last_enc_msg.rate_limit_deg_s)
+
+
+def test_lockstep_a_model_switched_while_a_tick_waits_is_said_by_its_re_send(closing):
+    """A lock-step plant switched to another model, and back, while its tick waits for an
+    answer (a controller of the other model answers nothing): the change went in only at the
+    next step, which never came, and every re-send said the other model: the loop froze for
+    good (review helper-128). A re-send takes the change in and says it; its readings are the
+    tick's."""
+    from antenna_pointing.nodes.velocity_loop_plant import VelocityLoopPlantNode
+    d = InProcessNode(VelocityLoopPlantNode, 'velocity_loop_plant', {'lockstep': True})
+    closing(d)
+    n, sent = d.node, []
+    n.pub_enc.publish = sent.append
+    if not n.lock_started:
+        n._begin_lockstep()
+    n._publish_tick(n.last_sample)
+    first = sent[-1]
+    assert first.model == 'dsn34m'
+    for model in ('rigid', 'dsn34m'):
+        assert n.set_parameters([Parameter('model', value=model)])[0].successful
+        n.lock_sent_ns = 0                      # the re-send is due
+        n._lockstep_resend()
+        assert sent[-1].model == model and sent[-1].tick == first.tick
+        assert (sent[-1].az_deg, sent[-1].el_deg, sent[-1].header.stamp) == \
+            (first.az_deg, first.el_deg, first.header.stamp)

@@ -141,7 +141,9 @@ NODE_PARAMS = [
               'lqg (tracking LQG, Ch. 8), hinf (tracking H-infinity, Ch. 9), pid (PID, eq 10.2: '
               'the LP position loop of Ch. 8.5.5, and with single_loop true the single-loop '
               'control of Ch. 10); switched at runtime bumplessly.', choices=CONTROLLER_TYPES),
-    ParamSpec('design_model', 'dsn34m', 'Design model of lqg/hinf, to match the plant: dsn34m '
+    ParamSpec('design_model', 'dsn34m', 'Design model of lqg/hinf and the model the stability '
+              'guard checks every type on; must be the plant\'s (its /encoder model; else '
+              'nothing is commanded, LOOP_MISMATCH): dsn34m '
               '(the 34-m velocity loop of Ch. 2, reduced to 13 states, Ch. 4), lmt50m (the LMT '
               'PI velocity loop, Ch. 8.5.3), lmt50m_lqg (the LMT LQG velocity loop, Ch. 8.5.5: '
               'plant velocity_controller lqg), rigid (the rigid antenna, Ch. 10), or file '
@@ -769,10 +771,14 @@ class PositionControllerNode(Node):
             content = 'offset beyond max_correction_mdeg'
             # (said on /diagnostics: rf_sensor may clamp at up to 1000 mdeg, and a held RF
             # correction above this node's 500 expired with every node OK, audit helper-125)
+            now = self._stamp_now_s()
+            for old in [k for k, (t, _) in self.oversized_corrections.items()
+                        if not 0.0 <= now - t <= self._oversized_window_s()]:
+                del self.oversized_corrections[old]     # (8 stale sources silenced it)
             if len(self.oversized_corrections) < MAX_CORRECTION_SOURCES or \
                     (msg.source or 'unnamed') in self.oversized_corrections:
                 self.oversized_corrections[msg.source or 'unnamed'] = (
-                    self._stamp_now_s(), max(map(abs, vals + fb)))
+                    now, max(map(abs, vals + fb)))
         stamp = (self._input_stamp_reason(msg, 'correction_timeout_s') if self.lockstep
                  else None)
         if content or stamp:
@@ -891,6 +897,46 @@ class PositionControllerNode(Node):
             self._diagnostics()           # the ERROR at once, not at the next 1 Hz report
         return True
 
+    def _oversized_window_s(self) -> float:
+        """How long a correction dropped for its size is said on /diagnostics (s)."""
+        return max(10.0, self.params.values['correction_timeout_s'])
+
+    def _limits_in_use(self) -> dict:
+        """The drive limits this node plans with: its own `rate_limit_deg_s` /
+        `accel_limit_deg_s2`, or the plant's where they are lower (EncoderState; unknown: 0).
+        Planned with its own, a controller faster than the drives braked too late: with 0.1
+        against 0.4 deg/s^2 the antenna ran 1.1 deg past the soft limit into the final switch
+        (audit helper-125, review helper-128)."""
+        v = self.params.values
+        return {k: (min(v[k], p) if p > 0.0 else v[k]) for k, p in
+                (('rate_limit_deg_s', self.plant_limits[0]),
+                 ('accel_limit_deg_s2', self.plant_limits[1]))}
+
+    def _follow_plant_limits(self) -> None:
+        """The controllers' limiters (the output limits, the soft-limit braking envelope, the
+        CPP's acceleration) set to :meth:`_limits_in_use` where they differ (the plant's
+        drives lower than this node's, or back up to them; after a type switch, built with the
+        parameters, too). Not for single-loop control: its output is a torque."""
+        v = self.params.values
+        if v['single_loop']:
+            return
+        want = self._limits_in_use()
+        lim = self.bank.axes['az'].limiter
+        have = {'rate_limit_deg_s': lim.rate_limit_deg_s,
+                'accel_limit_deg_s2': lim.accel_limit_deg_s2}
+        changes = {k: x for k, x in want.items() if have[k] != x}
+        if not changes:
+            return
+        try:
+            self.bank.apply({**v, **want}, changes, None)
+        except (ValueError, TypeError) as exc:
+            self.get_logger().error(f'the plant\'s drive limits could not be taken: {exc}')
+            return
+        self.get_logger().warning('planning with drive limits ' + ', '.join(
+            f'{k} {x:g}' for k, x in changes.items()) + (' (the plant\'s, below this node\'s)'
+                                                         if want != {k: v[k] for k in want}
+                                                         else ' (this node\'s again)'))
+
     def _faster_than_the_plant(self) -> str:
         """Which of this node's drive limits exceed the plant's (EncoderState
         rate_limit_deg_s, accel_limit_deg_s2; unknown: 0), as text, else ''. With the plant's
@@ -944,6 +990,7 @@ class PositionControllerNode(Node):
         v = self.params.values
         self.plant_limits = (float(getattr(msg, 'rate_limit_deg_s', 0.0) or 0.0),
                              float(getattr(msg, 'accel_limit_deg_s2', 0.0) or 0.0))
+        self._follow_plant_limits()
         if self.encoder_lost:
             self.encoder_lost = False
             # from the antenna's measured rates (the drives only began to slow it on the
@@ -1094,7 +1141,7 @@ class PositionControllerNode(Node):
             u_az += self.dither.step(now_s, u_az, lo, hi)
         elif self.mode == 'IDENT':
             du = self.ident.excitation(now_s)
-            lim = v['rate_limit_deg_s']
+            lim = self._limits_in_use()['rate_limit_deg_s']
             if self.ident.p.mode == 'open_loop':  # Fig. 3.2: the velocity input is the signal
                 u = du
             else:                                 # Fig. 3.3: added to the controller output
@@ -1241,13 +1288,12 @@ class PositionControllerNode(Node):
                     'zero rate (controllers restarted; the last within 10 s)')
         faster = self._faster_than_the_plant()
         if faster:
-            level = max(level, DiagnosticStatus.ERROR)
-            msg += ('; the plant\'s drives are slower than this controller plans (' + faster +
-                    '): its soft-limit braking, hold points and anti-windup assume faster drives, '
-                    'and the antenna can run past the soft limits (set rate_limit_deg_s / '
-                    'accel_limit_deg_s2 to the plant\'s)')
+            level = max(level, DiagnosticStatus.WARN)
+            msg += ('; the plant\'s drives are slower than this node\'s limits (' + faster +
+                    '): planning with the plant\'s (output limits, soft-limit braking, hold '
+                    'points); set rate_limit_deg_s / accel_limit_deg_s2 to them')
         big = {src: size for src, (t, size) in self.oversized_corrections.items()
-               if now_s - t <= max(10.0, self.params.values['correction_timeout_s'])}
+               if 0.0 <= now_s - t <= self._oversized_window_s()}
         if big:
             level = max(level, DiagnosticStatus.WARN)
             msg += ('; corrections dropped for their size (' + ', '.join(
@@ -1331,6 +1377,7 @@ class PositionControllerNode(Node):
             f'lock-step time went from {old_ns * 1e-9:.3f} to {t:.3f} s (the plant '
             'started over, or a stray /encoder sample was ahead of the loop): starting over')
         self.initialized = False
+        self.oversized_corrections.clear()      # (the old run's, review helper-128)
         if self.cmd is not None and self.cmd_ns != new_ns:
             self.cmd = None
             self.cmd_ns = -1
@@ -1357,10 +1404,11 @@ class PositionControllerNode(Node):
         The hold point of a command stream that stopped: holding the encoder position of that
         moment made a 0.8-deg/s slew run 0.89 deg past it and drive back (now 8 mdeg)."""
         v = self.params.values
-        a = v['accel_limit_deg_s2'] * (v['cpp_accel_fraction'] if v['cpp'] else BRAKE_FRACTION)
+        lim = self._limits_in_use()
+        a = lim['accel_limit_deg_s2'] * (v['cpp_accel_fraction'] if v['cpp'] else BRAKE_FRACTION)
         # the measured rate within the drives' rate limit: a glitched (finite) 50 deg/s put
         # the hold point 3500 deg away, and the antenna slewed to the cable-wrap limit
-        lim = v['rate_limit_deg_s']
+        lim = lim['rate_limit_deg_s']
         az_rate = min(max(msg.az_rate_deg_s, -lim), lim)
         el_rate = min(max(msg.el_rate_deg_s, -lim), lim)
         return (stopping_point_deg(msg.az_deg, az_rate, a),
@@ -1375,8 +1423,9 @@ class PositionControllerNode(Node):
         v = self.params.values
         self.hold_cpp = bool(v['cpp'])
         if not v['cpp']:
-            lim = v['rate_limit_deg_s']
-            self.brake_ref = (self._now_s(), v['accel_limit_deg_s2'] * BRAKE_FRACTION,
+            in_use = self._limits_in_use()
+            lim = in_use['rate_limit_deg_s']
+            self.brake_ref = (self._now_s(), in_use['accel_limit_deg_s2'] * BRAKE_FRACTION,
                               [(msg.az_deg, min(max(msg.az_rate_deg_s, -lim), lim)),
                                (msg.el_deg, min(max(msg.el_rate_deg_s, -lim), lim))])
 

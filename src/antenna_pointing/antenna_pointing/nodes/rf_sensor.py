@@ -765,7 +765,8 @@ class RfSensorNode(Node):
                     'sensing suspended, correction held')
             else:
                 # a fresh window: no estimate mixes samples from before and after the gap
-                self.get_logger().info('pointing commands back: scan restarted')
+                self.get_logger().info('sensing back (fresh pointing commands, the plant at '
+                                       'this node\'s servo rate): scan restarted')
                 self.scan_u = 0.0
                 # blended in from the 0 published while stale (it stepped by the radius,
                 # 2.2 mdeg for a rosette: audit helper-86)

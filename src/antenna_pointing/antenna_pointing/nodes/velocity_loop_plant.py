@@ -82,7 +82,9 @@ PARAMS = [
     ParamSpec('model', 'dsn34m', 'Velocity-loop model: dsn34m (34-m antenna, Ch. 2.2-2.4), '
               'rigid (eq 2.1-2.3) or lmt50m (LMT-like 50-m telescope, Ch. 8.5). A change '
               'starts the new model in steady motion at the present position and rate (under '
-              'the wind it is in); without the velocity loop at rest.',
+              'the wind it is in); without the velocity loop at rest. position_controller '
+              'commands only the model of its design_model (LOOP_MISMATCH otherwise: the plant '
+              'brakes).',
               choices=('dsn34m', 'rigid', 'lmt50m')),
     ParamSpec('velocity_loop', True, 'Drive tachometer (rate) feedback on; false = single-loop '
               'control (Ch. 10): the position controller commands the drive directly, and the '
@@ -399,6 +401,13 @@ class VelocityLoopPlantNode(Node):
         if (now - self.lock_sent_ns) * 1e-9 < self.params.values['lockstep_resend_s']:
             return
         self.lock_resends += 1
+        # a parameter change waiting for the next step goes in now, the state unchanged, so
+        # that the re-sent tick says the plant it is (the same step follows): a model
+        # switched and switched back, a controller refusing the other model, froze the loop
+        # for good (review helper-128)
+        self._apply_params()
+        if getattr(self, 'last_enc_msg', None) is not None:
+            self._say_plant(self.last_enc_msg)      # (its readings: the tick's, unchanged)
         self._publish_tick(self.last_sample, resend=True)
 
     def _lockstep_waiting(self) -> list[str]:
@@ -710,14 +719,7 @@ class VelocityLoopPlantNode(Node):
         msg.az_accel_limited, msg.el_accel_limited = s.az_accel_limited, s.el_accel_limited
         msg.az_final_limit, msg.el_final_limit = s.az_final_limit, s.el_final_limit
         msg.single_loop = not self.params.values['velocity_loop']
-        # what the controller checks its design against (audit helper-125: a plant switched
-        # to another model, rate or limits ran on under a controller designed for the first)
-        cfg = self.plant.config
-        msg.model = plant_model_name(cfg.model, cfg.velocity_controller)
-        msg.servo_rate_hz = float(self.params.values['servo_rate_hz'])
-        lim = cfg.limits_enabled      # (limits off: none, inf)
-        msg.rate_limit_deg_s = float(cfg.rate_limit_deg_s) if lim else math.inf
-        msg.accel_limit_deg_s2 = float(cfg.accel_limit_deg_s2) if lim else math.inf
+        self._say_plant(msg)
         if (s.az_final_limit, s.el_final_limit) != self.final_limits:
             self._final_limit_changed(s)
         self.pub_enc.publish(msg)
@@ -730,6 +732,17 @@ class VelocityLoopPlantNode(Node):
         js.velocity = [math.radians(s.az_rate_deg_s), math.radians(s.el_rate_deg_s)]
         self.pub_js.publish(js)
         self.last_js_msg = js
+
+    def _say_plant(self, msg: EncoderState) -> None:
+        """The plant's model, servo rate and drive limits in ``msg``: what the controller and
+        rf_sensor check themselves against (audit helper-125: a plant switched to another
+        model, rate or limits ran on under a controller designed for the first)."""
+        cfg = self.plant.config
+        msg.model = plant_model_name(cfg.model, cfg.velocity_controller)
+        msg.servo_rate_hz = float(self.params.values['servo_rate_hz'])
+        lim = cfg.limits_enabled      # (limits off: none, inf)
+        msg.rate_limit_deg_s = float(cfg.rate_limit_deg_s) if lim else math.inf
+        msg.accel_limit_deg_s2 = float(cfg.accel_limit_deg_s2) if lim else math.inf
 
     def _final_limit_changed(self, s) -> None:
         new = (s.az_final_limit, s.el_final_limit)
