@@ -29,7 +29,9 @@ class Driver(InProcessNode):
     def __init__(self, params: dict, az0: float = 0.0, el0: float = 45.0):
         from antenna_pointing.nodes.position_controller import PositionControllerNode
         super().__init__(PositionControllerNode, 'position_controller', params)
-        self.t_ns = 1_000_000_000_000
+        self.t_ns = 1_000_000_000_000   # the steady clock (the node's _steady_s)
+        self.wall_offset_ns = 0         # the system (ROS) clock less the steady clock: a step
+        self.ticks = None               # the plant's next EncoderState.tick (None: 0, tick-less)
         self.az, self.el = az0, el0
         self.v_az = self.v_el = 0.0
         self.rate_glitch = None
@@ -46,12 +48,14 @@ class Driver(InProcessNode):
 
         class Clock:
             def now(self):
-                return Time(nanoseconds=drv.t_ns)
+                return Time(nanoseconds=drv.t_ns + drv.wall_offset_ns)
         self.node.get_clock = lambda: Clock()
         self.node.servo_node.get_clock = lambda: Clock()
+        self.node._steady_s = lambda: 1e-9 * drv.t_ns
 
     def _stamp(self):
-        return TimeMsg(sec=self.t_ns // 10**9, nanosec=self.t_ns % 10**9)
+        t = self.t_ns + self.wall_offset_ns
+        return TimeMsg(sec=t // 10**9, nanosec=t % 10**9)
 
     def command(self, az: float, el: float) -> None:
         m = PointingCommand(mode='TRACK', az_deg=float(az), el_deg=float(el))
@@ -80,8 +84,11 @@ class Driver(InProcessNode):
                 e.header.stamp = self._stamp()
                 for k, val in self.enc_fields.items():
                     setattr(e, k, val)
+                if self.ticks is not None:
+                    e.tick = self.ticks
+                    self.ticks += 1
                 if ahead_s:
-                    t = self.t_ns + int(ahead_s * 1e9)
+                    t = self.t_ns + self.wall_offset_ns + int(ahead_s * 1e9)
                     e.header.stamp = TimeMsg(sec=t // 10**9, nanosec=t % 10**9)
                 self.node._on_encoder(e)
             else:
@@ -654,3 +661,68 @@ def test_a_test_in_the_start_parameters_is_checked_against_the_limits():
                     'ident_el_deg': 88.0, 'el_max_deg': 88.0})
     finally:
         rclpy.try_shutdown()
+
+
+@pytest.mark.parametrize('step_s', [0.8, 1.0, 2.0])
+def test_a_system_clock_step_back_drops_no_encoder_sample(driver, step_s):
+    """Audit (helper-126, F2): after a step back of the system clock by less than a second (a
+    leap second: 1 s) every /encoder sample was "not newer than the last answered" and
+    dropped for the length of the step: no velocity command for 50 ticks, no NO_ENCODER,
+    /diagnostics OK. The plant's tick tells the new samples from a replay: every one is
+    answered. Repeats (the same tick and readings) and older ticks stamped back are dropped."""
+    d = driver()
+    d.ticks = 0
+    d.tick(50, az=1.0, el=45.0)
+    n0 = len(d.out)
+    d.wall_offset_ns -= int(step_s * 1e9)        # the system clock steps back
+    d.tick(60, az=1.0, el=45.0)
+    assert len(d.out) == n0 + 60, (len(d.out) - n0, d.node.guard.dropped)
+    assert not d.node.guard.dropped.get('/encoder') and d.node.mode == 'TRACK'
+    assert d.node.encoder_losses == 0
+    # a replay is still one: a sample again at another stamp (the same tick and readings),
+    # an older tick stamped back
+    def sample(tick, back_ns=0):
+        m = EncoderState(tick=tick, az_deg=d.az, el_deg=d.el)
+        t = d.t_ns + d.wall_offset_ns - back_ns
+        m.header.stamp = TimeMsg(sec=t // 10**9, nanosec=t % 10**9)
+        d.node._on_encoder(m)
+    sample(d.ticks)
+    assert len(d.out) == n0 + 61
+    d.t_ns += 10_000_000
+    sample(d.ticks)
+    sample(d.ticks - 5, back_ns=int(5 * DT * 1e9))
+    assert len(d.out) == n0 + 61 and d.node.guard.dropped.get('/encoder') == 2
+
+
+def test_a_remote_plant_whose_clock_did_not_step_is_not_dropped(driver):
+    """Audit (helper-126, F2): with the plant on another machine whose clock did not step,
+    a step back of this node's clock by 2 s put every sample 2 s ahead of it: each was dropped
+    as stamped beyond encoder_timeout_s ahead, the controller blind until the clocks agreed.
+    Once a stream is answered a sample is dropped as ahead only if it is ahead of the stream
+    too (a stray one, as in test_an_encoder_sample_stamped_ahead_of_the_clock_is_dropped)."""
+    d = driver()
+    d.ticks = 0
+    d.tick(50, az=1.0, el=45.0)
+    n0 = len(d.out)
+    d.wall_offset_ns -= 2_000_000_000          # this machine's clock steps back 2 s ...
+    d.tick(30, az=1.0, el=45.0, ahead_s=2.0)   # ... the plant's does not
+    assert len(d.out) == n0 + 30 and not d.node.guard.dropped.get('/encoder'), \
+        d.node.guard.dropped
+    d.tick(1, az=1.0, el=45.0, ahead_s=2.5)    # a stray sample 0.5 s ahead of the stream
+    assert len(d.out) == n0 + 30 and d.node.guard.dropped.get('/encoder') == 1
+
+
+def test_a_system_clock_step_back_does_not_keep_a_stopped_command_fresh(driver):
+    """Audit (helper-126, F3): the ages were measured on the system clock: after a step back
+    of 3 s a command stream that stopped at the step stayed "fresh" for 3.5 s, the controller
+    in TRACK on the frozen command with its rate fed forward (58 mdeg past it) instead of
+    HOLD; a lost encoder was not seen either (its age negative). On the steady clock the
+    command goes stale after command_timeout_s and the loss is seen within 2 ticks."""
+    d = driver()
+    d.tick(100, az=1.0, el=45.0)
+    assert d.node.mode == 'TRACK'
+    d.wall_offset_ns -= 3_000_000_000          # the clock steps back; the commands stop
+    d.tick(int(0.7 / DT))                      # command_timeout_s 0.5
+    assert d.node.mode == 'HOLD', d.node.mode
+    d.tick(2, encoder=False)                   # the encoder stops: zero rate and ERROR
+    assert d.node.mode == 'NO_ENCODER' and d.node.encoder_losses == 1

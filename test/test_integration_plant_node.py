@@ -345,3 +345,68 @@ def test_the_encoder_says_the_plants_model_rate_and_limits(closing):
     n._tick()
     n._tick()
     assert math.isinf(n.last_enc_msg.rate_limit_deg_s)
+
+
+#: the servo-rate and re-plan timers: (module, class, [(companion node attr or None, callback)])
+SERVO_TIMERS = [
+    ('velocity_loop_plant', 'VelocityLoopPlantNode',
+     [(None, '_tick'), (None, '_publish_inclinometers')]),
+    ('trajectory_predict', 'TrajectoryPredictNode',
+     [('servo_node', '_tick'), (None, '_replan_check')]),
+    ('wind_disturbance', 'WindDisturbanceNode', [(None, '_tick')]),
+    ('position_controller', 'PositionControllerNode', [('servo_node', '_watchdog')]),
+]
+
+
+@pytest.mark.parametrize('module, cls, timers', SERVO_TIMERS, ids=[t[0] for t in SERVO_TIMERS])
+@pytest.mark.parametrize('lockstep', [False, True])
+def test_servo_timers_run_on_the_steady_clock_in_real_time(closing, module, cls, timers,
+                                                           lockstep):
+    """Audit (helper-126, F1): every servo and re-plan timer was made on the node's default
+    clock, the system clock in real time, on which rcl computes the next call: a step back of
+    the system clock (NTP, a leap second) silenced the plant's tick, /pointing_command, the
+    gusts and the encoder watchdog for the length of the step (3 s: /encoder 3.05 s apart).
+    In real time they run on the steady clock; in lock-step on the node's clock (sim time)."""
+    import importlib
+    from rclpy.clock import ClockType
+    node_cls = getattr(importlib.import_module(f'antenna_pointing.nodes.{module}'), cls)
+    d = InProcessNode(node_cls, module, {'lockstep': lockstep})
+    closing(d)
+    want = ClockType.ROS_TIME if lockstep else ClockType.STEADY_TIME
+    for attr, name in timers:
+        owner = d.node if attr is None else getattr(d.node, attr)
+        found = [t for t in owner.timers if t.callback == getattr(d.node, name)]
+        if lockstep and not found:
+            continue                 # (a servo tick that lock-step replaces by /encoder)
+        assert len(found) == 1, (name, [t.callback for t in owner.timers])
+        assert found[0].clock.clock_type == want, (name, found[0].clock.clock_type)
+    if not lockstep:                 # the lock-step ticks are not timers: nothing to see
+        assert all(any(t.callback == getattr(d.node, name) for t in
+                       (d.node if attr is None else getattr(d.node, attr)).timers)
+                   for attr, name in timers)
+
+
+def test_a_tick_stalled_across_a_clock_step_shows_in_the_jitter(closing, monkeypatch):
+    """Audit (helper-126, F1): the plant measured its tick jitter on the system clock: a
+    3-s stall of the tick across a 3-s step back of it showed as a few ms (84 ms under load).
+    On the steady clock the stall is the jitter."""
+    from antenna_pointing.nodes.velocity_loop_plant import VelocityLoopPlantNode
+    d = InProcessNode(VelocityLoopPlantNode, 'velocity_loop_plant', {})
+    closing(d)
+    n = d.node
+    wall = [1_000_000_000_000]
+
+    class Clock:
+        def now(self):
+            return Time(nanoseconds=wall[0])
+    n.get_clock = lambda: Clock()
+    steady = [100.0]
+    monkeypatch.setattr(time, 'monotonic', lambda: steady[0])
+    for _ in range(10):
+        n._tick()
+        wall[0] += 20_000_000
+        steady[0] += 0.02
+    assert n.jitter.max_s < 1e-3
+    steady[0] += 3.0        # the tick stalled 3 s, while the system clock, stepped back 3 s,
+    n._tick()               # read on where it was (wall unchanged)
+    assert n.jitter.max_s == pytest.approx(3.0, abs=1e-3)

@@ -241,10 +241,10 @@ def test_the_other_corrections_timeout_is_a_parameter(driver):
     import time
     d = driver(mode='conscan', scan_period_s=2.0, correction_timeout_s=0.3)
     d.step(5, other=(3.0, 4.0))
-    now = d.node.get_clock().now().nanoseconds * 1e-9
+    now = d.node._now_s()       # (the steady clock the ages are on)
     assert d.node._other_corrections_deg(now, EL0)[1] == pytest.approx(3e-3)
     time.sleep(0.5)
-    now = d.node.get_clock().now().nanoseconds * 1e-9
+    now = d.node._now_s()       # (the steady clock the ages are on)
     assert d.node._other_corrections_deg(now, EL0) == (0.0, 0.0)
 
 
@@ -833,3 +833,25 @@ def test_a_plant_at_another_servo_rate_suspends_sensing_and_says_why(driver):
     assert st.level == DiagnosticStatus.ERROR and '1000 Hz' in st.message, st.message
     d.step(10)                              # the rate agrees again (unknown): sensing back
     assert not n.stale and n.rate_mismatch is None
+
+
+def test_a_system_clock_step_back_does_not_keep_the_command_fresh(driver, monkeypatch):
+    """Audit (helper-126, F3): the command's age was measured on the system clock, clamped
+    at 0: after a step back of 3 s a command that stopped at the step was 0 s old for 3 s,
+    and the scan went on over it. On the steady clock it ages as the time goes."""
+    import time
+    from rclpy.time import Time
+    d = driver(mode='conscan', scan_period_s=2.0)
+    wall = [d.node.get_clock().now().nanoseconds]
+
+    class Clock:
+        def now(self):
+            return Time(nanoseconds=wall[0])
+    d.node.get_clock = lambda: Clock()
+    steady = [1000.0]
+    monkeypatch.setattr(time, 'monotonic', lambda: steady[0])
+    d.step(5)
+    assert d.node.command_age_s() == pytest.approx(0.0)
+    wall[0] -= 3_000_000_000                   # the clock steps back, the commands stop
+    steady[0] += 1.0
+    assert d.node.command_age_s() == pytest.approx(1.0)

@@ -454,6 +454,18 @@ def diagnostics_timer(node: Node, callback: Callable[[], None], period_s: float 
     return node.create_timer(period_s, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
 
+def servo_timer(node: Node, period_s: float, callback: Callable[[], None], lockstep: bool):
+    """A servo-rate or re-plan timer: outside lock-step on the steady clock, in lock-step on
+    the node's clock (sim time, /clock). rcl computes a timer's next call on the clock it is
+    made on; on the default ROS clock (the system clock in real time) a step back of the
+    system clock (an NTP/chrony step, a kernel leap second) silenced every such timer for the
+    length of the step: the plant's tick, /pointing_command, the gusts, the encoder watchdog
+    (ros2/ros2#1080; audit helper-126, F1). The stamps stay on the ROS clock."""
+    if lockstep:
+        return node.create_timer(period_s, callback)
+    return node.create_timer(period_s, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+
 def clock_publishers(node: Node) -> int | None:
     """The number of /clock publishers a lock-step node sees (None: not in lock-step). One is
     the plant; more is a misconfigured graph that /diagnostics reports as an ERROR."""

@@ -39,6 +39,7 @@ import collections
 import dataclasses
 import math
 import os
+import time
 
 from antenna_interfaces.msg import (EncoderState, PointingCommand, PointingCorrection, ServoAxis,
                                     ServoState, VelocityCommand, WindDisturbance)
@@ -60,8 +61,9 @@ from antenna_pointing.core.ident import IDENT_MODES, WhiteNoiseParams, WhiteNois
 from antenna_pointing.core.stow import STOW, StowParams, WindStow
 from antenna_pointing.core.controller import braking_reference, stopping_point_deg
 from antenna_pointing.nodes.common import guard_sim_time, helper_node, stamp_reason, stow_elevation
-from antenna_pointing.nodes.common import (diagnostics_timer, feedback_reclassified,
-                                            live_corrections_deg)
+from antenna_pointing.nodes.common import (diagnostics_timer, encoder_sample_key,
+                                            feedback_reclassified, live_corrections_deg,
+                                            servo_timer)
 from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, dropped_stale_sample,
                                            offer_encoder,
                                            all_finite,
@@ -467,13 +469,16 @@ class PositionControllerNode(Node):
         self.last_enc_ns = 0            # stamp of the last encoder sample answered (real time),
         #                                 at most the clock of its arrival
         self.last_enc_stamp_ns = 0      # its stamp itself (an exact duplicate of it is dropped)
+        self.last_enc_key = None        # its encoder_sample_key (tick first), real time
+        self.last_enc_steady_s = 0.0    # its arrival on the steady clock (_steady_s)
         if self.lockstep:
             self.gate = LockstepGate(parse_wait_for(v['lockstep_wait_for'], LOCKSTEP_INPUTS))
             self.gate.on_restart = self._lockstep_restart
             use_sim_time(self, sn)
         self._restart_stash = collections.deque(maxlen=8)   # (_stash_for_restart)
         self.ident_warning = ''         # why the running white-noise test is clipped
-        sn.create_timer(0.25 * self.dt_s, self._watchdog)   # loss seen <= 1.75 ticks + jitter
+        # (loss seen <= 1.75 ticks + jitter; steady clock in real time: audit helper-126, F1)
+        servo_timer(sn, 0.25 * self.dt_s, self._watchdog, self.lockstep)
         diagnostics_timer(sn, self._diagnostics)
         if v['design_worker_at_start']:
             self._design_pool()
@@ -771,8 +776,10 @@ class PositionControllerNode(Node):
             # correction above this node's 500 expired with every node OK, audit helper-125)
             if len(self.oversized_corrections) < MAX_CORRECTION_SOURCES or \
                     (msg.source or 'unnamed') in self.oversized_corrections:
+                # (aged on _now_s in real time, as the report ages it)
                 self.oversized_corrections[msg.source or 'unnamed'] = (
-                    self._stamp_now_s(), max(map(abs, vals + fb)))
+                    self._stamp_now_s() if self.lockstep else self._now_s(),
+                    max(map(abs, vals + fb)))
         stamp = (self._input_stamp_reason(msg, 'correction_timeout_s') if self.lockstep
                  else None)
         if content or stamp:
@@ -835,33 +842,59 @@ class PositionControllerNode(Node):
             # (review helper-83); cleared when a tick was worked, a new run's command that
             # came between that tick and the restart sample was lost (review helper-84)
             self._restart_stash.clear()
-        else:
-            # a sample seen again, or one older than the last answered (a duplicated, replayed
-            # or reordered message) is not a new servo tick: it would step the integrators and
-            # the CPP a second time. (A jump back by a second or more is a new stream: a clock
-            # that was set back.)
-            t_ns = stamp_to_ns(msg.header.stamp)
-            # a sample stamped ahead of this node's clock by more than the encoder timeout
-            # (a clock-skewed or mis-stamped plant) is dropped: answered, its stamp made every
-            # good sample after it "not newer" and the watchdog held zero rate until the clock
-            # caught up (0.46 s blind from one sample 0.5 s ahead, audit helper-114)
-            now_s = self._now_s()
-            ahead_s = 1e-9 * t_ns - now_s
-            if t_ns and now_s > 0 and ahead_s > self.params.values['encoder_timeout_s']:
-                self.guard.drop('/encoder', f'stamped {ahead_s:+.3f} s ahead of this node\'s '
-                                'clock, beyond encoder_timeout_s (a clock-skewed or mis-stamped '
-                                'sample)')
-                return
-            if t_ns and (t_ns == self.last_enc_stamp_ns
-                         or 0 <= self.last_enc_ns - t_ns < 1_000_000_000):
-                self.guard.drop('/encoder', 'not newer than the last sample answered '
-                                '(a duplicated or replayed message)')
-                return
-            # (a sample stamped ahead within the tolerance is held at the clock: 0.028 s ahead,
-            # it shadowed the next two good samples and the watchdog fired, review helper-119)
-            self.last_enc_ns = min(t_ns, int(round(now_s * 1e9))) if now_s > 0 else t_ns
-            self.last_enc_stamp_ns = t_ns
+        elif not self._encoder_replayed(msg):
             self._servo_tick(msg)
+
+    def _encoder_replayed(self, msg: EncoderState) -> bool:
+        """Real time: True, and the sample dropped and counted, when the /encoder sample is not
+        a new servo tick (a duplicated, replayed or reordered message: answered, it would step
+        the integrators and the CPP a second time) or is stamped ahead of the stream.
+
+        The plant's tick (EncoderState.tick, +1 a sample) tells a replay from a clock step: a
+        sample of a later tick than the last answered is new whatever its stamp says, one of
+        the same tick with the same readings (:func:`encoder_sample_key`) is a repeat. Judged
+        on the stamps alone, after a step back of the system clock (NTP, a leap second) by
+        less than 1 s every sample was "not newer" and dropped for as long as the step: no
+        velocity command, no NO_ENCODER, /diagnostics OK (audit helper-126, F2). A tick that
+        is not later (a tick-less plant sends 0; a restarted one starts at 0 again) is judged
+        by its stamp, as before: a stamp not newer than the last answered is a replay, a jump
+        back by a second or more a new stream (a clock set back)."""
+        t_ns = stamp_to_ns(msg.header.stamp)
+        if not t_ns:
+            return False
+        now_s = self._stamp_now_s()
+        tick, key = int(msg.tick), encoder_sample_key(msg)
+        last = self.last_enc_key
+        later_tick = last is not None and tick > last[0]
+        # a sample stamped ahead of this node's clock by more than the encoder timeout (a
+        # clock-skewed or mis-stamped plant) is dropped: answered, its stamp made every good
+        # sample after it "not newer" and the watchdog held zero rate until the clock caught
+        # up (0.46 s blind from one sample 0.5 s ahead, audit helper-114). Once a stream is
+        # answered, only if it is also ahead of the stream (its stamp moved on from the last
+        # answered by more than the steady time since then): a plant on another machine whose
+        # clock did not step when this one stepped back is that far ahead of this clock at
+        # every sample, and was dropped at every sample (audit helper-126, F2)
+        timeout = self.params.values['encoder_timeout_s']
+        ahead_s = 1e-9 * t_ns - now_s
+        if now_s > 0 and ahead_s > timeout and (
+                last is None or 1e-9 * (t_ns - self.last_enc_stamp_ns)
+                - (self._steady_s() - self.last_enc_steady_s) > timeout):
+            self.guard.drop('/encoder', f'stamped {ahead_s:+.3f} s ahead of this node\'s '
+                            'clock, beyond encoder_timeout_s (a clock-skewed or mis-stamped '
+                            'sample)')
+            return True
+        if t_ns == self.last_enc_stamp_ns or (tick > 0 and key == last) or (
+                not later_tick and 0 <= self.last_enc_ns - t_ns < 1_000_000_000):
+            self.guard.drop('/encoder', 'not newer than the last sample answered '
+                            '(a duplicated or replayed message)')
+            return True
+        # (a sample stamped ahead within the tolerance is held at the clock: 0.028 s ahead,
+        # it shadowed the next two good samples and the watchdog fired, review helper-119)
+        self.last_enc_ns = min(t_ns, int(round(now_s * 1e9))) if now_s > 0 else t_ns
+        self.last_enc_stamp_ns = t_ns
+        self.last_enc_key = key
+        self.last_enc_steady_s = self._steady_s()
+        return False
 
     def _plant_of_another_kind(self, msg: EncoderState) -> bool:
         """True, and nothing is commanded, while the plant is not of this controller's kind
@@ -1416,17 +1449,29 @@ class PositionControllerNode(Node):
     def _stamp_now_s(self) -> float:
         """The time an input's stamp is judged against: in lock-step the latest /encoder tick
         received (not the last one worked: after a plant restart the new tick's command must
-        pass before that tick can be worked), else the clock."""
-        return self.lock_seen_s if self.lockstep else self._now_s()
+        pass before that tick can be worked), else the ROS clock (the stamps' clock)."""
+        return self.lock_seen_s if self.lockstep else self.get_clock().now().nanoseconds * 1e-9
 
     def _rx_s(self, msg) -> float:
-        """Receive time of an input: in lock-step the tick it is stamped for."""
+        """Receive time of an input: in lock-step the tick it is stamped for, else the steady
+        clock (:meth:`_now_s`)."""
         return stamp_to_s(msg.header.stamp) if self.lockstep else self._now_s()
 
     def _now_s(self) -> float:
+        """The time ages and durations are measured on: in lock-step the sim time of the
+        tick being answered; in real time the steady clock. On the system clock a step back
+        of it (NTP, a leap second) made every age negative: a stopped command stream was
+        fresh for the step plus command_timeout_s (TRACK on a frozen reference with its rate
+        fed forward instead of HOLD), the watchdog, the correction and wind expiries and the
+        braking curve went back with it (audit helper-126, F3). Stamps are judged on the ROS
+        clock (:meth:`_stamp_now_s`)."""
         if self.lockstep:                 # the sim time of the tick being answered
             return self.lock_now_s
-        return self.get_clock().now().nanoseconds * 1e-9
+        return self._steady_s()
+
+    @staticmethod
+    def _steady_s() -> float:
+        return time.monotonic()
 
 
 def main(args=None) -> int:

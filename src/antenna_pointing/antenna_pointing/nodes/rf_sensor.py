@@ -106,6 +106,7 @@ from __future__ import annotations
 
 import collections
 import math
+import time
 
 from antenna_interfaces.msg import EncoderState, PointingCommand, PointingCorrection, RfBeamError
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -663,15 +664,24 @@ class RfSensorNode(Node):
                 callback(msg)
 
     def _rx_s(self, msg) -> float:
-        """Receive time of an input (the position controller's rule): lock-step its stamp."""
-        return stamp_to_s(msg.header.stamp) if self.lockstep else \
-            self.get_clock().now().nanoseconds * 1e-9
+        """Receive time of an input (the position controller's rule): lock-step its stamp,
+        real time the steady clock (:meth:`_now_s`)."""
+        return stamp_to_s(msg.header.stamp) if self.lockstep else self._now_s()
+
+    def _now_s(self) -> float:
+        """The time the inputs' ages are measured on: the node's clock in lock-step (sim
+        time), else the steady clock. On the system clock a step back of it made the command
+        age 0 (clamped from negative) for the step: the scan went on over a command that had
+        stopped (audit helper-126, F3). Stamps are still judged on the ROS clock."""
+        if self.lockstep:
+            return self.get_clock().now().nanoseconds * 1e-9
+        return time.monotonic()
 
     def command_age_s(self, now_s: float | None = None) -> float | None:
         if self.cmd is None:
             return None
         if now_s is None:
-            now_s = self.get_clock().now().nanoseconds * 1e-9
+            now_s = self._now_s()
         return max(0.0, now_s - self.cmd_rx_s)
 
     def _on_encoder(self, msg: EncoderState) -> None:

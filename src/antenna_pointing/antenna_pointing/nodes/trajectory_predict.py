@@ -61,7 +61,7 @@ from antenna_pointing.core.trajectory import PROFILE_NAMES, Continued, make_prof
 from antenna_pointing.core.wrap import (AcquisitionRoute, TrackLimits, TrackRefused, choose_wrap,
                                         great_circle_deg, plan_slew, plan_track, slew_time_s)
 from antenna_pointing.nodes.common import guard_sim_time, helper_node, stow_elevation
-from antenna_pointing.nodes.common import diagnostics_timer
+from antenna_pointing.nodes.common import diagnostics_timer, servo_timer
 from antenna_pointing.nodes.common import (dropped_stale_sample, offer_encoder,
                                            LOCKSTEP_PARAM, SANE_AZ_DEG, SCHEDULING_PARAMS,
                                            all_finite, DiagnosticState, InputGuard, LockstepGate,
@@ -691,14 +691,14 @@ class TrajectoryPredictNode(Node):
             self.active.t0_ns = None
             self._candidate = None      # the start-up check's copy: its time is not sim time
         else:
-            self.servo_node.create_timer(self.dt_s, self._tick)
+            servo_timer(self.servo_node, self.dt_s, self._tick, False)
         diagnostics_timer(self.servo_node, self._diagnostics)
         # a real target is planned over track_window_s: re-planned from now before the plan
         # ends (in this node's executor, off the publishing thread), so a source still up is
         # tracked on (the command froze at the window's end, silently)
         self._replan_refused_t0 = None      # (t0 of the plan, when its re-plan was refused)
         self._replanning = False            # _replan_check's set: from the active command
-        self.create_timer(1.0, self._replan_check)
+        servo_timer(self, 1.0, self._replan_check, self.lockstep)
         self.create_service(LoadFile, '~/load_predicts', self._on_load_predicts)
         self.create_service(SetMode, '~/set_mode', self._on_set_mode)
         self.get_logger().info(f'profile {v["profile"]} at {v["publish_rate_hz"]:g} Hz')

@@ -66,7 +66,7 @@ from antenna_pointing.core.drive import DEFAULT_MAX_MOTOR_TORQUE_NM, backlash_bi
 from antenna_pointing.core.plant import PlantConfig, VelocityLoopPlant, nonlinear_axes
 from antenna_pointing.core.track import TrackConfig, TrackModel
 from antenna_pointing.nodes.common import LOCKSTEP_IDLE_WARN_S, stamp_reason
-from antenna_pointing.nodes.common import diagnostics_timer
+from antenna_pointing.nodes.common import diagnostics_timer, servo_timer
 from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, all_finite,
                                            DiagnosticState, InputGuard, LatencyStats,
                                            lockstep_wait_param, ParameterBridge, ParamSpec,
@@ -317,7 +317,7 @@ class VelocityLoopPlantNode(Node):
         self.tick = 0
         self.latency = LatencyStats()       # encoder published -> its velocity command here
         self.jitter = LatencyStats()        # |tick interval - dt|
-        self.last_tick_ns = None
+        self.last_tick_mono = None      # time.monotonic() of the last tick (real time)
         self.last_enc_stamp_ns = None
         self.answered = True                # the last encoder sample got its command
         self.missed_ticks = 0               # encoder samples not answered before the next tick
@@ -341,7 +341,7 @@ class VelocityLoopPlantNode(Node):
         if self.lockstep:
             self._start_lockstep(v)
         else:
-            self.timer = self.create_timer(self.dt_s, self._tick)
+            self.timer = servo_timer(self, self.dt_s, self._tick, False)
         self._start_inclinometer_timer(v['inclinometer_rate_hz'])
         diagnostics_timer(self, self._diagnostics)
         self.stats_tick0 = 0
@@ -483,7 +483,8 @@ class VelocityLoopPlantNode(Node):
     def _start_inclinometer_timer(self, rate_hz: float) -> None:
         if self.incl_timer is not None:
             self.destroy_timer(self.incl_timer)
-        self.incl_timer = self.create_timer(1.0 / rate_hz, self._publish_inclinometers)
+        self.incl_timer = servo_timer(self, 1.0 / rate_hz, self._publish_inclinometers,
+                                      self.lockstep)
 
     def _publish_inclinometers(self) -> None:
         """Four two-axis inclinometers at the alidade (Fig. 13.2) at the plant's azimuth."""
@@ -638,8 +639,11 @@ class VelocityLoopPlantNode(Node):
         elif not stale and self.braking:
             self.get_logger().info('velocity commands resumed: brakes released')
         self.braking = stale
-        if self.last_tick_ns is not None:
-            self.jitter.add(abs((now.nanoseconds - self.last_tick_ns) * 1e-9 - self.dt_s))
+        if self.last_tick_mono is not None:
+            # on the steady clock, which the tick's timer runs on: on the system clock a
+            # stall of the tick across a step back of it (3 s) showed as 84 ms (audit
+            # helper-126, F1)
+            self.jitter.add(abs(mono - self.last_tick_mono - self.dt_s))
             # (a manual command, encoder_stamp 0, answers no sample: no tick is missed; every
             # tick was counted and logged, 50 warnings a second; audit helper-66)
             if not self.answered and not stale and self.last_cmd_stamped:
@@ -647,7 +651,7 @@ class VelocityLoopPlantNode(Node):
                 late_ms = (now.nanoseconds - self.last_enc_stamp_ns) * 1e-6
                 self.get_logger().warning(f'missed tick {self.tick}: no answer to the encoder '
                                           f'sample of {late_ms:.1f} ms ago')
-        self.last_tick_ns = now.nanoseconds
+        self.last_tick_mono = mono
         wind = self.wind if mono - self.wind_rx_mono <= self.params.values['wind_timeout_s'] \
             else None
         s = self.plant.step(self.cmd_az, self.cmd_el, self.dt_s, brake=self.braking,

@@ -53,7 +53,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from antenna_pointing.core import wind
 from antenna_pointing.core.lockstep import wind_disturbance
-from antenna_pointing.nodes.common import diagnostics_timer
+from antenna_pointing.nodes.common import diagnostics_timer, servo_timer
 from antenna_pointing.nodes.common import (dropped_stale_sample, offer_encoder,
                                            LOCKSTEP_PARAM, SCHEDULING_PARAMS, DiagnosticState,
                                            InputGuard, LockstepGate, ParameterBridge, ParamSpec,
@@ -176,7 +176,7 @@ class WindDisturbanceNode(Node):
             self.period_note = ''           # the last of them, for /diagnostics
             self.timer = None
         else:
-            self.timer = self.create_timer(self.dt_s, self._tick)
+            self.timer = servo_timer(self, self.dt_s, self._tick, False)
         diagnostics_timer(self, self._diagnostics)
         self.get_logger().info(
             f'wind {v["mean_speed_m_s"]:.3g} m/s from {v["direction_deg"]:g} deg, gust model '
@@ -228,7 +228,7 @@ class WindDisturbanceNode(Node):
             self.dt_s = 1.0 / v['output_rate_hz']
             self.gusts.set_dt(self.dt_s)
             self.destroy_timer(self.timer)
-            self.timer = self.create_timer(self.dt_s, self._tick)
+            self.timer = servo_timer(self, self.dt_s, self._tick, False)
         changed = gust_changes(v, changes)
         if changed:
             self.gusts.set_params(**changed)
