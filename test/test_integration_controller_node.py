@@ -743,6 +743,57 @@ def test_a_remote_plant_whose_clock_did_not_step_is_not_dropped(driver):
     assert len(d.out) == n0 + 30 and d.node.guard.dropped.get('/encoder') == 1
 
 
+def test_a_remote_plant_after_a_clock_step_is_not_led_ahead_of_the_target(driver):
+    """Review helper-129: with the plant on another machine whose clock did not step and the
+    commands from this one, stepped back 2 s, the command was brought to the sample's stamp,
+    2 s too far (held at the 0.5-s clamp): the antenna ran 100 mdeg ahead of a 0.2 deg/s
+    target, TRACK and OK. Where the stamps disagree with the arrival times the arrival lead
+    is taken: the error stays at its baseline, and /diagnostics says the clocks disagree."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+    rate = 0.2
+    d = driver(az0=10.0)
+    d.ticks = 0
+    t = [0.0]
+
+    def go(n, ahead):
+        for _ in range(n):
+            m = PointingCommand(mode='TRACK', az_deg=10.0 + rate * t[0], el_deg=45.0,
+                                az_rate_deg_s=rate)
+            m.header.stamp = d._stamp()
+            d.node._on_command(m)
+            d.tick(1, ahead_s=ahead)
+            t[0] += DT
+    go(500, 0.0)
+    e0 = 1e3 * (d.az - (10.0 + rate * t[0]))
+    d.wall_offset_ns -= 2_000_000_000          # this machine's clock steps back 2 s
+    go(1000, 2.0)                              # the plant's does not
+    e1 = 1e3 * (d.az - (10.0 + rate * t[0]))
+    assert d.node.mode == 'TRACK' and not d.node.guard.dropped.get('/encoder')
+    assert abs(e1 - e0) < 1.0, (e0, e1)
+    st, _ = _diag(d)
+    assert st.level >= DiagnosticStatus.WARN and 'clocks disagree by +2.000 s' in st.message, \
+        st.message
+
+
+def test_an_old_runs_late_sample_after_a_plant_restart_is_dropped(driver):
+    """Review helper-129: a later tick was new whatever its stamp: the old run's tick 503,
+    arriving after the restarted plant's tick 1, was answered (one more integrator and CPP
+    step on a stale position). A tick later by more than the time since the last sample
+    allows is judged by its stamp."""
+    d = driver()
+    d.ticks = 500
+    d.tick(4, az=1.0, el=45.0)                 # the old run: ticks 500-503
+    old = EncoderState(tick=503, az_deg=d.az, el_deg=d.el)
+    old.header.stamp = d._stamp()
+    d.ticks = 0
+    d.tick(2, az=1.0, el=45.0)                 # the restarted plant: ticks 0, 1
+    n0 = len(d.out)
+    old.header.stamp = TimeMsg(sec=(d.t_ns + d.wall_offset_ns - 60_000_000) // 10**9,
+                               nanosec=(d.t_ns + d.wall_offset_ns - 60_000_000) % 10**9)
+    d.node._on_encoder(old)                    # late, 60 ms older than the newest
+    assert len(d.out) == n0 and d.node.guard.dropped.get('/encoder') == 1
+
+
 def test_a_system_clock_step_back_does_not_keep_a_stopped_command_fresh(driver):
     """Audit (helper-126, F3): the ages were measured on the system clock: after a step back
     of 3 s a command stream that stopped at the step stayed "fresh" for 3.5 s, the controller

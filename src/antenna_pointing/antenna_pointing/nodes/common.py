@@ -647,6 +647,28 @@ def feedback_reclassified(old: tuple, new: tuple, eps_mdeg: float = 1e-9) -> boo
     return False
 
 
+#: stamps of /encoder and /pointing_command whose difference disagrees with their arrival
+#: times by more than this (s) are taken for clocks that disagree (a step of one machine's
+#: clock: NTP steps offsets above 0.128 s, a leap second is 1 s); below it, delivery delays
+CLOCK_DISAGREE_S = 0.125
+
+
+def command_lead_s(stamp_lead_s: float, arrival_lead_s: float | None,
+                   max_s: float) -> tuple[float, float]:
+    """How far to bring a pointing command forward with its rate to an /encoder sample
+    (clamped to 0..``max_s``), and by how much the two streams' clocks disagree (0: they
+    agree). ``stamp_lead_s``: the sample's stamp minus the command's; ``arrival_lead_s``:
+    the sample's arrival minus the command's on this node's steady clock (None in lock-step,
+    where the stamps are the sim time). A plant on another machine whose clock did not step
+    when this one's stepped back 2 s led every command by the 0.5-s clamp: 100 mdeg ahead of
+    a 0.2 deg/s target, TRACK and OK (review helper-129); where the two disagree by more than
+    CLOCK_DISAGREE_S the arrival lead is taken."""
+    lead, disagree = stamp_lead_s, 0.0
+    if arrival_lead_s is not None and abs(stamp_lead_s - arrival_lead_s) > CLOCK_DISAGREE_S:
+        lead, disagree = arrival_lead_s, stamp_lead_s - arrival_lead_s
+    return max(0.0, min(lead, max_s)), disagree
+
+
 def stamp_to_s(stamp) -> float:
     return stamp.sec + 1e-9 * stamp.nanosec
 

@@ -60,6 +60,7 @@ from antenna_pointing.core.switching import (CONTROLLER_TYPES, ControllerBank,
 from antenna_pointing.core.ident import IDENT_MODES, WhiteNoiseParams, WhiteNoiseTest
 from antenna_pointing.core.stow import STOW, StowParams, WindStow
 from antenna_pointing.core.controller import braking_reference, stopping_point_deg
+from antenna_pointing.nodes.common import command_lead_s
 from antenna_pointing.nodes.common import guard_sim_time, helper_node, stamp_reason, stow_elevation
 from antenna_pointing.nodes.common import (diagnostics_timer, encoder_sample_key,
                                             feedback_reclassified, live_corrections_deg,
@@ -431,6 +432,8 @@ class PositionControllerNode(Node):
         self.loop_mismatch = None    # why the plant is not of this controller's kind (or None)
         self.loop_mismatch_samples = 0
         self.plant_limits = (0.0, 0.0)   # the plant's drive limiters (EncoderState; 0 unknown)
+        self.clock_disagree_s = 0.0      # /encoder vs /pointing_command clocks (command_lead_s)
+        self.clock_disagree_at_s = None
         #: source -> (time, size) of its last correction dropped for its size
         self.oversized_corrections: dict[str, tuple[float, float]] = {}
         self.mode_before_loss = None  # the mode an encoder loss interrupted
@@ -870,7 +873,12 @@ class PositionControllerNode(Node):
         now_s = self._stamp_now_s()
         tick, key = int(msg.tick), encoder_sample_key(msg)
         last = self.last_enc_key
-        later_tick = last is not None and tick > last[0]
+        # later by no more ticks than the time since the last sample allows (+1 s): an old
+        # run's late sample (tick 503 after a restart's tick 1) was answered as new (review
+        # helper-129)
+        later_tick = last is not None and tick > last[0] and (
+            (tick - last[0] - 1) * self.dt_s
+            <= self._steady_s() - self.last_enc_steady_s + 1.0)
         # a sample stamped ahead of this node's clock by more than the encoder timeout (a
         # clock-skewed or mis-stamped plant) is dropped: answered, its stamp made every good
         # sample after it "not newer" and the watchdog held zero rate until the clock caught
@@ -1113,9 +1121,18 @@ class PositionControllerNode(Node):
             if self.mode != 'TRACK':
                 self.get_logger().info('pointing commands received: tracking')
             self.mode = 'TRACK'
-            # bring the command to the encoder's time with its rate
-            lead = max(0.0, min(stamp_to_s(msg.header.stamp) - stamp_to_s(self.cmd.header.stamp),
-                                v['command_timeout_s']))
+            # bring the command to the encoder's time with its rate (on the arrival times
+            # where the two streams' clocks disagree: command_lead_s)
+            lead, disagree = command_lead_s(
+                stamp_to_s(msg.header.stamp) - stamp_to_s(self.cmd.header.stamp),
+                None if self.lockstep else now_s - self.cmd_rx_s, v['command_timeout_s'])
+            if disagree:
+                if not self.clock_disagree_at_s or now_s - self.clock_disagree_at_s > 10.0:
+                    self.get_logger().warning(
+                        f'/encoder and /pointing_command stamps disagree with their arrival by '
+                        f'{disagree:+.3f} s (a clock step on one machine?): the command is '
+                        'brought to the sample on this node\'s steady clock')
+                self.clock_disagree_s, self.clock_disagree_at_s = disagree, now_s
             r_az = self.cmd.az_deg + self.cmd.az_rate_deg_s * lead
             r_el = self.cmd.el_deg + self.cmd.el_rate_deg_s * lead
             c_az, c_el = self.correction_deg(now_s, r_el)
@@ -1324,6 +1341,12 @@ class PositionControllerNode(Node):
             msg += ('; the plant\'s drives are slower than this node\'s limits (' + faster +
                     '): planning with the plant\'s (output limits, soft-limit braking, hold '
                     'points); set rate_limit_deg_s / accel_limit_deg_s2 to them')
+        if (self.clock_disagree_at_s is not None
+                and 0.0 <= now_s - self.clock_disagree_at_s <= 10.0):
+            level = max(level, DiagnosticStatus.WARN)
+            msg += (f'; the /encoder and /pointing_command clocks disagree by '
+                    f'{self.clock_disagree_s:+.3f} s (a clock step on one machine?): commands '
+                    'brought to the samples on this node\'s steady clock')
         big = {src: size for src, (t, size) in self.oversized_corrections.items()
                if 0.0 <= now_s - t <= self._oversized_window_s()}
         if big:

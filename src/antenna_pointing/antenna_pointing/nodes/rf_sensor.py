@@ -114,6 +114,7 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from antenna_pointing.core import rf
+from antenna_pointing.nodes.common import command_lead_s
 from antenna_pointing.nodes.common import stamp_reason
 from antenna_pointing.core.wrap import clamped_cos_el
 from antenna_pointing.nodes.common import diagnostics_timer, live_corrections_deg
@@ -788,7 +789,8 @@ class RfSensorNode(Node):
                 self.rfc.reset_lock_timer()
                 self.valid = False
         self.stale_ticks += stale
-        lead = max(0.0, min(stamp_to_s(msg.header.stamp) - stamp_to_s(cmd.header.stamp), 0.5))
+        lead, _ = command_lead_s(stamp_to_s(msg.header.stamp) - stamp_to_s(cmd.header.stamp),
+                                 None if self.lockstep else self._rx_s(msg) - self.cmd_rx_s, 0.5)
         c_az = cmd.az_deg + cmd.az_rate_deg_s * lead
         c_el = cmd.el_deg + cmd.el_rate_deg_s * lead
         cos_el = clamped_cos_el(c_el)
