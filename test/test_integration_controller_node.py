@@ -771,8 +771,39 @@ def test_a_remote_plant_after_a_clock_step_is_not_led_ahead_of_the_target(driver
     assert d.node.mode == 'TRACK' and not d.node.guard.dropped.get('/encoder')
     assert abs(e1 - e0) < 1.0, (e0, e1)
     st, _ = _diag(d)
-    assert st.level >= DiagnosticStatus.WARN and 'clocks disagree by +2.000 s' in st.message, \
+    assert st.level >= DiagnosticStatus.WARN and 'clocks stepped +2.000 s apart' in st.message, \
         st.message
+
+
+def test_commands_delivered_late_with_the_clocks_together_are_led_by_their_stamps(driver):
+    """Review helper-130: taking the arrival times whenever they disagreed with the stamps by
+    0.125 s mistook commands delivered 0.2 s late (the clocks together) for a clock step: led
+    0.2 s short, 40 mdeg behind a 0.2 deg/s target. A late command is brought forward by its
+    stamp: the error stays at its baseline, and nothing says the clocks stepped apart."""
+    rate = 0.2
+    d = driver(az0=10.0)
+    d.ticks = 0
+    t = [0.0]
+
+    def go(n, late_s):
+        for _ in range(n):
+            tc = t[0] - late_s                       # the command of late_s ago, arriving now
+            m = PointingCommand(mode='TRACK', az_deg=10.0 + rate * tc, el_deg=45.0,
+                                az_rate_deg_s=rate)
+            ns = d.t_ns + d.wall_offset_ns - int(round(late_s * 1e9))
+            m.header.stamp = TimeMsg(sec=ns // 10**9, nanosec=ns % 10**9)
+            d.node._on_command(m)
+            d.tick(1)
+            t[0] += DT
+    go(500, 0.0)
+    e0 = 1e3 * (d.az - (10.0 + rate * t[0]))
+    for _ in range(10):                           # the link slows down: 0.2 s with nothing,
+        d.tick(1)
+        t[0] += DT
+    go(500, 0.2)                                  # then every command 0.2 s late
+    e1 = 1e3 * (d.az - (10.0 + rate * t[0]))
+    assert abs(e1 - e0) < 1.0, (e0, e1)
+    assert d.node.clock_disagree_s == 0.0
 
 
 def test_an_old_runs_late_sample_after_a_plant_restart_is_dropped(driver):
