@@ -743,67 +743,44 @@ def test_a_remote_plant_whose_clock_did_not_step_is_not_dropped(driver):
     assert len(d.out) == n0 + 30 and d.node.guard.dropped.get('/encoder') == 1
 
 
-def test_a_remote_plant_after_a_clock_step_is_not_led_ahead_of_the_target(driver):
-    """Review helper-129: with the plant on another machine whose clock did not step and the
-    commands from this one, stepped back 2 s, the command was brought to the sample's stamp,
-    2 s too far (held at the 0.5-s clamp): the antenna ran 100 mdeg ahead of a 0.2 deg/s
-    target, TRACK and OK. Where the stamps disagree with the arrival times the arrival lead
-    is taken: the error stays at its baseline, and /diagnostics says the clocks disagree."""
-    from diagnostic_msgs.msg import DiagnosticStatus
-    rate = 0.2
-    d = driver(az0=10.0)
-    d.ticks = 0
-    t = [0.0]
+RAMP_DEG_S = 0.2
 
-    def go(n, ahead):
-        for _ in range(n):
-            m = PointingCommand(mode='TRACK', az_deg=10.0 + rate * t[0], el_deg=45.0,
-                                az_rate_deg_s=rate)
-            m.header.stamp = d._stamp()
-            d.node._on_command(m)
-            d.tick(1, ahead_s=ahead)
-            t[0] += DT
-    go(500, 0.0)
-    e0 = 1e3 * (d.az - (10.0 + rate * t[0]))
-    d.wall_offset_ns -= 2_000_000_000          # this machine's clock steps back 2 s
-    go(1000, 2.0)                              # the plant's does not
-    e1 = 1e3 * (d.az - (10.0 + rate * t[0]))
-    assert d.node.mode == 'TRACK' and not d.node.guard.dropped.get('/encoder')
-    assert abs(e1 - e0) < 1.0, (e0, e1)
-    st, _ = _diag(d)
-    assert st.level >= DiagnosticStatus.WARN and 'clocks stepped +2.000 s apart' in st.message, \
-        st.message
+
+def _ramp(d, t: list, n: int, ahead_s: float = 0.0, late_s: float = 0.0) -> None:
+    """n ticks of a RAMP_DEG_S azimuth ramp from 10 deg: the command of late_s ago stamped
+    with its time, then the encoder sample (stamped ahead_s ahead: a plant on another clock);
+    t[0] the ramp's time."""
+    for _ in range(n):
+        tc = t[0] - late_s
+        m = PointingCommand(mode='TRACK', az_deg=10.0 + RAMP_DEG_S * tc, el_deg=45.0,
+                            az_rate_deg_s=RAMP_DEG_S)
+        ns = d.t_ns + d.wall_offset_ns - int(round(late_s * 1e9))
+        m.header.stamp = TimeMsg(sec=ns // 10**9, nanosec=ns % 10**9)
+        d.node._on_command(m)
+        d.tick(1, ahead_s=ahead_s)
+        t[0] += DT
+
+
+def _ramp_error_mdeg(d, t: list) -> float:
+    return 1e3 * (d.az - (10.0 + RAMP_DEG_S * t[0]))
 
 
 def test_commands_delivered_late_with_the_clocks_together_are_led_by_their_stamps(driver):
     """Review helper-130: taking the arrival times whenever they disagreed with the stamps by
     0.125 s mistook commands delivered 0.2 s late (the clocks together) for a clock step: led
     0.2 s short, 40 mdeg behind a 0.2 deg/s target. A late command is brought forward by its
-    stamp: the error stays at its baseline, and nothing says the clocks stepped apart."""
-    rate = 0.2
+    stamp: the error stays at its baseline."""
     d = driver(az0=10.0)
     d.ticks = 0
     t = [0.0]
-
-    def go(n, late_s):
-        for _ in range(n):
-            tc = t[0] - late_s                       # the command of late_s ago, arriving now
-            m = PointingCommand(mode='TRACK', az_deg=10.0 + rate * tc, el_deg=45.0,
-                                az_rate_deg_s=rate)
-            ns = d.t_ns + d.wall_offset_ns - int(round(late_s * 1e9))
-            m.header.stamp = TimeMsg(sec=ns // 10**9, nanosec=ns % 10**9)
-            d.node._on_command(m)
-            d.tick(1)
-            t[0] += DT
-    go(500, 0.0)
-    e0 = 1e3 * (d.az - (10.0 + rate * t[0]))
+    _ramp(d, t, 500)
+    e0 = _ramp_error_mdeg(d, t)
     for _ in range(10):                           # the link slows down: 0.2 s with nothing,
         d.tick(1)
         t[0] += DT
-    go(500, 0.2)                                  # then every command 0.2 s late
-    e1 = 1e3 * (d.az - (10.0 + rate * t[0]))
+    _ramp(d, t, 500, late_s=0.2)                  # then every command 0.2 s late
+    e1 = _ramp_error_mdeg(d, t)
     assert abs(e1 - e0) < 1.0, (e0, e1)
-    assert d.node.clock_disagree_s == 0.0
 
 
 def test_an_old_runs_late_sample_after_a_plant_restart_is_dropped(driver):

@@ -647,54 +647,6 @@ def feedback_reclassified(old: tuple, new: tuple, eps_mdeg: float = 1e-9) -> boo
     return False
 
 
-#: a jump of a stream's stamps against their arrival above this (s) is taken for a step of
-#: the clock that stamps them (NTP steps offsets above 0.128 s, a leap second is 1 s)
-CLOCK_STEP_S = 0.125
-
-
-class StampClock:
-    """The steps of the clock that stamps one stream (real time), from the stamps and the
-    arrival times on this node's steady clock: a step is a jump of the stamp gap that the
-    arrival gap does not share, both gaps otherwise what they were (a stream delayed from
-    one message on shows in its arrival gap, a stalled source in both gaps: neither is a
-    step). ``offset_s`` sums the steps; ``stamp - offset_s`` is the stamp on the clock of the
-    stream's start. Two streams stamped on clocks that step apart (a plant on another machine
-    whose clock did not step when this one's stepped back 2 s) are so brought back to one
-    time line: taken as they were, the command was led 0.5 s ahead of the sample, 100 mdeg on
-    a 0.2 deg/s target (review helper-129); taking the arrival times instead whenever they
-    disagreed with the stamps, a command delivered 0.2 s late was led 0.2 s short, 40 mdeg
-    (review helper-130)."""
-
-    def __init__(self) -> None:
-        self.offset_s = 0.0
-        self.steps = 0
-        self._last: tuple[float, float] | None = None
-        self._gaps: tuple[float, float] | None = None
-
-    def update(self, stamp_s: float, arrival_s: float) -> float:
-        """Take the next message's stamp and arrival (s); returns :attr:`offset_s`."""
-        if self._last is not None:
-            d_stamp, d_arr = stamp_s - self._last[0], arrival_s - self._last[1]
-            if self._gaps is not None:
-                p_stamp, p_arr = self._gaps
-                if (abs(d_stamp - d_arr) > CLOCK_STEP_S and abs(d_stamp - p_stamp) > CLOCK_STEP_S
-                        and abs(d_arr - p_arr) < CLOCK_STEP_S):
-                    self.offset_s += d_stamp - d_arr
-                    self.steps += 1
-                    d_stamp = d_arr         # (the next gaps are judged against these)
-            self._gaps = (d_stamp, d_arr)
-        self._last = (stamp_s, arrival_s)
-        return self.offset_s
-
-
-def command_lead_s(stamp_lead_s: float, offsets_apart_s: float, max_s: float) -> float:
-    """How far to bring a pointing command forward with its rate to an /encoder sample:
-    the sample's stamp minus the command's, less ``offsets_apart_s`` (the sample stream's
-    :class:`StampClock` offset minus the command stream's: 0 while their clocks have not
-    stepped apart), clamped to 0..``max_s``."""
-    return max(0.0, min(stamp_lead_s - offsets_apart_s, max_s))
-
-
 def stamp_to_s(stamp) -> float:
     return stamp.sec + 1e-9 * stamp.nanosec
 

@@ -60,7 +60,6 @@ from antenna_pointing.core.switching import (CONTROLLER_TYPES, ControllerBank,
 from antenna_pointing.core.ident import IDENT_MODES, WhiteNoiseParams, WhiteNoiseTest
 from antenna_pointing.core.stow import STOW, StowParams, WindStow
 from antenna_pointing.core.controller import braking_reference, stopping_point_deg
-from antenna_pointing.nodes.common import StampClock, command_lead_s
 from antenna_pointing.nodes.common import guard_sim_time, helper_node, stamp_reason, stow_elevation
 from antenna_pointing.nodes.common import (diagnostics_timer, encoder_sample_key,
                                             feedback_reclassified, live_corrections_deg,
@@ -432,10 +431,6 @@ class PositionControllerNode(Node):
         self.loop_mismatch = None    # why the plant is not of this controller's kind (or None)
         self.loop_mismatch_samples = 0
         self.plant_limits = (0.0, 0.0)   # the plant's drive limiters (EncoderState; 0 unknown)
-        #: the steps of the clocks stamping /encoder and /pointing_command (real time), and
-        #: how far apart they stepped (StampClock)
-        self.enc_clock, self.cmd_clock = StampClock(), StampClock()
-        self.clock_disagree_s = 0.0
         #: source -> (time, size) of its last correction dropped for its size
         self.oversized_corrections: dict[str, tuple[float, float]] = {}
         self.mode_before_loss = None  # the mode an encoder loss interrupted
@@ -712,8 +707,6 @@ class PositionControllerNode(Node):
             return
         self.cmd = msg
         self.cmd_rx_s = self._rx_s(msg)
-        if not self.lockstep:
-            self.cmd_clock.update(stamp_to_s(msg.header.stamp), self.cmd_rx_s)
         if self.lockstep:
             self.cmd_ns = stamp_to_ns(msg.header.stamp)
             self.gate.arrived('pointing_command', self.cmd_ns)
@@ -909,7 +902,6 @@ class PositionControllerNode(Node):
         # it shadowed the next two good samples and the watchdog fired, review helper-119)
         self.last_enc_ns = min(t_ns, int(round(now_s * 1e9))) if now_s > 0 else t_ns
         self.last_enc_stamp_ns = t_ns
-        self.enc_clock.update(1e-9 * t_ns, self._now_s())
         self.last_enc_key = key
         self.last_enc_steady_s = self._steady_s()
         return False
@@ -1126,19 +1118,11 @@ class PositionControllerNode(Node):
             if self.mode != 'TRACK':
                 self.get_logger().info('pointing commands received: tracking')
             self.mode = 'TRACK'
-            # bring the command to the encoder's time with its rate (on the arrival times
-            # where the two streams' clocks disagree: command_lead_s)
-            apart = 0.0 if self.lockstep else self.enc_clock.offset_s - self.cmd_clock.offset_s
-            lead = command_lead_s(
-                stamp_to_s(msg.header.stamp) - stamp_to_s(self.cmd.header.stamp), apart,
-                v['command_timeout_s'])
-            if apart != self.clock_disagree_s:
-                self.get_logger().warning(
-                    f'the /encoder and /pointing_command clocks stepped {apart:+.3f} s apart '
-                    '(a clock step on one machine): the commands are brought to the samples '
-                    'on one time line' if apart else 'the /encoder and /pointing_command '
-                    'clocks are together again')
-                self.clock_disagree_s = apart
+            # bring the command to the encoder's time with its rate (by the stamps: a command
+            # delivered late is brought forward by how old it is; the clocks of the two
+            # streams are taken to agree: README "Clock steps")
+            lead = max(0.0, min(stamp_to_s(msg.header.stamp) - stamp_to_s(self.cmd.header.stamp),
+                                v['command_timeout_s']))
             r_az = self.cmd.az_deg + self.cmd.az_rate_deg_s * lead
             r_el = self.cmd.el_deg + self.cmd.el_rate_deg_s * lead
             c_az, c_el = self.correction_deg(now_s, r_el)
@@ -1347,11 +1331,6 @@ class PositionControllerNode(Node):
             msg += ('; the plant\'s drives are slower than this node\'s limits (' + faster +
                     '): planning with the plant\'s (output limits, soft-limit braking, hold '
                     'points); set rate_limit_deg_s / accel_limit_deg_s2 to them')
-        if self.clock_disagree_s:
-            level = max(level, DiagnosticStatus.WARN)
-            msg += (f'; the /encoder and /pointing_command clocks stepped '
-                    f'{self.clock_disagree_s:+.3f} s apart (a clock step on one machine): '
-                    'commands brought to the samples on one time line')
         big = {src: size for src, (t, size) in self.oversized_corrections.items()
                if 0.0 <= now_s - t <= self._oversized_window_s()}
         if big:

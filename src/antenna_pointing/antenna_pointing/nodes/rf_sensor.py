@@ -114,7 +114,6 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from antenna_pointing.core import rf
-from antenna_pointing.nodes.common import StampClock, command_lead_s
 from antenna_pointing.nodes.common import stamp_reason
 from antenna_pointing.core.wrap import clamped_cos_el
 from antenna_pointing.nodes.common import diagnostics_timer, live_corrections_deg
@@ -394,8 +393,6 @@ class RfSensorNode(Node):
         self.cmd_rx_s = 0.0             # receive time of self.cmd (lock-step: its stamp)
         self.stale = False
         self.rate_mismatch = None       # why the plant's servo rate is not this node's
-        #: the steps of the clocks stamping /encoder and /pointing_command (real time)
-        self.enc_clock, self.cmd_clock = StampClock(), StampClock()
         self.stale_ticks = 0
         self.out_of_lock_ticks = 0      # monopulse samples with the detector out of lock
         self.not_following_events = 0   # monopulse: times the integrator was held (anti-windup)
@@ -561,8 +558,6 @@ class RfSensorNode(Node):
             return
         self.cmd = msg
         self.cmd_rx_s = self._rx_s(msg)
-        if not self.lockstep:
-            self.cmd_clock.update(stamp_to_s(msg.header.stamp), self.cmd_rx_s)
         if self.lockstep:
             self.gate.arrived('pointing_command', stamp_to_ns(msg.header.stamp))
 
@@ -793,11 +788,7 @@ class RfSensorNode(Node):
                 self.rfc.reset_lock_timer()
                 self.valid = False
         self.stale_ticks += stale
-        if not self.lockstep:
-            self.enc_clock.update(stamp_to_s(msg.header.stamp), self._rx_s(msg))
-        lead = command_lead_s(stamp_to_s(msg.header.stamp) - stamp_to_s(cmd.header.stamp),
-                              0.0 if self.lockstep else
-                              self.enc_clock.offset_s - self.cmd_clock.offset_s, 0.5)
+        lead = max(0.0, min(stamp_to_s(msg.header.stamp) - stamp_to_s(cmd.header.stamp), 0.5))
         c_az = cmd.az_deg + cmd.az_rate_deg_s * lead
         c_el = cmd.el_deg + cmd.el_rate_deg_s * lead
         cos_el = clamped_cos_el(c_el)
