@@ -435,3 +435,22 @@ def test_a_tick_stalled_across_a_clock_step_shows_in_the_jitter(closing, monkeyp
     steady[0] += 3.0        # the tick stalled 3 s, while the system clock, stepped back 3 s,
     n._tick()               # read on where it was (wall unchanged)
     assert n.jitter.max_s == pytest.approx(3.0, abs=1e-3)
+
+
+def test_lockstep_a_re_sent_tick_re_sends_its_drive_state(closing):
+    """A re-sent lock-step tick published /encoder and /joint_states again but not
+    /drive_state: a reader of the drive (the demo's report) missed the tick's currents."""
+    from antenna_pointing.nodes.velocity_loop_plant import VelocityLoopPlantNode
+    d = InProcessNode(VelocityLoopPlantNode, 'velocity_loop_plant',
+                      {'lockstep': True, 'friction_enabled': True})
+    closing(d)
+    n, drives = d.node, []
+    assert n.pub_drive is not None
+    n.pub_drive.publish = drives.append
+    if not n.lock_started:
+        n._begin_lockstep()
+    n._publish_tick(n.last_sample)
+    assert len(drives) == 1
+    n.lock_sent_ns = 0
+    n._lockstep_resend()
+    assert len(drives) == 2 and drives[1] is drives[0]

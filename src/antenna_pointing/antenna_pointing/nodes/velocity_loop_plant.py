@@ -695,6 +695,9 @@ class VelocityLoopPlantNode(Node):
         if not new_tick and last is not None and last.header.stamp == stamp:
             self.pub_enc.publish(last)
             self.pub_js.publish(self.last_js_msg)
+            drive = getattr(self, 'last_drive_msg', None)
+            if drive is not None and drive.header.stamp == stamp:
+                self.pub_drive.publish(drive)       # (it was not re-sent)
             return
         self.last_sample = s             # before the track model: what a re-send publishes
         self.last_sample_stamp = stamp
@@ -789,6 +792,7 @@ class VelocityLoopPlantNode(Node):
             setattr(m, f'{ax}_friction_torque_nm', float(d['friction_torque_nm']))
             setattr(m, f'{ax}_friction_regime', d['friction_regime'])
         self.pub_drive.publish(m)
+        self.last_drive_msg = m
 
     def _diagnostics(self) -> None:
         if self.lockstep:
