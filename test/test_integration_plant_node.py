@@ -29,6 +29,20 @@ def _lockstep_plant_awaiting_wind(closing):
     return d.node
 
 
+def _fake_clocks(n, monkeypatch) -> tuple[list, list]:
+    """The node's clock (system time, ns: ``wall[0]``) and time.monotonic (``steady[0]``, s),
+    both set by the test."""
+    wall = [1_000_000_000_000]
+
+    class Clock:
+        def now(self):
+            return Time(nanoseconds=wall[0])
+    n.get_clock = lambda: Clock()
+    steady = [100.0]
+    monkeypatch.setattr(time, 'monotonic', lambda: steady[0])
+    return wall, steady
+
+
 def test_a_system_clock_step_back_does_not_release_the_brake(closing, monkeypatch):
     """Audit (helper-66, high): the missing-command brake was timed on the system clock; a
     step back of the clock while braking released the brake for as long as the step, and the
@@ -37,14 +51,7 @@ def test_a_system_clock_step_back_does_not_release_the_brake(closing, monkeypatc
     d = InProcessNode(VelocityLoopPlantNode, 'velocity_loop_plant', {})
     closing(d)
     n = d.node
-    wall = [1_000_000_000_000]                   # the node clock (system time), ns
-
-    class Clock:
-        def now(self):
-            return Time(nanoseconds=wall[0])
-    n.get_clock = lambda: Clock()
-    steady = [100.0]
-    monkeypatch.setattr(time, 'monotonic', lambda: steady[0])
+    wall, steady = _fake_clocks(n, monkeypatch)  # the node clock (system time, ns), steady
 
     def tick(n_ticks):
         for _ in range(n_ticks):
@@ -419,14 +426,7 @@ def test_a_tick_stalled_across_a_clock_step_shows_in_the_jitter(closing, monkeyp
     d = InProcessNode(VelocityLoopPlantNode, 'velocity_loop_plant', {})
     closing(d)
     n = d.node
-    wall = [1_000_000_000_000]
-
-    class Clock:
-        def now(self):
-            return Time(nanoseconds=wall[0])
-    n.get_clock = lambda: Clock()
-    steady = [100.0]
-    monkeypatch.setattr(time, 'monotonic', lambda: steady[0])
+    wall, steady = _fake_clocks(n, monkeypatch)
     for _ in range(10):
         n._tick()
         wall[0] += 20_000_000
