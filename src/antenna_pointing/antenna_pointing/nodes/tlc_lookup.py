@@ -71,7 +71,7 @@ from antenna_pointing.nodes.common import (dropped_stale_sample, offer_encoder,
                                            all_finite, aux_encoder_qos, DiagnosticState,
                                            InputGuard, LockstepGate,
                                            ParameterBridge, ParamSpec, position_reject_reason,
-                                           publish_diagnostics, run_node, stamp_to_ns, stamp_to_s,
+                                           publish_diagnostics, run_node, stamp_to_s,
                                            StartupError, ThreadScheduling, use_sim_time)
 
 NODE_NAME = 'tlc_lookup'

@@ -43,7 +43,6 @@ Topics
 """
 from __future__ import annotations
 
-import math
 
 from antenna_interfaces.msg import EncoderState, WindDisturbance
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
