@@ -543,6 +543,12 @@ def run_loop(rate_hz: float, duration_s: float, env, log_dir: Path,
             time.sleep(0.1)
         tracked = bool(modes) and modes[-1] == 'TRACK'
         time.sleep(2.0)
+        # the brake count below needs the plant's first /diagnostics (at 1 Hz: in the first
+        # run it had not always come by now, and the run's brake events read n/a)
+        t_diag = time.monotonic()
+        while (brake_events_of(diag.get('velocity_loop_plant', {})) is None
+               and time.monotonic() - t_diag < 5.0):
+            time.sleep(0.05)
         reset = node.create_client(Trigger, '/velocity_loop_plant/reset_statistics')
         if not reset.wait_for_service(timeout_sec=10.0):
             raise RuntimeError('the plant offers no ~/reset_statistics')
