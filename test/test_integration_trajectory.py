@@ -1222,3 +1222,91 @@ def test_a_command_faster_than_the_drives_is_a_warning(closing):
     st = published[-1].status[0]
     assert st.level >= b'\x01' and 'asks 2 deg/s, beyond rate_limit_deg_s 0.8' in st.message
     assert dict((kv.key, kv.value) for kv in st.values)['peak_command_rate_deg_s'] == '2'
+
+
+def _held_point_drive(closing, monkeypatch, tmp_path, zone_deg):
+    """A GEO-like dsn_predicts (one fixed direction, absolute UTC rows) the Sun reaches 5400 s
+    after the start, tracked with a 3600-s window: ``(drive, site, T0, sun_at)``."""
+    import datetime as dt
+    from antenna_pointing.core.targets import BodySource
+    from antenna_pointing.nodes import trajectory_predict as tp
+    t0 = dt.datetime(2026, 6, 1, 16, 0, 0)
+    site = tp.site_from({s.name: s.default for s in tp.ALL_PARAMS})
+    saz, sel = (float(x[0]) for x in BodySource('sun', site, t0).position([5400.0]))
+    path = tmp_path / 'geo_predicts.txt'
+    path.write_text(''.join(f'{t0 + dt.timedelta(seconds=60 * k):%Y-%m-%dT%H:%M:%S}Z '
+                            f'{saz:.4f} {sel:.4f}\n' for k in range(-2, 200)))
+    d = _Drive(closing, {'profile': 'dsn_predicts', 'predicts_file': str(path),
+                         'track_window_s': 3600.0, 'sun_avoidance_deg': zone_deg},
+               monkeypatch, t_ns=int((t0 - dt.datetime(1970, 1, 1)).total_seconds()) * 10**9)
+    d.diags = []
+    d.node.pub_diag.publish = d.diags.append
+    return d, site, t0, (saz, sel)
+
+
+def test_a_refused_replans_held_end_point_is_left_before_the_sun_comes(closing, monkeypatch,
+                                                                       tmp_path):
+    """Audit helper-134 (F1, high): the re-plan of a GEO predicts was refused (the Sun comes
+    into the next window) and the command held the old plan's last point in TRACK, out of
+    coverage; nothing checked the Sun against it, and the Sun walked into it (0.00 deg, 2590 s
+    inside the 5-deg zone). The held point is now checked as an ended table's last row is
+    (held_point_sun_reason): the track stops for a SLEW off the Sun's path, ERROR on
+    /diagnostics naming why, and the point it went to is checked on too."""
+    from antenna_pointing.core.targets import sun_separation_deg
+    from diagnostic_msgs.msg import DiagnosticStatus
+    zone = 5.0
+    d, site, t0, sun_at = _held_point_drive(closing, monkeypatch, tmp_path, zone)
+    start_ns = d.t
+    d.encoder(*sun_at)
+    m = d.tick()
+    assert m.mode == 'TRACK' and m.source == 'dsn_predicts', d.node.last_error
+    seps, modes = [], set()
+    for _ in range(800):                     # 10-s steps, 8000 s: past the Sun's transit
+        m = d.tick(10.0)
+        d.encoder(m.az_deg, m.el_deg)
+        d.node._replan_check()
+        t_s = (d.t - start_ns) * 1e-9
+        seps.append(float(sun_separation_deg(site, t0, [t_s], [m.az_deg], [m.el_deg])[0]))
+        modes.add(m.mode)
+        if abs(t_s - 5400.0) < 1.0:          # the Sun at the old held point
+            d.node._diagnostics()
+            st = next(s for s in d.diags[-1].status if s.name == 'trajectory_predict')
+            kv = {k.key: k.value for k in st.values}
+            assert st.level == DiagnosticStatus.ERROR, st.message
+            assert 'its re-plan refused' in st.message and 'of the Sun' in st.message, \
+                st.message
+            assert float(kv['sun_separation_deg']) >= zone    # (not ERROR for being inside)
+            assert (m.mode, m.target) == ('SLEW', 'sun_avoidance')
+    assert min(seps) >= zone, f'commanded {min(seps):.2f} deg from the Sun'
+    assert 'SLEW' in modes
+
+
+def test_a_refused_replan_names_its_reason_on_diagnostics(closing, monkeypatch):
+    """Audit helper-134: a re-plan refused for a reason other than visibility, here the TLE
+    of a GEO satellite growing older than max_tle_age_days mid-track, holds the plan's end
+    point in TRACK, out of coverage, until the cause goes (a fresh TLE); /diagnostics said
+    only "out of coverage", as for a source that set. It now names the refusal."""
+    import datetime as dt
+    import erfa
+    from antenna_pointing.core.targets import format_tle
+    from diagnostic_msgs.msg import DiagnosticStatus
+    t0 = dt.datetime(2026, 6, 1, 16, 0, 0)
+    ep = t0 - dt.timedelta(days=2.95)
+    j1, j2 = erfa.dtf2d('UTC', ep.year, ep.month, ep.day, ep.hour, ep.minute, ep.second)
+    mean_anomaly = (-127.0 + math.degrees(erfa.gmst82(j1, j2))) % 360.0    # over DSS-14
+    l1, l2 = format_tle(40002, ep, 0.05, 10.0, 0.0002, 0.0, mean_anomaly, 1.00273791)
+    d = _Drive(closing, {'profile': 'tle', 'tle_line1': l1, 'tle_line2': l2,
+                         'track_window_s': 3600.0, 'keyhole_planning': False},
+               monkeypatch, t_ns=int((t0 - dt.datetime(1970, 1, 1)).total_seconds()) * 10**9)
+    diags = []
+    d.node.pub_diag.publish = diags.append
+    d.encoder(180.0, 48.0)
+    for _ in range(5):                       # to 4500 s: refused at 3480 s, held from 3600 s
+        m = d.tick(900.0)
+        d.encoder(m.az_deg, m.el_deg)
+        d.node._replan_check()
+    assert m.mode == 'TRACK' and not m.in_coverage
+    d.node._diagnostics()
+    st = next(s for s in diags[-1].status if s.name == 'trajectory_predict')
+    assert st.level >= DiagnosticStatus.WARN
+    assert 're-plan refused: TLE is' in st.message and 'max 3 days' in st.message, st.message

@@ -29,7 +29,10 @@ slew onto a TRACK (a real target, a held `fixed` point, a predicts table) from t
 checked the same way: a direct acquisition across the zone is commanded as such a route onto the
 target's position at the route's end, then the track (on_target and time_to_target are the
 route end's until then), or the TRACK is refused. With the zone on, a TRACK at start-up is
-published only from the first /encoder sample, from which it is planned and checked.
+published only from the first /encoder sample, from which it is planned and checked. A real
+target whose re-plan is refused holds its plan's end point, checked as every held point is: if
+the Sun comes to it, the track stops for a SLEW to the nearest point clear of the Sun (STOW if
+none is), ERROR on /diagnostics (audit helper-134).
 
 Topics
   sub /encoder           antenna_interfaces/EncoderState     for on-target / time to target / STOP
@@ -168,13 +171,17 @@ PARAMS = [
               'whose path from the antenna crosses the zone is routed around it (elevation or '
               'azimuth first, or over or under the Sun), and refused if no route is clear; so '
               'is the slew onto a TRACK from the antenna (routed onto the target, then the '
-              'track); STOW is never refused or routed.',
+              'track); STOW is never refused or routed. A real target whose re-plan is '
+              'refused holds its plan\'s end point: checked likewise every half window, and '
+              'left (a SLEW to a point clear of the Sun, ERROR on /diagnostics) when the Sun '
+              'comes to it.',
               min=0.0, max=45.0),
     ParamSpec('track_window_s', 3600.0, 'Real targets: planning window from acquisition (s); '
               'a source still up is re-planned from now 2 minutes (at most a quarter window) '
               'before the plan ends, and one that set inside the window 2 s after its set '
               'point, for its next pass in a window from then (the antenna waits at the rise '
-              'point).',
+              'point); a refused re-plan (for any reason) holds the plan\'s end point and is '
+              'tried again a quarter window later.',
               min=10.0, max=86400.0),
     ParamSpec('on_target_threshold_mdeg', 2.0, 'On-target when the command - encoder distance '
               'is below this (mdeg); in a keyhole plan that leaves the target, the target - '
@@ -447,6 +454,42 @@ def slew_path_plan(v: dict, epoch, start: tuple[float, float], end: tuple[float,
     return plan
 
 
+#: a real target's held end point that the Sun comes to is left for a point this many
+#: ``sun_avoidance_deg`` off it (great circle; the nearest first), above, below, then either
+#: side in azimuth (audit helper-134)
+SUN_HOLD_OFFSETS = (2.0, 3.0, 4.0, 6.0, 8.0)
+
+
+def sun_clear_hold(v: dict, epoch, start: tuple[float, float], rate: tuple[float, float],
+                   az_deg: float, el_deg: float):
+    """Where the antenna at ``start`` (moving at ``rate``) goes when the point it holds,
+    ``(az_deg, el_deg)`` (az on its wrap branch), is one the Sun comes to: the first point
+    :data:`SUN_HOLD_OFFSETS` zones off it (above, below, either side in azimuth; inside the
+    limits), else the stow position, that is clear by the rule of every held point, a SLEW's
+    and an ended table's last row (:func:`held_point_sun_reason`: no Sun within the zone for
+    ``track_window_s``), with a slew there clear of the Sun (:func:`slew_path_plan`). Returns
+    ``(az, el, profile, source)``, the fixed point or its ``slew_route``; None if none is."""
+    lim, zone = limits_from(v), v['sun_avoidance_deg']
+    cos_el = max(math.cos(math.radians(el_deg)), 0.1)
+    cands = [(az_deg + sa * k * zone / cos_el, el_deg + se * k * zone)
+             for k in SUN_HOLD_OFFSETS
+             for sa, se in ((0.0, 1.0), (0.0, -1.0), (1.0, 0.0), (-1.0, 0.0))]
+    cands.append((wrap_branch_deg(v['stow_az_deg'], lim, start[0]), stow_elevation(v)))
+    for az, el in cands:
+        if not (lim.az_min_deg <= az <= lim.az_max_deg and lim.el_min_deg <= el <= lim.el_max_deg):
+            continue
+        if held_point_sun_reason(v, epoch, az, el):
+            continue
+        try:
+            plan = slew_path_plan(v, epoch, start, (az, el), rate=rate)
+        except TrackRefused:
+            continue
+        if plan is None:
+            return az, el, make_profile('fixed', az_deg=az, el_deg=el), 'fixed'
+        return az, el, plan.route, 'slew_route'
+    return None
+
+
 #: the direct acquisition's meeting point with a moving target: fixed-point iterations of
 #: "the slew time to where the target is at the end of the slew", to this tolerance (s)
 ACQUISITION_TOL_S = 0.5
@@ -697,6 +740,11 @@ class TrajectoryPredictNode(Node):
         # ends (in this node's executor, off the publishing thread), so a source still up is
         # tracked on (the command froze at the window's end, silently)
         self._replan_refused_t0 = None      # (t0 of the plan, when its re-plan was refused)
+        self._replan_refused_reason = ''    # (why, for /diagnostics)
+        # the refused plan's held end point, checked for the Sun: (t0 of the plan, the next
+        # check's time); and the SLEW that left it for the Sun, why (audit helper-134)
+        self._hold_checked = None
+        self._sun_hold_left = None
         self._replanning = False            # _replan_check's set: from the active command
         servo_timer(self, 1.0, self._replan_check, self.lockstep)
         self.create_service(LoadFile, '~/load_predicts', self._on_load_predicts)
@@ -885,8 +933,11 @@ class TrajectoryPredictNode(Node):
 
     def _replan_check(self) -> None:
         a, v = self.active, self.params.values
-        if (a.mode != 'TRACK' or a.source not in TARGET_TYPES or a.t0_ns is None
-                or self._candidate is not None):
+        if a.t0_ns is None or self._candidate is not None:
+            return
+        if self._held_point_sun_check(a, v):
+            return                      # (left for a point clear of the Sun)
+        if a.mode != 'TRACK' or a.source not in TARGET_TYPES:
             return
         window = v['track_window_s']
         if (self._replan_refused_t0 is not None and self._replan_refused_t0[0] == a.t0_ns
@@ -917,7 +968,71 @@ class TrajectoryPredictNode(Node):
                                    + f' in the next {window:g} s')
         else:                       # (set, or gone: the command holds, out of coverage)
             self._replan_refused_t0 = (a.t0_ns, self._now_ns())
+            self._replan_refused_reason = result.reason
             self.get_logger().warning(f'{a.source} {a.target}: no new plan ({result.reason})')
+            self._held_point_sun_check(a, v)
+
+    def _held_point_sun_check(self, a: Active, v: dict) -> bool:
+        """A real target whose re-plan was refused (for any reason: nothing visible, the TLE
+        too old, the Sun in the next window) holds its plan's end point past the window, in
+        TRACK, for as long as the cause lasts; the plan's Sun check ended with the window, and
+        the Sun walked into the held point (0.00 deg, 2590 s inside a 5-deg zone: audit
+        helper-134, F1). That point is checked from its hold on (from now once held) by the
+        rule of every held point, an ended table's last row and a SLEW point included
+        (:func:`held_point_sun_reason`, over ``track_window_s``), again every half window, so
+        always at least half a window ahead; so is the point this check left it for. Every
+        hold past a plan's end is one of these: the re-plan is tried before the end. If the
+        Sun comes to it, the track stops at once (the plan's last minutes are lost, not the
+        time to get away): a SLEW to the nearest point clear of the Sun
+        (:func:`sun_clear_hold`; STOW if none is), ERROR on /diagnostics with the reason.
+        True if it did."""
+        r, zone = self._replan_refused_t0, v['sun_avoidance_deg']
+        left = self._sun_hold_left
+        own = left is not None and left[0] is a and a.mode == 'SLEW'
+        if not zone > 0.0 or not (own or (a.mode == 'TRACK' and a.source in TARGET_TYPES
+                                          and r is not None and r[0] == a.t0_ns)):
+            return False
+        now_ns = self._now_ns()
+        h = self._hold_checked
+        if h is not None and h[0] is a and now_ns < h[1]:
+            return False
+        self._hold_checked = (a, now_ns + int(0.5 * v['track_window_s'] * 1e9))
+        elapsed = (now_ns - a.t0_ns) * 1e-9
+        # held past the plan's end (its set point), or at the end of the SLEW away
+        end_s = (getattr(a.profile, 'duration_s', 0.0) if own
+                 else getattr(a.profile, 't_los_s', elapsed))
+        held = a.profile.sample(max(elapsed, end_s + 1e-3))
+        lim = limits_from(v)
+        el_held = min(max(held.el_deg, lim.el_min_deg), lim.el_max_deg)   # (as commanded)
+        from_ns = max(now_ns, a.t0_ns + int(end_s * 1e9))
+        reason = held_point_sun_reason(v, self._utc_of(from_ns), held.az_deg, el_held)
+        if not reason:
+            return False
+        here = (self.enc_az, self.enc_el) if self.enc_az is not None else (held.az_deg,
+                                                                           el_held)
+        rate = self.enc_rate if self.enc_az is not None else (0.0, 0.0)
+        off = sun_clear_hold(v, self._utc_of(now_ns), here, rate, held.az_deg, el_held)
+        what = (left[1].split(':')[0] if own else
+                f'{a.source} {a.target}'.rstrip() + ', its re-plan refused')
+        why = f'{what}: the held point az {held.az_deg:.2f} el {el_held:.2f}: {reason}'
+        if off is not None:
+            az, el, profile, source = off
+            new = Active(profile, 'SLEW', source, 'sun_avoidance', now_ns, run=self._run_now())
+            why += f': SLEW off the Sun\'s path to az {az:.2f} el {el:.2f}'
+        else:
+            az, el = (wrap_branch_deg(v['stow_az_deg'], lim, here[0]), stow_elevation(v))
+            new = Active(make_profile('fixed', az_deg=min(max(az, lim.az_min_deg),
+                                                          lim.az_max_deg), el_deg=el),
+                         'STOW', 'fixed', 'stow', now_ns, run=self._run_now())
+            why += ': no point near it is clear of the Sun: STOW'
+        with self._lock:
+            if self._candidate is not None:     # (a request since: it stands)
+                return False
+            self._candidate = new
+        self._sun_hold_left = (new, why)
+        self.last_error = why
+        self.get_logger().error(why)
+        return True
 
     def _mode_now(self) -> str:
         """The mode last requested: a pending (accepted, not yet swapped in) one, else the
@@ -1091,7 +1206,7 @@ class TrajectoryPredictNode(Node):
             self._candidate = None
             self.lock_now_ns = new_ns       # (a request from now on is timed in the new run)
             self._run += 1
-        self._replan_refused_t0 = None
+        self._replan_refused_t0 = self._hold_checked = None
         mode, profile, err = self._mode_of(v['profile']), self.active.profile, 0.0
         try:
             if v['profile'] not in TARGET_TYPES:    # (a target is planned at the tick)
@@ -1281,6 +1396,15 @@ class TrajectoryPredictNode(Node):
             st.message = (f'{a.mode} {a.source}: out of coverage (the target below the limits, '
                           'past the planned window or the table, or the profile beyond the '
                           'limits: the command holds at its limit); ' + st.message)
+            r = self._replan_refused_t0
+            if r is not None and r[0] == a.t0_ns:
+                # (why it holds: a TLE past max_tle_age_days holds until a fresh one is set,
+                # audit helper-134)
+                st.message = f're-plan refused: {self._replan_refused_reason}; ' + st.message
+        if self._sun_hold_left is not None and self._sun_hold_left[0] is a:
+            # the track stopped for the Sun at its held end point (audit helper-134)
+            st.level = DiagnosticStatus.ERROR
+            st.message = f'{self._sun_hold_left[1]}; ' + st.message
         v = self.params.values
         if stow_elevation(v) != v['stow_el_deg']:
             st.level = max(st.level, DiagnosticStatus.WARN)
