@@ -3,7 +3,8 @@ parameter callbacks, its modes) fed /pointing_command, /encoder and /wind_distur
 its callbacks one servo tick at a time, on a clock of the test's own, with an ideal rate plant
 (the position integrates the last velocity command). Asserted: where it holds after a wind stow
 or a white-noise test ends while the antenna moves, a glitched encoder rate, the design worker
-dying or hanging, parameters given that the node does not declare.
+dying or hanging, parameters given that the node does not declare, a white-noise test ended by
+an encoder loss, its clip warning and its parameters while it runs.
 """
 from __future__ import annotations
 
@@ -638,6 +639,49 @@ def test_a_wind_stow_ends_a_white_noise_test(driver):
     assert 'wind stow' in d.node.ident.reason
 
 
+def test_an_encoder_loss_ends_a_white_noise_test(driver):
+    """Audit helper-135, M1: an encoder outage during a white-noise test was spliced into the
+    record: the test went on after it (the servo ticks counted on, consecutive across a 3-s
+    gap in which the drives braked on the watchdog's zero). The loss ends the test (DONE,
+    saying why, on /diagnostics too), so the recording has a clean end; it holds after it."""
+    d = driver()
+    n = d.node
+    diags, states = [], []
+    n.pub_diag.publish = diags.append
+    publish = n.pub_state.publish
+
+    def state(m):
+        states.append((m.mode, m.ticks))
+        publish(m)
+    n.pub_state.publish = state
+
+    def status():
+        n._diagnostics()
+        st = next(s for s in diags[-1].status if s.name == 'position_controller')
+        return st, {kv.key: kv.value for kv in st.values}
+    d.tick(5, az=0.0, el=45.0)
+    assert d.set(ident_mode='open_loop', ident_axis='el', ident_duration_s=60.0)[0].successful
+    d.tick(400)
+    assert n.mode == 'IDENT' and n.ident.phase == 'RUNNING'
+    d.tick(150, encoder=False)                       # 3 s without an encoder sample
+    assert n.mode == 'NO_ENCODER'
+    assert n.ident.phase == 'DONE' and n.ident.reason == 'interrupted by an encoder loss'
+    _, values = status()
+    assert values['ident_phase'] == 'DONE'
+    assert values['ident_reason'] == 'interrupted by an encoder loss'
+    k0 = len(states)
+    d.tick(300)                                      # the encoder back
+    assert n.mode == 'IDENT_DONE' and n.ident.phase == 'DONE'
+    assert all(mode == 'IDENT_DONE' for mode, _ in states[k0:]), set(states[k0:])
+    st, values = status()
+    assert 'interrupted by an encoder loss' in st.message
+    # no IDENT tick after the outage: the test's record ends at the loss
+    last_ident = max(i for i, (mode, _) in enumerate(states) if mode == 'IDENT')
+    assert last_ident < k0
+    # held after it (the open-loop offset no longer drives EL)
+    assert abs(d.v_el) < 1e-4, d.v_el
+
+
 def test_a_white_noise_test_outside_the_elevation_limits_is_refused(driver):
     """Audit helper-80, L1: ident_el_deg beyond el_max_deg was accepted; the reference was
     clamped to the limit and the test waited for its elevation for ever."""
@@ -663,6 +707,62 @@ def test_ident_clip_warning():
     assert ident_clip_warning(v, 0.02) == ''
     w = ident_clip_warning(dict(v, ident_amplitude_deg_s=0.01), 0.02)
     assert 'clipped' in w and '0.0057' in w
+
+
+def test_the_clip_warning_uses_the_plants_lower_acceleration_limit(driver):
+    """Audit helper-135, L1: the acceleration-clip warning judged the test amplitude against
+    this node's accel_limit_deg_s2 (0.4 deg/s2: 0.008 deg/s in a 50-Hz tick), not the plant's
+    lower drive limit the node plans with (0.1 deg/s2: 0.002 deg/s): the default 0.005-deg/s
+    test gave no warning while about half of its ticks were clipped by the drives. It is
+    judged against the limits in use, also when they change during a test."""
+    d = driver()
+    d.enc_fields = {'rate_limit_deg_s': 0.8, 'accel_limit_deg_s2': 0.1}
+    d.tick(5, az=0.0, el=45.0)
+    assert d.node._limits_in_use()['accel_limit_deg_s2'] == 0.1
+    assert d.set(ident_mode='open_loop', ident_axis='el', ident_duration_s=60.0)[0].successful
+    d.tick(5)
+    w = d.node.ident_warning
+    assert 'clipped' in w and 'acceleration limit 0.1 deg/s2' in w, w
+    d.enc_fields = {'rate_limit_deg_s': 0.8, 'accel_limit_deg_s2': 0.4}   # the drives back up
+    d.tick(5)
+    assert d.node.ident_warning == '', d.node.ident_warning
+    d.enc_fields = {'rate_limit_deg_s': 0.8, 'accel_limit_deg_s2': 0.1}   # and down, mid-test
+    d.tick(5)
+    assert 'acceleration limit 0.1 deg/s2' in d.node.ident_warning
+
+
+def test_ident_parameters_are_refused_while_a_test_runs(driver):
+    """Audit helper-135, L2: ident_amplitude_deg_s, ident_axis, ... set during a test were
+    accepted and read back as set while the running test kept its own values, silently. While
+    a test positions or runs they are refused, saying why; with ident_mode in the same request
+    (a restart) or after the test they are taken (the next test uses them)."""
+    d = driver()
+    d.tick(5, az=0.0, el=45.0)
+    assert d.set(ident_mode='open_loop', ident_axis='el', ident_duration_s=2.0)[0].successful
+    d.tick(1)
+    assert d.node.ident.phase == 'POSITIONING'
+    res = d.set(ident_el_deg=30.0)                   # positioning: refused too
+    assert not res[0].successful and 'a white-noise test is running' in res[0].reason
+    d.tick(120)
+    assert d.node.ident.phase == 'RUNNING'
+    for name, value in (('ident_amplitude_deg_s', 0.05), ('ident_axis', 'az'),
+                        ('ident_offset_deg_s', -0.2), ('ident_duration_s', 30.0),
+                        ('ident_rate_hz', 50.0), ('ident_seed', 7), ('ident_el_deg', 30.0)):
+        res = d.set(**{name: value})
+        assert not res[0].successful, name
+        assert 'a white-noise test is running' in res[0].reason, res[0].reason
+        assert 'set ident_mode off first' in res[0].reason and name in res[0].reason
+        assert d.node.get_parameter(name).value != value, name     # reads back what runs
+    assert d.set(ident_amplitude_deg_s=0.005)[0].successful         # the running value: taken
+    assert d.set(kp=d.node.get_parameter('kp').value)[0].successful  # others: not concerned
+    # with ident_mode in the same request: a restart with them
+    res = d.set(ident_mode='open_loop', ident_amplitude_deg_s=0.004, ident_duration_s=1.0)
+    assert all(r.successful for r in res), [r.reason for r in res]
+    d.tick(1)
+    assert d.node.ident.p.amplitude_deg_s == 0.004 and d.node.ident.phase == 'POSITIONING'
+    d.tick(200)
+    assert d.node.ident.phase == 'DONE'
+    assert d.set(ident_axis='az')[0].successful      # after the test: for the next one
 
 
 def test_a_test_asked_for_again_or_at_start_is_checked_against_the_limits(driver):

@@ -299,18 +299,24 @@ IDENT_PARAMS = [
               'axis gets offset + noise as its velocity command, position loop open) or '
               'closed_loop (Fig. 3.3: noise added to the controller output, the axis follows a '
               'ramp at the offset rate); the antenna is first brought to ident_el_deg. Setting '
-              'it (re)starts a test; off returns to the pointing commands. Record /servo_state '
-              'and identify: antenna-pointing identify FILE.mcap.', choices=IDENT_MODES),
+              'it (re)starts a test (with the other ident_* given in the same request); off '
+              'returns to the pointing commands. While a test positions or runs the other '
+              'ident_* are refused (it keeps the values it started with: set ident_mode off '
+              'first); after it ends they are taken for the next test. A wind stow or an '
+              'encoder loss ends a test (ident_phase DONE, ident_reason on /diagnostics says '
+              'why; it then holds). Record /servo_state and identify: antenna-pointing '
+              'identify FILE.mcap.', choices=IDENT_MODES),
     ParamSpec('ident_axis', 'el', 'Axis under test.', choices=('az', 'el')),
     ParamSpec('ident_amplitude_deg_s', 0.005, 'Noise standard deviation, deg/s. The test signal '
               'goes around the controller\'s limiter; where a noise step is beyond what the '
-              'acceleration limit allows in one servo tick (accel_limit_deg_s2 / servo_rate_hz: '
-              '0.008 deg/s for 0.4 deg/s2 at 50 Hz), the drives\' limiter (the plant\'s '
-              'limits_enabled) clips it: a nonlinear test whose recorded velocity command is not '
-              'what the drive applied (lower coherence). At 50 Hz about 15 % of the ticks are '
-              'clipped at 0.005, 40 % at 0.01; a typical step (sqrt(2) times it) beyond the '
-              'one-tick step is logged and on /diagnostics when a test starts. The book asks '
-              'for a noise above the disturbances (Ch. 3.1.2).',
+              'acceleration limit allows in one servo tick (accel_limit_deg_s2, or the plant\'s '
+              'lower one on /encoder, / servo_rate_hz: 0.008 deg/s for 0.4 deg/s2 at 50 Hz), '
+              'the drives\' limiter (the plant\'s limits_enabled) clips it: a nonlinear test '
+              'whose recorded velocity command is not what the drive applied (lower coherence). '
+              'At 50 Hz about 15 % of the ticks are clipped at 0.005, 40 % at 0.01; a typical '
+              'step (sqrt(2) times it) beyond the one-tick step is logged and on /diagnostics '
+              'when a test starts and when the limits change during it. The book asks for a '
+              'noise above the disturbances (Ch. 3.1.2).',
               min=1e-6, max=0.5),
     ParamSpec('ident_offset_deg_s', 0.008, 'Velocity offset, deg/s (about 1 % of the maximum '
               'rate, Ch. 3.1.3).', min=-0.5, max=0.5),
@@ -361,21 +367,24 @@ def ident_el_reason(v: dict) -> str | None:
             f"{v['el_max_deg']:g}]: the test could never reach its elevation")
 
 
-def ident_clip_warning(v: dict, dt_s: float) -> str:
+def ident_clip_warning(v: dict, dt_s: float, whose: str = '') -> str:
     """Why the white-noise test of parameters ``v`` will be clipped by an acceleration limit
     (its typical noise step, sqrt(2) ``ident_amplitude_deg_s``, beyond what
     ``accel_limit_deg_s2`` allows in one servo tick ``dt_s``), else ''. The test signal
     goes around the controller's limiter, and the drives' own limiter (the plant's
     ``limits_enabled``) then clips it: a nonlinear test whose recorded command is not what
     the drive applied (default amplitude 0.01 at 50 Hz: 40 % of the ticks clipped, coherence
-    0.85, 3.7 dB off; audit helper-80, M1)."""
+    0.85, 3.7 dB off; audit helper-80, M1). ``v['accel_limit_deg_s2']`` is the limit in use
+    (the node's :meth:`PositionControllerNode._limits_in_use`); ``whose``, if given, is said
+    after it (e.g. the plant's)."""
     step = math.sqrt(2.0) * v['ident_amplitude_deg_s']
     allowed = v['accel_limit_deg_s2'] * dt_s
     if step <= allowed:
         return ''
+    whose = f' ({whose})' if whose else ''
     return (f'the typical noise step {step:.4g} deg/s is beyond the {allowed:.4g} deg/s the '
-            f"acceleration limit {v['accel_limit_deg_s2']:g} deg/s2 allows in one servo tick: "
-            "with the drives' limits on the test is clipped (nonlinear; lower coherence); "
+            f"acceleration limit {v['accel_limit_deg_s2']:g} deg/s2{whose} allows in one servo "
+            "tick: with the drives' limits on the test is clipped (nonlinear; lower coherence); "
             f'ident_amplitude_deg_s <= {allowed / math.sqrt(2.0):.2g} keeps the typical step '
             'inside (its larger steps are still clipped: about 15 % of the ticks at 0.005 '
             'deg/s and 50 Hz)')
@@ -479,6 +488,8 @@ class PositionControllerNode(Node):
             use_sim_time(self, sn)
         self._restart_stash = collections.deque(maxlen=8)   # (_stash_for_restart)
         self.ident_warning = ''         # why the running white-noise test is clipped
+        self.ident_warning_limits = None  # the drive limits in use it was judged with
+        self.ident_hold_at_encoder = False  # an encoder loss ended the test: hold at return
         # (loss seen <= 1.75 ticks + jitter; steady clock in real time: audit helper-126, F1)
         servo_timer(sn, 0.25 * self.dt_s, self._watchdog, self.lockstep)
         diagnostics_timer(sn, self._diagnostics)
@@ -620,6 +631,19 @@ class PositionControllerNode(Node):
         running = ((test is not None and test.phase != 'DONE')
                    or self._ident_restart or self.params.is_pending('ident_mode')
                    or (test is None and self.params.values['ident_mode'] != 'off'))
+        # a test positioning or running (not one asked for and not yet started: it is built
+        # from the parameters at the next tick) keeps the parameters it was built with: a
+        # change was accepted and read back as set while the test ran on with the old value,
+        # silently (audit helper-135, L2). Refused, unless with ident_mode (a restart with it)
+        if (test is not None and test.phase != 'DONE' and 'ident_mode' not in changes
+                and not self._ident_restart and not self.params.is_pending('ident_mode')):
+            for k in changes:
+                if k in IDENT_KEYS and changes[k] != getattr(test.p, IDENT_KEYS[k]):
+                    return (f'{k}: a white-noise test is running ({test.p.mode} '
+                            f'{test.p.axis.upper()}, {test.phase.lower()}) with {k} '
+                            f'{getattr(test.p, IDENT_KEYS[k])!r}, which it keeps; set '
+                            'ident_mode off first (or set it with ident_mode, which restarts '
+                            'the test)')
         if candidate['ident_mode'] != 'off' and (
                 any(k in IDENT_KEYS for k in changes)
                 or (running and any(k in ('el_min_deg', 'el_max_deg') for k in changes))):
@@ -974,6 +998,27 @@ class PositionControllerNode(Node):
                                                          if want != {k: v[k] for k in want}
                                                          else ' (this node\'s again)'))
 
+    def _judge_ident_clipping(self) -> None:
+        """``ident_warning`` of the running test from the drive limits this node plans with
+        (:meth:`_limits_in_use`), at its start and again whenever they change (the plant's on
+        /encoder, or this node's). Judged with this node's accel_limit_deg_s2 it said nothing
+        with the plant's drives at 0.1 deg/s2: 48 % of the default test's ticks clipped
+        (audit helper-135, L1)."""
+        in_use = self._limits_in_use()
+        if in_use == self.ident_warning_limits:
+            return
+        self.ident_warning_limits = in_use
+        v = self.params.values
+        whose = ("the plant's, below this node's accel_limit_deg_s2"
+                 if in_use['accel_limit_deg_s2'] < v['accel_limit_deg_s2'] else '')
+        warning = ident_clip_warning({**v, **in_use}, self.dt_s, whose)
+        if warning != self.ident_warning:
+            if warning:
+                self.get_logger().warning(f'white-noise test: {warning}')
+            elif self.ident_warning:
+                self.get_logger().info('white-noise test: inside the acceleration limit again')
+        self.ident_warning = warning
+
     def _faster_than_the_plant(self) -> str:
         """Which of this node's drive limits exceed the plant's (EncoderState
         rate_limit_deg_s, accel_limit_deg_s2; unknown: 0), as text, else ''. With the plant's
@@ -1033,7 +1078,12 @@ class PositionControllerNode(Node):
             # from the antenna's measured rates (the drives only began to slow it on the
             # watchdog's zero): resumed from zero, a 0.8-deg/s slew was commanded 0.000 and
             # then ramped back up from 0.008 deg/s after one late sample (audit helper-114)
-            self._continue_moving(msg, hold=False)
+            # (a test the loss ended holds where the antenna can stop: audit helper-135, M1)
+            ended = self.ident_hold_at_encoder and self.ident is not None
+            self.ident_hold_at_encoder = False
+            self._continue_moving(msg, hold=ended)
+            if ended:
+                self.ident.hold = [self.hold_az, self.hold_el]
             self.get_logger().info(f'encoder back at az {msg.az_deg:.4f}, el {msg.el_deg:.4f} '
                                    'deg: resuming from the measured rates')
         if not self.initialized:
@@ -1055,14 +1105,14 @@ class PositionControllerNode(Node):
                 self.get_logger().warning(f'white-noise test {v["ident_mode"]} on '
                                           f'{v["ident_axis"].upper()} at EL {v["ident_el_deg"]:g}'
                                           ' deg: pointing commands ignored until ident_mode off')
-                self.ident_warning = ident_clip_warning(v, self.dt_s)
-                if self.ident_warning:
-                    self.get_logger().warning(f'white-noise test: {self.ident_warning}')
+                self.ident_warning_limits = None     # judged below, with the limits in use
             elif self.ident is not None:
                 self.ident = None
                 self._continue_moving(msg)
                 self.mode = 'HOLD'
                 self.get_logger().info('white-noise test off: back to the pointing commands')
+        if self.ident is not None and self.ident.phase != 'DONE':
+            self._judge_ident_clipping()
         fresh = self.cmd is not None and now_s - self.cmd_rx_s <= v['command_timeout_s']
         off: list[float | None] = [None, None]     # the corrections in the command (TRACK)
         # (the state this tick last acted on: a wind sample may have moved the stow since, or
@@ -1279,6 +1329,15 @@ class PositionControllerNode(Node):
                 self.loss_detected_after_s = self._now_s() - self.enc_rx_s
                 self.get_logger().error(f'no encoder sample for more than {timeout:g} s: '
                                         'commanding zero rate')
+                if self.ident is not None and self.ident.phase != 'DONE':
+                    # the test went on after the outage: the servo ticks count encoder
+                    # samples, so its record ran on consecutively across the gap in which the
+                    # drives braked on this zero, and the spectra were made from the splice
+                    # (audit helper-135, M1). It ends here, as at a wind stow, saying why; it
+                    # holds where the antenna can stop when the encoder is back
+                    self.ident.phase, self.ident.reason = 'DONE', 'interrupted by an encoder loss'
+                    self.ident_hold_at_encoder = True
+                    self.get_logger().warning('white-noise test interrupted by the encoder loss')
                 self._diagnostics()       # the ERROR at once, not at the next 1 Hz report
 
     def _diagnostics(self) -> None:
