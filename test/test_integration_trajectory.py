@@ -1222,3 +1222,79 @@ def test_a_command_faster_than_the_drives_is_a_warning(closing):
     st = published[-1].status[0]
     assert st.level >= b'\x01' and 'asks 2 deg/s, beyond rate_limit_deg_s 0.8' in st.message
     assert dict((kv.key, kv.value) for kv in st.values)['peak_command_rate_deg_s'] == '2'
+
+
+_JUNE_1_NOON_NS = 1780315200 * 10**9        # 2026-06-01T12:00:00Z
+
+
+def test_a_dsn_table_in_seconds_keeps_its_time_over_replans_and_changes(closing, monkeypatch,
+                                                                       tmp_path):
+    """Audit helper-134 F2 (high): a dsn_predicts table timed in seconds was rebuilt with the
+    epoch now at every re-plan and every change that goes on with it, so it restarted at
+    row 0 (4.8 deg late at the 480-s re-plan of a 600-s window). Its time 0 is its load."""
+    path = tmp_path / 'rel.txt'
+    path.write_text(''.join(f'{t} {100.0 + 0.01 * t:.4f} {30.0 + 0.002 * t:.4f}\n'
+                            for t in range(0, 7201, 10)))
+    d = _Drive(closing, {'profile': 'dsn_predicts', 'predicts_file': str(path),
+                         'track_window_s': 600.0}, monkeypatch, _JUNE_1_NOON_NS)
+    d.encoder(100.0, 30.0)
+    d.tick()
+    m = d.run(480.0, dt_s=20.0)
+    d.encoder(m.az_deg, m.el_deg, 0.01, 0.002)
+    d.node._replan_check()                          # the node's own re-plan at 480 s
+    assert d.node._candidate is not None
+    for _ in range(3):
+        m = d.tick(30.0)
+    el_s = (d.t - _JUNE_1_NOON_NS) * 1e-9
+    assert (m.az_deg, m.el_deg) == pytest.approx((100 + 0.01 * el_s, 30 + 0.002 * el_s),
+                                                 abs=1e-3)
+    assert all(r.successful for r in d.set(dut1_s=-0.1))     # goes on with the table
+    m = d.tick(30.0)
+    el_s += 30.0
+    assert m.az_deg == pytest.approx(100 + 0.01 * el_s, abs=1e-3)
+    # a new file (its own key) starts it anew: row 0 of it now
+    assert all(r.successful for r in d.set(predicts_file=str(path)))
+    m = d.tick(0.02)
+    assert m.az_deg == pytest.approx(100.0, abs=0.01)
+
+
+def test_a_dsn_pass_loaded_early_is_set_one_parameter_at_a_time(closing, monkeypatch,
+                                                                tmp_path):
+    """Audit helper-134 F3: a DSN file set while another profile ran was read as the
+    predicts CSV and refused, and a pass that starts in 5 minutes was refused as 'not
+    covered' for any window; it is taken, and the antenna waits at its first row."""
+    import datetime as dt
+    t0 = dt.datetime(2026, 6, 1, 12, 0, 0)
+    path = tmp_path / 'pass.txt'
+    path.write_text(''.join(
+        f'{t0 + dt.timedelta(seconds=300 + 10 * k):%Y-%jT%H:%M:%S} {120 + 0.1 * k:.3f} '
+        f'{10 + 0.5 * k:.3f}\n' for k in range(61)))
+    d = _Drive(closing, {'profile': 'fixed', 'az_deg': 0.0, 'track_window_s': 3600.0},
+               monkeypatch, _JUNE_1_NOON_NS)
+    d.encoder(120.0, 10.0)
+    d.tick()
+    bad = tmp_path / 'bad.txt'
+    bad.write_text('garbage\n')
+    r = d.set(predicts_file=str(bad))[0]
+    assert not r.successful and 'neither a predicts CSV' in r.reason
+    assert d.set(predicts_file=str(path))[0].successful
+    assert d.set(profile='dsn_predicts')[0].successful
+    m = d.tick()
+    assert m.source == 'dsn_predicts' and not m.in_coverage
+    assert (m.az_deg, m.el_deg) == pytest.approx((120.0, 10.0), abs=1e-3)
+    m = d.run(600.0, dt_s=10.0)                     # ~600 s: row 30 of the pass
+    k = ((d.t - _JUNE_1_NOON_NS) * 1e-9 - 300.0) / 10.0
+    assert m.in_coverage and (m.az_deg, m.el_deg) == pytest.approx((120 + 0.1 * k,
+                                                                    10 + 0.5 * k), abs=1e-4)
+
+
+def test_a_garbled_tle_line_is_refused_when_set(closing):
+    """Audit helper-134 F6: tle_line1 'garbage' was taken while profile fixed ran and
+    refused only at profile:=tle; a line is checked on its own when set."""
+    from antenna_pointing.core.scenarios_targets import LEO_TLE
+    d = _Drive(closing, {'profile': 'fixed'})
+    r = d.set(tle_line1='garbage')[0]
+    assert not r.successful and '69 characters' in r.reason
+    assert d.node.params.values['tle_line1'] == ''
+    assert d.set(tle_line1=LEO_TLE[0])[0].successful       # the pair comes one at a time
+    assert d.set(tle_line2=LEO_TLE[1])[0].successful

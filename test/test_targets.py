@@ -9,7 +9,7 @@ from sgp4.api import Satrec
 
 from antenna_pointing.core.wrap import great_circle_deg
 from antenna_pointing.core.targets import (DSS14, CelestialSource, FixedSource, PredictsSource,
-                                           SampledSource, Site, TleSource, check_tle,
+                                           SampledSource, Site, TleSource, check_tle, tle_checksum,
                                            epoch_to_jd, format_tle, make_source,
                                            parse_time_utc, refract_el_rad, tabulate)
 from antenna_pointing.core.scenarios_targets import LEO_EPOCH, LEO_TLE
@@ -616,3 +616,72 @@ def test_a_body_at_a_time_that_is_not_finite_or_out_of_range_raises(site):
         with pytest.raises(ValueError):
             moon.position(np.array([0.0, t]))
     assert np.all(np.isfinite(moon.position(np.array([0.0, 3600.0]))))
+
+
+def test_dsn_predicts_refuses_a_duplicated_seam_row_as_the_predicts_table_does():
+    """Audit helper-134 F4: a row 2 ms after another (1 mdeg off) in a 1-s table was taken by
+    dsn_predicts, and its spline swung 84 mdeg off the path; the predicts profile refused it.
+    Both share one row-spacing check now; an extra row on the path stays accepted."""
+    rows = [f"{t:.3f} {100 + 0.01 * t:.6f} {30 + 0.002 * t:.6f}" for t in range(0, 601)]
+    dup = rows[:301] + [f"300.002 {100 + 0.01 * 300 + 0.001:.6f} {30 + 0.002 * 300:.6f}"] \
+        + rows[301:]
+    with pytest.raises(ValueError, match=r"0\.002 s apart .*duplicated row"):
+        PredictsSource.from_lines(dup, epoch="2026-06-01T00:00:00Z")
+    close = rows[:301] + ["300.0005 103.000005 30.600001"] + rows[301:]
+    with pytest.raises(ValueError, match="less than 0.001 s"):
+        PredictsSource.from_lines(close, epoch="2026-06-01T00:00:00Z")
+    on_path = rows[:301] + [f"300.002 {100 + 0.01 * 300.002:.6f} {30 + 0.002 * 300.002:.6f}"] \
+        + rows[301:]
+    assert PredictsSource.from_lines(on_path, epoch="2026-06-01T00:00:00Z").t_end_s == 600.0
+
+
+def test_dsn_predicts_utc_rows_on_a_leap_second_day_are_si_seconds():
+    """Audit helper-134 F5: rows on 2016-12-31 (a day ending with a leap second) were the
+    difference of ERFA quasi-JDs (86 401-s day) times 86 400: 0.5 s early at 12:00. They are
+    SI seconds after the epoch now, and a row after the leap second is one second later."""
+    rows = [f"2016-12-31T{h:02d}:00:00Z 100.0 {10 + h:.1f}" for h in range(0, 24)]
+    p = PredictsSource.from_lines(rows, epoch="2016-12-31T00:00:00Z")
+    assert p._sp.x[[1, 6, 12, 23]] == pytest.approx([3600.0, 21600.0, 43200.0, 82800.0],
+                                                     abs=1e-6)
+    q = PredictsSource.from_lines(rows[20:] + ["2016-12-31T23:59:60Z 100 34",
+                                               "2017-01-01T00:00:00Z 100 34"],
+                                  epoch="2016-12-31T00:00:00Z", max_gap_s=4000.0)
+    assert q._sp.x[-3:] == pytest.approx([82800.0, 86400.0, 86401.0], abs=1e-6)
+
+
+def test_dsn_predicts_window_clipped_to_the_table_waits_at_its_first_row(site):
+    """Audit helper-134 F3: check_window refused any window the table did not wholly cover
+    (a pass loaded 5 minutes early; the last re-plan before a table's end). A window that
+    overlaps the table is planned over the overlap: the first row held before it (out of
+    coverage), the last after it; only a window outside the table is refused."""
+    from antenna_pointing.core.wrap import TrackLimits, TrackRefused, plan_track
+    rows = [f"{300 + 10 * k} {120 + 0.1 * k:.3f} {10 + 0.5 * k:.3f}" for k in range(61)]
+    p = PredictsSource.from_lines(rows, epoch="2026-06-01T12:00:00Z", site=site)
+    assert p.check_window(0.0, 600.0) is None and p.check_window(800.0, 1500.0) is None
+    assert "do not overlap" in p.check_window(0.0, 300.0)
+    assert "do not overlap" in p.check_window(900.0, 1200.0)
+    plan = plan_track(p, 0.0, 3600.0, TrackLimits())
+    prof = plan.profile
+    before, mid, after = (prof.sample(t) for t in (100.0, 600.0, 2000.0))
+    assert before.out_of_coverage and (before.az_deg, before.el_deg) == pytest.approx(
+        (120.0, 10.0), abs=1e-6)
+    assert not mid.out_of_coverage and (mid.az_deg, mid.el_deg) == pytest.approx(
+        (123.0, 25.0), abs=1e-3)
+    assert after.out_of_coverage and (after.az_deg, after.el_deg) == pytest.approx(
+        (126.0, 40.0), abs=1e-3)
+    with pytest.raises(TrackRefused, match="do not overlap"):
+        plan_track(p, 1000.0, 4600.0, TrackLimits())
+
+
+def test_a_tle_line_checked_on_its_own_and_its_age_with_two_decimals(site):
+    """Audit helper-134 F6: check_tle_line refuses a garbled line alone (the node checks a
+    line when it is set); a TLE 3.03 days old read '+3.0 days (max 3 days)'."""
+    from antenna_pointing.core.targets import check_tle_line
+    assert check_tle_line(1, LEO_TLE[0]) is None and check_tle_line(2, LEO_TLE[1]) is None
+    assert "69 characters" in check_tle_line(1, "garbage")
+    assert "must start with '2 '" in check_tle_line(2, LEO_TLE[0])
+    bad = LEO_TLE[1][:8] + "abc" + LEO_TLE[1][11:68]
+    assert "non-numeric" in check_tle_line(2, bad + str(tle_checksum(bad)))
+    tle = TleSource(*LEO_TLE, site, max_tle_age_days=3.0)
+    msg = tle.check_window(0.0, 3.03 * 86400.0)
+    assert "+3.03 days" in msg and "max 3 days" in msg

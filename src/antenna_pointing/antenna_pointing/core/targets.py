@@ -68,9 +68,11 @@ Sources
         optional header line.  Azimuth is unwrapped (359 -> 1 deg), interpolated with
         ``scipy.interpolate.CubicHermiteSpline`` when rates are given, else ``CubicSpline``;
         rates/accels are the spline's analytic derivatives.  Refused with a reason: malformed
-        rows, non-increasing times, out-of-range values, fewer than 4 rows, and GAPS (a time step
-        larger than ``max_gap_s``, default 2.5 x the median step).  :meth:`PredictsSource.check_coverage`
-        tells whether a requested window is covered.
+        rows, non-increasing times, rows too close (the ``predicts`` table's checks), out-of-range
+        values, fewer than 4 rows, and GAPS (a time step larger than ``max_gap_s``, default 2.5 x
+        the median step).  :meth:`PredictsSource.check_coverage` tells whether a requested window
+        is covered; :meth:`~SampledSource.check_window` refuses only a window outside the table,
+        which is planned over the overlap (:meth:`~SampledSource.clip_window`).
 
     The built-in test profiles (step, ramp, sine, acquire_track, fixed) stay in
     :mod:`antenna_pointing.core.trajectory`; :func:`make_source` builds any of them by name.
@@ -121,14 +123,16 @@ from scipy.interpolate import CubicHermiteSpline, CubicSpline, PchipInterpolator
 from sgp4.api import Satrec, SGP4_ERRORS
 
 from .trajectory import PROFILE_NAMES as TEST_PROFILE_NAMES
-from .trajectory import Profile, TrajectorySample, make_profile
+from .trajectory import (PredictsTable, Profile, TrajectorySample, check_row_spacing,
+                         make_profile)
 
 __all__ = [
     "Site", "AzElState", "SkySource", "TleSource", "CelestialSource", "FixedSource",
     "PredictsSource", "SampledSource", "BodySource", "BODIES", "sun_avoidance_reason",
     "sun_separation_deg", "tabulate", "make_source",
     "SOURCE_TYPES", "epoch_to_jd",
-    "parse_time_utc", "format_tle", "check_tle", "tle_checksum", "refract_el_rad",
+    "parse_time_utc", "format_tle", "check_tle", "check_tle_line", "tle_checksum",
+    "refract_el_rad",
     "EARTH_ROTATION_RAD_S", "DSS14",
 ]
 
@@ -235,6 +239,14 @@ def _uniform_to_quasi(j1: float, j2: float) -> tuple[float, float]:
         mi, s = divmod(rest, 60.0)
         q1, q2 = erfa.dtf2d("UTC", int(y), int(mo), int(d), int(h), int(mi), s)
     return float(q1), float(q2)
+
+
+def _utc_to_tai(q1: float, q2: float) -> tuple[float, float]:
+    """TAI two-part JD of the ERFA quasi-JD UTC ``(q1, q2)`` (uniform: SI seconds)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", erfa.ErfaWarning)      # (dubious years: passed on)
+        a1, a2 = erfa.utctai(q1, q2)
+    return float(a1), float(a2)
 
 
 def epoch_to_jd(epoch) -> tuple[float, float]:
@@ -612,36 +624,43 @@ def format_tle(satnum: int, epoch, inclination_deg: float, raan_deg: float,
     return l1 + str(tle_checksum(l1)), l2 + str(tle_checksum(l2))
 
 
-def check_tle(line1: str, line2: str) -> str | None:
-    """Reason why the two TLE lines are malformed, or None (format, checksum, satnum, ranges)."""
-    for i, line in ((1, line1), (2, line2)):
-        if not isinstance(line, str):
-            return f"TLE line {i} must be a string (got {type(line).__name__})"
-    l1, l2 = line1.rstrip(), line2.rstrip()
-    for i, line in ((1, l1), (2, l2)):
-        if len(line) != 69:
-            return f"TLE line {i} must have 69 characters (got {len(line)})"
-        if line[0] != str(i) or line[1] != " ":
-            return f"TLE line {i} must start with '{i} ' (got {line[:2]!r})"
-        if not line[68].isdigit():
-            return f"TLE line {i} checksum column 69 is not a digit ({line[68]!r})"
-        cs = tle_checksum(line)
-        if cs != int(line[68]):
-            return f"TLE line {i} checksum mismatch (column 69 = {line[68]}, computed {cs})"
-    if l1[2:7] != l2[2:7]:
-        return f"TLE satellite numbers differ between lines ({l1[2:7]!r} vs {l2[2:7]!r})"
+def check_tle_line(i: int, line: str, fields: bool = True) -> str | None:
+    """Reason why ``line`` is a malformed TLE line ``i`` (1 or 2) on its own, or None
+    (format, checksum, the fields' numbers and ranges): a node checks a line when it is set
+    (a garbled one was taken while another profile ran, refused only at ``profile:=tle``:
+    audit helper-134), the pair (:func:`check_tle`) when the TLE is planned. ``fields``
+    False: the format and checksum only."""
+    if not isinstance(line, str):
+        return f"TLE line {i} must be a string (got {type(line).__name__})"
+    line = line.rstrip()
+    if len(line) != 69:
+        return f"TLE line {i} must have 69 characters (got {len(line)})"
+    if line[0] != str(i) or line[1] != " ":
+        return f"TLE line {i} must start with '{i} ' (got {line[:2]!r})"
+    if not line[68].isdigit():
+        return f"TLE line {i} checksum column 69 is not a digit ({line[68]!r})"
+    cs = tle_checksum(line)
+    if cs != int(line[68]):
+        return f"TLE line {i} checksum mismatch (column 69 = {line[68]}, computed {cs})"
+    if not fields:
+        return None
     try:
-        inc = float(l2[8:16])
-        ecc = float("0." + l2[26:33].strip())
-        n = float(l2[52:63])
-        float(l1[18:32])
-        day = float(l1[20:32])
-        angles = {"right ascension of the node": float(l2[17:25]),
-                  "argument of perigee": float(l2[34:42]), "mean anomaly": float(l2[43:51])}
+        if i == 1:
+            float(line[18:32])
+            day = float(line[20:32])
+        else:
+            inc = float(line[8:16])
+            ecc = float("0." + line[26:33].strip())
+            n = float(line[52:63])
+            angles = {"right ascension of the node": float(line[17:25]),
+                      "argument of perigee": float(line[34:42]),
+                      "mean anomaly": float(line[43:51])}
     except ValueError:
         return "TLE has a non-numeric orbital element field"
-    if not 1.0 <= day < 367.0:          # (day 400 was read as February of the next year)
-        return f"TLE epoch day of year {day} outside [1, 367)"
+    if i == 1:
+        if not 1.0 <= day < 367.0:      # (day 400 was read as February of the next year)
+            return f"TLE epoch day of year {day} outside [1, 367)"
+        return None
     for what, x in angles.items():
         if not 0.0 <= x < 360.0:
             return f"TLE {what} {x} deg outside [0, 360)"
@@ -652,6 +671,22 @@ def check_tle(line1: str, line2: str) -> str | None:
     if not 0.0 < n < 20.0:
         return f"TLE mean motion {n} rev/day outside (0, 20)"
     return None
+
+
+def check_tle(line1: str, line2: str) -> str | None:
+    """Reason why the two TLE lines are malformed, or None (format, checksum, satnum, ranges)."""
+    for i, line in ((1, line1), (2, line2)):
+        if not isinstance(line, str):
+            return f"TLE line {i} must be a string (got {type(line).__name__})"
+    # (the format of both lines, their satellite numbers, then their fields)
+    for i, line in ((1, line1), (2, line2)):
+        reason = check_tle_line(i, line, fields=False)
+        if reason:
+            return reason
+    l1, l2 = line1.rstrip(), line2.rstrip()
+    if l1[2:7] != l2[2:7]:
+        return f"TLE satellite numbers differ between lines ({l1[2:7]!r} vs {l2[2:7]!r})"
+    return check_tle_line(1, line1) or check_tle_line(2, line2)
 
 
 class TleSource(SkySource):
@@ -709,7 +744,9 @@ class TleSource(SkySource):
         for t in (t0_s, t1_s):
             age = self.tle_age_days(t)
             if abs(age) > self.max_tle_age_days:
-                return (f"TLE is {age:+.1f} days from its epoch at t = {t:g} s (max "
+                # (two decimals: "+3.0 days ... (max 3 days)" read as a contradiction for
+                # 3.03 days: audit helper-134)
+                return (f"TLE is {age:+.2f} days from its epoch at t = {t:g} s (max "
                         f"{self.max_tle_age_days:g} days); get a fresh TLE")
         return None
 
@@ -1225,6 +1262,10 @@ class SampledSource(SkySource):
             i = bad[0]
             raise ValueError(f"{source}: times must be strictly increasing ({rn(i + 1)}, "
                              f"t = {t[i + 1]:.3f} s, follows t = {t[i]:.3f} s)")
+        # the predicts table's row-spacing checks (a duplicated seam row 2 ms after another,
+        # 1 mdeg off, swung the spline 84 mdeg off the path: audit helper-134)
+        check_row_spacing(d, np.unwrap(az, period=360.0), el, source, rn,
+                          PredictsTable.MIN_STEP_S, PredictsTable.MIN_STEP_FRACTION)
         if max_gap_s is None:
             max_gap_s = 2.5 * float(np.median(d))
         max_gap_s = _real("max_gap_s", max_gap_s, 0.0)
@@ -1270,7 +1311,23 @@ class SampledSource(SkySource):
                     f"({self.t_start_s:.1f}..{self.t_end_s:.1f} s after the epoch)")
         return None
 
-    check_window = check_coverage
+    def check_window(self, t0_s: float, t1_s: float) -> str | None:
+        """None if the planning window ``[t0_s, t1_s]`` overlaps the table's span (it is
+        planned over the overlap, :meth:`clip_window`), else the reason. A window the table
+        did not wholly cover was refused: a pass loaded 5 minutes early, a table shorter than
+        the window, the last re-plan before a table's end (its tail held, not tracked: audit
+        helper-134); as a real target, the antenna waits at the first row instead."""
+        if t1_s <= self.t_start_s or t0_s >= self.t_end_s:
+            when = "ended" if t0_s >= self.t_end_s else "starts"
+            return (f"{self.source}: window {t0_s:.1f}..{t1_s:.1f} s and the predicts "
+                    f"({self.t_start_s:.1f}..{self.t_end_s:.1f} s after the epoch) do not "
+                    f"overlap (the table {when} outside it)")
+        return None
+
+    def clip_window(self, t0_s: float, t1_s: float) -> tuple[float, float]:
+        """The part of ``[t0_s, t1_s]`` inside the table's span (the planning window; before
+        it the plan holds the first row, after it the last, out of coverage)."""
+        return max(t0_s, self.t_start_s), min(t1_s, self.t_end_s)
 
     def _azel_rad(self, t):
         t = np.clip(np.asarray(t, dtype=float), self.t_start_s, self.t_end_s)
@@ -1297,15 +1354,23 @@ class PredictsSource(SampledSource):
 
     @classmethod
     def from_file(cls, path, epoch=None, site: Site | None = None,
-                  max_gap_s: float | None = None) -> "PredictsSource":
+                  max_gap_s: float | None = None,
+                  relative_origin_s: float = 0.0) -> "PredictsSource":
         from .files import read_text_lines
         path = os.fspath(path)
         lines = read_text_lines(path, "predicts file")
-        return cls.from_lines(lines, epoch=epoch, site=site, max_gap_s=max_gap_s, source=path)
+        return cls.from_lines(lines, epoch=epoch, site=site, max_gap_s=max_gap_s, source=path,
+                              relative_origin_s=relative_origin_s)
 
     @classmethod
     def from_lines(cls, lines: Iterable[str], epoch=None, site: Site | None = None,
-                   max_gap_s: float | None = None, source: str = "<text>") -> "PredictsSource":
+                   max_gap_s: float | None = None, source: str = "<text>",
+                   relative_origin_s: float = 0.0) -> "PredictsSource":
+        """The table of ``lines``. Times in seconds count from ``relative_origin_s`` after
+        the epoch (negative: the table's time 0 is before it; a node re-plans a table timed
+        from its first load with the epoch now, audit helper-134); UTC times are the SI
+        seconds from the epoch (TAI)."""
+        relative_origin_s = _real("relative_origin_s", relative_origin_s)
         rows: list[list[str]] = []
         linenos: list[int] = []
         ncols = None
@@ -1331,16 +1396,22 @@ class PredictsSource(SampledSource):
         absolute = not _is_number(rows[0][0])
         t: list[float] = []
         vals: list[list[float]] = []
-        jd0 = None
+        jd0 = tai0 = None
         for f_, ln in zip(rows, linenos):
             try:
                 if absolute:
                     j1, j2 = parse_time_utc(f_[0])
                     if jd0 is None:
                         jd0 = epoch_to_jd(epoch) if epoch is not None else (j1, j2)
-                    t.append(((j1 - jd0[0]) + (j2 - jd0[1])) * _DAY_S)
+                        tai0 = _utc_to_tai(*jd0)
+                    # SI seconds after the epoch, from TAI (SkySource.tai's time): the
+                    # difference of ERFA's quasi-JDs, whose leap-second day has 86 401 s,
+                    # put the rows of that day up to 1 s early (audit helper-134; the same
+                    # as audit helper-85 for the epoch of a SkySource)
+                    a1, a2 = _utc_to_tai(j1, j2)
+                    t.append(((a1 - tai0[0]) + (a2 - tai0[1])) * _DAY_S)
                 else:
-                    t.append(float(f_[0]))
+                    t.append(float(f_[0]) + relative_origin_s)
                 vals.append([float(c) for c in f_[1:]])
             except ValueError as exc:
                 raise ValueError(f"{source}:{ln}: malformed row {','.join(f_)!r}: {exc}") from None

@@ -254,6 +254,30 @@ def _inconsistent_step(i: int, rates: tuple[np.ndarray, ...]) -> bool:
     return False
 
 
+def check_row_spacing(d_s: np.ndarray, az_deg: np.ndarray, el_deg: np.ndarray, source: str,
+                      rn, min_step_s: float = 1e-3, min_fraction: float = 0.1) -> None:
+    """ValueError with the reason when a table's rows are too close: a step ``d_s`` (the
+    time differences, increasing times) under ``min_step_s`` (no rate can be taken), or
+    under ``min_fraction`` of the median step with a rate unlike its neighbours' (a
+    duplicated row: the spline rings between them). ``az_deg`` unwrapped; ``rn(i)`` names
+    row ``i``. One check for the ``predicts`` table and ``dsn_predicts`` (the DSN source
+    took rows 2 ms apart that the table refused: audit helper-134)."""
+    bad = np.flatnonzero(d_s < min_step_s)
+    if bad.size:
+        i = bad[0]
+        raise ValueError(f"{source}: {rn(i)} and {rn(i + 1)} are {d_s[i]:.3g} s apart (less "
+                         f"than {min_step_s:g} s: no rate can be taken between them)")
+    med = float(np.median(d_s))
+    short = np.flatnonzero(d_s < min_fraction * med)
+    rates = (np.diff(az_deg) / d_s, np.diff(el_deg) / d_s) if short.size else ()
+    for i in short:
+        if _inconsistent_step(i, rates):
+            raise ValueError(f"{source}: {rn(i)} and {rn(i + 1)} are {d_s[i]:.3g} s apart "
+                             f"(less than {min_fraction:g} x the median step "
+                             f"{med:g} s) with a rate unlike their neighbours': a "
+                             "duplicated row? (the spline rings between them)")
+
+
 class PredictsTable(Profile):
     """Time-tagged az/el predicts interpolated with a cubic spline (scipy ``CubicSpline``).
 
@@ -329,21 +353,10 @@ class PredictsTable(Profile):
             raise ValueError(f"{source}: time_s must be strictly increasing; {rn(i + 1)} "
                              f"(t = {float(t[i + 1]):g}) follows {rn(i)} "
                              f"(t = {float(t[i]):g})")
-        bad = np.flatnonzero(d < self.MIN_STEP_S)
-        if bad.size:
-            i = bad[0]
-            raise ValueError(f"{source}: {rn(i)} and {rn(i + 1)} are {d[i]:.3g} s apart (less "
-                             f"than {self.MIN_STEP_S:g} s: no rate can be taken between them)")
         med = float(np.median(d))
         az_u = np.degrees(np.unwrap(np.radians(az)))   # the north crossing (class doc)
-        short = np.flatnonzero(d < self.MIN_STEP_FRACTION * med)
-        rates = (np.diff(az_u) / d, np.diff(el) / d) if short.size else ()
-        for i in short:
-            if _inconsistent_step(i, rates):
-                raise ValueError(f"{source}: {rn(i)} and {rn(i + 1)} are {d[i]:.3g} s apart "
-                                 f"(less than {self.MIN_STEP_FRACTION:g} x the median step "
-                                 f"{med:g} s) with a rate unlike their neighbours': a "
-                                 "duplicated row? (the spline rings between them)")
+        check_row_spacing(d, az_u, el, source, rn, self.MIN_STEP_S,
+                          self.MIN_STEP_FRACTION)
         gap = 2.5 * med
         bad = np.flatnonzero(d > gap)
         if bad.size:

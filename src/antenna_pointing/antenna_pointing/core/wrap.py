@@ -813,6 +813,14 @@ def plan_track(source, t0_s: float, t1_s: float, limits: TrackLimits | None = No
     reason = check(t0_s, t1_s) if check else None
     if reason:
         raise TrackRefused(reason)
+    clip = getattr(source, "clip_window", None)
+    if clip is not None:
+        # a table planned over the part of the window it covers: the plan holds its first
+        # row (the rise point) before, its last after (audit helper-134)
+        t_from = t0_s
+        t0_s, t1_s = clip(t0_s, t1_s)
+        if t0_s > t_from:
+            start_state = None          # (the command at the window's start, not the table's)
     default_grid = dt_s is None
     if default_grid:
         dt_s = max(0.5, (t1_s - t0_s) / 4000.0)

@@ -54,7 +54,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from antenna_pointing.core.targets import (BODIES, Site, make_source, sun_avoidance_reason,
+from antenna_pointing.core.targets import (BODIES, PredictsSource, Site, check_tle_line,
+                                           make_source, sun_avoidance_reason,
                                            sun_path_separation_deg, sun_separation_deg)
 from antenna_pointing.core.controller import stopping_point_deg
 from antenna_pointing.core.trajectory import PROFILE_NAMES, Continued, make_profile
@@ -245,6 +246,14 @@ class Active:
         #: lock-step: the run (TrajectoryPredictNode._run) its t0_ns was taken in; None:
         #: before the first tick (not sim time); ANY_RUN: not checked
         self.run = run
+        #: a dsn_predicts table's time 0 (ns; None: t0_ns), which its rows timed in seconds
+        #: count from: its first load, kept by its re-plans and the changes that go on with it
+        #: (planned with the epoch now, the table restarted at row 0: audit helper-134)
+        self.origin_ns = None
+
+    @property
+    def table_origin_ns(self) -> int | None:
+        return self.t0_ns if self.origin_ns is None else self.origin_ns
 
 
 class OutsideLimits(ValueError):
@@ -522,6 +531,21 @@ def acquisition_plan(v: dict, epoch, start: tuple[float, float] | None,
     return AcquisitionRoute(plan.route, profile, plan.name), plan
 
 
+def check_predicts_file(path: str) -> None:
+    """ValueError with both reasons unless ``path`` is a predicts (test CSV) or a
+    dsn_predicts file (:class:`~antenna_pointing.core.targets.PredictsSource`)."""
+    try:
+        make_profile('predicts', path=path)
+        return
+    except ValueError as exc:
+        as_csv = str(exc)
+    try:
+        PredictsSource.from_file(path)
+    except ValueError as exc:
+        raise ValueError(f'neither a predicts CSV ({as_csv}) nor a dsn_predicts file '
+                         f'({exc})') from None
+
+
 def site_from(v: dict) -> Site:
     """The observing site and atmosphere of the node parameters ``v``."""
     return Site.from_params(v['site_lat_deg'], v['site_lon_deg'], v['site_height_m'],
@@ -534,7 +558,7 @@ def site_from(v: dict) -> Site:
 
 def build_profile(v: dict, epoch: dt.datetime, current_az_deg: float | None,
                   start_state: dict | None = None, from_s: float = 0.0,
-                  branch_ref_az_deg: float | None = None):
+                  branch_ref_az_deg: float | None = None, table_origin_s: float = 0.0):
     """(profile, unavoidable error mdeg) for the parameter set `v` (ValueError with a reason).
 
     Test profiles start at profile time 0; a real target is planned over the window from `epoch`
@@ -543,7 +567,8 @@ def build_profile(v: dict, epoch: dt.datetime, current_az_deg: float | None,
     A test profile or table that goes on from its own time ``from_s`` (``epoch`` its time 0)
     stays on the cable-wrap branch of its command ``branch_ref_az_deg`` (a wrap change flipped
     a sine 360 deg), and a table's Sun check covers its rows from ``from_s`` on (a conjunction
-    20 minutes past stopped the track: review helper-105)."""
+    20 minutes past stopped the track: review helper-105). A dsn_predicts table's rows timed
+    in seconds count from ``table_origin_s`` after ``epoch`` (its first load: 0 or less)."""
     name = v['profile']
     lim = limits_from(v)
     if name in ('step', 'ramp', 'sine', 'acquire_track'):
@@ -624,7 +649,8 @@ def build_profile(v: dict, epoch: dt.datetime, current_az_deg: float | None,
     elif name == 'dsn_predicts':
         if not v['predicts_file']:
             raise ValueError('profile dsn_predicts needs predicts_file')
-        src = make_source('predicts', site, epoch, predicts_file=v['predicts_file'])
+        src = make_source('predicts', site, epoch, predicts_file=v['predicts_file'],
+                          relative_origin_s=table_origin_s)
     else:
         raise ValueError(f'unknown profile {name!r}')
     zone = v['sun_avoidance_deg']
@@ -766,8 +792,17 @@ class TrajectoryPredictNode(Node):
             if changes.get('predicts_file') and candidate['profile'] not in ('dsn_predicts',
                                                                               'predicts'):
                 # a new file is checked at once, whichever profile is active (profile
-                # predicts: by build_profile below, once: a 44-MB table was parsed twice)
-                make_profile('predicts', path=changes['predicts_file'])
+                # predicts: by build_profile below, once: a 44-MB table was parsed twice),
+                # as either profile's file: the profile that uses it comes later (a DSN file
+                # read as the test CSV was refused, so dsn_predicts could not be selected one
+                # parameter at a time: audit helper-134); it is checked for it then
+                check_predicts_file(changes['predicts_file'])
+            for i in (1, 2):        # a TLE line when it is set (the pair when planned)
+                line = changes.get(f'tle_line{i}')
+                if line and candidate['profile'] != 'tle':
+                    reason = check_tle_line(i, line)
+                    if reason:
+                        raise ValueError(f'tle_line{i}: {reason}')
             # the epoch of the plan is the instant it starts from (t0_ns): taken after the
             # planning, t0 made the command lag the target by the planning time (0.2 s for a
             # keyhole plan: 155 mdeg on a LEO pass)
@@ -784,6 +819,9 @@ class TrajectoryPredictNode(Node):
                 from_s = (t0_ns - cont.t0_ns) * 1e-9 + getattr(cont.profile, 'offset_s', 0.0)
                 ref = cont.profile.sample((t0_ns - cont.t0_ns) * 1e-9).az_deg
             going_on = {'from_s': from_s, 'branch_ref_az_deg': ref} if ref is not None else {}
+            origin_ns = self._table_origin_ns(candidate, changes, t0_ns)
+            if origin_ns != t0_ns:          # (a dsn_predicts table going on)
+                going_on['table_origin_s'] = (origin_ns - t0_ns) * 1e-9
             profile, err = build_profile(candidate, self._utc_of(t0_ns - int(from_s * 1e9)),
                                          self.enc_az, start, **going_on)
             if from_s:
@@ -816,7 +854,24 @@ class TrajectoryPredictNode(Node):
                 self._candidate = Active(profile, self._mode_of(candidate['profile']),
                                          candidate['profile'], candidate['target_name'],
                                          t0_ns, err, run=run)
+                self._candidate.origin_ns = origin_ns
         return None
+
+    def _table_origin_ns(self, v: dict, changes: dict, now_ns: int) -> int:
+        """The time 0 (ns) of the dsn_predicts table ``v`` plans: that of the table
+        commanded (pending or active: a TRACK of it in this lock-step run) unless its file
+        changes; else ``now_ns`` (loaded now). Its re-plans and the changes that go on with
+        it kept restarting a table timed in seconds at row 0 (audit helper-134)."""
+        if v['profile'] != 'dsn_predicts' or 'predicts_file' in changes:
+            return now_ns
+        with self._lock:
+            a = self._candidate
+        if a is None:
+            a = getattr(self, 'active', None)
+        if (a is None or a.mode != 'TRACK' or a.source != 'dsn_predicts'
+                or a.table_origin_ns is None or a.run not in (ANY_RUN, self._run_now())):
+            return now_ns
+        return a.table_origin_ns
 
     def _replan_start(self, v: dict, t0_ns: int) -> dict | None:
         """The active command at ``t0_ns`` as a plan's start state, while ``_replan_check``
@@ -1122,7 +1177,7 @@ class TrajectoryPredictNode(Node):
                     self.get_logger().warning(
                         f'{c.mode} {c.source}: timed in another lock-step run (before the '
                         'plant started over, or before its first tick): started at this tick')
-                    c.t0_ns = None
+                    c.t0_ns = c.origin_ns = None
                     inner = getattr(c.profile, 'profile', None)     # (a route's or a
                     if isinstance(c.profile, Continued) or isinstance(inner, Continued):
                         # went on in that run: from its start here, as a new request
@@ -1271,7 +1326,7 @@ class TrajectoryPredictNode(Node):
             st.values['tle_age_days'] = f'{age:.2f}'
             if abs(age) > TLE_AGE_WARN_DAYS:
                 st.level = DiagnosticStatus.WARN
-                st.message = (f'TLE {age:+.1f} days from its epoch (more than '
+                st.message = (f'TLE {age:+.2f} days from its epoch (more than '
                               f'{TLE_AGE_WARN_DAYS:g}: ~0.1 deg per day on a LEO, get a fresh '
                               'one); ' + st.message)
         if a.mode in ('TRACK', 'TEST') and self.last_msg is not None and not self.in_coverage:
