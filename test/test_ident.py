@@ -536,3 +536,132 @@ def test_okid_blocks_solve_a_rank_deficient_input_as_the_full_least_squares():
     tracemalloc.stop()
     assert np.max(np.abs(blocks - full)) <= 1e-6 * np.max(np.abs(full)) + 1e-9
     assert peak < 1.5 * 16 * 2**20
+
+
+# --- audit helper-135 ------------------------------------------------------------------------
+def _servo_mcap_runs(path, samples, encoder_rate_hz=None):
+    """An MCAP of /servo_state: ``samples`` is a list of ``(tick, stamp_s, mode)``; with
+    ``encoder_rate_hz`` an /encoder message reporting that plant servo rate."""
+    from antenna_interfaces.msg import EncoderState, ServoState
+    from antenna_pointing.record import Recorder
+    rec = Recorder(_NoRosNode(), path, ['/servo_state', '/encoder'])
+    for k, s, mode in samples:
+        ns = int(round(s * 1e9))
+        m = ServoState()
+        m.mode, m.ticks = mode, k
+        m.header.stamp.sec, m.header.stamp.nanosec = ns // 10**9, ns % 10**9
+        m.el.velocity_command_deg_s = 0.01 * math.sin(k)
+        rec.write('/servo_state', m, t_ns=ns)
+        if encoder_rate_hz is not None and k == samples[0][0]:
+            e = EncoderState()
+            e.servo_rate_hz = float(encoder_rate_hz)
+            rec.write('/encoder', e, t_ns=ns)
+    rec.close()
+    return path
+
+
+def test_mcap_test_interrupted_by_an_encoder_loss_is_refused(tmp_path):
+    """M1: the tick count stops during an encoder outage (no servo state), the clock does
+    not: a 3-s outage of a 50-Hz test was spliced into the record, its rate read as 38 Hz.
+    Now a stamp step above 1.5 servo periods is refused, saying where and how long; so is a
+    stamp rate that disagrees with the plant's servo_rate_hz on /encoder."""
+    from antenna_pointing.ident_cli import recording_from_mcap
+    ok = [(k, k / 50.0, "IDENT") for k in range(1, 801)]
+    assert recording_from_mcap(_servo_mcap_runs(tmp_path / "ok.mcap", ok, 50.0)).rate_hz \
+        == pytest.approx(50.0)
+    cut = [(k, k / 50.0 + (3.0 if k > 400 else 0.0), "IDENT") for k in range(1, 801)]
+    with pytest.raises(ValueError, match=r"interrupted for 3.02 s after tick 400 .*encoder "
+                                         r"loss"):
+        recording_from_mcap(_servo_mcap_runs(tmp_path / "cut.mcap", cut))
+    with pytest.raises(ValueError, match=r"servo rate of 50 Hz, but the plant on /encoder "
+                                         r"reports servo_rate_hz 100"):
+        recording_from_mcap(_servo_mcap_runs(tmp_path / "rate.mcap", ok, 100.0))
+
+
+def test_mcap_with_two_tests_names_them_and_test_picks_one(tmp_path):
+    """L4: a second test in the recording (IDENT_DONE / IDENT_POSITIONING ticks between) was
+    refused as "1000 servo ticks missing (dropped messages)".  Now the tests are listed and
+    --test N picks one; a gap inside one test is still "dropped messages"."""
+    from antenna_pointing import ident_cli
+    from antenna_pointing.ident_cli import recording_from_mcap
+    runs = [(k, k / 50.0, "IDENT" if k <= 400 or k > 500 else
+             ("IDENT_DONE" if k < 420 else "IDENT_POSITIONING")) for k in range(1, 901)]
+    p = _servo_mcap_runs(tmp_path / "two.mcap", runs)
+    with pytest.raises(ValueError, match=r"2 white-noise tests in the recording \(1: ticks "
+                                         r"1-400, 2: ticks 501-900\): pick one with --test N"):
+        recording_from_mcap(p)
+    second = recording_from_mcap(p, test=2)
+    assert len(second.t) == 400 and second.config["test"] == 2
+    assert len(recording_from_mcap(p, test=1).t) == 400
+    with pytest.raises(ValueError, match=r"--test 3 asked for, but the recording holds 2"):
+        recording_from_mcap(p, test=3)
+    with pytest.raises(ValueError, match="holds one test"):
+        ident_cli.load_recording(ident.white_noise_test("el", 10.0).save(tmp_path / "a.csv"),
+                                 test=1)
+    gap = [s for s in runs if s[0] != 600]
+    with pytest.raises(ValueError, match="1 servo ticks missing"):
+        recording_from_mcap(_servo_mcap_runs(tmp_path / "gap.mcap", gap), test=2)
+
+
+def test_cli_axis_matches_the_recordings_axis_whatever_its_case(tmp_path, capsys, clean_rec):
+    """L3: `identify EL.csv --axis el` was refused "--axis el given, but ... is a test of EL
+    (config axis 'EL')"; the core normalises the case, the CLI now does too."""
+    from antenna_pointing import ident_cli
+    rec = ident.Recording(clean_rec.t, clean_rec.u, clean_rec.y, clean_rec.rate_hz,
+                          {**clean_rec.config, "axis": " EL"})
+    p = rec.save(tmp_path / "EL.csv")
+    assert ident_cli.main(["identify", str(p), "--axis", "el"]) == 0, capsys.readouterr().err
+    assert ident_cli.main(["identify", str(p), "--axis", "az"]) == 2
+    assert "is a test of EL" in capsys.readouterr().err
+
+
+def test_truncated_or_short_csv_rows_and_a_diverging_okid_are_refused_with_the_reason(
+        tmp_path, capsys):
+    """L6: a CSV cut mid-number loaded, and its last sample (5.6e-9 deg off) made the OKID
+    recursion overflow: "SVD did not converge".  L7: 2-field rows under a 3-column header
+    were reshaped into scrambled channels."""
+    from antenna_pointing import ident_cli
+    rec = ident.white_noise_test("el", 120.0, seed=0)
+    txt = rec.save(tmp_path / "el.csv").read_text()
+    (tmp_path / "trunc.csv").write_text(txt[:-7])
+    assert ident_cli.main(["identify", str(tmp_path / "trunc.csv")]) == 2
+    assert "has no newline: a truncated file?" in capsys.readouterr().err
+    (tmp_path / "bad.csv").write_text("t_s,u_deg_s,y_deg\n" + "".join(
+        f"{k / 30},{0.01 * math.sin(k)}\n" for k in range(3000)))
+    with pytest.raises(ValueError, match=r"line 2 has 2 field\(s\), the header 3"):
+        ident.Recording.load(tmp_path / "bad.csv")
+    y = rec.y.copy()
+    y[-1] -= 5.58e-9
+    cut = ident.Recording(rec.t, rec.u, y, rec.rate_hz, dict(rec.config))
+    with pytest.raises(ValueError, match=r"OKID diverged.*truncated sample.*markov='fft'"):
+        ident.identify(cut, axis="el")
+    assert ident.identify(rec, axis="el").metrics["fundamental_hz"] == pytest.approx(
+        ident.fundamental_frequency_hz(ident.true_axis_model("el")), rel=0.01)
+
+
+def test_identified_design_model_starts_with_the_fundamental_in_wind():
+    """M2: in the book's test wind (scenario fig3_8_identification: 12 km/h, 300 s) the
+    truncation to 13 stable states split a mode, and the half left was a real pole at
+    0.08 Hz: the design model's first block, which q_f[0] (Fig. 8.17b) weighted instead of
+    the 1.95-Hz fundamental.  Within --reduce the mode cannot be kept whole (audit helper-54's
+    rule: one state more), so the pole goes after the flexible modes, with a warning."""
+    from antenna_pointing.core.lqg import expand_mode_weights
+    from antenna_pointing.core.model_prep import prepare_design_model
+    rec = ident.white_noise_test("el", 300.0, wind_kmh=12.0, seed=0, wind_seed=1)
+    res = ident.identify(rec, order=40, reduce=14, axis="el")
+    dm, f0 = res.design_model, res.metrics["fundamental_hz"]
+    assert res.reduced.nstates <= 14
+    assert f0 == pytest.approx(ident.fundamental_frequency_hz(ident.true_axis_model("el")),
+                               rel=0.01)
+    assert dm.mode_sizes[0] == 2 and dm.mode_freqs_hz[0] == pytest.approx(f0, rel=1e-6)
+    assert np.all(expand_mode_weights(dm, [5.0])[:2] == 5.0)
+    lam = np.linalg.eigvals(np.asarray(res.reduced.A))
+    slow = [x for x in lam if abs(x.imag) < 1e-9 and 1e-6 < abs(x) < 2 * np.pi * f0]
+    assert slow, "the record of the finding has the slow real pole"
+    assert dm.mode_sizes[-1] == 1 and dm.mode_freqs_hz[-1] < f0
+    assert [w for w in res.metrics["warnings"] if "lqg_q_f[0]" in w and "real pole" in w]
+    # the same model: only its states are permuted
+    before = prepare_design_model(res.reduced, order=None, axis="el")
+    f = np.array([0.1, 1.0, 1.95, 3.0, 6.0])
+    assert np.allclose(ident.discrete_frf(dm.to_ss(), f), ident.discrete_frf(before.to_ss(), f),
+                       rtol=1e-8)

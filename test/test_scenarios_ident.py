@@ -1,4 +1,6 @@
 """Scenario fig3_8_identification (Ch. 3.2, Fig. 3.8)."""
+import pytest
+
 from antenna_pointing.core.scenario_index import SCENARIOS, run_scenario
 
 #: the suite's acceptance limits (not the book's): identified model within 3.5 dB of the
@@ -22,5 +24,8 @@ def test_fig3_8_identification_metrics():
     # audit helper-80: in 12 km/h wind no Hankel singular value falls below the 1e-8 floor,
     # so the order is the old fixed 40 (M3); the model fits its data, no warning (H1)
     assert m["era_order"] == 40
-    assert m["fit_error_db_max"] < 3.0 and m["n_warnings"] == 0
+    # audit helper-135, M2: the one warning is the truncation's slow real pole, put after the
+    # flexible modes so that q_f[0] of Fig. 8.17b weights the fundamental
+    assert m["fit_error_db_max"] < 3.0 and m["n_warnings"] <= 1
+    assert m["design_model_first_mode_hz"] == pytest.approx(m["fundamental_hz"], rel=1e-6)
     assert len(r["series"]["f_hz"]) == len(r["series"]["coherence"]) > 50

@@ -1,6 +1,6 @@
 """`antenna-pointing ident ...`: velocity-loop identification from white-noise tests (Ch. 3).
 
-    identify RECORDING.mcap|.npz|.csv [--axis el] [--out MODEL.npz] [--order 40] [--reduce 14] [--plots DIR]
+    identify RECORDING.mcap|.npz|.csv [--axis el] [--test N] [--out MODEL.npz] [--order 40] [--reduce 14] [--plots DIR]
              [--markov okid|fft] [--diameter 34] [--sv-tol 1e-8]
     simulate-test OUT.npz|OUT.csv [--axis el] [--wind-kmh 12] [--duration 600]
              [--rate 30] [--amplitude 0.01] [--closed-loop] [--el 45] [--seed 0]
@@ -17,7 +17,10 @@ with the core plant (no ROS).
 values fall below ``--sv-tol`` of the largest (0: exactly ``--order``), and the reduction drops
 states that carry nothing (a rigid antenna: 2 states).  ``--axis`` is the tested axis: for an
 .mcap it picks the axis, for .npz/.csv it names the design model's axis and a recording whose
-``config`` says it tested the other axis is refused.  Memory: OKID's least squares is kept, about,
+``config`` says it tested the other axis is refused (its case ignored).  ``--test N``: an
+.mcap holding several tests (runs of ``IDENT`` ticks) is refused with their list unless N
+picks one; a test interrupted (a stamp step above 1.5 servo periods: an encoder loss) is
+refused, as are dropped messages.  Memory: OKID's least squares is kept, about,
 within ``core.ident.MAX_OKID_LSQ_BYTES`` (128 MiB): a longer recording's equations are reduced
 block by block (a tall-skinny QR; every sample is used), a rate whose 5-s OKID horizon alone needs more
 (above ~330 Hz) is refused with the reason; warnings (the model far from the data, a lossy
@@ -48,6 +51,9 @@ def build_parser(ap: argparse.ArgumentParser | None = None) -> argparse.Argument
                    help="the tested axis: .mcap: picks it (default: the one with the larger "
                    "input); .npz/.csv: the design model's axis, refused if the recording's "
                    "config names the other one")
+    p.add_argument("--test", type=int, default=None, metavar="N",
+                   help=".mcap holding several white-noise tests (runs of IDENT ticks): the "
+                   "N-th, 1-based (refused without it when there are several)")
     p.add_argument("--out", default=None, help="design model file (.npz/.json)")
     p.add_argument("--order", type=int, default=40,
                    help="largest identified order (eq 3.13)")
@@ -65,7 +71,10 @@ def build_parser(ap: argparse.ArgumentParser | None = None) -> argparse.Argument
     s.add_argument("--wind-kmh", type=float, default=12.0)
     s.add_argument("--duration", type=float, default=600.0, help="test length s")
     s.add_argument("--rate", type=float, default=30.0, help="sampling rate Hz")
-    s.add_argument("--amplitude", type=float, default=0.01, help="noise std deg/s")
+    s.add_argument("--amplitude", type=float, default=0.01,
+                   help="noise std deg/s (below the book's 5 %% of the rate limit, Ch. 3.1.2: "
+                   "the 0.4 deg/s^2 acceleration limit allows about 0.013 deg/s a sample at "
+                   "30 Hz; README)")
     s.add_argument("--closed-loop", action="store_true", help="Fig. 3.3 configuration")
     s.add_argument("--el", type=float, default=45.0, help="elevation deg")
     s.add_argument("--seed", type=int, default=0)
@@ -128,23 +137,33 @@ def _plots(res, rec, outdir: Path) -> list[Path]:
     return paths
 
 
-def recording_from_mcap(path, axis: str | None = None):
+def recording_from_mcap(path, axis: str | None = None, test: int | None = None):
     """The white-noise test in a ROS 2 MCAP recording (``antenna-pointing record``) as a
     :class:`~antenna_pointing.core.ident.Recording`.
 
     Reads /servo_state (one message per servo tick: the velocity command sent, incl. the test
     signal, and the encoder), keeps the ticks of mode ``IDENT`` (the test running), and takes
     the axis with the larger input variance unless ``axis`` is given.  Sample time = servo tick
-    count times the servo period (the median stamp spacing); a gap in the tick count (dropped
-    messages) is refused with the reason, as is a recording without /servo_state or without a
-    test."""
+    count times the servo period (the least-squares slope of the stamps,
+    :func:`servo_period_s`).  Refused with the reason: a gap in the tick count (dropped
+    messages); a stamp step above 1.5 servo periods (the test interrupted, e.g. by an encoder
+    loss: no servo state is published then and the tick count stops, so the two stretches
+    would be spliced; audit helper-135, M1); a period that disagrees (by more than 1 %) with
+    the plant's ``servo_rate_hz`` on /encoder when that is recorded; a recording without
+    /servo_state or without a test.
+
+    ``test``: a recording can hold several tests (``ident_mode`` set again, e.g. AZ at several
+    elevations, Ch. 3.2.4): runs of ``IDENT`` ticks separated by other modes.  With more than
+    one, ``test`` (1-based, in recording order) picks one; without it the recording is refused
+    with the list of tests (audit helper-135, L4: it was refused as "dropped messages")."""
     from antenna_pointing.core import ident
     from mcap.reader import make_reader
     from antenna_pointing.cli import check_input_file, exc_reason
     path = Path(check_input_file(path, "recording"))
     from rclpy.serialization import deserialize_message
     from antenna_pointing.record import message_class
-    ticks, stamps, u, y = [], [], {"az": [], "el": []}, {"az": [], "el": []}
+    runs, prev_ident = [], False           # one dict of lists per run of IDENT ticks
+    plant_rates = set()
     seen_topics = set()
     try:
         with open(path, "rb") as f:
@@ -154,23 +173,46 @@ def recording_from_mcap(path, axis: str | None = None):
                 raise ValueError(f"{path}: no /servo_state in the recording (topics "
                                  f"{sorted(seen_topics)}); record it with antenna-pointing "
                                  "record FILE.mcap")
-            for schema, _, message in reader.iter_messages(topics=["/servo_state"]):
+            topics = ["/servo_state"] + (["/encoder"] if "/encoder" in seen_topics else [])
+            for schema, channel, message in reader.iter_messages(topics=topics):
                 m = deserialize_message(message.data, message_class(schema.name))
-                if m.mode != "IDENT":
+                if channel.topic == "/encoder":
+                    rate = float(getattr(m, "servo_rate_hz", 0.0) or 0.0)
+                    if rate > 0.0:
+                        plant_rates.add(rate)
                     continue
-                ticks.append(m.ticks)
-                stamps.append(m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec)
+                if m.mode != "IDENT":
+                    prev_ident = False
+                    continue
+                if not prev_ident:
+                    runs.append({"ticks": [], "stamps": [], "u": {"az": [], "el": []},
+                                 "y": {"az": [], "el": []}})
+                prev_ident = True
+                r = runs[-1]
+                r["ticks"].append(m.ticks)
+                r["stamps"].append(m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec)
                 for ax in ("az", "el"):
                     a = getattr(m, ax)
-                    u[ax].append(a.velocity_command_deg_s)
-                    y[ax].append(a.encoder_deg)
+                    r["u"][ax].append(a.velocity_command_deg_s)
+                    r["y"][ax].append(a.encoder_deg)
     except ValueError:
         raise
     except Exception as exc:       # not an MCAP file, truncated, ...
         raise ValueError(f"{path}: cannot read as MCAP: {exc_reason(exc)}") from exc
-    if len(ticks) < 2:
+    runs = [r for r in runs if len(r["ticks"]) >= 2] or runs
+    if not runs or len(runs[0]["ticks"]) < 2:
         raise ValueError(f"{path}: no white-noise test in the recording (no /servo_state in "
                          "mode IDENT: set position_controller ident_mode while recording)")
+    if test is not None and not (isinstance(test, int) and 1 <= test <= len(runs)):
+        raise ValueError(f"{path}: --test {test} asked for, but the recording holds "
+                         f"{len(runs)} test(s) (1..{len(runs)})")
+    if len(runs) > 1 and test is None:
+        spans = ", ".join(f"{k + 1}: ticks {r['ticks'][0]}-{r['ticks'][-1]}"
+                          for k, r in enumerate(runs))
+        raise ValueError(f"{path}: {len(runs)} white-noise tests in the recording ({spans}): "
+                         "pick one with --test N (or record one test per file)")
+    r = runs[(test or 1) - 1]
+    ticks, stamps, u, y = r["ticks"], r["stamps"], r["u"], r["y"]
     ticks = np.asarray(ticks)
     steps = np.diff(ticks)
     if np.any(steps < 1):
@@ -182,13 +224,36 @@ def recording_from_mcap(path, axis: str | None = None):
         raise ValueError(f"{path}: {gaps} servo ticks missing from the test (dropped messages: "
                          f"{int(np.sum(steps > 1))} gap(s), the longest {int(steps[k]) - 1} "
                          f"ticks after tick {int(ticks[k])}): the spectra need every sample")
-    dt = servo_period_s(ticks, 1e-9 * (np.asarray(stamps) - stamps[0]))   # ns near 1.8e18
+    stamps_s = 1e-9 * (np.asarray(stamps) - stamps[0])       # ns near 1.8e18
+    # audit helper-135, M1: an encoder outage stops the tick count (no servo state without
+    # encoder samples) but not the clock: the ticks before and after it are consecutive, and
+    # the 3-s outage of a 50-Hz test was spliced in, its rate read as 38 Hz.  The median step
+    # is the period whatever the outage does to the least-squares slope.
+    ds = np.diff(stamps_s)
+    period = float(np.median(ds)) if len(ds) else 0.0
+    if period > 0 and np.any(ds > 1.5 * period):
+        k = int(np.argmax(ds))
+        n_long = int(np.sum(ds > 1.5 * period))
+        raise ValueError(f"{path}: the test was interrupted for {ds[k]:.3g} s after tick "
+                         f"{int(ticks[k])} ({n_long} stamp step(s) above 1.5 servo periods of "
+                         f"{period:.4g} s; an encoder loss? no servo state is published "
+                         "without encoder samples): the stretches before and after would be "
+                         "spliced, and the spectra need every sample; repeat the test")
+    dt = servo_period_s(ticks, stamps_s)
     if not dt > 0:
         raise ValueError(f"{path}: time stamps do not advance")
+    for rate in sorted(plant_rates):
+        if abs(rate * dt - 1.0) > 0.01:
+            raise ValueError(f"{path}: the test's stamps give a servo rate of {1.0 / dt:.4g} Hz, "
+                             f"but the plant on /encoder reports servo_rate_hz {rate:g}: the "
+                             "stamps are not one per servo tick (a clock jump, sim time "
+                             "paused?)")
     if axis is None:
         axis = max(("az", "el"), key=lambda ax: float(np.std(u[ax])))
     t = (ticks - ticks[0]) * dt
     cfg = {"source": str(path), "axis": axis, "servo_ticks": int(len(ticks))}
+    if len(runs) > 1:
+        cfg["test"] = int(test)
     return ident.Recording(t, np.asarray(u[axis]), np.asarray(y[axis]), 1.0 / dt, cfg)
 
 
@@ -222,9 +287,11 @@ def servo_period_s(ticks, stamps) -> float:
 RECORDING_SUFFIXES = (".mcap", ".npz", ".csv")
 
 
-def load_recording(path, axis: str | None = None):
+def load_recording(path, axis: str | None = None, test: int | None = None):
     """A recording by its suffix (.mcap, .npz, .csv) as a core.ident.Recording; ValueError
-    with the reason (not a regular file, empty, not the format its suffix says, ...)."""
+    with the reason (not a regular file, empty, not the format its suffix says, ...).
+    ``test``: which test of an .mcap holding several (:func:`recording_from_mcap`); refused for
+    .npz/.csv (one test per file)."""
     import zipfile
     from antenna_pointing.cli import check_input_file, exc_reason
     from antenna_pointing.core import ident
@@ -234,7 +301,10 @@ def load_recording(path, axis: str | None = None):
         raise ValueError(f"cannot read recording {str(path)!r}: unsupported format "
                          f"{suffix or '(no extension)'} (use {', '.join(RECORDING_SUFFIXES)})")
     if suffix == ".mcap":
-        return recording_from_mcap(path, axis)
+        return recording_from_mcap(path, axis, test)
+    if test is not None:
+        raise ValueError(f"--test {test}: {str(path)!r} is a {suffix} recording, which holds "
+                         "one test (--test picks one of an .mcap)")
     if suffix == ".npz" and not zipfile.is_zipfile(path):
         raise ValueError(f"cannot read recording {str(path)!r}: not an .npz archive, or a "
                          "truncated one (numpy savez: a zip of arrays t, u, y, rate_hz)")
@@ -273,11 +343,13 @@ def _identify(a) -> int:
     if a.plots:
         check_output_dir(a.plots, "--plots")
     print(f"loading {a.recording}")
-    rec = load_recording(a.recording, a.axis)
+    rec = load_recording(a.recording, a.axis, a.test)
     reason = ident.validate_recording(rec, okid_order=a.order if a.markov == "okid" else None)
     if reason:
         raise ValueError(f"bad recording: {reason}")
-    rec_axis = rec.config.get("axis", "")
+    # normalised as core.ident.identify does (audit helper-135, L3: "EL" was refused for
+    # --axis el, a message that contradicted itself)
+    rec_axis = str(rec.config.get("axis", "") or "").strip().lower()
     if a.axis and rec_axis and rec_axis != a.axis:
         # audit helper-80, L2: --axis was ignored for .npz/.csv
         raise ValueError(f"--axis {a.axis} given, but {a.recording} is a test of "

@@ -155,7 +155,7 @@ class Recording:
         if path.suffix == ".csv":
             rate, cfg, rows, header = None, {}, [], None
             with path.open() as fh:
-                for line in fh:
+                for lineno, line in enumerate(fh, 1):
                     s = line.strip()
                     if not s:
                         continue
@@ -169,13 +169,24 @@ class Recording:
                     if header is None:
                         header = [h.strip() for h in s.split(",")]
                         continue
-                    rows.append([float(v) for v in s.split(",")])
+                    fields = s.split(",")
+                    if len(fields) != len(header):
+                        # audit helper-135, L7: 3000 rows of 2 values under a 3-column
+                        # header were reshaped into 2000 rows of scrambled channels
+                        raise ValueError(f"{path}: line {lineno} has {len(fields)} field(s), "
+                                         f"the header {len(header)} ({','.join(header)})")
+                    if not line.endswith("\n"):
+                        # audit helper-135, L6: a file cut mid-number (written while read)
+                        # loaded, and its last sample made OKID diverge
+                        raise ValueError(f"{path}: the last line ({lineno}) has no newline: "
+                                         "a truncated file? (a row may be cut mid-number)")
+                    rows.append([float(v) for v in fields])
             if header is None:
                 raise ValueError(f"{path}: no header line (need t_s,u_deg_s,y_deg)")
             missing = [c for c in ("t_s", "u_deg_s", "y_deg") if c not in header]
             if missing:
                 raise ValueError(f"{path}: missing channel(s) {missing} (columns {header})")
-            arr = np.asarray(rows, float).reshape(-1, len(header))
+            arr = np.asarray(rows, float).reshape(-1, len(header))   # (rows checked above)
             col = {h: arr[:, i] for i, h in enumerate(header)}
             t, u, y = col["t_s"], col["u_deg_s"], col["y_deg"]
             if rate is None:
@@ -523,11 +534,25 @@ def okid_markov(u, v, n_markov: int, p: int = 60,
     b = np.concatenate([[0.0], theta[2::2]])
     h = np.zeros(n_markov)
     h[0] = D
-    for k in range(1, n_markov):
-        acc = (a[k] + b[k] * D) if k <= p else 0.0
-        for j in range(1, min(k, p + 1)):
-            acc += b[j] * h[k - j]
-        h[k] = acc
+    with np.errstate(over="ignore", invalid="ignore"):     # (a divergence: refused below)
+        for k in range(1, n_markov):
+            acc = (a[k] + b[k] * D) if k <= p else 0.0
+            for j in range(1, min(k, p + 1)):
+                acc += b[j] * h[k - j]
+            h[k] = acc
+    # audit helper-135, L6: one inconsistent sample (a CSV row cut mid-number, 5.6e-9 deg off)
+    # made the observer unstable; the recursion overflowed and ERA's SVD failed on NaN with
+    # only "SVD did not converge".  A stable system's Markov parameters decay (the observer's
+    # too, Juang 1994 Ch. 6): a tail 10 times the head's peak is a diverging recursion.
+    q = max(1, n_markov // 4)
+    with np.errstate(invalid="ignore", over="ignore"):
+        head, tail = float(np.max(np.abs(h[:q]))), float(np.max(np.abs(h[-q:])))
+    if not (np.all(np.isfinite(h)) and tail <= 10.0 * head):
+        raise ValueError(
+            "OKID diverged: the recovered Markov parameters grow instead of decaying "
+            f"(peak |h| {head:.3g} in the first {q}, {tail:.3g} in the last {q}; the observer "
+            "is unstable): a corrupted or truncated sample in the recording? Check it, or "
+            "use markov='fft' (--markov fft)")
     return h
 
 
@@ -767,20 +792,55 @@ def reduce_identified(model: IdentifiedModel | ct.StateSpace, reduce: int = 14,
                       hsv_tol: float = REDUCE_HSV_TOL) -> ct.StateSpace:
     """Balanced truncation (Ch. 4.4, eq 4.11-4.12: the rigid body kept) of the continuous
     identified position model to at most ``reduce`` states in total (the rigid-body state +
-    up to ``reduce - 1`` stable states); stable states whose Hankel singular values are below
-    ``hsv_tol`` times the largest carry nothing and are dropped (the book: "n <= 14").
-    ``hsv_tol = 0``: exactly ``reduce`` states when the model has them."""
+    up to ``reduce - 1`` stable states); stable states
+    whose Hankel singular values are below ``hsv_tol`` times the largest carry nothing and
+    are dropped (the book: "n <= 14").
+    ``hsv_tol = 0``: exactly ``reduce`` states when the model has them.
+
+    Modes are kept whole where ``reduce`` allows it (audit helper-135, M2), by the rule of
+    audit helper-54 for the built-in design models
+    (:func:`~antenna_pointing.core.reduction.balanced_truncation` ``keep_modes_whole``): an
+    order that splits a lightly damped pair leaves half of it as a spurious real pole -- one
+    the full model has no real pole within 20 % of -- and is raised by one when that stays
+    within ``reduce``.  At the bound the order stays: one state more broke the book's
+    ``n <= 14`` and gave the FFT path a spurious sixth mode, one less dropped structural modes
+    (1.3 dB from the true plant on a 70-s windy record, against 0.2); :func:`identify` then
+    puts such a pole after the flexible modes of the design model, and warns."""
     from .reduction import split_rigid
     sys = model.position_c if isinstance(model, IdentifiedModel) else model
     if not (isinstance(reduce, (int, np.integer)) and reduce >= 2):
         raise ValueError(f"reduce must be an integer >= 2 (got {reduce!r})")
-    keep = int(reduce) - 1
-    if hsv_tol > 0:
-        _, stable = split_rigid(ct.ss(sys), 1e-6)
-        if stable.nstates:
-            hsv = np.abs(np.asarray(ct.hsvd(stable)))    # (complex at the 1e-10 floor)
-            keep = min(keep, int(np.sum(hsv > hsv_tol * float(np.max(hsv)))))
-    return balanced_truncation(sys, keep, zero_tol=1e-6)
+    keep = keep_max = int(reduce) - 1
+    rigid, stable = split_rigid(ct.ss(sys), 1e-6)
+    if hsv_tol > 0 and stable.nstates:
+        hsv = np.abs(np.asarray(ct.hsvd(stable)))    # (complex at the 1e-10 floor)
+        keep = min(keep, int(np.sum(hsv > hsv_tol * float(np.max(hsv)))))
+    red = balanced_truncation(sys, keep, zero_tol=1e-6, keep_modes_whole=True)
+    if red.nstates - (0 if rigid is None else rigid.nstates) > keep_max:
+        red = balanced_truncation(sys, keep, zero_tol=1e-6)
+    return red
+
+
+def _real_poles_after_modes(dm: DesignModel, f0: float | None
+                            ) -> tuple[DesignModel, list[float]]:
+    """``dm`` with its real-pole blocks below the fundamental ``f0`` moved after the flexible
+    modes (a permutation of the modal states; the position, state 0, stays), and their
+    frequencies [Hz].  The LQG's ``q_f[i]`` (Fig. 8.17b, eq 8.25-8.26) and the H-infinity wind
+    scaling index the modal blocks: the first must be the fundamental mode, not a spurious
+    slow pole of a windy test (audit helper-135, M2)."""
+    if f0 is None or not dm.mode_sizes or dm.n_rigid is None or dm.mode_freqs_hz is None:
+        return dm, []
+    blocks = list(zip(dm.mode_slices(), dm.mode_sizes, dm.mode_freqs_hz))
+    slow = [b for b in blocks if b[1] == 1 and b[2] < f0]
+    if not slow or not any(b[1] == 2 for b in blocks[blocks.index(slow[0]):]):
+        return dm, []
+    order = [b for b in blocks if b not in slow] + slow
+    idx = list(range(dm.n_rigid)) + [i for sl, _, _ in order for i in range(sl.start, sl.stop)]
+    P = np.eye(dm.nstates)[idx]               # x' = P x
+    m = DesignModel(P @ dm.A @ P.T, P @ dm.B, dm.C @ P.T, dm.D, dm.dt_s, dm.axis, dm.notes,
+                    dm.n_rigid, tuple(b[1] for b in order), dm.position_first,
+                    tuple(float(b[2]) for b in order))
+    return m, [float(b[2]) for b in slow]
 
 
 # --------------------------------------------------------------------------------------------
@@ -938,7 +998,9 @@ def identify(rec: Recording, order: int = 40, reduce: int = 14, markov: str = "o
     ``reduction_error_db_max`` (the reduced model against the full one where the data are
     coherent) and ``warnings``: a reduction error above :data:`MAX_REDUCTION_ERROR_DB`, a fit
     error above :data:`MAX_FIT_ERROR_DB` (the model is not the data: a mode lost), no
-    lightly damped mode.
+    lightly damped mode, a design model whose first modal block is a real pole below the
+    fundamental (half a mode the truncation cut, :func:`reduce_identified`; it is put after
+    the flexible modes, so that ``q_f[0]`` weights the fundamental: audit helper-135, M2).
 
     ValueError when less than ``min_coherent_fraction`` of ``band_hz`` has a coherence
     (eq 3.5) above ``min_coherence``: the output there is not the response to the input (the
@@ -988,10 +1050,11 @@ def identify(rec: Recording, order: int = 40, reduce: int = 14, markov: str = "o
              f"truncation to {red.nstates} "
              f"states (Ch. 3.2, 4.4); test config {json.dumps(rec.config)}")
     dm = prepare_design_model(red, dt_s=dt_s, order=None, axis=axis, notes=notes)
+    f0 = fundamental_frequency_hz(red) if flexible_modes(red) else None
+    dm, moved = _real_poles_after_modes(dm, f0)
     dt_rec = 1.0 / rec.rate_hz
     G_red = discrete_frf(red, est.f_hz, dt_rec)
     G_full = discrete_frf(ident.position_d, est.f_hz)
-    f0 = fundamental_frequency_hz(red) if flexible_modes(red) else None
     metrics = {
         "tf_error_db_max": _db_err(G_red, est.G_position, mask),
         "tf_error_db_max_full": _db_err(G_full, est.G_position, mask),
@@ -1027,6 +1090,14 @@ def identify(rec: Recording, order: int = 40, reduce: int = 14, markov: str = "o
     if f0 is None:
         warnings.append("no lightly damped mode identified (a rigid structure in the band?): "
                         "no fundamental frequency, no eq 3.14 check")
+    if moved:
+        # audit helper-135, M2: the first modal block is what the LQG's q_f[0] (Fig. 8.17b)
+        # and the H-infinity wind scaling weight; a real pole there is not the fundamental
+        warnings.append(
+            f"the reduced model has a real pole at {', '.join(f'{f:.3g}' for f in moved)} Hz, "
+            f"below the fundamental {f0:.3f} Hz (half a mode cut by the truncation, or the "
+            "wind?): put after the flexible modes of the design model, so that lqg_q_f[0] "
+            "(Fig. 8.17b) weights the fundamental; a larger --reduce may keep the mode whole")
     metrics["warnings"] = warnings
     if out_path is not None:
         metrics["design_model_path"] = str(save_design_model(dm, out_path))
@@ -1071,6 +1142,12 @@ class WhiteNoiseParams:
     keeps the drives away from zero speed (about 1 % of the maximum rate, Ch. 3.1.3);
     ``rate_hz``: the noise is drawn at this rate and held in between (default 30 Hz);
     ``el_deg``: the elevation of the test (the antenna is first brought there).
+    ``amplitude_deg_s`` (the noise std) is below the book's "at least 5 % of maximal allowable
+    amplitude" (Ch. 3.1.2; 0.04 deg/s for the 34-m's 0.8 deg/s): a typical step of that noise
+    from one sample to the next needs 1.7-2.8 deg/s^2 at 30-50 Hz, beyond the 0.4 deg/s^2
+    acceleration limit (Fig. 3.7), which would clip it into a nonlinear test; the defaults
+    (here 0.01, the node's ``ident_amplitude_deg_s`` 0.005) stay near the one-tick step and
+    still above the test wind (audit helper-135, L8).
     """
 
     mode: str = "open_loop"

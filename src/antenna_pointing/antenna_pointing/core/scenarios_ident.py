@@ -87,6 +87,8 @@ def fig3_8_identification() -> dict:
         "fit_error_db_max": m["fit_error_db_max"],
         "n_warnings": len(m["warnings"]),
         "n_states_design_model": res.design_model.nstates,
+        # the block q_f[0] (Fig. 8.17b) weights: the fundamental (audit helper-135, M2)
+        "design_model_first_mode_hz": res.design_model.mode_freqs_hz[0],
         "lqg_rms_identified_mdeg": rms_id,
         "lqg_rms_true_mdeg": rms_true,
         "lqg_rms_ratio_identified_vs_true": rms_id / rms_true,
