@@ -316,7 +316,9 @@ IDENT_PARAMS = [
               'At 50 Hz about 15 % of the ticks are clipped at 0.005, 40 % at 0.01; a typical '
               'step (sqrt(2) times it) beyond the one-tick step is logged and on /diagnostics '
               'when a test starts and when the limits change during it. The book asks for a '
-              'noise above the disturbances (Ch. 3.1.2).',
+              'noise above the disturbances and at least 5 % of the maximum (Ch. 3.1.2): 5 % '
+              'of the 0.8 deg/s rate limit, 0.04 deg/s, would need about 2.8 deg/s2 at 50 Hz '
+              'against the 0.4 limit, so the default stays near the one-tick step.',
               min=1e-6, max=0.5),
     ParamSpec('ident_offset_deg_s', 0.008, 'Velocity offset, deg/s (about 1 % of the maximum '
               'rate, Ch. 3.1.3).', min=-0.5, max=0.5),
