@@ -324,3 +324,76 @@ def test_without_friction_torque_a_moving_wheel_reads_moving():
     ax.reset(0.0, 0.1)
     ax.run([0.1] * 20)
     assert ax._last["regime"] == "moving"
+
+
+# ---------------------------------------------------------------- audit helper-132 (F2-F4)
+@pytest.mark.parametrize("zero", ["friction_mu", "friction_radius_m", "friction_normal_force_n"])
+def test_motor_friction_without_torque_is_zero_and_reads_the_rates(zero):
+    """Audit helper-132, F3: friction at the motors with no friction torque (mu, r or F 0,
+    all in range) divided 0/0 and read "breakaway" at rest every step."""
+    import warnings
+    e = drive.DriveEffects(friction_enabled=True, friction_location="motors", **{zero: 0.0})
+    assert e.stiction_torque_nm == 0.0
+    ax = drive.NonlinearAxis(drive.two_motor_axis_model(), 1e-3, e)
+    ax.reset(0.0, 0.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")            # no "invalid value encountered in divide"
+        ax.run([0.0] * 20)
+        assert ax._last["regime"] == "stuck"
+        assert ax._last["motor_friction_torque_nm"] == (0.0, 0.0)
+        assert ax._last["friction_torque_nm"] == 0.0
+        ax.reset(0.0, 0.1)
+        ax.run([0.1] * 20)
+        assert ax._last["regime"] == "moving"
+        assert ax._last["motor_friction_torque_nm"] == (0.0, 0.0)
+
+
+def test_backlash_bias_rule_with_no_gap_needs_no_bias():
+    """Audit helper-132, F4: a zero gap (in range: no backlash) with no bias read 0 > 0, not
+    ok, and the plant warned of gears floating in a gap that is not there."""
+    rule = drive.backlash_bias_rule(0.0, 0.0, drive.DEFAULT_MAX_MOTOR_TORQUE_NM)
+    assert rule["two_kb_nm"] == 0.0 and rule["bias_needed_pct"] == 0.0
+    assert rule["bias_ok"]
+    # a gap, however small, still needs a bias above 2kb
+    assert not drive.backlash_bias_rule(1e-6, 0.0, drive.DEFAULT_MAX_MOTOR_TORQUE_NM)["bias_ok"]
+
+
+def test_friction_above_the_motors_axis_torque_is_reported():
+    """Audit helper-132, F2: the stiction Ts against the two motors' 2 T_max N Np."""
+    d = models.DSN34M_DRIVE
+    t_max = drive.max_axis_torque_nm(drive.DEFAULT_MAX_MOTOR_TORQUE_NM, d)
+    assert t_max == pytest.approx(2 * 9.0229 * d.N * d.n_pinion, rel=1e-4)
+    assert drive.friction_overload_reason(drive.DriveEffects(friction_enabled=True)) is None
+    # Ts just above / just below the motors' maximum
+    f_edge = t_max / (0.0015 * 9.0 * 1.25)
+    over = drive.DriveEffects(friction_enabled=True, friction_normal_force_n=1.01 * f_edge)
+    under = drive.DriveEffects(friction_enabled=True, friction_normal_force_n=0.99 * f_edge)
+    assert drive.friction_overload_reason(under) is None
+    reason = drive.friction_overload_reason(over)
+    assert reason is not None and "101 %" in reason and "2 T_max N Np" in reason
+    assert drive.friction_overload_reason(replace_effects(over, friction_enabled=False)) is None
+
+
+def replace_effects(e, **kw):
+    from dataclasses import replace
+    return replace(e, **kw)
+
+
+def test_drive_state_flags_a_motor_current_above_its_maximum():
+    """Audit helper-132, F2: the currents are not limited; a motor above i_max is flagged
+    (the peak over the last run), one below it is not."""
+    ax = drive.NonlinearAxis(drive.two_motor_axis_model(), 1e-3, drive.DriveEffects())
+    ax.reset(0.0, 0.0)
+    i_max = ax.max_motor_current_a
+    assert i_max == pytest.approx(308.0 / 61.0)
+    ax.run([0.0] * 3000, torque_nm=0.5 * drive.max_axis_torque_nm(ax.effects.max_motor_torque_nm))
+    ds = ax.drive_state()
+    assert 0.3 * i_max < max(ds["peak_motor_current_a"]) < i_max
+    assert not ds["current_over_max"]
+    # a torque 1.5x what the motors give at most: the loops carry ~1.5 i_max, flagged
+    ax.run([0.0] * 2000, torque_nm=1.5 * drive.max_axis_torque_nm(ax.effects.max_motor_torque_nm))
+    ds = ax.drive_state()
+    assert ds["max_motor_current_a"] == i_max
+    assert max(ds["peak_motor_current_a"]) > i_max
+    assert max(abs(c) for c in ds["motor_current_a"]) > i_max
+    assert ds["current_over_max"] and ax.current_over_max

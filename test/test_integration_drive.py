@@ -129,3 +129,82 @@ def test_nonlinear_parameters_runtime_tunable_and_validated(ros_loop):
     assert wait_until(lambda: len(diag) > n + 1 and plant_status()[0].level
                       == DiagnosticStatus.WARN, 5.0), plant_status()[0]
     assert '2kb' in plant_status()[0].message
+
+
+def _plant_diagnostics(plant, **params):
+    """velocity_loop_plant's drive diagnostics on ``plant`` (the node's own methods, on a stand-in
+    for the node: its plant and parameter values)."""
+    from types import SimpleNamespace
+    from antenna_pointing.nodes.common import DiagnosticState
+    from antenna_pointing.nodes.velocity_loop_plant import VelocityLoopPlantNode
+    from antenna_pointing.core.plant import drive_effects
+    from antenna_pointing.core.drive import EFFECT_FIELDS
+    eff = drive_effects(plant.config)
+    values = {k: getattr(eff, k) for k in EFFECT_FIELDS}
+    values.update(params)
+    node = SimpleNamespace(plant=plant, params=SimpleNamespace(values=values),
+                           CURRENT_OVER_MAX_WINDOW_S=VelocityLoopPlantNode.CURRENT_OVER_MAX_WINDOW_S)
+    node._backlash_diagnostics = lambda st: VelocityLoopPlantNode._backlash_diagnostics(node, st)
+    node._motor_rating_diagnostics = (
+        lambda st: VelocityLoopPlantNode._motor_rating_diagnostics(node, st))
+    st = DiagnosticState(DiagnosticStatus.OK, 'tracking velocity commands')
+    VelocityLoopPlantNode._drive_diagnostics(node, st)
+    return st
+
+
+def test_plant_diagnostics_warn_of_motor_overload():
+    """Audit helper-132, F2: the GBT-like plant's friction (Ts 158 % of 2 T_max N Np) is a WARN
+    as long as it is set, and its motor currents above i_max are counted and a WARN for 10 s
+    of plant time after the last one; the 34-m's own friction is OK."""
+    from antenna_pointing.core.plant import PlantConfig, VelocityLoopPlant
+    gbt = VelocityLoopPlant(PlantConfig(**GBT_LIKE))
+    st = _plant_diagnostics(gbt)
+    assert st.level == DiagnosticStatus.WARN and '2 T_max N Np' in st.message
+    assert st.values['friction_above_motor_torque'] is True
+    assert st.values['motor_current_over_max_steps'] == 0
+    assert 'current above its maximum' not in st.message
+    for _ in range(100):
+        gbt.step(0.01, 0.0, 0.02)
+    st = _plant_diagnostics(gbt)
+    assert st.values['motor_current_over_max_steps'] > 0
+    assert 'current above its maximum' in st.message and st.level == DiagnosticStatus.WARN
+    assert float(st.values['motor_current_max_a']) == pytest.approx(5.05, abs=0.01)
+    # the 34-m friction (Tc 5.3e4 N m): sliding on ~1 A per motor, its stiction within rating
+    own = VelocityLoopPlant(PlantConfig(friction_enabled=True))
+    for _ in range(100):
+        own.step(0.01, 0.0, 0.02)
+    st = _plant_diagnostics(own)
+    assert st.level == DiagnosticStatus.OK, st.message
+    assert st.values['motor_current_over_max_steps'] == 0
+    assert st.values['friction_above_motor_torque'] is False
+
+
+def test_plant_diagnostics_overload_warn_clears_after_the_window():
+    """The current WARN covers CURRENT_OVER_MAX_WINDOW_S of plant time; the count stays."""
+    from antenna_pointing.core.plant import PlantConfig, VelocityLoopPlant
+    p = VelocityLoopPlant(PlantConfig(friction_enabled=True))
+    for _ in range(50):      # a torque the motors cannot give, then none
+        p.step(0.0, 0.0, 0.02, disturbance={'az_torque_nm': 4e5})
+    n = p.motor_overload()['current_over_max_steps']
+    assert n > 0 and _plant_diagnostics(p).level == DiagnosticStatus.WARN
+    for _ in range(int(3.0 / 0.02)):     # the loop unwinds (a few ticks more above i_max)
+        p.step(0.0, 0.0, 0.02)
+    last = p.motor_overload()['current_over_max_last_t_s']
+    assert _plant_diagnostics(p).level == DiagnosticStatus.WARN
+    while p.t_s - last <= 10.0:
+        p.step(0.0, 0.0, 0.02)
+    st = _plant_diagnostics(p)
+    assert st.level == DiagnosticStatus.OK, st.message
+    assert p.motor_overload()['current_over_max_last_t_s'] == last
+    assert st.values['motor_current_over_max_steps'] >= n          # counted since start
+
+
+def test_backlash_without_gap_is_no_warning():
+    """Audit helper-132, F4: backlash on with a zero gap and no bias warned '2kb'."""
+    from antenna_pointing.core.plant import PlantConfig, VelocityLoopPlant
+    p = VelocityLoopPlant(PlantConfig(backlash_enabled=True, backlash_gap_deg=0.0))
+    st = _plant_diagnostics(p)
+    assert st.values['backlash_2kb_nm'] == '0.0'
+    assert st.level == DiagnosticStatus.OK and '2kb' not in st.message, st.message
+    st = _plant_diagnostics(VelocityLoopPlant(PlantConfig(backlash_enabled=True)))
+    assert st.level == DiagnosticStatus.WARN and '2kb' in st.message    # the 0.003-deg gap

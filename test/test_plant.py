@@ -520,3 +520,78 @@ def test_the_nonlinear_az_axis_follows_the_elevation():
     ref = _drive.NonlinearAxis(p._nonlinear_model(0, s.el_deg), p.dt_s)
     assert not np.allclose(p._nl[0].A, a10)
     assert np.allclose(p._nl[0].A, ref.A)
+
+
+# ---------------------------------------------------------------- audit helper-132 (F1, F2)
+def _friction_dither_plant():
+    return VelocityLoopPlant(PlantConfig(friction_enabled=True, dither_enabled=True,
+                                         dither_frequency_hz=30.0))
+
+
+def test_internal_rate_and_dither_change_together_apply_completely():
+    """Audit helper-132, F1: internal_rate_hz 50 with the 30-Hz dither turned off in the same
+    call was validated, then refused half way (the new rate checked against the old dither):
+    the config said 50 Hz / dither off, the nonlinear axis kept 1 ms and its dither, and ran
+    20x slow."""
+    p = _friction_dither_plant()
+    run(p, 0.0, 0.0, 0.2)
+    assert p.validate(dict(internal_rate_hz=50.0, dither_enabled=False)) is None
+    p.set_params(internal_rate_hz=50.0, dither_enabled=False)
+    nl = p._nl[0]
+    assert p.config.internal_rate_hz == 50.0 and not p.config.dither_enabled
+    assert nl.dt_s == pytest.approx(1.0 / 50.0) and not nl.effects.dither_enabled
+    az0 = p.step(0.01, 0.0, TICK).az_deg
+    s = p.step(0.01, 0.0, 2.0)
+    assert nl.t_s == pytest.approx(p.t_s)          # the axis keeps the plant's time
+    # 2 s at 0.01 deg/s, less the breakaway (20x slow, it moved 1/20 of it)
+    assert 0.7 * 0.02 < s.az_deg - az0 < 1.1 * 0.02
+    # and back: 1 kHz with the dither on again, in one call
+    p.set_params(internal_rate_hz=1000.0, dither_enabled=True)
+    assert p._nl[0].dt_s == pytest.approx(1e-3) and p._nl[0].effects.dither_enabled
+
+
+def test_set_params_failing_half_way_restores_everything(monkeypatch):
+    """Audit helper-132, F1: "keeps the old config if invalid" also when the commit raises
+    after the linear axes were rebuilt: config, axes, time and the nonlinear axis restored,
+    and the plant steps on exactly as an untouched twin."""
+    from antenna_pointing.core import drive
+    p, twin = _friction_dither_plant(), _friction_dither_plant()
+    for q in (p, twin):
+        run(q, 0.01, 0.005, 0.3)
+    before = (p.config, p.t_s, p._axes[1].A.copy(), p._nl[0].dt_s, p._nl[0].effects)
+
+    def refuse(self, effects, dt_s):
+        raise ValueError("refused by the test")
+    monkeypatch.setattr(drive.NonlinearAxis, "reconfigure", refuse)
+    with pytest.raises(ValueError, match="refused by the test"):
+        p.set_params(internal_rate_hz=500.0, dither_enabled=False)
+    monkeypatch.undo()
+    assert p.config == before[0] and p.t_s == before[1]
+    assert np.array_equal(p._axes[1].A, before[2])
+    assert p._nl[0].dt_s == before[3] and p._nl[0].effects == before[4]
+    a, b = run(p, 0.01, 0.005, 0.5)[-1], run(twin, 0.01, 0.005, 0.5)[-1]
+    assert a == b
+
+
+def test_motor_current_above_its_maximum_is_counted():
+    """Audit helper-132, F2: the GBT-like plant of fig11_17_dither slides on ~6.5 A per motor,
+    above the 5.05 A its motors give (the currents are not limited): counted, with its time and
+    the peak; the stiction above 2 T_max N Np is reported. The 34-m's own friction is not."""
+    from antenna_pointing.core.scenarios_drive import GBT_LIKE
+    gbt = VelocityLoopPlant(PlantConfig(**GBT_LIKE))
+    ov = gbt.motor_overload()
+    assert ov["friction"] is not None and "158 %" in ov["friction"]
+    assert ov["current_over_max_steps"] == 0 and ov["current_over_max_last_t_s"] is None
+    run(gbt, 0.01, 0.0, 5.0)
+    ov = gbt.motor_overload()
+    i_max = ov["max_motor_current_a"]
+    assert i_max == pytest.approx(308.0 / 61.0)
+    assert ov["peak_motor_current_a"][0] > 1.2 * i_max
+    assert ov["peak_motor_current_a"][1] == 0.0          # EL on the linear path
+    assert 0 < ov["current_over_max_steps"] <= round(5.0 / TICK)
+    assert ov["current_over_max_last_t_s"] == pytest.approx(gbt.t_s)
+    own = VelocityLoopPlant(PlantConfig(friction_enabled=True))      # Tc 5.3e4 N m, ~1 A
+    run(own, 0.01, 0.0, 5.0)
+    ov = own.motor_overload()
+    assert ov["friction"] is None and ov["current_over_max_steps"] == 0
+    assert 0.5 < ov["peak_motor_current_a"][0] < i_max

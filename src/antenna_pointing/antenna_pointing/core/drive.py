@@ -73,7 +73,10 @@ frequencies (``omega dt < 0.3``).  A higher internal rate (``internal_rate_hz``)
 
 Per-motor currents ``io_k`` [A] and torques ``km io_k`` [N m], the gearbox torques, the
 friction torque and regime, and the backlash state are reported by
-:meth:`NonlinearAxis.drive_state`.
+:meth:`NonlinearAxis.drive_state`.  The currents are not limited (the current loops are
+linear): a motor above ``i_max = T_max / km`` is flagged there (``current_over_max``), and a
+stiction above the two motors' axis torque ``2 T_max N Np`` by :func:`friction_overload_reason`
+(audit helper-132, F2).
 
 Default values (34-m antenna, Ch. 11.3.2 test): the book's "1 A motor current <-> 61 motor
 torque <-> 9.1e5 axis torque" fixes the motor-to-axis ratio (14918, our ``N_total``); in this
@@ -101,6 +104,8 @@ from . import models
 
 __all__ = [
     "coulomb_torque_nm",
+    "max_axis_torque_nm",
+    "friction_overload_reason",
     "stiction_torque_nm",
     "friction_torque_nm",
     "stuck_torque_nm",
@@ -203,14 +208,43 @@ def backlash_bias_rule(gap_deg: float, torque_bias_pct: float, max_motor_torque_
     is ``Delta T = 2 beta T_max N`` at the gearbox outputs. Returns ``stiffness_nm_rad``,
     ``two_kb_nm``, ``bias_torque_nm`` (Delta T) and ``bias_needed_pct`` (the smallest beta
     meeting the rule, % of the maximum motor torque), ``bias_ok``. (The check compared one
-    motor's offset with 2kb before, twice as strict as the book: audit, helper-52.)
+    motor's offset with 2kb before, twice as strict as the book: audit, helper-52.) A zero gap
+    (b = 0, no backlash) needs no bias: ``bias_ok`` (0 > 0 warned of gears floating in a gap
+    that is not there: audit helper-132, F4).
     """
     k = float(drive.kg)
     two_kb = 2.0 * k * math.radians(gap_deg)
     per_pct = 2.0 * max_motor_torque_nm * drive.N / 100.0      # Delta T per % of beta
     bias = torque_bias_pct * per_pct
     return {"stiffness_nm_rad": k, "two_kb_nm": two_kb, "bias_torque_nm": bias,
-            "bias_needed_pct": two_kb / per_pct, "bias_ok": bool(bias > two_kb)}
+            "bias_needed_pct": two_kb / per_pct,
+            "bias_ok": bool(two_kb <= 0.0 or bias > two_kb)}
+
+
+def max_axis_torque_nm(max_motor_torque_nm: float,
+                       drive: models.DriveParams = models.DSN34M_DRIVE) -> float:
+    """The largest torque the axis' two motors give about the axis, ``2 T_max N Np`` [N m]
+    (2.69e5 N m for the 34-m's 9.02 N m motors)."""
+    return 2.0 * float(max_motor_torque_nm) * drive.N * drive.n_pinion
+
+
+def friction_overload_reason(e: "DriveEffects",
+                             drive: models.DriveParams = models.DSN34M_DRIVE) -> str | None:
+    """None unless the friction is on and its stiction ``Ts`` (eq 11.11) exceeds what the two
+    motors can give about the axis, :func:`max_axis_torque_nm`; then the reason. The currents
+    are not limited in this model (the linear current loops of Fig. 2.8 are unbounded), so
+    such an axis still breaks away, on currents its motors cannot carry (the GBT-like plant of
+    fig11_17_dither needs 158 % of them: audit helper-132, F2)."""
+    if not e.friction_enabled:
+        return None
+    t_max = max_axis_torque_nm(e.max_motor_torque_nm, drive)
+    ts, tc = e.stiction_torque_nm, e.coulomb_torque_nm
+    if ts <= t_max:
+        return None
+    return (f"stiction Ts {ts:.3g} N m exceeds the two motors' maximum axis torque "
+            f"2 T_max N Np = {t_max:.3g} N m ({100.0 * ts / t_max:.0f} %; Coulomb "
+            f"{100.0 * tc / t_max:.0f} %): the drive breaks away only on currents above "
+            f"{e.max_motor_torque_nm / drive.km:.3g} A per motor (not limited here)")
 
 
 # --------------------------------------------------------------------------------------------
@@ -504,8 +538,12 @@ def _motor_friction(w, w_free, m_bf, tc, ts, vt):
     the next sample (eq 11.14, solved jointly), each limited to the stiction ``Ts`` (a motor
     at the limit breaks away and the other is re-solved).  Returns ``(torques, regime)``,
     regime ``"breakaway"`` if one breaks away, else ``"stuck"`` if one is stuck, else
-    ``"moving"``.
+    ``"moving"``.  Without friction torque (``mu``, ``r`` or ``F`` zero: ``ts = 0``) the torques
+    are zero and the regime follows the rates (``|Ts| / 0`` was NaN, read as "breakaway" at
+    rest: audit helper-132, F3).
     """
+    if ts <= 0.0:
+        return np.zeros(2), ("moving" if np.any(np.abs(w) > vt) else "stuck")
     T = np.zeros(2)
     stuck = []
     for k in (0, 1):
@@ -588,13 +626,29 @@ class NonlinearAxis:
         self.t_s = 0.0
         self.set_dt(dt_s)
         self._last = dict(regime="off", friction_torque_nm=0.0,
-                          motor_friction_torque_nm=(0.0, 0.0), tcorr=(0.0, 0.0))
+                          motor_friction_torque_nm=(0.0, 0.0), tcorr=(0.0, 0.0),
+                          peak_motor_current_a=(0.0, 0.0))
 
     # -- configuration
     def set_dt(self, dt_s: float) -> None:
-        reason = validate_effects(self.effects, 1.0 / dt_s)
+        """Re-discretize at the internal step ``dt_s`` (state kept)."""
+        self.reconfigure(self.effects, dt_s)
+
+    def reconfigure(self, effects: DriveEffects, dt_s: float) -> None:
+        """New effects and internal step together, validated against each other first (the
+        dither against the new Nyquist) and then applied, or nothing is changed (ValueError).
+        Set one after the other, a new rate was checked against the old effects: a plant
+        going to 50 Hz with its 30-Hz dither turned off in the same change was refused half
+        way, the axis kept the old step and ran 20x slow (audit helper-132, F1)."""
+        reason = (validate_effects(effects, 1.0 / dt_s)
+                  or _backlash_damping_reason(effects, self.drive))
         if reason:
             raise ValueError(reason)
+        if dt_s != getattr(self, "dt_s", None):
+            self._discretize(dt_s)
+        self.effects = effects
+
+    def _discretize(self, dt_s: float) -> None:
         sd = models.discretize(self.sys_c, dt_s)
         self.dt_s = float(dt_s)
         self.A = np.asarray(sd.A)
@@ -606,7 +660,9 @@ class NonlinearAxis:
         self.B_other = B[:, :6].copy()
         self.b_fric = B[:, 6].copy()
         self.b_fric_m = B[:, 7:9].copy()            # friction torques on the motor shafts
-        idx = [TM_OUTPUTS.index(k) for k in ("thm1", "thm2", "th_drive", "w_drive", "v2")]
+        # (with the currents: their peak is tracked at no extra product per step)
+        idx = [TM_OUTPUTS.index(k) for k in ("thm1", "thm2", "th_drive", "w_drive", "v2",
+                                            "io1", "io2")]
         self.C_nl = self.C[idx].copy()
         self.c_w = self.C[TM_OUTPUTS.index("w_drive")].copy()
         self.c_bf = float(self.c_w @ self.b_fric)   # C_d B_df of eq 11.14 (rad/s per N m)
@@ -615,6 +671,7 @@ class NonlinearAxis:
         # motor-shaft friction (Fig. 11.21d): next motor rates per unit friction torques (2 x 2)
         self.c_wm = self.C[[TM_OUTPUTS.index("wm1"), TM_OUTPUTS.index("wm2")]].copy()
         self.m_bf = self.c_wm @ self.b_fric_m
+        self.c_io = self.C[[TM_OUTPUTS.index("io1"), TM_OUTPUTS.index("io2")]].copy()
         self.cwm_A = self.c_wm @ self.A
         self.cwm_B = self.c_wm @ self.B_other
 
@@ -627,15 +684,11 @@ class NonlinearAxis:
         v = null_space(Ac)[:, 0]
         self.sys_c = sys_c
         self.rest_dir = v / (Cc[TM_OUTPUTS.index("encoder_deg")] @ v)
-        self.set_dt(self.dt_s)
+        self._discretize(self.dt_s)
 
     def set_effects(self, effects: DriveEffects) -> None:
         """Change the effect parameters (state kept: bumpless up to the physics)."""
-        reason = (validate_effects(effects, 1.0 / self.dt_s)
-                  or _backlash_damping_reason(effects, self.drive))
-        if reason:
-            raise ValueError(reason)
-        self.effects = effects
+        self.reconfigure(effects, self.dt_s)
 
     # -- state
     def steady_state(self, pos_deg: float, rate_deg_s: float = 0.0,
@@ -690,8 +743,16 @@ class NonlinearAxis:
         uo[1] = torque_nm
         regime, T = "off", 0.0
         c1 = c2 = 0.0
+        # the largest |current| of each motor over the call: the current loops are linear and
+        # unbounded, so a demand above i_max is carried, and only reported (audit helper-132, F2)
+        pk1 = pk2 = 0.0
         for u in u_seq:
             y = Cn @ x
+            a1, a2 = abs(y[5]), abs(y[6])     # the currents at the start of the step
+            if a1 > pk1:
+                pk1 = a1
+            if a2 > pk2:
+                pk2 = a2
             uin = u + vdist_deg_s
             if dith:
                 uin += a_d * math.sin(w_d * t)
@@ -732,18 +793,23 @@ class NonlinearAxis:
             else:
                 x = A @ x + Bo @ uo
             t += dt
+        io = self.c_io @ x                        # ... and at the end of the last one
+        pk1, pk2 = max(pk1, abs(io[0])), max(pk2, abs(io[1]))
         self.x = x
         self.t_s = t
         t_axis = float(T) if fric else (0.5 * ratio * float(Tm[0] + Tm[1]) if fric_m else 0.0)
         self._last = dict(regime=regime if e.friction_enabled else "off",
                           friction_torque_nm=t_axis,
                           motor_friction_torque_nm=(float(Tm[0]), float(Tm[1])),
-                          tcorr=(float(c1), float(c2)))
+                          tcorr=(float(c1), float(c2)),
+                          peak_motor_current_a=(float(pk1), float(pk2)))
 
     # -- reporting
     def drive_state(self) -> dict:
         """Per-motor currents [A] and torques [N m], gearbox torques at the gearbox outputs
-        [N m], friction torque about the axis [N m] and regime, backlash state."""
+        [N m], friction torque about the axis [N m] and regime, backlash state; the motors'
+        maximum current ``i_max = T_max / km`` [A], the largest |current| of each motor over the
+        last :meth:`run` and ``current_over_max`` (one of them above ``i_max``: not limited)."""
         d = self.drive
         y = self.C @ self.x
         io1, io2 = float(y[5]), float(y[6])
@@ -761,4 +827,17 @@ class NonlinearAxis:
             "motor_friction_torque_nm": self._last["motor_friction_torque_nm"],
             "friction_regime": self._last["regime"],
             "drive_rate_deg_s": float(y[3] / DEG),
+            "max_motor_current_a": self.max_motor_current_a,
+            "peak_motor_current_a": self._last["peak_motor_current_a"],
+            "current_over_max": self.current_over_max,
         }
+
+    @property
+    def max_motor_current_a(self) -> float:
+        """``i_max = T_max / km`` [A] (5.05 A for the 34-m, Ch. 11.3.2)."""
+        return float(self.effects.max_motor_torque_nm / self.drive.km)
+
+    @property
+    def current_over_max(self) -> bool:
+        """A motor's current went above :attr:`max_motor_current_a` in the last :meth:`run`."""
+        return bool(max(self._last["peak_motor_current_a"]) > self.max_motor_current_a)

@@ -29,6 +29,7 @@ torques: :meth:`VelocityLoopPlant.drive_state`.
 from __future__ import annotations
 
 from dataclasses import dataclass, asdict, fields, replace
+import copy
 import math
 
 import numpy as np
@@ -280,6 +281,13 @@ class VelocityLoopPlant:
         #: single loop: the axes whose overspeed trip brakes them, and the trips so far
         self.overspeed = [False, False]
         self.overspeed_trips = 0
+        #: nonlinear drive: the steps (calls of :meth:`step`) in which a motor's current went
+        #: above its maximum ``max_motor_torque_nm / km`` (not limited: the current loops are
+        #: linear), the plant time of the last one, and the largest |current| per axis, all
+        #: since start (audit helper-132, F2: the GBT-like plant ran on 6.5 A per 5.05-A motor)
+        self.current_over_max_steps = 0
+        self.current_over_max_last_t_s: float | None = None
+        self.peak_motor_current_a = [0.0, 0.0]
         self._build()
         self.reset(az_deg, el_deg)
 
@@ -332,6 +340,24 @@ class VelocityLoopPlant:
         reason = self.validate(changes)
         if reason is not None:
             raise ValueError(reason)
+        # transactional: a commit that raises half way (the nonlinear axis refused the new rate
+        # against its old dither) left the new config over axes of the old one, the nonlinear
+        # one stepping 20x slow (audit helper-132, F1): everything it touches is restored.
+        # The lists and the nonlinear axes are copied (their configuration attributes are
+        # rebound, never changed in place, so a shallow copy keeps the old ones)
+        saved = {k: (copy.copy(v) if isinstance(v, (list, dict)) else v)
+                 for k, v in self.__dict__.items()}
+        saved_nl = [copy.copy(nl) for nl in self._nl]
+        try:
+            self._commit_params(changes)
+        except BaseException:
+            self.__dict__.clear()
+            self.__dict__.update(saved)
+            self._nl = saved_nl
+            raise
+
+    def _commit_params(self, changes: dict) -> None:
+        """The body of :meth:`set_params` (validated changes)."""
         old = self._cfg
         new = replace(old, **changes)
         snap = [tuple(float(v) for v in self._true_out(i)[:2]) for i in range(2)]
@@ -345,15 +371,10 @@ class VelocityLoopPlant:
             or new.az_elevation_dependent != old.az_elevation_dependent
         if rebuild:
             pos = (float(self._true_out(0)[0]), float(self._true_out(1)[0]))
-            t_s, saved = self.t_s, (self._axes, self._az_cache)
+            t_s = self.t_s
             self._cfg = new
             self._az_cache = {}
-            try:
-                self._build(pos[1])
-            except Exception:
-                self._cfg = old
-                self._axes, self._az_cache = saved
-                raise
+            self._build(pos[1])             # (a failure: set_params restores everything)
             self._t0, self._k = t_s, 0
             if structural:
                 # a new state vector: in steady motion at the current position and rate under
@@ -424,14 +445,39 @@ class VelocityLoopPlant:
                     nl.reset(pos, rate if moving else 0.0, self.t_s, torque_nm=tq + dm)
                     self._nl[i] = nl
                 else:
-                    if new.internal_rate_hz != old.internal_rate_hz:
-                        nl.set_dt(self.dt_s)
-                    nl.set_effects(drive_effects(new))
+                    # the new effects at the new step, checked together (the new rate was
+                    # checked against the old dither first: audit helper-132, F1)
+                    nl.reconfigure(drive_effects(new), self.dt_s)
                     if i == 0 and new.az_elevation_dependent != old.az_elevation_dependent:
                         self._update_nonlinear_az(el_now)
             elif nl is not None:
                 self._x[i] = self._steady_linear(i, pos, rate)
                 self._nl[i] = None
+
+    def _count_motor_currents(self) -> None:
+        over = False
+        for i, nl in enumerate(self._nl):
+            if nl is not None:
+                self.peak_motor_current_a[i] = max(self.peak_motor_current_a[i],
+                                                   *nl._last["peak_motor_current_a"])
+                over = over or nl.current_over_max
+        if over:
+            self.current_over_max_steps += 1
+            self.current_over_max_last_t_s = self.t_s
+
+    def motor_overload(self) -> dict:
+        """The motor-rating checks of the nonlinear axes (audit helper-132, F2):
+        ``friction`` (:func:`core.drive.friction_overload_reason`: the stiction above the two
+        motors' maximum axis torque ``2 T_max N Np``, None if not), ``max_motor_current_a``,
+        ``peak_motor_current_a`` (per axis, since start), ``current_over_max_steps`` and
+        ``current_over_max_last_t_s`` (plant time; None: never)."""
+        eff = drive_effects(self._cfg)
+        return {"friction": (_drive.friction_overload_reason(eff, models.DSN34M_DRIVE)
+                             if nonlinear_axes(self._cfg) else None),
+                "max_motor_current_a": eff.max_motor_torque_nm / models.DSN34M_DRIVE.km,
+                "peak_motor_current_a": tuple(self.peak_motor_current_a),
+                "current_over_max_steps": self.current_over_max_steps,
+                "current_over_max_last_t_s": self.current_over_max_last_t_s}
 
     def drive_state(self) -> dict:
         """Nonlinear drive state per axis (``{'az': dict | None, 'el': dict | None}``): per-motor
@@ -500,6 +546,7 @@ class VelocityLoopPlant:
             if not math.isfinite(v):
                 raise ValueError(f"reset position must be finite (got {v})")
         self._t0, self._k = 0.0, 0
+        self.current_over_max_last_t_s = None       # (plant time restarts; counts stand)
         self._axes[0] = self._az_axis_for(el_deg)
         self._x = [self._axes[0].rest_dir * float(az_deg), self._axes[1].rest_dir * float(el_deg)]
         self._u = [0.0, 0.0]  # applied (limited) rate commands, deg/s
@@ -699,6 +746,7 @@ class VelocityLoopPlant:
             flags = [self._advance_axis(i, cmds[i], n, tq[i], vd[i], dm[i], braking[i])
                      for i in range(2)]
             self._k += n
+            self._count_motor_currents()
         y = [self._true_out(0), self._true_out(1)]
         enc = [self._encoder(y[0][0]), self._encoder(y[1][0])]
         return PlantSample(

@@ -20,6 +20,7 @@ import numpy as np
 
 from . import models
 from .controller import PositionController
+from .drive import max_axis_torque_nm
 from .plant import PlantConfig, VelocityLoopPlant
 from .scenarios import SERVICE_PI, SERVO_DT_S, Scenario, _series
 
@@ -103,6 +104,12 @@ def fig11_17_dither() -> dict:
     cfg = PlantConfig(**base)
     from .plant import drive_effects
     eff = drive_effects(cfg)
+    # the calibrated friction against the model's motor rating (audit helper-132, F2): stated,
+    # not changed (the result is calibrated on it; raising max_motor_torque_nm would invent a
+    # GBT motor rating the book does not give, for motors that keep the 34-m's inertia)
+    drv = models.DSN34M_DRIVE
+    t_axis_max = max_axis_torque_nm(eff.max_motor_torque_nm, drv)
+    amps_per_axis_nm = 2.0 * drv.km * drv.N * drv.n_pinion     # both motors, A -> axis N m
     metrics = {
         "peak_error_mdeg_without_dither": p0,
         "peak_error_mdeg_with_dither": p1,
@@ -147,7 +154,19 @@ def fig11_17_dither() -> dict:
         "*_controller_dither: the same dither added by position_controller at the 50-Hz servo "
         "rate, before the plant's limiter: with the 0.4 deg/s^2 limit on it is cut down (a "
         "10-Hz, 0.18-deg/s sine needs 11 deg/s^2) and the error grows; with the limits off "
-        "(*_limits_off) it works as the plant-side dither does.")
+        "(*_limits_off) it works as the plant-side dither does. "
+        f"MOTOR OVERLOAD: this friction is more than the model's two motors can give: at "
+        f"max_motor_torque_nm {eff.max_motor_torque_nm:.3g} N m (i_max "
+        f"{eff.max_motor_torque_nm / drv.km:.3g} A) they give at most 2 T_max N Np = "
+        f"{t_axis_max:.3g} N m about the axis, so sliding (Tc) needs "
+        f"{100.0 * eff.coulomb_torque_nm / t_axis_max:.0f} % of it "
+        f"({eff.coulomb_torque_nm / amps_per_axis_nm:.2f} A per motor) and breakaway (Ts) "
+        f"{100.0 * eff.stiction_torque_nm / t_axis_max:.0f} % "
+        f"({eff.stiction_torque_nm / amps_per_axis_nm:.2f} A). The currents are not limited "
+        "(the linear current loops of Fig. 2.8), so the axis moves on them anyway and the "
+        "1.4 -> 0.07 mdeg result is calibrated on drives beyond their rating; the real GBT "
+        "azimuth has many more motors than the 34-m's two. velocity_loop_plant warns of it "
+        "on /diagnostics (stiction above the motors' axis torque, motor current above i_max).")
     series = {"pointing_error_no_dither_mdeg": _series(r0["t"], r0["pointing_error_mdeg"]),
               "pointing_error_dither_mdeg": _series(r1["t"], r1["pointing_error_mdeg"])}
     kinds = {"peak_error_mdeg_without_dither": "calibrated"}

@@ -213,7 +213,9 @@ DRIVE_PARAMS = [
     ParamSpec('torque_bias_fade_pct', 50.0, 'Axis load (% of max) at which the bias has faded '
               'out (Fig. 11.20).', min=0.1, max=100.0),
     ParamSpec('max_motor_torque_nm', DEFAULT_MAX_MOTOR_TORQUE_NM, 'Maximum motor torque, N m '
-              '(normalizes the bias profile).', min=1e-6, max=1e6),
+              '(normalizes the bias profile; the currents are not limited to it: a motor '
+              'current above it, and a friction stiction above the two motors\' axis torque, '
+              'are a WARN on /diagnostics).', min=1e-6, max=1e6),
     ParamSpec('dither_enabled', False, 'Plant-side velocity dither at the internal rate, added to '
               'the drives\' velocity input (eq 11.15, Ch. 11.2.3).'),
     ParamSpec('dither_amplitude_deg_s', 0.18, 'Dither amplitude d_o (book: 0.18 deg/s).',
@@ -823,7 +825,7 @@ class VelocityLoopPlantNode(Node):
                          'track_enabled': self.track_enabled}
             st.values.update({k.replace('latency', 'tick_round_trip'): v
                               for k, v in self.latency.summary().items()})
-            self._backlash_diagnostics(st)
+            self._drive_diagnostics(st)
             self._final_limit_diagnostics(st)
             publish_diagnostics(self, self.pub_diag, NODE_NAME, st, self.guard, self.params)
             return
@@ -840,7 +842,7 @@ class VelocityLoopPlantNode(Node):
         st.values['missed_ticks'] = self.missed_ticks
         st.values['commands_taken_at_tick'] = self.taken_at_tick
         st.values['statistics_ticks'] = self.tick - self.stats_tick0
-        self._backlash_diagnostics(st)
+        self._drive_diagnostics(st)
         self._final_limit_diagnostics(st)
         publish_diagnostics(self, self.pub_diag, NODE_NAME, st, self.guard, self.params)
 
@@ -884,6 +886,41 @@ class VelocityLoopPlantNode(Node):
                 st.message = (f'overspeed ({", ".join(over)}: above '
                               f'{self.plant.OVERSPEED_FACTOR:g} x rate_limit_deg_s without the '
                               'velocity loop): drive braking; ' + st.message)
+
+    #: a motor current above its maximum within this much plant time is a WARN
+    CURRENT_OVER_MAX_WINDOW_S = 10.0
+
+    def _drive_diagnostics(self, st: DiagnosticState) -> None:
+        self._backlash_diagnostics(st)
+        self._motor_rating_diagnostics(st)
+
+    def _motor_rating_diagnostics(self, st: DiagnosticState) -> None:
+        """With the nonlinear drive: the motors' rating (audit helper-132, F2; the currents are
+        not limited, so a drive that needs more than its motors give runs on regardless).
+        ``motor_current_over_max_steps`` (since start) counts the servo ticks in which a
+        motor's current went above ``i_max = max_motor_torque_nm / km``, a WARN for
+        CURRENT_OVER_MAX_WINDOW_S of plant time after the last one; a stiction Ts above the two
+        motors' maximum axis torque 2 T_max N Np is a WARN as long as it is set."""
+        if not nonlinear_axes(self.plant.config):
+            return
+        ov = self.plant.motor_overload()
+        last = ov['current_over_max_last_t_s']
+        recent = last is not None and self.plant.t_s - last <= self.CURRENT_OVER_MAX_WINDOW_S
+        st.values.update({
+            'motor_current_max_a': f"{ov['max_motor_current_a']:.3g}",
+            'motor_current_peak_a': ', '.join(f'{a} {p:.3g}' for a, p in
+                                              zip(('az', 'el'), ov['peak_motor_current_a'])),
+            'motor_current_over_max_steps': ov['current_over_max_steps'],
+            'friction_above_motor_torque': ov['friction'] is not None})
+        if (recent or ov['friction']) and st.level < DiagnosticStatus.WARN:
+            st.level = DiagnosticStatus.WARN
+        if recent:
+            st.message += (f"; a motor current above its maximum {ov['max_motor_current_a']:.3g} "
+                           f"A within the last {self.CURRENT_OVER_MAX_WINDOW_S:g} s (peak az "
+                           f"{ov['peak_motor_current_a'][0]:.3g} A, el "
+                           f"{ov['peak_motor_current_a'][1]:.3g} A; not limited)")
+        if ov['friction']:
+            st.message += '; ' + ov['friction']
 
     def _backlash_diagnostics(self, st: DiagnosticState) -> None:
         """With backlash on: Ch. 11.3.1's rule "the torque bias should be greater than 2kb"
