@@ -816,3 +816,30 @@ def test_a_system_clock_step_back_does_not_keep_a_stopped_command_fresh(driver):
     assert d.node.mode == 'HOLD', d.node.mode
     d.tick(2, encoder=False)                   # the encoder stops: zero rate and ERROR
     assert d.node.mode == 'NO_ENCODER' and d.node.encoder_losses == 1
+
+
+def test_a_correction_timeout_under_two_servo_periods_is_refused(driver):
+    """Audit helper-133, F2: correction_timeout_s 0.01 at 50 Hz was accepted, and every
+    tlc_lookup and rf_sensor correction (they come at the servo rate, the freshest one a
+    period old at the tick) expired at every tick: the TLC table was never applied, silently.
+    Refused with the reason below two servo periods, the old value kept."""
+    d = driver()
+    for bad in (0.01, 0.039):
+        res = d.set(correction_timeout_s=bad)
+        assert not res[0].successful and 'two servo periods' in res[0].reason, res[0].reason
+        assert '0.04 s at 50 Hz' in res[0].reason, res[0].reason
+    assert d.node.params.values['correction_timeout_s'] == 2.0
+    assert d.set(correction_timeout_s=0.04)[0].successful
+
+
+def test_a_correction_timeout_under_two_servo_periods_of_the_start_rate_is_refused():
+    """Audit helper-133, F2: the servo rate given at start is checked against the timeout."""
+    import rclpy
+    from antenna_pointing.nodes.common import StartupError
+    try:
+        # 0.1 s is five periods at 50 Hz, half of one at 10 Hz
+        with pytest.raises(StartupError, match='two servo periods'):
+            Driver({'design_worker_at_start': False, 'servo_rate_hz': 10.0,
+                    'encoder_timeout_s': 0.2, 'correction_timeout_s': 0.1})
+    finally:
+        rclpy.try_shutdown()

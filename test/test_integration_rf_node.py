@@ -855,3 +855,25 @@ def test_a_system_clock_step_back_does_not_keep_the_command_fresh(driver, monkey
     wall[0] -= 3_000_000_000                   # the clock steps back, the commands stop
     steady[0] += 1.0
     assert d.node.command_age_s() == pytest.approx(1.0)
+
+
+def test_a_correction_timeout_under_two_servo_periods_is_refused(driver):
+    """Audit helper-133, F2: rf_sensor's correction_timeout_s (the other sources', tlc_lookup's,
+    which come at the servo rate) took 0.01 s at 50 Hz: every one expired before the next
+    tick, out of every scan offset. Refused below two servo periods, at start and when set."""
+    d = driver(mode='conscan', scan_period_s=2.0)
+    res = d.node.set_parameters([Parameter('correction_timeout_s', value=0.03)])
+    assert not res[0].successful and 'two servo periods' in res[0].reason, res[0].reason
+    assert d.node.params.values['correction_timeout_s'] == 2.0
+    d.set(correction_timeout_s=0.04)
+
+
+def test_a_correction_timeout_under_two_servo_periods_of_the_start_rate_is_refused():
+    """Audit helper-133, F2: rf_sensor's servo_rate_hz (read-only) against the timeout."""
+    import rclpy
+    from antenna_pointing.nodes.common import StartupError
+    try:
+        with pytest.raises(StartupError, match='two servo periods'):
+            Driver({'servo_rate_hz': 10.0, 'correction_timeout_s': 0.1})
+    finally:
+        rclpy.try_shutdown()

@@ -165,3 +165,121 @@ def test_a_recording_past_the_build_limit_is_a_warning(closing, tmp_path, monkey
     d.rows(10, 100)
     st = status()
     assert st.level == DiagnosticStatus.WARN and 'a table build reads' in st.message, st.message
+
+
+def test_build_table_checks_the_table_path_before_the_build(closing, tmp_path):
+    """Audit helper-133, F1: ~/build_table wrote `<recording>.tlc.csv` without a check, as
+    `tlc build` checks it (check_output_file): a table path that cannot be written is refused
+    with its reason before the recording is read and built."""
+    from antenna_interfaces.srv import LoadFile
+    from antenna_pointing.core.tlc import write_recording
+    from antenna_pointing.core.track import TrackConfig, TrackModel
+    d = Driver(closing)
+    rec = str(tmp_path / 'slew.csv')
+    write_recording(rec, TrackModel(TrackConfig(track_seed=3)).simulate_slew(sample_rate_hz=1))
+    os.mkdir(tmp_path / 'slew.tlc.csv')
+    resp = d.n._on_build_table(LoadFile.Request(path=rec), LoadFile.Response())
+    assert not resp.success
+    assert "cannot write table" in resp.message and 'is a directory' in resp.message, \
+        resp.message
+    assert d.n.guard.refused['/tlc_lookup/build_table'] == 1
+
+
+def _status(node, out):
+    node._diagnostics()
+    return next(s for s in out[-1].status if s.name == 'tlc_lookup')
+
+
+def _steady_clock(monkeypatch, t0=1000.0):
+    """tlc_lookup's time.monotonic, set by the test: [t]."""
+    import types
+    from antenna_pointing.nodes import tlc_lookup
+    now = [t0]
+    monkeypatch.setattr(tlc_lookup, 'time', types.SimpleNamespace(monotonic=lambda: now[0]),
+                        raising=False)
+    return now
+
+
+def test_silent_encoder_and_inclinometers_are_warnings(closing, tmp_path, monkeypatch):
+    """Audit helper-133, F3: in real time /diagnostics stayed OK "TLC table applied" while
+    /encoder was silent (no correction published: the controller dropped the last one after
+    its correction_timeout_s), and a recording that got no /inclinometers stayed OK, `recorded`
+    frozen, until ~/build_table refused it after the slew. WARN after 1 s without /encoder, and
+    while recording after a few inclinometer periods (here 0.1 s: 1 s at least) without one,
+    naming the likely cause (the plant's track_enabled false); OK again when they come back."""
+    import numpy as np
+    from diagnostic_msgs.msg import DiagnosticStatus
+    from antenna_pointing.core.tlc import TlcTable
+    from antenna_pointing.nodes.tlc_lookup import TlcLookupNode
+    now = _steady_clock(monkeypatch)
+    az = np.arange(0.0, 360.0, 10.0)
+    table = str(tmp_path / 't.tlc.csv')
+    TlcTable(az, np.full_like(az, 2.0), np.zeros_like(az), np.zeros_like(az)).to_file(table)
+    d = InProcessNode(TlcLookupNode, 'tlc_lookup', {'table_file': table,
+                                                    'record_file': str(tmp_path / 'slew.csv')})
+    closing(d)
+    n = d.node
+    out = []
+    n.pub_diag.publish = out.append
+    k = [0]
+
+    def run(seconds, encoder=True, incl=True):
+        for _ in range(int(round(seconds / 0.1))):
+            k[0] += 1
+            now[0] += 0.1
+            if encoder:
+                e = EncoderState(az_deg=10.0 + 0.001 * k[0], el_deg=45.0, tick=k[0])
+                e.header.stamp.sec, e.header.stamp.nanosec = 1 + k[0] // 10, k[0] % 10 * 10**8
+                n._on_encoder(e)
+            if incl:
+                m = Inclinometers(az_deg=10.0 + 0.001 * k[0])
+                m.header.stamp.sec = k[0]
+                n._on_inclinometers(m)
+    run(2.0)
+    st = _status(n, out)
+    assert st.level == DiagnosticStatus.OK and st.message == 'TLC table applied', st.message
+    now[0] += 0.9                                   # within both limits
+    assert _status(n, out).level == DiagnosticStatus.OK
+    now[0] += 0.6                                   # 1.5 s of silence
+    st = _status(n, out)
+    assert st.level == DiagnosticStatus.WARN, st.message
+    assert 'no /encoder for 1.5 s: no corrections published' in st.message, st.message
+    assert 'no /inclinometers for 1.5 s while recording' in st.message, st.message
+    assert 'track_enabled false' in st.message, st.message
+    run(0.5, incl=False)                            # the encoder back, the inclinometers not
+    st = _status(n, out)
+    assert st.level == DiagnosticStatus.WARN and 'no /encoder' not in st.message, st.message
+    assert 'no /inclinometers for 2.0 s' in st.message, st.message
+    run(0.5)
+    st = _status(n, out)
+    assert st.level == DiagnosticStatus.OK and st.message == 'TLC table applied', st.message
+    # not recording: silent inclinometers are nothing to report
+    assert n.set_parameters([Parameter('record_file', value='')])[0].successful
+    run(0.1, incl=False)
+    run(3.0, incl=False)
+    assert n.record is None and _status(n, out).level == DiagnosticStatus.OK
+
+
+def test_a_recording_that_never_gets_inclinometers_is_a_warning(closing, tmp_path, monkeypatch):
+    """Audit helper-133, F3: with none seen (the plant's track_enabled false from the start)
+    the period is unknown; the WARN comes a little after the plant's slowest inclinometer
+    period (0.1 Hz), not before."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+    from antenna_pointing.nodes import tlc_lookup
+    now = _steady_clock(monkeypatch)
+    d = Driver(closing)
+    out = []
+    d.n.pub_diag.publish = out.append
+    d.record(str(tmp_path / 'slew.csv'))
+    for k in range(1, 131):                    # 13 s of /encoder at 10 Hz, no /inclinometers
+        now[0] += 0.1
+        e = EncoderState(az_deg=10.0, el_deg=45.0, tick=k)
+        e.header.stamp.sec = 1 + k
+        d.n._on_encoder(e)
+        if k == 100:
+            assert 'no /inclinometers' not in _status(d.n, out).message
+    st = _status(d.n, out)
+    assert st.level == DiagnosticStatus.WARN and 'no /inclinometers for 13.0 s' in st.message, \
+        st.message
+    assert '(0 rows)' in st.message, st.message
+    assert 10.0 < tlc_lookup.INCLINOMETERS_FIRST_WARN_S < 13.0

@@ -477,3 +477,73 @@ def test_a_drift_over_the_slew_is_taken_out_by_the_recordings_closure():
     assert np.std(tX - X) < 1.1 * np.std(clean.table.rotations(g)[0] - X)
     assert any("drifted by up to 1" in w for w in b.warnings), b.warnings
     assert not any("drifted" in w for w in clean.warnings)
+
+
+def _two_tables():
+    az = np.arange(0, 360, 0.25)
+    good = TlcTable(az, 3 * np.sin(np.radians(az)), 5 * np.cos(np.radians(2 * az)), 0 * az)
+    new = TlcTable(az, 2 * np.sin(np.radians(az)), 4 * np.cos(np.radians(2 * az)), 0 * az)
+    return good, new
+
+
+def test_a_table_write_that_fails_keeps_the_old_table(tmp_path):
+    """Audit helper-133, F1: to_file truncated the table, then wrote it row by row; a write
+    that failed midway (a full disk; here a 20-kB file size limit, EFBIG, in a child process)
+    left 20 000 bytes of it where the good table was, and tlc_lookup's next start with that
+    table_file failed. Now the new table goes to a temporary file renamed over the old one
+    when complete: on failure the old table is there, whole, and no temporary file is left."""
+    import errno
+    import os
+    import subprocess
+    import sys
+    good, new = _two_tables()
+    p = tmp_path / 'slew.tlc.csv'
+    good.to_file(str(p))
+    before = p.read_bytes()
+    assert len(before) > 40_000
+    child = (
+        "import resource, signal, sys, numpy as np\n"
+        "from antenna_pointing.core.tlc import TlcTable\n"
+        "az = np.arange(0, 360, 0.25)\n"
+        "new = TlcTable(az, 2 * np.sin(np.radians(az)), 4 * np.cos(np.radians(2 * az)), 0 * az)\n"
+        "signal.signal(signal.SIGXFSZ, signal.SIG_IGN)\n"
+        "resource.setrlimit(resource.RLIMIT_FSIZE, (20000, resource.RLIM_INFINITY))\n"
+        "try:\n"
+        "    new.to_file(sys.argv[1])\n"
+        "except OSError as exc:\n"
+        "    print('failed', exc.errno)\n")
+    r = subprocess.run([sys.executable, '-c', child, str(p)], capture_output=True, text=True,
+                       env=dict(os.environ), timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == f'failed {errno.EFBIG}', r.stdout + r.stderr
+    assert p.read_bytes() == before
+    back = TlcTable.from_file(str(p))
+    assert np.array_equal(back.x_mdeg, np.round(good.x_mdeg, 6))
+    assert sorted(os.listdir(tmp_path)) == ['slew.tlc.csv']
+    # and a write that succeeds replaces it whole
+    new.to_file(str(p))
+    assert np.array_equal(TlcTable.from_file(str(p)).x_mdeg, np.round(new.x_mdeg, 6))
+    assert sorted(os.listdir(tmp_path)) == ['slew.tlc.csv']
+
+
+def test_a_table_written_over_keeps_its_symlink_and_mode(tmp_path):
+    """Audit helper-133, F1 (the atomic write): a station's table_file that is a symlink to
+    the current table stays a symlink (the file it names is replaced), the file keeps its
+    permission bits, and a path that is not a regular file (/dev/null) is written in place,
+    not replaced by a file."""
+    import os
+    import stat
+    good, new = _two_tables()
+    real = tmp_path / 'tables' / 'v1.tlc.csv'
+    real.parent.mkdir()
+    good.to_file(str(real))
+    os.chmod(real, 0o640)
+    link = tmp_path / 'current.tlc.csv'
+    link.symlink_to(real)
+    new.to_file(str(link))
+    assert link.is_symlink() and os.path.samefile(link, real)
+    assert stat.S_IMODE(os.stat(real).st_mode) == 0o640
+    assert np.array_equal(TlcTable.from_file(str(link)).x_mdeg, np.round(new.x_mdeg, 6))
+    assert sorted(os.listdir(real.parent)) == ['v1.tlc.csv']
+    new.to_file(os.devnull)
+    assert stat.S_ISCHR(os.stat(os.devnull).st_mode)

@@ -38,7 +38,6 @@ Python API (reused by demo.py on its monitor node):
 from __future__ import annotations
 
 import argparse
-import errno
 import math
 import os
 import re
@@ -48,6 +47,8 @@ import sys
 import threading
 import time
 from pathlib import Path
+
+from antenna_pointing.core.files import FSYNC_UNSUPPORTED
 
 #: The loop topics and their types (README, "Nodes and topics").
 LOOP_TOPICS: dict[str, str] = {
@@ -225,12 +226,9 @@ def resolve_types(types) -> tuple[dict[str, str], dict[str, type]]:
 #: far above any loop rate); a slow SD card takes longer, once every 2 s, within the
 #: subscriptions' queue depth.
 FLUSH_INTERVAL_S = 2.0
-#: fsync errors that mean "this file cannot be synced" (fsync(2): a file that does not support
-#: synchronization), not a failed write: VirtualBox shared folders and some network mounts give
-#: EINVAL, others EROFS or ENOTSUP. Taken as write errors they stopped the recording at its first
-#: 2-s flush, a recording that had worked before the fsync (review rec2-3); the recorder now
-#: goes on without the fsync and says so (``fsync_note``). EIO, ENOSPC, EDQUOT stay write errors.
-FSYNC_UNSUPPORTED = frozenset({errno.EINVAL, errno.EROFS, errno.ENOTSUP, errno.EOPNOTSUPP})
+# FSYNC_UNSUPPORTED (core.files): fsync errors that mean "this file cannot be synced", not a
+# failed write (review rec2-3): the recorder goes on without the fsync and says so
+# (``fsync_note``); core.files.replace_atomically writes without it too.
 
 
 class Recorder:

@@ -1,12 +1,17 @@
-"""Reading the operator's input files (predicts, TLC tables, recordings) without surprises.
+"""Reading the operator's input files (predicts, TLC tables, recordings) without surprises,
+and writing a file the station depends on (a TLC table) without losing the old one.
 
 A path that is not a regular file (a directory, /dev/zero, a FIFO), a file beyond
 `MAX_INPUT_FILE_BYTES` or one that is not UTF-8 text is refused with a ValueError that says why,
 before anything is read: a service request with a bad path never hangs or exhausts a node.
+:func:`replace_atomically` writes a new version of a file next to it and swaps it in whole.
 """
 from __future__ import annotations
 
+import errno
 import os
+import stat
+from contextlib import contextmanager
 
 #: Largest input file read (bytes); a 1-s predicts table for a day is about 3 MB, so this is
 #: three weeks of it. (256 MiB let one request take about 38 s and 4 GB to parse: an audit.)
@@ -73,3 +78,93 @@ def read_text_lines(path, what: str = 'file') -> list[str]:
         raise ValueError(f'cannot read {what} {path!r}: not UTF-8 text ({exc.reason} on or '
                          f'after line {len(lines) + 1})') from None
     return lines
+
+
+#: fsync errors that mean "this file cannot be synced" (fsync(2): a file that does not support
+#: synchronization), not a failed write: VirtualBox shared folders and some network mounts give
+#: EINVAL, others EROFS or ENOTSUP. Taken as write errors they stopped the recording at its first
+#: 2-s flush, a recording that had worked before the fsync (review rec2-3); the recorder now
+#: goes on without the fsync and says so (``record.Recorder.fsync_note``), and
+#: :func:`replace_atomically` writes without it. EIO, ENOSPC, EDQUOT stay write errors.
+FSYNC_UNSUPPORTED = frozenset({errno.EINVAL, errno.EROFS, errno.ENOTSUP, errno.EOPNOTSUPP})
+
+
+def _open_sibling(target: str) -> tuple[int, str]:
+    """A new file next to `target` (same directory, so same filesystem: os.replace is a
+    rename), created O_EXCL with mode 0o666 less the umask, as open(path, 'w') would."""
+    d, base = os.path.split(target)
+    for _ in range(100):
+        tmp = os.path.join(d, f'.{base}.{os.getpid()}.{os.urandom(4).hex()}.tmp')
+        try:
+            return os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666), tmp
+        except FileExistsError:
+            continue
+    raise FileExistsError(errno.EEXIST, 'no free temporary file name', target)
+
+
+@contextmanager
+def replace_atomically(path, newline: str = ''):
+    """``with replace_atomically(path) as f: f.write(...)``: the text goes to a temporary file
+    in `path`'s directory, which is flushed, fsynced and then renamed over `path`
+    (``os.replace``, atomic on POSIX); on any error it is removed and `path` is as it was.
+
+    Written in place (truncated, then row by row), a TLC table build that failed midway (a
+    full disk: ENOSPC, EFBIG) or was killed left a partial file where the good table had been,
+    usually the station's ``table_file``: the next start of tlc_lookup refused it
+    (StartupError) and, in lock-step, the whole loop froze at tick 0 (audit helper-133, F1).
+    A symlink keeps pointing at its file (the file it names is replaced), and the file keeps
+    its permission bits. A path that exists and is not a regular file (/dev/null, a FIFO) is
+    written in place: there is nothing to keep, and os.replace would put a file where the
+    device or pipe was. A filesystem that cannot fsync (:data:`FSYNC_UNSUPPORTED`) is written
+    without it."""
+    path = os.fspath(path)
+    target = os.path.realpath(path)
+    try:
+        st = os.stat(target)
+    except FileNotFoundError:
+        st = None
+    if st is not None and not stat.S_ISREG(st.st_mode):
+        with open(path, 'w', newline=newline) as f:
+            yield f
+        return
+    fd, tmp = _open_sibling(target)
+    try:
+        if st is not None:
+            try:
+                os.fchmod(fd, stat.S_IMODE(st.st_mode))
+            except OSError:      # (vfat and some network mounts have no modes: keep the default)
+                pass
+        with os.fdopen(fd, 'w', newline=newline) as f:
+            fd = -1              # (closed with f from here on)
+            yield f
+            f.flush()
+            try:
+                os.fsync(f.fileno())
+            except OSError as exc:
+                if exc.errno not in FSYNC_UNSUPPORTED:
+                    raise
+        os.replace(tmp, target)
+    except BaseException:
+        if fd >= 0:
+            os.close(fd)
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+    _sync_directory(os.path.dirname(target))
+
+
+def _sync_directory(directory: str) -> None:
+    """fsync a directory, best effort: the rename is durable only once its directory is (on a
+    filesystem without a journal covering it a power loss could undo it, see record.py)."""
+    try:
+        dfd = os.open(directory or '.', os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(dfd)
+    except OSError:
+        pass
+    finally:
+        os.close(dfd)

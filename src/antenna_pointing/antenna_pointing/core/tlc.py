@@ -49,6 +49,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.signal import butter, filtfilt
 
+from .files import replace_atomically
 from .track import H_OVER_L, PeriodicInterp, _check_coverage, _read_csv
 
 __all__ = [
@@ -186,8 +187,12 @@ class TlcTable:
         return tab
 
     def to_file(self, path: str) -> None:
-        """Write the table CSV (header comment lines, then ``az_deg,x_mdeg,y_mdeg,z_mdeg``)."""
-        with open(path, "w", newline="") as f:
+        """Write the table CSV (header comment lines, then ``az_deg,x_mdeg,y_mdeg,z_mdeg``).
+
+        Atomically (:func:`core.files.replace_atomically`): the old file stays, whole, until the
+        new one is complete on disk; a failed write (a full disk) leaves it as it was (written
+        in place, the partial table made tlc_lookup's next start fail: audit helper-133)."""
+        with replace_atomically(path) as f:
             f.write("# TLC look-up table (Gawronski Ch. 13.4, Fig. 13.8): alidade rotations vs "
                     "azimuth\n")
             f.write("# X = alpha2y (eq 13.10), Y = (alpha1x + alpha2x)/2 (eq 13.11), "

@@ -610,6 +610,26 @@ def take_pending(subscription, callback: Callable[[Any], None], limit: int = 16)
     return n
 
 
+#: A /pointing_correction source must be allowed at least this many servo periods of silence
+#: (correction_timeout_s of position_controller and rf_sensor): tlc_lookup answers /encoder
+#: sample k in its own process, so at tick k the freshest correction is that of sample k-1,
+#: one period old; at 50 Hz a timeout of 0.01 s (accepted) expired every TLC and RF
+#: correction at every tick, silently, and near one period the jitter would make it drop in
+#: and out (audit helper-133, F2). Two periods leave a full period of jitter.
+CORRECTION_TIMEOUT_MIN_PERIODS = 2.0
+
+
+def correction_timeout_reason(timeout_s: float, servo_rate_hz: float) -> str | None:
+    """Why `correction_timeout_s` cannot run at `servo_rate_hz` (below
+    :data:`CORRECTION_TIMEOUT_MIN_PERIODS` servo periods), else None."""
+    floor_s = CORRECTION_TIMEOUT_MIN_PERIODS / servo_rate_hz
+    if timeout_s < floor_s:
+        return (f'correction_timeout_s {timeout_s:g} s is shorter than two servo periods '
+                f'({floor_s:g} s at {servo_rate_hz:g} Hz): a correction published at the servo '
+                'rate (tlc_lookup, rf_sensor) would expire between its messages')
+    return None
+
+
 def live_corrections_deg(corrections: dict, now_s: float, el_deg: float,
                          timeout_s: float) -> tuple[float, float]:
     """Sum (az, el) in deg of the /pointing_correction sources in `corrections` (source ->

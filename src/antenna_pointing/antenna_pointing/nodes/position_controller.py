@@ -61,6 +61,7 @@ from antenna_pointing.core.ident import IDENT_MODES, WhiteNoiseParams, WhiteNois
 from antenna_pointing.core.stow import STOW, StowParams, WindStow
 from antenna_pointing.core.controller import braking_reference, stopping_point_deg
 from antenna_pointing.nodes.common import guard_sim_time, helper_node, stamp_reason, stow_elevation
+from antenna_pointing.nodes.common import correction_timeout_reason
 from antenna_pointing.nodes.common import (diagnostics_timer, encoder_sample_key,
                                             feedback_reclassified, live_corrections_deg,
                                             servo_timer)
@@ -171,7 +172,9 @@ NODE_PARAMS = [
               'late.', min=0.005,
               max=10.0),
     ParamSpec('correction_timeout_s', 2.0, 'A /pointing_correction source silent for this '
-              'long no longer corrects the command.', min=0.01, max=3600.0),
+              'long no longer corrects the command. Must be at least two servo periods: '
+              'tlc_lookup and rf_sensor publish at the servo rate, and a shorter one expires '
+              'their corrections between two of their messages.', min=0.01, max=3600.0),
     ParamSpec('max_correction_mdeg', 500.0, 'Corrections beyond this magnitude are dropped '
               'as bad input (per source; at most 8 live sources are summed, a 9th is dropped).',
               min=0.0, max=100000.0),
@@ -596,6 +599,11 @@ class PositionControllerNode(Node):
             return (f'encoder_timeout_s {candidate["encoder_timeout_s"]:g} s is shorter than '
                     f'1.25 servo periods ({1.25 * period:g} s at {candidate["servo_rate_hz"]:g} '
                     'Hz): every encoder sample would count as a loss')
+        # (the whole candidate: a servo rate given with it is checked too; audit helper-133)
+        reason = correction_timeout_reason(candidate['correction_timeout_s'],
+                                           candidate['servo_rate_hz'])
+        if reason:
+            return reason
         if candidate['single_loop'] and candidate['dither_enabled']:
             return ('dither_enabled with single_loop: the dither is a rate added to the velocity '
                     'command (eq 11.15), and the single-loop output is a torque; use the '

@@ -117,6 +117,7 @@ from antenna_pointing.core import rf
 from antenna_pointing.nodes.common import stamp_reason
 from antenna_pointing.core.wrap import clamped_cos_el
 from antenna_pointing.nodes.common import diagnostics_timer, live_corrections_deg
+from antenna_pointing.nodes.common import correction_timeout_reason
 from antenna_pointing.nodes.common import (dropped_stale_sample, encoder_sample_key, offer_encoder,
                                            LOCKSTEP_PARAM, SCHEDULING_PARAMS, aux_encoder_qos,
                                            lockstep_wait_param, parse_wait_for,
@@ -249,7 +250,8 @@ PARAMS = [
               'low SNR or a small radius, would step the correction.', min=0.001, max=1000.0),
     ParamSpec('correction_timeout_s', 2.0, 'The other /pointing_correction sources (tlc_lookup) '
               'silent for longer are left out of the measured scan offsets; set it to the '
-              'position controller\'s correction_timeout_s, after which it drops them too.',
+              'position controller\'s correction_timeout_s, after which it drops them too. '
+              'Must be at least two servo periods (they come at the servo rate).',
               min=0.01, max=3600.0),
     ParamSpec('command_timeout_s', 0.5, 'Pointing commands older than this are stale (the '
               'position controller holds after its own command_timeout_s, 0.5 s): sensing is '
@@ -329,6 +331,11 @@ def validate_all(v: dict, dt_s: float, changes: dict | None = None) -> str | Non
     checked here with that mode's); a scan that is not in use is checked only when `changes`
     touch a parameter it alone uses, so a shared parameter (scan_period_s, beamwidth_mdeg) is
     never refused for a mode that is not running."""
+    # the other sources' corrections (tlc_lookup) come at the servo rate: a timeout under two
+    # periods left them out of every scan offset (audit helper-133, F2)
+    reason = correction_timeout_reason(v['correction_timeout_s'], 1.0 / dt_s)
+    if reason:
+        return reason
     mode = v['mode']
     check = [mode] if mode in SCAN_OF_MODE else []
     for k in changes or ():

@@ -42,7 +42,9 @@ Services
                  stop applying the table set `enabled` false.
   ~/build_table  antenna_interfaces/LoadFile  path of a slew recording (CSV or .npz): builds the
                  table (zero-phase smoothing, axis-tilt removal, eq 13.1-13.15), writes it to
-                 `<recording without extension>.tlc.csv` and loads it; the message gives the
+                 `<recording without extension>.tlc.csv` (checked before the build; written
+                 to a temporary file and renamed over it, so a failed write keeps the old
+                 table) and loads it; the message gives the
                  table path, the estimated azimuth-axis tilt, the revolution means removed,
                  the predicted noise and the build's warnings
 Parameters
@@ -54,6 +56,7 @@ from __future__ import annotations
 
 import os
 import threading
+import time
 
 from antenna_interfaces.msg import EncoderState, Inclinometers, PointingCorrection
 from antenna_interfaces.srv import LoadFile
@@ -62,10 +65,12 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from antenna_pointing.cli import check_output_file
 from antenna_pointing.core.tlc import (MAX_RECORDING_FILE_BYTES, RecordingWriter, TlcTable,
                                        build_table, read_recording)
 from antenna_pointing.nodes.common import guard_sim_time, helper_node
 from antenna_pointing.nodes.common import diagnostics_timer
+from antenna_pointing.nodes.common import LOCKSTEP_IDLE_WARN_S
 from antenna_pointing.nodes.common import (dropped_stale_sample, offer_encoder,
                                            LOCKSTEP_PARAM, SANE_AZ_DEG, SCHEDULING_PARAMS,
                                            all_finite, aux_encoder_qos, DiagnosticState,
@@ -78,6 +83,23 @@ NODE_NAME = 'tlc_lookup'
 #: An inclinometer tilt beyond this is a sensor fault, not a track (the 34-m: about 0.01 deg).
 MAX_TILT_MDEG = 10_000.0
 SOURCE = 'tlc_lookup'
+#: In real time, /diagnostics WARNs after this long (steady clock) without an /encoder sample:
+#: no correction is published, and the controller drops the last one after its
+#: correction_timeout_s while the report said "TLC table applied" (audit helper-133, F3). (In
+#: lock-step the gate's idle WARN says it: common.publish_diagnostics.)
+ENCODER_SILENT_WARN_S = 1.0
+#: While recording, /diagnostics WARNs after this many inclinometer periods (the interval
+#: between the last two /inclinometers messages) without one, and at least
+#: INCLINOMETERS_SILENT_MIN_S: a recording that gets none stayed OK, `recorded` frozen, and was
+#: found out after the 2-h slew, when ~/build_table said it was too short (audit helper-133).
+INCLINOMETERS_SILENT_PERIODS = 5.0
+INCLINOMETERS_SILENT_MIN_S = 1.0
+#: The slowest inclinometer period the plant has (velocity_loop_plant inclinometer_rate_hz at
+#: its minimum, 0.1 Hz): a longer interval is a silence, not a period. With no period seen
+#: (none came since the start: the plant's track_enabled false) the WARN comes after
+#: INCLINOMETERS_FIRST_WARN_S, a little more than that slowest period.
+INCLINOMETERS_SLOWEST_PERIOD_S = 10.0
+INCLINOMETERS_FIRST_WARN_S = INCLINOMETERS_SLOWEST_PERIOD_S + 2.0
 
 PARAMS = [
     LOCKSTEP_PARAM,
@@ -133,6 +155,13 @@ class TlcLookupNode(Node):
             except ValueError as exc:
                 raise StartupError(str(exc)) from exc
         self.published = 0
+        # input ages on the steady clock (time.monotonic, as the gate's idle time: a step of
+        # the system clock changes nothing), for /diagnostics (audit helper-133, F3)
+        self._start_s = time.monotonic()
+        self.encoder_rx_s: float | None = None       # last accepted /encoder sample
+        self.incl_rx_s: float | None = None          # last accepted /inclinometers message
+        self.incl_period_s: float | None = None      # interval between the last two
+        self.record_since_s = self._start_s          # the current recording began
         self.guard = InputGuard(self)
         if v['record_file']:
             try:
@@ -239,6 +268,7 @@ class TlcLookupNode(Node):
                     self.get_logger().error(str(exc))
             if writer is not None:
                 self.record = self._last_record = writer
+                self.record_since_s = time.monotonic()
                 self.get_logger().info(f'recording inclinometers to {writer.path}')
         if 'enabled' in changes:
             self.get_logger().info(f'TLC table {"enabled" if changes["enabled"] else "disabled"}')
@@ -264,6 +294,10 @@ class TlcLookupNode(Node):
             self.guard.drop('/inclinometers', f'azimuth or tilt out of range (tilt beyond '
                             f'{MAX_TILT_MDEG:g} mdeg)')
             return
+        now = time.monotonic()
+        if self.incl_rx_s is not None and now - self.incl_rx_s <= INCLINOMETERS_SLOWEST_PERIOD_S:
+            self.incl_period_s = now - self.incl_rx_s
+        self.incl_rx_s = now
         rec = self.record
         if rec is None:
             return
@@ -305,11 +339,15 @@ class TlcLookupNode(Node):
         self.busy = f'building a table from {path}'
         try:
             try:
+                out = os.path.splitext(path)[0] + '.tlc.csv'
+                # before the work, as `tlc build` does: a table path that is a directory, in a
+                # directory that cannot be written or that is the recording itself is refused
+                # with its reason, not after the build (audit helper-133)
+                check_output_file(out, 'table', inputs=[path])
                 rec = read_recording(path)
                 built = build_table(rec['az_deg'], rec['x_mdeg'], rec['y_mdeg'],
                                     source=os.path.basename(path))
-                out = os.path.splitext(path)[0] + '.tlc.csv'
-                built.table.to_file(out)
+                built.table.to_file(out)     # atomic: a failed write keeps the old table
             except Exception as exc:    # noqa: BLE001 -- any bad file is refused, never a crash
                 self.last_error = str(exc)
                 response.success, response.message = False, f'cannot build table: {exc}'
@@ -338,6 +376,7 @@ class TlcLookupNode(Node):
             return
         if dropped_stale_sample(self, msg):
             return
+        self.encoder_rx_s = time.monotonic()
         if self.lockstep:
             offer_encoder(self, msg, lambda: self._correct(msg),
                           repeat=lambda: self.pub.publish(self.last_msg))
@@ -383,6 +422,10 @@ class TlcLookupNode(Node):
             st.level = max(st.level, DiagnosticStatus.WARN)
             st.message += '; the table was built with warnings: ' + ' '.join(
                 c[len('WARNING:'):].strip() for c in doubts)
+        silent = self._silent_inputs()
+        if silent:
+            st.level = max(st.level, DiagnosticStatus.WARN)
+            st.message += '; ' + '; '.join(silent)
         busy = self.busy
         if busy:
             st.message += f'; {busy}'
@@ -392,6 +435,32 @@ class TlcLookupNode(Node):
                      'recorded': self.recorded, 'busy': busy, 'last_error': self.last_error,
                      'table_warnings': len(doubts)}
         publish_diagnostics(self, self.pub_diag, NODE_NAME, st, self.guard, self.params)
+
+    def _silent_inputs(self) -> list[str]:
+        """What /diagnostics WARNs of the inputs (steady clock): in real time no /encoder for
+        ENCODER_SILENT_WARN_S (no correction published); while recording, no /inclinometers
+        for a few of their periods (audit helper-133, F3)."""
+        now = time.monotonic()
+        out = []
+        if not self.lockstep:
+            since = self.encoder_rx_s if self.encoder_rx_s is not None else self._start_s
+            if now - since > ENCODER_SILENT_WARN_S:
+                out.append(f'no /encoder for {now - since:.1f} s'
+                           + (' (none yet)' if self.encoder_rx_s is None else '')
+                           + ': no corrections published')
+        rec = self.record
+        # (in lock-step, not while the loop stands: the gate's WARN says why)
+        idle = self.gate.idle_s() if self.lockstep else None
+        if rec is not None and not (idle is not None and idle > LOCKSTEP_IDLE_WARN_S):
+            last = max(self.incl_rx_s or self.record_since_s, self.record_since_s)
+            limit = (INCLINOMETERS_FIRST_WARN_S if self.incl_period_s is None else
+                     max(INCLINOMETERS_SILENT_MIN_S,
+                         INCLINOMETERS_SILENT_PERIODS * self.incl_period_s))
+            if now - last > limit:
+                out.append(f'no /inclinometers for {now - last:.1f} s while recording to '
+                           f'{rec.path} ({self.recorded} rows): is velocity_loop_plant\'s '
+                           'track_enabled false (it publishes none then)?')
+        return out
 
     def destroy_node(self):
         self._close_record()
