@@ -1272,9 +1272,10 @@ def test_a_refused_replans_held_end_point_is_left_before_the_sun_comes(closing, 
             d.node._diagnostics()
             st = next(s for s in d.diags[-1].status if s.name == 'trajectory_predict')
             kv = {k.key: k.value for k in st.values}
-            assert st.level == DiagnosticStatus.ERROR, st.message
-            assert 'its re-plan refused' in st.message and 'of the Sun' in st.message, \
-                st.message
+            # (at a clear point by then: WARN, saying what it did; review helper-142, F5)
+            assert st.level == DiagnosticStatus.WARN, st.message
+            assert ('its re-plan refused' in st.message
+                    and "moved off the Sun's path" in st.message), st.message
             assert float(kv['sun_separation_deg']) >= zone    # (not ERROR for being inside)
             assert (m.mode, m.target) == ('SLEW', 'sun_avoidance')
     assert min(seps) >= zone, f'commanded {min(seps):.2f} deg from the Sun'
@@ -1386,3 +1387,188 @@ def test_a_garbled_tle_line_is_refused_when_set(closing):
     assert d.node.params.values['tle_line1'] == ''
     assert d.set(tle_line1=LEO_TLE[0])[0].successful       # the pair comes one at a time
     assert d.set(tle_line2=LEO_TLE[1])[0].successful
+
+
+def _follow(d, m, dt_s, state):
+    """The encoder following the command at the drive limits (0.8 deg/s per axis), not
+    jumping onto it: its rate is the one it moved at."""
+    r = 0.8 * dt_s
+    az, el = state
+    daz = min(max(m.az_deg - az, -r), r)
+    de = min(max(m.el_deg - el, -r), r)
+    state[:] = [az + daz, el + de]
+    d.encoder(state[0], state[1], daz / dt_s, de / dt_s)
+
+
+def _sun_drive(closing, monkeypatch, tmp_path, params, rows, sun_at_s, t0=None):
+    """trajectory_predict on a test clock from ``t0``, tracking ``rows(saz, sel)`` (the file
+    text) at the Sun's direction ``sun_at_s`` later: ``(drive, site, t0, (saz, sel))``."""
+    import datetime as dt
+    from antenna_pointing.core.targets import BodySource
+    from antenna_pointing.nodes import trajectory_predict as tp
+    t0 = t0 or dt.datetime(2026, 6, 1, 16, 0, 0)
+    site = tp.site_from({s.name: s.default for s in tp.ALL_PARAMS})
+    saz, sel = (float(x[0]) for x in BodySource('sun', site, t0).position([sun_at_s]))
+    path = tmp_path / 'rows.txt'
+    path.write_text(rows(t0, saz, sel))
+    p = {k: (v(saz, sel) if callable(v) else v) for k, v in params.items()}
+    d = _Drive(closing, {'predicts_file': str(path), **p}, monkeypatch,
+               t_ns=int((t0 - dt.datetime(1970, 1, 1)).total_seconds()) * 10**9)
+    d.diags = []
+    d.node.pub_diag.publish = d.diags.append
+    return d, site, t0, (saz, sel)
+
+
+def _diag(d):
+    d.node._diagnostics()
+    return next(s for s in d.diags[-1].status if s.name == 'trajectory_predict')
+
+
+def test_an_ended_tables_held_row_is_left_before_the_sun_comes(closing, monkeypatch,
+                                                               tmp_path):
+    """Review helper-142 (F1, high): an ended predicts table holds its last row in TRACK, and
+    nothing checked it for the Sun once it ran out: the Sun walked into it (0.00 deg, 2590 s
+    inside a 5-deg zone). Every hold past a profile's end is now checked as a refused
+    re-plan's is, and left on a slew clear of the Sun (here followed at the drive limits);
+    /diagnostics is ERROR while it moves, WARN "moved off" once there (F5); a zone raised
+    during that hold is checked within a second (F3), not at the next half window."""
+    from antenna_pointing.core.targets import sun_separation_deg
+    from diagnostic_msgs.msg import DiagnosticStatus
+    zone = 5.0
+    d, site, t0, sun_at = _sun_drive(
+        closing, monkeypatch, tmp_path,
+        {'profile': 'predicts', 'track_window_s': 1200.0, 'sun_avoidance_deg': zone},
+        lambda t0, saz, sel: 'time_s,az_deg,el_deg\n' + ''.join(
+            f'{10 * k},{saz:.4f},{sel:.4f}\n' for k in range(31)), 1800.0)
+    start_ns = d.t
+    enc = list(sun_at)
+    d.encoder(*enc)
+    m = d.tick()
+    assert (m.mode, m.source) == ('TRACK', 'predicts'), d.node.last_error
+    seps, levels = [], []
+    for _ in range(300):                     # 10-s steps to 3000 s: past the Sun's arrival
+        m = d.tick(10.0)
+        _follow(d, m, 10.0, enc)
+        d.node._replan_check()
+        t_s = (d.t - start_ns) * 1e-9
+        seps += [float(x) for x in sun_separation_deg(site, t0, [t_s, t_s], [m.az_deg, enc[0]],
+                                                      [m.el_deg, enc[1]])]
+        if m.target == 'sun_avoidance':
+            st = _diag(d)
+            levels.append(st.level)
+            if st.level == DiagnosticStatus.ERROR:
+                assert 'TRACK predicts, held: the held point' in st.message, st.message
+    assert min(seps) >= zone, f'{min(seps):.2f} deg from the Sun'
+    assert levels and levels[0] == DiagnosticStatus.ERROR       # (moving off)
+    st = _diag(d)
+    assert st.level == DiagnosticStatus.WARN and 'moved off the Sun\'s path at' in st.message
+    # F3: the zone raised during the node's own hold: checked at the next call, 1 s later
+    held = (m.az_deg, m.el_deg)
+    assert d.set(sun_avoidance_deg=20.0)[0].successful
+    m = d.tick(1.0)
+    d.node._replan_check()
+    m = d.tick(0.02)
+    assert m.target == 'sun_avoidance' and (m.az_deg, m.el_deg) != held
+    assert _diag(d).level == DiagnosticStatus.ERROR
+
+
+def test_the_sun_zone_raised_into_a_track_stops_and_the_stop_is_checked(closing, monkeypatch,
+                                                                         tmp_path):
+    """Review helper-142 (F3): raising the zone while tracking stops the track at the
+    encoder, and nothing checked that STOP again: the Sun walked into it (0.00 deg). The STOP
+    is the node's own hold, checked at once and left when the Sun comes to it."""
+    zone = 10.0
+    d, site, t0, sun_at = _sun_drive(
+        closing, monkeypatch, tmp_path,
+        {'profile': 'predicts', 'track_window_s': 1200.0, 'sun_avoidance_deg': 4.0},
+        lambda t0, saz, sel: 'time_s,az_deg,el_deg\n' + ''.join(
+            f'{10 * k},{saz:.4f},{sel:.4f}\n' for k in range(61)), 2400.0)
+    d.encoder(*sun_at)
+    m = d.tick()
+    assert (m.mode, m.source) == ('TRACK', 'predicts'), d.node.last_error
+    assert d.set(sun_avoidance_deg=zone)[0].successful
+    m = d.tick(1.0)
+    assert m.mode == 'STOP'
+    d.node._replan_check()
+    m = d.tick(1.0)
+    assert (m.mode, m.target) == ('SLEW', 'sun_avoidance'), d.node.last_error
+    assert 'STOP fixed stop, held' in _diag(d).message
+
+
+def _fallback_drive(closing, monkeypatch, tmp_path, half_width_deg):
+    """A GEO-like dsn_predicts near the Sun's noon path, a 15-deg zone, the reachable sky
+    +-half_width_deg about it (el_min 50 at least), stow_az_deg the target's (review
+    helper-142, r6): tracked to the refusal of its re-plan, 10-s steps."""
+    import datetime as dt
+    w = half_width_deg
+    d, site, t0, sun_at = _sun_drive(
+        closing, monkeypatch, tmp_path,
+        {'profile': 'dsn_predicts', 'track_window_s': 3600.0, 'sun_avoidance_deg': 15.0,
+         'el_min_deg': lambda a, e: max(50.0, e - w), 'el_max_deg': lambda a, e: min(90, e + w),
+         'az_wrap_min_deg': lambda a, e: a - w, 'az_wrap_max_deg': lambda a, e: a + w,
+         'stow_az_deg': lambda a, e: float(round(a))},
+        lambda t0, saz, sel: ''.join(f'{t0 + dt.timedelta(seconds=60 * k):%Y-%m-%dT%H:%M:%S}Z '
+                                     f'{saz:.4f} {sel:.4f}\n' for k in range(-2, 200)),
+        11000.0, t0=dt.datetime(2026, 6, 1, 17, 0, 0))
+    d.encoder(*sun_at)
+    m = d.tick()
+    assert m.mode == 'TRACK', d.node.last_error
+    for _ in range(800):
+        m = d.tick(10.0)
+        d.encoder(m.az_deg, m.el_deg)
+        d.node._replan_check()
+        if m.target == 'sun_avoidance' or m.mode == 'STOW':
+            return d, site, t0, m
+    raise AssertionError('never left the held point')
+
+
+def test_no_clear_candidate_near_the_held_point_searches_the_reachable_sky(
+        closing, monkeypatch, tmp_path):
+    """Review helper-142 (F2): none of the 20 points beside the held point nor the stow was
+    clear, and the node STOWed unchecked, into the 15-deg zone for 3830 s, while 54 clear
+    points lay on a 5-deg grid inside the limits. The reachable sky is searched (grids,
+    nearest first): a SLEW to a point the Sun keeps out of for the window."""
+    import datetime as dt
+    from antenna_pointing.nodes import trajectory_predict as tp
+    d, site, t0, m = _fallback_drive(closing, monkeypatch, tmp_path, 40.0)
+    assert (m.mode, m.target) == ('SLEW', 'sun_avoidance'), d.node.last_error
+    v = dict(d.node.params.values)
+    now = dt.datetime(1970, 1, 1) + dt.timedelta(microseconds=d.t / 1000.0)
+    assert tp.held_point_sun_reason(v, now, m.az_deg, m.el_deg) is None
+
+
+def test_nothing_clear_in_reach_is_the_farthest_point_not_an_unchecked_stow(
+        closing, monkeypatch, tmp_path):
+    """Review helper-142 (F2): with nothing clear the node STOWed, unchecked and never checked
+    again. Now it goes to the point in reach the Sun keeps farthest from over the window,
+    ERROR on /diagnostics, and checks it again every minute."""
+    import datetime as dt
+    from diagnostic_msgs.msg import DiagnosticStatus
+    from antenna_pointing.nodes import trajectory_predict as tp
+    d, site, t0, m = _fallback_drive(closing, monkeypatch, tmp_path, 6.0)
+    assert (m.mode, m.target) == ('SLEW', 'sun_avoidance'), (m.mode, d.node.last_error)
+    st = _diag(d)
+    assert st.level == DiagnosticStatus.ERROR and 'no point in reach is clear' in st.message
+    v = dict(d.node.params.values)
+    now = dt.datetime(1970, 1, 1) + dt.timedelta(microseconds=d.t / 1000.0)
+    lim = tp.limits_from(v)
+    ga, ge = np.meshgrid(np.linspace(lim.az_min_deg, lim.az_max_deg, 13),
+                         np.linspace(lim.el_min_deg, lim.el_max_deg, 13))
+    best = float(np.max(tp.window_sun_separation_deg(v, now, ga.ravel(), ge.ravel())))
+    got = float(tp.window_sun_separation_deg(v, now, m.az_deg, m.el_deg)[0])
+    assert got >= best - 1.5, (got, best)          # (the farthest, to the grid's step)
+    h = d.node._hold_checked
+    assert h[0] is d.node.active and (h[1] - d.t) * 1e-9 <= 60.0 + 1e-6
+
+
+def test_the_points_beside_a_held_point_near_the_zenith_are_their_distance_off_it():
+    """Review helper-142 (F4): the azimuth offset d / cos(el), floored at 0.1, put the points
+    "2-8 zones beside" a held point at el 88 1.4-3.9 deg from it (zone 5). They are the great
+    circle's distance off it now, on either side."""
+    from antenna_pointing.core.wrap import great_circle_deg
+    from antenna_pointing.nodes import trajectory_predict as tp
+    for el in (30.0, 80.0, 88.0):
+        for k in tp.SUN_HOLD_OFFSETS:
+            for bearing in (0.0, 180.0, 90.0, -90.0):
+                az2, el2 = tp.great_circle_offset(100.0, el, 5.0 * k, bearing)
+                assert abs(float(great_circle_deg(100.0, el, az2, el2)) - 5.0 * k) < 1e-6

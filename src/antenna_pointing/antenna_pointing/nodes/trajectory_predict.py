@@ -29,10 +29,12 @@ slew onto a TRACK (a real target, a held `fixed` point, a predicts table) from t
 checked the same way: a direct acquisition across the zone is commanded as such a route onto the
 target's position at the route's end, then the track (on_target and time_to_target are the
 route end's until then), or the TRACK is refused. With the zone on, a TRACK at start-up is
-published only from the first /encoder sample, from which it is planned and checked. A real
-target whose re-plan is refused holds its plan's end point, checked as every held point is: if
-the Sun comes to it, the track stops for a SLEW to the nearest point clear of the Sun (STOW if
-none is), ERROR on /diagnostics (audit helper-134).
+published only from the first /encoder sample, from which it is planned and checked. Every
+hold past a plan's or a profile's end (a refused re-plan's end point, an ended table's last row,
+a fixed point, a SLEW point, the node's own holds; not an operator's STOP or STOW) is checked as
+every held point is, every half window: if the Sun comes to it, the command leaves it for a
+SLEW to the nearest point clear of the Sun (else the farthest from it), ERROR on /diagnostics
+until the antenna is at a clear point (audit helper-134, review helper-142).
 
 Topics
   sub /encoder           antenna_interfaces/EncoderState     for on-target / time to target / STOP
@@ -49,6 +51,7 @@ import datetime as dt
 import math
 import threading
 
+import erfa
 import numpy as np
 from antenna_interfaces.msg import EncoderState, PointingCommand
 from antenna_interfaces.srv import LoadFile, SetMode
@@ -61,8 +64,10 @@ from antenna_pointing.core.targets import (BODIES, PredictsSource, Site, check_t
                                            make_source, sun_avoidance_reason,
                                            sun_path_separation_deg, sun_separation_deg)
 from antenna_pointing.core.controller import stopping_point_deg
-from antenna_pointing.core.trajectory import PROFILE_NAMES, Continued, make_profile
-from antenna_pointing.core.wrap import (AcquisitionRoute, TrackLimits, TrackRefused, choose_wrap,
+from antenna_pointing.core.trajectory import (PROFILE_NAMES, Continued, Fixed, PredictsTable,
+                                              Step, make_profile)
+from antenna_pointing.core.wrap import (AcquisitionRoute, SlewRoute, TrackLimits, TrackRefused,
+                                        choose_wrap,
                                         great_circle_deg, plan_slew, plan_track, slew_time_s)
 from antenna_pointing.nodes.common import guard_sim_time, helper_node, stow_elevation
 from antenna_pointing.nodes.common import diagnostics_timer, servo_timer
@@ -172,10 +177,13 @@ PARAMS = [
               'whose path from the antenna crosses the zone is routed around it (elevation or '
               'azimuth first, or over or under the Sun), and refused if no route is clear; so '
               'is the slew onto a TRACK from the antenna (routed onto the target, then the '
-              'track); STOW is never refused or routed. A real target whose re-plan is '
-              'refused holds its plan\'s end point: checked likewise every half window, and '
-              'left (a SLEW to a point clear of the Sun, ERROR on /diagnostics) when the Sun '
-              'comes to it.',
+              'track); STOW is never refused or routed. Every hold past a plan\'s or a '
+              'profile\'s end (a refused re-plan\'s end point, an ended table\'s last row, a '
+              'fixed point, a SLEW point, the node\'s own holds; not an operator\'s STOP or '
+              'STOW) is checked likewise every half window (at once after a change of this, '
+              'track_window_s or the site), and left (a SLEW to the nearest point clear of '
+              'the Sun, else the farthest from it; ERROR on /diagnostics until there) when '
+              'the Sun comes to it.',
               min=0.0, max=45.0),
     ParamSpec('track_window_s', 3600.0, 'Real targets: planning window from acquisition (s); '
               'a source still up is re-planned from now 2 minutes (at most a quarter window) '
@@ -257,6 +265,9 @@ class Active:
         #: count from: its first load, kept by its re-plans and the changes that go on with it
         #: (planned with the epoch now, the table restarted at row 0: audit helper-134)
         self.origin_ns = None
+        #: the node's own hold (a move off the Sun's path, the STOP of a raised Sun zone):
+        #: checked for the Sun as a held point whatever its mode (review helper-142)
+        self.sun_hold = False
 
     @property
     def table_origin_ns(self) -> int | None:
@@ -463,40 +474,206 @@ def slew_path_plan(v: dict, epoch, start: tuple[float, float], end: tuple[float,
     return plan
 
 
-#: a real target's held end point that the Sun comes to is left for a point this many
-#: ``sun_avoidance_deg`` off it (great circle; the nearest first), above, below, then either
-#: side in azimuth (audit helper-134)
+#: a held point that the Sun comes to is left for a point this many ``sun_avoidance_deg``
+#: off it (great circle; the nearest first), above, below, then either side (audit
+#: helper-134)
 SUN_HOLD_OFFSETS = (2.0, 3.0, 4.0, 6.0, 8.0)
+#: when none of those (nor the stow position) is clear: grids over the reachable sky (the
+#: cable wrap and the elevation limits), coarse to fine (deg), their clear points tried
+#: nearest the antenna first, at most :data:`SUN_GRID_TRIES` slews planned each (the 20
+#: candidates failed while a 5-deg grid held 54 clear reachable points: review helper-142, F2)
+SUN_GRID_STEPS_DEG = (10.0, 5.0, 2.5)
+SUN_GRID_TRIES = 12
+#: nothing clear: of the points farthest from the Sun over the window, this many are tried
+#: for a slew there clear of it
+SUN_FALLBACK_TRIES = 6
+
+
+def great_circle_offset(az_deg: float, el_deg: float, dist_deg: float,
+                        bearing_deg: float) -> tuple[float, float]:
+    """The direction ``dist_deg`` (great circle) from ``(az_deg, el_deg)`` along the bearing
+    ``bearing_deg`` (0 up, 90 towards increasing azimuth), its azimuth on the branch of
+    ``az_deg`` (the spherical "destination point"; the small-angle azimuth offset
+    ``d / cos(el)``, floored, put the points beside one at el 88 1.4-3.9 deg from it, not
+    10-40: review helper-142, F4)."""
+    la, d, b = math.radians(el_deg), math.radians(dist_deg), math.radians(bearing_deg)
+    sin_la2 = math.sin(la) * math.cos(d) + math.cos(la) * math.sin(d) * math.cos(b)
+    la2 = math.asin(min(max(sin_la2, -1.0), 1.0))
+    dlon = math.atan2(math.sin(b) * math.sin(d) * math.cos(la),
+                      math.cos(d) - math.sin(la) * sin_la2)
+    return az_deg + math.degrees(dlon), math.degrees(la2)
+
+
+def window_sun_separation_deg(v: dict, epoch, az_deg, el_deg) -> np.ndarray:
+    """The closest the Sun comes to each held direction ``(az_deg, el_deg)`` (arrays) within
+    ``track_window_s`` from ``epoch``, on the held-point rule's 10-s grid, less that rule's
+    half step (:func:`held_point_sun_reason`); one Sun track for every point."""
+    from antenna_pointing.core.targets import BodySource
+    t = np.arange(0.0, v['track_window_s'] + 10.0, 10.0)
+    saz, sel = BodySource('sun', site_from(v), epoch).position(t)
+    az = np.radians(np.atleast_1d(np.asarray(az_deg, dtype=float)))[:, None]
+    el = np.radians(np.atleast_1d(np.asarray(el_deg, dtype=float)))[:, None]
+    sep = np.degrees(erfa.seps(np.radians(saz)[None, :], np.radians(sel)[None, :], az, el))
+    # (the rule's margin for a held point: half the Sun's step, 15 deg/h over 10 s)
+    return sep.min(axis=1) - 0.5 * (15.0 / 3600.0) * 10.0
+
+
+@dataclasses.dataclass
+class SunClearHold:
+    """:func:`sun_clear_hold`'s choice: the point (az on its wrap branch), what commands it
+    (a ``fixed`` profile or its ``slew_route``), whether it is clear of the Sun by the
+    held-point rule (False: the fallback, the point farthest from the Sun) and the closest
+    the Sun comes to it within the window (deg)."""
+    az_deg: float
+    el_deg: float
+    profile: object
+    source: str
+    clear: bool
+    min_sep_deg: float
 
 
 def sun_clear_hold(v: dict, epoch, start: tuple[float, float], rate: tuple[float, float],
-                   az_deg: float, el_deg: float):
+                   az_deg: float, el_deg: float) -> SunClearHold | None:
     """Where the antenna at ``start`` (moving at ``rate``) goes when the point it holds,
-    ``(az_deg, el_deg)`` (az on its wrap branch), is one the Sun comes to: the first point
-    :data:`SUN_HOLD_OFFSETS` zones off it (above, below, either side in azimuth; inside the
-    limits), else the stow position, that is clear by the rule of every held point, a SLEW's
-    and an ended table's last row (:func:`held_point_sun_reason`: no Sun within the zone for
-    ``track_window_s``), with a slew there clear of the Sun (:func:`slew_path_plan`). Returns
-    ``(az, el, profile, source)``, the fixed point or its ``slew_route``; None if none is."""
-    lim, zone = limits_from(v), v['sun_avoidance_deg']
-    cos_el = max(math.cos(math.radians(el_deg)), 0.1)
-    cands = [(az_deg + sa * k * zone / cos_el, el_deg + se * k * zone)
-             for k in SUN_HOLD_OFFSETS
-             for sa, se in ((0.0, 1.0), (0.0, -1.0), (1.0, 0.0), (-1.0, 0.0))]
-    cands.append((wrap_branch_deg(v['stow_az_deg'], lim, start[0]), stow_elevation(v)))
-    for az, el in cands:
-        if not (lim.az_min_deg <= az <= lim.az_max_deg and lim.el_min_deg <= el <= lim.el_max_deg):
-            continue
-        if held_point_sun_reason(v, epoch, az, el):
-            continue
+    ``(az_deg, el_deg)`` (az on its wrap branch), is one the Sun comes to: the first point,
+    inside the limits, that is clear by the rule of every held point
+    (:func:`held_point_sun_reason`: no Sun within the zone for ``track_window_s``), with a slew
+    there clear of the Sun (:func:`slew_path_plan`), of
+
+    * the points :data:`SUN_HOLD_OFFSETS` zones off it (great circle, :func:`great_circle_offset`:
+      above, below, either side), on the wrap branch nearest the antenna;
+    * the stow position (held to the wrap and the elevation limits, as a STOW is);
+    * the clear points of grids over the reachable sky, :data:`SUN_GRID_STEPS_DEG` coarse to
+      fine, nearest the antenna (in slew time: the farther axis) first, at most
+      :data:`SUN_GRID_TRIES` tried each.
+
+    None clear (review helper-142, F2: the STOW it fell back on, unchecked, was inside the zone
+    for 3830 s): the best there is, the point (of those, and the held point itself) the Sun
+    keeps farthest from over the window, on a slew clear of the Sun if one of the
+    :data:`SUN_FALLBACK_TRIES` farthest has one (else the farthest, direct), ``clear`` False.
+    None only with the zone off."""
+    zone = v['sun_avoidance_deg']
+    if not zone > 0.0:
+        return None
+    lim = limits_from(v)
+
+    def inside(az, el):
+        return lim.az_min_deg <= az <= lim.az_max_deg and lim.el_min_deg <= el <= lim.el_max_deg
+
+    def route(az, el):              # (profile, source), None if no slew there is clear
         try:
             plan = slew_path_plan(v, epoch, start, (az, el), rate=rate)
         except TrackRefused:
-            continue
+            return None
         if plan is None:
-            return az, el, make_profile('fixed', az_deg=az, el_deg=el), 'fixed'
-        return az, el, plan.route, 'slew_route'
+            return make_profile('fixed', az_deg=az, el_deg=el), 'fixed'
+        return plan.route, 'slew_route'
+
+    tried = set()
+
+    def first_clear(cands):
+        for az, el in cands:
+            key = (round(az, 6), round(el, 6))
+            if key in tried or not inside(az, el):
+                continue
+            tried.add(key)
+            if held_point_sun_reason(v, epoch, az, el):
+                continue
+            how = route(az, el)
+            if how is not None:
+                return SunClearHold(az, el, how[0], how[1], True,
+                                    float(window_sun_separation_deg(v, epoch, az, el)[0]))
+        return None
+
+    near = []
+    for k in SUN_HOLD_OFFSETS:
+        for bearing in (0.0, 180.0, 90.0, -90.0):
+            a2, e2 = great_circle_offset(az_deg, el_deg, k * zone, bearing)
+            near.append((wrap_branch_deg(a2, lim, start[0]), e2))
+    stow_az = wrap_branch_deg(v['stow_az_deg'], lim, start[0])
+    near.append((min(max(stow_az, lim.az_min_deg), lim.az_max_deg), stow_elevation(v)))
+    found = first_clear(near)
+    if found is not None:
+        return found
+    pool_az, pool_el = [p[0] for p in near] + [az_deg], [p[1] for p in near] + [el_deg]
+    for step in SUN_GRID_STEPS_DEG:
+        # (the limits themselves on it: the corner farthest from the Sun is often the best)
+        ga, ge = (np.linspace(lo, hi, max(2, int(math.ceil((hi - lo) / step)) + 1))
+                  for lo, hi in ((lim.az_min_deg, lim.az_max_deg),
+                                 (lim.el_min_deg, lim.el_max_deg)))
+        gaz, gel = (x.ravel() for x in np.meshgrid(ga, ge))
+        sep = window_sun_separation_deg(v, epoch, gaz, gel)
+        pool_az += list(gaz)
+        pool_el += list(gel)
+        ok = np.flatnonzero(sep >= zone)
+        cost = np.maximum(np.abs(gaz[ok] - start[0]), np.abs(gel[ok] - start[1]))
+        order = ok[np.argsort(cost, kind='stable')][:SUN_GRID_TRIES]
+        found = first_clear(zip(gaz[order], gel[order]))
+        if found is not None:
+            return found
+    # nothing clear: the farthest from the Sun, on a clear slew if one of them has one
+    pool_az, pool_el = np.asarray(pool_az), np.asarray(pool_el)
+    keep = [i for i in range(len(pool_az)) if inside(pool_az[i], pool_el[i])
+            or i == len(near)]                  # (the held point itself)
+    sep = window_sun_separation_deg(v, epoch, pool_az[keep], pool_el[keep])
+    best = [keep[i] for i in np.argsort(-sep, kind='stable')]
+    sep_of = dict(zip(keep, sep))
+    for i in best[:SUN_FALLBACK_TRIES]:
+        how = route(float(pool_az[i]), float(pool_el[i]))
+        if how is not None:
+            return SunClearHold(float(pool_az[i]), float(pool_el[i]), how[0], how[1], False,
+                                float(sep_of[i]))
+    i = best[0]
+    az, el = float(pool_az[i]), float(pool_el[i])
+    return SunClearHold(az, el, make_profile('fixed', az_deg=az, el_deg=el), 'fixed', False,
+                        float(sep_of[i]))
+
+
+def held_from_s(profile) -> float | None:
+    """The profile time from which ``profile`` commands one point for good, held (a fixed
+    point, a step after its step, a predicts table past its last row, a slew route at its
+    end; through a :class:`~antenna_pointing.core.trajectory.Continued` or an acquisition
+    route), or None if it moves on (a ramp, a sine, a real target's plan: its hold past the
+    window is its refused re-plan's)."""
+    if isinstance(profile, Continued):
+        h = held_from_s(profile.profile)
+        return None if h is None else max(h - profile.offset_s, 0.0)
+    if isinstance(profile, AcquisitionRoute):
+        h = held_from_s(profile.profile)
+        return None if h is None else max(h, profile.acquisition_s)
+    if isinstance(profile, SlewRoute):
+        return profile.duration_s
+    if isinstance(profile, Fixed):
+        return 0.0
+    if isinstance(profile, Step):
+        return profile.t0_s
+    if isinstance(profile, PredictsTable):
+        return float(profile.t_end_s)
     return None
+
+
+#: the parameters the Sun check of a held point depends on: a change re-checks it at once
+#: (a zone raised during the node's own SLEW waited for the next half-window check, 1370 s
+#: inside the raised zone: review helper-142, F3)
+SUN_CHECK_KEYS = ('sun_avoidance_deg', 'track_window_s', 'site_lat_deg', 'site_lon_deg',
+                  'site_height_m', 'pressure_hpa', 'temperature_c', 'relative_humidity',
+                  'wavelength_um', 'dut1_s', 'polar_motion_x_arcsec', 'polar_motion_y_arcsec')
+#: a held point the node left for the best there was, not clear of the Sun (the fallback of
+#: :func:`sun_clear_hold`), is checked again this often (s; at most half a window)
+SUN_FALLBACK_RECHECK_S = 60.0
+
+
+@dataclasses.dataclass
+class SunHoldLeft:
+    """A hold the node left for the Sun: the Active that left it (``active``), what was held
+    (``what``), why (``why``, for /diagnostics and the log) and where it went (``az_deg``,
+    ``el_deg``; ``clear``: the point passes the held-point rule, False for the fallback)."""
+    active: object
+    what: str
+    why: str
+    az_deg: float
+    el_deg: float
+    clear: bool
 
 
 #: the direct acquisition's meeting point with a moving target: fixed-point iterations of
@@ -817,9 +994,13 @@ class TrajectoryPredictNode(Node):
             if here is None:
                 return why
             run = self._run_now()
+            stop = Active(make_profile('fixed', az_deg=here[0], el_deg=here[1]),
+                          'STOP', 'fixed', 'stop', self._now_ns(), run=run)
+            # the node's own hold: checked for the Sun as every held point is, from the next
+            # check on (the Sun walked into it, 0.00 deg: review helper-142, F3)
+            stop.sun_hold = True
             with self._lock:
-                self._candidate = Active(make_profile('fixed', az_deg=here[0], el_deg=here[1]),
-                                         'STOP', 'fixed', 'stop', self._now_ns(), run=run)
+                self._candidate = stop
             self.get_logger().warning(f'sun_avoidance_deg {zone:g}: the track stops ({why})')
         return None
 
@@ -833,6 +1014,10 @@ class TrajectoryPredictNode(Node):
                 elif getattr(self, 'active', None) is not None and \
                         self.active.mode in ('TRACK', 'TEST'):
                     self.active.target = changes['target_name']
+        if any(k in SUN_CHECK_KEYS for k in changes):
+            # a held point's Sun check is made again at the next _replan_check, within 1 s,
+            # not at its half-window deadline (review helper-142, F3)
+            self._hold_checked = None
         if not any(k in PROFILE_KEYS for k in changes):
             return None
         try:
@@ -1028,63 +1213,99 @@ class TrajectoryPredictNode(Node):
             self._held_point_sun_check(a, v)
 
     def _held_point_sun_check(self, a: Active, v: dict) -> bool:
-        """A real target whose re-plan was refused (for any reason: nothing visible, the TLE
-        too old, the Sun in the next window) holds its plan's end point past the window, in
-        TRACK, for as long as the cause lasts; the plan's Sun check ended with the window, and
-        the Sun walked into the held point (0.00 deg, 2590 s inside a 5-deg zone: audit
-        helper-134, F1). That point is checked from its hold on (from now once held) by the
-        rule of every held point, an ended table's last row and a SLEW point included
-        (:func:`held_point_sun_reason`, over ``track_window_s``), again every half window, so
-        always at least half a window ahead; so is the point this check left it for. Every
-        hold past a plan's end is one of these: the re-plan is tried before the end. If the
-        Sun comes to it, the track stops at once (the plan's last minutes are lost, not the
-        time to get away): a SLEW to the nearest point clear of the Sun
-        (:func:`sun_clear_hold`; STOW if none is), ERROR on /diagnostics with the reason.
-        True if it did."""
-        r, zone = self._replan_refused_t0, v['sun_avoidance_deg']
-        left = self._sun_hold_left
-        own = left is not None and left[0] is a and a.mode == 'SLEW'
-        if not zone > 0.0 or not (own or (a.mode == 'TRACK' and a.source in TARGET_TYPES
-                                          and r is not None and r[0] == a.t0_ns)):
+        """Every hold past a plan's or a profile's end, checked for the Sun by the rule of
+        every held point (:func:`held_point_sun_reason`, over ``track_window_s``) from its hold
+        on (from now once held), again every half window, so always at least half a window
+        ahead; the checks start :data:`REPLAN_MARGIN_S` (at most a quarter window) before it:
+
+        * a real target whose re-plan was refused (for any reason: nothing visible, the TLE
+          too old, the Sun in the next window) holds its plan's end point past the window, in
+          TRACK, for as long as the cause lasts: the plan's Sun check ended with the window,
+          and the Sun walked into the held point (0.00 deg, 2590 s inside a 5-deg zone: audit
+          helper-134, F1);
+        * a profile that ends holding (:func:`held_from_s`): a predicts table past its last
+          row (checked when it was built, not once it ran out: the same 2590 s, review
+          helper-142, F1), a step after its step, a fixed TRACK, an operator's SLEW point (each
+          checked for the window from its start, not past it);
+        * the node's own holds (:attr:`Active.sun_hold`): the point this check left one for,
+          and the STOP of a raised Sun zone (the Sun walked into it, review helper-142, F3).
+
+        Not an operator's STOP or STOW (never refused or moved; ERROR while inside). A change
+        of :data:`SUN_CHECK_KEYS` checks again at the next call (``_validate``). If the Sun
+        comes to the held point, the command leaves it at once (a table's or a plan's last
+        minutes are lost, not the time to get away): a SLEW (target ``sun_avoidance``) to the
+        nearest point clear of the Sun, reached on a path clear of it (:func:`sun_clear_hold`);
+        none clear, to the one farthest from it, checked again every
+        :data:`SUN_FALLBACK_RECHECK_S`. ERROR on /diagnostics with the reason until the antenna
+        is at a clear point (then WARN). True if it left."""
+        r, zone, window = self._replan_refused_t0, v['sun_avoidance_deg'], v['track_window_s']
+        if not zone > 0.0:
             return False
+        left = self._sun_hold_left
+        own = left if left is not None and left.active is a else None
         now_ns = self._now_ns()
+        elapsed = (now_ns - a.t0_ns) * 1e-9
+        if a.mode == 'TRACK' and a.source in TARGET_TYPES:
+            if r is None or r[0] != a.t0_ns:
+                return False        # (re-planned before its end: its plan covers it)
+            end_s = getattr(a.profile, 't_los_s', elapsed)
+        elif a.sun_hold or a.mode in ('TRACK', 'TEST', 'SLEW'):
+            end_s = held_from_s(a.profile)
+            if end_s is None:
+                return False        # (it moves on: a ramp, a sine)
+        else:
+            return False            # (an operator's STOP, STOW)
+        if elapsed < end_s - min(REPLAN_MARGIN_S, 0.25 * window):
+            return False
         h = self._hold_checked
         if h is not None and h[0] is a and now_ns < h[1]:
             return False
-        self._hold_checked = (a, now_ns + int(0.5 * v['track_window_s'] * 1e9))
-        elapsed = (now_ns - a.t0_ns) * 1e-9
-        # held past the plan's end (its set point), or at the end of the SLEW away
-        end_s = (getattr(a.profile, 'duration_s', 0.0) if own
-                 else getattr(a.profile, 't_los_s', elapsed))
+        period = 0.5 * window
+        if own is not None and not own.clear:
+            period = min(period, SUN_FALLBACK_RECHECK_S)
+        self._hold_checked = (a, now_ns + int(period * 1e9))
         held = a.profile.sample(max(elapsed, end_s + 1e-3))
         lim = limits_from(v)
-        el_held = min(max(held.el_deg, lim.el_min_deg), lim.el_max_deg)   # (as commanded)
+        az_held = min(max(held.az_deg, lim.az_min_deg), lim.az_max_deg)    # (as commanded)
+        el_held = min(max(held.el_deg, lim.el_min_deg), lim.el_max_deg)
         from_ns = max(now_ns, a.t0_ns + int(end_s * 1e9))
-        reason = held_point_sun_reason(v, self._utc_of(from_ns), held.az_deg, el_held)
+        reason = held_point_sun_reason(v, self._utc_of(from_ns), az_held, el_held)
         if not reason:
+            if own is not None:
+                own.clear = True    # (a fallback the Sun has left)
             return False
-        here = (self.enc_az, self.enc_el) if self.enc_az is not None else (held.az_deg,
-                                                                           el_held)
+        here = (self.enc_az, self.enc_el) if self.enc_az is not None else (az_held, el_held)
         rate = self.enc_rate if self.enc_az is not None else (0.0, 0.0)
-        off = sun_clear_hold(v, self._utc_of(now_ns), here, rate, held.az_deg, el_held)
-        what = (left[1].split(':')[0] if own else
-                f'{a.source} {a.target}'.rstrip() + ', its re-plan refused')
-        why = f'{what}: the held point az {held.az_deg:.2f} el {el_held:.2f}: {reason}'
-        if off is not None:
-            az, el, profile, source = off
-            new = Active(profile, 'SLEW', source, 'sun_avoidance', now_ns, run=self._run_now())
-            why += f': SLEW off the Sun\'s path to az {az:.2f} el {el:.2f}'
+        off = sun_clear_hold(v, self._utc_of(now_ns), here, rate, az_held, el_held)
+        if own is not None and not off.clear:
+            # a fallback still: moved only for a point the Sun keeps farther from (by 1 deg;
+            # not hopping between grid points)
+            sep_now = float(window_sun_separation_deg(v, self._utc_of(now_ns), az_held,
+                                                      el_held)[0])
+            if off.min_sep_deg < sep_now + 1.0:
+                return False
+        if own is not None:
+            what = own.what
+        elif a.mode == 'TRACK' and a.source in TARGET_TYPES:
+            what = f'{a.source} {a.target}'.rstrip() + ', its re-plan refused'
         else:
-            az, el = (wrap_branch_deg(v['stow_az_deg'], lim, here[0]), stow_elevation(v))
-            new = Active(make_profile('fixed', az_deg=min(max(az, lim.az_min_deg),
-                                                          lim.az_max_deg), el_deg=el),
-                         'STOW', 'fixed', 'stow', now_ns, run=self._run_now())
-            why += ': no point near it is clear of the Sun: STOW'
+            what = f'{a.mode} {a.source} {a.target}'.rstrip() + ', held'
+        why = f'{what}: the held point az {az_held:.2f} el {el_held:.2f}: {reason}'
+        if off.clear:
+            why += f': SLEW off the Sun\'s path to az {off.az_deg:.2f} el {off.el_deg:.2f}'
+        else:
+            why += (f': no point in reach is clear of the Sun: SLEW to the farthest from it, '
+                    f'az {off.az_deg:.2f} el {off.el_deg:.2f} (the Sun within '
+                    f'{max(off.min_sep_deg, 0.0):.2f} deg of it in the window; checked again '
+                    f'every {min(0.5 * window, SUN_FALLBACK_RECHECK_S):g} s)')
+        new = Active(off.profile, 'SLEW', off.source, 'sun_avoidance', now_ns,
+                     run=self._run_now())
+        new.sun_hold = True
         with self._lock:
             if self._candidate is not None:     # (a request since: it stands)
                 return False
             self._candidate = new
-        self._sun_hold_left = (new, why)
+        self._sun_hold_left = SunHoldLeft(new, what, why, off.az_deg, off.el_deg, off.clear)
         self.last_error = why
         self.get_logger().error(why)
         return True
@@ -1456,10 +1677,20 @@ class TrajectoryPredictNode(Node):
                 # (why it holds: a TLE past max_tle_age_days holds until a fresh one is set,
                 # audit helper-134)
                 st.message = f're-plan refused: {self._replan_refused_reason}; ' + st.message
-        if self._sun_hold_left is not None and self._sun_hold_left[0] is a:
-            # the track stopped for the Sun at its held end point (audit helper-134)
-            st.level = DiagnosticStatus.ERROR
-            st.message = f'{self._sun_hold_left[1]}; ' + st.message
+        h = self._sun_hold_left
+        if h is not None and h.active is a:
+            # the hold left for the Sun (audit helper-134): ERROR while it moves, or holds a
+            # point the Sun comes to (the fallback); WARN once the antenna is at a clear point
+            # or the zone is off (it stayed ERROR for good: review helper-142, F5)
+            there = (self.enc_az is not None and float(great_circle_deg(
+                self.enc_az, self.enc_el, h.az_deg, h.el_deg)) < PATH_TOLERANCE_DEG)
+            if not self.params.values['sun_avoidance_deg'] > 0.0 or (h.clear and there):
+                st.level = max(st.level, DiagnosticStatus.WARN)
+                st.message = (f'{h.what}: moved off the Sun\'s path at az {h.az_deg:.2f} el '
+                              f'{h.el_deg:.2f} (a TRACK is the operator\'s); ' + st.message)
+            else:
+                st.level = DiagnosticStatus.ERROR
+                st.message = f'{h.why}; ' + st.message
         v = self.params.values
         if stow_elevation(v) != v['stow_el_deg']:
             st.level = max(st.level, DiagnosticStatus.WARN)
