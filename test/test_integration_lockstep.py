@@ -119,7 +119,7 @@ def test_lockstep_is_deterministic_and_equals_the_in_process_loop(tmp_path):
     assert np.max(np.abs(err_ref)) > 0.1                    # a loop that does something
     np.testing.assert_allclose(err_a, err_ref, rtol=0, atol=1e-9)
     # the plant reports its sim speed (how fast is the bench's question: `make bench`'s
-    # lock-step line, 5.5x real time; a timed bound here failed on a loaded machine)
+    # lock-step line, 5.5x real time; a timed bound here depends on the machine's load)
     assert speed_a is not None and speed_a > 0, speed_a
 
 
