@@ -154,49 +154,100 @@ def _plant_diagnostics(plant, **params):
 
 def test_plant_diagnostics_warn_of_motor_overload():
     """Audit helper-132, F2: the GBT-like plant's friction (Ts 158 % of 2 T_max N Np) is a WARN
-    as long as it is set, and its motor currents above i_max are counted and a WARN for 10 s
-    of plant time after the last one; the 34-m's own friction is OK."""
+    as long as it is set; the 34-m's own friction is OK. Audit helper-145, R1: the plant-side
+    dither at its defaults (0.18 deg/s, 30 Hz: ~130 A, 26x i_max) is a WARN of both ratings,
+    its counts and peaks on /diagnostics under the rating they are judged against."""
     from antenna_pointing.core.plant import PlantConfig, VelocityLoopPlant
     gbt = VelocityLoopPlant(PlantConfig(**GBT_LIKE))
-    st = _plant_diagnostics(gbt)
-    assert st.level == DiagnosticStatus.WARN and '2 T_max N Np' in st.message
-    assert st.values['friction_above_motor_torque'] is True
-    assert st.values['motor_current_over_max_steps'] == 0
-    assert 'current above its maximum' not in st.message
     for _ in range(100):
         gbt.step(0.01, 0.0, 0.02)
     st = _plant_diagnostics(gbt)
-    assert st.values['motor_current_over_max_steps'] > 0
-    assert 'current above its maximum' in st.message and st.level == DiagnosticStatus.WARN
-    assert float(st.values['motor_current_max_a']) == pytest.approx(5.05, abs=0.01)
+    assert st.level == DiagnosticStatus.WARN and '2 T_max N Np' in st.message
+    assert st.values['friction_above_motor_torque'] is True
+    assert float(st.values['motor_current_continuous_rating_a']) == pytest.approx(5.05, abs=0.01)
+    dith = VelocityLoopPlant(PlantConfig(dither_enabled=True))
+    st = _plant_diagnostics(dith)
+    assert st.level == DiagnosticStatus.OK and st.values['motor_current_over_peak_rating_steps'] == 0
+    for _ in range(100):
+        dith.step(0.0, 0.0, 0.02)
+    st = _plant_diagnostics(dith)
+    assert st.level == DiagnosticStatus.WARN, st.message
+    assert 'above its peak rating' in st.message and 'above its continuous rating' in st.message
+    assert st.values['motor_current_over_peak_rating_steps'] == 100
+    assert st.values['motor_current_rms_over_continuous_rating_steps'] > 0
+    assert st.values['friction_above_motor_torque'] is False
+    peak_az = float(st.values['motor_current_peak_a'].split(',')[0].split()[1])
+    rating_az = float(st.values['motor_current_peak_rating_a'].split(',')[0].split()[1])
+    rms_az = float(st.values['motor_current_rms_60s_a'].split(',')[0].split()[1])
+    assert peak_az > 20 * 5.05 and peak_az > 4 * rating_az and rms_az > 5.05
     # the 34-m friction (Tc 5.3e4 N m): sliding on ~1 A per motor, its stiction within rating
     own = VelocityLoopPlant(PlantConfig(friction_enabled=True))
     for _ in range(100):
         own.step(0.01, 0.0, 0.02)
     st = _plant_diagnostics(own)
     assert st.level == DiagnosticStatus.OK, st.message
-    assert st.values['motor_current_over_max_steps'] == 0
+    assert st.values['motor_current_over_peak_rating_steps'] == 0
     assert st.values['friction_above_motor_torque'] is False
 
 
-def test_plant_diagnostics_overload_warn_clears_after_the_window():
-    """The current WARN covers CURRENT_OVER_MAX_WINDOW_S of plant time; the count stays."""
+def test_plant_diagnostics_rated_slew_and_small_repoint_are_ok():
+    """Audit helper-145, R1: with the demo's drives (demo.DRIVE_EFFECTS) at the dsn34m.yaml
+    limits, a slew at 0.8 deg/s and 0.4 deg/s^2 (16 A per motor at the onset: 3x i_max, every
+    time) and a 2-mdeg re-point of the dsn34m PI + CPP (6 A) are no WARN: the drive within its
+    rated acceleration is not overloaded (Ch. 11.1.1)."""
+    from antenna_pointing.core.controller import PositionController
     from antenna_pointing.core.plant import PlantConfig, VelocityLoopPlant
-    p = VelocityLoopPlant(PlantConfig(friction_enabled=True))
-    for _ in range(50):      # a torque the motors cannot give, then none
-        p.step(0.0, 0.0, 0.02, disturbance={'az_torque_nm': 4e5})
-    n = p.motor_overload()['current_over_max_steps']
-    assert n > 0 and _plant_diagnostics(p).level == DiagnosticStatus.WARN
-    for _ in range(int(3.0 / 0.02)):     # the loop unwinds (a few ticks more above i_max)
+    from antenna_pointing.core.scenarios import SERVICE_PI
+    from antenna_pointing.demo import DRIVE_EFFECTS
+    cfg = PlantConfig(model='dsn34m', internal_rate_hz=1000.0, rate_limit_deg_s=0.8,
+                      accel_limit_deg_s2=0.4, **DRIVE_EFFECTS)
+    p = VelocityLoopPlant(cfg, az_deg=100.0, el_deg=40.0)
+    for cmd, ticks in ((0.8, 150), (-0.8, 250), (0.0, 150)):
+        for _ in range(ticks):
+            p.step(cmd, cmd, 0.02)
+        st = _plant_diagnostics(p)
+        assert st.level == DiagnosticStatus.OK, st.message
+    assert float(st.values['motor_current_peak_a'].split(',')[0].split()[1]) > 2 * 5.05
+    assert st.values['motor_current_over_peak_rating_steps'] == 0
+    assert st.values['motor_current_rms_over_continuous_rating_steps'] == 0
+    p = VelocityLoopPlant(cfg, az_deg=100.0, el_deg=40.0)
+    ctl = PositionController(0.02, az0_deg=100.0, el0_deg=40.0, **SERVICE_PI)
+    s = p.step(0.0, 0.0, 0.0)
+    for k in range(300):
+        off = 0.002 if k >= 50 else 0.0
+        u_az, u_el, _ = ctl.step(100.0 + off, 40.0 + off, 0.0, 0.0, s.az_deg, s.el_deg)
+        s = p.step(u_az, u_el, 0.02)
+    assert abs(s.az_deg - 100.002) < 2e-4
+    st = _plant_diagnostics(p)
+    assert st.level == DiagnosticStatus.OK, st.message
+    assert float(st.values['motor_current_peak_a'].split(',')[0].split()[1]) > 5.05
+
+
+def test_plant_diagnostics_overload_warn_clears_after_the_window():
+    """The peak-rating WARN covers CURRENT_OVER_MAX_WINDOW_S of plant time, the continuous one
+    lasts as long as the 60-s rms is above i_max; the counts stay."""
+    from antenna_pointing.core.plant import PlantConfig, VelocityLoopPlant
+    p = VelocityLoopPlant(PlantConfig(friction_enabled=True, dither_enabled=True))
+    for _ in range(25):      # a 0.5-s dither burst (~130 A), then none
         p.step(0.0, 0.0, 0.02)
-    last = p.motor_overload()['current_over_max_last_t_s']
+    p.set_params(dither_enabled=False)
+    n = p.motor_overload()['current_over_peak_rating_steps']
+    assert n > 0 and _plant_diagnostics(p).level == DiagnosticStatus.WARN
+    for _ in range(int(3.0 / 0.02)):
+        p.step(0.0, 0.0, 0.02)
+    last = p.motor_overload()['current_over_peak_rating_last_t_s']
     assert _plant_diagnostics(p).level == DiagnosticStatus.WARN
     while p.t_s - last <= 10.0:
         p.step(0.0, 0.0, 0.02)
     st = _plant_diagnostics(p)
+    assert 'peak rating' not in st.message and 'continuous rating' in st.message
+    assert st.level == DiagnosticStatus.WARN
+    while p.t_s < 0.5 + 60.0 + 0.1:            # the burst has left the 60-s window
+        p.step(0.0, 0.0, 0.02)
+    st = _plant_diagnostics(p)
     assert st.level == DiagnosticStatus.OK, st.message
-    assert p.motor_overload()['current_over_max_last_t_s'] == last
-    assert st.values['motor_current_over_max_steps'] >= n          # counted since start
+    assert p.motor_overload()['current_over_peak_rating_last_t_s'] == last
+    assert st.values['motor_current_over_peak_rating_steps'] >= n          # counted since start
 
 
 def test_backlash_without_gap_is_no_warning():

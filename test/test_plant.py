@@ -573,25 +573,114 @@ def test_set_params_failing_half_way_restores_everything(monkeypatch):
     assert a == b
 
 
-def test_motor_current_above_its_maximum_is_counted():
+def test_motor_current_ratings_are_counted():
     """Audit helper-132, F2: the GBT-like plant of fig11_17_dither slides on ~6.5 A per motor,
-    above the 5.05 A its motors give (the currents are not limited): counted, with its time and
-    the peak; the stiction above 2 T_max N Np is reported. The 34-m's own friction is not."""
+    above the 5.05 A its motors give (the currents are not limited); its stiction above
+    2 T_max N Np is reported. Audit helper-145, R1: i_max is the continuous rating, judged on
+    the 60-s rms (a few seconds of it are not an overload), and each step's current against
+    the peak rating (the model's rated-acceleration current plus friction, with a margin)."""
+    from antenna_pointing.core import drive
     from antenna_pointing.core.scenarios_drive import GBT_LIKE
     gbt = VelocityLoopPlant(PlantConfig(**GBT_LIKE))
     ov = gbt.motor_overload()
     assert ov["friction"] is not None and "158 %" in ov["friction"]
-    assert ov["current_over_max_steps"] == 0 and ov["current_over_max_last_t_s"] is None
+    assert ov["current_over_peak_rating_steps"] == 0
+    assert ov["current_over_peak_rating_last_t_s"] is None
     run(gbt, 0.01, 0.0, 5.0)
     ov = gbt.motor_overload()
-    i_max = ov["max_motor_current_a"]
+    i_max = ov["continuous_rating_a"]
     assert i_max == pytest.approx(308.0 / 61.0)
     assert ov["peak_motor_current_a"][0] > 1.2 * i_max
     assert ov["peak_motor_current_a"][1] == 0.0          # EL on the linear path
-    assert 0 < ov["current_over_max_steps"] <= round(5.0 / TICK)
-    assert ov["current_over_max_last_t_s"] == pytest.approx(gbt.t_s)
+    # ~6.5 A for 5 s of a cold 60-s window: rms 1.8 A, within the continuous rating
+    assert 0.2 * i_max < ov["rms_motor_current_a"][0] < i_max
+    assert ov["current_rms_over_rating_steps"] == 0 and ov["current_over_peak_rating_steps"] == 0
+    # the peak rating: the model's own current at the rated 0.4 deg/s^2, plus friction, margin
+    rating = ov["peak_current_rating_a"]
+    assert rating == (drive.rated_peak_motor_current_a("az"), drive.rated_peak_motor_current_a("el"))
+    assert rating[0] > 0.4 * models_rated_accel_current_a() * drive.PEAK_CURRENT_MARGIN
     own = VelocityLoopPlant(PlantConfig(friction_enabled=True))      # Tc 5.3e4 N m, ~1 A
     run(own, 0.01, 0.0, 5.0)
     ov = own.motor_overload()
-    assert ov["friction"] is None and ov["current_over_max_steps"] == 0
+    assert ov["friction"] is None and ov["current_over_peak_rating_steps"] == 0
     assert 0.5 < ov["peak_motor_current_a"][0] < i_max
+
+
+def models_rated_accel_current_a():
+    """The steady current per motor of the 34-m AZ drive per deg/s^2 of acceleration (the
+    rigid-body inertia: d(io/u)/ds at s -> 0 of the linear two-motor model), A s^2/deg."""
+    from antenna_pointing.core import drive
+    sysc = drive.two_motor_axis_model()
+    A, B, C = np.asarray(sysc.A), np.asarray(sysc.B), np.asarray(sysc.C)
+    w = 1e-4
+    g = C[drive.TM_OUTPUTS.index("io1")] @ np.linalg.solve(1j * w * np.eye(A.shape[0]) - A, B[:, 0])
+    return float(g.imag / w)
+
+
+def _repoint(cfg, offset_deg, seconds):
+    """The dsn34m PI + CPP (SERVICE_PI) moving both axes by ``offset_deg`` at t = 1 s."""
+    from antenna_pointing.core.controller import PositionController
+    from antenna_pointing.core.scenarios import SERVICE_PI
+    p = VelocityLoopPlant(cfg, az_deg=100.0, el_deg=40.0)
+    ctl = PositionController(TICK, az0_deg=100.0, el0_deg=40.0, **SERVICE_PI)
+    s = p.step(0.0, 0.0, 0.0)
+    for k in range(int(round(seconds / TICK))):
+        off = offset_deg if k * TICK >= 1.0 else 0.0
+        u_az, u_el, _ = ctl.step(100.0 + off, 40.0 + off, 0.0, 0.0, s.az_deg, s.el_deg)
+        s = p.step(u_az, u_el, TICK)
+    return p
+
+
+def test_rated_slews_and_repoints_are_within_the_motor_ratings():
+    """Audit helper-145, R1: the drive within its rated acceleration is not overloaded (Ch.
+    11.1.1: the 0.4 deg/s^2 limit "expresses the drive capability ... applied to prevent
+    overheating of the motors"). A slew at the dsn34m.yaml limits with the demo's drive
+    effects, and a 2-mdeg re-point, carry more than i_max at some steps (every one of them
+    was an overload against the instantaneous i_max) but are within both ratings; the
+    plant-side dither at its defaults (0.18 deg/s, 30 Hz) is a real ~26x overload of both."""
+    from antenna_pointing.demo import DRIVE_EFFECTS
+    cfg = PlantConfig(model="dsn34m", internal_rate_hz=1000.0, rate_limit_deg_s=0.8,
+                      accel_limit_deg_s2=0.4, **DRIVE_EFFECTS)
+    p = VelocityLoopPlant(cfg, az_deg=100.0, el_deg=40.0)
+    rates = [s.az_rate_deg_s for cmd, sec in ((0.8, 3.0), (-0.8, 5.0), (0.0, 3.0))
+             for s in run(p, cmd, cmd, sec)]
+    assert max(rates) > 0.79 and min(rates) < -0.79          # the rated rate, both ways
+    ov = p.motor_overload()
+    i_max = ov["continuous_rating_a"]
+    assert min(ov["peak_motor_current_a"]) > 2.0 * i_max
+    assert ov["current_over_peak_rating_steps"] == 0, ov
+    assert ov["current_rms_over_rating_steps"] == 0 and not ov["rms_over_continuous_rating"], ov
+    rep = _repoint(cfg, 0.002, 6.0).motor_overload()
+    assert rep["peak_motor_current_a"][0] > i_max
+    assert rep["current_over_peak_rating_steps"] == 0 and rep["current_rms_over_rating_steps"] == 0
+    dith = VelocityLoopPlant(PlantConfig(dither_enabled=True))        # the node's defaults
+    run(dith, 0.0, 0.0, 2.0)
+    ov = dith.motor_overload()
+    assert ov["peak_motor_current_a"][0] > 20.0 * i_max
+    assert ov["current_over_peak_rating_steps"] == round(2.0 / TICK)
+    assert ov["rms_over_continuous_rating"] and ov["current_rms_over_rating_steps"] > 0
+    assert ov["current_over_peak_rating_last_t_s"] == pytest.approx(dith.t_s)
+
+
+def test_rms_current_window_is_60_s_of_plant_time():
+    """Audit helper-145, R1: the continuous rating is judged on the rms over the last 60 s
+    (core.drive.CURRENT_RMS_WINDOW_S), the motors starting cold: a 1-s dither burst keeps it
+    above i_max until the burst leaves the window; reset() clears the window, the counts stay."""
+    from antenna_pointing.core import drive
+    p = VelocityLoopPlant(PlantConfig(friction_enabled=True, dither_enabled=True))
+    run(p, 0.0, 0.0, 1.0)
+    p.set_params(dither_enabled=False)
+    e = p.motor_overload()
+    assert e["rms_over_continuous_rating"]
+    run(p, 0.0, 0.0, drive.CURRENT_RMS_WINDOW_S - 2.0)
+    assert p.motor_overload()["rms_over_continuous_rating"]
+    run(p, 0.0, 0.0, 2.0)
+    ov = p.motor_overload()
+    assert not ov["rms_over_continuous_rating"] and ov["rms_motor_current_a"][0] < 1.5
+    n = ov["current_rms_over_rating_steps"]
+    # over from early in the 1-s burst until it left the window, 60 s after it
+    assert round((drive.CURRENT_RMS_WINDOW_S - 1.0) / TICK) < n <= round(
+        (drive.CURRENT_RMS_WINDOW_S + 1.0) / TICK)
+    p.reset(0.0, 45.0)
+    ov = p.motor_overload()
+    assert ov["rms_motor_current_a"] == (0.0, 0.0) and ov["current_rms_over_rating_steps"] == n

@@ -45,6 +45,33 @@ def test_controller_dither_works_only_past_the_acceleration_limit(dither):
     assert m["peak_error_mdeg_with_controller_dither"] > m["peak_error_mdeg_without_dither"]
 
 
+def test_dither_motor_overload_is_computed_and_stated(dither):
+    """Audit helper-145, R2: the dithered run's motor currents are a metric, computed from the
+    plant's motor_overload(), and the notes quote them: the 0.18-deg/s dither runs the motors
+    at > 20x their continuous rating and above their peak rating at every tick."""
+    m = dither["metrics"]
+    i_max = m["motor_current_continuous_rating_a"]
+    assert m["peak_motor_current_a_with_dither"] > 20.0 * i_max
+    assert m["peak_motor_current_a_with_dither"] > 4.0 * m["motor_current_peak_rating_a"]
+    assert m["peak_motor_current_a_without_dither"] < m["motor_current_peak_rating_a"]
+    assert m["ticks_over_peak_rating_with_dither"] == m["ticks_with_dither"]
+    assert m["rms_motor_current_a_with_dither"] > i_max
+    assert f"{m['peak_motor_current_a_with_dither']:.1f} A peak" in dither["notes"]
+
+
+def test_track_low_rate_reports_the_motor_currents():
+    """Audit helper-145, R2 (short): the dithered GBT-like run reports its motor currents."""
+    from antenna_pointing.core.scenarios_drive import (DITHER_AMPLITUDE_DEG_S,
+                                                       DITHER_FREQUENCY_HZ, GBT_LIKE,
+                                                       track_low_rate)
+    r = track_low_rate(dict(GBT_LIKE, dither_enabled=True,
+                            dither_amplitude_deg_s=DITHER_AMPLITUDE_DEG_S,
+                            dither_frequency_hz=DITHER_FREQUENCY_HZ), duration_s=1.0)
+    ov = r["motor_overload"]
+    assert r["ticks"] == 50 and ov["current_over_peak_rating_steps"] == 50
+    assert ov["peak_motor_current_a"][0] > 20.0 * ov["continuous_rating_a"]
+
+
 def test_torque_bias_current_calibration_and_gap(bias):
     """The ~1 A constant-velocity current is the friction calibration read back (Tc is set
     from the book's +-1 A); the gap times and the opposite mean torques are results."""

@@ -74,9 +74,17 @@ frequencies (``omega dt < 0.3``).  A higher internal rate (``internal_rate_hz``)
 Per-motor currents ``io_k`` [A] and torques ``km io_k`` [N m], the gearbox torques, the
 friction torque and regime, and the backlash state are reported by
 :meth:`NonlinearAxis.drive_state`.  The currents are not limited (the current loops are
-linear): a motor above ``i_max = T_max / km`` is flagged there (``current_over_max``), and a
-stiction above the two motors' axis torque ``2 T_max N Np`` by :func:`friction_overload_reason`
-(audit helper-132, F2).
+linear), so they are judged against two ratings instead (audit helper-132, F2; helper-145, R1):
+``i_max = T_max / km`` (5.05 A, the book's 308/61 of Ch. 11.3.2) is the *continuous* (thermal)
+rating, compared with the rms current over a 60-s window (:data:`CURRENT_RMS_WINDOW_S`; the
+motors heat over minutes) by the plant; a *peak* rating, :func:`rated_peak_motor_current_a`,
+bounds each step's |current|.  The book gives no peak current; this model's assumption is the
+current its own drive needs at the rated acceleration (:data:`RATED_ACCEL_DEG_S2`, 0.4 deg/s^2,
+"the drive capability ... applied to prevent overheating of the motors", Ch. 11.1.1) plus the
+34-m friction, with a margin: in this model that acceleration takes 11.4 A (AZ) per motor
+steadily, more than i_max, so an instantaneous comparison with i_max called every slew and
+every 1.5-mdeg re-point an overload.  A stiction above the two motors' axis torque
+``2 T_max N Np`` is reported by :func:`friction_overload_reason`.
 
 Default values (34-m antenna, Ch. 11.3.2 test): the book's "1 A motor current <-> 61 motor
 torque <-> 9.1e5 axis torque" fixes the motor-to-axis ratio (14918, our ``N_total``); in this
@@ -119,11 +127,25 @@ __all__ = [
     "NonlinearAxis",
     "steady_motion_state",
     "DEFAULT_MAX_MOTOR_TORQUE_NM",
+    "RATED_ACCEL_DEG_S2",
+    "PEAK_CURRENT_MARGIN",
+    "CURRENT_RMS_WINDOW_S",
+    "rated_peak_motor_current_a",
 ]
 
 DEG = math.pi / 180.0
 #: i_max * km = (308/61 A) * 1.787 N m/A (Ch. 11.3.2; see the module docstring).
 DEFAULT_MAX_MOTOR_TORQUE_NM = 308.0 / 61.0 * models.DSN34M_DRIVE.km
+#: the 34-m drives' rated acceleration, deg/s^2 (Ch. 11.1.1: "the acceleration limit thus
+#: expresses the drive capability ... applied to prevent overheating of the motors. For the
+#: 34-m antenna ... 0.4 deg/s^2"): a constant of the model, not the plant's accel_limit_deg_s2
+RATED_ACCEL_DEG_S2 = 0.4
+#: the margin of the peak current rating over the model's rated-acceleration current (the
+#: model's assumption: the book gives no peak current)
+PEAK_CURRENT_MARGIN = 1.2
+#: the window of the rms current judged against the continuous rating i_max, s of plant time
+#: (the motors heat over minutes; they start cold: the window is the full 60 s from the start)
+CURRENT_RMS_WINDOW_S = 60.0
 
 
 # --------------------------------------------------------------------------------------------
@@ -245,6 +267,40 @@ def friction_overload_reason(e: "DriveEffects",
             f"2 T_max N Np = {t_max:.3g} N m ({100.0 * ts / t_max:.0f} %; Coulomb "
             f"{100.0 * tc / t_max:.0f} %): the drive breaks away only on currents above "
             f"{e.max_motor_torque_nm / drive.km:.3g} A per motor (not limited here)")
+
+
+_PEAK_RATING_CACHE: dict = {}
+
+
+def rated_peak_motor_current_a(axis: str = "az") -> float:
+    """The peak current rating of a motor of the 34-m ``axis`` ('az' or 'el'), A: the model's
+    assumption (the book gives no peak current; audit helper-145, R1).
+
+    The largest |current| of the linear two-motor drive (nominal structure, Table 2.1 drive,
+    no effects, 1-kHz steps) over the rated-acceleration profile the rate limiter passes: the
+    rated acceleration :data:`RATED_ACCEL_DEG_S2` for 1 s, then its reverse to rest (the
+    largest acceleration step, +a to -a, of every short re-point; the flexible structure
+    rings up at each step: 15.0 A at the onset and 19.7 A at the reversal on AZ, against 11.4 A
+    of steady acceleration), plus the current of the 34-m friction (Tc 5.33e4 N m: 1 A per
+    motor, Fig. 11.22), times :data:`PEAK_CURRENT_MARGIN`.  AZ 24.9 A, EL 20.1 A: a drive
+    within its rated acceleration is not overloaded (Ch. 11.1.1), a 0.18-deg/s dither at
+    10-30 Hz (113-133 A) is."""
+    if axis not in ("az", "el"):
+        raise ValueError(f"axis must be 'az' or 'el' (got {axis!r})")
+    if axis not in _PEAK_RATING_CACHE:
+        d = models.DSN34M_DRIVE
+        st = models.AZ_STRUCTURE if axis == "az" else models.EL_STRUCTURE
+        dt = 1e-3
+        ax = NonlinearAxis(two_motor_axis_model(d, st), dt, DriveEffects())
+        ax.reset(0.0)
+        a = RATED_ACCEL_DEG_S2
+        t = np.arange(4000) * dt
+        u = np.where(t < 1.0, a * t, np.maximum(a * (2.0 - t), 0.0))
+        ax.run(list(u))
+        pk = max(ax._last["peak_motor_current_a"])
+        i_fric = DriveEffects().coulomb_torque_nm / (2.0 * d.N * d.n_pinion * d.km)
+        _PEAK_RATING_CACHE[axis] = float(PEAK_CURRENT_MARGIN * (pk + i_fric))
+    return _PEAK_RATING_CACHE[axis]
 
 
 # --------------------------------------------------------------------------------------------
@@ -627,7 +683,8 @@ class NonlinearAxis:
         self.set_dt(dt_s)
         self._last = dict(regime="off", friction_torque_nm=0.0,
                           motor_friction_torque_nm=(0.0, 0.0), tcorr=(0.0, 0.0),
-                          peak_motor_current_a=(0.0, 0.0))
+                          peak_motor_current_a=(0.0, 0.0), current_sq_integral_a2s=(0.0, 0.0),
+                          duration_s=0.0)
 
     # -- configuration
     def set_dt(self, dt_s: float) -> None:
@@ -746,6 +803,7 @@ class NonlinearAxis:
         # the largest |current| of each motor over the call: the current loops are linear and
         # unbounded, so a demand above i_max is carried, and only reported (audit helper-132, F2)
         pk1 = pk2 = 0.0
+        sq1 = sq2 = 0.0                          # sum of io^2 over the steps: the rms current
         for u in u_seq:
             y = Cn @ x
             a1, a2 = abs(y[5]), abs(y[6])     # the currents at the start of the step
@@ -753,6 +811,8 @@ class NonlinearAxis:
                 pk1 = a1
             if a2 > pk2:
                 pk2 = a2
+            sq1 += a1 * a1
+            sq2 += a2 * a2
             uin = u + vdist_deg_s
             if dith:
                 uin += a_d * math.sin(w_d * t)
@@ -802,14 +862,18 @@ class NonlinearAxis:
                           friction_torque_nm=t_axis,
                           motor_friction_torque_nm=(float(Tm[0]), float(Tm[1])),
                           tcorr=(float(c1), float(c2)),
-                          peak_motor_current_a=(float(pk1), float(pk2)))
+                          peak_motor_current_a=(float(pk1), float(pk2)),
+                          current_sq_integral_a2s=(float(sq1 * dt), float(sq2 * dt)),
+                          duration_s=float(len(u_seq) * dt))
 
     # -- reporting
     def drive_state(self) -> dict:
         """Per-motor currents [A] and torques [N m], gearbox torques at the gearbox outputs
         [N m], friction torque about the axis [N m] and regime, backlash state; the motors'
         maximum current ``i_max = T_max / km`` [A], the largest |current| of each motor over the
-        last :meth:`run` and ``current_over_max`` (one of them above ``i_max``: not limited)."""
+        last :meth:`run` and ``current_over_max`` (one of them above ``i_max`` at some step: not
+        an overload by itself, i_max is the continuous rating, judged on the 60-s rms by
+        :meth:`core.plant.VelocityLoopPlant.motor_overload`; audit helper-145, R1)."""
         d = self.drive
         y = self.C @ self.x
         io1, io2 = float(y[5]), float(y[6])
@@ -834,7 +898,7 @@ class NonlinearAxis:
 
     @property
     def max_motor_current_a(self) -> float:
-        """``i_max = T_max / km`` [A] (5.05 A for the 34-m, Ch. 11.3.2)."""
+        """``i_max = T_max / km`` [A] (5.05 A for the 34-m, Ch. 11.3.2): the continuous rating."""
         return float(self.effects.max_motor_torque_nm / self.drive.km)
 
     @property

@@ -281,13 +281,19 @@ class VelocityLoopPlant:
         #: single loop: the axes whose overspeed trip brakes them, and the trips so far
         self.overspeed = [False, False]
         self.overspeed_trips = 0
-        #: nonlinear drive: the steps (calls of :meth:`step`) in which a motor's current went
-        #: above its maximum ``max_motor_torque_nm / km`` (not limited: the current loops are
-        #: linear), the plant time of the last one, and the largest |current| per axis, all
-        #: since start (audit helper-132, F2: the GBT-like plant ran on 6.5 A per 5.05-A motor)
-        self.current_over_max_steps = 0
-        self.current_over_max_last_t_s: float | None = None
+        #: nonlinear drive, the motor ratings (the currents are not limited: the current loops
+        #: are linear; audit helper-132, F2: the GBT-like plant ran on 6.5 A per 5.05-A motor).
+        #: Continuous rating i_max = max_motor_torque_nm / km against the rms current over the
+        #: last CURRENT_RMS_WINDOW_S of plant time; peak rating
+        #: (core.drive.rated_peak_motor_current_a) against each internal step's |current| (an
+        #: instantaneous i_max called every rated slew an overload: audit helper-145, R1).
+        #: The steps (calls of :meth:`step`) over either, the plant time of the last one over
+        #: the peak rating, and the largest |current| per axis, all since start
+        self.current_rms_over_rating_steps = 0
+        self.current_over_peak_rating_steps = 0
+        self.current_over_peak_rating_last_t_s: float | None = None
         self.peak_motor_current_a = [0.0, 0.0]
+        self._clear_current_window()
         self._build()
         self.reset(az_deg, el_deg)
 
@@ -454,30 +460,78 @@ class VelocityLoopPlant:
                 self._x[i] = self._steady_linear(i, pos, rate)
                 self._nl[i] = None
 
+    def _clear_current_window(self) -> None:
+        # per axis: (plant time at the end of a step, its integrals of io^2 dt per motor), and
+        # the running sums of those integrals over the window
+        self._current_window: list = [[], []]
+        self._current_sq_sums = [[0.0, 0.0], [0.0, 0.0]]
+
+    def _rms_motor_current_a(self) -> tuple:
+        """Per axis, the larger of its two motors' rms current over the last
+        CURRENT_RMS_WINDOW_S of plant time (zero before the start: the motors start cold)."""
+        w = _drive.CURRENT_RMS_WINDOW_S
+        return tuple(math.sqrt(max(0.0, *sums) / w) for sums in self._current_sq_sums)
+
+    def peak_current_rating_a(self) -> tuple:
+        """Per axis, the peak current rating [A]: :func:`core.drive.rated_peak_motor_current_a`
+        (the model's own rated-acceleration current plus friction, with a margin), at least
+        the continuous rating i_max."""
+        i_max = self._cfg.max_motor_torque_nm / models.DSN34M_DRIVE.km
+        return tuple(max(i_max, _drive.rated_peak_motor_current_a(a)) for a in ("az", "el"))
+
     def _count_motor_currents(self) -> None:
-        over = False
+        over_peak = False
+        rating = self.peak_current_rating_a()
+        t_old = self.t_s - _drive.CURRENT_RMS_WINDOW_S
         for i, nl in enumerate(self._nl):
+            win, sums = self._current_window[i], self._current_sq_sums[i]
             if nl is not None:
-                self.peak_motor_current_a[i] = max(self.peak_motor_current_a[i],
-                                                   *nl._last["peak_motor_current_a"])
-                over = over or nl.current_over_max
-        if over:
-            self.current_over_max_steps += 1
-            self.current_over_max_last_t_s = self.t_s
+                pk = max(nl._last["peak_motor_current_a"])
+                self.peak_motor_current_a[i] = max(self.peak_motor_current_a[i], pk)
+                over_peak = over_peak or pk > rating[i]
+                e = nl._last["current_sq_integral_a2s"]
+                win.append((self.t_s, e))
+                sums[0] += e[0]
+                sums[1] += e[1]
+            drop = 0
+            while drop < len(win) and win[drop][0] <= t_old:
+                sums[0] -= win[drop][1][0]
+                sums[1] -= win[drop][1][1]
+                drop += 1
+            if drop:
+                del win[:drop]
+                if not win:
+                    sums[0] = sums[1] = 0.0     # (no rounding left behind)
+        i_max = self._cfg.max_motor_torque_nm / models.DSN34M_DRIVE.km
+        if max(self._rms_motor_current_a()) > i_max:
+            self.current_rms_over_rating_steps += 1
+        if over_peak:
+            self.current_over_peak_rating_steps += 1
+            self.current_over_peak_rating_last_t_s = self.t_s
 
     def motor_overload(self) -> dict:
-        """The motor-rating checks of the nonlinear axes (audit helper-132, F2):
+        """The motor-rating checks of the nonlinear axes (audit helper-132, F2; helper-145, R1):
         ``friction`` (:func:`core.drive.friction_overload_reason`: the stiction above the two
-        motors' maximum axis torque ``2 T_max N Np``, None if not), ``max_motor_current_a``,
-        ``peak_motor_current_a`` (per axis, since start), ``current_over_max_steps`` and
-        ``current_over_max_last_t_s`` (plant time; None: never)."""
+        motors' maximum axis torque ``2 T_max N Np``, None if not);
+        ``continuous_rating_a`` (i_max = max_motor_torque_nm / km), ``rms_motor_current_a``
+        (per axis, the larger motor's rms over the last CURRENT_RMS_WINDOW_S = 60 s of plant
+        time), ``rms_over_continuous_rating`` (now) and ``current_rms_over_rating_steps``;
+        ``peak_current_rating_a`` (per axis, :meth:`peak_current_rating_a`),
+        ``peak_motor_current_a`` (per axis, since start), ``current_over_peak_rating_steps`` and
+        ``current_over_peak_rating_last_t_s`` (plant time; None: never)."""
         eff = drive_effects(self._cfg)
+        i_max = eff.max_motor_torque_nm / models.DSN34M_DRIVE.km
+        rms = self._rms_motor_current_a()
         return {"friction": (_drive.friction_overload_reason(eff, models.DSN34M_DRIVE)
                              if nonlinear_axes(self._cfg) else None),
-                "max_motor_current_a": eff.max_motor_torque_nm / models.DSN34M_DRIVE.km,
+                "continuous_rating_a": i_max,
+                "rms_motor_current_a": rms,
+                "rms_over_continuous_rating": max(rms) > i_max,
+                "current_rms_over_rating_steps": self.current_rms_over_rating_steps,
+                "peak_current_rating_a": self.peak_current_rating_a(),
                 "peak_motor_current_a": tuple(self.peak_motor_current_a),
-                "current_over_max_steps": self.current_over_max_steps,
-                "current_over_max_last_t_s": self.current_over_max_last_t_s}
+                "current_over_peak_rating_steps": self.current_over_peak_rating_steps,
+                "current_over_peak_rating_last_t_s": self.current_over_peak_rating_last_t_s}
 
     def drive_state(self) -> dict:
         """Nonlinear drive state per axis (``{'az': dict | None, 'el': dict | None}``): per-motor
@@ -546,7 +600,8 @@ class VelocityLoopPlant:
             if not math.isfinite(v):
                 raise ValueError(f"reset position must be finite (got {v})")
         self._t0, self._k = 0.0, 0
-        self.current_over_max_last_t_s = None       # (plant time restarts; counts stand)
+        self.current_over_peak_rating_last_t_s = None   # (plant time restarts; counts stand)
+        self._clear_current_window()
         self._axes[0] = self._az_axis_for(el_deg)
         self._x = [self._axes[0].rest_dir * float(az_deg), self._axes[1].rest_dir * float(el_deg)]
         self._u = [0.0, 0.0]  # applied (limited) rate commands, deg/s

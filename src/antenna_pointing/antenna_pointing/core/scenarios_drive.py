@@ -56,7 +56,9 @@ def track_low_rate(plant_overrides: dict, duration_s: float = TRACK_DURATION_S,
     velocity command at the servo rate, as `position_controller` does (eq 11.15; it then passes
     the plant's rate/acceleration limiter, unlike the plant-side dither).
     Returns arrays ``t``, ``servo_error_mdeg`` (command - encoder) and ``pointing_error_mdeg``
-    (command - true RF beam, the book's pointing error, Ch. 11.2) at each tick.
+    (command - true RF beam, the book's pointing error, Ch. 11.2) at each tick, the tick count
+    ``ticks`` and the plant's ``motor_overload`` at the end (core.plant.VelocityLoopPlant.
+    motor_overload: the motor currents against their ratings; audit helper-145, R2).
     """
     from .drive import Dither
     plant = VelocityLoopPlant(PlantConfig(**plant_overrides), az_deg=0.0, el_deg=45.0)
@@ -76,7 +78,8 @@ def track_low_rate(plant_overrides: dict, duration_s: float = TRACK_DURATION_S,
         cmd = rate_deg_s * t[k]
         e_srv[k] = 1e3 * (cmd - s.az_deg)
         e_pnt[k] = 1e3 * (cmd - s.beam_az_deg)
-    return {"t": t, "servo_error_mdeg": e_srv, "pointing_error_mdeg": e_pnt}
+    return {"t": t, "servo_error_mdeg": e_srv, "pointing_error_mdeg": e_pnt, "ticks": n,
+            "motor_overload": plant.motor_overload()}
 
 
 def _peak(r: dict, key: str = "pointing_error_mdeg") -> float:
@@ -110,6 +113,12 @@ def fig11_17_dither() -> dict:
     drv = models.DSN34M_DRIVE
     t_axis_max = max_axis_torque_nm(eff.max_motor_torque_nm, drv)
     amps_per_axis_nm = 2.0 * drv.km * drv.N * drv.n_pinion     # both motors, A -> axis N m
+    # the dithered run's motor currents, computed (the notes gave only the friction's 126 /
+    # 158 %, while the 0.18-deg/s dither through N_total 14921 runs the motors at ~110 A:
+    # audit helper-145, R2)
+    ov0, ov1 = r0["motor_overload"], r1["motor_overload"]
+    i_max = ov1["continuous_rating_a"]
+    i_pk1 = ov1["peak_motor_current_a"][0]
     metrics = {
         "peak_error_mdeg_without_dither": p0,
         "peak_error_mdeg_with_dither": p1,
@@ -128,6 +137,13 @@ def fig11_17_dither() -> dict:
         "dither_amplitude_deg_s": DITHER_AMPLITUDE_DEG_S,
         "dither_frequency_hz": DITHER_FREQUENCY_HZ,
         "track_rate_deg_s": TRACK_RATE_DEG_S,
+        "motor_current_continuous_rating_a": i_max,
+        "motor_current_peak_rating_a": ov1["peak_current_rating_a"][0],
+        "peak_motor_current_a_without_dither": ov0["peak_motor_current_a"][0],
+        "peak_motor_current_a_with_dither": i_pk1,
+        "rms_motor_current_a_with_dither": ov1["rms_motor_current_a"][0],
+        "ticks_over_peak_rating_with_dither": ov1["current_over_peak_rating_steps"],
+        "ticks_with_dither": r1["ticks"],
     }
     book = {"peak_error_mdeg_without_dither": 1.4, "peak_error_mdeg_with_dither": 0.08,
             "reduction": 18.0}
@@ -155,18 +171,26 @@ def fig11_17_dither() -> dict:
         "rate, before the plant's limiter: with the 0.4 deg/s^2 limit on it is cut down (a "
         "10-Hz, 0.18-deg/s sine needs 11 deg/s^2) and the error grows; with the limits off "
         "(*_limits_off) it works as the plant-side dither does. "
-        f"MOTOR OVERLOAD: this friction is more than the model's two motors can give: at "
-        f"max_motor_torque_nm {eff.max_motor_torque_nm:.3g} N m (i_max "
-        f"{eff.max_motor_torque_nm / drv.km:.3g} A) they give at most 2 T_max N Np = "
-        f"{t_axis_max:.3g} N m about the axis, so sliding (Tc) needs "
-        f"{100.0 * eff.coulomb_torque_nm / t_axis_max:.0f} % of it "
+        f"MOTOR OVERLOAD: the dithered result runs the motors at "
+        f"{i_pk1:.1f} A peak ({i_pk1 / i_max:.1f} x their continuous rating i_max "
+        f"{i_max:.3g} A, above their peak rating {ov1['peak_current_rating_a'][0]:.3g} A at "
+        f"{ov1['current_over_peak_rating_steps']} of {r1['ticks']} ticks, "
+        f"{ov1['rms_motor_current_a'][0]:.3g} A rms over the last 60 s; peak_motor_current_a_"
+        f"with_dither): the {DITHER_AMPLITUDE_DEG_S:g}-deg/s dither at "
+        f"{DITHER_FREQUENCY_HZ:g} Hz through the gear ratio N_total {drv.n_total:.0f} is far "
+        f"beyond this drive's currents (without it the peak is "
+        f"{ov0['peak_motor_current_a'][0]:.1f} A). The friction alone is also more than the "
+        f"model's two motors can give: at max_motor_torque_nm {eff.max_motor_torque_nm:.3g} "
+        f"N m they give at most 2 T_max N Np = {t_axis_max:.3g} N m about the axis, so sliding "
+        f"(Tc) needs {100.0 * eff.coulomb_torque_nm / t_axis_max:.0f} % of it "
         f"({eff.coulomb_torque_nm / amps_per_axis_nm:.2f} A per motor) and breakaway (Ts) "
         f"{100.0 * eff.stiction_torque_nm / t_axis_max:.0f} % "
         f"({eff.stiction_torque_nm / amps_per_axis_nm:.2f} A). The currents are not limited "
         "(the linear current loops of Fig. 2.8), so the axis moves on them anyway and the "
-        "1.4 -> 0.07 mdeg result is calibrated on drives beyond their rating; the real GBT "
+        "1.4 -> 0.07 mdeg result is calibrated on drives far beyond their rating; the real GBT "
         "azimuth has many more motors than the 34-m's two. velocity_loop_plant warns of it "
-        "on /diagnostics (stiction above the motors' axis torque, motor current above i_max).")
+        "on /diagnostics (stiction above the motors' axis torque; motor currents above the "
+        "peak rating, and a 60-s rms above i_max, for as long as the dither is on).")
     series = {"pointing_error_no_dither_mdeg": _series(r0["t"], r0["pointing_error_mdeg"]),
               "pointing_error_dither_mdeg": _series(r1["t"], r1["pointing_error_mdeg"])}
     kinds = {"peak_error_mdeg_without_dither": "calibrated"}

@@ -269,7 +269,9 @@ DITHER_PARAMS = [
               'dry friction at low rates (eq 11.15, Ch. 11.2.2). It passes the plant\'s rate and '
               'acceleration limiter: at the 34-m 0.4 deg/s^2 a 10-Hz, 0.18-deg/s dither is cut '
               'down and does not help (scenario fig11_17_dither); use velocity_loop_plant '
-              'dither_enabled (after the limiter) or a higher accel_limit_deg_s2. Near a soft '
+              'dither_enabled (after the limiter) or a higher accel_limit_deg_s2, which then '
+              'runs the motors at ~110 A, 22x their 5.05-A rating, as the plant-side one does '
+              '(a WARN of velocity_loop_plant with the nonlinear drive). Near a soft '
               'limit it fades, so that the command plus its amplitude stays inside the braking '
               'envelope.'),
     ParamSpec('dither_amplitude_deg_s', 0.18, 'Dither amplitude d_o, deg/s (Green Bank: 0.18).',

@@ -213,12 +213,19 @@ DRIVE_PARAMS = [
     ParamSpec('torque_bias_fade_pct', 50.0, 'Axis load (% of max) at which the bias has faded '
               'out (Fig. 11.20).', min=0.1, max=100.0),
     ParamSpec('max_motor_torque_nm', DEFAULT_MAX_MOTOR_TORQUE_NM, 'Maximum motor torque, N m '
-              '(normalizes the bias profile; the currents are not limited to it: a motor '
-              'current above it, and a friction stiction above the two motors\' axis torque, '
-              'are a WARN on /diagnostics).', min=1e-6, max=1e6),
+              '(normalizes the bias profile; i_max = it / km is the continuous rating: the '
+              'currents are not limited to it, a 60-s rms current above it, a current above '
+              'the peak rating (the model\'s current at the rated 0.4 deg/s^2 plus friction, '
+              'x1.2; the book gives none) and a friction stiction above the two motors\' axis '
+              'torque are a WARN on /diagnostics).', min=1e-6, max=1e6),
     ParamSpec('dither_enabled', False, 'Plant-side velocity dither at the internal rate, added to '
-              'the drives\' velocity input (eq 11.15, Ch. 11.2.3).'),
-    ParamSpec('dither_amplitude_deg_s', 0.18, 'Dither amplitude d_o (book: 0.18 deg/s).',
+              'the drives\' velocity input (eq 11.15, Ch. 11.2.3). The book\'s amplitude is far '
+              'beyond this drive\'s current rating: 0.18 deg/s runs the motors at ~113 A at '
+              '10 Hz and ~133 A at 30 Hz (22-26x i_max, scenario fig11_17_dither '
+              'peak_motor_current_a_with_dither), a WARN on /diagnostics for as long as it is '
+              'on.'),
+    ParamSpec('dither_amplitude_deg_s', 0.18, 'Dither amplitude d_o (book: 0.18 deg/s; the motor '
+              'current grows with it, ~110 A at 0.18: see dither_enabled).',
               min=0.0, max=10.0),
     ParamSpec('dither_frequency_hz', 30.0, 'Dither frequency 1/t_o (book: 30 Hz; below half the '
               'internal rate).', min=0.01, max=10000.0),
@@ -887,7 +894,7 @@ class VelocityLoopPlantNode(Node):
                               f'{self.plant.OVERSPEED_FACTOR:g} x rate_limit_deg_s without the '
                               'velocity loop): drive braking; ' + st.message)
 
-    #: a motor current above its maximum within this much plant time is a WARN
+    #: a motor current above its peak rating within this much plant time is a WARN
     CURRENT_OVER_MAX_WINDOW_S = 10.0
 
     def _drive_diagnostics(self, st: DiagnosticState) -> None:
@@ -895,28 +902,46 @@ class VelocityLoopPlantNode(Node):
         self._motor_rating_diagnostics(st)
 
     def _motor_rating_diagnostics(self, st: DiagnosticState) -> None:
-        """With the nonlinear drive: the motors' rating (audit helper-132, F2; the currents are
+        """With the nonlinear drive: the motors' ratings (audit helper-132, F2; the currents are
         not limited, so a drive that needs more than its motors give runs on regardless).
-        ``motor_current_over_max_steps`` (since start) counts the servo ticks in which a
-        motor's current went above ``i_max = max_motor_torque_nm / km``, a WARN for
-        CURRENT_OVER_MAX_WINDOW_S of plant time after the last one; a stiction Ts above the two
-        motors' maximum axis torque 2 T_max N Np is a WARN as long as it is set."""
+        The continuous (thermal) rating ``i_max = max_motor_torque_nm / km`` is judged on the
+        rms current over the last 60 s of plant time, a WARN while it is above;
+        the peak rating (core.drive.rated_peak_motor_current_a: the model's current at the
+        rated 0.4 deg/s^2 plus friction, with a margin; the book gives none) on each internal
+        step's |current|, a WARN for CURRENT_OVER_MAX_WINDOW_S of plant time after the last
+        tick above it.  An instantaneous i_max called every rated slew and every 1.5-mdeg
+        re-point an overload (audit helper-145, R1).  ``*_steps`` count servo ticks since start.
+        A stiction Ts above the two motors' maximum axis torque 2 T_max N Np is a WARN as long
+        as it is set."""
         if not nonlinear_axes(self.plant.config):
             return
         ov = self.plant.motor_overload()
-        last = ov['current_over_max_last_t_s']
+        last = ov['current_over_peak_rating_last_t_s']
         recent = last is not None and self.plant.t_s - last <= self.CURRENT_OVER_MAX_WINDOW_S
+        hot = ov['rms_over_continuous_rating']
+
+        def per_axis(v):
+            return ', '.join(f'{a} {p:.3g}' for a, p in zip(('az', 'el'), v))
         st.values.update({
-            'motor_current_max_a': f"{ov['max_motor_current_a']:.3g}",
-            'motor_current_peak_a': ', '.join(f'{a} {p:.3g}' for a, p in
-                                              zip(('az', 'el'), ov['peak_motor_current_a'])),
-            'motor_current_over_max_steps': ov['current_over_max_steps'],
+            'motor_current_continuous_rating_a': f"{ov['continuous_rating_a']:.3g}",
+            'motor_current_rms_60s_a': per_axis(ov['rms_motor_current_a']),
+            'motor_current_rms_over_continuous_rating_steps': ov['current_rms_over_rating_steps'],
+            'motor_current_peak_rating_a': per_axis(ov['peak_current_rating_a']),
+            'motor_current_peak_a': per_axis(ov['peak_motor_current_a']),
+            'motor_current_over_peak_rating_steps': ov['current_over_peak_rating_steps'],
             'friction_above_motor_torque': ov['friction'] is not None})
-        if (recent or ov['friction']) and st.level < DiagnosticStatus.WARN:
+        if (recent or hot or ov['friction']) and st.level < DiagnosticStatus.WARN:
             st.level = DiagnosticStatus.WARN
+        if hot:
+            st.message += (f"; a motor's 60-s rms current above its continuous rating "
+                           f"{ov['continuous_rating_a']:.3g} A (az "
+                           f"{ov['rms_motor_current_a'][0]:.3g} A, el "
+                           f"{ov['rms_motor_current_a'][1]:.3g} A; not limited)")
         if recent:
-            st.message += (f"; a motor current above its maximum {ov['max_motor_current_a']:.3g} "
-                           f"A within the last {self.CURRENT_OVER_MAX_WINDOW_S:g} s (peak az "
+            st.message += (f"; a motor current above its peak rating (az "
+                           f"{ov['peak_current_rating_a'][0]:.3g} A, el "
+                           f"{ov['peak_current_rating_a'][1]:.3g} A) within the last "
+                           f"{self.CURRENT_OVER_MAX_WINDOW_S:g} s (peak az "
                            f"{ov['peak_motor_current_a'][0]:.3g} A, el "
                            f"{ov['peak_motor_current_a'][1]:.3g} A; not limited)")
         if ov['friction']:
