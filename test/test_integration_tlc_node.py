@@ -283,3 +283,144 @@ def test_a_recording_that_never_gets_inclinometers_is_a_warning(closing, tmp_pat
         st.message
     assert '(0 rows)' in st.message, st.message
     assert 10.0 < tlc_lookup.INCLINOMETERS_FIRST_WARN_S < 13.0
+
+
+def _lockstep_recording(closing, tmp_path, monkeypatch):
+    """A lock-step tlc_lookup recording, its table applied, on a fake steady clock (the gate's
+    idle time too); (node, clock [t], diagnostics list, tick(k) -> the /encoder stamp)."""
+    import types
+    import time as real_time
+    import numpy as np
+    from antenna_pointing.core.tlc import TlcTable
+    from antenna_pointing.nodes import common
+    from antenna_pointing.nodes.tlc_lookup import TlcLookupNode
+    now = _steady_clock(monkeypatch)
+    fake = types.SimpleNamespace(**{k: getattr(real_time, k) for k in dir(real_time)
+                                    if not k.startswith('__')})
+    fake.monotonic = lambda: now[0]
+    monkeypatch.setattr(common, 'time', fake)
+    monkeypatch.setattr(common, 'clock_publishers', lambda node: 1)   # (no plant: no /clock)
+    az = np.arange(0.0, 360.0, 10.0)
+    table = str(tmp_path / 't.tlc.csv')
+    TlcTable(az, np.full_like(az, 2.0), np.zeros_like(az), np.zeros_like(az)).to_file(table)
+    d = InProcessNode(TlcLookupNode, 'tlc_lookup', {'lockstep': True, 'table_file': table,
+                                                    'record_file': str(tmp_path / 'slew.csv')})
+    closing(d)
+    out = []
+    d.node.pub_diag.publish = out.append
+    return d.node, now, out
+
+
+def _lockstep_run(n, now, k, ticks, servo_hz, speed, incl_every=None, out=None):
+    """`ticks` /encoder ticks from tick k[0] at `servo_hz` of sim time, `speed` x real time on
+    the wall clock, /inclinometers stamped with every `incl_every`-th tick (none: silent);
+    a /diagnostics report every wall second into `out`: the messages."""
+    msgs = []
+    next_diag = now[0] + 1.0
+    for _ in range(ticks):
+        k[0] += 1
+        now[0] += 1.0 / servo_hz / speed
+        t_ns = 1_767_225_600 * 10**9 + k[0] * 10**9 // servo_hz
+        e = EncoderState(az_deg=10.0 + 1e-4 * k[0], el_deg=45.0, tick=k[0])
+        e.header.stamp.sec, e.header.stamp.nanosec = divmod(t_ns, 10**9)
+        n._on_encoder(e)
+        if incl_every and k[0] % incl_every == 0:
+            m = Inclinometers(az_deg=10.0 + 1e-4 * k[0])
+            m.header.stamp = e.header.stamp        # (the plant's: its sample's stamp)
+            n._on_inclinometers(m)
+        if out is not None and now[0] >= next_diag:
+            next_diag += 1.0
+            msgs.append(_status(n, out).message)
+    return msgs
+
+
+def test_lockstep_inclinometer_silence_is_judged_in_sim_time(closing, tmp_path, monkeypatch):
+    """Review helper-146, F2: in lock-step the plant's inclinometer timer runs on sim time,
+    but the silence was judged on the wall clock: at 0.5x real time, 0.1-Hz inclinometers (one
+    every 20 wall s, every one on time) WARNed "no /inclinometers for 12.0 s ... track_enabled
+    false?" in 24 of 60 reports. Judged in sim time (the messages' stamps against the newest
+    worked tick's): none; a real silence, 5 sim periods, still WARNs, in sim seconds."""
+    n, now, out = _lockstep_recording(closing, tmp_path, monkeypatch)
+    k = [0]
+    msgs = _lockstep_run(n, now, k, 1500, servo_hz=50, speed=0.5, incl_every=500, out=out)
+    assert len(msgs) >= 59 and n.recorded == 3
+    assert not [m for m in msgs if 'no /inclinometers' in m], msgs
+    assert n.incl_period_s == pytest.approx(10.0)
+    # the plant's track_enabled false: 5 periods (50 sim s) without one, then a WARN
+    _lockstep_run(n, now, k, 2400, servo_hz=50, speed=0.5)      # 48 s of sim time
+    assert 'no /inclinometers' not in _status(n, out).message
+    _lockstep_run(n, now, k, 150, servo_hz=50, speed=0.5)       # 51 s
+    st = _status(n, out)
+    assert 'no /inclinometers for 51.0 s of sim time while recording' in st.message, st.message
+
+
+def test_a_standing_lockstep_loop_is_not_blamed_on_the_inclinometers(closing, tmp_path,
+                                                                    monkeypatch):
+    """Review helper-146, F2: at 2.5x real time with 10-Hz inclinometers (0.04 wall s apart)
+    the limit was its 1-s minimum on the wall clock, and a loop that stood 1.5 s (under the
+    gate's 2-s idle WARN) WARNed "no /inclinometers ... is velocity_loop_plant's track_enabled
+    false?": the loop stood, not the plant. No sim time passes while it stands: no WARN; once
+    the ticks go on without inclinometers, 1 s of sim time (5 periods of 0.1 s) gives it."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+    n, now, out = _lockstep_recording(closing, tmp_path, monkeypatch)
+    k = [0]
+    msgs = _lockstep_run(n, now, k, 625, servo_hz=50, speed=2.5, incl_every=5, out=out)
+    assert msgs and all(m == 'TLC table applied' for m in msgs), msgs
+    now[0] += 1.5                                   # the loop stands 1.5 s
+    st = _status(n, out)
+    assert n.gate.idle_s() == pytest.approx(1.5)
+    assert st.level == DiagnosticStatus.OK and st.message == 'TLC table applied', st.message
+    _lockstep_run(n, now, k, 45, servo_hz=50, speed=2.5)        # 0.9 s of sim time without
+    assert _status(n, out).level == DiagnosticStatus.OK
+    _lockstep_run(n, now, k, 30, servo_hz=50, speed=2.5)        # 1.5 s
+    st = _status(n, out)
+    assert st.level == DiagnosticStatus.WARN, st.message
+    assert 'no /inclinometers for 1.5 s of sim time' in st.message, st.message
+    _lockstep_run(n, now, k, 5, servo_hz=50, speed=2.5, incl_every=5)
+    st = _status(n, out)
+    assert st.level == DiagnosticStatus.OK and st.message == 'TLC table applied', st.message
+
+
+def test_a_gap_over_the_slowest_period_forgets_the_inclinometer_period(closing, tmp_path,
+                                                                      monkeypatch):
+    """Review helper-146, F2 (real time): the inclinometer rate lowered from 10 Hz to 0.1 Hz
+    while recording (intervals of 10.05 s, just over the 10-s slowest period) kept the 0.1-s
+    period: every interval WARNed from 1 s on, 9 s of every 10. A gap over 10 s forgets the
+    period: the 12-s limit of none known applies until a period is seen again."""
+    from antenna_pointing.nodes import tlc_lookup
+    now = _steady_clock(monkeypatch)
+    d = Driver(closing)
+    out = []
+    d.n.pub_diag.publish = out.append
+    d.record(str(tmp_path / 'slew.csv'))
+    k = [0]
+
+    def run(seconds, incl_every_s=None, dt=0.05):
+        """/encoder at 20 Hz for `seconds`, an /inclinometers message every incl_every_s."""
+        t_incl = 0.0
+        for _ in range(int(round(seconds / dt))):
+            k[0] += 1
+            now[0] += dt
+            e = EncoderState(az_deg=10.0, el_deg=45.0, tick=k[0])
+            e.header.stamp.sec, e.header.stamp.nanosec = 1 + k[0] // 20, k[0] % 20 * 50_000_000
+            d.n._on_encoder(e)
+            t_incl += dt
+            if incl_every_s is not None and t_incl >= incl_every_s - 1e-9:
+                t_incl = 0.0
+                m = Inclinometers(az_deg=10.0)
+                m.header.stamp.sec = k[0]
+                d.n._on_inclinometers(m)
+    run(2.0, incl_every_s=0.1)                       # 10 Hz
+    assert d.n.incl_period_s == pytest.approx(0.1)
+    run(10.05, incl_every_s=10.05)                   # lowered: the first 10.05-s interval
+    for _ in range(2):
+        run(5.0)                                     # 5 s into an interval
+        st = _status(d.n, out)                       # (WARN "no TLC table loaded": none)
+        assert 'no /inclinometers' not in st.message, st.message
+        run(5.05, incl_every_s=5.05)
+    assert d.n.incl_period_s is None and tlc_lookup.INCLINOMETERS_SLOWEST_PERIOD_S < 10.05
+    # a period seen again (10 Hz) counts again: 1.5 s without one WARNs
+    run(1.0, incl_every_s=0.1)
+    assert d.n.incl_period_s == pytest.approx(0.1)
+    run(1.5)
+    assert 'no /inclinometers for 1.5 s while recording' in _status(d.n, out).message

@@ -547,3 +547,154 @@ def test_a_table_written_over_keeps_its_symlink_and_mode(tmp_path):
     assert sorted(os.listdir(real.parent)) == ['v1.tlc.csv']
     new.to_file(os.devnull)
     assert stat.S_ISCHR(os.stat(os.devnull).st_mode)
+
+
+def _same_table(path, table) -> bool:
+    return bool(np.array_equal(TlcTable.from_file(str(path)).x_mdeg, np.round(table.x_mdeg, 6)))
+
+
+def test_a_table_with_a_long_valid_name_is_written(tmp_path):
+    """Review helper-146, F1: the temporary file's name was the table's + 20 characters, so a
+    248-character name, which open() takes, failed with ENAMETOOLONG (naming the temporary
+    file) after the whole build. The temporary name is short now."""
+    import os
+    good, new = _two_tables()
+    p = tmp_path / ('a' * 240 + '.tlc.csv')
+    with open(p, 'w'):              # the filesystem takes the name
+        pass
+    assert new.to_file(str(p)) is None
+    assert _same_table(p, new) and sorted(os.listdir(tmp_path)) == [p.name]
+
+
+@pytest.mark.parametrize('code', ['EBUSY', 'EXDEV'])
+def test_a_table_that_cannot_be_renamed_over_is_copied_in_place(tmp_path, monkeypatch, code):
+    """Review helper-146, F1: a table file bind-mounted into a container (`docker run -v
+    /host/x.tlc.csv:/ws/x.tlc.csv`) cannot be renamed over (EBUSY; EXDEV across mounts): the
+    build was lost, where open(path, 'w') had worked. The finished, fsynced temporary file is
+    copied into it in place (same inode), the temporary file removed, and the returned note
+    says so."""
+    import errno
+    import os
+    from antenna_pointing.core import files
+    good, new = _two_tables()
+    p = tmp_path / 'slew.tlc.csv'
+    good.to_file(str(p))
+    ino = os.stat(p).st_ino
+
+    def refused(src, dst):
+        raise OSError(getattr(errno, code), os.strerror(getattr(errno, code)), src, None, dst)
+    monkeypatch.setattr(files.os, 'replace', refused)
+    note = new.to_file(str(p))
+    assert _same_table(p, new) and os.stat(p).st_ino == ino
+    assert sorted(os.listdir(tmp_path)) == ['slew.tlc.csv']
+    assert note and 'written in place, not replaced atomically' in note and code in note, note
+    # any other rename error is still an error, the old table kept whole
+    monkeypatch.setattr(files.os, 'replace', lambda s, d: (_ for _ in ()).throw(
+        OSError(errno.EIO, 'Input/output error')))
+    with pytest.raises(OSError, match='Input/output'):
+        good.to_file(str(p))
+    assert _same_table(p, new) and sorted(os.listdir(tmp_path)) == ['slew.tlc.csv']
+
+
+def test_a_writable_table_in_a_directory_that_is_not_is_written_in_place(tmp_path,
+                                                                         monkeypatch):
+    """Review helper-146, F1: a writable table in a directory the user cannot write (EACCES on
+    the temporary file; the tests run as root, so the refusal is simulated) failed after the
+    build, where open(path, 'w') had worked. The complete table is written in place, with a
+    note; a new table in such a directory is still an error."""
+    import errno
+    import os
+    from antenna_pointing.core import files
+    good, new = _two_tables()
+    p = tmp_path / 'slew.tlc.csv'
+    good.to_file(str(p))
+    ino = os.stat(p).st_ino
+
+    def denied(target, *a):
+        raise PermissionError(errno.EACCES, 'Permission denied', os.path.dirname(target))
+    monkeypatch.setattr(files, '_open_sibling', denied)
+    note = new.to_file(str(p))
+    assert _same_table(p, new) and os.stat(p).st_ino == ino
+    assert note and 'is not writable' in note and str(tmp_path) in note, note
+    with pytest.raises(PermissionError):
+        new.to_file(str(tmp_path / 'other.tlc.csv'))
+    assert sorted(os.listdir(tmp_path)) == ['slew.tlc.csv']
+
+
+def test_a_table_with_hard_links_is_written_in_place(tmp_path):
+    """Review helper-146, F1: renamed over, a table with a second hard link left that name on
+    the old table (open(path, 'w') had written both). A file with st_nlink > 1 gets the
+    complete table copied in place: both names read the new one, with a note."""
+    import os
+    good, new = _two_tables()
+    p, other = tmp_path / 'slew.tlc.csv', tmp_path / 'station.tlc.csv'
+    good.to_file(str(p))
+    os.link(p, other)
+    note = new.to_file(str(p))
+    assert _same_table(p, new) and _same_table(other, new) and os.path.samefile(p, other)
+    assert note and '2 hard links' in note, note
+    assert sorted(os.listdir(tmp_path)) == ['slew.tlc.csv', 'station.tlc.csv']
+
+
+def test_a_table_written_over_keeps_its_owner_best_effort(tmp_path, monkeypatch):
+    """Review helper-146, F1: renamed over, the table became the writer's (`sudo tlc build`
+    left a root-owned station table). The temporary file gets the old file's owner and group
+    (fchown) before the rename; a refusal (EPERM: not the owner) is no error."""
+    import errno
+    import os
+    from antenna_pointing.core import files
+    good, new = _two_tables()
+    p = tmp_path / 'slew.tlc.csv'
+    good.to_file(str(p))
+    st = os.stat(p)
+    calls = []
+    monkeypatch.setattr(files.os, 'fchown', lambda fd, uid, gid: calls.append((uid, gid)))
+    assert new.to_file(str(p)) is None and _same_table(p, new)
+    assert calls == [(st.st_uid, st.st_gid)]
+
+    def refused(fd, uid, gid):
+        raise PermissionError(errno.EPERM, 'Operation not permitted')
+    monkeypatch.setattr(files.os, 'fchown', refused)
+    assert good.to_file(str(p)) is None and _same_table(p, good)
+    assert sorted(os.listdir(tmp_path)) == ['slew.tlc.csv']
+
+
+def _deny_write(monkeypatch, denied):
+    """os.access as for a user who cannot write the directory `denied` (the tests run as
+    root, for whom every directory is writable)."""
+    import os
+    real = os.access
+
+    def access(p, m, *a, **k):
+        if os.path.realpath(os.fspath(p)) == os.path.realpath(denied) and m & os.W_OK:
+            return False
+        return real(p, m, *a, **k)
+    monkeypatch.setattr(os, 'access', access)
+
+
+def test_the_output_check_asks_the_directory_the_table_is_written_in(tmp_path, monkeypatch):
+    """Review helper-146, F1: check_output_file checked the directory of the path as given,
+    the writer used the real file's: a symlink in a read-only directory to a table in a
+    writable one was refused (though writable), and a dangling symlink into a read-only
+    directory passed the check, to fail after the build. The new file's real directory is
+    checked; an existing writable file passes (written in place when its directory is not
+    writable)."""
+    import os
+    from antenna_pointing.cli import check_output_file
+    ro, rw = tmp_path / 'ro', tmp_path / 'rw'
+    ro.mkdir()
+    rw.mkdir()
+    (rw / 't.tlc.csv').write_text('old\n')
+    (ro / 'link.tlc.csv').symlink_to(rw / 't.tlc.csv')
+    (rw / 'dangling.tlc.csv').symlink_to(ro / 'new.tlc.csv')
+    (ro / 'kept.tlc.csv').write_text('old\n')
+    _deny_write(monkeypatch, ro)
+    assert check_output_file(str(ro / 'link.tlc.csv'), 'table')
+    assert check_output_file(str(ro / 'kept.tlc.csv'), 'table')
+    with pytest.raises(ValueError, match='is not writable') as exc:
+        check_output_file(str(rw / 'dangling.tlc.csv'), 'table')
+    assert f'{ro} (where' in str(exc.value), exc.value
+    with pytest.raises(ValueError, match='is not writable'):
+        check_output_file(str(ro / 'new.tlc.csv'), 'table')
+    assert check_output_file(str(rw / 'new.tlc.csv'), 'table')
+    assert not os.path.exists(ro / 'new.tlc.csv')

@@ -62,20 +62,27 @@ def check_input_file(path, what: str = 'file') -> str:
     return os.fspath(path)
 
 
-def _parent_error(p: str) -> str | None:
+def _parent_error(p: str, real: str | None = None) -> str | None:
+    """Why `p`'s directory (that of `real`, the file a symlink `p` names, when given) cannot
+    take a new file; None if it can."""
     parent = os.path.dirname(os.path.abspath(p))
+    name = os.path.dirname(p) or parent
+    if real is not None and os.path.dirname(real) != os.path.realpath(parent):
+        parent = os.path.dirname(real)
+        name = f'{parent} (where {p} links to)'
     if not os.path.exists(parent):
-        return f'directory {os.path.dirname(p) or parent!r} does not exist'
+        return f'directory {name!r} does not exist'
     if not os.path.isdir(parent):
-        return f'{os.path.dirname(p) or parent!r} is not a directory'
+        return f'{name!r} is not a directory'
     if not os.access(parent, os.W_OK | os.X_OK):
-        return f'directory {os.path.dirname(p) or parent!r} is not writable'
+        return f'directory {name!r} is not writable'
     return None
 
 
 def check_output_file(path, what: str = 'output file', inputs=()) -> str:
-    """Refuse, before any work, an output file that cannot be written: a directory, a missing
-    or unwritable parent directory (never created), or one of the run's ``inputs`` (it would
+    """Refuse, before any work, an output file that cannot be written: a directory, an existing
+    file that is not writable, a new file whose directory (of the file a symlink names) is
+    missing (never created) or not writable, or one of the run's ``inputs`` (it would
     overwrite the data it is made from).  ValueError
     "cannot write {what} '{path}': {reason}"."""
     p = os.fspath(path)
@@ -90,10 +97,18 @@ def check_output_file(path, what: str = 'output file', inputs=()) -> str:
         why = 'is a directory'
     elif p.endswith(os.sep):
         why = 'names a directory (ends with /), not a file'
-    else:
-        why = _parent_error(p)
-        if why is None and os.path.exists(p) and not os.access(p, os.W_OK):
+    elif os.path.exists(p):
+        # an existing file needs to be writable itself, not its directory: the writers open it
+        # in place, and core.files.replace_atomically (a TLC table) renames a new one over it
+        # in the directory of its real file, or, that directory not writable, copies it in
+        # place (review helper-146, F1: the link's own directory was checked, the writer used
+        # the real file's: a symlink to a writable table in a read-only directory passed the
+        # check and failed after the build, one in a read-only directory was refused)
+        if not os.access(p, os.W_OK):
             why = 'not writable'
+    else:
+        # a new file (a dangling symlink: the file it names) is made in its real directory
+        why = _parent_error(p, os.path.realpath(p))
     if why:
         raise ValueError(f'cannot write {what} {p!r}: {why}')
     return p

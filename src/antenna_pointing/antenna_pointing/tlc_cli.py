@@ -67,7 +67,11 @@ def main(argv=None) -> int:
                                      cutoff_cycles_per_deg=args.cutoff,
                                      table_step_deg=args.step,
                                      source=os.path.basename(args.recording))
-            built.table.to_file(out)
+            # (copied in place, not renamed over: a bind mount, a read-only directory, hard
+            # links; said, review helper-146, F1)
+            in_place = built.table.to_file(out)
+            if in_place:
+                print(f'WARNING: {in_place}', file=sys.stderr)
             print(f'wrote {out}: {len(built.table.az_deg)} rows; azimuth axis tilt '
                   f'a = {built.tilt.amplitude_mdeg:.3f} mdeg, phi = {built.tilt.phase_deg:.2f} deg'
                   f'; revolution means removed X {built.removed_mean_mdeg[0]:.3f}, Y '

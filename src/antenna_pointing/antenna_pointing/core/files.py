@@ -9,7 +9,9 @@ before anything is read: a service request with a bad path never hangs or exhaus
 from __future__ import annotations
 
 import errno
+import io
 import os
+import shutil
 import stat
 from contextlib import contextmanager
 
@@ -89,23 +91,55 @@ def read_text_lines(path, what: str = 'file') -> list[str]:
 FSYNC_UNSUPPORTED = frozenset({errno.EINVAL, errno.EROFS, errno.ENOTSUP, errno.EOPNOTSUPP})
 
 
-def _open_sibling(target: str) -> tuple[int, str]:
+def _open_sibling(target: str, existing: bool) -> tuple[int, str]:
     """A new file next to `target` (same directory, so same filesystem: os.replace is a
-    rename), created O_EXCL with mode 0o666 less the umask, as open(path, 'w') would."""
+    rename), created O_EXCL. Its name is short, `.` + at most 32 characters of the target's +
+    8 hex + `.tmp`, 46 at most: `target`'s name + 20 characters failed with ENAMETOOLONG for a
+    name over 235 characters, which open() takes (review helper-146, F1). Over an `existing`
+    file it is made 0o600, the old mode set (fchmod) before anything is written; a new file gets
+    0o666 less the umask, as open(path, 'w') gives. (Not tempfile.mkstemp: always 0o600, it
+    would need the umask, which cannot be read without setting it, for a new file.)"""
     d, base = os.path.split(target)
+    mode = 0o600 if existing else 0o666
     for _ in range(100):
-        tmp = os.path.join(d, f'.{base}.{os.getpid()}.{os.urandom(4).hex()}.tmp')
+        tmp = os.path.join(d, f'.{base[:32]}.{os.urandom(4).hex()}.tmp')
         try:
-            return os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666), tmp
+            return os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, mode), tmp
         except FileExistsError:
             continue
     raise FileExistsError(errno.EEXIST, 'no free temporary file name', target)
 
 
+#: os.replace errors after which the finished temporary file is copied into the target in
+#: place: EBUSY, the target is a mount point (a file bind-mounted into a container: `docker run
+#: -v /host/x.tlc.csv:/ws/x.tlc.csv`); EXDEV, across filesystems (an overlay's lower layer).
+REPLACE_IN_PLACE_ERRNOS = frozenset({errno.EBUSY, errno.EXDEV})
+#: Errors creating the temporary file that mean "this directory cannot be written"; with the
+#: target itself writable it is written in place (a writable table in a read-only directory).
+SIBLING_DENIED_ERRNOS = frozenset({errno.EACCES, errno.EPERM, errno.EROFS})
+
+
+def _fsync(f) -> None:
+    f.flush()
+    try:
+        os.fsync(f.fileno())
+    except OSError as exc:
+        if exc.errno not in FSYNC_UNSUPPORTED:
+            raise
+
+
+def _copy_in_place(source: str, target: str) -> None:
+    """Copy the finished temporary file `source` into `target`, truncated and rewritten in
+    place (its inode, owner, mode and hard links kept), fsynced."""
+    with open(source, 'rb') as src, open(target, 'wb') as out:
+        shutil.copyfileobj(src, out)
+        _fsync(out)
+
+
 @contextmanager
-def replace_atomically(path, newline: str = ''):
+def replace_atomically(path, newline: str = '', notes: list | None = None):
     """``with replace_atomically(path) as f: f.write(...)``: the text goes to a temporary file
-    in `path`'s directory, which is flushed, fsynced and then renamed over `path`
+    in the directory of `path`'s real file, which is flushed, fsynced and then renamed over it
     (``os.replace``, atomic on POSIX); on any error it is removed and `path` is as it was.
 
     Written in place (truncated, then row by row), a TLC table build that failed midway (a
@@ -113,10 +147,20 @@ def replace_atomically(path, newline: str = ''):
     usually the station's ``table_file``: the next start of tlc_lookup refused it
     (StartupError) and, in lock-step, the whole loop froze at tick 0 (audit helper-133, F1).
     A symlink keeps pointing at its file (the file it names is replaced), and the file keeps
-    its permission bits. A path that exists and is not a regular file (/dev/null, a FIFO) is
-    written in place: there is nothing to keep, and os.replace would put a file where the
-    device or pipe was. A filesystem that cannot fsync (:data:`FSYNC_UNSUPPORTED`) is written
-    without it."""
+    its permission bits and, best effort, its owner and group (fchown; refused, EPERM, to a
+    user who does not own it: the writer's then). A path that exists and is not a regular file
+    (/dev/null, a FIFO) is written in place: there is nothing to keep, and os.replace would put
+    a file where the device or pipe was. A filesystem that cannot fsync
+    (:data:`FSYNC_UNSUPPORTED`) is written without it.
+
+    Written in place instead, once the new content is complete (in the fsynced temporary file,
+    or in memory when no temporary file can be made), as the old open(path, 'w') did (review
+    helper-146, F1): a target that os.replace cannot replace (:data:`REPLACE_IN_PLACE_ERRNOS`:
+    a bind-mounted file), a writable target in a directory that cannot be written
+    (:data:`SIBLING_DENIED_ERRNOS`), and a file with hard links (st_nlink > 1: a rename would
+    leave the other names on the old table). Only a crash during that copy can then leave a
+    partial file. Each such write appends its reason to `notes` (a list, when given: the
+    caller logs or prints it; :meth:`core.tlc.TlcTable.to_file` returns it)."""
     path = os.fspath(path)
     target = os.path.realpath(path)
     try:
@@ -127,9 +171,39 @@ def replace_atomically(path, newline: str = ''):
         with open(path, 'w', newline=newline) as f:
             yield f
         return
-    fd, tmp = _open_sibling(target)
+
+    if st is not None and not os.access(target, os.W_OK):
+        # (as open(path, 'w'): a renamed-over 0o444 table was replaced: review helper-146)
+        raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), path)
+
+    def note(why: str) -> None:
+        if notes is not None:
+            notes.append(f'{path}: written in place, not replaced atomically ({why}); only a '
+                         'crash during the copy could leave a partial file')
+
+    in_place = None if st is None or st.st_nlink <= 1 else \
+        f'it has {st.st_nlink} hard links, which a rename would leave on the old file'
+    copying = False
+    try:
+        fd, tmp = _open_sibling(target, st is not None)
+    except OSError as exc:
+        if exc.errno not in SIBLING_DENIED_ERRNOS or st is None or \
+                not os.access(target, os.W_OK):
+            raise
+        # the directory cannot be written, the file can: the finished text, from memory
+        buf = io.StringIO(newline='\n')
+        yield buf
+        with open(target, 'w', newline=newline) as out:
+            out.write(buf.getvalue())
+            _fsync(out)
+        note(f'its directory {os.path.dirname(target)!r} is not writable: {exc.strerror}')
+        return
     try:
         if st is not None:
+            try:                 # (before the mode: a chown clears the set-id bits)
+                os.fchown(fd, st.st_uid, st.st_gid)
+            except OSError:      # (EPERM: not the owner; vfat has no owners: the writer's)
+                pass
             try:
                 os.fchmod(fd, stat.S_IMODE(st.st_mode))
             except OSError:      # (vfat and some network mounts have no modes: keep the default)
@@ -137,22 +211,37 @@ def replace_atomically(path, newline: str = ''):
         with os.fdopen(fd, 'w', newline=newline) as f:
             fd = -1              # (closed with f from here on)
             yield f
-            f.flush()
+            _fsync(f)
+        if in_place is None:
             try:
-                os.fsync(f.fileno())
+                os.replace(tmp, target)
+                tmp = None
             except OSError as exc:
-                if exc.errno not in FSYNC_UNSUPPORTED:
+                if exc.errno not in REPLACE_IN_PLACE_ERRNOS:
                     raise
-        os.replace(tmp, target)
-    except BaseException:
+                in_place = (f'it cannot be renamed over, {errno.errorcode[exc.errno]}: '
+                            f'{exc.strerror}: a mount point, e.g. a bind-mounted file')
+        if in_place is not None:
+            copying = True
+            _copy_in_place(tmp, target)
+            note(in_place)
+    except BaseException as exc:
         if fd >= 0:
             os.close(fd)
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
+        if copying and isinstance(exc, OSError):
+            # (the target is partial now: the complete new content is kept, and named)
+            raise OSError(exc.errno, f'{exc.strerror} writing {target!r} in place; the new '
+                          f'content is kept, complete, in {tmp!r}') from exc
+        if tmp is not None and not copying:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
         raise
-    _sync_directory(os.path.dirname(target))
+    if tmp is not None:          # (copied in place: the temporary file is done with)
+        os.unlink(tmp)
+    else:
+        _sync_directory(os.path.dirname(target))
 
 
 def _sync_directory(directory: str) -> None:

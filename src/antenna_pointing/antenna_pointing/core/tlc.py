@@ -186,13 +186,17 @@ class TlcTable:
         tab.source = os.path.basename(path)
         return tab
 
-    def to_file(self, path: str) -> None:
+    def to_file(self, path: str) -> str | None:
         """Write the table CSV (header comment lines, then ``az_deg,x_mdeg,y_mdeg,z_mdeg``).
 
         Atomically (:func:`core.files.replace_atomically`): the old file stays, whole, until the
         new one is complete on disk; a failed write (a full disk) leaves it as it was (written
-        in place, the partial table made tlc_lookup's next start fail: audit helper-133)."""
-        with replace_atomically(path) as f:
+        in place, the partial table made tlc_lookup's next start fail: audit helper-133).
+        Returns None, or a note when the complete table had to be copied in place instead (a
+        bind-mounted file, a writable file in a read-only directory, a file with hard links:
+        review helper-146, F1), for the caller to log."""
+        notes: list[str] = []
+        with replace_atomically(path, notes=notes) as f:
             f.write("# TLC look-up table (Gawronski Ch. 13.4, Fig. 13.8): alidade rotations vs "
                     "azimuth\n")
             f.write("# X = alpha2y (eq 13.10), Y = (alpha1x + alpha2x)/2 (eq 13.11), "
@@ -203,6 +207,7 @@ class TlcTable:
             f.write(",".join(TABLE_COLUMNS) + "\n")
             for row in zip(self.az_deg, self.x_mdeg, self.y_mdeg, self.z_mdeg):
                 f.write(f"{row[0]:.6f},{row[1]:.6f},{row[2]:.6f},{row[3]:.6f}\n")
+        return '; '.join(notes) or None
 
     # -- lookup --------------------------------------------------------------------------
     def rotations(self, az_deg):

@@ -44,7 +44,10 @@ Services
                  table (zero-phase smoothing, axis-tilt removal, eq 13.1-13.15), writes it to
                  `<recording without extension>.tlc.csv` (checked before the build; written
                  to a temporary file and renamed over it, so a failed write keeps the old
-                 table) and loads it; the message gives the
+                 table; a table that cannot be renamed over, a bind-mounted file, a writable
+                 file in a directory that is not, a file with hard links, gets the complete
+                 new table copied in place, with a WARNING in the message and the log) and
+                 loads it; the message gives the
                  table path, the estimated azimuth-axis tilt, the revolution means removed,
                  the predicted noise and the build's warnings
 Parameters
@@ -70,7 +73,6 @@ from antenna_pointing.core.tlc import (MAX_RECORDING_FILE_BYTES, RecordingWriter
                                        build_table, read_recording)
 from antenna_pointing.nodes.common import guard_sim_time, helper_node
 from antenna_pointing.nodes.common import diagnostics_timer
-from antenna_pointing.nodes.common import LOCKSTEP_IDLE_WARN_S
 from antenna_pointing.nodes.common import (dropped_stale_sample, offer_encoder,
                                            LOCKSTEP_PARAM, SANE_AZ_DEG, SCHEDULING_PARAMS,
                                            all_finite, aux_encoder_qos, DiagnosticState,
@@ -92,10 +94,17 @@ ENCODER_SILENT_WARN_S = 1.0
 #: between the last two /inclinometers messages) without one, and at least
 #: INCLINOMETERS_SILENT_MIN_S: a recording that gets none stayed OK, `recorded` frozen, and was
 #: found out after the 2-h slew, when ~/build_table said it was too short (audit helper-133).
+#: In real time on the steady clock; in lock-step in sim time, the messages' stamps against
+#: the newest worked /encoder tick's (the plant's inclinometer timer runs on sim time): on the
+#: wall clock a loop at 0.5x real time with 0.1-Hz inclinometers WARNed between messages that
+#: all came on time, and one that stood 1-2 s blamed the plant's track_enabled; a loop that
+#: stands advances no sim time, and the gate's idle WARN says it (review helper-146, F2).
 INCLINOMETERS_SILENT_PERIODS = 5.0
 INCLINOMETERS_SILENT_MIN_S = 1.0
 #: The slowest inclinometer period the plant has (velocity_loop_plant inclinometer_rate_hz at
-#: its minimum, 0.1 Hz): a longer interval is a silence, not a period. With no period seen
+#: its minimum, 0.1 Hz): a longer interval is a silence, not a period, and forgets the period
+#: measured before it (kept, the 0.1-s period of 10 Hz made the 10-s intervals after the rate
+#: was lowered to 0.1 Hz WARN 9 s of every 10: review helper-146, F2). With no period seen
 #: (none came since the start: the plant's track_enabled false) the WARN comes after
 #: INCLINOMETERS_FIRST_WARN_S, a little more than that slowest period.
 INCLINOMETERS_SLOWEST_PERIOD_S = 10.0
@@ -160,8 +169,15 @@ class TlcLookupNode(Node):
         self._start_s = time.monotonic()
         self.encoder_rx_s: float | None = None       # last accepted /encoder sample
         self.incl_rx_s: float | None = None          # last accepted /inclinometers message
-        self.incl_period_s: float | None = None      # interval between the last two
+        self.incl_period_s: float | None = None      # interval between the last two (sim s
+        #                                              in lock-step)
         self.record_since_s = self._start_s          # the current recording began
+        # lock-step: sim time (stamps, s) of the newest worked /encoder tick, of the last
+        # accepted /inclinometers message and of the tick the recording began at (review
+        # helper-146, F2); None: none yet (the recording's: from its first worked tick)
+        self.tick_sim_s: float | None = None
+        self.incl_stamp_s: float | None = None
+        self.record_since_sim_s: float | None = None
         self.guard = InputGuard(self)
         if v['record_file']:
             try:
@@ -269,6 +285,7 @@ class TlcLookupNode(Node):
             if writer is not None:
                 self.record = self._last_record = writer
                 self.record_since_s = time.monotonic()
+                self.record_since_sim_s = self.tick_sim_s
                 self.get_logger().info(f'recording inclinometers to {writer.path}')
         if 'enabled' in changes:
             self.get_logger().info(f'TLC table {"enabled" if changes["enabled"] else "disabled"}')
@@ -295,8 +312,19 @@ class TlcLookupNode(Node):
                             f'{MAX_TILT_MDEG:g} mdeg)')
             return
         now = time.monotonic()
-        if self.incl_rx_s is not None and now - self.incl_rx_s <= INCLINOMETERS_SLOWEST_PERIOD_S:
-            self.incl_period_s = now - self.incl_rx_s
+        if self.lockstep:
+            # (sim time: the sample stamp the plant gives its inclinometers; a re-sent message,
+            # the same stamp, is no period, an earlier one a plant that started over)
+            t = stamp_to_s(msg.header.stamp)
+            if self.incl_stamp_s is None or t != self.incl_stamp_s:
+                gap = None if self.incl_stamp_s is None else t - self.incl_stamp_s
+                if gap is not None:
+                    self.incl_period_s = gap if 0.0 < gap <= INCLINOMETERS_SLOWEST_PERIOD_S \
+                        else None
+                self.incl_stamp_s = t
+        elif self.incl_rx_s is not None:
+            gap = now - self.incl_rx_s
+            self.incl_period_s = gap if gap <= INCLINOMETERS_SLOWEST_PERIOD_S else None
         self.incl_rx_s = now
         rec = self.record
         if rec is None:
@@ -347,7 +375,11 @@ class TlcLookupNode(Node):
                 rec = read_recording(path)
                 built = build_table(rec['az_deg'], rec['x_mdeg'], rec['y_mdeg'],
                                     source=os.path.basename(path))
-                built.table.to_file(out)     # atomic: a failed write keeps the old table
+                # atomic: a failed write keeps the old table; a table that cannot be renamed
+                # over is copied in place, complete, and said (review helper-146, F1)
+                in_place = built.table.to_file(out)
+                if in_place:
+                    self.get_logger().warning(in_place)
             except Exception as exc:    # noqa: BLE001 -- any bad file is refused, never a crash
                 self.last_error = str(exc)
                 response.success, response.message = False, f'cannot build table: {exc}'
@@ -365,6 +397,7 @@ class TlcLookupNode(Node):
                             f'{built.removed_mean_mdeg[1]:.3f} mdeg; predicted noise X '
                             f'{built.sigma_mdeg[0]:.3g}, Y {built.sigma_mdeg[1]:.3g} mdeg'
                             + ''.join(f'; WARNING: {w}' for w in built.warnings)
+                            + (f'; WARNING: {in_place}' if in_place else '')
                             if ok else msg)
         return response
 
@@ -384,6 +417,8 @@ class TlcLookupNode(Node):
             self._correct(msg)
 
     def _correct(self, msg: EncoderState) -> None:
+        if self.lockstep:
+            self._tick_sim_time(stamp_to_s(msg.header.stamp))
         self._apply_params()
         v = self.params.values
         table = self.table
@@ -397,6 +432,17 @@ class TlcLookupNode(Node):
         self.pub.publish(out)
         self.last_msg = out
         self.published += 1
+
+    def _tick_sim_time(self, t_s: float) -> None:
+        """Lock-step: the worked tick's sim time, the clock of the inclinometer silence."""
+        if self.tick_sim_s is not None and t_s < self.tick_sim_s:
+            # the plant started over: the silence counts from its new run
+            self.record_since_sim_s = t_s
+            if self.incl_stamp_s is not None and self.incl_stamp_s > t_s:
+                self.incl_stamp_s = self.incl_period_s = None
+        self.tick_sim_s = t_s
+        if self.record_since_sim_s is None:
+            self.record_since_sim_s = t_s
 
     def _diagnostics(self) -> None:
         v = self.params.values
@@ -437,9 +483,10 @@ class TlcLookupNode(Node):
         publish_diagnostics(self, self.pub_diag, NODE_NAME, st, self.guard, self.params)
 
     def _silent_inputs(self) -> list[str]:
-        """What /diagnostics WARNs of the inputs (steady clock): in real time no /encoder for
+        """What /diagnostics WARNs of the inputs: in real time (steady clock) no /encoder for
         ENCODER_SILENT_WARN_S (no correction published); while recording, no /inclinometers
-        for a few of their periods (audit helper-133, F3)."""
+        for a few of their periods (audit helper-133, F3), in lock-step in sim time (review
+        helper-146, F2)."""
         now = time.monotonic()
         out = []
         if not self.lockstep:
@@ -449,17 +496,25 @@ class TlcLookupNode(Node):
                            + (' (none yet)' if self.encoder_rx_s is None else '')
                            + ': no corrections published')
         rec = self.record
-        # (in lock-step, not while the loop stands: the gate's WARN says why)
-        idle = self.gate.idle_s() if self.lockstep else None
-        if rec is not None and not (idle is not None and idle > LOCKSTEP_IDLE_WARN_S):
-            last = max(self.incl_rx_s or self.record_since_s, self.record_since_s)
-            limit = (INCLINOMETERS_FIRST_WARN_S if self.incl_period_s is None else
-                     max(INCLINOMETERS_SILENT_MIN_S,
-                         INCLINOMETERS_SILENT_PERIODS * self.incl_period_s))
-            if now - last > limit:
-                out.append(f'no /inclinometers for {now - last:.1f} s while recording to '
-                           f'{rec.path} ({self.recorded} rows): is velocity_loop_plant\'s '
-                           'track_enabled false (it publishes none then)?')
+        if rec is None:
+            return out
+        if self.lockstep:
+            # sim time: a loop that stands (no tick worked) advances none and WARNs nothing
+            # here, the gate's idle WARN says it (review helper-146, F2)
+            now, since, unit = self.tick_sim_s, self.record_since_sim_s, ' of sim time'
+            if now is None or since is None:
+                return out
+            last = since if self.incl_stamp_s is None else max(self.incl_stamp_s, since)
+        else:
+            since, unit = self.record_since_s, ''
+            last = since if self.incl_rx_s is None else max(self.incl_rx_s, since)
+        limit = (INCLINOMETERS_FIRST_WARN_S if self.incl_period_s is None else
+                 max(INCLINOMETERS_SILENT_MIN_S,
+                     INCLINOMETERS_SILENT_PERIODS * self.incl_period_s))
+        if now - last > limit:
+            out.append(f'no /inclinometers for {now - last:.1f} s{unit} while recording to '
+                       f'{rec.path} ({self.recorded} rows): is velocity_loop_plant\'s '
+                       'track_enabled false (it publishes none then)?')
         return out
 
     def destroy_node(self):
