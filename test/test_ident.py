@@ -578,6 +578,108 @@ def test_mcap_test_interrupted_by_an_encoder_loss_is_refused(tmp_path):
         recording_from_mcap(_servo_mcap_runs(tmp_path / "rate.mcap", ok, 100.0))
 
 
+def _servo_mcap_timed(path, samples, encoder=()):
+    """An MCAP of /servo_state ``samples`` ``(tick, stamp_s, mode)``, logged at their stamps
+    (or at ``log_s``, a 4th item), and /encoder messages ``encoder``: ``(log_s, rate_hz)``."""
+    from antenna_interfaces.msg import EncoderState, ServoState
+    from antenna_pointing.record import Recorder
+    rec = Recorder(_NoRosNode(), path, ['/servo_state', '/encoder'])
+    out = [(x[3] if len(x) > 3 else x[1], 0, x) for x in samples] + \
+        [(t, 1, (t, rate)) for t, rate in encoder]
+    for log_s, kind, x in sorted(out, key=lambda o: (o[0], -o[1])):
+        if kind:
+            e = EncoderState()
+            e.servo_rate_hz = float(x[1])
+            rec.write('/encoder', e, t_ns=int(round(log_s * 1e9)))
+            continue
+        k, stamp_s, mode = x[:3]
+        ns = int(round(stamp_s * 1e9))
+        m = ServoState()
+        m.mode, m.ticks = mode, k
+        m.header.stamp.sec, m.header.stamp.nanosec = ns // 10**9, ns % 10**9
+        m.el.velocity_command_deg_s = 0.01 * math.sin(k)
+        rec.write('/servo_state', m, t_ns=int(round(log_s * 1e9)))
+    rec.close()
+    return path
+
+
+def _jittered(rate_hz, n, late_ms, t0_s=1000.0, seed=0):
+    """``n`` consecutive ticks at ``rate_hz`` stamped at their publish time: 0.5-1 ms after
+    the tick, plus ``late_ms(k)`` (a late callback), logged 1 ms after the tick."""
+    rng = np.random.default_rng(seed)
+    return [(k, t0_s + k / rate_hz + 1e-3 * (0.5 + 0.5 * rng.random() + late_ms(k)),
+             "IDENT", t0_s + k / rate_hz + 5e-3) for k in range(1, n + 1)]
+
+
+def test_mcap_scheduling_jitter_is_not_an_interruption_an_offset_is(tmp_path):
+    """Review helper-143, F2: outside lock-step the /servo_state stamps are the controller's
+    publish times; one callback 5 ms late in a complete 200-Hz test (every tick recorded) was
+    refused as "interrupted", and so was 0.5-4.5 ms of latency.  The offset of the stamps
+    against the tick line is judged: jitter and a short stall-and-catch-up pass, an outage
+    of two servo periods (every later stamp 10 ms late) is refused."""
+    from antenna_pointing.ident_cli import recording_from_mcap
+    rng = np.random.default_rng(3)
+    cases = {
+        "late200": (200.0, 6000, lambda k: 5.0 if k == 3000 else 0.0),
+        "late50": (50.0, 3000, lambda k: 12.0 if k == 1500 else 0.0),
+        "uniform200": (200.0, 6000, lambda k: 4.0 * rng.random() - 0.5),
+        # the executor stalled 3 ticks, then caught up: stamped together, 1 ms apart
+        "stall200": (200.0, 6000, lambda k: {3000: 10.0, 3001: 6.0, 3002: 2.0}.get(k, 0.0)),
+    }
+    for name, (rate, n, late) in cases.items():
+        rec = recording_from_mcap(_servo_mcap_timed(tmp_path / f"{name}.mcap",
+                                                    _jittered(rate, n, late)))
+        assert len(rec.t) == n and rec.rate_hz == pytest.approx(rate, rel=1e-4), name
+    out = _jittered(200.0, 6000, lambda k: 10.0 if k > 3000 else 0.0)
+    with pytest.raises(ValueError, match=r"interrupted for 0.01\d* s after tick 3000 .*"
+                                         r"encoder loss.*or a clock step"):
+        recording_from_mcap(_servo_mcap_timed(tmp_path / "out.mcap", out))
+
+
+def test_mcap_clock_step_back_is_refused_and_the_plant_rate_is_taken(tmp_path):
+    """Review helper-143, F3: a step back of the system clock during a test was accepted and
+    the least-squares rate biased (-1.5 s at 50 Hz over 300 s: 50.38 Hz, every identified
+    frequency +0.76 %).  It is refused; a jittered test takes the plant's servo_rate_hz when
+    /encoder is recorded and agrees within 1 %."""
+    from antenna_pointing.ident_cli import recording_from_mcap
+    for step_s in (-1.5, -0.03):
+        back = [(k, s + (step_s if k > 7500 else 0.0), m, lg)
+                for k, s, m, lg in _jittered(50.0, 15000, lambda k: 0.0)]
+        with pytest.raises(ValueError, match=r"the clock stepped back by .* tick 7500"):
+            recording_from_mcap(_servo_mcap_timed(tmp_path / "back.mcap", back, [(1000.0, 50.0)]))
+    rec = recording_from_mcap(_servo_mcap_timed(
+        tmp_path / "j.mcap", _jittered(50.0, 3000, lambda k: 12.0 if k == 1500 else 0.0),
+        [(1000.0, 50.0)]))
+    assert rec.rate_hz == 50.0
+
+
+def test_mcap_tests_at_two_servo_rates_are_each_checked_with_their_own(tmp_path):
+    """Review helper-143, F4: the picked test's stamp rate was compared with the plant's
+    servo_rate_hz of every /encoder message in the file: with a 50-Hz test and then a 30-Hz
+    one (the plant and controller restarted) both were refused, each naming the other's
+    rate.  Each is compared with the /encoder messages of its own time span."""
+    from antenna_pointing.ident_cli import recording_from_mcap
+    one = [(k, 1000.0 + k / 50.0, "IDENT") for k in range(1, 401)]
+    hold = [(k, 1010.0 + k / 30.0, "HOLD") for k in range(1, 31)]
+    two = [(k, 1020.0 + k / 30.0, "IDENT") for k in range(31, 331)]
+    enc = [(1000.0 + k / 50.0, 50.0) for k in range(0, 401, 50)] + \
+        [(1010.0 + k / 30.0, 30.0) for k in range(0, 31, 10)] + \
+        [(1020.0 + k / 30.0, 30.0) for k in range(40, 331, 50)]
+    p = _servo_mcap_timed(tmp_path / "two_rates.mcap", one + hold + two, enc)
+    assert recording_from_mcap(p, test=1).rate_hz == 50.0
+    assert recording_from_mcap(p, test=2).rate_hz == 30.0
+    # a test without an /encoder message inside it: the last one before it
+    p = _servo_mcap_timed(tmp_path / "before.mcap", one + hold + two,
+                          [(999.0, 50.0), (1010.5, 30.0)])
+    assert recording_from_mcap(p, test=2).rate_hz == 30.0
+    # and a wrong rate in its own span is still refused
+    p = _servo_mcap_timed(tmp_path / "wrong.mcap", one + hold + two,
+                          [(1001.0, 50.0), (1021.0, 50.0)])
+    with pytest.raises(ValueError, match=r"servo rate of 30 Hz, but the plant on /encoder "
+                                         r"reports servo_rate_hz 50"):
+        recording_from_mcap(p, test=2)
+
+
 def test_mcap_with_two_tests_names_them_and_test_picks_one(tmp_path):
     """L4: a second test in the recording (IDENT_DONE / IDENT_POSITIONING ticks between) was
     refused as "1000 servo ticks missing (dropped messages)".  Now the tests are listed and
@@ -619,13 +721,25 @@ def test_truncated_or_short_csv_rows_and_a_diverging_okid_are_refused_with_the_r
         tmp_path, capsys):
     """L6: a CSV cut mid-number loaded, and its last sample (5.6e-9 deg off) made the OKID
     recursion overflow: "SVD did not converge".  L7: 2-field rows under a 3-column header
-    were reshaped into scrambled channels."""
+    were reshaped into scrambled channels.  Review helper-143, F5: a complete CSV without a
+    final newline ('\\n'.join(rows)) was refused as truncated: it loads; a last row short
+    of fields is the cut one, refused; a number cut in half in the last field is caught by
+    the OKID divergence check."""
     from antenna_pointing import ident_cli
     rec = ident.white_noise_test("el", 120.0, seed=0)
     txt = rec.save(tmp_path / "el.csv").read_text()
-    (tmp_path / "trunc.csv").write_text(txt[:-7])
+    assert txt.endswith("\n")
+    for name, body in (("lf", txt[:-1]), ("crlf", txt.replace("\n", "\r\n")[:-2])):
+        (tmp_path / f"{name}.csv").write_text(body, newline="")
+        full = ident.Recording.load(tmp_path / f"{name}.csv")
+        assert len(full.t) == len(rec.t) and full.y[-1] == rec.y[-1], name
+    last = txt.rstrip("\n").rsplit("\n", 1)[1]
+    (tmp_path / "short.csv").write_text(txt[:-(len(last) - last.rindex(",") + 2)])
+    assert ident_cli.main(["identify", str(tmp_path / "short.csv")]) == 2
+    assert "has no newline and 2 field(s)" in capsys.readouterr().err
+    (tmp_path / "trunc.csv").write_text(txt[:-7])          # the last number cut in half
     assert ident_cli.main(["identify", str(tmp_path / "trunc.csv")]) == 2
-    assert "has no newline: a truncated file?" in capsys.readouterr().err
+    assert "OKID diverged" in capsys.readouterr().err
     (tmp_path / "bad.csv").write_text("t_s,u_deg_s,y_deg\n" + "".join(
         f"{k / 30},{0.01 * math.sin(k)}\n" for k in range(3000)))
     with pytest.raises(ValueError, match=r"line 2 has 2 field\(s\), the header 3"):

@@ -731,38 +731,95 @@ def test_the_clip_warning_uses_the_plants_lower_acceleration_limit(driver):
     assert 'acceleration limit 0.1 deg/s2' in d.node.ident_warning
 
 
-def test_ident_parameters_are_refused_while_a_test_runs(driver):
+def test_ident_parameters_set_during_a_test_are_held_for_the_next_one(driver):
     """Audit helper-135, L2: ident_amplitude_deg_s, ident_axis, ... set during a test were
-    accepted and read back as set while the running test kept its own values, silently. While
-    a test positions or runs they are refused, saying why; with ident_mode in the same request
-    (a restart) or after the test they are taken (the next test uses them)."""
+    accepted and read back as set while the running test kept its own values, silently. They
+    were then refused unless ident_mode came with them: in a non-atomic request (ros2 param
+    load, set_parameters: one callback per parameter, a dump's keys sorted, ident_amplitude
+    before ident_mode) the restarted test mixed old and new values (review helper-143, F1).
+    Now they are taken and held for the next test (the running one keeps its values; log and
+    /diagnostics say so), and a (re)start builds the test from all of them, in any order,
+    atomic or not."""
     d = driver()
     d.tick(5, az=0.0, el=45.0)
-    assert d.set(ident_mode='open_loop', ident_axis='el', ident_duration_s=2.0)[0].successful
+    assert all(r.successful for r in d.set(ident_mode='open_loop', ident_axis='el',
+                                           ident_duration_s=2.0))
     d.tick(1)
     assert d.node.ident.phase == 'POSITIONING'
-    res = d.set(ident_el_deg=30.0)                   # positioning: refused too
-    assert not res[0].successful and 'a white-noise test is running' in res[0].reason
+    assert d.set(ident_el_deg=30.0)[0].successful          # positioning: held too
+    d.tick(1)
+    assert d.node.ident.p.el_deg == 45.0 and d.node.get_parameter('ident_el_deg').value == 30.0
+    st, kv = _diag(d)
+    assert 'takes effect at the next test' in kv['ident_held'], kv
+    assert 'ident_el_deg 30.0 (the running test keeps 45.0)' in kv['ident_held'], kv
+    assert 'takes effect at the next test' in st.message, st.message
+    assert d.set(ident_el_deg=45.0)[0].successful          # back to the running value
+    d.tick(1)
+    assert d.node.ident_held == '' and 'ident_held' not in _diag(d)[1]
     d.tick(120)
     assert d.node.ident.phase == 'RUNNING'
-    for name, value in (('ident_amplitude_deg_s', 0.05), ('ident_axis', 'az'),
-                        ('ident_offset_deg_s', -0.2), ('ident_duration_s', 30.0),
-                        ('ident_rate_hz', 50.0), ('ident_seed', 7), ('ident_el_deg', 30.0)):
-        res = d.set(**{name: value})
-        assert not res[0].successful, name
-        assert 'a white-noise test is running' in res[0].reason, res[0].reason
-        assert 'set ident_mode off first' in res[0].reason and name in res[0].reason
-        assert d.node.get_parameter(name).value != value, name     # reads back what runs
-    assert d.set(ident_amplitude_deg_s=0.005)[0].successful         # the running value: taken
-    assert d.set(kp=d.node.get_parameter('kp').value)[0].successful  # others: not concerned
-    # with ident_mode in the same request: a restart with them
-    res = d.set(ident_mode='open_loop', ident_amplitude_deg_s=0.004, ident_duration_s=1.0)
+    held = {'ident_amplitude_deg_s': 0.003, 'ident_axis': 'az', 'ident_offset_deg_s': -0.006,
+            'ident_duration_s': 1.5, 'ident_rate_hz': 25.0, 'ident_seed': 7}
+    assert all(r.successful for r in d.set(**held))
+    d.tick(1)
+    p = d.node.ident.p
+    assert (p.amplitude_deg_s, p.axis, p.seed) == (0.005, 'el', 0)      # the running one's
+    for k in held:
+        assert k in d.node.ident_held, (k, d.node.ident_held)
+    # non-atomic, ident_* before ident_mode (a dump's order) and after it: all in the restart
+    res = d.set(ident_amplitude_deg_s=0.004, ident_duration_s=1.0, ident_mode='open_loop',
+                ident_offset_deg_s=0.006)
     assert all(r.successful for r in res), [r.reason for r in res]
     d.tick(1)
-    assert d.node.ident.p.amplitude_deg_s == 0.004 and d.node.ident.phase == 'POSITIONING'
-    d.tick(200)
-    assert d.node.ident.phase == 'DONE'
-    assert d.set(ident_axis='az')[0].successful      # after the test: for the next one
+    p = d.node.ident.p
+    assert d.node.ident.phase == 'POSITIONING'
+    assert (p.amplitude_deg_s, p.duration_s, p.offset_deg_s) == (0.004, 1.0, 0.006)
+    assert (p.axis, p.rate_hz, p.seed) == ('az', 25.0, 7)   # the ones held before: in it too
+    assert d.node.ident_held == ''
+    # non-atomic, ident_mode first
+    res = d.set(ident_mode='open_loop', ident_amplitude_deg_s=0.002, ident_seed=3)
+    assert all(r.successful for r in res), [r.reason for r in res]
+    d.tick(1)
+    p = d.node.ident.p
+    assert (p.amplitude_deg_s, p.seed) == (0.002, 3) and d.node.ident_held == ''
+    # atomic, ident_mode in the middle
+    res = d.node.set_parameters_atomically([
+        Parameter('ident_rate_hz', value=50.0), Parameter('ident_mode', value='closed_loop'),
+        Parameter('ident_axis', value='el')])
+    assert res.successful, res.reason
+    d.tick(1)
+    p = d.node.ident.p
+    assert (p.mode, p.rate_hz, p.axis) == ('closed_loop', 50.0, 'el')
+    assert d.node.ident_held == ''
+    # ident_mode off with the next test's values before it (non-atomic): taken, not lost
+    res = d.set(ident_axis='az', ident_seed=11, ident_mode='off')
+    assert all(r.successful for r in res), [r.reason for r in res]
+    d.tick(1)
+    assert d.node.ident is None
+    assert d.set(ident_mode='open_loop')[0].successful
+    d.tick(1)
+    assert (d.node.ident.p.axis, d.node.ident.p.seed) == ('az', 11)
+
+
+def test_an_ident_change_accepted_while_a_test_is_built_is_named_as_held(driver, monkeypatch):
+    """Review helper-143, F1: a change accepted by the parameter thread between the tick's
+    taking a restart and building the test (``_ident_restart = False`` ..
+    ``WhiteNoiseTest(...)``) was taken silently: read back as set, not in the test. The test is
+    built from one copy of the values and anything set after it is named as held."""
+    import antenna_pointing.nodes.position_controller as pc
+    d = driver()
+    d.tick(5, az=0.0, el=45.0)
+    built = pc.WhiteNoiseTest
+
+    def racing(*args, **kw):
+        test = built(*args, **kw)
+        assert d.set(ident_seed=9)[0].successful         # lands while the test is built
+        return test
+    monkeypatch.setattr(pc, 'WhiteNoiseTest', racing)
+    assert d.set(ident_mode='open_loop', ident_duration_s=60.0)[0].successful
+    d.tick(1)
+    assert d.node.ident.p.seed == 0 and d.node.get_parameter('ident_seed').value == 9
+    assert 'ident_seed 9 (the running test keeps 0)' in d.node.ident_held, d.node.ident_held
 
 
 def test_a_test_asked_for_again_or_at_start_is_checked_against_the_limits(driver):

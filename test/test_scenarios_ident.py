@@ -25,7 +25,9 @@ def test_fig3_8_identification_metrics():
     # so the order is the old fixed 40 (M3); the model fits its data, no warning (H1)
     assert m["era_order"] == 40
     # audit helper-135, M2: the one warning is the truncation's slow real pole, put after the
-    # flexible modes so that q_f[0] of Fig. 8.17b weights the fundamental
-    assert m["fit_error_db_max"] < 3.0 and m["n_warnings"] <= 1
+    # flexible modes so that q_f[0] of Fig. 8.17b weights the fundamental (review helper-143:
+    # that one, not any one warning)
+    assert m["fit_error_db_max"] < 3.0
+    assert m["n_warnings"] == 1 and m["n_warnings_slow_real_pole"] == 1
     assert m["design_model_first_mode_hz"] == pytest.approx(m["fundamental_hz"], rel=1e-6)
     assert len(r["series"]["f_hz"]) == len(r["series"]["coherence"]) > 50

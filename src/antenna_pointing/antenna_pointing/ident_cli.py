@@ -145,11 +145,16 @@ def recording_from_mcap(path, axis: str | None = None, test: int | None = None):
     signal, and the encoder), keeps the ticks of mode ``IDENT`` (the test running), and takes
     the axis with the larger input variance unless ``axis`` is given.  Sample time = servo tick
     count times the servo period (the least-squares slope of the stamps,
-    :func:`servo_period_s`).  Refused with the reason: a gap in the tick count (dropped
-    messages); a stamp step above 1.5 servo periods (the test interrupted, e.g. by an encoder
-    loss: no servo state is published then and the tick count stops, so the two stretches
-    would be spliced; audit helper-135, M1); a period that disagrees (by more than 1 %) with
-    the plant's ``servo_rate_hz`` on /encoder when that is recorded; a recording without
+    :func:`servo_period_s`), or the plant's ``servo_rate_hz`` on /encoder while the test
+    ran, when that is recorded and agrees within 1 %.  Refused with the reason: a gap in the
+    tick count (dropped messages); the stamps offset from the tick line by more than a servo
+    period from some tick on (the test interrupted, e.g. by an encoder loss: no servo state is
+    published then and the tick count stops, so the two stretches would be spliced; audit
+    helper-135, M1), or back (a clock step back), judged from the offset, not from one long
+    step, which scheduling jitter gives too (:func:`stamp_interruption_reason`, review
+    helper-143, F2, F3); a period that disagrees (by more than 1 %) with the plant's
+    ``servo_rate_hz`` on the /encoder messages of the test's time span (else the last one
+    before it; review helper-143, F4), when that is recorded; a recording without
     /servo_state or without a test.
 
     ``test``: a recording can hold several tests (``ident_mode`` set again, e.g. AZ at several
@@ -163,7 +168,7 @@ def recording_from_mcap(path, axis: str | None = None, test: int | None = None):
     from rclpy.serialization import deserialize_message
     from antenna_pointing.record import message_class
     runs, prev_ident = [], False           # one dict of lists per run of IDENT ticks
-    plant_rates = set()
+    plant_rates = []                       # (log time ns, servo_rate_hz) of each /encoder
     seen_topics = set()
     try:
         with open(path, "rb") as f:
@@ -179,16 +184,17 @@ def recording_from_mcap(path, axis: str | None = None, test: int | None = None):
                 if channel.topic == "/encoder":
                     rate = float(getattr(m, "servo_rate_hz", 0.0) or 0.0)
                     if rate > 0.0:
-                        plant_rates.add(rate)
+                        plant_rates.append((int(message.log_time), rate))
                     continue
                 if m.mode != "IDENT":
                     prev_ident = False
                     continue
                 if not prev_ident:
                     runs.append({"ticks": [], "stamps": [], "u": {"az": [], "el": []},
-                                 "y": {"az": [], "el": []}})
+                                 "y": {"az": [], "el": []}, "log_ns": [int(message.log_time)] * 2})
                 prev_ident = True
                 r = runs[-1]
+                r["log_ns"][1] = int(message.log_time)
                 r["ticks"].append(m.ticks)
                 r["stamps"].append(m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec)
                 for ax in ("az", "el"):
@@ -225,29 +231,28 @@ def recording_from_mcap(path, axis: str | None = None, test: int | None = None):
                          f"{int(np.sum(steps > 1))} gap(s), the longest {int(steps[k]) - 1} "
                          f"ticks after tick {int(ticks[k])}): the spectra need every sample")
     stamps_s = 1e-9 * (np.asarray(stamps) - stamps[0])       # ns near 1.8e18
-    # audit helper-135, M1: an encoder outage stops the tick count (no servo state without
-    # encoder samples) but not the clock: the ticks before and after it are consecutive, and
-    # the 3-s outage of a 50-Hz test was spliced in, its rate read as 38 Hz.  The median step
-    # is the period whatever the outage does to the least-squares slope.
-    ds = np.diff(stamps_s)
-    period = float(np.median(ds)) if len(ds) else 0.0
-    if period > 0 and np.any(ds > 1.5 * period):
-        k = int(np.argmax(ds))
-        n_long = int(np.sum(ds > 1.5 * period))
-        raise ValueError(f"{path}: the test was interrupted for {ds[k]:.3g} s after tick "
-                         f"{int(ticks[k])} ({n_long} stamp step(s) above 1.5 servo periods of "
-                         f"{period:.4g} s; an encoder loss? no servo state is published "
-                         "without encoder samples): the stretches before and after would be "
-                         "spliced, and the spectra need every sample; repeat the test")
+    reason = stamp_interruption_reason(ticks, stamps_s)
+    if reason:
+        raise ValueError(f"{path}: {reason}")
     dt = servo_period_s(ticks, stamps_s)
     if not dt > 0:
         raise ValueError(f"{path}: time stamps do not advance")
-    for rate in sorted(plant_rates):
+    # review helper-143, F4: the plant's rate while this test ran (its /encoder messages
+    # logged within the test's span, else the last one before it), not every /encoder of the
+    # file: with tests at two servo rates in one recording each was refused for the other's
+    t0, t1 = r["log_ns"]
+    before = [x for t, x in plant_rates if t < t0]        # (read in log-time order)
+    rates = {x for t, x in plant_rates if t0 <= t <= t1} or set(before[-1:])
+    for rate in sorted(rates):
         if abs(rate * dt - 1.0) > 0.01:
             raise ValueError(f"{path}: the test's stamps give a servo rate of {1.0 / dt:.4g} Hz, "
                              f"but the plant on /encoder reports servo_rate_hz {rate:g}: the "
                              "stamps are not one per servo tick (a clock jump, sim time "
                              "paused?)")
+    if len(rates) == 1:
+        # review helper-143, F3: the plant's own rate, within 1 % of the stamps' (the
+        # stamps carry the controller's scheduling jitter; the plant's timer is the rate)
+        dt = 1.0 / next(iter(rates))
     if axis is None:
         axis = max(("az", "el"), key=lambda ax: float(np.std(u[ax])))
     t = (ticks - ticks[0]) * dt
@@ -255,6 +260,64 @@ def recording_from_mcap(path, axis: str | None = None, test: int | None = None):
     if len(runs) > 1:
         cfg["test"] = int(test)
     return ident.Recording(t, np.asarray(u[axis]), np.asarray(y[axis]), 1.0 / dt, cfg)
+
+
+#: running-median half width of the stamp residuals, ticks (:func:`stamp_interruption_reason`)
+STAMP_SMOOTH_TICKS = 5
+
+
+def stamp_interruption_reason(ticks, stamps_s) -> str | None:
+    """Why the stamps ``stamps_s`` (s) of the consecutive servo ``ticks`` of one test show it
+    interrupted, else None: an outage or a clock step, told from scheduling jitter by its
+    offset.  Outside lock-step a /servo_state stamp is the controller's publish time, so one
+    late callback gives one long stamp step and the next stamp is back on the tick line; that
+    step (above 1.5 servo periods) was refused, and one 5-ms hiccup threw a 5-minute 200-Hz
+    test away (review helper-143, F2).  An outage (no servo state while the encoder is lost:
+    the tick count stops, the clock does not; audit helper-135, M1) or a forward clock step
+    shifts every later stamp by its length.  So the residual of the stamps against the tick
+    line (the median step the period), smoothed by a running median over
+    +-``STAMP_SMOOTH_TICKS`` ticks (jitter and a few late ticks drop out of it), is judged:
+    a jump of more than a servo period in it is refused, forward as an interruption,
+    backward as the clock stepped back (accepted, a -1.5 s step read a 50-Hz test as
+    50.38 Hz: review helper-143, F3); so is a stamp more than a period before the one before
+    it.  A step below a servo period biases the least-squares rate by under 1.5 periods over
+    the test's length (3e-4 over 5000 ticks).  (Within a few ticks of either end of the test
+    a forward offset is not told from a late stamp.)"""
+    from scipy.ndimage import median_filter
+    ticks = np.asarray(ticks)
+    s = np.asarray(stamps_s, float)
+    ds = np.diff(s)
+    if len(ds) == 0:
+        return None
+    period = float(np.median(ds))
+    if not period > 0:
+        return "the stamps do not advance"
+    if np.any(ds < -period):        # (also within a few ticks of an end; less is harmless)
+        k = int(np.argmin(ds))
+        return (f"the clock stepped back by {-ds[k]:.3g} s after tick {int(ticks[k])} (a "
+                "stamp more than a servo period before the one before it: a step of the "
+                "system clock?): the servo rate read from the stamps would be off; repeat "
+                "the test")
+    resid = s - (ticks - ticks[0]) * period
+    smooth = median_filter(resid, size=2 * STAMP_SMOOTH_TICKS + 1, mode="reflect")
+    jump = np.diff(smooth)
+    k = int(np.argmax(np.abs(jump)))
+    if abs(jump[k]) <= period:
+        return None
+    n = int(np.sum(np.abs(jump) > period))
+    if jump[k] < 0:
+        return (f"the clock stepped back by {-jump[k]:.3g} s near tick {int(ticks[k])} (the "
+                f"stamps against the ticks at {period:.4g} s a tick; {n} offset jump(s) above "
+                "a servo period): the servo rate read from the stamps would be off; repeat "
+                "the test")
+    # the longest step near the jump (an outage is one step: "3.02 s after tick 400")
+    lo, hi = max(0, k - STAMP_SMOOTH_TICKS), min(len(ds), k + STAMP_SMOOTH_TICKS + 1)
+    j = lo + int(np.argmax(ds[lo:hi]))
+    return (f"the test was interrupted for {ds[j]:.3g} s after tick {int(ticks[j])} (every "
+            f"later stamp {jump[k]:.3g} s off the tick line at {period:.4g} s a tick; {n} "
+            "such offset jump(s) above a servo period; an encoder loss, no servo state being "
+            "published without encoder samples, or a clock step): the stretches before and "
+            "after would be spliced, and the spectra need every sample; repeat the test")
 
 
 def servo_period_s(ticks, stamps) -> float:

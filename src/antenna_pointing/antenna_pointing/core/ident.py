@@ -170,16 +170,22 @@ class Recording:
                         header = [h.strip() for h in s.split(",")]
                         continue
                     fields = s.split(",")
+                    if not line.endswith("\n") and (len(fields) < len(header)
+                                                    or not fields[-1].strip()):
+                        # audit helper-135, L6: a file cut while it was written (read while
+                        # recorded) loaded, and its last sample made OKID diverge.  Only a
+                        # last row short of fields is the cut: a complete file need not end
+                        # in a newline ('\n'.join(rows): refused as truncated, review
+                        # helper-143, F5); a number cut in half in a full last row is what
+                        # identify's OKID divergence check catches
+                        raise ValueError(f"{path}: the last line ({lineno}) has no newline "
+                                         f"and {len(fields)} field(s) ({s!r}), the header "
+                                         f"{len(header)}: a truncated file?")
                     if len(fields) != len(header):
                         # audit helper-135, L7: 3000 rows of 2 values under a 3-column
                         # header were reshaped into 2000 rows of scrambled channels
                         raise ValueError(f"{path}: line {lineno} has {len(fields)} field(s), "
                                          f"the header {len(header)} ({','.join(header)})")
-                    if not line.endswith("\n"):
-                        # audit helper-135, L6: a file cut mid-number (written while read)
-                        # loaded, and its last sample made OKID diverge
-                        raise ValueError(f"{path}: the last line ({lineno}) has no newline: "
-                                         "a truncated file? (a row may be cut mid-number)")
                     rows.append([float(v) for v in fields])
             if header is None:
                 raise ValueError(f"{path}: no header line (need t_s,u_deg_s,y_deg)")

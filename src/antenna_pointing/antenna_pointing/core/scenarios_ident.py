@@ -86,6 +86,11 @@ def fig3_8_identification() -> dict:
         "era_order": m["era_order"],
         "fit_error_db_max": m["fit_error_db_max"],
         "n_warnings": len(m["warnings"]),
+        # of them the truncation's slow real pole put after the flexible modes (audit
+        # helper-135, M2): the warning this record is expected to give (review helper-143)
+        "n_warnings_slow_real_pole": sum(w.startswith("the reduced model has a real pole")
+                                         and "after the flexible modes" in w
+                                         for w in m["warnings"]),
         "n_states_design_model": res.design_model.nstates,
         # the block q_f[0] (Fig. 8.17b) weights: the fundamental (audit helper-135, M2)
         "design_model_first_mode_hz": res.design_model.mode_freqs_hz[0],

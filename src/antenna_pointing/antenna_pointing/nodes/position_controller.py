@@ -200,7 +200,10 @@ MODEL_BASED_PARAMS = [
     ParamSpec('lqg_q_p', LQG_W['q_p'], 'LQG weight of the servo error / position (Fig. 8.17: 10).',
               min=0.0, max=1e9),
     ParamSpec('lqg_q_f', list(LQG_W['q_f']), 'LQG weights of the flexible modes, lowest '
-              'frequency first (Fig. 8.17: q_f1 = 5, others 0).', min=0.0, max=1e9),
+              'frequency first (Fig. 8.17: q_f1 = 5, others 0); an identified model '
+              '(design_model file from identify) has its slow real poles, below the '
+              'fundamental, last, after the modes, so q_f1 is the fundamental\'s (audit '
+              'helper-135, M2).', min=0.0, max=1e9),
     ParamSpec('lqg_el_separate', False, 'Design the EL axis with its own weights lqg_el_q_i, '
               'lqg_el_q_p, lqg_el_q_f (true) or with the lqg_q_* of AZ (false); the axes have '
               'their own inertias and modes (the LMT of Table 8.3 is tuned per axis).'),
@@ -302,10 +305,12 @@ IDENT_PARAMS = [
               'axis gets offset + noise as its velocity command, position loop open) or '
               'closed_loop (Fig. 3.3: noise added to the controller output, the axis follows a '
               'ramp at the offset rate); the antenna is first brought to ident_el_deg. Setting '
-              'it (re)starts a test (with the other ident_* given in the same request); off '
-              'returns to the pointing commands. While a test positions or runs the other '
-              'ident_* are refused (it keeps the values it started with: set ident_mode off '
-              'first); after it ends they are taken for the next test. A wind stow or an '
+              'it (re)starts a test, built at the next tick from all the ident_* set by then '
+              '(those given with it, before or after it, in one request or not); off returns '
+              'to the pointing commands. The other ident_* set while a test positions or runs '
+              'are taken for the next test: the running one keeps the values it started with '
+              '(logged and on /diagnostics, ident_held: "takes effect at the next test"; set '
+              'ident_mode again to restart with them). A wind stow or an '
               'encoder loss ends a test (ident_phase DONE, ident_reason on /diagnostics says '
               'why; it then holds). Record /servo_state and identify: antenna-pointing '
               'identify FILE.mcap.', choices=IDENT_MODES),
@@ -493,6 +498,7 @@ class PositionControllerNode(Node):
             use_sim_time(self, sn)
         self._restart_stash = collections.deque(maxlen=8)   # (_stash_for_restart)
         self.ident_warning = ''         # why the running white-noise test is clipped
+        self.ident_held = ''            # the ident_* set for the next test, not the running one
         self.ident_warning_limits = None  # the drive limits in use it was judged with
         self.ident_hold_at_encoder = False  # an encoder loss ended the test: hold at return
         # (loss seen <= 1.75 ticks + jitter; steady clock in real time: audit helper-126, F1)
@@ -641,19 +647,13 @@ class PositionControllerNode(Node):
         running = ((test is not None and test.phase != 'DONE')
                    or self._ident_restart or self.params.is_pending('ident_mode')
                    or (test is None and self.params.values['ident_mode'] != 'off'))
-        # a test positioning or running (not one asked for and not yet started: it is built
-        # from the parameters at the next tick) keeps the parameters it was built with: a
-        # change was accepted and read back as set while the test ran on with the old value,
-        # silently (audit helper-135, L2). Refused, unless with ident_mode (a restart with it)
-        if (test is not None and test.phase != 'DONE' and 'ident_mode' not in changes
-                and not self._ident_restart and not self.params.is_pending('ident_mode')):
-            for k in changes:
-                if k in IDENT_KEYS and changes[k] != getattr(test.p, IDENT_KEYS[k]):
-                    return (f'{k}: a white-noise test is running ({test.p.mode} '
-                            f'{test.p.axis.upper()}, {test.phase.lower()}) with {k} '
-                            f'{getattr(test.p, IDENT_KEYS[k])!r}, which it keeps; set '
-                            'ident_mode off first (or set it with ident_mode, which restarts '
-                            'the test)')
+        # ident_* set while a test positions or runs are taken and held for the next test
+        # (the running one keeps the values it was built with; the tick says so: log and
+        # /diagnostics, :meth:`_judge_ident_held`). Refused unless ident_mode came with them,
+        # the outcome of a non-atomic request (ros2 param load, set_parameters: one callback
+        # per parameter, a dump's keys sorted: ident_amplitude_deg_s before ident_mode)
+        # depended on the order: a reload restarted the test with a mix of old and new values
+        # (review helper-143, F1). A (re)start reads every ident_* at the tick, in any order.
         if candidate['ident_mode'] != 'off' and (
                 any(k in IDENT_KEYS for k in changes)
                 or (running and any(k in ('el_min_deg', 'el_max_deg') for k in changes))):
@@ -1021,13 +1021,37 @@ class PositionControllerNode(Node):
         v = self.params.values
         whose = ("the plant's, below this node's accel_limit_deg_s2"
                  if in_use['accel_limit_deg_s2'] < v['accel_limit_deg_s2'] else '')
-        warning = ident_clip_warning({**v, **in_use}, self.dt_s, whose)
+        # the running test's amplitude (one set for the next test is held: review helper-143)
+        warning = ident_clip_warning({**v, 'ident_amplitude_deg_s': self.ident.p.amplitude_deg_s,
+                                      **in_use}, self.dt_s, whose)
         if warning != self.ident_warning:
             if warning:
                 self.get_logger().warning(f'white-noise test: {warning}')
             elif self.ident_warning:
                 self.get_logger().info('white-noise test: inside the acceleration limit again')
         self.ident_warning = warning
+
+    def _judge_ident_held(self) -> None:
+        """``ident_held``: the ident_* set since the running test was built, which it does not
+        use (it keeps the values it started with) and the next test will; logged when that
+        changes, and on /diagnostics. They were refused, in a way that depended on the order
+        of a non-atomic request (review helper-143, F1); judged here, in the tick, against
+        the test's own values, a change accepted while the test was being built is named
+        too."""
+        held = ''
+        test = self.ident
+        if test is not None and test.phase != 'DONE':
+            v = dict(self.params.values)
+            diff = [f'{k} {v[k]!r} (the running test keeps {getattr(test.p, IDENT_KEYS[k])!r})'
+                    for k in IDENT_KEYS
+                    if k != 'ident_mode' and v[k] != getattr(test.p, IDENT_KEYS[k])]
+            if diff:
+                held = ('takes effect at the next test: ' + ', '.join(diff)
+                        + '; set ident_mode to restart with it')
+        if held != self.ident_held:
+            if held:
+                self.get_logger().warning(f'white-noise test: {held}')
+            self.ident_held = held
 
     def _faster_than_the_plant(self) -> str:
         """Which of this node's drive limits exceed the plant's (EncoderState
@@ -1110,11 +1134,17 @@ class PositionControllerNode(Node):
                                    f'el {msg.el_deg:.4f} deg')
         if self._ident_restart:
             self._ident_restart = False
-            if v['ident_mode'] != 'off':
-                self.ident = WhiteNoiseTest(ident_params(v), now_s, msg.az_deg, msg.el_deg)
-                self.get_logger().warning(f'white-noise test {v["ident_mode"]} on '
-                                          f'{v["ident_axis"].upper()} at EL {v["ident_el_deg"]:g}'
-                                          ' deg: pointing commands ignored until ident_mode off')
+            # from one copy of the values (a dict copy is atomic under the GIL: one request's
+            # changes all in or all out): a change the parameter thread accepts after it is
+            # not in this test and is named as held for the next one by _judge_ident_held
+            # below, never taken silently nor lost (review helper-143, F1)
+            iv = dict(v)
+            if iv['ident_mode'] != 'off':
+                self.ident = WhiteNoiseTest(ident_params(iv), now_s, msg.az_deg, msg.el_deg)
+                self.get_logger().warning(f'white-noise test {iv["ident_mode"]} on '
+                                          f'{iv["ident_axis"].upper()} at EL '
+                                          f'{iv["ident_el_deg"]:g} deg: pointing commands '
+                                          'ignored until ident_mode off')
                 self.ident_warning_limits = None     # judged below, with the limits in use
             elif self.ident is not None:
                 self.ident = None
@@ -1123,6 +1153,7 @@ class PositionControllerNode(Node):
                 self.get_logger().info('white-noise test off: back to the pointing commands')
         if self.ident is not None and self.ident.phase != 'DONE':
             self._judge_ident_clipping()
+        self._judge_ident_held()
         fresh = self.cmd is not None and now_s - self.cmd_rx_s <= v['command_timeout_s']
         off: list[float | None] = [None, None]     # the corrections in the command (TRACK)
         # (the state this tick last acted on: a wind sample may have moved the stow since, or
@@ -1363,6 +1394,8 @@ class PositionControllerNode(Node):
                'LOOP_MISMATCH': self.loop_mismatch}.get(self.mode, self.mode)
         if self.ident is not None and self.mode.startswith('IDENT'):
             msg = f'white-noise test: {self.ident.reason}'
+            if self.ident_held:
+                msg += f'; {self.ident_held}'
 
         now_s = self._now_s()
         if self.clamped_axes and self.mode != 'STOW':
@@ -1453,6 +1486,8 @@ class PositionControllerNode(Node):
                               'ident_samples': self.ident.samples})
             if self.ident_warning:
                 st.values['ident_warning'] = self.ident_warning
+            if self.ident_held:
+                st.values['ident_held'] = self.ident_held
         if self.bank.schedule_el_deg is not None:
             st.values['az_design_el_deg'] = f'{self.bank.schedule_el_deg:g}'
         if self.lockstep:
