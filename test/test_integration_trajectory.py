@@ -1386,3 +1386,91 @@ def test_a_garbled_tle_line_is_refused_when_set(closing):
     assert d.node.params.values['tle_line1'] == ''
     assert d.set(tle_line1=LEO_TLE[0])[0].successful       # the pair comes one at a time
     assert d.set(tle_line2=LEO_TLE[1])[0].successful
+
+
+def test_a_tle_line_alone_is_refused_while_tle_is_tracked(closing, monkeypatch):
+    """Audit helper-144 R4: while profile tle was tracked, a lone tle_line1 of an updated TLE
+    (the same satellite, a day newer) was planned with the old line 2, a pair that is
+    neither, and commanded (el 58.7 -> 6.0). A line alone is refused with the reason; the
+    pair set atomically is taken, and so is a line set again unchanged or a line 1 of the
+    same satellite and epoch."""
+    import datetime as dt
+    from rclpy.parameter import Parameter
+    from antenna_pointing.core.scenarios_targets import LEO_TLE
+    from antenna_pointing.core.targets import format_tle
+    n = 14.125
+    new = format_tle(99001, "2024-03-21T00:00:00Z", 98.74, 237.9689 + 0.9856, 0.0012, 90.0,
+                     (n * 360.0) % 360.0, n)
+    t0 = int(dt.datetime(2024, 3, 20, 0, 14, tzinfo=dt.timezone.utc).timestamp()) * 10**9
+    d = _Drive(closing, {'profile': 'tle', 'tle_line1': LEO_TLE[0], 'tle_line2': LEO_TLE[1]},
+               monkeypatch, t0)
+    d.encoder(0.0, 45.0)
+    d.tick()
+    m = d.run(10.0, dt_s=1.0)
+    el_before = m.el_deg
+    assert el_before > 50.0
+    r = d.set(tle_line1=new[0])[0]
+    assert not r.successful and 'set tle_line1 and tle_line2 together, atomically' in r.reason
+    assert d.node.params.values['tle_line1'] == LEO_TLE[0]
+    assert not d.set(tle_line2=new[1])[0].successful
+    m = d.tick(1.0)
+    assert abs(m.el_deg - el_before) < 1.0          # still the old TLE's pass, not el 6
+    assert d.set(tle_line1=LEO_TLE[0])[0].successful            # unchanged
+    same_epoch = format_tle(99001, "2024-03-20T00:00:00Z", 98.74, 237.9689, 0.0012, 90.0,
+                            0.0, 14.125, elset=998)
+    assert same_epoch[0] != LEO_TLE[0] and same_epoch[1][:63] == LEO_TLE[1][:63]
+    assert d.set(tle_line1=same_epoch[0])[0].successful
+    res = d.node.set_parameters_atomically([Parameter('tle_line1', value=new[0]),
+                                            Parameter('tle_line2', value=new[1])])
+    assert res.successful
+    assert d.node.params.values['tle_line2'] == new[1]
+
+
+def test_a_dsn_table_in_seconds_keeps_its_time_over_stop_and_track(closing, monkeypatch,
+                                                                   tmp_path):
+    """Audit helper-144 R5: a table timed in seconds kept its time only while it was tracked:
+    a STOP (or SLEW) then TRACK restarted it at row 0, late for good, while
+    profile:=dsn_predicts again kept it. Its time is kept until predicts_file is set again
+    (the same path too), whichever way it is asked for."""
+    path = tmp_path / 'rel.txt'
+    path.write_text(''.join(f'{t} {100.0 + 0.01 * t:.4f} {30.0 + 0.002 * t:.4f}\n'
+                            for t in range(0, 3601, 10)))
+    d = _Drive(closing, {'profile': 'dsn_predicts', 'predicts_file': str(path),
+                         'track_window_s': 3600.0}, monkeypatch, _JUNE_1_NOON_NS)
+    d.encoder(100.0, 30.0)
+    d.tick()
+
+    def follow(seconds):
+        for _ in range(int(seconds / 10.0)):
+            m = d.tick(10.0)
+            d.encoder(m.az_deg, m.el_deg, 0.01, 0.002)
+        return d.msgs[-1]
+
+    def row_az():
+        return 100.0 + 0.01 * (d.t - _JUNE_1_NOON_NS) * 1e-9
+    m = follow(300.0)
+    assert m.az_deg == pytest.approx(row_az(), abs=1e-3)
+    assert d.mode('STOP').accepted
+    d.run(10.0, dt_s=1.0)
+    d.encoder(d.msgs[-1].az_deg, d.msgs[-1].el_deg)
+    assert d.mode('TRACK').accepted
+    m = follow(300.0)
+    assert d.node.active.mode == 'TRACK'
+    assert m.az_deg == pytest.approx(row_az(), abs=1e-3)    # not 0.1 deg late
+    assert d.mode('SLEW', 110.0, 35.0).accepted
+    d.run(60.0, dt_s=1.0)
+    d.encoder(110.0, 35.0)
+    assert d.mode('TRACK').accepted
+    m = follow(300.0)
+    assert m.az_deg == pytest.approx(row_az(), abs=1e-3)
+    assert all(r.successful for r in d.set(profile='dsn_predicts'))
+    m = follow(20.0)
+    assert m.az_deg == pytest.approx(row_az(), abs=1e-3)
+    # predicts_file set again (the same path) while stopped: the next TRACK is its row 0
+    assert d.mode('STOP').accepted
+    d.tick(1.0)
+    assert all(r.successful for r in d.set(predicts_file=str(path)))
+    d.encoder(100.0, 30.0)
+    assert d.mode('TRACK').accepted
+    m = d.tick(0.02)
+    assert m.az_deg == pytest.approx(100.0, abs=0.01)

@@ -635,6 +635,56 @@ def test_dsn_predicts_refuses_a_duplicated_seam_row_as_the_predicts_table_does()
     assert PredictsSource.from_lines(on_path, epoch="2026-06-01T00:00:00Z").t_end_s == 600.0
 
 
+def test_row_spacing_takes_an_exact_culmination_row_of_a_high_pass(site):
+    """Audit helper-144 R3: the shared row-spacing check compared a close row's rate with its
+    neighbours' to 20 %, and refused the exact culmination row (0.5 s after a grid row) of
+    the 85-deg LEO pass in a 10-s table as "a duplicated row?" (the az rate changes more than
+    that in a step near the zenith). It is judged against a cubic through its neighbours:
+    taken, by dsn_predicts and the predicts table alike, and the spline follows the path
+    closer with it; a row as close but 10 mdeg off a straight path is still refused."""
+    src = TleSource(*LEO_TLE, site, epoch=LEO_EPOCH)
+    t = np.arange(525.0, 1311.0, 0.05)
+    t_culm = float(t[np.argmax(src.evaluate(t).el_deg)])
+    grid = t_culm - 0.5 + 10.0 * np.arange(-38, 39)
+    tg = np.sort(np.r_[grid, t_culm])
+    s = src.evaluate(tg)
+    assert float(np.max(s.el_deg)) > 84.0
+    rows = [f"{a:.3f} {b:.7f} {c:.7f}" for a, b, c in zip(tg, s.az_deg, s.el_deg)]
+    with_row = PredictsSource.from_lines(rows, epoch=LEO_EPOCH)
+    on_grid = [r for r, x in zip(rows, tg) if x != t_culm]
+    without = PredictsSource.from_lines(on_grid, epoch=LEO_EPOCH)
+    tt = np.arange(tg[0], tg[-1], 0.05)
+    exact = src.evaluate(tt)
+
+    def off_mdeg(p):
+        q = p.evaluate(tt)
+        return 1000.0 * float(np.max(great_circle_deg(exact.az_deg, exact.el_deg,
+                                                      q.az_deg, q.el_deg)))
+    assert off_mdeg(with_row) < off_mdeg(without)
+    from antenna_pointing.core.trajectory import PredictsTable
+    tbl = PredictsTable(tg - tg[0], np.unwrap(s.az_deg, period=360.0), s.el_deg)
+    assert tbl.t_end_s == pytest.approx(tg[-1] - tg[0])
+    line = [f"{x:.3f} {100 + 0.01 * x:.7f} {30 + 0.002 * x:.7f}" for x in grid - grid[0]]
+    bad = line[:40] + [f"{grid[39] - grid[0] + 0.5:.3f} "
+                       f"{100 + 0.01 * (grid[39] - grid[0] + 0.5) + 0.01:.7f} "
+                       f"{30 + 0.002 * (grid[39] - grid[0] + 0.5):.7f}"] + line[40:]
+    with pytest.raises(ValueError, match=r"0\.5 s apart .*duplicated row"):
+        PredictsSource.from_lines(bad, epoch=LEO_EPOCH)
+
+
+def test_row_spacing_takes_a_1_khz_table():
+    """Audit helper-144 R6: a 1-kHz table's steps came out as 0.000999999 s and were refused
+    as "0.001 s apart (less than 0.001 s)"; times are compared to a microsecond."""
+    rows = [f"{k * 0.001:.6f} {100 + 0.1 * k * 0.001:.6f} {30 + 0.05 * k * 0.001:.6f}"
+            for k in range(4000)]
+    assert PredictsSource.from_lines(rows, epoch=LEO_EPOCH).t_end_s == pytest.approx(3.999)
+    src = TleSource(*LEO_TLE, Site(**DSS14), epoch=LEO_EPOCH)
+    assert tabulate(src, 0.0, 20.0, 0.001).t_end_s == pytest.approx(20.0)
+    half = rows[:101] + ["0.1005 100.01005 30.005025"] + rows[101:]
+    with pytest.raises(ValueError, match="less than 0.001 s"):
+        PredictsSource.from_lines(half, epoch=LEO_EPOCH)
+
+
 def test_dsn_predicts_utc_rows_on_a_leap_second_day_are_si_seconds():
     """Audit helper-134 F5: rows on 2016-12-31 (a day ending with a leap second) were the
     difference of ERFA quasi-JDs (86 401-s day) times 86 400: 0.5 s early at 12:00. They are
@@ -671,6 +721,65 @@ def test_dsn_predicts_window_clipped_to_the_table_waits_at_its_first_row(site):
         (126.0, 40.0), abs=1e-3)
     with pytest.raises(TrackRefused, match="do not overlap"):
         plan_track(p, 1000.0, 4600.0, TrackLimits())
+
+
+def test_dsn_predicts_wait_at_the_first_row_and_hold_after_the_last_are_sun_checked(site):
+    """Audit helper-144 R1: after the window was clipped to the table, the hold at its first
+    row before it starts was left out of the Sun check: the Sun passed that point 30 minutes
+    before the pass (its rows at least 6 deg off) and the antenna sat on it. The holds before
+    the first row and after the last, to the window's end, are checked as a real target's
+    holds at its rise and set."""
+    from antenna_pointing.core.targets import BodySource, sun_avoidance_reason
+    from antenna_pointing.core.wrap import TrackLimits, TrackRefused, plan_track
+    epoch = "2026-06-01T17:00:00Z"
+    sun = BodySource("sun", site, epoch)
+    saz, sel = (float(x[0]) for x in sun.position(np.array([1200.0])))
+    s_end = [float(x[0]) for x in sun.position(np.array([3500.0]))]
+
+    def avoid(t, az, el):
+        return sun_avoidance_reason(site, epoch, t, az, el, 5.0)
+    first = [f"{3000 + 10 * k} {saz + 0.02 * k:.4f} {sel + 0.05 * k:.4f}" for k in range(61)]
+    p = PredictsSource.from_lines(first, epoch=epoch, site=site)
+    # the rows alone are clear of the Sun (a window from the table's start is planned) ...
+    assert plan_track(p, 3000.0, 3600.0, TrackLimits(), avoid=avoid).t_aos_s == 3000.0
+    # ... the wait at the first row, from t = 0, is not
+    with pytest.raises(TrackRefused, match="within 0.00 deg of the Sun"):
+        plan_track(p, 0.0, 3600.0, TrackLimits(), avoid=avoid)
+    # the hold at the last row after the table's end: the Sun reaches it at 3500 s
+    last = [f"{1200 + 10 * k} {s_end[0] - 0.02 * (60 - k):.4f} {s_end[1] - 0.05 * (60 - k):.4f}"
+            for k in range(61)]
+    q = PredictsSource.from_lines(last, epoch=epoch, site=site)
+    assert plan_track(q, 1200.0, 1800.0, TrackLimits(), avoid=avoid).t_los_s == 1800.0
+    with pytest.raises(TrackRefused, match="of the Sun"):
+        plan_track(q, 1200.0, 4800.0, TrackLimits(), avoid=avoid)
+
+
+def test_dsn_predicts_clipped_table_starts_and_stops_from_rest(site):
+    """Audit helper-144 R2: a table that starts and ends mid-pass (the 85-deg LEO pass from
+    el 40 deg, a 1-s table) planned over a wider window: its first and last rows were the
+    grid's ends, so the rise / set plans from / to rest were never made, and the command
+    stepped from rest to 0.26 deg/s at the first row and back at the last. A window clipped
+    at the start treats the first row as a rise, at the end the last row as a set."""
+    from antenna_pointing.core.wrap import TrackLimits, plan_track
+    src = TleSource(*LEO_TLE, site, epoch=LEO_EPOCH)
+    t = np.arange(0.0, 1500.0, 1.0)
+    up = np.flatnonzero(src.evaluate(t).el_deg > 40.0)
+    t = t[up[0]:up[-1] + 1]
+    s = src.evaluate(t)
+    assert abs(s.el_rate_deg_s[0]) > 0.2 and abs(s.el_rate_deg_s[-1]) > 0.2
+    rows = [f"{a:.1f} {b:.5f} {c:.5f}" for a, b, c in zip(t, s.az_deg % 360, s.el_deg)]
+    p = PredictsSource.from_lines(rows, epoch=LEO_EPOCH, site=site)
+    plan = plan_track(p, 0.0, 3600.0, TrackLimits())
+    pr = plan.profile
+    assert "el planned from / to rest at the rise / set point" in plan.notes
+    lim = TrackLimits()
+    for t_s in (pr.t_aos_s + 0.02, pr.t_los_s - 0.02):
+        q = pr.sample(t_s)
+        assert not q.out_of_coverage
+        # from / to rest within the drive's acceleration over 0.02 s, not the table's rate
+        assert abs(q.el_rate_deg_s) <= lim.el_accel_limit_deg_s2 * 0.02 + 1e-3
+        assert abs(q.az_rate_deg_s) <= lim.az_accel_limit_deg_s2 * 0.02 + 1e-3
+    assert pr.sample(pr.t_aos_s - 0.5).el_rate_deg_s == 0.0
 
 
 def test_a_tle_line_checked_on_its_own_and_its_age_with_two_decimals(site):

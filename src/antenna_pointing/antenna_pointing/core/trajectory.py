@@ -240,7 +240,12 @@ class AcquireAndTrack(Profile):
                                 self.az_target_rate_deg_s, self.el_target_rate_deg_s)
 
 
-def _inconsistent_step(i: int, rates: tuple[np.ndarray, ...]) -> bool:
+#: times are read to a microsecond: a 1-kHz table's steps came out as 0.000999999 s and were
+#: refused as "0.001 s apart (less than 0.001 s)" (audit helper-144 R6)
+ROW_TIME_TOL_S = 1e-6
+
+
+def _chord_rate_inconsistent(i: int, rates: tuple[np.ndarray, ...]) -> bool:
     """Whether the rate across the short step ``i`` (rows i, i+1) differs from its
     neighbours' (the mean of both, or the one an end step has) by more than a fifth of the
     larger of them and 1 mdeg/s; ``rates``: per axis, the rate of every step (deg/s)."""
@@ -254,27 +259,63 @@ def _inconsistent_step(i: int, rates: tuple[np.ndarray, ...]) -> bool:
     return False
 
 
+def _off_path_step(i: int, t_s: np.ndarray, axes: tuple[np.ndarray, ...]) -> bool:
+    """Whether the rate across the short step ``i`` (rows i, i+1 of the times ``t_s``) is off
+    the path of its neighbours: it differs from the rate of the cubic through rows i-2, i-1,
+    i+2, i+3 (those there are) at the step's middle by more than a fifth of that cubic's
+    largest rate over rows i-1..i+2, plus the change of that rate over them, plus 1 mdeg/s.
+    The rate was compared with the mean of the neighbouring steps' rates to 20 %: near the
+    culmination of a high pass the az rate changes more than that in one 10-s step (and
+    peaks between them), and an exact culmination row was refused (audit helper-144 R3);
+    on a straight path the cubic's rate is the path's, and the seam row 1 mdeg off over 2 ms
+    (0.5 deg/s off) is refused. ``axes``: the unwrapped az and the el of every row (deg)."""
+    far = [j for j in (i - 2, i - 1, i + 2, i + 3) if 0 <= j < len(t_s)]
+    if len(far) < 2:
+        return False
+    tc = 0.5 * (t_s[i] + t_s[i + 1])
+    scale = max(float(np.ptp(t_s[far])), 1e-9)             # (centred, scaled: conditioned)
+    x = (t_s[far] - tc) / scale
+    lo, hi = t_s[max(i - 1, 0)], t_s[min(i + 2, len(t_s) - 1)]
+    xs = (np.linspace(lo, hi, 9) - tc) / scale
+    for y in axes:
+        c = np.polyder(np.polyfit(x, y[far] - y[i], len(far) - 1)) / scale
+        ref, rates = float(np.polyval(c, 0.0)), np.polyval(c, xs)
+        chord = float(y[i + 1] - y[i]) / float(t_s[i + 1] - t_s[i])
+        tol = 0.2 * float(np.max(np.abs(rates))) + float(np.ptp(rates)) + 1e-3
+        if abs(chord - ref) > tol:
+            return True
+    return False
+
+
 def check_row_spacing(d_s: np.ndarray, az_deg: np.ndarray, el_deg: np.ndarray, source: str,
                       rn, min_step_s: float = 1e-3, min_fraction: float = 0.1) -> None:
     """ValueError with the reason when a table's rows are too close: a step ``d_s`` (the
-    time differences, increasing times) under ``min_step_s`` (no rate can be taken), or
-    under ``min_fraction`` of the median step with a rate unlike its neighbours' (a
-    duplicated row: the spline rings between them). ``az_deg`` unwrapped; ``rn(i)`` names
-    row ``i``. One check for the ``predicts`` table and ``dsn_predicts`` (the DSN source
-    took rows 2 ms apart that the table refused: audit helper-134)."""
-    bad = np.flatnonzero(d_s < min_step_s)
+    time differences, increasing times) under ``min_step_s`` (no rate can be taken; to
+    :data:`ROW_TIME_TOL_S`), or under ``min_fraction`` of the median step with a rate off
+    the path of its neighbours (a duplicated row: the spline rings between them;
+    :func:`_chord_rate_inconsistent`, :func:`_off_path_step`: either on the path is
+    enough). ``az_deg`` unwrapped; ``rn(i)`` names row ``i``. One check
+    for the ``predicts`` table and ``dsn_predicts`` (the DSN source took rows 2 ms apart
+    that the table refused: audit helper-134)."""
+    bad = np.flatnonzero(d_s < min_step_s - ROW_TIME_TOL_S)
     if bad.size:
         i = bad[0]
         raise ValueError(f"{source}: {rn(i)} and {rn(i + 1)} are {d_s[i]:.3g} s apart (less "
                          f"than {min_step_s:g} s: no rate can be taken between them)")
     med = float(np.median(d_s))
     short = np.flatnonzero(d_s < min_fraction * med)
-    rates = (np.diff(az_deg) / d_s, np.diff(el_deg) / d_s) if short.size else ()
+    if not short.size:
+        return
+    t = np.concatenate([[0.0], np.cumsum(d_s)])
+    axes = (np.asarray(az_deg, dtype=float), np.asarray(el_deg, dtype=float))
+    rates = tuple(np.diff(y) / d_s for y in axes)
     for i in short:
-        if _inconsistent_step(i, rates):
+        # (either test on the path: an end step's AOS row is judged by its one neighbour's
+        # rate, a culmination row by the cubic's)
+        if _chord_rate_inconsistent(i, rates) and _off_path_step(i, t, axes):
             raise ValueError(f"{source}: {rn(i)} and {rn(i + 1)} are {d_s[i]:.3g} s apart "
                              f"(less than {min_fraction:g} x the median step "
-                             f"{med:g} s) with a rate unlike their neighbours': a "
+                             f"{med:g} s) with a rate off the path of their neighbours: a "
                              "duplicated row? (the spline rings between them)")
 
 
@@ -304,7 +345,8 @@ class PredictsTable(Profile):
     #: neighbours' is a duplicated row (two files joined at a seam: a row 2 ms after another
     #: in a 1-s table, 1 mdeg off, swung the spline 85 mdeg off the path at 6x the rate); a
     #: short end step on the path (an AOS/LOS row off the grid), or an extra row on the path
-    #: (a culmination), is not
+    #: (a culmination, whose rate is judged against a cubic through its neighbours: audit
+    #: helper-144 R3), is not
     MIN_STEP_FRACTION = 0.1
     #: times are seconds: beyond this a table is not one (times of 1e300 overflowed the
     #: spline's slopes, and scipy's reason named no file)

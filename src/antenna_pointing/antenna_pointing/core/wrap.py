@@ -814,13 +814,18 @@ def plan_track(source, t0_s: float, t1_s: float, limits: TrackLimits | None = No
     if reason:
         raise TrackRefused(reason)
     clip = getattr(source, "clip_window", None)
+    t_from, t_to = t0_s, t1_s           # (the window asked for)
     if clip is not None:
         # a table planned over the part of the window it covers: the plan holds its first
         # row (the rise point) before, its last after (audit helper-134)
-        t_from = t0_s
         t0_s, t1_s = clip(t0_s, t1_s)
         if t0_s > t_from:
             start_state = None          # (the command at the window's start, not the table's)
+    # a table clipped at the window's start starts there from rest (its first row a rise),
+    # at its end stops there (its last a set): it stepped from rest to the table's rate and
+    # from it to rest (audit helper-144 R2); and the holds before / after it are commanded
+    # too (the Sun check, below)
+    clipped_start, clipped_end = t0_s > t_from, t1_s < t_to
     default_grid = dt_s is None
     if default_grid:
         dt_s = max(0.5, (t1_s - t0_s) / 4000.0)
@@ -848,7 +853,7 @@ def plan_track(source, t0_s: float, t1_s: float, limits: TrackLimits | None = No
         # target's window that gets that high is planned on a grid that sees it (a sidereal
         # source's keyhole lasts minutes: its grid sees it, and a 2-s grid over a day of it
         # cost 4 s of CPU)
-        return plan_track(source, t0_s, t1_s, limits, current_az_deg, KEYHOLE_GRID_S,
+        return plan_track(source, t_from, t_to, limits, current_az_deg, KEYHOLE_GRID_S,
                           keyhole, keyhole_pad_s, avoid, start_state)
     iv = visible_intervals(t, el, limits.el_min_deg, limits.el_max_deg)
     if not iv:
@@ -872,7 +877,8 @@ def plan_track(source, t0_s: float, t1_s: float, limits: TrackLimits | None = No
     sl = slice(i0, i1 + 1)
     tv = t[sl]
     azu = unwrap_az_deg(st.az_deg[sl])
-    rest = _rest_of_pass_az(source, t1_s, azu[-1], st, limits) if i1 == n - 1 else None
+    rest = (_rest_of_pass_az(source, t1_s, azu[-1], st, limits)
+            if i1 == n - 1 and not clipped_end else None)
     # the command of the plan replaced, where the source is up from t0 (else the antenna
     # slews onto the rise point and waits there, as on any acquisition); its az picks the
     # branch (the re-plan stays on the branch the command is on)
@@ -974,8 +980,8 @@ def plan_track(source, t0_s: float, t1_s: float, limits: TrackLimits | None = No
             # helper-70, finding 5: the servo overshot the set point by v^2/2a, past
             # el_max_deg when that limit ended the interval): planned from / to rest there,
             # by the main plan where it reaches that end
-            entry = keyhole and i0 > 0 and abs(rate[0]) > START_TOL_DEG_S
-            leave = keyhole and i1 < n - 1 and abs(rate[-1]) > START_TOL_DEG_S
+            entry = keyhole and (i0 > 0 or clipped_start) and abs(rate[0]) > START_TOL_DEG_S
+            leave = keyhole and (i1 < n - 1 or clipped_end) and abs(rate[-1]) > START_TOL_DEG_S
             edges = []
             if main is not None:
                 k0, k1 = node(main.t0_s), node(main.t_end_s)
@@ -1030,6 +1036,15 @@ def plan_track(source, t0_s: float, t1_s: float, limits: TrackLimits | None = No
             cf[:, 0], cf[:, 1], gf[:, 0], gf[:, 1]))))
     if avoid is not None:           # every command of the window: the holds at the rise and
         before, after = t[:i0], t[i1 + 1:]      # set points too (the antenna waits there)
+        # ... and a clipped table's: its first row held from the window's start, its last to
+        # the window's end (out of the grid: the antenna sat on the Sun at a table's first
+        # row for 33 minutes, unchecked: audit helper-144 R1); on a grid of the window's
+        # (the Sun check widens each sample by the Sun's motion over its step)
+        hold_dt_s = max(dt_s, (t_to - t_from) / 4000.0)
+        if clipped_start:
+            before = np.concatenate([np.arange(t_from, t0_s, hold_dt_s), before])
+        if clipped_end:
+            after = np.concatenate([after, np.arange(t1_s, t_to, hold_dt_s)[1:], [t_to]])
         reason = avoid(np.concatenate([before, tv, after]),
                        np.concatenate([np.full(len(before), az_c[0]), az_c,
                                        np.full(len(after), az_c[-1])]),

@@ -112,9 +112,13 @@ PARAMS = [
               min=-20.0, max=20.0),
     ParamSpec('predicts_file', '', 'predicts / dsn_predicts: the file (predicts: CSV time_s, '
               'az_deg, el_deg, seconds from the profile start, README "Predicts files"; dsn_predicts: time (UTC or s), az, el '
-              '[, rates]).'),
-    ParamSpec('tle_line1', '', 'tle: line 1 of the two-line element set.'),
-    ParamSpec('tle_line2', '', 'tle: line 2 of the two-line element set.'),
+              '[, rates]; rows in seconds count from its first TRACK, kept until this is set '
+              'again).'),
+    ParamSpec('tle_line1', '', 'tle: line 1 of the two-line element set. While profile tle '
+              'is in use, set both lines in one ~/set_parameters_atomically request; a line '
+              'alone is refused unless unchanged (line 1: or of the same satellite and epoch).'),
+    ParamSpec('tle_line2', '', 'tle: line 2 of the two-line element set (with tle_line1: '
+              'see there).'),
     ParamSpec('target_name', '', 'Name shown in /pointing_command.target.'),
     ParamSpec('body', 'moon', 'body: the Sun, the Moon or a major planet (its centre; ERFA '
               'epv00 / moon98 / plan94 ephemerides, topocentric with light time, aberration and '
@@ -257,6 +261,9 @@ class Active:
         #: count from: its first load, kept by its re-plans and the changes that go on with it
         #: (planned with the epoch now, the table restarted at row 0: audit helper-134)
         self.origin_ns = None
+        #: the number of predicts_file settings it was planned after (None: the current);
+        #: a dsn_predicts table's time is kept until the next (audit helper-144 R5)
+        self.predicts_set = None
 
     @property
     def table_origin_ns(self) -> int | None:
@@ -574,6 +581,25 @@ def acquisition_plan(v: dict, epoch, start: tuple[float, float] | None,
     return AcquisitionRoute(plan.route, profile, plan.name), plan
 
 
+def lone_tle_line_reason(i: int, line: str, old: tuple[str, str]) -> str | None:
+    """Why ``tle_line{i}`` = ``line`` must not be set alone while ``tle`` is the profile
+    (``old``: the lines set now), or None: the same line, or a line 1 of the same satellite
+    and epoch (the line 2 set is of that epoch). Built with the other, old line, an updated
+    TLE set one line at a time was planned as a pair that is neither (the new epoch with the
+    old mean anomaly: 69 deg off for a one-day update) and commanded: el 58.7 -> 6.0 (audit
+    helper-144 R4). Line 2 carries no epoch: a line 2 alone is taken only unchanged."""
+    cur = old[i - 1]
+    if line.strip() == cur.strip():
+        return None
+    if (i == 1 and len(line) >= 32 and len(cur) >= 32 and line[2:7] == cur[2:7]
+            and line[18:32] == cur[18:32]):
+        return None
+    return (f'tle_line{i} alone while profile tle is in use: it would be planned with the '
+            f'tle_line{3 - i} set now (another TLE: a pair that is neither); set tle_line1 '
+            'and tle_line2 together, atomically (one ~/set_parameters_atomically request; '
+            'a set_parameters request applies its values one by one)')
+
+
 def check_predicts_file(path: str) -> None:
     """ValueError with both reasons unless ``path`` is a predicts (test CSV) or a
     dsn_predicts file (:class:`~antenna_pointing.core.targets.PredictsSource`)."""
@@ -714,6 +740,12 @@ class TrajectoryPredictNode(Node):
         self._lock = threading.Lock()
         self._candidate = None
         self._track_request = False     # ~/set_mode TRACK is setting the profile
+        #: the dsn_predicts table's time 0 (ns, its lock-step run, the predicts_file setting
+        #: it was for) when its TRACK was last replaced (a STOP, SLEW, STOW, another profile),
+        #: and the number of predicts_file settings: its time is kept until predicts_file is
+        #: set again (audit helper-144 R5)
+        self._table_origin = None
+        self._predicts_sets = 0
         self.enc_az = self.enc_el = None
         self.enc_rate = (0.0, 0.0)
         self.last_msg = None             # the last /pointing_command published
@@ -851,6 +883,13 @@ class TrajectoryPredictNode(Node):
                     reason = check_tle_line(i, line)
                     if reason:
                         raise ValueError(f'tle_line{i}: {reason}')
+            lone = [i for i in (1, 2) if f'tle_line{i}' in changes]
+            if candidate['profile'] == 'tle' and len(lone) == 1:
+                v_now = self.params.values
+                reason = lone_tle_line_reason(lone[0], changes[f'tle_line{lone[0]}'],
+                                              (v_now['tle_line1'], v_now['tle_line2']))
+                if reason:
+                    raise ValueError(reason)
             # the epoch of the plan is the instant it starts from (t0_ns): taken after the
             # planning, t0 made the command lag the target by the planning time (0.2 s for a
             # keyhole plan: 155 mdeg on a LEO pass)
@@ -877,6 +916,8 @@ class TrajectoryPredictNode(Node):
         except (ValueError, OSError) as exc:
             if isinstance(exc, OutsideLimits) and not (
                     self._track_request or self._mode_now() in ('TRACK', 'TEST')):
+                if 'predicts_file' in changes:      # (taken: a new load)
+                    self._predicts_sets += 1
                 return None                 # (not commanded now: a TRACK of it is refused)
             self.last_error = str(exc)
             if set(changes) == {'sun_avoidance_deg'} and 'of the Sun' in str(exc):
@@ -903,23 +944,42 @@ class TrajectoryPredictNode(Node):
                                          candidate['profile'], candidate['target_name'],
                                          t0_ns, err, run=run)
                 self._candidate.origin_ns = origin_ns
+                self._candidate.predicts_set = self._predicts_sets + ('predicts_file' in changes)
+        if 'predicts_file' in changes:      # (a new load: the table's time is now)
+            self._predicts_sets += 1
         return None
 
     def _table_origin_ns(self, v: dict, changes: dict, now_ns: int) -> int:
         """The time 0 (ns) of the dsn_predicts table ``v`` plans: that of the table
-        commanded (pending or active: a TRACK of it in this lock-step run) unless its file
-        changes; else ``now_ns`` (loaded now). Its re-plans and the changes that go on with
-        it kept restarting a table timed in seconds at row 0 (audit helper-134)."""
+        commanded (pending or active: a TRACK of it in this lock-step run), else that of its
+        last TRACK (kept over a STOP, SLEW, STOW or another profile:
+        :meth:`_keep_table_origin`), until ``predicts_file`` is set again (the same path
+        too); else ``now_ns`` (loaded now). Its re-plans and the changes that go on with it
+        kept restarting a table timed in seconds at row 0 (audit helper-134), and so did a
+        STOP then TRACK, while profile:=dsn_predicts again kept its time (audit helper-144
+        R5)."""
         if v['profile'] != 'dsn_predicts' or 'predicts_file' in changes:
             return now_ns
         with self._lock:
-            a = self._candidate
-        if a is None:
-            a = getattr(self, 'active', None)
-        if (a is None or a.mode != 'TRACK' or a.source != 'dsn_predicts'
-                or a.table_origin_ns is None or a.run not in (ANY_RUN, self._run_now())):
-            return now_ns
-        return a.table_origin_ns
+            pending = self._candidate
+        run = self._run_now()
+        for a in (pending, getattr(self, 'active', None)):     # (a STOP pending: the active)
+            if (a is not None and a.mode == 'TRACK' and a.source == 'dsn_predicts'
+                    and a.table_origin_ns is not None and a.run in (ANY_RUN, run)
+                    and a.predicts_set in (None, self._predicts_sets)):
+                return a.table_origin_ns
+        kept = self._table_origin
+        if kept is not None and kept[1] in (ANY_RUN, run) and kept[2] == self._predicts_sets:
+            return kept[0]
+        return now_ns
+
+    def _keep_table_origin(self, a: Active | None) -> None:
+        """Keep the time 0 of the dsn_predicts table ``a`` commands as it is replaced (a
+        TRACK of it, timed), for a later TRACK of it (:meth:`_table_origin_ns`)."""
+        if (a is not None and a.mode == 'TRACK' and a.source == 'dsn_predicts'
+                and a.t0_ns is not None and a.table_origin_ns is not None):
+            self._table_origin = (a.table_origin_ns, a.run, self._predicts_sets
+                                  if a.predicts_set is None else a.predicts_set)
 
     def _replan_start(self, v: dict, t0_ns: int) -> dict | None:
         """The active command at ``t0_ns`` as a plan's start state, while ``_replan_check``
@@ -1303,6 +1363,7 @@ class TrajectoryPredictNode(Node):
                         # from this one's (a table was commanded past the Sun: review
                         # helper-111); a real target is planned at this tick below
                         self._acq_pending = True
+                self._keep_table_origin(self.active)
                 self.active = c
                 self.get_logger().info(f'{c.mode} {c.source} (re)started')
         a = self.active
