@@ -1572,3 +1572,93 @@ def test_the_points_beside_a_held_point_near_the_zenith_are_their_distance_off_i
             for bearing in (0.0, 180.0, 90.0, -90.0):
                 az2, el2 = tp.great_circle_offset(100.0, el, 5.0 * k, bearing)
                 assert abs(float(great_circle_deg(100.0, el, az2, el2)) - 5.0 * k) < 1e-6
+
+
+def _sun_strip(lat_deg=20.0):
+    """A narrow reachable sky along the Sun's morning climb (lat 20, equinox 08:00 UTC at lon
+    0, the wrap +-4 deg about its azimuth, el 6 up): the parameters, the epoch, and where the
+    Sun is in 55 min (review helper-152, s3/s9)."""
+    import datetime as dt
+    from antenna_pointing.core.targets import BodySource
+    from antenna_pointing.nodes import trajectory_predict as tp
+    t0 = dt.datetime(2026, 3, 20, 8, 0, 0)
+    v = {s.name: s.default for s in tp.ALL_PARAMS}
+    v.update(site_lat_deg=lat_deg, site_lon_deg=0.0)
+    saz, sel = BodySource('sun', tp.site_from(v), t0).position(np.array([0.0, 3300.0]))
+    p = dict(site_lat_deg=lat_deg, site_lon_deg=0.0, az_wrap_min_deg=float(saz[0]) - 4,
+             az_wrap_max_deg=float(saz[0]) + 4, el_min_deg=6.0, stow_az_deg=float(round(saz[0])),
+             track_window_s=3600.0)
+    return p, t0, (float(saz[0]), float(sel[0])), (float(saz[1]), float(sel[1]))
+
+
+def test_no_clear_path_to_the_farthest_point_is_never_commanded_unchecked():
+    """Review helper-152 (F1): when none of the 6 points farthest from the Sun had a clear
+    slew, the move-off took the farthest, direct: 3.61 deg from the Sun, 24 s inside a 10-deg
+    zone, while staying at the held point was clear for 730 s. The search goes down the pool
+    to where the antenna can stop, and what it commands is on a checked path."""
+    from antenna_pointing.core.wrap import TrackRefused
+    from antenna_pointing.nodes import trajectory_predict as tp
+    p, t0, sun_now, sun_later = _sun_strip()
+    v = {s.name: s.default for s in tp.ALL_PARAMS}
+    v.update(p, sun_avoidance_deg=10.0, el_max_deg=sun_later[1] + 3.0, stow_el_deg=90.0)
+    held = (min(sun_later[0], v['az_wrap_max_deg']), sun_later[1])
+    assert tp.held_point_sun_reason(v, t0, *held)       # (the Sun comes to it)
+    off = tp.sun_clear_hold(v, t0, held, (0.0, 0.0), *held)
+    assert not off.clear
+    try:            # (the held point is outside the zone now: the plain check)
+        plan = tp.slew_path_plan(v, t0, held, (off.az_deg, off.el_deg))
+    except TrackRefused as exc:
+        raise AssertionError(f'commanded on a path that crosses the zone: {exc}') from None
+    assert off.source == ('fixed' if plan is None else 'slew_route')
+    # (here: no farther point has a clear path; a point in reach is clear, none reached)
+    assert off.stays and (off.az_deg, off.el_deg) == held and off.unreachable
+
+
+def _startup_stop_drive(closing, monkeypatch):
+    """A start-up fixed TRACK whose acquisition from the encoder crosses the Sun, the narrow
+    wrap leaving no route: the node STOPs at the encoder, where the Sun comes in 730 s
+    (review helper-152, s9)."""
+    import datetime as dt
+    p, t0, sun_now, sun_later = _sun_strip()
+    enc = (round(sun_now[0] + 3.99, 4), round(sun_later[1], 4))
+    p.update(profile='fixed', az_deg=round(sun_now[0] - 3.0, 4), el_deg=7.0, el_max_deg=70.0,
+             stow_el_deg=70.0, sun_avoidance_deg=10.0)
+    d = _Drive(closing, p, monkeypatch,
+               t_ns=int((t0 - dt.datetime(1970, 1, 1)).total_seconds()) * 10**9)
+    d.encoder(*enc)
+    m = d.tick()
+    assert m.mode == 'STOP' and 'acquisition from the encoder' in d.node.last_error
+    return d, t0, enc
+
+
+def test_a_start_up_stop_is_checked_for_the_sun(closing, monkeypatch):
+    """Review helper-152 (F2): the node's STOP after a refused start-up acquisition was never
+    checked (only flagged holds were): inside the 10-deg zone for 3280 s from 730 s, 1.90 deg
+    from the Sun, with a clear point in reach. Every hold but an operator's STOP/STOW is
+    checked now."""
+    from antenna_pointing.core.targets import sun_separation_deg
+    from antenna_pointing.nodes import trajectory_predict as tp
+    d, t0, enc = _startup_stop_drive(closing, monkeypatch)
+    site = tp.site_from(dict(d.node.params.values))
+    start_ns, state, seps, left = d.t, list(enc), [], False
+    for _ in range(150):                     # 10-s steps to 1500 s: past the Sun's arrival
+        m = d.tick(10.0)
+        _follow(d, m, 10.0, state)
+        d.node._replan_check()
+        t_s = (d.t - start_ns) * 1e-9
+        seps.append(float(sun_separation_deg(site, t0, [t_s], [m.az_deg], [m.el_deg])[0]))
+        left = left or m.target == 'sun_avoidance'
+    assert left, d.node.last_error
+    assert min(seps) >= 10.0, f'commanded {min(seps):.2f} deg from the Sun'
+
+
+def test_setting_a_site_key_to_its_value_does_not_force_a_sun_recheck(closing, monkeypatch):
+    """Review helper-152 (F3): any set of a Sun-check key (a weather feed's pressure_hpa)
+    forced the held point's search at the next second, though nothing changed."""
+    d, t0, enc = _startup_stop_drive(closing, monkeypatch)
+    h = d.node._hold_checked = (d.node.active, d.t + 10**12)     # (checked, not due)
+    v = d.node.params.values
+    assert d.set(pressure_hpa=v['pressure_hpa'], site_lat_deg=v['site_lat_deg'])[0].successful
+    assert d.node._hold_checked is h
+    assert d.set(pressure_hpa=v['pressure_hpa'] + 1.0)[0].successful
+    assert d.node._hold_checked is None

@@ -854,13 +854,24 @@ def route_costs(reps: int = 5) -> dict:
             times.append(time.perf_counter() - t0)
         out[f'route_{name}_ms'] = 1e3 * sorted(times)[len(times) // 2]
         out[f'route_{name}_name'] = 'refused' if plan is None else plan.name
+    # the move-off search's worst case (sun_clear_hold: nothing in reach clear, a 1-day
+    # window, every grid and the fallback; 29 s and 764 MB before review helper-152, F3)
+    w = dict(v, site_lat_deg=20.0, site_lon_deg=0.0, sun_avoidance_deg=45.0,
+             track_window_s=86400.0, el_min_deg=50.0)
+    utc = dt.datetime(2026, 6, 21, 12, 0, 0)
+    held = tuple(float(x[0]) for x in BodySource('sun', tp.site_from(w), utc).position([0.0]))
+    t0 = time.perf_counter()
+    tp.sun_clear_hold(w, utc, held, (0.0, 0.0), *held)
+    out['sun_clear_hold_worst_ms'] = 1e3 * (time.perf_counter() - t0)
     return out
 
 
 def route_line(c: dict) -> str:
     return (f'Sun-avoiding SLEW planning (in process): a 60-deg slew across the Sun '
             f'{c["route_routed_ms"]:.0f} ms ({c["route_routed_name"]}); a 500-deg azimuth slew '
-            f'{c["route_long_ms"]:.0f} ms ({c["route_long_name"]}).')
+            f'{c["route_long_ms"]:.0f} ms ({c["route_long_name"]}); the Sun move-off '
+            f'search at its worst (1-day window, nothing clear) '
+            f'{c.get("sun_clear_hold_worst_ms", float("nan")):.0f} ms.')
 
 
 def schedule_line(c: dict) -> str:

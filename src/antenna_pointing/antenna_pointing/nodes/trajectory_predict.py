@@ -33,8 +33,9 @@ published only from the first /encoder sample, from which it is planned and chec
 hold past a plan's or a profile's end (a refused re-plan's end point, an ended table's last row,
 a fixed point, a SLEW point, the node's own holds; not an operator's STOP or STOW) is checked as
 every held point is, every half window: if the Sun comes to it, the command leaves it for a
-SLEW to the nearest point clear of the Sun (else the farthest from it), ERROR on /diagnostics
-until the antenna is at a clear point (audit helper-134, review helper-142).
+SLEW to the nearest point clear of the Sun (else the farthest from it on a path clear of it,
+at worst where it can stop: never a path known to cross the zone), ERROR on /diagnostics
+until the antenna is at a clear point (audit helper-134, review helpers 142 and 152).
 
 Topics
   sub /encoder           antenna_interfaces/EncoderState     for on-target / time to target / STOP
@@ -182,7 +183,8 @@ PARAMS = [
               'fixed point, a SLEW point, the node\'s own holds; not an operator\'s STOP or '
               'STOW) is checked likewise every half window (at once after a change of this, '
               'track_window_s or the site), and left (a SLEW to the nearest point clear of '
-              'the Sun, else the farthest from it; ERROR on /diagnostics until there) when '
+              'the Sun, else the farthest from it on a clear path; ERROR on /diagnostics '
+              'until there) when '
               'the Sun comes to it.',
               min=0.0, max=45.0),
     ParamSpec('track_window_s', 3600.0, 'Real targets: planning window from acquisition (s); '
@@ -265,9 +267,10 @@ class Active:
         #: count from: its first load, kept by its re-plans and the changes that go on with it
         #: (planned with the epoch now, the table restarted at row 0: audit helper-134)
         self.origin_ns = None
-        #: the node's own hold (a move off the Sun's path, the STOP of a raised Sun zone):
-        #: checked for the Sun as a held point whatever its mode (review helper-142)
-        self.sun_hold = False
+        #: an operator's STOP or STOW (~/set_mode): the one hold not checked for the Sun.
+        #: Every other hold is, the node's own by default (a start-up STOP, a failed start
+        #: over: flagged one by one, three were missed: review helper-152, F2)
+        self.operator_hold = False
 
     @property
     def table_origin_ns(self) -> int | None:
@@ -361,7 +364,7 @@ PATH_TOLERANCE_DEG = 0.1
 
 
 def slew_path_plan(v: dict, epoch, start: tuple[float, float], end: tuple[float, float],
-                   rate: tuple[float, float] = (0.0, 0.0)):
+                   rate: tuple[float, float] = (0.0, 0.0), inside_ok: bool = False):
     """The SLEW from the antenna at ``start`` to ``end`` (az on its wrap branch, el; deg) that
     keeps out of ``sun_avoidance_deg`` of the Sun on the way (:func:`core.wrap.plan_slew`): None
     when the zone is off or the direct slew is clear (the point is commanded and the position
@@ -373,7 +376,10 @@ def slew_path_plan(v: dict, epoch, start: tuple[float, float], end: tuple[float,
       slew planned from the encoder as if at rest overshot the checked path by 0.9 deg).
     * An antenna already inside the zone (the Sun came to the held point) may leave it, on a
       path that comes no closer to the Sun than it is until it is out (skipping the samples
-      until it was out sent one 4 deg from the Sun through it).
+      until it was out sent one 4 deg from the Sun through it). ``inside_ok``: one that never
+      leaves it, coming no closer, is clear too (the move-off when nothing in reach is out of
+      the zone: from the Sun itself the farthest point was refused on every path, review
+      helper-152, F1).
     * The zone is widened by :data:`PATH_TOLERANCE_DEG` for the path, less within that
       distance of the end point (0 there: the point's own check covers it)."""
     zone = v['sun_avoidance_deg']
@@ -430,7 +436,7 @@ def slew_path_plan(v: dict, epoch, start: tuple[float, float], end: tuple[float,
                 return (f'comes closer to the Sun while inside the zone ({float(near[i]):.2f} '
                         f'deg, {t[i]:.0f} s into the slew; it started {float(sep[0]):.2f} deg '
                         'from it)')
-            if k == len(sep):
+            if k == len(sep) and not inside_ok:
                 return (f'does not leave the zone (closest {float(np.min(sep)):.2f} deg from '
                         'the Sun)')
         # from there on every sample and segment outside (a route out of the zone and back in
@@ -484,9 +490,19 @@ SUN_HOLD_OFFSETS = (2.0, 3.0, 4.0, 6.0, 8.0)
 #: candidates failed while a 5-deg grid held 54 clear reachable points: review helper-142, F2)
 SUN_GRID_STEPS_DEG = (10.0, 5.0, 2.5)
 SUN_GRID_TRIES = 12
-#: nothing clear: of the points farthest from the Sun over the window, this many are tried
-#: for a slew there clear of it
-SUN_FALLBACK_TRIES = 6
+#: the most slews one search plans (:func:`slew_path_plan`, about 25 ms each), over all its
+#: stages: the search runs on the executor thread that serves ~/set_mode (an operator's STOP
+#: too) and the parameters (review helper-152, F3)
+SUN_ROUTE_TRIES = 16
+#: the search's pre-filter samples the Sun this far apart (s; a multiple of the held-point
+#: rule's 10 s, whose samples these are): a 1-day window on the 2.5-deg grid was 7595 points x
+#: 8641 samples, 525 MB a temporary and 12 s (review helper-152, F3)
+SUN_COARSE_STEP_S = 60.0
+#: the most the Sun is off its nearer coarse sample at a rule sample between them (deg):
+#: 30 s at 15 deg/h is 0.125; doubled for refraction near the horizon
+SUN_COARSE_SLACK_DEG = 0.25
+#: points x Sun samples of one separation chunk (8 MB of float64)
+SUN_CHUNK_ELEMENTS = 1 << 20
 
 
 def great_circle_offset(az_deg: float, el_deg: float, dist_deg: float,
@@ -504,32 +520,94 @@ def great_circle_offset(az_deg: float, el_deg: float, dist_deg: float,
     return az_deg + math.degrees(dlon), math.degrees(la2)
 
 
+def _unit_vectors(az_deg, el_deg) -> np.ndarray:
+    """(N, 3) unit vectors of the directions (az, el in deg)."""
+    az, el = np.radians(np.atleast_1d(az_deg)), np.radians(np.atleast_1d(el_deg))
+    return np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], axis=1)
+
+
+class SunWindow:
+    """The Sun over ``track_window_s`` from ``epoch`` on the held-point rule's 10-s grid
+    (:func:`held_point_sun_reason`), for one search: computed once, every
+    :data:`SUN_COARSE_STEP_S` (the pre-filter), and at the rule's samples between only where a
+    point may come closer than at those (review helper-152, F3: the full grid for every
+    point was 29 s and 764 MB with a 1-day window). Separations are the rule's, less its
+    half step (15 deg/h over 10 s), so a point is clear by the rule when at least the zone."""
+
+    def __init__(self, v: dict, epoch):
+        from antenna_pointing.core.targets import BodySource
+        self._source = BodySource('sun', site_from(v), epoch)
+        self.t = np.arange(0.0, v['track_window_s'] + 10.0, 10.0)
+        k = int(round(SUN_COARSE_STEP_S / 10.0))
+        self.ic = np.unique(np.append(np.arange(0, len(self.t), k), len(self.t) - 1))
+        self.az = np.full(len(self.t), np.nan)        # (rad; NaN: not computed yet)
+        self.el = np.full(len(self.t), np.nan)
+        self._fill(self.ic)
+        self.uc = _unit_vectors(np.degrees(self.az[self.ic]), np.degrees(self.el[self.ic]))
+        self.margin_deg = 0.5 * (15.0 / 3600.0) * 10.0
+
+    def _fill(self, idx) -> None:
+        idx = np.asarray(idx, dtype=int)
+        idx = idx[np.isnan(self.az[idx])]
+        if idx.size:
+            saz, sel = self._source.position(self.t[idx])
+            self.az[idx], self.el[idx] = np.radians(saz), np.radians(sel)
+
+    def coarse_deg(self, az_deg, el_deg) -> np.ndarray:
+        """The closest the Sun comes to each point at the coarse samples, less the rule's half
+        step: at least the rule's value (those samples are the rule's), at most
+        :data:`SUN_COARSE_SLACK_DEG` more. In chunks of :data:`SUN_CHUNK_ELEMENTS`."""
+        p = _unit_vectors(az_deg, el_deg)
+        best = np.empty(len(p))
+        n = max(1, SUN_CHUNK_ELEMENTS // len(self.uc))
+        for i in range(0, len(p), n):
+            best[i:i + n] = (p[i:i + n] @ self.uc.T).max(axis=1)
+        return np.degrees(np.arccos(np.clip(best, -1.0, 1.0))) - self.margin_deg
+
+    def min_sep_deg(self, az_deg, el_deg) -> np.ndarray:
+        """The rule's value for each (of a few) points: the closest the Sun comes on the 10-s
+        grid (erfa.seps, as the rule), less its half step; the rule samples between two coarse
+        ones only where the Sun at one of them is within the slack of the point's closest."""
+        az, el = (np.atleast_1d(np.asarray(x, dtype=float)) for x in (az_deg, el_deg))
+        ic, out = self.ic, np.empty(len(az))
+        for i in range(len(az)):
+            a, e = math.radians(az[i]), math.radians(el[i])
+            sc = np.degrees(erfa.seps(self.az[ic], self.el[ic], a, e))
+            lo = np.minimum(sc[:-1], sc[1:]) - SUN_COARSE_SLACK_DEG
+            idx = [np.arange(ic[j] + 1, ic[j + 1]) for j in np.flatnonzero(lo < sc.min())]
+            best = float(sc.min())
+            if idx:
+                idx = np.concatenate(idx)
+                self._fill(idx)
+                best = min(best, float(np.degrees(
+                    erfa.seps(self.az[idx], self.el[idx], a, e)).min()))
+            out[i] = best - self.margin_deg
+        return out
+
+
 def window_sun_separation_deg(v: dict, epoch, az_deg, el_deg) -> np.ndarray:
     """The closest the Sun comes to each held direction ``(az_deg, el_deg)`` (arrays) within
     ``track_window_s`` from ``epoch``, on the held-point rule's 10-s grid, less that rule's
-    half step (:func:`held_point_sun_reason`); one Sun track for every point."""
-    from antenna_pointing.core.targets import BodySource
-    t = np.arange(0.0, v['track_window_s'] + 10.0, 10.0)
-    saz, sel = BodySource('sun', site_from(v), epoch).position(t)
-    az = np.radians(np.atleast_1d(np.asarray(az_deg, dtype=float)))[:, None]
-    el = np.radians(np.atleast_1d(np.asarray(el_deg, dtype=float)))[:, None]
-    sep = np.degrees(erfa.seps(np.radians(saz)[None, :], np.radians(sel)[None, :], az, el))
-    # (the rule's margin for a held point: half the Sun's step, 15 deg/h over 10 s)
-    return sep.min(axis=1) - 0.5 * (15.0 / 3600.0) * 10.0
+    half step (:func:`held_point_sun_reason`; :class:`SunWindow`)."""
+    return SunWindow(v, epoch).min_sep_deg(az_deg, el_deg)
 
 
 @dataclasses.dataclass
 class SunClearHold:
     """:func:`sun_clear_hold`'s choice: the point (az on its wrap branch), what commands it
     (a ``fixed`` profile or its ``slew_route``), whether it is clear of the Sun by the
-    held-point rule (False: the fallback, the point farthest from the Sun) and the closest
-    the Sun comes to it within the window (deg)."""
+    held-point rule (False: the fallback, the best reached on a path clear of the Sun) and the
+    closest the Sun comes to it within the window (deg); ``stays``: the point is where the
+    antenna can stop (no farther point had a clear path there); ``unreachable``: a point in
+    reach is clear of the Sun, but no slew there is."""
     az_deg: float
     el_deg: float
     profile: object
     source: str
     clear: bool
     min_sep_deg: float
+    stays: bool = False
+    unreachable: bool = False
 
 
 def sun_clear_hold(v: dict, epoch, start: tuple[float, float], rate: tuple[float, float],
@@ -548,41 +626,60 @@ def sun_clear_hold(v: dict, epoch, start: tuple[float, float], rate: tuple[float
       :data:`SUN_GRID_TRIES` tried each.
 
     None clear (review helper-142, F2: the STOW it fell back on, unchecked, was inside the zone
-    for 3830 s): the best there is, the point (of those, and the held point itself) the Sun
-    keeps farthest from over the window, on a slew clear of the Sun if one of the
-    :data:`SUN_FALLBACK_TRIES` farthest has one (else the farthest, direct), ``clear`` False.
-    None only with the zone off."""
+    for 3830 s): the best there is, of those, the held point and where the antenna can stop
+    (its stopping point at ``rate``, whose path, the braking, is the antenna's anyway), farthest
+    from the Sun over the window first, the first with a slew there clear of the Sun; at worst
+    the stopping point, ``clear`` False. Never a path that is not checked: "the farthest,
+    direct" swept the dish 3.61 deg from the Sun, 24 s inside a 10-deg zone, where staying
+    was clear for 730 s (review helper-152, F1). At most :data:`SUN_ROUTE_TRIES` slews are
+    planned, the Sun sampled once (:class:`SunWindow`). None only with the zone off."""
     zone = v['sun_avoidance_deg']
     if not zone > 0.0:
         return None
     lim = limits_from(v)
+    win = SunWindow(v, epoch)
+    routes = {}                     # (az, el) rounded: (profile, source) or None
+    budget = [SUN_ROUTE_TRIES]
+    unreachable = [False]           # a clear point with no clear slew there
 
     def inside(az, el):
         return lim.az_min_deg <= az <= lim.az_max_deg and lim.el_min_deg <= el <= lim.el_max_deg
 
+    def key_of(az, el):
+        return (round(az, 6), round(el, 6))
+
     def route(az, el):              # (profile, source), None if no slew there is clear
-        try:
-            plan = slew_path_plan(v, epoch, start, (az, el), rate=rate)
-        except TrackRefused:
-            return None
-        if plan is None:
-            return make_profile('fixed', az_deg=az, el_deg=el), 'fixed'
-        return plan.route, 'slew_route'
+        key = key_of(az, el)
+        if key not in routes:
+            if budget[0] <= 0:
+                return None
+            budget[0] -= 1
+            try:
+                plan = slew_path_plan(v, epoch, start, (az, el), rate=rate, inside_ok=True)
+            except TrackRefused:
+                routes[key] = None
+            else:
+                routes[key] = ((make_profile('fixed', az_deg=az, el_deg=el), 'fixed')
+                               if plan is None else (plan.route, 'slew_route'))
+        return routes[key]
 
     tried = set()
 
     def first_clear(cands):
         for az, el in cands:
-            key = (round(az, 6), round(el, 6))
+            key = key_of(az, el)
             if key in tried or not inside(az, el):
                 continue
             tried.add(key)
-            if held_point_sun_reason(v, epoch, az, el):
+            if budget[0] <= 0:
+                return None
+            sep = float(win.min_sep_deg(az, el)[0])
+            if sep < zone:
                 continue
             how = route(az, el)
             if how is not None:
-                return SunClearHold(az, el, how[0], how[1], True,
-                                    float(window_sun_separation_deg(v, epoch, az, el)[0]))
+                return SunClearHold(az, el, how[0], how[1], True, sep)
+            unreachable[0] = True
         return None
 
     near = []
@@ -595,38 +692,49 @@ def sun_clear_hold(v: dict, epoch, start: tuple[float, float], rate: tuple[float
     found = first_clear(near)
     if found is not None:
         return found
-    pool_az, pool_el = [p[0] for p in near] + [az_deg], [p[1] for p in near] + [el_deg]
+    pool = [p for p in near if inside(*p)] + [(az_deg, el_deg)]
+    pool_sep = [win.coarse_deg([p[0] for p in pool], [p[1] for p in pool])]
     for step in SUN_GRID_STEPS_DEG:
         # (the limits themselves on it: the corner farthest from the Sun is often the best)
         ga, ge = (np.linspace(lo, hi, max(2, int(math.ceil((hi - lo) / step)) + 1))
                   for lo, hi in ((lim.az_min_deg, lim.az_max_deg),
                                  (lim.el_min_deg, lim.el_max_deg)))
         gaz, gel = (x.ravel() for x in np.meshgrid(ga, ge))
-        sep = window_sun_separation_deg(v, epoch, gaz, gel)
-        pool_az += list(gaz)
-        pool_el += list(gel)
+        # (the coarse samples' value is at least the rule's: every point clear by the rule
+        # passes; first_clear checks each on the rule's samples)
+        sep = win.coarse_deg(gaz, gel)
+        pool += list(zip(gaz, gel))
+        pool_sep.append(sep)
         ok = np.flatnonzero(sep >= zone)
         cost = np.maximum(np.abs(gaz[ok] - start[0]), np.abs(gel[ok] - start[1]))
         order = ok[np.argsort(cost, kind='stable')][:SUN_GRID_TRIES]
         found = first_clear(zip(gaz[order], gel[order]))
         if found is not None:
             return found
-    # nothing clear: the farthest from the Sun, on a clear slew if one of them has one
-    pool_az, pool_el = np.asarray(pool_az), np.asarray(pool_el)
-    keep = [i for i in range(len(pool_az)) if inside(pool_az[i], pool_el[i])
-            or i == len(near)]                  # (the held point itself)
-    sep = window_sun_separation_deg(v, epoch, pool_az[keep], pool_el[keep])
-    best = [keep[i] for i in np.argsort(-sep, kind='stable')]
-    sep_of = dict(zip(keep, sep))
-    for i in best[:SUN_FALLBACK_TRIES]:
-        how = route(float(pool_az[i]), float(pool_el[i]))
+    # nothing clear on a clear slew: down the pool, farthest from the Sun first, to where the
+    # antenna can stop (its path the braking, the antenna's whatever it is commanded)
+    acc = (lim.az_accel_limit_deg_s2, lim.el_accel_limit_deg_s2)
+    stay = (min(max(stopping_point_deg(start[0], rate[0], acc[0]), lim.az_min_deg),
+                lim.az_max_deg),
+            min(max(stopping_point_deg(start[1], rate[1], acc[1]), lim.el_min_deg),
+                lim.el_max_deg))
+    pool.append(stay)
+    pool_sep.append(win.coarse_deg(stay[0], stay[1]))
+    sep = np.concatenate(pool_sep)
+    for i in np.argsort(-sep, kind='stable'):
+        az, el = (float(x) for x in pool[i])
+        if i == len(pool) - 1 or (key_of(az, el) not in routes and budget[0] <= 0):
+            break
+        how = route(az, el)
         if how is not None:
-            return SunClearHold(float(pool_az[i]), float(pool_el[i]), how[0], how[1], False,
-                                float(sep_of[i]))
-    i = best[0]
-    az, el = float(pool_az[i]), float(pool_el[i])
-    return SunClearHold(az, el, make_profile('fixed', az_deg=az, el_deg=el), 'fixed', False,
-                        float(sep_of[i]))
+            s = float(win.min_sep_deg(az, el)[0])
+            return SunClearHold(az, el, how[0], how[1], s >= zone, s,
+                                unreachable=unreachable[0])
+        if sep[i] >= zone and float(win.min_sep_deg(az, el)[0]) >= zone:
+            unreachable[0] = True
+    s = float(win.min_sep_deg(*stay)[0])
+    return SunClearHold(stay[0], stay[1], make_profile('fixed', az_deg=stay[0], el_deg=stay[1]),
+                        'fixed', s >= zone, s, stays=True, unreachable=unreachable[0])
 
 
 def held_from_s(profile) -> float | None:
@@ -996,9 +1104,8 @@ class TrajectoryPredictNode(Node):
             run = self._run_now()
             stop = Active(make_profile('fixed', az_deg=here[0], el_deg=here[1]),
                           'STOP', 'fixed', 'stop', self._now_ns(), run=run)
-            # the node's own hold: checked for the Sun as every held point is, from the next
-            # check on (the Sun walked into it, 0.00 deg: review helper-142, F3)
-            stop.sun_hold = True
+            # (the node's own hold: checked for the Sun as every held point is, from the next
+            # check on; the Sun walked into it, 0.00 deg: review helper-142, F3)
             with self._lock:
                 self._candidate = stop
             self.get_logger().warning(f'sun_avoidance_deg {zone:g}: the track stops ({why})')
@@ -1014,9 +1121,12 @@ class TrajectoryPredictNode(Node):
                 elif getattr(self, 'active', None) is not None and \
                         self.active.mode in ('TRACK', 'TEST'):
                     self.active.target = changes['target_name']
-        if any(k in SUN_CHECK_KEYS for k in changes):
+        old = getattr(getattr(self, 'params', None), 'values', {})
+        if any(k in SUN_CHECK_KEYS and changes[k] != old.get(k) for k in changes):
             # a held point's Sun check is made again at the next _replan_check, within 1 s,
-            # not at its half-window deadline (review helper-142, F3)
+            # not at its half-window deadline (review helper-142, F3); only for a value that
+            # changed (a weather feed setting pressure_hpa forced a search every second:
+            # review helper-152, F3)
             self._hold_checked = None
         if not any(k in PROFILE_KEYS for k in changes):
             return None
@@ -1227,10 +1337,13 @@ class TrajectoryPredictNode(Node):
           row (checked when it was built, not once it ran out: the same 2590 s, review
           helper-142, F1), a step after its step, a fixed TRACK, an operator's SLEW point (each
           checked for the window from its start, not past it);
-        * the node's own holds (:attr:`Active.sun_hold`): the point this check left one for,
-          and the STOP of a raised Sun zone (the Sun walked into it, review helper-142, F3).
+        * the node's own holds, whatever their mode: the point this check left one for, the
+          STOP of a raised Sun zone (the Sun walked into it, review helper-142, F3), the STOPs
+          of a start-up acquisition, a sim-epoch plan or a start over that failed (review
+          helper-152, F2).
 
-        Not an operator's STOP or STOW (never refused or moved; ERROR while inside). A change
+        Not an operator's STOP or STOW (:attr:`Active.operator_hold`: never refused or moved;
+        ERROR while inside). A change
         of :data:`SUN_CHECK_KEYS` checks again at the next call (``_validate``). If the Sun
         comes to the held point, the command leaves it at once (a table's or a plan's last
         minutes are lost, not the time to get away): a SLEW (target ``sun_avoidance``) to the
@@ -1249,12 +1362,12 @@ class TrajectoryPredictNode(Node):
             if r is None or r[0] != a.t0_ns:
                 return False        # (re-planned before its end: its plan covers it)
             end_s = getattr(a.profile, 't_los_s', elapsed)
-        elif a.sun_hold or a.mode in ('TRACK', 'TEST', 'SLEW'):
+        elif a.operator_hold:
+            return False            # (an operator's STOP, STOW)
+        else:
             end_s = held_from_s(a.profile)
             if end_s is None:
                 return False        # (it moves on: a ramp, a sine)
-        else:
-            return False            # (an operator's STOP, STOW)
         if elapsed < end_s - min(REPLAN_MARGIN_S, 0.25 * window):
             return False
         h = self._hold_checked
@@ -1294,13 +1407,22 @@ class TrajectoryPredictNode(Node):
         if off.clear:
             why += f': SLEW off the Sun\'s path to az {off.az_deg:.2f} el {off.el_deg:.2f}'
         else:
-            why += (f': no point in reach is clear of the Sun: SLEW to the farthest from it, '
-                    f'az {off.az_deg:.2f} el {off.el_deg:.2f} (the Sun within '
-                    f'{max(off.min_sep_deg, 0.0):.2f} deg of it in the window; checked again '
-                    f'every {min(0.5 * window, SUN_FALLBACK_RECHECK_S):g} s)')
-        new = Active(off.profile, 'SLEW', off.source, 'sun_avoidance', now_ns,
+            # (a clear point with no clear path to it is not "no point clear": review
+            # helper-152, F1)
+            why += (': a point in reach is clear of the Sun, but no slew there is'
+                    if off.unreachable else ': no point in reach is clear of the Sun')
+            why += (f': held where the antenna can stop, az {off.az_deg:.2f} el '
+                    f'{off.el_deg:.2f} (no slew farther from the Sun clear of it)'
+                    if off.stays else
+                    f': SLEW to the farthest from it on a path clear of it, az '
+                    f'{off.az_deg:.2f} el {off.el_deg:.2f}')
+            why += (f' (the Sun within {max(off.min_sep_deg, 0.0):.2f} deg of it in the '
+                    f'window; checked again every '
+                    f'{min(0.5 * window, SUN_FALLBACK_RECHECK_S):g} s)')
+        # timed from the search's end, not its start: taken at the next tick, a route was
+        # entered as far along as the search took (review helper-152, F3)
+        new = Active(off.profile, 'SLEW', off.source, 'sun_avoidance', self._now_ns(),
                      run=self._run_now())
-        new.sun_hold = True
         with self._lock:
             if self._candidate is not None:     # (a request since: it stands)
                 return False
@@ -1345,6 +1467,7 @@ class TrajectoryPredictNode(Node):
                     raise ValueError('STOP needs the encoder position (no /encoder yet)')
                 new = Active(self._stop_profile(),
                              'STOP', 'fixed', 'stop', now_ns)
+                new.operator_hold = True        # (never moved for the Sun)
             elif mode in ('SLEW', 'STOW'):
                 az, el = ((request.az_deg, request.el_deg) if mode == 'SLEW'
                           else (v['stow_az_deg'], stow_elevation(v)))
@@ -1415,6 +1538,8 @@ class TrajectoryPredictNode(Node):
                         self.get_logger().warning('SLEW: no /encoder yet, the path to the '
                                                   'point is not checked for the Sun')
                 new = Active(profile, mode, source, request.target or mode.lower(), now_ns)
+                # (an operator's STOW is never moved for the Sun; a SLEW point is checked)
+                new.operator_hold = mode == 'STOW'
             elif mode == 'TRACK':
                 target = request.target or v['profile']
                 if target not in PROFILES:
@@ -1686,8 +1811,12 @@ class TrajectoryPredictNode(Node):
                 self.enc_az, self.enc_el, h.az_deg, h.el_deg)) < PATH_TOLERANCE_DEG)
             if not self.params.values['sun_avoidance_deg'] > 0.0 or (h.clear and there):
                 st.level = max(st.level, DiagnosticStatus.WARN)
-                st.message = (f'{h.what}: moved off the Sun\'s path at az {h.az_deg:.2f} el '
-                              f'{h.el_deg:.2f} (a TRACK is the operator\'s); ' + st.message)
+                # (not "moved off" before it is there, the zone turned off on the way:
+                # review helper-152)
+                done = ('moved off the Sun\'s path at' if there else
+                        'moving off the Sun\'s path (sun_avoidance_deg 0: no longer checked) to')
+                st.message = (f'{h.what}: {done} az {h.az_deg:.2f} el {h.el_deg:.2f} (a '
+                              'TRACK is the operator\'s); ' + st.message)
             else:
                 st.level = DiagnosticStatus.ERROR
                 st.message = f'{h.why}; ' + st.message
