@@ -1574,14 +1574,10 @@ def test_the_points_beside_a_held_point_near_the_zenith_are_their_distance_off_i
                 assert abs(float(great_circle_deg(100.0, el, az2, el2)) - 5.0 * k) < 1e-6
 
 
-def test_a_tle_line_alone_is_refused_while_tle_is_tracked(closing, monkeypatch):
-    """Audit helper-144 R4: while profile tle was tracked, a lone tle_line1 of an updated TLE
-    (the same satellite, a day newer) was planned with the old line 2, a pair that is
-    neither, and commanded (el 58.7 -> 6.0). A line alone is refused with the reason; the
-    pair set atomically is taken, and so is a line set again unchanged or a line 1 of the
-    same satellite and epoch."""
+def _tle_track(closing, monkeypatch):
+    """trajectory_predict tracking LEO_TLE's 85-deg pass, 10 s into it, /diagnostics captured:
+    ``(drive, a TLE of the same satellite one day newer)``."""
     import datetime as dt
-    from rclpy.parameter import Parameter
     from antenna_pointing.core.scenarios_targets import LEO_TLE
     from antenna_pointing.core.targets import format_tle
     n = 14.125
@@ -1590,26 +1586,122 @@ def test_a_tle_line_alone_is_refused_while_tle_is_tracked(closing, monkeypatch):
     t0 = int(dt.datetime(2024, 3, 20, 0, 14, tzinfo=dt.timezone.utc).timestamp()) * 10**9
     d = _Drive(closing, {'profile': 'tle', 'tle_line1': LEO_TLE[0], 'tle_line2': LEO_TLE[1]},
                monkeypatch, t0)
+    d.diags = []
+    d.node.pub_diag.publish = d.diags.append
     d.encoder(0.0, 45.0)
     d.tick()
     m = d.run(10.0, dt_s=1.0)
-    el_before = m.el_deg
-    assert el_before > 50.0
-    r = d.set(tle_line1=new[0])[0]
-    assert not r.successful and 'set tle_line1 and tle_line2 together, atomically' in r.reason
-    assert d.node.params.values['tle_line1'] == LEO_TLE[0]
-    assert not d.set(tle_line2=new[1])[0].successful
+    assert m.el_deg > 50.0
+    return d, new
+
+
+def _tracked_tle(d):
+    """The (line 1, line 2) of the TLE the active track is planned with."""
+    src = d.node.active.profile.source
+    return src.line1, src.line2
+
+
+def _follows(d, a):
+    """The next command is the Active ``a``'s plan (the track it was: not planned again)."""
     m = d.tick(1.0)
-    assert abs(m.el_deg - el_before) < 1.0          # still the old TLE's pass, not el 6
-    assert d.set(tle_line1=LEO_TLE[0])[0].successful            # unchanged
+    s = a.profile.sample((d.t - a.t0_ns) * 1e-9)
+    assert d.node.active is a
+    assert (m.az_deg, m.el_deg) == pytest.approx((s.az_deg, s.el_deg), abs=1e-9)
+    return m
+
+
+@pytest.mark.parametrize('first', [1, 2])
+def test_a_tle_set_one_line_at_a_time_is_tracked_once_both_are_in(closing, monkeypatch,
+                                                                  first):
+    """Audit helper-144 R4: while profile tle was tracked, a lone tle_line1 of an updated TLE
+    (the same satellite, a day newer) was planned with the old line 2, a pair that is
+    neither, and commanded (el 58.7 -> 6.0); then refused, so ``ros2 param set`` (one value a
+    request) could not update a tracked TLE at all. The first line is taken and waits (the
+    track keeps the old TLE, its command the old plan's, a re-plan too; WARN on /diagnostics
+    naming what it waits for), the second puts the new TLE on the track."""
+    from antenna_pointing.core.scenarios_targets import LEO_TLE
+    from diagnostic_msgs.msg import DiagnosticStatus
+    d, new = _tle_track(closing, monkeypatch)
+    second = 3 - first
+    old_track = d.node.active
+    assert _tracked_tle(d) == LEO_TLE
+    assert d.set(**{f'tle_line{first}': new[first - 1]})[0].successful
+    assert d.node.params.values[f'tle_line{first}'] == new[first - 1]
+    _follows(d, old_track)
+    st = _diag(d)
+    assert st.level == DiagnosticStatus.WARN
+    assert (f'tle_line{first} set; waiting for a matching tle_line{second} (the track keeps '
+            'the old TLE, epoch 2024-03-20T00:00:00Z)') in st.message
+    # a re-plan (as _replan_check asks), or a STOP and a TRACK, while it waits: the old TLE
+    assert d.set(profile='tle')[0].successful
+    d.tick(1.0)
+    assert _tracked_tle(d) == LEO_TLE
+    assert d.mode('STOP').accepted and d.mode('TRACK').accepted
+    d.tick(1.0)
+    assert _tracked_tle(d) == LEO_TLE
+    _follows(d, d.node.active)
+    # the second line: the new TLE tracked, the WARN gone
+    assert d.set(**{f'tle_line{second}': new[second - 1]})[0].successful
+    d.tick(1.0)
+    assert _tracked_tle(d) == new
+    _follows(d, d.node.active)
+    assert 'waiting for a matching' not in _diag(d).message
+
+
+@pytest.mark.parametrize('first,other', [
+    (1, 'satellite'),   # line 1 of the new TLE, then a line 2 of another satellite
+    (2, 'satellite'),   # line 2 of the new TLE, then a line 1 of another satellite
+    (1, 'age')])        # a TLE 10 days old, one line at a time
+def test_a_tle_line_that_makes_no_tle_with_the_waiting_one_is_refused(closing, monkeypatch,
+                                                                      first, other):
+    """Audit helper-144 R4: the line that completes a pair is checked with the one waiting
+    as a TLE set in one request: one of another satellite, or a TLE too old, is refused with
+    the reason; the old track runs on and /diagnostics warns with the reason, the first line
+    still waiting (the right line then completes it). Set in one request the pair is tracked
+    at once, and so is a line 1 of the same satellite and epoch alone."""
+    from rclpy.parameter import Parameter
+    from antenna_pointing.core.scenarios_targets import LEO_TLE, WRAP_TLE
+    from antenna_pointing.core.targets import format_tle
+    from diagnostic_msgs.msg import DiagnosticStatus
+    d, new = _tle_track(closing, monkeypatch)
+    second = 3 - first
+    old_track = d.node.active
+    if other == 'satellite':
+        lines, bad, why = new, WRAP_TLE[second - 1], 'satellite numbers differ'
+    else:
+        lines = format_tle(99001, "2024-03-10T00:00:00Z", 98.74, 237.9689 - 9.856, 0.0012,
+                           90.0, 123.0, 14.125)
+        bad, why = lines[second - 1], 'days from its epoch'
+    assert d.set(**{f'tle_line{first}': lines[first - 1]})[0].successful
+    r = d.set(**{f'tle_line{second}': bad})[0]
+    assert not r.successful and why in r.reason and f'tle_line{second} refused' in r.reason
+    assert d.node.params.values[f'tle_line{second}'] == LEO_TLE[second - 1]
+    assert d.node.params.values[f'tle_line{first}'] == lines[first - 1]
+    _follows(d, old_track)
+    st = _diag(d)
+    assert st.level == DiagnosticStatus.WARN
+    assert f'waiting for a matching tle_line{second}' in st.message and why in st.message
+    if other == 'satellite':            # the right line completes it
+        assert d.set(**{f'tle_line{second}': new[second - 1]})[0].successful
+        d.tick(1.0)
+        assert _tracked_tle(d) == new
+        assert 'waiting for a matching' not in _diag(d).message
+    # atomically: tracked at once (back to the old TLE here)
+    res = d.node.set_parameters_atomically([Parameter('tle_line1', value=LEO_TLE[0]),
+                                            Parameter('tle_line2', value=LEO_TLE[1])])
+    assert res.successful
+    d.tick(1.0)
+    assert _tracked_tle(d) == LEO_TLE
+    assert 'waiting for a matching' not in _diag(d).message
+    # a line 1 of the same satellite and epoch (another element set number) makes a TLE
+    # with the line 2 tracked: tracked at once
     same_epoch = format_tle(99001, "2024-03-20T00:00:00Z", 98.74, 237.9689, 0.0012, 90.0,
                             0.0, 14.125, elset=998)
     assert same_epoch[0] != LEO_TLE[0] and same_epoch[1][:63] == LEO_TLE[1][:63]
     assert d.set(tle_line1=same_epoch[0])[0].successful
-    res = d.node.set_parameters_atomically([Parameter('tle_line1', value=new[0]),
-                                            Parameter('tle_line2', value=new[1])])
-    assert res.successful
-    assert d.node.params.values['tle_line2'] == new[1]
+    d.tick(1.0)
+    assert _tracked_tle(d) == (same_epoch[0], LEO_TLE[1])
+    assert 'waiting for a matching' not in _diag(d).message
 
 
 def test_a_dsn_table_in_seconds_keeps_its_time_over_stop_and_track(closing, monkeypatch,

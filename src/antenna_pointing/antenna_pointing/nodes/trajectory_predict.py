@@ -120,8 +120,10 @@ PARAMS = [
               '[, rates]; rows in seconds count from its first TRACK, kept until this is set '
               'again).'),
     ParamSpec('tle_line1', '', 'tle: line 1 of the two-line element set. While profile tle '
-              'is in use, set both lines in one ~/set_parameters_atomically request; a line '
-              'alone is refused unless unchanged (line 1: or of the same satellite and epoch).'),
+              'is in use, a line set alone that differs from the tracked TLE is taken and '
+              'waits for the other (WARN on /diagnostics; the track keeps the old TLE), then '
+              'the pair is checked and tracked; a second line that does not make a TLE with '
+              'it is refused (a line 1 of the same satellite and epoch is tracked at once).'),
     ParamSpec('tle_line2', '', 'tle: line 2 of the two-line element set (with tle_line1: '
               'see there).'),
     ParamSpec('target_name', '', 'Name shown in /pointing_command.target.'),
@@ -758,23 +760,21 @@ def acquisition_plan(v: dict, epoch, start: tuple[float, float] | None,
     return AcquisitionRoute(plan.route, profile, plan.name), plan
 
 
-def lone_tle_line_reason(i: int, line: str, old: tuple[str, str]) -> str | None:
-    """Why ``tle_line{i}`` = ``line`` must not be set alone while ``tle`` is the profile
-    (``old``: the lines set now), or None: the same line, or a line 1 of the same satellite
-    and epoch (the line 2 set is of that epoch). Built with the other, old line, an updated
-    TLE set one line at a time was planned as a pair that is neither (the new epoch with the
-    old mean anomaly: 69 deg off for a one-day update) and commanded: el 58.7 -> 6.0 (audit
-    helper-144 R4). Line 2 carries no epoch: a line 2 alone is taken only unchanged."""
-    cur = old[i - 1]
-    if line.strip() == cur.strip():
-        return None
-    if (i == 1 and len(line) >= 32 and len(cur) >= 32 and line[2:7] == cur[2:7]
-            and line[18:32] == cur[18:32]):
-        return None
-    return (f'tle_line{i} alone while profile tle is in use: it would be planned with the '
-            f'tle_line{3 - i} set now (another TLE: a pair that is neither); set tle_line1 '
-            'and tle_line2 together, atomically (one ~/set_parameters_atomically request; '
-            'a set_parameters request applies its values one by one)')
+def tle_same_epoch(line1: str, cur: str) -> bool:
+    """Whether the TLE line 1 ``line1`` is of the satellite and epoch of the line 1 ``cur``
+    (an element set number changed, say): it makes a TLE with ``cur``'s line 2."""
+    return (len(line1) >= 32 and len(cur) >= 32 and line1[2:7] == cur[2:7]
+            and line1[18:32] == cur[18:32])
+
+
+def tle_epoch_text(line1: str) -> str:
+    """The epoch of the TLE line 1 ``line1`` as UTC text (``?`` if it has none)."""
+    try:
+        yy, day = int(line1[18:20]), float(line1[20:32])
+    except (TypeError, ValueError):
+        return '?'
+    t = dt.datetime(1900 + yy + (100 if yy < 57 else 0), 1, 1) + dt.timedelta(days=day - 1.0)
+    return f'{t:%Y-%m-%dT%H:%M:%S}Z'
 
 
 def check_predicts_file(path: str) -> None:
@@ -923,6 +923,11 @@ class TrajectoryPredictNode(Node):
         #: set again (audit helper-144 R5)
         self._table_origin = None
         self._predicts_sets = 0
+        #: the TLE (line 1, line 2) profile tle is planned with while it is the profile (None
+        #: otherwise), and why the line that completed a pair with a waiting line was refused
+        #: (''): a line set alone waits for the other (:meth:`_validate`, audit helper-144 R4)
+        self._tle_pair = None
+        self._tle_refused = ''
         self.enc_az = self.enc_el = None
         self.enc_rate = (0.0, 0.0)
         self.last_msg = None             # the last /pointing_command published
@@ -1038,6 +1043,85 @@ class TrajectoryPredictNode(Node):
 
     # -- parameters -------------------------------------------------------------------------
     def _validate(self, candidate: dict, changes: dict) -> str | None:
+        """A change of the parameters (:meth:`_validate_profile`), with the TLE lines of
+        profile tle taken one at a time: while it is the profile, a line set alone that
+        differs from the tracked TLE's (:attr:`_tle_pair`) is checked on its own
+        (:func:`check_tle_line`) and taken, and the track keeps the old TLE, waiting for the
+        other line (WARN on /diagnostics); the line that makes both differ completes the pair,
+        checked and planned as a TLE set in one request, refused with the reason if it is not
+        one (a line of another satellite, a TLE too old: the first line waits on). A line 1 of
+        the same satellite and epoch makes a TLE with the line 2 tracked: planned at once.
+        Built with the other, old line, an updated TLE set one line at a time was planned as a
+        pair that is neither (the new epoch with the old mean anomaly: 69 deg off for a one-day
+        update) and commanded: el 58.7 -> 6.0; refused instead, ``ros2 param set`` (one value
+        a request) and ``ros2 param load`` (one value at a time) could not update a tracked
+        TLE at all (audit helper-144 R4)."""
+        lone = [i for i in (1, 2) if f'tle_line{i}' in changes]
+        pair = self._tle_pair if candidate['profile'] == 'tle' else None
+        planned, completes = candidate, None
+        if pair is not None and len(lone) == 1:
+            i = lone[0]
+            line = changes[f'tle_line{i}']
+            reason = check_tle_line(i, line)
+            if reason:
+                return f'tle_line{i}: {reason}'
+            differ = [k for k in (1, 2)
+                      if candidate[f'tle_line{k}'].strip() != pair[k - 1].strip()]
+            if len(differ) == 2:            # (the other one waited: the pair is in)
+                completes = i
+            elif not (differ == [1] and tle_same_epoch(candidate['tle_line1'], pair[0])):
+                # (the line waits: planned, and tracked, with the TLE tracked)
+                planned = {**candidate, 'tle_line1': pair[0], 'tle_line2': pair[1]}
+                changes = {k: x for k, x in changes.items() if k != f'tle_line{i}'}
+                self._tle_refused = ''
+        elif pair is not None and not lone and any(
+                candidate[f'tle_line{k}'].strip() != pair[k - 1].strip() for k in (1, 2)):
+            # (a line waits: a re-plan, a TRACK, another change plans the TLE tracked)
+            planned = {**candidate, 'tle_line1': pair[0], 'tle_line2': pair[1]}
+        reason = self._validate_profile(planned, changes)
+        if reason is not None:
+            if completes is not None:
+                # (the line that completes the pair is refused, the first one set waits on:
+                # the old track runs, WARN naming why)
+                j = 3 - completes
+                self._tle_refused = (f'tle_line{completes} refused: with the tle_line{j} set '
+                                     f'before it, {reason}')
+                reason = f'{self._tle_refused}; {self._tle_waiting_text(j)}'
+            return reason
+        was = self._tle_pair
+        self._tle_pair = ((planned['tle_line1'], planned['tle_line2'])
+                          if candidate['profile'] == 'tle' else None)
+        waiting = self._tle_waiting(candidate)
+        if waiting is None:
+            self._tle_refused = ''
+            if completes is not None or (lone and was is not None and self._tle_pair != was):
+                self.get_logger().info(f'tle: the new TLE (epoch '
+                                       f'{tle_epoch_text(self._tle_pair[0])}) is tracked')
+        elif lone:
+            self.get_logger().warning(self._tle_waiting_text(waiting))
+        return None
+
+    def _tle_waiting(self, v: dict) -> int | None:
+        """The TLE line (1, 2) of the parameters ``v`` set alone and waiting for the other
+        while profile tle is tracked (:meth:`_validate`), or None."""
+        pair = self._tle_pair
+        if pair is None or v['profile'] != 'tle':
+            return None
+        differ = [k for k in (1, 2) if v[f'tle_line{k}'].strip() != pair[k - 1].strip()]
+        return differ[0] if len(differ) == 1 else None
+
+    def _tle_waiting_text(self, i: int) -> str:
+        return (f'tle_line{i} set; waiting for a matching tle_line{3 - i} (the track keeps the '
+                f'old TLE, epoch {tle_epoch_text(self._tle_pair[0])})')
+
+    def _tle_planned(self, v: dict) -> dict:
+        """The parameters ``v`` as a plan takes them: the TLE tracked while a line waits for
+        the other (:meth:`_validate`)."""
+        if self._tle_waiting(v) is None:
+            return v
+        return {**v, 'tle_line1': self._tle_pair[0], 'tle_line2': self._tle_pair[1]}
+
+    def _validate_profile(self, candidate: dict, changes: dict) -> str | None:
         if 'target_name' in changes:    # the name of what is tracked: at once (it lagged one
             with self._lock:            # change behind, and alone it never reached the output)
                 c = self._candidate
@@ -1068,13 +1152,6 @@ class TrajectoryPredictNode(Node):
                     reason = check_tle_line(i, line)
                     if reason:
                         raise ValueError(f'tle_line{i}: {reason}')
-            lone = [i for i in (1, 2) if f'tle_line{i}' in changes]
-            if candidate['profile'] == 'tle' and len(lone) == 1:
-                v_now = self.params.values
-                reason = lone_tle_line_reason(lone[0], changes[f'tle_line{lone[0]}'],
-                                              (v_now['tle_line1'], v_now['tle_line2']))
-                if reason:
-                    raise ValueError(reason)
             # the epoch of the plan is the instant it starts from (t0_ns): taken after the
             # planning, t0 made the command lag the target by the planning time (0.2 s for a
             # keyhole plan: 155 mdeg on a LEO pass)
@@ -1601,7 +1678,8 @@ class TrajectoryPredictNode(Node):
                 if a.source in TARGET_TYPES and a.source == self.params.values['profile']:
                     try:
                         a.profile, a.unavoidable_error_mdeg = build_profile(
-                            self.params.values, self._utc_now(), self.enc_az)
+                            self._tle_planned(self.params.values), self._utc_now(),
+                            self.enc_az)
                         a.profile = self._acquisition(self.params.values, now_ns, a.profile)
                     except (ValueError, OSError) as exc:      # (a TLE file gone since)
                         # never the start-up plan, made for the wall clock's epoch: hold
@@ -1662,7 +1740,7 @@ class TrajectoryPredictNode(Node):
     def _acquire_from_encoder(self, a: Active, now_ns: int) -> Active:
         """The start-up TRACK planned again from now and the first encoder sample, its
         acquisition checked for the Sun; a STOP at the encoder if it cannot be."""
-        v = self.params.values
+        v = self._tle_planned(self.params.values)
         try:
             profile, err = build_profile(v, self._utc_of(now_ns), self.enc_az)
             profile = self._acquisition(v, now_ns, profile)
@@ -1726,6 +1804,15 @@ class TrajectoryPredictNode(Node):
                 st.message = (f'TLE {age:+.2f} days from its epoch (more than '
                               f'{TLE_AGE_WARN_DAYS:g}: ~0.1 deg per day on a LEO, get a fresh '
                               'one); ' + st.message)
+        waiting = self._tle_waiting(self.params.values)
+        if waiting is not None:
+            # a TLE line set alone: the track keeps the old TLE until the other line makes a
+            # TLE with it (audit helper-144 R4)
+            st.level = max(st.level, DiagnosticStatus.WARN)
+            st.values['tle_waiting_for'] = f'tle_line{3 - waiting}'
+            st.message = (self._tle_waiting_text(waiting)
+                          + (f'; {self._tle_refused}' if self._tle_refused else '')
+                          + '; ' + st.message)
         if a.mode in ('TRACK', 'TEST') and self.last_msg is not None and not self.in_coverage:
             # the command holds a set point: LOS, the end of track_window_s, a predicts table
             # before its first or after its last row, or a profile beyond the limits
