@@ -636,6 +636,37 @@ def test_mcap_scheduling_jitter_is_not_an_interruption_an_offset_is(tmp_path):
         recording_from_mcap(_servo_mcap_timed(tmp_path / "out.mcap", out))
 
 
+@pytest.mark.parametrize('rate_hz, stall_ms', [(200.0, 55.0), (1000.0, 12.0), (50.0, 200.0)])
+def test_mcap_a_burst_of_queued_samples_after_a_stall_is_not_an_interruption(tmp_path, rate_hz,
+                                                                              stall_ms):
+    """Review helper-154, F2: after a stall of the controller's executor the samples queued
+    meanwhile (/encoder RELIABLE, depth 10) are worked in a burst, every tick present; a
+    running median over +-5 ticks stepped with a burst of 6 or more and refused the complete
+    test (200 Hz: a 30-ms stall; 1 kHz: 7 ms). The stamps can only be late: the lower envelope
+    is judged, and a burst of 10 and more ticks passes; an outage of 1.2 periods and one of
+    3 s (also with one tick after it at the end) are still refused."""
+    from antenna_pointing.ident_cli import recording_from_mcap, stamp_interruption_reason
+    period_ms = 1e3 / rate_hz
+    k0 = int(3 * rate_hz)
+
+    def late(k):    # tick k0's callback stalled, the ones queued after it worked 0.2 ms apart
+        j = k - k0
+        return max(0.0, stall_ms + 0.2 * j - j * period_ms) if j >= 0 else 0.0
+    n = int(6 * rate_hz)
+    burst = sum(late(k) > 0 for k in range(1, n + 1))
+    assert burst >= 10, burst
+    rec = recording_from_mcap(_servo_mcap_timed(tmp_path / "burst.mcap",
+                                                _jittered(rate_hz, n, late)))
+    assert len(rec.t) == n and rec.rate_hz == pytest.approx(rate_hz, rel=1e-4)
+    ticks = np.arange(1, n + 1)
+    stamps = np.array([x[1] for x in _jittered(rate_hz, n, lambda k: 0.0)]) - 1000.0
+    for shift in (1.2 * period_ms, 3000.0):
+        out = stamps + np.where(ticks > k0, 1e-3 * shift, 0.0)
+        assert "interrupted" in (stamp_interruption_reason(ticks, out) or ""), shift
+    end = stamps + np.where(ticks == n, 3.0, 0.0)
+    assert "interrupted for 3" in (stamp_interruption_reason(ticks, end) or "")
+
+
 def test_mcap_clock_step_back_is_refused_and_the_plant_rate_is_taken(tmp_path):
     """Review helper-143, F3: a step back of the system clock during a test was accepted and
     the least-squares rate biased (-1.5 s at 50 Hz over 300 s: 50.38 Hz, every identified

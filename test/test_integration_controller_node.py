@@ -838,6 +838,62 @@ def test_a_test_asked_for_again_or_at_start_is_checked_against_the_limits(driver
     assert not res[0].successful and 'ident_el_deg' in res[0].reason
 
 
+def test_a_limit_change_during_a_test_is_judged_on_its_own_elevation_not_a_held_one(driver):
+    """Review helper-154, F1: with an ident_el_deg held for the next test, a soft-limit change
+    during a test was judged on the held value, not on the running test's elevation: (1) a
+    limit that left the running test out went in and it positioned for ever (audit helper-80
+    L1 back); (2) a limit the running test is inside was refused, saying it could never reach
+    its elevation. The limits are judged on the running test's elevation; a held value set
+    against them is refused, naming itself as held; one a limit change leaves out is said on
+    /diagnostics, and the next test is refused until it is set inside."""
+    d = driver()
+    d.tick(5, az=0.0, el=45.0)
+    # (1) a test positioning to EL 30, ident_el_deg 60 held, then el_min_deg 40: refused
+    assert all(r.successful for r in d.set(ident_mode='open_loop', ident_axis='az',
+                                           ident_el_deg=30.0, ident_duration_s=2.0))
+    d.tick(3)
+    assert d.node.ident.phase == 'POSITIONING' and d.node.ident.p.el_deg == 30.0
+    assert d.set(ident_el_deg=60.0)[0].successful
+    res = d.set(el_min_deg=40.0)[0]
+    assert not res.successful and "the running test's elevation" in res.reason, res.reason
+    assert ' 30 not inside the elevation soft limits [40, 90]' in res.reason, res.reason
+    assert d.node.get_parameter('el_min_deg').value != 40.0
+    d.tick(1500)                                 # the running test reaches its elevation
+    assert d.node.ident.phase in ('RUNNING', 'DONE') and abs(d.el - 30.0) < 0.05, d.el
+    # a held value set against the limits: refused, named as held
+    assert d.set(ident_mode='off')[0].successful
+    d.tick(5)
+    assert all(r.successful for r in d.set(ident_mode='open_loop', ident_el_deg=45.0,
+                                           ident_duration_s=60.0))
+    d.tick(3)
+    assert d.node.ident.p.el_deg == 45.0 and d.node.ident.phase != 'DONE'
+    assert d.set(el_max_deg=80.0)[0].successful          # (the running test is inside)
+    res = d.set(ident_el_deg=85.0)[0]
+    assert not res.successful and 'ident_el_deg (held for the next test) 85' in res.reason, \
+        res.reason
+    assert d.set(el_max_deg=90.0)[0].successful
+    # (2) running at EL 45, ident_el_deg 30 held, then el_min_deg 35: taken (the running test
+    # is inside), and the held 30 that it leaves out is said
+    assert d.set(ident_el_deg=30.0)[0].successful
+    res = d.set(el_min_deg=35.0)[0]
+    assert res.successful, res.reason
+    d.tick(1)
+    kv = _diag(d)[1]
+    assert 'ident_el_deg (held for the next test) 30 not inside' in kv['ident_held'], kv
+    assert 'the next test could not reach it' in kv['ident_held'], kv
+    d.tick(1500)                                 # the running test reaches its EL 45
+    assert d.node.ident.phase == 'RUNNING' and abs(d.el - 45.0) < 0.05, d.el
+    # ... and the next test with it is refused; set inside, it goes
+    res = d.set(ident_mode='open_loop')[0]
+    assert not res.successful and 'ident_el_deg 30 not inside' in res.reason, res.reason
+    assert d.set(ident_el_deg=40.0)[0].successful
+    d.tick(1)
+    assert 'not inside' not in d.node.ident_held, d.node.ident_held
+    assert d.set(ident_mode='open_loop')[0].successful
+    d.tick(1)
+    assert d.node.ident.p.el_deg == 40.0
+
+
 def test_a_test_in_the_start_parameters_is_checked_against_the_limits():
     """Review helper-84: at start ident_el_deg was not checked against the elevation limits
     (a test at el_max_deg 88 positioned for ever)."""

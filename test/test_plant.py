@@ -684,3 +684,44 @@ def test_rms_current_window_is_60_s_of_plant_time():
     p.reset(0.0, 45.0)
     ov = p.motor_overload()
     assert ov["rms_motor_current_a"] == (0.0, 0.0) and ov["current_rms_over_rating_steps"] == n
+
+
+@pytest.mark.parametrize("model", ["lmt50m", "rigid", "dsn34m"])
+def test_the_peak_rating_is_computed_outside_the_step_and_only_for_a_nonlinear_axis(
+        monkeypatch, model):
+    """Review helper-154, F3: every plant asked for the peak rating at every step, and the
+    first ask of a process (2 x 4000 drive steps of the 34-m) landed in the first servo tick:
+    34-126 ms, LMT, rigid and linear 34-m included. It is computed in the constructor or in
+    set_params, and only when an axis is nonlinear (the drive effects on)."""
+    from antenna_pointing.core import drive
+    from antenna_pointing.demo import DRIVE_EFFECTS
+    calls = []
+    real = drive.rated_peak_motor_current_a
+    in_step = [False]
+
+    def counted(axis="az"):
+        calls.append((axis, in_step[0]))
+        return real(axis)
+    monkeypatch.setattr(drive, "rated_peak_motor_current_a", counted)
+    original_step = VelocityLoopPlant.step
+
+    def step(self, *a, **kw):
+        in_step[0] = True
+        try:
+            return original_step(self, *a, **kw)
+        finally:
+            in_step[0] = False
+    monkeypatch.setattr(VelocityLoopPlant, "step", step)
+    p = VelocityLoopPlant(PlantConfig(model=model), az_deg=0.0, el_deg=45.0)
+    for _ in range(3):
+        p.step(0.01, 0.01, TICK)
+    assert calls == [], calls                           # linear: never asked for
+    if model == "dsn34m":
+        p.set_params(**DRIVE_EFFECTS)                   # drive effects on: at set_params
+        assert sorted(calls) == [("az", False), ("el", False)], calls
+        for _ in range(3):
+            p.step(0.01, 0.01, TICK)
+        nl = VelocityLoopPlant(PlantConfig(model=model, **DRIVE_EFFECTS))   # constructor
+        nl.step(0.01, 0.01, TICK)
+        assert len(calls) == 4 and not any(inside for _, inside in calls), calls
+        assert nl.motor_overload()["peak_current_rating_a"] == (real("az"), real("el"))

@@ -262,8 +262,18 @@ def recording_from_mcap(path, axis: str | None = None, test: int | None = None):
     return ident.Recording(t, np.asarray(u[axis]), np.asarray(y[axis]), 1.0 / dt, cfg)
 
 
-#: running-median half width of the stamp residuals, ticks (:func:`stamp_interruption_reason`)
-STAMP_SMOOTH_TICKS = 5
+#: the lower envelope of the stamp residuals: a running minimum over this many ticks on either
+#: side of each step, at least (:func:`stamp_interruption_reason`) ...
+STAMP_ENVELOPE_TICKS = 12
+#: ... and over at least this long, s (a burst of queued samples shorter than this passes)
+STAMP_ENVELOPE_S = 0.1
+
+
+def stamp_envelope_ticks(period_s: float) -> int:
+    """The width of the stamps' lower envelope on either side of a step, ticks, at the servo
+    period ``period_s``: the more of :data:`STAMP_ENVELOPE_TICKS` and :data:`STAMP_ENVELOPE_S`
+    (12 ticks at 50 and 100 Hz, 20 at 200 Hz, 100 at 1 kHz)."""
+    return max(STAMP_ENVELOPE_TICKS, int(math.ceil(STAMP_ENVELOPE_S / period_s - 1e-9)))
 
 
 def stamp_interruption_reason(ticks, stamps_s) -> str | None:
@@ -274,16 +284,25 @@ def stamp_interruption_reason(ticks, stamps_s) -> str | None:
     step (above 1.5 servo periods) was refused, and one 5-ms hiccup threw a 5-minute 200-Hz
     test away (review helper-143, F2).  An outage (no servo state while the encoder is lost:
     the tick count stops, the clock does not; audit helper-135, M1) or a forward clock step
-    shifts every later stamp by its length.  So the residual of the stamps against the tick
-    line (the median step the period), smoothed by a running median over
-    +-``STAMP_SMOOTH_TICKS`` ticks (jitter and a few late ticks drop out of it), is judged:
-    a jump of more than a servo period in it is refused, forward as an interruption,
-    backward as the clock stepped back (accepted, a -1.5 s step read a 50-Hz test as
-    50.38 Hz: review helper-143, F3); so is a stamp more than a period before the one before
-    it.  A step below a servo period biases the least-squares rate by under 1.5 periods over
-    the test's length (3e-4 over 5000 ticks).  (Within a few ticks of either end of the test
-    a forward offset is not told from a late stamp.)"""
-    from scipy.ndimage import median_filter
+    shifts every later stamp by its length.  A stall of the controller's executor is not one:
+    the samples queued meanwhile (/encoder is RELIABLE, depth 10) are worked in a burst after
+    it, every tick present, and the stamps come back to the tick line; a running median of the
+    residual over +-5 ticks stepped by several periods with a burst of 6 or more and refused a
+    complete test (30 ms at 200 Hz, 7 ms at 1 kHz; review helper-154, F2).  The stamps are
+    processed in order and can only be late, never early, so the lower edge of the residual
+    against the tick line (the median step the period) is judged: its minimum over the
+    :func:`stamp_envelope_ticks` ticks after each step less that over the ticks up to it (a
+    burst shorter than that, at least 12 ticks and 0.1 s, keeps on-line stamps on both sides,
+    and drops out).  A jump of more than a servo period in it is refused, forward as an
+    interruption, backward as the clock stepped back (accepted, a -1.5 s step read a 50-Hz
+    test as 50.38 Hz: review helper-143, F3); so is a stamp more than a period before the one
+    before it, and one stamp step longer than the envelope's width plus a period (no burst
+    the envelope passes follows so long a stall; it catches a long outage at an end too).
+    A step below a servo period biases the least-squares rate by under 1.5 periods over the
+    test's length (3e-4 over 5000 ticks).  (Within the envelope's width of either end of the
+    test only the long step and the step back are judged: an offset there is not told from
+    late stamps.)"""
+    from numpy.lib.stride_tricks import sliding_window_view
     ticks = np.asarray(ticks)
     s = np.asarray(stamps_s, float)
     ds = np.diff(s)
@@ -298,26 +317,42 @@ def stamp_interruption_reason(ticks, stamps_s) -> str | None:
                 "stamp more than a servo period before the one before it: a step of the "
                 "system clock?): the servo rate read from the stamps would be off; repeat "
                 "the test")
+    width = stamp_envelope_ticks(period)
     resid = s - (ticks - ticks[0]) * period
-    smooth = median_filter(resid, size=2 * STAMP_SMOOTH_TICKS + 1, mode="reflect")
-    jump = np.diff(smooth)
+    inf = np.full(width - 1, np.inf)
+    # up_to[i]: the minimum over ticks i-width+1 .. i; after[i]: over i .. i+width-1 (the
+    # ends: the ticks there are)
+    up_to = sliding_window_view(np.concatenate([inf, resid]), width).min(axis=1)
+    after = sliding_window_view(np.concatenate([resid, inf]), width).min(axis=1)
+    jump = after[1:] - up_to[:-1]           # at step k, between ticks k and k + 1
+    # judged only with the full width on both sides: within it of an end, one late stamp (the
+    # last callback late) or a burst read as an offset; there the long-step rule below
+    jump[:width - 1] = 0.0
+    jump[len(jump) - width + 1:] = 0.0
+    n = int(np.sum(np.abs(jump) > period))
     k = int(np.argmax(np.abs(jump)))
     if abs(jump[k]) <= period:
-        return None
-    n = int(np.sum(np.abs(jump) > period))
-    if jump[k] < 0:
-        return (f"the clock stepped back by {-jump[k]:.3g} s near tick {int(ticks[k])} (the "
+        k = int(np.argmax(ds))
+        if ds[k] <= (width + 1) * period:
+            return None
+        jump_s, where = ds[k] - period, "the stamps after it"
+    else:
+        jump_s, where = float(jump[k]), "every later stamp"
+    if jump_s < 0:
+        # (the envelope steps down up to its width before the step back: the shortest step)
+        k += int(np.argmin(ds[k:k + width + 1]))
+        return (f"the clock stepped back by {-jump_s:.3g} s near tick {int(ticks[k])} (the "
                 f"stamps against the ticks at {period:.4g} s a tick; {n} offset jump(s) above "
                 "a servo period): the servo rate read from the stamps would be off; repeat "
                 "the test")
     # the longest step near the jump (an outage is one step: "3.02 s after tick 400")
-    lo, hi = max(0, k - STAMP_SMOOTH_TICKS), min(len(ds), k + STAMP_SMOOTH_TICKS + 1)
+    lo, hi = max(0, k - width), min(len(ds), k + width + 1)
     j = lo + int(np.argmax(ds[lo:hi]))
-    return (f"the test was interrupted for {ds[j]:.3g} s after tick {int(ticks[j])} (every "
-            f"later stamp {jump[k]:.3g} s off the tick line at {period:.4g} s a tick; {n} "
-            "such offset jump(s) above a servo period; an encoder loss, no servo state being "
-            "published without encoder samples, or a clock step): the stretches before and "
-            "after would be spliced, and the spectra need every sample; repeat the test")
+    return (f"the test was interrupted for {ds[j]:.3g} s after tick {int(ticks[j])} ({where} "
+            f"{jump_s:.3g} s off the tick line at {period:.4g} s a tick; {n} such offset "
+            "jump(s) above a servo period; an encoder loss, no servo state being published "
+            "without encoder samples, or a clock step): the stretches before and after would "
+            "be spliced, and the spectra need every sample; repeat the test")
 
 
 def servo_period_s(ticks, stamps) -> float:

@@ -293,8 +293,10 @@ class VelocityLoopPlant:
         self.current_over_peak_rating_steps = 0
         self.current_over_peak_rating_last_t_s: float | None = None
         self.peak_motor_current_a = [0.0, 0.0]
+        self._peak_rating_a: tuple | None = None    # (:meth:`_update_peak_rating`)
         self._clear_current_window()
         self._build()
+        self._update_peak_rating()
         self.reset(az_deg, el_deg)
 
     # ------------------------------------------------------------------ configuration
@@ -396,6 +398,7 @@ class VelocityLoopPlant:
                         self._u[i] = 0.0
         self._cfg = new
         self._sync_drive(old, snap, structural)
+        self._update_peak_rating()
         if new.seed != old.seed:
             self._rng = np.random.default_rng(new.seed)
 
@@ -476,12 +479,26 @@ class VelocityLoopPlant:
         """Per axis, the peak current rating [A]: :func:`core.drive.rated_peak_motor_current_a`
         (the model's own rated-acceleration current plus friction, with a margin), at least
         the continuous rating i_max."""
-        i_max = self._cfg.max_motor_torque_nm / models.DSN34M_DRIVE.km
-        return tuple(max(i_max, _drive.rated_peak_motor_current_a(a)) for a in ("az", "el"))
+        if self._peak_rating_a is None:     # (asked of a linear plant: computed here, once)
+            i_max = self._cfg.max_motor_torque_nm / models.DSN34M_DRIVE.km
+            self._peak_rating_a = tuple(max(i_max, _drive.rated_peak_motor_current_a(a))
+                                        for a in ("az", "el"))
+        return self._peak_rating_a
+
+    def _update_peak_rating(self) -> None:
+        """The peak rating of the present configuration, computed here (the constructor,
+        :meth:`set_params`: outside :meth:`step`) when an axis is nonlinear, and only then: the
+        first rating of a process simulates 2 x 4000 drive steps (cached per axis by
+        core.drive), and asked for in the first step it took 34-126 ms of every plant's first
+        servo tick, LMT, rigid and linear included (review helper-154, F3)."""
+        self._peak_rating_a = None
+        if nonlinear_axes(self._cfg):
+            self.peak_current_rating_a()
 
     def _count_motor_currents(self) -> None:
         over_peak = False
-        rating = self.peak_current_rating_a()
+        # (set outside the step whenever an axis is nonlinear: _update_peak_rating)
+        rating = self._peak_rating_a
         t_old = self.t_s - _drive.CURRENT_RMS_WINDOW_S
         for i, nl in enumerate(self._nl):
             win, sums = self._current_window[i], self._current_sq_sums[i]

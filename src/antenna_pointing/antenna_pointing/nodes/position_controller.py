@@ -312,7 +312,10 @@ IDENT_PARAMS = [
               'to the pointing commands. The other ident_* set while a test positions or runs '
               'are taken for the next test: the running one keeps the values it started with '
               '(logged and on /diagnostics, ident_held: "takes effect at the next test"; set '
-              'ident_mode again to restart with them). A wind stow or an '
+              'ident_mode again to restart with them). A soft-limit change during a test is '
+              "judged on the running test's elevation; a held ident_el_deg set outside the "
+              'limits is refused, and one a limit change leaves out is named in ident_held '
+              '(ident_mode is refused until it is set inside). A wind stow or an '
               'encoder loss ends a test (ident_phase DONE, ident_reason on /diagnostics says '
               'why; it then holds). Record /servo_state and identify: antenna-pointing '
               'identify FILE.mcap.', choices=IDENT_MODES),
@@ -367,16 +370,19 @@ ALL_PARAMS = (CONTROLLER_PARAMS + NODE_PARAMS + MODEL_BASED_PARAMS + DITHER_PARA
 MAX_CORRECTION_SOURCES = 8
 
 
-def ident_el_reason(v: dict) -> str | None:
+def ident_el_reason(v: dict, el_deg: float | None = None, whose: str = '') -> str | None:
     """Why the white-noise test of parameters ``v`` can never reach ``ident_el_deg``, else
     None: it is not strictly inside the elevation soft limits. The reference was clamped to
     the limit and the test waited for its elevation for ever (audit helper-80, L1); at the
-    limit itself it stopped after 0.12 s (review helper-83)."""
-    el = v['ident_el_deg']
+    limit itself it stopped after 0.12 s (review helper-83). ``el_deg``, if given, is the
+    elevation judged instead of ``v['ident_el_deg']`` (a running test's own), and ``whose``
+    says whose it is, in the reason (review helper-154, F1)."""
+    el = v['ident_el_deg'] if el_deg is None else el_deg
     if v['el_min_deg'] < el < v['el_max_deg']:
         return None
-    return (f"ident_el_deg {el:g} not inside the elevation soft limits [{v['el_min_deg']:g}, "
-            f"{v['el_max_deg']:g}]: the test could never reach its elevation")
+    return (f"{whose or 'ident_el_deg'} {el:g} not inside the elevation soft limits "
+            f"[{v['el_min_deg']:g}, {v['el_max_deg']:g}]: the test could never reach its "
+            'elevation')
 
 
 def ident_clip_warning(v: dict, dt_s: float, whose: str = '') -> str:
@@ -664,7 +670,24 @@ class PositionControllerNode(Node):
                 return reason
             # (a limit change is checked only while a test runs or is pending, not after one
             # ended: review helper-83)
-            reason = ident_el_reason(candidate)
+            if (test is not None and test.phase != 'DONE' and 'ident_mode' not in changes
+                    and not self._ident_restart and not self.params.is_pending('ident_mode')):
+                # a test runs and goes on with its own elevation: the candidate's ident_el_deg
+                # may be one held for the next test. A limit change judged on it went in and
+                # left the running test positioning for ever (audit helper-80 L1 back), or was
+                # refused with a false reason (review helper-154, F1): the limits are judged
+                # against the running test's elevation; a held ident_el_deg set now against
+                # the limits (refused: it names itself as held), and one the new limits leave
+                # out is not a reason to refuse them (limits come first): the tick WARNs that
+                # the next test could not reach it (:meth:`_judge_ident_held`), and ident_mode
+                # is refused until ident_el_deg is set inside
+                reason = ident_el_reason(candidate, test.p.el_deg, "the running test's "
+                                         'elevation (ident_el_deg it started with)')
+                if reason is None and 'ident_el_deg' in changes:
+                    reason = ident_el_reason(candidate, whose='ident_el_deg (held for the next '
+                                             'test)')
+            else:
+                reason = ident_el_reason(candidate)
             if reason:
                 return reason
         if not any(k in CONTROL_KEYS for k in changes):
@@ -1050,6 +1073,13 @@ class PositionControllerNode(Node):
             if diff:
                 held = ('takes effect at the next test: ' + ', '.join(diff)
                         + '; set ident_mode to restart with it')
+                # a limit set since, which the running test's elevation allows, may leave the
+                # held one out: accepted (review helper-154, F1), said here
+                if v['ident_el_deg'] != test.p.el_deg:
+                    out = ident_el_reason(v, whose='ident_el_deg (held for the next test)')
+                    if out:
+                        held += (f'; {out}: the next test could not reach it (ident_mode is '
+                                 'refused until ident_el_deg is set inside)')
         if held != self.ident_held:
             if held:
                 self.get_logger().warning(f'white-noise test: {held}')
