@@ -1842,3 +1842,36 @@ def test_setting_a_site_key_to_its_value_does_not_force_a_sun_recheck(closing, m
     assert d.node._hold_checked is h
     assert d.set(pressure_hpa=v['pressure_hpa'] + 1.0)[0].successful
     assert d.node._hold_checked is None
+
+
+def test_from_inside_the_zone_a_short_exit_is_taken_over_staying_as_the_sun_comes():
+    """Review helper-157 (F1): inside the zone, a move-off slew could come no closer to the
+    Sun than the start (less 0.01 deg): at latitude 20 near midsummer noon, in a 60-deg wrap
+    about the Sun's azimuth, every exit passed 0.03 deg closer, and the search kept the dish
+    where it stood, the Sun then coming within 0.37 deg. From inside, a slew may come as
+    close as the Sun comes to where the antenna can stop, no closer: the exit 10 deg down
+    is taken, clear for the window."""
+    import datetime as dt
+    from antenna_pointing.core.targets import BodySource
+    from antenna_pointing.nodes import trajectory_predict as tp
+    v = {s.name: s.default for s in tp.ALL_PARAMS}
+    v.update(site_lat_deg=20.0, site_lon_deg=0.0, sun_avoidance_deg=5.0)
+    t0 = dt.datetime(2026, 6, 21, 11, 30)
+    sun = BodySource('sun', tp.site_from(v), t0)
+    s0 = float(sun.position([0.0])[0][0])
+    v.update(az_wrap_min_deg=s0 - 30.0, az_wrap_max_deg=s0 + 30.0)
+    lim = tp.limits_from(v)
+    az, el = (float(x[0]) for x in sun.position([2700.0]))
+    az = min(max(tp.wrap_branch_deg(az, lim, 0.5 * (lim.az_min_deg + lim.az_max_deg)),
+                 lim.az_min_deg), lim.az_max_deg)
+    now = (float(x[0]) for x in sun.position([0.0]))
+    sep0 = float(tp.great_circle_deg(az, el, *now))
+    assert sep0 < 5.0                                   # inside the zone already
+    stay_sep = tp.window_sun_separation_deg(v, t0, az, el)
+    assert float(np.atleast_1d(stay_sep)[0]) < 1.0      # staying: the Sun comes within 1 deg
+    off = tp.sun_clear_hold(v, t0, (az, el), (0.0, 0.0), az, el)
+    assert off.clear and not off.stays and off.min_sep_deg >= 5.0, off
+    # the slew there: from inside, no closer to the Sun than staying would have come
+    plan = tp.slew_path_plan(v, t0, (az, el), (off.az_deg, off.el_deg), inside_ok=True,
+                             inside_floor_deg=float(np.atleast_1d(stay_sep)[0]))
+    assert off.source == ('fixed' if plan is None else 'slew_route')

@@ -373,7 +373,8 @@ PATH_TOLERANCE_DEG = 0.1
 
 
 def slew_path_plan(v: dict, epoch, start: tuple[float, float], end: tuple[float, float],
-                   rate: tuple[float, float] = (0.0, 0.0), inside_ok: bool = False):
+                   rate: tuple[float, float] = (0.0, 0.0), inside_ok: bool = False,
+                   inside_floor_deg: float = math.inf):
     """The SLEW from the antenna at ``start`` to ``end`` (az on its wrap branch, el; deg) that
     keeps out of ``sun_avoidance_deg`` of the Sun on the way (:func:`core.wrap.plan_slew`): None
     when the zone is off or the direct slew is clear (the point is commanded and the position
@@ -388,7 +389,10 @@ def slew_path_plan(v: dict, epoch, start: tuple[float, float], end: tuple[float,
       until it was out sent one 4 deg from the Sun through it). ``inside_ok``: one that never
       leaves it, coming no closer, is clear too (the move-off when nothing in reach is out of
       the zone: from the Sun itself the farthest point was refused on every path, review
-      helper-152, F1).
+      helper-152, F1). ``inside_floor_deg``: from inside, a path may come as close as that
+      too (the move-off search passes the closest the Sun comes to where the antenna can stop
+      within the window: a short exit passing 0.03 deg closer than the start was refused,
+      and the dish stayed still while the Sun came within 0.37 deg; review helper-157, F1).
     * The zone is widened by :data:`PATH_TOLERANCE_DEG` for the path, less within that
       distance of the end point (0 there: the point's own check covers it)."""
     zone = v['sun_avoidance_deg']
@@ -439,7 +443,7 @@ def slew_path_plan(v: dict, epoch, start: tuple[float, float], end: tuple[float,
             k = int(out[0]) if out.size else len(sep)
             near = np.minimum(sep[:k], seg[:k]) if k < len(sep) else np.minimum(
                 sep, np.append(seg, np.inf))
-            closer = np.flatnonzero(near < sep[0] - 0.01)
+            closer = np.flatnonzero(near < min(float(sep[0]), inside_floor_deg) - 0.01)
             if closer.size:
                 i = int(closer[0])
                 return (f'comes closer to the Sun while inside the zone ({float(near[i]):.2f} '
@@ -649,6 +653,15 @@ def sun_clear_hold(v: dict, epoch, start: tuple[float, float], rate: tuple[float
     win = SunWindow(v, epoch)
     routes = {}                     # (az, el) rounded: (profile, source) or None
     budget = [SUN_ROUTE_TRIES]
+    # where the antenna can stop, and the closest the Sun comes to it in the window: from
+    # inside the zone a slew may pass as close, no closer (staying is no better: review
+    # helper-157, F1)
+    acc = (lim.az_accel_limit_deg_s2, lim.el_accel_limit_deg_s2)
+    stay = (min(max(stopping_point_deg(start[0], rate[0], acc[0]), lim.az_min_deg),
+                lim.az_max_deg),
+            min(max(stopping_point_deg(start[1], rate[1], acc[1]), lim.el_min_deg),
+                lim.el_max_deg))
+    stay_sep = float(win.min_sep_deg(*stay)[0])
     unreachable = [False]           # a clear point with no clear slew there
 
     def inside(az, el):
@@ -664,7 +677,8 @@ def sun_clear_hold(v: dict, epoch, start: tuple[float, float], rate: tuple[float
                 return None
             budget[0] -= 1
             try:
-                plan = slew_path_plan(v, epoch, start, (az, el), rate=rate, inside_ok=True)
+                plan = slew_path_plan(v, epoch, start, (az, el), rate=rate, inside_ok=True,
+                                      inside_floor_deg=stay_sep)
             except TrackRefused:
                 routes[key] = None
             else:
@@ -722,11 +736,6 @@ def sun_clear_hold(v: dict, epoch, start: tuple[float, float], rate: tuple[float
             return found
     # nothing clear on a clear slew: down the pool, farthest from the Sun first, to where the
     # antenna can stop (its path the braking, the antenna's whatever it is commanded)
-    acc = (lim.az_accel_limit_deg_s2, lim.el_accel_limit_deg_s2)
-    stay = (min(max(stopping_point_deg(start[0], rate[0], acc[0]), lim.az_min_deg),
-                lim.az_max_deg),
-            min(max(stopping_point_deg(start[1], rate[1], acc[1]), lim.el_min_deg),
-                lim.el_max_deg))
     pool.append(stay)
     pool_sep.append(win.coarse_deg(stay[0], stay[1]))
     sep = np.concatenate(pool_sep)
@@ -741,9 +750,9 @@ def sun_clear_hold(v: dict, epoch, start: tuple[float, float], rate: tuple[float
                                 unreachable=unreachable[0])
         if sep[i] >= zone and float(win.min_sep_deg(az, el)[0]) >= zone:
             unreachable[0] = True
-    s = float(win.min_sep_deg(*stay)[0])
     return SunClearHold(stay[0], stay[1], make_profile('fixed', az_deg=stay[0], el_deg=stay[1]),
-                        'fixed', s >= zone, s, stays=True, unreachable=unreachable[0])
+                        'fixed', stay_sep >= zone, stay_sep, stays=True,
+                        unreachable=unreachable[0])
 
 
 def held_from_s(profile) -> float | None:
@@ -1558,8 +1567,10 @@ class TrajectoryPredictNode(Node):
                     f'{min(0.5 * window, SUN_FALLBACK_RECHECK_S):g} s)')
         # timed from the search's end, not its start: taken at the next tick, a route was
         # entered as far along as the search took (review helper-152, F3)
+        # (the run read before the time, as _run_now says: review helper-157, F2)
+        run = self._run_now()
         new = Active(off.profile, 'SLEW', off.source, 'sun_avoidance', self._now_ns(),
-                     run=self._run_now())
+                     run=run)
         with self._lock:
             if self._candidate is not None:     # (a request since: it stands)
                 return False
