@@ -1316,18 +1316,25 @@ def test_a_refused_replan_names_its_reason_on_diagnostics(closing, monkeypatch):
 _JUNE_1_NOON_NS = 1780315200 * 10**9        # 2026-06-01T12:00:00Z
 
 
+def _relative_table_drive(closing, monkeypatch, tmp_path, t_end_s: int, window_s: float):
+    """A dsn_predicts table timed in seconds (az 100 + 0.01 t, el 30 + 0.002 t, 10-s rows to
+    ``t_end_s``) tracked from its first row: ``(drive, path)``."""
+    path = tmp_path / 'rel.txt'
+    path.write_text(''.join(f'{t} {100.0 + 0.01 * t:.4f} {30.0 + 0.002 * t:.4f}\n'
+                            for t in range(0, t_end_s + 1, 10)))
+    d = _Drive(closing, {'profile': 'dsn_predicts', 'predicts_file': str(path),
+                         'track_window_s': window_s}, monkeypatch, _JUNE_1_NOON_NS)
+    d.encoder(100.0, 30.0)
+    d.tick()
+    return d, path
+
+
 def test_a_dsn_table_in_seconds_keeps_its_time_over_replans_and_changes(closing, monkeypatch,
                                                                        tmp_path):
     """Audit helper-134 F2 (high): a dsn_predicts table timed in seconds was rebuilt with the
     epoch now at every re-plan and every change that goes on with it, so it restarted at
     row 0 (4.8 deg late at the 480-s re-plan of a 600-s window). Its time 0 is its load."""
-    path = tmp_path / 'rel.txt'
-    path.write_text(''.join(f'{t} {100.0 + 0.01 * t:.4f} {30.0 + 0.002 * t:.4f}\n'
-                            for t in range(0, 7201, 10)))
-    d = _Drive(closing, {'profile': 'dsn_predicts', 'predicts_file': str(path),
-                         'track_window_s': 600.0}, monkeypatch, _JUNE_1_NOON_NS)
-    d.encoder(100.0, 30.0)
-    d.tick()
+    d, path = _relative_table_drive(closing, monkeypatch, tmp_path, 7200, 600.0)
     m = d.run(480.0, dt_s=20.0)
     d.encoder(m.az_deg, m.el_deg, 0.01, 0.002)
     d.node._replan_check()                          # the node's own re-plan at 480 s
@@ -1710,13 +1717,7 @@ def test_a_dsn_table_in_seconds_keeps_its_time_over_stop_and_track(closing, monk
     a STOP (or SLEW) then TRACK restarted it at row 0, late for good, while
     profile:=dsn_predicts again kept it. Its time is kept until predicts_file is set again
     (the same path too), whichever way it is asked for."""
-    path = tmp_path / 'rel.txt'
-    path.write_text(''.join(f'{t} {100.0 + 0.01 * t:.4f} {30.0 + 0.002 * t:.4f}\n'
-                            for t in range(0, 3601, 10)))
-    d = _Drive(closing, {'profile': 'dsn_predicts', 'predicts_file': str(path),
-                         'track_window_s': 3600.0}, monkeypatch, _JUNE_1_NOON_NS)
-    d.encoder(100.0, 30.0)
-    d.tick()
+    d, path = _relative_table_drive(closing, monkeypatch, tmp_path, 3600, 3600.0)
 
     def follow(seconds):
         for _ in range(int(seconds / 10.0)):
