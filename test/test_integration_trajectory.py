@@ -1876,3 +1876,49 @@ def test_from_inside_the_zone_a_short_exit_is_taken_over_staying_as_the_sun_come
     plan = tp.slew_path_plan(v, t0, (az, el), (off.az_deg, off.el_deg), inside_ok=True,
                              inside_floor_deg=float(np.atleast_1d(stay_sep)[0]))
     assert off.source == ('fixed' if plan is None else 'slew_route')
+
+
+def test_from_inside_the_zone_a_slew_that_comes_no_closer_is_taken_first():
+    """Review helper-158 (F1): with the relaxed floor taken first (the closest the Sun comes to
+    the stopping point in the window, about 0 when the Sun heads for it), a direct slew
+    sweeping 1.31 deg past the Sun now was taken where a route kept the antenna's own 3.75
+    deg. The search with slews that come no closer goes first; the relaxed one only when that
+    leaves the antenna where it stands, not clear."""
+    import datetime as dt
+    from antenna_pointing.core.targets import BodySource
+    from antenna_pointing.nodes import trajectory_predict as tp
+    v = {s.name: s.default for s in tp.ALL_PARAMS}
+    v.update(site_lat_deg=10.0, site_lon_deg=0.0, sun_avoidance_deg=5.0, track_window_s=3600.0)
+    t0 = dt.datetime(2026, 3, 20, 10, 0)
+    sun = BodySource('sun', tp.site_from(v), t0)
+    az, el = (float(x[0]) for x in sun.position([900.0]))     # where the Sun is in 15 min
+    az = tp.wrap_branch_deg(az, tp.limits_from(v), 0.0)
+    saz, sel = (float(x[0]) for x in sun.position([0.0]))
+    assert float(tp.great_circle_deg(az, el, saz, sel)) < 5.0      # inside the zone now
+    off = tp.sun_clear_hold(v, t0, (az, el), (0.0, 0.0), az, el)
+    assert off.clear and not off.stays, off
+    # what it commands is the slew that comes no closer to the Sun than the antenna is
+    plan = tp.slew_path_plan(v, t0, (az, el), (off.az_deg, off.el_deg), inside_ok=True)
+    assert off.source == ('fixed' if plan is None else 'slew_route'), (off.source, plan)
+
+
+def test_a_tle_line_waiting_survives_a_switch_to_another_profile_and_back(closing,
+                                                                          monkeypatch):
+    """Review helper-158 (F2): the TLE tracked was forgotten when another profile was
+    selected, so a line 1 waiting for its line 2 made, on the return to profile tle, a pair
+    with the old line 2 (the same satellite: it passed) and that mixed pair was tracked (el
+    59 -> 6). The TLE tracked is kept: back on tle the old TLE is tracked, the line waits."""
+    from antenna_pointing.core.scenarios_targets import LEO_TLE
+    d, new = _tle_track(closing, monkeypatch)
+    assert d.set(tle_line1=new[0])[0].successful
+    d.tick(1.0)
+    assert _tracked_tle(d) == LEO_TLE
+    assert d.set(profile='fixed', az_deg=10.0, el_deg=40.0)[0].successful
+    d.tick(1.0)
+    assert d.set(profile='tle')[0].successful
+    d.tick(1.0)
+    assert _tracked_tle(d) == LEO_TLE
+    assert 'tle_line1 set; waiting for a matching tle_line2' in _diag(d).message
+    assert d.set(tle_line2=new[1])[0].successful
+    d.tick(1.0)
+    assert _tracked_tle(d) == new

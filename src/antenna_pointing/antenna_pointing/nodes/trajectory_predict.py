@@ -625,6 +625,25 @@ class SunClearHold:
 
 def sun_clear_hold(v: dict, epoch, start: tuple[float, float], rate: tuple[float, float],
                    az_deg: float, el_deg: float) -> SunClearHold | None:
+    """Where the antenna goes when the Sun comes to the point it holds (:func:`_sun_clear_search`,
+    its rules), searched first with slews that, from inside the zone, come no closer to the
+    Sun than the antenna is. Only if that leaves the antenna where it can stop, not clear, is
+    it searched again with slews that may come as close as the Sun comes to that stopping
+    point in the window (every exit 0.03 deg closer was refused, and the dish stayed while
+    the Sun came within 0.37 deg: review helper-157, F1); taken first, that floor, the closest
+    approach perhaps an hour on, let a direct slew sweep 1.31 deg past the Sun now where a
+    route kept 3.75 deg (review helper-158, F1)."""
+    off = _sun_clear_search(v, epoch, start, rate, az_deg, el_deg, math.inf)
+    if off is not None and off.stays and not off.clear:
+        relaxed = _sun_clear_search(v, epoch, start, rate, az_deg, el_deg, off.min_sep_deg)
+        if relaxed is not None and not relaxed.stays:
+            return relaxed
+    return off
+
+
+def _sun_clear_search(v: dict, epoch, start: tuple[float, float], rate: tuple[float, float],
+                      az_deg: float, el_deg: float,
+                      inside_floor_deg: float) -> SunClearHold | None:
     """Where the antenna at ``start`` (moving at ``rate``) goes when the point it holds,
     ``(az_deg, el_deg)`` (az on its wrap branch), is one the Sun comes to: the first point,
     inside the limits, that is clear by the rule of every held point
@@ -653,9 +672,7 @@ def sun_clear_hold(v: dict, epoch, start: tuple[float, float], rate: tuple[float
     win = SunWindow(v, epoch)
     routes = {}                     # (az, el) rounded: (profile, source) or None
     budget = [SUN_ROUTE_TRIES]
-    # where the antenna can stop, and the closest the Sun comes to it in the window: from
-    # inside the zone a slew may pass as close, no closer (staying is no better: review
-    # helper-157, F1)
+    # where the antenna can stop, and the closest the Sun comes to it in the window
     acc = (lim.az_accel_limit_deg_s2, lim.el_accel_limit_deg_s2)
     stay = (min(max(stopping_point_deg(start[0], rate[0], acc[0]), lim.az_min_deg),
                 lim.az_max_deg),
@@ -678,7 +695,7 @@ def sun_clear_hold(v: dict, epoch, start: tuple[float, float], rate: tuple[float
             budget[0] -= 1
             try:
                 plan = slew_path_plan(v, epoch, start, (az, el), rate=rate, inside_ok=True,
-                                      inside_floor_deg=stay_sep)
+                                      inside_floor_deg=inside_floor_deg)
             except TrackRefused:
                 routes[key] = None
             else:
@@ -1040,8 +1057,8 @@ class TrajectoryPredictNode(Node):
         #: set again (audit helper-144 R5)
         self._table_origin = None
         self._predicts_sets = 0
-        #: the TLE (line 1, line 2) profile tle is planned with while it is the profile (None
-        #: otherwise), and why the line that completed a pair with a waiting line was refused
+        #: the TLE (line 1, line 2) profile tle was last planned with (None before; kept while
+        #: another profile runs), and why the line that completed a pair with a waiting line was refused
         #: (''): a line set alone waits for the other (:meth:`_validate`, audit helper-144 R4)
         self._tle_pair = None
         self._tle_refused = ''
@@ -1190,10 +1207,15 @@ class TrajectoryPredictNode(Node):
                 planned = {**candidate, 'tle_line1': pair[0], 'tle_line2': pair[1]}
                 changes = {k: x for k, x in changes.items() if k != f'tle_line{i}'}
                 self._tle_refused = ''
-        elif pair is not None and not lone and any(
-                candidate[f'tle_line{k}'].strip() != pair[k - 1].strip() for k in (1, 2)):
-            # (a line waits: a re-plan, a TRACK, another change plans the TLE tracked)
-            planned = {**candidate, 'tle_line1': pair[0], 'tle_line2': pair[1]}
+        elif pair is not None and not lone:
+            differ = [k for k in (1, 2)
+                      if candidate[f'tle_line{k}'].strip() != pair[k - 1].strip()]
+            if len(differ) == 1 and not (differ == [1] and tle_same_epoch(
+                    candidate['tle_line1'], pair[0])):
+                # (a line waits: a re-plan, a TRACK, another change, a return to profile tle
+                # plans the TLE tracked; both lines new, set while another profile ran: the
+                # new TLE)
+                planned = {**candidate, 'tle_line1': pair[0], 'tle_line2': pair[1]}
         reason = self._validate_profile(planned, changes)
         if reason is not None:
             if completes is not None:
@@ -1205,8 +1227,11 @@ class TrajectoryPredictNode(Node):
                 reason = f'{self._tle_refused}; {self._tle_waiting_text(j)}'
             return reason
         was = self._tle_pair
+        # (kept over a switch to another profile: forgotten there, a line waiting was planned
+        # with the old other line on the return to tle, the mixed pair again: review
+        # helper-158, F2)
         self._tle_pair = ((planned['tle_line1'], planned['tle_line2'])
-                          if candidate['profile'] == 'tle' else None)
+                          if candidate['profile'] == 'tle' else was)
         waiting = self._tle_waiting(candidate)
         if waiting is None:
             self._tle_refused = ''
