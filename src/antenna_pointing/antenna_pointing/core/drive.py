@@ -102,6 +102,7 @@ should be greater than 2kb" requires.
 from __future__ import annotations
 
 from dataclasses import dataclass, fields, replace
+import functools
 import math
 
 import numpy as np
@@ -269,9 +270,7 @@ def friction_overload_reason(e: "DriveEffects",
             f"{e.max_motor_torque_nm / drive.km:.3g} A per motor (not limited here)")
 
 
-_PEAK_RATING_CACHE: dict = {}
-
-
+@functools.cache
 def rated_peak_motor_current_a(axis: str = "az") -> float:
     """The peak current rating of a motor of the 34-m ``axis`` ('az' or 'el'), A: the model's
     assumption (the book gives no peak current; audit helper-145, R1).
@@ -287,20 +286,18 @@ def rated_peak_motor_current_a(axis: str = "az") -> float:
     10-30 Hz (113-133 A) is."""
     if axis not in ("az", "el"):
         raise ValueError(f"axis must be 'az' or 'el' (got {axis!r})")
-    if axis not in _PEAK_RATING_CACHE:
-        d = models.DSN34M_DRIVE
-        st = models.AZ_STRUCTURE if axis == "az" else models.EL_STRUCTURE
-        dt = 1e-3
-        ax = NonlinearAxis(two_motor_axis_model(d, st), dt, DriveEffects())
-        ax.reset(0.0)
-        a = RATED_ACCEL_DEG_S2
-        t = np.arange(4000) * dt
-        u = np.where(t < 1.0, a * t, np.maximum(a * (2.0 - t), 0.0))
-        ax.run(list(u))
-        pk = max(ax._last["peak_motor_current_a"])
-        i_fric = DriveEffects().coulomb_torque_nm / (2.0 * d.N * d.n_pinion * d.km)
-        _PEAK_RATING_CACHE[axis] = float(PEAK_CURRENT_MARGIN * (pk + i_fric))
-    return _PEAK_RATING_CACHE[axis]
+    d = models.DSN34M_DRIVE
+    st = models.AZ_STRUCTURE if axis == "az" else models.EL_STRUCTURE
+    dt = 1e-3
+    ax = NonlinearAxis(two_motor_axis_model(d, st), dt, DriveEffects())
+    ax.reset(0.0)
+    a = RATED_ACCEL_DEG_S2
+    t = np.arange(4000) * dt
+    u = np.where(t < 1.0, a * t, np.maximum(a * (2.0 - t), 0.0))
+    ax.run(list(u))
+    pk = max(ax._last["peak_motor_current_a"])
+    i_fric = DriveEffects().coulomb_torque_nm / (2.0 * d.N * d.n_pinion * d.km)
+    return float(PEAK_CURRENT_MARGIN * (pk + i_fric))
 
 
 # --------------------------------------------------------------------------------------------

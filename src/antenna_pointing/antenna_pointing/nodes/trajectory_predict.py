@@ -533,12 +533,6 @@ def great_circle_offset(az_deg: float, el_deg: float, dist_deg: float,
     return az_deg + math.degrees(dlon), math.degrees(la2)
 
 
-def _unit_vectors(az_deg, el_deg) -> np.ndarray:
-    """(N, 3) unit vectors of the directions (az, el in deg)."""
-    az, el = np.radians(np.atleast_1d(az_deg)), np.radians(np.atleast_1d(el_deg))
-    return np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], axis=1)
-
-
 class SunWindow:
     """The Sun over ``track_window_s`` from ``epoch`` on the held-point rule's 10-s grid
     (:func:`held_point_sun_reason`), for one search: computed once, every
@@ -556,7 +550,7 @@ class SunWindow:
         self.az = np.full(len(self.t), np.nan)        # (rad; NaN: not computed yet)
         self.el = np.full(len(self.t), np.nan)
         self._fill(self.ic)
-        self.uc = _unit_vectors(np.degrees(self.az[self.ic]), np.degrees(self.el[self.ic]))
+        self.uc = erfa.s2c(self.az[self.ic], self.el[self.ic])      # (N, 3) unit vectors
         self.margin_deg = 0.5 * (15.0 / 3600.0) * 10.0
 
     def _fill(self, idx) -> None:
@@ -570,7 +564,8 @@ class SunWindow:
         """The closest the Sun comes to each point at the coarse samples, less the rule's half
         step: at least the rule's value (those samples are the rule's), at most
         :data:`SUN_COARSE_SLACK_DEG` more. In chunks of :data:`SUN_CHUNK_ELEMENTS`."""
-        p = _unit_vectors(az_deg, el_deg)
+        p = np.atleast_2d(erfa.s2c(np.radians(np.atleast_1d(az_deg)),
+                                   np.radians(np.atleast_1d(el_deg))))
         best = np.empty(len(p))
         n = max(1, SUN_CHUNK_ELEMENTS // len(self.uc))
         for i in range(0, len(p), n):
