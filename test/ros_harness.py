@@ -437,11 +437,13 @@ def stamped_between(rec: Received, t_from: float, t_to: float) -> list:
 
 
 def start_lockstep_loop(loop: 'RosLoop', nodes: dict[str, dict], plant: dict,
-                        timeout: float = 30.0) -> None:
+                        timeout: float = 30.0, already_started: tuple[str, ...] = ()) -> None:
     """Start `nodes` (name -> params) with lockstep:=true, then the plant (the clock) once the
     probe hears the controller. The plant holds tick 0 until it has matched every /encoder
     subscription seen by then (`lockstep_start_subscribers`: the nodes' and the test's), so the
-    test sees the loop from tick 0 however slowly discovery goes."""
+    test sees the loop from tick 0 however slowly discovery goes. `already_started`: lock-step
+    nodes the test started itself (to call their services first); their /encoder subscriptions
+    are waited for too."""
     for name, params in nodes.items():
         loop.start(name, {'lockstep': True, **params})
     if 'position_controller' in nodes:
@@ -450,7 +452,7 @@ def start_lockstep_loop(loop: 'RosLoop', nodes: dict[str, dict], plant: dict,
     # the count waits for all of them first. A count taken while one node was not discovered
     # yet (a loaded machine) let the plant start before it matched the probe, and the test
     # lost the run's first 9-18 sim seconds (two CI runs)
-    expected = len(nodes) + loop.subscriptions.get('/encoder', 0)
+    expected = len(nodes) + len(already_started) + loop.subscriptions.get('/encoder', 0)
     wait_until(lambda: loop.node.count_subscribers('/encoder') >= expected, timeout)
     n_subs = stable_count(lambda: loop.node.count_subscribers('/encoder'), timeout)
     loop.start('velocity_loop_plant', {'lockstep': True, 'lockstep_start_subscribers': n_subs,

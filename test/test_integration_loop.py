@@ -79,23 +79,26 @@ def test_loop_tracks_ramp(ros_loop):
 
 
 def test_runtime_kp_change_changes_response(ros_loop):
-    """A P loop lags a ramp by v/kp; `ros2 param set kp` (0.4 -> 0.8) halves the lag."""
-    servo = ros_loop.subscribe(ServoState, '/servo_state')
-    start_loop(ros_loop, controller=dict(P_ONLY, kp=0.4),
-               trajectory={'profile': 'ramp', 'ramp_az_rate_deg_s': 0.02,
-                           'ramp_el_rate_deg_s': 0.0})
+    """A P loop lags a ramp by v/kp; `ros2 param set kp` (0.4 -> 0.8) halves the lag. In
+    lock-step (sim time, ~5x real time), so the 21 s of settling and windows cost ~5 s; the
+    real-time parameter services are the next test's."""
+    from ros_harness import sim_s, stamped_between, start_lockstep_loop
+    servo = ros_loop.subscribe(ServoState, '/servo_state', depth=2000)
+    start_lockstep_loop(ros_loop, {
+        'position_controller': dict(P_ONLY, kp=0.4),
+        'trajectory_predict': {'profile': 'ramp', 'ramp_az_rate_deg_s': 0.02,
+                               'ramp_el_rate_deg_s': 0.0}}, PLANT)
     wait_tracking(ros_loop, servo)
-    time.sleep(11.0)           # 1/kp = 2.5 s time constant: settle to the steady lag
-    t0 = time.monotonic()
-    time.sleep(2.0)
-    lag_before = mean_error(servo.since(t0))
+    # 1/kp = 2.5 s time constant: 11 sim s settle to the steady lag, then a 2-s window
+    t0 = sim_s(servo.last()) + 11.0
+    assert wait_until(lambda: sim_s(servo.last()) >= t0 + 2.0, 60.0)
+    lag_before = mean_error(stamped_between(servo, t0, t0 + 2.0))
     assert lag_before == pytest.approx(1000 * 0.02 / 0.4, rel=0.1)
     res = ros_loop.set_params('position_controller', {'kp': 0.8})
     assert res[0].successful, res[0].reason
-    time.sleep(6.0)
-    t1 = time.monotonic()
-    time.sleep(2.0)
-    after = servo.since(t1)
+    t1 = sim_s(servo.last()) + 6.0      # the change is in by the next tick; 1/kp = 1.25 s
+    assert wait_until(lambda: sim_s(servo.last()) >= t1 + 2.0, 60.0)
+    after = stamped_between(servo, t1, t1 + 2.0)
     assert mean_error(after) == pytest.approx(1000 * 0.02 / 0.8, rel=0.1)
     kp_index = list(after[-1].gain_names).index('kp')
     assert after[-1].gain_values[kp_index] == pytest.approx(0.8)

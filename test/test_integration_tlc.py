@@ -20,7 +20,7 @@ from antenna_interfaces.srv import LoadFile
 from antenna_pointing.core.tlc import TlcTable, write_recording
 from antenna_pointing.core.track import TrackModel
 from antenna_pointing.nodes.velocity_loop_plant import track_config
-from ros_harness import stable_count, wait_until
+from ros_harness import sim_s, stable_count, stamped_between, start_lockstep_loop, wait_until
 
 pytestmark = pytest.mark.integration
 
@@ -70,40 +70,42 @@ def test_tlc_table_reduces_true_beam_error(ros_loop, tmp_path):
     bad = tmp_path / 'bad_table.csv'
     bad.write_text('az_deg,x_mdeg,y_mdeg,z_mdeg\n0,0,0,0\n90,nan,0,0\n180,0,0,0\n270,0,0,0\n')
 
-    enc = ros_loop.subscribe(EncoderState, '/encoder')
-    cmd = ros_loop.subscribe(PointingCommand, '/pointing_command')
-    corr = ros_loop.subscribe(PointingCorrection, '/pointing_correction')
-    servo = ros_loop.subscribe(ServoState, '/servo_state')
-    ros_loop.start('velocity_loop_plant', {'model': 'dsn34m', 'initial_az_deg': AZ0,
-                                           'initial_el_deg': EL0, **TRACK})
-    ros_loop.start('position_controller', {})
-    ros_loop.start('trajectory_predict', {'profile': 'ramp', 'az_deg': AZ0, 'el_deg': EL0,
-                                          'ramp_az_rate_deg_s': RATE, 'ramp_el_rate_deg_s': 0.0})
-    ros_loop.start('tlc_lookup', {'enabled': False})
-
+    # in lock-step (sim time, ~5x real time: the 28 sim s of transients and windows cost ~6 s);
+    # the controller's tick waits for the table's correction too (deterministic). The services
+    # and parameters are answered in real time all the same
+    enc = ros_loop.subscribe(EncoderState, '/encoder', depth=4000)
+    cmd = ros_loop.subscribe(PointingCommand, '/pointing_command', depth=4000)
+    corr = ros_loop.subscribe(PointingCorrection, '/pointing_correction', depth=4000)
+    servo = ros_loop.subscribe(ServoState, '/servo_state', depth=4000)
+    ros_loop.start('tlc_lookup', {'enabled': False, 'lockstep': True})
     res = call(ros_loop, '/tlc_lookup/build_table', rec_path)
     assert res.success, res.message + ros_loop.log('tlc_lookup')[-2000:]
     assert 'axis tilt' in res.message
     table_file = str(tmp_path / 'slew.tlc.csv')
     table = TlcTable.from_file(table_file)
     assert ros_loop.get_params('tlc_lookup', ['table_file'])['table_file'] == table_file
+    start_lockstep_loop(ros_loop, {
+        'position_controller': {},
+        'trajectory_predict': {'profile': 'ramp', 'az_deg': AZ0, 'el_deg': EL0,
+                               'ramp_az_rate_deg_s': RATE, 'ramp_el_rate_deg_s': 0.0}},
+        {'model': 'dsn34m', 'initial_az_deg': AZ0, 'initial_el_deg': EL0, **TRACK},
+        already_started=('tlc_lookup',))
 
     # generous: the node processes start slowly on a loaded machine
     assert wait_until(lambda: servo.last() is not None and servo.last().mode == 'TRACK', 60.0), \
         (f'mode {servo.last().mode if servo.last() else None}; '
          + ros_loop.log('position_controller')[-2000:] + ros_loop.log('velocity_loop_plant')[-1000:])
-    time.sleep(8.0)                       # acquisition transient of the moving ramp
-    t0 = time.monotonic()
-    time.sleep(6.0)
-    off = beam_errors(enc.since(t0), cmd.since(t0 - 1.0))
-    assert all(m.el_offset_mdeg == 0.0 and m.xel_offset_mdeg == 0.0 for m in corr.since(t0))
+    t0 = sim_s(servo.last()) + 8.0        # after the acquisition transient of the moving ramp
+    assert wait_until(lambda: sim_s(enc.last()) >= t0 + 6.0, 60.0)
+    off = beam_errors(stamped_between(enc, t0, t0 + 6.0), stamped_between(cmd, t0 - 1.0, t0 + 6.0))
+    assert all(m.el_offset_mdeg == 0.0 and m.xel_offset_mdeg == 0.0
+               for m in stamped_between(corr, t0, t0 + 6.0))
 
     r = ros_loop.set_params('tlc_lookup', {'enabled': True})
     assert r[0].successful, r[0].reason
-    time.sleep(8.0)                       # the correction steps in: servo transient
-    t1 = time.monotonic()
-    time.sleep(6.0)
-    on = beam_errors(enc.since(t1), cmd.since(t1 - 1.0))
+    t1 = sim_s(servo.last()) + 8.0        # the correction steps in: servo transient
+    assert wait_until(lambda: sim_s(enc.last()) >= t1 + 6.0, 60.0)
+    on = beam_errors(stamped_between(enc, t1, t1 + 6.0), stamped_between(cmd, t1 - 1.0, t1 + 6.0))
     assert len(off) > 200 and len(on) > 200
     rms_off = float(np.sqrt(np.mean(np.sum(off ** 2, axis=1))))
     rms_on = float(np.sqrt(np.mean(np.sum(on ** 2, axis=1))))
