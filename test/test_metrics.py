@@ -249,3 +249,18 @@ def test_audit_helper_92_margins_bandwidth_and_disturbance_settling():
     assert all(math.isnan(x) for x in M.transfer_peak(1 / (s ** 2 - 0.1 * s + 4)))
     Gd = control.sample_system(control.ss(1 / s), 0.02, "zoh")
     assert M.pi_open_loop(Gd, 1.0, 0.1, None).dt == 0.02
+
+
+def test_audit_helper_164_settling_time_never_negative_and_t0_finite():
+    """A response that settled before the step time t0 gave a negative settling time, and a NaN
+    t0 gave NaN without a word (audit helper-164)."""
+    t = np.linspace(0.0, 10.0, 1001)
+    y = 1.0 - np.exp(-t)                       # inside the 3 % band for good from t = 3.51 s
+    assert settling_time_s(t, y, 1.0, initial=0.0) == pytest.approx(-math.log(0.03), abs=0.01)
+    assert settling_time_s(t, y, 1.0, initial=0.0, t0=5.0) == 0.0
+    flat = np.ones_like(t)
+    # never outside: settled by the record's start, the bound the record gives
+    assert settling_time_s(t, flat, 1.0, initial=0.0) == 0.0
+    assert settling_time_s(t, flat, 1.0, initial=0.0, t0=-2.0) == pytest.approx(2.0)
+    with pytest.raises(ValueError, match='t0 must be finite'):
+        settling_time_s(t, y, 1.0, initial=0.0, t0=math.nan)

@@ -1,4 +1,5 @@
 """Book checks of core/scenarios_control2.py (Ch. 10 Fig. 10.2-10.3, Ch. 8.5 Fig. 8.25)."""
+import math
 import warnings
 
 import numpy as np
@@ -200,3 +201,15 @@ def test_lmt_configuration_through_the_node_core_objects(params_file, kind):
     rms_node, rms_batch = (float(np.sqrt(np.mean(w[500:] ** 2))) for w in (wind_node,
                                                                               wind_batch))
     assert rms_node == pytest.approx(rms_batch, rel=0.03)
+
+
+def test_audit_helper_164_lmt_wind_speed_and_torque_length_checked():
+    """A negative wind speed gave the positive one's rms, NaN failed deep in scipy, and a torque
+    array shorter than the run crashed part-way through (audit helper-164)."""
+    c = lmt.LMTConfiguration("pp", "el")
+    for bad in (-12.0, math.nan, math.inf):
+        with pytest.raises(ValueError, match='mean_speed_m_s'):
+            c.wind_rms_mdeg(bad)
+    assert c.wind_rms_mdeg(0.0) == 0.0
+    with pytest.raises(ValueError, match='torque has 5 samples, the run needs 10'):
+        c.simulate(0.01, torque=np.zeros(5))

@@ -358,7 +358,11 @@ def controller_ss(ctl) -> ct.StateSpace:
 
 
 def wind_torque_gain(axis: str, mean_speed_m_s: float = 12.0) -> float:
-    """Axis gust torque per unit gust velocity ``dv_o``: ``2 k_T alpha v_m^2`` (eq 5.33)."""
+    """Axis gust torque per unit gust velocity ``dv_o``: ``2 k_T alpha v_m^2`` (eq 5.33).
+    ``mean_speed_m_s`` finite and >= 0 (a negative speed gave the positive one's torque, NaN
+    failed deep in scipy: audit helper-164)."""
+    if not (math.isfinite(mean_speed_m_s) and mean_speed_m_s >= 0.0):
+        raise ValueError(f"mean_speed_m_s must be finite and >= 0 (got {mean_speed_m_s!r})")
     return 2.0 * LMT_K_T[_axis(axis)] * gust_alpha() * mean_speed_m_s ** 2
 
 
@@ -448,6 +452,9 @@ class LMTConfiguration:
         the discrete velocity loop at 1 ms.  ``r_func(t)`` command (deg, default 0),
         ``torque``: array of axis torques (N m) per tick.  Returns ``t, r, y, u, e``."""
         n = int(round(duration_s / DT_S))
+        if torque is not None and len(torque) < n:
+            # checked up front: a short array crashed part-way through (audit helper-164)
+            raise ValueError(f"torque has {len(torque)} samples, the run needs {n}")
         ctl = self.position_controller
         ctl.reset(0.0)
         A, B, C = self._A, self._B, self._C

@@ -80,7 +80,9 @@ def settling_time_s(t: Sequence[float], y: Sequence[float], target: float, band:
 
     ``initial`` is the pre-step value (default ``y[0]``), ``t0`` the step time (default
     ``t[0]``); the result is measured from ``t0``.  The exit from the band is linearly
-    interpolated between samples.  Returns 0 if ``y`` never leaves the band and ``math.inf``
+    interpolated between samples.  Never negative: a response that settled before ``t0`` gives 0.
+    Returns ``max(0, t[0] - t0)`` (0 with the default ``t0``) if ``y`` never leaves the band
+    and ``math.inf``
     if the last sample is still outside it, or if ``y`` has been inside it for less than
     ``min_settled_fraction`` of the record at its end (an oscillation whose last sample
     happened to be inside the band read as settled: unverified, not settled).
@@ -90,17 +92,23 @@ def settling_time_s(t: Sequence[float], y: Sequence[float], target: float, band:
     if not (math.isfinite(band) and band > 0):
         raise ValueError(f"band must be a finite number > 0 (got {band!r})")
     t0 = float(t[0]) if t0 is None else float(t0)
+    # a non-finite step time, or one after the record's last exit from the band, gave nan or a
+    # negative settling time without a word (audit helper-164)
+    if not math.isfinite(t0):
+        raise ValueError(f"t0 must be finite (got {t0!r})")
     tol = band * abs(amp)
     dev = np.abs(y - target)
     outside = np.flatnonzero(dev > tol)
     if outside.size == 0:
+        # inside from the record's first sample: settled by then (0 when the record starts at
+        # the step, t[0] - t0 as the bound the record gives when it starts after it)
         return max(0.0, float(t[0]) - t0)
     k = int(outside[-1])
     if k == len(y) - 1 or t[-1] - t[k] < min_settled_fraction * (t[-1] - t[0]):
         return math.inf
     d0, d1 = dev[k], dev[k + 1]
     frac = (d0 - tol) / (d0 - d1) if d0 != d1 else 1.0
-    return float(t[k] + frac * (t[k + 1] - t[k]) - t0)
+    return max(0.0, float(t[k] + frac * (t[k + 1] - t[k]) - t0))
 
 
 def overshoot_abs(y: Sequence[float], target: float, initial: float | None = None) -> float:
@@ -433,8 +441,8 @@ def stability_margins(loop, f_min_hz: float = 1e-5, f_max_hz: float | None = Non
     ``gain_margin_db``, ``phase_margin_deg`` (inf when |L| never crosses 1, in (-180, 180]),
     ``phase_crossover_hz``, ``gain_crossover_hz``; every crossing as ``gain_margins`` /
     ``phase_margins_deg`` (with their frequencies ``phase_crossovers_hz`` /
-    ``gain_crossovers_hz``), the smallest of them as ``worst_gain_margin`` /
-    ``worst_phase_margin_deg``, and ``closed_loop_stable`` (the closed-loop poles: with several
+    ``gain_crossovers_hz``), the worst of them as ``worst_gain_margin`` (the one nearest
+    1, i.e. 0 dB, from above or below) / ``worst_phase_margin_deg`` (the smallest), and ``closed_loop_stable`` (the closed-loop poles: with several
     crossings a margin alone does not tell).
 
     python-control's ``stability_margins`` picked the gain margin nearest 1 and the smallest

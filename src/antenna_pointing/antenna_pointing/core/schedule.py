@@ -1,7 +1,9 @@
 """Gain scheduling of the azimuth model-based controller by elevation (ROS-free).
 
-The azimuth structure of the 34-m antenna changes with elevation (Ch. 3.2.4: the lowest AZ
-mode falls from 1.94 Hz at 15 deg EL to 1.75 Hz at 75 deg), and an LQG / H-inf designed on one
+The azimuth structure of the 34-m antenna changes with elevation (Ch. 3.2.4, Fig. 3.10a: the
+first mode's damping falls, the third mode moves; in this project's model, models.py, the lowest
+closed velocity-loop AZ pole falls from 1.94 Hz at 15 deg EL to 1.75 Hz at 75 deg: the model's
+numbers, not the book's, audit helper-164), and an LQG / H-inf designed on one
 model relies on its modes (the estimator, eq 8.6; the H-inf, Ch. 9.4). Designed at 45 deg, the
 default H-inf leaves a closed-loop spectral radius of 1.0019 at 80 deg and 1.0027 at 90 deg on
 the elevation-dependent plant (:func:`~antenna_pointing.core.lqg.spectral_radius_over_elevations`):

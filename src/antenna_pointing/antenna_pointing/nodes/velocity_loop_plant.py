@@ -95,8 +95,9 @@ PARAMS = [
               'rate_limit_deg_s (ERROR on /diagnostics). position_controller single_loop true. '
               'Changed at rest only (below 1 mdeg/s: the other loop takes another input).'),
     ParamSpec('az_elevation_dependent', False, 'dsn34m: the azimuth structure follows the '
-              'elevation (Ch. 3.2.4: the lowest AZ mode 1.94 Hz at 15 deg EL, 1.75 Hz at 75 '
-              'deg; re-discretized per 5 deg); false: the 45-deg model at every elevation. A '
+              'elevation (Ch. 3.2.4; in this model the lowest closed velocity-loop AZ pole '
+              'is 1.94 Hz at 15 deg EL, 1.75 Hz at 75 deg; re-discretized per 5 deg); '
+              'false: the 45-deg model at every elevation. A '
               'model-based position controller designed at one elevation may not hold the '
               'others: position_controller az_schedule_step_deg.'),
     ParamSpec('velocity_controller', 'pi', 'Velocity-loop controller of the lmt50m model: pi '
