@@ -1,6 +1,10 @@
 """`make demo` pieces that need no ROS: the node arguments and the drive summary."""
 from __future__ import annotations
 
+import math
+
+import pytest
+
 from antenna_pointing import demo
 
 
@@ -179,3 +183,125 @@ def test_the_summary_waits_for_a_report_from_every_node_newer_than_the_run_end()
     # a node that has stopped reporting does not hold the summary past the timeout
     diag_at['rf_sensor'] = time.monotonic() - 5.0
     assert not demo.await_fresh_diagnostics(diag_at, timeout_s=0.1)
+
+
+def test_the_tools_force_localhost_discovery_and_drop_the_peer_variables(capsys, monkeypatch,
+                                                                          tmp_path):
+    """Audit helper-161, L2: run directly, keep_ros_local kept a user's SUBNET range,
+    ROS_STATIC_PEERS and DDS profile (setdefault), so a usual ROS shell put the demo's or the
+    bench's six nodes on the subnet. The range is forced, the four variables removed, one
+    stderr line names what was overridden; the user's domain is kept."""
+    from antenna_pointing.demo import keep_ros_local
+    env = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET', 'ROS_STATIC_PEERS': '192.168.1.20',
+           'CYCLONEDDS_URI': 'file:///etc/peers.xml',
+           'FASTRTPS_DEFAULT_PROFILES_FILE': '/etc/fastrtps.xml',
+           'FASTDDS_DEFAULT_PROFILES_FILE': '/etc/fastdds.xml', 'ROS_DOMAIN_ID': '0',
+           'HOME': '/root'}
+    keep_ros_local(env)
+    assert env == {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_DOMAIN_ID': '0',
+                   'HOME': '/root'}
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1, err
+    for said in ('ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET', 'ROS_STATIC_PEERS=192.168.1.20',
+                 'CYCLONEDDS_URI', 'FASTRTPS_DEFAULT_PROFILES_FILE',
+                 'FASTDDS_DEFAULT_PROFILES_FILE'):
+        assert said in err[0], said
+    # nothing overridden: nothing said
+    env = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_DOMAIN_ID': '7'}
+    keep_ros_local(env)
+    assert env == {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_DOMAIN_ID': '7'}
+    assert capsys.readouterr().err == ''
+    # start_nodes forces it too, in the environment of every node it starts
+    started = []
+
+    class Popen:
+        def __init__(self, cmd, env=None, **kw):
+            started.append(env)
+    monkeypatch.setattr(demo.subprocess, 'Popen', Popen)
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'SUBNET')
+    monkeypatch.setenv('ROS_STATIC_PEERS', '10.0.0.9')
+    demo.start_nodes(None, tmp_path, {}, nodes=demo.NODES[:2])
+    assert len(started) == 2
+    assert all(e['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST' and 'ROS_STATIC_PEERS' not in e
+               for e in started)
+    assert 'ROS_STATIC_PEERS=10.0.0.9' in capsys.readouterr().err
+
+
+def _servo_rows(n_hold=5, n_track=200, dt_s=0.02, t0_s=100.0):
+    """Synthetic /servo_state rows (t, cmd_az, enc_az, err_az, cmd_el, enc_el, err_el, mode,
+    dropped, u_az, u_el): HOLD, then TRACK with an error decaying from 2 mdeg (so a window
+    that starts later has a smaller rms)."""
+    rows = []
+    for i in range(n_hold + n_track):
+        t = t0_s + i * dt_s
+        k = max(0, i - n_hold)
+        e = 2.0 * math.exp(-k / 40.0) + 0.1 * math.sin(0.3 * i)
+        rows.append((t, 10.0, 10.0 - e / 1000.0, e, 40.0, 40.0, -0.5 * e,
+                     'HOLD' if i < n_hold else 'TRACK', 0, 0.01, 0.0))
+    return rows
+
+
+def test_the_demo_summary_window_starts_at_the_first_track_row(tmp_path, capsys):
+    """Audit helper-161, M1: the window started at the newest row of the 0.5-s poll that first
+    saw TRACK and ran to the poll that saw the end, so two identical lock-step runs printed
+    different rms (0.3268 against 0.3406 mdeg). It now starts at the first TRACK row and ends
+    at t_track + duration: the same rows, cut at different polls, give the same summary."""
+    rows = _servo_rows()
+    t_track = demo.first_track_stamp(rows)
+    assert t_track == rows[5][0]                         # the first TRACK row, not a later one
+    assert demo.first_track_stamp(rows[:5]) is None
+    duration_s = 3.01                   # (the 151st TRACK row at +3.0 s: no tie at the end)
+    outs = []
+    for polled_up_to in (160, 190, 205):     # the rows received when the poll saw the end
+        data = demo.track_window(rows[:polled_up_to], t_track, duration_s)
+        assert data[0] is rows[5] and data[-1][0] <= t_track + duration_s
+        assert demo.summarize(data, {}, {'velocity_loop_plant': 0}, tmp_path, False,
+                              duration_s)
+        outs.append(capsys.readouterr().out)
+    assert outs[0] == outs[1] == outs[2]
+    assert 'summary (3.0 s)' in outs[0] and '(151 servo ticks)' in outs[0]
+    # the whole TRACK run: the rms of every TRACK row from the first one
+    errs = [r[3] for r in rows[5:156]]
+    rms = math.sqrt(sum(e * e for e in errs) / len(errs))
+    assert f'servo error AZ: rms {rms:.4f} mdeg' in outs[0]
+    assert demo.track_window(rows, None, duration_s) == []
+
+
+def test_a_failed_demo_names_its_own_log_folder_and_an_interrupt(tmp_path, capsys):
+    """Audit helper-161, L3: "(see artifacts/logs)" whatever --out was, and "the loop did not
+    track" after a SIGTERM in the start-up."""
+    out = tmp_path / 'run2'
+    assert not demo.summarize([], {}, {}, out, True, 5.0, log_dir=out / 'logs')
+    said = capsys.readouterr().out
+    assert f'see {out / "logs"}' in said and 'interrupted' in said
+    assert 'did not track' not in said and 'artifacts/logs' not in said
+    assert not demo.summarize([], {}, {}, out, False, 5.0)
+    said = capsys.readouterr().out
+    assert 'the loop did not track' in said and f'see {out / "logs"}' in said
+
+
+@pytest.mark.parametrize('argv, words', [
+    (['--duration', 'nan'], ('--duration', 'finite')),
+    (['--duration', '-5'], ('--duration', '> 0')),
+    (['--duration', 'inf'], ('--duration', 'finite')),
+    (['--duration', '0'], ('--duration', '> 0')),
+    (['--params-file', '/nonexistent.yaml'], ('--params-file', 'no such file')),
+    (['--out', '{afile}'], ('--out', 'not a directory')),
+    (['--out', '/proc/nope'], ('--out',)),
+])
+def test_the_demo_refuses_bad_arguments_before_any_ros(argv, words, tmp_path, capsys,
+                                                       monkeypatch):
+    """Audit helper-161, L1: nan, 0, -5 and inf durations, a missing params file started the
+    six nodes (20-40 s) and ended in "the loop did not track" or "node(s) exited early"; an
+    --out that is a file or cannot be made was a traceback. One `error:` line, exit 2, and no
+    ROS (an import of rclpy fails here)."""
+    import sys
+    afile = tmp_path / 'afile'
+    afile.write_text('x')
+    argv = [a.format(afile=afile) for a in argv]
+    monkeypatch.setitem(sys.modules, 'rclpy', None)       # reaching ROS: ImportError
+    with pytest.raises(SystemExit) as exc:
+        demo.main(argv + ['--no-record', '--quiet'])
+    assert exc.value.code == 2
+    err = [ln for ln in capsys.readouterr().err.splitlines() if 'error:' in ln]
+    assert len(err) == 1 and all(w in err[0] for w in words), err

@@ -698,3 +698,47 @@ def test_the_output_check_asks_the_directory_the_table_is_written_in(tmp_path, m
         check_output_file(str(ro / 'new.tlc.csv'), 'table')
     assert check_output_file(str(rw / 'new.tlc.csv'), 'table')
     assert not os.path.exists(ro / 'new.tlc.csv')
+
+
+def test_simulate_slew_keeps_a_recording_unless_forced_and_writes_atomically(tmp_path, capsys,
+                                                                             monkeypatch):
+    """Audit helper-161, L4: `tlc simulate-slew OUT` replaced a real station slew recording
+    with a simulated one, exit 0, and wrote in place (a Ctrl-C or a full disk left half a
+    CSV). A file that holds a recording is refused without --force (as `record` does), and
+    the file is replaced atomically."""
+    import errno
+    rec = tmp_path / "station_slew.csv"
+    assert tlc_cli.main(["simulate-slew", str(rec), "--rate-hz", "0.01", "--seed", "1"]) == 0
+    capsys.readouterr()
+    station = rec.read_bytes()
+    for out in (rec, tmp_path / "slew.npz"):
+        if out.suffix == ".npz":
+            assert tlc_cli.main(["simulate-slew", str(out), "--rate-hz", "0.01"]) == 0
+            capsys.readouterr()
+            station_npz = out.read_bytes()
+        assert tlc_cli.main(["simulate-slew", str(out), "--rate-hz", "0.01", "--seed", "3"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("error:") and "--force" in err[0], err
+    assert rec.read_bytes() == station and (tmp_path / "slew.npz").read_bytes() == station_npz
+    # a file with the column header only holds no recording: written without --force
+    empty = tmp_path / "header_only.csv"
+    empty.write_text("# x\n" + ",".join(tlc.RECORDING_COLUMNS) + "\n")
+    assert tlc_cli.main(["simulate-slew", str(empty), "--rate-hz", "0.01"]) == 0
+    # --force with a write that fails part-way: the old recording is still whole
+    real_savetxt = np.savetxt
+
+    def savetxt(f, data, **kw):
+        real_savetxt(f, data[:3], **kw)
+        raise OSError(errno.ENOSPC, "No space left on device")
+    monkeypatch.setattr(np, "savetxt", savetxt)
+    assert tlc_cli.main(["simulate-slew", str(rec), "--rate-hz", "0.01", "--seed", "3",
+                         "--force"]) == 2
+    assert "No space left" in capsys.readouterr().err
+    assert rec.read_bytes() == station
+    monkeypatch.undo()
+    assert tlc_cli.main(["simulate-slew", str(rec), "--rate-hz", "0.01", "--seed", "3",
+                         "--force"]) == 0
+    assert rec.read_bytes() != station
+    with pytest.raises(SystemExit):
+        tlc_cli.main(["simulate-slew", "--help"])
+    assert "--force" in capsys.readouterr().out

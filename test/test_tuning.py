@@ -278,3 +278,48 @@ def test_frequency_peaks_are_refined():
     dense_d, dense_h = dense_peak(cl["dy"], 1e-3), dense_peak(cl["ry"], 3.5)
     assert t["m_dmax"] == pytest.approx(dense_d, rel=1e-4) and t["m_dmax"] >= dense_d * (1 - 1e-9)
     assert t["m_h"] == pytest.approx(dense_h, rel=1e-4)
+
+
+def test_a_params_yaml_write_that_fails_part_way_leaves_the_old_file_whole(tmp_path,
+                                                                           monkeypatch):
+    """Audit helper-161, M3: `tune lqg --out` truncated the old file and wrote it in place; a
+    full disk part-way (ENOSPC / EFBIG) left broken YAML, or valid YAML without some weights
+    that the node then took from its defaults. It is replaced atomically now."""
+    import errno
+    import io
+    out = tmp_path / "lqg_az.yaml"
+    tuning.write_lqg_params_yaml(out, dict(Q0), v_u=0.0, axis="az", design_model="dsn34m",
+                                 servo_rate_hz=50.0)
+    good = out.read_bytes()
+    real_open = io.open
+
+    class DiskFull:
+        """A file whose write stores the first 100 characters and then fails."""
+
+        def __init__(self, f):
+            self._f = f
+
+        def write(self, text):
+            self._f.write(text[:100])
+            self._f.flush()
+            raise OSError(errno.ENOSPC, "No space left on device")
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            self._f.close()
+
+        def __getattr__(self, name):
+            return getattr(self._f, name)
+
+    def failing_open(file, mode="r", *a, **k):
+        f = real_open(file, mode, *a, **k)
+        return DiskFull(f) if "w" in mode else f
+    monkeypatch.setattr(io, "open", failing_open)
+    with pytest.raises(OSError, match="No space left"):
+        tuning.write_lqg_params_yaml(out, dict(q_i=1.0, q_p=30.0, q_f=(2.0,)), v_u=1e6,
+                                     axis="az", design_model="dsn34m", servo_rate_hz=50.0)
+    monkeypatch.undo()
+    assert out.read_bytes() == good
+    assert [p.name for p in tmp_path.iterdir()] == ["lqg_az.yaml"]    # no temporary left

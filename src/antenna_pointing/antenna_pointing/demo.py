@@ -18,7 +18,8 @@ last, publishes /clock, and --duration counts sim seconds. In real time the serv
 controller) runs SCHED_FIFO and the other four nodes at nice 5, as on a station computer and as
 `make bench` measures (--normal-scheduling: all at nice 0).
 
-Run it through scripts/isolated (the Makefile does) so DDS stays on this machine.
+Run it through scripts/isolated (the Makefile does) so DDS stays on this machine; run directly
+it forces localhost discovery itself (:func:`keep_ros_local`, README "Network").
 """
 from __future__ import annotations
 
@@ -121,23 +122,59 @@ def default_params_file() -> Path | None:
         return None
 
 
+#: Variables that can point DDS discovery off this machine (peers, a vendor profile naming
+#: peers or interfaces): removed, as scripts/isolated does.
+OFF_MACHINE_VARS = ('ROS_STATIC_PEERS', 'CYCLONEDDS_URI', 'FASTRTPS_DEFAULT_PROFILES_FILE',
+                    'FASTDDS_DEFAULT_PROFILES_FILE')
+
+
+def force_local_discovery(environ) -> list[str]:
+    """``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` forced and :data:`OFF_MACHINE_VARS` removed
+    from `environ`; returns what was overridden (``NAME=value``), empty when nothing was (an
+    empty value is replaced without a note). The project's network rule is absolute: a shell
+    with a usual ROS setup (SUBNET, static peers, a Cyclone profile) put a bare `python -m
+    antenna_pointing.demo` / `.bench` and all six nodes on the subnet, where setdefault kept
+    the user's values (audit helper-161, L2)."""
+    changed = []
+    rng = environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE')
+    if rng not in (None, '', 'LOCALHOST'):
+        changed.append(f'ROS_AUTOMATIC_DISCOVERY_RANGE={rng}')
+    environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    for var in OFF_MACHINE_VARS:
+        val = environ.pop(var, None)
+        if val:
+            changed.append(f'{var}={val}')
+    return changed
+
+
+def _say_overridden(changed: list[str]) -> None:
+    if changed:
+        print(f'antenna_pointing: DDS kept on this machine: overridden {", ".join(changed)} '
+              '(ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, the peer and profile variables unset)',
+              file=sys.stderr)
+
+
 def keep_ros_local(environ=os.environ) -> None:
     """The network rule for a tool that runs a loop of its own (the demo, the bench): DDS
-    discovery on this machine (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless the user set
-    it) and a ``ROS_DOMAIN_ID`` of its own (5-94, as scripts/isolated picks, unless set), in
-    this process's environment, so that its own participants (the demo's monitor and
+    discovery on this machine, ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` forced and the
+    variables that can name peers elsewhere (:data:`OFF_MACHINE_VARS`) removed, with one line
+    on stderr naming what was overridden (:func:`force_local_discovery`; audit helper-161, L2:
+    a user's SUBNET and ROS_STATIC_PEERS were kept), and a ``ROS_DOMAIN_ID`` of its own (5-94,
+    as scripts/isolated picks; a user's is kept: with localhost discovery the domain is local),
+    in this process's environment, so that its own participants (the demo's monitor and
     recorder, the bench's monitors) and every node it starts have both. Before, only the
     nodes' environment had the range, and a bare ``python -m antenna_pointing.bench`` ran in
     domain 0 with its monitor on the subnet."""
     import random
-    environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    _say_overridden(force_local_discovery(environ))
     environ.setdefault('ROS_DOMAIN_ID', str(random.randint(5, 94)))
 
 
 def start_nodes(params_file: Path | None, log_dir: Path, extra: dict[str, list[str]],
                 nodes=NODES, procs=None):
     env = dict(os.environ)
-    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    # (forced here too, for a caller that did not run keep_ros_local: audit helper-161, L2)
+    _say_overridden(force_local_discovery(env))
     env['PYTHONUNBUFFERED'] = '1'
     procs = {} if procs is None else procs
     for node in nodes:
@@ -185,7 +222,8 @@ def stop_nodes(procs) -> dict[str, int]:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument('--duration', type=float, default=60.0, help='seconds to run (default 60)')
+    ap.add_argument('--duration', type=float, default=60.0,
+                    help='seconds to run, finite and > 0 (default 60)')
     ap.add_argument('--params-file', type=Path, default=None)
     ap.add_argument('--out', type=Path, default=Path('artifacts'), help='plot and logs folder')
     ap.add_argument('--quiet', action='store_true', help='no live status line')
@@ -200,6 +238,12 @@ def main(argv=None) -> int:
     ap.add_argument('--linear-drives', action='store_true',
                     help='no drive friction, backlash or torque bias (default: on, both axes)')
     args = ap.parse_args(argv)
+    # before any ROS starts: nan, 0, -5 or inf, a missing params file and an --out that is a
+    # file started and stopped all six nodes (20-40 s) and ended in "the loop did not track",
+    # "node(s) exited early" or a traceback (audit helper-161, L1)
+    why = arguments_error(args)
+    if why:
+        ap.error(why)
     keep_ros_local()
 
     import rclpy
@@ -209,7 +253,6 @@ def main(argv=None) -> int:
     from diagnostic_msgs.msg import DiagnosticArray
 
     params_file = args.params_file or default_params_file()
-    args.out.mkdir(parents=True, exist_ok=True)
     log_dir = args.out / 'logs'
     log_dir.mkdir(exist_ok=True)
     print(f'antenna_pointing demo: 34-m antenna, {", ".join(NODES)} as separate processes '
@@ -335,8 +378,12 @@ def main(argv=None) -> int:
                 break
             with lock:
                 last = rows[-1] if rows else None
-            if last is not None and t_track is None and last[7] == 'TRACK':
-                t_track = last[0] if args.lockstep else time.monotonic()
+                if t_track is None:
+                    # the stamp of the first TRACK row (its receive time in real time), not the
+                    # newest row's at this 0.5-s wall-clock poll: the window started at an
+                    # arbitrary tick and two identical lock-step runs printed different
+                    # numbers (audit helper-161, M1)
+                    t_track = first_track_stamp(rows)
             now = last[0] if (args.lockstep and last is not None) else time.monotonic()
             if t_track is not None and now - t_track >= args.duration:
                 break
@@ -368,21 +415,24 @@ def main(argv=None) -> int:
     with lock:
         if cut is not None:
             del rows[cut[0]:], beam_rows[cut[1]:], rf_rows[cut[2]:], drive_rows[cut[3]:]
-        data = [r for r in rows if t_track is not None and r[0] >= t_track]
-        beams = [r for r in beam_rows if t_track is not None and r[0] >= t_track]
+        # [t_track, t_track + duration]: the rows up to the poll that saw the end run past it by
+        # up to 0.5 s of wall time times the sim speed (audit helper-161, M1)
+        data = track_window(rows, t_track, args.duration)
+        beams = track_window(beam_rows, t_track, args.duration)
         rfs = list(rf_rows)
     if not fresh:
         print('  (a node did not report on /diagnostics within 1.5 s of the end: its counts '
               'below are from its last report before)')
     ok = summarize(data, diag, codes, args.out, interrupted,
-                   0.0 if dead_early else args.duration)
+                   0.0 if dead_early else args.duration, log_dir=log_dir)
     summarize_beam(beams, rfs, offsets, diag)
     # as the servo summary's "after acquisition": half the span tracked, at most 10 s (from
     # --duration, a run stopped early had an empty drive window and said "linear")
     span = data[-1][0] - data[0][0] if len(data) > 1 else 0.0
     settle_s = min(10.0, 0.5 * span)
     with lock:
-        drives = [r for t, r in drive_rows if t_track is not None and t >= t_track + settle_s]
+        drives = [r for t, r in track_window(drive_rows, t_track, args.duration)
+                  if t >= t_track + settle_s]
     summarize_drives(drives)
     tlc = diag.get('tlc_lookup', {})
     print(f'  target: {TARGET["name"]} (celestial J2000 RA {TARGET["ra_deg"]:g}, Dec '
@@ -398,6 +448,46 @@ def main(argv=None) -> int:
         if recorder.fsync_note:
             print(f'  (recording: {recorder.fsync_note})')
     return 0 if ok else 1
+
+
+def arguments_error(args) -> str | None:
+    """Why the demo's arguments cannot run (None if they can): --duration finite and > 0,
+    --params-file a readable file, --out a folder that exists or can be made (it is made here,
+    with its parents, and its logs/ folder) and can be written (audit helper-161, L1)."""
+    from antenna_pointing.cli import check_input_file, check_output_dir, check_positive
+    try:
+        check_positive('--duration', args.duration)
+        if args.params_file is not None:
+            check_input_file(args.params_file, '--params-file')
+        if not args.out.exists() and not args.out.is_symlink():
+            try:
+                args.out.mkdir(parents=True, exist_ok=True)
+            except OSError as exc:
+                return f'cannot write --out {str(args.out)!r}: {exc.strerror or exc}'
+        check_output_dir(args.out, '--out')
+        try:
+            (args.out / 'logs').mkdir(exist_ok=True)
+        except OSError as exc:
+            return f'cannot write --out {str(args.out)!r}: logs/: {exc.strerror or exc}'
+    except ValueError as exc:
+        return str(exc)
+    return None
+
+
+def first_track_stamp(rows):
+    """The stamp of the first /servo_state row in TRACK (None before): where the summary
+    window starts (audit helper-161, M1)."""
+    return next((r[0] for r in rows if r[7] == 'TRACK'), None)
+
+
+def track_window(rows, t_track, duration_s: float) -> list:
+    """The rows (stamp first) of the summary window, ``t_track <= t <= t_track + duration_s``:
+    the same ticks in two identical lock-step runs, whenever the wall-clock poll saw the start
+    and the end (audit helper-161, M1). Empty before TRACK."""
+    if t_track is None:
+        return []
+    end = t_track + duration_s
+    return [r for r in rows if t_track <= r[0] <= end]
 
 
 def await_fresh_diagnostics(diag_at: dict, timeout_s: float = 1.5) -> bool:
@@ -478,9 +568,13 @@ def summarize_drives(rows) -> None:
 
 
 def summarize(data, diag, codes, out: Path, interrupted: bool,
-              duration_s: float = 0.0) -> bool:
+              duration_s: float = 0.0, log_dir: Path | None = None) -> bool:
     if len(data) < 2:
-        print('no servo data in TRACK: the loop did not track (see artifacts/logs)')
+        # the run's own log folder (it said artifacts/logs whatever --out was), and a Ctrl-C
+        # or SIGTERM in the start-up is no failure of the loop (audit helper-161, L3)
+        why = ('interrupted before the loop tracked' if interrupted
+               else 'the loop did not track')
+        print(f'no servo data in TRACK: {why} (see {log_dir or out / "logs"})')
         print('exit codes:', codes)
         return False
     t0 = data[0][0]

@@ -5,7 +5,9 @@
     python -m antenna_pointing.docs --readme --scenarios   # ... and the scenario results
                                                            # (runs every scenario)
 
-test/test_docs.py checks that README.md lists every declared parameter.
+A node module that cannot be imported (no rclpy) is refused, exit 2, README.md untouched
+(it wrote empty tables: audit helper-161, M2). test/test_docs.py checks that README.md lists
+every declared parameter.
 """
 from __future__ import annotations
 
@@ -23,12 +25,21 @@ NODE_MODULES = {
 
 def node_params(node: str):
     """Every parameter the node declares: its module's ``ALL_PARAMS`` (the list the node hands
-    to its ParameterBridge), or None without ROS."""
+    to its ParameterBridge), or None without ROS (:func:`import_error` says why)."""
     try:
         mod = importlib.import_module(NODE_MODULES[node])
     except ModuleNotFoundError:
         return None
     return list(mod.ALL_PARAMS)
+
+
+def import_error(node: str) -> str | None:
+    """Why the node's module cannot be imported (None if it can)."""
+    try:
+        importlib.import_module(NODE_MODULES[node])
+    except ModuleNotFoundError as exc:
+        return str(exc)
+    return None
 
 
 def _range(s) -> str:
@@ -102,9 +113,26 @@ def _replace(text: str, tag: str, body: str) -> str:
 
 
 def main(argv=None) -> int:
+    """Exit 0 done, 2 refused (one ``error:`` line on stderr, README.md untouched)."""
     import sys
     from pathlib import Path
+    from antenna_pointing.core.files import replace_atomically
     argv = sys.argv[1:] if argv is None else argv
+    unknown = [a for a in argv if a not in ('--readme', '--scenarios')]
+    if unknown or ('--scenarios' in argv and '--readme' not in argv):
+        # (`--scenarios` without --readme was silently ignored: audit helper-161, M2)
+        print(f'error: unknown arguments {unknown}' if unknown else
+              'error: --scenarios only with --readme', file=sys.stderr)
+        print('usage: python -m antenna_pointing.docs [--readme [--scenarios]]', file=sys.stderr)
+        return 2
+    # a node module that cannot be imported (no rclpy, a missing dependency) gave no table:
+    # --readme wrote empty parameter tables, exit 0 (audit helper-161, M2)
+    failed = {n: why for n in NODE_MODULES for why in (import_error(n),) if why}
+    if failed:
+        print('error: cannot import the node module(s) '
+              + '; '.join(f'{NODE_MODULES[n]} ({why})' for n, why in failed.items())
+              + (': README.md left as it is' if '--readme' in argv else ''), file=sys.stderr)
+        return 2
     tables = params_section()
     if '--readme' not in argv:
         print(tables)
@@ -113,7 +141,8 @@ def main(argv=None) -> int:
     text = _replace(readme.read_text(), 'params', tables)
     if '--scenarios' in argv:
         text = _replace(text, 'scenarios', scenario_table())
-    readme.write_text(text)
+    with replace_atomically(readme) as f:     # (the old README whole until the new one is)
+        f.write(text)
     return 0
 
 

@@ -3,8 +3,10 @@
     tlc build RECORDING [-o TABLE] [--cutoff CYCLES_PER_DEG] [--step DEG]
         Build a TLC table from an inclinometer slew recording and write it (default:
         RECORDING without extension + '.tlc.csv'). Prints the estimated azimuth-axis tilt.
-    tlc simulate-slew OUT [--seed N] [--noise MDEG] [--rate-hz HZ]
-        Write a simulated 0.05 deg/s slew recording of the model track (core.track).
+    tlc simulate-slew OUT [--seed N] [--noise MDEG] [--rate-hz HZ] [--force]
+        Write a simulated 0.05 deg/s slew recording of the model track (core.track). An OUT
+        that holds a recording already is refused unless --force (as `record` does); the file
+        is replaced atomically (the old one stays whole until the new one is complete).
 
 Recording format (core.tlc): CSV with '#' comment lines and the header
 t_s,az_deg,x1_mdeg,x2_mdeg,x3_mdeg,x4_mdeg,y1_mdeg,y2_mdeg,y3_mdeg,y4_mdeg -- one row per
@@ -41,6 +43,8 @@ def build_parser(ap: argparse.ArgumentParser | None = None) -> argparse.Argument
     s.add_argument('--seed', type=int, default=0)
     s.add_argument('--noise', type=float, default=4.0, help='inclinometer noise, mdeg 1 sigma')
     s.add_argument('--rate-hz', type=float, default=10.0, help='inclinometer sample rate')
+    s.add_argument('--force', action='store_true',
+                   help='overwrite an OUT that holds a recording already (refused without it)')
     return ap
 
 
@@ -97,6 +101,13 @@ def main(argv=None) -> int:
                                  f'up to {rows * 120 / 2**20:.0f} MiB, more than `build` reads '
                                  f'({_tlc.MAX_RECORDING_FILE_BYTES / 2**20:.0f} MiB); at most '
                                  f'{top:.0f} Hz, or write .npz')
+            # a real 2-h station slew was replaced by a simulated one, exit 0, where `record`
+            # and tlc_lookup's record_file refuse to erase a recording (audit helper-161, L4)
+            held = _tlc._data_bytes(args.output)
+            if held and not args.force:
+                raise ValueError(f'cannot write output {args.output!r}: it exists and holds '
+                                 f'{held} bytes (a recording would be erased); pass --force '
+                                 'to overwrite it')
             model = TrackModel(TrackConfig(track_seed=args.seed, inclinometer_noise_mdeg=args.noise,
                                            noise_seed=args.seed))
             rec = model.simulate_slew(sample_rate_hz=args.rate_hz)

@@ -23,7 +23,8 @@ Weights (--q-i, --q-p, --q-f) must be finite and in [0, 1e9], --v-u in [0, 1e12]
 position_controller's parameters; the tuning keeps the weights there too); a start weight of 0
 is held at 0 and not tuned (--q-i 0: no integral action; --q-f 0: no weight on that mode);
 --q-f at most one entry per flexible mode of the design model; --out is checked (folder exists,
-not a directory) before the tuning runs.  `main(argv)` returns the exit code: 0 ok, 2 bad input
+not a directory) before the tuning runs, and replaced atomically (a failed write leaves the old
+file whole: audit helper-161, M3).  `main(argv)` returns the exit code: 0 ok, 2 bad input
 (reason on stderr), 1 no stabilizing design found or the best misses a constraint or has a
 non-finite term (nothing written).  cli.py runs it as the `tune` subcommand.
 """

@@ -137,7 +137,8 @@ def _copy_in_place(source: str, target: str) -> None:
 
 
 @contextmanager
-def replace_atomically(path, newline: str = '', notes: list | None = None):
+def replace_atomically(path, newline: str = '', notes: list | None = None,
+                       binary: bool = False):
     """``with replace_atomically(path) as f: f.write(...)``: the text goes to a temporary file
     in the directory of `path`'s real file, which is flushed, fsynced and then renamed over it
     (``os.replace``, atomic on POSIX); on any error it is removed and `path` is as it was.
@@ -160,15 +161,22 @@ def replace_atomically(path, newline: str = '', notes: list | None = None):
     (:data:`SIBLING_DENIED_ERRNOS`), and a file with hard links (st_nlink > 1: a rename would
     leave the other names on the old table). Only a crash during that copy can then leave a
     partial file. Each such write appends its reason to `notes` (a list, when given: the
-    caller logs or prints it; :meth:`core.tlc.TlcTable.to_file` returns it)."""
+    caller logs or prints it; :meth:`core.tlc.TlcTable.to_file` returns it).
+
+    ``binary``: the file is opened for bytes (``newline`` unused): a .npz slew recording
+    (``np.savez`` to the file object; audit helper-161, L4)."""
     path = os.fspath(path)
+
+    def opened(target_or_fd):
+        return (open(target_or_fd, 'wb') if binary
+                else open(target_or_fd, 'w', newline=newline))
     target = os.path.realpath(path)
     try:
         st = os.stat(target)
     except FileNotFoundError:
         st = None
     if st is not None and not stat.S_ISREG(st.st_mode):
-        with open(path, 'w', newline=newline) as f:
+        with opened(path) as f:
             yield f
         return
 
@@ -191,9 +199,9 @@ def replace_atomically(path, newline: str = '', notes: list | None = None):
                 not os.access(target, os.W_OK):
             raise
         # the directory cannot be written, the file can: the finished text, from memory
-        buf = io.StringIO(newline='\n')
+        buf = io.BytesIO() if binary else io.StringIO(newline='\n')
         yield buf
-        with open(target, 'w', newline=newline) as out:
+        with opened(target) as out:
             out.write(buf.getvalue())
             _fsync(out)
         note(f'its directory {os.path.dirname(target)!r} is not writable: {exc.strerror}')
@@ -208,7 +216,7 @@ def replace_atomically(path, newline: str = '', notes: list | None = None):
                 os.fchmod(fd, stat.S_IMODE(st.st_mode))
             except OSError:      # (vfat and some network mounts have no modes: keep the default)
                 pass
-        with os.fdopen(fd, 'w', newline=newline) as f:
+        with (os.fdopen(fd, 'wb') if binary else os.fdopen(fd, 'w', newline=newline)) as f:
             fd = -1              # (closed with f from here on)
             yield f
             _fsync(f)

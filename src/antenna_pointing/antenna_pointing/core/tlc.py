@@ -633,16 +633,21 @@ def _table_quality(wrapped_az, x, y, grid, sx, sy, X, Y, cutoff: float, order: i
 # --------------------------------------------------------------------------------------------
 
 def write_recording(path: str, rec: dict) -> None:
-    """Write a slew record (``t_s``, ``az_deg``, ``x_mdeg``, ``y_mdeg`` (n, 4)) as CSV or .npz."""
+    """Write a slew record (``t_s``, ``az_deg``, ``x_mdeg``, ``y_mdeg`` (n, 4)) as CSV or .npz.
+
+    Atomically (:func:`core.files.replace_atomically`): written in place, a Ctrl-C or a full
+    disk during `tlc simulate-slew` left half a CSV where the recording had been (audit
+    helper-161, L4)."""
     az = np.asarray(rec["az_deg"], dtype=float)
     t = np.asarray(rec.get("t_s", np.arange(len(az))), dtype=float)
     x = np.asarray(rec["x_mdeg"], dtype=float)
     y = np.asarray(rec["y_mdeg"], dtype=float)
     if str(path).endswith(".npz"):
-        np.savez(path, t_s=t, az_deg=az, x_mdeg=x, y_mdeg=y)
+        with replace_atomically(path, binary=True) as f:
+            np.savez(f, t_s=t, az_deg=az, x_mdeg=x, y_mdeg=y)
         return
     data = np.column_stack([t, az, x, y])
-    with open(path, "w", newline="") as f:
+    with replace_atomically(path) as f:
         f.write("# inclinometer slew recording (Gawronski Ch. 13.2): one row per "
                 "antenna_interfaces/Inclinometers message; tilts in mdeg\n")
         f.write(",".join(RECORDING_COLUMNS) + "\n")

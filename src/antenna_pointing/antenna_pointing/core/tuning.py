@@ -44,6 +44,7 @@ import control as ct
 import numpy as np
 from scipy.optimize import minimize
 
+from .files import replace_atomically
 from .lqg import DesignError, design_lqg, lqg_closed_loop
 from .metrics import bandwidth_hz, overshoot_pct, ramp_steady_state_error, settling_time_s
 from .model_prep import DesignModel
@@ -483,5 +484,10 @@ def write_lqg_params_yaml(path, weights: dict, r: float = 1.0, w: float = 1.0,
         lines.append(f"    {k}: {_yaml_value(k, v)}")
         written.add(k)
     path = Path(path)
-    path.write_text("\n".join(lines) + "\n")
+    # atomically, as a TLC table (core.files): written in place, a full disk or a kill during
+    # the write left a truncated file where the good one had been, broken YAML or, worse, valid
+    # YAML without some weights, which the node then took from its defaults (audit
+    # helper-161, M3)
+    with replace_atomically(path) as f:
+        f.write("\n".join(lines) + "\n")
     return path
