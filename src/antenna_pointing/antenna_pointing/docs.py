@@ -28,7 +28,7 @@ def node_params(node: str):
     to its ParameterBridge), or None without ROS (:func:`import_error` says why)."""
     try:
         mod = importlib.import_module(NODE_MODULES[node])
-    except ModuleNotFoundError:
+    except ImportError:          # incl. a missing shared library of a ROS build
         return None
     return list(mod.ALL_PARAMS)
 
@@ -37,7 +37,7 @@ def import_error(node: str) -> str | None:
     """Why the node's module cannot be imported (None if it can)."""
     try:
         importlib.import_module(NODE_MODULES[node])
-    except ModuleNotFoundError as exc:
+    except ImportError as exc:
         return str(exc)
     return None
 
