@@ -877,3 +877,17 @@ def test_a_correction_timeout_under_two_servo_periods_of_the_start_rate_is_refus
             Driver({'servo_rate_hz': 10.0, 'correction_timeout_s': 0.1})
     finally:
         rclpy.try_shutdown()
+
+
+def test_a_null_depth_without_a_detector_zero_and_a_conscan_leaving_the_beam_are_refused(driver):
+    """Audit helper-162, F1/F3, through the node's parameters (validate_all -> the core
+    checks): a nonlinear detector's null depth whose leak reaches the difference pattern's
+    peak (no zero in its lock range: below ~7.4 dB at Ka band), and a conscan whose on-target
+    mean power is below the estimator's power gate (radius above 0.911 beamwidths)."""
+    d = driver(mode='conscan', scan_period_s=2.0, monopulse_detector='nonlinear')
+    res = d.node.set_parameters([Parameter('null_depth_db', value=5.0)])
+    assert not res[0].successful and 'no zero' in res[0].reason, res[0].reason
+    assert d.node.params.values['null_depth_db'] == 30.0
+    res = d.node.set_parameters([Parameter('conscan_radius_mdeg', value=16.0)])
+    assert not res[0].successful and 'itself leaves the beam' in res[0].reason, res[0].reason
+    d.set(null_depth_db=10.0, conscan_radius_mdeg=15.0)

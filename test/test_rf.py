@@ -384,14 +384,19 @@ def test_a_scan_that_reaches_outside_the_beam_is_refused():
     """The radius was held below the beamwidth, but a Lissajous reaches sqrt 2 r from its
     centre and a rosette 2 r: a rosette of r = 12 in a 17-mdeg beam estimated a (3, -2) mdeg
     offset as (0.63, -0.41), its weak samples clipped at the floor (audit of 2026-12-23).
-    Now refused with the reach named; just inside it is taken."""
+    Now refused with the reach named; just inside it is taken (Lissajous, rosette: their mean
+    power there is 0.3-0.4; a conscan just inside is below the power gate, audit helper-162)."""
     est = rf.ScanEstimator(rf.book_scan("conscan"), 0.02)
     h = est.params()["beamwidth_mdeg"]
     for kind, reach in (("conscan", 1.0), ("lissajous", math.sqrt(2.0)), ("rosette", 2.0)):
         pat = rf.book_scan(kind).params()
         over = est.check_pattern(dict(pat, radius_mdeg=1.01 * h / reach))
         assert over and f"the {kind} reaches" in over, over
-        assert est.check_pattern(dict(pat, radius_mdeg=0.99 * h / reach)) is None
+        inside = est.check_pattern(dict(pat, radius_mdeg=0.99 * h / reach))
+        if kind == "conscan":
+            assert inside and "itself leaves the beam" in inside, inside
+        else:
+            assert inside is None, inside
 
 
 def test_xel_keeps_its_sign_over_the_top():
@@ -820,3 +825,131 @@ def test_a_restarted_delay_line_reports_no_measurement_until_one_comes_through()
     assert not det.filling
     none = rf.MonopulseDetector(DT, noise_mdeg=0.0, delay_s=0.0)
     assert none.step(1.0, 2.0)[:2] == (1.0, 2.0) and not none.filling
+
+
+# -- audit helper-162 ----------------------------------------------------------------------------
+def _peak_db(h: float, s: float) -> float:
+    """The null depth (dB) at which the leak equals the difference pattern's peak, from a
+    dense grid of ``g tanh(theta/s)`` (independent of the detector's bisection)."""
+    th = np.linspace(0.0, 3.0 * h, 300001)
+    peak = np.max(np.exp(-rf.MU * th ** 2 / (2 * h * h)) * np.tanh(th / s))
+    return -20.0 * math.log10(float(peak))
+
+
+@pytest.mark.parametrize("h, slope", [(17.0, None), (17.0, 6.0), (40.0, None)])
+def test_a_null_depth_that_leaves_the_detector_without_a_zero_is_refused(h, slope):
+    """Audit helper-162, F1: below ~7.44 dB (default values) the real leak exceeds the
+    difference pattern everywhere, the EL output never crosses zero in the lock range and the
+    loop pushed the beam out of lock and back, for good. Refused, from the actual beamwidth and
+    slope range; the linear detector (no leak in its output) is not affected."""
+    s = rf.MonopulseDetector.slope_range_for(h) if slope is None else slope
+    lim = _peak_db(h, s)
+    kw = dict(detector="nonlinear", beamwidth_mdeg=h, slope_range_mdeg=s, snr_db=math.inf,
+              noise_mdeg=0.0, delay_s=0.0)
+    with pytest.raises(ValueError, match="no zero"):
+        rf.MonopulseDetector(DT, null_depth_db=lim - 0.02, **kw)
+    det = rf.MonopulseDetector(DT, null_depth_db=lim + 0.02, **kw)
+    assert det.validate({"null_depth_db": lim - 0.02}) is not None
+    # just above the limit the detector has a zero: its output crosses 0 along EL
+    z = det.boresight_offset_mdeg
+    assert det.measure(z, 0.0)[0] == pytest.approx(0.0, abs=1e-9)
+    el = [det.measure(x, 0.0)[0] for x in np.linspace(-det.lock_radius_mdeg * 0.999, 0, 2001)]
+    assert min(el) < 0.0 < max(el)
+    assert rf.MonopulseDetector(DT, detector="linear", null_depth_db=lim - 1.0, noise_mdeg=0.0,
+                                beamwidth_mdeg=h).measure(0.0, 0.0) == (0.0, 0.0)
+
+
+def test_the_null_leak_moves_the_detector_boresight_by_leak_over_kappa():
+    """Audit helper-162, F1: the book's coherent leak (Ch. 12.2.5) is real, so the detector's
+    zero is ~leak/kappa from the target in EL (0.39 mdeg at 30 dB), beam above the target."""
+    det = rf.MonopulseDetector(DT, detector="nonlinear", snr_db=math.inf, noise_mdeg=0.0,
+                               delay_s=0.0, null_depth_db=30.0, calib_phase_deg=10.0)
+    z = det.boresight_offset_mdeg
+    assert z == pytest.approx(-10 ** (-1.5) * det.slope_range_mdeg, rel=0.01)
+    assert det.measure(z, 0.0) == pytest.approx((0.0, 0.0), abs=1e-9)   # (phase-rotated: 0)
+    assert rf.MonopulseDetector(DT, detector="linear").boresight_offset_mdeg == 0.0
+
+
+def test_a_scan_whose_on_target_power_is_below_the_gate_is_refused():
+    """Audit helper-162, F3: a conscan beyond 0.911 h (exp(-mu r^2/h^2) < 0.1) was accepted
+    and then every window, on the target too, was rejected as "target outside the beam"."""
+    h = rf.KA_BEAMWIDTH_MDEG
+    r_lim = h * math.sqrt(math.log(1.0 / rf.ScanEstimator.MIN_POWER_FRACTION) / rf.MU)
+    with pytest.raises(ValueError, match="itself leaves the beam"):
+        rf.ScanEstimator(rf.ScanPattern("conscan", 1.01 * r_lim, 10.0), DT)
+    est = rf.ScanEstimator(rf.ScanPattern("conscan", 0.99 * r_lim, 10.0), DT)
+    with pytest.raises(ValueError, match="itself leaves the beam"):
+        est.set_pattern(radius_mdeg=1.01 * r_lim)
+    got = [est.push(i * DT, rf.beam_power(*(-np.array(est.pattern.offset(i * DT)))))
+           for i in range(int(20.0 / DT))]
+    assert any(g is not None for g in got), est.last_reject_reason
+
+
+def test_a_pattern_changed_behind_the_estimator_is_rechecked_on_every_change():
+    """Audit helper-162, F4: est.pattern.set_params was re-checked only when the sample count
+    changed: a radius leaving the beam was used (biased estimates), and a reason stuck after
+    the pattern was fixed at the same period."""
+    def run(est, s=(1.0, 0.5), T=None):
+        pat, out = est.pattern, None
+        for i in range(int((T or 3 * pat.period_s) / DT)):
+            t = i * DT
+            ae, ax = pat.offset(t)
+            out = est.push(t, rf.beam_power(s[0] - ae, s[1] - ax), ae, ax) or out
+        return out
+    est = rf.ScanEstimator(rf.book_scan("rosette", period_s=10.0), DT)
+    est.pattern.set_params(radius_mdeg=10.0)         # reaches 20 mdeg in a 17-mdeg beam
+    assert run(est) is None and "reaches" in est.last_reject_reason
+    est = rf.ScanEstimator(rf.book_scan("lissajous", period_s=60.0), DT)
+    est.pattern.set_params(period_s=2.0)             # 4 / 2 s = 2 Hz > max_frequency_hz
+    assert run(est, T=6.0) is None and "max_frequency_hz" in est.last_reject_reason
+    est.pattern.set_params(n=1, m=2)                 # 1 Hz, same period: valid again
+    est.push(0.0, 1.0, *est.pattern.offset(0.0))
+    assert est.last_reject_reason is None            # (the old reason cleared at once)
+    assert run(est, T=20.0) == pytest.approx((1.0, 0.5), abs=1e-9)
+
+
+def test_a_residual_that_rounding_makes_negative_is_not_sigma_zero():
+    """Audit helper-162, F5: at a 1e-9-mdeg radius rounding made y^T y - theta^T b negative,
+    the clamp reported sigma (0, 0) and a wrong estimate (1.15, -1.48) for (2, -1.5) passed
+    the sigma gate. The residual is floored at the sums' rounding: sigma > 0 and no wrong
+    estimate; a noiseless window at a normal radius still gives its exact estimate."""
+    s = (2.0, -1.5)
+    for radius, exact in ((1e-9, False), (0.01, True), (1.55, True)):
+        pat = rf.ScanPattern("conscan", radius_mdeg=radius, period_s=10.0)
+        est = rf.ScanEstimator(pat, DT)
+        rx = rf.RfReceiver(snr_db=200.0, seed=1)
+        got = []
+        for i in range(int(30.0 / DT)):
+            t = i * DT
+            ae, ax = pat.offset(t)
+            r = est.push(t, rx.power(s[0] - ae, s[1] - ax, t), ae, ax)
+            if r is not None:
+                got.append(r)
+        assert min(est.last_sigma_mdeg) > 0.0
+        for g in got:
+            assert g == pytest.approx(s, abs=1e-3)
+        assert bool(got) is exact, (radius, est.last_reject_reason)
+
+
+@pytest.mark.parametrize("estimator", ["log", "linear"])
+def test_a_huge_power_sample_costs_only_the_windows_it_is_in(estimator):
+    """Audit helper-162, F6: a finite 1e200 power sample absorbed the window's other powers in
+    the running sums; after it left, the window read "target outside the beam" until the
+    next exact recompute (19 lost 1-s updates on a 10-s window). The sums are recomputed when
+    it leaves: only the updates whose window holds it are lost."""
+    pat = rf.book_scan("conscan", period_s=10.0)
+    est = rf.ScanEstimator(pat, DT, sliding=True, update_s=1.0, estimator=estimator)
+    n = est.samples_per_period
+    bad = 2 * n + 10
+    lost_after = 0
+    with np.errstate(over="ignore", invalid="ignore"):
+        for i in range(6 * n):
+            t = i * DT
+            ae, ax = pat.offset(t)
+            rej = est.rejected
+            est.push(t, 1e200 if i == bad else rf.beam_power(2 - ae, -1.5 - ax), ae, ax)
+            if est.rejected > rej and i >= bad + n:
+                lost_after += 1
+    assert lost_after == 0, est.last_reject_reason
+    tol = 0.2 if estimator == "linear" else 1e-9        # (the linear one's first-order bias)
+    assert est.last_estimate == pytest.approx((2.0, -1.5), abs=tol)

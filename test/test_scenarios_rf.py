@@ -1,6 +1,8 @@
 """Ch. 12 scenarios against the book (+-30 % where the model allows; misses asserted as such)."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -86,9 +88,24 @@ def test_fig12_11(results):
     assert m["circling_radius_mdeg_snr12"] > 2 * m["circling_radius_mdeg_snr40"]
     close(r, "mean_beam_el_mdeg_snr40")
     close(r, "mean_beam_xel_mdeg_snr40")
-    # not Fig. 12.11's setup (the book's run has wind, servo noise and encoder errors too):
-    # the detector noise alone at 40 dB-Hz gives the book's 0.5 mdeg
-    assert m["circling_radius_mdeg_snr40_detector_only"] == pytest.approx(0.5, rel=TOL)
+    # audit helper-162: the circling (about the beam's own mean) and the mean's offset from the
+    # target are separate; the rms distance from (5, 5) is both together
+    for snr in ("40", "12"):
+        for tag in ("", "_detector_only"):
+            c, o = m[f"circling_radius_mdeg_snr{snr}{tag}"], m[f"mean_offset_mdeg_snr{snr}{tag}"]
+            assert m[f"rms_from_target_mdeg_snr{snr}{tag}"] == pytest.approx(math.hypot(c, o))
+    # at 40 dB-Hz the mean sits above the target in EL by the detector's boresight offset,
+    # the null leak's (the book's coherent signal in the difference pattern, Ch. 12.2.5),
+    # not a circling: the 0.4 mdeg of mean_beam_el_mdeg_snr40 (5.4, book 5) is that offset
+    bo = m["detector_boresight_offset_el_mdeg"]
+    assert bo > 0.0
+    assert m["mean_beam_el_mdeg_snr40"] - 5.0 == pytest.approx(bo, rel=0.1)
+    assert m["mean_offset_mdeg_snr40_detector_only"] == pytest.approx(bo, rel=0.1)
+    # the detector noise alone circles far less than the book's 0.5 mdeg (the old rms distance
+    # from (5, 5), 0.41, matched it through the leak's offset: a coincidence); the wind, servo
+    # noise and encoder error give most of the circling, which still misses the book (xfail)
+    assert m["circling_radius_mdeg_snr40_detector_only"] < 0.5 * (1 - TOL)
+    assert m["circling_radius_mdeg_snr40_detector_only"] < 0.5 * m["circling_radius_mdeg_snr40"]
     assert m["circling_radius_mdeg_snr12"] < 5.0 * (1 + TOL)      # (book about 5: xfail)
 
 
@@ -109,14 +126,15 @@ def test_fig12_8_lqg(results):
     close(run(results, "fig12_8_monopulse_errors"), "total_rms_mdeg_lqg_nominal")
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason="book miss: Fig. 12.11 circling radius 0.86 mdeg at "
-                   "40 dB-Hz (book 0.5, +73 %) with wind, servo noise and encoder errors")
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason="book miss: Fig. 12.11 circling radius (about the "
+                   "beam's own mean) 0.77 mdeg at 40 dB-Hz (book 0.5, +53 %) with wind, servo "
+                   "noise and encoder errors; the detector noise alone gives 0.10")
 def test_fig12_11_snr40(results):
     close(run(results, "fig12_11_monopulse_acquisition"), "circling_radius_mdeg_snr40")
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason="book miss: Fig. 12.11 circling radius 2.86 mdeg at "
-                   "12 dB-Hz (book 5, -43 %)")
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason="book miss: Fig. 12.11 circling radius (about the "
+                   "beam's own mean) 2.76 mdeg at 12 dB-Hz (book 5, -45 %)")
 def test_fig12_11_snr12(results):
     close(run(results, "fig12_11_monopulse_acquisition"), "circling_radius_mdeg_snr12")
 

@@ -78,6 +78,8 @@ MU = 4.0 * math.log(2.0)
 #: Sum-channel voltage below which a nonlinear monopulse detector has no signal at all
 #: (-120 dB; only reached first with an infinite null depth): MonopulseDetector out of lock.
 SUM_FLOOR = 1e-6
+#: Machine epsilon of a float: the rounding of the scan estimator's uncentred sums.
+EPS = float(np.finfo(float).eps)
 #: Ka-band half-power beamwidth (Ch. 12.3.1), mdeg.
 KA_BEAMWIDTH_MDEG = 17.0
 SCAN_KINDS = ("conscan", "lissajous", "rosette")
@@ -415,6 +417,9 @@ class ScanEstimator(_Params):
     #: no estimate from a window in which the antenna moved less than this share of the scan
     #: radius (the measured offsets' spread, :meth:`_followed_reason`)
     MIN_FOLLOW_FRACTION = 0.25
+    #: a sample whose power leaves the window above this multiple of ``p0`` makes the sums be
+    #: recomputed exactly at once (its rounding had absorbed the other samples' power)
+    HUGE_POWER_FACTOR = 1e6
 
     def __init__(self, pattern: ScanPattern, dt_s: float = 0.02,
                  beamwidth_mdeg: float = KA_BEAMWIDTH_MDEG, p0: float = 1.0,
@@ -441,6 +446,8 @@ class ScanEstimator(_Params):
         #: 1-sigma uncertainty (EL, XEL mdeg) of the last window's estimate (eq 12.28)
         self.last_sigma_mdeg: tuple[float, float] | None = None
         self.dropped_nonfinite = 0      # samples with a non-finite power or offset, not used
+        self._pattern_reason: str | None = None     # why the current pattern is unusable
+        self._pattern_seen = pattern.params()       # the pattern as last checked
         self.reset()
 
     def _check(self, p: dict, pattern: ScanPattern | None = None) -> str | None:
@@ -466,6 +473,17 @@ class ScanEstimator(_Params):
                     f"{reach:.3g} mdeg from the centre, which must be below the beamwidth "
                     f"{h:g} mdeg (the scan would leave the beam; the weak samples bias the "
                     f"estimate)")
+        try:
+            on_target = 1.0 - ScanPattern(**pat).mean_power_loss(h)
+        except ValueError as exc:
+            return str(exc)
+        if on_target < self.MIN_POWER_FRACTION:
+            # audit helper-162: a conscan beyond 0.911 h (15.5 mdeg at Ka band) was accepted,
+            # then every window, on the target too, was rejected as "target outside the beam"
+            return (f"scan radius {pat['radius_mdeg']:g} mdeg: the {pat['kind']} itself leaves "
+                    f"the beam: on the target its mean power is {on_target:.3g} of p0 (eq "
+                    f"12.21/12.33, beamwidth {h:g} mdeg), below the estimator's power gate "
+                    f"{self.MIN_POWER_FRACTION:g}: every window would be rejected")
         n = pat["period_s"] / self.dt_s
         if n < 8 * max(pat["n"], pat["m"]):
             return (f"scan period {pat['period_s']:g} s is too short for dt = {self.dt_s:g} s "
@@ -485,8 +503,20 @@ class ScanEstimator(_Params):
         return None
 
     def _applied(self, old: dict, changes: dict) -> None:
+        # the change passed _check, which checked the current pattern too (audit helper-162:
+        # a reason found before, for a pattern a wider beam now admits, stuck)
+        self._set_pattern_reason(None)
         if set(changes) - {"max_sigma_mdeg"}:   # (the gate alone keeps the window)
             self.reset()
+
+    def _set_pattern_reason(self, reason: str | None) -> None:
+        """Record the check of the current pattern; a pattern reason shown as the last
+        rejection is cleared when the pattern is valid again (audit helper-162)."""
+        if reason is None and self._pattern_reason is not None \
+                and self.last_reject_reason == self._pattern_reason:
+            self.last_reject_reason = None
+        self._pattern_reason = reason
+        self._pattern_seen = self.pattern.params()
 
     def set_pattern(self, **changes) -> None:
         """Change the scan pattern (validated against the beamwidth; restarts the window)."""
@@ -495,7 +525,7 @@ class ScanEstimator(_Params):
         if r:
             raise ValueError(r)
         self.pattern.set_params(**changes)
-        self._pattern_reason = None
+        self._set_pattern_reason(None)
         self.reset()
 
     @property
@@ -561,7 +591,14 @@ class ScanEstimator(_Params):
         b = np.array([sy, sey, sxy])
         th = np.linalg.solve(S, b)
         c = 2 * MU / self._p["beamwidth_mdeg"] ** 2
-        var = max(syy - float(th @ b), 0.0) / max(n - 3.0, 1.0)
+        # the residual sum ``y^T y - theta^T b`` is a difference of uncentred sums, known only to
+        # their rounding (about n eps y^T y): below that it is reported as that bound, not as
+        # the difference (audit helper-162: rounding made it negative at a 1e-9-mdeg radius
+        # and the clamp to 0 reported sigma 0, so a wrong estimate passed the sigma gate).
+        # A floor, not a refusal: a noiseless window (the node's default 200 dB SNR) has a
+        # true residual below the rounding and its estimate is exact.
+        with np.errstate(over="ignore", invalid="ignore"):  # (a huge sample: inf, rejected)
+            var = max(syy - float(th @ b), n * EPS * abs(syy)) / max(n - 3.0, 1.0)
         Si = np.diag(np.linalg.inv(S))
         sig = (math.sqrt(var * max(Si[1], 0.0)), math.sqrt(var * max(Si[2], 0.0)))
         if self._p["estimator"] == "linear":
@@ -579,14 +616,17 @@ class ScanEstimator(_Params):
             self.dropped_nonfinite += 1
             return None
         n = self.samples_per_period
-        if len(self._ring) != n:
-            # the pattern's period changed on it (``est.pattern.set_params``, not
-            # :meth:`set_pattern`): a new window of the new length (audit helper-86: the old
-            # ring gave an IndexError), and the pattern checked as set_pattern does (review
-            # helper-88: a 0.06-s period the constructor refuses gave estimates)
+        if self.pattern._p != self._pattern_seen:
+            # the pattern changed on it (``est.pattern.set_params``, not :meth:`set_pattern`):
+            # a new window (of the new length: audit helper-86, the old ring gave an
+            # IndexError), and the pattern checked as set_pattern does (review helper-88: a
+            # 0.06-s period the constructor refuses gave estimates). Audit helper-162: on any
+            # change, not only of the sample count (a radius leaving the beam was used, and a
+            # reason stuck after the pattern was fixed at the same period)
             self.reset()
-            self._pattern_reason = self.check_pattern(self.pattern.params())
-        if getattr(self, "_pattern_reason", None):
+            n = self.samples_per_period
+            self._set_pattern_reason(self.check_pattern(self.pattern.params()))
+        if self._pattern_reason:
             if self._count == 0:                # (once per window's worth of samples)
                 self.rejected += 1
                 self.last_reject_reason = self._pattern_reason
@@ -595,16 +635,25 @@ class ScanEstimator(_Params):
         i = self._count % n
         row = (a_el, a_xel, self._y(power, a_el, a_xel), power)
         sums = self._sums
+        huge = False
         if self._count >= n:
-            sums[:] = [a - b for a, b in zip(sums, self._terms(*self._ring[i].tolist()))]
+            old = self._ring[i].tolist()
+            # a leaving power far above any received one (1e200) had absorbed the rest of the
+            # window in the power sums: the window read "target outside the beam" until the
+            # next exact recompute (audit helper-162: 19 lost updates); recompute now
+            huge = not abs(old[3]) <= self.HUGE_POWER_FACTOR * self._p["p0"]
+            sums[:] = [a - b for a, b in zip(sums, self._terms(*old))]
         self._ring[i] = row
         sums[:] = [a + b for a, b in zip(sums, self._terms(*row))]
         self._count += 1
-        if i == n - 1:          # once per window length: the exact sums again (no drift)
-            ae, ax, y = self._ring[:, 0], self._ring[:, 1], self._ring[:, 2]
-            self._sums = [float(n), float(ae.sum()), float(ax.sum()), float(ae @ ae),
-                          float(ae @ ax), float(ax @ ax), float(y.sum()), float(ae @ y),
-                          float(ax @ y), float(self._ring[:, 3].sum()), float(y @ y)]
+        if i == n - 1 or huge:  # once per window length: the exact sums again (no drift)
+            ring = self._ring
+            ae, ax, y = ring[:, 0], ring[:, 1], ring[:, 2]
+            with np.errstate(over="ignore", invalid="ignore"):  # (a huge sample: inf, rejected)
+                self._sums = [float(n), float(ae.sum()), float(ax.sum()),
+                              float(ae @ ae), float(ae @ ax), float(ax @ ax), float(y.sum()),
+                              float(ae @ y), float(ax @ y), float(ring[:, 3].sum()),
+                              float(y @ y)]
         self._since += 1
         if self._count < n:
             return None
@@ -679,6 +728,42 @@ class ScanEstimator(_Params):
 # --------------------------------------------------------------------------------------------
 # monopulse, Ch. 12.2
 # --------------------------------------------------------------------------------------------
+def _difference_lnslope(theta: float, h: float, s: float) -> float:
+    """``d/dtheta ln(g tanh(theta/s))`` with ``g = exp(-mu theta^2/(2 h^2))``: decreasing in
+    ``theta`` (both terms are), so the difference pattern has one peak."""
+    x = 2.0 * theta / s
+    return -MU * theta / (h * h) + (2.0 / (s * math.sinh(x)) if x < 700.0 else 0.0)
+
+
+def _difference_peak(h: float, s: float) -> tuple[float, float]:
+    """``(theta, g tanh(theta/s))`` at the peak of the nonlinear detector's difference pattern
+    (beamwidth ``h``, slope range ``s``, mdeg): bisection on :func:`_difference_lnslope`."""
+    lo, hi = 0.0, max(h, s)
+    while _difference_lnslope(hi, h, s) > 0.0:
+        hi *= 2.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if mid in (lo, hi):
+            break
+        lo, hi = (mid, hi) if _difference_lnslope(mid, h, s) > 0.0 else (lo, mid)
+    theta = 0.5 * (lo + hi)
+    return theta, math.exp(-MU * theta * theta / (2.0 * h * h)) * math.tanh(theta / s)
+
+
+def _difference_root(h: float, s: float, leak: float) -> float:
+    """The inner root ``theta`` (mdeg) of ``g tanh(theta/s) = leak`` (below the peak, where the
+    pattern rises), the detector's boresight shift; ``leak`` below the peak
+    (:meth:`MonopulseDetector._check`)."""
+    lo, hi = 0.0, _difference_peak(h, s)[0]
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if mid in (lo, hi):
+            break
+        f = math.exp(-MU * mid * mid / (2.0 * h * h)) * math.tanh(mid / s)
+        lo, hi = (mid, hi) if f < leak else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
 class MonopulseDetector(_Params):
     """Monopulse pointing-error detector with a measurement delay (Ch. 12.2, Fig. 12.9).
 
@@ -692,7 +777,7 @@ class MonopulseDetector(_Params):
     * ``detector='nonlinear'`` (Fig. 12.9b): ``(el, xel) -> (theta, phi)``; sum pattern
       ``g = exp(-mu theta^2/(2 h^2))`` (voltage of eq 12.18); difference pattern of two squinted
       Gaussian beams ``h = g tanh(kappa theta) e^{j phi} + 10^(-null_depth_db/20)`` (the finite
-      null depth modelled "by adding a coherent signal to the difference pattern"),
+      null depth modelled "by adding a coherent signal to the difference pattern", Ch. 12.2.5),
       ``kappa = 1/slope_range_mdeg``; BVR: ratio ``h/g`` plus complex noise of standard deviation
       ``1/sqrt(2 SNR g^2)`` per component (``SNR = 10^(snr_db/10) T_update``: ``snr_db`` is the
       carrier-to-noise density Pc/N0 in dB-Hz, the ``pc_n0`` block of Fig. 12.9a, and
@@ -701,6 +786,16 @@ class MonopulseDetector(_Params):
       ``(el, xel) = (Re, Im)(ratio)/kappa`` (the detector slope calibrated at boresight) plus the
       BVR noises ``eta_el, eta_xel`` (``noise_mdeg``).  The detector saturates at
       ``slope_range_mdeg`` and couples EL and XEL through ``calib_phase_deg``.
+
+      The book's coherent leak is real (in phase with the EL channel), so besides limiting the
+      lock range it moves the detector's zero, its boresight: on the target the EL output is
+      ``leak/kappa`` (0.39 mdeg at 30 dB and the default slope range ``2h/mu`` = 12.3 mdeg at
+      Ka band), and the closed loop settles with the beam that far above the target in EL
+      (:attr:`boresight_offset_mdeg`, about ``-leak/kappa``), where the measured error it
+      reads is zero: no monitor of the measured error sees it (audit helper-162). A null depth
+      whose leak is not below the difference pattern's peak (``max g tanh(kappa theta)``,
+      0.4245 with the default slope range: 7.44 dB) leaves the detector with no zero in its
+      lock range and is refused.
 
     ``power``: the sum-channel power ``g^2`` (eq 12.18 with ``p0 = 1``), undelayed.
 
@@ -745,8 +840,11 @@ class MonopulseDetector(_Params):
 
     @staticmethod
     def slope_range_for(beamwidth_mdeg: float) -> float:
-        """The default ``slope_range_mdeg`` of a beamwidth: the squint ``h/4``, ``kappa = mu/(2h)``
-        (a caller that changes ``beamwidth_mdeg`` passes it too, :meth:`set_params`)."""
+        """The default ``slope_range_mdeg`` of a beamwidth, ``kappa = mu/(2h)``: the slope at
+        boresight of two voltage beams ``exp(-mu theta^2/(2 h^2))`` squinted by ``+-h/2``, which
+        cross at their half-power points (audit helper-162: the docstring said ``h/4``, which
+        holds for power patterns). A caller that changes ``beamwidth_mdeg`` passes it too
+        (:meth:`set_params`)."""
         return 2.0 * beamwidth_mdeg / MU
 
     def _check(self, p: dict) -> str | None:
@@ -765,6 +863,20 @@ class MonopulseDetector(_Params):
         if not p["null_depth_db"] > 0.0:
             return (f"null_depth_db must be > 0 (got {p['null_depth_db']}): at 0 dB the "
                     "difference channel's leak equals the sum channel, never in lock")
+        if p["detector"] == "nonlinear" and p["null_depth_db"] != math.inf:
+            # audit helper-162: the leak is at least the difference pattern's peak, so the EL
+            # output is positive over the whole lock range and has no zero (no boresight): the
+            # loop pushed the beam out of lock, the lock reset brought it back, for good
+            leak = 10.0 ** (-p["null_depth_db"] / 20.0)
+            theta, peak = _difference_peak(p["beamwidth_mdeg"], p["slope_range_mdeg"])
+            if not leak < peak:
+                return (f"null_depth_db {p['null_depth_db']:g} dB: the nonlinear detector has "
+                        f"no zero (no boresight) inside its lock range: the null leak "
+                        f"{leak:.3g} is not below the difference pattern's peak "
+                        f"g tanh(kappa theta) = {peak:.4g} (at theta {theta:.3g} mdeg, "
+                        f"slope_range_mdeg {p['slope_range_mdeg']:.4g}, beamwidth_mdeg "
+                        f"{p['beamwidth_mdeg']:g}), so the loop would push the beam out of "
+                        f"lock; need null_depth_db above {-20.0 * math.log10(peak):.3g} dB")
         if abs(p["calib_phase_deg"]) >= 90.0:
             return (f"|calib_phase_deg| must be < 90 (got {p['calib_phase_deg']}): the loop "
                     "would push the antenna away from the target")
@@ -787,6 +899,22 @@ class MonopulseDetector(_Params):
         p = self._p
         leak = 0.0 if p["null_depth_db"] == math.inf else 10.0 ** (-p["null_depth_db"] / 20.0)
         return p["beamwidth_mdeg"] * math.sqrt(-2.0 * math.log(max(leak, SUM_FLOOR)) / MU)
+
+    @property
+    def boresight_offset_mdeg(self) -> float:
+        """The EL beam error (mdeg, ``target - beam``, negative: the beam above the target) at
+        which the nonlinear detector reads zero: the null leak is real, so it adds
+        ``leak/(g kappa)`` to the EL output and moves the detector's zero to the root of
+        ``g tanh(kappa theta) = leak`` on the EL axis, about ``-leak/kappa =
+        -10^(-null_depth_db/20) slope_range_mdeg`` for a small leak (the root, at the default
+        slope range at Ka band: -0.388 mdeg at 30 dB, -1.24 at 20 dB, -4.45 at 10 dB, where
+        ``leak/kappa`` is 3.88). 0 for the linear detector and an infinite null depth (audit
+        helper-162)."""
+        p = self._p
+        if p["detector"] != "nonlinear" or p["null_depth_db"] == math.inf:
+            return 0.0
+        return -_difference_root(p["beamwidth_mdeg"], p["slope_range_mdeg"],
+                                 10.0 ** (-p["null_depth_db"] / 20.0))
 
     def reset(self, keep: bool = False) -> None:
         """Clear the delay line: until the first measurement comes through it (``delay_s``) the

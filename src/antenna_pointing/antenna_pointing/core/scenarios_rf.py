@@ -375,25 +375,40 @@ def fig12_11_monopulse_acquisition() -> dict:
                              wind_m_s=WIND_25_KMH_M_S, servo_noise_deg_s=sv,
                              encoder_error=True, seed=21)
         i0 = int(20.0 / SERVO_DT_S)
-        d = np.hypot(r["beam_el"][i0:] - 5.0, r["beam_xel"][i0:] - 5.0)
         r0 = simulate_rf_loop("lqg", None, 90.0, detector=det, target_offset_mdeg=(5.0, 5.0),
                               seed=21)
-        d0 = np.hypot(r0["beam_el"][i0:] - 5.0, r0["beam_xel"][i0:] - 5.0)
-        metrics[f"circling_radius_mdeg_snr{snr:g}_detector_only"] = float(np.sqrt(np.mean(d0 ** 2)))
-        key = f"circling_radius_mdeg_snr{snr:g}"
-        metrics[key] = float(np.sqrt(np.mean(d ** 2)))
+        # audit helper-162: the circling (the beam about its own mean) and the offset of that
+        # mean from the target are separate metrics; one rms distance from (5, 5) mixed them,
+        # and at 40 dB-Hz it was mostly the null leak's boresight offset (0.39 mdeg in EL,
+        # MonopulseDetector.boresight_offset_mdeg), not a circling
+        for run, tag in ((r0, "_detector_only"), (r, "")):
+            el, xel = run["beam_el"][i0:], run["beam_xel"][i0:]
+            me, mx = float(np.mean(el)), float(np.mean(xel))
+            metrics[f"circling_radius_mdeg_snr{snr:g}{tag}"] = float(
+                np.sqrt(np.mean((el - me) ** 2 + (xel - mx) ** 2)))
+            metrics[f"mean_offset_mdeg_snr{snr:g}{tag}"] = math.hypot(me - 5.0, mx - 5.0)
+            metrics[f"rms_from_target_mdeg_snr{snr:g}{tag}"] = float(
+                np.sqrt(np.mean((el - 5.0) ** 2 + (xel - 5.0) ** 2)))
         metrics[f"mean_beam_el_mdeg_snr{snr:g}"] = float(np.mean(r["beam_el"][i0:]))
         metrics[f"mean_beam_xel_mdeg_snr{snr:g}"] = float(np.mean(r["beam_xel"][i0:]))
         series[f"beam_el_vs_xel_snr{snr:g}"] = _series(r["beam_el"], r["beam_xel"])
+    # the detector's own zero: the beam settles this far above the target in EL
+    metrics["detector_boresight_offset_el_mdeg"] = -rf.MonopulseDetector(
+        SERVO_DT_S, **det).boresight_offset_mdeg
     book = {"circling_radius_mdeg_snr40": 0.5, "circling_radius_mdeg_snr12": 5.0,
             "mean_beam_el_mdeg_snr40": 5.0, "mean_beam_xel_mdeg_snr40": 5.0}
     notes = ("LQG position loops, RF gain 1.0, nonlinear detector of Fig. 12.9b (core.rf."
              "MonopulseDetector: squinted-Gaussian difference pattern, 30 dB null depth, 10 deg "
              "calibration phase error, 1 deg demodulation noise, 0.1 s delay; SNR = Pc/N0 in dB-Hz "
              "with a 0.02-s BVR update), plus the Fig. 12.8 disturbances (25 km/h wind, servo "
-             "noise, AZ encoder error). Target offset (5, 5) mdeg from t = 0; circling radius = "
-             "rms distance of the beam from (5, 5) after 20 s; '_detector_only': without wind, "
-             "servo noise and encoder error (detector noise alone).")
+             "noise, AZ encoder error). Target offset (5, 5) mdeg from t = 0; after 20 s: circling "
+             "radius = rms distance of the beam from its own mean (the book's circling of the "
+             "destination point), mean_offset = distance of that mean from (5, 5), "
+             "rms_from_target = rms distance from (5, 5) (both together); '_detector_only': "
+             "without wind, servo noise and encoder error (detector noise alone). The mean is "
+             "above the target in EL by the detector's boresight offset "
+             "(detector_boresight_offset_el_mdeg, about 10^(-null/20) slope_range = 0.39 mdeg): "
+             "the book's coherent null leak (Ch. 12.2.5) is real and moves the detector's zero.")
     return {"metrics": metrics, "book": book, "notes": notes, "series": series}
 
 

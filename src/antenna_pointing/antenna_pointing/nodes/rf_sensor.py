@@ -180,8 +180,11 @@ PARAMS = [
               min=0.0, max=1.5),
     ParamSpec('max_correction_mdeg', 100.0, 'Clamp of the accumulated correction (mdeg).',
               min=0.001, max=1000.0),
+    # audit helper-162: the power-gate limit said (ScanEstimator.check_pattern refuses it)
     ParamSpec('conscan_radius_mdeg', 1.55, 'Conscan (and sliding) radius (Ch. 12.3.1); must '
-              'be below beamwidth_mdeg.', min=0.01, max=1000.0),
+              'be below 0.911 beamwidth_mdeg, where the on-target mean power (eq 12.21) falls '
+              'below the estimator\'s power gate (0.1 of p0) and every window would be '
+              'rejected.', min=0.01, max=1000.0),
     ParamSpec('lissajous_radius_mdeg', 1.55, 'Lissajous radius (Fig. 12.20); the pattern '
               'reaches sqrt 2 times it from the centre, which must be below beamwidth_mdeg.',
               min=0.01, max=1000.0),
@@ -218,9 +221,17 @@ PARAMS = [
               max=10.0),
     ParamSpec('monopulse_snr_db_hz', 200.0, 'Nonlinear detector: Pc/N0 (dB-Hz).', min=-20.0,
               max=300.0),
+    # audit helper-162: the leak's boresight shift said, and the null depths with no detector
+    # zero refused (MonopulseDetector._check, through validate_all)
     ParamSpec('null_depth_db', 30.0, 'Monopulse null depth (dB; Fig. 12.9b). Sets the lock '
               'range of both detectors: out of lock (no measurement, correction held) where '
-              'the sum channel is below the null leakage, 1.58 beamwidths off at 30 dB.',
+              'the sum channel is below the null leakage, 1.58 beamwidths off at 30 dB. '
+              'Nonlinear detector: the leak is the book\'s coherent signal added to the '
+              'difference pattern (Ch. 12.2.5), which also moves the detector\'s zero: the '
+              'loop settles with the beam about 10^(-null/20) x slope range above the target '
+              'in EL (0.39 mdeg at 30 dB, 1.24 at 20 dB) while the measured error reads 0; '
+              'refused where the leak reaches the difference pattern\'s peak and the detector '
+              'has no zero (below 7.44 dB at Ka band).',
               min=1.0, max=300.0),
     ParamSpec('calib_phase_deg', 0.0, 'Nonlinear detector: calibration phase error (deg).',
               min=-89.0, max=89.0),
