@@ -108,8 +108,8 @@ def test_bad_position_limits_rejected(lo, hi, frac, t_r):
 def test_slew_onto_the_soft_limits_stops_at_them(kind):
     """The node's controllers (params/dsn34m.yaml) slewing the 34-m plant onto the cable-wrap
     and zenith limits: without braking the position loop overshoots past them (PI 8 mdeg,
-    H-inf 23 mdeg); with it the encoder stays within 0.1 mdeg of them (PI 0.08 mdeg: the
-    flexible structure rings when the envelope stops the drive)."""
+    H-inf 23 mdeg); with it the encoder stays within 0.1 mdeg of them (PI 0.008 mdeg with the
+    velocity loop's lag in the reaction time, 0.08 before: audit helper-160, F2)."""
     v = dict(node_values(), controller_type=kind)
     past = {}
     for frac in (0.0, 0.5):
@@ -279,14 +279,16 @@ def test_single_loop_pid_stops_at_the_soft_limits():
     """params/rigid_single_loop.yaml's PID slewing the rigid antenna without its velocity loop
     10 deg onto the AZ upper and the EL lower soft limit, with commands beyond them (the node
     clamps them; here unclamped, so the braking alone holds them): it stops at the limits
-    within 1 mdeg and below the rated 0.8 deg/s + 10 %, with no overspeed trip. Before, the
+    within 1 mdeg and within the rated 0.8 deg/s (+ one tick of acceleration, the rate
+    estimate's lag: test_single_loop_pid_gains_keep_the_limits), with no overspeed trip. Before, the
     limiter bounded the torque as if it were a rate: the same gains ran 3.9 deg past the AZ
     limit into the final limit switch (the plant's overspeed trip held them to 1 deg/s)."""
     v = dict(node_values('params/rigid.yaml'), **SINGLE_LOOP)
     top, bottom, rate, s, plant = _single_loop_slew(v, 260.0, 275.0, 10.0, -5.0)
     assert top - 270.0 < 1e-3 and bottom > -1e-3, (top, bottom)
     assert abs(s.az_deg - 270.0) < 1e-3 and abs(s.el_deg) < 1e-3     # arrived
-    assert rate < 0.88 and plant.overspeed_trips == 0, rate
+    # (the torque is bounded from the axis's state now: audit helper-160, F1)
+    assert rate <= 0.8 + 0.4 * DT and plant.overspeed_trips == 0, rate
     assert (s.az_final_limit, s.el_final_limit) == (0, 0)
     # the velocity-loop PID (single_loop false: the output limited as a rate) on the same plant
     old = dict(v, single_loop=False)
@@ -451,3 +453,69 @@ def test_stow_is_not_released_on_stale_wind_data():
         assert s.update(t, 5.0) == STOW
     assert s.update(40.0, 5.0) == NORMAL
     assert s.update(41.0, None) == NORMAL   # no data does not stow either
+
+
+# -- audit helper-160 F1: the single-loop torque bounded from the axis's state ----------------
+@pytest.mark.parametrize('gains', [dict(kp=0.75, ki=0.125, kd=1.5), dict(kp=3.0, ki=1.0, kd=3.0),
+                                   dict(kp=10.0, ki=6.0, kd=5.0)])
+@pytest.mark.parametrize('r_deg', [20.0, 9.5])
+def test_single_loop_pid_gains_keep_the_limits(gains, r_deg):
+    """Single-loop PIDs the stability guard accepts (a triple real pole at -0.5 and -1 rad/s
+    for J = 1, and the LP PID 10/6/5) slewing the rigid antenna onto a soft limit at 9.5 deg,
+    CPP on, feedforward off: the antenna stops within 1 mdeg of the limit (README) and keeps
+    the rate limit. The tolerance, one tick of the acceleration limit (0.008 deg/s, 1 %): the
+    rate estimate corrects toward the encoder's one-tick difference, the mean rate of the
+    tick, which lags the rate at its end by a dt / 2 while the axis accelerates. Before (the
+    envelope on the preprocessed command only) the slower PID ran 214 mdeg past the limit at
+    0.951 deg/s, and the LP PID at 0.874 deg/s (audit helper-160, F1)."""
+    m = design_model_builtin('rigid', 'az', DT, single_loop=True)
+    A, B, C = np.array(m.A), np.array(m.B).ravel(), np.array(m.C).ravel()
+    assert loop_spectral_radius(m, gains['kp'], gains['ki'], gains['kd'], 0.01) < 1.0
+    from antenna_pointing.core.pid import PIDAxisController
+    c = PIDAxisController(DT, **gains, tau_s=0.01, kaw=min(2.0, 1.9 / (DT * gains['ki'])),
+                          single_loop=True, cpp=True, feedforward=False)
+    c.limiter.set_position_limits(-100.0, 9.5, 0.5, 0.1)
+    x, ys = np.zeros(len(B)), [0.0]
+    for _ in range(int(60.0 / DT)):
+        u, _ = c.step(r_deg, 0.0, ys[-1])
+        assert abs(u) <= 0.4 + 1e-12                     # the torque clip
+        x = A @ x + B * u
+        ys.append(float(C @ x))
+    ys = np.array(ys)
+    rate = np.abs(np.diff(ys)).max() / DT
+    assert ys.max() - 9.5 <= 1e-3, ys.max()
+    assert abs(ys[-1] - 9.5) < 1e-3                    # arrived
+    assert rate <= 0.8 + 0.4 * DT, rate
+
+
+# -- audit helper-160 F2: the braking envelope covers the velocity loop's lag -----------------
+@pytest.mark.parametrize('changes', [
+    dict(cpp=False),
+    dict(controller_type='pid', pid_kp=0.6, pid_ki=0.06, pid_kd=0.05),
+    dict(controller_type='pid', pid_kp=0.6, pid_ki=0.06, pid_kd=0.05,
+         pid_d_on_measurement=True)], ids=['pi-cpp-false', 'pid', 'pid-d-on-measurement'])
+def test_slew_onto_the_soft_limits_stops_at_them_whatever_the_controller(changes):
+    """Accepted settings whose output rides the braking envelope down to zero (a PI without
+    CPP, a PID on the 34-m): the envelope's reaction time includes the velocity loop's lag
+    (two periods of the design model's fundamental, 1.03-1.09 s), and the encoder stays
+    within 0.15 mdeg of the limits. With the 0.13-s reaction alone they ran 0.6-4.8 mdeg past
+    them (audit helper-160, F2)."""
+    from antenna_pointing.core.switching import velocity_loop_lag_s
+    v = dict(node_values(), **changes)
+    bank = ControllerBank(DT, v, lambda a: design_model_builtin('dsn34m', a, DT))
+    plant = VelocityLoopPlant(PlantConfig(), az_deg=265.0, el_deg=85.0)
+    s = plant.step(0.0, 0.0, 0.0)
+    bank.reset(s.az_deg, s.el_deg)
+    bank.set_position_limits('az', -270.0, 270.0, 0.5)
+    bank.set_position_limits('el', 0.0, 90.0, 0.5)
+    for a in ('az', 'el'):
+        lag = velocity_loop_lag_s(bank.model(a))
+        assert 1.0 < lag < 1.2 and bank.axes[a].limiter.lag_s == lag
+    top = np.array([-1e9, -1e9])
+    for _ in range(int(30.0 / DT)):
+        u_az, u_el, _ = bank.step(270.0, 90.0, 0.0, 0.0, s.az_deg, s.el_deg)
+        s = plant.step(u_az, u_el, DT)
+        top = np.maximum(top, (s.az_deg, s.el_deg))
+    past = 1e3 * (top - (270.0, 90.0))
+    assert abs(s.az_deg - 270.0) < 1e-3 and abs(s.el_deg - 90.0) < 1e-3   # arrived
+    assert past.max() < 0.15, past

@@ -124,8 +124,9 @@ class RateAccelLimiter:
     command, not a rate): the output is clipped to ``+-accel_limit_deg_s2`` (the torque of the
     rated acceleration for the unit-inertia models of Ch. 10, as the plant clips it), with no
     slew limit (a torque slewing at 0.4 per second lags the loop into a growing limit cycle) and
-    no envelope (a rate bound on a torque brakes nothing); the controller applies
-    :meth:`envelope_bounds` to its preprocessed command instead
+    no envelope as a rate (a rate bound on a torque brakes nothing): the torque is bounded by
+    :meth:`drive_bounds` from the axis's estimated rate, and the controller applies
+    :meth:`envelope_bounds` to its preprocessed command as well
     (:class:`~antenna_pointing.core.pid.PIDAxisController`), and :meth:`position_bounds` then
     gives the final limit switches only.
     """
@@ -147,6 +148,10 @@ class RateAccelLimiter:
         self.pos_max_deg = math.inf
         self.approach_fraction = 0.5
         self.reaction_s = 0.1
+        #: the velocity loop's lag (s), added to the reaction time of the braking envelope
+        #: (:func:`~antenna_pointing.core.switching.velocity_loop_lag_s`, set by the bank from
+        #: the design model; 0: none known)
+        self.lag_s = 0.0
         self._pos_active = False        # finite limits and braking on (set_position_limits)
         self.position_limited = False   # the soft-limit envelope clamped the last output
         #: the last output was held at a bound (rate limit, envelope, switch, torque clip),
@@ -158,6 +163,7 @@ class RateAccelLimiter:
         self.blocked = 0
         #: the output is a drive torque command (single-loop control: see the class doc)
         self.drive_command = False
+        self._drive_env_active = False   # (drive_bounds: the envelope is below the rate limit)
 
     def validate(self, changes: dict) -> str | None:
         """Return None if ``changes`` are acceptable, else a reason string."""
@@ -224,7 +230,9 @@ class RateAccelLimiter:
         if d_deg <= 0.0:
             return 0.0
         a = self.approach_fraction * self.accel_limit_deg_s2
-        t_r = self.reaction_s + 1.5 * self.dt_s
+        # (+ the velocity loop's lag: the command rode the envelope into the 34-m's
+        # fundamental mode, 2-4.8 mdeg past the limit; audit helper-160, F2)
+        t_r = self.reaction_s + self.lag_s + 1.5 * self.dt_s
         if not math.isfinite(a):
             return d_deg / t_r
         at = a * t_r
@@ -250,6 +258,39 @@ class RateAccelLimiter:
                 pmin = -self._envelope(x_deg - self.pos_min_deg)
         return pmin, pmax
 
+    def drive_bounds(self, y_deg: float | None,
+                     rate_deg_s: float | None) -> tuple[float, float]:
+        """``(u_min, u_max)``: the drive torques (deg/s^2 at unit inertia, Ch. 10) allowed to a
+        single-loop axis at encoder ``y_deg`` moving at the estimated rate ``rate_deg_s``
+        (:func:`observe_rate`; None: not known, the torque clip alone).
+
+        Without the velocity loop nothing in the drive holds the antenna's rate, and a PID that
+        lags the preprocessed command (whose rate and envelope bound only ``rp``: Ch. 10,
+        eq 11.1-11.7) ran up to 19 % over the rate limit and 0.18 deg past a soft limit with
+        gains the stability guard accepts (audit helper-160, F1). So the torque is bounded from
+        the axis's own state as well: at unit inertia one tick of torque ``u`` changes the rate
+        by ``u dt`` (ZOH, ``v+ = v + u dt``), and the rate after it must stay inside the rate
+        limit and the soft-limit braking envelope of the position (Ch. 11.1: the drive's rate
+        limit; :meth:`envelope_bounds`, whose 1.5-tick term covers the tick the torque acts)::
+
+            v_hi = min(rate_limit, envelope_max(y)),   v_lo = max(-rate_limit, envelope_min(y))
+            (v_lo - v) / dt  <=  u  <=  (v_hi - v) / dt,   both inside +-accel_limit
+
+        (a rate already beyond a bound is braked at the full torque; the envelope brakes at
+        ``approach_fraction`` of it, so there is torque to spare to follow it)."""
+        a = self.accel_limit_deg_s2
+        self._drive_env_active = False
+        if rate_deg_s is None or not math.isfinite(rate_deg_s):
+            return -a, a
+        emin, emax = self.envelope_bounds(y_deg)
+        v_hi = min(self.rate_limit_deg_s, emax)
+        v_lo = max(-self.rate_limit_deg_s, emin)
+        dt = self.dt_s
+        u_max = max(-a, min(a, (v_hi - rate_deg_s) / dt))
+        u_min = min(a, max(-a, (v_lo - rate_deg_s) / dt))
+        self._drive_env_active = emax < self.rate_limit_deg_s or emin > -self.rate_limit_deg_s
+        return min(u_min, u_max), u_max
+
     def _with_switches(self, pmin: float, pmax: float) -> tuple[float, float]:
         """Bounds ``(pmin, pmax)`` with nothing into a tripped final limit switch."""
         if self.blocked > 0:
@@ -258,16 +299,20 @@ class RateAccelLimiter:
             pmin = max(pmin, 0.0)
         return pmin, pmax
 
-    def step(self, uo_deg_s: float, y_deg: float | None = None) -> tuple[float, bool, bool]:
+    def step(self, uo_deg_s: float, y_deg: float | None = None,
+             rate_deg_s: float | None = None) -> tuple[float, bool, bool]:
         """Limit one sample; ``y_deg`` (the encoder) engages the soft-limit envelope.
         Returns ``(u_deg_s, rate_limited, accel_limited)`` (``rate_limited`` also when the
-        envelope clamped; :attr:`position_limited` tells which)."""
+        envelope clamped; :attr:`position_limited` tells which). ``rate_deg_s``: the axis's
+        estimated rate (:func:`observe_rate`), for a drive command only (:meth:`drive_bounds`)."""
         self.position_limited = False
-        if self.drive_command:      # a torque: clipped, not slewed, no envelope (class doc)
-            pmin, pmax = self._with_switches(-self.accel_limit_deg_s2, self.accel_limit_deg_s2)
+        if self.drive_command:      # a torque: clipped, not slewed (class doc)
+            tmin, tmax = self.drive_bounds(y_deg, rate_deg_s)
+            pmin, pmax = self._with_switches(tmin, tmax)
             v = min(max(uo_deg_s, pmin), pmax)
             self.u_deg_s = v
             self.clipped = v != uo_deg_s
+            self.position_limited = self.clipped and self._drive_env_active
             return v, v != uo_deg_s, False
         emin, emax = self.position_bounds(y_deg, switches=False)    # the envelope alone
         pmin, pmax = self._with_switches(emin, emax)

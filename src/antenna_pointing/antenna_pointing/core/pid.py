@@ -34,14 +34,19 @@ starts ``d_f`` the same way.
 
 Single-loop mode (``single_loop=True``, the plant's ``velocity_loop`` false): the output is the
 drive (torque) command, so nothing in the drive limits the antenna's rate. The rate, the
-acceleration and the soft limits are then held by the preprocessed command, which the PID follows
+acceleration and the soft limits are then carried by the preprocessed command, which the PID follows
 (eq 11.1-11.7 with the soft-limit braking envelope of
 :meth:`~antenna_pointing.core.controller.RateAccelLimiter.envelope_bounds` on ``rp``, from
 ``rp``'s distance to the limits): the CPP must be on, and the feedforward (a rate added to a
 velocity command, Ch. 7.5) and ``d_on_measurement`` (the CPP leaves no step to kick the
-derivative; on the encoder alone the PID lags the braking command past the limit) off. The output, a torque, is clipped to ``+-accel_limit_deg_s2``
+derivative; on the encoder alone the PID lags the braking command past the limit) off. The preprocessed command alone did not hold them for gains that track it loosely (a triple
+pole at -0.5 rad/s: 214 mdeg past a soft limit, 19 % over the rate limit; audit helper-160, F1),
+so the torque is also bounded from the axis's own state, its rate estimate
+(:func:`~antenna_pointing.core.controller.observe_rate`): one tick of it may not take the rate
+beyond the rate limit or the braking envelope of the encoder position
+(:meth:`~antenna_pointing.core.controller.RateAccelLimiter.drive_bounds`). The output, a torque, is clipped to ``+-accel_limit_deg_s2``
 (the torque of the rated acceleration of the unit-inertia Ch. 10 models, as the plant clips its
-drive command without the velocity loop; no slew limit, no envelope on it:
+drive command without the velocity loop; no slew limit:
 :attr:`RateAccelLimiter.drive_command`). Before, the rate limits and the envelope acted on that
 torque as if it were a rate, and the single-loop PID ran 2-50 deg past a soft limit
 (``test_single_loop_pid_stops_at_the_soft_limits``).
@@ -309,8 +314,9 @@ class PIDAxisController(PIAxisController):
         note_offset(self, offset_deg)
         e = ref - y_deg
         dt = self.dt_s
-        if self.single_loop:    # the rate, for a brake on bad inputs (brake_on_bad_inputs)
-            observe_rate(self, y_deg)
+        v_est = None
+        if self.single_loop:    # the rate: the drive's state bounds (audit helper-160, F1)
+            v_est = observe_rate(self, y_deg)       # and the brake on bad inputs
         x = -y_deg if self.d_on_measurement else e
         if getattr(self, "_x_stale", False):
             # the first good tick after bad ones: the difference restarts here (the whole
@@ -321,7 +327,7 @@ class PIDAxisController(PIAxisController):
         uo = self.kp * e + self.ki * self.ei + self.kd * self.d_f
         if self.feedforward:
             uo += ref_rate
-        u, rate_lim, acc_lim = self.limiter.step(uo, y_deg)
+        u, rate_lim, acc_lim = self.limiter.step(uo, y_deg, v_est)
         if held_at_final_limit(self, e, r_deg, y_deg, uo):
             pass
         elif self.antiwindup:

@@ -178,6 +178,29 @@ def design(kind: str, model: DesignModel, values: dict, axis: str = 'az') -> LQG
     raise ValueError(f'controller type {kind!r} has no model-based design')
 
 
+#: the soft-limit braking's lag term, in periods of the velocity loop's lowest flexible mode
+BRAKING_LAG_PERIODS = 2.0
+
+
+def velocity_loop_lag_s(model: DesignModel | None) -> float:
+    """The lag the soft-limit braking envelope adds to its reaction time for a velocity loop
+    of design model ``model`` (:attr:`RateAccelLimiter.lag_s`): :data:`BRAKING_LAG_PERIODS`
+    periods of its lowest flexible mode (0: no flexible mode, e.g. the rigid antenna).
+
+    Near a limit the envelope ``v = sqrt((a t)^2 + 2 a d) - a t`` is a proportional position
+    loop ``v ~ d / t`` of gain ``1/t`` around the velocity loop. With ``t`` the 0.13-s reaction
+    of the defaults that gain (7.7 rad/s) is close to the 34-m's 1.8-1.9 Hz fundamental (Ch.
+    2-3 model; its rate step response rings 6-9 s): a command riding the envelope down to zero
+    (a PI without CPP, a PID) set that mode ringing and the encoder ran 2-4.8 mdeg past the
+    soft limit (audit helper-160, F2). Two periods (1.1 s on the 34-m) keep the gain at 1/13 of
+    the mode's frequency; swept on the full 34-m plant: 0.7 s left 0.1-0.7 mdeg, 1.0 s
+    0.003-0.26 mdeg."""
+    # (the 2x2 blocks only: a real pole is no mode, and lmt50m sorts a 0.18-Hz one first)
+    freqs = [f for f, n in zip(getattr(model, 'mode_freqs_hz', None) or (),
+                               getattr(model, 'mode_sizes', None) or ()) if n == 2 and f > 0]
+    return BRAKING_LAG_PERIODS / min(freqs) if freqs else 0.0
+
+
 def make_controller(kind: str, dt_s: float, model: DesignModel | None, values: dict,
                     gains: LQGGains | None = None, y0_deg: float = 0.0, axis: str = 'az'):
     """A new axis controller of type ``kind`` (raises ValueError with a reason)."""
@@ -513,6 +536,21 @@ class ControllerBank:
         self.axes[axis].limiter.set_position_limits(lo, hi, approach_fraction, reaction_s)
         self._pos_limits[axis] = (float(lo), float(hi), float(approach_fraction),
                                   float(reaction_s))
+        self.axes[axis].limiter.lag_s = self.braking_lag_s(axis)
+
+    def _limits_to(self, axis: str, limiter) -> None:
+        """The soft limits of ``axis`` and its velocity-loop lag into a new controller's
+        ``limiter``."""
+        limiter.set_position_limits(*self._pos_limits[axis])
+        limiter.lag_s = self.braking_lag_s(axis)
+
+    def braking_lag_s(self, axis: str) -> float:
+        """:func:`velocity_loop_lag_s` of ``axis``'s design model (0 without one at hand, or
+        single-loop: there the torque is bounded from the axis's state instead)."""
+        if self._values.get('single_loop', False) or (
+                self._model_factory is None and axis not in self._models):
+            return 0.0
+        return velocity_loop_lag_s(self.model(axis))
 
     def stability_reason(self, kind: str, values: dict) -> str | None:
         """:func:`loop_stability_reason` on both axes' design models, when the node's
@@ -596,7 +634,7 @@ class ControllerBank:
         else:
             new = make_controller(kind, self.dt_s, model, self._values, gains, axis=a)
             handover(old, new)
-            new.limiter.set_position_limits(*self._pos_limits[a])
+            self._limits_to(a, new.limiter)
             new.limiter.blocked = old.limiter.blocked
             self.axes[a] = new
         new.schedule_el_deg = schedule_el
@@ -729,7 +767,7 @@ class ControllerBank:
                 new = make_controller(kind, self.dt_s, self.model(a) if model_based else None,
                                       values, gains[a] if gains else None, axis=a)
                 handover(self.axes[a], new)
-                new.limiter.set_position_limits(*self._pos_limits[a])
+                self._limits_to(a, new.limiter)
                 self.axes[a] = new
             self.kind = kind
             self._set_schedule(gains.get('az_schedule') if gains else None)
