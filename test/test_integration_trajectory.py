@@ -1902,6 +1902,205 @@ def test_from_inside_the_zone_a_slew_that_comes_no_closer_is_taken_first():
     assert off.source == ('fixed' if plan is None else 'slew_route'), (off.source, plan)
 
 
+def _sun_box(lat_deg, utc, zone_deg, lead_s, az_box, el_box):
+    """A restricted reachable sky (a limit box) and the held point where the Sun is in
+    ``lead_s`` (az on the wrap branch, in the box): the parameters, the held point, the Sun
+    now (review helper-163)."""
+    from antenna_pointing.core.targets import BodySource
+    from antenna_pointing.nodes import trajectory_predict as tp
+    v = {s.name: s.default for s in tp.ALL_PARAMS}
+    v.update(site_lat_deg=lat_deg, site_lon_deg=0.0, sun_avoidance_deg=zone_deg,
+             az_wrap_min_deg=az_box[0], az_wrap_max_deg=az_box[1], el_min_deg=el_box[0],
+             el_max_deg=el_box[1])
+    lim = tp.limits_from(v)
+    sun = BodySource('sun', tp.site_from(v), utc)
+    s0 = tuple(float(x[0]) for x in sun.position([0.0]))
+    az, el = (float(x[0]) for x in sun.position([lead_s]))
+    az = min(max(tp.wrap_branch_deg(az, lim, s0[0]), lim.az_min_deg), lim.az_max_deg)
+    el = min(max(el, lim.el_min_deg), lim.el_max_deg)
+    return v, (az, el), s0
+
+
+def _commanded_closest_deg(v, utc, start, off):
+    """The closest the Sun comes to the move-off's commanded path (a fixed point: the direct
+    slew; a route: its legs after its delay), samples and segments."""
+    from antenna_pointing.core.targets import sun_path_separation_deg
+    from antenna_pointing.core.wrap import SlewRoute
+    from antenna_pointing.nodes import trajectory_predict as tp
+    if off.source == 'slew_route':
+        route = off.profile
+    else:
+        route = SlewRoute(start, [(off.az_deg, off.el_deg)], tp.limits_from(v), 1.0)
+    t, az, el = route.path(0.1)
+    if off.source == 'slew_route':
+        t = t + route.delay_s
+    sep, seg = sun_path_separation_deg(tp.site_from(v), utc, t, az, el)
+    return float(min(np.min(sep), np.min(seg) if seg.size else np.inf))
+
+
+#: the review helper-163 F1 geometry: latitude 0 near equinox noon, an 8-deg zone, the Sun
+#: heading straight for the antenna 5.75 deg off it (staying: 0 in 1379 s)
+_F1_BOX = (0.0, (2026, 3, 21, 10, 59), 8.0, 1379.0, (63.2, 120.2), (56.3, 90.0))
+
+
+def test_from_inside_the_zone_the_move_off_keeps_as_far_from_the_sun_as_a_route_found():
+    """Review helper-163 (F1): with no slew to a clear point coming no closer than the
+    antenna is, the relaxed search (its floor the closest the Sun comes to the stopping
+    point, about 0 as the Sun heads for it) took the first clear candidate's direct slew,
+    0.17 deg from the Sun, through its disk, where a route kept 5.73 deg. The clear point
+    whose slew keeps farthest from the Sun is taken."""
+    import datetime as dt
+    from antenna_pointing.nodes import trajectory_predict as tp
+    lat, utc, zone, lead, az_box, el_box = _F1_BOX
+    utc = dt.datetime(*utc)
+    v, held, sun0 = _sun_box(lat, utc, zone, lead, az_box, el_box)
+    sep0 = float(tp.great_circle_deg(*held, *sun0))
+    assert sep0 < zone                                  # inside the zone already
+    assert float(tp.window_sun_separation_deg(v, utc, *held)[0]) < 0.5     # the Sun comes
+    off = tp.sun_clear_hold(v, utc, held, (0.0, 0.0), *held)
+    assert off.clear and not off.stays and off.min_sep_deg >= zone, off
+    closest = _commanded_closest_deg(v, utc, held, off)
+    assert closest >= 5.0, f'the move-off slew passes {closest:.2f} deg from the Sun'
+    assert off.relaxed_deg == pytest.approx(closest, abs=0.05)
+
+
+def test_the_move_off_samples_the_sun_once_and_plans_at_most_its_budget_of_slews(
+        monkeypatch):
+    """Review helper-163 (F3): the strict and the relaxed searches each sampled the Sun and
+    planned up to SUN_ROUTE_TRIES slews (32 in all; 1.1 s a call), against the README and
+    the budget's own doc. One search: one SunWindow, at most SUN_ROUTE_TRIES slews (counted,
+    not timed), on the F1 geometry, where the whole budget is used."""
+    import datetime as dt
+    from antenna_pointing.nodes import trajectory_predict as tp
+    lat, utc, zone, lead, az_box, el_box = _F1_BOX
+    utc = dt.datetime(*utc)
+    v, held, _ = _sun_box(lat, utc, zone, lead, az_box, el_box)
+    plans, windows = [], []
+    plan, window = tp.slew_path_plan, tp.SunWindow
+
+    def counted_plan(*a, **k):
+        plans.append(a[3])
+        return plan(*a, **k)
+
+    class CountedWindow(window):
+        def __init__(self, *a, **k):
+            windows.append(a)
+            super().__init__(*a, **k)
+    monkeypatch.setattr(tp, 'slew_path_plan', counted_plan)
+    monkeypatch.setattr(tp, 'SunWindow', CountedWindow)
+    off = tp.sun_clear_hold(v, utc, held, (0.0, 0.0), *held)
+    assert off.clear
+    assert len(windows) == 1
+    assert 0 < len(plans) <= tp.SUN_ROUTE_TRIES, len(plans)
+
+
+def test_a_clear_point_on_a_relaxed_slew_is_taken_over_a_fallback_in_the_zone():
+    """Review helper-163 (F4): when the strict search went to a point not clear (not where
+    the antenna can stop), the relaxed one was never run: the dish went to a fallback where
+    the Sun came within 3.42 deg (1870 s inside the 5-deg zone) though a 12-s pass at 1.68
+    deg reached a point clear for the window. A clear point reached on a slew that comes no
+    closer than staying would is taken before any fallback."""
+    import datetime as dt
+    from antenna_pointing.core.targets import BodySource
+    from antenna_pointing.nodes import trajectory_predict as tp
+    utc = dt.datetime(2026, 6, 21, 11, 30)
+    base = {s.name: s.default for s in tp.ALL_PARAMS}
+    base.update(site_lat_deg=20.0, site_lon_deg=0.0)
+    s0, e0 = (float(x[0]) for x in
+              BodySource('sun', tp.site_from(base), utc).position([0.0]))
+    v, held, sun0 = _sun_box(20.0, utc, 5.0, 900.0, (s0 - 12.0, s0 + 4.0), (e0 - 5.0, 90.0))
+    assert float(tp.great_circle_deg(*held, *sun0)) < 5.0         # inside the zone now
+    stay_sep = float(tp.window_sun_separation_deg(v, utc, *held)[0])
+    off = tp.sun_clear_hold(v, utc, held, (0.0, 0.0), *held)
+    assert off.clear and off.min_sep_deg >= 5.0, off
+    # (its slew from inside: no closer than staying would bring the Sun)
+    assert _commanded_closest_deg(v, utc, held, off) >= stay_sep - 0.01
+
+
+def test_a_ten_second_window_move_off_does_not_raise():
+    """Review helper-163 (F2, the core): track_window_s 10 (its least) left the Sun window
+    one coarse gap with no sample inside it, and its .min() of nothing raised in every
+    move-off search."""
+    import datetime as dt
+    from antenna_pointing.core.targets import BodySource
+    from antenna_pointing.nodes import trajectory_predict as tp
+    v = {s.name: s.default for s in tp.ALL_PARAMS}
+    v.update(site_lat_deg=20.0, site_lon_deg=0.0, sun_avoidance_deg=5.0, track_window_s=10.0)
+    utc = dt.datetime(2026, 6, 21, 11, 30)
+    saz, sel = (float(x[0]) for x in BodySource('sun', tp.site_from(v), utc).position([0.0]))
+    held = (saz, sel - 4.0)                             # inside the 5-deg zone
+    assert tp.held_point_sun_reason(v, utc, *held)
+    sep = float(tp.window_sun_separation_deg(v, utc, *held)[0])
+    assert sep == pytest.approx(4.0, abs=0.1)
+    off = tp.sun_clear_hold(v, utc, held, (0.0, 0.0), *held)
+    assert off.clear and off.min_sep_deg >= 5.0, off
+
+
+def _ten_second_window_drive(closing, monkeypatch):
+    """A fixed TRACK at latitude 20 the Sun walks into (where it is in 25 min), with a 10-s
+    track_window_s, in process (review helper-163, F2)."""
+    import datetime as dt
+    from antenna_pointing.core.targets import BodySource
+    from antenna_pointing.nodes import trajectory_predict as tp
+    v = {s.name: s.default for s in tp.ALL_PARAMS}
+    v.update(site_lat_deg=20.0, site_lon_deg=0.0)
+    utc = dt.datetime(2026, 6, 21, 11, 30)
+    az, el = (float(x[0]) for x in BodySource('sun', tp.site_from(v), utc).position([1500.0]))
+    d = _Drive(closing, {'profile': 'fixed', 'az_deg': az, 'el_deg': el, 'site_lat_deg': 20.0,
+                         'site_lon_deg': 0.0, 'sun_avoidance_deg': 5.0,
+                         'track_window_s': 10.0}, monkeypatch,
+               int((utc - dt.datetime(1970, 1, 1)).total_seconds()) * 10**9)
+    d.encoder(az, el)
+    d.tick(1.0)
+    return d, (az, el)
+
+
+def test_a_ten_second_window_node_moves_off_and_keeps_serving(closing, monkeypatch):
+    """Review helper-163 (F2, the node): with track_window_s 10 the held point's check raised
+    in _replan_check, the timer of the executor that serves the parameters and ~/set_mode;
+    that thread ended (no STOP answered) and the command kept heading into the Sun. The node
+    leaves the held point for a clear one and still answers."""
+    d, here = _ten_second_window_drive(closing, monkeypatch)
+    left = None
+    for _ in range(400):                    # the Sun reaches the 5-deg zone at ~177 s
+        d.encoder(*here)
+        m = d.tick(1.0)
+        d.node._replan_check()
+        if m.target == 'sun_avoidance':
+            left = m
+            break
+    assert left is not None, d.node.last_error
+    assert 'SLEW off the Sun' in d.node.last_error, d.node.last_error
+    assert d.node.get_parameter('track_window_s').value == 10.0
+    assert d.mode('STOP').accepted
+
+
+def test_a_fault_in_the_held_point_sun_check_stops_the_antenna_and_keeps_serving(
+        closing, monkeypatch):
+    """Review helper-163 (F2): any fault in the held point's Sun check escaped into the
+    executor thread (parameters, ~/set_mode). It is caught: ERROR on /diagnostics and a STOP
+    where the antenna can stop; the node still answers."""
+    from antenna_pointing.nodes import trajectory_predict as tp
+
+    def broken(*a, **k):
+        raise RuntimeError('a planning fault')
+    d, here = _ten_second_window_drive(closing, monkeypatch)
+    monkeypatch.setattr(tp, 'sun_clear_hold', broken)
+    for _ in range(400):
+        d.encoder(*here)
+        m = d.tick(1.0)
+        d.node._replan_check()              # (raised before: into the executor)
+        if m.mode == 'STOP':
+            break
+    assert m.mode == 'STOP', d.node.last_error
+    assert (m.az_deg, m.el_deg) == pytest.approx(here, abs=1e-9)    # (at rest: there)
+    assert 'a planning fault' in d.node.last_error and 'STOP' in d.node.last_error
+    d.node._diagnostics()
+    assert d.node._sun_hold_left.active is d.node.active and not d.node._sun_hold_left.clear
+    assert d.node.get_parameter('track_window_s').value == 10.0
+    assert d.mode('STOW').accepted
+
+
 def test_a_tle_line_waiting_survives_a_switch_to_another_profile_and_back(closing,
                                                                           monkeypatch):
     """Review helper-158 (F2): the TLE tracked was forgotten when another profile was

@@ -279,6 +279,26 @@ def test_plan_slew_takes_the_shortest_clear_route():
         plan_slew((130.0, 10.0), (130.0, 50.0), lim, disc((130.0, 30.0), 5.0))
 
 
+def test_plan_slew_falls_back_on_the_route_keeping_farthest():
+    """Review helper-163 (F1): with no route passing ``clear``, ``fallback`` scores each one
+    (here its closest approach to a disc) and the highest-scored is taken, not the first (the
+    direct slew through the disc); without ``fallback`` it is refused as before."""
+    from antenna_pointing.core.wrap import plan_slew
+    lim = TrackLimits()
+
+    def closest(t, az, el):
+        return float(np.hypot((az - 130.0) * np.cos(np.radians(el)), el - 30.0).min())
+    never = (lambda t, az, el: "refused")
+    p = plan_slew((130.0, 10.0), (130.0, 50.0), lim, never, via_az_deg=[121.0, 139.0],
+                  fallback=closest)
+    assert p.fallback and p.name.startswith("via azimuth"), p.name
+    assert p.score == pytest.approx(closest(*p.route.path(0.5)))
+    assert p.score > 7.0            # (9 deg of azimuth at el 30; the direct slew: 0 deg)
+    with pytest.raises(TrackRefused):
+        plan_slew((130.0, 10.0), (130.0, 50.0), lim, never, via_az_deg=[121.0, 139.0],
+                  fallback=lambda t, az, el: None)
+
+
 def test_an_acquisition_route_is_the_route_then_the_profile():
     """AcquisitionRoute (a TRACK entered around the Sun): the route's samples while it runs,
     the profile's from its end on; the profile's own attributes (a track's set time, its exact

@@ -854,15 +854,30 @@ def route_costs(reps: int = 5) -> dict:
             times.append(time.perf_counter() - t0)
         out[f'route_{name}_ms'] = 1e3 * sorted(times)[len(times) // 2]
         out[f'route_{name}_name'] = 'refused' if plan is None else plan.name
-    # the move-off search's worst case (sun_clear_hold: nothing in reach clear, a 1-day
-    # window, every grid and the fallback; 29 s and 764 MB before review helper-152, F3)
-    w = dict(v, site_lat_deg=20.0, site_lon_deg=0.0, sun_avoidance_deg=45.0,
-             track_window_s=86400.0, el_min_deg=50.0)
-    utc = dt.datetime(2026, 6, 21, 12, 0, 0)
-    held = tuple(float(x[0]) for x in BodySource('sun', tp.site_from(w), utc).position([0.0]))
-    t0 = time.perf_counter()
-    tp.sun_clear_hold(w, utc, held, (0.0, 0.0), *held)
-    out['sun_clear_hold_worst_ms'] = 1e3 * (time.perf_counter() - t0)
+    # the move-off search's worst case (sun_clear_hold): from inside the zone, the Sun heading
+    # for the antenna in a limit box, no slew to a clear point coming no closer than the
+    # antenna is, so every candidate's slew is planned (the whole SUN_ROUTE_TRIES budget, each
+    # with every route) for the relaxed choice, on a 12-h window (the review helper-163 F1
+    # geometry; "nothing clear" planned 1 slew since review helper-152, F3)
+    w = dict(v, site_lat_deg=0.0, site_lon_deg=0.0, sun_avoidance_deg=8.0,
+             track_window_s=43200.0, az_wrap_min_deg=63.2, az_wrap_max_deg=120.2,
+             el_min_deg=56.3, el_max_deg=90.0)
+    utc = dt.datetime(2026, 3, 21, 10, 59, 0)
+    held = tuple(float(x[0]) for x in
+                 BodySource('sun', tp.site_from(w), utc).position([1379.0]))
+    plan, slews = tp.slew_path_plan, [0]
+
+    def counted(*a, **k):
+        slews[0] += 1
+        return plan(*a, **k)
+    tp.slew_path_plan = counted
+    try:
+        t0 = time.perf_counter()
+        tp.sun_clear_hold(w, utc, held, (0.0, 0.0), *held)
+        out['sun_clear_hold_worst_ms'] = 1e3 * (time.perf_counter() - t0)
+    finally:
+        tp.slew_path_plan = plan
+    out['sun_clear_hold_worst_slews'] = slews[0]
     return out
 
 
@@ -870,7 +885,9 @@ def route_line(c: dict) -> str:
     return (f'Sun-avoiding SLEW planning (in process): a 60-deg slew across the Sun '
             f'{c["route_routed_ms"]:.0f} ms ({c["route_routed_name"]}); a 500-deg azimuth slew '
             f'{c["route_long_ms"]:.0f} ms ({c["route_long_name"]}); the Sun move-off '
-            f'search at its worst (1-day window, nothing clear) '
+            f'search at its worst (from inside the zone, no slew to a clear point coming no '
+            f'closer: the relaxed choice, 12-h window, '
+            f'{c.get("sun_clear_hold_worst_slews", "?")} slews planned) '
             f'{c.get("sun_clear_hold_worst_ms", float("nan")):.0f} ms.')
 
 

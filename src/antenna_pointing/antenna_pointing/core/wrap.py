@@ -365,22 +365,31 @@ class AcquisitionRoute(Profile):
 @dataclass
 class SlewPlan:
     """:func:`plan_slew`'s answer: the route taken (``waypoints`` ``[]``: the direct slew),
-    its name, its duration, and why each route tried before it was refused."""
+    its name, its duration, and why each route tried before it was refused; ``fallback``:
+    no route passed ``clear``, this one is ``fallback``'s best, its ``score``."""
     name: str
     waypoints: list
     route: SlewRoute
     refused: dict = field(default_factory=dict)
+    fallback: bool = False
+    score: float | None = None
 
 
 def plan_slew(start: tuple[float, float], end: tuple[float, float], limits: TrackLimits,
-              clear, via_el_deg=(), via_az_deg=(), step_s: float = 1.0) -> SlewPlan:
+              clear, via_el_deg=(), via_az_deg=(), step_s: float = 1.0,
+              fallback=None) -> SlewPlan:
     """The first slew from ``start`` to ``end`` (az, el deg) whose path ``clear(t, az, el)``
     passes (None; else the reason): the direct slew (both axes at once at the full drive
     limits, as the position controller slews to a held point), then, commanded as a
     :class:`SlewRoute` within ``limits.plan_margin`` of the limits, elevation first, azimuth
     first, over or under at each of ``via_el_deg`` (EL there, AZ, EL to the end) and beside
     at each of ``via_az_deg`` (AZ there, EL, AZ to the end; inside the wrap); of those that
-    pass, the shortest. ``TrackRefused`` with every route's reason if none passes."""
+    pass, the shortest. ``fallback(t, az, el)``, if given, is called on each path ``clear``
+    refused, right after it (it may reuse what ``clear`` computed): its score, None if not
+    even a fallback; when no route passes ``clear``, the highest-scored one (the shorter on a
+    tie) is returned, ``fallback`` True (the Sun move-off from inside the zone: the route
+    keeping farthest from the Sun, not the first, review helper-163 F1). ``TrackRefused``
+    with every route's reason if none passes either."""
     (az0, el0), (az1, el1) = start, end
     routes = [("direct", [], 1.0), ("elevation first", [(az0, el1), (az1, el1)],
                                     limits.plan_margin),
@@ -393,16 +402,23 @@ def plan_slew(start: tuple[float, float], end: tuple[float, float], limits: Trac
         if limits.az_min_deg <= a <= limits.az_max_deg:
             routes.append((f"via azimuth {a:.1f} deg",
                            [(a, el0), (a, el1), (az1, el1)], limits.plan_margin))
-    refused, ok = {}, []
+    refused, ok, fall = {}, [], []
     for name, pts, margin in routes:
         route = SlewRoute(start, pts or [end], limits, margin)
-        reason = clear(*route.path(step_s))
+        path = route.path(step_s)
+        reason = clear(*path)
         if reason is None:
             if name == "direct":
                 return SlewPlan(name, [], route, refused)
             ok.append((route.duration_s, name, pts, route))
         else:
             refused[name] = reason
+            score = None if fallback is None or ok else fallback(*path)
+            if score is not None:
+                fall.append((-score, route.duration_s, name, pts, route))
+    if not ok and fall:
+        neg, _, name, pts, route = min(fall, key=lambda x: x[:2])
+        return SlewPlan(name, pts, route, refused, fallback=True, score=-neg)
     if not ok:
         raise TrackRefused("no slew path stays clear: " + "; ".join(
             f"{k}: {r}" for k, r in refused.items()))

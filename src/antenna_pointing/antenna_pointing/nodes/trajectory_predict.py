@@ -374,7 +374,7 @@ PATH_TOLERANCE_DEG = 0.1
 
 def slew_path_plan(v: dict, epoch, start: tuple[float, float], end: tuple[float, float],
                    rate: tuple[float, float] = (0.0, 0.0), inside_ok: bool = False,
-                   inside_floor_deg: float = math.inf):
+                   inside_floor_deg: float = math.inf, relaxed_floor_deg: float | None = None):
     """The SLEW from the antenna at ``start`` to ``end`` (az on its wrap branch, el; deg) that
     keeps out of ``sun_avoidance_deg`` of the Sun on the way (:func:`core.wrap.plan_slew`): None
     when the zone is off or the direct slew is clear (the point is commanded and the position
@@ -390,9 +390,15 @@ def slew_path_plan(v: dict, epoch, start: tuple[float, float], end: tuple[float,
       leaves it, coming no closer, is clear too (the move-off when nothing in reach is out of
       the zone: from the Sun itself the farthest point was refused on every path, review
       helper-152, F1). ``inside_floor_deg``: from inside, a path may come as close as that
-      too (the move-off search passes the closest the Sun comes to where the antenna can stop
-      within the window: a short exit passing 0.03 deg closer than the start was refused,
-      and the dish stayed still while the Sun came within 0.37 deg; review helper-157, F1).
+      too.
+    * ``relaxed_floor_deg``: when no route passes with ``inside_floor_deg``, of the routes
+      that would pass with this floor the one whose path keeps farthest from the Sun (its
+      closest approach, the minimum over the whole path, the braking too), the plan's
+      ``fallback`` True and ``score`` that approach, the direct slew too (the first that
+      passed swept the Sun's disk, 0.17 deg, where a route kept 5.73: review helper-163, F1).
+      The move-off search passes the closest the Sun comes to where the antenna can stop
+      within the window (a short exit passing 0.03 deg closer than the start was refused,
+      and the dish stayed still while the Sun came within 0.37 deg: review helper-157, F1).
     * The zone is widened by :data:`PATH_TOLERANCE_DEG` for the path, less within that
       distance of the end point (0 there: the point's own check covers it)."""
     zone = v['sun_avoidance_deg']
@@ -419,6 +425,8 @@ def slew_path_plan(v: dict, epoch, start: tuple[float, float], end: tuple[float,
         return out
     pre = braked(tb) if tb.size else None
 
+    relaxed = [None]                        # the last path's score with relaxed_floor_deg
+
     def clear(t, az, el):
         if pre is not None:                 # (the route's first sample is the stop point)
             t = np.concatenate([tb, brake_t + t[1:]])
@@ -434,6 +442,14 @@ def slew_path_plan(v: dict, epoch, start: tuple[float, float], end: tuple[float,
         # accepted, and every path onto it refused)
         wide = zone + np.minimum(PATH_TOLERANCE_DEG,
                                  great_circle_deg(az, el, end[0], end[1]))
+        reason = verdict(t, az, el, sep, seg, wide, inside_floor_deg)
+        relaxed[0] = None
+        if reason is not None and relaxed_floor_deg is not None and verdict(
+                t, az, el, sep, seg, wide, relaxed_floor_deg) is None:
+            relaxed[0] = float(min(np.min(sep), np.min(seg) if seg.size else np.inf))
+        return reason
+
+    def verdict(t, az, el, sep, seg, wide, floor_deg):
         k = 0
         if sep[0] < wide[0]:                # inside: out without coming closer
             # out: the first sample outside; up to it no sample or segment closer than the
@@ -443,7 +459,7 @@ def slew_path_plan(v: dict, epoch, start: tuple[float, float], end: tuple[float,
             k = int(out[0]) if out.size else len(sep)
             near = np.minimum(sep[:k], seg[:k]) if k < len(sep) else np.minimum(
                 sep, np.append(seg, np.inf))
-            closer = np.flatnonzero(near < min(float(sep[0]), inside_floor_deg) - 0.01)
+            closer = np.flatnonzero(near < min(float(sep[0]), floor_deg) - 0.01)
             if closer.size:
                 i = int(closer[0])
                 return (f'comes closer to the Sun while inside the zone ({float(near[i]):.2f} '
@@ -483,8 +499,9 @@ def slew_path_plan(v: dict, epoch, start: tuple[float, float], end: tuple[float,
     via_az = ([saz - math.degrees(math.asin(ratio)), saz + math.degrees(math.asin(ratio))]
               if ratio <= 1.0 else [])
     plan = plan_slew(tuple(stop), end, lim, clear, via_el_deg=via_el, via_az_deg=via_az,
-                     step_s=SUN_PATH_STEP_S)
-    if plan.name == 'direct':
+                     step_s=SUN_PATH_STEP_S,
+                     fallback=None if relaxed_floor_deg is None else lambda *p: relaxed[0])
+    if plan.name == 'direct' and not plan.fallback:
         return None
     # commanded from now: the stop point held while the antenna brakes onto it, then the legs
     # (the route from t 0 ran ahead of the braking antenna by the braking time, off the path
@@ -503,9 +520,11 @@ SUN_HOLD_OFFSETS = (2.0, 3.0, 4.0, 6.0, 8.0)
 #: candidates failed while a 5-deg grid held 54 clear reachable points: review helper-142, F2)
 SUN_GRID_STEPS_DEG = (10.0, 5.0, 2.5)
 SUN_GRID_TRIES = 12
-#: the most slews one search plans (:func:`slew_path_plan`, about 25 ms each), over all its
-#: stages: the search runs on the executor thread that serves ~/set_mode (an operator's STOP
-#: too) and the parameters (review helper-152, F3)
+#: the most slews one move-off search plans (:func:`slew_path_plan`, about 25 ms each), over
+#: all its stages and choices (the strict one, the relaxed one, the fallback: one budget, the
+#: Sun sampled once; two searches planned up to 32, review helper-163, F3): the search runs
+#: on the executor thread that serves ~/set_mode (an operator's STOP too) and the parameters
+#: (review helper-152, F3)
 SUN_ROUTE_TRIES = 16
 #: the search's pre-filter samples the Sun this far apart (s; a multiple of the held-point
 #: rule's 10 s, whose samples these are): a 1-day window on the 2.5-deg grid was 7595 points x
@@ -582,7 +601,10 @@ class SunWindow:
             a, e = math.radians(az[i]), math.radians(el[i])
             sc = np.degrees(erfa.seps(self.az[ic], self.el[ic], a, e))
             lo = np.minimum(sc[:-1], sc[1:]) - SUN_COARSE_SLACK_DEG
-            idx = [np.arange(ic[j] + 1, ic[j + 1]) for j in np.flatnonzero(lo < sc.min())]
+            # (gaps with no rule sample inside them skipped: a 10-s track_window_s, its least,
+            # has one, and .min() of nothing raised in every move-off: review helper-163, F2)
+            idx = [np.arange(ic[j] + 1, ic[j + 1]) for j in np.flatnonzero(lo < sc.min())
+                   if ic[j + 1] > ic[j] + 1]
             best = float(sc.min())
             if idx:
                 idx = np.concatenate(idx)
@@ -607,7 +629,10 @@ class SunClearHold:
     held-point rule (False: the fallback, the best reached on a path clear of the Sun) and the
     closest the Sun comes to it within the window (deg); ``stays``: the point is where the
     antenna can stop (no farther point had a clear path there); ``unreachable``: a point in
-    reach is clear of the Sun, but no slew there is."""
+    reach is clear of the Sun, but no slew there is; ``relaxed_deg``: the slew there, from
+    inside the zone, comes closer to the Sun than the antenna is, to this (deg; None: it does
+    not); ``held_min_sep_deg``: the closest the Sun comes to the held point in the window
+    (the same Sun samples: the node's fallback re-check compares with it)."""
     az_deg: float
     el_deg: float
     profile: object
@@ -616,34 +641,26 @@ class SunClearHold:
     min_sep_deg: float
     stays: bool = False
     unreachable: bool = False
+    relaxed_deg: float | None = None
+    held_min_sep_deg: float = math.nan
 
 
 def sun_clear_hold(v: dict, epoch, start: tuple[float, float], rate: tuple[float, float],
                    az_deg: float, el_deg: float) -> SunClearHold | None:
-    """Where the antenna goes when the Sun comes to the point it holds (:func:`_sun_clear_search`,
-    its rules), searched first with slews that, from inside the zone, come no closer to the
-    Sun than the antenna is. Only if that leaves the antenna where it can stop, not clear, is
-    it searched again with slews that may come as close as the Sun comes to that stopping
-    point in the window (every exit 0.03 deg closer was refused, and the dish stayed while
-    the Sun came within 0.37 deg: review helper-157, F1); taken first, that floor, the closest
-    approach perhaps an hour on, let a direct slew sweep 1.31 deg past the Sun now where a
-    route kept 3.75 deg (review helper-158, F1)."""
-    off = _sun_clear_search(v, epoch, start, rate, az_deg, el_deg, math.inf)
-    if off is not None and off.stays and not off.clear:
-        relaxed = _sun_clear_search(v, epoch, start, rate, az_deg, el_deg, off.min_sep_deg)
-        if relaxed is not None and not relaxed.stays:
-            return relaxed
-    return off
+    """Where the antenna goes when the Sun comes to the point it holds: one search
+    (:func:`_sun_clear_search`, its rules), the Sun sampled once, at most
+    :data:`SUN_ROUTE_TRIES` slews planned. (Two searches, a strict then a relaxed one, each
+    with its own Sun samples and budget, planned up to 32 slews and, from inside the zone,
+    took the first slew above a floor of about 0, through the Sun's disk: review
+    helper-163, F1 and F3.)"""
+    return _sun_clear_search(v, epoch, start, rate, az_deg, el_deg)
 
 
 def _sun_clear_search(v: dict, epoch, start: tuple[float, float], rate: tuple[float, float],
-                      az_deg: float, el_deg: float,
-                      inside_floor_deg: float) -> SunClearHold | None:
+                      az_deg: float, el_deg: float) -> SunClearHold | None:
     """Where the antenna at ``start`` (moving at ``rate``) goes when the point it holds,
-    ``(az_deg, el_deg)`` (az on its wrap branch), is one the Sun comes to: the first point,
-    inside the limits, that is clear by the rule of every held point
-    (:func:`held_point_sun_reason`: no Sun within the zone for ``track_window_s``), with a slew
-    there clear of the Sun (:func:`slew_path_plan`), of
+    ``(az_deg, el_deg)`` (az on its wrap branch), is one the Sun comes to. The candidates, in
+    order, inside the limits:
 
     * the points :data:`SUN_HOLD_OFFSETS` zones off it (great circle, :func:`great_circle_offset`:
       above, below, either side), on the wrap branch nearest the antenna;
@@ -652,20 +669,38 @@ def _sun_clear_search(v: dict, epoch, start: tuple[float, float], rate: tuple[fl
       fine, nearest the antenna (in slew time: the farther axis) first, at most
       :data:`SUN_GRID_TRIES` tried each.
 
-    None clear (review helper-142, F2: the STOW it fell back on, unchecked, was inside the zone
-    for 3830 s): the best there is, of those, the held point and where the antenna can stop
-    (its stopping point at ``rate``, whose path, the braking, is the antenna's anyway), farthest
-    from the Sun over the window first, the first with a slew there clear of the Sun; at worst
-    the stopping point, ``clear`` False. Never a path that is not checked: "the farthest,
-    direct" swept the dish 3.61 deg from the Sun, 24 s inside a 10-deg zone, where staying
-    was clear for 730 s (review helper-152, F1). At most :data:`SUN_ROUTE_TRIES` slews are
-    planned, the Sun sampled once (:class:`SunWindow`). None only with the zone off."""
+    Each candidate clear by the rule of every held point (:func:`held_point_sun_reason`: no Sun
+    within the zone for ``track_window_s``) gets one slew planned (:func:`slew_path_plan`),
+    which says whether it is clear of the Sun and, from inside the zone, coming no closer than
+    the antenna is (less 0.01 deg), else the route keeping farthest from the Sun of those
+    coming no closer than the Sun comes to where the antenna can stop (its stopping point at
+    ``rate``) in the window, and that route's closest approach. The choice:
+
+    1. the first clear point whose slew comes no closer than the antenna is;
+    2. none: of the clear points evaluated, the one whose slew keeps farthest from the Sun
+       (never one closer than staying would bring the Sun). A clear point reached by a short
+       pass keeping as far from the Sun as the candidates allow is taken over a long stay
+       inside the zone (every exit 0.03 deg closer was refused and the dish stayed while the
+       Sun came within 0.37 deg: review helper-157, F1; the first slew above that floor swept
+       the Sun's disk, 0.17 deg, where one kept 5.73: review helper-163, F1; a fallback
+       1870 s inside the zone was kept over a 12-s pass at 1.68 deg: review helper-163, F4).
+       It is the best of the candidates evaluated within the budget, not a global optimum;
+    3. none clear (review helper-142, F2: the STOW it fell back on, unchecked, was inside the
+       zone for 3830 s): the best there is, of those, the held point and where the antenna can
+       stop (whose path, the braking, is the antenna's anyway), farthest from the Sun over the
+       window first: the first with a slew coming no closer than the antenna, else the first
+       with a slew as in 2; at worst the stopping point, ``clear`` False.
+
+    Never a path that is not checked: "the farthest, direct" swept the dish 3.61 deg from the
+    Sun, 24 s inside a 10-deg zone, where staying was clear for 730 s (review helper-152, F1).
+    The cost: the Sun sampled once (:class:`SunWindow`), at most :data:`SUN_ROUTE_TRIES` slews
+    planned over all of it. None only with the zone off."""
     zone = v['sun_avoidance_deg']
     if not zone > 0.0:
         return None
     lim = limits_from(v)
     win = SunWindow(v, epoch)
-    routes = {}                     # (az, el) rounded: (profile, source) or None
+    routes = {}                     # (az, el) rounded: (profile, source, relaxed) or None
     budget = [SUN_ROUTE_TRIES]
     # where the antenna can stop, and the closest the Sun comes to it in the window
     acc = (lim.az_accel_limit_deg_s2, lim.el_accel_limit_deg_s2)
@@ -676,13 +711,17 @@ def _sun_clear_search(v: dict, epoch, start: tuple[float, float], rate: tuple[fl
     stay_sep = float(win.min_sep_deg(*stay)[0])
     unreachable = [False]           # a clear point with no clear slew there
 
+    def result(az, el, how, clear, sep, **kw):
+        return SunClearHold(az, el, how[0], how[1], clear, sep, relaxed_deg=how[2],
+                            held_min_sep_deg=float(win.min_sep_deg(az_deg, el_deg)[0]), **kw)
+
     def inside(az, el):
         return lim.az_min_deg <= az <= lim.az_max_deg and lim.el_min_deg <= el <= lim.el_max_deg
 
     def key_of(az, el):
         return (round(az, 6), round(el, 6))
 
-    def route(az, el):              # (profile, source), None if no slew there is clear
+    def route(az, el):              # (profile, source, relaxed approach), None: no slew
         key = key_of(az, el)
         if key not in routes:
             if budget[0] <= 0:
@@ -690,15 +729,18 @@ def _sun_clear_search(v: dict, epoch, start: tuple[float, float], rate: tuple[fl
             budget[0] -= 1
             try:
                 plan = slew_path_plan(v, epoch, start, (az, el), rate=rate, inside_ok=True,
-                                      inside_floor_deg=inside_floor_deg)
+                                      relaxed_floor_deg=stay_sep)
             except TrackRefused:
                 routes[key] = None
             else:
-                routes[key] = ((make_profile('fixed', az_deg=az, el_deg=el), 'fixed')
-                               if plan is None else (plan.route, 'slew_route'))
+                relaxed = plan.score if plan is not None and plan.fallback else None
+                routes[key] = ((make_profile('fixed', az_deg=az, el_deg=el), 'fixed', relaxed)
+                               if plan is None or plan.name == 'direct' else
+                               (plan.route, 'slew_route', relaxed))
         return routes[key]
 
     tried = set()
+    best = []                       # 2: the clear point whose relaxed slew keeps farthest
 
     def first_clear(cands):
         for az, el in cands:
@@ -712,9 +754,12 @@ def _sun_clear_search(v: dict, epoch, start: tuple[float, float], rate: tuple[fl
             if sep < zone:
                 continue
             how = route(az, el)
-            if how is not None:
-                return SunClearHold(az, el, how[0], how[1], True, sep)
-            unreachable[0] = True
+            if how is None:
+                unreachable[0] = True
+            elif how[2] is None:
+                return result(az, el, how, True, sep)
+            elif not best or how[2] > best[0][2][2]:
+                best[:] = [(az, el, how, sep)]
         return None
 
     near = []
@@ -746,11 +791,15 @@ def _sun_clear_search(v: dict, epoch, start: tuple[float, float], rate: tuple[fl
         found = first_clear(zip(gaz[order], gel[order]))
         if found is not None:
             return found
-    # nothing clear on a clear slew: down the pool, farthest from the Sun first, to where the
-    # antenna can stop (its path the braking, the antenna's whatever it is commanded)
+    if best:                        # 2: no clear point on a slew coming no closer
+        az, el, how, sep = best[0]
+        return result(az, el, how, True, sep)
+    # 3, nothing clear on a clear slew: down the pool, farthest from the Sun first, to where
+    # the antenna can stop (its path the braking, the antenna's whatever it is commanded)
     pool.append(stay)
     pool_sep.append(win.coarse_deg(stay[0], stay[1]))
     sep = np.concatenate(pool_sep)
+    fall = None                     # the first with a relaxed slew
     for i in np.argsort(-sep, kind='stable'):
         az, el = (float(x) for x in pool[i])
         if i == len(pool) - 1 or (key_of(az, el) not in routes and budget[0] <= 0):
@@ -758,13 +807,18 @@ def _sun_clear_search(v: dict, epoch, start: tuple[float, float], rate: tuple[fl
         how = route(az, el)
         if how is not None:
             s = float(win.min_sep_deg(az, el)[0])
-            return SunClearHold(az, el, how[0], how[1], s >= zone, s,
-                                unreachable=unreachable[0])
-        if sep[i] >= zone and float(win.min_sep_deg(az, el)[0]) >= zone:
+            if how[2] is None:
+                return result(az, el, how, s >= zone, s, unreachable=unreachable[0])
+            if fall is None:
+                fall = (az, el, how, s)
+        elif sep[i] >= zone and float(win.min_sep_deg(az, el)[0]) >= zone:
             unreachable[0] = True
-    return SunClearHold(stay[0], stay[1], make_profile('fixed', az_deg=stay[0], el_deg=stay[1]),
-                        'fixed', stay_sep >= zone, stay_sep, stays=True,
-                        unreachable=unreachable[0])
+    if fall is not None:
+        az, el, how, s = fall
+        return result(az, el, how, s >= zone, s, unreachable=unreachable[0])
+    return result(stay[0], stay[1],
+                  (make_profile('fixed', az_deg=stay[0], el_deg=stay[1]), 'fixed', None),
+                  stay_sep >= zone, stay_sep, stays=True, unreachable=unreachable[0])
 
 
 def held_from_s(profile) -> float | None:
@@ -1489,6 +1543,50 @@ class TrajectoryPredictNode(Node):
             self._held_point_sun_check(a, v)
 
     def _held_point_sun_check(self, a: Active, v: dict) -> bool:
+        """:meth:`_held_point_sun_check_unguarded`, never raising: it runs on the executor
+        thread that serves the parameters and ~/set_mode (an operator's STOP), and a fault
+        in it (a 10-s track_window_s raised in every search) ended that thread while the
+        command kept heading into the Sun (review helper-163, F2). On a fault: ERROR on
+        /diagnostics and a STOP where the antenna can stop, checked again every
+        :data:`SUN_FALLBACK_RECHECK_S`. True if it left the hold."""
+        try:
+            return self._held_point_sun_check_unguarded(a, v)
+        except Exception as exc:            # noqa: BLE001 (any fault: STOP, keep serving)
+            return self._sun_check_fault(a, exc)
+
+    def _sun_check_fault(self, a: Active, exc: Exception) -> bool:
+        """The STOP (where the antenna can stop; no encoder: the last command) after the
+        held point's Sun check raised ``exc``; ERROR on /diagnostics while it holds."""
+        if self.enc_az is not None:
+            here = self._stop_point()
+        elif self.last_msg is not None:
+            here = (self.last_msg.az_deg, self.last_msg.el_deg)
+        else:
+            here = None
+        what = f'{a.mode} {a.source} {a.target}'.rstrip() + ', held'
+        why = (f'{what}: the Sun check of the held point failed ({type(exc).__name__}: '
+               f'{exc})')
+        if here is None:
+            self.last_error = why + ': no position to STOP at'
+            self.get_logger().error(self.last_error)
+            return False
+        why += (f': STOP where the antenna can stop, az {here[0]:.2f} el {here[1]:.2f} '
+                f'(checked again every {SUN_FALLBACK_RECHECK_S:g} s)')
+        run = self._run_now()
+        new = Active(make_profile('fixed', az_deg=here[0], el_deg=here[1]),
+                     'STOP', 'fixed', 'stop', self._now_ns(), run=run)
+        with self._lock:
+            if self._candidate is not None:     # (a request since: it stands)
+                return False
+            self._candidate = new
+        # (the node's own hold: its check, and this STOP, not again at the next second)
+        self._hold_checked = (new, self._now_ns() + int(SUN_FALLBACK_RECHECK_S * 1e9))
+        self._sun_hold_left = SunHoldLeft(new, what, why, here[0], here[1], False)
+        self.last_error = why
+        self.get_logger().error(why)
+        return True
+
+    def _held_point_sun_check_unguarded(self, a: Active, v: dict) -> bool:
         """Every hold past a plan's or a profile's end, checked for the Sun by the rule of
         every held point (:func:`held_point_sun_reason`, over ``track_window_s``) from its hold
         on (from now once held), again every half window, so always at least half a window
@@ -1558,10 +1656,9 @@ class TrajectoryPredictNode(Node):
         off = sun_clear_hold(v, self._utc_of(now_ns), here, rate, az_held, el_held)
         if own is not None and not off.clear:
             # a fallback still: moved only for a point the Sun keeps farther from (by 1 deg;
-            # not hopping between grid points)
-            sep_now = float(window_sun_separation_deg(v, self._utc_of(now_ns), az_held,
-                                                      el_held)[0])
-            if off.min_sep_deg < sep_now + 1.0:
+            # not hopping between grid points; the held point's value from the search's own
+            # Sun samples, not a third sampling: review helper-163, F3)
+            if off.min_sep_deg < off.held_min_sep_deg + 1.0:
                 return False
         if own is not None:
             what = own.what
@@ -1572,6 +1669,9 @@ class TrajectoryPredictNode(Node):
         why = f'{what}: the held point az {az_held:.2f} el {el_held:.2f}: {reason}'
         if off.clear:
             why += f': SLEW off the Sun\'s path to az {off.az_deg:.2f} el {off.el_deg:.2f}'
+            if off.relaxed_deg is not None:
+                why += (f' (passing {off.relaxed_deg:.2f} deg from the Sun: no slew to a clear '
+                        'point came no closer than the antenna is)')
         else:
             # (a clear point with no clear path to it is not "no point clear": review
             # helper-152, F1)
