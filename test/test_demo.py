@@ -2,10 +2,15 @@
 from __future__ import annotations
 
 import math
+import os
+import subprocess
+from pathlib import Path
 
 import pytest
 
 from antenna_pointing import demo
+
+ISOLATED = Path(__file__).resolve().parents[1] / "scripts" / "isolated"
 
 
 def _args(extra, node):
@@ -305,3 +310,44 @@ def test_the_demo_refuses_bad_arguments_before_any_ros(argv, words, tmp_path, ca
     assert exc.value.code == 2
     err = [ln for ln in capsys.readouterr().err.splitlines() if 'error:' in ln]
     assert len(err) == 1 and all(w in err[0] for w in words), err
+
+
+def test_the_tools_drop_the_discovery_server_and_refuse_a_profile_in_their_directory(
+        capsys, monkeypatch, tmp_path):
+    """Review helper-171 F1: Fast DDS sent discovery to a ROS_DISCOVERY_SERVER (or one named
+    by FASTDDS_ENVIRONMENT_FILE) with the range LOCALHOST, and reads a default profile file
+    from the working directory: the variables are removed, the nodes run in their log folder,
+    and the demo / bench and scripts/isolated refuse a directory holding such a file."""
+    from antenna_pointing.demo import keep_ros_local
+    env = {'ROS_DISCOVERY_SERVER': '10.99.99.99:11811', 'ROS_SUPER_CLIENT': 'TRUE',
+           'FASTDDS_ENVIRONMENT_FILE': '/etc/fastdds_env.json', 'ROS_DOMAIN_ID': '3'}
+    keep_ros_local(env)
+    assert env == {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_DOMAIN_ID': '3'}
+    err = capsys.readouterr().err
+    assert all(v in err for v in ('ROS_DISCOVERY_SERVER', 'ROS_SUPER_CLIENT',
+                                  'FASTDDS_ENVIRONMENT_FILE'))
+    started = []
+
+    class Popen:
+        def __init__(self, cmd, env=None, cwd=None, **kw):
+            started.append((env, cwd))
+    with monkeypatch.context() as m:            # (Popen is subprocess's own: run needs it)
+        m.setattr(demo.subprocess, 'Popen', Popen)
+        m.setenv('ROS_DISCOVERY_SERVER', '10.99.99.99:11811')
+        demo.start_nodes(None, tmp_path, {}, nodes=demo.NODES[:1])
+    (node_env, cwd), = started
+    assert 'ROS_DISCOVERY_SERVER' not in node_env and cwd == str(tmp_path)
+    for name in demo.CWD_PROFILE_FILES:
+        d = tmp_path / name.split('.')[0]
+        d.mkdir()
+        (d / name).write_text('<profiles/>')
+        monkeypatch.chdir(d)
+        with pytest.raises(SystemExit, match=name):
+            keep_ros_local({})
+        r = subprocess.run([str(ISOLATED), 'true'], capture_output=True, text=True,
+                           cwd=d, env={**os.environ, 'ROS_DISCOVERY_SERVER': '10.9.9.9'})
+        assert r.returncode == 2 and name in r.stderr, (r.returncode, r.stderr)
+    r = subprocess.run([str(ISOLATED), 'sh', '-c', 'echo "[$ROS_DISCOVERY_SERVER]"'],
+                       capture_output=True, text=True, cwd=tmp_path,
+                       env={**os.environ, 'ROS_DISCOVERY_SERVER': '10.9.9.9'})
+    assert r.returncode == 0 and r.stdout.strip() == '[]', (r.stdout, r.stderr)

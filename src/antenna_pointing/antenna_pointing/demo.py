@@ -123,9 +123,28 @@ def default_params_file() -> Path | None:
 
 
 #: Variables that can point DDS discovery off this machine (peers, a vendor profile naming
-#: peers or interfaces): removed, as scripts/isolated does.
+#: peers or interfaces, a Fast DDS discovery server or the environment file that can name
+#: one: ROS_AUTOMATIC_DISCOVERY_RANGE does not override those; review helper-171 F1 sent
+#: discovery to 10.99.99.99:11811 with it LOCALHOST): removed, as scripts/isolated does.
 OFF_MACHINE_VARS = ('ROS_STATIC_PEERS', 'CYCLONEDDS_URI', 'FASTRTPS_DEFAULT_PROFILES_FILE',
-                    'FASTDDS_DEFAULT_PROFILES_FILE')
+                    'FASTDDS_DEFAULT_PROFILES_FILE', 'ROS_DISCOVERY_SERVER', 'ROS_SUPER_CLIENT',
+                    'FASTDDS_ENVIRONMENT_FILE')
+#: Profile files Fast DDS loads from the working directory, whatever the environment says
+#: (2.x: the first; 3.x: the second). The nodes run in their log folder; the tool refuses to
+#: run its own participants in a directory holding one (review helper-171 F1).
+CWD_PROFILE_FILES = ('DEFAULT_FASTRTPS_PROFILES.xml', 'DEFAULT_FASTDDS_PROFILES.xml')
+
+
+def cwd_profile_reason(cwd: Path | None = None) -> str | None:
+    """Why this directory must not run a DDS participant of the tools: a Fast DDS default
+    profile file in it (it can name peers or a discovery server off this machine), or None."""
+    cwd = Path.cwd() if cwd is None else Path(cwd)
+    found = [n for n in CWD_PROFILE_FILES if (cwd / n).exists()]
+    if not found:
+        return None
+    return (f'{", ".join(found)} in the working directory {cwd}: Fast DDS loads it whatever '
+            'the environment says, and it can send discovery off this machine; run from '
+            'another directory')
 
 
 def force_local_discovery(environ) -> list[str]:
@@ -166,6 +185,9 @@ def keep_ros_local(environ=os.environ) -> None:
     nodes' environment had the range, and a bare ``python -m antenna_pointing.bench`` ran in
     domain 0 with its monitor on the subnet."""
     import random
+    reason = cwd_profile_reason()
+    if reason:
+        raise SystemExit(f'error: {reason}')
     _say_overridden(force_local_discovery(environ))
     environ.setdefault('ROS_DOMAIN_ID', str(random.randint(5, 94)))
 
@@ -184,8 +206,10 @@ def start_nodes(params_file: Path | None, log_dir: Path, extra: dict[str, list[s
         cmd += extra.get(node, [])
         log = open(log_dir / f'{node}.log', 'wb')
         # own process group: Ctrl-C reaches the demo, which then stops the nodes in order
+        # in the log folder: Fast DDS reads a default profile file from the working directory
+        # (review helper-171 F1)
         procs[node] = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT,
-                                       start_new_session=True)
+                                       start_new_session=True, cwd=str(log_dir))
     return procs
 
 
