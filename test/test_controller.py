@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from antenna_pointing.core.controller import (
-    AxisServoState, CommandPreprocessor, PIAxisController, PositionController, RateAccelLimiter)
+    AxisServoState, CommandPreprocessor, PIAxisController, PositionController, RateAccelLimiter,
+    cpp_no_overshoot_ko, cpp_overshoot_warning)
 from antenna_pointing.core.metrics import pi_closed_loop
 
 INF = math.inf
@@ -211,6 +212,46 @@ def test_cpp_validation():
     assert cpp.validate({"kv": float("inf")}) is not None
     assert cpp.validate({"ko": 60.0, "kv": 50.0}) is not None   # dt*k >= 2 unstable
     assert cpp.validate({"beta": 40.0}) is None
+
+
+def _cpp_step_overshoot(ko, accel, rate, step, dt=0.02, t_s=200.0):
+    cpp = CommandPreprocessor(dt, ko=ko, kv=5.0, beta=20.0, rate_limit_deg_s=rate,
+                              accel_limit_deg_s2=accel)
+    rp = np.array([cpp.step(step)[0] for _ in range(int(t_s / dt))])
+    return rp.max() - step, np.abs(rp[-int(20 / dt):] - step).max()
+
+
+@pytest.mark.parametrize("accel, rate", [(0.36, 0.8), (0.45, 1.0), (0.2, 0.8)])
+def test_cpp_no_overshoot_bound_separates_large_step_overshoot(accel, rate):
+    """Audit helper-160, F3: dt (ko + kv) < 2 (eq 11.6) is only linear stability; a large step
+    decelerates without overshoot only for ko <= 2 a/v_max (the book's 0.88 at 0.36 deg/s^2
+    and 0.8 deg/s, Fig. 11.5). Just below the bound no large step overshoots; above it they
+    all do, by several ticks of travel, and the preprocessed command comes back."""
+    bound = cpp_no_overshoot_ko(accel, rate)
+    assert bound == pytest.approx(2.0 * accel / rate)
+    for step in (1.5 * rate ** 2 / accel, 10.0, 30.0):     # large: each reaches v_max
+        over, _ = _cpp_step_overshoot(0.97 * bound, accel, rate, step)
+        assert over <= 1e-6, (step, over)
+        over, _ = _cpp_step_overshoot(1.2 * bound, accel, rate, step)
+        assert over > 5 * rate * 0.02, (step, over)     # five ticks of travel at v_max
+    assert cpp_overshoot_warning(0.97 * bound, accel, rate) == ""
+
+
+def test_cpp_book_gains_within_the_bound_and_high_gain_warned():
+    """The book's CPP (ko 0.88, 90 % of 0.4 deg/s^2, 0.8 deg/s) is within the bound (0.9);
+    ko 2, accepted by eq 11.6, is not: the warning names the bound and the limit cycling,
+    and the CPP's own refusal of dt (ko + kv) >= 2 says it is the linear condition only."""
+    assert cpp_no_overshoot_ko(0.9 * 0.4, 0.8) == pytest.approx(0.9)
+    assert cpp_overshoot_warning(0.88, 0.36, 0.8) == ""
+    cpp = CommandPreprocessor(0.02)
+    assert cpp.validate({"ko": 2.0}) is None                    # allowed (eq 11.6 holds)
+    w = cpp_overshoot_warning(2.0, 0.36, 0.8)
+    assert "0.9" in w and "overshoot and limit-cycle" in w and "Fig. 11.4-11.5" in w
+    over, _ = _cpp_step_overshoot(2.0, 0.36, 0.8, 10.0)
+    assert over > 0.1                                           # the antenna profile passes
+    for reason in (cpp.validate({"ko": 60.0, "kv": 50.0}),
+                   PIAxisController(0.02).validate({"cpp_ko": 60.0, "cpp_kv": 50.0})):
+        assert reason and "linearly stable" in reason and "a stable CPP" not in reason
 
 
 # ------------------------------------------------------------------ anti-windup (eq 11.8)

@@ -387,6 +387,41 @@ def test_drives_slower_than_the_controller_plans_are_planned_with(driver):
     assert d.node.bank.axes['el'].limiter.accel_limit_deg_s2 == 0.4
 
 
+def test_a_cpp_gain_above_the_no_overshoot_bound_is_a_warning(driver):
+    """cpp_ko above 2 a/v_max of the CPP's limits (0.9 at 0.36 deg/s^2, 0.8 deg/s; book
+    0.88, Fig. 11.4-11.5) passes eq 11.6's dt (ko + kv) < 2 but large steps overshoot and
+    limit-cycle: cpp_ko 2 overshot a 10-deg slew by 0.5 deg with every node OK (audit
+    helper-160, F3). Accepted (the book shows the high-gain case), WARN on /diagnostics naming
+    the bound; judged with the limits the CPP runs with (the plant's lower acceleration), not
+    with the CPP off."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+    d = driver()
+    d.enc_fields = {'rate_limit_deg_s': 0.8, 'accel_limit_deg_s2': 0.4}
+    d.tick(5, az=0.0, el=45.0)
+    st, _ = _diag(d)
+    assert st.level == DiagnosticStatus.OK and 'no-overshoot' not in st.message, st.message
+    assert all(r.successful for r in d.set(cpp_ko=2.0))
+    d.tick(2, az=0.0, el=45.0)
+    st, _ = _diag(d)
+    assert st.level == DiagnosticStatus.WARN, st.message
+    assert 'cpp_ko 2 above' in st.message and 'bound 2 a/v_max = 0.9 ' in st.message
+    assert 'overshoot and limit-cycle (Fig. 11.4-11.5)' in st.message
+    assert all(r.successful for r in d.set(cpp=False))
+    d.tick(2, az=0.0, el=45.0)
+    st, _ = _diag(d)
+    assert 'no-overshoot' not in st.message, st.message
+    # the book's 0.88 with drives at half the acceleration: the CPP's bound is then 0.45
+    assert all(r.successful for r in d.set(cpp=True, cpp_ko=0.88))
+    d.enc_fields = {'rate_limit_deg_s': 0.8, 'accel_limit_deg_s2': 0.2}
+    d.tick(2, az=0.0, el=45.0)
+    st, _ = _diag(d)
+    assert 'cpp_ko 0.88 above' in st.message and '= 0.45 ' in st.message, st.message
+    d.enc_fields = {'rate_limit_deg_s': 0.8, 'accel_limit_deg_s2': 0.4}
+    d.tick(2, az=0.0, el=45.0)
+    st, _ = _diag(d)
+    assert st.level == DiagnosticStatus.OK and 'no-overshoot' not in st.message, st.message
+
+
 def test_corrections_dropped_for_their_size_are_said(driver):
     """A correction above max_correction_mdeg (rf_sensor may clamp at up to 1000 mdeg, this
     node drops above 500) is dropped as bad input: the source's correction then expired with

@@ -295,3 +295,15 @@ def test_cpp_ko_zero_is_refused(kind, model):
     assert reason and 'cpp_ko' in reason and 'stalls' in reason
     assert values['cpp_ko'] == 0.88
     assert _set(bank, values, {'cpp_ko': 0.5}) is None
+
+
+@pytest.mark.parametrize('kind, model', [('pi', 'dsn34m'), ('lqg', 'dsn34m')])
+def test_the_cpp_gain_refusal_says_linear_stability_only(kind, model):
+    """dt (cpp_ko + cpp_kv) >= 2 is refused as eq 11.6's linear stability, not as "a stable
+    CPP": the accepted cpp_ko 2 overshoots a 10-deg slew by 0.5 deg (audit helper-160, F3;
+    the no-overshoot bound is warned about on /diagnostics)."""
+    values = _controller_values(controller_type=kind, design_model=model)
+    bank = _bank(values)
+    reason = _set(bank, values, {'cpp_ko': 60.0, 'cpp_kv': 50.0})
+    assert reason and 'linearly stable' in reason and 'a stable CPP' not in reason, reason
+    assert _set(bank, values, {'cpp_ko': 2.0}) is None       # allowed: the book's high gain

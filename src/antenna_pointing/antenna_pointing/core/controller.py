@@ -95,6 +95,39 @@ CPP_KO_STALL = ("must be > 0: the CPP gain ko + kv exp(-beta |e|) tends to ko fo
                 "and with ko = 0 the preprocessed command stalls short of a large step "
                 "(alpha = 1 - dt k -> 1, eq 11.6)")
 
+# dt (ko + kv) < 2 is only the linear stability of eq 11.6 (|1 - dt k| < 1): gains that pass it
+# still overshoot large steps and limit-cycle (Ch. 11.1.1, Fig. 11.4-11.5; audit helper-160)
+CPP_LINEAR_ONLY = "for a linearly stable CPP (eq 11.6, |1 - dt k| < 1; not the large-step bound)"
+
+
+def cpp_no_overshoot_ko(accel_limit_deg_s2: float, rate_limit_deg_s: float) -> float:
+    """The largest CPP constant gain ``ko`` at which a large step decelerates without overshoot:
+    ``2 a_cpp / v_max`` (the CPP's own acceleration and rate limits).
+
+    Why (audit helper-160): for a large error the CPP gain is ``ko`` (eq 11.7) and the profile
+    cruises at ``v_max`` until ``ko e < v_max``; from there the linear law ``u = ko e`` would
+    stop it within ``e = v_max / ko``, but the acceleration limit needs ``v_max^2 / (2 a_cpp)``.
+    It stops in time only if ``v_max / ko >= v_max^2 / (2 a_cpp)``. Above the bound the
+    profile passes the step and comes back, and large steps overshoot and limit-cycle: the
+    book's "constant gain ki = 6 ... for large steps the CPP exhibits limit cycling" (Ch.
+    11.1.1) and its Fig. 11.4-11.5 ("alpha = 0.9 was chosen. For this acceleration the gain
+    ko = 0.88 produces no overshoot"). At the book's 0.9 * 0.4 = 0.36 deg/s^2 and 0.8 deg/s
+    the bound is 0.9 (a 10-deg step overshoots 0.01 mdeg at it, 48 mdeg at 1.05 times it).
+    Only eq 11.6's ``dt (ko + kv) < 2`` is enforced: a gain above this bound is allowed (the
+    book shows the high-gain case) and warned about (position_controller /diagnostics)."""
+    return 2.0 * float(accel_limit_deg_s2) / float(rate_limit_deg_s)
+
+
+def cpp_overshoot_warning(ko: float, accel_limit_deg_s2: float, rate_limit_deg_s: float,
+                          name: str = "cpp_ko") -> str:
+    """'' if ``ko`` is within :func:`cpp_no_overshoot_ko` of the CPP's limits, else why not."""
+    bound = cpp_no_overshoot_ko(accel_limit_deg_s2, rate_limit_deg_s)
+    if ko <= bound * (1.0 + 1e-9):
+        return ""
+    return (f"{name} {ko:g} above the CPP's no-overshoot bound 2 a/v_max = {bound:.3g} "
+            f"(a {accel_limit_deg_s2:g} deg/s^2, v_max {rate_limit_deg_s:g} deg/s): large "
+            "steps overshoot and limit-cycle (Fig. 11.4-11.5)")
+
 
 class RateAccelLimiter:
     """Rate limiter followed by an acceleration limiter (Fig. 3.7), one call per tick.
@@ -620,8 +653,7 @@ class CommandPreprocessor:
             return "ko " + CPP_KO_STALL
         kmax = merged["ko"] + merged["kv"]
         if self.dt_s * kmax >= 2.0:
-            return (f"dt*(ko + kv) must be < 2 for a stable CPP (eq 11.6, |1 - dt k| < 1); "
-                    f"got {self.dt_s * kmax:.4g}")
+            return f"dt*(ko + kv) must be < 2 {CPP_LINEAR_ONLY}; got {self.dt_s * kmax:.4g}"
         return None
 
     def set_params(self, **changes) -> None:
@@ -843,7 +875,7 @@ class PIAxisController:
             return "cpp_ko " + CPP_KO_STALL
         kmax = p["cpp_ko"] + p["cpp_kv"]
         if self.dt_s * kmax >= 2.0:
-            return (f"dt*(cpp_ko + cpp_kv) must be < 2 for a stable CPP (eq 11.6); "
+            return (f"dt*(cpp_ko + cpp_kv) must be < 2 {CPP_LINEAR_ONLY}; "
                     f"got {self.dt_s * kmax:.4g}")
         return None
 

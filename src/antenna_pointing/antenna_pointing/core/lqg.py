@@ -51,9 +51,9 @@ from typing import Any, Sequence
 import control as ct
 import numpy as np
 
-from .controller import (CPP_KO_STALL, AxisServoState, CommandPreprocessor, DEFAULT_DT_S,
-                         PIAxisController, bad_inputs, brake_on_bad_inputs, bumpless_target,
-                         cpp_switched_on, held_at_final_limit, note_offset,
+from .controller import (CPP_KO_STALL, CPP_LINEAR_ONLY, AxisServoState, CommandPreprocessor,
+                         DEFAULT_DT_S, PIAxisController, bad_inputs, brake_on_bad_inputs,
+                         bumpless_target, cpp_switched_on, held_at_final_limit, note_offset,
                          solve_handover_integral, antiwindup_reason,
                          RateAccelLimiter, _check_bool, _check_gain, _check_limit, _is_real)
 from .model_prep import DesignModel, augment_integral, design_model_34m
@@ -520,7 +520,7 @@ class ModelBasedAxisController:
             if ko <= 0:                   # (kv >= 0: then ko + kv > 0 too)
                 return "cpp_ko " + CPP_KO_STALL
             if self.dt_s * (ko + kv) >= 2.0:
-                return (f"dt*(cpp_ko + cpp_kv) must be < 2 for a stable CPP (eq 11.6); got "
+                return (f"dt*(cpp_ko + cpp_kv) must be < 2 {CPP_LINEAR_ONLY}; got "
                         f"{self.dt_s * (ko + kv):.4g}")
         return None
 

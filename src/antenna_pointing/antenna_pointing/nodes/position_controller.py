@@ -59,7 +59,8 @@ from antenna_pointing.core.switching import (CONTROLLER_TYPES, ControllerBank,
                                              warm_up, worker_init)
 from antenna_pointing.core.ident import IDENT_MODES, WhiteNoiseParams, WhiteNoiseTest
 from antenna_pointing.core.stow import STOW, StowParams, WindStow
-from antenna_pointing.core.controller import braking_reference, stopping_point_deg
+from antenna_pointing.core.controller import (braking_reference, cpp_overshoot_warning,
+                                              stopping_point_deg)
 from antenna_pointing.nodes.common import guard_sim_time, helper_node, stamp_reason, stow_elevation
 from antenna_pointing.nodes.common import correction_timeout_reason
 from antenna_pointing.nodes.common import (diagnostics_timer, encoder_sample_key,
@@ -95,7 +96,11 @@ CONTROLLER_PARAMS = [
     ParamSpec('antiwindup', True, 'Anti-windup feedback of uo - u into the integral (Fig. 11.11).'),
     ParamSpec('cpp', True, 'Command preprocessor in front of the controller (Fig. 11.1).'),
     ParamSpec('cpp_ko', 0.88, 'CPP constant gain ko of ki = ko + kv exp(-beta|e|) (eq 11.7); '
-              'must be > 0 (the gain for large errors: at 0 a large step stalls, eq 11.6).',
+              'must be > 0 (the gain for large errors: at 0 a large step stalls, eq 11.6). '
+              'dt (cpp_ko + cpp_kv) < 2 is only the linear stability (eq 11.6): above the '
+              'no-overshoot bound 2 a/v_max of the CPP\'s acceleration and rate limits (0.9 at '
+              '0.36 deg/s^2 and 0.8 deg/s; book: 0.88, Fig. 11.5) large steps overshoot and '
+              'limit-cycle (Fig. 11.4-11.5): allowed, WARN on /diagnostics.',
               min=0.0, max=100.0),
     ParamSpec('cpp_kv', 5.0, 'CPP variable gain kv (eq 11.7).', min=0.0, max=100.0),
     ParamSpec('cpp_beta', 20.0, 'CPP error exponential beta, 1/deg (eq 11.7).',
@@ -1442,6 +1447,12 @@ class PositionControllerNode(Node):
             level = max(level, DiagnosticStatus.WARN)
             msg += (f'; stow_el_deg {self.params.values["stow_el_deg"]:g} outside the elevation '
                     f'soft limits: a stow goes to {stow_elevation(self.params.values):g} deg')
+        cpp_bound = self._cpp_overshoot()
+        if cpp_bound:
+            # accepted (the book shows the high-gain case, Ch. 11.1.1) but said: an accepted
+            # cpp_ko 2 overshot a 10-deg slew by 0.5 deg with no warning (audit helper-160, F3)
+            level = max(level, DiagnosticStatus.WARN)
+            msg += '; ' + cpp_bound
         if self.wind_speed_m_s is not None and self.wind_stale(now_s):
             level = max(level, DiagnosticStatus.WARN)
             msg += f'; wind data stale ({now_s - self.wind_rx_s:.1f} s old)'
@@ -1526,6 +1537,15 @@ class PositionControllerNode(Node):
             st.values['lockstep_waiting_for'] = ','.join(self.gate.waiting_for())
             st.values['lockstep_ticks'] = self.gate.ticks
         publish_diagnostics(self, self.pub_diag, NODE_NAME, st, self.guard, self.params)
+
+    def _cpp_overshoot(self) -> str:
+        """Why the CPP in use overshoots large steps, else '' (also with the CPP off):
+        `cpp_ko` above 2 a/v_max of the limits the CPP runs with (the plant's lower ones
+        followed, cpp_accel_fraction applied; :func:`core.controller.cpp_overshoot_warning`)."""
+        pre = getattr(self.bank.axes['az'], 'preprocessor', None)
+        if pre is None or not self.params.values['cpp']:
+            return ''
+        return cpp_overshoot_warning(pre.ko, pre.accel_limit_deg_s2, pre.rate_limit_deg_s)
 
     def wind_stale(self, now_s: float) -> bool:
         return (self.wind_rx_s is not None
