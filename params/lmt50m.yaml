@@ -38,7 +38,10 @@
     ki_guard: true
     lqg_q_i: 200.0               # PL (controller_type: lqg), one set for both axes (chosen):
     lqg_q_p: 200.0               #   12 m/s gust rms 0.16 AZ / 0.70 EL mdeg (book PL 0.15 / 0.74);
-    lqg_q_f: [1.0]               #   the scenario's per-axis q_i 10 leaves a slow ramp error
+    lqg_q_f: [0.0, 0.0, 0.0, 0.0, 1.0]  # the scenario's per-axis q_i 10 leaves a slow ramp
+                                 #   error. q_f 1 on block 5: the 0.18-Hz AZ / 0.26-Hz EL real
+                                 #   pole, after the four modes (the weight it was tuned with
+                                 #   when that pole came first; audit helper-160, F4)
     pid_kp: 10.0                 # LP position PID, Ch. 8.5.5: for the LQG velocity loop of
                                  #   lmt50m_ll.yaml; on this PI velocity loop it is unstable
                                  #   and the stability guard refuses controller_type pid

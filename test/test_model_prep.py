@@ -360,3 +360,51 @@ def test_one_design_model_file_for_both_axes_is_taken(tmp_path):
     with pytest.raises(ValueError, match="given for AZ"):
         switching.design_in_worker("lqg", None, ("file", str(p), str(other)), 0.02,
                                    models_only=True)
+
+
+def _gains_by_block(model, g):
+    """LQG gains keyed by (modal block frequency, state in the block): equal under a reorder."""
+    keys = ["pos"] + [f"{f:.9f}/{j}" for f, s in zip(model.mode_freqs_hz, model.mode_sizes)
+                      for j in range(s)]
+    out = {"ki": float(g.ki), "kp": float(g.kp)}
+    for k, a, m in zip(keys, np.ravel(g.kx), np.ravel(g.M)):
+        out["kx " + k], out["M " + k] = float(a), float(m)
+    return out
+
+
+@pytest.mark.parametrize("axis", ["az", "el"])
+def test_builtin_lmt_model_puts_its_real_poles_after_the_modes(axis):
+    """Audit helper-160, F4: modal_form sorts real poles and modes together by |lambda|, so the
+    built-in lmt50m model began with its 0.18-Hz AZ / 0.26-Hz EL real pole and lqg_q_f[0]
+    (the descriptor: the fundamental's, Fig. 8.17) weighted that pole; identified models had
+    them after the modes (helper-135, M2). The built-in models follow the same rule: q_f[0] is
+    the lowest flexible mode. The PL designs (core.lmt, params/lmt50m.yaml) keep their weight
+    on the same block, now the 5th: the gains are the old ones, block for block."""
+    import yaml
+    from pathlib import Path
+    from antenna_pointing.core import lmt, models
+    from antenna_pointing.core.lqg import design_lqg, expand_mode_weights
+    m = mp.design_model_builtin("lmt50m", axis, lmt.DT_S)
+    sizes, freqs = list(m.mode_sizes), list(m.mode_freqs_hz)
+    assert 1 in sizes and sizes.index(1) > sizes.index(2)
+    assert sizes[0] == 2 and freqs[0] == min(f for s, f in zip(sizes, freqs) if s == 2)
+    assert all(s == 1 for s in sizes[sizes.index(1):])              # the real poles last
+    assert all(f < freqs[0] for s, f in zip(sizes, freqs) if s == 1)
+    w = expand_mode_weights(m, [1.0])
+    assert list(w[:2]) == [1.0, 1.0] and not w[2:].any()            # q_f[0]: the fundamental
+    # the order modal_form gave (real poles first) and the weight as it was tuned on it
+    old = mp.prepare_design_model(mp.siso_rate_to_encoder(models.lmt50m_velocity_loop(axis)),
+                                  lmt.DT_S, 12, axis, real_poles_last=False)
+    assert old.mode_sizes[0] == 1
+    i_pole = freqs.index(old.mode_freqs_hz[0])
+    ctl = yaml.safe_load((Path(__file__).resolve().parents[1] / "params" / "lmt50m.yaml")
+                         .read_text())["/position_controller"]["ros__parameters"]
+    for weights in (lmt.POSITION_LQG_WEIGHTS[("pl", axis)],
+                    dict(q_i=ctl["lqg_q_i"], q_p=ctl["lqg_q_p"], q_f=ctl["lqg_q_f"])):
+        q_f = list(weights["q_f"])
+        assert q_f.index(1.0) == i_pole and sum(q_f) == 1.0
+        now = _gains_by_block(m, design_lqg(m, **weights))
+        was = _gains_by_block(old, design_lqg(old, **dict(weights, q_f=(1.0,))))
+        assert now.keys() == was.keys()
+        big = max(abs(v) for v in was.values())
+        assert max(abs(now[k] - was[k]) for k in was) < 1e-8 * big

@@ -78,7 +78,7 @@ import scipy.signal as sps
 
 from .controller import PositionController
 from .model_prep import (SERVO_DT_S, DesignModel, d2c_zoh, prepare_design_model,
-                         save_design_model, siso_rate_to_encoder)
+                         real_poles_after_modes, save_design_model, siso_rate_to_encoder)
 from .plant import PlantConfig, VelocityLoopPlant
 from .reduction import balanced_truncation
 from .wind import GustGenerator, kmh_to_m_s
@@ -829,24 +829,15 @@ def reduce_identified(model: IdentifiedModel | ct.StateSpace, reduce: int = 14,
 
 def _real_poles_after_modes(dm: DesignModel, f0: float | None
                             ) -> tuple[DesignModel, list[float]]:
-    """``dm`` with its real-pole blocks below the fundamental ``f0`` moved after the flexible
-    modes (a permutation of the modal states; the position, state 0, stays), and their
-    frequencies [Hz].  The LQG's ``q_f[i]`` (Fig. 8.17b, eq 8.25-8.26) and the H-infinity wind
-    scaling index the modal blocks: the first must be the fundamental mode, not a spurious
-    slow pole of a windy test (audit helper-135, M2)."""
-    if f0 is None or not dm.mode_sizes or dm.n_rigid is None or dm.mode_freqs_hz is None:
+    """``dm`` with its real-pole blocks below the identified fundamental ``f0`` moved after the
+    flexible modes (:func:`~antenna_pointing.core.model_prep.real_poles_after_modes`, the rule
+    the built-in models follow too), and their frequencies [Hz]; unchanged without ``f0``. The
+    LQG's ``q_f[i]`` (Fig. 8.17b, eq 8.25-8.26) and the H-infinity wind scaling index the
+    modal blocks: the first must be the fundamental mode, not a spurious slow pole of a windy
+    test (audit helper-135, M2)."""
+    if f0 is None:
         return dm, []
-    blocks = list(zip(dm.mode_slices(), dm.mode_sizes, dm.mode_freqs_hz))
-    slow = [b for b in blocks if b[1] == 1 and b[2] < f0]
-    if not slow or not any(b[1] == 2 for b in blocks[blocks.index(slow[0]):]):
-        return dm, []
-    order = [b for b in blocks if b not in slow] + slow
-    idx = list(range(dm.n_rigid)) + [i for sl, _, _ in order for i in range(sl.start, sl.stop)]
-    P = np.eye(dm.nstates)[idx]               # x' = P x
-    m = DesignModel(P @ dm.A @ P.T, P @ dm.B, dm.C @ P.T, dm.D, dm.dt_s, dm.axis, dm.notes,
-                    dm.n_rigid, tuple(b[1] for b in order), dm.position_first,
-                    tuple(float(b[2]) for b in order))
-    return m, [float(b[2]) for b in slow]
+    return real_poles_after_modes(dm, f0)
 
 
 # --------------------------------------------------------------------------------------------
@@ -1055,7 +1046,8 @@ def identify(rec: Recording, order: int = 40, reduce: int = 14, markov: str = "o
              f"(OKID/ERA order {ident.era_order} of max {order}, {markov}), balanced "
              f"truncation to {red.nstates} "
              f"states (Ch. 3.2, 4.4); test config {json.dumps(rec.config)}")
-    dm = prepare_design_model(red, dt_s=dt_s, order=None, axis=axis, notes=notes)
+    dm = prepare_design_model(red, dt_s=dt_s, order=None, axis=axis, notes=notes,
+                              real_poles_last=False)    # (moved below, with f0, and said)
     f0 = fundamental_frequency_hz(red) if flexible_modes(red) else None
     dm, moved = _real_poles_after_modes(dm, f0)
     dt_rec = 1.0 / rec.rate_hz

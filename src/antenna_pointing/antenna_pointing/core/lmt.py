@@ -99,10 +99,13 @@ VELOCITY_LQG_WEIGHTS = {
 #: Time constant of the LP PID derivative filter (chosen: kd = 5 with tau < ~0.1 s destabilizes
 #: the loop through the velocity-loop phase lag; the book gives no filter).
 LP_TAU_S = 0.2
-#: Position-loop LQG weights (chosen) for PL and LL.
+#: Position-loop LQG weights (chosen) for PL and LL. PL: the design model's first four blocks
+#: are the flexible modes (1.86 Hz AZ / 1.66 Hz EL first) and its 5th the PI velocity loop's
+#: slow real pole (0.18 Hz AZ / 0.26 Hz EL), which q_f 1 weights: the weight it was tuned
+#: with when that pole came first (real poles now after the modes, audit helper-160, F4).
 POSITION_LQG_WEIGHTS = {
-    ("pl", "az"): dict(q_i=10.0, q_p=700.0, q_f=(1.0,)),
-    ("pl", "el"): dict(q_i=10.0, q_p=200.0, q_f=(1.0,)),
+    ("pl", "az"): dict(q_i=10.0, q_p=700.0, q_f=(0.0, 0.0, 0.0, 0.0, 1.0)),
+    ("pl", "el"): dict(q_i=10.0, q_p=200.0, q_f=(0.0, 0.0, 0.0, 0.0, 1.0)),
     ("ll", "az"): dict(q_i=100.0, q_p=1.0e6, q_f=(1.0,)),
     ("ll", "el"): dict(q_i=10.0, q_p=1.0e5, q_f=(1.0,)),
 }

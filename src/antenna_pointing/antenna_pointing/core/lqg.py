@@ -76,8 +76,9 @@ class DesignError(ValueError):
 def expand_mode_weights(model: DesignModel, q_f: Sequence[float]) -> np.ndarray:
     """Per-state weights of the flexible part from per-mode weights (eq 8.25-8.26).
 
-    ``q_f[i]`` applies to both states of mode ``i`` (ascending frequency; an identified
-    model's real poles below its fundamental come last, audit helper-135 M2); missing
+    ``q_f[i]`` applies to both states of mode ``i`` (ascending frequency; real poles below
+    the fundamental come last, after the modes, in identified and built-in models alike:
+    :func:`~.model_prep.real_poles_after_modes`, audit helper-135 M2, helper-160 F4); missing
     entries are 0.  Raises ValueError if more weights than modes are given.
     """
     if model.mode_sizes is None:
@@ -792,7 +793,7 @@ class LQGAxisController(ModelBasedAxisController):
 
     * weights: ``q_i`` (integral of the servo error), ``q_p`` (servo error / position),
       ``q_f`` (list, one weight per flexible mode of the design model in ascending frequency,
-      an identified model's slow real poles last; missing = 0), ``r`` (control weight), ``w`` (measurement-noise covariance),
+      slow real poles last, identified or built-in; missing = 0), ``r`` (control weight), ``w`` (measurement-noise covariance),
       ``v_equals_q`` (Ch. 8.4.1 "Q = V"; else ``v_p``, ``v_f`` give the process-noise
       covariance), ``v_u`` (velocity-input disturbance added to the process noise,
       ``V + v_u B B^T``, eq 8.1; 0 = the book's ``V = Q``);

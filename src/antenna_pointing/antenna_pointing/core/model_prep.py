@@ -45,6 +45,7 @@ __all__ = [
     "augment_integral",
     "design_model_34m",
     "prepare_design_model",
+    "real_poles_after_modes",
     "siso_rate_to_encoder",
     "save_design_model",
     "load_design_model",
@@ -179,6 +180,8 @@ def modal_form(sys, zero_tol: float = _ZERO_POLE_TOL, axis: str = "", notes: str
     first as 1x1 blocks; the other modes follow sorted by natural frequency (complex modes as
     the 2x2 block of eq 2.25 with ``B_i = [0, b]^T``, ``|B_i| = |C_i|``; real poles as 1x1
     blocks scaled so that ``|B_i| = |C_i|``).  Requires diagonalizable ``A`` (distinct poles).
+    :func:`prepare_design_model` then puts the real poles below the lowest mode after the modes
+    (:func:`real_poles_after_modes`).
     """
     s = ct.ss(sys)
     if s.isdtime(strict=True):
@@ -374,8 +377,39 @@ def _check_servo_period(dt_s) -> None:
                          f"continuous (got {dt_s!r})")
 
 
+def real_poles_after_modes(dm: DesignModel, f0: float | None = None
+                           ) -> tuple[DesignModel, list[float]]:
+    """``dm`` with its real-pole blocks below the fundamental ``f0`` [Hz] (default: the
+    lowest-frequency flexible mode of ``dm``) moved after the flexible modes (a permutation of
+    the modal states; the rigid states at the front stay), and their frequencies [Hz].
+
+    The LQG's ``q_f[i]`` (Fig. 8.17b, eq 8.25-8.26) and the H-infinity wind scaling index
+    the modal blocks: the first must be the fundamental mode, not a slow real pole (a spurious
+    one of a windy identification test, audit helper-135, M2; the LMT velocity loop's 0.18-Hz
+    AZ / 0.26-Hz EL poles, audit helper-160, F4). Real poles above the fundamental keep their
+    place in frequency order. The same rule for identified and built-in models."""
+    if not dm.mode_sizes or dm.n_rigid is None or dm.mode_freqs_hz is None:
+        return dm, []
+    blocks = list(zip(dm.mode_slices(), dm.mode_sizes, dm.mode_freqs_hz))
+    if f0 is None:
+        f0 = min((f for _, sz, f in blocks if sz == 2), default=None)
+        if f0 is None:
+            return dm, []
+    slow = [b for b in blocks if b[1] == 1 and b[2] < f0]
+    if not slow or not any(b[1] == 2 for b in blocks[blocks.index(slow[0]):]):
+        return dm, []
+    order = [b for b in blocks if b not in slow] + slow
+    idx = list(range(dm.n_rigid)) + [i for sl, _, _ in order for i in range(sl.start, sl.stop)]
+    P = np.eye(dm.nstates)[idx]               # x' = P x
+    m = DesignModel(P @ dm.A @ P.T, P @ dm.B, dm.C @ P.T, dm.D, dm.dt_s, dm.axis, dm.notes,
+                    dm.n_rigid, tuple(b[1] for b in order), dm.position_first,
+                    tuple(float(b[2]) for b in order))
+    return m, [float(b[2]) for b in slow]
+
+
 def prepare_design_model(sys, dt_s: float = SERVO_DT_S, order: int | None = 12,
-                         axis: str = "", notes: str = "") -> DesignModel:
+                         axis: str = "", notes: str = "", real_poles_last: bool = True
+                         ) -> DesignModel:
     """Continuous SISO velocity loop -> reduced, modal, position-first, discrete design model.
 
     ``order``: number of *stable* states kept by balanced truncation
@@ -384,6 +418,10 @@ def prepare_design_model(sys, dt_s: float = SERVO_DT_S, order: int | None = 12,
     continuous) and :func:`position_first`.  The integral augmentation is left to the
     controller design (:func:`augment_integral`).  ValueError for a ``dt_s`` that is not a
     finite number >= 0.
+
+    ``real_poles_last``: real poles below the lowest flexible mode are put after the modes
+    (:func:`real_poles_after_modes`), so that ``q_f[0]`` weights the fundamental; identification
+    passes False and moves them with its own identified fundamental (and says so).
     """
     from .reduction import balanced_truncation  # local import (reduction imports us)
 
@@ -398,6 +436,11 @@ def prepare_design_model(sys, dt_s: float = SERVO_DT_S, order: int | None = 12,
     if dt_s > 0:
         m = _discretize(m, dt_s)
     m, _ = position_first(m)
+    if real_poles_last:
+        # audit helper-160, F4: modal_form sorts real poles and modes together by |lambda|; on
+        # the LMT velocity loop lqg_q_f[0] then weighted a 0.18-Hz real pole, not the
+        # fundamental, while identified models had them after the modes (helper-135, M2)
+        m, _ = real_poles_after_modes(m)
     return m
 
 

@@ -205,10 +205,11 @@ MODEL_BASED_PARAMS = [
     ParamSpec('lqg_q_p', LQG_W['q_p'], 'LQG weight of the servo error / position (Fig. 8.17: 10).',
               min=0.0, max=1e9),
     ParamSpec('lqg_q_f', list(LQG_W['q_f']), 'LQG weights of the flexible modes, lowest '
-              'frequency first (Fig. 8.17: q_f1 = 5, others 0); an identified model '
-              '(design_model file from identify) has its slow real poles, below the '
-              'fundamental, last, after the modes, so q_f1 is the fundamental\'s (audit '
-              'helper-135, M2).', min=0.0, max=1e9),
+              'frequency first (Fig. 8.17: q_f1 = 5, others 0); real poles below the '
+              'fundamental come last, after the modes, in the built-in models (lmt50m: 4 '
+              'modes, then its 0.18-Hz AZ / 0.26-Hz EL pole) and in an identified one '
+              '(design_model file from identify), so q_f1 is the fundamental\'s (audit '
+              'helper-135, M2; helper-160, F4).', min=0.0, max=1e9),
     ParamSpec('lqg_el_separate', False, 'Design the EL axis with its own weights lqg_el_q_i, '
               'lqg_el_q_p, lqg_el_q_f (true) or with the lqg_q_* of AZ (false); the axes have '
               'their own inertias and modes (the LMT of Table 8.3 is tuned per axis).'),
@@ -234,7 +235,8 @@ MODEL_BASED_PARAMS = [
     ParamSpec('hinf_q_p', float(HINF_DEFAULT_WEIGHTS['q_p']), 'H-inf weight of the servo error.',
               min=0.0, max=1e9),
     ParamSpec('hinf_q_f', [float(x) for x in HINF_DEFAULT_WEIGHTS['q_f']], 'H-inf weights of the '
-              'flexible modes.', min=0.0, max=1e9),
+              'flexible modes, in the order of lqg_q_f (the fundamental first).', min=0.0,
+              max=1e9),
     ParamSpec('hinf_el_separate', False, 'Design the EL axis with its own H-inf weights '
               'hinf_el_q_i, hinf_el_q_p, hinf_el_q_f (true) or with the hinf_q_* of AZ (false).'),
     ParamSpec('hinf_el_q_i', float(HINF_DEFAULT_WEIGHTS['q_i']), 'EL H-inf weight of the '
