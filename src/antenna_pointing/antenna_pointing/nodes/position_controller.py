@@ -59,7 +59,8 @@ from antenna_pointing.core.switching import (CONTROLLER_TYPES, ControllerBank,
                                              warm_up, worker_init)
 from antenna_pointing.core.ident import IDENT_MODES, WhiteNoiseParams, WhiteNoiseTest
 from antenna_pointing.core.stow import STOW, StowParams, WindStow
-from antenna_pointing.core.controller import braking_reference, stopping_point_deg
+from antenna_pointing.core.controller import (braking_reference, cpp_overshoot_warning,
+                                              stopping_point_deg)
 from antenna_pointing.nodes.common import guard_sim_time, helper_node, stamp_reason, stow_elevation
 from antenna_pointing.nodes.common import correction_timeout_reason
 from antenna_pointing.nodes.common import (diagnostics_timer, encoder_sample_key,
@@ -95,7 +96,11 @@ CONTROLLER_PARAMS = [
     ParamSpec('antiwindup', True, 'Anti-windup feedback of uo - u into the integral (Fig. 11.11).'),
     ParamSpec('cpp', True, 'Command preprocessor in front of the controller (Fig. 11.1).'),
     ParamSpec('cpp_ko', 0.88, 'CPP constant gain ko of ki = ko + kv exp(-beta|e|) (eq 11.7); '
-              'must be > 0 (the gain for large errors: at 0 a large step stalls, eq 11.6).',
+              'must be > 0 (the gain for large errors: at 0 a large step stalls, eq 11.6). '
+              'dt (cpp_ko + cpp_kv) < 2 is only the linear stability (eq 11.6): above the '
+              'no-overshoot bound 2 a/v_max of the CPP\'s acceleration and rate limits (0.9 at '
+              '0.36 deg/s^2 and 0.8 deg/s; book: 0.88, Fig. 11.5) large steps overshoot and '
+              'limit-cycle (Fig. 11.4-11.5): allowed, WARN on /diagnostics.',
               min=0.0, max=100.0),
     ParamSpec('cpp_kv', 5.0, 'CPP variable gain kv (eq 11.7).', min=0.0, max=100.0),
     ParamSpec('cpp_beta', 20.0, 'CPP error exponential beta, 1/deg (eq 11.7).',
@@ -201,10 +206,11 @@ MODEL_BASED_PARAMS = [
     ParamSpec('lqg_q_p', LQG_W['q_p'], 'LQG weight of the servo error / position (Fig. 8.17: 10).',
               min=0.0, max=1e9),
     ParamSpec('lqg_q_f', list(LQG_W['q_f']), 'LQG weights of the flexible modes, lowest '
-              'frequency first (Fig. 8.17: q_f1 = 5, others 0); an identified model '
-              '(design_model file from identify) has its slow real poles, below the '
-              'fundamental, last, after the modes, so q_f1 is the fundamental\'s (audit '
-              'helper-135, M2).', min=0.0, max=1e9),
+              'frequency first (Fig. 8.17: q_f1 = 5, others 0); real poles below the '
+              'fundamental come last, after the modes, in the built-in models (lmt50m: 4 '
+              'modes, then its 0.18-Hz AZ / 0.26-Hz EL pole) and in an identified one '
+              '(design_model file from identify), so q_f1 is the fundamental\'s (audit '
+              'helper-135, M2; helper-160, F4).', min=0.0, max=1e9),
     ParamSpec('lqg_el_separate', False, 'Design the EL axis with its own weights lqg_el_q_i, '
               'lqg_el_q_p, lqg_el_q_f (true) or with the lqg_q_* of AZ (false); the axes have '
               'their own inertias and modes (the LMT of Table 8.3 is tuned per axis).'),
@@ -230,7 +236,8 @@ MODEL_BASED_PARAMS = [
     ParamSpec('hinf_q_p', float(HINF_DEFAULT_WEIGHTS['q_p']), 'H-inf weight of the servo error.',
               min=0.0, max=1e9),
     ParamSpec('hinf_q_f', [float(x) for x in HINF_DEFAULT_WEIGHTS['q_f']], 'H-inf weights of the '
-              'flexible modes.', min=0.0, max=1e9),
+              'flexible modes, in the order of lqg_q_f (the fundamental first).', min=0.0,
+              max=1e9),
     ParamSpec('hinf_el_separate', False, 'Design the EL axis with its own H-inf weights '
               'hinf_el_q_i, hinf_el_q_p, hinf_el_q_f (true) or with the hinf_q_* of AZ (false).'),
     ParamSpec('hinf_el_q_i', float(HINF_DEFAULT_WEIGHTS['q_i']), 'EL H-inf weight of the '
@@ -1443,6 +1450,12 @@ class PositionControllerNode(Node):
             level = max(level, DiagnosticStatus.WARN)
             msg += (f'; stow_el_deg {self.params.values["stow_el_deg"]:g} outside the elevation '
                     f'soft limits: a stow goes to {stow_elevation(self.params.values):g} deg')
+        cpp_bound = self._cpp_overshoot()
+        if cpp_bound:
+            # accepted (the book shows the high-gain case, Ch. 11.1.1) but said: an accepted
+            # cpp_ko 2 overshot a 10-deg slew by 0.5 deg with no warning (audit helper-160, F3)
+            level = max(level, DiagnosticStatus.WARN)
+            msg += '; ' + cpp_bound
         if self.wind_speed_m_s is not None and self.wind_stale(now_s):
             level = max(level, DiagnosticStatus.WARN)
             msg += f'; wind data stale ({now_s - self.wind_rx_s:.1f} s old)'
@@ -1527,6 +1540,15 @@ class PositionControllerNode(Node):
             st.values['lockstep_waiting_for'] = ','.join(self.gate.waiting_for())
             st.values['lockstep_ticks'] = self.gate.ticks
         publish_diagnostics(self, self.pub_diag, NODE_NAME, st, self.guard, self.params)
+
+    def _cpp_overshoot(self) -> str:
+        """Why the CPP in use overshoots large steps, else '' (also with the CPP off):
+        `cpp_ko` above 2 a/v_max of the limits the CPP runs with (the plant's lower ones
+        followed, cpp_accel_fraction applied; :func:`core.controller.cpp_overshoot_warning`)."""
+        pre = getattr(self.bank.axes['az'], 'preprocessor', None)
+        if pre is None or not self.params.values['cpp']:
+            return ''
+        return cpp_overshoot_warning(pre.ko, pre.accel_limit_deg_s2, pre.rate_limit_deg_s)
 
     def wind_stale(self, now_s: float) -> bool:
         return (self.wind_rx_s is not None
