@@ -906,6 +906,14 @@ def test_a_pattern_changed_behind_the_estimator_is_rechecked_on_every_change():
     est.push(0.0, 1.0, *est.pattern.offset(0.0))
     assert est.last_reject_reason is None            # (the old reason cleared at once)
     assert run(est, T=20.0) == pytest.approx((1.0, 0.5), abs=1e-9)
+    # review helper-171 F2: a pattern changed behind the estimator, then the gate alone set
+    # (which keeps the window): the change was marked seen without a restart, and the next
+    # push indexed past the old 500-sample ring (IndexError)
+    est = rf.ScanEstimator(rf.book_scan("conscan", period_s=10.0), DT)
+    run(est, T=2.0)
+    est.pattern.set_params(period_s=20.0)            # 1000 samples a period
+    est.set_params(max_sigma_mdeg=2.0)
+    assert run(est, T=60.0) == pytest.approx((1.0, 0.5), abs=1e-9)
 
 
 def test_a_residual_that_rounding_makes_negative_is_not_sigma_zero():

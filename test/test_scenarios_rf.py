@@ -97,7 +97,7 @@ def test_fig12_11(results):
     # at 40 dB-Hz the mean sits above the target in EL by the detector's boresight offset,
     # the null leak's (the book's coherent signal in the difference pattern, Ch. 12.2.5),
     # not a circling: the 0.4 mdeg of mean_beam_el_mdeg_snr40 (5.4, book 5) is that offset
-    bo = m["detector_boresight_offset_el_mdeg"]
+    bo = m["detector_zero_beam_above_target_el_mdeg"]
     assert bo > 0.0
     assert m["mean_beam_el_mdeg_snr40"] - 5.0 == pytest.approx(bo, rel=0.1)
     assert m["mean_offset_mdeg_snr40_detector_only"] == pytest.approx(bo, rel=0.1)

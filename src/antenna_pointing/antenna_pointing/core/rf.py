@@ -505,8 +505,12 @@ class ScanEstimator(_Params):
     def _applied(self, old: dict, changes: dict) -> None:
         # the change passed _check, which checked the current pattern too (audit helper-162:
         # a reason found before, for a pattern a wider beam now admits, stuck)
+        # a pattern changed behind the estimator since the last push restarts the window here
+        # too: marked seen below, push no longer saw the change and indexed past the old ring
+        # (review helper-171 F2, the helper-86 IndexError back)
+        pattern_changed = self.pattern._p != self._pattern_seen
         self._set_pattern_reason(None)
-        if set(changes) - {"max_sigma_mdeg"}:   # (the gate alone keeps the window)
+        if pattern_changed or set(changes) - {"max_sigma_mdeg"}:   # (the gate alone keeps it)
             self.reset()
 
     def _set_pattern_reason(self, reason: str | None) -> None:

@@ -392,8 +392,10 @@ def fig12_11_monopulse_acquisition() -> dict:
         metrics[f"mean_beam_el_mdeg_snr{snr:g}"] = float(np.mean(r["beam_el"][i0:]))
         metrics[f"mean_beam_xel_mdeg_snr{snr:g}"] = float(np.mean(r["beam_xel"][i0:]))
         series[f"beam_el_vs_xel_snr{snr:g}"] = _series(r["beam_el"], r["beam_xel"])
-    # the detector's own zero: the beam settles this far above the target in EL
-    metrics["detector_boresight_offset_el_mdeg"] = -rf.MonopulseDetector(
+    # the detector's own zero: the beam settles this far above the target in EL (beam - target,
+    # positive; MonopulseDetector.boresight_offset_mdeg is target - beam: the name says which,
+    # review helper-171 F3)
+    metrics["detector_zero_beam_above_target_el_mdeg"] = -rf.MonopulseDetector(
         SERVO_DT_S, **det).boresight_offset_mdeg
     book = {"circling_radius_mdeg_snr40": 0.5, "circling_radius_mdeg_snr12": 5.0,
             "mean_beam_el_mdeg_snr40": 5.0, "mean_beam_xel_mdeg_snr40": 5.0}
@@ -407,7 +409,7 @@ def fig12_11_monopulse_acquisition() -> dict:
              "rms_from_target = rms distance from (5, 5) (both together); '_detector_only': "
              "without wind, servo noise and encoder error (detector noise alone). The mean is "
              "above the target in EL by the detector's boresight offset "
-             "(detector_boresight_offset_el_mdeg, about 10^(-null/20) slope_range = 0.39 mdeg): "
+             "(detector_zero_beam_above_target_el_mdeg, about 10^(-null/20) slope_range = 0.39 mdeg): "
              "the book's coherent null leak (Ch. 12.2.5) is real and moves the detector's zero.")
     return {"metrics": metrics, "book": book, "notes": notes, "series": series}
 
