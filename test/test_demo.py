@@ -316,8 +316,10 @@ def test_the_tools_drop_the_discovery_server_and_refuse_a_profile_in_their_direc
         capsys, monkeypatch, tmp_path):
     """Review helper-171 F1: Fast DDS sent discovery to a ROS_DISCOVERY_SERVER (or one named
     by FASTDDS_ENVIRONMENT_FILE) with the range LOCALHOST, and reads a default profile file
-    from the working directory: the variables are removed, the nodes run in their log folder,
-    and the demo / bench and scripts/isolated refuse a directory holding such a file."""
+    from the working directory: the variables are removed, and the demo / bench (their own
+    participants and the nodes they start, which keep the user's working directory for the
+    relative paths of a params file) and scripts/isolated refuse a directory holding such a
+    file."""
     from antenna_pointing.demo import keep_ros_local
     env = {'ROS_DISCOVERY_SERVER': '10.99.99.99:11811', 'ROS_SUPER_CLIENT': 'TRUE',
            'FASTDDS_ENVIRONMENT_FILE': '/etc/fastdds_env.json', 'ROS_DOMAIN_ID': '3'}
@@ -331,12 +333,15 @@ def test_the_tools_drop_the_discovery_server_and_refuse_a_profile_in_their_direc
     class Popen:
         def __init__(self, cmd, env=None, cwd=None, **kw):
             started.append((env, cwd))
+
+        def poll(self):
+            return None
     with monkeypatch.context() as m:            # (Popen is subprocess's own: run needs it)
         m.setattr(demo.subprocess, 'Popen', Popen)
         m.setenv('ROS_DISCOVERY_SERVER', '10.99.99.99:11811')
         demo.start_nodes(None, tmp_path, {}, nodes=demo.NODES[:1])
     (node_env, cwd), = started
-    assert 'ROS_DISCOVERY_SERVER' not in node_env and cwd == str(tmp_path)
+    assert 'ROS_DISCOVERY_SERVER' not in node_env and cwd is None
     for name in demo.CWD_PROFILE_FILES:
         d = tmp_path / name.split('.')[0]
         d.mkdir()
@@ -344,6 +349,8 @@ def test_the_tools_drop_the_discovery_server_and_refuse_a_profile_in_their_direc
         monkeypatch.chdir(d)
         with pytest.raises(SystemExit, match=name):
             keep_ros_local({})
+        with pytest.raises(SystemExit, match=name):
+            demo.start_nodes(None, tmp_path, {}, nodes=demo.NODES[:1])
         r = subprocess.run([str(ISOLATED), 'true'], capture_output=True, text=True,
                            cwd=d, env={**os.environ, 'ROS_DISCOVERY_SERVER': '10.9.9.9'})
         assert r.returncode == 2 and name in r.stderr, (r.returncode, r.stderr)

@@ -130,8 +130,8 @@ OFF_MACHINE_VARS = ('ROS_STATIC_PEERS', 'CYCLONEDDS_URI', 'FASTRTPS_DEFAULT_PROF
                     'FASTDDS_DEFAULT_PROFILES_FILE', 'ROS_DISCOVERY_SERVER', 'ROS_SUPER_CLIENT',
                     'FASTDDS_ENVIRONMENT_FILE')
 #: Profile files Fast DDS loads from the working directory, whatever the environment says
-#: (2.x: the first; 3.x: the second). The nodes run in their log folder; the tool refuses to
-#: run its own participants in a directory holding one (review helper-171 F1).
+#: (2.x: the first; 3.x: the second). The tool refuses to run its own participants or start
+#: nodes in a directory holding one (review helper-171 F1).
 CWD_PROFILE_FILES = ('DEFAULT_FASTRTPS_PROFILES.xml', 'DEFAULT_FASTDDS_PROFILES.xml')
 
 
@@ -195,7 +195,13 @@ def keep_ros_local(environ=os.environ) -> None:
 def start_nodes(params_file: Path | None, log_dir: Path, extra: dict[str, list[str]],
                 nodes=NODES, procs=None):
     env = dict(os.environ)
-    # (forced here too, for a caller that did not run keep_ros_local: audit helper-161, L2)
+    # (forced here too, for a caller that did not run keep_ros_local: audit helper-161, L2).
+    # The nodes run in the caller's working directory, so that relative paths in a params
+    # file resolve as the user wrote them: one holding a Fast DDS default profile file is
+    # refused (review helper-171 F1)
+    reason = cwd_profile_reason()
+    if reason:
+        raise SystemExit(f'error: {reason}')
     _say_overridden(force_local_discovery(env))
     env['PYTHONUNBUFFERED'] = '1'
     procs = {} if procs is None else procs
@@ -206,10 +212,8 @@ def start_nodes(params_file: Path | None, log_dir: Path, extra: dict[str, list[s
         cmd += extra.get(node, [])
         log = open(log_dir / f'{node}.log', 'wb')
         # own process group: Ctrl-C reaches the demo, which then stops the nodes in order
-        # in the log folder: Fast DDS reads a default profile file from the working directory
-        # (review helper-171 F1)
         procs[node] = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT,
-                                       start_new_session=True, cwd=str(log_dir))
+                                       start_new_session=True)
     return procs
 
 
