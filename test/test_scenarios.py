@@ -233,6 +233,9 @@ def test_fig7_5_grid_shape_and_guard():
     # every pair run with ki_guard off really exceeds eq 7.10, and ki = 0.8 kp (kp < 3.2) does
     assert all(ki > 0.25 * kp ** 2 for kp, ki in m["ki_guard_off_for"])
     assert all([kp, pytest.approx(0.8 * kp)] in m["ki_guard_off_for"] for kp in m["kp_values"])
+    # the book's 0.9 kp is not on the grid: above eq 7.10 for every kp of it (audit helper-167)
+    assert all(0.9 * kp > 0.25 * kp ** 2 for kp in m["kp_values"])
+    assert "0.9 kp" in result("fig7_5_rigid_pi")["notes"]
 
 
 @pytest.mark.parametrize("key", ["settling_decreases_with_kp", "bandwidth_increases_with_kp"])

@@ -75,11 +75,30 @@ def test_fig9_4_values_within_tolerance():
 
 def test_fig9_4_book_pi_figures_are_inconsistent_under_eq_7_10():
     """IAE >= d/ki and ki <= kp^2/4 (eq 7.10): a PI with the book's IAE 98 has a bandwidth of
-    at least 0.128 Hz, beyond the 30 % tolerance of the book's 0.09 Hz."""
-    m = run("fig9_4_pi_lqg_hinf")["metrics"]
+    at least 0.128 Hz, beyond the 30 % tolerance of the book's 0.09 Hz.
+
+    That argument rests on the disturbance size d = 0.01 deg/s, which is the suite's choice:
+    the book gives no size for the Fig. 9.5 step, and every IAE is linear in d (audit
+    helper-167, F4). The argument that does not depend on d: the PI with the book's 0.09 Hz
+    bandwidth at eq 7.10's limit ki = kp^2/4 (kp 0.45) settles in ~21 s, not the book's 15 s
+    (half that ki: ~26 s, later still), and its IAE is the book's 98 for a step of ~0.005 deg/s,
+    which the book does not rule out."""
+    r = run("fig9_4_pi_lqg_hinf")
+    m = r["metrics"]
     assert m["pi_min_bandwidth_hz_for_book_iae"] > 1.3 * 0.09
     # that PI does give the book's IAE over the scenario's 20-s window
     assert m["pi_disturbance_step_iae_at_min_bandwidth"] == pytest.approx(98.0, rel=0.05)
+    # independent of d: the book's bandwidth and settling time do not fit one PI
+    assert m["pi_bandwidth_hz_at_book_bandwidth"] == pytest.approx(0.09, rel=1e-3)
+    assert m["pi_ki_at_book_bandwidth"] == pytest.approx(0.25 * m["pi_kp_at_book_bandwidth"] ** 2)
+    assert m["pi_settling_time_s_at_book_bandwidth"] > 1.3 * r["book"]["settling_time_s_pi"]
+    assert m["pi_settling_time_s_at_book_bandwidth_half_ki_limit"] > \
+        m["pi_settling_time_s_at_book_bandwidth"]
+    # ... while its IAE matches the book's for some (unstated) disturbance size
+    assert 0.0 < m["pi_disturbance_step_deg_s_for_book_iae_at_book_bandwidth"] < 0.01
+    # the PI IAE row is the calibration of that size
+    assert r["kinds"]["disturbance_step_iae_pi"] == "calibrated"
+    assert "no size" in r["notes"]
 
 
 @pytest.mark.xfail(strict=True, raises=AssertionError, reason="book miss (README, known misses): the Fig. 7.10 PI "
@@ -146,8 +165,17 @@ def test_table8_1_orderings_el():
 
 @pytest.mark.parametrize("key", ["rms_mdeg_pi_az", "rms_mdeg_lqg_el"])
 def test_table8_1_values(key):
+    """rms_mdeg_lqg_el (0.385 vs the book's 0.42) lands within 30 % only because two misses
+    cancel (audit helper-167, F3): this model's PI EL is 0.32 against the book's 2.69, and this
+    LQG is worse than the PI on EL (ratio 0.83 against 6.5; strict xfails). The better LQGs of
+    the same scenario (v_u 0.19, wind-tuned 0.12) move away from 0.42. The assertion is what the
+    simulation gives, not a reproduction of the book's LQG EL."""
     r = run("table8_1_pi_vs_lqg_wind")
     close(r["metrics"], r["book"], key)
+    if key == "rms_mdeg_lqg_el":       # the two misses the docstring names (when one goes, revisit)
+        m, b = r["metrics"], r["book"]
+        assert m["rms_mdeg_lqg_el"] > m["rms_mdeg_pi_el"]
+        assert m["rms_mdeg_pi_el"] < (1.0 - REL_TOL) * b["rms_mdeg_pi_el"]
 
 
 @pytest.mark.xfail(strict=True, raises=AssertionError, reason="book miss (README, known misses): PI EL 0.32 vs 2.69 "

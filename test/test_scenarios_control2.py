@@ -67,15 +67,37 @@ def test_fig8_25_values(fig825, key):
 
 
 @pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "book miss (README, known misses): the linear EL step of a raw 10-mdeg step with the "
-    "one-tick feedforward pulse (no CPP): bandwidth PP 1.25 Hz (book 1.8), LP 6.5 (20), LL 11 "
-    "(40); settling PP 3.9 s (3), PL 3.3 (1.2), LP 1.8 (0.6), LL 0.11 (0.5)"))
+    "book miss (README, known misses): linear EL bandwidth PP 1.25 Hz (book 1.8), LP 6.5 (20), "
+    "LL 11 (40); settling of the book's loop (CPP, anti-windup and limiters, Fig. 8.24) PL "
+    "2.2 s (1.2, +84 %), LP 4.2 s (0.6, +600 %), LL 0.67 s (0.5, +33 %)"))
 @pytest.mark.parametrize("key", ["bandwidth_hz_pp_el", "bandwidth_hz_lp_el",
-                                 "bandwidth_hz_ll_el", "settling_time_s_pp_el",
-                                 "settling_time_s_pl_el", "settling_time_s_lp_el",
-                                 "settling_time_s_ll_el"])
+                                 "bandwidth_hz_ll_el", "settling_time_s_pl_el_limited",
+                                 "settling_time_s_lp_el_limited",
+                                 "settling_time_s_ll_el_limited"])
 def test_fig8_25_step_values_missing(fig825, key):
     assert fig825["metrics"][key] == pytest.approx(fig825["book"][key], rel=REL_TOL)
+
+
+def test_fig8_25_pp_settling_of_the_books_loop(fig825):
+    """Audit helper-167, F2: Fig. 8.24's settling times are of position loops with the command
+    preprocessor and the limiters (Ch. 8.5.3); with them the PP step settles in 2.94 s (book
+    3.0 s), while the raw linear step (no CPP, one-tick feedforward pulse) takes 3.9 s."""
+    m, b = fig825["metrics"], fig825["book"]
+    assert m["settling_time_s_pp_el_limited"] == pytest.approx(
+        b["settling_time_s_pp_el_limited"], rel=REL_TOL)
+    assert m["settling_time_s_pp_el"] > 1.3 * b["settling_time_s_pp_el_limited"]
+
+
+def test_fig8_25_book_values_on_the_books_loop_and_kinds(fig825):
+    """Audit helper-167, F1 / F2: the book's settling times sit on the *_limited metrics (the
+    book's loop), the linear step metrics stay without a book value, and the PP rms rows are
+    marked as the calibration of LMT_K_T."""
+    b, m = fig825["book"], fig825["metrics"]
+    for k in ("pp", "pl", "lp", "ll"):
+        assert f"settling_time_s_{k}_el_limited" in b
+        assert f"settling_time_s_{k}_el" not in b and f"settling_time_s_{k}_el" in m
+    assert fig825["kinds"] == {"rms_mdeg_pp_az": "calibrated", "rms_mdeg_pp_el": "calibrated"}
+    assert "CALIBRATED" in fig825["notes"] and "LINEAR loop" in fig825["notes"]
 
 
 def test_fig8_25_step_values(fig825):

@@ -35,6 +35,30 @@ def test_dither_lowers_the_error(dither):
     assert m["peak_error_mdeg_without_friction"] < 0.05 * m["peak_error_mdeg_without_dither"]
 
 
+def test_dither_rows_say_the_10hz_input(dither):
+    """Audit helper-167, F5: the with-dither rows are the 10-Hz run, not the book's 30 Hz, and
+    are marked so; the notes' motor rms is the plant's 60-s window over a 40-s run (the time
+    before it counted as zero current), and the run's own rms is given beside it."""
+    import math
+    from antenna_pointing.core.scenarios_drive import TRACK_DURATION_S
+    m, k = dither["metrics"], dither["kinds"]
+    assert m["dither_frequency_hz"] == 10.0
+    assert k["peak_error_mdeg_with_dither"] == "other input" and k["reduction"] == "other input"
+    assert "peak_error_mdeg_with_30hz_dither" in dither["book"]
+    assert "rms over the last 60 s" not in dither["notes"]
+    assert m["rms_motor_current_a_with_dither_over_run"] == pytest.approx(
+        m["rms_motor_current_a_with_dither"] * math.sqrt(60.0 / TRACK_DURATION_S))
+
+
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
+    "book miss (README, friction): with the book's 30-Hz dither the error stays 1.51 mdeg "
+    "(1.48 without; book 0.08): at 30 Hz this drive passes 8x less torque than at 10 Hz"))
+def test_dither_at_the_books_30hz(dither):
+    m, b = dither["metrics"], dither["book"]
+    assert m["peak_error_mdeg_with_30hz_dither"] == pytest.approx(
+        b["peak_error_mdeg_with_30hz_dither"], rel=REL)
+
+
 def test_controller_dither_works_only_past_the_acceleration_limit(dither):
     """position_controller's dither (servo rate, before the plant's limiter): with the limits
     off it lowers the error as the plant-side dither does; the 34-m 0.4 deg/s^2 limit cuts a

@@ -36,6 +36,17 @@ def test_table13_1_within_tolerance(table, key):
     assert m[key] == pytest.approx(b[key], rel=REL_TOL), (key, m[key], b[key])
 
 
+def test_table13_1_rows_that_follow_from_the_seed_are_marked(table):
+    """Audit helper-167, F1: the track seed was chosen for the off-table rows; the predicted
+    rows (the table's prediction on the same track) and the reductions (off / on) follow from
+    that choice, and are marked 'seed chosen' with them."""
+    k = table['kinds']
+    for key in ('pp_mdeg_el_off', 'pp_mdeg_xel_off', 'reduction_el', 'reduction_xel',
+                'pp_mdeg_el_predicted', 'pp_mdeg_xel_predicted'):
+        assert k[key] == 'seed chosen', key
+    assert 'pp_mdeg_el_on' not in k and 'pp_mdeg_xel_on' not in k
+
+
 #: book misses (README, known misses), kept as strict xfails with the numbers
 TABLE13_1_MISSES = {
     'pp_mdeg_xel_predicted': "the track seed is the one whose off-table errors are closest to "

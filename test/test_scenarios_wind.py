@@ -41,6 +41,29 @@ def test_fig5_9(results):
     assert m["fit_speed_m_s"] == pytest.approx(9.2, rel=0.05)
 
 
+def test_formula_and_construction_rows_are_marked(results):
+    """Audit helper-167, F1: rows that are eq 5.37 arithmetic (the pinion gain), the Lyapunov
+    std of the book's filter, or equal to the book's value by construction (the unit-std
+    normalization of DavenportFilter, the v^2 law of the gust gain) carry their kind, so the
+    README table does not show them as simulated reproductions."""
+    import numpy as np
+    import scipy.linalg as sla
+    from antenna_pointing.core import wind
+    assert results["fig5_9_davenport_filter"]["kinds"] == {
+        "raw_std_book_filter_dt0.02": "formula", "output_std_dt0.02": "by construction",
+        "output_std_dt0.001": "by construction"}
+    for dt in (0.02, 0.001):          # why: the exact output std of the filter is 1 at any dt
+        f = wind.DavenportFilter(dt)
+        P = sla.solve_discrete_lyapunov(f.A, np.outer(f.B, f.B))
+        assert np.sqrt(f.C @ P @ f.C + f.D ** 2) == pytest.approx(1.0, rel=1e-9)
+    k = results["table5_2_wind_servo_errors"]["kinds"]
+    assert k == {"kt_pinion_az_per_v2": "formula", "speed_squared_ratio_az": "by construction",
+                 "speed_squared_ratio_el": "by construction"}
+    assert wind.pinion_torque_gain("az", 1.0) == pytest.approx(
+        2.0 * wind.K_T_34M * 0.2 / wind.NP_AZ, rel=1e-12)
+    assert wind.axis_torque_gain(2.0) == pytest.approx(4.0 * wind.axis_torque_gain(1.0))
+
+
 def test_fig5_5(results):
     r = results["fig5_5_steady_torque"]
     m, b = r["metrics"], r["book"]

@@ -46,9 +46,16 @@ KINDS = {
     "derived": "a closed-form function of another simulated row of the same table",
     "calibrated": "a model parameter was set so that this row matches the book",
     "input": "the book's value is put into the simulation and recovered",
-    "seed chosen": "a random track seed was chosen among eight to match these rows",
+    "seed chosen": "a random track seed was chosen among eight to match the off-table rows; "
+                   "the other rows so marked follow from that track (its table prediction, "
+                   "off / on)",
     "tuned": "gains or weights the book does not give were searched to match these rows",
     "qualitative": "the book says it in words ('very close'); 1 stands for that",
+    # audit helper-167, F1 / F5: rows that equal the book's because the model is built so, and
+    # a row run with another input than the book's, read as reproductions without a kind
+    "by construction": "the model is built so that this row equals the book's value (a check "
+                       "of the implementation, not a reproduction)",
+    "other input": "run with an input other than the book's (the notes say which and why)",
 }
 from typing import Callable
 
@@ -453,6 +460,8 @@ def fig11_12_anti_windup() -> dict:
 
 
 FIG7_5_KP = [0.5, 1.0, 1.5, 2.0, 2.5, 3.0]
+#: ki / kp of the Fig. 7.5 grid; the book's range is 0.2-0.9 kp, but 0.9 kp exceeds eq 7.10's
+#: 0.25 kp^2 on the whole kp grid (kp < 3.6), as 0.8 kp does below 3.2 (audit helper-167)
 FIG7_5_KI_RATIOS = [0.2, 0.4, 0.6, 0.8]
 
 
@@ -512,7 +521,11 @@ def fig7_5_rigid_pi() -> dict:
              "curve reads ~2-3 s), bandwidth ~0.1 Hz (kp 0.5) to ~0.6 Hz (kp 3, Fig. 7.5b). The "
              "book also says settling decreases with ki: settling_decreases_with_ki reports "
              "whether that holds on this grid (for ki > 0.25 kp^2 the loop is oscillatory and "
-             "the 3 % settling time can grow again with ki).")
+             "the 3 % settling time can grow again with ki). The book's ki range is "
+             "0.2-0.9 kp; the grid stops at 0.8 kp because ki = 0.9 kp is above eq 7.10's "
+             "0.25 kp^2 for every kp below 3.6, i.e. the whole grid (0.8 kp already is below "
+             "kp 3.2): a 0.9 kp row would add only more guard-off, oscillatory pairs (audit "
+             "helper-167).")
     return {"metrics": metrics, "book": book, "notes": notes, "series": series}
 
 

@@ -10,10 +10,13 @@ model at run time); bandwidths from the discrete closed loops
 built with the full 18-state plant model discretized at the servo rate.
 
 Disturbance-step IAE (Fig. 9.5): a step of 0.01 deg/s (10 mdeg/s) at the velocity input; IAE =
-integral of |encoder error| over 0-20 s in mdeg*s.  Rationale: the book's PI value 98 is what a
-PI with the Fig. 7.10 gains gives, since for a PI the integral of the error of a velocity-input
-step ``d`` is ``d/ki`` (0.01/0.09 = 111 mdeg*s), and the Fig. 9.5 peak of ~15-20 mdeg matches
-``d/kp``-scale errors.
+integral of |encoder error| over 0-20 s in mdeg*s.  The book gives no size or units for this
+step ("The integral over the absolute value of the responses is 98, 3.2, and 0.9"): 0.01 deg/s
+is the suite's choice, made so that the PI value comes near the book's 98 with the Fig. 7.10
+gains (for a PI the integral of the error of a velocity-input step ``d`` is ``d/ki``,
+0.01/0.09 = 111 mdeg*s; the Fig. 9.5 peak of ~15-20 mdeg matches ``d/kp``-scale errors).  Every
+IAE is linear in ``d``, so ``disturbance_step_iae_pi`` is a calibration (kind ``calibrated``)
+and only the ratios between the controllers do not depend on it (audit helper-167, F4).
 """
 
 from __future__ import annotations
@@ -41,8 +44,12 @@ __all__ = ["SCENARIOS", "simulate_axis", "FIG9_4_LQG_WEIGHTS", "FIG9_4_HINF_WEIG
 SERVO_DT_S = 0.02
 _INF = math.inf
 _MAX_SERIES = 600
-#: Velocity-input disturbance step of the Fig. 9.5 comparison (deg/s), see the module doc.
+#: Velocity-input disturbance step of the Fig. 9.5 comparison (deg/s), see the module doc:
+#: the suite's choice, the book gives no size (audit helper-167, F4).
 DIST_STEP_DEG_S = 0.01
+#: Fig. 9.5 / Ch. 9.4: the book's PI disturbance-step IAE and PI position-loop bandwidth
+BOOK_PI_IAE = 98.0
+BOOK_PI_BANDWIDTH_HZ = 0.09
 #: LQG weights of the Ch. 9.4 comparison (the book gives none): chosen by a grid search so
 #: that settling, bandwidth and disturbance IAE land near the book's 2 s, 1.2 Hz and 3.2
 #: (the earlier choice 10 / 30 / (5,) gave 3.4 s, 1.4 Hz, 4.5).
@@ -220,7 +227,7 @@ def fig9_4_pi_lqg_hinf() -> dict:
     # Can any PI meet the book's PI IAE and bandwidth together?  At rest after the disturbance
     # step the integrator cancels it, ki * integral(e) = d, so IAE >= d / ki: the book's 98 needs
     # ki >= d/98, eq 7.10 then needs kp >= 2 sqrt(ki), and the bandwidth rises with kp.
-    ki_book = 1000.0 * DIST_STEP_DEG_S / 98.0
+    ki_book = 1000.0 * DIST_STEP_DEG_S / BOOK_PI_IAE
     metrics["pi_min_ki_for_book_iae"] = ki_book
     kp_book = 2.0 * math.sqrt(ki_book) * (1.0 + 1e-9)     # at the eq 7.10 limit, just inside
     metrics["pi_min_bandwidth_hz_for_book_iae"] = bandwidth_hz(pi_closed_loop(
@@ -228,9 +235,37 @@ def fig9_4_pi_lqg_hinf() -> dict:
     c = PIAxisController(SERVO_DT_S, kp=kp_book, ki=ki_book, antiwindup=False, **_NO_LIMITS)
     d = simulate_axis(c, T, axis, d_func=lambda t: DIST_STEP_DEG_S, plant_config=lin)
     metrics["pi_disturbance_step_iae_at_min_bandwidth"] = _iae_mdeg_s(d["e"])   # 20-s window
+    # The argument above rests on d = DIST_STEP_DEG_S, the suite's choice (the book gives no
+    # size, the IAE is linear in d). One that does not (audit helper-167, F4): a PI with the
+    # book's 0.09 Hz bandwidth, at eq 7.10's limit ki = kp^2/4 (a smaller ki settles later
+    # still: *_half_ki_limit), settles in ~21 s, not the book's 15 s; its IAE is the book's 98
+    # for a disturbance step of ~0.005 deg/s, which is all the IAE can tell.
+    for frac, tag in ((1.0, ""), (0.5, "_half_ki_limit")):
+        lo, hi = 0.2, 0.8                  # bandwidth rises with kp (0.09 Hz near kp 0.45-0.5)
+        for _ in range(25):
+            kp_b = 0.5 * (lo + hi)
+            bw_b = bandwidth_hz(pi_closed_loop(plant_d, kp_b, frac * 0.25 * kp_b ** 2,
+                                               SERVO_DT_S))
+            lo, hi = (kp_b, hi) if bw_b < BOOK_PI_BANDWIDTH_HZ else (lo, kp_b)
+        kp_b = 0.5 * (lo + hi)
+        ki_b = frac * 0.25 * kp_b ** 2
+        mk = lambda: PIAxisController(SERVO_DT_S, kp=kp_b, ki=ki_b, antiwindup=False,  # noqa: E731
+                                      **_NO_LIMITS)
+        s_b = simulate_axis(mk(), 2.0 * T, axis, r_func=lambda t: amp, plant_config=lin)
+        metrics[f"pi_kp_at_book_bandwidth{tag}"] = kp_b
+        metrics[f"pi_ki_at_book_bandwidth{tag}"] = ki_b
+        metrics[f"pi_bandwidth_hz_at_book_bandwidth{tag}"] = bandwidth_hz(pi_closed_loop(
+            plant_d, kp_b, ki_b, SERVO_DT_S))
+        metrics[f"pi_settling_time_s_at_book_bandwidth{tag}"] = settling_time_s(
+            s_b["t"], s_b["y"], amp, initial=0.0)
+        if not tag:
+            d_b = simulate_axis(mk(), T, axis, d_func=lambda t: DIST_STEP_DEG_S, plant_config=lin)
+            metrics["pi_disturbance_step_deg_s_for_book_iae_at_book_bandwidth"] = (
+                DIST_STEP_DEG_S * BOOK_PI_IAE / _iae_mdeg_s(d_b["e"]))
     book = {"settling_time_s_pi": 15.0, "settling_time_s_lqg": 2.0, "settling_time_s_hinf": 1.0,
-            "bandwidth_hz_pi": 0.09, "bandwidth_hz_lqg": 1.2, "bandwidth_hz_hinf": 6.0,
-            "disturbance_step_iae_pi": 98.0, "disturbance_step_iae_lqg": 3.2,
+            "bandwidth_hz_pi": BOOK_PI_BANDWIDTH_HZ, "bandwidth_hz_lqg": 1.2,
+            "bandwidth_hz_hinf": 6.0,
+            "disturbance_step_iae_pi": BOOK_PI_IAE, "disturbance_step_iae_lqg": 3.2,
             "disturbance_step_iae_hinf": 0.9, "max_accel_deg_s2_hinf": 40.0}
     notes = (f"34-m ELEVATION (Ch. 9.4 is the EL axis), linear analysis (limits OFF in plant and "
              f"controllers, as Fig. 9.8 shows the H-inf asks ~40 deg/s^2). PI: kp {FIG7_10_KP}, "
@@ -240,18 +275,29 @@ def fig9_4_pi_lqg_hinf() -> dict:
              "max_accel: of the velocity command in the step (Fig. 9.8: 40 deg/s^2 for the "
              "H-inf). Disturbance: 0.01 deg/s step "
              "at the velocity input at t = 0; IAE = integral of |servo error| over 0-20 s in "
-             "mdeg*s (module doc). Bandwidth from the discrete closed loop with the full "
-             "18-state plant. The book's PI figures cannot all hold: IAE >= d/ki (the "
-             "integrator cancels the step, ki * integral(e) = d), so IAE 98 needs ki >= 0.102, "
-             "eq 7.10 (ki <= kp^2/4) then kp >= 0.64, and that loop's bandwidth is "
-             "pi_min_bandwidth_hz_for_book_iae = 0.128 Hz, not 0.09 (its IAE over the 20-s "
-             "window: pi_disturbance_step_iae_at_min_bandwidth ~ 97); the kp 0.6 PI here sits "
-             "between (0.12 Hz, IAE 109). velocity_offset_error_mdeg: the steady-state error "
+             "mdeg*s (module doc). The book gives no size for the disturbance step: 0.01 deg/s "
+             "is the suite's choice (near the book's PI 98 with the Fig. 7.10 gains), every IAE "
+             "is linear in it, so disturbance_step_iae_pi is a calibration and only the IAE "
+             "ratios between the controllers are independent of it. Bandwidth from the "
+             "discrete closed loop with the full 18-state plant. The book's PI figures cannot "
+             "all hold. With d = 0.01 deg/s (the suite's choice; the argument rests on it): "
+             "IAE >= d/ki (the integrator cancels the step, ki * integral(e) = d), so IAE 98 "
+             "needs ki >= 0.102, eq 7.10 (ki <= kp^2/4) then kp >= 0.64, and that loop's "
+             "bandwidth is pi_min_bandwidth_hz_for_book_iae = 0.128 Hz, not 0.09 (its IAE over "
+             "the 20-s window: pi_disturbance_step_iae_at_min_bandwidth ~ 97); the kp 0.6 PI "
+             "here sits between (0.12 Hz, IAE 109). Independent of d: the PI with the book's "
+             "0.09 Hz bandwidth at eq 7.10's limit ki = kp^2/4 (pi_kp_at_book_bandwidth ~ "
+             "0.45) settles in pi_settling_time_s_at_book_bandwidth ~ 21 s, not 15 s (with "
+             "half that ki ~ 26 s), and gives IAE 98 for a step of ~0.005 deg/s "
+             "(pi_disturbance_step_deg_s_for_book_iae_at_book_bandwidth). "
+             "velocity_offset_error_mdeg: the steady-state error "
              "in a 0.1 deg/s velocity offset (Ch. 6.1, Fig. 6.2; ramp command from t = 0, no "
              "feedforward, mean over 18-20 s; the book gives no value).")
     kinds = {"settling_time_s_lqg": "tuned", "settling_time_s_hinf": "tuned",
              "bandwidth_hz_lqg": "tuned", "bandwidth_hz_hinf": "tuned",
-             "disturbance_step_iae_lqg": "tuned", "disturbance_step_iae_hinf": "tuned"}
+             "disturbance_step_iae_lqg": "tuned", "disturbance_step_iae_hinf": "tuned",
+             # the disturbance size (the book gives none) was set from it: audit helper-167, F4
+             "disturbance_step_iae_pi": "calibrated"}
     return {"kinds": kinds, "metrics": metrics, "book": book, "notes": notes, "series": series}
 
 

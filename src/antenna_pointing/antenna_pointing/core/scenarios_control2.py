@@ -143,9 +143,15 @@ def fig8_25_lmt_configurations() -> dict:
             "rms_mdeg_pl_el": 0.74, "rms_mdeg_lp_az": 0.012, "rms_mdeg_lp_el": 0.150,
             "rms_mdeg_ll_az": 0.0012, "rms_mdeg_ll_el": 0.0057,
             "bandwidth_hz_pp_el": 1.8, "bandwidth_hz_pl_el": 1.5, "bandwidth_hz_lp_el": 20.0,
-            "bandwidth_hz_ll_el": 40.0, "settling_time_s_pp_el": 3.0,
-            "settling_time_s_pl_el": 1.2, "settling_time_s_lp_el": 0.6,
-            "settling_time_s_ll_el": 0.5}
+            "bandwidth_hz_ll_el": 40.0,
+            # Fig. 8.24's settling times are of the book's position loops, which include the
+            # command preprocessor and the velocity and acceleration limiters (Ch. 8.5.3: "...
+            # command preprocessors ..., and velocity and acceleration limiters"): compared
+            # with the *_limited step, not the raw linear one (audit helper-167, F2)
+            "settling_time_s_pp_el_limited": 3.0, "settling_time_s_pl_el_limited": 1.2,
+            "settling_time_s_lp_el_limited": 0.6, "settling_time_s_ll_el_limited": 0.5}
+    # PP rms is the calibration of the gust torque k_T (core.lmt.LMT_K_T): audit helper-167, F1
+    kinds = {"rms_mdeg_pp_az": "calibrated", "rms_mdeg_pp_el": "calibrated"}
     notes = ("LMT-like 50-m model (core.models.lmt50m_open_loop, chosen values: fundamental "
              "1.7 Hz EL / 1.9 Hz AZ), all loops at 1 ms (core.lmt). Book naming: first letter = "
              "velocity loop, second = position loop (PL = PI velocity + LQG position; LP = LQG "
@@ -153,17 +159,19 @@ def fig8_25_lmt_configurations() -> dict:
              "error for Davenport gusts (DavenportFilter at 1 ms, wind torque 2 k_T alpha v^2 "
              "dv_o at the drives, discrete Lyapunov equation). k_T per axis (core.lmt.LMT_K_T) "
              "CALIBRATED so that PP matches the book (0.35 / 1.4 mdeg); PL, LP, LL are model "
-             "predictions with chosen LQG weights. Step responses (0.01 deg) and bandwidths: "
-             "linear closed loop, EL axis, feedforward ON with the backward-difference rate of "
-             "a RAW step (no CPP): the one-tick 10 deg/s feedforward pulse inflates the "
-             "overshoot; compared with the book, every settling time and the PP, LP and LL "
-             "bandwidths miss by more than 30 % (README), the PL bandwidth is within. "
-             "settling_time_s_*_el_limited: "
-             "the same 10-mdeg step stepped through the controller object with CPP, "
-             "anti-windup and the 1 deg/s, 0.5 deg/s^2 limits (10 s; LL with the CPP "
-             "acceleration at half the limit, core.lmt.CPP_LL). Time "
+             "predictions with chosen LQG weights. Bandwidths: linear closed loop, EL axis "
+             "(transfer-function readings); the PP, LP and LL bandwidths miss the book by more "
+             "than 30 % (README), the PL bandwidth is within. settling_time_s_*_el_limited "
+             "(compared with Fig. 8.24, whose position loops include the command "
+             "preprocessor and the limiters, Ch. 8.5.3): the 10-mdeg EL step stepped through "
+             "the controller object with CPP, anti-windup and the 1 deg/s, 0.5 deg/s^2 limits "
+             "(10 s; LL with the CPP acceleration at half the limit, core.lmt.CPP_LL): PP "
+             "within 30 % of the book, PL, LP and LL not. settling_time_s_*_el and "
+             "overshoot_pct_*_el (no book value): the LINEAR loop's step, feedforward ON with "
+             "the backward-difference rate of a RAW step (no CPP), whose one-tick 10 deg/s "
+             "feedforward pulse inflates the overshoot. Time "
              "series: core.wind.GustGenerator model 2 (20 s, PP and LL).")
-    return {"metrics": metrics, "book": book, "notes": notes, "series": series}
+    return {"kinds": kinds, "metrics": metrics, "book": book, "notes": notes, "series": series}
 
 
 SCENARIOS: dict[str, Scenario] = {s.name: s for s in (

@@ -16,11 +16,13 @@ Returns ``{"metrics", "book", "notes", "series"}`` (see :mod:`core.scenarios`).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from . import models
 from .controller import PositionController
-from .drive import max_axis_torque_nm
+from .drive import CURRENT_RMS_WINDOW_S, max_axis_torque_nm
 from .plant import PlantConfig, VelocityLoopPlant
 from .scenarios import SERVICE_PI, SERVO_DT_S, Scenario, _series
 
@@ -142,11 +144,18 @@ def fig11_17_dither() -> dict:
         "peak_motor_current_a_without_dither": ov0["peak_motor_current_a"][0],
         "peak_motor_current_a_with_dither": i_pk1,
         "rms_motor_current_a_with_dither": ov1["rms_motor_current_a"][0],
+        # the plant's rms is over its 60-s window with the time before the start counted as
+        # cold motors (zero); over the 40-s run itself it is sqrt(60/40) larger (audit
+        # helper-167, F5)
+        "rms_motor_current_a_with_dither_over_run": ov1["rms_motor_current_a"][0] * math.sqrt(
+            CURRENT_RMS_WINDOW_S / min(TRACK_DURATION_S, CURRENT_RMS_WINDOW_S)),
         "ticks_over_peak_rating_with_dither": ov1["current_over_peak_rating_steps"],
         "ticks_with_dither": r1["ticks"],
     }
+    # the with-dither rows are the 10-Hz run; the book's own 30-Hz dither is compared too (a
+    # strict xfail: 1.51 mdeg, no reduction), so that the table shows both (audit helper-167, F5)
     book = {"peak_error_mdeg_without_dither": 1.4, "peak_error_mdeg_with_dither": 0.08,
-            "reduction": 18.0}
+            "reduction": 18.0, "peak_error_mdeg_with_30hz_dither": 0.08}
     notes = (
         "GBT-like plant = the 34-m AZIMUTH model (45 deg elevation, Fig. 2.8-2.9 drive with its "
         "two motors kept separate, core.drive) with ONE documented change: the dry friction at "
@@ -175,7 +184,10 @@ def fig11_17_dither() -> dict:
         f"{i_pk1:.1f} A peak ({i_pk1 / i_max:.1f} x their continuous rating i_max "
         f"{i_max:.3g} A, above their peak rating {ov1['peak_current_rating_a'][0]:.3g} A at "
         f"{ov1['current_over_peak_rating_steps']} of {r1['ticks']} ticks, "
-        f"{ov1['rms_motor_current_a'][0]:.3g} A rms over the last 60 s; peak_motor_current_a_"
+        f"{ov1['rms_motor_current_a'][0]:.3g} A rms over the plant's 60-s window, which holds "
+        f"the whole {TRACK_DURATION_S:g}-s run and counts the time before it as zero current "
+        f"(over the run itself "
+        f"{metrics['rms_motor_current_a_with_dither_over_run']:.3g} A); peak_motor_current_a_"
         f"with_dither): the {DITHER_AMPLITUDE_DEG_S:g}-deg/s dither at "
         f"{DITHER_FREQUENCY_HZ:g} Hz through the gear ratio N_total {drv.n_total:.0f} is far "
         f"beyond this drive's currents (without it the peak is "
@@ -193,7 +205,9 @@ def fig11_17_dither() -> dict:
         "peak rating, and a 60-s rms above i_max, for as long as the dither is on).")
     series = {"pointing_error_no_dither_mdeg": _series(r0["t"], r0["pointing_error_mdeg"]),
               "pointing_error_dither_mdeg": _series(r1["t"], r1["pointing_error_mdeg"])}
-    kinds = {"peak_error_mdeg_without_dither": "calibrated"}
+    kinds = {"peak_error_mdeg_without_dither": "calibrated",
+             # the 10-Hz dither, not the book's 30 Hz (audit helper-167, F5)
+             "peak_error_mdeg_with_dither": "other input", "reduction": "other input"}
     return {"kinds": kinds, "metrics": metrics, "book": book, "notes": notes, "series": series}
 
 

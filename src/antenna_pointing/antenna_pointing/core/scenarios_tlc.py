@@ -233,7 +233,9 @@ def table13_1_tlc_on_off() -> dict:
         "dynamics. Book 'on' values are RF measurements with 0.41/0.72 mdeg std (measurement "
         "noise included) -- the simulation has no RF measurement noise. Off-table magnitudes "
         "depend on the random track: seed 3 was chosen among seeds 0-7 as the one whose "
-        "off-table errors on this trajectory are closest to Table 13.1 (other seeds give "
+        "off-table errors on this trajectory are closest to Table 13.1 (the predicted "
+        "rows, the table's prediction on the same track, and the reductions, off / on, "
+        "follow from that choice: kind 'seed chosen'; other seeds give "
         "3-7 mdeg EL and 9-18 mdeg XEL below 72 deg, with Y_STRUCTURAL_GAIN 3); the book's "
         "20.4 mdeg XEL exceeds its own table prediction (12 mdeg, Fig. 13.13b) because of the "
         "high-elevation deterministic residual, which this model does not have.")
@@ -243,7 +245,12 @@ def table13_1_tlc_on_off() -> dict:
               "err_xel_off_mdeg": _series(t, res[False]["err_xel"]),
               "err_xel_on_mdeg": _series(t, res[True]["err_xel"]),
               "cmd_az_deg": _series(t, r["cmd_az"]), "cmd_el_deg": _series(t, r["cmd_el"])}
-    kinds = {"pp_mdeg_el_off": "seed chosen", "pp_mdeg_xel_off": "seed chosen"}
+    # audit helper-167, F1: the table's prediction is the same seed-chosen track's (off ~
+    # predicted below 72 deg in this model), and the reduction is off / on: both follow from
+    # the seed choice and carry no information independent of it
+    kinds = {k: "seed chosen" for k in ("pp_mdeg_el_off", "pp_mdeg_xel_off", "reduction_el",
+                                          "reduction_xel", "pp_mdeg_el_predicted",
+                                          "pp_mdeg_xel_predicted")}
     return {"kinds": kinds, "metrics": m, "book": book, "notes": notes, "series": series}
 
 

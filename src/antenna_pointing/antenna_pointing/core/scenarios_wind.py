@@ -90,6 +90,12 @@ def _fig5_9() -> dict:
     # force-gain example, shown as "book" until an audit, helper-60)
     book = {"raw_std_book_filter_dt0.02": 1.0, "output_std_dt0.02": 1.0,
             "output_std_dt0.001": 1.0}
+    # audit helper-167, F1: the raw std is the Lyapunov std of the book's own eq 5.16-5.17
+    # filter (no simulation: it checks the book's "scaled to unit std"); DavenportFilter divides
+    # C and D by that std, so the exact output std is 1 at every dt and output_std_* measures
+    # only the sampling noise of the 2e6-sample draw (at dt 0.001 the book's filter has 0.225)
+    kinds = {"raw_std_book_filter_dt0.02": "formula", "output_std_dt0.02": "by construction",
+             "output_std_dt0.001": "by construction"}
     notes = ("All curves normalized to unit variance: max_log10_error is the continuous filter "
              "eq 5.16 (one-sided PSD 2|H|^2/||H||_2^2, as plotted in Fig. 5.9); the discrete one "
              "is 2*dt*|Hd|^2 (zoh of eq 5.16 at 0.02 s, Lyapunov-normalized; its error grows "
@@ -97,14 +103,18 @@ def _fig5_9() -> dict:
              "kappa cancels). The fixed filter fits the Davenport shape best at v_m ~ 8.9 m/s "
              "(the book's 8.94 m/s example speed, Ch. 5.2.1; the book does not say for which "
              "speed the filter was fitted). The book's eq 5.16 is already scaled so that its "
-             "0.02-s zoh version has unit output std (raw std 1.007).")
+             "0.02-s zoh version has unit output std (raw std 1.007, the Lyapunov std of the "
+             "book's filter: formula). output_std_*: DavenportFilter divides C and D by the "
+             "raw filter's Lyapunov std, so its exact output std is 1 at every dt BY "
+             "CONSTRUCTION; the rows are the std of one 2e6-sample draw (sampling noise; at "
+             "dt 0.001 s the book's unscaled filter has std 0.225).")
     # both filters plotted: the continuous eq 5.16 (the headline metric, as in Fig. 5.9) and
     # the discrete eq 5.17 the suite steps
     series = {"sqrt_davenport": {"t": [float(x) for x in f], "y": [float(x) for x in dav]},
               "filter_magnitude": {"t": [float(x) for x in f], "y": [float(x) for x in cont]},
               "filter_magnitude_discrete_dt0.02": {"t": [float(x) for x in f],
                                                    "y": [float(x) for x in disc]}}
-    return {"metrics": metrics, "book": book, "notes": notes, "series": series}
+    return {"kinds": kinds, "metrics": metrics, "book": book, "notes": notes, "series": series}
 
 
 # --------------------------------------------------------------------------------------------
@@ -384,6 +394,12 @@ def _table5_2() -> dict:
     metrics["axis_torque_gain_per_v2"] = wind.axis_torque_gain(1.0)
     # (the EL pinion gain is 294.7 by construction: NP_EL is defined from it; not a result)
     book["kt_pinion_az_per_v2"] = 44.4
+    # audit helper-167, F1: the pinion gain is eq 5.37's arithmetic (2 k_T alpha / Np with the
+    # book's 4661, 0.2, 42), no simulation; the model-2 gust gain is 2 k_T alpha v^2 and the
+    # Davenport filter does not depend on v, so on this (nearly linear) loop the speed ratio is
+    # 4 by construction: it checks the v^2 scaling of the code, it reproduces nothing
+    kinds = {"kt_pinion_az_per_v2": "formula", "speed_squared_ratio_az": "by construction",
+             "speed_squared_ratio_el": "by construction"}
     notes = (f"34-m plant (1 kHz, limiters on), PI kp {PI_GAINS['kp']} ki {PI_GAINS['ki']} at "
              f"0.02 s holding AZ 0 / EL 45, 32 km/h gusts, {_SIM_S:g} s (first {_SKIP_S:g} s "
              "discarded), same seed for every model. Models 2 and 3 use c_t = 0.25 for front and "
@@ -399,8 +415,10 @@ def _table5_2() -> dict:
              "v^2 law (AZ 0.066 x 3.95 = 0.26, EL 0.42 x 3.95 = 1.66 mdeg), not its PI column "
              "(1.26, 10.6): *_model2_lqg is the suite's LQG (Fig. 8.17b weights, v_u = 1e6) in "
              "the same wind; *_lqg_wind: the wind-tuned LQG of Table 8.1 (3.2x better than the PI "
-             "at 16 km/h) limit-cycles on the 0.4 deg/s^2 limit at 32 km/h (Ch. 9.5).")
-    return {"metrics": metrics, "book": book, "notes": notes, "series": {}}
+             "at 16 km/h) limit-cycles on the 0.4 deg/s^2 limit at 32 km/h (Ch. 9.5). "
+             "speed_squared_ratio_*: 4 by construction (the gust gain is 2 k_T alpha v^2, "
+             "the filter does not depend on v); kt_pinion_az_per_v2: eq 5.37 arithmetic.")
+    return {"kinds": kinds, "metrics": metrics, "book": book, "notes": notes, "series": {}}
 
 
 SCENARIOS: dict[str, Scenario] = {
