@@ -41,7 +41,11 @@
     lqg_q_f: [0.0, 0.0, 0.0, 0.0, 1.0]  # the scenario's per-axis q_i 10 leaves a slow ramp
                                  #   error. q_f 1 on block 5: the 0.18-Hz AZ / 0.26-Hz EL real
                                  #   pole, after the four modes (the weight it was tuned with
-                                 #   when that pole came first; audit helper-160, F4)
+                                 #   when that pole came first; audit helper-160, F4).
+                                 #   controller_type hinf (not tuned here): the default
+                                 #   hinf_q_f [5] weights the fundamental, as its descriptor
+                                 #   says (until F4 it weighted the 0.18-Hz pole: review
+                                 #   helper-175 F5, AZ bandwidth 1.562 -> 1.554 Hz)
     pid_kp: 10.0                 # LP position PID, Ch. 8.5.5: for the LQG velocity loop of
                                  #   lmt50m_ll.yaml; on this PI velocity loop it is unstable
                                  #   and the stability guard refuses controller_type pid

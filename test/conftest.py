@@ -5,8 +5,11 @@ import os
 
 import pytest
 
-# Every process of the suite keeps DDS discovery on this machine.
-os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+# Every process of the suite keeps DDS discovery on this machine: LOCALHOST forced, no peers,
+# profiles or discovery server (review helper-175 F4; scripts/isolated does it for make test)
+from antenna_pointing.demo import force_local_discovery  # noqa: E402
+
+force_local_discovery(os.environ)
 # One BLAS thread per process (as the nodes take, antenna_pointing/nodes/__init__.py): two
 # workers on two CPUs with OpenBLAS's spinning threads ran the core tests 200 s instead of 140 s.
 # The Makefile sets it too, since numpy may be imported before this file.

@@ -32,7 +32,16 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from antenna_pointing.bench import SERVO_PAIR, STATION_PRIORITY
+from antenna_pointing.demo import force_local_discovery
 from antenna_pointing.nodes.common import make_executor
+
+# the network rule also for a pytest run outside scripts/isolated: this process's probe
+# participants and every node started inherit LOCALHOST discovery without peers, profiles or
+# a discovery server (review helper-175 F4: a SUBNET range and ROS_DISCOVERY_SERVER passed)
+_OVERRIDDEN = force_local_discovery(os.environ)
+if _OVERRIDDEN:
+    print(f'ros_harness: DDS kept on this machine: overridden {", ".join(_OVERRIDDEN)}',
+          file=sys.stderr)
 
 _COUNTER = itertools.count()
 _BASE = os.getpid() % 50
@@ -197,7 +206,7 @@ class RosLoop:
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.env = dict(os.environ)
         self.env['ROS_DOMAIN_ID'] = str(self.domain_id)
-        self.env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+        force_local_discovery(self.env)     # (os.environ is already: a caller's change too)
         self.env['PYTHONUNBUFFERED'] = '1'
         self.procs: dict[str, subprocess.Popen] = {}
         self.subscriptions: dict[str, int] = {}     # topic -> subscriptions of this probe

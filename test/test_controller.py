@@ -214,8 +214,8 @@ def test_cpp_validation():
     assert cpp.validate({"beta": 40.0}) is None
 
 
-def _cpp_step_overshoot(ko, accel, rate, step, dt=0.02, t_s=200.0):
-    cpp = CommandPreprocessor(dt, ko=ko, kv=5.0, beta=20.0, rate_limit_deg_s=rate,
+def _cpp_step_overshoot(ko, accel, rate, step, dt=0.02, t_s=200.0, kv=5.0, beta=20.0):
+    cpp = CommandPreprocessor(dt, ko=ko, kv=kv, beta=beta, rate_limit_deg_s=rate,
                               accel_limit_deg_s2=accel)
     rp = np.array([cpp.step(step)[0] for _ in range(int(t_s / dt))])
     return rp.max() - step, np.abs(rp[-int(20 / dt):] - step).max()
@@ -524,3 +524,18 @@ def test_bad_inputs_brake_and_leave_the_state_alone(kind):
         u, _ = c.step(1.0, 0.0, y)
         y += 0.02 * u
     assert y == pytest.approx(1.0, abs=1e-3)
+
+
+@pytest.mark.parametrize("kv, beta, warned", [(5.0, 20.0, False), (5.0, 5.0, True),
+                                              (20.0, 20.0, True), (5.0, 10.0, True),
+                                              (0.0, 20.0, False)])
+def test_cpp_kv_and_beta_that_overshoot_large_steps_are_warned(kv, beta, warned):
+    """Review helper-175 F2: the ko bound alone let kv 20 (175 mdeg on a 10-deg step) and
+    beta 5 (222 mdeg) through without a word. Warned exactly where a 10-deg step through the
+    CPP overshoots (the book's ko 0.88, kv 5, beta 20: no overshoot; its beta 10: 9.5 mdeg)."""
+    ko, accel, rate = 0.88, 0.36, 0.8
+    w = cpp_overshoot_warning(ko, accel, rate, kv=kv, beta=beta)
+    over, _ = _cpp_step_overshoot(ko, accel, rate, 10.0, kv=kv, beta=beta)
+    assert bool(w) == warned and (over > 1e-3) == warned, (w, over)
+    if warned:
+        assert f"cpp_kv {kv:g}" in w and "overshoot" in w

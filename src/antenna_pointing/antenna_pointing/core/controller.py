@@ -23,6 +23,7 @@ and means "no limit" (useful for linear analysis).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, asdict
 from typing import Any
@@ -118,15 +119,47 @@ def cpp_no_overshoot_ko(accel_limit_deg_s2: float, rate_limit_deg_s: float) -> f
     return 2.0 * float(accel_limit_deg_s2) / float(rate_limit_deg_s)
 
 
+@functools.lru_cache(maxsize=64)
+def cpp_deceleration_excess(ko: float, kv: float, beta: float, accel_limit_deg_s2: float,
+                            rate_limit_deg_s: float) -> tuple[float, float]:
+    """The worst ``k(e)^2 e / (2 a_cpp)`` over the decelerating range ``0 < e <= v_max / ko``
+    of the eq 11.7 gain ``k(e) = ko + kv exp(-beta e)``, and the error ``e`` (deg) where it
+    is. Above 1 the profile ``u = k(e) e`` asks a deceleration the limit cannot give there:
+    the accel-limited stop from ``u`` needs ``u^2 / (2 a) <= e`` (the argument of
+    :func:`cpp_no_overshoot_ko` at every error, not only where the cruise ends). With
+    ``kv = 0`` it is ``ko v_max / (2 a)``: the constant-gain bound. Review helper-175 F2: the
+    ko bound alone missed kv 20 (175 mdeg on a 10-deg step) and beta 5 (222 mdeg); the
+    book's ko 0.88, kv 5, beta 20 stays within (0 overshoot), its beta 10 does not (9.5)."""
+    a, v = float(accel_limit_deg_s2), float(rate_limit_deg_s)
+    lo, hi, n = -7.0, math.log10(v / ko), 4000         # log grid, 1e-7 deg to v_max / ko
+    best = (0.0, 0.0)
+    for i in range(n + 1):
+        e = 10.0 ** (lo + (hi - lo) * i / n)
+        best = max(best, ((ko + kv * math.exp(-beta * e)) ** 2 * e / (2.0 * a), e))
+    return best
+
+
 def cpp_overshoot_warning(ko: float, accel_limit_deg_s2: float, rate_limit_deg_s: float,
-                          name: str = "cpp_ko") -> str:
-    """'' if ``ko`` is within :func:`cpp_no_overshoot_ko` of the CPP's limits, else why not."""
+                          name: str = "cpp_ko", kv: float = 0.0, beta: float = 0.0) -> str:
+    """'' if the CPP of gain ``ko + kv exp(-beta |e|)`` (eq 11.7) decelerates large steps
+    within its acceleration limit (:func:`cpp_deceleration_excess` <= 1; with ``kv = 0``
+    ``ko`` within :func:`cpp_no_overshoot_ko`), else why not."""
     bound = cpp_no_overshoot_ko(accel_limit_deg_s2, rate_limit_deg_s)
-    if ko <= bound * (1.0 + 1e-9):
+    if ko > bound * (1.0 + 1e-9):
+        return (f"{name} {ko:g} above the CPP's no-overshoot bound 2 a/v_max = {bound:.3g} "
+                f"(a {accel_limit_deg_s2:g} deg/s^2, v_max {rate_limit_deg_s:g} deg/s): large "
+                "steps overshoot and limit-cycle (Fig. 11.4-11.5)")
+    if kv <= 0.0:
         return ""
-    return (f"{name} {ko:g} above the CPP's no-overshoot bound 2 a/v_max = {bound:.3g} "
-            f"(a {accel_limit_deg_s2:g} deg/s^2, v_max {rate_limit_deg_s:g} deg/s): large "
-            "steps overshoot and limit-cycle (Fig. 11.4-11.5)")
+    excess, e = cpp_deceleration_excess(float(ko), float(kv), float(beta),
+                                        float(accel_limit_deg_s2), float(rate_limit_deg_s))
+    if excess <= 1.0 + 1e-9:
+        return ""
+    k = ko + kv * math.exp(-beta * e)
+    return (f"CPP gain ko + kv exp(-beta e) (cpp_ko {ko:g}, cpp_kv {kv:g}, cpp_beta {beta:g}) "
+            f"= {k:.3g} at e = {1e3 * e:.3g} mdeg asks {excess:.2g} x the acceleration limit "
+            f"{accel_limit_deg_s2:g} deg/s^2 to stop (k^2 e > 2 a): large steps overshoot "
+            "(Fig. 11.4-11.5)")
 
 
 class RateAccelLimiter:

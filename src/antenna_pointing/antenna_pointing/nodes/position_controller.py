@@ -102,9 +102,13 @@ CONTROLLER_PARAMS = [
               '0.36 deg/s^2 and 0.8 deg/s; book: 0.88, Fig. 11.5) large steps overshoot and '
               'limit-cycle (Fig. 11.4-11.5): allowed, WARN on /diagnostics.',
               min=0.0, max=100.0),
-    ParamSpec('cpp_kv', 5.0, 'CPP variable gain kv (eq 11.7).', min=0.0, max=100.0),
-    ParamSpec('cpp_beta', 20.0, 'CPP error exponential beta, 1/deg (eq 11.7).',
-              min=0.0, max=10000.0),
+    ParamSpec('cpp_kv', 5.0, 'CPP variable gain kv (eq 11.7). A gain k(e) = ko + kv '
+              'exp(-beta e) with k(e)^2 e > 2 a anywhere below the cruise (the stop from k(e) e '
+              'needs more than the acceleration limit; book values within it) overshoots large '
+              'steps too: allowed, WARN on /diagnostics (kv 20 or beta 5: 0.2 deg on 10 deg).',
+              min=0.0, max=100.0),
+    ParamSpec('cpp_beta', 20.0, 'CPP error exponential beta, 1/deg (eq 11.7); see cpp_kv for '
+              'the no-overshoot WARN.', min=0.0, max=10000.0),
     ParamSpec('cpp_accel_fraction', 0.9, 'CPP acceleration limit as a fraction of '
               'accel_limit_deg_s2 (book: 90%).', min=0.01, max=1.0),
     ParamSpec('rate_limit_deg_s', 0.8, 'Velocity-command rate limit (Fig. 3.7), deg/s; a cut '
@@ -208,7 +212,8 @@ MODEL_BASED_PARAMS = [
     ParamSpec('lqg_q_f', list(LQG_W['q_f']), 'LQG weights of the flexible modes, lowest '
               'frequency first (Fig. 8.17: q_f1 = 5, others 0); real poles below the '
               'fundamental come last, after the modes, in the built-in models (lmt50m: 4 '
-              'modes, then its 0.18-Hz AZ / 0.26-Hz EL pole) and in an identified one '
+              'modes, then its two real poles, 0.18 and 1.21 Hz AZ, 0.26 and 1.13 Hz EL) and in '
+              'an identified one '
               '(design_model file from identify), so q_f1 is the fundamental\'s (audit '
               'helper-135, M2; helper-160, F4).', min=0.0, max=1e9),
     ParamSpec('lqg_el_separate', False, 'Design the EL axis with its own weights lqg_el_q_i, '
@@ -1544,11 +1549,14 @@ class PositionControllerNode(Node):
     def _cpp_overshoot(self) -> str:
         """Why the CPP in use overshoots large steps, else '' (also with the CPP off):
         `cpp_ko` above 2 a/v_max of the limits the CPP runs with (the plant's lower ones
-        followed, cpp_accel_fraction applied; :func:`core.controller.cpp_overshoot_warning`)."""
+        followed, cpp_accel_fraction applied), or the gain ko + kv exp(-beta e) asking more
+        than the acceleration limit to stop below the cruise (review helper-175 F2;
+        :func:`core.controller.cpp_overshoot_warning`)."""
         pre = getattr(self.bank.axes['az'], 'preprocessor', None)
         if pre is None or not self.params.values['cpp']:
             return ''
-        return cpp_overshoot_warning(pre.ko, pre.accel_limit_deg_s2, pre.rate_limit_deg_s)
+        return cpp_overshoot_warning(pre.ko, pre.accel_limit_deg_s2, pre.rate_limit_deg_s,
+                                     kv=pre.kv, beta=pre.beta)
 
     def wind_stale(self, now_s: float) -> bool:
         return (self.wind_rx_s is not None
