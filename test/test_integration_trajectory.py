@@ -1964,6 +1964,33 @@ def test_from_inside_the_zone_the_move_off_keeps_as_far_from_the_sun_as_a_route_
     assert off.relaxed_deg == pytest.approx(closest, abs=0.05)
 
 
+def test_a_relaxed_move_off_to_no_clear_point_says_it_passes_closer_to_the_sun():
+    """Review helper-173 (F3): with no point in reach clear of the Sun (an 8-deg zone, a small
+    limit box at latitude 0 near equinox noon, the antenna 3.77 deg from the Sun), step 3 of
+    the search takes a relaxed slew, 0.9 deg closer to the Sun than the antenna is, to a
+    point that is not clear; the node's ERROR said "on a path clear of it". It says the path
+    passes closer than the antenna is, and by how much."""
+    import datetime as dt
+    from antenna_pointing.core.targets import BodySource
+    from antenna_pointing.nodes import trajectory_predict as tp
+    v = {s.name: s.default for s in tp.ALL_PARAMS}
+    v.update(site_lat_deg=0.0, site_lon_deg=0.0, sun_avoidance_deg=8.0, az_wrap_min_deg=69.0,
+             az_wrap_max_deg=109.0, el_min_deg=76.6, el_max_deg=90.0)
+    t0 = dt.datetime(2026, 3, 21, 11, 35)
+    az, el = 85.34, 85.72
+    sun = BodySource('sun', tp.site_from(v), t0)
+    sep0 = float(tp.great_circle_deg(az, el, *(float(x[0]) for x in sun.position([0.0]))))
+    off = tp.sun_clear_hold(v, t0, (az, el), (0.0, 0.0), az, el)
+    assert not off.clear and not off.stays and off.relaxed_deg is not None, off
+    assert off.relaxed_deg < sep0 - 0.5 < v['sun_avoidance_deg']        # closer, in the zone
+    assert off.start_sep_deg == pytest.approx(sep0, abs=0.01)
+    text = tp.sun_move_off_text(off, v['track_window_s'])
+    assert 'no point in reach is clear of the Sun' in text, text
+    assert 'clear of it' not in text, text
+    assert (f'passing {off.relaxed_deg:.2f} deg from the Sun, closer than the antenna is '
+            f'({sep0:.2f} deg)') in text, text
+
+
 def test_the_move_off_samples_the_sun_once_and_plans_at_most_its_budget_of_slews(
         monkeypatch):
     """Review helper-163 (F3): the strict and the relaxed searches each sampled the Sun and

@@ -108,8 +108,9 @@ def test_bad_position_limits_rejected(lo, hi, frac, t_r):
 def test_slew_onto_the_soft_limits_stops_at_them(kind):
     """The node's controllers (params/dsn34m.yaml) slewing the 34-m plant onto the cable-wrap
     and zenith limits: without braking the position loop overshoots past them (PI 8 mdeg,
-    H-inf 23 mdeg); with it the encoder stays within 0.1 mdeg of them (PI 0.008 mdeg with the
-    velocity loop's lag in the reaction time, 0.08 before: audit helper-160, F2)."""
+    H-inf 23 mdeg); with it the encoder stays within 0.1 mdeg of them (PI 0.08 mdeg: the PI with
+    CPP, the LQG and the H-inf take no velocity-loop lag in the reaction time, review
+    helper-173, F1; 0.008 mdeg with it)."""
     v = dict(node_values(), controller_type=kind)
     past = {}
     for frac in (0.0, 0.5):
@@ -519,3 +520,134 @@ def test_slew_onto_the_soft_limits_stops_at_them_whatever_the_controller(changes
     past = 1e3 * (top - (270.0, 90.0))
     assert abs(s.az_deg - 270.0) < 1e-3 and abs(s.el_deg - 90.0) < 1e-3   # arrived
     assert past.max() < 0.15, past
+
+
+# -- review helper-173 F1: the lag only where the command rides the envelope ---------------------
+def _track_turning_near_el_min(v: dict, v_t: float, delta: float, a_t: float):
+    """The 34-m plant tracking an EL target that descends at ``v_t`` toward the soft limit
+    ``el_min`` 0 and turns round ``delta`` deg above it with acceleration ``a_t`` (a parabola),
+    with the node's braking (``soft_limit_braking``, ``soft_limit_reaction_s``): the largest
+    |encoder - target| from 40 s on (mdeg) and the bank."""
+    bank = ControllerBank(DT, v, lambda a: design_model_builtin('dsn34m', a, DT))
+    t_b = v_t / a_t
+    t_turn = t_b + 60.0
+
+    def target(t):
+        tau = t - t_turn
+        if abs(tau) < t_b:
+            return delta + 0.5 * a_t * tau * tau, a_t * tau
+        return delta + 0.5 * a_t * t_b * t_b + v_t * (abs(tau) - t_b), math.copysign(v_t, tau)
+
+    plant = VelocityLoopPlant(PlantConfig(), az_deg=10.0, el_deg=target(0.0)[0])
+    s = plant.step(0.0, 0.0, 0.0)
+    bank.reset(s.az_deg, s.el_deg)
+    for a, (lo, hi) in (('az', (-270.0, 270.0)), ('el', (0.0, 90.0))):
+        bank.set_position_limits(a, lo, hi, v['soft_limit_braking'], v['soft_limit_reaction_s'])
+    err = 0.0
+    for i in range(int((t_turn + 40.0) / DT)):
+        r, r_rate = target(i * DT)
+        u_az, u_el, _ = bank.step(10.0, r, 0.0, r_rate, s.az_deg, s.el_deg)
+        s = plant.step(u_az, u_el, DT)
+        if i * DT > 40.0:
+            err = max(err, abs(s.el_deg - target((i + 1) * DT)[0]))
+    return 1e3 * err, bank
+
+
+def test_tracking_a_turn_near_a_soft_limit_is_not_cut_for_the_shipped_pi():
+    """params/dsn34m.yaml (PI + CPP) tracking a target at 0.3 deg/s that turns round 0.02 deg
+    above EL 0 at 0.2 deg/s^2 (a fast pass turning near a limit): the braking takes no
+    velocity-loop lag for it (PI + CPP ran 0.08 mdeg past the limit without one), and the
+    error stays what the plain 0.13-s reaction gives (6.6 mdeg measured; bound 10 mdeg). With
+    the 1.09-s lag of the PI without CPP and the PID it was 113 mdeg: the envelope is a
+    position loop of gain 1/t_r near the limit (review helper-173, F1)."""
+    v = node_values()
+    assert v['controller_type'] == 'pi' and v['cpp']
+    err, bank = _track_turning_near_el_min(v, 0.3, 0.02, 0.2)
+    assert err < 10.0, err
+    assert bank.axes['el'].limiter.lag_s == 0.0
+
+
+def test_the_braking_lag_follows_type_and_cpp_switches():
+    """The velocity-loop lag goes with the configurations that ride the envelope down to zero
+    (PID with or without CPP, PI without CPP) and leaves the others (PI + CPP, LQG, H-inf),
+    through runtime switches of controller_type and cpp as well (review helper-173, F1)."""
+    from antenna_pointing.core.switching import velocity_loop_lag_s
+    v = node_values()
+    bank = ControllerBank(DT, v, lambda a: design_model_builtin('dsn34m', a, DT))
+    for a in ('az', 'el'):
+        bank.set_position_limits(a, -270.0 if a == 'az' else 0.0, 270.0 if a == 'az' else 90.0)
+    lag = {a: velocity_loop_lag_s(bank.model(a)) for a in ('az', 'el')}
+    assert 1.0 < min(lag.values()) and max(lag.values()) < 1.2
+
+    def lags():
+        return {a: bank.axes[a].limiter.lag_s for a in ('az', 'el')}
+
+    assert lags() == {'az': 0.0, 'el': 0.0}                     # the shipped PI + CPP
+    steps = [(dict(cpp=False), lag), (dict(cpp=True), None),
+             (dict(controller_type='pid', pid_kp=0.6, pid_ki=0.06, pid_kd=0.05), lag),
+             (dict(cpp=False), lag), (dict(controller_type='lqg'), None),
+             (dict(controller_type='pi'), lag),                  # (cpp still false)
+             (dict(controller_type='hinf', cpp=True), None), (dict(controller_type='pi'), None)]
+    for changes, want in steps:
+        new = dict(bank._values, **changes)
+        reason, staged = bank.validate(new, changes)
+        assert reason is None, reason
+        bank.apply(new, changes, staged)
+        assert lags() == (want or {'az': 0.0, 'el': 0.0}), (changes, lags())
+    # a soft-limit / reaction change recomputes it for the controller running
+    bank.apply(dict(bank._values, cpp=False), {'cpp': False}, None)
+    bank.set_position_limits('el', 0.0, 85.0, 0.5, 0.2)
+    assert bank.axes['el'].limiter.lag_s == lag['el']
+
+
+# -- review helper-173 F2: the lag from the lightly damped modes of A, capped --------------------
+def _with_pair(m, f_hz: float, zeta: float):
+    """Design model ``m`` with a (discrete) modal pair of ``f_hz`` and damping ``zeta`` added
+    after its modes, as an identified file model may hold."""
+    import dataclasses
+    w = 2.0 * math.pi * f_hz
+    z = np.exp(complex(-zeta * w, w * math.sqrt(1.0 - zeta ** 2)) * m.dt_s)
+    n = m.A.shape[0]
+    A = np.zeros((n + 2, n + 2))
+    A[:n, :n] = m.A
+    A[n:, n:] = [[z.real, z.imag], [-z.imag, z.real]]
+    return dataclasses.replace(m, A=A, B=np.vstack([m.B, [[0.0], [0.01]]]),
+                               C=np.hstack([m.C, [[1.0, 0.0]]]),
+                               mode_sizes=m.mode_sizes + (2,),
+                               mode_freqs_hz=m.mode_freqs_hz + (f_hz,))
+
+
+def test_the_braking_lag_counts_lightly_damped_modes_of_a_and_is_capped():
+    """The lag is two periods of the lowest pole pair of A with zeta < 0.1 (the built-in
+    fundamentals have 0.017-0.048, the velocity loop's own pairs 0.71-0.91), at most 2 s.
+    Before, a file model's 0.05-Hz pair (however damped) gave 40 s, the braking from 0.8
+    deg/s starting 33 deg before the limit, and a model not in modal form (no mode_sizes) 0
+    (review helper-173, F2)."""
+    import dataclasses
+    from antenna_pointing.core.switching import (BRAKING_LAG_MAX_S, BRAKING_LAG_PERIODS,
+                                                 velocity_loop_lag_s)
+    m = design_model_builtin('dsn34m', 'az', DT)
+    base = velocity_loop_lag_s(m)
+    assert base == pytest.approx(BRAKING_LAG_PERIODS / m.mode_freqs_hz[0], rel=1e-3)
+    # a lightly damped 0.05-Hz pair: capped (40 s uncapped)
+    assert velocity_loop_lag_s(_with_pair(m, 0.05, 0.02)) == BRAKING_LAG_MAX_S
+    lim = RateAccelLimiter(0.8, 0.4, DT)
+    lim.set_position_limits(-270.0, 270.0, 0.5, 0.1)
+    lim.lag_s = BRAKING_LAG_MAX_S
+    assert lim._envelope(4.0) >= 0.8        # braking from 0.8 deg/s starts within 4 deg
+    # a well-damped one is no mode the braking rings: the fundamental's lag stays
+    assert velocity_loop_lag_s(_with_pair(m, 0.05, 0.5)) == pytest.approx(base)
+    # a model not in modal form (a similarity transform, no mode_sizes): the same lag
+    T = np.random.default_rng(1).normal(size=m.A.shape) + 3.0 * np.eye(m.A.shape[0])
+    Ti = np.linalg.inv(T)
+    raw = dataclasses.replace(m, A=T @ m.A @ Ti, B=T @ m.B, C=m.C @ Ti, n_rigid=None,
+                              mode_sizes=None, mode_freqs_hz=None)
+    assert velocity_loop_lag_s(raw) == pytest.approx(base, rel=1e-6)
+    # a continuous model: its poles as they are
+    A_c = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -(2 * math.pi * 2.0) ** 2,
+                                                      -2 * 0.03 * 2 * math.pi * 2.0]])
+    cont = dataclasses.replace(m, A=A_c, B=np.array([[1.0], [0.0], [1.0]]),
+                               C=np.array([[1.0, 1.0, 0.0]]), dt_s=0.0, n_rigid=None,
+                               mode_sizes=None, mode_freqs_hz=None)
+    assert velocity_loop_lag_s(cont) == pytest.approx(BRAKING_LAG_PERIODS / 2.0)
+    assert velocity_loop_lag_s(design_model_builtin('rigid', 'az', DT)) == 0.0

@@ -183,7 +183,9 @@ class RateAccelLimiter:
         self.reaction_s = 0.1
         #: the velocity loop's lag (s), added to the reaction time of the braking envelope
         #: (:func:`~antenna_pointing.core.switching.velocity_loop_lag_s`, set by the bank from
-        #: the design model; 0: none known)
+        #: the design model for a PID and a PI without CPP only,
+        #: :func:`~antenna_pointing.core.switching.braking_lag_applies`: review helper-173, F1;
+        #: 0: none known or not needed)
         self.lag_s = 0.0
         self._pos_active = False        # finite limits and braking on (set_position_limits)
         self.position_limited = False   # the soft-limit envelope clamped the last output

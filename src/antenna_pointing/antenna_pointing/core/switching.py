@@ -180,12 +180,48 @@ def design(kind: str, model: DesignModel, values: dict, axis: str = 'az') -> LQG
 
 #: the soft-limit braking's lag term, in periods of the velocity loop's lowest flexible mode
 BRAKING_LAG_PERIODS = 2.0
+#: a pole pair counts as a flexible mode that the braking can ring only below this damping
+#: ratio: the fundamentals of the built-in models have zeta 0.017-0.048 (34-m 0.048 / 0.028,
+#: LMT 0.039 / 0.040, LMT LQG 0.017 / 0.018), their other pairs 0.14-0.91 (the velocity loop's
+#: own closed-loop pairs, 0.71-0.91); a pair of zeta 0.1 rings down to 1/e in 1.6 periods,
+#: less than the braking's lag itself (review helper-173, F2)
+BRAKING_LAG_MAX_ZETA = 0.1
+#: the lag's cap, s: two periods of a 1-Hz mode, twice the built-in models' (1.03-1.36 s). An
+#: identified slow pair (0.05 Hz: 40 s) made the braking from 0.8 deg/s start 33 deg before the
+#: limit; above 2 s the envelope's gain 1/t (< 0.5 rad/s) is below the position loops' own
+#: bandwidth anyway, and the braking starts at most 1.6 deg earlier at 0.8 deg/s than without
+#: the lag (review helper-173, F2)
+BRAKING_LAG_MAX_S = 2.0
+
+
+def lightly_damped_modes(model: DesignModel | None) -> list[tuple[float, float]]:
+    """``[(f_hz, zeta), ...]`` of the complex pole pairs of ``model``'s ``A`` (ascending
+    frequency; the continuous pole ``s = log(z) / dt`` of a discrete model) whose damping ratio
+    ``zeta = -Re(s) / |s|`` is below :data:`BRAKING_LAG_MAX_ZETA`. From the eigenvalues, not
+    from ``mode_sizes`` / ``mode_freqs_hz``: a file model need not be in modal form, and its
+    ``mode_freqs_hz`` are taken as given (review helper-173, F2). Real poles are no modes
+    (lmt50m's 0.18-Hz one; a negative real ``z`` too)."""
+    A = getattr(model, 'A', None)
+    if A is None or np.size(A) == 0:
+        return []
+    z = np.linalg.eigvals(np.asarray(A, dtype=float)).astype(complex)
+    discrete = float(getattr(model, 'dt_s', 0.0)) > 0.0
+    out = []
+    for zi in z:
+        if zi.imag <= 1e-12 * max(1.0, abs(zi)):      # one of each pair; real poles skipped
+            continue
+        s = np.log(zi) / model.dt_s if discrete else zi
+        wn = abs(s)
+        if wn > 0.0 and -s.real / wn < BRAKING_LAG_MAX_ZETA:
+            out.append((float(wn / (2.0 * math.pi)), float(-s.real / wn)))
+    return sorted(out)
 
 
 def velocity_loop_lag_s(model: DesignModel | None) -> float:
     """The lag the soft-limit braking envelope adds to its reaction time for a velocity loop
     of design model ``model`` (:attr:`RateAccelLimiter.lag_s`): :data:`BRAKING_LAG_PERIODS`
-    periods of its lowest flexible mode (0: no flexible mode, e.g. the rigid antenna).
+    periods of its lowest lightly damped mode (:func:`lightly_damped_modes`), at most
+    :data:`BRAKING_LAG_MAX_S` (0: no such mode, e.g. the rigid antenna).
 
     Near a limit the envelope ``v = sqrt((a t)^2 + 2 a d) - a t`` is a proportional position
     loop ``v ~ d / t`` of gain ``1/t`` around the velocity loop. With ``t`` the 0.13-s reaction
@@ -194,11 +230,25 @@ def velocity_loop_lag_s(model: DesignModel | None) -> float:
     (a PI without CPP, a PID) set that mode ringing and the encoder ran 2-4.8 mdeg past the
     soft limit (audit helper-160, F2). Two periods (1.1 s on the 34-m) keep the gain at 1/13 of
     the mode's frequency; swept on the full 34-m plant: 0.7 s left 0.1-0.7 mdeg, 1.0 s
-    0.003-0.26 mdeg."""
-    # (the 2x2 blocks only: a real pole is no mode, and lmt50m sorts a 0.18-Hz one first)
-    freqs = [f for f, n in zip(getattr(model, 'mode_freqs_hz', None) or (),
-                               getattr(model, 'mode_sizes', None) or ()) if n == 2 and f > 0]
-    return BRAKING_LAG_PERIODS / min(freqs) if freqs else 0.0
+    0.003-0.26 mdeg. Only the configurations that ride the envelope take it
+    (:func:`braking_lag_applies`)."""
+    modes = lightly_damped_modes(model)
+    return min(BRAKING_LAG_PERIODS / modes[0][0], BRAKING_LAG_MAX_S) if modes else 0.0
+
+
+def braking_lag_applies(controller) -> bool:
+    """Whether axis ``controller``'s soft-limit braking takes the velocity loop's lag
+    (:func:`velocity_loop_lag_s`): a PID (with or without CPP) and a PI without CPP, whose
+    output rides the envelope down to zero and rang the 34-m's fundamental (0.6-4.8 mdeg past
+    the limit: audit helper-160, F2). The PI with CPP (0.08 mdeg past without the lag), the
+    LQG and the H-inf (0) do not: the lag made the envelope a position loop of gain 1/1.2 s
+    near the limit for them too, and cut their tracking of a target turning round within
+    0.02-0.1 deg of it 6-17x (review helper-173, F1)."""
+    if isinstance(controller, PIDAxisController):
+        return True
+    if isinstance(controller, PIAxisController):
+        return not getattr(controller, 'cpp', True)
+    return False
 
 
 def make_controller(kind: str, dt_s: float, model: DesignModel | None, values: dict,
@@ -538,16 +588,26 @@ class ControllerBank:
                                   float(reaction_s))
         self.axes[axis].limiter.lag_s = self.braking_lag_s(axis)
 
-    def _limits_to(self, axis: str, limiter) -> None:
-        """The soft limits of ``axis`` and its velocity-loop lag into a new controller's
-        ``limiter``."""
-        limiter.set_position_limits(*self._pos_limits[axis])
-        limiter.lag_s = self.braking_lag_s(axis)
+    def _limits_to(self, axis: str, controller) -> None:
+        """The soft limits of ``axis`` and its velocity-loop lag into a new ``controller``'s
+        limiter."""
+        controller.limiter.set_position_limits(*self._pos_limits[axis])
+        controller.limiter.lag_s = self.braking_lag_s(axis, controller)
 
-    def braking_lag_s(self, axis: str) -> float:
-        """:func:`velocity_loop_lag_s` of ``axis``'s design model (0 without one at hand, or
-        single-loop: there the torque is bounded from the axis's state instead)."""
-        if self._values.get('single_loop', False) or (
+    def _refresh_lags(self) -> None:
+        """Each axis's braking lag for its controller as it now is: a ``cpp`` switch goes
+        through ``set_params``, not through a new controller (review helper-173, F1)."""
+        for a in ('az', 'el'):
+            self.axes[a].limiter.lag_s = self.braking_lag_s(a)
+
+    def braking_lag_s(self, axis: str, controller=None) -> float:
+        """:func:`velocity_loop_lag_s` of ``axis``'s design model for its ``controller``
+        (default: the one running) when :func:`braking_lag_applies` to it; 0 without a
+        design model at hand, or single-loop: there the torque is bounded from the axis's
+        state instead."""
+        if controller is None:
+            controller = self.axes[axis]
+        if not braking_lag_applies(controller) or self._values.get('single_loop', False) or (
                 self._model_factory is None and axis not in self._models):
             return 0.0
         return velocity_loop_lag_s(self.model(axis))
@@ -634,7 +694,7 @@ class ControllerBank:
         else:
             new = make_controller(kind, self.dt_s, model, self._values, gains, axis=a)
             handover(old, new)
-            self._limits_to(a, new.limiter)
+            self._limits_to(a, new)
             new.limiter.blocked = old.limiter.blocked
             self.axes[a] = new
         new.schedule_el_deg = schedule_el
@@ -750,6 +810,7 @@ class ControllerBank:
         snapshot = dict(self.__dict__, axes=copy.deepcopy(self.axes))
         try:
             self._apply(values, changes, staged)
+            self._refresh_lags()        # (a type or cpp switch: review helper-173, F1)
         except Exception:
             self.__dict__.clear()
             self.__dict__.update(snapshot)
@@ -767,7 +828,7 @@ class ControllerBank:
                 new = make_controller(kind, self.dt_s, self.model(a) if model_based else None,
                                       values, gains[a] if gains else None, axis=a)
                 handover(self.axes[a], new)
-                self._limits_to(a, new.limiter)
+                self._limits_to(a, new)
                 self.axes[a] = new
             self.kind = kind
             self._set_schedule(gains.get('az_schedule') if gains else None)

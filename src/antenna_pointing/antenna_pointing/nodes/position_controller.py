@@ -194,8 +194,9 @@ NODE_PARAMS = [
               'is clamped).', min=0.0, max=1.0),
     ParamSpec('soft_limit_reaction_s', 0.1, 'Reaction time t_r of the soft-limit braking: the '
               'antenna may go on for this long after a command (a late answer, a stalled '
-              'controller); the velocity loop lag, two periods of the design model\'s fundamental, '
-              'is added to it.', min=0.0, max=10.0),
+              'controller); for a PID and a PI without CPP the velocity loop lag, two periods of '
+              'the design model\'s lowest lightly damped mode (at most 2 s), is added to it.',
+              min=0.0, max=10.0),
     ParamSpec('wind_timeout_s', 5.0, 'Wind data (/wind_disturbance) older than this are stale: '
               'WARN on /diagnostics, and a wind stow is not released until fresh data have '
               'stayed calm for stow_release_hold_s.', min=0.02, max=3600.0),

@@ -632,7 +632,8 @@ class SunClearHold:
     reach is clear of the Sun, but no slew there is; ``relaxed_deg``: the slew there, from
     inside the zone, comes closer to the Sun than the antenna is, to this (deg; None: it does
     not); ``held_min_sep_deg``: the closest the Sun comes to the held point in the window
-    (the same Sun samples: the node's fallback re-check compares with it)."""
+    (the same Sun samples: the node's fallback re-check compares with it); ``start_sep_deg``:
+    the antenna's separation from the Sun now (the one ``relaxed_deg`` passes closer than)."""
     az_deg: float
     el_deg: float
     profile: object
@@ -643,6 +644,7 @@ class SunClearHold:
     unreachable: bool = False
     relaxed_deg: float | None = None
     held_min_sep_deg: float = math.nan
+    start_sep_deg: float = math.nan
 
 
 def sun_clear_hold(v: dict, epoch, start: tuple[float, float], rate: tuple[float, float],
@@ -709,11 +711,14 @@ def _sun_clear_search(v: dict, epoch, start: tuple[float, float], rate: tuple[fl
             min(max(stopping_point_deg(start[1], rate[1], acc[1]), lim.el_min_deg),
                 lim.el_max_deg))
     stay_sep = float(win.min_sep_deg(*stay)[0])
+    start_sep = float(np.degrees(erfa.seps(win.az[0], win.el[0], math.radians(start[0]),
+                                           math.radians(start[1]))))
     unreachable = [False]           # a clear point with no clear slew there
 
     def result(az, el, how, clear, sep, **kw):
         return SunClearHold(az, el, how[0], how[1], clear, sep, relaxed_deg=how[2],
-                            held_min_sep_deg=float(win.min_sep_deg(az_deg, el_deg)[0]), **kw)
+                            held_min_sep_deg=float(win.min_sep_deg(az_deg, el_deg)[0]),
+                            start_sep_deg=start_sep, **kw)
 
     def inside(az, el):
         return lim.az_min_deg <= az <= lim.az_max_deg and lim.el_min_deg <= el <= lim.el_max_deg
@@ -819,6 +824,34 @@ def _sun_clear_search(v: dict, epoch, start: tuple[float, float], rate: tuple[fl
     return result(stay[0], stay[1],
                   (make_profile('fixed', az_deg=stay[0], el_deg=stay[1]), 'fixed', None),
                   stay_sep >= zone, stay_sep, stays=True, unreachable=unreachable[0])
+
+
+def sun_move_off_text(off: SunClearHold, window_s: float) -> str:
+    """What the node's ERROR says (after the held point's reason) of the move-off ``off``
+    (:func:`sun_clear_hold`) with ``track_window_s`` ``window_s``."""
+    relaxed = ('' if off.relaxed_deg is None else
+               f' (passing {off.relaxed_deg:.2f} deg from the Sun, closer than the antenna is, '
+               f'{off.start_sep_deg:.2f} deg: no slew to it came no closer)')
+    if off.clear:
+        return (f': SLEW off the Sun\'s path to az {off.az_deg:.2f} el {off.el_deg:.2f}'
+                + relaxed)
+    # (a clear point with no clear path to it is not "no point clear": review helper-152, F1)
+    why = (': a point in reach is clear of the Sun, but no slew there is'
+           if off.unreachable else ': no point in reach is clear of the Sun')
+    if off.stays:
+        why += (f': held where the antenna can stop, az {off.az_deg:.2f} el {off.el_deg:.2f} '
+                '(no slew farther from the Sun clear of it)')
+    elif off.relaxed_deg is not None:
+        # step 3's relaxed slew passes closer to the Sun than the antenna is, inside the zone:
+        # it said "on a path clear of it" (review helper-173, F3)
+        why += (f': SLEW to the farthest from it, az {off.az_deg:.2f} el {off.el_deg:.2f}, '
+                f'on a path passing {off.relaxed_deg:.2f} deg from the Sun, closer than the '
+                f'antenna is ({off.start_sep_deg:.2f} deg): no slew there came no closer')
+    else:
+        why += (f': SLEW to the farthest from it on a path clear of it, az {off.az_deg:.2f} '
+                f'el {off.el_deg:.2f}')
+    return why + (f' (the Sun within {max(off.min_sep_deg, 0.0):.2f} deg of it in the '
+                  f'window; checked again every {min(0.5 * window_s, SUN_FALLBACK_RECHECK_S):g} s)')
 
 
 def held_from_s(profile) -> float | None:
@@ -1666,25 +1699,8 @@ class TrajectoryPredictNode(Node):
             what = f'{a.source} {a.target}'.rstrip() + ', its re-plan refused'
         else:
             what = f'{a.mode} {a.source} {a.target}'.rstrip() + ', held'
-        why = f'{what}: the held point az {az_held:.2f} el {el_held:.2f}: {reason}'
-        if off.clear:
-            why += f': SLEW off the Sun\'s path to az {off.az_deg:.2f} el {off.el_deg:.2f}'
-            if off.relaxed_deg is not None:
-                why += (f' (passing {off.relaxed_deg:.2f} deg from the Sun: no slew to a clear '
-                        'point came no closer than the antenna is)')
-        else:
-            # (a clear point with no clear path to it is not "no point clear": review
-            # helper-152, F1)
-            why += (': a point in reach is clear of the Sun, but no slew there is'
-                    if off.unreachable else ': no point in reach is clear of the Sun')
-            why += (f': held where the antenna can stop, az {off.az_deg:.2f} el '
-                    f'{off.el_deg:.2f} (no slew farther from the Sun clear of it)'
-                    if off.stays else
-                    f': SLEW to the farthest from it on a path clear of it, az '
-                    f'{off.az_deg:.2f} el {off.el_deg:.2f}')
-            why += (f' (the Sun within {max(off.min_sep_deg, 0.0):.2f} deg of it in the '
-                    f'window; checked again every '
-                    f'{min(0.5 * window, SUN_FALLBACK_RECHECK_S):g} s)')
+        why = (f'{what}: the held point az {az_held:.2f} el {el_held:.2f}: {reason}'
+               + sun_move_off_text(off, window))
         # timed from the search's end, not its start: taken at the next tick, a route was
         # entered as far along as the search took (review helper-152, F3)
         # (the run read before the time, as _run_now says: review helper-157, F2)
