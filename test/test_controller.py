@@ -228,7 +228,7 @@ def test_cpp_no_overshoot_bound_separates_large_step_overshoot(accel, rate):
     and 0.8 deg/s, Fig. 11.5). Just below the bound no large step overshoots; above it they
     all do, by several ticks of travel, and the preprocessed command comes back."""
     bound = cpp_no_overshoot_ko(accel, rate)
-    assert bound == pytest.approx(2.0 * accel / rate)
+    assert bound == pytest.approx(2.0 * accel / (rate + accel * 0.02))
     for step in (1.5 * rate ** 2 / accel, 10.0, 30.0):     # large: each reaches v_max
         over, _ = _cpp_step_overshoot(0.97 * bound, accel, rate, step)
         assert over <= 1e-6, (step, over)
@@ -238,15 +238,15 @@ def test_cpp_no_overshoot_bound_separates_large_step_overshoot(accel, rate):
 
 
 def test_cpp_book_gains_within_the_bound_and_high_gain_warned():
-    """The book's CPP (ko 0.88, 90 % of 0.4 deg/s^2, 0.8 deg/s) is within the bound (0.9);
+    """The book's CPP (ko 0.88, 90 % of 0.4 deg/s^2, 0.8 deg/s) is within the bound (0.892);
     ko 2, accepted by eq 11.6, is not: the warning names the bound and the limit cycling,
     and the CPP's own refusal of dt (ko + kv) >= 2 says it is the linear condition only."""
-    assert cpp_no_overshoot_ko(0.9 * 0.4, 0.8) == pytest.approx(0.9)
+    assert cpp_no_overshoot_ko(0.9 * 0.4, 0.8) == pytest.approx(0.892, abs=5e-4)
     assert cpp_overshoot_warning(0.88, 0.36, 0.8) == ""
     cpp = CommandPreprocessor(0.02)
     assert cpp.validate({"ko": 2.0}) is None                    # allowed (eq 11.6 holds)
     w = cpp_overshoot_warning(2.0, 0.36, 0.8)
-    assert "0.9" in w and "overshoot and limit-cycle" in w and "Fig. 11.4-11.5" in w
+    assert "0.892" in w and "overshoot and limit-cycle" in w and "Fig. 11.4-11.5" in w
     over, _ = _cpp_step_overshoot(2.0, 0.36, 0.8, 10.0)
     assert over > 0.1                                           # the antenna profile passes
     for reason in (cpp.validate({"ko": 60.0, "kv": 50.0}),
@@ -539,3 +539,26 @@ def test_cpp_kv_and_beta_that_overshoot_large_steps_are_warned(kv, beta, warned)
     assert bool(w) == warned and (over > 1e-3) == warned, (w, over)
     if warned:
         assert f"cpp_kv {kv:g}" in w and "overshoot" in w
+
+
+@pytest.mark.parametrize("ko, kv, beta, accel, rate, warned", [
+    (0.1, 0.3, 0.0, 0.36, 0.8, False),      # a constant 0.4: cruising, read as 1.8 x
+    (0.2, 0.6, 0.05, 0.36, 0.8, False),
+    (23.75, 0.0, 20.0, 10.0, 0.8, True),    # 0.95 x 2a/v: the per-tick travel (4.8 mdeg)
+    (0.067, 20.0, 20.0, 2.0, 3.0, True)])
+def test_cpp_warning_clamps_at_the_cruise_and_counts_the_tick(ko, kv, beta, accel, rate,
+                                                               warned):
+    """Review helper-177 F1/F2: the demand was k(e)^2 e / 2a also where the CPP cruises at
+    v_max (false WARNs for small beta) and left out the tick (missed overshoots at a large
+    a dt / v_max). Warned exactly where a 1-, 3- or 10-deg step overshoots (> 1 mdeg)."""
+    w = cpp_overshoot_warning(ko, accel, rate, kv=kv, beta=beta)
+    over = max(_cpp_step_overshoot(ko, accel, rate, s, kv=kv, beta=beta, t_s=s / rate + 60.0)[0]
+               for s in (1.0, 3.0, 10.0))
+    assert bool(w) == warned and (over > 1e-3) == warned, (w, over)
+
+
+def test_cpp_warning_takes_a_tiny_ko():
+    """Review helper-177 F1: ko 5e-324 (> 0, accepted) with kv 5, beta 0 (a constant 5: a
+    10-deg step overshoots 736 mdeg) put the grid's top at inf: no WARN."""
+    assert cpp_overshoot_warning(5e-324, 0.36, 0.8, kv=5.0, beta=0.0)
+    assert _cpp_step_overshoot(5e-324, 0.36, 0.8, 10.0, kv=5.0, beta=0.0)[0] > 0.5

@@ -404,18 +404,18 @@ def test_a_cpp_gain_above_the_no_overshoot_bound_is_a_warning(driver):
     d.tick(2, az=0.0, el=45.0)
     st, _ = _diag(d)
     assert st.level == DiagnosticStatus.WARN, st.message
-    assert 'cpp_ko 2 above' in st.message and 'bound 2 a/v_max = 0.9 ' in st.message
+    assert 'cpp_ko 2 above' in st.message and 'bound 2 a/(v_max + a dt) = 0.892 ' in st.message
     assert 'overshoot and limit-cycle (Fig. 11.4-11.5)' in st.message
     assert all(r.successful for r in d.set(cpp=False))
     d.tick(2, az=0.0, el=45.0)
     st, _ = _diag(d)
     assert 'no-overshoot' not in st.message, st.message
-    # the book's 0.88 with drives at half the acceleration: the CPP's bound is then 0.45
+    # the book's 0.88 with drives at half the acceleration: the CPP's bound is then 0.448
     assert all(r.successful for r in d.set(cpp=True, cpp_ko=0.88))
     d.enc_fields = {'rate_limit_deg_s': 0.8, 'accel_limit_deg_s2': 0.2}
     d.tick(2, az=0.0, el=45.0)
     st, _ = _diag(d)
-    assert 'cpp_ko 0.88 above' in st.message and '= 0.45 ' in st.message, st.message
+    assert 'cpp_ko 0.88 above' in st.message and '= 0.448 ' in st.message, st.message
     d.enc_fields = {'rate_limit_deg_s': 0.8, 'accel_limit_deg_s2': 0.4}
     d.tick(2, az=0.0, el=45.0)
     st, _ = _diag(d)

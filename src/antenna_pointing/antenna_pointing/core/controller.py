@@ -101,65 +101,78 @@ CPP_KO_STALL = ("must be > 0: the CPP gain ko + kv exp(-beta |e|) tends to ko fo
 CPP_LINEAR_ONLY = "for a linearly stable CPP (eq 11.6, |1 - dt k| < 1; not the large-step bound)"
 
 
-def cpp_no_overshoot_ko(accel_limit_deg_s2: float, rate_limit_deg_s: float) -> float:
+def cpp_no_overshoot_ko(accel_limit_deg_s2: float, rate_limit_deg_s: float,
+                        dt_s: float = DEFAULT_DT_S) -> float:
     """The largest CPP constant gain ``ko`` at which a large step decelerates without overshoot:
-    ``2 a_cpp / v_max`` (the CPP's own acceleration and rate limits).
+    ``2 a_cpp / (v_max + a_cpp dt)`` (the CPP's own acceleration and rate limits, its tick).
 
     Why (audit helper-160): for a large error the CPP gain is ``ko`` (eq 11.7) and the profile
     cruises at ``v_max`` until ``ko e < v_max``; from there the linear law ``u = ko e`` would
-    stop it within ``e = v_max / ko``, but the acceleration limit needs ``v_max^2 / (2 a_cpp)``.
-    It stops in time only if ``v_max / ko >= v_max^2 / (2 a_cpp)``. Above the bound the
-    profile passes the step and comes back, and large steps overshoot and limit-cycle: the
-    book's "constant gain ki = 6 ... for large steps the CPP exhibits limit cycling" (Ch.
-    11.1.1) and its Fig. 11.4-11.5 ("alpha = 0.9 was chosen. For this acceleration the gain
-    ko = 0.88 produces no overshoot"). At the book's 0.9 * 0.4 = 0.36 deg/s^2 and 0.8 deg/s
-    the bound is 0.9 (a 10-deg step overshoots 0.01 mdeg at it, 48 mdeg at 1.05 times it).
-    Only eq 11.6's ``dt (ko + kv) < 2`` is enforced: a gain above this bound is allowed (the
-    book shows the high-gain case) and warned about (position_controller /diagnostics)."""
-    return 2.0 * float(accel_limit_deg_s2) / float(rate_limit_deg_s)
+    stop it within ``e = v_max / ko``, but the acceleration limit needs ``v_max^2 / (2 a_cpp)``
+    plus half a tick of travel ``v_max dt / 2`` (the profile steps once per tick: review
+    helper-177 F2, 4.8 mdeg missed at a = 10 deg/s^2 without it). Above the bound the profile
+    passes the step and comes back, and large steps overshoot and limit-cycle: the book's
+    "constant gain ki = 6 ... for large steps the CPP exhibits limit cycling" (Ch. 11.1.1) and
+    its Fig. 11.4-11.5 ("alpha = 0.9 was chosen. For this acceleration the gain ko = 0.88
+    produces no overshoot"). At the book's 0.9 * 0.4 = 0.36 deg/s^2, 0.8 deg/s and 0.02 s the
+    bound is 0.892. Only eq 11.6's ``dt (ko + kv) < 2`` is enforced: a gain above this bound
+    is allowed (the book shows the high-gain case) and warned about (position_controller
+    /diagnostics)."""
+    a, v = float(accel_limit_deg_s2), float(rate_limit_deg_s)
+    return 2.0 * a / (v + a * float(dt_s))
+
+
+#: the largest error (deg) :func:`cpp_deceleration_excess` looks at: beyond any step an
+#: antenna makes (a tiny ko put the grid's top at 1e323 deg: review helper-177 F1)
+CPP_EXCESS_MAX_ERROR_DEG = 1000.0
 
 
 @functools.lru_cache(maxsize=64)
 def cpp_deceleration_excess(ko: float, kv: float, beta: float, accel_limit_deg_s2: float,
-                            rate_limit_deg_s: float) -> tuple[float, float]:
-    """The worst ``k(e)^2 e / (2 a_cpp)`` over the decelerating range ``0 < e <= v_max / ko``
-    of the eq 11.7 gain ``k(e) = ko + kv exp(-beta e)``, and the error ``e`` (deg) where it
-    is. Above 1 the profile ``u = k(e) e`` asks a deceleration the limit cannot give there:
-    the accel-limited stop from ``u`` needs ``u^2 / (2 a) <= e`` (the argument of
-    :func:`cpp_no_overshoot_ko` at every error, not only where the cruise ends). With
-    ``kv = 0`` it is ``ko v_max / (2 a)``: the constant-gain bound. Review helper-175 F2: the
-    ko bound alone missed kv 20 (175 mdeg on a 10-deg step) and beta 5 (222 mdeg); the
-    book's ko 0.88, kv 5, beta 20 stays within (0 overshoot), its beta 10 does not (9.5)."""
-    a, v = float(accel_limit_deg_s2), float(rate_limit_deg_s)
-    lo, hi, n = -7.0, math.log10(v / ko), 4000         # log grid, 1e-7 deg to v_max / ko
+                            rate_limit_deg_s: float,
+                            dt_s: float = DEFAULT_DT_S) -> tuple[float, float]:
+    """The worst ``(u^2 / (2 a) + u dt / 2) / e`` over the errors ``e`` of a decelerating
+    profile, ``u = min(k(e) e, v_max)`` with the eq 11.7 gain ``k(e) = ko + kv exp(-beta e)``,
+    and the error ``e`` (deg) where it is. Above 1 the profile asks a deceleration the limit
+    cannot give there: the per-tick accel-limited stop from ``u`` needs ``u^2 / (2 a) +
+    u dt / 2 <= e`` (:func:`cpp_no_overshoot_ko`'s argument at every error, not only where the
+    cruise ends). With ``kv = 0`` it is ``ko (v_max + a dt) / (2 a)``. Review helper-175 F2:
+    the ko bound alone missed kv 20 (175 mdeg on a 10-deg step) and beta 5 (222 mdeg); review
+    helper-177 F1: ``u`` is clamped at ``v_max`` (where the CPP cruises: a constant 0.4 read as
+    1.8 x), the grid stops at :data:`CPP_EXCESS_MAX_ERROR_DEG`."""
+    a, v, dt = float(accel_limit_deg_s2), float(rate_limit_deg_s), float(dt_s)
+    top = min(v / ko, CPP_EXCESS_MAX_ERROR_DEG) if ko > 0.0 else CPP_EXCESS_MAX_ERROR_DEG
+    lo, hi, n = -7.0, math.log10(max(top, 1e-6)), 4000     # log grid, 1e-7 deg to the top
     best = (0.0, 0.0)
     for i in range(n + 1):
         e = 10.0 ** (lo + (hi - lo) * i / n)
-        best = max(best, ((ko + kv * math.exp(-beta * e)) ** 2 * e / (2.0 * a), e))
+        u = min((ko + kv * math.exp(-beta * e)) * e, v)
+        best = max(best, ((u * u / (2.0 * a) + 0.5 * u * dt) / e, e))
     return best
 
 
 def cpp_overshoot_warning(ko: float, accel_limit_deg_s2: float, rate_limit_deg_s: float,
-                          name: str = "cpp_ko", kv: float = 0.0, beta: float = 0.0) -> str:
+                          name: str = "cpp_ko", kv: float = 0.0, beta: float = 0.0,
+                          dt_s: float = DEFAULT_DT_S) -> str:
     """'' if the CPP of gain ``ko + kv exp(-beta |e|)`` (eq 11.7) decelerates large steps
     within its acceleration limit (:func:`cpp_deceleration_excess` <= 1; with ``kv = 0``
     ``ko`` within :func:`cpp_no_overshoot_ko`), else why not."""
-    bound = cpp_no_overshoot_ko(accel_limit_deg_s2, rate_limit_deg_s)
+    bound = cpp_no_overshoot_ko(accel_limit_deg_s2, rate_limit_deg_s, dt_s)
     if ko > bound * (1.0 + 1e-9):
-        return (f"{name} {ko:g} above the CPP's no-overshoot bound 2 a/v_max = {bound:.3g} "
-                f"(a {accel_limit_deg_s2:g} deg/s^2, v_max {rate_limit_deg_s:g} deg/s): large "
-                "steps overshoot and limit-cycle (Fig. 11.4-11.5)")
+        return (f"{name} {ko:g} above the CPP's no-overshoot bound 2 a/(v_max + a dt) = "
+                f"{bound:.3g} (a {accel_limit_deg_s2:g} deg/s^2, v_max {rate_limit_deg_s:g} "
+                "deg/s): large steps overshoot and limit-cycle (Fig. 11.4-11.5)")
     if kv <= 0.0:
         return ""
     excess, e = cpp_deceleration_excess(float(ko), float(kv), float(beta),
-                                        float(accel_limit_deg_s2), float(rate_limit_deg_s))
+                                        float(accel_limit_deg_s2), float(rate_limit_deg_s),
+                                        float(dt_s))
     if excess <= 1.0 + 1e-9:
         return ""
     k = ko + kv * math.exp(-beta * e)
     return (f"CPP gain ko + kv exp(-beta e) (cpp_ko {ko:g}, cpp_kv {kv:g}, cpp_beta {beta:g}) "
             f"= {k:.3g} at e = {1e3 * e:.3g} mdeg asks {excess:.2g} x the acceleration limit "
-            f"{accel_limit_deg_s2:g} deg/s^2 to stop (k^2 e > 2 a): large steps overshoot "
-            "(Fig. 11.4-11.5)")
+            f"{accel_limit_deg_s2:g} deg/s^2 to stop: steps overshoot (Fig. 11.4-11.5)")
 
 
 class RateAccelLimiter:

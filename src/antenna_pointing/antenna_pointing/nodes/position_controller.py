@@ -98,8 +98,9 @@ CONTROLLER_PARAMS = [
     ParamSpec('cpp_ko', 0.88, 'CPP constant gain ko of ki = ko + kv exp(-beta|e|) (eq 11.7); '
               'must be > 0 (the gain for large errors: at 0 a large step stalls, eq 11.6). '
               'dt (cpp_ko + cpp_kv) < 2 is only the linear stability (eq 11.6): above the '
-              'no-overshoot bound 2 a/v_max of the CPP\'s acceleration and rate limits (0.9 at '
-              '0.36 deg/s^2 and 0.8 deg/s; book: 0.88, Fig. 11.5) large steps overshoot and '
+              'no-overshoot bound 2 a/(v_max + a dt) of the CPP\'s acceleration and rate limits '
+              '(0.892 at 0.36 deg/s^2, 0.8 deg/s, 50 Hz; book: 0.88, Fig. 11.5) large steps '
+              'overshoot and '
               'limit-cycle (Fig. 11.4-11.5): allowed, WARN on /diagnostics.',
               min=0.0, max=100.0),
     ParamSpec('cpp_kv', 5.0, 'CPP variable gain kv (eq 11.7). A gain k(e) = ko + kv '
@@ -1549,7 +1550,7 @@ class PositionControllerNode(Node):
 
     def _cpp_overshoot(self) -> str:
         """Why the CPP in use overshoots large steps, else '' (also with the CPP off):
-        `cpp_ko` above 2 a/v_max of the limits the CPP runs with (the plant's lower ones
+        `cpp_ko` above 2 a/(v_max + a dt) of the limits the CPP runs with (the plant's lower ones
         followed, cpp_accel_fraction applied), or the gain ko + kv exp(-beta e) asking more
         than the acceleration limit to stop below the cruise (review helper-175 F2;
         :func:`core.controller.cpp_overshoot_warning`)."""
@@ -1557,7 +1558,7 @@ class PositionControllerNode(Node):
         if pre is None or not self.params.values['cpp']:
             return ''
         return cpp_overshoot_warning(pre.ko, pre.accel_limit_deg_s2, pre.rate_limit_deg_s,
-                                     kv=pre.kv, beta=pre.beta)
+                                     kv=pre.kv, beta=pre.beta, dt_s=pre.dt_s)
 
     def wind_stale(self, now_s: float) -> bool:
         return (self.wind_rx_s is not None
