@@ -1080,6 +1080,24 @@ def test_a_correction_timeout_under_two_servo_periods_is_refused(driver):
     assert d.set(correction_timeout_s=0.04)[0].successful
 
 
+@pytest.mark.parametrize('param, default', [('command_timeout_s', 0.5),
+                                            ('wind_timeout_s', 5.0)])
+def test_a_command_or_wind_timeout_under_two_servo_periods_is_refused(driver, param, default):
+    """Audit helper-174, F2: command_timeout_s 0.01 at 50 Hz was accepted and, with the
+    commands (trajectory_predict's own 50-Hz timer) 15 ms before each encoder sample, the
+    controller sat in HOLD for good; wind_timeout_s the same for /wind_disturbance. Refused
+    with the reason below two servo periods, the old value kept; two periods are taken."""
+    d = driver()
+    for bad in (0.02, 0.039):
+        res = d.set(**{param: bad})
+        assert not res[0].successful, (param, bad)
+        assert 'two servo periods' in res[0].reason and param in res[0].reason, res[0].reason
+        assert '0.04 s at 50 Hz' in res[0].reason, res[0].reason
+    assert d.node.params.values[param] == default
+    assert d.set(**{param: 0.04})[0].successful
+    assert d.node.params.values[param] == 0.04
+
+
 def test_a_correction_timeout_under_two_servo_periods_of_the_start_rate_is_refused():
     """Audit helper-133, F2: the servo rate given at start is checked against the timeout."""
     import rclpy

@@ -454,3 +454,20 @@ def test_lockstep_a_re_sent_tick_re_sends_its_drive_state(closing):
     n.lock_sent_ns = 0
     n._lockstep_resend()
     assert len(drives) == 2 and drives[1] is drives[0]
+
+
+def test_a_wind_timeout_under_two_servo_periods_is_refused(closing):
+    """Audit helper-174, F2: wind_timeout_s 0.01 was taken, and the wind (on its own 50-Hz
+    timer) was older than it at every tick: no wind simulated, no word. The node refuses it
+    with the reason below two servo periods and keeps the old value."""
+    from antenna_pointing.nodes.velocity_loop_plant import VelocityLoopPlantNode
+    d = InProcessNode(VelocityLoopPlantNode, 'velocity_loop_plant', {})
+    closing(d)
+    n = d.node
+    for bad in (0.01, 0.039):
+        res = n.set_parameters([Parameter('wind_timeout_s', value=bad)])
+        assert not res[0].successful, bad
+        assert 'two servo periods' in res[0].reason and 'wind_timeout_s' in res[0].reason
+    assert n.params.values['wind_timeout_s'] == 1.0
+    assert n.set_parameters([Parameter('wind_timeout_s', value=0.04)])[0].successful
+    assert n.params.values['wind_timeout_s'] == 0.04

@@ -868,6 +868,20 @@ def test_a_correction_timeout_under_two_servo_periods_is_refused(driver):
     d.set(correction_timeout_s=0.04)
 
 
+def test_a_command_timeout_under_two_servo_periods_is_refused(driver):
+    """Audit helper-174, F2: rf_sensor's command_timeout_s took its 0.02-s minimum, one
+    50-Hz period of the commands: one late command suspended sensing and restarted the scan.
+    Refused below two servo periods with the reason, the old value kept."""
+    d = driver(mode='conscan', scan_period_s=2.0)
+    for bad in (0.02, 0.039):
+        res = d.node.set_parameters([Parameter('command_timeout_s', value=bad)])
+        assert not res[0].successful, bad
+        assert 'two servo periods' in res[0].reason and 'command_timeout_s' in res[0].reason
+    assert d.node.params.values['command_timeout_s'] == 0.5
+    d.set(command_timeout_s=0.04)
+    assert d.node.params.values['command_timeout_s'] == 0.04
+
+
 def test_a_correction_timeout_under_two_servo_periods_of_the_start_rate_is_refused():
     """Audit helper-133, F2: rf_sensor's servo_rate_hz (read-only) against the timeout."""
     import rclpy

@@ -279,6 +279,22 @@ def test_plant_command_timeout_shorter_than_a_tick_and_the_dither_nyquist():
     assert isinstance(vp.plant_config(v), PlantConfig)
 
 
+def test_plant_wind_timeout_under_two_servo_periods_is_refused():
+    """Audit helper-174, F2: wind_timeout_s 0.01 (its min) was accepted, and /wind_disturbance
+    (on the wind node's own timer, 50 Hz) was older than it at every tick: the plant dropped
+    every sample and simulated no wind, without a word. Refused below two servo periods with
+    the reason (the node's validator, at start and when set); two periods are taken."""
+    from antenna_pointing.nodes import velocity_loop_plant as vp
+    v = {s.name: s.default for s in vp.ALL_PARAMS}
+    assert vp.wind_timeout_reason(v) is None
+    for bad in (0.01, 0.039):
+        reason = vp.wind_timeout_reason(dict(v, wind_timeout_s=bad))
+        assert reason and 'two servo periods' in reason and 'wind_timeout_s' in reason
+    assert vp.wind_timeout_reason(dict(v, wind_timeout_s=0.04)) is None
+    # at 1000 Hz two periods are 2 ms
+    assert vp.wind_timeout_reason(dict(v, servo_rate_hz=1000.0, wind_timeout_s=0.01)) is None
+
+
 # -- cpp_ko at its min ---------------------------------------------------------------------------
 @pytest.mark.parametrize('kind, model', [('pi', 'dsn34m'), ('lqg', 'dsn34m')])
 def test_cpp_ko_zero_is_refused(kind, model):

@@ -205,6 +205,54 @@ def test_set_params_runtime_is_bumpless():
     assert reason and "stop the antenna first" in reason
 
 
+#: the wind as velocity_loop_plant feeds it (its _wind_for_model): the 34-m's torques to every
+#: model but the rigid one, which takes the gust velocity input only
+_SWITCH_WIND = {"az_torque_nm": 6.6e4, "el_torque_nm": -3.0e4, "az_dish_moment_nm": 2.0e4,
+                "el_dish_moment_nm": -1.0e4, "az_velocity_deg_s": 0.01, "el_velocity_deg_s": 0.0}
+
+
+def _switch_wind(plant):
+    if plant.config.model != "rigid":
+        return _SWITCH_WIND
+    return {k: (x if k.endswith("velocity_deg_s") else 0.0) for k, x in _SWITCH_WIND.items()}
+
+
+@pytest.mark.parametrize("frm,to", [
+    ({}, {"model": "rigid"}), ({}, {"model": "lmt50m"}),
+    ({"model": "lmt50m"}, {"model": "rigid"}), ({"model": "lmt50m"}, {"model": "dsn34m"}),
+    ({"model": "rigid"}, {"model": "dsn34m"}), ({"model": "rigid"}, {"model": "lmt50m"}),
+    ({"model": "lmt50m"}, {"velocity_controller": "lqg"}),
+    ({"model": "lmt50m", "velocity_controller": "lqg"}, {"velocity_controller": "pi"}),
+    ({"model": "rigid"}, {"rigid_ko": 40.0, "rigid_inertia": 2.0}),
+])
+def test_model_switch_under_wind_torques_is_bumpless(frm, to):
+    """A model switch under the wind starts the new model under the disturbances it takes:
+    the 34-m's held torques started the rigid model in a droop it never took again, and it
+    unwound at 1e5 deg/s through both final limits (audit helper-174, F1). Every model pair,
+    both ways, and the LMT's velocity controller."""
+    p = VelocityLoopPlant(PlantConfig(**frm), 0.0, 45.0)
+    run(p, 0.2, 0.1, 3.0, disturbance=_switch_wind(p))
+    s0 = p.step(0.2, 0.1, TICK, disturbance=_switch_wind(p))
+    assert p.validate(to) is None
+    p.set_params(**to)
+    lim = p.config.rate_limit_deg_s
+    prev = s0
+    for k in range(100):
+        s = p.step(0.2, 0.1, TICK, disturbance=_switch_wind(p))
+        for ax in ("az", "el"):
+            step_deg = abs(getattr(s, f"{ax}_deg") - getattr(prev, f"{ax}_deg"))
+            assert step_deg <= 1.05 * lim * TICK + 1e-4, (k, ax, step_deg)
+            assert abs(getattr(s, f"{ax}_rate_deg_s")) <= 1.05 * lim, (k, ax)
+            assert getattr(s, f"{ax}_final_limit") == 0, (k, ax)
+        assert p.overspeed == [False, False]
+        if k == 0:      # the first tick continues the motion before the switch
+            for ax in ("az", "el"):
+                rate0 = getattr(s0, f"{ax}_rate_deg_s")
+                assert getattr(s, f"{ax}_deg") == pytest.approx(
+                    getattr(s0, f"{ax}_deg") + rate0 * TICK, abs=2e-3), ax
+        prev = s
+
+
 def test_duration_must_be_multiple_of_internal_step():
     p = VelocityLoopPlant(PlantConfig())
     with pytest.raises(ValueError):

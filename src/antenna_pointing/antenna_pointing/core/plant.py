@@ -342,7 +342,8 @@ class VelocityLoopPlant:
         the state.  Changing ``internal_rate_hz`` re-discretizes and keeps the (continuous)
         state; changing the model, the velocity controller or (of the rigid model) the rigid
         parameters rebuilds the model in steady motion at the present position and rate under
-        the held disturbances; ``velocity_loop`` changes at rest only (refused while moving),
+        the held disturbances it takes (the rigid model no other model's torques:
+        :meth:`_held_for_switch`); ``velocity_loop`` changes at rest only (refused while moving),
         and the new loop starts at rest.  Changing ``seed`` re-seeds the noise.
         """
         reason = self.validate(changes)
@@ -388,7 +389,9 @@ class VelocityLoopPlant:
                 # a new state vector: in steady motion at the current position and rate under
                 # the held disturbances, with the velocity loop on both sides (it put a moving
                 # antenna at rest in one tick); without it (a velocity_loop change is refused
-                # while the antenna moves) at rest
+                # while the antenna moves) at rest. Only the disturbances the new model takes
+                # are held (:meth:`_held_for_switch`)
+                self._dist = self._held_for_switch(old.model, new.model)
                 for i in range(2):
                     ax = self._axes[i]
                     if new.velocity_loop and old.velocity_loop:
@@ -627,6 +630,20 @@ class VelocityLoopPlant:
         for i in nonlinear_axes(self._cfg):
             self._nl[i] = self._make_nonlinear(i, float(el_deg))
             self._nl[i].reset((az_deg, el_deg)[i], 0.0, 0.0)
+
+    def _held_for_switch(self, old_model: str, new_model: str) -> list:
+        """The held disturbances (``self._dist``) a switch from ``old_model`` to ``new_model``
+        starts the new model under: the torque entries (at the pinions and the dish moment, N m)
+        only between the 34-m and the LMT (both in N m about the axis) and within the rigid
+        model; a switch into or out of the rigid model (eq 2.1-2.3, J and ko in the book's
+        normalized units, the torques it is fed are not the other models' N m: the node feeds it
+        the gust velocity input only, ``VelocityLoopPlantNode._wind_for_model``) keeps the
+        velocity input only. The 34-m's held wind torques (6.6e4 N m) started the rigid model in
+        a steady motion under a droop it never took again: it unwound at 1e5 deg/s through both
+        final limits in one tick (audit helper-174, F1)."""
+        if (old_model == "rigid") == (new_model == "rigid"):
+            return list(self._dist)
+        return [(0.0, vd, 0.0) for _, vd, _ in self._dist]
 
     def _steady_linear(self, i: int, pos: float, rate: float) -> np.ndarray:
         """Linear state of axis ``i`` in steady motion at ``pos``, ``rate`` under the

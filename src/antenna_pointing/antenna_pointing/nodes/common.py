@@ -45,6 +45,10 @@ class ParamSpec:
     max: float | None = None
     choices: tuple = ()
     read_only: bool = False
+    #: setting it acts even at the value it has (ident_mode restarts a test, table_file and
+    #: predicts_file load their file again): a refusal of such a set stands, not taken for a
+    #: no-op (:meth:`ParameterBridge._on_set`)
+    acts_when_set: bool = False
 
     def bool_alias(self, value: Any) -> str | None:
         """The choice a YAML-parsed bool stands for (False -> 'off' ...), for a string
@@ -96,6 +100,12 @@ def _plain_value(spec: ParamSpec, value: Any) -> Any:
     if isinstance(spec.default, float) and isinstance(value, int) and not isinstance(value, bool):
         return float(value)
     return value
+
+
+def _same_value(a: Any, b: Any) -> bool:
+    """Whether two plain parameter values (:func:`_plain_value`) are the same value of the
+    same type (True is not 1, nor 1.0)."""
+    return type(a) is type(b) and a == b
 
 
 def check_value(spec: ParamSpec, value: Any) -> str | None:
@@ -318,12 +328,34 @@ class ParameterBridge:
             candidate.update(self._pending)
             candidate.update(changes)
         if self._validator is not None:
-            try:
-                reason = self._validator(candidate, changes)
-            except Exception as exc:  # noqa: BLE001 -- a bad value is refused, never a crash
-                reason = f'{", ".join(changes)}: {type(exc).__name__}: {exc}'
+            reason = self._validate(candidate, changes)
             if reason:
-                return self._reject(reason)
+                # a parameter set to the value in force is no change: `ros2 param load` of
+                # the node's own `ros2 param dump` was refused where a validator refuses the
+                # parameter itself (tlc_lookup table_file '' at its default, wind_disturbance
+                # output_rate_hz in lock-step: audit helper-174, F3). The parameters at their
+                # values are left out and the rest is validated as usual (the candidate is the
+                # same: a different value is judged as before); where nothing is left, the
+                # request is accepted as a no-op. Only after a refusal (an accepted one is
+                # queued as before), and not for a parameter whose setting acts at its value
+                # (ParamSpec.acts_when_set: a refused restart of a test stays refused).
+                # Read-only parameters are refused by rclpy before this callback, whatever
+                # the value (as ROS 2 does for a read_only descriptor)
+                with self._lock:
+                    unchanged = {k for k, x in changes.items() if k in self.values
+                                 and not self.specs[k].acts_when_set
+                                 and _same_value(x, self.values[k])}
+                if not unchanged:
+                    return self._reject(reason)
+                changes = {k: x for k, x in changes.items() if k not in unchanged}
+                if changes:
+                    reason = self._validate(candidate, changes)
+                    if reason:
+                        return self._reject(reason)
+                self._node.get_logger().info(
+                    f'{", ".join(sorted(unchanged))} set to the value in force: no change')
+                if not changes:
+                    return SetParametersResult(successful=True)
         with self._lock:
             self._pending.update(changes)
             self.values.update(changes)
@@ -331,6 +363,12 @@ class ParameterBridge:
             for k in changes:
                 self.change_seq[k] = self._requests
         return SetParametersResult(successful=True)
+
+    def _validate(self, candidate: dict, changes: dict) -> str | None:
+        try:
+            return self._validator(candidate, changes)
+        except Exception as exc:  # noqa: BLE001 -- a bad value is refused, never a crash
+            return f'{", ".join(changes)}: {type(exc).__name__}: {exc}'
 
     def _reject(self, reason: str) -> SetParametersResult:
         callback = getattr(self, '_callback', None)
@@ -627,6 +665,29 @@ def correction_timeout_reason(timeout_s: float, servo_rate_hz: float) -> str | N
         return (f'correction_timeout_s {timeout_s:g} s is shorter than two servo periods '
                 f'({floor_s:g} s at {servo_rate_hz:g} Hz): a correction published at the servo '
                 'rate (tlc_lookup, rf_sensor) would expire between its messages')
+    return None
+
+
+#: An input stream that comes on its own timer, not in phase with the servo tick
+#: (/pointing_command from trajectory_predict at the servo rate, /wind_disturbance at
+#: wind_disturbance's output_rate_hz), must be allowed at least this many servo periods of
+#: silence: at a tick its freshest sample is up to one of its periods old, plus the jitter.
+#: The position controller's command_timeout_s 0.01 at 50 Hz held it in HOLD for good with
+#: commands arriving at 50 Hz, and the plant's wind_timeout_s 0.01 dropped every wind sample
+#: without a word (audit helper-174, F2). The wind node's rate is not known here: two servo
+#: periods at least, and the descriptors say it must exceed the wind's sample period.
+STREAM_TIMEOUT_MIN_PERIODS = 2.0
+
+
+def stream_timeout_reason(param: str, timeout_s: float, servo_rate_hz: float,
+                          stream: str) -> str | None:
+    """Why the timeout ``param`` (``timeout_s``) of the input ``stream`` cannot run at
+    ``servo_rate_hz`` (below :data:`STREAM_TIMEOUT_MIN_PERIODS` servo periods), else None."""
+    floor_s = STREAM_TIMEOUT_MIN_PERIODS / servo_rate_hz
+    if timeout_s < floor_s:
+        return (f'{param} {timeout_s:g} s is shorter than two servo periods ({floor_s:g} s at '
+                f'{servo_rate_hz:g} Hz): {stream} arriving on its own timer would count as '
+                'missing between its messages')
     return None
 
 

@@ -62,7 +62,7 @@ from antenna_pointing.core.stow import STOW, StowParams, WindStow
 from antenna_pointing.core.controller import (braking_reference, cpp_overshoot_warning,
                                               stopping_point_deg)
 from antenna_pointing.nodes.common import guard_sim_time, helper_node, stamp_reason, stow_elevation
-from antenna_pointing.nodes.common import correction_timeout_reason
+from antenna_pointing.nodes.common import correction_timeout_reason, stream_timeout_reason
 from antenna_pointing.nodes.common import (diagnostics_timer, encoder_sample_key,
                                             feedback_reclassified, live_corrections_deg,
                                             servo_timer)
@@ -173,7 +173,9 @@ NODE_PARAMS = [
               'is kept ready to switch on), and ki kaw / 2 with anti-windup.',
               min=1.0, max=1000.0, read_only=True),
     ParamSpec('command_timeout_s', 0.5, 'Hold position when no pointing command arrived for '
-              'this long.', min=0.01, max=60.0),
+              'this long. Must be at least two servo periods: trajectory_predict publishes at '
+              'the servo rate on its own timer, and a shorter one holds between two of its '
+              'commands.', min=0.01, max=60.0),
     ParamSpec('encoder_timeout_s', 0.03, 'Command zero rate and report ERROR when no encoder '
               'sample arrived for this long (checked every quarter servo period: default 1.5 '
               'periods at 50 Hz, so the loss is acted on within 1.75 ticks, 2 with timer '
@@ -203,7 +205,10 @@ NODE_PARAMS = [
               min=0.0, max=10.0),
     ParamSpec('wind_timeout_s', 5.0, 'Wind data (/wind_disturbance) older than this are stale: '
               'WARN on /diagnostics, and a wind stow is not released until fresh data have '
-              'stayed calm for stow_release_hold_s.', min=0.02, max=3600.0),
+              'stayed calm for stow_release_hold_s. Must be at least two servo periods and '
+              'exceed the wind\'s sample period (1 / wind_disturbance output_rate_hz, default '
+              '50 Hz: 0.02 s; 1 s at its 1-Hz minimum): a shorter one takes the wind for stale '
+              'between two of its samples.', min=0.02, max=3600.0),
 ]
 MODEL_BASED_PARAMS = [
     ParamSpec('lqg_q_i', LQG_W['q_i'], 'LQG weight of the integral of the servo error '
@@ -332,7 +337,7 @@ IDENT_PARAMS = [
               '(ident_mode is refused until it is set inside). A wind stow or an '
               'encoder loss ends a test (ident_phase DONE, ident_reason on /diagnostics says '
               'why; it then holds). Record /servo_state and identify: antenna-pointing '
-              'identify FILE.mcap.', choices=IDENT_MODES),
+              'identify FILE.mcap.', choices=IDENT_MODES, acts_when_set=True),
     ParamSpec('ident_axis', 'el', 'Axis under test.', choices=('az', 'el')),
     ParamSpec('ident_amplitude_deg_s', 0.005, 'Noise standard deviation, deg/s. The test signal '
               'goes around the controller\'s limiter; where a noise step is beyond what the '
@@ -645,6 +650,15 @@ class PositionControllerNode(Node):
                                            candidate['servo_rate_hz'])
         if reason:
             return reason
+        # /pointing_command (trajectory_predict, at the servo rate) and /wind_disturbance come
+        # on their own timers: a timeout under two servo periods held the controller in HOLD
+        # with commands arriving, or took the wind for stale (audit helper-174, F2)
+        for param, stream in (('command_timeout_s', '/pointing_command (at the servo rate)'),
+                              ('wind_timeout_s', '/wind_disturbance')):
+            reason = stream_timeout_reason(param, candidate[param], candidate['servo_rate_hz'],
+                                           stream)
+            if reason:
+                return reason
         if candidate['single_loop'] and candidate['dither_enabled']:
             return ('dither_enabled with single_loop: the dither is a rate added to the velocity '
                     'command (eq 11.15), and the single-loop output is a torque; use the '

@@ -117,7 +117,7 @@ from antenna_pointing.core import rf
 from antenna_pointing.nodes.common import stamp_reason
 from antenna_pointing.core.wrap import clamped_cos_el
 from antenna_pointing.nodes.common import diagnostics_timer, live_corrections_deg
-from antenna_pointing.nodes.common import correction_timeout_reason
+from antenna_pointing.nodes.common import correction_timeout_reason, stream_timeout_reason
 from antenna_pointing.nodes.common import (dropped_stale_sample, encoder_sample_key, offer_encoder,
                                            LOCKSTEP_PARAM, SCHEDULING_PARAMS, aux_encoder_qos,
                                            lockstep_wait_param, parse_wait_for,
@@ -267,7 +267,8 @@ PARAMS = [
     ParamSpec('command_timeout_s', 0.5, 'Pointing commands older than this are stale (the '
               'position controller holds after its own command_timeout_s, 0.5 s): sensing is '
               'suspended (no scan offset, no estimate, the correction held) and /diagnostics '
-              'is WARN until they come back; then the scan restarts.', min=0.02, max=60.0),
+              'is WARN until they come back; then the scan restarts. Must be at least two '
+              'servo periods (the commands come at the servo rate).', min=0.02, max=60.0),
 ]
 MONO_KEYS = ('monopulse_detector', 'monopulse_noise_mdeg', 'monopulse_delay_s',
              'monopulse_snr_db_hz', 'null_depth_db', 'calib_phase_deg',
@@ -345,6 +346,13 @@ def validate_all(v: dict, dt_s: float, changes: dict | None = None) -> str | Non
     # the other sources' corrections (tlc_lookup) come at the servo rate: a timeout under two
     # periods left them out of every scan offset (audit helper-133, F2)
     reason = correction_timeout_reason(v['correction_timeout_s'], 1.0 / dt_s)
+    if reason:
+        return reason
+    # /pointing_command comes at the servo rate on trajectory_predict's timer: at its 0.02-s
+    # minimum (one period) one late command suspended sensing and restarted the scan (audit
+    # helper-174, F2)
+    reason = stream_timeout_reason('command_timeout_s', v['command_timeout_s'], 1.0 / dt_s,
+                                   '/pointing_command (at the servo rate)')
     if reason:
         return reason
     mode = v['mode']

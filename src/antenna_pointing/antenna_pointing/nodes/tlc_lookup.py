@@ -117,7 +117,8 @@ PARAMS = [
     ParamSpec('table_file', '', 'TLC table CSV (az_deg,x_mdeg,y_mdeg,z_mdeg, at most 8 MiB); '
               'setting it loads the table off the servo thread and swaps it in at the next tick '
               '(a bad file or an empty path is refused with its reason, the old table stays; '
-              'enabled false stops applying it).'),
+              'enabled false stops applying it; an empty path with none set is no change).',
+              acts_when_set=True),
     ParamSpec('record_file', '', 'Record /inclinometers to this CSV while non-empty (t_s, az_deg, '
               'x1..x4_mdeg, y1..y4_mdeg); set empty to stop and close it. A directory, a '
               'non-regular file, a missing directory, a file that cannot be opened for '
@@ -126,7 +127,8 @@ PARAMS = [
               'ERROR on /diagnostics); a later write failure is an ERROR on '
               '/diagnostics. The node applies it at its next /encoder tick (it runs on the '
               'encoder): rows are written from then on; set again to the file being '
-              'recorded, the recording goes on.'),
+              'recorded, the recording goes on.',
+              acts_when_set=True),
     ParamSpec('max_el_deg', 89.0, 'No cross-elevation correction within 90 - max_el_deg of '
               'the zenith (xel/cos(EL) grows without bound there), on both sides of it (over '
               'the top, EL above 90, the same): it fades linearly to zero over the 2 deg '
@@ -221,14 +223,16 @@ class TlcLookupNode(Node):
         if 'table_file' in changes:
             path = changes['table_file']
             try:
-                if not path:
+                if not path and self.params.values['table_file']:
                     raise ValueError('table_file: no TLC table file given (to stop applying '
                                      'the table set enabled false)')
-                busy, self.busy = self.busy, self.busy or f'loading {path}'   # (audit: '')
-                try:
-                    table = TlcTable.from_file(path)
-                finally:
-                    self.busy = busy
+                if path:    # ('' at '': no table, none to load, no change: `ros2 param load`
+                    #         of the node's own dump was refused; audit helper-174, F3)
+                    busy, self.busy = self.busy, self.busy or f'loading {path}'  # (audit: '')
+                    try:
+                        table = TlcTable.from_file(path)
+                    finally:
+                        self.busy = busy
             except ValueError as exc:
                 self.last_error = str(exc)
                 return str(exc)

@@ -91,7 +91,8 @@ MODES = ('STOP', 'SLEW', 'TRACK', 'STOW')
 PARAMS = [
     LOCKSTEP_PARAM,
     ParamSpec('profile', 'fixed', 'Command source: test profiles ' + ', '.join(PROFILE_NAMES)
-              + '; real targets ' + ', '.join(TARGET_TYPES) + '.', choices=PROFILES),
+              + '; real targets ' + ', '.join(TARGET_TYPES) + '.', choices=PROFILES,
+              acts_when_set=True),   # (set to its value: a re-plan; the node's own too)
     ParamSpec('publish_rate_hz', 50.0, 'Command publication rate (servo rate).',
               min=1.0, max=1000.0, read_only=True),
     ParamSpec('az_deg', 0.0, 'fixed: azimuth; step/ramp/sine: base azimuth (deg).',
@@ -119,7 +120,8 @@ PARAMS = [
     ParamSpec('predicts_file', '', 'predicts / dsn_predicts: the file (predicts: CSV time_s, '
               'az_deg, el_deg, seconds from the profile start, README "Predicts files"; dsn_predicts: time (UTC or s), az, el '
               '[, rates]; rows in seconds count from its first TRACK, kept until this is set '
-              'again).'),
+              'again).',
+              acts_when_set=True),
     ParamSpec('tle_line1', '', 'tle: line 1 of the two-line element set. While profile tle '
               'is in use, a line set alone that differs from the tracked TLE is taken and '
               'waits for the other (WARN on /diagnostics; the track keeps the old TLE), then '

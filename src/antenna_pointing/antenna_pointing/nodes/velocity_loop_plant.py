@@ -66,7 +66,7 @@ from antenna_pointing.core.drive import DEFAULT_MAX_MOTOR_TORQUE_NM, backlash_bi
 from antenna_pointing.core.plant import PlantConfig, VelocityLoopPlant, nonlinear_axes
 from antenna_pointing.core.track import TrackConfig, TrackModel
 from antenna_pointing.nodes.common import LOCKSTEP_IDLE_WARN_S, stamp_reason
-from antenna_pointing.nodes.common import diagnostics_timer, servo_timer
+from antenna_pointing.nodes.common import diagnostics_timer, servo_timer, stream_timeout_reason
 from antenna_pointing.nodes.common import (LOCKSTEP_PARAM, SCHEDULING_PARAMS, all_finite,
                                            DiagnosticState, InputGuard, LatencyStats,
                                            lockstep_wait_param, ParameterBridge, ParamSpec,
@@ -142,7 +142,10 @@ PARAMS = [
               read_only=True),
     ParamSpec('command_timeout_s', 0.2, 'Brake when no velocity command arrived for this long.',
               min=0.01, max=60.0),
-    ParamSpec('wind_timeout_s', 1.0, 'Wind disturbance older than this is dropped (zero wind).',
+    ParamSpec('wind_timeout_s', 1.0, 'Wind disturbance older than this is dropped (zero wind). '
+              'Must be at least two servo periods and exceed the wind\'s sample period '
+              '(1 / wind_disturbance output_rate_hz, default 50 Hz: 0.02 s; 1 s at its 1-Hz '
+              'minimum): a shorter one drops the wind between two of its samples.',
               min=0.01, max=60.0),
 ]
 TRACK_PARAMS = [
@@ -282,6 +285,15 @@ def command_timeout_reason(v: dict) -> str | None:
     return None
 
 
+def wind_timeout_reason(v: dict) -> str | None:
+    """Why `wind_timeout_s` cannot work at this servo rate, else None: /wind_disturbance
+    comes on the wind node's own timer (its rate is not known here), and below two servo
+    periods every sample older than it at a tick was dropped, the plant simulating no wind
+    without a word (audit helper-174, F2)."""
+    return stream_timeout_reason('wind_timeout_s', v['wind_timeout_s'], v['servo_rate_hz'],
+                                 '/wind_disturbance')
+
+
 class VelocityLoopPlantNode(Node):
 
     def __init__(self):
@@ -301,7 +313,7 @@ class VelocityLoopPlantNode(Node):
         self.incl_timer = None
         self.dt_s = 1.0 / v['servo_rate_hz']
         self.guard = InputGuard(self)
-        reason = command_timeout_reason(v)
+        reason = command_timeout_reason(v) or wind_timeout_reason(v)
         if reason:
             raise StartupError(reason)
         steps = v['internal_rate_hz'] / v['servo_rate_hz']
@@ -455,7 +467,7 @@ class VelocityLoopPlantNode(Node):
 
     # -- parameters -------------------------------------------------------------------------
     def _validate(self, candidate: dict, changes: dict) -> str | None:
-        reason = command_timeout_reason(candidate)
+        reason = command_timeout_reason(candidate) or wind_timeout_reason(candidate)
         if reason:
             return reason
         if not hasattr(self, 'plant'):
