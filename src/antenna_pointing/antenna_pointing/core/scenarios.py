@@ -56,6 +56,10 @@ KINDS = {
     "by construction": "the model is built so that this row equals the book's value (a check "
                        "of the implementation, not a reproduction)",
     "other input": "run with an input other than the book's (the notes say which and why)",
+    # the twenty-seventh session's open item: Table 8.1's LQG EL lands near 0.42 only because
+    # the PI EL misses low and this LQG is worse than the PI on EL (test_table8_1_values)
+    "cancelling misses": "lands near the book's value only because misses of other rows of the "
+                         "same table cancel (the notes say which); not a reproduction",
 }
 from typing import Callable
 

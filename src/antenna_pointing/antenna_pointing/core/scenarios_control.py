@@ -434,7 +434,12 @@ def table8_1_pi_vs_lqg_wind() -> dict:
              "the LQG coefficients, scaled to 16 km/h by the v^2 law (Ch. 8.3.4, Fig. 8.14). "
              "That antenna's EL error is 8.4x (PI) and 6.4x (LQG) its AZ error; the 34-m model "
              "here has near-identical axes and the same axis gust torque on both (core.wind).")
-    return {"metrics": metrics, "book": book, "notes": notes, "series": series}
+    notes += (" rms_mdeg_lqg_el lands near the book's 0.42 only because two misses cancel: "
+              "this model's PI EL is far below the book's 2.69 and this LQG is worse than the "
+              "PI on EL (ratio_el below 1); the better LQGs (lqg_vu, lqg_wind) move away from "
+              "0.42.")
+    kinds = {"rms_mdeg_lqg_el": "cancelling misses"}
+    return {"kinds": kinds, "metrics": metrics, "book": book, "notes": notes, "series": series}
 
 
 def wind_state_feedback_loop(axis: str, vm_m_s: float, rho: float,
