@@ -468,6 +468,6 @@ def test_a_wind_timeout_under_two_servo_periods_is_refused(closing):
         res = n.set_parameters([Parameter('wind_timeout_s', value=bad)])
         assert not res[0].successful, bad
         assert 'two servo periods' in res[0].reason and 'wind_timeout_s' in res[0].reason
-    assert n.params.values['wind_timeout_s'] == 1.0
+    assert n.params.values['wind_timeout_s'] == 2.0
     assert n.set_parameters([Parameter('wind_timeout_s', value=0.04)])[0].successful
     assert n.params.values['wind_timeout_s'] == 0.04

@@ -73,3 +73,44 @@ def test_a_missing_table_file_is_still_refused(closing, tmp_path):
     res = n.set_parameters([Parameter('table_file', value=str(tmp_path / 'none.csv'))])[0]
     assert not res.successful and res.reason
     assert n.params.values['table_file'] == ''
+
+
+def test_a_refused_replan_at_the_same_value_stays_refused(closing, monkeypatch):
+    """trajectory_predict's profile keys plan when set (ParamSpec.acts_when_set): set at their
+    values while a TLE is tracked they re-plan, and once the TLE is too old the re-plan is
+    refused with its reason, not accepted as a no-op while the old plan ran on with the reason
+    only in last_error (review-A, 1)."""
+    import datetime as dt
+    import math
+
+    import erfa
+
+    from antenna_pointing.core.targets import format_tle
+    from test_integration_trajectory import _Drive
+    t0 = dt.datetime(2026, 6, 1, 16, 0, 0)
+    ep = t0 - dt.timedelta(days=2.95)
+    j1, j2 = erfa.dtf2d('UTC', ep.year, ep.month, ep.day, ep.hour, ep.minute, ep.second)
+    ma = (-127.0 + math.degrees(erfa.gmst82(j1, j2))) % 360.0
+    l1, l2 = format_tle(40002, ep, 0.05, 10.0, 0.0002, 0.0, ma, 1.00273791)
+    ns = int((t0 - dt.datetime(1970, 1, 1)).total_seconds()) * 10**9
+    d = _Drive(closing, {'profile': 'tle', 'tle_line1': l1, 'tle_line2': l2,
+                         'track_window_s': 3600.0, 'keyhole_planning': False}, monkeypatch, ns)
+    d.encoder(180.0, 48.0)
+    m = d.tick(1.0)
+    d.encoder(m.az_deg, m.el_deg)
+    pair = [Parameter('tle_line1', value=l1), Parameter('tle_line2', value=l2)]
+    a0 = d.node.active
+    assert d.node.set_parameters_atomically(pair).successful
+    d.tick(1.0)
+    assert d.node.active is not a0                  # re-planned
+    d.t += int(0.1 * 86400e9)                       # 3.05 days from the epoch (max 3)
+    m = d.tick(1.0)
+    d.encoder(m.az_deg, m.el_deg)
+    a1 = d.node.active
+    res = d.node.set_parameters_atomically(pair)
+    assert not res.successful and 'fresh TLE' in res.reason, res.reason
+    for k in ('site_lat_deg', 'max_tle_age_days'):
+        res = d.set(**{k: d.node.params.values[k]})[0]
+        assert not res.successful and 'fresh TLE' in res.reason, (k, res.reason)
+    d.tick(1.0)
+    assert d.node.active is a1

@@ -253,6 +253,31 @@ def test_model_switch_under_wind_torques_is_bumpless(frm, to):
         prev = s
 
 
+@pytest.mark.parametrize("change,refused", [
+    ({"rigid_ko": 40.0}, False), ({"rigid_inertia": 2.0}, True), ({"model": "dsn34m"}, True)])
+def test_single_loop_structural_change_at_speed(change, refused):
+    """Without the velocity loop a new model starts at rest: a model or rigid_inertia change
+    was taken from a coasting antenna and stopped it in one tick, and so did rigid_ko, which
+    the single-loop rigid model (eq 10.5) does not use (review-A, 3). Now the change the model
+    uses is refused while moving (as velocity_loop), the unused rigid_ko taken unnoticed, and
+    both are taken at rest."""
+    p = VelocityLoopPlant(PlantConfig(model="rigid", velocity_loop=False), 0.0, 45.0)
+    assert p.validate(change) is None                   # at rest
+    run(p, 0.2, 0.0, 1.0)
+    s0 = run(p, 0.0, 0.0, 0.2)[-1]                      # coasting (no torque command)
+    assert s0.az_rate_deg_s == pytest.approx(0.2, abs=1e-3)
+    reason = p.validate(change)
+    if refused:
+        assert reason and "stop the antenna first" in reason and next(iter(change)) in reason
+        with pytest.raises(ValueError):
+            p.set_params(**change)
+    else:
+        assert reason is None
+        p.set_params(**change)
+    s = p.step(0.0, 0.0, TICK)
+    assert s.az_rate_deg_s == pytest.approx(s0.az_rate_deg_s, abs=1e-6)   # still coasting
+
+
 def test_duration_must_be_multiple_of_internal_step():
     p = VelocityLoopPlant(PlantConfig())
     with pytest.raises(ValueError):

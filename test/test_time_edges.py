@@ -306,7 +306,7 @@ def rclpy_duration(seconds: float):
 def test_frozen_lockstep_loop_is_reported_and_old_wind_expires(ros_loop):
     """Lock-step, the plant alone and the test playing the controller (it answers each tick
     with zero rate). One /wind_disturbance sample (0.05 deg/s at the velocity input) stamped
-    for the current tick moves the antenna until wind_timeout_s (1 s) of sim time, then
+    for the current tick moves the antenna until wind_timeout_s (2 s) of sim time, then
     expires, as in real time (it was applied for ever); one stamped with the wall clock (a year
     from the sim time) is dropped. When the test stops answering, the loop freezes (the safe
     state) and the plant says so on /diagnostics within ~3 s: its reports used to run on sim

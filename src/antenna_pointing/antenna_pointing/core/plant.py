@@ -145,6 +145,20 @@ _DIST_KEYS = ("az_torque_nm", "el_torque_nm", "az_velocity_deg_s", "el_velocity_
               "az_dish_moment_nm", "el_dish_moment_nm")
 
 
+def _structural(old: "PlantConfig", new: "PlantConfig") -> bool:
+    """Whether ``old`` -> ``new`` needs a new state vector (:meth:`VelocityLoopPlant.set_params`).
+
+    The rigid model's parameters rebuild only the rigid model (a change of one the model in use
+    ignores stopped a moving 34-m in one tick), and ``rigid_ko``, the velocity loop's gain
+    (eq 2.3), only with the velocity loop: the single-loop rigid model (eq 10.5) has none (its
+    change stopped a coasting antenna: review-A, 3)."""
+    rigid = new.model == "rigid" and old.model == "rigid" and (
+        new.rigid_inertia != old.rigid_inertia
+        or (new.velocity_loop and new.rigid_ko != old.rigid_ko))
+    return (new.model != old.model or rigid or new.velocity_loop != old.velocity_loop
+            or new.velocity_controller != old.velocity_controller)
+
+
 def validate_config(cfg: PlantConfig) -> str | None:
     """Return None if ``cfg`` is valid, else a human-readable reason."""
     if cfg.model not in _MODELS:
@@ -325,13 +339,22 @@ class VelocityLoopPlant:
         except TypeError as exc:  # pragma: no cover - defensive
             return str(exc)
         reason = validate_config(cfg)
-        if reason is None and cfg.velocity_loop != self._cfg.velocity_loop:
+        old = self._cfg
+        single = not (cfg.velocity_loop and old.velocity_loop)
+        if reason is None and single and _structural(old, cfg):
             rates = [abs(float(self._true_out(i)[1])) for i in range(2)]
             if max(rates) > self.MAX_RATE_FOR_LOOP_CHANGE_DEG_S:
                 # a drive does not switch its tachometer loop at speed: the other loop's input
-                # is another quantity (a rate, a torque), so the antenna would stop in one tick
-                return (f"velocity_loop: stop the antenna first (rates az {rates[0]:.3g}, el "
-                        f"{rates[1]:.3g} deg/s; the loop changes at rest, below "
+                # is another quantity (a rate, a torque), so the antenna would stop in one tick.
+                # Without the velocity loop a new model starts at rest too (no steady motion of
+                # a torque-driven structure to start it in): a model or rigid_inertia change
+                # there stopped a coasting antenna in one tick (review-A, 3)
+                what = ("velocity_loop" if cfg.velocity_loop != old.velocity_loop else
+                        "without the velocity loop, " + ", ".join(
+                            k for k in ("model", "rigid_inertia", "velocity_controller")
+                            if getattr(cfg, k) != getattr(old, k)))
+                return (f"{what}: stop the antenna first (rates az {rates[0]:.3g}, el "
+                        f"{rates[1]:.3g} deg/s; the change is made at rest, below "
                         f"{self.MAX_RATE_FOR_LOOP_CHANGE_DEG_S:g} deg/s)")
         return reason
 
@@ -370,12 +393,7 @@ class VelocityLoopPlant:
         old = self._cfg
         new = replace(old, **changes)
         snap = [tuple(float(v) for v in self._true_out(i)[:2]) for i in range(2)]
-        # the rigid model's parameters rebuild only the rigid model (a change of one the model
-        # in use ignores stopped a moving 34-m in one tick)
-        rigid = new.model == "rigid" and old.model == "rigid" and (
-            new.rigid_inertia != old.rigid_inertia or new.rigid_ko != old.rigid_ko)
-        structural = (new.model != old.model or rigid or new.velocity_loop != old.velocity_loop
-                      or new.velocity_controller != old.velocity_controller)
+        structural = _structural(old, new)
         rebuild = structural or new.internal_rate_hz != old.internal_rate_hz \
             or new.az_elevation_dependent != old.az_elevation_dependent
         if rebuild:

@@ -223,6 +223,11 @@ TLE_AGE_WARN_DAYS = 1.0
 PROFILE_KEYS = tuple(s.name for s in PARAMS if s.name not in (
     'publish_rate_hz', 'on_target_threshold_mdeg', 'stow_az_deg', 'stow_el_deg', 'target_name',
     'slew_wrap'))
+# a profile key set at its value while a source is commanded plans again (the validator is the
+# planner): a refused re-plan (a TLE now too old, a target now set, the Sun in the way) stays
+# refused with its reason, not taken as a no-op while the old plan runs on (review-A, 1)
+PARAMS = [dataclasses.replace(s, acts_when_set=True) if s.name in PROFILE_KEYS else s
+          for s in PARAMS]
 #: the parameters that say what each profile commands: a change of one (or of ``profile``)
 #: starts it anew; a change of any other profile key (limits, site, atmosphere, time
 #: corrections, the Sun zone, planning) goes on with it: a test profile or a predicts table

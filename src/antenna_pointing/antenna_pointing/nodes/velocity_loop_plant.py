@@ -82,7 +82,8 @@ PARAMS = [
     ParamSpec('model', 'dsn34m', 'Velocity-loop model: dsn34m (34-m antenna, Ch. 2.2-2.4), '
               'rigid (eq 2.1-2.3) or lmt50m (LMT-like 50-m telescope, Ch. 8.5). A change '
               'starts the new model in steady motion at the present position and rate (under '
-              'the wind it is in); without the velocity loop at rest. position_controller '
+              'the wind it is in); without the velocity loop it starts at rest, so there it is '
+              'changed at rest only (below 1 mdeg/s). position_controller '
               'commands only the model of its design_model (LOOP_MISMATCH otherwise: the plant '
               'brakes).',
               choices=('dsn34m', 'rigid', 'lmt50m')),
@@ -131,10 +132,12 @@ PARAMS = [
               min=0.0, max=1.0),
     ParamSpec('encoder_noise_deg', 0.0, 'Encoder noise, 1 sigma.', min=0.0, max=1.0),
     ParamSpec('seed', 0, 'Random seed of the encoder noise.', min=0, max=2**31 - 1),
-    ParamSpec('rigid_inertia', 1.0, 'Rigid model: inertia J (eq 2.1), N m s^2/rad.',
+    ParamSpec('rigid_inertia', 1.0, 'Rigid model: inertia J (eq 2.1), N m s^2/rad. Without '
+              'the velocity loop changed at rest only (below 1 mdeg/s).',
               min=1e-6, max=1e9),
     ParamSpec('rigid_ko', 20.0, 'Rigid model: velocity-loop gain ko (eq 2.3), N m s; ko / J '
-              'at most 1e6 rad/s.',
+              'at most 1e6 rad/s. Without the velocity loop unused (taken, in force once the '
+              'loop is on).',
               min=1e-6, max=1e12),
     ParamSpec('initial_az_deg', 0.0, 'Azimuth at start (deg).', min=-360.0, max=360.0,
               read_only=True),
@@ -142,7 +145,9 @@ PARAMS = [
               read_only=True),
     ParamSpec('command_timeout_s', 0.2, 'Brake when no velocity command arrived for this long.',
               min=0.01, max=60.0),
-    ParamSpec('wind_timeout_s', 1.0, 'Wind disturbance older than this is dropped (zero wind). '
+    # (default 2 s, above the wind's 1-s sample period at its 1-Hz minimum: the 1-s default
+    # broke its own rule there, review-A, 4)
+    ParamSpec('wind_timeout_s', 2.0, 'Wind disturbance older than this is dropped (zero wind). '
               'Must be at least two servo periods and exceed the wind\'s sample period '
               '(1 / wind_disturbance output_rate_hz, default 50 Hz: 0.02 s; 1 s at its 1-Hz '
               'minimum): a shorter one drops the wind between two of its samples.',
