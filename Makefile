@@ -29,11 +29,14 @@ SOURCES := $(shell find src antenna_interfaces -type f -not -path '*/__pycache__
 all: install
 
 # uv (from PyPI) installs the same versions as pip in a fifth of the time (8 s against 42 s
-# here, on a clean cache); plain pip is the fallback where uv cannot be had.
+# here, on a clean cache); plain pip is the fallback where uv cannot be had. uv compiles the
+# bytecode at install as pip does (--compile-bytecode): without it, where PYTHONDONTWRITEBYTECODE
+# is set, every node start compiled scipy & co. from source (> 30 s on a loaded machine: a loop
+# test's nodes were still importing when it gave up).
 $(VENV)/.deps-stamp: Makefile
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PIP) install -q --upgrade pip uv
-	$(VENV)/bin/uv pip install -q --python $(PY) $(ROS_WHEELS) $(PY_DEPS) \
+	$(VENV)/bin/uv pip install -q --compile-bytecode --python $(PY) $(ROS_WHEELS) $(PY_DEPS) \
 	  || $(PIP) install -q $(ROS_WHEELS) $(PY_DEPS)
 	@touch $@
 

@@ -7,8 +7,13 @@ import pytest
 
 # Every process of the suite keeps DDS discovery on this machine: LOCALHOST forced, no peers,
 # profiles or discovery server (review helper-175 F4; scripts/isolated does it for make test)
-from antenna_pointing.demo import force_local_discovery  # noqa: E402
+from antenna_pointing.demo import cwd_profile_reason, force_local_discovery  # noqa: E402
 
+# (and a Fast DDS default profile file in the working directory, which every node started
+# inherits, refused as scripts/isolated does: review-B F6)
+_CWD_PROFILE = cwd_profile_reason()
+if _CWD_PROFILE:
+    raise pytest.UsageError(f'error: {_CWD_PROFILE}')
 force_local_discovery(os.environ)
 # One BLAS thread per process (as the nodes take, antenna_pointing/nodes/__init__.py): two
 # workers on two CPUs with OpenBLAS's spinning threads ran the core tests 200 s instead of 140 s.

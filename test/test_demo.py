@@ -4,6 +4,8 @@ from __future__ import annotations
 import math
 import os
 import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -43,6 +45,16 @@ def test_drive_summary(capsys):
     assert 'linear' in capsys.readouterr().out
 
 
+def _forced(env: dict) -> dict:
+    """``env`` without what force_local_discovery always sets, after checking it: the
+    middleware and the loopback-only profile named by both profile variables (review-B F4, F5)."""
+    assert env.pop('RMW_IMPLEMENTATION') == demo.RMW
+    prof = env.pop('FASTRTPS_DEFAULT_PROFILES_FILE')
+    assert env.pop('FASTDDS_DEFAULT_PROFILES_FILE') == prof
+    assert Path(prof).read_text() == demo.LOCAL_PROFILE_XML
+    return env
+
+
 def test_the_tools_keep_their_ros_traffic_local():
     """Audit (helper-72, high): a bare `python -m antenna_pointing.bench` or `.demo` ran in
     domain 0 and its own monitors used the default (subnet) discovery: the tools now set
@@ -54,7 +66,7 @@ def test_the_tools_keep_their_ros_traffic_local():
     assert 5 <= int(env['ROS_DOMAIN_ID']) <= 94
     env = {'ROS_DOMAIN_ID': '42', 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
     keep_ros_local(env)
-    assert env == {'ROS_DOMAIN_ID': '42', 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
+    assert _forced(env) == {'ROS_DOMAIN_ID': '42', 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
 
 
 def test_machine_probes_are_collected_after_their_run():
@@ -203,8 +215,8 @@ def test_the_tools_force_localhost_discovery_and_drop_the_peer_variables(capsys,
            'FASTDDS_DEFAULT_PROFILES_FILE': '/etc/fastdds.xml', 'ROS_DOMAIN_ID': '0',
            'HOME': '/root'}
     keep_ros_local(env)
-    assert env == {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_DOMAIN_ID': '0',
-                   'HOME': '/root'}
+    assert _forced(env) == {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_DOMAIN_ID': '0',
+                            'HOME': '/root'}
     err = capsys.readouterr().err.splitlines()
     assert len(err) == 1, err
     for said in ('ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET', 'ROS_STATIC_PEERS=192.168.1.20',
@@ -214,7 +226,7 @@ def test_the_tools_force_localhost_discovery_and_drop_the_peer_variables(capsys,
     # nothing overridden: nothing said
     env = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_DOMAIN_ID': '7'}
     keep_ros_local(env)
-    assert env == {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_DOMAIN_ID': '7'}
+    assert _forced(env) == {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_DOMAIN_ID': '7'}
     assert capsys.readouterr().err == ''
     # start_nodes forces it too, in the environment of every node it starts
     started = []
@@ -322,12 +334,13 @@ def test_the_tools_drop_the_discovery_server_and_refuse_a_profile_in_their_direc
     file."""
     from antenna_pointing.demo import keep_ros_local
     env = {'ROS_DISCOVERY_SERVER': '10.99.99.99:11811', 'ROS_SUPER_CLIENT': 'TRUE',
-           'FASTDDS_ENVIRONMENT_FILE': '/etc/fastdds_env.json', 'ROS_DOMAIN_ID': '3'}
+           'FASTDDS_ENVIRONMENT_FILE': '/etc/fastdds_env.json', 'ROS_DOMAIN_ID': '3',
+           'ROS2_EASY_MODE': '10.99.99.98'}
     keep_ros_local(env)
-    assert env == {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_DOMAIN_ID': '3'}
+    assert _forced(env) == {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_DOMAIN_ID': '3'}
     err = capsys.readouterr().err
     assert all(v in err for v in ('ROS_DISCOVERY_SERVER', 'ROS_SUPER_CLIENT',
-                                  'FASTDDS_ENVIRONMENT_FILE'))
+                                  'FASTDDS_ENVIRONMENT_FILE', 'ROS2_EASY_MODE'))
     started = []
 
     class Popen:
@@ -358,3 +371,96 @@ def test_the_tools_drop_the_discovery_server_and_refuse_a_profile_in_their_direc
                        capture_output=True, text=True, cwd=tmp_path,
                        env={**os.environ, 'ROS_DISCOVERY_SERVER': '10.9.9.9'})
     assert r.returncode == 0 and r.stdout.strip() == '[]', (r.stdout, r.stderr)
+
+
+def test_the_profile_is_reused_and_another_middleware_or_profile_overridden(capsys):
+    """Review-B F4/F5: the tools' environment names one loopback-only profile, kept by a later
+    call (a node's or a pytest worker's environment inherits it: no note, no new file); a
+    user's profile or another middleware (rmw_zenoh ignores the discovery range) is
+    overridden and said."""
+    env = {}
+    demo.force_local_discovery(env)
+    prof = env['FASTRTPS_DEFAULT_PROFILES_FILE']
+    again = dict(env)
+    assert demo.force_local_discovery(again) == [] and again == env
+    other = tempfile_with(demo.LOCAL_PROFILE_XML.replace('127.0.0.1', '0.0.0.0'))
+    env = {'FASTRTPS_DEFAULT_PROFILES_FILE': other, 'RMW_IMPLEMENTATION': 'rmw_zenoh_cpp'}
+    said = demo.force_local_discovery(env)
+    assert f'FASTRTPS_DEFAULT_PROFILES_FILE={other}' in said
+    assert 'RMW_IMPLEMENTATION=rmw_zenoh_cpp' in said
+    assert env['FASTRTPS_DEFAULT_PROFILES_FILE'] not in (other, prof)
+    assert _forced(env) == {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
+
+
+def test_isolated_names_the_same_loopback_profile_and_middleware():
+    """scripts/isolated points both profile variables at scripts/dds_localhost.xml, the text
+    of demo.LOCAL_PROFILE_XML (which the tools then keep: no note), forces the middleware and
+    unsets ROS2_EASY_MODE (review-B F4, F5, F7)."""
+    xml = ISOLATED.parent / 'dds_localhost.xml'
+    assert xml.read_text() == demo.LOCAL_PROFILE_XML
+    r = subprocess.run([str(ISOLATED), 'sh', '-c', 'echo "$FASTRTPS_DEFAULT_PROFILES_FILE '
+                        '$FASTDDS_DEFAULT_PROFILES_FILE $RMW_IMPLEMENTATION [$ROS2_EASY_MODE]"'],
+                       capture_output=True, text=True,
+                       env={**os.environ, 'ROS2_EASY_MODE': '10.9.9.9',
+                            'RMW_IMPLEMENTATION': 'rmw_zenoh_cpp'})
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == [str(xml.resolve())] * 2 + ['rmw_fastrtps_cpp', '[]'], r.stdout
+    assert 'ROS2_EASY_MODE' in r.stderr and 'rmw_zenoh_cpp' in r.stderr
+    env = {'FASTRTPS_DEFAULT_PROFILES_FILE': str(xml.resolve()), 'RMW_IMPLEMENTATION': demo.RMW}
+    assert demo.force_local_discovery(env) == []
+    assert env['FASTDDS_DEFAULT_PROFILES_FILE'] == str(xml.resolve())
+
+
+def tempfile_with(text: str) -> str:
+    import tempfile
+    fd, path = tempfile.mkstemp(prefix='antenna_pointing_dds_', suffix='.xml')
+    with os.fdopen(fd, 'w') as f:
+        f.write(text)
+    return path
+
+
+def _udp_binds(pid: int) -> list[tuple[str, int]]:
+    """The (address, port) of every IPv4 UDP socket of process ``pid`` (/proc/net/udp)."""
+    inodes = set()
+    for fd in Path(f'/proc/{pid}/fd').iterdir():
+        try:
+            link = os.readlink(fd)
+        except OSError:
+            continue
+        if link.startswith('socket:['):
+            inodes.add(link[8:-1])
+    out = []
+    for line in Path(f'/proc/{pid}/net/udp').read_text().splitlines()[1:]:
+        f = line.split()
+        if f[9] in inodes:
+            addr, port = f[1].split(':')
+            ip = '.'.join(str(int(addr[i:i + 2], 16)) for i in (6, 4, 2, 0))
+            out.append((ip, int(port, 16)))
+    return out
+
+
+@pytest.mark.integration
+def test_the_tools_participants_listen_on_loopback_only():
+    """Review-B F4: with LOCALHOST discovery alone a participant's receive sockets were bound
+    to 0.0.0.0 (a remote participant unicasting to this host was answered where no private
+    network namespace is). Under the tools' profile every socket that Fast DDS binds to a
+    port of its own (the RTPS ports, 7400 + 250 d + ...) is bound to 127.0.0.1; what is left on
+    0.0.0.0 has a port the kernel gave it from the ephemeral range (a send socket)."""
+    env = dict(os.environ)
+    demo.force_local_discovery(env)
+    env['ROS_DOMAIN_ID'] = str(60 + os.getpid() % 30)
+    code = ('import rclpy, sys, time\nrclpy.init()\nn = rclpy.create_node("bind_probe")\n'
+            'print("ready", flush=True)\nsys.stdin.readline()\n')
+    p = subprocess.Popen([sys.executable, '-c', code], env=env, stdin=subprocess.PIPE,
+                         stdout=subprocess.PIPE, text=True)
+    try:
+        assert p.stdout.readline().strip() == 'ready'
+        time.sleep(0.5)
+        binds = _udp_binds(p.pid)
+    finally:
+        p.communicate('\n', timeout=20)
+    lo, hi = (int(x) for x in Path('/proc/sys/net/ipv4/ip_local_port_range').read_text().split())
+    d = int(env['ROS_DOMAIN_ID'])
+    rtps = [b for b in binds if 7400 + 250 * d <= b[1] < 7400 + 250 * (d + 1)]
+    assert rtps and all(ip == '127.0.0.1' for ip, _ in rtps), binds
+    assert all(ip == '127.0.0.1' or lo <= port <= hi for ip, port in binds), binds

@@ -126,9 +126,83 @@ def default_params_file() -> Path | None:
 #: peers or interfaces, a Fast DDS discovery server or the environment file that can name
 #: one: ROS_AUTOMATIC_DISCOVERY_RANGE does not override those; review helper-171 F1 sent
 #: discovery to 10.99.99.99:11811 with it LOCALHOST): removed, as scripts/isolated does.
+#: ROS2_EASY_MODE: Fast DDS 3.x's discovery server at an address (review-B, F7).
 OFF_MACHINE_VARS = ('ROS_STATIC_PEERS', 'CYCLONEDDS_URI', 'FASTRTPS_DEFAULT_PROFILES_FILE',
                     'FASTDDS_DEFAULT_PROFILES_FILE', 'ROS_DISCOVERY_SERVER', 'ROS_SUPER_CLIENT',
-                    'FASTDDS_ENVIRONMENT_FILE')
+                    'FASTDDS_ENVIRONMENT_FILE', 'ROS2_EASY_MODE')
+#: The middleware the venv ships and whose settings are handled here (review-B, F5: another
+#: one, from a sourced /opt/ros, has its own peer settings, and rmw_zenoh ignores the range)
+RMW = 'rmw_fastrtps_cpp'
+#: The Fast DDS profile the tools' processes and the nodes they start run with: UDP on the
+#: loopback interface only, and shared memory (review-B, F4: LOCALHOST discovery alone leaves
+#: the participants' receive sockets bound to 0.0.0.0, where a remote participant unicasting
+#: to this host is answered; with it they are bound to 127.0.0.1). Written to a file of this
+#: process (:func:`local_profile_file`) and named by both profile variables (2.x, 3.x).
+LOCAL_PROFILE_XML = """<?xml version="1.0" encoding="UTF-8" ?>
+<!-- antenna_pointing: DDS on this machine only (UDP on loopback, shared memory) -->
+<dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <profiles>
+    <transport_descriptors>
+      <transport_descriptor>
+        <transport_id>antenna_pointing_udp_loopback</transport_id>
+        <type>UDPv4</type>
+        <interfaceWhiteList><address>127.0.0.1</address></interfaceWhiteList>
+      </transport_descriptor>
+      <transport_descriptor>
+        <transport_id>antenna_pointing_shm</transport_id>
+        <type>SHM</type>
+      </transport_descriptor>
+    </transport_descriptors>
+    <participant profile_name="antenna_pointing_localhost" is_default_profile="true">
+      <rtps>
+        <userTransports>
+          <transport_id>antenna_pointing_udp_loopback</transport_id>
+          <transport_id>antenna_pointing_shm</transport_id>
+        </userTransports>
+        <useBuiltinTransports>false</useBuiltinTransports>
+      </rtps>
+    </participant>
+  </profiles>
+</dds>
+"""
+PROFILE_VARS = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
+_PROFILE_PREFIX = 'antenna_pointing_dds_'
+
+
+def _is_local_profile(path: str | None) -> bool:
+    """Whether ``path`` holds :data:`LOCAL_PROFILE_XML` and only its owner (this user or root)
+    can change it: a file of :func:`local_profile_file` or the repository's
+    scripts/dds_localhost.xml that scripts/isolated names."""
+    import stat
+    if not path:
+        return False
+    try:
+        st = os.lstat(path)
+        if (not stat.S_ISREG(st.st_mode) or st.st_uid not in (os.getuid(), 0)
+                or st.st_mode & (stat.S_IWGRP | stat.S_IWOTH)):
+            return False
+        return Path(path).read_text() == LOCAL_PROFILE_XML
+    except (OSError, UnicodeDecodeError):
+        return False
+
+
+def local_profile_file() -> str:
+    """A file holding :data:`LOCAL_PROFILE_XML`, private to this process (mkstemp, mode 0600),
+    removed when it exits; its children (the nodes, pytest workers) inherit its name and use
+    it, as long as this process runs."""
+    import atexit
+    import tempfile
+    fd, path = tempfile.mkstemp(prefix=_PROFILE_PREFIX, suffix='.xml')
+    with os.fdopen(fd, 'w') as f:
+        f.write(LOCAL_PROFILE_XML)
+
+    def _remove(p=path):
+        try:
+            os.unlink(p)
+        except OSError:
+            pass
+    atexit.register(_remove)
+    return path
 #: Profile files Fast DDS loads from the working directory, whatever the environment says
 #: (2.x: the first; 3.x: the second). The tool refuses to run its own participants or start
 #: nodes in a directory holding one (review helper-171 F1).
@@ -148,9 +222,10 @@ def cwd_profile_reason(cwd: Path | None = None) -> str | None:
 
 
 def force_local_discovery(environ) -> list[str]:
-    """``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` forced and :data:`OFF_MACHINE_VARS` removed
-    from `environ`; returns what was overridden (``NAME=value``), empty when nothing was (an
-    empty value is replaced without a note). The project's network rule is absolute: a shell
+    """``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and ``RMW_IMPLEMENTATION`` (:data:`RMW`)
+    forced, :data:`OFF_MACHINE_VARS` removed from `environ` and the profile variables pointed
+    at the loopback-only profile (:data:`LOCAL_PROFILE_XML`); returns what was overridden
+    (``NAME=value``), empty when nothing was (an empty value is replaced without a note). The project's network rule is absolute: a shell
     with a usual ROS setup (SUBNET, static peers, a Cyclone profile) put a bare `python -m
     antenna_pointing.demo` / `.bench` and all six nodes on the subnet, where setdefault kept
     the user's values (audit helper-161, L2)."""
@@ -159,17 +234,27 @@ def force_local_discovery(environ) -> list[str]:
     if rng not in (None, '', 'LOCALHOST'):
         changed.append(f'ROS_AUTOMATIC_DISCOVERY_RANGE={rng}')
     environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    rmw = environ.get('RMW_IMPLEMENTATION')
+    if rmw not in (None, '', RMW):
+        changed.append(f'RMW_IMPLEMENTATION={rmw}')
+    environ['RMW_IMPLEMENTATION'] = RMW
+    ours = environ.get(PROFILE_VARS[0])
+    ours = ours if _is_local_profile(ours) else None   # (an earlier call's, or a parent's)
     for var in OFF_MACHINE_VARS:
         val = environ.pop(var, None)
-        if val:
+        if val and not (var in PROFILE_VARS and val == ours):
             changed.append(f'{var}={val}')
+    ours = ours or local_profile_file()
+    for var in PROFILE_VARS:
+        environ[var] = ours
     return changed
 
 
 def _say_overridden(changed: list[str]) -> None:
     if changed:
         print(f'antenna_pointing: DDS kept on this machine: overridden {", ".join(changed)} '
-              '(ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, the peer and profile variables unset)',
+              f'(ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, RMW_IMPLEMENTATION={RMW}, the peer '
+              'variables unset, a loopback-only Fast DDS profile)',
               file=sys.stderr)
 
 
