@@ -45,7 +45,7 @@
     cpp_kv: 6.0
     cpp_beta: 30.0
     cpp_accel_fraction: 0.5      # core.lmt.CPP_LL: the LL loop needs the margin
-    #                              (with ko 0.93 above the no-overshoot bound 2 a/v_max = 0.5:
+    #                              (with ko 0.93 above the no-overshoot bound ~2 a/v_max = 0.5:
     #                              position_controller WARNs, large steps overshoot; README)
     rate_limit_deg_s: 1.0
     accel_limit_deg_s2: 0.5

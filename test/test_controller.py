@@ -228,7 +228,9 @@ def test_cpp_no_overshoot_bound_separates_large_step_overshoot(accel, rate):
     and 0.8 deg/s, Fig. 11.5). Just below the bound no large step overshoots; above it they
     all do, by several ticks of travel, and the preprocessed command comes back."""
     bound = cpp_no_overshoot_ko(accel, rate)
-    assert bound == pytest.approx(2.0 * accel / (rate + accel * 0.02))
+    # (review-B F3: the discrete stop; within 2e-5 of 2 a/(v_max + a dt) at these limits,
+    # v_max / (a dt) = 111.1 or 200)
+    assert bound == pytest.approx(2.0 * accel / (rate + accel * 0.02), rel=1e-4)
     for step in (1.5 * rate ** 2 / accel, 10.0, 30.0):     # large: each reaches v_max
         over, _ = _cpp_step_overshoot(0.97 * bound, accel, rate, step)
         assert over <= 1e-6, (step, over)
@@ -252,6 +254,63 @@ def test_cpp_book_gains_within_the_bound_and_high_gain_warned():
     for reason in (cpp.validate({"ko": 60.0, "kv": 50.0}),
                    PIAxisController(0.02).validate({"cpp_ko": 60.0, "cpp_kv": 50.0})):
         assert reason and "linearly stable" in reason and "a stable CPP" not in reason
+
+
+def test_cpp_stop_distance_is_the_discrete_deceleration():
+    """Review-B F3: the stop from u at the acceleration limit, one step of a dt a tick, is
+    dt sum_{j<m} (u - j a dt), m = ceil(u / (a dt)) (u dt for u <= a dt): as a profile at
+    the limit travels it, u^2 / (2 a) + u dt / 2 only at integer u / (a dt), short of it by
+    up to a dt^2 / 8 between."""
+    from antenna_pointing.core.controller import cpp_stop_distance_deg
+    for u, a, dt in [(0.116, 0.83, 0.1), (0.8, 0.36, 0.02), (0.05, 0.83, 0.1), (3.0, 0.2, 0.001),
+                     (0.166, 0.83, 0.1)]:
+        travel, w = 0.0, u
+        while w > 0.0:
+            travel += w * dt
+            w -= a * dt
+        assert cpp_stop_distance_deg(u, a, dt) == pytest.approx(travel, rel=1e-9)
+        cont = u * u / (2 * a) + u * dt / 2
+        assert cont - 1e-12 <= travel <= cont + a * dt * dt / 8 + 1e-12
+    assert cpp_stop_distance_deg(0.166, 0.83, 0.1) == pytest.approx(0.166 ** 2 / 1.66 + 0.0083)
+    assert cpp_stop_distance_deg(0.05, INF, 0.1) == pytest.approx(0.005)
+
+
+def test_cpp_bound_takes_the_discrete_stop():
+    """Review-B F3: at v_max 0.116 deg/s, a 0.83 deg/s^2, dt 0.1 s (v_max / (a dt) = 1.4) the
+    per-tick stop v^2 / 2a + v dt / 2 gave a bound of 8.34: ko 8.277 passed without a WARN
+    and a 33.19-mdeg step overshot 0.41 mdeg. The discrete stop gives 7.79, the WARN fires,
+    and just below it no step overshoots. At the book's limits (0.36 deg/s^2, 0.8 deg/s,
+    0.02 s) the bound stays 0.892, above its 0.88 (Fig. 11.4-11.5)."""
+    v, a, dt = 0.116, 0.83, 0.1
+    bound = cpp_no_overshoot_ko(a, v, dt)
+    assert bound == pytest.approx(v / (0.1 * (2 * v - a * dt)), rel=1e-12)    # m = 2 ticks
+    assert bound == pytest.approx(7.785, abs=1e-3)
+    w = cpp_overshoot_warning(8.277, a, v, kv=0.0, beta=1.1, dt_s=dt)
+    assert "8.277 above" in w and "7.79" in w and "Fig. 11.4-11.5" in w, w
+    over, _ = _cpp_step_overshoot(8.277, a, v, 0.03319, dt=dt, t_s=20.0, kv=0.0, beta=1.1)
+    assert over > 4e-4, over
+    assert cpp_overshoot_warning(0.99 * bound, a, v, dt_s=dt) == ""
+    for step in np.geomspace(1e-3, 2.0, 60):
+        over, _ = _cpp_step_overshoot(0.99 * bound, a, v, float(step), dt=dt,
+                                      t_s=float(step) / v + 20.0, kv=0.0)
+        assert over <= 1e-12, (step, over)
+    assert 0.88 < cpp_no_overshoot_ko(0.36, 0.8, 0.02) == pytest.approx(0.892, abs=5e-4)
+
+
+def test_cpp_small_error_gain_above_one_tick_is_warned():
+    """Review-B F2: eq 11.6, e_i = alpha e_{i-1} with alpha = 1 - dt k: no overshoot only for
+    0 < alpha < 1; for -1 < alpha < 0 the transient oscillates. The CPP accepts dt (ko + kv)
+    < 2 (linear stability), so 1 < dt (ko + kv) < 2 overshot with no WARN: the 34-m's limits
+    at a 10-Hz servo rate with ko 0.8, kv 12, beta 100 (dt (ko + kv) = 1.28) overshoot a
+    5-mdeg step by 0.17 mdeg. Now WARNed, saying why; dt (ko + kv) <= 1 is not this WARN."""
+    ko, kv, beta, v, a, dt = 0.8, 12.0, 100.0, 0.8, 0.36, 0.1
+    assert CommandPreprocessor(dt, ko=ko, kv=kv, beta=beta).validate({"ko": ko}) is None
+    w = cpp_overshoot_warning(ko, a, v, kv=kv, beta=beta, dt_s=dt)
+    assert "dt (ko + kv) = 1.28 > 1" in w and "eq 11.6" in w and "alpha" in w, w
+    over, _ = _cpp_step_overshoot(ko, a, v, 0.005, dt=dt, t_s=20.0, kv=kv, beta=beta)
+    assert over > 1e-4, over
+    w = cpp_overshoot_warning(ko, a, v, kv=9.2, beta=beta, dt_s=dt)      # dt k = 1.0
+    assert "eq 11.6" not in w, w
 
 
 # ------------------------------------------------------------------ anti-windup (eq 11.8)

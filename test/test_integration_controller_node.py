@@ -388,7 +388,8 @@ def test_drives_slower_than_the_controller_plans_are_planned_with(driver):
 
 
 def test_a_cpp_gain_above_the_no_overshoot_bound_is_a_warning(driver):
-    """cpp_ko above 2 a/v_max of the CPP's limits (0.9 at 0.36 deg/s^2, 0.8 deg/s; book
+    """cpp_ko above v_max/D(v_max) of the CPP's limits (D the discrete stop, review-B F3;
+    ~2 a/(v_max + a dt): 0.892 at 0.36 deg/s^2, 0.8 deg/s; book
     0.88, Fig. 11.4-11.5) passes eq 11.6's dt (ko + kv) < 2 but large steps overshoot and
     limit-cycle: cpp_ko 2 overshot a 10-deg slew by 0.5 deg with every node OK (audit
     helper-160, F3). Accepted (the book shows the high-gain case), WARN on /diagnostics naming
@@ -404,7 +405,7 @@ def test_a_cpp_gain_above_the_no_overshoot_bound_is_a_warning(driver):
     d.tick(2, az=0.0, el=45.0)
     st, _ = _diag(d)
     assert st.level == DiagnosticStatus.WARN, st.message
-    assert 'cpp_ko 2 above' in st.message and 'bound 2 a/(v_max + a dt) = 0.892 ' in st.message
+    assert 'cpp_ko 2 above' in st.message and 'bound v_max/D(v_max) = 0.892 ' in st.message
     assert 'overshoot and limit-cycle (Fig. 11.4-11.5)' in st.message
     assert all(r.successful for r in d.set(cpp=False))
     d.tick(2, az=0.0, el=45.0)

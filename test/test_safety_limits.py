@@ -600,6 +600,53 @@ def test_the_braking_lag_follows_type_and_cpp_switches():
     assert bank.axes['el'].limiter.lag_s == lag['el']
 
 
+@pytest.mark.parametrize('change', [dict(cpp=False), dict(controller_type='pid')])
+def test_the_braking_lag_model_is_made_in_validate_not_in_the_tick(change):
+    """Review-B F1: with stability_guard false the shipped PI + CPP makes no design model at
+    the start; the first change that takes the braking lag (cpp false, controller_type pid)
+    built it inside apply, in a servo tick (276 ms on the 34-m), and a model factory that
+    raised (a bad design_model_file) had validate accept the change and apply refuse it at
+    the tick (an apply fault). Now validate (the parameter thread) makes it, apply only reads
+    the lags, and a model that cannot be made is a refusal with its reason."""
+    from antenna_pointing.core.switching import velocity_loop_lag_s
+    v = dict(node_values(), stability_guard=False)
+    assert v['controller_type'] == 'pi' and v['cpp']
+    calls = []
+
+    def counting(a):
+        calls.append(a)
+        return design_model_builtin('dsn34m', a, DT)
+
+    bank = ControllerBank(DT, v, counting)
+    for a in ('az', 'el'):
+        bank.set_position_limits(a, -270.0 if a == 'az' else 0.0, 270.0 if a == 'az' else 90.0)
+    assert calls == []                                          # none needed yet
+    new = dict(bank._values, **change)
+    reason, staged = bank.validate(new, change)
+    assert reason is None, reason
+    assert sorted(calls) == ['az', 'el']                        # made here, once each
+    made = len(calls)
+    bank.apply(new, change, staged)
+    assert len(calls) == made                                   # not in the tick
+    want = {a: velocity_loop_lag_s(design_model_builtin('dsn34m', a, DT)) for a in ('az', 'el')}
+    assert {a: bank.axes[a].limiter.lag_s for a in ('az', 'el')} == want
+    assert min(want.values()) > 1.0
+
+    def bad(a):
+        raise ValueError('no such file x.npz')
+
+    bank = ControllerBank(DT, v, bad)
+    for a in ('az', 'el'):
+        bank.set_position_limits(a, -270.0 if a == 'az' else 0.0, 270.0 if a == 'az' else 90.0)
+    new = dict(bank._values, **change)
+    reason, staged = bank.validate(new, change)
+    assert reason and 'no such file x.npz' in reason and 'braking' in reason, reason
+    assert bank.axes['az'].limiter.lag_s == 0.0 and bank._values['cpp']
+    # the PI + CPP needs no model: its changes still go through
+    reason, _ = bank.validate(dict(bank._values, cpp_ko=0.8), {'cpp_ko': 0.8})
+    assert reason is None, reason
+
+
 # -- review helper-173 F2: the lag from the lightly damped modes of A, capped --------------------
 def _with_pair(m, f_hz: float, zeta: float):
     """Design model ``m`` with a (discrete) modal pair of ``f_hz`` and damping ``zeta`` added

@@ -101,25 +101,53 @@ CPP_KO_STALL = ("must be > 0: the CPP gain ko + kv exp(-beta |e|) tends to ko fo
 CPP_LINEAR_ONLY = "for a linearly stable CPP (eq 11.6, |1 - dt k| < 1; not the large-step bound)"
 
 
+def cpp_stop_distance_deg(u_deg_s: float, accel_limit_deg_s2: float,
+                          dt_s: float = DEFAULT_DT_S) -> float:
+    """The least travel (deg) of a CPP profile that moves at ``u`` this tick and then slows
+    at its acceleration limit ``a`` (its output steps by at most ``a dt`` a tick, eq 11.1):
+    ``dt sum_{j<m} (u - j a dt)``, ``m = ceil(u / (a dt))`` ticks, i.e. ``u dt`` for
+    ``u <= a dt``. It equals ``u^2 / (2 a) + u dt / 2`` only when ``u / (a dt)`` is an
+    integer and exceeds it by up to ``a dt^2 / 8`` between (review-B F3: that formula missed
+    a 0.41-mdeg overshoot at u / (a dt) = 1.4). ``a = inf``: ``u dt``."""
+    u, dt = float(u_deg_s), float(dt_s)
+    if u <= 0.0:
+        return 0.0
+    du = float(accel_limit_deg_s2) * dt
+    if not math.isfinite(du) or u <= du:
+        return u * dt
+    m = math.ceil(u / du)
+    return dt * (m * u - du * m * (m - 1) / 2.0)
+
+
 def cpp_no_overshoot_ko(accel_limit_deg_s2: float, rate_limit_deg_s: float,
                         dt_s: float = DEFAULT_DT_S) -> float:
     """The largest CPP constant gain ``ko`` at which a large step decelerates without overshoot:
-    ``2 a_cpp / (v_max + a_cpp dt)`` (the CPP's own acceleration and rate limits, its tick).
+    ``v_max / D(v_max)``, with ``D`` the discrete stop of :func:`cpp_stop_distance_deg` (the
+    CPP's own acceleration and rate limits, its tick).
 
     Why (audit helper-160): for a large error the CPP gain is ``ko`` (eq 11.7) and the profile
-    cruises at ``v_max`` until ``ko e < v_max``; from there the linear law ``u = ko e`` would
-    stop it within ``e = v_max / ko``, but the acceleration limit needs ``v_max^2 / (2 a_cpp)``
-    plus half a tick of travel ``v_max dt / 2`` (the profile steps once per tick: review
-    helper-177 F2, 4.8 mdeg missed at a = 10 deg/s^2 without it). Above the bound the profile
-    passes the step and comes back, and large steps overshoot and limit-cycle: the book's
-    "constant gain ki = 6 ... for large steps the CPP exhibits limit cycling" (Ch. 11.1.1) and
-    its Fig. 11.4-11.5 ("alpha = 0.9 was chosen. For this acceleration the gain ko = 0.88
-    produces no overshoot"). At the book's 0.9 * 0.4 = 0.36 deg/s^2, 0.8 deg/s and 0.02 s the
-    bound is 0.892. Only eq 11.6's ``dt (ko + kv) < 2`` is enforced: a gain above this bound
-    is allowed (the book shows the high-gain case) and warned about (position_controller
-    /diagnostics)."""
-    a, v = float(accel_limit_deg_s2), float(rate_limit_deg_s)
-    return 2.0 * a / (v + a * float(dt_s))
+    cruises at ``v_max`` until ``ko e < v_max``; from there the linear law ``u = ko e`` (eq
+    11.4) asks to stop within ``e = v_max / ko``, and the acceleration limit can stop it only
+    in ``D(v_max)``; below the cruise ``D(u) / u`` only falls, so ``ko D(v_max) <= v_max`` is
+    the whole condition (and the profile, at or ahead of that law, then never passes the
+    step). Relation to ``2 a / (v_max + a dt)`` (``v_max^2 / (2 a) + v_max dt / 2``, the
+    continuous stop plus half a tick: review helper-177 F2): the same when ``x = v_max /
+    (a dt)`` is an integer, else below it by the factor ``1 / (1 + (a dt)^2 f (1 - f) /
+    (v_max (v_max + a dt)))``, ``f = ceil(x) - x``, and for ``v_max < a dt`` it is ``1 / dt``
+    (eq 11.6's alpha = 1 - dt ko >= 0), where the old formula was above ``1 / dt`` (review-B
+    F3: 8.28 passed at 0.116 deg/s, 0.83 deg/s^2, 0.1 s where the bound is 7.79). Above the
+    bound the profile passes the step and comes back, and large steps overshoot and
+    limit-cycle: the book's "constant gain ki = 6 ... for large steps the CPP exhibits limit
+    cycling" (Ch. 11.1.1) and its Fig. 11.4-11.5 ("alpha = 0.9 was chosen. For this
+    acceleration the gain ko = 0.88 produces no overshoot"). At the book's 0.9 * 0.4 = 0.36
+    deg/s^2, 0.8 deg/s and 0.02 s the bound is 0.892 (x = 111.1: 2 a / (v_max + a dt) to
+    2e-5). Only eq 11.6's ``dt (ko + kv) < 2`` is enforced: a gain above this bound is allowed
+    (the book shows the high-gain case) and warned about (position_controller /diagnostics).
+    ``v_max = inf``: 0; ``a = inf``: ``1 / dt``."""
+    a, v, dt = float(accel_limit_deg_s2), float(rate_limit_deg_s), float(dt_s)
+    if not math.isfinite(v):
+        return 0.0
+    return v / cpp_stop_distance_deg(v, a, dt)
 
 
 #: the largest error (deg) :func:`cpp_deceleration_excess` looks at: beyond any step an
@@ -131,48 +159,70 @@ CPP_EXCESS_MAX_ERROR_DEG = 1000.0
 def cpp_deceleration_excess(ko: float, kv: float, beta: float, accel_limit_deg_s2: float,
                             rate_limit_deg_s: float,
                             dt_s: float = DEFAULT_DT_S) -> tuple[float, float]:
-    """The worst ``(u^2 / (2 a) + u dt / 2) / e`` over the errors ``e`` of a decelerating
-    profile, ``u = min(k(e) e, v_max)`` with the eq 11.7 gain ``k(e) = ko + kv exp(-beta e)``,
-    and the error ``e`` (deg) where it is. Above 1 the profile asks a deceleration the limit
-    cannot give there: the per-tick accel-limited stop from ``u`` needs ``u^2 / (2 a) +
-    u dt / 2 <= e`` (:func:`cpp_no_overshoot_ko`'s argument at every error, not only where the
-    cruise ends). With ``kv = 0`` it is ``ko (v_max + a dt) / (2 a)``. Review helper-175 F2:
+    """The worst ``D(u) / e`` over the errors ``e`` of a decelerating profile, ``u = min(k(e)
+    e, v_max)`` with the eq 11.7 gain ``k(e) = ko + kv exp(-beta e)``, and the error ``e``
+    (deg) where it is; ``D`` is the discrete stop of :func:`cpp_stop_distance_deg` (review-B
+    F3: ``u^2 / (2 a) + u dt / 2`` is exact only at integer ``u / (a dt)``). Above 1 the
+    profile asks a deceleration the limit cannot give there: the law's ``u`` at ``e`` needs
+    ``D(u) <= e`` (:func:`cpp_no_overshoot_ko`'s argument at every error, not only where the
+    cruise ends); at all errors it is enough for no overshoot, as a profile held back by the
+    limit is ahead of the law. With ``kv = 0`` it is ``ko / cpp_no_overshoot_ko``; at small
+    errors (``u <= a dt``) it is ``dt k(e)``, eq 11.6's ``1 - alpha``. Review helper-175 F2:
     the ko bound alone missed kv 20 (175 mdeg on a 10-deg step) and beta 5 (222 mdeg); review
     helper-177 F1: ``u`` is clamped at ``v_max`` (where the CPP cruises: a constant 0.4 read as
-    1.8 x), the grid stops at :data:`CPP_EXCESS_MAX_ERROR_DEG`."""
+    1.8 x), the grid stops at :data:`CPP_EXCESS_MAX_ERROR_DEG`; the worst grid point is
+    refined between its neighbours (the kinks of ``D`` at ``u = j a dt``)."""
     a, v, dt = float(accel_limit_deg_s2), float(rate_limit_deg_s), float(dt_s)
     top = min(v / ko, CPP_EXCESS_MAX_ERROR_DEG) if ko > 0.0 else CPP_EXCESS_MAX_ERROR_DEG
     lo, hi, n = -7.0, math.log10(max(top, 1e-6)), 4000     # log grid, 1e-7 deg to the top
-    best = (0.0, 0.0)
-    for i in range(n + 1):
-        e = 10.0 ** (lo + (hi - lo) * i / n)
+
+    def ratio(e: float) -> tuple[float, float]:
         u = min((ko + kv * math.exp(-beta * e)) * e, v)
-        best = max(best, ((u * u / (2.0 * a) + 0.5 * u * dt) / e, e))
+        return cpp_stop_distance_deg(u, a, dt) / e, e
+
+    best, i_best = (0.0, 0.0), 0
+    for i in range(n + 1):
+        r = ratio(10.0 ** (lo + (hi - lo) * i / n))
+        if r > best:
+            best, i_best = r, i
+    for j in range(1, 200):           # between the best point's neighbours
+        best = max(best, ratio(10.0 ** (lo + (hi - lo) * (i_best - 1 + j / 100.0) / n)))
     return best
 
 
 def cpp_overshoot_warning(ko: float, accel_limit_deg_s2: float, rate_limit_deg_s: float,
                           name: str = "cpp_ko", kv: float = 0.0, beta: float = 0.0,
                           dt_s: float = DEFAULT_DT_S) -> str:
-    """'' if the CPP of gain ``ko + kv exp(-beta |e|)`` (eq 11.7) decelerates large steps
-    within its acceleration limit (:func:`cpp_deceleration_excess` <= 1; with ``kv = 0``
-    ``ko`` within :func:`cpp_no_overshoot_ko`), else why not."""
-    bound = cpp_no_overshoot_ko(accel_limit_deg_s2, rate_limit_deg_s, dt_s)
+    """'' if the CPP of gain ``ko + kv exp(-beta |e|)`` (eq 11.7) settles steps without
+    overshoot, else why not: ``dt (ko + kv) > 1`` (eq 11.6: the small-error ``alpha = 1 -
+    dt k`` is negative, an oscillatory transient; review-B F2, validation only holds ``dt (ko +
+    kv) < 2``), ``ko`` above :func:`cpp_no_overshoot_ko`, or :func:`cpp_deceleration_excess`
+    above 1."""
+    dt = float(dt_s)
+    k_small = ko + kv
+    if dt * k_small > 1.0 + 1e-9:
+        return (f"CPP small-error gain {name} + cpp_kv = {k_small:g} has dt (ko + kv) = "
+                f"{dt * k_small:.3g} > 1 (dt {dt:g} s): alpha = 1 - dt k < 0, the CPP error "
+                "changes sign each tick and steps overshoot (eq 11.6: no overshoot only for "
+                "0 < alpha < 1)")
+    bound = cpp_no_overshoot_ko(accel_limit_deg_s2, rate_limit_deg_s, dt)
     if ko > bound * (1.0 + 1e-9):
-        return (f"{name} {ko:g} above the CPP's no-overshoot bound 2 a/(v_max + a dt) = "
-                f"{bound:.3g} (a {accel_limit_deg_s2:g} deg/s^2, v_max {rate_limit_deg_s:g} "
-                "deg/s): large steps overshoot and limit-cycle (Fig. 11.4-11.5)")
+        return (f"{name} {ko:g} above the CPP's no-overshoot bound v_max/D(v_max) = "
+                f"{bound:.3g} (the discrete stop from v_max, ~2 a/(v_max + a dt); a "
+                f"{accel_limit_deg_s2:g} deg/s^2, v_max {rate_limit_deg_s:g} deg/s, dt {dt:g} s): "
+                "large steps overshoot and limit-cycle (Fig. 11.4-11.5)")
     if kv <= 0.0:
         return ""
     excess, e = cpp_deceleration_excess(float(ko), float(kv), float(beta),
                                         float(accel_limit_deg_s2), float(rate_limit_deg_s),
-                                        float(dt_s))
+                                        dt)
     if excess <= 1.0 + 1e-9:
         return ""
     k = ko + kv * math.exp(-beta * e)
     return (f"CPP gain ko + kv exp(-beta e) (cpp_ko {ko:g}, cpp_kv {kv:g}, cpp_beta {beta:g}) "
-            f"= {k:.3g} at e = {1e3 * e:.3g} mdeg asks {excess:.2g} x the acceleration limit "
-            f"{accel_limit_deg_s2:g} deg/s^2 to stop: steps overshoot (Fig. 11.4-11.5)")
+            f"= {k:.3g} at e = {1e3 * e:.3g} mdeg needs {excess:.2g} x that error to stop at "
+            f"the acceleration limit {accel_limit_deg_s2:g} deg/s^2: steps overshoot "
+            "(Fig. 11.4-11.5)")
 
 
 class RateAccelLimiter:

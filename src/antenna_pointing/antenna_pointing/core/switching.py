@@ -251,6 +251,12 @@ def braking_lag_applies(controller) -> bool:
     return False
 
 
+def braking_lag_applies_to(kind: str, values: dict) -> bool:
+    """:func:`braking_lag_applies` for the controllers a parameter set ``values`` of type
+    ``kind`` makes (before they exist: :meth:`ControllerBank.validate`)."""
+    return kind == 'pid' or (kind == 'pi' and not values.get('cpp', True))
+
+
 def make_controller(kind: str, dt_s: float, model: DesignModel | None, values: dict,
                     gains: LQGGains | None = None, y0_deg: float = 0.0, axis: str = 'az'):
     """A new axis controller of type ``kind`` (raises ValueError with a reason)."""
@@ -542,6 +548,11 @@ class ControllerBank:
         self._elevation_models_factory = elevation_models
         self._elevation_models_made = None
         self._models: dict[str, DesignModel] = {}
+        #: each axis's :func:`velocity_loop_lag_s` (its design model is fixed: design_model_file,
+        #: servo_rate_hz and single_loop are read-only), computed where the braking lag comes
+        #: to apply: at the start (:meth:`set_position_limits`), else in :meth:`validate` (the
+        #: parameter thread), so that :meth:`apply` in the servo tick only reads it (review-B F1)
+        self._lags: dict[str, float] = {}
         #: the AZ gain schedule [(el_deg, model, gains), ...] of the active model-based type
         #: (None: off), the index in use and the last elevation reading
         self._schedule: list | None = None
@@ -610,7 +621,36 @@ class ControllerBank:
         if not braking_lag_applies(controller) or self._values.get('single_loop', False) or (
                 self._model_factory is None and axis not in self._models):
             return 0.0
-        return velocity_loop_lag_s(self.model(axis))
+        return self._lag_of(axis)
+
+    def _lag_of(self, axis: str) -> float:
+        """``axis``'s :func:`velocity_loop_lag_s`, computed once (:attr:`_lags`)."""
+        if axis not in self._lags:
+            self._lags[axis] = velocity_loop_lag_s(self.model(axis))
+        return self._lags[axis]
+
+    def _lag_reason(self, kind: str, candidate: dict) -> str | None:
+        """For a ``candidate`` whose controllers take the braking lag
+        (:func:`braking_lag_applies_to`): both axes' lags computed now, in the parameter
+        thread, or why they cannot be (the design model cannot be made). Review-B F1: with
+        ``stability_guard`` false and the PI + CPP no model was made at the start; the first
+        ``cpp false`` or ``controller_type pid`` then built it inside :meth:`apply`, in a
+        servo tick (276 ms on the 34-m: 14 ticks; the LMT 50 at 1 kHz ~50), and a model
+        factory that raised (a bad design_model_file) let the set be reported successful and
+        then refused at the tick (an apply fault)."""
+        if not braking_lag_applies_to(kind, candidate) or candidate.get('single_loop', False) \
+                or (self._model_factory is None and not self._models):
+            return None
+        try:
+            for a in ('az', 'el'):
+                if self._model_factory is not None or a in self._models:
+                    self._lag_of(a)
+        except Exception as exc:         # (whatever the model factory raises: refused, said)
+            return (f'the soft-limit braking of a {kind}' + (' without CPP' if kind == 'pi'
+                                                             else '') +
+                    f' needs the velocity loop\'s lag from the design model, which could not '
+                    f'be made: {exc}')
+        return None
 
     def stability_reason(self, kind: str, values: dict) -> str | None:
         """:func:`loop_stability_reason` on both axes' design models, when the node's
@@ -768,6 +808,9 @@ class ControllerBank:
         # sound), the PID ones when the PID is or becomes active
         guard_on = candidate.get('stability_guard', True) and (
             'stability_guard' in changes or kind != self.kind)
+        reason = self._lag_reason(kind, candidate)
+        if reason:
+            return reason, None
         if not candidate.get('single_loop', False) and (   # (no PI runs single-loop)
                 any(k in changes for k in PI_KEYS) or (kind == 'pi' and guard_on)):
             reason = self.stability_reason('pi', candidate)

@@ -97,16 +97,18 @@ CONTROLLER_PARAMS = [
     ParamSpec('cpp', True, 'Command preprocessor in front of the controller (Fig. 11.1).'),
     ParamSpec('cpp_ko', 0.88, 'CPP constant gain ko of ki = ko + kv exp(-beta|e|) (eq 11.7); '
               'must be > 0 (the gain for large errors: at 0 a large step stalls, eq 11.6). '
-              'dt (cpp_ko + cpp_kv) < 2 is only the linear stability (eq 11.6): above the '
-              'no-overshoot bound 2 a/(v_max + a dt) of the CPP\'s acceleration and rate limits '
-              '(0.892 at 0.36 deg/s^2, 0.8 deg/s, 50 Hz; book: 0.88, Fig. 11.5) large steps '
-              'overshoot and '
+              'dt (cpp_ko + cpp_kv) < 2 is only the linear stability (eq 11.6): above 1 the '
+              'small-error transient oscillates (alpha = 1 - dt k < 0, eq 11.6) and steps '
+              'overshoot, and above the no-overshoot bound v_max/D(v_max) (D: the discrete stop '
+              'from v_max at the CPP\'s acceleration limit, ~2 a/(v_max + a dt); 0.892 at 0.36 '
+              'deg/s^2, 0.8 deg/s, 50 Hz; book: 0.88, Fig. 11.5) large steps overshoot and '
               'limit-cycle (Fig. 11.4-11.5): allowed, WARN on /diagnostics.',
               min=0.0, max=100.0),
     ParamSpec('cpp_kv', 5.0, 'CPP variable gain kv (eq 11.7). A gain k(e) = ko + kv '
-              'exp(-beta e) with k(e)^2 e > 2 a anywhere below the cruise (the stop from k(e) e '
-              'needs more than the acceleration limit; book values within it) overshoots large '
-              'steps too: allowed, WARN on /diagnostics (kv 20 or beta 5: 0.2 deg on 10 deg).',
+              'exp(-beta e) whose u = k(e) e takes longer than e to stop at the acceleration '
+              'limit anywhere below the cruise (the discrete stop, a dt a tick; book values '
+              'within it) overshoots large steps too: allowed, WARN on /diagnostics (kv 20 or '
+              'beta 5: 0.2 deg on 10 deg).',
               min=0.0, max=100.0),
     ParamSpec('cpp_beta', 20.0, 'CPP error exponential beta, 1/deg (eq 11.7); see cpp_kv for '
               'the no-overshoot WARN.', min=0.0, max=10000.0),
@@ -1564,10 +1566,11 @@ class PositionControllerNode(Node):
 
     def _cpp_overshoot(self) -> str:
         """Why the CPP in use overshoots large steps, else '' (also with the CPP off):
-        `cpp_ko` above 2 a/(v_max + a dt) of the limits the CPP runs with (the plant's lower ones
-        followed, cpp_accel_fraction applied), or the gain ko + kv exp(-beta e) asking more
-        than the acceleration limit to stop below the cruise (review helper-175 F2;
-        :func:`core.controller.cpp_overshoot_warning`)."""
+        dt (cpp_ko + cpp_kv) above 1 (eq 11.6, review-B F2), `cpp_ko` above the discrete
+        no-overshoot bound v_max/D(v_max) (~2 a/(v_max + a dt), review-B F3) of the limits the
+        CPP runs with (the plant's lower ones followed, cpp_accel_fraction applied), or the
+        gain ko + kv exp(-beta e) asking more than the acceleration limit to stop below the
+        cruise (review helper-175 F2; :func:`core.controller.cpp_overshoot_warning`)."""
         pre = getattr(self.bank.axes['az'], 'preprocessor', None)
         if pre is None or not self.params.values['cpp']:
             return ''
