@@ -79,7 +79,8 @@ def demo_overrides(out: Path, lockstep: bool, station_scheduling: bool = True,
     ``drive_effects``: the plant's friction, backlash and torque bias (:data:`DRIVE_EFFECTS`)."""
     import datetime as dt
     epoch = (dt.datetime(1970, 1, 1) + dt.timedelta(seconds=LOCKSTEP_EPOCH_S) if lockstep
-             else dt.datetime.utcnow() + dt.timedelta(seconds=10.0))
+             else dt.datetime.now(dt.timezone.utc).replace(tzinfo=None)
+             + dt.timedelta(seconds=10.0))
     az, el = target_start(epoch)
     table = build_tlc_table(out / 'tlc_table.csv')
     def p(**kw):
