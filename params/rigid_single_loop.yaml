@@ -46,7 +46,10 @@
 
 /wind_disturbance:
   ros__parameters:
-    # the rigid model (J, ko normalized, eq 2.1-2.3) takes no wind torque (the wind node's
-    # torques are the 34-m antenna's, Ch. 5): the gust velocity input only (Fig. 5.8 model 3)
+    # no wind: the rigid antenna without its velocity loop takes none. Gust model 3 (Fig. 5.8)
+    # is a velocity at the input of a velocity loop (eq 5.39-5.40, F = s/kd, kd that loop's
+    # gain, Fig. 5.11): there is none here (the plant leaves it out, WARN). Models 1-2 and the
+    # steady wind are the 34-m antenna's torques (N m, Ch. 5), which the normalized J = 1 of
+    # eq 10.5 has no scale for (the plant leaves them out too, WARN)
     steady_enabled: false
-    gust_model: 3
+    gusts_enabled: false

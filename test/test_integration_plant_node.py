@@ -279,6 +279,35 @@ def test_the_rigid_model_leaves_out_the_wind_torques_and_says_so(closing):
     assert int(kv['wind_torques_ignored']) == 50, kv
 
 
+@pytest.mark.parametrize('model', ['rigid', 'dsn34m'])
+def test_without_the_velocity_loop_the_gust_velocity_input_is_left_out_and_said(closing, model):
+    """Gust model 3 (eq 5.39-5.40, F = s/kd) is defined at a velocity loop's input; without it
+    (velocity_loop false) 0.01 deg/s of it grew the rate 0.01 deg/s every second, an
+    acceleration (audit helper-185, 1). It is left out, counted (`wind_velocity_ignored`) and
+    WARNed with what to use instead: the 34-m takes gust models 1-2 (torques), the rigid
+    model no wind."""
+    from antenna_interfaces.msg import WindDisturbance
+    from diagnostic_msgs.msg import DiagnosticStatus
+    n, status = _plant_with_diagnostics(closing, {'model': model, 'velocity_loop': False})
+    for _ in range(250):
+        n._on_wind(WindDisturbance(az_velocity_deg_s=0.01, el_velocity_deg_s=0.01))
+        n._on_command(VelocityCommand())
+        n._tick()
+    s = n.last_sample
+    assert abs(s.az_rate_deg_s) < 1e-9 and abs(s.el_rate_deg_s) < 1e-9, s      # was 0.05
+    st, kv = status()
+    assert st.level == DiagnosticStatus.WARN and 'velocity input not applied' in st.message, st
+    assert int(kv['wind_velocity_ignored']) == 250, kv
+    hint = 'takes no wind' if model == 'rigid' else 'gust_model 1 or 2'
+    assert hint in st.message, st.message
+    if model == 'dsn34m':       # the torques at the drives act
+        n._on_wind(WindDisturbance(az_torque_nm=6.6e4))
+        for _ in range(50):
+            n._on_command(VelocityCommand())
+            n._tick()
+        assert abs(n.last_sample.az_rate_deg_s) > 1e-6
+
+
 def test_the_34m_model_takes_the_wind_torques(closing):
     """(the counterpart: the torques are the 34-m's)"""
     from antenna_interfaces.msg import WindDisturbance

@@ -296,3 +296,15 @@ def test_built_once_bounds_its_cache_and_builds_unhashable_arguments_each_time()
     build(1, modes=[1, 2])                   # a list does not hash: built, not kept
     build(1, modes=[1, 2])
     assert calls[-2:] == [1, 1]
+
+
+def test_the_models_without_the_velocity_loop_have_no_velocity_input():
+    """Gust model 3 enters a velocity loop's input (eq 5.39-5.40); the torque plants of Ch. 10
+    keep the input for the 3x3 form, not connected (it was an acceleration: audit helper-185,
+    1). The torque input is connected."""
+    for sys in (M.rigid_torque_plant(2.0, with_disturbances=True),
+                M.dsn34m_no_velocity_loop("az"), M.dsn34m_no_velocity_loop("el")):
+        w = 1e-2
+        g = np.asarray(sys(1j * w))
+        assert np.all(g[:, 2] == 0.0), sys.name
+        assert abs(g[0, 1]) > 0.0 and abs(g[0, 0]) > 0.0, sys.name

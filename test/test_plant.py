@@ -798,3 +798,30 @@ def test_the_peak_rating_is_computed_outside_the_step_and_only_for_a_nonlinear_a
         nl.step(0.01, 0.01, TICK)
         assert len(calls) == 4 and not any(inside for _, inside in calls), calls
         assert nl.motor_overload()["peak_current_rating_a"] == (real("az"), real("el"))
+
+
+@pytest.mark.parametrize("model", ["rigid", "dsn34m"])
+def test_without_the_velocity_loop_the_gust_velocity_input_is_not_applied(model):
+    """Gust model 3 (eq 5.39-5.40, F = s/kd) is a velocity at the input of a velocity loop
+    (kd: that loop's velocity-input-to-torque gain, Fig. 5.11). Without the loop (Ch. 10) it
+    was added to the drive (torque) command, an acceleration: a constant 0.01 deg/s grew the
+    rate 0.01 deg/s every second (audit helper-185, 1). It is not applied there; the torque
+    input still is (the 34-m's N m at the drives, gust model 2); with the velocity loop the
+    velocity input still acts."""
+    p = VelocityLoopPlant(PlantConfig(model=model, velocity_loop=False))
+    s = run(p, 0.0, 0.0, 5.0, disturbance={"az_velocity_deg_s": 0.01,
+                                           "el_velocity_deg_s": -0.01})[-1]
+    calm = run(VelocityLoopPlant(PlantConfig(model=model, velocity_loop=False)),
+               0.0, 0.0, 5.0)[-1]
+    assert s == calm, (s, calm)                    # as without the wind (the rate was 0.05)
+    assert abs(s.az_rate_deg_s) < 1e-9 and abs(s.el_rate_deg_s) < 1e-9, s
+    if model == "dsn34m":
+        q = VelocityLoopPlant(PlantConfig(model=model, velocity_loop=False))
+        s = run(q, 0.0, 0.0, 1.0, disturbance={"az_torque_nm": 6.6e4})[-1]
+        assert abs(s.az_rate_deg_s) > 1e-6, s
+    # the models' velocity-loop input is not connected without the loop
+    sys = p.axis_models()["az"]
+    assert np.allclose(np.asarray(sys.B)[:, 2], 0.0) and np.allclose(np.asarray(sys.D)[:, 2], 0.0)
+    r = VelocityLoopPlant(PlantConfig(model=model))
+    s = run(r, 0.0, 0.0, 5.0, disturbance={"az_velocity_deg_s": 0.01})[-1]
+    assert s.az_rate_deg_s == pytest.approx(0.01, rel=0.1), s      # the velocity loop takes it

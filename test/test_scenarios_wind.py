@@ -58,10 +58,55 @@ def test_formula_and_construction_rows_are_marked(results):
         assert np.sqrt(f.C @ P @ f.C + f.D ** 2) == pytest.approx(1.0, rel=1e-9)
     k = results["table5_2_wind_servo_errors"]["kinds"]
     assert k == {"kt_pinion_az_per_v2": "formula", "speed_squared_ratio_az": "by construction",
-                 "speed_squared_ratio_el": "by construction"}
+                 "speed_squared_ratio_el": "by construction",
+                 "std_mdeg_side_az_model2": "derived", "std_mdeg_side_el_model2": "derived",
+                 "std_mdeg_side_az_model3": "derived", "std_mdeg_side_el_model3": "derived",
+                 "std_mdeg_side_el_model1": "derived",
+                 "std_mdeg_front_az_model1": "by construction"}
     assert wind.pinion_torque_gain("az", 1.0) == pytest.approx(
         2.0 * wind.K_T_34M * 0.2 / wind.NP_AZ, rel=1e-12)
     assert wind.axis_torque_gain(2.0) == pytest.approx(4.0 * wind.axis_torque_gain(1.0))
+
+
+def test_rows_that_are_other_rows_are_marked(results):
+    """Audit helper-185, 2-3: rows equal to other rows of their table by construction carry
+    their kind (and the notes say why), not shown as independent reproductions. Table 5.2:
+    the side-wind rows of models 2 and 3 are the front runs again (no direction dependence);
+    model 1's side EL is model 2's side EL (yaw 90: no EL dish moment, the same stream and
+    gain); model 1's front AZ is the model-2 AZ path on another stream. Fig. 5.12: the
+    model-kd rows are the book-kd rows scaled by kd (a linear loop)."""
+    from antenna_pointing.core import wind
+    r = results["table5_2_wind_servo_errors"]
+    m, k = r["metrics"], r["kinds"]
+    for axis in ("az", "el"):
+        for mod in (2, 3):
+            key = f"std_mdeg_side_{axis}_model{mod}"
+            assert m[key] == m[f"std_mdeg_front_{axis}_model{mod}"] and k[key] == "derived"
+    assert m["std_mdeg_side_el_model1"] == pytest.approx(m["std_mdeg_side_el_model2"],
+                                                         rel=1e-6)
+    assert k["std_mdeg_side_el_model1"] == "derived"
+    assert m["std_mdeg_front_az_model1"] == pytest.approx(m["std_mdeg_front_az_model2"],
+                                                          rel=0.05)
+    assert m["std_mdeg_front_az_model1"] != m["std_mdeg_front_az_model2"]   # another draw
+    assert k["std_mdeg_front_az_model1"] == "by construction"
+    assert "reported again" in r["notes"] and "noise draw" in r["notes"]
+    f = results["fig5_12_wind_model_equivalence"]
+    fm, fk = f["metrics"], f["kinds"]
+    assert fm["correlation_model_kd"] == pytest.approx(fm["correlation"], rel=1e-9)
+    assert fm["rms_ratio_model_kd"] == pytest.approx(
+        fm["rms_ratio"] * wind.KD_34M / fm["kd_model_nms_deg"], rel=1e-7)   # (rounding)
+    assert fk["correlation_model_kd"] == fk["rms_ratio_model_kd"] == "derived"
+    assert fk["correlation"] == fk["rms_ratio"] == "qualitative"
+    assert "derived" in f["notes"]
+
+
+def test_fig5_9_notes_give_the_measured_fit_speed(results):
+    """Audit helper-185, 4: the notes said the filter fits best at ~8.9 m/s; the scenario's own
+    fit (fit_speed_m_s, minimax on a 0.1-m/s grid) gives 9.2 (least squares 9.6)."""
+    r = results["fig5_9_davenport_filter"]
+    notes = " ".join(r["notes"].split())
+    assert f"best at v_m = {r['metrics']['fit_speed_m_s']:.1f} m/s" in notes, notes
+    assert "v_m ~ 8.9" not in notes
 
 
 def test_fig5_5(results):

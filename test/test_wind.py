@@ -362,3 +362,30 @@ def test_reset_at_a_sample_period_is_a_new_generator_at_it():
         assert all(np.array_equal(a[k], b[k]) for k in a), model
     with pytest.raises(ValueError):
         g.reset(dt_s=-1.0)
+
+
+def test_eq_5_32_gives_4728_and_the_book_prints_4661():
+    """Eq 5.32 with the book's values, 0.25 x 0.6126 x pi 34^3 / 4, is 4728 N s^2/m; the book
+    prints k_T = 4661 (1.4 % less), which the gust gains use as printed (eq 5.37: 44.4 v^2)
+    (audit helper-185, 5: ALPHA_P was defined and unused, the gap not said)."""
+    k = wind.quadratic_law_torque_coefficient(0.25, 34.0)
+    assert k == pytest.approx(4727.7, abs=0.5)
+    assert wind.K_T_34M == 4661.0 and (k - wind.K_T_34M) / k == pytest.approx(0.014, abs=1e-3)
+    assert wind.quadratic_law_torque_coefficient() == k     # the 34-m defaults
+    # the steady part's pressure rho/2 (eq 5.3) vs the gust part's alpha_p (eq 5.30): 5 % apart
+    assert 0.5 * wind.RHO_AIR / wind.ALPHA_P == pytest.approx(1.053, abs=1e-3)
+
+
+def test_the_davenport_filter_low_frequency_density_at_low_rates():
+    """DavenportFilter's unit-variance normalization puts the power of eq 5.16 above the Nyquist
+    frequency back into the band: its low-frequency density is above eq 5.16's by 1.001x at dt
+    0.02 s, 1.010x at 0.1, 1.077x at 0.5, 1.123x at 1 s (audit helper-185, 7, said in its
+    docstring)."""
+    H = wind.davenport_filter_tf()
+    var_c = float(ct.norm(ct.ss(H), p=2)) ** 2
+    f = np.array([1e-4])
+    cont = 2.0 * np.abs(H(2j * np.pi * f)) ** 2 / var_c
+    for dt, ratio in ((0.02, 1.001), (0.1, 1.010), (0.5, 1.077), (1.0, 1.123)):
+        assert wind.DavenportFilter(dt).one_sided_psd(f)[0] / cont[0] == pytest.approx(
+            ratio, abs=1.5e-3), dt
+    assert "1.123x at 1 s" in " ".join(wind.DavenportFilter.__doc__.split())

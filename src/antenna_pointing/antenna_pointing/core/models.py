@@ -572,9 +572,13 @@ def rigid_torque_plant(inertia: float = 1.0, drive_gain: float = 1.0,
     The drive command ``u`` is the torque in the book's units, so that
     ``J phi_ddot = drive_gain * u`` with ``phi`` in deg (``drive_gain = 1``: Fig. 10.1b, where the
     position controller output is the torque).  The torque disturbance (N m about the axis)
-    enters as in :func:`rigid_velocity_loop` (``1/(J DEG)`` deg/s^2 per N m); the third input
-    (``velocity_input_disturbance_deg_s``) is added to the drive command, like the velocity
-    disturbance of the velocity-loop models.  States ``[phi_deg, phi_dot_deg_s]``.
+    enters as in :func:`rigid_velocity_loop` (``1/(J DEG)`` deg/s^2 per N m).  The third input
+    (``velocity_input_disturbance_deg_s``) is kept for the plant's 3x3 form but not connected
+    (a zero column): gust model 3 (eq 5.39-5.40, ``F = s/kd``) is a velocity at the input of a
+    velocity loop, ``kd`` that loop's velocity-input-to-torque gain (Fig. 5.11); without the
+    loop it has no meaning, and added to the torque command it was an acceleration (0.01
+    deg/s of it grew the rate 0.01 deg/s every second: audit helper-185, 1).  States
+    ``[phi_deg, phi_dot_deg_s]``.
 
     Returns the SISO ``[drive_cmd] -> [position_deg, rate_deg_s]`` model, or with
     ``with_disturbances=True`` the 3x3 form (inputs :data:`DRIVE_INPUTS`, outputs
@@ -590,7 +594,7 @@ def rigid_torque_plant(inertia: float = 1.0, drive_gain: float = 1.0,
         return ct.ss(A, np.array([[0.0], [g]]), np.eye(2), np.zeros((2, 1)),
                      inputs=["drive_cmd"], outputs=["position_deg", "rate_deg_s"],
                      name="rigid_no_velocity_loop")
-    B = np.array([[0.0, 0.0, 0.0], [g, 1.0 / (inertia * DEG), g]])
+    B = np.array([[0.0, 0.0, 0.0], [g, 1.0 / (inertia * DEG), 0.0]])   # (no velocity input)
     C = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 0.0]])
     return ct.ss(A, B, C, np.zeros((3, 3)), inputs=list(DRIVE_INPUTS), outputs=list(OUTPUTS),
                  name="rigid_no_velocity_loop")
@@ -609,7 +613,10 @@ def drive_without_velocity_loop(drive: DriveParams, structure: AxisStructure,
     responds to the drive command ``u`` as ``1/s^2`` (``u`` = 1 gives 1 deg/s^2 of the rigid
     body: the :func:`rigid_torque_plant` form with ``J = 1``), which makes position gains
     comparable between the rigid and 34-m models.  Inputs :data:`DRIVE_INPUTS`, outputs
-    :data:`OUTPUTS`.
+    :data:`OUTPUTS`; the velocity-loop input ``velocity_input_disturbance_deg_s`` (gust model
+    3, eq 5.39-5.40) is not connected, as in :func:`rigid_torque_plant`: there is no velocity
+    loop for it to enter (through the amplifier gain it was a drive command, an acceleration:
+    audit helper-185, 1).
     """
     d = drive
     s = ct.tf("s")
@@ -617,7 +624,7 @@ def drive_without_velocity_loop(drive: DriveParams, structure: AxisStructure,
 
     def build(gain: float) -> ct.StateSpace:
         blocks = [
-            _gain([[gain, gain]], ["drive_cmd", "velocity_input_disturbance_deg_s"], ["v2"],
+            _gain([[gain, 0.0]], ["drive_cmd", "velocity_input_disturbance_deg_s"], ["v2"],
                   "amp_gain"),
             ct.summing_junction(inputs=["v2", "-vc"], output="ei", name="sum_cur"),
             _gain([[d.kc]], ["io"], ["vc"], "cur_sensor"),

@@ -7,7 +7,9 @@ reading is quantized and corrupted by Gaussian noise, and the true RF-beam angle
 structural deformation) is reported as well.  Disturbance inputs (Ch. 5.2): the wind torque about
 each axis (gust model 2 and the steady wind), a velocity at the velocity-loop input (model 3) and
 the wind moment on the dish (model 1), which enters the 34-m structure with the modal
-displacement at the dish (:func:`core.wind.dish_force_velocity_loop`).
+displacement at the dish (:func:`core.wind.dish_force_velocity_loop`).  Without the velocity
+loop (Ch. 10) the model-3 velocity input is not applied: it is defined at the velocity-loop
+input only (eq 5.39-5.40).
 
 Speed: the continuous models are discretized once (zero-order hold, eq 2.34).  A call to
 :meth:`VelocityLoopPlant.step` holds the commands over ``n`` internal steps; the piecewise
@@ -779,7 +781,9 @@ class VelocityLoopPlant:
         :meth:`_brake_command`) (decelerating through the acceleration
         limiter when limits are enabled).  ``disturbance``: optional dict with keys
         ``az_torque_nm``, ``el_torque_nm`` (torque about the axis at the pinions, N m) and
-        ``az_velocity_deg_s``, ``el_velocity_deg_s`` (added to the limited velocity command) and
+        ``az_velocity_deg_s``, ``el_velocity_deg_s`` (gust model 3, eq 5.39-5.40: added to the
+        limited velocity command; without the velocity loop not applied, there is no velocity
+        loop for it to enter: :func:`models.rigid_torque_plant`) and
         ``az_dish_moment_nm``, ``el_dish_moment_nm`` (gust model 1: the wind moment on the dish,
         entering the structure with the modal displacement at the dish, see
         :meth:`_with_dish_input`), held constant over the step.
@@ -843,6 +847,12 @@ class VelocityLoopPlant:
                 # it 5 deg in 10 s: review helper-119)
                 if brake or self._final_limit(i) * vd[i] > 0.0:
                     vd[i] = 0.0
+            if not c.velocity_loop:
+                # gust model 3 is defined at the input of a velocity loop only (F = s/kd, kd
+                # that loop's velocity-input-to-torque gain, eq 5.39-5.40, Fig. 5.11): added to
+                # the drive (torque) command it was an acceleration (audit helper-185, 1). The
+                # models' velocity input is a zero column; not held either
+                vd = [0.0, 0.0]
         self._dist = [(tq[i], vd[i], dm[i]) for i in range(2)]   # held: for a model switch
         if self._cfg.az_elevation_dependent and self._cfg.model != "rigid":
             el_now = self._true_out(1)[0]

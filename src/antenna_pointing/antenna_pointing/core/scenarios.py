@@ -53,8 +53,11 @@ KINDS = {
     "qualitative": "the book says it in words ('very close'); 1 stands for that",
     # audit helper-167, F1 / F5: rows that equal the book's because the model is built so, and
     # a row run with another input than the book's, read as reproductions without a kind
-    "by construction": "the model is built so that this row equals the book's value (a check "
-                       "of the implementation, not a reproduction)",
+    # (or another row: Table 5.2's model-1 front AZ is the model-2 AZ path on another noise
+    # draw, audit helper-185, 2)
+    "by construction": "the model is built so that this row equals the book's value, or "
+                       "another row of the same table up to the noise draw (a check of the "
+                       "implementation, not a reproduction)",
     "other input": "run with an input other than the book's (the notes say which and why)",
     # the twenty-seventh session's open item: Table 8.1's LQG EL lands near 0.42 only because
     # the PI EL misses low and this LQG is worse than the PI on EL (test_table8_1_values)

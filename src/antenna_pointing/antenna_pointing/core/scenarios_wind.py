@@ -100,9 +100,10 @@ def _fig5_9() -> dict:
              "eq 5.16 (one-sided PSD 2|H|^2/||H||_2^2, as plotted in Fig. 5.9); the discrete one "
              "is 2*dt*|Hd|^2 (zoh of eq 5.16 at 0.02 s, Lyapunov-normalized; its error grows "
              "towards the 25-Hz Nyquist frequency), Davenport S/(6 kappa v^2) (eq 5.14, "
-             "kappa cancels). The fixed filter fits the Davenport shape best at v_m ~ 8.9 m/s "
-             "(the book's 8.94 m/s example speed, Ch. 5.2.1; the book does not say for which "
-             "speed the filter was fitted). The book's eq 5.16 is already scaled so that its "
+             "kappa cancels), at the book's 8.94 m/s example speed (Ch. 5.2.1). The fixed filter "
+             "fits the Davenport shape best at v_m = 9.2 m/s (fit_speed_m_s: the smallest "
+             "largest log error over a 0.1-m/s grid; least squares: 9.6 m/s), near that speed "
+             "(the book does not say for which speed the filter was fitted). The book's eq 5.16 is already scaled so that its "
              "0.02-s zoh version has unit output std (raw std 1.007, the Lyapunov std of the "
              "book's filter: formula). output_std_*: DavenportFilter divides C and D by the "
              "raw filter's Lyapunov std, so its exact output std is 1 at every dt BY "
@@ -219,11 +220,17 @@ def _fig5_12() -> dict:
              "Book 'very close' -> 1.0; Fig. 5.12 spans about +-3 mdeg (its wind speed is not "
              "stated; 32 km/h here). The 40-s peak is one draw: over seeds 0-19 it ranges "
              "3.1-6.6 mdeg (median 5.2); the scenario's seed gives the largest, and the book's "
-             "3 mdeg sits at the low end of the spread.")
+             "3 mdeg sits at the low end of the spread. correlation_model_kd and rms_ratio_model_kd "
+             "are derived: the loop is linear and kd only scales the model-3 input, so "
+             "correlation_model_kd = correlation and rms_ratio_model_kd = rms_ratio x "
+             "1.1e8 / kd_model_nms_deg (the run with our kd adds nothing but that scale).")
     series = {"el_encoder_model2_mdeg": _series(t[:2000], y2[:2000]),
               "el_encoder_model3_mdeg": _series(t[:2000], y3[:2000])}
+    # audit helper-185, 3: the plant is linear here and kd only scales the model-3 input, so
+    # the model-kd run is the book-kd run times KD_34M / kd_model: its correlation is the same
+    # number and its rms ratio rms_ratio x 1.1e8 / kd_model, closed-form functions of those rows
     kinds = {"correlation": "qualitative", "rms_ratio": "qualitative",
-             "correlation_model_kd": "qualitative", "rms_ratio_model_kd": "qualitative"}
+             "correlation_model_kd": "derived", "rms_ratio_model_kd": "derived"}
     return {"kinds": kinds, "metrics": metrics, "book": book, "notes": notes, "series": series}
 
 
@@ -400,6 +407,18 @@ def _table5_2() -> dict:
     # 4 by construction: it checks the v^2 scaling of the code, it reproduces nothing
     kinds = {"kt_pinion_az_per_v2": "formula", "speed_squared_ratio_az": "by construction",
              "speed_squared_ratio_el": "by construction"}
+    # audit helper-185, 2: rows that are other rows again. Models 2 and 3 do not depend on the
+    # direction (c_t 0.25 front and side): their side rows are the front runs (res[2], res[3])
+    # reported again. Model 1's side wind (yaw 90) puts none of the moment on the EL dish
+    # channel (cos^2 90 = 0): all of it at the EL torque input at the model-2 gain, on the same
+    # (EL) noise stream, so side EL model 1 is side EL model 2. Its front wind (yaw 0) does the
+    # same to AZ, on model 1's one stream (model 2's EL stream) instead of model 2's AZ one: the
+    # model-2 AZ path on another draw, equal to that row up to the sampling noise
+    for axis in ("az", "el"):
+        for m in (2, 3):
+            kinds[f"std_mdeg_side_{axis}_model{m}"] = "derived"
+    kinds["std_mdeg_side_el_model1"] = "derived"
+    kinds["std_mdeg_front_az_model1"] = "by construction"
     notes = (f"34-m plant (1 kHz, limiters on), PI kp {PI_GAINS['kp']} ki {PI_GAINS['ki']} at "
              f"0.02 s holding AZ 0 / EL 45, 32 km/h gusts, {_SIM_S:g} s (first {_SKIP_S:g} s "
              "discarded), same seed for every model. Models 2 and 3 use c_t = 0.25 for front and "
@@ -417,7 +436,15 @@ def _table5_2() -> dict:
              "the same wind; *_lqg_wind: the wind-tuned LQG of Table 8.1 (3.2x better than the PI "
              "at 16 km/h) limit-cycles on the 0.4 deg/s^2 limit at 32 km/h (Ch. 9.5). "
              "speed_squared_ratio_*: 4 by construction (the gust gain is 2 k_T alpha v^2, "
-             "the filter does not depend on v); kt_pinion_az_per_v2: eq 5.37 arithmetic.")
+             "the filter does not depend on v); kt_pinion_az_per_v2: eq 5.37 arithmetic. "
+             "Rows that are other rows again: std_mdeg_side_*_model2/3 are the front-wind "
+             "runs reported again (derived: models 2 and 3 do not depend on the direction); "
+             "std_mdeg_side_el_model1 = std_mdeg_side_el_model2 (derived: at yaw 90 none of "
+             "the moment rocks the EL dish, cos^2 90 = 0, so it all enters the EL torque input "
+             "at the model-2 gain, on the same EL noise stream); std_mdeg_front_az_model1 is "
+             "the model-2 AZ path on model 1's one noise stream instead of model 2's AZ stream "
+             "(by construction: equal to std_mdeg_front_az_model2 up to the noise draw). Model "
+             "1 proper: std_mdeg_front_el_model1 and std_mdeg_side_az_model1.")
     return {"kinds": kinds, "metrics": metrics, "book": book, "notes": notes, "series": {}}
 
 

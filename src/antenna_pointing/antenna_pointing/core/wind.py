@@ -4,11 +4,13 @@ Steady wind (Ch. 5.1)
 ---------------------
 The drive torque of a steady wind is ``T = p A D tau`` (eq 5.1-5.2) with the dynamic pressure
 ``p = 0.5 rho U^2`` (eq 5.3, ``rho = 1.29 kg/m^3``) and, for the 34-m antenna, ``A D = 30,874 m^3``
-(eq 5.4: ``T = U^2 tau / alpha_t``, ``alpha_t = 0.502e-4``; the book prints 0.506e-4).  The
-dimensionless coefficients ``tau`` are the Fourier series of eq 5.10 with the coefficients of
-Table 5.1: the azimuth (yaw) torque as a function of the yaw angle for EL = 10 and 60 deg, and the
-elevation (pitch) torque as a function of the elevation angle (:func:`az_torque_coefficient`,
-:func:`el_torque_coefficient`, :class:`SteadyWind`).
+(eq 5.4: ``T = U^2 tau / alpha_t``, ``alpha_t = 0.502e-4``; the book prints 0.506e-4).  (The
+steady part takes its pressure from ``rho/2 = 0.645 N s^2/m^4`` (eq 5.3), the gust part from
+``alpha_p = 0.6126`` (eq 5.30, through ``k_T``): 5 % apart, the book's own inconsistency,
+kept.)  The dimensionless coefficients ``tau`` are the Fourier series of eq 5.10 with the
+coefficients of Table 5.1: the azimuth (yaw) torque as a function of the yaw angle for EL = 10
+and 60 deg, and the elevation (pitch) torque as a function of the elevation angle
+(:func:`az_torque_coefficient`, :func:`el_torque_coefficient`, :class:`SteadyWind`).
 
 Wind gusts (Ch. 5.2)
 --------------------
@@ -31,7 +33,9 @@ Torque units at the plant (interpretation, the book is not explicit)
 pinions, see ``core.models``).  The book's ``k_t`` of eq 5.36-5.38 is the torque at one pinion,
 ``T_w = dT/Np`` with the axis torque ``dT = 2 k_T v_m dv`` and ``dv = alpha v_m dv_o``
 (eq 5.33-5.34, 5.24).
-With ``k_T = 4661 N s^2/m`` (eq 5.32, ``c_t = 0.25`` for front and side wind) and ``alpha = 0.2``:
+With ``k_T = 4661 N s^2/m`` (eq 5.32, ``c_t = 0.25`` for front and side wind; as printed: eq 5.32
+with the book's values gives ``0.25 x 0.6126 x pi 34^3/4 = 4728``, 1.4 % more,
+:func:`quadratic_law_torque_coefficient`) and ``alpha = 0.2``:
 
 * azimuth: ``k_t = 2 k_T alpha / Np = 44.4 v_m^2`` with ``Np = 42`` (eq 5.37);
 * elevation: ``k_t = 294.7 v_m^2`` (eq 5.38) -- the same ``k_T`` then implies an elevation
@@ -79,13 +83,14 @@ import control as ct
 from . import models
 
 __all__ = [
-    "RHO_AIR", "AD_34M", "D_34M", "K_T_34M", "K_F_34M", "NP_AZ", "NP_EL", "KD_34M",
+    "RHO_AIR", "ALPHA_P", "AD_34M", "D_34M", "K_T_34M", "K_F_34M", "NP_AZ", "NP_EL", "KD_34M",
     "DAVENPORT_NUM", "DAVENPORT_DEN", "DAVENPORT_FIT_SPEED_M_S", "TABLE_5_1",
     "kmh_to_m_s", "m_s_to_kmh", "dynamic_pressure", "surface_drag_coefficient",
     "gust_alpha", "davenport_spectrum", "davenport_normalized_psd",
     "fourier_coefficient", "az_torque_coefficient", "el_torque_coefficient",
     "steady_torques_nm", "SteadyWind", "davenport_filter_tf", "DavenportFilter",
-    "axis_torque_gain", "pinion_torque_gain", "dish_force_gain", "drive_gain_from_model",
+    "quadratic_law_torque_coefficient", "axis_torque_gain", "pinion_torque_gain",
+    "dish_force_gain", "drive_gain_from_model",
     "model1_equivalent_disturbance", "model1_plant_disturbance", "model1_dish_fractions",
     "dish_force_velocity_loop",
     "GustGenerator", "DISTURBANCE_KEYS",
@@ -94,8 +99,10 @@ __all__ = [
 RHO_AIR = 1.29            # kg/m^3 (eq 5.3)
 AD_34M = 30874.0          # m^3, A*D of the 34-m antenna (Ch. 5.1.2)
 D_34M = 34.0              # m
-ALPHA_P = 0.6126          # N s^2/m^4, static air density of eq 5.30
-K_T_34M = 4661.0          # N s^2/m, quadratic-law torque coefficient (eq 5.32, c_t = 0.25)
+ALPHA_P = 0.6126          # N s^2/m^4, "static air density" of eq 5.30 (k_T, eq 5.32)
+#: N s^2/m, quadratic-law torque coefficient (eq 5.32, c_t = 0.25) as the book prints it; eq 5.32
+#: with its values gives 4728 (quadratic_law_torque_coefficient(0.25), 1.4 % more)
+K_T_34M = 4661.0
 K_F_34M = 0.00223         # N s^2/m^2, quadratic-law force coefficient (eq 5.19/5.27)
 NP_AZ = 42.0              # axis-to-pinion ratio of eq 5.37
 NP_EL = 2.0 * K_T_34M * 0.20 / 294.7   # 6.33: implied by eq 5.38 (see module doc)
@@ -109,8 +116,10 @@ DISTURBANCE_KEYS = ("az_torque_nm", "el_torque_nm", "az_velocity_deg_s", "el_vel
 DAVENPORT_NUM = (3.9021, 230.1426, -686.3151, 3.4197)
 DAVENPORT_DEN = (0.331, 38.2997, 224.7118, 22.7788, 0.3538)
 #: Mean speed at which eq 5.16 stands for the Davenport spectrum: the book's example speed of
-#: Ch. 5.2.1 (8.94 m/s = 20 mph). A least-squares fit of the normalized spectra gives 9.2-9.8
-#: m/s (an audit, helper-57, and the sec5_2 scenario), close to it; the book's speed is kept.
+#: Ch. 5.2.1 (8.94 m/s = 20 mph). A fit of the normalized spectra over 0.001-20 Hz gives 9.2 m/s
+#: minimax (the fig5_9_davenport_filter scenario's fit_speed_m_s, 0.1-m/s grid), 9.6 m/s least
+#: squares (9.8 for the 0.02-s discrete filter; an audit, helper-57), close to it; the book's
+#: speed is kept.
 DAVENPORT_FIT_SPEED_M_S = 8.94
 
 #: Table 5.1: (alpha_o, a0, a1..a5, b1..b5) for the AZ torque at EL = 10 and 60 deg and the EL torque.
@@ -357,7 +366,11 @@ class DavenportFilter:
     ``1/sigma`` where ``sigma^2 = C P C^T + D D^T`` is its stationary output variance for unit
     white noise, ``P`` from the discrete Lyapunov equation ``P = A P A^T + B B^T``.  So the output
     has unit standard deviation at any sample rate, and its spectrum keeps the shape of eq 5.16
-    up to the Nyquist frequency.  That is the Davenport shape (eq 5.14) of the fit speed
+    up to the Nyquist frequency -- nearly: the sampled filter's unit variance all lies below the
+    Nyquist frequency, while part of eq 5.16's (normalized to unit variance too) lies above it,
+    so the normalization puts that power back into the band and at low output rates the
+    low-frequency density is above eq 5.16's (1.001x at ``dt`` 0.02 s, 1.010x at 0.1, 1.077x
+    at 0.5, 1.123x at 1 s; audit helper-185, 7).  That is the Davenport shape (eq 5.14) of the fit speed
     :data:`DAVENPORT_FIT_SPEED_M_S` only: Davenport's spectrum moves with the mean speed (its
     ``f S`` peak from 0.003 Hz at 2 m/s to 0.043 Hz at 30 m/s) while this one filter, as in the
     book, serves every speed (the gust std scales with the speed, eq 5.23; at 2 m/s the filter
@@ -453,6 +466,14 @@ class DavenportFilter:
 # --------------------------------------------------------------------------------------------
 # gains (eq 5.27, 5.32-5.38, 5.39)
 # --------------------------------------------------------------------------------------------
+def quadratic_law_torque_coefficient(c_t: float = 0.25, diameter_m: float = D_34M,
+                                     alpha_p: float = ALPHA_P) -> float:
+    """Eq 5.32: ``k_T = c_t alpha_p A D = c_t alpha_p pi D^3 / 4`` [N s^2/m] (``alpha_p`` of
+    eq 5.30).  For the 34-m (``c_t`` 0.25, D 34 m) 4728; the book prints 4661 (1.4 % less),
+    and :data:`K_T_34M` is the printed value (audit helper-185, 5)."""
+    return c_t * alpha_p * math.pi * diameter_m ** 3 / 4.0
+
+
 def axis_torque_gain(mean_speed_m_s: float, alpha: float = 0.2, k_T: float = K_T_34M) -> float:
     """Axis gust torque per unit ``dv_o``: ``2 k_T alpha v_m^2`` [N m] (eq 5.33 with 5.24)."""
     return 2.0 * k_T * alpha * mean_speed_m_s ** 2

@@ -12,8 +12,9 @@ further into it and driven out by commands out of it; /encoder `az_final_limit`/
 Topics
   sub /velocity_command   antenna_interfaces/VelocityCommand  deg/s
   sub /wind_disturbance   antenna_interfaces/WindDisturbance  drive torque N m (wind models 2 and
-                          steady), velocity-loop input deg/s (model 3), dish moment N m
-                          (model 1, at the dish); zero when stale
+                          steady), velocity-loop input deg/s (model 3; not taken without the
+                          velocity loop: WARN), dish moment N m (model 1, at the dish); zero
+                          when stale
   pub /encoder            antenna_interfaces/EncoderState     deg, deg/s, servo rate
   pub /inclinometers      antenna_interfaces/Inclinometers    mdeg, inclinometer_rate_hz (only
                           with track_enabled)
@@ -188,7 +189,12 @@ def track_config(values: dict) -> TrackConfig:
     """Core track configuration from the node parameters (noise seed = track_seed)."""
     return TrackConfig(noise_seed=values['track_seed'],
                        **{TRACK_KEYS[k]: values[k] for k in TRACK_KEYS})
-#: Disturbances beyond these are garbage: dropped (N m, deg/s).
+#: Disturbances beyond these are garbage: dropped (N m, deg/s). The velocity bound is fixed, not
+#: scaled with the wind's sample period (which the plant does not know: the wind node's
+#: output_rate_hz): gust model 3 differentiates the gust torque (eq 5.40, std ~ v^2/sqrt(dt)),
+#: so at 1000 Hz it passes the bound from about 60 m/s (25 % dropped at 100 m/s), at 50 Hz not
+#: up to 100 m/s -- storm speeds far above a 34-m's operating wind; wind_disturbance's
+#: gust_model and output_rate_hz say so (audit helper-185, 6)
 MAX_WIND_TORQUE_NM = 1e8
 MAX_WIND_VELOCITY_DEG_S = 10.0
 DRIVE_PARAMS = [
@@ -339,6 +345,7 @@ class VelocityLoopPlantNode(Node):
         self.braking = True           # no command yet: brakes on
         self.brake_events = 0
         self.wind_torques_ignored = 0   # wind samples whose torques the rigid model left out
+        self.wind_velocity_ignored = 0  # ... whose velocity input the single loop left out
         self.last_rates = (0.0, 0.0)    # the last sample's true rates (deg/s)
         self.overspeed_ticks = 0        # velocity loop: samples above 1.25 x the rate limit
         self.final_limits = (0, 0)          # (az, el) final limit switch states (+1 / -1 / 0)
@@ -699,18 +706,38 @@ class VelocityLoopPlantNode(Node):
     #: the wind inputs in N m (wind_disturbance's torques: the 34-m antenna's, eq 5.35-5.38)
     TORQUE_KEYS = ('az_torque_nm', 'el_torque_nm', 'az_dish_moment_nm', 'el_dish_moment_nm')
 
+    #: the wind's velocity-loop inputs, deg/s (gust model 3, eq 5.39-5.40)
+    VELOCITY_KEYS = ('az_velocity_deg_s', 'el_velocity_deg_s')
+
     def _wind_for_model(self, wind: dict | None) -> dict | None:
         """The wind sample this model takes: the rigid model (eq 2.1-2.3, J and ko in the
         book's normalized units, J = 1 N m s^2/rad) takes the gust velocity input (gust
         model 3, deg/s) only. The wind node's torques are the 34-m's (Ch. 5): its default 32
         km/h gusts, 6.6e4 N m, drove the rigid velocity loop (droop T / ko) at 1.9e5 deg/s
         through the final limits (audit helper-113). Counted in `wind_torques_ignored` and
-        said on /diagnostics (the servo ticks whose wind had torques)."""
-        if wind is None or self.plant.config.model != 'rigid':     # the model running
+        said on /diagnostics (the servo ticks whose wind had torques).
+
+        Without the velocity loop (Ch. 10) no model takes the velocity input: gust model 3 is
+        defined at a velocity loop's input only (F = s/kd, kd that loop's velocity-input-to-
+        torque gain, eq 5.39-5.40, Fig. 5.11); added to the drive (torque) command it was an
+        acceleration, 0.01 deg/s of it grew the rate 0.01 deg/s every second (audit
+        helper-185, 1). Counted in `wind_velocity_ignored` and said on /diagnostics (the
+        34-m takes gust models 1 and 2, torques; the rigid model no wind at all)."""
+        if wind is None:
             return wind
-        if any(wind.get(k, 0.0) for k in self.TORQUE_KEYS):
-            self.wind_torques_ignored += 1
-        return {k: (0.0 if k in self.TORQUE_KEYS else x) for k, x in wind.items()}
+        cfg = self.plant.config                                     # the model running
+        drop = set()
+        if cfg.model == 'rigid':
+            if any(wind.get(k, 0.0) for k in self.TORQUE_KEYS):
+                self.wind_torques_ignored += 1
+            drop.update(self.TORQUE_KEYS)
+        if not cfg.velocity_loop:
+            if any(wind.get(k, 0.0) for k in self.VELOCITY_KEYS):
+                self.wind_velocity_ignored += 1
+            drop.update(self.VELOCITY_KEYS)
+        if not drop:
+            return wind
+        return {k: (0.0 if k in drop else x) for k, x in wind.items()}
 
     def _publish_sample(self, s, stamp, new_tick: bool = True) -> None:
         """Encoder, drive state and joint states of one plant sample, stamped `stamp`. A
@@ -876,14 +903,27 @@ class VelocityLoopPlantNode(Node):
         should have stopped it (a wrong soft limit, a failed controller). With the velocity
         loop, an axis measured above 1.25 x rate_limit_deg_s is an ERROR too (nothing the
         commands can reach: a disturbance drives it). The rigid model leaving out wind
-        torques is a WARN."""
+        torques is a WARN, and so is the single loop leaving out the gust velocity input."""
+        single = not self.params.values['velocity_loop']
+        rigid = self.params.values['model'] == 'rigid'
         if self.wind_torques_ignored:
             st.values['wind_torques_ignored'] = self.wind_torques_ignored
             if st.level < DiagnosticStatus.WARN:
                 st.level = DiagnosticStatus.WARN
-            st.message += ('; wind torques not applied: the rigid model takes the gust '
-                           'velocity input only (wind_disturbance gust_model 3, steady wind '
-                           'off; its torques are the 34-m\'s)')
+            st.message += ('; wind torques not applied: the rigid model ' + (
+                'without the velocity loop takes no wind (its torques are the 34-m\'s; the '
+                'gust velocity input needs the velocity loop): wind_disturbance gusts_enabled '
+                'and steady_enabled false' if single else
+                'takes the gust velocity input only (wind_disturbance gust_model 3, steady '
+                'wind off; its torques are the 34-m\'s)'))
+        if self.wind_velocity_ignored:
+            st.values['wind_velocity_ignored'] = self.wind_velocity_ignored
+            if st.level < DiagnosticStatus.WARN:
+                st.level = DiagnosticStatus.WARN
+            st.message += ('; wind velocity input not applied without the velocity loop: gust '
+                           'model 3 is defined at the velocity-loop input only (eq 5.39-5.40): '
+                           + ('the rigid model takes no wind without it' if rigid else
+                              'use wind_disturbance gust_model 1 or 2 (torques)'))
         st.values['final_limit'] = self._final_limit_text() or 'none'
         st.values['final_limit_trips'] = self.final_limit_trips
         if any(self.final_limits):

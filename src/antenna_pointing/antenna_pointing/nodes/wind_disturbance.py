@@ -77,7 +77,11 @@ PARAMS = [
     ParamSpec('terrain_z0_m', 0.15, 'Terrain roughness height z0 (eq 5.15), m (Goldstone 0.1-0.3).',
               min=1e-4, max=100.0),
     ParamSpec('gust_model', 2, 'Gust model (Fig. 5.8): 1 force on the dish, 2 torque at the drives, '
-              '3 velocity at the velocity-loop input.', min=1, max=3, choices=(1, 2, 3)),
+              '3 velocity at the velocity-loop input (eq 5.39-5.40; a plant without its velocity '
+              'loop leaves it out, WARN). Model 3 differentiates the gust torque (std ~ v^2 / '
+              'sqrt(dt)): velocity_loop_plant drops samples above its 10 deg/s garbage bound, '
+              'at 1000 Hz from about 60 m/s (25 % at 100 m/s), at 200 Hz 0.6 % at 100 m/s, at '
+              '50 Hz none up to 100 m/s.', min=1, max=3, choices=(1, 2, 3)),
     ParamSpec('steady_enabled', True, 'Publish the steady (mean) wind torques (Ch. 5.1).'),
     ParamSpec('gusts_enabled', True, 'Publish the wind gusts (Ch. 5.2).'),
     ParamSpec('seed', 0, 'Seed of the gust white noise (a change restarts the noise stream).',
@@ -88,7 +92,9 @@ PARAMS = [
               'it (eq 5.17 at 50 Hz): a change rebuilds the gust filters, their states drawn to '
               'continue the gusts reached (no jump). Lock-step: one output per /encoder tick, the '
               'filter discretized for the tick period measured from the stamps (diagnostics '
-              'step_s); this rate gives only the first tick of a run (a change is refused).',
+              'step_s); this rate gives only the first tick of a run (a change is refused). '
+              'With gust_model 3 a high rate at a storm speed exceeds velocity_loop_plant\'s '
+              '10 deg/s bound (see gust_model).',
               min=1.0, max=1000.0),
 ]
 
