@@ -88,9 +88,12 @@ def test_isolated_keeps_dds_on_this_machine_whatever_the_environment_says(tmp_pa
     assert r.returncode == 0, r.stderr
     got = json.loads(r.stdout.strip().splitlines()[-1])
     assert got['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
-    assert all(got[k] is None for k in ('ROS_STATIC_PEERS', 'CYCLONEDDS_URI',
-                                        'FASTRTPS_DEFAULT_PROFILES_FILE', 'LO_UP_PY')), got
+    assert all(got[k] is None for k in ('ROS_STATIC_PEERS', 'CYCLONEDDS_URI', 'LO_UP_PY')), got
+    # the user's profile replaced by the loopback-only one beside the script (review-B F4)
+    assert got['FASTRTPS_DEFAULT_PROFILES_FILE'] == str(
+        ISOLATED.resolve().parent / 'dds_localhost.xml'), got
     assert 'overridden' in r.stderr and 'ROS_STATIC_PEERS unset' in r.stderr, r.stderr
+    assert 'FASTRTPS_DEFAULT_PROFILES_FILE unset' in r.stderr, r.stderr
     if _can_unshare():
         assert got['netns'] != os.readlink('/proc/self/ns/net'), got
 
