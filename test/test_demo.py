@@ -373,7 +373,7 @@ def test_the_tools_drop_the_discovery_server_and_refuse_a_profile_in_their_direc
     assert r.returncode == 0 and r.stdout.strip() == '[]', (r.stdout, r.stderr)
 
 
-def test_the_profile_is_reused_and_another_middleware_or_profile_overridden(capsys):
+def test_the_profile_is_reused_and_another_middleware_or_profile_overridden(capsys, tmp_path):
     """Review-B F4/F5: the tools' environment names one loopback-only profile, kept by a later
     call (a node's or a pytest worker's environment inherits it: no note, no new file); a
     user's profile or another middleware (rmw_zenoh ignores the discovery range) is
@@ -383,7 +383,8 @@ def test_the_profile_is_reused_and_another_middleware_or_profile_overridden(caps
     prof = env['FASTRTPS_DEFAULT_PROFILES_FILE']
     again = dict(env)
     assert demo.force_local_discovery(again) == [] and again == env
-    other = tempfile_with(demo.LOCAL_PROFILE_XML.replace('127.0.0.1', '0.0.0.0'))
+    other = str(tmp_path / 'other_profile.xml')      # (a file of the test's: review-C, 2)
+    Path(other).write_text(demo.LOCAL_PROFILE_XML.replace('127.0.0.1', '0.0.0.0'))
     env = {'FASTRTPS_DEFAULT_PROFILES_FILE': other, 'RMW_IMPLEMENTATION': 'rmw_zenoh_cpp'}
     said = demo.force_local_discovery(env)
     assert f'FASTRTPS_DEFAULT_PROFILES_FILE={other}' in said
@@ -411,12 +412,26 @@ def test_isolated_names_the_same_loopback_profile_and_middleware():
     assert env['FASTDDS_DEFAULT_PROFILES_FILE'] == str(xml.resolve())
 
 
-def tempfile_with(text: str) -> str:
-    import tempfile
-    fd, path = tempfile.mkstemp(prefix='antenna_pointing_dds_', suffix='.xml')
-    with os.fdopen(fd, 'w') as f:
-        f.write(text)
-    return path
+def test_a_symlinked_isolated_finds_its_profile_and_a_symlinked_profile_is_not_taken(tmp_path):
+    """Review-C 1 and 6: scripts/isolated started through a symlink looked for the profile
+    beside the link and, not finding it, ran without one, silently; a profile named through a
+    symlink is not taken for the tools' own (it is checked and read on one descriptor)."""
+    link = tmp_path / 'isolated'
+    link.symlink_to(ISOLATED)
+    r = subprocess.run([str(link), 'sh', '-c', 'echo "$FASTRTPS_DEFAULT_PROFILES_FILE"'],
+                       capture_output=True, text=True)
+    assert r.returncode == 0 and r.stdout.strip() == str(
+        ISOLATED.resolve().parent / 'dds_localhost.xml'), (r.stdout, r.stderr)
+    real = tmp_path / 'real.xml'
+    real.write_text(demo.LOCAL_PROFILE_XML)
+    (tmp_path / 'via_link.xml').symlink_to(real)
+    assert demo._is_local_profile(str(real))
+    assert not demo._is_local_profile(str(tmp_path / 'via_link.xml'))
+    assert not demo._is_local_profile('real.xml')                       # relative
+    env = {'FASTRTPS_DEFAULT_PROFILES_FILE': str(tmp_path / 'via_link.xml')}
+    assert any(x.startswith('FASTRTPS_DEFAULT_PROFILES_FILE=')
+               for x in demo.force_local_discovery(env))
+    assert demo._is_local_profile(env['FASTRTPS_DEFAULT_PROFILES_FILE'])
 
 
 def _udp_binds(pid: int) -> list[tuple[str, int]]:

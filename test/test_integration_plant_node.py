@@ -277,6 +277,15 @@ def test_the_rigid_model_leaves_out_the_wind_torques_and_says_so(closing):
     st, kv = status()
     assert st.level == DiagnosticStatus.WARN and 'wind torques not applied' in st.message, st
     assert int(kv['wind_torques_ignored']) == 50, kv
+    # the WARN while they are left out, the total kept after (review-C, 5: it stayed WARN for
+    # good, describing a configuration no longer running)
+    for _ in range(10):
+        n._on_wind(WindDisturbance(az_velocity_deg_s=0.01))
+        n._on_command(VelocityCommand())
+        n._tick()
+    st, kv = status()
+    assert st.level == DiagnosticStatus.OK and 'wind torques' not in st.message, st
+    assert int(kv['wind_torques_ignored']) == 50, kv
 
 
 @pytest.mark.parametrize('model', ['rigid', 'dsn34m'])

@@ -175,16 +175,23 @@ def _is_local_profile(path: str | None) -> bool:
     can change it: a file of :func:`local_profile_file` or the repository's
     scripts/dds_localhost.xml that scripts/isolated names."""
     import stat
-    if not path:
-        return False
+    if not path or not os.path.isabs(path) or os.path.realpath(path) != os.path.normpath(path):
+        return False                # (relative, or through a symlink anywhere on the path)
     try:
-        st = os.lstat(path)
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW)
+    except OSError:
+        return False
+    try:                            # (checked and read on the same descriptor: review-C, 6)
+        st = os.fstat(fd)
         if (not stat.S_ISREG(st.st_mode) or st.st_uid not in (os.getuid(), 0)
                 or st.st_mode & (stat.S_IWGRP | stat.S_IWOTH)):
             return False
-        return Path(path).read_text() == LOCAL_PROFILE_XML
-    except (OSError, UnicodeDecodeError):
+        with os.fdopen(os.dup(fd), 'rb') as f:
+            return f.read(len(LOCAL_PROFILE_XML) + 2) == LOCAL_PROFILE_XML.encode()
+    except OSError:
         return False
+    finally:
+        os.close(fd)
 
 
 def local_profile_file() -> str:
@@ -196,6 +203,7 @@ def local_profile_file() -> str:
     fd, path = tempfile.mkstemp(prefix=_PROFILE_PREFIX, suffix='.xml')
     with os.fdopen(fd, 'w') as f:
         f.write(LOCAL_PROFILE_XML)
+    path = os.path.realpath(path)       # (a temp folder behind a symlink: _is_local_profile)
 
     def _remove(p=path):
         try:

@@ -657,7 +657,8 @@ class VelocityLoopPlant:
         only between the 34-m and the LMT (both in N m about the axis) and within the rigid
         model; a switch into or out of the rigid model (eq 2.1-2.3, J and ko in the book's
         normalized units, the torques it is fed are not the other models' N m: the node feeds it
-        the gust velocity input only, ``VelocityLoopPlantNode._wind_for_model``) keeps the
+        the gust velocity input only, and without the velocity loop no wind at all,
+        ``VelocityLoopPlantNode._wind_for_model``) keeps the
         velocity input only. The 34-m's held wind torques (6.6e4 N m) started the rigid model in
         a steady motion under a droop it never took again: it unwound at 1e5 deg/s through both
         final limits in one tick (audit helper-174, F1)."""

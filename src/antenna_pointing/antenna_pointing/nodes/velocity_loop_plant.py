@@ -903,11 +903,19 @@ class VelocityLoopPlantNode(Node):
         should have stopped it (a wrong soft limit, a failed controller). With the velocity
         loop, an axis measured above 1.25 x rate_limit_deg_s is an ERROR too (nothing the
         commands can reach: a disturbance drives it). The rigid model leaving out wind
-        torques is a WARN, and so is the single loop leaving out the gust velocity input."""
+        torques is a WARN, and so is the single loop leaving out the gust velocity input, in
+        a report after which more were left out (the totals stay in the values)."""
         single = not self.params.values['velocity_loop']
         rigid = self.params.values['model'] == 'rigid'
+        # the totals are kept as values; the WARN only while they grow (since the last
+        # report): after a switch to a configuration that takes the input, the message
+        # described the old one for good (review-C, 5)
+        seen = getattr(self, '_wind_ignored_seen', (0, 0))
+        grew = (self.wind_torques_ignored > seen[0], self.wind_velocity_ignored > seen[1])
+        self._wind_ignored_seen = (self.wind_torques_ignored, self.wind_velocity_ignored)
         if self.wind_torques_ignored:
             st.values['wind_torques_ignored'] = self.wind_torques_ignored
+        if grew[0]:
             if st.level < DiagnosticStatus.WARN:
                 st.level = DiagnosticStatus.WARN
             st.message += ('; wind torques not applied: the rigid model ' + (
@@ -918,6 +926,7 @@ class VelocityLoopPlantNode(Node):
                 'wind off; its torques are the 34-m\'s)'))
         if self.wind_velocity_ignored:
             st.values['wind_velocity_ignored'] = self.wind_velocity_ignored
+        if grew[1]:
             if st.level < DiagnosticStatus.WARN:
                 st.level = DiagnosticStatus.WARN
             st.message += ('; wind velocity input not applied without the velocity loop: gust '
