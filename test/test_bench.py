@@ -365,3 +365,17 @@ def test_memory_is_labelled_in_mib_as_the_bench_computes_it():
     assert not wrong, wrong
     res, _ = _result('SCHED_FIFO 50, 23 threads')
     assert 'peak memory MiB' in bench.markdown(res)
+
+
+def test_controller_encoder_losses_make_a_run_no_measurement():
+    """Audit helper-188, 1: the controller's encoder-watchdog zero commands answer no sample
+    and keep the plant from braking, so its missed ticks and brake events both read 0 over an
+    outage of the plant -> controller path; the controller's encoder losses over the window
+    flag the run."""
+    res, loop = _result('SCHED_FIFO 50, 23 threads')
+    assert not bench.run_defects(loop)
+    loop['encoder_losses'] = 2
+    bad = bench.run_defects(loop)
+    assert any('lost the encoder 2 time(s)' in b for b in bad), bad
+    assert bench.encoder_losses_of({'encoder_losses': '3'}) == 3
+    assert bench.encoder_losses_of({}) is None

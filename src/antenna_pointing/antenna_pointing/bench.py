@@ -561,6 +561,11 @@ def run_loop(rate_hz: float, duration_s: float, env, log_dir: Path,
         # the plant's brake events are not reset with its statistics: counted from its last
         # report before the reset (up to a second before it, so a brake there counts too)
         brake0 = brake_events_of(diag.get('velocity_loop_plant', {}))
+        # the controller's encoder-watchdog zero commands (no encoder sample within its
+        # encoder_timeout_s) answer no sample and keep the plant from braking, so the plant
+        # counts neither a miss nor a brake for them (audit helper-188, 1): its encoder losses
+        # over the window say so
+        losses0 = encoder_losses_of(diag.get('position_controller', {}))
         cpu0 = {n: _proc_stats(p.pid).get('cpu_s', 0.0) for n, p in procs.items()}
         machine0 = cpu_times()
         wall_run = time.time()
@@ -573,7 +578,12 @@ def run_loop(rate_hz: float, duration_s: float, env, log_dir: Path,
                                  for n, p in procs.items()}))
             time.sleep(min(60.0, max(0.0, duration_s - (time.monotonic() - t_run))))
         time.sleep(1.2)   # one more diagnostics period
+        if samples is not None:         # the end itself (the loop's last was at t - 60 s:
+            samples.append((time.monotonic() - t_run,       # audit helper-188, 3)
+                            {n: _proc_stats(p.pid).get('VmRSS', float('nan'))
+                             for n, p in procs.items()}))
         plant = dict(diag.get('velocity_loop_plant', {}))
+        controller = dict(diag.get('position_controller', {}))
         machine1 = cpu_times()
         steal_pct = (100.0 * (machine1['steal_s'] - machine0['steal_s'])
                      / ((duration_s + 1.2) * (os.cpu_count() or 1))) if machine0 else float('nan')
@@ -593,6 +603,7 @@ def run_loop(rate_hz: float, duration_s: float, env, log_dir: Path,
                            missed_tick_times(log_dir / f'bench_velocity_loop_plant_{tag}.log',
                                              wall_run), 1.0 / rate_hz)
     brake1 = brake_events_of(plant)
+    losses1 = encoder_losses_of(controller)
     stop.set()
     th.join(2)
     ex.shutdown()
@@ -609,6 +620,7 @@ def run_loop(rate_hz: float, duration_s: float, env, log_dir: Path,
         'missed_ticks': int(plant.get('missed_ticks', -1)),
         'ticks': int(plant.get('statistics_ticks', 0)),
         'brake_events': None if brake0 is None or brake1 is None else brake1 - brake0,
+        'encoder_losses': None if losses0 is None or losses1 is None else losses1 - losses0,
         'commands_taken_at_tick': int(plant.get('commands_taken_at_tick', -1)),
         'machine_stalls': stalls,
         'scheduling': scheduling, 'node_scheduling': sched, 'gc_pauses': gc_pauses,
@@ -687,6 +699,14 @@ def servo_scheduling(lp: dict) -> str:
     return f'{asked}: ' + ', '.join(f'{SHORT[n]} {cell(got.get(n, "?"))}' for n in SERVO_PAIR)
 
 
+def encoder_losses_of(controller_diag: dict) -> int | None:
+    """The controller's `encoder_losses` (/diagnostics), None when it did not report them."""
+    try:
+        return int(controller_diag['encoder_losses'])
+    except (KeyError, TypeError, ValueError):
+        return None
+
+
 def brake_text(lp: dict) -> str:
     be = lp.get('brake_events')
     return 'n/a' if be is None else f'{be}'
@@ -711,6 +731,10 @@ def run_defects(lp: dict) -> list[str]:
     if lp.get('brake_events'):
         bad.append(f'the plant braked {lp["brake_events"]} time(s) for want of velocity '
                    'commands (its missed ticks leave out the samples unanswered while braking)')
+    if lp.get('encoder_losses'):
+        bad.append(f'the controller lost the encoder {lp["encoder_losses"]} time(s) (its '
+                   'watchdog zero commands answer no sample: the plant counts those samples '
+                   'neither as missed nor as braked)')
     return bad
 
 
@@ -1052,7 +1076,8 @@ def gc_text(lp: dict) -> str:
     g = lp.get('gc_pauses')
     if not g:
         return ''
-    return (' Garbage collector (collections gen 0/1/2, longest pause ms, pauses > 5 ms): '
+    return (' Garbage collector, since each node\'s start, start-up included (collections gen '
+            '0/1/2, longest pause ms, pauses > 5 ms): '
             + '; '.join(f'{SHORT[n]} {v["gc_collections"]}, {v["gc_max_pause_ms"]}, '
                         f'{v["gc_pauses_over_5ms"]}' for n, v in g.items()) + '.')
 
@@ -1155,12 +1180,13 @@ def okid_costs(cases=((30.0, 3600.0), (50.0, 3600.0))) -> dict:
 
 def okid_line(c: dict) -> str:
     parts = [f'{k["rate_hz"]:g} Hz, {k["samples"]} samples, p = {k["p"]}: {k["wall_s"]:.1f} s, '
-             f'peak {k["peak_mib"]:.0f} MiB (the whole regressor: {k["full_lsq_mib"]:.0f} MiB, '
+             f'traced peak {k["peak_mib"]:.0f} MiB (tracemalloc: numpy\'s QR copy is not '
+             f'seen, the process rises about 1.5x that; the whole regressor: '
+             f'{k["full_lsq_mib"]:.0f} MiB, '
              f'twice that with the least-squares copy)'
              for k in c['cases']]
     return (f'OKID on a one-hour white-noise record, one BLAS thread, least-squares budget '
-            f'{c["budget_mib"]:.0f} MiB (block QR; the peak holds a block of half the budget and '
-            f'its QR copy): '
+            f'{c["budget_mib"]:.0f} MiB (block QR, a block of half the budget at a time): '
             + '; '.join(parts) + '.')
 
 
