@@ -42,7 +42,10 @@ def _bin(tmp_path, tools) -> Path:
 
 
 def _run(path: Path):
-    env = {k: v for k, v in os.environ.items() if k != 'ANTENNA_ISOLATED_NETNS'}
+    # (without the profile variables: a plain pytest run's own private copy was reported as
+    # a user's profile, unset: review-D 2)
+    env = {k: v for k, v in os.environ.items() if k not in (
+        'ANTENNA_ISOLATED_NETNS', 'FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')}
     env['PATH'] = str(path)
     r = subprocess.run([str(ISOLATED), 'python3', '-c', INSIDE], env=env, capture_output=True,
                        text=True, timeout=30)
@@ -103,7 +106,10 @@ def test_isolated_passes_signals_and_exit_codes_as_the_command_gives_them(tmp_pa
     Python: SIGPIPE keeps its default (`yes | head` ends 141, not "Broken pipe"), and the
     exit code is the command's (review helper-120)."""
     d = _bin(tmp_path, ('bash', 'env', 'id', 'unshare', 'yes', 'head', 'readlink'))
-    env = {k: v for k, v in os.environ.items() if k != 'ANTENNA_ISOLATED_NETNS'}
+    # (without the profile variables: a plain pytest run's own private copy was reported as
+    # a user's profile, unset: review-D 2)
+    env = {k: v for k, v in os.environ.items() if k not in (
+        'ANTENNA_ISOLATED_NETNS', 'FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')}
     env['PATH'] = str(d)
     r = subprocess.run([str(ISOLATED), 'bash', '-c', 'yes | head -1 >/dev/null; '
                         'echo ${PIPESTATUS[0]}; exit 42'], capture_output=True, text=True,

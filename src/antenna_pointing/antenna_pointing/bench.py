@@ -546,8 +546,9 @@ def run_loop(rate_hz: float, duration_s: float, env, log_dir: Path,
         # the brake count below needs the plant's first /diagnostics (at 1 Hz: in the first
         # run it had not always come by now, and the run's brake events read n/a)
         t_diag = time.monotonic()
-        while (brake_events_of(diag.get('velocity_loop_plant', {})) is None
-               and time.monotonic() - t_diag < 5.0):
+        while ((brake_events_of(diag.get('velocity_loop_plant', {})) is None
+                or encoder_losses_of(diag.get('position_controller', {})) is None)
+               and time.monotonic() - t_diag < 5.0):   # (and the controller's: review-D 3)
             time.sleep(0.05)
         reset = node.create_client(Trigger, '/velocity_loop_plant/reset_statistics')
         if not reset.wait_for_service(timeout_sec=10.0):
