@@ -504,12 +504,22 @@ def install_signal_handlers() -> None:
         signal.signal(sig, _interrupt)
 
 
-def brake_events_of(plant_diag: dict) -> int | None:
-    """The plant's `brake_events` (/diagnostics), None when it did not report them."""
+def diag_count(diag: dict, key: str) -> int | None:
+    """A node's count ``key`` from its /diagnostics values, None when it did not report it."""
     try:
-        return int(plant_diag['brake_events'])
+        return int(diag[key])
     except (KeyError, TypeError, ValueError):
         return None
+
+
+def brake_events_of(plant_diag: dict) -> int | None:
+    """The plant's `brake_events` (/diagnostics), None when it did not report them."""
+    return diag_count(plant_diag, 'brake_events')
+
+
+def encoder_losses_of(controller_diag: dict) -> int | None:
+    """The controller's `encoder_losses` (/diagnostics), None when it did not report them."""
+    return diag_count(controller_diag, 'encoder_losses')
 
 
 def run_loop(rate_hz: float, duration_s: float, env, log_dir: Path,
@@ -698,14 +708,6 @@ def servo_scheduling(lp: dict) -> str:
         return f'{asked} (the nodes\' scheduling not reported)'
     cell = lambda v: re.sub(r', \d+ threads$', '', str(v)).replace('|', '/')  # noqa: E731
     return f'{asked}: ' + ', '.join(f'{SHORT[n]} {cell(got.get(n, "?"))}' for n in SERVO_PAIR)
-
-
-def encoder_losses_of(controller_diag: dict) -> int | None:
-    """The controller's `encoder_losses` (/diagnostics), None when it did not report them."""
-    try:
-        return int(controller_diag['encoder_losses'])
-    except (KeyError, TypeError, ValueError):
-        return None
 
 
 def brake_text(lp: dict) -> str:

@@ -244,16 +244,14 @@ def braking_lag_applies(controller) -> bool:
     LQG and the H-inf (0) do not: the lag made the envelope a position loop of gain 1/1.2 s
     near the limit for them too, and cut their tracking of a target turning round within
     0.02-0.1 deg of it 6-17x (review helper-173, F1)."""
-    if isinstance(controller, PIDAxisController):
-        return True
-    if isinstance(controller, PIAxisController):
-        return not getattr(controller, 'cpp', True)
-    return False
+    kind = ('pid' if isinstance(controller, PIDAxisController) else
+            'pi' if isinstance(controller, PIAxisController) else None)
+    return braking_lag_applies_to(kind, {'cpp': getattr(controller, 'cpp', True)})
 
 
-def braking_lag_applies_to(kind: str, values: dict) -> bool:
+def braking_lag_applies_to(kind: str | None, values: dict) -> bool:
     """:func:`braking_lag_applies` for the controllers a parameter set ``values`` of type
-    ``kind`` makes (before they exist: :meth:`ControllerBank.validate`)."""
+    ``kind`` makes (before they exist: :meth:`ControllerBank.validate`); the one rule."""
     return kind == 'pid' or (kind == 'pi' and not values.get('cpp', True))
 
 

@@ -91,8 +91,7 @@ MODES = ('STOP', 'SLEW', 'TRACK', 'STOW')
 PARAMS = [
     LOCKSTEP_PARAM,
     ParamSpec('profile', 'fixed', 'Command source: test profiles ' + ', '.join(PROFILE_NAMES)
-              + '; real targets ' + ', '.join(TARGET_TYPES) + '.', choices=PROFILES,
-              acts_when_set=True),   # (set to its value: a re-plan; the node's own too)
+              + '; real targets ' + ', '.join(TARGET_TYPES) + '.', choices=PROFILES),
     ParamSpec('publish_rate_hz', 50.0, 'Command publication rate (servo rate).',
               min=1.0, max=1000.0, read_only=True),
     ParamSpec('az_deg', 0.0, 'fixed: azimuth; step/ramp/sine: base azimuth (deg).',
@@ -120,8 +119,7 @@ PARAMS = [
     ParamSpec('predicts_file', '', 'predicts / dsn_predicts: the file (predicts: CSV time_s, '
               'az_deg, el_deg, seconds from the profile start, README "Predicts files"; dsn_predicts: time (UTC or s), az, el '
               '[, rates]; rows in seconds count from its first TRACK, kept until this is set '
-              'again).',
-              acts_when_set=True),
+              'again).'),
     ParamSpec('tle_line1', '', 'tle: line 1 of the two-line element set. While profile tle '
               'is in use, a line set alone that differs from the tracked TLE is taken and '
               'waits for the other (WARN on /diagnostics; the track keeps the old TLE), then '
@@ -223,8 +221,8 @@ TLE_AGE_WARN_DAYS = 1.0
 PROFILE_KEYS = tuple(s.name for s in PARAMS if s.name not in (
     'publish_rate_hz', 'on_target_threshold_mdeg', 'stow_az_deg', 'stow_el_deg', 'target_name',
     'slew_wrap'))
-# a profile key set at its value while a source is commanded plans again (the validator is the
-# planner): a refused re-plan (a TLE now too old, a target now set, the Sun in the way) stays
+# a profile key (`profile` and `predicts_file` too) set at its value while a source is
+# commanded plans again (the validator is the planner): a refused re-plan (a TLE now too old, a target now set, the Sun in the way) stays
 # refused with its reason, not taken as a no-op while the old plan runs on (review-A, 1)
 PARAMS = [dataclasses.replace(s, acts_when_set=True) if s.name in PROFILE_KEYS else s
           for s in PARAMS]

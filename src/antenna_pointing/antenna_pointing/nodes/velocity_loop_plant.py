@@ -346,6 +346,7 @@ class VelocityLoopPlantNode(Node):
         self.brake_events = 0
         self.wind_torques_ignored = 0   # wind samples whose torques the rigid model left out
         self.wind_velocity_ignored = 0  # ... whose velocity input the single loop left out
+        self._wind_ignored_seen = (0, 0)  # both counts at the last /diagnostics report
         self.last_rates = (0.0, 0.0)    # the last sample's true rates (deg/s)
         self.overspeed_ticks = 0        # velocity loop: samples above 1.25 x the rate limit
         self.final_limits = (0, 0)          # (az, el) final limit switch states (+1 / -1 / 0)
@@ -910,7 +911,7 @@ class VelocityLoopPlantNode(Node):
         # the totals are kept as values; the WARN only while they grow (since the last
         # report): after a switch to a configuration that takes the input, the message
         # described the old one for good (review-C, 5)
-        seen = getattr(self, '_wind_ignored_seen', (0, 0))
+        seen = self._wind_ignored_seen
         grew = (self.wind_torques_ignored > seen[0], self.wind_velocity_ignored > seen[1])
         self._wind_ignored_seen = (self.wind_torques_ignored, self.wind_velocity_ignored)
         if self.wind_torques_ignored:
