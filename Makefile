@@ -57,7 +57,11 @@ demo: install
 # tests (node processes talking over DDS, mostly waiting in real time) three at a time, each loop
 # in a ROS domain of its own, the servo pair of a real-time loop under SCHED_FIFO where permitted
 # (test/ros_harness.py).
-TEST_ENV := OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
+# PYTHONDONTWRITEBYTECODE is emptied (unset, to Python) for the tests: with it set, pytest keeps
+# no assertion-rewrite cache, and every worker of both runs re-wrote every test module and the
+# pytest plugins' modules (xdist's, the ROS wheels'): collection took 15 s of CPU per worker, 5 s
+# with the cache (test/__pycache__ and the venv's own __pycache__ folders).
+TEST_ENV := PYTHONDONTWRITEBYTECODE= OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
 test: install
 	$(TEST_ENV) $(ISOLATED) $(PY) -m pytest -q -m "not integration" -n 2 --dist loadfile $(PYTEST_ARGS)
 	$(TEST_ENV) $(ISOLATED) $(PY) -m pytest -q -m integration -n 3 --dist loadgroup --durations=8 $(PYTEST_ARGS)

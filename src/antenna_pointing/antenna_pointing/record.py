@@ -38,6 +38,7 @@ Python API (reused by demo.py on its monitor node):
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 import os
 import re
@@ -151,9 +152,13 @@ def message_definition(type_name: str) -> str:
     return '\n'.join(parts) + '\n'
 
 
+@functools.lru_cache(maxsize=None)
 def message_class(type_name: str):
     """The Python class of a message type: rosidl_runtime_py.utilities.get_message when present,
-    else the generated module `pkg.msg` (what get_message imports)."""
+    else the generated module `pkg.msg` (what get_message imports).
+
+    Cached: without rosidl_runtime_py (the PyPI wheels) the failed import searched sys.path
+    again for every message, half of `ident`'s reading time of a recording."""
     full = normalize_type(type_name)
     try:
         from rosidl_runtime_py.utilities import get_message

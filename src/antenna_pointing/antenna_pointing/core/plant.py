@@ -796,9 +796,12 @@ class VelocityLoopPlant:
         braking = [False, False]
         c = self._cfg
         single = c.limits_enabled and not c.velocity_loop
+        # the outputs at the start of the step (nothing below changes the state before the
+        # axes advance): computed once, not once per use
+        y0 = [self._true_out(0), self._true_out(1)]
         for i in range(2):      # a final limit switch brakes a command further into it
-            side = self._final_limit(i)
-            rate = float(self._true_out(i)[1])
+            side = self._final_limit(i, y0[i][0])
+            rate = float(y0[i][1])
             if single:          # single loop: the overspeed trip
                 if not self.overspeed[i] and abs(rate) > self.OVERSPEED_FACTOR * c.rate_limit_deg_s:
                     self.overspeed[i] = True
@@ -846,7 +849,7 @@ class VelocityLoopPlant:
                 # missing-command brake holds it (``brake``): the brake holds the axis (5 deg/s
                 # of it drove the axis 26 deg past: audit helper-113; braked, 0.5 deg/s moved
                 # it 5 deg in 10 s: review helper-119)
-                if brake or self._final_limit(i) * vd[i] > 0.0:
+                if brake or self._final_limit(i, y0[i][0]) * vd[i] > 0.0:
                     vd[i] = 0.0
             if not c.velocity_loop:
                 # gust model 3 is defined at the input of a velocity loop only (F = s/kd, kd
@@ -856,7 +859,7 @@ class VelocityLoopPlant:
                 vd = [0.0, 0.0]
         self._dist = [(tq[i], vd[i], dm[i]) for i in range(2)]   # held: for a model switch
         if self._cfg.az_elevation_dependent and self._cfg.model != "rigid":
-            el_now = self._true_out(1)[0]
+            el_now = y0[1][0]
             self._axes[0] = self._az_axis_for(el_now)
             self._update_nonlinear_az(el_now)
         flags = [(False, False), (False, False)]
