@@ -64,9 +64,10 @@ def test_white_noise_test_recorded_and_identified(ros_loop, tmp_path):
     assert all(abs(x) <= 0.8 for x in u_el)
 
     proc = subprocess.run([sys.executable, '-m', 'antenna_pointing.cli', 'ident', 'identify',
-                           str(path), '--out', str(tmp_path / 'el.npz'), '--plots',
-                           str(tmp_path / 'plots')], capture_output=True, text=True,
-                          timeout=240)
+                           str(path), '--out', str(tmp_path / 'el.npz')],
+                          capture_output=True, text=True, timeout=240)
+    # (--plots: test_ident.py's test_cli_simulate_and_identify checks the three figures; the
+    # same code after the recording is read, 2 s of CPU here: review helper-191, B2)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert 'axis' in proc.stdout and "'el'" in proc.stdout, proc.stdout
     coh = float(re.search(r'coherence mean 0.06-6 Hz: ([0-9.]+)', proc.stdout).group(1))
@@ -75,7 +76,6 @@ def test_white_noise_test_recorded_and_identified(ros_loop, tmp_path):
     f_true = fundamental_frequency_hz(true_axis_model('el', 45.0))
     assert abs(f_id - f_true) / f_true < 0.05, (f_id, f_true)
     assert (tmp_path / 'el.npz').is_file()
-    assert (tmp_path / 'plots' / 'fig3_5_coherence.png').is_file()
 
 
 def test_recording_without_a_test_is_refused(ros_loop, tmp_path):

@@ -112,7 +112,8 @@ def test_rf_closed_loop_conscan_then_monopulse_and_bad_params(ros_loop):
     assert wait_until(lambda: now() >= t1 + 3.0, 60.0)
     centre, peak = window_stats(true_errors(stamped_between(enc, t1, t1 + 3.0), cmd))
     assert peak < 0.3, f'monopulse: true error {peak:.3f} mdeg'
-    assert all(m.method == 'monopulse' for m in stamped_between(rfe, t1, t1 + 3.0))
+    window = stamped_between(rfe, t1, t1 + 3.0)
+    assert window and all(m.method == 'monopulse' for m in window)   # (not an empty window)
     # a target step at runtime (step time 0: at once), followed by the monopulse loop
     STEP_EL = 2.0
     res = ros_loop.set_params('rf_sensor', {'target_step_time_s': 0.0,

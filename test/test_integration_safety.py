@@ -106,7 +106,9 @@ def test_soft_limits_stale_wind_and_refusals(ros_loop):
     # refused with the reason, the old value kept
     for change, word in (({'encoder_timeout_s': 0.005}, '1.25 servo periods'),
                          ({'kp': 1.6}, 'do not stabilize'),
-                         ({'rate_limit_deg_s': 0.0}, '')):
+                         # the descriptor's range (rclpy: 'Parameter rate_limit_deg_s out of
+                         # range. Min: 1e-06 ...'): the word checked (review helper-191, A4)
+                         ({'rate_limit_deg_s': 0.0}, 'out of range')):
         res = ros_loop.set_params('position_controller', change)
         assert not res[0].successful and word in res[0].reason, (change, res[0].reason)
     kept = ros_loop.get_params('position_controller', ['encoder_timeout_s', 'stow_el_deg', 'kp'])

@@ -112,7 +112,10 @@ def test_weight_or_gain_at_its_edge_never_gives_nan(kind, model, changes):
         if reason:
             break
     if reason is not None:
-        return                                      # refused with a reason: sound
+        # refused with the reason: eq 11.8's anti-windup bound, not any refusal (review
+        # helper-191, A2: every case is refused today, so the reason is what is checked)
+        assert 'eq 11.8' in reason and 'dt*kaw*ki' in reason, reason
+        return
     loop.run(40.0, 75.0, 10.0)                      # a 30-deg slew: the limiter saturates
     bad = [i for i, u in enumerate(loop.outputs) if not all(map(math.isfinite, u))]
     assert not bad, (f'{changes} accepted, then a non-finite velocity command at servo tick '

@@ -233,8 +233,10 @@ def test_fig7_5_grid_shape_and_guard():
     # every pair run with ki_guard off really exceeds eq 7.10, and ki = 0.8 kp (kp < 3.2) does
     assert all(ki > 0.25 * kp ** 2 for kp, ki in m["ki_guard_off_for"])
     assert all([kp, pytest.approx(0.8 * kp)] in m["ki_guard_off_for"] for kp in m["kp_values"])
-    # the book's 0.9 kp is not on the grid: above eq 7.10 for every kp of it (audit helper-167)
-    assert all(0.9 * kp > 0.25 * kp ** 2 for kp in m["kp_values"])
+    # the book's 0.9 kp is not on the grid (above eq 7.10's 0.25 kp^2 for every kp < 3.6, so
+    # for the whole grid: audit helper-167); the grid's ratios stop at 0.8 (review helper-191)
+    assert max(m["kp_values"]) < 3.6
+    assert max(m["ki_ratios"]) == pytest.approx(0.8) and 0.9 not in m["ki_ratios"]
     assert "0.9 kp" in result("fig7_5_rigid_pi")["notes"]
 
 

@@ -52,7 +52,11 @@ def test_leo_pass(results):
 def test_sidereal_track(results):
     m = _run(results, "sidereal_track")["metrics"]
     assert m["mean_rate_deg_s"] == pytest.approx(m["expected_sidereal_sky_rate_deg_s"], rel=0.01)
-    assert m["rms_error_mdeg"] < 1.0
+    # with the analytic feedforward of the source rate the servo error is micro-degrees
+    # (0.24 udeg rms, 15 udeg peak); without it 0.11 mdeg rms, 3.2 mdeg peak, which the
+    # former bound (rms < 1 mdeg) let pass (review helper-191, A1)
+    assert m["rms_error_mdeg"] < 0.01
+    assert m["peak_error_mdeg"] < 0.1
     assert 20.0 < m["el_start_deg"] < 90.0
     assert m["tabulation_max_error_mdeg"] < 1e-3
     assert m["wrap_violations"] == 0
