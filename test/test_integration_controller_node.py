@@ -1110,3 +1110,21 @@ def test_a_correction_timeout_under_two_servo_periods_of_the_start_rate_is_refus
                     'encoder_timeout_s': 0.2, 'correction_timeout_s': 0.1})
     finally:
         rclpy.try_shutdown()
+
+
+def test_velocity_commands_and_servo_states_are_in_the_antenna_frame(driver):
+    """Review helper-190, 9: /velocity_command and /servo_state had an empty frame_id, while
+    /encoder, /pointing_command and the rest say 'antenna'; the zero-rate command of an
+    encoder loss too."""
+    d = driver({})
+    n = d.node
+    cmds, states = [], []
+    pub_cmd, pub_state = n.pub_cmd.publish, n.pub_state.publish
+    n.pub_cmd.publish = lambda m: (cmds.append(m), pub_cmd(m))
+    n.pub_state.publish = lambda m: (states.append(m), pub_state(m))
+    d.tick(5, az=0.0, el=45.0)
+    assert cmds and states
+    d.tick(3, encoder=False)                    # the encoder lost: zero rate
+    assert n.mode == 'NO_ENCODER'
+    assert {m.header.frame_id for m in cmds} == {'antenna'}, [m.header.frame_id for m in cmds]
+    assert {m.header.frame_id for m in states} == {'antenna'}

@@ -370,6 +370,67 @@ def test_a_launch_name_remap_renames_the_main_node_only(closing, module, cls, na
     assert helper.get_name().startswith('_' + name + '_') and helper.get_name() != name
 
 
+#: every node class: (module, class, parameters it needs in process)
+ALL_NODES = [
+    ('velocity_loop_plant', 'VelocityLoopPlantNode', {}),
+    ('position_controller', 'PositionControllerNode', {'design_worker_at_start': False}),
+    ('trajectory_predict', 'TrajectoryPredictNode', {}),
+    ('wind_disturbance', 'WindDisturbanceNode', {}),
+    ('rf_sensor', 'RfSensorNode', {}),
+    ('tlc_lookup', 'TlcLookupNode', {})]
+
+
+@pytest.mark.parametrize('module, cls, params', ALL_NODES, ids=[n[0] for n in ALL_NODES])
+@pytest.mark.parametrize('renamed', [False, True])
+def test_the_diagnostics_status_is_named_as_the_node(closing, module, cls, params, renamed):
+    """Review helper-190, 7: the /diagnostics status was named by the module's constant
+    NODE_NAME: a node started with `-r __node:=wind_b` still reported `wind_disturbance` (two
+    such nodes looked like one). It is the node's name (unchanged at the default names)."""
+    import importlib
+    node_cls = getattr(importlib.import_module(f'antenna_pointing.nodes.{module}'), cls)
+    name = module + '_b' if renamed else module
+    d = InProcessNode(node_cls, module, params, ros_args=('-r', f'__node:={name}'))
+    closing(d)
+    sent = []
+    d.node.pub_diag.publish = sent.append
+    d.node._diagnostics()
+    assert [s.name for s in sent[-1].status] == [name]
+
+
+#: /diagnostics keys whose values are text (README: every other key parses with float())
+TEXT_KEYS = {'mode', 'model', 'controller_type', 'scheduling', 'lockstep_waiting_for',
+             'final_limit', 'plant_final_limit', 'soft_limit_clamped', 'overspeed',
+             'stow_state', 'stow_reason', 'busy', 'last_error', 'table_file', 'record_file',
+             'gc_collections', 'unknown_parameters'}
+
+
+@pytest.mark.parametrize('module, cls, params', ALL_NODES, ids=[n[0] for n in ALL_NODES])
+@pytest.mark.parametrize('lockstep', [False, True])
+def test_numeric_diagnostics_parse_as_floats_before_any_input(closing, module, cls, params,
+                                                              lockstep):
+    """Review helper-190, 8: a value not known yet was '' (rf_sensor's estimate_sigma_*,
+    error_slow_rms_mdeg, command_age_s), 'None' / 'none' (position_controller's
+    wind_speed_m_s, wind_data_age_s), 'not measured yet' (wind_disturbance's lock-step
+    encoder_period_s), and 'nan' elsewhere (encoder_loss_detected_after_ms): now 'nan'
+    everywhere, so every numeric key parses with float(); flags are True / False."""
+    import importlib
+    node_cls = getattr(importlib.import_module(f'antenna_pointing.nodes.{module}'), cls)
+    d = InProcessNode(node_cls, module, {**params, 'lockstep': lockstep})
+    closing(d)
+    sent = []
+    d.node.pub_diag.publish = sent.append
+    d.node._diagnostics()
+    bad = []
+    for kv in sent[-1].status[0].values:
+        if kv.key in TEXT_KEYS or kv.value in ('True', 'False'):
+            continue
+        try:
+            float(kv.value)
+        except ValueError:
+            bad.append((kv.key, kv.value))
+    assert not bad, bad
+
+
 def test_the_encoder_says_the_plants_model_rate_and_limits(closing):
     """What position_controller and rf_sensor check themselves against (audit helper-125):
     the model as design_model names it (lmt50m with its LQG velocity loop: lmt50m_lqg), the
@@ -509,3 +570,69 @@ def test_a_wind_timeout_under_two_servo_periods_is_refused(closing):
     assert n.params.values['wind_timeout_s'] == 2.0
     assert n.set_parameters([Parameter('wind_timeout_s', value=0.04)])[0].successful
     assert n.params.values['wind_timeout_s'] == 0.04
+
+
+def _lockstep_run(n, ticks: int) -> list:
+    """Answer `ticks` lock-step ticks of the in-process plant `n` (one velocity command to
+    each); the /inclinometers it published, in order."""
+    incl = []
+    n.pub_incl.publish = incl.append
+    if not n.lock_started:
+        n._begin_lockstep()
+    for _ in range(ticks):
+        n._on_command(VelocityCommand(encoder_stamp=n.last_enc_msg.header.stamp,
+                                      az_rate_deg_s=0.1))
+    return incl
+
+
+@pytest.mark.parametrize('rate_hz, every', [(10.0, 5), (15.0, 3), (100.0, 1)])
+def test_lockstep_inclinometers_come_every_nth_tick_stamped_with_it(closing, rate_hz, every):
+    """Review helper-190, 2: in lock-step /inclinometers came on a sim-time timer driven by
+    the plant's own /clock subscription, stamped with whatever sample was latest when it
+    fired: spaced 4, 5 or 6 ticks (Counter({5: 70, 6: 4, 4: 4}) at 10 Hz), not deterministic.
+    They are published by the servo tick itself, after its sample, on every
+    round(servo_rate_hz / inclinometer_rate_hz)-th tick (at least every tick; 15 Hz at 50:
+    every 3rd, 16.7 Hz), stamped with that tick and read at its azimuth; no timer."""
+    from antenna_pointing.nodes.velocity_loop_plant import VelocityLoopPlantNode
+    d = InProcessNode(VelocityLoopPlantNode, 'velocity_loop_plant',
+                      {'lockstep': True, 'track_enabled': True, 'inclinometer_rate_hz': rate_hz})
+    closing(d)
+    n = d.node
+    assert not [t for t in n.timers if t.callback == n._publish_inclinometers]
+    enc = []
+    publish = n.pub_enc.publish
+    n.pub_enc.publish = lambda m: (enc.append(m), publish(m))
+    incl = _lockstep_run(n, 200)
+    epoch_ns = int(round(n.params.values['lockstep_epoch_s'] * 1e9))
+    stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec - epoch_ns for m in incl]
+    # (tick 0 was published as the node was built, before the test's capture)
+    assert stamps == [k * every * 20_000_000 for k in range(1, 200 // every + 1)], stamps[:12]
+    by_stamp = {(m.header.stamp.sec, m.header.stamp.nanosec): m for m in enc}
+    res = n.params.values['encoder_resolution_deg']
+    for m in incl:                  # the azimuth of the tick it is stamped with
+        e = by_stamp[(m.header.stamp.sec, m.header.stamp.nanosec)]
+        assert abs(m.az_deg - e.az_deg) <= res + 1e-9, (m.az_deg, e.az_deg)
+        assert m.header.frame_id == 'alidade'
+    # a re-sent tick publishes no inclinometer sample again
+    k = len(incl)
+    n.lock_sent_ns = 0
+    n._lockstep_resend()
+    assert len(incl) == k
+
+
+def test_lockstep_inclinometer_rate_change_keeps_them_on_whole_ticks(closing):
+    """An inclinometer_rate_hz change in lock-step goes in at the next tick: from then on
+    every round(servo_rate_hz / inclinometer_rate_hz)-th tick (k a multiple of it), no timer."""
+    from antenna_pointing.nodes.velocity_loop_plant import VelocityLoopPlantNode
+    d = InProcessNode(VelocityLoopPlantNode, 'velocity_loop_plant',
+                      {'lockstep': True, 'track_enabled': True})
+    closing(d)
+    n = d.node
+    _lockstep_run(n, 50)
+    assert n.set_parameters([Parameter('inclinometer_rate_hz', value=25.0)])[0].successful
+    incl = _lockstep_run(n, 20)
+    assert not [t for t in n.timers if t.callback == n._publish_inclinometers]
+    epoch_ns = int(round(n.params.values['lockstep_epoch_s'] * 1e9))
+    ticks = [(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec - epoch_ns) // 20_000_000
+             for m in incl]
+    assert ticks == list(range(52, 71, 2)), ticks

@@ -320,7 +320,7 @@ def test_an_oscillation_in_lock_is_a_warning_and_ends_with_the_loop(driver):
     d.set(closed_loop=False)
     d.step(2)
     st, kv = status()
-    assert st.level == DiagnosticStatus.OK and kv['error_slow_rms_mdeg'] == '', st.message
+    assert st.level == DiagnosticStatus.OK and kv['error_slow_rms_mdeg'] == 'nan', st.message
 
 
 @pytest.mark.parametrize('case', ['conscan', 'sliding', 'opened', 'monopulse'])
@@ -905,3 +905,39 @@ def test_a_null_depth_without_a_detector_zero_and_a_conscan_leaving_the_beam_are
     res = d.node.set_parameters([Parameter('conscan_radius_mdeg', value=16.0)])
     assert not res[0].successful and 'itself leaves the beam' in res[0].reason, res[0].reason
     d.set(null_depth_db=10.0, conscan_radius_mdeg=15.0)
+
+
+@pytest.mark.parametrize('mode', ['monopulse', 'conscan', 'off'])
+def test_rf_outputs_are_in_the_antenna_frame_and_off_still_publishes(driver, mode):
+    """Review helper-190, 9 and 5: /rf_beam_error and rf_sensor's /pointing_correction had
+    an empty frame_id (tlc_lookup's says 'antenna', as /encoder does). Mode off still answers
+    every tick: /rf_beam_error method 'off', not valid, zero errors, and a zero correction."""
+    d = driver(mode=mode)
+    corrs = []
+    pub = d.node.pub_corr.publish
+    d.node.pub_corr.publish = lambda m: (corrs.append(m), pub(m))
+    d.step(20)
+    assert len(d.errs) == len(corrs) == 20
+    assert {m.header.frame_id for m in d.errs + corrs} == {'antenna'}
+    if mode == 'off':
+        assert all(m.method == 'off' and not m.valid and m.el_error_mdeg == 0.0
+                   and m.xel_error_mdeg == 0.0 for m in d.errs)
+        assert all((m.az_offset_mdeg, m.el_offset_mdeg, m.xel_offset_mdeg,
+                    m.feedback_az_mdeg, m.feedback_el_mdeg, m.feedback_xel_mdeg)
+                   == (0.0,) * 6 and m.source == 'rf_sensor' for m in corrs)
+    assert all(m.az_offset_mdeg == 0.0 and m.feedback_az_mdeg == 0.0 for m in corrs)
+
+
+def test_rf_diagnostics_say_no_value_as_nan(driver):
+    """Review helper-190, 8: a value not known yet was '' here and 'nan' in
+    position_controller (encoder_loss_detected_after_ms): both 'nan', so that every numeric
+    key parses with float()."""
+    import math
+    d = driver(mode='monopulse')
+    out = []
+    d.node.pub_diag.publish = out.append
+    d.node._diagnostics()
+    kv = {k.key: k.value for k in out[-1].status[0].values}
+    for key in ('command_age_s', 'estimate_sigma_el_mdeg', 'estimate_sigma_xel_mdeg',
+                'error_slow_rms_mdeg'):
+        assert math.isnan(float(kv[key])), (key, kv[key])

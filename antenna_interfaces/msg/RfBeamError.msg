@@ -1,6 +1,7 @@
 # Measured RF beam pointing error (rf_sensor, Ch. 12).
 std_msgs/Header header
-string method               # monopulse, conscan, sliding, lissajous, rosette
+string method               # off, monopulse, conscan, sliding, lissajous, rosette (rf_sensor's
+                            #   mode; off: published at the servo rate, valid false, zero errors)
 float64 el_error_mdeg
 float64 xel_error_mdeg
 float64 received_power      # normalized carrier power, eq 12.18

@@ -520,9 +520,13 @@ def clock_publishers(node: Node) -> int | None:
 LOCKSTEP_NO_CLOCK_TICKS = 100
 
 
-def publish_diagnostics(node: Node, publisher, name: str, state: DiagnosticState,
+def publish_diagnostics(node: Node, publisher, state: DiagnosticState,
                         guard: InputGuard | None, params: ParameterBridge | None) -> None:
-    """One DiagnosticStatus `name` with the node's state, dropped-input and rejected-param counts."""
+    """One DiagnosticStatus with the node's state, dropped-input and rejected-param counts,
+    named as the node is (`node.get_name()`: a node started with `-r __node:=wind_b` says
+    wind_b, not its module's default name; review helper-190, 7). The array is stamped with
+    the node's ROS clock: in lock-step sim time (0 before the first /clock, unchanged while
+    the loop stands), though the reports come at 1 Hz of the steady clock."""
     level, message = state.level, state.message
     gate = getattr(node, 'gate', None)
     idle = gate.idle_s() if isinstance(gate, LockstepGate) else None
@@ -549,7 +553,8 @@ def publish_diagnostics(node: Node, publisher, name: str, state: DiagnosticState
         message = (f'lock-step: {clocks} publishers on /clock (only velocity_loop_plant may '
                    'publish it; another simulation, or a bag played with --clock?): sim time '
                    'jumps between them; ' + message)
-    st = DiagnosticStatus(level=level, name=name, message=message, hardware_id='antenna')
+    st = DiagnosticStatus(level=level, name=node.get_name(), message=message,
+                          hardware_id='antenna')
     kv = [KeyValue(key=k, value=str(v)) for k, v in state.values.items()]
     if clocks is not None:
         kv.append(KeyValue(key='clock_publishers', value=str(clocks)))

@@ -1327,6 +1327,7 @@ class PositionControllerNode(Node):
                                                   msg.az_deg, msg.el_deg, *off)
         out = VelocityCommand()
         out.header.stamp = msg.header.stamp if self.lockstep else self.get_clock().now().to_msg()
+        out.header.frame_id = 'antenna'
         out.encoder_stamp = msg.header.stamp
         if self.mode == 'TRACK':
             # eq 11.15 (zero when disabled), faded near a soft limit (core Dither.step)
@@ -1374,6 +1375,7 @@ class PositionControllerNode(Node):
     def _publish_state(self, stamp, states, commanded) -> None:
         st = ServoState()
         st.header.stamp = stamp
+        st.header.frame_id = 'antenna'
         st.controller_type = self.bank.kind
         st.mode = self.mode
         for field_, s, u in zip(('az', 'el'), states, commanded):
@@ -1427,6 +1429,7 @@ class PositionControllerNode(Node):
             self.zero_sent_s = now_s
             out = VelocityCommand()
             out.header.stamp = self.get_clock().now().to_msg()
+            out.header.frame_id = 'antenna'
             self.pub_cmd.publish(out)
             if first:
                 self.encoder_losses += 1
@@ -1538,10 +1541,14 @@ class PositionControllerNode(Node):
                                           'stow_state': self.stow.state,
                                           'stow_reason': self.stow.reason,
                                           'stow_engagements': self.stow.engagements,
-                                          'wind_speed_m_s': self.wind_speed_m_s,
+                                          # (no wind sample yet: 'nan', as every numeric
+                                          # key without a value; review helper-190, 8)
+                                          'wind_speed_m_s': (
+                                              'nan' if self.wind_speed_m_s is None
+                                              else self.wind_speed_m_s),
                                           'wind_data_age_s': (
                                               f'{now_s - self.wind_rx_s:.2f}'
-                                              if self.wind_rx_s is not None else 'none'),
+                                              if self.wind_rx_s is not None else 'nan'),
                                           'soft_limit_clamped': ','.join(self.clamped_axes)
                                           or 'none',
                                           'plant_final_limit': final or 'none',
@@ -1562,7 +1569,7 @@ class PositionControllerNode(Node):
         if self.lockstep:
             st.values['lockstep_waiting_for'] = ','.join(self.gate.waiting_for())
             st.values['lockstep_ticks'] = self.gate.ticks
-        publish_diagnostics(self, self.pub_diag, NODE_NAME, st, self.guard, self.params)
+        publish_diagnostics(self, self.pub_diag, st, self.guard, self.params)
 
     def _cpp_overshoot(self) -> str:
         """Why the CPP in use overshoots large steps, else '' (also with the CPP off):

@@ -916,6 +916,7 @@ class RfSensorNode(Node):
         self.samples += 1
         out = RfBeamError()
         out.header.stamp = msg.header.stamp
+        out.header.frame_id = 'antenna'
         out.method = mode
         out.el_error_mdeg, out.xel_error_mdeg = self.last_meas
         out.received_power = float(power)
@@ -923,6 +924,7 @@ class RfSensorNode(Node):
         self.pub_err.publish(out)
         corr = PointingCorrection()
         corr.header.stamp = msg.header.stamp
+        corr.header.frame_id = 'antenna'
         corr.source = NODE_NAME
         c_el = self.rfc.el_mdeg if v['closed_loop'] else 0.0
         c_xel = self.rfc.xel_mdeg if v['closed_loop'] else 0.0
@@ -959,12 +961,14 @@ class RfSensorNode(Node):
         answers its tick)."""
         out = RfBeamError()
         out.header.stamp = msg.header.stamp
+        out.header.frame_id = 'antenna'
         out.method = self.params.values['mode']
         out.el_error_mdeg, out.xel_error_mdeg = self.last_meas
         out.received_power = 0.0
         out.valid = False
         corr = PointingCorrection()
         corr.header.stamp = msg.header.stamp
+        corr.header.frame_id = 'antenna'
         corr.source = NODE_NAME
         self.pub_err.publish(out)
         self.pub_corr.publish(corr)
@@ -1044,9 +1048,9 @@ class RfSensorNode(Node):
         return scan_el, scan_xel
 
     def _sigma(self, i: int) -> str:
-        """The last scan estimate's 1-sigma uncertainty on axis `i` ('' without one)."""
+        """The last scan estimate's 1-sigma uncertainty on axis `i` ('nan' without one)."""
         s = getattr(self.scan, 'last_sigma_mdeg', None)
-        return '' if s is None else f'{s[i]:.4f}'
+        return 'nan' if s is None else f'{s[i]:.4f}'
 
     def _republish(self) -> None:
         if getattr(self, 'last_out', None) is not None:
@@ -1100,7 +1104,7 @@ class RfSensorNode(Node):
                     'deterministic')
         st = DiagnosticState(level, msg, {
             'mode': v['mode'], 'closed_loop': v['closed_loop'],
-            'command_age_s': '' if age is None else f'{age:.3f}',
+            'command_age_s': 'nan' if age is None else f'{age:.3f}',
             'commands_stale': self.stale, 'stale_ticks': self.stale_ticks,
             'out_of_lock_ticks': self.out_of_lock_ticks, 'loop_trips': self.loop_trips,
             'not_following': self.rfc.not_following,
@@ -1115,9 +1119,9 @@ class RfSensorNode(Node):
             'true_error_el_mdeg': f'{self.last_true_error[0]:.4f}',
             'true_error_xel_mdeg': f'{self.last_true_error[1]:.4f}',
             'received_power': f'{self.last_power:.5f}',
-            'error_slow_rms_mdeg': ('' if self.cycle.slow_rms_mdeg is None
+            'error_slow_rms_mdeg': ('nan' if self.cycle.slow_rms_mdeg is None
                                     else f'{self.cycle.slow_rms_mdeg:.3f}')})
-        publish_diagnostics(self, self.pub_diag, NODE_NAME, st, self.guard, self.params)
+        publish_diagnostics(self, self.pub_diag, st, self.guard, self.params)
 
 
 def main(args=None) -> int:

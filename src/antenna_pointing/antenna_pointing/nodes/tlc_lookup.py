@@ -95,7 +95,7 @@ ENCODER_SILENT_WARN_S = 1.0
 #: INCLINOMETERS_SILENT_MIN_S: a recording that gets none stayed OK, `recorded` frozen, and was
 #: found out after the 2-h slew, when ~/build_table said it was too short (audit helper-133).
 #: In real time on the steady clock; in lock-step in sim time, the messages' stamps against
-#: the newest worked /encoder tick's (the plant's inclinometer timer runs on sim time): on the
+#: the newest worked /encoder tick's (the plant publishes them from its servo tick): on the
 #: wall clock a loop at 0.5x real time with 0.1-Hz inclinometers WARNed between messages that
 #: all came on time, and one that stood 1-2 s blamed the plant's track_enabled; a loop that
 #: stands advances no sim time, and the gate's idle WARN says it (review helper-146, F2).
@@ -484,7 +484,7 @@ class TlcLookupNode(Node):
                      'record_file': self.record.path if self.record is not None else '',
                      'recorded': self.recorded, 'busy': busy, 'last_error': self.last_error,
                      'table_warnings': len(doubts)}
-        publish_diagnostics(self, self.pub_diag, NODE_NAME, st, self.guard, self.params)
+        publish_diagnostics(self, self.pub_diag, st, self.guard, self.params)
 
     def _silent_inputs(self) -> list[str]:
         """What /diagnostics WARNs of the inputs: in real time (steady clock) no /encoder for

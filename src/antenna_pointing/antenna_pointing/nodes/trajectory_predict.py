@@ -2149,7 +2149,7 @@ class TrajectoryPredictNode(Node):
                 st.level = DiagnosticStatus.ERROR
                 st.message = (f'the command is {sep:.2f} deg from the Sun (sun_avoidance_deg '
                               f'{zone:g}); ' + st.message)
-        publish_diagnostics(self, self.pub_diag, NODE_NAME, st, self.guard, self.params)
+        publish_diagnostics(self, self.pub_diag, st, self.guard, self.params)
 
     def _tle_age_days(self, a) -> float | None:
         """Age of the tracked TLE now (days after its epoch), None if no TLE is tracked."""

@@ -17,7 +17,8 @@ Topics
                           when stale
   pub /encoder            antenna_interfaces/EncoderState     deg, deg/s, servo rate
   pub /inclinometers      antenna_interfaces/Inclinometers    mdeg, inclinometer_rate_hz (only
-                          with track_enabled)
+                          with track_enabled; lock-step: published by the servo tick, every
+                          round(servo_rate_hz / inclinometer_rate_hz)-th, stamped with it)
 
 Azimuth track (Ch. 13, `core.track.TrackModel`; parameters track_*, axis_tilt_*,
 inclinometer_*): with track_enabled the uneven azimuth track tilts the alidade by X, Y, Z(az):
@@ -174,8 +175,11 @@ TRACK_PARAMS = [
               'track_seed and track_unevenness_pp_mm. A bad file is refused with its reason.'),
     ParamSpec('inclinometer_noise_mdeg', 4.0, 'Inclinometer noise, 1 sigma per channel '
               '(Fig. 13.5: "extremely noisy").', min=0.0, max=1000.0),
-    ParamSpec('inclinometer_rate_hz', 10.0, 'Inclinometer publication rate.', min=0.1,
-              max=1000.0),
+    ParamSpec('inclinometer_rate_hz', 10.0, 'Inclinometer publication rate. Lock-step: '
+              'published by the servo tick itself, after its sample and stamped with it, on '
+              'every n-th tick, n = round(servo_rate_hz / inclinometer_rate_hz) and at least 1 '
+              '(a ratio that is not whole is rounded: 15 Hz at 50 Hz is every 3rd tick, 16.7 '
+              'Hz), so their stamps are exactly n ticks apart.', min=0.1, max=1000.0),
 ]
 #: the track effect fades in (out) over this time when track_enabled is set (cleared), s
 TRACK_FADE_S = 5.0
@@ -422,6 +426,8 @@ class VelocityLoopPlantNode(Node):
         stamp = TimeMsg(sec=self.sim_ns // 1_000_000_000, nanosec=self.sim_ns % 1_000_000_000)
         self.pub_clock.publish(ClockMsg(clock=stamp))
         self._publish_sample(sample, stamp, new_tick=not resend)
+        if not resend and (self.tick - 1) % self.inclinometer_every_ticks() == 0:
+            self._publish_inclinometers()       # (after the tick's sample, stamped with it)
         self.last_enc_stamp_ns = self.sim_ns
         if not resend:                  # a re-sent tick keeps the answers already in
             self.answered = False
@@ -524,11 +530,25 @@ class VelocityLoopPlantNode(Node):
         if 'inclinometer_rate_hz' in changes:
             self._start_inclinometer_timer(changes['inclinometer_rate_hz'])
 
+    def inclinometer_every_ticks(self) -> int:
+        """Lock-step: /inclinometers on every n-th tick, n = round(servo_rate_hz /
+        inclinometer_rate_hz), at least 1 (a ratio that is not whole is rounded: 15 Hz at a
+        50-Hz servo rate comes every 3rd tick, 16.7 Hz)."""
+        v = self.params.values
+        return max(1, round(v['servo_rate_hz'] / v['inclinometer_rate_hz']))
+
     def _start_inclinometer_timer(self, rate_hz: float) -> None:
+        """Real time: /inclinometers on a timer of the steady clock at `rate_hz`. Lock-step:
+        no timer; the servo tick publishes them on every `inclinometer_every_ticks`-th tick
+        (tick k a multiple of it), stamped with the tick and read at its azimuth. A timer on
+        sim time, driven by the plant's own /clock subscription, fired at whichever sample was
+        latest: 4 to 6 ticks apart at 10 Hz, not deterministic (review helper-190, 2)."""
         if self.incl_timer is not None:
             self.destroy_timer(self.incl_timer)
-        self.incl_timer = servo_timer(self, 1.0 / rate_hz, self._publish_inclinometers,
-                                      self.lockstep)
+            self.incl_timer = None
+        if not self.lockstep:
+            self.incl_timer = servo_timer(self, 1.0 / rate_hz, self._publish_inclinometers,
+                                          False)
 
     def _publish_inclinometers(self) -> None:
         """Four two-axis inclinometers at the alidade (Fig. 13.2) at the plant's azimuth."""
@@ -538,8 +558,7 @@ class VelocityLoopPlantNode(Node):
         x, y = self.track.inclinometers(self.last_sample.az_deg)
         x, y = x * w, y * w
         msg = Inclinometers()
-        # in lock-step the sample's own stamp: the clock the timer reads comes back through
-        # /clock and was at times a tick behind the sample it reads the azimuth of
+        # in lock-step the sample's own stamp (published by the tick, after its sample)
         msg.header.stamp = self.last_sample_stamp if self.lockstep else \
             self.get_clock().now().to_msg()
         msg.header.frame_id = 'alidade'
@@ -880,7 +899,7 @@ class VelocityLoopPlantNode(Node):
                               for k, v in self.latency.summary().items()})
             self._drive_diagnostics(st)
             self._final_limit_diagnostics(st)
-            publish_diagnostics(self, self.pub_diag, NODE_NAME, st, self.guard, self.params)
+            publish_diagnostics(self, self.pub_diag, st, self.guard, self.params)
             return
         if self.braking:
             st = DiagnosticState(DiagnosticStatus.WARN, 'braking: no velocity command')
@@ -897,7 +916,7 @@ class VelocityLoopPlantNode(Node):
         st.values['statistics_ticks'] = self.tick - self.stats_tick0
         self._drive_diagnostics(st)
         self._final_limit_diagnostics(st)
-        publish_diagnostics(self, self.pub_diag, NODE_NAME, st, self.guard, self.params)
+        publish_diagnostics(self, self.pub_diag, st, self.guard, self.params)
 
     def _final_limit_diagnostics(self, st: DiagnosticState) -> None:
         """An axis in a final limit switch is an ERROR: the position controller's soft limits

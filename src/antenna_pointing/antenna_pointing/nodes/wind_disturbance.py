@@ -341,7 +341,7 @@ class WindDisturbanceNode(Node):
                   'gust_model': v['gust_model'], 'alpha': f'{self.gusts.alpha:.4f}',
                   'step_s': f'{self.dt_s:g}'}
         if self.lockstep:
-            values['encoder_period_s'] = ('not measured yet' if self.lock_period_s is None
+            values['encoder_period_s'] = ('nan' if self.lock_period_s is None  # (not yet)
                                           else f'{self.lock_period_s:g}')
             values['encoder_period_changes'] = self.period_changes
             warn = []
@@ -357,7 +357,7 @@ class WindDisturbanceNode(Node):
                 level = max(level, DiagnosticStatus.WARN)
                 message = '; '.join(warn + [message])
         st = DiagnosticState(level, message, values)
-        publish_diagnostics(self, self.pub_diag, NODE_NAME, st, self.guard, self.params)
+        publish_diagnostics(self, self.pub_diag, st, self.guard, self.params)
 
 def main(args=None) -> int:
     return run_node(WindDisturbanceNode, args)
