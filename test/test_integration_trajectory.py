@@ -1568,6 +1568,109 @@ def test_nothing_clear_in_reach_is_the_farthest_point_not_an_unchecked_stow(
     assert h[0] is d.node.active and (h[1] - d.t) * 1e-9 <= 60.0 + 1e-6
 
 
+def _sun_outage(closing, monkeypatch, tmp_path, resume, slew=False, operator=None,
+                end_s=5400.0):
+    """A GEO-like dsn_predicts (one az/el, UTC rows) that the Sun crosses 3000 s after t0
+    (2026-06-01 16:00 UTC at DSS-14, the Sun at 14 deg/h), a 5-deg zone, a 1200-s window,
+    ``sun_resume`` ``resume`` (tried every 60 s): tracked from t0 (``slew``: an operator's
+    SLEW to it instead), the encoder following the command at the drive limits, 10-s steps to
+    ``end_s``; ``operator(drive)`` called 300 s after the move-off. ``(drive, site, t0,
+    target, rows)``, a row per step: ``(t_s, command, its separation from the Sun, the
+    encoder's, the /diagnostics message every 300 s)``."""
+    import datetime as dt
+    from antenna_pointing.core.targets import sun_separation_deg
+    d, site, t0, target = _sun_drive(
+        closing, monkeypatch, tmp_path,
+        {'profile': 'dsn_predicts', 'track_window_s': 1200.0, 'sun_avoidance_deg': 5.0,
+         'sun_resume': resume, 'sun_resume_check_s': 60.0},
+        lambda t0, saz, sel: ''.join(f'{t0 + dt.timedelta(seconds=60 * k):%Y-%m-%dT%H:%M:%S}Z '
+                                     f'{saz:.4f} {sel:.4f}\n' for k in range(-2, 150)),
+        3000.0)
+    start_ns, enc = d.t, list(target)
+    d.encoder(*enc)
+    assert d.tick().mode == 'TRACK', d.node.last_error
+    if slew:
+        assert d.mode('SLEW', *target).accepted, d.node.last_error
+    rows, left_s = [], None
+    while (d.t - start_ns) * 1e-9 < end_s:
+        m = d.tick(10.0)
+        _follow(d, m, 10.0, enc)
+        d.node._replan_check()
+        t_s = (d.t - start_ns) * 1e-9
+        if left_s is None and m.target == 'sun_avoidance':
+            left_s = t_s
+        if operator is not None and left_s is not None and t_s >= left_s + 300.0:
+            operator(d)
+            operator = None
+        sep = sun_separation_deg(site, t0, [t_s, t_s], [m.az_deg, enc[0]], [m.el_deg, enc[1]])
+        said = _diag(d).message if round(t_s) % 300 == 0 else ''
+        rows.append((t_s, m, float(sep[0]), float(sep[1]), said))
+    return d, site, t0, target, rows
+
+
+@pytest.mark.parametrize('case', ['off', 'on', 'stop', 'profile', 'slew'])
+def test_sun_resume_tracks_the_target_again_once_its_path_is_clear(closing, monkeypatch,
+                                                                   tmp_path, case):
+    """The Sun crosses a held GEO-like target: its re-plan is refused, the held point left for
+    a clear one (SLEW sun_avoidance). sun_resume false: the node stays there (the TRACK is the
+    operator's), as before. sun_resume true: the TRACK is tried every sun_resume_check_s as an
+    operator's, refused while the target comes within the zone within track_window_s, and
+    taken once the Sun has left its path (it never resumed: the operator had to TRACK); no
+    command nor the antenna comes within the zone. An operator's STOP while waiting ends it,
+    and so does a change of the profile; a SLEW point left for the Sun is never resumed."""
+    import datetime as dt
+    from antenna_pointing.nodes import trajectory_predict as tp
+
+    def operator(d):
+        if case == 'stop':
+            assert d.mode('STOP').accepted
+        elif case == 'profile':                 # (kept for the next TRACK: the operator's)
+            assert d.set(profile='fixed')[0].successful, d.node.last_error
+    d, site, t0, target, rows = _sun_outage(closing, monkeypatch, tmp_path, case != 'off',
+                                            slew=case == 'slew', operator=operator)
+    zone = 5.0
+    # (an operator's STOP is never moved for the Sun: the Sun may come to it)
+    assert min(min(r[2], r[3]) for r in rows if r[1].mode != 'STOP') >= zone, 'inside the zone'
+    left = [r[0] for r in rows if r[1].target == 'sun_avoidance']
+    assert left and left[0] < 3000.0 - 1000.0        # (moved off before the Sun came)
+    after = [r for r in rows if r[0] > left[0]]
+    back = [r for r in after if r[1].mode == 'TRACK']
+    v = dict(d.node.params.values)
+    if case in ('off', 'profile', 'slew'):
+        assert not back and after[-1][1].target == 'sun_avoidance'
+        assert d.node.sun_resumes == 0
+        said = [r[4] for r in after if r[4] and r[0] > left[0] + 300.0]
+        assert said and all('a TRACK is the operator\'s' in m for m in said), said
+        assert ('sun_resumes' in {kv.key for kv in _diag(d).values}) is (case != 'off')
+        return
+    if case == 'stop':
+        assert not back and after[-1][1].mode == 'STOP', after[-1][1]
+        assert d.node.sun_resumes == 0
+        return
+    assert back, 'never resumed'
+    t_back = back[0][0]
+    assert all(r[1].mode == 'TRACK' for r in after if r[0] >= t_back)     # (once, for good)
+    assert d.node.sun_resumes == 1
+    # resumed only once the TRACK is clear: the target stays out of the zone over the window
+    # from then, and a minute earlier it did not (tried, refused, and said so)
+    epoch = t0 + dt.timedelta(seconds=t_back - 10.0)
+    assert tp.held_point_sun_reason(v, epoch, *target) is None
+    assert tp.held_point_sun_reason(v, epoch - dt.timedelta(seconds=60.0), *target)
+    said = [r[4] for r in after if r[4] and r[0] < t_back]
+    assert said and all('sun_resume: TRACK dsn_predicts tried again at' in m for m in said)
+    assert 'refused last:' in said[-1] and 'of the Sun' in said[-1], said[-1]
+    assert t_back > 3000.0      # (the Sun crossed the target meanwhile)
+    assert back[-1][1].az_deg == pytest.approx(target[0], abs=1e-3)     # (on the target)
+    assert back[-1][1].el_deg == pytest.approx(target[1], abs=1e-3)
+    said = [r[4] for r in back if r[4] and r[0] < t_back + tp.SUN_RESUMED_SHOWN_S]
+    assert said and all('resumed the track after the Sun at' in m for m in said), said
+    st = _diag(d)
+    assert 'resumed the track' not in st.message          # (for a while)
+    kv = {x.key: x.value for x in st.values}
+    # (the refused re-plan; the tries are the node's own, not parameters rejected)
+    assert kv['sun_resumes'] == '1' and kv['rejected_parameters'] == '1', kv
+
+
 def test_the_points_beside_a_held_point_near_the_zenith_are_their_distance_off_it():
     """Review helper-142 (F4): the azimuth offset d / cos(el), floored at 0.1, put the points
     "2-8 zones beside" a held point at el 88 1.4-3.9 deg from it (zone 5). They are the great

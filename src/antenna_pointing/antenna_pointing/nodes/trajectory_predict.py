@@ -35,7 +35,10 @@ a fixed point, a SLEW point, the node's own holds; not an operator's STOP or STO
 every held point is, every half window: if the Sun comes to it, the command leaves it for a
 SLEW to the nearest point clear of the Sun (else the farthest from it on a path clear of it,
 at worst where it can stop: never a path known to cross the zone), ERROR on /diagnostics
-until the antenna is at a clear point (audit helper-134, review helpers 142 and 152).
+until the antenna is at a clear point (audit helper-134, review helpers 142 and 152). A TRACK
+of the target is then the operator's; with `sun_resume`, the node asks that TRACK (of a real
+or a fixed target) again every `sun_resume_check_s`, as an operator's, and takes it once the
+Sun has left its path (:meth:`TrajectoryPredictNode._sun_resume_check`).
 
 Topics
   sub /encoder           antenna_interfaces/EncoderState     for on-target / time to target / STOP
@@ -193,6 +196,18 @@ PARAMS = [
               'until there) when '
               'the Sun comes to it.',
               min=0.0, max=45.0),
+    ParamSpec('sun_resume', False, 'Sun avoidance: while the node holds a point it moved '
+              'to off the Sun\'s path from a TRACK of a target (a real target or a fixed '
+              'one; not a predicts table, a test profile, a SLEW point or one of its own '
+              'STOPs), it tries that TRACK again every sun_resume_check_s, as an operator\'s '
+              'TRACK (the plan refused if the target comes within sun_avoidance_deg of the '
+              'Sun within track_window_s, the slew onto it from the antenna clear of the '
+              'zone or routed around it), and takes it once it is accepted; any operator '
+              'command (STOP, SLEW, STOW, TRACK, a change of profile or of the target\'s own '
+              'parameters) ends the waiting. false: the TRACK is the operator\'s.'),
+    ParamSpec('sun_resume_check_s', 60.0, 'sun_resume: how often the TRACK is tried again '
+              'while the node holds its point off the Sun\'s path (s).',
+              min=10.0, max=3600.0),
     ParamSpec('track_window_s', 3600.0, 'Real targets: planning window from acquisition (s); '
               'a source still up is re-planned from now 2 minutes (at most a quarter window) '
               'before the plan ends, and one that set inside the window 2 s after its set '
@@ -220,7 +235,7 @@ TLE_AGE_WARN_DAYS = 1.0
 
 PROFILE_KEYS = tuple(s.name for s in PARAMS if s.name not in (
     'publish_rate_hz', 'on_target_threshold_mdeg', 'stow_az_deg', 'stow_el_deg', 'target_name',
-    'slew_wrap'))
+    'slew_wrap', 'sun_resume', 'sun_resume_check_s'))
 # a profile key (`profile` and `predicts_file` too) set at its value while a source is
 # commanded plans again (the validator is the planner): a refused re-plan (a TLE now too old, a target now set, the Sun in the way) stays
 # refused with its reason, not taken as a no-op while the old plan runs on (review-A, 1)
@@ -897,13 +912,28 @@ SUN_FALLBACK_RECHECK_S = 60.0
 class SunHoldLeft:
     """A hold the node left for the Sun: the Active that left it (``active``), what was held
     (``what``), why (``why``, for /diagnostics and the log) and where it went (``az_deg``,
-    ``el_deg``; ``clear``: the point passes the held-point rule, False for the fallback)."""
+    ``el_deg``; ``clear``: the point passes the held-point rule, False for the fallback).
+    ``resume``: the profile whose TRACK ``sun_resume`` tries again (that of the target left,
+    kept over the node's further move-offs; None: nothing to resume), next at ``resume_ns``
+    (node time); ``refused``: why the last try was refused."""
     active: object
     what: str
     why: str
     az_deg: float
     el_deg: float
     clear: bool
+    resume: str | None = None
+    resume_ns: int = 0
+    refused: str = ''
+
+
+#: the TRACKs ``sun_resume`` takes again once the Sun has left their path: a real target and
+#: a fixed one, whose TRACK later is the same target. Not a ``predicts`` table (its rows count
+#: from its TRACK: tracked again, it starts over at row 0), a test profile, an operator's
+#: SLEW point or the node's own STOPs (nothing the operator tracked)
+SUN_RESUMABLE = TARGET_TYPES + ('fixed',)
+#: /diagnostics says ``resumed the track after the Sun at ...`` this long after it (s)
+SUN_RESUMED_SHOWN_S = 600.0
 
 
 #: the direct acquisition's meeting point with a moving target: fixed-point iterations of
@@ -1207,6 +1237,11 @@ class TrajectoryPredictNode(Node):
         self._hold_checked = None
         self._sun_hold_left = None
         self._replanning = False            # _replan_check's set: from the active command
+        # sun_resume: the node's own TRACK of the target left for the Sun (_sun_resume_check),
+        # how many were taken, and the last (its profile, node time)
+        self._resuming = False
+        self.sun_resumes = 0
+        self._sun_resumed = None
         servo_timer(self, 1.0, self._replan_check, self.lockstep)
         self.create_service(LoadFile, '~/load_predicts', self._on_load_predicts)
         self.create_service(SetMode, '~/set_mode', self._on_set_mode)
@@ -1276,6 +1311,7 @@ class TrajectoryPredictNode(Node):
         update) and commanded: el 58.7 -> 6.0; refused instead, ``ros2 param set`` (one value
         a request) and ``ros2 param load`` (one value at a time) could not update a tracked
         TLE at all (audit helper-144 R4)."""
+        asked = changes
         lone = [i for i in (1, 2) if f'tle_line{i}' in changes]
         pair = self._tle_pair if candidate['profile'] == 'tle' else None
         planned, completes = candidate, None
@@ -1327,6 +1363,7 @@ class TrajectoryPredictNode(Node):
                                        f'{tle_epoch_text(self._tle_pair[0])}) is tracked')
         elif lone:
             self.get_logger().warning(self._tle_waiting_text(waiting))
+        self._sun_resume_ended(asked)
         return None
 
     def _tle_waiting(self, v: dict) -> int | None:
@@ -1545,6 +1582,8 @@ class TrajectoryPredictNode(Node):
             return
         if self._held_point_sun_check(a, v):
             return                      # (left for a point clear of the Sun)
+        if self._sun_resume_check(a, v):
+            return                      # (the TRACK of the target left for the Sun, again)
         if a.mode != 'TRACK' or a.source not in TARGET_TYPES:
             return
         window = v['track_window_s']
@@ -1579,6 +1618,52 @@ class TrajectoryPredictNode(Node):
             self._replan_refused_reason = result.reason
             self.get_logger().warning(f'{a.source} {a.target}: no new plan ({result.reason})')
             self._held_point_sun_check(a, v)
+
+    def _sun_resume_check(self, a: Active, v: dict) -> bool:
+        """``sun_resume``: while ``a`` is the node's hold off the Sun's path from the TRACK of
+        a target (:data:`SUN_RESUMABLE`; :attr:`SunHoldLeft.resume`), with the zone on and the
+        encoder known, that TRACK is asked again every ``sun_resume_check_s``, as an
+        operator's (:meth:`_track`: the plan refused if the target comes within the zone
+        within track_window_s, the slew onto it from the antenna checked, routed around the
+        Sun or refused); taken if accepted (True), else the hold stays and the reason is kept
+        for /diagnostics. An operator's command replaces ``a`` (STOP, SLEW, STOW, TRACK) or
+        ends the resume (a change of the target: :meth:`_sun_resume_ended`)."""
+        h = self._sun_hold_left
+        now_ns = self._now_ns()
+        if (not v['sun_resume'] or h is None or h.active is not a or h.resume is None
+                or not v['sun_avoidance_deg'] > 0.0 or self.enc_az is None
+                or now_ns < h.resume_ns):
+            return False
+        h.resume_ns = now_ns + int(v['sun_resume_check_s'] * 1e9)
+        last_error = self.last_error
+        # (the node's own try: not an operator's parameter refused, not rejected_parameters)
+        self._resuming, self.params.counting_rejections = True, False
+        try:
+            result = self._track(h.resume)
+        finally:
+            self._resuming, self.params.counting_rejections = False, True
+        if not result.successful:
+            h.refused = result.reason
+            self.last_error = last_error        # (the move-off's: the try is not an error)
+            self.get_logger().debug(f'sun_resume: TRACK {h.resume} refused ({result.reason})')
+            return False
+        self.sun_resumes += 1
+        self._sun_resumed = (h.resume, now_ns)
+        self.get_logger().info(f'sun_resume: {h.what}: the Sun has left its path, TRACK '
+                               f'{h.resume} resumed at {self._utc_of(now_ns):%H:%M:%S}Z')
+        return True
+
+    def _sun_resume_ended(self, changes: dict) -> None:
+        """An operator's change of the target a hold off the Sun's path would resume
+        (``profile``, or the target's own keys, :data:`OWN_KEYS`): no resume of it (the TRACK
+        later is of the parameters then, the operator's)."""
+        h = getattr(self, '_sun_hold_left', None)
+        if (h is None or h.resume is None or self._resuming or self._replanning
+                or self._track_request):
+            return
+        if 'profile' in changes or any(k in changes for k in OWN_KEYS.get(h.resume, ())):
+            self.get_logger().info(f'sun_resume: {h.what}: the target changed, no resume')
+            h.resume = None
 
     def _held_point_sun_check(self, a: Active, v: dict) -> bool:
         """:meth:`_held_point_sun_check_unguarded`, never raising: it runs on the executor
@@ -1716,10 +1801,27 @@ class TrajectoryPredictNode(Node):
             if self._candidate is not None:     # (a request since: it stands)
                 return False
             self._candidate = new
-        self._sun_hold_left = SunHoldLeft(new, what, why, off.az_deg, off.el_deg, off.clear)
+        if own is not None:
+            resume = own.resume             # (a move-off of the node's own hold: kept)
+        else:
+            resume = a.source if a.mode == 'TRACK' and a.source in SUN_RESUMABLE else None
+        self._sun_hold_left = SunHoldLeft(
+            new, what, why, off.az_deg, off.el_deg, off.clear, resume,
+            self._now_ns() + int(v['sun_resume_check_s'] * 1e9))
         self.last_error = why
         self.get_logger().error(why)
         return True
+
+    def _track(self, target: str):
+        """A TRACK of the profile ``target`` (~/set_mode's, :meth:`_sun_resume_check`'s):
+        through the parameter, validated, planned from now, its acquisition from the antenna
+        checked for the Sun, and the parameter set stays the truth of what is tracked; the
+        SetParametersResult."""
+        self._track_request = True      # builds the track even from STOP/STOW/SLEW
+        try:
+            return self.set_parameters([Parameter('profile', value=target)])[0]
+        finally:
+            self._track_request = False
 
     def _mode_now(self) -> str:
         """The mode last requested: a pending (accepted, not yet swapped in) one, else the
@@ -1834,13 +1936,7 @@ class TrajectoryPredictNode(Node):
                 if target not in PROFILES:
                     raise ValueError(f'TRACK: unknown target type {target!r} '
                                      f'(valid: {", ".join(PROFILES)})')
-                # through the parameter: validated, planned from now, and the parameter set
-                # stays the truth of what is tracked
-                self._track_request = True      # builds the track even from STOP/STOW
-                try:
-                    result = self.set_parameters([Parameter('profile', value=target)])[0]
-                finally:
-                    self._track_request = False
+                result = self._track(target)
                 if not result.successful:
                     raise ValueError(result.reason)
                 self.get_logger().info(f'mode TRACK: {target}')
@@ -2115,11 +2211,18 @@ class TrajectoryPredictNode(Node):
                 # review helper-152)
                 done = ('moved off the Sun\'s path at' if there else
                         'moving off the Sun\'s path (sun_avoidance_deg 0: no longer checked) to')
-                st.message = (f'{h.what}: {done} az {h.az_deg:.2f} el {h.el_deg:.2f} (a '
-                              'TRACK is the operator\'s); ' + st.message)
+                st.message = (f'{h.what}: {done} az {h.az_deg:.2f} el {h.el_deg:.2f} '
+                              f'({self._sun_resume_text(h)}); ' + st.message)
             else:
                 st.level = DiagnosticStatus.ERROR
-                st.message = f'{h.why}; ' + st.message
+                st.message = f'{h.why} ({self._sun_resume_text(h)}); ' + st.message
+        r = self._sun_resumed
+        if (r is not None and a.mode == 'TRACK' and a.source == r[0]
+                and (self._now_ns() - r[1]) * 1e-9 < SUN_RESUMED_SHOWN_S):
+            st.message = ('resumed the track after the Sun at '
+                          f'{self._utc_of(r[1]):%Y-%m-%dT%H:%M:%S}Z; ' + st.message)
+        if self.params.values['sun_resume']:
+            st.values['sun_resumes'] = self.sun_resumes
         v = self.params.values
         if stow_elevation(v) != v['stow_el_deg']:
             st.level = max(st.level, DiagnosticStatus.WARN)
@@ -2150,6 +2253,16 @@ class TrajectoryPredictNode(Node):
                 st.message = (f'the command is {sep:.2f} deg from the Sun (sun_avoidance_deg '
                               f'{zone:g}); ' + st.message)
         publish_diagnostics(self, self.pub_diag, NODE_NAME, st, self.guard, self.params)
+
+    def _sun_resume_text(self, h: SunHoldLeft) -> str:
+        """What follows the hold off the Sun's path ``h``, for /diagnostics: the operator's
+        TRACK, or ``sun_resume``'s next try of it (:meth:`_sun_resume_check`)."""
+        v = self.params.values
+        if not v['sun_resume'] or h.resume is None or not v['sun_avoidance_deg'] > 0.0:
+            return 'a TRACK is the operator\'s'
+        text = (f'sun_resume: TRACK {h.resume} tried again at '
+                f'{self._utc_of(max(h.resume_ns, self._now_ns())):%Y-%m-%dT%H:%M:%S}Z')
+        return text + (f', refused last: {h.refused}' if h.refused else '')
 
     def _tle_age_days(self, a) -> float | None:
         """Age of the tracked TLE now (days after its epoch), None if no TLE is tracked."""
