@@ -1574,38 +1574,29 @@ def _sun_outage(closing, monkeypatch, tmp_path, resume, slew=False, operator=Non
     (2026-06-01 16:00 UTC at DSS-14, the Sun at 14 deg/h), a 5-deg zone, a 1200-s window,
     ``sun_resume`` ``resume`` (tried every 60 s): tracked from t0 (``slew``: an operator's
     SLEW to it instead), the encoder following the command at the drive limits, 10-s steps to
-    ``end_s``; ``operator(drive)`` called 300 s after the move-off. ``(drive, site, t0,
-    target, rows)``, a row per step: ``(t_s, command, its separation from the Sun, the
-    encoder's, the /diagnostics message every 300 s)``."""
-    import datetime as dt
+    ``end_s`` (:func:`_sun_wait`); ``operator(drive)`` called 300 s after the move-off.
+    ``(drive, site, t0, target, rows)``, a row per step: ``(t_s, command, its separation from
+    the Sun, the encoder's, the /diagnostics message every 300 s)``."""
     from antenna_pointing.core.targets import sun_separation_deg
-    d, site, t0, target = _sun_drive(
-        closing, monkeypatch, tmp_path,
-        {'profile': 'dsn_predicts', 'track_window_s': 1200.0, 'sun_avoidance_deg': 5.0,
-         'sun_resume': resume, 'sun_resume_check_s': 60.0},
-        lambda t0, saz, sel: ''.join(f'{t0 + dt.timedelta(seconds=60 * k):%Y-%m-%dT%H:%M:%S}Z '
-                                     f'{saz:.4f} {sel:.4f}\n' for k in range(-2, 150)),
-        3000.0)
-    start_ns, enc = d.t, list(target)
-    d.encoder(*enc)
-    assert d.tick().mode == 'TRACK', d.node.last_error
-    if slew:
-        assert d.mode('SLEW', *target).accepted, d.node.last_error
-    rows, left_s = [], None
-    while (d.t - start_ns) * 1e-9 < end_s:
-        m = d.tick(10.0)
-        _follow(d, m, 10.0, enc)
-        d.node._replan_check()
-        t_s = (d.t - start_ns) * 1e-9
-        if left_s is None and m.target == 'sun_avoidance':
-            left_s = t_s
+    rows = []
+
+    def each(d, t_s, m, enc, left_s):
+        nonlocal operator
         if operator is not None and left_s is not None and t_s >= left_s + 300.0:
             operator(d)
             operator = None
-        sep = sun_separation_deg(site, t0, [t_s, t_s], [m.az_deg, enc[0]], [m.el_deg, enc[1]])
+        sep = sun_separation_deg(d.site, d.t0, [t_s, t_s], [m.az_deg, enc[0]],
+                                 [m.el_deg, enc[1]])
         said = _diag(d).message if round(t_s) % 300 == 0 else ''
         rows.append((t_s, m, float(sep[0]), float(sep[1]), said))
-    return d, site, t0, target, rows
+
+    def first(d, target):
+        if slew:
+            assert d.mode('SLEW', *target).accepted, d.node.last_error
+    d, target, _, _ = _sun_wait(closing, monkeypatch, tmp_path,
+                                {'profile': 'dsn_predicts', 'sun_resume': resume}, end_s,
+                                each=each, first=first)
+    return d, d.site, d.t0, target, rows
 
 
 @pytest.mark.parametrize('case', ['off', 'on', 'stop', 'profile', 'slew'])
@@ -1669,6 +1660,122 @@ def test_sun_resume_tracks_the_target_again_once_its_path_is_clear(closing, monk
     kv = {x.key: x.value for x in st.values}
     # (the refused re-plan; the tries are the node's own, not parameters rejected)
     assert kv['sun_resumes'] == '1' and kv['rejected_parameters'] == '1', kv
+
+
+def _sun_wait(closing, monkeypatch, tmp_path, params, end_s, hook=None, each=None,
+              first=None):
+    """A target the Sun crosses 3000 s after t0 (2026-06-01 16:00 UTC at DSS-14; ``params``
+    over a dsn_predicts of one az/el, a 5-deg zone, a 1200-s window and sun_resume true, tried
+    every 60 s), tracked from t0 (then ``first(drive, target)``) with the encoder following
+    the command at the drive limits, 10-s steps to ``end_s``; ``hook(drive, t_s, left_s)`` at
+    every step after the move-off, ``each(drive, t_s, command, encoder, left_s)`` at every
+    step. ``(drive, target, left_s, rows)``, a row ``(t_s, command)`` per step."""
+    import datetime as dt
+    d, site, t0, target = _sun_drive(
+        closing, monkeypatch, tmp_path,
+        {'profile': 'dsn_predicts', 'track_window_s': 1200.0, 'sun_avoidance_deg': 5.0,
+         'sun_resume': True, 'sun_resume_check_s': 60.0, **params},
+        lambda t0, saz, sel: ''.join(f'{t0 + dt.timedelta(seconds=60 * k):%Y-%m-%dT%H:%M:%S}Z '
+                                     f'{saz:.4f} {sel:.4f}\n' for k in range(-2, 150)),
+        3000.0)
+    d.site, d.t0 = site, t0
+    start_ns, enc = d.t, list(target)
+    d.encoder(*enc)
+    assert d.tick().mode == 'TRACK', d.node.last_error
+    if first is not None:
+        first(d, target)
+    rows, left_s = [], None
+    while (d.t - start_ns) * 1e-9 < end_s:
+        m = d.tick(10.0)
+        _follow(d, m, 10.0, enc)
+        d.node._replan_check()
+        t_s = (d.t - start_ns) * 1e-9
+        if left_s is None and m.target == 'sun_avoidance':
+            left_s = t_s
+        if hook is not None and left_s is not None:
+            hook(d, t_s, left_s)
+        if each is not None:
+            each(d, t_s, m, enc, left_s)
+        rows.append((t_s, m))
+    return d, target, left_s, rows
+
+
+def test_sun_resume_ends_when_the_fixed_target_is_moved(closing, monkeypatch, tmp_path):
+    """Review helper-194, 1: a fixed target's own parameters (az_deg, el_deg) changed while
+    the node waits off the Sun's path did not end the waiting ('fixed' has no OWN_KEYS entry):
+    the node itself took the TRACK to the new point, 20 deg away. A change of its direction
+    now ends the waiting, as a change of any target's own parameters does."""
+    done = []
+
+    def hook(d, t_s, left_s):
+        if not done and t_s >= left_s + 300.0:
+            assert d.node._sun_hold_left.resume == 'fixed'
+            r = d.set(az_deg=d.node.params.values['az_deg'] + 20.0)[0]
+            assert r.successful, r.reason
+            done.append(t_s)
+    d, target, left_s, rows = _sun_wait(
+        closing, monkeypatch, tmp_path,
+        {'profile': 'fixed', 'az_deg': lambda a, e: a, 'el_deg': lambda a, e: e}, 6000.0, hook)
+    assert left_s is not None and done
+    assert d.node._sun_hold_left.resume is None
+    assert not [r for r in rows if r[0] > left_s and r[1].mode == 'TRACK']
+    assert d.node.sun_resumes == 0
+
+
+def test_sun_resume_a_shorter_check_period_moves_the_next_try(closing, monkeypatch, tmp_path):
+    """Review helper-194, 2: sun_resume_check_s set from 3600 to 10 s while waiting left the
+    next try where the 3600 s had put it (3290 s ahead). It moves to within the new period;
+    a longer period leaves the next try where it is."""
+    seen = []
+
+    def hook(d, t_s, left_s):
+        h = d.node._sun_hold_left
+        if not seen and t_s >= left_s + 300.0:
+            before = (h.resume_ns - d.t) * 1e-9
+            assert d.set(sun_resume_check_s=10.0)[0].successful
+            after = (h.resume_ns - d.t) * 1e-9
+            assert d.set(sun_resume_check_s=3000.0)[0].successful
+            seen.append((before, after, (h.resume_ns - d.t) * 1e-9))
+    d, target, left_s, rows = _sun_wait(closing, monkeypatch, tmp_path,
+                                        {'profile': 'dsn_predicts',
+                                         'sun_resume_check_s': 3600.0}, 2800.0,
+                                        hook)
+    assert seen, 'no move-off'
+    before, after, longer = seen[0]
+    assert before > 3000.0 and 0.0 <= after <= 10.0 and longer == after, seen
+
+
+def test_sun_resume_text_is_of_the_resumed_track_only(closing, monkeypatch, tmp_path):
+    """Review helper-194, 3: "resumed the track after the Sun at ..." was shown for any TRACK
+    of the same source within 10 minutes (an operator's STOP and TRACK after the resume), and
+    after a lock-step start-over, whose time went back, for the whole gap and more. It is
+    said of the resumed TRACK itself. Review helper-194, 4: the node's own refused tries are
+    not logged as WARN "parameter change rejected" (about one a minute while it waits)."""
+    warned = []
+    d0 = {}
+
+    def hook(d, t_s, left_s):
+        if not d0:
+            log = d.node.get_logger()
+            d0['warning'] = log.warning
+            log.warning = lambda m, *a, **k: (warned.append(m), d0['warning'](m, *a, **k))
+    d, target, left_s, rows = _sun_wait(closing, monkeypatch, tmp_path,
+                                        {'profile': 'dsn_predicts'}, 4400.0, hook)
+    assert d.node.sun_resumes == 1
+    assert 'resumed the track after the Sun at' in _diag(d).message
+    assert not [m for m in warned if 'parameter change rejected' in m], warned
+    assert d.node.params.logging_refusals and d.node.params.counting_rejections
+    assert d.mode('STOP').accepted
+    d.tick(1.0)
+    assert d.mode('TRACK').accepted, d.node.last_error
+    d.tick(1.0)
+    assert d.node.active.mode == 'TRACK'
+    assert 'resumed the track' not in _diag(d).message
+    start_ns = d.t - int(4402.0 * 1e9)
+    d.t = start_ns
+    d.node._start_over(d.t)
+    d.tick(1.0)
+    assert 'resumed the track' not in _diag(d).message
 
 
 def test_the_points_beside_a_held_point_near_the_zenith_are_their_distance_off_it():

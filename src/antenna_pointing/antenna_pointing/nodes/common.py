@@ -207,6 +207,10 @@ class ParameterBridge:
         #: False while a service sets a parameter on its own behalf (tlc_lookup ~/load_table):
         #: its refusal is counted as a refused request, not as a rejected parameter as well
         self.counting_rejections = True
+        #: False while the node retries a change on its own behalf (trajectory_predict's
+        #: sun_resume, every sun_resume_check_s): its refusal is not logged as a WARN
+        #: "parameter change rejected" (its own log and /diagnostics say it)
+        self.logging_refusals = True
         self.values: dict[str, Any] = {}
         # an integer for a float parameter (`ros2 param set ... rate_limit_deg_s 1`,
         # `-p servo_rate_hz:=100`, `command_timeout_s: 1` in a params file) was refused by
@@ -280,7 +284,10 @@ class ParameterBridge:
     def _count_refusal(self, reason: str) -> None:
         if self.counting_rejections:
             self.rejected += 1
-        self._node.get_logger().warning(f'parameter change rejected: {reason}')
+        if self.logging_refusals:
+            self._node.get_logger().warning(f'parameter change rejected: {reason}')
+        else:
+            self._node.get_logger().debug(f'parameter change rejected: {reason}')
 
     def _as_float(self, p: Parameter) -> Parameter:
         """``p`` as a DOUBLE (DOUBLE_ARRAY) parameter when it is an integer (integer array)

@@ -206,7 +206,8 @@ PARAMS = [
               'command (STOP, SLEW, STOW, TRACK, a change of profile or of the target\'s own '
               'parameters) ends the waiting. false: the TRACK is the operator\'s.'),
     ParamSpec('sun_resume_check_s', 60.0, 'sun_resume: how often the TRACK is tried again '
-              'while the node holds its point off the Sun\'s path (s).',
+              'while the node holds its point off the Sun\'s path (s); set shorter while it '
+              'waits, the next try comes within the new period.',
               min=10.0, max=3600.0),
     ParamSpec('track_window_s', 3600.0, 'Real targets: planning window from acquisition (s); '
               'a source still up is re-planned from now 2 minutes (at most a quarter window) '
@@ -1637,18 +1638,22 @@ class TrajectoryPredictNode(Node):
         h.resume_ns = now_ns + int(v['sun_resume_check_s'] * 1e9)
         last_error = self.last_error
         # (the node's own try: not an operator's parameter refused, not rejected_parameters)
+        # (not logged as a WARN "parameter change rejected" each try: review helper-194, 4)
         self._resuming, self.params.counting_rejections = True, False
+        self.params.logging_refusals = False
         try:
             result = self._track(h.resume)
         finally:
             self._resuming, self.params.counting_rejections = False, True
+            self.params.logging_refusals = True
         if not result.successful:
             h.refused = result.reason
             self.last_error = last_error        # (the move-off's: the try is not an error)
             self.get_logger().debug(f'sun_resume: TRACK {h.resume} refused ({result.reason})')
             return False
         self.sun_resumes += 1
-        self._sun_resumed = (h.resume, now_ns)
+        with self._lock:                # the TRACK taken: said while it is the one commanded
+            self._sun_resumed = (self._candidate, now_ns)   # (review helper-194, 3)
         self.get_logger().info(f'sun_resume: {h.what}: the Sun has left its path, TRACK '
                                f'{h.resume} resumed at {self._utc_of(now_ns):%H:%M:%S}Z')
         return True
@@ -1661,7 +1666,16 @@ class TrajectoryPredictNode(Node):
         if (h is None or h.resume is None or self._resuming or self._replanning
                 or self._track_request):
             return
-        if 'profile' in changes or any(k in changes for k in OWN_KEYS.get(h.resume, ())):
+        if 'sun_resume_check_s' in changes:
+            # a shorter period moves the next try (it stayed where the longer one had put
+            # it, up to an hour: review helper-194, 2)
+            h.resume_ns = min(h.resume_ns,
+                              self._now_ns() + int(changes['sun_resume_check_s'] * 1e9))
+        # a fixed target's own keys are its direction (not in OWN_KEYS, which says what a
+        # profile goes on from: a fixed target has no time to go on from); a changed one was
+        # resumed at the new point (review helper-194, 1)
+        own = OWN_KEYS.get(h.resume, ('az_deg', 'el_deg') if h.resume == 'fixed' else ())
+        if 'profile' in changes or any(k in changes for k in own):
             self.get_logger().info(f'sun_resume: {h.what}: the target changed, no resume')
             h.resume = None
 
@@ -2217,8 +2231,10 @@ class TrajectoryPredictNode(Node):
                 st.level = DiagnosticStatus.ERROR
                 st.message = f'{h.why} ({self._sun_resume_text(h)}); ' + st.message
         r = self._sun_resumed
-        if (r is not None and a.mode == 'TRACK' and a.source == r[0]
-                and (self._now_ns() - r[1]) * 1e-9 < SUN_RESUMED_SHOWN_S):
+        # (the resumed TRACK itself: not an operator's TRACK of the same source after it, nor
+        # a lock-step start-over's, whose time went back: review helper-194, 3)
+        if (r is not None and r[0] is not None and a is r[0]
+                and 0.0 <= (self._now_ns() - r[1]) * 1e-9 < SUN_RESUMED_SHOWN_S):
             st.message = ('resumed the track after the Sun at '
                           f'{self._utc_of(r[1]):%Y-%m-%dT%H:%M:%S}Z; ' + st.message)
         if self.params.values['sun_resume']:
