@@ -3,6 +3,7 @@ stability guard on the design model, and the wind stow on stale wind data."""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -423,9 +424,10 @@ def test_bank_refuses_unstable_pi_and_pid_gains_with_reason():
         ControllerBank(DT, dict(v, kp=1.6), lambda a: design_model_builtin('dsn34m', a, DT))
 
 
-@pytest.mark.parametrize('params_file', ['params/dsn34m.yaml', 'params/lmt50m.yaml',
-                                         'params/lmt50m_ll.yaml', 'params/rigid.yaml',
-                                         'params/rigid_single_loop.yaml'])
+# (every file in params/: a list of five left a sixth unchecked, review helper-196, 2)
+@pytest.mark.parametrize('params_file', sorted(
+    str(p.relative_to(Path(__file__).resolve().parents[1]))
+    for p in (Path(__file__).resolve().parents[1] / 'params').glob('*.yaml')))
 def test_params_files_pass_the_stability_guard(params_file):
     v = node_values(params_file)
     dt = 1.0 / v['servo_rate_hz']
