@@ -208,3 +208,99 @@ def test_permission_denied_paths_are_one_line_errors(tmp_path, capsys, monkeypat
         m.setattr(np, 'load', refused)
         assert ident_cli.main(['identify', str(good)]) == 2
         one_line_error(capsys, 'Permission denied')
+
+
+# -- audit helper-197 -----------------------------------------------------------------------------
+def _failing_midway(real):
+    """`real(f, ...)`, then ENOSPC after it wrote part of its bytes (a full disk midway)."""
+    import errno
+
+    def write(f, *a, **k):
+        real(f, *a, **k)
+        f.truncate(max(1, f.tell() // 2)) if hasattr(f, 'truncate') else None
+        raise OSError(errno.ENOSPC, 'No space left on device')
+    return write
+
+
+def test_outputs_failing_midway_keep_the_old_file(tmp_path, monkeypatch):
+    """Audit helper-197, 2-3: `scenario run --plot`, `ident simulate-test OUT` (.npz, .csv) and
+    `identify --out MODEL` wrote in place: a full disk left a truncated file where a good one
+    had been (a design model position_controller loads: BadZipFile). Written atomically now:
+    a write that fails keeps the old file whole."""
+    import matplotlib.figure
+    from antenna_pointing import cli
+    from antenna_pointing.core import ident, model_prep
+    # a recording (.npz and .csv)
+    rec = ident.Recording(np.arange(5.0), np.ones(5), np.zeros(5), 50.0, {'axis': 'el'})
+    for suffix in ('.npz', '.csv'):
+        p = rec.save(tmp_path / f'r{suffix}')
+        good = p.read_bytes()
+        with monkeypatch.context() as m:
+            if suffix == '.npz':
+                m.setattr(ident.np, 'savez', _failing_midway(np.savez))
+            else:
+                m.setattr(ident.csv, 'writer', lambda fh: (_ for _ in ()).throw(
+                    OSError(28, 'No space left on device')))
+            with pytest.raises(OSError):
+                ident.Recording(np.arange(9.0), np.ones(9), np.ones(9), 30.0).save(p)
+        assert p.read_bytes() == good, suffix
+        assert ident.Recording.load(p).rate_hz == 50.0
+    # a design model
+    dm = model_prep.design_model_builtin('rigid', 'az', 0.02)
+    p = model_prep.save_design_model(dm, tmp_path / 'm.npz')
+    good = p.read_bytes()
+    with monkeypatch.context() as m:
+        m.setattr(model_prep.np, 'savez', _failing_midway(np.savez))
+        with pytest.raises(OSError):
+            model_prep.save_design_model(dm, p)
+    assert p.read_bytes() == good
+    model_prep.load_design_model(p)
+    # a scenario plot
+    result = {'scenario': 'fig5_9_davenport_filter',
+              'series': {'sqrt_davenport': {'t': [0.01, 0.1, 1.0], 'y': [1.0, 0.5, 0.1]}}}
+    png = tmp_path / 'p.png'
+    cli._plot(result, str(png))
+    good = png.read_bytes()
+    with monkeypatch.context() as m:
+        m.setattr(matplotlib.figure.Figure, 'savefig',
+                  _failing_midway(matplotlib.figure.Figure.savefig))
+        with pytest.raises(OSError):
+            cli._plot(result, str(png))
+    assert png.read_bytes() == good
+
+
+def test_plot_axes_are_the_series_own_x_quantities():
+    """Audit helper-197, 1: every plot's x axis said "time, s" (the Davenport filter's
+    frequencies, Fig. 5.5's angles, Ch. 13.3's azimuth, Fig. 12.8's RF-gain sweep drawn on the
+    time axis of its error series). Each series has its x quantity (Scenario.series_x)."""
+    from antenna_pointing.core import scenario_index as S
+    x = lambda n, s: S.SCENARIOS[n].x_of(s)          # noqa: E731
+    assert x('fig5_9_davenport_filter', 'filter_magnitude') == ('frequency, Hz', 'log')
+    assert x('fig5_5_steady_torque', 'az_el10') == ('yaw angle, deg', 'linear')
+    assert x('fig5_5_steady_torque', 'el') == ('elevation, deg', 'linear')
+    assert x('sec13_3_axis_tilt', 'table_x_mdeg') == ('azimuth, deg', 'linear')
+    assert x('fig12_8_monopulse_errors', 'rms_vs_gain_pi_el')[0] == 'RF gain, x nominal'
+    assert x('fig12_8_monopulse_errors', 'err_el_pi_nominal_mdeg') == ('time, s', 'linear')
+    assert x('fig12_11_monopulse_acquisition', 'beam_el_vs_xel_snr40')[0].startswith('beam EL')
+    assert x('fig7_7_pi_flexible', 'anything') == ('time, s', 'linear')
+
+
+def test_a_closed_pipe_is_no_traceback():
+    """Audit helper-197, 5: `scenario list | head -1` ended in a BrokenPipeError traceback;
+    it ends quietly (141, as a Unix tool)."""
+    r = subprocess.run(f'{sys.executable} -m antenna_pointing.cli scenario list | head -c 10; '
+                       'exit ${PIPESTATUS[0]}', shell=True, executable='/bin/bash',
+                       capture_output=True, text=True, timeout=120)
+    assert 'Traceback' not in r.stderr and 'BrokenPipe' not in r.stderr, r.stderr
+    assert r.returncode in (0, 141), (r.returncode, r.stderr)
+
+
+def test_the_usage_names_every_command(capsys):
+    """Audit helper-197, 6: `antenna-pointing --help` and an unknown command named only
+    `scenario`; the tools are commands too."""
+    from antenna_pointing import cli
+    with pytest.raises(SystemExit):
+        cli.main(['nosuchcmd'])
+    err = capsys.readouterr().err
+    for name in cli.TOOLS:
+        assert f"'{name}'" in err, err

@@ -958,3 +958,20 @@ def test_report_keeps_only_the_stamps_of_topics_it_does_not_plot(tmp_path):
     assert isinstance(lean['/servo_state'][2][0], ServoState)
     assert (report.summary_text(path, lean, report.servo_series(lean))
             == report.summary_text(path, full, report.servo_series(full)))
+
+
+def test_a_report_that_cannot_be_written_says_so(tmp_path, capsys, monkeypatch):
+    """Audit helper-197, 4: a write error without a file name (savefig's ENOSPC) was said as
+    "cannot read recording"; it is "cannot write the report to ..."."""
+    from antenna_pointing import report
+    from antenna_pointing.record import Recorder
+    rec = Recorder(_NoRosNode(), tmp_path / 'some.mcap', ['/servo_state'])
+    for k in range(1, 40):
+        rec.write('/servo_state', ServoState(), t_ns=k * 20_000_000)
+    rec.close()
+
+    def full(*a, **k):
+        raise OSError(28, 'No space left on device')
+    monkeypatch.setattr(report, '_figures', full)
+    assert report.main([str(tmp_path / 'some.mcap')]) == 2
+    one_line_error(capsys, 'cannot write the report to', 'some_report', 'No space left')

@@ -169,20 +169,39 @@ def _check_plot_path(path: str) -> None:
 
 
 def _plot(result: dict, path: str) -> None:
+    """The scenario's series, one axis per x quantity (``Scenario.series_x``: time, or the
+    frequency, angle, gain the series is against; every plot said "time, s", the Davenport
+    filter's frequency axis too, and Fig. 12.8's gain sweep shared the time axis of its error
+    series: audit helper-197, 1)."""
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
+    from antenna_pointing.core import scenario_index
+    from antenna_pointing.core.files import replace_atomically
     series = result.get('series') or {}
-    fig, ax = plt.subplots(figsize=(9, 5))
-    for name, s in series.items():
-        ax.plot(s['t'], s['y'], label=name)
-    ax.set_xlabel(series and next(iter(series.values())).get('xlabel', 'time, s') or 'time, s')
-    ax.set_title(result['scenario'])
-    ax.grid(True, alpha=0.3)
-    if series:
-        ax.legend(fontsize=8)
+    sc = scenario_index.SCENARIOS.get(result['scenario'])
+    groups: dict[tuple[str, str], list[str]] = {}
+    for name in series:
+        groups.setdefault(sc.x_of(name) if sc else ('time, s', 'linear'), []).append(name)
+    groups = groups or {('time, s', 'linear'): []}
+    fig, axes = plt.subplots(len(groups), 1, figsize=(9, 5 if len(groups) == 1 else
+                                                      3.2 * len(groups)), squeeze=False)
+    for ax, ((xlabel, xscale), names) in zip(axes[:, 0], groups.items()):
+        for name in names:
+            ax.plot(series[name]['t'], series[name]['y'], label=name)
+        ax.set_xlabel(xlabel)
+        ax.set_xscale(xscale)
+        ax.grid(True, alpha=0.3)
+        if names:
+            ax.legend(fontsize=8)
+    axes[0, 0].set_title(result['scenario'])
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    ext = os.path.splitext(path)[1].lstrip('.').lower()
+    # atomically: saved in place, a full disk left a truncated image (audit helper-197, 2);
+    # without an extension matplotlib wrote PATH.png, as it still does
+    with replace_atomically(path if ext else path + '.png', binary=True) as fh:
+        fig.savefig(fh, format=ext or 'png', dpi=90)
+    plt.close(fig)
 
 
 def cmd_scenario(args) -> int:
@@ -249,6 +268,18 @@ TOOLS = {
 
 
 def main(argv=None) -> int:
+    """The command line; a reader that closes the pipe (``scenario list | head -1``) ends it
+    quietly with 141, as a Unix tool (it was a BrokenPipeError traceback: audit helper-197,
+    5)."""
+    try:
+        return _main(argv)
+    except BrokenPipeError:
+        fd = os.open(os.devnull, os.O_WRONLY)   # (the flush at exit would raise again)
+        os.dup2(fd, sys.stdout.fileno())
+        return 141
+
+
+def _main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv and argv[0] in TOOLS:
         import importlib
@@ -268,6 +299,8 @@ def main(argv=None) -> int:
     sc.add_argument('--json', action='store_true', help='print one JSON object')
     sc.add_argument('--plot', metavar='FILE', help='write a PNG of the scenario series')
     sc.set_defaults(func=cmd_scenario)
+    for name, (_, _, about) in TOOLS.items():   # (dispatched above: listed in the usage and
+        sub.add_parser(name, help=about, add_help=False)   # "choose from": helper-197, 6)
     args = ap.parse_args(argv)
     return args.func(args)
 

@@ -689,13 +689,24 @@ def make_report(path, out=None) -> tuple[str, list[Path]]:
                'no channel'] + rec.notes
         raise EmptyRecording(f'cannot read recording {str(path)!r}: it holds no message '
                              f'({"; ".join(why)})')
-    out.mkdir(exist_ok=True)
     s = servo_series(rec)
     text = summary_text(path, rec, s)
-    files = _figures(rec, s, out)
-    (out / 'summary.txt').write_text(text)
+    try:
+        out.mkdir(exist_ok=True)
+        files = _figures(rec, s, out)
+        (out / 'summary.txt').write_text(text)
+    except OSError as exc:
+        from antenna_pointing.cli import exc_reason
+        # a write error, whether or not it names a file (savefig's ENOSPC names none: it was
+        # said as "cannot read recording": audit helper-197, 4)
+        raise ReportWriteError(f'cannot write the report to {str(out)!r}: '
+                               f'{exc_reason(exc)}') from exc
     files.append(out / 'summary.txt')
     return text, files
+
+
+class ReportWriteError(Exception):
+    """The report's figures or summary could not be written to its folder."""
 
 
 def main(argv=None) -> int:
@@ -724,7 +735,7 @@ def main(argv=None) -> int:
         return 2
     try:
         text, files = make_report(args.file, args.out)
-    except EmptyRecording as exc:
+    except (EmptyRecording, ReportWriteError) as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 2
     except Exception as exc:   # a foreign or damaged file: say so, no traceback

@@ -129,9 +129,13 @@ class Recording:
     config: dict = field(default_factory=dict)
 
     def save(self, path) -> Path:
+        """Write ``.csv`` or ``.npz`` (another suffix: ``.npz``), atomically
+        (:func:`core.files.replace_atomically`: written in place, a full disk left a truncated
+        recording where a good one had been; audit helper-197, 3)."""
+        from .files import replace_atomically
         path = Path(path)
         if path.suffix == ".csv":
-            with path.open("w", newline="") as fh:
+            with replace_atomically(path) as fh:
                 fh.write(f"# rate_hz={float(self.rate_hz)!r}\n")
                 fh.write(f"# config={json.dumps(self.config)}\n")
                 w = csv.writer(fh)
@@ -141,9 +145,10 @@ class Recording:
             return path
         if path.suffix != ".npz":
             path = path.with_suffix(".npz")
-        np.savez(path, t=np.asarray(self.t, float), u=np.asarray(self.u, float),
-                 y=np.asarray(self.y, float), rate_hz=float(self.rate_hz),
-                 config=json.dumps(self.config))
+        with replace_atomically(path, binary=True) as fh:
+            np.savez(fh, t=np.asarray(self.t, float), u=np.asarray(self.u, float),
+                     y=np.asarray(self.y, float), rate_hz=float(self.rate_hz),
+                     config=json.dumps(self.config))
         return path
 
     @classmethod

@@ -528,7 +528,11 @@ def _single_loop_model(axis: str, dt_s: float, cfg, el_deg: float = 45.0) -> Des
 # --------------------------------------------------------------------------------------------
 
 def save_design_model(model: DesignModel, path) -> Path:
-    """Write ``model`` as ``.npz`` or ``.json`` (by the suffix), format in the module doc."""
+    """Write ``model`` as ``.npz`` or ``.json`` (by the suffix), format in the module doc;
+    atomically (:func:`core.files.replace_atomically`: written in place, a full disk left a
+    truncated model, the file position_controller loads, where a good one had been; audit
+    helper-197, 3)."""
+    from .files import replace_atomically
     path = Path(path)
     d = {"A": model.A, "B": model.B, "C": model.C, "D": model.D, "dt": float(model.dt_s),
          "axis": model.axis, "notes": model.notes}
@@ -540,11 +544,13 @@ def save_design_model(model: DesignModel, path) -> Path:
     if path.suffix == ".json":
         j = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in d.items()}
         j["position_first"] = bool(model.position_first)
-        path.write_text(json.dumps(j, indent=1))
+        with replace_atomically(path) as fh:
+            fh.write(json.dumps(j, indent=1))
     else:
         if path.suffix != ".npz":
             path = path.with_suffix(".npz")
-        np.savez(path, position_first=bool(model.position_first), **d)
+        with replace_atomically(path, binary=True) as fh:
+            np.savez(fh, position_first=bool(model.position_first), **d)
     return path
 
 

@@ -547,6 +547,17 @@ class Scenario:
     name: str
     description: str
     func: Callable[[], dict]
+    #: the x quantity of series that are not against time, s: ``(name prefix, x label, x scale
+    #: 'linear' / 'log')``, the first prefix a series' name starts with (``scenario run
+    #: --plot`` draws each x quantity on an axis of its own)
+    series_x: tuple = ()
+
+    def x_of(self, series_name: str) -> tuple[str, str]:
+        """``(x label, x scale)`` of the series ``series_name`` (:attr:`series_x`)."""
+        for prefix, label, scale in self.series_x:
+            if series_name.startswith(prefix):
+                return label, scale
+        return "time, s", "linear"
 
     def run(self) -> dict:
         r = self.func()

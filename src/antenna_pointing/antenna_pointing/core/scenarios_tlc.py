@@ -257,7 +257,7 @@ def table13_1_tlc_on_off() -> dict:
 SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
     Scenario("sec13_3_axis_tilt",
              "Ch. 13.3: azimuth-axis tilt (4.2 mdeg, 274.5 deg) from a simulated 0.05 deg/s slew",
-             sec13_3_axis_tilt),
+             sec13_3_axis_tilt, series_x=(("", "azimuth, deg", "linear"),)),
     Scenario("table13_1_tlc_on_off",
              "Table 13.1 / Fig. 13.12: pointing error along the track with the TLC table off/on",
              table13_1_tlc_on_off),

@@ -452,10 +452,11 @@ SCENARIOS: dict[str, Scenario] = {
     "fig5_9_davenport_filter": Scenario(
         "fig5_9_davenport_filter",
         "Davenport filter (eq 5.16-5.17) magnitude vs sqrt of the Davenport spectrum (eq 5.14), "
-        "0.001-20 Hz", _fig5_9),
+        "0.001-20 Hz", _fig5_9, series_x=(("", "frequency, Hz", "log"),)),
     "fig5_5_steady_torque": Scenario(
         "fig5_5_steady_torque",
-        "Dimensionless steady wind torques, eq 5.10 with Table 5.1 (Fig. 5.5)", _fig5_5),
+        "Dimensionless steady wind torques, eq 5.10 with Table 5.1 (Fig. 5.5)", _fig5_5,
+        series_x=(("az_", "yaw angle, deg", "linear"), ("el", "elevation, deg", "linear"))),
     "fig5_12_wind_model_equivalence": Scenario(
         "fig5_12_wind_model_equivalence",
         "Open-loop EL encoder response to gust model 2 (torque) and model 3 (velocity input)",
