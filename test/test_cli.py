@@ -304,3 +304,22 @@ def test_the_usage_names_every_command(capsys):
     err = capsys.readouterr().err
     for name in cli.TOOLS:
         assert f"'{name}'" in err, err
+
+
+def test_an_output_of_another_suffix_is_refused(tmp_path, capsys):
+    """Audit helper-197, 8 and 7: `ident simulate-test x.txt` wrote x.npz, and `identify --out
+    m.txt` m.npz, without a word (over an existing .npz of that name); refused now, naming the
+    suffixes. A name without a suffix is still given .npz. `--seed -1` named no option."""
+    from antenna_pointing import ident_cli
+    assert ident_cli.main(['simulate-test', str(tmp_path / 'x.txt'), '--duration', '10']) == 2
+    one_line_error(capsys, "output", "x.txt", "a recording is written as .npz or .csv",
+                   "(got '.txt')")
+    assert not (tmp_path / 'x.npz').exists()
+    assert ident_cli.main(['simulate-test', str(tmp_path / 'y'), '--seed', '-1']) == 2
+    one_line_error(capsys, '--seed must be an integer >= 0 (got -1)')
+    rec = tmp_path / 'w.npz'
+    assert ident_cli.main(['simulate-test', str(rec), '--duration', '60']) == 0
+    capsys.readouterr()
+    assert ident_cli.main(['identify', str(rec), '--out', str(tmp_path / 'm.txt')]) == 2
+    one_line_error(capsys, "--out", "m.txt", "a design model is written as .npz or .json")
+    assert not (tmp_path / 'm.npz').exists()
