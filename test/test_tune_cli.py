@@ -252,3 +252,17 @@ def test_help_says_what_e_w_is_and_that_zero_weights_are_held(capsys):
     h = " ".join(capsys.readouterr().out.split())
     assert "SURROGATE" in h and "24 km/h" in h and "--wind-scale-deg-s" in h
     assert "0 = held at 0" in h and "[0, 1e9]" in h and "[0, 1e12]" in h
+
+
+def test_an_out_that_is_no_yaml_is_refused_before_tuning(tmp_path, capsys, monkeypatch):
+    """Audit helper-197, 10: `tune lqg --out slew.csv` overwrote a 7-MB inclinometer
+    recording with the parameter YAML, exit 0. --out is a .yaml / .yml file."""
+    from antenna_pointing.core import tuning
+    monkeypatch.setattr(tuning, "fine_tune", lambda *a, **k: (_ for _ in ()).throw(
+        AssertionError("tuned before --out was checked")))
+    rec = tmp_path / "slew.csv"
+    rec.write_text("t_s,az_deg\n0,0\n")
+    assert tune_cli.main(["lqg", "--maxiter", "1", "--out", str(rec)]) == 2
+    err = capsys.readouterr().err
+    assert "written as a .yaml / .yml file (got '.csv')" in err and "Traceback" not in err, err
+    assert rec.read_text() == "t_s,az_deg\n0,0\n"

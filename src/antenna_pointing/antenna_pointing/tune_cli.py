@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import re
 import sys
 
@@ -169,7 +170,13 @@ def main(argv=None, out=None) -> int:
             raise ValueError(f"--maxiter must be >= 1 (got {args.maxiter})")
         check_lqg_weights(args)
         if args.out:
+            # a parameter YAML: another suffix was overwritten without a word (a 7-MB
+            # inclinometer recording given by mistake: audit helper-197, 10)
             check_output_file(args.out, "--out")       # before the tuning, not after
+            suffix = os.path.splitext(args.out)[1].lower()
+            if suffix not in (".yaml", ".yml"):
+                raise ValueError(f"--out {args.out!r}: the parameters are written as a "
+                                 f".yaml / .yml file (got {suffix or 'no suffix'!r})")
         model = design_model_builtin(TUNE_DESIGN_MODEL, args.axis, SERVO_DT_S)
         check_lqg_weights(args, len(model.mode_sizes or ()))
     except ValueError as exc:
