@@ -212,12 +212,13 @@ def test_permission_denied_paths_are_one_line_errors(tmp_path, capsys, monkeypat
 
 # -- audit helper-197 -----------------------------------------------------------------------------
 def _failing_midway(real):
-    """`real(f, ...)`, then ENOSPC after it wrote part of its bytes (a full disk midway)."""
+    """`real(...)`, then ENOSPC after it wrote part of its bytes (a full disk midway)."""
     import errno
 
-    def write(f, *a, **k):
-        real(f, *a, **k)
-        f.truncate(max(1, f.tell() // 2)) if hasattr(f, 'truncate') else None
+    def write(*a, **k):
+        real(*a, **k)
+        fh = next(x for x in a if hasattr(x, 'truncate'))   # (savefig: after the Figure)
+        fh.truncate(max(1, fh.tell() // 2))
         raise OSError(errno.ENOSPC, 'No space left on device')
     return write
 

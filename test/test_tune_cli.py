@@ -264,5 +264,6 @@ def test_an_out_that_is_no_yaml_is_refused_before_tuning(tmp_path, capsys, monke
     rec.write_text("t_s,az_deg\n0,0\n")
     assert tune_cli.main(["lqg", "--maxiter", "1", "--out", str(rec)]) == 2
     err = capsys.readouterr().err
-    assert "written as a .yaml / .yml file (got '.csv')" in err and "Traceback" not in err, err
+    assert "the parameter file is written as .yaml or .yml (got '.csv')" in err, err
+    assert "Traceback" not in err, err
     assert rec.read_text() == "t_s,az_deg\n0,0\n"

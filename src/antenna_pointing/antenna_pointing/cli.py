@@ -79,6 +79,19 @@ def _parent_error(p: str, real: str | None = None) -> str | None:
     return None
 
 
+def check_output_suffix(path, what: str, kind: str, suffixes: tuple,
+                        bare_ok: bool = False) -> None:
+    """Refuse, before any work, an output whose suffix the tool does not write (``suffixes``;
+    without one, refused unless ``bare_ok``): ValueError "WHAT 'PATH': KIND is written as
+    ...". A recording named x.txt was written as x.npz, over an .npz of that name, and
+    `tune --out slew.csv` overwrote a recording with the YAML (audit helper-197, 8, 10)."""
+    suffix = os.path.splitext(os.fspath(path))[1].lower()
+    if suffix in suffixes or (bare_ok and not suffix):
+        return
+    raise ValueError(f'{what} {os.fspath(path)!r}: {kind} is written as '
+                     f'{" or ".join(suffixes)} (got {suffix or "no suffix"!r})')
+
+
 def check_output_file(path, what: str = 'output file', inputs=()) -> str:
     """Refuse, before any work, an output file that cannot be written: a directory, an existing
     file that is not writable, a new file whose directory (of the file a symlink names) is

@@ -432,13 +432,12 @@ def _recording_path(out) -> Path:
 
 
 def _identify(a) -> int:
-    from antenna_pointing.cli import check_output_dir, check_output_file
+    from antenna_pointing.cli import check_output_dir, check_output_file, check_output_suffix
     from antenna_pointing.core import ident
     # output paths first: refused before the identification, not after it
     if a.out:
-        why = _suffix_reason(a.out, "--out", "a design model", (".npz", ".json"))
-        if why:
-            raise ValueError(why)
+        check_output_suffix(a.out, "--out", "a design model", (".npz", ".json"),
+                            bare_ok=True)
         check_output_file(a.out, "--out", inputs=[a.recording])
         check_output_file(_design_model_path(a.out), "--out", inputs=[a.recording])
     if a.plots:
@@ -488,22 +487,10 @@ def _identify(a) -> int:
     return 0
 
 
-def _suffix_reason(path, option: str, what: str, suffixes: tuple) -> str | None:
-    """Why ``path`` is refused for its suffix: one other than ``suffixes`` was written as
-    PATH.npz, without a word, over an .npz of that name (audit helper-197, 8); none: + .npz."""
-    suffix = Path(path).suffix
-    if suffix and suffix.lower() not in suffixes:
-        return (f"{option} {str(path)!r}: {what} is written as "
-                f"{' or '.join(suffixes)} (got {suffix!r})")
-    return None
-
-
 def _simulate(a) -> int:
-    from antenna_pointing.cli import check_output_file
+    from antenna_pointing.cli import check_output_file, check_output_suffix
     from antenna_pointing.core import ident
-    why = _suffix_reason(a.out, "output", "a recording", (".npz", ".csv"))
-    if why:
-        raise ValueError(why)
+    check_output_suffix(a.out, "output", "a recording", (".npz", ".csv"), bare_ok=True)
     if a.seed < 0:         # (numpy's "expected non-negative integer" named no option)
         raise ValueError(f"--seed must be an integer >= 0 (got {a.seed})")
     check_output_file(a.out, "output")

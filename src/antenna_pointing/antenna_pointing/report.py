@@ -739,16 +739,9 @@ def main(argv=None) -> int:
         print(f'error: {exc}', file=sys.stderr)
         return 2
     except Exception as exc:   # a foreign or damaged file: say so, no traceback
-        written = getattr(exc, 'filename', None)
-        out_dir = default_out(args.file, args.out)
-        if isinstance(exc, OSError) and written and out_dir in (Path(written),
-                                                                Path(written).parent):
-            # writing the figures (the folder removed meanwhile, disk full, ...)
-            print(f'error: cannot write the report to {written!r}: {exc_reason(exc)}',
-                  file=sys.stderr)
-        else:
-            print(f'error: cannot read recording {str(args.file)!r}: {exc_reason(exc)}',
-                  file=sys.stderr)
+        # (a write error is ReportWriteError, from make_report's writing alone)
+        print(f'error: cannot read recording {str(args.file)!r}: {exc_reason(exc)}',
+              file=sys.stderr)
         return 2
     print(text, end='')
     print('wrote: ' + ', '.join(str(f) for f in files))

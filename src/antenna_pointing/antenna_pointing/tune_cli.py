@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import re
 import sys
 
@@ -157,7 +156,7 @@ TUNE_DESIGN_MODEL = "dsn34m"
 def main(argv=None, out=None) -> int:
     out = out or sys.stdout
     args = build_parser().parse_args(argv)
-    from antenna_pointing.cli import check_output_file, exc_reason
+    from antenna_pointing.cli import check_output_file, check_output_suffix, exc_reason
     from antenna_pointing.core import tuning
     from antenna_pointing.core.model_prep import SERVO_DT_S, design_model_builtin
     try:
@@ -173,10 +172,7 @@ def main(argv=None, out=None) -> int:
             # a parameter YAML: another suffix was overwritten without a word (a 7-MB
             # inclinometer recording given by mistake: audit helper-197, 10)
             check_output_file(args.out, "--out")       # before the tuning, not after
-            suffix = os.path.splitext(args.out)[1].lower()
-            if suffix not in (".yaml", ".yml"):
-                raise ValueError(f"--out {args.out!r}: the parameters are written as a "
-                                 f".yaml / .yml file (got {suffix or 'no suffix'!r})")
+            check_output_suffix(args.out, "--out", "the parameter file", (".yaml", ".yml"))
         model = design_model_builtin(TUNE_DESIGN_MODEL, args.axis, SERVO_DT_S)
         check_lqg_weights(args, len(model.mode_sizes or ()))
     except ValueError as exc:
